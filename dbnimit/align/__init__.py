@@ -1,0 +1,1 @@
+"""dbnimit.align (being built)."""

@@ -1,0 +1,1 @@
+"""Sub-commands of the ``dbnimit`` CLI, one module each (see :mod:`dbnimit.cli`)."""

@@ -1,0 +1,32 @@
+"""The error hierarchy: every error dbnimit raises on bad input is a DbnimitError.
+
+Messages name the file (when there is one), the field and what was expected, so a user can act
+on them without reading a traceback.
+"""
+
+from __future__ import annotations
+
+
+class DbnimitError(Exception):
+    """Base class of every error raised by dbnimit on bad input or impossible requests."""
+
+
+class ConfigError(DbnimitError, ValueError):
+    """A task file, option or argument is malformed (names the file and the key)."""
+
+
+class DataError(DbnimitError, ValueError):
+    """A demonstration, skill or other data file is malformed, corrupted or of an unknown version."""
+
+
+class RobotModelError(DbnimitError, ValueError):
+    """A robot name is unknown or a URDF is malformed or not a serial chain."""
+
+
+class SceneError(DbnimitError, ValueError):
+    """A scene does not fit the skill or the robot (unknown object, obstacle enclosing the start, ...)."""
+
+
+def where(source: str | None, field: str) -> str:
+    """Format the location part of an error message: ``'file.yaml: relations[0].frame'``."""
+    return f"{source}: {field}" if source else field

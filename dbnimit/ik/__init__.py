@@ -1,0 +1,1 @@
+"""dbnimit.ik (being built)."""

@@ -1,0 +1,1 @@
+"""dbnimit.learning (being built)."""

@@ -1,0 +1,1 @@
+"""dbnimit.robots (being built)."""

@@ -1,0 +1,1 @@
+"""dbnimit.sim (being built)."""

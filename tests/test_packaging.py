@@ -1,0 +1,80 @@
+"""The installed package: CLI entry point, sub-package list, and a built wheel's contents."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import tomllib
+import zipfile
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _declared_packages() -> tuple[list[str], dict[str, str]]:
+    meta = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]
+    return meta["packages"], meta["package-dir"]
+
+
+def _source_packages() -> set[str]:
+    """Every folder with an __init__.py, named as it is installed."""
+    _, mapping = _declared_packages()
+    names = set()
+    for installed, folder in mapping.items():
+        base = ROOT / folder
+        for init in base.rglob("__init__.py"):
+            rel = init.parent.relative_to(base).parts
+            names.add(".".join((installed, *rel)))
+    return names
+
+
+def test_every_source_package_is_declared():
+    declared, _ = _declared_packages()
+    missing = _source_packages() - set(declared)
+    assert not missing, f"add these to [tool.setuptools] packages in pyproject.toml: {sorted(missing)}"
+
+
+def test_cli_help_lists_commands():
+    out = subprocess.run([sys.executable, "-m", "dbnimit.cli", "--help"], capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+    assert "demo" in out.stdout and "bench" in out.stdout
+
+
+def test_cli_bench_help_for_each_benchmark():
+    out = subprocess.run([sys.executable, "-m", "dbnimit.cli", "bench", "--help"], capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+
+
+@pytest.mark.slow
+def test_built_wheel_contains_packages_and_task_files(tmp_path):
+    build = subprocess.run(
+        [sys.executable, "-m", "pip", "wheel", str(ROOT), "--no-deps", "-w", str(tmp_path)],
+        capture_output=True,
+        text=True,
+    )
+    assert build.returncode == 0, build.stderr[-2000:]
+    (wheel,) = tmp_path.glob("dbnimit-*.whl")
+    names = zipfile.ZipFile(wheel).namelist()
+    assert not any(n.startswith(("factors/", "bench/", "tasks/")) for n in names), "no top-level clash packages"
+    assert "dbnimit/factors/__init__.py" in names
+    assert "dbnimit/bench/__init__.py" in names
+    for task in (ROOT / "tasks").glob("*.yaml"):
+        assert f"dbnimit/tasks/{task.name}" in names
+    for data in (ROOT / "dbnimit" / "robots" / "data").glob("*.*"):
+        assert f"dbnimit/robots/data/{data.name}" in names
+    # the wheel imports on its own (outside the source tree) and finds its task files
+    target = tmp_path / "site"
+    subprocess.run([sys.executable, "-m", "pip", "install", "--no-deps", "--target", str(target), str(wheel)],
+                   check=True, capture_output=True)
+    code = (
+        "import dbnimit, dbnimit.factors, dbnimit.tasks as t, dbnimit.bench;"
+        "assert dbnimit.__file__.startswith(%r), dbnimit.__file__;"
+        "print(','.join(t.available()))" % str(target)
+    )
+    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=tmp_path,
+                         env={"PYTHONPATH": str(target), "PATH": "/usr/bin:/bin"})
+    assert run.returncode == 0, run.stderr
+    found = [name for name in run.stdout.strip().split(",") if name]
+    assert found == sorted(p.stem for p in (ROOT / "tasks").glob("*.yaml"))
