@@ -36,15 +36,30 @@ def test_every_source_package_is_declared():
     assert not missing, f"add these to [tool.setuptools] packages in pyproject.toml: {sorted(missing)}"
 
 
-def test_cli_help_lists_commands():
-    out = subprocess.run([sys.executable, "-m", "dbnimit.cli", "--help"], capture_output=True, text=True)
+def _cli(*args: str, cwd: Path) -> subprocess.CompletedProcess:
+    """Run the installed console script (outside the source tree, so the installed package is used)."""
+    script = Path(sys.executable).parent / "dbnimit"
+    return subprocess.run([str(script), *args], capture_output=True, text=True, cwd=cwd)
+
+
+def test_cli_help_lists_commands(tmp_path):
+    out = _cli("--help", cwd=tmp_path)
     assert out.returncode == 0, out.stderr
     assert "demo" in out.stdout and "bench" in out.stdout
 
 
-def test_cli_bench_help_for_each_benchmark():
-    out = subprocess.run([sys.executable, "-m", "dbnimit.cli", "bench", "--help"], capture_output=True, text=True)
-    assert out.returncode == 0, out.stderr
+def test_cli_help_of_every_command_and_benchmark(tmp_path):
+    from dbnimit.cli import build_parser
+
+    parser = build_parser()
+    commands = parser._subparsers._group_actions[0].choices
+    for name in commands:
+        out = _cli(name, "--help", cwd=tmp_path)
+        assert out.returncode == 0, f"dbnimit {name} --help: {out.stderr}"
+    benches = commands["bench"]._subparsers._group_actions[0].choices
+    for name in benches:
+        out = _cli("bench", name, "--help", cwd=tmp_path)
+        assert out.returncode == 0, f"dbnimit bench {name} --help: {out.stderr}"
 
 
 @pytest.mark.slow
