@@ -24,6 +24,7 @@ __version__ = "0.1.0"
 # public name -> module that defines it
 _LAZY: dict[str, str] = {
     "Demonstration": "dbnimit.demonstration",
+    "Trajectory": "dbnimit.demonstration",
     "load_demonstrations": "dbnimit.demonstration",
     "save_demonstrations": "dbnimit.demonstration",
     "Task": "dbnimit.task",
