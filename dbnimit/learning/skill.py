@@ -1,0 +1,257 @@
+"""A learned skill: the task, the time axis and every constraint's mean and variance over time.
+
+The on-disk format is one NPZ file (no pickle) holding the arrays and a JSON metadata string
+(format name, version, the task, the list of constraints); see docs/tasks.md ("Skill files").
+Files are written atomically; an unknown version or a corrupted file is a DataError naming it.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..errors import ConfigError, DataError
+from ..fileio import load_npz, save_npz
+from ..task import RelationSpec, Task
+
+__all__ = ["RelationConstraint", "JointConstraint", "ObjectStatistics", "Skill", "FORMAT_NAME", "FORMAT_VERSION"]
+
+FORMAT_NAME = "dbnimit.skill"
+FORMAT_VERSION = 1
+
+
+@dataclass(eq=False)
+class RelationConstraint:
+    """A learned task-space relation (thesis §5.2.1): Gaussian per time step, diagonal covariance.
+
+    ``mean``/``var`` (L, d): the position part (first ``dim`` columns: world p_ee − p_obj, or object
+    frame R_objᵀ (p_ee − p_obj)) then, for ``dims == "pose"``, the rotation part (tangent
+    log(rot_mean⁻¹ R_objᵀ R_ee): 3 columns in 3-D, 1 in 2-D). ``var`` = inf means no information.
+    ``demos`` (D, L, d): the aligned demonstrations' values on the skill's time axis (for plots).
+    """
+
+    object: str
+    reference: str | float
+    frame: str
+    dims: str
+    dim: int
+    mean: np.ndarray
+    var: np.ndarray
+    rot_mean: np.ndarray | None = None
+    demos: np.ndarray | None = None
+
+    @property
+    def spec(self) -> RelationSpec:
+        """The task's description of this relation."""
+        return RelationSpec(object=self.object, reference=self.reference, frame=self.frame, dims=self.dims)
+
+    @property
+    def key(self) -> str:
+        """Readable unique name, e.g. ``mug@initial/object/pose``."""
+        return self.spec.key
+
+    @property
+    def position_mean(self) -> np.ndarray:
+        """Mean of the position offset (L, dim)."""
+        return self.mean[:, : self.dim]
+
+    @property
+    def position_var(self) -> np.ndarray:
+        """Variance of the position offset (L, dim)."""
+        return self.var[:, : self.dim]
+
+    @property
+    def rotation_mean(self) -> np.ndarray | None:
+        """Mean of the rotation tangent (L, 3 or 1), or None for a position relation."""
+        return None if self.dims == "position" else self.mean[:, self.dim :]
+
+    @property
+    def rotation_var(self) -> np.ndarray | None:
+        """Variance of the rotation tangent (L, 3 or 1), or None for a position relation."""
+        return None if self.dims == "position" else self.var[:, self.dim :]
+
+
+@dataclass(eq=False)
+class JointConstraint:
+    """Learned absolute joint angles (thesis §5.2.2): circular mean (L, n) and variance (L, n)."""
+
+    mean: np.ndarray
+    var: np.ndarray
+    demos: np.ndarray | None = None
+
+
+@dataclass(eq=False)
+class ObjectStatistics:
+    """Where an object typically was: mean and standard deviation of its initial and final positions."""
+
+    initial_mean: np.ndarray
+    initial_std: np.ndarray
+    final_mean: np.ndarray
+    final_std: np.ndarray
+
+
+@dataclass(eq=False)
+class Skill:
+    """A learned skill (see docs/contracts.md): task, normalised time (L,), constraints, mean duration (s)."""
+
+    task: Task
+    time: np.ndarray
+    duration: float
+    relations: list[RelationConstraint]
+    joints: JointConstraint | None = None
+    grasp: np.ndarray | None = None
+    objects: dict[str, ObjectStatistics] = field(default_factory=dict)
+    demo_names: list[str] = field(default_factory=list)
+    grasp_demos: np.ndarray | None = None
+
+    @property
+    def dim(self) -> int:
+        """Spatial dimension of the effector (2 or 3)."""
+        return self.task.dim
+
+    @property
+    def steps(self) -> int:
+        """Number of time steps L."""
+        return int(len(self.time))
+
+    @property
+    def seconds(self) -> np.ndarray:
+        """The time axis in seconds (L,): normalised time × mean duration."""
+        return self.time * self.duration
+
+    def relation(self, key: str) -> RelationConstraint:
+        """The relation with this key (``object@reference/frame/dims``) or, if unique, this object name."""
+        for r in self.relations:
+            if r.key == key:
+                return r
+        matches = [r for r in self.relations if r.object == key]
+        if len(matches) == 1:
+            return matches[0]
+        raise KeyError(f"no relation {key!r}; relations: {', '.join(r.key for r in self.relations)}")
+
+    # ------------------------------------------------------------------------------------ files
+    def save(self, path: str | os.PathLike) -> Path:
+        """Write the skill to one NPZ file (arrays + JSON metadata), atomically."""
+        arrays: dict[str, np.ndarray] = {"time": self.time}
+        relations_meta = []
+        for i, r in enumerate(self.relations):
+            relations_meta.append(
+                {"object": r.object, "reference": r.reference, "frame": r.frame, "dims": r.dims, "dim": r.dim}
+            )
+            arrays[f"relations/{i}/mean"] = r.mean
+            arrays[f"relations/{i}/var"] = r.var
+            if r.rot_mean is not None:
+                arrays[f"relations/{i}/rot_mean"] = r.rot_mean
+            if r.demos is not None:
+                arrays[f"relations/{i}/demos"] = r.demos
+        if self.joints is not None:
+            arrays["joints/mean"] = self.joints.mean
+            arrays["joints/var"] = self.joints.var
+            if self.joints.demos is not None:
+                arrays["joints/demos"] = self.joints.demos
+        if self.grasp is not None:
+            arrays["grasp"] = self.grasp
+        if self.grasp_demos is not None:
+            arrays["grasp/demos"] = self.grasp_demos
+        for name, s in self.objects.items():
+            for key in ("initial_mean", "initial_std", "final_mean", "final_std"):
+                arrays[f"objects/{name}/{key}"] = getattr(s, key)
+        meta = {
+            "format": FORMAT_NAME,
+            "format_version": FORMAT_VERSION,
+            "task": self.task.to_dict(),
+            "duration": self.duration,
+            "relations": relations_meta,
+            "objects": list(self.objects),
+            "demo_names": list(self.demo_names),
+        }
+        arrays["metadata"] = np.array(json.dumps(meta))
+        return save_npz(path, arrays)
+
+    @classmethod
+    def load(cls, path: str | os.PathLike) -> "Skill":
+        """Read a skill written by :meth:`save`; unknown version, corrupted or incomplete file → DataError."""
+        arrays = load_npz(path)
+        src = str(path)
+        try:
+            return _from_arrays(arrays, src)
+        except DataError:
+            raise
+        except ConfigError as exc:
+            raise DataError(f"{src}: task: {exc}") from None
+        except (KeyError, TypeError, ValueError, IndexError) as exc:
+            raise DataError(f"{src}: not a valid dbnimit skill file ({type(exc).__name__}: {exc})") from None
+
+
+def _from_arrays(arrays: dict[str, np.ndarray], src: str) -> Skill:
+    if "metadata" not in arrays:
+        raise DataError(f"{src}: missing field 'metadata'; expected a dbnimit skill file")
+    meta_raw = arrays["metadata"]
+    if meta_raw.dtype.kind != "U" or meta_raw.shape != ():
+        raise DataError(f"{src}: metadata: expected a JSON string")
+    try:
+        meta: dict[str, Any] = json.loads(str(meta_raw))
+    except json.JSONDecodeError as exc:
+        raise DataError(f"{src}: metadata: expected JSON ({exc})") from None
+    if not isinstance(meta, dict) or meta.get("format") != FORMAT_NAME:
+        raise DataError(f"{src}: format: expected {FORMAT_NAME!r}, got {meta.get('format') if isinstance(meta, dict) else meta!r}")
+    if meta.get("format_version") != FORMAT_VERSION:
+        raise DataError(
+            f"{src}: format_version: expected {FORMAT_VERSION} (this dbnimit reads version {FORMAT_VERSION} only), "
+            f"got {meta.get('format_version')!r}"
+        )
+
+    def get(key: str, required: bool = True) -> np.ndarray | None:
+        if key not in arrays:
+            if required:
+                raise DataError(f"{src}: missing field {key!r}")
+            return None
+        value = arrays[key]
+        if value.dtype.kind not in "fiu":
+            raise DataError(f"{src}: {key}: expected a numeric array, got {value.dtype}")
+        return value.astype(float)
+
+    task = Task.from_dict(meta["task"], source=f"{src} (embedded task)")
+    time = get("time")
+    L = len(time)
+    relations = []
+    for i, rm in enumerate(meta["relations"]):
+        mean, var = get(f"relations/{i}/mean"), get(f"relations/{i}/var")
+        if mean.shape != var.shape or mean.ndim != 2 or mean.shape[0] != L:
+            raise DataError(f"{src}: relations/{i}: expected mean and var of shape ({L}, d), got {mean.shape}, {var.shape}")
+        relations.append(
+            RelationConstraint(
+                object=rm["object"],
+                reference=rm["reference"],
+                frame=rm["frame"],
+                dims=rm["dims"],
+                dim=int(rm["dim"]),
+                mean=mean,
+                var=var,
+                rot_mean=get(f"relations/{i}/rot_mean", required=False),
+                demos=get(f"relations/{i}/demos", required=False),
+            )
+        )
+    joints = None
+    if "joints/mean" in arrays:
+        joints = JointConstraint(get("joints/mean"), get("joints/var"), get("joints/demos", required=False))
+    objects = {
+        name: ObjectStatistics(*(get(f"objects/{name}/{k}") for k in ("initial_mean", "initial_std", "final_mean", "final_std")))
+        for name in meta.get("objects", [])
+    }
+    return Skill(
+        task=task,
+        time=time,
+        duration=float(meta["duration"]),
+        relations=relations,
+        joints=joints,
+        grasp=get("grasp", required=False),
+        objects=objects,
+        demo_names=[str(n) for n in meta.get("demo_names", [])],
+        grasp_demos=get("grasp/demos", required=False),
+    )

@@ -1,0 +1,424 @@
+"""Task definitions: what a skill is made of, read from YAML into validated dataclasses.
+
+A task names the robot (or ``point`` for a free 2-D/3-D effector), the objects of the scene,
+the task-space relations between each object and the effector (thesis §5.2.1), whether joint
+constraints are learned (§5.2.2), how demonstrations are aligned (§4.2), the kernel of the
+regression (§5.3.1) and the reproduction defaults. The schema is documented in docs/tasks.md.
+Every bad value is a :class:`~dbnimit.errors.ConfigError` naming the file, the key and what was
+expected; unknown keys are errors too (typo protection).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Mapping
+
+from .errors import ConfigError, where
+from .fileio import load_yaml
+
+__all__ = [
+    "Task",
+    "ObjectSpec",
+    "RelationSpec",
+    "AlignmentSpec",
+    "VarianceFloor",
+    "KernelSpec",
+    "ObstacleSettings",
+    "ReproductionSpec",
+    "NAMED_ROBOTS",
+    "EFFECTOR",
+]
+
+NAMED_ROBOTS = ("zora", "hal", "panda", "iiwa", "xarm6")
+"""Robot names known to :func:`dbnimit.robots.load` (besides ``point`` and URDF paths)."""
+
+EFFECTOR = "effector"
+"""Reserved object name: a relation to the effector's own pose at a fixed time (its start)."""
+
+REPRODUCTION_METHODS = ("batch", "incremental", "greedy", "astar", "fusion")
+ALIGNMENT_METHODS = ("dtw", "ddtw", "none")
+
+
+@dataclass(frozen=True)
+class ObjectSpec:
+    """A named object of the scene; ``moving`` says it changes pose during the task (e.g. is carried)."""
+
+    name: str
+    moving: bool = False
+
+
+@dataclass(frozen=True)
+class RelationSpec:
+    """A task-space relation between one object and the effector (thesis §5.2.1).
+
+    ``reference``: ``"live"`` (the object's pose at each time step), ``"initial"`` (its pose at the
+    start of the demonstration) or a float (its pose that many seconds after the start).
+    ``frame``: offsets expressed in the ``"world"`` frame or the ``"object"``'s local frame.
+    ``dims``: ``"position"`` or ``"pose"`` (position and relative orientation).
+    """
+
+    object: str
+    reference: str | float = "live"
+    frame: str = "world"
+    dims: str = "position"
+
+    @property
+    def key(self) -> str:
+        """A unique, readable name of this relation, e.g. ``mug@initial/object/pose``."""
+        ref = self.reference if isinstance(self.reference, str) else f"{self.reference:g}s"
+        return f"{self.object}@{ref}/{self.frame}/{self.dims}"
+
+
+@dataclass(frozen=True)
+class AlignmentSpec:
+    """How demonstrations are brought onto one time axis before learning (thesis §4.2)."""
+
+    method: str = "dtw"
+    signals: tuple[str, ...] = ("effector",)
+    band: float | None = None
+
+
+@dataclass(frozen=True)
+class VarianceFloor:
+    """Smallest variance per dimension kind, so no learned σ is 0 (squared SI units).
+
+    Defaults: (1 mm)² for positions, (0.5°)² for angles (relative rotations and joints), 1e-4 for
+    the grasp probability.
+    """
+
+    position: float = 1e-6
+    angle: float = math.radians(0.5) ** 2
+    joint: float = math.radians(0.5) ** 2
+    grasp: float = 1e-4
+
+
+@dataclass(frozen=True)
+class KernelSpec:
+    """Nadaraya–Watson kernel regression settings (thesis §5.3.1); bandwidth in normalised time [0, 1]."""
+
+    bandwidth: float = 0.05
+    variance_floor: VarianceFloor = field(default_factory=VarianceFloor)
+
+
+@dataclass(frozen=True)
+class ObstacleSettings:
+    """Obstacle constraint settings: clearance ``margin`` (m), hinge ``sigma`` (m), greedy ``alpha`` (§5.4.2)."""
+
+    margin: float = 0.02
+    sigma: float = 0.01
+    alpha: float = 100.0
+
+
+@dataclass(frozen=True)
+class ReproductionSpec:
+    """Reproduction defaults: inference ``method`` and number of time ``steps`` of the learned skill."""
+
+    method: str = "batch"
+    steps: int = 100
+    obstacles: ObstacleSettings = field(default_factory=ObstacleSettings)
+
+
+@dataclass(frozen=True)
+class Task:
+    """A validated task definition (see docs/tasks.md); build with :meth:`load` or :meth:`from_dict`."""
+
+    name: str
+    robot: str
+    dim: int
+    objects: tuple[ObjectSpec, ...]
+    relations: tuple[RelationSpec, ...]
+    joint_constraints: bool = False
+    alignment: AlignmentSpec = field(default_factory=AlignmentSpec)
+    kernel: KernelSpec = field(default_factory=KernelSpec)
+    reproduction: ReproductionSpec = field(default_factory=ReproductionSpec)
+    source: str | None = None
+
+    @property
+    def is_point(self) -> bool:
+        """True for a free point effector (no kinematics, no joint space)."""
+        return self.robot == "point"
+
+    @property
+    def object_names(self) -> tuple[str, ...]:
+        """Names of the declared objects, in declaration order."""
+        return tuple(o.name for o in self.objects)
+
+    @classmethod
+    def load(cls, path: str | os.PathLike) -> "Task":
+        """Read and validate a task YAML file (``yaml.safe_load``)."""
+        path = Path(path)
+        return cls.from_dict(load_yaml(path), source=str(path))
+
+    @classmethod
+    def from_dict(cls, d: Any, source: str | None = None) -> "Task":
+        """Validate a task given as a mapping (as parsed from YAML); ``source`` names it in errors."""
+        return _parse_task(d, source)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The task as plain data that :meth:`from_dict` reads back (used inside skill files)."""
+        floor = self.kernel.variance_floor
+        obst = self.reproduction.obstacles
+        return {
+            "name": self.name,
+            "robot": self.robot,
+            "dim": self.dim,
+            "objects": [{"name": o.name, "moving": o.moving} for o in self.objects],
+            "relations": [
+                {"object": r.object, "reference": r.reference, "frame": r.frame, "dims": r.dims}
+                for r in self.relations
+            ],
+            "joint_constraints": self.joint_constraints,
+            "alignment": {
+                "method": self.alignment.method,
+                "signals": list(self.alignment.signals),
+                "band": self.alignment.band,
+            },
+            "kernel": {
+                "bandwidth": self.kernel.bandwidth,
+                "variance_floor": {
+                    "position": floor.position,
+                    "angle": floor.angle,
+                    "joint": floor.joint,
+                    "grasp": floor.grasp,
+                },
+            },
+            "reproduction": {
+                "method": self.reproduction.method,
+                "steps": self.reproduction.steps,
+                "obstacles": {"margin": obst.margin, "sigma": obst.sigma, "alpha": obst.alpha},
+            },
+        }
+
+
+# ---------------------------------------------------------------------------------------------
+# validation helpers: each names the file and the key path in its message
+
+
+class _Ctx:
+    """Where we are in the document, for error messages."""
+
+    def __init__(self, source: str | None):
+        self.source = source
+
+    def fail(self, key: str, expected: str, got: Any = None, show_got: bool = True) -> ConfigError:
+        suffix = f", got {got!r}" if show_got else ""
+        return ConfigError(f"{where(self.source, key)}: expected {expected}{suffix}")
+
+
+_MISSING = object()
+
+
+def _mapping(ctx: _Ctx, value: Any, key: str, allowed: tuple[str, ...]) -> Mapping[str, Any]:
+    if not isinstance(value, Mapping):
+        raise ctx.fail(key or "<top level>", "a mapping", type(value).__name__)
+    unknown = [k for k in value if k not in allowed]
+    if unknown:
+        prefix = f"{key}." if key else ""
+        raise ConfigError(
+            f"{where(ctx.source, prefix + str(unknown[0]))}: unknown key; expected one of {', '.join(allowed)}"
+        )
+    return value
+
+
+def _choice(ctx: _Ctx, value: Any, key: str, choices: tuple[str, ...]) -> str:
+    if not isinstance(value, str) or value not in choices:
+        raise ctx.fail(key, " or ".join(repr(c) for c in choices), value)
+    return value
+
+
+def _number(ctx: _Ctx, value: Any, key: str, positive: bool = True, allow_zero: bool = False) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise ctx.fail(key, "a finite number", value)
+    if positive and (value < 0 or (value == 0 and not allow_zero)):
+        raise ctx.fail(key, "a number >= 0" if allow_zero else "a number > 0", value)
+    return float(value)
+
+
+def _switch(ctx: _Ctx, value: Any, key: str) -> bool:
+    """``on``/``off`` (YAML 1.1 parses them as booleans) or true/false."""
+    if isinstance(value, bool):
+        return value
+    if isinstance(value, str) and value.lower() in ("on", "off"):
+        return value.lower() == "on"
+    raise ctx.fail(key, "'on' or 'off'", value)
+
+
+def _parse_robot(ctx: _Ctx, value: Any) -> str:
+    if not isinstance(value, str) or not value:
+        raise ctx.fail("robot", f"'point', one of {', '.join(NAMED_ROBOTS)} or a URDF path", value)
+    if value == "point" or value in NAMED_ROBOTS:
+        return value
+    if not value.endswith(".urdf"):
+        raise ctx.fail("robot", f"'point', one of {', '.join(NAMED_ROBOTS)} or a path ending in .urdf", value)
+    path = Path(value)
+    if not path.is_absolute() and ctx.source:
+        path = Path(ctx.source).parent / path
+    if not path.is_file():
+        raise ConfigError(f"{where(ctx.source, 'robot')}: URDF file {str(path)!r} not found")
+    return str(path)
+
+
+def _parse_objects(ctx: _Ctx, value: Any) -> tuple[ObjectSpec, ...]:
+    if value is None:
+        return ()
+    if not isinstance(value, list):
+        raise ctx.fail("objects", "a list of object names or {name, moving} mappings", type(value).__name__)
+    objects: list[ObjectSpec] = []
+    for i, item in enumerate(value):
+        key = f"objects[{i}]"
+        if isinstance(item, str):
+            name, moving = item, False
+        else:
+            m = _mapping(ctx, item, key, ("name", "moving"))
+            if "name" not in m:
+                raise ctx.fail(f"{key}.name", "an object name", show_got=False)
+            name = m["name"]
+            moving = m.get("moving", False)
+            if not isinstance(moving, bool):
+                raise ctx.fail(f"{key}.moving", "true or false", moving)
+        if not isinstance(name, str) or not name.isidentifier():
+            raise ctx.fail(key if isinstance(item, str) else f"{key}.name", "a name of letters, digits and _", name)
+        if name == EFFECTOR:
+            raise ctx.fail(key, f"an object name other than the reserved {EFFECTOR!r}", name)
+        if name in (o.name for o in objects):
+            raise ctx.fail(key, "a name not declared before", name)
+        objects.append(ObjectSpec(name=name, moving=moving))
+    return tuple(objects)
+
+
+def _parse_relations(ctx: _Ctx, value: Any, objects: tuple[ObjectSpec, ...]) -> tuple[RelationSpec, ...]:
+    if value is None:
+        return ()
+    if not isinstance(value, list):
+        raise ctx.fail("relations", "a list of relations", type(value).__name__)
+    names = {o.name for o in objects}
+    relations: list[RelationSpec] = []
+    for i, item in enumerate(value):
+        key = f"relations[{i}]"
+        m = _mapping(ctx, item, key, ("object", "reference", "frame", "dims"))
+        if "object" not in m:
+            raise ctx.fail(f"{key}.object", "the name of a declared object", show_got=False)
+        obj = m["object"]
+        if obj != EFFECTOR and obj not in names:
+            declared = ", ".join(sorted(names)) or "none"
+            raise ctx.fail(f"{key}.object", f"a declared object (declared: {declared}) or {EFFECTOR!r}", obj)
+        ref = m.get("reference", "live")
+        if isinstance(ref, str):
+            ref = _choice(ctx, ref, f"{key}.reference", ("live", "initial"))
+        else:
+            ref = _number(ctx, ref, f"{key}.reference", positive=True, allow_zero=True)
+        if obj == EFFECTOR and ref == "live":
+            raise ctx.fail(f"{key}.reference", f"'initial' or seconds for the {EFFECTOR!r} (its own live pose is no relation)", ref)
+        frame = _choice(ctx, m.get("frame", "world"), f"{key}.frame", ("world", "object"))
+        dims = _choice(ctx, m.get("dims", "position"), f"{key}.dims", ("position", "pose"))
+        rel = RelationSpec(object=obj, reference=ref, frame=frame, dims=dims)
+        if rel.key in (r.key for r in relations):
+            raise ctx.fail(key, "a relation not listed before", rel.key)
+        relations.append(rel)
+    return tuple(relations)
+
+
+def _parse_alignment(ctx: _Ctx, value: Any, objects: tuple[ObjectSpec, ...], is_point: bool) -> AlignmentSpec:
+    if value is None:
+        return AlignmentSpec()
+    m = _mapping(ctx, value, "alignment", ("method", "signals", "band"))
+    method = _choice(ctx, m.get("method", "dtw"), "alignment.method", ALIGNMENT_METHODS)
+    signals_raw = m.get("signals", ["effector"])
+    if isinstance(signals_raw, str):
+        signals_raw = [signals_raw]
+    allowed = ["effector", *(o.name for o in objects)] + ([] if is_point else ["joints"])
+    if not isinstance(signals_raw, list) or not signals_raw:
+        raise ctx.fail("alignment.signals", f"a non-empty list of {', '.join(allowed)}", signals_raw)
+    for j, s in enumerate(signals_raw):
+        if s not in allowed:
+            raise ctx.fail(f"alignment.signals[{j}]", " or ".join(repr(a) for a in allowed), s)
+    band = m.get("band", None)
+    if band is not None:
+        band = _number(ctx, band, "alignment.band")
+        if band > 1:
+            raise ctx.fail("alignment.band", "a fraction in (0, 1] or null", band)
+    return AlignmentSpec(method=method, signals=tuple(signals_raw), band=band)
+
+
+def _parse_kernel(ctx: _Ctx, value: Any) -> KernelSpec:
+    if value is None:
+        return KernelSpec()
+    m = _mapping(ctx, value, "kernel", ("bandwidth", "variance_floor"))
+    bandwidth = _number(ctx, m.get("bandwidth", KernelSpec.bandwidth), "kernel.bandwidth")
+    floor = VarianceFloor()
+    if m.get("variance_floor") is not None:
+        f = _mapping(ctx, m["variance_floor"], "kernel.variance_floor", ("position", "angle", "joint", "grasp"))
+        floor = VarianceFloor(
+            **{k: _number(ctx, v, f"kernel.variance_floor.{k}") for k, v in f.items()}
+        )
+    return KernelSpec(bandwidth=bandwidth, variance_floor=floor)
+
+
+def _parse_reproduction(ctx: _Ctx, value: Any) -> ReproductionSpec:
+    if value is None:
+        return ReproductionSpec()
+    m = _mapping(ctx, value, "reproduction", ("method", "steps", "obstacles"))
+    method = _choice(ctx, m.get("method", "batch"), "reproduction.method", REPRODUCTION_METHODS)
+    steps = m.get("steps", ReproductionSpec.steps)
+    if isinstance(steps, bool) or not isinstance(steps, int) or steps < 2:
+        raise ctx.fail("reproduction.steps", "an integer >= 2", steps)
+    obstacles = ObstacleSettings()
+    if m.get("obstacles") is not None:
+        o = _mapping(ctx, m["obstacles"], "reproduction.obstacles", ("margin", "sigma", "alpha"))
+        obstacles = ObstacleSettings(
+            margin=_number(ctx, o.get("margin", obstacles.margin), "reproduction.obstacles.margin", allow_zero=True),
+            sigma=_number(ctx, o.get("sigma", obstacles.sigma), "reproduction.obstacles.sigma"),
+            alpha=_number(ctx, o.get("alpha", obstacles.alpha), "reproduction.obstacles.alpha"),
+        )
+    return ReproductionSpec(method=method, steps=steps, obstacles=obstacles)
+
+
+_TOP_KEYS = (
+    "name",
+    "robot",
+    "dim",
+    "objects",
+    "relations",
+    "joint_constraints",
+    "alignment",
+    "kernel",
+    "reproduction",
+)
+
+
+def _parse_task(d: Any, source: str | None) -> Task:
+    ctx = _Ctx(source)
+    m = _mapping(ctx, d, "", _TOP_KEYS)
+    if not isinstance(m.get("name"), str) or not m["name"]:
+        raise ctx.fail("name", "a non-empty task name", m.get("name"))
+    if "robot" not in m:
+        raise ctx.fail("robot", f"'point', one of {', '.join(NAMED_ROBOTS)} or a URDF path", show_got=False)
+    robot = _parse_robot(ctx, m["robot"])
+    is_point = robot == "point"
+    dim = m.get("dim", 3)
+    if dim not in (2, 3) or isinstance(dim, bool):
+        raise ctx.fail("dim", "2 or 3", dim)
+    if not is_point and dim != 3:
+        raise ctx.fail("dim", "3 for a robot (2 is for robot: point only)", dim)
+    objects = _parse_objects(ctx, m.get("objects"))
+    relations = _parse_relations(ctx, m.get("relations"), objects)
+    joints = _switch(ctx, m.get("joint_constraints", False), "joint_constraints")
+    if joints and is_point:
+        raise ctx.fail("joint_constraints", "'off' for robot: point (a point has no joints)", "on")
+    if not relations and not joints:
+        raise ctx.fail("relations", "at least one relation (or joint_constraints: on)", [])
+    return Task(
+        name=m["name"],
+        robot=robot,
+        dim=int(dim),
+        objects=objects,
+        relations=relations,
+        joint_constraints=joints,
+        alignment=_parse_alignment(ctx, m.get("alignment"), objects, is_point),
+        kernel=_parse_kernel(ctx, m.get("kernel")),
+        reproduction=_parse_reproduction(ctx, m.get("reproduction")),
+        source=source,
+    )
