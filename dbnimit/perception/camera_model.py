@@ -1,0 +1,170 @@
+"""Camera intrinsics (pinhole + OpenCV distortion) and the per-marker noise model.
+
+The camera follows the OpenCV convention: x right, y down, z forward (optical axis). The noise
+model gives the standard deviation of a marker pose estimate from its distance to the camera and
+its viewing angle (angle between the marker normal and the marker-to-camera direction); see
+docs/perception.md for the formula and how its constants were fitted.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from scipy.optimize import nnls
+
+from ..errors import ConfigError, where
+from ..fileio import load_yaml
+from ..poses import pose_to_matrix
+
+__all__ = ["CameraIntrinsics", "MarkerNoiseModel", "load_camera", "parse_pose", "fit_noise_model"]
+
+
+@dataclass(frozen=True)
+class CameraIntrinsics:
+    """Pinhole intrinsics with OpenCV distortion coefficients (k1, k2, p1, p2[, k3, ...])."""
+
+    fx: float
+    fy: float
+    cx: float
+    cy: float
+    width: int
+    height: int
+    dist: np.ndarray = field(default_factory=lambda: np.zeros(5))
+
+    @property
+    def K(self) -> np.ndarray:
+        """The 3x3 camera matrix."""
+        return np.array([[self.fx, 0.0, self.cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]])
+
+    @classmethod
+    def from_dict(cls, data: Any, source: str | None = None) -> "CameraIntrinsics":
+        """Intrinsics from a mapping with fx, fy, cx, cy, width, height and optional dist; checks every field."""
+        if not isinstance(data, dict):
+            raise ConfigError(f"{where(source, 'intrinsics')}: expected a mapping with fx, fy, cx, cy, width, height")
+        values = {}
+        for key in ("fx", "fy", "cx", "cy"):
+            values[key] = _positive_float(data, key, source, allow_zero=key in ("cx", "cy"))
+        for key in ("width", "height"):
+            value = data.get(key)
+            if isinstance(value, bool) or not isinstance(value, int) or value <= 0:
+                raise ConfigError(f"{where(source, key)}: expected a positive integer (pixels), got {value!r}")
+            values[key] = value
+        dist = data.get("dist", data.get("dist_coeffs", [0.0] * 5))
+        try:
+            dist_arr = np.asarray(dist, dtype=float).ravel()
+        except (TypeError, ValueError):
+            raise ConfigError(f"{where(source, 'dist')}: expected a list of 4, 5, 8, 12 or 14 numbers, got {dist!r}") from None
+        if dist_arr.size not in (4, 5, 8, 12, 14) or not np.all(np.isfinite(dist_arr)):
+            raise ConfigError(f"{where(source, 'dist')}: expected 4, 5, 8, 12 or 14 finite numbers, got {dist!r}")
+        return cls(dist=dist_arr, **values)
+
+    def to_dict(self) -> dict[str, Any]:
+        """A YAML-ready mapping (inverse of :meth:`from_dict`)."""
+        return {"fx": float(self.fx), "fy": float(self.fy), "cx": float(self.cx), "cy": float(self.cy),
+                "width": int(self.width), "height": int(self.height), "dist": [float(v) for v in self.dist]}
+
+
+def _positive_float(data: dict, key: str, source: str | None, allow_zero: bool = False) -> float:
+    value = data.get(key)
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value):
+        raise ConfigError(f"{where(source, key)}: expected a number (pixels), got {value!r}")
+    if value < 0 or (value == 0 and not allow_zero):
+        raise ConfigError(f"{where(source, key)}: expected a positive number (pixels), got {value!r}")
+    return float(value)
+
+
+def load_camera(path: str | Path) -> tuple[CameraIntrinsics, np.ndarray]:
+    """Intrinsics and ``world_T_camera`` (4x4; identity when the file has no ``world_T_camera``) from YAML.
+
+    The optional pose is ``world_T_camera: {position: [x, y, z], orientation: [x, y, z, w]}`` or a
+    4x4 nested list, in the OpenCV camera convention (z forward, y down).
+    """
+    source = str(path)
+    data = load_yaml(path)
+    intrinsics = CameraIntrinsics.from_dict(data, source)
+    return intrinsics, parse_pose(data.get("world_T_camera"), source, "world_T_camera")
+
+
+def parse_pose(value: Any, source: str | None, key: str) -> np.ndarray:
+    """A 4x4 transform from ``None`` (identity), a 4x4 nested list, or ``{position, orientation (xyzw)}``."""
+    if value is None:
+        return np.eye(4)
+    if isinstance(value, dict):
+        unknown = set(value) - {"position", "orientation"}
+        if unknown:
+            raise ConfigError(f"{where(source, key)}: unknown keys {sorted(unknown)}; expected position, orientation (xyzw)")
+        p = _vector(value.get("position", [0.0, 0.0, 0.0]), 3, source, f"{key}.position")
+        q = _vector(value.get("orientation", [0.0, 0.0, 0.0, 1.0]), 4, source, f"{key}.orientation (xyzw)")
+        norm = np.linalg.norm(q)
+        if norm < 1e-9:
+            raise ConfigError(f"{where(source, key + '.orientation')}: expected a unit quaternion (x, y, z, w), got zeros")
+        return pose_to_matrix(p, q / norm)
+    T = _vector(value, 16, source, f"{key} (4x4 matrix)").reshape(4, 4)
+    R = T[:3, :3]
+    if not np.allclose(T[3], [0, 0, 0, 1]) or not np.allclose(R @ R.T, np.eye(3), atol=1e-6) or np.linalg.det(R) < 0:
+        raise ConfigError(f"{where(source, key)}: expected a rigid 4x4 transform (orthonormal rotation, last row 0 0 0 1)")
+    return T
+
+
+def _vector(value: Any, size: int, source: str | None, key: str) -> np.ndarray:
+    try:
+        arr = np.asarray(value, dtype=float).ravel()
+    except (TypeError, ValueError):
+        raise ConfigError(f"{where(source, key)}: expected {size} numbers, got {value!r}") from None
+    if arr.size != size or not np.all(np.isfinite(arr)):
+        raise ConfigError(f"{where(source, key)}: expected {size} finite numbers, got {value!r}")
+    return arr
+
+
+@dataclass(frozen=True)
+class MarkerNoiseModel:
+    """Per-axis standard deviation of a single-marker pose estimate.
+
+    sigma(d, theta) = (a + b * (d / L)^2) / max(cos(theta), cos_min), for position (m) and
+    rotation (rad), with d the camera distance, L the marker side length and theta the viewing
+    angle. Error grows with the square of distance (the marker's image shrinks with 1/d, depth
+    error grows with d^2 / (f L)) and with 1/cos(theta) (foreshortening). Defaults fitted by
+    ``dbnimit bench perception`` on synthetic 640x480 images, f = 554 px, L = 0.05 m
+    (docs/benchmarks.md, "Perception").
+    """
+
+    position_a: float = 2.0e-4
+    position_b: float = 2.0e-6
+    rotation_a: float = 3.0e-3
+    rotation_b: float = 1.0e-5
+    reference_length: float = 0.05
+    cos_min: float = 0.2
+
+    def sigmas(self, distance: np.ndarray | float, cos_angle: np.ndarray | float,
+               marker_length: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """(sigma_position [m], sigma_rotation [rad]) for marker(s) at ``distance`` seen at ``cos_angle``."""
+        length = self.reference_length if marker_length is None else marker_length
+        d2 = (np.asarray(distance, dtype=float) / length) ** 2
+        inv_cos = 1.0 / np.maximum(np.asarray(cos_angle, dtype=float), self.cos_min)
+        # position error also scales with the marker size for a fixed d / L ratio
+        scale = length / self.reference_length
+        sigma_p = (self.position_a + self.position_b * d2) * inv_cos * scale
+        sigma_r = (self.rotation_a + self.rotation_b * d2) * inv_cos
+        return sigma_p, sigma_r
+
+
+def fit_noise_model(distance: np.ndarray, cos_angle: np.ndarray, position_error: np.ndarray,
+                    rotation_error: np.ndarray, marker_length: float, cos_min: float = 0.2) -> MarkerNoiseModel:
+    """Fit the constants of :class:`MarkerNoiseModel` to measured errors by non-negative least squares.
+
+    ``position_error`` (m) and ``rotation_error`` (rad) are error norms of single estimates. For an
+    isotropic 3-D Gaussian error of per-axis sigma the norm has mean sigma * sqrt(8 / pi), so the
+    linear model sigma = (a + b d2) / cos is fitted to norm * sqrt(pi / 8).
+    """
+    d2 = (np.asarray(distance, float) / marker_length) ** 2
+    inv_cos = 1.0 / np.maximum(np.asarray(cos_angle, float), cos_min)
+    scale = marker_length / MarkerNoiseModel.reference_length
+    A = np.column_stack([inv_cos, d2 * inv_cos])
+    to_sigma = np.sqrt(np.pi / 8.0)
+    (pa, pb), _ = nnls(A * scale, np.asarray(position_error, float) * to_sigma)
+    (ra, rb), _ = nnls(A, np.asarray(rotation_error, float) * to_sigma)
+    return MarkerNoiseModel(position_a=float(pa), position_b=float(pb), rotation_a=float(ra),
+                            rotation_b=float(rb), cos_min=cos_min)

@@ -1,0 +1,133 @@
+"""Marker compounds: rigid sets of markers on one body, and the fusion of their estimates (thesis §4.1.3).
+
+A compound (a cube of markers around the forearm, the markers on a mug) has its own frame, the
+frame of the body it is attached to; each marker has a fixed ``compound_T_marker``. Every visible
+marker yields an estimate ``world_T_compound = world_T_marker @ inv(compound_T_marker)``; several
+are fused by a weighted mean of positions (the thesis's lerp) and a weighted rotation mean (its
+slerp; for two rotations the weighted chordal mean lies on the slerp geodesic between them).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Iterable, Sequence
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from ..errors import ConfigError
+from ..poses import invert_transform, matrix_to_pose, pose_to_matrix
+from .camera_model import MarkerNoiseModel
+from .markers import MarkerDetection
+
+__all__ = ["Compound", "CompoundObservation", "box_compound", "face_T_marker", "fuse_poses", "observe_compound"]
+
+_FACE_NORMALS = {"+x": (1, 0, 0), "-x": (-1, 0, 0), "+y": (0, 1, 0), "-y": (0, -1, 0), "+z": (0, 0, 1), "-z": (0, 0, -1)}
+
+
+@dataclass(frozen=True)
+class Compound:
+    """A named rigid set of markers: id -> ``compound_T_marker`` (4x4) and id -> side length (m)."""
+
+    name: str
+    compound_T_markers: dict[int, np.ndarray]
+    marker_lengths: dict[int, float] = field(default_factory=dict)
+
+    @property
+    def marker_ids(self) -> list[int]:
+        """The ids of this compound's markers, sorted."""
+        return sorted(self.compound_T_markers)
+
+
+def face_T_marker(face: str, half_extents: Sequence[float]) -> np.ndarray:
+    """Pose of a marker centred on a box face (``"+x"``, ..., ``"-z"``) with z along the outward normal.
+
+    The marker's y axis points along the box's +z (for the ±z faces along +x), so a marker on a
+    side face of an upright box reads upright.
+    """
+    if face not in _FACE_NORMALS:
+        raise ConfigError(f"box face {face!r}: expected one of {', '.join(_FACE_NORMALS)}")
+    z = np.array(_FACE_NORMALS[face], float)
+    y = np.array([1.0, 0.0, 0.0]) if abs(z[2]) > 0.5 else np.array([0.0, 0.0, 1.0])
+    x = np.cross(y, z)
+    T = np.eye(4)
+    T[:3, :3] = np.column_stack([x, y, z])
+    T[:3, 3] = z * np.abs(np.asarray(half_extents, float))
+    return T
+
+
+def box_compound(name: str, faces: dict[str, int], half_extents: Sequence[float],
+                 marker_length: float | None = None) -> Compound:
+    """A compound of markers on the faces of a box centred on the body frame (e.g. a cube around a forearm)."""
+    transforms = {int(marker_id): face_T_marker(face, half_extents) for face, marker_id in faces.items()}
+    lengths = {} if marker_length is None else {i: float(marker_length) for i in transforms}
+    return Compound(name, transforms, lengths)
+
+
+@dataclass(frozen=True)
+class CompoundObservation:
+    """A compound's fused pose in one frame, its per-axis standard deviations and the markers used."""
+
+    name: str
+    position: np.ndarray        # (3,)
+    quat: np.ndarray            # (4,) xyzw
+    sigma_position: float       # m
+    sigma_rotation: float       # rad
+    marker_ids: tuple[int, ...]
+
+    @property
+    def world_T_compound(self) -> np.ndarray:
+        """The fused pose as a 4x4 transform."""
+        return pose_to_matrix(self.position, self.quat)
+
+
+def fuse_poses(positions: np.ndarray, quats: np.ndarray, position_weights: np.ndarray,
+               rotation_weights: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Weighted mean (3,) of positions (k, 3) and weighted rotation mean (4,) xyzw of quats (k, 4).
+
+    With two estimates and weights (w, 1 - w) this is the thesis's lerp/slerp fusion (§4.1.3).
+    """
+    positions = np.asarray(positions, float)
+    wp = np.asarray(position_weights, float)
+    wr = wp if rotation_weights is None else np.asarray(rotation_weights, float)
+    if positions.ndim != 2 or positions.shape[0] == 0 or np.any(wp < 0) or wp.sum() <= 0 or wr.sum() <= 0:
+        raise ValueError("fuse_poses: expected k >= 1 poses with non-negative weights that do not all vanish")
+    p = (wp[:, None] * positions).sum(axis=0) / wp.sum()
+    q = Rotation.from_quat(np.asarray(quats, float)).mean(weights=wr).as_quat()
+    return p, q
+
+
+def observe_compound(compound: Compound, detections: Iterable[MarkerDetection],
+                     noise: MarkerNoiseModel | None = None, weighting: str = "noise") -> CompoundObservation | None:
+    """Fuse the detections of ``compound``'s markers into one compound pose, or ``None`` if none is visible.
+
+    ``weighting="noise"`` weights each marker by its inverse variance from the noise model
+    (distance and viewing angle); ``"visibility"`` by the thesis's visibility (cosine of the viewing
+    angle). Fused sigmas combine the markers' as independent estimates: 1 / sqrt(sum 1 / sigma^2).
+    """
+    if weighting not in ("noise", "visibility"):
+        raise ConfigError(f"weighting {weighting!r}: expected 'noise' or 'visibility'")
+    noise = MarkerNoiseModel() if noise is None else noise
+    own = [d for d in detections if d.marker_id in compound.compound_T_markers]
+    if not own:
+        return None
+    positions, quats, sig_p, sig_r, vis = [], [], [], [], []
+    for det in own:
+        world_T_compound = det.world_T_marker @ invert_transform(compound.compound_T_markers[det.marker_id])
+        p, q = matrix_to_pose(world_T_compound)
+        sp, sr = noise.sigmas(det.distance, det.cos_angle, det.marker_length)
+        positions.append(p)
+        quats.append(q)
+        sig_p.append(float(sp))
+        sig_r.append(float(sr))
+        vis.append(max(det.visibility, 1e-6))
+    sig_p, sig_r = np.array(sig_p), np.array(sig_r)
+    if weighting == "noise":
+        wp, wr = 1.0 / sig_p**2, 1.0 / sig_r**2
+    else:
+        wp = wr = np.array(vis)
+    p, q = fuse_poses(np.array(positions), np.array(quats), wp, wr)
+    return CompoundObservation(name=compound.name, position=p, quat=q,
+                               sigma_position=float(1.0 / np.sqrt(np.sum(1.0 / sig_p**2))),
+                               sigma_rotation=float(1.0 / np.sqrt(np.sum(1.0 / sig_r**2))),
+                               marker_ids=tuple(d.marker_id for d in own))

@@ -1,0 +1,164 @@
+"""ArUco markers: printable marker images, detection and per-marker pose (thesis §4.1.1).
+
+A marker frame has its origin at the marker centre, x to the right and y up in the printed
+image, and z out of the printed face (towards a camera that sees it). Pose comes from the four
+sub-pixel refined corners by ``cv2.solvePnP(..., SOLVEPNP_IPPE_SQUARE)``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from ..errors import ConfigError, DataError, where
+from ..poses import matrix_to_pose
+from .camera_model import CameraIntrinsics
+
+__all__ = [
+    "dictionary_names",
+    "get_dictionary",
+    "generate_marker_image",
+    "marker_corner_points",
+    "MarkerDetection",
+    "MarkerDetector",
+]
+
+
+def dictionary_names() -> list[str]:
+    """Names of the predefined ArUco/AprilTag dictionaries OpenCV provides (``DICT_4X4_50``, ...)."""
+    return sorted(name for name in dir(cv2.aruco) if name.startswith("DICT_") and name.upper() == name)
+
+
+def get_dictionary(name: str, source: str | None = None, key: str = "dictionary") -> cv2.aruco.Dictionary:
+    """The predefined dictionary called ``name`` (``DICT_4X4_50`` or ``4x4_50``); unknown names are a ConfigError."""
+    if not isinstance(name, str):
+        raise ConfigError(f"{where(source, key)}: expected a dictionary name such as DICT_4X4_50, got {name!r}")
+    canonical = name.strip().upper()
+    if not canonical.startswith("DICT_"):
+        canonical = "DICT_" + canonical
+    if canonical not in dictionary_names():
+        raise ConfigError(f"{where(source, key)}: unknown ArUco dictionary {name!r}; "
+                          f"expected one of {', '.join(dictionary_names())}")
+    return cv2.aruco.getPredefinedDictionary(getattr(cv2.aruco, canonical))
+
+
+def generate_marker_image(dictionary: cv2.aruco.Dictionary, marker_id: int, pixels: int = 200,
+                          margin: float = 0.25) -> np.ndarray:
+    """A printable grey image of marker ``marker_id``: ``pixels`` wide black square plus a white margin.
+
+    ``margin`` is the white border on each side as a fraction of the marker side (detection needs
+    a light quiet zone around the black border).
+    """
+    n_ids = dictionary.bytesList.shape[0]
+    if not 0 <= int(marker_id) < n_ids:
+        raise ConfigError(f"marker id {marker_id}: expected 0 <= id < {n_ids} for this dictionary")
+    marker = cv2.aruco.generateImageMarker(dictionary, int(marker_id), int(pixels))
+    pad = int(round(margin * pixels))
+    return cv2.copyMakeBorder(marker, pad, pad, pad, pad, cv2.BORDER_CONSTANT, value=255)
+
+
+def marker_corner_points(length: float) -> np.ndarray:
+    """The four corners (4, 3) of a marker of side ``length`` in its own frame, in OpenCV's order
+    (top-left, top-right, bottom-right, bottom-left as printed), as SOLVEPNP_IPPE_SQUARE expects."""
+    h = 0.5 * float(length)
+    return np.array([[-h, h, 0.0], [h, h, 0.0], [h, -h, 0.0], [-h, -h, 0.0]])
+
+
+@dataclass(frozen=True)
+class MarkerDetection:
+    """One detected marker: its image corners and its pose in the camera and in the world."""
+
+    marker_id: int
+    corners: np.ndarray          # (4, 2) pixels, OpenCV corner order
+    camera_T_marker: np.ndarray  # (4, 4)
+    world_T_marker: np.ndarray   # (4, 4)
+    distance: float              # m, camera centre to marker centre
+    cos_angle: float             # cosine of the angle between the marker normal and the marker->camera ray
+    reprojection_error: float    # px, RMS over the four corners
+    marker_length: float         # m
+
+    @property
+    def visibility(self) -> float:
+        """The thesis's visibility (§4.1.3): cosine of the viewing angle, clipped at 0."""
+        return max(self.cos_angle, 0.0)
+
+    def world_pose(self) -> tuple[np.ndarray, np.ndarray]:
+        """(position (3,), xyzw quaternion (4,)) of the marker in the world."""
+        return matrix_to_pose(self.world_T_marker)
+
+
+class MarkerDetector:
+    """Detects markers of one dictionary in images and estimates each one's pose.
+
+    ``marker_lengths`` maps marker ids to their black-square side (m); ids not in it use
+    ``default_length``; ids for which neither applies (``default_length=None``) are ignored.
+    """
+
+    def __init__(self, dictionary: cv2.aruco.Dictionary | str, intrinsics: CameraIntrinsics,
+                 default_length: float | None = 0.05, marker_lengths: dict[int, float] | None = None,
+                 subpixel: bool = True):
+        if isinstance(dictionary, str):
+            dictionary = get_dictionary(dictionary)
+        params = cv2.aruco.DetectorParameters()
+        if subpixel:
+            params.cornerRefinementMethod = cv2.aruco.CORNER_REFINE_SUBPIX
+        self._detector = cv2.aruco.ArucoDetector(dictionary, params)
+        self.intrinsics = intrinsics
+        self.default_length = default_length
+        self.marker_lengths = dict(marker_lengths or {})
+
+    def detect(self, image: np.ndarray, world_T_camera: np.ndarray | None = None,
+               source: str | None = None) -> list[MarkerDetection]:
+        """All markers of known length in ``image`` (grey or BGR uint8), sorted by id."""
+        gray = _to_gray(image, source)
+        h, w = gray.shape
+        if (w, h) != (self.intrinsics.width, self.intrinsics.height):
+            raise DataError(f"{where(source, 'image size')}: image is {w}x{h} but the intrinsics are for "
+                            f"{self.intrinsics.width}x{self.intrinsics.height}")
+        world_T_camera = np.eye(4) if world_T_camera is None else np.asarray(world_T_camera, float)
+        corners_list, ids, _ = self._detector.detectMarkers(gray)
+        if ids is None:
+            return []
+        out = []
+        for corners, marker_id in zip(corners_list, ids.ravel()):
+            length = self.marker_lengths.get(int(marker_id), self.default_length)
+            if length is None:
+                continue
+            detection = self._pose(int(marker_id), corners.reshape(4, 2).astype(float), float(length), world_T_camera)
+            if detection is not None:
+                out.append(detection)
+        return sorted(out, key=lambda d: d.marker_id)
+
+    def _pose(self, marker_id: int, corners: np.ndarray, length: float,
+              world_T_camera: np.ndarray) -> MarkerDetection | None:
+        obj = marker_corner_points(length)
+        K, dist = self.intrinsics.K, self.intrinsics.dist
+        ok, rvec, tvec = cv2.solvePnP(obj, corners, K, dist, flags=cv2.SOLVEPNP_IPPE_SQUARE)
+        if not ok:
+            return None
+        projected, _ = cv2.projectPoints(obj, rvec, tvec, K, dist)
+        reproj = float(np.sqrt(np.mean(np.sum((projected.reshape(4, 2) - corners) ** 2, axis=1))))
+        camera_T_marker = np.eye(4)
+        camera_T_marker[:3, :3] = cv2.Rodrigues(rvec)[0]
+        camera_T_marker[:3, 3] = tvec.ravel()
+        t = camera_T_marker[:3, 3]
+        distance = float(np.linalg.norm(t))
+        cos_angle = float(camera_T_marker[:3, 2] @ (-t / distance))
+        return MarkerDetection(marker_id=marker_id, corners=corners, camera_T_marker=camera_T_marker,
+                               world_T_marker=world_T_camera @ camera_T_marker, distance=distance,
+                               cos_angle=cos_angle, reprojection_error=reproj, marker_length=length)
+
+
+def _to_gray(image: np.ndarray, source: str | None) -> np.ndarray:
+    image = np.asarray(image)
+    if image.dtype != np.uint8:
+        raise DataError(f"{where(source, 'image')}: expected an 8-bit image, got dtype {image.dtype}")
+    if image.ndim == 2:
+        return image
+    if image.ndim == 3 and image.shape[2] == 3:
+        return cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
+    if image.ndim == 3 and image.shape[2] == 4:
+        return cv2.cvtColor(image, cv2.COLOR_BGRA2GRAY)
+    raise DataError(f"{where(source, 'image')}: expected a grey, BGR or BGRA image, got shape {image.shape}")

@@ -1,0 +1,76 @@
+"""Synthetic camera images of planar markers with exact ground truth (for tests and benchmarks).
+
+Each marker (black square plus white margin) is warped into the image by the homography its
+pose induces through an ideal pinhole camera (no distortion), painted far to near, at 2x
+supersampling then area-downsampled so edges are anti-aliased like a real sensor's.
+"""
+
+from __future__ import annotations
+
+from typing import Sequence
+
+import cv2
+import numpy as np
+
+from .camera_model import CameraIntrinsics
+from .markers import generate_marker_image
+
+__all__ = ["look_at", "render_markers"]
+
+
+def look_at(camera_position: np.ndarray, target: np.ndarray, up: np.ndarray = (0.0, 0.0, 1.0)) -> np.ndarray:
+    """``world_T_camera`` (4x4, OpenCV convention: z towards ``target``, y down) for a camera at ``camera_position``."""
+    eye = np.asarray(camera_position, float)
+    z = np.asarray(target, float) - eye
+    z /= np.linalg.norm(z)
+    x = np.cross(z, np.asarray(up, float))
+    if np.linalg.norm(x) < 1e-9:  # looking along `up`: pick any perpendicular
+        x = np.cross(z, [1.0, 0.0, 0.0] if abs(z[0]) < 0.9 else [0.0, 1.0, 0.0])
+    x /= np.linalg.norm(x)
+    y = np.cross(z, x)
+    T = np.eye(4)
+    T[:3, :3] = np.column_stack([x, y, z])
+    T[:3, 3] = eye
+    return T
+
+
+def render_markers(intrinsics: CameraIntrinsics, camera_T_markers: Sequence[np.ndarray], marker_ids: Sequence[int],
+                   dictionary: cv2.aruco.Dictionary, marker_length: float | Sequence[float], background: int = 160,
+                   margin: float = 0.25, noise_std: float = 0.0, rng: np.random.Generator | None = None,
+                   supersample: int = 2) -> np.ndarray:
+    """Grey uint8 image (height, width) of the given markers; markers facing away or behind the camera are skipped."""
+    s = int(supersample)
+    W, H = intrinsics.width * s, intrinsics.height * s
+    K = intrinsics.K.copy()
+    K[0, 0] *= s
+    K[1, 1] *= s
+    K[0, 2] = (K[0, 2] + 0.5) * s - 0.5
+    K[1, 2] = (K[1, 2] + 0.5) * s - 0.5
+    lengths = np.broadcast_to(np.asarray(marker_length, float), (len(marker_ids),))
+    canvas = np.full((H, W), float(background), dtype=np.float32)
+    order = sorted(range(len(marker_ids)), key=lambda i: -float(np.asarray(camera_T_markers[i])[2, 3]))
+    for i in order:
+        T = np.asarray(camera_T_markers[i], float)
+        to_camera = -T[:3, 3]
+        if T[2, 3] <= 0 or T[:3, 2] @ to_camera <= 0:
+            continue
+        half = 0.5 * lengths[i] * (1.0 + 2.0 * margin)
+        face = np.array([[-half, half, 0.0], [half, half, 0.0], [half, -half, 0.0], [-half, -half, 0.0]])
+        cam = face @ T[:3, :3].T + T[:3, 3]
+        if np.any(cam[:, 2] <= 1e-3):
+            continue
+        pix = cam @ K.T
+        dst = (pix[:, :2] / pix[:, 2:3]).astype(np.float32)
+        side = int(np.clip(np.max(np.ptp(dst, axis=0)) / (1.0 + 2.0 * margin), 24, 1200))
+        marker = generate_marker_image(dictionary, int(marker_ids[i]), side, margin).astype(np.float32)
+        n = marker.shape[0]
+        src = np.array([[-0.5, -0.5], [n - 0.5, -0.5], [n - 0.5, n - 0.5], [-0.5, n - 0.5]], dtype=np.float32)
+        Hm = cv2.getPerspectiveTransform(src, dst)
+        warped = cv2.warpPerspective(marker, Hm, (W, H), flags=cv2.INTER_LINEAR, borderValue=0.0)
+        mask = cv2.warpPerspective(np.ones_like(marker), Hm, (W, H), flags=cv2.INTER_LINEAR, borderValue=0.0)
+        canvas = canvas * (1.0 - mask) + warped * mask
+    image = cv2.resize(canvas, (intrinsics.width, intrinsics.height), interpolation=cv2.INTER_AREA) if s > 1 else canvas
+    if noise_std > 0:
+        rng = np.random.default_rng() if rng is None else rng
+        image = image + rng.normal(0.0, noise_std, image.shape)
+    return np.clip(np.rint(image), 0, 255).astype(np.uint8)

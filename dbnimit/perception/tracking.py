@@ -1,0 +1,202 @@
+"""Pose tracking over time: an error-state Kalman filter on R^3 x SO(3) and its RTS smoother (thesis §4.1.2).
+
+The thesis filters a 12-vector of position, Euler angles and their velocities; Euler angles wrap
+at ±pi and lock at ±pi/2, so here the rotation is kept as a rotation matrix and only its small
+perturbation is a vector: the state is (p, v, R, w) with constant-velocity motion
+p' = p + v dt, R' = exp(w dt) R (w the world-frame angular velocity), and the 12-d error state
+(dp, dv, dtheta, dw) with R = exp(dtheta) R_hat. A measurement z = (p_z, R_z) gives the innovation
+(p_z - p, log(R_z R^T)); the update is mu = mu~ + K (z - H mu~) with K = P~ H^T (H P~ H^T + R)^-1
+(the corrected form of the thesis's update). Frames without a measurement are filled by the
+prediction (forward filter) or, after the Rauch-Tung-Striebel backward pass, by the smoothed
+interpolation; their covariance grows with the gap.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Sequence
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from ..errors import DataError
+from .compounds import CompoundObservation
+
+__all__ = ["TrackerSettings", "TrackedPoses", "track_poses", "track_observations"]
+
+_I3 = np.eye(3)
+
+
+@dataclass(frozen=True)
+class TrackerSettings:
+    """Process noise, outlier gate and initial uncertainty of the pose tracker."""
+
+    acceleration_noise: float = 0.5          # q_a: spectral density of the white linear acceleration (m^2/s^3)
+    angular_acceleration_noise: float = 2.0  # q_alpha: same for the angular acceleration (rad^2/s^3)
+    gate_chi2: float | None = 40.0           # reject a measurement whose squared Mahalanobis innovation exceeds this
+    smooth: bool = True                      # run the RTS backward pass (offline recordings); False = causal filter
+    initial_velocity_std: float = 1.0        # m/s
+    initial_angular_velocity_std: float = 3.0  # rad/s
+
+
+@dataclass(frozen=True)
+class TrackedPoses:
+    """A tracked pose trajectory with its velocities, 12x12 error covariances and which frames were measured."""
+
+    t: np.ndarray                 # (T,)
+    position: np.ndarray          # (T, 3)
+    quat: np.ndarray              # (T, 4) xyzw, sign-continuous
+    velocity: np.ndarray          # (T, 3)
+    angular_velocity: np.ndarray  # (T, 3) world frame
+    covariance: np.ndarray        # (T, 12, 12) over (dp, dv, dtheta, dw)
+    measured: np.ndarray          # (T,) bool: a measurement was given and passed the gate
+    rejected: np.ndarray = field(default_factory=lambda: np.zeros(0, bool))  # (T,) measurement given but gated out
+
+    @property
+    def position_std(self) -> np.ndarray:
+        """(T,) RMS per-axis position standard deviation (m)."""
+        return np.sqrt(np.trace(self.covariance[:, 0:3, 0:3], axis1=1, axis2=2) / 3.0)
+
+    @property
+    def rotation_std(self) -> np.ndarray:
+        """(T,) RMS per-axis rotation standard deviation (rad)."""
+        return np.sqrt(np.trace(self.covariance[:, 6:9, 6:9], axis1=1, axis2=2) / 3.0)
+
+
+def _skew(v: np.ndarray) -> np.ndarray:
+    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+
+
+def _left_jacobian(phi: np.ndarray) -> np.ndarray:
+    """Left Jacobian of SO(3) at rotation vector ``phi``: exp(phi + d) ~ exp(J_l(phi) d) exp(phi)."""
+    angle = float(np.linalg.norm(phi))
+    S = _skew(phi)
+    if angle < 1e-6:
+        return _I3 + 0.5 * S
+    return _I3 + (1.0 - np.cos(angle)) / angle**2 * S + (angle - np.sin(angle)) / angle**3 * (S @ S)
+
+
+@dataclass
+class _State:
+    p: np.ndarray
+    v: np.ndarray
+    R: np.ndarray
+    w: np.ndarray
+
+    def plus(self, d: np.ndarray) -> "_State":
+        return _State(self.p + d[0:3], self.v + d[3:6], Rotation.from_rotvec(d[6:9]).as_matrix() @ self.R, self.w + d[9:12])
+
+    def minus(self, other: "_State") -> np.ndarray:
+        dtheta = Rotation.from_matrix(self.R @ other.R.T).as_rotvec()
+        return np.concatenate([self.p - other.p, self.v - other.v, dtheta, self.w - other.w])
+
+
+def _predict(x: _State, P: np.ndarray, dt: float, s: TrackerSettings) -> tuple[_State, np.ndarray, np.ndarray]:
+    phi = x.w * dt
+    exp_phi = Rotation.from_rotvec(phi).as_matrix()
+    F = np.eye(12)
+    F[0:3, 3:6] = dt * _I3
+    F[6:9, 6:9] = exp_phi
+    F[6:9, 9:12] = dt * _left_jacobian(phi)
+    Q = np.zeros((12, 12))
+    for block, q in ((0, s.acceleration_noise), (6, s.angular_acceleration_noise)):
+        Q[block:block + 3, block:block + 3] = q * dt**3 / 3.0 * _I3
+        Q[block:block + 3, block + 3:block + 6] = Q[block + 3:block + 6, block:block + 3] = q * dt**2 / 2.0 * _I3
+        Q[block + 3:block + 6, block + 3:block + 6] = q * dt * _I3
+    return _State(x.p + x.v * dt, x.v.copy(), exp_phi @ x.R, x.w.copy()), F @ P @ F.T + Q, F
+
+
+_H = np.zeros((6, 12))
+_H[0:3, 0:3] = _I3
+_H[3:6, 6:9] = _I3
+
+
+def track_poses(t: np.ndarray, positions: np.ndarray, quats: np.ndarray, sigma_position: np.ndarray | float,
+                sigma_rotation: np.ndarray | float, settings: TrackerSettings | None = None) -> TrackedPoses:
+    """Filter (and by default smooth) a pose trajectory with gaps; rows of NaN mark frames without a measurement.
+
+    ``positions`` (T, 3), ``quats`` (T, 4) xyzw, per-frame per-axis measurement sigmas (T,) or scalars.
+    Returns poses for every frame: measured frames stabilised, gaps filled.
+    """
+    s = TrackerSettings() if settings is None else settings
+    t = np.asarray(t, float)
+    positions = np.asarray(positions, float)
+    quats = np.asarray(quats, float)
+    T = t.shape[0]
+    if t.ndim != 1 or positions.shape != (T, 3) or quats.shape != (T, 4):
+        raise DataError(f"track_poses: expected t (T,), positions (T, 3), quats (T, 4); got {t.shape}, "
+                        f"{positions.shape}, {quats.shape}")
+    if T > 1 and np.any(np.diff(t) <= 0):
+        raise DataError("track_poses: timestamps must be strictly increasing")
+    sig_p = np.broadcast_to(np.asarray(sigma_position, float), (T,))
+    sig_r = np.broadcast_to(np.asarray(sigma_rotation, float), (T,))
+    has = np.all(np.isfinite(positions), axis=1) & np.all(np.isfinite(quats), axis=1)
+    if not has.any():
+        raise DataError("track_poses: no frame has a measurement; nothing to track")
+    first = int(np.argmax(has))
+    x = _State(positions[first].copy(), np.zeros(3), Rotation.from_quat(quats[first]).as_matrix(), np.zeros(3))
+    # the first measurement is at least as uncertain as itself; velocities are unknown
+    P = np.diag(np.r_[np.full(3, max(sig_p[first], 1e-3) ** 2 * 1e4), np.full(3, s.initial_velocity_std**2),
+                      np.full(3, min(max(sig_r[first], 1e-3) ** 2 * 1e4, np.pi**2)),
+                      np.full(3, s.initial_angular_velocity_std**2)])
+    filtered, filtered_P, predicted, predicted_P, transitions = [], [], [None], [None], [None]
+    measured = np.zeros(T, bool)
+    rejected = np.zeros(T, bool)
+    for k in range(T):
+        if k > 0:
+            x, P, F = _predict(x, P, t[k] - t[k - 1], s)
+            predicted.append(x)
+            predicted_P.append(P)
+            transitions.append(F)
+        if has[k]:
+            Rz = Rotation.from_quat(quats[k]).as_matrix()
+            innovation = np.concatenate([positions[k] - x.p, Rotation.from_matrix(Rz @ x.R.T).as_rotvec()])
+            Rn = np.diag(np.r_[np.full(3, sig_p[k] ** 2), np.full(3, sig_r[k] ** 2)])
+            S = _H @ P @ _H.T + Rn
+            mahalanobis = float(innovation @ np.linalg.solve(S, innovation))
+            if s.gate_chi2 is not None and k != first and mahalanobis > s.gate_chi2:
+                rejected[k] = True
+            else:
+                K = np.linalg.solve(S, _H @ P).T
+                x = x.plus(K @ innovation)
+                IKH = np.eye(12) - K @ _H
+                P = IKH @ P @ IKH.T + K @ Rn @ K.T
+                measured[k] = True
+        filtered.append(x)
+        filtered_P.append(P)
+    states, covs = filtered, filtered_P
+    if s.smooth:
+        states, covs = _rts(filtered, filtered_P, predicted, predicted_P, transitions)
+    quat_out = Rotation.from_matrix(np.array([st.R for st in states])).as_quat()
+    for k in range(1, T):  # sign-continuous quaternions (q and -q are the same rotation)
+        if quat_out[k] @ quat_out[k - 1] < 0:
+            quat_out[k] = -quat_out[k]
+    return TrackedPoses(t=t.copy(), position=np.array([st.p for st in states]), quat=quat_out,
+                        velocity=np.array([st.v for st in states]), angular_velocity=np.array([st.w for st in states]),
+                        covariance=np.array(covs), measured=measured, rejected=rejected)
+
+
+def _rts(filtered: list[_State], filtered_P: list[np.ndarray], predicted: list, predicted_P: list,
+         transitions: list) -> tuple[list[_State], list[np.ndarray]]:
+    """Rauch-Tung-Striebel backward pass in the error state: x_k = x_k|k (+) G (x_k+1 (-) x_k+1|k)."""
+    T = len(filtered)
+    states, covs = list(filtered), list(filtered_P)
+    for k in range(T - 2, -1, -1):
+        G = filtered_P[k] @ transitions[k + 1].T @ np.linalg.inv(predicted_P[k + 1])
+        states[k] = filtered[k].plus(G @ states[k + 1].minus(predicted[k + 1]))
+        covs[k] = filtered_P[k] + G @ (covs[k + 1] - predicted_P[k + 1]) @ G.T
+    return states, covs
+
+
+def track_observations(t: np.ndarray, observations: Sequence[CompoundObservation | None],
+                       settings: TrackerSettings | None = None) -> TrackedPoses:
+    """Track one compound through per-frame observations (``None`` where it was not seen)."""
+    T = len(observations)
+    positions = np.full((T, 3), np.nan)
+    quats = np.full((T, 4), np.nan)
+    sig_p = np.ones(T)
+    sig_r = np.ones(T)
+    for k, obs in enumerate(observations):
+        if obs is not None:
+            positions[k], quats[k], sig_p[k], sig_r[k] = obs.position, obs.quat, obs.sigma_position, obs.sigma_rotation
+    return track_poses(t, positions, quats, sig_p, sig_r, settings)
