@@ -1,1 +1,109 @@
-"""dbnimit.robots (being built)."""
+"""Robot models: serial kinematic chains loaded from URDF, with collision spheres.
+
+``load("zora")`` and ``load("hal")`` give the two robots of the thesis (§3.3.1, §3.3.2, shipped
+in ``data/``); ``panda``, ``iiwa`` and ``xarm6`` come from ``pybullet_data``; any other URDF with
+one serial chain to a tip link loads by path. See docs/robots.md.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import RobotModelError
+from .chain import Chain
+from .spheres import CollisionSpheres, load_spheres_csv
+from .urdf import UrdfModel, parse_urdf
+
+__all__ = ["Chain", "CollisionSpheres", "load", "robot_names", "DEFAULT_ACCELERATION_LIMIT"]
+
+DATA = Path(__file__).parent / "data"
+
+#: Acceleration limit (rad/s² or m/s²) for URDFs without a per-robot table: URDF has no
+#: acceleration limits, and 10 rad/s² is the order of magnitude of industrial arms' datasheets.
+DEFAULT_ACCELERATION_LIMIT = 10.0
+
+
+@dataclass(frozen=True)
+class _Builtin:
+    """A named robot: where its URDF is, its default tip link, acceleration limits, sphere table."""
+
+    urdf: str
+    tip: str
+    acceleration: tuple[float, ...] | float
+    spheres: str | None
+    in_pybullet_data: bool = False
+
+    def urdf_path(self) -> Path:
+        if not self.in_pybullet_data:
+            return DATA / self.urdf
+        import pybullet_data
+
+        return Path(pybullet_data.getDataPath()) / self.urdf
+
+
+_BUILTINS: dict[str, _Builtin] = {
+    # Schunk PowerCube PR 070: 600°/s² (thesis appendix B, table B.1).
+    "zora": _Builtin("zora.urdf", "gripper_tcp", float(np.deg2rad(600.0)), "zora_spheres.csv"),
+    # Human arm: assumed 20 rad/s² (see docs/robots.md).
+    "hal": _Builtin("hal.urdf", "hand_tcp", 20.0, "hal_spheres.csv"),
+    # Franka Emika Panda datasheet joint acceleration limits (rad/s²).
+    "panda": _Builtin("franka_panda/panda.urdf", "panda_grasptarget", (15.0, 7.5, 10.0, 12.5, 15.0, 20.0, 20.0), None, True),
+    "iiwa": _Builtin("kuka_iiwa/model.urdf", "lbr_iiwa_link_7", DEFAULT_ACCELERATION_LIMIT, None, True),
+    "xarm6": _Builtin("xarm/xarm6_robot.urdf", "link6", DEFAULT_ACCELERATION_LIMIT, None, True),
+}
+
+
+def robot_names() -> list[str]:
+    """Names :func:`load` accepts besides a URDF path."""
+    return list(_BUILTINS)
+
+
+def _default_tip(model: UrdfModel) -> str:
+    leaves = [leaf for leaf in model.leaves() if leaf != model.root]
+    if len(leaves) != 1:
+        raise RobotModelError(
+            f"{model.path}: the URDF is not a single serial chain: it has the leaf links {leaves}; "
+            "pass tip_link=<one of them> to choose the chain"
+        )
+    return leaves[0]
+
+
+def _spheres_on_chain(spheres: CollisionSpheres, chain_links: list[str]) -> CollisionSpheres:
+    return spheres.subset([i for i, link in enumerate(spheres.links) if link in chain_links])
+
+
+def load(name_or_path: str | Path, tip_link: str | None = None) -> Chain:
+    """The serial chain of a named robot or of a URDF file from its root link to ``tip_link``.
+
+    Named robots default to their tool frame; a URDF path defaults to its single leaf link (a URDF
+    with several leaves needs ``tip_link``). Errors are RobotModelError naming file and element.
+    """
+    builtin = _BUILTINS.get(str(name_or_path)) if isinstance(name_or_path, str) else None
+    if builtin is not None:
+        path = builtin.urdf_path()
+        name = str(name_or_path)
+    else:
+        path = Path(name_or_path)
+        if not path.suffix and not path.exists():
+            raise RobotModelError(
+                f"unknown robot {str(name_or_path)!r}: expected one of {robot_names()} or a path to a .urdf file"
+            )
+        name = path.stem
+    model = parse_urdf(path)
+    if tip_link is None:
+        tip_link = builtin.tip if builtin is not None else _default_tip(model)
+    joints = model.path_to(tip_link)
+    if builtin is not None:
+        acceleration = builtin.acceleration
+        spheres = load_spheres_csv(DATA / builtin.spheres) if builtin.spheres else CollisionSpheres.empty()
+    else:
+        acceleration = DEFAULT_ACCELERATION_LIMIT
+        spheres = CollisionSpheres.empty()
+    actuated = sum(j.type != "fixed" for j in joints)
+    if isinstance(acceleration, tuple) and len(acceleration) != actuated:
+        acceleration = acceleration[:actuated] if len(acceleration) > actuated else DEFAULT_ACCELERATION_LIMIT
+    chain_links = [model.root] + [j.child for j in joints]
+    return Chain(name, path, joints, model.root, np.asarray(acceleration, dtype=float), _spheres_on_chain(spheres, chain_links))

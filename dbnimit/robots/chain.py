@@ -1,0 +1,219 @@
+"""A serial kinematic chain: forward kinematics and geometric Jacobians, vectorised over time.
+
+The chain is the path of a URDF from its root link to a tip link, with fixed joints folded into
+the constant transforms between actuated joints (thesis §3.2: the "general approach" of
+composing homogeneous link transforms, no Denavit–Hartenberg parameters). All computations
+loop over the joints and are numpy-vectorised over a batch of configurations ``(T, n)``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import RobotModelError
+from .spheres import CollisionSpheres
+from .urdf import UrdfJoint
+
+__all__ = ["Chain"]
+
+
+def _skew(v: np.ndarray) -> np.ndarray:
+    """Cross-product matrix [v]x of a 3-vector."""
+    x, y, z = v
+    return np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
+
+
+@dataclass(frozen=True)
+class _LinkAnchor:
+    """Where a link frame sits: after ``joints`` actuated joints, at a constant offset."""
+
+    joints: int
+    frame_T_link: np.ndarray
+
+
+class Chain:
+    """A serial chain from ``base_link`` to ``tip_link`` with ``n`` actuated joints.
+
+    ``fk`` and ``jacobian`` accept one configuration ``(n,)`` or a batch ``(T, n)``; Jacobians
+    are geometric, 6×n, linear-velocity rows first, then angular, in the world frame
+    (docs/conventions.md). ``world_T_base`` places the base (identity: base at the world origin).
+    """
+
+    def __init__(
+        self,
+        name: str,
+        urdf_path: Path,
+        path_joints: list[UrdfJoint],
+        base_link: str,
+        acceleration_limits: np.ndarray,
+        collision_spheres: CollisionSpheres | None = None,
+        world_T_base: np.ndarray | None = None,
+    ) -> None:
+        self.name = name
+        self.urdf_path = Path(urdf_path)
+        self.base_link = base_link
+        self.tip_link = path_joints[-1].child if path_joints else base_link
+        actuated = [j for j in path_joints if j.type != "fixed"]
+        if not actuated:
+            raise RobotModelError(f"{urdf_path}: the path {base_link!r} -> {self.tip_link!r} has no actuated joint")
+        self.n = len(actuated)
+        self.joint_names = [j.name for j in actuated]
+        self.joint_types = ["prismatic" if j.type == "prismatic" else "revolute" for j in actuated]
+        self.axes = np.array([j.axis for j in actuated])
+        self.lower = np.array([j.lower for j in actuated])
+        self.upper = np.array([j.upper for j in actuated])
+        self.velocity_limits = np.array([j.velocity for j in actuated])
+        self.acceleration_limits = np.broadcast_to(np.asarray(acceleration_limits, dtype=float), (self.n,)).copy()
+        self.world_T_base = np.eye(4) if world_T_base is None else np.asarray(world_T_base, dtype=float).copy()
+
+        # Fold fixed joints: frame_{i} (after joint i-1 moved) -> joint i's frame is a constant.
+        self._frame_T_joint = np.zeros((self.n, 4, 4))
+        self.link_names = [base_link]
+        anchors = [_LinkAnchor(0, np.eye(4))]
+        pending = np.eye(4)
+        count = 0
+        for joint in path_joints:
+            pending = pending @ joint.parent_T_joint
+            if joint.type != "fixed":
+                self._frame_T_joint[count] = pending
+                pending = np.eye(4)
+                count += 1
+            self.link_names.append(joint.child)
+            anchors.append(_LinkAnchor(count, pending.copy()))
+        self._anchors = {name: a for name, a in zip(self.link_names, anchors)}
+        self._prismatic = np.array([t == "prismatic" for t in self.joint_types])
+        self._K = np.array([_skew(a) for a in self.axes])
+        self._K2 = self._K @ self._K
+        self.collision_spheres = collision_spheres if collision_spheres is not None else CollisionSpheres.empty()
+        self._bind_spheres()
+
+    # ------------------------------------------------------------------ helpers
+    def _as_batch(self, q: np.ndarray) -> tuple[np.ndarray, bool]:
+        q = np.asarray(q, dtype=float)
+        single = q.ndim == 1
+        batch = q[None] if single else q
+        if batch.ndim != 2 or batch.shape[1] != self.n:
+            raise RobotModelError(f"chain {self.name!r}: q has shape {q.shape}; expected ({self.n},) or (T, {self.n})")
+        return batch, single
+
+    def _joint_motion(self, q: np.ndarray) -> np.ndarray:
+        """(T, n, 4, 4) joint transforms: Rodrigues rotation about the axis, or a translation along it."""
+        T = q.shape[0]
+        M = np.zeros((T, self.n, 4, 4))
+        M[..., 3, 3] = 1.0
+        rev = ~self._prismatic
+        s, c = np.sin(q), np.cos(q)
+        rot = np.eye(3) + s[..., None, None] * self._K + (1.0 - c)[..., None, None] * self._K2
+        M[..., :3, :3] = np.where(rev[None, :, None, None], rot, np.eye(3))
+        M[..., :3, 3] = np.where(self._prismatic[None, :, None], q[..., None] * self.axes[None], 0.0)
+        return M
+
+    def _frames(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """World frames after each joint (T, n+1, 4, 4) and world_T_joint_i before motion (T, n, 4, 4)."""
+        T = q.shape[0]
+        motion = self._joint_motion(q)
+        after = np.empty((T, self.n + 1, 4, 4))
+        joint = np.empty((T, self.n, 4, 4))
+        after[:, 0] = self.world_T_base
+        for i in range(self.n):
+            joint[:, i] = after[:, i] @ self._frame_T_joint[i]
+            after[:, i + 1] = joint[:, i] @ motion[:, i]
+        return after, joint
+
+    def _anchor(self, link: str | None) -> _LinkAnchor:
+        if link is None:
+            link = self.tip_link
+        anchor = self._anchors.get(link)
+        if anchor is None:
+            raise RobotModelError(f"{self.urdf_path}: link {link!r} is not on the chain; expected one of {self.link_names}")
+        return anchor
+
+    @staticmethod
+    def _point_jacobian(joint: np.ndarray, prismatic: np.ndarray, axes: np.ndarray, points: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
+        """Linear (T, P, 3, n) and angular (T, 3, n) Jacobian of world points moved by the first k joints."""
+        T, n = joint.shape[:2]
+        z = np.einsum("tjab,jb->tja", joint[:, :, :3, :3], axes)  # (T, n, 3) joint axes in world
+        origin = joint[:, :, :3, 3]  # (T, n, 3)
+        lin = np.zeros((T, points.shape[1], 3, n))
+        ang = np.zeros((T, 3, n))
+        if k == 0:
+            return lin, ang
+        zk, ok = z[:, :k], origin[:, :k]
+        lever = points[:, :, None, :] - ok[:, None, :, :]  # (T, P, k, 3)
+        rev_lin = np.cross(zk[:, None], lever)  # (T, P, k, 3)
+        pri = prismatic[:k]
+        lin_k = np.where(pri[None, None, :, None], zk[:, None], rev_lin)
+        lin[..., :k] = np.swapaxes(lin_k, -1, -2)
+        ang[..., :k] = np.swapaxes(np.where(pri[None, :, None], 0.0, zk), -1, -2)
+        return lin, ang
+
+    # ------------------------------------------------------------------ public API
+    def fk(self, q: np.ndarray, all_links: bool = False) -> np.ndarray:
+        """world_T_tip (4, 4) for q (n,), or (T, 4, 4) for q (T, n); with ``all_links`` every link of
+        ``link_names`` ((L, 4, 4) or (T, L, 4, 4)). Composition of link transforms, thesis §3.2."""
+        batch, single = self._as_batch(q)
+        after, _ = self._frames(batch)
+        if all_links:
+            out = np.stack([after[:, a.joints] @ a.frame_T_link for a in (self._anchors[n] for n in self.link_names)], axis=1)
+        else:
+            a = self._anchor(None)
+            out = after[:, a.joints] @ a.frame_T_link
+        return out[0] if single else out
+
+    def jacobian(self, q: np.ndarray, link: str | None = None) -> np.ndarray:
+        """Geometric Jacobian (6, n) or (T, 6, n) of ``link`` (default: the tip) in the world frame:
+        revolute column [z × (p − o); z], prismatic [z; 0] (thesis §3.5); later joints give zeros."""
+        batch, single = self._as_batch(q)
+        anchor = self._anchor(link)
+        after, joint = self._frames(batch)
+        point = (after[:, anchor.joints] @ anchor.frame_T_link)[:, None, :3, 3]
+        lin, ang = self._point_jacobian(joint, self._prismatic, self.axes, point, anchor.joints)
+        J = np.concatenate([lin[:, 0], ang], axis=1)
+        return J[0] if single else J
+
+    # ------------------------------------------------------------------ collision spheres
+    def _bind_spheres(self) -> None:
+        spheres = self.collision_spheres
+        groups: dict[int, list[int]] = {}
+        local = np.zeros((len(spheres), 4))
+        for s, link in enumerate(spheres.links):
+            anchor = self._anchors.get(link)
+            if anchor is None:
+                raise RobotModelError(
+                    f"{spheres.source}: sphere {s} is on link {link!r}, which is not on the chain {self.link_names}"
+                )
+            local[s] = anchor.frame_T_link @ np.append(spheres.centers[s], 1.0)
+            groups.setdefault(anchor.joints, []).append(s)
+        self._sphere_groups = {k: np.array(v) for k, v in groups.items()}
+        self._sphere_local = local  # centre in the frame after the anchoring joint (homogeneous)
+
+    @property
+    def sphere_radii(self) -> np.ndarray:
+        """(S,) radii of the collision spheres (m)."""
+        return self.collision_spheres.radii
+
+    def sphere_centers(self, q: np.ndarray) -> np.ndarray:
+        """World centres of the collision spheres, (S, 3) for q (n,) or (T, S, 3) for q (T, n)."""
+        batch, single = self._as_batch(q)
+        after, _ = self._frames(batch)
+        out = np.zeros((batch.shape[0], len(self.collision_spheres), 3))
+        for k, idx in self._sphere_groups.items():
+            out[:, idx] = np.einsum("tab,sb->tsa", after[:, k, :3], self._sphere_local[idx])
+        return out[0] if single else out
+
+    def sphere_jacobians(self, q: np.ndarray) -> np.ndarray:
+        """d centre / d q of every sphere, (S, 3, n) or (T, S, 3, n) (linear rows of the point Jacobian)."""
+        batch, single = self._as_batch(q)
+        after, joint = self._frames(batch)
+        out = np.zeros((batch.shape[0], len(self.collision_spheres), 3, self.n))
+        for k, idx in self._sphere_groups.items():
+            points = np.einsum("tab,sb->tsa", after[:, k, :3], self._sphere_local[idx])
+            lin, _ = self._point_jacobian(joint, self._prismatic, self.axes, points, k)
+            out[:, idx] = lin
+        return out[0] if single else out
+
+    def __repr__(self) -> str:
+        return f"Chain({self.name!r}, n={self.n}, {self.base_link!r} -> {self.tip_link!r})"

@@ -1,0 +1,98 @@
+"""Collision sphere model of a robot: rows ``[link, x, y, z, r]`` read from a CSV table.
+
+Each sphere is fixed in one link's frame (centre in that frame, radius in metres). The spheres
+cover the link's collision geometry, so the distance from the spheres to an obstacle is a lower
+bound of the true distance, and at most ``padding`` below it (the largest gap between a sphere
+surface and the geometry it covers). Obstacle factors use the hinge on this signed distance.
+"""
+
+from __future__ import annotations
+
+import csv
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import RobotModelError
+
+__all__ = ["CollisionSpheres", "load_spheres_csv"]
+
+CSV_HEADER = ["link", "x", "y", "z", "r"]
+OPTIONAL_COLUMN = "pad"
+
+
+@dataclass(frozen=True)
+class CollisionSpheres:
+    """Spheres ``links[s]``, ``centers[s]`` (in the link frame), ``radii[s]``; ``paddings[s]`` (m)
+    is the largest distance from sphere s's surface to the robot geometry, ``padding`` their max."""
+
+    links: tuple[str, ...]
+    centers: np.ndarray
+    radii: np.ndarray
+    paddings: np.ndarray
+    padding: float = 0.0
+    source: str = "<memory>"
+
+    @classmethod
+    def empty(cls) -> "CollisionSpheres":
+        """No spheres (the robot has no sphere model)."""
+        return cls((), np.zeros((0, 3)), np.zeros(0), np.zeros(0), 0.0, "<none>")
+
+    def subset(self, keep: list[int]) -> "CollisionSpheres":
+        """The spheres with indices ``keep``."""
+        return CollisionSpheres(tuple(self.links[i] for i in keep), self.centers[keep], self.radii[keep],
+                                self.paddings[keep], self.padding, self.source)
+
+    def __len__(self) -> int:
+        return len(self.links)
+
+    def rows(self) -> list[tuple[str, float, float, float, float]]:
+        """The table as rows ``(link, x, y, z, r)``."""
+        return [(l, *map(float, c), float(r)) for l, c, r in zip(self.links, self.centers, self.radii)]
+
+
+def load_spheres_csv(path: str | Path) -> CollisionSpheres:
+    """Read a sphere table: header ``link,x,y,z,r`` (optional 6th column ``pad``, per-sphere padding);
+    ``#`` lines are comments, ``# padding: 0.01`` gives the overall padding (default: the largest
+    ``pad``). Bad rows raise RobotModelError naming the file, line and column."""
+    path = Path(path)
+    if not path.is_file():
+        raise RobotModelError(f"{path}: collision sphere table not found")
+    padding = None
+    lines: list[tuple[int, str]] = []
+    for number, line in enumerate(path.read_text().splitlines(), start=1):
+        stripped = line.strip()
+        if stripped.startswith("#"):
+            key, _, value = stripped[1:].partition(":")
+            if key.strip() == "padding":
+                try:
+                    padding = float(value)
+                except ValueError:
+                    raise RobotModelError(f"{path}: line {number}: padding {value.strip()!r}: expected a number (m)") from None
+            continue
+        if stripped:
+            lines.append((number, line))
+    header = [c.strip() for c in next(csv.reader([lines[0][1]]))] if lines else []
+    if header not in (CSV_HEADER, CSV_HEADER + [OPTIONAL_COLUMN]):
+        raise RobotModelError(f"{path}: expected the header line {','.join(CSV_HEADER)}[,{OPTIONAL_COLUMN}], got {header}")
+    columns = len(header)
+    links, values = [], []
+    for number, line in lines[1:]:
+        row = [c.strip() for c in next(csv.reader([line]))]
+        if len(row) != columns:
+            raise RobotModelError(f"{path}: line {number}: expected {columns} columns {header}, got {len(row)}")
+        try:
+            numbers = [float(v) for v in row[1:]] + ([0.0] if columns == 5 else [])
+        except ValueError:
+            raise RobotModelError(f"{path}: line {number}: {header[1:]} must be numbers, got {row[1:]}") from None
+        if not numbers[3] > 0 or numbers[4] < 0 or not np.all(np.isfinite(numbers)):
+            raise RobotModelError(f"{path}: line {number}: expected finite numbers, radius r > 0 and pad >= 0, got {row[1:]}")
+        links.append(row[0])
+        values.append(numbers)
+    array = np.array(values, dtype=float).reshape(-1, 5)
+    if padding is None:
+        padding = float(array[:, 4].max()) if len(array) else 0.0
+    if columns == 5:
+        array[:, 4] = padding
+    return CollisionSpheres(tuple(links), array[:, :3].copy(), array[:, 3].copy(), array[:, 4].copy(), padding, str(path))
