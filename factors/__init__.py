@@ -1,7 +1,14 @@
 """Factor types of the DBN, one module per type, installed as ``dbnimit.factors``.
 
-A factor type is found by its module name (the name a task file uses); adding a type is adding
-a module here, nothing else to touch.
+A factor type is found by its module name (the name a task file's ``reproduction.factors`` uses);
+adding a type is adding a module here, nothing else to touch. The protocol of a module::
+
+    NAME: str                                   # == the module name
+    DESCRIPTION: str                            # one line, shown in docs and the DBN figure
+    def build(problem) -> list[SliceTerm | PriorTerm | DifferenceTerm]
+
+The term kinds are defined in :mod:`dbnimit.factors._terms`; the default set is
+:data:`dbnimit.inference.settings.DEFAULT_FACTORS`.
 """
 
 from __future__ import annotations
@@ -11,6 +18,9 @@ import pkgutil
 from types import ModuleType
 
 from ..errors import ConfigError
+from ._terms import DifferenceTerm, PriorTerm, SliceContext, SliceTerm
+
+__all__ = ["available", "get", "SliceContext", "SliceTerm", "PriorTerm", "DifferenceTerm"]
 
 
 def available() -> list[str]:
@@ -22,4 +32,7 @@ def get(name: str) -> ModuleType:
     """The module of factor type ``name``; an unknown name is a ConfigError listing the known ones."""
     if name not in available():
         raise ConfigError(f"unknown factor type {name!r}; available: {', '.join(available()) or 'none'}")
-    return importlib.import_module(f"{__name__}.{name}")
+    module = importlib.import_module(f"{__name__}.{name}")
+    if not callable(getattr(module, "build", None)):
+        raise ConfigError(f"factor type {name!r}: module {module.__name__} defines no build(problem)")
+    return module

@@ -1,0 +1,139 @@
+"""The DBN as a gtsam factor graph: one Python CustomFactor per slice stacking every FK-dependent row,
+native PriorFactorVector / BetweenFactorVector for the start prior and smoothness.
+
+Keys print readably: ``q12`` is q at slice 12 (``gtsam.symbol('q', t)``), ``x0`` the first object.
+With ``full=True`` the static objects a relation refers to become Point3 (Point2 in 2-D point mode)
+variables with PriorFactorPoint3 observations z → x (thesis fig. 5.2); the default (lean) graph
+conditions on them, as the vectorised solver does.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import gtsam
+import numpy as np
+
+from ..factors.observation import object_variables
+from .problem import Problem
+
+__all__ = ["q_key", "x_key", "GraphBuild", "slice_factor", "native_factors", "build_graph", "solve_gtsam",
+           "trajectory_from_values"]
+
+
+def q_key(t: int) -> int:
+    """Key of q_t (prints as 'q<t>')."""
+    return gtsam.symbol("q", int(t))
+
+
+def x_key(i: int) -> int:
+    """Key of object variable i (prints as 'x<i>')."""
+    return gtsam.symbol("x", int(i))
+
+
+@dataclass
+class GraphBuild:
+    """A graph with initial values and where each slice's CustomFactor sits in it."""
+
+    graph: gtsam.NonlinearFactorGraph
+    values: gtsam.Values
+    slice_index: dict[int, int] = field(default_factory=dict)  # slice t -> factor index in graph
+    object_keys: dict[str, int] = field(default_factory=dict)
+
+
+def _object_jacobian(problem: Problem, t: int, name: str) -> np.ndarray:
+    """d(stacked slice residual)/d(object position) at slice t for a conditioned-object problem."""
+    from ..factors.task_constraint import weights
+
+    D = problem.kin.dim
+    H = np.zeros((problem.rows, D))
+    groups = problem.groups()
+    for rel in problem.relations:
+        if rel.object != name or not rel.static:
+            continue
+        rows = groups[f"task:{rel.label}"]
+        w = weights(rel.var[t, :D], problem.settings.min_variance)
+        A = rel.obj_R[t].T if rel.frame == "object" else np.eye(D)
+        H[rows.start:rows.start + D] = -w[:, None] * A
+    return H
+
+
+def slice_factor(problem: Problem, t: int, object_keys: dict[str, int] | None = None) -> gtsam.CustomFactor:
+    """The CustomFactor of slice t: whitened stacked residual of every slice term (unit noise)."""
+    rows, n = problem.rows, problem.n
+    idx = np.array([t])
+    names = list(object_keys or {})
+    keys = [q_key(t)] + [object_keys[nm] for nm in names]
+    D = problem.kin.dim
+
+    def error(this, values, H):
+        q = np.asarray(values.atVector(q_key(t)), dtype=float)
+        local = problem
+        for nm in names:
+            p = values.atPoint3(object_keys[nm]) if D == 3 else values.atPoint2(object_keys[nm])
+            local = local.with_object_position(nm, np.asarray(p, dtype=float))
+        r, J = local.slice_residuals(q[None, :], idx)
+        if H is not None:
+            assert J.shape == (1, rows, n), J.shape
+            H[0] = J[0]
+            for k, nm in enumerate(names, start=1):
+                H[k] = _object_jacobian(local, t, nm)
+        return r[0]
+
+    return gtsam.CustomFactor(gtsam.noiseModel.Unit.Create(rows), gtsam.KeyVector(keys), error)
+
+
+def native_factors(problem: Problem) -> list:
+    """PriorFactorVector of every prior term and BetweenFactorVector of every smoothness pair."""
+    out = []
+    for term in problem.prior_terms:
+        for k, t in enumerate(term.idx):
+            out.append(gtsam.PriorFactorVector(q_key(t), term.mean[k], gtsam.noiseModel.Diagonal.Sigmas(term.sigma[k])))
+    zero = np.zeros(problem.n)
+    for term in problem.difference_terms:
+        for t in range(problem.L - 1):
+            out.append(gtsam.BetweenFactorVector(q_key(t), q_key(t + 1), zero,
+                                                 gtsam.noiseModel.Diagonal.Sigmas(term.sigma[t])))
+    return out
+
+
+def build_graph(problem: Problem, init: np.ndarray, full: bool = False) -> GraphBuild:
+    """The factor graph of ``problem`` with initial values ``init`` (L, n); ``full`` adds object variables."""
+    graph, values = gtsam.NonlinearFactorGraph(), gtsam.Values()
+    build = GraphBuild(graph, values)
+    if full:
+        for i, (name, p, sigma) in enumerate(object_variables(problem)):
+            key = x_key(i)
+            build.object_keys[name] = key
+            noise = gtsam.noiseModel.Isotropic.Sigma(len(p), sigma)
+            if len(p) == 3:
+                graph.add(gtsam.PriorFactorPoint3(key, gtsam.Point3(*p), noise))
+                values.insert(key, gtsam.Point3(*p))
+            else:
+                graph.add(gtsam.PriorFactorPoint2(key, gtsam.Point2(*p), noise))
+                values.insert(key, gtsam.Point2(*p))
+    for t in range(problem.L):
+        values.insert(q_key(t), np.asarray(init[t], dtype=float))
+        if problem.rows:
+            build.slice_index[t] = graph.size()
+            graph.add(slice_factor(problem, t, build.object_keys or None))
+    for factor in native_factors(problem):
+        graph.add(factor)
+    return build
+
+
+def trajectory_from_values(values: gtsam.Values, L: int) -> np.ndarray:
+    """q (L, n) read back from gtsam Values."""
+    return np.stack([np.asarray(values.atVector(q_key(t)), dtype=float) for t in range(L)])
+
+
+def solve_gtsam(problem: Problem, init: np.ndarray, full: bool = False, max_iterations: int = 200,
+                tolerance: float = 1e-12) -> tuple[np.ndarray, gtsam.Values, GraphBuild]:
+    """MAP by gtsam's Levenberg–Marquardt on the graph (the reference the vectorised solver is tested against)."""
+    build = build_graph(problem, init, full=full)
+    params = gtsam.LevenbergMarquardtParams()
+    params.setMaxIterations(max_iterations)
+    params.setRelativeErrorTol(tolerance)
+    params.setAbsoluteErrorTol(tolerance)
+    result = gtsam.LevenbergMarquardtOptimizer(build.graph, build.values, params).optimize()
+    return trajectory_from_values(result, problem.L), result, build

@@ -1,0 +1,67 @@
+"""The one NLL every reproduction method reports: 0.5 · the sum of squared whitened errors of all factors.
+
+This is −log p(q_{1:T}, x, r̃, r, z) up to a constant (thesis eq. 5.11, with the obstacle and
+smoothness factors of docs/inference.md); the baselines score their trajectories with it too.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .problem import Problem
+
+__all__ = ["nll", "nll_terms", "residuals", "nll_of"]
+
+
+def nll_terms(problem: Problem, Q: np.ndarray) -> dict[str, float]:
+    """The NLL split by term: each slice-term group, every prior and the smoothness."""
+    Q = _check_q(problem, Q)
+    out: dict[str, float] = {}
+    r, _ = problem.slice_residuals(Q)
+    for label, rows in problem.groups().items():
+        out[label] = 0.5 * float(np.sum(r[:, rows] ** 2))
+    for term in problem.prior_terms:
+        out[term.name] = out.get(term.name, 0.0) + 0.5 * float(np.sum(term.residual(Q) ** 2))
+    for term in problem.difference_terms:
+        out[term.name] = out.get(term.name, 0.0) + 0.5 * float(np.sum(term.residual(Q) ** 2))
+    return out
+
+
+def nll(problem: Problem, Q: np.ndarray) -> float:
+    """Negative log-likelihood of the joint trajectory ``Q`` (L, n) under ``problem``."""
+    Q = _check_q(problem, Q)
+    r, _ = problem.slice_residuals(Q)
+    total = float(np.sum(r**2))
+    total += sum(float(np.sum(term.residual(Q) ** 2)) for term in problem.prior_terms)
+    total += sum(float(np.sum(term.residual(Q) ** 2)) for term in problem.difference_terms)
+    return 0.5 * total
+
+
+def residuals(problem: Problem, Q: np.ndarray) -> dict[str, np.ndarray]:
+    """Per-constraint whitened residual norm per slice, (L,) each (e.g. 'task:mug', 'joints', 'obstacle:o0')."""
+    Q = _check_q(problem, Q)
+    r, _ = problem.slice_residuals(Q)
+    out = {label: np.linalg.norm(r[:, rows], axis=1) for label, rows in problem.groups().items()}
+    for term in problem.difference_terms:
+        per = np.zeros(problem.L)
+        per[1:] = np.linalg.norm(term.residual(Q), axis=1)
+        out[term.name] = per
+    return out
+
+
+def nll_of(skill, scene, q: np.ndarray, robot=None, settings=None) -> float:
+    """NLL of a joint (or point-mode effector) trajectory ``q`` (L, n) for a Skill in a Scene."""
+    from .adapter import from_skill
+
+    return nll(from_skill(skill, scene, robot=robot, settings=settings), q)
+
+
+def _check_q(problem: Problem, Q: np.ndarray) -> np.ndarray:
+    from ..errors import DataError
+
+    Q = np.asarray(Q, dtype=float)
+    if Q.shape != (problem.L, problem.n):
+        raise DataError(f"trajectory q: expected shape ({problem.L}, {problem.n}), got {Q.shape}")
+    if not np.all(np.isfinite(Q)):
+        raise DataError("trajectory q: contains NaN or infinite values")
+    return Q

@@ -1,0 +1,271 @@
+"""The reproduction problem: everything the factors need, as plain arrays over L time slices.
+
+A :class:`Problem` is built either from plain arrays (:func:`make_problem`) or from a Skill, a
+Scene and a robot (:func:`from_skill`, the one adapter between the learning and the inference).
+Its terms come from the factor types named in ``settings.factors`` (:mod:`dbnimit.factors`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from .. import factors as factor_registry
+from ..errors import ConfigError, SceneError
+from ..factors import DifferenceTerm, PriorTerm, SliceContext, SliceTerm
+from .kinematics import ChainKinematics, PointKinematics
+from .settings import InferenceSettings
+
+__all__ = ["RelationData", "ObstacleData", "Problem", "make_problem", "make_obstacle"]
+
+
+@dataclass
+class RelationData:
+    """One task constraint with the object pose it refers to at every slice (conditioned on z)."""
+
+    label: str
+    object: str
+    frame: str  # "world" | "object"
+    dims: str  # "position" | "pose"
+    mean: np.ndarray  # (L, d)
+    var: np.ndarray  # (L, d)
+    obj_p: np.ndarray  # (L, D)
+    obj_R: np.ndarray  # (L, D, D)
+    rot_mean_R: np.ndarray | None = None  # (L, 3, 3) mean relative rotation (pose relations)
+    static: bool = True  # the referenced object pose is the same at every slice
+    obs_sigma: float = 0.005
+
+
+@dataclass
+class ObstacleData:
+    """A sphere (center, radius) or an oriented box (center, half_extents, R) in world coordinates."""
+
+    kind: str
+    center: np.ndarray
+    radius: float = 0.0
+    half_extents: np.ndarray | None = None
+    R: np.ndarray | None = None
+    label: str = "obstacle"
+
+
+def make_obstacle(obstacle, dim: int, label: str) -> ObstacleData:
+    """An ObstacleData from a dbnimit.Sphere/Box-like object or a dict {center, radius | half_extents}."""
+    get = (lambda k: obstacle.get(k)) if isinstance(obstacle, dict) else (lambda k: getattr(obstacle, k, None))
+    center = get("center")
+    if center is None:
+        raise SceneError(f"scene: obstacles[{label}]: expected a Sphere(center, radius) or Box(center, half_extents)")
+    center = np.asarray(center, dtype=float).reshape(-1)
+    if center.shape != (dim,):
+        raise SceneError(f"scene: obstacles[{label}].center: expected {dim} coordinates, got {center.shape[0]}")
+    if get("radius") is not None:
+        radius = float(get("radius"))
+        if not radius > 0:
+            raise SceneError(f"scene: obstacles[{label}].radius = {radius}; expected > 0")
+        return ObstacleData("sphere", center, radius=radius, label=label)
+    half = get("half_extents")
+    if half is None:
+        raise SceneError(f"scene: obstacles[{label}]: expected a radius (sphere) or half_extents (box)")
+    half = np.asarray(half, dtype=float).reshape(-1)
+    if half.shape != (dim,) or not np.all(half > 0):
+        raise SceneError(f"scene: obstacles[{label}].half_extents: expected {dim} positive numbers, got {half}")
+    orientation = get("orientation")
+    if orientation is None:
+        R = np.eye(dim)
+    elif dim == 2:
+        a = float(np.asarray(orientation).reshape(-1)[0])
+        R = np.array([[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]])
+    else:
+        R = Rotation.from_quat(np.asarray(orientation, dtype=float)).as_matrix()
+    return ObstacleData("box", center, half_extents=half, R=R, label=label)
+
+
+@dataclass
+class Problem:
+    """Per-slice data of a reproduction and the factor terms built from it."""
+
+    kin: ChainKinematics | PointKinematics
+    t: np.ndarray  # (L,) seconds
+    relations: list[RelationData]
+    joint_mean: np.ndarray | None
+    joint_var: np.ndarray | None
+    obstacles: list[ObstacleData]
+    start_q: np.ndarray | None
+    default_start: np.ndarray
+    settings: InferenceSettings
+    slice_terms: list[SliceTerm] = field(default_factory=list)
+    prior_terms: list[PriorTerm] = field(default_factory=list)
+    difference_terms: list[DifferenceTerm] = field(default_factory=list)
+
+    def __post_init__(self) -> None:
+        self.build_terms()
+
+    @property
+    def L(self) -> int:
+        """Number of time slices."""
+        return len(self.t)
+
+    @property
+    def n(self) -> int:
+        """Dimension of q_t."""
+        return self.kin.n
+
+    @property
+    def rows(self) -> int:
+        """Rows of the stacked per-slice (FK-dependent) residual."""
+        return sum(term.rows for term in self.slice_terms)
+
+    def build_terms(self) -> None:
+        """(Re)build the terms of every factor type in settings.factors."""
+        self.slice_terms, self.prior_terms, self.difference_terms = [], [], []
+        for name in self.settings.factors:
+            for term in factor_registry.get(name).build(self):
+                if isinstance(term, SliceTerm):
+                    self.slice_terms.append(term)
+                elif isinstance(term, PriorTerm):
+                    self.prior_terms.append(term)
+                elif isinstance(term, DifferenceTerm):
+                    self.difference_terms.append(term)
+                else:
+                    raise ConfigError(f"factor type {name!r}: build() returned {type(term).__name__}; expected a term")
+        self.needs_spheres = any(term.needs_spheres for term in self.slice_terms)
+
+    def groups(self) -> dict[str, slice]:
+        """Constraint label → rows of the stacked per-slice residual (e.g. 'task:mug', 'obstacle:box0')."""
+        out, start = {}, 0
+        for term in self.slice_terms:
+            for label, s in term.groups.items():
+                out[label] = slice(start + s.start, start + s.stop, s.step)
+            start += term.rows
+        return out
+
+    def context(self, Q: np.ndarray, idx: np.ndarray | None = None) -> SliceContext:
+        """FK (and sphere centres when needed) of configurations ``Q`` (K, n) at slices ``idx``."""
+        Q = np.atleast_2d(np.asarray(Q, dtype=float))
+        idx = np.arange(len(Q)) if idx is None else np.asarray(idx)
+        ctx = SliceContext(Q=Q, idx=idx, kin=self.kin.evaluate(Q))
+        if self.needs_spheres:
+            ctx.centers, ctx.center_jac = self.kin.spheres(Q)
+        return ctx
+
+    def slice_residuals(self, Q: np.ndarray, idx: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Stacked whitened per-slice residual (K, rows) and Jacobian (K, rows, n), all slices at once."""
+        ctx = self.context(Q, idx)
+        K = len(ctx.idx)
+        if not self.slice_terms:
+            return np.zeros((K, 0)), np.zeros((K, 0, self.n))
+        parts = [term.evaluate(ctx) for term in self.slice_terms]
+        r = np.concatenate([p[0] for p in parts], axis=1)
+        J = np.concatenate([p[1] for p in parts], axis=1)
+        assert r.shape == (K, self.rows) and J.shape == (K, self.rows, self.n), (r.shape, J.shape)
+        return r, J
+
+    def with_obstacles(self, obstacles: list[ObstacleData]) -> "Problem":
+        """The same problem with another obstacle list (terms rebuilt)."""
+        return replace(self, obstacles=list(obstacles))
+
+    def with_object_position(self, name: str, position: np.ndarray, from_slice: int = 0) -> "Problem":
+        """The same problem with object ``name`` observed at ``position`` from slice ``from_slice`` on."""
+        if not any(rel.object == name for rel in self.relations):
+            raise SceneError(f"scene: objects: no relation refers to {name!r}")
+        rels = []
+        for rel in self.relations:
+            if rel.object == name:
+                obj_p = rel.obj_p.copy()
+                obj_p[from_slice:] = np.asarray(position, dtype=float)
+                rel = replace(rel, obj_p=obj_p, static=bool(np.all(obj_p == obj_p[0])))
+            rels.append(rel)
+        return replace(self, relations=rels)
+
+
+def _as_track(value, L: int, width: int, field_name: str) -> np.ndarray:
+    arr = np.asarray(value, dtype=float)
+    if arr.shape == (width,):
+        arr = np.broadcast_to(arr, (L, width)).copy()
+    if arr.shape != (L, width):
+        raise ConfigError(f"{field_name}: expected shape ({L}, {width}) or ({width},), got {arr.shape}")
+    return arr
+
+
+def make_problem(kin, t, relations=(), joint_mean=None, joint_var=None, obstacles=(), start_q=None,
+                 settings: InferenceSettings | None = None) -> Problem:
+    """A Problem from plain arrays.
+
+    ``relations`` are dicts with keys object, mean (L, d), var (L, d), obj_p (D,) or (L, D) and
+    optionally frame ("world"), dims ("position"), obj_R (D, D) or (L, D, D), rot_mean (L, 4) xyzw,
+    label, obs_sigma. Obstacles are ObstacleData or Sphere/Box-likes.
+    """
+    settings = settings or InferenceSettings()
+    t = np.asarray(t, dtype=float).reshape(-1)
+    L, D, n = len(t), kin.dim, kin.n
+    rels = []
+    for i, spec in enumerate(relations):
+        if isinstance(spec, RelationData):
+            rels.append(spec)
+            continue
+        where = f"relations[{i}]"
+        frame, dims = spec.get("frame", "world"), spec.get("dims", "position")
+        if frame not in ("world", "object"):
+            raise ConfigError(f"{where}.frame = {frame!r}; expected 'world' or 'object'")
+        if dims not in ("position", "pose"):
+            raise ConfigError(f"{where}.dims = {dims!r}; expected 'position' or 'pose'")
+        if dims == "pose" and (kin.point or D != 3):
+            raise ConfigError(f"{where}.dims = 'pose': orientation constraints need a 3-D robot, not point mode")
+        d = D + (3 if dims == "pose" else 0)
+        mean = _as_track(spec["mean"], L, d, f"{where}.mean")
+        var = _as_track(spec["var"], L, d, f"{where}.var")
+        obj_p = _as_track(spec["obj_p"], L, D, f"{where} object position")
+        obj_R = np.asarray(spec.get("obj_R", np.eye(D)), dtype=float)
+        if obj_R.shape == (D, D):
+            obj_R = np.broadcast_to(obj_R, (L, D, D)).copy()
+        if obj_R.shape != (L, D, D):
+            raise ConfigError(f"{where} object rotation: expected ({D}, {D}) or ({L}, {D}, {D}), got {obj_R.shape}")
+        rot_R = None
+        if dims == "pose":
+            rm = spec.get("rot_mean")
+            rot_R = np.broadcast_to(np.eye(3), (L, 3, 3)).copy() if rm is None else \
+                Rotation.from_quat(_as_track(rm, L, 4, f"{where}.rot_mean")).as_matrix()
+        static = bool(np.allclose(obj_p, obj_p[0]) and np.allclose(obj_R, obj_R[0]))
+        rels.append(RelationData(
+            label=spec.get("label", spec["object"]), object=spec["object"], frame=frame, dims=dims,
+            mean=mean, var=var, obj_p=obj_p, obj_R=obj_R, rot_mean_R=rot_R, static=static,
+            obs_sigma=float(spec.get("obs_sigma", settings.observation_sigma)),
+        ))
+    if joint_mean is not None:
+        joint_mean = np.asarray(joint_mean, dtype=float)
+        joint_var = np.asarray(joint_var, dtype=float)
+        if joint_mean.ndim != 2 or joint_mean.shape[1] != n:
+            raise ConfigError(
+                f"skill.joints.mean: expected {n} joints per slice for robot {kin.name!r}, got shape {joint_mean.shape}"
+            )
+        if joint_mean.shape != (L, n) or joint_var.shape != (L, n):
+            raise ConfigError(f"skill.joints: expected mean and var of shape ({L}, {n}), got "
+                              f"{joint_mean.shape} and {joint_var.shape}")
+    obs = [o if isinstance(o, ObstacleData) else make_obstacle(o, D, f"obstacle{j}") for j, o in enumerate(obstacles)]
+    if start_q is not None:
+        start_q = np.asarray(start_q, dtype=float).reshape(-1)
+        if start_q.shape != (n,):
+            raise SceneError(f"scene.start_q: expected {n} values for robot {kin.name!r}, got {start_q.shape[0]}")
+    lower, upper = kin.lower, kin.upper
+    finite = np.isfinite(lower) & np.isfinite(upper)
+    default_start = np.where(finite, 0.5 * (np.where(finite, lower, 0.0) + np.where(finite, upper, 0.0)), 0.0)
+    problem = Problem(kin, t, rels, joint_mean, joint_var, obs, start_q, default_start, settings)
+    check_start(problem)
+    return problem
+
+
+def check_start(problem: Problem) -> None:
+    """A SceneError when the start configuration is in collision with an obstacle (sphere model)."""
+    if problem.start_q is None or not problem.obstacles:
+        return
+    from ..factors.obstacle import clearance
+
+    centers, _ = problem.kin.spheres(problem.start_q[None, :])
+    d = clearance(problem, centers)[0]  # (S, O)
+    if np.any(d < 0):
+        s, o = np.unravel_index(np.argmin(d), d.shape)
+        raise SceneError(
+            f"scene.obstacles[{o}] ({problem.obstacles[o].label}) encloses the start configuration: collision "
+            f"sphere {s} penetrates it by {-d[s, o] * 1000:.1f} mm; expected a collision-free start_q"
+        )

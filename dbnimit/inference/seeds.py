@@ -1,0 +1,132 @@
+"""Initial trajectories for the batch solve: IK of the fused mean, and homotopy seeds around obstacles.
+
+The fused mean at slice t is the precision-weighted mean of the effector positions every task
+constraint asks for (the mean of the product of Gaussians, thesis §5.4.3's heuristic target).
+IK is a damped-least-squares update (thesis §3.6.3, the ``dls`` method of dbnimit.ik) run for
+all slices at once — one vectorised FK per iteration instead of L separate solves. Homotopy seeds
+lift the fused path over / beside each obstacle it passes near with a smooth bump, so that a
+U-shaped obstacle that traps the straight seed has seeds on the other side of it.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .problem import Problem
+
+__all__ = ["fused_targets", "ik_batch", "fused_seed", "homotopy_seeds"]
+
+
+def fused_targets(problem: Problem) -> tuple[np.ndarray, np.ndarray]:
+    """Fused effector target (L, D) and its precision (L, D) (0 where no relation constrains a slice)."""
+    L, D = problem.L, problem.kin.dim
+    num, prec = np.zeros((L, D)), np.zeros((L, D))
+    for rel in problem.relations:
+        mu = rel.mean[:, :D]
+        target = rel.obj_p + (np.einsum("lij,lj->li", rel.obj_R, mu) if rel.frame == "object" else mu)
+        var = rel.var[:, :D]
+        w = np.where(np.isfinite(var), 1.0 / np.maximum(np.where(np.isfinite(var), var, 1.0), 1e-12), 0.0)
+        num += w * target
+        prec += w
+    with np.errstate(invalid="ignore", divide="ignore"):
+        fused = num / prec
+    # slices with no information: interpolate between informed ones (hold at the ends)
+    for k in range(D):
+        ok = prec[:, k] > 0
+        if ok.any():
+            fused[:, k] = np.interp(np.arange(L), np.flatnonzero(ok), fused[ok, k])
+    return fused, prec
+
+
+def ik_batch(problem: Problem, targets: np.ndarray, q0: np.ndarray, mask: np.ndarray | None = None,
+             iterations: int = 40, damping: float = 0.05, max_step: float = 0.3) -> np.ndarray:
+    """Damped-least-squares IK of every slice at once: Δq = Jᵀ(JJᵀ + λ²I)⁻¹ e, steps capped at ``max_step``."""
+    Q = np.array(q0, dtype=float)
+    if problem.kin.point:
+        return np.where(np.isnan(targets), Q, targets) if mask is None else np.where(mask[:, None], targets, Q)
+    mask = np.ones(len(Q), dtype=bool) if mask is None else mask
+    lower, upper = problem.kin.lower, problem.kin.upper
+    for _ in range(iterations):
+        kin = problem.kin.evaluate(Q)
+        e = np.where(mask[:, None], targets - kin.p, 0.0)
+        if np.max(np.linalg.norm(e, axis=1)) < 1e-5:
+            break
+        J = kin.Jp
+        A = J @ np.swapaxes(J, 1, 2) + damping**2 * np.eye(J.shape[1])
+        dq = np.einsum("lji,lj->li", J, np.linalg.solve(A, e[..., None])[..., 0])
+        norm = np.linalg.norm(dq, axis=1, keepdims=True)
+        dq *= np.minimum(1.0, max_step / np.maximum(norm, 1e-12))
+        Q = np.clip(Q + dq, lower, upper)
+    return Q
+
+
+def _base_configuration(problem: Problem) -> np.ndarray:
+    """The start q broadcast over the horizon, replaced by the joint-constraint mean where it is informative."""
+    q_start = problem.start_q if problem.start_q is not None else problem.default_start
+    Q = np.broadcast_to(q_start, (problem.L, problem.n)).copy()
+    if problem.joint_mean is not None:
+        informative = np.isfinite(problem.joint_var) & (problem.joint_var < 0.1)
+        Q = np.where(informative, problem.joint_mean, Q)
+    return Q
+
+
+def fused_seed(problem: Problem) -> np.ndarray:
+    """IK of the fused mean at every slice (joint mean / start where no relation is informative)."""
+    Q = _base_configuration(problem)
+    if not problem.relations:
+        return Q
+    targets, prec = fused_targets(problem)
+    if not np.any(prec > 0):
+        return Q
+    return _pin_start(problem, ik_batch(problem, targets, Q))
+
+
+def _pin_start(problem: Problem, Q: np.ndarray) -> np.ndarray:
+    """The seed with q_0 set to the measured start (its prior is the stiffest factor)."""
+    if problem.start_q is not None:
+        Q[0] = problem.start_q
+    return Q
+
+
+def homotopy_seeds(problem: Problem, count: int = 4) -> list[np.ndarray]:
+    """Seeds whose effector path is lifted around each obstacle near the fused path (up, down, and to both sides)."""
+    if not problem.obstacles or not problem.relations:
+        return []
+    targets, _ = fused_targets(problem)
+    L, D = targets.shape
+    reach = float(np.max(problem.kin.sphere_radii, initial=0.0)) + problem.settings.obstacle_margin
+    directions = []
+    travel = targets[-1] - targets[0]
+    travel = travel / np.linalg.norm(travel) if np.linalg.norm(travel) > 1e-9 else np.eye(D)[0]
+    if D == 3:
+        up = np.array([0.0, 0.0, 1.0])
+        side = np.cross(travel, up)
+        side = side / np.linalg.norm(side) if np.linalg.norm(side) > 1e-9 else np.array([0.0, 1.0, 0.0])
+        directions = [up, side, -side, -up]
+    else:
+        side = np.array([-travel[1], travel[0]])
+        directions = [side, -side]
+    offsets = np.zeros((len(directions), L, D))
+    for obs in problem.obstacles:
+        extent = obs.radius if obs.kind == "sphere" else float(np.linalg.norm(obs.half_extents))
+        dist = np.linalg.norm(targets - obs.center, axis=1)
+        near = dist < extent + 2 * reach + 0.05
+        if not near.any():
+            continue
+        lo, hi = np.flatnonzero(near)[[0, -1]]
+        pad = max(2, (hi - lo) // 2)
+        tt = np.arange(L)
+        window = np.clip(np.minimum((tt - (lo - pad)) / max(pad, 1), ((hi + pad) - tt) / max(pad, 1)), 0.0, 1.0)
+        bump = 0.5 - 0.5 * np.cos(np.pi * window)
+        for k, direction in enumerate(directions):
+            # push the path to the obstacle's far side along `direction`
+            along = (obs.center - targets) @ direction
+            lift = np.maximum(extent + reach + 0.05 + along, 0.0)
+            offsets[k] += bump[:, None] * lift.max() * direction
+    seeds = []
+    base = _base_configuration(problem)
+    for k in range(min(count, len(directions))):
+        if not np.any(offsets[k]):
+            continue
+        seeds.append(_pin_start(problem, ik_batch(problem, targets + offsets[k], base)))
+    return seeds

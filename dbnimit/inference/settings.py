@@ -1,0 +1,112 @@
+"""Every constant of the inference, in one dataclass (one struct for all optimiser settings, as in GPMP2)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, fields, replace
+from typing import Any
+
+from ..errors import ConfigError
+
+__all__ = ["InferenceSettings", "DEFAULT_FACTORS"]
+
+#: The factor types every reproduction uses unless a task's ``reproduction.factors`` says otherwise.
+DEFAULT_FACTORS: tuple[str, ...] = ("observation", "task_constraint", "joint_constraint", "obstacle", "motion")
+
+
+@dataclass(frozen=True)
+class InferenceSettings:
+    """Noise levels, margins and solver constants of the DBN reproduction (docs/inference.md).
+
+    Attributes
+    ----------
+    factors
+        Factor types (module names in ``dbnimit.factors``) making up the graph.
+    observation_sigma
+        σ (m) of the perception model z → x when the Scene gives none for an object.
+    start_sigma
+        σ of the start-configuration prior z̃ → q_0 (rad, or m in point mode).
+    free_start_sigma
+        σ of the weak prior on q_0 when the Scene gives no start (keeps the problem well posed).
+    velocity_sigma
+        σ of the smoothness factor in rad/s (m/s in point mode); the per-step σ is velocity_sigma·Δt.
+    obstacle_margin
+        Safety margin ε (m) of the obstacle hinge c(d) = ε − d for d < ε.
+    obstacle_sigma
+        σ_obs (m) whitening the obstacle hinge.
+    min_variance
+        Floor on learned variances (a zero variance would be an infinite weight).
+    success_sigmas
+        A task constraint counts as met when every residual is within this many σ at slices
+        where its σ is finite and below ``success_max_sigma``.
+    success_max_sigma
+        Only slices where the constraint is this tight (m, or rad) are checked for success.
+    max_iterations, tolerance, lambda_initial
+        Levenberg–Marquardt: iteration cap, relative cost decrease to stop at, initial damping.
+    seeds
+        Batch initialisation: "single" (the fused-mean IK seed), "auto" (homotopy seeds around
+        obstacles only when the first solution collides) or "all".
+    fallback_ratio
+        iSAM2 falls back to batch when its NLL exceeds fallback_ratio × the batch NLL (or it collides).
+    point_radius
+        Radius (m) of the collision sphere around the effector in point mode.
+    marginals
+        Compute the marginal covariance of every q_t (Plan.marginals).
+    """
+
+    factors: tuple[str, ...] = DEFAULT_FACTORS
+    observation_sigma: float = 0.005
+    start_sigma: float = 1e-3
+    free_start_sigma: float = 10.0
+    velocity_sigma: float = 1.0
+    obstacle_margin: float = 0.05
+    obstacle_sigma: float = 0.005
+    min_variance: float = 1e-8
+    success_sigmas: float = 3.0
+    success_max_sigma: float = 0.05
+    max_iterations: int = 100
+    tolerance: float = 1e-10
+    lambda_initial: float = 1e-3
+    seeds: str = "auto"
+    fallback_ratio: float = 1.5
+    point_radius: float = 0.0
+    marginals: bool = False
+    extra: dict = field(default_factory=dict, compare=False)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "factors", tuple(self.factors))
+        for f in fields(self):
+            value: Any = getattr(self, f.name)
+            if f.name in ("factors", "extra", "seeds", "marginals"):
+                continue
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not value >= 0 or value == float("inf"):
+                raise ConfigError(f"InferenceSettings: {f.name} = {value!r}; expected a finite number >= 0")
+        for name in ("observation_sigma", "start_sigma", "free_start_sigma", "velocity_sigma", "obstacle_sigma"):
+            if getattr(self, name) <= 0:
+                raise ConfigError(f"InferenceSettings: {name} = {getattr(self, name)!r}; expected a number > 0")
+        if self.seeds not in ("single", "auto", "all"):
+            raise ConfigError(f"InferenceSettings: seeds = {self.seeds!r}; expected 'single', 'auto' or 'all'")
+
+    @classmethod
+    def from_dict(cls, values: dict | None, source: str | None = None) -> "InferenceSettings":
+        """Settings from a task file's ``reproduction`` mapping; unknown keys are a ConfigError."""
+        if values is None:
+            return cls()
+        if isinstance(values, InferenceSettings):
+            return values
+        if not isinstance(values, dict):
+            raise ConfigError(f"{source or 'settings'}: reproduction: expected a mapping, got {type(values).__name__}")
+        known = {f.name for f in fields(cls)} - {"extra"}
+        unknown = sorted(set(values) - known - {"method", "robot"})
+        if unknown:
+            raise ConfigError(
+                f"{source or 'settings'}: reproduction: unknown key(s) {unknown}; expected some of {sorted(known)}"
+            )
+        kwargs = {k: v for k, v in values.items() if k in known}
+        if "factors" in kwargs:
+            if not isinstance(kwargs["factors"], (list, tuple)) or not all(isinstance(x, str) for x in kwargs["factors"]):
+                raise ConfigError(f"{source or 'settings'}: reproduction.factors: expected a list of factor names")
+        return cls(**kwargs)
+
+    def with_(self, **changes: Any) -> "InferenceSettings":
+        """A copy with some fields changed."""
+        return replace(self, **changes)

@@ -1,0 +1,75 @@
+"""The three kinds of term a factor type can contribute, and the evaluation context they share.
+
+A factor type (a module of :mod:`dbnimit.factors`) turns a :class:`~dbnimit.inference.problem.Problem`
+into a list of terms, each of one of three kinds:
+
+* :class:`SliceTerm` — nonlinear rows that depend on q_t only (through FK, sphere centres, or
+  wrap-around); all slice terms of a problem are stacked into ONE gtsam CustomFactor per slice
+  and evaluated for all slices at once by the vectorised solver.
+* :class:`PriorTerm` — a linear Gaussian prior on q_t at some slices (gtsam ``PriorFactorVector``).
+* :class:`DifferenceTerm` — a linear Gaussian on q_{t+1} − q_t (gtsam ``BetweenFactorVector``).
+
+Residuals are whitened by the term itself (error / σ), so the NLL of a trajectory is
+0.5 · the sum of squares of all rows (dbnimit/inference/nll.py).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+
+__all__ = ["SliceContext", "SliceTerm", "PriorTerm", "DifferenceTerm"]
+
+
+@dataclass
+class SliceContext:
+    """Quantities shared by every slice term at K evaluated slices (FK computed once)."""
+
+    Q: np.ndarray  # (K, n)
+    idx: np.ndarray  # (K,) slice indices
+    kin: object  # dbnimit.inference.kinematics.KinState
+    centers: np.ndarray | None = None  # (K, S, D) collision-sphere centres
+    center_jac: np.ndarray | None = None  # (K, S, D, n)
+
+
+@dataclass
+class SliceTerm:
+    """Nonlinear whitened rows of one slice: ``evaluate(ctx) -> (r (K, rows), J (K, rows, n))``.
+
+    ``groups`` maps a constraint label (e.g. ``"task:mug"``) to its rows, for per-constraint
+    residuals in the Plan; ``needs_spheres`` asks the context for collision-sphere centres.
+    """
+
+    name: str
+    rows: int
+    evaluate: Callable[[SliceContext], tuple[np.ndarray, np.ndarray]]
+    groups: dict[str, slice] = field(default_factory=dict)
+    needs_spheres: bool = False
+
+
+@dataclass
+class PriorTerm:
+    """Linear prior q_t ~ N(mean, diag(sigma²)) at slices ``idx``."""
+
+    name: str
+    idx: np.ndarray  # (K,)
+    mean: np.ndarray  # (K, n)
+    sigma: np.ndarray  # (K, n)
+
+    def residual(self, Q: np.ndarray) -> np.ndarray:
+        """Whitened rows (K, n)."""
+        return (Q[self.idx] - self.mean) / self.sigma
+
+
+@dataclass
+class DifferenceTerm:
+    """Linear smoothness q_{t+1} − q_t ~ N(0, diag(sigma_t²)), t = 0 … L−2."""
+
+    name: str
+    sigma: np.ndarray  # (L-1, n)
+
+    def residual(self, Q: np.ndarray) -> np.ndarray:
+        """Whitened rows (L-1, n)."""
+        return (Q[1:] - Q[:-1]) / self.sigma

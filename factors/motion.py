@@ -1,0 +1,41 @@
+"""Motion factor: smoothness between consecutive slices, and the robot's velocity/acceleration limits.
+
+Smoothness is a first-difference (random-walk / white-noise-velocity) prior
+q_{t+1} − q_t ~ N(0, (σ_v Δt)² I) — linear, a native gtsam ``BetweenFactorVector``. The limits are
+not factors: :func:`time_scale` checks a trajectory and gives the factor by which its timing must
+be stretched to respect them (Plan.time_scale); reproduction stretches time instead of distorting
+the path.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ._terms import DifferenceTerm
+
+NAME = "motion"
+DESCRIPTION = "smoothness q_{t+1} - q_t ~ N(0, (sigma_v dt)^2); velocity/acceleration limits by time scaling"
+
+
+def build(problem) -> list:
+    """One difference term over all L−1 consecutive pairs (none for a single slice)."""
+    L = len(problem.t)
+    if L < 2:
+        return []
+    dt = np.diff(problem.t)
+    dt = np.where(dt > 0, dt, 1.0)
+    sigma = np.outer(dt, np.full(problem.kin.n, problem.settings.velocity_sigma))
+    return [DifferenceTerm("smoothness", sigma)]
+
+
+def time_scale(t: np.ndarray, Q: np.ndarray, velocity_limits: np.ndarray, acceleration_limits: np.ndarray) -> float:
+    """Smallest s ≥ 1 such that the trajectory played over s·t respects both limits."""
+    if len(t) < 2:
+        return 1.0
+    dt = np.diff(t)[:, None]
+    vel = np.abs(np.diff(Q, axis=0)) / dt
+    s = np.max(vel / velocity_limits, initial=0.0)
+    if len(t) > 2:
+        acc = np.abs(np.diff(Q, n=2, axis=0)) / (dt[1:] * dt[:-1])
+        s = max(s, float(np.sqrt(np.max(acc / acceleration_limits, initial=0.0))))
+    return float(max(1.0, s))

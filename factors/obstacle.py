@@ -1,0 +1,75 @@
+"""Obstacle factor: hinge on the signed distance of the robot's collision spheres (thesis §5.4.2, GPMP2 cost).
+
+For every (robot sphere s, obstacle o) pair, d = sd_o(c_s(q)) − ρ_s with sd_o the signed distance
+of the sphere centre to a sphere or (oriented) box obstacle; cost c(d) = ε − d for d < ε, else 0,
+whitened by σ_obs. The Jacobian is −∇sd_oᵀ · ∂c_s/∂q (``chain.sphere_jacobians``); an inactive
+hinge has a zero row. This replaces the thesis' exp(α‖x_E − x_O‖²) variance heuristic with a
+cost that is exactly zero away from obstacles.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ._terms import SliceContext, SliceTerm
+
+NAME = "obstacle"
+DESCRIPTION = "hinge max(0, eps - d)/sigma_obs on the signed distance of robot spheres to obstacles"
+
+
+def signed_distance(obstacle, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Signed distance (...,) of ``points`` (..., D) to ``obstacle`` and its gradient (..., D)."""
+    if obstacle.kind == "sphere":
+        diff = points - obstacle.center
+        norm = np.linalg.norm(diff, axis=-1)
+        safe = np.where(norm > 1e-12, norm, 1.0)
+        grad = np.where((norm > 1e-12)[..., None], diff / safe[..., None], 0.0)
+        return norm - obstacle.radius, grad
+    # oriented box: local coordinates u = Rᵀ (p − c), per-axis excess e = |u| − h
+    R = obstacle.R
+    u = (points - obstacle.center) @ R
+    sign = np.where(u >= 0, 1.0, -1.0)
+    e = np.abs(u) - obstacle.half_extents
+    outside = np.maximum(e, 0.0)
+    out_norm = np.linalg.norm(outside, axis=-1)
+    inside = np.minimum(e.max(axis=-1), 0.0)
+    sd = out_norm + inside
+    safe = np.where(out_norm > 1e-12, out_norm, 1.0)
+    grad_out = outside / safe[..., None]
+    axis = np.argmax(e, axis=-1)
+    grad_in = np.zeros_like(u)
+    np.put_along_axis(grad_in, axis[..., None], 1.0, axis=-1)
+    grad_local = np.where((out_norm > 1e-12)[..., None], grad_out, grad_in) * sign
+    return sd, grad_local @ R.T
+
+
+def clearance(problem, centers: np.ndarray) -> np.ndarray:
+    """Distances d (K, S, O) between robot spheres (centres (K, S, D)) and every obstacle of the problem."""
+    radii = problem.kin.sphere_radii
+    return np.stack([signed_distance(o, centers)[0] - radii for o in problem.obstacles], axis=-1)
+
+
+def build(problem) -> list:
+    """One slice term of S × O hinge rows, or nothing without obstacles."""
+    obstacles = list(problem.obstacles)
+    if not obstacles:
+        return []
+    eps, sigma = problem.settings.obstacle_margin, problem.settings.obstacle_sigma
+    radii = problem.kin.sphere_radii
+    S, O = len(radii), len(obstacles)
+
+    def evaluate(ctx: SliceContext):
+        K = len(ctx.idx)
+        r = np.zeros((K, S, O))
+        J = np.zeros((K, S, O, ctx.Q.shape[1]))
+        for j, obs in enumerate(obstacles):
+            sd, grad = signed_distance(obs, ctx.centers)
+            d = sd - radii
+            active = d < eps
+            r[:, :, j] = np.where(active, (eps - d) / sigma, 0.0)
+            Jd = np.einsum("ksd,ksdn->ksn", grad, ctx.center_jac)
+            J[:, :, j, :] = np.where(active[..., None], -Jd / sigma, 0.0)
+        return r.reshape(K, S * O), J.reshape(K, S * O, -1)
+
+    groups = {f"obstacle:{o.label}": slice(j, S * O, O) for j, o in enumerate(obstacles)}
+    return [SliceTerm(NAME, S * O, evaluate, groups, needs_spheres=True)]
