@@ -36,7 +36,7 @@ NAMED_ROBOTS = ("zora", "hal", "panda", "iiwa", "xarm6")
 """Robot names known to :func:`dbnimit.robots.load` (besides ``point`` and URDF paths)."""
 
 EFFECTOR = "effector"
-"""Reserved object name: a relation to the effector's own pose at a fixed time (its start)."""
+"""Reserved object name: a relation (``reference: initial``) to the effector's own start pose."""
 
 REPRODUCTION_METHODS = ("batch", "incremental", "greedy", "astar", "fusion")
 ALIGNMENT_METHODS = ("dtw", "ddtw", "none")
@@ -310,8 +310,8 @@ def _parse_relations(ctx: _Ctx, value: Any, objects: tuple[ObjectSpec, ...]) -> 
             ref = _choice(ctx, ref, f"{key}.reference", ("live", "initial"))
         else:
             ref = _number(ctx, ref, f"{key}.reference", positive=True, allow_zero=True)
-        if obj == EFFECTOR and ref == "live":
-            raise ctx.fail(f"{key}.reference", f"'initial' or seconds for the {EFFECTOR!r} (its own live pose is no relation)", ref)
+        if obj == EFFECTOR and ref != "initial":
+            raise ctx.fail(f"{key}.reference", f"'initial' for the {EFFECTOR!r} (a relation to its own start)", ref)
         frame = _choice(ctx, m.get("frame", "world"), f"{key}.frame", ("world", "object"))
         dims = _choice(ctx, m.get("dims", "position"), f"{key}.dims", ("position", "pose"))
         rel = RelationSpec(object=obj, reference=ref, frame=frame, dims=dims)

@@ -2,12 +2,12 @@
 
 Modules: :mod:`.regression` (Nadaraya–Watson kernel regression, optional GP), :mod:`.relations`
 (task-space relations, local frames, rotation tangent space), :mod:`.joints` (circular
-statistics), :mod:`.skill` (the Skill and its file format), :mod:`.learn` (the pipeline).
+statistics), :mod:`.skill` (the Skill and its file format), :mod:`.pipeline` (align, then learn).
 """
 
 from __future__ import annotations
 
-from .learn import learn
+from .pipeline import learn
 from .skill import JointConstraint, ObjectStatistics, RelationConstraint, Skill
 
 __all__ = ["learn", "Skill", "RelationConstraint", "JointConstraint", "ObjectStatistics"]

@@ -1,0 +1,87 @@
+"""Point-mode reproduction by fusion: the product of the relations' Gaussians per time step.
+
+Each learned relation, placed at its reference pose in the new scene, predicts where the effector
+should be: mean p_obj + μ (world frame) or p_obj + R_obj μ (object frame), covariance
+Σ_world = R Σ_local Rᵀ. Their product (information form: Λ = Σ Λ_i, η = Σ Λ_i μ_i) is the
+fused Gaussian — the reproduction of thesis §5.4.1 without kinematics (a free point effector),
+as Calinon & Billard combine constraints. Only position parts are fused; orientation parts of
+``dims: pose`` relations are ignored here.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .errors import SceneError
+from .learning.relations import rotation_matrices
+from .learning.skill import RelationConstraint, Skill
+from .scene import Scene
+
+__all__ = ["Fused", "fuse", "relation_gaussian", "product_of_gaussians"]
+
+
+@dataclass(frozen=True, eq=False)
+class Fused:
+    """The fused effector distribution: time ``t`` (L,) s, ``mean`` (L, dim), ``cov`` (L, dim, dim)."""
+
+    t: np.ndarray
+    mean: np.ndarray
+    cov: np.ndarray
+
+
+def relation_gaussian(
+    rel: RelationConstraint, scene: Scene, seconds: np.ndarray, duration: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """The effector mean (L, dim) and precision (L, dim, dim) one relation predicts in ``scene``.
+
+    Object frame: mean p_obj + R μ, precision R diag(1/σ²) Rᵀ; world frame: p_obj + μ,
+    diag(1/σ²). Infinite variance gives zero precision (no information).
+    """
+    ref = scene.reference_pose(rel.spec, seconds, duration)
+    p_ref = np.asarray(ref.position, dtype=float)
+    mu, var = rel.position_mean, rel.position_var
+    info_local = np.where(np.isinf(var), 0.0, 1.0 / np.where(np.isinf(var), 1.0, var))
+    if rel.frame == "object":
+        R = rotation_matrices(ref)
+        mean = p_ref + np.einsum("tij,tj->ti", R, mu)
+        precision = np.einsum("tij,tj,tkj->tik", R, info_local, R)
+    else:
+        mean = p_ref + mu
+        precision = np.einsum("tj,jk->tjk", info_local, np.eye(rel.dim))
+    return mean, precision
+
+
+def product_of_gaussians(means: list[np.ndarray], precisions: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+    """Product of Gaussians per time step in information form: mean (L, d) and covariance (L, d, d).
+
+    Λ = Σ_i Λ_i, μ = Λ⁻¹ Σ_i Λ_i μ_i. A step where Λ is singular (no information in some direction)
+    is a SceneError naming the step.
+    """
+    Lam = np.sum(precisions, axis=0)
+    eta = np.sum([np.einsum("tij,tj->ti", P, m) for P, m in zip(precisions, means)], axis=0)
+    eig = np.linalg.eigvalsh(Lam)
+    scale = np.maximum(eig[:, -1], np.finfo(float).tiny)
+    bad = np.flatnonzero(eig[:, 0] <= 1e-12 * scale)
+    if bad.size:
+        raise SceneError(f"fusion: no constraint fixes the effector in every direction at step {bad[0]}")
+    cov = np.linalg.inv(Lam)
+    cov = 0.5 * (cov + np.swapaxes(cov, 1, 2))
+    return np.einsum("tij,tj->ti", cov, eta), cov
+
+
+def fuse(skill: Skill, scene: Scene) -> Fused:
+    """Reproduce a point-mode skill in ``scene`` by fusing all its relations (product of Gaussians)."""
+    if not isinstance(skill, Skill):
+        raise SceneError(f"fuse: expected a dbnimit.Skill, got {type(skill).__name__}")
+    if not isinstance(scene, Scene):
+        raise SceneError(f"fuse: expected a dbnimit.Scene, got {type(scene).__name__}")
+    if not skill.relations:
+        raise SceneError(f"fusion: skill {skill.task.name!r} has no task-space relation to fuse")
+    scene.require([r.object for r in skill.relations if r.object in skill.task.object_names],
+                  dim=skill.dim, what=f"skill {skill.task.name!r}")
+    seconds = skill.seconds
+    gaussians = [relation_gaussian(r, scene, seconds, skill.duration) for r in skill.relations]
+    mean, cov = product_of_gaussians([g[0] for g in gaussians], [g[1] for g in gaussians])
+    return Fused(t=seconds, mean=mean, cov=cov)
