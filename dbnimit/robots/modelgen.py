@@ -165,7 +165,7 @@ def hal_spec() -> RobotSpec:
 
 # ---------------------------------------------------------------------------- URDF writing
 def _fmt(values) -> str:
-    return " ".join(f"{float(v):.6g}" for v in values)
+    return " ".join(f"{float(v):.12g}" for v in values)
 
 
 def _inertia(mass: float, shapes: tuple[Box | Cylinder, ...]) -> tuple[np.ndarray, np.ndarray]:

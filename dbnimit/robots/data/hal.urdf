@@ -5,7 +5,7 @@
     <inertial>
       <origin xyz="0 0.24 0.775" rpy="0 0 0" />
       <mass value="30" />
-      <inertia ixx="1.38025" ixy="0" ixz="0" iyy="1.20025" iyz="0" izz="0.468001" />
+      <inertia ixx="1.380251" ixy="0" ixz="0" iyy="1.200251" iyz="0" izz="0.468001" />
     </inertial>
     <visual>
       <origin xyz="0 0.24 0.775" rpy="0 0 0" />
@@ -45,7 +45,7 @@
       <inertia ixx="0.002501" ixy="0" ixz="0" iyy="0.016251" iyz="0" izz="0.016251" />
     </inertial>
     <visual>
-      <origin xyz="0.15 0 0" rpy="0 1.5708 0" />
+      <origin xyz="0.15 0 0" rpy="0 1.57079632679 0" />
       <geometry>
         <cylinder radius="0.05" length="0.3" />
       </geometry>
@@ -54,7 +54,7 @@
       </material>
     </visual>
     <collision>
-      <origin xyz="0.15 0 0" rpy="0 1.5708 0" />
+      <origin xyz="0.15 0 0" rpy="0 1.57079632679 0" />
       <geometry>
         <cylinder radius="0.05" length="0.3" />
       </geometry>
@@ -76,12 +76,12 @@
   </link>
   <link name="forearm">
     <inertial>
-      <origin xyz="0.184961 0 0" rpy="0 0 0" />
+      <origin xyz="0.184960850318 0 0" rpy="0 0 0" />
       <mass value="1.6" />
-      <inertia ixx="0.00125869" ixy="0" ixz="0" iyy="0.0225841" iyz="0" izz="0.0228518" />
+      <inertia ixx="0.00125868898593" ixy="0" ixz="0" iyy="0.022584089332" iyz="0" izz="0.0228518215009" />
     </inertial>
     <visual>
-      <origin xyz="0.125 0 0" rpy="0 1.5708 0" />
+      <origin xyz="0.125 0 0" rpy="0 1.57079632679 0" />
       <geometry>
         <cylinder radius="0.04" length="0.25" />
       </geometry>
@@ -90,7 +90,7 @@
       </material>
     </visual>
     <collision>
-      <origin xyz="0.125 0 0" rpy="0 1.5708 0" />
+      <origin xyz="0.125 0 0" rpy="0 1.57079632679 0" />
       <geometry>
         <cylinder radius="0.04" length="0.25" />
       </geometry>
@@ -122,42 +122,42 @@
     <child link="shoulder_z_link" />
     <origin xyz="0 0 0" rpy="0 0 0" />
     <axis xyz="0 0 1" />
-    <limit lower="-3.14159" upper="3.14159" velocity="5" effort="60" />
+    <limit lower="-3.14159265359" upper="3.14159265359" velocity="5" effort="60" />
   </joint>
   <joint name="shoulder_y" type="revolute">
     <parent link="shoulder_z_link" />
     <child link="shoulder_y_link" />
     <origin xyz="0 0 0" rpy="0 0 0" />
     <axis xyz="0 1 0" />
-    <limit lower="-1.5708" upper="1.5708" velocity="5" effort="60" />
+    <limit lower="-1.57079632679" upper="1.57079632679" velocity="5" effort="60" />
   </joint>
   <joint name="shoulder_x" type="revolute">
     <parent link="shoulder_y_link" />
     <child link="upper_arm" />
     <origin xyz="0 0 0" rpy="0 0 0" />
     <axis xyz="1 0 0" />
-    <limit lower="-3.14159" upper="3.14159" velocity="5" effort="60" />
+    <limit lower="-3.14159265359" upper="3.14159265359" velocity="5" effort="60" />
   </joint>
   <joint name="elbow_z" type="revolute">
     <parent link="upper_arm" />
     <child link="elbow_z_link" />
     <origin xyz="0.3 0 0" rpy="0 0 0" />
     <axis xyz="0 0 1" />
-    <limit lower="-3.14159" upper="3.14159" velocity="5" effort="60" />
+    <limit lower="-3.14159265359" upper="3.14159265359" velocity="5" effort="60" />
   </joint>
   <joint name="elbow_y" type="revolute">
     <parent link="elbow_z_link" />
     <child link="elbow_y_link" />
     <origin xyz="0 0 0" rpy="0 0 0" />
     <axis xyz="0 1 0" />
-    <limit lower="-1.5708" upper="1.5708" velocity="5" effort="60" />
+    <limit lower="-1.57079632679" upper="1.57079632679" velocity="5" effort="60" />
   </joint>
   <joint name="elbow_x" type="revolute">
     <parent link="elbow_y_link" />
     <child link="forearm" />
     <origin xyz="0 0 0" rpy="0 0 0" />
     <axis xyz="1 0 0" />
-    <limit lower="-3.14159" upper="3.14159" velocity="5" effort="60" />
+    <limit lower="-3.14159265359" upper="3.14159265359" velocity="5" effort="60" />
   </joint>
   <joint name="tcp_joint" type="fixed">
     <parent link="forearm" />

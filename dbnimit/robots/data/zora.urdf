@@ -5,7 +5,7 @@
     <inertial>
       <origin xyz="0 0 0.4" rpy="0 0 0" />
       <mass value="100" />
-      <inertia ixx="7.41667" ixy="0" ixz="0" iyy="7.41667" iyz="0" izz="4.16667" />
+      <inertia ixx="7.41666766667" ixy="0" ixz="0" iyy="7.41666766667" iyz="0" izz="4.16666766667" />
     </inertial>
     <visual>
       <origin xyz="0 0 0.4" rpy="0 0 0" />
@@ -27,7 +27,7 @@
     <inertial>
       <origin xyz="0 0 0.05" rpy="0 0 0" />
       <mass value="1.7" />
-      <inertia ixx="0.00177183" ixy="0" ixz="0" iyy="0.00177183" iyz="0" izz="0.000709333" />
+      <inertia ixx="0.00177183333333" ixy="0" ixz="0" iyy="0.00177183333333" iyz="0" izz="0.000709333333333" />
     </inertial>
     <visual>
       <origin xyz="0 0 0.05" rpy="0 0 0" />
@@ -49,7 +49,7 @@
     <inertial>
       <origin xyz="0 0 0.05" rpy="0 0 0" />
       <mass value="1.85" />
-      <inertia ixx="0.00192808" ixy="0" ixz="0" iyy="0.00192808" iyz="0" izz="0.000771833" />
+      <inertia ixx="0.00192808333333" ixy="0" ixz="0" iyy="0.00192808333333" iyz="0" izz="0.000771833333333" />
     </inertial>
     <visual>
       <origin xyz="0 0 0.05" rpy="0 0 0" />
@@ -71,7 +71,7 @@
     <inertial>
       <origin xyz="0 0 0.05" rpy="0 0 0" />
       <mass value="1.85" />
-      <inertia ixx="0.00192808" ixy="0" ixz="0" iyy="0.00192808" iyz="0" izz="0.000771833" />
+      <inertia ixx="0.00192808333333" ixy="0" ixz="0" iyy="0.00192808333333" iyz="0" izz="0.000771833333333" />
     </inertial>
     <visual>
       <origin xyz="0 0 0.05" rpy="0 0 0" />
@@ -93,7 +93,7 @@
     <inertial>
       <origin xyz="0 0 0.125" rpy="0 0 0" />
       <mass value="2.075" />
-      <inertia ixx="0.0112406" ixy="0" ixz="0" iyy="0.0112406" iyz="0" izz="0.000865583" />
+      <inertia ixx="0.0112405833333" ixy="0" ixz="0" iyy="0.0112405833333" iyz="0" izz="0.000865583333333" />
     </inertial>
     <visual>
       <origin xyz="0 0 0.125" rpy="0 0 0" />
@@ -115,7 +115,7 @@
     <inertial>
       <origin xyz="0 0 0.125" rpy="0 0 0" />
       <mass value="2.075" />
-      <inertia ixx="0.0112406" ixy="0" ixz="0" iyy="0.0112406" iyz="0" izz="0.000865583" />
+      <inertia ixx="0.0112405833333" ixy="0" ixz="0" iyy="0.0112405833333" iyz="0" izz="0.000865583333333" />
     </inertial>
     <visual>
       <origin xyz="0 0 0.125" rpy="0 0 0" />
@@ -137,7 +137,7 @@
     <inertial>
       <origin xyz="0 0 0.04" rpy="0 0 0" />
       <mass value="1.82" />
-      <inertia ixx="0.00135083" ixy="0" ixz="0" iyy="0.00135083" iyz="0" izz="0.000759333" />
+      <inertia ixx="0.00135083333333" ixy="0" ixz="0" iyy="0.00135083333333" iyz="0" izz="0.000759333333333" />
     </inertial>
     <visual>
       <origin xyz="0 0 0.04" rpy="0 0 0" />
@@ -157,9 +157,9 @@
   </link>
   <link name="link6">
     <inertial>
-      <origin xyz="0 0 0.0468182" rpy="0 0 0" />
+      <origin xyz="0 0 0.0468181818182" rpy="0 0 0" />
       <mass value="2.1" />
-      <inertia ixx="0.00155633" ixy="0" ixz="0" iyy="0.00227224" iyz="0" izz="0.00159191" />
+      <inertia ixx="0.00155633057851" ixy="0" ixz="0" iyy="0.00227223966942" iyz="0" izz="0.00159190909091" />
     </inertial>
     <visual>
       <origin xyz="0 0 0.025" rpy="0 0 0" />
@@ -196,7 +196,7 @@
     <inertial>
       <origin xyz="0 0 0.03" rpy="0 0 0" />
       <mass value="0.05" />
-      <inertia ixx="1.975e-05" ixy="0" ixz="0" iyy="1.64167e-05" iyz="0" izz="5.16667e-06" />
+      <inertia ixx="1.975e-05" ixy="0" ixz="0" iyy="1.64166666667e-05" iyz="0" izz="5.16666666667e-06" />
     </inertial>
     <visual>
       <origin xyz="0 0 0.03" rpy="0 0 0" />
@@ -218,7 +218,7 @@
     <inertial>
       <origin xyz="0 0 0.03" rpy="0 0 0" />
       <mass value="0.05" />
-      <inertia ixx="1.975e-05" ixy="0" ixz="0" iyy="1.64167e-05" iyz="0" izz="5.16667e-06" />
+      <inertia ixx="1.975e-05" ixy="0" ixz="0" iyy="1.64166666667e-05" iyz="0" izz="5.16666666667e-06" />
     </inertial>
     <visual>
       <origin xyz="0 0 0.03" rpy="0 0 0" />
@@ -247,42 +247,42 @@
     <child link="link1" />
     <origin xyz="0 0 0.1" rpy="0 0 0" />
     <axis xyz="0 0 1" />
-    <limit lower="-3.14159" upper="3.14159" velocity="2.61799" effort="46" />
+    <limit lower="-3.14159265359" upper="3.14159265359" velocity="2.61799387799" effort="46" />
   </joint>
   <joint name="joint2" type="revolute">
     <parent link="link1" />
     <child link="link2" />
     <origin xyz="0 0 0.1" rpy="0 0 0" />
     <axis xyz="1 0 0" />
-    <limit lower="-3.14159" upper="3.14159" velocity="2.61799" effort="46" />
+    <limit lower="-3.14159265359" upper="3.14159265359" velocity="2.61799387799" effort="46" />
   </joint>
   <joint name="joint3" type="revolute">
     <parent link="link2" />
     <child link="link3" />
     <origin xyz="0 0 0.1" rpy="0 0 0" />
     <axis xyz="0 1 0" />
-    <limit lower="-3.14159" upper="3.14159" velocity="2.61799" effort="46" />
+    <limit lower="-3.14159265359" upper="3.14159265359" velocity="2.61799387799" effort="46" />
   </joint>
   <joint name="joint4" type="revolute">
     <parent link="link3" />
     <child link="link4" />
     <origin xyz="0 0 0.25" rpy="0 0 0" />
     <axis xyz="1 0 0" />
-    <limit lower="-3.14159" upper="3.14159" velocity="2.61799" effort="46" />
+    <limit lower="-3.14159265359" upper="3.14159265359" velocity="2.61799387799" effort="46" />
   </joint>
   <joint name="joint5" type="revolute">
     <parent link="link4" />
     <child link="link5" />
     <origin xyz="0 0 0.25" rpy="0 0 0" />
     <axis xyz="0 1 0" />
-    <limit lower="-3.14159" upper="3.14159" velocity="2.61799" effort="46" />
+    <limit lower="-3.14159265359" upper="3.14159265359" velocity="2.61799387799" effort="46" />
   </joint>
   <joint name="joint6" type="revolute">
     <parent link="link5" />
     <child link="link6" />
     <origin xyz="0 0 0.08" rpy="0 0 0" />
     <axis xyz="0 0 1" />
-    <limit lower="-3.14159" upper="3.14159" velocity="2.61799" effort="46" />
+    <limit lower="-3.14159265359" upper="3.14159265359" velocity="2.61799387799" effort="46" />
   </joint>
   <joint name="finger_left_joint" type="prismatic">
     <parent link="link6" />
