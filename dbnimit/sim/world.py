@@ -226,16 +226,18 @@ class World:
         self.set_joint_positions(np.clip(np.zeros(len(self.joint_indices)), chain.lower, chain.upper))
 
     def _setup_gripper(self, joints: dict, gripper: dict | None, urdf: Path) -> None:
-        """Finger joints = movable joints outside the chain; open at the upper limit, closed at the lower
-        (override with ``gripper={joint: (open, closed)}``)."""
+        """Finger joints = movable joints outside the chain. Unless ``gripper={joint: (open, closed)}``
+        says otherwise, the end of the joint range that spreads the finger links farther apart is
+        "open" (URDFs differ: the Panda opens at its upper limits, Zora at its lower ones)."""
         movable = {self._pb.JOINT_REVOLUTE, self._pb.JOINT_PRISMATIC}
         chain_joints = set(self.chain.joint_names)
         if gripper is None:
-            gripper = {
-                name: (upper, lower)
+            fingers = {
+                name: (lower, upper)
                 for name, (_, jtype, lower, upper, _) in joints.items()
                 if jtype in movable and name not in chain_joints and lower < upper
             }
+            gripper = self._orient_finger_ranges(joints, fingers)
         unknown = [name for name in gripper if name not in joints]
         if unknown:
             raise RobotModelError(f"{urdf}: gripper joints {unknown} not found in the URDF")
@@ -244,9 +246,29 @@ class World:
         self._finger_open = np.array([gripper[name][0] for name in gripper], dtype=float)
         self._finger_closed = np.array([gripper[name][1] for name in gripper], dtype=float)
         self._finger_forces = [joints[name][4] if joints[name][4] > 0 else 20.0 for name in gripper]
-        for index, value in zip(self._finger_indices, self._finger_open):
-            self.client.resetJointState(self.robot_id, index, float(value))
+        self._reset_fingers(self._finger_open)
         self._command_fingers(self._finger_open)
+
+    def _reset_fingers(self, values: np.ndarray) -> None:
+        for index, value in zip(self._finger_indices, values):
+            self.client.resetJointState(self.robot_id, index, float(value), 0.0)
+
+    def _finger_spread(self, indices: list[int], values: np.ndarray) -> float:
+        """Sum of pairwise distances between the finger link frames (and the tip) at finger positions ``values``."""
+        for index, value in zip(indices, values):
+            self.client.resetJointState(self.robot_id, index, float(value), 0.0)
+        links = list(indices) + [self.tip_index]
+        pts = np.array([self.client.getLinkState(self.robot_id, i, computeForwardKinematics=True)[4] for i in links])
+        return float(np.sum(np.linalg.norm(pts[:, None] - pts[None], axis=-1)))
+
+    def _orient_finger_ranges(self, joints: dict, ranges: dict[str, tuple[float, float]]) -> dict[str, tuple[float, float]]:
+        if not ranges:
+            return {}
+        indices = [joints[name][0] for name in ranges]
+        lower = np.array([r[0] for r in ranges.values()])
+        upper = np.array([r[1] for r in ranges.values()])
+        upper_opens = self._finger_spread(indices, upper) >= self._finger_spread(indices, lower)
+        return {name: ((hi, lo) if upper_opens else (lo, hi)) for name, (lo, hi) in ranges.items()}
 
     def _require_robot(self) -> None:
         if self.chain is None:
@@ -450,7 +472,7 @@ class World:
         **geometry,
     ) -> int:
         p = self.client
-        position, quat = _as_pose(field, pose)
+        position, quat = _as_pose(f"{field} pose", pose)
         if not (np.isfinite(mass) and mass >= 0):
             raise ConfigError(f"{field} mass: expected a non-negative mass in kg (0 = static), got {mass}")
         collision = p.createCollisionShape(shape, **geometry)
@@ -579,16 +601,23 @@ class World:
         """Name of the object attached to the gripper, or None."""
         return self._held[0] if self._held else None
 
-    def _move_fingers(self, target: np.ndarray, steps: int) -> None:
+    def _move_fingers(self, target: np.ndarray, max_steps: int) -> None:
+        """Command the fingers to ``target`` and step until they stop moving (or ``max_steps`` steps)."""
         self._command_fingers(target)
-        self.step(steps)
+        previous = self.gripper_positions()
+        for k in range(0, int(max_steps), 10):
+            self.step(min(10, int(max_steps) - k))
+            current = self.gripper_positions()
+            if np.max(np.abs(current - previous)) < 1e-5:
+                break
+            previous = current
 
-    def open_gripper(self, steps: int = 120) -> None:
-        """Open the fingers (their upper limits unless configured otherwise), stepping ``steps`` times."""
+    def open_gripper(self, steps: int = 480) -> None:
+        """Open the fingers, stepping until they stop (at most ``steps`` physics steps)."""
         self._require_robot()
         self._move_fingers(self._finger_open, steps)
 
-    def grasp(self, object_name: str, tolerance: float = 0.005, steps: int = 120) -> bool:
+    def grasp(self, object_name: str, tolerance: float = 0.005, steps: int = 480) -> bool:
         """Close the fingers on ``object_name``; if every finger is then within ``tolerance`` (m) of it,
         attach it to the tip link with a fixed constraint keeping the current relative pose and return
         True. Otherwise reopen the fingers and return False (nothing attached)."""
@@ -630,7 +659,7 @@ class World:
         self._held = (object_name, constraint)
         return True
 
-    def release(self, steps: int = 120) -> str | None:
+    def release(self, steps: int = 480) -> str | None:
         """Detach the held object (if any) and open the fingers; returns the released object's name."""
         self._require_robot()
         name = None
