@@ -131,10 +131,10 @@ class MarkerNoiseModel:
     (docs/benchmarks.md, "Perception").
     """
 
-    position_a: float = 2.0e-4
-    position_b: float = 2.0e-6
-    rotation_a: float = 3.0e-3
-    rotation_b: float = 1.0e-5
+    position_a: float = 0.0
+    position_b: float = 1.37e-5
+    rotation_a: float = 0.0
+    rotation_b: float = 1.07e-4
     reference_length: float = 0.05
     cos_min: float = 0.2
 

@@ -74,6 +74,8 @@ class CompoundObservation:
     sigma_position: float       # m
     sigma_rotation: float       # rad
     marker_ids: tuple[int, ...]
+    alternative_position: np.ndarray | None = None  # the planar-ambiguity twin of a single-marker estimate
+    alternative_quat: np.ndarray | None = None
 
     @property
     def world_T_compound(self) -> np.ndarray:
@@ -104,6 +106,9 @@ def observe_compound(compound: Compound, detections: Iterable[MarkerDetection],
     ``weighting="noise"`` weights each marker by its inverse variance from the noise model
     (distance and viewing angle); ``"visibility"`` by the thesis's visibility (cosine of the viewing
     angle). Fused sigmas combine the markers' as independent estimates: 1 / sqrt(sum 1 / sigma^2).
+    With several markers each one's IPPE flip ambiguity is resolved by agreement with the least
+    ambiguous marker; a single-marker observation carries the other solution as its alternative
+    (the tracker picks whichever fits the motion).
     """
     if weighting not in ("noise", "visibility"):
         raise ConfigError(f"weighting {weighting!r}: expected 'noise' or 'visibility'")
@@ -111,9 +116,23 @@ def observe_compound(compound: Compound, detections: Iterable[MarkerDetection],
     own = [d for d in detections if d.marker_id in compound.compound_T_markers]
     if not own:
         return None
-    positions, quats, sig_p, sig_r, vis = [], [], [], [], []
+    candidates = []  # per marker: the compound pose from its best and (if any) its alternative IPPE solution
     for det in own:
-        world_T_compound = det.world_T_marker @ invert_transform(compound.compound_T_markers[det.marker_id])
+        marker_T_compound = invert_transform(compound.compound_T_markers[det.marker_id])
+        options = [det.world_T_marker @ marker_T_compound]
+        if det.alternative_world_T_marker is not None:
+            options.append(det.alternative_world_T_marker @ marker_T_compound)
+        candidates.append(options)
+    if len(own) > 1:
+        # resolve each marker's flip ambiguity by agreement with the least ambiguous marker
+        ref = int(np.argmin([d.ambiguity for d in own]))
+        R_ref = Rotation.from_matrix(candidates[ref][0][:3, :3])
+        chosen = [min(opts, key=lambda T: (R_ref.inv() * Rotation.from_matrix(T[:3, :3])).magnitude())
+                  for opts in candidates]
+    else:
+        chosen = [candidates[0][0]]
+    positions, quats, sig_p, sig_r, vis = [], [], [], [], []
+    for det, world_T_compound in zip(own, chosen):
         p, q = matrix_to_pose(world_T_compound)
         sp, sr = noise.sigmas(det.distance, det.cos_angle, det.marker_length)
         positions.append(p)
@@ -127,7 +146,11 @@ def observe_compound(compound: Compound, detections: Iterable[MarkerDetection],
     else:
         wp = wr = np.array(vis)
     p, q = fuse_poses(np.array(positions), np.array(quats), wp, wr)
+    alt_p = alt_q = None
+    if len(own) == 1 and len(candidates[0]) > 1:
+        alt_p, alt_q = matrix_to_pose(candidates[0][1])
     return CompoundObservation(name=compound.name, position=p, quat=q,
                                sigma_position=float(1.0 / np.sqrt(np.sum(1.0 / sig_p**2))),
                                sigma_rotation=float(1.0 / np.sqrt(np.sum(1.0 / sig_r**2))),
-                               marker_ids=tuple(d.marker_id for d in own))
+                               marker_ids=tuple(d.marker_id for d in own),
+                               alternative_position=alt_p, alternative_quat=alt_q)

@@ -78,6 +78,8 @@ class MarkerDetection:
     cos_angle: float             # cosine of the angle between the marker normal and the marker->camera ray
     reprojection_error: float    # px, RMS over the four corners
     marker_length: float         # m
+    alternative_world_T_marker: np.ndarray | None = None  # the other IPPE solution (planar pose ambiguity)
+    ambiguity: float = 0.0       # reprojection error of the best / the other solution: near 1 = cannot tell them apart
 
     @property
     def visibility(self) -> float:
@@ -135,20 +137,30 @@ class MarkerDetector:
               world_T_camera: np.ndarray) -> MarkerDetection | None:
         obj = marker_corner_points(length)
         K, dist = self.intrinsics.K, self.intrinsics.dist
-        ok, rvec, tvec = cv2.solvePnP(obj, corners, K, dist, flags=cv2.SOLVEPNP_IPPE_SQUARE)
-        if not ok:
+        # IPPE gives both poses a planar square can have; the second explains the image almost as well
+        # when the marker is seen nearly frontally (the well-known flip ambiguity)
+        n, rvecs, tvecs, errors = cv2.solvePnPGeneric(obj, corners, K, dist, flags=cv2.SOLVEPNP_IPPE_SQUARE)
+        if n < 1:
             return None
-        projected, _ = cv2.projectPoints(obj, rvec, tvec, K, dist)
-        reproj = float(np.sqrt(np.mean(np.sum((projected.reshape(4, 2) - corners) ** 2, axis=1))))
-        camera_T_marker = np.eye(4)
-        camera_T_marker[:3, :3] = cv2.Rodrigues(rvec)[0]
-        camera_T_marker[:3, 3] = tvec.ravel()
+        poses = []
+        for rvec, tvec in zip(rvecs, tvecs):
+            T = np.eye(4)
+            T[:3, :3] = cv2.Rodrigues(rvec)[0]
+            T[:3, 3] = np.asarray(tvec).ravel()
+            poses.append(T)
+        errors = np.asarray(errors, float).ravel()
+        camera_T_marker = poses[0]
         t = camera_T_marker[:3, 3]
         distance = float(np.linalg.norm(t))
         cos_angle = float(camera_T_marker[:3, 2] @ (-t / distance))
+        alternative, ambiguity = None, 0.0
+        if n > 1 and poses[1][2, 3] > 0:
+            alternative = world_T_camera @ poses[1]
+            ambiguity = float(errors[0] / errors[1]) if errors[1] > 0 else 1.0
         return MarkerDetection(marker_id=marker_id, corners=corners, camera_T_marker=camera_T_marker,
                                world_T_marker=world_T_camera @ camera_T_marker, distance=distance,
-                               cos_angle=cos_angle, reprojection_error=reproj, marker_length=length)
+                               cos_angle=cos_angle, reprojection_error=float(errors[0]), marker_length=length,
+                               alternative_world_T_marker=alternative, ambiguity=ambiguity)
 
 
 def _to_gray(image: np.ndarray, source: str | None) -> np.ndarray:

@@ -7,15 +7,19 @@ supersampling then area-downsampled so edges are anti-aliased like a real sensor
 
 from __future__ import annotations
 
-from typing import Sequence
+from typing import TYPE_CHECKING, Sequence
 
 import cv2
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from .camera_model import CameraIntrinsics
 from .markers import generate_marker_image
 
-__all__ = ["look_at", "render_markers"]
+if TYPE_CHECKING:
+    from .compounds import Compound
+
+__all__ = ["look_at", "render_markers", "render_compounds", "hal_compound_poses"]
 
 
 def look_at(camera_position: np.ndarray, target: np.ndarray, up: np.ndarray = (0.0, 0.0, 1.0)) -> np.ndarray:
@@ -74,3 +78,44 @@ def render_markers(intrinsics: CameraIntrinsics, camera_T_markers: Sequence[np.n
         rng = np.random.default_rng() if rng is None else rng
         image = image + rng.normal(0.0, noise_std, image.shape)
     return np.clip(np.rint(image), 0, 255).astype(np.uint8)
+
+
+def render_compounds(intrinsics: CameraIntrinsics, world_T_camera: np.ndarray,
+                     placed: Sequence[tuple["Compound", np.ndarray]], dictionary: cv2.aruco.Dictionary,
+                     default_length: float = 0.05, **options) -> np.ndarray:
+    """Image of compounds placed at ``world_T_compound`` poses, seen from ``world_T_camera`` (see :func:`render_markers`)."""
+    camera_T_world = np.linalg.inv(np.asarray(world_T_camera, float))
+    poses, ids, lengths = [], [], []
+    for compound, world_T_compound in placed:
+        for marker_id, compound_T_marker in compound.compound_T_markers.items():
+            poses.append(camera_T_world @ world_T_compound @ compound_T_marker)
+            ids.append(marker_id)
+            lengths.append(compound.marker_lengths.get(marker_id, default_length))
+    return render_markers(intrinsics, poses, ids, dictionary, lengths, **options)
+
+
+def hal_compound_poses(q: np.ndarray, world_T_shoulder: np.ndarray, upper_length: float = 0.30,
+                       fore_length: float = 0.35) -> dict[str, np.ndarray]:
+    """World poses (T, 4, 4) of the upper-arm, forearm and hand compounds of a HAL arm at joint angles (T, 6).
+
+    Segments extend along their frame's +x; the upper-arm and forearm compounds sit at the middle
+    of their segment, the hand compound at the forearm's tip with the forearm's orientation.
+    """
+    from .hal_joints import hal_segment_rotations
+
+    q = np.atleast_2d(np.asarray(q, float))
+    world_T_shoulder = np.asarray(world_T_shoulder, float)
+    torso = Rotation.from_matrix(np.broadcast_to(world_T_shoulder[:3, :3], (q.shape[0], 3, 3)))
+    R_upper, R_fore = hal_segment_rotations(q, torso)
+    Ru, Rf = R_upper.as_matrix(), R_fore.as_matrix()
+    shoulder = world_T_shoulder[:3, 3]
+    elbow = shoulder + upper_length * Ru[:, :, 0]
+    out = {}
+    for name, R, p in (("upper_arm", Ru, shoulder + 0.5 * upper_length * Ru[:, :, 0]),
+                       ("forearm", Rf, elbow + 0.5 * fore_length * Rf[:, :, 0]),
+                       ("hand", Rf, elbow + fore_length * Rf[:, :, 0])):
+        T = np.tile(np.eye(4), (q.shape[0], 1, 1))
+        T[:, :3, :3] = R
+        T[:, :3, 3] = p
+        out[name] = T
+    return out

@@ -34,6 +34,7 @@ class TrackerSettings:
     acceleration_noise: float = 0.5          # q_a: spectral density of the white linear acceleration (m^2/s^3)
     angular_acceleration_noise: float = 2.0  # q_alpha: same for the angular acceleration (rad^2/s^3)
     gate_chi2: float | None = 40.0           # reject a measurement whose squared Mahalanobis innovation exceeds this
+    reset_after: int = 3                     # after this many rejections in a row, restart the track at the measurement
     smooth: bool = True                      # run the RTS backward pass (offline recordings); False = causal filter
     initial_velocity_std: float = 1.0        # m/s
     initial_angular_velocity_std: float = 3.0  # rad/s
@@ -112,10 +113,16 @@ _H[3:6, 6:9] = _I3
 
 
 def track_poses(t: np.ndarray, positions: np.ndarray, quats: np.ndarray, sigma_position: np.ndarray | float,
-                sigma_rotation: np.ndarray | float, settings: TrackerSettings | None = None) -> TrackedPoses:
+                sigma_rotation: np.ndarray | float, settings: TrackerSettings | None = None,
+                alternative_positions: np.ndarray | None = None,
+                alternative_quats: np.ndarray | None = None) -> TrackedPoses:
     """Filter (and by default smooth) a pose trajectory with gaps; rows of NaN mark frames without a measurement.
 
     ``positions`` (T, 3), ``quats`` (T, 4) xyzw, per-frame per-axis measurement sigmas (T,) or scalars.
+    Optional alternatives (same shapes, NaN where none) are second hypotheses of a measurement (a
+    marker's planar flip ambiguity): the one with the smaller Mahalanobis innovation is used.
+    Measurements failing the chi-square gate are skipped; after ``reset_after`` in a row the track
+    restarts at the measurement (a wrong start cannot lock the track out).
     Returns poses for every frame: measured frames stabilised, gaps filled.
     """
     s = TrackerSettings() if settings is None else settings
@@ -131,14 +138,23 @@ def track_poses(t: np.ndarray, positions: np.ndarray, quats: np.ndarray, sigma_p
     sig_p = np.broadcast_to(np.asarray(sigma_position, float), (T,))
     sig_r = np.broadcast_to(np.asarray(sigma_rotation, float), (T,))
     has = np.all(np.isfinite(positions), axis=1) & np.all(np.isfinite(quats), axis=1)
+    alt_p = np.full((T, 3), np.nan) if alternative_positions is None else np.asarray(alternative_positions, float)
+    alt_q = np.full((T, 4), np.nan) if alternative_quats is None else np.asarray(alternative_quats, float)
+    if alt_p.shape != (T, 3) or alt_q.shape != (T, 4):
+        raise DataError(f"track_poses: expected alternatives (T, 3) and (T, 4), got {alt_p.shape}, {alt_q.shape}")
+    has_alt = has & np.all(np.isfinite(alt_p), axis=1) & np.all(np.isfinite(alt_q), axis=1)
     if not has.any():
         raise DataError("track_poses: no frame has a measurement; nothing to track")
     first = int(np.argmax(has))
     x = _State(positions[first].copy(), np.zeros(3), Rotation.from_quat(quats[first]).as_matrix(), np.zeros(3))
     # the first measurement is at least as uncertain as itself; velocities are unknown
-    P = np.diag(np.r_[np.full(3, max(sig_p[first], 1e-3) ** 2 * 1e4), np.full(3, s.initial_velocity_std**2),
-                      np.full(3, min(max(sig_r[first], 1e-3) ** 2 * 1e4, np.pi**2)),
-                      np.full(3, s.initial_angular_velocity_std**2)])
+    def initial_covariance(k: int) -> np.ndarray:
+        return np.diag(np.r_[np.full(3, max(sig_p[k], 1e-3) ** 2 * 1e4), np.full(3, s.initial_velocity_std**2),
+                             np.full(3, min(max(sig_r[k], 1e-3) ** 2 * 1e4, np.pi**2)),
+                             np.full(3, s.initial_angular_velocity_std**2)])
+
+    P = initial_covariance(first)
+    run_of_rejections = 0
     filtered, filtered_P, predicted, predicted_P, transitions = [], [], [None], [None], [None]
     measured = np.zeros(T, bool)
     rejected = np.zeros(T, bool)
@@ -149,19 +165,29 @@ def track_poses(t: np.ndarray, positions: np.ndarray, quats: np.ndarray, sigma_p
             predicted_P.append(P)
             transitions.append(F)
         if has[k]:
-            Rz = Rotation.from_quat(quats[k]).as_matrix()
-            innovation = np.concatenate([positions[k] - x.p, Rotation.from_matrix(Rz @ x.R.T).as_rotvec()])
             Rn = np.diag(np.r_[np.full(3, sig_p[k] ** 2), np.full(3, sig_r[k] ** 2)])
             S = _H @ P @ _H.T + Rn
-            mahalanobis = float(innovation @ np.linalg.solve(S, innovation))
+            hypotheses = [(positions[k], quats[k])] + ([(alt_p[k], alt_q[k])] if has_alt[k] else [])
+            scored = []
+            for p_z, q_z in hypotheses:
+                Rz = Rotation.from_quat(q_z).as_matrix()
+                innovation = np.concatenate([p_z - x.p, Rotation.from_matrix(Rz @ x.R.T).as_rotvec()])
+                scored.append((float(innovation @ np.linalg.solve(S, innovation)), innovation, p_z, Rz))
+            mahalanobis, innovation, p_z, Rz = min(scored, key=lambda item: item[0]) if k != first else scored[0]
             if s.gate_chi2 is not None and k != first and mahalanobis > s.gate_chi2:
                 rejected[k] = True
+                run_of_rejections += 1
+                if run_of_rejections >= s.reset_after:  # the track itself is wrong: restart it here
+                    x = _State(positions[k].copy(), np.zeros(3), Rotation.from_quat(quats[k]).as_matrix(), np.zeros(3))
+                    P = initial_covariance(k)
+                    run_of_rejections = 0
             else:
                 K = np.linalg.solve(S, _H @ P).T
                 x = x.plus(K @ innovation)
                 IKH = np.eye(12) - K @ _H
                 P = IKH @ P @ IKH.T + K @ Rn @ K.T
                 measured[k] = True
+                run_of_rejections = 0
         filtered.append(x)
         filtered_P.append(P)
     states, covs = filtered, filtered_P
@@ -192,11 +218,13 @@ def track_observations(t: np.ndarray, observations: Sequence[CompoundObservation
                        settings: TrackerSettings | None = None) -> TrackedPoses:
     """Track one compound through per-frame observations (``None`` where it was not seen)."""
     T = len(observations)
-    positions = np.full((T, 3), np.nan)
-    quats = np.full((T, 4), np.nan)
+    positions, alt_p = np.full((T, 3), np.nan), np.full((T, 3), np.nan)
+    quats, alt_q = np.full((T, 4), np.nan), np.full((T, 4), np.nan)
     sig_p = np.ones(T)
     sig_r = np.ones(T)
     for k, obs in enumerate(observations):
         if obs is not None:
             positions[k], quats[k], sig_p[k], sig_r[k] = obs.position, obs.quat, obs.sigma_position, obs.sigma_rotation
-    return track_poses(t, positions, quats, sig_p, sig_r, settings)
+            if obs.alternative_quat is not None:
+                alt_p[k], alt_q[k] = obs.alternative_position, obs.alternative_quat
+    return track_poses(t, positions, quats, sig_p, sig_r, settings, alt_p, alt_q)

@@ -1,0 +1,47 @@
+"""``dbnimit record``: demonstrations from camera images of ArUco markers (thesis §4.1)."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+NAME = "record"
+HELP = "Turn folders of images or videos of ArUco markers into demonstrations (effector, objects, HAL joints)."
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("sources", nargs="+", type=Path, metavar="IMAGES_OR_VIDEO",
+                        help="a folder of images (sorted by name) or a video file; one demonstration each")
+    parser.add_argument("--intrinsics", type=Path, required=True,
+                        help="camera YAML: fx, fy, cx, cy, width, height, dist, optional world_T_camera")
+    parser.add_argument("--markers", type=Path, required=True,
+                        help="marker map YAML: dictionary, marker_length, compounds, effector, optional arm")
+    parser.add_argument("-o", "--out", type=Path, required=True, help="folder the demonstrations are written to")
+    parser.add_argument("--fps", type=float, default=None,
+                        help="frame rate of image folders (default 5, as in the thesis) or override of a video's")
+    parser.add_argument("--filter-only", action="store_true",
+                        help="causal Kalman filter only (default: filter + RTS smoother)")
+    parser.add_argument("--weighting", choices=("noise", "visibility"), default="noise",
+                        help="fusion weights of a compound's markers (default: %(default)s)")
+
+
+def run(args: argparse.Namespace) -> int:
+    from ..demonstration import save_demonstrations
+    from ..perception.camera_model import load_camera
+    from ..perception.marker_map import load_marker_map
+    from ..perception.record import record
+    from ..perception.tracking import TrackerSettings
+
+    intrinsics, world_T_camera = load_camera(args.intrinsics)
+    marker_map = load_marker_map(args.markers)
+    tracker = TrackerSettings(smooth=not args.filter_only)
+    recordings = [record(src, intrinsics, marker_map, world_T_camera, fps=args.fps, tracker=tracker,
+                         weighting=args.weighting) for src in args.sources]
+    paths = save_demonstrations(args.out, [r.demonstration for r in recordings])
+    for rec, path in zip(recordings, paths):
+        seen = ", ".join(f"{n} {100 * f:.0f}%" for n, f in rec.seen_fraction().items())
+        print(f"{path}: {rec.demonstration.length} frames; seen: {seen}")
+        unseen = rec.demonstration.metadata.get("unseen_objects")
+        if unseen:
+            print(f"  warning: objects never detected (left out): {', '.join(unseen)}")
+    return 0
