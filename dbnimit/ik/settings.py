@@ -14,6 +14,9 @@ __all__ = ["IKSettings"]
 class IKSettings:
     """Every constant of :func:`dbnimit.ik.solve`; defaults were tuned on Zora (docs/benchmarks.md, "IK study").
 
+    λ, D_max and w_t carry units (m, m, m³ for position tasks) and scale with the arm's size (Zora's
+    arm is 0.8 m from shoulder to tool); retune them for much smaller or larger chains.
+
     Attributes
     ----------
     jt_alpha
@@ -32,7 +35,9 @@ class IKSettings:
     lambda_max
         λ₀ of ``dls_adaptive``: λ = λ₀(1 − w/w_t)² when w < w_t, else 0 (§3.6.3).
     manipulability_threshold
-        w_t of ``dls_adaptive``, in the units of w = sqrt(det(JJᵀ)) (m³ for a position task).
+        w_t of ``dls_adaptive``, in the units of w = sqrt(det(JJᵀ)) (m³ for a position task). Zora's
+        position-task w ranges over 0-0.115 m³ (median 0.025), so the default 0.2 keeps some damping
+        everywhere (λ ≥ 0.07 m) and full λ₀ at the stretched, singular configurations.
     orientation_weight
         Metres per radian of orientation error in a pose task: the task error is
         [p_target − p, orientation_weight · rotvec(R_target R_currentᵀ)] and the residual its norm,
@@ -49,9 +54,9 @@ class IKSettings:
     pinv_rcond: float = 1e-8
     max_target_step: float = 0.1
     max_joint_step: float = 0.5
-    dls_lambda: float = 0.1
-    lambda_max: float = 0.2
-    manipulability_threshold: float = 0.01
+    dls_lambda: float = 0.3
+    lambda_max: float = 0.4
+    manipulability_threshold: float = 0.2
     orientation_weight: float = 0.1
     nullspace_gain: float = 0.1
     rest_pose: tuple[float, ...] | None = None
