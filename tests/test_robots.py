@@ -406,4 +406,4 @@ def test_spheres_bound_pybullet_distance(loaded, name):
         checked += 1
         assert per_sphere.min() <= true + 1e-4
         assert np.min(per_sphere + pads) >= true - 1e-4
-    assert checked >= 15
+    assert checked >= 15 and collided >= 3

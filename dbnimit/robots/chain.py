@@ -1,8 +1,8 @@
 """A serial kinematic chain: forward kinematics and geometric Jacobians, vectorised over time.
 
 The chain is the path of a URDF from its root link to a tip link, with fixed joints folded into
-the constant transforms between actuated joints (thesis §3.2: the "general approach" of
-composing homogeneous link transforms, no Denavit–Hartenberg parameters). All computations
+the constant transforms between actuated joints (thesis §3.5.1, eq. 3.2: the "general approach"
+of composing homogeneous link transforms, no Denavit–Hartenberg parameters). All computations
 loop over the joints and are numpy-vectorised over a batch of configurations ``(T, n)``.
 """
 
@@ -143,7 +143,10 @@ class Chain:
             return lin, ang
         zk, ok = z[:, :k], origin[:, :k]
         lever = points[:, :, None, :] - ok[:, None, :, :]  # (T, P, k, 3)
-        rev_lin = np.cross(zk[:, None], lever)  # (T, P, k, 3)
+        zb = zk[:, None]
+        rev_lin = np.stack([zb[..., 1] * lever[..., 2] - zb[..., 2] * lever[..., 1],
+                            zb[..., 2] * lever[..., 0] - zb[..., 0] * lever[..., 2],
+                            zb[..., 0] * lever[..., 1] - zb[..., 1] * lever[..., 0]], axis=-1)  # z × lever
         pri = prismatic[:k]
         lin_k = np.where(pri[None, None, :, None], zk[:, None], rev_lin)
         lin[..., :k] = np.swapaxes(lin_k, -1, -2)
@@ -153,7 +156,7 @@ class Chain:
     # ------------------------------------------------------------------ public API
     def fk(self, q: np.ndarray, all_links: bool = False) -> np.ndarray:
         """world_T_tip (4, 4) for q (n,), or (T, 4, 4) for q (T, n); with ``all_links`` every link of
-        ``link_names`` ((L, 4, 4) or (T, L, 4, 4)). Composition of link transforms, thesis §3.2."""
+        ``link_names`` ((L, 4, 4) or (T, L, 4, 4)). Composition of link transforms, thesis §3.5.1 eq. 3.2."""
         batch, single = self._as_batch(q)
         after, _ = self._frames(batch)
         if all_links:
@@ -165,7 +168,8 @@ class Chain:
 
     def jacobian(self, q: np.ndarray, link: str | None = None) -> np.ndarray:
         """Geometric Jacobian (6, n) or (T, 6, n) of ``link`` (default: the tip) in the world frame:
-        revolute column [z × (p − o); z], prismatic [z; 0] (thesis §3.5); later joints give zeros."""
+        revolute column [z × (p − o); z], prismatic [z; 0] (thesis §3.6, Computation of the
+        Jacobian); joints after the link give zero columns."""
         batch, single = self._as_batch(q)
         anchor = self._anchor(link)
         after, joint = self._frames(batch)
