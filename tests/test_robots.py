@@ -407,3 +407,27 @@ def test_spheres_bound_pybullet_distance(loaded, name):
         assert per_sphere.min() <= true + 1e-4
         assert np.min(per_sphere + pads) >= true - 1e-4
     assert checked >= 15 and collided >= 3
+
+
+def test_axis_normalised_and_spheres_follow_a_shorter_chain(tmp_path):
+    urdf = tmp_path / "branchy.urdf"
+    urdf.write_text(BRANCHING.format(rtype="revolute").replace('<axis xyz="0 0 1"/>', '<axis xyz="0 0 3"/>'))
+    assert_allclose(robots.load(urdf, tip_link="left").axes[0], [0, 0, 1])
+    short = robots.load("zora", tip_link="link4")
+    assert set(short.collision_spheres.links) == {"link1", "link2", "link3", "link4"}
+    full = robots.load("zora")
+    q = random_q(full, np.random.default_rng(8), 1)[0]
+    keep = [i for i, link in enumerate(full.collision_spheres.links) if link in short.link_names]
+    assert_allclose(short.sphere_centers(q[:4]), full.sphere_centers(q)[keep], atol=1e-14)
+
+
+def test_error_sphere_on_a_link_off_the_chain(tmp_path):
+    from dbnimit.robots.chain import Chain
+    from dbnimit.robots.spheres import load_spheres_csv
+    from dbnimit.robots.urdf import parse_urdf
+
+    table = tmp_path / "s.csv"
+    table.write_text("link,x,y,z,r\nfinger_left,0,0,0.03,0.02\n")
+    model = parse_urdf(Path(robots.__file__).parent / "data" / "zora.urdf")
+    with pytest.raises(RobotModelError, match=r"s\.csv: sphere 0 is on link 'finger_left'"):
+        Chain("zora", model.path, model.path_to("gripper_tcp"), model.root, np.ones(6), load_spheres_csv(table))
