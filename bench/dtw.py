@@ -79,7 +79,7 @@ def run(args: argparse.Namespace) -> int:
             ("Python double loop (baseline)", lambda: align.accumulated_cost_loop(C)),
             ("numpy row scan (dbnimit)", lambda: align.accumulated_cost(C)),
             ("numpy anti-diagonal wavefront", lambda: accumulated_cost_wavefront(C)),
-            ("numpy row scan, band 30", lambda: align.accumulated_cost(C, band=30)),
+            ("numpy row scan, band 0.1", lambda: align.accumulated_cost(C, band=0.1)),
         ]),
         ("one pair, dtw() = cost + accumulation + backtrack", [
             ("with the Python loop (baseline)", lambda: mock_dtw(x, y)),

@@ -53,8 +53,8 @@ def test_wrapped_l1_cost():
 
 
 # ------------------------------------------------------------------------- vectorised == reference
-@pytest.mark.parametrize("shape, band", [((37, 52), None), ((61, 23), None), ((40, 40), 3), ((70, 25), 1.5),
-                                         ((1, 9), None), ((9, 1), 2)])
+@pytest.mark.parametrize("shape, band", [((37, 52), None), ((61, 23), None), ((40, 40), 0.08), ((70, 25), 0.06),
+                                         ((30, 30), 0.001), ((1, 9), None), ((9, 1), 0.25)])
 def test_vectorised_equals_double_loop(shape, band):
     rng = np.random.default_rng(sum(shape))
     C = rng.random(shape)
@@ -70,16 +70,20 @@ def test_band_is_respected():
     rng = np.random.default_rng(3)
     x, y = rng.normal(size=(80, 2)), rng.normal(size=(50, 2))
     free = align.dtw(x, y)
-    banded = align.dtw(x, y, band=2)
+    banded = align.dtw(x, y, band=0.05)
     i, j = banded.path.T
-    deviation = np.abs(i / 79 - j / 49) * 49
-    assert deviation.max() <= 2 + 1e-9
-    assert np.abs(free.path[:, 0] / 79 - free.path[:, 1] / 49).max() * 49 > 2   # the band did constrain
+    assert np.abs(i / 79 - j / 49).max() <= 0.05 + 1e-9
+    assert np.abs(free.path[:, 0] / 79 - free.path[:, 1] / 49).max() > 0.05   # the band did constrain
     assert banded.distance >= free.distance
-    lo, hi = align.band_limits(80, 50, 2)
-    assert np.all(np.isinf(banded.accumulated[np.arange(50)[None, :] < lo[:, None]]))
-    with pytest.raises(ConfigError, match="band"):
-        align.dtw(x, y, band=0.5)
+    lo, hi = align.band_limits(80, 50, 0.05)
+    outside = (np.arange(50)[None, :] < lo[:, None]) | (np.arange(50)[None, :] > hi[:, None])
+    assert outside.sum() > 0.8 * 80 * 50 and np.all(np.isinf(banded.accumulated[outside]))
+    # a band narrower than one sample of the shorter series is widened to one sample: still a path
+    lo, hi = align.band_limits(10, 100, 1e-6)
+    assert np.all(lo[1:] <= hi[:-1] + 1) and hi[-1] == 99
+    for bad in (0.0, 1.5, float("nan")):
+        with pytest.raises(ConfigError, match="band"):
+            align.dtw(x, y, band=bad)
 
 
 # ---------------------------------------------------------------------------------- known warps
@@ -169,7 +173,7 @@ def test_ddtw_alignment_of_mildly_warped_copies():
 
 def test_alignment_with_fixed_length_and_band():
     demos = warped_demos(n=4, seed=1)
-    aligned = align.align_demonstrations(demos, band=40, length=100)
+    aligned = align.align_demonstrations(demos, band=0.2, length=100)
     assert [d.length for d in aligned] == [100] * 4
     assert _spread(aligned) < 0.1
 

@@ -93,23 +93,22 @@ def ddtw_derivative(x: np.ndarray) -> np.ndarray:
 def band_limits(lx: int, ly: int, band: float | None) -> tuple[np.ndarray, np.ndarray]:
     """Per row i, the first and last allowed column of a Sakoe–Chiba band (inclusive).
 
-    Cell (i, j) is allowed when |i/(l_x−1) − j/(l_y−1)| · (min(l_x, l_y) − 1) ≤ band: the band
-    follows the diagonal of the (possibly rectangular) matrix and ``band`` is its radius in samples
-    of the shorter series, so any band ≥ 1 leaves a connected region. None = no band.
+    ``band`` is a fraction of normalised time in (0, 1]: cell (i, j) is allowed when
+    |i/(l_x−1) − j/(l_y−1)| ≤ r, r = max(band, 1/(min(l_x, l_y) − 1)). The band follows the
+    diagonal of the (possibly rectangular) matrix, scales with the lengths (so one setting suits
+    every level of the alignment tree), and is never narrower than one sample of the shorter
+    series, so a path always exists. None (or 1) = no band.
     """
-    rows = np.arange(lx)
-    if band is None:
+    if band is not None and (not np.isfinite(band) or not 0 < band <= 1):
+        raise ConfigError(f"band: expected a Sakoe-Chiba half-width in (0, 1] of normalised time (or None), "
+                          f"got {band!r}")
+    if band is None or lx == 1 or ly == 1:
         return np.zeros(lx, dtype=int), np.full(lx, ly - 1, dtype=int)
-    if not np.isfinite(band) or band < 1:
-        raise ConfigError(f"band: expected a Sakoe-Chiba radius >= 1 sample (or None), got {band!r}")
-    if lx == 1 or ly == 1:
-        return np.zeros(lx, dtype=int), np.full(lx, ly - 1, dtype=int)
-    short = min(lx, ly) - 1
-    centre = rows / (lx - 1) * (ly - 1)
-    half = band / short * (ly - 1)
+    r = max(float(band), 1.0 / (min(lx, ly) - 1))
+    centre = np.arange(lx) / (lx - 1)
     eps = 1e-9
-    lo = np.clip(np.ceil(centre - half - eps), 0, ly - 1).astype(int)
-    hi = np.clip(np.floor(centre + half + eps), 0, ly - 1).astype(int)
+    lo = np.clip(np.ceil((centre - r) * (ly - 1) - eps), 0, ly - 1).astype(int)
+    hi = np.clip(np.floor((centre + r) * (ly - 1) + eps), 0, ly - 1).astype(int)
     return lo, hi
 
 
@@ -197,7 +196,8 @@ def dtw(x: np.ndarray, y: np.ndarray, metric: str = "euclidean", band: float | N
     """DTW of series x (l_x, d) and y (l_y, d) with type-I steps and slope weighting (d) (§4.2.1).
 
     ``metric``: "euclidean" for positions, "wrapped_l1" for joint angles (wrap-around at ±π),
-    "sqeuclidean"; ``band``: optional Sakoe–Chiba radius in samples (see :func:`band_limits`).
+    "sqeuclidean"; ``band``: optional Sakoe–Chiba half-width in (0, 1] of normalised time
+    (see :func:`band_limits`).
     """
     return _align_costs(cost_matrix(x, y, metric), band)
 

@@ -16,7 +16,7 @@ import numpy as np
 
 from ..demonstration import Demonstration, wrap_angle
 from ..errors import ConfigError, DataError
-from .dtw import accumulated_cost, cost_matrix, ddtw_features, warping_path
+from .dtw import accumulated_cost, band_limits, cost_matrix, ddtw_features, warping_path
 
 __all__ = ["MultipleAlignment", "multiple_alignment", "align_demonstrations", "signal_series"]
 
@@ -113,6 +113,7 @@ def multiple_alignment(demos: Sequence[Demonstration], method: str = "dtw", sign
     if method not in _METHODS:
         raise ConfigError(f"method: expected one of {_METHODS}, got {method!r}")
     _check_demos(demos)
+    band_limits(2, 2, band)                     # validates band even when there is nothing to merge
     per_demo = [signal_series(d, signals) for d in demos]
     kinds = ["sqeuclidean" if method == "ddtw" else "wrapped_l1" if angle else "euclidean" for _, angle in per_demo[0]]
     for d, s in zip(demos, per_demo):
