@@ -85,7 +85,8 @@ class Chain:
             anchors.append(_LinkAnchor(count, pending.copy()))
         self._anchors = {name: a for name, a in zip(self.link_names, anchors)}
         self._prismatic = np.array([t == "prismatic" for t in self.joint_types])
-        self._K = np.array([_skew(a) for a in self.axes])
+        self._K = np.array([np.zeros((3, 3)) if pri else _skew(a) for a, pri in zip(self.axes, self._prismatic)])
+        self._translation_axes = np.where(self._prismatic[:, None], self.axes, 0.0)
         self._K2 = self._K @ self._K
         self.collision_spheres = collision_spheres if collision_spheres is not None else CollisionSpheres.empty()
         self._bind_spheres()
@@ -104,11 +105,9 @@ class Chain:
         T = q.shape[0]
         M = np.zeros((T, self.n, 4, 4))
         M[..., 3, 3] = 1.0
-        rev = ~self._prismatic
-        s, c = np.sin(q), np.cos(q)
-        rot = np.eye(3) + s[..., None, None] * self._K + (1.0 - c)[..., None, None] * self._K2
-        M[..., :3, :3] = np.where(rev[None, :, None, None], rot, np.eye(3))
-        M[..., :3, 3] = np.where(self._prismatic[None, :, None], q[..., None] * self.axes[None], 0.0)
+        # R(q) = I + sin q [a]x + (1 - cos q) [a]x^2 (Rodrigues; [a]x = 0 for prismatic joints)
+        M[..., :3, :3] = np.eye(3) + np.sin(q)[..., None, None] * self._K + (1.0 - np.cos(q))[..., None, None] * self._K2
+        M[..., :3, 3] = q[..., None] * self._translation_axes
         return M
 
     def _frames(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
