@@ -67,7 +67,7 @@ def build(problem) -> list:
             d = sd - radii
             active = d < eps
             r[:, :, j] = np.where(active, (eps - d) / sigma, 0.0)
-            Jd = np.einsum("ksd,ksdn->ksn", grad, ctx.center_jac)
+            Jd = (grad[:, :, None, :] @ ctx.center_jac)[:, :, 0, :]
             J[:, :, j, :] = np.where(active[..., None], -Jd / sigma, 0.0)
         return r.reshape(K, S * O), J.reshape(K, S * O, -1)
 

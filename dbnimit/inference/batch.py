@@ -39,8 +39,9 @@ def normal_equations(problem: Problem, Q: np.ndarray) -> tuple[float, np.ndarray
     L, n = Q.shape
     r, J = problem.slice_residuals(Q)
     cost = float(np.sum(r**2))
-    D = np.einsum("lmi,lmj->lij", J, J)
-    g = np.einsum("lmi,lm->li", J, r)
+    JT = np.swapaxes(J, 1, 2)
+    D = JT @ J
+    g = (JT @ r[:, :, None])[:, :, 0]
     diag = np.arange(n)
     for term in problem.prior_terms:
         rr = term.residual(Q)
@@ -108,28 +109,32 @@ class BatchSolver:
             init = fused_seed(problem)
         Q = np.array(init, dtype=float)
         cost, g, D, W = normal_equations(problem, Q)
-        lam = s.lambda_initial
+        # damping mu·I with Nielsen's update (gain ratio rho = actual / predicted decrease)
+        mu = s.lambda_initial * max(1.0, float(np.max(np.einsum("lii->li", D))))
+        nu = 2.0
         converged = False
         it = 0
         for it in range(1, s.max_iterations + 1):
-            scale = lam * max(1.0, float(np.mean(np.einsum("lii->l", D))) / problem.n)
             try:
-                step = solveh_banded(_banded(D, W, scale), -g.reshape(-1), check_finite=False)
+                step = solveh_banded(_banded(D, W, mu), -g.reshape(-1), check_finite=False)
             except np.linalg.LinAlgError:
-                lam *= 10.0
+                mu, nu = mu * nu, nu * 2.0
                 continue
+            predicted = 0.5 * float(step @ (mu * step - g.reshape(-1)))
             Q_new = Q + step.reshape(Q.shape)
             new = normal_equations(problem, Q_new)
-            if new[0] < cost:
+            rho = (cost - new[0]) / predicted if predicted > 0 else -1.0
+            if rho > 0:
                 decrease = (cost - new[0]) / max(cost, 1e-300)
                 Q, (cost, g, D, W) = Q_new, new
-                lam = max(lam / 10.0, 1e-12)
-                if decrease < s.tolerance or np.max(np.abs(step)) < 1e-12:
+                mu *= max(1.0 / 3.0, 1.0 - (2.0 * rho - 1.0) ** 3)
+                nu = 2.0
+                if decrease < s.tolerance or np.max(np.abs(step)) < 1e-10:
                     converged = True
                     break
             else:
-                lam *= 10.0
-                if lam > 1e12:
+                mu, nu = mu * nu, nu * 2.0
+                if mu > 1e16:
                     converged = True  # no descent direction left: a (local) minimum
                     break
         return BatchResult(Q, cost, it, converged, time.perf_counter() - t0)

@@ -38,8 +38,8 @@ class InferenceSettings:
     success_sigmas
         A task constraint counts as met when every residual is within this many σ at slices
         where its σ is finite and below ``success_max_sigma``.
-    success_max_sigma
-        Only slices where the constraint is this tight (m, or rad) are checked for success.
+    success_max_sigma, success_max_sigma_rotation
+        Only slices where the constraint is this tight (m; rad for rotation rows) are checked.
     max_iterations, tolerance, lambda_initial
         Levenberg–Marquardt: iteration cap, relative cost decrease to stop at, initial damping.
     seeds
@@ -63,8 +63,9 @@ class InferenceSettings:
     min_variance: float = 1e-8
     success_sigmas: float = 3.0
     success_max_sigma: float = 0.05
+    success_max_sigma_rotation: float = 0.35
     max_iterations: int = 100
-    tolerance: float = 1e-10
+    tolerance: float = 1e-8
     lambda_initial: float = 1e-3
     seeds: str = "auto"
     fallback_ratio: float = 1.5

@@ -78,12 +78,11 @@ class ToyArm:
         """d centre / d q (S, 3, n) or (K, S, 3, n)."""
         Q = np.atleast_2d(q)
         origins, zs, _, _ = self._frames(Q)
-        c = np.atleast_3d(self.sphere_centers(Q)) if Q.ndim == 2 else None
         c = self.sphere_centers(Q)
-        J = np.zeros((len(Q), len(self._spheres), 3, self.n))
-        for s, (link, _) in enumerate(self._spheres):
-            for i in range(link + 1):
-                J[:, s, :, i] = np.cross(zs[:, i], c[:, s] - origins[:, i])
+        links = np.array([link for link, _ in self._spheres])
+        moves = (np.arange(self.n)[None, :] <= links[:, None]).astype(float)  # (S, n): joint i moves sphere s
+        J = np.cross(zs[:, None, :, :], c[:, :, None, :] - origins[:, None, :, :]) * moves[None, :, :, None]
+        J = np.swapaxes(J, 2, 3)
         return J[0] if np.ndim(q) == 1 else J
 
 

@@ -1,0 +1,145 @@
+"""``dbnimit.reproduce``: a learned skill in a new scene → a Plan, by one of five inference methods.
+
+* ``batch`` — whole-horizon MAP (thesis eq. 5.11) by the vectorised LM, best of several seeds;
+* ``incremental`` — iSAM2 slice by slice, checked against batch (fallback rate in the Plan);
+* ``greedy`` / ``astar`` — the thesis baselines (§5.4.1 / §5.4.3) in :mod:`dbnimit.baselines`;
+* ``fusion`` — point mode only: the product of the relation Gaussians (:func:`dbnimit.fusion.fuse`).
+
+Every Plan is scored with the one NLL of :mod:`dbnimit.inference.nll`, so methods compare directly.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from .errors import ConfigError, DataError
+from .inference.adapter import from_skill
+from .inference.nll import nll, nll_terms, residuals
+from .inference.problem import Problem
+from .inference.settings import InferenceSettings
+
+__all__ = ["Plan", "reproduce", "plan_from_trajectory", "METHODS"]
+
+METHODS = ("batch", "incremental", "greedy", "astar", "fusion")
+
+
+@dataclass
+class Plan:
+    """A reproduction (docs/contracts.md): trajectories, per-constraint residuals, shared NLL, success flags.
+
+    ``q`` is None in point mode (the effector is the variable). ``residuals`` are whitened residual
+    norms per slice; ``time_scale`` ≥ 1 is how much ``t`` was stretched to respect the robot's
+    velocity and acceleration limits; ``marginals`` (L, n, n) only when settings.marginals.
+    """
+
+    method: str
+    t: np.ndarray
+    q: np.ndarray | None
+    effector: np.ndarray
+    effector_orientation: np.ndarray | None
+    residuals: dict[str, np.ndarray]
+    nll: float
+    nll_terms: dict[str, float]
+    seconds: float
+    success: dict[str, bool]
+    min_clearance: float
+    time_scale: float = 1.0
+    marginals: np.ndarray | None = None
+    extras: dict[str, Any] = field(default_factory=dict)
+
+
+def plan_from_trajectory(problem: Problem, Q: np.ndarray, method: str, seconds: float,
+                         extras: dict[str, Any] | None = None) -> Plan:
+    """Wrap a trajectory (L, n) of any method into a Plan scored by the shared NLL."""
+    from .factors.motion import time_scale
+    from .inference.batch import banded_marginals
+    from .inference.reproduce_support import constraints_met, min_clearance
+
+    Q = np.asarray(Q, dtype=float)
+    kin = problem.kin
+    state = kin.evaluate(Q)
+    orientation = None
+    if state.R is not None:
+        from scipy.spatial.transform import Rotation
+
+        orientation = Rotation.from_matrix(state.R).as_quat()
+    clearance = min_clearance(problem, Q)
+    scale = time_scale(problem.t, Q, kin.velocity_limits, kin.acceleration_limits)
+    return Plan(
+        method=method,
+        t=problem.t * scale,
+        q=None if kin.point else Q,
+        effector=state.p.copy(),
+        effector_orientation=orientation,
+        residuals=residuals(problem, Q),
+        nll=nll(problem, Q),
+        nll_terms=nll_terms(problem, Q),
+        seconds=float(seconds),
+        success={"constraints_met": constraints_met(problem, Q), "collision_free": bool(clearance >= 0.0)},
+        min_clearance=clearance,
+        time_scale=scale,
+        marginals=banded_marginals(problem, Q) if problem.settings.marginals else None,
+        extras=dict(extras or {}),
+    )
+
+
+def _baseline(method: str, skill, scene, problem: Problem) -> tuple[np.ndarray, dict[str, Any]]:
+    chain = None if problem.kin.point else problem.kin.chain
+    if method == "greedy":
+        from .baselines import greedy
+
+        res = greedy.plan(skill, scene, chain)
+        return res.q, {"stuck": res.stuck}
+    from .baselines import astar
+
+    res = astar.plan(skill, scene, chain)
+    return res.q, {"found": res.found, "expanded_nodes": res.expanded_nodes}
+
+
+def _check_length(problem: Problem, Q: np.ndarray, method: str) -> np.ndarray:
+    Q = np.asarray(Q, dtype=float)
+    if Q.shape != (problem.L, problem.n):
+        raise DataError(f"reproduce(method={method!r}): the method returned q of shape {Q.shape}; "
+                        f"expected ({problem.L}, {problem.n})")
+    return Q
+
+
+def reproduce(skill, scene, method: str = "batch", robot=None,
+              settings: InferenceSettings | dict | None = None) -> Plan:
+    """Reproduce ``skill`` in ``scene`` with ``method``; ``robot`` overrides the task's robot (a name,
+    a Chain or "point"); ``settings`` an InferenceSettings or a task-style ``reproduction`` mapping."""
+    if method not in METHODS:
+        raise ConfigError(f"reproduce: method = {method!r}; expected one of {', '.join(METHODS)}")
+    problem = from_skill(skill, scene, robot=robot, settings=settings)
+    started = time.perf_counter()
+    extras: dict[str, Any] = {}
+    if method == "batch":
+        from .inference.batch import BatchSolver
+        from .inference.reproduce_support import multi_start
+
+        res = multi_start(problem, BatchSolver())
+        Q, extras = res.q, {"iterations": res.iterations, "converged": res.converged}
+    elif method == "incremental":
+        from .inference.incremental import IncrementalSolver
+
+        solver = IncrementalSolver(problem)
+        solver.run()
+        check = solver.check()
+        Q = solver.estimate()
+        extras = {"fallback_rate": solver.fallback_rate, "fell_back": check.fell_back,
+                  "nll_incremental": check.nll_incremental, "nll_batch": check.nll_batch}
+    elif method in ("greedy", "astar"):
+        Q, extras = _baseline(method, skill, scene, problem)
+    else:
+        if not problem.kin.point:
+            raise ConfigError("reproduce(method='fusion'): fusion reproduces point-mode skills only "
+                              f"(robot: point); this reproduction uses robot {problem.kin.name!r}")
+        from .fusion import fuse
+
+        Q = fuse(skill, scene).mean
+    Q = _check_length(problem, Q, method)
+    return plan_from_trajectory(problem, Q, method, time.perf_counter() - started, extras)
