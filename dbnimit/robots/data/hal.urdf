@@ -23,7 +23,13 @@
       </geometry>
     </collision>
   </link>
-  <link name="shoulder" />
+  <link name="shoulder">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0" />
+      <mass value="0.001" />
+      <inertia ixx="1e-06" ixy="0" ixz="0" iyy="1e-06" iyz="0" izz="1e-06" />
+    </inertial>
+  </link>
   <link name="shoulder_z_link">
     <inertial>
       <origin xyz="0 0 0" rpy="0 0 0" />
@@ -111,7 +117,13 @@
       </geometry>
     </collision>
   </link>
-  <link name="hand_tcp" />
+  <link name="hand_tcp">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0" />
+      <mass value="0.001" />
+      <inertia ixx="1e-06" ixy="0" ixz="0" iyy="1e-06" iyz="0" izz="1e-06" />
+    </inertial>
+  </link>
   <joint name="shoulder_mount" type="fixed">
     <parent link="torso" />
     <child link="shoulder" />

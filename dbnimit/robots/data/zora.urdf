@@ -236,7 +236,13 @@
       </geometry>
     </collision>
   </link>
-  <link name="gripper_tcp" />
+  <link name="gripper_tcp">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0" />
+      <mass value="0.001" />
+      <inertia ixx="1e-06" ixy="0" ixz="0" iyy="1e-06" iyz="0" izz="1e-06" />
+    </inertial>
+  </link>
   <joint name="mount_joint" type="fixed">
     <parent link="base_link" />
     <child link="arm_mount" />
