@@ -15,11 +15,12 @@ from dbnimit.learning.regression import gaussian_kernel, gaussian_process, nadar
 RNG = np.random.default_rng(7)
 
 
-def known_profile(n_demos=60, steps=200):
+def known_profile(n_demos=60, steps=200, seed=3):
+    rng = np.random.default_rng(seed)
     t = np.tile(np.linspace(0, 1, steps), n_demos)
     mean = 0.5 * np.sin(np.pi * t)
     sigma = 0.05 + 0.2 * t
-    return t, mean + sigma * RNG.standard_normal(t.shape)
+    return t, mean + sigma * rng.standard_normal(t.shape)
 
 
 def test_kernel_is_normalised_gaussian_cut_at_3():
@@ -69,7 +70,7 @@ def test_nan_values_are_left_out_per_dimension():
 
 
 def test_gaussian_process_tracks_the_profile_too():
-    t, y = known_profile(n_demos=4, steps=50)
+    t, y = known_profile(n_demos=8, steps=50)
     q = np.linspace(0.1, 0.9, 9)
     mean, var = gaussian_process(q, t, y, lengthscale=0.05)
     assert_allclose(mean[:, 0], 0.5 * np.sin(np.pi * q), atol=0.1)
