@@ -1,0 +1,162 @@
+"""Factor types: analytic Jacobians vs central differences, zero error at a known solution, the registry."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose
+from scipy.spatial.transform import Rotation
+
+from dbnimit import factors
+from dbnimit.errors import ConfigError
+from dbnimit.factors.obstacle import signed_distance
+from dbnimit.inference.kinematics import ChainKinematics, PointKinematics
+from dbnimit.inference.problem import ObstacleData, make_problem
+from dbnimit.inference.settings import InferenceSettings
+from dbnimit.inference.testing import ToyArm
+
+RNG = np.random.default_rng(7)
+ARM = ChainKinematics(ToyArm())
+L = 6
+T = np.linspace(0, 1, L)
+
+
+def _numeric_jacobian(problem, Q, eps=1e-6):
+    """Central differences of the stacked slice residual, slice by slice (slice terms are unary in q_t)."""
+    K, n = Q.shape
+    J = np.zeros((K, problem.rows, n))
+    for i in range(n):
+        dq = np.zeros(n)
+        dq[i] = eps
+        rp, _ = problem.slice_residuals(Q + dq)
+        rm, _ = problem.slice_residuals(Q - dq)
+        J[:, :, i] = (rp - rm) / (2 * eps)
+    return J
+
+
+def _relation(**kw):
+    base = dict(object="mug", mean=RNG.normal(0, 0.05, (L, 3)), var=np.full((L, 3), 1e-4), obj_p=[0.4, 0.1, 0.3])
+    base.update(kw)
+    return base
+
+
+def _only(names, **kw):
+    return InferenceSettings(factors=tuple(names), **kw)
+
+
+@pytest.mark.parametrize("relation", [
+    _relation(),
+    _relation(frame="object", obj_R=Rotation.from_euler("xyz", [0.3, -0.2, 0.9]).as_matrix()),
+    _relation(dims="pose", mean=np.c_[RNG.normal(0, 0.05, (L, 3)), RNG.normal(0, 0.2, (L, 3))],
+              var=np.full((L, 6), 1e-2), rot_mean=Rotation.from_euler("y", 1.0).as_quat(),
+              obj_R=Rotation.from_euler("z", 0.5).as_matrix(), frame="object"),
+])
+def test_task_constraint_jacobian_matches_central_differences(relation):
+    p = make_problem(ARM, T, [relation], settings=_only(["task_constraint"]))
+    Q = RNG.uniform(-1.5, 1.5, (L, ARM.n))
+    _, J = p.slice_residuals(Q)
+    assert_allclose(J, _numeric_jacobian(p, Q), atol=1e-6)
+
+
+def test_task_constraint_is_zero_where_the_relation_holds_and_weightless_at_infinite_variance():
+    Q = RNG.uniform(-1, 1, (L, ARM.n))
+    state = ARM.evaluate(Q)
+    obj = np.array([0.3, -0.2, 0.4])
+    R = Rotation.from_euler("z", 0.7).as_matrix()
+    rel_world = _relation(mean=state.p - obj, obj_p=obj)
+    rel_object = _relation(object="box", frame="object", obj_R=R, obj_p=obj, mean=(state.p - obj) @ R)
+    # pose: mean rotation = the relative rotation actually reached, tangent mean 0
+    rot = Rotation.from_matrix(R.T @ state.R).as_quat()
+    rel_pose = _relation(object="cup", dims="pose", frame="object", obj_R=R, obj_p=obj,
+                         mean=np.c_[(state.p - obj) @ R, np.zeros((L, 3))], var=np.full((L, 6), 1e-4), rot_mean=rot)
+    p = make_problem(ARM, T, [rel_world, rel_object, rel_pose], settings=_only(["task_constraint"]))
+    r, _ = p.slice_residuals(Q)
+    assert_allclose(r, 0.0, atol=1e-9)
+    far = _relation(mean=state.p - obj + 1.0, obj_p=obj, var=np.full((L, 3), np.inf))
+    r, J = make_problem(ARM, T, [far], settings=_only(["task_constraint"])).slice_residuals(Q)
+    assert_allclose(r, 0.0)
+    assert_allclose(J, 0.0)
+
+
+def test_task_constraint_whitening_is_error_over_sigma():
+    Q = np.zeros((L, ARM.n))
+    p_ee = ARM.evaluate(Q).p
+    rel = _relation(mean=np.zeros((L, 3)), obj_p=p_ee[0] - np.array([0.01, 0.0, 0.0]), var=np.full((L, 3), 0.02**2))
+    r, _ = make_problem(ARM, T, [rel], settings=_only(["task_constraint"])).slice_residuals(Q)
+    assert_allclose(r[:, 0], 0.5, atol=1e-12)
+
+
+def test_joint_constraint_wraps_around_and_matches_differences():
+    mean = np.full((L, ARM.n), np.pi - 0.05)
+    p = make_problem(ARM, T, joint_mean=mean, joint_var=np.full((L, ARM.n), 0.01),
+                     settings=_only(["joint_constraint"]))
+    Q = np.full((L, ARM.n), -np.pi + 0.05)  # 0.1 rad away across the ±π seam
+    r, J = p.slice_residuals(Q)
+    assert_allclose(r, 0.1 / 0.1, atol=1e-9)
+    Q = RNG.uniform(-2, 2, (L, ARM.n))
+    assert_allclose(p.slice_residuals(Q)[1], _numeric_jacobian(p, Q), atol=1e-6)
+    assert_allclose(p.slice_residuals(mean)[0], 0.0, atol=1e-12)
+
+
+@pytest.mark.parametrize("obstacle", [
+    ObstacleData("sphere", np.array([0.35, 0.05, 0.45]), radius=0.12),
+    ObstacleData("box", np.array([0.3, 0.0, 0.4]), half_extents=np.array([0.1, 0.15, 0.08]),
+                 R=Rotation.from_euler("xyz", [0.2, 0.1, 0.6]).as_matrix()),
+])
+def test_obstacle_hinge_jacobian_matches_central_differences(obstacle):
+    p = make_problem(ARM, T, obstacles=[obstacle], settings=_only(["obstacle"], obstacle_margin=0.1))
+    Q = RNG.uniform(-1.0, 1.0, (L, ARM.n))
+    r, J = p.slice_residuals(Q)
+    assert np.count_nonzero(r) > 0, "test configurations should activate some hinges"
+    assert_allclose(J, _numeric_jacobian(p, Q, eps=1e-7), atol=1e-4)
+
+
+def test_obstacle_hinge_is_zero_beyond_the_margin_and_linear_inside():
+    kin = PointKinematics(3, radius=0.01)
+    sphere = ObstacleData("sphere", np.zeros(3), radius=0.1)
+    s = InferenceSettings(factors=("obstacle",), obstacle_margin=0.05, obstacle_sigma=0.01)
+    p = make_problem(kin, np.arange(3.0), obstacles=[sphere], settings=s)
+    Q = np.array([[0.2, 0, 0], [0.15, 0, 0], [0.13, 0, 0]])  # clearance 0.09, 0.04, 0.02
+    r, _ = p.slice_residuals(Q)
+    assert_allclose(r[:, 0], [0.0, (0.05 - 0.04) / 0.01, (0.05 - 0.02) / 0.01], atol=1e-12)
+
+
+def test_signed_distance_of_a_box_inside_and_outside():
+    box = ObstacleData("box", np.zeros(3), half_extents=np.array([0.1, 0.2, 0.3]), R=np.eye(3))
+    pts = np.array([[0.3, 0, 0], [0.0, 0.0, 0.25], [0.2, 0.3, 0.0]])
+    sd, grad = signed_distance(box, pts)
+    assert_allclose(sd, [0.2, -0.05, np.hypot(0.1, 0.1)], atol=1e-12)
+    assert_allclose(grad[0], [1, 0, 0])
+    assert_allclose(grad[1], [0, 0, 1])
+
+
+def test_observation_prior_and_motion_smoothness_residuals():
+    start = np.array([0.1, 0.2, 0.3, 0.4])
+    s = InferenceSettings(factors=("observation", "motion"), start_sigma=0.01, velocity_sigma=2.0)
+    p = make_problem(ARM, T, start_q=start, settings=s)
+    (prior,), (smooth,) = p.prior_terms, p.difference_terms
+    Q = np.tile(start, (L, 1)) + np.arange(L)[:, None] * 0.1
+    assert_allclose(prior.residual(Q), 0.0)
+    assert_allclose(smooth.residual(Q), 0.1 / (2.0 * 0.2), atol=1e-12)  # Δt = 0.2 s
+
+
+def test_time_scale_respects_velocity_and_acceleration_limits():
+    from dbnimit.factors.motion import time_scale
+
+    t = np.linspace(0, 1, 11)
+    Q = np.linspace(0, 1, 11)[:, None] * np.ones((1, 2))  # 1 rad/s, no acceleration
+    assert time_scale(t, Q, np.full(2, 2.0), np.full(2, 1.0)) == 1.0
+    assert_allclose(time_scale(t, Q, np.full(2, 0.5), np.full(2, 1.0)), 2.0)
+
+
+def test_registry_lists_the_default_factor_types_and_rejects_unknown_ones():
+    from dbnimit.inference.settings import DEFAULT_FACTORS
+
+    assert set(DEFAULT_FACTORS) <= set(factors.available())
+    for name in factors.available():
+        module = factors.get(name)
+        assert module.NAME == name and callable(module.build) and module.DESCRIPTION
+    with pytest.raises(ConfigError, match="unknown factor type 'nope'"):
+        factors.get("nope")
+    with pytest.raises(ConfigError, match="unknown factor type"):
+        make_problem(ARM, T, settings=InferenceSettings(factors=("task_constraint", "nope")))
