@@ -70,7 +70,10 @@ def _as_pose(field: str, pose: Any) -> tuple[np.ndarray, np.ndarray]:
         if norm < 1e-9:
             raise ConfigError(f"{field} orientation: expected a unit xyzw quaternion, got {quat.tolist()}")
         return position, quat / norm
-    arr = np.asarray(pose, dtype=float) if not isinstance(pose, (str, bytes)) else np.zeros(0)
+    try:
+        arr = np.asarray(pose, dtype=float) if not isinstance(pose, (str, bytes)) else np.zeros(0)
+    except (TypeError, ValueError):
+        arr = np.zeros(0)
     if arr.shape == (3,):
         return _as_vector(field, arr, 3), np.array([0.0, 0.0, 0.0, 1.0])
     if arr.shape == (4, 4):
@@ -182,9 +185,12 @@ class World:
     @property
     def client(self):
         """This world's ``BulletClient`` (every PyBullet call goes through it)."""
+        self._require_open()
+        return self._p
+
+    def _require_open(self) -> None:
         if self._closed:
             raise DbnimitError("World: this world has been closed; create a new World")
-        return self._p
 
     def _cache_dir(self) -> Path:
         if self._cache is None:
@@ -273,7 +279,7 @@ class World:
     def _require_robot(self) -> None:
         if self.chain is None:
             raise SceneError("World: no robot loaded (create the World with robot=<name or URDF path>)")
-        self.client  # raises when closed
+        self._require_open()
 
     def _check_q(self, field: str, q: Any) -> np.ndarray:
         self._require_robot()
@@ -315,6 +321,13 @@ class World:
         """Current positions of the finger joints (``finger_joint_names`` order)."""
         self._require_robot()
         return np.array([s[0] for s in self.client.getJointStates(self.robot_id, self._finger_indices)])
+
+    def command(self, q: Any, qd: Any = None) -> None:
+        """Set the position controller's targets (and feed-forward velocities ``qd``) without stepping;
+        no limit checks on the motion — :meth:`move_to` and :meth:`follow` are the limit-respecting way."""
+        q = self._check_q("q", q)
+        qd = np.zeros_like(q) if qd is None else _as_vector("qd", qd, q.size)
+        self._command(q, qd)
 
     def _command(self, q: np.ndarray, qd: np.ndarray) -> None:
         self.client.setJointMotorControlArray(
@@ -423,7 +436,7 @@ class World:
         return self._link_index[link]
 
     def _body(self, name: str) -> _Body:
-        self.client
+        self._require_open()
         if name not in self._bodies:
             raise SceneError(f"unknown object {name!r}; the world has {sorted(self._bodies) or 'no objects'}")
         return self._bodies[name]
@@ -453,7 +466,7 @@ class World:
         return body_id
 
     def _check_name(self, name: str) -> str:
-        self.client
+        self._require_open()
         if not isinstance(name, str) or not name:
             raise ConfigError(f"name: expected a non-empty string, got {name!r}")
         if name in self._bodies:
@@ -745,7 +758,7 @@ class World:
     def record(self, camera: Camera, every: int = 8) -> Recorder:
         """Start capturing a frame of ``camera`` every ``every`` physics steps; returns the Recorder
         (a context manager; ``recorder.frames`` holds the images, :func:`save_video` writes them)."""
-        self.client
+        self._require_open()
         recorder = Recorder(self, camera, every)
         self._recorders.append(recorder)
         return recorder
