@@ -61,6 +61,19 @@ class IKSettings:
     nullspace_gain: float = 0.1
     rest_pose: tuple[float, ...] | None = None
 
+    @classmethod
+    def for_pose_targets(cls, **overrides: Any) -> "IKSettings":
+        """Settings for precise 6-D pose targets on Zora-sized arms: light damping, 0.3 m/rad orientation weight.
+
+        The position-tuned defaults (λ = 0.3 m) converge only linearly and slowly on pose tasks, whose
+        smallest singular values are ~0.02-0.06 (measured on Zora); λ ≤ 0.05 converges in < 10 steps.
+        """
+        values: dict[str, Any] = dict(
+            orientation_weight=0.3, dls_lambda=0.03, lambda_max=0.05, manipulability_threshold=1e-3
+        )
+        values.update(overrides)
+        return cls(**values)
+
     def __post_init__(self) -> None:
         for f in fields(self):
             if f.name == "rest_pose":
