@@ -234,3 +234,19 @@ def test_bad_skill_files(tmp_path):
         Skill.load(tmp_path / "missing.npz")
     with pytest.raises(DataError, match="nothing.skill: file not found"):
         Skill.load(tmp_path / "nothing.skill")
+
+
+def test_learn_and_plot_commands(tmp_path):
+    from dbnimit.cli import main
+
+    dbn.save_demonstrations(tmp_path / "demos", robot_demos())
+    task = tmp_path / "pick.yaml"
+    task.write_text("name: pick\nrobot: zora\nobjects: [mug]\nrelations: [{object: mug}]\njoint_constraints: on\n"
+                    "alignment: {method: none}\nreproduction: {steps: 30}\n")
+    assert main(["learn", str(task), str(tmp_path / "demos"), "-o", str(tmp_path / "pick.skill")]) == 0
+    assert Skill.load(tmp_path / "pick.skill").steps == 30
+    assert main(["plot", str(tmp_path / "pick.skill"), "--out", str(tmp_path / "plots")]) == 0
+    pngs = sorted(p.name for p in (tmp_path / "plots").glob("*.png"))
+    assert pngs == ["grasp.png", "joints.png", "relation_mug_live_world_position.png"]
+    assert all((tmp_path / "plots" / p).read_bytes()[:4] == b"\x89PNG" for p in pngs)
+    assert main(["learn", str(tmp_path / "nope.yaml"), str(tmp_path / "demos"), "-o", str(tmp_path / "x")]) == 2

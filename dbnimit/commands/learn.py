@@ -1,0 +1,41 @@
+"""``dbnimit learn TASK DEMOS_FOLDER -o SKILL``: learn a skill from a folder of demonstrations."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+NAME = "learn"
+HELP = "Learn a skill from demonstrations: dbnimit learn TASK DEMOS_FOLDER -o SKILL."
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("task", help="task YAML file, or the name of a shipped task (e.g. reach_target)")
+    parser.add_argument("demos", type=Path, help="folder of demonstration .npz files")
+    parser.add_argument("-o", "--output", type=Path, required=True, help="skill file to write")
+
+
+def resolve_task_path(task: str) -> Path:
+    """A task file path: as given if it exists, else the shipped task of that name."""
+    path = Path(task)
+    if path.is_file() or path.suffix in (".yaml", ".yml"):
+        return path
+    from .. import tasks
+
+    return tasks.path(task)
+
+
+def run(args: argparse.Namespace) -> int:
+    from ..demonstration import load_demonstrations
+    from ..learning import learn
+    from ..task import Task
+
+    task = Task.load(resolve_task_path(args.task))
+    demos = load_demonstrations(args.demos)
+    skill = learn(task, demos)
+    path = skill.save(args.output)
+    print(f"dbnimit learn: {len(demos)} demonstrations -> {len(skill.relations)} relations"
+          f"{', joint constraints' if skill.joints is not None else ''}"
+          f"{', grasp' if skill.grasp is not None else ''}; {skill.steps} steps over {skill.duration:.2f} s; "
+          f"wrote {path}")
+    return 0
