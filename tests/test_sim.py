@@ -65,6 +65,18 @@ def test_load_by_name_matches_the_chain_kinematics(zora):
             npt.assert_allclose(w.tip_pose(), base @ zora.fk(q), atol=1e-6)
 
 
+def test_finger_open_end_is_found_from_the_geometry():
+    with World("zora") as w:  # Zora's fingers close towards their upper limits
+        npt.assert_allclose(w.gripper_positions(), [0.0, 0.0])
+    with World("panda") as w:  # the Panda's open towards theirs
+        npt.assert_allclose(w.gripper_positions(), [0.04, 0.04])
+    override = {"finger_left_joint": (0.01, 0.03), "finger_right_joint": (0.01, 0.03)}
+    with World("zora", gripper=override) as w:
+        npt.assert_allclose(w.gripper_positions(), [0.01, 0.01])
+    with pytest.raises(RobotModelError, match="thumb"):
+        World("zora", gripper={"thumb": (0.0, 1.0)})
+
+
 def test_joint_state_round_trip(world, zora):
     rng = np.random.default_rng(3)
     q = rng.uniform(zora.lower, zora.upper)

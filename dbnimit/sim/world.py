@@ -138,11 +138,11 @@ class World:
         self._cache: tempfile.TemporaryDirectory | None = None
         self._held: tuple[str, int] | None = None  # (object name, constraint id)
         self._textures = 0
+        self.robot_id: int | None = None
         try:
             self._p.setAdditionalSearchPath(pybullet_data.getDataPath())
             self._p.setGravity(0.0, 0.0, -float(gravity))
             self._p.setTimeStep(self.timestep)
-            self.robot_id: int | None = None
             if floor:
                 self._register("floor", self._p.loadURDF("plane.urdf", useFixedBase=True), "floor")
             if self.chain is not None:
@@ -209,7 +209,7 @@ class World:
             self.robot_id = p.loadURDF(str(urdf), position.tolist(), quat.tolist(), useFixedBase=True)
         except self._pb.error as exc:
             raise RobotModelError(f"{urdf}: PyBullet could not load the URDF ({exc})") from None
-        self.base_T = pose_to_matrix(position, quat)
+        self.world_T_base = pose_to_matrix(position, quat)
         joints: dict[str, tuple[int, int, float, float, float]] = {}
         root = p.getBodyInfo(self.robot_id)[0].decode()
         self._link_index: dict[str, int] = {root: -1}
