@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import ConfigError, DbnimitError, RobotModelError, SceneError
+from ..fileio import atomic_write_bytes
 from ..poses import invert_transform, matrix_to_pose, pose_to_matrix
 from .assets import textured_box_obj, write_texture_png
 from .camera import Camera
@@ -598,7 +599,7 @@ class World:
         cache = self._cache_dir()
         mesh = cache / "textured_box.obj"
         if not mesh.exists():
-            mesh.write_text(textured_box_obj())
+            atomic_write_bytes(mesh, textured_box_obj().encode())
         self._textures += 1
         png = write_texture_png(cache / f"texture_{self._textures}.png", texture_rgb_image)
         p = self.client
