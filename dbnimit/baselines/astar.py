@@ -166,7 +166,7 @@ class Lattice:
         """True where every sphere of the (..., S, 3) centres keeps the margin (sphere model)."""
         if not len(self.obstacles):
             return np.ones(centers.shape[:-2], dtype=bool)
-        clearance = self.obstacles.closest(centers).distance - np.asarray(self.chain.sphere_radii)
+        clearance = self.obstacles.distance(centers) - np.asarray(self.chain.sphere_radii)
         return np.all(clearance >= self.settings.collision_margin, axis=-1)
 
     def _action_targets(self, ell: int, j: int) -> np.ndarray:

@@ -76,6 +76,21 @@ class ObstacleSet:
     def __len__(self) -> int:
         return len(self._order)
 
+    def distance(self, points: np.ndarray) -> np.ndarray:
+        """Signed distance (...,) of every point (..., 3) to the nearest obstacle (+inf with none).
+
+        The fast path of :meth:`closest` for collision checks (no closest points or directions).
+        """
+        points = np.asarray(points, dtype=float)
+        best = np.full(points.shape[:-1], np.inf)
+        for c, r in zip(self.sphere_centers, self.sphere_radii):
+            best = np.minimum(best, np.linalg.norm(points - c, axis=-1) - r)
+        for c, half, R in zip(self.box_centers, self.box_half_extents, self.box_rotations):
+            excess = np.abs((points - c) @ R) - half
+            outside = np.sqrt(np.sum(np.maximum(excess, 0.0) ** 2, axis=-1))
+            best = np.minimum(best, outside + np.minimum(excess.max(axis=-1), 0.0))
+        return best
+
     def closest(self, points: np.ndarray) -> ClosestObstacle:
         """Nearest obstacle of every point ``(..., 3)``; with no obstacles, distance is +inf."""
         points = np.asarray(points, dtype=float)

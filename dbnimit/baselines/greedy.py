@@ -45,8 +45,8 @@ class GreedySettings:
     stay_variance: float = 1.0
     use_joint_constraints: bool = True
     avoid_obstacles: bool = True
-    obstacle_alpha: float = 100.0
-    obstacle_sigma: float = 0.01
+    obstacle_alpha: float = 300.0
+    obstacle_sigma: float = 0.005
     obstacle_step: float = 0.02
     obstacle_margin: float = 0.02
     obstacle_influence: float = 0.25
@@ -109,7 +109,7 @@ def fuse_joint_gaussians(dq: np.ndarray, W: np.ndarray, stay_variance: float) ->
 def sphere_clearance(chain: Any, q: np.ndarray, obstacles: ObstacleSet) -> np.ndarray:
     """Signed clearance (..., S) of every collision sphere from the nearest obstacle (m)."""
     centers = np.asarray(chain.sphere_centers(q))
-    return obstacles.closest(centers).distance - np.asarray(chain.sphere_radii)
+    return obstacles.distance(centers) - np.asarray(chain.sphere_radii)
 
 
 def obstacle_displacements(centers: np.ndarray, radii: np.ndarray, obstacles: ObstacleSet,
