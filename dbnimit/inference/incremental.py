@@ -79,14 +79,9 @@ class IncrementalSolver:
                 self.book.slice_factor[t] = int(index)
         return result
 
-    def step(self) -> int:
-        """Add the next slice (its factors and initial guess) and update; returns the slice index added."""
-        if self.done:
-            raise IndexError("IncrementalSolver.step: every slice is already in the graph")
-        t, p = self.slices, self.problem
-        graph, values, slice_of = gtsam.NonlinearFactorGraph(), gtsam.Values(), []
-        guess = self.init[t] if t == 0 else self.init[t] + (self._estimate_at(t - 1) - self.init[t - 1])
-        values.insert(q_key(t), guess)
+    def _slice_factors(self, t: int, graph: gtsam.NonlinearFactorGraph, slice_of: list) -> None:
+        """Append slice t's factors (CustomFactor, priors, smoothness to t−1) to ``graph``."""
+        p = self.problem
         if p.rows:
             graph.add(slice_factor(p, t))
             slice_of.append(t)
@@ -99,6 +94,16 @@ class IncrementalSolver:
                 graph.add(gtsam.BetweenFactorVector(q_key(t - 1), q_key(t), np.zeros(p.n),
                                                     gtsam.noiseModel.Diagonal.Sigmas(term.sigma[t - 1])))
                 slice_of.append(None)
+
+    def step(self) -> int:
+        """Add the next slice (its factors and initial guess) and update; returns the slice index added."""
+        if self.done:
+            raise IndexError("IncrementalSolver.step: every slice is already in the graph")
+        t = self.slices
+        graph, values, slice_of = gtsam.NonlinearFactorGraph(), gtsam.Values(), []
+        guess = self.init[t] if t == 0 else self.init[t] + (self._estimate_at(t - 1) - self.init[t - 1])
+        values.insert(q_key(t), guess)
+        self._slice_factors(t, graph, slice_of)
         self._add(graph, values, (), slice_of)
         self.slices += 1
         return t
@@ -179,12 +184,16 @@ class IncrementalSolver:
         return self.estimate()
 
     def reset_to(self, Q: np.ndarray) -> None:
-        """Restart iSAM2 from trajectory ``Q`` (used after a batch fallback) with all slices added so far."""
+        """Restart iSAM2 linearised at trajectory ``Q`` (after a batch fallback), same slices, one update."""
         slices = self.slices
         self.init = np.array(Q, dtype=float)
         self._reset()
-        while self.slices < slices:
-            self.step()
+        graph, values, slice_of = gtsam.NonlinearFactorGraph(), gtsam.Values(), []
+        for t in range(slices):
+            values.insert(q_key(t), self.init[t])
+            self._slice_factors(t, graph, slice_of)
+        self._add(graph, values, (), slice_of)
+        self.slices = slices
 
     def check(self, batch_q: np.ndarray | None = None, ratio: float | None = None) -> CheckResult:
         """Compare with a batch solve; on degradation (NLL ratio or collision) adopt the batch solution."""

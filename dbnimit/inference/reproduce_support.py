@@ -15,10 +15,12 @@ __all__ = ["min_clearance", "collision_free", "constraints_met", "multi_start"]
 
 
 def min_clearance(problem: Problem, Q: np.ndarray) -> float:
-    """Smallest sphere-to-obstacle distance over the trajectory (m); +inf without obstacles."""
+    """Smallest sphere-to-obstacle distance over the trajectory (m), slices and the midpoints between
+    them (a path that tunnels through a thin obstacle between two slices counts); +inf without obstacles."""
     if not problem.obstacles:
         return float("inf")
-    centers, _ = problem.kin.spheres(np.asarray(Q, dtype=float))
+    Q = np.asarray(Q, dtype=float)
+    centers, _ = problem.kin.spheres(np.concatenate([Q, 0.5 * (Q[1:] + Q[:-1])]))
     return float(np.min(clearance(problem, centers)))
 
 

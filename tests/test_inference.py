@@ -1,0 +1,245 @@
+"""Inference: vectorised LM = gtsam LM = iSAM2 optimum, the full graph, point mode with every method,
+learned skills end to end, incremental replanning, marginals, bad scenes."""
+
+from __future__ import annotations
+
+import gtsam
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose
+
+import dbnimit as dbn
+from dbnimit import scenes
+from dbnimit.errors import ConfigError, SceneError
+from dbnimit.inference.batch import BatchSolver, banded_marginals
+from dbnimit.inference.dbn_figure import dbn_graph, draw_dbn
+from dbnimit.inference.gtsam_graph import build_graph, q_key, solve_gtsam
+from dbnimit.inference.incremental import IncrementalSolver
+from dbnimit.inference.kinematics import ChainKinematics, PointKinematics
+from dbnimit.inference.nll import nll, nll_terms
+from dbnimit.inference.problem import ObstacleData
+from dbnimit.inference.reproduce_support import collision_free, constraints_met, multi_start
+from dbnimit.inference.seeds import fused_seed
+from dbnimit.inference.settings import InferenceSettings
+from dbnimit.inference.testing import ToyArm, straight_skill_problem
+
+SMALL = dict(L=12)
+
+
+@pytest.mark.parametrize("kw", [dict(), dict(joints=True), dict(pose=True), dict(object_frame=True)])
+def test_vectorised_lm_reaches_the_gtsam_lm_optimum(kw):
+    p = straight_skill_problem(**SMALL, **kw)
+    init = fused_seed(p)
+    mine = BatchSolver(p.settings.with_(tolerance=1e-15)).solve(p, init)
+    theirs, _, build = solve_gtsam(p, init)
+    assert mine.converged
+    assert_allclose(mine.q, theirs, atol=1e-6)
+    assert_allclose(mine.nll, nll(p, theirs), rtol=1e-9)
+    assert_allclose(build.graph.error(gtsam_values(mine.q)), mine.nll, rtol=1e-12)
+
+
+def gtsam_values(Q):
+    values = gtsam.Values()
+    for t, q in enumerate(Q):
+        values.insert(q_key(t), q)
+    return values
+
+
+def test_gtsam_graph_error_is_the_shared_nll_with_obstacles_and_keys_read_well():
+    obstacle = ObstacleData("sphere", np.array([0.42, 0.0, 0.35]), radius=0.06)
+    p = straight_skill_problem(**SMALL, joints=True, obstacles=[obstacle])
+    Q = fused_seed(p) + np.random.default_rng(0).normal(0, 0.05, (p.L, p.n))
+    build = build_graph(p, Q)
+    assert_allclose(build.graph.error(build.values), nll(p, Q), rtol=1e-12)
+    assert_allclose(sum(nll_terms(p, Q).values()), nll(p, Q), rtol=1e-12)
+    names = {gtsam.DefaultKeyFormatter(k) for k in build.graph.keyVector()}
+    assert {"q0", "q11"} <= names
+    # one CustomFactor per slice + 1 start prior + L-1 smoothness factors
+    assert build.graph.size() == p.L + 1 + (p.L - 1)
+
+
+def test_full_graph_with_object_variables_approaches_the_conditioned_optimum():
+    sharp = InferenceSettings(observation_sigma=1e-5)
+    p = straight_skill_problem(**SMALL, settings=sharp)
+    init = fused_seed(p)
+    lean = BatchSolver().solve(p, init).q
+    full, values, build = solve_gtsam(p, init, full=True)
+    assert set(build.object_keys) == {"mug", "target"}
+    assert {"x0", "x1"} <= {gtsam.DefaultKeyFormatter(k) for k in build.graph.keyVector()}
+    assert_allclose(full, lean, atol=1e-3)
+    # with the default 5 mm perception noise the objects move and so does the optimum
+    loose, _, _ = solve_gtsam(straight_skill_problem(**SMALL), init, full=True)
+    assert np.max(np.abs(loose - lean)) > 1e-3
+
+
+def test_isam2_reaches_the_batch_optimum():
+    p = straight_skill_problem(**SMALL, joints=True)
+    init = fused_seed(p)
+    batch = BatchSolver().solve(p, init)
+    solver = IncrementalSolver(p, init)
+    Q = solver.run()
+    assert solver.done
+    assert_allclose(Q, batch.q, atol=1e-3)
+    assert_allclose(nll(p, Q), batch.nll, rtol=1e-6)
+
+
+def test_isam2_takes_in_a_new_obstacle_by_swapping_slice_factors_and_stays_collision_free():
+    p = straight_skill_problem(L=16)
+    solver = IncrementalSolver(p)
+    Q0 = solver.run()
+    on_path = solver.problem.kin.evaluate(Q0[8:9]).p[0]
+    mid = ObstacleData("sphere", on_path + [0.0, 0.0, 0.02], radius=0.04, label="new")
+    assert not collision_free(p.with_obstacles([mid]), Q0)
+    affected = solver.add_obstacle(mid, from_slice=4)
+    assert affected and min(affected) >= 4
+    Q1 = solver.replan(5)
+    check = solver.check()
+    Q = solver.estimate()
+    assert collision_free(solver.problem, Q)
+    assert solver.fallback_rate in (0.0, 1.0) and len(solver.checks) == 1
+    assert check.nll_incremental <= solver.problem.settings.fallback_ratio * check.nll_batch or check.fell_back
+    assert np.max(np.abs(Q1 - Q0)) > 1e-3  # the plan changed
+
+
+def test_banded_marginals_match_gtsam_marginals():
+    p = straight_skill_problem(L=8, joints=True)
+    Q = BatchSolver().solve(p).q
+    mine = banded_marginals(p, Q)
+    build = build_graph(p, Q)
+    marginals = gtsam.Marginals(build.graph, gtsam_values(Q))
+    for t in (0, 3, 7):
+        assert_allclose(mine[t], marginals.marginalCovariance(q_key(t)), rtol=1e-6, atol=1e-12)
+
+
+def _u_trap_problem(seeds):
+    """2-D point: the straight path from start to goal runs into a U open towards the start."""
+    kin = PointKinematics(2, radius=0.01)
+    L = 60
+    t = np.linspace(0, 3, L)
+    k = np.arange(L)[:, None]
+    goal = dict(object="goal", mean=np.zeros((L, 2)), var=np.where(k >= L - 5, 1e-4, np.inf) * np.ones(2),
+                obj_p=[1.0, 0.0])
+    home = dict(object="home", mean=np.zeros((L, 2)), var=np.where(k < 5, 1e-4, np.inf) * np.ones(2), obj_p=[0.0, 0.0])
+    walls = [ObstacleData("box", np.array([0.6, 0.0]), half_extents=np.array([0.15, 0.25]), R=np.eye(2), label="back"),
+             ObstacleData("box", np.array([0.45, 0.22]), half_extents=np.array([0.15, 0.03]), R=np.eye(2), label="top"),
+             ObstacleData("box", np.array([0.45, -0.22]), half_extents=np.array([0.15, 0.03]), R=np.eye(2), label="bottom")]
+    from dbnimit.inference.problem import make_problem
+
+    return make_problem(kin, t, [goal, home], obstacles=walls, start_q=[0.0, 0.0],
+                        settings=InferenceSettings(seeds=seeds, velocity_sigma=0.5))
+
+
+def test_homotopy_seeds_get_out_of_a_u_shaped_trap_that_holds_the_straight_seed():
+    single = multi_start(_u_trap_problem("single"), BatchSolver())
+    p = _u_trap_problem("auto")
+    best = multi_start(p, BatchSolver())
+    assert not (collision_free(p, single.q) and constraints_met(p, single.q))
+    assert collision_free(p, best.q) and constraints_met(p, best.q)
+    assert best.nll < single.nll
+
+
+# --- learned skills (dbnimit.learn on synthetic demonstrations) -----------------------------------
+
+@pytest.fixture(scope="module")
+def point_skill():
+    task = scenes.pick_and_place_task(steps=25, robot="point")
+    return dbn.learn(task, scenes.synthetic_demonstrations(n=5, samples=60))
+
+
+@pytest.fixture(scope="module")
+def point_scene():
+    return dbn.Scene(objects={"mug": scenes.PICK + [0.03, -0.02, 0.0], "target": scenes.PLACE},
+                     start_effector=scenes.START_EFFECTOR)
+
+
+@pytest.mark.parametrize("method", ["batch", "incremental", "greedy", "fusion"])
+def test_point_mode_every_method_gives_a_plan_scored_by_the_shared_nll(point_skill, point_scene, method):
+    plan = dbn.reproduce(point_skill, point_scene, method=method)
+    assert plan.q is None and plan.effector.shape == (25, 3)
+    assert plan.t.shape == (25,) and plan.seconds > 0
+    assert set(plan.success) == {"constraints_met", "collision_free"}
+    problem_nll = dbn.reproduce(point_skill, point_scene, method="batch").nll
+    if method in ("batch", "incremental"):
+        assert plan.success["constraints_met"]
+        assert_allclose(plan.nll, problem_nll, rtol=1e-4)
+    else:
+        assert plan.nll >= problem_nll - 1e-6  # MAP is the minimum of the shared NLL
+    if method != "fusion":  # fusion is the product of the relations alone; it knows no start
+        assert_allclose(plan.effector[0], scenes.START_EFFECTOR, atol=0.01)
+    assert np.linalg.norm(plan.effector[-1] - scenes.PLACE) < 0.15
+
+
+@pytest.mark.slow
+def test_point_mode_astar(point_skill, point_scene):
+    plan = dbn.reproduce(point_skill, point_scene, method="astar")
+    batch = dbn.reproduce(point_skill, point_scene, method="batch")
+    assert plan.effector.shape == (25, 3) and plan.nll >= batch.nll - 1e-6
+
+
+@pytest.mark.slow
+def test_zora_column_scene_batch_is_collision_free_and_meets_constraints():
+    show = scenes.column_scene(n_demos=4, steps=100)
+    plan = dbn.reproduce(show.learn(), show.scene, method="batch", settings=InferenceSettings(marginals=True))
+    assert plan.success == {"constraints_met": True, "collision_free": True}
+    assert plan.q.shape == (100, 6) and plan.effector_orientation.shape == (100, 4)
+    assert plan.marginals.shape == (100, 6, 6)
+    assert np.all(np.linalg.eigvalsh(plan.marginals) > 0)
+
+
+def test_dbn_graph_and_png(tmp_path):
+    p = straight_skill_problem(**SMALL, joints=True)
+    G = dbn_graph(p, slices=3)
+    assert {"q0", "q1", "q2", "x_mug", "z_mug", "rq1", "xE2"} <= set(G.nodes)
+    assert G.has_edge("q0", "q1") and G.has_edge("xE1", "x_mug") and G.has_edge("r_mug1", "x_mug")
+    out = draw_dbn(p, tmp_path / "dbn.png")
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+# --- bad input ---------------------------------------------------------------------------------
+
+def test_obstacle_enclosing_the_start_is_a_scene_error(point_skill):
+    scene = dbn.Scene(objects={"mug": scenes.PICK, "target": scenes.PLACE}, start_effector=scenes.START_EFFECTOR,
+                      obstacles=[dbn.Sphere(scenes.START_EFFECTOR, 0.1)])
+    with pytest.raises(SceneError, match=r"obstacles\[0\].*encloses the start"):
+        dbn.reproduce(point_skill, scene)
+
+
+def test_unknown_object_is_a_scene_error(point_skill):
+    scene = dbn.Scene(objects={"cup": scenes.PICK, "target": scenes.PLACE}, start_effector=scenes.START_EFFECTOR)
+    with pytest.raises(SceneError, match="'mug'"):
+        dbn.reproduce(point_skill, scene)
+
+
+def test_joint_constraints_of_another_dof_count_are_a_config_error():
+    from dbnimit.inference.problem import make_problem
+
+    kin = ChainKinematics(ToyArm())
+    with pytest.raises(ConfigError, match=r"4 joints per slice.*toy_arm"):
+        make_problem(kin, np.linspace(0, 1, 5), joint_mean=np.zeros((5, 6)), joint_var=np.ones((5, 6)))
+
+
+def test_learned_joint_constraints_on_a_robot_with_other_dof_are_a_config_error(point_skill, point_scene):
+    from dataclasses import replace
+
+    from dbnimit.learning.skill import JointConstraint
+
+    L = point_skill.steps
+    skill = replace(point_skill, joints=JointConstraint(np.zeros((L, 7)), np.ones((L, 7))))
+    scene = dbn.Scene(objects={"mug": scenes.PICK, "target": scenes.PLACE}, start_q=scenes.zora_start_q())
+    with pytest.raises(ConfigError, match="7 joints, robot 'zora' has 6"):
+        dbn.reproduce(skill, scene, robot="zora")
+
+
+def test_bad_method_and_fusion_on_an_arm_are_config_errors(point_skill, point_scene):
+    with pytest.raises(ConfigError, match="method = 'magic'"):
+        dbn.reproduce(point_skill, point_scene, method="magic")
+    scene = dbn.Scene(objects={"mug": scenes.PICK, "target": scenes.PLACE}, start_q=scenes.zora_start_q())
+    with pytest.raises(ConfigError, match="point-mode skills only"):
+        dbn.reproduce(point_skill, scene, method="fusion", robot="zora")
+
+
+def test_settings_reject_unknown_keys_and_bad_values():
+    with pytest.raises(ConfigError, match="unknown key"):
+        InferenceSettings.from_dict({"obstacle_margn": 0.1})
+    with pytest.raises(ConfigError, match="obstacle_sigma"):
+        InferenceSettings(obstacle_sigma=0.0)
