@@ -29,6 +29,7 @@ HELP = "Leave-one-out RMSE on the pbdlib human demonstrations (reach_target or l
 
 EVAL_POINTS = 100
 LETTER_DEMOS = 10
+DEFAULT_BANDWIDTH = {"reach": 0.05, "letters": 0.01}
 
 
 def reach_task(bandwidth: float = 0.05, alignment: str = "none") -> Task:
@@ -140,7 +141,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--data", type=Path, default=None,
                         help="pbdlib data folder (default: the shared folder, see dbnimit.pbdlib)")
     parser.add_argument("--kind", choices=("reach", "letters"), default="reach", help="data set (default: %(default)s)")
-    parser.add_argument("--bandwidth", type=float, default=0.05, help="kernel bandwidth in normalised time (default: %(default)s)")
+    parser.add_argument("--bandwidth", type=float, default=None,
+                        help="kernel bandwidth in normalised time (default: 0.05 for reach, 0.01 for letters)")
     parser.add_argument("--alignment", choices=("none", "dtw", "ddtw"), default="none",
                         help="align the training demos first (default: %(default)s)")
     parser.add_argument("--regression", choices=("nw", "gp"), default="nw",
@@ -154,6 +156,10 @@ def run(args: argparse.Namespace) -> int:
     folder = args.data if args.data is not None else default_data_folder()
     if folder is None or not Path(folder).is_dir():
         raise ConfigError(f"--data: expected the pbdlib data folder, got {folder}")
+    bandwidth = args.bandwidth if args.bandwidth is not None else DEFAULT_BANDWIDTH[args.kind]
+    if not bandwidth > 0:
+        raise ConfigError(f"--bandwidth: expected a number > 0, got {bandwidth}")
+    args.bandwidth = bandwidth
     started = time.perf_counter()
     runner = run_reach if args.kind == "reach" else run_letters
     result = runner(Path(folder), args.bandwidth, args.alignment, args.regression)
