@@ -1,11 +1,14 @@
 """The three kinds of term a factor type can contribute, and the evaluation context they share.
 
 A factor type (a module of :mod:`dbnimit.factors`) turns a :class:`~dbnimit.inference.problem.Problem`
-into a list of terms, each of one of three kinds:
+into a list of terms, each of one of four kinds:
 
 * :class:`SliceTerm` — nonlinear rows that depend on q_t only (through FK, sphere centres, or
   wrap-around); all slice terms of a problem are stacked into ONE gtsam CustomFactor per slice
   and evaluated for all slices at once by the vectorised solver.
+* :class:`PairTerm` — nonlinear rows that depend on a consecutive pair (q_t, q_{t+1}), e.g. the
+  obstacle hinge at interpolated configurations between slices (GPMP2); in gtsam they join the
+  CustomFactor of slice t+1, which then has the two keys q_t, q_{t+1}.
 * :class:`PriorTerm` — a linear Gaussian prior on q_t at some slices (gtsam ``PriorFactorVector``).
 * :class:`DifferenceTerm` — a linear Gaussian on q_{t+1} − q_t (gtsam ``BetweenFactorVector``).
 
@@ -20,7 +23,7 @@ from typing import Callable
 
 import numpy as np
 
-__all__ = ["SliceContext", "SliceTerm", "PriorTerm", "DifferenceTerm"]
+__all__ = ["SliceContext", "SliceTerm", "PairContext", "PairTerm", "PriorTerm", "DifferenceTerm"]
 
 
 @dataclass
@@ -29,9 +32,35 @@ class SliceContext:
 
     Q: np.ndarray  # (K, n)
     idx: np.ndarray  # (K,) slice indices
-    kin: object  # dbnimit.inference.kinematics.KinState
-    centers: np.ndarray | None = None  # (K, S, D) collision-sphere centres
-    center_jac: np.ndarray | None = None  # (K, S, D, n)
+    kin: object  # dbnimit.inference.kinematics.KinState (with sphere centres when a term needs them)
+
+    @property
+    def centers(self) -> np.ndarray | None:
+        """Collision-sphere centres (K, S, D), or None when no term asked for spheres."""
+        return self.kin.centers
+
+    def sphere_jacobians(self, rows: np.ndarray, spheres: np.ndarray) -> np.ndarray:
+        """d centre / d q (P, D, n) of sphere ``spheres[i]`` at evaluated slice ``rows[i]``."""
+        return self.kin.sphere_jacobians(rows, spheres)
+
+
+@dataclass
+class PairContext:
+    """Consecutive pairs (q_a, q_b) = (q_t, q_{t+1}) at K pair indices t; ``at(tau)`` evaluates (once) the
+    kinematics of the interpolated configurations (1 − τ) q_a + τ q_b."""
+
+    Qa: np.ndarray  # (K, n)
+    Qb: np.ndarray  # (K, n)
+    idx: np.ndarray  # (K,) pair index t (the pair t, t+1)
+    evaluate: Callable[[np.ndarray], object]  # Q (K, n) -> SliceContext-like with spheres
+    _cache: dict = field(default_factory=dict)
+
+    def at(self, tau: float) -> SliceContext:
+        """The context of the configurations a fraction ``tau`` of the way from q_a to q_b."""
+        key = float(tau)
+        if key not in self._cache:
+            self._cache[key] = self.evaluate((1.0 - key) * self.Qa + key * self.Qb)
+        return self._cache[key]
 
 
 @dataclass
@@ -47,6 +76,17 @@ class SliceTerm:
     evaluate: Callable[[SliceContext], tuple[np.ndarray, np.ndarray]]
     groups: dict[str, slice] = field(default_factory=dict)
     needs_spheres: bool = False
+
+
+@dataclass
+class PairTerm:
+    """Nonlinear whitened rows of consecutive pairs: ``evaluate(pctx) -> (r (K, rows), Ja, Jb (K, rows, n))``,
+    Ja = ∂r/∂q_t and Jb = ∂r/∂q_{t+1}; ``groups`` as for :class:`SliceTerm` (rows per pair)."""
+
+    name: str
+    rows: int
+    evaluate: Callable[[PairContext], tuple[np.ndarray, np.ndarray, np.ndarray]]
+    groups: dict[str, slice] = field(default_factory=dict)
 
 
 @dataclass

@@ -2,8 +2,8 @@
 
 For every (robot sphere s, obstacle o) pair, d = sd_o(c_s(q)) − ρ_s with sd_o the signed distance
 of the sphere centre to a sphere or (oriented) box obstacle; cost c(d) = ε − d for d < ε, else 0,
-whitened by σ_obs. The Jacobian is −∇sd_oᵀ · ∂c_s/∂q (``chain.sphere_jacobians``); an inactive
-hinge has a zero row. This replaces the thesis' exp(α‖x_E − x_O‖²) variance heuristic with a
+whitened by σ_obs. The Jacobian is −∇sd_oᵀ · ∂c_s/∂q, formed only for spheres within ε of an obstacle (broad phase);
+an inactive hinge has a zero row. This replaces the thesis' exp(α‖x_E − x_O‖²) variance heuristic with a
 cost that is exactly zero away from obstacles.
 """
 
@@ -49,6 +49,32 @@ def clearance(problem, centers: np.ndarray) -> np.ndarray:
     return np.stack([signed_distance(o, centers)[0] - radii for o in problem.obstacles], axis=-1)
 
 
+def hinge_rows(ctx: SliceContext, obstacles: list, radii: np.ndarray, eps: float, sigma: float
+               ) -> tuple[np.ndarray, np.ndarray]:
+    """Hinge rows (K, S·O) (row s·O + o) and Jacobian (K, S·O, n) at the context's configurations.
+
+    Broad phase: sphere centres of every configuration come from one batched FK; the sphere
+    Jacobians are formed only for (configuration, sphere) pairs within ε of some obstacle.
+    """
+    centers = ctx.centers
+    K, S = centers.shape[:2]
+    O, n = len(obstacles), ctx.Q.shape[1]
+    d = np.empty((K, S, O))
+    grad = np.empty((K, S, O, centers.shape[2]))
+    for j, obs in enumerate(obstacles):
+        sd, grad[:, :, j] = signed_distance(obs, centers)
+        d[:, :, j] = sd - radii
+    active = d < eps
+    r = np.where(active, (eps - d) / sigma, 0.0)
+    J = np.zeros((K, S, O, n))
+    rows, spheres = np.nonzero(active.any(axis=2))
+    if len(rows):
+        Jc = ctx.sphere_jacobians(rows, spheres)  # (P, D, n)
+        Jd = grad[rows, spheres] @ Jc  # (P, O, n)
+        J[rows, spheres] = np.where(active[rows, spheres][..., None], -Jd / sigma, 0.0)
+    return r.reshape(K, S * O), J.reshape(K, S * O, n)
+
+
 def build(problem) -> list:
     """One slice term of S × O hinge rows, or nothing without obstacles."""
     obstacles = list(problem.obstacles)
@@ -59,17 +85,7 @@ def build(problem) -> list:
     S, O = len(radii), len(obstacles)
 
     def evaluate(ctx: SliceContext):
-        K = len(ctx.idx)
-        r = np.zeros((K, S, O))
-        J = np.zeros((K, S, O, ctx.Q.shape[1]))
-        for j, obs in enumerate(obstacles):
-            sd, grad = signed_distance(obs, ctx.centers)
-            d = sd - radii
-            active = d < eps
-            r[:, :, j] = np.where(active, (eps - d) / sigma, 0.0)
-            Jd = (grad[:, :, None, :] @ ctx.center_jac)[:, :, 0, :]
-            J[:, :, j, :] = np.where(active[..., None], -Jd / sigma, 0.0)
-        return r.reshape(K, S * O), J.reshape(K, S * O, -1)
+        return hinge_rows(ctx, obstacles, radii, eps, sigma)
 
     groups = {f"obstacle:{o.label}": slice(j, S * O, O) for j, o in enumerate(obstacles)}
     return [SliceTerm(NAME, S * O, evaluate, groups, needs_spheres=True)]

@@ -1,7 +1,7 @@
 """Whole-horizon MAP (thesis eq. 5.11) by a vectorised Levenberg–Marquardt in numpy.
 
 All slices' FK is evaluated at once; the normal equations are block-tridiagonal (slice terms
-are unary in q_t, smoothness couples t and t+1), solved as a symmetric banded system with
+are unary in q_t, smoothness and the interpolated obstacle rows couple t and t+1), solved as a symmetric banded system with
 ``scipy.linalg.solveh_banded`` — cost linear in L. It minimises exactly the residuals the gtsam
 graph holds (tests compare both optima).
 """
@@ -17,7 +17,7 @@ from scipy.linalg import cho_solve_banded, cholesky_banded, solveh_banded
 from .problem import Problem
 from .settings import InferenceSettings
 
-__all__ = ["BatchSolver", "BatchResult", "normal_equations", "banded_marginals"]
+__all__ = ["BatchSolver", "BatchResult", "Linearization", "linearize", "normal_equations", "banded_marginals"]
 
 
 @dataclass
@@ -31,24 +31,51 @@ class BatchResult:
     seconds: float
 
 
-def normal_equations(problem: Problem, Q: np.ndarray) -> tuple[float, np.ndarray, np.ndarray, np.ndarray]:
-    """Cost 0.5‖r‖², gradient g (L, n), diagonal Hessian blocks D (L, n, n), off-diagonal weights W (L−1, n).
+@dataclass
+class Linearization:
+    """The Gauss–Newton model of the NLL at Q: cost 0.5‖r‖², gradient, block-tridiagonal Hessian,
+    and the nonlinear rows with their Jacobians (for the geodesic-acceleration correction)."""
 
-    The Gauss–Newton Hessian is block-tridiagonal: D_t on the diagonal and −diag(W_t) between t, t+1.
-    """
+    cost: float
+    g: np.ndarray  # (L, n)
+    D: np.ndarray  # (L, n, n) diagonal blocks
+    B: np.ndarray  # (L-1, n, n) blocks H[t, t+1]
+    r: np.ndarray  # (L, rows) slice rows
+    J: np.ndarray  # (L, rows, n)
+    rp: np.ndarray  # (L-1, pair_rows) pair rows
+    Ja: np.ndarray  # (L-1, pair_rows, n) d rp / d q_t
+    Jb: np.ndarray  # (L-1, pair_rows, n) d rp / d q_{t+1}
+
+
+def linearize(problem: Problem, Q: np.ndarray) -> Linearization:
+    """Gauss–Newton normal equations of every term at Q (one batched FK for the slices, one for the
+    interpolated configurations). Slice terms fill D_t, pair terms D_t, D_{t+1} and B_t, smoothness
+    adds w to both diagonal blocks and −w·I to B_t."""
     L, n = Q.shape
     r, J = problem.slice_residuals(Q)
     cost = float(np.sum(r**2))
     JT = np.swapaxes(J, 1, 2)
     D = JT @ J
     g = (JT @ r[:, :, None])[:, :, 0]
+    B = np.zeros((max(L - 1, 0), n, n))
     diag = np.arange(n)
+    if problem.pair_terms and L > 1:
+        rp, Ja, Jb = problem.trajectory_pair_residuals(Q)
+        cost += float(np.sum(rp**2))
+        JaT, JbT = np.swapaxes(Ja, 1, 2), np.swapaxes(Jb, 1, 2)
+        D[:-1] += JaT @ Ja
+        D[1:] += JbT @ Jb
+        B += JaT @ Jb
+        g[:-1] += (JaT @ rp[:, :, None])[:, :, 0]
+        g[1:] += (JbT @ rp[:, :, None])[:, :, 0]
+    else:
+        rp = np.zeros((max(L - 1, 0), 0))
+        Ja = Jb = np.zeros((max(L - 1, 0), 0, n))
     for term in problem.prior_terms:
         rr = term.residual(Q)
         cost += float(np.sum(rr**2))
         g[term.idx] += rr / term.sigma
         D[term.idx[:, None], diag, diag] += 1.0 / term.sigma**2
-    W = np.zeros((max(L - 1, 0), n))
     for term in problem.difference_terms:
         rr = term.residual(Q)
         cost += float(np.sum(rr**2))
@@ -57,12 +84,21 @@ def normal_equations(problem: Problem, Q: np.ndarray) -> tuple[float, np.ndarray
         g[:-1] -= rr / term.sigma
         D[1:, diag, diag] += w
         D[:-1, diag, diag] += w
-        W += w
-    return 0.5 * cost, g, D, W
+        B[:, diag, diag] -= w
+    return Linearization(0.5 * cost, g, D, B, r, J, rp, Ja, Jb)
 
 
-def _banded(D: np.ndarray, W: np.ndarray, damping: float) -> np.ndarray:
-    """Upper banded storage (u+1, L·n) of the block-tridiagonal Hessian plus damping·I."""
+def normal_equations(problem: Problem, Q: np.ndarray) -> tuple[float, np.ndarray, np.ndarray, np.ndarray]:
+    """Cost 0.5‖r‖², gradient g (L, n), diagonal Hessian blocks D (L, n, n), off-diagonal blocks B (L−1, n, n).
+
+    The Gauss–Newton Hessian is block-tridiagonal: D_t on the diagonal and B_t = H[t, t+1] above it.
+    """
+    lin = linearize(problem, Q)
+    return lin.cost, lin.g, lin.D, lin.B
+
+
+def _banded(D: np.ndarray, B: np.ndarray, damping: float) -> np.ndarray:
+    """Upper banded storage (2n, L·n) of the block-tridiagonal Hessian plus damping·I."""
     L, n, _ = D.shape
     u = 2 * n - 1 if L > 1 else n - 1
     ab = np.zeros((u + 1, L * n))
@@ -71,15 +107,35 @@ def _banded(D: np.ndarray, W: np.ndarray, damping: float) -> np.ndarray:
     ab[(u + a - b)[None, :], cols] = D[:, a, b]
     ab[u] += damping
     if L > 1:
-        ab[u - n, n:] = -W.reshape(-1)
+        # block (t, t+1): row t·n + a, column (t+1)·n + b → band row u − n + a − b
+        a, b = np.indices((n, n)).reshape(2, -1)
+        cols = (np.arange(1, L)[:, None] * n + b[None, :])
+        ab[(u - n + a - b)[None, :], cols] = B[:, a, b]
     return ab
+
+
+def _second_derivative_gradient(problem: Problem, lin: Linearization, Q: np.ndarray, V: np.ndarray,
+                                h: float) -> np.ndarray:
+    """Jᵀ r_vv (L, n): r_vv ≈ (2/h)((r(Q + hV) − r(Q))/h − J V), the second directional derivative of the
+    nonlinear rows along V (linear rows have none) — the geodesic acceleration's right-hand side."""
+    Qh = Q + h * V
+    r_h, _ = problem.slice_residuals(Qh)
+    rvv = (2.0 / h) * ((r_h - lin.r) / h - np.einsum("krn,kn->kr", lin.J, V))
+    out = np.einsum("krn,kr->kn", lin.J, rvv)
+    if lin.rp.shape[1]:
+        rp_h, _, _ = problem.trajectory_pair_residuals(Qh)
+        rvv_p = (2.0 / h) * ((rp_h - lin.rp) / h - np.einsum("krn,kn->kr", lin.Ja, V[:-1])
+                             - np.einsum("krn,kn->kr", lin.Jb, V[1:]))
+        out[:-1] += np.einsum("krn,kr->kn", lin.Ja, rvv_p)
+        out[1:] += np.einsum("krn,kr->kn", lin.Jb, rvv_p)
+    return out
 
 
 def banded_marginals(problem: Problem, Q: np.ndarray) -> np.ndarray:
     """Marginal covariance (L, n, n) of every q_t: diagonal blocks of the inverse Gauss–Newton Hessian."""
-    _, _, D, W = normal_equations(problem, Q)
+    _, _, D, B = normal_equations(problem, Q)
     L, n, _ = D.shape
-    ab = _banded(D, W, 0.0)
+    ab = _banded(D, B, 0.0)
     chol = cholesky_banded(ab)
     out = np.zeros((L, n, n))
     chunk = max(1, 4096 // max(n, 1))
@@ -100,34 +156,46 @@ class BatchSolver:
         self.settings = settings
 
     def solve(self, problem: Problem, init: np.ndarray | None = None) -> BatchResult:
-        """MAP trajectory from ``init`` (L, n) (default: the fused-mean IK seed of :mod:`.seeds`)."""
+        """MAP trajectory from ``init`` (L, n) (default: the seed of :func:`.seeds.initial_trajectory`).
+
+        Levenberg–Marquardt with Nielsen's damping update and, with ``settings.geodesic_acceleration``,
+        Transtrum & Sethna's second-order correction (one extra residual evaluation per step): the
+        NLL has curved valleys (the arm's null space under position-only constraints) in which plain
+        LM creeps; the correction follows their curvature.
+        """
         s = self.settings or problem.settings
         t0 = time.perf_counter()
         if init is None:
-            from .seeds import fused_seed
+            from .seeds import initial_trajectory
 
-            init = fused_seed(problem)
+            init = initial_trajectory(problem)
         Q = np.array(init, dtype=float)
-        cost, g, D, W = normal_equations(problem, Q)
-        # damping mu·I with Nielsen's update (gain ratio rho = actual / predicted decrease)
-        mu = s.lambda_initial * max(1.0, float(np.max(np.einsum("lii->li", D))))
+        lin = linearize(problem, Q)
+        mu = s.lambda_initial * max(1.0, float(np.max(np.einsum("lii->li", lin.D))))
         nu = 2.0
         converged = False
         it = 0
         for it in range(1, s.max_iterations + 1):
             try:
-                step = solveh_banded(_banded(D, W, mu), -g.reshape(-1), check_finite=False)
+                ab = _banded(lin.D, lin.B, mu)
+                v = solveh_banded(ab, -lin.g.reshape(-1), check_finite=False)
             except np.linalg.LinAlgError:
                 mu, nu = mu * nu, nu * 2.0
                 continue
-            predicted = 0.5 * float(step @ (mu * step - g.reshape(-1)))
+            step = v
+            if s.geodesic_acceleration:
+                gvv = _second_derivative_gradient(problem, lin, Q, v.reshape(Q.shape), s.geodesic_step)
+                a = solveh_banded(ab, -gvv.reshape(-1), check_finite=False)
+                if np.linalg.norm(a) <= s.geodesic_ratio * np.linalg.norm(v):
+                    step = v + 0.5 * a
+            predicted = 0.5 * float(v @ (mu * v - lin.g.reshape(-1)))
             Q_new = Q + step.reshape(Q.shape)
-            new = normal_equations(problem, Q_new)
-            rho = (cost - new[0]) / predicted if predicted > 0 else -1.0
+            new = linearize(problem, Q_new)
+            rho = (lin.cost - new.cost) / predicted if predicted > 0 else -1.0
             if rho > 0:
-                decrease = (cost - new[0]) / max(cost, 1e-300)
-                Q, (cost, g, D, W) = Q_new, new
-                mu *= max(1.0 / 3.0, 1.0 - (2.0 * rho - 1.0) ** 3)
+                decrease = (lin.cost - new.cost) / max(lin.cost, 1e-300)
+                Q, lin = Q_new, new
+                mu *= max(1.0 / 3.0, 1.0 - (2.0 * min(rho, 1.0) - 1.0) ** 3)
                 nu = 2.0
                 if decrease < s.tolerance or np.max(np.abs(step)) < 1e-10:
                     converged = True
@@ -137,4 +205,4 @@ class BatchSolver:
                 if mu > 1e16:
                     converged = True  # no descent direction left: a (local) minimum
                     break
-        return BatchResult(Q, cost, it, converged, time.perf_counter() - t0)
+        return BatchResult(Q, lin.cost, it, converged, time.perf_counter() - t0)

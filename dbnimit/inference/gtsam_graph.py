@@ -1,5 +1,6 @@
-"""The DBN as a gtsam factor graph: one Python CustomFactor per slice stacking every FK-dependent row,
-native PriorFactorVector / BetweenFactorVector for the start prior and smoothness.
+"""The DBN as a gtsam factor graph: one Python CustomFactor per slice stacking every FK-dependent row
+(slice t's factor also holds the interpolated obstacle rows between t−1 and t, so it has the keys
+q_t, q_{t−1}), native PriorFactorVector / BetweenFactorVector for the start prior and smoothness.
 
 Keys print readably: ``q12`` is q at slice 12 (``gtsam.symbol('q', t)``), ``x0`` the first object.
 With ``full=True`` the static objects a relation refers to become Point3 (Point2 in 2-D point mode)
@@ -17,7 +18,7 @@ import numpy as np
 from ..factors.observation import object_variables
 from .problem import Problem
 
-__all__ = ["q_key", "x_key", "GraphBuild", "slice_factor", "native_factors", "build_graph", "solve_gtsam",
+__all__ = ["q_key", "x_key", "GraphBuild", "slice_rows", "slice_factor", "native_factors", "build_graph", "solve_gtsam",
            "trajectory_from_values"]
 
 
@@ -58,12 +59,20 @@ def _object_jacobian(problem: Problem, t: int, name: str) -> np.ndarray:
     return H
 
 
+def slice_rows(problem: Problem, t: int) -> int:
+    """Rows of slice t's CustomFactor: its unary rows, plus the pair rows of (t−1, t) for t > 0."""
+    return problem.rows + (problem.pair_rows if t > 0 else 0)
+
+
 def slice_factor(problem: Problem, t: int, object_keys: dict[str, int] | None = None) -> gtsam.CustomFactor:
-    """The CustomFactor of slice t: whitened stacked residual of every slice term (unit noise)."""
+    """The CustomFactor of slice t: whitened stacked residual of every slice term at q_t and, for t > 0,
+    of every pair term at (q_{t−1}, q_t) (unit noise). Keys: q_t, then q_{t−1} when it has pair rows."""
     rows, n = problem.rows, problem.n
     idx = np.array([t])
     names = list(object_keys or {})
-    keys = [q_key(t)] + [object_keys[nm] for nm in names]
+    pair = t > 0 and problem.pair_rows > 0
+    keys = [q_key(t)] + ([q_key(t - 1)] if pair else []) + [object_keys[nm] for nm in names]
+    total = slice_rows(problem, t) if pair else rows
     D = problem.kin.dim
 
     def error(this, values, H):
@@ -73,14 +82,22 @@ def slice_factor(problem: Problem, t: int, object_keys: dict[str, int] | None = 
             p = values.atPoint3(object_keys[nm]) if D == 3 else values.atPoint2(object_keys[nm])
             local = local.with_object_position(nm, np.asarray(p, dtype=float))
         r, J = local.slice_residuals(q[None, :], idx)
+        if pair:
+            q_prev = np.asarray(values.atVector(q_key(t - 1)), dtype=float)
+            rp, Ja, Jb = local.pair_residuals(q_prev[None, :], q[None, :], np.array([t - 1]))
         if H is not None:
             assert J.shape == (1, rows, n), J.shape
-            H[0] = J[0]
-            for k, nm in enumerate(names, start=1):
-                H[k] = _object_jacobian(local, t, nm)
-        return r[0]
+            if pair:
+                H[0] = np.concatenate([J[0], Jb[0]], axis=0)
+                H[1] = np.concatenate([np.zeros((rows, n)), Ja[0]], axis=0)
+            else:
+                H[0] = J[0]
+            for k, nm in enumerate(names, start=2 if pair else 1):
+                Ho = _object_jacobian(local, t, nm)
+                H[k] = np.concatenate([Ho, np.zeros((total - rows, Ho.shape[1]))], axis=0) if pair else Ho
+        return np.concatenate([r[0], rp[0]]) if pair else r[0]
 
-    return gtsam.CustomFactor(gtsam.noiseModel.Unit.Create(rows), gtsam.KeyVector(keys), error)
+    return gtsam.CustomFactor(gtsam.noiseModel.Unit.Create(total), gtsam.KeyVector(keys), error)
 
 
 def native_factors(problem: Problem) -> list:
@@ -114,7 +131,7 @@ def build_graph(problem: Problem, init: np.ndarray, full: bool = False) -> Graph
                 values.insert(key, gtsam.Point2(*p))
     for t in range(problem.L):
         values.insert(q_key(t), np.asarray(init[t], dtype=float))
-        if problem.rows:
+        if slice_rows(problem, t):
             build.slice_index[t] = graph.size()
             graph.add(slice_factor(problem, t, build.object_keys or None))
     for factor in native_factors(problem):

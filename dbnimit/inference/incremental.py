@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 import gtsam
 import numpy as np
 
-from .gtsam_graph import q_key, slice_factor
+from .gtsam_graph import q_key, slice_factor, slice_rows
 from .nll import nll
 from .problem import ObstacleData, Problem, check_start, make_obstacle
 
@@ -82,7 +82,7 @@ class IncrementalSolver:
     def _slice_factors(self, t: int, graph: gtsam.NonlinearFactorGraph, slice_of: list) -> None:
         """Append slice t's factors (CustomFactor, priors, smoothness to t−1) to ``graph``."""
         p = self.problem
-        if p.rows:
+        if slice_rows(p, t):
             graph.add(slice_factor(p, t))
             slice_of.append(t)
         for term in p.prior_terms:
@@ -164,7 +164,7 @@ class IncrementalSolver:
             obstacle, self.problem.kin.dim, f"obstacle{len(self.problem.obstacles)}")
         problem = self.problem.with_obstacles([*self.problem.obstacles, o])
         check_start(problem)
-        centers, _ = problem.kin.spheres(self.estimate())
+        centers = problem.kin.centers(self.estimate())
         d = signed_distance(o, centers)[0] - problem.kin.sphere_radii
         near = np.min(d, axis=1) < problem.settings.obstacle_margin + influence
         affected = [t for t in range(from_slice, problem.L) if near[t]]

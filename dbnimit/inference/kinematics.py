@@ -9,6 +9,8 @@ position, FK is the identity (thesis §5.1.2 with x_E = q).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import partial
+from typing import Callable
 
 import numpy as np
 
@@ -17,12 +19,36 @@ __all__ = ["KinState", "ChainKinematics", "PointKinematics", "make_kinematics"]
 
 @dataclass
 class KinState:
-    """Kinematic quantities of K configurations (one per evaluated slice)."""
+    """Kinematic quantities of K configurations (one per evaluated slice).
+
+    Sphere Jacobians are formed on demand, only for the (configuration, sphere) pairs asked for
+    (:meth:`sphere_jacobians`): obstacle factors need them only for spheres near an obstacle.
+    """
 
     p: np.ndarray  # (K, D) effector position
     R: np.ndarray | None  # (K, 3, 3) effector rotation (None in point mode)
     Jp: np.ndarray  # (K, D, n) d p / d q
     Jw: np.ndarray | None  # (K, 3, n) angular Jacobian (world frame)
+    centers: np.ndarray | None = None  # (K, S, D) collision-sphere centres
+    _jacobian_of: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None
+
+    def sphere_jacobians(self, rows: np.ndarray, spheres: np.ndarray) -> np.ndarray:
+        """d centre / d q (P, D, n) of sphere ``spheres[i]`` at configuration ``rows[i]``."""
+        if self._jacobian_of is None:
+            raise ValueError("KinState.sphere_jacobians: the state was evaluated without spheres")
+        return self._jacobian_of(np.asarray(rows, dtype=int), np.asarray(spheres, dtype=int))
+
+
+def _cross_jacobians(origins, axes, centers, counts, prismatic, rows, spheres) -> np.ndarray:
+    """Point Jacobians (P, 3, n): column j = z_j × (c − o_j) (revolute) or z_j (prismatic) for the
+    joints j that move the sphere (j < counts[s]), zero beyond (thesis §3.6)."""
+    z = axes[rows]  # (P, n, 3)
+    lever = centers[rows, spheres][:, None, :] - origins[rows]  # (P, n, 3)
+    cols = np.cross(z, lever)
+    if prismatic.any():
+        cols = np.where(prismatic[None, :, None], z, cols)
+    moves = np.arange(z.shape[1])[None, :] < counts[spheres][:, None]  # (P, n)
+    return np.swapaxes(np.where(moves[..., None], cols, 0.0), 1, 2)
 
 
 class ChainKinematics:
@@ -37,6 +63,7 @@ class ChainKinematics:
         self.name = getattr(chain, "name", "chain")
         types = list(getattr(chain, "joint_types", ["revolute"] * self.n))
         self.wrap = np.array([t == "revolute" for t in types], dtype=bool)
+        self.prismatic = np.array([t == "prismatic" for t in types], dtype=bool)
         self.lower = np.asarray(getattr(chain, "lower", np.full(self.n, -np.inf)), dtype=float)
         self.upper = np.asarray(getattr(chain, "upper", np.full(self.n, np.inf)), dtype=float)
         self.velocity_limits = np.asarray(getattr(chain, "velocity_limits", np.full(self.n, np.inf)), dtype=float)
@@ -44,15 +71,38 @@ class ChainKinematics:
             getattr(chain, "acceleration_limits", np.full(self.n, np.inf)), dtype=float
         )
         self.sphere_radii = np.asarray(chain.sphere_radii, dtype=float).reshape(-1)
+        # one FK pass for pose, Jacobian and spheres when the chain offers it (dbnimit.robots.Chain.state)
+        self._one_pass = callable(getattr(chain, "state", None)) and hasattr(chain, "sphere_joint_counts")
+        self._counts = np.asarray(chain.sphere_joint_counts) if self._one_pass else None
 
-    def evaluate(self, Q: np.ndarray) -> KinState:
-        """Effector pose and geometric Jacobian of every row of ``Q`` (K, n)."""
+    def evaluate(self, Q: np.ndarray, spheres: bool = False) -> KinState:
+        """Effector pose and geometric Jacobian of every row of ``Q`` (K, n); with ``spheres`` also
+        the collision-sphere centres and on-demand sphere Jacobians."""
+        Q = np.asarray(Q, dtype=float)
+        if self._one_pass:
+            st = self.chain.state(Q)
+            T, J = st.tip, st.jacobian
+            state = KinState(p=T[:, :3, 3], R=T[:, :3, :3], Jp=J[:, :3, :], Jw=J[:, 3:, :])
+            if spheres:
+                state.centers = st.sphere_centers
+                state._jacobian_of = partial(_cross_jacobians, st.joint_origins, st.joint_axes, st.sphere_centers,
+                                             self._counts, self.prismatic)
+            return state
         T = np.asarray(self.chain.fk(Q), dtype=float)
         J = np.asarray(self.chain.jacobian(Q), dtype=float)
-        return KinState(p=T[:, :3, 3], R=T[:, :3, :3], Jp=J[:, :3, :], Jw=J[:, 3:, :])
+        state = KinState(p=T[:, :3, 3], R=T[:, :3, :3], Jp=J[:, :3, :], Jw=J[:, 3:, :])
+        if spheres:
+            centers, dense = self.spheres(Q)
+            state.centers = centers
+            state._jacobian_of = lambda rows, s: dense[rows, s]
+        return state
+
+    def centers(self, Q: np.ndarray) -> np.ndarray:
+        """Collision-sphere centres (K, S, 3) only."""
+        return np.asarray(self.chain.sphere_centers(np.asarray(Q, dtype=float)), dtype=float)
 
     def spheres(self, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Collision-sphere centres (K, S, 3) and their Jacobians (K, S, 3, n)."""
+        """Collision-sphere centres (K, S, 3) and their Jacobians (K, S, 3, n), dense."""
         return (
             np.asarray(self.chain.sphere_centers(Q), dtype=float),
             np.asarray(self.chain.sphere_jacobians(Q), dtype=float),
@@ -75,10 +125,19 @@ class PointKinematics:
         self.acceleration_limits = np.full(self.n, float(acceleration_limit))
         self.sphere_radii = np.array([float(radius)])
 
-    def evaluate(self, Q: np.ndarray) -> KinState:
-        """The identity map: p = q, dp/dq = I."""
+    def evaluate(self, Q: np.ndarray, spheres: bool = False) -> KinState:
+        """The identity map: p = q, dp/dq = I (and one sphere centred at the point)."""
         Q = np.asarray(Q, dtype=float)
-        return KinState(p=Q.copy(), R=None, Jp=np.broadcast_to(np.eye(self.n), (len(Q), self.n, self.n)), Jw=None)
+        eye = np.eye(self.n)
+        state = KinState(p=Q.copy(), R=None, Jp=np.broadcast_to(eye, (len(Q), self.n, self.n)), Jw=None)
+        if spheres:
+            state.centers = Q[:, None, :].copy()
+            state._jacobian_of = lambda rows, s: np.broadcast_to(eye, (len(rows), self.n, self.n))
+        return state
+
+    def centers(self, Q: np.ndarray) -> np.ndarray:
+        """One sphere centre per configuration, (K, 1, D)."""
+        return np.asarray(Q, dtype=float)[:, None, :].copy()
 
     def spheres(self, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """One sphere centred at the point."""

@@ -20,6 +20,10 @@ def nll_terms(problem: Problem, Q: np.ndarray) -> dict[str, float]:
     r, _ = problem.slice_residuals(Q)
     for label, rows in problem.groups().items():
         out[label] = 0.5 * float(np.sum(r[:, rows] ** 2))
+    if problem.pair_terms and problem.L > 1:
+        rp, _, _ = problem.trajectory_pair_residuals(Q)
+        for label, rows in problem.pair_groups().items():
+            out[label] = 0.5 * float(np.sum(rp[:, rows] ** 2))
     for term in problem.prior_terms:
         out[term.name] = out.get(term.name, 0.0) + 0.5 * float(np.sum(term.residual(Q) ** 2))
     for term in problem.difference_terms:
@@ -32,16 +36,25 @@ def nll(problem: Problem, Q: np.ndarray) -> float:
     Q = _check_q(problem, Q)
     r, _ = problem.slice_residuals(Q)
     total = float(np.sum(r**2))
+    if problem.pair_terms and problem.L > 1:
+        total += float(np.sum(problem.trajectory_pair_residuals(Q)[0] ** 2))
     total += sum(float(np.sum(term.residual(Q) ** 2)) for term in problem.prior_terms)
     total += sum(float(np.sum(term.residual(Q) ** 2)) for term in problem.difference_terms)
     return 0.5 * total
 
 
 def residuals(problem: Problem, Q: np.ndarray) -> dict[str, np.ndarray]:
-    """Per-constraint whitened residual norm per slice, (L,) each (e.g. 'task:mug', 'joints', 'obstacle:o0')."""
+    """Per-constraint whitened residual norm per slice, (L,) each (e.g. 'task:mug', 'joints', 'obstacle:o0';
+    pair rows such as 'obstacle_between:o0' and 'smoothness' at entry t for the interval t−1 → t, 0 at t = 0)."""
     Q = _check_q(problem, Q)
     r, _ = problem.slice_residuals(Q)
     out = {label: np.linalg.norm(r[:, rows], axis=1) for label, rows in problem.groups().items()}
+    if problem.pair_terms and problem.L > 1:
+        rp, _, _ = problem.trajectory_pair_residuals(Q)
+        for label, rows in problem.pair_groups().items():
+            per = np.zeros(problem.L)  # entry t: the interval (t−1, t)
+            per[1:] = np.linalg.norm(rp[:, rows], axis=1)
+            out[label] = per
     for term in problem.difference_terms:
         per = np.zeros(problem.L)
         per[1:] = np.linalg.norm(term.residual(Q), axis=1)

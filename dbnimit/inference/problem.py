@@ -14,7 +14,7 @@ from scipy.spatial.transform import Rotation
 
 from .. import factors as factor_registry
 from ..errors import ConfigError, SceneError
-from ..factors import DifferenceTerm, PriorTerm, SliceContext, SliceTerm
+from ..factors import DifferenceTerm, PairContext, PairTerm, PriorTerm, SliceContext, SliceTerm
 from .kinematics import ChainKinematics, PointKinematics
 from .settings import InferenceSettings
 
@@ -95,6 +95,7 @@ class Problem:
     default_start: np.ndarray
     settings: InferenceSettings
     slice_terms: list[SliceTerm] = field(default_factory=list)
+    pair_terms: list[PairTerm] = field(default_factory=list)
     prior_terms: list[PriorTerm] = field(default_factory=list)
     difference_terms: list[DifferenceTerm] = field(default_factory=list)
 
@@ -116,13 +117,20 @@ class Problem:
         """Rows of the stacked per-slice (FK-dependent) residual."""
         return sum(term.rows for term in self.slice_terms)
 
+    @property
+    def pair_rows(self) -> int:
+        """Rows of the stacked per-pair (q_t, q_{t+1}) residual."""
+        return sum(term.rows for term in self.pair_terms)
+
     def build_terms(self) -> None:
         """(Re)build the terms of every factor type in settings.factors."""
-        self.slice_terms, self.prior_terms, self.difference_terms = [], [], []
+        self.slice_terms, self.pair_terms, self.prior_terms, self.difference_terms = [], [], [], []
         for name in self.settings.factors:
             for term in factor_registry.get(name).build(self):
                 if isinstance(term, SliceTerm):
                     self.slice_terms.append(term)
+                elif isinstance(term, PairTerm):
+                    self.pair_terms.append(term)
                 elif isinstance(term, PriorTerm):
                     self.prior_terms.append(term)
                 elif isinstance(term, DifferenceTerm):
@@ -133,21 +141,37 @@ class Problem:
 
     def groups(self) -> dict[str, slice]:
         """Constraint label → rows of the stacked per-slice residual (e.g. 'task:mug', 'obstacle:box0')."""
-        out, start = {}, 0
-        for term in self.slice_terms:
-            for label, s in term.groups.items():
-                out[label] = slice(start + s.start, start + s.stop, s.step)
-            start += term.rows
-        return out
+        return _stacked_groups(self.slice_terms)
 
-    def context(self, Q: np.ndarray, idx: np.ndarray | None = None) -> SliceContext:
+    def pair_groups(self) -> dict[str, slice]:
+        """Constraint label → rows of the stacked per-pair residual (e.g. 'obstacle_between:box0')."""
+        return _stacked_groups(self.pair_terms)
+
+    def context(self, Q: np.ndarray, idx: np.ndarray | None = None, spheres: bool | None = None) -> SliceContext:
         """FK (and sphere centres when needed) of configurations ``Q`` (K, n) at slices ``idx``."""
         Q = np.atleast_2d(np.asarray(Q, dtype=float))
         idx = np.arange(len(Q)) if idx is None else np.asarray(idx)
-        ctx = SliceContext(Q=Q, idx=idx, kin=self.kin.evaluate(Q))
-        if self.needs_spheres:
-            ctx.centers, ctx.center_jac = self.kin.spheres(Q)
-        return ctx
+        return SliceContext(Q=Q, idx=idx, kin=self.kin.evaluate(Q, spheres=self.needs_spheres if spheres is None
+                                                                 else spheres))
+
+    def pair_residuals(self, Qa: np.ndarray, Qb: np.ndarray, idx: np.ndarray | None = None
+                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Stacked whitened pair residual (K, pair_rows) and Jacobians wrt q_t and q_{t+1} (K, pair_rows, n)
+        of the pairs (Qa[k], Qb[k]) at pair indices ``idx`` (default 0 … K−1)."""
+        Qa = np.atleast_2d(np.asarray(Qa, dtype=float))
+        Qb = np.atleast_2d(np.asarray(Qb, dtype=float))
+        idx = np.arange(len(Qa)) if idx is None else np.asarray(idx)
+        K = len(idx)
+        if not self.pair_terms:
+            return np.zeros((K, 0)), np.zeros((K, 0, self.n)), np.zeros((K, 0, self.n))
+        pctx = PairContext(Qa, Qb, idx, lambda Q: self.context(Q, idx, spheres=True))
+        parts = [term.evaluate(pctx) for term in self.pair_terms]
+        return tuple(np.concatenate([p[i] for p in parts], axis=1) for i in range(3))
+
+    def trajectory_pair_residuals(self, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`pair_residuals` of every consecutive pair of a trajectory ``Q`` (L, n): (L−1, pair_rows) …"""
+        Q = np.asarray(Q, dtype=float)
+        return self.pair_residuals(Q[:-1], Q[1:], np.arange(len(Q) - 1))
 
     def slice_residuals(self, Q: np.ndarray, idx: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Stacked whitened per-slice residual (K, rows) and Jacobian (K, rows, n), all slices at once."""
@@ -177,6 +201,15 @@ class Problem:
                 rel = replace(rel, obj_p=obj_p, static=bool(np.all(obj_p == obj_p[0])))
             rels.append(rel)
         return replace(self, relations=rels)
+
+
+def _stacked_groups(terms) -> dict[str, slice]:
+    out, start = {}, 0
+    for term in terms:
+        for label, s in term.groups.items():
+            out[label] = slice(start + s.start, start + s.stop, s.step)
+        start += term.rows
+    return out
 
 
 def _as_track(value, L: int, width: int, field_name: str) -> np.ndarray:
@@ -261,7 +294,7 @@ def check_start(problem: Problem) -> None:
         return
     from ..factors.obstacle import clearance
 
-    centers, _ = problem.kin.spheres(problem.start_q[None, :])
+    centers = problem.kin.centers(problem.start_q[None, :])
     d = clearance(problem, centers)[0]  # (S, O)
     if np.any(d < 0):
         s, o = np.unravel_index(np.argmin(d), d.shape)

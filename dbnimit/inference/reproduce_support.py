@@ -20,7 +20,7 @@ def min_clearance(problem: Problem, Q: np.ndarray) -> float:
     if not problem.obstacles:
         return float("inf")
     Q = np.asarray(Q, dtype=float)
-    centers, _ = problem.kin.spheres(np.concatenate([Q, 0.5 * (Q[1:] + Q[:-1])]))
+    centers = problem.kin.centers(np.concatenate([Q, 0.5 * (Q[1:] + Q[:-1])]))
     return float(np.min(clearance(problem, centers)))
 
 

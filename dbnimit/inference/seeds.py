@@ -14,7 +14,7 @@ import numpy as np
 
 from .problem import Problem
 
-__all__ = ["fused_targets", "ik_batch", "fused_seed", "homotopy_seeds"]
+__all__ = ["fused_targets", "ik_batch", "fused_seed", "initial_trajectory", "homotopy_seeds"]
 
 
 def fused_targets(problem: Problem) -> tuple[np.ndarray, np.ndarray]:
@@ -79,6 +79,11 @@ def fused_seed(problem: Problem) -> np.ndarray:
     if not np.any(prec > 0):
         return Q
     return _pin_start(problem, ik_batch(problem, targets, Q))
+
+
+def initial_trajectory(problem: Problem) -> np.ndarray:
+    """The default initial trajectory of the batch and incremental solvers."""
+    return fused_seed(problem)
 
 
 def _pin_start(problem: Problem, Q: np.ndarray) -> np.ndarray:

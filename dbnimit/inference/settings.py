@@ -10,7 +10,8 @@ from ..errors import ConfigError
 __all__ = ["InferenceSettings", "DEFAULT_FACTORS"]
 
 #: The factor types every reproduction uses unless a task's ``reproduction.factors`` says otherwise.
-DEFAULT_FACTORS: tuple[str, ...] = ("observation", "task_constraint", "joint_constraint", "obstacle", "motion")
+DEFAULT_FACTORS: tuple[str, ...] = ("observation", "task_constraint", "joint_constraint", "obstacle",
+                                     "interpolated_obstacle", "motion")
 
 
 @dataclass(frozen=True)
@@ -33,6 +34,9 @@ class InferenceSettings:
         Safety margin ε (m) of the obstacle hinge c(d) = ε − d for d < ε.
     obstacle_sigma
         σ_obs (m) whitening the obstacle hinge.
+    obstacle_interpolation
+        Configurations between consecutive slices at which the hinge is also evaluated
+        (``interpolated_obstacle`` factor, τ = k/(m+1)); 0 checks the slices only.
     min_variance
         Floor on learned variances (a zero variance would be an infinite weight).
     success_sigmas
@@ -42,6 +46,9 @@ class InferenceSettings:
         Only slices where the constraint is this tight (m; rad for rotation rows) are checked.
     max_iterations, tolerance, lambda_initial
         Levenberg–Marquardt: iteration cap, relative cost decrease to stop at, initial damping.
+    geodesic_acceleration, geodesic_step, geodesic_ratio
+        LM's second-order correction (Transtrum & Sethna 2012): on/off, the finite-difference
+        step h of the second directional derivative, and the largest ‖a‖/‖v‖ accepted.
     seeds
         Batch initialisation: "single" (the fused-mean IK seed), "auto" (homotopy seeds around
         obstacles only when the first solution collides) or "all".
@@ -60,6 +67,7 @@ class InferenceSettings:
     velocity_sigma: float = 1.0
     obstacle_margin: float = 0.05
     obstacle_sigma: float = 0.005
+    obstacle_interpolation: int = 1
     min_variance: float = 1e-8
     success_sigmas: float = 3.0
     success_max_sigma: float = 0.05
@@ -67,6 +75,9 @@ class InferenceSettings:
     max_iterations: int = 100
     tolerance: float = 1e-8
     lambda_initial: float = 1e-3
+    geodesic_acceleration: bool = True
+    geodesic_step: float = 0.1
+    geodesic_ratio: float = 1.5
     seeds: str = "auto"
     fallback_ratio: float = 1.5
     point_radius: float = 0.0
@@ -77,13 +88,16 @@ class InferenceSettings:
         object.__setattr__(self, "factors", tuple(self.factors))
         for f in fields(self):
             value: Any = getattr(self, f.name)
-            if f.name in ("factors", "extra", "seeds", "marginals"):
+            if f.name in ("factors", "extra", "seeds", "marginals", "geodesic_acceleration"):
                 continue
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not value >= 0 or value == float("inf"):
                 raise ConfigError(f"InferenceSettings: {f.name} = {value!r}; expected a finite number >= 0")
         for name in ("observation_sigma", "start_sigma", "free_start_sigma", "velocity_sigma", "obstacle_sigma"):
             if getattr(self, name) <= 0:
                 raise ConfigError(f"InferenceSettings: {name} = {getattr(self, name)!r}; expected a number > 0")
+        if int(self.obstacle_interpolation) != self.obstacle_interpolation:
+            raise ConfigError(f"InferenceSettings: obstacle_interpolation = {self.obstacle_interpolation!r}; "
+                              "expected a whole number >= 0")
         if self.seeds not in ("single", "auto", "all"):
             raise ConfigError(f"InferenceSettings: seeds = {self.seeds!r}; expected 'single', 'auto' or 'all'")
 

@@ -17,7 +17,7 @@ from ..errors import RobotModelError
 from .spheres import CollisionSpheres
 from .urdf import UrdfJoint
 
-__all__ = ["Chain"]
+__all__ = ["Chain", "ChainState"]
 
 
 def _skew(v: np.ndarray) -> np.ndarray:
@@ -32,6 +32,22 @@ class _LinkAnchor:
 
     joints: int
     frame_T_link: np.ndarray
+
+
+@dataclass(frozen=True)
+class ChainState:
+    """Everything one FK pass gives for a batch of T configurations (see :meth:`Chain.state`).
+
+    ``joint_origins``/``joint_axes`` (T, n, 3) are the world origin and axis of every actuated
+    joint: with them the Jacobian of any point moved by the first k joints is a cross product
+    (thesis §3.6), so callers can form sphere Jacobians only for the spheres they need.
+    """
+
+    tip: np.ndarray  # (T, 4, 4) world_T_tip
+    jacobian: np.ndarray  # (T, 6, n) geometric Jacobian of the tip
+    sphere_centers: np.ndarray  # (T, S, 3)
+    joint_origins: np.ndarray  # (T, n, 3)
+    joint_axes: np.ndarray  # (T, n, 3)
 
 
 class Chain:
@@ -217,6 +233,28 @@ class Chain:
             lin, _ = self._point_jacobian(joint, self._prismatic, self.axes, points, k)
             out[:, idx] = lin
         return out[0] if single else out
+
+    @property
+    def sphere_joint_counts(self) -> np.ndarray:
+        """(S,) how many leading joints move each collision sphere (its Jacobian columns beyond are zero)."""
+        counts = np.zeros(len(self.collision_spheres), dtype=int)
+        for k, idx in self._sphere_groups.items():
+            counts[idx] = k
+        return counts
+
+    def state(self, q: np.ndarray) -> ChainState:
+        """Tip pose, tip Jacobian, sphere centres and joint axes/origins of a batch (T, n) from ONE
+        frame computation (fk + jacobian + sphere_centers would compute the frames three times)."""
+        batch, _ = self._as_batch(q)
+        after, joint = self._frames(batch)
+        anchor = self._anchor(None)
+        tip = after[:, anchor.joints] @ anchor.frame_T_link
+        lin, ang = self._point_jacobian(joint, self._prismatic, self.axes, tip[:, None, :3, 3], anchor.joints)
+        centers = np.zeros((batch.shape[0], len(self.collision_spheres), 3))
+        for k, idx in self._sphere_groups.items():
+            centers[:, idx] = np.einsum("tab,sb->tsa", after[:, k, :3], self._sphere_local[idx])
+        axes = np.einsum("tjab,jb->tja", joint[:, :, :3, :3], self.axes)
+        return ChainState(tip, np.concatenate([lin[:, 0], ang], axis=1), centers, joint[:, :, :3, 3].copy(), axes)
 
     def __repr__(self) -> str:
         return f"Chain({self.name!r}, n={self.n}, {self.base_link!r} -> {self.tip_link!r})"

@@ -1,0 +1,48 @@
+"""Obstacle hinge between slices: the hinge of :mod:`dbnimit.factors.obstacle` at interpolated
+configurations q(τ) = (1 − τ) q_t + τ q_{t+1} (GPMP2's interpolated obstacle factors).
+
+Collision checked at the slices only lets a path tunnel through a thin obstacle between two
+slices; these rows see the configurations in between. With m = ``settings.obstacle_interpolation``
+points per interval, τ = k/(m+1), k = 1 … m. By the chain rule ∂r/∂q_t = (1 − τ) ∂r/∂q(τ) and
+∂r/∂q_{t+1} = τ ∂r/∂q(τ); the factor couples only consecutive slices, so the batch Hessian stays
+block-tridiagonal and in gtsam the rows join slice t+1's CustomFactor (keys q_t, q_{t+1}).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ._terms import PairContext, PairTerm
+from .obstacle import hinge_rows
+
+NAME = "interpolated_obstacle"
+DESCRIPTION = "obstacle hinge at configurations interpolated between consecutive slices (no tunnelling)"
+
+
+def fractions(count: int) -> np.ndarray:
+    """The interpolation fractions τ_k = k/(count+1), k = 1 … count."""
+    return np.arange(1, count + 1) / (count + 1.0)
+
+
+def build(problem) -> list:
+    """One pair term of m × S × O hinge rows, or nothing without obstacles, interpolation or a second slice."""
+    obstacles = list(problem.obstacles)
+    m = int(problem.settings.obstacle_interpolation)
+    if not obstacles or m == 0 or problem.L < 2:
+        return []
+    eps, sigma = problem.settings.obstacle_margin, problem.settings.obstacle_sigma
+    radii = problem.kin.sphere_radii
+    S, O = len(radii), len(obstacles)
+    taus = fractions(m)
+
+    def evaluate(pctx: PairContext):
+        rs, Jas, Jbs = [], [], []
+        for tau in taus:
+            r, J = hinge_rows(pctx.at(tau), obstacles, radii, eps, sigma)
+            rs.append(r)
+            Jas.append((1.0 - tau) * J)
+            Jbs.append(tau * J)
+        return np.concatenate(rs, axis=1), np.concatenate(Jas, axis=1), np.concatenate(Jbs, axis=1)
+
+    groups = {f"obstacle_between:{o.label}": slice(j, m * S * O, O) for j, o in enumerate(obstacles)}
+    return [PairTerm(NAME, m * S * O, evaluate, groups)]
