@@ -89,7 +89,8 @@ def test_learn_then_fuse_reproduces_the_demos_shape():
     assert np.linalg.norm(fused.mean[-1] - x[-1]) < 0.05 * length
     # the arc bulges to the left of the start->goal line, as in every demo
     mid = fused.mean[len(fused.mean) // 2] - x[0]
-    assert np.cross(x[-1] - x[0], mid) > 0.1 * length**2
+    chord = x[-1] - x[0]
+    assert chord[0] * mid[1] - chord[1] * mid[0] > 0.1 * length**2
 
 
 def test_scene_validation_names_the_field():
