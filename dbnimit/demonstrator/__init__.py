@@ -1,0 +1,15 @@
+"""The synthetic demonstrator: HAL performing the thesis's three tasks in PyBullet, seen by a camera.
+
+``demonstrate(task, n_demos, seed, render=...)`` scripts and records demonstrations (ground truth,
+and camera frames of ArUco markers when rendered); ``perceive(run)`` turns a run's frames into a
+Demonstration through :mod:`dbnimit.perception`; ``perception_error(run, demo)`` compares the two.
+Details: docs/demonstrator.md.
+"""
+
+from __future__ import annotations
+
+from .recording import DEFAULT_FPS, DEFAULT_RATE, DemoRun, default_camera, demonstrate
+from .tasks import DEFAULT_DEMOS, TASKS, default_context, sample_context
+
+__all__ = ["DemoRun", "demonstrate", "default_camera", "default_context", "sample_context", "TASKS",
+           "DEFAULT_DEMOS", "DEFAULT_FPS", "DEFAULT_RATE"]

@@ -1,0 +1,96 @@
+"""Demonstrations by the synthetic demonstrator: script -> HAL motion -> ground truth (+ camera frames).
+
+:func:`demonstrate` draws each demonstration's context from the seed, realises its script at the
+recording rate (HAL joints by IK, objects moved kinematically with the hand) and keeps the ground
+truth as a :class:`dbnimit.Demonstration`; with ``render=True`` it also replays the motion in a
+PyBullet :class:`dbnimit.sim.World` with marker-textured bodies and renders camera frames at
+``fps`` for perception (:func:`dbnimit.demonstrator.perceive`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..demonstration import Demonstration
+from ..errors import ConfigError
+from ..perception.marker_map import MarkerMap
+from ..sim.camera import Camera
+from .markers import hal_boxes, marker_map, object_boxes
+from .script import Realisation, realise
+from .tasks import DEFAULT_DEMOS, sample_context, task_module
+
+__all__ = ["DemoRun", "demonstrate", "DEFAULT_RATE", "DEFAULT_FPS", "DEFAULT_RESOLUTION", "default_camera"]
+
+DEFAULT_RATE = 50.0          # Hz, ground truth
+DEFAULT_FPS = 5.0            # camera frames per second, as in the thesis (§6.1.1)
+DEFAULT_RESOLUTION = (480, 360)
+
+
+@dataclass
+class DemoRun:
+    """One demonstration: ground truth, camera frames (if rendered), the camera, marker map and scene context."""
+
+    name: str
+    task: str
+    truth: Demonstration
+    context: dict
+    camera: Camera
+    marker_map: MarkerMap
+    frames: list[np.ndarray] = field(default_factory=list)   # RGB (H, W, 3) uint8 at ``times``
+    times: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    realisation: Realisation | None = None
+    bodies: list[dict] = field(default_factory=list)
+
+
+def default_camera(task: str, width: int = DEFAULT_RESOLUTION[0], height: int = DEFAULT_RESOLUTION[1]) -> Camera:
+    """The task's camera: front-right of the demonstrator for the table tasks, behind-right of it for
+    the whiteboard (its corner markers face the demonstrator), aimed so every marker is mostly in view."""
+    if task == "whiteboard":
+        return Camera.look_at(eye=[-0.45, -1.05, 1.45], target=[0.30, -0.15, 1.08], width=width, height=height, fov=50.0)
+    return Camera.look_at(eye=[1.15, -0.95, 1.50], target=[0.33, -0.08, 0.90], width=width, height=height, fov=50.0)
+
+
+def demonstrate(task: str, n_demos: int | None = None, seed: int = 0, render: bool = False,
+                camera: Camera | None = None, fps: float = DEFAULT_FPS, progress: bool = True,
+                rate: float = DEFAULT_RATE) -> list[DemoRun]:
+    """``n_demos`` demonstrations of ``task`` (default: as many as the thesis recorded), reproducible
+    from ``seed``; ``render=True`` adds camera frames at ``fps`` from ``camera`` (default: the task's)."""
+    module = task_module(task)
+    n_demos = DEFAULT_DEMOS[task] if n_demos is None else int(n_demos)
+    if n_demos < 1:
+        raise ConfigError(f"n_demos: expected at least 1 demonstration, got {n_demos}")
+    if not (np.isfinite(fps) and fps > 0):
+        raise ConfigError(f"fps: expected a positive frame rate, got {fps!r}")
+    import dbnimit.robots as robots
+
+    chain = robots.load("hal")
+    camera = default_camera(task) if camera is None else camera
+    if not isinstance(camera, Camera):
+        raise ConfigError(f"camera: expected a dbnimit.sim.Camera, got {type(camera).__name__}")
+    seeds = np.random.SeedSequence(int(seed)).spawn(n_demos)
+    runs = []
+    iterator = range(n_demos)
+    if progress:
+        from tqdm import tqdm
+
+        iterator = tqdm(iterator, desc=f"demonstrate {task}", unit="demo")
+    for k in iterator:
+        context = sample_context(task, np.random.default_rng(seeds[k]))
+        script = module.script(context)
+        realisation = realise(script, chain, rate)
+        name = f"{task}_{k:02d}"
+        metadata = {"task": task, "seed": int(seed), "index": k, "context": context,
+                    "source": "dbnimit.demonstrator (ground truth)", "rate_hz": float(rate)}
+        truth = realisation.demonstration(name, metadata, grasp=script.grasp_signal)
+        bodies = module.bodies(context)
+        run = DemoRun(name=name, task=task, truth=truth, context=context, camera=camera,
+                      marker_map=marker_map(hal_boxes() + object_boxes(bodies)),
+                      realisation=realisation, bodies=bodies)
+        if render:
+            from .scene import render_run
+
+            render_run(run, chain, fps)
+        runs.append(run)
+    return runs
