@@ -1,25 +1,30 @@
-# Annotated example: pick a mug and place it at a target (thesis §5.2.1, fig 5.3).
+# Pick an object and place it at a target (thesis §6.1, figs 6.1-6.7).
+# Object names are the demonstrator's (dbnimit.demonstrator): `object` is the moved box, `target`
+# the place marker on the table. Reproduced on Zora, whose body differs from the human
+# demonstrator's: joint constraints are off (thesis §6.1.2); the relations carry the task.
 name: pick_and_place
 robot: zora                  # zora | hal | panda | iiwa | xarm6 | point | path/to/robot.urdf
 objects:
-  - {name: mug, moving: true}    # carried during the task
-  - target                       # a constant frame
+  - {name: object, moving: true}   # carried during the task
+  - target                         # a constant frame (the place marker)
 relations:
-  # the hand relative to where the mug stood at the start, in the mug's frame (grasp the handle
-  # whatever the mug's rotation), with the relative orientation
-  - {object: mug, reference: initial, frame: object, dims: pose}
-  # the hand relative to the target, in world coordinates
-  - {object: target, reference: live, frame: world, dims: position}
-joint_constraints: on        # learn absolute joint angles too (thesis §5.2.2)
+  # the tool relative to where the object stood at the start: tight at the grasp (about 1/3 in);
+  # with the orientation, so the gripper comes down on the object as the demonstrations did and
+  # keeps the carried object upright (positions only: the box tips over on release in 6 of 8
+  # simulated contexts, docs/tutorial.md)
+  - {object: object, reference: initial, frame: world, dims: pose}
+  # the tool relative to the target marker: tight at the release and, in z, during the transport
+  - {object: target, reference: initial, frame: world, dims: position}
+joint_constraints: off       # on: also learn absolute joint angles (thesis §5.2.2; HAL reproductions)
 alignment:
-  method: ddtw               # dtw | ddtw | none (thesis §4.2)
-  signals: [effector, mug]   # what is compared when aligning
-  band: 0.2                  # Sakoe-Chiba band as a fraction of the length, or null
+  method: dtw                # dtw | ddtw | none (thesis §4.2)
+  signals: [effector, object]   # what is compared when aligning
+  band: 0.2                  # Sakoe-Chiba band as a fraction of normalised time, or null
 kernel:
-  bandwidth: 0.05            # Gaussian kernel width in normalised time [0, 1]
+  bandwidth: 0.02            # Gaussian kernel width in normalised time [0, 1]
   variance_floor:            # smallest variances (squared SI units)
     position: 1.0e-6         # (1 mm)^2
-    angle: 7.6e-5            # (0.5 deg)^2
+    angle: 0.0685            # (15 deg)^2: a softer orientation keeps Zora on one elbow branch
 reproduction:
   method: batch              # batch | incremental | greedy | astar | fusion
   steps: 100                 # time steps of the learned skill

@@ -1,0 +1,217 @@
+"""The scene of each thesis task in Zora's workspace: a default context and random new ones.
+
+A :class:`Context` says where the task's objects are (names as the demonstrator uses them:
+``object``/``target``, ``bottle``/``glass``, ``board`` + its four corners), the board's size,
+obstacles, and the geometry of the simulated bodies. Random contexts draw object positions,
+board size and board position from ranges inside Zora's reach (shoulder at (0.15, 0, 1.00) m,
+0.8 m reach, docs/robots.md) on a table in front of the robot. Ranges are documented in
+docs/tutorial.md ("Contexts"); they are not tied to the demonstrations, so a drawn context is a
+new one (the demonstrator draws its own, thesis §6.1.1/§6.2.1/§6.3.1).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+from functools import lru_cache
+from typing import Any
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from ..errors import ConfigError
+from ..scene import Box, Scene, Sphere
+
+__all__ = [
+    "TASKS",
+    "TABLE_TOP",
+    "TABLE_CENTER",
+    "TABLE_HALF_EXTENTS",
+    "OBJECT_HALF",
+    "BOTTLE_HALF",
+    "GLASS_HALF",
+    "SPONGE_SIZE",
+    "BOARD_X",
+    "CORNERS",
+    "Context",
+    "default_context",
+    "sample_context",
+    "sample_contexts",
+    "board_rotation",
+    "corner_positions",
+    "zora_home_q",
+]
+
+TASKS = ("pick_and_place", "pouring", "whiteboard")
+"""The three thesis tasks (chapter 6) reproduced on Zora."""
+
+TABLE_TOP = 0.75
+"""Height of the table top (m) in front of Zora."""
+TABLE_CENTER = np.array([0.65, 0.0, 0.0])
+"""Where the box table stands on the floor (centre of its footprint)."""
+TABLE_HALF_EXTENTS = np.array([0.28, 0.6, TABLE_TOP / 2])
+"""Half extents of the box table: from x = 0.37 m to 0.93 m, y = ±0.6 m."""
+OBJECT_HALF = np.array([0.02, 0.02, 0.04])
+"""The pick-and-place object: a 4 × 4 × 8 cm box (its position is its centre)."""
+BOTTLE_HALF = np.array([0.025, 0.025, 0.08])
+"""The bottle: 5 × 5 × 16 cm; its mouth is the centre of its top face."""
+GLASS_HALF = np.array([0.035, 0.035, 0.05])
+"""The glass: 7 × 7 × 10 cm; its rim is the centre of its top face."""
+SPONGE_SIZE = np.array([0.08, 0.06])
+"""The sponge's footprint on the board (m, along the board's x and y)."""
+BOARD_X = 0.62
+"""Distance (m, world x) of the vertical whiteboard's plane from Zora's base."""
+CORNERS = ("corner_ul", "corner_ur", "corner_lr", "corner_ll")
+"""Names of the board's corner frames (upper-left, upper-right, lower-right, lower-left)."""
+
+
+@dataclass(frozen=True)
+class Context:
+    """Where a task's objects are in one reproduction, and the obstacles.
+
+    ``objects`` maps names to ``(position (3,), xyzw (4,))``; ``board_size`` (width, height) m and
+    ``patch`` (x0, y0, x1, y1) — a forbidden rectangle in board coordinates, fig 6.17 — only for
+    the whiteboard. ``label`` says which variant it is (e.g. "column").
+    """
+
+    task: str
+    objects: dict[str, tuple[np.ndarray, np.ndarray]]
+    obstacles: tuple[Sphere | Box, ...] = ()
+    board_size: tuple[float, float] | None = None
+    patch: tuple[float, float, float, float] | None = None
+    label: str = "free"
+    seed: int | None = None
+
+    def position(self, name: str) -> np.ndarray:
+        """World position (3,) of a named object."""
+        return np.asarray(self.objects[name][0], dtype=float)
+
+    def orientation(self, name: str) -> np.ndarray:
+        """World orientation (xyzw) of a named object."""
+        return np.asarray(self.objects[name][1], dtype=float)
+
+    def scene_objects(self) -> dict[str, dict[str, list[float]]]:
+        """The objects as a Scene wants them; the whiteboard's corners are added from board pose and size."""
+        out = {name: {"position": list(map(float, p)), "orientation": list(map(float, q))}
+               for name, (p, q) in self.objects.items()}
+        if self.task == "whiteboard":
+            quat = self.orientation("board")
+            for name, p in zip(CORNERS, corner_positions(self.position("board"), quat, self.board_size)):
+                out[name] = {"position": p.tolist(), "orientation": list(map(float, quat))}
+        return out
+
+    def scene(self, start_q: np.ndarray | None = None) -> Scene:
+        """The :class:`dbnimit.Scene` of this context (objects, obstacles, Zora's start configuration)."""
+        return Scene(objects=self.scene_objects(), obstacles=list(self.obstacles),
+                     start_q=zora_home_q(self.task) if start_q is None else start_q)
+
+    def with_obstacles(self, obstacles: list[Sphere | Box], label: str,
+                       patch: tuple[float, float, float, float] | None = None) -> "Context":
+        """A copy with other obstacles (and forbidden patch)."""
+        return replace(self, obstacles=tuple(obstacles), label=label, patch=patch if patch is not None else self.patch)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain data (for summary.json and scene files)."""
+        return {
+            "task": self.task,
+            "label": self.label,
+            "objects": {n: {"position": [round(float(v), 6) for v in p], "orientation": [round(float(v), 6) for v in q]}
+                        for n, (p, q) in self.objects.items()},
+            "board_size": None if self.board_size is None else [float(v) for v in self.board_size],
+            "patch": None if self.patch is None else [float(v) for v in self.patch],
+            "obstacles": len(self.obstacles),
+        }
+
+
+def board_rotation(yaw: float = 0.0) -> Rotation:
+    """Orientation of a vertical board facing Zora: x to the right (world −y), y downwards, z = x × y
+    (into the board, world +x); ``yaw`` turns the board about the world vertical."""
+    R = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
+    return Rotation.from_euler("z", yaw) * Rotation.from_matrix(R)
+
+
+def corner_positions(origin: np.ndarray, quat: np.ndarray, size: tuple[float, float]) -> np.ndarray:
+    """World positions (4, 3) of the board's corners ul, ur, lr, ll; ``origin`` is the upper-left corner."""
+    w, h = size
+    local = np.array([[0.0, 0.0, 0.0], [w, 0.0, 0.0], [w, h, 0.0], [0.0, h, 0.0]])
+    return np.asarray(origin, float) + Rotation.from_quat(quat).apply(local)
+
+
+def _identity() -> np.ndarray:
+    return np.array([0.0, 0.0, 0.0, 1.0])
+
+
+def _pick_and_place(object_xy: np.ndarray, target_xy: np.ndarray, seed: int | None) -> Context:
+    obj = np.r_[object_xy, TABLE_TOP + OBJECT_HALF[2]]
+    target = np.r_[target_xy, TABLE_TOP]
+    return Context("pick_and_place", {"object": (obj, _identity()), "target": (target, _identity())}, seed=seed)
+
+
+def _pouring(bottle_xy: np.ndarray, glass_xy: np.ndarray, seed: int | None) -> Context:
+    bottle = np.r_[bottle_xy, TABLE_TOP + BOTTLE_HALF[2]]
+    glass = np.r_[glass_xy, TABLE_TOP + GLASS_HALF[2]]
+    return Context("pouring", {"bottle": (bottle, _identity()), "glass": (glass, _identity())}, seed=seed)
+
+
+def _whiteboard(center_yz: np.ndarray, size: tuple[float, float], seed: int | None) -> Context:
+    rot = board_rotation()
+    w, h = size
+    centre = np.array([BOARD_X, center_yz[0], center_yz[1]])
+    origin = centre - rot.apply([w / 2, h / 2, 0.0])
+    return Context("whiteboard", {"board": (origin, rot.as_quat())}, board_size=(float(w), float(h)), seed=seed)
+
+
+def default_context(task: str) -> Context:
+    """The nominal context of a task (what `dbnimit demo` reproduces in)."""
+    _check_task(task)
+    if task == "pick_and_place":
+        return _pick_and_place(np.array([0.47, 0.18]), np.array([0.47, -0.18]), None)
+    if task == "pouring":
+        return _pouring(np.array([0.5, -0.2]), np.array([0.52, 0.05]), None)
+    return _whiteboard(np.array([0.0, 1.05]), (0.36, 0.24), None)
+
+
+def sample_context(task: str, rng: np.random.Generator, seed: int | None = None) -> Context:
+    """A random context of ``task`` in Zora's workspace (ranges: docs/tutorial.md, "Contexts")."""
+    _check_task(task)
+    if task == "pick_and_place":
+        return _pick_and_place(rng.uniform([0.42, 0.1], [0.52, 0.25]), rng.uniform([0.42, -0.25], [0.52, -0.1]), seed)
+    if task == "pouring":
+        return _pouring(rng.uniform([0.46, -0.26], [0.56, -0.14]), rng.uniform([0.47, 0.0], [0.57, 0.1]), seed)
+    size = (float(rng.uniform(0.30, 0.42)), float(rng.uniform(0.20, 0.28)))
+    return _whiteboard(rng.uniform([-0.06, 1.0], [0.06, 1.1]), size, seed)
+
+
+def sample_contexts(task: str, n: int, seed: int = 0) -> list[Context]:
+    """``n`` random contexts of ``task``, reproducible from ``seed``."""
+    if n < 1:
+        raise ConfigError(f"sample_contexts: n: expected at least 1 context, got {n}")
+    rng = np.random.default_rng(seed)
+    return [sample_context(task, rng, seed=seed * 1000 + k) for k in range(n)]
+
+
+def _check_task(task: str) -> None:
+    if task not in TASKS:
+        raise ConfigError(f"task: expected one of {', '.join(TASKS)}, got {task!r}")
+
+
+HOME_EFFECTOR = {
+    "pick_and_place": np.array([0.42, 0.0, 1.2]),
+    "pouring": np.array([0.45, -0.1, 0.95]),
+    "whiteboard": np.array([0.47, 0.0, 1.05]),
+}
+"""Where Zora's gripper starts, per task: above the table / in front of the board (m)."""
+
+@lru_cache(maxsize=None)
+def _home_q(task: str) -> tuple[float, ...]:
+    from .. import ik, robots
+
+    chain = robots.load("zora")
+    q0 = np.array([0.0, 0.6, 0.0, 1.2, 0.0, 0.0])  # shoulder and elbow bent: forearm forward and down
+    res = ik.solve(chain, HOME_EFFECTOR[task], q0=q0)
+    return tuple(float(v) for v in res.q)
+
+
+def zora_home_q(task: str = "pick_and_place") -> np.ndarray:
+    """Zora's start configuration for ``task`` (position IK of :data:`HOME_EFFECTOR` from a bent arm, cached)."""
+    _check_task(task)
+    return np.array(_home_q(task))

@@ -1,0 +1,243 @@
+"""Run a Plan on the simulated Zora: build the context's world, follow q, grasp where the skill says.
+
+The joint trajectory is cut where the learned grasp probability crosses 0.5 (thesis §5.2: the
+grasp is one more learned signal); each piece is followed rest to rest within the robot's
+velocity and acceleration limits (:func:`dbnimit.sim.retime_path`), and at a crossing upwards the
+gripper closes on the nearest graspable object (:meth:`World.grasp`), at a crossing downwards it
+opens. Every few physics steps the joint angles, the tip pose, the objects' poses and the robot's
+distance to the obstacles are logged for :mod:`dbnimit.execution.success`.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from ..errors import ConfigError, DataError
+from .contexts import (BOTTLE_HALF, GLASS_HALF, OBJECT_HALF, TABLE_CENTER, TABLE_HALF_EXTENTS, Context)
+
+__all__ = ["Execution", "execute", "build_world", "grasp_switches", "GRASPABLE", "default_camera"]
+
+GRASPABLE = {"pick_and_place": ("object",), "pouring": ("bottle",), "whiteboard": ()}
+"""The objects the gripper may close on, per task."""
+
+
+@dataclass
+class Execution:
+    """What happened in the simulator: logged every ``log_every`` physics steps.
+
+    ``t`` (K,) s; ``q`` (K, n); ``tip`` (K, 4, 4) world_T_tip; ``objects[name]`` (K, 7) position +
+    xyzw; ``events`` the grasp/release attempts; ``obstacle_distance`` (K,) the robot's smallest
+    signed distance to any obstacle (inf without obstacles); ``collisions`` (robot link, body)
+    pairs seen touching an obstacle; ``frames`` the recorded images (if a camera was given).
+    """
+
+    task: str
+    context: Context
+    t: np.ndarray
+    q: np.ndarray
+    tip: np.ndarray
+    objects: dict[str, np.ndarray]
+    events: list[dict[str, Any]]
+    obstacle_distance: np.ndarray
+    collisions: list[tuple[str, str]]
+    frames: list[np.ndarray] = field(default_factory=list)
+    seconds: float = 0.0
+
+    @property
+    def grasped(self) -> bool:
+        """True when every grasp attempt attached its object."""
+        tries = [e for e in self.events if e["action"] == "grasp"]
+        return bool(tries) and all(e["ok"] for e in tries)
+
+
+def default_camera(task: str, width: int = 240, height: int = 180):
+    """A camera looking at the task's workspace from the front-left (for GIFs)."""
+    from ..sim import Camera
+
+    target = [0.55, 0.0, 0.95] if task == "whiteboard" else [0.5, 0.0, 0.85]
+    return Camera.look_at(eye=[1.55, 0.95, 1.55], target=target, width=width, height=height, fov=50.0)
+
+
+def build_world(world, context: Context) -> dict[str, str]:
+    """Add the table, the task's bodies and the obstacles of ``context`` to ``world``; returns name -> kind."""
+    world.add_table(position=TABLE_CENTER, half_extents=TABLE_HALF_EXTENTS)
+    c = context
+    if c.task == "pick_and_place":
+        world.add_box("object", OBJECT_HALF, (c.position("object"), c.orientation("object")), mass=0.1,
+                      rgba=(0.2, 0.75, 0.25, 1.0))
+        marker = world.add_box("target", [0.035, 0.035, 0.001], c.position("target") + [0, 0, 0.001], mass=0.0,
+                               rgba=(0.9, 0.2, 0.2, 1.0))
+        _no_collision(world, marker)
+    elif c.task == "pouring":
+        world.add_box("bottle", BOTTLE_HALF, (c.position("bottle"), c.orientation("bottle")), mass=0.2,
+                      rgba=(0.2, 0.45, 0.85, 1.0))
+        world.add_box("glass", GLASS_HALF, (c.position("glass"), c.orientation("glass")), mass=0.0,
+                      rgba=(0.8, 0.8, 0.9, 1.0))
+    elif c.task == "whiteboard":
+        w, h = c.board_size
+        quat = c.orientation("board")
+        centre = c.position("board") + Rotation.from_quat(quat).apply([w / 2, h / 2, 0.006])
+        board = world.add_box("board", [w / 2, h / 2, 0.005], (centre, quat), mass=0.0, rgba=(0.95, 0.95, 0.95, 1.0))
+        # The sponge is compliant: wiping is measured geometrically (success.py); the board does not push back.
+        _no_collision(world, board)
+    else:
+        raise ConfigError(f"context.task: expected pick_and_place, pouring or whiteboard, got {c.task!r}")
+    world.add_obstacles(list(c.obstacles))
+    return world.body_names
+
+
+def _no_collision(world, body: int) -> None:
+    """Let the robot pass through a body (the marker on the table, the compliant board)."""
+    for link in range(-1, world.client.getNumJoints(world.robot_id)):
+        world.client.setCollisionFilterPair(world.robot_id, body, link, -1, 0)
+
+
+def grasp_switches(grasp: np.ndarray | None, threshold: float = 0.5) -> list[tuple[int, bool]]:
+    """Slices where the grasp probability crosses ``threshold``: (index, closes) pairs, in order."""
+    if grasp is None:
+        return []
+    closed = np.asarray(grasp, float) >= threshold
+    out = [(0, True)] if closed[0] else []
+    for k in np.flatnonzero(closed[1:] != closed[:-1]) + 1:
+        out.append((int(k), bool(closed[k])))
+    return out
+
+
+class _Logger:
+    """Samples the world's state every ``every`` physics steps (called from the control loop)."""
+
+    def __init__(self, world, names: list[str], obstacles: list[str], every: int):
+        self.world, self.names, self.obstacles, self.every = world, names, obstacles, max(1, int(every))
+        self.t, self.q, self.tip, self.dist = [], [], [], []
+        self.poses = {n: [] for n in names}
+        self.collisions: set[tuple[str, str]] = set()
+        self.steps = 0
+
+    def sample(self) -> None:
+        w = self.world
+        self.t.append(self.steps * w.timestep)
+        self.q.append(w.joint_positions())
+        self.tip.append(w.tip_pose())
+        for n in self.names:
+            p, q = w.object_pose(n)
+            self.poses[n].append(np.r_[p, q])
+        d = np.inf
+        for ob in self.obstacles:
+            d = min(d, w.closest_distance(ob, max_distance=0.3))
+        self.dist.append(d)
+        if self.obstacles and d < 0.0:
+            self.collisions.update(pair for pair in w.collisions(0.0) if pair[1] in self.obstacles)
+
+    def step(self, n: int = 1) -> None:
+        for _ in range(n):
+            self.world.step()
+            self.steps += 1
+            if self.steps % self.every == 0:
+                self.sample()
+
+
+def _follow(world, log: _Logger, q: np.ndarray, dt: float, settle: int = 120) -> None:
+    from ..sim import retime_path
+
+    if len(q) < 2 or np.max(np.abs(q[-1] - q[0])) < 1e-9 and np.ptp(q, axis=0).max() < 1e-9:
+        return
+    profile = retime_path(q, dt, world.velocity_limits, world.acceleration_limits, world.timestep)
+    lower, upper = world.chain.lower, world.chain.upper
+    for k in range(1, len(profile.t)):
+        world.command(np.clip(profile.q[k], lower, upper), profile.qd[k])
+        log.step()
+    goal = np.clip(profile.q[-1], lower, upper)
+    world.command(goal, np.zeros_like(goal))
+    for _ in range(settle):
+        if np.max(np.abs(world.joint_positions() - goal)) <= 2e-3:
+            break
+        log.step()
+
+
+def _nearest_graspable(world, task: str) -> str | None:
+    names = GRASPABLE.get(task, ())
+    if not names:
+        return None
+    tip = world.tip_pose()[:3, 3]
+    return min(names, key=lambda n: float(np.linalg.norm(world.object_pose(n)[0] - tip)))
+
+
+def _grasp_of(plan, grasp: np.ndarray | None) -> np.ndarray | None:
+    if grasp is None:
+        grasp = plan.extras.get("grasp") if isinstance(plan.extras, dict) else None
+    if grasp is None:
+        return None
+    grasp = np.asarray(grasp, float).reshape(-1)
+    if grasp.shape[0] != plan.q.shape[0]:
+        raise DataError(f"grasp: expected one probability per plan slice ({plan.q.shape[0]}), got {grasp.shape[0]}")
+    return grasp
+
+
+def execute(plan, context: Context, grasp: np.ndarray | None = None, robot: str = "zora", camera=None,
+            record_every: int = 12, log_every: int = 6, gui: bool = False) -> Execution:
+    """Run ``plan`` (q per slice) in a fresh World built from ``context`` and log the outcome.
+
+    ``grasp`` (L,) is the learned probability that the gripper is closed (default:
+    ``plan.extras["grasp"]``); ``camera`` (a :class:`dbnimit.sim.Camera`) records a frame every
+    ``record_every`` physics steps into ``Execution.frames``.
+    """
+    from ..sim import World
+
+    if plan.q is None:
+        raise DataError("execute: the plan has no joint trajectory (point-mode plans cannot be simulated on a robot)")
+    grasp = _grasp_of(plan, grasp)
+    started = time.perf_counter()
+    with World(robot=robot, gui=gui) as world:
+        kinds = build_world(world, context)
+        chain = world.chain
+        q = np.clip(np.asarray(plan.q, float), chain.lower, chain.upper)
+        if q.shape[1] != chain.n:
+            raise DataError(f"plan.q: expected {chain.n} joints for robot {robot!r}, got {q.shape[1]}")
+        names = [n for n, k in kinds.items() if k == "object"]
+        obstacles = [n for n, k in kinds.items() if k == "obstacle"]
+        log = _Logger(world, names, obstacles, log_every)
+        world.set_joint_positions(q[0])
+        world.open_gripper(120)
+        recorder = world.record(camera, every=record_every) if camera is not None else None
+        log.sample()
+        dt = float(plan.t[1] - plan.t[0]) if len(plan.t) > 1 else 0.1
+        events: list[dict[str, Any]] = []
+        start = 0
+        for index, closes in grasp_switches(grasp) + [(len(q) - 1, None)]:
+            _follow(world, log, q[start:index + 1], dt)
+            start = index
+            if closes is None:
+                break
+            when = log.steps * world.timestep
+            if closes and world.held_object is None:
+                name = _nearest_graspable(world, context.task)
+                if name is not None:
+                    ok = world.grasp(name)
+                    events.append({"time": when, "slice": index, "action": "grasp", "object": name, "ok": bool(ok)})
+            elif not closes and world.held_object is not None:
+                name = world.release()
+                events.append({"time": when, "slice": index, "action": "release", "object": name, "ok": True})
+        log.step(120)  # let released objects settle
+        log.sample()
+        frames = []
+        if recorder is not None:
+            recorder.stop()
+            frames = list(recorder.frames)
+    return Execution(
+        task=context.task,
+        context=context,
+        t=np.asarray(log.t),
+        q=np.asarray(log.q),
+        tip=np.asarray(log.tip),
+        objects={n: np.asarray(v) for n, v in log.poses.items()},
+        events=events,
+        obstacle_distance=np.asarray(log.dist),
+        collisions=sorted(log.collisions),
+        frames=frames,
+        seconds=time.perf_counter() - started,
+    )
