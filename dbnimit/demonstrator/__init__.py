@@ -13,3 +13,6 @@ from .tasks import DEFAULT_DEMOS, TASKS, default_context, sample_context
 
 __all__ = ["DemoRun", "demonstrate", "default_camera", "default_context", "sample_context", "TASKS",
            "DEFAULT_DEMOS", "DEFAULT_FPS", "DEFAULT_RATE"]
+from .perceive import perceive, perception_error  # noqa: E402
+
+__all__ += ["perceive", "perception_error"]

@@ -24,10 +24,10 @@ __all__ = ["NAME", "OBJECTS", "HAND_AXIS", "sample_context", "script", "bodies"]
 NAME = "pick_and_place"
 OBJECTS = ("object", "target")
 TABLE_HEIGHT = 0.72
-BOX_HALF = 0.04
+BOX_HALF = 0.05
 PALM_TILT = np.radians(20.0)           # the forearm points 20 degrees below the horizontal
 HAND_AXIS = np.array([-np.sin(PALM_TILT), 0.0, np.cos(PALM_TILT)])  # hand-frame axis kept vertical
-GRASP_OFFSET = 0.07                    # box centre below the hand centre along HAND_AXIS (m)
+GRASP_OFFSET = 0.075                   # box centre below the hand centre along HAND_AXIS (m)
 TRANSPORT_HEIGHT = TABLE_HEIGHT + 0.24  # hand height while carrying (m), constant over demonstrations
 TARGET = (0.40, 0.10)                  # target marker (x, y) on the table, fixed
 PROGRESS = (0.0, 0.18, 0.27, 0.31, 0.40, 0.55, 0.68, 0.76, 0.80, 0.90, 1.0)
@@ -100,6 +100,6 @@ def bodies(context: dict) -> list[dict]:
         {"name": "table", "kind": "table", "half_extents": [0.35, 0.55, h / 2], "position": [0.45, -0.05, 0.0]},
         {"name": "object", "half_extents": context["object_half_extents"], "rgba": [0.9, 0.5, 0.15, 1.0],
          "faces": {"+x": 20, "-x": 21, "+y": 22, "-y": 23, "+z": 24}},
-        {"name": "target", "half_extents": [0.045, 0.045, 0.001], "rgba": [1.0, 1.0, 1.0, 1.0],
+        {"name": "target", "half_extents": [0.06, 0.06, 0.001], "rgba": [1.0, 1.0, 1.0, 1.0],
          "faces": {"+z": 25}, "offset": [0.0, 0.0, 0.001]},
     ]

@@ -48,8 +48,8 @@ def default_camera(task: str, width: int = DEFAULT_RESOLUTION[0], height: int = 
     """The task's camera: front-right of the demonstrator for the table tasks, behind-right of it for
     the whiteboard (its corner markers face the demonstrator), aimed so every marker is mostly in view."""
     if task == "whiteboard":
-        return Camera.look_at(eye=[-0.45, -1.05, 1.45], target=[0.30, -0.15, 1.08], width=width, height=height, fov=50.0)
-    return Camera.look_at(eye=[1.15, -0.95, 1.50], target=[0.33, -0.08, 0.90], width=width, height=height, fov=50.0)
+        return Camera.look_at(eye=[-0.30, -0.85, 1.40], target=[0.32, -0.17, 1.08], width=width, height=height, fov=55.0)
+    return Camera.look_at(eye=[0.95, -0.75, 1.38], target=[0.33, -0.08, 0.92], width=width, height=height, fov=55.0)
 
 
 def demonstrate(task: str, n_demos: int | None = None, seed: int = 0, render: bool = False,

@@ -1,0 +1,99 @@
+"""From a run's camera frames back to a Demonstration through dbnimit.perception, and its error.
+
+:func:`perceive` uses only the images, the camera calibration and the marker map (what a real
+recording would have): markers are detected, fused per compound, tracked and smoothed, HAL's
+joint angles come from the upper-arm and forearm compounds (thesis §4.1). The grasp signal is
+read off the perceived trajectories: an object that moves is held, from the last frame the hand
+is already at its grasp distance before the object starts moving to the first frame after it has
+come to rest where the hand is still there.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from ..demonstration import Demonstration
+from ..errors import DataError
+from ..perception.camera_model import CameraIntrinsics
+from ..perception.record import record_frames
+
+__all__ = ["perceive", "perception_error", "camera_intrinsics", "grasp_from_motion"]
+
+MOVED = 0.01          # m: an object this far from its resting pose is being carried
+GRASP_SLACK = 0.02    # m: hand-object distance above the held distance that still counts as grasping
+
+
+def camera_intrinsics(camera) -> CameraIntrinsics:
+    """Perception's intrinsics of a dbnimit.sim.Camera (its measured K, no distortion)."""
+    K = camera.intrinsics
+    return CameraIntrinsics(fx=float(K[0, 0]), fy=float(K[1, 1]), cx=float(K[0, 2]), cy=float(K[1, 2]),
+                            width=camera.width, height=camera.height)
+
+
+def grasp_from_motion(hand: np.ndarray, obj: np.ndarray) -> np.ndarray:
+    """Grasp signal (T,) from perceived hand and object positions (T, 3): 1 while the object is
+    carried (farther than MOVED from both its first and its last position), extended to the
+    neighbouring frames in which the hand stays within GRASP_SLACK of the carried distance."""
+    start = np.linalg.norm(obj - obj[0], axis=1) > MOVED
+    end = np.linalg.norm(obj - obj[-1], axis=1) > MOVED
+    carried = start & end
+    grasp = np.zeros(len(obj))
+    if not carried.any():
+        return grasp
+    k0, k1 = np.flatnonzero(carried)[[0, -1]]
+    distance = np.linalg.norm(hand - obj, axis=1)
+    held = np.median(distance[k0:k1 + 1]) + GRASP_SLACK
+    while k0 > 0 and distance[k0 - 1] <= held:
+        k0 -= 1
+    while k1 < len(obj) - 1 and distance[k1 + 1] <= held:
+        k1 += 1
+    grasp[k0:k1 + 1] = 1.0
+    return grasp
+
+
+def perceive(run, **options) -> Demonstration:
+    """The Demonstration perception recovers from ``run.frames`` (timestamps = ``run.times``);
+    ``options`` go to :func:`dbnimit.perception.record.record_frames` (noise, tracker, weighting)."""
+    if not run.frames:
+        raise DataError(f"{run.name}: no camera frames; demonstrate with render=True first")
+    frames = ((float(t), cv2.cvtColor(image, cv2.COLOR_RGB2BGR), f"{run.name}#{k}")
+              for k, (t, image) in enumerate(zip(run.times, run.frames)))
+    recording = record_frames(frames, camera_intrinsics(run.camera), run.marker_map, run.camera.world_T_camera,
+                              name=run.name, metadata={"task": run.task, "source": "dbnimit.demonstrator (perceived)",
+                                                       "context": run.context}, **options)
+    demo = recording.demonstration
+    grasp = None
+    if run.truth.grasp is not None:
+        carried = {"pick_and_place": "object", "pouring": "bottle"}.get(run.task)
+        if carried in demo.objects:
+            grasp = grasp_from_motion(demo.effector.position, demo.objects[carried].position)
+    return Demonstration(t=demo.t, effector=demo.effector, objects=dict(demo.objects), joints=demo.joints,
+                         grasp=grasp, name=demo.name, metadata=dict(demo.metadata))
+
+
+def perception_error(run, demo: Demonstration) -> dict:
+    """Medians over the frames of the perceived effector's position (mm) and orientation (deg) error,
+    of the joint-angle error (deg, wrapped) and of each object's position error (mm) vs the ground truth."""
+    truth = run.truth.resample(demo.t)
+    out = {
+        "position_error_mm_median": float(np.median(np.linalg.norm(demo.effector.position - truth.effector.position, axis=1)) * 1e3),
+        "angle_error_deg_median": _angle_error(demo.effector.orientation, truth.effector.orientation),
+        "joint_error_deg_median": float("nan"),
+        "objects_mm_median": {},
+    }
+    if demo.joints is not None and truth.joints is not None:
+        diff = (demo.joints - truth.joints + np.pi) % (2 * np.pi) - np.pi
+        out["joint_error_deg_median"] = float(np.degrees(np.median(np.abs(diff))))
+    for name, traj in demo.objects.items():
+        if name in truth.objects:
+            err = np.linalg.norm(traj.position - truth.objects[name].position, axis=1)
+            out["objects_mm_median"][name] = float(np.median(err) * 1e3)
+    if demo.grasp is not None and truth.grasp is not None:
+        out["grasp_agreement"] = float(np.mean(np.round(demo.grasp) == np.round(truth.grasp)))
+    return out
+
+
+def _angle_error(q_a: np.ndarray, q_b: np.ndarray) -> float:
+    return float(np.degrees(np.median((Rotation.from_quat(q_a).inv() * Rotation.from_quat(q_b)).magnitude())))
