@@ -6,6 +6,14 @@ should be: mean p_obj + μ (world frame) or p_obj + R_obj μ (object frame), cov
 fused Gaussian — the reproduction of thesis §5.4.1 without kinematics (a free point effector),
 as Calinon & Billard combine constraints. Only position parts are fused; orientation parts of
 ``dims: pose`` relations are ignored here.
+
+When the skill holds the relations' joint covariance (``kernel.covariance: joint``), the relations
+are not treated as independent: their predictions share errors (mid-motion, the offset to the
+start and the offset to the goal both carry the demos' spread of start-to-goal displacements,
+with opposite signs), so the product of independent Gaussians over-weights whichever frame is
+nearer. The fused estimate is then the generalised least-squares one, the mean of the joint
+Gaussian of the stacked relations conditioned on their all describing the same effector
+(:func:`correlated_fusion`); with a block-diagonal covariance it equals the product.
 """
 
 from __future__ import annotations
@@ -19,7 +27,7 @@ from .learning.relations import rotation_matrices
 from .learning.skill import RelationConstraint, Skill
 from .scene import Scene
 
-__all__ = ["Fused", "fuse", "relation_gaussian", "product_of_gaussians"]
+__all__ = ["Fused", "fuse", "relation_gaussian", "product_of_gaussians", "correlated_fusion"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -61,18 +69,69 @@ def product_of_gaussians(means: list[np.ndarray], precisions: list[np.ndarray]) 
     """
     Lam = np.sum(precisions, axis=0)
     eta = np.sum([np.einsum("tij,tj->ti", P, m) for P, m in zip(precisions, means)], axis=0)
-    eig = np.linalg.eigvalsh(Lam)
+    return _information(Lam, eta)
+
+
+def _information(precision: np.ndarray, eta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Mean and covariance from the information form; a singular step is a SceneError."""
+    eig = np.linalg.eigvalsh(precision)
     scale = np.maximum(eig[:, -1], np.finfo(float).tiny)
     bad = np.flatnonzero(eig[:, 0] <= 1e-12 * scale)
     if bad.size:
         raise SceneError(f"fusion: no constraint fixes the effector in every direction at step {bad[0]}")
-    cov = np.linalg.inv(Lam)
+    cov = np.linalg.inv(precision)
     cov = 0.5 * (cov + np.swapaxes(cov, 1, 2))
     return np.einsum("tij,tj->ti", cov, eta), cov
 
 
+def correlated_fusion(
+    rotations: list[np.ndarray], origins: list[np.ndarray], means: list[np.ndarray], covariance: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Generalised least squares over correlated relations: mean (L, dim) and covariance (L, dim, dim).
+
+    Relation k says R_kᵀ (x − p_k) = μ_k + e_k (R_k = I for world-frame relations), the stacked
+    errors e ~ N(0, C) with the learned joint ``covariance`` C (L, P, P). With H = [R_kᵀ]_k and
+    z = [R_kᵀ p_k + μ_k]_k: Λ = Hᵀ C⁻¹ H, x̂ = Λ⁻¹ Hᵀ C⁻¹ z. Rows with infinite variance carry no
+    information and are left out.
+    """
+    H = np.concatenate([np.swapaxes(R, 1, 2) for R in rotations], axis=1)  # (L, P, dim)
+    z = np.concatenate([np.einsum("tji,tj->ti", R, p) + mu for R, p, mu in zip(rotations, origins, means)], axis=1)
+    C = np.array(covariance, dtype=float)
+    known = np.isfinite(np.einsum("tii->ti", C))
+    C = np.where(known[:, :, None] & known[:, None, :], C, 0.0)
+    idx = np.arange(C.shape[1])
+    C[:, idx, idx] = np.where(known, C[:, idx, idx], 1.0)
+    H = np.where(known[:, :, None], H, 0.0)
+    z = np.where(known, z, 0.0)
+    CiH = np.linalg.solve(C, H)
+    Ciz = np.linalg.solve(C, z[..., None])[..., 0]
+    precision = np.einsum("tpi,tpj->tij", H, CiH)
+    precision = 0.5 * (precision + np.swapaxes(precision, 1, 2))
+    return _information(precision, np.einsum("tpi,tp->ti", H, Ciz))
+
+
+def _fuse_correlated(skill: Skill, scene: Scene, seconds: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    rotations, origins, means = [], [], []
+    L, dim = len(seconds), skill.dim
+    for rel in skill.relations:
+        ref = scene.reference_pose(rel.spec, seconds, skill.duration)
+        R = rotation_matrices(ref) if rel.frame == "object" else np.broadcast_to(np.eye(dim), (L, dim, dim))
+        rotations.append(np.asarray(R, dtype=float))
+        origins.append(np.asarray(ref.position, dtype=float))
+        means.append(rel.position_mean)
+    P = dim * len(skill.relations)
+    if skill.relation_covariance.shape != (L, P, P):
+        raise SceneError(f"fusion: skill {skill.task.name!r}: relation_covariance: expected shape ({L}, {P}, {P}), "
+                         f"got {skill.relation_covariance.shape}")
+    return correlated_fusion(rotations, origins, means, skill.relation_covariance)
+
+
 def fuse(skill: Skill, scene: Scene) -> Fused:
-    """Reproduce a point-mode skill in ``scene`` by fusing all its relations (product of Gaussians)."""
+    """Reproduce a point-mode skill in ``scene`` by fusing all its relations.
+
+    Product of Gaussians; generalised least squares over their joint covariance when the skill
+    has one (``skill.relation_covariance``, learned with ``kernel.covariance: joint``).
+    """
     if not isinstance(skill, Skill):
         raise SceneError(f"fuse: expected a dbnimit.Skill, got {type(skill).__name__}")
     if not isinstance(scene, Scene):
@@ -82,6 +141,9 @@ def fuse(skill: Skill, scene: Scene) -> Fused:
     scene.require([r.object for r in skill.relations if r.object in skill.task.object_names],
                   dim=skill.dim, what=f"skill {skill.task.name!r}")
     seconds = skill.seconds
+    if skill.relation_covariance is not None:
+        mean, cov = _fuse_correlated(skill, scene, seconds)
+        return Fused(t=seconds, mean=mean, cov=cov)
     gaussians = [relation_gaussian(r, scene, seconds, skill.duration) for r in skill.relations]
     mean, cov = product_of_gaussians([g[0] for g in gaussians], [g[1] for g in gaussians])
     return Fused(t=seconds, mean=mean, cov=cov)

@@ -39,6 +39,8 @@ EFFECTOR = "effector"
 """Reserved object name: a relation (``reference: initial``) to the effector's own start pose."""
 
 REPRODUCTION_METHODS = ("batch", "incremental", "greedy", "astar", "fusion")
+REGRESSIONS = ("nw", "ll", "gp")
+COVARIANCES = ("diagonal", "joint")
 ALIGNMENT_METHODS = ("dtw", "ddtw", "none")
 
 
@@ -97,10 +99,19 @@ class VarianceFloor:
 
 @dataclass(frozen=True)
 class KernelSpec:
-    """Nadaraya–Watson kernel regression settings (thesis §5.3.1); bandwidth in normalised time [0, 1]."""
+    """Kernel regression settings (thesis §5.3.1); bandwidth in normalised time [0, 1].
+
+    ``regression``: ``nw`` (Nadaraya–Watson), ``ll`` (local-linear) or ``gp`` (Gaussian process,
+    §5.3.2). ``covariance``: ``diagonal`` (each relation on its own) or ``joint`` (also the
+    correlations between the relations' position parts, used by fusion), with ``shrinkage`` in
+    [0, 1] of those correlations towards zero.
+    """
 
     bandwidth: float = 0.05
     variance_floor: VarianceFloor = field(default_factory=VarianceFloor)
+    regression: str = "nw"
+    covariance: str = "diagonal"
+    shrinkage: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -184,6 +195,9 @@ class Task:
                     "joint": floor.joint,
                     "grasp": floor.grasp,
                 },
+                "regression": self.kernel.regression,
+                "covariance": self.kernel.covariance,
+                "shrinkage": self.kernel.shrinkage,
             },
             "reproduction": {
                 "method": self.reproduction.method,
@@ -346,15 +360,21 @@ def _parse_alignment(ctx: _Ctx, value: Any, objects: tuple[ObjectSpec, ...], is_
 def _parse_kernel(ctx: _Ctx, value: Any) -> KernelSpec:
     if value is None:
         return KernelSpec()
-    m = _mapping(ctx, value, "kernel", ("bandwidth", "variance_floor"))
+    m = _mapping(ctx, value, "kernel", ("bandwidth", "variance_floor", "regression", "covariance", "shrinkage"))
     bandwidth = _number(ctx, m.get("bandwidth", KernelSpec.bandwidth), "kernel.bandwidth")
+    regression = _choice(ctx, m.get("regression", KernelSpec.regression), "kernel.regression", REGRESSIONS)
+    covariance = _choice(ctx, m.get("covariance", KernelSpec.covariance), "kernel.covariance", COVARIANCES)
+    shrinkage = _number(ctx, m.get("shrinkage", KernelSpec.shrinkage), "kernel.shrinkage", allow_zero=True)
+    if shrinkage > 1:
+        raise ctx.fail("kernel.shrinkage", "a fraction in [0, 1]", shrinkage)
     floor = VarianceFloor()
     if m.get("variance_floor") is not None:
         f = _mapping(ctx, m["variance_floor"], "kernel.variance_floor", ("position", "angle", "joint", "grasp"))
         floor = VarianceFloor(
             **{k: _number(ctx, v, f"kernel.variance_floor.{k}") for k, v in f.items()}
         )
-    return KernelSpec(bandwidth=bandwidth, variance_floor=floor)
+    return KernelSpec(bandwidth=bandwidth, variance_floor=floor, regression=regression, covariance=covariance,
+                      shrinkage=shrinkage)
 
 
 def _parse_reproduction(ctx: _Ctx, value: Any) -> ReproductionSpec:

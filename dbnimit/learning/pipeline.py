@@ -18,13 +18,13 @@ from ..demonstration import Demonstration
 from ..errors import DataError
 from ..task import RelationSpec, Task
 from .joints import circular_regression
-from .regression import gaussian_process, nadaraya_watson
+from .regression import gaussian_process, joint_covariance, local_linear, nadaraya_watson
 from .relations import reference_trajectory, regress_rotation, relation_samples, rotation_tangent
 from .skill import JointConstraint, ObjectStatistics, RelationConstraint, Skill
 
 __all__ = ["learn", "check_demonstrations", "align_for_task"]
 
-REGRESSIONS = ("nw", "gp")
+REGRESSIONS = ("nw", "ll", "gp")
 
 
 def check_demonstrations(task: Task, demos: Sequence[Demonstration]) -> list[Demonstration]:
@@ -92,6 +92,8 @@ def _learn_relation(
     offsets = np.concatenate(off_all)
     if regression == "gp":
         mean, var = gaussian_process(time, t_samples, offsets, h, floor.position)
+    elif regression == "ll":
+        mean, var = local_linear(time, t_samples, offsets, h, floor.position)
     else:
         mean, var = nadaraya_watson(time, t_samples, offsets, h, floor.position)
     overlays = [relation_samples(d.effector, reference_trajectory(o, d, rel), rel, d.name) for o, d in zip(originals, on_axis)]
@@ -119,6 +121,24 @@ def _learn_relation(
     )
 
 
+def _relation_covariance(
+    task: Task, originals: list[Demonstration], aligned: list[Demonstration], time: np.ndarray, regression: str
+) -> np.ndarray:
+    """Joint covariance (L, P, P) of all relations' position offsets, stacked in relation order.
+
+    Residuals around the same local fits as the per-relation regression ("ll" for local-linear,
+    the weighted mean otherwise — also for "gp"), so the diagonal matches the relations' variances.
+    """
+    t_samples = np.concatenate([al.normalized_time() for al in aligned])
+    stacked = np.concatenate([
+        np.concatenate([relation_samples(al.effector, reference_trajectory(orig, al, rel), rel, al.name)[0]
+                        for rel in task.relations], axis=1)
+        for orig, al in zip(originals, aligned)
+    ])
+    return joint_covariance(time, t_samples, stacked, task.kernel.bandwidth, method="ll" if regression == "ll" else "nw",
+                            floor=task.kernel.variance_floor.position, shrinkage=task.kernel.shrinkage)
+
+
 def _object_statistics(task: Task, demos: list[Demonstration]) -> dict[str, ObjectStatistics]:
     stats = {}
     for name in task.object_names:
@@ -128,16 +148,21 @@ def _object_statistics(task: Task, demos: list[Demonstration]) -> dict[str, Obje
     return stats
 
 
-def learn(task: Task, demos: Sequence[Demonstration], *, regression: str = "nw") -> Skill:
+def learn(task: Task, demos: Sequence[Demonstration], *, regression: str | None = None) -> Skill:
     """Learn a :class:`Skill` from demonstrations (thesis §5.3): align, then regress every constraint.
 
-    ``regression``: ``"nw"`` (Nadaraya–Watson, §5.3.1, the default) or ``"gp"`` (Gaussian process,
-    §5.3.2, position parts only; slower, for comparison — see docs/benchmarks.md).
+    ``regression`` (default: the task's ``kernel.regression``): ``"nw"`` (Nadaraya–Watson, §5.3.1),
+    ``"ll"`` (local-linear: the same kernel, a weighted line instead of a weighted constant; position
+    parts only, rotations and joints stay Nadaraya–Watson) or ``"gp"`` (Gaussian process, §5.3.2,
+    position parts only; slower, for comparison — see docs/benchmarks.md). With
+    ``kernel.covariance: joint`` the skill also holds the relations' joint position covariance.
     """
     if not isinstance(task, Task):
         raise DataError(f"learn: expected a dbnimit.Task, got {type(task).__name__}")
+    if regression is None:
+        regression = task.kernel.regression
     if regression not in REGRESSIONS:
-        raise DataError(f"learn: regression: expected 'nw' or 'gp', got {regression!r}")
+        raise DataError(f"learn: regression: expected 'nw', 'll' or 'gp', got {regression!r}")
     originals = check_demonstrations(task, demos)
     aligned = align_for_task(task, originals)
     time = np.linspace(0.0, 1.0, task.reproduction.steps)
@@ -157,6 +182,9 @@ def learn(task: Task, demos: Sequence[Demonstration], *, regression: str = "nw")
         g, _ = nadaraya_watson(time, t_samples, np.concatenate([d.grasp for d in aligned]), h, floor.grasp)
         grasp = np.clip(g[:, 0], 0.0, 1.0)
         grasp_demos = np.stack([d.grasp for d in on_axis])
+    relation_cov = None
+    if task.kernel.covariance == "joint" and task.relations:
+        relation_cov = _relation_covariance(task, originals, aligned, time, regression)
     return Skill(
         task=task,
         time=time,
@@ -167,5 +195,6 @@ def learn(task: Task, demos: Sequence[Demonstration], *, regression: str = "nw")
         objects=_object_statistics(task, originals),
         demo_names=[d.name for d in originals],
         grasp_demos=grasp_demos,
+        relation_covariance=relation_cov,
     )
 

@@ -6,6 +6,12 @@ the squared residuals around that mean, floored so that no σ is 0. A query time
 sample within 3h gets infinite variance (no information). NaN values (e.g. an object not seen)
 are left out per dimension.
 
+:func:`local_linear` fits a weighted line instead of a weighted constant around each query time
+(the local-polynomial form of the same kernel estimator): it has no bias on a linear trend, where
+Nadaraya–Watson is pulled towards the interior at the ends of [0, 1] and wherever the mean is
+steep. :func:`joint_covariance` gives the full covariance of several stacked signals (the
+relations' position parts) around the same local fits, so that fusion can use their correlation.
+
 The Gaussian-process alternative of §5.3.2 is :func:`gaussian_process`; it is measured against
 the kernel regression in ``dbnimit bench real --regression gp`` (see docs/benchmarks.md) and is
 not the default.
@@ -15,7 +21,19 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["gaussian_kernel", "kernel_weights", "nadaraya_watson", "weighted_moments", "gaussian_process"]
+__all__ = [
+    "gaussian_kernel",
+    "kernel_weights",
+    "nadaraya_watson",
+    "local_linear",
+    "joint_covariance",
+    "weighted_moments",
+    "gaussian_process",
+    "KERNEL_REGRESSIONS",
+]
+
+KERNEL_REGRESSIONS = ("nw", "ll")
+"""Kernel regressions: Nadaraya–Watson (local constant) and local-linear."""
 
 KERNEL_CUT = 3.0
 """Samples farther than ``KERNEL_CUT * h`` from a query time get weight 0 (thesis §5.3.1)."""
@@ -87,6 +105,119 @@ def nadaraya_watson(
         return np.zeros((len(t_query), d)), np.full((len(t_query), d), np.inf)
     weights = kernel_weights(t_query, t_samples, bandwidth)
     return weighted_moments(weights, values, floor)
+
+
+def _as_columns(values: np.ndarray) -> np.ndarray:
+    values = np.asarray(values, dtype=float)
+    return values[:, None] if values.ndim == 1 else values
+
+
+def _local_fits(
+    weights: np.ndarray, dt: np.ndarray, values: np.ndarray, valid: np.ndarray, method: str
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per query row and dimension: intercept a (L, d), slope b (L, d) and weight sum (L, d).
+
+    ``method`` "nw": b = 0, a = weighted mean. "ll": weighted least-squares line in dt = t_n − t'_l;
+    where fewer than two distinct times carry weight the line is undetermined and the row falls back
+    to the weighted mean.
+    """
+    y = np.where(valid, values, 0.0)
+    v = valid.astype(float)
+    s0 = weights @ v
+    t0 = weights @ y
+    safe0 = np.where(s0 > 0, s0, 1.0)
+    if method == "nw":
+        return t0 / safe0, np.zeros_like(t0), s0
+    wdt = weights * dt
+    s1, s2 = wdt @ v, (wdt * dt) @ v
+    t1 = wdt @ y
+    det = s0 * s2 - s1 * s1
+    # relative test: the weighted variance of the sample times must not vanish
+    line = (s0 > 0) & (det > 1e-10 * np.maximum(s0 * s2, np.finfo(float).tiny))
+    safe_det = np.where(line, det, 1.0)
+    a = np.where(line, (s2 * t0 - s1 * t1) / safe_det, t0 / safe0)
+    b = np.where(line, (s0 * t1 - s1 * t0) / safe_det, 0.0)
+    return a, b, s0
+
+
+def local_linear(
+    t_query: np.ndarray,
+    t_samples: np.ndarray,
+    values: np.ndarray,
+    bandwidth: float,
+    floor: float | np.ndarray = 0.0,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Local-linear kernel regression: mean and variance (L, d) at ``t_query`` (thesis §5.3.1, local-linear form).
+
+    At each t' the weighted least-squares line a + b (t − t') through the samples (weights κ((t'−t_n)/h))
+    gives the mean μ(t') = a; the variance is the weighted mean of the squared residuals around that
+    line, floored. Exact on linear trends (Nadaraya–Watson is biased at the ends and on slopes).
+    Same conventions as :func:`nadaraya_watson`: NaN left out per dimension, no sample within 3h →
+    mean 0, variance inf.
+    """
+    t_query = np.asarray(t_query, dtype=float).reshape(-1)
+    t_samples = np.asarray(t_samples, dtype=float).reshape(-1)
+    values = _as_columns(values)
+    if values.shape[0] == 0:
+        return np.zeros((len(t_query), values.shape[1])), np.full((len(t_query), values.shape[1]), np.inf)
+    weights = kernel_weights(t_query, t_samples, bandwidth)
+    valid = np.isfinite(values)
+    shift = np.where(valid, values, 0.0).sum(axis=0) / np.maximum(valid.sum(axis=0), 1)
+    centred = np.where(valid, values - shift, 0.0)
+    dt = t_samples[None, :] - t_query[:, None]
+    a, b, s0 = _local_fits(weights, dt, centred, valid, "ll")
+    resid = centred[None, :, :] - a[:, None, :] - b[:, None, :] * dt[:, :, None]
+    has = s0 > 0
+    var = np.einsum("ln,lnd->ld", weights, np.where(valid[None], resid * resid, 0.0)) / np.where(has, s0, 1.0)
+    var = np.maximum(var, np.broadcast_to(np.asarray(floor, dtype=float), var.shape))
+    return np.where(has, a + shift, 0.0), np.where(has, var, np.inf)
+
+
+def joint_covariance(
+    t_query: np.ndarray,
+    t_samples: np.ndarray,
+    values: np.ndarray,
+    bandwidth: float,
+    method: str = "nw",
+    floor: float | np.ndarray = 0.0,
+    shrinkage: float = 0.0,
+) -> np.ndarray:
+    """Full covariance (L, d, d) of the stacked signals ``values`` (N, d) around their local fits.
+
+    Residuals of sample n at query t' are taken around the kernel fit at t' (the weighted mean for
+    "nw", the weighted line for "ll"), so the diagonal equals the per-dimension variance of
+    :func:`nadaraya_watson` / :func:`local_linear`. Off-diagonal terms are scaled by 1 − ``shrinkage``
+    (shrinkage towards the diagonal: few demonstrations estimate correlations poorly); the diagonal
+    is floored. Samples with a NaN in any dimension are left out; a query with no sample within 3h
+    has inf variance and zero correlation.
+    """
+    if method not in KERNEL_REGRESSIONS:
+        raise ValueError(f"joint_covariance: method must be one of {KERNEL_REGRESSIONS}, got {method!r}")
+    if not 0.0 <= shrinkage <= 1.0:
+        raise ValueError(f"joint_covariance: shrinkage must be in [0, 1], got {shrinkage!r}")
+    t_query = np.asarray(t_query, dtype=float).reshape(-1)
+    values = _as_columns(values)
+    keep = np.all(np.isfinite(values), axis=1)
+    t_samples = np.asarray(t_samples, dtype=float).reshape(-1)[keep]
+    values = values[keep]
+    L, d = len(t_query), values.shape[1]
+    if values.shape[0] == 0:
+        return np.broadcast_to(np.diag(np.full(d, np.inf)), (L, d, d)).copy()
+    weights = kernel_weights(t_query, t_samples, bandwidth)
+    centred = values - values.mean(axis=0)
+    valid = np.ones_like(centred, dtype=bool)
+    dt = t_samples[None, :] - t_query[:, None]
+    a, b, s0 = _local_fits(weights, dt, centred, valid, method)
+    resid = centred[None, :, :] - a[:, None, :] - b[:, None, :] * dt[:, :, None]
+    wsum = s0[:, 0]
+    has = wsum > 0
+    cov = np.einsum("ln,lni,lnj->lij", weights, resid, resid) / np.where(has, wsum, 1.0)[:, None, None]
+    diag = np.maximum(np.einsum("lii->li", cov), np.broadcast_to(np.asarray(floor, dtype=float), (L, d)))
+    cov *= 1.0 - shrinkage
+    idx = np.arange(d)
+    cov[:, idx, idx] = diag
+    cov[~has] = np.diag(np.full(d, np.inf))
+    return cov
 
 
 def gaussian_process(

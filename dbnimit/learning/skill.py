@@ -108,6 +108,9 @@ class Skill:
     objects: dict[str, ObjectStatistics] = field(default_factory=dict)
     demo_names: list[str] = field(default_factory=list)
     grasp_demos: np.ndarray | None = None
+    relation_covariance: np.ndarray | None = None
+    """(L, P, P) joint covariance of all relations' position parts stacked in relation order
+    (P = dim × number of relations), learned with ``kernel.covariance: joint``; None otherwise."""
 
     @property
     def dim(self) -> int:
@@ -158,6 +161,8 @@ class Skill:
             arrays["grasp"] = self.grasp
         if self.grasp_demos is not None:
             arrays["grasp/demos"] = self.grasp_demos
+        if self.relation_covariance is not None:
+            arrays["relations/joint_covariance"] = self.relation_covariance
         for name, s in self.objects.items():
             for key in ("initial_mean", "initial_std", "final_mean", "final_std"):
                 arrays[f"objects/{name}/{key}"] = getattr(s, key)
@@ -237,6 +242,11 @@ def _from_arrays(arrays: dict[str, np.ndarray], src: str) -> Skill:
                 demos=get(f"relations/{i}/demos", required=False),
             )
         )
+    joint_cov = get("relations/joint_covariance", required=False)
+    if joint_cov is not None:
+        P = sum(r.dim for r in relations)
+        if joint_cov.shape != (L, P, P):
+            raise DataError(f"{src}: relations/joint_covariance: expected shape ({L}, {P}, {P}), got {joint_cov.shape}")
     joints = None
     if "joints/mean" in arrays:
         joints = JointConstraint(get("joints/mean"), get("joints/var"), get("joints/demos", required=False))
@@ -254,4 +264,5 @@ def _from_arrays(arrays: dict[str, np.ndarray], src: str) -> Skill:
         objects=objects,
         demo_names=[str(n) for n in meta.get("demo_names", [])],
         grasp_demos=get("grasp/demos", required=False),
+        relation_covariance=joint_cov,
     )
