@@ -18,9 +18,10 @@ import pkgutil
 from types import ModuleType
 
 from ..errors import ConfigError
-from ._terms import DifferenceTerm, PairContext, PairTerm, PriorTerm, SliceContext, SliceTerm
+from ._terms import DifferenceTerm, PairContext, PairTerm, PriorTerm, SliceContext, SliceTerm, SparseRows
 
-__all__ = ["available", "get", "SliceContext", "SliceTerm", "PairContext", "PairTerm", "PriorTerm", "DifferenceTerm"]
+__all__ = ["available", "get", "SliceContext", "SliceTerm", "PairContext", "PairTerm", "PriorTerm", "DifferenceTerm",
+           "SparseRows"]
 
 
 def available() -> list[str]:

@@ -23,7 +23,29 @@ from typing import Callable
 
 import numpy as np
 
-__all__ = ["SliceContext", "SliceTerm", "PairContext", "PairTerm", "PriorTerm", "DifferenceTerm"]
+__all__ = ["SliceContext", "SliceTerm", "PairContext", "PairTerm", "PriorTerm", "DifferenceTerm", "SparseRows"]
+
+
+@dataclass
+class SparseRows:
+    """A mostly-zero Jacobian (K, rows, n) by its nonzero rows: row ``rows[i]`` of evaluated
+    configuration ``slots[i]`` is ``values[i]`` (n,). Obstacle hinges return this when the context
+    asks for it (``SliceContext.sparse``): only rows near an obstacle are nonzero."""
+
+    slots: np.ndarray  # (P,) int
+    rows: np.ndarray  # (P,) int
+    values: np.ndarray  # (P, n)
+    shape: tuple  # (K, rows, n)
+
+    def dense(self) -> np.ndarray:
+        """The full (K, rows, n) array."""
+        out = np.zeros(self.shape)
+        out[self.slots, self.rows] = self.values
+        return out
+
+    def scaled(self, factor: float) -> "SparseRows":
+        """factor · J with the same structure."""
+        return SparseRows(self.slots, self.rows, factor * self.values, self.shape)
 
 
 @dataclass
@@ -33,6 +55,8 @@ class SliceContext:
     Q: np.ndarray  # (K, n)
     idx: np.ndarray  # (K,) slice indices
     kin: object  # dbnimit.inference.kinematics.KinState (with sphere centres when a term needs them)
+    jacobians: bool = True  # False: only the residual is used (a term may skip its Jacobian work)
+    sparse: bool = False  # True: a term may return its Jacobian as SparseRows
 
     @property
     def centers(self) -> np.ndarray | None:
@@ -53,7 +77,7 @@ class PairContext:
     Qb: np.ndarray  # (K, n)
     idx: np.ndarray  # (K,) pair index t (the pair t, t+1)
     evaluate: Callable[[np.ndarray], object]  # Q (K, n) -> SliceContext-like with spheres
-    _cache: dict = field(default_factory=dict)
+    _cache: dict = field(default_factory=dict)  # tau -> SliceContext (prefilled by the problem)
 
     def at(self, tau: float) -> SliceContext:
         """The context of the configurations a fraction ``tau`` of the way from q_a to q_b."""
@@ -87,6 +111,7 @@ class PairTerm:
     rows: int
     evaluate: Callable[[PairContext], tuple[np.ndarray, np.ndarray, np.ndarray]]
     groups: dict[str, slice] = field(default_factory=dict)
+    fractions: tuple[float, ...] = ()  # the τ the term will ask ``at`` for (evaluated with the slices' FK)
 
 
 @dataclass

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._terms import PairContext, PairTerm
+from ._terms import PairContext, PairTerm, SparseRows
 from .obstacle import hinge_rows
 
 NAME = "interpolated_obstacle"
@@ -40,9 +40,21 @@ def build(problem) -> list:
         for tau in taus:
             r, J = hinge_rows(pctx.at(tau), obstacles, radii, eps, sigma)
             rs.append(r)
-            Jas.append((1.0 - tau) * J)
-            Jbs.append(tau * J)
-        return np.concatenate(rs, axis=1), np.concatenate(Jas, axis=1), np.concatenate(Jbs, axis=1)
+            if J is not None:
+                Jas.append(J.scaled(1.0 - tau) if isinstance(J, SparseRows) else (1.0 - tau) * J)
+                Jbs.append(J.scaled(tau) if isinstance(J, SparseRows) else tau * J)
+        r = np.concatenate(rs, axis=1)
+        if not Jas:
+            return r, None, None
+        if isinstance(Jas[0], SparseRows):  # stack the τ blocks: block k holds rows k·S·O …
+            block = S * O
+            K = r.shape[0]
+            def stack(parts):
+                return SparseRows(np.concatenate([p.slots for p in parts]),
+                                  np.concatenate([p.rows + k * block for k, p in enumerate(parts)]),
+                                  np.concatenate([p.values for p in parts]), (K, len(parts) * block, parts[0].shape[2]))
+            return r, stack(Jas), stack(Jbs)
+        return r, np.concatenate(Jas, axis=1), np.concatenate(Jbs, axis=1)
 
     groups = {f"obstacle_between:{o.label}": slice(j, m * S * O, O) for j, o in enumerate(obstacles)}
-    return [PairTerm(NAME, m * S * O, evaluate, groups)]
+    return [PairTerm(NAME, m * S * O, evaluate, groups, fractions=tuple(float(x) for x in taus))]

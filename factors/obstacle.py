@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._terms import SliceContext, SliceTerm
+from ._terms import SliceContext, SliceTerm, SparseRows
 
 NAME = "obstacle"
 DESCRIPTION = "hinge max(0, eps - d)/sigma_obs on the signed distance of robot spheres to obstacles"
@@ -43,35 +43,69 @@ def signed_distance(obstacle, points: np.ndarray) -> tuple[np.ndarray, np.ndarra
     return sd, grad_local @ R.T
 
 
+def distances(obstacles: list, points: np.ndarray) -> tuple[np.ndarray, callable]:
+    """Signed distances (..., O) of ``points`` (..., D) to every obstacle, and ``gradient(mask) -> (P, O, D)``
+    giving ∇sd at the points selected by a boolean ``mask`` (...,) only. Sphere obstacles are handled in
+    one vectorised pass (the common case), boxes one by one."""
+    O = len(obstacles)
+    sd = np.empty(points.shape[:-1] + (O,))
+    spheres = [j for j, o in enumerate(obstacles) if o.kind == "sphere"]
+    boxes = [j for j, o in enumerate(obstacles) if o.kind != "sphere"]
+    box_grads = {}
+    if spheres:
+        centers = np.stack([obstacles[j].center for j in spheres])
+        radii = np.array([obstacles[j].radius for j in spheres])
+        diff = points[..., None, :] - centers  # (..., Os, D)
+        norm = np.sqrt(np.einsum("...i,...i->...", diff, diff))
+        sd[..., spheres] = norm - radii
+    for j in boxes:
+        sd[..., j], box_grads[j] = signed_distance(obstacles[j], points)
+
+    def gradient(mask: np.ndarray) -> np.ndarray:
+        out = np.empty((int(np.count_nonzero(mask)), O, points.shape[-1]))
+        if spheres:
+            dm, nm = diff[mask], norm[mask][..., None]
+            out[:, spheres] = np.where(nm > 1e-12, dm / np.where(nm > 1e-12, nm, 1.0), 0.0)
+        for j in boxes:
+            out[:, j] = box_grads[j][mask]
+        return out
+
+    return sd, gradient
+
+
 def clearance(problem, centers: np.ndarray) -> np.ndarray:
     """Distances d (K, S, O) between robot spheres (centres (K, S, D)) and every obstacle of the problem."""
-    radii = problem.kin.sphere_radii
-    return np.stack([signed_distance(o, centers)[0] - radii for o in problem.obstacles], axis=-1)
+    return distances(problem.obstacles, centers)[0] - problem.kin.sphere_radii[:, None]
 
 
 def hinge_rows(ctx: SliceContext, obstacles: list, radii: np.ndarray, eps: float, sigma: float
                ) -> tuple[np.ndarray, np.ndarray]:
     """Hinge rows (K, S·O) (row s·O + o) and Jacobian (K, S·O, n) at the context's configurations.
 
-    Broad phase: sphere centres of every configuration come from one batched FK; the sphere
-    Jacobians are formed only for (configuration, sphere) pairs within ε of some obstacle.
+    Broad phase: sphere centres of every configuration come from one batched FK; distance gradients
+    and sphere Jacobians are formed only for (configuration, sphere) pairs within ε of some obstacle.
     """
     centers = ctx.centers
     K, S = centers.shape[:2]
     O, n = len(obstacles), ctx.Q.shape[1]
-    d = np.empty((K, S, O))
-    grad = np.empty((K, S, O, centers.shape[2]))
-    for j, obs in enumerate(obstacles):
-        sd, grad[:, :, j] = signed_distance(obs, centers)
-        d[:, :, j] = sd - radii
+    sd, gradient = distances(obstacles, centers)
+    d = sd - radii[:, None]
     active = d < eps
-    r = np.where(active, (eps - d) / sigma, 0.0)
-    J = np.zeros((K, S, O, n))
-    rows, spheres = np.nonzero(active.any(axis=2))
+    r = np.where(active, (eps - d) * (1.0 / sigma), 0.0)
+    if not ctx.jacobians:
+        return r.reshape(K, S * O), None
+    near = active.any(axis=2)
+    rows, spheres = np.nonzero(near)
+    Jd = np.zeros((0, O, n))
     if len(rows):
         Jc = ctx.sphere_jacobians(rows, spheres)  # (P, D, n)
-        Jd = grad[rows, spheres] @ Jc  # (P, O, n)
-        J[rows, spheres] = np.where(active[rows, spheres][..., None], -Jd / sigma, 0.0)
+        Jd = gradient(near) @ Jc * (-1.0 / sigma)  # (P, O, n)
+    if ctx.sparse:
+        pair, obs = np.nonzero(active[rows, spheres])
+        return r.reshape(K, S * O), SparseRows(rows[pair], spheres[pair] * O + obs, Jd[pair, obs], (K, S * O, n))
+    J = np.zeros((K, S, O, n))
+    if len(rows):
+        J[rows, spheres] = np.where(active[rows, spheres][..., None], Jd, 0.0)
     return r.reshape(K, S * O), J.reshape(K, S * O, n)
 
 

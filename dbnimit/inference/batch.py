@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.linalg import cho_solve_banded, cholesky_banded, solveh_banded
 
-from .problem import Problem
+from .problem import Problem, StackedJacobian
 from .settings import InferenceSettings
 
 __all__ = ["BatchSolver", "BatchResult", "Linearization", "linearize", "normal_equations", "banded_marginals"]
@@ -41,36 +41,32 @@ class Linearization:
     D: np.ndarray  # (L, n, n) diagonal blocks
     B: np.ndarray  # (L-1, n, n) blocks H[t, t+1]
     r: np.ndarray  # (L, rows) slice rows
-    J: np.ndarray  # (L, rows, n)
+    J: StackedJacobian  # (L, rows, n)
     rp: np.ndarray  # (L-1, pair_rows) pair rows
-    Ja: np.ndarray  # (L-1, pair_rows, n) d rp / d q_t
-    Jb: np.ndarray  # (L-1, pair_rows, n) d rp / d q_{t+1}
+    Ja: StackedJacobian  # (L-1, pair_rows, n) d rp / d q_t
+    Jb: StackedJacobian  # (L-1, pair_rows, n) d rp / d q_{t+1}
 
 
 def linearize(problem: Problem, Q: np.ndarray) -> Linearization:
-    """Gauss–Newton normal equations of every term at Q (one batched FK for the slices, one for the
-    interpolated configurations). Slice terms fill D_t, pair terms D_t, D_{t+1} and B_t, smoothness
-    adds w to both diagonal blocks and −w·I to B_t."""
+    """Gauss–Newton normal equations of every term at Q (one batched FK for the slices and the
+    interpolated configurations; obstacle rows kept sparse). Slice terms fill D_t, pair terms D_t,
+    D_{t+1} and B_t, smoothness adds w to both diagonal blocks and −w·I to B_t."""
     L, n = Q.shape
-    r, J = problem.slice_residuals(Q)
+    blocks = problem.residual_blocks(Q, sparse=True)
+    r, J, rp, Ja, Jb = blocks.r, blocks.J, blocks.rp, blocks.Ja, blocks.Jb
     cost = float(np.sum(r**2))
-    JT = np.swapaxes(J, 1, 2)
-    D = JT @ J
-    g = (JT @ r[:, :, None])[:, :, 0]
+    D, g = J.gram(r)
     B = np.zeros((max(L - 1, 0), n, n))
     diag = np.arange(n)
-    if problem.pair_terms and L > 1:
-        rp, Ja, Jb = problem.trajectory_pair_residuals(Q)
+    if rp.shape[1] and L > 1:
         cost += float(np.sum(rp**2))
-        JaT, JbT = np.swapaxes(Ja, 1, 2), np.swapaxes(Jb, 1, 2)
-        D[:-1] += JaT @ Ja
-        D[1:] += JbT @ Jb
-        B += JaT @ Jb
-        g[:-1] += (JaT @ rp[:, :, None])[:, :, 0]
-        g[1:] += (JbT @ rp[:, :, None])[:, :, 0]
-    else:
-        rp = np.zeros((max(L - 1, 0), 0))
-        Ja = Jb = np.zeros((max(L - 1, 0), 0, n))
+        Daa, ga = Ja.gram(rp)
+        Dbb, gb = Jb.gram(rp)
+        D[:-1] += Daa
+        D[1:] += Dbb
+        B += Ja.cross_gram(Jb)
+        g[:-1] += ga
+        g[1:] += gb
     for term in problem.prior_terms:
         rr = term.residual(Q)
         cost += float(np.sum(rr**2))
@@ -118,16 +114,13 @@ def _second_derivative_gradient(problem: Problem, lin: Linearization, Q: np.ndar
                                 h: float) -> np.ndarray:
     """Jᵀ r_vv (L, n): r_vv ≈ (2/h)((r(Q + hV) − r(Q))/h − J V), the second directional derivative of the
     nonlinear rows along V (linear rows have none) — the geodesic acceleration's right-hand side."""
-    Qh = Q + h * V
-    r_h, _ = problem.slice_residuals(Qh)
-    rvv = (2.0 / h) * ((r_h - lin.r) / h - np.einsum("krn,kn->kr", lin.J, V))
-    out = np.einsum("krn,kr->kn", lin.J, rvv)
+    blocks = problem.residual_blocks(Q + h * V, jacobians=False)
+    rvv = (2.0 / h) * ((blocks.r - lin.r) / h - lin.J.matvec(V))
+    out = lin.J.rmatvec(rvv)
     if lin.rp.shape[1]:
-        rp_h, _, _ = problem.trajectory_pair_residuals(Qh)
-        rvv_p = (2.0 / h) * ((rp_h - lin.rp) / h - np.einsum("krn,kn->kr", lin.Ja, V[:-1])
-                             - np.einsum("krn,kn->kr", lin.Jb, V[1:]))
-        out[:-1] += np.einsum("krn,kr->kn", lin.Ja, rvv_p)
-        out[1:] += np.einsum("krn,kr->kn", lin.Jb, rvv_p)
+        rvv_p = (2.0 / h) * ((blocks.rp - lin.rp) / h - lin.Ja.matvec(V[:-1]) - lin.Jb.matvec(V[1:]))
+        out[:-1] += lin.Ja.rmatvec(rvv_p)
+        out[1:] += lin.Jb.rmatvec(rvv_p)
     return out
 
 

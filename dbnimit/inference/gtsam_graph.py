@@ -81,10 +81,13 @@ def slice_factor(problem: Problem, t: int, object_keys: dict[str, int] | None = 
         for nm in names:
             p = values.atPoint3(object_keys[nm]) if D == 3 else values.atPoint2(object_keys[nm])
             local = local.with_object_position(nm, np.asarray(p, dtype=float))
-        r, J = local.slice_residuals(q[None, :], idx)
         if pair:
             q_prev = np.asarray(values.atVector(q_key(t - 1)), dtype=float)
-            rp, Ja, Jb = local.pair_residuals(q_prev[None, :], q[None, :], np.array([t - 1]))
+            blocks = local.residual_blocks(q[None, :], idx, q_prev[None, :], q[None, :], idx - 1,
+                                           jacobians=H is not None)
+            r, J, rp, Ja, Jb = blocks.r, blocks.J, blocks.rp, blocks.Ja, blocks.Jb
+        else:
+            r, J = local.slice_residuals(q[None, :], idx)
         if H is not None:
             assert J.shape == (1, rows, n), J.shape
             if pair:

@@ -38,13 +38,30 @@ class KinState:
             raise ValueError("KinState.sphere_jacobians: the state was evaluated without spheres")
         return self._jacobian_of(np.asarray(rows, dtype=int), np.asarray(spheres, dtype=int))
 
+    def take(self, start: int, stop: int) -> "KinState":
+        """The state of configurations start … stop−1 (views; sphere Jacobians re-indexed)."""
+        sl = slice(start, stop)
+        of = self._jacobian_of
+        return KinState(
+            p=self.p[sl], R=None if self.R is None else self.R[sl], Jp=self.Jp[sl],
+            Jw=None if self.Jw is None else self.Jw[sl], centers=None if self.centers is None else self.centers[sl],
+            _jacobian_of=None if of is None else (lambda rows, spheres: of(np.asarray(rows) + start, spheres)),
+        )
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a × b over the last axis (np.cross costs ~4× more on small batches)."""
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
+
 
 def _cross_jacobians(origins, axes, centers, counts, prismatic, rows, spheres) -> np.ndarray:
     """Point Jacobians (P, 3, n): column j = z_j × (c − o_j) (revolute) or z_j (prismatic) for the
     joints j that move the sphere (j < counts[s]), zero beyond (thesis §3.6)."""
     z = axes[rows]  # (P, n, 3)
     lever = centers[rows, spheres][:, None, :] - origins[rows]  # (P, n, 3)
-    cols = np.cross(z, lever)
+    cols = _cross(z, lever)
     if prismatic.any():
         cols = np.where(prismatic[None, :, None], z, cols)
     moves = np.arange(z.shape[1])[None, :] < counts[spheres][:, None]  # (P, n)

@@ -34,10 +34,8 @@ def nll_terms(problem: Problem, Q: np.ndarray) -> dict[str, float]:
 def nll(problem: Problem, Q: np.ndarray) -> float:
     """Negative log-likelihood of the joint trajectory ``Q`` (L, n) under ``problem``."""
     Q = _check_q(problem, Q)
-    r, _ = problem.slice_residuals(Q)
-    total = float(np.sum(r**2))
-    if problem.pair_terms and problem.L > 1:
-        total += float(np.sum(problem.trajectory_pair_residuals(Q)[0] ** 2))
+    blocks = problem.residual_blocks(Q, jacobians=False)
+    total = float(np.sum(blocks.r**2)) + float(np.sum(blocks.rp**2))
     total += sum(float(np.sum(term.residual(Q) ** 2)) for term in problem.prior_terms)
     total += sum(float(np.sum(term.residual(Q) ** 2)) for term in problem.difference_terms)
     return 0.5 * total

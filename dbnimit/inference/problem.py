@@ -14,11 +14,11 @@ from scipy.spatial.transform import Rotation
 
 from .. import factors as factor_registry
 from ..errors import ConfigError, SceneError
-from ..factors import DifferenceTerm, PairContext, PairTerm, PriorTerm, SliceContext, SliceTerm
+from ..factors import DifferenceTerm, PairContext, PairTerm, PriorTerm, SliceContext, SliceTerm, SparseRows
 from .kinematics import ChainKinematics, PointKinematics
 from .settings import InferenceSettings
 
-__all__ = ["RelationData", "ObstacleData", "Problem", "make_problem", "make_obstacle"]
+__all__ = ["RelationData", "ObstacleData", "Problem", "ResidualBlocks", "StackedJacobian", "make_problem", "make_obstacle"]
 
 
 @dataclass
@@ -79,6 +79,85 @@ def make_obstacle(obstacle, dim: int, label: str) -> ObstacleData:
     else:
         R = Rotation.from_quat(np.asarray(orientation, dtype=float)).as_matrix()
     return ObstacleData("box", center, half_extents=half, R=R, label=label)
+
+
+class StackedJacobian:
+    """The Jacobian (K, rows, n) of several stacked terms, each part dense or :class:`SparseRows`;
+    the products the solvers need without forming the mostly-zero obstacle rows."""
+
+    def __init__(self, K: int, n: int, parts: list[tuple[int, np.ndarray | SparseRows]]) -> None:
+        self.K, self.n, self.parts = K, n, parts
+        self.rows = sum(p.shape[1] for _, p in parts)
+
+    def dense(self) -> np.ndarray:
+        """The full (K, rows, n) array."""
+        return np.concatenate([p.dense() if isinstance(p, SparseRows) else p for _, p in self.parts], axis=1) \
+            if self.parts else np.zeros((self.K, 0, self.n))
+
+    def gram(self, r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """JᵀJ (K, n, n) and Jᵀr (K, n) for the stacked residual r (K, rows)."""
+        G, g = np.zeros((self.K, self.n, self.n)), np.zeros((self.K, self.n))
+        for off, p in self.parts:
+            if isinstance(p, SparseRows):
+                v = p.values
+                np.add.at(G, p.slots, v[:, :, None] * v[:, None, :])
+                np.add.at(g, p.slots, v * r[p.slots, off + p.rows][:, None])
+            elif p.shape[1]:
+                pT = np.swapaxes(p, 1, 2)
+                G += pT @ p
+                g += (pT @ r[:, off:off + p.shape[1], None])[..., 0]
+        return G, g
+
+    def matvec(self, V: np.ndarray) -> np.ndarray:
+        """J V (K, rows) for V (K, n)."""
+        out = np.zeros((self.K, self.rows))
+        for off, p in self.parts:
+            if isinstance(p, SparseRows):
+                out[p.slots, off + p.rows] = np.einsum("pn,pn->p", p.values, V[p.slots])
+            elif p.shape[1]:
+                out[:, off:off + p.shape[1]] = (p @ V[:, :, None])[..., 0]
+        return out
+
+    def rmatvec(self, y: np.ndarray) -> np.ndarray:
+        """Jᵀ y (K, n) for y (K, rows)."""
+        out = np.zeros((self.K, self.n))
+        for off, p in self.parts:
+            if isinstance(p, SparseRows):
+                np.add.at(out, p.slots, p.values * y[p.slots, off + p.rows][:, None])
+            elif p.shape[1]:
+                out += (np.swapaxes(p, 1, 2) @ y[:, off:off + p.shape[1], None])[..., 0]
+        return out
+
+    def cross_gram(self, other: "StackedJacobian") -> np.ndarray:
+        """Σ_rows J_rowᵀ other_row (K, n, n) for a Jacobian of the same rows and sparsity (pair terms' Ja, Jb)."""
+        G = np.zeros((self.K, self.n, other.n))
+        for (_, a), (_, b) in zip(self.parts, other.parts):
+            if isinstance(a, SparseRows):
+                np.add.at(G, a.slots, a.values[:, :, None] * b.values[:, None, :])
+            elif a.shape[1]:
+                G += np.swapaxes(a, 1, 2) @ b
+        return G
+
+
+def _stack_jacobians(parts: list, K: int, n: int, sparse: bool):
+    """Concatenate term Jacobians: a StackedJacobian when ``sparse``, else one dense array."""
+    if sparse:
+        offsets = np.cumsum([0] + [p.shape[1] for p in parts[:-1]]) if parts else []
+        return StackedJacobian(K, n, list(zip((int(o) for o in offsets), parts)))
+    if not parts:
+        return np.zeros((K, 0, n))
+    return np.concatenate([p.dense() if isinstance(p, SparseRows) else p for p in parts], axis=1)
+
+
+@dataclass
+class ResidualBlocks:
+    """Every nonlinear row of a set of slices and pairs from one batched FK (J* None when not asked for)."""
+
+    r: np.ndarray  # (K, rows) slice rows
+    J: np.ndarray | None  # (K, rows, n)
+    rp: np.ndarray  # (P, pair_rows) pair rows
+    Ja: np.ndarray | None  # (P, pair_rows, n) wrt q_t
+    Jb: np.ndarray | None  # (P, pair_rows, n) wrt q_{t+1}
 
 
 @dataclass
@@ -167,6 +246,44 @@ class Problem:
         pctx = PairContext(Qa, Qb, idx, lambda Q: self.context(Q, idx, spheres=True))
         parts = [term.evaluate(pctx) for term in self.pair_terms]
         return tuple(np.concatenate([p[i] for p in parts], axis=1) for i in range(3))
+
+    def residual_blocks(self, Q: np.ndarray, idx: np.ndarray | None = None, Qa: np.ndarray | None = None,
+                        Qb: np.ndarray | None = None, pair_idx: np.ndarray | None = None,
+                        jacobians: bool = True, sparse: bool = False) -> ResidualBlocks:
+        """Slice rows of ``Q`` (K, n) at slices ``idx`` and pair rows of (Qa, Qb) (P, n) at pairs ``pair_idx``,
+        with ONE kinematics evaluation for the slices and every interpolated configuration the pair
+        terms ask for. ``Qa`` None: the consecutive pairs of ``Q`` (a whole trajectory). With ``sparse``
+        the Jacobians are :class:`StackedJacobian` (obstacle rows kept sparse), else dense arrays."""
+        Q = np.atleast_2d(np.asarray(Q, dtype=float))
+        K = len(Q)
+        idx = np.arange(K) if idx is None else np.asarray(idx)
+        if Qa is None:
+            Qa, Qb, pair_idx = Q[:-1], Q[1:], idx[:-1]
+        Qa, Qb = np.atleast_2d(np.asarray(Qa, dtype=float)), np.atleast_2d(np.asarray(Qb, dtype=float))
+        P = len(Qa) if self.pair_terms else 0
+        pair_idx = np.arange(P) if pair_idx is None else np.asarray(pair_idx)
+        taus = sorted({tau for term in self.pair_terms for tau in term.fractions}) if P else []
+        configs = [Q] + [(1.0 - tau) * Qa + tau * Qb for tau in taus]
+        kin = self.kin.evaluate(np.concatenate(configs) if len(configs) > 1 else Q,
+                                spheres=self.needs_spheres or bool(taus))
+        n = self.n
+        ctx = SliceContext(Q=Q, idx=idx, kin=kin.take(0, K) if taus else kin, jacobians=jacobians, sparse=sparse)
+        parts = [term.evaluate(ctx) for term in self.slice_terms]
+        r = np.concatenate([p[0] for p in parts], axis=1) if parts else np.zeros((K, 0))
+        J = _stack_jacobians([p[1] for p in parts], K, n, sparse) if jacobians else None
+        if P:
+            cache = {tau: SliceContext(Q=configs[1 + k], idx=pair_idx, kin=kin.take(K + k * P, K + (k + 1) * P),
+                                       jacobians=jacobians, sparse=sparse) for k, tau in enumerate(taus)}
+            pctx = PairContext(Qa, Qb, pair_idx, lambda Qi: self.context(Qi, pair_idx, spheres=True), cache)
+            parts = [term.evaluate(pctx) for term in self.pair_terms]
+            rp = np.concatenate([p[0] for p in parts], axis=1)
+            Ja = _stack_jacobians([p[1] for p in parts], P, n, sparse) if jacobians else None
+            Jb = _stack_jacobians([p[2] for p in parts], P, n, sparse) if jacobians else None
+        else:
+            P = len(Qa) if Qa.size else 0
+            rp = np.zeros((P, 0))
+            Ja = Jb = _stack_jacobians([], P, n, sparse) if jacobians else None
+        return ResidualBlocks(r, J, rp, Ja, Jb)
 
     def trajectory_pair_residuals(self, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """:meth:`pair_residuals` of every consecutive pair of a trajectory ``Q`` (L, n): (L−1, pair_rows) …"""

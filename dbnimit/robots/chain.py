@@ -26,6 +26,13 @@ def _skew(v: np.ndarray) -> np.ndarray:
     return np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
 
 
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a × b over the last axis (np.cross costs ~4× more on small batches)."""
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
+
+
 @dataclass(frozen=True)
 class _LinkAnchor:
     """Where a link frame sits: after ``joints`` actuated joints, at a constant offset."""
@@ -207,6 +214,9 @@ class Chain:
             local[s] = anchor.frame_T_link @ np.append(spheres.centers[s], 1.0)
             groups.setdefault(anchor.joints, []).append(s)
         self._sphere_groups = {k: np.array(v) for k, v in groups.items()}
+        self._sphere_anchor_joint = np.zeros(len(spheres), dtype=int)  # frame index in _frames' `after`
+        for k, idx in self._sphere_groups.items():
+            self._sphere_anchor_joint[idx] = k
         self._sphere_local = local  # centre in the frame after the anchoring joint (homogeneous)
 
     @property
@@ -249,12 +259,18 @@ class Chain:
         after, joint = self._frames(batch)
         anchor = self._anchor(None)
         tip = after[:, anchor.joints] @ anchor.frame_T_link
-        lin, ang = self._point_jacobian(joint, self._prismatic, self.axes, tip[:, None, :3, 3], anchor.joints)
-        centers = np.zeros((batch.shape[0], len(self.collision_spheres), 3))
-        for k, idx in self._sphere_groups.items():
-            centers[:, idx] = np.einsum("tab,sb->tsa", after[:, k, :3], self._sphere_local[idx])
-        axes = np.einsum("tjab,jb->tja", joint[:, :, :3, :3], self.axes)
-        return ChainState(tip, np.concatenate([lin[:, 0], ang], axis=1), centers, joint[:, :, :3, 3].copy(), axes)
+        origins = joint[:, :, :3, 3]
+        axes = (joint[:, :, :3, :3] @ self.axes[:, :, None])[..., 0]  # (T, n, 3)
+        moving = (np.arange(self.n) < anchor.joints)[None, :, None]
+        lin = np.where(self._prismatic[None, :, None], axes, _cross(axes, tip[:, None, :3, 3] - origins))
+        ang = np.where(self._prismatic[None, :, None], 0.0, axes)
+        J = np.swapaxes(np.concatenate([np.where(moving, lin, 0.0), np.where(moving, ang, 0.0)], axis=2), 1, 2)
+        if len(self.collision_spheres):
+            frames = after[:, self._sphere_anchor_joint, :3, :]  # (T, S, 3, 4)
+            centers = (frames @ self._sphere_local[:, :, None])[..., 0]
+        else:
+            centers = np.zeros((batch.shape[0], 0, 3))
+        return ChainState(tip, J, centers, origins, axes)
 
     def __repr__(self) -> str:
         return f"Chain({self.name!r}, n={self.n}, {self.base_link!r} -> {self.tip_link!r})"
