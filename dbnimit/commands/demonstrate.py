@@ -18,7 +18,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--demos", type=int, default=None, help="number of demonstrations (default: the thesis's 8 / 4 / 2)")
     parser.add_argument("--seed", type=int, default=0, help="random seed of the scene and motion variation (default: 0)")
     parser.add_argument("--images", action="store_true",
-                        help="render camera frames, write them (PNG) with camera.yaml and markers.yaml, and save the "
+                        help="render camera frames, write them (OUT/recordings/NAME: PNGs, camera.yaml, markers.yaml), save the "
                              "perceived demonstrations in OUT (ground truth in OUT/truth)")
     parser.add_argument("--fps", type=float, default=None, help="camera frame rate with --images (default: 5)")
     parser.add_argument("--resolution", type=str, default=None, help="camera WIDTHxHEIGHT with --images (default: 480x360)")
@@ -51,10 +51,10 @@ def run(args: argparse.Namespace) -> int:
         err = perception_error(r, demo)
         print(f"{r.name}: {len(r.frames)} frames, effector error {err['position_error_mm_median']:.1f} mm / "
               f"{err['angle_error_deg_median']:.1f} deg, joints {err['joint_error_deg_median']:.1f} deg (medians)")
-        write_run_files(r, args.out / "frames" / r.name)
+        write_run_files(r, args.out / "recordings" / r.name)
         perceived.append(demo)
     save_demonstrations(args.out, perceived)
     save_demonstrations(args.out / "truth", [r.truth for r in runs])
     print(f"dbnimit demonstrate: {len(perceived)} perceived demonstrations of {args.task} in {args.out.resolve()} "
-          f"(ground truth in truth/, frames in frames/)")
+          f"(ground truth in truth/, frames and calibration in recordings/)")
     return 0

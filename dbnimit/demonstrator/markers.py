@@ -19,7 +19,7 @@ from ..perception.compounds import Compound, face_T_marker
 from ..perception.marker_map import MarkerMap
 from ..poses import pose_to_matrix
 
-__all__ = ["DICTIONARY", "MARGIN", "MarkedBox", "hal_boxes", "object_boxes", "marker_map", "marker_length"]
+__all__ = ["DICTIONARY", "MARGIN", "MarkedBox", "hal_boxes", "object_boxes", "hand_T_forearm", "marker_map", "marker_length"]
 
 DICTIONARY = "DICT_4X4_50"
 MARGIN = 0.25   # white border of a printed marker on each side, as a fraction of its black square
@@ -61,7 +61,7 @@ def hal_boxes() -> list[MarkedBox]:
 
     return [
         MarkedBox("upper_marks", "upper_arm", at(0.16), np.full(3, 0.06), {"+y": 0, "-y": 1, "+z": 2, "-z": 3}),
-        MarkedBox("fore_marks", "forearm", at(0.13), np.full(3, 0.05), {"+y": 4, "-y": 5, "+z": 6, "-z": 7}),
+        MarkedBox("fore_marks", "forearm", at(0.13), np.full(3, 0.045), {"+y": 4, "-y": 5, "+z": 6, "-z": 7}),
         MarkedBox("hand_marks", "hand", at(-0.01, 0.0, 0.015 + 0.045), np.full(3, 0.045),
                   {"+z": 8, "+y": 9, "-y": 10, "+x": 11}),
     ]
@@ -81,17 +81,31 @@ def object_boxes(bodies: list[dict]) -> list[MarkedBox]:
     return out
 
 
+def hand_T_forearm() -> np.ndarray:
+    """The forearm frame in HAL's hand frame (the hand is rigid with the forearm; a fixed offset)."""
+    import dbnimit.robots as robots
+    from ..poses import invert_transform
+
+    chain = robots.load("hal")
+    frames = chain.fk(np.zeros(chain.n), all_links=True)
+    return invert_transform(frames[-1]) @ frames[list(chain.link_names).index("forearm")]
+
+
 def marker_map(boxes: list[MarkedBox]) -> MarkerMap:
-    """The perception MarkerMap of these boxes: compounds hand (effector), upper, fore, and one per object."""
-    names = {"upper_arm": "upper", "forearm": "fore", "hand": "hand"}
+    """The perception MarkerMap of these boxes: compounds ``upper`` (upper arm), ``hand`` (the effector:
+    hand and forearm markers together, in the hand frame — they sit on one rigid body, and eight
+    markers resolve the planar flip of a lone one) and one per object frame."""
+    names = {"upper_arm": "upper", "forearm": "hand", "hand": "hand"}
+    moved = {"forearm": hand_T_forearm()}
     transforms: dict[str, dict[int, np.ndarray]] = {}
     lengths: dict[str, dict[int, float]] = {}
     for box in boxes:
         if not box.faces:
             continue
         name = names.get(box.carrier, box.compound or box.carrier)
-        transforms.setdefault(name, {}).update(box.carrier_T_markers())
+        offset = moved.get(box.carrier, np.eye(4))
+        transforms.setdefault(name, {}).update({i: offset @ T for i, T in box.carrier_T_markers().items()})
         lengths.setdefault(name, {}).update({mid: marker_length(box.face_side(face)) for face, mid in box.faces.items()})
     compounds = {name: Compound(name, transforms[name], lengths[name]) for name in transforms}
     return MarkerMap(dictionary_name=DICTIONARY, compounds=compounds, effector="hand",
-                     arm={"torso": None, "upper_arm": "upper", "forearm": "fore"})
+                     arm={"torso": None, "upper_arm": "upper", "forearm": "hand"})

@@ -18,11 +18,16 @@ from ..demonstration import Demonstration
 from ..errors import DataError
 from ..perception.camera_model import CameraIntrinsics
 from ..perception.record import record_frames
+from ..perception.tracking import TrackerSettings
 
 __all__ = ["perceive", "perception_error", "camera_intrinsics", "grasp_from_motion"]
 
 MOVED = 0.01          # m: an object this far from its resting pose is being carried
 GRASP_SLACK = 0.02    # m: hand-object distance above the held distance that still counts as grasping
+# A hand seen at 5 fps turns and accelerates more between frames than perception's default process noise
+# allows: with it one outlier frame can lock the tracker onto the wrong rotation (measured: 119 deg median
+# effector error on pick_and_place seed 1); these values track all measured runs (docs/demonstrator.md).
+TRACKER = TrackerSettings(acceleration_noise=5.0, angular_acceleration_noise=30.0)
 
 
 def camera_intrinsics(camera) -> CameraIntrinsics:
@@ -55,9 +60,11 @@ def grasp_from_motion(hand: np.ndarray, obj: np.ndarray) -> np.ndarray:
 
 def perceive(run, **options) -> Demonstration:
     """The Demonstration perception recovers from ``run.frames`` (timestamps = ``run.times``);
-    ``options`` go to :func:`dbnimit.perception.record.record_frames` (noise, tracker, weighting)."""
+    ``options`` go to :func:`dbnimit.perception.record.record_frames` (noise, tracker — default
+    :data:`TRACKER` —, weighting)."""
     if not run.frames:
         raise DataError(f"{run.name}: no camera frames; demonstrate with render=True first")
+    options.setdefault("tracker", TRACKER)
     frames = ((float(t), cv2.cvtColor(image, cv2.COLOR_RGB2BGR), f"{run.name}#{k}")
               for k, (t, image) in enumerate(zip(run.times, run.frames)))
     recording = record_frames(frames, camera_intrinsics(run.camera), run.marker_map, run.camera.world_T_camera,
