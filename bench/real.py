@@ -5,7 +5,14 @@ the 9th given its start point and its two frames ("start", "target"); letters �
 letter over its first 10 demos, reproduce the held-out one given its start and end points
 (constant frames "start", "end", world frame). Reproduction and held-out demo are resampled to
 100 points by normalised time; RMSE = sqrt(mean_t ‖x̂(t) − x(t)‖²), endpoint error ‖x̂(end) − x(end)‖.
-Reproduction is point-mode fusion (:func:`dbnimit.fusion.fuse`). Results: docs/benchmarks.md.
+
+The tasks are the shipped ``tasks/reach_target.yaml`` and ``tasks/letters.yaml``; command-line
+options override their kernel settings. Reproduction is point-mode fusion
+(:func:`dbnimit.fusion.fuse`) or the factor-graph MAP (``dbnimit.reproduce(..., method="batch")``,
+smoothness prior σ_v from the training demos, :func:`velocity_sigma_of`). ``--bandwidth cv`` /
+``--shrinkage cv`` choose h / the correlation shrinkage per fold by an inner leave-one-out over
+that fold's training demos only. Results:
+docs/benchmarks.md.
 """
 
 from __future__ import annotations
@@ -13,6 +20,7 @@ from __future__ import annotations
 import argparse
 import time
 from pathlib import Path
+from typing import Sequence
 
 import numpy as np
 
@@ -20,54 +28,42 @@ from ..demonstration import Demonstration, Trajectory
 from ..errors import ConfigError
 from ..fileio import write_json
 from ..fusion import fuse
-from ..learning import learn
+from ..learning import Skill, learn
 from ..scene import Scene
-from ..task import Task
+from ..task import COVARIANCES, REGRESSIONS, Task
 
 NAME = "real"
 HELP = "Leave-one-out RMSE on the pbdlib human demonstrations (reach_target or letters)."
 
 EVAL_POINTS = 100
 LETTER_DEMOS = 10
-DEFAULT_BANDWIDTH = {"reach": 0.05, "letters": 0.01}
+TASK_FILES = {"reach": "reach_target", "letters": "letters"}
+METHODS = ("fusion", "batch")
+BANDWIDTH_GRID = {"reach": (0.02, 0.03, 0.05, 0.08), "letters": (0.005, 0.01, 0.02, 0.05)}
+"""Candidate bandwidths of ``--bandwidth cv`` (normalised time)."""
+SHRINKAGE_GRID = (0.0, 0.1, 0.2, 0.4)
+"""Candidate correlation shrinkages of ``--shrinkage cv``."""
 
 
-def reach_task(bandwidth: float = 0.05, alignment: str = "none") -> Task:
-    """The reach_target task: the effector's own start and the target frame (local frame)."""
-    return Task.from_dict(
-        {
-            "name": "reach_target",
-            "robot": "point",
-            "dim": 2,
-            "objects": ["start", "target"],
-            "relations": [
-                {"object": "effector", "reference": "initial"},
-                {"object": "target", "reference": "initial", "frame": "object"},
-            ],
-            "alignment": {"method": alignment},
-            "kernel": {"bandwidth": bandwidth, "variance_floor": {"position": 1e-4}},
-        },
-        source="bench/real.py (reach_target)",
-    )
+def shipped_task(kind: str, **kernel: object) -> Task:
+    """The shipped task of ``kind`` ("reach" | "letters") with some ``kernel`` keys replaced."""
+    from .. import tasks
+
+    source = tasks.path(TASK_FILES[kind])
+    base = Task.load(source)
+    d = base.to_dict()
+    d["kernel"].update({k: v for k, v in kernel.items() if v is not None})
+    return Task.from_dict(d, source=str(source))
 
 
-def letters_task(bandwidth: float = 0.05, alignment: str = "none") -> Task:
-    """The letters task: constant start and end points, world-frame relations."""
-    return Task.from_dict(
-        {
-            "name": "letters",
-            "robot": "point",
-            "dim": 2,
-            "objects": ["start", "end"],
-            "relations": [
-                {"object": "start", "reference": "initial"},
-                {"object": "end", "reference": "initial"},
-            ],
-            "alignment": {"method": alignment},
-            "kernel": {"bandwidth": bandwidth, "variance_floor": {"position": 1e-4}},
-        },
-        source="bench/real.py (letters)",
-    )
+def with_kernel(task: Task, bandwidth: float | None = None, shrinkage: float | None = None) -> Task:
+    """The same task with another kernel bandwidth and/or correlation shrinkage (None: unchanged)."""
+    d = task.to_dict()
+    if bandwidth is not None:
+        d["kernel"]["bandwidth"] = float(bandwidth)
+    if shrinkage is not None:
+        d["kernel"]["shrinkage"] = float(shrinkage)
+    return Task.from_dict(d, source=task.source)
 
 
 def resample_normalised(x: np.ndarray, n: int = EVAL_POINTS) -> np.ndarray:
@@ -84,6 +80,7 @@ def trajectory_errors(reproduced: np.ndarray, demo: np.ndarray) -> tuple[float, 
 
 
 def _scene_of(demo: Demonstration) -> Scene:
+    """What the protocol gives of a held-out demo: its objects' initial poses and the effector's start."""
     objects = {}
     for name, tr in demo.objects.items():
         pose = {"position": tr.position[0]}
@@ -93,14 +90,69 @@ def _scene_of(demo: Demonstration) -> Scene:
     return Scene(objects=objects, start_effector=demo.effector.position[0])
 
 
-def leave_one_out(task: Task, demos: list[Demonstration], regression: str = "nw") -> list[dict]:
-    """Per held-out demo: name, RMSE and endpoint error of the fused reproduction learned from the others."""
+def velocity_sigma_of(demos: Sequence[Demonstration]) -> float:
+    """σ_v of the batch smoothness prior: RMS per-axis effector velocity of the (training) demos, units/s.
+
+    The prior q_{t+1} − q_t ~ N(0, (σ_v Δt)²) then says "as fast as the demonstrators typically
+    move", fixed a priori from the training data (never from the held-out demo).
+    """
+    v = np.concatenate([np.diff(d.effector.position, axis=0) / np.diff(d.t)[:, None] for d in demos])
+    return float(np.sqrt(np.mean(v * v)))
+
+
+def reproduce_trajectory(skill: Skill, scene: Scene, method: str, velocity_sigma: float | None = None) -> np.ndarray:
+    """The reproduced effector trajectory (L, dim): fused mean, or the batch MAP with smoothness σ_v."""
+    if method == "fusion":
+        return fuse(skill, scene).mean
+    from ..reproduce import reproduce
+
+    settings = None if velocity_sigma is None else {"velocity_sigma": float(velocity_sigma)}
+    return np.asarray(reproduce(skill, scene, method="batch", settings=settings).effector)
+
+
+def fold_errors(task: Task, train: list[Demonstration], held_out: Demonstration, regression: str | None,
+                method: str) -> tuple[float, float]:
+    """RMSE and endpoint error of the reproduction of ``held_out`` learned from ``train``."""
+    skill = learn(task, train, regression=regression)
+    sigma = velocity_sigma_of(train) if method == "batch" else None
+    return trajectory_errors(reproduce_trajectory(skill, _scene_of(held_out), method, sigma), held_out.effector.position)
+
+
+def select_kernel(task: Task, demos: list[Demonstration], bandwidths: Sequence[float] | None = None,
+                  shrinkages: Sequence[float] | None = None, regression: str | None = None,
+                  method: str = "fusion") -> tuple[Task, dict[tuple[float, float], float]]:
+    """The task with the (bandwidth, shrinkage) of the grids that has the lowest mean inner leave-one-out
+    RMSE over ``demos`` (a None grid keeps the task's value; ties: the first); and every candidate's score."""
+    hs = tuple(bandwidths) if bandwidths is not None else (task.kernel.bandwidth,)
+    lams = tuple(shrinkages) if shrinkages is not None else (task.kernel.shrinkage,)
+    scores = {}
+    for h in hs:
+        for lam in lams:
+            candidate = with_kernel(task, h, lam)
+            rmse = [fold_errors(candidate, [d for j, d in enumerate(demos) if j != i], demo, regression, method)[0]
+                    for i, demo in enumerate(demos)]
+            scores[(float(h), float(lam))] = float(np.mean(rmse))
+    h, lam = min(scores, key=scores.get)
+    return with_kernel(task, h, lam), scores
+
+
+def leave_one_out(task: Task, demos: list[Demonstration], regression: str | None = None, method: str = "fusion",
+                  bandwidth_grid: Sequence[float] | None = None,
+                  shrinkage_grid: Sequence[float] | None = None) -> list[dict]:
+    """Per held-out demo: name, RMSE, endpoint error and the bandwidth/shrinkage used, reproduced from the others.
+
+    With a grid, that kernel setting of each fold is chosen by :func:`select_kernel` on the fold's
+    training demos only (the held-out demo is never looked at).
+    """
     rows = []
     for i, held_out in enumerate(demos):
-        skill = learn(task, [d for j, d in enumerate(demos) if j != i], regression=regression)
-        fused = fuse(skill, _scene_of(held_out))
-        rmse, endpoint = trajectory_errors(fused.mean, held_out.effector.position)
-        rows.append({"name": held_out.name, "rmse": rmse, "endpoint": endpoint})
+        train = [d for j, d in enumerate(demos) if j != i]
+        fold_task = task
+        if bandwidth_grid is not None or shrinkage_grid is not None:
+            fold_task, _ = select_kernel(task, train, bandwidth_grid, shrinkage_grid, regression, method)
+        rmse, endpoint = fold_errors(fold_task, train, held_out, regression, method)
+        rows.append({"name": held_out.name, "rmse": rmse, "endpoint": endpoint,
+                     "bandwidth": fold_task.kernel.bandwidth, "shrinkage": fold_task.kernel.shrinkage})
     return rows
 
 
@@ -111,16 +163,18 @@ def with_endpoint_frames(demo: Demonstration) -> Demonstration:
                          name=demo.name, metadata=dict(demo.metadata))
 
 
-def run_reach(folder: Path, bandwidth: float, alignment: str, regression: str) -> dict:
+def run_reach(folder: Path, task: Task, regression: str | None, method: str,
+              bandwidth_grid: Sequence[float] | None = None, shrinkage_grid: Sequence[float] | None = None) -> dict:
     """Leave-one-out over the 9 reach_target demos."""
     from ..pbdlib import load_reach_target
 
     demos = load_reach_target(folder / "reach_target" if (folder / "reach_target").is_dir() else folder)
-    rows = leave_one_out(reach_task(bandwidth, alignment), demos, regression)
+    rows = leave_one_out(task, demos, regression, method, bandwidth_grid, shrinkage_grid)
     return {"per_demo": rows, "per_demo_kind": "held-out demo"}
 
 
-def run_letters(folder: Path, bandwidth: float, alignment: str, regression: str) -> dict:
+def run_letters(folder: Path, task: Task, regression: str | None, method: str,
+                bandwidth_grid: Sequence[float] | None = None, shrinkage_grid: Sequence[float] | None = None) -> dict:
     """Leave-one-out within each letter over its first 10 demos; one row per letter (mean over its folds)."""
     from ..pbdlib import load_letters
 
@@ -128,26 +182,61 @@ def run_letters(folder: Path, bandwidth: float, alignment: str, regression: str)
     rows = []
     for file in sorted(letters_dir.glob("*.npz")):
         demos = [with_endpoint_frames(d) for d in load_letters(file)[:LETTER_DEMOS]]
-        folds = leave_one_out(letters_task(bandwidth, alignment), demos, regression)
+        folds = leave_one_out(task, demos, regression, method, bandwidth_grid, shrinkage_grid)
         rows.append({
             "name": file.stem,
             "rmse": float(np.mean([f["rmse"] for f in folds])),
             "endpoint": float(np.mean([f["endpoint"] for f in folds])),
+            "bandwidth": float(np.median([f["bandwidth"] for f in folds])),
+            "shrinkage": float(np.median([f["shrinkage"] for f in folds])),
         })
     return {"per_demo": rows, "per_demo_kind": "letter (mean over its 10 leave-one-out folds)"}
+
+
+def _number_or_cv(value: str) -> float | str:
+    if value == "cv":
+        return value
+    try:
+        return float(value)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number or 'cv', got {value!r}") from None
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--data", type=Path, default=None,
                         help="pbdlib data folder (default: the shared folder, see dbnimit.pbdlib)")
     parser.add_argument("--kind", choices=("reach", "letters"), default="reach", help="data set (default: %(default)s)")
-    parser.add_argument("--bandwidth", type=float, default=None,
-                        help="kernel bandwidth in normalised time (default: 0.05 for reach, 0.01 for letters)")
-    parser.add_argument("--alignment", choices=("none", "dtw", "ddtw"), default="none",
-                        help="align the training demos first (default: %(default)s)")
-    parser.add_argument("--regression", choices=("nw", "gp"), default="nw",
-                        help="Nadaraya-Watson or Gaussian process (default: %(default)s)")
+    parser.add_argument("--method", choices=METHODS, default="fusion",
+                        help="reproduction: product/GLS fusion or the factor-graph batch MAP (default: %(default)s)")
+    parser.add_argument("--bandwidth", type=_number_or_cv, default=None,
+                        help="kernel bandwidth in normalised time, or 'cv' (inner leave-one-out over "
+                             f"{BANDWIDTH_GRID['reach']} / {BANDWIDTH_GRID['letters']}); default: the task file's")
+    parser.add_argument("--alignment", choices=("none", "dtw", "ddtw"), default=None,
+                        help="align the training demos first (default: the task file's, none)")
+    parser.add_argument("--regression", choices=REGRESSIONS, default=None,
+                        help="Nadaraya-Watson, local-linear or Gaussian process (default: the task file's)")
+    parser.add_argument("--covariance", choices=COVARIANCES, default=None,
+                        help="relations independent or with their joint covariance (default: the task file's)")
+    parser.add_argument("--shrinkage", type=_number_or_cv, default=None,
+                        help="shrinkage of the relations' correlations towards 0, in [0, 1], or 'cv' (inner "
+                             f"leave-one-out over {SHRINKAGE_GRID}); default: the task file's")
     parser.add_argument("--json", type=Path, default=None, help="write the results as JSON here")
+
+
+def _task_from_args(args: argparse.Namespace) -> Task:
+    bandwidth = args.bandwidth if isinstance(args.bandwidth, float) else None
+    if bandwidth is not None and not bandwidth > 0:
+        raise ConfigError(f"--bandwidth: expected a number > 0 or 'cv', got {bandwidth}")
+    shrinkage = args.shrinkage if isinstance(args.shrinkage, float) else None
+    if shrinkage is not None and not 0.0 <= shrinkage <= 1.0:
+        raise ConfigError(f"--shrinkage: expected a fraction in [0, 1] or 'cv', got {shrinkage}")
+    task = shipped_task(args.kind, bandwidth=bandwidth, regression=args.regression, covariance=args.covariance,
+                        shrinkage=shrinkage)
+    if args.alignment is not None:
+        d = task.to_dict()
+        d["alignment"]["method"] = args.alignment
+        task = Task.from_dict(d, source=task.source)
+    return task
 
 
 def run(args: argparse.Namespace) -> int:
@@ -156,30 +245,40 @@ def run(args: argparse.Namespace) -> int:
     folder = args.data if args.data is not None else default_data_folder()
     if folder is None or not Path(folder).is_dir():
         raise ConfigError(f"--data: expected the pbdlib data folder, got {folder}")
-    bandwidth = args.bandwidth if args.bandwidth is not None else DEFAULT_BANDWIDTH[args.kind]
-    if not bandwidth > 0:
-        raise ConfigError(f"--bandwidth: expected a number > 0, got {bandwidth}")
-    args.bandwidth = bandwidth
+    task = _task_from_args(args)
+    grid = BANDWIDTH_GRID[args.kind] if args.bandwidth == "cv" else None
+    shrink_grid = SHRINKAGE_GRID if args.shrinkage == "cv" else None
+    if shrink_grid is not None and task.kernel.covariance != "joint":
+        raise ConfigError("--shrinkage cv: expected --covariance joint (shrinkage acts on the joint covariance only)")
     started = time.perf_counter()
     runner = run_reach if args.kind == "reach" else run_letters
-    result = runner(Path(folder), args.bandwidth, args.alignment, args.regression)
+    result = runner(Path(folder), task, None, args.method, grid, shrink_grid)
     seconds = time.perf_counter() - started
     rows = result["per_demo"]
+    kernel = task.kernel
     out = {
         "kind": args.kind,
-        "bandwidth": args.bandwidth,
-        "alignment": args.alignment,
-        "regression": args.regression,
+        "method": args.method,
+        "bandwidth": "cv" if grid is not None else kernel.bandwidth,
+        "bandwidth_grid": list(grid) if grid is not None else None,
+        "alignment": task.alignment.method,
+        "regression": kernel.regression,
+        "covariance": kernel.covariance,
+        "shrinkage": "cv" if shrink_grid is not None else kernel.shrinkage,
+        "shrinkage_grid": list(shrink_grid) if shrink_grid is not None else None,
+        "relations": [r.key for r in task.relations],
         "rmse_mean": float(np.mean([r["rmse"] for r in rows])),
         "endpoint_mean": float(np.mean([r["endpoint"] for r in rows])),
         "seconds": seconds,
         **result,
     }
-    print(f"{'name':<10} {'rmse':>8} {'endpoint':>9}   ({result['per_demo_kind']})")
+    print(f"{'name':<10} {'rmse':>8} {'endpoint':>9} {'h':>7} {'shrink':>7}   ({result['per_demo_kind']})")
     for r in rows:
-        print(f"{r['name']:<10} {r['rmse']:8.3f} {r['endpoint']:9.3f}")
+        print(f"{r['name']:<10} {r['rmse']:8.3f} {r['endpoint']:9.3f} {r['bandwidth']:7.3f} {r['shrinkage']:7.2f}")
     print(f"{'mean':<10} {out['rmse_mean']:8.3f} {out['endpoint_mean']:9.3f}")
-    print(f"{args.kind}: h={args.bandwidth}, alignment={args.alignment}, regression={args.regression}, {seconds:.2f} s")
+    print(f"{args.kind}: method={args.method}, h={out['bandwidth']}, alignment={out['alignment']}, "
+          f"regression={kernel.regression}, covariance={kernel.covariance} (shrinkage {out['shrinkage']}), "
+          f"relations={', '.join(out['relations'])}, {seconds:.2f} s")
     if args.json is not None:
         write_json(args.json, out)
     return 0
