@@ -15,11 +15,11 @@ relations:
   - {object: glass, reference: initial, frame: world, dims: pose}
 joint_constraints: off
 alignment:
-  method: dtw
+  method: ddtw               # derivatives: the bottle is still until the grasp, whatever its position
   signals: [effector, bottle]
   band: 0.2
 kernel:
-  bandwidth: 0.02
+  bandwidth: 0.01            # the grasp pause is short (about 4 % of the task)
   variance_floor:
     position: 1.0e-6         # (1 mm)^2
     angle: 0.0076            # (5 deg)^2

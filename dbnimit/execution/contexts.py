@@ -52,12 +52,14 @@ TABLE_HALF_EXTENTS = np.array([0.28, 0.6, TABLE_TOP / 2])
 """Half extents of the box table: from x = 0.37 m to 0.93 m, y = ±0.6 m."""
 OBJECT_HALF = np.array([0.02, 0.02, 0.04])
 """The pick-and-place object: a 4 × 4 × 8 cm box (its position is its centre)."""
-BOTTLE_HALF = np.array([0.025, 0.025, 0.08])
-"""The bottle: 5 × 5 × 16 cm; its mouth is the centre of its top face."""
-GLASS_HALF = np.array([0.035, 0.035, 0.05])
-"""The glass: 7 × 7 × 10 cm; its rim is the centre of its top face."""
-SPONGE_SIZE = np.array([0.08, 0.06])
-"""The sponge's footprint on the board (m, along the board's x and y)."""
+BOTTLE_HALF = np.array([0.025, 0.025, 0.10])
+"""The bottle: 5 × 5 × 20 cm (the demonstrator's is 7 cm wide, as wide as Zora's open gripper); its
+mouth is the centre of its top face."""
+GLASS_HALF = np.array([0.04, 0.04, 0.05])
+"""The glass: 8 × 8 × 10 cm, as the demonstrator's; its rim is the centre of its top face."""
+SPONGE_SIZE = np.array([0.10, 0.07])
+"""The sponge's footprint on the board (m, along the board's x and y): the demonstrator's sponge,
+held with its long side across the vertical strokes."""
 BOARD_X = 0.62
 """Distance (m, world x) of the vertical whiteboard's plane from Zora's base."""
 CORNERS = ("corner_ul", "corner_ur", "corner_lr", "corner_ll")
@@ -99,10 +101,18 @@ class Context:
                 out[name] = {"position": p.tolist(), "orientation": list(map(float, quat))}
         return out
 
-    def scene(self, start_q: np.ndarray | None = None) -> Scene:
-        """The :class:`dbnimit.Scene` of this context (objects, obstacles, Zora's start configuration)."""
-        return Scene(objects=self.scene_objects(), obstacles=list(self.obstacles),
-                     start_q=zora_home_q(self.task) if start_q is None else start_q)
+    def scene(self, start_q: np.ndarray | str | None = "default") -> Scene:
+        """The :class:`dbnimit.Scene` of this context: objects, obstacles and Zora's start: joint
+        angles, ``"home"`` (:func:`zora_home_q`), ``None`` (free: the inference picks the start with
+        the rest of the trajectory and the simulated robot starts there) or ``"default"``
+        (:data:`START`: per task, whichever measured better)."""
+        if isinstance(start_q, str) and start_q == "default":
+            start_q = START[self.task]
+        if isinstance(start_q, str):
+            if start_q != "home":
+                raise ConfigError(f"start_q: expected joint angles, 'home' or None, got {start_q!r}")
+            start_q = zora_home_q(self.task)
+        return Scene(objects=self.scene_objects(), obstacles=list(self.obstacles), start_q=start_q)
 
     def with_obstacles(self, obstacles: list[Sphere | Box], label: str,
                        patch: tuple[float, float, float, float] | None = None) -> "Context":
@@ -120,6 +130,12 @@ class Context:
             "patch": None if self.patch is None else [float(v) for v in self.patch],
             "obstacles": len(self.obstacles),
         }
+
+
+START = {"pick_and_place": "home", "pouring": None, "whiteboard": "home"}
+"""Zora's start per task. Pouring starts free: from the fixed home Zora swings its wrist through
+the bottle to reach the side grasp (5 of 5 contexts failed; free start 3 of 5 succeeded); pick-and-
+place from home succeeded in 5 of 5, free in 2 of 5 (8 demonstrator demos, seed 0)."""
 
 
 def board_rotation(yaw: float = 0.0) -> Rotation:
@@ -166,8 +182,8 @@ def default_context(task: str) -> Context:
     if task == "pick_and_place":
         return _pick_and_place(np.array([0.47, 0.18]), np.array([0.47, -0.18]), None)
     if task == "pouring":
-        return _pouring(np.array([0.5, -0.2]), np.array([0.52, 0.05]), None)
-    return _whiteboard(np.array([0.0, 1.05]), (0.36, 0.24), None)
+        return _pouring(np.array([0.43, -0.12]), np.array([0.46, 0.08]), None)
+    return _whiteboard(np.array([0.0, 1.05]), (0.28, 0.2), None)
 
 
 def sample_context(task: str, rng: np.random.Generator, seed: int | None = None) -> Context:
@@ -176,8 +192,8 @@ def sample_context(task: str, rng: np.random.Generator, seed: int | None = None)
     if task == "pick_and_place":
         return _pick_and_place(rng.uniform([0.42, 0.1], [0.52, 0.25]), rng.uniform([0.42, -0.25], [0.52, -0.1]), seed)
     if task == "pouring":
-        return _pouring(rng.uniform([0.46, -0.26], [0.56, -0.14]), rng.uniform([0.47, 0.0], [0.57, 0.1]), seed)
-    size = (float(rng.uniform(0.30, 0.42)), float(rng.uniform(0.20, 0.28)))
+        return _pouring(rng.uniform([0.40, -0.16], [0.46, -0.08]), rng.uniform([0.42, 0.04], [0.50, 0.12]), seed)
+    size = (float(rng.uniform(0.24, 0.31)), float(rng.uniform(0.18, 0.25)))
     return _whiteboard(rng.uniform([-0.06, 1.0], [0.06, 1.1]), size, seed)
 
 
@@ -196,7 +212,7 @@ def _check_task(task: str) -> None:
 
 HOME_EFFECTOR = {
     "pick_and_place": np.array([0.42, 0.0, 1.2]),
-    "pouring": np.array([0.45, -0.1, 0.95]),
+    "pouring": np.array([0.34, -0.1, 1.08]),
     "whiteboard": np.array([0.47, 0.0, 1.05]),
 }
 """Where Zora's gripper starts, per task: above the table / in front of the board (m)."""

@@ -159,6 +159,28 @@ def _follow(world, log: _Logger, q: np.ndarray, dt: float, settle: int = 120) ->
         log.step()
 
 
+def _retreat(world, log: _Logger, q: np.ndarray, index: int, released_at: np.ndarray, distance: float,
+             dt: float) -> tuple[np.ndarray, int]:
+    """Back the open gripper off ``distance`` along its approach axis (pose IK from the current
+    configuration), then pick the first later plan slice whose tip is that far from the released
+    object; returns (current q, that slice) for the plan to resume from."""
+    from ..ik import IKSettings, solve
+
+    chain = world.chain
+    tip = world.tip_pose()
+    goal = tip.copy()
+    goal[:3, 3] -= distance * tip[:3, 2]
+    res = solve(chain, goal, q0=world.joint_positions(), settings=IKSettings.for_pose_targets())
+    if res.residual >= 0.01:  # the pose is out of reach: back off in position only
+        res = solve(chain, goal[:3, 3], q0=world.joint_positions())
+    if res.residual < 0.01:
+        _follow(world, log, np.vstack([world.joint_positions(), np.clip(res.q, chain.lower, chain.upper)]), dt)
+    later = chain.fk(q[index:])[:, :3, 3]
+    clear = np.flatnonzero(np.linalg.norm(later - released_at, axis=1) >= distance)
+    resume_at = index + (int(clear[0]) if clear.size else len(later) - 1)
+    return world.joint_positions(), resume_at
+
+
 def _nearest_graspable(world, task: str) -> str | None:
     names = GRASPABLE.get(task, ())
     if not names:
@@ -179,12 +201,14 @@ def _grasp_of(plan, grasp: np.ndarray | None) -> np.ndarray | None:
 
 
 def execute(plan, context: Context, grasp: np.ndarray | None = None, robot: str = "zora", camera=None,
-            record_every: int = 12, log_every: int = 6, gui: bool = False) -> Execution:
+            record_every: int = 12, log_every: int = 6, gui: bool = False, retreat: float = 0.08) -> Execution:
     """Run ``plan`` (q per slice) in a fresh World built from ``context`` and log the outcome.
 
     ``grasp`` (L,) is the learned probability that the gripper is closed (default:
     ``plan.extras["grasp"]``); ``camera`` (a :class:`dbnimit.sim.Camera`) records a frame every
-    ``record_every`` physics steps into ``Execution.frames``.
+    ``record_every`` physics steps into ``Execution.frames``. After a release the open gripper
+    backs off ``retreat`` m along its approach axis before rejoining the plan (0 = never), so its
+    fingers do not drag the object along a sideways retreat the demonstrator's hand could make.
     """
     from ..sim import World
 
@@ -208,9 +232,13 @@ def execute(plan, context: Context, grasp: np.ndarray | None = None, robot: str 
         dt = float(plan.t[1] - plan.t[0]) if len(plan.t) > 1 else 0.1
         events: list[dict[str, Any]] = []
         start = 0
+        resume: np.ndarray | None = None   # where the robot is when it left the plan (after a retreat)
         for index, closes in grasp_switches(grasp) + [(len(q) - 1, None)]:
-            _follow(world, log, q[start:index + 1], dt)
-            start = index
+            if index > start:
+                segment = q[start:index + 1] if resume is None else np.vstack([resume, q[start + 1:index + 1]])
+                _follow(world, log, segment, dt)
+                resume = None
+            start = max(start, index)
             if closes is None:
                 break
             when = log.steps * world.timestep
@@ -222,6 +250,10 @@ def execute(plan, context: Context, grasp: np.ndarray | None = None, robot: str 
             elif not closes and world.held_object is not None:
                 name = world.release()
                 events.append({"time": when, "slice": index, "action": "release", "object": name, "ok": True})
+                if retreat > 0:
+                    resume, start = _retreat(world, log, q, index, world.object_pose(name)[0], retreat, dt)
+        if resume is not None and start < len(q) - 1:
+            _follow(world, log, np.vstack([resume, q[start + 1:]]), dt)
         log.step(120)  # let released objects settle
         log.sample()
         frames = []

@@ -132,7 +132,7 @@ def zigzag(size: tuple[float, float], strokes: int, margin: np.ndarray = SPONGE_
 
 
 def _whiteboard_demo(rng: np.random.Generator, k: int, samples: int) -> Demonstration:
-    size = (0.30, 0.20) if k % 2 == 0 else (0.42, 0.28)
+    size = (0.22, 0.16) if k % 2 == 0 else (0.32, 0.26)
     size = (size[0] + rng.uniform(-0.01, 0.01), size[1] + rng.uniform(-0.01, 0.01))
     ctx = _whiteboard(rng.uniform([-0.05, 1.0], [0.05, 1.1]), size, None)
     origin, quat = ctx.position("board"), ctx.orientation("board")
