@@ -121,3 +121,58 @@ def test_scene_quaternions_are_normalised_and_box_rotates():
     assert_allclose(scene.objects["mug"].orientation[0], [0, 0, 1, 0])
     assert_allclose(scene.obstacles[0].rotation_matrix(), np.eye(3))
     assert scene.dim == 3
+
+
+def test_block_diagonal_joint_covariance_equals_the_product():
+    skill = hand_skill([("a", [1.0, 0.0], [1.0, 4.0]), ("b", [0.0, 2.0], [3.0, 4.0])], frame="object")
+    scene = Scene(objects={"a": {"position": [0.0, 0.0], "orientation": 0.3},
+                           "b": {"position": [3.0, 1.0], "orientation": -1.1}})
+    product = fuse(skill, scene)
+    skill.relation_covariance = np.tile(np.diag([1.0, 4.0, 3.0, 4.0]), (5, 1, 1))
+    joint = fuse(skill, scene)
+    assert_allclose(joint.mean, product.mean, atol=1e-12)
+    assert_allclose(joint.cov, product.cov, atol=1e-12)
+    # an infinite variance drops that row, as in the product
+    skill.relation_covariance[:, 3, 3] = np.inf
+    skill.relations[1].var[:, 1] = np.inf
+    assert_allclose(fuse(skill, scene).mean, fuse(hand_skill_without_cov(skill), scene).mean, atol=1e-12)
+    skill.relation_covariance = np.zeros((5, 3, 3))
+    with pytest.raises(SceneError, match="relation_covariance: expected shape"):
+        fuse(skill, scene)
+
+
+def hand_skill_without_cov(skill):
+    return Skill(task=skill.task, time=skill.time, duration=skill.duration, relations=skill.relations)
+
+
+def interpolating_demo(i, start, goal, steps=60):
+    """x(t) = start + a(t) (goal - start) + small noise: both relations' errors come from goal - start."""
+    s = np.linspace(0, 1, steps)
+    a = 0.5 - 0.5 * np.cos(np.pi * s)
+    x = start + np.outer(a, goal - start) + 0.01 * np.random.default_rng(i).standard_normal((steps, 2))
+    return Demonstration(np.linspace(0, 2, steps), Trajectory(x), {"start": Trajectory(start), "goal": Trajectory(goal)},
+                         name=f"d{i}")
+
+
+def test_joint_covariance_fusion_interpolates_where_the_product_is_biased():
+    rng = np.random.default_rng(4)
+    demos = [interpolating_demo(i, rng.uniform(-1, 1, 2), rng.uniform(-1, 1, 2) + [6.0, 0.0]) for i in range(9)]
+    held_out, train = demos[0], demos[1:]
+
+    def task(covariance):
+        return Task.from_dict({"name": "lerp", "robot": "point", "dim": 2, "objects": ["start", "goal"],
+                               "relations": [{"object": "start", "reference": "initial"},
+                                             {"object": "goal", "reference": "initial"}],
+                               "alignment": {"method": "none"},
+                               "kernel": {"bandwidth": 0.03, "regression": "ll", "covariance": covariance}})
+
+    x = held_out.effector.position
+    scene = Scene(objects={"start": held_out.objects["start"].position[0], "goal": held_out.objects["goal"].position[0]})
+    errors = {}
+    for covariance in ("diagonal", "joint"):
+        skill = dbn.learn(task(covariance), train)
+        truth = np.stack([np.interp(skill.time, held_out.normalized_time(), x[:, k]) for k in range(2)], axis=1)
+        errors[covariance] = np.sqrt(np.mean(np.sum((fuse(skill, scene).mean - truth) ** 2, axis=1)))
+    # the product over-weights the nearer frame mid-motion (weights (1-a)^2 : a^2 instead of (1-a) : a)
+    assert errors["joint"] < 0.05
+    assert errors["diagonal"] > 4 * errors["joint"]

@@ -10,7 +10,8 @@ from scipy.spatial.transform import Rotation
 import dbnimit as dbn
 from dbnimit import DataError, Demonstration, Skill, Task, Trajectory
 from dbnimit.learning.joints import circular_regression
-from dbnimit.learning.regression import gaussian_kernel, gaussian_process, nadaraya_watson
+from dbnimit.errors import ConfigError
+from dbnimit.learning.regression import gaussian_kernel, gaussian_process, joint_covariance, local_linear, nadaraya_watson
 
 RNG = np.random.default_rng(7)
 
@@ -75,6 +76,63 @@ def test_gaussian_process_tracks_the_profile_too():
     mean, var = gaussian_process(q, t, y, lengthscale=0.05)
     assert_allclose(mean[:, 0], 0.5 * np.sin(np.pi * q), atol=0.1)
     assert np.all(var > 0)
+
+
+def test_local_linear_recovers_a_linear_trend_exactly_where_nw_is_biased():
+    t = np.tile(np.linspace(0, 1, 50), 3)
+    y = np.stack([3.0 - 2.0 * t, 0.5 + 4.0 * t], axis=1)
+    q = np.array([0.0, 0.02, 0.5, 0.97, 1.0])
+    mean, var = local_linear(q, t, y, bandwidth=0.1, floor=1e-9)
+    assert_allclose(mean, np.stack([3.0 - 2.0 * q, 0.5 + 4.0 * q], axis=1), atol=1e-10)
+    assert_allclose(var, 1e-9)  # no residual around the line: the floor
+    nw, nw_var = nadaraya_watson(q, t, y, bandwidth=0.1)
+    # Nadaraya-Watson is pulled towards the interior at both ends (about 0.8 h * slope here)
+    assert nw[0, 1] > 0.5 + 0.2 and nw[-1, 1] < 4.5 - 0.2
+    assert abs(nw[2, 1] - 2.5) < 1e-9  # but not in the middle of a symmetric window
+    assert nw_var[2, 1] > 0.1  # and it counts the slope across the window as variance
+
+
+def test_local_linear_noise_variance_nan_and_no_data():
+    t, y = known_profile()
+    q = np.linspace(0.05, 0.95, 19)
+    mean, var = local_linear(q, t, y, bandwidth=0.01)
+    assert_allclose(mean[:, 0], 0.5 * np.sin(np.pi * q), atol=0.03)
+    assert_allclose(np.sqrt(var[:, 0]), 0.05 + 0.2 * q, rtol=0.1)
+    tt = np.linspace(0, 1, 100)
+    y2 = np.stack([2.0 * tt, np.where(tt < 0.5, 1.0 + tt, np.nan)], axis=1)
+    mean, var = local_linear(np.array([0.25, 0.9]), tt, y2, bandwidth=0.05)
+    assert_allclose(mean[:, 0], [0.5, 1.8], atol=1e-10)
+    assert mean[0, 1] == pytest.approx(1.25) and np.isinf(var[1, 1])
+    mean, var = local_linear(tt, np.empty(0), np.empty((0, 2)), bandwidth=0.05)
+    assert np.all(np.isinf(var)) and np.all(mean == 0)
+    # all samples at one time: no line is determined, the weighted mean is used
+    mean, _ = local_linear(np.array([0.5]), np.full(4, 0.5), np.array([1.0, 2.0, 3.0, 6.0]), bandwidth=0.1)
+    assert mean[0, 0] == pytest.approx(3.0)
+
+
+def test_joint_covariance_matches_variances_and_recovers_correlation():
+    rng = np.random.default_rng(11)
+    t = np.tile(np.linspace(0, 1, 100), 40)
+    common = rng.standard_normal(t.shape)
+    own = rng.standard_normal((t.size, 2))
+    # a: trend + e1; b: -trend - 0.8 e1 + 0.6 e2  -> corr(a, b) = -0.8
+    values = np.stack([t + 0.3 * common, 2.0 - t - 0.3 * (0.8 * common - 0.6 * own[:, 0]), own[:, 1]], axis=1)
+    q = np.linspace(0.1, 0.9, 5)
+    for method, regress in (("nw", nadaraya_watson), ("ll", local_linear)):
+        cov = joint_covariance(q, t, values, 0.05, method=method, floor=1e-6)
+        _, var = regress(q, t, values, 0.05, 1e-6)
+        assert_allclose(np.einsum("lii->li", cov), var, rtol=1e-9)
+        corr = cov[:, 0, 1] / np.sqrt(cov[:, 0, 0] * cov[:, 1, 1])
+        assert_allclose(corr, -0.8, atol=0.06)
+        assert np.all(np.abs(cov[:, 0, 2]) < 0.03)
+    shrunk = joint_covariance(q, t, values, 0.05, method="ll", shrinkage=0.25)
+    full = joint_covariance(q, t, values, 0.05, method="ll")
+    assert_allclose(shrunk[:, 0, 1], 0.75 * full[:, 0, 1])
+    assert_allclose(np.einsum("lii->li", shrunk), np.einsum("lii->li", full))
+    far = joint_covariance(np.array([2.0]), t, values, 0.05)
+    assert np.all(np.isinf(np.diag(far[0]))) and far[0, 0, 1] == 0.0
+    with pytest.raises(ValueError, match="shrinkage"):
+        joint_covariance(q, t, values, 0.05, shrinkage=1.5)
 
 
 def test_circular_mean_across_plus_minus_pi():
@@ -214,6 +272,38 @@ def test_skill_round_trip(tmp_path):
     assert_array_equal(back.joints.var, skill.joints.var)
     assert_array_equal(back.grasp, skill.grasp)
     assert back.relations[0].key == "mug@live/world/position"
+
+
+def test_kernel_keys_of_the_task_schema():
+    task = point_task([{"object": "target"}], kernel={"bandwidth": 0.05, "regression": "ll", "covariance": "joint",
+                                                      "shrinkage": 0.2})
+    assert (task.kernel.regression, task.kernel.covariance, task.kernel.shrinkage) == ("ll", "joint", 0.2)
+    assert Task.from_dict(task.to_dict()) == Task.from_dict(task.to_dict())
+    assert Task.from_dict(task.to_dict()).kernel == task.kernel
+    default = point_task([{"object": "target"}])
+    assert (default.kernel.regression, default.kernel.covariance, default.kernel.shrinkage) == ("nw", "diagonal", 0.0)
+    for kernel, key in (({"regression": "loess"}, "kernel.regression"), ({"covariance": "full"}, "kernel.covariance"),
+                        ({"shrinkage": 1.5}, "kernel.shrinkage"), ({"shrinkage": -0.1}, "kernel.shrinkage")):
+        with pytest.raises(ConfigError, match=key.replace(".", r"\.")):
+            point_task([{"object": "target"}], kernel=kernel)
+
+
+def test_learn_uses_the_tasks_regression_and_saves_the_joint_covariance(tmp_path):
+    demos = [reach_demo(i, g, a) for i, (g, a) in enumerate(zip([np.array([1.0, 2.0]), np.array([-1.0, 0.5]),
+                                                                  np.array([0.0, -1.0])], [0.0, 0.7, -1.2]))]
+    rels = [{"object": "effector", "reference": "initial"}, {"object": "target", "reference": "initial", "frame": "object"}]
+    ll = dbn.learn(point_task(rels, kernel={"regression": "ll", "covariance": "joint"}), demos)
+    nw = dbn.learn(point_task(rels), demos)
+    assert nw.relation_covariance is None
+    # the target-frame approach is linear in time in its second coordinate: local-linear is exact at the ends
+    assert_allclose(ll.relations[1].mean[[0, -1], 1], [-2.0, 0.0], atol=1e-9)
+    assert abs(nw.relations[1].mean[0, 1] + 2.0) > 0.05
+    assert_allclose(dbn.learn(point_task(rels), demos, regression="ll").relations[1].mean, ll.relations[1].mean)
+    assert ll.relation_covariance.shape == (100, 4, 4)
+    assert_allclose(np.einsum("lii->li", ll.relation_covariance)[:, 2:], ll.relations[1].var)
+    back = Skill.load(ll.save(tmp_path / "reach.skill"))
+    assert_array_equal(back.relation_covariance, ll.relation_covariance)
+    assert back.task.kernel == ll.task.kernel
 
 
 def test_bad_skill_files(tmp_path):
