@@ -55,16 +55,17 @@ def distances(obstacles: list, points: np.ndarray) -> tuple[np.ndarray, callable
     if spheres:
         centers = np.stack([obstacles[j].center for j in spheres])
         radii = np.array([obstacles[j].radius for j in spheres])
-        diff = points[..., None, :] - centers  # (..., Os, D)
-        norm = np.sqrt(np.einsum("...i,...i->...", diff, diff))
-        sd[..., spheres] = norm - radii
+        # |p − c|² = |p|² − 2 p·c + |c|² as one matrix product (no (..., Os, D) temporary)
+        sq = np.einsum("...i,...i->...", points, points)[..., None] - 2.0 * (points @ centers.T) + np.sum(centers**2, 1)
+        sd[..., spheres] = np.sqrt(np.maximum(sq, 0.0)) - radii
     for j in boxes:
         sd[..., j], box_grads[j] = signed_distance(obstacles[j], points)
 
     def gradient(mask: np.ndarray) -> np.ndarray:
         out = np.empty((int(np.count_nonzero(mask)), O, points.shape[-1]))
         if spheres:
-            dm, nm = diff[mask], norm[mask][..., None]
+            dm = points[mask][:, None, :] - centers  # (P, Os, D)
+            nm = np.linalg.norm(dm, axis=-1, keepdims=True)
             out[:, spheres] = np.where(nm > 1e-12, dm / np.where(nm > 1e-12, nm, 1.0), 0.0)
         for j in boxes:
             out[:, j] = box_grads[j][mask]

@@ -18,7 +18,7 @@ import numpy as np
 from ..factors.observation import object_variables
 from .problem import Problem
 
-__all__ = ["q_key", "x_key", "GraphBuild", "slice_rows", "slice_factor", "native_factors", "build_graph", "solve_gtsam",
+__all__ = ["q_key", "x_key", "GraphBuild", "slice_rows", "slice_factor", "CachedLinearization", "linearize_slices", "native_factors", "build_graph", "solve_gtsam",
            "trajectory_from_values"]
 
 
@@ -64,9 +64,13 @@ def slice_rows(problem: Problem, t: int) -> int:
     return problem.rows + (problem.pair_rows if t > 0 else 0)
 
 
-def slice_factor(problem: Problem, t: int, object_keys: dict[str, int] | None = None) -> gtsam.CustomFactor:
+def slice_factor(problem: Problem, t: int, object_keys: dict[str, int] | None = None,
+                 cache: dict | None = None) -> gtsam.CustomFactor:
     """The CustomFactor of slice t: whitened stacked residual of every slice term at q_t and, for t > 0,
-    of every pair term at (q_{t−1}, q_t) (unit noise). Keys: q_t, then q_{t−1} when it has pair rows."""
+    of every pair term at (q_{t−1}, q_t) (unit noise). Keys: q_t, then q_{t−1} when it has pair rows.
+
+    ``cache`` ((id(problem), t) → :class:`CachedLinearization`) holds linearizations computed beforehand
+    for many slices at once (:func:`linearize_slices`); a call at exactly the cached point uses it."""
     rows, n = problem.rows, problem.n
     idx = np.array([t])
     names = list(object_keys or {})
@@ -77,6 +81,15 @@ def slice_factor(problem: Problem, t: int, object_keys: dict[str, int] | None = 
 
     def error(this, values, H):
         q = np.asarray(values.atVector(q_key(t)), dtype=float)
+        if cache is not None and not names:
+            hit = cache.get((id(problem), t))
+            q_prev = np.asarray(values.atVector(q_key(t - 1)), dtype=float) if pair else None
+            if hit is not None and hit.matches(q, q_prev):
+                if H is not None:
+                    H[0] = hit.H[0]
+                    if pair:
+                        H[1] = hit.H[1]
+                return hit.r
         local = problem
         for nm in names:
             p = values.atPoint3(object_keys[nm]) if D == 3 else values.atPoint2(object_keys[nm])
@@ -101,6 +114,47 @@ def slice_factor(problem: Problem, t: int, object_keys: dict[str, int] | None = 
         return np.concatenate([r[0], rp[0]]) if pair else r[0]
 
     return gtsam.CustomFactor(gtsam.noiseModel.Unit.Create(total), gtsam.KeyVector(keys), error)
+
+
+@dataclass
+class CachedLinearization:
+    """Residual and Jacobians of slice t's factor at (q_t, q_{t−1})."""
+
+    q: np.ndarray
+    q_prev: np.ndarray | None
+    r: np.ndarray
+    H: list
+
+    def matches(self, q: np.ndarray, q_prev: np.ndarray | None) -> bool:
+        """True when the factor is evaluated at exactly the cached point."""
+        return np.array_equal(q, self.q) and (q_prev is None or np.array_equal(q_prev, self.q_prev))
+
+
+def linearize_slices(problem: Problem, slices: list[int], points: dict[int, np.ndarray]
+                     ) -> dict[tuple[int, int], CachedLinearization]:
+    """Linearizations of the slice factors ``slices`` at ``points`` (t → q_t) in ONE vectorised evaluation:
+    iSAM2 relinearizes factor by factor, each Python call costing a full numpy round trip; evaluating
+    the slices it is about to relinearize together beforehand turns those calls into look-ups."""
+    slices = [t for t in slices if slice_rows(problem, t)]
+    if not slices:
+        return {}
+    idx = np.asarray(slices)
+    Q = np.stack([points[t] for t in slices])
+    out = {}
+    pairs = idx[(idx > 0)] if problem.pair_rows else idx[:0]
+    blocks = problem.residual_blocks(Q, idx, np.stack([points[t - 1] for t in pairs]) if len(pairs) else Q[:0],
+                                     Q[idx > 0] if len(pairs) else Q[:0], pairs - 1)
+    k_pair = {int(t): k for k, t in enumerate(pairs)}
+    rows, n = problem.rows, problem.n
+    for k, t in enumerate(slices):
+        if t in k_pair:
+            j = k_pair[t]
+            r = np.concatenate([blocks.r[k], blocks.rp[j]])
+            H = [np.concatenate([blocks.J[k], blocks.Jb[j]]), np.concatenate([np.zeros((rows, n)), blocks.Ja[j]])]
+            out[id(problem), t] = CachedLinearization(points[t].copy(), points[t - 1].copy(), r, H)
+        else:
+            out[id(problem), t] = CachedLinearization(points[t].copy(), None, blocks.r[k].copy(), [blocks.J[k].copy()])
+    return out
 
 
 def native_factors(problem: Problem) -> list:

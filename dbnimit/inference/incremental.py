@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 import gtsam
 import numpy as np
 
-from .gtsam_graph import q_key, slice_factor, slice_rows
+from .gtsam_graph import linearize_slices, q_key, slice_factor, slice_rows
 from .nll import nll
 from .problem import ObstacleData, Problem, check_start, make_obstacle
 
@@ -40,20 +40,29 @@ class CheckResult:
 @dataclass
 class _Bookkeeping:
     slice_factor: dict[int, int] = field(default_factory=dict)  # slice -> iSAM2 factor index
+    slice_problem: dict[int, Problem] = field(default_factory=dict)  # slice -> the problem its factor was built from
 
 
 class IncrementalSolver:
-    """iSAM2 over the slices of ``problem``; ``init`` (L, n) gives the initial guess of each new slice."""
+    """iSAM2 over the slices of ``problem``; ``init`` (L, n) gives the initial guess of each new slice.
 
-    def __init__(self, problem: Problem, init: np.ndarray | None = None, relinearize_threshold: float = 1e-3) -> None:
+    Every ``update`` is preceded by a prediction of what iSAM2 will relinearize — the variables
+    whose linear delta reaches the threshold (gtsam's full relinearization check, ‖δ_j‖∞ ≥ threshold)
+    and the new factors — and those slice factors are linearized together in one vectorised
+    evaluation (:func:`.gtsam_graph.linearize_slices`); iSAM2's per-factor Python calls then read
+    the results. A wrong prediction only costs the normal per-factor evaluation.
+    """
+
+    def __init__(self, problem: Problem, init: np.ndarray | None = None, relinearize_threshold: float = 0.01) -> None:
         if init is None:
-            from .seeds import fused_seed
+            from .seeds import initial_trajectory
 
-            init = fused_seed(problem)
+            init = initial_trajectory(problem)
         self.problem = problem
         self.init = np.array(init, dtype=float)
         self.relinearize_threshold = relinearize_threshold
         self.checks: list[CheckResult] = []
+        self.cache: dict = {}
         self._reset()
 
     def _reset(self) -> None:
@@ -64,26 +73,77 @@ class IncrementalSolver:
         self.isam = gtsam.ISAM2(params)
         self.slices = 0
         self.book = _Bookkeeping()
+        self.cache = {}
 
     @property
     def done(self) -> bool:
         """True once every slice of the horizon has been added."""
         return self.slices >= self.problem.L
 
-    def _add(self, graph: gtsam.NonlinearFactorGraph, values: gtsam.Values, remove: list[int] = (),
-             slice_of: list[int | None] = ()) -> gtsam.ISAM2Result:
+    def _predicted_points(self, new_points: dict[int, np.ndarray], new_slices: list[int] = ()
+                          ) -> tuple[set[int], dict[int, np.ndarray]]:
+        """Variables iSAM2 will relinearize in the next update and the linearization point of each
+        variable a relinearized or new factor touches (θ + δ for those, θ otherwise, new values as given)."""
+        relin: set[int] = set()
+        if self.slices:
+            delta = np.asarray(self.isam.getDelta().vector(), dtype=float).reshape(self.slices, self.problem.n)
+            relin = set(np.flatnonzero(np.max(np.abs(delta), axis=1) >= self.relinearize_threshold).tolist())
+        else:
+            delta = None
+        theta = self.isam.getLinearizationPoint() if self.slices else None
+        points: dict[int, np.ndarray] = dict(new_points)
+
+        def point(t: int) -> np.ndarray:
+            if t not in points:
+                q = np.asarray(theta.atVector(q_key(t)), dtype=float)
+                points[t] = q + delta[t] if t in relin else q
+            return points[t]
+
+        for t in relin:
+            point(t)
+            if t > 0:
+                point(t - 1)
+            if t + 1 < self.slices:
+                point(t + 1)
+        for t in [*new_points, *new_slices]:
+            point(t)
+            if t > 0:
+                point(t - 1)
+        return relin, points
+
+    def _update(self, graph: gtsam.NonlinearFactorGraph, values: gtsam.Values, remove: list[int] = (),
+                slice_of: list[int | None] = (), new_points: dict[int, np.ndarray] | None = None,
+                new_slices: list[int] = ()) -> gtsam.ISAM2Result:
+        """One iSAM2 update with the relinearizations it will do computed beforehand, all at once."""
+        removed = set(remove)
+        present = {t for t, index in self.book.slice_factor.items() if index not in removed}
+        relin, _ = self._predicted_points({}, ())
+        factors = set(new_slices)
+        if relin:
+            # measured on gtsam 4.3: an update that relinearizes any variable re-linearizes every factor of
+            # the chain (the re-eliminated part of the Bayes tree reaches back to the first slice)
+            factors |= present
+        relin, points = self._predicted_points(dict(new_points or {}), sorted(factors))
+        self.cache.clear()
+        by_problem: dict[int, tuple[Problem, list[int]]] = {}
+        for t in sorted(factors):
+            owner = self.problem if t in new_slices else self.book.slice_problem.get(t, self.problem)
+            by_problem.setdefault(id(owner), (owner, []))[1].append(t)
+        for owner, slices in by_problem.values():
+            self.cache.update(linearize_slices(owner, slices, points))
         result = self.isam.update(graph, values, list(remove))
         indices = list(result.getNewFactorsIndices())
         for t, index in zip(slice_of, indices):
             if t is not None:
                 self.book.slice_factor[t] = int(index)
+                self.book.slice_problem[t] = self.problem
         return result
 
     def _slice_factors(self, t: int, graph: gtsam.NonlinearFactorGraph, slice_of: list) -> None:
         """Append slice t's factors (CustomFactor, priors, smoothness to t−1) to ``graph``."""
         p = self.problem
         if slice_rows(p, t):
-            graph.add(slice_factor(p, t))
+            graph.add(slice_factor(p, t, cache=self.cache))
             slice_of.append(t)
         for term in p.prior_terms:
             for k in np.flatnonzero(term.idx == t):
@@ -101,10 +161,14 @@ class IncrementalSolver:
             raise IndexError("IncrementalSolver.step: every slice is already in the graph")
         t = self.slices
         graph, values, slice_of = gtsam.NonlinearFactorGraph(), gtsam.Values(), []
-        guess = self.init[t] if t == 0 else self.init[t] + (self._estimate_at(t - 1) - self.init[t - 1])
+        if t == 0:
+            guess = self.init[0]
+        else:
+            q_prev = self._estimate_at(t - 1)
+            guess = self.init[t] + (q_prev - self.init[t - 1])
         values.insert(q_key(t), guess)
         self._slice_factors(t, graph, slice_of)
-        self._add(graph, values, (), slice_of)
+        self._update(graph, values, (), slice_of, {t: guess}, [t])
         self.slices += 1
         return t
 
@@ -119,7 +183,7 @@ class IncrementalSolver:
         Q = self.estimate()
         cost = nll(self.problem, Q)
         for _ in range(max_refine):
-            self.isam.update()
+            self._update(gtsam.NonlinearFactorGraph(), gtsam.Values())
             Q_new = self.estimate()
             new = nll(self.problem, Q_new)
             settled = abs(cost - new) <= tolerance * max(cost, 1e-12)
@@ -147,9 +211,9 @@ class IncrementalSolver:
         present = [t for t in slices if t in self.book.slice_factor]
         graph = gtsam.NonlinearFactorGraph()
         for t in present:
-            graph.add(slice_factor(problem, t))
-        remove = [self.book.slice_factor.pop(t) for t in present]
-        self._add(graph, gtsam.Values(), remove, present)
+            graph.add(slice_factor(problem, t, cache=self.cache))
+        remove = [self.book.slice_factor[t] for t in present]
+        self._update(graph, gtsam.Values(), remove, present, None, present)
 
     def add_obstacle(self, obstacle, from_slice: int = 0, influence: float = 0.15) -> list[int]:
         """Take in a new obstacle (Sphere/Box/ObstacleData) from ``from_slice`` on; returns the slices re-added.
@@ -180,7 +244,7 @@ class IncrementalSolver:
     def replan(self, iterations: int = 3) -> np.ndarray:
         """A few more iSAM2 iterations (relinearising where needed); returns q (L, n)."""
         for _ in range(iterations):
-            self.isam.update()
+            self._update(gtsam.NonlinearFactorGraph(), gtsam.Values())
         return self.estimate()
 
     def reset_to(self, Q: np.ndarray) -> None:
@@ -192,7 +256,7 @@ class IncrementalSolver:
         for t in range(slices):
             values.insert(q_key(t), self.init[t])
             self._slice_factors(t, graph, slice_of)
-        self._add(graph, values, (), slice_of)
+        self._update(graph, values, (), slice_of, {t: self.init[t] for t in range(slices)}, list(range(slices)))
         self.slices = slices
 
     def check(self, batch_q: np.ndarray | None = None, ratio: float | None = None) -> CheckResult:

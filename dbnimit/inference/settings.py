@@ -73,9 +73,9 @@ class InferenceSettings:
     success_max_sigma: float = 0.05
     success_max_sigma_rotation: float = 0.35
     max_iterations: int = 100
-    tolerance: float = 1e-8
-    lambda_initial: float = 1e-3
-    geodesic_acceleration: bool = True
+    tolerance: float = 1e-6
+    lambda_initial: float = 1e-5
+    geodesic_acceleration: bool = False
     geodesic_step: float = 0.1
     geodesic_ratio: float = 1.5
     seeds: str = "auto"
