@@ -201,12 +201,14 @@ def _grasp_of(plan, grasp: np.ndarray | None) -> np.ndarray | None:
 
 
 def execute(plan, context: Context, grasp: np.ndarray | None = None, robot: str = "zora", camera=None,
-            record_every: int = 12, log_every: int = 6, gui: bool = False, retreat: float = 0.08) -> Execution:
+            record_every: int = 12, log_every: int = 6, gui: bool = False, retreat: float = 0.08,
+            max_frames: int = 150) -> Execution:
     """Run ``plan`` (q per slice) in a fresh World built from ``context`` and log the outcome.
 
     ``grasp`` (L,) is the learned probability that the gripper is closed (default:
     ``plan.extras["grasp"]``); ``camera`` (a :class:`dbnimit.sim.Camera`) records a frame every
-    ``record_every`` physics steps into ``Execution.frames``. After a release the open gripper
+    ``record_every`` physics steps (fewer if that would exceed ``max_frames``) into
+    ``Execution.frames``. After a release the open gripper
     backs off ``retreat`` m along its approach axis before rejoining the plan (0 = never), so its
     fingers do not drag the object along a sideways retreat the demonstrator's hand could make.
     """
@@ -227,6 +229,9 @@ def execute(plan, context: Context, grasp: np.ndarray | None = None, robot: str 
         log = _Logger(world, names, obstacles, log_every)
         world.set_joint_positions(q[0])
         world.open_gripper(120)
+        if camera is not None:  # at most ~max_frames frames over the (retimed) motion
+            expected_steps = 1.3 * float(plan.t[-1]) / world.timestep
+            record_every = max(int(record_every), int(np.ceil(expected_steps / max_frames)))
         recorder = world.record(camera, every=record_every) if camera is not None else None
         log.sample()
         dt = float(plan.t[1] - plan.t[0]) if len(plan.t) > 1 else 0.1

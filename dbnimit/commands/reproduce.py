@@ -1,0 +1,36 @@
+"""``dbnimit reproduce SKILL --scene SCENE.yaml -o PLAN.npz``: a learned skill in a new scene → a plan file."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+NAME = "reproduce"
+HELP = "Reproduce a skill in a scene (YAML) by inference and write the plan: dbnimit reproduce SKILL --scene S -o PLAN."
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("skill", type=Path, help="skill file written by dbnimit learn")
+    parser.add_argument("--scene", type=Path, required=True, help="scene YAML (format: docs/tutorial.md)")
+    parser.add_argument("-o", "--output", type=Path, required=True, help="plan file (.npz) to write")
+    parser.add_argument("--method", default=None, choices=("batch", "incremental", "greedy", "astar", "fusion"),
+                        help="inference method (default: the task file's reproduction.method)")
+
+
+def run(args: argparse.Namespace) -> int:
+    from ..execution.plan_io import save_plan
+    from ..execution.scene_io import load_scene
+    from ..learning import Skill
+    from ..reproduce import reproduce
+
+    skill = Skill.load(args.skill)
+    context, start = load_scene(args.scene)
+    method = args.method or skill.task.reproduction.method
+    plan = reproduce(skill, context.scene(start), method=method)
+    if skill.grasp is not None:
+        plan.extras["grasp"] = skill.grasp
+    path = save_plan(args.output, plan)
+    print(f"dbnimit reproduce: {method}, {len(plan.t)} slices over {plan.t[-1]:.1f} s, NLL {plan.nll:.2f}, "
+          f"constraints met {plan.success['constraints_met']}, collision free {plan.success['collision_free']} "
+          f"({plan.seconds:.2f} s); wrote {path}")
+    return 0

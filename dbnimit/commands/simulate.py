@@ -1,0 +1,42 @@
+"""``dbnimit simulate PLAN.npz --scene SCENE.yaml [--video out.gif]``: run a plan on the simulated Zora."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+NAME = "simulate"
+HELP = "Execute a plan in PyBullet on Zora and measure the task's success: dbnimit simulate PLAN --scene S."
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("plan", type=Path, help="plan file written by dbnimit reproduce")
+    parser.add_argument("--scene", type=Path, required=True, help="the scene YAML the plan was made for")
+    parser.add_argument("--video", type=Path, default=None, help="write a GIF of the execution")
+    parser.add_argument("--json", type=Path, default=None, help="write the measured outcome as JSON")
+    parser.add_argument("--gui", action="store_true", help="open PyBullet's window")
+
+
+def run(args: argparse.Namespace) -> int:
+    from ..execution import evaluate, execute
+    from ..execution.execute import default_camera
+    from ..execution.plan_io import load_plan
+    from ..execution.scene_io import load_scene
+    from ..fileio import write_json
+
+    plan = load_plan(args.plan)
+    context, _ = load_scene(args.scene)
+    camera = default_camera(context.task) if args.video else None
+    execution = execute(plan, context, camera=camera, gui=args.gui)
+    outcome = evaluate(execution)
+    if args.video:
+        from ..sim import save_video
+
+        save_video(execution.frames, args.video, fps=12)
+    shown = {k: v for k, v in outcome.metrics.items() if isinstance(v, (int, float, bool))}
+    print(f"dbnimit simulate: {context.task} {'SUCCESS' if outcome.success else 'FAILED'}; "
+          + ", ".join(f"{k}={v:.3g}" if isinstance(v, float) else f"{k}={v}" for k, v in shown.items()))
+    if args.json:
+        write_json(args.json, {"task": context.task, "success": outcome.success,
+                               "metrics": {k: v for k, v in outcome.metrics.items()}})
+    return 0 if outcome.success else 1

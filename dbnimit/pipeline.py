@@ -1,0 +1,328 @@
+"""The whole chain of /work/shared/DESIGN.md as functions, one per stage, each timed:
+
+demonstrate → render → perceive → align → learn → reproduce → simulate.
+
+:func:`run` wires them for one of the thesis tasks (chapter 6) on embedded defaults, as
+``dbnimit demo`` does; each stage is also a plain function over plain data, so a script (or a
+test) can stop after any of them or feed its own data in: demonstrations from a folder
+(``demos_from``), the synthetic task-space demonstrations (``synthetic=True``), or
+ground truth without rendering (``render=False``). :func:`write_outputs` writes the figures, the
+GIF and ``summary.json``.
+"""
+
+from __future__ import annotations
+
+import time
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Iterator
+
+import numpy as np
+
+from .errors import ConfigError
+
+__all__ = ["STAGES", "PipelineResult", "Timer", "demonstrate_stage", "render_stage", "perceive_stage",
+           "prepare_stage", "align_stage", "learn_stage", "reproduce_stage", "simulate_stage", "run",
+           "write_outputs", "summary", "DEFAULT_DEMOS"]
+
+STAGES = ("demonstrate", "render", "perceive", "align", "learn", "reproduce", "simulate")
+"""The stages of the chain, in order (their seconds are in ``summary.json`` under ``stages``)."""
+
+DEFAULT_DEMOS = {"pick_and_place": 8, "pouring": 4, "whiteboard": 2}
+"""Demonstrations per task, as many as the thesis recorded (§6.1.1, §6.2.1, §6.3.1)."""
+
+
+class Timer:
+    """Seconds per named stage (``timer.seconds``), measured with :func:`time.perf_counter`."""
+
+    def __init__(self) -> None:
+        self.seconds: dict[str, float] = {}
+
+    @contextmanager
+    def stage(self, name: str) -> Iterator[None]:
+        """Time the enclosed block as stage ``name`` (added to any earlier time of that stage)."""
+        start = time.perf_counter()
+        try:
+            yield
+        finally:
+            self.seconds[name] = self.seconds.get(name, 0.0) + time.perf_counter() - start
+
+
+def _bar(iterable, desc: str, progress: bool, total: int | None = None):
+    if not progress:
+        return iterable
+    from tqdm import tqdm
+
+    return tqdm(iterable, desc=f"{desc:<11}", total=total, unit="step", leave=True)
+
+
+def demonstrate_stage(task_name: str, n_demos: int, seed: int, progress: bool = True) -> list:
+    """Ground-truth demonstrations of the HAL demonstrator (:func:`dbnimit.demonstrator.demonstrate`)."""
+    from .demonstrator import demonstrate
+
+    runs = []
+    for k in _bar(range(n_demos), "demonstrate", progress):
+        runs.extend(demonstrate(task_name, 1, seed=seed * 1000 + k, render=False, progress=False))
+    for k, r in enumerate(runs):
+        r.name = f"{task_name}_{k:02d}"
+    return runs
+
+
+def render_stage(runs: list, fps: float = 5.0, width: int | None = None, height: int | None = None,
+                 progress: bool = True) -> None:
+    """Camera frames of every run at ``fps`` (thesis §6.1.1 recorded at 5 fps), in place."""
+    from . import robots
+    from .demonstrator import default_camera
+    from .demonstrator.scene import render_run
+
+    chain = robots.load("hal")
+    for run in _bar(runs, "render", progress):
+        if width and height:
+            run.camera = default_camera(run.task, width, height)
+        render_run(run, chain, fps)
+
+
+def perceive_stage(runs: list, progress: bool = True) -> tuple[list, dict[str, float]]:
+    """Demonstrations recovered from the frames by perception, and the median perception errors."""
+    from .demonstrator import perceive, perception_error
+
+    demos, errors = [], []
+    for run in _bar(runs, "perceive", progress):
+        demo = perceive(run)
+        demos.append(demo)
+        errors.append(perception_error(run, demo))
+    keys = ("position_error_mm_median", "angle_error_deg_median", "joint_error_deg_median")
+    return demos, {k: float(np.nanmedian([e[k] for e in errors])) for k in keys}
+
+
+def prepare_stage(task_name: str, demos: list) -> list:
+    """The demonstrations with their effector as Zora's tool (:mod:`dbnimit.execution.retarget`)."""
+    from .execution.retarget import retarget
+
+    return [retarget(d, task_name) for d in demos]
+
+
+def align_stage(task, demos: list, progress: bool = True) -> list:
+    """The demonstrations on one time axis as the task's ``alignment`` says (thesis §4.2)."""
+    from .learning.pipeline import align_for_task
+
+    for _ in _bar(range(1), "align", progress):
+        aligned = align_for_task(task, demos)
+    return aligned
+
+
+def learn_stage(task, aligned: list, progress: bool = True):
+    """The skill (thesis §5.3) from demonstrations already aligned by :func:`align_stage`."""
+    from dataclasses import replace
+
+    from .learning import learn
+    from .task import AlignmentSpec
+
+    unaligned_task = replace(task, alignment=AlignmentSpec(method="none", signals=task.alignment.signals))
+    for _ in _bar(range(1), "learn", progress):
+        skill = learn(unaligned_task, aligned)
+    skill.task = task  # the skill file records the task as written (its alignment was done above)
+    return skill
+
+
+def reproduce_stage(skill, context, method: str = "batch", progress: bool = True):
+    """The Plan in ``context``'s scene on Zora, carrying the learned grasp in ``plan.extras["grasp"]``."""
+    from .reproduce import reproduce
+
+    for _ in _bar(range(1), "reproduce", progress):
+        plan = reproduce(skill, context.scene(), method=method)
+    if skill.grasp is not None:
+        plan.extras["grasp"] = np.asarray(skill.grasp, float)
+    return plan
+
+
+def simulate_stage(plan, context, video: bool = True, progress: bool = True):
+    """The plan executed in PyBullet, and its success measured there (:mod:`dbnimit.execution`)."""
+    from .execution import evaluate, execute
+    from .execution.execute import default_camera
+
+    for _ in _bar(range(1), "simulate", progress):
+        camera = default_camera(context.task) if video else None
+        execution = execute(plan, context, camera=camera)
+        outcome = evaluate(execution)
+    return execution, outcome
+
+
+@dataclass
+class PipelineResult:
+    """Everything one run of the chain produced (see :func:`run`)."""
+
+    task_name: str
+    method: str
+    context: Any
+    runs: list
+    demos: list
+    skill: Any
+    plan: Any
+    execution: Any
+    outcome: Any
+    stages: dict[str, float]
+    perception: dict[str, float] | None
+    source: str
+    files: dict[str, str] = field(default_factory=dict)
+
+    @property
+    def seconds_total(self) -> float:
+        """Sum of the stage times (s)."""
+        return float(sum(self.stages.values()))
+
+
+def run(task_name: str = "pick_and_place", method: str = "batch", n_demos: int | None = None, seed: int = 0,
+        render: bool = True, synthetic: bool = False, demos_from: str | Path | None = None,
+        context=None, video: bool = True, progress: bool = True, fps: float = 5.0,
+        resolution: tuple[int, int] | None = None) -> PipelineResult:
+    """Run the chain for ``task_name`` and return what every stage produced, with its seconds.
+
+    Demonstrations come from the HAL demonstrator (rendered and perceived unless ``render=False``),
+    from a folder (``demos_from``) or from :mod:`dbnimit.execution.synthetic` (``synthetic=True``);
+    the reproduction is in ``context`` (default: the task's :func:`default_context`) with ``method``.
+    """
+    from .execution import default_context
+    from .task import Task
+    from . import tasks
+
+    if task_name not in DEFAULT_DEMOS:
+        raise ConfigError(f"task: expected one of {', '.join(DEFAULT_DEMOS)}, got {task_name!r}")
+    n_demos = DEFAULT_DEMOS[task_name] if n_demos is None else int(n_demos)
+    if n_demos < 1:
+        raise ConfigError(f"--demos: expected at least 1 demonstration, got {n_demos}")
+    task = Task.load(tasks.path(task_name))
+    context = default_context(task_name) if context is None else context
+    timer = Timer()
+    runs: list = []
+    perception = None
+    if demos_from is not None:
+        from .demonstration import load_demonstrations
+
+        with timer.stage("demonstrate"):
+            demos = load_demonstrations(demos_from)
+        source = f"folder {demos_from}"
+    elif synthetic:
+        from .execution.synthetic import synthetic_demonstrations
+
+        with timer.stage("demonstrate"):
+            demos = synthetic_demonstrations(task_name, n_demos, seed=seed)
+        source = "synthetic task-space demonstrations"
+    else:
+        with timer.stage("demonstrate"):
+            runs = demonstrate_stage(task_name, n_demos, seed, progress)
+        if render:
+            with timer.stage("render"):
+                render_stage(runs, fps, *(resolution or (None, None)), progress=progress)
+            with timer.stage("perceive"):
+                demos, perception = perceive_stage(runs, progress)
+            source = "HAL demonstrator, rendered and perceived"
+        else:
+            demos = [r.truth for r in runs]
+            source = "HAL demonstrator, ground truth"
+    for name in STAGES[:3]:
+        timer.seconds.setdefault(name, 0.0)
+    with timer.stage("align"):
+        demos = prepare_stage(task_name, demos)
+        aligned = align_stage(task, demos, progress)
+    with timer.stage("learn"):
+        skill = learn_stage(task, aligned, progress)
+    with timer.stage("reproduce"):
+        plan = reproduce_stage(skill, context, method, progress)
+    with timer.stage("simulate"):
+        execution, outcome = simulate_stage(plan, context, video, progress)
+    return PipelineResult(task_name=task_name, method=method, context=context, runs=runs, demos=demos, skill=skill,
+                          plan=plan, execution=execution, outcome=outcome, stages=dict(timer.seconds),
+                          perception=perception, source=source)
+
+
+def _plot_trajectory(result: PipelineResult, path: Path) -> Path:
+    """Planned effector vs the simulated tip over time, one panel per coordinate, and the grasp."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from .fileio import atomic_write
+
+    plan, ex = result.plan, result.execution
+    fig, axes = plt.subplots(4, 1, figsize=(7, 8), sharex=True)
+    scale = ex.t[-1] / plan.t[-1] if plan.t[-1] > 0 else 1.0
+    for k, ax in enumerate(axes[:3]):
+        ax.plot(plan.t * scale, plan.effector[:, k], color="tab:blue", lw=1.6, label="plan (time-scaled)")
+        ax.plot(ex.t, ex.tip[:, k, 3], color="tab:orange", lw=1.0, label="simulated tip")
+        ax.set_ylabel(f"{'xyz'[k]} [m]")
+    axes[0].set_title(f"{result.task_name}: effector trajectory ({result.method})")
+    axes[0].legend(loc="best", fontsize="small")
+    grasp = plan.extras.get("grasp")
+    if grasp is not None:
+        axes[3].plot(plan.t * scale, grasp, color="tab:green", label="learned grasp probability")
+        axes[3].axhline(0.5, color="0.5", lw=0.8, ls="--")
+    for e in ex.events:
+        axes[3].axvline(e["time"], color="tab:red" if e["action"] == "grasp" else "tab:purple", lw=0.8)
+    axes[3].set_ylabel("grasp")
+    axes[3].set_xlabel("simulated time [s]")
+    fig.tight_layout()
+    atomic_write(path, lambda f: fig.savefig(f, format="png", dpi=100))
+    plt.close(fig)
+    return path
+
+
+def summary(result: PipelineResult) -> dict[str, Any]:
+    """The JSON-serialisable summary of a run (what ``summary.json`` holds)."""
+    perception = result.perception or {}
+
+    def number(v):
+        return None if v is None or (isinstance(v, float) and not np.isfinite(v)) else float(v)
+
+    metrics = {k: v for k, v in result.outcome.metrics.items() if k != "grasp_events"}
+    return {
+        "format": "dbnimit.demo_summary",
+        "format_version": 1,
+        "task": result.task_name,
+        "method": result.method,
+        "success": bool(result.outcome.success),
+        "metrics": metrics,
+        "grasp_events": result.execution.events,
+        "seconds_total": result.seconds_total,
+        "stages": {name: float(result.stages.get(name, 0.0)) for name in STAGES},
+        "perception": {"position_error_mm_median": number(perception.get("position_error_mm_median")),
+                       "angle_error_deg_median": number(perception.get("angle_error_deg_median")),
+                       "joint_error_deg_median": number(perception.get("joint_error_deg_median"))},
+        "demonstrations": {"count": len(result.demos), "source": result.source},
+        "plan": {"nll": float(result.plan.nll), "success": result.plan.success,
+                 "solve_seconds": float(result.plan.seconds), "time_scale": float(result.plan.time_scale),
+                 "min_clearance_m": number(result.plan.min_clearance)},
+        "context": result.context.to_dict(),
+        "files": result.files,
+    }
+
+
+def write_outputs(result: PipelineResult, out: str | Path) -> dict[str, str]:
+    """Write constraint plots, the trajectory plot, the DBN figure, the GIF, the skill, the plan and
+    ``summary.json`` into ``out``; returns name -> path (also stored in ``result.files``)."""
+    from .commands.plot import plot_skill
+    from .fileio import write_json
+    from .inference.adapter import from_skill
+    from .inference.dbn_figure import draw_dbn
+    from .execution.plan_io import save_plan
+    from .execution.scene_io import save_scene
+    from .sim import save_video
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    files: dict[str, str] = {}
+    for k, p in enumerate(plot_skill(result.skill, out / "constraints")):
+        files[f"constraint_{k}"] = str(p)
+    files["trajectory"] = str(_plot_trajectory(result, out / "trajectory.png"))
+    files["dbn"] = str(draw_dbn(from_skill(result.skill, result.context.scene()), out / "dbn.png"))
+    if result.execution.frames:
+        files["video"] = str(save_video(result.execution.frames, out / "reproduction.gif", fps=12))
+    files["skill"] = str(result.skill.save(out / f"{result.task_name}.skill.npz"))
+    files["plan"] = str(save_plan(out / "plan.npz", result.plan))
+    files["scene"] = str(save_scene(out / "scene.yaml", result.context))
+    result.files = files
+    files["summary"] = str(out / "summary.json")
+    write_json(out / "summary.json", summary(result))
+    return files
