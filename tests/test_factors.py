@@ -160,3 +160,83 @@ def test_registry_lists_the_default_factor_types_and_rejects_unknown_ones():
         factors.get("nope")
     with pytest.raises(ConfigError, match="unknown factor type"):
         make_problem(ARM, T, settings=InferenceSettings(factors=("task_constraint", "nope")))
+
+
+# --- interpolated obstacle factor, sparse rows, one-pass kinematics ------------------------------
+
+def _pair_numeric_jacobians(problem, Qa, Qb, eps=1e-7):
+    """Central differences of the stacked pair residual wrt q_t and wrt q_{t+1}."""
+    K, n = Qa.shape
+    Ja, Jb = np.zeros((K, problem.pair_rows, n)), np.zeros((K, problem.pair_rows, n))
+    for i in range(n):
+        dq = np.zeros(n)
+        dq[i] = eps
+        Ja[:, :, i] = (problem.pair_residuals(Qa + dq, Qb)[0] - problem.pair_residuals(Qa - dq, Qb)[0]) / (2 * eps)
+        Jb[:, :, i] = (problem.pair_residuals(Qa, Qb + dq)[0] - problem.pair_residuals(Qa, Qb - dq)[0]) / (2 * eps)
+    return Ja, Jb
+
+
+@pytest.mark.parametrize("count", [1, 3])
+def test_interpolated_obstacle_jacobians_match_central_differences(count):
+    sphere = ObstacleData("sphere", np.array([0.35, 0.05, 0.45]), radius=0.12)
+    box = ObstacleData("box", np.array([0.3, 0.0, 0.4]), half_extents=np.array([0.1, 0.15, 0.08]),
+                       R=Rotation.from_euler("xyz", [0.2, 0.1, 0.6]).as_matrix())
+    p = make_problem(ARM, T, obstacles=[sphere, box],
+                     settings=_only(["interpolated_obstacle"], obstacle_margin=0.1, obstacle_interpolation=count))
+    assert p.rows == 0 and p.pair_rows == count * len(ARM.sphere_radii) * 2
+    Qa = RNG.uniform(-1.0, 1.0, (L, ARM.n))
+    Qb = Qa + RNG.normal(0, 0.2, Qa.shape)
+    r, Ja, Jb = p.pair_residuals(Qa, Qb)
+    assert np.count_nonzero(r) > 0, "test configurations should activate some hinges"
+    num_a, num_b = _pair_numeric_jacobians(p, Qa, Qb)
+    assert_allclose(Ja, num_a, atol=1e-4)
+    assert_allclose(Jb, num_b, atol=1e-4)
+
+
+def test_interpolated_obstacle_rows_are_the_slice_hinge_at_the_interpolated_configuration():
+    sphere = ObstacleData("sphere", np.array([0.35, 0.05, 0.45]), radius=0.12)
+    s = InferenceSettings(factors=("obstacle", "interpolated_obstacle"), obstacle_margin=0.1, obstacle_interpolation=1)
+    p = make_problem(ARM, T, obstacles=[sphere], settings=s)
+    Q = RNG.uniform(-1.0, 1.0, (L, ARM.n))
+    rp, _, _ = p.trajectory_pair_residuals(Q)
+    r_mid, _ = p.slice_residuals(0.5 * (Q[:-1] + Q[1:]))
+    assert_allclose(rp, r_mid, atol=1e-12)
+    groups = p.pair_groups()
+    assert set(groups) == {"obstacle_between:obstacle"}
+
+
+def test_sparse_obstacle_rows_give_the_dense_products():
+    from dbnimit.factors import SparseRows
+
+    box = ObstacleData("box", np.array([0.3, 0.0, 0.4]), half_extents=np.array([0.1, 0.15, 0.08]), R=np.eye(3))
+    sphere = ObstacleData("sphere", np.array([0.35, 0.05, 0.45]), radius=0.12)
+    p = make_problem(ARM, T, [_relation()], obstacles=[box, sphere], settings=InferenceSettings(obstacle_margin=0.1))
+    Q = RNG.uniform(-1.0, 1.0, (L, ARM.n))
+    dense = p.residual_blocks(Q)
+    sparse = p.residual_blocks(Q, sparse=True)
+    assert any(isinstance(part, SparseRows) for _, part in sparse.J.parts)
+    assert_allclose(sparse.J.dense(), dense.J)
+    assert_allclose(sparse.Ja.dense(), dense.Ja)
+    V = RNG.normal(size=(L, ARM.n))
+    G, g = sparse.J.gram(dense.r)
+    assert_allclose(G, np.swapaxes(dense.J, 1, 2) @ dense.J, atol=1e-9)
+    assert_allclose(g, np.einsum("krn,kr->kn", dense.J, dense.r), atol=1e-9)
+    assert_allclose(sparse.J.matvec(V), np.einsum("krn,kn->kr", dense.J, V), atol=1e-9)
+    assert_allclose(sparse.J.rmatvec(dense.r), g, atol=1e-9)
+    assert_allclose(sparse.Ja.cross_gram(sparse.Jb), np.swapaxes(dense.Ja, 1, 2) @ dense.Jb, atol=1e-9)
+
+
+def test_one_pass_chain_state_equals_fk_jacobian_and_sphere_functions():
+    from dbnimit import robots
+    from dbnimit.inference.kinematics import ChainKinematics
+
+    chain = robots.load("zora")
+    Q = RNG.uniform(-1.0, 1.0, (5, chain.n))
+    state = chain.state(Q)
+    assert_allclose(state.tip, chain.fk(Q), atol=1e-12)
+    assert_allclose(state.jacobian, chain.jacobian(Q), atol=1e-12)
+    assert_allclose(state.sphere_centers, chain.sphere_centers(Q), atol=1e-12)
+    kin = ChainKinematics(chain).evaluate(Q, spheres=True)
+    rows, spheres = np.meshgrid(np.arange(5), np.arange(len(chain.sphere_radii)), indexing="ij")
+    assert_allclose(kin.sphere_jacobians(rows.ravel(), spheres.ravel()).reshape(5, -1, 3, chain.n),
+                    chain.sphere_jacobians(Q), atol=1e-12)

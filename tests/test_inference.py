@@ -177,7 +177,7 @@ def test_point_mode_astar(point_skill, point_scene):
 
 
 @pytest.mark.slow
-def test_zora_column_scene_batch_clears_the_column_at_every_slice_and_meets_constraints():
+def test_zora_column_scene_batch_clears_the_column_at_slices_and_midpoints_and_meets_constraints():
     from dbnimit.factors.obstacle import clearance
     from dbnimit.inference.adapter import from_skill
 
@@ -186,8 +186,12 @@ def test_zora_column_scene_batch_clears_the_column_at_every_slice_and_meets_cons
     plan = dbn.reproduce(skill, show.scene, method="batch", settings=InferenceSettings(marginals=True))
     assert plan.success["constraints_met"]
     problem = from_skill(skill, show.scene)
-    assert clearance(problem, problem.kin.spheres(plan.q)[0]).min() > 0.0
-    # Plan.success["collision_free"] also checks midpoints between slices (docs/inference.md, limitations)
+    assert clearance(problem, problem.kin.centers(plan.q)).min() > 0.0
+    # the interpolated obstacle factor keeps the midpoints between slices clear too (no tunnelling),
+    # so the single solve succeeds and multi-start tries no extra seed
+    midpoints = 0.5 * (plan.q[1:] + plan.q[:-1])
+    assert clearance(problem, problem.kin.centers(midpoints)).min() > 0.0
+    assert plan.success["collision_free"] and plan.min_clearance > 0.0
     assert plan.q.shape == (100, 6) and plan.effector_orientation.shape == (100, 4)
     assert plan.marginals.shape == (100, 6, 6)
     assert np.all(np.linalg.eigvalsh(plan.marginals) > 0)
@@ -250,3 +254,93 @@ def test_settings_reject_unknown_keys_and_bad_values():
         InferenceSettings.from_dict({"obstacle_margn": 0.1})
     with pytest.raises(ConfigError, match="obstacle_sigma"):
         InferenceSettings(obstacle_sigma=0.0)
+
+
+# --- the batch normal equations, geodesic acceleration, iSAM2's vectorised relinearization ---------
+
+def _obstacle_problem(L=10, **settings):
+    obstacle = ObstacleData("sphere", np.array([0.42, 0.0, 0.35]), radius=0.06)
+    return straight_skill_problem(L=L, joints=True, obstacles=[obstacle],
+                                  settings=InferenceSettings(obstacle_margin=0.08, **settings))
+
+
+def test_linearization_gradient_is_the_nll_gradient_with_pair_terms():
+    from dbnimit.inference.batch import linearize
+
+    p = _obstacle_problem()
+    Q = fused_seed(p) + np.random.default_rng(1).normal(0, 0.05, (p.L, p.n))
+    lin = linearize(p, Q)
+    assert p.pair_terms and np.count_nonzero(lin.rp) > 0, "the path should come near the obstacle between slices"
+    assert_allclose(lin.cost, nll(p, Q), rtol=1e-12)
+    numeric = np.zeros_like(Q)
+    for t in range(p.L):
+        for i in range(p.n):
+            dq = np.zeros_like(Q)
+            dq[t, i] = 1e-6
+            numeric[t, i] = (nll(p, Q + dq) - nll(p, Q - dq)) / 2e-6
+    assert_allclose(lin.g, numeric, rtol=1e-4, atol=1e-4)
+    # the Gauss–Newton Hessian as assembled from the dense Jacobian of every row
+    blocks = p.residual_blocks(Q)
+    Ja, Jb = blocks.Ja, blocks.Jb
+    assert_allclose(lin.B[3], Ja[3].T @ Jb[3] - np.diag(1.0 / p.difference_terms[0].sigma[3] ** 2), atol=1e-6)
+
+
+def test_geodesic_acceleration_reaches_the_same_optimum():
+    p = _obstacle_problem(L=12)
+    plain = BatchSolver(p.settings.with_(tolerance=1e-12)).solve(p)
+    geodesic = BatchSolver(p.settings.with_(tolerance=1e-12, geodesic_acceleration=True)).solve(p)
+    assert plain.converged and geodesic.converged
+    assert_allclose(geodesic.nll, plain.nll, rtol=1e-6)
+    assert_allclose(geodesic.q, plain.q, atol=1e-3)
+
+
+def test_prefetched_slice_linearization_equals_the_factor_s_own():
+    from dbnimit.inference.gtsam_graph import linearize_slices, slice_factor
+
+    p = _obstacle_problem()
+    Q = fused_seed(p) + 0.03
+    values = gtsam_values(Q)
+    points = {t: Q[t] for t in range(p.L)}
+    cache = linearize_slices(p, list(range(p.L)), points)
+    for t in (0, 4, p.L - 1):
+        direct = slice_factor(p, t).linearize(values)
+        cached = slice_factor(p, t, cache=cache).linearize(values)
+        assert_allclose(cached.jacobian()[0], direct.jacobian()[0], atol=1e-12)
+        assert_allclose(cached.jacobian()[1], direct.jacobian()[1], atol=1e-12)
+        assert len(slice_factor(p, t).keys()) == (1 if t == 0 else 2)
+
+
+def test_isam2_relinearizations_are_served_from_the_vectorised_cache():
+    from dbnimit.inference.gtsam_graph import CachedLinearization
+
+    p = _obstacle_problem(L=20)
+    solver = IncrementalSolver(p)
+    misses = []
+    original = CachedLinearization.matches
+
+    def spy(self, q, q_prev):
+        ok = original(self, q, q_prev)
+        misses.append(not ok)
+        return ok
+
+    CachedLinearization.matches = spy
+    try:
+        solver.run()
+    finally:
+        CachedLinearization.matches = original
+    assert misses and not any(misses)
+    batch = BatchSolver().solve(p, fused_seed(p))
+    assert_allclose(nll(p, solver.estimate()), batch.nll, rtol=1e-3)
+
+
+@pytest.mark.slow
+def test_isam2_on_zora_column_scene_is_collision_free_and_near_the_batch_optimum():
+    from dbnimit.inference.adapter import from_skill
+
+    show = scenes.column_scene(n_demos=4, steps=100)
+    problem = from_skill(show.learn(), show.scene)
+    batch = BatchSolver().solve(problem)
+    Q = IncrementalSolver(problem).run()
+    assert collision_free(problem, Q) and constraints_met(problem, Q)
+    # measured: another local optimum 8 % above the batch one (docs/inference.md, Performance)
+    assert nll(problem, Q) <= 1.1 * batch.nll
