@@ -1,0 +1,199 @@
+"""dbnimit.execution: contexts, grasp switching, success metrics, retargeting, plan and scene files."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose
+from scipy.spatial.transform import Rotation
+
+import dbnimit as dbn
+from dbnimit.errors import ConfigError, DataError
+from dbnimit.execution import contexts, default_context, sample_contexts
+from dbnimit.execution.contexts import BOTTLE_HALF, CORNERS, GLASS_HALF, OBJECT_HALF, TABLE_TOP, Context
+from dbnimit.execution.execute import Execution, grasp_switches
+from dbnimit.execution.plan_io import load_plan, save_plan
+from dbnimit.execution.retarget import add_board_corners, hand_T_tool, retarget
+from dbnimit.execution.scene_io import load_scene, save_scene, scene_from_dict
+from dbnimit.execution.success import evaluate, swept_cells
+from dbnimit.execution.synthetic import GRASP_HEIGHT, synthetic_demonstrations
+
+
+def _execution(context: Context, tip_positions: np.ndarray, objects: dict | None = None, events=None,
+               distance: np.ndarray | None = None) -> Execution:
+    K = len(tip_positions)
+    tip = np.repeat(np.eye(4)[None], K, axis=0)
+    tip[:, :3, 3] = tip_positions
+    return Execution(task=context.task, context=context, t=np.arange(K) * 0.025, q=np.zeros((K, 6)), tip=tip,
+                     objects=objects or {}, events=events or [],
+                     obstacle_distance=np.full(K, np.inf) if distance is None else distance, collisions=[])
+
+
+def test_grasp_switches_at_every_crossing_of_one_half():
+    g = np.array([0.0, 0.2, 0.49, 0.5, 0.9, 1.0, 0.7, 0.3, 0.1])
+    assert grasp_switches(g) == [(3, True), (7, False)]
+    assert grasp_switches(np.array([0.8, 0.9, 0.2])) == [(0, True), (2, False)]
+    assert grasp_switches(None) == []
+    assert grasp_switches(np.zeros(5)) == []
+
+
+def test_sampled_contexts_are_reproducible_new_and_in_range():
+    a = sample_contexts("pick_and_place", 5, seed=3)
+    b = sample_contexts("pick_and_place", 5, seed=3)
+    for x, y in zip(a, b):
+        assert_allclose(x.position("object"), y.position("object"))
+    objects = np.array([c.position("object") for c in a])
+    assert np.ptp(objects[:, 0]) > 0.01 and np.ptp(objects[:, 1]) > 0.01
+    assert np.all((objects[:, 0] >= 0.42) & (objects[:, 0] <= 0.52) & (objects[:, 1] >= 0.1))
+    assert_allclose(objects[:, 2], TABLE_TOP + OBJECT_HALF[2])
+    with pytest.raises(ConfigError, match="task: expected one of"):
+        sample_contexts("juggling", 2)
+
+
+def test_whiteboard_corners_span_the_board_in_its_frame():
+    c = default_context("whiteboard")
+    objs = c.scene_objects()
+    ul, ur, lr, ll = (np.array(objs[n]["position"]) for n in CORNERS)
+    w, h = c.board_size
+    assert_allclose(np.linalg.norm(ur - ul), w, atol=1e-12)
+    assert_allclose(np.linalg.norm(ll - ul), h, atol=1e-12)
+    assert_allclose(lr, ur + (ll - ul), atol=1e-12)
+    assert_allclose(ur - ul, [0.0, -w, 0.0], atol=1e-12)   # x to the right as seen from the robot (world -y)
+    assert ll[2] < ul[2]                                    # y downwards
+
+
+def test_swept_cells_of_one_stroke_cover_a_known_rectangle():
+    size = (0.3, 0.2)
+    points = np.array([[0.05, 0.035], [0.25, 0.035]])        # a horizontal stroke along the top edge
+    grid = swept_cells(points, np.array([True, True]), size, sponge=np.array([0.1, 0.07]), cell=0.005)
+    # the footprint sweeps x in [0, 0.3] and y in [0, 0.07]: 0.3 * 0.07 of 0.06 m^2
+    assert_allclose(grid.mean(), 0.3 * 0.07 / 0.06, atol=0.03)
+    none = swept_cells(points, np.array([False, False]), size)
+    assert not none.any()
+
+
+def test_whiteboard_success_counts_only_touching_samples_and_the_patch():
+    c = default_context("whiteboard")
+    w, h = c.board_size
+    R = Rotation.from_quat(c.orientation("board"))
+    xs = np.linspace(0.0, w, 60)
+    local = np.concatenate([np.c_[xs, np.full(60, y), np.zeros(60)] for y in np.arange(0.0, h + 0.07, 0.06)])
+    on_board = c.position("board") + R.apply(local)
+    assert evaluate(_execution(c, on_board)).success
+    off = c.position("board") + R.apply(local - [0, 0, 0.05])   # 5 cm in front of the board: no contact
+    out = evaluate(_execution(c, off))
+    assert not out.success and out.metrics["coverage"] == 0.0
+    patched = c.with_obstacles([], "patch", patch=(0.1, 0.05, 0.16, 0.11))
+    out = evaluate(_execution(patched, on_board))
+    assert out.metrics["patch_wiped"] == pytest.approx(1.0) and not out.success
+
+
+def _pose_rows(p, quat, K):
+    return np.tile(np.r_[p, quat], (K, 1))
+
+
+def test_pick_and_place_success_needs_the_grasp_and_the_target():
+    c = default_context("pick_and_place")
+    target = c.position("target")
+    rest = np.r_[target[:2] + [0.015, 0.0], TABLE_TOP + OBJECT_HALF[2]]
+    objects = {"object": _pose_rows(rest, [0, 0, 0, 1], 5), "target": _pose_rows(target, [0, 0, 0, 1], 5)}
+    grasped = [{"action": "grasp", "ok": True}, {"action": "release", "ok": True}]
+    assert evaluate(_execution(c, np.zeros((5, 3)), objects, grasped)).success
+    assert not evaluate(_execution(c, np.zeros((5, 3)), objects, [{"action": "grasp", "ok": False}])).success
+    far = {"object": _pose_rows(rest + [0.01, 0.0, 0.0], [0, 0, 0, 1], 5), "target": objects["target"]}
+    out = evaluate(_execution(c, np.zeros((5, 3)), far, grasped))
+    assert not out.success and out.metrics["place_error_m"] == pytest.approx(0.025, abs=1e-9)
+    collided = _execution(c, np.zeros((5, 3)), objects, grasped, distance=np.array([0.1, 0.02, -0.001, 0.05, 0.1]))
+    assert not evaluate(collided).success
+
+
+def test_pouring_success_needs_tilt_over_the_glass_and_return():
+    c = default_context("pouring")
+    start, glass = c.position("bottle"), c.position("glass")
+    rim = glass + [0, 0, GLASS_HALF[2]]
+
+    def run(tilt_deg, end_offset):
+        R = Rotation.from_rotvec([-np.radians(tilt_deg), 0, 0])           # mouth towards +y
+        mouth_at = rim + [0, 0, 0.04]
+        centre = mouth_at - R.apply([0, 0, BOTTLE_HALF[2]])
+        rows = [np.r_[start, 0, 0, 0, 1], np.r_[centre, R.as_quat()], np.r_[start + end_offset, 0, 0, 0, 1]]
+        ok = [{"action": "grasp", "ok": True}]
+        return evaluate(_execution(c, np.zeros((3, 3)), {"bottle": np.array(rows)}, ok))
+
+    assert run(100.0, [0, 0, 0]).success
+    assert not run(60.0, [0, 0, 0]).success                    # not tilted enough
+    assert not run(100.0, [0.05, 0, 0]).success                # not put back
+
+
+def test_retarget_puts_zora_tool_on_the_demonstrator_box():
+    from dbnimit.demonstrator import demonstrate
+
+    run = demonstrate("pick_and_place", 1, seed=2, progress=False)[0]
+    demo = retarget(run.truth, "pick_and_place")
+    k = int(np.flatnonzero(np.diff(run.truth.grasp) > 0)[0]) + 2        # just after the grasp
+    offset = demo.effector.position[k] - run.truth.objects["object"].position[k]
+    assert_allclose(offset, [0.0, 0.0, GRASP_HEIGHT], atol=2e-3)
+    tool_z = Rotation.from_quat(demo.effector.orientation[k]).apply([0, 0, 1])
+    assert_allclose(tool_z, [0, 0, -1], atol=1e-6)                      # pointing down at the box
+    assert demo.metadata["retargeted"]["hand_T_tool"]
+    T = hand_T_tool("pouring")
+    assert_allclose(T[:3, :3] @ T[:3, :3].T, np.eye(3), atol=1e-12)
+    synthetic = synthetic_demonstrations("pick_and_place", 1)[0]
+    assert retarget(synthetic, "pick_and_place") is synthetic            # not the demonstrator's: unchanged
+
+
+def test_board_corners_from_the_board_frame_and_size():
+    demo = synthetic_demonstrations("whiteboard", 1)[0]
+    board_only = dbn.Demonstration(t=demo.t, effector=demo.effector, objects={"board": demo.objects["board"]},
+                                   name="b", metadata={"context": {"board_size": [0.3, 0.2]}})
+    with_corners = add_board_corners(board_only)
+    ul = with_corners.objects["corner_ul"].position[0]
+    lr = with_corners.objects["corner_lr"].position[0]
+    assert_allclose(np.linalg.norm(lr - ul), np.hypot(0.3, 0.2), atol=1e-12)
+    with pytest.raises(DataError, match="board_size"):
+        add_board_corners(dbn.Demonstration(t=demo.t, effector=demo.effector,
+                                            objects={"board": demo.objects["board"]}, name="nosize"))
+
+
+@pytest.fixture(scope="module")
+def pick_plan():
+    task = dbn.Task.load(contexts.__file__.replace("dbnimit/execution/contexts.py", "tasks/pick_and_place.yaml"))
+    skill = dbn.learn(task, synthetic_demonstrations("pick_and_place", 4, seed=1))
+    plan = dbn.reproduce(skill, default_context("pick_and_place").scene(), method="batch")
+    plan.extras["grasp"] = skill.grasp
+    return plan
+
+
+def test_plan_file_round_trip_and_errors(tmp_path, pick_plan):
+    path = save_plan(tmp_path / "p.npz", pick_plan)
+    back = load_plan(path)
+    assert_allclose(back.q, pick_plan.q)
+    assert_allclose(back.t, pick_plan.t)
+    assert_allclose(back.extras["grasp"], pick_plan.extras["grasp"])
+    assert back.nll == pytest.approx(pick_plan.nll)
+    assert back.success == pick_plan.success
+    assert set(back.residuals) == set(pick_plan.residuals)
+    np.savez(tmp_path / "other.npz", t=np.zeros(3))
+    with pytest.raises(DataError, match="other.npz: metadata"):
+        load_plan(tmp_path / "other.npz")
+
+
+def test_scene_file_round_trip_and_errors(tmp_path):
+    from dbnimit.scenes import column_obstacles
+
+    c = default_context("pick_and_place").with_obstacles(column_obstacles(), "column")
+    path = save_scene(tmp_path / "s.yaml", c, start_q="home")
+    back, start = load_scene(path)
+    assert start == "home" and back.task == "pick_and_place" and back.label == "column"
+    assert_allclose(back.position("object"), c.position("object"))
+    assert len(back.obstacles) == 4
+    assert_allclose(back.obstacles[2].center, c.obstacles[2].center)
+    wb, _ = load_scene(save_scene(tmp_path / "w.yaml", default_context("whiteboard")))
+    assert wb.board_size == pytest.approx(default_context("whiteboard").board_size)
+    with pytest.raises(ConfigError, match="s.yaml: task"):
+        scene_from_dict({"task": "cooking", "objects": {"a": {"position": [0, 0, 0]}}}, "s.yaml")
+    with pytest.raises(ConfigError, match=r"s.yaml: obstacles\[0\]"):
+        scene_from_dict({"task": "pick_and_place", "objects": {"object": {"position": [0, 0, 0]}},
+                         "obstacles": [{"cone": {}}]}, "s.yaml")
+    with pytest.raises(ConfigError, match="s.yaml: objects.object.position"):
+        scene_from_dict({"task": "pick_and_place", "objects": {"object": {"position": [0, 0]}}}, "s.yaml")
