@@ -161,20 +161,23 @@ def _follow(world, log: _Logger, q: np.ndarray, dt: float, settle: int = 120) ->
 
 def _retreat(world, log: _Logger, q: np.ndarray, index: int, released_at: np.ndarray, distance: float,
              dt: float) -> tuple[np.ndarray, int]:
-    """Back the open gripper off ``distance`` along its approach axis (pose IK from the current
-    configuration), then pick the first later plan slice whose tip is that far from the released
+    """Back the open gripper off ``distance`` along its approach axis (a straight line by pose IK
+    warm-started step by step; stops early at a branch jump), then pick the first later plan slice whose tip is that far from the released
     object; returns (current q, that slice) for the plan to resume from."""
     from ..ik import IKSettings, solve
 
     chain = world.chain
     tip = world.tip_pose()
-    goal = tip.copy()
-    goal[:3, 3] -= distance * tip[:3, 2]
-    res = solve(chain, goal, q0=world.joint_positions(), settings=IKSettings.for_pose_targets())
-    if res.residual >= 0.01:  # the pose is out of reach: back off in position only
-        res = solve(chain, goal[:3, 3], q0=world.joint_positions())
-    if res.residual < 0.01:
-        _follow(world, log, np.vstack([world.joint_positions(), np.clip(res.q, chain.lower, chain.upper)]), dt)
+    path = [world.joint_positions()]
+    for s in np.linspace(0.0, distance, 9)[1:]:    # a straight line, IK warm-started step by step
+        goal = tip.copy()
+        goal[:3, 3] -= s * tip[:3, 2]
+        res = solve(chain, goal, q0=path[-1], settings=IKSettings.for_pose_targets())
+        if res.residual >= 0.005 or np.max(np.abs(res.q - path[-1])) > 0.3:
+            break                                   # out of reach or a branch jump: stop backing off
+        path.append(np.clip(res.q, chain.lower, chain.upper))
+    if len(path) > 1:
+        _follow(world, log, np.array(path), dt)
     later = chain.fk(q[index:])[:, :3, 3]
     clear = np.flatnonzero(np.linalg.norm(later - released_at, axis=1) >= distance)
     resume_at = index + (int(clear[0]) if clear.size else len(later) - 1)
