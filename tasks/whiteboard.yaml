@@ -17,9 +17,10 @@ relations:
   - {object: corner_ll, reference: initial, frame: object, dims: position}
 joint_constraints: off
 alignment:
-  method: none               # the zig-zag is paced the same in every demonstration; DTW on
-                             # absolute positions would pair strokes of boards of different size
+  method: ddtw               # derivatives: strokes pair up whatever the board's position (no
+                             # alignment: coverage 0.56-0.68 with 4 time-warped demonstrations)
   signals: [effector]
+  band: 0.2
 kernel:
   bandwidth: 0.01            # strokes are short in normalised time
   variance_floor:

@@ -204,7 +204,7 @@ def _grasp_of(plan, grasp: np.ndarray | None) -> np.ndarray | None:
 
 
 def execute(plan, context: Context, grasp: np.ndarray | None = None, robot: str = "zora", camera=None,
-            record_every: int = 12, log_every: int = 6, gui: bool = False, retreat: float = 0.08,
+            record_every: int = 12, log_every: int = 6, gui: bool = False, retreat: float = 0.12,
             max_frames: int = 150) -> Execution:
     """Run ``plan`` (q per slice) in a fresh World built from ``context`` and log the outcome.
 

@@ -1,0 +1,69 @@
+"""End to end at reduced size: HAL demonstrations → learn → reproduce on Zora in a new context → PyBullet.
+
+Ground-truth demonstrations (no rendering) keep these to seconds each; the rendered + perceived
+chain is exercised once, on one short pick-and-place demonstration, for its summary.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from dbnimit import pipeline
+from dbnimit.execution import sample_contexts
+from dbnimit.scenes import column_obstacles
+
+pytestmark = pytest.mark.slow
+
+
+@pytest.mark.parametrize("task, n_demos", [("pick_and_place", 4), ("pouring", 4), ("whiteboard", 2)])
+def test_task_succeeds_in_a_new_context(task, n_demos):
+    context = sample_contexts(task, 1, seed=11)[0]
+    result = pipeline.run(task, n_demos=n_demos, render=False, video=False, progress=False, context=context)
+    assert result.outcome.success, result.outcome.metrics
+    if task != "whiteboard":
+        assert result.execution.grasped
+    assert set(result.stages) == set(pipeline.STAGES)
+
+
+def test_pick_and_place_around_the_column_without_collision():
+    base = sample_contexts("pick_and_place", 1, seed=12)[0]
+    obstacles = column_obstacles(pick=base.position("object"), place=base.position("target") + [0, 0, 0.04])
+    context = base.with_obstacles(obstacles, "column")
+    result = pipeline.run("pick_and_place", n_demos=4, render=False, video=False, progress=False, context=context)
+    assert result.outcome.metrics["collision_free"], result.outcome.metrics
+    assert result.outcome.metrics["min_obstacle_distance_m"] > 0.0
+    assert result.outcome.success, result.outcome.metrics
+
+
+def test_demo_command_writes_summary_and_figures(tmp_path):
+    out = tmp_path / "demo"
+    proc = subprocess.run([sys.executable, "-m", "dbnimit.cli", "demo", "pick_and_place", "--demos", "1", "--quiet",
+                           "--out", str(out)], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    summary = json.loads((out / "summary.json").read_text())
+    for key in ("task", "success", "seconds_total", "stages", "perception"):
+        assert key in summary
+    assert set(summary["stages"]) == set(pipeline.STAGES)
+    assert summary["stages"]["render"] > 0 and summary["stages"]["perceive"] > 0
+    assert np.isfinite(summary["perception"]["position_error_mm_median"])
+    assert summary["perception"]["angle_error_deg_median"] < 10.0
+    assert summary["seconds_total"] == pytest.approx(sum(summary["stages"].values()))
+    for name in ("dbn.png", "trajectory.png", "reproduction.gif", "plan.npz", "scene.yaml"):
+        assert (out / name).stat().st_size > 0, name
+    assert list((out / "constraints").glob("*.png"))
+    # the stages run alone on the files the demo wrote: reproduce, then simulate
+    plan = tmp_path / "again.npz"
+    skill = next(out.glob("*.skill.npz"))
+    r = subprocess.run([sys.executable, "-m", "dbnimit.cli", "reproduce", str(skill), "--scene", str(out / "scene.yaml"),
+                        "-o", str(plan)], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr[-2000:]
+    s = subprocess.run([sys.executable, "-m", "dbnimit.cli", "simulate", str(plan), "--scene", str(out / "scene.yaml"),
+                        "--json", str(tmp_path / "outcome.json")], capture_output=True, text=True, timeout=120)
+    assert s.returncode in (0, 1), s.stderr[-2000:]          # 1 = ran, task failed
+    outcome = json.loads((tmp_path / "outcome.json").read_text())
+    assert outcome["task"] == "pick_and_place" and (s.returncode == 0) == outcome["success"]
