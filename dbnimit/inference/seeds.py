@@ -40,17 +40,21 @@ def fused_targets(problem: Problem) -> tuple[np.ndarray, np.ndarray]:
 
 def ik_batch(problem: Problem, targets: np.ndarray, q0: np.ndarray, mask: np.ndarray | None = None,
              iterations: int = 40, damping: float = 0.05, max_step: float = 0.3) -> np.ndarray:
-    """Damped-least-squares IK of every slice at once: Δq = Jᵀ(JJᵀ + λ²I)⁻¹ e, steps capped at ``max_step``."""
+    """Damped-least-squares IK of every slice at once: Δq = Jᵀ(JJᵀ + λ²I)⁻¹ e, steps capped at ``max_step``;
+    stops when every slice is within 10 µm or none got 0.1 mm closer in an iteration."""
     Q = np.array(q0, dtype=float)
     if problem.kin.point:
         return np.where(np.isnan(targets), Q, targets) if mask is None else np.where(mask[:, None], targets, Q)
     mask = np.ones(len(Q), dtype=bool) if mask is None else mask
     lower, upper = problem.kin.lower, problem.kin.upper
+    previous = np.full(len(Q), np.inf)
     for _ in range(iterations):
         kin = problem.kin.evaluate(Q)
         e = np.where(mask[:, None], targets - kin.p, 0.0)
-        if np.max(np.linalg.norm(e, axis=1)) < 1e-5:
+        err = np.linalg.norm(e, axis=1)
+        if np.max(err) < 1e-5 or np.max(previous - err) < 1e-4:  # converged, or no slice gets closer (limits)
             break
+        previous = err
         J = kin.Jp
         A = J @ np.swapaxes(J, 1, 2) + damping**2 * np.eye(J.shape[1])
         dq = np.einsum("lji,lj->li", J, np.linalg.solve(A, e[..., None])[..., 0])
