@@ -28,4 +28,4 @@ kernel:
 reproduction:
   method: batch              # batch | incremental | greedy | astar | fusion
   steps: 100                 # time steps of the learned skill
-  obstacles: {margin: 0.02, sigma: 0.01, alpha: 100.0}
+  obstacles: {margin: 0.04, sigma: 0.005, alpha: 100.0}   # clearance: Zora's spheres under-cover its boxes by mm

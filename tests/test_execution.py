@@ -17,6 +17,7 @@ from dbnimit.execution.retarget import add_board_corners, hand_T_tool, retarget
 from dbnimit.execution.scene_io import load_scene, save_scene, scene_from_dict
 from dbnimit.execution.success import evaluate, swept_cells
 from dbnimit.execution.synthetic import GRASP_HEIGHT, synthetic_demonstrations
+from dbnimit.reproduce import reproduce  # (dbn.reproduce is the module once dbnimit.reproduce is imported)
 
 
 def _execution(context: Context, tip_positions: np.ndarray, objects: dict | None = None, events=None,
@@ -159,7 +160,7 @@ def test_board_corners_from_the_board_frame_and_size():
 def pick_plan():
     task = dbn.Task.load(contexts.__file__.replace("dbnimit/execution/contexts.py", "tasks/pick_and_place.yaml"))
     skill = dbn.learn(task, synthetic_demonstrations("pick_and_place", 4, seed=1))
-    plan = dbn.reproduce(skill, default_context("pick_and_place").scene(), method="batch")
+    plan = reproduce(skill, default_context("pick_and_place").scene(), method="batch")
     plan.extras["grasp"] = skill.grasp
     return plan
 
