@@ -111,6 +111,15 @@ class Chain:
         self._K = np.array([np.zeros((3, 3)) if pri else _skew(a) for a, pri in zip(self.axes, self._prismatic)])
         self._translation_axes = np.where(self._prismatic[:, None], self.axes, 0.0)
         self._K2 = self._K @ self._K
+        # frame_i -> frame_{i+1} = frame_T_joint_i · motion_i(q), motion_i = Rodrigues rotation about the axis
+        # [I + sin q K + (1 − cos q) K², q a_prismatic; 0, 1] ([a]x = 0 for prismatic joints), is linear in
+        # (1, sin q, 1 − cos q, q): four constant 4×4 matrices per joint
+        basis = np.zeros((self.n, 4, 4, 4))
+        basis[:, 0] = self._frame_T_joint
+        basis[:, 1, :3, :3] = self._frame_T_joint[:, :3, :3] @ self._K
+        basis[:, 2, :3, :3] = self._frame_T_joint[:, :3, :3] @ self._K2
+        basis[:, 3, :3, 3] = np.einsum("jab,jb->ja", self._frame_T_joint[:, :3, :3], self._translation_axes)
+        self._step_basis = basis.reshape(self.n, 4, 16)
         self.collision_spheres = collision_spheres if collision_spheres is not None else CollisionSpheres.empty()
         self._bind_spheres()
 
@@ -123,27 +132,18 @@ class Chain:
             raise RobotModelError(f"chain {self.name!r}: q has shape {q.shape}; expected ({self.n},) or (T, {self.n})")
         return batch, single
 
-    def _joint_motion(self, q: np.ndarray) -> np.ndarray:
-        """(T, n, 4, 4) joint transforms: Rodrigues rotation about the axis, or a translation along it."""
-        T = q.shape[0]
-        M = np.zeros((T, self.n, 4, 4))
-        M[..., 3, 3] = 1.0
-        # R(q) = I + sin q [a]x + (1 - cos q) [a]x^2 (Rodrigues; [a]x = 0 for prismatic joints)
-        M[..., :3, :3] = np.eye(3) + np.sin(q)[..., None, None] * self._K + (1.0 - np.cos(q))[..., None, None] * self._K2
-        M[..., :3, 3] = q[..., None] * self._translation_axes
-        return M
-
     def _frames(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """World frames after each joint (T, n+1, 4, 4) and world_T_joint_i before motion (T, n, 4, 4)."""
         T = q.shape[0]
-        motion = self._joint_motion(q)
-        after = np.empty((T, self.n + 1, 4, 4))
-        joint = np.empty((T, self.n, 4, 4))
-        after[:, 0] = self.world_T_base
+        # joint-major layout (n, T, ...) so that every product is one batched BLAS call
+        coef = np.stack([np.ones_like(q), np.sin(q), 1.0 - np.cos(q), q], axis=-1).transpose(1, 0, 2)  # (n, T, 4)
+        step = (coef @ self._step_basis).reshape(self.n, T, 4, 4)  # frame_i -> frame_{i+1}
+        after = np.empty((self.n + 1, T, 4, 4))
+        after[0] = self.world_T_base
         for i in range(self.n):
-            joint[:, i] = after[:, i] @ self._frame_T_joint[i]
-            after[:, i + 1] = joint[:, i] @ motion[:, i]
-        return after, joint
+            after[i + 1] = after[i] @ step[i]
+        joint = (after[:-1].reshape(self.n, T * 4, 4) @ self._frame_T_joint).reshape(self.n, T, 4, 4)
+        return after.transpose(1, 0, 2, 3), joint.transpose(1, 0, 2, 3)
 
     def _anchor(self, link: str | None) -> _LinkAnchor:
         if link is None:
@@ -260,14 +260,17 @@ class Chain:
         anchor = self._anchor(None)
         tip = after[:, anchor.joints] @ anchor.frame_T_link
         origins = joint[:, :, :3, 3]
-        axes = (joint[:, :, :3, :3] @ self.axes[:, :, None])[..., 0]  # (T, n, 3)
+        axes = np.sum(joint[:, :, :3, :3] * self.axes[None, :, None, :], axis=-1)  # (T, n, 3) = R_j a_j
         moving = (np.arange(self.n) < anchor.joints)[None, :, None]
         lin = np.where(self._prismatic[None, :, None], axes, _cross(axes, tip[:, None, :3, 3] - origins))
         ang = np.where(self._prismatic[None, :, None], 0.0, axes)
         J = np.swapaxes(np.concatenate([np.where(moving, lin, 0.0), np.where(moving, ang, 0.0)], axis=2), 1, 2)
         if len(self.collision_spheres):
-            frames = after[:, self._sphere_anchor_joint, :3, :]  # (T, S, 3, 4)
-            centers = (frames @ self._sphere_local[:, :, None])[..., 0]
+            # every frame times every local centre in one product, then each sphere's own frame picked
+            T, frames = batch.shape[0], after.shape[1]
+            every = after[:, :, :3, :].reshape(T, frames * 3, 4) @ self._sphere_local.T  # (T, 3·frames, S)
+            rows = 3 * self._sphere_anchor_joint[:, None] + np.arange(3)[None, :]  # (S, 3)
+            centers = every[:, rows, np.arange(len(rows))[:, None]]  # (T, S, 3)
         else:
             centers = np.zeros((batch.shape[0], 0, 3))
         return ChainState(tip, J, centers, origins, axes)
