@@ -28,4 +28,4 @@ kernel:
 reproduction:
   method: batch
   steps: 150
-  obstacles: {margin: 0.01, sigma: 0.005, alpha: 100.0}
+  obstacles: {margin: 0.01, sigma: 0.001, alpha: 100.0}   # sigma as tight as the 1 mm task floor: the patch wins

@@ -71,3 +71,14 @@ def test_demo_command_writes_summary_and_figures(tmp_path):
     assert s.returncode in (0, 1), s.stderr[-2000:]          # 1 = ran, task failed
     outcome = json.loads((tmp_path / "outcome.json").read_text())
     assert outcome["task"] == "pick_and_place" and (s.returncode == 0) == outcome["success"]
+
+
+def test_whiteboard_keeps_off_the_forbidden_patch():
+    from dbnimit.execution import default_context
+    from dbnimit.execution.contexts import with_patch
+
+    context = with_patch(default_context("whiteboard"))
+    result = pipeline.run("whiteboard", render=False, video=False, progress=False, context=context)
+    m = result.outcome.metrics
+    assert m["patch_wiped"] <= 0.05 and m["collision_free"], m
+    assert m["coverage"] >= 0.9, m

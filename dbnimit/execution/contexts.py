@@ -39,6 +39,8 @@ __all__ = [
     "board_rotation",
     "corner_positions",
     "zora_home_q",
+    "with_patch",
+    "START",
 ]
 
 TASKS = ("pick_and_place", "pouring", "whiteboard")
@@ -136,6 +138,23 @@ START = {"pick_and_place": "home", "pouring": None, "whiteboard": "home"}
 """Zora's start per task. Pouring starts free: from the fixed home Zora swings its wrist through
 the bottle to reach the side grasp (5 of 5 contexts failed; free start 3 of 5 succeeded); pick-and-
 place from home succeeded in 5 of 5, free in 2 of 5 (8 demonstrator demos, seed 0)."""
+
+
+def with_patch(context: Context, fraction: tuple[float, float, float, float] = (0.4, 0.35, 0.6, 0.65),
+               thickness: float = 0.03) -> Context:
+    """The whiteboard ``context`` with a forbidden patch (thesis fig 6.17): a rectangle given as
+    fractions (x0, y0, x1, y1) of the board, covered by a box obstacle ``thickness`` m deep in front
+    of the board and half a sponge larger on every side, so the gripper tip (the sponge's face)
+    cannot touch the patch without entering it."""
+    if context.task != "whiteboard":
+        raise ConfigError(f"with_patch: expected a whiteboard context, got {context.task!r}")
+    w, h = context.board_size
+    x0, y0, x1, y1 = fraction[0] * w, fraction[1] * h, fraction[2] * w, fraction[3] * h
+    quat = context.orientation("board")
+    half = np.array([(x1 - x0) / 2 + SPONGE_SIZE[0] / 2, (y1 - y0) / 2 + SPONGE_SIZE[1] / 2, thickness / 2])
+    centre = context.position("board") + Rotation.from_quat(quat).apply([(x0 + x1) / 2, (y0 + y1) / 2, -thickness / 2])
+    return context.with_obstacles([Box(center=centre, half_extents=half, orientation=quat)], "patch",
+                                  patch=(x0, y0, x1, y1))
 
 
 def board_rotation(yaw: float = 0.0) -> Rotation:

@@ -8,7 +8,8 @@
 - whiteboard (§6.3): the union of the sponge's footprints (a rectangle of SPONGE_SIZE centred at
   the gripper tip, wherever the tip is within 2 cm of the board's plane) covers ≥ 90 % of the
   board, rasterised in 5 mm cells; with a forbidden patch (fig 6.17) at most 5 % of the patch is
-  wiped and the 90 % is counted over the rest of the board; no obstacle touched.
+  wiped and the 90 % is counted over the rest of the board less a band of half the sponge's size
+  around the patch (wiping there would wipe the patch); no obstacle touched.
 """
 
 from __future__ import annotations
@@ -148,10 +149,15 @@ def whiteboard_success(ex) -> Outcome:
     ny, nx = grid.shape
     xs, ys = (np.arange(nx) + 0.5) * cell, (np.arange(ny) + 0.5) * cell
     in_patch = np.zeros_like(grid)
+    free = np.ones_like(grid)
     if c.patch is not None:
         x0, y0, x1, y1 = c.patch
         in_patch = ((ys[:, None] >= y0) & (ys[:, None] <= y1)) & ((xs[None, :] >= x0) & (xs[None, :] <= x1))
-    free = ~in_patch
+        # a sponge touching the board outside the patch still overlaps it within half its size: that
+        # band cannot be wiped without wiping the patch, so coverage counts the rest
+        hx, hy = SPONGE_SIZE / 2
+        near = ((ys[:, None] >= y0 - hy) & (ys[:, None] <= y1 + hy)) & ((xs[None, :] >= x0 - hx) & (xs[None, :] <= x1 + hx))
+        free = ~near
     coverage = float(grid[free].mean()) if free.any() else 0.0
     patch_wiped = float(grid[in_patch].mean()) if in_patch.any() else None
     m = {"coverage": coverage, "patch_wiped": patch_wiped, "touching_fraction": float(touching.mean()),
