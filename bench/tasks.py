@@ -1,0 +1,129 @@
+"""``dbnimit bench tasks``: the three thesis tasks on the simulated Zora over random new contexts.
+
+Per task one skill is learned from the HAL demonstrator (ground truth by default, ``--perceived``
+for rendered + perceived demonstrations), then reproduced by ``--method`` and executed in
+PyBullet in ``--contexts`` random contexts not seen in the demonstrations, with the task's success
+measured in the simulator (:mod:`dbnimit.execution.success`). Variants: pick-and-place around the
+column (fig 6.7) and through the U-shape (fig 6.10), the whiteboard with a forbidden patch
+(fig 6.17). Finally pick-and-place reproduced on HAL with and without joint constraints
+(figs 6.4/6.5): the joint-space deviation from the demonstrations' mean. Prints a Markdown table.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+NAME = "tasks"
+HELP = "Success rates of the three thesis tasks on Zora over random new contexts (and HAL joint constraints)."
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--contexts", type=int, default=20, help="random contexts per variant (default: %(default)s)")
+    parser.add_argument("--method", default="batch", help="inference method (default: %(default)s)")
+    parser.add_argument("--seed", type=int, default=0, help="seed of demonstrations and contexts (default: %(default)s)")
+    parser.add_argument("--perceived", action="store_true", help="learn from rendered + perceived demonstrations")
+    parser.add_argument("--only", default=None, help="comma-separated variants to run (e.g. pick_and_place,whiteboard)")
+
+
+def _skill(task_name: str, seed: int, perceived: bool):
+    from dbnimit import pipeline
+    from dbnimit.task import Task
+    from dbnimit import tasks
+
+    runs = pipeline.demonstrate_stage(task_name, pipeline.DEFAULT_DEMOS[task_name], seed, progress=False)
+    if perceived:
+        pipeline.render_stage(runs, progress=False)
+        demos, _ = pipeline.perceive_stage(runs, progress=False)
+    else:
+        demos = [r.truth for r in runs]
+    task = Task.load(tasks.path(task_name))
+    aligned = pipeline.align_stage(task, pipeline.prepare_stage(task_name, demos), progress=False)
+    return pipeline.learn_stage(task, aligned, progress=False)
+
+
+def _variants(contexts: list, name: str):
+    """(label, context) pairs of a task's variants over the drawn contexts."""
+    from dbnimit.execution.contexts import OBJECT_HALF, with_patch
+    from dbnimit.scenes import column_obstacles, u_shape_obstacles
+
+    out = [(name, c) for c in contexts]
+    if name == "pick_and_place":
+        for c in contexts:
+            pick, place = c.position("object"), c.position("target") + [0, 0, OBJECT_HALF[2]]
+            out.append(("pick_and_place + column (9 cm off the path)",
+                        c.with_obstacles(column_obstacles(pick, place, offset=0.09), "column")))
+            out.append(("pick_and_place + column (6 cm, scenes.py)",
+                        c.with_obstacles(column_obstacles(pick, place), "column6")))
+            out.append(("pick_and_place + U-shape", c.with_obstacles(u_shape_obstacles(pick, place, 0.15), "ushape")))
+    if name == "whiteboard":
+        out += [("whiteboard + forbidden patch", with_patch(c)) for c in contexts]
+    return out
+
+
+def _hal_joint_study(seed: int) -> list[str]:
+    """Pick-and-place reproduced on HAL with and without joint constraints (thesis figs 6.4/6.5)."""
+    from dataclasses import replace
+
+    from dbnimit import pipeline
+    from dbnimit.reproduce import reproduce
+    from dbnimit.scene import Scene
+    from dbnimit.task import Task
+    from dbnimit import tasks
+    from dbnimit.demonstrator import default_context
+
+    runs = pipeline.demonstrate_stage("pick_and_place", 8, seed, progress=False)
+    demos = [r.truth for r in runs]          # HAL's own hand: no retargeting
+    base = Task.load(tasks.path("pick_and_place"))
+    nominal = default_context("pick_and_place")
+    scene = Scene(objects={"object": nominal["object_start"], "target": nominal["target"]})
+    rows = []
+    for joints in (True, False):
+        task = replace(base, robot="hal", joint_constraints=joints)
+        skill = pipeline.learn_stage(task, pipeline.align_stage(task, demos, progress=False), progress=False)
+        mean_q = np.mean(np.stack([d.resample(d.t[0] + skill.time * d.duration).joints for d in demos]), axis=0)
+        plan = reproduce(skill, scene, method="batch")
+        dev = np.degrees(np.sqrt(np.mean(((plan.q - mean_q + np.pi) % (2 * np.pi) - np.pi) ** 2, axis=0)))
+        rows.append(f"| HAL, joint constraints {'on' if joints else 'off'} | {np.mean(dev):.1f} | "
+                    f"{' / '.join(f'{v:.0f}' for v in dev)} | {plan.success['constraints_met']} |")
+    return rows
+
+
+def run(args: argparse.Namespace) -> int:
+    from dbnimit.execution import evaluate, execute, sample_contexts
+    from dbnimit.reproduce import reproduce
+
+    only = None if args.only is None else set(args.only.split(","))
+    lines = [f"Contexts per variant: {args.contexts} (seed {args.seed}), method {args.method}, demonstrations: "
+             f"{'rendered + perceived' if args.perceived else 'ground truth'} (HAL demonstrator).", "",
+             "| variant | success | rate | median metric | plan collision-free | sim seconds per run |",
+             "|---|---|---|---|---|---|"]
+    key = {"pick_and_place": "place_error_m", "pouring": "min_mouth_radial_m_while_tilted", "whiteboard": "coverage"}
+    for name in ("pick_and_place", "pouring", "whiteboard"):
+        if only and name not in only:
+            continue
+        skill = _skill(name, args.seed, args.perceived)
+        results: dict[str, list] = {}
+        for label, context in _variants(sample_contexts(name, args.contexts, seed=args.seed + 100), name):
+            plan = reproduce(skill, context.scene(), method=args.method)
+            if skill.grasp is not None:
+                plan.extras["grasp"] = skill.grasp
+            started = time.perf_counter()
+            outcome = evaluate(execute(plan, context))
+            results.setdefault(label, []).append((outcome, plan.success["collision_free"], time.perf_counter() - started))
+        for label, rows in results.items():
+            ok = sum(o.success for o, _, _ in rows)
+            values = [o.metrics.get(key[name]) for o, _, _ in rows if o.metrics.get(key[name]) is not None]
+            metric = f"{key[name]} {np.median(values):.3f}" if values else "—"
+            free = sum(c for _, c, _ in rows)
+            lines.append(f"| {label} | {ok}/{len(rows)} | {ok / len(rows):.0%} | {metric} | {free}/{len(rows)} | "
+                         f"{np.median([s for _, _, s in rows]):.1f} |")
+            print(lines[-1], flush=True)
+    if not only or "hal" in only:
+        lines += ["", "| reproduction | joint RMS deviation from the demos' mean (deg) | per joint | constraints met |",
+                  "|---|---|---|---|"]
+        lines += _hal_joint_study(args.seed)
+    print("\n".join(lines))
+    return 0
