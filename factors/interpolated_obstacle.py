@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 from ._terms import PairContext, PairTerm, SparseRows
-from .obstacle import hinge_rows
+from .obstacle import ObstacleArrays, hinge_rows
 
 NAME = "interpolated_obstacle"
 DESCRIPTION = "obstacle hinge at configurations interpolated between consecutive slices (no tunnelling)"
@@ -34,11 +34,12 @@ def build(problem) -> list:
     radii = problem.kin.sphere_radii
     S, O = len(radii), len(obstacles)
     taus = fractions(m)
+    arrays = ObstacleArrays(obstacles)
 
     def evaluate(pctx: PairContext):
         rs, Jas, Jbs = [], [], []
         for tau in taus:
-            r, J = hinge_rows(pctx.at(tau), obstacles, radii, eps, sigma)
+            r, J = hinge_rows(pctx.at(tau), arrays, radii, eps, sigma)
             rs.append(r)
             if J is not None:
                 Jas.append(J.scaled(1.0 - tau) if isinstance(J, SparseRows) else (1.0 - tau) * J)

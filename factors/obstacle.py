@@ -43,31 +43,51 @@ def signed_distance(obstacle, points: np.ndarray) -> tuple[np.ndarray, np.ndarra
     return sd, grad_local @ R.T
 
 
-def distances(obstacles: list, points: np.ndarray) -> tuple[np.ndarray, callable]:
-    """Signed distances (..., O) of ``points`` (..., D) to every obstacle, and ``gradient(mask) -> (P, O, D)``
-    giving ∇sd at the points selected by a boolean ``mask`` (...,) only. Sphere obstacles are handled in
-    one vectorised pass (the common case), boxes one by one."""
-    O = len(obstacles)
-    sd = np.empty(points.shape[:-1] + (O,))
-    spheres = [j for j, o in enumerate(obstacles) if o.kind == "sphere"]
-    boxes = [j for j, o in enumerate(obstacles) if o.kind != "sphere"]
+class ObstacleArrays:
+    """The obstacles of a problem as arrays, prepared once per factor build (sphere centres, radii, |c|²)."""
+
+    def __init__(self, obstacles: list) -> None:
+        self.obstacles = list(obstacles)
+        self.spheres = [j for j, o in enumerate(self.obstacles) if o.kind == "sphere"]
+        self.boxes = [j for j, o in enumerate(self.obstacles) if o.kind != "sphere"]
+        self.only_spheres = not self.boxes
+        if self.spheres:
+            self.centers = np.stack([self.obstacles[j].center for j in self.spheres])
+            self.centers_T2 = -2.0 * self.centers.T
+            self.radii = np.array([self.obstacles[j].radius for j in self.spheres])
+            self.center_sq = np.sum(self.centers**2, axis=1)
+
+
+def distances(obstacles, points: np.ndarray) -> tuple[np.ndarray, callable]:
+    """Signed distances (..., O) of ``points`` (..., D) to every obstacle (a list or :class:`ObstacleArrays`),
+    and ``gradient(mask) -> (P, O, D)`` giving ∇sd at the points selected by a boolean ``mask`` (...,)
+    only. Sphere obstacles are handled in one vectorised pass (the common case), boxes one by one."""
+    arr = obstacles if isinstance(obstacles, ObstacleArrays) else ObstacleArrays(obstacles)
+    O = len(arr.obstacles)
     box_grads = {}
-    if spheres:
-        centers = np.stack([obstacles[j].center for j in spheres])
-        radii = np.array([obstacles[j].radius for j in spheres])
+    if arr.spheres:
         # |p − c|² = |p|² − 2 p·c + |c|² as one matrix product (no (..., Os, D) temporary)
-        sq = np.einsum("...i,...i->...", points, points)[..., None] - 2.0 * (points @ centers.T) + np.sum(centers**2, 1)
-        sd[..., spheres] = np.sqrt(np.maximum(sq, 0.0)) - radii
-    for j in boxes:
-        sd[..., j], box_grads[j] = signed_distance(obstacles[j], points)
+        sq = np.einsum("...i,...i->...", points, points)[..., None] + points @ arr.centers_T2 + arr.center_sq
+        sphere_sd = np.sqrt(np.maximum(sq, 0.0)) - arr.radii
+    if arr.only_spheres:
+        sd = sphere_sd
+    else:
+        sd = np.empty(points.shape[:-1] + (O,))
+        if arr.spheres:
+            sd[..., arr.spheres] = sphere_sd
+        for j in arr.boxes:
+            sd[..., j], box_grads[j] = signed_distance(arr.obstacles[j], points)
 
     def gradient(mask: np.ndarray) -> np.ndarray:
         out = np.empty((int(np.count_nonzero(mask)), O, points.shape[-1]))
-        if spheres:
-            dm = points[mask][:, None, :] - centers  # (P, Os, D)
-            nm = np.linalg.norm(dm, axis=-1, keepdims=True)
-            out[:, spheres] = np.where(nm > 1e-12, dm / np.where(nm > 1e-12, nm, 1.0), 0.0)
-        for j in boxes:
+        if arr.spheres:
+            dm = points[mask][:, None, :] - arr.centers  # (P, Os, D)
+            nm = np.sqrt(np.einsum("pod,pod->po", dm, dm))[..., None]
+            g = np.where(nm > 1e-12, dm / np.where(nm > 1e-12, nm, 1.0), 0.0)
+            if arr.only_spheres:
+                return g
+            out[:, arr.spheres] = g
+        for j in arr.boxes:
             out[:, j] = box_grads[j][mask]
         return out
 
@@ -79,23 +99,27 @@ def clearance(problem, centers: np.ndarray) -> np.ndarray:
     return distances(problem.obstacles, centers)[0] - problem.kin.sphere_radii[:, None]
 
 
-def hinge_rows(ctx: SliceContext, obstacles: list, radii: np.ndarray, eps: float, sigma: float
+def hinge_rows(ctx: SliceContext, obstacles, radii: np.ndarray, eps: float, sigma: float
                ) -> tuple[np.ndarray, np.ndarray]:
-    """Hinge rows (K, S·O) (row s·O + o) and Jacobian (K, S·O, n) at the context's configurations.
+    """Hinge rows (K, S·O) (row s·O + o) and Jacobian (K, S·O, n) at the context's configurations
+    (``obstacles``: a list or :class:`ObstacleArrays`).
 
     Broad phase: sphere centres of every configuration come from one batched FK; distance gradients
     and sphere Jacobians are formed only for (configuration, sphere) pairs within ε of some obstacle.
     """
     centers = ctx.centers
     K, S = centers.shape[:2]
-    O, n = len(obstacles), ctx.Q.shape[1]
+    O = len(obstacles.obstacles) if isinstance(obstacles, ObstacleArrays) else len(obstacles)
+    n = ctx.Q.shape[1]
     sd, gradient = distances(obstacles, centers)
     d = sd - radii[:, None]
     active = d < eps
     r = np.where(active, (eps - d) * (1.0 / sigma), 0.0)
     if not ctx.jacobians:
         return r.reshape(K, S * O), None
-    near = active.any(axis=2)
+    near = active[..., 0].copy()
+    for j in range(1, O):  # any() over a short last axis is a slow reduction; O is small
+        near |= active[..., j]
     rows, spheres = np.nonzero(near)
     Jd = np.zeros((0, O, n))
     if len(rows):
@@ -119,8 +143,10 @@ def build(problem) -> list:
     radii = problem.kin.sphere_radii
     S, O = len(radii), len(obstacles)
 
+    arrays = ObstacleArrays(obstacles)
+
     def evaluate(ctx: SliceContext):
-        return hinge_rows(ctx, obstacles, radii, eps, sigma)
+        return hinge_rows(ctx, arrays, radii, eps, sigma)
 
     groups = {f"obstacle:{o.label}": slice(j, S * O, O) for j, o in enumerate(obstacles)}
     return [SliceTerm(NAME, S * O, evaluate, groups, needs_spheres=True)]
