@@ -8,7 +8,6 @@ position, FK is the identity (thesis §5.1.2 with x_E = q).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from functools import partial
 from typing import Callable
 
@@ -17,20 +16,41 @@ import numpy as np
 __all__ = ["KinState", "ChainKinematics", "PointKinematics", "make_kinematics"]
 
 
-@dataclass
 class KinState:
     """Kinematic quantities of K configurations (one per evaluated slice).
 
-    Sphere Jacobians are formed on demand, only for the (configuration, sphere) pairs asked for
-    (:meth:`sphere_jacobians`): obstacle factors need them only for spheres near an obstacle.
+    The tip Jacobian (``Jp``, ``Jw``) is formed when first read, and sphere Jacobians only for the
+    (configuration, sphere) pairs asked for (:meth:`sphere_jacobians`): configurations evaluated
+    for obstacle rows only (interpolated ones) need neither, and obstacle factors need sphere
+    Jacobians only for spheres near an obstacle.
     """
 
-    p: np.ndarray  # (K, D) effector position
-    R: np.ndarray | None  # (K, 3, 3) effector rotation (None in point mode)
-    Jp: np.ndarray  # (K, D, n) d p / d q
-    Jw: np.ndarray | None  # (K, 3, n) angular Jacobian (world frame)
-    centers: np.ndarray | None = None  # (K, S, D) collision-sphere centres
-    _jacobian_of: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None
+    def __init__(self, p: np.ndarray, R: np.ndarray | None, Jp: np.ndarray | None = None, Jw: np.ndarray | None = None,
+                 centers: np.ndarray | None = None, jacobian_of: Callable | None = None,
+                 tip_jacobian: Callable[[], np.ndarray] | None = None) -> None:
+        self.p = p  # (K, D) effector position
+        self.R = R  # (K, 3, 3) effector rotation (None in point mode)
+        self._Jp, self._Jw = Jp, Jw
+        self.centers = centers  # (K, S, D) collision-sphere centres
+        self._jacobian_of = jacobian_of
+        self._tip_jacobian = tip_jacobian
+
+    def _jacobian(self) -> None:
+        if self._Jp is None and self._tip_jacobian is not None:
+            J = self._tip_jacobian()
+            self._Jp, self._Jw = J[:, :3, :], J[:, 3:, :]
+
+    @property
+    def Jp(self) -> np.ndarray:
+        """(K, D, n) d p / d q."""
+        self._jacobian()
+        return self._Jp
+
+    @property
+    def Jw(self) -> np.ndarray | None:
+        """(K, 3, n) angular Jacobian (world frame); None in point mode."""
+        self._jacobian()
+        return self._Jw
 
     def sphere_jacobians(self, rows: np.ndarray, spheres: np.ndarray) -> np.ndarray:
         """d centre / d q (P, D, n) of sphere ``spheres[i]`` at configuration ``rows[i]``."""
@@ -39,13 +59,21 @@ class KinState:
         return self._jacobian_of(np.asarray(rows, dtype=int), np.asarray(spheres, dtype=int))
 
     def take(self, start: int, stop: int) -> "KinState":
-        """The state of configurations start … stop−1 (views; sphere Jacobians re-indexed)."""
+        """The state of configurations start … stop−1 (views; Jacobians still formed on demand)."""
         sl = slice(start, stop)
         of = self._jacobian_of
+
+        def cut(a):
+            return None if a is None else a[sl]
+
+        tip = None
+        if self._Jp is None and self._tip_jacobian is not None:
+            parent = self._tip_jacobian
+            tip = lambda: parent()[sl]  # noqa: E731
         return KinState(
-            p=self.p[sl], R=None if self.R is None else self.R[sl], Jp=self.Jp[sl],
-            Jw=None if self.Jw is None else self.Jw[sl], centers=None if self.centers is None else self.centers[sl],
-            _jacobian_of=None if of is None else (lambda rows, spheres: of(np.asarray(rows) + start, spheres)),
+            p=self.p[sl], R=cut(self.R), Jp=cut(self._Jp), Jw=cut(self._Jw), centers=cut(self.centers),
+            jacobian_of=None if of is None else (lambda rows, spheres: of(np.asarray(rows) + start, spheres)),
+            tip_jacobian=tip,
         )
 
 
@@ -98,8 +126,8 @@ class ChainKinematics:
         Q = np.asarray(Q, dtype=float)
         if self._one_pass:
             st = self.chain.state(Q)
-            T, J = st.tip, st.jacobian
-            state = KinState(p=T[:, :3, 3], R=T[:, :3, :3], Jp=J[:, :3, :], Jw=J[:, 3:, :])
+            T = st.tip
+            state = KinState(p=T[:, :3, 3], R=T[:, :3, :3], tip_jacobian=lambda: st.jacobian)
             if spheres:
                 state.centers = st.sphere_centers
                 state._jacobian_of = partial(_cross_jacobians, st.joint_origins, st.joint_axes, st.sphere_centers,

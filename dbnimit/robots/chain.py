@@ -41,20 +41,35 @@ class _LinkAnchor:
     frame_T_link: np.ndarray
 
 
-@dataclass(frozen=True)
 class ChainState:
     """Everything one FK pass gives for a batch of T configurations (see :meth:`Chain.state`).
 
-    ``joint_origins``/``joint_axes`` (T, n, 3) are the world origin and axis of every actuated
-    joint: with them the Jacobian of any point moved by the first k joints is a cross product
-    (thesis §3.6), so callers can form sphere Jacobians only for the spheres they need.
+    ``tip`` (T, 4, 4) world_T_tip; ``sphere_centers`` (T, S, 3); ``joint_origins``/``joint_axes``
+    (T, n, 3), the world origin and axis of every actuated joint: with them the Jacobian of any
+    point moved by the first k joints is a cross product (thesis §3.6), so callers can form sphere
+    Jacobians only for the spheres they need. ``jacobian`` (T, 6, n), the tip's geometric
+    Jacobian, is computed when first read.
     """
 
-    tip: np.ndarray  # (T, 4, 4) world_T_tip
-    jacobian: np.ndarray  # (T, 6, n) geometric Jacobian of the tip
-    sphere_centers: np.ndarray  # (T, S, 3)
-    joint_origins: np.ndarray  # (T, n, 3)
-    joint_axes: np.ndarray  # (T, n, 3)
+    def __init__(self, tip: np.ndarray, sphere_centers: np.ndarray, joint_origins: np.ndarray,
+                 joint_axes: np.ndarray, tip_joints: int, prismatic: np.ndarray) -> None:
+        self.tip, self.sphere_centers = tip, sphere_centers
+        self.joint_origins, self.joint_axes = joint_origins, joint_axes
+        self._tip_joints, self._prismatic = tip_joints, prismatic
+        self._jacobian: np.ndarray | None = None
+
+    @property
+    def jacobian(self) -> np.ndarray:
+        """(T, 6, n) geometric Jacobian of the tip: revolute [z × (p − o); z], prismatic [z; 0]."""
+        if self._jacobian is None:
+            axes, n = self.joint_axes, self.joint_axes.shape[1]
+            moving = (np.arange(n) < self._tip_joints)[None, :, None]
+            pri = self._prismatic[None, :, None]
+            lin = np.where(pri, axes, _cross(axes, self.tip[:, None, :3, 3] - self.joint_origins))
+            ang = np.where(pri, 0.0, axes)
+            self._jacobian = np.swapaxes(np.concatenate([np.where(moving, lin, 0.0), np.where(moving, ang, 0.0)],
+                                                        axis=2), 1, 2)
+        return self._jacobian
 
 
 class Chain:
@@ -261,10 +276,6 @@ class Chain:
         tip = after[:, anchor.joints] @ anchor.frame_T_link
         origins = joint[:, :, :3, 3]
         axes = np.sum(joint[:, :, :3, :3] * self.axes[None, :, None, :], axis=-1)  # (T, n, 3) = R_j a_j
-        moving = (np.arange(self.n) < anchor.joints)[None, :, None]
-        lin = np.where(self._prismatic[None, :, None], axes, _cross(axes, tip[:, None, :3, 3] - origins))
-        ang = np.where(self._prismatic[None, :, None], 0.0, axes)
-        J = np.swapaxes(np.concatenate([np.where(moving, lin, 0.0), np.where(moving, ang, 0.0)], axis=2), 1, 2)
         if len(self.collision_spheres):
             # every frame times every local centre in one product, then each sphere's own frame picked
             T, frames = batch.shape[0], after.shape[1]
@@ -273,7 +284,7 @@ class Chain:
             centers = every[:, rows, np.arange(len(rows))[:, None]]  # (T, S, 3)
         else:
             centers = np.zeros((batch.shape[0], 0, 3))
-        return ChainState(tip, J, centers, origins, axes)
+        return ChainState(tip, centers, origins, axes, anchor.joints, self._prismatic)
 
     def __repr__(self) -> str:
         return f"Chain({self.name!r}, n={self.n}, {self.base_link!r} -> {self.tip_link!r})"
