@@ -166,6 +166,7 @@ class PipelineResult:
     perception: dict[str, float] | None
     source: str
     files: dict[str, str] = field(default_factory=dict)
+    truth_outcome: Any = None   # the same reproduction learned from the ground truth (rendered runs only)
 
     @property
     def seconds_total(self) -> float:
@@ -176,12 +177,14 @@ class PipelineResult:
 def run(task_name: str = "pick_and_place", method: str = "batch", n_demos: int | None = None, seed: int = 0,
         render: bool = True, synthetic: bool = False, demos_from: str | Path | None = None,
         context=None, video: bool = True, progress: bool = True, fps: float = 5.0,
-        resolution: tuple[int, int] | None = None) -> PipelineResult:
+        resolution: tuple[int, int] | None = None, compare_truth: bool = True) -> PipelineResult:
     """Run the chain for ``task_name`` and return what every stage produced, with its seconds.
 
     Demonstrations come from the HAL demonstrator (rendered and perceived unless ``render=False``),
     from a folder (``demos_from``) or from :mod:`dbnimit.execution.synthetic` (``synthetic=True``);
     the reproduction is in ``context`` (default: the task's :func:`default_context`) with ``method``.
+    With rendered demonstrations and ``compare_truth``, the same skill is also learned from their
+    ground truth and executed (untimed, ``truth_outcome``): what perception costs the task.
     """
     from .execution import default_context
     from .task import Task
@@ -232,9 +235,13 @@ def run(task_name: str = "pick_and_place", method: str = "batch", n_demos: int |
         plan = reproduce_stage(skill, context, method, progress)
     with timer.stage("simulate"):
         execution, outcome = simulate_stage(plan, context, video, progress)
+    truth_outcome = None
+    if runs and render and compare_truth:
+        truth_skill = learn_stage(task, align_stage(task, prepare_stage(task_name, [r.truth for r in runs]), False), False)
+        _, truth_outcome = simulate_stage(reproduce_stage(truth_skill, context, method, False), context, False, False)
     return PipelineResult(task_name=task_name, method=method, context=context, runs=runs, demos=demos, skill=skill,
                           plan=plan, execution=execution, outcome=outcome, stages=dict(timer.seconds),
-                          perception=perception, source=source)
+                          perception=perception, source=source, truth_outcome=truth_outcome)
 
 
 def _plot_trajectory(result: PipelineResult, path: Path) -> Path:
@@ -294,6 +301,9 @@ def summary(result: PipelineResult) -> dict[str, Any]:
         "plan": {"nll": float(result.plan.nll), "success": result.plan.success,
                  "solve_seconds": float(result.plan.seconds), "time_scale": float(result.plan.time_scale),
                  "min_clearance_m": number(result.plan.min_clearance)},
+        "ground_truth": None if result.truth_outcome is None else {
+            "success": bool(result.truth_outcome.success),
+            "metrics": {k: v for k, v in result.truth_outcome.metrics.items() if k != "grasp_events"}},
         "context": result.context.to_dict(),
         "files": result.files,
     }

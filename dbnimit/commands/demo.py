@@ -47,6 +47,8 @@ def _print_summary(s: dict) -> None:
               f"joints {p['joint_error_deg_median']:.1f} deg (medians)")
     shown = {k: v for k, v in s["metrics"].items() if isinstance(v, (int, float, bool)) and not isinstance(v, list)}
     print("  measured: " + ", ".join(f"{k}={v:.3g}" if isinstance(v, float) else f"{k}={v}" for k, v in shown.items()))
+    if s.get("ground_truth") is not None:
+        print(f"  learned from the ground truth instead (not timed): {'SUCCESS' if s['ground_truth']['success'] else 'FAILED'}")
 
 
 def run(args: argparse.Namespace) -> int:
