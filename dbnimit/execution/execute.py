@@ -55,12 +55,13 @@ class Execution:
         return bool(tries) and all(e["ok"] for e in tries)
 
 
-def default_camera(task: str, width: int = 240, height: int = 180):
-    """A camera looking at the task's workspace from the front-left (for GIFs)."""
+def default_camera(task: str, width: int = 320, height: int = 240):
+    """A camera looking at the task's workspace from beside the table (for GIFs)."""
     from ..sim import Camera
 
-    target = [0.55, 0.0, 0.95] if task == "whiteboard" else [0.5, 0.0, 0.85]
-    return Camera.look_at(eye=[1.55, 0.95, 1.55], target=target, width=width, height=height, fov=50.0)
+    if task == "whiteboard":
+        return Camera.look_at(eye=[0.35, -1.0, 1.45], target=[0.5, 0.0, 1.0], width=width, height=height, fov=50.0)
+    return Camera.look_at(eye=[1.2, -0.85, 1.5], target=[0.4, 0.0, 0.95], width=width, height=height, fov=50.0)
 
 
 def build_world(world, context: Context) -> dict[str, str]:
