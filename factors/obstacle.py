@@ -67,8 +67,9 @@ def distances(obstacles, points: np.ndarray) -> tuple[np.ndarray, callable]:
     box_grads = {}
     if arr.spheres:
         # |p − c|² = |p|² − 2 p·c + |c|² as one matrix product (no (..., Os, D) temporary)
-        sq = np.einsum("...i,...i->...", points, points)[..., None] + points @ arr.centers_T2 + arr.center_sq
-        sphere_sd = np.sqrt(np.maximum(sq, 0.0)) - arr.radii
+        flat = points.reshape(-1, points.shape[-1])  # one 2-D product (a batched one is ~10× slower here)
+        sq = np.einsum("ij,ij->i", flat, flat)[:, None] + flat @ arr.centers_T2 + arr.center_sq
+        sphere_sd = (np.sqrt(np.maximum(sq, 0.0)) - arr.radii).reshape(points.shape[:-1] + (len(arr.spheres),))
     if arr.only_spheres:
         sd = sphere_sd
     else:
