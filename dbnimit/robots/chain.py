@@ -262,10 +262,7 @@ class Chain:
     @property
     def sphere_joint_counts(self) -> np.ndarray:
         """(S,) how many leading joints move each collision sphere (its Jacobian columns beyond are zero)."""
-        counts = np.zeros(len(self.collision_spheres), dtype=int)
-        for k, idx in self._sphere_groups.items():
-            counts[idx] = k
-        return counts
+        return self._sphere_anchor_joint.copy()
 
     def state(self, q: np.ndarray) -> ChainState:
         """Tip pose, tip Jacobian, sphere centres and joint axes/origins of a batch (T, n) from ONE
