@@ -30,7 +30,7 @@ SMALL = dict(L=12)
 def test_vectorised_lm_reaches_the_gtsam_lm_optimum(kw):
     p = straight_skill_problem(**SMALL, **kw)
     init = fused_seed(p)
-    mine = BatchSolver(p.settings.with_(tolerance=1e-15)).solve(p, init)
+    mine = BatchSolver(p.settings.with_(tolerance=1e-15, absolute_tolerance=0.0)).solve(p, init)
     theirs, _, build = solve_gtsam(p, init)
     assert mine.converged
     assert_allclose(mine.q, theirs, atol=1e-6)
@@ -287,8 +287,8 @@ def test_linearization_gradient_is_the_nll_gradient_with_pair_terms():
 
 def test_geodesic_acceleration_reaches_the_same_optimum():
     p = _obstacle_problem(L=12)
-    plain = BatchSolver(p.settings.with_(tolerance=1e-12)).solve(p)
-    geodesic = BatchSolver(p.settings.with_(tolerance=1e-12, geodesic_acceleration=True)).solve(p)
+    plain = BatchSolver(p.settings.with_(tolerance=1e-12, absolute_tolerance=0.0)).solve(p)
+    geodesic = BatchSolver(p.settings.with_(tolerance=1e-12, absolute_tolerance=0.0, geodesic_acceleration=True)).solve(p)
     assert plain.converged and geodesic.converged
     assert_allclose(geodesic.nll, plain.nll, rtol=1e-6)
     assert_allclose(geodesic.q, plain.q, atol=1e-3)
@@ -344,3 +344,11 @@ def test_isam2_on_zora_column_scene_is_collision_free_and_near_the_batch_optimum
     assert collision_free(problem, Q) and constraints_met(problem, Q)
     # measured: another local optimum 8 % above the batch one (docs/inference.md, Performance)
     assert nll(problem, Q) <= 1.1 * batch.nll
+
+
+def test_absolute_nll_tolerance_stops_earlier_within_a_hundredth_of_a_nat():
+    p = _obstacle_problem(L=16)
+    strict = BatchSolver(p.settings.with_(tolerance=1e-12, absolute_tolerance=0.0)).solve(p)
+    early = BatchSolver(p.settings.with_(tolerance=1e-12, absolute_tolerance=1e-3)).solve(p)
+    assert early.iterations < strict.iterations
+    assert strict.nll <= early.nll <= strict.nll + 1e-2

@@ -186,11 +186,12 @@ class BatchSolver:
             new = linearize(problem, Q_new)
             rho = (lin.cost - new.cost) / predicted if predicted > 0 else -1.0
             if rho > 0:
-                decrease = (lin.cost - new.cost) / max(lin.cost, 1e-300)
+                gain = lin.cost - new.cost
+                decrease = gain / max(lin.cost, 1e-300)
                 Q, lin = Q_new, new
                 mu *= max(1.0 / 3.0, 1.0 - (2.0 * min(rho, 1.0) - 1.0) ** 3)
                 nu = 2.0
-                if decrease < s.tolerance or np.max(np.abs(step)) < 1e-10:
+                if decrease < s.tolerance or gain < s.absolute_tolerance or np.max(np.abs(step)) < 1e-10:
                     converged = True
                     break
             else:

@@ -46,6 +46,9 @@ class InferenceSettings:
         Only slices where the constraint is this tight (m; rad for rotation rows) are checked.
     max_iterations, tolerance, lambda_initial
         Levenberg–Marquardt: iteration cap, relative cost decrease to stop at, initial damping.
+    absolute_tolerance
+        LM also stops when an accepted step lowers the NLL by less than this many nats (a
+        likelihood ratio of e^0.001 ≈ 1.001 by default: differences below it do not matter).
     geodesic_acceleration, geodesic_step, geodesic_ratio
         LM's second-order correction (Transtrum & Sethna 2012): on/off, the finite-difference
         step h of the second directional derivative, and the largest ‖a‖/‖v‖ accepted.
@@ -75,6 +78,7 @@ class InferenceSettings:
     max_iterations: int = 100
     tolerance: float = 1e-6
     lambda_initial: float = 1e-5
+    absolute_tolerance: float = 1e-3
     geodesic_acceleration: bool = False
     geodesic_step: float = 0.1
     geodesic_ratio: float = 1.5
