@@ -104,7 +104,7 @@ def reproduce_trajectory(skill: Skill, scene: Scene, method: str, velocity_sigma
     """The reproduced effector trajectory (L, dim): fused mean, or the batch MAP with smoothness σ_v."""
     if method == "fusion":
         return fuse(skill, scene).mean
-    from ..reproduce import reproduce
+    from ..reproduction import reproduce
 
     settings = None if velocity_sigma is None else {"velocity_sigma": float(velocity_sigma)}
     return np.asarray(reproduce(skill, scene, method="batch", settings=settings).effector)

@@ -68,7 +68,7 @@ def _hal_joint_study(seed: int) -> list[str]:
     from dataclasses import replace
 
     from dbnimit import pipeline
-    from dbnimit.reproduce import reproduce
+    from dbnimit.reproduction import reproduce
     from dbnimit.scene import Scene
     from dbnimit.task import Task
     from dbnimit import tasks
@@ -93,7 +93,7 @@ def _hal_joint_study(seed: int) -> list[str]:
 
 def run(args: argparse.Namespace) -> int:
     from dbnimit.execution import evaluate, execute, sample_contexts
-    from dbnimit.reproduce import reproduce
+    from dbnimit.reproduction import reproduce
 
     only = None if args.only is None else set(args.only.split(","))
     lines = [f"Contexts per variant: {args.contexts} (seed {args.seed}), method {args.method}, demonstrations: "

@@ -33,8 +33,8 @@ _LAZY: dict[str, str] = {
     "Scene": "dbnimit.scene",
     "Sphere": "dbnimit.scene",
     "Box": "dbnimit.scene",
-    "reproduce": "dbnimit.reproduce",
-    "Plan": "dbnimit.reproduce",
+    "reproduce": "dbnimit.reproduction",
+    "Plan": "dbnimit.reproduction",
 }
 
 __all__ = sorted(

@@ -128,7 +128,7 @@ def learn_stage(task, aligned: list, progress: bool = True):
 
 def reproduce_stage(skill, context, method: str = "batch", progress: bool = True):
     """The Plan in ``context``'s scene on Zora, carrying the learned grasp in ``plan.extras["grasp"]``."""
-    from .reproduce import reproduce
+    from .reproduction import reproduce
 
     for _ in _bar(range(1), "reproduce", progress):
         plan = reproduce(skill, context.scene(), method=method)

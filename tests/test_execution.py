@@ -17,7 +17,7 @@ from dbnimit.execution.retarget import add_board_corners, hand_T_tool, retarget
 from dbnimit.execution.scene_io import load_scene, save_scene, scene_from_dict
 from dbnimit.execution.success import evaluate, swept_cells
 from dbnimit.execution.synthetic import GRASP_HEIGHT, synthetic_demonstrations
-from dbnimit.reproduce import reproduce  # (dbn.reproduce is the module once dbnimit.reproduce is imported)
+from dbnimit.reproduction import reproduce
 
 
 def _execution(context: Context, tip_positions: np.ndarray, objects: dict | None = None, events=None,

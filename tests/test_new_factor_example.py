@@ -16,7 +16,7 @@ from dbnimit.factors import SliceContext
 from dbnimit.inference.adapter import from_skill
 from dbnimit.inference.settings import DEFAULT_FACTORS, InferenceSettings
 from dbnimit.learning import learn
-from dbnimit.reproduce import reproduce
+from dbnimit.reproduction import reproduce
 
 DOC = Path(__file__).resolve().parents[1] / "docs" / "new_factor.md"
 

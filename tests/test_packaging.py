@@ -93,3 +93,18 @@ def test_built_wheel_contains_packages_and_task_files(tmp_path):
     assert run.returncode == 0, run.stderr
     found = [name for name in run.stdout.strip().split(",") if name]
     assert found == sorted(p.stem for p in (ROOT / "tasks").glob("*.yaml"))
+
+
+def test_public_names_stay_functions_and_classes_after_importing_every_module():
+    """A sub-module named like a public name would shadow it once imported (dbnimit.reproduce did)."""
+    import importlib
+    import pkgutil
+    import types
+
+    import dbnimit
+
+    for info in pkgutil.walk_packages(dbnimit.__path__, "dbnimit."):
+        if ".commands." not in info.name and ".bench." not in info.name:
+            importlib.import_module(info.name)
+    for name in dbnimit._LAZY:
+        assert not isinstance(getattr(dbnimit, name), types.ModuleType), f"dbnimit.{name} is shadowed by a module"

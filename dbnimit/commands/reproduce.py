@@ -21,7 +21,7 @@ def run(args: argparse.Namespace) -> int:
     from ..execution.plan_io import save_plan
     from ..execution.scene_io import load_scene
     from ..learning import Skill
-    from ..reproduce import reproduce
+    from ..reproduction import reproduce
 
     skill = Skill.load(args.skill)
     context, start = load_scene(args.scene)

@@ -59,7 +59,7 @@ def save_plan(path: str | os.PathLike, plan) -> Path:
 
 def load_plan(path: str | os.PathLike):
     """Read a Plan written by :func:`save_plan`; a foreign or newer file is a DataError naming the field."""
-    from ..reproduce import Plan
+    from ..reproduction import Plan
 
     arrays = load_npz(path)
     if "metadata" not in arrays:

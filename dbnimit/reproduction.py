@@ -1,4 +1,4 @@
-"""``dbnimit.reproduce``: a learned skill in a new scene → a Plan, by one of five inference methods.
+"""``dbnimit.reproduce`` (defined here, in dbnimit.reproduction): a learned skill in a new scene → a Plan, by one of five inference methods.
 
 * ``batch`` — whole-horizon MAP (thesis eq. 5.11) by the vectorised LM, best of several seeds;
 * ``incremental`` — iSAM2 slice by slice, checked against batch (fallback rate in the Plan);
