@@ -12,8 +12,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..geometry import ObstacleArrays
 from ._terms import PairContext, PairTerm, SparseRows
-from .obstacle import ObstacleArrays, hinge_rows
+from .obstacle import hinge_rows
 
 NAME = "interpolated_obstacle"
 DESCRIPTION = "obstacle hinge at configurations interpolated between consecutive slices (no tunnelling)"

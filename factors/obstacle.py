@@ -11,88 +11,11 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..geometry import ObstacleArrays, distances, signed_distance  # noqa: F401  (the shared geometry; re-exported)
 from ._terms import SliceContext, SliceTerm, SparseRows
 
 NAME = "obstacle"
 DESCRIPTION = "hinge max(0, eps - d)/sigma_obs on the signed distance of robot spheres to obstacles"
-
-
-def signed_distance(obstacle, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Signed distance (...,) of ``points`` (..., D) to ``obstacle`` and its gradient (..., D)."""
-    if obstacle.kind == "sphere":
-        diff = points - obstacle.center
-        norm = np.linalg.norm(diff, axis=-1)
-        safe = np.where(norm > 1e-12, norm, 1.0)
-        grad = np.where((norm > 1e-12)[..., None], diff / safe[..., None], 0.0)
-        return norm - obstacle.radius, grad
-    # oriented box: local coordinates u = Rᵀ (p − c), per-axis excess e = |u| − h
-    R = obstacle.R
-    u = (points - obstacle.center) @ R
-    sign = np.where(u >= 0, 1.0, -1.0)
-    e = np.abs(u) - obstacle.half_extents
-    outside = np.maximum(e, 0.0)
-    out_norm = np.linalg.norm(outside, axis=-1)
-    inside = np.minimum(e.max(axis=-1), 0.0)
-    sd = out_norm + inside
-    safe = np.where(out_norm > 1e-12, out_norm, 1.0)
-    grad_out = outside / safe[..., None]
-    axis = np.argmax(e, axis=-1)
-    grad_in = np.zeros_like(u)
-    np.put_along_axis(grad_in, axis[..., None], 1.0, axis=-1)
-    grad_local = np.where((out_norm > 1e-12)[..., None], grad_out, grad_in) * sign
-    return sd, grad_local @ R.T
-
-
-class ObstacleArrays:
-    """The obstacles of a problem as arrays, prepared once per factor build (sphere centres, radii, |c|²)."""
-
-    def __init__(self, obstacles: list) -> None:
-        self.obstacles = list(obstacles)
-        self.spheres = [j for j, o in enumerate(self.obstacles) if o.kind == "sphere"]
-        self.boxes = [j for j, o in enumerate(self.obstacles) if o.kind != "sphere"]
-        self.only_spheres = not self.boxes
-        if self.spheres:
-            self.centers = np.stack([self.obstacles[j].center for j in self.spheres])
-            self.centers_T2 = -2.0 * self.centers.T
-            self.radii = np.array([self.obstacles[j].radius for j in self.spheres])
-            self.center_sq = np.sum(self.centers**2, axis=1)
-
-
-def distances(obstacles, points: np.ndarray) -> tuple[np.ndarray, callable]:
-    """Signed distances (..., O) of ``points`` (..., D) to every obstacle (a list or :class:`ObstacleArrays`),
-    and ``gradient(mask) -> (P, O, D)`` giving ∇sd at the points selected by a boolean ``mask`` (...,)
-    only. Sphere obstacles are handled in one vectorised pass (the common case), boxes one by one."""
-    arr = obstacles if isinstance(obstacles, ObstacleArrays) else ObstacleArrays(obstacles)
-    O = len(arr.obstacles)
-    box_grads = {}
-    if arr.spheres:
-        # |p − c|² = |p|² − 2 p·c + |c|² as one matrix product (no (..., Os, D) temporary)
-        flat = points.reshape(-1, points.shape[-1])  # one 2-D product (a batched one is ~10× slower here)
-        sq = np.einsum("ij,ij->i", flat, flat)[:, None] + flat @ arr.centers_T2 + arr.center_sq
-        sphere_sd = (np.sqrt(np.maximum(sq, 0.0)) - arr.radii).reshape(points.shape[:-1] + (len(arr.spheres),))
-    if arr.only_spheres:
-        sd = sphere_sd
-    else:
-        sd = np.empty(points.shape[:-1] + (O,))
-        if arr.spheres:
-            sd[..., arr.spheres] = sphere_sd
-        for j in arr.boxes:
-            sd[..., j], box_grads[j] = signed_distance(arr.obstacles[j], points)
-
-    def gradient(mask: np.ndarray) -> np.ndarray:
-        out = np.empty((int(np.count_nonzero(mask)), O, points.shape[-1]))
-        if arr.spheres:
-            dm = points[mask][:, None, :] - arr.centers  # (P, Os, D)
-            nm = np.sqrt(np.einsum("pod,pod->po", dm, dm))[..., None]
-            g = np.where(nm > 1e-12, dm / np.where(nm > 1e-12, nm, 1.0), 0.0)
-            if arr.only_spheres:
-                return g
-            out[:, arr.spheres] = g
-        for j in arr.boxes:
-            out[:, j] = box_grads[j][mask]
-        return out
-
-    return sd, gradient
 
 
 def clearance(problem, centers: np.ndarray) -> np.ndarray:
