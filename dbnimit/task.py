@@ -125,11 +125,14 @@ class ObstacleSettings:
 
 @dataclass(frozen=True)
 class ReproductionSpec:
-    """Reproduction defaults: inference ``method`` and number of time ``steps`` of the learned skill."""
+    """Reproduction defaults: inference ``method``, number of time ``steps`` of the learned skill,
+    obstacle settings and ``factors``: extra factor types (module names in :mod:`dbnimit.factors`)
+    the inference adds to its default set (docs/new_factor.md)."""
 
     method: str = "batch"
     steps: int = 100
     obstacles: ObstacleSettings = field(default_factory=ObstacleSettings)
+    factors: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -203,6 +206,7 @@ class Task:
                 "method": self.reproduction.method,
                 "steps": self.reproduction.steps,
                 "obstacles": {"margin": obst.margin, "sigma": obst.sigma, "alpha": obst.alpha},
+                "factors": list(self.reproduction.factors),
             },
         }
 
@@ -380,7 +384,7 @@ def _parse_kernel(ctx: _Ctx, value: Any) -> KernelSpec:
 def _parse_reproduction(ctx: _Ctx, value: Any) -> ReproductionSpec:
     if value is None:
         return ReproductionSpec()
-    m = _mapping(ctx, value, "reproduction", ("method", "steps", "obstacles"))
+    m = _mapping(ctx, value, "reproduction", ("method", "steps", "obstacles", "factors"))
     method = _choice(ctx, m.get("method", "batch"), "reproduction.method", REPRODUCTION_METHODS)
     steps = m.get("steps", ReproductionSpec.steps)
     if isinstance(steps, bool) or not isinstance(steps, int) or steps < 2:
@@ -393,7 +397,27 @@ def _parse_reproduction(ctx: _Ctx, value: Any) -> ReproductionSpec:
             sigma=_number(ctx, o.get("sigma", obstacles.sigma), "reproduction.obstacles.sigma"),
             alpha=_number(ctx, o.get("alpha", obstacles.alpha), "reproduction.obstacles.alpha"),
         )
-    return ReproductionSpec(method=method, steps=steps, obstacles=obstacles)
+    factors = _parse_factor_names(ctx, m.get("factors"))
+    return ReproductionSpec(method=method, steps=steps, obstacles=obstacles, factors=factors)
+
+
+def _parse_factor_names(ctx: _Ctx, value: Any) -> tuple[str, ...]:
+    """``reproduction.factors``: a list of installed factor types (``dbnimit.factors.available()``)."""
+    if value is None:
+        return ()
+    from .factors import available
+
+    known = available()
+    if isinstance(value, str):
+        value = [value]
+    if not isinstance(value, list):
+        raise ctx.fail("reproduction.factors", f"a list of factor types (available: {', '.join(known)})",
+                       type(value).__name__)
+    for j, name in enumerate(value):
+        if not isinstance(name, str) or name not in known:
+            raise ConfigError(f"{where(ctx.source, f'reproduction.factors[{j}]')}: unknown factor type {name!r}; "
+                              f"expected one of the available types: {', '.join(known)}")
+    return tuple(dict.fromkeys(value))
 
 
 _TOP_KEYS = (

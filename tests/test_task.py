@@ -83,6 +83,9 @@ def test_load_yaml_with_on_off_and_seconds(tmp_path):
         ({"reproduction": {"method": "magic"}}, "reproduction.method", "'batch'"),
         ({"reproduction": {"steps": 1}}, "reproduction.steps", "integer >= 2"),
         ({"reproduction": {"obstacles": {"sigma": -1}}}, "reproduction.obstacles.sigma", "> 0"),
+        ({"reproduction": {"factors": {"a": 1}}}, "reproduction.factors", "a list of factor types"),
+        ({"reproduction": {"factors": ["motion", "min_hieght"]}}, "reproduction.factors[1]",
+         "unknown factor type 'min_hieght'; expected one of the available types: interpolated_obstacle"),
     ],
 )
 def test_errors_name_file_key_and_expectation(changes, key, expected):
@@ -110,3 +113,53 @@ def test_yaml_file_errors(tmp_path):
 def test_shipped_task_files_load(name):
     task = Task.load(ROOT / "tasks" / f"{name}.yaml")
     assert task.name
+
+
+def test_reproduction_factors_round_trip_and_default_to_none():
+    assert Task.from_dict(BASE).reproduction.factors == ()
+    task = Task.from_dict(with_(reproduction={"factors": ["obstacle", "motion", "obstacle"]}))
+    assert task.reproduction.factors == ("obstacle", "motion")
+    assert Task.from_dict(task.to_dict()) == task
+
+
+@pytest.fixture
+def min_height_factor(tmp_path, monkeypatch):
+    """The worked example of docs/new_factor.md installed as dbnimit.factors.min_height (as in
+    tests/test_new_factor_example.py)."""
+    import re
+    import sys
+
+    import dbnimit.factors as factors
+
+    code = re.search(r"```python file=min_height.py\n(.*?)```", (ROOT / "docs" / "new_factor.md").read_text(), re.S)
+    (tmp_path / "min_height.py").write_text(code.group(1))
+    monkeypatch.setattr(factors, "__path__", [*factors.__path__, str(tmp_path)])
+    monkeypatch.delitem(sys.modules, "dbnimit.factors.min_height", raising=False)
+    yield "min_height"
+    sys.modules.pop("dbnimit.factors.min_height", None)
+
+
+def test_a_task_naming_an_extra_factor_type_gets_it_in_the_problem(min_height_factor):
+    import numpy as np
+
+    from dbnimit import Demonstration, Scene, Trajectory, learn
+    from dbnimit.inference.adapter import from_skill
+    from dbnimit.inference.settings import DEFAULT_FACTORS
+
+    def task(factors):
+        return Task.from_dict({"name": "reach_low", "robot": "point", "dim": 3, "objects": ["target"],
+                               "relations": [{"object": "target", "reference": "initial"}],
+                               "alignment": {"method": "none"}, "reproduction": {"steps": 20, "factors": factors}},
+                              source="tasks/reach_low.yaml")
+
+    s = np.linspace(0, 1, 30)[:, None]
+    demos = [Demonstration(t=np.linspace(0, 3, 30), effector=Trajectory(position=(1 - s) * [0, 0, 1.0] + s * [0.5, 0, k]),
+                           objects={"target": Trajectory(position=[0.5, 0, k])}, name=f"d{i}")
+             for i, k in enumerate((0.28, 0.3, 0.32))]
+    scene = Scene(objects={"target": [0.5, 0.0, 0.3]}, start_effector=[0.0, 0.0, 1.0])
+    problem = from_skill(learn(task([min_height_factor]), demos), scene)
+    assert problem.settings.factors == DEFAULT_FACTORS + ("min_height",)
+    assert "min_height" in [term.name for term in problem.slice_terms]
+    assert "min_height" in problem.groups()
+    plain = from_skill(learn(task(None), demos), scene)
+    assert "min_height" not in [term.name for term in plain.slice_terms]
