@@ -1,16 +1,19 @@
 """``dbnimit bench inference``: batch LM, iSAM2, greedy and A* on the showcase scenes (Zora).
 
-Per horizon T (50, 100, 200) on the column pick-and-place scene (2 task constraints, 4-sphere
-obstacle): batch solve cold and warm (after the mug moves 5 cm), iSAM2 per-slice update
-(median, p99), replanning after a new obstacle, greedy per step and A* total; on the U-shape
-scene, every method's success and NLL (the shared NLL of dbnimit.inference.nll). All times are
-measured in this process; ratios are reported against the batch solve. Results: docs/benchmarks.md.
+Per horizon T (default 50, 100, 200) on the column pick-and-place scene (2 task constraints,
+4-sphere column, ``dbnimit.scenes.column_scene``): batch solve cold and warm (from the cold
+optimum after the mug moved 5 cm), iSAM2 per-slice update (median, p99), replanning after a new
+sphere on the transport path, greedy per step and A* total — the solver timings are those of
+:mod:`dbnimit.inference.performance` (the figures of docs/inference.md). On the U-shape scene every
+method's plan is scored with the shared NLL and counted a success only when its constraints are
+met, the sphere model sees no collision (slices and midpoints) AND PyBullet, replaying it with
+Zora's real collision geometry (:func:`dbnimit.scenes.simulator_check`), sees none either.
+All times are measured in this process; ratios are taken within the run. Results: docs/benchmarks.md.
 """
 
 from __future__ import annotations
 
 import argparse
-import time
 from typing import Any
 
 import numpy as np
@@ -18,111 +21,158 @@ import numpy as np
 NAME = "inference"
 HELP = "Batch LM vs iSAM2 vs greedy vs A* on the Zora showcase scenes (times, ratios, U-shape success)."
 
+USHAPE_METHODS = ("batch", "incremental", "greedy", "astar")
+
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--json", metavar="OUT", help="also write the results to this JSON file")
-    parser.add_argument("--horizons", type=int, nargs="+", default=[50, 100, 200], help="time steps T")
-    parser.add_argument("--repeats", type=int, default=5, help="repetitions of each batch timing")
+    parser.add_argument("--horizons", type=int, nargs="+", default=[50, 100, 200], help="time steps T (each ≥ 3)")
+    parser.add_argument("--repeats", type=int, default=5, help="repetitions of each batch and greedy timing (median)")
+    parser.add_argument("--ushape-steps", type=int, default=100, help="time steps T of the U-shape scene")
 
 
-def _ms(seconds: float) -> float:
-    return round(1e3 * seconds, 3)
+def _r(x: float, digits: int = 3) -> float:
+    return round(float(x), digits)
 
 
-def _time_batch(problem, init=None, repeats: int = 5) -> tuple[float, np.ndarray]:
-    from dbnimit.inference.batch import BatchSolver
+def replan_obstacle():
+    """The sphere that appears for the replanning timing: 4 cm, on the transport path, 8 cm before
+    the column (the case of docs/inference.md, Performance)."""
+    from dbnimit import scenes
+    from dbnimit.scene import Sphere
 
-    solver, times, q = BatchSolver(), [], None
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        q = solver.solve(problem, init).q
-        times.append(time.perf_counter() - t0)
-    return float(np.median(times)), q
+    return Sphere(center=0.5 * (scenes.PICK + scenes.PLACE) + [0.0, -0.08, scenes.TRANSPORT_HEIGHT], radius=0.04)
 
 
-def _isam2_slices(problem) -> list[float]:
-    from dbnimit.inference.incremental import IncrementalSolver
+def _greedy_seconds(skill, scene, chain, repeats: int) -> tuple[float, Any]:
+    """Median wall time of greedy.plan over ``repeats`` runs (the plan reports its own time) and the last result."""
+    from dbnimit.baselines import greedy
 
-    solver = IncrementalSolver(problem)
-    times = []
-    while not solver.done:
-        t0 = time.perf_counter()
-        solver.step()
-        times.append(time.perf_counter() - t0)
-    return times, solver
+    runs = [greedy.plan(skill, scene, chain) for _ in range(max(1, repeats))]
+    return float(np.median([g.seconds for g in runs])), runs[-1]
 
 
 def horizon_row(T: int, repeats: int) -> dict[str, Any]:
-    """Timings of every method on the column scene learned with T time steps."""
-    from dbnimit import robots, scenes
-    from dbnimit.baselines import astar, greedy
+    """Timings (ms), NLLs and ratios of every method on the column scene learned with T time steps."""
+    from dbnimit import scenes
+    from dbnimit.baselines import astar
     from dbnimit.inference.adapter import from_skill
-    from dbnimit.scene import Scene, Sphere
+    from dbnimit.inference.nll import nll
+    from dbnimit.inference.performance import time_batch, time_incremental, time_replan
+    from dbnimit.inference.reproduce_support import collision_free, constraints_met
+    from dbnimit.scene import Scene
 
     show = scenes.column_scene(steps=T)
     skill = show.learn()
-    chain = robots.load("zora")
     problem = from_skill(skill, show.scene)
-    batch_s, q_cold = _time_batch(problem, repeats=repeats)
+    chain = problem.kin.chain
+    cold = time_batch(problem, repeats=repeats)
     moved = Scene(objects={"mug": scenes.PICK + np.array([0.05, 0.0, 0.0]), "target": scenes.PLACE},
                   obstacles=show.scene.obstacles, start_q=show.scene.start_q)
-    warm_s, _ = _time_batch(from_skill(skill, moved), init=q_cold, repeats=repeats)
-    slices, solver = _isam2_slices(problem)
-    t0 = time.perf_counter()
-    solver.add_obstacle(Sphere(center=0.5 * (scenes.PICK + scenes.PLACE) + [0.0, -0.08, scenes.TRANSPORT_HEIGHT],
-                               radius=0.04))
-    solver.replan()
-    replan_s = time.perf_counter() - t0
-    g = greedy.plan(skill, show.scene, chain)
+    warm = time_batch(from_skill(skill, moved), init=cold["q"], repeats=repeats)
+    incremental, solver = time_incremental(problem)
+    replan = time_replan(solver, replan_obstacle())
+    greedy_s, g = _greedy_seconds(skill, show.scene, chain, repeats)
     a = astar.plan(skill, show.scene, chain)
+    astar_nll = nll(problem, a.q)
     return {
         "T": T,
-        "batch_ms_median": _ms(batch_s),
-        "batch_warm_ms_median": _ms(warm_s),
-        "isam2_ms_median": _ms(float(np.median(slices))),
-        "isam2_ms_p99": _ms(float(np.percentile(slices, 99))),
-        "replan_ms": _ms(replan_s),
-        "greedy_ms_per_step": _ms(g.seconds / T),
-        "greedy_ms_total": _ms(g.seconds),
-        "astar_ms": _ms(a.seconds),
-        "astar_expanded_nodes": a.expanded_nodes,
-        "astar_found": a.found,
-        "ratio_astar_over_batch": round(a.seconds / batch_s, 1),
-        "ratio_greedy_total_over_batch": round(g.seconds / batch_s, 2),
+        "batch_ms_median": _r(cold["ms_median"]),
+        "batch_iterations": int(cold["iterations"]),
+        "batch_nll": _r(cold["nll"]),
+        "batch_collision_free": bool(cold["collision_free"]),
+        "batch_warm_ms_median": _r(warm["ms_median"]),
+        "batch_warm_iterations": int(warm["iterations"]),
+        "batch_warm_collision_free": bool(warm["collision_free"]),
+        "isam2_ms_median": _r(incremental["ms_median"]),
+        "isam2_ms_p99": _r(incremental["ms_p99"]),
+        "isam2_ms_max": _r(incremental["ms_max"]),
+        "isam2_nll_after_steps": _r(incremental["nll_after_steps"]),
+        "isam2_nll": _r(incremental["nll"]),
+        "isam2_collision_free": bool(incremental["collision_free"]),
+        "replan_ms": _r(replan["ms"]),
+        "replan_affected_slices": int(replan["affected_slices"]),
+        "replan_nll": _r(replan["nll"]),
+        "replan_collision_free": bool(replan["collision_free"]),
+        "greedy_ms_per_step": _r(1e3 * greedy_s / (T - 1)),
+        "greedy_ms_total": _r(1e3 * greedy_s),
+        "greedy_nll": _r(nll(problem, g.q)),
+        "greedy_stuck": bool(g.stuck),
+        "astar_ms": _r(1e3 * a.seconds),
+        "astar_expanded_nodes": int(a.expanded_nodes),
+        "astar_nodes_per_layer": int(a.nodes_per_layer),
+        "astar_found": bool(a.found),
+        "astar_nll": _r(astar_nll),
+        "astar_collision_free": bool(collision_free(problem, a.q)),
+        "astar_constraints_met": bool(constraints_met(problem, a.q)),
+        "ratio_astar_over_batch": _r(1e3 * a.seconds / cold["ms_median"], 1),
+        "ratio_greedy_total_over_batch": _r(1e3 * greedy_s / cold["ms_median"], 2),
+        "batch_nll_le_astar": bool(cold["nll"] <= astar_nll),
     }
 
 
-def ushape_row() -> dict[str, Any]:
-    """Success (constraints met, collision free) and shared NLL of every method on the U-shape scene."""
+def growth(rows: list[dict[str, Any]]) -> dict[str, Any]:
+    """Cost growth from the shortest to the longest horizon: time ratio per method next to the T ratio
+    (linear growth = equal ratios)."""
+    if len(rows) < 2:
+        return {}
+    first, last = rows[0], rows[-1]
+    keys = ("batch_ms_median", "isam2_ms_median", "greedy_ms_total", "astar_ms")
+    out: dict[str, Any] = {"from_T": first["T"], "to_T": last["T"], "T_ratio": _r(last["T"] / first["T"], 2)}
+    for k in keys:
+        out[k] = _r(last[k] / first[k], 2) if first[k] > 0 else None
+    return out
+
+
+def ushape_row(steps: int = 100, methods: tuple[str, ...] = USHAPE_METHODS) -> dict[str, Any]:
+    """Per method on the U-shape scene: success (constraints met, no collision in the sphere model
+    at slices and midpoints, none in PyBullet either), the shared NLL and the checks behind it."""
     from dbnimit import reproduce, scenes
 
-    show = scenes.u_shape_scene()
+    show = scenes.u_shape_scene(steps=steps)
     skill = show.learn()
     out = {}
-    for method in ("batch", "incremental", "greedy", "astar"):
+    for method in methods:
         plan = reproduce(skill, show.scene, method=method)
+        sim = scenes.simulator_check(plan.q, show.scene.obstacles, robot="zora", between=1)
+        checks = {k: bool(v) for k, v in plan.success.items()}
+        checks["pybullet_collision_free"] = sim.collision_free
         out[method] = {
-            "success": bool(all(plan.success.values())),
-            "checks": {k: bool(v) for k, v in plan.success.items()},
-            "nll": round(float(plan.nll), 3),
-            "min_clearance_m": round(float(plan.min_clearance), 4),
-            "seconds": round(float(plan.seconds), 3),
+            "success": all(checks.values()),
+            "nll": _r(plan.nll),
+            "checks": checks,
+            "min_clearance_sphere_model_m": _r(plan.min_clearance, 4),
+            "min_distance_pybullet_m": _r(sim.min_distance, 4),
+            "pybullet_colliding_samples": len(sim.colliding),
+            "pybullet_samples": sim.samples,
+            "seconds": _r(plan.seconds),
+            "extras": {k: (v if isinstance(v, (bool, int, str)) else _r(v)) for k, v in plan.extras.items()},
         }
     return out
 
 
 def run(args: argparse.Namespace) -> int:
+    from dbnimit.errors import ConfigError
+
+    if any(T < 3 for T in args.horizons) or args.ushape_steps < 3 or args.repeats < 1:
+        raise ConfigError("bench inference: --horizons and --ushape-steps expect integers >= 3, --repeats >= 1")
     rows = []
-    for T in args.horizons:
+    for T in sorted(args.horizons):
         row = horizon_row(T, args.repeats)
         rows.append(row)
         print(" ".join(f"{k}={v}" for k, v in row.items()), flush=True)
-    ushape = ushape_row()
+    grow = growth(rows)
+    if grow:
+        print("growth " + " ".join(f"{k}={v}" for k, v in grow.items()), flush=True)
+    ushape = ushape_row(args.ushape_steps)
     for method, r in ushape.items():
-        print(f"ushape {method}: success={r['success']} nll={r['nll']} min_clearance={r['min_clearance_m']} "
-              f"checks={r['checks']}")
-    result = {"benchmark": NAME, "format_version": 1, "scene": "column (Zora, 2 task constraints, 4 spheres)",
-              "horizons": {str(r["T"]): r for r in rows}, "ushape": ushape}
+        print(f"ushape {method}: success={r['success']} nll={r['nll']} checks={r['checks']} "
+              f"sphere-model clearance={r['min_clearance_sphere_model_m']} pybullet={r['min_distance_pybullet_m']}",
+              flush=True)
+    result = {"benchmark": NAME, "format_version": 2,
+              "scene": "column (Zora, 2 task constraints, 4 spheres); ushape (Zora, 3 boxes)",
+              "repeats": args.repeats, "horizons": {str(r["T"]): r for r in rows}, "growth": grow,
+              "ushape_steps": args.ushape_steps, "ushape": ushape}
     if args.json:
         from dbnimit.fileio import write_json
 

@@ -12,6 +12,8 @@ Every builder returns a :class:`Showcase` holding the task, the demonstrations (
 place motions at a transport height, start and pick positions varied per demonstration) and the
 scene to reproduce in; ``showcase.learn()`` learns the skill with :func:`dbnimit.learn`.
 The geometry is documented, with numbers, in docs/baselines.md ("Showcase scenes").
+:func:`simulator_check` replays a joint trajectory in PyBullet against a scene's obstacles (the
+robot's real collision geometry, not the sphere model the planners use).
 """
 
 from __future__ import annotations
@@ -40,6 +42,8 @@ __all__ = [
     "u_shape_scene",
     "appearing_obstacle_scene",
     "zora_start_q",
+    "SimulatorCheck",
+    "simulator_check",
 ]
 
 PICK = np.array([0.5, 0.25, 1.0])
@@ -220,3 +224,47 @@ def appearing_obstacle_scene(n_demos: int = 6, steps: int = 100, seed: int = 0, 
     mean_duration = float(np.mean([d.t[-1] - d.t[0] for d in show.demos]))
     show.events.append((appear_at * mean_duration, later))
     return show
+
+
+@dataclass(frozen=True)
+class SimulatorCheck:
+    """A trajectory replayed in PyBullet against obstacles: ``collision_free`` when no sampled
+    configuration comes closer than 0 to any obstacle; ``min_distance`` the smallest signed
+    link–obstacle distance seen (m, capped at the query range); ``colliding`` the sample indices
+    in collision (sample k·(between+1) is slice k; the others lie between slices)."""
+
+    collision_free: bool
+    min_distance: float
+    colliding: tuple[int, ...]
+    samples: int
+
+
+def simulator_check(q: np.ndarray, obstacles: list, robot: str = "zora", between: int = 1,
+                    max_distance: float = 0.5) -> SimulatorCheck:
+    """Replay joint trajectory ``q`` (L, n) kinematically in ``dbnimit.sim.World(robot)`` with the
+    ``obstacles`` added: every slice plus ``between`` linearly interpolated configurations per
+    interval, each checked with PyBullet's closest points of the robot's links (the fixed base
+    excluded) to every obstacle — an independent check of the planners' sphere model."""
+    from .sim import World
+
+    q = np.asarray(q, dtype=float)
+    if q.ndim != 2 or len(q) < 1:
+        raise ConfigError(f"simulator_check: q: expected a joint trajectory (L, n), got shape {q.shape}")
+    if between < 0:
+        raise ConfigError(f"simulator_check: between: expected an integer >= 0, got {between}")
+    fractions = np.arange(between + 1) / (between + 1.0)
+    samples = [q[0]] if len(q) == 1 else [
+        (1.0 - f) * q[k] + f * q[k + 1] for k in range(len(q) - 1) for f in fractions] + [q[-1]]
+    with World(robot=robot, floor=False) as world:
+        if world.chain.n != q.shape[1]:
+            raise ConfigError(f"simulator_check: q has {q.shape[1]} joints; robot {robot!r} has {world.chain.n}")
+        names = world.add_obstacles(obstacles)
+        lower, upper = np.asarray(world.chain.lower, float), np.asarray(world.chain.upper, float)
+        distances = np.full(len(samples), np.inf)
+        for k, qk in enumerate(samples):
+            world.set_joint_positions(np.clip(qk, lower, upper))
+            for name in names:
+                distances[k] = min(distances[k], world.closest_distance(name, max_distance=max_distance))
+    colliding = tuple(int(k) for k in np.flatnonzero(distances < 0.0))
+    return SimulatorCheck(collision_free=not colliding, min_distance=float(min(distances.min(), max_distance)),
+                          colliding=colliding, samples=len(samples))

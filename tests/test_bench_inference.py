@@ -1,0 +1,42 @@
+"""`dbnimit bench inference` at a tiny size: the JSON has every key the benchmark reports, and the
+U-shape checks (sphere model and PyBullet) add up to ``success``."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from dbnimit.cli import main
+
+HORIZON_KEYS = ("batch_ms_median", "batch_warm_ms_median", "isam2_ms_median", "isam2_ms_p99", "replan_ms",
+                "greedy_ms_per_step", "astar_ms", "ratio_astar_over_batch", "batch_nll", "astar_nll",
+                "batch_nll_le_astar")
+
+
+@pytest.mark.slow
+def test_bench_inference_json_keys(tmp_path):
+    out = tmp_path / "inference.json"
+    assert main(["bench", "inference", "--horizons", "20", "24", "--repeats", "1", "--ushape-steps", "20",
+                 "--json", str(out)]) == 0
+    result = json.loads(out.read_text())
+    assert result["benchmark"] == "inference"
+    assert set(result["horizons"]) == {"20", "24"}
+    for T, row in result["horizons"].items():
+        assert row["T"] == int(T)
+        for key in HORIZON_KEYS:
+            assert key in row, key
+        for key in HORIZON_KEYS[:7]:
+            assert row[key] > 0, (key, row[key])
+        assert row["ratio_astar_over_batch"] == pytest.approx(row["astar_ms"] / row["batch_ms_median"], rel=0.05)
+    grow = result["growth"]
+    assert (grow["from_T"], grow["to_T"]) == (20, 24) and grow["T_ratio"] == pytest.approx(1.2)
+    assert grow["batch_ms_median"] == pytest.approx(
+        result["horizons"]["24"]["batch_ms_median"] / result["horizons"]["20"]["batch_ms_median"], abs=0.01)
+    assert set(result["ushape"]) == {"batch", "incremental", "greedy", "astar"}
+    for method, r in result["ushape"].items():
+        assert set(r["checks"]) == {"constraints_met", "collision_free", "pybullet_collision_free"}
+        assert r["success"] == all(r["checks"].values())
+        assert r["checks"]["pybullet_collision_free"] == (r["pybullet_colliding_samples"] == 0)
+        assert r["pybullet_samples"] == 2 * 20 - 1  # slices and midpoints
+        assert isinstance(r["nll"], float)
