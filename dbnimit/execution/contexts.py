@@ -74,7 +74,9 @@ class Context:
 
     ``objects`` maps names to ``(position (3,), xyzw (4,))``; ``board_size`` (width, height) m and
     ``patch`` (x0, y0, x1, y1) — a forbidden rectangle in board coordinates, fig 6.17 — only for
-    the whiteboard. ``label`` says which variant it is (e.g. "column").
+    the whiteboard. ``label`` says which variant it is (e.g. "column"). ``virtual_obstacles``: the
+    obstacles exist in the robot's model only (the thesis removed the patch's marker but "kept it
+    in the internal memory of the robot", §6.3.2); clearance is then measured on the model.
     """
 
     task: str
@@ -84,6 +86,7 @@ class Context:
     patch: tuple[float, float, float, float] | None = None
     label: str = "free"
     seed: int | None = None
+    virtual_obstacles: bool = False
 
     def position(self, name: str) -> np.ndarray:
         """World position (3,) of a named object."""
@@ -131,6 +134,7 @@ class Context:
             "board_size": None if self.board_size is None else [float(v) for v in self.board_size],
             "patch": None if self.patch is None else [float(v) for v in self.patch],
             "obstacles": len(self.obstacles),
+            "virtual_obstacles": self.virtual_obstacles,
         }
 
 
@@ -145,7 +149,7 @@ def with_patch(context: Context, fraction: tuple[float, float, float, float] = (
     """The whiteboard ``context`` with a forbidden patch (thesis fig 6.17): a rectangle given as
     fractions (x0, y0, x1, y1) of the board, covered by a box obstacle ``thickness`` m deep in front
     of the board and half a sponge larger on every side, so the gripper tip (the sponge's face)
-    cannot touch the patch without entering it."""
+    cannot touch the patch without entering it. The obstacle is virtual, as in the thesis."""
     if context.task != "whiteboard":
         raise ConfigError(f"with_patch: expected a whiteboard context, got {context.task!r}")
     w, h = context.board_size
@@ -153,8 +157,8 @@ def with_patch(context: Context, fraction: tuple[float, float, float, float] = (
     quat = context.orientation("board")
     half = np.array([(x1 - x0) / 2 + SPONGE_SIZE[0] / 2, (y1 - y0) / 2 + SPONGE_SIZE[1] / 2, thickness / 2])
     centre = context.position("board") + Rotation.from_quat(quat).apply([(x0 + x1) / 2, (y0 + y1) / 2, -thickness / 2])
-    return context.with_obstacles([Box(center=centre, half_extents=half, orientation=quat)], "patch",
-                                  patch=(x0, y0, x1, y1))
+    return replace(context.with_obstacles([Box(center=centre, half_extents=half, orientation=quat)], "patch",
+                                          patch=(x0, y0, x1, y1)), virtual_obstacles=True)
 
 
 def board_rotation(yaw: float = 0.0) -> Rotation:

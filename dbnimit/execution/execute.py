@@ -1,8 +1,8 @@
 """Run a Plan on the simulated Zora: build the context's world, follow q, grasp where the skill says.
 
 The joint trajectory is cut where the learned grasp probability crosses 0.5 (thesis §5.2: the
-grasp is one more learned signal); each piece is followed rest to rest within the robot's
-velocity and acceleration limits (:func:`dbnimit.sim.retime_path`), and at a crossing upwards the
+grasp is one more learned signal); each piece is followed within the robot's velocity and
+acceleration limits (:func:`dbnimit.sim.retime_path`), and at a crossing upwards the
 gripper closes on the nearest graspable object (:meth:`World.grasp`), at a crossing downwards it
 opens. Every few physics steps the joint angles, the tip pose, the objects' poses and the robot's
 distance to the obstacles are logged for :mod:`dbnimit.execution.success`.
@@ -24,6 +24,8 @@ __all__ = ["Execution", "execute", "build_world", "grasp_switches", "GRASPABLE",
 
 GRASPABLE = {"pick_and_place": ("object",), "pouring": ("bottle",), "whiteboard": ()}
 """The objects the gripper may close on, per task."""
+PROP_HALF = {"object": OBJECT_HALF, "bottle": BOTTLE_HALF}
+"""Half extents of the graspable boxes."""
 
 
 @dataclass
@@ -88,8 +90,27 @@ def build_world(world, context: Context) -> dict[str, str]:
         _no_collision(world, board)
     else:
         raise ConfigError(f"context.task: expected pick_and_place, pouring or whiteboard, got {c.task!r}")
-    world.add_obstacles(list(c.obstacles))
+    if not c.virtual_obstacles:
+        world.add_obstacles(list(c.obstacles))
     return world.body_names
+
+
+def model_clearance(chain, Q: np.ndarray, obstacles) -> np.ndarray:
+    """Smallest signed distance (m) of the robot's collision spheres to ``obstacles`` (Sphere / Box)
+    per configuration (K,): the robot's own model of the scene (virtual obstacles)."""
+    from ..scene import Sphere
+
+    centres = chain.sphere_centers(np.atleast_2d(Q))
+    best = np.full(centres.shape[0], np.inf)
+    for ob in obstacles:
+        if isinstance(ob, Sphere):
+            d = np.linalg.norm(centres - ob.center, axis=-1) - ob.radius
+        else:
+            local = (centres - ob.center) @ ob.rotation_matrix()
+            q = np.abs(local) - ob.half_extents
+            d = np.linalg.norm(np.maximum(q, 0.0), axis=-1) + np.minimum(q.max(axis=-1), 0.0)
+        best = np.minimum(best, (d - chain.sphere_radii).min(axis=1))
+    return best
 
 
 def _no_collision(world, body: int) -> None:
@@ -112,8 +133,9 @@ def grasp_switches(grasp: np.ndarray | None, threshold: float = 0.5) -> list[tup
 class _Logger:
     """Samples the world's state every ``every`` physics steps (called from the control loop)."""
 
-    def __init__(self, world, names: list[str], obstacles: list[str], every: int):
+    def __init__(self, world, names: list[str], obstacles: list[str], every: int, virtual=()):
         self.world, self.names, self.obstacles, self.every = world, names, obstacles, max(1, int(every))
+        self.virtual = list(virtual)
         self.t, self.q, self.tip, self.dist = [], [], [], []
         self.poses = {n: [] for n in names}
         self.collisions: set[tuple[str, str]] = set()
@@ -130,6 +152,10 @@ class _Logger:
         d = np.inf
         for ob in self.obstacles:
             d = min(d, w.closest_distance(ob, max_distance=0.3))
+        if self.virtual:
+            d = min(d, float(model_clearance(w.chain, w.joint_positions(), self.virtual)[0]))
+            if d < 0.0:
+                self.collisions.add(("robot model", "virtual obstacle"))
         self.dist.append(d)
         if self.obstacles and d < 0.0:
             self.collisions.update(pair for pair in w.collisions(0.0) if pair[1] in self.obstacles)
@@ -145,7 +171,7 @@ class _Logger:
 def _follow(world, log: _Logger, q: np.ndarray, dt: float, settle: int = 120) -> None:
     from ..sim import retime_path
 
-    if len(q) < 2 or np.max(np.abs(q[-1] - q[0])) < 1e-9 and np.ptp(q, axis=0).max() < 1e-9:
+    if len(q) < 2 or np.ptp(q, axis=0).max() < 1e-9:
         return
     profile = retime_path(q, dt, world.velocity_limits, world.acceleration_limits, world.timestep)
     lower, upper = world.chain.lower, world.chain.upper
@@ -160,11 +186,21 @@ def _follow(world, log: _Logger, q: np.ndarray, dt: float, settle: int = 120) ->
         log.step()
 
 
-def _retreat(world, log: _Logger, q: np.ndarray, index: int, released_at: np.ndarray, distance: float,
-             dt: float) -> tuple[np.ndarray, int]:
-    """Back the open gripper off ``distance`` along its approach axis (a straight line by pose IK
-    warm-started step by step; stops early at a branch jump), then pick the first later plan slice whose tip is that far from the released
-    object; returns (current q, that slice) for the plan to resume from."""
+def _box_clearance(chain, Q: np.ndarray, pose: tuple[np.ndarray, np.ndarray], half: np.ndarray) -> np.ndarray:
+    """Smallest distance (m) of the robot's collision spheres to a box at ``pose``, per configuration (K,)."""
+    centres = chain.sphere_centers(np.atleast_2d(Q))                       # (K, S, 3)
+    local = Rotation.from_quat(pose[1]).inv().apply((centres - pose[0]).reshape(-1, 3)).reshape(centres.shape)
+    outside = np.linalg.norm(np.maximum(np.abs(local) - half, 0.0), axis=-1) - chain.sphere_radii
+    return outside.min(axis=1)
+
+
+def _retreat(world, log: _Logger, q: np.ndarray, index: int, name: str, half: np.ndarray, distance: float,
+             dt: float, clearance: float = 0.02) -> tuple[np.ndarray, int]:
+    """Back the open gripper off ``distance`` along its approach axis (a straight line by pose IK,
+    warm-started step by step; stops early at a branch jump), then find the first later plan slice
+    from which the rest of the plan, and the joint-space move there, keep the robot ``clearance``
+    from the released object. Returns (current q, that slice); the slice is the plan's last one
+    when there is none (the rest of the plan is then skipped: it would sweep the object)."""
     from ..ik import IKSettings, solve
 
     chain = world.chain
@@ -179,10 +215,15 @@ def _retreat(world, log: _Logger, q: np.ndarray, index: int, released_at: np.nda
         path.append(np.clip(res.q, chain.lower, chain.upper))
     if len(path) > 1:
         _follow(world, log, np.array(path), dt)
-    later = chain.fk(q[index:])[:, :3, 3]
-    clear = np.flatnonzero(np.linalg.norm(later - released_at, axis=1) >= distance)
-    resume_at = index + (int(clear[0]) if clear.size else len(later) - 1)
-    return world.joint_positions(), resume_at
+    here = world.joint_positions()
+    pose = world.object_pose(name)
+    ahead = _box_clearance(chain, q[index:], pose, half)
+    clear_after = np.minimum.accumulate(ahead[::-1])[::-1] >= clearance    # the rest of the plan stays clear
+    for k in np.flatnonzero(clear_after):
+        move = here + np.linspace(0.0, 1.0, 12)[:, None] * (q[index + k] - here)
+        if _box_clearance(chain, move, pose, half).min() >= clearance:
+            return here, index + int(k)
+    return here, len(q) - 1
 
 
 def _nearest_graspable(world, task: str) -> str | None:
@@ -214,7 +255,8 @@ def execute(plan, context: Context, grasp: np.ndarray | None = None, robot: str 
     ``record_every`` physics steps (fewer if that would exceed ``max_frames``) into
     ``Execution.frames``. After a release the open gripper
     backs off ``retreat`` m along its approach axis before rejoining the plan (0 = never), so its
-    fingers do not drag the object along a sideways retreat the demonstrator's hand could make.
+    fingers do not drag the object along a sideways retreat the demonstrator's hand could make; it
+    rejoins where the rest of the plan keeps 2 cm from the object (or ends there, event "plan_ended").
     """
     from ..sim import World
 
@@ -230,7 +272,7 @@ def execute(plan, context: Context, grasp: np.ndarray | None = None, robot: str 
             raise DataError(f"plan.q: expected {chain.n} joints for robot {robot!r}, got {q.shape[1]}")
         names = [n for n, k in kinds.items() if k == "object"]
         obstacles = [n for n, k in kinds.items() if k == "obstacle"]
-        log = _Logger(world, names, obstacles, log_every)
+        log = _Logger(world, names, obstacles, log_every, virtual=context.obstacles if context.virtual_obstacles else ())
         world.set_joint_positions(q[0])
         world.open_gripper(120)
         if camera is not None:  # at most ~max_frames frames over the (retimed) motion
@@ -260,7 +302,10 @@ def execute(plan, context: Context, grasp: np.ndarray | None = None, robot: str 
                 name = world.release()
                 events.append({"time": when, "slice": index, "action": "release", "object": name, "ok": True})
                 if retreat > 0:
-                    resume, start = _retreat(world, log, q, index, world.object_pose(name)[0], retreat, dt)
+                    resume, start = _retreat(world, log, q, index, name, PROP_HALF[name], retreat, dt)
+                    if start == len(q) - 1:
+                        events.append({"time": log.steps * world.timestep, "slice": index, "action": "plan_ended",
+                                       "object": name, "ok": True})
         if resume is not None and start < len(q) - 1:
             _follow(world, log, np.vstack([resume, q[start + 1:]]), dt)
         log.step(120)  # let released objects settle

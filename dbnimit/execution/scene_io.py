@@ -12,6 +12,7 @@ patch: [0.1, 0.05, 0.16, 0.11]   # whiteboard only: a forbidden rectangle in boa
 obstacles:
   - {sphere: {center: [0.5, 0.0, 0.9], radius: 0.05}}
   - {box: {center: [0.5, 0.0, 1.0], half_extents: [0.1, 0.02, 0.1], orientation: [0, 0, 0, 1]}}
+virtual_obstacles: false         # true: obstacles in the robot's model only (not built in the simulator)
 start_q: default                 # default | home | free | [6 joint angles]
 ```
 Read with ``yaml.safe_load``; every bad value is a ConfigError naming the file and the key.
@@ -33,7 +34,8 @@ from .contexts import TASKS, Context
 
 __all__ = ["load_scene", "save_scene", "scene_to_dict", "scene_from_dict"]
 
-_KEYS = ("format", "format_version", "task", "label", "objects", "board_size", "patch", "obstacles", "start_q")
+_KEYS = ("format", "format_version", "task", "label", "objects", "board_size", "patch", "obstacles",
+         "virtual_obstacles", "start_q")
 
 
 def _numbers(src: str, key: str, value: Any, n: int | None) -> np.ndarray:
@@ -101,8 +103,11 @@ def scene_from_dict(d: Any, source: str | None = None) -> tuple[Context, Any]:
         start = None
     elif not (start in ("default", "home") or start is None):
         start = _numbers(src, "start_q", start, None)
+    virtual = d.get("virtual_obstacles", False)
+    if not isinstance(virtual, bool):
+        raise ConfigError(f"{where(src, 'virtual_obstacles')}: expected true or false, got {virtual!r}")
     context = Context(task=task, objects=objects, obstacles=tuple(obstacles), board_size=board_size, patch=patch,
-                      label=str(d.get("label", "file")))
+                      label=str(d.get("label", "file")), virtual_obstacles=virtual)
     return context, start
 
 
@@ -130,6 +135,7 @@ def scene_to_dict(context: Context, start_q: Any = "default") -> dict[str, Any]:
                 box["orientation"] = [float(v) for v in np.atleast_1d(ob.orientation)]
             obstacles.append({"box": box})
     d["obstacles"] = obstacles
+    d["virtual_obstacles"] = bool(context.virtual_obstacles)
     d["start_q"] = "free" if start_q is None else (start_q if isinstance(start_q, str) else [float(v) for v in start_q])
     return d
 
