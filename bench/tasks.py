@@ -63,6 +63,27 @@ def _variants(contexts: list, name: str):
     return out
 
 
+def failure_reason(name: str, metrics: dict) -> str:
+    """The first criterion a failed run missed (for the table's failures column)."""
+    from dbnimit.execution.success import THRESHOLDS as T
+
+    if not metrics.get("collision_free", True):
+        return "collision"
+    if name == "pick_and_place":
+        if not metrics["grasped"]:
+            return "grasp"
+        return "placed off target" if metrics["place_error_m"] > T["place_error"] else "not resting"
+    if name == "pouring":
+        if not metrics["grasped"]:
+            return "grasp"
+        if metrics["pour_seconds"] <= 0:
+            return "no pour over the glass"
+        return "not put back upright"
+    if metrics.get("patch_wiped") is not None and metrics["patch_wiped"] > T["patch_wiped"]:
+        return "patch wiped"
+    return "coverage < 90 %"
+
+
 def _hal_joint_study(seed: int) -> list[str]:
     """Pick-and-place reproduced on HAL with and without joint constraints (thesis figs 6.4/6.5)."""
     from dataclasses import replace
@@ -98,8 +119,8 @@ def run(args: argparse.Namespace) -> int:
     only = None if args.only is None else set(args.only.split(","))
     lines = [f"Contexts per variant: {args.contexts} (seed {args.seed}), method {args.method}, demonstrations: "
              f"{'rendered + perceived' if args.perceived else 'ground truth'} (HAL demonstrator).", "",
-             "| variant | success | rate | median metric | plan collision-free | sim seconds per run |",
-             "|---|---|---|---|---|---|"]
+             "| variant | success | rate | median metric | plan collision-free | failures | sim seconds per run |",
+             "|---|---|---|---|---|---|---|"]
     key = {"pick_and_place": "place_error_m", "pouring": "min_mouth_radial_m_while_tilted", "whiteboard": "coverage"}
     for name in ("pick_and_place", "pouring", "whiteboard"):
         if only and name not in only:
@@ -118,8 +139,14 @@ def run(args: argparse.Namespace) -> int:
             values = [o.metrics.get(key[name]) for o, _, _ in rows if o.metrics.get(key[name]) is not None]
             metric = f"{key[name]} {np.median(values):.3f}" if values else "—"
             free = sum(c for _, c, _ in rows)
+            reasons: dict[str, int] = {}
+            for o, _, _ in rows:
+                if not o.success:
+                    r = failure_reason(name, o.metrics)
+                    reasons[r] = reasons.get(r, 0) + 1
+            failures = ", ".join(f"{r} {n}" for r, n in sorted(reasons.items(), key=lambda x: -x[1])) or "—"
             lines.append(f"| {label} | {ok}/{len(rows)} | {ok / len(rows):.0%} | {metric} | {free}/{len(rows)} | "
-                         f"{np.median([s for _, _, s in rows]):.1f} |")
+                         f"{failures} | {np.median([s for _, _, s in rows]):.1f} |")
             print(lines[-1], flush=True)
     if not only or "hal" in only:
         lines += ["", "| reproduction | joint RMS deviation from the demos' mean (deg) | per joint | constraints met |",
