@@ -32,6 +32,10 @@ def run(args: argparse.Namespace) -> int:
 
     task = Task.load(resolve_task_path(args.task))
     demos = load_demonstrations(args.demos)
+    if task.robot != "hal" and task.name in ("pick_and_place", "pouring", "whiteboard"):
+        from ..execution.retarget import retarget  # the demonstrator's hand -> the robot's tool (docs/tutorial.md)
+
+        demos = [retarget(d, task.name) for d in demos]
     skill = learn(task, demos)
     path = skill.save(args.output)
     print(f"dbnimit learn: {len(demos)} demonstrations -> {len(skill.relations)} relations"
