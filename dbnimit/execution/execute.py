@@ -62,7 +62,7 @@ def default_camera(task: str, width: int = 320, height: int = 240):
     from ..sim import Camera
 
     if task == "whiteboard":
-        return Camera.look_at(eye=[0.35, -1.0, 1.45], target=[0.5, 0.0, 1.0], width=width, height=height, fov=50.0)
+        return Camera.look_at(eye=[-0.05, -0.8, 1.35], target=[0.6, 0.0, 1.05], width=width, height=height, fov=50.0)
     return Camera.look_at(eye=[1.2, -0.85, 1.5], target=[0.4, 0.0, 0.95], width=width, height=height, fov=50.0)
 
 
