@@ -83,22 +83,46 @@ def test_isam2_reaches_the_batch_optimum():
     assert_allclose(nll(p, Q), batch.nll, rtol=1e-6)
 
 
-def test_isam2_takes_in_a_new_obstacle_by_swapping_slice_factors_and_stays_collision_free():
+def test_isam2_takes_in_an_obstacle_appearing_mid_run_and_stays_collision_free():
     p = straight_skill_problem(L=16)
     solver = IncrementalSolver(p)
-    Q0 = solver.run()
+    Q0 = solver.estimate()
+    for _ in range(4):
+        solver.step()
     on_path = solver.problem.kin.evaluate(Q0[8:9]).p[0]
     mid = ObstacleData("sphere", on_path + [0.0, 0.0, 0.02], radius=0.04, label="new")
     assert not collision_free(p.with_obstacles([mid]), Q0)
-    affected = solver.add_obstacle(mid, from_slice=4)
+    affected = solver.add_obstacle(mid, from_slice=2)  # seen now: slices already executed stay as they were
     assert affected and min(affected) >= 4
-    Q1 = solver.replan(5)
+    Q1 = solver.replan()
+    assert_allclose(Q1[:4], Q0[:4], atol=1e-4)
+    assert collision_free(solver.problem, Q1)  # slices and midpoints
+    replan = solver.replans[-1]
+    assert replan.window[0] >= 4 and replan.collision_free
+    Q = solver.run()
     check = solver.check()
-    Q = solver.estimate()
     assert collision_free(solver.problem, Q)
-    assert solver.fallback_rate in (0.0, 1.0) and len(solver.checks) == 1
+    assert len(solver.replans) == 1 and len(solver.checks) == 1
+    assert solver.fallback_rate == pytest.approx((replan.fell_back + check.fell_back) / 2)
     assert check.nll_incremental <= solver.problem.settings.fallback_ratio * check.nll_batch or check.fell_back
     assert np.max(np.abs(Q1 - Q0)) > 1e-3  # the plan changed
+
+
+def test_isam2_tracks_the_batch_optimum_of_the_executed_run():
+    """Executing with tracking noise: after every slice iSAM2 holds the optimum of the factors seen."""
+    p = straight_skill_problem(L=20, joints=True)
+    solver = IncrementalSolver(p)
+    rng = np.random.default_rng(1)
+    while not solver.done:
+        solver.step(solver.planned(solver.time) + rng.normal(0.0, 2e-3, p.n))
+        if solver.time in (5, 20):
+            held = solver.current_problem()
+            Q = solver.estimate()
+            batch = BatchSolver(held.settings.with_(tolerance=1e-12, absolute_tolerance=0.0)).solve(held, Q)
+            assert_allclose(nll(held, Q), batch.nll, rtol=1e-3)
+            assert_allclose(Q, batch.q, atol=2e-3)
+    executed = np.stack([solver.executed[t] for t in range(p.L)])
+    assert_allclose(solver.estimate(), executed, atol=5e-3)  # the estimate follows the measurements
 
 
 def test_banded_marginals_match_gtsam_marginals():
@@ -167,6 +191,12 @@ def test_point_mode_every_method_gives_a_plan_scored_by_the_shared_nll(point_ski
     if method != "fusion":  # fusion is the product of the relations alone; it knows no start
         assert_allclose(plan.effector[0], scenes.START_EFFECTOR, atol=0.01)
     assert np.linalg.norm(plan.effector[-1] - scenes.PLACE) < 0.15
+
+
+def test_incremental_reproduction_reports_the_fallback_rate(point_skill, point_scene):
+    plan = dbn.reproduce(point_skill, point_scene, method="incremental")
+    assert plan.extras["fallback_rate"] == 0.0 and not plan.extras["fell_back"]
+    assert_allclose(plan.extras["nll_incremental"], plan.extras["nll_batch"], rtol=1e-3)
 
 
 @pytest.mark.slow
@@ -314,7 +344,7 @@ def test_isam2_relinearizations_are_served_from_the_vectorised_cache():
     from dbnimit.inference.gtsam_graph import CachedLinearization
 
     p = _obstacle_problem(L=20)
-    solver = IncrementalSolver(p)
+    solver = IncrementalSolver(p, plan=fused_seed(p))  # linearised at the seed: converge() relinearizes
     misses = []
     original = CachedLinearization.matches
 
@@ -325,25 +355,60 @@ def test_isam2_relinearizations_are_served_from_the_vectorised_cache():
 
     CachedLinearization.matches = spy
     try:
-        solver.run()
+        solver.converge()
+        rng = np.random.default_rng(0)
+        while not solver.done:
+            solver.step(solver.planned(solver.time) + rng.normal(0.0, 0.02, p.n))
     finally:
         CachedLinearization.matches = original
     assert misses and not any(misses)
-    batch = BatchSolver().solve(p, fused_seed(p))
-    assert_allclose(nll(p, solver.estimate()), batch.nll, rtol=1e-3)
+
+
+@pytest.fixture(scope="module")
+def zora_column_problems():
+    from dbnimit.inference.adapter import from_skill
+
+    out = {}
+    for steps in (50, 100):
+        show = scenes.column_scene(n_demos=4, steps=steps)
+        out[steps] = from_skill(show.learn(), show.scene)
+    return out
 
 
 @pytest.mark.slow
-def test_isam2_on_zora_column_scene_is_collision_free_and_near_the_batch_optimum():
-    from dbnimit.inference.adapter import from_skill
+@pytest.mark.parametrize("steps", [50, 100])
+def test_isam2_on_zora_column_scene_ends_at_the_batch_optimum_of_the_executed_run(zora_column_problems, steps):
+    problem = zora_column_problems[steps]
+    solver = IncrementalSolver(problem)
+    rng = np.random.default_rng(0)
+    while not solver.done:
+        solver.step(solver.planned(solver.time) + rng.normal(0.0, 1e-3, problem.n))
+    held = solver.current_problem()
+    Q = solver.estimate()
+    batch = BatchSolver().solve(held, Q)
+    assert collision_free(held, Q) and constraints_met(held, Q)
+    assert nll(held, Q) <= 1.02 * batch.nll  # measured: equal to 4 digits (docs/inference.md)
 
-    show = scenes.column_scene(n_demos=4, steps=100)
-    problem = from_skill(show.learn(), show.scene)
-    batch = BatchSolver().solve(problem)
-    Q = IncrementalSolver(problem).run()
-    assert collision_free(problem, Q) and constraints_met(problem, Q)
-    # measured: another local optimum 8 % above the batch one (docs/inference.md, Performance)
-    assert nll(problem, Q) <= 1.1 * batch.nll
+
+@pytest.mark.slow
+def test_isam2_on_zora_replans_around_a_sphere_appearing_mid_run(zora_column_problems):
+    from dbnimit.scene import Sphere
+
+    problem = zora_column_problems[100]
+    solver = IncrementalSolver(problem)
+    for _ in range(33):
+        solver.step()
+    new = Sphere(center=0.5 * (scenes.PICK + scenes.PLACE) + [0.0, -0.08, scenes.TRANSPORT_HEIGHT], radius=0.04)
+    assert not collision_free(problem.with_obstacles([*problem.obstacles, ObstacleData("sphere", new.center,
+                                                                                        radius=0.04)]),
+                              solver.estimate())
+    solver.add_obstacle(new, from_slice=33)
+    Q = solver.replan()
+    assert collision_free(solver.problem, Q) and constraints_met(solver.problem, Q)  # slices and midpoints
+    assert solver.replans[-1].candidate > 0 and not solver.replans[-1].fell_back  # a detour, no batch fallback
+    Q = solver.run()
+    assert collision_free(solver.problem, Q)
+    assert solver.fallback_rate == 0.0
 
 
 def test_absolute_nll_tolerance_stops_earlier_within_a_hundredth_of_a_nat():

@@ -1,29 +1,37 @@
-"""MAP by iSAM2 as time advances (thesis §5.4.1's incremental view, with smoothing of the past).
+"""MAP by iSAM2 while the plan is executed (thesis §5.4.1's incremental view, with smoothing).
 
-Slices enter one at a time (:meth:`IncrementalSolver.step`): the slice's CustomFactor, its priors
-and the smoothness factor to the previous slice are passed to iSAM2 as *new* factors only. New
-observations are taken in by removing and re-adding the CustomFactor of every affected slice
-(:meth:`add_obstacle`, :meth:`move_object`) followed by :meth:`replan`. iSAM2 runs Gauss–Newton
-with a small relinearisation threshold (1e-3): without step control GN can settle far from the
-optimum with a coarse threshold (DESIGN.md), and iSAM2's Dogleg evaluates the error of the whole
-graph for its trust region whenever the estimate is read — O(L) per slice. Its solution is
-checked against a batch solve (:meth:`check`): when its NLL exceeds ``fallback_ratio`` × the batch
-NLL or it collides, the batch solution replaces it (the fallback rate goes into the Plan).
+The thesis plans the whole horizon and then executes it slice by slice while new observations
+change factors. That is what :class:`IncrementalSolver` does: iSAM2 holds every slice from the
+start, linearised at a batch-quality plan (the batch LM of :mod:`.batch`; growing the horizon one
+slice at a time from the seed made Gauss–Newton iSAM2 diverge on Zora at T = 50 and 200 and
+settle 8 % above the batch optimum at T = 100 — docs/inference.md, Performance). Then
+
+* :meth:`step` executes the next slice: the measured configuration (by default the planned one)
+  enters as an observation factor z̃_t → q_t, and one iSAM2 update re-solves the rest;
+* :meth:`add_obstacle` / :meth:`move_object` swap the CustomFactor of the affected slices and
+  :meth:`replan` re-plans only the window they affect: the old window and detours around a new
+  obstacle (:mod:`.detours`) are refined together by windowed LM (:mod:`.window`), the best
+  collision-free one is pulled into iSAM2 by temporary tight priors (one update), which are then
+  released (a second update relinearises there);
+* :meth:`check` compares with a batch solve of the same factors and falls back to it when the
+  NLL exceeds ``fallback_ratio`` × the batch NLL or the plan collides; a replanning that finds no
+  collision-free window falls back too. :attr:`fallback_rate` counts both.
 """
 
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import gtsam
 import numpy as np
 
+from ..factors import PriorTerm
 from .gtsam_graph import linearize_slices, q_key, slice_factor, slice_rows
 from .nll import nll
 from .problem import ObstacleData, Problem, check_start, make_obstacle
 
-__all__ = ["IncrementalSolver", "CheckResult"]
+__all__ = ["IncrementalSolver", "CheckResult", "ReplanResult"]
 
 
 @dataclass
@@ -38,13 +46,36 @@ class CheckResult:
 
 
 @dataclass
+class ReplanResult:
+    """Outcome of one :meth:`IncrementalSolver.replan` of a change (window, detour chosen, time)."""
+
+    window: tuple[int, int] | None  # slices [lo, hi) re-planned; None: nothing near the plan
+    candidate: int  # 0 = the old plan refined, k ≥ 1 = detour k, -1 = batch fallback
+    collision_free: bool
+    fell_back: bool
+    seconds: float
+
+
+@dataclass
+class _Change:
+    """A scene change waiting for :meth:`IncrementalSolver.replan`."""
+
+    from_slice: int
+    obstacle: ObstacleData | None = None  # None: an object observation changed the task factors
+
+
+@dataclass
 class _Bookkeeping:
     slice_factor: dict[int, int] = field(default_factory=dict)  # slice -> iSAM2 factor index
     slice_problem: dict[int, Problem] = field(default_factory=dict)  # slice -> the problem its factor was built from
+    held: list[int] = field(default_factory=list)  # slices held by tight priors until the next replan
+    pull: list[int] = field(default_factory=list)  # iSAM2 indices of those priors
 
 
 class IncrementalSolver:
-    """iSAM2 over the slices of ``problem``; ``init`` (L, n) gives the initial guess of each new slice.
+    """iSAM2 over the whole horizon of ``problem``, linearised at a batch plan; ``init`` (L, n) is the
+    batch plan's initial guess (default: the fused seed) and ``plan`` (L, n) an already solved plan
+    to start from instead (no batch solve).
 
     Every ``update`` is preceded by a prediction of what iSAM2 will relinearize — the variables
     whose linear delta reaches the threshold (gtsam's full relinearization check, ‖δ_j‖∞ ≥ threshold)
@@ -53,44 +84,61 @@ class IncrementalSolver:
     the results. A wrong prediction only costs the normal per-factor evaluation.
     """
 
-    def __init__(self, problem: Problem, init: np.ndarray | None = None, relinearize_threshold: float = 0.01) -> None:
-        if init is None:
-            from .seeds import initial_trajectory
-
-            init = initial_trajectory(problem)
+    def __init__(self, problem: Problem, init: np.ndarray | None = None, relinearize_threshold: float = 0.01,
+                 plan: np.ndarray | None = None) -> None:
         self.problem = problem
-        self.init = np.array(init, dtype=float)
         self.relinearize_threshold = relinearize_threshold
+        self.release_tolerance = 0.01  # relative cost increase of a released Gauss–Newton step still accepted
         self.checks: list[CheckResult] = []
+        self.replans: list[ReplanResult] = []
+        self.executed: dict[int, np.ndarray] = {}  # slice -> measured configuration
+        self.pending: list[_Change] = []
         self.cache: dict = {}
-        self._reset()
+        t0 = time.perf_counter()
+        if plan is None:
+            from .batch import BatchSolver
+            from .reproduce_support import multi_start
 
-    def _reset(self) -> None:
+            plan = multi_start(problem, BatchSolver()).q if init is None else BatchSolver().solve(problem, init).q
+        self.plan_seconds = time.perf_counter() - t0
+        self._load(np.asarray(plan, dtype=float))
+
+    # -- iSAM2 plumbing -------------------------------------------------------------------------
+
+    def _load(self, Q: np.ndarray) -> None:
+        """A fresh iSAM2 holding every slice's factors (and the executed observations), linearised at Q."""
         params = gtsam.ISAM2Params()
         params.setOptimizationParams(gtsam.ISAM2GaussNewtonParams())
         params.setRelinearizeThreshold(self.relinearize_threshold)
         params.relinearizeSkip = 1
         self.isam = gtsam.ISAM2(params)
-        self.slices = 0
         self.book = _Bookkeeping()
         self.cache = {}
-
-    @property
-    def done(self) -> bool:
-        """True once every slice of the horizon has been added."""
-        return self.slices >= self.problem.L
+        self._linearized = False
+        graph, values, slice_of = gtsam.NonlinearFactorGraph(), gtsam.Values(), []
+        for t in range(self.problem.L):
+            values.insert(q_key(t), Q[t])
+            self._slice_factors(t, graph, slice_of)
+        sigma = np.full(self.problem.n, self.problem.settings.start_sigma)
+        for t, q in self.executed.items():
+            graph.add(gtsam.PriorFactorVector(q_key(t), q, gtsam.noiseModel.Diagonal.Sigmas(sigma)))
+            slice_of.append(None)
+        L = self.problem.L
+        self._update(graph, values, (), slice_of, {t: Q[t] for t in range(L)}, list(range(L)),
+                     constrained=dissection_groups(L))
+        self._linearized = True
 
     def _predicted_points(self, new_points: dict[int, np.ndarray], new_slices: list[int] = ()
                           ) -> tuple[set[int], dict[int, np.ndarray]]:
         """Variables iSAM2 will relinearize in the next update and the linearization point of each
         variable a relinearized or new factor touches (θ + δ for those, θ otherwise, new values as given)."""
+        L = self.problem.L
         relin: set[int] = set()
-        if self.slices:
-            delta = np.asarray(self.isam.getDelta().vector(), dtype=float).reshape(self.slices, self.problem.n)
+        delta = theta = None
+        if self._linearized:
+            delta = np.asarray(self.isam.getDelta().vector(), dtype=float).reshape(L, self.problem.n)
             relin = set(np.flatnonzero(np.max(np.abs(delta), axis=1) >= self.relinearize_threshold).tolist())
-        else:
-            delta = None
-        theta = self.isam.getLinearizationPoint() if self.slices else None
+            theta = self.isam.getLinearizationPoint()
         points: dict[int, np.ndarray] = dict(new_points)
 
         def point(t: int) -> np.ndarray:
@@ -103,7 +151,7 @@ class IncrementalSolver:
             point(t)
             if t > 0:
                 point(t - 1)
-            if t + 1 < self.slices:
+            if t + 1 < L:
                 point(t + 1)
         for t in [*new_points, *new_slices]:
             point(t)
@@ -113,16 +161,19 @@ class IncrementalSolver:
 
     def _update(self, graph: gtsam.NonlinearFactorGraph, values: gtsam.Values, remove: list[int] = (),
                 slice_of: list[int | None] = (), new_points: dict[int, np.ndarray] | None = None,
-                new_slices: list[int] = ()) -> gtsam.ISAM2Result:
-        """One iSAM2 update with the relinearizations it will do computed beforehand, all at once."""
+                new_slices: list[int] = (), constrained: gtsam.KeyGroupMap | None = None,
+                touched: int = 0) -> list[int]:
+        """One iSAM2 update with the relinearizations it will do computed beforehand, all at once;
+        returns the indices of the new factors. ``touched``: slices the new and removed factors act on."""
         removed = set(remove)
         present = {t for t, index in self.book.slice_factor.items() if index not in removed}
         relin, _ = self._predicted_points({}, ())
         factors = set(new_slices)
-        if relin:
-            # measured on gtsam 4.3: an update that relinearizes any variable re-linearizes every factor of
-            # the chain (the re-eliminated part of the Bayes tree reaches back to the first slice)
+        if len(relin) + touched > 0.3 * self.problem.L:
+            # gtsam re-solves in batch (relinearizing every factor) when most variables are affected
             factors |= present
+        else:  # the factors touching a relinearized q_t: slice t's and slice t+1's (keys q_{t+1}, q_t)
+            factors |= {u for t in relin for u in (t, t + 1) if u in present}
         relin, points = self._predicted_points(dict(new_points or {}), sorted(factors))
         self.cache.clear()
         by_problem: dict[int, tuple[Problem, list[int]]] = {}
@@ -131,13 +182,16 @@ class IncrementalSolver:
             by_problem.setdefault(id(owner), (owner, []))[1].append(t)
         for owner, slices in by_problem.values():
             self.cache.update(linearize_slices(owner, slices, points))
-        result = self.isam.update(graph, values, list(remove))
-        indices = list(result.getNewFactorsIndices())
+        if constrained is None:
+            result = self.isam.update(graph, values, list(remove))
+        else:
+            result = self.isam.update(graph, values, list(remove), constrained)
+        indices = [int(i) for i in result.getNewFactorsIndices()]
         for t, index in zip(slice_of, indices):
             if t is not None:
-                self.book.slice_factor[t] = int(index)
+                self.book.slice_factor[t] = index
                 self.book.slice_problem[t] = self.problem
-        return result
+        return indices
 
     def _slice_factors(self, t: int, graph: gtsam.NonlinearFactorGraph, slice_of: list) -> None:
         """Append slice t's factors (CustomFactor, priors, smoothness to t−1) to ``graph``."""
@@ -155,38 +209,58 @@ class IncrementalSolver:
                                                     gtsam.noiseModel.Diagonal.Sigmas(term.sigma[t - 1])))
                 slice_of.append(None)
 
-    def step(self) -> int:
-        """Add the next slice (its factors and initial guess) and update; returns the slice index added."""
+    # -- execution ------------------------------------------------------------------------------
+
+    @property
+    def time(self) -> int:
+        """Number of slices executed so far (the next :meth:`step` executes slice ``time``)."""
+        return len(self.executed)
+
+    @property
+    def done(self) -> bool:
+        """True once every slice of the horizon has been executed."""
+        return self.time >= self.problem.L
+
+    def step(self, measured: np.ndarray | None = None) -> int:
+        """Execute the next slice t: its measured configuration ``measured`` (n,) (default: the current
+        plan's q_t) enters as an observation z̃_t → q_t (σ = start_sigma) and ONE iSAM2 update re-solves
+        the remaining plan; returns t."""
         if self.done:
-            raise IndexError("IncrementalSolver.step: every slice is already in the graph")
-        t = self.slices
-        graph, values, slice_of = gtsam.NonlinearFactorGraph(), gtsam.Values(), []
-        if t == 0:
-            guess = self.init[0]
-        else:
-            q_prev = self._estimate_at(t - 1)
-            guess = self.init[t] + (q_prev - self.init[t - 1])
-        values.insert(q_key(t), guess)
-        self._slice_factors(t, graph, slice_of)
-        self._update(graph, values, (), slice_of, {t: guess}, [t])
-        self.slices += 1
+            raise IndexError("IncrementalSolver.step: every slice has already been executed")
+        t = self.time
+        q = self._estimate_at(t) if measured is None else np.asarray(measured, dtype=float).reshape(self.problem.n)
+        self.executed[t] = q.copy()
+        graph = gtsam.NonlinearFactorGraph()
+        sigma = np.full(self.problem.n, self.problem.settings.start_sigma)
+        graph.add(gtsam.PriorFactorVector(q_key(t), q, gtsam.noiseModel.Diagonal.Sigmas(sigma)))
+        remove = []
+        if t in self.book.held:  # the measurement replaces a hold on this slice
+            k = self.book.held.index(t)
+            remove = [self.book.pull.pop(k)]
+            self.book.held.pop(k)
+        self._update(graph, gtsam.Values(), remove)
         return t
 
-    def run(self, max_refine: int = 30, tolerance: float = 1e-7) -> np.ndarray:
-        """Add every remaining slice, then iterate iSAM2 until the NLL settles; returns q (L, n)."""
+    def run(self) -> np.ndarray:
+        """Execute every remaining slice as planned (one :meth:`step` each); returns q (L, n)."""
         while not self.done:
             self.step()
-        return self.converge(max_refine, tolerance)
+        return self.estimate()
 
     def converge(self, max_refine: int = 30, tolerance: float = 1e-7) -> np.ndarray:
-        """iSAM2 iterations until the relative NLL change is below ``tolerance`` (at most ``max_refine``)."""
+        """Gauss–Newton iSAM2 iterations until the relative NLL change is below ``tolerance``; an iteration
+        that raises the NLL stops the loop (the estimate is then pulled back to the best one seen)."""
+        problem = self.current_problem()
         Q = self.estimate()
-        cost = nll(self.problem, Q)
+        cost = nll(problem, Q)
         for _ in range(max_refine):
             self._update(gtsam.NonlinearFactorGraph(), gtsam.Values())
             Q_new = self.estimate()
-            new = nll(self.problem, Q_new)
-            settled = abs(cost - new) <= tolerance * max(cost, 1e-12)
+            new = nll(problem, Q_new)
+            if new > cost:
+                self._adopt(Q, 0, problem.L)
+                break
+            settled = cost - new <= tolerance * max(cost, 1e-12)
             Q, cost = Q_new, new
             if settled:
                 break
@@ -195,32 +269,61 @@ class IncrementalSolver:
     def _estimate_at(self, t: int) -> np.ndarray:
         return np.asarray(self.isam.calculateEstimateVector(q_key(t)), dtype=float)
 
+    def planned(self, t: int) -> np.ndarray:
+        """The current estimate of q_t (n,) alone (what the robot is commanded to next), O(1) in the horizon."""
+        return self._estimate_at(t)
 
     def estimate(self) -> np.ndarray:
-        """Current q (L, n): iSAM2's estimate for the slices added, the initial guess beyond."""
-        Q = self.init.copy()
-        if self.slices:
-            values = self.isam.calculateEstimate()
-            for t in range(self.slices):
-                Q[t] = values.atVector(q_key(t))
-        return Q
+        """Current q (L, n): the executed slices and the plan of the rest."""
+        values = self.isam.calculateEstimate()
+        return np.stack([np.asarray(values.atVector(q_key(t)), dtype=float) for t in range(self.problem.L)])
+
+    def current_problem(self) -> Problem:
+        """The problem with the executed slices' observations as one more prior term (what iSAM2 holds)."""
+        if not self.executed:
+            return self.problem
+        idx = np.array(sorted(self.executed))
+        p = replace(self.problem)
+        p.prior_terms = [*p.prior_terms, PriorTerm("executed", idx, np.stack([self.executed[t] for t in idx]),
+                                                   np.full((len(idx), p.n), p.settings.start_sigma))]
+        return p
+
+    # -- new observations -----------------------------------------------------------------------
 
     def _swap_slice_factors(self, problem: Problem, slices: list[int]) -> None:
-        """Replace the CustomFactor of ``slices`` (those already in the graph) by ``problem``'s."""
+        """Replace the CustomFactor of ``slices`` by ``problem``'s (which becomes the solver's problem),
+        holding those slices at their current estimate until :meth:`replan`: a Gauss–Newton step on a
+        newly active obstacle hinge, uncontrolled, throws the plan far off (measured: 2.3 rad)."""
         self.problem = problem
         present = [t for t in slices if t in self.book.slice_factor]
         graph = gtsam.NonlinearFactorGraph()
         for t in present:
             graph.add(slice_factor(problem, t, cache=self.cache))
         remove = [self.book.slice_factor[t] for t in present]
-        self._update(graph, gtsam.Values(), remove, present, None, present)
+        slice_of: list[int | None] = list(present)
+        held = sorted(set(present) | set(self.book.held))
+        self._add_holds(graph, {t: self._estimate_at(t) for t in held}, slice_of)
+        remove += self.book.pull
+        indices = self._update(graph, gtsam.Values(), remove, slice_of, None, present, touched=len(held))
+        self._record_holds(held, indices[len(present):])
+
+    def _add_holds(self, graph: gtsam.NonlinearFactorGraph, points: dict[int, np.ndarray], slice_of: list) -> None:
+        """Append a tight prior (σ 1e-6) at ``points[t]`` on each q_t to ``graph``."""
+        tight = gtsam.noiseModel.Isotropic.Sigma(self.problem.n, 1e-6)
+        for t, q in points.items():
+            graph.add(gtsam.PriorFactorVector(q_key(t), np.asarray(q, dtype=float), tight))
+            slice_of.append(None)
+
+    def _record_holds(self, held: list[int], indices: list[int]) -> None:
+        self.book.held, self.book.pull = list(held), list(indices)
 
     def add_obstacle(self, obstacle, from_slice: int = 0, influence: float = 0.15) -> list[int]:
-        """Take in a new obstacle (Sphere/Box/ObstacleData) from ``from_slice`` on; returns the slices re-added.
+        """Take in a new obstacle (Sphere/Box/ObstacleData) seen at slice ``from_slice`` (not before the
+        next slice to execute); returns the slices whose factor now holds it.
 
-        Only slices whose current trajectory passes within ``influence`` m (+ margin) of the
-        obstacle get a new CustomFactor; the others' hinge rows would be zero at the current
-        estimate. A replanned path that still hits the obstacle elsewhere is caught by :meth:`check`.
+        Slices whose current plan passes within ``influence`` m (+ margin) of the obstacle get a new
+        CustomFactor; the others' hinge rows are zero at the plan. :meth:`replan` then re-plans the
+        window around it; a replanned path that still hits it elsewhere is caught by :meth:`check`.
         """
         from ..factors.obstacle import signed_distance
 
@@ -228,51 +331,125 @@ class IncrementalSolver:
             obstacle, self.problem.kin.dim, f"obstacle{len(self.problem.obstacles)}")
         problem = self.problem.with_obstacles([*self.problem.obstacles, o])
         check_start(problem)
+        start = max(int(from_slice), self.time)
         centers = problem.kin.centers(self.estimate())
         d = signed_distance(o, centers)[0] - problem.kin.sphere_radii
         near = np.min(d, axis=1) < problem.settings.obstacle_margin + influence
-        affected = [t for t in range(from_slice, problem.L) if near[t]]
+        affected = [t for t in range(start, problem.L) if near[t]]
         self._swap_slice_factors(problem, affected)
+        self.pending.append(_Change(start, o))
         return affected
 
     def move_object(self, name: str, position: np.ndarray, from_slice: int = 0) -> None:
-        """Take in a new observation of object ``name`` valid from ``from_slice`` on."""
-        problem = self.problem.with_object_position(name, position, from_slice)
-        affected = [t for t in range(from_slice, problem.L)]
-        self._swap_slice_factors(problem, affected)
+        """Take in a new observation of object ``name`` valid from ``from_slice`` on (not before the next
+        slice to execute); :meth:`replan` then re-plans the slices from there."""
+        start = max(int(from_slice), self.time)
+        problem = self.problem.with_object_position(name, position, start)
+        self._swap_slice_factors(problem, list(range(start, problem.L)))
+        self.pending.append(_Change(start))
 
-    def replan(self, iterations: int = 3) -> np.ndarray:
-        """A few more iSAM2 iterations (relinearising where needed); returns q (L, n)."""
-        for _ in range(iterations):
+    def replan(self, iterations: int = 1, max_window_iterations: int = 25, refine_iterations: int = 60) -> np.ndarray:
+        """Re-plan every pending change: windowed LM over the slices it affects (old window and detours
+        around a new obstacle, :func:`.detours.replan_window`), the best window adopted by iSAM2, then
+        ``iterations`` − 1 further Gauss–Newton updates; returns q (L, n). A change after which no
+        collision-free window is found falls back to a batch solve of the remaining slices."""
+        from .detours import replan_window
+        from .window import solve_window
+
+        for change in self.pending:
+            t0 = time.perf_counter()
+            problem = self.current_problem()
+            Q = self.estimate()
+            if change.obstacle is not None:
+                chosen = replan_window(problem, Q, change.obstacle, change.from_slice,
+                                       max_iterations=max_window_iterations)
+                if chosen is None:
+                    self._release()
+                    self.replans.append(ReplanResult(None, 0, True, False, time.perf_counter() - t0))
+                    continue
+                window, X, candidate, free = (chosen.lo, chosen.hi), chosen.X, chosen.candidate, chosen.collision_free
+                if free:  # the rest of the plan follows the new window: LM over every slice not yet executed
+                    Q_new = Q.copy()
+                    Q_new[window[0]:window[1]] = X
+                    window = (change.from_slice, problem.L)
+                    X = solve_window(problem, Q_new, *window, Q_new[None, window[0]:], max_iterations=refine_iterations).X[0]
+                    Q_new[window[0]:] = X
+                    free = _collision_free(problem, Q_new)
+            else:
+                window = (change.from_slice, problem.L)
+                res = solve_window(problem, Q, *window, Q[None, window[0]:window[1]], max_iterations=max_window_iterations)
+                X, candidate = res.X[0], 0
+                Q_new = Q.copy()
+                Q_new[window[0]:window[1]] = X
+                free = _collision_free(problem, Q_new)
+            fell_back = not free
+            if fell_back:
+                X, candidate, free = self._batch_rest(problem, Q, change.from_slice)
+                window = (change.from_slice, problem.L)
+            self._adopt(X, *window)
+            self.replans.append(ReplanResult(window, candidate, free, fell_back, time.perf_counter() - t0))
+        self.pending = []
+        for _ in range(max(0, iterations - 1)):
             self._update(gtsam.NonlinearFactorGraph(), gtsam.Values())
         return self.estimate()
 
+    def _batch_rest(self, problem: Problem, Q: np.ndarray, start: int) -> tuple[np.ndarray, int, bool]:
+        """Fallback: multi-start batch LM of the whole horizon (executed slices held by their observations);
+        returns the slices from ``start`` on, candidate −1 and whether it is collision-free."""
+        from .batch import BatchSolver
+        from .reproduce_support import multi_start
+
+        best = multi_start(problem, BatchSolver(), extra_inits=[Q]).q
+        return best[start:], -1, _collision_free(problem, best)
+
+    def _adopt(self, X: np.ndarray, lo: int, hi: int) -> None:
+        """Move iSAM2's estimate of slices [lo, hi) to X (hi − lo, n): tight priors at X replace the holds
+        for one update (the Gauss–Newton step lands on X), and are released in the next, which
+        relinearizes at X. When that free step raises the window's cost, X is held again."""
+        from .window import window_cost
+
+        graph, slice_of = gtsam.NonlinearFactorGraph(), []
+        points = {t: X[k] for k, t in enumerate(range(lo, hi))}
+        span = [*points, *self.book.held]
+        a, b = min(span), max(span) + 1  # the window and the slices held since the change
+        self._add_holds(graph, points, slice_of)
+        indices = self._update(graph, gtsam.Values(), list(self.book.pull), touched=b - a)
+        self._record_holds(sorted(points), indices)
+        adopted = self.estimate()
+        self._release()
+        problem = self.current_problem()
+        Q = self.estimate()
+        before = window_cost(problem, adopted, a, b)[0]
+        if window_cost(problem, Q, a, b)[0] > before + max(self.release_tolerance * before, 1e-9):
+            graph, slice_of = gtsam.NonlinearFactorGraph(), []
+            points = {t: adopted[t] for t in range(a, b)}
+            self._add_holds(graph, points, slice_of)
+            self._record_holds(sorted(points), self._update(graph, gtsam.Values(), touched=b - a))
+
+    def _release(self) -> None:
+        """Remove the hold priors (one update)."""
+        if self.book.pull:
+            self._update(gtsam.NonlinearFactorGraph(), gtsam.Values(), list(self.book.pull), touched=len(self.book.held))
+        self._record_holds([], [])
+
     def reset_to(self, Q: np.ndarray) -> None:
-        """Restart iSAM2 linearised at trajectory ``Q`` (after a batch fallback), same slices, one update."""
-        slices = self.slices
-        self.init = np.array(Q, dtype=float)
-        self._reset()
-        graph, values, slice_of = gtsam.NonlinearFactorGraph(), gtsam.Values(), []
-        for t in range(slices):
-            values.insert(q_key(t), self.init[t])
-            self._slice_factors(t, graph, slice_of)
-        self._update(graph, values, (), slice_of, {t: self.init[t] for t in range(slices)}, list(range(slices)))
-        self.slices = slices
+        """Restart iSAM2 linearised at trajectory ``Q`` (after a batch fallback), in one update."""
+        self._load(np.asarray(Q, dtype=float))
 
     def check(self, batch_q: np.ndarray | None = None, ratio: float | None = None) -> CheckResult:
-        """Compare with a batch solve; on degradation (NLL ratio or collision) adopt the batch solution."""
+        """Compare with a batch solve of the same factors; on degradation (NLL ratio or collision) adopt it."""
         from .batch import BatchSolver
-        from .reproduce_support import collision_free, multi_start
+        from .reproduce_support import multi_start
 
         t0 = time.perf_counter()
-        p = self.problem
+        p = self.current_problem()
         ratio = p.settings.fallback_ratio if ratio is None else ratio
         Q = self.estimate()
         mine = nll(p, Q)
         if batch_q is None:
             batch_q = multi_start(p, BatchSolver(), extra_inits=[Q]).q
         theirs = nll(p, batch_q)
-        collided = not collision_free(p, Q)
+        collided = not _collision_free(p, Q)
         fell_back = collided or mine > ratio * max(theirs, 1e-12)
         if fell_back:
             self.reset_to(batch_q)
@@ -282,5 +459,31 @@ class IncrementalSolver:
 
     @property
     def fallback_rate(self) -> float:
-        """Fraction of checks that fell back to the batch solution (0 without checks)."""
-        return float(np.mean([c.fell_back for c in self.checks])) if self.checks else 0.0
+        """Fraction of checks and replannings that fell back to a batch solve (0 without any)."""
+        events = [c.fell_back for c in self.checks] + [r.fell_back for r in self.replans]
+        return float(np.mean(events)) if events else 0.0
+
+
+def dissection_groups(L: int) -> gtsam.KeyGroupMap:
+    """Elimination groups of q_0 … q_{L−1} in nested-dissection order (the middle slice last, then the
+    middles of both halves, …): the Bayes tree of the chain is then O(log L) deep, so an observation
+    at any slice re-eliminates O(log L) cliques. gtsam's default order puts the root at one end of
+    the chain (measured at T = 200: 66 ms for a step at the far end, 14 ms with this order)."""
+    depth = np.zeros(L, dtype=int)
+    stack = [(0, L, 0)]
+    while stack:
+        lo, hi, d = stack.pop()
+        if lo < hi:
+            mid = (lo + hi) // 2
+            depth[mid] = d
+            stack += [(lo, mid, d + 1), (mid + 1, hi, d + 1)]
+    groups = gtsam.KeyGroupMap()
+    for t in range(L):
+        groups.insert2(q_key(t), int(depth.max() - depth[t]))
+    return groups
+
+
+def _collision_free(problem: Problem, Q: np.ndarray) -> bool:
+    from .reproduce_support import collision_free
+
+    return collision_free(problem, Q)

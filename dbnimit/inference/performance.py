@@ -44,37 +44,57 @@ def time_linearize(problem: Problem, Q: np.ndarray, repeats: int = 20) -> float:
     return 1e3 * float(np.min(times))
 
 
-def time_incremental(problem: Problem, init: np.ndarray | None = None) -> tuple[dict[str, Any], IncrementalSolver]:
-    """Per-slice iSAM2 update times (median, p99, max in ms) adding every slice in turn, and the NLL
-    reached (after the last slice and after :meth:`IncrementalSolver.converge`)."""
+def time_incremental(problem: Problem, init: np.ndarray | None = None, obstacle=None, appear_at: float = 1 / 3,
+                     noise: float = 1e-3, seed: int = 0) -> tuple[dict[str, Any], IncrementalSolver]:
+    """Execute the plan slice by slice with iSAM2 (:meth:`IncrementalSolver.step`, the measured configuration
+    = plan + N(0, ``noise``²) rad tracking error): per-slice update times (median, p99, max in ms), the
+    time to plan and load the horizon, and the NLL reached against a batch LM of the same factors
+    (warm-started at the iSAM2 result). With ``obstacle``, it appears after ``appear_at`` × L slices and
+    is replanned (:func:`time_replan`, under "replan")."""
+    rng = np.random.default_rng(seed)
+    t0 = time.perf_counter()
     solver = IncrementalSolver(problem, init)
-    times = []
+    load_seconds = time.perf_counter() - t0
+    times, out = [], {}
     while not solver.done:
+        if obstacle is not None and solver.time == int(appear_at * problem.L):
+            out["replan"] = time_replan(solver, obstacle)
+        measured = solver.planned(solver.time) + rng.normal(0.0, noise, problem.n)
         t0 = time.perf_counter()
-        solver.step()
+        solver.step(measured)
         times.append(time.perf_counter() - t0)
-    after_steps = nll(problem, solver.estimate())
-    Q = solver.converge()
-    out = {"ms_median": 1e3 * float(np.median(times)), "ms_p99": 1e3 * float(np.percentile(times, 99)),
-           "ms_max": 1e3 * float(np.max(times)), "nll_after_steps": after_steps, "nll": nll(problem, Q),
-           "collision_free": collision_free(problem, Q), "constraints_met": constraints_met(problem, Q)}
+    Q = solver.estimate()
+    held = solver.current_problem()
+    reference = BatchSolver().solve(held, Q)
+    out.update({"ms_median": 1e3 * float(np.median(times)), "ms_p99": 1e3 * float(np.percentile(times, 99)),
+                "ms_max": 1e3 * float(np.max(times)), "plan_and_load_ms": 1e3 * load_seconds,
+                "plan_ms": 1e3 * solver.plan_seconds, "nll": nll(held, Q), "nll_batch": reference.nll,
+                "nll_ratio": nll(held, Q) / max(reference.nll, 1e-12), "collision_free": collision_free(held, Q),
+                "constraints_met": constraints_met(held, Q), "fallback_rate": solver.fallback_rate})
     return out, solver
 
 
-def time_replan(solver: IncrementalSolver, obstacle, iterations: int = 3) -> dict[str, Any]:
-    """Time (ms) of ``add_obstacle`` + ``replan`` on an iSAM2 solver holding every slice, and the result."""
+def time_replan(solver: IncrementalSolver, obstacle, iterations: int = 1) -> dict[str, Any]:
+    """Time (ms) of ``add_obstacle`` (at the next slice to execute) + ``replan`` on an iSAM2 solver, and the
+    result: window replanned, candidate chosen (0 old plan, k detour, −1 batch fallback), NLL, collisions."""
     t0 = time.perf_counter()
-    affected = solver.add_obstacle(obstacle)
+    affected = solver.add_obstacle(obstacle, from_slice=solver.time)
+    t1 = time.perf_counter()
     Q = solver.replan(iterations)
     seconds = time.perf_counter() - t0
-    return {"ms": 1e3 * seconds, "affected_slices": len(affected), "nll": nll(solver.problem, Q),
-            "collision_free": collision_free(solver.problem, Q)}
+    last = solver.replans[-1] if solver.replans else None
+    problem = solver.current_problem()
+    return {"ms": 1e3 * seconds, "add_obstacle_ms": 1e3 * (t1 - t0), "affected_slices": len(affected),
+            "from_slice": solver.time, "window": last.window if last else None,
+            "candidate": last.candidate if last else None, "fell_back": bool(last.fell_back) if last else False,
+            "nll": nll(problem, Q), "collision_free": collision_free(problem, Q)}
 
 
 def column_figures(steps: int = 100, repeats: int = 5, baselines: bool = False) -> dict[str, Any]:
     """The docs' figures on Zora's column scene (2 task constraints, 4 sphere obstacles) with ``steps``
-    slices: one linearization, batch cold, iSAM2 per slice, replanning after a new sphere on the
-    transport path, and with ``baselines`` A* (time and NLL under the shared definition)."""
+    slices: one linearization, batch cold, iSAM2 per executed slice, replanning after a new sphere on
+    the transport path appearing a third into the run (and the run's end NLL against batch), and with
+    ``baselines`` A* (time and NLL under the shared definition)."""
     from .. import scenes
     from ..scene import Sphere
     from .adapter import from_skill
@@ -86,10 +106,12 @@ def column_figures(steps: int = 100, repeats: int = 5, baselines: bool = False) 
     out: dict[str, Any] = {"steps": steps, "linearize_ms": time_linearize(problem, initial_trajectory(problem))}
     batch = time_batch(problem, repeats=repeats)
     out["batch"] = {k: v for k, v in batch.items() if k != "q"}
-    incremental, solver = time_incremental(problem)
+    incremental, _ = time_incremental(problem)
     out["incremental"] = incremental
     new = Sphere(center=0.5 * (scenes.PICK + scenes.PLACE) + [0.0, -0.08, scenes.TRANSPORT_HEIGHT], radius=0.04)
-    out["replan"] = time_replan(solver, new)
+    with_obstacle, _ = time_incremental(problem, obstacle=new)
+    out["replan"] = with_obstacle.pop("replan")
+    out["incremental_with_obstacle"] = with_obstacle
     if baselines:
         from ..baselines import astar
 

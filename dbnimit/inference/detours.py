@@ -1,0 +1,161 @@
+"""Replanning around an obstacle that appears mid-run (thesis §5.4.1, fig. 6.8): the window of slices
+it affects, detour seeds for that window, and the choice among the refined candidates.
+
+The old plan is a poor start once an obstacle sits on it (a local optimum pushes the arm *into*
+the obstacle's far side or leaves it colliding; docs/inference.md, Performance). Like the batch
+solver's homotopy seeds (:func:`.seeds.homotopy_seeds`), the detours lift the planned effector
+path over, beside (both sides) and under the obstacle with a raised-cosine bump that vanishes at
+the window's ends, so a detour joins the untouched plan smoothly; IK (the batched DLS of
+:func:`.seeds.ik_batch`) turns each into joint angles. The old window and the detours are refined
+together by :func:`.window.solve_window`; a collision-free candidate beats a colliding one, then
+the lower cost wins.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..factors.obstacle import clearance, signed_distance
+from .problem import ObstacleData, Problem
+from .seeds import ik_batch
+from .window import solve_window
+
+__all__ = ["affected_window", "detour_seeds", "Replanned", "replan_window"]
+
+
+def _extent(obstacle: ObstacleData) -> float:
+    """Radius of a sphere enclosing the obstacle (m)."""
+    return obstacle.radius if obstacle.kind == "sphere" else float(np.linalg.norm(obstacle.half_extents))
+
+
+def _clearance_per_slice(problem: Problem, Q: np.ndarray, obstacle: ObstacleData) -> np.ndarray:
+    """Smallest sphere clearance (L,) to ``obstacle`` at each slice and the midpoints next to it (m)."""
+    mid = 0.5 * (Q[1:] + Q[:-1])
+    d = signed_distance(obstacle, problem.kin.centers(np.concatenate([Q, mid])))[0] - problem.kin.sphere_radii
+    d = np.min(d, axis=1)
+    out, between = d[:len(Q)].copy(), d[len(Q):]
+    out[1:] = np.minimum(out[1:], between)
+    out[:-1] = np.minimum(out[:-1], between)
+    return out
+
+
+def _span(mask: np.ndarray, offset: int) -> tuple[int, int] | None:
+    hits = np.flatnonzero(mask)
+    return (offset + int(hits[0]), offset + int(hits[-1]) + 1) if len(hits) else None
+
+
+def affected_window(problem: Problem, Q: np.ndarray, obstacle: ObstacleData, from_slice: int = 0,
+                    pad: int = 2) -> tuple[tuple[int, int], tuple[int, int] | None] | None:
+    """The slices to replan for ``obstacle`` (from ``from_slice`` on): the window [lo, hi) where its hinge
+    is active at a slice or a neighbouring midpoint (clearance < margin), widened by ``pad``, and the
+    core inside it where the plan comes within half the margin (the part a detour must move; None
+    when the hinge is only grazed). None when the hinge is nowhere active: the plan stands."""
+    Q = np.asarray(Q, dtype=float)
+    d = _clearance_per_slice(problem, Q, obstacle)[from_slice:]
+    eps = problem.settings.obstacle_margin
+    active = _span(d < eps, from_slice)
+    if active is None:
+        return None
+    lo, hi = max(from_slice, active[0] - pad), min(problem.L, active[1] + pad)
+    return (lo, hi), _span(d < 0.5 * eps, from_slice)
+
+
+def _directions(travel: np.ndarray, D: int) -> list[np.ndarray]:
+    """Up, both sides across ``travel``, and down (3-D); both sides in 2-D."""
+    norm = np.linalg.norm(travel)
+    travel = travel / norm if norm > 1e-9 else np.eye(D)[0]
+    if D == 2:
+        side = np.array([-travel[1], travel[0]])
+        return [side, -side]
+    up = np.array([0.0, 0.0, 1.0])
+    side = np.cross(travel, up)
+    side = side / np.linalg.norm(side) if np.linalg.norm(side) > 1e-9 else np.array([0.0, 1.0, 0.0])
+    return [up, side, -side, -up]
+
+
+def detour_seeds(problem: Problem, Q: np.ndarray, obstacle: ObstacleData, lo: int, hi: int,
+                 core: tuple[int, int]) -> np.ndarray:
+    """Joint-space windows (K, hi − lo, n) whose effector path is the planned one pushed past ``obstacle``
+    along each of :func:`_directions` over the ``core`` slices, by a raised-cosine bump that rises over
+    as many slices again before and after the core (within [lo, hi)) and is zero outside."""
+    Q = np.asarray(Q, dtype=float)
+    X = Q[lo:hi]
+    W = hi - lo
+    path = problem.kin.evaluate(X, spheres=False).p
+    D = path.shape[1]
+    reach = float(np.max(problem.kin.sphere_radii, initial=0.0)) + problem.settings.obstacle_margin
+    a, b = core[0] - lo, core[1] - lo
+    ramp = max(2, b - a)
+    t = np.arange(W)
+    rise = np.clip(np.minimum((t - (a - ramp)) / ramp, ((b - 1 + ramp) - t) / ramp), 0.0, 1.0)
+    bump = 0.5 - 0.5 * np.cos(np.pi * rise)
+    moved = bump > 0
+    out = []
+    for direction in _directions(path[min(b, W - 1)] - path[max(a, 0)], D):
+        along = (obstacle.center - path[a:b]) @ direction
+        lift = float(np.max(_extent(obstacle) + reach + 0.02 + along))
+        if lift <= 0.0:
+            continue
+        targets = path + (bump * lift)[:, None] * direction
+        if problem.kin.point:
+            out.append(targets)
+            continue
+        seed = X.copy()
+        seed[moved] = ik_batch(problem, targets[moved], X[moved])
+        out.append(seed)
+    return np.stack(out) if out else np.zeros((0, W, problem.n))
+
+
+@dataclass
+class Replanned:
+    """The chosen window and what was tried."""
+
+    lo: int
+    hi: int
+    X: np.ndarray  # (W, n) the chosen window
+    candidate: int  # 0 = the old plan, k ≥ 1 = detour k
+    collision_free: bool
+    costs: np.ndarray  # (K,) window cost of every refined candidate
+    clearances: np.ndarray  # (K,) smallest clearance (m) of each, slices and midpoints
+
+
+def _window_clearance(problem: Problem, Q: np.ndarray, lo: int, hi: int, X: np.ndarray) -> np.ndarray:
+    """Smallest sphere–obstacle clearance (K,) over slices [lo, hi) and the midpoints of the intervals
+    touching them, with the window replaced by each X[k]."""
+    if not problem.obstacles:
+        return np.full(len(X), np.inf)
+    a, b = max(lo - 1, 0), min(hi + 1, problem.L)
+    spans = np.broadcast_to(Q[a:b], (len(X), b - a, problem.n)).copy()
+    spans[:, lo - a: hi - a] = X
+    configs = np.concatenate([spans, 0.5 * (spans[:, 1:] + spans[:, :-1])], axis=1)
+    K, C, n = configs.shape
+    d = clearance(problem, problem.kin.centers(configs.reshape(-1, n)))
+    return np.min(d.reshape(K, -1), axis=1)
+
+
+def replan_window(problem: Problem, Q: np.ndarray, obstacle: ObstacleData, from_slice: int = 0,
+                  max_iterations: int = 25, screen_iterations: int = 4, keep: int = 1) -> Replanned | None:
+    """Refine the old plan's window and every detour of it and pick the best: all candidates for
+    ``screen_iterations`` LM iterations, the ``keep`` lowest-cost ones on to ``max_iterations``;
+    collision-free first, then the lowest cost of the window's factors. None when the obstacle's
+    hinge is nowhere active on the plan."""
+    found = affected_window(problem, Q, obstacle, from_slice)
+    if found is None:
+        return None
+    (lo, hi), core = found
+    Q = np.asarray(Q, dtype=float)
+    candidates = Q[None, lo:hi]
+    if core is not None:
+        candidates = np.concatenate([candidates, detour_seeds(problem, Q, obstacle, lo, hi, core)])
+    res = solve_window(problem, Q, lo, hi, candidates, max_iterations=min(screen_iterations, max_iterations))
+    costs = res.cost + 1e6 * (_window_clearance(problem, Q, lo, hi, res.X) < 0.0)
+    best = np.argsort(costs)[:keep]
+    if max_iterations > screen_iterations:
+        more = solve_window(problem, Q, lo, hi, res.X[best], max_iterations=max_iterations - screen_iterations)
+        res.X[best], res.cost[best] = more.X, more.cost
+    free = _window_clearance(problem, Q, lo, hi, res.X)
+    order = np.lexsort((np.where(np.isin(np.arange(len(free)), best), res.cost, np.inf), free < 0.0))
+    chosen = int(order[0])
+    return Replanned(lo, hi, res.X[chosen], chosen, bool(free[chosen] >= 0.0), res.cost, free)
