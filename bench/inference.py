@@ -2,9 +2,10 @@
 
 Per horizon T (default 50, 100, 200) on the column pick-and-place scene (2 task constraints,
 4-sphere column, ``dbnimit.scenes.column_scene``): batch solve cold and warm (from the cold
-optimum after the mug moved 5 cm), iSAM2 per-slice update (median, p99), replanning after a new
-sphere on the transport path, greedy per step and A* total — the solver timings are those of
-:mod:`dbnimit.inference.performance` (the figures of docs/inference.md). On the U-shape scene every
+optimum after the mug moved 5 cm), iSAM2 per-slice update while the plan is executed (median,
+p99), replanning after a new sphere appears on the transport path a third into the run, greedy
+per step and A* total — the solver timings are those of :mod:`dbnimit.inference.performance`
+(``time_batch``, ``time_incremental``, ``time_replan``: the figures of docs/inference.md). On the U-shape scene every
 method's plan is scored with the shared NLL and counted a success only when its constraints are
 met, the sphere model sees no collision (slices and midpoints) AND PyBullet, replaying it with
 Zora's real collision geometry (:func:`dbnimit.scenes.simulator_check`), sees none either.
@@ -58,7 +59,7 @@ def horizon_row(T: int, repeats: int) -> dict[str, Any]:
     from dbnimit.baselines import astar
     from dbnimit.inference.adapter import from_skill
     from dbnimit.inference.nll import nll
-    from dbnimit.inference.performance import time_batch, time_incremental, time_replan
+    from dbnimit.inference.performance import time_batch, time_incremental
     from dbnimit.inference.reproduce_support import collision_free, constraints_met
     from dbnimit.scene import Scene
 
@@ -70,8 +71,8 @@ def horizon_row(T: int, repeats: int) -> dict[str, Any]:
     moved = Scene(objects={"mug": scenes.PICK + np.array([0.05, 0.0, 0.0]), "target": scenes.PLACE},
                   obstacles=show.scene.obstacles, start_q=show.scene.start_q)
     warm = time_batch(from_skill(skill, moved), init=cold["q"], repeats=repeats)
-    incremental, solver = time_incremental(problem)
-    replan = time_replan(solver, replan_obstacle())
+    incremental, _ = time_incremental(problem)
+    replan = time_incremental(problem, obstacle=replan_obstacle())[0]["replan"]
     greedy_s, g = _greedy_seconds(skill, show.scene, chain, repeats)
     a = astar.plan(skill, show.scene, chain)
     astar_nll = nll(problem, a.q)
@@ -87,11 +88,14 @@ def horizon_row(T: int, repeats: int) -> dict[str, Any]:
         "isam2_ms_median": _r(incremental["ms_median"]),
         "isam2_ms_p99": _r(incremental["ms_p99"]),
         "isam2_ms_max": _r(incremental["ms_max"]),
-        "isam2_nll_after_steps": _r(incremental["nll_after_steps"]),
+        "isam2_plan_and_load_ms": _r(incremental["plan_and_load_ms"]),
         "isam2_nll": _r(incremental["nll"]),
+        "isam2_nll_over_batch": _r(incremental["nll_ratio"]),
         "isam2_collision_free": bool(incremental["collision_free"]),
         "replan_ms": _r(replan["ms"]),
+        "replan_from_slice": int(replan["from_slice"]),
         "replan_affected_slices": int(replan["affected_slices"]),
+        "replan_fell_back": bool(replan["fell_back"]),
         "replan_nll": _r(replan["nll"]),
         "replan_collision_free": bool(replan["collision_free"]),
         "greedy_ms_per_step": _r(1e3 * greedy_s / (T - 1)),
