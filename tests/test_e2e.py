@@ -31,17 +31,17 @@ def test_task_succeeds_in_a_new_context(task, n_demos):
 
 
 def test_pick_and_place_around_the_column_without_collision():
-    """The column between pick and place: plan and simulated motion keep clear of it. (The grasp next to
-    it is not reliable yet: the task's success with obstacles is measured by `dbnimit bench tasks`.)"""
+    """The column between pick and place (fig 6.7): plan and simulated motion keep clear of it and the
+    object still ends on the target."""
     base = sample_contexts("pick_and_place", 1, seed=12)[0]
-    # the column 9 cm beyond the straight transport path (scenes.py puts it at 6 cm, which leaves Zora's
-    # gripper with the box 1.5 cm: the batch solve ends in a colliding local optimum there, see docs/benchmarks.md)
-    obstacles = column_obstacles(pick=base.position("object"), place=base.position("target") + [0, 0, 0.04], offset=0.09)
+    # scenes.py's column: 6 cm beyond the straight transport path, in the way of the gripper and the box
+    obstacles = column_obstacles(pick=base.position("object"), place=base.position("target") + [0, 0, 0.04])
     context = base.with_obstacles(obstacles, "column")
     result = pipeline.run("pick_and_place", n_demos=4, render=False, video=False, progress=False, context=context)
     assert result.plan.success["collision_free"] and result.plan.min_clearance > 0.0
     assert result.outcome.metrics["collision_free"], result.outcome.metrics
     assert result.outcome.metrics["min_obstacle_distance_m"] > 0.0
+    assert result.outcome.success, result.outcome.metrics
 
 
 def test_demo_command_writes_summary_and_figures(tmp_path):
