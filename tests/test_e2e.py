@@ -37,7 +37,7 @@ def test_pick_and_place_around_the_column_without_collision():
     # scenes.py's column: 6 cm beyond the straight transport path, in the way of the gripper and the box
     obstacles = column_obstacles(pick=base.position("object"), place=base.position("target") + [0, 0, 0.04])
     context = base.with_obstacles(obstacles, "column")
-    result = pipeline.run("pick_and_place", n_demos=4, render=False, video=False, progress=False, context=context)
+    result = pipeline.run("pick_and_place", render=False, video=False, progress=False, context=context)
     assert result.plan.success["collision_free"] and result.plan.min_clearance > 0.0
     assert result.outcome.metrics["collision_free"], result.outcome.metrics
     assert result.outcome.metrics["min_obstacle_distance_m"] > 0.0
