@@ -33,8 +33,6 @@ def test_greedy_is_trapped_and_batch_goes_around_without_pybullet_collision(usha
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(reason="iSAM2 execution (fe09995) diverges from the batch plan at slice ~8 on the U-shape "
-                          "(NLL 33 -> 1e5) and the held slices keep the fallback from repairing it", strict=False)
 def test_incremental_goes_around_without_pybullet_collision(ushape_rows):
     _assert_goes_around(ushape_rows["incremental"], ushape_rows["greedy"]["nll"])
 

@@ -27,7 +27,7 @@ import gtsam
 import numpy as np
 
 from ..factors import PriorTerm
-from .gtsam_graph import linearize_slices, q_key, slice_factor, slice_rows
+from .gtsam_graph import linearize_slices, q_key, slice_factor, slice_rows, trajectory_from_values
 from .nll import nll
 from .problem import ObstacleData, Problem, check_start, make_obstacle
 
@@ -70,6 +70,7 @@ class _Bookkeeping:
     slice_problem: dict[int, Problem] = field(default_factory=dict)  # slice -> the problem its factor was built from
     held: list[int] = field(default_factory=list)  # slices held by tight priors until the next replan
     pull: list[int] = field(default_factory=list)  # iSAM2 indices of those priors
+    hold_at: dict[int, np.ndarray] = field(default_factory=dict)  # slice -> where its tight prior holds it
 
 
 class IncrementalSolver:
@@ -94,6 +95,9 @@ class IncrementalSolver:
         self.executed: dict[int, np.ndarray] = {}  # slice -> measured configuration
         self.pending: list[_Change] = []
         self.cache: dict = {}
+        self.frozen: set[int] = set()  # slices whose relinearization a step rejected (held at θ until a replan)
+        self.rejected_steps = 0  # steps whose relinearization raised the NLL and was undone
+        self.step_tolerance = 1e-6  # relative NLL increase of a relinearizing step still accepted
         t0 = time.perf_counter()
         if plan is None:
             from .batch import BatchSolver
@@ -105,8 +109,9 @@ class IncrementalSolver:
 
     # -- iSAM2 plumbing -------------------------------------------------------------------------
 
-    def _load(self, Q: np.ndarray) -> None:
-        """A fresh iSAM2 holding every slice's factors (and the executed observations), linearised at Q."""
+    def _load(self, Q: np.ndarray, holds: dict[int, np.ndarray] | None = None) -> None:
+        """A fresh iSAM2 holding every slice's factors (and the executed observations, and tight priors
+        at ``holds``), linearised at Q."""
         params = gtsam.ISAM2Params()
         params.setOptimizationParams(gtsam.ISAM2GaussNewtonParams())
         params.setRelinearizeThreshold(self.relinearize_threshold)
@@ -123,9 +128,13 @@ class IncrementalSolver:
         for t, q in self.executed.items():
             graph.add(gtsam.PriorFactorVector(q_key(t), q, gtsam.noiseModel.Diagonal.Sigmas(sigma)))
             slice_of.append(None)
+        first_hold = len(slice_of)
+        self._add_holds(graph, dict(holds or {}), slice_of)
         L = self.problem.L
-        self._update(graph, values, (), slice_of, {t: Q[t] for t in range(L)}, list(range(L)),
-                     constrained=dissection_groups(L))
+        self.frozen = set()
+        indices = self._update(graph, values, (), slice_of, {t: Q[t] for t in range(L)}, list(range(L)),
+                               constrained=dissection_groups(L))
+        self._record_holds(dict(holds or {}), indices[first_hold:])
         self._linearized = True
 
     def _predicted_points(self, new_points: dict[int, np.ndarray], new_slices: list[int] = ()
@@ -138,6 +147,7 @@ class IncrementalSolver:
         if self._linearized:
             delta = np.asarray(self.isam.getDelta().vector(), dtype=float).reshape(L, self.problem.n)
             relin = set(np.flatnonzero(np.max(np.abs(delta), axis=1) >= self.relinearize_threshold).tolist())
+            relin -= self.frozen
             theta = self.isam.getLinearizationPoint()
         points: dict[int, np.ndarray] = dict(new_points)
 
@@ -182,10 +192,12 @@ class IncrementalSolver:
             by_problem.setdefault(id(owner), (owner, []))[1].append(t)
         for owner, slices in by_problem.values():
             self.cache.update(linearize_slices(owner, slices, points))
-        if constrained is None:
-            result = self.isam.update(graph, values, list(remove))
-        else:
-            result = self.isam.update(graph, values, list(remove), constrained)
+        no_relin = None
+        if self.frozen:
+            no_relin = gtsam.KeyList()
+            for t in sorted(self.frozen):
+                no_relin.push_back(q_key(t))
+        result = self.isam.update(graph, values, list(remove), constrained, no_relin)
         indices = [int(i) for i in result.getNewFactorsIndices()]
         for t, index in zip(slice_of, indices):
             if t is not None:
@@ -224,11 +236,20 @@ class IncrementalSolver:
     def step(self, measured: np.ndarray | None = None) -> int:
         """Execute the next slice t: its measured configuration ``measured`` (n,) (default: the current
         plan's q_t) enters as an observation z̃_t → q_t (σ = start_sigma) and ONE iSAM2 update re-solves
-        the remaining plan; returns t."""
+        the remaining plan; returns t.
+
+        A step that relinearizes is guarded: Gauss–Newton has no step control, and from an optimum of
+        the hinge-obstacle cost its iterates can climb away (U-shape scene: NLL 33 → 10⁵ in ten
+        steps). When the relinearized update raises the NLL of what iSAM2 holds, it is undone
+        (:meth:`_undo`): the plan continues on the previous linearization, a linear update."""
         if self.done:
             raise IndexError("IncrementalSolver.step: every slice has already been executed")
         t = self.time
         q = self._estimate_at(t) if measured is None else np.asarray(measured, dtype=float).reshape(self.problem.n)
+        relin, _ = self._predicted_points({}, ())
+        if relin:
+            theta = trajectory_from_values(self.isam.getLinearizationPoint(), self.problem.L)
+            before = self.estimate()
         self.executed[t] = q.copy()
         graph = gtsam.NonlinearFactorGraph()
         sigma = np.full(self.problem.n, self.problem.settings.start_sigma)
@@ -238,8 +259,24 @@ class IncrementalSolver:
             k = self.book.held.index(t)
             remove = [self.book.pull.pop(k)]
             self.book.held.pop(k)
+            self.book.hold_at.pop(t, None)
         self._update(graph, gtsam.Values(), remove)
+        if relin:
+            problem = self.current_problem()
+            old, new = nll(problem, before), nll(problem, self.estimate())
+            if new > old + self.step_tolerance * max(old, 1e-12):
+                self._undo(theta, relin)
         return t
+
+    def _undo(self, theta: np.ndarray, relin: set[int]) -> None:
+        """Undo a step's relinearization: iSAM2 cannot take an update back, so it is rebuilt linearised at
+        the previous θ (L, n) with every factor it now holds (the new observation too) — the same linear
+        system, hence the previous plan updated linearly by the observation — and the slices ``relin``
+        stay at that θ (:attr:`frozen`) until a replanning adopts a new window there."""
+        frozen = self.frozen | set(relin)
+        self._load(theta, self.book.hold_at)
+        self.frozen = frozen
+        self.rejected_steps += 1
 
     def run(self) -> np.ndarray:
         """Execute every remaining slice as planned (one :meth:`step` each); returns q (L, n)."""
@@ -302,10 +339,11 @@ class IncrementalSolver:
         remove = [self.book.slice_factor[t] for t in present]
         slice_of: list[int | None] = list(present)
         held = sorted(set(present) | set(self.book.held))
-        self._add_holds(graph, {t: self._estimate_at(t) for t in held}, slice_of)
+        points = {t: self._estimate_at(t) for t in held}
+        self._add_holds(graph, points, slice_of)
         remove += self.book.pull
         indices = self._update(graph, gtsam.Values(), remove, slice_of, None, present, touched=len(held))
-        self._record_holds(held, indices[len(present):])
+        self._record_holds(points, indices[len(present):])
 
     def _add_holds(self, graph: gtsam.NonlinearFactorGraph, points: dict[int, np.ndarray], slice_of: list) -> None:
         """Append a tight prior (σ 1e-6) at ``points[t]`` on each q_t to ``graph``."""
@@ -314,8 +352,10 @@ class IncrementalSolver:
             graph.add(gtsam.PriorFactorVector(q_key(t), np.asarray(q, dtype=float), tight))
             slice_of.append(None)
 
-    def _record_holds(self, held: list[int], indices: list[int]) -> None:
-        self.book.held, self.book.pull = list(held), list(indices)
+    def _record_holds(self, points: dict[int, np.ndarray], indices: list[int]) -> None:
+        """Remember the tight priors just added (slice → point, in ``points`` order) and their iSAM2 indices."""
+        self.book.held, self.book.pull = list(points), list(indices)
+        self.book.hold_at = {t: np.asarray(q, dtype=float).copy() for t, q in points.items()}
 
     def add_obstacle(self, obstacle, from_slice: int = 0, influence: float = 0.15) -> list[int]:
         """Take in a new obstacle (Sphere/Box/ObstacleData) seen at slice ``from_slice`` (not before the
@@ -412,9 +452,10 @@ class IncrementalSolver:
         points = {t: X[k] for k, t in enumerate(range(lo, hi))}
         span = [*points, *self.book.held]
         a, b = min(span), max(span) + 1  # the window and the slices held since the change
+        self.frozen -= set(range(a, b))  # the adoption moves θ there: relinearization must be free
         self._add_holds(graph, points, slice_of)
         indices = self._update(graph, gtsam.Values(), list(self.book.pull), touched=b - a)
-        self._record_holds(sorted(points), indices)
+        self._record_holds(points, indices)
         adopted = self.estimate()
         self._release()
         problem = self.current_problem()
@@ -424,13 +465,13 @@ class IncrementalSolver:
             graph, slice_of = gtsam.NonlinearFactorGraph(), []
             points = {t: adopted[t] for t in range(a, b)}
             self._add_holds(graph, points, slice_of)
-            self._record_holds(sorted(points), self._update(graph, gtsam.Values(), touched=b - a))
+            self._record_holds(points, self._update(graph, gtsam.Values(), touched=b - a))
 
     def _release(self) -> None:
         """Remove the hold priors (one update)."""
         if self.book.pull:
             self._update(gtsam.NonlinearFactorGraph(), gtsam.Values(), list(self.book.pull), touched=len(self.book.held))
-        self._record_holds([], [])
+        self._record_holds({}, [])
 
     def reset_to(self, Q: np.ndarray) -> None:
         """Restart iSAM2 linearised at trajectory ``Q`` (after a batch fallback), in one update."""
