@@ -1,0 +1,74 @@
+"""iSAM2 execution of an optimal plan stays at it: the guard against Gauss–Newton relinearization
+climbing away from an optimum of the hinge-obstacle cost (U-shape scene, where it diverged)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from dbnimit import scenes
+from dbnimit.inference.adapter import from_skill
+from dbnimit.inference.gtsam_graph import trajectory_from_values
+from dbnimit.inference.incremental import IncrementalSolver
+from dbnimit.inference.nll import nll
+from dbnimit.inference.reproduce_support import collision_free, constraints_met
+from dbnimit.scene import Sphere
+
+
+@pytest.fixture(scope="module")
+def ushape():
+    show = scenes.u_shape_scene(steps=100)
+    problem = from_skill(show.learn(), show.scene)
+    plan = IncrementalSolver(problem).estimate()
+    return problem, plan
+
+
+def _execute(problem, plan, steps: int, guard: bool) -> IncrementalSolver:
+    solver = IncrementalSolver(problem, plan=plan)
+    if not guard:
+        solver.step_tolerance = np.inf
+    for _ in range(steps):
+        solver.step()
+    return solver
+
+
+def test_unguarded_gauss_newton_climbs_away_from_the_ushape_optimum_and_the_guard_stops_it(ushape):
+    problem, plan = ushape
+    start = nll(problem, plan)
+    loose = _execute(problem, plan, 12, guard=False)
+    assert nll(loose.current_problem(), loose.estimate()) > 10 * start  # the failure being guarded against
+    guarded = _execute(problem, plan, 12, guard=True)
+    assert guarded.rejected_steps >= 1 and guarded.frozen
+    np.testing.assert_array_less(nll(guarded.current_problem(), guarded.estimate()), start + 1e-6)
+
+
+def test_executing_the_whole_ushape_plan_ends_at_it(ushape):
+    problem, plan = ushape
+    solver = IncrementalSolver(problem, plan=plan)
+    Q = solver.run()
+    held = solver.current_problem()
+    assert nll(held, Q) <= nll(problem, plan) + 1e-6
+    assert collision_free(held, Q) and constraints_met(held, Q)
+    np.testing.assert_allclose(Q, plan, atol=0.05)
+    assert not solver.check().fell_back
+
+
+def test_undo_rebuilds_the_same_plan_and_keeps_the_holds():
+    show = scenes.column_scene(steps=30)
+    problem = from_skill(show.learn(), show.scene)
+    solver = IncrementalSolver(problem)
+    for _ in range(5):
+        solver.step()
+    new = Sphere(center=0.5 * (scenes.PICK + scenes.PLACE) + [0.0, -0.08, scenes.TRANSPORT_HEIGHT], radius=0.04)
+    affected = solver.add_obstacle(new, from_slice=solver.time)
+    assert affected and solver.book.held
+    held = {t: q.copy() for t, q in solver.book.hold_at.items()}
+    before = solver.estimate()
+    theta = trajectory_from_values(solver.isam.getLinearizationPoint(), problem.L)
+    frozen, rejected = set(solver.frozen), solver.rejected_steps
+    solver._undo(theta, {problem.L - 1})
+    assert solver.frozen == frozen | {problem.L - 1} and solver.rejected_steps == rejected + 1
+    assert sorted(solver.book.held) == sorted(held)
+    for t, q in held.items():
+        np.testing.assert_allclose(solver.planned(t), q, atol=1e-5)
+    np.testing.assert_allclose(solver.estimate(), before, atol=1e-4)
