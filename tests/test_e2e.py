@@ -47,7 +47,7 @@ def test_pick_and_place_around_the_column_without_collision():
 def test_demo_command_writes_summary_and_figures(tmp_path):
     out = tmp_path / "demo"
     proc = subprocess.run([sys.executable, "-m", "dbnimit.cli", "demo", "pick_and_place", "--demos", "1", "--quiet",
-                           "--out", str(out)], capture_output=True, text=True, timeout=300)
+                           "--out", str(out)], capture_output=True, text=True, timeout=300, cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr[-2000:]
     summary = json.loads((out / "summary.json").read_text())
     for key in ("task", "success", "seconds_total", "stages", "perception"):
@@ -64,10 +64,10 @@ def test_demo_command_writes_summary_and_figures(tmp_path):
     plan = tmp_path / "again.npz"
     skill = next(out.glob("*.skill.npz"))
     r = subprocess.run([sys.executable, "-m", "dbnimit.cli", "reproduce", str(skill), "--scene", str(out / "scene.yaml"),
-                        "-o", str(plan)], capture_output=True, text=True, timeout=120)
+                        "-o", str(plan)], capture_output=True, text=True, timeout=120, cwd=tmp_path)
     assert r.returncode == 0, r.stderr[-2000:]
     s = subprocess.run([sys.executable, "-m", "dbnimit.cli", "simulate", str(plan), "--scene", str(out / "scene.yaml"),
-                        "--json", str(tmp_path / "outcome.json")], capture_output=True, text=True, timeout=120)
+                        "--json", str(tmp_path / "outcome.json")], capture_output=True, text=True, timeout=120, cwd=tmp_path)
     assert s.returncode in (0, 1), s.stderr[-2000:]          # 1 = ran, task failed
     outcome = json.loads((tmp_path / "outcome.json").read_text())
     assert outcome["task"] == "pick_and_place" and (s.returncode == 0) == outcome["success"]

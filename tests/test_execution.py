@@ -8,6 +8,7 @@ from numpy.testing import assert_allclose
 from scipy.spatial.transform import Rotation
 
 import dbnimit as dbn
+from dbnimit import tasks
 from dbnimit.errors import ConfigError, DataError
 from dbnimit.execution import contexts, default_context, sample_contexts
 from dbnimit.execution.contexts import BOTTLE_HALF, CORNERS, GLASS_HALF, OBJECT_HALF, TABLE_TOP, Context
@@ -158,7 +159,7 @@ def test_board_corners_from_the_board_frame_and_size():
 
 @pytest.fixture(scope="module")
 def pick_plan():
-    task = dbn.Task.load(contexts.__file__.replace("dbnimit/execution/contexts.py", "tasks/pick_and_place.yaml"))
+    task = dbn.Task.load(tasks.path("pick_and_place"))
     skill = dbn.learn(task, synthetic_demonstrations("pick_and_place", 4, seed=1))
     plan = reproduce(skill, default_context("pick_and_place").scene(), method="batch")
     plan.extras["grasp"] = skill.grasp
