@@ -29,6 +29,7 @@ import numpy as np
 from ..factors import PriorTerm
 from .gtsam_graph import linearize_slices, q_key, slice_factor, slice_rows, trajectory_from_values
 from .nll import nll
+from .window import window_cost
 from .problem import ObstacleData, Problem, check_start, make_obstacle
 
 __all__ = ["IncrementalSolver", "CheckResult", "ReplanResult"]
@@ -248,7 +249,7 @@ class IncrementalSolver:
         q = self._estimate_at(t) if measured is None else np.asarray(measured, dtype=float).reshape(self.problem.n)
         relin, _ = self._predicted_points({}, ())
         if relin:
-            theta = trajectory_from_values(self.isam.getLinearizationPoint(), self.problem.L)
+            theta = gtsam.Values(self.isam.getLinearizationPoint())  # a copy (iSAM2 returns its own, which moves)
             before = self.estimate()
         self.executed[t] = q.copy()
         graph = gtsam.NonlinearFactorGraph()
@@ -262,10 +263,13 @@ class IncrementalSolver:
             self.book.hold_at.pop(t, None)
         self._update(graph, gtsam.Values(), remove)
         if relin:
-            problem = self.current_problem()
-            old, new = nll(problem, before), nll(problem, self.estimate())
-            if new > old + self.step_tolerance * max(old, 1e-12):
-                self._undo(theta, relin)
+            after = self.estimate()
+            moved = np.flatnonzero(np.any(after != before, axis=1))
+            if len(moved):  # the cost of the factors touching the slices that moved, before and after
+                a, b = int(moved[0]), int(moved[-1]) + 1
+                old, new = window_cost(self.current_problem(), after, a, b, np.stack([before[a:b], after[a:b]]))
+                if new > old + self.step_tolerance * max(old, 1e-12):
+                    self._undo(trajectory_from_values(theta, self.problem.L), relin)
         return t
 
     def _undo(self, theta: np.ndarray, relin: set[int]) -> None:
