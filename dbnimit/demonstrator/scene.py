@@ -48,10 +48,12 @@ def atlas_box_obj(box: MarkedBox) -> str:
     half = np.asarray(box.half_extents, float)
     ids = list(box.faces.values())
     n_tiles = len(ids) + 1
-    eps = 0.5 / (TILE_PIXELS * n_tiles)      # stay inside a tile (no bleeding from its neighbour)
+    # A marker face maps its tile exactly (texel edges on the face's edges), so the black square has
+    # the printed size: an inset of half a texel rendered it ~1 % too large (measured, docs/perception.md).
+    # Only the tile's outer white margin can meet a neighbouring tile's edge texels.
 
     def tile_uv(index: int):
-        return index / n_tiles + eps, (index + 1) / n_tiles - eps
+        return index / n_tiles, (index + 1) / n_tiles
 
     verts, uvs, tris = [], [], []
 
@@ -62,7 +64,7 @@ def atlas_box_obj(box: MarkedBox) -> str:
         for a, b, c in ((0, 1, 2), (0, 2, 3)):
             tris.append(((base_v + a, base_t + a), (base_v + b, base_t + b), (base_v + c, base_t + c)))
 
-    plain = tile_uv(n_tiles - 1)
+    plain = ((n_tiles - 0.75) / n_tiles, (n_tiles - 0.25) / n_tiles)    # the plain tile's middle: one colour
     plain_uv = [(plain[0], 0.25), (plain[1], 0.25), (plain[1], 0.75), (plain[0], 0.75)]
     for face in _FACES:
         T = face_T_marker(face, half)
@@ -79,7 +81,7 @@ def atlas_box_obj(box: MarkedBox) -> str:
             continue
         h = min(extent_x, extent_y)
         u0, u1 = tile_uv(ids.index(box.faces[face]))
-        quad(rect(-h, h, -h, h), [(u0, eps), (u1, eps), (u1, 1 - eps), (u0, 1 - eps)])
+        quad(rect(-h, h, -h, h), [(u0, 0.0), (u1, 0.0), (u1, 1.0), (u0, 1.0)])
         if extent_x > h + 1e-12:
             quad(rect(-extent_x, -h, -extent_y, extent_y), plain_uv)
             quad(rect(h, extent_x, -extent_y, extent_y), plain_uv)

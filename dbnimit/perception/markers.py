@@ -2,7 +2,9 @@
 
 A marker frame has its origin at the marker centre, x to the right and y up in the printed
 image, and z out of the printed face (towards a camera that sees it). Pose comes from the four
-sub-pixel refined corners by ``cv2.solvePnP(..., SOLVEPNP_IPPE_SQUARE)``.
+sub-pixel corners by ``cv2.solvePnP(..., SOLVEPNP_IPPE_SQUARE)``; corners are refined by
+cornerSubPix and then by fitted edge lines (:mod:`.edge_refine`), which removes cornerSubPix's
+inward bias on small markers (a pose too far from the camera).
 """
 
 from __future__ import annotations
@@ -15,6 +17,7 @@ import numpy as np
 from ..errors import ConfigError, DataError, where
 from ..poses import matrix_to_pose
 from .camera_model import CameraIntrinsics
+from .edge_refine import refine_corners_by_edges
 
 __all__ = [
     "dictionary_names",
@@ -23,7 +26,10 @@ __all__ = [
     "marker_corner_points",
     "MarkerDetection",
     "MarkerDetector",
+    "CORNER_REFINEMENTS",
 ]
+
+CORNER_REFINEMENTS = ("edges", "subpix", "none")
 
 
 def dictionary_names() -> list[str]:
@@ -96,16 +102,22 @@ class MarkerDetector:
 
     ``marker_lengths`` maps marker ids to their black-square side (m); ids not in it use
     ``default_length``; ids for which neither applies (``default_length=None``) are ignored.
+    ``refinement``: ``"edges"`` (default: cornerSubPix, then edge-line fit — unbiased), ``"subpix"``
+    (OpenCV's CORNER_REFINE_SUBPIX alone) or ``"none"``; ``subpixel=False`` is ``"none"``.
     """
 
     def __init__(self, dictionary: cv2.aruco.Dictionary | str, intrinsics: CameraIntrinsics,
                  default_length: float | None = 0.05, marker_lengths: dict[int, float] | None = None,
-                 subpixel: bool = True):
+                 subpixel: bool = True, refinement: str = "edges"):
         if isinstance(dictionary, str):
             dictionary = get_dictionary(dictionary)
+        if refinement not in CORNER_REFINEMENTS:
+            raise ConfigError(f"corner refinement {refinement!r}: expected one of {', '.join(CORNER_REFINEMENTS)}")
+        self.refinement = refinement if subpixel else "none"
         params = cv2.aruco.DetectorParameters()
-        if subpixel:
+        if self.refinement != "none":
             params.cornerRefinementMethod = cv2.aruco.CORNER_REFINE_SUBPIX
+        self._cells = int(dictionary.markerSize) + 2 * int(params.markerBorderBits)
         self._detector = cv2.aruco.ArucoDetector(dictionary, params)
         self.intrinsics = intrinsics
         self.default_length = default_length
@@ -124,11 +136,15 @@ class MarkerDetector:
         if ids is None:
             return []
         out = []
+        gray_float = gray.astype(np.float32) if self.refinement == "edges" else None
         for corners, marker_id in zip(corners_list, ids.ravel()):
             length = self.marker_lengths.get(int(marker_id), self.default_length)
             if length is None:
                 continue
-            detection = self._pose(int(marker_id), corners.reshape(4, 2).astype(float), float(length), world_T_camera)
+            corners = corners.reshape(4, 2).astype(float)
+            if gray_float is not None:
+                corners = refine_corners_by_edges(gray_float, corners, self._cells)
+            detection = self._pose(int(marker_id), corners, float(length), world_T_camera)
             if detection is not None:
                 out.append(detection)
         return sorted(out, key=lambda d: d.marker_id)

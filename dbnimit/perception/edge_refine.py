@@ -1,0 +1,94 @@
+"""Marker corners from fitted edge lines: sub-pixel corners without the inward bias of cornerSubPix.
+
+On small markers (a module of ~4 px, as at 480x360 and ~1 m) ``cv2.cornerSubPix`` (ArUco's
+CORNER_REFINE_SUBPIX) leaves the corners about 0.2 px inside the black square: the detected
+marker is ~1.5 % too small and its pose ~1.5 % too far along the viewing ray (measured on the
+demonstrator's renders, docs/perception.md "Corner refinement"). Here each side of the black
+square is located where the intensity crosses halfway between the black border and the white
+quiet zone, sampled across the edge along its middle part; a line is fitted to those points
+and the corners are the intersections of neighbouring lines.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+__all__ = ["refine_corners_by_edges"]
+
+MIN_CONTRAST = 20.0      # grey levels between the black border and the quiet zone for an edge sample to count
+MAX_SHIFT = 2.0          # px: a refined corner farther than this from the initial one is rejected (keep the initial)
+
+
+def refine_corners_by_edges(gray: np.ndarray, corners: np.ndarray, cells: int, passes: int = 2) -> np.ndarray:
+    """Corners (4, 2) of a marker whose black square is ``cells`` modules wide (data bits + border),
+    refined by intersecting lines fitted to its four edges; the input corners when a fit fails.
+
+    Needs a light quiet zone of at least one module around the black square (the printed margin).
+    Pass ``gray`` as float32 when refining many markers of one image (it is converted otherwise).
+    """
+    gray = gray if gray.dtype == np.float32 else gray.astype(np.float32)
+    initial = np.asarray(corners, float).reshape(4, 2)
+    refined = initial
+    for _ in range(passes):
+        lines = [_fit_edge(gray, refined[i], refined[(i + 1) % 4], refined.mean(axis=0), cells) for i in range(4)]
+        if any(line is None for line in lines):
+            return initial
+        points = [_intersect(lines[i - 1], lines[i]) for i in range(4)]
+        if any(p is None for p in points):
+            return initial
+        refined = np.array(points)
+    if np.max(np.linalg.norm(refined - initial, axis=1)) > MAX_SHIFT:
+        return initial
+    return refined
+
+
+def _fit_edge(gray: np.ndarray, a: np.ndarray, b: np.ndarray, centre: np.ndarray,
+              cells: int) -> tuple[np.ndarray, np.ndarray] | None:
+    """(point, unit direction) of the edge from corner a to corner b, or None without enough contrast."""
+    side = b - a
+    length = float(np.linalg.norm(side))
+    if length < 2.0:
+        return None
+    direction = side / length
+    outward = np.array([-direction[1], direction[0]])
+    if outward @ (centre - a) > 0:
+        outward = -outward
+    reach = 0.8 * length / cells                      # stay inside the black border and the quiet zone
+    ts = np.linspace(0.12, 0.88, int(np.clip(length, 8, 64)))   # the middle of the side, clear of the corners
+    offsets = np.linspace(-reach, reach, int(np.clip(np.ceil(2.0 * reach / 0.1), 8, 80)) + 1)
+    samples = a + ts[:, None, None] * side + offsets[None, :, None] * outward
+    profiles = _bilinear(gray, samples)
+    third = len(offsets) // 3
+    dark = np.median(profiles[:, :third], axis=1)
+    light = np.median(profiles[:, -third:], axis=1)
+    level = 0.5 * (dark + light)
+    above = profiles >= level[:, None]
+    k = np.argmax(above, axis=1)                       # first sample at or above the half level
+    ok = (light - dark >= MIN_CONTRAST) & above.any(axis=1) & (k > 0)
+    if np.count_nonzero(ok) < 3:
+        return None
+    rows, k = np.flatnonzero(ok), k[ok]
+    before, after = profiles[rows, k - 1], profiles[rows, k]
+    fraction = (level[rows] - before) / (after - before)
+    crossing = offsets[k - 1] + fraction * (offsets[k] - offsets[k - 1])
+    points = a + ts[rows, None] * side + crossing[:, None] * outward
+    mean = points.mean(axis=0)
+    _, _, vt = np.linalg.svd(points - mean)
+    return mean, vt[0]
+
+
+def _intersect(line_a, line_b) -> np.ndarray | None:
+    (p, d), (q, e) = line_a, line_b
+    A = np.column_stack([d, -e])
+    if abs(np.linalg.det(A)) < 1e-6:
+        return None
+    s = np.linalg.solve(A, q - p)
+    return p + s[0] * d
+
+
+def _bilinear(gray: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """Bilinear values (R, C) of the float32 image at (R, C, 2) pixel coordinates (u, v), pixel centres at integers."""
+    map_x = np.ascontiguousarray(points[..., 0], dtype=np.float32)
+    map_y = np.ascontiguousarray(points[..., 1], dtype=np.float32)
+    return cv2.remap(gray, map_x, map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
