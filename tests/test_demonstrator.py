@@ -180,3 +180,47 @@ def test_cli_writes_ground_truth_demonstrations(tmp_path):
     demos = load_demonstrations(tmp_path / "wb")
     assert [d.name for d in demos] == ["whiteboard_00"]
     assert "board" in demos[0].objects and demos[0].metadata["context"]["board_size"]
+
+
+def _ray_errors_of_rendered_box(refinement: str) -> np.ndarray:
+    """Signed error (m) along the viewing ray of every marker detected on the demonstrator's rendered
+    box at 12 known poses on the pick-and-place table (positive = estimated too far from the camera)."""
+    import cv2
+    from scipy.spatial.transform import Rotation
+
+    from dbnimit.demonstrator.markers import marker_map, object_boxes
+    from dbnimit.demonstrator.perceive import camera_intrinsics
+    from dbnimit.demonstrator.recording import default_camera
+    from dbnimit.demonstrator.scene import DemoScene
+    from dbnimit.perception.markers import MarkerDetector
+    from dbnimit.poses import pose_to_matrix
+
+    bodies = [{"name": "object", "half_extents": [0.05] * 3, "faces": {"+x": 20, "-x": 21, "+y": 22, "-y": 23, "+z": 24}}]
+    box = object_boxes(bodies)[0]
+    lengths = marker_map([box]).compounds["object"].marker_lengths
+    camera = default_camera("pick_and_place")
+    detector = MarkerDetector("DICT_4X4_50", camera_intrinsics(camera), None, lengths, refinement=refinement)
+    away = pose_to_matrix(np.array([0.0, 0.0, -5.0]))            # HAL out of view
+    errors = []
+    with DemoScene(bodies) as scene:
+        for k, (x, y, yaw) in enumerate([(x, y, yaw) for x in (0.33, 0.45) for y in (-0.3, -0.16, 0.1)
+                                         for yaw in (-25.0, 20.0)]):
+            world_T_box = pose_to_matrix(np.array([x, y, 0.77]), Rotation.from_euler("z", yaw, degrees=True).as_quat())
+            scene.show(np.zeros(6), {"upper_arm": away, "forearm": away, "hand": away, "object": world_T_box})
+            image = cv2.cvtColor(scene.render(camera), cv2.COLOR_RGB2BGR)
+            for det in detector.detect(image, camera.world_T_camera):
+                truth = world_T_box @ box.carrier_T_markers()[det.marker_id]
+                ray = truth[:3, 3] - camera.world_T_camera[:3, 3]
+                errors.append((det.world_T_marker[:3, 3] - truth[:3, 3]) @ ray / np.linalg.norm(ray))
+    return np.array(errors)
+
+
+def test_rendered_markers_have_no_depth_bias():
+    # measured (29 markers, ~1.1 m, 23 px squares): edges median +4.0 mm, |error| median 10.6 mm;
+    # cornerSubPix alone median +29.7 mm (every marker estimated too far from the camera)
+    edges = _ray_errors_of_rendered_box("edges")
+    subpix = _ray_errors_of_rendered_box("subpix")
+    assert len(edges) >= 25 and len(subpix) >= 25
+    assert abs(np.median(edges)) < 0.006
+    assert np.median(np.abs(edges)) < 0.015
+    assert np.median(subpix) > 0.015

@@ -3,9 +3,9 @@
 :func:`perceive` uses only the images, the camera calibration and the marker map (what a real
 recording would have): markers are detected, fused per compound, tracked and smoothed, HAL's
 joint angles come from the upper-arm and forearm compounds (thesis §4.1). The grasp signal is
-read off the perceived trajectories: an object that moves is held, from the last frame the hand
-is already at its grasp distance before the object starts moving to the first frame after it has
-come to rest where the hand is still there.
+read off the perceived trajectories: an object that moves is held while it is carried, and from
+the middle of the hand's dwell at its grasp distance before the lift to the middle of its dwell
+after the set-down.
 """
 
 from __future__ import annotations
@@ -24,6 +24,7 @@ __all__ = ["perceive", "perception_error", "camera_intrinsics", "grasp_from_moti
 
 MOVED = 0.01          # m: an object this far from its resting pose is being carried
 GRASP_SLACK = 0.02    # m: hand-object distance above the held distance that still counts as grasping
+REST_FRACTION = 0.1   # the object rests during the first and the last tenth of a demonstration
 # A hand seen at 5 fps turns and accelerates more between frames than perception's default process noise
 # allows: with it one outlier frame can lock the tracker onto the wrong rotation (measured: 119 deg median
 # effector error on pick_and_place seed 1); these values track all measured runs (docs/demonstrator.md).
@@ -39,23 +40,41 @@ def camera_intrinsics(camera) -> CameraIntrinsics:
 
 def grasp_from_motion(hand: np.ndarray, obj: np.ndarray) -> np.ndarray:
     """Grasp signal (T,) from perceived hand and object positions (T, 3): 1 while the object is
-    carried (farther than MOVED from both its first and its last position), extended to the
-    neighbouring frames in which the hand stays within GRASP_SLACK of the carried distance."""
-    start = np.linalg.norm(obj - obj[0], axis=1) > MOVED
-    end = np.linalg.norm(obj - obj[-1], axis=1) > MOVED
-    carried = start & end
-    grasp = np.zeros(len(obj))
-    if not carried.any():
+    carried (the longest stretch farther than MOVED from its resting positions at the start and at the end), extended
+    into the dwell before the lift and after the set-down (the hand within GRASP_SLACK of the
+    carried distance) up to the dwell's middle: the hand closes and opens somewhere in that dwell,
+    and its middle is the estimate without bias (the whole dwell started the grasp too early)."""
+    n = len(obj)
+    rest = max(1, int(round(REST_FRACTION * n)))
+    start = np.linalg.norm(obj - np.median(obj[:rest], axis=0), axis=1) > MOVED
+    end = np.linalg.norm(obj - np.median(obj[-rest:], axis=0), axis=1) > MOVED
+    grasp = np.zeros(n)
+    run = _longest_run(start & end)       # a brief misperception of the resting object is no carry
+    if run is None:
         return grasp
-    k0, k1 = np.flatnonzero(carried)[[0, -1]]
+    k0, k1 = run
     distance = np.linalg.norm(hand - obj, axis=1)
     held = np.median(distance[k0:k1 + 1]) + GRASP_SLACK
-    while k0 > 0 and distance[k0 - 1] <= held:
-        k0 -= 1
-    while k1 < len(obj) - 1 and distance[k1 + 1] <= held:
-        k1 += 1
-    grasp[k0:k1 + 1] = 1.0
+    arrived, left = k0, k1
+    while arrived > 0 and distance[arrived - 1] <= held:
+        arrived -= 1
+    while left < n - 1 and distance[left + 1] <= held:
+        left += 1
+    grasp[(arrived + k0) // 2:(k1 + left + 1) // 2 + 1] = 1.0
     return grasp
+
+
+def _longest_run(flags: np.ndarray) -> tuple[int, int] | None:
+    """(first, last) index of the longest run of True in ``flags``, None if there is none."""
+    best, first = None, None
+    for k, flag in enumerate(list(flags) + [False]):
+        if flag and first is None:
+            first = k
+        elif not flag and first is not None:
+            if best is None or k - 1 - first > best[1] - best[0]:
+                best = (first, k - 1)
+            first = None
+    return best
 
 
 def perceive(run, **options) -> Demonstration:
