@@ -145,17 +145,20 @@ place from home succeeded in 5 of 5, free in 2 of 5 (8 demonstrator demos, seed 
 
 
 def with_patch(context: Context, fraction: tuple[float, float, float, float] = (0.4, 0.35, 0.6, 0.65),
-               thickness: float = 0.03) -> Context:
+               thickness: float = 0.03, grow: float = 0.03) -> Context:
     """The whiteboard ``context`` with a forbidden patch (thesis fig 6.17): a rectangle given as
     fractions (x0, y0, x1, y1) of the board, covered by a box obstacle ``thickness`` m deep in front
-    of the board and half a sponge larger on every side, so the gripper tip (the sponge's face)
-    cannot touch the patch without entering it. The obstacle is virtual, as in the thesis."""
+    of the board and ``grow`` m larger on every side. The box is not grown by half a sponge: Zora's
+    collision spheres around the tool already span about the sponge's footprint (±5.6 × ±2.6 cm about
+    the tip against the sponge's ±5 × ±3.5 cm), so keeping them out of the box keeps the sponge off the
+    patch; half a sponge on top kept the tip a whole sponge away and coverage of the rest below 90 %.
+    The obstacle is virtual, as in the thesis (in the robot's model only)."""
     if context.task != "whiteboard":
         raise ConfigError(f"with_patch: expected a whiteboard context, got {context.task!r}")
     w, h = context.board_size
     x0, y0, x1, y1 = fraction[0] * w, fraction[1] * h, fraction[2] * w, fraction[3] * h
     quat = context.orientation("board")
-    half = np.array([(x1 - x0) / 2 + SPONGE_SIZE[0] / 2, (y1 - y0) / 2 + SPONGE_SIZE[1] / 2, thickness / 2])
+    half = np.array([(x1 - x0) / 2 + grow, (y1 - y0) / 2 + grow, thickness / 2])
     centre = context.position("board") + Rotation.from_quat(quat).apply([(x0 + x1) / 2, (y0 + y1) / 2, -thickness / 2])
     return replace(context.with_obstacles([Box(center=centre, half_extents=half, orientation=quat)], "patch",
                                           patch=(x0, y0, x1, y1)), virtual_obstacles=True)

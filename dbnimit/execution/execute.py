@@ -168,12 +168,36 @@ class _Logger:
                 self.sample()
 
 
+#: Largest joint step (rad) between the waypoints the controller's spline passes through (:func:`polyline_waypoints`).
+MAX_WAYPOINT_STEP = 0.1
+
+
+def polyline_waypoints(q: np.ndarray, dt: float, max_step: float = MAX_WAYPOINT_STEP,
+                       max_split: int = 32) -> tuple[np.ndarray, float]:
+    """The plan's piecewise-linear joint path (what its collision check sweeps) cut into equal parts of at most
+    ``max_step`` rad per joint (the same count k in every interval, at most ``max_split``) and their spacing dt/k.
+
+    The simulated controller follows a cubic spline through its waypoints; through the plan's slices alone it
+    overshoots a sharp turn between two large steps (0.065 rad off the linear path, 2 cm into the whiteboard's
+    patch, measured on one plan), through the cut path it stays on the path the plan was checked along.
+    """
+    q = np.asarray(q, dtype=float)
+    largest = float(np.max(np.abs(np.diff(q, axis=0)))) if len(q) > 1 else 0.0
+    k = int(min(max_split, max(1, np.ceil(largest / max_step))))
+    if k == 1:
+        return q, dt
+    tau = (np.arange(k) / k)[None, :, None]
+    inner = ((1.0 - tau) * q[:-1, None, :] + tau * q[1:, None, :]).reshape(-1, q.shape[1])
+    return np.vstack([inner, q[-1:]]), dt / k
+
+
 def _follow(world, log: _Logger, q: np.ndarray, dt: float, settle: int = 120) -> None:
     from ..sim import retime_path
 
     if len(q) < 2 or np.ptp(q, axis=0).max() < 1e-9:
         return
-    profile = retime_path(q, dt, world.velocity_limits, world.acceleration_limits, world.timestep)
+    waypoints, spacing = polyline_waypoints(q, dt)
+    profile = retime_path(waypoints, spacing, world.velocity_limits, world.acceleration_limits, world.timestep)
     lower, upper = world.chain.lower, world.chain.upper
     for k in range(1, len(profile.t)):
         world.command(np.clip(profile.q[k], lower, upper), profile.qd[k])
