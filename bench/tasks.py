@@ -47,7 +47,7 @@ def _skill(task_name: str, seed: int, perceived: bool):
 def _variants(contexts: list, name: str):
     """(label, context) pairs of a task's variants over the drawn contexts."""
     from dbnimit.execution.contexts import OBJECT_HALF, with_patch
-    from dbnimit.scenes import column_obstacles, u_shape_obstacles
+    from dbnimit.scenes import column_obstacles, fitted_u_shape
 
     out = [(name, c) for c in contexts]
     if name == "pick_and_place":
@@ -57,7 +57,7 @@ def _variants(contexts: list, name: str):
                         c.with_obstacles(column_obstacles(pick, place, offset=0.09), "column")))
             out.append(("pick_and_place + column (6 cm, scenes.py)",
                         c.with_obstacles(column_obstacles(pick, place), "column6")))
-            out.append(("pick_and_place + U-shape", c.with_obstacles(u_shape_obstacles(pick, place, 0.15), "ushape")))
+            out.append(("pick_and_place + U-shape", c.with_obstacles(fitted_u_shape(pick, place, 0.15), "ushape")))
     if name == "whiteboard":
         out += [("whiteboard + forbidden patch", with_patch(c)) for c in contexts]
     return out
