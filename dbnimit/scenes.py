@@ -201,7 +201,8 @@ def fitted_u_shape(pick: np.ndarray, place: np.ndarray, transport_height: float 
     """:func:`u_shape_obstacles` fitted between a pick and a place closer than the showcase's 50 cm: the back
     wall moves from 6 cm past the midpoint towards it and the plates shorten from ``depth`` so that the U keeps
     ``clearance`` m (Zora's tool spheres reach 5.6 cm from the tip, plus the 4 cm obstacle margin) from both
-    positions horizontally; with the showcase's 20 cm plates and a pick and place 20–48 cm apart the lower plate
+    positions horizontally as far as the separation allows (below 30 cm the wall is centred and the plates keep
+    their 3 cm minimum, ending 5.5 cm from the pick at a 20 cm separation); with the showcase's 20 cm plates and a pick and place 20–48 cm apart the lower plate
     covered the object to pick, 1 cm above its top."""
     pick, place = np.asarray(pick, float), np.asarray(place, float)
     half = 0.5 * abs(place[1] - pick[1])

@@ -199,3 +199,16 @@ def test_scene_file_round_trip_and_errors(tmp_path):
                          "obstacles": [{"cone": {}}]}, "s.yaml")
     with pytest.raises(ConfigError, match="s.yaml: objects.object.position"):
         scene_from_dict({"task": "pick_and_place", "objects": {"object": {"position": [0, 0]}}}, "s.yaml")
+
+
+def test_polyline_waypoints_cut_large_steps_into_equal_parts_on_the_straight_path():
+    from dbnimit.execution.execute import polyline_waypoints
+
+    q = np.array([[0.0, 0.0], [1.2, 0.0], [1.2, 0.05]])       # a 1.2 rad turn within one slice, then a small one
+    w, spacing = polyline_waypoints(q, 0.1, max_step=0.1)
+    assert len(w) == 2 * 12 + 1 and spacing == pytest.approx(0.1 / 12)
+    assert_allclose(w[::12], q)                               # the plan's slices are kept
+    assert np.abs(np.diff(w, axis=0)).max() <= 0.1 + 1e-12
+    assert_allclose(w[:13, 1], 0.0)                           # on the segment between slices 0 and 1
+    small, same = polyline_waypoints(q * 0.05, 0.1, max_step=0.1)
+    assert_allclose(small, q * 0.05) and same == 0.1          # nothing to cut

@@ -63,3 +63,22 @@ def test_appearing_obstacle_event_is_mid_run_on_the_transport_path():
     assert_allclose(when, 0.5 * duration)
     (sphere,) = later.obstacles
     assert_allclose(sphere.center[2], scenes.PICK[2] + scenes.TRANSPORT_HEIGHT)
+
+
+def test_fitted_u_shape_keeps_clear_of_pick_and_place_for_close_and_far_pairs():
+    for gap in (0.20, 0.30, 0.48, 0.60):
+        pick, place = np.array([0.47, gap / 2, 0.79]), np.array([0.47, -gap / 2, 0.79])
+        boxes = scenes.fitted_u_shape(pick, place, 0.15, clearance=0.12)
+        assert len(boxes) == 3
+        u = ObstacleSet(boxes)
+        # above pick and place, where the gripper comes down, nothing within 12 cm horizontally once the pair is
+        # far enough apart for the U to leave that room (at 20 cm the 3 cm plates end 5.5 cm from the pick)
+        columns = np.array([p + [0.0, 0.0, dz] for p in (pick, place) for dz in np.linspace(0.0, 0.3, 16)])
+        assert u.distance(columns).min() >= (0.12 if gap >= 0.30 else 0.055) - 1e-9
+        # and the straight transport path at the transport height still runs into the wall
+        path = np.linspace(pick, place, 50) + [0.0, 0.0, 0.15]
+        assert u.distance(path).min() < 0.0
+    far = scenes.fitted_u_shape(np.array([0.5, 0.25, 1.0]), np.array([0.5, -0.25, 1.0]), 0.2, clearance=0.05)
+    for a, b in zip(far, scenes.u_shape_obstacles(transport_height=0.2)):  # room enough: the showcase's U
+        assert_allclose(a.center, b.center)
+        assert_allclose(a.half_extents, b.half_extents)
