@@ -37,13 +37,6 @@ class InferenceSettings:
     obstacle_interpolation
         Configurations between consecutive slices at which the hinge is also evaluated
         (``interpolated_obstacle`` factor, τ = k/(m+1)); 0 checks the slices only.
-    max_obstacle_interpolation
-        Cap on the interpolated hinge points per interval when an optimum whose sweep collides between
-        slices is re-solved with more of them (``reproduce_support.densified``).
-    sweep_fraction
-        Resolution of the collision check between slices (``reproduce_support.sweep``): intervals are
-        subdivided until no collision sphere moves more than this fraction of the smallest sphere
-        radius (of ``obstacle_margin`` for radius-0 spheres) between checked configurations.
     min_variance
         Floor on learned variances (a zero variance would be an infinite weight).
     success_sigmas
@@ -77,9 +70,7 @@ class InferenceSettings:
     velocity_sigma: float = 1.0
     obstacle_margin: float = 0.05
     obstacle_sigma: float = 0.005
-    obstacle_interpolation: int = 2
-    max_obstacle_interpolation: int = 8
-    sweep_fraction: float = 0.25
+    obstacle_interpolation: int = 1
     min_variance: float = 1e-8
     success_sigmas: float = 3.0
     success_max_sigma: float = 0.05
@@ -105,13 +96,12 @@ class InferenceSettings:
                 continue
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not value >= 0 or value == float("inf"):
                 raise ConfigError(f"InferenceSettings: {f.name} = {value!r}; expected a finite number >= 0")
-        for name in ("observation_sigma", "start_sigma", "free_start_sigma", "velocity_sigma", "obstacle_sigma",
-                     "sweep_fraction"):
+        for name in ("observation_sigma", "start_sigma", "free_start_sigma", "velocity_sigma", "obstacle_sigma"):
             if getattr(self, name) <= 0:
                 raise ConfigError(f"InferenceSettings: {name} = {getattr(self, name)!r}; expected a number > 0")
-        for name in ("obstacle_interpolation", "max_obstacle_interpolation"):
-            if int(getattr(self, name)) != getattr(self, name):
-                raise ConfigError(f"InferenceSettings: {name} = {getattr(self, name)!r}; expected a whole number >= 0")
+        if int(self.obstacle_interpolation) != self.obstacle_interpolation:
+            raise ConfigError(f"InferenceSettings: obstacle_interpolation = {self.obstacle_interpolation!r}; "
+                              "expected a whole number >= 0")
         if self.seeds not in ("single", "auto", "all"):
             raise ConfigError(f"InferenceSettings: seeds = {self.seeds!r}; expected 'single', 'auto' or 'all'")
 
