@@ -6,13 +6,6 @@ slices; these rows see the configurations in between. With m = ``settings.obstac
 points per interval, τ = k/(m+1), k = 1 … m. By the chain rule ∂r/∂q_t = (1 − τ) ∂r/∂q(τ) and
 ∂r/∂q_{t+1} = τ ∂r/∂q(τ); the factor couples only consecutive slices, so the batch Hessian stays
 block-tridiagonal and in gtsam the rows join slice t+1's CustomFactor (keys q_t, q_{t+1}).
-
-Default m = 2 (τ = 1/3, 2/3). Measured on the column scene at T = 100 (batch cold, median of 3, one run
-under load): m = 1 72 ms, NLL 17.91, but its optimum passes a column sphere 9 mm deep between two
-slices (a 0.31 rad step, found by the sweep check of ``reproduce_support.sweep``); m = 2 104 ms (1.45×),
-NLL 20.74, sweep clear by 8.4 mm; m = 3 / 4 / 6: 114 / 163 / 193 ms, clear by 10–13 mm. Where an optimum's
-sweep still collides between slices, ``reproduce_support.densified`` re-solves it with as many points as
-the sweep needed near obstacles (at most ``settings.max_obstacle_interpolation``).
 """
 
 from __future__ import annotations
