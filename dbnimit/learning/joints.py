@@ -11,16 +11,14 @@ from __future__ import annotations
 import numpy as np
 
 from ..demonstration import wrap_angle
-from .regression import kernel_weights
+from .regression import _as_columns, kernel_weights
 
 __all__ = ["circular_regression", "circular_mean"]
 
 
 def circular_mean(weights: np.ndarray, angles: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Weighted circular mean (L, n) of ``angles`` (N, n) per row of ``weights`` (L, N), and row weight sums."""
-    angles = np.asarray(angles, dtype=float)
-    if angles.ndim == 1:
-        angles = angles[:, None]
+    angles = _as_columns(angles)
     s = weights @ np.sin(angles)
     c = weights @ np.cos(angles)
     return np.arctan2(s, c), weights.sum(axis=1)
@@ -42,9 +40,7 @@ def circular_regression(
     mean). Floored by ``floor``; a query time without samples within 3h → μ = 0, variance inf.
     """
     t_query = np.asarray(t_query, dtype=float).reshape(-1)
-    angles = np.asarray(angles, dtype=float)
-    if angles.ndim == 1:
-        angles = angles[:, None]
+    angles = _as_columns(angles)
     L, n = len(t_query), angles.shape[1]
     if angles.shape[0] == 0:
         return np.zeros((L, n)), np.zeros((L, n)), np.full((L, n), np.inf)

@@ -56,6 +56,12 @@ def kernel_weights(t_query: np.ndarray, t_samples: np.ndarray, bandwidth: float)
     return gaussian_kernel((t_query[:, None] - t_samples[None, :]) / bandwidth)
 
 
+def _as_columns(values: np.ndarray) -> np.ndarray:
+    """Values as (N, d) floats: a 1-D series becomes one column."""
+    values = np.asarray(values, dtype=float)
+    return values[:, None] if values.ndim == 1 else values
+
+
 def weighted_moments(
     weights: np.ndarray, values: np.ndarray, floor: float | np.ndarray = 0.0
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -64,9 +70,7 @@ def weighted_moments(
     NaN values are left out per dimension; a row with no weight gives mean 0 and variance inf.
     The variance is at least ``floor`` (scalar or (d,)).
     """
-    values = np.asarray(values, dtype=float)
-    if values.ndim == 1:
-        values = values[:, None]
+    values = _as_columns(values)
     valid = np.isfinite(values)
     n_valid = valid.sum(axis=0)
     # shift by the global mean of each dimension so that E[x²] − E[x]² keeps its precision
@@ -97,19 +101,12 @@ def nadaraya_watson(
     samples (N = 0, or none within 3h of t') → mean 0, variance inf.
     """
     t_query = np.asarray(t_query, dtype=float).reshape(-1)
-    values = np.asarray(values, dtype=float)
-    if values.ndim == 1:
-        values = values[:, None]
+    values = _as_columns(values)
     if values.shape[0] == 0:
         d = values.shape[1] if values.ndim == 2 else 1
         return np.zeros((len(t_query), d)), np.full((len(t_query), d), np.inf)
     weights = kernel_weights(t_query, t_samples, bandwidth)
     return weighted_moments(weights, values, floor)
-
-
-def _as_columns(values: np.ndarray) -> np.ndarray:
-    values = np.asarray(values, dtype=float)
-    return values[:, None] if values.ndim == 1 else values
 
 
 def _local_fits(
@@ -240,9 +237,7 @@ def gaussian_process(
     """
     t_query = np.asarray(t_query, dtype=float).reshape(-1)
     t_samples = np.asarray(t_samples, dtype=float).reshape(-1)
-    values = np.asarray(values, dtype=float)
-    if values.ndim == 1:
-        values = values[:, None]
+    values = _as_columns(values)
     L, d = len(t_query), values.shape[1]
     if values.shape[0] == 0:
         return np.zeros((L, d)), np.full((L, d), np.inf)
