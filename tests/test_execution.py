@@ -46,7 +46,10 @@ def test_sampled_contexts_are_reproducible_new_and_in_range():
         assert_allclose(x.position("object"), y.position("object"))
     objects = np.array([c.position("object") for c in a])
     assert np.ptp(objects[:, 0]) > 0.01 and np.ptp(objects[:, 1]) > 0.01
-    assert np.all((objects[:, 0] >= 0.42) & (objects[:, 0] <= 0.52) & (objects[:, 1] >= 0.1))
+    assert np.all((objects[:, 0] >= 0.42) & (objects[:, 0] <= 0.52) & (objects[:, 1] <= -0.12))
+    # the target is fixed (thesis §6.1.1) and lies in the direction the demonstrations carry the box (+y)
+    offsets = np.array([c.position("target") - c.position("object") for c in a])
+    assert np.all((offsets[:, 1] >= 0.26) & (offsets[:, 1] <= 0.40) & (np.abs(offsets[:, 0]) <= 0.06))
     assert_allclose(objects[:, 2], TABLE_TOP + OBJECT_HALF[2])
     with pytest.raises(ConfigError, match="task: expected one of"):
         sample_contexts("juggling", 2)

@@ -41,6 +41,8 @@ __all__ = [
     "zora_home_q",
     "with_patch",
     "START",
+    "PICK_TARGET",
+    "PICK_OBJECT_RANGE",
 ]
 
 TASKS = ("pick_and_place", "pouring", "whiteboard")
@@ -178,6 +180,13 @@ def corner_positions(origin: np.ndarray, quat: np.ndarray, size: tuple[float, fl
     return np.asarray(origin, float) + Rotation.from_quat(quat).apply(local)
 
 
+PICK_TARGET = np.array([0.47, 0.16])
+"""The pick-and-place target (x, y) on Zora's table: fixed, as in the thesis's experiment (§6.1.1)."""
+PICK_OBJECT_RANGE = (np.array([0.42, -0.22]), np.array([0.52, -0.12]))
+"""Where new pick-and-place objects are drawn (x, y lower and upper bounds): the target lies +0.28 to
++0.38 m in y and -0.05 to +0.05 m in x from them, inside the offsets the demonstrations teach."""
+
+
 def _identity() -> np.ndarray:
     return np.array([0.0, 0.0, 0.0, 1.0])
 
@@ -206,7 +215,7 @@ def default_context(task: str) -> Context:
     """The nominal context of a task (what `dbnimit demo` reproduces in)."""
     _check_task(task)
     if task == "pick_and_place":
-        return _pick_and_place(np.array([0.47, 0.18]), np.array([0.47, -0.18]), None)
+        return _pick_and_place(np.array([0.46, -0.17]), PICK_TARGET, None)
     if task == "pouring":
         return _pouring(np.array([0.43, -0.12]), np.array([0.46, 0.08]), None)
     return _whiteboard(np.array([0.0, 1.05]), (0.28, 0.2), None)
@@ -216,7 +225,7 @@ def sample_context(task: str, rng: np.random.Generator, seed: int | None = None)
     """A random context of ``task`` in Zora's workspace (ranges: docs/tutorial.md, "Contexts")."""
     _check_task(task)
     if task == "pick_and_place":
-        return _pick_and_place(rng.uniform([0.42, 0.1], [0.52, 0.25]), rng.uniform([0.42, -0.25], [0.52, -0.1]), seed)
+        return _pick_and_place(rng.uniform(PICK_OBJECT_RANGE[0], PICK_OBJECT_RANGE[1]), PICK_TARGET, seed)
     if task == "pouring":
         return _pouring(rng.uniform([0.40, -0.16], [0.46, -0.08]), rng.uniform([0.42, 0.04], [0.50, 0.12]), seed)
     size = (float(rng.uniform(0.24, 0.31)), float(rng.uniform(0.18, 0.25)))

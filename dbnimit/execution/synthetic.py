@@ -14,8 +14,8 @@ from scipy.spatial.transform import Rotation, Slerp
 
 from ..demonstration import Demonstration, Trajectory
 from ..errors import ConfigError
-from .contexts import (BOTTLE_HALF, GLASS_HALF, OBJECT_HALF, SPONGE_SIZE, TABLE_TOP, _pick_and_place,
-                       _pouring, _whiteboard, board_rotation, corner_positions, CORNERS, HOME_EFFECTOR)
+from .contexts import (BOTTLE_HALF, GLASS_HALF, OBJECT_HALF, PICK_OBJECT_RANGE, PICK_TARGET, SPONGE_SIZE, TABLE_TOP,
+                       _pick_and_place, _pouring, _whiteboard, board_rotation, corner_positions, CORNERS, HOME_EFFECTOR)
 
 __all__ = ["synthetic_demonstrations", "GRASP_HEIGHT", "POUR_ROTATION"]
 
@@ -49,7 +49,7 @@ def top_grasp_rotation(yaw: float = 0.0) -> Rotation:
 
 
 def _pick_and_place_demo(rng: np.random.Generator, k: int, samples: int) -> Demonstration:
-    ctx = _pick_and_place(rng.uniform([0.42, 0.1], [0.52, 0.25]), np.array([0.47, -0.18]), None)
+    ctx = _pick_and_place(rng.uniform(*PICK_OBJECT_RANGE), PICK_TARGET, None)
     obj, target = ctx.position("object"), ctx.position("target")
     grasp_p = obj + [0, 0, GRASP_HEIGHT]
     place_p = target + [0, 0, OBJECT_HALF[2] + GRASP_HEIGHT + 0.003]
