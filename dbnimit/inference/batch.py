@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 from scipy.linalg import cho_solve_banded, cholesky_banded, solveh_banded
@@ -93,20 +94,36 @@ def normal_equations(problem: Problem, Q: np.ndarray) -> tuple[float, np.ndarray
     return lin.cost, lin.g, lin.D, lin.B
 
 
+@lru_cache(maxsize=32)
+def _band_layout(L: int, n: int) -> tuple[int, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Where the entries of D (upper triangles) and B land in the upper banded storage of an (L·n)²
+    block-tridiagonal matrix: bandwidth u and flat indices (band row · L·n + column) for D[:, a, b]
+    (a ≤ b) and B[:, a, b], with the (a, b) selections; computed once per shape (the LM loop builds
+    the banded matrix every iteration)."""
+    u = 2 * n - 1 if L > 1 else n - 1
+    width = L * n
+    a, b = np.triu_indices(n)
+    d_flat = ((u + a - b)[None, :] * width + np.arange(L)[:, None] * n + b[None, :]).ravel()
+    d_sel = a * n + b
+    # block (t, t+1): row t·n + a, column (t+1)·n + b → band row u − n + a − b
+    a, b = np.indices((n, n)).reshape(2, -1)
+    b_flat = ((u - n + a - b)[None, :] * width + np.arange(1, L)[:, None] * n + b[None, :]).ravel()
+    b_sel = a * n + b
+    for arr in (d_flat, d_sel, b_flat, b_sel):
+        arr.setflags(write=False)
+    return u, d_flat, d_sel, b_flat, b_sel
+
+
 def _banded(D: np.ndarray, B: np.ndarray, damping: float) -> np.ndarray:
     """Upper banded storage (2n, L·n) of the block-tridiagonal Hessian plus damping·I."""
     L, n, _ = D.shape
-    u = 2 * n - 1 if L > 1 else n - 1
-    ab = np.zeros((u + 1, L * n))
-    a, b = np.triu_indices(n)
-    cols = (np.arange(L)[:, None] * n + b[None, :])
-    ab[(u + a - b)[None, :], cols] = D[:, a, b]
-    ab[u] += damping
+    u, d_flat, d_sel, b_flat, b_sel = _band_layout(L, n)
+    ab = np.zeros((u + 1) * L * n)
+    ab[d_flat] = D.reshape(L, n * n)[:, d_sel].ravel()
     if L > 1:
-        # block (t, t+1): row t·n + a, column (t+1)·n + b → band row u − n + a − b
-        a, b = np.indices((n, n)).reshape(2, -1)
-        cols = (np.arange(1, L)[:, None] * n + b[None, :])
-        ab[(u - n + a - b)[None, :], cols] = B[:, a, b]
+        ab[b_flat] = B.reshape(L - 1, n * n)[:, b_sel].ravel()
+    ab = ab.reshape(u + 1, L * n)
+    ab[u] += damping
     return ab
 
 
