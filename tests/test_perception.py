@@ -389,3 +389,40 @@ def test_marker_on_a_pybullet_rendered_box():
     best = min(detections, key=lambda d: np.linalg.norm(d.world_T_marker[:3, 3] - truth[:3, 3]))
     assert np.linalg.norm(best.world_T_marker[:3, 3] - truth[:3, 3]) < 0.008
     assert _rot_err_deg(best.world_T_marker, truth) < 3.0
+
+
+def _holder_track(T: int = 30):
+    from dbnimit.perception.tracking import TrackedPoses
+
+    t = np.linspace(0.0, 6.0, T)
+    position = np.c_[0.3 + 0.05 * t, -0.2 + 0.04 * t, 0.9 + 0.02 * np.sin(t)]
+    quat = Rotation.from_euler("zx", np.c_[0.3 * t, 0.2 * np.sin(t)]).as_quat()
+    zeros = np.zeros((T, 3))
+    return t, TrackedPoses(t=t, position=position, quat=quat, velocity=zeros, angular_velocity=zeros,
+                           covariance=np.tile(np.eye(12), (T, 1, 1)), measured=np.ones(T, bool))
+
+
+def test_held_gap_is_filled_from_the_hand_and_a_left_object_is_not():
+    from dbnimit.perception.compounds import CompoundObservation
+    from dbnimit.perception.held import fill_held_gaps
+
+    t, hand = _holder_track()
+    offset, turn = np.array([0.01, -0.02, -0.07]), Rotation.from_euler("y", 0.4)
+    R = Rotation.from_quat(hand.quat)
+    held_p, held_q = hand.position + R.apply(offset), (R * turn).as_quat()
+
+    def obs(p, q):
+        return CompoundObservation("bottle", p, q, 0.003, 0.01, (30,))
+
+    observations = [obs(held_p[k], held_q[k]) if (k < 8 or k > 22) else None for k in range(len(t))]
+    observations[7] = obs(held_p[7] + [0.04, 0.0, 0.0], held_q[7])      # half hidden by the closing hand
+    filled = fill_held_gaps(t, observations, hand)
+    for k in range(8, 23):
+        assert filled[k] is not None and filled[k].marker_ids == ()
+        assert_allclose(filled[k].position, held_p[k], atol=1e-9)
+        assert (Rotation.from_quat(filled[k].quat).inv() * Rotation.from_quat(held_q[k])).magnitude() < 1e-9
+    assert filled[7].marker_ids == ()                 # the outlier between the agreeing pair is replaced
+    # an object left on the table while the hand moves on: its hand-relative pose changes, no fill
+    resting = [obs(np.array([0.4, -0.1, 0.8]), np.array([0, 0, 0, 1.0])) if (k < 8 or k > 22) else None
+               for k in range(len(t))]
+    assert all(o is None for o in fill_held_gaps(t, resting, hand)[8:23])

@@ -14,16 +14,19 @@ import cv2
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from ..demonstration import Demonstration
+from ..demonstration import Demonstration, Trajectory
 from ..errors import DataError
 from ..perception.camera_model import CameraIntrinsics
 from ..perception.record import record_frames
-from ..perception.tracking import TrackerSettings
+from ..perception.held import fill_held_gaps
+from ..perception.tracking import TrackerSettings, track_observations
 
 __all__ = ["perceive", "perception_error", "camera_intrinsics", "grasp_from_motion"]
 
 MOVED = 0.01          # m: an object this far from its resting pose is being carried
 GRASP_SLACK = 0.02    # m: hand-object distance above the held distance that still counts as grasping
+CARRIED = {"pick_and_place": "object", "pouring": "bottle"}
+"""The object the demonstrator's hand carries, per task (its hidden frames are filled from the hand's pose)."""
 REST_FRACTION = 0.1   # the object rests during the first and the last tenth of a demonstration
 # A hand seen at 5 fps turns and accelerates more between frames than perception's default process noise
 # allows: with it one outlier frame can lock the tracker onto the wrong rotation (measured: 119 deg median
@@ -90,12 +93,16 @@ def perceive(run, **options) -> Demonstration:
                               name=run.name, metadata={"task": run.task, "source": "dbnimit.demonstrator (perceived)",
                                                        "context": run.context}, **options)
     demo = recording.demonstration
+    objects = dict(demo.objects)
     grasp = None
-    if run.truth.grasp is not None:
-        carried = {"pick_and_place": "object", "pouring": "bottle"}.get(run.task)
-        if carried in demo.objects:
-            grasp = grasp_from_motion(demo.effector.position, demo.objects[carried].position)
-    return Demonstration(t=demo.t, effector=demo.effector, objects=dict(demo.objects), joints=demo.joints,
+    carried = CARRIED.get(run.task)
+    if carried in objects:
+        filled = fill_held_gaps(demo.t, recording.observations[carried], recording.tracks[run.marker_map.effector])
+        track = track_observations(demo.t, filled, options["tracker"])
+        objects[carried] = Trajectory(track.position, track.quat)
+        if run.truth.grasp is not None:
+            grasp = grasp_from_motion(demo.effector.position, objects[carried].position)
+    return Demonstration(t=demo.t, effector=demo.effector, objects=objects, joints=demo.joints,
                          grasp=grasp, name=demo.name, metadata=dict(demo.metadata))
 
 
