@@ -41,6 +41,7 @@ __all__ = [
     "u_shape_obstacles",
     "column_scene",
     "u_shape_scene",
+    "U_SHAPE_TRANSPORT_SPREAD",
     "appearing_obstacle_scene",
     "zora_start_q",
     "SimulatorCheck",
@@ -118,11 +119,13 @@ def _through_waypoints(times: np.ndarray, knots: np.ndarray, points: np.ndarray)
 
 def synthetic_demonstrations(n: int = 6, pick: np.ndarray = PICK, place: np.ndarray = PLACE,
                              transport_height: float = TRANSPORT_HEIGHT, start: np.ndarray = START_EFFECTOR,
-                             samples: int = 120, seed: int = 0) -> list[Demonstration]:
+                             samples: int = 120, seed: int = 0, transport_spread: float = 0.0) -> list[Demonstration]:
     """``n`` pick-and-place demonstrations: start → above the pick → down, grasp → up to transport
     height → over to the place → down, release → up. Start (±4 cm) and pick (±4 cm in x, y)
     positions, durations (10–14 s, §6.1.1) and phase timings vary per demonstration; the target
-    stays put, as in the thesis's demonstrations."""
+    stays put, as in the thesis's demonstrations. ``transport_spread`` > 0 bows the transports
+    sideways (x) by offsets evenly spread over ±transport_spread (a smooth bump peaking half-way),
+    so the learned transport leaves room sideways, as a human's varied demonstrations would."""
     if n < 2:
         raise ConfigError(f"synthetic_demonstrations: n: expected at least 2 demonstrations, got {n}")
     rng = np.random.default_rng(seed)
@@ -139,6 +142,9 @@ def synthetic_demonstrations(n: int = 6, pick: np.ndarray = PICK, place: np.ndar
         phases[1:-1] += rng.uniform(-0.015, 0.015, len(phases) - 2)
         t = np.linspace(0.0, duration, samples)
         effector = _through_waypoints(t / duration, phases, points)
+        if transport_spread > 0:
+            s_transport = np.clip((t / duration - phases[4]) / (phases[5] - phases[4]), 0.0, 1.0)
+            effector[:, 0] += transport_spread * (2.0 * k / (n - 1) - 1.0) * np.sin(np.pi * _min_jerk(s_transport))
         grasped = (t / duration >= phases[3]) & (t / duration < phases[7])
         mug = np.where(grasped[:, None], effector, np.where((t / duration < phases[3])[:, None], pick_k, place))
         demos.append(
@@ -211,9 +217,10 @@ def fitted_u_shape(pick: np.ndarray, place: np.ndarray, transport_height: float 
     return u_shape_obstacles(pick, place, transport_height, back_offset, fitted)
 
 
-def _base_showcase(name: str, obstacles: list, description: str, n_demos: int, steps: int, seed: int) -> Showcase:
+def _base_showcase(name: str, obstacles: list, description: str, n_demos: int, steps: int, seed: int,
+                   transport_spread: float = 0.0) -> Showcase:
     task = pick_and_place_task(steps=steps)
-    demos = synthetic_demonstrations(n=n_demos, seed=seed)
+    demos = synthetic_demonstrations(n=n_demos, seed=seed, transport_spread=transport_spread)
     scene = Scene(objects={"mug": PICK, "target": PLACE}, obstacles=obstacles, start_q=zora_start_q())
     return Showcase(name=name, task=task, demos=demos, scene=scene, description=description)
 
@@ -224,10 +231,18 @@ def column_scene(n_demos: int = 6, steps: int = 100, seed: int = 0) -> Showcase:
                           n_demos, steps, seed)
 
 
-def u_shape_scene(n_demos: int = 6, steps: int = 100, seed: int = 0) -> Showcase:
-    """Pick-and-place on Zora with a U-shaped obstacle around the transport path (fig 6.10)."""
+U_SHAPE_TRANSPORT_SPREAD = 0.15
+"""Sideways spread (m) of the U-shape scene's demonstrated transports: with straight transports the learned
+x-σ there is 0.5–1.8 cm, so no plan within 3σ could pass the 18 cm wall and every "successful" plan tunnelled
+through it between two slices; with this spread σ_x is ~10 cm there and the way around is within the skill."""
+
+
+def u_shape_scene(n_demos: int = 6, steps: int = 100, seed: int = 0,
+                  transport_spread: float = U_SHAPE_TRANSPORT_SPREAD) -> Showcase:
+    """Pick-and-place on Zora with a U-shaped obstacle around the transport path (fig 6.10); the demonstrated
+    transports bow sideways by up to ``transport_spread`` m (their mean still runs into the U)."""
     return _base_showcase("ushape", u_shape_obstacles(), "pick-and-place past a U-shaped obstacle (fig 6.10)",
-                          n_demos, steps, seed)
+                          n_demos, steps, seed, transport_spread)
 
 
 def appearing_obstacle_scene(n_demos: int = 6, steps: int = 100, seed: int = 0, appear_at: float = 0.5,

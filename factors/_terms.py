@@ -78,6 +78,8 @@ class PairContext:
     idx: np.ndarray  # (K,) pair index t (the pair t, t+1)
     evaluate: Callable[[np.ndarray], object]  # Q (K, n) -> SliceContext-like with spheres
     _cache: dict = field(default_factory=dict)  # tau -> SliceContext (prefilled by the problem)
+    jacobians: bool = True  # as SliceContext.jacobians: False when only the residual is used
+    sparse: bool = False  # as SliceContext.sparse: a term may return its Jacobians as SparseRows
 
     def at(self, tau: float) -> SliceContext:
         """The context of the configurations a fraction ``tau`` of the way from q_a to q_b."""

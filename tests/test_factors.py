@@ -240,3 +240,36 @@ def test_one_pass_chain_state_equals_fk_jacobian_and_sphere_functions():
     rows, spheres = np.meshgrid(np.arange(5), np.arange(len(chain.sphere_radii)), indexing="ij")
     assert_allclose(kin.sphere_jacobians(rows.ravel(), spheres.ravel()).reshape(5, -1, 3, chain.n),
                     chain.sphere_jacobians(Q), atol=1e-12)
+
+
+def test_swept_obstacle_row_is_the_closest_sample_of_the_sweep_and_its_jacobian_matches_differences():
+    from dbnimit import scenes
+    from dbnimit.inference.adapter import from_skill
+    from dbnimit.inference.seeds import fused_seed
+    from dbnimit.factors.swept_obstacle import interior_samples, sample_counts
+    from dbnimit.inference.reproduce_support import sweep
+
+    show = scenes.u_shape_scene(steps=20)
+    base = from_skill(show.learn(), show.scene)
+    p = from_skill(show.learn(), show.scene, settings=base.settings.with_(factors=("swept_obstacle",)))
+    Q = fused_seed(p) + 0.05 * np.random.default_rng(0).standard_normal((p.L, p.n))
+    blk = p.residual_blocks(Q)
+    k = int(np.argmax(blk.rp.max(axis=1)))
+    assert blk.rp[k].max() > 0
+    h = 1e-6
+    for which, J in ((0, blk.Ja), (1, blk.Jb)):
+        num = np.zeros((blk.rp.shape[1], p.n))
+        for i in range(p.n):
+            Qp, Qm = Q.copy(), Q.copy()
+            Qp[k + which, i] += h
+            Qm[k + which, i] -= h
+            num[:, i] = (p.residual_blocks(Qp).rp[k] - p.residual_blocks(Qm).rp[k]) / (2 * h)
+        np.testing.assert_allclose(J[k], num, atol=1e-5)
+    # the deepest row is the sampled minimum of the sweep: no worse than the adaptive sweep check's minimum
+    s = p.settings
+    deepest = s.obstacle_margin - blk.rp.max() * s.obstacle_sigma
+    assert deepest >= sweep(p, Q).min_clearance - s.obstacle_sweep_step
+    np.testing.assert_array_equal(sample_counts(np.array([0.0, 0.05, 10.0]), 0.02, 32), [2, 3, 32])
+    X, owner, tau = interior_samples(Q[:2], Q[1:3], np.array([2, 4]))
+    np.testing.assert_allclose(tau, [0.5, 0.25, 0.5, 0.75])
+    np.testing.assert_array_equal(owner, [0, 1, 1, 1])

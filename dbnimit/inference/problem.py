@@ -274,7 +274,8 @@ class Problem:
         if P:
             cache = {tau: SliceContext(Q=configs[1 + k], idx=pair_idx, kin=kin.take(K + k * P, K + (k + 1) * P),
                                        jacobians=jacobians, sparse=sparse) for k, tau in enumerate(taus)}
-            pctx = PairContext(Qa, Qb, pair_idx, lambda Qi: self.context(Qi, pair_idx, spheres=True), cache)
+            pctx = PairContext(Qa, Qb, pair_idx, lambda Qi: self.context(Qi, pair_idx, spheres=True), cache,
+                               jacobians=jacobians, sparse=sparse)
             parts = [term.evaluate(pctx) for term in self.pair_terms]
             rp = np.concatenate([p[0] for p in parts], axis=1)
             Ja = _stack_jacobians([p[1] for p in parts], P, n, sparse) if jacobians else None

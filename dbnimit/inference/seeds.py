@@ -12,9 +12,10 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..geometry import distances
 from .problem import Problem
 
-__all__ = ["fused_targets", "ik_batch", "fused_seed", "initial_trajectory", "homotopy_seeds"]
+__all__ = ["fused_targets", "ik_batch", "ik_sequential", "fused_seed", "initial_trajectory", "homotopy_seeds"]
 
 
 def fused_targets(problem: Problem) -> tuple[np.ndarray, np.ndarray]:
@@ -117,9 +118,9 @@ def homotopy_seeds(problem: Problem, count: int = 4) -> list[np.ndarray]:
         directions = [side, -side]
     offsets = np.zeros((len(directions), L, D))
     for obs in problem.obstacles:
-        extent = obs.radius if obs.kind == "sphere" else float(np.linalg.norm(obs.half_extents))
-        dist = np.linalg.norm(targets - obs.center, axis=1)
-        near = dist < extent + 2 * reach + 0.05
+        # slices whose target comes within reach of the obstacle's surface (its centre distance made a box's
+        # whole neighbourhood "near", so the bump also moved the start)
+        near = distances([obs], targets)[0][:, 0] < reach + 0.05
         if not near.any():
             continue
         lo, hi = np.flatnonzero(near)[[0, -1]]
@@ -128,14 +129,31 @@ def homotopy_seeds(problem: Problem, count: int = 4) -> list[np.ndarray]:
         window = np.clip(np.minimum((tt - (lo - pad)) / max(pad, 1), ((hi + pad) - tt) / max(pad, 1)), 0.0, 1.0)
         bump = 0.5 - 0.5 * np.cos(np.pi * window)
         for k, direction in enumerate(directions):
-            # push the path to the obstacle's far side along `direction`
+            # push the path to the obstacle's far side along `direction` (a box: its half-width along it);
+            # several obstacles: the largest push, not their sum (a U of three boxes pushed the path 1 m off)
+            half = obs.radius if obs.kind == "sphere" else float(
+                np.abs((np.eye(D) if obs.R is None else np.asarray(obs.R, float)).T @ direction) @ np.asarray(obs.half_extents, float))
             along = (obs.center - targets) @ direction
-            lift = np.maximum(extent + reach + 0.05 + along, 0.0)
-            offsets[k] += bump[:, None] * lift.max() * direction
+            lift = np.maximum(half + reach + 0.05 + along, 0.0)
+            offsets[k] = np.maximum(offsets[k] @ direction, bump * lift.max())[:, None] * direction
     seeds = []
     base = _base_configuration(problem)
     for k in range(min(count, len(directions))):
         if not np.any(offsets[k]):
             continue
-        seeds.append(_pin_start(problem, ik_batch(problem, targets + offsets[k], base)))
+        seeds.append(_pin_start(problem, ik_sequential(problem, targets + offsets[k], base)))
     return seeds
+
+
+def ik_sequential(problem: Problem, targets: np.ndarray, q0: np.ndarray) -> np.ndarray:
+    """IK of every slice warm-started at the previous slice's solution (slice 0 at ``q0[0]``): a seed that
+    stays on one IK branch along a detour, where independent per-slice IK from one configuration jumped
+    between branches (steps of several rad between slices)."""
+    Q = np.array(q0, dtype=float)
+    if problem.kin.point:
+        return ik_batch(problem, targets, Q)
+    previous = Q[0]
+    for t in range(len(Q)):
+        previous = ik_batch(problem, targets[t:t + 1], previous[None, :])[0]
+        Q[t] = previous
+    return Q

@@ -36,7 +36,15 @@ class InferenceSettings:
         σ_obs (m) whitening the obstacle hinge.
     obstacle_interpolation
         Configurations between consecutive slices at which the hinge is also evaluated
-        (``interpolated_obstacle`` factor, τ = k/(m+1)); 0 checks the slices only.
+        (``interpolated_obstacle`` factor, not in the default set, τ = k/(m+1)); 0 checks the slices only.
+    obstacle_sweep_step, obstacle_sweep_max
+        Sampling of the ``swept_obstacle`` factor: each interval is cut into segments over which no
+        collision sphere moves more than ``obstacle_sweep_step`` m (between 2 and ``obstacle_sweep_max``).
+    sweep_fraction
+        Resolution of the collision check between slices (``reproduce_support.sweep``, the check of
+        ``Plan.success["collision_free"]`` and of the multi-start): intervals are
+        subdivided until no collision sphere moves more than this fraction of the smallest sphere
+        radius (of ``obstacle_margin`` for radius-0 spheres) between checked configurations.
     min_variance
         Floor on learned variances (a zero variance would be an infinite weight).
     success_sigmas
@@ -71,6 +79,9 @@ class InferenceSettings:
     obstacle_margin: float = 0.05
     obstacle_sigma: float = 0.005
     obstacle_interpolation: int = 1
+    obstacle_sweep_step: float = 0.02
+    obstacle_sweep_max: int = 32
+    sweep_fraction: float = 0.25
     min_variance: float = 1e-8
     success_sigmas: float = 3.0
     success_max_sigma: float = 0.05
@@ -96,12 +107,13 @@ class InferenceSettings:
                 continue
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not value >= 0 or value == float("inf"):
                 raise ConfigError(f"InferenceSettings: {f.name} = {value!r}; expected a finite number >= 0")
-        for name in ("observation_sigma", "start_sigma", "free_start_sigma", "velocity_sigma", "obstacle_sigma"):
+        for name in ("observation_sigma", "start_sigma", "free_start_sigma", "velocity_sigma", "obstacle_sigma",
+                     "sweep_fraction", "obstacle_sweep_step"):
             if getattr(self, name) <= 0:
                 raise ConfigError(f"InferenceSettings: {name} = {getattr(self, name)!r}; expected a number > 0")
-        if int(self.obstacle_interpolation) != self.obstacle_interpolation:
-            raise ConfigError(f"InferenceSettings: obstacle_interpolation = {self.obstacle_interpolation!r}; "
-                              "expected a whole number >= 0")
+        for name in ("obstacle_interpolation", "obstacle_sweep_max"):
+            if int(getattr(self, name)) != getattr(self, name):
+                raise ConfigError(f"InferenceSettings: {name} = {getattr(self, name)!r}; expected a whole number >= 0")
         if self.seeds not in ("single", "auto", "all"):
             raise ConfigError(f"InferenceSettings: seeds = {self.seeds!r}; expected 'single', 'auto' or 'all'")
 

@@ -1,0 +1,100 @@
+"""Obstacle hinge on the sweep between slices: for every interval q_t → q_{t+1} and every (robot sphere,
+obstacle) pair, the hinge of :mod:`dbnimit.factors.obstacle` at the interpolated configuration
+q(τ) = (1 − τ) q_t + τ q_{t+1} where that sphere comes closest to that obstacle.
+
+Fixed interpolation points (:mod:`dbnimit.factors.interpolated_obstacle`, GPMP2's interpolated
+factors) see a fast interval at a few τ only: a link swinging 0.6 rad within one slice passed a
+3 cm wall between them. Here each interval is sampled at τ = j/M, j = 1 … M−1, with M chosen so
+that no collision sphere moves more than ``settings.obstacle_sweep_step`` between samples (M from
+the largest sphere displacement between the two slices, at least 2: the midpoint, at most
+``settings.obstacle_sweep_max``); each (sphere, obstacle) row takes the sample of least clearance,
+the continuous-collision idea of TrajOpt (Schulman et al. 2013) applied to the sphere model.
+The row is the sampled min_τ of the hinge argument, so its gradient is the hinge's at that τ*
+(∂r/∂q_t = (1 − τ*) ∂r/∂q(τ*), ∂r/∂q_{t+1} = τ* ∂r/∂q(τ*)); the factor couples consecutive
+slices only, so the batch Hessian stays block-tridiagonal.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..geometry import ObstacleArrays, distances
+from ._terms import PairContext, PairTerm, SparseRows
+
+NAME = "swept_obstacle"
+DESCRIPTION = "obstacle hinge at the point of each interval's sweep where a sphere comes closest (no tunnelling)"
+
+
+def sample_counts(chord: np.ndarray, step: float, most: int) -> np.ndarray:
+    """Segments M per interval (≥ 2) so that a sphere moving ``chord`` m travels ≤ ``step`` per segment."""
+    return np.clip(np.ceil(np.asarray(chord, dtype=float) / step), 2, max(int(most), 2)).astype(int)
+
+
+def interior_samples(Qa: np.ndarray, Qb: np.ndarray, segments: np.ndarray
+                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Configurations (1 − τ) q_a + τ q_b at τ = j/M_k, j = 1 … M_k − 1, of every interval k, with their owner
+    interval and τ."""
+    counts = segments - 1
+    owner = np.repeat(np.arange(len(segments)), counts)
+    first = np.repeat(np.cumsum(counts) - counts, counts)
+    tau = (np.arange(int(counts.sum())) - first + 1) / np.repeat(segments, counts)
+    return (1.0 - tau)[:, None] * Qa[owner] + tau[:, None] * Qb[owner], owner, tau
+
+
+def build(problem) -> list:
+    """One pair term of S × O hinge rows (the sweep's closest approach per sphere and obstacle), or nothing
+    without obstacles or a second slice."""
+    obstacles = list(problem.obstacles)
+    if not obstacles or problem.L < 2:
+        return []
+    s = problem.settings
+    eps, sigma = s.obstacle_margin, s.obstacle_sigma
+    step, most = float(s.obstacle_sweep_step), int(s.obstacle_sweep_max)
+    radii = problem.kin.sphere_radii
+    S, O = len(radii), len(obstacles)
+    arrays = ObstacleArrays(obstacles)
+
+    def evaluate(pctx: PairContext):
+        Qa, Qb = pctx.Qa, pctx.Qb
+        K, n = Qa.shape
+        ends = problem.kin.centers(np.concatenate([Qa, Qb]))
+        chord = np.linalg.norm(ends[K:] - ends[:K], axis=-1).max(axis=-1)
+        segments = sample_counts(chord, step, most)
+        X, owner, tau = interior_samples(Qa, Qb, segments)
+        state = pctx.evaluate(X).kin  # ONE kinematics evaluation of every sample
+        d = distances(arrays, state.centers)[0] - radii[:, None]  # (N, S, O)
+        counts = segments - 1
+        starts = np.cumsum(counts) - counts
+        closest = np.minimum.reduceat(d, starts, axis=0)  # (K, S, O)
+        active = closest < eps
+        r = np.where(active, (eps - closest) / sigma, 0.0).reshape(K, S * O)
+        if not pctx.jacobians:
+            return r, None, None
+        # the sample of least clearance of every active (interval, sphere, obstacle) (any one of equal minima)
+        k_act, s_act, o_act = np.nonzero(active)
+        hit = np.zeros((K, S, O), dtype=np.int64)
+        if len(k_act):
+            sample, s_hit, o_hit = np.nonzero((d == closest[owner]) & active[owner])
+            hit[owner[sample], s_hit, o_hit] = sample
+        rows = hit[k_act, s_act, o_act]
+        Jd = np.zeros((len(rows), n))
+        if len(rows):
+            Jc = state.sphere_jacobians(rows, s_act)  # (P, D, n)
+            centers = state.centers[rows, s_act]  # (P, D)
+            for j in range(O):
+                sel = o_act == j
+                if np.any(sel):
+                    g = distances(ObstacleArrays([obstacles[j]]), centers[sel])[1](np.ones(int(sel.sum()), bool))
+                    Jd[sel] = np.einsum("pd,pdn->pn", g[:, 0], Jc[sel]) * (-1.0 / sigma)
+        w = tau[rows][:, None]
+        slots, cols = k_act, s_act * O + o_act
+        if pctx.sparse:
+            shape = (K, S * O, n)
+            return r, SparseRows(slots, cols, (1.0 - w) * Jd, shape), SparseRows(slots, cols, w * Jd, shape)
+        Ja, Jb = np.zeros((K, S * O, n)), np.zeros((K, S * O, n))
+        Ja[slots, cols] = (1.0 - w) * Jd
+        Jb[slots, cols] = w * Jd
+        return r, Ja, Jb
+
+    groups = {f"obstacle_between:{o.label}": slice(j, S * O, O) for j, o in enumerate(obstacles)}
+    return [PairTerm(NAME, S * O, evaluate, groups)]
