@@ -25,6 +25,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--method", default="batch", help="inference method (default: %(default)s)")
     parser.add_argument("--seed", type=int, default=0, help="seed of demonstrations and contexts (default: %(default)s)")
     parser.add_argument("--perceived", action="store_true", help="learn from rendered + perceived demonstrations")
+    parser.add_argument("--no-obstacles", action="store_true",
+                        help="only the tasks in free contexts (no column, U-shape or forbidden patch variants)")
     parser.add_argument("--only", default=None, help="comma-separated variants to run (e.g. pick_and_place,whiteboard)")
 
 
@@ -44,12 +46,14 @@ def _skill(task_name: str, seed: int, perceived: bool):
     return pipeline.learn_stage(task, aligned, progress=False)
 
 
-def _variants(contexts: list, name: str):
-    """(label, context) pairs of a task's variants over the drawn contexts."""
+def _variants(contexts: list, name: str, obstacles: bool = True):
+    """(label, context) pairs of a task's variants over the drawn contexts (only the free ones without ``obstacles``)."""
     from dbnimit.execution.contexts import OBJECT_HALF, with_patch
     from dbnimit.scenes import column_obstacles, fitted_u_shape
 
     out = [(name, c) for c in contexts]
+    if not obstacles:
+        return out
     if name == "pick_and_place":
         for c in contexts:
             pick, place = c.position("object"), c.position("target") + [0, 0, OBJECT_HALF[2]]
@@ -127,7 +131,8 @@ def run(args: argparse.Namespace) -> int:
             continue
         skill = _skill(name, args.seed, args.perceived)
         results: dict[str, list] = {}
-        for label, context in _variants(sample_contexts(name, args.contexts, seed=args.seed + 100), name):
+        for label, context in _variants(sample_contexts(name, args.contexts, seed=args.seed + 100), name,
+                                        obstacles=not args.no_obstacles):
             plan = reproduce(skill, context.scene(), method=args.method)
             if skill.grasp is not None:
                 plan.extras["grasp"] = skill.grasp
@@ -148,7 +153,7 @@ def run(args: argparse.Namespace) -> int:
             lines.append(f"| {label} | {ok}/{len(rows)} | {ok / len(rows):.0%} | {metric} | {free}/{len(rows)} | "
                          f"{failures} | {np.median([s for _, _, s in rows]):.1f} |")
             print(lines[-1], flush=True)
-    if not only or "hal" in only:
+    if (not only and not args.no_obstacles) or (only and "hal" in only):
         lines += ["", "| reproduction | joint RMS deviation from the demos' mean (deg) | per joint | constraints met |",
                   "|---|---|---|---|"]
         lines += _hal_joint_study(args.seed)
