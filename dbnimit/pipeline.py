@@ -256,15 +256,17 @@ def _plot_trajectory(result: PipelineResult, path: Path) -> Path:
     plan, ex = result.plan, result.execution
     fig, axes = plt.subplots(4, 1, figsize=(7, 8), sharex=True)
     scale = ex.t[-1] / plan.t[-1] if plan.t[-1] > 0 else 1.0
+    # each plan slice at the moment the executed motion passed it (execution pauses to settle and grasp)
+    when = ex.slice_times if getattr(ex, "slice_times", None) is not None else plan.t * scale
     for k, ax in enumerate(axes[:3]):
-        ax.plot(plan.t * scale, plan.effector[:, k], color="tab:blue", lw=1.6, label="plan (time-scaled)")
+        ax.plot(when, plan.effector[:, k], color="tab:blue", lw=1.6, label="plan (at the executed slice)")
         ax.plot(ex.t, ex.tip[:, k, 3], color="tab:orange", lw=1.0, label="simulated tip")
         ax.set_ylabel(f"{'xyz'[k]} [m]")
     axes[0].set_title(f"{result.task_name}: effector trajectory ({result.method})")
     axes[0].legend(loc="best", fontsize="small")
     grasp = plan.extras.get("grasp")
     if grasp is not None:
-        axes[3].plot(plan.t * scale, grasp, color="tab:green", label="learned grasp probability")
+        axes[3].plot(when, grasp, color="tab:green", label="learned grasp probability")
         axes[3].axhline(0.5, color="0.5", lw=0.8, ls="--")
     for e in ex.events:
         axes[3].axvline(e["time"], color="tab:red" if e["action"] == "grasp" else "tab:purple", lw=0.8)

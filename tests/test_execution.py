@@ -215,3 +215,18 @@ def test_polyline_waypoints_cut_large_steps_into_equal_parts_on_the_straight_pat
     assert_allclose(w[:13, 1], 0.0)                           # on the segment between slices 0 and 1
     small, same = polyline_waypoints(q * 0.05, 0.1, max_step=0.1)
     assert_allclose(small, q * 0.05) and same == 0.1          # nothing to cut
+
+
+@pytest.mark.slow
+def test_gripper_closes_where_the_executed_robot_reaches_the_grasp_slice(pick_plan):
+    """The grasp switches on the executed progress: at the grasp event the simulated tip is at the plan's
+    grasp slice (settled there), however much longer than plan time the retimed motion took."""
+    from dbnimit.execution import execute
+
+    ex = execute(pick_plan, default_context("pick_and_place"))
+    grasp_event = next(e for e in ex.events if e["action"] == "grasp")
+    k = grasp_event["slice"]
+    assert np.all(np.diff(ex.slice_times[np.isfinite(ex.slice_times)]) >= 0.0)
+    assert ex.slice_times[k] <= grasp_event["time"]
+    at = int(np.searchsorted(ex.t, grasp_event["time"]))
+    assert np.linalg.norm(ex.tip[at, :3, 3] - pick_plan.effector[k]) < 0.005

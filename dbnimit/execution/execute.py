@@ -49,6 +49,9 @@ class Execution:
     collisions: list[tuple[str, str]]
     frames: list[np.ndarray] = field(default_factory=list)
     seconds: float = 0.0
+    slice_times: np.ndarray | None = None
+    """(L,) s: when the executed motion passed each plan slice (NaN for slices skipped after a release).
+    The grasp switches at these slices, not at plan time: execution pauses to settle and close the gripper."""
 
     @property
     def grasped(self) -> bool:
@@ -191,11 +194,14 @@ def polyline_waypoints(q: np.ndarray, dt: float, max_step: float = MAX_WAYPOINT_
     return np.vstack([inner, q[-1:]]), dt / k
 
 
-def _follow(world, log: _Logger, q: np.ndarray, dt: float, settle: int = 120) -> None:
+def _follow(world, log: _Logger, q: np.ndarray, dt: float, settle: int = 120) -> np.ndarray:
+    """Follow the joint path ``q`` (one row every ``dt``) within the robot's limits, then settle;
+    returns the logged time (s) at which the commanded motion passed each row of ``q``."""
     from ..sim import retime_path
 
+    begin = log.steps * world.timestep
     if len(q) < 2 or np.ptp(q, axis=0).max() < 1e-9:
-        return
+        return np.full(len(q), begin)
     waypoints, spacing = polyline_waypoints(q, dt)
     profile = retime_path(waypoints, spacing, world.velocity_limits, world.acceleration_limits, world.timestep)
     lower, upper = world.chain.lower, world.chain.upper
@@ -208,6 +214,8 @@ def _follow(world, log: _Logger, q: np.ndarray, dt: float, settle: int = 120) ->
         if np.max(np.abs(world.joint_positions() - goal)) <= 2e-3:
             break
         log.step()
+    # the retiming stretches time uniformly, so row k of q is passed at k / (len(q) - 1) of the profile
+    return begin + profile.duration * np.linspace(0.0, 1.0, len(q))
 
 
 def _box_clearance(chain, Q: np.ndarray, pose: tuple[np.ndarray, np.ndarray], half: np.ndarray) -> np.ndarray:
@@ -306,12 +314,15 @@ def execute(plan, context: Context, grasp: np.ndarray | None = None, robot: str 
         log.sample()
         dt = float(plan.t[1] - plan.t[0]) if len(plan.t) > 1 else 0.1
         events: list[dict[str, Any]] = []
+        slice_times = np.full(len(q), np.nan)   # when the executed motion passed each plan slice
+        slice_times[0] = log.steps * world.timestep
         start = 0
         resume: np.ndarray | None = None   # where the robot is when it left the plan (after a retreat)
         for index, closes in grasp_switches(grasp) + [(len(q) - 1, None)]:
             if index > start:
                 segment = q[start:index + 1] if resume is None else np.vstack([resume, q[start + 1:index + 1]])
-                _follow(world, log, segment, dt)
+                slice_times[start + (resume is not None):index + 1] = _follow(world, log, segment, dt)[
+                    int(resume is not None):]
                 resume = None
             start = max(start, index)
             if closes is None:
@@ -331,7 +342,7 @@ def execute(plan, context: Context, grasp: np.ndarray | None = None, robot: str 
                         events.append({"time": log.steps * world.timestep, "slice": index, "action": "plan_ended",
                                        "object": name, "ok": True})
         if resume is not None and start < len(q) - 1:
-            _follow(world, log, np.vstack([resume, q[start + 1:]]), dt)
+            slice_times[start + 1:] = _follow(world, log, np.vstack([resume, q[start + 1:]]), dt)[1:]
         log.step(120)  # let released objects settle
         log.sample()
         frames = []
@@ -350,4 +361,5 @@ def execute(plan, context: Context, grasp: np.ndarray | None = None, robot: str 
         collisions=sorted(log.collisions),
         frames=frames,
         seconds=time.perf_counter() - started,
+        slice_times=slice_times,
     )
