@@ -28,6 +28,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-obstacles", action="store_true",
                         help="only the tasks in free contexts (no column, U-shape or forbidden patch variants)")
     parser.add_argument("--only", default=None, help="comma-separated variants to run (e.g. pick_and_place,whiteboard)")
+    parser.add_argument("--variants", default=None,
+                        help="comma-separated words: only the variants whose label contains one of them, "
+                             "case-insensitive (e.g. u-shape,patch,column); skips the HAL study")
 
 
 def _skill(task_name: str, seed: int, perceived: bool):
@@ -121,6 +124,7 @@ def run(args: argparse.Namespace) -> int:
     from dbnimit.reproduction import reproduce
 
     only = None if args.only is None else set(args.only.split(","))
+    words = None if args.variants is None else [w.strip().lower() for w in args.variants.split(",") if w.strip()]
     lines = [f"Contexts per variant: {args.contexts} (seed {args.seed}), method {args.method}, demonstrations: "
              f"{'rendered + perceived' if args.perceived else 'ground truth'} (HAL demonstrator).", "",
              "| variant | success | rate | median metric | plan collision-free | failures | sim seconds per run |",
@@ -133,6 +137,8 @@ def run(args: argparse.Namespace) -> int:
         results: dict[str, list] = {}
         for label, context in _variants(sample_contexts(name, args.contexts, seed=args.seed + 100), name,
                                         obstacles=not args.no_obstacles):
+            if words and not any(w in label.lower() for w in words):
+                continue
             plan = reproduce(skill, context.scene(), method=args.method)
             if skill.grasp is not None:
                 plan.extras["grasp"] = skill.grasp
@@ -153,7 +159,7 @@ def run(args: argparse.Namespace) -> int:
             lines.append(f"| {label} | {ok}/{len(rows)} | {ok / len(rows):.0%} | {metric} | {free}/{len(rows)} | "
                          f"{failures} | {np.median([s for _, _, s in rows]):.1f} |")
             print(lines[-1], flush=True)
-    if (not only and not args.no_obstacles) or (only and "hal" in only):
+    if not words and ((not only and not args.no_obstacles) or (only and "hal" in only)):
         lines += ["", "| reproduction | joint RMS deviation from the demos' mean (deg) | per joint | constraints met |",
                   "|---|---|---|---|"]
         lines += _hal_joint_study(args.seed)
