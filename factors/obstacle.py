@@ -30,12 +30,16 @@ def hinge_rows(ctx: SliceContext, obstacles, radii: np.ndarray, eps: float, sigm
 
     Broad phase: sphere centres of every configuration come from one batched FK; distance gradients
     and sphere Jacobians are formed only for (configuration, sphere) pairs within ε of some obstacle.
+    With sphere obstacles only, the hinge is decided on squared distances (:func:`_sphere_hinge`).
     """
+    arrays = obstacles if isinstance(obstacles, ObstacleArrays) else ObstacleArrays(obstacles)
+    if arrays.only_spheres and len(arrays):
+        return _sphere_hinge(ctx, arrays, radii, eps, sigma)
     centers = ctx.centers
     K, S = centers.shape[:2]
-    O = len(obstacles.obstacles) if isinstance(obstacles, ObstacleArrays) else len(obstacles)
+    O = len(arrays)
     n = ctx.Q.shape[1]
-    sd, gradient = distances(obstacles, centers)
+    sd, gradient = distances(arrays, centers)
     d = sd - radii[:, None]
     active = d < eps
     r = np.where(active, (eps - d) * (1.0 / sigma), 0.0)
@@ -56,6 +60,48 @@ def hinge_rows(ctx: SliceContext, obstacles, radii: np.ndarray, eps: float, sigm
     if len(rows):
         J[rows, spheres] = np.where(active[rows, spheres][..., None], Jd, 0.0)
     return r.reshape(K, S * O), J.reshape(K, S * O, n)
+
+
+def _sphere_hinge(ctx: SliceContext, arrays: ObstacleArrays, radii: np.ndarray, eps: float, sigma: float
+                  ) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`hinge_rows` for sphere obstacles: a pair (s, o) is active iff |c_s − c_o|² < (ρ_s + R_o + ε)²,
+    decided from |c|² − 2 c·c_o (one matrix product, no square root); distances, gradients and sphere
+    Jacobians are then formed for the active pairs only (a handful of the S·O·K near an optimum)."""
+    centers = ctx.centers
+    K, S, D = centers.shape
+    O = len(arrays)
+    n = ctx.Q.shape[1]
+    flat = centers.reshape(-1, D)
+    # |c − c_o|² − |c_o|² = |c|² − 2 c·c_o, compared with the threshold minus |c_o|² (slightly widened: the
+    # exact test on the candidates below decides)
+    reach = (radii[:, None] + arrays.radii[None, :] + eps) ** 2
+    limit = reach * (1.0 + 1e-9) + 1e-12 - arrays.center_sq
+    partial = flat @ arrays.centers_T2
+    partial += np.einsum("ij,ij->i", flat, flat)[:, None]
+    cand = np.flatnonzero((partial.reshape(K, S, O) < limit).reshape(-1))
+    k, rest = np.divmod(cand, S * O)
+    sph, o = np.divmod(rest, O)
+    diff = centers[k, sph] - arrays.centers[o]  # (P, D)
+    norm = np.sqrt(np.einsum("pd,pd->p", diff, diff))
+    d = norm - arrays.radii[o] - radii[sph]
+    keep = d < eps
+    k, sph, o, diff, norm, d = k[keep], sph[keep], o[keep], diff[keep], norm[keep], d[keep]
+    r = np.zeros((K, S * O))
+    cols = sph * O + o
+    r[k, cols] = (eps - d) * (1.0 / sigma)
+    if not ctx.jacobians:
+        return r, None
+    ok = norm > 1e-12
+    fallback = np.zeros(D)
+    fallback[-1] = 1.0  # at the exact centre any unit vector is a subgradient: +z (dbnimit.geometry)
+    grad = np.where(ok[:, None], diff / np.where(ok, norm, 1.0)[:, None], fallback)
+    Jd = (np.einsum("pd,pdn->pn", grad, ctx.sphere_jacobians(k, sph)) * (-1.0 / sigma)) if len(k) \
+        else np.zeros((0, n))
+    if ctx.sparse:
+        return r, SparseRows(k, cols, Jd, (K, S * O, n))
+    J = np.zeros((K, S * O, n))
+    J[k, cols] = Jd
+    return r, J
 
 
 def build(problem) -> list:

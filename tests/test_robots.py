@@ -431,3 +431,16 @@ def test_error_sphere_on_a_link_off_the_chain(tmp_path):
     model = parse_urdf(Path(robots.__file__).parent / "data" / "zora.urdf")
     with pytest.raises(RobotModelError, match=r"s\.csv: sphere 0 is on link 'finger_left'"):
         Chain("zora", model.path, model.path_to("gripper_tcp"), model.root, np.ones(6), load_spheres_csv(table))
+
+
+@pytest.mark.parametrize("name", ["zora", "hal"])
+def test_state_equals_fk_jacobian_and_sphere_centers(name):
+    chain = robots.load(name)
+    Q = np.random.default_rng(3).uniform(chain.lower, chain.upper, (7, chain.n))
+    st = chain.state(Q)
+    assert_allclose(st.tip, chain.fk(Q), atol=1e-12)
+    assert_allclose(st.jacobian, chain.jacobian(Q), atol=1e-12)
+    assert_allclose(st.sphere_centers, chain.sphere_centers(Q), atol=1e-12)
+    _, joint = chain._frames(Q)
+    assert_allclose(st.joint_origins, joint[:, :, :3, 3], atol=1e-12)
+    assert_allclose(st.joint_axes, np.einsum("tjab,jb->tja", joint[:, :, :3, :3], chain.axes), atol=1e-12)

@@ -135,6 +135,12 @@ class Chain:
         basis[:, 2, :3, :3] = self._frame_T_joint[:, :3, :3] @ self._K2
         basis[:, 3, :3, 3] = np.einsum("jab,jb->ja", self._frame_T_joint[:, :3, :3], self._translation_axes)
         self._step_basis = basis.reshape(self.n, 4, 16)
+        # joint i's origin [p; 1] and axis [R a; 0] in the frame after joint i−1 (Chain.state)
+        vectors = np.zeros((self.n, 4, 2))
+        vectors[:, :3, 0] = self._frame_T_joint[:, :3, 3]
+        vectors[:, 3, 0] = 1.0
+        vectors[:, :3, 1] = np.einsum("jab,jb->ja", self._frame_T_joint[:, :3, :3], self.axes)
+        self._joint_vectors = vectors
         self.collision_spheres = collision_spheres if collision_spheres is not None else CollisionSpheres.empty()
         self._bind_spheres()
 
@@ -147,16 +153,28 @@ class Chain:
             raise RobotModelError(f"chain {self.name!r}: q has shape {q.shape}; expected ({self.n},) or (T, {self.n})")
         return batch, single
 
-    def _frames(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """World frames after each joint (T, n+1, 4, 4) and world_T_joint_i before motion (T, n, 4, 4)."""
+    def _after(self, q: np.ndarray) -> np.ndarray:
+        """World frames after each joint in joint-major layout (n+1, T, 4, 4): every product is one
+        batched BLAS call over T."""
         T = q.shape[0]
-        # joint-major layout (n, T, ...) so that every product is one batched BLAS call
-        coef = np.stack([np.ones_like(q), np.sin(q), 1.0 - np.cos(q), q], axis=-1).transpose(1, 0, 2)  # (n, T, 4)
+        coef = np.empty((self.n, T, 4))
+        qt = q.T
+        coef[..., 0] = 1.0
+        np.sin(qt, out=coef[..., 1])
+        np.cos(qt, out=coef[..., 2])
+        np.subtract(1.0, coef[..., 2], out=coef[..., 2])
+        coef[..., 3] = qt
         step = (coef @ self._step_basis).reshape(self.n, T, 4, 4)  # frame_i -> frame_{i+1}
         after = np.empty((self.n + 1, T, 4, 4))
         after[0] = self.world_T_base
         for i in range(self.n):
-            after[i + 1] = after[i] @ step[i]
+            np.matmul(after[i], step[i], out=after[i + 1])
+        return after
+
+    def _frames(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """World frames after each joint (T, n+1, 4, 4) and world_T_joint_i before motion (T, n, 4, 4)."""
+        T = q.shape[0]
+        after = self._after(q)
         joint = (after[:-1].reshape(self.n, T * 4, 4) @ self._frame_T_joint).reshape(self.n, T, 4, 4)
         return after.transpose(1, 0, 2, 3), joint.transpose(1, 0, 2, 3)
 
@@ -233,6 +251,7 @@ class Chain:
         for k, idx in self._sphere_groups.items():
             self._sphere_anchor_joint[idx] = k
         self._sphere_local = local  # centre in the frame after the anchoring joint (homogeneous)
+        self._sphere_products = [(k, idx, np.ascontiguousarray(local[idx].T)) for k, idx in sorted(self._sphere_groups.items())]
 
     @property
     def sphere_radii(self) -> np.ndarray:
@@ -266,21 +285,23 @@ class Chain:
 
     def state(self, q: np.ndarray) -> ChainState:
         """Tip pose, tip Jacobian, sphere centres and joint axes/origins of a batch (T, n) from ONE
-        frame computation (fk + jacobian + sphere_centers would compute the frames three times)."""
+        frame computation (fk + jacobian + sphere_centers would compute the frames three times).
+
+        Only the products needed are formed: joint origins and axes as one matrix–vector product per
+        joint frame (world_T_frame · [origin; 1] and · [R a; 0], not the full world_T_joint), sphere
+        centres one product per anchoring frame."""
         batch, _ = self._as_batch(q)
-        after, joint = self._frames(batch)
+        T = batch.shape[0]
+        after = self._after(batch)  # (n+1, T, 4, 4)
         anchor = self._anchor(None)
-        tip = after[:, anchor.joints] @ anchor.frame_T_link
-        origins = joint[:, :, :3, 3]
-        axes = np.sum(joint[:, :, :3, :3] * self.axes[None, :, None, :], axis=-1)  # (T, n, 3) = R_j a_j
-        if len(self.collision_spheres):
-            # every frame times every local centre in one product, then each sphere's own frame picked
-            T, frames = batch.shape[0], after.shape[1]
-            every = after[:, :, :3, :].reshape(T, frames * 3, 4) @ self._sphere_local.T  # (T, 3·frames, S)
-            rows = 3 * self._sphere_anchor_joint[:, None] + np.arange(3)[None, :]  # (S, 3)
-            centers = every[:, rows, np.arange(len(rows))[:, None]]  # (T, S, 3)
-        else:
-            centers = np.zeros((batch.shape[0], 0, 3))
+        tip = after[anchor.joints] @ anchor.frame_T_link
+        # (n, T·4, 4) @ (n, 4, 2), 2-D products on contiguous frames: column 0 = joint origin, 1 = joint axis
+        oa = (after[:-1].reshape(self.n, T * 4, 4) @ self._joint_vectors).reshape(self.n, T, 4, 2)
+        origins = oa[:, :, :3, 0].transpose(1, 0, 2)
+        axes = oa[:, :, :3, 1].transpose(1, 0, 2)
+        centers = np.empty((T, len(self.collision_spheres), 3))
+        for k, idx, local_T in self._sphere_products:
+            centers[:, idx] = (after[k].reshape(T * 4, 4) @ local_T).reshape(T, 4, -1)[:, :3].transpose(0, 2, 1)
         return ChainState(tip, centers, origins, axes, anchor.joints, self._prismatic)
 
     def __repr__(self) -> str:
