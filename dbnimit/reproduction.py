@@ -57,7 +57,7 @@ def plan_from_trajectory(problem: Problem, Q: np.ndarray, method: str, seconds: 
     """Wrap a trajectory (L, n) of any method into a Plan scored by the shared NLL."""
     from .factors.motion import time_scale
     from .inference.batch import banded_marginals
-    from .inference.reproduce_support import constraints_met, min_clearance
+    from .inference.reproduce_support import constraint_violations, min_clearance
 
     Q = np.asarray(Q, dtype=float)
     kin = problem.kin
@@ -68,6 +68,7 @@ def plan_from_trajectory(problem: Problem, Q: np.ndarray, method: str, seconds: 
 
         orientation = Rotation.from_matrix(state.R).as_quat()
     clearance = min_clearance(problem, Q)
+    violations = constraint_violations(problem, Q)  # which constraint gave way at which slice, worst first
     scale = time_scale(problem.t, Q, kin.velocity_limits, kin.acceleration_limits)
     return Plan(
         method=method,
@@ -79,11 +80,12 @@ def plan_from_trajectory(problem: Problem, Q: np.ndarray, method: str, seconds: 
         nll=nll(problem, Q),
         nll_terms=nll_terms(problem, Q),
         seconds=float(seconds),
-        success={"constraints_met": constraints_met(problem, Q), "collision_free": bool(clearance >= 0.0)},
+        success={"constraints_met": not violations, "collision_free": bool(clearance >= 0.0)},
         min_clearance=clearance,
         time_scale=scale,
         marginals=banded_marginals(problem, Q) if problem.settings.marginals else None,
-        extras=dict(extras or {}),
+        extras={"violations": [vars(v) for v in violations],
+                "worst_violation_sigmas": violations[0].sigmas if violations else 0.0, **(extras or {})},
     )
 
 
@@ -122,15 +124,24 @@ def reproduce(skill, scene, method: str = "batch", robot=None,
         from .inference.reproduce_support import multi_start
 
         res = multi_start(problem, BatchSolver())
-        Q, extras = res.q, {"iterations": res.iterations, "converged": res.converged}
+        Q, extras = res.q, {"iterations": res.iterations, "converged": res.converged,
+                            "sweep_rounds": getattr(res, "rounds", 0), "repair_weight": getattr(res, "repair_weight", 0.0)}
     elif method == "incremental":
+        from .inference.batch import BatchSolver
         from .inference.incremental import IncrementalSolver
+        from .inference.reproduce_support import collision_free, multi_start
 
-        solver = IncrementalSolver(problem)
+        planned = multi_start(problem, BatchSolver())
+        solver = IncrementalSolver(problem, plan=planned.q)
         solver.run()
         check = solver.check()
         Q = solver.estimate()
-        extras = {"fallback_rate": solver.fallback_rate, "fell_back": check.fell_back,
+        fell_back = check.fell_back
+        if not collision_free(problem, Q) and collision_free(problem, planned.q):
+            # iSAM2's Gauss–Newton steps left the cleared plan for its factors' colliding optimum: the batch
+            # plan it was loaded with is the fallback (a collision is never traded for a constraint)
+            Q, fell_back = planned.q, True
+        extras = {"fallback_rate": solver.fallback_rate, "fell_back": fell_back,
                   "nll_incremental": check.nll_incremental, "nll_batch": check.nll_batch}
     elif method in ("greedy", "astar"):
         Q, extras = _baseline(method, skill, scene, problem)

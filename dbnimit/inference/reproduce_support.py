@@ -18,7 +18,9 @@ from .nll import nll
 from .problem import Problem
 from .seeds import fused_seed, homotopy_seeds
 
-__all__ = ["min_clearance", "collision_free", "constraints_met", "multi_start", "sweep_step", "Sweep", "sweep", "swept_resolve"]
+__all__ = ["min_clearance", "collision_free", "constraints_met", "constraint_sigmas", "constraint_violations",
+           "worst_violation", "Violation", "multi_start", "sweep_step", "Sweep", "sweep", "swept_problem",
+           "clear_sweep", "ClearedResult", "repair_constraints"]
 
 #: Rounds of refinement of the subdivision (each one batched FK call over the refined intervals).
 _MAX_ROUNDS = 8
@@ -116,46 +118,152 @@ def collision_free(problem: Problem, Q: np.ndarray) -> bool:
     return min_clearance(problem, Q) >= 0.0
 
 
-def constraints_met(problem: Problem, Q: np.ndarray) -> bool:
-    """Every task-constraint residual within success_sigmas·σ at the slices where σ is small enough."""
+@dataclass(frozen=True)
+class Violation:
+    """A task-constraint row outside ``success_sigmas``·σ: relation ``constraint`` (its label), ``slice``,
+    ``row`` (component of the relation's residual) and ``sigmas`` = |whitened residual|."""
+
+    constraint: str
+    slice: int
+    row: int
+    sigmas: float
+
+
+def constraint_sigmas(problem: Problem, Q: np.ndarray) -> dict[str, np.ndarray]:
+    """|whitened task residual| (L, d) per relation label at the rows :func:`constraints_met` checks
+    (σ finite and ≤ ``success_max_sigma`` / ``success_max_sigma_rotation``, weight > 0), 0 elsewhere."""
     s = problem.settings
     r, _ = problem.slice_residuals(np.asarray(Q, dtype=float))
     groups = problem.groups()
     D = problem.kin.dim
+    out = {}
     for rel in problem.relations:
         rows = groups[f"task:{rel.label}"]
         sigma = np.sqrt(rel.var)
         limit = np.full(rel.var.shape[1], s.success_max_sigma)
         limit[D:] = s.success_max_sigma_rotation
         checked = np.isfinite(rel.var) & (sigma <= limit) & (weights(rel.var, s.min_variance) > 0)
-        if np.any(np.abs(r[:, rows][checked]) > s.success_sigmas):
-            return False
-    return True
+        out[rel.label] = np.where(checked, np.abs(r[:, rows]), 0.0)
+    return out
 
 
-def swept_resolve(problem: Problem, solver: BatchSolver, result: BatchResult) -> BatchResult:
-    """The optimum re-solved with the ``swept_obstacle`` factor in place of ``interpolated_obstacle`` when its
-    sweep collides between slices (fixed interpolation points let a fast interval pass an obstacle); kept when
-    that plan is collision-free along its whole sweep (its NLL scored in ``problem``, the factors asked for)."""
+def constraint_violations(problem: Problem, Q: np.ndarray) -> list[Violation]:
+    """Every checked task row beyond ``success_sigmas``·σ, worst first: which constraint gave way at which
+    slice (e.g. to an obstacle, whose constraints override the learned ones, thesis §5.4.2)."""
+    limit = problem.settings.success_sigmas
+    out = [Violation(label, int(t), int(k), float(a[t, k]))
+           for label, a in constraint_sigmas(problem, Q).items() for t, k in zip(*np.nonzero(a > limit))]
+    return sorted(out, key=lambda v: -v.sigmas)
+
+
+def worst_violation(problem: Problem, Q: np.ndarray) -> float:
+    """Largest |whitened residual| (in σ) over the checked task rows (0 without any)."""
+    values = [float(a.max()) for a in constraint_sigmas(problem, Q).values() if a.size]
+    return max(values, default=0.0)
+
+
+def constraints_met(problem: Problem, Q: np.ndarray) -> bool:
+    """Every task-constraint residual within success_sigmas·σ at the slices where σ is small enough."""
+    return not constraint_violations(problem, Q)
+
+
+@dataclass
+class ClearedResult(BatchResult):
+    """A batch optimum after :func:`clear_sweep`: ``rounds`` re-solves it took (0: the optimum was clear),
+    ``obstacle_sigma`` the hinge σ of the plan kept, ``collision_free`` its sweep check; ``repair_weight`` the
+    task-weight multiplier of :func:`repair_constraints` that met the constraints (0: not repaired)."""
+
+    rounds: int = 0
+    obstacle_sigma: float = float("nan")
+    collision_free: bool = True
+    repair_weight: float = 0.0
+
+
+def swept_problem(problem: Problem, obstacle_sigma: float) -> Problem:
+    """``problem`` with the ``swept_obstacle`` factor in place of ``interpolated_obstacle`` (the hinge at each
+    interval's closest approach) and the hinge σ set to ``obstacle_sigma``."""
     s = problem.settings
-    if not problem.obstacles or "swept_obstacle" in s.factors or collision_free(problem, result.q):
-        return result
     factors = tuple(dict.fromkeys("swept_obstacle" if f == "interpolated_obstacle" else f for f in s.factors))
     if "swept_obstacle" not in factors:
         factors += ("swept_obstacle",)
-    swept = replace(problem, settings=s.with_(factors=factors))
-    res = solver.solve(swept, result.q)
-    res.seconds += result.seconds
-    res.iterations += result.iterations
-    res.nll = nll(problem, res.q)
-    return res if collision_free(problem, res.q) else result
+    return replace(problem, settings=s.with_(factors=factors, obstacle_sigma=float(obstacle_sigma)))
+
+
+def clear_sweep(problem: Problem, solver: BatchSolver, result: BatchResult) -> ClearedResult:
+    """Continue the obstacle penalty from ``result`` until its whole sweep is collision-free (thesis §5.4.2:
+    online obstacle constraints override the learned ones; the hinge is soft only as a numerical device).
+
+    Round k re-solves, warm-started at the previous plan, with the ``swept_obstacle`` hinge at
+    σ_k = obstacle_sigma · sweep_continuation_ratio^k (k = 0 … sweep_continuation_rounds − 1) and stops at
+    the first plan whose sweep (:func:`sweep`) is clear. The task constraints that had to give way stay
+    visible in :func:`constraint_violations`; the NLL is scored in ``problem``. When no round clears the
+    sweep, the plan of largest clearance is returned with ``collision_free`` False.
+    """
+    s = problem.settings
+    base = ClearedResult(result.q, result.nll, result.iterations, result.converged, result.seconds,
+                         0, s.obstacle_sigma, True)
+    if not problem.obstacles:
+        return base
+    clear = min_clearance(problem, result.q)
+    if clear >= 0.0:
+        return base
+    best, best_clear = replace(base, collision_free=False), clear
+    Q, seconds, iterations = result.q, result.seconds, result.iterations
+    sigma = s.obstacle_sigma
+    for k in range(int(s.sweep_continuation_rounds)):
+        res = solver.solve(swept_problem(problem, sigma), Q)
+        Q, seconds, iterations = res.q, seconds + res.seconds, iterations + res.iterations
+        clear = min_clearance(problem, Q)
+        if clear > best_clear:
+            best, best_clear = ClearedResult(Q, nll(problem, Q), iterations, res.converged, seconds, k + 1, sigma,
+                                             clear >= 0.0), clear
+        if clear >= 0.0:
+            break
+        sigma *= s.sweep_continuation_ratio
+    best.seconds, best.iterations = seconds, iterations
+    return best
+
+
+#: Task-weight multipliers (σ / √w) tried by :func:`repair_constraints`, and its hinge: a margin of 2 mm at
+#: σ 0.5 mm keeps the sweep clear (the obstacle rows stay much stiffer than the stiffened task rows).
+REPAIR_WEIGHTS = (9.0, 100.0)
+REPAIR_MARGIN, REPAIR_SIGMA = 0.002, 0.0005
+
+
+def repair_constraints(problem: Problem, solver: BatchSolver, result: ClearedResult) -> ClearedResult:
+    """A collision-free plan that misses task constraints, re-solved for one that meets them and stays clear.
+
+    The obstacle hinge's margin and σ trade clearance against the learned constraints continuously, so the
+    NLL optimum can leave a row past ``success_sigmas``·σ where a plan with both exists (n_demos = 4 column:
+    3.5σ at 2.6 mm clearance). The repair weights the task rows ``w``× (w in :data:`REPAIR_WEIGHTS`) with the
+    swept hinge at :data:`REPAIR_MARGIN` / :data:`REPAIR_SIGMA`, warm-started at ``result``; the first plan
+    collision-free along its sweep AND within the constraints is kept (NLL scored in ``problem``), otherwise
+    ``result`` is (collision-free first: a collision is never traded for a constraint)."""
+    if (not problem.obstacles or not problem.settings.constraint_repair or not result.collision_free
+            or constraints_met(problem, result.q)):
+        return result
+    seconds, iterations = result.seconds, result.iterations
+    swept = swept_problem(problem, REPAIR_SIGMA)
+    swept = replace(swept, settings=swept.settings.with_(obstacle_margin=min(REPAIR_MARGIN,
+                                                                             problem.settings.obstacle_margin)))
+    for w in REPAIR_WEIGHTS:
+        stiff = replace(swept, relations=[replace(rel, var=rel.var / w) for rel in problem.relations])
+        res = solver.solve(stiff, result.q)
+        seconds, iterations = seconds + res.seconds, iterations + res.iterations
+        if collision_free(problem, res.q) and constraints_met(problem, res.q):
+            return ClearedResult(res.q, nll(problem, res.q), iterations, res.converged, seconds, result.rounds,
+                                 REPAIR_SIGMA, True, w)
+    result.seconds, result.iterations = seconds, iterations
+    return result
 
 
 def multi_start(problem: Problem, solver: BatchSolver, extra_inits: list[np.ndarray] = ()) -> BatchResult:
     """Batch LM from the fused-mean seed (and, per settings.seeds, homotopy seeds around obstacles); best NLL wins.
 
     "auto" tries the homotopy seeds only when the first optimum collides (anywhere along its sweep, :func:`sweep`)
-    or misses a constraint; collision-free first, then lowest NLL wins.
+    or misses a constraint; collision-free first, then lowest NLL wins; a winner whose sweep still collides is
+    continued by :func:`clear_sweep` (a collision is never traded for a learned constraint), and a clear plan
+    that misses constraints near an obstacle by :func:`repair_constraints`.
     """
     mode = problem.settings.seeds
     best = solver.solve(problem, fused_seed(problem))
@@ -172,4 +280,4 @@ def multi_start(problem: Problem, solver: BatchSolver, extra_inits: list[np.ndar
         if (ok_new and not ok_best) or (ok_new == ok_best and res.nll < best.nll):
             best = res
     best.seconds = seconds
-    return swept_resolve(problem, solver, best)
+    return repair_constraints(problem, solver, clear_sweep(problem, solver, best))

@@ -45,6 +45,12 @@ class InferenceSettings:
         ``Plan.success["collision_free"]`` and of the multi-start): intervals are
         subdivided until no collision sphere moves more than this fraction of the smallest sphere
         radius (of ``obstacle_margin`` for radius-0 spheres) between checked configurations.
+    sweep_continuation_rounds, sweep_continuation_ratio
+        When the best batch plan's sweep collides (``reproduce_support.clear_sweep``), it is re-solved with
+        the ``swept_obstacle`` hinge at σ_obs · ratio^k, k = 0 … rounds − 1, until the sweep is clear.
+    constraint_repair
+        A collision-free batch plan that misses task constraints with obstacles present is re-solved with
+        stiffened task rows and a thin stiff hinge (``reproduce_support.repair_constraints``).
     min_variance
         Floor on learned variances (a zero variance would be an infinite weight).
     success_sigmas
@@ -82,6 +88,9 @@ class InferenceSettings:
     obstacle_sweep_step: float = 0.02
     obstacle_sweep_max: int = 32
     sweep_fraction: float = 0.25
+    sweep_continuation_rounds: int = 10
+    sweep_continuation_ratio: float = 0.7
+    constraint_repair: bool = True
     min_variance: float = 1e-8
     success_sigmas: float = 3.0
     success_max_sigma: float = 0.05
@@ -103,7 +112,7 @@ class InferenceSettings:
         object.__setattr__(self, "factors", tuple(self.factors))
         for f in fields(self):
             value: Any = getattr(self, f.name)
-            if f.name in ("factors", "extra", "seeds", "marginals", "geodesic_acceleration"):
+            if f.name in ("factors", "extra", "seeds", "marginals", "geodesic_acceleration", "constraint_repair"):
                 continue
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not value >= 0 or value == float("inf"):
                 raise ConfigError(f"InferenceSettings: {f.name} = {value!r}; expected a finite number >= 0")
@@ -111,7 +120,10 @@ class InferenceSettings:
                      "sweep_fraction", "obstacle_sweep_step"):
             if getattr(self, name) <= 0:
                 raise ConfigError(f"InferenceSettings: {name} = {getattr(self, name)!r}; expected a number > 0")
-        for name in ("obstacle_interpolation", "obstacle_sweep_max"):
+        if not 0.0 < self.sweep_continuation_ratio < 1.0:
+            raise ConfigError(f"InferenceSettings: sweep_continuation_ratio = {self.sweep_continuation_ratio!r}; "
+                              "expected a number in (0, 1)")
+        for name in ("obstacle_interpolation", "obstacle_sweep_max", "sweep_continuation_rounds"):
             if int(getattr(self, name)) != getattr(self, name):
                 raise ConfigError(f"InferenceSettings: {name} = {getattr(self, name)!r}; expected a whole number >= 0")
         if self.seeds not in ("single", "auto", "all"):
