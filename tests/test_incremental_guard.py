@@ -60,8 +60,14 @@ def test_undo_rebuilds_the_same_plan_and_keeps_the_holds():
     for _ in range(5):
         solver.step()
     new = Sphere(center=0.5 * (scenes.PICK + scenes.PLACE) + [0.0, -0.08, scenes.TRANSPORT_HEIGHT], radius=0.04)
+    planned = solver.estimate()
     affected = solver.add_obstacle(new, from_slice=solver.time)
-    assert affected and solver.book.held
+    # the factor swap waits for the next update (replan's adoption, or a step): the plan stands meanwhile
+    assert affected and solver.unswapped == set(affected)
+    np.testing.assert_array_equal(solver.estimate(), planned)
+    solver._flush_swaps()  # what step() does first: the changed slices are now held at their plan
+    assert solver.book.held and not solver.unswapped
+    np.testing.assert_allclose(solver.estimate(), planned, atol=1e-5)
     held = {t: q.copy() for t, q in solver.book.hold_at.items()}
     before = solver.estimate()
     theta = trajectory_from_values(solver.isam.getLinearizationPoint(), problem.L)

@@ -118,25 +118,56 @@ class Replanned:
     candidate: int  # 0 = the old plan, k ≥ 1 = detour k
     collision_free: bool
     costs: np.ndarray  # (K,) window cost of every refined candidate
-    clearances: np.ndarray  # (K,) smallest clearance (m) of each, slices and midpoints
+    clearances: np.ndarray  # (K,) smallest clearance (m) of each over its sweep
 
 
-def _window_clearance(problem: Problem, Q: np.ndarray, lo: int, hi: int, X: np.ndarray) -> np.ndarray:
-    """Smallest sphere–obstacle clearance (K,) over slices [lo, hi) and the midpoints of the intervals
-    touching them, with the window replaced by each X[k]."""
-    if not problem.obstacles:
-        return np.full(len(X), np.inf)
+def _spans(problem: Problem, Q: np.ndarray, lo: int, hi: int, X: np.ndarray) -> np.ndarray:
+    """(K, ·, n) slices [lo − 1, hi + 1) of Q with the window replaced by each X[k]."""
     a, b = max(lo - 1, 0), min(hi + 1, problem.L)
     spans = np.broadcast_to(Q[a:b], (len(X), b - a, problem.n)).copy()
     spans[:, lo - a: hi - a] = X
+    return spans
+
+
+def _midpoint_clearance(problem: Problem, Q: np.ndarray, lo: int, hi: int, X: np.ndarray) -> np.ndarray:
+    """Smallest sphere–obstacle clearance (K,) at slices [lo, hi) and the midpoints of the intervals touching
+    them, window replaced by each X[k]: one FK call for every candidate (the screening's cheap test)."""
+    if not problem.obstacles:
+        return np.full(len(X), np.inf)
+    spans = _spans(problem, Q, lo, hi, X)
     configs = np.concatenate([spans, 0.5 * (spans[:, 1:] + spans[:, :-1])], axis=1)
     K, C, n = configs.shape
     d = clearance(problem, problem.kin.centers(configs.reshape(-1, n)))
     return np.min(d.reshape(K, -1), axis=1)
 
 
+def _window_clearance(problem: Problem, Q: np.ndarray, lo: int, hi: int, X: np.ndarray) -> np.ndarray:
+    """Smallest sphere–obstacle clearance (K,) over slices [lo, hi) and the whole sweep of the intervals
+    touching them (``reproduce_support.sweep``, the check of ``Plan.success``), window replaced by each X[k]."""
+    from .reproduce_support import min_clearance
+
+    if not problem.obstacles:
+        return np.full(len(X), np.inf)
+    return np.array([min_clearance(problem, span) for span in _spans(problem, Q, lo, hi, X)])
+
+
+def sweep_aware(problem: Problem, stiffness: float = 1.0) -> Problem:
+    """``problem`` with the ``swept_obstacle`` hinge (each interval's closest approach) in place of the
+    interpolated one, its σ divided by ``stiffness``: what a window must satisfy to pass the sweep check."""
+    from dataclasses import replace
+
+    s = problem.settings
+    if not problem.obstacles:
+        return problem
+    factors = tuple(dict.fromkeys("swept_obstacle" if f == "interpolated_obstacle" else f for f in s.factors))
+    if "swept_obstacle" not in factors:
+        factors += ("swept_obstacle",)
+    return replace(problem, settings=s.with_(factors=factors, obstacle_sigma=s.obstacle_sigma / stiffness))
+
+
 def replan_window(problem: Problem, Q: np.ndarray, obstacle: ObstacleData, from_slice: int = 0,
-                  max_iterations: int = 25, screen_iterations: int = 4, keep: int = 1) -> Replanned | None:
+                  max_iterations: int = 25, screen_iterations: int = 4, keep: int = 1,
+                  stiffness: float = 1.0) -> Replanned | None:
     """Refine the old plan's window and every detour of it and pick the best: all candidates for
     ``screen_iterations`` LM iterations, the ``keep`` lowest-cost ones on to ``max_iterations``;
     collision-free first, then the lowest cost of the window's factors. None when the obstacle's
@@ -149,13 +180,17 @@ def replan_window(problem: Problem, Q: np.ndarray, obstacle: ObstacleData, from_
     candidates = Q[None, lo:hi]
     if core is not None:
         candidates = np.concatenate([candidates, detour_seeds(problem, Q, obstacle, lo, hi, core)])
-    res = solve_window(problem, Q, lo, hi, candidates, max_iterations=min(screen_iterations, max_iterations))
-    costs = res.cost + 1e6 * (_window_clearance(problem, Q, lo, hi, res.X) < 0.0)
+    # with the swept hinge: the window must clear the whole sweep (the check of Plan.success), not only
+    # slices and midpoints; the screening ranks by the midpoint test, the kept ones get the sweep check
+    swept = sweep_aware(problem, stiffness)
+    res = solve_window(swept, Q, lo, hi, candidates, max_iterations=min(screen_iterations, max_iterations))
+    costs = res.cost + 1e6 * (_midpoint_clearance(problem, Q, lo, hi, res.X) < 0.0)
     best = np.argsort(costs)[:keep]
     if max_iterations > screen_iterations:
-        more = solve_window(problem, Q, lo, hi, res.X[best], max_iterations=max_iterations - screen_iterations)
+        more = solve_window(swept, Q, lo, hi, res.X[best], max_iterations=max_iterations - screen_iterations)
         res.X[best], res.cost[best] = more.X, more.cost
-    free = _window_clearance(problem, Q, lo, hi, res.X)
+    free = np.full(len(res.X), -np.inf)
+    free[best] = _window_clearance(problem, Q, lo, hi, res.X[best])
     order = np.lexsort((np.where(np.isin(np.arange(len(free)), best), res.cost, np.inf), free < 0.0))
     chosen = int(order[0])
     return Replanned(lo, hi, res.X[chosen], chosen, bool(free[chosen] >= 0.0), res.cost, free)

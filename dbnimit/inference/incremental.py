@@ -66,6 +66,15 @@ class _Change:
 
 
 @dataclass
+class _Refinement:
+    """The not-yet-executed plan being converged by windowed LM a few iterations per step after a replan."""
+
+    X: np.ndarray  # (L − lo, n) the remainder from slice lo on
+    lo: int
+    iterations: int = 0
+
+
+@dataclass
 class _Bookkeeping:
     slice_factor: dict[int, int] = field(default_factory=dict)  # slice -> iSAM2 factor index
     slice_problem: dict[int, Problem] = field(default_factory=dict)  # slice -> the problem its factor was built from
@@ -95,10 +104,16 @@ class IncrementalSolver:
         self.replans: list[ReplanResult] = []
         self.executed: dict[int, np.ndarray] = {}  # slice -> measured configuration
         self.pending: list[_Change] = []
+        self.unswapped: set[int] = set()  # slices whose CustomFactor a change replaces at the next update
         self.cache: dict = {}
         self.frozen: set[int] = set()  # slices whose relinearization a step rejected (held at θ until a replan)
         self.rejected_steps = 0  # steps whose relinearization raised the NLL and was undone
         self.step_tolerance = 1e-6  # relative NLL increase of a relinearizing step still accepted
+        self.defer_refinement = True  # replan adopts the collision-free window only; the rest converges in step()
+        self.refine_per_step = 6  # LM iterations of that deferred convergence per executed slice
+        self.window_stiffness = 1.0  # the replanned window is solved with the swept hinge at σ_obs / this
+        self.refining: _Refinement | None = None
+        self.refinements: list[tuple[int, bool]] = []  # per finished deferred convergence: (LM iterations, adopted)
         t0 = time.perf_counter()
         if plan is None:
             from .batch import BatchSolver
@@ -119,6 +134,7 @@ class IncrementalSolver:
         params.relinearizeSkip = 1
         self.isam = gtsam.ISAM2(params)
         self.book = _Bookkeeping()
+        self.unswapped = set()
         self.cache = {}
         self._linearized = False
         graph, values, slice_of = gtsam.NonlinearFactorGraph(), gtsam.Values(), []
@@ -245,6 +261,9 @@ class IncrementalSolver:
         (:meth:`_undo`): the plan continues on the previous linearization, a linear update."""
         if self.done:
             raise IndexError("IncrementalSolver.step: every slice has already been executed")
+        self._flush_swaps()
+        if self.refining is not None:
+            self._refine_step()
         t = self.time
         q = self._estimate_at(t) if measured is None else np.asarray(measured, dtype=float).reshape(self.problem.n)
         relin, _ = self._predicted_points({}, ())
@@ -291,6 +310,7 @@ class IncrementalSolver:
     def converge(self, max_refine: int = 30, tolerance: float = 1e-7) -> np.ndarray:
         """Gauss–Newton iSAM2 iterations until the relative NLL change is below ``tolerance``; an iteration
         that raises the NLL stops the loop (the estimate is then pulled back to the best one seen)."""
+        self._flush_swaps()
         problem = self.current_problem()
         Q = self.estimate()
         cost = nll(problem, Q)
@@ -331,23 +351,40 @@ class IncrementalSolver:
 
     # -- new observations -----------------------------------------------------------------------
 
-    def _swap_slice_factors(self, problem: Problem, slices: list[int]) -> None:
-        """Replace the CustomFactor of ``slices`` by ``problem``'s (which becomes the solver's problem),
-        holding those slices at their current estimate until :meth:`replan`: a Gauss–Newton step on a
-        newly active obstacle hinge, uncontrolled, throws the plan far off (measured: 2.3 rad)."""
+    def _defer_swap(self, problem: Problem, slices: list[int]) -> None:
+        """Make ``problem`` the solver's problem and mark ``slices`` for a new CustomFactor; iSAM2 takes it
+        in the adoption update of :meth:`replan` (or :meth:`_flush_swaps` before anything else updates),
+        which saves one update of the remaining horizon per change."""
         self.problem = problem
-        present = [t for t in slices if t in self.book.slice_factor]
-        graph = gtsam.NonlinearFactorGraph()
-        for t in present:
-            graph.add(slice_factor(problem, t, cache=self.cache))
-        remove = [self.book.slice_factor[t] for t in present]
-        slice_of: list[int | None] = list(present)
-        held = sorted(set(present) | set(self.book.held))
-        points = {t: self._estimate_at(t) for t in held}
+        self.unswapped |= {t for t in slices if t in self.book.slice_factor}
+
+    def _swap_update(self, points: dict[int, np.ndarray], hold_rest: bool = True) -> None:
+        """ONE iSAM2 update that replaces the CustomFactor of the slices marked by :meth:`_defer_swap` by the
+        current problem's and holds q_t at ``points[t]`` with tight priors (the previous holds removed);
+        with ``hold_rest`` the swapped and previously held slices not in ``points`` are held at their
+        estimate: an uncontrolled Gauss–Newton step on a newly active obstacle hinge throws the plan far
+        off (measured: 2.3 rad)."""
+        swap = sorted(self.unswapped & set(self.book.slice_factor))
+        graph, slice_of = gtsam.NonlinearFactorGraph(), []
+        for t in swap:
+            graph.add(slice_factor(self.problem, t, cache=self.cache))
+            slice_of.append(t)
+        remove = [self.book.slice_factor[t] for t in swap] + list(self.book.pull)
+        points = dict(points)
+        for t in sorted(set(swap) | set(self.book.held)) if hold_rest else ():
+            if t not in points:
+                points[t] = self._estimate_at(t)
         self._add_holds(graph, points, slice_of)
-        remove += self.book.pull
-        indices = self._update(graph, gtsam.Values(), remove, slice_of, None, present, touched=len(held))
-        self._record_holds(points, indices[len(present):])
+        involved = [*points, *swap, *self.book.held]
+        touched = max(involved) - min(involved) + 1 if involved else 0
+        indices = self._update(graph, gtsam.Values(), remove, slice_of, None, swap, touched=touched)
+        self._record_holds(points, indices[len(swap):])
+        self.unswapped = set()
+
+    def _flush_swaps(self) -> None:
+        """Take in deferred factor swaps now (holding those slices at their estimate until :meth:`replan`)."""
+        if self.unswapped:
+            self._swap_update({})
 
     def _add_holds(self, graph: gtsam.NonlinearFactorGraph, points: dict[int, np.ndarray], slice_of: list) -> None:
         """Append a tight prior (σ 1e-6) at ``points[t]`` on each q_t to ``graph``."""
@@ -380,7 +417,7 @@ class IncrementalSolver:
         d = signed_distance(o, centers)[0] - problem.kin.sphere_radii
         near = np.min(d, axis=1) < problem.settings.obstacle_margin + influence
         affected = [t for t in range(start, problem.L) if near[t]]
-        self._swap_slice_factors(problem, affected)
+        self._defer_swap(problem, affected)
         self.pending.append(_Change(start, o))
         return affected
 
@@ -389,7 +426,7 @@ class IncrementalSolver:
         slice to execute); :meth:`replan` then re-plans the slices from there."""
         start = max(int(from_slice), self.time)
         problem = self.problem.with_object_position(name, position, start)
-        self._swap_slice_factors(problem, list(range(start, problem.L)))
+        self._defer_swap(problem, list(range(start, problem.L)))
         self.pending.append(_Change(start))
 
     def replan(self, iterations: int = 1, max_window_iterations: int = 25, refine_iterations: int = 60) -> np.ndarray:
@@ -406,12 +443,23 @@ class IncrementalSolver:
             Q = self.estimate()
             if change.obstacle is not None:
                 chosen = replan_window(problem, Q, change.obstacle, change.from_slice,
-                                       max_iterations=max_window_iterations)
+                                       max_iterations=max_window_iterations, stiffness=self.window_stiffness)
                 if chosen is None:
+                    self._flush_swaps()
                     self._release()
                     self.replans.append(ReplanResult(None, 0, True, False, time.perf_counter() - t0))
                     continue
                 window, X, candidate, free = (chosen.lo, chosen.hi), chosen.X, chosen.candidate, chosen.collision_free
+                if free and self.defer_refinement:
+                    Q_new = Q.copy()
+                    Q_new[window[0]:window[1]] = X
+                    if _collision_free(problem, Q_new):
+                        # adopt the window now, in the update that also swaps the changed factors, and hold it;
+                        # the rest converges over the following steps (_refine_step)
+                        self._hold(X, *window)
+                        self.refining = _Refinement(Q_new[change.from_slice:].copy(), change.from_slice)
+                        self.replans.append(ReplanResult(window, candidate, True, False, time.perf_counter() - t0))
+                        continue
                 if free:  # the rest of the plan follows the new window: LM over every slice not yet executed
                     Q_new = Q.copy()
                     Q_new[window[0]:window[1]] = X
@@ -437,6 +485,41 @@ class IncrementalSolver:
             self._update(gtsam.NonlinearFactorGraph(), gtsam.Values())
         return self.estimate()
 
+    def _hold(self, X: np.ndarray, lo: int, hi: int) -> None:
+        """Move iSAM2's estimate of slices [lo, hi) to X and keep it there by tight priors (replacing the
+        previous holds), in ONE update together with the deferred factor swaps."""
+        self.frozen -= set(range(lo, hi))
+        self._swap_update({t: X[k] for k, t in enumerate(range(lo, hi))}, hold_rest=False)
+
+    def _refine_step(self) -> None:
+        """``refine_per_step`` LM iterations of the deferred convergence of the slices after the next one to
+        execute (:meth:`replan`); once converged, adopted (:meth:`_adopt`) when collision-free and cheaper
+        than the held plan, else the held, collision-free plan stays."""
+        from .window import solve_window, window_cost
+
+        ref = self.refining
+        lo = self.time + 1
+        L = self.problem.L
+        if lo >= L - 1:
+            self.refining = None
+            return
+        problem = self.current_problem()
+        Q = self.estimate()
+        start = Q.copy()
+        start[lo:] = ref.X[lo - ref.lo:]
+        res = solve_window(problem, start, lo, L, start[None, lo:], max_iterations=self.refine_per_step)
+        ref.X, ref.lo, ref.iterations = res.X[0], lo, ref.iterations + int(res.iterations[0])
+        if not res.converged[0]:
+            return
+        self.refining = None
+        Q_new = Q.copy()
+        Q_new[lo:] = ref.X
+        adopt = _collision_free(problem, Q_new) and \
+            window_cost(problem, Q_new, lo, L)[0] < window_cost(problem, Q, lo, L)[0]
+        if adopt:
+            self._adopt(ref.X, lo, L)
+        self.refinements.append((ref.iterations, bool(adopt)))
+
     def _batch_rest(self, problem: Problem, Q: np.ndarray, start: int) -> tuple[np.ndarray, int, bool]:
         """Fallback: multi-start batch LM of the whole horizon (executed slices held by their observations);
         returns the slices from ``start`` on, candidate −1 and whether it is collision-free."""
@@ -452,14 +535,11 @@ class IncrementalSolver:
         relinearizes at X. When that free step raises the window's cost, X is held again."""
         from .window import window_cost
 
-        graph, slice_of = gtsam.NonlinearFactorGraph(), []
         points = {t: X[k] for k, t in enumerate(range(lo, hi))}
-        span = [*points, *self.book.held]
-        a, b = min(span), max(span) + 1  # the window and the slices held since the change
+        span = [*points, *self.book.held, *self.unswapped]
+        a, b = min(span), max(span) + 1  # the window and the slices held or changed since the change
         self.frozen -= set(range(a, b))  # the adoption moves θ there: relinearization must be free
-        self._add_holds(graph, points, slice_of)
-        indices = self._update(graph, gtsam.Values(), list(self.book.pull), touched=b - a)
-        self._record_holds(points, indices)
+        self._swap_update(points, hold_rest=False)  # with the changed factors deferred since the change
         adopted = self.estimate()
         self._release()
         problem = self.current_problem()
@@ -487,6 +567,7 @@ class IncrementalSolver:
         from .reproduce_support import multi_start
 
         t0 = time.perf_counter()
+        self._flush_swaps()
         p = self.current_problem()
         ratio = p.settings.fallback_ratio if ratio is None else ratio
         Q = self.estimate()
