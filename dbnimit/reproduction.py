@@ -84,7 +84,9 @@ def plan_from_trajectory(problem: Problem, Q: np.ndarray, method: str, seconds: 
         min_clearance=clearance,
         time_scale=scale,
         marginals=banded_marginals(problem, Q) if problem.settings.marginals else None,
-        extras={"violations": [vars(v) for v in violations],
+        extras={"violations": len(violations),  # all of them: reproduce_support.constraint_violations(problem, q)
+                "worst_violation": (f"{violations[0].constraint}, slice {violations[0].slice}, row {violations[0].row}"
+                                    if violations else ""),
                 "worst_violation_sigmas": violations[0].sigmas if violations else 0.0, **(extras or {})},
     )
 

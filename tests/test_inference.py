@@ -220,7 +220,7 @@ def test_zora_column_scene_batch_plan_is_collision_free_along_its_sweep_and_in_p
     assert plan.success["collision_free"] and plan.min_clearance >= 0.0
     assert plan.min_clearance == pytest.approx(sweep(problem, plan.q).min_clearance)
     assert scenes.simulator_check(plan.q, show.scene.obstacles, between=15).collision_free
-    assert plan.success["constraints_met"] and plan.extras["violations"] == []
+    assert plan.success["constraints_met"] and plan.extras["violations"] == 0 and plan.extras["worst_violation"] == ""
     assert plan.extras["worst_violation_sigmas"] == 0.0
     assert plan.extras["sweep_rounds"] >= 1  # measured: the plain optimum's sweep collides in both scenes
     assert plan.q.shape == (100, 6) and plan.effector_orientation.shape == (100, 4)
