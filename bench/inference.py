@@ -36,6 +36,20 @@ def _r(x: float, digits: int = 3) -> float:
     return round(float(x), digits)
 
 
+def _extra(value):
+    """A Plan.extras value as JSON: numbers rounded, flags/counts/strings as they are, lists and dicts
+    element by element, anything else (arrays) by its string form."""
+    if isinstance(value, (bool, int, str)) or value is None:
+        return value
+    if isinstance(value, float) or np.isscalar(value) and np.issubdtype(type(value), np.number):
+        return _r(value)
+    if isinstance(value, dict):
+        return {str(k): _extra(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_extra(v) for v in value]
+    return str(value)
+
+
 def replan_obstacle():
     """The sphere that appears for the replanning timing: 4 cm, on the transport path, 8 cm before
     the column (the case of docs/inference.md, Performance)."""
@@ -150,7 +164,7 @@ def ushape_row(steps: int = 100, methods: tuple[str, ...] = USHAPE_METHODS) -> d
             "pybullet_colliding_samples": len(sim.colliding),
             "pybullet_samples": sim.samples,
             "seconds": _r(plan.seconds),
-            "extras": {k: (v if isinstance(v, (bool, int, str)) else _r(v)) for k, v in plan.extras.items()},
+            "extras": {k: _extra(v) for k, v in plan.extras.items()},
         }
     return out
 
