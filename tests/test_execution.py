@@ -230,3 +230,30 @@ def test_gripper_closes_where_the_executed_robot_reaches_the_grasp_slice(pick_pl
     assert ex.slice_times[k] <= grasp_event["time"]
     at = int(np.searchsorted(ex.t, grasp_event["time"]))
     assert np.linalg.norm(ex.tip[at, :3, 3] - pick_plan.effector[k]) < 0.005
+
+
+def test_coupled_jaws_keep_a_centred_box_centred():
+    """Both fingers close together and stop on the box: it stays where it stood (the uncoupled squeeze slid
+    it 15 mm with one finger back at its open stop)."""
+    from dbnimit import ik, robots
+    from dbnimit.execution.contexts import _pick_and_place, zora_home_q
+    from dbnimit.execution.execute import _close_coupled, _Logger, build_world
+    from dbnimit.execution.synthetic import top_grasp_rotation
+    from dbnimit.poses import pose_to_matrix
+    from dbnimit.sim import World
+
+    ctx = _pick_and_place(np.array([0.449, -0.216]), np.array([0.47, 0.16]), None)
+    goal = pose_to_matrix(ctx.position("object") + [0, 0, 0.035], top_grasp_rotation(np.radians(96.8)).as_quat())
+    q = ik.solve(robots.load("zora"), goal, q0=zora_home_q("pick_and_place"), settings=ik.IKSettings.for_pose_targets()).q
+    with World(robot="zora") as world:
+        build_world(world, ctx)
+        world.set_joint_positions(q)
+        world.command(q)
+        world.open_gripper(120)
+        before = world.object_pose("object")[0]
+        assert _close_coupled(world, _Logger(world, ["object"], [], 6), "object")
+        assert world.grasp("object", steps=0)
+        fingers = world.gripper_positions()
+        assert abs(fingers[0] - fingers[1]) < 1e-3 and fingers.min() > 0.005
+        world.step(120)
+        assert np.linalg.norm(world.object_pose("object")[0][:2] - before[:2]) < 0.002

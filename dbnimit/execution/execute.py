@@ -258,6 +258,30 @@ def _retreat(world, log: _Logger, q: np.ndarray, index: int, name: str, half: np
     return here, len(q) - 1
 
 
+def _close_coupled(world, log: _Logger, name: str, increments: int = 40, steps_per_increment: int = 6,
+                   touch: float = 0.001) -> bool:
+    """Close the fingers together, as a parallel gripper's coupled jaws do, until both touch ``name``.
+
+    PyBullet drives each finger on its own: the first to reach the object pushes it across the table
+    until the other arrives (measured: a box centred on the tip to 1 mm ended 14 mm off it, and the
+    offset turned with the wrist during transport into a 2 cm place error). The uncoupled squeeze is
+    unstable too: two fingers pushing a box with equal force from both sides slide it, with one finger
+    driven back to its open stop (measured: fingers ended at 0.0 and 0.03 of 0.034). Moving both fingers to
+    the same opening step by step, and stopping there, keeps the object centred between the jaws.
+    Returns True when both fingers touch the object (then attach it without squeezing further)."""
+    p, body = world.client, world._body(name).body_id
+    fingers = list(world._finger_indices)
+    if not fingers:
+        return False
+    opened, closed = np.asarray(world._finger_open, float), np.asarray(world._finger_closed, float)
+    for s in np.linspace(0.0, 1.0, increments + 1)[1:]:
+        world._command_fingers(opened + s * (closed - opened))
+        log.step(steps_per_increment)
+        if all(p.getClosestPoints(world.robot_id, body, touch, linkIndexA=link) for link in fingers):
+            return True
+    return False
+
+
 def _nearest_graspable(world, task: str) -> str | None:
     names = GRASPABLE.get(task, ())
     if not names:
@@ -331,7 +355,8 @@ def execute(plan, context: Context, grasp: np.ndarray | None = None, robot: str 
             if closes and world.held_object is None:
                 name = _nearest_graspable(world, context.task)
                 if name is not None:
-                    ok = world.grasp(name)
+                    # closed on the object by the coupled jaws: attach it there (no further squeeze)
+                    ok = world.grasp(name, steps=0) if _close_coupled(world, log, name) else world.grasp(name)
                     events.append({"time": when, "slice": index, "action": "grasp", "object": name, "ok": bool(ok)})
             elif not closes and world.held_object is not None:
                 name = world.release()
