@@ -345,8 +345,7 @@ def execute(plan, context: Context, grasp: np.ndarray | None = None, robot: str 
         for index, closes in grasp_switches(grasp) + [(len(q) - 1, None)]:
             if index > start:
                 segment = q[start:index + 1] if resume is None else np.vstack([resume, q[start + 1:index + 1]])
-                slice_times[start + (resume is not None):index + 1] = _follow(world, log, segment, dt)[
-                    int(resume is not None):]
+                slice_times[start + 1:index + 1] = _follow(world, log, segment, dt)[1:]   # start: passed already
                 resume = None
             start = max(start, index)
             if closes is None:
