@@ -1,7 +1,8 @@
 """End to end at reduced size: HAL demonstrations → learn → reproduce on Zora in a new context → PyBullet.
 
-Ground-truth demonstrations (no rendering) keep these to seconds each; the rendered + perceived
-chain is exercised once, on one short pick-and-place demonstration, for its summary.
+Ground-truth demonstrations (no rendering) keep most of these to seconds each; the rendered + perceived
+chain runs once to success (pick-and-place, 4 demonstrations) and once through the command for its
+summary and files.
 """
 
 from __future__ import annotations
@@ -28,6 +29,18 @@ def test_task_succeeds_in_a_new_context(task, n_demos):
     if task != "whiteboard":
         assert result.execution.grasped
     assert set(result.stages) == set(pipeline.STAGES)
+
+
+def test_pick_and_place_succeeds_from_perceived_demonstrations():
+    """The whole chain from rendered frames: 4 HAL demonstrations at 5 fps, ArUco perception (the box's
+    hidden frames filled from the hand), learn, reproduce on Zora in a new context, PyBullet."""
+    context = sample_contexts("pick_and_place", 1, seed=11)[0]
+    result = pipeline.run("pick_and_place", n_demos=4, render=True, video=False, progress=False, context=context,
+                          compare_truth=False)
+    assert result.perception["position_error_mm_median"] < 10.0
+    assert result.execution.grasped
+    assert result.outcome.success, result.outcome.metrics
+    assert result.outcome.metrics["place_error_m"] < 0.02
 
 
 def test_pick_and_place_around_the_column_without_collision():

@@ -43,6 +43,8 @@ __all__ = [
     "START",
     "PICK_TARGET",
     "PICK_OBJECT_RANGE",
+    "POUR_BOTTLE_RANGE",
+    "POUR_GLASS_RANGE",
 ]
 
 TASKS = ("pick_and_place", "pouring", "whiteboard")
@@ -187,6 +189,12 @@ PICK_OBJECT_RANGE = (np.array([0.42, -0.22]), np.array([0.52, -0.12]))
 +0.38 m in y and -0.05 to +0.05 m in x from them, inside the offsets the demonstrations teach."""
 
 
+POUR_BOTTLE_RANGE = (np.array([0.40, -0.16]), np.array([0.46, -0.10]))
+POUR_GLASS_RANGE = (np.array([0.42, 0.08]), np.array([0.50, 0.14]))
+"""Where new pouring bottles and glasses are drawn: the glass lies +0.18 to +0.30 m in y and -0.04 to
++0.10 m in x from the bottle, inside the demonstrations' offsets (+0.18 to +0.38, -0.06 to +0.14)."""
+
+
 def _identity() -> np.ndarray:
     return np.array([0.0, 0.0, 0.0, 1.0])
 
@@ -227,7 +235,7 @@ def sample_context(task: str, rng: np.random.Generator, seed: int | None = None)
     if task == "pick_and_place":
         return _pick_and_place(rng.uniform(PICK_OBJECT_RANGE[0], PICK_OBJECT_RANGE[1]), PICK_TARGET, seed)
     if task == "pouring":
-        return _pouring(rng.uniform([0.40, -0.16], [0.46, -0.08]), rng.uniform([0.42, 0.04], [0.50, 0.12]), seed)
+        return _pouring(rng.uniform(*POUR_BOTTLE_RANGE), rng.uniform(*POUR_GLASS_RANGE), seed)
     size = (float(rng.uniform(0.24, 0.31)), float(rng.uniform(0.18, 0.25)))
     return _whiteboard(rng.uniform([-0.06, 1.0], [0.06, 1.1]), size, seed)
 
