@@ -131,20 +131,24 @@ def reproduce(skill, scene, method: str = "batch", robot=None,
     elif method == "incremental":
         from .inference.batch import BatchSolver
         from .inference.incremental import IncrementalSolver
-        from .inference.reproduce_support import collision_free, multi_start
+        from .inference.reproduce_support import collision_free, constraints_met, multi_start, solved_problem
 
         planned = multi_start(problem, BatchSolver())
-        solver = IncrementalSolver(problem, plan=planned.q)
+        # iSAM2 holds the factors the plan is the optimum of (continued / repaired), anchored at the plan
+        solver = IncrementalSolver(problem, plan=planned.q, solved=solved_problem(problem, planned))
         solver.run()
-        check = solver.check()
+        check = solver.check(batch_q=planned.q)  # the batch plan of the same factors is the reference
         Q = solver.estimate()
         fell_back = check.fell_back
-        if not collision_free(problem, Q) and collision_free(problem, planned.q):
-            # iSAM2's Gauss–Newton steps left the cleared plan for its factors' colliding optimum: the batch
-            # plan it was loaded with is the fallback (a collision is never traded for a constraint)
+        if collision_free(problem, planned.q) and not (
+                collision_free(problem, Q) and (constraints_met(problem, Q) or not constraints_met(problem, planned.q))):
+            # iSAM2 left the cleared plan (into a collision, or a constraint gave way the plan met): the batch plan
+            # it was loaded with is the fallback (a collision is never traded for a constraint)
             Q, fell_back = planned.q, True
-        extras = {"fallback_rate": solver.fallback_rate, "fell_back": fell_back,
-                  "nll_incremental": check.nll_incremental, "nll_batch": check.nll_batch}
+        extras = {"fallback_rate": 1.0 if fell_back else solver.fallback_rate, "fell_back": fell_back,
+                  "nll_incremental": check.nll_incremental, "nll_batch": check.nll_batch,
+                  "rejected_steps": solver.rejected_steps, "load_retries": solver.load_retries, "kept_plan": solver.kept_plan,
+                  "sweep_rounds": getattr(planned, "rounds", 0), "repair_weight": getattr(planned, "repair_weight", 0.0)}
     elif method in ("greedy", "astar"):
         Q, extras = _baseline(method, skill, scene, problem)
     else:

@@ -449,15 +449,41 @@ def test_isam2_on_zora_column_scene_ends_at_the_batch_optimum_of_the_executed_ru
 
 
 @pytest.mark.slow
-def test_incremental_reproduction_falls_back_to_the_cleared_batch_plan_when_isam2_drifts_into_the_column(
-        zora_column_skills):
-    """4 demos: iSAM2's Gauss-Newton steps leave the cleared plan for its own factors' optimum, which collides
-    between slices; reproduce(method="incremental") then returns the batch plan and reports the fallback."""
-    skill, scene = zora_column_skills[4, 100]
+@pytest.mark.parametrize("n_demos,steps", [(4, 100), (4, 50)])
+def test_incremental_reproduction_holds_the_repaired_factors_and_stays_clear_without_fallback(
+        zora_column_skills, n_demos, steps):
+    """4 demos: the batch plan is continued and repaired; iSAM2 holds that repaired problem, anchored at the plan,
+    so it executes the cleared plan without falling back (before: its original factors' optimum collided between
+    slices, fallback rate 1)."""
+    from dbnimit.inference.reproduce_support import min_clearance
+
+    skill, scene = zora_column_skills[n_demos, steps]
+    batch = dbn.reproduce(skill, scene, method="batch")
     plan = dbn.reproduce(skill, scene, method="incremental")
+    assert batch.extras["repair_weight"] > 0  # the case under test: a repaired plan
     assert plan.success["collision_free"] and plan.success["constraints_met"]
-    assert plan.extras["fell_back"] and plan.extras["fallback_rate"] > 0.0
+    assert not plan.extras["fell_back"] and plan.extras["fallback_rate"] == 0.0
+    assert plan.nll <= 1.02 * batch.nll
     assert scenes.simulator_check(plan.q, scene.obstacles, between=15).collision_free
+
+
+def test_isam2_holding_the_repaired_problem_needs_its_anchors():
+    """The repaired problem's plan is not stationary for Gauss-Newton (swept hinge, 2 mm margin): without anchors
+    iSAM2's load throws it into the column; with them the loaded estimate stays within a few mrad and clear."""
+    from dbnimit.inference.reproduce_support import min_clearance, multi_start, solved_problem
+
+    show = scenes.column_scene(n_demos=4, steps=100)
+    from dbnimit.inference.adapter import from_skill
+
+    p = from_skill(show.learn(), show.scene)
+    res = multi_start(p, BatchSolver())
+    held = solved_problem(p, res)
+    assert held is not p and res.repair_weight > 0
+    loose = IncrementalSolver(p, plan=res.q, solved=held, anchor_sigma=0.0)
+    assert min_clearance(p, loose.estimate()) < -0.01  # measured: -48 mm
+    anchored = IncrementalSolver(p, plan=res.q, solved=held)
+    assert np.max(np.abs(anchored.estimate() - res.q)) < 0.01  # measured: 1.3 mrad
+    assert min_clearance(p, anchored.estimate()) > 0.0
 
 
 @pytest.mark.slow

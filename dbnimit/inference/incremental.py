@@ -81,12 +81,21 @@ class _Bookkeeping:
     held: list[int] = field(default_factory=list)  # slices held by tight priors until the next replan
     pull: list[int] = field(default_factory=list)  # iSAM2 indices of those priors
     hold_at: dict[int, np.ndarray] = field(default_factory=dict)  # slice -> where its tight prior holds it
+    anchor: dict[int, int] = field(default_factory=dict)  # slice -> iSAM2 index of its anchor prior
 
 
 class IncrementalSolver:
     """iSAM2 over the whole horizon of ``problem``, linearised at a batch plan; ``init`` (L, n) is the
     batch plan's initial guess (default: the fused seed) and ``plan`` (L, n) an already solved plan
     to start from instead (no batch solve).
+
+    iSAM2 holds the factors the plan is the optimum of: ``solved`` (with ``plan``), or the continued /
+    repaired problem :func:`.reproduce_support.multi_start` ended with (:func:`.reproduce_support.solved_problem`);
+    ``problem`` stays the one plans are checked against (constraints, sweep), :attr:`problem` is what iSAM2
+    holds. With ``anchor_sigma`` (default ``settings.anchor_sigma``; 0 = off) every slice not yet executed
+    also carries an anchor prior N(plan_t, σ_a²): Levenberg damping with a fixed μ = 1/σ_a² centred on the
+    plan, so a Gauss–Newton step on the swept hinge (discontinuous in τ*, thin margin) cannot throw the plan
+    into an obstacle (measured: 5 cm on the 4-demo column without it). A stationary plan stays the optimum.
 
     Every ``update`` is preceded by a prediction of what iSAM2 will relinearize — the variables
     whose linear delta reaches the threshold (gtsam's full relinearization check, ‖δ_j‖∞ ≥ threshold)
@@ -96,8 +105,14 @@ class IncrementalSolver:
     """
 
     def __init__(self, problem: Problem, init: np.ndarray | None = None, relinearize_threshold: float = 0.01,
-                 plan: np.ndarray | None = None) -> None:
+                 plan: np.ndarray | None = None, solved: Problem | None = None,
+                 anchor_sigma: float | None = None) -> None:
         self.problem = problem
+        self.checked = problem  # the problem plans are checked against (a new obstacle / object enters both)
+        self.anchor_sigma = float(problem.settings.anchor_sigma if anchor_sigma is None else anchor_sigma)
+        self.anchor_at: dict[int, np.ndarray] = {}  # slice -> where its anchor prior pulls it
+        self.load_retries = 0  # loads repeated with tighter anchors because the loaded estimate collided
+        self.kept_plan = 0  # executed slices commanded at the plan because the estimate's sweep to them collided
         self.relinearize_threshold = relinearize_threshold
         self.release_tolerance = 0.01  # relative cost increase of a released Gauss–Newton step still accepted
         self.checks: list[CheckResult] = []
@@ -119,9 +134,17 @@ class IncrementalSolver:
             from .batch import BatchSolver
             from .reproduce_support import multi_start
 
-            plan = multi_start(problem, BatchSolver()).q if init is None else BatchSolver().solve(problem, init).q
+            from .reproduce_support import solved_problem
+
+            if init is None:
+                res = multi_start(problem, BatchSolver())
+                plan, solved = res.q, solved_problem(problem, res)
+            else:
+                plan = BatchSolver().solve(problem, init).q
         self.plan_seconds = time.perf_counter() - t0
-        self._load(np.asarray(plan, dtype=float))
+        if solved is not None:
+            self.problem = solved
+        self.reset_to(plan)
 
     # -- iSAM2 plumbing -------------------------------------------------------------------------
 
@@ -145,14 +168,27 @@ class IncrementalSolver:
         for t, q in self.executed.items():
             graph.add(gtsam.PriorFactorVector(q_key(t), q, gtsam.noiseModel.Diagonal.Sigmas(sigma)))
             slice_of.append(None)
+        first_anchor = len(slice_of)
+        anchors = {t: q for t, q in self.anchor_at.items() if t not in self.executed}
+        self._add_anchors(graph, anchors, slice_of)
         first_hold = len(slice_of)
         self._add_holds(graph, dict(holds or {}), slice_of)
         L = self.problem.L
         self.frozen = set()
         indices = self._update(graph, values, (), slice_of, {t: Q[t] for t in range(L)}, list(range(L)),
                                constrained=dissection_groups(L))
+        self.book.anchor = dict(zip(anchors, indices[first_anchor:first_hold]))
         self._record_holds(dict(holds or {}), indices[first_hold:])
         self._linearized = True
+
+    def _add_anchors(self, graph: gtsam.NonlinearFactorGraph, points: dict[int, np.ndarray], slice_of: list) -> None:
+        """Append an anchor prior N(points[t], anchor_sigma²) on each q_t to ``graph`` (none when anchors are off)."""
+        if self.anchor_sigma <= 0:
+            return
+        noise = gtsam.noiseModel.Isotropic.Sigma(self.problem.n, self.anchor_sigma)
+        for t, q in points.items():
+            graph.add(gtsam.PriorFactorVector(q_key(t), np.asarray(q, dtype=float), noise))
+            slice_of.append(None)
 
     def _predicted_points(self, new_points: dict[int, np.ndarray], new_slices: list[int] = ()
                           ) -> tuple[set[int], dict[int, np.ndarray]]:
@@ -265,7 +301,7 @@ class IncrementalSolver:
         if self.refining is not None:
             self._refine_step()
         t = self.time
-        q = self._estimate_at(t) if measured is None else np.asarray(measured, dtype=float).reshape(self.problem.n)
+        q = self._command(t) if measured is None else np.asarray(measured, dtype=float).reshape(self.problem.n)
         relin, _ = self._predicted_points({}, ())
         if relin:
             theta = gtsam.Values(self.isam.getLinearizationPoint())  # a copy (iSAM2 returns its own, which moves)
@@ -280,6 +316,9 @@ class IncrementalSolver:
             remove = [self.book.pull.pop(k)]
             self.book.held.pop(k)
             self.book.hold_at.pop(t, None)
+        if t in self.book.anchor:  # ... and the anchor on the plan
+            remove.append(self.book.anchor.pop(t))
+        self.anchor_at.pop(t, None)
         self._update(graph, gtsam.Values(), remove)
         if relin:
             after = self.estimate()
@@ -287,9 +326,47 @@ class IncrementalSolver:
             if len(moved):  # the cost of the factors touching the slices that moved, before and after
                 a, b = int(moved[0]), int(moved[-1]) + 1
                 old, new = window_cost(self.current_problem(), after, a, b, np.stack([before[a:b], after[a:b]]))
-                if new > old + self.step_tolerance * max(old, 1e-12):
+                if new > old + self.step_tolerance * max(old, 1e-12) or self._sweep_lost(before, after, a, b):
                     self._undo(trajectory_from_values(theta, self.problem.L), relin)
         return t
+
+    def _command(self, t: int) -> np.ndarray:
+        """The configuration slice t is executed at when no measurement is given: the estimate, unless a sweep
+        from the executed q_{t−1} through it to the estimate or the plan of q_{t+1} collides and the same sweeps
+        through the plan's q_t (its anchor) are clear — then the plan's (a linear update may shave the last tens
+        of µm off a thin clearance; counted in :attr:`kept_plan`). The sweep check of Plan.success, before
+        the slice is executed."""
+        from .reproduce_support import min_clearance
+
+        q = self._estimate_at(t)
+        if t not in self.anchor_at or not self.checked.obstacles:
+            return q
+        before = [self.executed[t - 1]] if t > 0 else []
+        after = []
+        if t + 1 < self.problem.L:
+            after = [self._estimate_at(t + 1)] + ([self.anchor_at[t + 1]] if t + 1 in self.anchor_at else [])
+
+        def clear(x: np.ndarray) -> bool:  # one path: q_{t-1} → x → est_{t+1} → x → plan_{t+1}
+            path = [*before, x] + [y for nxt in after for y in (nxt, x)][:-1] if after else [*before, x]
+            return len(path) < 2 or min_clearance(self.checked, np.stack(path)) >= 0.0
+
+        if clear(q):
+            return q
+        plan = self.anchor_at[t]
+        if clear(plan):
+            self.kept_plan += 1
+            return plan.copy()
+        return q
+
+    def _sweep_lost(self, before: np.ndarray, after: np.ndarray, a: int, b: int) -> bool:
+        """True when the sweep of slices [a − 1, b + 1) (the ones a step moved and their neighbours) is clear
+        in ``before`` and collides in ``after`` (the check of Plan.success, :func:`.reproduce_support.sweep`)."""
+        from .reproduce_support import min_clearance
+
+        if not self.checked.obstacles:
+            return False
+        lo, hi = max(a - 1, 0), min(b + 1, self.problem.L)
+        return min_clearance(self.checked, after[lo:hi]) < 0.0 <= min_clearance(self.checked, before[lo:hi])
 
     def _undo(self, theta: np.ndarray, relin: set[int]) -> None:
         """Undo a step's relinearization: iSAM2 cannot take an update back, so it is rebuilt linearised at
@@ -375,10 +452,16 @@ class IncrementalSolver:
             if t not in points:
                 points[t] = self._estimate_at(t)
         self._add_holds(graph, points, slice_of)
+        anchors = {t: q for t, q in points.items() if t not in self.executed} if self.anchor_sigma > 0 else {}
+        remove += [self.book.anchor.pop(t) for t in anchors if t in self.book.anchor]
+        self._add_anchors(graph, anchors, slice_of)  # the anchors move with the plan held / adopted there
         involved = [*points, *swap, *self.book.held]
         touched = max(involved) - min(involved) + 1 if involved else 0
         indices = self._update(graph, gtsam.Values(), remove, slice_of, None, swap, touched=touched)
-        self._record_holds(points, indices[len(swap):])
+        first_anchor = len(swap) + len(points)
+        self._record_holds(points, indices[len(swap):first_anchor])
+        self.book.anchor.update(zip(anchors, indices[first_anchor:]))
+        self.anchor_at.update({t: np.asarray(q, dtype=float).copy() for t, q in anchors.items()})
         self.unswapped = set()
 
     def _flush_swaps(self) -> None:
@@ -412,6 +495,7 @@ class IncrementalSolver:
             obstacle, self.problem.kin.dim, f"obstacle{len(self.problem.obstacles)}")
         problem = self.problem.with_obstacles([*self.problem.obstacles, o])
         check_start(problem)
+        self.checked = self.checked.with_obstacles([*self.checked.obstacles, o])
         start = max(int(from_slice), self.time)
         centers = problem.kin.centers(self.estimate())
         d = signed_distance(o, centers)[0] - problem.kin.sphere_radii
@@ -426,6 +510,7 @@ class IncrementalSolver:
         slice to execute); :meth:`replan` then re-plans the slices from there."""
         start = max(int(from_slice), self.time)
         problem = self.problem.with_object_position(name, position, start)
+        self.checked = self.checked.with_object_position(name, position, start)
         self._defer_swap(problem, list(range(start, problem.L)))
         self.pending.append(_Change(start))
 
@@ -558,8 +643,20 @@ class IncrementalSolver:
         self._record_holds({}, [])
 
     def reset_to(self, Q: np.ndarray) -> None:
-        """Restart iSAM2 linearised at trajectory ``Q`` (after a batch fallback), in one update."""
-        self._load(np.asarray(Q, dtype=float))
+        """Restart iSAM2 linearised at trajectory ``Q`` (the plan, or a batch fallback), anchored there, in one
+        update. When Q's sweep is clear and the loaded estimate's is not (the load's Gauss–Newton step), it is
+        reloaded with anchors 10× tighter, up to 3 times (:attr:`load_retries`)."""
+        from .reproduce_support import min_clearance
+
+        Q = np.asarray(Q, dtype=float)
+        self.anchor_at = {t: Q[t].copy() for t in range(self.problem.L) if t not in self.executed}
+        self._load(Q)
+        if not self.checked.obstacles or self.anchor_sigma <= 0 or min_clearance(self.checked, Q) < 0.0:
+            return
+        while self.load_retries < 3 and min_clearance(self.checked, self.estimate()) < 0.0:
+            self.anchor_sigma *= 0.1
+            self.load_retries += 1
+            self._load(Q)
 
     def check(self, batch_q: np.ndarray | None = None, ratio: float | None = None) -> CheckResult:
         """Compare with a batch solve of the same factors; on degradation (NLL ratio or collision) adopt it."""

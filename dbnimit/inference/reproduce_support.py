@@ -20,7 +20,7 @@ from .seeds import fused_seed, homotopy_seeds
 
 __all__ = ["min_clearance", "collision_free", "constraints_met", "constraint_sigmas", "constraint_violations",
            "worst_violation", "Violation", "multi_start", "sweep_step", "Sweep", "sweep", "swept_problem",
-           "clear_sweep", "ClearedResult", "repair_constraints"]
+           "clear_sweep", "ClearedResult", "repair_constraints", "repair_problem", "solved_problem"]
 
 #: Rounds of refinement of the subdivision (each one batched FK call over the refined intervals).
 _MAX_ROUNDS = 8
@@ -171,12 +171,21 @@ def constraints_met(problem: Problem, Q: np.ndarray) -> bool:
 class ClearedResult(BatchResult):
     """A batch optimum after :func:`clear_sweep`: ``rounds`` re-solves it took (0: the optimum was clear),
     ``obstacle_sigma`` the hinge σ of the plan kept, ``collision_free`` its sweep check; ``repair_weight`` the
-    task-weight multiplier of :func:`repair_constraints` that met the constraints (0: not repaired)."""
+    task-weight multiplier of :func:`repair_constraints` that met the constraints (0: not repaired); ``solved``
+    the problem whose LM optimum ``q`` is (None: the original one) — what iSAM2 must hold to stay at ``q``."""
 
     rounds: int = 0
     obstacle_sigma: float = float("nan")
     collision_free: bool = True
     repair_weight: float = 0.0
+    solved: Problem | None = None
+
+
+def solved_problem(problem: Problem, result: BatchResult) -> Problem:
+    """The problem ``result.q`` is the optimum of: the continued or repaired one of a :class:`ClearedResult`,
+    else ``problem`` itself (a plan loaded into iSAM2 with other factors is left by its first update)."""
+    solved = getattr(result, "solved", None)
+    return problem if solved is None else solved
 
 
 def swept_problem(problem: Problem, obstacle_sigma: float) -> Problem:
@@ -211,12 +220,13 @@ def clear_sweep(problem: Problem, solver: BatchSolver, result: BatchResult) -> C
     Q, seconds, iterations = result.q, result.seconds, result.iterations
     sigma = s.obstacle_sigma
     for k in range(int(s.sweep_continuation_rounds)):
-        res = solver.solve(swept_problem(problem, sigma), Q)
+        swept = swept_problem(problem, sigma)
+        res = solver.solve(swept, Q)
         Q, seconds, iterations = res.q, seconds + res.seconds, iterations + res.iterations
         clear = min_clearance(problem, Q)
         if clear > best_clear:
             best, best_clear = ClearedResult(Q, nll(problem, Q), iterations, res.converged, seconds, k + 1, sigma,
-                                             clear >= 0.0), clear
+                                             clear >= 0.0, solved=swept), clear
         if clear >= 0.0:
             break
         sigma *= s.sweep_continuation_ratio
@@ -228,6 +238,15 @@ def clear_sweep(problem: Problem, solver: BatchSolver, result: BatchResult) -> C
 #: σ 0.5 mm keeps the sweep clear (the obstacle rows stay much stiffer than the stiffened task rows).
 REPAIR_WEIGHTS = (9.0, 100.0)
 REPAIR_MARGIN, REPAIR_SIGMA = 0.002, 0.0005
+
+
+def repair_problem(problem: Problem, weight: float) -> Problem:
+    """``problem`` as :func:`repair_constraints` solves it: task rows weighted ``weight``× (variances / weight)
+    and the swept hinge at :data:`REPAIR_MARGIN` (or the problem's margin if smaller) / :data:`REPAIR_SIGMA`."""
+    swept = swept_problem(problem, REPAIR_SIGMA)
+    swept = replace(swept, settings=swept.settings.with_(obstacle_margin=min(REPAIR_MARGIN,
+                                                                             problem.settings.obstacle_margin)))
+    return replace(swept, relations=[replace(rel, var=rel.var / weight) for rel in problem.relations])
 
 
 def repair_constraints(problem: Problem, solver: BatchSolver, result: ClearedResult) -> ClearedResult:
@@ -243,16 +262,13 @@ def repair_constraints(problem: Problem, solver: BatchSolver, result: ClearedRes
             or constraints_met(problem, result.q)):
         return result
     seconds, iterations = result.seconds, result.iterations
-    swept = swept_problem(problem, REPAIR_SIGMA)
-    swept = replace(swept, settings=swept.settings.with_(obstacle_margin=min(REPAIR_MARGIN,
-                                                                             problem.settings.obstacle_margin)))
     for w in REPAIR_WEIGHTS:
-        stiff = replace(swept, relations=[replace(rel, var=rel.var / w) for rel in problem.relations])
+        stiff = repair_problem(problem, w)
         res = solver.solve(stiff, result.q)
         seconds, iterations = seconds + res.seconds, iterations + res.iterations
         if collision_free(problem, res.q) and constraints_met(problem, res.q):
             return ClearedResult(res.q, nll(problem, res.q), iterations, res.converged, seconds, result.rounds,
-                                 REPAIR_SIGMA, True, w)
+                                 REPAIR_SIGMA, True, w, solved=stiff)
     result.seconds, result.iterations = seconds, iterations
     return result
 

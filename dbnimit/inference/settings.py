@@ -71,6 +71,9 @@ class InferenceSettings:
         obstacles only when the first solution collides) or "all".
     fallback_ratio
         iSAM2 falls back to batch when its NLL exceeds fallback_ratio × the batch NLL (or it collides).
+    anchor_sigma
+        σ (rad) of the anchor prior iSAM2 puts on every not-yet-executed slice at its plan (fixed Levenberg
+        damping: no Gauss–Newton step far from the plan; ``incremental.IncrementalSolver``); 0 = none.
     point_radius
         Radius (m) of the collision sphere around the effector in point mode.
     marginals
@@ -104,6 +107,7 @@ class InferenceSettings:
     geodesic_ratio: float = 1.5
     seeds: str = "auto"
     fallback_ratio: float = 1.5
+    anchor_sigma: float = 0.01
     point_radius: float = 0.0
     marginals: bool = False
     extra: dict = field(default_factory=dict, compare=False)
