@@ -76,8 +76,10 @@ def test_undo_rebuilds_the_same_plan_and_keeps_the_holds():
     before = solver.estimate()
     theta = trajectory_from_values(solver.isam.getLinearizationPoint(), problem.L)
     frozen, rejected = set(solver.frozen), solver.rejected_steps
-    solver._undo(theta, {problem.L - 1})
-    assert solver.frozen == frozen | {problem.L - 1} and solver.rejected_steps == rejected + 1
+    assert problem.L - 1 in held and 0 not in held
+    solver._undo(theta, {0, problem.L - 1})
+    # held slices are not frozen: they must be relinearized at their hold
+    assert solver.frozen == frozen | {0} and solver.rejected_steps == rejected + 1
     assert sorted(solver.book.held) == sorted(held)
     for t, q in held.items():
         np.testing.assert_allclose(solver.planned(t), q, atol=1e-5)

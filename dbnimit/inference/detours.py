@@ -22,7 +22,7 @@ from .problem import ObstacleData, Problem
 from .seeds import ik_batch
 from .window import solve_window
 
-__all__ = ["affected_window", "detour_seeds", "Replanned", "replan_window"]
+__all__ = ["affected_window", "detour_seeds", "Replanned", "replan_window", "clear_window", "repair_window"]
 
 
 def _extent(obstacle: ObstacleData) -> float:
@@ -119,6 +119,8 @@ class Replanned:
     collision_free: bool
     costs: np.ndarray  # (K,) window cost of every refined candidate
     clearances: np.ndarray  # (K,) smallest clearance (m) of each over its sweep
+    sweep_rounds: int = 0  # continuation rounds of the window's hinge (:func:`clear_window`)
+    repair_weight: float = 0.0  # task-weight multiplier of :func:`repair_window` (0: not repaired)
 
 
 def _spans(problem: Problem, Q: np.ndarray, lo: int, hi: int, X: np.ndarray) -> np.ndarray:
@@ -165,13 +167,72 @@ def sweep_aware(problem: Problem, stiffness: float = 1.0) -> Problem:
     return replace(problem, settings=s.with_(factors=factors, obstacle_sigma=s.obstacle_sigma / stiffness))
 
 
+def _replaced(Q: np.ndarray, lo: int, hi: int, X: np.ndarray) -> np.ndarray:
+    out = np.array(Q, dtype=float)
+    out[lo:hi] = X
+    return out
+
+
+def clear_window(problem: Problem, Q: np.ndarray, lo: int, hi: int, X: np.ndarray, max_iterations: int = 25
+                 ) -> tuple[np.ndarray, int, bool]:
+    """The batch's sweep continuation (:func:`.reproduce_support.clear_sweep`) on the window [lo, hi): while
+    its sweep collides, re-solve it warm-started with the swept hinge at σ_obs · ratio^k, k = 1 …
+    ``sweep_continuation_rounds``; returns the window, the rounds taken and whether it is clear."""
+    s = problem.settings
+    clear = _window_clearance(problem, Q, lo, hi, X[None])[0]
+    rounds, stiffness = 0, 1.0
+    while clear < 0.0 and rounds < int(s.sweep_continuation_rounds):
+        rounds += 1
+        stiffness /= s.sweep_continuation_ratio
+        X = solve_window(sweep_aware(problem, stiffness), Q, lo, hi, X[None], max_iterations=max_iterations).X[0]
+        clear = _window_clearance(problem, Q, lo, hi, X[None])[0]
+    return X, rounds, bool(clear >= 0.0)
+
+
+#: Slices added on each side of the window for the second repair attempt, and its LM iterations: on the 6-demo
+#: column at T = 100 the 10-slice window could not meet both (×9: 3.2σ, ×100: −1.7 mm); widened by 15 it did.
+REPAIR_PAD, REPAIR_PAD_ITERATIONS = 15, 60
+
+
+def repair_window(problem: Problem, checked: Problem, Q: np.ndarray, lo: int, hi: int, X: np.ndarray,
+                  max_iterations: int = 25, from_slice: int = 0) -> tuple[int, int, np.ndarray, float]:
+    """The batch's constraint repair (:func:`.reproduce_support.repair_constraints`) on a collision-free window:
+    when a task row of ``checked`` (the problem plans are judged by) at slices [lo, hi) is beyond 3σ, the
+    window is re-solved with the rows weighted w× (w in REPAIR_WEIGHTS) and the thin stiff swept hinge, first
+    as it is, then widened by :data:`REPAIR_PAD` slices each side (not before ``from_slice``); the first one
+    clear along its sweep and within the constraints there is kept. Returns (lo, hi, window, w); w = 0: unchanged,
+    because nothing was violated or no repair met both."""
+    from .reproduce_support import REPAIR_WEIGHTS, constraint_violations, repair_problem
+
+    def violated(a: int, b: int, Qw: np.ndarray) -> bool:
+        return any(a <= v.slice < b for v in constraint_violations(checked, Qw))
+
+    Q = _replaced(Q, lo, hi, X)
+    if not checked.obstacles or not checked.settings.constraint_repair or not violated(lo, hi, Q):
+        return lo, hi, X, 0.0
+    for pad, iterations in ((0, max_iterations), (REPAIR_PAD, max(max_iterations, REPAIR_PAD_ITERATIONS))):
+        a, b = max(lo - pad, from_slice), min(hi + pad, problem.L)
+        if pad and (a, b) == (lo, hi):
+            continue
+        for w in REPAIR_WEIGHTS:
+            stiff = repair_problem(checked, w)
+            stiff.prior_terms = list(problem.prior_terms)  # with the executed slices' observations
+            Xr = solve_window(stiff, Q, a, b, Q[None, a:b], max_iterations=iterations).X[0]
+            Qr = _replaced(Q, a, b, Xr)
+            if _window_clearance(checked, Q, a, b, Xr[None])[0] >= 0.0 and not violated(a, b, Qr):
+                return a, b, Xr, w
+    return lo, hi, X, 0.0
+
+
 def replan_window(problem: Problem, Q: np.ndarray, obstacle: ObstacleData, from_slice: int = 0,
                   max_iterations: int = 25, screen_iterations: int = 4, keep: int = 1,
-                  stiffness: float = 1.0) -> Replanned | None:
+                  stiffness: float = 1.0, checked: Problem | None = None) -> Replanned | None:
     """Refine the old plan's window and every detour of it and pick the best: all candidates for
     ``screen_iterations`` LM iterations, the ``keep`` lowest-cost ones on to ``max_iterations``;
-    collision-free first, then the lowest cost of the window's factors. None when the obstacle's
-    hinge is nowhere active on the plan."""
+    collision-free first, then the lowest cost of the window's factors. The chosen window then follows the
+    batch's rule, collision-free first: its hinge is continued until its sweep is clear (:func:`clear_window`)
+    and a task row of ``checked`` (default ``problem``) it leaves beyond 3σ is repaired (:func:`repair_window`).
+    None when the obstacle's hinge is nowhere active on the plan."""
     found = affected_window(problem, Q, obstacle, from_slice)
     if found is None:
         return None
@@ -193,4 +254,11 @@ def replan_window(problem: Problem, Q: np.ndarray, obstacle: ObstacleData, from_
     free[best] = _window_clearance(problem, Q, lo, hi, res.X[best])
     order = np.lexsort((np.where(np.isin(np.arange(len(free)), best), res.cost, np.inf), free < 0.0))
     chosen = int(order[0])
-    return Replanned(lo, hi, res.X[chosen], chosen, bool(free[chosen] >= 0.0), res.cost, free)
+    X, rounds, clear = res.X[chosen], 0, bool(free[chosen] >= 0.0)
+    if not clear:
+        X, rounds, clear = clear_window(swept, Q, lo, hi, X, max_iterations)
+    weight = 0.0
+    if clear:
+        lo, hi, X, weight = repair_window(problem, problem if checked is None else checked, Q, lo, hi, X,
+                                          max_iterations, from_slice)
+    return Replanned(lo, hi, X, chosen, clear, res.cost, free, rounds, weight)

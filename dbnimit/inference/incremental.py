@@ -55,6 +55,8 @@ class ReplanResult:
     collision_free: bool
     fell_back: bool
     seconds: float
+    sweep_rounds: int = 0  # continuation rounds the window's hinge took (detours.clear_window)
+    repair_weight: float = 0.0  # task-weight multiplier of the window's constraint repair (0: none needed / none met)
 
 
 @dataclass
@@ -372,8 +374,10 @@ class IncrementalSolver:
         """Undo a step's relinearization: iSAM2 cannot take an update back, so it is rebuilt linearised at
         the previous θ (L, n) with every factor it now holds (the new observation too) — the same linear
         system, hence the previous plan updated linearly by the observation — and the slices ``relin``
-        stay at that θ (:attr:`frozen`) until a replanning adopts a new window there."""
-        frozen = self.frozen | set(relin)
+        stay at that θ (:attr:`frozen`) until a replanning adopts a new window there; held slices are not frozen
+        (a window held at a detour must be relinearized there: frozen at the old plan's θ, releasing its holds
+        one executed slice at a time moved it 4 cm into the new sphere, 4-demo column)."""
+        frozen = self.frozen | (set(relin) - set(self.book.hold_at))  # held slices: relinearized at their hold
         self._load(theta, self.book.hold_at)
         self.frozen = frozen
         self.rejected_steps += 1
@@ -418,10 +422,18 @@ class IncrementalSolver:
 
     def current_problem(self) -> Problem:
         """The problem with the executed slices' observations as one more prior term (what iSAM2 holds)."""
+        return self._with_executed(self.problem)
+
+    def checked_problem(self) -> Problem:
+        """The problem plans are judged by (constraints, sweep; the original one of a continued or repaired
+        plan) with the executed slices' observations."""
+        return self._with_executed(self.checked)
+
+    def _with_executed(self, problem: Problem) -> Problem:
         if not self.executed:
-            return self.problem
+            return problem
         idx = np.array(sorted(self.executed))
-        p = replace(self.problem)
+        p = replace(problem)
         p.prior_terms = [*p.prior_terms, PriorTerm("executed", idx, np.stack([self.executed[t] for t in idx]),
                                                    np.full((len(idx), p.n), p.settings.start_sigma))]
         return p
@@ -528,7 +540,8 @@ class IncrementalSolver:
             Q = self.estimate()
             if change.obstacle is not None:
                 chosen = replan_window(problem, Q, change.obstacle, change.from_slice,
-                                       max_iterations=max_window_iterations, stiffness=self.window_stiffness)
+                                       max_iterations=max_window_iterations, stiffness=self.window_stiffness,
+                                       checked=self.checked_problem())
                 if chosen is None:
                     self._flush_swaps()
                     self._release()
@@ -543,7 +556,8 @@ class IncrementalSolver:
                         # the rest converges over the following steps (_refine_step)
                         self._hold(X, *window)
                         self.refining = _Refinement(Q_new[change.from_slice:].copy(), change.from_slice)
-                        self.replans.append(ReplanResult(window, candidate, True, False, time.perf_counter() - t0))
+                        self.replans.append(ReplanResult(window, candidate, True, False, time.perf_counter() - t0,
+                                                         chosen.sweep_rounds, chosen.repair_weight))
                         continue
                 if free:  # the rest of the plan follows the new window: LM over every slice not yet executed
                     Q_new = Q.copy()
@@ -572,9 +586,14 @@ class IncrementalSolver:
 
     def _hold(self, X: np.ndarray, lo: int, hi: int) -> None:
         """Move iSAM2's estimate of slices [lo, hi) to X and keep it there by tight priors (replacing the
-        previous holds), in ONE update together with the deferred factor swaps."""
-        self.frozen -= set(range(lo, hi))
-        self._swap_update({t: X[k] for k, t in enumerate(range(lo, hi))}, hold_rest=False)
+        previous holds), anchored there too: ONE rebuild linearised at the new plan, with the deferred factor
+        swaps (a hold added by an update leaves θ at the old plan; its relinearization, step by step, was
+        undone 34 times by the step guard on the 4-demo column, each undo a rebuild)."""
+        Q = self.estimate()
+        Q[lo:hi] = X
+        points = {t: X[k] for k, t in enumerate(range(lo, hi))}
+        self.anchor_at.update({t: q.copy() for t, q in points.items() if t not in self.executed})
+        self._load(Q, points)
 
     def _refine_step(self) -> None:
         """``refine_per_step`` LM iterations of the deferred convergence of the slices after the next one to
@@ -599,8 +618,12 @@ class IncrementalSolver:
         self.refining = None
         Q_new = Q.copy()
         Q_new[lo:] = ref.X
+        checked = self.checked_problem()
+        from .reproduce_support import constraints_met
+
         adopt = _collision_free(problem, Q_new) and \
-            window_cost(problem, Q_new, lo, L)[0] < window_cost(problem, Q, lo, L)[0]
+            window_cost(problem, Q_new, lo, L)[0] < window_cost(problem, Q, lo, L)[0] and \
+            (constraints_met(checked, Q_new) or not constraints_met(checked, Q))  # no constraint traded for cost
         if adopt:
             self._adopt(ref.X, lo, L)
         self.refinements.append((ref.iterations, bool(adopt)))
