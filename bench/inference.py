@@ -1,11 +1,14 @@
 """``dbnimit bench inference``: batch LM, iSAM2, greedy and A* on the showcase scenes (Zora).
 
 Per horizon T (default 50, 100, 200) on the column pick-and-place scene (2 task constraints,
-4-sphere column, ``dbnimit.scenes.column_scene``): batch solve cold and warm (from the cold
-optimum after the mug moved 5 cm), iSAM2 per-slice update while the plan is executed (median,
-p99), replanning after a new sphere appears on the transport path a third into the run, greedy
-per step and A* total — the solver timings are those of :mod:`dbnimit.inference.performance`
-(``time_batch``, ``time_incremental``, ``time_replan``: the figures of docs/inference.md). On the U-shape scene every
+4-sphere column, ``dbnimit.scenes.column_scene``): batch cold and warm (from the cold plan after the
+mug moved 5 cm), iSAM2 per-slice update while the plan is executed (median, p99), replanning after a
+new sphere appears on the transport path a third into the run, greedy per step and A* total, each
+with its collision_free / constraints_met. ``batch_*``, ``isam2_*``, ``replan_*`` time what
+``reproduce`` returns (collision-free first: sweep continuation and constraint repair included);
+``*_core_*`` the plain solver of the earlier speed rounds (one LM solve; iSAM2 on the original factors),
+kept so those rounds stay comparable — the solver timings are those of :mod:`dbnimit.inference.performance`
+(``time_reproduce_batch``, ``time_batch``, ``time_incremental``, ``time_replan``). On the U-shape scene every
 method's plan is scored with the shared NLL and counted a success only when its constraints are
 met, the sphere model sees no collision (slices and midpoints) AND PyBullet, replaying it with
 Zora's real collision geometry (:func:`dbnimit.scenes.simulator_check`), sees none either.
@@ -67,13 +70,46 @@ def _greedy_seconds(skill, scene, chain, repeats: int) -> tuple[float, Any]:
     return float(np.median([g.seconds for g in runs])), runs[-1]
 
 
+def _flags(prefix: str, figures: dict[str, Any]) -> dict[str, Any]:
+    """``<prefix>_collision_free`` / ``<prefix>_constraints_met`` of a timing dict."""
+    return {f"{prefix}_collision_free": bool(figures["collision_free"]),
+            f"{prefix}_constraints_met": bool(figures["constraints_met"])}
+
+
+def _isam2(prefix: str, run: dict[str, Any]) -> dict[str, Any]:
+    """The iSAM2 and replanning fields of one solver variant (user path or core)."""
+    return {
+        f"{prefix}_ms_median": _r(run["ms_median"]), f"{prefix}_ms_p99": _r(run["ms_p99"]),
+        f"{prefix}_ms_max": _r(run["ms_max"]), f"{prefix}_plan_and_load_ms": _r(run["plan_and_load_ms"]),
+        f"{prefix}_nll": _r(run["nll"]), f"{prefix}_nll_over_batch": _r(run["nll_ratio"]),
+        f"{prefix}_fallback_rate": _r(run["fallback_rate"]), f"{prefix}_rejected_steps": int(run["rejected_steps"]),
+        **_flags(prefix, run),
+    }
+
+
+def _replan(prefix: str, replan: dict[str, Any], end: dict[str, Any]) -> dict[str, Any]:
+    """The replanning fields: right after ``replan`` and at the end of the executed run (``end``)."""
+    return {
+        f"{prefix}_ms": _r(replan["ms"]), f"{prefix}_from_slice": int(replan["from_slice"]),
+        f"{prefix}_affected_slices": int(replan["affected_slices"]), f"{prefix}_fell_back": bool(replan["fell_back"]),
+        f"{prefix}_sweep_rounds": int(replan["sweep_rounds"]), f"{prefix}_repair_weight": _r(replan["repair_weight"]),
+        f"{prefix}_nll": _r(replan["nll"]), **_flags(prefix, replan),
+        f"{prefix}_end_collision_free": bool(end["collision_free"]), f"{prefix}_end_constraints_met": bool(end["constraints_met"]),
+        f"{prefix}_end_fallback_rate": _r(end["fallback_rate"]),
+    }
+
+
 def horizon_row(T: int, repeats: int) -> dict[str, Any]:
-    """Timings (ms), NLLs and ratios of every method on the column scene learned with T time steps."""
+    """Timings (ms), NLLs, success flags and ratios of every method on the column scene learned with T time steps.
+
+    ``batch_*`` / ``isam2_*`` / ``replan_*`` time what the user gets (``reproduce``'s path: multi_start with
+    sweep continuation and constraint repair; iSAM2 holding those factors, anchored); ``*_core_*`` the plain
+    solver the earlier speed rounds timed (one LM from the fused seed; iSAM2 on the original factors, no anchors)."""
     from dbnimit import scenes
     from dbnimit.baselines import astar
     from dbnimit.inference.adapter import from_skill
     from dbnimit.inference.nll import nll
-    from dbnimit.inference.performance import time_batch, time_incremental
+    from dbnimit.inference.performance import time_batch, time_incremental, time_reproduce_batch
     from dbnimit.inference.reproduce_support import collision_free, constraints_met
     from dbnimit.scene import Scene
 
@@ -81,41 +117,36 @@ def horizon_row(T: int, repeats: int) -> dict[str, Any]:
     skill = show.learn()
     problem = from_skill(skill, show.scene)
     chain = problem.kin.chain
-    cold = time_batch(problem, repeats=repeats)
+    user = time_reproduce_batch(problem, repeats=repeats)
+    core = time_batch(problem, repeats=repeats)
     moved = Scene(objects={"mug": scenes.PICK + np.array([0.05, 0.0, 0.0]), "target": scenes.PLACE},
                   obstacles=show.scene.obstacles, start_q=show.scene.start_q)
-    warm = time_batch(from_skill(skill, moved), init=cold["q"], repeats=repeats)
-    incremental, _ = time_incremental(problem)
-    replan = time_incremental(problem, obstacle=replan_obstacle())[0]["replan"]
+    moved_problem = from_skill(skill, moved)
+    warm = time_reproduce_batch(moved_problem, init=user["q"], repeats=repeats)
+    warm_core = time_batch(moved_problem, init=core["q"], repeats=repeats)
+    row: dict[str, Any] = {"T": T}
+    for prefix, fig in (("batch", user), ("batch_core", core), ("batch_warm", warm), ("batch_warm_core", warm_core)):
+        row[f"{prefix}_ms_median"] = _r(fig["ms_median"])
+        row[f"{prefix}_iterations"] = int(fig["iterations"])
+        row[f"{prefix}_nll"] = _r(fig["nll"])
+        row.update(_flags(prefix, fig))
+        if "sweep_rounds" in fig:
+            row[f"{prefix}_sweep_rounds"], row[f"{prefix}_repair_weight"] = fig["sweep_rounds"], _r(fig["repair_weight"])
+    for prefix, is_core in (("isam2", False), ("isam2_core", True)):
+        run, _ = time_incremental(problem, core=is_core)
+        with_obstacle, _ = time_incremental(problem, obstacle=replan_obstacle(), core=is_core)
+        row.update(_isam2(prefix, run))
+        row.update(_replan("replan" if not is_core else "replan_core", with_obstacle["replan"], with_obstacle))
     greedy_s, g = _greedy_seconds(skill, show.scene, chain, repeats)
     a = astar.plan(skill, show.scene, chain)
     astar_nll = nll(problem, a.q)
-    return {
-        "T": T,
-        "batch_ms_median": _r(cold["ms_median"]),
-        "batch_iterations": int(cold["iterations"]),
-        "batch_nll": _r(cold["nll"]),
-        "batch_collision_free": bool(cold["collision_free"]),
-        "batch_warm_ms_median": _r(warm["ms_median"]),
-        "batch_warm_iterations": int(warm["iterations"]),
-        "batch_warm_collision_free": bool(warm["collision_free"]),
-        "isam2_ms_median": _r(incremental["ms_median"]),
-        "isam2_ms_p99": _r(incremental["ms_p99"]),
-        "isam2_ms_max": _r(incremental["ms_max"]),
-        "isam2_plan_and_load_ms": _r(incremental["plan_and_load_ms"]),
-        "isam2_nll": _r(incremental["nll"]),
-        "isam2_nll_over_batch": _r(incremental["nll_ratio"]),
-        "isam2_collision_free": bool(incremental["collision_free"]),
-        "replan_ms": _r(replan["ms"]),
-        "replan_from_slice": int(replan["from_slice"]),
-        "replan_affected_slices": int(replan["affected_slices"]),
-        "replan_fell_back": bool(replan["fell_back"]),
-        "replan_nll": _r(replan["nll"]),
-        "replan_collision_free": bool(replan["collision_free"]),
+    row.update({
         "greedy_ms_per_step": _r(1e3 * greedy_s / (T - 1)),
         "greedy_ms_total": _r(1e3 * greedy_s),
         "greedy_nll": _r(nll(problem, g.q)),
         "greedy_stuck": bool(g.stuck),
+        "greedy_collision_free": bool(collision_free(problem, g.q)),
+        "greedy_constraints_met": bool(constraints_met(problem, g.q)),
         "astar_ms": _r(1e3 * a.seconds),
         "astar_expanded_nodes": int(a.expanded_nodes),
         "astar_nodes_per_layer": int(a.nodes_per_layer),
@@ -123,10 +154,12 @@ def horizon_row(T: int, repeats: int) -> dict[str, Any]:
         "astar_nll": _r(astar_nll),
         "astar_collision_free": bool(collision_free(problem, a.q)),
         "astar_constraints_met": bool(constraints_met(problem, a.q)),
-        "ratio_astar_over_batch": _r(1e3 * a.seconds / cold["ms_median"], 1),
-        "ratio_greedy_total_over_batch": _r(1e3 * greedy_s / cold["ms_median"], 2),
-        "batch_nll_le_astar": bool(cold["nll"] <= astar_nll),
-    }
+        "ratio_astar_over_batch": _r(1e3 * a.seconds / user["ms_median"], 1),
+        "ratio_astar_over_batch_core": _r(1e3 * a.seconds / core["ms_median"], 1),
+        "ratio_greedy_total_over_batch": _r(1e3 * greedy_s / user["ms_median"], 2),
+        "batch_nll_le_astar": bool(user["nll"] <= astar_nll),
+    })
+    return row
 
 
 def growth(rows: list[dict[str, Any]]) -> dict[str, Any]:
@@ -135,7 +168,8 @@ def growth(rows: list[dict[str, Any]]) -> dict[str, Any]:
     if len(rows) < 2:
         return {}
     first, last = rows[0], rows[-1]
-    keys = ("batch_ms_median", "isam2_ms_median", "greedy_ms_total", "astar_ms")
+    keys = ("batch_ms_median", "batch_core_ms_median", "isam2_ms_median", "isam2_core_ms_median", "greedy_ms_total",
+            "astar_ms")
     out: dict[str, Any] = {"from_T": first["T"], "to_T": last["T"], "T_ratio": _r(last["T"] / first["T"], 2)}
     for k in keys:
         out[k] = _r(last[k] / first[k], 2) if first[k] > 0 else None
@@ -187,7 +221,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"ushape {method}: success={r['success']} nll={r['nll']} checks={r['checks']} "
               f"sphere-model clearance={r['min_clearance_sphere_model_m']} pybullet={r['min_distance_pybullet_m']}",
               flush=True)
-    result = {"benchmark": NAME, "format_version": 2,
+    result = {"benchmark": NAME, "format_version": 3,
               "scene": "column (Zora, 2 task constraints, 4 spheres); ushape (Zora, 3 boxes)",
               "repeats": args.repeats, "horizons": {str(r["T"]): r for r in rows}, "growth": grow,
               "ushape_steps": args.ushape_steps, "ushape": ushape}

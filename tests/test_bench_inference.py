@@ -10,8 +10,12 @@ import pytest
 from dbnimit.cli import main
 
 HORIZON_KEYS = ("batch_ms_median", "batch_warm_ms_median", "isam2_ms_median", "isam2_ms_p99", "replan_ms",
-                "greedy_ms_per_step", "astar_ms", "ratio_astar_over_batch", "batch_nll", "astar_nll",
-                "batch_nll_le_astar")
+                "greedy_ms_per_step", "astar_ms", "batch_core_ms_median", "batch_warm_core_ms_median",
+                "isam2_core_ms_median", "isam2_core_ms_p99", "replan_core_ms", "ratio_astar_over_batch", "batch_nll",
+                "astar_nll", "batch_nll_le_astar", "ratio_astar_over_batch_core")
+#: every method / variant reports both success flags
+FLAGGED = ("batch", "batch_core", "batch_warm", "batch_warm_core", "isam2", "isam2_core", "replan", "replan_core",
+           "greedy", "astar")
 
 
 @pytest.mark.slow
@@ -26,8 +30,10 @@ def test_bench_inference_json_keys(tmp_path):
         assert row["T"] == int(T)
         for key in HORIZON_KEYS:
             assert key in row, key
-        for key in HORIZON_KEYS[:7]:
+        for key in HORIZON_KEYS[:12]:
             assert row[key] > 0, (key, row[key])
+        for prefix in FLAGGED:
+            assert isinstance(row[f"{prefix}_collision_free"], bool) and isinstance(row[f"{prefix}_constraints_met"], bool)
         assert row["ratio_astar_over_batch"] == pytest.approx(row["astar_ms"] / row["batch_ms_median"], rel=0.05)
     grow = result["growth"]
     assert (grow["from_T"], grow["to_T"]) == (20, 24) and grow["T_ratio"] == pytest.approx(1.2)

@@ -18,7 +18,7 @@ from .nll import nll
 from .problem import Problem
 from .reproduce_support import collision_free, constraints_met
 
-__all__ = ["time_batch", "time_linearize", "time_incremental", "time_replan", "column_figures"]
+__all__ = ["time_batch", "time_reproduce_batch", "time_linearize", "time_incremental", "time_replan", "column_figures"]
 
 
 def time_batch(problem: Problem, init: np.ndarray | None = None, repeats: int = 5) -> dict[str, Any]:
@@ -34,6 +34,27 @@ def time_batch(problem: Problem, init: np.ndarray | None = None, repeats: int = 
             "constraints_met": constraints_met(problem, res.q), "q": res.q}
 
 
+def time_reproduce_batch(problem: Problem, init: np.ndarray | None = None, repeats: int = 5) -> dict[str, Any]:
+    """Median wall time of the batch plan a user gets: ``multi_start`` (cold, what ``reproduce(method="batch")``
+    runs) or, with ``init``, LM from ``init`` — both followed by collision-free first (sweep continuation,
+    constraint repair); its iterations, rounds, repair weight, NLL and success flags."""
+    from .reproduce_support import clear_sweep, multi_start, repair_constraints
+
+    times, res = [], None
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        solver = BatchSolver()
+        if init is None:
+            res = multi_start(problem, solver)
+        else:
+            res = repair_constraints(problem, solver, clear_sweep(problem, solver, solver.solve(problem, init)))
+        times.append(time.perf_counter() - t0)
+    return {"ms_median": 1e3 * float(np.median(times)), "ms_min": 1e3 * float(np.min(times)),
+            "iterations": res.iterations, "nll": res.nll, "collision_free": collision_free(problem, res.q),
+            "constraints_met": constraints_met(problem, res.q), "sweep_rounds": int(getattr(res, "rounds", 0)),
+            "repair_weight": float(getattr(res, "repair_weight", 0.0)), "q": res.q}
+
+
 def time_linearize(problem: Problem, Q: np.ndarray, repeats: int = 20) -> float:
     """Best-of-``repeats`` time (ms) of one Gauss–Newton linearization of the whole horizon at ``Q``."""
     times = []
@@ -45,15 +66,22 @@ def time_linearize(problem: Problem, Q: np.ndarray, repeats: int = 20) -> float:
 
 
 def time_incremental(problem: Problem, init: np.ndarray | None = None, obstacle=None, appear_at: float = 1 / 3,
-                     noise: float = 1e-3, seed: int = 0) -> tuple[dict[str, Any], IncrementalSolver]:
+                     noise: float = 1e-3, seed: int = 0, core: bool = False) -> tuple[dict[str, Any], IncrementalSolver]:
     """Execute the plan slice by slice with iSAM2 (:meth:`IncrementalSolver.step`, the measured configuration
     = plan + N(0, ``noise``²) rad tracking error): per-slice update times (median, p99, max in ms), the
     time to plan and load the horizon, and the NLL reached against a batch LM of the same factors
     (warm-started at the iSAM2 result). With ``obstacle``, it appears after ``appear_at`` × L slices and
-    is replanned (:func:`time_replan`, under "replan")."""
+    is replanned (:func:`time_replan`, under "replan"). Default: what ``reproduce(method="incremental")``
+    runs (multi_start plan, its continued / repaired factors, anchors); ``core``: the plain solver — the
+    original factors loaded at one plain LM optimum from the fused seed, no anchors (the earlier rounds' figure)."""
     rng = np.random.default_rng(seed)
     t0 = time.perf_counter()
-    solver = IncrementalSolver(problem, init)
+    if core:
+        from .seeds import initial_trajectory
+
+        solver = IncrementalSolver(problem, initial_trajectory(problem) if init is None else init, anchor_sigma=0.0)
+    else:
+        solver = IncrementalSolver(problem, init)
     load_seconds = time.perf_counter() - t0
     times, out = [], {}
     while not solver.done:
@@ -70,7 +98,8 @@ def time_incremental(problem: Problem, init: np.ndarray | None = None, obstacle=
                 "ms_max": 1e3 * float(np.max(times)), "plan_and_load_ms": 1e3 * load_seconds,
                 "plan_ms": 1e3 * solver.plan_seconds, "nll": nll(held, Q), "nll_batch": reference.nll,
                 "nll_ratio": nll(held, Q) / max(reference.nll, 1e-12), "collision_free": collision_free(held, Q),
-                "constraints_met": constraints_met(held, Q), "fallback_rate": solver.fallback_rate})
+                "constraints_met": constraints_met(solver.checked_problem(), Q), "fallback_rate": solver.fallback_rate,
+                "rejected_steps": solver.rejected_steps, "kept_plan": solver.kept_plan})
     return out, solver
 
 
@@ -87,7 +116,9 @@ def time_replan(solver: IncrementalSolver, obstacle, iterations: int = 1) -> dic
     return {"ms": 1e3 * seconds, "add_obstacle_ms": 1e3 * (t1 - t0), "affected_slices": len(affected),
             "from_slice": solver.time, "window": last.window if last else None,
             "candidate": last.candidate if last else None, "fell_back": bool(last.fell_back) if last else False,
-            "nll": nll(problem, Q), "collision_free": collision_free(problem, Q)}
+            "sweep_rounds": last.sweep_rounds if last else 0, "repair_weight": last.repair_weight if last else 0.0,
+            "nll": nll(problem, Q), "collision_free": collision_free(problem, Q),
+            "constraints_met": constraints_met(solver.checked_problem(), Q)}
 
 
 def column_figures(steps: int = 100, repeats: int = 5, baselines: bool = False) -> dict[str, Any]:
