@@ -222,34 +222,50 @@ def test_zora_column_scene_batch_plan_is_collision_free_along_its_sweep_and_in_p
     assert scenes.simulator_check(plan.q, show.scene.obstacles, between=15).collision_free
     assert plan.success["constraints_met"] and plan.extras["violations"] == 0 and plan.extras["worst_violation"] == ""
     assert plan.extras["worst_violation_sigmas"] == 0.0
-    assert plan.extras["sweep_rounds"] >= 1  # measured: the plain optimum's sweep collides in both scenes
+    assert plan.extras["sweep_rounds"] == 0  # measured: with 2 interpolated points per interval the first optimum is clear
     assert plan.q.shape == (100, 6) and plan.effector_orientation.shape == (100, 4)
     assert plan.marginals.shape == (100, 6, 6)
     assert np.all(np.linalg.eigvalsh(plan.marginals) > 0)
 
 
 @pytest.mark.slow
-def test_column_with_4_demos_continuation_clears_the_sweep_then_the_repair_meets_the_constraints():
-    """The continued hinge clears the sweep but a target row gives way next to the column (reported, not
-    hidden); the constraint repair then finds a plan that is both clear and within 3 sigma."""
-    from dataclasses import replace
-
+def test_column_with_4_demos_the_colliding_first_optimum_is_continued_before_any_homotopy_seed(monkeypatch):
+    """With one midpoint per interval the first optimum collides between slices; multi_start continues it (swept
+    hinge) until clear, and that plan already meets the constraints, so no homotopy seed is built."""
+    from dbnimit.inference import reproduce_support
     from dbnimit.inference.adapter import from_skill, settings_for
-    from dbnimit.inference.reproduce_support import constraint_violations, repair_constraints, sweep
 
     show = scenes.column_scene(n_demos=4, steps=100)
     skill = show.learn()
-    problem = from_skill(skill, show.scene, settings=settings_for(skill, None).with_(constraint_repair=False))
+    problem = from_skill(skill, show.scene, settings=settings_for(skill, None).with_(obstacle_interpolation=1))
     solver = BatchSolver()
-    cleared = multi_start(problem, solver)  # best seed (a homotopy one: the fused one's optimum collides), continued
-    assert cleared.collision_free and cleared.rounds >= 1 and collision_free(problem, cleared.q)
-    assert cleared.obstacle_sigma < problem.settings.obstacle_sigma
+    assert not collision_free(problem, solver.solve(problem).q)
+    built = []
+    real = reproduce_support.homotopy_seeds
+    monkeypatch.setattr(reproduce_support, "homotopy_seeds", lambda p, *a: built.append(1) or real(p, *a))
+    cleared = multi_start(problem, solver)
+    assert cleared.rounds >= 1 and cleared.obstacle_sigma <= problem.settings.obstacle_sigma
+    assert cleared.collision_free and collision_free(problem, cleared.q) and constraints_met(problem, cleared.q)
+    assert not built and cleared.repair_weight == 0.0
+
+
+@pytest.mark.slow
+def test_column_with_4_demos_the_repair_meets_the_constraints_a_clear_optimum_gives_way_to():
+    """The first optimum is clear but a target row gives way next to the column (reported, not hidden); the
+    constraint repair finds a plan that is both clear and within 3 sigma, at a higher NLL."""
+    from dbnimit.inference.adapter import from_skill
+    from dbnimit.inference.reproduce_support import clear_sweep, constraint_violations, repair_constraints, sweep
+
+    show = scenes.column_scene(n_demos=4, steps=100)
+    problem = from_skill(show.learn(), show.scene)
+    solver = BatchSolver()
+    cleared = clear_sweep(problem, solver, solver.solve(problem))
+    assert cleared.collision_free and cleared.rounds == 0  # measured: +6.6 mm with 2 interpolated points
     violations = constraint_violations(problem, cleared.q)
     assert violations and violations[0].sigmas > problem.settings.success_sigmas
     near = sweep(problem, cleared.q).interval_clearance < problem.settings.obstacle_margin
     for v in violations:  # the constraints that gave way are where the arm passes the column
         assert near[max(v.slice - 2, 0):v.slice + 2].any(), v
-    problem = replace(problem, settings=problem.settings.with_(constraint_repair=True))
     repaired = repair_constraints(problem, solver, cleared)
     assert repaired.repair_weight > 0 and repaired.collision_free
     assert collision_free(problem, repaired.q) and constraints_met(problem, repaired.q)

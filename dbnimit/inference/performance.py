@@ -36,9 +36,9 @@ def time_batch(problem: Problem, init: np.ndarray | None = None, repeats: int = 
 
 def time_reproduce_batch(problem: Problem, init: np.ndarray | None = None, repeats: int = 5) -> dict[str, Any]:
     """Median wall time of the batch plan a user gets: ``multi_start`` (cold, what ``reproduce(method="batch")``
-    runs) or, with ``init``, LM from ``init`` — both followed by collision-free first (sweep continuation,
-    constraint repair); its iterations, rounds, repair weight, NLL and success flags."""
-    from .reproduce_support import clear_sweep, multi_start, repair_constraints
+    runs) or, with ``init``, :func:`.reproduce_support.warm_start` (LM from ``init``, collision-free first, the
+    cold multi-start when that plan fails); its iterations, rounds, repair weight, NLL and success flags."""
+    from .reproduce_support import multi_start, warm_start
 
     times, res = [], None
     for _ in range(repeats):
@@ -47,7 +47,7 @@ def time_reproduce_batch(problem: Problem, init: np.ndarray | None = None, repea
         if init is None:
             res = multi_start(problem, solver)
         else:
-            res = repair_constraints(problem, solver, clear_sweep(problem, solver, solver.solve(problem, init)))
+            res = warm_start(problem, solver, init)
         times.append(time.perf_counter() - t0)
     return {"ms_median": 1e3 * float(np.median(times)), "ms_min": 1e3 * float(np.min(times)),
             "iterations": res.iterations, "nll": res.nll, "collision_free": collision_free(problem, res.q),

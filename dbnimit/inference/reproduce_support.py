@@ -7,6 +7,7 @@ configurations, so a fast sweep (a wrist turn within one slice) cannot jump over
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -20,7 +21,7 @@ from .seeds import fused_seed, homotopy_seeds
 
 __all__ = ["min_clearance", "collision_free", "constraints_met", "constraint_sigmas", "constraint_violations",
            "worst_violation", "Violation", "multi_start", "sweep_step", "Sweep", "sweep", "swept_problem",
-           "clear_sweep", "ClearedResult", "repair_constraints", "repair_problem", "solved_problem"]
+           "clear_sweep", "ClearedResult", "repair_constraints", "repair_problem", "solved_problem", "warm_start"]
 
 #: Rounds of refinement of the subdivision (each one batched FK call over the refined intervals).
 _MAX_ROUNDS = 8
@@ -273,27 +274,65 @@ def repair_constraints(problem: Problem, solver: BatchSolver, result: ClearedRes
     return result
 
 
-def multi_start(problem: Problem, solver: BatchSolver, extra_inits: list[np.ndarray] = ()) -> BatchResult:
-    """Batch LM from the fused-mean seed (and, per settings.seeds, homotopy seeds around obstacles); best NLL wins.
+def _rank(problem: Problem, result: BatchResult) -> tuple[bool, bool, float]:
+    """Sort key of a plan: collision-free first (along its sweep), then constraints met, then lowest NLL."""
+    return (not collision_free(problem, result.q), not constraints_met(problem, result.q), float(result.nll))
 
-    "auto" tries the homotopy seeds only when the first optimum collides (anywhere along its sweep, :func:`sweep`)
-    or misses a constraint; collision-free first, then lowest NLL wins; a winner whose sweep still collides is
-    continued by :func:`clear_sweep` (a collision is never traded for a learned constraint), and a clear plan
-    that misses constraints near an obstacle by :func:`repair_constraints`.
+
+def _best_solve(problem: Problem, solver: BatchSolver, inits: list[np.ndarray]) -> BatchResult:
+    """LM from every initial trajectory; the best by :func:`_rank` (its ``seconds`` the sum of the solves)."""
+    results = [solver.solve(problem, init) for init in inits]
+    best = min(results, key=lambda res: _rank(problem, res))
+    best.seconds = sum(res.seconds for res in results)
+    return best
+
+
+def _cleared(problem: Problem, solver: BatchSolver, result: BatchResult) -> ClearedResult:
+    """Collision-free first on one optimum: sweep continuation, then constraint repair."""
+    return repair_constraints(problem, solver, clear_sweep(problem, solver, result))
+
+
+def _succeeded(problem: Problem, result: BatchResult) -> bool:
+    return collision_free(problem, result.q) and constraints_met(problem, result.q)
+
+
+def multi_start(problem: Problem, solver: BatchSolver, extra_inits: list[np.ndarray] = ()) -> ClearedResult:
+    """Batch LM from the fused-mean seed (and ``extra_inits``), made collision-free first; homotopy seeds around
+    obstacles only when that fails (``settings.seeds`` "auto"), always ("all") or never ("single").
+
+    "auto": the best first optimum (by :func:`_rank`) is continued by :func:`clear_sweep` until its sweep is clear
+    (a collision is never traded for a learned constraint) and repaired by :func:`repair_constraints` when it
+    misses constraints next to an obstacle; only when that plan still collides or misses a constraint are the
+    homotopy seeds solved, their best continued the same way, and the better of the two plans (collision-free,
+    then constraints met, then NLL in ``problem``) kept. Continuing first is 3-4x cheaper than solving four seeds
+    when the first optimum only grazes an obstacle between slices (docs/inference.md, "Collision-free first").
     """
+    started = time.perf_counter()
     mode = problem.settings.seeds
-    best = solver.solve(problem, fused_seed(problem))
-    inits = list(extra_inits)
-    if mode == "all" or (mode == "auto" and problem.obstacles and
-                         not (collision_free(problem, best.q) and constraints_met(problem, best.q))):
-        inits += homotopy_seeds(problem)
-    seconds = best.seconds
-    for init in inits:
-        res = solver.solve(problem, init)
-        seconds += res.seconds
-        ok_new = collision_free(problem, res.q)
-        ok_best = collision_free(problem, best.q)
-        if (ok_new and not ok_best) or (ok_new == ok_best and res.nll < best.nll):
-            best = res
-    best.seconds = seconds
-    return repair_constraints(problem, solver, clear_sweep(problem, solver, best))
+    homotopy = homotopy_seeds(problem) if mode == "all" else []
+    best = _cleared(problem, solver, _best_solve(problem, solver, [fused_seed(problem), *extra_inits, *homotopy]))
+    if mode == "auto" and problem.obstacles and not _succeeded(problem, best):
+        seeds = homotopy_seeds(problem)
+        if seeds:
+            other = _cleared(problem, solver, _best_solve(problem, solver, seeds))
+            iterations = best.iterations + other.iterations
+            if _rank(problem, other) < _rank(problem, best):
+                best = other
+            best.iterations = iterations
+    best.seconds = time.perf_counter() - started
+    return best
+
+
+def warm_start(problem: Problem, solver: BatchSolver, init: np.ndarray) -> ClearedResult:
+    """LM from ``init`` (e.g. the previous plan after an object moved), made collision-free first; when that plan
+    collides or misses a constraint, the cold :func:`multi_start` is solved too and the better plan (collision-free,
+    then constraints met, then NLL) kept. The warm optimum alone stayed clear but missed constraints on the column
+    scene after the mug moved 5 cm (its repair starts from the old plan's side of the column)."""
+    started = time.perf_counter()
+    best = _cleared(problem, solver, solver.solve(problem, init))
+    if problem.obstacles and not _succeeded(problem, best):
+        cold = multi_start(problem, solver, extra_inits=[best.q])
+        if _rank(problem, cold) < _rank(problem, best):
+            best = cold
+    best.seconds = time.perf_counter() - started
+    return best

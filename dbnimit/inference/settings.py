@@ -36,7 +36,8 @@ class InferenceSettings:
         σ_obs (m) whitening the obstacle hinge.
     obstacle_interpolation
         Configurations between consecutive slices at which the hinge is also evaluated
-        (``interpolated_obstacle`` factor, not in the default set, τ = k/(m+1)); 0 checks the slices only.
+        (``interpolated_obstacle`` factor, τ = k/(m+1)); 0 checks the slices only. Default 2: with one midpoint the
+        first optimum collided between slices in 6 of 8 showcase scenes, with two in 2 of 8 (docs/inference.md).
     obstacle_sweep_step, obstacle_sweep_max
         Sampling of the ``swept_obstacle`` factor: each interval is cut into segments over which no
         collision sphere moves more than ``obstacle_sweep_step`` m (between 2 and ``obstacle_sweep_max``).
@@ -87,7 +88,7 @@ class InferenceSettings:
     velocity_sigma: float = 1.0
     obstacle_margin: float = 0.05
     obstacle_sigma: float = 0.005
-    obstacle_interpolation: int = 1
+    obstacle_interpolation: int = 2
     obstacle_sweep_step: float = 0.02
     obstacle_sweep_max: int = 32
     sweep_fraction: float = 0.25
