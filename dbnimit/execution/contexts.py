@@ -142,10 +142,13 @@ class Context:
         }
 
 
-START = {"pick_and_place": "home", "pouring": None, "whiteboard": "home"}
-"""Zora's start per task. Pouring starts free: from the fixed home Zora swings its wrist through
-the bottle to reach the side grasp (5 of 5 contexts failed; free start 3 of 5 succeeded); pick-and-
-place from home succeeded in 5 of 5, free in 2 of 5 (8 demonstrator demos, seed 0)."""
+START = {"pick_and_place": "home", "pouring": "home", "whiteboard": "home"}
+"""Zora's start per task: :func:`zora_home_q`. Pouring's home holds the gripper as for the side grasp
+(:data:`HOME_ORIENTATION`). Measured (perceived demonstrations, 21 contexts): a free start (the inference
+picks q_0) landed 12 of 21 batch plans on another IK branch for the first slices, flipping back within
+two slices (time scale 6-10) and sweeping the gripper into the bottle in 5; the ready pose 21 of 22
+succeed, ground truth 21 of 22 (at (0.30, -0.17, 0.92), 4 cm nearer the bottles, 19 and 20 of 21: the
+gripper clipped near bottles on its way). A position-only home made Zora swing its wrist through the bottle."""
 
 
 def with_patch(context: Context, fraction: tuple[float, float, float, float] = (0.4, 0.35, 0.6, 0.65),
@@ -255,22 +258,32 @@ def _check_task(task: str) -> None:
 
 HOME_EFFECTOR = {
     "pick_and_place": np.array([0.42, 0.0, 1.2]),
-    "pouring": np.array([0.34, -0.1, 1.08]),
+    "pouring": np.array([0.26, -0.20, 0.95]),
     "whiteboard": np.array([0.47, 0.0, 1.05]),
 }
-"""Where Zora's gripper starts, per task: above the table / in front of the board (m)."""
+"""Where Zora's gripper starts, per task: above the table / beside the bottles / in front of the board (m)."""
+HOME_ORIENTATION = {"pouring": np.array([0.5, 0.5, 0.5, 0.5])}
+"""The gripper's start orientation (xyzw) where the home is a pose: pouring's side grasp (approach axis
+world +x, fingers closing along world y; :func:`dbnimit.execution.synthetic.side_grasp_rotation`)."""
 
 @lru_cache(maxsize=None)
 def _home_q(task: str) -> tuple[float, ...]:
     from .. import ik, robots
 
+    from ..poses import pose_to_matrix
+
     chain = robots.load("zora")
     q0 = np.array([0.0, 0.6, 0.0, 1.2, 0.0, 0.0])  # shoulder and elbow bent: forearm forward and down
-    res = ik.solve(chain, HOME_EFFECTOR[task], q0=q0)
+    if task in HOME_ORIENTATION:
+        target = pose_to_matrix(HOME_EFFECTOR[task], HOME_ORIENTATION[task])
+        res = ik.solve(chain, target, q0=q0, settings=ik.IKSettings.for_pose_targets())
+    else:
+        res = ik.solve(chain, HOME_EFFECTOR[task], q0=q0)
     return tuple(float(v) for v in res.q)
 
 
 def zora_home_q(task: str = "pick_and_place") -> np.ndarray:
-    """Zora's start configuration for ``task`` (position IK of :data:`HOME_EFFECTOR` from a bent arm, cached)."""
+    """Zora's start configuration for ``task`` (IK of :data:`HOME_EFFECTOR`, with :data:`HOME_ORIENTATION`
+    where given, from a bent arm; cached)."""
     _check_task(task)
     return np.array(_home_q(task))
