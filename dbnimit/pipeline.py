@@ -58,14 +58,18 @@ def _bar(iterable, desc: str, progress: bool, total: int | None = None):
 
 
 def demonstrate_stage(task_name: str, n_demos: int, seed: int, progress: bool = True) -> list:
-    """Ground-truth demonstrations of the HAL demonstrator (:func:`dbnimit.demonstrator.demonstrate`)."""
+    """Ground-truth demonstrations of the HAL demonstrator (:func:`dbnimit.demonstrator.demonstrate`),
+    named ``<task>_00``, ``<task>_01``, ... (runs and their ``truth`` alike, so they save side by side)."""
+    from dataclasses import replace
+
     from .demonstrator import demonstrate
 
     runs = []
     for k in _bar(range(n_demos), "demonstrate", progress):
         runs.extend(demonstrate(task_name, 1, seed=seed * 1000 + k, render=False, progress=False))
-    for k, r in enumerate(runs):
+    for k, r in enumerate(runs):   # each run was demonstration 0 of its own call: name run and truth alike
         r.name = f"{task_name}_{k:02d}"
+        r.truth = replace(r.truth, name=r.name)
     return runs
 
 

@@ -224,3 +224,15 @@ def test_rendered_markers_have_no_depth_bias():
     assert abs(np.median(edges)) < 0.006
     assert np.median(np.abs(edges)) < 0.015
     assert np.median(subpix) > 0.015
+
+
+def test_pipeline_demonstrations_save_side_by_side_under_distinct_names(tmp_path):
+    from dbnimit import pipeline
+    from dbnimit.demonstration import save_demonstrations
+
+    runs = pipeline.demonstrate_stage("pick_and_place", 2, seed=0, progress=False)
+    assert [r.truth.name for r in runs] == [r.name for r in runs] == ["pick_and_place_00", "pick_and_place_01"]
+    save_demonstrations(tmp_path, [r.truth for r in runs])          # duplicate names raised a DataError here
+    loaded = load_demonstrations(tmp_path)
+    assert [d.name for d in loaded] == ["pick_and_place_00", "pick_and_place_01"]
+    assert_allclose(loaded[1].effector.position, runs[1].truth.effector.position)
