@@ -22,7 +22,8 @@ from .problem import ObstacleData, Problem
 from .seeds import ik_batch
 from .window import solve_window
 
-__all__ = ["affected_window", "detour_seeds", "Replanned", "replan_window", "clear_window", "repair_window"]
+__all__ = ["affected_window", "detour_seeds", "Replanned", "replan_window", "clear_window", "repair_window",
+           "replan_rest"]
 
 
 def _extent(obstacle: ObstacleData) -> float:
@@ -173,15 +174,16 @@ def _replaced(Q: np.ndarray, lo: int, hi: int, X: np.ndarray) -> np.ndarray:
     return out
 
 
-def clear_window(problem: Problem, Q: np.ndarray, lo: int, hi: int, X: np.ndarray, max_iterations: int = 25
-                 ) -> tuple[np.ndarray, int, bool]:
+def clear_window(problem: Problem, Q: np.ndarray, lo: int, hi: int, X: np.ndarray, max_iterations: int = 25,
+                 buffer: float = 0.0) -> tuple[np.ndarray, int, bool]:
     """The batch's sweep continuation (:func:`.reproduce_support.clear_sweep`) on the window [lo, hi): while
-    its sweep collides, re-solve it warm-started with the swept hinge at σ_obs · ratio^k, k = 1 …
-    ``sweep_continuation_rounds``; returns the window, the rounds taken and whether it is clear."""
+    its sweep clearance is below ``buffer`` (m; 0: while it collides), re-solve it warm-started with the swept hinge
+    at σ_obs · ratio^k, k = 1 … ``sweep_continuation_rounds``; returns the window, the rounds taken and whether it
+    is clear (clearance ≥ 0)."""
     s = problem.settings
     clear = _window_clearance(problem, Q, lo, hi, X[None])[0]
     rounds, stiffness = 0, 1.0
-    while clear < 0.0 and rounds < int(s.sweep_continuation_rounds):
+    while clear < buffer and rounds < int(s.sweep_continuation_rounds):
         rounds += 1
         stiffness /= s.sweep_continuation_ratio
         X = solve_window(sweep_aware(problem, stiffness), Q, lo, hi, X[None], max_iterations=max_iterations).X[0]
@@ -262,3 +264,40 @@ def replan_window(problem: Problem, Q: np.ndarray, obstacle: ObstacleData, from_
         lo, hi, X, weight = repair_window(problem, problem if checked is None else checked, Q, lo, hi, X,
                                           max_iterations, from_slice)
     return Replanned(lo, hi, X, chosen, clear, res.cost, free, rounds, weight)
+
+
+#: Sweep clearance (m) the remainder's continuation aims at: 1 mrad of tracking noise on an executed slice moved a
+#: +0.1 mm remainder 19 µm into the new sphere (6-demo column, T = 100).
+REST_BUFFER = 0.001
+
+
+def replan_rest(problem: Problem, checked: Problem, Q: np.ndarray, from_slice: int, windows: np.ndarray,
+                max_iterations: int = 60, buffer: float = REST_BUFFER) -> Replanned:
+    """The whole not-yet-executed remainder [from_slice, L) re-solved under the rule, for when a window's repair
+    left a task row beyond 3σ (the window is too short to move the rows next to it): every start ``windows``
+    (K, L − from_slice, n; e.g. the old plan's remainder and the one with the chosen window in it) refined by LM with
+    the swept hinge, then, cheapest first, continued until its sweep clears ``buffer`` (:func:`clear_window`) and repaired
+    (:func:`repair_window`); the first one clear AND within the constraints of ``checked`` is returned, else the
+    clear one with the fewest violated rows (collision-free first), else the one of largest clearance."""
+    from .reproduce_support import constraint_violations
+
+    Q = np.asarray(Q, dtype=float)
+    lo, hi = int(from_slice), problem.L
+    swept = sweep_aware(problem)
+    res = solve_window(swept, Q, lo, hi, np.asarray(windows, dtype=float), max_iterations=max_iterations)
+    order = np.argsort(res.cost + 1e6 * (_midpoint_clearance(problem, Q, lo, hi, res.X) < 0.0))
+    best, best_key = None, None
+    for k in order:
+        X, rounds, clear = clear_window(swept, Q, lo, hi, res.X[k], max_iterations, buffer)
+        weight = 0.0
+        if clear:
+            _, _, X, weight = repair_window(problem, checked, Q, lo, hi, X, max_iterations, lo)
+        sweep_clear = float(_window_clearance(checked, Q, lo, hi, X[None])[0])
+        violated = len(constraint_violations(checked, _replaced(Q, lo, hi, X)))
+        found = Replanned(lo, hi, X, int(k), sweep_clear >= 0.0, res.cost, np.full(len(res.X), -np.inf), rounds, weight)
+        key = (sweep_clear < 0.0, violated, -sweep_clear)
+        if best_key is None or key < best_key:
+            best, best_key = found, key
+        if sweep_clear >= 0.0 and not violated:
+            break
+    return best

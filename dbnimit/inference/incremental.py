@@ -57,6 +57,9 @@ class ReplanResult:
     seconds: float
     sweep_rounds: int = 0  # continuation rounds the window's hinge took (detours.clear_window)
     repair_weight: float = 0.0  # task-weight multiplier of the window's constraint repair (0: none needed / none met)
+    path: str = "window"  # "fast" (iSAM2 updates alone), "window", "rest" (the whole remainder), "batch", "none"
+    constraints_met: bool = True  # the replanned plan within 3σ of the judged problem (False: reported, not hidden)
+    first_clear_seconds: float = float("nan")  # time to the first collision-free plan held by iSAM2
 
 
 @dataclass
@@ -548,6 +551,9 @@ class IncrementalSolver:
                     self.replans.append(ReplanResult(None, 0, True, False, time.perf_counter() - t0))
                     continue
                 window, X, candidate, free = (chosen.lo, chosen.hi), chosen.X, chosen.candidate, chosen.collision_free
+                path, met = "window", True
+                if free:
+                    window, X, path, met = self._keep_constraints(problem, Q, change.from_slice, window, X)
                 if free and self.defer_refinement:
                     Q_new = Q.copy()
                     Q_new[window[0]:window[1]] = X
@@ -556,8 +562,9 @@ class IncrementalSolver:
                         # the rest converges over the following steps (_refine_step)
                         self._hold(X, *window)
                         self.refining = _Refinement(Q_new[change.from_slice:].copy(), change.from_slice)
-                        self.replans.append(ReplanResult(window, candidate, True, False, time.perf_counter() - t0,
-                                                         chosen.sweep_rounds, chosen.repair_weight))
+                        seconds = time.perf_counter() - t0
+                        self.replans.append(ReplanResult(window, candidate, True, False, seconds, chosen.sweep_rounds,
+                                                         chosen.repair_weight, path, met, seconds))
                         continue
                 if free:  # the rest of the plan follows the new window: LM over every slice not yet executed
                     Q_new = Q.copy()
@@ -583,6 +590,37 @@ class IncrementalSolver:
         for _ in range(max(0, iterations - 1)):
             self._update(gtsam.NonlinearFactorGraph(), gtsam.Values())
         return self.estimate()
+
+    def _keep_constraints(self, problem: Problem, Q: np.ndarray, start: int, window: tuple[int, int], X: np.ndarray
+                          ) -> tuple[tuple[int, int], np.ndarray, str, bool]:
+        """Collision-free first, then the constraints: when the clear ``window`` X leaves a task row of the judged
+        problem beyond 3σ, the whole remainder from ``start`` is re-solved (:func:`.detours.replan_rest`, from the
+        old plan, the plan with the window in it and the window's detours in the old plan) and taken when it is clear and violates fewer rows.
+        Returns (window, X, path "window" | "rest", constraints met)."""
+        from .detours import affected_window, detour_seeds, replan_rest
+        from .reproduce_support import constraint_violations
+
+        checked = self.checked_problem()
+        Q_new = Q.copy()
+        Q_new[window[0]:window[1]] = X
+        violated = len(constraint_violations(checked, Q_new))
+        if not violated:
+            return window, X, "window", True
+        starts = [Q[start:], Q_new[start:]]
+        obstacle = self.checked.obstacles[-1]
+        found = affected_window(problem, Q, obstacle, start)
+        if found is not None and found[1] is not None:  # the detours of the window, inside the old remainder
+            (lo, hi), core = found
+            for detour in detour_seeds(problem, Q, obstacle, lo, hi, core):
+                seed = Q.copy()
+                seed[lo:hi] = detour
+                starts.append(seed[start:])
+        rest = replan_rest(problem, checked, Q, start, np.stack(starts))
+        Q_rest = Q.copy()
+        Q_rest[start:] = rest.X
+        if rest.collision_free and len(constraint_violations(checked, Q_rest)) < violated:
+            return (start, problem.L), rest.X, "rest", constraints_met_(checked, Q_rest)
+        return window, X, "window", False
 
     def _hold(self, X: np.ndarray, lo: int, hi: int) -> None:
         """Move iSAM2's estimate of slices [lo, hi) to X and keep it there by tight priors (replacing the
@@ -727,6 +765,12 @@ def dissection_groups(L: int) -> gtsam.KeyGroupMap:
     for t in range(L):
         groups.insert2(q_key(t), int(depth.max() - depth[t]))
     return groups
+
+
+def constraints_met_(problem: Problem, Q: np.ndarray) -> bool:
+    from .reproduce_support import constraints_met
+
+    return constraints_met(problem, Q)
 
 
 def _collision_free(problem: Problem, Q: np.ndarray) -> bool:
