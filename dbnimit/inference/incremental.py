@@ -60,6 +60,7 @@ class ReplanResult:
     path: str = "window"  # "fast" (iSAM2 updates alone), "window", "rest" (the whole remainder), "batch", "none"
     constraints_met: bool = True  # the replanned plan within 3σ of the judged problem (False: reported, not hidden)
     first_clear_seconds: float = float("nan")  # time to the first collision-free plan held by iSAM2
+    updates: int = 0  # iSAM2 updates the fast path took (0: not taken)
 
 
 @dataclass
@@ -134,6 +135,9 @@ class IncrementalSolver:
         self.window_stiffness = 1.0  # the replanned window is solved with the swept hinge at σ_obs / this
         self.refining: _Refinement | None = None
         self.refinements: list[tuple[int, bool]] = []  # per finished deferred convergence: (LM iterations, adopted)
+        self.refine_seconds = 0.0  # time spent in the deferred convergence (:meth:`_refine_step`) so far
+        self.fast_updates = 4  # iSAM2 updates the fast path of a new obstacle may take (0: slow path only)
+        self.fast_buffer = 0.001  # sweep clearance (m) the fast path's estimate must keep over the affected slices
         t0 = time.perf_counter()
         if plan is None:
             from .batch import BatchSolver
@@ -539,8 +543,13 @@ class IncrementalSolver:
 
         for change in self.pending:
             t0 = time.perf_counter()
-            problem = self.current_problem()
             Q = self.estimate()
+            if change.obstacle is not None and self.fast_updates > 0:
+                fast = self._fast_replan(change, Q, t0)
+                if fast is not None:
+                    self.replans.append(fast)
+                    continue
+            problem = self.current_problem()
             if change.obstacle is not None:
                 chosen = replan_window(problem, Q, change.obstacle, change.from_slice,
                                        max_iterations=max_window_iterations, stiffness=self.window_stiffness,
@@ -560,7 +569,7 @@ class IncrementalSolver:
                     if _collision_free(problem, Q_new):
                         # adopt the window now, in the update that also swaps the changed factors, and hold it;
                         # the rest converges over the following steps (_refine_step)
-                        self._hold(X, *window)
+                        self._hold(X, *window, base=Q)
                         self.refining = _Refinement(Q_new[change.from_slice:].copy(), change.from_slice)
                         seconds = time.perf_counter() - t0
                         self.replans.append(ReplanResult(window, candidate, True, False, seconds, chosen.sweep_rounds,
@@ -622,12 +631,68 @@ class IncrementalSolver:
             return (start, problem.L), rest.X, "rest", constraints_met_(checked, Q_rest)
         return window, X, "window", False
 
-    def _hold(self, X: np.ndarray, lo: int, hi: int) -> None:
+    def _fast_replan(self, change: _Change, Q: np.ndarray, t0: float) -> ReplanResult | None:
+        """The fast path for a new obstacle that needs only a local deformation: the changed factors enter iSAM2 in
+        ONE update (the anchors at the plan damp its Gauss–Newton step), followed by up to ``fast_updates`` − 1
+        updates with the anchors of the affected window re-centred at the estimate (Levenberg iterations that
+        relinearize the moved slices only); after each, the sweep of the window and its neighbours is checked
+        (:func:`.reproduce_support.min_clearance` on those slices alone) and the task rows there. The first estimate
+        that clears the sweep by ``fast_buffer`` and leaves no row of the window beyond 3σ that the plan met is
+        kept (ReplanResult path "fast"; the remainder then converges over the following steps, :meth:`_refine_step`).
+        None when it does not: iSAM2's anchors are put back at the plan and the slow path runs from ``Q``."""
+        from .detours import affected_window
+        from .reproduce_support import constraint_violations, min_clearance
+
+        problem = self.current_problem()
+        found = affected_window(problem, Q, change.obstacle, change.from_slice)
+        if found is None:
+            return None
+        lo, hi = found[0]
+        a, b = max(lo - 1, 0), min(hi + 1, problem.L)
+        checked = self.checked_problem()
+        before = {(v.constraint, v.slice, v.row) for v in constraint_violations(checked, Q) if lo <= v.slice < hi}
+        anchors = {t: self.anchor_at[t].copy() for t in range(lo, hi) if t in self.anchor_at}
+        swap = sorted(self.unswapped & set(self.book.slice_factor))
+        for k in range(self.fast_updates):
+            self._reanchor({} if k == 0 else {t: self._estimate_at(t) for t in anchors}, swap if k == 0 else [])
+            span = np.stack([self._estimate_at(t) for t in range(a, b)])
+            if min_clearance(checked, span) < self.fast_buffer:
+                continue
+            Q_new = self.estimate()
+            after = {(v.constraint, v.slice, v.row) for v in constraint_violations(checked, Q_new) if lo <= v.slice < hi}
+            if after - before:
+                continue
+            seconds = time.perf_counter() - t0
+            self.refining = _Refinement(Q_new[change.from_slice:].copy(), change.from_slice)
+            return ReplanResult((lo, hi), 0, True, False, seconds, path="fast", constraints_met=constraints_met_(checked, Q_new),
+                                first_clear_seconds=seconds, updates=k + 1)
+        self._reanchor(anchors, [])  # the slow path starts from the plan
+        return None
+
+    def _reanchor(self, points: dict[int, np.ndarray], swap: list[int]) -> None:
+        """ONE iSAM2 update that moves the anchors of slices ``points`` to ``points[t]`` and replaces the CustomFactor
+        of the slices ``swap`` by the current problem's (no holds: the anchors damp the step)."""
+        graph, slice_of = gtsam.NonlinearFactorGraph(), []
+        for t in swap:
+            graph.add(slice_factor(self.problem, t, cache=self.cache))
+            slice_of.append(t)
+        remove = [self.book.slice_factor[t] for t in swap]
+        points = {t: q for t, q in points.items() if t not in self.executed} if self.anchor_sigma > 0 else {}
+        remove += [self.book.anchor.pop(t) for t in points if t in self.book.anchor]
+        self._add_anchors(graph, points, slice_of)
+        involved = [*swap, *points]
+        touched = max(involved) - min(involved) + 1 if involved else 0
+        indices = self._update(graph, gtsam.Values(), remove, slice_of, None, swap, touched=touched)
+        self.book.anchor.update(zip(points, indices[len(swap):]))
+        self.anchor_at.update({t: np.asarray(q, dtype=float).copy() for t, q in points.items()})
+        self.unswapped -= set(swap)
+
+    def _hold(self, X: np.ndarray, lo: int, hi: int, base: np.ndarray | None = None) -> None:
         """Move iSAM2's estimate of slices [lo, hi) to X and keep it there by tight priors (replacing the
         previous holds), anchored there too: ONE rebuild linearised at the new plan, with the deferred factor
         swaps (a hold added by an update leaves θ at the old plan; its relinearization, step by step, was
         undone 34 times by the step guard on the 4-demo column, each undo a rebuild)."""
-        Q = self.estimate()
+        Q = self.estimate() if base is None else np.array(base, dtype=float)
         Q[lo:hi] = X
         points = {t: X[k] for k, t in enumerate(range(lo, hi))}
         self.anchor_at.update({t: q.copy() for t, q in points.items() if t not in self.executed})
@@ -636,7 +701,14 @@ class IncrementalSolver:
     def _refine_step(self) -> None:
         """``refine_per_step`` LM iterations of the deferred convergence of the slices after the next one to
         execute (:meth:`replan`); once converged, adopted (:meth:`_adopt`) when collision-free and cheaper
-        than the held plan, else the held, collision-free plan stays."""
+        than the held plan, else the held, collision-free plan stays (time in :attr:`refine_seconds`)."""
+        started = time.perf_counter()
+        try:
+            self._refine_iterations()
+        finally:
+            self.refine_seconds += time.perf_counter() - started
+
+    def _refine_iterations(self) -> None:
         from .window import solve_window, window_cost
 
         ref = self.refining

@@ -18,7 +18,8 @@ from .nll import nll
 from .problem import Problem
 from .reproduce_support import collision_free, constraints_met
 
-__all__ = ["time_batch", "time_reproduce_batch", "time_linearize", "time_incremental", "time_replan", "column_figures"]
+__all__ = ["time_batch", "time_reproduce_batch", "time_linearize", "time_incremental", "time_replan", "column_figures",
+           "appearing_obstacle_cases", "time_replan_cases", "rest_exists"]
 
 
 def time_batch(problem: Problem, init: np.ndarray | None = None, repeats: int = 5) -> dict[str, Any]:
@@ -153,3 +154,123 @@ def column_figures(steps: int = 100, repeats: int = 5, baselines: bool = False) 
                         "collision_free": collision_free(problem, res.q)}
         out["astar_over_batch"] = out["astar"]["ms"] / out["batch"]["ms_median"]
     return out
+
+
+def appearing_obstacle_cases(problem: Problem, plan: np.ndarray, cases: int = 10, seed: int = 0,
+                             radii: tuple[float, float] = (0.02, 0.05), gaps: tuple[float, float] = (-0.03, 0.03),
+                             appear: tuple[float, float] = (0.25, 0.5)) -> list[tuple[int, Any]]:
+    """``cases`` spheres that appear mid-run near the effector path of ``plan`` (L, n), as (slice seen, Sphere): seen
+    at a slice drawn in ``appear`` × L, centred beside the effector position of a later slice (drawn up to 15 % of L
+    before the end), across the path's direction, its surface ``gaps`` m from the effector's collision sphere
+    (negative: the plan passes through it), radius drawn in ``radii``. Drawn again when the sphere would hit the start
+    or the slices already executed, or lies outside the hinge's margin of the plan (nothing to replan)."""
+    from ..scene import Sphere
+    from .detours import affected_window
+    from .problem import make_obstacle
+    from .reproduce_support import min_clearance
+
+    rng = np.random.default_rng(seed)
+    L = problem.L
+    path = problem.kin.evaluate(plan, spheres=False).p
+    tip = float(problem.kin.sphere_radii[-1]) if len(problem.kin.sphere_radii) else 0.0
+    out: list[tuple[int, Any]] = []
+    for _ in range(200 * cases):
+        if len(out) == cases:
+            break
+        seen = int(rng.uniform(*appear) * L)
+        at = int(rng.integers(seen + 2, max(seen + 3, int(0.85 * L))))
+        tangent = path[min(at + 1, L - 1)] - path[max(at - 1, 0)]
+        across = np.cross(tangent, rng.normal(size=3))
+        if np.linalg.norm(across) < 1e-9:
+            continue
+        across /= np.linalg.norm(across)
+        radius = float(rng.uniform(*radii))
+        sphere = Sphere(center=path[at] + across * (radius + tip + rng.uniform(*gaps)), radius=radius)
+        o = make_obstacle(sphere, problem.kin.dim, "appearing")
+        with_it = problem.with_obstacles([*problem.obstacles, o])
+        start_clear = min_clearance(with_it, plan[:seen + 1]) if seen > 0 else np.inf
+        if start_clear < problem.settings.obstacle_margin or affected_window(with_it, plan, o, seen) is None:
+            continue
+        out.append((seen, sphere))
+    return out
+
+
+def time_replan_cases(problem: Problem, cases: list[tuple[int, Any]], noise: float = 1e-3, seed: int = 0,
+                      existence: bool = False) -> dict[str, Any]:
+    """Replanning after each appearing obstacle of ``cases`` (:func:`appearing_obstacle_cases`) on iSAM2 loaded at
+    the user's plan (multi_start, its solved problem, anchors), executed with N(0, ``noise``²) tracking error up to the
+    slice it is seen at: per case the path taken (fast / window / rest / batch), the time to the first collision-free
+    held plan and to the converged one (+ the deferred convergence over the following steps), and the end of the
+    run's sweep clearance and constraints. With ``existence`` a case whose end misses a constraint is checked by a
+    batch solve of the whole remaining horizon from scratch (:func:`.detours.replan_rest` from the fused seed, the old
+    plan and its detours): whether a plan clear and within 3σ exists. Summary: the fast path's fraction, medians."""
+    from .batch import BatchSolver
+    from .reproduce_support import constraint_violations, min_clearance, multi_start, solved_problem
+
+    res = multi_start(problem, BatchSolver())
+    solved = solved_problem(problem, res)
+    rows = []
+    for k, (seen, sphere) in enumerate(cases):
+        rng = np.random.default_rng(seed + k)
+        solver = IncrementalSolver(problem, plan=res.q, solved=solved)
+        while solver.time < seen:
+            solver.step(solver.planned(solver.time) + rng.normal(0.0, noise, problem.n))
+        t0 = time.perf_counter()
+        solver.add_obstacle(sphere, from_slice=solver.time)
+        solver.replan()
+        seconds = time.perf_counter() - t0
+        last = solver.replans[-1]
+        converged_at = None
+        while not solver.done:
+            solver.step(solver.planned(solver.time) + rng.normal(0.0, noise, problem.n))
+            if converged_at is None and solver.refining is None:
+                converged_at = seconds + solver.refine_seconds
+        checked = solver.checked_problem()
+        Q = solver.estimate()
+        row = {"seen": seen, "radius": float(sphere.radius), "path": last.path, "ms": 1e3 * seconds,
+               "first_clear_ms": 1e3 * last.first_clear_seconds if last.collision_free else None,
+               "converged_ms": 1e3 * (converged_at if converged_at is not None else seconds + solver.refine_seconds),
+               "updates": last.updates, "replan_constraints_met": bool(last.constraints_met),
+               "end_clearance_mm": 1e3 * min_clearance(checked, Q), "end_constraints_met": not constraint_violations(checked, Q),
+               "fallback_rate": solver.fallback_rate}
+        if existence and not row["end_constraints_met"]:
+            row["feasible_rest"] = rest_exists(solver, seen, res.q)
+        rows.append(row)
+    fast = [r for r in rows if r["path"] == "fast"]
+    return {"cases": rows, "fast_fraction": len(fast) / max(len(rows), 1),
+            "fast_first_clear_ms_median": float(np.median([r["first_clear_ms"] for r in fast])) if fast else None,
+            "fast_converged_ms_median": float(np.median([r["converged_ms"] for r in fast])) if fast else None,
+            "slow_first_clear_ms_median": float(np.median([r["first_clear_ms"] for r in rows if r["path"] != "fast"
+                                                           and r["first_clear_ms"] is not None] or [np.nan])),
+            "end_collision_free": sum(r["end_clearance_mm"] >= 0.0 for r in rows),
+            "end_constraints_met": sum(bool(r["end_constraints_met"]) for r in rows)}
+
+
+def rest_exists(solver: IncrementalSolver, seen: int, plan: np.ndarray) -> bool:
+    """Whether the remaining horizon from ``seen`` has a plan clear along its sweep and within 3σ of ``solver``'s judged
+    problem (executed slices as measured): the remainder re-solved from scratch (:func:`.detours.replan_rest` from the
+    fused seed, the old plan and the detours of the last obstacle, one at a time until one meets both)."""
+    from .detours import affected_window, detour_seeds, replan_rest
+    from .reproduce_support import constraint_violations
+    from .seeds import fused_seed
+
+    checked = solver.checked_problem()
+    held = solver.current_problem()
+    Q = np.array(plan, dtype=float)
+    Q[:seen] = np.stack([solver.executed[t] for t in range(seen)])
+    starts = [fused_seed(held)[seen:], Q[seen:]]
+    obstacle = solver.checked.obstacles[-1]
+    found = affected_window(held, Q, obstacle, seen)
+    if found is not None and found[1] is not None:
+        (lo, hi), core = found
+        for detour in detour_seeds(held, Q, obstacle, lo, hi, core):
+            seed_q = Q.copy()
+            seed_q[lo:hi] = detour
+            starts.append(seed_q[seen:])
+    for start in starts:
+        rest = replan_rest(held, checked, Q, seen, start[None])
+        Q_rest = Q.copy()
+        Q_rest[seen:] = rest.X
+        if rest.collision_free and not constraint_violations(checked, Q_rest):
+            return True
+    return False
