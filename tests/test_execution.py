@@ -257,3 +257,25 @@ def test_coupled_jaws_keep_a_centred_box_centred():
         assert abs(fingers[0] - fingers[1]) < 1e-3 and fingers.min() > 0.005
         world.step(120)
         assert np.linalg.norm(world.object_pose("object")[0][:2] - before[:2]) < 0.002
+
+
+def test_per_interval_timing_respects_the_limits_and_slows_only_the_demanding_interval():
+    from dbnimit.execution.execute import polyline_waypoints
+    from dbnimit.execution.timing import retime_intervals
+    from dbnimit.sim import retime_path
+
+    vmax, amax, dt = np.full(2, 2.6), np.full(2, 10.5), 1 / 240
+    q = np.zeros((41, 2))
+    q[:, 0] = np.linspace(0.0, 0.4, 41)          # slow, steady motion at 0.1 rad per 0.1 s ...
+    q[21:, 1] = 1.2                               # ... and one 1.2 rad step of joint 2 inside one interval
+    profile, rows = retime_intervals(q, 0.1, vmax, amax, dt)
+    qd = profile.qd
+    assert np.all(np.abs(qd) <= vmax + 1e-9)
+    assert np.all(np.abs(np.diff(qd, axis=0)) / dt <= amax * 1.02)      # sampled: finite differences of qd
+    assert_allclose(profile.q[np.round(rows / dt).astype(int)], q, atol=2e-3)   # row k is passed at rows[k]
+    intervals = np.diff(rows)
+    assert np.all(intervals >= 0.1 - 1e-9)                               # never faster than the given pace
+    assert np.median(intervals) < 0.11 and intervals[20] > 0.3           # only the jump is slowed
+    waypoints, spacing = polyline_waypoints(q, 0.1)
+    uniform = retime_path(waypoints, spacing, vmax, amax, dt)
+    assert profile.duration < 0.5 * uniform.duration                     # the uniform stretch slows all 40

@@ -2,7 +2,7 @@
 
 The joint trajectory is cut where the learned grasp probability crosses 0.5 (thesis §5.2: the
 grasp is one more learned signal); each piece is followed within the robot's velocity and
-acceleration limits (:func:`dbnimit.sim.retime_path`), and at a crossing upwards the
+acceleration limits, each interval timed on its own (:mod:`dbnimit.execution.timing`), and at a crossing upwards the
 gripper closes on the nearest graspable object (:meth:`World.grasp`), at a crossing downwards it
 opens. Every few physics steps the joint angles, the tip pose, the objects' poses and the robot's
 distance to the obstacles are logged for :mod:`dbnimit.execution.success`.
@@ -19,6 +19,7 @@ from scipy.spatial.transform import Rotation
 
 from ..errors import ConfigError, DataError
 from .contexts import (BOTTLE_HALF, GLASS_HALF, OBJECT_HALF, TABLE_CENTER, TABLE_HALF_EXTENTS, Context)
+from .timing import MAX_WAYPOINT_STEP, retime_intervals, split_path
 
 __all__ = ["Execution", "execute", "build_world", "grasp_switches", "GRASPABLE", "default_camera"]
 
@@ -171,10 +172,6 @@ class _Logger:
                 self.sample()
 
 
-#: Largest joint step (rad) between the waypoints the controller's spline passes through (:func:`polyline_waypoints`).
-MAX_WAYPOINT_STEP = 0.1
-
-
 def polyline_waypoints(q: np.ndarray, dt: float, max_step: float = MAX_WAYPOINT_STEP,
                        max_split: int = 32) -> tuple[np.ndarray, float]:
     """The plan's piecewise-linear joint path (what its collision check sweeps) cut into equal parts of at most
@@ -184,26 +181,32 @@ def polyline_waypoints(q: np.ndarray, dt: float, max_step: float = MAX_WAYPOINT_
     overshoots a sharp turn between two large steps (0.065 rad off the linear path, 2 cm into the whiteboard's
     patch, measured on one plan), through the cut path it stays on the path the plan was checked along.
     """
-    q = np.asarray(q, dtype=float)
-    largest = float(np.max(np.abs(np.diff(q, axis=0)))) if len(q) > 1 else 0.0
-    k = int(min(max_split, max(1, np.ceil(largest / max_step))))
-    if k == 1:
-        return q, dt
-    tau = (np.arange(k) / k)[None, :, None]
-    inner = ((1.0 - tau) * q[:-1, None, :] + tau * q[1:, None, :]).reshape(-1, q.shape[1])
-    return np.vstack([inner, q[-1:]]), dt / k
+    waypoints, k = split_path(q, max_step, max_split)
+    return waypoints, dt / k
 
 
-def _follow(world, log: _Logger, q: np.ndarray, dt: float, settle: int = 120) -> np.ndarray:
-    """Follow the joint path ``q`` (one row every ``dt``) within the robot's limits, then settle;
-    returns the logged time (s) at which the commanded motion passed each row of ``q``."""
+TIMINGS = ("intervals", "uniform")
+"""How :func:`execute` times the plan: per interval (:mod:`dbnimit.execution.timing`) or one uniform stretch."""
+
+
+def _follow(world, log: _Logger, q: np.ndarray, dt: float, settle: int = 120, timing: str = "intervals") -> np.ndarray:
+    """Follow the joint path ``q`` (one row every ``dt``, the demonstrated pace) within the robot's limits, then
+    settle; returns the logged time (s) at which the commanded motion passed each row of ``q``.
+
+    ``timing`` "intervals": each interval as fast as the limits allow but not faster than ``dt``
+    (:func:`dbnimit.execution.timing.retime_intervals`); "uniform": the whole path stretched by one factor
+    (:func:`dbnimit.sim.retime_path`, the earlier behaviour)."""
     from ..sim import retime_path
 
     begin = log.steps * world.timestep
     if len(q) < 2 or np.ptp(q, axis=0).max() < 1e-9:
         return np.full(len(q), begin)
-    waypoints, spacing = polyline_waypoints(q, dt)
-    profile = retime_path(waypoints, spacing, world.velocity_limits, world.acceleration_limits, world.timestep)
+    if timing == "intervals":
+        profile, rows = retime_intervals(q, dt, world.velocity_limits, world.acceleration_limits, world.timestep)
+    else:
+        waypoints, spacing = polyline_waypoints(q, dt)
+        profile = retime_path(waypoints, spacing, world.velocity_limits, world.acceleration_limits, world.timestep)
+        rows = profile.duration * np.linspace(0.0, 1.0, len(q))    # a uniform stretch passes row k at k/(T-1)
     lower, upper = world.chain.lower, world.chain.upper
     for k in range(1, len(profile.t)):
         world.command(np.clip(profile.q[k], lower, upper), profile.qd[k])
@@ -214,8 +217,7 @@ def _follow(world, log: _Logger, q: np.ndarray, dt: float, settle: int = 120) ->
         if np.max(np.abs(world.joint_positions() - goal)) <= 2e-3:
             break
         log.step()
-    # the retiming stretches time uniformly, so row k of q is passed at k / (len(q) - 1) of the profile
-    return begin + profile.duration * np.linspace(0.0, 1.0, len(q))
+    return begin + rows
 
 
 def _box_clearance(chain, Q: np.ndarray, pose: tuple[np.ndarray, np.ndarray], half: np.ndarray) -> np.ndarray:
@@ -227,7 +229,7 @@ def _box_clearance(chain, Q: np.ndarray, pose: tuple[np.ndarray, np.ndarray], ha
 
 
 def _retreat(world, log: _Logger, q: np.ndarray, index: int, name: str, half: np.ndarray, distance: float,
-             dt: float, clearance: float = 0.02) -> tuple[np.ndarray, int]:
+             dt: float, clearance: float = 0.02, timing: str = "intervals") -> tuple[np.ndarray, int]:
     """Back the open gripper off ``distance`` along its approach axis (a straight line by pose IK,
     warm-started step by step; stops early at a branch jump), then find the first later plan slice
     from which the rest of the plan, and the joint-space move there, keep the robot ``clearance``
@@ -246,7 +248,7 @@ def _retreat(world, log: _Logger, q: np.ndarray, index: int, name: str, half: np
             break                                   # out of reach or a branch jump: stop backing off
         path.append(np.clip(res.q, chain.lower, chain.upper))
     if len(path) > 1:
-        _follow(world, log, np.array(path), dt)
+        _follow(world, log, np.array(path), dt, timing=timing)
     here = world.joint_positions()
     pose = world.object_pose(name)
     ahead = _box_clearance(chain, q[index:], pose, half)
@@ -303,7 +305,7 @@ def _grasp_of(plan, grasp: np.ndarray | None) -> np.ndarray | None:
 
 def execute(plan, context: Context, grasp: np.ndarray | None = None, robot: str = "zora", camera=None,
             record_every: int = 12, log_every: int = 6, gui: bool = False, retreat: float = 0.12,
-            max_frames: int = 150) -> Execution:
+            max_frames: int = 150, timing: str = "intervals") -> Execution:
     """Run ``plan`` (q per slice) in a fresh World built from ``context`` and log the outcome.
 
     ``grasp`` (L,) is the learned probability that the gripper is closed (default:
@@ -313,12 +315,17 @@ def execute(plan, context: Context, grasp: np.ndarray | None = None, robot: str 
     backs off ``retreat`` m along its approach axis before rejoining the plan (0 = never), so its
     fingers do not drag the object along a sideways retreat the demonstrator's hand could make; it
     rejoins where the rest of the plan keeps 2 cm from the object (or ends there, event "plan_ended").
+    ``timing`` "intervals" (default) times each interval of the plan by the robot's limits, no faster than
+    the demonstrated pace (``plan.t`` / ``plan.time_scale``); "uniform" plays ``plan.t`` stretched by one
+    factor where the limits need it (slower: the most demanding interval sets the pace of all).
     """
     from ..sim import World
 
     if plan.q is None:
         raise DataError("execute: the plan has no joint trajectory (point-mode plans cannot be simulated on a robot)")
     grasp = _grasp_of(plan, grasp)
+    if timing not in TIMINGS:
+        raise ConfigError(f"timing: expected one of {', '.join(TIMINGS)}, got {timing!r}")
     started = time.perf_counter()
     with World(robot=robot, gui=gui) as world:
         kinds = build_world(world, context)
@@ -331,12 +338,18 @@ def execute(plan, context: Context, grasp: np.ndarray | None = None, robot: str 
         log = _Logger(world, names, obstacles, log_every, virtual=context.obstacles if context.virtual_obstacles else ())
         world.set_joint_positions(q[0])
         world.open_gripper(120)
+        dt = float(plan.t[1] - plan.t[0]) if len(plan.t) > 1 else 0.1
+        if timing == "intervals":   # the demonstrated pace: the plan's uniform stretch undone
+            dt /= max(1.0, float(getattr(plan, "time_scale", 1.0) or 1.0))
         if camera is not None:  # at most ~max_frames frames over the (retimed) motion
-            expected_steps = 1.3 * float(plan.t[-1]) / world.timestep
+            if timing == "intervals":
+                duration = retime_intervals(q, dt, world.velocity_limits, world.acceleration_limits, 0.05)[0].duration
+            else:
+                duration = float(plan.t[-1])
+            expected_steps = 1.3 * duration / world.timestep
             record_every = max(int(record_every), int(np.ceil(expected_steps / max_frames)))
         recorder = world.record(camera, every=record_every) if camera is not None else None
         log.sample()
-        dt = float(plan.t[1] - plan.t[0]) if len(plan.t) > 1 else 0.1
         events: list[dict[str, Any]] = []
         slice_times = np.full(len(q), np.nan)   # when the executed motion passed each plan slice
         slice_times[0] = log.steps * world.timestep
@@ -345,7 +358,7 @@ def execute(plan, context: Context, grasp: np.ndarray | None = None, robot: str 
         for index, closes in grasp_switches(grasp) + [(len(q) - 1, None)]:
             if index > start:
                 segment = q[start:index + 1] if resume is None else np.vstack([resume, q[start + 1:index + 1]])
-                slice_times[start + 1:index + 1] = _follow(world, log, segment, dt)[1:]   # start: passed already
+                slice_times[start + 1:index + 1] = _follow(world, log, segment, dt, timing=timing)[1:]   # start: passed already
                 resume = None
             start = max(start, index)
             if closes is None:
@@ -361,12 +374,14 @@ def execute(plan, context: Context, grasp: np.ndarray | None = None, robot: str 
                 name = world.release()
                 events.append({"time": when, "slice": index, "action": "release", "object": name, "ok": True})
                 if retreat > 0:
-                    resume, start = _retreat(world, log, q, index, name, PROP_HALF[name], retreat, dt)
+                    resume, start = _retreat(world, log, q, index, name, PROP_HALF[name], retreat, dt,
+                                             timing=timing)
                     if start == len(q) - 1:
                         events.append({"time": log.steps * world.timestep, "slice": index, "action": "plan_ended",
                                        "object": name, "ok": True})
         if resume is not None and start < len(q) - 1:
-            slice_times[start + 1:] = _follow(world, log, np.vstack([resume, q[start + 1:]]), dt)[1:]
+            slice_times[start + 1:] = _follow(world, log, np.vstack([resume, q[start + 1:]]), dt,
+                                              timing=timing)[1:]
         log.step(120)  # let released objects settle
         log.sample()
         frames = []

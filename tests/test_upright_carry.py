@@ -1,0 +1,79 @@
+"""The upright_carry factor: its Jacobians, where it acts, and that a solve with it keeps the held
+object's up axis (the tool's vertical in its own frame) through the carry."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose
+
+from dbnimit.errors import ConfigError
+from dbnimit.factors import upright_carry
+from dbnimit.inference.batch import BatchSolver
+from dbnimit.inference.kinematics import ChainKinematics
+from dbnimit.inference.problem import make_problem
+from dbnimit.inference.settings import DEFAULT_FACTORS, InferenceSettings
+from dbnimit.inference.testing import ToyArm, straight_skill_problem
+
+ARM = ChainKinematics(ToyArm())
+L = 8
+GRASP = np.r_[np.zeros(3), np.ones(4), 0.0]          # closed at slices 3..6: pairs 3-4, 4-5, 5-6
+
+
+def _problem(grasp=GRASP, **extra):
+    settings = InferenceSettings(factors=("upright_carry",), extra={"grasp": grasp, **extra})
+    return make_problem(ARM, np.linspace(0, 1, L), settings=settings)
+
+
+def test_pairs_of_the_carry_are_the_ones_closed_at_both_slices():
+    assert upright_carry.carry_pairs(GRASP, L).tolist() == [False, False, False, True, True, True, False]
+    assert not upright_carry.carry_pairs(None, L).any()
+
+
+def test_jacobians_match_central_differences_and_vanish_outside_the_carry():
+    p = _problem(upright_sigma=0.05)
+    rng = np.random.default_rng(3)
+    Qa = rng.uniform(-1.0, 1.0, (L - 1, ARM.n))
+    Qb = Qa + rng.normal(0.0, 0.3, Qa.shape)
+    r, Ja, Jb = p.pair_residuals(Qa, Qb)
+    assert p.pair_rows == 3
+    assert np.all(r[[0, 1, 2, 6]] == 0.0) and np.all(np.abs(r[3:6]).max(axis=1) > 0)
+    eps = 1e-7
+    for i in range(ARM.n):
+        dq = np.zeros(ARM.n)
+        dq[i] = eps
+        num_a = (p.pair_residuals(Qa + dq, Qb)[0] - p.pair_residuals(Qa - dq, Qb)[0]) / (2 * eps)
+        num_b = (p.pair_residuals(Qa, Qb + dq)[0] - p.pair_residuals(Qa, Qb - dq)[0]) / (2 * eps)
+        assert_allclose(Ja[:, :, i], num_a, atol=1e-5)
+        assert_allclose(Jb[:, :, i], num_b, atol=1e-5)
+
+
+def test_without_a_grasp_signal_it_adds_nothing_and_bad_inputs_are_config_errors():
+    assert _problem(grasp=None).pair_rows == 0
+    with pytest.raises(ConfigError, match="grasp"):
+        _problem(grasp=np.ones(L + 1))
+    with pytest.raises(ConfigError, match="upright_sigma"):
+        _problem(upright_sigma=-1.0)
+
+
+def _tilt_change(problem, Q, first, last):
+    """Angle (rad) between the tool's up axis at slices ``first`` and ``last``."""
+    R = problem.kin.evaluate(Q[[first, last]]).R
+    u = np.swapaxes(R, 1, 2)[:, :, 2]
+    return float(np.arccos(np.clip(u[0] @ u[1], -1.0, 1.0)))
+
+
+def test_a_solve_with_it_keeps_the_up_axis_from_grasp_to_release():
+    # straight_skill_problem: the mug is reached at ~1/4, the target at ~3/4 of the horizon; carry between
+    base = straight_skill_problem(kin=ARM, L=20, pose=True)
+    s = np.linspace(0, 1, 20)
+    grasp = ((s > 0.25) & (s < 0.8)).astype(float)
+    first, last = int(np.argmax(grasp)), int(len(grasp) - 1 - np.argmax(grasp[::-1]))
+    changes = []
+    for factors in (DEFAULT_FACTORS, DEFAULT_FACTORS + ("upright_carry",)):
+        settings = base.settings.with_(factors=factors, extra={"grasp": grasp, "upright_sigma": 0.002})
+        p = make_problem(base.kin, base.t, base.relations, None, None, [], base.start_q, settings)
+        Q = BatchSolver().solve(p).q
+        changes.append(_tilt_change(p, Q, first, last))
+    assert changes[0] > 0.05                 # without: the target's orientation turns the tool's vertical
+    assert changes[1] < 0.2 * changes[0]     # with: it stays where it was at the grasp
