@@ -3,8 +3,10 @@
 Per horizon T (default 50, 100, 200) on the column pick-and-place scene (2 task constraints,
 4-sphere column, ``dbnimit.scenes.column_scene``): batch cold and warm (from the cold plan after the
 mug moved 5 cm), iSAM2 per-slice update while the plan is executed (median, p99), replanning after a
-new sphere appears on the transport path a third into the run, greedy per step and A* total, each
-with its collision_free / constraints_met. ``batch_*``, ``isam2_*``, ``replan_*`` time what
+new sphere appears on the transport path a third into the run (its path: fast / window / rest, time to the
+first collision-free held plan) and, over ``--replan-cases`` spheres of varied position, size and slice, the
+fraction the fast path takes in (performance.time_replan_cases), greedy per step and A* total, each with its
+collision_free / constraints_met. ``batch_*``, ``isam2_*``, ``replan_*`` time what
 ``reproduce`` returns (collision-free first: sweep continuation and constraint repair included);
 ``*_core_*`` the plain solver of the earlier speed rounds (one LM solve; iSAM2 on the original factors),
 kept so those rounds stay comparable — the solver timings are those of :mod:`dbnimit.inference.performance`
@@ -33,6 +35,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--horizons", type=int, nargs="+", default=[50, 100, 200], help="time steps T (each ≥ 3)")
     parser.add_argument("--repeats", type=int, default=5, help="repetitions of each batch and greedy timing (median)")
     parser.add_argument("--ushape-steps", type=int, default=100, help="time steps T of the U-shape scene")
+    parser.add_argument("--replan-cases", type=int, default=10,
+                        help="appearing spheres per T for the fast-path fraction (0: skip)")
 
 
 def _r(x: float, digits: int = 3) -> float:
@@ -96,10 +100,27 @@ def _replan(prefix: str, replan: dict[str, Any], end: dict[str, Any]) -> dict[st
         f"{prefix}_nll": _r(replan["nll"]), **_flags(prefix, replan),
         f"{prefix}_end_collision_free": bool(end["collision_free"]), f"{prefix}_end_constraints_met": bool(end["constraints_met"]),
         f"{prefix}_end_fallback_rate": _r(end["fallback_rate"]),
+        f"{prefix}_path": replan["path"], f"{prefix}_first_clear_ms": _r(replan["first_clear_ms"]),
     }
 
 
-def horizon_row(T: int, repeats: int) -> dict[str, Any]:
+def replan_cases_row(problem, plan: np.ndarray, cases: int) -> dict[str, Any]:
+    """The fast path's share of ``cases`` appearing spheres (performance.appearing_obstacle_cases: position, size and
+    slice varied) and its times next to the slow path's; how many runs end collision-free and within 3σ."""
+    from dbnimit.inference.performance import appearing_obstacle_cases, time_replan_cases
+
+    out = time_replan_cases(problem, appearing_obstacle_cases(problem, plan, cases))
+    rows = out["cases"]
+    return {"replan_cases": len(rows), "replan_fast_fraction": _r(out["fast_fraction"], 2),
+            "replan_fast_first_clear_ms_median": _r(out["fast_first_clear_ms_median"] or float("nan")),
+            "replan_fast_converged_ms_median": _r(out["fast_converged_ms_median"] or float("nan")),
+            "replan_slow_first_clear_ms_median": _r(out["slow_first_clear_ms_median"]),
+            "replan_cases_paths": [r["path"] for r in rows],
+            "replan_cases_end_collision_free": int(out["end_collision_free"]),
+            "replan_cases_end_constraints_met": int(out["end_constraints_met"])}
+
+
+def horizon_row(T: int, repeats: int, replan_cases: int = 10) -> dict[str, Any]:
     """Timings (ms), NLLs, success flags and ratios of every method on the column scene learned with T time steps.
 
     ``batch_*`` / ``isam2_*`` / ``replan_*`` time what the user gets (``reproduce``'s path: multi_start with
@@ -134,9 +155,16 @@ def horizon_row(T: int, repeats: int) -> dict[str, Any]:
             row[f"{prefix}_sweep_rounds"], row[f"{prefix}_repair_weight"] = fig["sweep_rounds"], _r(fig["repair_weight"])
     for prefix, is_core in (("isam2", False), ("isam2_core", True)):
         run, _ = time_incremental(problem, core=is_core)
-        with_obstacle, _ = time_incremental(problem, obstacle=replan_obstacle(), core=is_core)
+        with_obstacle, replanned = time_incremental(problem, obstacle=replan_obstacle(), core=is_core)
         row.update(_isam2(prefix, run))
         row.update(_replan("replan" if not is_core else "replan_core", with_obstacle["replan"], with_obstacle))
+        if not is_core and not with_obstacle["constraints_met"]:  # does a plan clear and within 3σ exist at all?
+            from dbnimit.inference.performance import rest_exists
+
+            row["replan_rest_exists"] = rest_exists(replanned, with_obstacle["replan"]["from_slice"], user["q"])
+    if replan_cases > 0:
+        row.update(replan_cases_row(problem, user["q"], replan_cases))
+        row["ratio_replan_fast_over_batch"] = _r(row["replan_fast_first_clear_ms_median"] / user["ms_median"], 3)
     greedy_s, g = _greedy_seconds(skill, show.scene, chain, repeats)
     a = astar.plan(skill, show.scene, chain)
     astar_nll = nll(problem, a.q)
@@ -206,11 +234,12 @@ def ushape_row(steps: int = 100, methods: tuple[str, ...] = USHAPE_METHODS) -> d
 def run(args: argparse.Namespace) -> int:
     from dbnimit.errors import ConfigError
 
-    if any(T < 3 for T in args.horizons) or args.ushape_steps < 3 or args.repeats < 1:
-        raise ConfigError("bench inference: --horizons and --ushape-steps expect integers >= 3, --repeats >= 1")
+    if any(T < 3 for T in args.horizons) or args.ushape_steps < 3 or args.repeats < 1 or args.replan_cases < 0:
+        raise ConfigError("bench inference: --horizons and --ushape-steps expect integers >= 3, --repeats >= 1, "
+                          "--replan-cases >= 0")
     rows = []
     for T in sorted(args.horizons):
-        row = horizon_row(T, args.repeats)
+        row = horizon_row(T, args.repeats, args.replan_cases)
         rows.append(row)
         print(" ".join(f"{k}={v}" for k, v in row.items()), flush=True)
     grow = growth(rows)
@@ -221,7 +250,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"ushape {method}: success={r['success']} nll={r['nll']} checks={r['checks']} "
               f"sphere-model clearance={r['min_clearance_sphere_model_m']} pybullet={r['min_distance_pybullet_m']}",
               flush=True)
-    result = {"benchmark": NAME, "format_version": 3,
+    result = {"benchmark": NAME, "format_version": 4,
               "scene": "column (Zora, 2 task constraints, 4 spheres); ushape (Zora, 3 boxes)",
               "repeats": args.repeats, "horizons": {str(r["T"]): r for r in rows}, "growth": grow,
               "ushape_steps": args.ushape_steps, "ushape": ushape}

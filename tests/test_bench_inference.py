@@ -22,7 +22,7 @@ FLAGGED = ("batch", "batch_core", "batch_warm", "batch_warm_core", "isam2", "isa
 def test_bench_inference_json_keys(tmp_path):
     out = tmp_path / "inference.json"
     assert main(["bench", "inference", "--horizons", "20", "24", "--repeats", "1", "--ushape-steps", "20",
-                 "--json", str(out)]) == 0
+                 "--replan-cases", "2", "--json", str(out)]) == 0
     result = json.loads(out.read_text())
     assert result["benchmark"] == "inference"
     assert set(result["horizons"]) == {"20", "24"}
@@ -35,6 +35,10 @@ def test_bench_inference_json_keys(tmp_path):
         for prefix in FLAGGED:
             assert isinstance(row[f"{prefix}_collision_free"], bool) and isinstance(row[f"{prefix}_constraints_met"], bool)
         assert row["ratio_astar_over_batch"] == pytest.approx(row["astar_ms"] / row["batch_ms_median"], rel=0.05)
+        assert row["replan_path"] in ("fast", "window", "rest", "batch", "none")
+        assert row["replan_cases"] == 2 and len(row["replan_cases_paths"]) == 2
+        assert row["replan_fast_fraction"] == pytest.approx(row["replan_cases_paths"].count("fast") / 2)
+        assert 0 <= row["replan_cases_end_collision_free"] <= 2 and 0 <= row["replan_cases_end_constraints_met"] <= 2
     grow = result["growth"]
     assert (grow["from_T"], grow["to_T"]) == (20, 24) and grow["T_ratio"] == pytest.approx(1.2)
     assert grow["batch_ms_median"] == pytest.approx(

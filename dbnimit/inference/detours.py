@@ -197,12 +197,12 @@ REPAIR_PAD, REPAIR_PAD_ITERATIONS = 15, 60
 
 
 def repair_window(problem: Problem, checked: Problem, Q: np.ndarray, lo: int, hi: int, X: np.ndarray,
-                  max_iterations: int = 25, from_slice: int = 0) -> tuple[int, int, np.ndarray, float]:
+                  max_iterations: int = 25, from_slice: int = 0, buffer: float = 0.0) -> tuple[int, int, np.ndarray, float]:
     """The batch's constraint repair (:func:`.reproduce_support.repair_constraints`) on a collision-free window:
     when a task row of ``checked`` (the problem plans are judged by) at slices [lo, hi) is beyond 3σ, the
     window is re-solved with the rows weighted w× (w in REPAIR_WEIGHTS) and the thin stiff swept hinge, first
     as it is, then widened by :data:`REPAIR_PAD` slices each side (not before ``from_slice``); the first one
-    clear along its sweep and within the constraints there is kept. Returns (lo, hi, window, w); w = 0: unchanged,
+    clear along its sweep (by ``buffer`` m) and within the constraints there is kept. Returns (lo, hi, window, w); w = 0: unchanged,
     because nothing was violated or no repair met both."""
     from .reproduce_support import REPAIR_WEIGHTS, constraint_violations, repair_problem
 
@@ -221,7 +221,7 @@ def repair_window(problem: Problem, checked: Problem, Q: np.ndarray, lo: int, hi
             stiff.prior_terms = list(problem.prior_terms)  # with the executed slices' observations
             Xr = solve_window(stiff, Q, a, b, Q[None, a:b], max_iterations=iterations).X[0]
             Qr = _replaced(Q, a, b, Xr)
-            if _window_clearance(checked, Q, a, b, Xr[None])[0] >= 0.0 and not violated(a, b, Qr):
+            if _window_clearance(checked, Q, a, b, Xr[None])[0] >= buffer and not violated(a, b, Qr):
                 return a, b, Xr, w
     return lo, hi, X, 0.0
 
@@ -291,7 +291,7 @@ def replan_rest(problem: Problem, checked: Problem, Q: np.ndarray, from_slice: i
         X, rounds, clear = clear_window(swept, Q, lo, hi, res.X[k], max_iterations, buffer)
         weight = 0.0
         if clear:
-            _, _, X, weight = repair_window(problem, checked, Q, lo, hi, X, max_iterations, lo)
+            _, _, X, weight = repair_window(problem, checked, Q, lo, hi, X, max_iterations, lo, buffer)
         sweep_clear = float(_window_clearance(checked, Q, lo, hi, X[None])[0])
         violated = len(constraint_violations(checked, _replaced(Q, lo, hi, X)))
         found = Replanned(lo, hi, X, int(k), sweep_clear >= 0.0, res.cost, np.full(len(res.X), -np.inf), rounds, weight)

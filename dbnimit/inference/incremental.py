@@ -700,8 +700,8 @@ class IncrementalSolver:
 
     def _refine_step(self) -> None:
         """``refine_per_step`` LM iterations of the deferred convergence of the slices after the next one to
-        execute (:meth:`replan`); once converged, adopted (:meth:`_adopt`) when collision-free and cheaper
-        than the held plan, else the held, collision-free plan stays (time in :attr:`refine_seconds`)."""
+        execute (:meth:`replan`); once converged, adopted (:meth:`_adopt`) when its sweep keeps ``fast_buffer``
+        (or the held plan's clearance, if smaller), it is cheaper and it meets the constraints the held plan meets, else the held, collision-free plan stays (time in :attr:`refine_seconds`)."""
         started = time.perf_counter()
         try:
             self._refine_iterations()
@@ -729,9 +729,10 @@ class IncrementalSolver:
         Q_new = Q.copy()
         Q_new[lo:] = ref.X
         checked = self.checked_problem()
-        from .reproduce_support import constraints_met
+        from .reproduce_support import constraints_met, min_clearance
 
-        adopt = _collision_free(problem, Q_new) and \
+        held_clear = min_clearance(checked, Q[lo - 1:])  # no clearance traded for cost below the buffer either
+        adopt = min_clearance(checked, Q_new[lo - 1:]) >= min(self.fast_buffer, held_clear) and \
             window_cost(problem, Q_new, lo, L)[0] < window_cost(problem, Q, lo, L)[0] and \
             (constraints_met(checked, Q_new) or not constraints_met(checked, Q))  # no constraint traded for cost
         if adopt:

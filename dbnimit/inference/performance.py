@@ -106,7 +106,8 @@ def time_incremental(problem: Problem, init: np.ndarray | None = None, obstacle=
 
 def time_replan(solver: IncrementalSolver, obstacle, iterations: int = 1) -> dict[str, Any]:
     """Time (ms) of ``add_obstacle`` (at the next slice to execute) + ``replan`` on an iSAM2 solver, and the
-    result: window replanned, candidate chosen (0 old plan, k detour, −1 batch fallback), NLL, collisions."""
+    result: window replanned, candidate chosen (0 old plan, k detour, −1 batch fallback), path (fast / window / rest),
+    time to the first collision-free held plan (add_obstacle included), NLL, collisions."""
     t0 = time.perf_counter()
     affected = solver.add_obstacle(obstacle, from_slice=solver.time)
     t1 = time.perf_counter()
@@ -119,7 +120,9 @@ def time_replan(solver: IncrementalSolver, obstacle, iterations: int = 1) -> dic
             "candidate": last.candidate if last else None, "fell_back": bool(last.fell_back) if last else False,
             "sweep_rounds": last.sweep_rounds if last else 0, "repair_weight": last.repair_weight if last else 0.0,
             "nll": nll(problem, Q), "collision_free": collision_free(problem, Q),
-            "constraints_met": constraints_met(solver.checked_problem(), Q)}
+            "constraints_met": constraints_met(solver.checked_problem(), Q),
+            "path": last.path if last else "none",
+            "first_clear_ms": 1e3 * (t1 - t0 + last.first_clear_seconds) if last and last.collision_free else float("nan")}
 
 
 def column_figures(steps: int = 100, repeats: int = 5, baselines: bool = False) -> dict[str, Any]:

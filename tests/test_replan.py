@@ -1,0 +1,118 @@
+"""Replanning after an obstacle appears mid-run, per path (docs/inference.md, "Replanning, round 6"): the rule is
+collision-free first, then the constraints — met, or reported as missed (ReplanResult.constraints_met)."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pytest
+
+from dbnimit import scenes
+from dbnimit.inference.adapter import from_skill
+from dbnimit.inference.batch import BatchSolver
+from dbnimit.inference.detours import replan_window
+from dbnimit.inference.incremental import IncrementalSolver
+from dbnimit.inference.performance import appearing_obstacle_cases
+from dbnimit.inference.reproduce_support import (collision_free, constraint_violations, constraints_met, min_clearance,
+                                                 multi_start, solved_problem)
+from dbnimit.scene import Sphere
+
+
+@pytest.fixture(scope="module")
+def column50():
+    show = scenes.column_scene(steps=50)
+    problem = from_skill(show.learn(), show.scene)
+    res = multi_start(problem, BatchSolver())
+    return problem, res.q, solved_problem(problem, res)
+
+
+def _run_to(problem, plan, solved, slice_: int, noise: float = 1e-3) -> tuple[IncrementalSolver, np.random.Generator]:
+    solver = IncrementalSolver(problem, plan=plan, solved=solved)
+    rng = np.random.default_rng(0)
+    while solver.time < slice_:
+        solver.step(solver.planned(solver.time) + rng.normal(0.0, noise, problem.n))
+    return solver, rng
+
+
+def _finish(solver: IncrementalSolver, rng: np.random.Generator) -> np.ndarray:
+    while not solver.done:
+        solver.step(solver.planned(solver.time) + rng.normal(0.0, 1e-3, solver.problem.n))
+    return solver.estimate()
+
+
+def test_a_sphere_beside_the_path_is_taken_in_by_the_fast_path_alone(column50):
+    problem, plan, solved = column50
+    seen, sphere = appearing_obstacle_cases(problem, plan, 10)[1]  # 2 cm sphere grazing the path (hinge active)
+    solver, rng = _run_to(problem, plan, solved, seen)
+    before = solver.estimate()
+    solver.add_obstacle(sphere, from_slice=seen)
+    with_it = solver.checked_problem()
+    assert min_clearance(with_it, before) < with_it.settings.obstacle_margin  # the hinge is active on the old plan
+    Q = solver.replan()
+    r = solver.replans[-1]
+    assert r.path == "fast" and r.updates >= 1 and not r.fell_back and r.collision_free and r.constraints_met
+    assert r.first_clear_seconds <= r.seconds
+    assert min_clearance(with_it, Q) >= solver.fast_buffer and constraints_met(with_it, Q)
+    assert not solver.unswapped  # the new factors are in iSAM2: no hold, the anchors damp the update
+    assert not solver.book.held
+    np.testing.assert_allclose(Q[:seen], before[:seen], atol=1e-6)  # the executed slices stay
+    assert np.max(np.abs(Q - before)) > 1e-4  # ... and the rest moved away from the sphere
+    Q = _finish(solver, rng)
+    end = solver.checked_problem()
+    assert collision_free(end, Q) and constraints_met(end, Q) and solver.fallback_rate == 0.0
+
+
+def test_the_fast_path_can_be_switched_off_and_the_slow_path_meets_the_same_rule(column50):
+    problem, plan, solved = column50
+    seen, sphere = appearing_obstacle_cases(problem, plan, 10)[1]
+    solver, rng = _run_to(problem, plan, solved, seen)
+    solver.fast_updates = 0
+    solver.add_obstacle(sphere, from_slice=seen)
+    Q = solver.replan()
+    r = solver.replans[-1]
+    assert r.path in ("window", "rest") and r.updates == 0 and r.collision_free
+    assert collision_free(solver.checked_problem(), Q) and r.constraints_met == constraints_met(solver.checked_problem(), Q)
+
+
+def test_a_sphere_on_the_path_fails_the_fast_path_and_the_slow_path_starts_from_the_old_plan(column50):
+    problem, plan, solved = column50
+    solver, rng = _run_to(problem, plan, solved, 16)
+    before = solver.estimate()
+    anchors = {t: q.copy() for t, q in solver.anchor_at.items()}
+    new = Sphere(center=0.5 * (scenes.PICK + scenes.PLACE) + [0.0, -0.08, scenes.TRANSPORT_HEIGHT], radius=0.04)
+    solver.add_obstacle(new, from_slice=16)
+    change = solver.pending[0]
+    assert solver._fast_replan(change, before, time.perf_counter()) is None  # deep in the sphere: not local
+    for t, q in anchors.items():  # the anchors are back at the plan
+        np.testing.assert_allclose(solver.anchor_at[t], q, atol=1e-12)
+    solver.pending = [change]
+    Q = solver.replan()
+    r = solver.replans[-1]
+    assert r.path in ("window", "rest") and r.collision_free and r.constraints_met
+    Q = _finish(solver, rng)
+    end = solver.checked_problem()
+    assert collision_free(end, Q) and constraints_met(end, Q)
+
+
+def test_at_t100_the_window_repair_leaves_a_row_and_the_remainder_solve_keeps_it():
+    """The bench case at T = 100: the window (slices 67-77) is clear but leaves the target row 8 sigma off (measured);
+    the whole remainder re-solved from the old plan is clear (1 mm buffer) and within 3 sigma, to the end of the run."""
+    show = scenes.column_scene(steps=100)
+    problem = from_skill(show.learn(), show.scene)
+    res = multi_start(problem, BatchSolver())
+    solver, rng = _run_to(problem, res.q, solved_problem(problem, res), 33)
+    new = Sphere(center=0.5 * (scenes.PICK + scenes.PLACE) + [0.0, -0.08, scenes.TRANSPORT_HEIGHT], radius=0.04)
+    Q0 = solver.estimate()
+    solver.add_obstacle(new, from_slice=33)
+    chosen = replan_window(solver.current_problem(), Q0, solver.checked.obstacles[-1], 33,
+                           checked=solver.checked_problem())
+    windowed = Q0.copy()
+    windowed[chosen.lo:chosen.hi] = chosen.X
+    assert chosen.collision_free and constraint_violations(solver.checked_problem(), windowed)
+    solver.replan()
+    r = solver.replans[-1]
+    assert r.path == "rest" and r.window == (33, 100) and r.collision_free and r.constraints_met and not r.fell_back
+    Q = _finish(solver, rng)
+    end = solver.checked_problem()
+    assert min_clearance(end, Q) > 0.0 and constraints_met(end, Q) and solver.fallback_rate == 0.0
