@@ -29,3 +29,6 @@ reproduction:
   method: batch              # batch | incremental | greedy | astar | fusion
   steps: 100                 # time steps of the learned skill
   obstacles: {margin: 0.04, sigma: 0.005, alpha: 100.0}   # clearance: Zora's spheres under-cover its boxes by mm
+  # while the learned grasp holds, the tool turns about the vertical only: the box is put down as upright as it
+  # was picked up (without, U-shape plans tilted it 15-17 deg and it fell 2 cm off target; docs/benchmarks.md)
+  factors: [upright_carry]
