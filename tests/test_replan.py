@@ -116,3 +116,45 @@ def test_at_t100_the_window_repair_leaves_a_row_and_the_remainder_solve_keeps_it
     Q = _finish(solver, rng)
     end = solver.checked_problem()
     assert min_clearance(end, Q) > 0.0 and constraints_met(end, Q) and solver.fallback_rate == 0.0
+
+
+def _no_window(*args, **kwargs):
+    """A replan_window that finds the affected window but no collision-free one: forces the batch fallback."""
+    chosen = replan_window(*args, **kwargs)
+    chosen.collision_free = False
+    return chosen
+
+
+def test_the_batch_fallback_never_moves_the_executed_slices(column50, monkeypatch):
+    """The fallback re-solves only the remaining horizon, the executed slices fixed (a full-horizon multi-start left
+    them 0.4 rad off their 1 mrad observations, NLL 1.9e6)."""
+    import dbnimit.inference.detours as detours
+    from dbnimit.inference.nll import nll
+
+    problem, plan, solved = column50
+    solver, rng = _run_to(problem, plan, solved, 16)
+    executed = solver.estimate()[:16]  # iSAM2's estimate of the executed slices (their observations at start_sigma)
+    solver.fast_updates = 0
+    monkeypatch.setattr(detours, "replan_window", _no_window)
+    new = Sphere(center=0.5 * (scenes.PICK + scenes.PLACE) + [0.0, -0.08, scenes.TRANSPORT_HEIGHT], radius=0.04)
+    solver.add_obstacle(new, from_slice=16)
+    Q = solver.replan()
+    r = solver.replans[-1]
+    assert r.path == "batch" and r.fell_back and r.candidate == -1 and r.window == (16, problem.L)
+    np.testing.assert_allclose(Q[:16], executed, atol=1e-5)  # the past stays where it was executed
+    planned_step = np.max(np.abs(np.diff(plan, axis=0)))
+    assert np.max(np.abs(Q[16] - Q[15])) < 3.0 * planned_step  # ... and the remainder joins it (no jump at slice 16)
+    checked = solver.checked_problem()
+    assert r.collision_free and collision_free(checked, Q)
+    assert nll(checked, Q) < 1e3
+
+
+def test_check_after_executed_slices_solves_only_the_remainder(column50):
+    problem, plan, solved = column50
+    solver, rng = _run_to(problem, plan, solved, 20)
+    executed = solver.estimate()[:20]
+    result = solver.check(ratio=0.0)  # ratio 0: always adopt the batch plan
+    assert result.fell_back
+    Q = solver.estimate()
+    np.testing.assert_allclose(Q[:20], executed, atol=1e-5)
+    assert collision_free(solver.checked_problem(), Q) and result.nll_batch < 1e3

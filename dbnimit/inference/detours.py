@@ -23,7 +23,7 @@ from .seeds import ik_batch
 from .window import solve_window
 
 __all__ = ["affected_window", "detour_seeds", "Replanned", "replan_window", "clear_window", "repair_window",
-           "replan_rest"]
+           "replan_rest", "rest_starts"]
 
 
 def _extent(obstacle: ObstacleData) -> float:
@@ -271,30 +271,56 @@ def replan_window(problem: Problem, Q: np.ndarray, obstacle: ObstacleData, from_
 REST_BUFFER = 0.001
 
 
+def rest_starts(problem: Problem, Q: np.ndarray, from_slice: int, obstacle: ObstacleData | None = None,
+                fused: bool = True, extra: list[np.ndarray] = ()) -> list[np.ndarray]:
+    """Starts (each (L − from_slice, n)) for re-solving the remainder [from_slice, L) with the slices before it fixed:
+    the old plan's remainder, ``extra`` ones, the fused seed's remainder (``fused``: the start from scratch, which
+    knows nothing of the old plan's basin) and the detours of ``obstacle``'s window inside the old remainder."""
+    from .seeds import fused_seed
+
+    Q = np.asarray(Q, dtype=float)
+    starts = [Q[from_slice:], *[np.asarray(x, dtype=float) for x in extra]]
+    if fused:
+        starts.append(fused_seed(problem)[from_slice:])
+    found = None if obstacle is None else affected_window(problem, Q, obstacle, from_slice)
+    if found is not None and found[1] is not None:
+        (lo, hi), core = found
+        for detour in detour_seeds(problem, Q, obstacle, lo, hi, core):
+            seed = Q.copy()
+            seed[lo:hi] = detour
+            starts.append(seed[from_slice:])
+    return starts
+
+
 def replan_rest(problem: Problem, checked: Problem, Q: np.ndarray, from_slice: int, windows: np.ndarray,
                 max_iterations: int = 60, buffer: float = REST_BUFFER) -> Replanned:
-    """The whole not-yet-executed remainder [from_slice, L) re-solved under the rule, for when a window's repair
-    left a task row beyond 3σ (the window is too short to move the rows next to it): every start ``windows``
-    (K, L − from_slice, n; e.g. the old plan's remainder and the one with the chosen window in it) refined by LM with
-    the swept hinge, then, cheapest first, continued until its sweep clears ``buffer`` (:func:`clear_window`) and repaired
-    (:func:`repair_window`); the first one clear AND within the constraints of ``checked`` is returned, else the
-    clear one with the fewest violated rows (collision-free first), else the one of largest clearance."""
+    """The whole not-yet-executed remainder [from_slice, L) re-solved under the rule (the slices before it fixed), for
+    when a window's repair left a task row beyond 3σ (the window is too short to move the rows next to it): the
+    starts ``windows`` (K, L − from_slice, n; e.g. :func:`rest_starts`) ONE AT A TIME in the given order, each refined
+    by LM with the swept hinge, continued until its sweep clears ``buffer`` (:func:`clear_window`) and repaired
+    (:func:`repair_window`); the first one clear AND within the constraints of ``checked`` is returned (the later
+    starts are not solved), else the clear one with the fewest violated rows (collision-free first), else the one of
+    largest clearance. One at a time because the joint LM of all starts missed plans that a start solved alone
+    reaches (appearing-obstacle case 8 at T = 100: the third detour alone, 7 continuation rounds, clear and met)."""
     from .reproduce_support import constraint_violations
 
     Q = np.asarray(Q, dtype=float)
     lo, hi = int(from_slice), problem.L
     swept = sweep_aware(problem)
-    res = solve_window(swept, Q, lo, hi, np.asarray(windows, dtype=float), max_iterations=max_iterations)
-    order = np.argsort(res.cost + 1e6 * (_midpoint_clearance(problem, Q, lo, hi, res.X) < 0.0))
+    windows = np.asarray(windows, dtype=float)
+    costs, clearances = np.full(len(windows), np.nan), np.full(len(windows), -np.inf)
     best, best_key = None, None
-    for k in order:
-        X, rounds, clear = clear_window(swept, Q, lo, hi, res.X[k], max_iterations, buffer)
+    for k, start in enumerate(windows):
+        res = solve_window(swept, Q, lo, hi, start[None], max_iterations=max_iterations)
+        costs[k] = res.cost[0]
+        X, rounds, clear = clear_window(swept, Q, lo, hi, res.X[0], max_iterations, buffer)
         weight = 0.0
         if clear:
             _, _, X, weight = repair_window(problem, checked, Q, lo, hi, X, max_iterations, lo, buffer)
         sweep_clear = float(_window_clearance(checked, Q, lo, hi, X[None])[0])
+        clearances[k] = sweep_clear
         violated = len(constraint_violations(checked, _replaced(Q, lo, hi, X)))
-        found = Replanned(lo, hi, X, int(k), sweep_clear >= 0.0, res.cost, np.full(len(res.X), -np.inf), rounds, weight)
+        found = Replanned(lo, hi, X, int(k), sweep_clear >= 0.0, costs, clearances, rounds, weight)
         key = (sweep_clear < 0.0, violated, -sweep_clear)
         if best_key is None or key < best_key:
             best, best_key = found, key

@@ -594,7 +594,10 @@ class IncrementalSolver:
                 X, candidate, free = self._batch_rest(problem, Q, change.from_slice)
                 window = (change.from_slice, problem.L)
             self._adopt(X, *window)
-            self.replans.append(ReplanResult(window, candidate, free, fell_back, time.perf_counter() - t0))
+            seconds = time.perf_counter() - t0
+            met = constraints_met_(self.checked_problem(), self.estimate())
+            self.replans.append(ReplanResult(window, candidate, free, fell_back, seconds, path="batch" if fell_back else "window",
+                                             constraints_met=met, first_clear_seconds=seconds if free else float("nan")))
         self.pending = []
         for _ in range(max(0, iterations - 1)):
             self._update(gtsam.NonlinearFactorGraph(), gtsam.Values())
@@ -603,10 +606,11 @@ class IncrementalSolver:
     def _keep_constraints(self, problem: Problem, Q: np.ndarray, start: int, window: tuple[int, int], X: np.ndarray
                           ) -> tuple[tuple[int, int], np.ndarray, str, bool]:
         """Collision-free first, then the constraints: when the clear ``window`` X leaves a task row of the judged
-        problem beyond 3σ, the whole remainder from ``start`` is re-solved (:func:`.detours.replan_rest`, from the
-        old plan, the plan with the window in it and the window's detours in the old plan) and taken when it is clear and violates fewer rows.
+        problem beyond 3σ, the whole remainder from ``start`` is re-solved (:func:`.detours.replan_rest`, one start at a
+        time: the old plan, the plan with the window in it, the fused seed, the window's detours in the old plan) and
+        taken when it is clear and violates fewer rows.
         Returns (window, X, path "window" | "rest", constraints met)."""
-        from .detours import affected_window, detour_seeds, replan_rest
+        from .detours import replan_rest, rest_starts
         from .reproduce_support import constraint_violations
 
         checked = self.checked_problem()
@@ -615,15 +619,8 @@ class IncrementalSolver:
         violated = len(constraint_violations(checked, Q_new))
         if not violated:
             return window, X, "window", True
-        starts = [Q[start:], Q_new[start:]]
-        obstacle = self.checked.obstacles[-1]
-        found = affected_window(problem, Q, obstacle, start)
-        if found is not None and found[1] is not None:  # the detours of the window, inside the old remainder
-            (lo, hi), core = found
-            for detour in detour_seeds(problem, Q, obstacle, lo, hi, core):
-                seed = Q.copy()
-                seed[lo:hi] = detour
-                starts.append(seed[start:])
+        Q = self._executed_past(Q, start)  # the remainder joins the measured configurations, as in _remainder_solve
+        starts = rest_starts(problem, Q, start, self.checked.obstacles[-1], extra=[Q_new[start:]])
         rest = replan_rest(problem, checked, Q, start, np.stack(starts))
         Q_rest = Q.copy()
         Q_rest[start:] = rest.X
@@ -740,13 +737,33 @@ class IncrementalSolver:
         self.refinements.append((ref.iterations, bool(adopt)))
 
     def _batch_rest(self, problem: Problem, Q: np.ndarray, start: int) -> tuple[np.ndarray, int, bool]:
-        """Fallback: multi-start batch LM of the whole horizon (executed slices held by their observations);
-        returns the slices from ``start`` on, candidate −1 and whether it is collision-free."""
-        from .batch import BatchSolver
-        from .reproduce_support import multi_start
+        """Fallback: the remaining horizon [start, L) re-solved with the executed slices FIXED (conditioned on, never
+        moved: a full-horizon LM from the fused seed left them 0.4 rad off their 1 mrad observations) by
+        :func:`.detours.replan_rest` from the old plan's remainder, the fused seed's and the detours; returns the
+        slices from ``start`` on, candidate −1 and whether their sweep is clear."""
+        X, free = self._remainder_solve(problem, Q, start)
+        return X, -1, free
 
-        best = multi_start(problem, BatchSolver(), extra_inits=[Q]).q
-        return best[start:], -1, _collision_free(problem, best)
+    def _executed_past(self, Q: np.ndarray, start: int) -> np.ndarray:
+        """A copy of ``Q`` whose slices before ``start`` are the executed (measured) configurations."""
+        Q = np.array(Q, dtype=float)
+        for t in range(min(start, len(Q))):
+            if t in self.executed:
+                Q[t] = self.executed[t]
+        return Q
+
+    def _remainder_solve(self, problem: Problem, Q: np.ndarray, start: int) -> tuple[np.ndarray, bool]:
+        """The remainder [start, L) of ``Q`` re-solved under the rule with Q[:start] as the fixed past
+        (:func:`.detours.replan_rest`; starts :func:`.detours.rest_starts`); returns (X, collision-free)."""
+        from .detours import replan_rest, rest_starts
+
+        Q = self._executed_past(Q, start)
+        if start >= problem.L:
+            return Q[start:], _collision_free(self.checked_problem(), Q)
+        obstacle = self.checked.obstacles[-1] if self.checked.obstacles else None
+        starts = rest_starts(problem, Q, start, obstacle)
+        rest = replan_rest(problem, self.checked_problem(), Q, start, np.stack(starts))
+        return rest.X, bool(rest.collision_free)
 
     def _adopt(self, X: np.ndarray, lo: int, hi: int) -> None:
         """Move iSAM2's estimate of slices [lo, hi) to X (hi − lo, n): tight priors at X replace the holds
@@ -793,7 +810,8 @@ class IncrementalSolver:
             self._load(Q)
 
     def check(self, batch_q: np.ndarray | None = None, ratio: float | None = None) -> CheckResult:
-        """Compare with a batch solve of the same factors; on degradation (NLL ratio or collision) adopt it."""
+        """Compare with a batch solve of the same factors (after slices were executed: of the remaining horizon, the
+        executed slices fixed); on degradation (NLL ratio or collision) adopt it."""
         from .batch import BatchSolver
         from .reproduce_support import multi_start
 
@@ -803,7 +821,12 @@ class IncrementalSolver:
         ratio = p.settings.fallback_ratio if ratio is None else ratio
         Q = self.estimate()
         mine = nll(p, Q)
-        if batch_q is None:
+        if batch_q is None and self.executed:  # the past is conditioned on: only the remaining horizon is solved
+            start = self.time
+            batch_q = Q.copy()
+            batch_q[:start] = np.stack([self.executed[t] for t in range(start)])
+            batch_q[start:] = self._remainder_solve(p, batch_q, start)[0]
+        elif batch_q is None:
             batch_q = multi_start(p, BatchSolver(), extra_inits=[Q]).q
         theirs = nll(p, batch_q)
         collided = not _collision_free(p, Q)

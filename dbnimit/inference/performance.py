@@ -251,29 +251,34 @@ def time_replan_cases(problem: Problem, cases: list[tuple[int, Any]], noise: flo
 
 def rest_exists(solver: IncrementalSolver, seen: int, plan: np.ndarray) -> bool:
     """Whether the remaining horizon from ``seen`` has a plan clear along its sweep and within 3σ of ``solver``'s judged
-    problem (executed slices as measured): the remainder re-solved from scratch (:func:`.detours.replan_rest` from the
-    fused seed, the old plan and the detours of the last obstacle, one at a time until one meets both)."""
-    from .detours import affected_window, detour_seeds, replan_rest
+    problem conditioned on the slices executed BEFORE ``seen`` only (after a finished run the later executed slices'
+    observations would pin the remainder to what was executed): the remainder re-solved from scratch
+    (:func:`.detours.replan_rest` from each of :func:`.detours.rest_starts` — old plan, fused seed, detours — one at a
+    time until one meets both)."""
+    from .detours import replan_rest, rest_starts
     from .reproduce_support import constraint_violations
-    from .seeds import fused_seed
 
-    checked = solver.checked_problem()
-    held = solver.current_problem()
+    checked = _executed_before(solver, solver.checked, seen)
+    held = _executed_before(solver, solver.problem, seen)
     Q = np.array(plan, dtype=float)
     Q[:seen] = np.stack([solver.executed[t] for t in range(seen)])
-    starts = [fused_seed(held)[seen:], Q[seen:]]
-    obstacle = solver.checked.obstacles[-1]
-    found = affected_window(held, Q, obstacle, seen)
-    if found is not None and found[1] is not None:
-        (lo, hi), core = found
-        for detour in detour_seeds(held, Q, obstacle, lo, hi, core):
-            seed_q = Q.copy()
-            seed_q[lo:hi] = detour
-            starts.append(seed_q[seen:])
-    for start in starts:
+    for start in rest_starts(held, Q, seen, solver.checked.obstacles[-1]):
         rest = replan_rest(held, checked, Q, seen, start[None])
         Q_rest = Q.copy()
         Q_rest[seen:] = rest.X
         if rest.collision_free and not constraint_violations(checked, Q_rest):
             return True
     return False
+
+
+def _executed_before(solver: IncrementalSolver, problem: Problem, seen: int) -> Problem:
+    """``problem`` with the observations of the slices ``solver`` executed before ``seen`` as one more prior term."""
+    from dataclasses import replace
+
+    from .problem import PriorTerm
+
+    idx = np.arange(seen)
+    p = replace(problem)
+    p.prior_terms = [*p.prior_terms, PriorTerm("executed", idx, np.stack([solver.executed[t] for t in idx]),
+                                               np.full((seen, p.n), p.settings.start_sigma))]
+    return p
