@@ -158,3 +158,24 @@ def test_check_after_executed_slices_solves_only_the_remainder(column50):
     Q = solver.estimate()
     np.testing.assert_allclose(Q[:20], executed, atol=1e-5)
     assert collision_free(solver.checked_problem(), Q) and result.nll_batch < 1e3
+
+
+@pytest.mark.slow
+def test_at_t100_case_8_the_remainder_solve_finds_the_plan_a_detour_reaches():
+    """Appearing-obstacle case 8 at T = 100 (5 cm sphere seen at slice 48): the window leaves rows beyond 3σ; solved
+    one start at a time, a detour of the remainder is clear and within 3σ (the joint LM of all starts missed it)."""
+    show = scenes.column_scene(steps=100)
+    problem = from_skill(show.learn(), show.scene)
+    res = multi_start(problem, BatchSolver())
+    seen, sphere = appearing_obstacle_cases(problem, res.q, 10)[8]
+    solver = IncrementalSolver(problem, plan=res.q, solved=solved_problem(problem, res))
+    rng = np.random.default_rng(8)
+    while solver.time < seen:
+        solver.step(solver.planned(solver.time) + rng.normal(0.0, 1e-3, problem.n))
+    solver.add_obstacle(sphere, from_slice=seen)
+    solver.replan()
+    r = solver.replans[-1]
+    assert r.path == "rest" and r.collision_free and r.constraints_met
+    Q = _finish(solver, rng)
+    end = solver.checked_problem()
+    assert min_clearance(end, Q) > 0.0 and constraints_met(end, Q)
