@@ -105,12 +105,29 @@ def sweep(problem: Problem, Q: np.ndarray, max_segments: int = 4096) -> Sweep:
     return Sweep(segments, slice_clear, interval_clear, displacement, step)
 
 
+#: The last few (problem, trajectory) → min_clearance results: the batch path checks the same optimum several times
+#: (ranking, continuation, success, the Plan's flags); each check is one adaptive sweep (~2.5 ms at T = 100).
+_CLEARANCE_MEMO: dict[tuple, tuple[Problem, float]] = {}
+_CLEARANCE_MEMO_SIZE = 8
+
+
 def min_clearance(problem: Problem, Q: np.ndarray) -> float:
     """Smallest sphere-to-obstacle distance over the trajectory (m): the slices and the configurations of the
-    adaptive subdivision between them (:func:`sweep`); +inf without obstacles."""
+    adaptive subdivision between them (:func:`sweep`); +inf without obstacles. Repeated checks of the same
+    trajectory in the same problem are answered from a small memo (keyed by the problem object, its obstacle
+    list and settings, and the trajectory's bytes; the problem is held, so its id cannot be reused)."""
     if not problem.obstacles:
         return float("inf")
-    return sweep(problem, Q).min_clearance
+    Q = np.ascontiguousarray(Q, dtype=float)
+    key = (id(problem), id(problem.obstacles), len(problem.obstacles), id(problem.settings), Q.shape, Q.tobytes())
+    hit = _CLEARANCE_MEMO.get(key)
+    if hit is not None and hit[0] is problem:
+        return hit[1]
+    value = sweep(problem, Q).min_clearance
+    if len(_CLEARANCE_MEMO) >= _CLEARANCE_MEMO_SIZE:
+        _CLEARANCE_MEMO.pop(next(iter(_CLEARANCE_MEMO)))
+    _CLEARANCE_MEMO[key] = (problem, value)
+    return value
 
 
 def collision_free(problem: Problem, Q: np.ndarray) -> bool:
@@ -282,7 +299,7 @@ def _rank(problem: Problem, result: BatchResult) -> tuple[bool, bool, float]:
 def _best_solve(problem: Problem, solver: BatchSolver, inits: list[np.ndarray]) -> BatchResult:
     """LM from every initial trajectory; the best by :func:`_rank` (its ``seconds`` the sum of the solves)."""
     results = [solver.solve(problem, init) for init in inits]
-    best = min(results, key=lambda res: _rank(problem, res))
+    best = results[0] if len(results) == 1 else min(results, key=lambda res: _rank(problem, res))
     best.seconds = sum(res.seconds for res in results)
     return best
 
