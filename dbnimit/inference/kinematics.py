@@ -34,6 +34,8 @@ class KinState:
         self.centers = centers  # (K, S, D) collision-sphere centres
         self._jacobian_of = jacobian_of
         self._tip_jacobian = tip_jacobian
+        self._tip_rows: Callable[[slice], np.ndarray] | None = None  # tip Jacobian of a row range (ChainState)
+        self._offset = 0  # first row of this state in the evaluated batch
 
     def _jacobian(self) -> None:
         if self._Jp is None and self._tip_jacobian is not None:
@@ -66,15 +68,23 @@ class KinState:
         def cut(a):
             return None if a is None else a[sl]
 
-        tip = None
-        if self._Jp is None and self._tip_jacobian is not None:
+        tip, tip_rows = None, None
+        if self._Jp is None and self._tip_rows is not None:
+            # the parent forms the tip Jacobian of these rows only (a slice of a slice: offsets add)
+            parent_rows, offset = self._tip_rows, self._offset
+            tip_rows = parent_rows
+            tip = lambda: parent_rows(slice(offset + start, offset + stop))  # noqa: E731
+        elif self._Jp is None and self._tip_jacobian is not None:
             parent = self._tip_jacobian
             tip = lambda: parent()[sl]  # noqa: E731
-        return KinState(
+        state = KinState(
             p=self.p[sl], R=cut(self.R), Jp=cut(self._Jp), Jw=cut(self._Jw), centers=cut(self.centers),
             jacobian_of=None if of is None else (lambda rows, spheres: of(np.asarray(rows) + start, spheres)),
             tip_jacobian=tip,
         )
+        if tip_rows is not None:
+            state._tip_rows, state._offset = tip_rows, self._offset + start
+        return state
 
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -128,6 +138,7 @@ class ChainKinematics:
             st = self.chain.state(Q)
             T = st.tip
             state = KinState(p=T[:, :3, 3], R=T[:, :3, :3], tip_jacobian=lambda: st.jacobian)
+            state._tip_rows = st.jacobian_rows
             if spheres:
                 state.centers = st.sphere_centers
                 state._jacobian_of = partial(_cross_jacobians, st.joint_origins, st.joint_axes, st.sphere_centers,

@@ -62,14 +62,23 @@ class ChainState:
     def jacobian(self) -> np.ndarray:
         """(T, 6, n) geometric Jacobian of the tip: revolute [z × (p − o); z], prismatic [z; 0]."""
         if self._jacobian is None:
-            axes, n = self.joint_axes, self.joint_axes.shape[1]
-            moving = (np.arange(n) < self._tip_joints)[None, :, None]
-            pri = self._prismatic[None, :, None]
-            lin = np.where(pri, axes, _cross(axes, self.tip[:, None, :3, 3] - self.joint_origins))
-            ang = np.where(pri, 0.0, axes)
-            self._jacobian = np.swapaxes(np.concatenate([np.where(moving, lin, 0.0), np.where(moving, ang, 0.0)],
-                                                        axis=2), 1, 2)
+            self._jacobian = self.jacobian_rows(slice(None))
         return self._jacobian
+
+    def jacobian_rows(self, rows: slice) -> np.ndarray:
+        """The tip Jacobian of the configurations ``rows`` only (the inference evaluates interpolated
+        configurations for obstacle rows alone: their tip Jacobian is never read)."""
+        if self._jacobian is not None:
+            return self._jacobian[rows]
+        axes, n = self.joint_axes[rows], self.joint_axes.shape[1]
+        lin = _cross(axes, self.tip[rows, None, :3, 3] - self.joint_origins[rows])
+        if self._tip_joints == n and not self._prismatic.any():  # every joint revolute and moving the tip
+            return np.swapaxes(np.concatenate([lin, axes], axis=2), 1, 2)
+        moving = (np.arange(n) < self._tip_joints)[None, :, None]
+        pri = self._prismatic[None, :, None]
+        lin = np.where(pri, axes, lin)
+        ang = np.where(pri, 0.0, axes)
+        return np.swapaxes(np.concatenate([np.where(moving, lin, 0.0), np.where(moving, ang, 0.0)], axis=2), 1, 2)
 
 
 class Chain:
