@@ -32,3 +32,13 @@ def test_kin_state_take_forms_the_tip_jacobian_of_its_rows_even_nested():
     inner = state.take(2, 8).take(1, 4)  # rows 3 … 5 of the batch
     assert_array_equal(inner.Jp, reference[3:6])
     assert_array_equal(state.take(0, 9).Jw, kin.evaluate(Q).Jw)
+
+
+def test_chain_state_without_spheres_has_the_same_tip_and_jacobian():
+    chain = load("zora")
+    Q = _configurations(chain)
+    with_spheres, without = chain.state(Q), chain.state(Q, spheres=False)
+    assert without.sphere_centers.shape == (len(Q), 0, 3)
+    assert_array_equal(without.tip, with_spheres.tip)
+    assert_array_equal(without.jacobian, with_spheres.jacobian)
+    np.testing.assert_allclose(with_spheres.sphere_centers, chain.sphere_centers(Q), atol=1e-14)

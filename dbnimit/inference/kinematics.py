@@ -135,7 +135,7 @@ class ChainKinematics:
         the collision-sphere centres and on-demand sphere Jacobians."""
         Q = np.asarray(Q, dtype=float)
         if self._one_pass:
-            st = self.chain.state(Q)
+            st = self.chain.state(Q, spheres=spheres)
             T = st.tip
             state = KinState(p=T[:, :3, 3], R=T[:, :3, :3], tip_jacobian=lambda: st.jacobian)
             state._tip_rows = st.jacobian_rows

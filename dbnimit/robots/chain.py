@@ -270,11 +270,17 @@ class Chain:
     def sphere_centers(self, q: np.ndarray) -> np.ndarray:
         """World centres of the collision spheres, (S, 3) for q (n,) or (T, S, 3) for q (T, n)."""
         batch, single = self._as_batch(q)
-        after, _ = self._frames(batch)
-        out = np.zeros((batch.shape[0], len(self.collision_spheres), 3))
-        for k, idx in self._sphere_groups.items():
-            out[:, idx] = np.einsum("tab,sb->tsa", after[:, k, :3], self._sphere_local[idx])
+        out = self._centers(self._after(batch))
         return out[0] if single else out
+
+    def _centers(self, after: np.ndarray) -> np.ndarray:
+        """Sphere centres (T, S, 3) from the joint-major frames of :meth:`_after`: one 2-D product per
+        anchoring frame (the collision sweep evaluates thousands of configurations per check)."""
+        T = after.shape[1]
+        centers = np.empty((T, len(self.collision_spheres), 3))
+        for k, idx, local_T in self._sphere_products:
+            centers[:, idx] = (after[k].reshape(T * 4, 4) @ local_T).reshape(T, 4, -1)[:, :3].transpose(0, 2, 1)
+        return centers
 
     def sphere_jacobians(self, q: np.ndarray) -> np.ndarray:
         """d centre / d q of every sphere, (S, 3, n) or (T, S, 3, n) (linear rows of the point Jacobian)."""
@@ -292,9 +298,10 @@ class Chain:
         """(S,) how many leading joints move each collision sphere (its Jacobian columns beyond are zero)."""
         return self._sphere_anchor_joint.copy()
 
-    def state(self, q: np.ndarray) -> ChainState:
+    def state(self, q: np.ndarray, spheres: bool = True) -> ChainState:
         """Tip pose, tip Jacobian, sphere centres and joint axes/origins of a batch (T, n) from ONE
-        frame computation (fk + jacobian + sphere_centers would compute the frames three times).
+        frame computation (fk + jacobian + sphere_centers would compute the frames three times);
+        ``spheres`` False leaves the sphere centres empty (T, 0, 3) (IK needs the tip only).
 
         Only the products needed are formed: joint origins and axes as one matrix–vector product per
         joint frame (world_T_frame · [origin; 1] and · [R a; 0], not the full world_T_joint), sphere
@@ -308,9 +315,7 @@ class Chain:
         oa = (after[:-1].reshape(self.n, T * 4, 4) @ self._joint_vectors).reshape(self.n, T, 4, 2)
         origins = oa[:, :, :3, 0].transpose(1, 0, 2)
         axes = oa[:, :, :3, 1].transpose(1, 0, 2)
-        centers = np.empty((T, len(self.collision_spheres), 3))
-        for k, idx, local_T in self._sphere_products:
-            centers[:, idx] = (after[k].reshape(T * 4, 4) @ local_T).reshape(T, 4, -1)[:, :3].transpose(0, 2, 1)
+        centers = self._centers(after) if spheres else np.empty((T, 0, 3))
         return ChainState(tip, centers, origins, axes, anchor.joints, self._prismatic)
 
     def __repr__(self) -> str:
