@@ -81,12 +81,34 @@ class PairContext:
     jacobians: bool = True  # as SliceContext.jacobians: False when only the residual is used
     sparse: bool = False  # as SliceContext.sparse: a term may return its Jacobians as SparseRows
 
+    #: Every interpolated configuration the problem evaluated in one batch, τ-major: (sorted τ, their SliceContext)
+    batched: tuple[tuple[float, ...], SliceContext] | None = None
+
     def at(self, tau: float) -> SliceContext:
         """The context of the configurations a fraction ``tau`` of the way from q_a to q_b."""
         key = float(tau)
         if key not in self._cache:
             self._cache[key] = self.evaluate((1.0 - key) * self.Qa + key * self.Qb)
         return self._cache[key]
+
+    def at_all(self, taus) -> SliceContext | None:
+        """One context over the configurations of every τ in ``taus`` (τ-major: τ_1's K pairs, then τ_2's …),
+        so a term evaluates them in one call; None when they were not evaluated as one consecutive block."""
+        if self.batched is None:
+            return None
+        evaluated, ctx = self.batched
+        taus = tuple(float(t) for t in taus)
+        if not taus or taus[0] not in evaluated:
+            return None
+        first = evaluated.index(taus[0])
+        if evaluated[first:first + len(taus)] != taus:
+            return None
+        if len(taus) == len(evaluated):
+            return ctx
+        K = len(self.Qa)
+        lo, hi = first * K, (first + len(taus)) * K
+        return SliceContext(Q=ctx.Q[lo:hi], idx=ctx.idx[lo:hi], kin=ctx.kin.take(lo, hi), jacobians=ctx.jacobians,
+                            sparse=ctx.sparse)
 
 
 @dataclass

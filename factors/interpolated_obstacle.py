@@ -25,6 +25,28 @@ def fractions(count: int) -> np.ndarray:
     return np.arange(1, count + 1) / (count + 1.0)
 
 
+def _evaluate_combined(ctx, arrays: ObstacleArrays, radii: np.ndarray, eps: float, sigma: float, taus: np.ndarray,
+                       block: int):
+    """The pair term's rows from ONE hinge evaluation over every τ's configurations (τ-major context): row
+    k·block + j of pair t is row j of configuration k·K + t; Ja / Jb scale configuration k's rows by 1 − τ_k / τ_k."""
+    m = len(taus)
+    r, J = hinge_rows(ctx, arrays, radii, eps, sigma)
+    K = r.shape[0] // m
+    r = r.reshape(m, K, block).transpose(1, 0, 2).reshape(K, m * block)
+    if J is None:
+        return r, None, None
+    if isinstance(J, SparseRows):
+        which, slots = np.divmod(J.slots, K)
+        rows = J.rows + which * block
+        shape = (K, m * block, J.shape[2])
+        tau = np.asarray(taus, dtype=float)[which][:, None]
+        return r, SparseRows(slots, rows, (1.0 - tau) * J.values, shape), SparseRows(slots, rows, tau * J.values, shape)
+    J = J.reshape(m, K, block, -1)
+    tau = np.asarray(taus, dtype=float)[:, None, None, None]
+    stacked = lambda a: a.transpose(1, 0, 2, 3).reshape(K, m * block, -1)  # noqa: E731
+    return r, stacked((1.0 - tau) * J), stacked(tau * J)
+
+
 def build(problem) -> list:
     """One pair term of m × S × O hinge rows, or nothing without obstacles, interpolation or a second slice."""
     obstacles = list(problem.obstacles)
@@ -38,6 +60,9 @@ def build(problem) -> list:
     arrays = ObstacleArrays(obstacles)
 
     def evaluate(pctx: PairContext):
+        combined = pctx.at_all(taus)
+        if combined is not None:
+            return _evaluate_combined(combined, arrays, radii, eps, sigma, taus, S * O)
         rs, Jas, Jbs = [], [], []
         for tau in taus:
             r, J = hinge_rows(pctx.at(tau), arrays, radii, eps, sigma)

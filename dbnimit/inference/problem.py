@@ -264,8 +264,8 @@ class Problem:
         pair_idx = np.arange(P) if pair_idx is None else np.asarray(pair_idx)
         taus = sorted({tau for term in self.pair_terms for tau in term.fractions}) if P else []
         configs = [Q] + [(1.0 - tau) * Qa + tau * Qb for tau in taus]
-        kin = self.kin.evaluate(np.concatenate(configs) if len(configs) > 1 else Q,
-                                spheres=self.needs_spheres or bool(taus))
+        evaluated = np.concatenate(configs) if len(configs) > 1 else Q
+        kin = self.kin.evaluate(evaluated, spheres=self.needs_spheres or bool(taus))
         n = self.n
         ctx = SliceContext(Q=Q, idx=idx, kin=kin.take(0, K) if taus else kin, jacobians=jacobians, sparse=sparse)
         parts = [term.evaluate(ctx) for term in self.slice_terms]
@@ -276,6 +276,10 @@ class Problem:
                                        jacobians=jacobians, sparse=sparse) for k, tau in enumerate(taus)}
             pctx = PairContext(Qa, Qb, pair_idx, lambda Qi: self.context(Qi, pair_idx, spheres=True), cache,
                                jacobians=jacobians, sparse=sparse)
+            # the same configurations as one τ-major block (a term may evaluate all its τ in one call)
+            pctx.batched = (tuple(float(t) for t in taus),
+                            SliceContext(Q=evaluated[K:], idx=np.tile(pair_idx, len(taus)), kin=kin.take(K, K + len(taus) * P),
+                                         jacobians=jacobians, sparse=sparse))
             parts = [term.evaluate(pctx) for term in self.pair_terms]
             rp = np.concatenate([p[0] for p in parts], axis=1)
             Ja = _stack_jacobians([p[1] for p in parts], P, n, sparse) if jacobians else None
