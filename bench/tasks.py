@@ -121,7 +121,6 @@ def _hal_joint_study(seed: int) -> list[str]:
 
 def run(args: argparse.Namespace) -> int:
     from dbnimit.execution import evaluate, execute, sample_contexts
-    from dbnimit.pipeline import reproduction_settings
     from dbnimit.reproduction import reproduce
 
     only = None if args.only is None else set(args.only.split(","))
@@ -140,7 +139,7 @@ def run(args: argparse.Namespace) -> int:
                                         obstacles=not args.no_obstacles):
             if words and not any(w in label.lower() for w in words):
                 continue
-            plan = reproduce(skill, context.scene(), method=args.method, settings=reproduction_settings(skill))
+            plan = reproduce(skill, context.scene(), method=args.method)
             if skill.grasp is not None:
                 plan.extras["grasp"] = skill.grasp
             started = time.perf_counter()

@@ -23,7 +23,7 @@ import numpy as np
 from .errors import ConfigError
 
 __all__ = ["STAGES", "PipelineResult", "Timer", "demonstrate_stage", "render_stage", "perceive_stage",
-           "prepare_stage", "align_stage", "learn_stage", "reproduction_settings", "reproduce_stage", "simulate_stage",
+           "prepare_stage", "align_stage", "learn_stage", "reproduce_stage", "simulate_stage",
            "run", "write_outputs", "summary", "DEFAULT_DEMOS"]
 
 STAGES = ("demonstrate", "render", "perceive", "align", "learn", "reproduce", "simulate")
@@ -130,24 +130,13 @@ def learn_stage(task, aligned: list, progress: bool = True):
     return skill
 
 
-def reproduction_settings(skill):
-    """The task file's reproduction settings with the skill's learned grasp in ``settings.extra["grasp"]``: the
-    factors that act while the gripper holds the object (factors/upright_carry.py) read the carry from it."""
-    from .inference.adapter import settings_for
-
-    settings = settings_for(skill, None)
-    if skill.grasp is None:
-        return settings
-    return settings.with_(extra={**settings.extra, "grasp": np.asarray(skill.grasp, float)})
-
-
 def reproduce_stage(skill, context, method: str = "batch", progress: bool = True):
-    """The Plan in ``context``'s scene on Zora (:func:`reproduction_settings`), carrying the learned grasp in
-    ``plan.extras["grasp"]``."""
+    """The Plan in ``context``'s scene on Zora (the task's reproduction settings; the learned grasp reaches the
+    factors through ``settings.extra`` and the executor through ``plan.extras["grasp"]``)."""
     from .reproduction import reproduce
 
     for _ in _bar(range(1), "reproduce", progress):
-        plan = reproduce(skill, context.scene(), method=method, settings=reproduction_settings(skill))
+        plan = reproduce(skill, context.scene(), method=method)
     if skill.grasp is not None:
         plan.extras["grasp"] = np.asarray(skill.grasp, float)
     return plan

@@ -77,3 +77,24 @@ def test_a_solve_with_it_keeps_the_up_axis_from_grasp_to_release():
         changes.append(_tilt_change(p, Q, first, last))
     assert changes[0] > 0.05                 # without: the target's orientation turns the tool's vertical
     assert changes[1] < 0.2 * changes[0]     # with: it stays where it was at the grasp
+
+
+def test_reproduce_hands_the_skill_grasp_to_the_factor_with_task_or_explicit_settings():
+    import dbnimit as dbn
+    from dbnimit import tasks
+    from dbnimit.execution.contexts import default_context
+    from dbnimit.execution.synthetic import synthetic_demonstrations
+    from dbnimit.inference.adapter import from_skill
+
+    skill = dbn.learn(dbn.Task.load(tasks.path("pick_and_place")), synthetic_demonstrations("pick_and_place", 3, seed=2))
+    scene = default_context("pick_and_place").scene()
+    by_task = from_skill(skill, scene)
+    assert "upright_carry" in by_task.settings.factors
+    assert_allclose(by_task.settings.extra["grasp"], skill.grasp)
+    inert = from_skill(skill, scene, settings=by_task.settings.with_(extra={"grasp": None}))
+    assert by_task.pair_rows == inert.pair_rows + 3                      # the factor acts: 3 rows per pair
+    explicit = from_skill(skill, scene, settings=InferenceSettings(factors=DEFAULT_FACTORS + ("upright_carry",)))
+    assert_allclose(explicit.settings.extra["grasp"], skill.grasp)
+    own = np.zeros_like(skill.grasp)                                     # a caller's own grasp is kept
+    given = from_skill(skill, scene, settings=InferenceSettings(extra={"grasp": own}))
+    assert_allclose(given.settings.extra["grasp"], own)

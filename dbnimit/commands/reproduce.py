@@ -21,13 +21,12 @@ def run(args: argparse.Namespace) -> int:
     from ..execution.plan_io import save_plan
     from ..execution.scene_io import load_scene
     from ..learning import Skill
-    from ..pipeline import reproduction_settings
     from ..reproduction import reproduce
 
     skill = Skill.load(args.skill)
     context, start = load_scene(args.scene)
     method = args.method or skill.task.reproduction.method
-    plan = reproduce(skill, context.scene(start), method=method, settings=reproduction_settings(skill))
+    plan = reproduce(skill, context.scene(start), method=method)
     if skill.grasp is not None:
         plan.extras["grasp"] = skill.grasp
     path = save_plan(args.output, plan)

@@ -5,8 +5,8 @@ format: dbnimit.scene            # optional; format_version 1
 task: pick_and_place             # pick_and_place | pouring | whiteboard (what to build in the simulator)
 label: column                    # free text
 objects:                         # names as in the task file; orientation xyzw optional
-  object: {position: [0.47, 0.18, 0.79]}
-  target: {position: [0.47, -0.18, 0.75]}
+  object: {position: [0.47, -0.17, 0.79]}
+  target: {position: [0.47, 0.16, 0.75]}
 board_size: [0.28, 0.2]          # whiteboard only: width, height (m); `board` is its upper-left corner
 patch: [0.1, 0.05, 0.16, 0.11]   # whiteboard only: a forbidden rectangle in board coordinates (m)
 obstacles:

@@ -28,7 +28,13 @@ def _load_chain(name: str):
 
 
 def settings_for(skill, settings: InferenceSettings | dict | None) -> InferenceSettings:
-    """Explicit settings, else the task's reproduction defaults (obstacle margin and σ, extra factor types)."""
+    """Explicit settings, else the task's reproduction defaults (obstacle margin and σ, extra factor types);
+    either way with the skill's learned grasp in ``extra["grasp"]`` (unless given), so factors that act while the
+    gripper holds the object (factors/upright_carry.py) see it on every call of ``reproduce``."""
+    return _with_grasp(skill, _base_settings(skill, settings))
+
+
+def _base_settings(skill, settings: InferenceSettings | dict | None) -> InferenceSettings:
     if settings is not None:
         return InferenceSettings.from_dict(settings) if isinstance(settings, dict) else settings
     spec = getattr(getattr(skill, "task", None), "reproduction", None)
@@ -43,6 +49,13 @@ def settings_for(skill, settings: InferenceSettings | dict | None) -> InferenceS
     if extra:
         changes["factors"] = tuple(dict.fromkeys(base.factors + extra))
     return base.with_(**changes)
+
+
+def _with_grasp(skill, settings: InferenceSettings) -> InferenceSettings:
+    grasp = getattr(skill, "grasp", None)
+    if grasp is None or "grasp" in settings.extra:
+        return settings
+    return settings.with_(extra={**settings.extra, "grasp": np.asarray(grasp, dtype=float)})
 
 
 def resolve_kinematics(skill, robot, settings: InferenceSettings):
