@@ -293,7 +293,7 @@ def rest_starts(problem: Problem, Q: np.ndarray, from_slice: int, obstacle: Obst
 
 
 def replan_rest(problem: Problem, checked: Problem, Q: np.ndarray, from_slice: int, windows: np.ndarray,
-                max_iterations: int = 60, buffer: float = REST_BUFFER) -> Replanned:
+                max_iterations: int = 60, buffer: float = REST_BUFFER, defer_repair: bool = True) -> Replanned:
     """The whole not-yet-executed remainder [from_slice, L) re-solved under the rule (the slices before it fixed), for
     when a window's repair left a task row beyond 3σ (the window is too short to move the rows next to it): the
     starts ``windows`` (K, L − from_slice, n; e.g. :func:`rest_starts`) ONE AT A TIME in the given order, each refined
@@ -301,7 +301,10 @@ def replan_rest(problem: Problem, checked: Problem, Q: np.ndarray, from_slice: i
     (:func:`repair_window`); the first one clear AND within the constraints of ``checked`` is returned (the later
     starts are not solved), else the clear one with the fewest violated rows (collision-free first), else the one of
     largest clearance. One at a time because the joint LM of all starts missed plans that a start solved alone
-    reaches (appearing-obstacle case 8 at T = 100: the third detour alone, 7 continuation rounds, clear and met)."""
+    reaches (appearing-obstacle case 8 at T = 100: the third detour alone, 7 continuation rounds, clear and met).
+    ``defer_repair``: the repair runs only when no start met every row after its continuation (then on the clear
+    ones, fewest violated rows first): on the bench's sphere at T = 200 five starts' repairs failed (≈ 0.3 s each) before the
+    sixth start's continuation met every row unrepaired (docs/inference.md, replanning round 8)."""
     from .reproduce_support import constraint_violations
 
     Q = np.asarray(Q, dtype=float)
@@ -310,20 +313,38 @@ def replan_rest(problem: Problem, checked: Problem, Q: np.ndarray, from_slice: i
     windows = np.asarray(windows, dtype=float)
     costs, clearances = np.full(len(windows), np.nan), np.full(len(windows), -np.inf)
     best, best_key = None, None
+
+    def judged(k: int, X: np.ndarray, rounds: int, weight: float) -> bool:
+        """Record start k's window X; True when it is clear and within the constraints (the search stops)."""
+        nonlocal best, best_key
+        sweep_clear = float(_window_clearance(checked, Q, lo, hi, X[None])[0])
+        clearances[k] = sweep_clear
+        violated = len(constraint_violations(checked, _replaced(Q, lo, hi, X)))
+        key = (sweep_clear < 0.0, violated, -sweep_clear)
+        if best_key is None or key < best_key:
+            best, best_key = Replanned(lo, hi, X, int(k), sweep_clear >= 0.0, costs, clearances, rounds, weight), key
+        return sweep_clear >= 0.0 and not violated
+
+    continued = []
     for k, start in enumerate(windows):
         res = solve_window(swept, Q, lo, hi, start[None], max_iterations=max_iterations)
         costs[k] = res.cost[0]
         X, rounds, clear = clear_window(swept, Q, lo, hi, res.X[0], max_iterations, buffer)
+        if defer_repair:
+            if judged(k, X, rounds, 0.0):
+                return best
+            continued.append((k, X, rounds, clear))
+            continue
         weight = 0.0
         if clear:
             _, _, X, weight = repair_window(problem, checked, Q, lo, hi, X, max_iterations, lo, buffer)
-        sweep_clear = float(_window_clearance(checked, Q, lo, hi, X[None])[0])
-        clearances[k] = sweep_clear
-        violated = len(constraint_violations(checked, _replaced(Q, lo, hi, X)))
-        found = Replanned(lo, hi, X, int(k), sweep_clear >= 0.0, costs, clearances, rounds, weight)
-        key = (sweep_clear < 0.0, violated, -sweep_clear)
-        if best_key is None or key < best_key:
-            best, best_key = found, key
-        if sweep_clear >= 0.0 and not violated:
-            break
+        if judged(k, X, rounds, weight):
+            return best
+    if defer_repair:  # no start met every row unrepaired: repair the clear ones, fewest violated rows first
+        ranked = sorted((c for c in continued if c[3]), key=lambda c: (
+            len(constraint_violations(checked, _replaced(Q, lo, hi, c[1]))), -clearances[c[0]]))
+        for k, X, rounds, _ in ranked:
+            _, _, Xr, weight = repair_window(problem, checked, Q, lo, hi, X, max_iterations, lo, buffer)
+            if weight and judged(k, Xr, rounds, weight):
+                return best
     return best
