@@ -1,0 +1,79 @@
+"""The joint_limits factor: its hinge and Jacobian, where it acts, its settings, and that a solve pulled past a
+limit by its task stays inside the range with it."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose, assert_array_equal
+
+from dbnimit import tasks
+from dbnimit.errors import ConfigError
+from dbnimit.factors import available, joint_limits
+from dbnimit.inference.batch import BatchSolver
+from dbnimit.inference.kinematics import ChainKinematics
+from dbnimit.inference.problem import make_problem
+from dbnimit.inference.settings import InferenceSettings
+from dbnimit.inference.testing import ToyArm
+from dbnimit.task import Task
+
+ARM = ChainKinematics(ToyArm())          # limits ±π on every joint
+L = 6
+
+
+def _problem(**extra):
+    return make_problem(ARM, np.linspace(0, 1, L), settings=InferenceSettings(factors=("joint_limits",), extra=extra))
+
+
+def test_hinge_is_zero_inside_and_grows_past_either_limit_with_a_diagonal_jacobian():
+    lower, upper = np.array([-1.0, -2.0]), np.array([1.0, np.inf])
+    Q = np.array([[0.5, 5.0], [1.3, -2.5], [-1.1, 0.0]])
+    r, J = joint_limits.limit_hinge(Q, lower, upper, 0.1)
+    assert_allclose(r, [[0.0, 0.0], [3.0, 5.0], [1.0, 0.0]])
+    assert_array_equal(J[1], np.diag([10.0, -10.0]))
+    assert_array_equal(J[2], np.diag([-10.0, 0.0]))
+    assert_array_equal(J[0], np.zeros((2, 2)))
+
+
+def test_problem_rows_and_jacobian_match_central_differences_with_the_margin():
+    p = _problem(joint_limit_margin=0.1, joint_limit_sigma=0.01)
+    rng = np.random.default_rng(5)
+    Q = rng.uniform(-3.5, 3.5, (L, ARM.n))
+    r, J = p.slice_residuals(Q)
+    expected = np.maximum(0.0, np.abs(Q) - (np.pi - 0.1)) / 0.01
+    assert_allclose(r, expected)
+    assert (r > 0).any() and (r == 0).any()
+    eps = 1e-7
+    for i in range(ARM.n):
+        dq = np.zeros(ARM.n)
+        dq[i] = eps
+        num = (p.slice_residuals(Q + dq)[0] - p.slice_residuals(Q - dq)[0]) / (2 * eps)
+        assert_allclose(J[:, :, i], num, atol=1e-4)
+
+
+def test_bad_settings_are_config_errors_naming_the_key():
+    with pytest.raises(ConfigError, match="joint_limit_sigma"):
+        _problem(joint_limit_sigma=0.0)
+    with pytest.raises(ConfigError, match="joint_limit_margin"):
+        _problem(joint_limit_margin=-0.1)
+    with pytest.raises(ConfigError, match="joint_limit_margin"):
+        _problem(joint_limit_margin=4.0)
+
+
+def test_a_solve_pulled_past_a_limit_stays_inside_the_range():
+    # a joint prior whose mean lies 0.5 rad past +π: without the factor the optimum follows it
+    mean = np.zeros((L, ARM.n))
+    mean[:, 0] = np.pi + 0.5
+    finals = []
+    for factors in (("joint_constraint",), ("joint_constraint", "joint_limits")):
+        settings = InferenceSettings(factors=factors)
+        p = make_problem(ARM, np.linspace(0, 1, L), [], mean, np.full((L, ARM.n), 0.1 ** 2), [], np.zeros(ARM.n),
+                         settings)
+        finals.append(BatchSolver().solve(p).q[:, 0])
+    assert finals[0].max() > np.pi + 0.3
+    assert finals[1].max() <= np.pi - joint_limits.DEFAULT_MARGIN + 1e-3
+
+
+def test_registered_and_named_by_the_whiteboard_task():
+    assert "joint_limits" in available()
+    assert "joint_limits" in Task.load(tasks.path("whiteboard")).reproduction.factors
