@@ -197,13 +197,15 @@ REPAIR_PAD, REPAIR_PAD_ITERATIONS = 15, 60
 
 
 def repair_window(problem: Problem, checked: Problem, Q: np.ndarray, lo: int, hi: int, X: np.ndarray,
-                  max_iterations: int = 25, from_slice: int = 0, buffer: float = 0.0) -> tuple[int, int, np.ndarray, float]:
+                  max_iterations: int = 25, from_slice: int = 0, buffer: float = 0.0,
+                  pads: tuple[int, ...] = (0, REPAIR_PAD)) -> tuple[int, int, np.ndarray, float]:
     """The batch's constraint repair (:func:`.reproduce_support.repair_constraints`) on a collision-free window:
     when a task row of ``checked`` (the problem plans are judged by) at slices [lo, hi) is beyond 3σ, the
     window is re-solved with the rows weighted w× (w in REPAIR_WEIGHTS) and the thin stiff swept hinge, first
     as it is, then widened by :data:`REPAIR_PAD` slices each side (not before ``from_slice``); the first one
-    clear along its sweep (by ``buffer`` m) and within the constraints there is kept. Returns (lo, hi, window, w); w = 0: unchanged,
-    because nothing was violated or no repair met both."""
+    clear along its sweep (by ``buffer`` m) and within the constraints there is kept. ``pads``: the widenings tried
+    (0: the window as it is). Returns (lo, hi, window, w); w = 0: unchanged, because nothing was violated or no
+    repair met both."""
     from .reproduce_support import REPAIR_WEIGHTS, constraint_violations, repair_problem
 
     def violated(a: int, b: int, Qw: np.ndarray) -> bool:
@@ -212,7 +214,8 @@ def repair_window(problem: Problem, checked: Problem, Q: np.ndarray, lo: int, hi
     Q = _replaced(Q, lo, hi, X)
     if not checked.obstacles or not checked.settings.constraint_repair or not violated(lo, hi, Q):
         return lo, hi, X, 0.0
-    for pad, iterations in ((0, max_iterations), (REPAIR_PAD, max(max_iterations, REPAIR_PAD_ITERATIONS))):
+    for pad in pads:
+        iterations = max(max_iterations, REPAIR_PAD_ITERATIONS) if pad else max_iterations
         a, b = max(lo - pad, from_slice), min(hi + pad, problem.L)
         if pad and (a, b) == (lo, hi):
             continue
@@ -228,13 +231,14 @@ def repair_window(problem: Problem, checked: Problem, Q: np.ndarray, lo: int, hi
 
 def replan_window(problem: Problem, Q: np.ndarray, obstacle: ObstacleData, from_slice: int = 0,
                   max_iterations: int = 25, screen_iterations: int = 4, keep: int = 1,
-                  stiffness: float = 1.0, checked: Problem | None = None) -> Replanned | None:
+                  stiffness: float = 1.0, checked: Problem | None = None,
+                  repair_pads: tuple[int, ...] = (0, REPAIR_PAD)) -> Replanned | None:
     """Refine the old plan's window and every detour of it and pick the best: all candidates for
     ``screen_iterations`` LM iterations, the ``keep`` lowest-cost ones on to ``max_iterations``;
     collision-free first, then the lowest cost of the window's factors. The chosen window then follows the
     batch's rule, collision-free first: its hinge is continued until its sweep is clear (:func:`clear_window`)
-    and a task row of ``checked`` (default ``problem``) it leaves beyond 3σ is repaired (:func:`repair_window`).
-    None when the obstacle's hinge is nowhere active on the plan."""
+    and a task row of ``checked`` (default ``problem``) it leaves beyond 3σ is repaired (:func:`repair_window` with
+    ``repair_pads``). None when the obstacle's hinge is nowhere active on the plan."""
     found = affected_window(problem, Q, obstacle, from_slice)
     if found is None:
         return None
@@ -262,7 +266,7 @@ def replan_window(problem: Problem, Q: np.ndarray, obstacle: ObstacleData, from_
     weight = 0.0
     if clear:
         lo, hi, X, weight = repair_window(problem, problem if checked is None else checked, Q, lo, hi, X,
-                                          max_iterations, from_slice)
+                                          max_iterations, from_slice, pads=repair_pads)
     return Replanned(lo, hi, X, chosen, clear, res.cost, free, rounds, weight)
 
 

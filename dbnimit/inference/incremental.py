@@ -551,9 +551,11 @@ class IncrementalSolver:
                     continue
             problem = self.current_problem()
             if change.obstacle is not None:
+                # the window is repaired as it is; the widened repair only after the remainder solve failed
+                # (_keep_constraints): on the bench sphere and the slow cases at T = 100 it never met both
                 chosen = replan_window(problem, Q, change.obstacle, change.from_slice,
                                        max_iterations=max_window_iterations, stiffness=self.window_stiffness,
-                                       checked=self.checked_problem())
+                                       checked=self.checked_problem(), repair_pads=(0,))
                 if chosen is None:
                     self._flush_swaps()
                     self._release()
@@ -562,7 +564,8 @@ class IncrementalSolver:
                 window, X, candidate, free = (chosen.lo, chosen.hi), chosen.X, chosen.candidate, chosen.collision_free
                 path, met = "window", True
                 if free:
-                    window, X, path, met = self._keep_constraints(problem, Q, change.from_slice, window, X)
+                    window, X, path, met = self._keep_constraints(problem, Q, change.from_slice, window, X,
+                                                                  max_window_iterations)
                 if free and self.defer_refinement:
                     Q_new = Q.copy()
                     Q_new[window[0]:window[1]] = X
@@ -603,14 +606,14 @@ class IncrementalSolver:
             self._update(gtsam.NonlinearFactorGraph(), gtsam.Values())
         return self.estimate()
 
-    def _keep_constraints(self, problem: Problem, Q: np.ndarray, start: int, window: tuple[int, int], X: np.ndarray
-                          ) -> tuple[tuple[int, int], np.ndarray, str, bool]:
+    def _keep_constraints(self, problem: Problem, Q: np.ndarray, start: int, window: tuple[int, int], X: np.ndarray,
+                          max_iterations: int = 25) -> tuple[tuple[int, int], np.ndarray, str, bool]:
         """Collision-free first, then the constraints: when the clear ``window`` X leaves a task row of the judged
         problem beyond 3σ, the whole remainder from ``start`` is re-solved (:func:`.detours.replan_rest`, one start at a
         time: the old plan, the plan with the window in it, the fused seed, the window's detours in the old plan) and
-        taken when it is clear and violates fewer rows.
-        Returns (window, X, path "window" | "rest", constraints met)."""
-        from .detours import replan_rest, rest_starts
+        taken when it is clear and violates fewer rows; else the window's repair widened by
+        :data:`.detours.REPAIR_PAD` slices is tried (kept when it meets both). Returns (window, X, path "window" | "rest", constraints met)."""
+        from .detours import REPAIR_PAD, repair_window, replan_rest, rest_starts
         from .reproduce_support import constraint_violations
 
         checked = self.checked_problem()
@@ -626,6 +629,9 @@ class IncrementalSolver:
         Q_rest[start:] = rest.X
         if rest.collision_free and len(constraint_violations(checked, Q_rest)) < violated:
             return (start, problem.L), rest.X, "rest", constraints_met_(checked, Q_rest)
+        lo, hi, Xw, weight = repair_window(problem, checked, Q, *window, X, max_iterations, start, pads=(REPAIR_PAD,))
+        if weight:
+            return (lo, hi), Xw, "window", True
         return window, X, "window", False
 
     def _fast_replan(self, change: _Change, Q: np.ndarray, t0: float) -> ReplanResult | None:
