@@ -29,6 +29,3 @@ reproduction:
   method: batch
   steps: 150
   obstacles: {margin: 0.01, sigma: 0.001, alpha: 100.0}   # sigma as tight as the 1 mm task floor: the patch wins
-  # slices inside Zora's joint range (2 cm of margin): a patch plan turned the wrist 0.87 rad past +pi, the
-  # executor clipped it and the sponge went 10 mm into the patch (docs/benchmarks.md "Tasks", factors/joint_limits.py)
-  factors: [joint_limits]

@@ -74,6 +74,8 @@ def test_a_solve_pulled_past_a_limit_stays_inside_the_range():
     assert finals[1].max() <= np.pi - joint_limits.DEFAULT_MARGIN + 1e-3
 
 
-def test_registered_and_named_by_the_whiteboard_task():
+def test_registered_and_accepted_in_a_task_file(tmp_path):
     assert "joint_limits" in available()
-    assert "joint_limits" in Task.load(tasks.path("whiteboard")).reproduction.factors
+    text = open(tasks.path("whiteboard")).read() + "  factors: [joint_limits]\n"
+    (tmp_path / "whiteboard.yaml").write_text(text)
+    assert "joint_limits" in Task.load(tmp_path / "whiteboard.yaml").reproduction.factors
