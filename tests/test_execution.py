@@ -279,3 +279,18 @@ def test_per_interval_timing_respects_the_limits_and_slows_only_the_demanding_in
     waypoints, spacing = polyline_waypoints(q, 0.1)
     uniform = retime_path(waypoints, spacing, vmax, amax, dt)
     assert profile.duration < 0.5 * uniform.duration                     # the uniform stretch slows all 40
+
+
+def test_a_plan_past_the_joint_range_is_clipped_and_the_excess_is_recorded(pick_plan):
+    import dataclasses
+    from dbnimit.execution import execute
+    from dbnimit.robots import load
+
+    upper = load("zora").upper
+    q = np.array(pick_plan.q, dtype=float)
+    assert np.all(q <= upper)                              # the plan itself is inside the range
+    q[-5:, 5] = upper[5] + 0.3                             # the wrist 0.3 rad past its limit over the last slices
+    ex = execute(dataclasses.replace(pick_plan, q=q), default_context("pick_and_place"))
+    assert ex.limit_excess == pytest.approx(0.3)
+    assert np.all(ex.q[:, 5] <= upper[5] + 0.01)           # the robot stayed inside the range
+    assert evaluate(ex).metrics["joint_limit_excess_rad"] == pytest.approx(ex.limit_excess)

@@ -53,6 +53,9 @@ class Execution:
     slice_times: np.ndarray | None = None
     """(L,) s: when the executed motion passed each plan slice (NaN for slices skipped after a release).
     The grasp switches at these slices, not at plan time: execution pauses to settle and close the gripper."""
+    limit_excess: float = 0.0
+    """rad: how far the plan went past the robot's joint range at worst; the controller clips the command to the
+    range (as a real one would), so a non-zero value means the robot did not follow the plan there."""
 
     @property
     def grasped(self) -> bool:
@@ -330,9 +333,11 @@ def execute(plan, context: Context, grasp: np.ndarray | None = None, robot: str 
     with World(robot=robot, gui=gui) as world:
         kinds = build_world(world, context)
         chain = world.chain
-        q = np.clip(np.asarray(plan.q, float), chain.lower, chain.upper)
-        if q.shape[1] != chain.n:
-            raise DataError(f"plan.q: expected {chain.n} joints for robot {robot!r}, got {q.shape[1]}")
+        planned = np.asarray(plan.q, float)
+        if planned.ndim != 2 or planned.shape[1] != chain.n:
+            raise DataError(f"plan.q: expected (L, {chain.n}) joint angles for robot {robot!r}, got shape {planned.shape}")
+        q = np.clip(planned, chain.lower, chain.upper)
+        limit_excess = float(np.max(np.abs(planned - q), initial=0.0))
         names = [n for n, k in kinds.items() if k == "object"]
         obstacles = [n for n, k in kinds.items() if k == "obstacle"]
         log = _Logger(world, names, obstacles, log_every, virtual=context.obstacles if context.virtual_obstacles else ())
@@ -401,4 +406,5 @@ def execute(plan, context: Context, grasp: np.ndarray | None = None, robot: str 
         frames=frames,
         seconds=time.perf_counter() - started,
         slice_times=slice_times,
+        limit_excess=limit_excess,
     )

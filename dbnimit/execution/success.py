@@ -63,7 +63,8 @@ def _common(ex) -> dict[str, Any]:
     d = ex.obstacle_distance
     return {"collision_free": _collision_free(ex), "collisions": [list(c) for c in ex.collisions],
             "min_obstacle_distance_m": float(np.min(d)) if d.size and np.isfinite(np.min(d)) else None,
-            "grasp_events": ex.events}
+            "grasp_events": ex.events,
+            "joint_limit_excess_rad": float(getattr(ex, "limit_excess", 0.0))}
 
 
 def pick_and_place_success(ex) -> Outcome:
