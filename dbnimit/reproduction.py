@@ -57,7 +57,7 @@ def plan_from_trajectory(problem: Problem, Q: np.ndarray, method: str, seconds: 
     """Wrap a trajectory (L, n) of any method into a Plan scored by the shared NLL."""
     from .factors.motion import time_scale
     from .inference.batch import banded_marginals
-    from .inference.reproduce_support import constraint_violations, min_clearance
+    from .inference.reproduce_support import constraint_violations, min_clearance, within_limits
 
     Q = np.asarray(Q, dtype=float)
     kin = problem.kin
@@ -80,15 +80,25 @@ def plan_from_trajectory(problem: Problem, Q: np.ndarray, method: str, seconds: 
         nll=nll(problem, Q),
         nll_terms=nll_terms(problem, Q),
         seconds=float(seconds),
-        success={"constraints_met": not violations, "collision_free": bool(clearance >= 0.0)},
+        success={"constraints_met": not violations, "collision_free": bool(clearance >= 0.0),
+                 "within_limits": within_limits(problem, Q)},
         min_clearance=clearance,
         time_scale=scale,
         marginals=banded_marginals(problem, Q) if problem.settings.marginals else None,
         extras={"violations": len(violations),  # all of them: reproduce_support.constraint_violations(problem, q)
                 "worst_violation": (f"{violations[0].constraint}, slice {violations[0].slice}, row {violations[0].row}"
                                     if violations else ""),
-                "worst_violation_sigmas": violations[0].sigmas if violations else 0.0, **(extras or {})},
+                "worst_violation_sigmas": violations[0].sigmas if violations else 0.0,
+                **_limit_extras(problem, Q), **(extras or {})},
     )
+
+
+def _limit_extras(problem: Problem, Q: np.ndarray) -> dict[str, float]:
+    """``limit_excess`` (rad past the joint range, ≤ 0 inside) when the robot has finite limits, else nothing."""
+    from .inference.reproduce_support import limit_excess
+
+    excess = limit_excess(problem, Q)
+    return {"limit_excess": excess} if np.isfinite(excess) else {}
 
 
 def _baseline(method: str, skill, scene, problem: Problem) -> tuple[np.ndarray, dict[str, Any]]:

@@ -79,3 +79,21 @@ def test_registered_and_accepted_in_a_task_file(tmp_path):
     text = open(tasks.path("whiteboard")).read() + "  factors: [joint_limits]\n"
     (tmp_path / "whiteboard.yaml").write_text(text)
     assert "joint_limits" in Task.load(tmp_path / "whiteboard.yaml").reproduction.factors
+
+
+def test_a_plan_past_the_range_is_not_a_success_and_says_by_how_much():
+    from dbnimit.inference.reproduce_support import limit_excess, within_limits
+    from dbnimit.reproduction import plan_from_trajectory
+
+    p = _problem()
+    Q = np.zeros((L, ARM.n))
+    inside = plan_from_trajectory(p, Q, "batch", 0.0)
+    assert inside.success["within_limits"]
+    assert_allclose(inside.extras["limit_excess"], -np.pi)
+    Q[3, 2] = -np.pi - 0.87                      # the wrist 0.87 rad past −π (docs/benchmarks.md "Tasks")
+    past = plan_from_trajectory(p, Q, "batch", 0.0)
+    assert not past.success["within_limits"]
+    assert_allclose(past.extras["limit_excess"], 0.87)
+    Q[3, 2] = np.pi + 2.0 * joint_limits.DEFAULT_SIGMA   # within 3σ of the hinge: tolerated
+    assert within_limits(p, Q) and not within_limits(p, Q + 0.01)
+    assert_allclose(limit_excess(p, Q), 2.0 * joint_limits.DEFAULT_SIGMA)

@@ -19,7 +19,7 @@ from .nll import nll
 from .problem import Problem
 from .seeds import fused_seed, homotopy_seeds
 
-__all__ = ["min_clearance", "collision_free", "constraints_met", "constraint_sigmas", "constraint_violations",
+__all__ = ["min_clearance", "collision_free", "constraints_met", "limit_excess", "within_limits", "constraint_sigmas", "constraint_violations",
            "worst_violation", "Violation", "multi_start", "sweep_step", "Sweep", "sweep", "swept_problem",
            "clear_sweep", "ClearedResult", "repair_constraints", "repair_problem", "solved_problem", "warm_start"]
 
@@ -145,6 +145,29 @@ class Violation:
     slice: int
     row: int
     sigmas: float
+
+
+def limit_excess(problem: Problem, Q: np.ndarray) -> float:
+    """Largest distance (rad) any slice of ``Q`` lies outside the robot's joint range (≤ 0 inside; −inf for the point
+    robot or a robot without finite limits): the executor clips such a command, so the robot would not follow the plan."""
+    kin = problem.kin
+    if getattr(kin, "point", False):
+        return float("-inf")
+    Q = np.asarray(Q, dtype=float)
+    lower, upper = np.asarray(kin.lower, float), np.asarray(kin.upper, float)
+    finite = np.isfinite(lower) & np.isfinite(upper)
+    if not finite.any():
+        return float("-inf")
+    return float(np.max(np.maximum(Q[:, finite] - upper[finite], lower[finite] - Q[:, finite])))
+
+
+def within_limits(problem: Problem, Q: np.ndarray) -> bool:
+    """True when no slice of ``Q`` lies beyond a joint limit by more than 3σ of the joint-range hinge
+    (factors/joint_limits.py, σ = ``settings.extra["joint_limit_sigma"]``): a plan past the range is not a success."""
+    from ..factors.joint_limits import DEFAULT_SIGMA
+
+    sigma = float(problem.settings.extra.get("joint_limit_sigma", DEFAULT_SIGMA))
+    return bool(limit_excess(problem, Q) <= 3.0 * sigma)
 
 
 def constraint_sigmas(problem: Problem, Q: np.ndarray) -> dict[str, np.ndarray]:
