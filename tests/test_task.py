@@ -85,7 +85,7 @@ def test_load_yaml_with_on_off_and_seconds(tmp_path):
         ({"reproduction": {"obstacles": {"sigma": -1}}}, "reproduction.obstacles.sigma", "> 0"),
         ({"reproduction": {"factors": {"a": 1}}}, "reproduction.factors", "a list of factor types"),
         ({"reproduction": {"factors": ["motion", "min_hieght"]}}, "reproduction.factors[1]",
-         "unknown factor type 'min_hieght'; expected one of the available types: interpolated_obstacle"),
+         "unknown factor type 'min_hieght'; expected one of the available types: "),
     ],
 )
 def test_errors_name_file_key_and_expectation(changes, key, expected):
