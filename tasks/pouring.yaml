@@ -27,3 +27,7 @@ reproduction:
   method: batch
   steps: 120
   obstacles: {margin: 0.02, sigma: 0.01, alpha: 100.0}
+  # the bottle is an obstacle to the arm before the grasp, the hand's spheres free only just before it (without,
+  # context 9's first slice went 1.7 cm into the bottle and the finger pushed it away; docs/benchmarks.md "Tasks");
+  # its size is the simulated bottle's (5 x 5 x 20 cm) unless settings.extra gives one (docs/new_factor.md)
+  factors: [grasp_approach]
