@@ -348,3 +348,11 @@ def test_bad_inputs_raise_clear_dbnimit_errors(world, tmp_path):
     with World(robot=None) as empty:
         with pytest.raises(SceneError, match="no robot"):
             empty.move_to(np.zeros(6))
+
+
+def test_connecting_prints_nothing_on_the_process_stdout(capfd):
+    from dbnimit.sim import World
+
+    with World(robot="zora"):
+        pass
+    assert "argv[0]" not in capfd.readouterr().out      # the C client's connect message is silenced

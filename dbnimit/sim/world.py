@@ -11,7 +11,9 @@ controller at every physics step.
 from __future__ import annotations
 
 import os
+import sys
 import tempfile
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -32,6 +34,23 @@ DEFAULT_FORCE = 500.0  # N or N·m, used when a URDF joint declares no effort li
 OBJECT_RGBA = (0.85, 0.45, 0.1, 1.0)
 OBSTACLE_RGBA = (0.55, 0.55, 0.6, 1.0)
 
+
+@contextmanager
+def _native_stdout_silenced():
+    """Point file descriptor 1 at /dev/null for the duration (output printed by C code, which sys.stdout cannot catch)."""
+    sys.stdout.flush()
+    try:
+        saved = os.dup(1)
+    except OSError:      # no descriptor 1 (e.g. a detached process): nothing to silence
+        yield
+        return
+    try:
+        with open(os.devnull, "wb") as null:
+            os.dup2(null.fileno(), 1)
+        yield
+    finally:
+        os.dup2(saved, 1)
+        os.close(saved)
 
 @dataclass
 class _Body:
@@ -132,7 +151,8 @@ class World:
         self._pb = pybullet
         self.timestep = float(timestep)
         self.chain = _load_chain(robot, tip_link) if robot is not None else None
-        self._p = bullet_client.BulletClient(connection_mode=pybullet.GUI if gui else pybullet.DIRECT)
+        with _native_stdout_silenced():   # the C client prints "argv[0]=" on connect
+            self._p = bullet_client.BulletClient(connection_mode=pybullet.GUI if gui else pybullet.DIRECT)
         self._closed = False
         self._bodies: dict[str, _Body] = {}
         self._recorders: list[Recorder] = []
