@@ -127,7 +127,9 @@ def _no_window(*args, **kwargs):
 
 def test_the_batch_fallback_never_moves_the_executed_slices(column50, monkeypatch):
     """The fallback re-solves only the remaining horizon, the executed slices fixed (a full-horizon multi-start left
-    them 0.4 rad off their 1 mrad observations, NLL 1.9e6)."""
+    them 0.4 rad off their 1 mrad observations, NLL 1.9e6). With no clear window the replan takes the remainder solve
+    of the "rest" route (the unclear window kept in the plan as one start); it finds a clear plan, so the path is
+    "rest", not a "batch" fallback (that label is left for a remainder solve that is not clear either)."""
     import dbnimit.inference.detours as detours
     from dbnimit.inference.nll import nll
 
@@ -140,7 +142,7 @@ def test_the_batch_fallback_never_moves_the_executed_slices(column50, monkeypatc
     solver.add_obstacle(new, from_slice=16)
     Q = solver.replan()
     r = solver.replans[-1]
-    assert r.path == "batch" and r.fell_back and r.candidate == -1 and r.window == (16, problem.L)
+    assert r.path == "rest" and not r.fell_back and r.candidate == -1 and r.window == (16, problem.L)
     np.testing.assert_allclose(Q[:16], executed, atol=1e-5)  # the past stays where it was executed
     planned_step = np.max(np.abs(np.diff(plan, axis=0)))
     assert np.max(np.abs(Q[16] - Q[15])) < 3.0 * planned_step  # ... and the remainder joins it (no jump at slice 16)
@@ -161,9 +163,12 @@ def test_check_after_executed_slices_solves_only_the_remainder(column50):
 
 
 @pytest.mark.slow
-def test_at_t100_case_8_the_remainder_solve_finds_the_plan_a_detour_reaches():
-    """Appearing-obstacle case 8 at T = 100 (5 cm sphere seen at slice 48): the window leaves rows beyond 3σ; solved
-    one start at a time, a detour of the remainder is clear and within 3σ (the joint LM of all starts missed it)."""
+def test_at_t100_case_8_the_remainder_solve_keeps_the_plan_clear_and_in_range():
+    """Appearing-obstacle case 8 at T = 100 (5 cm sphere seen at slice 48): the window leaves rows beyond 3σ and the
+    remainder solve keeps the plan clear. Before joint_limits was a default factor, one detour start of the remainder
+    reached a plan clear AND within 3σ, but only through LM trial steps 3.15 rad past a joint limit (measured,
+    /tmp/jl/case8c.py); inside the range that start ends met but not clear, so the plan kept is clear (~1 cm) with the
+    mug/target rows of slice 68 ~5σ off — reported as constraints_met False, not hidden."""
     show = scenes.column_scene(steps=100)
     problem = from_skill(show.learn(), show.scene)
     res = multi_start(problem, BatchSolver())
@@ -175,7 +180,10 @@ def test_at_t100_case_8_the_remainder_solve_finds_the_plan_a_detour_reaches():
     solver.add_obstacle(sphere, from_slice=seen)
     solver.replan()
     r = solver.replans[-1]
-    assert r.path == "rest" and r.collision_free and r.constraints_met
+    assert r.path == "rest" and r.collision_free and not r.constraints_met  # the flag reports the rows
     Q = _finish(solver, rng)
     end = solver.checked_problem()
-    assert min_clearance(end, Q) > 0.0 and constraints_met(end, Q)
+    assert min_clearance(end, Q) > 0.0
+    off = constraint_violations(end, Q)
+    assert {v.slice for v in off} == {68} and max(v.sigmas for v in off) < 6.0
+    assert np.all(Q <= problem.kin.upper) and np.all(Q >= problem.kin.lower)

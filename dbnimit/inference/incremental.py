@@ -592,14 +592,18 @@ class IncrementalSolver:
                 Q_new = Q.copy()
                 Q_new[window[0]:window[1]] = X
                 free = _collision_free(problem, Q_new)
-            fell_back = not free
-            if fell_back:
-                X, candidate, free = self._batch_rest(problem, Q, change.from_slice)
-                window = (change.from_slice, problem.L)
+            path = "window"
+            if not free:  # the window route's remainder solve (the window kept in the plan as one start)
+                tried = Q.copy()
+                tried[window[0]:window[1]] = X
+                X, free = self._remainder_solve(problem, Q, change.from_slice, extra=[tried[change.from_slice:]])
+                window, candidate = (change.from_slice, problem.L), -1
+                path = "rest" if free and change.obstacle is not None else "batch"
+            fell_back = path == "batch"
             self._adopt(X, *window)
             seconds = time.perf_counter() - t0
             met = constraints_met_(self.checked_problem(), self.estimate())
-            self.replans.append(ReplanResult(window, candidate, free, fell_back, seconds, path="batch" if fell_back else "window",
+            self.replans.append(ReplanResult(window, candidate, free, fell_back, seconds, path=path,
                                              constraints_met=met, first_clear_seconds=seconds if free else float("nan")))
         self.pending = []
         for _ in range(max(0, iterations - 1)):
@@ -613,7 +617,7 @@ class IncrementalSolver:
         time: the old plan, the plan with the window in it, the fused seed, the window's detours in the old plan) and
         taken when it is clear and violates fewer rows; else the window's repair widened by
         :data:`.detours.REPAIR_PAD` slices is tried (kept when it meets both). Returns (window, X, path "window" | "rest", constraints met)."""
-        from .detours import REPAIR_PAD, repair_window, replan_rest, rest_starts
+        from .detours import REPAIR_PAD, repair_window
         from .reproduce_support import constraint_violations
 
         checked = self.checked_problem()
@@ -622,13 +626,12 @@ class IncrementalSolver:
         violated = len(constraint_violations(checked, Q_new))
         if not violated:
             return window, X, "window", True
-        Q = self._executed_past(Q, start)  # the remainder joins the measured configurations, as in _remainder_solve
-        starts = rest_starts(problem, Q, start, self.checked.obstacles[-1], extra=[Q_new[start:]])
-        rest = replan_rest(problem, checked, Q, start, np.stack(starts))
+        X_rest, rest_free = self._remainder_solve(problem, Q, start, extra=[Q_new[start:]])
+        Q = self._executed_past(Q, start)  # the remainder joins the measured configurations
         Q_rest = Q.copy()
-        Q_rest[start:] = rest.X
-        if rest.collision_free and len(constraint_violations(checked, Q_rest)) < violated:
-            return (start, problem.L), rest.X, "rest", constraints_met_(checked, Q_rest)
+        Q_rest[start:] = X_rest
+        if rest_free and len(constraint_violations(checked, Q_rest)) < violated:
+            return (start, problem.L), X_rest, "rest", constraints_met_(checked, Q_rest)
         lo, hi, Xw, weight = repair_window(problem, checked, Q, *window, X, max_iterations, start, pads=(REPAIR_PAD,))
         if weight:
             return (lo, hi), Xw, "window", True
@@ -742,14 +745,6 @@ class IncrementalSolver:
             self._adopt(ref.X, lo, L)
         self.refinements.append((ref.iterations, bool(adopt)))
 
-    def _batch_rest(self, problem: Problem, Q: np.ndarray, start: int) -> tuple[np.ndarray, int, bool]:
-        """Fallback: the remaining horizon [start, L) re-solved with the executed slices FIXED (conditioned on, never
-        moved: a full-horizon LM from the fused seed left them 0.4 rad off their 1 mrad observations) by
-        :func:`.detours.replan_rest` from the old plan's remainder, the fused seed's and the detours; returns the
-        slices from ``start`` on, candidate −1 and whether their sweep is clear."""
-        X, free = self._remainder_solve(problem, Q, start)
-        return X, -1, free
-
     def _executed_past(self, Q: np.ndarray, start: int) -> np.ndarray:
         """A copy of ``Q`` whose slices before ``start`` are the executed (measured) configurations."""
         Q = np.array(Q, dtype=float)
@@ -758,16 +753,20 @@ class IncrementalSolver:
                 Q[t] = self.executed[t]
         return Q
 
-    def _remainder_solve(self, problem: Problem, Q: np.ndarray, start: int) -> tuple[np.ndarray, bool]:
-        """The remainder [start, L) of ``Q`` re-solved under the rule with Q[:start] as the fixed past
-        (:func:`.detours.replan_rest`; starts :func:`.detours.rest_starts`); returns (X, collision-free)."""
+    def _remainder_solve(self, problem: Problem, Q: np.ndarray, start: int,
+                         extra: list[np.ndarray] = ()) -> tuple[np.ndarray, bool]:
+        """The remainder [start, L) of ``Q`` re-solved under the rule with Q[:start] as the executed (FIXED: a
+        full-horizon LM from the fused seed left them 0.4 rad off their 1 mrad observations) past
+        (:func:`.detours.replan_rest`; starts :func:`.detours.rest_starts`: the old plan, ``extra`` — e.g. the plan with
+        the replanned window in it — the fused seed, the detours); returns (X, collision-free). The one remainder solve
+        of the "rest" route, the fallback and :meth:`check`."""
         from .detours import replan_rest, rest_starts
 
         Q = self._executed_past(Q, start)
         if start >= problem.L:
             return Q[start:], _collision_free(self.checked_problem(), Q)
         obstacle = self.checked.obstacles[-1] if self.checked.obstacles else None
-        starts = rest_starts(problem, Q, start, obstacle)
+        starts = rest_starts(problem, Q, start, obstacle, extra=extra)
         rest = replan_rest(problem, self.checked_problem(), Q, start, np.stack(starts))
         return rest.X, bool(rest.collision_free)
 

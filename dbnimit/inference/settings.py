@@ -11,7 +11,7 @@ __all__ = ["InferenceSettings", "DEFAULT_FACTORS"]
 
 #: The factor types every reproduction uses unless a task's ``reproduction.factors`` says otherwise.
 DEFAULT_FACTORS: tuple[str, ...] = ("observation", "task_constraint", "joint_constraint", "obstacle",
-                                     "interpolated_obstacle", "motion")
+                                     "interpolated_obstacle", "motion", "joint_limits")
 
 
 @dataclass(frozen=True)
