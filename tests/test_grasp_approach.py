@@ -14,6 +14,7 @@ from dbnimit.factors import grasp_approach
 from dbnimit.inference.kinematics import ChainKinematics
 from dbnimit.inference.problem import make_problem
 from dbnimit.inference.settings import InferenceSettings
+from dbnimit.inference.testing import numeric_pair_jacobians, numeric_slice_jacobian
 from dbnimit.task import Task
 from dbnimit import tasks
 
@@ -70,16 +71,10 @@ def test_jacobians_match_central_differences():
     Qa, Qb = Q[:-1], Q[1:]
     rp, Ja, Jb = p.pair_residuals(Qa, Qb)
     assert np.count_nonzero(r) > 10 and np.count_nonzero(rp) > 10
-    eps = 1e-7
-    for i in range(ZORA.n):
-        dq = np.zeros(ZORA.n)
-        dq[i] = eps
-        num = (p.slice_residuals(Q + dq)[0] - p.slice_residuals(Q - dq)[0]) / (2 * eps)
-        assert_allclose(J[:, :, i], num, atol=1e-4)
-        num_a = (p.pair_residuals(Qa + dq, Qb)[0] - p.pair_residuals(Qa - dq, Qb)[0]) / (2 * eps)
-        num_b = (p.pair_residuals(Qa, Qb + dq)[0] - p.pair_residuals(Qa, Qb - dq)[0]) / (2 * eps)
-        assert_allclose(Ja[:, :, i], num_a, atol=1e-4)
-        assert_allclose(Jb[:, :, i], num_b, atol=1e-4)
+    assert_allclose(J, numeric_slice_jacobian(p, Q), atol=1e-4)
+    num_a, num_b = numeric_pair_jacobians(p, Qa, Qb)
+    assert_allclose(Ja, num_a, atol=1e-4)
+    assert_allclose(Jb, num_b, atol=1e-4)
 
 
 def test_object_and_size_from_the_relations_and_settings():

@@ -14,7 +14,7 @@ from dbnimit.inference.batch import BatchSolver
 from dbnimit.inference.kinematics import ChainKinematics
 from dbnimit.inference.problem import make_problem
 from dbnimit.inference.settings import InferenceSettings
-from dbnimit.inference.testing import ToyArm
+from dbnimit.inference.testing import ToyArm, numeric_slice_jacobian
 from dbnimit.task import Task
 
 ARM = ChainKinematics(ToyArm())          # limits ±π on every joint
@@ -43,12 +43,7 @@ def test_problem_rows_and_jacobian_match_central_differences_with_the_margin():
     expected = np.maximum(0.0, np.abs(Q) - (np.pi - 0.1)) / 0.01
     assert_allclose(r, expected)
     assert (r > 0).any() and (r == 0).any()
-    eps = 1e-7
-    for i in range(ARM.n):
-        dq = np.zeros(ARM.n)
-        dq[i] = eps
-        num = (p.slice_residuals(Q + dq)[0] - p.slice_residuals(Q - dq)[0]) / (2 * eps)
-        assert_allclose(J[:, :, i], num, atol=1e-4)
+    assert_allclose(J, numeric_slice_jacobian(p, Q), atol=1e-4)
 
 
 def test_bad_settings_are_config_errors_naming_the_key():

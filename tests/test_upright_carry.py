@@ -13,7 +13,7 @@ from dbnimit.inference.batch import BatchSolver
 from dbnimit.inference.kinematics import ChainKinematics
 from dbnimit.inference.problem import make_problem
 from dbnimit.inference.settings import DEFAULT_FACTORS, InferenceSettings
-from dbnimit.inference.testing import ToyArm, straight_skill_problem
+from dbnimit.inference.testing import ToyArm, numeric_pair_jacobians, straight_skill_problem
 
 ARM = ChainKinematics(ToyArm())
 L = 8
@@ -38,14 +38,9 @@ def test_jacobians_match_central_differences_and_vanish_outside_the_carry():
     r, Ja, Jb = p.pair_residuals(Qa, Qb)
     assert p.pair_rows == 3
     assert np.all(r[[0, 1, 2, 6]] == 0.0) and np.all(np.abs(r[3:6]).max(axis=1) > 0)
-    eps = 1e-7
-    for i in range(ARM.n):
-        dq = np.zeros(ARM.n)
-        dq[i] = eps
-        num_a = (p.pair_residuals(Qa + dq, Qb)[0] - p.pair_residuals(Qa - dq, Qb)[0]) / (2 * eps)
-        num_b = (p.pair_residuals(Qa, Qb + dq)[0] - p.pair_residuals(Qa, Qb - dq)[0]) / (2 * eps)
-        assert_allclose(Ja[:, :, i], num_a, atol=1e-5)
-        assert_allclose(Jb[:, :, i], num_b, atol=1e-5)
+    num_a, num_b = numeric_pair_jacobians(p, Qa, Qb)
+    assert_allclose(Ja, num_a, atol=1e-5)
+    assert_allclose(Jb, num_b, atol=1e-5)
 
 
 def test_without_a_grasp_signal_it_adds_nothing_and_bad_inputs_are_config_errors():

@@ -14,7 +14,7 @@ from .kinematics import ChainKinematics, PointKinematics
 from .problem import Problem, make_problem
 from .settings import InferenceSettings
 
-__all__ = ["ToyArm", "straight_skill_problem"]
+__all__ = ["ToyArm", "straight_skill_problem", "numeric_slice_jacobian", "numeric_pair_jacobians"]
 
 
 class ToyArm:
@@ -115,3 +115,29 @@ def straight_skill_problem(kin=None, L: int = 20, obstacles=(), settings: Infere
         jm = np.tile(start, (L, 1)) + 0.1
         jv = np.full((L, kin.n), 0.5)
     return make_problem(kin, t, [rel_mug, rel_tgt], jm, jv, obstacles, start, settings)
+
+
+def numeric_slice_jacobian(problem: Problem, Q: np.ndarray, eps: float = 1e-7) -> np.ndarray:
+    """(L, rows, n) central differences of ``problem.slice_residuals`` at ``Q``: what a factor's analytic
+    slice Jacobian is checked against (docs/new_factor.md)."""
+    Q = np.asarray(Q, dtype=float)
+    columns = []
+    for i in range(Q.shape[1]):
+        dq = np.zeros(Q.shape[1])
+        dq[i] = eps
+        columns.append((problem.slice_residuals(Q + dq)[0] - problem.slice_residuals(Q - dq)[0]) / (2 * eps))
+    return np.stack(columns, axis=-1)
+
+
+def numeric_pair_jacobians(problem: Problem, Qa: np.ndarray, Qb: np.ndarray,
+                           eps: float = 1e-7) -> tuple[np.ndarray, np.ndarray]:
+    """Central differences (L−1, rows, n) of ``problem.pair_residuals`` with respect to the first and the
+    second slice of each pair: the reference for a pair factor's analytic Jacobians."""
+    Qa, Qb = np.asarray(Qa, dtype=float), np.asarray(Qb, dtype=float)
+    da, db = [], []
+    for i in range(Qa.shape[1]):
+        dq = np.zeros(Qa.shape[1])
+        dq[i] = eps
+        da.append((problem.pair_residuals(Qa + dq, Qb)[0] - problem.pair_residuals(Qa - dq, Qb)[0]) / (2 * eps))
+        db.append((problem.pair_residuals(Qa, Qb + dq)[0] - problem.pair_residuals(Qa, Qb - dq)[0]) / (2 * eps))
+    return np.stack(da, axis=-1), np.stack(db, axis=-1)
