@@ -25,7 +25,7 @@ from ..errors import ConfigError
 from ..geometry import ObstacleArrays
 from ..inference.problem import ObstacleData
 from ._terms import PairContext, PairTerm, SliceContext, SliceTerm, SparseRows
-from .interpolated_obstacle import fractions
+from .interpolated_obstacle import fractions, interpolated_hinge_rows
 from .obstacle import hinge_rows
 
 NAME = "grasp_approach"
@@ -152,19 +152,10 @@ def build(problem) -> list:
     taus = fractions(m)
 
     def evaluate_pairs(pctx: PairContext):
-        on = mask[np.asarray(pctx.idx) + 1]  # a pair acts as its later slice does
-        rs, Jas, Jbs = [], [], []
-        for tau in taus:
-            r, J = _masked(*hinge_rows(pctx.at(tau), arrays, radii, eps, sigma), on)
-            rs.append(r)
-            if J is not None:
-                J = J.dense() if isinstance(J, SparseRows) else J
-                Jas.append((1.0 - tau) * J)
-                Jbs.append(tau * J)
-        r = np.concatenate(rs, axis=1)
-        if not Jas:
-            return r, None, None
-        return r, np.concatenate(Jas, axis=1), np.concatenate(Jbs, axis=1)
+        on = np.tile(mask[np.asarray(pctx.idx) + 1], (1, len(taus)))  # a pair acts as its later slice does
+        r, Ja, Jb = interpolated_hinge_rows(pctx, arrays, radii, eps, sigma, taus, S)
+        _, Jb = _masked(r, Jb, on)
+        return (*_masked(r, Ja, on), Jb)
 
     terms.append(PairTerm(f"{NAME}_between", m * S, evaluate_pairs, {f"{obstacle.label}:between": slice(0, m * S)},
                           fractions=tuple(float(x) for x in taus)))

@@ -47,6 +47,35 @@ def _evaluate_combined(ctx, arrays: ObstacleArrays, radii: np.ndarray, eps: floa
     return r, stacked((1.0 - tau) * J), stacked(tau * J)
 
 
+def interpolated_hinge_rows(pctx: PairContext, arrays: ObstacleArrays, radii: np.ndarray, eps: float, sigma: float,
+                            taus: np.ndarray, block: int):
+    """(r, Ja, Jb) of the obstacle hinge at each τ's interpolated configuration of every pair, τ-major (row
+    k·block + j is row j of the hinge at τ_k; ``block`` = spheres × obstacles): one hinge call over every τ when the
+    context has them all (``PairContext.at_all``), else one per τ."""
+    combined = pctx.at_all(taus)
+    if combined is not None:
+        return _evaluate_combined(combined, arrays, radii, eps, sigma, taus, block)
+    rs, Jas, Jbs = [], [], []
+    for tau in taus:
+        r, J = hinge_rows(pctx.at(tau), arrays, radii, eps, sigma)
+        rs.append(r)
+        if J is not None:
+            Jas.append(J.scaled(1.0 - tau) if isinstance(J, SparseRows) else (1.0 - tau) * J)
+            Jbs.append(J.scaled(tau) if isinstance(J, SparseRows) else tau * J)
+    r = np.concatenate(rs, axis=1)
+    if not Jas:
+        return r, None, None
+    if isinstance(Jas[0], SparseRows):  # stack the τ blocks: block k holds rows k·block …
+        K = r.shape[0]
+
+        def stack(parts):
+            return SparseRows(np.concatenate([p.slots for p in parts]),
+                              np.concatenate([p.rows + k * block for k, p in enumerate(parts)]),
+                              np.concatenate([p.values for p in parts]), (K, len(parts) * block, parts[0].shape[2]))
+        return r, stack(Jas), stack(Jbs)
+    return r, np.concatenate(Jas, axis=1), np.concatenate(Jbs, axis=1)
+
+
 def build(problem) -> list:
     """One pair term of m × S × O hinge rows, or nothing without obstacles, interpolation or a second slice."""
     obstacles = list(problem.obstacles)
@@ -60,28 +89,7 @@ def build(problem) -> list:
     arrays = ObstacleArrays(obstacles)
 
     def evaluate(pctx: PairContext):
-        combined = pctx.at_all(taus)
-        if combined is not None:
-            return _evaluate_combined(combined, arrays, radii, eps, sigma, taus, S * O)
-        rs, Jas, Jbs = [], [], []
-        for tau in taus:
-            r, J = hinge_rows(pctx.at(tau), arrays, radii, eps, sigma)
-            rs.append(r)
-            if J is not None:
-                Jas.append(J.scaled(1.0 - tau) if isinstance(J, SparseRows) else (1.0 - tau) * J)
-                Jbs.append(J.scaled(tau) if isinstance(J, SparseRows) else tau * J)
-        r = np.concatenate(rs, axis=1)
-        if not Jas:
-            return r, None, None
-        if isinstance(Jas[0], SparseRows):  # stack the τ blocks: block k holds rows k·S·O …
-            block = S * O
-            K = r.shape[0]
-            def stack(parts):
-                return SparseRows(np.concatenate([p.slots for p in parts]),
-                                  np.concatenate([p.rows + k * block for k, p in enumerate(parts)]),
-                                  np.concatenate([p.values for p in parts]), (K, len(parts) * block, parts[0].shape[2]))
-            return r, stack(Jas), stack(Jbs)
-        return r, np.concatenate(Jas, axis=1), np.concatenate(Jbs, axis=1)
+        return interpolated_hinge_rows(pctx, arrays, radii, eps, sigma, taus, S * O)
 
     groups = {f"obstacle_between:{o.label}": slice(j, m * S * O, O) for j, o in enumerate(obstacles)}
     return [PairTerm(NAME, m * S * O, evaluate, groups, fractions=tuple(float(x) for x in taus))]
