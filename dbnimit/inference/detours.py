@@ -19,7 +19,7 @@ import numpy as np
 
 from ..factors.obstacle import clearance, signed_distance
 from .problem import ObstacleData, Problem
-from .seeds import ik_batch
+from .seeds import detour_directions, ik_batch
 from .window import solve_window
 
 __all__ = ["affected_window", "detour_seeds", "Replanned", "replan_window", "clear_window", "repair_window",
@@ -63,23 +63,10 @@ def affected_window(problem: Problem, Q: np.ndarray, obstacle: ObstacleData, fro
     return (lo, hi), _span(d < 0.5 * eps, from_slice)
 
 
-def _directions(travel: np.ndarray, D: int) -> list[np.ndarray]:
-    """Up, both sides across ``travel``, and down (3-D); both sides in 2-D."""
-    norm = np.linalg.norm(travel)
-    travel = travel / norm if norm > 1e-9 else np.eye(D)[0]
-    if D == 2:
-        side = np.array([-travel[1], travel[0]])
-        return [side, -side]
-    up = np.array([0.0, 0.0, 1.0])
-    side = np.cross(travel, up)
-    side = side / np.linalg.norm(side) if np.linalg.norm(side) > 1e-9 else np.array([0.0, 1.0, 0.0])
-    return [up, side, -side, -up]
-
-
 def detour_seeds(problem: Problem, Q: np.ndarray, obstacle: ObstacleData, lo: int, hi: int,
                  core: tuple[int, int]) -> np.ndarray:
     """Joint-space windows (K, hi − lo, n) whose effector path is the planned one pushed past ``obstacle``
-    along each of :func:`_directions` over the ``core`` slices, by a raised-cosine bump that rises over
+    along each of :func:`.seeds.detour_directions` over the ``core`` slices, by a raised-cosine bump that rises over
     as many slices again before and after the core (within [lo, hi)) and is zero outside."""
     Q = np.asarray(Q, dtype=float)
     X = Q[lo:hi]
@@ -94,7 +81,7 @@ def detour_seeds(problem: Problem, Q: np.ndarray, obstacle: ObstacleData, lo: in
     bump = 0.5 - 0.5 * np.cos(np.pi * rise)
     moved = bump > 0
     out = []
-    for direction in _directions(path[min(b, W - 1)] - path[max(a, 0)], D):
+    for direction in detour_directions(path[min(b, W - 1)] - path[max(a, 0)], D):
         along = (obstacle.center - path[a:b]) @ direction
         lift = float(np.max(_extent(obstacle) + reach + 0.02 + along))
         if lift <= 0.0:
@@ -157,15 +144,11 @@ def _window_clearance(problem: Problem, Q: np.ndarray, lo: int, hi: int, X: np.n
 def sweep_aware(problem: Problem, stiffness: float = 1.0) -> Problem:
     """``problem`` with the ``swept_obstacle`` hinge (each interval's closest approach) in place of the
     interpolated one, its σ divided by ``stiffness``: what a window must satisfy to pass the sweep check."""
-    from dataclasses import replace
+    from .reproduce_support import swept_problem
 
-    s = problem.settings
     if not problem.obstacles:
         return problem
-    factors = tuple(dict.fromkeys("swept_obstacle" if f == "interpolated_obstacle" else f for f in s.factors))
-    if "swept_obstacle" not in factors:
-        factors += ("swept_obstacle",)
-    return replace(problem, settings=s.with_(factors=factors, obstacle_sigma=s.obstacle_sigma / stiffness))
+    return swept_problem(problem, problem.settings.obstacle_sigma / stiffness)
 
 
 def _replaced(Q: np.ndarray, lo: int, hi: int, X: np.ndarray) -> np.ndarray:

@@ -98,6 +98,20 @@ def _pin_start(problem: Problem, Q: np.ndarray) -> np.ndarray:
     return Q
 
 
+def detour_directions(travel: np.ndarray, D: int) -> list[np.ndarray]:
+    """Directions to push a path around an obstacle: up, both sides across ``travel``, and down (3-D); both
+    sides in 2-D."""
+    norm = np.linalg.norm(travel)
+    travel = travel / norm if norm > 1e-9 else np.eye(D)[0]
+    if D == 2:
+        side = np.array([-travel[1], travel[0]])
+        return [side, -side]
+    up = np.array([0.0, 0.0, 1.0])
+    side = np.cross(travel, up)
+    side = side / np.linalg.norm(side) if np.linalg.norm(side) > 1e-9 else np.array([0.0, 1.0, 0.0])
+    return [up, side, -side, -up]
+
+
 def homotopy_seeds(problem: Problem, count: int = 4) -> list[np.ndarray]:
     """Seeds whose effector path is lifted around each obstacle near the fused path (up, down, and to both sides)."""
     if not problem.obstacles or not problem.relations:
@@ -105,17 +119,7 @@ def homotopy_seeds(problem: Problem, count: int = 4) -> list[np.ndarray]:
     targets, _ = fused_targets(problem)
     L, D = targets.shape
     reach = float(np.max(problem.kin.sphere_radii, initial=0.0)) + problem.settings.obstacle_margin
-    directions = []
-    travel = targets[-1] - targets[0]
-    travel = travel / np.linalg.norm(travel) if np.linalg.norm(travel) > 1e-9 else np.eye(D)[0]
-    if D == 3:
-        up = np.array([0.0, 0.0, 1.0])
-        side = np.cross(travel, up)
-        side = side / np.linalg.norm(side) if np.linalg.norm(side) > 1e-9 else np.array([0.0, 1.0, 0.0])
-        directions = [up, side, -side, -up]
-    else:
-        side = np.array([-travel[1], travel[0]])
-        directions = [side, -side]
+    directions = detour_directions(targets[-1] - targets[0], D)
     offsets = np.zeros((len(directions), L, D))
     for obs in problem.obstacles:
         # slices whose target comes within reach of the obstacle's surface (its centre distance made a box's
