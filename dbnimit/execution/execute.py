@@ -105,19 +105,13 @@ def build_world(world, context: Context) -> dict[str, str]:
 def model_clearance(chain, Q: np.ndarray, obstacles) -> np.ndarray:
     """Smallest signed distance (m) of the robot's collision spheres to ``obstacles`` (Sphere / Box)
     per configuration (K,): the robot's own model of the scene (virtual obstacles)."""
-    from ..scene import Sphere
+    from ..geometry import distances
 
     centres = chain.sphere_centers(np.atleast_2d(Q))
-    best = np.full(centres.shape[0], np.inf)
-    for ob in obstacles:
-        if isinstance(ob, Sphere):
-            d = np.linalg.norm(centres - ob.center, axis=-1) - ob.radius
-        else:
-            local = (centres - ob.center) @ ob.rotation_matrix()
-            q = np.abs(local) - ob.half_extents
-            d = np.linalg.norm(np.maximum(q, 0.0), axis=-1) + np.minimum(q.max(axis=-1), 0.0)
-        best = np.minimum(best, (d - chain.sphere_radii).min(axis=1))
-    return best
+    if not len(obstacles):
+        return np.full(centres.shape[0], np.inf)
+    sd, _ = distances(list(obstacles), centres)          # (K, S, O): the obstacle factors' distance code
+    return (sd - chain.sphere_radii[:, None]).min(axis=(1, 2))
 
 
 def _no_collision(world, body: int) -> None:
