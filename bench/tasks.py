@@ -44,9 +44,7 @@ def _skill(task_name: str, seed: int, perceived: bool):
         demos, _ = pipeline.perceive_stage(runs, progress=False)
     else:
         demos = [r.truth for r in runs]
-    task = Task.load(tasks.path(task_name))
-    aligned = pipeline.align_stage(task, pipeline.prepare_stage(task_name, demos), progress=False)
-    return pipeline.learn_stage(task, aligned, progress=False)
+    return pipeline.skill_from(Task.load(tasks.path(task_name)), task_name, demos, progress=False)
 
 
 def _variants(contexts: list, name: str, obstacles: bool = True):
@@ -120,8 +118,8 @@ def _hal_joint_study(seed: int) -> list[str]:
 
 
 def run(args: argparse.Namespace) -> int:
-    from dbnimit.execution import evaluate, execute, sample_contexts
-    from dbnimit.reproduction import reproduce
+    from dbnimit import pipeline
+    from dbnimit.execution import sample_contexts
 
     only = None if args.only is None else set(args.only.split(","))
     words = None if args.variants is None else [w.strip().lower() for w in args.variants.split(",") if w.strip()]
@@ -139,11 +137,9 @@ def run(args: argparse.Namespace) -> int:
                                         obstacles=not args.no_obstacles):
             if words and not any(w in label.lower() for w in words):
                 continue
-            plan = reproduce(skill, context.scene(), method=args.method)
-            if skill.grasp is not None:
-                plan.extras["grasp"] = skill.grasp
+            plan = pipeline.reproduce_stage(skill, context, args.method, progress=False)
             started = time.perf_counter()
-            outcome = evaluate(execute(plan, context))
+            _, outcome = pipeline.simulate_stage(plan, context, video=False, progress=False)
             results.setdefault(label, []).append((outcome, plan.success["collision_free"], time.perf_counter() - started))
         for label, rows in results.items():
             ok = sum(o.success for o, _, _ in rows)

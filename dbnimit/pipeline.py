@@ -23,7 +23,7 @@ import numpy as np
 from .errors import ConfigError
 
 __all__ = ["STAGES", "PipelineResult", "Timer", "demonstrate_stage", "render_stage", "perceive_stage",
-           "prepare_stage", "align_stage", "learn_stage", "reproduce_stage", "simulate_stage",
+           "prepare_stage", "align_stage", "learn_stage", "skill_from", "reproduce_stage", "simulate_stage",
            "run", "write_outputs", "summary", "DEFAULT_DEMOS"]
 
 STAGES = ("demonstrate", "render", "perceive", "align", "learn", "reproduce", "simulate")
@@ -128,6 +128,12 @@ def learn_stage(task, aligned: list, progress: bool = True):
         skill = learn(unaligned_task, aligned)
     skill.task = task  # the skill file records the task as written (its alignment was done above)
     return skill
+
+
+def skill_from(task, task_name: str, demos: list, progress: bool = True):
+    """The skill of ``demos`` for ``task``: retargeted, aligned and learned (:func:`prepare_stage`,
+    :func:`align_stage`, :func:`learn_stage`) in one call, for callers that do not time the stages apart."""
+    return learn_stage(task, align_stage(task, prepare_stage(task_name, demos), progress), progress)
 
 
 def reproduce_stage(skill, context, method: str = "batch", progress: bool = True):
@@ -242,7 +248,7 @@ def run(task_name: str = "pick_and_place", method: str = "batch", n_demos: int |
         execution, outcome = simulate_stage(plan, context, video, progress)
     truth_outcome = None
     if runs and render and compare_truth:
-        truth_skill = learn_stage(task, align_stage(task, prepare_stage(task_name, [r.truth for r in runs]), False), False)
+        truth_skill = skill_from(task, task_name, [r.truth for r in runs], progress=False)
         _, truth_outcome = simulate_stage(reproduce_stage(truth_skill, context, method, False), context, False, False)
     return PipelineResult(task_name=task_name, method=method, context=context, runs=runs, demos=demos, skill=skill,
                           plan=plan, execution=execution, outcome=outcome, stages=dict(timer.seconds),
