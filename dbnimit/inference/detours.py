@@ -151,7 +151,8 @@ def sweep_aware(problem: Problem, stiffness: float = 1.0) -> Problem:
     return swept_problem(problem, problem.settings.obstacle_sigma / stiffness)
 
 
-def _replaced(Q: np.ndarray, lo: int, hi: int, X: np.ndarray) -> np.ndarray:
+def replaced(Q: np.ndarray, lo: int, hi: int, X: np.ndarray) -> np.ndarray:
+    """A copy of the plan ``Q`` with slices [lo, hi) replaced by ``X``."""
     out = np.array(Q, dtype=float)
     out[lo:hi] = X
     return out
@@ -194,7 +195,7 @@ def repair_window(problem: Problem, checked: Problem, Q: np.ndarray, lo: int, hi
     def violated(a: int, b: int, Qw: np.ndarray) -> bool:
         return any(a <= v.slice < b for v in constraint_violations(checked, Qw))
 
-    Q = _replaced(Q, lo, hi, X)
+    Q = replaced(Q, lo, hi, X)
     if not checked.obstacles or not checked.settings.constraint_repair or not violated(lo, hi, Q):
         return lo, hi, X, 0.0
     for pad in pads:
@@ -206,7 +207,7 @@ def repair_window(problem: Problem, checked: Problem, Q: np.ndarray, lo: int, hi
             stiff = repair_problem(checked, w)
             stiff.prior_terms = list(problem.prior_terms)  # with the executed slices' observations
             Xr = solve_window(stiff, Q, a, b, Q[None, a:b], max_iterations=iterations).X[0]
-            Qr = _replaced(Q, a, b, Xr)
+            Qr = replaced(Q, a, b, Xr)
             if _window_clearance(checked, Q, a, b, Xr[None])[0] >= buffer and not violated(a, b, Qr):
                 return a, b, Xr, w
     return lo, hi, X, 0.0
@@ -306,7 +307,7 @@ def replan_rest(problem: Problem, checked: Problem, Q: np.ndarray, from_slice: i
         nonlocal best, best_key
         sweep_clear = float(_window_clearance(checked, Q, lo, hi, X[None])[0])
         clearances[k] = sweep_clear
-        violated = len(constraint_violations(checked, _replaced(Q, lo, hi, X)))
+        violated = len(constraint_violations(checked, replaced(Q, lo, hi, X)))
         key = (sweep_clear < 0.0, violated, -sweep_clear)
         if best_key is None or key < best_key:
             best, best_key = Replanned(lo, hi, X, int(k), sweep_clear >= 0.0, costs, clearances, rounds, weight), key
@@ -329,7 +330,7 @@ def replan_rest(problem: Problem, checked: Problem, Q: np.ndarray, from_slice: i
             return best
     if defer_repair:  # no start met every row unrepaired: repair the clear ones, fewest violated rows first
         ranked = sorted((c for c in continued if c[3]), key=lambda c: (
-            len(constraint_violations(checked, _replaced(Q, lo, hi, c[1]))), -clearances[c[0]]))
+            len(constraint_violations(checked, replaced(Q, lo, hi, c[1]))), -clearances[c[0]]))
         for k, X, rounds, _ in ranked:
             _, _, Xr, weight = repair_window(problem, checked, Q, lo, hi, X, max_iterations, lo, buffer)
             if weight and judged(k, Xr, rounds, weight):

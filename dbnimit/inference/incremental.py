@@ -29,6 +29,7 @@ import numpy as np
 from ..factors import PriorTerm
 from .gtsam_graph import linearize_slices, q_key, slice_factor, slice_rows, trajectory_from_values
 from .nll import nll
+from .detours import replaced
 from .window import window_cost
 from .problem import ObstacleData, Problem, check_start, make_obstacle
 
@@ -567,8 +568,7 @@ class IncrementalSolver:
                     window, X, path, met = self._keep_constraints(problem, Q, change.from_slice, window, X,
                                                                   max_window_iterations)
                 if free and self.defer_refinement:
-                    Q_new = Q.copy()
-                    Q_new[window[0]:window[1]] = X
+                    Q_new = replaced(Q, window[0], window[1], X)
                     if _collision_free(problem, Q_new):
                         # adopt the window now, in the update that also swaps the changed factors, and hold it;
                         # the rest converges over the following steps (_refine_step)
@@ -579,8 +579,7 @@ class IncrementalSolver:
                                                          chosen.repair_weight, path, met, seconds))
                         continue
                 if free:  # the rest of the plan follows the new window: LM over every slice not yet executed
-                    Q_new = Q.copy()
-                    Q_new[window[0]:window[1]] = X
+                    Q_new = replaced(Q, window[0], window[1], X)
                     window = (change.from_slice, problem.L)
                     X = solve_window(problem, Q_new, *window, Q_new[None, window[0]:], max_iterations=refine_iterations).X[0]
                     Q_new[window[0]:] = X
@@ -589,13 +588,11 @@ class IncrementalSolver:
                 window = (change.from_slice, problem.L)
                 res = solve_window(problem, Q, *window, Q[None, window[0]:window[1]], max_iterations=max_window_iterations)
                 X, candidate = res.X[0], 0
-                Q_new = Q.copy()
-                Q_new[window[0]:window[1]] = X
+                Q_new = replaced(Q, window[0], window[1], X)
                 free = _collision_free(problem, Q_new)
             path = "window"
             if not free:  # the window route's remainder solve (the window kept in the plan as one start)
-                tried = Q.copy()
-                tried[window[0]:window[1]] = X
+                tried = replaced(Q, window[0], window[1], X)
                 X, free = self._remainder_solve(problem, Q, change.from_slice, extra=[tried[change.from_slice:]])
                 window, candidate = (change.from_slice, problem.L), -1
                 path = "rest" if free and change.obstacle is not None else "batch"
@@ -621,15 +618,13 @@ class IncrementalSolver:
         from .reproduce_support import constraint_violations
 
         checked = self.checked_problem()
-        Q_new = Q.copy()
-        Q_new[window[0]:window[1]] = X
+        Q_new = replaced(Q, window[0], window[1], X)
         violated = len(constraint_violations(checked, Q_new))
         if not violated:
             return window, X, "window", True
         X_rest, rest_free = self._remainder_solve(problem, Q, start, extra=[Q_new[start:]])
         Q = self._executed_past(Q, start)  # the remainder joins the measured configurations
-        Q_rest = Q.copy()
-        Q_rest[start:] = X_rest
+        Q_rest = replaced(Q, start, len(Q), X_rest)
         if rest_free and len(constraint_violations(checked, Q_rest)) < violated:
             return (start, problem.L), X_rest, "rest", constraints_met_(checked, Q_rest)
         lo, hi, Xw, weight = repair_window(problem, checked, Q, *window, X, max_iterations, start, pads=(REPAIR_PAD,))
@@ -732,8 +727,7 @@ class IncrementalSolver:
         if not res.converged[0]:
             return
         self.refining = None
-        Q_new = Q.copy()
-        Q_new[lo:] = ref.X
+        Q_new = replaced(Q, lo, len(Q), ref.X)
         checked = self.checked_problem()
         from .reproduce_support import constraints_met, min_clearance
 
@@ -828,8 +822,7 @@ class IncrementalSolver:
         mine = nll(p, Q)
         if batch_q is None and self.executed:  # the past is conditioned on: only the remaining horizon is solved
             start = self.time
-            batch_q = Q.copy()
-            batch_q[:start] = np.stack([self.executed[t] for t in range(start)])
+            batch_q = self._executed_past(Q, start)
             batch_q[start:] = self._remainder_solve(p, batch_q, start)[0]
         elif batch_q is None:
             batch_q = multi_start(p, BatchSolver(), extra_inits=[Q]).q
