@@ -1,20 +1,16 @@
-"""``dbnimit bench inference``: batch LM, iSAM2, greedy and A* on the showcase scenes (Zora).
+"""``dbnimit bench inference``: the batch plan, the old ladder, iSAM2, replanning, greedy and A* on the showcase scenes.
 
-Per horizon T (default 50, 100, 200) on the column pick-and-place scene (2 task constraints,
-4-sphere column, ``dbnimit.scenes.column_scene``): batch cold and warm (from the cold plan after the
-mug moved 5 cm), iSAM2 per-slice update while the plan is executed (median, p99), replanning after a
-new sphere appears on the transport path a third into the run (its path: fast / window / rest, time to the
-first collision-free held plan) and, over ``--replan-cases`` spheres of varied position, size and slice, the
-fraction the fast path takes in (performance.time_replan_cases), greedy per step and A* total, each with its
-collision_free / constraints_met. ``batch_*``, ``isam2_*``, ``replan_*`` time what
-``reproduce`` returns (collision-free first: sweep continuation and constraint repair included);
-``*_core_*`` the plain solver of the earlier speed rounds (one LM solve; iSAM2 on the original factors),
-kept so those rounds stay comparable — the solver timings are those of :mod:`dbnimit.inference.performance`
-(``time_reproduce_batch``, ``time_batch``, ``time_incremental``, ``time_replan``). On the U-shape scene every
-method's plan is scored with the shared NLL and counted a success only when its constraints are
-met, the sphere model sees no collision (slices and midpoints) AND PyBullet, replaying it with
-Zora's real collision geometry (:func:`dbnimit.scenes.simulator_check`), sees none either.
-All times are measured in this process; ratios are taken within the run. Results: docs/benchmarks.md.
+Per horizon T (default 50, 100, 200) on the column pick-and-place scene (2 task constraints, 4-sphere column,
+``dbnimit.scenes.column_scene``): the batch plan ``reproduce`` returns (the augmented-Lagrangian constraint
+strategy) cold and warm (from the cold plan after the mug moved 5 cm), the previous round's ladder of re-solves
+and one plain LM solve on the same problem, iSAM2 per executed slice (median, p99) with the end state compared
+to gtsam's own LM on the same graph, replanning after a sphere appears on the transport path a third into the
+run and over ``--replan-cases`` spheres of varied position, size and slice (:mod:`dbnimit.bench._inference_timing`),
+greedy per step and A* total, each with its collision_free / constraints_met. On the U-shape scene every
+method's plan is scored with the shared NLL and counted a success only when its constraints are met, the sphere
+model sees no collision (slices and sweep) AND PyBullet, replaying it with Zora's real collision geometry
+(:func:`dbnimit.scenes.simulator_check`), sees none either. All times are measured in this process; ratios are
+taken within the run. Results: docs/benchmarks.md.
 """
 
 from __future__ import annotations
@@ -74,97 +70,58 @@ def _greedy_seconds(skill, scene, chain, repeats: int) -> tuple[float, Any]:
     return float(np.median([g.seconds for g in runs])), runs[-1]
 
 
-def _flags(prefix: str, figures: dict[str, Any]) -> dict[str, Any]:
-    """``<prefix>_collision_free`` / ``<prefix>_constraints_met`` of a timing dict."""
-    return {f"{prefix}_collision_free": bool(figures["collision_free"]),
-            f"{prefix}_constraints_met": bool(figures["constraints_met"])}
-
-
-def _isam2(prefix: str, run: dict[str, Any]) -> dict[str, Any]:
-    """The iSAM2 and replanning fields of one solver variant (user path or core)."""
-    return {
-        f"{prefix}_ms_median": _r(run["ms_median"]), f"{prefix}_ms_p99": _r(run["ms_p99"]),
-        f"{prefix}_ms_max": _r(run["ms_max"]), f"{prefix}_plan_and_load_ms": _r(run["plan_and_load_ms"]),
-        f"{prefix}_nll": _r(run["nll"]), f"{prefix}_nll_over_batch": _r(run["nll_ratio"]),
-        f"{prefix}_fallback_rate": _r(run["fallback_rate"]), f"{prefix}_rejected_steps": int(run["rejected_steps"]),
-        **_flags(prefix, run),
-    }
-
-
-def _replan(prefix: str, replan: dict[str, Any], end: dict[str, Any]) -> dict[str, Any]:
-    """The replanning fields: right after ``replan`` and at the end of the executed run (``end``)."""
-    return {
-        f"{prefix}_ms": _r(replan["ms"]), f"{prefix}_from_slice": int(replan["from_slice"]),
-        f"{prefix}_affected_slices": int(replan["affected_slices"]), f"{prefix}_fell_back": bool(replan["fell_back"]),
-        f"{prefix}_sweep_rounds": int(replan["sweep_rounds"]), f"{prefix}_repair_weight": _r(replan["repair_weight"]),
-        f"{prefix}_nll": _r(replan["nll"]), **_flags(prefix, replan),
-        f"{prefix}_end_collision_free": bool(end["collision_free"]), f"{prefix}_end_constraints_met": bool(end["constraints_met"]),
-        f"{prefix}_end_fallback_rate": _r(end["fallback_rate"]),
-        f"{prefix}_path": replan["path"], f"{prefix}_first_clear_ms": _r(replan["first_clear_ms"]),
-    }
-
-
-def replan_cases_row(problem, plan: np.ndarray, cases: int) -> dict[str, Any]:
-    """The fast path's share of ``cases`` appearing spheres (performance.appearing_obstacle_cases: position, size and
-    slice varied) and its times next to the slow path's; how many runs end collision-free and within 3σ."""
-    from dbnimit.inference.performance import appearing_obstacle_cases, time_replan_cases
-
-    out = time_replan_cases(problem, appearing_obstacle_cases(problem, plan, cases))
-    rows = out["cases"]
-    return {"replan_cases": len(rows), "replan_fast_fraction": _r(out["fast_fraction"], 2),
-            "replan_fast_first_clear_ms_median": _r(out["fast_first_clear_ms_median"] or float("nan")),
-            "replan_fast_converged_ms_median": _r(out["fast_converged_ms_median"] or float("nan")),
-            "replan_slow_first_clear_ms_median": _r(out["slow_first_clear_ms_median"]),
-            "replan_cases_paths": [r["path"] for r in rows],
-            "replan_cases_end_collision_free": int(out["end_collision_free"]),
-            "replan_cases_end_constraints_met": int(out["end_constraints_met"])}
+def _fields(prefix: str, fig: dict[str, Any], keys: tuple[str, ...]) -> dict[str, Any]:
+    """``<prefix>_<key>`` for the given keys of a timing dict (numbers rounded, flags as they are)."""
+    out = {}
+    for k in keys:
+        v = fig[k]
+        out[f"{prefix}_{k}"] = bool(v) if isinstance(v, (bool, np.bool_)) else (int(v) if isinstance(v, int) else _r(v))
+    return out
 
 
 def horizon_row(T: int, repeats: int, replan_cases: int = 10) -> dict[str, Any]:
     """Timings (ms), NLLs, success flags and ratios of every method on the column scene learned with T time steps.
 
-    ``batch_*`` / ``isam2_*`` / ``replan_*`` time what the user gets (``reproduce``'s path: multi_start with
-    sweep continuation and constraint repair; iSAM2 holding those factors, anchored); ``*_core_*`` the plain
-    solver the earlier speed rounds timed (one LM from the fused seed; iSAM2 on the original factors, no anchors)."""
+    ``batch_*`` is the plan ``reproduce`` returns (the augmented-Lagrangian constraint strategy), ``batch_ladder_*``
+    the previous round's ladder of re-solves on the same problem, ``batch_core_*`` one plain LM solve; ``isam2_*``
+    executes the plan with iSAM2, ``replan_*`` adds a sphere on the transport path a third into the run."""
     from dbnimit import scenes
     from dbnimit.baselines import astar
+    from dbnimit.bench._inference_timing import (appearing_obstacle_cases, time_batch, time_incremental, time_plan,
+                                                time_replan, time_replan_cases)
     from dbnimit.inference.adapter import from_skill
+    from dbnimit.inference.judge import collision_free, constraints_met
     from dbnimit.inference.nll import nll
-    from dbnimit.inference.performance import time_batch, time_incremental, time_reproduce_batch
-    from dbnimit.inference.reproduce_support import collision_free, constraints_met
     from dbnimit.scene import Scene
 
     show = scenes.column_scene(steps=T)
     skill = show.learn()
     problem = from_skill(skill, show.scene)
     chain = problem.kin.chain
-    user = time_reproduce_batch(problem, repeats=repeats)
+    user = time_plan(problem, repeats=repeats)
+    ladder = time_plan(problem, repeats=repeats, strategy="ladder")
     core = time_batch(problem, repeats=repeats)
     moved = Scene(objects={"mug": scenes.PICK + np.array([0.05, 0.0, 0.0]), "target": scenes.PLACE},
                   obstacles=show.scene.obstacles, start_q=show.scene.start_q)
-    moved_problem = from_skill(skill, moved)
-    warm = time_reproduce_batch(moved_problem, init=user["q"], repeats=repeats)
-    warm_core = time_batch(moved_problem, init=core["q"], repeats=repeats)
+    warm = time_plan(from_skill(skill, moved), init=user["q"], repeats=repeats)
+    keys = ("ms_median", "iterations", "nll", "collision_free", "constraints_met")
     row: dict[str, Any] = {"T": T}
-    for prefix, fig in (("batch", user), ("batch_core", core), ("batch_warm", warm), ("batch_warm_core", warm_core)):
-        row[f"{prefix}_ms_median"] = _r(fig["ms_median"])
-        row[f"{prefix}_iterations"] = int(fig["iterations"])
-        row[f"{prefix}_nll"] = _r(fig["nll"])
-        row.update(_flags(prefix, fig))
-        if "sweep_rounds" in fig:
-            row[f"{prefix}_sweep_rounds"], row[f"{prefix}_repair_weight"] = fig["sweep_rounds"], _r(fig["repair_weight"])
-    for prefix, is_core in (("isam2", False), ("isam2_core", True)):
-        run, _ = time_incremental(problem, core=is_core)
-        with_obstacle, replanned = time_incremental(problem, obstacle=replan_obstacle(), core=is_core)
-        row.update(_isam2(prefix, run))
-        row.update(_replan("replan" if not is_core else "replan_core", with_obstacle["replan"], with_obstacle))
-        if not is_core and not with_obstacle["constraints_met"]:  # does a plan clear and within 3σ exist at all?
-            from dbnimit.inference.performance import rest_exists
-
-            row["replan_rest_exists"] = rest_exists(replanned, with_obstacle["replan"]["from_slice"], user["q"])
+    for prefix, fig in (("batch", user), ("batch_ladder", ladder), ("batch_core", core), ("batch_warm", warm)):
+        row.update(_fields(prefix, fig, keys))
+    row["ratio_ladder_over_batch"] = _r(ladder["ms_median"] / user["ms_median"], 2)
+    run = time_incremental(problem)
+    row.update(_fields("isam2", run, ("ms_median", "ms_p99", "ms_max", "graph_error", "graph_error_gtsam_lm",
+                                      "max_dq_vs_gtsam_lm", "collision_free", "constraints_met")))
+    replan = time_replan(problem, replan_obstacle(), seen=T // 3)
+    row.update(_fields("replan", replan, ("ms", "iterations", "rounds", "collision_free", "constraints_met",
+                                          "end_collision_free", "end_constraints_met")))
     if replan_cases > 0:
-        row.update(replan_cases_row(problem, user["q"], replan_cases))
-        row["ratio_replan_fast_over_batch"] = _r(row["replan_fast_first_clear_ms_median"] / user["ms_median"], 3)
+        cases = time_replan_cases(problem, appearing_obstacle_cases(problem, user["q"], replan_cases))
+        row.update({"replan_cases": len(cases["cases"]), "replan_cases_ms_median": _r(cases["ms_median"]),
+                    "replan_cases_ms_max": _r(cases["ms_max"]),
+                    "replan_cases_iterations_median": _r(cases["iterations_median"]),
+                    "replan_cases_end_collision_free": int(cases["end_collision_free"]),
+                    "replan_cases_end_constraints_met": int(cases["end_constraints_met"])})
     greedy_s, g = _greedy_seconds(skill, show.scene, chain, repeats)
     a = astar.plan(skill, show.scene, chain)
     astar_nll = nll(problem, a.q)
@@ -183,7 +140,6 @@ def horizon_row(T: int, repeats: int, replan_cases: int = 10) -> dict[str, Any]:
         "astar_collision_free": bool(collision_free(problem, a.q)),
         "astar_constraints_met": bool(constraints_met(problem, a.q)),
         "ratio_astar_over_batch": _r(1e3 * a.seconds / user["ms_median"], 1),
-        "ratio_astar_over_batch_core": _r(1e3 * a.seconds / core["ms_median"], 1),
         "ratio_greedy_total_over_batch": _r(1e3 * greedy_s / user["ms_median"], 2),
         "batch_nll_le_astar": bool(user["nll"] <= astar_nll),
     })
@@ -196,7 +152,7 @@ def growth(rows: list[dict[str, Any]]) -> dict[str, Any]:
     if len(rows) < 2:
         return {}
     first, last = rows[0], rows[-1]
-    keys = ("batch_ms_median", "batch_core_ms_median", "isam2_ms_median", "isam2_core_ms_median", "greedy_ms_total",
+    keys = ("batch_ms_median", "batch_ladder_ms_median", "batch_core_ms_median", "isam2_ms_median", "greedy_ms_total",
             "astar_ms")
     out: dict[str, Any] = {"from_T": first["T"], "to_T": last["T"], "T_ratio": _r(last["T"] / first["T"], 2)}
     for k in keys:
@@ -250,7 +206,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"ushape {method}: success={r['success']} nll={r['nll']} checks={r['checks']} "
               f"sphere-model clearance={r['min_clearance_sphere_model_m']} pybullet={r['min_distance_pybullet_m']}",
               flush=True)
-    result = {"benchmark": NAME, "format_version": 4,
+    result = {"benchmark": NAME, "format_version": 5,
               "scene": "column (Zora, 2 task constraints, 4 spheres); ushape (Zora, 3 boxes)",
               "repeats": args.repeats, "horizons": {str(r["T"]): r for r in rows}, "growth": grow,
               "ushape_steps": args.ushape_steps, "ushape": ushape}

@@ -1,7 +1,7 @@
 """``dbnimit.reproduce`` (defined here, in dbnimit.reproduction): a learned skill in a new scene → a Plan, by one of five inference methods.
 
-* ``batch`` — whole-horizon MAP (thesis eq. 5.11) by the vectorised LM, best of several seeds;
-* ``incremental`` — iSAM2 slice by slice, checked against batch (fallback rate in the Plan);
+* ``batch`` — whole-horizon MAP (thesis eq. 5.11) by the vectorised LM under the hard constraints (:mod:`.inference.constraints`);
+* ``incremental`` — the batch plan executed slice by slice with iSAM2 updating the rest (:mod:`.inference.replanning`);
 * ``greedy`` / ``astar`` — the thesis baselines (§5.4.1 / §5.4.3) in :mod:`dbnimit.baselines`;
 * ``fusion`` — point mode only: the product of the relation Gaussians (:func:`dbnimit.fusion.fuse`).
 
@@ -57,7 +57,7 @@ def plan_from_trajectory(problem: Problem, Q: np.ndarray, method: str, seconds: 
     """Wrap a trajectory (L, n) of any method into a Plan scored by the shared NLL."""
     from .factors.motion import time_scale
     from .inference.batch import banded_marginals
-    from .inference.reproduce_support import constraint_violations, min_clearance, within_limits
+    from .inference.judge import constraint_conflicts, constraint_violations, min_clearance, within_limits
 
     Q = np.asarray(Q, dtype=float)
     kin = problem.kin
@@ -85,9 +85,11 @@ def plan_from_trajectory(problem: Problem, Q: np.ndarray, method: str, seconds: 
         min_clearance=clearance,
         time_scale=scale,
         marginals=banded_marginals(problem, Q) if problem.settings.marginals else None,
-        extras={"violations": len(violations),  # all of them: reproduce_support.constraint_violations(problem, q)
-                "worst_violation": (f"{violations[0].constraint}, slice {violations[0].slice}, row {violations[0].row}"
-                                    if violations else ""),
+        extras={"violations": len(violations),  # all of them: judge.constraint_violations(problem, q)
+                "worst_violation": (f"{violations[0].constraint}, slice {violations[0].slice}, row {violations[0].row} "
+                                    f"({violations[0].cause})" if violations else ""),
+                # relations the scene makes incompatible (a property of the skill in this scene, not of the plan)
+                "conflicts": [str(c) for c in constraint_conflicts(problem, Q)],
                 "worst_violation_sigmas": violations[0].sigmas if violations else 0.0,
                 **_limit_extras(problem, Q), **(extras or {})},
     )
@@ -95,7 +97,7 @@ def plan_from_trajectory(problem: Problem, Q: np.ndarray, method: str, seconds: 
 
 def _limit_extras(problem: Problem, Q: np.ndarray) -> dict[str, float]:
     """``limit_excess`` (rad past the joint range, ≤ 0 inside) when the robot has finite limits, else nothing."""
-    from .inference.reproduce_support import limit_excess
+    from .inference.judge import limit_excess
 
     excess = limit_excess(problem, Q)
     return {"limit_excess": excess} if np.isfinite(excess) else {}
@@ -122,6 +124,30 @@ def _check_length(problem: Problem, Q: np.ndarray, method: str) -> np.ndarray:
     return Q
 
 
+def _batch_plan(problem: Problem):
+    """The batch plan by the settings' constraint strategy (the augmented Lagrangian, or the old ladder baseline)."""
+    from .inference.batch import BatchSolver
+
+    if problem.settings.strategy == "ladder":
+        from .baselines.ladder import multi_start
+
+        return multi_start(problem, BatchSolver())
+    from .inference.constraints import plan_batch
+
+    return plan_batch(problem, BatchSolver())
+
+
+def _strategy_extras(res) -> dict[str, Any]:
+    """What the batch solve did: LM iterations, whether it converged, multiplier rounds / seeds (or the ladder's
+    sweep rounds and repair weight)."""
+    out = {"iterations": res.iterations, "converged": res.converged, "constraint_rounds": getattr(res, "rounds", 0)}
+    if hasattr(res, "seeds"):
+        out["seeds"] = res.seeds
+    if hasattr(res, "repair_weight"):
+        out["repair_weight"] = res.repair_weight
+    return out
+
+
 def reproduce(skill, scene, method: str = "batch", robot=None,
               settings: InferenceSettings | dict | None = None) -> Plan:
     """Reproduce ``skill`` in ``scene`` with ``method``; ``robot`` overrides the task's robot (a name,
@@ -132,33 +158,19 @@ def reproduce(skill, scene, method: str = "batch", robot=None,
     started = time.perf_counter()
     extras: dict[str, Any] = {}
     if method == "batch":
-        from .inference.batch import BatchSolver
-        from .inference.reproduce_support import multi_start
-
-        res = multi_start(problem, BatchSolver())
-        Q, extras = res.q, {"iterations": res.iterations, "converged": res.converged,
-                            "sweep_rounds": getattr(res, "rounds", 0), "repair_weight": getattr(res, "repair_weight", 0.0)}
+        res = _batch_plan(problem)
+        Q, extras = res.q, _strategy_extras(res)
     elif method == "incremental":
-        from .inference.batch import BatchSolver
-        from .inference.incremental import IncrementalSolver
-        from .inference.reproduce_support import collision_free, constraints_met, multi_start, solved_problem
+        from .inference.replanning import Replanner
 
-        planned = multi_start(problem, BatchSolver())
-        # iSAM2 holds the factors the plan is the optimum of (continued / repaired), anchored at the plan
-        solver = IncrementalSolver(problem, plan=planned.q, solved=solved_problem(problem, planned))
-        solver.run()
-        check = solver.check(batch_q=planned.q)  # the batch plan of the same factors is the reference
-        Q = solver.estimate()
-        fell_back = check.fell_back
-        if collision_free(problem, planned.q) and not (
-                collision_free(problem, Q) and (constraints_met(problem, Q) or not constraints_met(problem, planned.q))):
-            # iSAM2 left the cleared plan (into a collision, or a constraint gave way the plan met): the batch plan
-            # it was loaded with is the fallback (a collision is never traded for a constraint)
-            Q, fell_back = planned.q, True
-        extras = {"fallback_rate": 1.0 if fell_back else solver.fallback_rate, "fell_back": fell_back,
-                  "nll_incremental": check.nll_incremental, "nll_batch": check.nll_batch,
-                  "rejected_steps": solver.rejected_steps, "load_retries": solver.load_retries, "kept_plan": solver.kept_plan,
-                  "sweep_rounds": getattr(planned, "rounds", 0), "repair_weight": getattr(planned, "repair_weight", 0.0)}
+        planned = _batch_plan(problem)
+        # the thesis's setting: the plan executed slice by slice, iSAM2 updating the rest at every observation
+        replanner = Replanner(problem, planned)
+        Q = replanner.run()
+        steps = np.asarray(replanner.holder.update_seconds) * 1e3
+        extras = {**_strategy_extras(planned), "nll_batch": float(planned.nll),
+                  "isam2_update_ms_median": float(np.median(steps)) if len(steps) else 0.0,
+                  "isam2_update_ms_max": float(steps.max()) if len(steps) else 0.0}
     elif method in ("greedy", "astar"):
         Q, extras = _baseline(method, skill, scene, problem)
     else:

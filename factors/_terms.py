@@ -36,6 +36,11 @@ class SparseRows:
     rows: np.ndarray  # (P,) int
     values: np.ndarray  # (P, n)
     shape: tuple  # (K, rows, n)
+    #: optional second-order part of the Gauss–Newton Hessian, r · ∇²r per nonzero row (P, n, n) (the obstacle
+    #: hinge's distance curvature: GN alone misses that sliding around a sphere obstacle gains clearance)
+    curvature: np.ndarray | None = None
+    #: for a pair term's d/dq_t rows: the mixed part r · ∂²r/∂q_t∂q_{t+1} (P, n, n)
+    cross: np.ndarray | None = None
 
     def dense(self) -> np.ndarray:
         """The full (K, rows, n) array."""
@@ -43,9 +48,13 @@ class SparseRows:
         out[self.slots, self.rows] = self.values
         return out
 
-    def scaled(self, factor: float) -> "SparseRows":
-        """factor · J with the same structure."""
-        return SparseRows(self.slots, self.rows, factor * self.values, self.shape)
+    def scaled(self, factor: float, curvature: float | None = None, cross: float | None = None) -> "SparseRows":
+        """factor · J with the same structure; the curvature scaled by ``curvature`` (default factor²) and, when
+        ``cross`` is given, also kept as the mixed part scaled by ``cross``."""
+        c = self.curvature
+        return SparseRows(self.slots, self.rows, factor * self.values, self.shape,
+                          None if c is None else (factor**2 if curvature is None else curvature) * c,
+                          None if c is None or cross is None else cross * c)
 
 
 @dataclass

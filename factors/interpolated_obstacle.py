@@ -40,7 +40,11 @@ def _evaluate_combined(ctx, arrays: ObstacleArrays, radii: np.ndarray, eps: floa
         rows = J.rows + which * block
         shape = (K, m * block, J.shape[2])
         tau = np.asarray(taus, dtype=float)[which][:, None]
-        return r, SparseRows(slots, rows, (1.0 - tau) * J.values, shape), SparseRows(slots, rows, tau * J.values, shape)
+        C = J.curvature
+        t3 = tau[:, :, None]
+        return (r, SparseRows(slots, rows, (1.0 - tau) * J.values, shape,
+                              None if C is None else (1.0 - t3) ** 2 * C, None if C is None else t3 * (1.0 - t3) * C),
+                SparseRows(slots, rows, tau * J.values, shape, None if C is None else t3 ** 2 * C))
     J = J.reshape(m, K, block, -1)
     tau = np.asarray(taus, dtype=float)[:, None, None, None]
     stacked = lambda a: a.transpose(1, 0, 2, 3).reshape(K, m * block, -1)  # noqa: E731
@@ -60,7 +64,7 @@ def interpolated_hinge_rows(pctx: PairContext, arrays: ObstacleArrays, radii: np
         r, J = hinge_rows(pctx.at(tau), arrays, radii, eps, sigma)
         rs.append(r)
         if J is not None:
-            Jas.append(J.scaled(1.0 - tau) if isinstance(J, SparseRows) else (1.0 - tau) * J)
+            Jas.append(J.scaled(1.0 - tau, cross=tau * (1.0 - tau)) if isinstance(J, SparseRows) else (1.0 - tau) * J)
             Jbs.append(J.scaled(tau) if isinstance(J, SparseRows) else tau * J)
     r = np.concatenate(rs, axis=1)
     if not Jas:
@@ -68,10 +72,15 @@ def interpolated_hinge_rows(pctx: PairContext, arrays: ObstacleArrays, radii: np
     if isinstance(Jas[0], SparseRows):  # stack the τ blocks: block k holds rows k·block …
         K = r.shape[0]
 
+        def joined(parts, name):
+            values = [getattr(p, name) for p in parts]
+            return None if any(v is None for v in values) else np.concatenate(values)
+
         def stack(parts):
             return SparseRows(np.concatenate([p.slots for p in parts]),
                               np.concatenate([p.rows + k * block for k, p in enumerate(parts)]),
-                              np.concatenate([p.values for p in parts]), (K, len(parts) * block, parts[0].shape[2]))
+                              np.concatenate([p.values for p in parts]), (K, len(parts) * block, parts[0].shape[2]),
+                              joined(parts, "curvature"), joined(parts, "cross"))
         return r, stack(Jas), stack(Jbs)
     return r, np.concatenate(Jas, axis=1), np.concatenate(Jbs, axis=1)
 

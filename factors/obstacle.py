@@ -23,10 +23,11 @@ def clearance(problem, centers: np.ndarray) -> np.ndarray:
     return distances(problem.obstacles, centers)[0] - problem.kin.sphere_radii[:, None]
 
 
-def hinge_rows(ctx: SliceContext, obstacles, radii: np.ndarray, eps: float, sigma: float
+def hinge_rows(ctx: SliceContext, obstacles, radii: np.ndarray, eps, sigma: float
                ) -> tuple[np.ndarray, np.ndarray]:
     """Hinge rows (K, S·O) (row s·O + o) and Jacobian (K, S·O, n) at the context's configurations
-    (``obstacles``: a list or :class:`ObstacleArrays`).
+    (``obstacles``: a list or :class:`ObstacleArrays`; ``eps`` a margin, or one per row (K, S, O): the
+    augmented-Lagrangian rows of :mod:`dbnimit.inference.constraints` shift each row by its multiplier).
 
     Broad phase: sphere centres of every configuration come from one batched FK; distance gradients
     and sphere Jacobians are formed only for (configuration, sphere) pairs within ε of some obstacle.
@@ -62,7 +63,19 @@ def hinge_rows(ctx: SliceContext, obstacles, radii: np.ndarray, eps: float, sigm
     return r.reshape(K, S * O), J.reshape(K, S * O, n)
 
 
-def _sphere_hinge(ctx: SliceContext, arrays: ObstacleArrays, radii: np.ndarray, eps: float, sigma: float
+def distance_curvature(Jc: np.ndarray, normal: np.ndarray, norm: np.ndarray, r: np.ndarray, sigma: float
+                       ) -> np.ndarray:
+    """r · ∇²r (P, n, n) of hinge rows r = (ε − d)/σ on the distance d of a sphere centre to a sphere obstacle's centre:
+    ∇²d = Jcᵀ (I − n nᵀ) Jc / |c − c_o| (the sphere-centre Jacobian's own curvature left out), so
+    r · ∇²r = −(r/σ) · Jcᵀ (I − n nᵀ) Jc / |c − c_o|. Negative semi-definite: it tells LM that sliding around the
+    obstacle gains clearance, which the Gauss–Newton part JᵀJ cannot see."""
+    JtJ = np.swapaxes(Jc, 1, 2) @ Jc
+    Jn = np.einsum("pd,pdn->pn", normal, Jc)
+    scale = -(np.asarray(r, dtype=float) / sigma) / np.maximum(norm, 1e-9)
+    return scale[:, None, None] * (JtJ - Jn[:, :, None] * Jn[:, None, :])
+
+
+def _sphere_hinge(ctx: SliceContext, arrays: ObstacleArrays, radii: np.ndarray, eps, sigma: float
                   ) -> tuple[np.ndarray, np.ndarray]:
     """:func:`hinge_rows` for sphere obstacles: a pair (s, o) is active iff |c_s − c_o|² < (ρ_s + R_o + ε)²,
     decided from |c|² − 2 c·c_o (one matrix product, no square root); distances, gradients and sphere
@@ -74,7 +87,8 @@ def _sphere_hinge(ctx: SliceContext, arrays: ObstacleArrays, radii: np.ndarray, 
     flat = centers.reshape(-1, D)
     # |c − c_o|² − |c_o|² = |c|² − 2 c·c_o, compared with the threshold minus |c_o|² (slightly widened: the
     # exact test on the candidates below decides)
-    reach = (radii[:, None] + arrays.radii[None, :] + eps) ** 2
+    per_row = np.ndim(eps) > 0
+    reach = (radii[:, None] + arrays.radii[None, :] + (float(np.max(eps)) if per_row else eps)) ** 2
     limit = reach * (1.0 + 1e-9) + 1e-12 - arrays.center_sq
     partial = flat @ arrays.centers_T2
     partial += np.einsum("ij,ij->i", flat, flat)[:, None]
@@ -84,39 +98,46 @@ def _sphere_hinge(ctx: SliceContext, arrays: ObstacleArrays, radii: np.ndarray, 
     diff = centers[k, sph] - arrays.centers[o]  # (P, D)
     norm = np.sqrt(np.einsum("pd,pd->p", diff, diff))
     d = norm - arrays.radii[o] - radii[sph]
-    keep = d < eps
+    e = eps[k, sph, o] if per_row else eps
+    keep = d < e
     k, sph, o, diff, norm, d = k[keep], sph[keep], o[keep], diff[keep], norm[keep], d[keep]
+    e = e[keep] if per_row else e
     r = np.zeros((K, S * O))
     cols = sph * O + o
-    r[k, cols] = (eps - d) * (1.0 / sigma)
+    r[k, cols] = (e - d) * (1.0 / sigma)
     if not ctx.jacobians:
         return r, None
     ok = norm > 1e-12
     fallback = np.zeros(D)
     fallback[-1] = 1.0  # at the exact centre any unit vector is a subgradient: +z (dbnimit.geometry)
     grad = np.where(ok[:, None], diff / np.where(ok, norm, 1.0)[:, None], fallback)
-    Jd = (np.einsum("pd,pdn->pn", grad, ctx.sphere_jacobians(k, sph)) * (-1.0 / sigma)) if len(k) \
-        else np.zeros((0, n))
+    Jc = ctx.sphere_jacobians(k, sph) if len(k) else np.zeros((0, D, n))
+    Jd = np.einsum("pd,pdn->pn", grad, Jc) * (-1.0 / sigma)
     if ctx.sparse:
-        return r, SparseRows(k, cols, Jd, (K, S * O, n))
+        return r, SparseRows(k, cols, Jd, (K, S * O, n), curvature=distance_curvature(Jc, grad, norm, (e - d) / sigma,
+                                                                                         sigma))
     J = np.zeros((K, S * O, n))
     J[k, cols] = Jd
     return r, J
 
 
-def build(problem) -> list:
-    """One slice term of S × O hinge rows, or nothing without obstacles."""
+def hinge_term(problem, eps, sigma: float, name: str = NAME, group: str = "obstacle") -> SliceTerm:
+    """The slice term of S × O hinge rows max(0, ε − d)/σ; ``eps`` a margin or one per slice and row (L, S, O)."""
     obstacles = list(problem.obstacles)
-    if not obstacles:
-        return []
-    eps, sigma = problem.settings.obstacle_margin, problem.settings.obstacle_sigma
     radii = problem.kin.sphere_radii
     S, O = len(radii), len(obstacles)
-
     arrays = ObstacleArrays(obstacles)
+    per_row = np.ndim(eps) > 0
 
     def evaluate(ctx: SliceContext):
-        return hinge_rows(ctx, arrays, radii, eps, sigma)
+        return hinge_rows(ctx, arrays, radii, eps[ctx.idx] if per_row else eps, sigma)
 
-    groups = {f"obstacle:{o.label}": slice(j, S * O, O) for j, o in enumerate(obstacles)}
-    return [SliceTerm(NAME, S * O, evaluate, groups, needs_spheres=True)]
+    groups = {f"{group}:{o.label}": slice(j, S * O, O) for j, o in enumerate(obstacles)}
+    return SliceTerm(name, S * O, evaluate, groups, needs_spheres=True)
+
+
+def build(problem) -> list:
+    """One slice term of S × O hinge rows, or nothing without obstacles."""
+    if not problem.obstacles:
+        return []
+    return [hinge_term(problem, problem.settings.obstacle_margin, problem.settings.obstacle_sigma)]

@@ -20,6 +20,7 @@ import numpy as np
 
 from ..geometry import ObstacleArrays, distances
 from ._terms import PairContext, PairTerm, SparseRows
+from .obstacle import distance_curvature
 
 NAME = "swept_obstacle"
 DESCRIPTION = "obstacle hinge at the point of each interval's sweep where a sphere comes closest (no tunnelling)"
@@ -41,33 +42,39 @@ def interior_samples(Qa: np.ndarray, Qb: np.ndarray, segments: np.ndarray
     return (1.0 - tau)[:, None] * Qa[owner] + tau[:, None] * Qb[owner], owner, tau
 
 
-def build(problem) -> list:
-    """One pair term of S × O hinge rows (the sweep's closest approach per sphere and obstacle), or nothing
-    without obstacles or a second slice."""
+def closest_approach(problem, Qa: np.ndarray, Qb: np.ndarray, step: float, most: int, evaluate=None):
+    """Least clearance d (K, S, O) of every (interval, sphere, obstacle) over the interval's interior samples, with
+    what its Jacobian needs: the samples' kinematic state, owner interval, τ, and the per-sample clearance (N, S, O).
+    ``evaluate`` maps sample configurations to a SliceContext-like (default: the problem's kinematics)."""
+    radii = problem.kin.sphere_radii
+    K = len(Qa)
+    ends = problem.kin.centers(np.concatenate([Qa, Qb]))
+    chord = np.linalg.norm(ends[K:] - ends[:K], axis=-1).max(axis=-1)
+    segments = sample_counts(chord, step, most)
+    X, owner, tau = interior_samples(Qa, Qb, segments)
+    state = evaluate(X).kin if evaluate is not None else problem.kin.evaluate(X, spheres=True)
+    d = distances(ObstacleArrays(list(problem.obstacles)), state.centers)[0] - radii[:, None]  # (N, S, O)
+    counts = segments - 1
+    starts = np.cumsum(counts) - counts
+    return np.minimum.reduceat(d, starts, axis=0), state, owner, tau, d
+
+
+def swept_term(problem, eps, sigma: float, step: float, most: int, name: str = NAME,
+               group: str = "obstacle_between") -> PairTerm:
+    """The pair term of S × O hinge rows max(0, ε − min_τ d)/σ over each interval's samples (spaced ≤ ``step`` m of
+    sphere travel, at most ``most`` segments); ``eps`` a margin or one per interval and row (L−1, S, O)."""
     obstacles = list(problem.obstacles)
-    if not obstacles or problem.L < 2:
-        return []
-    s = problem.settings
-    eps, sigma = s.obstacle_margin, s.obstacle_sigma
-    step, most = float(s.obstacle_sweep_step), int(s.obstacle_sweep_max)
     radii = problem.kin.sphere_radii
     S, O = len(radii), len(obstacles)
-    arrays = ObstacleArrays(obstacles)
+    per_row = np.ndim(eps) > 0
 
     def evaluate(pctx: PairContext):
         Qa, Qb = pctx.Qa, pctx.Qb
         K, n = Qa.shape
-        ends = problem.kin.centers(np.concatenate([Qa, Qb]))
-        chord = np.linalg.norm(ends[K:] - ends[:K], axis=-1).max(axis=-1)
-        segments = sample_counts(chord, step, most)
-        X, owner, tau = interior_samples(Qa, Qb, segments)
-        state = pctx.evaluate(X).kin  # ONE kinematics evaluation of every sample
-        d = distances(arrays, state.centers)[0] - radii[:, None]  # (N, S, O)
-        counts = segments - 1
-        starts = np.cumsum(counts) - counts
-        closest = np.minimum.reduceat(d, starts, axis=0)  # (K, S, O)
-        active = closest < eps
-        r = np.where(active, (eps - closest) / sigma, 0.0).reshape(K, S * O)
+        closest, state, owner, tau, d = closest_approach(problem, Qa, Qb, step, most, pctx.evaluate)
+        e = eps[pctx.idx] if per_row else eps
+        active = closest < e
+        r = np.where(active, (e - closest) / sigma, 0.0).reshape(K, S * O)
         if not pctx.jacobians:
             return r, None, None
         # the sample of least clearance of every active (interval, sphere, obstacle) (any one of equal minima)
@@ -78,23 +85,40 @@ def build(problem) -> list:
             hit[owner[sample], s_hit, o_hit] = sample
         rows = hit[k_act, s_act, o_act]
         Jd = np.zeros((len(rows), n))
+        C = np.zeros((len(rows), n, n))
         if len(rows):
             Jc = state.sphere_jacobians(rows, s_act)  # (P, D, n)
             centers = state.centers[rows, s_act]  # (P, D)
+            row_r = r.reshape(K, S, O)[k_act, s_act, o_act]
             for j in range(O):
                 sel = o_act == j
                 if np.any(sel):
                     g = distances(ObstacleArrays([obstacles[j]]), centers[sel])[1](np.ones(int(sel.sum()), bool))
                     Jd[sel] = np.einsum("pd,pdn->pn", g[:, 0], Jc[sel]) * (-1.0 / sigma)
+                    if obstacles[j].kind == "sphere":  # distance curvature (flat box faces have none)
+                        norm = np.linalg.norm(centers[sel] - obstacles[j].center, axis=1)
+                        C[sel] = distance_curvature(Jc[sel], g[:, 0], norm, row_r[sel], sigma)
         w = tau[rows][:, None]
         slots, cols = k_act, s_act * O + o_act
         if pctx.sparse:
             shape = (K, S * O, n)
-            return r, SparseRows(slots, cols, (1.0 - w) * Jd, shape), SparseRows(slots, cols, w * Jd, shape)
+            w3 = w[:, :, None]
+            return (r, SparseRows(slots, cols, (1.0 - w) * Jd, shape, (1.0 - w3) ** 2 * C, w3 * (1.0 - w3) * C),
+                    SparseRows(slots, cols, w * Jd, shape, w3 ** 2 * C))
         Ja, Jb = np.zeros((K, S * O, n)), np.zeros((K, S * O, n))
         Ja[slots, cols] = (1.0 - w) * Jd
         Jb[slots, cols] = w * Jd
         return r, Ja, Jb
 
-    groups = {f"obstacle_between:{o.label}": slice(j, S * O, O) for j, o in enumerate(obstacles)}
-    return [PairTerm(NAME, S * O, evaluate, groups)]
+    groups = {f"{group}:{o.label}": slice(j, S * O, O) for j, o in enumerate(obstacles)}
+    return PairTerm(name, S * O, evaluate, groups)
+
+
+def build(problem) -> list:
+    """One pair term of S × O hinge rows (the sweep's closest approach per sphere and obstacle), or nothing
+    without obstacles or a second slice."""
+    if not problem.obstacles or problem.L < 2:
+        return []
+    s = problem.settings
+    return [swept_term(problem, s.obstacle_margin, s.obstacle_sigma, float(s.obstacle_sweep_step),
+                       int(s.obstacle_sweep_max))]

@@ -247,7 +247,7 @@ def test_swept_obstacle_row_is_the_closest_sample_of_the_sweep_and_its_jacobian_
     from dbnimit.inference.adapter import from_skill
     from dbnimit.inference.seeds import fused_seed
     from dbnimit.factors.swept_obstacle import interior_samples, sample_counts
-    from dbnimit.inference.reproduce_support import sweep
+    from dbnimit.inference.judge import sweep
 
     show = scenes.u_shape_scene(steps=20)
     base = from_skill(show.learn(), show.scene)

@@ -1,5 +1,5 @@
-"""Inference: vectorised LM = gtsam LM = iSAM2 optimum, the full graph, point mode with every method,
-learned skills end to end, incremental replanning, marginals, bad scenes."""
+"""Inference: vectorised LM = gtsam LM, iSAM2 = gtsam LM on the held graph, the full graph, point mode with every
+method, learned skills end to end, the hard-constraint strategy, replanning, marginals, bad scenes."""
 
 from __future__ import annotations
 
@@ -14,11 +14,12 @@ from dbnimit.errors import ConfigError, SceneError
 from dbnimit.inference.batch import BatchSolver, banded_marginals
 from dbnimit.inference.dbn_figure import dbn_graph, draw_dbn
 from dbnimit.inference.gtsam_graph import build_graph, q_key, solve_gtsam
-from dbnimit.inference.incremental import IncrementalSolver
 from dbnimit.inference.kinematics import ChainKinematics, PointKinematics
 from dbnimit.inference.nll import nll, nll_terms
 from dbnimit.inference.problem import ObstacleData
-from dbnimit.inference.reproduce_support import collision_free, constraints_met, multi_start
+from dbnimit.inference.constraints import plan_batch, solve_constrained
+from dbnimit.inference.judge import collision_free, constraints_met
+from dbnimit.inference.replanning import Replanner
 from dbnimit.inference.seeds import fused_seed
 from dbnimit.inference.settings import InferenceSettings
 from dbnimit.inference.testing import ToyArm, straight_skill_problem
@@ -62,7 +63,7 @@ def test_full_graph_with_object_variables_approaches_the_conditioned_optimum():
     sharp = InferenceSettings(observation_sigma=1e-5)
     p = straight_skill_problem(**SMALL, settings=sharp)
     init = fused_seed(p)
-    lean = BatchSolver().solve(p, init).q
+    lean = BatchSolver(p.settings.with_(tolerance=1e-12, absolute_tolerance=0.0)).solve(p, init).q
     full, values, build = solve_gtsam(p, init, full=True)
     assert set(build.object_keys) == {"mug", "target"}
     assert {"x0", "x1"} <= {gtsam.DefaultKeyFormatter(k) for k in build.graph.keyVector()}
@@ -72,57 +73,56 @@ def test_full_graph_with_object_variables_approaches_the_conditioned_optimum():
     assert np.max(np.abs(loose - lean)) > 1e-3
 
 
-def test_isam2_reaches_the_batch_optimum():
-    p = straight_skill_problem(**SMALL, joints=True)
-    init = fused_seed(p)
-    batch = BatchSolver().solve(p, init)
-    solver = IncrementalSolver(p, init)
-    Q = solver.run()
-    assert solver.done
-    assert_allclose(Q, batch.q, atol=1e-3)
-    assert_allclose(nll(p, Q), batch.nll, rtol=1e-6)
+def _gtsam_lm_on_held_graph(replanner: Replanner, start: np.ndarray) -> np.ndarray:
+    """gtsam's batch LM on exactly the factors iSAM2 holds, from ``start``: an optimiser independent of iSAM2."""
+    from dbnimit.inference.gtsam_graph import trajectory_from_values
+
+    graph = replanner.holder.isam.getFactorsUnsafe()
+    params = gtsam.LevenbergMarquardtParams()
+    params.setRelativeErrorTol(1e-12)
+    params.setAbsoluteErrorTol(1e-12)
+    result = gtsam.LevenbergMarquardtOptimizer(graph, gtsam_values(start), params).optimize()
+    return trajectory_from_values(result, replanner.problem.L)
 
 
-def test_isam2_takes_in_an_obstacle_appearing_mid_run_and_stays_collision_free():
+def test_isam2_executing_with_tracking_noise_holds_the_optimum_gtsam_lm_finds_on_the_same_graph():
+    """After every observed slice iSAM2's estimate is the optimum of the factors it holds (start prior, the
+    constraints, the executed observations, the anchors): gtsam's batch LM on that graph, started at the plan
+    (not at the result under test), reaches the same trajectory."""
+    p = straight_skill_problem(L=20, joints=True)
+    replanner = Replanner(p)
+    plan = replanner.plan.copy()
+    rng = np.random.default_rng(1)
+    while not replanner.done:
+        replanner.step(replanner.planned(replanner.time) + rng.normal(0.0, 2e-3, p.n))
+        if replanner.time in (5, 20):
+            ours = replanner.holder.estimate()
+            reference = _gtsam_lm_on_held_graph(replanner, plan)
+            assert_allclose(ours, reference, atol=2e-4)
+    executed = np.stack([replanner.executed[t] for t in range(p.L)])
+    assert_allclose(replanner.estimate(), executed, atol=1e-12)  # executed slices are what was measured
+    assert_allclose(replanner.holder.estimate(), executed, atol=5e-3)  # iSAM2 follows the measurements
+
+
+def test_replanning_an_obstacle_appearing_on_the_path_keeps_the_executed_slices_and_clears_the_rest():
     p = straight_skill_problem(L=16)
-    solver = IncrementalSolver(p)
-    Q0 = solver.estimate()
+    replanner = Replanner(p)
+    Q0 = replanner.estimate()
     for _ in range(4):
-        solver.step()
-    on_path = solver.problem.kin.evaluate(Q0[8:9]).p[0]
+        replanner.step()
+    on_path = p.kin.evaluate(Q0[8:9]).p[0]
     mid = ObstacleData("sphere", on_path + [0.0, 0.0, 0.02], radius=0.04, label="new")
     assert not collision_free(p.with_obstacles([mid]), Q0)
-    affected = solver.add_obstacle(mid, from_slice=2)  # seen now: slices already executed stay as they were
-    assert affected and min(affected) >= 4
-    Q1 = solver.replan()
-    assert_allclose(Q1[:4], Q0[:4], atol=1e-4)
-    assert collision_free(solver.problem, Q1)  # slices and midpoints
-    replan = solver.replans[-1]
-    assert replan.window[0] >= 4 and replan.collision_free
-    Q = solver.run()
-    check = solver.check()
-    assert collision_free(solver.problem, Q)
-    assert len(solver.replans) == 1 and len(solver.checks) == 1
-    assert solver.fallback_rate == pytest.approx((replan.fell_back + check.fell_back) / 2)
-    assert check.nll_incremental <= solver.problem.settings.fallback_ratio * check.nll_batch or check.fell_back
+    replanner.add_obstacle(mid)
+    Q1 = replanner.replan()
+    assert_allclose(Q1[:4], Q0[:4], atol=1e-12)  # executed slices never move
+    assert collision_free(replanner.problem, Q1)  # slices and the sweep between them
+    last = replanner.replans[-1]
+    assert last.start == 3 and last.collision_free
     assert np.max(np.abs(Q1 - Q0)) > 1e-3  # the plan changed
-
-
-def test_isam2_tracks_the_batch_optimum_of_the_executed_run():
-    """Executing with tracking noise: after every slice iSAM2 holds the optimum of the factors seen."""
-    p = straight_skill_problem(L=20, joints=True)
-    solver = IncrementalSolver(p)
-    rng = np.random.default_rng(1)
-    while not solver.done:
-        solver.step(solver.planned(solver.time) + rng.normal(0.0, 2e-3, p.n))
-        if solver.time in (5, 20):
-            held = solver.current_problem()
-            Q = solver.estimate()
-            batch = BatchSolver(held.settings.with_(tolerance=1e-12, absolute_tolerance=0.0)).solve(held, Q)
-            assert_allclose(nll(held, Q), batch.nll, rtol=1e-3)
-            assert_allclose(Q, batch.q, atol=2e-3)
-    executed = np.stack([solver.executed[t] for t in range(p.L)])
-    assert_allclose(solver.estimate(), executed, atol=5e-3)  # the estimate follows the measurements
+    Q = replanner.run()
+    assert collision_free(replanner.problem, Q)
+    assert_allclose(Q[:4], Q0[:4], atol=1e-12)
 
 
 def test_banded_marginals_match_gtsam_marginals():
@@ -154,12 +154,16 @@ def _u_trap_problem(seeds):
 
 
 def test_homotopy_seeds_get_out_of_a_u_shaped_trap_that_holds_the_straight_seed():
-    single = multi_start(_u_trap_problem("single"), BatchSolver())
+    """From the straight seed the constraint strategy ends in the U (a trap: it collides or misses the goal); the
+    trap is detected and the homotopy seeds, solved once, find a clear plan that meets the constraints."""
+    from dbnimit.inference.seeds import fused_seed
+
     p = _u_trap_problem("auto")
-    best = multi_start(p, BatchSolver())
-    assert not (collision_free(p, single.q) and constraints_met(p, single.q))
+    single = solve_constrained(p, BatchSolver(), fused_seed(p))
+    best = plan_batch(p, BatchSolver())
+    assert not (single.collision_free and constraints_met(p, single.q))
+    assert best.seeds > 1
     assert collision_free(p, best.q) and constraints_met(p, best.q)
-    assert best.nll < single.nll
 
 
 # --- learned skills (dbnimit.learn on synthetic demonstrations) -----------------------------------
@@ -194,10 +198,11 @@ def test_point_mode_every_method_gives_a_plan_scored_by_the_shared_nll(point_ski
     assert np.linalg.norm(plan.effector[-1] - scenes.PLACE) < 0.15
 
 
-def test_incremental_reproduction_reports_the_fallback_rate(point_skill, point_scene):
+def test_incremental_reproduction_executes_the_batch_plan_through_isam2(point_skill, point_scene):
     plan = dbn.reproduce(point_skill, point_scene, method="incremental")
-    assert plan.extras["fallback_rate"] == 0.0 and not plan.extras["fell_back"]
-    assert_allclose(plan.extras["nll_incremental"], plan.extras["nll_batch"], rtol=1e-3)
+    assert_allclose(plan.nll, plan.extras["nll_batch"], rtol=1e-3)
+    assert plan.extras["isam2_update_ms_median"] > 0 and plan.extras["isam2_update_ms_max"] >= \
+        plan.extras["isam2_update_ms_median"]
 
 
 @pytest.mark.slow
@@ -211,7 +216,7 @@ def test_point_mode_astar(point_skill, point_scene):
 @pytest.mark.parametrize("n_demos", [4, 6])
 def test_zora_column_scene_batch_plan_is_collision_free_along_its_sweep_and_in_pybullet_and_meets_constraints(n_demos):
     from dbnimit.inference.adapter import from_skill, settings_for
-    from dbnimit.inference.reproduce_support import sweep
+    from dbnimit.inference.judge import sweep
 
     show = scenes.column_scene(n_demos=n_demos, steps=100)
     skill = show.learn()
@@ -223,17 +228,17 @@ def test_zora_column_scene_batch_plan_is_collision_free_along_its_sweep_and_in_p
     assert scenes.simulator_check(plan.q, show.scene.obstacles, between=15).collision_free
     assert plan.success["constraints_met"] and plan.extras["violations"] == 0 and plan.extras["worst_violation"] == ""
     assert plan.extras["worst_violation_sigmas"] == 0.0
-    assert plan.extras["sweep_rounds"] == 0  # measured: with 2 interpolated points per interval the first optimum is clear
+    assert plan.extras["seeds"] == 1  # no trap: one LM run under the hard constraints
     assert plan.q.shape == (100, 6) and plan.effector_orientation.shape == (100, 4)
     assert plan.marginals.shape == (100, 6, 6)
     assert np.all(np.linalg.eigvalsh(plan.marginals) > 0)
 
 
 @pytest.mark.slow
-def test_column_with_4_demos_the_colliding_first_optimum_is_continued_before_any_homotopy_seed(monkeypatch):
-    """With one midpoint per interval the first optimum collides between slices; multi_start continues it (swept
-    hinge) until clear, and that plan already meets the constraints, so no homotopy seed is built."""
-    from dbnimit.inference import reproduce_support
+def test_column_with_4_demos_a_colliding_soft_optimum_is_cleared_inside_one_constrained_solve():
+    """With one midpoint per interval the soft optimum collides between slices; the augmented Lagrangian clears
+    it from the straight seed alone (no homotopy seed), and the ladder baseline agrees it can be cleared."""
+    from dbnimit.baselines.ladder import multi_start
     from dbnimit.inference.adapter import from_skill, settings_for
 
     show = scenes.column_scene(n_demos=4, steps=100)
@@ -241,52 +246,26 @@ def test_column_with_4_demos_the_colliding_first_optimum_is_continued_before_any
     problem = from_skill(skill, show.scene, settings=settings_for(skill, None).with_(obstacle_interpolation=1))
     solver = BatchSolver()
     assert not collision_free(problem, solver.solve(problem).q)
-    built = []
-    real = reproduce_support.homotopy_seeds
-    monkeypatch.setattr(reproduce_support, "homotopy_seeds", lambda p, *a: built.append(1) or real(p, *a))
-    cleared = multi_start(problem, solver)
-    assert cleared.rounds >= 1 and cleared.obstacle_sigma <= problem.settings.obstacle_sigma
-    assert cleared.collision_free and collision_free(problem, cleared.q) and constraints_met(problem, cleared.q)
-    assert not built and cleared.repair_weight == 0.0
+    planned = plan_batch(problem, solver)
+    assert planned.seeds == 1 and planned.collision_free and collision_free(problem, planned.q)
+    ladder = multi_start(problem, solver)
+    assert collision_free(problem, ladder.q)
 
 
-@pytest.mark.slow
-def test_column_with_4_demos_the_repair_meets_the_constraints_a_clear_optimum_gives_way_to():
-    """The first optimum is clear but a target row gives way next to the column (reported, not hidden); the
-    constraint repair finds a plan that is both clear and within 3 sigma, at a higher NLL."""
-    from dbnimit.inference.adapter import from_skill
-    from dbnimit.inference.reproduce_support import clear_sweep, constraint_violations, repair_constraints, sweep
-
-    show = scenes.column_scene(n_demos=4, steps=100)
-    problem = from_skill(show.learn(), show.scene)
-    solver = BatchSolver()
-    cleared = clear_sweep(problem, solver, solver.solve(problem))
-    assert cleared.collision_free and cleared.rounds == 0  # measured: +6.6 mm with 2 interpolated points
-    violations = constraint_violations(problem, cleared.q)
-    assert violations and violations[0].sigmas > problem.settings.success_sigmas
-    near = sweep(problem, cleared.q).interval_clearance < problem.settings.obstacle_margin
-    for v in violations:  # the constraints that gave way are where the arm passes the column
-        assert near[max(v.slice - 2, 0):v.slice + 2].any(), v
-    repaired = repair_constraints(problem, solver, cleared)
-    assert repaired.repair_weight > 0 and repaired.collision_free
-    assert collision_free(problem, repaired.q) and constraints_met(problem, repaired.q)
-    assert repaired.nll > cleared.nll  # the price of meeting both, in the model's own NLL
-
-
-def test_sweep_continuation_clears_a_one_slice_jump_through_a_sphere():
-    from dbnimit.inference.batch import BatchResult
-    from dbnimit.inference.reproduce_support import clear_sweep
-
+def test_the_constraint_strategy_clears_a_one_slice_jump_through_a_sphere():
     problem, Q = _base_turn_through_sphere()
-    colliding = BatchResult(Q, nll(problem, Q), 0, True, 0.0)
-    cleared = clear_sweep(problem, BatchSolver(), colliding)
     assert not collision_free(problem, Q)
-    assert cleared.collision_free and collision_free(problem, cleared.q) and cleared.rounds >= 1
+    cleared = solve_constrained(problem, BatchSolver(), Q)
+    assert cleared.collision_free and collision_free(problem, cleared.q)
     assert_allclose(cleared.q[0], Q[0], atol=1e-2)  # the start prior still holds
     assert cleared.nll == pytest.approx(nll(problem, cleared.q))
-    # an already clear plan is returned as it is
-    same = clear_sweep(problem, BatchSolver(), BatchResult(cleared.q, cleared.nll, 0, True, 0.0))
-    assert same.rounds == 0 and same.q is cleared.q
+
+
+def test_settings_reject_unknown_strategies():
+    with pytest.raises(ConfigError, match="strategy"):
+        InferenceSettings(strategy="retry")
+    with pytest.raises(ConfigError, match="constraint_penalty_growth"):
+        InferenceSettings(constraint_penalty_growth=1.0)
 
 
 def test_settings_reject_a_continuation_ratio_outside_zero_one():
@@ -378,10 +357,16 @@ def test_linearization_gradient_is_the_nll_gradient_with_pair_terms():
             dq[t, i] = 1e-6
             numeric[t, i] = (nll(p, Q + dq) - nll(p, Q - dq)) / 2e-6
     assert_allclose(lin.g, numeric, rtol=1e-4, atol=1e-4)
-    # the Gauss–Newton Hessian as assembled from the dense Jacobian of every row
+    # the off-diagonal block: Gauss–Newton JaᵀJb − w·I plus the obstacle rows' distance curvature, which brings it
+    # closer to the true mixed Hessian (central differences of the exact gradient) than Gauss–Newton alone
     blocks = p.residual_blocks(Q)
-    Ja, Jb = blocks.Ja, blocks.Jb
-    assert_allclose(lin.B[3], Ja[3].T @ Jb[3] - np.diag(1.0 / p.difference_terms[0].sigma[3] ** 2), atol=1e-6)
+    gauss_newton = blocks.Ja[3].T @ blocks.Jb[3] - np.diag(1.0 / p.difference_terms[0].sigma[3] ** 2)
+    true = np.zeros((p.n, p.n))
+    for j in range(p.n):
+        dq = np.zeros_like(Q)
+        dq[4, j] = 1e-6
+        true[:, j] = (linearize(p, Q + dq).g[3] - linearize(p, Q - dq).g[3]) / 2e-6
+    assert np.linalg.norm(lin.B[3] - true) < 0.5 * np.linalg.norm(gauss_newton - true)
 
 
 def test_geodesic_acceleration_reaches_the_same_optimum():
@@ -409,30 +394,6 @@ def test_prefetched_slice_linearization_equals_the_factor_s_own():
         assert len(slice_factor(p, t).keys()) == (1 if t == 0 else 2)
 
 
-def test_isam2_relinearizations_are_served_from_the_vectorised_cache():
-    from dbnimit.inference.gtsam_graph import CachedLinearization
-
-    p = _obstacle_problem(L=20)
-    solver = IncrementalSolver(p, plan=fused_seed(p))  # linearised at the seed: converge() relinearizes
-    misses = []
-    original = CachedLinearization.matches
-
-    def spy(self, q, q_prev):
-        ok = original(self, q, q_prev)
-        misses.append(not ok)
-        return ok
-
-    CachedLinearization.matches = spy
-    try:
-        solver.converge()
-        rng = np.random.default_rng(0)
-        while not solver.done:
-            solver.step(solver.planned(solver.time) + rng.normal(0.0, 0.02, p.n))
-    finally:
-        CachedLinearization.matches = original
-    assert misses and not any(misses)
-
-
 @pytest.fixture(scope="module")
 def zora_column_skills():
     out = {}
@@ -450,78 +411,36 @@ def _column_problem(skills, n_demos, steps):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("steps", [50, 100])
-def test_isam2_on_zora_column_scene_ends_at_the_batch_optimum_of_the_executed_run(zora_column_skills, steps):
-    """The feasible variant (6 demos): iSAM2 loaded at the cleared batch plan stays clear and within 3 sigma."""
-    problem = _column_problem(zora_column_skills, 6, steps)
-    solver = IncrementalSolver(problem)
-    rng = np.random.default_rng(0)
-    while not solver.done:
-        solver.step(solver.planned(solver.time) + rng.normal(0.0, 1e-3, problem.n))
-    held = solver.current_problem()
-    Q = solver.estimate()
-    batch = BatchSolver().solve(held, Q)
-    assert collision_free(held, Q) and constraints_met(held, Q)
-    assert nll(held, Q) <= 1.02 * batch.nll  # measured: equal to 4 digits (docs/inference.md)
-
-
-@pytest.mark.slow
-@pytest.mark.parametrize("n_demos,steps", [(4, 100), (4, 50)])
-def test_incremental_reproduction_holds_the_repaired_factors_and_stays_clear_without_fallback(
-        zora_column_skills, n_demos, steps):
-    """4 demos: the batch plan is continued and repaired; iSAM2 holds that repaired problem, anchored at the plan,
-    so it executes the cleared plan without falling back (before: its original factors' optimum collided between
-    slices, fallback rate 1)."""
-    from dbnimit.inference.reproduce_support import min_clearance
-
-    skill, scene = zora_column_skills[n_demos, steps]
+@pytest.mark.parametrize("n_demos", [4, 6])
+def test_incremental_reproduction_on_zora_column_stays_clear_and_in_pybullet(zora_column_skills, n_demos):
+    skill, scene = zora_column_skills[n_demos, 100]
     batch = dbn.reproduce(skill, scene, method="batch")
     plan = dbn.reproduce(skill, scene, method="incremental")
-    assert batch.extras["repair_weight"] > 0  # the case under test: a repaired plan
-    assert plan.success["collision_free"] and plan.success["constraints_met"]
-    assert not plan.extras["fell_back"] and plan.extras["fallback_rate"] == 0.0
+    assert plan.success["collision_free"] and batch.success["collision_free"]
     assert plan.nll <= 1.02 * batch.nll
     assert scenes.simulator_check(plan.q, scene.obstacles, between=15).collision_free
 
 
-def test_isam2_holding_the_repaired_problem_needs_its_anchors():
-    """The repaired problem's plan is not stationary for Gauss-Newton (swept hinge, 2 mm margin): without anchors
-    iSAM2's load throws it into the column; with them the loaded estimate stays within a few mrad and clear."""
-    from dbnimit.inference.reproduce_support import min_clearance, multi_start, solved_problem
-
-    show = scenes.column_scene(n_demos=4, steps=100)
-    from dbnimit.inference.adapter import from_skill
-
-    p = from_skill(show.learn(), show.scene)
-    res = multi_start(p, BatchSolver())
-    held = solved_problem(p, res)
-    assert held is not p and res.repair_weight > 0
-    loose = IncrementalSolver(p, plan=res.q, solved=held, anchor_sigma=0.0)
-    assert min_clearance(p, loose.estimate()) < -0.01  # measured: -48 mm
-    anchored = IncrementalSolver(p, plan=res.q, solved=held)
-    assert np.max(np.abs(anchored.estimate() - res.q)) < 0.01  # measured: 1.3 mrad
-    assert min_clearance(p, anchored.estimate()) > 0.0
-
-
 @pytest.mark.slow
 @pytest.mark.parametrize("n_demos", [4, 6])
-def test_isam2_on_zora_replans_around_a_sphere_appearing_mid_run(zora_column_skills, n_demos):
+def test_replanning_on_zora_clears_a_sphere_appearing_on_the_transport_path(zora_column_skills, n_demos):
     from dbnimit.scene import Sphere
 
     problem = _column_problem(zora_column_skills, n_demos, 100)
-    solver = IncrementalSolver(problem)
+    replanner = Replanner(problem)
     for _ in range(33):
-        solver.step()
+        replanner.step()
+    before = replanner.estimate()
     new = Sphere(center=0.5 * (scenes.PICK + scenes.PLACE) + [0.0, -0.08, scenes.TRANSPORT_HEIGHT], radius=0.04)
-    assert not collision_free(problem.with_obstacles([*problem.obstacles, ObstacleData("sphere", new.center,
-                                                                                        radius=0.04)]),
-                              solver.estimate())
-    solver.add_obstacle(new, from_slice=33)
-    Q = solver.replan()
-    assert collision_free(solver.problem, Q)  # along the whole sweep
-    Q = solver.run()
-    assert collision_free(solver.problem, Q)
-    assert solver.fallback_rate in (0.0, 0.5, 1.0)
+    assert not collision_free(problem.with_obstacle(new), before)
+    replanner.add_obstacle(new)
+    Q = replanner.replan()
+    assert collision_free(replanner.problem, Q)  # along the whole sweep
+    assert_allclose(Q[:33], before[:33], atol=1e-12)
+    Q = replanner.run()
+    assert collision_free(replanner.problem, Q)
+    assert scenes.simulator_check(Q, [*scenes.column_scene(n_demos=n_demos, steps=100).scene.obstacles, new],
+                                  between=5).collision_free
 
 
 def test_absolute_nll_tolerance_stops_earlier_within_a_hundredth_of_a_nat():
@@ -553,7 +472,7 @@ def _base_turn_through_sphere(offset_z: float = 0.0):
 
 def test_sweep_check_catches_a_single_slice_jump_that_midpoints_miss():
     from dbnimit.factors.obstacle import clearance
-    from dbnimit.inference.reproduce_support import min_clearance, sweep
+    from dbnimit.inference.judge import min_clearance, sweep
 
     problem, Q = _base_turn_through_sphere()
     slices_and_midpoint = np.concatenate([Q, 0.5 * (Q[1:] + Q[:-1])])
@@ -569,7 +488,7 @@ def test_sweep_check_catches_a_single_slice_jump_that_midpoints_miss():
 
 
 def test_sweep_check_passes_the_same_jump_when_the_sphere_is_off_the_arc():
-    from dbnimit.inference.reproduce_support import min_clearance
+    from dbnimit.inference.judge import min_clearance
 
     problem, Q = _base_turn_through_sphere(offset_z=0.35)
     assert collision_free(problem, Q)

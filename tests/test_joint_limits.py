@@ -77,7 +77,7 @@ def test_registered_and_accepted_in_a_task_file(tmp_path):
 
 
 def test_a_plan_past_the_range_is_not_a_success_and_says_by_how_much():
-    from dbnimit.inference.reproduce_support import limit_excess, within_limits
+    from dbnimit.inference.judge import limit_excess, within_limits
     from dbnimit.reproduction import plan_from_trajectory
 
     p = _problem()

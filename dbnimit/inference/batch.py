@@ -30,6 +30,7 @@ class BatchResult:
     iterations: int
     converged: bool
     seconds: float
+    damping: float = float("nan")  # the LM damping μ at the end (a continued solve starts from it)
 
 
 @dataclass
@@ -165,8 +166,11 @@ class BatchSolver:
     def __init__(self, settings: InferenceSettings | None = None) -> None:
         self.settings = settings
 
-    def solve(self, problem: Problem, init: np.ndarray | None = None) -> BatchResult:
-        """MAP trajectory from ``init`` (L, n) (default: the seed of :func:`.seeds.initial_trajectory`).
+    def solve(self, problem: Problem, init: np.ndarray | None = None, damping: float | None = None,
+              max_iterations: int | None = None) -> BatchResult:
+        """MAP trajectory from ``init`` (L, n) (default: the seed of :func:`.seeds.initial_trajectory`);
+        ``damping`` the initial μ (default from ``lambda_initial``: a continued solve passes the previous
+        result's), ``max_iterations`` overrides the settings' cap.
 
         Levenberg–Marquardt with Nielsen's damping update and, with ``settings.geodesic_acceleration``,
         Transtrum & Sethna's second-order correction (one extra residual evaluation per step): the
@@ -181,11 +185,13 @@ class BatchSolver:
             init = initial_trajectory(problem)
         Q = np.array(init, dtype=float)
         lin = linearize(problem, Q)
-        mu = s.lambda_initial * max(1.0, float(np.max(np.einsum("lii->li", lin.D))))
+        mu = damping if damping is not None and np.isfinite(damping) else \
+            s.lambda_initial * max(1.0, float(np.max(np.einsum("lii->li", lin.D))))
         nu = 2.0
         converged = False
         it = 0
-        for it in range(1, s.max_iterations + 1):
+        cap = s.max_iterations if max_iterations is None else int(max_iterations)
+        for it in range(1, cap + 1):
             try:
                 ab = _banded(lin.D, lin.B, mu)
                 v = solveh_banded(ab, -lin.g.reshape(-1), check_finite=False)
@@ -216,4 +222,4 @@ class BatchSolver:
                 if mu > 1e16:
                     converged = True  # no descent direction left: a (local) minimum
                     break
-        return BatchResult(Q, lin.cost, it, converged, time.perf_counter() - t0)
+        return BatchResult(Q, lin.cost, it, converged, time.perf_counter() - t0, mu)

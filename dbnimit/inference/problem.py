@@ -17,6 +17,7 @@ from ..errors import ConfigError, SceneError
 from ..factors import DifferenceTerm, PairContext, PairTerm, PriorTerm, SliceContext, SliceTerm, SparseRows
 from .kinematics import ChainKinematics, PointKinematics
 from .settings import InferenceSettings
+from .start_model import blended_mean, ramped_variance, start_weights
 
 __all__ = ["RelationData", "ObstacleData", "Problem", "ResidualBlocks", "StackedJacobian", "make_problem", "make_obstacle"]
 
@@ -100,7 +101,8 @@ class StackedJacobian:
         for off, p in self.parts:
             if isinstance(p, SparseRows):
                 v = p.values
-                np.add.at(G, p.slots, v[:, :, None] * v[:, None, :])
+                np.add.at(G, p.slots, v[:, :, None] * v[:, None, :] if p.curvature is None
+                          else v[:, :, None] * v[:, None, :] + p.curvature)
                 np.add.at(g, p.slots, v * r[p.slots, off + p.rows][:, None])
             elif p.shape[1]:
                 pT = np.swapaxes(p, 1, 2)
@@ -133,7 +135,8 @@ class StackedJacobian:
         G = np.zeros((self.K, self.n, other.n))
         for (_, a), (_, b) in zip(self.parts, other.parts):
             if isinstance(a, SparseRows):
-                np.add.at(G, a.slots, a.values[:, :, None] * b.values[:, None, :])
+                np.add.at(G, a.slots, a.values[:, :, None] * b.values[:, None, :] if a.cross is None
+                          else a.values[:, :, None] * b.values[:, None, :] + a.cross)
             elif a.shape[1]:
                 G += np.swapaxes(a, 1, 2) @ b
         return G
@@ -324,6 +327,30 @@ class Problem:
             rels.append(rel)
         return replace(self, relations=rels)
 
+    def tail(self, start: int, q_start: np.ndarray) -> "Problem":
+        """The remaining horizon [start, L) with ``q_start`` observed at its first slice: what replanning solves
+        (the slices before ``start`` are executed and never move; no start ramp — the robot is already on the
+        learned motion). Per-slice data (relations, joint constraints, the grasp signal) are cut to the tail."""
+        start = int(start)
+        if not 0 <= start < self.L:
+            raise ConfigError(f"Problem.tail: start = {start}; expected 0 … {self.L - 1}")
+        cut = slice(start, None)
+        rels = [replace(rel, mean=rel.mean[cut], var=rel.var[cut], obj_p=rel.obj_p[cut], obj_R=rel.obj_R[cut],
+                        rot_mean_R=None if rel.rot_mean_R is None else rel.rot_mean_R[cut]) for rel in self.relations]
+        extra = dict(self.settings.extra)
+        grasp = extra.get("grasp")
+        if grasp is not None and len(np.asarray(grasp)) == self.L:
+            extra["grasp"] = np.asarray(grasp, dtype=float)[cut]
+        return Problem(self.kin, self.t[cut], rels, None if self.joint_mean is None else self.joint_mean[cut],
+                       None if self.joint_var is None else self.joint_var[cut], list(self.obstacles),
+                       np.asarray(q_start, dtype=float), self.default_start, self.settings.with_(extra=extra))
+
+    def with_obstacle(self, obstacle) -> "Problem":
+        """The problem with one more obstacle (an ObstacleData, Sphere/Box or dict)."""
+        label = f"obstacle{len(self.obstacles)}"
+        obs = obstacle if isinstance(obstacle, ObstacleData) else make_obstacle(obstacle, self.kin.dim, label)
+        return replace(self, obstacles=[*self.obstacles, obs])
+
 
 def _stacked_groups(terms) -> dict[str, slice]:
     out, start = {}, 0
@@ -402,12 +429,36 @@ def make_problem(kin, t, relations=(), joint_mean=None, joint_var=None, obstacle
         start_q = np.asarray(start_q, dtype=float).reshape(-1)
         if start_q.shape != (n,):
             raise SceneError(f"scene.start_q: expected {n} values for robot {kin.name!r}, got {start_q.shape[0]}")
+    if start_q is not None and settings.start_ramp > 0:
+        rels, joint_mean, joint_var = _join_from_start(kin, t, rels, joint_mean, joint_var, start_q, settings.start_ramp)
     lower, upper = kin.lower, kin.upper
     finite = np.isfinite(lower) & np.isfinite(upper)
     default_start = np.where(finite, 0.5 * (np.where(finite, lower, 0.0) + np.where(finite, upper, 0.0)), 0.0)
     problem = Problem(kin, t, rels, joint_mean, joint_var, obs, start_q, default_start, settings)
     check_start(problem)
     return problem
+
+
+def _join_from_start(kin, t, rels, joint_mean, joint_var, start_q, ramp):
+    """The learned constraints blended in from the robot's start over ``ramp`` seconds (:mod:`.start_model`)."""
+    w = start_weights(t, ramp)
+    state = kin.evaluate(start_q[None, :])
+    D = kin.dim
+    out = []
+    for rel in rels:
+        diff = state.p[0] - rel.obj_p[0]
+        value = rel.obj_R[0].T @ diff if rel.frame == "object" else diff
+        if rel.dims == "pose" and state.R is not None:
+            from ..factors._so3 import log_map
+
+            E = rel.rot_mean_R[0].T @ rel.obj_R[0].T @ state.R[0]
+            value = np.concatenate([value, log_map(E[None])[0]])
+        mean = blended_mean(rel.mean, value, w)
+        out.append(replace(rel, mean=mean, var=ramped_variance(rel.var, w)))
+    if joint_mean is not None:
+        joint_mean = blended_mean(joint_mean, start_q, w, wrap=np.asarray(kin.wrap, dtype=bool))
+        joint_var = ramped_variance(joint_var, w)
+    return out, joint_mean, joint_var
 
 
 def check_start(problem: Problem) -> None:

@@ -26,6 +26,10 @@ class InferenceSettings:
         σ (m) of the perception model z → x when the Scene gives none for an object.
     start_sigma
         σ of the start-configuration prior z̃ → q_0 (rad, or m in point mode).
+    start_ramp
+        Seconds over which the learned constraints' precision ramps in from the robot's measured start
+        (:mod:`dbnimit.inference.start_model`); 0 = the learned Gaussians hold from slice 0. Used only when the
+        scene gives a start.
     free_start_sigma
         σ of the weak prior on q_0 when the Scene gives no start (keeps the problem well posed).
     velocity_sigma
@@ -42,16 +46,29 @@ class InferenceSettings:
         Sampling of the ``swept_obstacle`` factor: each interval is cut into segments over which no
         collision sphere moves more than ``obstacle_sweep_step`` m (between 2 and ``obstacle_sweep_max``).
     sweep_fraction
-        Resolution of the collision check between slices (``reproduce_support.sweep``, the check of
+        Resolution of the collision check between slices (:func:`.judge.sweep`, the check of
         ``Plan.success["collision_free"]`` and of the multi-start): intervals are
         subdivided until no collision sphere moves more than this fraction of the smallest sphere
         radius (of ``obstacle_margin`` for radius-0 spheres) between checked configurations.
     sweep_continuation_rounds, sweep_continuation_ratio
-        When the best batch plan's sweep collides (``reproduce_support.clear_sweep``), it is re-solved with
+        Ladder baseline only (``strategy: ladder``): when the best batch plan's sweep collides
+        (:func:`dbnimit.baselines.ladder.clear_sweep`), it is re-solved with
         the ``swept_obstacle`` hinge at σ_obs · ratio^k, k = 0 … rounds − 1, until the sweep is clear.
     constraint_repair
         A collision-free batch plan that misses task constraints with obstacles present is re-solved with
-        stiffened task rows and a thin stiff hinge (``reproduce_support.repair_constraints``).
+        stiffened task rows and a thin stiff hinge (ladder baseline only: :func:`dbnimit.baselines.ladder.repair_constraints`).
+    strategy
+        How the hard constraints (clearance along the sweep) are met: "augmented_lagrangian"
+        (:mod:`dbnimit.inference.constraints`, one LM run with multiplier updates) or "ladder" (the previous
+        sequence of re-solves in :mod:`dbnimit.baselines.ladder`, kept as a measured baseline).
+    hard_clearance
+        δ (m): the hard constraint is clearance ≥ δ at every slice and along the sweep.
+    constraint_sigma
+        Initial σ = 1/√ρ (m) of the augmented-Lagrangian rows.
+    constraint_rounds
+        Multiplier updates at most (each followed by a warm LM continuation).
+    constraint_penalty_growth
+        Factor on ρ when a round did not reduce the violation to a quarter.
     min_variance
         Floor on learned variances (a zero variance would be an infinite weight).
     success_sigmas
@@ -63,18 +80,17 @@ class InferenceSettings:
         Levenberg–Marquardt: iteration cap, relative cost decrease to stop at, initial damping.
     absolute_tolerance
         LM also stops when an accepted step lowers the NLL by less than this many nats (a
-        likelihood ratio of e^0.001 ≈ 1.001 by default: differences below it do not matter).
+        likelihood ratio of e^0.01 ≈ 1.01 by default: differences below it do not matter; 1e-3 took the free
+        real-task plans from 12 to 26 iterations for < 0.3 nats).
     geodesic_acceleration, geodesic_step, geodesic_ratio
         LM's second-order correction (Transtrum & Sethna 2012): on/off, the finite-difference
         step h of the second directional derivative, and the largest ‖a‖/‖v‖ accepted.
     seeds
         Batch initialisation: "single" (the fused-mean IK seed), "auto" (homotopy seeds around
         obstacles only when the first solution collides) or "all".
-    fallback_ratio
-        iSAM2 falls back to batch when its NLL exceeds fallback_ratio × the batch NLL (or it collides).
     anchor_sigma
         σ (rad) of the anchor prior iSAM2 puts on every not-yet-executed slice at its plan (fixed Levenberg
-        damping: no Gauss–Newton step far from the plan; ``incremental.IncrementalSolver``); 0 = none.
+        damping: no Gauss–Newton step far from the plan; :class:`.replanning.Isam2Holder`); 0 = none.
     point_radius
         Radius (m) of the collision sphere around the effector in point mode.
     marginals
@@ -84,6 +100,7 @@ class InferenceSettings:
     factors: tuple[str, ...] = DEFAULT_FACTORS
     observation_sigma: float = 0.005
     start_sigma: float = 1e-3
+    start_ramp: float = 2.0
     free_start_sigma: float = 10.0
     velocity_sigma: float = 1.0
     obstacle_margin: float = 0.05
@@ -95,6 +112,11 @@ class InferenceSettings:
     sweep_continuation_rounds: int = 10
     sweep_continuation_ratio: float = 0.7
     constraint_repair: bool = True
+    strategy: str = "augmented_lagrangian"
+    hard_clearance: float = 0.002
+    constraint_sigma: float = 0.001
+    constraint_rounds: int = 8
+    constraint_penalty_growth: float = 10.0
     min_variance: float = 1e-8
     success_sigmas: float = 3.0
     success_max_sigma: float = 0.05
@@ -102,12 +124,11 @@ class InferenceSettings:
     max_iterations: int = 100
     tolerance: float = 1e-6
     lambda_initial: float = 1e-5
-    absolute_tolerance: float = 1e-3
+    absolute_tolerance: float = 1e-2
     geodesic_acceleration: bool = False
     geodesic_step: float = 0.1
     geodesic_ratio: float = 1.5
     seeds: str = "auto"
-    fallback_ratio: float = 1.5
     anchor_sigma: float = 0.01
     point_radius: float = 0.0
     marginals: bool = False
@@ -117,18 +138,25 @@ class InferenceSettings:
         object.__setattr__(self, "factors", tuple(self.factors))
         for f in fields(self):
             value: Any = getattr(self, f.name)
-            if f.name in ("factors", "extra", "seeds", "marginals", "geodesic_acceleration", "constraint_repair"):
+            if f.name in ("factors", "extra", "seeds", "marginals", "geodesic_acceleration", "constraint_repair",
+                          "strategy"):
                 continue
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not value >= 0 or value == float("inf"):
                 raise ConfigError(f"InferenceSettings: {f.name} = {value!r}; expected a finite number >= 0")
         for name in ("observation_sigma", "start_sigma", "free_start_sigma", "velocity_sigma", "obstacle_sigma",
-                     "sweep_fraction", "obstacle_sweep_step"):
+                     "sweep_fraction", "obstacle_sweep_step", "constraint_sigma"):
             if getattr(self, name) <= 0:
                 raise ConfigError(f"InferenceSettings: {name} = {getattr(self, name)!r}; expected a number > 0")
         if not 0.0 < self.sweep_continuation_ratio < 1.0:
             raise ConfigError(f"InferenceSettings: sweep_continuation_ratio = {self.sweep_continuation_ratio!r}; "
                               "expected a number in (0, 1)")
-        for name in ("obstacle_interpolation", "obstacle_sweep_max", "sweep_continuation_rounds"):
+        if self.constraint_penalty_growth <= 1.0:
+            raise ConfigError(f"InferenceSettings: constraint_penalty_growth = {self.constraint_penalty_growth!r}; "
+                              "expected a number > 1")
+        if self.strategy not in ("augmented_lagrangian", "ladder"):
+            raise ConfigError(f"InferenceSettings: strategy = {self.strategy!r}; expected 'augmented_lagrangian' or "
+                              "'ladder'")
+        for name in ("obstacle_interpolation", "obstacle_sweep_max", "sweep_continuation_rounds", "constraint_rounds"):
             if int(getattr(self, name)) != getattr(self, name):
                 raise ConfigError(f"InferenceSettings: {name} = {getattr(self, name)!r}; expected a whole number >= 0")
         if self.seeds not in ("single", "auto", "all"):

@@ -1,8 +1,10 @@
-"""Checks and multi-start logic shared by the reproduction methods: success flags, best-of-seeds batch.
+"""The previous round's ladder of re-solves for a collision-free batch plan, kept as a measured baseline
+(``reproduction.strategy: ladder``) beside the augmented Lagrangian of :mod:`dbnimit.inference.constraints`.
 
-The collision check follows the robot between slices by adaptive subdivision: every interval q_t → q_{t+1}
-is cut into segments until no collision sphere moves more than ``sweep_step(problem)`` between two checked
-configurations, so a fast sweep (a wrist turn within one slice) cannot jump over an obstacle.
+The ladder: LM from the fused seed; when its sweep collides, re-solves with the swept hinge at σ_obs·0.7^k
+(:func:`clear_sweep`); when the clear plan misses a constraint, re-solves with stiffened task rows
+(:func:`repair_constraints`); when that still fails, four homotopy seeds with the same continuation and repair
+(:func:`multi_start`). docs/benchmarks.md ("Inference on the real tasks") measures it against the new strategy.
 """
 
 from __future__ import annotations
@@ -12,201 +14,16 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from ..factors.obstacle import clearance
-from ..factors.task_constraint import weights
-from .batch import BatchResult, BatchSolver
-from .nll import nll
-from .problem import Problem
-from .seeds import fused_seed, homotopy_seeds
+from ..inference.batch import BatchResult, BatchSolver
+from ..inference.judge import (Sweep, Violation, collision_free, constraint_violations, constraints_met, limit_excess,  # noqa: F401
+                    min_clearance, sweep, sweep_step, within_limits, worst_violation)
+from ..inference.nll import nll
+from ..inference.problem import Problem
+from ..inference.seeds import fused_seed, homotopy_seeds
 
-__all__ = ["min_clearance", "collision_free", "constraints_met", "limit_excess", "within_limits", "constraint_sigmas", "constraint_violations",
+__all__ = ["min_clearance", "collision_free", "constraints_met", "limit_excess", "within_limits", "constraint_violations",
            "worst_violation", "Violation", "multi_start", "sweep_step", "Sweep", "sweep", "swept_problem",
            "clear_sweep", "ClearedResult", "repair_constraints", "repair_problem", "solved_problem", "warm_start"]
-
-#: Rounds of refinement of the subdivision (each one batched FK call over the refined intervals).
-_MAX_ROUNDS = 8
-
-
-def sweep_step(problem: Problem) -> float:
-    """Largest sphere displacement (m) allowed between two checked configurations: ``sweep_fraction`` of the
-    smallest collision-sphere radius (of the obstacle margin when the spheres have no radius, e.g. a point)."""
-    radii = np.asarray(problem.kin.sphere_radii, dtype=float)
-    positive = radii[radii > 0]
-    reference = float(positive.min()) if len(positive) else float(problem.settings.obstacle_margin)
-    return problem.settings.sweep_fraction * reference
-
-
-@dataclass
-class Sweep:
-    """The adaptive subdivision of a trajectory: ``segments`` (L−1,) per interval (τ = k/segments), the
-    clearance (m) at every checked configuration folded into ``interval_clearance`` (L−1,) (endpoints included)
-    and ``slice_clearance`` (L,); ``displacement`` (L−1,) is the largest sphere move between checked neighbours."""
-
-    segments: np.ndarray
-    slice_clearance: np.ndarray
-    interval_clearance: np.ndarray
-    displacement: np.ndarray
-    step: float
-
-    @property
-    def min_clearance(self) -> float:
-        """Smallest clearance over the slices and every checked configuration between them."""
-        values = np.concatenate([self.slice_clearance, self.interval_clearance])
-        return float(values.min()) if len(values) else float("inf")
-
-
-def _subdivided(Q: np.ndarray, intervals: np.ndarray, segments: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Configurations (1 − τ) q_t + τ q_{t+1}, τ = k/m_t, k = 0 … m_t, of the given intervals, and their owners."""
-    counts = segments + 1
-    owner = np.repeat(intervals, counts)
-    first = np.repeat(np.cumsum(counts) - counts, counts)
-    k = np.arange(int(counts.sum())) - first
-    tau = (k / np.repeat(segments, counts))[:, None]
-    return (1.0 - tau) * Q[owner] + tau * Q[owner + 1], owner
-
-
-def sweep(problem: Problem, Q: np.ndarray, max_segments: int = 4096) -> Sweep:
-    """Subdivide every interval until no sphere moves more than :func:`sweep_step` between checked configurations.
-
-    Start from the chord (the largest sphere displacement between the two slices, at least two segments: the
-    midpoint is always checked); each round evaluates the sphere centres of all sub-configurations of the
-    intervals still too coarse in ONE batched FK call and refines those by the measured ratio.
-    """
-    Q = np.asarray(Q, dtype=float)
-    L = len(Q)
-    step = sweep_step(problem)
-    centers = problem.kin.centers(Q)
-    has_obstacles = bool(problem.obstacles)
-    slice_clear = clearance(problem, centers).min(axis=(1, 2)) if has_obstacles else np.full(L, np.inf)
-    n_int = max(L - 1, 0)
-    chord = np.linalg.norm(centers[1:] - centers[:-1], axis=-1).max(axis=-1) if n_int else np.zeros(0)
-    segments = np.clip(np.ceil(chord / step), 2, max_segments).astype(int)
-    interval_clear = np.minimum(slice_clear[:-1], slice_clear[1:]) if n_int else np.zeros(0)
-    displacement = np.zeros(n_int)
-    todo = np.arange(n_int)
-    for _ in range(_MAX_ROUNDS):
-        if not len(todo):
-            break
-        X, owner = _subdivided(Q, todo, segments[todo])
-        C = problem.kin.centers(X)  # ONE FK call over every sub-configuration of this round
-        if has_obstacles:
-            np.minimum.at(interval_clear, owner, clearance(problem, C).min(axis=(1, 2)))
-        moves = np.linalg.norm(C[1:] - C[:-1], axis=-1).max(axis=-1)
-        starts = np.cumsum(segments[todo] + 1) - (segments[todo] + 1)
-        same = owner[1:] == owner[:-1]
-        worst = np.maximum.reduceat(np.where(same, moves, 0.0), starts) if len(moves) else np.zeros(len(todo))
-        displacement[todo] = worst
-        coarse = (worst > step) & (segments[todo] < max_segments)
-        if not np.any(coarse):
-            break
-        todo = todo[coarse]
-        ratio = np.ceil(worst[coarse] / step * 1.25)
-        segments[todo] = np.minimum(segments[todo] * np.maximum(ratio, 2), max_segments).astype(int)
-    return Sweep(segments, slice_clear, interval_clear, displacement, step)
-
-
-#: The last few (problem, trajectory) → min_clearance results: the batch path checks the same optimum several times
-#: (ranking, continuation, success, the Plan's flags); each check is one adaptive sweep (~2.5 ms at T = 100).
-_CLEARANCE_MEMO: dict[tuple, tuple[Problem, float]] = {}
-_CLEARANCE_MEMO_SIZE = 8
-
-
-def min_clearance(problem: Problem, Q: np.ndarray) -> float:
-    """Smallest sphere-to-obstacle distance over the trajectory (m): the slices and the configurations of the
-    adaptive subdivision between them (:func:`sweep`); +inf without obstacles. Repeated checks of the same
-    trajectory in the same problem are answered from a small memo (keyed by the problem object, its obstacle
-    list and settings, and the trajectory's bytes; the problem is held, so its id cannot be reused)."""
-    if not problem.obstacles:
-        return float("inf")
-    Q = np.ascontiguousarray(Q, dtype=float)
-    key = (id(problem), id(problem.obstacles), len(problem.obstacles), id(problem.settings), Q.shape, Q.tobytes())
-    hit = _CLEARANCE_MEMO.get(key)
-    if hit is not None and hit[0] is problem:
-        return hit[1]
-    value = sweep(problem, Q).min_clearance
-    if len(_CLEARANCE_MEMO) >= _CLEARANCE_MEMO_SIZE:
-        _CLEARANCE_MEMO.pop(next(iter(_CLEARANCE_MEMO)))
-    _CLEARANCE_MEMO[key] = (problem, value)
-    return value
-
-
-def collision_free(problem: Problem, Q: np.ndarray) -> bool:
-    """True when no collision sphere penetrates an obstacle at any slice or anywhere the sweep between
-    consecutive slices was checked (no margin)."""
-    return min_clearance(problem, Q) >= 0.0
-
-
-@dataclass(frozen=True)
-class Violation:
-    """A task-constraint row outside ``success_sigmas``·σ: relation ``constraint`` (its label), ``slice``,
-    ``row`` (component of the relation's residual) and ``sigmas`` = |whitened residual|."""
-
-    constraint: str
-    slice: int
-    row: int
-    sigmas: float
-
-
-def limit_excess(problem: Problem, Q: np.ndarray) -> float:
-    """Largest distance (rad) any slice of ``Q`` lies outside the robot's joint range (≤ 0 inside; −inf for the point
-    robot or a robot without finite limits): the executor clips such a command, so the robot would not follow the plan."""
-    kin = problem.kin
-    if getattr(kin, "point", False):
-        return float("-inf")
-    Q = np.asarray(Q, dtype=float)
-    lower, upper = np.asarray(kin.lower, float), np.asarray(kin.upper, float)
-    finite = np.isfinite(lower) & np.isfinite(upper)
-    if not finite.any():
-        return float("-inf")
-    return float(np.max(np.maximum(Q[:, finite] - upper[finite], lower[finite] - Q[:, finite])))
-
-
-def within_limits(problem: Problem, Q: np.ndarray) -> bool:
-    """True when no slice of ``Q`` lies beyond a joint limit by more than 3σ of the joint-range hinge
-    (factors/joint_limits.py, σ = ``settings.extra["joint_limit_sigma"]``): a plan past the range is not a success."""
-    from ..factors.joint_limits import DEFAULT_SIGMA
-
-    sigma = float(problem.settings.extra.get("joint_limit_sigma", DEFAULT_SIGMA))
-    return bool(limit_excess(problem, Q) <= 3.0 * sigma)
-
-
-def constraint_sigmas(problem: Problem, Q: np.ndarray) -> dict[str, np.ndarray]:
-    """|whitened task residual| (L, d) per relation label at the rows :func:`constraints_met` checks
-    (σ finite and ≤ ``success_max_sigma`` / ``success_max_sigma_rotation``, weight > 0), 0 elsewhere."""
-    s = problem.settings
-    r, _ = problem.slice_residuals(np.asarray(Q, dtype=float))
-    groups = problem.groups()
-    D = problem.kin.dim
-    out = {}
-    for rel in problem.relations:
-        rows = groups[f"task:{rel.label}"]
-        sigma = np.sqrt(rel.var)
-        limit = np.full(rel.var.shape[1], s.success_max_sigma)
-        limit[D:] = s.success_max_sigma_rotation
-        checked = np.isfinite(rel.var) & (sigma <= limit) & (weights(rel.var, s.min_variance) > 0)
-        out[rel.label] = np.where(checked, np.abs(r[:, rows]), 0.0)
-    return out
-
-
-def constraint_violations(problem: Problem, Q: np.ndarray) -> list[Violation]:
-    """Every checked task row beyond ``success_sigmas``·σ, worst first: which constraint gave way at which
-    slice (e.g. to an obstacle, whose constraints override the learned ones, thesis §5.4.2)."""
-    limit = problem.settings.success_sigmas
-    out = [Violation(label, int(t), int(k), float(a[t, k]))
-           for label, a in constraint_sigmas(problem, Q).items() for t, k in zip(*np.nonzero(a > limit))]
-    return sorted(out, key=lambda v: -v.sigmas)
-
-
-def worst_violation(problem: Problem, Q: np.ndarray) -> float:
-    """Largest |whitened residual| (in σ) over the checked task rows (0 without any)."""
-    values = [float(a.max()) for a in constraint_sigmas(problem, Q).values() if a.size]
-    return max(values, default=0.0)
-
-
-def constraints_met(problem: Problem, Q: np.ndarray) -> bool:
-    """Every task-constraint residual within success_sigmas·σ at the slices where σ is small enough."""
-    return not constraint_violations(problem, Q)
-
 
 @dataclass
 class ClearedResult(BatchResult):

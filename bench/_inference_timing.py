@@ -1,0 +1,180 @@
+"""Timing of the inference on one problem, for the benchmarks (``dbnimit bench inference``; docs/benchmarks.md).
+
+Every function times what a user waits for, in this process, with ``time.perf_counter``; absolute numbers depend
+on the machine and its load, so compare ratios measured in one run. References are independent of the result
+under test: the plain LM from the fused seed, gtsam's own Levenberg–Marquardt on the same graph.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+import gtsam
+import numpy as np
+
+from dbnimit.inference.batch import BatchSolver, linearize
+from dbnimit.inference.constraints import plan_batch
+from dbnimit.inference.gtsam_graph import trajectory_from_values
+from dbnimit.inference.judge import collision_free, constraints_met, min_clearance
+from dbnimit.inference.nll import nll
+from dbnimit.inference.problem import Problem, make_obstacle
+from dbnimit.inference.replanning import Replanner
+
+__all__ = ["time_batch", "time_plan", "time_linearize", "time_incremental", "time_replan", "appearing_obstacle_cases",
+           "time_replan_cases"]
+
+
+def time_batch(problem: Problem, init: np.ndarray | None = None, repeats: int = 5) -> dict[str, Any]:
+    """Median wall time of one plain LM solve ``BatchSolver().solve(problem, init)`` (no hard constraints)."""
+    times, res = [], None
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        res = BatchSolver().solve(problem, init)
+        times.append(time.perf_counter() - t0)
+    return {"ms_median": 1e3 * float(np.median(times)), "ms_min": 1e3 * float(np.min(times)),
+            "iterations": res.iterations, "nll": res.nll, "collision_free": collision_free(problem, res.q),
+            "constraints_met": constraints_met(problem, res.q), "q": res.q}
+
+
+def time_plan(problem: Problem, init: np.ndarray | None = None, repeats: int = 5, strategy: str | None = None
+              ) -> dict[str, Any]:
+    """Median wall time of the batch plan ``reproduce`` computes: the constraint strategy of ``problem.settings``
+    (or ``strategy``: "augmented_lagrangian" | "ladder"), cold or warm from ``init``."""
+    from dataclasses import replace
+
+    if strategy is not None:
+        problem = replace(problem, settings=problem.settings.with_(strategy=strategy))
+    times, res = [], None
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        if problem.settings.strategy == "ladder":
+            from dbnimit.baselines.ladder import multi_start, warm_start
+
+            res = multi_start(problem, BatchSolver()) if init is None else warm_start(problem, BatchSolver(), init)
+        else:
+            res = plan_batch(problem, BatchSolver(), init)
+        times.append(time.perf_counter() - t0)
+    return {"ms_median": 1e3 * float(np.median(times)), "ms_min": 1e3 * float(np.min(times)),
+            "iterations": res.iterations, "nll": res.nll, "collision_free": collision_free(problem, res.q),
+            "constraints_met": constraints_met(problem, res.q), "q": res.q}
+
+
+def time_linearize(problem: Problem, Q: np.ndarray, repeats: int = 20) -> float:
+    """Best-of-``repeats`` time (ms) of one Gauss–Newton linearization of the whole horizon at ``Q``."""
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        linearize(problem, Q)
+        times.append(time.perf_counter() - t0)
+    return 1e3 * float(np.min(times))
+
+
+def _gtsam_reference(replanner: Replanner, start: np.ndarray) -> np.ndarray:
+    """gtsam's LM on the graph iSAM2 holds (same factors, executed observations, anchors), from ``start``: an
+    optimiser independent of iSAM2 and of the numpy LM."""
+    holder = replanner.holder
+    graph = holder.isam.getFactorsUnsafe()
+    values = gtsam.Values()
+    from dbnimit.inference.gtsam_graph import q_key
+
+    for t in range(holder.problem.L):
+        values.insert(q_key(t), np.asarray(start[t], dtype=float))
+    result = gtsam.LevenbergMarquardtOptimizer(graph, values, gtsam.LevenbergMarquardtParams()).optimize()
+    return trajectory_from_values(result, holder.problem.L)
+
+
+def time_incremental(problem: Problem, noise: float = 1e-3, seed: int = 0, reference: bool = True) -> dict[str, Any]:
+    """Execute the batch plan slice by slice with iSAM2 (measured = plan + N(0, ``noise``²) rad): per-slice update
+    times (median, p99, max, ms), the plan time, and the end NLL against gtsam LM on the same held graph started
+    from the plan (``reference``)."""
+    rng = np.random.default_rng(seed)
+    replanner = Replanner(problem)
+    plan = replanner.plan.copy()
+    while not replanner.done:
+        replanner.step(replanner.planned(replanner.time) + rng.normal(0.0, noise, problem.n))
+    Q = replanner.estimate()
+    times = np.asarray(replanner.holder.update_seconds)
+    out = {"ms_median": 1e3 * float(np.median(times)), "ms_p99": 1e3 * float(np.percentile(times, 99)),
+           "ms_max": 1e3 * float(times.max()), "plan_ms": 1e3 * replanner.plan_seconds,
+           "collision_free": collision_free(problem, Q), "constraints_met": constraints_met(problem, Q)}
+    if reference:
+        held = replanner.holder.isam.getFactorsUnsafe()
+        values = gtsam.Values()
+        from dbnimit.inference.gtsam_graph import q_key
+
+        for t in range(problem.L):
+            values.insert(q_key(t), Q[t])
+        ref = _gtsam_reference(replanner, plan)
+        ref_values = gtsam.Values()
+        for t in range(problem.L):
+            ref_values.insert(q_key(t), ref[t])
+        out.update({"graph_error": float(held.error(values)), "graph_error_gtsam_lm": float(held.error(ref_values)),
+                    "max_dq_vs_gtsam_lm": float(np.max(np.abs(Q - ref)))})
+    return out
+
+
+def time_replan(problem: Problem, obstacle, seen: int, noise: float = 1e-3, seed: int = 0) -> dict[str, Any]:
+    """Execute to slice ``seen`` (tracking noise), add ``obstacle`` and replan the remaining horizon: time (ms),
+    iterations, multiplier rounds, collision-free and constraints-met after the replan and at the end of the run."""
+    rng = np.random.default_rng(seed)
+    replanner = Replanner(problem)
+    while replanner.time < seen:
+        replanner.step(replanner.planned(replanner.time) + rng.normal(0.0, noise, problem.n))
+    t0 = time.perf_counter()
+    replanner.add_obstacle(obstacle)
+    replanner.replan()
+    seconds = time.perf_counter() - t0
+    last = replanner.replans[-1]
+    while not replanner.done:
+        replanner.step(replanner.planned(replanner.time) + rng.normal(0.0, noise, problem.n))
+    Q = replanner.estimate()
+    return {"ms": 1e3 * seconds, "iterations": last.iterations, "rounds": last.rounds, "from_slice": seen,
+            "collision_free": bool(last.collision_free), "constraints_met": bool(last.constraints_met),
+            "end_collision_free": collision_free(replanner.problem, Q),
+            "end_constraints_met": constraints_met(replanner.problem, Q), "nll": nll(replanner.problem, Q)}
+
+
+def appearing_obstacle_cases(problem: Problem, plan: np.ndarray, cases: int = 10, seed: int = 0,
+                             radii: tuple[float, float] = (0.02, 0.05), gaps: tuple[float, float] = (-0.03, 0.03),
+                             appear: tuple[float, float] = (0.25, 0.5)) -> list[tuple[int, Any]]:
+    """``cases`` spheres that appear mid-run near the effector path of ``plan`` (L, n), as (slice seen, Sphere): seen
+    at a slice drawn in ``appear`` × L, centred beside the effector at a later slice, across the path, its surface
+    ``gaps`` m from the effector's collision sphere (negative: the plan passes through it), radius in ``radii``.
+    Drawn again when it would touch the slices already executed or lies outside the hinge margin of the plan."""
+    from dbnimit.scene import Sphere
+
+    rng = np.random.default_rng(seed)
+    L = problem.L
+    path = problem.kin.evaluate(plan, spheres=False).p
+    tip = float(problem.kin.sphere_radii[-1]) if len(problem.kin.sphere_radii) else 0.0
+    margin = problem.settings.obstacle_margin
+    out: list[tuple[int, Any]] = []
+    for _ in range(200 * cases):
+        if len(out) == cases:
+            break
+        seen = int(rng.uniform(*appear) * L)
+        at = int(rng.integers(seen + 2, max(seen + 3, int(0.85 * L))))
+        tangent = path[min(at + 1, L - 1)] - path[max(at - 1, 0)]
+        across = np.cross(tangent, rng.normal(size=3))
+        if np.linalg.norm(across) < 1e-9:
+            continue
+        across /= np.linalg.norm(across)
+        radius = float(rng.uniform(*radii))
+        sphere = Sphere(center=path[at] + across * (radius + tip + rng.uniform(*gaps)), radius=radius)
+        with_it = problem.with_obstacle(make_obstacle(sphere, problem.kin.dim, "appearing"))
+        if min_clearance(with_it, plan[:seen + 1]) < margin or min_clearance(with_it, plan[seen:]) >= margin:
+            continue
+        out.append((seen, sphere))
+    return out
+
+
+def time_replan_cases(problem: Problem, cases: list[tuple[int, Any]], noise: float = 1e-3, seed: int = 0
+                      ) -> dict[str, Any]:
+    """:func:`time_replan` for every case of :func:`appearing_obstacle_cases`; medians and counts."""
+    rows = [time_replan(problem, sphere, seen, noise, seed + k) for k, (seen, sphere) in enumerate(cases)]
+    return {"cases": rows, "ms_median": float(np.median([r["ms"] for r in rows])) if rows else float("nan"),
+            "ms_max": float(np.max([r["ms"] for r in rows])) if rows else float("nan"),
+            "iterations_median": float(np.median([r["iterations"] for r in rows])) if rows else float("nan"),
+            "end_collision_free": sum(r["end_collision_free"] for r in rows),
+            "end_constraints_met": sum(bool(r["end_constraints_met"]) for r in rows)}

@@ -1,0 +1,157 @@
+"""One strategy for the hard constraints of the MAP problem: an augmented Lagrangian inside one LM run.
+
+The DBN's obstacle factor is soft (a hinge of margin ε and σ_obs, thesis §5.4.2): on the real task skills
+the learned rows are tighter (σ 1 mm) than the hinge (σ 5 mm), so the plain MAP optimum may go through an
+obstacle. Being outside an obstacle — at every slice and along the sweep between slices — is a hard
+inequality c(q) = d(q) − δ ≥ 0 (d: sphere-to-obstacle clearance, δ = ``hard_clearance``). It is solved
+inside the LM by an augmented Lagrangian: rows √ρ · max(0, λ/ρ − c) join the problem (the obstacle hinge
+with one margin δ + λ/ρ per row), LM runs warm from the previous round (damping carried over), then the
+multipliers are updated, λ ← max(0, λ − ρ c), and ρ grows ``constraint_penalty_growth``× when the violation
+did not shrink to a quarter. It stops at the first round whose plan satisfies every constraint, so a scene
+where the soft optimum is already clear costs one LM solve. The slice constraints are evaluated at the
+slices, the sweep constraints at each interval's closest sampled approach (:mod:`dbnimit.factors.swept_obstacle`,
+sampled as finely as the collision check of :mod:`dbnimit.inference.judge`).
+
+Homotopy seeds (the straight seed lifted over / beside / under the obstacle) are solved once, only when a
+trap is detected: the constraint strategy ends in a collision from the straight seed (the U-shape).
+The task constraints never buy a collision: the plan kept is collision-free first, then lowest NLL.
+"""
+
+from __future__ import annotations
+
+import copy
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..factors.obstacle import clearance, hinge_term
+from ..factors.swept_obstacle import closest_approach, swept_term
+from .batch import BatchResult, BatchSolver
+from .judge import collision_free, sweep_step
+from .nll import nll
+from .problem import Problem
+from .seeds import fused_seed, homotopy_seeds
+
+__all__ = ["ConstrainedResult", "Multipliers", "solve_constrained", "plan_batch", "augmented", "hard_values"]
+
+#: Sweep segments per interval at most for the hard sweep rows (the collision check allows 4096; 64 covers a
+#: 0.6 rad wrist turn of Zora at the default step).
+SWEEP_SEGMENTS = 64
+
+
+@dataclass
+class Multipliers:
+    """Lagrange multipliers of the hard constraints: per slice (L, S, O) and per interval (L−1, S, O), and ρ."""
+
+    slices: np.ndarray
+    intervals: np.ndarray
+    rho: float
+
+    @classmethod
+    def zeros(cls, problem: Problem, rho: float) -> "Multipliers":
+        S, O = len(problem.kin.sphere_radii), len(problem.obstacles)
+        return cls(np.zeros((problem.L, S, O)), np.zeros((max(problem.L - 1, 0), S, O)), float(rho))
+
+
+@dataclass
+class ConstrainedResult(BatchResult):
+    """An LM optimum under the hard constraints: ``rounds`` multiplier updates it took, ``collision_free`` by the
+    collision check (:func:`.judge.collision_free`), ``seeds`` initial trajectories solved (1 unless a trap was
+    detected), ``multipliers`` at the end, and ``solved`` the augmented problem whose LM optimum ``q`` is (what an
+    incremental solver must hold to stay at ``q``; the problem itself without obstacles)."""
+
+    rounds: int = 0
+    collision_free: bool = True
+    seeds: int = 1
+    multipliers: Multipliers | None = None
+    solved: Problem | None = None
+
+
+def _sweep_params(problem: Problem) -> tuple[float, int]:
+    """Sampling of the hard sweep rows: as fine as the collision check (:func:`.judge.sweep_step`)."""
+    return sweep_step(problem), SWEEP_SEGMENTS
+
+
+def hard_values(problem: Problem, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Constraint values c = d − δ (m) at every slice (L, S, O) and at every interval's closest approach (L−1, S, O)."""
+    delta = problem.settings.hard_clearance
+    Q = np.asarray(Q, dtype=float)
+    c_slices = clearance(problem, problem.kin.centers(Q)) - delta
+    if len(Q) < 2:
+        return c_slices, np.zeros((0,) + c_slices.shape[1:])
+    step, most = _sweep_params(problem)
+    return c_slices, closest_approach(problem, Q[:-1], Q[1:], step, most)[0] - delta
+
+
+def augmented(problem: Problem, multipliers: Multipliers) -> Problem:
+    """``problem`` plus the augmented-Lagrangian rows √ρ · max(0, λ/ρ − c) of every hard constraint (a shallow copy:
+    the original terms are shared, the NLL of a plan is still scored in ``problem``)."""
+    delta = problem.settings.hard_clearance
+    rho = multipliers.rho
+    sigma = 1.0 / np.sqrt(rho)
+    out = copy.copy(problem)
+    out.slice_terms = problem.slice_terms + [hinge_term(problem, delta + multipliers.slices / rho, sigma,
+                                                        name="hard_obstacle", group="hard_obstacle")]
+    if problem.L > 1:
+        step, most = _sweep_params(problem)
+        out.pair_terms = problem.pair_terms + [swept_term(problem, delta + multipliers.intervals / rho, sigma, step,
+                                                          most, name="hard_obstacle_between",
+                                                          group="hard_obstacle_between")]
+    out.needs_spheres = True
+    return out
+
+
+def solve_constrained(problem: Problem, solver: BatchSolver, init: np.ndarray,
+                      multipliers: Multipliers | None = None, damping: float | None = None) -> ConstrainedResult:
+    """LM from ``init`` under the hard obstacle constraints (module docstring); ``multipliers`` warm-start the
+    augmented Lagrangian (replanning passes the previous plan's), ``damping`` the LM's μ."""
+    s = problem.settings
+    started = time.perf_counter()
+    if not problem.obstacles:
+        res = solver.solve(problem, init, damping=damping)
+        return ConstrainedResult(res.q, res.nll, res.iterations, res.converged, time.perf_counter() - started,
+                                 res.damping, solved=problem)
+    lam = multipliers or Multipliers.zeros(problem, 1.0 / s.constraint_sigma ** 2)
+    Q, mu, iterations, previous = np.asarray(init, dtype=float), damping, 0, np.inf
+    rounds, converged, aug = 0, False, problem
+    for rounds in range(int(s.constraint_rounds) + 1):
+        aug = augmented(problem, lam)
+        res = solver.solve(aug, Q, damping=mu)
+        Q, mu, converged = res.q, res.damping, res.converged
+        iterations += res.iterations
+        c_slices, c_intervals = hard_values(problem, Q)
+        violation = max(0.0, -float(min(c_slices.min(), c_intervals.min() if c_intervals.size else np.inf)))
+        if violation <= 0.5 * s.hard_clearance or rounds == int(s.constraint_rounds):
+            break
+        rho = lam.rho
+        lam = Multipliers(np.maximum(0.0, lam.slices - rho * c_slices), np.maximum(0.0, lam.intervals - rho * c_intervals),
+                          rho * (s.constraint_penalty_growth if violation > 0.25 * previous else 1.0))
+        previous = violation
+    return ConstrainedResult(Q, nll(problem, Q), iterations, converged, time.perf_counter() - started, mu,
+                             rounds=rounds, collision_free=collision_free(problem, Q), multipliers=lam, solved=aug)
+
+
+def _key(result: ConstrainedResult) -> tuple[bool, float]:
+    """Collision-free first, then the lowest NLL (in the original problem)."""
+    return (not result.collision_free, float(result.nll))
+
+
+def plan_batch(problem: Problem, solver: BatchSolver | None = None, init: np.ndarray | None = None
+               ) -> ConstrainedResult:
+    """The batch plan: :func:`solve_constrained` from ``init`` (default: the fused-mean seed); when that ends in a
+    collision (a trap: the obstacle lies between the seed and every clear plan nearby), the homotopy seeds are
+    solved once the same way and the best plan kept (collision-free first, then NLL)."""
+    solver = solver or BatchSolver()
+    started = time.perf_counter()
+    best = solve_constrained(problem, solver, fused_seed(problem) if init is None else init)
+    iterations, seeds = best.iterations, 1
+    if not best.collision_free and problem.obstacles:
+        for seed in homotopy_seeds(problem):
+            other = solve_constrained(problem, solver, seed)
+            iterations, seeds = iterations + other.iterations, seeds + 1
+            if _key(other) < _key(best):
+                best = other
+    best.iterations, best.seeds = iterations, seeds
+    best.seconds = time.perf_counter() - started
+    return best
