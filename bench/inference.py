@@ -111,7 +111,8 @@ def horizon_row(T: int, repeats: int, replan_cases: int = 10) -> dict[str, Any]:
     row["ratio_ladder_over_batch"] = _r(ladder["ms_median"] / user["ms_median"], 2)
     run = time_incremental(problem)
     row.update(_fields("isam2", run, ("ms_median", "ms_p99", "ms_max", "graph_error", "graph_error_gtsam_lm",
-                                      "max_dq_vs_gtsam_lm", "collision_free", "constraints_met")))
+                                      "collision_free", "constraints_met")))
+    row["isam2_max_dq_vs_gtsam_lm"] = float(f"{run['max_dq_vs_gtsam_lm']:.3g}")
     replan = time_replan(problem, replan_obstacle(), seen=T // 3)
     row.update(_fields("replan", replan, ("ms", "iterations", "rounds", "collision_free", "constraints_met",
                                           "end_collision_free", "end_constraints_met")))

@@ -10,12 +10,12 @@ import pytest
 from dbnimit.cli import main
 
 HORIZON_KEYS = ("batch_ms_median", "batch_warm_ms_median", "isam2_ms_median", "isam2_ms_p99", "replan_ms",
-                "greedy_ms_per_step", "astar_ms", "batch_core_ms_median", "batch_warm_core_ms_median",
-                "isam2_core_ms_median", "isam2_core_ms_p99", "replan_core_ms", "ratio_astar_over_batch", "batch_nll",
-                "astar_nll", "batch_nll_le_astar", "ratio_astar_over_batch_core")
+                "greedy_ms_per_step", "astar_ms", "batch_core_ms_median", "batch_ladder_ms_median",
+                "ratio_ladder_over_batch", "ratio_astar_over_batch", "batch_nll", "astar_nll", "batch_nll_le_astar",
+                "isam2_graph_error", "isam2_graph_error_gtsam_lm", "isam2_max_dq_vs_gtsam_lm", "replan_iterations",
+                "replan_cases_ms_median")
 #: every method / variant reports both success flags
-FLAGGED = ("batch", "batch_core", "batch_warm", "batch_warm_core", "isam2", "isam2_core", "replan", "replan_core",
-           "greedy", "astar")
+FLAGGED = ("batch", "batch_core", "batch_warm", "batch_ladder", "isam2", "replan", "greedy", "astar")
 
 
 @pytest.mark.slow
@@ -30,14 +30,17 @@ def test_bench_inference_json_keys(tmp_path):
         assert row["T"] == int(T)
         for key in HORIZON_KEYS:
             assert key in row, key
-        for key in HORIZON_KEYS[:12]:
+        for key in HORIZON_KEYS[:11]:
             assert row[key] > 0, (key, row[key])
         for prefix in FLAGGED:
             assert isinstance(row[f"{prefix}_collision_free"], bool) and isinstance(row[f"{prefix}_constraints_met"], bool)
         assert row["ratio_astar_over_batch"] == pytest.approx(row["astar_ms"] / row["batch_ms_median"], rel=0.05)
-        assert row["replan_path"] in ("fast", "window", "rest", "batch", "none")
-        assert row["replan_cases"] == 2 and len(row["replan_cases_paths"]) == 2
-        assert row["replan_fast_fraction"] == pytest.approx(row["replan_cases_paths"].count("fast") / 2)
+        assert row["ratio_ladder_over_batch"] == pytest.approx(row["batch_ladder_ms_median"] / row["batch_ms_median"],
+                                                               rel=0.05)
+        # iSAM2's end state is near the optimum gtsam's own LM finds on the same graph (started at the plan;
+        # measured 3-4 % above it at T = 20/24: iSAM2 relinearizes only past its 0.01 rad threshold)
+        assert row["isam2_graph_error"] <= row["isam2_graph_error_gtsam_lm"] * 1.1 + 1e-6
+        assert row["replan_cases"] == 2
         assert 0 <= row["replan_cases_end_collision_free"] <= 2 and 0 <= row["replan_cases_end_constraints_met"] <= 2
     grow = result["growth"]
     assert (grow["from_T"], grow["to_T"]) == (20, 24) and grow["T_ratio"] == pytest.approx(1.2)

@@ -49,24 +49,26 @@ class Linearization:
     Jb: StackedJacobian  # (L-1, pair_rows, n) d rp / d q_{t+1}
 
 
-def linearize(problem: Problem, Q: np.ndarray) -> Linearization:
+def linearize(problem: Problem, Q: np.ndarray, curvature: bool = True) -> Linearization:
     """Gauss–Newton normal equations of every term at Q (one batched FK for the slices and the
     interpolated configurations; obstacle rows kept sparse). Slice terms fill D_t, pair terms D_t,
-    D_{t+1} and B_t, smoothness adds w to both diagonal blocks and −w·I to B_t."""
+    D_{t+1} and B_t, smoothness adds w to both diagonal blocks and −w·I to B_t. With ``curvature`` the obstacle
+    rows add their distance curvature (:func:`dbnimit.factors.obstacle.distance_curvature`): the model LM steps
+    on; without it the positive semi-definite Gauss–Newton Hessian (the Laplace approximation of the marginals)."""
     L, n = Q.shape
     blocks = problem.residual_blocks(Q, sparse=True)
     r, J, rp, Ja, Jb = blocks.r, blocks.J, blocks.rp, blocks.Ja, blocks.Jb
     cost = float(np.sum(r**2))
-    D, g = J.gram(r)
+    D, g = J.gram(r, curvature)
     B = np.zeros((max(L - 1, 0), n, n))
     diag = np.arange(n)
     if rp.shape[1] and L > 1:
         cost += float(np.sum(rp**2))
-        Daa, ga = Ja.gram(rp)
-        Dbb, gb = Jb.gram(rp)
+        Daa, ga = Ja.gram(rp, curvature)
+        Dbb, gb = Jb.gram(rp, curvature)
         D[:-1] += Daa
         D[1:] += Dbb
-        B += Ja.cross_gram(Jb)
+        B += Ja.cross_gram(Jb, curvature)
         g[:-1] += ga
         g[1:] += gb
     for term in problem.prior_terms:
@@ -86,12 +88,13 @@ def linearize(problem: Problem, Q: np.ndarray) -> Linearization:
     return Linearization(0.5 * cost, g, D, B, r, J, rp, Ja, Jb)
 
 
-def normal_equations(problem: Problem, Q: np.ndarray) -> tuple[float, np.ndarray, np.ndarray, np.ndarray]:
+def normal_equations(problem: Problem, Q: np.ndarray, curvature: bool = True
+                     ) -> tuple[float, np.ndarray, np.ndarray, np.ndarray]:
     """Cost 0.5‖r‖², gradient g (L, n), diagonal Hessian blocks D (L, n, n), off-diagonal blocks B (L−1, n, n).
 
-    The Gauss–Newton Hessian is block-tridiagonal: D_t on the diagonal and B_t = H[t, t+1] above it.
+    The Hessian is block-tridiagonal: D_t on the diagonal and B_t = H[t, t+1] above it.
     """
-    lin = linearize(problem, Q)
+    lin = linearize(problem, Q, curvature)
     return lin.cost, lin.g, lin.D, lin.B
 
 
@@ -144,7 +147,7 @@ def _second_derivative_gradient(problem: Problem, lin: Linearization, Q: np.ndar
 
 def banded_marginals(problem: Problem, Q: np.ndarray) -> np.ndarray:
     """Marginal covariance (L, n, n) of every q_t: diagonal blocks of the inverse Gauss–Newton Hessian."""
-    _, _, D, B = normal_equations(problem, Q)
+    _, _, D, B = normal_equations(problem, Q, curvature=False)
     L, n, _ = D.shape
     ab = _banded(D, B, 0.0)
     chol = cholesky_banded(ab)
@@ -191,13 +194,21 @@ class BatchSolver:
         converged = False
         it = 0
         cap = s.max_iterations if max_iterations is None else int(max_iterations)
-        for it in range(1, cap + 1):
+        # the obstacle rows' distance curvature can make the damped Hessian indefinite: a failed factorisation
+        # raises μ (×4) and sets a floor the next decreases respect (halved at every accepted step, as the
+        # Hessian changes); it costs no linearization and is not counted as an iteration
+        floor, failures = 0.0, 0
+        while it < cap:
             try:
                 ab = _banded(lin.D, lin.B, mu)
                 v = solveh_banded(ab, -lin.g.reshape(-1), check_finite=False)
             except np.linalg.LinAlgError:
-                mu, nu = mu * nu, nu * 2.0
+                floor, mu = max(floor, mu), mu * 4.0
+                failures += 1
+                if failures > 4 * cap or mu > 1e16:
+                    break
                 continue
+            it += 1
             step = v
             if s.geodesic_acceleration:
                 gvv = _second_derivative_gradient(problem, lin, Q, v.reshape(Q.shape), s.geodesic_step)
@@ -212,7 +223,8 @@ class BatchSolver:
                 gain = lin.cost - new.cost
                 decrease = gain / max(lin.cost, 1e-300)
                 Q, lin = Q_new, new
-                mu *= max(1.0 / 3.0, 1.0 - (2.0 * min(rho, 1.0) - 1.0) ** 3)
+                floor *= 0.5
+                mu = max(mu * max(1.0 / 3.0, 1.0 - (2.0 * min(rho, 1.0) - 1.0) ** 3), 2.0 * floor)
                 nu = 2.0
                 if decrease < s.tolerance or gain < s.absolute_tolerance or np.max(np.abs(step)) < 1e-10:
                     converged = True

@@ -95,13 +95,14 @@ class StackedJacobian:
         return np.concatenate([p.dense() if isinstance(p, SparseRows) else p for _, p in self.parts], axis=1) \
             if self.parts else np.zeros((self.K, 0, self.n))
 
-    def gram(self, r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """JᵀJ (K, n, n) and Jᵀr (K, n) for the stacked residual r (K, rows)."""
+    def gram(self, r: np.ndarray, curvature: bool = True) -> tuple[np.ndarray, np.ndarray]:
+        """JᵀJ (K, n, n) (plus the rows' second-order part where they carry one and ``curvature``) and Jᵀr (K, n)
+        for the stacked residual r (K, rows)."""
         G, g = np.zeros((self.K, self.n, self.n)), np.zeros((self.K, self.n))
         for off, p in self.parts:
             if isinstance(p, SparseRows):
                 v = p.values
-                np.add.at(G, p.slots, v[:, :, None] * v[:, None, :] if p.curvature is None
+                np.add.at(G, p.slots, v[:, :, None] * v[:, None, :] if p.curvature is None or not curvature
                           else v[:, :, None] * v[:, None, :] + p.curvature)
                 np.add.at(g, p.slots, v * r[p.slots, off + p.rows][:, None])
             elif p.shape[1]:
@@ -130,12 +131,13 @@ class StackedJacobian:
                 out += (np.swapaxes(p, 1, 2) @ y[:, off:off + p.shape[1], None])[..., 0]
         return out
 
-    def cross_gram(self, other: "StackedJacobian") -> np.ndarray:
-        """Σ_rows J_rowᵀ other_row (K, n, n) for a Jacobian of the same rows and sparsity (pair terms' Ja, Jb)."""
+    def cross_gram(self, other: "StackedJacobian", curvature: bool = True) -> np.ndarray:
+        """Σ_rows J_rowᵀ other_row (K, n, n) for a Jacobian of the same rows and sparsity (pair terms' Ja, Jb), plus
+        the mixed second-order part where the rows carry one and ``curvature``."""
         G = np.zeros((self.K, self.n, other.n))
         for (_, a), (_, b) in zip(self.parts, other.parts):
             if isinstance(a, SparseRows):
-                np.add.at(G, a.slots, a.values[:, :, None] * b.values[:, None, :] if a.cross is None
+                np.add.at(G, a.slots, a.values[:, :, None] * b.values[:, None, :] if a.cross is None or not curvature
                           else a.values[:, :, None] * b.values[:, None, :] + a.cross)
             elif a.shape[1]:
                 G += np.swapaxes(a, 1, 2) @ b
