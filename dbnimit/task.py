@@ -126,13 +126,15 @@ class ObstacleSettings:
 @dataclass(frozen=True)
 class ReproductionSpec:
     """Reproduction defaults: inference ``method``, number of time ``steps`` of the learned skill,
-    obstacle settings and ``factors``: extra factor types (module names in :mod:`dbnimit.factors`)
-    the inference adds to its default set (docs/new_factor.md)."""
+    obstacle settings, ``factors``: extra factor types (module names in :mod:`dbnimit.factors`)
+    the inference adds to its default set (docs/new_factor.md), and ``factor_params``: each factor type's typed
+    parameters (its module's ``Params``, validated when the task is loaded)."""
 
     method: str = "batch"
     steps: int = 100
     obstacles: ObstacleSettings = field(default_factory=ObstacleSettings)
     factors: tuple[str, ...] = ()
+    factor_params: dict = field(default_factory=dict, compare=False)
 
 
 @dataclass(frozen=True)
@@ -207,6 +209,7 @@ class Task:
                 "steps": self.reproduction.steps,
                 "obstacles": {"margin": obst.margin, "sigma": obst.sigma, "alpha": obst.alpha},
                 "factors": list(self.reproduction.factors),
+                "factor_params": {name: dict(vars(p)) for name, p in self.reproduction.factor_params.items()},
             },
         }
 
@@ -384,7 +387,7 @@ def _parse_kernel(ctx: _Ctx, value: Any) -> KernelSpec:
 def _parse_reproduction(ctx: _Ctx, value: Any) -> ReproductionSpec:
     if value is None:
         return ReproductionSpec()
-    m = _mapping(ctx, value, "reproduction", ("method", "steps", "obstacles", "factors"))
+    m = _mapping(ctx, value, "reproduction", ("method", "steps", "obstacles", "factors", "factor_params"))
     method = _choice(ctx, m.get("method", "batch"), "reproduction.method", REPRODUCTION_METHODS)
     steps = m.get("steps", ReproductionSpec.steps)
     if isinstance(steps, bool) or not isinstance(steps, int) or steps < 2:
@@ -398,7 +401,22 @@ def _parse_reproduction(ctx: _Ctx, value: Any) -> ReproductionSpec:
             alpha=_number(ctx, o.get("alpha", obstacles.alpha), "reproduction.obstacles.alpha"),
         )
     factors = _parse_factor_names(ctx, m.get("factors"))
-    return ReproductionSpec(method=method, steps=steps, obstacles=obstacles, factors=factors)
+    return ReproductionSpec(method=method, steps=steps, obstacles=obstacles, factors=factors,
+                            factor_params=_parse_factor_params(ctx, m.get("factor_params")))
+
+
+def _parse_factor_params(ctx: _Ctx, value: Any) -> dict:
+    """``reproduction.factor_params``: {factor type: {parameter: value}}, checked by each type's ``Params``."""
+    if value is None:
+        return {}
+    if not isinstance(value, dict):
+        raise ctx.fail("reproduction.factor_params", "a mapping of factor type -> parameters", type(value).__name__)
+    from .inference.settings import InferenceSettings
+
+    try:
+        return dict(InferenceSettings(factor_params=value).factor_params)
+    except ConfigError as error:
+        raise ConfigError(f"{where(ctx.source, 'reproduction')}: {error}") from None
 
 
 def _parse_factor_names(ctx: _Ctx, value: Any) -> tuple[str, ...]:

@@ -7,21 +7,24 @@ from sweeping through the bottle on its way to the grasp (pouring context 9: the
 the bottle, the finger pushed it 17-34 mm; docs/benchmarks.md "Tasks"). These rows add the object, as a box
 or a sphere at its pose in the problem's relations, to the obstacle hinge max(0, ε − d)/σ_obs (ε, σ_obs the
 problem's obstacle margin and σ) for every slice before the grasp onset g (first slice with
-``settings.extra["grasp"]`` ≥ 0.5) and the interpolated configurations between them. In the approach window
-(the last ``grasp_approach_window`` of normalised time before g) only the spheres not carried by the last
+``problem.grasp`` ≥ 0.5, the skill's learned grasp) and the interpolated configurations between them. In the
+approach window (the last ``window`` of normalised time before g) only the spheres not carried by the last
 joint (the arm, not the hand) keep their rows; from g on the factor adds zero rows.
 
-``settings.extra`` keys (docs/new_factor.md): ``grasp`` (set by ``reproduce``), ``grasp_approach_object``
-(default: the object whose relation is tightest in position at g), ``grasp_approach_half_extents`` (box,
-object frame) or ``grasp_approach_radius`` (sphere), default the simulated scenes' size of the object
-(:mod:`dbnimit.execution.contexts`), ``grasp_approach_window`` (default 0.1).
+Typed :class:`Params` (a task file's ``reproduction.factor_params.grasp_approach``, docs/new_factor.md):
+``object`` (default: the object whose relation is tightest in position at g), ``half_extents`` (box, object
+frame) or ``radius`` (sphere), default the simulated scenes' size of the object
+(:mod:`dbnimit.execution.contexts`), ``window`` (default 0.1).
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from ..errors import ConfigError
+from ._params import number, numbers
 from ..geometry import ObstacleArrays
 from ..inference.problem import ObstacleData
 from ._terms import PairContext, PairTerm, SliceContext, SliceTerm, SparseRows
@@ -35,13 +38,36 @@ DEFAULT_WINDOW = 0.1
 """Normalised time before the grasp onset in which the hand's spheres may come near the object."""
 
 
+@dataclass(frozen=True)
+class Params:
+    """``object`` (the grasped object; default the relation tightest in position at the grasp), its size as a
+    sphere ``radius`` or box ``half_extents`` (m; default the simulated scenes' props), ``window`` (the fraction of
+    the task before the grasp in which the hand's spheres may come near it)."""
+
+    object: str | None = None
+    radius: float | None = None
+    half_extents: tuple[float, ...] | None = None
+    window: float = DEFAULT_WINDOW
+
+    def __post_init__(self) -> None:
+        if self.object is not None and not isinstance(self.object, str):
+            raise ConfigError(f"reproduction.factor_params.{NAME}.object: expected an object name, got {self.object!r}")
+        if self.radius is not None:
+            object.__setattr__(self, "radius", number(NAME, "radius", self.radius, "m"))
+        if self.half_extents is not None:
+            count = len(np.asarray(self.half_extents, dtype=object).reshape(-1))
+            object.__setattr__(self, "half_extents", numbers(NAME, "half_extents", self.half_extents, count, "m"))
+        object.__setattr__(self, "window", number(NAME, "window", self.window, "fraction of the task",
+                                                  allow_zero=True, at_most=1.0))
+
+
 def grasp_onset(grasp, L: int) -> int | None:
     """The first slice with the gripper closed (grasp probability ≥ 0.5), or None without a grasp."""
     if grasp is None:
         return None
     grasp = np.asarray(grasp, dtype=float).reshape(-1)
     if grasp.shape != (L,):
-        raise ConfigError(f"settings.extra['grasp']: expected one grasp probability per slice ({L}), got {grasp.shape}")
+        raise ConfigError(f"problem.grasp: expected one grasp probability per slice ({L}), got {grasp.shape}")
     closed = np.flatnonzero(grasp >= 0.5)
     return int(closed[0]) if len(closed) else None
 
@@ -65,13 +91,12 @@ def sphere_masks(L: int, onset: int, window_slices: int, hand: np.ndarray) -> np
 
 
 def _object_name(problem, onset: int) -> str:
-    """The object named in settings.extra, else the one whose relation is tightest in position at the onset."""
-    extra = problem.settings.extra
+    """The object named in the parameters, else the one whose relation is tightest in position at the onset."""
     names = [rel.object for rel in problem.relations]
-    name = extra.get("grasp_approach_object")
+    name = problem.settings.params(NAME).object
     if name is not None:
         if name not in names:
-            raise ConfigError(f"settings.extra['grasp_approach_object'] = {name!r}: expected one of the "
+            raise ConfigError(f"reproduction.factor_params.{NAME}.object = {name!r}: expected one of the "
                               f"relations' objects {sorted(set(names))}")
         return str(name)
     D = problem.kin.dim
@@ -80,36 +105,28 @@ def _object_name(problem, onset: int) -> str:
 
 
 def approach_obstacle(problem, onset: int) -> ObstacleData:
-    """The grasped object as an obstacle at its pose at the onset slice, sized from settings.extra
-    (``grasp_approach_half_extents`` box or ``grasp_approach_radius`` sphere) or the simulated scenes' props."""
-    extra = problem.settings.extra
+    """The grasped object as an obstacle at its pose at the onset slice, sized by the parameters (``half_extents``
+    box or ``radius`` sphere) or the simulated scenes' props."""
+    params = problem.settings.params(NAME)
     name = _object_name(problem, onset)
     rel = next(r for r in problem.relations if r.object == name)
     center, R = np.asarray(rel.obj_p[onset], dtype=float), np.asarray(rel.obj_R[onset], dtype=float)
     label = f"grasp_approach:{name}"
-    if extra.get("grasp_approach_radius") is not None:
-        radius = _positive(extra["grasp_approach_radius"], "grasp_approach_radius", 1)[0]
-        return ObstacleData("sphere", center, radius=float(radius), label=label)
-    half = extra.get("grasp_approach_half_extents")
+    if params.radius is not None:
+        return ObstacleData("sphere", center, radius=float(params.radius), label=label)
+    half = params.half_extents
     if half is None:
         from ..execution.contexts import BOTTLE_HALF, OBJECT_HALF
 
         half = {"bottle": BOTTLE_HALF, "object": OBJECT_HALF}.get(name)
         if half is None:
-            raise ConfigError(f"settings.extra['grasp_approach_half_extents']: no size known for object {name!r}; "
-                              f"expected {problem.kin.dim} half extents (m) or settings.extra['grasp_approach_radius']")
-    return ObstacleData("box", center, half_extents=_positive(half, "grasp_approach_half_extents", problem.kin.dim),
-                        R=R, label=label)
-
-
-def _positive(value, key: str, count: int) -> np.ndarray:
-    try:
-        arr = np.asarray(value, dtype=float).reshape(-1)
-    except (TypeError, ValueError):
-        arr = np.zeros(0)
-    if arr.shape != (count,) or not np.all(np.isfinite(arr) & (arr > 0)):
-        raise ConfigError(f"settings.extra[{key!r}] = {value!r}: expected {count} positive number(s) in metres")
-    return arr
+            raise ConfigError(f"reproduction.factor_params.{NAME}.half_extents: no size known for object {name!r}; "
+                              f"expected {problem.kin.dim} half extents (m) or a radius")
+    half = np.asarray(half, dtype=float).reshape(-1)
+    if half.shape != (problem.kin.dim,):
+        raise ConfigError(f"reproduction.factor_params.{NAME}.half_extents: expected {problem.kin.dim} numbers, "
+                          f"got {half.tolist()}")
+    return ObstacleData("box", center, half_extents=half, R=R, label=label)
 
 
 def _masked(r: np.ndarray, J, on: np.ndarray):
@@ -119,21 +136,19 @@ def _masked(r: np.ndarray, J, on: np.ndarray):
         return r, None
     if isinstance(J, SparseRows):
         keep = on[J.slots, J.rows]
-        return r, SparseRows(J.slots[keep], J.rows[keep], J.values[keep], J.shape)
+        return r, SparseRows(J.slots[keep], J.rows[keep], J.values[keep], J.shape,
+                             None if J.curvature is None else J.curvature[keep], None if J.cross is None else J.cross[keep])
     return r, np.where(on[..., None], J, 0.0)
 
 
 def build(problem) -> list:
     """A slice term and a pair term of S hinge rows (zero where masked), or nothing without a grasp or a robot."""
-    extra = problem.settings.extra
     if getattr(problem.kin, "point", False) or not problem.relations:
         return []
-    onset = grasp_onset(extra.get("grasp"), problem.L)
+    onset = grasp_onset(problem.grasp, problem.L)
     if not onset:
         return []
-    window = float(extra.get("grasp_approach_window", DEFAULT_WINDOW))
-    if not (np.isfinite(window) and 0.0 <= window <= 1.0):
-        raise ConfigError(f"settings.extra['grasp_approach_window'] = {window}: expected a fraction of the task in [0, 1]")
+    window = problem.settings.params(NAME).window
     obstacle = approach_obstacle(problem, onset)
     mask = sphere_masks(problem.L, onset, int(round(window * (problem.L - 1))), hand_spheres(problem.kin))
     arrays = ObstacleArrays([obstacle])

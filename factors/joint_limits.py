@@ -4,16 +4,19 @@ No other factor knows the joint limits, and an optimum may pass one: a whiteboar
 seed 100, docs/benchmarks.md "Tasks") turned Zora's wrist 0.87 rad past +π over 8 slices; the executor clipped
 it to the limit, the sponge came out turned, and the motion the sweep check had cleared by 6.4 mm went 10 mm
 into the patch. The joint-space path between two slices is a straight segment, so slices inside the box keep
-the whole checked path inside it. Margin m (rad, ``settings.extra["joint_limit_margin"]``, default 0.02) and
-σ (rad, ``settings.extra["joint_limit_sigma"]``, default 0.001) come from ``settings.extra``; joints without a
-finite range and the point robot get no rows.
+the whole checked path inside it. Margin m (rad, default 0.02) and σ (rad, default 0.001) are the typed
+:class:`Params` (a task file's ``reproduction.factor_params.joint_limits``); joints without a finite range and the
+point robot get no rows.
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from ..errors import ConfigError
+from ._params import number
 from ._terms import SliceContext, SliceTerm
 
 NAME = "joint_limits"
@@ -25,13 +28,16 @@ DEFAULT_SIGMA = 0.001
 """Rad: one standard deviation of the hinge (as tight as the obstacle hinges)."""
 
 
-def _positive(extra: dict, key: str, default: float, allow_zero: bool = False) -> float:
-    """A positive (or non-negative) number from settings.extra, else a ConfigError naming the key."""
-    value = float(extra.get(key, default))
-    if not np.isfinite(value) or value < 0 or (value == 0 and not allow_zero):
-        raise ConfigError(f"settings.extra[{key!r}]: expected a {'non-negative' if allow_zero else 'positive'} "
-                          f"angle (rad), got {value}")
-    return value
+@dataclass(frozen=True)
+class Params:
+    """``margin`` (rad kept inside each limit) and ``sigma`` (rad, the hinge's σ)."""
+
+    margin: float = DEFAULT_MARGIN
+    sigma: float = DEFAULT_SIGMA
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "margin", number(NAME, "margin", self.margin, "rad", allow_zero=True))
+        object.__setattr__(self, "sigma", number(NAME, "sigma", self.sigma, "rad"))
 
 
 def limit_hinge(Q: np.ndarray, lower: np.ndarray, upper: np.ndarray, sigma: float) -> tuple[np.ndarray, np.ndarray]:
@@ -54,11 +60,10 @@ def build(problem) -> list:
     finite = np.isfinite(lower) & np.isfinite(upper)
     if not finite.any():
         return []
-    extra = problem.settings.extra
-    margin = _positive(extra, "joint_limit_margin", DEFAULT_MARGIN, allow_zero=True)
-    sigma = _positive(extra, "joint_limit_sigma", DEFAULT_SIGMA)
+    params = problem.settings.params(NAME)
+    margin, sigma = params.margin, params.sigma
     if np.any(2 * margin >= (upper - lower)[finite]):
-        raise ConfigError(f"settings.extra['joint_limit_margin']: expected less than half the smallest joint range "
+        raise ConfigError(f"reproduction.factor_params.{NAME}.margin: expected less than half the smallest joint range "
                           f"({0.5 * float(np.min((upper - lower)[finite])):.3f} rad), got {margin}")
     low = np.where(finite, lower + margin, -np.inf)
     high = np.where(finite, upper - margin, np.inf)

@@ -10,16 +10,19 @@ grasp; these rows ask u_{t+1} − u_t ~ N(0, σ² I) for every pair (t, t+1) the
 keeps the object as upright as it was picked up and leaves the turn about the vertical free.
 
 The carry comes from the skill's grasp regression (thesis §5.2: the grasp is one more learned signal):
-``settings.extra["grasp"]`` (L,) probability that the gripper is closed, closed where ≥ 0.5; σ (rad per
-slice) is ``settings.extra["upright_sigma"]`` (default 0.01). Without a grasp signal the factor adds nothing.
+``problem.grasp`` (L,) probability that the gripper is closed (the skill's learned grasp), closed where ≥ 0.5;
+σ (rad per slice) is :class:`Params` ``sigma`` (default 0.01). Without a grasp signal the factor adds nothing.
 Jacobian: dR = [ω]× R gives du = Rᵀ (e_z × ω) = Rᵀ [e_z]× J_ω dq.
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from ..errors import ConfigError
+from ._params import number
 from ._terms import PairContext, PairTerm
 
 NAME = "upright_carry"
@@ -27,6 +30,16 @@ DESCRIPTION = "held object kept as upright as it was grasped: tool up axis u_{t+
 
 DEFAULT_SIGMA = 0.01
 """Rad per slice: the tilt a pair of carry slices may add at one standard deviation."""
+
+
+@dataclass(frozen=True)
+class Params:
+    """``sigma``: rad per slice the tool's view of the vertical may change while carrying."""
+
+    sigma: float = DEFAULT_SIGMA
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "sigma", number(NAME, "sigma", self.sigma, "rad"))
 
 _EZ_CROSS = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 0.0]])   # v -> e_z × v
 
@@ -37,7 +50,7 @@ def carry_pairs(grasp: np.ndarray | None, L: int) -> np.ndarray:
         return np.zeros(max(L - 1, 0), bool)
     grasp = np.asarray(grasp, dtype=float).reshape(-1)
     if grasp.shape != (L,):
-        raise ConfigError(f"settings.extra['grasp']: expected one grasp probability per slice ({L}), got {grasp.shape}")
+        raise ConfigError(f"problem.grasp: expected one grasp probability per slice ({L}), got {grasp.shape}")
     closed = grasp >= 0.5
     return closed[:-1] & closed[1:]
 
@@ -53,15 +66,12 @@ def up_axis_rows(R: np.ndarray, Jw: np.ndarray | None) -> tuple[np.ndarray, np.n
 
 def build(problem) -> list:
     """Three rows per pair of slices (zero outside the carry), or nothing without a grasp signal or a robot."""
-    extra = problem.settings.extra
-    if problem.L < 2 or getattr(problem.kin, "point", False) or extra.get("grasp") is None:
+    if problem.L < 2 or getattr(problem.kin, "point", False) or problem.grasp is None:
         return []
-    active = carry_pairs(extra.get("grasp"), problem.L)
+    active = carry_pairs(problem.grasp, problem.L)
     if not active.any():
         return []
-    sigma = float(extra.get("upright_sigma", DEFAULT_SIGMA))
-    if not (np.isfinite(sigma) and sigma > 0):
-        raise ConfigError(f"settings.extra['upright_sigma']: expected a positive angle (rad), got {sigma}")
+    sigma = problem.settings.params(NAME).sigma
 
     def evaluate(pctx: PairContext):
         on = active[np.asarray(pctx.idx)][:, None]                                      # (K, 1)

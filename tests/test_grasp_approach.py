@@ -30,13 +30,13 @@ def _hand_point(q: np.ndarray) -> np.ndarray:
     return ZORA.chain.sphere_centers(q)[np.flatnonzero(hand)[0]]
 
 
-def _problem(bottle=None, glass=(1.0, 1.0, 1.0), grasp=GRASP, **extra):
+def _problem(bottle=None, glass=(1.0, 1.0, 1.0), grasp=GRASP, **params):
     bottle = _hand_point(Q0) + [0.01, 0.0, 0.0] if bottle is None else np.asarray(bottle)
     var_tight, var_loose = np.full((L, 3), 1e-6), np.full((L, 3), 1e-2)
     relations = [{"object": "glass", "mean": np.zeros((L, 3)), "var": var_loose, "obj_p": np.asarray(glass)},
                  {"object": "bottle", "mean": np.zeros((L, 3)), "var": var_tight, "obj_p": bottle}]
-    settings = InferenceSettings(factors=("grasp_approach",), extra={"grasp": grasp, **extra})
-    return make_problem(ZORA, np.linspace(0, 3, L), relations=relations, settings=settings)
+    settings = InferenceSettings(factors=("grasp_approach",), factor_params={"grasp_approach": params})
+    return make_problem(ZORA, np.linspace(0, 3, L), relations=relations, settings=settings, grasp=grasp)
 
 
 def test_masks_free_the_hand_in_the_window_and_everything_from_the_onset():
@@ -51,7 +51,7 @@ def test_masks_free_the_hand_in_the_window_and_everything_from_the_onset():
 
 def test_rows_act_only_before_the_grasp_window():
     # window 0.25 of 9 intervals -> 2 slices: all rows at 0..3, arm rows at 4..5, none from 6 on
-    p = _problem(grasp_approach_window=0.25)
+    p = _problem(window=0.25)
     Q = np.tile(Q0, (L, 1))
     r, _ = p.slice_residuals(Q)
     hand = grasp_approach.hand_spheres(ZORA)
@@ -64,7 +64,7 @@ def test_rows_act_only_before_the_grasp_window():
 
 
 def test_jacobians_match_central_differences():
-    p = _problem(grasp_approach_window=0.25)
+    p = _problem(window=0.25)
     rng = np.random.default_rng(5)
     Q = Q0 + rng.normal(0.0, 0.05, (L, ZORA.n))
     r, J = p.slice_residuals(Q)
@@ -82,25 +82,30 @@ def test_object_and_size_from_the_relations_and_settings():
     box = grasp_approach.approach_obstacle(p, 6)
     assert box.label == "grasp_approach:bottle" and box.kind == "box"      # the tightest relation at the grasp
     assert_allclose(box.half_extents, [0.025, 0.025, 0.10])               # the simulated bottle
-    sphere = grasp_approach.approach_obstacle(_problem(grasp_approach_radius=0.04), 6)
+    sphere = grasp_approach.approach_obstacle(_problem(radius=0.04), 6)
     assert sphere.kind == "sphere" and sphere.radius == 0.04
-    named = grasp_approach.approach_obstacle(_problem(grasp_approach_object="glass",
-                                                      grasp_approach_half_extents=[0.03, 0.03, 0.05]), 6)
+    named = grasp_approach.approach_obstacle(_problem(object="glass",
+                                                      half_extents=[0.03, 0.03, 0.05]), 6)
     assert_allclose(named.center, [1.0, 1.0, 1.0])
     assert _problem(grasp=None).rows == 0 and _problem(grasp=np.zeros(L)).rows == 0
 
 
-@pytest.mark.parametrize("extra, key", [
-    ({"grasp_approach_half_extents": [0.1, -0.1, 0.1]}, "grasp_approach_half_extents"),
-    ({"grasp_approach_radius": "wide"}, "grasp_approach_radius"),
-    ({"grasp_approach_object": "cup"}, "grasp_approach_object"),
-    ({"grasp_approach_object": "glass"}, "grasp_approach_half_extents"),     # no known size for the glass
-    ({"grasp_approach_window": 1.5}, "grasp_approach_window"),
-    ({"grasp": np.ones(L + 1)}, "grasp"),
+@pytest.mark.parametrize("params, key", [
+    ({"half_extents": [0.1, -0.1, 0.1]}, "grasp_approach.half_extents"),
+    ({"radius": "wide"}, "grasp_approach.radius"),
+    ({"object": "cup"}, "grasp_approach.object"),
+    ({"object": "glass"}, "grasp_approach.half_extents"),     # no known size for the glass
+    ({"window": 1.5}, "grasp_approach.window"),
+    ({"wide": 1.0}, "unknown parameter"),
 ])
-def test_bad_settings_are_config_errors_naming_the_key(extra, key):
+def test_bad_parameters_are_config_errors_naming_the_key(params, key):
     with pytest.raises(ConfigError, match=key):
-        _problem(**extra)
+        _problem(**params)
+
+
+def test_a_grasp_of_the_wrong_length_is_a_config_error():
+    with pytest.raises(ConfigError, match="grasp"):
+        _problem(grasp=np.ones(L + 1))
 
 
 def test_registered_and_named_by_the_pouring_task():

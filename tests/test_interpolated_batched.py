@@ -16,11 +16,12 @@ L = 10
 
 
 def _problem(factors, interpolation=2):
-    settings = InferenceSettings(factors=factors, obstacle_interpolation=interpolation, obstacle_margin=0.2,
-                                 extra={"grasp": np.r_[np.zeros(3), np.ones(5), np.zeros(2)]})
+    settings = InferenceSettings(factors=factors, obstacle_interpolation=interpolation, obstacle_margin=0.2)
     from dbnimit.inference.problem import make_obstacle
 
-    p = straight_skill_problem(L=L, settings=settings)
+    from dataclasses import replace
+
+    p = replace(straight_skill_problem(L=L, settings=settings), grasp=np.r_[np.zeros(3), np.ones(5), np.zeros(2)])
     obstacles = [make_obstacle(Sphere(center=np.array([0.4, 0.0, 0.3]), radius=0.08), 3, "ball"),
                  make_obstacle(Sphere(center=np.array([0.3, 0.2, 0.45]), radius=0.05), 3, "cup")]
     return p.with_obstacles(obstacles)

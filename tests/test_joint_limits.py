@@ -21,8 +21,9 @@ ARM = ChainKinematics(ToyArm())          # limits ±π on every joint
 L = 6
 
 
-def _problem(**extra):
-    return make_problem(ARM, np.linspace(0, 1, L), settings=InferenceSettings(factors=("joint_limits",), extra=extra))
+def _problem(**params):
+    return make_problem(ARM, np.linspace(0, 1, L), settings=InferenceSettings(factors=("joint_limits",),
+                                                                               factor_params={"joint_limits": params}))
 
 
 def test_hinge_is_zero_inside_and_grows_past_either_limit_with_a_diagonal_jacobian():
@@ -36,7 +37,7 @@ def test_hinge_is_zero_inside_and_grows_past_either_limit_with_a_diagonal_jacobi
 
 
 def test_problem_rows_and_jacobian_match_central_differences_with_the_margin():
-    p = _problem(joint_limit_margin=0.1, joint_limit_sigma=0.01)
+    p = _problem(margin=0.1, sigma=0.01)
     rng = np.random.default_rng(5)
     Q = rng.uniform(-3.5, 3.5, (L, ARM.n))
     r, J = p.slice_residuals(Q)
@@ -47,12 +48,12 @@ def test_problem_rows_and_jacobian_match_central_differences_with_the_margin():
 
 
 def test_bad_settings_are_config_errors_naming_the_key():
-    with pytest.raises(ConfigError, match="joint_limit_sigma"):
-        _problem(joint_limit_sigma=0.0)
-    with pytest.raises(ConfigError, match="joint_limit_margin"):
-        _problem(joint_limit_margin=-0.1)
-    with pytest.raises(ConfigError, match="joint_limit_margin"):
-        _problem(joint_limit_margin=4.0)
+    with pytest.raises(ConfigError, match="joint_limits.sigma"):
+        _problem(sigma=0.0)
+    with pytest.raises(ConfigError, match="joint_limits.margin"):
+        _problem(margin=-0.1)
+    with pytest.raises(ConfigError, match="joint_limits.margin"):
+        _problem(margin=4.0)
 
 
 def test_a_solve_pulled_past_a_limit_stays_inside_the_range():
@@ -92,3 +93,21 @@ def test_a_plan_past_the_range_is_not_a_success_and_says_by_how_much():
     Q[3, 2] = np.pi + 2.0 * joint_limits.DEFAULT_SIGMA   # within 3σ of the hinge: tolerated
     assert within_limits(p, Q) and not within_limits(p, Q + 0.01)
     assert_allclose(limit_excess(p, Q), 2.0 * joint_limits.DEFAULT_SIGMA)
+
+
+def test_task_file_sets_the_typed_parameters_and_names_file_and_key_when_wrong(tmp_path):
+    from dbnimit.inference.settings import InferenceSettings
+
+    text = open(tasks.path("whiteboard")).read() + "  factor_params: {joint_limits: {margin: 0.05}}\n"
+    (tmp_path / "whiteboard.yaml").write_text(text)
+    task = Task.load(tmp_path / "whiteboard.yaml")
+    settings = InferenceSettings(factor_params=task.reproduction.factor_params)
+    assert settings.params("joint_limits").margin == 0.05 and settings.params("joint_limits").sigma == 0.001
+    bad = open(tasks.path("whiteboard")).read() + "  factor_params: {joint_limits: {margn: 0.05}}\n"
+    (tmp_path / "bad.yaml").write_text(bad)
+    with pytest.raises(ConfigError, match=r"bad\.yaml.*reproduction.*joint_limits.*unknown parameter.*margn"):
+        Task.load(tmp_path / "bad.yaml")
+    worse = open(tasks.path("whiteboard")).read() + "  factor_params: {joint_limits: {sigma: -1}}\n"
+    (tmp_path / "worse.yaml").write_text(worse)
+    with pytest.raises(ConfigError, match=r"worse\.yaml.*joint_limits\.sigma.*positive"):
+        Task.load(tmp_path / "worse.yaml")

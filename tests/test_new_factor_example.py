@@ -51,7 +51,8 @@ def _skill():
 
 def _settings(with_factor: bool) -> InferenceSettings:
     names = DEFAULT_FACTORS + (("min_height",) if with_factor else ())
-    return InferenceSettings(factors=names, extra={"min_height": 0.1, "min_height_sigma": 0.002})
+    return InferenceSettings(factors=names, factor_params={"min_height": {"height": 0.1, "sigma": 0.002}} if with_factor
+                             else {})
 
 
 def test_min_height_jacobian_matches_central_differences(min_height):

@@ -20,9 +20,9 @@ L = 8
 GRASP = np.r_[np.zeros(3), np.ones(4), 0.0]          # closed at slices 3..6: pairs 3-4, 4-5, 5-6
 
 
-def _problem(grasp=GRASP, **extra):
-    settings = InferenceSettings(factors=("upright_carry",), extra={"grasp": grasp, **extra})
-    return make_problem(ARM, np.linspace(0, 1, L), settings=settings)
+def _problem(grasp=GRASP, **params):
+    settings = InferenceSettings(factors=("upright_carry",), factor_params={"upright_carry": params})
+    return make_problem(ARM, np.linspace(0, 1, L), settings=settings, grasp=grasp)
 
 
 def test_pairs_of_the_carry_are_the_ones_closed_at_both_slices():
@@ -31,7 +31,7 @@ def test_pairs_of_the_carry_are_the_ones_closed_at_both_slices():
 
 
 def test_jacobians_match_central_differences_and_vanish_outside_the_carry():
-    p = _problem(upright_sigma=0.05)
+    p = _problem(sigma=0.05)
     rng = np.random.default_rng(3)
     Qa = rng.uniform(-1.0, 1.0, (L - 1, ARM.n))
     Qb = Qa + rng.normal(0.0, 0.3, Qa.shape)
@@ -47,8 +47,8 @@ def test_without_a_grasp_signal_it_adds_nothing_and_bad_inputs_are_config_errors
     assert _problem(grasp=None).pair_rows == 0
     with pytest.raises(ConfigError, match="grasp"):
         _problem(grasp=np.ones(L + 1))
-    with pytest.raises(ConfigError, match="upright_sigma"):
-        _problem(upright_sigma=-1.0)
+    with pytest.raises(ConfigError, match="upright_carry.sigma"):
+        _problem(sigma=-1.0)
 
 
 def _tilt_change(problem, Q, first, last):
@@ -66,8 +66,8 @@ def test_a_solve_with_it_keeps_the_up_axis_from_grasp_to_release():
     first, last = int(np.argmax(grasp)), int(len(grasp) - 1 - np.argmax(grasp[::-1]))
     changes = []
     for factors in (DEFAULT_FACTORS, DEFAULT_FACTORS + ("upright_carry",)):
-        settings = base.settings.with_(factors=factors, extra={"grasp": grasp, "upright_sigma": 0.002})
-        p = make_problem(base.kin, base.t, base.relations, None, None, [], base.start_q, settings)
+        settings = base.settings.with_(factors=factors, factor_params={"upright_carry": {"sigma": 0.002}})
+        p = make_problem(base.kin, base.t, base.relations, None, None, [], base.start_q, settings, grasp=grasp)
         Q = BatchSolver().solve(p).q
         changes.append(_tilt_change(p, Q, first, last))
     assert changes[0] > 0.05                 # without: the target's orientation turns the tool's vertical
@@ -85,11 +85,10 @@ def test_reproduce_hands_the_skill_grasp_to_the_factor_with_task_or_explicit_set
     scene = default_context("pick_and_place").scene()
     by_task = from_skill(skill, scene)
     assert "upright_carry" in by_task.settings.factors
-    assert_allclose(by_task.settings.extra["grasp"], skill.grasp)
-    inert = from_skill(skill, scene, settings=by_task.settings.with_(extra={"grasp": None}))
+    assert_allclose(by_task.grasp, skill.grasp)
+    from dataclasses import replace
+
+    inert = replace(by_task, grasp=None)
     assert by_task.pair_rows == inert.pair_rows + 3                      # the factor acts: 3 rows per pair
     explicit = from_skill(skill, scene, settings=InferenceSettings(factors=DEFAULT_FACTORS + ("upright_carry",)))
-    assert_allclose(explicit.settings.extra["grasp"], skill.grasp)
-    own = np.zeros_like(skill.grasp)                                     # a caller's own grasp is kept
-    given = from_skill(skill, scene, settings=InferenceSettings(extra={"grasp": own}))
-    assert_allclose(given.settings.extra["grasp"], own)
+    assert_allclose(explicit.grasp, skill.grasp)                         # explicit settings: the same grasp

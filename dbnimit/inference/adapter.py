@@ -28,10 +28,9 @@ def _load_chain(name: str):
 
 
 def settings_for(skill, settings: InferenceSettings | dict | None) -> InferenceSettings:
-    """Explicit settings, else the task's reproduction defaults (obstacle margin and σ, extra factor types);
-    either way with the skill's learned grasp in ``extra["grasp"]`` (unless given), so factors that act while the
-    gripper holds the object (factors/upright_carry.py) see it on every call of ``reproduce``."""
-    return _with_grasp(skill, _base_settings(skill, settings))
+    """Explicit settings, else the task's reproduction defaults (obstacle margin and σ, extra factor types and
+    their typed parameters)."""
+    return _base_settings(skill, settings)
 
 
 def _base_settings(skill, settings: InferenceSettings | dict | None) -> InferenceSettings:
@@ -48,14 +47,10 @@ def _base_settings(skill, settings: InferenceSettings | dict | None) -> Inferenc
     extra = tuple(getattr(spec, "factors", ()) or ())
     if extra:
         changes["factors"] = tuple(dict.fromkeys(base.factors + extra))
+    params = getattr(spec, "factor_params", None)
+    if params:
+        changes["factor_params"] = dict(params)
     return base.with_(**changes)
-
-
-def _with_grasp(skill, settings: InferenceSettings) -> InferenceSettings:
-    grasp = getattr(skill, "grasp", None)
-    if grasp is None or "grasp" in settings.extra:
-        return settings
-    return settings.with_(extra={**settings.extra, "grasp": np.asarray(grasp, dtype=float)})
 
 
 def resolve_kinematics(skill, robot, settings: InferenceSettings):
@@ -136,4 +131,6 @@ def from_skill(skill, scene, robot=None, settings: InferenceSettings | dict | No
             raise ConfigError(f"skill '{skill.task.name}': joint constraints have {joint_mean.shape[1]} joints, "
                               f"robot {kin.name!r} has {kin.n}; expected the robot the skill was learned for")
     obstacles = [make_obstacle(o, D, f"obstacle{j}") for j, o in enumerate(scene.obstacles)]
-    return make_problem(kin, seconds, relations, joint_mean, joint_var, obstacles, _start(scene, kin, D), settings)
+    grasp = getattr(skill, "grasp", None)
+    return make_problem(kin, seconds, relations, joint_mean, joint_var, obstacles, _start(scene, kin, D), settings,
+                        grasp=None if grasp is None or kin.point else grasp)

@@ -241,10 +241,8 @@ def _cause(problem: Problem, Q: np.ndarray, t: int, axis_first: int, step: np.nd
         if float(clearance(problem, kin.centers(Q[lo:hi])).min()) < s.obstacle_margin:
             return "obstacle"
     if not getattr(kin, "point", False):
-        from ..factors.joint_limits import DEFAULT_MARGIN
-
         lower, upper = np.asarray(kin.lower, float), np.asarray(kin.upper, float)
-        margin = float(s.extra.get("joint_limit_margin", DEFAULT_MARGIN))
+        margin = s.params("joint_limits").margin
         finite = np.isfinite(lower) & np.isfinite(upper)
         q = Q[t]
         if np.any(finite & ((q >= upper - margin) | (q <= lower + margin))):
@@ -335,8 +333,6 @@ def limit_excess(problem: Problem, Q: np.ndarray) -> float:
 
 def within_limits(problem: Problem, Q: np.ndarray) -> bool:
     """True when no slice of ``Q`` lies beyond a joint limit by more than 3σ of the joint-range hinge
-    (factors/joint_limits.py, σ = ``settings.extra["joint_limit_sigma"]``): a plan past the range is not a success."""
-    from ..factors.joint_limits import DEFAULT_SIGMA
-
-    sigma = float(problem.settings.extra.get("joint_limit_sigma", DEFAULT_SIGMA))
+    (factors/joint_limits.py, its ``Params.sigma``): a plan past the range is not a success."""
+    sigma = problem.settings.params("joint_limits").sigma
     return bool(limit_excess(problem, Q) <= 3.0 * sigma)

@@ -178,6 +178,7 @@ class Problem:
     start_q: np.ndarray | None
     default_start: np.ndarray
     settings: InferenceSettings
+    grasp: np.ndarray | None = None  # (L,) probability that the gripper is closed (the skill's learned grasp)
     slice_terms: list[SliceTerm] = field(default_factory=list)
     pair_terms: list[PairTerm] = field(default_factory=list)
     prior_terms: list[PriorTerm] = field(default_factory=list)
@@ -339,13 +340,10 @@ class Problem:
         cut = slice(start, None)
         rels = [replace(rel, mean=rel.mean[cut], var=rel.var[cut], obj_p=rel.obj_p[cut], obj_R=rel.obj_R[cut],
                         rot_mean_R=None if rel.rot_mean_R is None else rel.rot_mean_R[cut]) for rel in self.relations]
-        extra = dict(self.settings.extra)
-        grasp = extra.get("grasp")
-        if grasp is not None and len(np.asarray(grasp)) == self.L:
-            extra["grasp"] = np.asarray(grasp, dtype=float)[cut]
         return Problem(self.kin, self.t[cut], rels, None if self.joint_mean is None else self.joint_mean[cut],
                        None if self.joint_var is None else self.joint_var[cut], list(self.obstacles),
-                       np.asarray(q_start, dtype=float), self.default_start, self.settings.with_(extra=extra))
+                       np.asarray(q_start, dtype=float), self.default_start, self.settings,
+                       None if self.grasp is None else self.grasp[cut])
 
     def with_obstacle(self, obstacle) -> "Problem":
         """The problem with one more obstacle (an ObstacleData, Sphere/Box or dict)."""
@@ -373,8 +371,9 @@ def _as_track(value, L: int, width: int, field_name: str) -> np.ndarray:
 
 
 def make_problem(kin, t, relations=(), joint_mean=None, joint_var=None, obstacles=(), start_q=None,
-                 settings: InferenceSettings | None = None) -> Problem:
-    """A Problem from plain arrays.
+                 settings: InferenceSettings | None = None, grasp=None) -> Problem:
+    """A Problem from plain arrays (``grasp`` (L,): probability that the gripper is closed, for the factors that act
+    while it holds the object).
 
     ``relations`` are dicts with keys object, mean (L, d), var (L, d), obj_p (D,) or (L, D) and
     optionally frame ("world"), dims ("position"), obj_R (D, D) or (L, D, D), rot_mean (L, 4) xyzw,
@@ -436,7 +435,11 @@ def make_problem(kin, t, relations=(), joint_mean=None, joint_var=None, obstacle
     lower, upper = kin.lower, kin.upper
     finite = np.isfinite(lower) & np.isfinite(upper)
     default_start = np.where(finite, 0.5 * (np.where(finite, lower, 0.0) + np.where(finite, upper, 0.0)), 0.0)
-    problem = Problem(kin, t, rels, joint_mean, joint_var, obs, start_q, default_start, settings)
+    if grasp is not None:
+        grasp = np.asarray(grasp, dtype=float).reshape(-1)
+        if grasp.shape != (L,):
+            raise ConfigError(f"skill.grasp: expected one grasp probability per slice ({L}), got {grasp.shape[0]}")
+    problem = Problem(kin, t, rels, joint_mean, joint_var, obs, start_q, default_start, settings, grasp)
     check_start(problem)
     return problem
 

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field, fields, replace
-from typing import Any
+from typing import Any, Mapping
 
 from ..errors import ConfigError
 
@@ -95,6 +95,10 @@ class InferenceSettings:
         Radius (m) of the collision sphere around the effector in point mode.
     marginals
         Compute the marginal covariance of every q_t (Plan.marginals).
+    factor_params
+        Typed parameters per factor type: ``{name: mapping or the module's Params}``, e.g.
+        ``{"joint_limits": {"margin": 0.02}}`` (a task file's ``reproduction.factor_params``); validated by the
+        factor module's ``Params`` dataclass, read with :meth:`params`.
     """
 
     factors: tuple[str, ...] = DEFAULT_FACTORS
@@ -132,13 +136,13 @@ class InferenceSettings:
     anchor_sigma: float = 0.01
     point_radius: float = 0.0
     marginals: bool = False
-    extra: dict = field(default_factory=dict, compare=False)
+    factor_params: Mapping[str, Any] = field(default_factory=dict, compare=False)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "factors", tuple(self.factors))
         for f in fields(self):
             value: Any = getattr(self, f.name)
-            if f.name in ("factors", "extra", "seeds", "marginals", "geodesic_acceleration", "constraint_repair",
+            if f.name in ("factors", "factor_params", "seeds", "marginals", "geodesic_acceleration", "constraint_repair",
                           "strategy"):
                 continue
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not value >= 0 or value == float("inf"):
@@ -161,6 +165,13 @@ class InferenceSettings:
                 raise ConfigError(f"InferenceSettings: {name} = {getattr(self, name)!r}; expected a whole number >= 0")
         if self.seeds not in ("single", "auto", "all"):
             raise ConfigError(f"InferenceSettings: seeds = {self.seeds!r}; expected 'single', 'auto' or 'all'")
+        object.__setattr__(self, "factor_params", _typed_params(self.factor_params))
+
+    def params(self, name: str) -> Any:
+        """The typed parameters of factor type ``name``: its module's ``Params`` with the given values over the
+        defaults."""
+        given = self.factor_params.get(name)
+        return given if given is not None else _params_class(name)()
 
     @classmethod
     def from_dict(cls, values: dict | None, source: str | None = None) -> "InferenceSettings":
@@ -171,7 +182,7 @@ class InferenceSettings:
             return values
         if not isinstance(values, dict):
             raise ConfigError(f"{source or 'settings'}: reproduction: expected a mapping, got {type(values).__name__}")
-        known = {f.name for f in fields(cls)} - {"extra"}
+        known = {f.name for f in fields(cls)}
         unknown = sorted(set(values) - known - {"method", "robot"})
         if unknown:
             raise ConfigError(
@@ -186,3 +197,38 @@ class InferenceSettings:
     def with_(self, **changes: Any) -> "InferenceSettings":
         """A copy with some fields changed."""
         return replace(self, **changes)
+
+
+def _params_class(name: str):
+    """The ``Params`` dataclass of factor module ``name`` (a ConfigError when the type has none)."""
+    from .. import factors
+
+    module = factors.get(name)
+    cls = getattr(module, "Params", None)
+    if cls is None:
+        raise ConfigError(f"reproduction.factor_params.{name}: factor type {name!r} takes no parameters")
+    return cls
+
+
+def _typed_params(values: Mapping[str, Any] | None) -> dict[str, Any]:
+    """``{name: Params}`` from mappings or Params instances; unknown types or fields are ConfigErrors."""
+    if values is None:
+        return {}
+    if not isinstance(values, Mapping):
+        raise ConfigError(f"reproduction.factor_params: expected a mapping of factor type -> parameters, "
+                          f"got {type(values).__name__}")
+    out = {}
+    for name, given in values.items():
+        cls = _params_class(str(name))
+        if isinstance(given, cls):
+            out[name] = given
+            continue
+        if not isinstance(given, Mapping):
+            raise ConfigError(f"reproduction.factor_params.{name}: expected a mapping of parameters, got {given!r}")
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(given) - known)
+        if unknown:
+            raise ConfigError(f"reproduction.factor_params.{name}: unknown parameter(s) {unknown}; expected some of "
+                              f"{sorted(known)}")
+        out[name] = cls(**dict(given))
+    return out
