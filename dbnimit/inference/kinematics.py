@@ -8,7 +8,6 @@ position, FK is the identity (thesis §5.1.2 with x_E = q).
 
 from __future__ import annotations
 
-from functools import partial
 from typing import Callable
 
 import numpy as np
@@ -87,23 +86,55 @@ class KinState:
         return state
 
 
-def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """a × b over the last axis (np.cross costs ~4× more on small batches)."""
-    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
-    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
-    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
+class _SphereJacobians:
+    """Point Jacobians (P, 3, n) of chosen (configuration, sphere) pairs of one evaluated batch (thesis §3.6):
+    column j = z_j × (c − o_j) = z_j × c + o_j × z_j (revolute) or z_j (prismatic) for the joints j that
+    move the sphere (j < counts[s]), zero beyond.
 
+    Component-major throughout, the pairs on the last axis (numpy's inner loops are then P long, not n):
+    the table [z; o × z] (6, n, T) (prismatic joints: z = 0 and z_j in place of o_j × z_j) is formed on the
+    first call; a call gathers its P columns with ``take`` and forms z × c + (o × z) row by row."""
 
-def _cross_jacobians(origins, axes, centers, counts, prismatic, rows, spheres) -> np.ndarray:
-    """Point Jacobians (P, 3, n): column j = z_j × (c − o_j) (revolute) or z_j (prismatic) for the
-    joints j that move the sphere (j < counts[s]), zero beyond (thesis §3.6)."""
-    z = axes[rows]  # (P, n, 3)
-    lever = centers[rows, spheres][:, None, :] - origins[rows]  # (P, n, 3)
-    cols = _cross(z, lever)
-    if prismatic.any():
-        cols = np.where(prismatic[None, :, None], z, cols)
-    moves = np.arange(z.shape[1])[None, :] < counts[spheres][:, None]  # (P, n)
-    return np.swapaxes(np.where(moves[..., None], cols, 0.0), 1, 2)
+    def __init__(self, origins: np.ndarray, axes: np.ndarray, centers: np.ndarray, counts: np.ndarray,
+                 prismatic: np.ndarray) -> None:
+        self.origins, self.axes, self.centers, self.prismatic = origins, axes, centers, prismatic
+        n = axes.shape[1]
+        self.mask = (np.arange(n)[:, None] < np.asarray(counts)[None, :]).astype(float)  # (n, S)
+        self._table: np.ndarray | None = None
+
+    def table(self) -> np.ndarray:
+        """(6, n, T): the axis z_j, then the constant term o_j × z_j, of every joint j and configuration."""
+        if self._table is None:
+            z = self.axes.transpose(2, 1, 0)  # (3, n, T)
+            o = self.origins.transpose(2, 1, 0)
+            tab = np.empty((6,) + z.shape[1:])
+            tab[:3] = z
+            tab[3] = o[1] * z[2] - o[2] * z[1]
+            tab[4] = o[2] * z[0] - o[0] * z[2]
+            tab[5] = o[0] * z[1] - o[1] * z[0]
+            if self.prismatic.any():
+                tab[3:, self.prismatic] = z[:, self.prismatic]
+                tab[:3, self.prismatic] = 0.0
+            self._table = tab
+        return self._table
+
+    def __call__(self, rows: np.ndarray, spheres: np.ndarray) -> np.ndarray:
+        """d centre / d q (P, 3, n) of sphere ``spheres[i]`` at configuration ``rows[i]`` (a transposed view)."""
+        rows, spheres = np.asarray(rows, dtype=np.intp), np.asarray(spheres, dtype=np.intp)
+        S = self.centers.shape[1]
+        g = self.table().take(rows, axis=2)  # (6, n, P)
+        c = np.ascontiguousarray(self.centers.reshape(-1, 3).take(rows * S + spheres, axis=0).T)  # (3, P)
+        z0, z1, z2 = g[0], g[1], g[2]
+        out = np.empty((3,) + g.shape[1:])
+        np.multiply(z1, c[2], out=out[0])
+        out[0] -= z2 * c[1]
+        np.multiply(z2, c[0], out=out[1])
+        out[1] -= z0 * c[2]
+        np.multiply(z0, c[1], out=out[2])
+        out[2] -= z1 * c[0]
+        out += g[3:]
+        out *= self.mask.take(spheres, axis=1)
+        return out.transpose(2, 0, 1)
 
 
 class ChainKinematics:
@@ -141,8 +172,8 @@ class ChainKinematics:
             state._tip_rows = st.jacobian_rows
             if spheres:
                 state.centers = st.sphere_centers
-                state._jacobian_of = partial(_cross_jacobians, st.joint_origins, st.joint_axes, st.sphere_centers,
-                                             self._counts, self.prismatic)
+                state._jacobian_of = _SphereJacobians(st.joint_origins, st.joint_axes, st.sphere_centers,
+                                                      self._counts, self.prismatic)
             return state
         T = np.asarray(self.chain.fk(Q), dtype=float)
         J = np.asarray(self.chain.jacobian(Q), dtype=float)

@@ -33,6 +33,13 @@ def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
 
 
+def _as_slice(idx: np.ndarray) -> slice | np.ndarray:
+    """A run of consecutive indices as a slice (assignment through a slice is a strided copy), else as is."""
+    if len(idx) and np.array_equal(idx, np.arange(idx[0], idx[0] + len(idx))):
+        return slice(int(idx[0]), int(idx[0]) + len(idx))
+    return idx
+
+
 @dataclass(frozen=True)
 class _LinkAnchor:
     """Where a link frame sits: after ``joints`` actuated joints, at a constant offset."""
@@ -144,6 +151,12 @@ class Chain:
         basis[:, 2, :3, :3] = self._frame_T_joint[:, :3, :3] @ self._K2
         basis[:, 3, :3, 3] = np.einsum("jab,jb->ja", self._frame_T_joint[:, :3, :3], self._translation_axes)
         self._step_basis = basis.reshape(self.n, 4, 16)
+        # the same step as ONE product per joint over the batch: [3 × 4 frame rows] @ [B_0 | B_1 | B_2 (| B_3)]
+        # (4 × 4m), then frame_{i+1} = Y_0 + sin q Y_1 + (1 − cos q) Y_2 (+ q Y_3); a revolute joint has no B_3,
+        # a prismatic one only B_0 and B_3 (_affine)
+        self._step_terms = [(0, 3) if pri else (0, 1, 2) for pri in self._prismatic]
+        self._step_cat = [np.ascontiguousarray(np.concatenate([basis[i, m] for m in terms], axis=1))
+                          for i, terms in enumerate(self._step_terms)]
         # joint i's origin [p; 1] and axis [R a; 0] in the frame after joint i−1 (Chain.state)
         vectors = np.zeros((self.n, 4, 2))
         vectors[:, :3, 0] = self._frame_T_joint[:, :3, 3]
@@ -162,22 +175,29 @@ class Chain:
             raise RobotModelError(f"chain {self.name!r}: q has shape {q.shape}; expected ({self.n},) or (T, {self.n})")
         return batch, single
 
-    def _after(self, q: np.ndarray) -> np.ndarray:
-        """World frames after each joint in joint-major layout (n+1, T, 4, 4): every product is one
-        batched BLAS call over T."""
+    def _affine(self, q: np.ndarray) -> np.ndarray:
+        """World frames after each joint as their top 3 × 4 rows, joint-major (n+1, T, 3, 4) (the last row of a
+        rigid transform is [0 0 0 1]). Per joint one 2-D product (T·3, 4) @ (4, 4m) over the whole batch and
+        m − 1 scaled additions: no batched 4 × 4 products (numpy loops those per configuration)."""
         T = q.shape[0]
-        coef = np.empty((self.n, T, 4))
-        qt = q.T
-        coef[..., 0] = 1.0
-        np.sin(qt, out=coef[..., 1])
-        np.cos(qt, out=coef[..., 2])
-        np.subtract(1.0, coef[..., 2], out=coef[..., 2])
-        coef[..., 3] = qt
-        step = (coef @ self._step_basis).reshape(self.n, T, 4, 4)  # frame_i -> frame_{i+1}
-        after = np.empty((self.n + 1, T, 4, 4))
-        after[0] = self.world_T_base
-        for i in range(self.n):
-            np.matmul(after[i], step[i], out=after[i + 1])
+        out = np.empty((self.n + 1, T, 3, 4))
+        out[0] = self.world_T_base[:3]
+        coef = (None, np.sin(q), 1.0 - np.cos(q), q)  # (T, n) each: the factors of B_1, B_2, B_3
+        for i, terms in enumerate(self._step_terms):
+            Y = (out[i].reshape(T * 3, 4) @ self._step_cat[i]).reshape(T, 3, 4 * len(terms))
+            nxt = out[i + 1]
+            nxt[...] = Y[..., :4]
+            for j, m in enumerate(terms[1:], start=1):
+                nxt += coef[m][:, i, None, None] * Y[..., 4 * j:4 * j + 4]
+        return out
+
+    def _after(self, q: np.ndarray) -> np.ndarray:
+        """World frames after each joint in joint-major layout (n+1, T, 4, 4) (:meth:`_affine` plus the
+        constant last row)."""
+        top = self._affine(q)
+        after = np.zeros(top.shape[:2] + (4, 4))
+        after[:, :, :3] = top
+        after[:, :, 3, 3] = 1.0
         return after
 
     def _frames(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -260,7 +280,8 @@ class Chain:
         for k, idx in self._sphere_groups.items():
             self._sphere_anchor_joint[idx] = k
         self._sphere_local = local  # centre in the frame after the anchoring joint (homogeneous)
-        self._sphere_products = [(k, idx, np.ascontiguousarray(local[idx].T)) for k, idx in sorted(self._sphere_groups.items())]
+        self._sphere_products = [(k, _as_slice(idx), np.ascontiguousarray(local[idx].T))
+                                 for k, idx in sorted(self._sphere_groups.items())]
 
     @property
     def sphere_radii(self) -> np.ndarray:
@@ -270,16 +291,16 @@ class Chain:
     def sphere_centers(self, q: np.ndarray) -> np.ndarray:
         """World centres of the collision spheres, (S, 3) for q (n,) or (T, S, 3) for q (T, n)."""
         batch, single = self._as_batch(q)
-        out = self._centers(self._after(batch))
+        out = self._centers(self._affine(batch))
         return out[0] if single else out
 
-    def _centers(self, after: np.ndarray) -> np.ndarray:
-        """Sphere centres (T, S, 3) from the joint-major frames of :meth:`_after`: one 2-D product per
+    def _centers(self, top: np.ndarray) -> np.ndarray:
+        """Sphere centres (T, S, 3) from the joint-major frame rows of :meth:`_affine`: one 2-D product per
         anchoring frame (the collision sweep evaluates thousands of configurations per check)."""
-        T = after.shape[1]
+        T = top.shape[1]
         centers = np.empty((T, len(self.collision_spheres), 3))
         for k, idx, local_T in self._sphere_products:
-            centers[:, idx] = (after[k].reshape(T * 4, 4) @ local_T).reshape(T, 4, -1)[:, :3].transpose(0, 2, 1)
+            centers[:, idx] = (top[k].reshape(T * 3, 4) @ local_T).reshape(T, 3, -1).transpose(0, 2, 1)
         return centers
 
     def sphere_jacobians(self, q: np.ndarray) -> np.ndarray:
@@ -308,14 +329,16 @@ class Chain:
         centres one product per anchoring frame."""
         batch, _ = self._as_batch(q)
         T = batch.shape[0]
-        after = self._after(batch)  # (n+1, T, 4, 4)
+        top = self._affine(batch)  # (n+1, T, 3, 4)
         anchor = self._anchor(None)
-        tip = after[anchor.joints] @ anchor.frame_T_link
-        # (n, T·4, 4) @ (n, 4, 2), 2-D products on contiguous frames: column 0 = joint origin, 1 = joint axis
-        oa = (after[:-1].reshape(self.n, T * 4, 4) @ self._joint_vectors).reshape(self.n, T, 4, 2)
-        origins = oa[:, :, :3, 0].transpose(1, 0, 2)
-        axes = oa[:, :, :3, 1].transpose(1, 0, 2)
-        centers = self._centers(after) if spheres else np.empty((T, 0, 3))
+        tip = np.zeros((T, 4, 4))
+        tip[:, :3] = (top[anchor.joints].reshape(T * 3, 4) @ anchor.frame_T_link).reshape(T, 3, 4)
+        tip[:, 3, 3] = 1.0
+        # (n, T·3, 4) @ (n, 4, 2), 2-D products on contiguous frames: column 0 = joint origin, 1 = joint axis
+        oa = (top[:-1].reshape(self.n, T * 3, 4) @ self._joint_vectors).reshape(self.n, T, 3, 2)
+        origins = oa[..., 0].transpose(1, 0, 2)
+        axes = oa[..., 1].transpose(1, 0, 2)
+        centers = self._centers(top) if spheres else np.empty((T, 0, 3))
         return ChainState(tip, centers, origins, axes, anchor.joints, self._prismatic)
 
     def __repr__(self) -> str:
