@@ -36,6 +36,7 @@ class SparseRows:
     rows: np.ndarray  # (P,) int
     values: np.ndarray  # (P, n)
     shape: tuple  # (K, rows, n)
+    _ranks: tuple | None = field(default=None, init=False, repr=False, compare=False)  # cache of ranks()
 
     def dense(self) -> np.ndarray:
         """The full (K, rows, n) array."""
@@ -46,6 +47,47 @@ class SparseRows:
     def scaled(self, factor: float) -> "SparseRows":
         """factor · J with the same structure."""
         return SparseRows(self.slots, self.rows, factor * self.values, self.shape)
+
+    def ranks(self) -> tuple[np.ndarray, int]:
+        """Each nonzero row's position among its slot's rows (in the given order) and the most rows any slot
+        has: the layout of :meth:`by_slot` (a function of ``slots`` only, so Jacobians of equal sparsity agree)."""
+        if self._ranks is not None:
+            return self._ranks
+        K, P = self.shape[0], len(self.slots)
+        if P == 0:
+            self._ranks = (np.zeros(0, dtype=np.intp), 0)
+            return self._ranks
+        counts = np.bincount(self.slots, minlength=K)
+        order = np.argsort(self.slots, kind="stable")
+        starts = np.cumsum(counts) - counts
+        rank = np.empty(P, dtype=np.intp)
+        rank[order] = np.arange(P) - starts[self.slots[order]]
+        self._ranks = (rank, int(counts.max()))
+        return self._ranks
+
+    def by_slot(self, values: np.ndarray | None = None) -> np.ndarray:
+        """The nonzero rows grouped per slot, zero-padded: (K, m, ...) with m the most rows any slot has
+        (``values`` default: the Jacobian rows; else any (P, ...) array in the same order, e.g. residuals)."""
+        values = self.values if values is None else values
+        rank, m = self.ranks()
+        out = np.zeros((self.shape[0], m) + values.shape[1:])
+        out[self.slots, rank] = values
+        return out
+
+    def gram(self, r_block: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """JᵀJ (K, n, n) and Jᵀr (K, n) of these rows for their residual block r (K, rows): two batched
+        products over the per-slot grouping (np.add.at over the P outer products was 10–30× slower)."""
+        D = self.by_slot()
+        DT = np.swapaxes(D, 1, 2)
+        return DT @ D, (DT @ self.by_slot(r_block[self.slots, self.rows])[..., None])[..., 0]
+
+    def cross_gram(self, other: "SparseRows") -> np.ndarray:
+        """Σ_rows J_rowᵀ other_row (K, n, n) for a Jacobian of the same nonzero rows (same slots, same order)."""
+        return np.swapaxes(self.by_slot(), 1, 2) @ other.by_slot()
+
+    def rmatvec(self, y_block: np.ndarray) -> np.ndarray:
+        """Jᵀ y (K, n) of these rows for y (K, rows)."""
+        return (np.swapaxes(self.by_slot(), 1, 2) @ self.by_slot(y_block[self.slots, self.rows])[..., None])[..., 0]
 
 
 @dataclass

@@ -99,9 +99,9 @@ class StackedJacobian:
         G, g = np.zeros((self.K, self.n, self.n)), np.zeros((self.K, self.n))
         for off, p in self.parts:
             if isinstance(p, SparseRows):
-                v = p.values
-                np.add.at(G, p.slots, v[:, :, None] * v[:, None, :])
-                np.add.at(g, p.slots, v * r[p.slots, off + p.rows][:, None])
+                Gp, gp = p.gram(r[:, off:off + p.shape[1]])
+                G += Gp
+                g += gp
             elif p.shape[1]:
                 pT = np.swapaxes(p, 1, 2)
                 G += pT @ p
@@ -123,7 +123,7 @@ class StackedJacobian:
         out = np.zeros((self.K, self.n))
         for off, p in self.parts:
             if isinstance(p, SparseRows):
-                np.add.at(out, p.slots, p.values * y[p.slots, off + p.rows][:, None])
+                out += p.rmatvec(y[:, off:off + p.shape[1]])
             elif p.shape[1]:
                 out += (np.swapaxes(p, 1, 2) @ y[:, off:off + p.shape[1], None])[..., 0]
         return out
@@ -133,7 +133,7 @@ class StackedJacobian:
         G = np.zeros((self.K, self.n, other.n))
         for (_, a), (_, b) in zip(self.parts, other.parts):
             if isinstance(a, SparseRows):
-                np.add.at(G, a.slots, a.values[:, :, None] * b.values[:, None, :])
+                G += a.cross_gram(b)
             elif a.shape[1]:
                 G += np.swapaxes(a, 1, 2) @ b
         return G
