@@ -157,6 +157,13 @@ class Chain:
         self._step_terms = [(0, 3) if pri else (0, 1, 2) for pri in self._prismatic]
         self._step_cat = [np.ascontiguousarray(np.concatenate([basis[i, m] for m in terms], axis=1))
                           for i, terms in enumerate(self._step_terms)]
+        # a revolute joint about ±e_k turns only the frame columns a = k+1, b = k+2 (mod 3):
+        # [x_a, x_b] ← [c x_a + s x_b, c x_b − s x_a] with s = sin(±q) — two columns instead of a 4 × 12 product
+        self._principal = [None] * self.n
+        for i, (axis, pri) in enumerate(zip(self.axes, self._prismatic)):
+            k = int(np.argmax(np.abs(axis)))
+            if not pri and abs(abs(axis[k]) - 1.0) < 1e-15 and np.count_nonzero(axis) == 1:
+                self._principal[i] = ((k + 1) % 3, (k + 2) % 3, float(np.sign(axis[k])))
         # joint i's origin [p; 1] and axis [R a; 0] in the frame after joint i−1 (Chain.state)
         vectors = np.zeros((self.n, 4, 2))
         vectors[:, :3, 0] = self._frame_T_joint[:, :3, 3]
@@ -177,14 +184,31 @@ class Chain:
 
     def _affine(self, q: np.ndarray) -> np.ndarray:
         """World frames after each joint as their top 3 × 4 rows, joint-major (n+1, T, 3, 4) (the last row of a
-        rigid transform is [0 0 0 1]). Per joint one 2-D product (T·3, 4) @ (4, 4m) over the whole batch and
-        m − 1 scaled additions: no batched 4 × 4 products (numpy loops those per configuration)."""
+        rigid transform is [0 0 0 1]). Per joint one 2-D product over the whole batch — (T·3, 4) @ frame_T_joint,
+        then the two columns a revolute joint about a coordinate axis turns, or (T·3, 4) @ [B_0 | B_1 | B_2 (| B_3)]
+        and m − 1 scaled additions for any other axis: no batched 4 × 4 products (numpy loops those per
+        configuration)."""
         T = q.shape[0]
         out = np.empty((self.n + 1, T, 3, 4))
         out[0] = self.world_T_base[:3]
-        coef = (None, np.sin(q), 1.0 - np.cos(q), q)  # (T, n) each: the factors of B_1, B_2, B_3
+        sin, cos = np.sin(q), np.cos(q)
+        sin3 = np.repeat(sin.T, 3, axis=1)  # (n, T·3): one value per frame row
+        cos3 = np.repeat(cos.T, 3, axis=1)
+        coef = (None, sin, 1.0 - cos, q)  # (T, n) each: the factors of B_1, B_2, B_3
         for i, terms in enumerate(self._step_terms):
-            Y = (out[i].reshape(T * 3, 4) @ self._step_cat[i]).reshape(T, 3, 4 * len(terms))
+            rows = out[i].reshape(T * 3, 4)
+            principal = self._principal[i]
+            if principal is not None:
+                a, b, sign = principal
+                nxt = out[i + 1].reshape(T * 3, 4)
+                np.matmul(rows, self._frame_T_joint[i], out=nxt)
+                s, c = sin3[i] * sign, cos3[i]
+                xa = nxt[:, a].copy()
+                xb = nxt[:, b]
+                nxt[:, a] = c * xa + s * xb
+                nxt[:, b] = c * xb - s * xa
+                continue
+            Y = (rows @ self._step_cat[i]).reshape(T, 3, 4 * len(terms))
             nxt = out[i + 1]
             nxt[...] = Y[..., :4]
             for j, m in enumerate(terms[1:], start=1):
