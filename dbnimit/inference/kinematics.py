@@ -92,31 +92,12 @@ class _SphereJacobians:
     move the sphere (j < counts[s]), zero beyond.
 
     Component-major throughout, the pairs on the last axis (numpy's inner loops are then P long, not n):
-    the table [z; o × z] (6, n, T) (prismatic joints: z = 0 and z_j in place of o_j × z_j) is formed on the
-    first call; a call gathers its P columns with ``take`` and forms z × c + (o × z) row by row."""
+    a call gathers its P columns of the state's table [z; o × z] (:meth:`ChainState.screw_table`) with
+    ``take`` and forms z × c + (o × z) row by row."""
 
-    def __init__(self, origins: np.ndarray, axes: np.ndarray, centers: np.ndarray, counts: np.ndarray,
-                 prismatic: np.ndarray) -> None:
-        self.origins, self.axes, self.centers, self.prismatic = origins, axes, centers, prismatic
-        n = axes.shape[1]
+    def __init__(self, table: Callable[[], np.ndarray], centers: np.ndarray, counts: np.ndarray, n: int) -> None:
+        self.table, self.centers = table, centers  # the table is formed on the first call only
         self.mask = (np.arange(n)[:, None] < np.asarray(counts)[None, :]).astype(float)  # (n, S)
-        self._table: np.ndarray | None = None
-
-    def table(self) -> np.ndarray:
-        """(6, n, T): the axis z_j, then the constant term o_j × z_j, of every joint j and configuration."""
-        if self._table is None:
-            z = self.axes.transpose(2, 1, 0)  # (3, n, T)
-            o = self.origins.transpose(2, 1, 0)
-            tab = np.empty((6,) + z.shape[1:])
-            tab[:3] = z
-            tab[3] = o[1] * z[2] - o[2] * z[1]
-            tab[4] = o[2] * z[0] - o[0] * z[2]
-            tab[5] = o[0] * z[1] - o[1] * z[0]
-            if self.prismatic.any():
-                tab[3:, self.prismatic] = z[:, self.prismatic]
-                tab[:3, self.prismatic] = 0.0
-            self._table = tab
-        return self._table
 
     def __call__(self, rows: np.ndarray, spheres: np.ndarray) -> np.ndarray:
         """d centre / d q (P, 3, n) of sphere ``spheres[i]`` at configuration ``rows[i]`` (a transposed view)."""
@@ -172,8 +153,7 @@ class ChainKinematics:
             state._tip_rows = st.jacobian_rows
             if spheres:
                 state.centers = st.sphere_centers
-                state._jacobian_of = _SphereJacobians(st.joint_origins, st.joint_axes, st.sphere_centers,
-                                                      self._counts, self.prismatic)
+                state._jacobian_of = _SphereJacobians(st.screw_table, st.sphere_centers, self._counts, self.n)
             return state
         T = np.asarray(self.chain.fk(Q), dtype=float)
         J = np.asarray(self.chain.jacobian(Q), dtype=float)

@@ -26,13 +26,6 @@ def _skew(v: np.ndarray) -> np.ndarray:
     return np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
 
 
-def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """a × b over the last axis (np.cross costs ~4× more on small batches)."""
-    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
-    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
-    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
-
-
 def _as_slice(idx: np.ndarray) -> slice | np.ndarray:
     """A run of consecutive indices as a slice (assignment through a slice is a strided copy), else as is."""
     if len(idx) and np.array_equal(idx, np.arange(idx[0], idx[0] + len(idx))):
@@ -54,8 +47,8 @@ class ChainState:
     ``tip`` (T, 4, 4) world_T_tip; ``sphere_centers`` (T, S, 3); ``joint_origins``/``joint_axes``
     (T, n, 3), the world origin and axis of every actuated joint: with them the Jacobian of any
     point moved by the first k joints is a cross product (thesis §3.6), so callers can form sphere
-    Jacobians only for the spheres they need. ``jacobian`` (T, 6, n), the tip's geometric
-    Jacobian, is computed when first read.
+    Jacobians only for the spheres they need (:meth:`screw_table`). ``jacobian`` (T, 6, n), the tip's
+    geometric Jacobian, is computed when first read.
     """
 
     def __init__(self, tip: np.ndarray, sphere_centers: np.ndarray, joint_origins: np.ndarray,
@@ -64,6 +57,26 @@ class ChainState:
         self.joint_origins, self.joint_axes = joint_origins, joint_axes
         self._tip_joints, self._prismatic = tip_joints, prismatic
         self._jacobian: np.ndarray | None = None
+        self._table: np.ndarray | None = None
+
+    def screw_table(self) -> np.ndarray:
+        """(6, n, T), component-major: rows 0–2 the axis z_j (0 for a prismatic joint), rows 3–5 the constant
+        o_j × z_j (z_j for a prismatic joint), so that the velocity of any point x moved by joint j is
+        z × x + const (revolute z × (x − o), prismatic z); formed once, on first use. Configurations on the
+        last axis: the cross products run over long rows, not over n = 6."""
+        if self._table is None:
+            z = self.joint_axes.transpose(2, 1, 0)  # (3, n, T)
+            o = self.joint_origins.transpose(2, 1, 0)
+            tab = np.empty((6,) + z.shape[1:])
+            tab[:3] = z
+            tab[3] = o[1] * z[2] - o[2] * z[1]
+            tab[4] = o[2] * z[0] - o[0] * z[2]
+            tab[5] = o[0] * z[1] - o[1] * z[0]
+            if self._prismatic.any():
+                tab[3:, self._prismatic] = z[:, self._prismatic]
+                tab[:3, self._prismatic] = 0.0
+            self._table = tab
+        return self._table
 
     @property
     def jacobian(self) -> np.ndarray:
@@ -77,15 +90,22 @@ class ChainState:
         configurations for obstacle rows alone: their tip Jacobian is never read)."""
         if self._jacobian is not None:
             return self._jacobian[rows]
-        axes, n = self.joint_axes[rows], self.joint_axes.shape[1]
-        lin = _cross(axes, self.tip[rows, None, :3, 3] - self.joint_origins[rows])
-        if self._tip_joints == n and not self._prismatic.any():  # every joint revolute and moving the tip
-            return np.swapaxes(np.concatenate([lin, axes], axis=2), 1, 2)
-        moving = (np.arange(n) < self._tip_joints)[None, :, None]
-        pri = self._prismatic[None, :, None]
-        lin = np.where(pri, axes, lin)
-        ang = np.where(pri, 0.0, axes)
-        return np.swapaxes(np.concatenate([np.where(moving, lin, 0.0), np.where(moving, ang, 0.0)], axis=2), 1, 2)
+        tab = self.screw_table()[:, :, rows]  # (6, n, R)
+        p = self.tip[rows, :3, 3].T  # (3, R)
+        n, R = tab.shape[1], tab.shape[2]
+        J = np.empty((6, n, R))
+        z0, z1, z2 = tab[0], tab[1], tab[2]
+        np.multiply(z1, p[2], out=J[0])
+        J[0] -= z2 * p[1]
+        np.multiply(z2, p[0], out=J[1])
+        J[1] -= z0 * p[2]
+        np.multiply(z0, p[1], out=J[2])
+        J[2] -= z1 * p[0]
+        J[:3] += tab[3:]  # z × p + o × z = z × (p − o); prismatic: z
+        J[3:] = tab[:3]  # angular: z (0 for prismatic)
+        if self._tip_joints < n:
+            J[:, self._tip_joints:] = 0.0  # joints after the tip's link do not move it
+        return np.ascontiguousarray(J.transpose(2, 0, 1))
 
 
 class Chain:
