@@ -67,6 +67,7 @@ class StackedRelations:
         self.G = np.ascontiguousarray(G)
         self.obj_p = np.ascontiguousarray(obj_p)
         self.w_mean_p = np.stack(w_mean_p, axis=1).reshape(L, R * D)  # (L, R·D)
+        self._every = np.arange(L)
         self.pos_cols = np.array(pos_cols)
         self.rot_cols = np.array(rot_cols, dtype=int)
         self.pos_contiguous = self.pos_cols.size == self.rows  # no rotation rows: positions fill the block
@@ -81,6 +82,8 @@ class StackedRelations:
         ``ctx.jacobians`` is False)."""
         idx, kin = ctx.idx, ctx.kin
         K, D = len(idx), self.D
+        if K == len(self._every) and np.array_equal(idx, self._every):
+            idx = slice(None)  # the whole horizon (the solvers' case): views instead of gathered copies
         G = self.G[idx]  # (K, R·D, D)
         diff = kin.p[:, None, :] - self.obj_p[idx]  # (K, R, D): p − p_obj first (no cancellation of G p − G p_obj)
         r_pos = (G.reshape(K, -1, D, D) * diff[:, :, None, :]).sum(axis=3).reshape(K, -1) - self.w_mean_p[idx]
