@@ -170,7 +170,6 @@ class Chain:
         basis[:, 1, :3, :3] = self._frame_T_joint[:, :3, :3] @ self._K
         basis[:, 2, :3, :3] = self._frame_T_joint[:, :3, :3] @ self._K2
         basis[:, 3, :3, 3] = np.einsum("jab,jb->ja", self._frame_T_joint[:, :3, :3], self._translation_axes)
-        self._step_basis = basis.reshape(self.n, 4, 16)
         # the same step as ONE product per joint over the batch: [3 × 4 frame rows] @ [B_0 | B_1 | B_2 (| B_3)]
         # (4 × 4m), then frame_{i+1} = Y_0 + sin q Y_1 + (1 − cos q) Y_2 (+ q Y_3); a revolute joint has no B_3,
         # a prismatic one only B_0 and B_3 (_affine)
