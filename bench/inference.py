@@ -140,7 +140,7 @@ def horizon_row(T: int, repeats: int, replan_cases: int = 10) -> dict[str, Any]:
         "astar_nll": _r(astar_nll),
         "astar_collision_free": bool(collision_free(problem, a.q)),
         "astar_constraints_met": bool(constraints_met(problem, a.q)),
-        "ratio_astar_over_batch": _r(1e3 * a.seconds / user["ms_median"], 1),
+        "ratio_astar_over_batch": _r(1e3 * a.seconds / user["ms_median"], 3),
         "ratio_greedy_total_over_batch": _r(1e3 * greedy_s / user["ms_median"], 2),
         "batch_nll_le_astar": bool(user["nll"] <= astar_nll),
     })

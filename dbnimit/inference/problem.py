@@ -261,29 +261,37 @@ class Problem:
         Q = np.atleast_2d(np.asarray(Q, dtype=float))
         K = len(Q)
         idx = np.arange(K) if idx is None else np.asarray(idx)
-        if Qa is None:
+        trajectory = Qa is None
+        if trajectory:
             Qa, Qb, pair_idx = Q[:-1], Q[1:], idx[:-1]
         Qa, Qb = np.atleast_2d(np.asarray(Qa, dtype=float)), np.atleast_2d(np.asarray(Qb, dtype=float))
         P = len(Qa) if self.pair_terms else 0
         pair_idx = np.arange(P) if pair_idx is None else np.asarray(pair_idx)
         taus = sorted({tau for term in self.pair_terms for tau in term.fractions}) if P else []
-        configs = [Q] + [(1.0 - tau) * Qa + tau * Qb for tau in taus]
+        # on a whole trajectory τ = 0 and 1 are the slices themselves: served from the slices' kinematics
+        ends = [tau for tau in taus if trajectory and tau in (0.0, 1.0)]
+        interior = [tau for tau in taus if tau not in ends]
+        configs = [Q] + [(1.0 - tau) * Qa + tau * Qb for tau in interior]
         evaluated = np.concatenate(configs) if len(configs) > 1 else Q
         kin = self.kin.evaluate(evaluated, spheres=self.needs_spheres or bool(taus))
         n = self.n
-        ctx = SliceContext(Q=Q, idx=idx, kin=kin.take(0, K) if taus else kin, jacobians=jacobians, sparse=sparse)
+        ctx = SliceContext(Q=Q, idx=idx, kin=kin.take(0, K) if interior else kin, jacobians=jacobians, sparse=sparse)
         parts = [term.evaluate(ctx) for term in self.slice_terms]
         r = np.concatenate([p[0] for p in parts], axis=1) if parts else np.zeros((K, 0))
         J = _stack_jacobians([p[1] for p in parts], K, n, sparse) if jacobians else None
         if P:
             cache = {tau: SliceContext(Q=configs[1 + k], idx=pair_idx, kin=kin.take(K + k * P, K + (k + 1) * P),
-                                       jacobians=jacobians, sparse=sparse) for k, tau in enumerate(taus)}
+                                       jacobians=jacobians, sparse=sparse) for k, tau in enumerate(interior)}
+            for tau in ends:
+                lo = 0 if tau == 0.0 else 1
+                cache[tau] = SliceContext(Q=Q[lo:lo + P], idx=pair_idx, kin=kin.take(lo, lo + P), jacobians=jacobians,
+                                          sparse=sparse)
             pctx = PairContext(Qa, Qb, pair_idx, lambda Qi: self.context(Qi, pair_idx, spheres=True), cache,
                                jacobians=jacobians, sparse=sparse)
-            # the same configurations as one τ-major block (a term may evaluate all its τ in one call)
-            pctx.batched = (tuple(float(t) for t in taus),
-                            SliceContext(Q=evaluated[K:], idx=np.tile(pair_idx, len(taus)), kin=kin.take(K, K + len(taus) * P),
-                                         jacobians=jacobians, sparse=sparse))
+            # the interior configurations as one τ-major block (a term may evaluate all its τ in one call)
+            pctx.batched = (tuple(float(t) for t in interior),
+                            SliceContext(Q=evaluated[K:], idx=np.tile(pair_idx, len(interior)),
+                                         kin=kin.take(K, K + len(interior) * P), jacobians=jacobians, sparse=sparse))
             parts = [term.evaluate(pctx) for term in self.pair_terms]
             rp = np.concatenate([p[0] for p in parts], axis=1)
             Ja = _stack_jacobians([p[1] for p in parts], P, n, sparse) if jacobians else None
