@@ -9,8 +9,8 @@ with one margin δ + λ/ρ per row), LM runs warm from the previous round (dampi
 multipliers are updated, λ ← max(0, λ − ρ c), and ρ grows ``constraint_penalty_growth``× when the violation
 did not shrink to a quarter. It stops at the first round whose plan satisfies every constraint, so a scene
 where the soft optimum is already clear costs one LM solve. The slice constraints are evaluated at the
-slices, the sweep constraints at each interval's closest sampled approach (:mod:`dbnimit.factors.swept_obstacle`,
-sampled as finely as the collision check of :mod:`dbnimit.inference.judge`).
+slices, the sweep constraints at each interval's closest sampled approach (:mod:`dbnimit.factors.swept_obstacle`);
+the plan is judged by the finer collision check of :mod:`dbnimit.inference.judge`.
 
 Homotopy seeds (the straight seed lifted over / beside / under the obstacle) are solved once, only when a
 trap is detected: the constraint strategy ends in a collision from the straight seed (the U-shape).
@@ -28,17 +28,12 @@ import numpy as np
 from ..factors.obstacle import clearance, hinge_term
 from ..factors.swept_obstacle import closest_approach, swept_term
 from .batch import BatchResult, BatchSolver
-from .judge import collision_free, sweep_step
+from .judge import collision_free
 from .nll import nll
 from .problem import Problem
 from .seeds import fused_seed, homotopy_seeds
 
 __all__ = ["ConstrainedResult", "Multipliers", "solve_constrained", "plan_batch", "augmented", "hard_values"]
-
-#: Sweep segments per interval at most for the hard sweep rows (the collision check allows 4096; 64 covers a
-#: 0.6 rad wrist turn of Zora at the default step).
-SWEEP_SEGMENTS = 64
-
 
 @dataclass
 class Multipliers:
@@ -69,8 +64,11 @@ class ConstrainedResult(BatchResult):
 
 
 def _sweep_params(problem: Problem) -> tuple[float, int]:
-    """Sampling of the hard sweep rows: as fine as the collision check (:func:`.judge.sweep_step`)."""
-    return sweep_step(problem), SWEEP_SEGMENTS
+    """Sampling of the hard sweep rows: the ``swept_obstacle`` factor's (a sphere moves ≤ ``obstacle_sweep_step``,
+    2 cm, between samples; the chord between two samples sags ≤ 0.8 mm into a 4 cm sphere obstacle, inside the
+    2 mm ``hard_clearance``; the collision check of the judge, 4× finer, has the last word)."""
+    s = problem.settings
+    return float(s.obstacle_sweep_step), int(s.obstacle_sweep_max)
 
 
 def hard_values(problem: Problem, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
