@@ -4,13 +4,13 @@ The DBN's obstacle factor is soft (a hinge of margin ε and σ_obs, thesis §5.4
 the learned rows are tighter (σ 1 mm) than the hinge (σ 5 mm), so the plain MAP optimum may go through an
 obstacle. Being outside an obstacle — at every slice and along the sweep between slices — is a hard
 inequality c(q) = d(q) − δ ≥ 0 (d: sphere-to-obstacle clearance, δ = ``hard_clearance``). It is solved
-inside the LM by an augmented Lagrangian: rows √ρ · max(0, λ/ρ − c) join the problem (the obstacle hinge
-with one margin δ + λ/ρ per row), LM runs warm from the previous round (damping carried over), then the
-multipliers are updated, λ ← max(0, λ − ρ c), and ρ grows ``constraint_penalty_growth``× when the violation
-did not shrink to a quarter. It stops at the first round whose plan satisfies every constraint, so a scene
-where the soft optimum is already clear costs one LM solve. The slice constraints are evaluated at the
-slices, the sweep constraints at each interval's closest sampled approach (:mod:`dbnimit.factors.swept_obstacle`);
-the plan is judged by the finer collision check of :mod:`dbnimit.inference.judge`.
+inside the LM by an augmented Lagrangian: round 0 is the plain MAP (λ = 0); then the multipliers are updated,
+λ ← max(0, λ − ρ c), rows √ρ · max(0, λ/ρ − c) join the problem (the obstacle hinge with one margin δ + λ/ρ
+per row), LM runs warm from the previous round (damping carried over), and ρ grows
+``constraint_penalty_growth``× when the violation did not shrink to a quarter. It stops at the first round whose
+plan satisfies every constraint, so a scene whose soft optimum is already clear costs one plain LM solve. The slice constraints are evaluated at the
+slices, the sweep constraints at each interval's closest sampled approach (:mod:`dbnimit.factors.swept_obstacle`,
+sampled as finely as the collision check of :mod:`dbnimit.inference.judge`).
 
 Homotopy seeds (the straight seed lifted over / beside / under the obstacle) are solved once, only when a
 trap is detected: the constraint strategy ends in a collision from the straight seed (the U-shape).
@@ -28,7 +28,7 @@ import numpy as np
 from ..factors.obstacle import clearance, hinge_term
 from ..factors.swept_obstacle import closest_approach, swept_term
 from .batch import BatchResult, BatchSolver
-from .judge import collision_free
+from .judge import collision_free, sweep_step
 from .nll import nll
 from .problem import Problem
 from .seeds import fused_seed, homotopy_seeds
@@ -63,12 +63,17 @@ class ConstrainedResult(BatchResult):
     solved: Problem | None = None
 
 
+#: Sweep segments per interval at most for the hard sweep rows (the collision check allows 4096; 64 covers a
+#: 0.6 rad wrist turn of Zora at the default step).
+SWEEP_SEGMENTS = 64
+
+
 def _sweep_params(problem: Problem) -> tuple[float, int]:
-    """Sampling of the hard sweep rows: the ``swept_obstacle`` factor's (a sphere moves ≤ ``obstacle_sweep_step``,
-    2 cm, between samples; the chord between two samples sags ≤ 0.8 mm into a 4 cm sphere obstacle, inside the
-    2 mm ``hard_clearance``; the collision check of the judge, 4× finer, has the last word)."""
-    s = problem.settings
-    return float(s.obstacle_sweep_step), int(s.obstacle_sweep_max)
+    """Sampling of the hard sweep rows: as fine as the collision check (:func:`.judge.sweep_step`). Sampled like the
+    ``swept_obstacle`` factor (2 cm of sphere travel), the rows' closest sample jumped between iterations and a
+    replanned column scene ended 55 mm inside the new sphere between two slices after 8 rounds (clear after 1 round
+    at the fine step)."""
+    return sweep_step(problem), SWEEP_SEGMENTS
 
 
 def hard_values(problem: Problem, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -114,7 +119,9 @@ def solve_constrained(problem: Problem, solver: BatchSolver, init: np.ndarray,
     Q, mu, iterations, previous = np.asarray(init, dtype=float), damping, 0, np.inf
     rounds, converged, aug = 0, False, problem
     for rounds in range(int(s.constraint_rounds) + 1):
-        aug = augmented(problem, lam)
+        # round 0 is the plain MAP (λ = 0 and no penalty yet) unless multipliers are given (a warm replan): its
+        # hard rows would be zero wherever the soft optimum is clear, and evaluating them cost half the solve
+        aug = problem if rounds == 0 and multipliers is None else augmented(problem, lam)
         res = solver.solve(aug, Q, damping=mu)
         Q, mu, converged = res.q, res.damping, res.converged
         iterations += res.iterations
