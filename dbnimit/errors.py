@@ -30,3 +30,8 @@ class SceneError(DbnimitError, ValueError):
 def where(source: str | None, field: str) -> str:
     """Format the location part of an error message: ``'file.yaml: relations[0].frame'``."""
     return f"{source}: {field}" if source else field
+
+
+class PathError(DbnimitError, ValueError):
+    """An input or output path is of the wrong kind (a directory for a file, an existing file for a
+    folder), not writable, or would mix new results with an earlier run's."""
