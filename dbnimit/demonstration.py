@@ -20,7 +20,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
 
 from .errors import DataError
-from .fileio import load_npz, save_npz
+from .fileio import load_npz, save_npz, write_json
 
 __all__ = [
     "Trajectory",
@@ -28,6 +28,8 @@ __all__ = [
     "save_demonstrations",
     "load_demonstrations",
     "wrap_angle",
+    "written_together",
+    "MANIFEST_NAME",
     "FORMAT_NAME",
     "FORMAT_VERSION",
 ]
@@ -35,6 +37,11 @@ __all__ = [
 FORMAT_NAME = "dbnimit.demonstration"
 FORMAT_VERSION = 1
 _QUAT_MIN_NORM = 1e-6
+MAX_DEMONSTRATIONS = 1000
+"""Most demonstration files one folder may hold (the thesis used 2–8)."""
+MANIFEST_NAME = "demonstrations.json"
+"""File :func:`save_demonstrations` writes next to the demonstrations: which files it wrote together
+(so older demonstrations left in the folder can be reported, :func:`dbnimit.checks.stale_demonstrations`)."""
 _NAME_PATTERN = re.compile(r"^[A-Za-z0-9_.\-]+$")
 
 
@@ -398,15 +405,38 @@ def save_demonstrations(folder: str | os.PathLike, demos: Sequence[Demonstration
     duplicates = sorted({n for n in names if names.count(n) > 1})
     if duplicates:
         raise DataError(f"{folder}: name: expected unique demonstration names, duplicated {duplicates}")
-    return [d.save(folder / f"{d.name}.npz") for d in demos]
+    paths = [d.save(folder / f"{d.name}.npz") for d in demos]
+    write_json(folder / MANIFEST_NAME, {"format": "dbnimit.demonstrations", "format_version": 1,
+                                        "files": [p.name for p in paths]})
+    return paths
+
+
+def written_together(folder: str | os.PathLike) -> set[str] | None:
+    """File names the last :func:`save_demonstrations` into ``folder`` wrote (its manifest), or None
+    when there is no readable manifest (folders written by hand or by other tools)."""
+    path = Path(folder) / MANIFEST_NAME
+    if not path.is_file():
+        return None
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return None
+    if not isinstance(data, dict) or data.get("format") != "dbnimit.demonstrations" or \
+            not isinstance(data.get("files"), list):
+        return None
+    return {str(n) for n in data["files"]}
 
 
 def load_demonstrations(folder: str | os.PathLike) -> list[Demonstration]:
     """Every ``*.npz`` demonstration of ``folder``, sorted by file name; empty or missing folder is a DataError."""
     folder = Path(folder)
+    if folder.is_file():
+        raise DataError(f"{folder}: expected a folder of demonstration .npz files, got a file")
     if not folder.is_dir():
         raise DataError(f"{folder}: expected a folder of demonstration .npz files, not found")
     files = sorted(folder.glob("*.npz"))
     if not files:
         raise DataError(f"{folder}: expected demonstration .npz files, found none")
+    if len(files) > MAX_DEMONSTRATIONS:
+        raise DataError(f"{folder}: expected at most {MAX_DEMONSTRATIONS} demonstration files, found {len(files)}")
     return [Demonstration.load(f) for f in files]

@@ -38,6 +38,10 @@ NAMED_ROBOTS = ("zora", "hal", "panda", "iiwa", "xarm6")
 EFFECTOR = "effector"
 """Reserved object name: a relation (``reference: initial``) to the effector's own start pose."""
 
+MAX_STEPS = 5000
+"""Most time steps a skill may have (``reproduction.steps``); the thesis used 100, and inference
+memory and time grow with the steps (100 000 000 ran out of memory at 24 GB)."""
+
 REPRODUCTION_METHODS = ("batch", "incremental", "greedy", "astar", "fusion")
 REGRESSIONS = ("nw", "ll", "gp")
 COVARIANCES = ("diagonal", "joint")
@@ -387,8 +391,8 @@ def _parse_reproduction(ctx: _Ctx, value: Any) -> ReproductionSpec:
     m = _mapping(ctx, value, "reproduction", ("method", "steps", "obstacles", "factors"))
     method = _choice(ctx, m.get("method", "batch"), "reproduction.method", REPRODUCTION_METHODS)
     steps = m.get("steps", ReproductionSpec.steps)
-    if isinstance(steps, bool) or not isinstance(steps, int) or steps < 2:
-        raise ctx.fail("reproduction.steps", "an integer >= 2", steps)
+    if isinstance(steps, bool) or not isinstance(steps, int) or not 2 <= steps <= MAX_STEPS:
+        raise ctx.fail("reproduction.steps", f"an integer >= 2 and <= {MAX_STEPS}", steps)
     obstacles = ObstacleSettings()
     if m.get("obstacles") is not None:
         o = _mapping(ctx, m["obstacles"], "reproduction.obstacles", ("margin", "sigma", "alpha"))

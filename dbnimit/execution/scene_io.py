@@ -66,6 +66,8 @@ def scene_from_dict(d: Any, source: str | None = None) -> tuple[Context, Any]:
         raise ConfigError(f"{where(src, 'objects')}: expected a mapping name -> {{position, orientation}}")
     objects = {}
     for name, value in raw.items():
+        if not isinstance(name, str) or not name.isidentifier():
+            raise ConfigError(f"{where(src, 'objects')}: expected object names of letters, digits and _, got {name!r}")
         if not isinstance(value, dict) or "position" not in value:
             raise ConfigError(f"{where(src, f'objects.{name}')}: expected {{position: [x, y, z], orientation: [x, y, z, w]}}")
         p = _numbers(src, f"objects.{name}.position", value["position"], 3)
@@ -98,6 +100,10 @@ def scene_from_dict(d: Any, source: str | None = None) -> tuple[Context, Any]:
             raise
         except DbnimitError as exc:
             raise ConfigError(f"{where(src, key)}: {exc}") from None
+        kind = "sphere" if isinstance(obstacles[-1], Sphere) else "box"
+        center = np.asarray(obstacles[-1].center)
+        if center.shape != (3,):
+            raise ConfigError(f"{where(src, f'{key}.{kind}.center')}: expected [x, y, z] (3 numbers), got {center.tolist()}")
     start = d.get("start_q", "default")
     if start == "free":
         start = None

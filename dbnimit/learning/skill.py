@@ -189,7 +189,7 @@ class Skill:
             raise
         except ConfigError as exc:
             raise DataError(f"{src}: task: {exc}") from None
-        except (KeyError, TypeError, ValueError, IndexError) as exc:
+        except (KeyError, TypeError, ValueError, IndexError, AttributeError) as exc:
             raise DataError(f"{src}: not a valid dbnimit skill file ({type(exc).__name__}: {exc})") from None
 
 
@@ -254,10 +254,14 @@ def _from_arrays(arrays: dict[str, np.ndarray], src: str) -> Skill:
         name: ObjectStatistics(*(get(f"objects/{name}/{k}") for k in ("initial_mean", "initial_std", "final_mean", "final_std")))
         for name in meta.get("objects", [])
     }
+    duration = meta["duration"]
+    if isinstance(duration, bool) or not isinstance(duration, (int, float)) or not np.isfinite(duration) or duration <= 0:
+        raise DataError(f"{src}: duration: expected a positive number of seconds, got {duration!r}")
+    _check_values(src, time, relations, joints, get("grasp", required=False), joint_cov, float(duration))
     return Skill(
         task=task,
         time=time,
-        duration=float(meta["duration"]),
+        duration=float(duration),
         relations=relations,
         joints=joints,
         grasp=get("grasp", required=False),
@@ -266,3 +270,55 @@ def _from_arrays(arrays: dict[str, np.ndarray], src: str) -> Skill:
         grasp_demos=get("grasp/demos", required=False),
         relation_covariance=joint_cov,
     )
+
+
+MAX_SKILL_SECONDS = 3600.0
+"""Longest skill duration accepted on load (s); longer ones come from time stamps in milliseconds."""
+
+
+def _first_bad(a: np.ndarray, bad: np.ndarray) -> str:
+    """The index of the first True of ``bad`` and the value there, for a message."""
+    idx = tuple(int(i) for i in np.argwhere(bad)[0])
+    return f"{a[idx]!r} at index {list(idx)}"
+
+
+def _check_values(src: str, time: np.ndarray, relations: list[RelationConstraint], joints: JointConstraint | None,
+                  grasp: np.ndarray | None, joint_cov: np.ndarray | None, duration: float) -> None:
+    """Values a reproduction can use: finite means, variances > 0 (inf = no information), time in [0, 1]."""
+    if time.ndim != 1 or time.size < 2 or not np.all(np.isfinite(time)):
+        raise DataError(f"{src}: time: expected at least 2 finite normalised times, got shape {time.shape}")
+    if np.any(np.diff(time) <= 0) or time[0] < -1e-9 or time[-1] > 1 + 1e-9:
+        raise DataError(f"{src}: time: expected strictly increasing normalised time in [0, 1], "
+                        f"got [{time.min():g}, {time.max():g}]")
+    if duration > MAX_SKILL_SECONDS:
+        raise DataError(f"{src}: duration: expected at most {MAX_SKILL_SECONDS:g} s, got {duration:g} s "
+                        f"(were the demonstrations timed in milliseconds?)")
+    parts: list[tuple[str, np.ndarray | None, np.ndarray | None]] = [
+        (f"relations/{i}", r.mean, r.var) for i, r in enumerate(relations)]
+    if joints is not None:
+        parts.append(("joints", joints.mean, joints.var))
+    for key, mean, var in parts:
+        if mean is None or var is None:
+            raise DataError(f"{src}: {key}: expected mean and var arrays")
+        if mean.shape != var.shape or mean.ndim != 2 or mean.shape[0] != time.size:
+            raise DataError(f"{src}: {key}: expected mean and var of shape ({time.size}, d), got {mean.shape}, {var.shape}")
+        if not np.all(np.isfinite(mean)):
+            raise DataError(f"{src}: {key}/mean: expected finite values, found {_first_bad(mean, ~np.isfinite(mean))}")
+        bad = np.isnan(var) | (var <= 0) | (var == -np.inf)
+        if np.any(bad):
+            raise DataError(f"{src}: {key}/var: expected variances > 0 (inf = no information), "
+                            f"found {_first_bad(var, bad)}")
+    for i, r in enumerate(relations):
+        if r.rot_mean is not None:
+            q = r.rot_mean
+            if q.shape != (time.size, 4) or not np.all(np.isfinite(q)) or np.any(np.abs(np.linalg.norm(q, axis=1) - 1) > 1e-3):
+                raise DataError(f"{src}: relations/{i}/rot_mean: expected ({time.size}, 4) unit xyzw quaternions")
+    if grasp is not None:
+        if grasp.shape != time.shape or not np.all(np.isfinite(grasp)) or np.any((grasp < -1e-9) | (grasp > 1 + 1e-9)):
+            raise DataError(f"{src}: grasp: expected {time.size} probabilities in [0, 1]")
+    if joint_cov is not None:
+        if not np.all(np.isfinite(joint_cov)):
+            raise DataError(f"{src}: relations/joint_covariance: expected finite values")
+        diag = np.diagonal(joint_cov, axis1=1, axis2=2)
+        if np.any(diag <= 0):
+            raise DataError(f"{src}: relations/joint_covariance: expected positive variances on the diagonal")

@@ -1,0 +1,211 @@
+"""Checks before work: a scene against the skill and the robot, demonstrations for units, a plan
+for what the simulator can execute (docs/errors.md, "Checks before work").
+
+Each check raises a :class:`~dbnimit.errors.DbnimitError` subclass whose message names the file,
+the key and what was expected, before any inference or simulation starts: an input that would
+otherwise give a plan of 1831 s, an NLL of 4.6e10 or a simulation that never ends fails in a
+fraction of a second instead. The commands call them; the library functions stay permissive.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+
+from .errors import DataError, SceneError
+
+__all__ = ["check_scene", "check_demonstrations", "check_plan", "reach_sphere", "stale_demonstrations",
+           "MAX_POSITION_M", "MAX_TIME_STEP_S", "MAX_DURATION_S", "MAX_PLAN_SECONDS", "REACH_SLACK_M",
+           "TABLE_TOLERANCE_M"]
+
+MAX_POSITION_M = 5.0
+"""Largest coordinate (m) of a demonstration for a robot task: a robot's workspace is about a metre;
+a value beyond this is almost surely in millimetres."""
+MAX_TIME_STEP_S = 1.0
+"""Largest median time step (s) of a demonstration: recordings run at 5–50 Hz; beyond a second the
+time stamps are almost surely in milliseconds."""
+MAX_DURATION_S = 3600.0
+"""Longest demonstration or skill (s)."""
+MAX_PLAN_SECONDS = 600.0
+"""Longest plan ``dbnimit simulate`` executes (s of simulated time; the thesis tasks take 10–40 s)."""
+REACH_SLACK_M = 0.02
+"""How far (m) beyond the reach sphere an object may be before it counts as out of reach."""
+TABLE_TOLERANCE_M = 0.01
+"""How far (m) below the table top an object's position may be (a target marker lies on it)."""
+
+
+def _unit_hint(value: float, kind: str) -> str:
+    if kind == "position":
+        return " (in millimetres? dbnimit expects metres)" if value > 100 else " (in centimetres? dbnimit expects metres)"
+    return " (in milliseconds? dbnimit expects seconds)"
+
+
+# ---------------------------------------------------------------------------------- demonstrations
+def check_demonstrations(task: Any, demos: Sequence[Any], sources: Sequence[str | os.PathLike] | None = None) -> None:
+    """Each demonstration in seconds (median step <= 1 s) and, for a robot task, in metres (|p| <= 5 m)."""
+    for k, demo in enumerate(demos):
+        src = str(sources[k]) if sources is not None and k < len(sources) else demo.name
+        steps = np.diff(np.asarray(demo.t, dtype=float))
+        median = float(np.median(steps))
+        if median > MAX_TIME_STEP_S:
+            raise DataError(f"{src}: t: expected seconds (a median time step of at most {MAX_TIME_STEP_S:g} s), got a "
+                            f"median step of {median:g}{_unit_hint(median, 'time')}")
+        if demo.duration > MAX_DURATION_S:
+            raise DataError(f"{src}: t: expected a demonstration of at most {MAX_DURATION_S:g} s, got {demo.duration:g} s"
+                            f"{_unit_hint(demo.duration, 'time')}")
+        if task is not None and getattr(task, "is_point", False):
+            continue   # a free point has no physical scale to check against
+        trajectories = [("effector.position", demo.effector.position)] + [
+            (f"objects.{name}.position", tr.position) for name, tr in demo.objects.items()]
+        for key, p in trajectories:
+            largest = float(np.max(np.abs(p))) if np.size(p) else 0.0
+            if largest > MAX_POSITION_M:
+                raise DataError(f"{src}: {key}: expected metres (coordinates within {MAX_POSITION_M:g} m of the robot's "
+                                f"base), got {largest:g}{_unit_hint(largest, 'position')}")
+
+
+def stale_demonstrations(folder: str | os.PathLike) -> list[Path]:
+    """Demonstration files in ``folder`` not written together with the others (by the last
+    :func:`dbnimit.save_demonstrations` into it, per its manifest); empty without a manifest."""
+    from .demonstration import written_together
+
+    folder = Path(folder)
+    listed = written_together(folder)
+    if listed is None:
+        return []
+    return [p for p in sorted(folder.glob("*.npz")) if p.name not in listed]
+
+
+# ------------------------------------------------------------------------------------------- scene
+def reach_sphere(chain: Any) -> tuple[np.ndarray, float]:
+    """A sphere every reachable tip position lies in: centre the first joint's origin, radius the
+    summed distances between consecutive joint origins and the tip (triangle inequality)."""
+    q = np.clip(np.zeros(chain.n), chain.lower, chain.upper)
+    state = chain.state(q[None], spheres=False)
+    points = np.vstack([state.joint_origins[0], state.tip[0][:3, 3][None]])
+    return points[0].copy(), float(np.linalg.norm(np.diff(points, axis=0), axis=1).sum())
+
+
+def _chain_of(robot: Any):
+    """The robot chain of a skill's task, or None for a point robot."""
+    if robot is None or robot == "point":
+        return None
+    if hasattr(robot, "fk"):
+        return robot
+    from . import robots
+
+    return robots.load(robot)
+
+
+def check_scene(skill: Any, context: Any, start: Any, source: str | os.PathLike, robot: Any = None) -> None:
+    """The scene file's context fits the skill and the robot before any solving (SceneError naming the key):
+    the task matches, every object a relation needs is there, each is within the robot's reach, above the
+    table and outside every obstacle, and start_q has one angle per joint inside the joint range."""
+    from .execution.contexts import TABLE_TOP, TASKS
+
+    src = str(source)
+    task = skill.task
+    if task.name in TASKS and context.task != task.name:
+        raise SceneError(f"{src}: task: expected {task.name!r} (the skill's task), got {context.task!r}; "
+                         f"this scene is for another task")
+    scene = context.scene(start)
+    needed = [r.object for r in skill.relations if r.object != "effector"]
+    missing = [n for n in dict.fromkeys(needed) if n not in scene.objects]
+    if missing:
+        raise SceneError(f"{src}: objects: expected {', '.join(map(repr, missing))} (needed by the skill's relations), "
+                         f"the scene has {', '.join(sorted(context.objects)) or 'none'}")
+    for i, ob in enumerate(context.obstacles):
+        if np.shape(ob.center) != (3,):
+            raise SceneError(f"{src}: obstacles[{i}].center: expected [x, y, z], got {np.asarray(ob.center).tolist()}")
+    chain = _chain_of(robot if robot is not None else task.robot)
+    if context.task in TASKS:
+        for name, (p, _) in context.objects.items():
+            if p[2] < TABLE_TOP - TABLE_TOLERANCE_M:
+                raise SceneError(f"{src}: objects.{name}.position: expected a point on or above the table "
+                                 f"(top at z = {TABLE_TOP:g} m), got z = {p[2]:g} m")
+    _check_not_inside_obstacles(context, src)
+    if chain is None:
+        return
+    _check_reach(skill, scene, chain, src)
+    _check_start(scene, chain, src)
+
+
+def _check_not_inside_obstacles(context: Any, src: str) -> None:
+    """No object's position inside an obstacle (the whiteboard's board is a surface the tool wipes: exempt)."""
+    from .geometry import signed_distance
+
+    for name, (p, _) in context.objects.items():
+        if context.task == "whiteboard" and name == "board":
+            continue
+        for i, ob in enumerate(context.obstacles):
+            sd, _ = signed_distance(ob, np.asarray(p, dtype=float)[None])
+            if float(sd[0]) < 0.0:
+                kind = type(ob).__name__.lower()
+                raise SceneError(f"{src}: objects.{name}.position: expected a point outside every obstacle, got "
+                                 f"{np.round(p, 4).tolist()} inside obstacles[{i}] ({kind}, {-float(sd[0]) * 100:.1f} cm deep)")
+
+
+def _check_reach(skill: Any, scene: Any, chain: Any, src: str) -> None:
+    """Each related object close enough that the learned offsets bring the tip into the reach sphere."""
+    center, radius = reach_sphere(chain)
+    for rel in skill.relations:
+        if rel.object == "effector" or rel.object not in scene.objects:
+            continue
+        positions = np.asarray(scene.objects[rel.object].position, dtype=float)
+        nearest = float(np.min(np.linalg.norm(positions - center, axis=1)))
+        offset = float(np.min(np.linalg.norm(np.asarray(rel.position_mean, dtype=float), axis=1)))
+        if nearest - offset > radius + REACH_SLACK_M:
+            raise SceneError(f"{src}: objects.{rel.object}.position: expected a point within the reach of "
+                             f"{chain.name} ({radius:.2f} m around {np.round(center, 3).tolist()}, plus the learned "
+                             f"{offset:.2f} m offset), got one {nearest:.2f} m away")
+
+
+def _check_start(scene: Any, chain: Any, src: str) -> None:
+    """start_q: one angle per joint, inside the joint range (1e-6 rad tolerance)."""
+    q = scene.start_q
+    if q is None:
+        return
+    q = np.asarray(q, dtype=float)
+    if q.shape != (chain.n,):
+        raise SceneError(f"{src}: start_q: expected {chain.n} joint angles for {chain.name}, got {q.size}")
+    lower, upper = np.asarray(chain.lower, float), np.asarray(chain.upper, float)
+    bad = np.flatnonzero((q < lower - 1e-6) | (q > upper + 1e-6))
+    if bad.size:
+        j = int(bad[0])
+        raise SceneError(f"{src}: start_q[{j}]: expected an angle inside {chain.name}'s joint range "
+                         f"[{lower[j]:.3g}, {upper[j]:.3g}] rad, got {q[j]:g}")
+
+
+# -------------------------------------------------------------------------------------------- plan
+def check_plan(plan: Any, source: str | os.PathLike, chain: Any = None) -> None:
+    """A plan the simulator can execute: finite, increasing time of at most MAX_PLAN_SECONDS, finite q of
+    one angle per joint (DataError naming the file and field)."""
+    src = str(source)
+    t = np.asarray(plan.t, dtype=float)
+    if t.ndim != 1 or t.size < 2 or not np.all(np.isfinite(t)):
+        raise DataError(f"{src}: t: expected at least 2 finite time stamps, got {t.size if t.ndim == 1 else t.shape}")
+    if np.any(np.diff(t) < 0):
+        i = int(np.flatnonzero(np.diff(t) < 0)[0])
+        raise DataError(f"{src}: t: expected non-decreasing time, t[{i + 1}] = {t[i + 1]:g} < t[{i}] = {t[i]:g}")
+    duration = float(t[-1] - t[0])
+    if duration > MAX_PLAN_SECONDS:
+        raise DataError(f"{src}: t: expected a plan of at most {MAX_PLAN_SECONDS:g} s, got {duration:g} s"
+                        f"{_unit_hint(duration, 'time') if duration > 10 * MAX_PLAN_SECONDS else ''}")
+    if plan.q is None:
+        raise DataError(f"{src}: q: expected the joint trajectory (a plan for a robot, not a point)")
+    q = np.asarray(plan.q, dtype=float)
+    if q.ndim != 2 or q.shape[0] != t.size:
+        raise DataError(f"{src}: q: expected shape ({t.size}, n), got {q.shape}")
+    if not np.all(np.isfinite(q)):
+        row, col = (int(v) for v in np.argwhere(~np.isfinite(q))[0])
+        raise DataError(f"{src}: q: expected finite joint angles, found {q[row, col]} at slice {row}, joint {col}")
+    if chain is not None and q.shape[1] != chain.n:
+        raise DataError(f"{src}: q: expected {chain.n} joint angles per slice for {chain.name}, got {q.shape[1]}")
+    grasp = plan.extras.get("grasp") if isinstance(plan.extras, dict) else None
+    if grasp is not None:
+        g = np.asarray(grasp, dtype=float)
+        if g.shape != (t.size,) or not np.all(np.isfinite(g)):
+            raise DataError(f"{src}: grasp: expected {t.size} finite probabilities, got shape {g.shape}")
