@@ -191,9 +191,11 @@ def _nearest_existing(path: Path) -> Path:
     return p
 
 
-def _check_creatable(path: Path, option: str) -> None:
-    """PathError unless files can be created at ``path`` (its folder, or the folder it would be made in)."""
+def _check_creatable(path: Path, option: str, shown: Path | None = None) -> None:
+    """PathError unless files can be created in folder ``path`` (or the folder it would be made in);
+    messages name ``shown`` (default ``path``)."""
     base = _nearest_existing(path)
+    path = shown if shown is not None else path
     if not base.is_dir():
         raise PathError(f"{path}: {option}: expected a path inside a folder, but {base} is a file")
     try:
@@ -211,7 +213,7 @@ def check_output_file(path: str | os.PathLike, option: str = "-o") -> Path:
         raise PathError(f"{path}: {option}: expected a file to write, got an existing directory")
     if not path.name or path.name in (".", ".."):
         raise PathError(f"{path}: {option}: expected a file name, got a folder path")
-    _check_creatable(path.parent if str(path.parent) else Path("."), option)
+    _check_creatable(path.parent, option, shown=path)
     return path
 
 
@@ -272,8 +274,8 @@ def load_npz(path: str | os.PathLike) -> dict[str, np.ndarray]:
     except OSError as exc:
         raise DataError(f"{path}: cannot read ({exc.strerror or exc})") from None
     if magic[:4] != b"PK\x03\x04":
-        kind = "an .npy array" if magic[:4] == b"\x93NUM" else ("an empty file" if not magic else "not a zip archive")
-        raise DataError(f"{path}: expected an NPZ file (a zip of arrays), got {kind}")
+        kind = "a single .npy array" if magic[:4] == b"\x93NUM" else ("an empty file" if not magic else "other data")
+        raise DataError(f"{path}: not a readable NPZ file: expected a zip archive of arrays, got {kind}")
     try:
         with np.load(path, allow_pickle=False) as data:
             out = {}
@@ -281,10 +283,10 @@ def load_npz(path: str | os.PathLike) -> dict[str, np.ndarray]:
                 out[key] = data[key]
             return out
     except MemoryError:
-        raise DataError(f"{path}: corrupted NPZ file (an array declares a size too large to read)") from None
+        raise DataError(f"{path}: not a readable NPZ file: corrupted (an array declares a size too large to read)") from None
     except (zipfile.BadZipFile, zipfile.LargeZipFile, zlib.error, OSError, EOFError, ValueError, KeyError,
             NotImplementedError, RuntimeError, TypeError, IndexError, OverflowError, UnicodeDecodeError) as exc:
-        raise DataError(f"{path}: corrupted or unreadable NPZ file ({type(exc).__name__}: {exc})") from None
+        raise DataError(f"{path}: not a readable NPZ file: corrupted ({type(exc).__name__}: {exc})") from None
 
 
 # --------------------------------------------------------------------------------------- YAML
@@ -336,7 +338,7 @@ def parse_yaml(text: str, source: str = "<string>") -> Any:
         mark = getattr(exc, "problem_mark", None)
         at = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
         problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
-        raise ConfigError(f"{source}: expected valid YAML, got a syntax error{at} ({problem})") from None
+        raise ConfigError(f"{source}: invalid YAML{at}: {problem}") from None
     except RecursionError:
         raise ConfigError(f"{source}: expected YAML of reasonable nesting, got nesting too deep to read") from None
 

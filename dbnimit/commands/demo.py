@@ -24,7 +24,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--method", default="batch", choices=("batch", "incremental", "greedy", "astar"),
                         help="inference method (default: %(default)s)")
     parser.add_argument("--demos", type=int, default=None, help="number of demonstrations (default: as in the thesis)")
-    parser.add_argument("--seed", type=int, default=0, help="seed of the demonstrations (default: %(default)s)")
+    parser.add_argument("--seed", type=int, default=None, help="seed of the demonstrations (default: 0)")
     parser.add_argument("--no-render", action="store_true",
                         help="learn from the demonstrator's ground truth (skip rendering and perception)")
     parser.add_argument("--synthetic", action="store_true",
@@ -33,6 +33,32 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="learn from the demonstrations in FOLDER (.npz, as written by dbnimit record)")
     parser.add_argument("--no-video", action="store_true", help="do not record the reproduction GIF")
     parser.add_argument("--quiet", action="store_true", help="no progress bars")
+    parser.add_argument("--overwrite", action="store_true",
+                        help="replace the results an earlier run left in --out (default: refuse to mix them)")
+
+
+DEMO_RESULTS = ("summary.json", "*.skill.npz", "plan.npz", "scene.yaml", "trajectory.png", "dbn.png",
+                "reproduction.gif", "constraints/*.png")
+"""Files ``dbnimit demo`` writes (an earlier run's, of any task, are replaced only with --overwrite)."""
+MAX_DEMOS = 200
+"""Most demonstrations ``--demos`` asks for (the thesis recorded 2–8)."""
+
+
+def check_options(args: argparse.Namespace) -> None:
+    """Options that contradict each other or are out of range, before any work (ConfigError)."""
+    from ..errors import ConfigError
+
+    if args.demos_from is not None:
+        ignored = [name for name, given in (("--demos", args.demos is not None), ("--synthetic", args.synthetic),
+                                            ("--no-render", args.no_render), ("--seed", args.seed is not None))
+                   if given]
+        if ignored:
+            raise ConfigError(f"--demos-from: expected no {', '.join(ignored)} beside it (the demonstrations come from "
+                              f"{args.demos_from}; {', '.join(ignored)} would be ignored)")
+    if args.synthetic and args.no_render:
+        raise ConfigError("--synthetic: expected no --no-render beside it (synthetic demonstrations are never rendered)")
+    if args.demos is not None and not 1 <= args.demos <= MAX_DEMOS:
+        raise ConfigError(f"--demos: expected a number of demonstrations in [1, {MAX_DEMOS}], got {args.demos}")
 
 
 def _print_summary(s: dict) -> None:
@@ -51,13 +77,37 @@ def _print_summary(s: dict) -> None:
         print(f"  learned from the ground truth instead (not timed): {'SUCCESS' if s['ground_truth']['success'] else 'FAILED'}")
 
 
+def _check_demos_from(task_name: str, folder: Path) -> None:
+    """The --demos-from folder's demonstrations load, are in seconds and metres, and none is stale."""
+    import sys
+
+    from ..checks import check_demonstrations, stale_demonstrations
+    from ..demonstration import load_demonstrations
+    from ..task import Task
+    from .. import tasks
+
+    demos = load_demonstrations(folder)
+    check_demonstrations(Task.load(tasks.path(task_name)), demos, sorted(folder.glob("*.npz")))
+    stale = stale_demonstrations(folder)
+    if stale:
+        print(f"dbnimit demo: warning: {folder}: {len(stale)} of {len(demos)} demonstrations were not written with the "
+              f"others ({', '.join(p.name for p in stale[:4])}); learning from all {len(demos)}", file=sys.stderr)
+
+
 def run(args: argparse.Namespace) -> int:
     from .. import pipeline
+    from ..fileio import check_output_dir, remove_results
 
-    result = pipeline.run(args.task, method=args.method, n_demos=args.demos, seed=args.seed,
+    check_options(args)
+    check_output_dir(args.out, "--out", DEMO_RESULTS, overwrite=args.overwrite)
+    if args.demos_from is not None:
+        _check_demos_from(args.task, args.demos_from)
+    result = pipeline.run(args.task, method=args.method, n_demos=args.demos, seed=0 if args.seed is None else args.seed,
                           render=not args.no_render, synthetic=args.synthetic, demos_from=args.demos_from,
                           video=not args.no_video, progress=not args.quiet)
+    remove_results(args.out, DEMO_RESULTS)
     files = pipeline.write_outputs(result, args.out)
-    _print_summary(pipeline.summary(result))
+    summary = pipeline.summary(result)
+    _print_summary(summary)
     print(f"  wrote {len(files)} files into {args.out.resolve()} (summary.json, reproduction.gif, dbn.png, ...)")
-    return 0
+    return 0 if summary["success"] else 1   # 1: the chain ran and the task failed (docs/errors.md)

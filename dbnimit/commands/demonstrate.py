@@ -22,6 +22,27 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "perceived demonstrations in OUT (ground truth in OUT/truth)")
     parser.add_argument("--fps", type=float, default=None, help="camera frame rate with --images (default: 5)")
     parser.add_argument("--resolution", type=str, default=None, help="camera WIDTHxHEIGHT with --images (default: 480x360)")
+    parser.add_argument("--overwrite", action="store_true",
+                        help="replace the demonstrations an earlier run left in OUT (default: refuse to mix them)")
+
+
+MAX_DEMOS = 200
+"""Most demonstrations one call generates (the thesis recorded 2–8)."""
+DEMONSTRATE_RESULTS = ("*.npz", "demonstrations.json", "truth/*.npz", "truth/demonstrations.json",
+                       "recordings/*/*.png", "recordings/*/camera.yaml", "recordings/*/markers.yaml")
+"""Files ``dbnimit demonstrate`` writes (an earlier run's are replaced only with --overwrite)."""
+
+
+def check_options(args: argparse.Namespace) -> None:
+    """Bounds of the numeric options, before any work (ConfigError naming the option)."""
+    from ..errors import ConfigError
+
+    if args.demos is not None and not 1 <= args.demos <= MAX_DEMOS:
+        raise ConfigError(f"--demos: expected a number of demonstrations in [1, {MAX_DEMOS}], got {args.demos}")
+    if args.fps is not None and not 0 < args.fps <= 120:
+        raise ConfigError(f"--fps: expected a frame rate in (0, 120] per second, got {args.fps}")
+    if (args.fps is not None or args.resolution is not None) and not args.images:
+        raise ConfigError("--fps/--resolution: expected --images as well (they set the camera that renders the frames)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -29,15 +50,22 @@ def run(args: argparse.Namespace) -> int:
     from ..demonstrator import DEFAULT_FPS, default_camera, demonstrate
     from ..errors import ConfigError
 
+    from ..fileio import check_output_dir, remove_results
+
+    check_options(args)
+    check_output_dir(args.out, "-o", DEMONSTRATE_RESULTS, overwrite=args.overwrite)
     camera = None
     if args.resolution is not None:
         try:
             width, height = (int(v) for v in args.resolution.lower().split("x"))
         except ValueError:
             raise ConfigError(f"--resolution: expected WIDTHxHEIGHT such as 480x360, got {args.resolution!r}") from None
+        if not (16 <= width <= 4096 and 16 <= height <= 4096):
+            raise ConfigError(f"--resolution: expected a width and height in [16, 4096] pixels, got {args.resolution!r}")
         camera = default_camera(args.task, width, height)
     fps = DEFAULT_FPS if args.fps is None else args.fps
     runs = demonstrate(args.task, n_demos=args.demos, seed=args.seed, render=args.images, camera=camera, fps=fps)
+    remove_results(args.out, DEMONSTRATE_RESULTS)
     if not args.images:
         paths = save_demonstrations(args.out, [r.truth for r in runs])
         print(f"dbnimit demonstrate: {len(paths)} ground-truth demonstrations of {args.task} in {args.out.resolve()}")

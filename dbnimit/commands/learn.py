@@ -26,12 +26,23 @@ def resolve_task_path(task: str) -> Path:
 
 
 def run(args: argparse.Namespace) -> int:
+    import sys
+
+    from ..checks import check_demonstrations, stale_demonstrations
     from ..demonstration import load_demonstrations
+    from ..fileio import check_output_file
     from ..learning import learn
     from ..task import Task
 
+    check_output_file(args.output, "-o")
     task = Task.load(resolve_task_path(args.task))
     demos = load_demonstrations(args.demos)
+    check_demonstrations(task, demos, sorted(args.demos.glob("*.npz")))
+    stale = stale_demonstrations(args.demos)
+    if stale:
+        names = ", ".join(p.name for p in stale[:4]) + (", ..." if len(stale) > 4 else "")
+        print(f"dbnimit learn: warning: {args.demos}: {len(stale)} of {len(demos)} demonstrations were not written "
+              f"with the others ({names}; left from an earlier run?); learning from all {len(demos)}", file=sys.stderr)
     if task.robot != "hal" and task.name in ("pick_and_place", "pouring", "whiteboard"):
         from ..execution.retarget import retarget  # the demonstrator's hand -> the robot's tool (docs/tutorial.md)
 

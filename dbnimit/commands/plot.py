@@ -19,6 +19,12 @@ HELP = "Plot a skill's constraints (mean ± 2 sigma over the demonstrations) as 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("skill", type=Path, help="skill file written by dbnimit learn")
     parser.add_argument("--out", type=Path, default=Path("."), help="output folder (default: %(default)s)")
+    parser.add_argument("--overwrite", action="store_true",
+                        help="replace the plots an earlier run left in --out (default: refuse to mix them)")
+
+
+PLOT_RESULTS = ("relation_*.png", "joints.png", "grasp.png")
+"""Files ``dbnimit plot`` writes (an earlier run's are replaced only with --overwrite)."""
 
 
 def _dimension_labels(kind: str, dim: int, dims: str) -> list[str]:
@@ -78,9 +84,12 @@ def plot_skill(skill, out: Path) -> list[Path]:
 
 
 def run(args: argparse.Namespace) -> int:
+    from ..fileio import check_output_dir, remove_results
     from ..learning import Skill
 
+    check_output_dir(args.out, "--out", PLOT_RESULTS, overwrite=args.overwrite)
     skill = Skill.load(args.skill)
+    remove_results(args.out, PLOT_RESULTS)
     for path in plot_skill(skill, args.out):
         print(path)
     return 0

@@ -21,6 +21,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="frame rate of image folders (default 5, as in the thesis) or override of a video's")
     parser.add_argument("--filter-only", action="store_true",
                         help="causal Kalman filter only (default: filter + RTS smoother)")
+    parser.add_argument("--overwrite", action="store_true",
+                        help="replace the demonstrations an earlier run left in OUT (default: refuse to mix them)")
     parser.add_argument("--weighting", choices=("noise", "visibility"), default="noise",
                         help="fusion weights of a compound's markers (default: %(default)s)")
 
@@ -32,11 +34,22 @@ def run(args: argparse.Namespace) -> int:
     from ..perception.record import record
     from ..perception.tracking import TrackerSettings
 
+    from ..errors import ConfigError
+    from ..fileio import check_output_dir, remove_results
+
+    results = ("*.npz", "demonstrations.json")
+    check_output_dir(args.out, "-o", results, overwrite=args.overwrite)
+    if args.fps is not None and not 0 < args.fps <= 1000:
+        raise ConfigError(f"--fps: expected a frame rate in (0, 1000] per second, got {args.fps}")
+    for src in args.sources:
+        if not src.exists():
+            raise ConfigError(f"{src}: IMAGES_OR_VIDEO: expected a folder of images or a video file, not found")
     intrinsics, world_T_camera = load_camera(args.intrinsics)
     marker_map = load_marker_map(args.markers)
     tracker = TrackerSettings(smooth=not args.filter_only)
     recordings = [record(src, intrinsics, marker_map, world_T_camera, fps=args.fps, tracker=tracker,
                          weighting=args.weighting) for src in args.sources]
+    remove_results(args.out, results)
     paths = save_demonstrations(args.out, [r.demonstration for r in recordings])
     for rec, path in zip(recordings, paths):
         seen = ", ".join(f"{n} {100 * f:.0f}%" for n, f in rec.seen_fraction().items())

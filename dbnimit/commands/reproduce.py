@@ -18,17 +18,22 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from ..checks import check_scene
     from ..execution.plan_io import save_plan
     from ..execution.scene_io import load_scene
+    from ..fileio import check_output_file
     from ..learning import Skill
     from ..reproduction import reproduce
 
+    check_output_file(args.output, "-o")
     skill = Skill.load(args.skill)
     context, start = load_scene(args.scene)
+    check_scene(skill, context, start, args.scene)
     method = args.method or skill.task.reproduction.method
     plan = reproduce(skill, context.scene(start), method=method)
     if skill.grasp is not None:
         plan.extras["grasp"] = skill.grasp
+    plan.extras["task"] = skill.task.name   # simulate checks the scene is for the same task
     path = save_plan(args.output, plan)
     print(f"dbnimit reproduce: {method}, {len(plan.t)} slices over {plan.t[-1]:.1f} s, NLL {plan.nll:.2f}, "
           f"constraints met {plan.success['constraints_met']}, collision free {plan.success['collision_free']} "

@@ -17,15 +17,42 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--gui", action="store_true", help="open PyBullet's window")
 
 
+def _needed_objects(task: str) -> tuple[str, ...]:
+    """The objects the simulator builds for a thesis task (a scene without them cannot be simulated)."""
+    return {"pick_and_place": ("object", "target"), "pouring": ("bottle", "glass"), "whiteboard": ("board",)}.get(task, ())
+
+
 def run(args: argparse.Namespace) -> int:
     from ..execution import evaluate, execute
     from ..execution.execute import default_camera
     from ..execution.plan_io import load_plan
     from ..execution.scene_io import load_scene
+    from ..execution.contexts import TASKS
     from ..fileio import write_json
 
+    from .. import robots
+    from ..checks import check_plan
+    from ..errors import ConfigError, SceneError
+    from ..fileio import check_output_file
+
+    if args.video is not None:
+        if args.video.suffix.lower() != ".gif":
+            raise ConfigError(f"{args.video}: --video: expected a path ending in .gif (only animated GIF is written), "
+                              f"got {args.video.suffix or 'no extension'}")
+        check_output_file(args.video, "--video")
+    if args.json is not None:
+        check_output_file(args.json, "--json")
     plan = load_plan(args.plan)
     context, _ = load_scene(args.scene)
+    check_plan(plan, args.plan, robots.load("zora"))
+    planned_for = plan.extras.get("task")
+    if isinstance(planned_for, str) and planned_for in TASKS and planned_for != context.task:
+        raise SceneError(f"{args.scene}: task: expected {planned_for!r} (the task the plan {args.plan} was made for), "
+                         f"got {context.task!r}")
+    missing = [n for n in _needed_objects(context.task) if n not in context.objects]
+    if missing:
+        raise SceneError(f"{args.scene}: objects: expected {', '.join(map(repr, missing))} for the {context.task} task, "
+                         f"the scene has {', '.join(sorted(context.objects)) or 'none'}")
     camera = default_camera(context.task) if args.video else None
     execution = execute(plan, context, camera=camera, gui=args.gui)
     outcome = evaluate(execution)

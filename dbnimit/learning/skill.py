@@ -279,7 +279,7 @@ MAX_SKILL_SECONDS = 3600.0
 def _first_bad(a: np.ndarray, bad: np.ndarray) -> str:
     """The index of the first True of ``bad`` and the value there, for a message."""
     idx = tuple(int(i) for i in np.argwhere(bad)[0])
-    return f"{a[idx]!r} at index {list(idx)}"
+    return f"{float(a[idx])} at index {list(idx)}"
 
 
 def _check_values(src: str, time: np.ndarray, relations: list[RelationConstraint], joints: JointConstraint | None,
