@@ -115,18 +115,19 @@ def _on_sigterm(signum, frame) -> None:
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the console script: run one command inside the error boundary (docs/errors.md)."""
     argv = list(sys.argv[1:] if argv is None else argv)
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    if not getattr(args, "_run", None):
-        parser.print_help()
-        return EXIT_FAILED
-    command = args.command
+    command = next((a for a in argv if not a.startswith("-")), "")
     previous = None
     try:
         previous = signal.signal(signal.SIGTERM, _on_sigterm)
     except ValueError:   # not the main thread: leave signals alone
         previous = None
     try:
+        parser = build_parser()
+        args = parser.parse_args(argv)
+        if not getattr(args, "_run", None):
+            parser.print_help()
+            return EXIT_FAILED
+        command = args.command
         return int(args._run(args) or 0)
     except DbnimitError as exc:
         print(f"dbnimit {command}: error: {_one_line(exc)}", file=sys.stderr)
