@@ -20,8 +20,6 @@ import json
 import os
 import re
 import tempfile
-import zipfile
-import zlib
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
@@ -280,12 +278,17 @@ def load_npz(path: str | os.PathLike) -> dict[str, np.ndarray]:
         with np.load(path, allow_pickle=False) as data:
             out = {}
             for key in data.files:
-                out[key] = data[key]
+                value = data[key]
+                if not isinstance(value, np.ndarray):   # numpy returns a member that is not .npy as raw bytes
+                    raise DataError(f"{path}: {key}: not a readable NPZ file: expected a .npy array in the archive, "
+                                    f"got {len(value)} bytes of other data")
+                out[key] = value
             return out
+    except DataError:
+        raise
     except MemoryError:
         raise DataError(f"{path}: not a readable NPZ file: corrupted (an array declares a size too large to read)") from None
-    except (zipfile.BadZipFile, zipfile.LargeZipFile, zlib.error, OSError, EOFError, ValueError, KeyError,
-            NotImplementedError, RuntimeError, TypeError, IndexError, OverflowError, UnicodeDecodeError) as exc:
+    except Exception as exc:  # noqa: BLE001 - only the file's bytes are parsed here: any failure means corrupted
         raise DataError(f"{path}: not a readable NPZ file: corrupted ({type(exc).__name__}: {exc})") from None
 
 

@@ -324,7 +324,7 @@ def _parse_relations(ctx: _Ctx, value: Any, objects: tuple[ObjectSpec, ...]) -> 
         if "object" not in m:
             raise ctx.fail(f"{key}.object", "the name of a declared object", show_got=False)
         obj = m["object"]
-        if obj != EFFECTOR and obj not in names:
+        if not isinstance(obj, str) or (obj != EFFECTOR and obj not in names):
             declared = ", ".join(sorted(names)) or "none"
             raise ctx.fail(f"{key}.object", f"a declared object (declared: {declared}) or {EFFECTOR!r}", obj)
         ref = m.get("reference", "live")
