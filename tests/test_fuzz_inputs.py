@@ -23,9 +23,9 @@ from dbnimit.errors import DbnimitError
 from dbnimit.execution.scene_io import scene_from_dict
 from dbnimit.fileio import load_npz, load_yaml, parse_yaml
 
-FUZZ = settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture,
+FUZZ = settings(max_examples=100, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture,
                                                                         HealthCheck.too_slow])
-FEW = settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture,
+FEW = settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture,
                                                                        HealthCheck.too_slow])
 
 TASK = yaml.safe_load(tasks.path("pick_and_place").read_text(encoding="utf-8"))

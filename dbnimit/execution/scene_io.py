@@ -85,7 +85,11 @@ def scene_from_dict(d: Any, source: str | None = None) -> tuple[Context, Any]:
         if d.get("patch") is not None:
             patch = tuple(_numbers(src, "patch", d["patch"], 4).tolist())
     obstacles = []
-    for i, item in enumerate(d.get("obstacles") or []):
+    raw_obstacles = d.get("obstacles") or []
+    if not isinstance(raw_obstacles, list):
+        raise ConfigError(f"{where(src, 'obstacles')}: expected a list of {{sphere: ...}} or {{box: ...}}, "
+                          f"got {raw_obstacles!r}")
+    for i, item in enumerate(raw_obstacles):
         key = f"obstacles[{i}]"
         try:
             if isinstance(item, dict) and set(item) == {"sphere"} and isinstance(item["sphere"], dict):
