@@ -94,9 +94,9 @@ def write_crash_log(command: str, argv: list[str], exc: BaseException) -> Path |
     return None
 
 
-def _one_line(text: str) -> str:
-    """The first line of ``text`` (messages are one line; a stray newline must not break that)."""
-    return " ".join(str(text).split("\n")[0].split()) or "(no message)"
+def _one_line(text: object) -> str:
+    """``text`` on one line (a newline inside a quoted value must not break the one-line rule)."""
+    return " ".join(str(text).split()) or "(no message)"
 
 
 def _os_error_message(exc: OSError) -> str | None:

@@ -233,6 +233,13 @@ class _Ctx:
 _MISSING = object()
 
 
+def _key_text(key: Any) -> str:
+    """A key as it appears in a message: plain when printable, else quoted (newlines, spaces, non-strings)."""
+    if isinstance(key, str) and key and key.isprintable() and key.strip() == key:
+        return key
+    return repr(key)
+
+
 def _mapping(ctx: _Ctx, value: Any, key: str, allowed: tuple[str, ...]) -> Mapping[str, Any]:
     if not isinstance(value, Mapping):
         raise ctx.fail(key or "<top level>", "a mapping", type(value).__name__)
@@ -240,7 +247,7 @@ def _mapping(ctx: _Ctx, value: Any, key: str, allowed: tuple[str, ...]) -> Mappi
     if unknown:
         prefix = f"{key}." if key else ""
         raise ConfigError(
-            f"{where(ctx.source, prefix + str(unknown[0]))}: unknown key; expected one of {', '.join(allowed)}"
+            f"{where(ctx.source, prefix + _key_text(unknown[0]))}: unknown key; expected one of {', '.join(allowed)}"
         )
     return value
 

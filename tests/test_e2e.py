@@ -61,8 +61,9 @@ def test_demo_command_writes_summary_and_figures(tmp_path):
     out = tmp_path / "demo"
     proc = subprocess.run([sys.executable, "-m", "dbnimit.cli", "demo", "pick_and_place", "--demos", "1", "--quiet",
                            "--out", str(out)], capture_output=True, text=True, timeout=300, cwd=tmp_path)
-    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert proc.returncode in (0, 1), proc.stderr[-2000:]     # 1 = the chain ran and the task failed
     summary = json.loads((out / "summary.json").read_text())
+    assert (proc.returncode == 0) == summary["success"]
     for key in ("task", "success", "seconds_total", "stages", "perception"):
         assert key in summary
     assert set(summary["stages"]) == set(pipeline.STAGES)

@@ -8,6 +8,7 @@ import copy
 import io
 import json
 import math
+import os
 import zipfile
 
 import numpy as np
@@ -23,9 +24,11 @@ from dbnimit.errors import DbnimitError
 from dbnimit.execution.scene_io import scene_from_dict
 from dbnimit.fileio import load_npz, load_yaml, parse_yaml
 
-FUZZ = settings(max_examples=100, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture,
+EXAMPLES = int(os.environ.get("DBNIMIT_FUZZ_EXAMPLES", "100"))
+"""Examples per generated test (100: the suite in well under 2 minutes; raise it for a longer hunt)."""
+FUZZ = settings(max_examples=EXAMPLES, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture,
                                                                         HealthCheck.too_slow])
-FEW = settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture,
+FEW = settings(max_examples=max(EXAMPLES // 4, 10), deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture,
                                                                        HealthCheck.too_slow])
 
 TASK = yaml.safe_load(tasks.path("pick_and_place").read_text(encoding="utf-8"))

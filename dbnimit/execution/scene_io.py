@@ -55,7 +55,8 @@ def scene_from_dict(d: Any, source: str | None = None) -> tuple[Context, Any]:
         raise ConfigError(f"{where(src, '<top level>')}: expected a mapping")
     unknown = [k for k in d if k not in _KEYS]
     if unknown:
-        raise ConfigError(f"{where(src, str(unknown[0]))}: unknown key; expected one of {', '.join(_KEYS)}")
+        key = unknown[0] if isinstance(unknown[0], str) and unknown[0].isprintable() and unknown[0] else repr(unknown[0])
+        raise ConfigError(f"{where(src, key)}: unknown key; expected one of {', '.join(_KEYS)}")
     if d.get("format", "dbnimit.scene") != "dbnimit.scene" or d.get("format_version", 1) != 1:
         raise ConfigError(f"{where(src, 'format')}: expected dbnimit.scene version 1")
     task = d.get("task")
