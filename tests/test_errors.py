@@ -279,13 +279,15 @@ def test_good_scenes_pass_the_checks(ws):
     """Every sampled context of the three tasks (with and without obstacles, the patch) passes check_scene."""
     from dbnimit.execution import default_context, sample_contexts
     from dbnimit.execution.contexts import with_patch
-    from dbnimit.scenes import column_obstacles
+    from dbnimit.scenes import column_obstacles, fitted_u_shape
 
     skill = dbn.Skill.load(ws / "pp.skill.npz")
     for ctx in [default_context("pick_and_place"), *sample_contexts("pick_and_place", 5, seed=1)]:
         checks.check_scene(skill, ctx, "default", "scene.yaml")
         obstacles = column_obstacles(pick=ctx.position("object"), place=ctx.position("target") + [0, 0, 0.04])
         checks.check_scene(skill, ctx.with_obstacles(obstacles, "column"), "home", "scene.yaml")
+        u_shape = fitted_u_shape(ctx.position("object"), ctx.position("target"))
+        checks.check_scene(skill, ctx.with_obstacles(list(u_shape), "u"), "home", "scene.yaml")
     whiteboard = with_patch(default_context("whiteboard"))
     checks._check_not_inside_obstacles(whiteboard, "wb.yaml")
 
