@@ -17,7 +17,7 @@ import numpy as np
 
 from .errors import DataError, SceneError
 
-__all__ = ["check_scene", "check_demonstrations", "check_plan", "reach_sphere", "stale_demonstrations",
+__all__ = ["check_scene", "check_demonstrations", "check_plan", "load_plan_checked", "reach_sphere", "stale_demonstrations",
            "MAX_POSITION_M", "MAX_TIME_STEP_S", "MAX_DURATION_S", "MAX_PLAN_SECONDS", "REACH_SLACK_M",
            "TABLE_TOLERANCE_M"]
 
@@ -180,6 +180,22 @@ def _check_start(scene: Any, chain: Any, src: str) -> None:
 
 
 # -------------------------------------------------------------------------------------------- plan
+def load_plan_checked(path: str | os.PathLike, chain: Any = None) -> Any:
+    """:func:`dbnimit.execution.plan_io.load_plan` with every malformed field a DataError naming the file
+    (a JSON list as metadata, a scalar ``t``, missing keys), then :func:`check_plan`."""
+    from .errors import DbnimitError
+    from .execution.plan_io import load_plan
+
+    try:
+        plan = load_plan(path)
+    except DbnimitError:
+        raise
+    except (KeyError, TypeError, AttributeError, IndexError, ValueError) as exc:
+        raise DataError(f"{path}: not a valid dbnimit plan file ({type(exc).__name__}: {exc})") from None
+    check_plan(plan, path, chain)
+    return plan
+
+
 def check_plan(plan: Any, source: str | os.PathLike, chain: Any = None) -> None:
     """A plan the simulator can execute: finite, increasing time of at most MAX_PLAN_SECONDS, finite q of
     one angle per joint (DataError naming the file and field)."""

@@ -18,7 +18,7 @@ from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
 import dbnimit as dbn
-from dbnimit import checks, tasks
+from dbnimit import checks, robots, tasks
 from dbnimit.cli import main
 from dbnimit.errors import DbnimitError
 from dbnimit.execution.scene_io import scene_from_dict
@@ -175,7 +175,7 @@ def test_scene_checks_against_the_skill(skill_file, data):
     except DbnimitError as exc:
         assert str(exc).startswith("s.yaml: ")
         return
-    center, radius = checks.reach_sphere(dbn.robots.load("zora"))
+    center, radius = checks.reach_sphere(robots.load("zora"))
     assert np.linalg.norm(np.asarray(p) - center) < radius + 0.5
     assert p[2] >= 0.74
     if isinstance(start, np.ndarray):
@@ -266,13 +266,50 @@ def test_plans_before_simulating(data):
     if L and data.draw(st.booleans()):
         q[data.draw(st.integers(0, L - 1)), 0] = data.draw(special)
     plan = SimpleNamespace(t=t, q=q.reshape(L, n), extras={})
-    chain = dbn.robots.load("zora")
+    chain = robots.load("zora")
     try:
         checks.check_plan(plan, "p.npz", chain)
     except DbnimitError as exc:
         assert str(exc).startswith("p.npz: ")
         return
     assert L >= 2 and n == 6 and np.all(np.isfinite(q)) and np.all(np.diff(t) >= 0) and t[-1] - t[0] <= 600
+
+
+@pytest.fixture(scope="module")
+def plan_file(skill_file):
+    """A real plan of the skill in the module's scene."""
+    out = skill_file.parent / "plan.npz"
+    assert main(["reproduce", str(skill_file), "--scene", str(skill_file.parent / "scene.yaml"), "-o", str(out)]) == 0
+    return out
+
+
+@FUZZ
+@given(data=st.data())
+def test_mutated_plan_files(plan_file, data, tmp_path):
+    """Any plan array or metadata field replaced: a DataError naming the file, or a plan check_plan accepts."""
+    arrays = dict(np.load(plan_file, allow_pickle=False))
+    meta = json.loads(str(arrays["metadata"]))
+    if data.draw(st.booleans()):
+        key = data.draw(st.sampled_from(sorted(meta)))
+        meta = _mutate(meta, (key,), data.draw(values)) if data.draw(st.booleans()) else data.draw(values)
+        arrays["metadata"] = np.array(json.dumps(meta, allow_nan=True))
+    else:
+        key = data.draw(st.sampled_from(sorted(k for k in arrays if k != "metadata")))
+        a = arrays[key].astype(float)
+        choice = data.draw(st.sampled_from(["value", "scalar", "rows"]))
+        if choice == "value" and a.size:
+            a = a.copy()
+            a.reshape(-1)[data.draw(st.integers(0, a.size - 1))] = data.draw(special)
+        elif choice == "scalar":
+            a = np.array(data.draw(st.floats(allow_nan=True)))
+        else:
+            a = a[: data.draw(st.integers(0, max(len(a) - 1, 0)))] if a.ndim else a
+        arrays[key] = a
+    np.savez_compressed(tmp_path / "p.npz", **arrays)
+    from dbnimit.checks import load_plan_checked
+    plan = _expect_clean(load_plan_checked, tmp_path / "p.npz", robots.load("zora"))
+    if plan is not None:
+        assert np.all(np.isfinite(plan.q)) and plan.q.shape == (len(plan.t), 6)
 
 
 @FEW

@@ -25,13 +25,12 @@ def _needed_objects(task: str) -> tuple[str, ...]:
 def run(args: argparse.Namespace) -> int:
     from ..execution import evaluate, execute
     from ..execution.execute import default_camera
-    from ..execution.plan_io import load_plan
     from ..execution.scene_io import load_scene
     from ..execution.contexts import TASKS
     from ..fileio import write_json
 
     from .. import robots
-    from ..checks import check_plan
+    from ..checks import load_plan_checked
     from ..errors import ConfigError, SceneError
     from ..fileio import check_output_file
 
@@ -42,9 +41,8 @@ def run(args: argparse.Namespace) -> int:
         check_output_file(args.video, "--video")
     if args.json is not None:
         check_output_file(args.json, "--json")
-    plan = load_plan(args.plan)
+    plan = load_plan_checked(args.plan, robots.load("zora"))
     context, _ = load_scene(args.scene)
-    check_plan(plan, args.plan, robots.load("zora"))
     planned_for = plan.extras.get("task")
     if isinstance(planned_for, str) and planned_for in TASKS and planned_for != context.task:
         raise SceneError(f"{args.scene}: task: expected {planned_for!r} (the task the plan {args.plan} was made for), "
