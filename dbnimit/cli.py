@@ -33,6 +33,7 @@ EXIT_USER_ERROR = 2   # bad input, bad option, wrong path: nothing was computed 
 EXIT_BUG = 3          # an unexpected exception (a bug in dbnimit); traceback in the log file
 EXIT_INTERRUPTED = 130
 EXIT_TERMINATED = 143
+EXIT_BROKEN_PIPE = 141
 
 _USER_OS_ERRORS = (errno.ENOENT, errno.EACCES, errno.EPERM, errno.EISDIR, errno.ENOTDIR, errno.ENOSPC,
                    errno.EROFS, errno.EEXIST, errno.EDQUOT, errno.ENAMETOOLONG, errno.ELOOP, errno.EXDEV)
@@ -116,11 +117,14 @@ def main(argv: list[str] | None = None) -> int:
     """Entry point of the console script: run one command inside the error boundary (docs/errors.md)."""
     argv = list(sys.argv[1:] if argv is None else argv)
     command = next((a for a in argv if not a.startswith("-")), "")
-    previous = None
-    try:
-        previous = signal.signal(signal.SIGTERM, _on_sigterm)
-    except ValueError:   # not the main thread: leave signals alone
-        previous = None
+    previous: dict[int, object] = {}
+    for sig in (signal.SIGTERM, getattr(signal, "SIGHUP", None)):
+        if sig is None:
+            continue
+        try:
+            previous[sig] = signal.signal(sig, _on_sigterm)
+        except (ValueError, OSError):   # not the main thread: leave signals alone
+            pass
     try:
         parser = build_parser()
         args = parser.parse_args(argv)
@@ -136,8 +140,14 @@ def main(argv: list[str] | None = None) -> int:
         print(f"\ndbnimit {command}: interrupted; no half-written file was left", file=sys.stderr)
         return EXIT_INTERRUPTED
     except Terminated:
-        print(f"dbnimit {command}: terminated (SIGTERM); no half-written file was left", file=sys.stderr)
+        print(f"dbnimit {command}: terminated (SIGTERM or SIGHUP); no half-written file was left", file=sys.stderr)
         return EXIT_TERMINATED
+    except BrokenPipeError:              # `dbnimit ... | head`: the reader left; stop quietly
+        try:
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        except OSError:
+            pass
+        return EXIT_BROKEN_PIPE
     except OSError as exc:
         message = _os_error_message(exc)
         if message is None:
@@ -147,8 +157,8 @@ def main(argv: list[str] | None = None) -> int:
     except Exception as exc:  # noqa: BLE001 - the boundary: any other exception is a bug
         return _crash(command, argv, exc)
     finally:
-        if previous is not None:
-            signal.signal(signal.SIGTERM, previous)
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
 
 
 def _crash(command: str, argv: list[str], exc: BaseException) -> int:

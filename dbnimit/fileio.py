@@ -94,7 +94,7 @@ def _open_unnamed(folder: Path) -> int | None:
     if flag is None or not os.path.isdir("/proc/self/fd"):
         return None
     try:
-        return os.open(folder, flag | os.O_WRONLY | getattr(os, "O_CLOEXEC", 0), 0o666)
+        return os.open(folder, flag | os.O_RDWR | getattr(os, "O_CLOEXEC", 0), 0o666)
     except OSError as exc:
         if exc.errno in (errno.EOPNOTSUPP, errno.EISDIR, errno.EINVAL, errno.ENOENT):
             return None
@@ -108,6 +108,17 @@ def _link_unnamed(fd: int, name: Path) -> None:
         os.link(f"self/fd/{fd}", name, src_dir_fd=proc, follow_symlinks=True)
     finally:
         os.close(proc)
+
+
+def _copy_to_named(f: io.BufferedRandom, name: Path) -> None:
+    """Copy the unnamed file ``f`` into a new file ``name`` (mode from the umask), fsynced."""
+    f.seek(0)
+    fd = os.open(name, os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_CLOEXEC", 0), 0o666)
+    with os.fdopen(fd, "wb") as out:
+        while chunk := f.read(1 << 20):
+            out.write(chunk)
+        out.flush()
+        os.fsync(out.fileno())
 
 
 def _fsync_folder(folder: Path) -> None:
@@ -146,13 +157,16 @@ def atomic_write(path: str | os.PathLike, write: Callable[[io.BufferedWriter], N
         tmp = Path(name)
         os.chmod(tmp, 0o666 & ~_umask())
     try:
-        with os.fdopen(fd, "wb") as f:
+        with os.fdopen(fd, "w+b") as f:
             write(f)
             f.flush()
             os.fsync(f.fileno())
             if tmp is None:
                 tmp = _temp_name(path)
-                _link_unnamed(f.fileno(), tmp)
+                try:
+                    _link_unnamed(f.fileno(), tmp)
+                except OSError:              # /proc not usable: copy into a named temporary instead
+                    _copy_to_named(f, tmp)
         os.replace(tmp, path)
         tmp = None
         _fsync_folder(path.parent)

@@ -415,6 +415,29 @@ def test_kill_leaves_no_visible_temporary(tmp_path):
         assert list(tmp_path.iterdir()) == []
 
 
+def test_sigterm_removes_the_named_temporary(tmp_path):
+    """Without unnamed files, the CLI's SIGTERM handler still removes the temporary (exit 143)."""
+    code = ("import signal, sys, time\nfrom dbnimit import cli, fileio\n"
+            "fileio._open_unnamed = lambda folder: None\n"
+            "signal.signal(signal.SIGTERM, cli._on_sigterm)\n"
+            "def slow(f):\n    f.write(b'x' * 1000); f.flush(); print('writing', flush=True); time.sleep(60)\n"
+            "try:\n    fileio.atomic_write(sys.argv[1], slow)\nexcept cli.Terminated:\n    sys.exit(143)\n")
+    proc = subprocess.Popen([sys.executable, "-c", code, str(tmp_path / "out.bin")], stdout=subprocess.PIPE, text=True)
+    assert proc.stdout.readline().strip() == "writing"
+    assert [p.name for p in tmp_path.iterdir()][0].endswith(".tmp")     # the named temporary exists meanwhile
+    proc.send_signal(signal.SIGTERM)
+    assert proc.wait(timeout=30) == 143
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_unnamed_file_without_proc_link_still_lands(tmp_path, monkeypatch):
+    def no_link(fd, name):
+        raise OSError(18, "Invalid cross-device link")
+    monkeypatch.setattr(fileio, "_link_unnamed", no_link)
+    path = fileio.atomic_write_bytes(tmp_path / "a.bin", b"abc" * 100000)
+    assert path.read_bytes() == b"abc" * 100000 and [p.name for p in tmp_path.iterdir()] == ["a.bin"]
+
+
 def test_named_temporaries_are_swept_at_the_next_start(tmp_path, monkeypatch):
     dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True)
     pid = int(dead.stdout)
