@@ -18,7 +18,7 @@ import numpy as np
 from .errors import DataError, SceneError
 
 __all__ = ["check_scene", "check_demonstrations", "check_plan", "load_plan_checked", "reach_sphere", "stale_demonstrations",
-           "MAX_POSITION_M", "MAX_TIME_STEP_S", "MAX_DURATION_S", "MAX_PLAN_SECONDS", "REACH_SLACK_M",
+           "MAX_POSITION_M", "MAX_TIME_STEP_S", "MAX_ALIGNED_SAMPLES", "MAX_DURATION_S", "MAX_PLAN_SECONDS", "REACH_SLACK_M",
            "TABLE_TOLERANCE_M"]
 
 MAX_POSITION_M = 5.0
@@ -27,6 +27,9 @@ a value beyond this is almost surely in millimetres."""
 MAX_TIME_STEP_S = 1.0
 """Largest median time step (s) of a demonstration: recordings run at 5–50 Hz; beyond a second the
 time stamps are almost surely in milliseconds."""
+MAX_ALIGNED_SAMPLES = 6000
+"""Most samples per demonstration when the task aligns them: DTW holds a T × T cost matrix
+(6000 samples: 290 MB per matrix; 50 000 would need 20 GB)."""
 MAX_DURATION_S = 3600.0
 """Longest demonstration or skill (s)."""
 MAX_PLAN_SECONDS = 600.0
@@ -56,6 +59,10 @@ def check_demonstrations(task: Any, demos: Sequence[Any], sources: Sequence[str 
         if demo.duration > MAX_DURATION_S:
             raise DataError(f"{src}: t: expected a demonstration of at most {MAX_DURATION_S:g} s, got {demo.duration:g} s"
                             f"{_unit_hint(demo.duration, 'time')}")
+        aligns = task is not None and getattr(getattr(task, "alignment", None), "method", "none") != "none"
+        if aligns and demo.length > MAX_ALIGNED_SAMPLES:
+            raise DataError(f"{src}: t: expected at most {MAX_ALIGNED_SAMPLES} samples (alignment compares every pair "
+                            f"of samples), got {demo.length}; resample the demonstration (e.g. to 50 Hz)")
         if task is not None and getattr(task, "is_point", False):
             continue   # a free point has no physical scale to check against
         trajectories = [("effector.position", demo.effector.position)] + [

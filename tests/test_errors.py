@@ -309,6 +309,15 @@ def test_demonstrations_in_millimetres_or_milliseconds(ws, tmp_path, capsys, mon
         assert code == 2 and message in line and ("millimetres" in line if folder == "mm" else "milliseconds" in line)
 
 
+def test_overlong_demonstrations_are_refused_before_alignment():
+    T = checks.MAX_ALIGNED_SAMPLES + 1
+    demo = dbn.Demonstration(np.arange(T) * 0.001, effector=dbn.Trajectory(np.zeros((T, 3))), name="long")
+    task = dbn.Task.load(tasks.path("pick_and_place"))
+    with pytest.raises(DataError, match=f"long.npz: t: expected at most {T - 1} samples"):
+        checks.check_demonstrations(task, [demo], ["long.npz"])
+    checks.check_demonstrations(task, [demo.resample(np.linspace(0, demo.t[-1], 500))], ["short.npz"])
+
+
 def test_negative_variance_in_a_skill(ws, tmp_path):
     var = np.load(ws / "pp.skill.npz")["relations/1/var"].copy()
     var[7, 0] = -1e-4
