@@ -41,6 +41,7 @@ TABLE_TOLERANCE_M = 0.01
 
 
 def _unit_hint(value: float, kind: str) -> str:
+    """The likely wrong unit of an out-of-range position or time, for the message."""
     if kind == "position":
         return " (in millimetres? dbnimit expects metres)" if value > 100 else " (in centimetres? dbnimit expects metres)"
     return " (in milliseconds? dbnimit expects seconds)"
@@ -96,7 +97,7 @@ def reach_sphere(chain: Any) -> tuple[np.ndarray, float]:
     return points[0].copy(), float(np.linalg.norm(np.diff(points, axis=0), axis=1).sum())
 
 
-def _chain_of(robot: Any):
+def _chain_of(robot: Any) -> Any:
     """The robot chain of a skill's task, or None for a point robot."""
     if robot is None or robot == "point":
         return None

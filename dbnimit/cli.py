@@ -47,10 +47,12 @@ class _Parser(argparse.ArgumentParser):
     """argparse with one-line usage errors (exit code 2) that point to ``--help``."""
 
     def error(self, message: str) -> None:
+        """Print one line ``PROG: error: MESSAGE (see PROG --help)`` and exit with code 2."""
         self.exit(EXIT_USER_ERROR, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
 
 
 def _command_modules():
+    """The command modules of :mod:`dbnimit.commands`, sorted by name (private ones skipped)."""
     for info in sorted(pkgutil.iter_modules(commands.__path__), key=lambda m: m.name):
         if not info.name.startswith("_"):
             yield importlib.import_module(f"{commands.__name__}.{info.name}")
@@ -109,7 +111,8 @@ def _os_error_message(exc: OSError) -> str | None:
     return f"{name}: {what.lower() if what else 'cannot access'}" if name else what
 
 
-def _on_sigterm(signum, frame) -> None:
+def _on_sigterm(signum: int, frame: object) -> None:
+    """Turn SIGTERM / SIGHUP into an exception so the write in progress cleans up after itself."""
     raise Terminated()
 
 
@@ -130,7 +133,7 @@ def main(argv: list[str] | None = None) -> int:
         args = parser.parse_args(argv)
         if not getattr(args, "_run", None):
             parser.print_help()
-            return EXIT_FAILED
+            return EXIT_USER_ERROR
         command = args.command
         return int(args._run(args) or 0)
     except DbnimitError as exc:

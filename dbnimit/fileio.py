@@ -29,7 +29,7 @@ import yaml
 from .errors import ConfigError, DataError, PathError
 
 __all__ = ["atomic_write", "atomic_write_bytes", "save_npz", "load_npz", "load_yaml", "parse_yaml", "write_json",
-           "check_output_file", "check_output_dir", "existing_results", "remove_results", "check_input_file",
+           "check_output_file", "check_output_dir", "existing_results", "remove_results",
            "sweep_stale_temporaries", "YamlLoader", "MAX_YAML_BYTES"]
 
 MAX_YAML_BYTES = 4 * 1024 * 1024
@@ -136,6 +136,7 @@ def _fsync_folder(folder: Path) -> None:
 
 
 def _check_not_directory(path: Path) -> None:
+    """PathError when the target of a write is an existing directory (os.replace would fail late)."""
     if path.is_dir():
         raise PathError(f"{path}: expected a file to write, got an existing directory")
 
@@ -260,18 +261,6 @@ def remove_results(folder: str | os.PathLike, results: Sequence[str]) -> list[Pa
     return old
 
 
-def check_input_file(path: str | os.PathLike, option: str, what: str = "file") -> Path:
-    """PathError unless ``path`` is an existing, readable regular file."""
-    path = Path(path)
-    if path.is_dir():
-        raise PathError(f"{path}: {option}: expected a {what}, got a directory")
-    if not path.exists():
-        raise PathError(f"{path}: {option}: expected a {what}, not found")
-    if not os.access(path, os.R_OK):
-        raise PathError(f"{path}: {option}: expected a readable {what}, permission denied")
-    return path
-
-
 # ---------------------------------------------------------------------------------------- NPZ
 def load_npz(path: str | os.PathLike) -> dict[str, np.ndarray]:
     """Load every array of an NPZ file without pickle; a missing, foreign or corrupted file is a DataError."""
@@ -332,6 +321,7 @@ class _DuplicateKey(yaml.YAMLError):
     """A mapping key given twice."""
 
     def __init__(self, key: Any, first_line: int, line: int) -> None:
+        """The key and the (1-based) lines of its first and second occurrence."""
         super().__init__(f"{key}")
         self.key, self.first_line, self.line = key, first_line, line
 
