@@ -183,6 +183,14 @@ def test_simulate_checks_outputs_before_simulating(ws, tmp_path, capsys, monkeyp
     assert code == 2 and "--video: expected a path ending in .gif" in one_line(err, "simulate")
 
 
+def test_simulate_gui_without_a_display(ws, capsys, monkeypatch):
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    monkeypatch.setattr(sys, "platform", "linux")
+    code, err = run_cli(capsys, "simulate", ws / "plan.npz", "--scene", ws / "scene.yaml", "--gui")
+    assert code == 2 and "--gui: expected a display" in one_line(err, "simulate")
+
+
 def test_simulate_scene_of_another_task(ws, tmp_path, capsys, monkeypatch):
     from dbnimit import execution
     forbid(monkeypatch, execution, "execute")

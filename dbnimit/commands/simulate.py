@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import argparse
+import os
+import sys
 from pathlib import Path
 
 NAME = "simulate"
@@ -34,6 +36,9 @@ def run(args: argparse.Namespace) -> int:
     from ..errors import ConfigError, SceneError
     from ..fileio import check_output_file
 
+    if args.gui and sys.platform.startswith("linux") and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+        raise ConfigError("--gui: expected a display to open PyBullet's window in, but DISPLAY is not set "
+                          "(PyBullet would exit without a word); run without --gui")
     if args.video is not None:
         if args.video.suffix.lower() != ".gif":
             raise ConfigError(f"{args.video}: --video: expected a path ending in .gif (only animated GIF is written), "
