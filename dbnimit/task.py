@@ -266,6 +266,13 @@ def _number(ctx: _Ctx, value: Any, key: str, positive: bool = True, allow_zero: 
     return float(value)
 
 
+def _bounded(ctx: _Ctx, value: float, key: str, low: float, high: float, why: str) -> float:
+    """``value`` if inside [low, high], else a ConfigError saying why the range exists."""
+    if not low <= value <= high:
+        raise ctx.fail(key, f"a number in [{low:g}, {high:g}] ({why})", value)
+    return value
+
+
 def _switch(ctx: _Ctx, value: Any, key: str) -> bool:
     """``on``/``off`` (YAML 1.1 parses them as booleans) or true/false."""
     if isinstance(value, bool):
@@ -386,7 +393,9 @@ def _parse_kernel(ctx: _Ctx, value: Any) -> KernelSpec:
     if m.get("variance_floor") is not None:
         f = _mapping(ctx, m["variance_floor"], "kernel.variance_floor", ("position", "angle", "joint", "grasp"))
         floor = VarianceFloor(
-            **{k: _number(ctx, v, f"kernel.variance_floor.{k}") for k, v in f.items()}
+            **{k: _bounded(ctx, _number(ctx, v, f"kernel.variance_floor.{k}"), f"kernel.variance_floor.{k}",
+                           1e-12, 1e4, "squared SI units; smaller floors overflow the whitened errors")
+               for k, v in f.items()}
         )
     return KernelSpec(bandwidth=bandwidth, variance_floor=floor, regression=regression, covariance=covariance,
                       shrinkage=shrinkage)
@@ -403,10 +412,14 @@ def _parse_reproduction(ctx: _Ctx, value: Any) -> ReproductionSpec:
     obstacles = ObstacleSettings()
     if m.get("obstacles") is not None:
         o = _mapping(ctx, m["obstacles"], "reproduction.obstacles", ("margin", "sigma", "alpha"))
+        key = "reproduction.obstacles"
         obstacles = ObstacleSettings(
-            margin=_number(ctx, o.get("margin", obstacles.margin), "reproduction.obstacles.margin", allow_zero=True),
-            sigma=_number(ctx, o.get("sigma", obstacles.sigma), "reproduction.obstacles.sigma"),
-            alpha=_number(ctx, o.get("alpha", obstacles.alpha), "reproduction.obstacles.alpha"),
+            margin=_bounded(ctx, _number(ctx, o.get("margin", obstacles.margin), f"{key}.margin", allow_zero=True),
+                            f"{key}.margin", 0.0, 1.0, "metres of clearance"),
+            sigma=_bounded(ctx, _number(ctx, o.get("sigma", obstacles.sigma), f"{key}.sigma"), f"{key}.sigma",
+                           1e-6, 10.0, "metres; a smaller sigma overflows the obstacle cost"),
+            alpha=_bounded(ctx, _number(ctx, o.get("alpha", obstacles.alpha), f"{key}.alpha"), f"{key}.alpha",
+                           1e-9, 1e9, "the greedy baseline's obstacle weight"),
         )
     factors = _parse_factor_names(ctx, m.get("factors"))
     return ReproductionSpec(method=method, steps=steps, obstacles=obstacles, factors=factors)

@@ -346,6 +346,19 @@ def test_duplicate_yaml_key_and_yaml12_floats(tmp_path):
     assert fileio.parse_yaml("a: 1e3\nb: on\nc: 1e3x\n") == {"a": 1000.0, "b": True, "c": "1e3x"}
 
 
+@pytest.mark.parametrize("old, new, key", [
+    ("sigma: 0.005", "sigma: 1e-300", "reproduction.obstacles.sigma"),
+    ("margin: 0.04", "margin: 40", "reproduction.obstacles.margin"),
+    ("position: 1.0e-6", "position: 1e-300", "kernel.variance_floor.position"),
+])
+def test_settings_that_overflow_the_inference_are_refused(tmp_path, old, new, key):
+    text = tasks.path("pick_and_place").read_text(encoding="utf-8")
+    assert old in text
+    (tmp_path / "t.yaml").write_text(text.replace(old, new))
+    with pytest.raises(ConfigError, match=f"t.yaml: {key}: expected a number in"):
+        dbn.Task.load(tmp_path / "t.yaml")
+
+
 def test_demos_from_beside_demos_or_synthetic(ws, capsys, monkeypatch, tmp_path):
     from dbnimit import pipeline
     forbid(monkeypatch, pipeline, "run")
