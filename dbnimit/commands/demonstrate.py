@@ -29,7 +29,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 MAX_DEMOS = 200
 """Most demonstrations one call generates (the thesis recorded 2–8)."""
 DEMONSTRATE_RESULTS = ("*.npz", "demonstrations.json", "truth/*.npz", "truth/demonstrations.json",
-                       "recordings/*/*.png", "recordings/*/camera.yaml", "recordings/*/markers.yaml")
+                       "recordings/*/frames/*.png", "recordings/*/camera.yaml", "recordings/*/markers.yaml")
 """Files ``dbnimit demonstrate`` writes (an earlier run's are replaced only with --overwrite)."""
 
 
