@@ -32,6 +32,7 @@ FEW = settings(max_examples=max(EXAMPLES // 4, 10), deadline=None, suppress_heal
                                                                        HealthCheck.too_slow])
 
 TASK = yaml.safe_load(tasks.path("pick_and_place").read_text(encoding="utf-8"))
+TASK["reproduction"].setdefault("factor_params", {"upright_carry": {"sigma": 0.01}})   # fuzzed too
 SCENE = {"task": "pick_and_place",
          "objects": {"object": {"position": [0.47, -0.17, 0.79]}, "target": {"position": [0.47, 0.16, 0.75]}},
          "obstacles": [{"sphere": {"center": [0.56, 0.0, 0.9], "radius": 0.045}}], "start_q": "default"}
