@@ -216,22 +216,22 @@ def test_interrupt_is_one_line_exit_130(monkeypatch, capsys, tmp_path):
     assert code == 130 and "interrupted" in err and len(err.strip().splitlines()) == 1
 
 
-def test_ctrl_c_and_sigterm_in_a_real_run_leave_no_files(ws, tmp_path):
+def test_ctrl_c_and_sigterm_in_a_real_run_leave_no_files(tmp_path):
+    """A real, long command (40 demonstrations take ~20 s) interrupted after 2 s: one line, 130 / 143, no files."""
     script = Path(sys.executable).parent / "dbnimit"
     exe = [str(script)] if script.exists() else [sys.executable, "-m", "dbnimit.cli"]
     for sig, code in ((signal.SIGINT, 130), (signal.SIGTERM, 143)):
-        out = tmp_path / f"plan_{code}.npz"
-        proc = subprocess.Popen(exe + ["reproduce", str(ws / "pp.skill.npz"), "--scene", str(ws / "scene.yaml"),
-                                       "-o", str(out)], stderr=subprocess.PIPE, text=True, cwd=tmp_path)
-        time.sleep(1.5)
+        out = tmp_path / f"demos_{code}"
+        proc = subprocess.Popen(exe + ["demonstrate", "pick_and_place", "-o", str(out), "--demos", "40"],
+                                stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, cwd=tmp_path)
+        time.sleep(2.0)
         proc.send_signal(sig)
         _, err = proc.communicate(timeout=60)
-        if proc.returncode == 0:            # finished before the signal: nothing to check on this machine
-            continue
-        assert proc.returncode == code, err
-        assert len(err.strip().splitlines()) == 1 and "Traceback" not in err, err
-        assert not out.exists()
-    assert not [p for p in tmp_path.iterdir() if p.name.endswith(".tmp")]
+        assert proc.returncode == code, err[-500:]
+        lines = [ln for ln in err.splitlines() if ln.strip() and "demonstrate pick_and_place:" not in ln]  # progress bar
+        assert len(lines) == 1 and "Traceback" not in err, err[-500:]
+        assert not out.exists() or not list(out.rglob("*"))
+    assert not [p for p in tmp_path.rglob("*.tmp")]
 
 
 def test_bug_exits_3_with_a_log(monkeypatch, capsys, tmp_path):
