@@ -38,6 +38,10 @@ NAMED_ROBOTS = ("zora", "hal", "panda", "iiwa", "xarm6")
 EFFECTOR = "effector"
 """Reserved object name: a relation (``reference: initial``) to the effector's own start pose."""
 
+MAX_STEPS = 5000
+"""Most time steps a skill may have (``reproduction.steps``); the thesis used 100, and inference
+memory and time grow with the steps (100 000 000 ran out of memory at 24 GB)."""
+
 REPRODUCTION_METHODS = ("batch", "incremental", "greedy", "astar", "fusion")
 REGRESSIONS = ("nw", "ll", "gp")
 COVARIANCES = ("diagonal", "joint")
@@ -232,6 +236,13 @@ class _Ctx:
 _MISSING = object()
 
 
+def _key_text(key: Any) -> str:
+    """A key as it appears in a message: plain when printable, else quoted (newlines, spaces, non-strings)."""
+    if isinstance(key, str) and key and key.isprintable() and key.strip() == key:
+        return key
+    return repr(key)
+
+
 def _mapping(ctx: _Ctx, value: Any, key: str, allowed: tuple[str, ...]) -> Mapping[str, Any]:
     if not isinstance(value, Mapping):
         raise ctx.fail(key or "<top level>", "a mapping", type(value).__name__)
@@ -239,7 +250,7 @@ def _mapping(ctx: _Ctx, value: Any, key: str, allowed: tuple[str, ...]) -> Mappi
     if unknown:
         prefix = f"{key}." if key else ""
         raise ConfigError(
-            f"{where(ctx.source, prefix + str(unknown[0]))}: unknown key; expected one of {', '.join(allowed)}"
+            f"{where(ctx.source, prefix + _key_text(unknown[0]))}: unknown key; expected one of {', '.join(allowed)}"
         )
     return value
 
@@ -256,6 +267,13 @@ def _number(ctx: _Ctx, value: Any, key: str, positive: bool = True, allow_zero: 
     if positive and (value < 0 or (value == 0 and not allow_zero)):
         raise ctx.fail(key, "a number >= 0" if allow_zero else "a number > 0", value)
     return float(value)
+
+
+def _bounded(ctx: _Ctx, value: float, key: str, low: float, high: float, why: str) -> float:
+    """``value`` if inside [low, high], else a ConfigError saying why the range exists."""
+    if not low <= value <= high:
+        raise ctx.fail(key, f"a number in [{low:g}, {high:g}] ({why})", value)
+    return value
 
 
 def _switch(ctx: _Ctx, value: Any, key: str) -> bool:
@@ -323,7 +341,7 @@ def _parse_relations(ctx: _Ctx, value: Any, objects: tuple[ObjectSpec, ...]) -> 
         if "object" not in m:
             raise ctx.fail(f"{key}.object", "the name of a declared object", show_got=False)
         obj = m["object"]
-        if obj != EFFECTOR and obj not in names:
+        if not isinstance(obj, str) or (obj != EFFECTOR and obj not in names):
             declared = ", ".join(sorted(names)) or "none"
             raise ctx.fail(f"{key}.object", f"a declared object (declared: {declared}) or {EFFECTOR!r}", obj)
         ref = m.get("reference", "live")
@@ -378,7 +396,9 @@ def _parse_kernel(ctx: _Ctx, value: Any) -> KernelSpec:
     if m.get("variance_floor") is not None:
         f = _mapping(ctx, m["variance_floor"], "kernel.variance_floor", ("position", "angle", "joint", "grasp"))
         floor = VarianceFloor(
-            **{k: _number(ctx, v, f"kernel.variance_floor.{k}") for k, v in f.items()}
+            **{k: _bounded(ctx, _number(ctx, v, f"kernel.variance_floor.{k}"), f"kernel.variance_floor.{k}",
+                           1e-12, 1e4, "squared SI units; smaller floors overflow the whitened errors")
+               for k, v in f.items()}
         )
     return KernelSpec(bandwidth=bandwidth, variance_floor=floor, regression=regression, covariance=covariance,
                       shrinkage=shrinkage)
@@ -390,15 +410,19 @@ def _parse_reproduction(ctx: _Ctx, value: Any) -> ReproductionSpec:
     m = _mapping(ctx, value, "reproduction", ("method", "steps", "obstacles", "factors", "factor_params"))
     method = _choice(ctx, m.get("method", "batch"), "reproduction.method", REPRODUCTION_METHODS)
     steps = m.get("steps", ReproductionSpec.steps)
-    if isinstance(steps, bool) or not isinstance(steps, int) or steps < 2:
-        raise ctx.fail("reproduction.steps", "an integer >= 2", steps)
+    if isinstance(steps, bool) or not isinstance(steps, int) or not 2 <= steps <= MAX_STEPS:
+        raise ctx.fail("reproduction.steps", f"an integer >= 2 and <= {MAX_STEPS}", steps)
     obstacles = ObstacleSettings()
     if m.get("obstacles") is not None:
         o = _mapping(ctx, m["obstacles"], "reproduction.obstacles", ("margin", "sigma", "alpha"))
+        key = "reproduction.obstacles"
         obstacles = ObstacleSettings(
-            margin=_number(ctx, o.get("margin", obstacles.margin), "reproduction.obstacles.margin", allow_zero=True),
-            sigma=_number(ctx, o.get("sigma", obstacles.sigma), "reproduction.obstacles.sigma"),
-            alpha=_number(ctx, o.get("alpha", obstacles.alpha), "reproduction.obstacles.alpha"),
+            margin=_bounded(ctx, _number(ctx, o.get("margin", obstacles.margin), f"{key}.margin", allow_zero=True),
+                            f"{key}.margin", 0.0, 1.0, "metres of clearance"),
+            sigma=_bounded(ctx, _number(ctx, o.get("sigma", obstacles.sigma), f"{key}.sigma"), f"{key}.sigma",
+                           1e-6, 10.0, "metres; a smaller sigma overflows the obstacle cost"),
+            alpha=_bounded(ctx, _number(ctx, o.get("alpha", obstacles.alpha), f"{key}.alpha"), f"{key}.alpha",
+                           1e-9, 1e9, "the greedy baseline's obstacle weight"),
         )
     factors = _parse_factor_names(ctx, m.get("factors"))
     return ReproductionSpec(method=method, steps=steps, obstacles=obstacles, factors=factors,

@@ -55,7 +55,8 @@ def scene_from_dict(d: Any, source: str | None = None) -> tuple[Context, Any]:
         raise ConfigError(f"{where(src, '<top level>')}: expected a mapping")
     unknown = [k for k in d if k not in _KEYS]
     if unknown:
-        raise ConfigError(f"{where(src, str(unknown[0]))}: unknown key; expected one of {', '.join(_KEYS)}")
+        key = unknown[0] if isinstance(unknown[0], str) and unknown[0].isprintable() and unknown[0] else repr(unknown[0])
+        raise ConfigError(f"{where(src, key)}: unknown key; expected one of {', '.join(_KEYS)}")
     if d.get("format", "dbnimit.scene") != "dbnimit.scene" or d.get("format_version", 1) != 1:
         raise ConfigError(f"{where(src, 'format')}: expected dbnimit.scene version 1")
     task = d.get("task")
@@ -66,6 +67,8 @@ def scene_from_dict(d: Any, source: str | None = None) -> tuple[Context, Any]:
         raise ConfigError(f"{where(src, 'objects')}: expected a mapping name -> {{position, orientation}}")
     objects = {}
     for name, value in raw.items():
+        if not isinstance(name, str) or not name.isidentifier():
+            raise ConfigError(f"{where(src, 'objects')}: expected object names of letters, digits and _, got {name!r}")
         if not isinstance(value, dict) or "position" not in value:
             raise ConfigError(f"{where(src, f'objects.{name}')}: expected {{position: [x, y, z], orientation: [x, y, z, w]}}")
         p = _numbers(src, f"objects.{name}.position", value["position"], 3)
@@ -83,7 +86,11 @@ def scene_from_dict(d: Any, source: str | None = None) -> tuple[Context, Any]:
         if d.get("patch") is not None:
             patch = tuple(_numbers(src, "patch", d["patch"], 4).tolist())
     obstacles = []
-    for i, item in enumerate(d.get("obstacles") or []):
+    raw_obstacles = d.get("obstacles") or []
+    if not isinstance(raw_obstacles, list):
+        raise ConfigError(f"{where(src, 'obstacles')}: expected a list of {{sphere: ...}} or {{box: ...}}, "
+                          f"got {raw_obstacles!r}")
+    for i, item in enumerate(raw_obstacles):
         key = f"obstacles[{i}]"
         try:
             if isinstance(item, dict) and set(item) == {"sphere"} and isinstance(item["sphere"], dict):
@@ -98,6 +105,10 @@ def scene_from_dict(d: Any, source: str | None = None) -> tuple[Context, Any]:
             raise
         except DbnimitError as exc:
             raise ConfigError(f"{where(src, key)}: {exc}") from None
+        kind = "sphere" if isinstance(obstacles[-1], Sphere) else "box"
+        center = np.asarray(obstacles[-1].center)
+        if center.shape != (3,):
+            raise ConfigError(f"{where(src, f'{key}.{kind}.center')}: expected [x, y, z] (3 numbers), got {center.tolist()}")
     start = d.get("start_q", "default")
     if start == "free":
         start = None
