@@ -37,6 +37,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--ushape-steps", type=int, default=100, help="time steps T of the U-shape scene")
     parser.add_argument("--replan-cases", type=int, default=10,
                         help="appearing spheres per T for the fast-path fraction (0: skip)")
+    parser.add_argument("--tasks", nargs="?", const="all", default=None, metavar="LIST",
+                        help="instead: the thesis task skills, free and with obstacles (bench/inference_tasks.py; "
+                             "optionally a comma list of tasks)")
+    from .inference_tasks import add_task_arguments
+
+    add_task_arguments(parser)
 
 
 def _r(x: float, digits: int = 3) -> float:
@@ -234,6 +240,10 @@ def ushape_row(steps: int = 100, methods: tuple[str, ...] = USHAPE_METHODS) -> d
 def run(args: argparse.Namespace) -> int:
     from dbnimit.errors import ConfigError
 
+    if args.tasks is not None:
+        from .inference_tasks import run as run_tasks
+
+        return run_tasks(args)
     if any(T < 3 for T in args.horizons) or args.ushape_steps < 3 or args.repeats < 1 or args.replan_cases < 0:
         raise ConfigError("bench inference: --horizons and --ushape-steps expect integers >= 3, --repeats >= 1, "
                           "--replan-cases >= 0")
