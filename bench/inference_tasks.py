@@ -212,7 +212,7 @@ def draw_spheres(effector: np.ndarray, bodies: list, start_centers: np.ndarray, 
             radius = float(rng.uniform(*SPHERE_RADIUS))
             near_body = bool(bodies) and float(np.min(distances(bodies, center[None, :])[0])) < radius + OBJECT_CLEARANCE
             start_gap = np.linalg.norm(start_centers - center, axis=1) - start_radii - radius
-            if not near_body and float(np.min(start_gap)) >= start_margin:
+            if not near_body and (not start_gap.size or float(np.min(start_gap)) >= start_margin):
                 out.append(Sphere(center=center, radius=radius))
                 break
         else:
