@@ -63,6 +63,8 @@ SPHERE_OFFSET = (0.01, 0.04)
 SPHERE_WINDOW = (0.2, 0.8)
 OBJECT_CLEARANCE = 0.02
 MAX_DRAWS = 500
+KEY_METRIC = {"pick_and_place": "place_error_m", "pouring": "min_mouth_radial_m_while_tilted", "whiteboard": "coverage"}
+"""The simulator metric each item records (as ``dbnimit bench tasks`` reports it)."""
 LINEARIZE_REPEATS = 50
 
 
@@ -288,8 +290,15 @@ def _item(task: str, variant: str, label: str, k: int, context, plan, outcome, e
                 "worst_violation": None if met else plan.extras.get("worst_violation"),
                 "worst_violation_sigmas": None if met else _r(plan.extras.get("worst_violation_sigmas"), 2),
                 "sweep_rounds": plan.extras.get("sweep_rounds"), "repair_weight": _r(plan.extras.get("repair_weight")),
-                "sim_failure": None if outcome.success else failure_reason(task, outcome.metrics)})
+                "sim_failure": None if outcome.success else failure_reason(task, outcome.metrics),
+                "sim_metric": {KEY_METRIC[task]: _r(outcome.metrics.get(KEY_METRIC[task]), 4)},
+                "sim_collisions": [list(c) for c in outcome.metrics.get("collisions", [])]})
     return row
+
+
+def _median(values: list) -> float | None:
+    values = [v for v in values if v is not None]
+    return _r(np.median(values), 2) if values else None
 
 
 def summarise(items: list[dict[str, Any]]) -> dict[str, Any]:
@@ -301,6 +310,8 @@ def summarise(items: list[dict[str, Any]]) -> dict[str, Any]:
             "solve_ms_median": _r(np.median(ms)) if ms else None,
             "solve_ms_p95": _r(np.percentile(ms, 95)) if ms else None,
             "iterations_median": _r(np.median(its), 1) if its else None,
+            "violations_median": _median([i.get("violations") for i in items]),
+            "worst_violation_sigmas_median": _median([i.get("worst_violation_sigmas") for i in items]),
             "collision_free_rate": _r(sum(i["collision_free"] for i in items) / n),
             "constraints_met_rate": _r(sum(i["constraints_met"] for i in items) / n),
             "success_rate": _r(sum(i["success"] for i in items) / n),
