@@ -86,6 +86,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _config_error(message: str):
+    """A ConfigError (the CLI prints it as one line and exits with 2)."""
     from dbnimit.errors import ConfigError
 
     return ConfigError(message)
@@ -263,10 +264,12 @@ def _reproduce(skill, context, settings):
 
 
 def _r(x: float | None, digits: int = 3) -> float | None:
+    """``x`` rounded for the JSON; None for None and non-finite values (JSON has no NaN)."""
     return None if x is None or not np.isfinite(x) else round(float(x), digits)
 
 
 def _obstacle_dict(o) -> dict[str, Any]:
+    """A Sphere / Box as plain data for the item records (so a scene can be rebuilt from the JSON)."""
     if hasattr(o, "radius"):
         return {"sphere": [_r(v, 4) for v in o.center], "radius": _r(o.radius, 4)}
     return {"box": [_r(v, 4) for v in o.center], "half_extents": [_r(v, 4) for v in o.half_extents]}
@@ -297,6 +300,7 @@ def _item(task: str, variant: str, label: str, k: int, context, plan, outcome, e
 
 
 def _median(values: list) -> float | None:
+    """Median of the values that are not None (None when there are none)."""
     values = [v for v in values if v is not None]
     return _r(np.median(values), 2) if values else None
 
@@ -318,15 +322,6 @@ def summarise(items: list[dict[str, Any]]) -> dict[str, Any]:
             "errors": sum(1 for i in items if i.get("error")),
             "worst_violations": [i["worst_violation"] for i in items if not i["constraints_met"]],
             "items": items}
-
-
-def _median_ms(fn, repeats: int) -> float:
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return 1e3 * float(np.median(times))
 
 
 def linearize_times(problems: dict[str, tuple[Any, np.ndarray]], column: tuple[Any, np.ndarray],
@@ -450,10 +445,12 @@ def _ratios(records: list[dict[str, Any]]) -> None:
 
 
 def _rate(rate: float | None, n: int) -> str:
+    """A rate as the table shows it: k/N."""
     return "—" if rate is None else f"{round(rate * n)}/{n}"
 
 
 def _num(x: float | None, fmt: str) -> str:
+    """A table cell: ``x`` formatted, or a dash for a missing value."""
     return "—" if x is None else format(x, fmt)
 
 
