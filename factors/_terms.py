@@ -36,6 +36,12 @@ class SparseRows:
     rows: np.ndarray  # (P,) int
     values: np.ndarray  # (P, n)
     shape: tuple  # (K, rows, n)
+    #: optional second-order part of the Gauss–Newton Hessian, r · ∇²r per nonzero row (P, n, n) (the obstacle
+    #: hinge's distance curvature: GN alone misses that sliding around a sphere obstacle gains clearance)
+    curvature: np.ndarray | None = None
+    #: for a pair term's d/dq_t rows: the mixed part r · ∂²r/∂q_t∂q_{t+1} (P, n, n)
+    cross: np.ndarray | None = None
+    _ranks: tuple | None = field(default=None, init=False, repr=False, compare=False)  # cache of ranks()
 
     def dense(self) -> np.ndarray:
         """The full (K, rows, n) array."""
@@ -43,9 +49,62 @@ class SparseRows:
         out[self.slots, self.rows] = self.values
         return out
 
-    def scaled(self, factor: float) -> "SparseRows":
-        """factor · J with the same structure."""
-        return SparseRows(self.slots, self.rows, factor * self.values, self.shape)
+    def scaled(self, factor: float, curvature: float | None = None, cross: float | None = None) -> "SparseRows":
+        """factor · J with the same structure; the curvature scaled by ``curvature`` (default factor²) and, when
+        ``cross`` is given, also kept as the mixed part scaled by ``cross``."""
+        c = self.curvature
+        return SparseRows(self.slots, self.rows, factor * self.values, self.shape,
+                          None if c is None else (factor**2 if curvature is None else curvature) * c,
+                          None if c is None or cross is None else cross * c)
+
+    def ranks(self) -> tuple[np.ndarray, int]:
+        """Each nonzero row's position among its slot's rows (in the given order) and the most rows any slot
+        has: the layout of :meth:`by_slot` (a function of ``slots`` only, so Jacobians of equal sparsity agree)."""
+        if self._ranks is not None:
+            return self._ranks
+        K, P = self.shape[0], len(self.slots)
+        if P == 0:
+            self._ranks = (np.zeros(0, dtype=np.intp), 0)
+            return self._ranks
+        counts = np.bincount(self.slots, minlength=K)
+        order = np.argsort(self.slots, kind="stable")
+        starts = np.cumsum(counts) - counts
+        rank = np.empty(P, dtype=np.intp)
+        rank[order] = np.arange(P) - starts[self.slots[order]]
+        self._ranks = (rank, int(counts.max()))
+        return self._ranks
+
+    def by_slot(self, values: np.ndarray | None = None) -> np.ndarray:
+        """The nonzero rows grouped per slot, zero-padded: (K, m, ...) with m the most rows any slot has
+        (``values`` default: the Jacobian rows; else any (P, ...) array in the same order, e.g. residuals)."""
+        values = self.values if values is None else values
+        rank, m = self.ranks()
+        out = np.zeros((self.shape[0], m) + values.shape[1:])
+        out[self.slots, rank] = values
+        return out
+
+    def gram(self, r_block: np.ndarray, curvature: bool = True) -> tuple[np.ndarray, np.ndarray]:
+        """JᵀJ (K, n, n) (plus the rows' second-order part when they carry one and ``curvature``) and Jᵀr (K, n) of
+        these rows for their residual block r (K, rows): batched products over the per-slot grouping (np.add.at over
+        the P outer products was 10–30× slower)."""
+        D = self.by_slot()
+        DT = np.swapaxes(D, 1, 2)
+        G = DT @ D
+        if curvature and self.curvature is not None and len(self.slots):
+            G += self.by_slot(self.curvature).sum(axis=1)
+        return G, (DT @ self.by_slot(r_block[self.slots, self.rows])[..., None])[..., 0]
+
+    def cross_gram(self, other: "SparseRows", curvature: bool = True) -> np.ndarray:
+        """Σ_rows J_rowᵀ other_row (K, n, n) for a Jacobian of the same nonzero rows (same slots, same order), plus
+        the mixed second-order part these rows carry (when ``curvature``)."""
+        G = np.swapaxes(self.by_slot(), 1, 2) @ other.by_slot()
+        if curvature and self.cross is not None and len(self.slots):
+            G += self.by_slot(self.cross).sum(axis=1)
+        return G
+
+    def rmatvec(self, y_block: np.ndarray) -> np.ndarray:
+        """Jᵀ y (K, n) of these rows for y (K, rows)."""
+        return (np.swapaxes(self.by_slot(), 1, 2) @ self.by_slot(y_block[self.slots, self.rows])[..., None])[..., 0]
 
 
 @dataclass

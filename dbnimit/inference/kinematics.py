@@ -8,7 +8,6 @@ position, FK is the identity (thesis §5.1.2 with x_E = q).
 
 from __future__ import annotations
 
-from functools import partial
 from typing import Callable
 
 import numpy as np
@@ -87,23 +86,36 @@ class KinState:
         return state
 
 
-def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """a × b over the last axis (np.cross costs ~4× more on small batches)."""
-    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
-    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
-    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
+class _SphereJacobians:
+    """Point Jacobians (P, 3, n) of chosen (configuration, sphere) pairs of one evaluated batch (thesis §3.6):
+    column j = z_j × (c − o_j) = z_j × c + o_j × z_j (revolute) or z_j (prismatic) for the joints j that
+    move the sphere (j < counts[s]), zero beyond.
 
+    Component-major throughout, the pairs on the last axis (numpy's inner loops are then P long, not n):
+    a call gathers its P columns of the state's table [z; o × z] (:meth:`ChainState.screw_table`) with
+    ``take`` and forms z × c + (o × z) row by row."""
 
-def _cross_jacobians(origins, axes, centers, counts, prismatic, rows, spheres) -> np.ndarray:
-    """Point Jacobians (P, 3, n): column j = z_j × (c − o_j) (revolute) or z_j (prismatic) for the
-    joints j that move the sphere (j < counts[s]), zero beyond (thesis §3.6)."""
-    z = axes[rows]  # (P, n, 3)
-    lever = centers[rows, spheres][:, None, :] - origins[rows]  # (P, n, 3)
-    cols = _cross(z, lever)
-    if prismatic.any():
-        cols = np.where(prismatic[None, :, None], z, cols)
-    moves = np.arange(z.shape[1])[None, :] < counts[spheres][:, None]  # (P, n)
-    return np.swapaxes(np.where(moves[..., None], cols, 0.0), 1, 2)
+    def __init__(self, table: Callable[[], np.ndarray], centers: np.ndarray, counts: np.ndarray, n: int) -> None:
+        self.table, self.centers = table, centers  # the table is formed on the first call only
+        self.mask = (np.arange(n)[:, None] < np.asarray(counts)[None, :]).astype(float)  # (n, S)
+
+    def __call__(self, rows: np.ndarray, spheres: np.ndarray) -> np.ndarray:
+        """d centre / d q (P, 3, n) of sphere ``spheres[i]`` at configuration ``rows[i]`` (a transposed view)."""
+        rows, spheres = np.asarray(rows, dtype=np.intp), np.asarray(spheres, dtype=np.intp)
+        S = self.centers.shape[1]
+        g = self.table().take(rows, axis=2)  # (6, n, P)
+        c = np.ascontiguousarray(self.centers.reshape(-1, 3).take(rows * S + spheres, axis=0).T)  # (3, P)
+        z0, z1, z2 = g[0], g[1], g[2]
+        out = np.empty((3,) + g.shape[1:])
+        np.multiply(z1, c[2], out=out[0])
+        out[0] -= z2 * c[1]
+        np.multiply(z2, c[0], out=out[1])
+        out[1] -= z0 * c[2]
+        np.multiply(z0, c[1], out=out[2])
+        out[2] -= z1 * c[0]
+        out += g[3:]
+        out *= self.mask.take(spheres, axis=1)
+        return out.transpose(2, 0, 1)
 
 
 class ChainKinematics:
@@ -141,8 +153,7 @@ class ChainKinematics:
             state._tip_rows = st.jacobian_rows
             if spheres:
                 state.centers = st.sphere_centers
-                state._jacobian_of = partial(_cross_jacobians, st.joint_origins, st.joint_axes, st.sphere_centers,
-                                             self._counts, self.prismatic)
+                state._jacobian_of = _SphereJacobians(st.screw_table, st.sphere_centers, self._counts, self.n)
             return state
         T = np.asarray(self.chain.fk(Q), dtype=float)
         J = np.asarray(self.chain.jacobian(Q), dtype=float)

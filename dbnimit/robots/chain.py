@@ -26,11 +26,11 @@ def _skew(v: np.ndarray) -> np.ndarray:
     return np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
 
 
-def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """a × b over the last axis (np.cross costs ~4× more on small batches)."""
-    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
-    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
-    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
+def _as_slice(idx: np.ndarray) -> slice | np.ndarray:
+    """A run of consecutive indices as a slice (assignment through a slice is a strided copy), else as is."""
+    if len(idx) and np.array_equal(idx, np.arange(idx[0], idx[0] + len(idx))):
+        return slice(int(idx[0]), int(idx[0]) + len(idx))
+    return idx
 
 
 @dataclass(frozen=True)
@@ -47,8 +47,8 @@ class ChainState:
     ``tip`` (T, 4, 4) world_T_tip; ``sphere_centers`` (T, S, 3); ``joint_origins``/``joint_axes``
     (T, n, 3), the world origin and axis of every actuated joint: with them the Jacobian of any
     point moved by the first k joints is a cross product (thesis §3.6), so callers can form sphere
-    Jacobians only for the spheres they need. ``jacobian`` (T, 6, n), the tip's geometric
-    Jacobian, is computed when first read.
+    Jacobians only for the spheres they need (:meth:`screw_table`). ``jacobian`` (T, 6, n), the tip's
+    geometric Jacobian, is computed when first read.
     """
 
     def __init__(self, tip: np.ndarray, sphere_centers: np.ndarray, joint_origins: np.ndarray,
@@ -57,6 +57,26 @@ class ChainState:
         self.joint_origins, self.joint_axes = joint_origins, joint_axes
         self._tip_joints, self._prismatic = tip_joints, prismatic
         self._jacobian: np.ndarray | None = None
+        self._table: np.ndarray | None = None
+
+    def screw_table(self) -> np.ndarray:
+        """(6, n, T), component-major: rows 0–2 the axis z_j (0 for a prismatic joint), rows 3–5 the constant
+        o_j × z_j (z_j for a prismatic joint), so that the velocity of any point x moved by joint j is
+        z × x + const (revolute z × (x − o), prismatic z); formed once, on first use. Configurations on the
+        last axis: the cross products run over long rows, not over n = 6."""
+        if self._table is None:
+            z = self.joint_axes.transpose(2, 1, 0)  # (3, n, T)
+            o = self.joint_origins.transpose(2, 1, 0)
+            tab = np.empty((6,) + z.shape[1:])
+            tab[:3] = z
+            tab[3] = o[1] * z[2] - o[2] * z[1]
+            tab[4] = o[2] * z[0] - o[0] * z[2]
+            tab[5] = o[0] * z[1] - o[1] * z[0]
+            if self._prismatic.any():
+                tab[3:, self._prismatic] = z[:, self._prismatic]
+                tab[:3, self._prismatic] = 0.0
+            self._table = tab
+        return self._table
 
     @property
     def jacobian(self) -> np.ndarray:
@@ -70,15 +90,22 @@ class ChainState:
         configurations for obstacle rows alone: their tip Jacobian is never read)."""
         if self._jacobian is not None:
             return self._jacobian[rows]
-        axes, n = self.joint_axes[rows], self.joint_axes.shape[1]
-        lin = _cross(axes, self.tip[rows, None, :3, 3] - self.joint_origins[rows])
-        if self._tip_joints == n and not self._prismatic.any():  # every joint revolute and moving the tip
-            return np.swapaxes(np.concatenate([lin, axes], axis=2), 1, 2)
-        moving = (np.arange(n) < self._tip_joints)[None, :, None]
-        pri = self._prismatic[None, :, None]
-        lin = np.where(pri, axes, lin)
-        ang = np.where(pri, 0.0, axes)
-        return np.swapaxes(np.concatenate([np.where(moving, lin, 0.0), np.where(moving, ang, 0.0)], axis=2), 1, 2)
+        tab = self.screw_table()[:, :, rows]  # (6, n, R)
+        p = self.tip[rows, :3, 3].T  # (3, R)
+        n, R = tab.shape[1], tab.shape[2]
+        J = np.empty((6, n, R))
+        z0, z1, z2 = tab[0], tab[1], tab[2]
+        np.multiply(z1, p[2], out=J[0])
+        J[0] -= z2 * p[1]
+        np.multiply(z2, p[0], out=J[1])
+        J[1] -= z0 * p[2]
+        np.multiply(z0, p[1], out=J[2])
+        J[2] -= z1 * p[0]
+        J[:3] += tab[3:]  # z × p + o × z = z × (p − o); prismatic: z
+        J[3:] = tab[:3]  # angular: z (0 for prismatic)
+        if self._tip_joints < n:
+            J[:, self._tip_joints:] = 0.0  # joints after the tip's link do not move it
+        return np.ascontiguousarray(J.transpose(2, 0, 1))
 
 
 class Chain:
@@ -143,7 +170,19 @@ class Chain:
         basis[:, 1, :3, :3] = self._frame_T_joint[:, :3, :3] @ self._K
         basis[:, 2, :3, :3] = self._frame_T_joint[:, :3, :3] @ self._K2
         basis[:, 3, :3, 3] = np.einsum("jab,jb->ja", self._frame_T_joint[:, :3, :3], self._translation_axes)
-        self._step_basis = basis.reshape(self.n, 4, 16)
+        # the same step as ONE product per joint over the batch: [3 × 4 frame rows] @ [B_0 | B_1 | B_2 (| B_3)]
+        # (4 × 4m), then frame_{i+1} = Y_0 + sin q Y_1 + (1 − cos q) Y_2 (+ q Y_3); a revolute joint has no B_3,
+        # a prismatic one only B_0 and B_3 (_affine)
+        self._step_terms = [(0, 3) if pri else (0, 1, 2) for pri in self._prismatic]
+        self._step_cat = [np.ascontiguousarray(np.concatenate([basis[i, m] for m in terms], axis=1))
+                          for i, terms in enumerate(self._step_terms)]
+        # a revolute joint about ±e_k turns only the frame columns a = k+1, b = k+2 (mod 3):
+        # [x_a, x_b] ← [c x_a + s x_b, c x_b − s x_a] with s = sin(±q) — two columns instead of a 4 × 12 product
+        self._principal = [None] * self.n
+        for i, (axis, pri) in enumerate(zip(self.axes, self._prismatic)):
+            k = int(np.argmax(np.abs(axis)))
+            if not pri and abs(abs(axis[k]) - 1.0) < 1e-15 and np.count_nonzero(axis) == 1:
+                self._principal[i] = ((k + 1) % 3, (k + 2) % 3, float(np.sign(axis[k])))
         # joint i's origin [p; 1] and axis [R a; 0] in the frame after joint i−1 (Chain.state)
         vectors = np.zeros((self.n, 4, 2))
         vectors[:, :3, 0] = self._frame_T_joint[:, :3, 3]
@@ -162,22 +201,46 @@ class Chain:
             raise RobotModelError(f"chain {self.name!r}: q has shape {q.shape}; expected ({self.n},) or (T, {self.n})")
         return batch, single
 
-    def _after(self, q: np.ndarray) -> np.ndarray:
-        """World frames after each joint in joint-major layout (n+1, T, 4, 4): every product is one
-        batched BLAS call over T."""
+    def _affine(self, q: np.ndarray) -> np.ndarray:
+        """World frames after each joint as their top 3 × 4 rows, joint-major (n+1, T, 3, 4) (the last row of a
+        rigid transform is [0 0 0 1]). Per joint one 2-D product over the whole batch — (T·3, 4) @ frame_T_joint,
+        then the two columns a revolute joint about a coordinate axis turns, or (T·3, 4) @ [B_0 | B_1 | B_2 (| B_3)]
+        and m − 1 scaled additions for any other axis: no batched 4 × 4 products (numpy loops those per
+        configuration)."""
         T = q.shape[0]
-        coef = np.empty((self.n, T, 4))
-        qt = q.T
-        coef[..., 0] = 1.0
-        np.sin(qt, out=coef[..., 1])
-        np.cos(qt, out=coef[..., 2])
-        np.subtract(1.0, coef[..., 2], out=coef[..., 2])
-        coef[..., 3] = qt
-        step = (coef @ self._step_basis).reshape(self.n, T, 4, 4)  # frame_i -> frame_{i+1}
-        after = np.empty((self.n + 1, T, 4, 4))
-        after[0] = self.world_T_base
-        for i in range(self.n):
-            np.matmul(after[i], step[i], out=after[i + 1])
+        out = np.empty((self.n + 1, T, 3, 4))
+        out[0] = self.world_T_base[:3]
+        sin, cos = np.sin(q), np.cos(q)
+        sin3 = np.repeat(sin.T, 3, axis=1)  # (n, T·3): one value per frame row
+        cos3 = np.repeat(cos.T, 3, axis=1)
+        coef = (None, sin, 1.0 - cos, q)  # (T, n) each: the factors of B_1, B_2, B_3
+        for i, terms in enumerate(self._step_terms):
+            rows = out[i].reshape(T * 3, 4)
+            principal = self._principal[i]
+            if principal is not None:
+                a, b, sign = principal
+                nxt = out[i + 1].reshape(T * 3, 4)
+                np.matmul(rows, self._frame_T_joint[i], out=nxt)
+                s, c = sin3[i] * sign, cos3[i]
+                xa = nxt[:, a].copy()
+                xb = nxt[:, b]
+                nxt[:, a] = c * xa + s * xb
+                nxt[:, b] = c * xb - s * xa
+                continue
+            Y = (rows @ self._step_cat[i]).reshape(T, 3, 4 * len(terms))
+            nxt = out[i + 1]
+            nxt[...] = Y[..., :4]
+            for j, m in enumerate(terms[1:], start=1):
+                nxt += coef[m][:, i, None, None] * Y[..., 4 * j:4 * j + 4]
+        return out
+
+    def _after(self, q: np.ndarray) -> np.ndarray:
+        """World frames after each joint in joint-major layout (n+1, T, 4, 4) (:meth:`_affine` plus the
+        constant last row)."""
+        top = self._affine(q)
+        after = np.zeros(top.shape[:2] + (4, 4))
+        after[:, :, :3] = top
+        after[:, :, 3, 3] = 1.0
         return after
 
     def _frames(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -260,7 +323,8 @@ class Chain:
         for k, idx in self._sphere_groups.items():
             self._sphere_anchor_joint[idx] = k
         self._sphere_local = local  # centre in the frame after the anchoring joint (homogeneous)
-        self._sphere_products = [(k, idx, np.ascontiguousarray(local[idx].T)) for k, idx in sorted(self._sphere_groups.items())]
+        self._sphere_products = [(k, _as_slice(idx), np.ascontiguousarray(local[idx].T))
+                                 for k, idx in sorted(self._sphere_groups.items())]
 
     @property
     def sphere_radii(self) -> np.ndarray:
@@ -270,16 +334,16 @@ class Chain:
     def sphere_centers(self, q: np.ndarray) -> np.ndarray:
         """World centres of the collision spheres, (S, 3) for q (n,) or (T, S, 3) for q (T, n)."""
         batch, single = self._as_batch(q)
-        out = self._centers(self._after(batch))
+        out = self._centers(self._affine(batch))
         return out[0] if single else out
 
-    def _centers(self, after: np.ndarray) -> np.ndarray:
-        """Sphere centres (T, S, 3) from the joint-major frames of :meth:`_after`: one 2-D product per
+    def _centers(self, top: np.ndarray) -> np.ndarray:
+        """Sphere centres (T, S, 3) from the joint-major frame rows of :meth:`_affine`: one 2-D product per
         anchoring frame (the collision sweep evaluates thousands of configurations per check)."""
-        T = after.shape[1]
+        T = top.shape[1]
         centers = np.empty((T, len(self.collision_spheres), 3))
         for k, idx, local_T in self._sphere_products:
-            centers[:, idx] = (after[k].reshape(T * 4, 4) @ local_T).reshape(T, 4, -1)[:, :3].transpose(0, 2, 1)
+            centers[:, idx] = (top[k].reshape(T * 3, 4) @ local_T).reshape(T, 3, -1).transpose(0, 2, 1)
         return centers
 
     def sphere_jacobians(self, q: np.ndarray) -> np.ndarray:
@@ -308,14 +372,16 @@ class Chain:
         centres one product per anchoring frame."""
         batch, _ = self._as_batch(q)
         T = batch.shape[0]
-        after = self._after(batch)  # (n+1, T, 4, 4)
+        top = self._affine(batch)  # (n+1, T, 3, 4)
         anchor = self._anchor(None)
-        tip = after[anchor.joints] @ anchor.frame_T_link
-        # (n, T·4, 4) @ (n, 4, 2), 2-D products on contiguous frames: column 0 = joint origin, 1 = joint axis
-        oa = (after[:-1].reshape(self.n, T * 4, 4) @ self._joint_vectors).reshape(self.n, T, 4, 2)
-        origins = oa[:, :, :3, 0].transpose(1, 0, 2)
-        axes = oa[:, :, :3, 1].transpose(1, 0, 2)
-        centers = self._centers(after) if spheres else np.empty((T, 0, 3))
+        tip = np.zeros((T, 4, 4))
+        tip[:, :3] = (top[anchor.joints].reshape(T * 3, 4) @ anchor.frame_T_link).reshape(T, 3, 4)
+        tip[:, 3, 3] = 1.0
+        # (n, T·3, 4) @ (n, 4, 2), 2-D products on contiguous frames: column 0 = joint origin, 1 = joint axis
+        oa = (top[:-1].reshape(self.n, T * 3, 4) @ self._joint_vectors).reshape(self.n, T, 3, 2)
+        origins = oa[..., 0].transpose(1, 0, 2)
+        axes = oa[..., 1].transpose(1, 0, 2)
+        centers = self._centers(top) if spheres else np.empty((T, 0, 3))
         return ChainState(tip, centers, origins, axes, anchor.joints, self._prismatic)
 
     def __repr__(self) -> str:
