@@ -31,7 +31,7 @@ top of the task's own reproduction settings (``settings_for(skill, None).with_(*
 ``yaml.safe_load``); its rows are labelled NAME and also carry ``ratio_to_default`` (median over the default
 settings' median of the same variant). Per task, the time of one ``batch.linearize(problem, plan.q)`` at the
 skill's length (median of 50, free and with one sphere, context 0) next to the column scene's at the same T
-(6 synthetic demonstrations, plain LM optimum; ``performance.time_linearize``, best of 50, and the median of 50
+(6 synthetic demonstrations, plain LM optimum; ``bench._inference_timing.time_linearize``, best of 50, and the median of 50
 measured alternately with the tasks' in this process), as ratios. Results: docs/benchmarks.md.
 """
 
@@ -327,9 +327,9 @@ def summarise(items: list[dict[str, Any]]) -> dict[str, Any]:
 def linearize_times(problems: dict[str, tuple[Any, np.ndarray]], column: tuple[Any, np.ndarray],
                     repeats: int = LINEARIZE_REPEATS) -> dict[str, Any]:
     """Median ms of one ``batch.linearize`` per named (problem, Q), measured alternately with the column scene's
-    (``column``), plus the column's best of ``repeats`` by ``performance.time_linearize``, and the ratios."""
+    (``column``), plus the column's best of ``repeats`` by ``bench._inference_timing.time_linearize``, and the ratios."""
     from dbnimit.inference.batch import linearize
-    from dbnimit.inference.performance import time_linearize
+    from dbnimit.bench._inference_timing import time_linearize
 
     named = {**problems, "column": column}
     times: dict[str, list[float]] = {k: [] for k in named}
