@@ -1,7 +1,7 @@
 """``dbnimit bench inference``: the batch plan, the old ladder, iSAM2, replanning, greedy and A* on the showcase scenes.
 
 Per horizon T (default 50, 100, 200) on the column pick-and-place scene (2 task constraints, 4-sphere column,
-``dbnimit.scenes.column_scene``): the batch plan ``reproduce`` returns (the augmented-Lagrangian constraint
+``dbnimit.bench._scenes.column_scene``): the batch plan ``reproduce`` returns (the augmented-Lagrangian constraint
 strategy) cold and warm (from the cold plan after the mug moved 5 cm), the previous round's ladder of re-solves
 and one plain LM solve on the same problem, iSAM2 per executed slice (median, p99) with the end state compared
 to gtsam's own LM on the same graph, replanning after a sphere appears on the transport path a third into the
@@ -9,7 +9,7 @@ run and over ``--replan-cases`` spheres of varied position, size and slice (:mod
 greedy per step and A* total, each with its collision_free / constraints_met. On the U-shape scene every
 method's plan is scored with the shared NLL and counted a success only when its constraints are met, the sphere
 model sees no collision (slices and sweep) AND PyBullet, replaying it with Zora's real collision geometry
-(:func:`dbnimit.scenes.simulator_check`), sees none either. All times are measured in this process; ratios are
+(:func:`dbnimit.bench._scenes.simulator_check`), sees none either. All times are measured in this process; ratios are
 taken within the run. Results: docs/benchmarks.md.
 """
 
@@ -62,7 +62,7 @@ def _extra(value):
 def replan_obstacle():
     """The sphere that appears for the replanning timing: 4 cm, on the transport path, 8 cm before
     the column (the case of docs/inference.md, Performance)."""
-    from dbnimit import scenes
+    from dbnimit.bench import _scenes as scenes
     from dbnimit.scene import Sphere
 
     return Sphere(center=0.5 * (scenes.PICK + scenes.PLACE) + [0.0, -0.08, scenes.TRANSPORT_HEIGHT], radius=0.04)
@@ -91,7 +91,7 @@ def horizon_row(T: int, repeats: int, replan_cases: int = 10) -> dict[str, Any]:
     ``batch_*`` is the plan ``reproduce`` returns (the augmented-Lagrangian constraint strategy), ``batch_ladder_*``
     the previous round's ladder of re-solves on the same problem, ``batch_core_*`` one plain LM solve; ``isam2_*``
     executes the plan with iSAM2, ``replan_*`` adds a sphere on the transport path a third into the run."""
-    from dbnimit import scenes
+    from dbnimit.bench import _scenes as scenes
     from dbnimit.baselines import astar
     from dbnimit.bench._inference_timing import (appearing_obstacle_cases, time_batch, time_incremental, time_plan,
                                                 time_replan, time_replan_cases)
@@ -170,7 +170,8 @@ def growth(rows: list[dict[str, Any]]) -> dict[str, Any]:
 def ushape_row(steps: int = 100, methods: tuple[str, ...] = USHAPE_METHODS) -> dict[str, Any]:
     """Per method on the U-shape scene: success (constraints met, no collision in the sphere model
     at slices and midpoints, none in PyBullet either), the shared NLL and the checks behind it."""
-    from dbnimit import reproduce, scenes
+    from dbnimit import reproduce
+    from dbnimit.bench import _scenes as scenes
 
     show = scenes.u_shape_scene(steps=steps)
     skill = show.learn()

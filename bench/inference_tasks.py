@@ -9,8 +9,8 @@ ratio to the same skill's free median (same settings), LM iterations (``plan.ext
 rates of collision-free plans, of plans meeting their constraints (3σ rows) and of success in the simulator;
 each failed plan's worst violation. One untimed warm-up solve per task precedes the timed ones.
 
-Variants: ``free`` (the context as drawn), ``column`` (pick-and-place: :func:`dbnimit.scenes.column_obstacles`
-between object and place, 6 cm beyond the path), ``u-shape`` (pick-and-place: :func:`dbnimit.scenes.fitted_u_shape`),
+Variants: ``free`` (the context as drawn), ``column`` (pick-and-place: :func:`dbnimit.bench._scenes.column_obstacles`
+between object and place, 6 cm beyond the path), ``u-shape`` (pick-and-place: :func:`dbnimit.bench._scenes.fitted_u_shape`),
 ``patch`` (whiteboard: :func:`dbnimit.execution.contexts.with_patch`), ``one-sphere`` and ``two-spheres`` (every task).
 
 How the spheres are drawn (:func:`draw_spheres`): from the context's free plan (default settings) and a generator
@@ -236,7 +236,7 @@ def path_spheres(problem, context, effector: np.ndarray, count: int) -> list:
 def _obstacle_context(variant: str, context, problem, free_plan):
     """The context of ``variant`` (obstacles attached with ``with_obstacles``, so the simulator sees them)."""
     from dbnimit.execution.contexts import OBJECT_HALF, with_patch
-    from dbnimit.scenes import column_obstacles, fitted_u_shape
+    from dbnimit.bench._scenes import column_obstacles, fitted_u_shape
 
     if variant == "free":
         return context
@@ -350,7 +350,7 @@ def linearize_times(problems: dict[str, tuple[Any, np.ndarray]], column: tuple[A
 
 def _column(T: int) -> tuple[Any, np.ndarray]:
     """The column scene's problem at T steps and its plain LM optimum."""
-    from dbnimit import scenes
+    from dbnimit.bench import _scenes as scenes
     from dbnimit.inference.adapter import from_skill
     from dbnimit.inference.batch import BatchSolver
 

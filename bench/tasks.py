@@ -50,7 +50,7 @@ def _skill(task_name: str, seed: int, perceived: bool):
 def _variants(contexts: list, name: str, obstacles: bool = True):
     """(label, context) pairs of a task's variants over the drawn contexts (only the free ones without ``obstacles``)."""
     from dbnimit.execution.contexts import OBJECT_HALF, with_patch
-    from dbnimit.scenes import column_obstacles, fitted_u_shape
+    from dbnimit.bench._scenes import column_obstacles, fitted_u_shape
 
     out = [(name, c) for c in contexts]
     if not obstacles:

@@ -37,7 +37,7 @@ class Params:
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "margin", number(NAME, "margin", self.margin, "rad", allow_zero=True))
-        object.__setattr__(self, "sigma", number(NAME, "sigma", self.sigma, "rad"))
+        object.__setattr__(self, "sigma", number(NAME, "sigma", self.sigma, "rad", at_least=1e-6))
 
 
 def limit_hinge(Q: np.ndarray, lower: np.ndarray, upper: np.ndarray, sigma: float) -> tuple[np.ndarray, np.ndarray]:

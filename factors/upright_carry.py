@@ -39,7 +39,7 @@ class Params:
     sigma: float = DEFAULT_SIGMA
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "sigma", number(NAME, "sigma", self.sigma, "rad"))
+        object.__setattr__(self, "sigma", number(NAME, "sigma", self.sigma, "rad", at_least=1e-6))
 
 _EZ_CROSS = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 0.0]])   # v -> e_z × v
 

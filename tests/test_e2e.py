@@ -16,7 +16,7 @@ import pytest
 
 from dbnimit import pipeline
 from dbnimit.execution import sample_contexts
-from dbnimit.scenes import column_obstacles
+from dbnimit.bench._scenes import column_obstacles
 
 pytestmark = pytest.mark.slow
 

@@ -287,7 +287,7 @@ def test_good_scenes_pass_the_checks(ws):
     """Every sampled context of the three tasks (with and without obstacles, the patch) passes check_scene."""
     from dbnimit.execution import default_context, sample_contexts
     from dbnimit.execution.contexts import with_patch
-    from dbnimit.scenes import column_obstacles, fitted_u_shape
+    from dbnimit.bench._scenes import column_obstacles, fitted_u_shape
 
     skill = dbn.Skill.load(ws / "pp.skill.npz")
     for ctx in [default_context("pick_and_place"), *sample_contexts("pick_and_place", 5, seed=1)]:

@@ -184,7 +184,7 @@ def test_plan_file_round_trip_and_errors(tmp_path, pick_plan):
 
 
 def test_scene_file_round_trip_and_errors(tmp_path):
-    from dbnimit.scenes import column_obstacles
+    from dbnimit.bench._scenes import column_obstacles
 
     c = default_context("pick_and_place").with_obstacles(column_obstacles(), "column")
     path = save_scene(tmp_path / "s.yaml", c, start_q="home")

@@ -243,7 +243,7 @@ def test_one_pass_chain_state_equals_fk_jacobian_and_sphere_functions():
 
 
 def test_swept_obstacle_row_is_the_closest_sample_of_the_sweep_and_its_jacobian_matches_differences():
-    from dbnimit import scenes
+    from dbnimit.bench import _scenes as scenes
     from dbnimit.inference.adapter import from_skill
     from dbnimit.inference.seeds import fused_seed
     from dbnimit.factors.swept_obstacle import interior_samples, sample_counts

@@ -9,7 +9,7 @@ import pytest
 from numpy.testing import assert_allclose
 
 import dbnimit as dbn
-from dbnimit import scenes
+from dbnimit.bench import _scenes as scenes
 from dbnimit.errors import ConfigError, SceneError
 from dbnimit.inference.batch import BatchSolver, banded_marginals
 from dbnimit.inference.dbn_figure import dbn_graph, draw_dbn

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.testing import assert_allclose
 
-from dbnimit import scenes
+from dbnimit.bench import _scenes as scenes
 from dbnimit.baselines.geometry import ObstacleSet
 
 

@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from dbnimit import scenes
+from dbnimit.bench import _scenes as scenes
 from dbnimit.bench.inference import ushape_row
 
 

@@ -1,4 +1,4 @@
-"""The showcase scenes of the thesis's reproduction experiments on Zora (§6.1.2), with the
+"""Benchmark and test fixtures (not part of the library): the showcase scenes of the thesis's reproduction experiments on Zora (§6.1.2), with the
 synthetic demonstrations their skill is learned from.
 
 - :func:`column_scene` — pick-and-place with a column of four spheres between the pick and the
@@ -23,10 +23,10 @@ from typing import Any
 
 import numpy as np
 
-from .demonstration import Demonstration, Trajectory
-from .errors import ConfigError
-from .scene import Box, Scene, Sphere
-from .task import Task
+from dbnimit.demonstration import Demonstration, Trajectory
+from dbnimit.errors import ConfigError
+from dbnimit.scene import Box, Scene, Sphere
+from dbnimit.task import Task
 
 __all__ = [
     "Showcase",
@@ -75,7 +75,7 @@ class Showcase:
 
     def learn(self) -> Any:
         """The skill learned from the demonstrations with :func:`dbnimit.learn` (thesis §5.3)."""
-        from .learning import learn
+        from dbnimit.learning import learn
 
         return learn(self.task, self.demos)
 
@@ -97,7 +97,7 @@ def pick_and_place_task(steps: int = 100, robot: str = "zora") -> Task:
             "joint_constraints": "off",
             "reproduction": {"steps": steps},
         },
-        source="dbnimit.scenes.pick_and_place_task",
+        source="dbnimit.bench._scenes.pick_and_place_task",
     )
 
 
@@ -154,7 +154,7 @@ def synthetic_demonstrations(n: int = 6, pick: np.ndarray = PICK, place: np.ndar
                 objects={"mug": Trajectory(position=mug), "target": Trajectory(position=place)},
                 grasp=grasped.astype(float),
                 name=f"demo_{k:02d}",
-                metadata={"generator": "dbnimit.scenes.synthetic_demonstrations", "seed": seed},
+                metadata={"generator": "dbnimit.bench._scenes.synthetic_demonstrations", "seed": seed},
             )
         )
     return demos
@@ -162,7 +162,7 @@ def synthetic_demonstrations(n: int = 6, pick: np.ndarray = PICK, place: np.ndar
 
 def zora_start_q() -> np.ndarray:
     """Zora's configuration with the effector at :data:`START_EFFECTOR` (DLS IK from zero)."""
-    from . import ik, robots
+    from dbnimit import ik, robots
 
     chain = robots.load("zora")
     res = ik.solve(chain, START_EFFECTOR)
@@ -277,7 +277,7 @@ def simulator_check(q: np.ndarray, obstacles: list, robot: str = "zora", between
     ``obstacles`` added: every slice plus ``between`` linearly interpolated configurations per
     interval, each checked with PyBullet's closest points of the robot's links (the fixed base
     excluded) to every obstacle — an independent check of the planners' sphere model."""
-    from .sim import World
+    from dbnimit.sim import World
 
     q = np.asarray(q, dtype=float)
     if q.ndim != 2 or len(q) < 1:
