@@ -125,8 +125,9 @@ def run(args: argparse.Namespace) -> int:
     words = None if args.variants is None else [w.strip().lower() for w in args.variants.split(",") if w.strip()]
     lines = [f"Contexts per variant: {args.contexts} (seed {args.seed}), method {args.method}, demonstrations: "
              f"{'rendered + perceived' if args.perceived else 'ground truth'} (HAL demonstrator).", "",
-             "| variant | success | rate | median metric | plan collision-free | failures | sim seconds per run |",
-             "|---|---|---|---|---|---|---|"]
+             "| variant | success | rate | median metric | plan collision-free | constraints met (of the successes) | "
+             "failures | sim seconds per run |",
+             "|---|---|---|---|---|---|---|---|"]
     key = {"pick_and_place": "place_error_m", "pouring": "min_mouth_radial_m_while_tilted", "whiteboard": "coverage"}
     for name in ("pick_and_place", "pouring", "whiteboard"):
         if only and name not in only:
@@ -140,20 +141,22 @@ def run(args: argparse.Namespace) -> int:
             plan = pipeline.reproduce_stage(skill, context, args.method, progress=False)
             started = time.perf_counter()
             _, outcome = pipeline.simulate_stage(plan, context, video=False, progress=False)
-            results.setdefault(label, []).append((outcome, plan.success["collision_free"], time.perf_counter() - started))
+            results.setdefault(label, []).append((outcome, plan.success["collision_free"], time.perf_counter() - started,
+                                                  plan.success["constraints_met"]))
         for label, rows in results.items():
-            ok = sum(o.success for o, _, _ in rows)
-            values = [o.metrics.get(key[name]) for o, _, _ in rows if o.metrics.get(key[name]) is not None]
+            ok = sum(o.success for o, _, _, _ in rows)
+            values = [o.metrics.get(key[name]) for o, _, _, _ in rows if o.metrics.get(key[name]) is not None]
             metric = f"{key[name]} {np.median(values):.3f}" if values else "—"
-            free = sum(c for _, c, _ in rows)
+            free = sum(c for _, c, _, _ in rows)
+            met = sum(m for o, _, _, m in rows if o.success)
             reasons: dict[str, int] = {}
-            for o, _, _ in rows:
+            for o, _, _, _ in rows:
                 if not o.success:
                     r = failure_reason(name, o.metrics)
                     reasons[r] = reasons.get(r, 0) + 1
             failures = ", ".join(f"{r} {n}" for r, n in sorted(reasons.items(), key=lambda x: -x[1])) or "—"
             lines.append(f"| {label} | {ok}/{len(rows)} | {ok / len(rows):.0%} | {metric} | {free}/{len(rows)} | "
-                         f"{failures} | {np.median([s for _, _, s in rows]):.1f} |")
+                         f"{met}/{ok} | {failures} | {np.median([s for _, _, s, _ in rows]):.1f} |")
             print(lines[-1], flush=True)
     if not words and ((not only and not args.no_obstacles) or (only and "hal" in only)):
         lines += ["", "| reproduction | joint RMS deviation from the demos' mean (deg) | per joint | constraints met |",

@@ -20,7 +20,7 @@ import numpy as np
 
 from .batch import BatchSolver
 from .constraints import ConstrainedResult, Multipliers, augmented, plan_batch, solve_constrained
-from .gtsam_graph import build_graph, q_key, trajectory_from_values
+from .gtsam_graph import linearize_slices, native_factors, q_key, slice_factor, slice_rows, trajectory_from_values
 from .judge import collision_free, constraints_met
 from .problem import Problem, check_start
 
@@ -39,19 +39,47 @@ class Isam2Holder:
         params.setOptimizationParams(gtsam.ISAM2GaussNewtonParams())
         params.setRelinearizeThreshold(relinearize_threshold)
         self.isam = gtsam.ISAM2(params)
+        self.threshold = float(relinearize_threshold)
         plan = np.asarray(plan, dtype=float)
-        build = build_graph(problem, plan)
+        # iSAM2 linearizes factor by factor, one Python call each; the factors it is about to linearize are evaluated
+        # beforehand in ONE vectorised call (gtsam_graph.linearize_slices) and its calls read them (column scene,
+        # T = 100: load 245 -> 80 ms, the first 20 steps 282 -> 39 ms)
+        self.cache: dict = {}
+        graph, values = gtsam.NonlinearFactorGraph(), gtsam.Values()
+        for t in range(problem.L):
+            values.insert(q_key(t), plan[t])
+            if slice_rows(problem, t):
+                graph.add(slice_factor(problem, t, cache=self.cache))
+        for factor in native_factors(problem):
+            graph.add(factor)
         executed = dict(executed or {})
         observed = gtsam.noiseModel.Isotropic.Sigma(problem.n, problem.settings.start_sigma)
         for t, q in executed.items():
-            build.graph.add(gtsam.PriorFactorVector(q_key(t), np.asarray(q, dtype=float), observed))
+            graph.add(gtsam.PriorFactorVector(q_key(t), np.asarray(q, dtype=float), observed))
         if self.anchor_sigma > 0:
             anchor = gtsam.noiseModel.Isotropic.Sigma(problem.n, self.anchor_sigma)
             for t in range(problem.L):
                 if t not in executed:
-                    build.graph.add(gtsam.PriorFactorVector(q_key(t), plan[t], anchor))
-        self.isam.update(build.graph, build.values)
+                    graph.add(gtsam.PriorFactorVector(q_key(t), plan[t], anchor))
+        self.cache.update(linearize_slices(problem, list(range(problem.L)), {t: plan[t] for t in range(problem.L)}))
+        self.isam.update(graph, values)
         self.update_seconds: list[float] = []
+
+    def _prefetch(self) -> None:
+        """Evaluate, in one vectorised call, the slice factors the next update relinearizes: those touching a variable
+        whose linear step reaches the threshold (gtsam's relinearization test), at θ + δ."""
+        L, n = self.problem.L, self.problem.n
+        delta = np.asarray(self.isam.getDelta().vector(), dtype=float).reshape(L, n)
+        moved = np.flatnonzero(np.max(np.abs(delta), axis=1) >= self.threshold)
+        if not len(moved):
+            return
+        theta = self.isam.getLinearizationPoint()
+        points = {t: np.asarray(theta.atVector(q_key(t)), dtype=float) for t in range(L)}
+        for t in moved:
+            points[int(t)] = points[int(t)] + delta[t]
+        slices = sorted({int(u) for t in moved for u in (t, t + 1) if u < L})
+        self.cache.clear()
+        self.cache.update(linearize_slices(self.problem, slices, points))
 
     def observe(self, t: int, q: np.ndarray) -> None:
         """Slice ``t`` was executed at ``q``: its observation z̃_t → q_t, one iSAM2 update."""
@@ -59,6 +87,7 @@ class Isam2Holder:
         graph = gtsam.NonlinearFactorGraph()
         graph.add(gtsam.PriorFactorVector(q_key(t), np.asarray(q, dtype=float),
                                           gtsam.noiseModel.Isotropic.Sigma(self.problem.n, self.problem.settings.start_sigma)))
+        self._prefetch()
         self.isam.update(graph, gtsam.Values())
         self.update_seconds.append(time.perf_counter() - started)
 
