@@ -68,7 +68,8 @@ def plan_from_trajectory(problem: Problem, Q: np.ndarray, method: str, seconds: 
 
         orientation = Rotation.from_matrix(state.R).as_quat()
     clearance = min_clearance(problem, Q)
-    violations = constraint_violations(problem, Q)  # which constraint gave way at which slice, worst first
+    violations = constraint_violations(problem, Q)  # which constraint gave way at which slice and why, worst first
+    unmet = [v for v in violations if v.cause != "obstacle"]  # rows that gave way to an obstacle are as the task asks
     scale = time_scale(problem.t, Q, kin.velocity_limits, kin.acceleration_limits)
     return Plan(
         method=method,
@@ -80,12 +81,13 @@ def plan_from_trajectory(problem: Problem, Q: np.ndarray, method: str, seconds: 
         nll=nll(problem, Q),
         nll_terms=nll_terms(problem, Q),
         seconds=float(seconds),
-        success={"constraints_met": not violations, "collision_free": bool(clearance >= 0.0),
+        success={"constraints_met": not unmet, "collision_free": bool(clearance >= 0.0),
                  "within_limits": within_limits(problem, Q)},
         min_clearance=clearance,
         time_scale=scale,
         marginals=banded_marginals(problem, Q) if problem.settings.marginals else None,
-        extras={"violations": len(violations),  # all of them: judge.constraint_violations(problem, q)
+        extras={"violations": len(unmet),  # all of them, with causes: judge.constraint_violations(problem, q)
+                "yielded_to_obstacles": len(violations) - len(unmet),
                 "worst_violation": (f"{violations[0].constraint}, slice {violations[0].slice}, row {violations[0].row} "
                                     f"({violations[0].cause})" if violations else ""),
                 # relations the scene makes incompatible (a property of the skill in this scene, not of the plan)

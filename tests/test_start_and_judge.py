@@ -113,7 +113,15 @@ def test_a_violation_next_to_an_obstacle_names_the_obstacle_as_its_cause():
     t = np.linspace(0.0, 1.0, L)
     rel = dict(object="a", mean=np.zeros((L, 2)), var=np.full((L, 2), 1e-6), obj_p=[0.0, 0.0])
     wall = ObstacleData("sphere", np.array([0.0, 0.0]), radius=0.02)
-    p = make_problem(kin, t, [rel], obstacles=[wall], start_q=[0.1, 0.0], settings=InferenceSettings(start_ramp=0.0))
+    p = make_problem(kin, t, [rel], obstacles=[wall])
     Q = np.tile([0.04, 0.0], (L, 1))  # pushed out of the sphere: 4 cm off at σ 1 mm
     violations = constraint_violations(p, Q)
+    # the obstacle-free MAP meets every row: they all gave way to the obstacle, which is as the task asks (§5.4.2)
     assert violations and all(v.cause == "obstacle" for v in violations)
+    assert constraints_met(p, Q)
+    # a row the obstacle does not explain: the start pinned 10 cm away from a tight relation
+    pinned = make_problem(kin, t, [rel], obstacles=[wall], start_q=[0.1, 0.0], settings=InferenceSettings(start_ramp=0.0))
+    Qp = np.tile([0.04, 0.0], (L, 1))
+    Qp[0] = [0.1, 0.0]
+    first = [v for v in constraint_violations(pinned, Qp) if v.slice == 0]
+    assert first and first[0].cause == "trade-off" and not constraints_met(pinned, Qp)

@@ -231,15 +231,39 @@ def _fused(problem: Problem, Q: np.ndarray) -> _Fused:
     return _Fused(labels, blocks, contributions)
 
 
-def _cause(problem: Problem, Q: np.ndarray, t: int, axis_first: int, step: np.ndarray) -> str:
-    """Why slice ``t`` misses its fused target: an obstacle within the margin, a joint at its range's margin,
-    a position target the arm cannot reach (IK of the compromise falls short by > 1 cm), else a trade-off."""
+def _without_obstacles(problem: Problem, Q: np.ndarray) -> set[tuple[int, bool]]:
+    """(slice, position block?) of the violations of the obstacle-free MAP, LM warm from ``Q``: the counterfactual
+    that says which violations the obstacles caused (memoised per problem and trajectory)."""
+    from dataclasses import replace
+
+    from .batch import BatchSolver
+
+    Q = np.ascontiguousarray(Q, dtype=float)
+    key = (id(problem), id(problem.obstacles), Q.shape, Q.tobytes())
+    hit = _FREE_MEMO.get(key)
+    if hit is not None and hit[0] is problem:
+        return hit[1]
+    free = replace(problem, obstacles=[])
+    Qf = BatchSolver().solve(free, Q).q
+    D = problem.kin.dim
+    value = {(v.slice, v.row < D) for v in constraint_violations(free, Qf, causes=False)}
+    if len(_FREE_MEMO) >= 4:
+        _FREE_MEMO.pop(next(iter(_FREE_MEMO)))
+    _FREE_MEMO[key] = (problem, value)
+    return value
+
+
+_FREE_MEMO: dict[tuple, tuple[Problem, set]] = {}
+
+
+def _cause(problem: Problem, Q: np.ndarray, t: int, axis_first: int, step: np.ndarray,
+           free_violations: set[tuple[int, bool]] | None) -> str:
+    """Why slice ``t`` misses its fused target: the obstacles (the obstacle-free MAP meets it), a joint at its range's
+    margin, a position target the arm cannot reach (IK of the compromise falls short by > 1 cm), else a trade-off."""
     s = problem.settings
     kin = problem.kin
-    if problem.obstacles:
-        lo, hi = max(t - 1, 0), min(t + 2, len(Q))
-        if float(clearance(problem, kin.centers(Q[lo:hi])).min()) < s.obstacle_margin:
-            return "obstacle"
+    if free_violations is not None and (t, axis_first == 0) not in free_violations:
+        return "obstacle"
     if not getattr(kin, "point", False):
         lower, upper = np.asarray(kin.lower, float), np.asarray(kin.upper, float)
         margin = s.params("joint_limits").margin
@@ -259,11 +283,12 @@ def _cause(problem: Problem, Q: np.ndarray, t: int, axis_first: int, step: np.nd
 
 def constraint_violations(problem: Problem, Q: np.ndarray, causes: bool = True) -> list[Violation]:
     """Every principal axis of the fused tight task rows where the plan is beyond ``success_sigmas``·σ, worst
-    first, each with its cause (``causes`` False: "" — cheaper, for callers that only count)."""
+    first, each with its cause (``causes`` False: "" — cheaper, for callers that only count). With obstacles the
+    cause needs the obstacle-free MAP (one warm LM solve, memoised)."""
     s = problem.settings
     Q = np.asarray(Q, dtype=float)
     fused = _fused(problem, Q)
-    out = []
+    found = []
     for (first, lam, V, step, _), contrib in zip(fused.blocks, fused.contributions):
         limit = s.success_max_sigma if first == 0 else s.success_max_sigma_rotation
         with np.errstate(divide="ignore"):
@@ -272,8 +297,10 @@ def constraint_violations(problem: Problem, Q: np.ndarray, causes: bool = True) 
         bad = (sigma_axis <= limit) & (deviation > s.success_sigmas)
         for t, k in zip(*np.nonzero(bad)):
             label = fused.labels[int(np.argmax(contrib[:, t, k]))]
-            cause = _cause(problem, Q, int(t), first, step[t]) if causes else ""
-            out.append(Violation(label, int(t), int(first + k), float(deviation[t, k]), cause))
+            found.append((label, int(t), int(first + k), float(deviation[t, k]), first, step[t]))
+    free = _without_obstacles(problem, Q) if causes and found and problem.obstacles else None
+    out = [Violation(label, t, row, sigmas, _cause(problem, Q, t, first, step, free) if causes else "")
+           for label, t, row, sigmas, first, step in found]
     return sorted(out, key=lambda v: -v.sigmas)
 
 
@@ -313,8 +340,11 @@ def worst_violation(problem: Problem, Q: np.ndarray) -> float:
 
 
 def constraints_met(problem: Problem, Q: np.ndarray) -> bool:
-    """The plan is within ``success_sigmas``·σ of the fused tight task rows at every slice (module docstring)."""
-    return not constraint_violations(problem, Q, causes=False)
+    """The plan is within ``success_sigmas``·σ of the fused tight task rows at every slice, except where a row gave
+    way to an obstacle (the obstacle-free MAP meets it): obstacles override the learned constraints (§5.4.2)."""
+    if not problem.obstacles:
+        return not constraint_violations(problem, Q, causes=False)
+    return all(v.cause == "obstacle" for v in constraint_violations(problem, Q))
 
 
 def limit_excess(problem: Problem, Q: np.ndarray) -> float:
