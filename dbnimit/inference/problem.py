@@ -15,6 +15,7 @@ from scipy.spatial.transform import Rotation
 from .. import factors as factor_registry
 from ..errors import ConfigError, SceneError
 from ..factors import DifferenceTerm, PairContext, PairTerm, PriorTerm, SliceContext, SliceTerm, SparseRows
+from ..factors._so3 import log_map
 from .kinematics import ChainKinematics, PointKinematics
 from .settings import InferenceSettings
 from .start_model import blended_mean, ramped_variance, start_weights
@@ -454,14 +455,11 @@ def _join_from_start(kin, t, rels, joint_mean, joint_var, start_q, ramp):
     """The learned constraints blended in from the robot's start over ``ramp`` seconds (:mod:`.start_model`)."""
     w = start_weights(t, ramp)
     state = kin.evaluate(start_q[None, :])
-    D = kin.dim
     out = []
     for rel in rels:
         diff = state.p[0] - rel.obj_p[0]
         value = rel.obj_R[0].T @ diff if rel.frame == "object" else diff
         if rel.dims == "pose" and state.R is not None:
-            from ..factors._so3 import log_map
-
             E = rel.rot_mean_R[0].T @ rel.obj_R[0].T @ state.R[0]
             value = np.concatenate([value, log_map(E[None])[0]])
         mean = blended_mean(rel.mean, value, w)
