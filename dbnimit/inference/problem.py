@@ -438,7 +438,8 @@ def make_problem(kin, t, relations=(), joint_mean=None, joint_var=None, obstacle
         if start_q.shape != (n,):
             raise SceneError(f"scene.start_q: expected {n} values for robot {kin.name!r}, got {start_q.shape[0]}")
     if start_q is not None and settings.start_ramp > 0:
-        rels, joint_mean, joint_var = _join_from_start(kin, t, rels, joint_mean, joint_var, start_q, settings.start_ramp)
+        rels, joint_mean, joint_var = _join_from_start(kin, t, rels, joint_mean, joint_var, start_q, settings.start_ramp,
+                                                       settings.success_sigmas)
     lower, upper = kin.lower, kin.upper
     finite = np.isfinite(lower) & np.isfinite(upper)
     default_start = np.where(finite, 0.5 * (np.where(finite, lower, 0.0) + np.where(finite, upper, 0.0)), 0.0)
@@ -451,8 +452,10 @@ def make_problem(kin, t, relations=(), joint_mean=None, joint_var=None, obstacle
     return problem
 
 
-def _join_from_start(kin, t, rels, joint_mean, joint_var, start_q, ramp):
-    """The learned constraints blended in from the robot's start over ``ramp`` seconds (:mod:`.start_model`)."""
+def _join_from_start(kin, t, rels, joint_mean, joint_var, start_q, ramp, sigmas: float):
+    """The learned constraints blended in from the robot's start over ``ramp`` seconds (:mod:`.start_model`); a
+    constraint whose start Gaussian already holds the robot's start within ``sigmas`` is left as learned (a start
+    among the demonstrations' starts needs no approach)."""
     w = start_weights(t, ramp)
     state = kin.evaluate(start_q[None, :])
     out = []
@@ -462,12 +465,24 @@ def _join_from_start(kin, t, rels, joint_mean, joint_var, start_q, ramp):
         if rel.dims == "pose" and state.R is not None:
             E = rel.rot_mean_R[0].T @ rel.obj_R[0].T @ state.R[0]
             value = np.concatenate([value, log_map(E[None])[0]])
-        mean = blended_mean(rel.mean, value, w)
-        out.append(replace(rel, mean=mean, var=ramped_variance(rel.var, w)))
+        if _within(value, rel.mean[0], rel.var[0], sigmas):
+            out.append(rel)
+            continue
+        out.append(replace(rel, mean=blended_mean(rel.mean, value, w), var=ramped_variance(rel.var, w)))
     if joint_mean is not None:
-        joint_mean = blended_mean(joint_mean, start_q, w, wrap=np.asarray(kin.wrap, dtype=bool))
-        joint_var = ramped_variance(joint_var, w)
+        wrap = np.asarray(kin.wrap, dtype=bool)
+        offset = np.where(wrap, (start_q - joint_mean[0] + np.pi) % (2 * np.pi) - np.pi, start_q - joint_mean[0])
+        if not _within(joint_mean[0] + offset, joint_mean[0], joint_var[0], sigmas):
+            joint_mean = blended_mean(joint_mean, start_q, w, wrap=wrap)
+            joint_var = ramped_variance(joint_var, w)
     return out, joint_mean, joint_var
+
+
+def _within(value: np.ndarray, mean: np.ndarray, var: np.ndarray, sigmas: float) -> bool:
+    """Every finite-variance component of ``value`` within ``sigmas`` standard deviations of ``mean``."""
+    finite = np.isfinite(var) & (var > 0)
+    z = np.abs(np.asarray(value, float) - mean)[finite] / np.sqrt(var[finite])
+    return bool(np.all(z <= sigmas))
 
 
 def check_start(problem: Problem) -> None:
