@@ -57,7 +57,7 @@ def plan_from_trajectory(problem: Problem, Q: np.ndarray, method: str, seconds: 
     """Wrap a trajectory (L, n) of any method into a Plan scored by the shared NLL."""
     from .factors.motion import time_scale
     from .inference.batch import banded_marginals
-    from .inference.judge import constraint_conflicts, constraint_violations, min_clearance, within_limits
+    from .inference.judge import constraint_conflicts, constraint_violations, min_clearance, unexcused, within_limits
 
     Q = np.asarray(Q, dtype=float)
     kin = problem.kin
@@ -69,7 +69,7 @@ def plan_from_trajectory(problem: Problem, Q: np.ndarray, method: str, seconds: 
         orientation = Rotation.from_matrix(state.R).as_quat()
     clearance = min_clearance(problem, Q)
     violations = constraint_violations(problem, Q)  # which constraint gave way at which slice and why, worst first
-    unmet = [v for v in violations if v.cause != "obstacle"]  # rows that gave way to an obstacle are as the task asks
+    unmet = unexcused(problem, Q, violations)  # rows that gave way to an obstacle the plan keeps clear of: as asked
     scale = time_scale(problem.t, Q, kin.velocity_limits, kin.acceleration_limits)
     return Plan(
         method=method,

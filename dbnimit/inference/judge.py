@@ -28,7 +28,7 @@ from .problem import Problem
 
 __all__ = ["min_clearance", "collision_free", "sweep_step", "Sweep", "sweep", "limit_excess", "within_limits",
            "Violation", "Conflict", "constraint_violations", "constraint_conflicts", "worst_violation",
-           "constraints_met"]
+           "constraints_met", "unexcused"]
 
 #: Rounds of refinement of the subdivision (each one batched FK call over the refined intervals).
 _MAX_ROUNDS = 8
@@ -255,15 +255,22 @@ def _without_obstacles(problem: Problem, Q: np.ndarray) -> set[tuple[int, bool]]
 
 _FREE_MEMO: dict[tuple, tuple[Problem, set]] = {}
 
+#: A row gives way to an obstacle only where one is within the hinge margin this many slices around it (the
+#: smoothness prior carries a detour a few slices on either side).
+NEAR_SLICES = 3
+
 
 def _cause(problem: Problem, Q: np.ndarray, t: int, axis_first: int, step: np.ndarray,
            free_violations: set[tuple[int, bool]] | None) -> str:
-    """Why slice ``t`` misses its fused target: the obstacles (the obstacle-free MAP meets it), a joint at its range's
-    margin, a position target the arm cannot reach (IK of the compromise falls short by > 1 cm), else a trade-off."""
+    """Why slice ``t`` misses its fused target: an obstacle (the obstacle-free MAP meets it and an obstacle is within
+    the margin nearby), a joint at its range's margin, a position target the arm cannot reach (IK of the compromise
+    falls short by > 1 cm), else a trade-off."""
     s = problem.settings
     kin = problem.kin
     if free_violations is not None and (t, axis_first == 0) not in free_violations:
-        return "obstacle"
+        lo, hi = max(t - NEAR_SLICES, 0), min(t + NEAR_SLICES + 1, len(Q))
+        if float(clearance(problem, kin.centers(Q[lo:hi])).min()) < s.obstacle_margin:
+            return "obstacle"
     if not getattr(kin, "point", False):
         lower, upper = np.asarray(kin.lower, float), np.asarray(kin.upper, float)
         margin = s.params("joint_limits").margin
@@ -341,10 +348,18 @@ def worst_violation(problem: Problem, Q: np.ndarray) -> float:
 
 def constraints_met(problem: Problem, Q: np.ndarray) -> bool:
     """The plan is within ``success_sigmas``·σ of the fused tight task rows at every slice, except where a row gave
-    way to an obstacle (the obstacle-free MAP meets it): obstacles override the learned constraints (§5.4.2)."""
+    way to an obstacle the plan keeps clear of (:func:`excused`): obstacles override the learned constraints (§5.4.2)."""
     if not problem.obstacles:
         return not constraint_violations(problem, Q, causes=False)
-    return all(v.cause == "obstacle" for v in constraint_violations(problem, Q))
+    return not unexcused(problem, Q, constraint_violations(problem, Q))
+
+
+def unexcused(problem: Problem, Q: np.ndarray, violations: list[Violation]) -> list[Violation]:
+    """The violations that count against "constraints met": all of them for a plan that collides (it did not keep
+    to the obstacle it gave way to), else those not caused by an obstacle."""
+    if not collision_free(problem, Q):
+        return list(violations)
+    return [v for v in violations if v.cause != "obstacle"]
 
 
 def limit_excess(problem: Problem, Q: np.ndarray) -> float:
