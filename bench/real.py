@@ -38,7 +38,12 @@ HELP = "Leave-one-out RMSE on the pbdlib human demonstrations (reach_target or l
 EVAL_POINTS = 100
 LETTER_DEMOS = 10
 TASK_FILES = {"reach": "reach_target", "letters": "letters"}
-METHODS = ("fusion", "batch")
+METHODS = ("fusion", "batch", "trajectory", "conditioned")
+"""fusion / batch: the per-slice model; trajectory: batch MAP with the trajectory model's factor added;
+conditioned: the trajectory model's conditioned mean itself (no solve)."""
+TRAJECTORY_METHODS = ("trajectory", "conditioned")
+RIDGE_GRID = (10.0, 30.0, 100.0, 300.0, float("inf"))
+"""Candidate λ of ``--ridge cv`` (the trajectory model's feature regression)."""
 BANDWIDTH_GRID = {"reach": (0.02, 0.03, 0.05, 0.08), "letters": (0.005, 0.01, 0.02, 0.05)}
 """Candidate bandwidths of ``--bandwidth cv`` (normalised time)."""
 SHRINKAGE_GRID = (0.0, 0.1, 0.2, 0.4)
@@ -101,20 +106,73 @@ def velocity_sigma_of(demos: Sequence[Demonstration]) -> float:
 
 
 def reproduce_trajectory(skill: Skill, scene: Scene, method: str, velocity_sigma: float | None = None) -> np.ndarray:
-    """The reproduced effector trajectory (L, dim): fused mean, or the batch MAP with smoothness σ_v."""
+    """The reproduced effector trajectory (L, dim): fused mean, the batch MAP with smoothness σ_v (with the
+    trajectory model's factor for "trajectory"), or the trajectory model's conditioned mean ("conditioned")."""
     if method == "fusion":
         return fuse(skill, scene).mean
+    if method == "conditioned":
+        from ..learning.trajectory import scene_frames
+
+        return skill.trajectory.condition(*scene_frames(skill.relations, scene, skill.seconds, skill.duration))[0]
     from ..reproduction import reproduce
 
     settings = None if velocity_sigma is None else {"velocity_sigma": float(velocity_sigma)}
+    if method == "trajectory":
+        from ..learning.trajectory import trajectory_settings
+
+        settings = trajectory_settings(skill, settings)
     return np.asarray(reproduce(skill, scene, method="batch", settings=settings).effector)
 
 
+def blended_mean(task: Task, train: list[Demonstration], held_out: Demonstration, steps: int = EVAL_POINTS) -> np.ndarray:
+    """The baseline: the training demos' mean path (by normalised time) shifted by a linear blend so that it
+    starts at the held-out demo's start and ends where the task's last relation puts the end.
+
+    m(s) + (1 − s)(x_0 − m(0)) + s(ê − m(1)); ê = p + R μ̄ with (p, R) the held-out scene's pose of the last
+    relation's object and μ̄ the training demos' mean final offset in that frame (letters: the end point).
+    """
+    from ..learning.relations import rotation_matrices
+
+    rel = task.relations[-1]
+    m = np.mean([resample_normalised(d.effector.position, steps) for d in train], axis=0)
+
+    def frame(d: Demonstration) -> tuple[np.ndarray, np.ndarray]:
+        ref = _scene_of(d).reference_pose(rel, np.array([0.0]), 1.0)
+        R = rotation_matrices(ref)[0] if rel.frame == "object" else np.eye(task.dim)
+        return np.asarray(ref.position, dtype=float)[0], np.asarray(R, dtype=float)
+
+    offsets = []
+    for d in train:
+        p, R = frame(d)
+        offsets.append(R.T @ (d.effector.position[-1] - p))
+    p, R = frame(held_out)
+    end = p + R @ np.mean(offsets, axis=0)
+    s = np.linspace(0.0, 1.0, steps)[:, None]
+    return m + (1.0 - s) * (held_out.effector.position[0] - m[0]) + s * (end - m[-1])
+
+
+def select_ridge(task: Task, train: list[Demonstration], regression: str | None = None,
+                 grid: Sequence[float] = RIDGE_GRID) -> tuple[float, dict[float, float]]:
+    """The λ of ``grid`` with the lowest inner leave-one-out RMSE of the conditioned mean over ``train`` only."""
+    from ..learning.trajectory import fit_trajectory, scene_frames
+
+    scores = {float(r): [] for r in grid}
+    for i, held in enumerate(train):
+        inner = [d for j, d in enumerate(train) if j != i]
+        skill = learn(task, inner, regression=regression)
+        frames = scene_frames(skill.relations, _scene_of(held), skill.seconds, skill.duration)
+        for model in fit_trajectory(skill, inner, ridge=list(grid)):
+            scores[model.ridge].append(trajectory_errors(model.condition(*frames)[0], held.effector.position)[0])
+    means = {r: float(np.mean(v)) for r, v in scores.items()}
+    return min(means, key=means.get), means
+
+
 def fold_errors(task: Task, train: list[Demonstration], held_out: Demonstration, regression: str | None,
-                method: str) -> tuple[float, float]:
+                method: str, ridge: float | None = None) -> tuple[float, float]:
     """RMSE and endpoint error of the reproduction of ``held_out`` learned from ``train``."""
-    skill = learn(task, train, regression=regression)
-    sigma = velocity_sigma_of(train) if method == "batch" else None
+    trajectory = ({"ridge": ridge} if ridge is not None else True) if method in TRAJECTORY_METHODS else False
+    skill = learn(task, train, regression=regression, trajectory=trajectory)
+    sigma = velocity_sigma_of(train) if method in ("batch", "trajectory") else None
     return trajectory_errors(reproduce_trajectory(skill, _scene_of(held_out), method, sigma), held_out.effector.position)
 
 
@@ -138,11 +196,12 @@ def select_kernel(task: Task, demos: list[Demonstration], bandwidths: Sequence[f
 
 def leave_one_out(task: Task, demos: list[Demonstration], regression: str | None = None, method: str = "fusion",
                   bandwidth_grid: Sequence[float] | None = None,
-                  shrinkage_grid: Sequence[float] | None = None) -> list[dict]:
-    """Per held-out demo: name, RMSE, endpoint error and the bandwidth/shrinkage used, reproduced from the others.
+                  shrinkage_grid: Sequence[float] | None = None, ridge: float | str | None = None) -> list[dict]:
+    """Per held-out demo: name, RMSE, endpoint error, the blended-mean baseline's RMSE and endpoint error on the
+    same fold, and the bandwidth/shrinkage/ridge used, reproduced from the others.
 
-    With a grid, that kernel setting of each fold is chosen by :func:`select_kernel` on the fold's
-    training demos only (the held-out demo is never looked at).
+    With a grid (or ``ridge="cv"``), that setting of each fold is chosen by :func:`select_kernel` /
+    :func:`select_ridge` on the fold's training demos only (the held-out demo is never looked at).
     """
     rows = []
     for i, held_out in enumerate(demos):
@@ -150,9 +209,21 @@ def leave_one_out(task: Task, demos: list[Demonstration], regression: str | None
         fold_task = task
         if bandwidth_grid is not None or shrinkage_grid is not None:
             fold_task, _ = select_kernel(task, train, bandwidth_grid, shrinkage_grid, regression, method)
-        rmse, endpoint = fold_errors(fold_task, train, held_out, regression, method)
+        fold_ridge = ridge
+        if method in TRAJECTORY_METHODS and ridge == "cv":
+            fold_ridge, _ = select_ridge(fold_task, train, regression)
+        rmse, endpoint = fold_errors(fold_task, train, held_out, regression, method,
+                                     None if fold_ridge is None else float(fold_ridge))
+        base_rmse, base_endpoint = trajectory_errors(blended_mean(task, train, held_out), held_out.effector.position)
+        used_ridge = None
+        if method in TRAJECTORY_METHODS:
+            from ..learning.trajectory import DEFAULT_RIDGE
+
+            used_ridge = DEFAULT_RIDGE if fold_ridge is None else float(fold_ridge)
         rows.append({"name": held_out.name, "rmse": rmse, "endpoint": endpoint,
-                     "bandwidth": fold_task.kernel.bandwidth, "shrinkage": fold_task.kernel.shrinkage})
+                     "baseline_rmse": base_rmse, "baseline_endpoint": base_endpoint,
+                     "bandwidth": fold_task.kernel.bandwidth, "shrinkage": fold_task.kernel.shrinkage,
+                     "ridge": used_ridge})
     return rows
 
 
@@ -164,17 +235,19 @@ def with_endpoint_frames(demo: Demonstration) -> Demonstration:
 
 
 def run_reach(folder: Path, task: Task, regression: str | None, method: str,
-              bandwidth_grid: Sequence[float] | None = None, shrinkage_grid: Sequence[float] | None = None) -> dict:
+              bandwidth_grid: Sequence[float] | None = None, shrinkage_grid: Sequence[float] | None = None,
+              ridge: float | str | None = None) -> dict:
     """Leave-one-out over the 9 reach_target demos."""
     from ..pbdlib import load_reach_target
 
     demos = load_reach_target(folder / "reach_target" if (folder / "reach_target").is_dir() else folder)
-    rows = leave_one_out(task, demos, regression, method, bandwidth_grid, shrinkage_grid)
+    rows = leave_one_out(task, demos, regression, method, bandwidth_grid, shrinkage_grid, ridge)
     return {"per_demo": rows, "per_demo_kind": "held-out demo"}
 
 
 def run_letters(folder: Path, task: Task, regression: str | None, method: str,
-                bandwidth_grid: Sequence[float] | None = None, shrinkage_grid: Sequence[float] | None = None) -> dict:
+                bandwidth_grid: Sequence[float] | None = None, shrinkage_grid: Sequence[float] | None = None,
+                ridge: float | str | None = None) -> dict:
     """Leave-one-out within each letter over its first 10 demos; one row per letter (mean over its folds)."""
     from ..pbdlib import load_letters
 
@@ -182,11 +255,15 @@ def run_letters(folder: Path, task: Task, regression: str | None, method: str,
     rows = []
     for file in sorted(letters_dir.glob("*.npz")):
         demos = [with_endpoint_frames(d) for d in load_letters(file)[:LETTER_DEMOS]]
-        folds = leave_one_out(task, demos, regression, method, bandwidth_grid, shrinkage_grid)
+        folds = leave_one_out(task, demos, regression, method, bandwidth_grid, shrinkage_grid, ridge)
+        ridges = [f["ridge"] for f in folds if f["ridge"] is not None]
         rows.append({
             "name": file.stem,
             "rmse": float(np.mean([f["rmse"] for f in folds])),
             "endpoint": float(np.mean([f["endpoint"] for f in folds])),
+            "baseline_rmse": float(np.mean([f["baseline_rmse"] for f in folds])),
+            "baseline_endpoint": float(np.mean([f["baseline_endpoint"] for f in folds])),
+            "ridge": float(np.median(ridges)) if ridges else None,
             "bandwidth": float(np.median([f["bandwidth"] for f in folds])),
             "shrinkage": float(np.median([f["shrinkage"] for f in folds])),
         })
@@ -220,6 +297,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--shrinkage", type=_number_or_cv, default=None,
                         help="shrinkage of the relations' correlations towards 0, in [0, 1], or 'cv' (inner "
                              f"leave-one-out over {SHRINKAGE_GRID}); default: the task file's")
+    parser.add_argument("--ridge", type=_number_or_cv, default=None,
+                        help="λ of the trajectory model's feature regression (methods trajectory/conditioned), or 'cv' "
+                             f"(inner leave-one-out over {RIDGE_GRID}); default: the model's")
     parser.add_argument("--json", type=Path, default=None, help="write the results as JSON here")
 
 
@@ -252,7 +332,11 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError("--shrinkage cv: expected --covariance joint (shrinkage acts on the joint covariance only)")
     started = time.perf_counter()
     runner = run_reach if args.kind == "reach" else run_letters
-    result = runner(Path(folder), task, None, args.method, grid, shrink_grid)
+    if args.ridge is not None and args.method not in TRAJECTORY_METHODS:
+        raise ConfigError(f"--ridge: expected --method trajectory or conditioned, got {args.method}")
+    if isinstance(args.ridge, float) and not args.ridge >= 0:
+        raise ConfigError(f"--ridge: expected a number >= 0 or 'cv', got {args.ridge}")
+    result = runner(Path(folder), task, None, args.method, grid, shrink_grid, args.ridge)
     seconds = time.perf_counter() - started
     rows = result["per_demo"]
     kernel = task.kernel
@@ -267,15 +351,22 @@ def run(args: argparse.Namespace) -> int:
         "shrinkage": "cv" if shrink_grid is not None else kernel.shrinkage,
         "shrinkage_grid": list(shrink_grid) if shrink_grid is not None else None,
         "relations": [r.key for r in task.relations],
+        "ridge": args.ridge if args.method in TRAJECTORY_METHODS else None,
         "rmse_mean": float(np.mean([r["rmse"] for r in rows])),
         "endpoint_mean": float(np.mean([r["endpoint"] for r in rows])),
+        "baseline_rmse_mean": float(np.mean([r["baseline_rmse"] for r in rows])),
+        "baseline_endpoint_mean": float(np.mean([r["baseline_endpoint"] for r in rows])),
         "seconds": seconds,
         **result,
     }
-    print(f"{'name':<10} {'rmse':>8} {'endpoint':>9} {'h':>7} {'shrink':>7}   ({result['per_demo_kind']})")
+    print(f"{'name':<10} {'rmse':>8} {'endpoint':>9} {'baseline':>9} {'b.endp':>7} {'h':>7} {'shrink':>7} {'ridge':>7}"
+          f"   ({result['per_demo_kind']}; baseline = mean of the demos blended to start/end, same folds)")
     for r in rows:
-        print(f"{r['name']:<10} {r['rmse']:8.3f} {r['endpoint']:9.3f} {r['bandwidth']:7.3f} {r['shrinkage']:7.2f}")
-    print(f"{'mean':<10} {out['rmse_mean']:8.3f} {out['endpoint_mean']:9.3f}")
+        ridge = "-" if r.get("ridge") is None else f"{r['ridge']:.0f}"
+        print(f"{r['name']:<10} {r['rmse']:8.3f} {r['endpoint']:9.3f} {r['baseline_rmse']:9.3f} "
+              f"{r['baseline_endpoint']:7.3f} {r['bandwidth']:7.3f} {r['shrinkage']:7.2f} {ridge:>7}")
+    print(f"{'mean':<10} {out['rmse_mean']:8.3f} {out['endpoint_mean']:9.3f} {out['baseline_rmse_mean']:9.3f} "
+          f"{out['baseline_endpoint_mean']:7.3f}")
     print(f"{args.kind}: method={args.method}, h={out['bandwidth']}, alignment={out['alignment']}, "
           f"regression={kernel.regression}, covariance={kernel.covariance} (shrinkage {out['shrinkage']}), "
           f"relations={', '.join(out['relations'])}, {seconds:.2f} s")

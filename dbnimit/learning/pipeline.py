@@ -148,7 +148,8 @@ def _object_statistics(task: Task, demos: list[Demonstration]) -> dict[str, Obje
     return stats
 
 
-def learn(task: Task, demos: Sequence[Demonstration], *, regression: str | None = None) -> Skill:
+def learn(task: Task, demos: Sequence[Demonstration], *, regression: str | None = None,
+          trajectory: bool | dict | None = None) -> Skill:
     """Learn a :class:`Skill` from demonstrations (thesis §5.3): align, then regress every constraint.
 
     ``regression`` (default: the task's ``kernel.regression``): ``"nw"`` (Nadaraya–Watson, §5.3.1),
@@ -185,7 +186,7 @@ def learn(task: Task, demos: Sequence[Demonstration], *, regression: str | None 
     relation_cov = None
     if task.kernel.covariance == "joint" and task.relations:
         relation_cov = _relation_covariance(task, originals, aligned, time, regression)
-    return Skill(
+    skill = Skill(
         task=task,
         time=time,
         duration=float(np.mean([d.duration for d in originals])),
@@ -197,4 +198,15 @@ def learn(task: Task, demos: Sequence[Demonstration], *, regression: str | None 
         grasp_demos=grasp_demos,
         relation_covariance=relation_cov,
     )
+    if trajectory is None:
+        trajectory = "trajectory_prior" in tuple(getattr(task.reproduction, "factors", ()) or ())
+    if trajectory:
+        from .trajectory import fit_trajectory
+
+        options = trajectory if isinstance(trajectory, dict) else {}
+        unknown = sorted(set(options) - {"ridge", "rank"})
+        if unknown:
+            raise DataError(f"learn: trajectory: unknown option(s) {unknown}; expected 'ridge' and/or 'rank'")
+        skill.trajectory = fit_trajectory(skill, originals, **options)
+    return skill
 

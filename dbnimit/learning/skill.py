@@ -23,6 +23,9 @@ __all__ = ["RelationConstraint", "JointConstraint", "ObjectStatistics", "Skill",
 
 FORMAT_NAME = "dbnimit.skill"
 FORMAT_VERSION = 1
+TRAJECTORY_FORMAT_VERSION = 2
+"""Written when the skill holds a trajectory model (``trajectory/*`` arrays); version 1 files read as before."""
+READABLE_VERSIONS = (FORMAT_VERSION, TRAJECTORY_FORMAT_VERSION)
 
 
 @dataclass(eq=False)
@@ -111,6 +114,8 @@ class Skill:
     relation_covariance: np.ndarray | None = None
     """(L, P, P) joint covariance of all relations' position parts stacked in relation order
     (P = dim × number of relations), learned with ``kernel.covariance: joint``; None otherwise."""
+    trajectory: Any = None
+    """The trajectory-level model (:class:`dbnimit.learning.trajectory.TrajectoryModel`) or None."""
 
     @property
     def dim(self) -> int:
@@ -166,15 +171,25 @@ class Skill:
         for name, s in self.objects.items():
             for key in ("initial_mean", "initial_std", "final_mean", "final_std"):
                 arrays[f"objects/{name}/{key}"] = getattr(s, key)
+        trajectory_meta = None
+        if self.trajectory is not None:
+            from .trajectory import ARRAY_FIELDS
+
+            tm = self.trajectory
+            trajectory_meta = {"relations": list(tm.relations), "kinds": list(tm.kinds), "ridge": tm.ridge, "rank": tm.rank}
+            for key in ARRAY_FIELDS:
+                arrays[f"trajectory/{key}"] = getattr(tm, key)
         meta = {
             "format": FORMAT_NAME,
-            "format_version": FORMAT_VERSION,
+            "format_version": FORMAT_VERSION if trajectory_meta is None else TRAJECTORY_FORMAT_VERSION,
             "task": self.task.to_dict(),
             "duration": self.duration,
             "relations": relations_meta,
             "objects": list(self.objects),
             "demo_names": list(self.demo_names),
         }
+        if trajectory_meta is not None:
+            meta["trajectory"] = trajectory_meta
         arrays["metadata"] = np.array(json.dumps(meta))
         return save_npz(path, arrays)
 
@@ -205,9 +220,9 @@ def _from_arrays(arrays: dict[str, np.ndarray], src: str) -> Skill:
         raise DataError(f"{src}: metadata: expected JSON ({exc})") from None
     if not isinstance(meta, dict) or meta.get("format") != FORMAT_NAME:
         raise DataError(f"{src}: format: expected {FORMAT_NAME!r}, got {meta.get('format') if isinstance(meta, dict) else meta!r}")
-    if meta.get("format_version") != FORMAT_VERSION:
+    if meta.get("format_version") not in READABLE_VERSIONS:
         raise DataError(
-            f"{src}: format_version: expected {FORMAT_VERSION} (this dbnimit reads version {FORMAT_VERSION} only), "
+            f"{src}: format_version: expected one of {READABLE_VERSIONS} (the versions this dbnimit reads), "
             f"got {meta.get('format_version')!r}"
         )
 
@@ -254,6 +269,14 @@ def _from_arrays(arrays: dict[str, np.ndarray], src: str) -> Skill:
         name: ObjectStatistics(*(get(f"objects/{name}/{k}") for k in ("initial_mean", "initial_std", "final_mean", "final_std")))
         for name in meta.get("objects", [])
     }
+    trajectory = None
+    if meta.get("trajectory") is not None:
+        from .trajectory import ARRAY_FIELDS, TrajectoryModel
+
+        tmeta = meta["trajectory"]
+        trajectory = TrajectoryModel(relations=[str(r) for r in tmeta["relations"]], kinds=[str(k) for k in tmeta["kinds"]],
+                                     ridge=float(tmeta["ridge"]), rank=int(tmeta["rank"]),
+                                     **{key: get(f"trajectory/{key}") for key in ARRAY_FIELDS})
     return Skill(
         task=task,
         time=time,
@@ -265,4 +288,5 @@ def _from_arrays(arrays: dict[str, np.ndarray], src: str) -> Skill:
         demo_names=[str(n) for n in meta.get("demo_names", [])],
         grasp_demos=get("grasp/demos", required=False),
         relation_covariance=joint_cov,
+        trajectory=trajectory,
     )

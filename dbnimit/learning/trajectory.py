@@ -1,0 +1,259 @@
+"""A trajectory-level model: one Gaussian over the whole motion, conditioned on the scene (ProMP-style).
+
+The per-slice constraints (kernel regression, :mod:`.regression`) say how far the effector strays
+from each relation's mean at every time, but not how the whole path co-varies with where the
+objects are. This model keeps that: for every training demonstration n it takes the path the
+per-slice model predicts in that demonstration's own scene, ``base_n`` (the GLS / product fusion of
+the relations, :func:`dbnimit.fusion.correlated_fusion`), and the residual of the demonstration
+against it, expressed in the frame F of the skill's first relation (``g_n = R_Fᵀ (x_n − base_n)``,
+L·d numbers), and fits the joint Gaussian of that residual and the scene's features z (the other
+relations' reference poses in F):
+
+    g = μ_g + Γ (z − μ_z) + U ε + w,   ε ~ N(0, I_r),  w ~ N(0, diag(white)).
+
+Γ is the conditional mean of g given z under the empirical joint Gaussian with the feature
+covariance regularised, Γ = (Z̃ᵀZ̃ + λ N I)⁻¹ Z̃ᵀ G (standardised features Z̃): the features are
+treated as noisy measurements of the task parameters (noise variance λ in standardised units, the
+observation noise of ProMP's conditioning). λ → ∞ gives the per-slice model plus the mean residual;
+λ = 0 the plain empirical conditioning (which overfits 8–9 demonstrations: docs/benchmarks.md).
+U (rank r) spans the residuals left after the regression (their principal directions), ``white`` is
+a per-slice floor. Conditioning on a new scene (:meth:`TrajectoryModel.condition`) gives the mean and
+the full (L·d)² covariance of the path in world coordinates; the factor ``trajectory_prior``
+(factors/trajectory_prior.py) enters it into the DBN as a Gauss–Markov chain (:func:`markov_chain`),
+where the MAP conditions it further on the observed start.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Sequence
+
+import numpy as np
+
+from ..demonstration import Demonstration
+from ..errors import DataError, SceneError
+
+__all__ = ["TrajectoryModel", "fit_trajectory", "trajectory_settings", "ARRAY_FIELDS", "scene_frames", "relation_frames_of", "markov_chain",
+           "relation_covariance_of", "DEFAULT_RIDGE", "DEFAULT_RANK", "WHITE_FRACTION"]
+
+DEFAULT_RIDGE = 100.0
+"""λ of the feature regression (standardised feature units × N): chosen once over letters and reach_target."""
+DEFAULT_RANK = 8
+"""Rank of the residual covariance factor U (at most N − 1 of the training demonstrations)."""
+ARRAY_FIELDS = ("means", "covariance", "feature_mean", "feature_scale", "residual_mean", "gain", "basis", "white")
+"""The model's arrays, as a skill file stores them (``trajectory/<field>``)."""
+WHITE_FRACTION = 0.05
+"""Per-slice white variance as a fraction of the mean residual variance (plus the task's position floor)."""
+
+
+def _rotation_features(R: np.ndarray) -> np.ndarray:
+    """A rotation's features: (cos, sin) in 2-D, its first two columns in 3-D (linear in R)."""
+    if R.shape == (2, 2):
+        return np.array([R[0, 0], R[1, 0]])
+    return R[:, :2].T.reshape(-1)
+
+
+def scene_frames(relations, scene, seconds: np.ndarray, duration: float) -> tuple[np.ndarray, np.ndarray]:
+    """Origins (K, L, d) and rotations (K, L, d, d) of the poses the relations refer to in ``scene``."""
+    from .relations import rotation_matrices
+
+    origins, rotations = [], []
+    for rel in relations:
+        ref = scene.reference_pose(rel.spec, seconds, duration)
+        origins.append(np.asarray(ref.position, dtype=float))
+        R = rotation_matrices(ref) if rel.frame == "object" else np.broadcast_to(np.eye(rel.dim), (len(seconds), rel.dim, rel.dim))
+        rotations.append(np.asarray(R, dtype=float))
+    return np.stack(origins), np.stack(rotations)
+
+
+def relation_frames_of(problem) -> tuple[np.ndarray, np.ndarray]:
+    """Origins (K, L, D) and rotations (K, L, D, D) of an inference Problem's relations (world-frame ones: I)."""
+    L, D = problem.L, problem.kin.dim
+    origins = np.stack([np.asarray(r.obj_p, dtype=float) for r in problem.relations])
+    rotations = np.stack([np.asarray(r.obj_R, dtype=float) if r.frame == "object"
+                          else np.broadcast_to(np.eye(D), (L, D, D)) for r in problem.relations])
+    return origins, rotations
+
+
+def relation_covariance_of(skill) -> np.ndarray:
+    """(L, P, P) covariance of the stacked relation position offsets: the skill's joint one, else block-diagonal."""
+    if skill.relation_covariance is not None:
+        return np.asarray(skill.relation_covariance, dtype=float)
+    L, dim = skill.steps, skill.dim
+    P = dim * len(skill.relations)
+    C = np.zeros((L, P, P))
+    for k, rel in enumerate(skill.relations):
+        idx = np.arange(k * dim, (k + 1) * dim)
+        C[:, idx, idx] = rel.position_var
+    return C
+
+
+@dataclass(eq=False)
+class TrajectoryModel:
+    """A Gaussian over the whole effector path given the scene (module docstring); arrays in frame F.
+
+    ``relations``: the objects of the skill's relations in order (the frame F is relation 0's pose);
+    ``kinds``: their frames ("world" | "object"); ``means`` (K, L, d) their position means and
+    ``covariance`` (L, K·d, K·d) their stacked covariance, for the per-slice base path; features:
+    ``feature_mean``/``feature_scale`` (p,); ``residual_mean`` (L, d); ``gain`` (p, L·d) = Γ;
+    ``basis`` (L·d, r) = U; ``white`` (L, d); ``ridge`` λ and ``rank`` r as fitted.
+    """
+
+    relations: list[str]
+    kinds: list[str]
+    means: np.ndarray
+    covariance: np.ndarray
+    feature_mean: np.ndarray
+    feature_scale: np.ndarray
+    residual_mean: np.ndarray
+    gain: np.ndarray
+    basis: np.ndarray
+    white: np.ndarray
+    ridge: float
+    rank: int
+
+    @property
+    def L(self) -> int:
+        """Number of time slices."""
+        return int(self.residual_mean.shape[0])
+
+    @property
+    def dim(self) -> int:
+        """Spatial dimension d."""
+        return int(self.residual_mean.shape[1])
+
+    def base(self, origins: np.ndarray, rotations: np.ndarray) -> np.ndarray:
+        """The per-slice model's path (L, d) in world coordinates: GLS fusion of the relations in these frames."""
+        from ..fusion import correlated_fusion
+
+        K = len(self.relations)
+        mean, _ = correlated_fusion([rotations[k] for k in range(K)], [origins[k] for k in range(K)],
+                                    [self.means[k] for k in range(K)], self.covariance)
+        return mean
+
+    def features(self, origins: np.ndarray, rotations: np.ndarray) -> np.ndarray:
+        """The scene's features (p,): relations 1…K−1's reference origin (and rotation, object frames) in F."""
+        pF, RF = origins[0, 0], rotations[0, 0]
+        out = [np.zeros(0)]
+        for k in range(1, len(self.relations)):
+            out.append(RF.T @ (origins[k, 0] - pF))
+            if self.kinds[k] == "object":
+                out.append(_rotation_features(RF.T @ rotations[k, 0]))
+        return np.concatenate(out)
+
+    def condition(self, origins: np.ndarray, rotations: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Mean (L, d) and covariance (L·d, L·d) of the path in world coordinates, given the relations' frames."""
+        origins, rotations = np.asarray(origins, dtype=float), np.asarray(rotations, dtype=float)
+        if origins.shape[:2] != (len(self.relations), self.L):
+            raise SceneError(f"trajectory model: expected frames of {len(self.relations)} relations over {self.L} slices, "
+                             f"got {origins.shape[:2]}")
+        L, d = self.L, self.dim
+        z = (self.features(origins, rotations) - self.feature_mean) / self.feature_scale
+        g = self.residual_mean + (z @ self.gain).reshape(L, d)
+        RF = rotations[0, 0]
+        mean = self.base(origins, rotations) + g @ RF.T
+        cov_F = self.basis @ self.basis.T + np.diag(self.white.reshape(-1))
+        big_R = np.kron(np.eye(L), RF)
+        return mean, big_R @ cov_F @ big_R.T
+
+
+def _training_frames(skill, demo: Demonstration) -> tuple[np.ndarray, np.ndarray]:
+    from ..scene import Scene
+
+    objects = {}
+    for name, tr in demo.objects.items():
+        pose = {"position": tr.position[0]}
+        if tr.orientation is not None:
+            pose["orientation"] = tr.orientation[0]
+        objects[name] = pose
+    scene = Scene(objects=objects, start_effector=demo.effector.position[0])
+    return scene_frames(skill.relations, scene, skill.seconds, skill.duration)
+
+
+def fit_trajectory(skill, demos: Sequence[Demonstration], ridge: float | Sequence[float] = DEFAULT_RIDGE,
+                   rank: int = DEFAULT_RANK) -> TrajectoryModel | list[TrajectoryModel]:
+    """Fit the trajectory model of ``skill`` (its relations' per-slice Gaussians) to its training demonstrations.
+
+    ``ridge`` = λ (∞: no feature regression; a sequence: one model per λ, sharing the residuals), ``rank``
+    = r of the residual factor. The demonstrations' frames are their objects at their first sample.
+    """
+    demos = list(demos)
+    if not skill.relations:
+        raise DataError(f"trajectory model: skill {skill.task.name!r} has no task-space relation")
+    if len(demos) < 2:
+        raise DataError(f"trajectory model: expected at least 2 demonstrations, got {len(demos)}")
+    ridges = [ridge] if np.ndim(ridge) == 0 else list(ridge)
+    if not all(r >= 0 for r in ridges) or int(rank) != rank or rank < 0:
+        raise DataError(f"trajectory model: expected ridge >= 0 and a whole rank >= 0, got {ridge!r}, {rank!r}")
+    L, d = skill.steps, skill.dim
+    template = dict(
+        relations=[r.object for r in skill.relations], kinds=[r.frame for r in skill.relations],
+        means=np.stack([r.position_mean for r in skill.relations]), covariance=relation_covariance_of(skill))
+    probe = TrajectoryModel(**template, feature_mean=np.zeros(0), feature_scale=np.zeros(0),
+                            residual_mean=np.zeros((L, d)), gain=np.zeros((0, L * d)), basis=np.zeros((L * d, 0)),
+                            white=np.ones((L, d)), ridge=0.0, rank=0)
+    G, Z = [], []
+    for dm in demos:
+        origins, rotations = _training_frames(skill, dm)
+        x = dm.resample(dm.t[0] + skill.time * dm.duration).effector.position
+        G.append(((x - probe.base(origins, rotations)) @ rotations[0, 0]).reshape(-1))
+        Z.append(probe.features(origins, rotations))
+    G, Z = np.asarray(G), np.asarray(Z)
+    N = len(G)
+    Gc = G - G.mean(0)
+    mz = Z.mean(0)
+    sz = np.where(Z.std(0) > 1e-12, Z.std(0), 1.0)
+    Zs = (Z - mz) / sz
+    floor = float(skill.task.kernel.variance_floor.position)
+    models = []
+    for lam in ridges:
+        if Z.shape[1] and np.isfinite(lam):
+            gain = np.linalg.solve(Zs.T @ Zs + lam * N * np.eye(Z.shape[1]), Zs.T @ Gc)
+        else:
+            gain = np.zeros((Z.shape[1], L * d))
+        E = Gc - Zs @ gain
+        r = min(int(rank), N - 1)
+        basis = np.zeros((L * d, 0))
+        if r > 0:
+            U, S, _ = np.linalg.svd(E.T / np.sqrt(N), full_matrices=False)
+            basis = U[:, :r] * S[:r]
+        white = np.full((L, d), WHITE_FRACTION * float(np.mean(E ** 2)) + floor)
+        models.append(TrajectoryModel(**template, feature_mean=mz, feature_scale=sz, residual_mean=G.mean(0).reshape(L, d),
+                                      gain=gain, basis=basis, white=white, ridge=float(lam), rank=int(rank)))
+    return models[0] if np.ndim(ridge) == 0 else models
+
+
+def markov_chain(mean: np.ndarray, cov: np.ndarray) -> tuple[np.ndarray, list[np.ndarray], list[np.ndarray]]:
+    """The first-order Gauss–Markov chain with the same slice and pair marginals as N(mean, cov).
+
+    p(x_0) Π p(x_{t+1} | x_t): the KL-closest chain to the full Gaussian, and block-tridiagonal in
+    precision, so the banded batch solver takes it. Returns the whitening W_0 (d, d) of slice 0
+    (rows W_0 (x_0 − m_0)), and per pair t the gain A_t (d, d) and whitening V_t (d, d) of the rows
+    V_t (x_{t+1} − m_{t+1} − A_t (x_t − m_t)). Its MAP alone is ``mean``.
+    """
+    L, d = mean.shape
+    S = cov.reshape(L, d, L, d)
+
+    def whitening(C: np.ndarray) -> np.ndarray:
+        return np.linalg.inv(np.linalg.cholesky(0.5 * (C + C.T)))
+
+    W0 = whitening(S[0, :, 0, :])
+    gains, whites = [], []
+    for t in range(L - 1):
+        Saa, Sba, Sbb = S[t, :, t, :], S[t + 1, :, t, :], S[t + 1, :, t + 1, :]
+        A = np.linalg.solve(Saa, Sba.T).T
+        gains.append(A)
+        whites.append(whitening(Sbb - A @ Sba.T))
+    return W0, gains, whites
+
+
+def trajectory_settings(skill, settings=None):
+    """Inference settings (the task's by default) with the skill's trajectory model in ``extra["trajectory"]``
+    and the factor ``trajectory_prior`` in the factor set — what ``reproduce`` needs to use the model."""
+    from ..inference.adapter import settings_for
+
+    if skill.trajectory is None:
+        raise DataError(f"skill {skill.task.name!r} has no trajectory model; learn it with learn(task, demos, trajectory=True)")
+    base = settings_for(skill, settings)
+    factors = base.factors if "trajectory_prior" in base.factors else base.factors + ("trajectory_prior",)
+    return base.with_(factors=factors, extra={**base.extra, "trajectory": skill.trajectory})

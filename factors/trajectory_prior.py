@@ -1,0 +1,82 @@
+"""The trajectory-level model of the skill as factors: the path's Gaussian given the scene, as a Gauss–Markov chain.
+
+:class:`dbnimit.learning.trajectory.TrajectoryModel` is a Gaussian over the whole effector path (all
+slices jointly, low rank + a per-slice floor), conditioned on the scene's objects. Its precision is
+dense: every slice is coupled to every other, while the batch solver is banded (block-tridiagonal,
+docs/inference.md). So the conditioned Gaussian N(m, S) enters as its first-order Markov chain with
+the same slice-0 and pair marginals (:func:`dbnimit.learning.trajectory.markov_chain`):
+
+    slice 0:        W_0 (p_0 − m_0)
+    pair (t, t+1):  V_t (p_{t+1} − m_{t+1} − A_t (p_t − m_t)),  A_t = S_{t+1,t} S_{t,t}⁻¹,
+
+p_t = FK(q_t) (the effector itself in point mode). The chain keeps how neighbouring slices co-vary
+(an obstacle pushing slice t moves slices t ± k along the learned directions, decaying through the
+gains) and its MAP alone is m; the start prior (factor ``observation``) then conditions the chain on
+the observed start, which propagates through A_t as in ProMP conditioning. Long-range couplings
+beyond what the chain carries are lost; conditioning on the start, end and objects themselves is
+exact, because it happens on the full Gaussian before the solve.
+
+The model comes from ``settings.extra["trajectory"]`` (a TrajectoryModel; ``learn(..., trajectory=...)``
+puts one in ``skill.trajectory``, and :func:`dbnimit.learning.trajectory_settings` copies it into the
+settings). Named in a task's ``reproduction.factors`` without it, the factor is a ConfigError.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..errors import ConfigError
+from ._terms import PairContext, PairTerm, SliceContext, SliceTerm
+
+NAME = "trajectory_prior"
+DESCRIPTION = "trajectory-level Gaussian over the whole path given the objects, as a Gauss-Markov chain (slice 0 + pairs)"
+
+
+def chain_rows(model, problem) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The conditioned mean m (L, D), W_0 (D, D), gains A (L−1, D, D) and whitenings V (L−1, D, D) for ``problem``."""
+    from dbnimit.learning.trajectory import markov_chain, relation_frames_of
+
+    if len(problem.relations) != len(model.relations) or [r.object for r in problem.relations] != list(model.relations):
+        raise ConfigError(f"settings.extra['trajectory']: the model has relations {model.relations}, the problem "
+                          f"{[r.object for r in problem.relations]}; expected the skill the model was fitted to")
+    if model.L != problem.L or model.dim != problem.kin.dim:
+        raise ConfigError(f"settings.extra['trajectory']: the model has {model.L} slices of dimension {model.dim}, "
+                          f"the problem {problem.L} of {problem.kin.dim}")
+    mean, cov = model.condition(*relation_frames_of(problem))
+    W0, gains, whites = markov_chain(mean, cov)
+    return mean, W0, np.asarray(gains), np.asarray(whites), cov
+
+
+def build(problem) -> list:
+    """D rows at slice 0 and D rows per pair (see the module docstring)."""
+    model = problem.settings.extra.get("trajectory")
+    if model is None:
+        raise ConfigError("factor trajectory_prior: settings.extra['trajectory']: expected the skill's trajectory model "
+                          "(learn(task, demos, trajectory=True), then dbnimit.learning.trajectory_settings(skill, settings))")
+    if problem.L < 2:
+        return []
+    m, W0, A, V, _ = chain_rows(model, problem)
+    D = problem.kin.dim
+
+    def evaluate_slice(ctx: SliceContext):
+        idx = np.asarray(ctx.idx)
+        first = (idx == 0)[:, None]
+        r = np.where(first, (ctx.kin.p - m[idx]) @ W0.T, 0.0)
+        if not ctx.jacobians:
+            return r, None
+        J = np.where(first[:, :, None], np.einsum("ij,kjn->kin", W0, ctx.kin.Jp), 0.0)
+        return r, J
+
+    def evaluate_pair(pctx: PairContext):
+        t = np.asarray(pctx.idx)
+        a, b = pctx.at(0.0), pctx.at(1.0)
+        ea, eb = a.kin.p - m[t], b.kin.p - m[t + 1]
+        inner = eb - np.einsum("kij,kj->ki", A[t], ea)
+        r = np.einsum("kij,kj->ki", V[t], inner)
+        if not pctx.jacobians:
+            return r, None, None
+        VA = np.einsum("kij,kjl->kil", V[t], A[t])
+        return r, -np.einsum("kij,kjn->kin", VA, a.kin.Jp), np.einsum("kij,kjn->kin", V[t], b.kin.Jp)
+
+    return [SliceTerm(NAME + "_start", D, evaluate_slice, {"trajectory_start": slice(0, D)}),
+            PairTerm(NAME, D, evaluate_pair, {"trajectory": slice(0, D)}, fractions=(0.0, 1.0))]
