@@ -249,11 +249,13 @@ def markov_chain(mean: np.ndarray, cov: np.ndarray) -> tuple[np.ndarray, list[np
 
 def trajectory_settings(skill, settings=None):
     """Inference settings (the task's by default) with the skill's trajectory model in ``extra["trajectory"]``
-    and the factor ``trajectory_prior`` in the factor set — what ``reproduce`` needs to use the model."""
+    and the factor ``trajectory_prior`` in the factor set instead of ``motion`` — what ``reproduce`` needs to use
+    the model. The chain is a learned Gauss–Markov motion prior, so the random-walk smoothness would count the
+    path's smoothness twice (letters: 1.704 with it, docs/benchmarks.md)."""
     from ..inference.adapter import settings_for
 
     if skill.trajectory is None:
         raise DataError(f"skill {skill.task.name!r} has no trajectory model; learn it with learn(task, demos, trajectory=True)")
     base = settings_for(skill, settings)
-    factors = base.factors if "trajectory_prior" in base.factors else base.factors + ("trajectory_prior",)
+    factors = tuple(f for f in base.factors if f not in ("motion", "trajectory_prior")) + ("trajectory_prior",)
     return base.with_(factors=factors, extra={**base.extra, "trajectory": skill.trajectory})

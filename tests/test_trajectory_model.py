@@ -1,0 +1,160 @@
+"""The trajectory-level model (dbnimit.learning.trajectory) and its factor (factors/trajectory_prior.py)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose
+
+from dbnimit import Demonstration, Scene, Task
+from dbnimit.demonstration import Trajectory
+from dbnimit.errors import ConfigError
+from dbnimit.fusion import fuse
+from dbnimit.inference.adapter import from_skill
+from dbnimit.inference.batch import BatchSolver
+from dbnimit.learning import Skill, learn
+from dbnimit.learning.trajectory import fit_trajectory, markov_chain, scene_frames, trajectory_settings
+
+L = 30
+
+
+def _task(relations: list[dict]) -> Task:
+    objects = sorted({r["object"] for r in relations})
+    return Task.from_dict({"name": "synthetic", "robot": "point", "dim": 2, "objects": objects, "relations": relations,
+                           "alignment": {"method": "none"}, "kernel": {"bandwidth": 0.005,
+                                                                     "variance_floor": {"position": 1e-6}},
+                           "reproduction": {"method": "fusion", "steps": L}})
+
+
+def _scene(demo: Demonstration) -> Scene:
+    return Scene(objects={k: {"position": v.position[0]} for k, v in demo.objects.items()},
+                 start_effector=demo.effector.position[0])
+
+
+def test_recovers_a_known_cross_time_covariance():
+    """Residuals drawn from a known rank-2 covariance over all slices: the model's low-rank factor finds it."""
+    rng = np.random.default_rng(0)
+    s = np.linspace(0, 1, L)
+    mean = np.stack([np.sin(np.pi * s), s], axis=1)
+    U = np.stack([np.concatenate([np.sin(np.pi * s), 0.5 * s]), np.concatenate([0.3 * np.cos(np.pi * s), s * s])], axis=1)
+    demos = []
+    for n in range(600):
+        x = mean + (U @ rng.normal(size=2)).reshape(2, L).T
+        demos.append(Demonstration(s, effector=Trajectory(x), objects={"origin": Trajectory(np.zeros(2))}, name=f"d{n}"))
+    task = _task([{"object": "origin", "reference": "initial"}])
+    skill = learn(task, demos)
+    model = fit_trajectory(skill, demos, rank=2)
+    # the model's vector is (slice, axis)-major; U above is (axis, slice)-major
+    truth = U.reshape(2, L, 2).transpose(1, 0, 2).reshape(2 * L, 2)
+    learned = model.basis @ model.basis.T
+    err = np.linalg.norm(learned - truth @ truth.T) / np.linalg.norm(truth @ truth.T)
+    assert err < 0.12
+    # a rank-1 fit misses the second direction: the test could fail
+    one = fit_trajectory(skill, demos, rank=1).basis
+    assert np.linalg.norm(one @ one.T - truth @ truth.T) / np.linalg.norm(truth @ truth.T) > 0.05
+
+
+def _letter_demos(n: int, seed: int) -> list[Demonstration]:
+    """Strokes whose bulge grows with the start-to-end displacement (a cross-time covariance with the end)."""
+    rng = np.random.default_rng(seed)
+    s = np.linspace(0, 1, L)
+    demos = []
+    for i in range(n):
+        start = rng.normal(0, 1.0, 2)
+        disp = np.array([6.0, 0.0]) + rng.normal(0, 1.5, 2)
+        bulge = 0.8 * disp[0]
+        x = start + np.outer(s, disp) + np.outer(np.sin(np.pi * s), [0.0, bulge]) + rng.normal(0, 0.05, (L, 2))
+        x[0], x[-1] = start, start + disp
+        demos.append(Demonstration(s, effector=Trajectory(x), objects={"start": Trajectory(x[0]), "end": Trajectory(x[-1])},
+                                   name=f"d{i}"))
+    return demos
+
+
+@pytest.mark.parametrize("ridge", [0.0, 0.3, np.inf])
+def test_conditioning_matches_the_closed_form(ridge):
+    """The conditioned mean = fused base + μ_g + Σ_gz (Σ_zz + λ I)⁻¹ (z − μ_z), computed plainly from sample moments."""
+    demos = _letter_demos(12, 1)
+    task = _task([{"object": "start", "reference": "initial"}, {"object": "end", "reference": "initial"}])
+    skill = learn(task, demos)
+    model = fit_trajectory(skill, demos, ridge=ridge)
+    # independent: the residuals to fusion.fuse, the features = end − start, moments by np.cov
+    G = np.stack([(d.effector.position - fuse(skill, _scene(d)).mean).reshape(-1) for d in demos])
+    Z = np.stack([d.objects["end"].position[0] - d.objects["start"].position[0] for d in demos])
+    Zs = (Z - Z.mean(0)) / Z.std(0)
+    joint = np.cov(np.concatenate([G, Zs], axis=1).T, bias=True)
+    P = G.shape[1]
+    Sgz, Szz = joint[:P, P:], joint[P:, P:]
+    new = _letter_demos(1, 7)[0]
+    z = (new.objects["end"].position[0] - new.objects["start"].position[0] - Z.mean(0)) / Z.std(0)
+    correction = G.mean(0) if np.isinf(ridge) else G.mean(0) + Sgz @ np.linalg.solve(Szz + ridge * np.eye(2), z)
+    expected = fuse(skill, _scene(new)).mean + correction.reshape(L, 2)
+    got, cov = model.condition(*scene_frames(skill.relations, _scene(new), skill.seconds, skill.duration))
+    assert_allclose(got, expected, atol=1e-8)
+    assert cov.shape == (2 * L, 2 * L) and np.all(np.linalg.eigvalsh(cov) > 0)
+
+
+def test_conditioning_on_the_displacement_helps_where_the_path_depends_on_it():
+    demos = _letter_demos(10, 2)
+    task = _task([{"object": "start", "reference": "initial"}, {"object": "end", "reference": "initial"}])
+    errors = {0.01: [], np.inf: []}
+    for new in _letter_demos(20, 3):
+        skill = learn(task, demos)
+        frames = scene_frames(skill.relations, _scene(new), skill.seconds, skill.duration)
+        for model in fit_trajectory(skill, demos, ridge=list(errors)):
+            errors[model.ridge].append(np.sqrt(np.mean((model.condition(*frames)[0] - new.effector.position) ** 2)))
+    assert np.mean(errors[0.01]) < 0.5 * np.mean(errors[np.inf])
+
+
+def test_markov_chain_keeps_slice_and_pair_marginals():
+    rng = np.random.default_rng(4)
+    n, d = 6, 2
+    A = rng.normal(size=(n * d, n * d))
+    cov = A @ A.T + 0.1 * np.eye(n * d)
+    mean = rng.normal(size=(n, d))
+    W0, gains, whites = markov_chain(mean, cov)
+    # the chain's rows r = J x − c; its Gaussian has covariance (JᵀJ)⁻¹ and mean J⁺ c
+    J = np.zeros((n * d, n * d))
+    J[:d, :d] = W0
+    for t in range(n - 1):
+        rows = slice((t + 1) * d, (t + 2) * d)
+        J[rows, t * d:(t + 1) * d] = -whites[t] @ gains[t]
+        J[rows, (t + 1) * d:(t + 2) * d] = whites[t]
+    chain = np.linalg.inv(J.T @ J)
+    for t in range(n):
+        b = slice(t * d, (t + 1) * d)
+        assert_allclose(chain[b, b], cov[b, b], atol=1e-9)
+        if t < n - 1:
+            c = slice((t + 1) * d, (t + 2) * d)
+            assert_allclose(chain[b, c], cov[b, c], atol=1e-9)
+    # far blocks differ (the chain is an approximation): the test would see a full-Gaussian factor
+    assert np.abs(chain[:d, -d:] - cov[:d, -d:]).max() > 1e-3
+
+
+def test_factor_map_is_the_conditioned_mean_and_the_skill_file_keeps_the_model(tmp_path):
+    demos = _letter_demos(10, 5)
+    task = _task([{"object": "start", "reference": "initial"}, {"object": "end", "reference": "initial"}])
+    skill = learn(task, demos, trajectory={"ridge": 0.1})
+    path = skill.save(tmp_path / "s.skill")
+    loaded = Skill.load(path)
+    new = _letter_demos(1, 9)[0]
+    frames = scene_frames(skill.relations, _scene(new), skill.seconds, skill.duration)
+    mean, _ = skill.trajectory.condition(*frames)
+    assert_allclose(loaded.trajectory.condition(*frames)[0], mean, atol=1e-12)
+    # start where the model expects it: the chain alone (with the start prior) has its optimum at the mean
+    scene = Scene(objects={k: {"position": v.position[0]} for k, v in new.objects.items()}, start_effector=mean[0])
+    settings = trajectory_settings(loaded, {"factors": ["observation", "trajectory_prior"]})
+    problem = from_skill(loaded, scene, settings=settings)
+    Q = BatchSolver().solve(problem).q
+    assert_allclose(Q, mean, atol=1e-4)
+    # from another start the MAP bends towards it and then follows the model (conditioning through the chain)
+    shifted = Scene(objects=scene.objects, start_effector=mean[0] + [0.5, 0.0])
+    Q2 = BatchSolver().solve(from_skill(loaded, shifted, settings=settings)).q
+    assert np.linalg.norm(Q2[0] - mean[0] - [0.5, 0.0]) < 1e-2 and np.linalg.norm(Q2[-1] - mean[-1]) < 0.2
+
+
+def test_factor_without_a_model_is_a_config_error():
+    demos = _letter_demos(5, 6)
+    task = _task([{"object": "start", "reference": "initial"}, {"object": "end", "reference": "initial"}])
+    skill = learn(task, demos)
+    with pytest.raises(ConfigError, match="trajectory"):
+        from_skill(skill, _scene(demos[0]), settings={"factors": ["observation", "trajectory_prior"]})
