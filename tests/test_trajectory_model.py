@@ -158,3 +158,53 @@ def test_factor_without_a_model_is_a_config_error():
     skill = learn(task, demos)
     with pytest.raises(ConfigError, match="trajectory"):
         from_skill(skill, _scene(demos[0]), settings={"factors": ["observation", "trajectory_prior"]})
+
+
+def _arm_model(steps: int):
+    """A 3-D trajectory model over relations 'mug' and 'target' (the objects of straight_skill_problem)."""
+    rng = np.random.default_rng(8)
+    s = np.linspace(0, 1, steps)
+    demos = []
+    for i in range(8):
+        mug, target = np.r_[0.4, 0.2, 0.3] + rng.normal(0, 0.02, 3), np.r_[0.4, -0.2, 0.3] + rng.normal(0, 0.02, 3)
+        x = np.outer(1 - s, mug) + np.outer(s, target) + np.outer(np.sin(np.pi * s), [0, 0, 0.1]) + rng.normal(0, 0.003, (steps, 3))
+        demos.append(Demonstration(s, effector=Trajectory(x), objects={"mug": Trajectory(mug), "target": Trajectory(target)},
+                                   name=f"arm{i}"))
+    task = Task.from_dict({"name": "arm", "robot": "point", "dim": 3, "objects": ["mug", "target"],
+                           "relations": [{"object": "mug", "reference": "initial"}, {"object": "target", "reference": "initial"}],
+                           "alignment": {"method": "none"}, "kernel": {"bandwidth": 0.05},
+                           "reproduction": {"method": "fusion", "steps": steps}})
+    return learn(task, demos, trajectory=True).trajectory
+
+
+def test_on_a_robot_the_jacobians_match_central_differences_and_a_solve_follows_the_model():
+    from dbnimit.inference.kinematics import ChainKinematics
+    from dbnimit.inference.settings import DEFAULT_FACTORS, InferenceSettings
+    from dbnimit.inference.testing import ToyArm, numeric_pair_jacobians, numeric_slice_jacobian, straight_skill_problem
+
+    steps = 12
+    model = _arm_model(steps)
+    arm = ChainKinematics(ToyArm())
+    only = straight_skill_problem(arm, L=steps, settings=InferenceSettings(factors=("trajectory_prior",),
+                                                                          extra={"trajectory": model}))
+    rng = np.random.default_rng(1)
+    Q = rng.uniform(-1.0, 1.0, (steps, arm.n))
+    r, J = only.slice_residuals(Q)[:2]
+    assert_allclose(J, numeric_slice_jacobian(only, Q), atol=1e-5)
+    assert np.all(r[1:] == 0.0) and np.abs(r[0]).max() > 0
+    _, Ja, Jb = only.pair_residuals(Q[:-1], Q[1:])
+    num_a, num_b = numeric_pair_jacobians(only, Q[:-1], Q[1:])
+    assert_allclose(Ja, num_a, atol=1e-5)
+    assert_allclose(Jb, num_b, atol=1e-5)
+    # with the start prior, the solve's effector path is the chain conditioned on the start: x̂_{t+1} = m_{t+1} + A_t (x̂_t − m_t)
+    from dbnimit.factors.trajectory_prior import chain_rows
+
+    problem = straight_skill_problem(arm, L=steps, settings=InferenceSettings(
+        factors=("observation", "trajectory_prior"), extra={"trajectory": model}))
+    m, _, A, _, _ = chain_rows(model, problem)
+    path = arm.evaluate(BatchSolver().solve(problem).q).p
+    expected = [path[0]]
+    for t in range(steps - 1):
+        expected.append(m[t + 1] + A[t] @ (expected[-1] - m[t]))
+    assert_allclose(path, np.array(expected), atol=2e-3)
+    assert np.abs(path - m).max() > 0.05      # the start is far from the model's: conditioning moved the path
