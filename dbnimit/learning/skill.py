@@ -222,7 +222,7 @@ def _from_arrays(arrays: dict[str, np.ndarray], src: str) -> Skill:
         raise DataError(f"{src}: format: expected {FORMAT_NAME!r}, got {meta.get('format') if isinstance(meta, dict) else meta!r}")
     if meta.get("format_version") not in READABLE_VERSIONS:
         raise DataError(
-            f"{src}: format_version: expected one of {READABLE_VERSIONS} (the versions this dbnimit reads), "
+            f"{src}: format_version: expected {' or '.join(map(str, READABLE_VERSIONS))} (the versions this dbnimit reads), "
             f"got {meta.get('format_version')!r}"
         )
 
