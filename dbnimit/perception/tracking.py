@@ -38,6 +38,8 @@ class TrackerSettings:
     smooth: bool = True                      # run the RTS backward pass (offline recordings); False = causal filter
     initial_velocity_std: float = 1.0        # m/s
     initial_angular_velocity_std: float = 3.0  # rad/s
+    resolve_flips: bool = True               # offline (smooth): choose each frame's IPPE hypothesis by the most
+                                             # consistent branch over all frames (perception/flips.py) before filtering
 
 
 @dataclass(frozen=True)
@@ -120,7 +122,9 @@ def track_poses(t: np.ndarray, positions: np.ndarray, quats: np.ndarray, sigma_p
 
     ``positions`` (T, 3), ``quats`` (T, 4) xyzw, per-frame per-axis measurement sigmas (T,) or scalars.
     Optional alternatives (same shapes, NaN where none) are second hypotheses of a measurement (a
-    marker's planar flip ambiguity): the one with the smaller Mahalanobis innovation is used.
+    marker's planar flip ambiguity): offline (``smooth`` and ``resolve_flips``) the branch consistent over all
+    frames is chosen first (:func:`dbnimit.perception.flips.consistent_branch`); otherwise the one with the
+    smaller Mahalanobis innovation is used.
     Measurements failing the chi-square gate are skipped; after ``reset_after`` in a row the track
     restarts at the measurement (a wrong start cannot lock the track out).
     Returns poses for every frame: measured frames stabilised, gaps filled.
@@ -145,6 +149,14 @@ def track_poses(t: np.ndarray, positions: np.ndarray, quats: np.ndarray, sigma_p
     has_alt = has & np.all(np.isfinite(alt_p), axis=1) & np.all(np.isfinite(alt_q), axis=1)
     if not has.any():
         raise DataError("track_poses: no frame has a measurement; nothing to track")
+    if s.smooth and s.resolve_flips and has_alt.any():
+        from .flips import consistent_branch
+
+        swap = consistent_branch(t, np.where(has[:, None], quats, np.nan), np.where(has_alt[:, None], alt_q, np.nan),
+                                 positions, alt_p, sig_r, sig_p) & has_alt
+        positions, quats = positions.copy(), quats.copy()
+        positions[swap], quats[swap] = alt_p[swap], alt_q[swap]
+        has_alt = np.zeros(T, bool)  # the branch is chosen: the filter takes it as measured
     first = int(np.argmax(has))
     x = _State(positions[first].copy(), np.zeros(3), Rotation.from_quat(quats[first]).as_matrix(), np.zeros(3))
     # the first measurement is at least as uncertain as itself; velocities are unknown

@@ -1,0 +1,99 @@
+"""The IPPE planar flip resolved over time: both pose hypotheses of every frame, the consistent branch chosen.
+
+A square marker seen nearly face-on has two poses that reproject almost equally well (solvePnP's
+IPPE returns both; :mod:`.markers` keeps them, ``ambiguity`` ≈ 1). Either branch moves smoothly
+over time; a wrong choice shows as a jump of tens of degrees where the true pose barely moved,
+and a tracker that picks per frame the hypothesis nearer its prediction follows whichever branch it
+started on. Offline, the choice is a shortest path over the frames (Viterbi, two states per
+measured frame): a transition costs the squared rotation and position change between the chosen
+hypotheses of consecutive measured frames, whitened by a random walk over the time between them
+(σ² Δt plus twice the measurement variance); taking the alternative (the solution with the larger
+reprojection error) costs ``alternative_cost`` nats. The branch most frames' best solutions agree
+on wins, and a run of flipped frames inside it is switched back as a whole.
+
+:func:`orientation_flips` counts what the issue calls a flip: frames whose perceived orientation
+jumps more than 10° from the previous frame while the true one moves less than 2°.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from ..errors import DataError
+
+__all__ = ["consistent_branch", "orientation_flips", "FLIP_JUMP_DEG", "FLIP_TRUTH_DEG"]
+
+FLIP_JUMP_DEG = 10.0
+"""A perceived orientation change above this (degrees, frame to frame) ..."""
+FLIP_TRUTH_DEG = 2.0
+"""... while the true one changes less than this counts as a flip."""
+
+
+def _angles(qa: np.ndarray, qb: np.ndarray) -> np.ndarray:
+    """Geodesic angles (rad) between rotations given as xyzw quaternions (..., 4)."""
+    dot = np.abs(np.sum(qa * qb, axis=-1)) / (np.linalg.norm(qa, axis=-1) * np.linalg.norm(qb, axis=-1))
+    return 2.0 * np.arccos(np.clip(dot, 0.0, 1.0))
+
+
+def consistent_branch(t: np.ndarray, quats: np.ndarray, alternative_quats: np.ndarray,
+                      positions: np.ndarray | None = None, alternative_positions: np.ndarray | None = None,
+                      sigma_rotation: np.ndarray | float = 0.02, sigma_position: np.ndarray | float = 0.005,
+                      angular_rate: float = 0.3, speed: float = 0.1, alternative_cost: float = 1.0) -> np.ndarray:
+    """(T,) bool: frames where the alternative hypothesis lies on the most consistent branch.
+
+    ``quats``/``alternative_quats`` (T, 4) xyzw; NaN rows: no measurement / no alternative. Optional
+    positions (T, 3) of both hypotheses add their changes to the cost. ``sigma_*``: measurement σ per frame
+    (rad, m); ``angular_rate`` (rad/√s) and ``speed`` (m/√s): random-walk σ of the motion between frames.
+    """
+    t = np.asarray(t, dtype=float)
+    q = np.asarray(quats, dtype=float)
+    qa = np.asarray(alternative_quats, dtype=float)
+    T = len(t)
+    if q.shape != (T, 4) or qa.shape != (T, 4):
+        raise DataError(f"consistent_branch: expected quaternions (T, 4) for T = {T}, got {q.shape}, {qa.shape}")
+    use_p = positions is not None and alternative_positions is not None
+    p = np.asarray(positions, dtype=float) if use_p else np.zeros((T, 3))
+    pa = np.asarray(alternative_positions, dtype=float) if use_p else np.zeros((T, 3))
+    pa = np.where(np.isfinite(pa), pa, p)
+    sr = np.broadcast_to(np.asarray(sigma_rotation, dtype=float), (T,))
+    sp = np.broadcast_to(np.asarray(sigma_position, dtype=float), (T,))
+    measured = np.flatnonzero(np.all(np.isfinite(q), axis=1))
+    choice = np.zeros(T, bool)
+    if measured.size == 0:
+        return choice
+    has_alt = np.all(np.isfinite(qa), axis=1)
+    hyp_q = np.stack([q, np.where(has_alt[:, None], qa, q)], axis=1)        # (T, 2, 4)
+    hyp_p = np.stack([p, pa], axis=1)                                      # (T, 2, 3)
+    unary = np.where(has_alt[:, None], [0.0, alternative_cost], [0.0, np.inf])  # (T, 2)
+    cost = unary[measured[0]].copy()
+    back = []
+    for prev, k in zip(measured[:-1], measured[1:]):
+        dt = t[k] - t[prev]
+        var_r = angular_rate ** 2 * dt + sr[k] ** 2 + sr[prev] ** 2
+        var_p = speed ** 2 * dt + sp[k] ** 2 + sp[prev] ** 2
+        ang = _angles(hyp_q[prev][:, None, :], hyp_q[k][None, :, :])        # (2 prev, 2 next)
+        step = 0.5 * ang ** 2 / var_r
+        if use_p:
+            step = step + 0.5 * np.sum((hyp_p[prev][:, None, :] - hyp_p[k][None, :, :]) ** 2, axis=-1) / var_p
+        total = cost[:, None] + step
+        back.append(np.argmin(total, axis=0))
+        cost = total[back[-1], [0, 1]] + unary[k]
+    state = int(np.argmin(cost))
+    choice[measured[-1]] = state == 1
+    for k, pointers in zip(measured[-2::-1], back[::-1]):
+        state = int(pointers[state])
+        choice[k] = state == 1
+    return choice
+
+
+def orientation_flips(perceived_quats: np.ndarray, true_quats: np.ndarray, jump_deg: float = FLIP_JUMP_DEG,
+                      truth_deg: float = FLIP_TRUTH_DEG) -> int:
+    """Frames k whose perceived orientation turned > ``jump_deg`` from frame k−1 while the truth turned < ``truth_deg``."""
+    a = np.asarray(perceived_quats, dtype=float)
+    b = np.asarray(true_quats, dtype=float)
+    if a.shape != b.shape or a.ndim != 2 or a.shape[1] != 4:
+        raise DataError(f"orientation_flips: expected two (T, 4) quaternion arrays, got {a.shape}, {b.shape}")
+    jump = np.degrees(_angles(a[1:], a[:-1]))
+    truth = np.degrees(_angles(b[1:], b[:-1]))
+    ok = np.isfinite(jump) & np.isfinite(truth)
+    return int(np.sum(ok & (jump > jump_deg) & (truth < truth_deg)))
+
