@@ -9,7 +9,9 @@
 2. A synthetic HAL arm sequence (upper arm, forearm and hand box compounds with 4-5 markers
    each, the geometry of ``dbnimit.robots.load("hal")``) rendered at 5 fps; joint-angle and
    effector errors of per-frame estimates and of the tracker (filter, smoother) with 0 %, 20 %
-   and 50 % of frames dropped (whole images removed, chosen at random; first frame kept).
+   and 50 % of frames dropped (whole images removed, chosen at random; first frame kept); the smoother
+   with and without the flip-branch choice (dbnimit.perception.flips), and the orientation flips of
+   the tracked compounds (> 10° jumps where the truth turns < 2°).
 """
 
 from __future__ import annotations
@@ -23,6 +25,7 @@ from scipy.spatial.transform import Rotation
 from dbnimit.fileio import write_json
 from dbnimit.perception.camera_model import CameraIntrinsics, MarkerNoiseModel, fit_noise_model
 from dbnimit.perception.compounds import observe_compound
+from dbnimit.perception.flips import orientation_flips
 from dbnimit.perception.hal_joints import hal_joint_angles
 from dbnimit.perception.marker_map import MarkerMap
 from dbnimit.perception.markers import MarkerDetector, get_dictionary
@@ -135,14 +138,17 @@ def hal_study(frames: int, fps: float, rng: np.random.Generator, drops: tuple[fl
         keep = rng.random(frames) >= drop
         keep[0] = True
         dropped = {n: [o if kept else None for o, kept in zip(v, keep)] for n, v in obs.items()}
-        for smooth in (False, True):
-            settings = TrackerSettings(smooth=smooth)
+        for smooth, resolve in ((False, False), (True, False), (True, True)):
+            settings = TrackerSettings(smooth=smooth, resolve_flips=resolve)
             tracks = {n: track_observations(t, v, settings) for n, v in dropped.items()}
             q_est = hal_joint_angles(tracks["upper"].quat, tracks["fore"].quat)
             err_q = np.degrees(_angle_error(q_est, q_true))
             err_e = 1e3 * np.linalg.norm(tracks["hand"].position - by_compound["hand"][:, :3, 3], axis=1)
+            flips = sum(orientation_flips(tracks[n].quat, Rotation.from_matrix(by_compound[n][:, :3, :3]).as_quat())
+                        for n in tracks)
             result["tracked"].append({
                 "dropped": drop, "dropped_actual": float(1 - keep.mean()), "smoother": smooth,
+                "resolve_flips": resolve, "orientation_flips": int(flips),
                 "joint_deg_mean": float(err_q.mean()), "joint_deg_dropped_frames": float(err_q[~keep].mean()) if (~keep).any() else None,
                 "effector_mm_mean": float(err_e.mean()),
                 "effector_mm_dropped_frames": float(err_e[~keep].mean()) if (~keep).any() else None})
@@ -180,13 +186,15 @@ def run(args: argparse.Namespace) -> int:
     print(f"\nHAL sequence: {hal['frames']} frames at {hal['fps']} fps; seen: {hal['seen_fraction']}")
     print(f"per-frame estimates: joint error {hal['per_frame']['joint_deg_mean']:.2f} deg (mean abs), "
           f"effector {hal['per_frame']['effector_mm_mean']:.1f} mm")
-    print("| frames dropped | tracker | joint error (deg) all / dropped frames | effector error (mm) all / dropped frames |")
-    print("|---|---|---|---|")
+    print("| frames dropped | tracker | joint error (deg) all / dropped frames | effector error (mm) all / dropped frames "
+          "| orientation flips (3 compounds) |")
+    print("|---|---|---|---|---|")
     for r in hal["tracked"]:
         jd = "-" if r["joint_deg_dropped_frames"] is None else f"{r['joint_deg_dropped_frames']:.2f}"
         ed = "-" if r["effector_mm_dropped_frames"] is None else f"{r['effector_mm_dropped_frames']:.1f}"
-        print(f"| {100 * r['dropped_actual']:.0f} % | {'RTS smoother' if r['smoother'] else 'filter'} | "
-              f"{r['joint_deg_mean']:.2f} / {jd} | {r['effector_mm_mean']:.1f} / {ed} |")
+        tracker = ("RTS smoother" + (" + flip branch" if r["resolve_flips"] else "")) if r["smoother"] else "filter"
+        print(f"| {100 * r['dropped_actual']:.0f} % | {tracker} | "
+              f"{r['joint_deg_mean']:.2f} / {jd} | {r['effector_mm_mean']:.1f} / {ed} | {r['orientation_flips']} |")
     if args.out is not None:
         write_json(args.out, {"format_version": FORMAT_VERSION, "benchmark": NAME, "bins": sweep["bins"],
                               "noise_model": fitted.__dict__, "hal": hal})

@@ -141,8 +141,10 @@ class TrajectoryModel:
                 out.append(_rotation_features(RF.T @ rotations[k, 0]))
         return np.concatenate(out)
 
-    def condition(self, origins: np.ndarray, rotations: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Mean (L, d) and covariance (L·d, L·d) of the path in world coordinates, given the relations' frames."""
+    def condition(self, origins: np.ndarray, rotations: np.ndarray,
+                  start: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Mean (L, d) and covariance (L·d, L·d) of the path in world coordinates, given the relations' frames
+        (and, with ``start``, the effector's observed first position: exact Gaussian conditioning on x_0)."""
         origins, rotations = np.asarray(origins, dtype=float), np.asarray(rotations, dtype=float)
         if origins.shape[:2] != (len(self.relations), self.L):
             raise SceneError(f"trajectory model: expected frames of {len(self.relations)} relations over {self.L} slices, "
@@ -154,7 +156,13 @@ class TrajectoryModel:
         mean = self.base(origins, rotations) + g @ RF.T
         cov_F = self.basis @ self.basis.T + np.diag(self.white.reshape(-1))
         big_R = np.kron(np.eye(L), RF)
-        return mean, big_R @ cov_F @ big_R.T
+        cov = big_R @ cov_F @ big_R.T
+        if start is not None:
+            gain = np.linalg.solve(cov[:d, :d], cov[:d, :]).T                  # (L·d, d)
+            mean = mean + (gain @ (np.asarray(start, dtype=float) - mean[0])).reshape(L, d)
+            cov = cov - gain @ cov[:d, :]
+            cov = 0.5 * (cov + cov.T)
+        return mean, cov
 
 
 def _training_frames(skill, demo: Demonstration) -> tuple[np.ndarray, np.ndarray]:
