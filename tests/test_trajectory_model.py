@@ -208,3 +208,17 @@ def test_on_a_robot_the_jacobians_match_central_differences_and_a_solve_follows_
         expected.append(m[t + 1] + A[t] @ (expected[-1] - m[t]))
     assert_allclose(path, np.array(expected), atol=2e-3)
     assert np.abs(path - m).max() > 0.05      # the start is far from the model's: conditioning moved the path
+
+
+def test_bench_baseline_is_the_blended_mean_and_rows_carry_it():
+    from dbnimit.bench import real
+
+    demos = _letter_demos(6, 11)
+    task = real.shipped_task("letters")
+    train, held = demos[1:], demos[0]
+    m = np.mean([d.effector.position for d in train], axis=0)     # all on the same L-point axis already
+    s = np.linspace(0, 1, L)[:, None]
+    plain = m + (1 - s) * (held.effector.position[0] - m[0]) + s * (held.effector.position[-1] - m[-1])
+    assert_allclose(real.blended_mean(task, train, held, steps=L), plain, atol=1e-12)
+    rows = real.leave_one_out(real.with_kernel(task, 0.05), demos[:4], method="conditioned", ridge="cv")
+    assert {"baseline_rmse", "baseline_endpoint", "ridge"} <= set(rows[0]) and rows[0]["ridge"] in real.RIDGE_GRID
