@@ -99,6 +99,45 @@ def fuse_poses(positions: np.ndarray, quats: np.ndarray, position_weights: np.nd
     return p, q
 
 
+CONSENSUS_CAP = 0.35
+"""rad: a marker disagreeing with a candidate orientation by more than this counts as this much (robust score)."""
+ALTERNATIVE_MARGIN = 0.35
+"""rad: a second consensus whose score is within this of the best one is carried as the alternative."""
+DISTINCT = np.radians(10.0)
+"""Two candidate orientations closer than this are the same branch."""
+
+
+def _consensus(candidates: list[list[np.ndarray]]) -> tuple[list[np.ndarray], list[np.ndarray] | None]:
+    """Per marker the IPPE option agreeing with the best-supported orientation, and (if one is nearly as well
+    supported and differs by > 10°) the options agreeing with the runner-up.
+
+    Every option of every marker is a candidate compound orientation; its score is the sum over markers of
+    the angle to that marker's nearest option, capped at :data:`CONSENSUS_CAP` (one wrong marker cannot
+    outvote the rest). The least ambiguous marker alone can be the flipped one, so it is not trusted alone.
+    """
+    rots = [[Rotation.from_matrix(T[:3, :3]) for T in opts] for opts in candidates]
+    flat = [r for opts in rots for r in opts]
+
+    def nearest(ref: Rotation) -> tuple[float, list[int]]:
+        picks, score = [], 0.0
+        for opts in rots:
+            angles = [(ref.inv() * r).magnitude() for r in opts]
+            k = int(np.argmin(angles))
+            picks.append(k)
+            score += min(angles[k], CONSENSUS_CAP)
+        return score, picks
+
+    scored = sorted((nearest(ref) + (ref,) for ref in flat), key=lambda item: item[0])
+    best_score, best_picks, best_ref = scored[0]
+    chosen = [opts[k] for opts, k in zip(candidates, best_picks)]
+    for score, picks, ref in scored[1:]:
+        if score > best_score + ALTERNATIVE_MARGIN:
+            break
+        if (best_ref.inv() * ref).magnitude() > DISTINCT and picks != best_picks:
+            return chosen, [opts[k] for opts, k in zip(candidates, picks)]
+    return chosen, None
+
+
 def observe_compound(compound: Compound, detections: Iterable[MarkerDetection],
                      noise: MarkerNoiseModel | None = None, weighting: str = "noise") -> CompoundObservation | None:
     """Fuse the detections of ``compound``'s markers into one compound pose, or ``None`` if none is visible.
@@ -106,9 +145,10 @@ def observe_compound(compound: Compound, detections: Iterable[MarkerDetection],
     ``weighting="noise"`` weights each marker by its inverse variance from the noise model
     (distance and viewing angle); ``"visibility"`` by the thesis's visibility (cosine of the viewing
     angle). Fused sigmas combine the markers' as independent estimates: 1 / sqrt(sum 1 / sigma^2).
-    With several markers each one's IPPE flip ambiguity is resolved by agreement with the least
-    ambiguous marker; a single-marker observation carries the other solution as its alternative
-    (the tracker picks whichever fits the motion).
+    With several markers each one's IPPE solution is the one agreeing with the consensus orientation
+    (:func:`_consensus`: the best-supported of all markers' options, not the least ambiguous marker alone); a
+    single-marker observation carries the other solution as its alternative (the tracker chooses the branch
+    consistent over time, :mod:`.flips`).
     """
     if weighting not in ("noise", "visibility"):
         raise ConfigError(f"weighting {weighting!r}: expected 'noise' or 'visibility'")
@@ -124,19 +164,14 @@ def observe_compound(compound: Compound, detections: Iterable[MarkerDetection],
             options.append(det.alternative_world_T_marker @ marker_T_compound)
         candidates.append(options)
     if len(own) > 1:
-        # resolve each marker's flip ambiguity by agreement with the least ambiguous marker
-        ref = int(np.argmin([d.ambiguity for d in own]))
-        R_ref = Rotation.from_matrix(candidates[ref][0][:3, :3])
-        chosen = [min(opts, key=lambda T: (R_ref.inv() * Rotation.from_matrix(T[:3, :3])).magnitude())
-                  for opts in candidates]
+        # the runner-up consensus is not carried as an alternative: with it the branch choice over time put the
+        # hand of tests/test_perception.py's 8-frame recording 4.7 cm off (median, 3 cm allowed)
+        chosen, _ = _consensus(candidates)
     else:
         chosen = [candidates[0][0]]
-    positions, quats, sig_p, sig_r, vis = [], [], [], [], []
-    for det, world_T_compound in zip(own, chosen):
-        p, q = matrix_to_pose(world_T_compound)
+    sig_p, sig_r, vis = [], [], []
+    for det in own:
         sp, sr = noise.sigmas(det.distance, det.cos_angle, det.marker_length)
-        positions.append(p)
-        quats.append(q)
         sig_p.append(float(sp))
         sig_r.append(float(sr))
         vis.append(max(det.visibility, 1e-6))
@@ -145,7 +180,12 @@ def observe_compound(compound: Compound, detections: Iterable[MarkerDetection],
         wp, wr = 1.0 / sig_p**2, 1.0 / sig_r**2
     else:
         wp = wr = np.array(vis)
-    p, q = fuse_poses(np.array(positions), np.array(quats), wp, wr)
+
+    def fused(poses: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+        pq = [matrix_to_pose(T) for T in poses]
+        return fuse_poses(np.array([a for a, _ in pq]), np.array([b for _, b in pq]), wp, wr)
+
+    p, q = fused(chosen)
     alt_p = alt_q = None
     if len(own) == 1 and len(candidates[0]) > 1:
         alt_p, alt_q = matrix_to_pose(candidates[0][1])
