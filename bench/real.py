@@ -9,9 +9,12 @@ letter over its first 10 demos, reproduce the held-out one given its start and e
 The tasks are the shipped ``tasks/reach_target.yaml`` and ``tasks/letters.yaml``; command-line
 options override their kernel settings. Reproduction is point-mode fusion
 (:func:`dbnimit.fusion.fuse`) or the factor-graph MAP (``dbnimit.reproduce(..., method="batch")``,
-smoothness prior σ_v from the training demos, :func:`velocity_sigma_of`). ``--bandwidth cv`` /
-``--shrinkage cv`` choose h / the correlation shrinkage per fold by an inner leave-one-out over
-that fold's training demos only. Results:
+smoothness prior σ_v from the training demos, :func:`velocity_sigma_of`). ``--method conditioned`` / ``trajectory``
+use the trajectory-level model (:mod:`dbnimit.learning.trajectory`): its conditioned mean, or the batch
+MAP with its factor ``trajectory_prior`` in place of the smoothness prior. ``--bandwidth cv`` /
+``--shrinkage cv`` / ``--ridge cv`` choose h / the correlation shrinkage / the model's λ per fold by an
+inner leave-one-out over that fold's training demos only. Every row also reports the baseline "mean of
+the demonstrations blended to start/end" (:func:`blended_mean`) on the same fold. Results:
 docs/benchmarks.md.
 """
 
