@@ -77,3 +77,21 @@ def test_orientation_flips_counts_jumps_the_truth_does_not_make():
     assert orientation_flips(seen, truth) == 2          # into the flip and back out
     moving = Rotation.from_rotvec(np.outer(np.linspace(0, 3.0, 10), [0, 0, 1])).as_quat()
     assert orientation_flips(moving, moving) == 0
+
+
+def test_multi_marker_consensus_outvotes_a_flipped_marker():
+    """Three markers of one compound: the first one's best solution is the flipped twin; the others agree on the
+    truth. The least-ambiguous-marker rule would follow the first; the consensus takes the truth for all three."""
+    from dbnimit.perception.compounds import _consensus
+
+    def pose(rotvec):
+        T = np.eye(4)
+        T[:3, :3] = Rotation.from_rotvec(rotvec).as_matrix()
+        return T
+
+    truth, twin = [0.1, 0.2, 0.3], [0.1 + np.radians(35.0), 0.2, 0.3]
+    candidates = [[pose(twin), pose(truth)], [pose(truth), pose(twin)], [pose([0.1, 0.21, 0.3]), pose([0.7, 0.2, 0.3])]]
+    chosen, alternative = _consensus(candidates)
+    for T in chosen:
+        assert np.degrees((Rotation.from_matrix(T[:3, :3]).inv() * Rotation.from_rotvec(truth)).magnitude()) < 1.0
+    assert alternative is not None      # the twins agree with each other too: a runner-up branch exists
