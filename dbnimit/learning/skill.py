@@ -199,13 +199,33 @@ class Skill:
         arrays = load_npz(path)
         src = str(path)
         try:
-            return _from_arrays(arrays, src)
+            skill = _from_arrays(arrays, src)
+            skill.trajectory = _trajectory_from(arrays, src)
+            return skill
         except DataError:
             raise
         except ConfigError as exc:
             raise DataError(f"{src}: task: {exc}") from None
         except (KeyError, TypeError, ValueError, IndexError) as exc:
             raise DataError(f"{src}: not a valid dbnimit skill file ({type(exc).__name__}: {exc})") from None
+
+
+def _trajectory_from(arrays: dict[str, np.ndarray], src: str):
+    """The trajectory model a version-2 skill file holds (metadata ``trajectory``, arrays ``trajectory/*``), or None."""
+    meta = json.loads(str(arrays["metadata"]))
+    if meta.get("trajectory") is None:
+        return None
+    from .trajectory import ARRAY_FIELDS, TrajectoryModel
+
+    values = {}
+    for key in ARRAY_FIELDS:
+        name = f"trajectory/{key}"
+        if name not in arrays or arrays[name].dtype.kind not in "fiu":
+            raise DataError(f"{src}: {name}: expected a numeric array (the skill's trajectory model)")
+        values[key] = arrays[name].astype(float)
+    tmeta = meta["trajectory"]
+    return TrajectoryModel(relations=[str(r) for r in tmeta["relations"]], kinds=[str(k) for k in tmeta["kinds"]],
+                           ridge=float(tmeta["ridge"]), rank=int(tmeta["rank"]), **values)
 
 
 def _from_arrays(arrays: dict[str, np.ndarray], src: str) -> Skill:
@@ -269,14 +289,6 @@ def _from_arrays(arrays: dict[str, np.ndarray], src: str) -> Skill:
         name: ObjectStatistics(*(get(f"objects/{name}/{k}") for k in ("initial_mean", "initial_std", "final_mean", "final_std")))
         for name in meta.get("objects", [])
     }
-    trajectory = None
-    if meta.get("trajectory") is not None:
-        from .trajectory import ARRAY_FIELDS, TrajectoryModel
-
-        tmeta = meta["trajectory"]
-        trajectory = TrajectoryModel(relations=[str(r) for r in tmeta["relations"]], kinds=[str(k) for k in tmeta["kinds"]],
-                                     ridge=float(tmeta["ridge"]), rank=int(tmeta["rank"]),
-                                     **{key: get(f"trajectory/{key}") for key in ARRAY_FIELDS})
     return Skill(
         task=task,
         time=time,
@@ -288,5 +300,4 @@ def _from_arrays(arrays: dict[str, np.ndarray], src: str) -> Skill:
         demo_names=[str(n) for n in meta.get("demo_names", [])],
         grasp_demos=get("grasp/demos", required=False),
         relation_covariance=joint_cov,
-        trajectory=trajectory,
     )
