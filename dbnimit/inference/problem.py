@@ -17,6 +17,7 @@ from ..errors import ConfigError, SceneError
 from ..factors import DifferenceTerm, PairContext, PairTerm, PriorTerm, SliceContext, SliceTerm, SparseRows
 from .kinematics import ChainKinematics, PointKinematics
 from .settings import InferenceSettings
+from .start_model import blended_mean, ramped_variance, start_weights
 
 __all__ = ["RelationData", "ObstacleData", "Problem", "ResidualBlocks", "StackedJacobian", "make_problem", "make_obstacle"]
 
@@ -94,14 +95,15 @@ class StackedJacobian:
         return np.concatenate([p.dense() if isinstance(p, SparseRows) else p for _, p in self.parts], axis=1) \
             if self.parts else np.zeros((self.K, 0, self.n))
 
-    def gram(self, r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """JᵀJ (K, n, n) and Jᵀr (K, n) for the stacked residual r (K, rows)."""
+    def gram(self, r: np.ndarray, curvature: bool = True) -> tuple[np.ndarray, np.ndarray]:
+        """JᵀJ (K, n, n) (plus the rows' second-order part where they carry one and ``curvature``) and Jᵀr (K, n)
+        for the stacked residual r (K, rows)."""
         G, g = np.zeros((self.K, self.n, self.n)), np.zeros((self.K, self.n))
         for off, p in self.parts:
             if isinstance(p, SparseRows):
-                v = p.values
-                np.add.at(G, p.slots, v[:, :, None] * v[:, None, :])
-                np.add.at(g, p.slots, v * r[p.slots, off + p.rows][:, None])
+                Gp, gp = p.gram(r[:, off:off + p.shape[1]], curvature)
+                G += Gp
+                g += gp
             elif p.shape[1]:
                 pT = np.swapaxes(p, 1, 2)
                 G += pT @ p
@@ -123,17 +125,18 @@ class StackedJacobian:
         out = np.zeros((self.K, self.n))
         for off, p in self.parts:
             if isinstance(p, SparseRows):
-                np.add.at(out, p.slots, p.values * y[p.slots, off + p.rows][:, None])
+                out += p.rmatvec(y[:, off:off + p.shape[1]])
             elif p.shape[1]:
                 out += (np.swapaxes(p, 1, 2) @ y[:, off:off + p.shape[1], None])[..., 0]
         return out
 
-    def cross_gram(self, other: "StackedJacobian") -> np.ndarray:
-        """Σ_rows J_rowᵀ other_row (K, n, n) for a Jacobian of the same rows and sparsity (pair terms' Ja, Jb)."""
+    def cross_gram(self, other: "StackedJacobian", curvature: bool = True) -> np.ndarray:
+        """Σ_rows J_rowᵀ other_row (K, n, n) for a Jacobian of the same rows and sparsity (pair terms' Ja, Jb), plus
+        the mixed second-order part where the rows carry one and ``curvature``."""
         G = np.zeros((self.K, self.n, other.n))
         for (_, a), (_, b) in zip(self.parts, other.parts):
             if isinstance(a, SparseRows):
-                np.add.at(G, a.slots, a.values[:, :, None] * b.values[:, None, :])
+                G += a.cross_gram(b, curvature)
             elif a.shape[1]:
                 G += np.swapaxes(a, 1, 2) @ b
         return G
@@ -173,6 +176,7 @@ class Problem:
     start_q: np.ndarray | None
     default_start: np.ndarray
     settings: InferenceSettings
+    grasp: np.ndarray | None = None  # (L,) probability that the gripper is closed (the skill's learned grasp)
     slice_terms: list[SliceTerm] = field(default_factory=list)
     pair_terms: list[PairTerm] = field(default_factory=list)
     prior_terms: list[PriorTerm] = field(default_factory=list)
@@ -257,29 +261,37 @@ class Problem:
         Q = np.atleast_2d(np.asarray(Q, dtype=float))
         K = len(Q)
         idx = np.arange(K) if idx is None else np.asarray(idx)
-        if Qa is None:
+        trajectory = Qa is None
+        if trajectory:
             Qa, Qb, pair_idx = Q[:-1], Q[1:], idx[:-1]
         Qa, Qb = np.atleast_2d(np.asarray(Qa, dtype=float)), np.atleast_2d(np.asarray(Qb, dtype=float))
         P = len(Qa) if self.pair_terms else 0
         pair_idx = np.arange(P) if pair_idx is None else np.asarray(pair_idx)
         taus = sorted({tau for term in self.pair_terms for tau in term.fractions}) if P else []
-        configs = [Q] + [(1.0 - tau) * Qa + tau * Qb for tau in taus]
+        # on a whole trajectory τ = 0 and 1 are the slices themselves: served from the slices' kinematics
+        ends = [tau for tau in taus if trajectory and tau in (0.0, 1.0)]
+        interior = [tau for tau in taus if tau not in ends]
+        configs = [Q] + [(1.0 - tau) * Qa + tau * Qb for tau in interior]
         evaluated = np.concatenate(configs) if len(configs) > 1 else Q
         kin = self.kin.evaluate(evaluated, spheres=self.needs_spheres or bool(taus))
         n = self.n
-        ctx = SliceContext(Q=Q, idx=idx, kin=kin.take(0, K) if taus else kin, jacobians=jacobians, sparse=sparse)
+        ctx = SliceContext(Q=Q, idx=idx, kin=kin.take(0, K) if interior else kin, jacobians=jacobians, sparse=sparse)
         parts = [term.evaluate(ctx) for term in self.slice_terms]
         r = np.concatenate([p[0] for p in parts], axis=1) if parts else np.zeros((K, 0))
         J = _stack_jacobians([p[1] for p in parts], K, n, sparse) if jacobians else None
         if P:
             cache = {tau: SliceContext(Q=configs[1 + k], idx=pair_idx, kin=kin.take(K + k * P, K + (k + 1) * P),
-                                       jacobians=jacobians, sparse=sparse) for k, tau in enumerate(taus)}
+                                       jacobians=jacobians, sparse=sparse) for k, tau in enumerate(interior)}
+            for tau in ends:
+                lo = 0 if tau == 0.0 else 1
+                cache[tau] = SliceContext(Q=Q[lo:lo + P], idx=pair_idx, kin=kin.take(lo, lo + P), jacobians=jacobians,
+                                          sparse=sparse)
             pctx = PairContext(Qa, Qb, pair_idx, lambda Qi: self.context(Qi, pair_idx, spheres=True), cache,
                                jacobians=jacobians, sparse=sparse)
-            # the same configurations as one τ-major block (a term may evaluate all its τ in one call)
-            pctx.batched = (tuple(float(t) for t in taus),
-                            SliceContext(Q=evaluated[K:], idx=np.tile(pair_idx, len(taus)), kin=kin.take(K, K + len(taus) * P),
-                                         jacobians=jacobians, sparse=sparse))
+            # the interior configurations as one τ-major block (a term may evaluate all its τ in one call)
+            pctx.batched = (tuple(float(t) for t in interior),
+                            SliceContext(Q=evaluated[K:], idx=np.tile(pair_idx, len(interior)),
+                                         kin=kin.take(K, K + len(interior) * P), jacobians=jacobians, sparse=sparse))
             parts = [term.evaluate(pctx) for term in self.pair_terms]
             rp = np.concatenate([p[0] for p in parts], axis=1)
             Ja = _stack_jacobians([p[1] for p in parts], P, n, sparse) if jacobians else None
@@ -324,6 +336,27 @@ class Problem:
             rels.append(rel)
         return replace(self, relations=rels)
 
+    def tail(self, start: int, q_start: np.ndarray) -> "Problem":
+        """The remaining horizon [start, L) with ``q_start`` observed at its first slice: what replanning solves
+        (the slices before ``start`` are executed and never move; no start ramp — the robot is already on the
+        learned motion). Per-slice data (relations, joint constraints, the grasp signal) are cut to the tail."""
+        start = int(start)
+        if not 0 <= start < self.L:
+            raise ConfigError(f"Problem.tail: start = {start}; expected 0 … {self.L - 1}")
+        cut = slice(start, None)
+        rels = [replace(rel, mean=rel.mean[cut], var=rel.var[cut], obj_p=rel.obj_p[cut], obj_R=rel.obj_R[cut],
+                        rot_mean_R=None if rel.rot_mean_R is None else rel.rot_mean_R[cut]) for rel in self.relations]
+        return Problem(self.kin, self.t[cut], rels, None if self.joint_mean is None else self.joint_mean[cut],
+                       None if self.joint_var is None else self.joint_var[cut], list(self.obstacles),
+                       np.asarray(q_start, dtype=float), self.default_start, self.settings,
+                       None if self.grasp is None else self.grasp[cut])
+
+    def with_obstacle(self, obstacle) -> "Problem":
+        """The problem with one more obstacle (an ObstacleData, Sphere/Box or dict)."""
+        label = f"obstacle{len(self.obstacles)}"
+        obs = obstacle if isinstance(obstacle, ObstacleData) else make_obstacle(obstacle, self.kin.dim, label)
+        return replace(self, obstacles=[*self.obstacles, obs])
+
 
 def _stacked_groups(terms) -> dict[str, slice]:
     out, start = {}, 0
@@ -344,8 +377,9 @@ def _as_track(value, L: int, width: int, field_name: str) -> np.ndarray:
 
 
 def make_problem(kin, t, relations=(), joint_mean=None, joint_var=None, obstacles=(), start_q=None,
-                 settings: InferenceSettings | None = None) -> Problem:
-    """A Problem from plain arrays.
+                 settings: InferenceSettings | None = None, grasp=None) -> Problem:
+    """A Problem from plain arrays (``grasp`` (L,): probability that the gripper is closed, for the factors that act
+    while it holds the object).
 
     ``relations`` are dicts with keys object, mean (L, d), var (L, d), obj_p (D,) or (L, D) and
     optionally frame ("world"), dims ("position"), obj_R (D, D) or (L, D, D), rot_mean (L, 4) xyzw,
@@ -402,12 +436,40 @@ def make_problem(kin, t, relations=(), joint_mean=None, joint_var=None, obstacle
         start_q = np.asarray(start_q, dtype=float).reshape(-1)
         if start_q.shape != (n,):
             raise SceneError(f"scene.start_q: expected {n} values for robot {kin.name!r}, got {start_q.shape[0]}")
+    if start_q is not None and settings.start_ramp > 0:
+        rels, joint_mean, joint_var = _join_from_start(kin, t, rels, joint_mean, joint_var, start_q, settings.start_ramp)
     lower, upper = kin.lower, kin.upper
     finite = np.isfinite(lower) & np.isfinite(upper)
     default_start = np.where(finite, 0.5 * (np.where(finite, lower, 0.0) + np.where(finite, upper, 0.0)), 0.0)
-    problem = Problem(kin, t, rels, joint_mean, joint_var, obs, start_q, default_start, settings)
+    if grasp is not None:
+        grasp = np.asarray(grasp, dtype=float).reshape(-1)
+        if grasp.shape != (L,):
+            raise ConfigError(f"skill.grasp: expected one grasp probability per slice ({L}), got {grasp.shape[0]}")
+    problem = Problem(kin, t, rels, joint_mean, joint_var, obs, start_q, default_start, settings, grasp)
     check_start(problem)
     return problem
+
+
+def _join_from_start(kin, t, rels, joint_mean, joint_var, start_q, ramp):
+    """The learned constraints blended in from the robot's start over ``ramp`` seconds (:mod:`.start_model`)."""
+    w = start_weights(t, ramp)
+    state = kin.evaluate(start_q[None, :])
+    D = kin.dim
+    out = []
+    for rel in rels:
+        diff = state.p[0] - rel.obj_p[0]
+        value = rel.obj_R[0].T @ diff if rel.frame == "object" else diff
+        if rel.dims == "pose" and state.R is not None:
+            from ..factors._so3 import log_map
+
+            E = rel.rot_mean_R[0].T @ rel.obj_R[0].T @ state.R[0]
+            value = np.concatenate([value, log_map(E[None])[0]])
+        mean = blended_mean(rel.mean, value, w)
+        out.append(replace(rel, mean=mean, var=ramped_variance(rel.var, w)))
+    if joint_mean is not None:
+        joint_mean = blended_mean(joint_mean, start_q, w, wrap=np.asarray(kin.wrap, dtype=bool))
+        joint_var = ramped_variance(joint_var, w)
+    return out, joint_mean, joint_var
 
 
 def check_start(problem: Problem) -> None:
