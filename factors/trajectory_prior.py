@@ -16,14 +16,18 @@ the observed start, which propagates through A_t as in ProMP conditioning. Long-
 beyond what the chain carries are lost; conditioning on the start, end and objects themselves is
 exact, because it happens on the full Gaussian before the solve.
 
-The model comes from ``settings.extra["trajectory"]`` (a TrajectoryModel; ``learn(..., trajectory=...)``
-puts one in ``skill.trajectory``, and :func:`dbnimit.learning.trajectory_settings` copies it into the
-settings). Named in a task's ``reproduction.factors`` without it, the factor is a ConfigError.
+The model comes from :class:`Params` ``model`` (``settings.factor_params["trajectory_prior"]``; a
+TrajectoryModel: ``learn(..., trajectory=...)`` puts one in ``skill.trajectory``, and
+:func:`dbnimit.learning.trajectory.trajectory_settings` puts it into the settings). Named in a task's
+``reproduction.factors`` without it, the factor is a ConfigError.
 """
 
 from __future__ import annotations
 
 import numpy as np
+
+from dataclasses import dataclass
+from typing import Any
 
 from ..errors import ConfigError
 from ._terms import PairContext, PairTerm, SliceContext, SliceTerm
@@ -32,15 +36,22 @@ NAME = "trajectory_prior"
 DESCRIPTION = "trajectory-level Gaussian over the whole path given the objects, as a Gauss-Markov chain (slice 0 + pairs)"
 
 
+@dataclass(frozen=True)
+class Params:
+    """``model``: the skill's :class:`dbnimit.learning.trajectory.TrajectoryModel` (None: not given)."""
+
+    model: Any = None
+
+
 def chain_rows(model, problem) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """The conditioned mean m (L, D), W_0 (D, D), gains A (L−1, D, D) and whitenings V (L−1, D, D) for ``problem``."""
     from dbnimit.learning.trajectory import markov_chain, relation_frames_of
 
     if len(problem.relations) != len(model.relations) or [r.object for r in problem.relations] != list(model.relations):
-        raise ConfigError(f"settings.extra['trajectory']: the model has relations {model.relations}, the problem "
+        raise ConfigError(f"factor_params.trajectory_prior.model: the model has relations {model.relations}, the problem "
                           f"{[r.object for r in problem.relations]}; expected the skill the model was fitted to")
     if model.L != problem.L or model.dim != problem.kin.dim:
-        raise ConfigError(f"settings.extra['trajectory']: the model has {model.L} slices of dimension {model.dim}, "
+        raise ConfigError(f"factor_params.trajectory_prior.model: the model has {model.L} slices of dimension {model.dim}, "
                           f"the problem {problem.L} of {problem.kin.dim}")
     mean, cov = model.condition(*relation_frames_of(problem))
     W0, gains, whites = markov_chain(mean, cov)
@@ -49,9 +60,10 @@ def chain_rows(model, problem) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.n
 
 def build(problem) -> list:
     """D rows at slice 0 and D rows per pair (see the module docstring)."""
-    model = problem.settings.extra.get("trajectory")
+    model = problem.settings.params(NAME).model
     if model is None:
-        raise ConfigError("factor trajectory_prior: settings.extra['trajectory']: expected the skill's trajectory model "
+        raise ConfigError("factor trajectory_prior: factor_params.trajectory_prior.model: expected the skill's trajectory "
+                          "model "
                           "(learn(task, demos, trajectory=True), then dbnimit.learning.trajectory_settings(skill, settings))")
     if problem.L < 2:
         return []

@@ -13,6 +13,7 @@ from dbnimit.fusion import fuse
 from dbnimit.inference.adapter import from_skill
 from dbnimit.inference.batch import BatchSolver
 from dbnimit.learning import Skill, learn
+from dbnimit.factors.trajectory_prior import Params
 from dbnimit.learning.trajectory import fit_trajectory, markov_chain, scene_frames, trajectory_settings
 
 L = 30
@@ -186,7 +187,7 @@ def test_on_a_robot_the_jacobians_match_central_differences_and_a_solve_follows_
     model = _arm_model(steps)
     arm = ChainKinematics(ToyArm())
     only = straight_skill_problem(arm, L=steps, settings=InferenceSettings(factors=("trajectory_prior",),
-                                                                          extra={"trajectory": model}))
+                                                                          factor_params={"trajectory_prior": Params(model=model)}))
     rng = np.random.default_rng(1)
     Q = rng.uniform(-1.0, 1.0, (steps, arm.n))
     r, J = only.slice_residuals(Q)[:2]
@@ -200,7 +201,7 @@ def test_on_a_robot_the_jacobians_match_central_differences_and_a_solve_follows_
     from dbnimit.factors.trajectory_prior import chain_rows
 
     problem = straight_skill_problem(arm, L=steps, settings=InferenceSettings(
-        factors=("observation", "trajectory_prior"), extra={"trajectory": model}))
+        factors=("observation", "trajectory_prior"), factor_params={"trajectory_prior": Params(model=model)}))
     m, _, A, _, _ = chain_rows(model, problem)
     path = arm.evaluate(BatchSolver().solve(problem).q).p
     expected = [path[0]]

@@ -256,7 +256,8 @@ def markov_chain(mean: np.ndarray, cov: np.ndarray) -> tuple[np.ndarray, list[np
 
 
 def trajectory_settings(skill, settings=None):
-    """Inference settings (the task's by default) with the skill's trajectory model in ``extra["trajectory"]``
+    """Inference settings (the task's by default) with the skill's trajectory model in
+    ``factor_params["trajectory_prior"]``
     and the factor ``trajectory_prior`` in the factor set instead of ``motion`` — what ``reproduce`` needs to use
     the model. The chain is a learned Gauss–Markov motion prior, so the random-walk smoothness would count the
     path's smoothness twice (letters: 1.704 with it, docs/benchmarks.md)."""
@@ -266,4 +267,6 @@ def trajectory_settings(skill, settings=None):
         raise DataError(f"skill {skill.task.name!r} has no trajectory model; learn it with learn(task, demos, trajectory=True)")
     base = settings_for(skill, settings)
     factors = tuple(f for f in base.factors if f not in ("motion", "trajectory_prior")) + ("trajectory_prior",)
-    return base.with_(factors=factors, extra={**base.extra, "trajectory": skill.trajectory})
+    from ..factors.trajectory_prior import NAME, Params
+
+    return base.with_(factors=factors, factor_params={**base.factor_params, NAME: Params(model=skill.trajectory)})
