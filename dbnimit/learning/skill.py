@@ -23,6 +23,9 @@ __all__ = ["RelationConstraint", "JointConstraint", "ObjectStatistics", "Skill",
 
 FORMAT_NAME = "dbnimit.skill"
 FORMAT_VERSION = 1
+TRAJECTORY_FORMAT_VERSION = 2
+"""Written when the skill holds a trajectory model (``trajectory/*`` arrays); version 1 files read as before."""
+READABLE_VERSIONS = (FORMAT_VERSION, TRAJECTORY_FORMAT_VERSION)
 
 
 @dataclass(eq=False)
@@ -111,6 +114,8 @@ class Skill:
     relation_covariance: np.ndarray | None = None
     """(L, P, P) joint covariance of all relations' position parts stacked in relation order
     (P = dim × number of relations), learned with ``kernel.covariance: joint``; None otherwise."""
+    trajectory: Any = None
+    """The trajectory-level model (:class:`dbnimit.learning.trajectory.TrajectoryModel`) or None."""
 
     @property
     def dim(self) -> int:
@@ -166,15 +171,25 @@ class Skill:
         for name, s in self.objects.items():
             for key in ("initial_mean", "initial_std", "final_mean", "final_std"):
                 arrays[f"objects/{name}/{key}"] = getattr(s, key)
+        trajectory_meta = None
+        if self.trajectory is not None:
+            from .trajectory import ARRAY_FIELDS
+
+            tm = self.trajectory
+            trajectory_meta = {"relations": list(tm.relations), "kinds": list(tm.kinds), "ridge": tm.ridge, "rank": tm.rank}
+            for key in ARRAY_FIELDS:
+                arrays[f"trajectory/{key}"] = getattr(tm, key)
         meta = {
             "format": FORMAT_NAME,
-            "format_version": FORMAT_VERSION,
+            "format_version": FORMAT_VERSION if trajectory_meta is None else TRAJECTORY_FORMAT_VERSION,
             "task": self.task.to_dict(),
             "duration": self.duration,
             "relations": relations_meta,
             "objects": list(self.objects),
             "demo_names": list(self.demo_names),
         }
+        if trajectory_meta is not None:
+            meta["trajectory"] = trajectory_meta
         arrays["metadata"] = np.array(json.dumps(meta))
         return save_npz(path, arrays)
 
@@ -184,13 +199,33 @@ class Skill:
         arrays = load_npz(path)
         src = str(path)
         try:
-            return _from_arrays(arrays, src)
+            skill = _from_arrays(arrays, src)
+            skill.trajectory = _trajectory_from(arrays, src)
+            return skill
         except DataError:
             raise
         except ConfigError as exc:
             raise DataError(f"{src}: task: {exc}") from None
         except (KeyError, TypeError, ValueError, IndexError, AttributeError) as exc:
             raise DataError(f"{src}: not a valid dbnimit skill file ({type(exc).__name__}: {exc})") from None
+
+
+def _trajectory_from(arrays: dict[str, np.ndarray], src: str):
+    """The trajectory model a version-2 skill file holds (metadata ``trajectory``, arrays ``trajectory/*``), or None."""
+    meta = json.loads(str(arrays["metadata"]))
+    if meta.get("trajectory") is None:
+        return None
+    from .trajectory import ARRAY_FIELDS, TrajectoryModel
+
+    values = {}
+    for key in ARRAY_FIELDS:
+        name = f"trajectory/{key}"
+        if name not in arrays or arrays[name].dtype.kind not in "fiu":
+            raise DataError(f"{src}: {name}: expected a numeric array (the skill's trajectory model)")
+        values[key] = arrays[name].astype(float)
+    tmeta = meta["trajectory"]
+    return TrajectoryModel(relations=[str(r) for r in tmeta["relations"]], kinds=[str(k) for k in tmeta["kinds"]],
+                           ridge=float(tmeta["ridge"]), rank=int(tmeta["rank"]), **values)
 
 
 def _from_arrays(arrays: dict[str, np.ndarray], src: str) -> Skill:
@@ -205,9 +240,9 @@ def _from_arrays(arrays: dict[str, np.ndarray], src: str) -> Skill:
         raise DataError(f"{src}: metadata: expected JSON ({exc})") from None
     if not isinstance(meta, dict) or meta.get("format") != FORMAT_NAME:
         raise DataError(f"{src}: format: expected {FORMAT_NAME!r}, got {meta.get('format') if isinstance(meta, dict) else meta!r}")
-    if meta.get("format_version") != FORMAT_VERSION:
+    if meta.get("format_version") not in READABLE_VERSIONS:
         raise DataError(
-            f"{src}: format_version: expected {FORMAT_VERSION} (this dbnimit reads version {FORMAT_VERSION} only), "
+            f"{src}: format_version: expected {' or '.join(map(str, READABLE_VERSIONS))} (the versions this dbnimit reads), "
             f"got {meta.get('format_version')!r}"
         )
 
