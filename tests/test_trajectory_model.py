@@ -223,3 +223,15 @@ def test_bench_baseline_is_the_blended_mean_and_rows_carry_it():
     assert_allclose(real.blended_mean(task, train, held, steps=L), plain, atol=1e-12)
     rows = real.leave_one_out(real.with_kernel(task, 0.05), demos[:4], method="conditioned", ridge="cv")
     assert {"baseline_rmse", "baseline_endpoint", "ridge"} <= set(rows[0]) and rows[0]["ridge"] in real.RIDGE_GRID
+
+
+def test_naming_the_factor_is_enough_the_problem_gets_the_skill_s_model():
+    """reproduce/from_skill fill factor_params.trajectory_prior with the skill's model (learned data, not a task-file
+    value) when the settings name the factor and give no model."""
+    demos = _letter_demos(6, 7)
+    task = _task([{"object": "start", "reference": "initial"}, {"object": "end", "reference": "initial"}])
+    skill = learn(task, demos, trajectory=True)
+    problem = from_skill(skill, _scene(demos[0]), settings={"factors": ["observation", "trajectory_prior"]})
+    assert problem.settings.params("trajectory_prior").model is skill.trajectory
+    assert any(term.name.startswith("trajectory_prior") for term in problem.prior_terms + problem.pair_terms
+               + problem.slice_terms + problem.difference_terms)

@@ -53,6 +53,19 @@ def _base_settings(skill, settings: InferenceSettings | dict | None) -> Inferenc
     return base.with_(**changes)
 
 
+def _with_learned_models(skill, settings: InferenceSettings) -> InferenceSettings:
+    """The skill's trajectory model in ``factor_params["trajectory_prior"]`` when that factor is in the set and the
+    settings give no model (a task file names the factor; the model is learned data, not a task-file value)."""
+    model = getattr(skill, "trajectory", None)
+    if model is None or "trajectory_prior" not in settings.factors:
+        return settings
+    if settings.params("trajectory_prior").model is not None:
+        return settings
+    from ..factors.trajectory_prior import Params
+
+    return settings.with_(factor_params={**settings.factor_params, "trajectory_prior": Params(model=model)})
+
+
 def resolve_kinematics(skill, robot, settings: InferenceSettings):
     """Point kinematics for ``robot: point``, else the Chain named by ``robot`` or the task."""
     if robot is None:
@@ -101,7 +114,7 @@ def _start(scene, kin, dim: int) -> np.ndarray | None:
 
 def from_skill(skill, scene, robot=None, settings: InferenceSettings | dict | None = None) -> Problem:
     """The reproduction problem of ``skill`` in ``scene`` on ``robot`` (None: the task's robot)."""
-    settings = settings_for(skill, settings)
+    settings = _with_learned_models(skill, settings_for(skill, settings))
     kin = resolve_kinematics(skill, robot, settings)
     seconds = np.asarray(skill.seconds, dtype=float)
     D = kin.dim
