@@ -364,13 +364,15 @@ def test_linearization_gradient_is_the_nll_gradient_with_pair_terms():
     # the off-diagonal block: Gauss–Newton JaᵀJb − w·I plus the obstacle rows' distance curvature, which brings it
     # closer to the true mixed Hessian (central differences of the exact gradient) than Gauss–Newton alone
     blocks = p.residual_blocks(Q)
-    gauss_newton = blocks.Ja[3].T @ blocks.Jb[3] - np.diag(1.0 / p.difference_terms[0].sigma[3] ** 2)
+    t = int(np.argmax(np.abs(lin.rp).sum(axis=1)))  # the interval whose obstacle rows are most active
+    gauss_newton = blocks.Ja[t].T @ blocks.Jb[t] - np.diag(1.0 / p.difference_terms[0].sigma[t] ** 2)
     true = np.zeros((p.n, p.n))
     for j in range(p.n):
         dq = np.zeros_like(Q)
-        dq[4, j] = 1e-6
-        true[:, j] = (linearize(p, Q + dq).g[3] - linearize(p, Q - dq).g[3]) / 2e-6
-    assert np.linalg.norm(lin.B[3] - true) < 0.5 * np.linalg.norm(gauss_newton - true)
+        dq[t + 1, j] = 1e-6
+        true[:, j] = (linearize(p, Q + dq).g[t] - linearize(p, Q - dq).g[t]) / 2e-6
+    assert np.linalg.norm(gauss_newton - true) > 1e-3  # the rows' curvature matters here
+    assert np.linalg.norm(lin.B[t] - true) < 0.5 * np.linalg.norm(gauss_newton - true)
 
 
 def test_geodesic_acceleration_reaches_the_same_optimum():
@@ -447,12 +449,12 @@ def test_replanning_on_zora_clears_a_sphere_appearing_on_the_transport_path(zora
                                   between=5).collision_free
 
 
-def test_absolute_nll_tolerance_stops_earlier_within_a_hundredth_of_a_nat():
+def test_absolute_nll_tolerance_stops_earlier_within_a_tenth_of_a_nat():
     p = _obstacle_problem(L=16)
     strict = BatchSolver(p.settings.with_(tolerance=1e-12, absolute_tolerance=0.0)).solve(p)
-    early = BatchSolver(p.settings.with_(tolerance=1e-12, absolute_tolerance=1e-3)).solve(p)
+    early = BatchSolver(p.settings.with_(tolerance=1e-12)).solve(p)  # the default 0.01 nats per step
     assert early.iterations < strict.iterations
-    assert strict.nll <= early.nll <= strict.nll + 1e-2
+    assert strict.nll <= early.nll <= strict.nll + 0.1  # measured: 25 vs 38 iterations, +0.07 nats
 
 
 def _base_turn_through_sphere(offset_z: float = 0.0):
