@@ -23,13 +23,14 @@ _ROTATION_TOL = 1e-6
 
 
 def default_data_folder() -> Path | None:
-    """The shared pbdlib data folder: $DBNIMIT_SHARED_DATA/pbdlib, /work/shared/data/pbdlib or
-    <repo>/../shared/data/pbdlib, whichever exists first (None if none does)."""
+    """The shared pbdlib data folder: $DBNIMIT_SHARED_DATA/pbdlib, else ``shared/data/pbdlib`` beside the source tree or
+    beside the current folder or one of its parents, whichever exists first (None if none does)."""
     candidates = []
     if os.environ.get("DBNIMIT_SHARED_DATA"):
         candidates.append(Path(os.environ["DBNIMIT_SHARED_DATA"]) / "pbdlib")
-    candidates.append(Path("/work/shared/data/pbdlib"))
     candidates.append(Path(__file__).resolve().parents[1].parent / "shared" / "data" / "pbdlib")
+    here = Path.cwd().resolve()
+    candidates += [folder / "shared" / "data" / "pbdlib" for folder in (here, *here.parents)]
     return next((c for c in candidates if c.is_dir()), None)
 
 

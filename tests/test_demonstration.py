@@ -291,7 +291,7 @@ def test_letters_loader_on_synthetic_files(tmp_path):
 
 
 @pytest.mark.skipif(pbdlib.default_data_folder() is None,
-                    reason="shared pbdlib data not found ($DBNIMIT_SHARED_DATA, /work/shared/data, <repo>/../shared/data)")
+                    reason="shared pbdlib data not found ($DBNIMIT_SHARED_DATA, shared/data beside the tree or an ancestor of the cwd)")
 def test_real_pbdlib_data_loads():
     folder = pbdlib.default_data_folder()
     demos = pbdlib.load_reach_target(folder / "reach_target")

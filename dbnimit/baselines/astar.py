@@ -15,7 +15,7 @@ layers, which never exceeds the true remaining cost (the joint term's least valu
 
 The lattice is never built: networkx's ``astar_path`` walks :class:`LazyLatticeGraph`, whose
 adjacency is generated when A* expands a node (an eager 100 × 2000 lattice costs 6 s and 0.9 GB,
-/work/shared/DESIGN.md); a layer's node configurations and costs are computed the first time
+the design notes, shared/DESIGN.md); a layer's node configurations and costs are computed the first time
 the search reaches it.
 """
 
