@@ -222,8 +222,11 @@ def test_ctrl_c_and_sigterm_in_a_real_run_leave_no_files(tmp_path):
     exe = [str(script)] if script.exists() else [sys.executable, "-m", "dbnimit.cli"]
     for sig, code in ((signal.SIGINT, 130), (signal.SIGTERM, 143)):
         out = tmp_path / f"demos_{code}"
+        # as from a terminal: Ctrl-C's default disposition (a test run started in the background inherits SIGINT
+        # ignored, and Python then installs no KeyboardInterrupt handler: the run went on to the end, exit 0)
         proc = subprocess.Popen(exe + ["demonstrate", "pick_and_place", "-o", str(out), "--demos", "40"],
-                                stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, cwd=tmp_path)
+                                stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, cwd=tmp_path,
+                                preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
         time.sleep(2.0)
         proc.send_signal(sig)
         _, err = proc.communicate(timeout=60)
