@@ -89,13 +89,9 @@ def trajectory_errors(reproduced: np.ndarray, demo: np.ndarray) -> tuple[float, 
 
 def _scene_of(demo: Demonstration) -> Scene:
     """What the protocol gives of a held-out demo: its objects' initial poses and the effector's start."""
-    objects = {}
-    for name, tr in demo.objects.items():
-        pose = {"position": tr.position[0]}
-        if tr.orientation is not None:
-            pose["orientation"] = tr.orientation[0]
-        objects[name] = pose
-    return Scene(objects=objects, start_effector=demo.effector.position[0])
+    from dbnimit.learning.trajectory import demonstration_scene
+
+    return demonstration_scene(demo)
 
 
 def velocity_sigma_of(demos: Sequence[Demonstration]) -> float:

@@ -3,7 +3,7 @@
 Every file dbnimit writes goes through :func:`atomic_write`: the data goes to an unnamed file in
 the target's folder (Linux ``O_TMPFILE``; a kill leaves nothing visible), is fsynced and then
 linked into place under a short-lived temporary name and renamed over the target. Where unnamed
-files are not supported, a named temporary ``.NAME.PID.XXXXXXXX.tmp`` is used instead; it is
+files are not supported, a named temporary ``.NAME.PID.<random>.tmp`` is used instead; it is
 removed on any exception (SIGTERM included, see :mod:`dbnimit.cli`) and, after a SIGKILL, by the
 next write into that folder (its process is gone). New files get the mode the umask allows
 (``0o666 & ~umask``), like any other program's files.
@@ -62,7 +62,7 @@ def _pid_alive(pid: int) -> bool:
 def sweep_stale_temporaries(folder: str | os.PathLike) -> list[Path]:
     """Remove the temporaries an earlier, killed dbnimit process left in ``folder``; returns them.
 
-    Only names of :func:`atomic_write`'s pattern (``.NAME.PID.XXXXXXXX.tmp``) whose process no longer
+    Only names of :func:`atomic_write`'s pattern (``.NAME.PID.<random>.tmp``) whose process no longer
     exists are removed, so a concurrent writer's file is never touched.
     """
     folder = Path(folder)
@@ -153,7 +153,7 @@ def atomic_write(path: str | os.PathLike, write: Callable[[io.BufferedWriter], N
     fd = _open_unnamed(path.parent)
     tmp: Path | None = None
     if fd is None:
-        # mkstemp's name (.NAME.PID.XXXXXXXX.tmp) matches the sweep's pattern; its mode is 0600
+        # mkstemp's name (.NAME.PID.<random>.tmp) matches the sweep's pattern; its mode is 0600
         fd, name = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.{os.getpid()}.", suffix=".tmp")
         tmp = Path(name)
         os.chmod(tmp, 0o666 & ~_umask())
@@ -337,7 +337,11 @@ YamlLoader.add_implicit_resolver(
 def parse_yaml(text: str, source: str = "<string>") -> Any:
     """Parse YAML text with :class:`YamlLoader` (safe: plain data only); errors name ``source`` and the line."""
     try:
-        return yaml.load(text, Loader=YamlLoader)  # noqa: S506 - YamlLoader is a SafeLoader subclass
+        loader = YamlLoader(text)  # a SafeLoader subclass: plain data only
+        try:
+            return loader.get_single_data()
+        finally:
+            loader.dispose()
     except _DuplicateKey as exc:
         raise ConfigError(f"{source}: {exc.key}: expected each key once, found it on line {exc.first_line} "
                           f"and again on line {exc.line}") from None

@@ -33,7 +33,7 @@ import numpy as np
 from ..demonstration import Demonstration
 from ..errors import DataError, SceneError
 
-__all__ = ["TrajectoryModel", "fit_trajectory", "trajectory_settings", "ARRAY_FIELDS", "scene_frames", "relation_frames_of", "markov_chain",
+__all__ = ["TrajectoryModel", "demonstration_scene", "fit_trajectory", "trajectory_settings", "ARRAY_FIELDS", "scene_frames", "relation_frames_of", "markov_chain",
            "relation_covariance_of", "DEFAULT_RIDGE", "DEFAULT_RANK", "WHITE_FRACTION"]
 
 DEFAULT_RIDGE = 100.0
@@ -165,7 +165,9 @@ class TrajectoryModel:
         return mean, cov
 
 
-def _training_frames(skill, demo: Demonstration) -> tuple[np.ndarray, np.ndarray]:
+def demonstration_scene(demo: Demonstration):
+    """The scene a demonstration started in: its objects' initial poses and the effector's start (what the
+    leave-one-out protocol gives of a held-out demonstration)."""
     from ..scene import Scene
 
     objects = {}
@@ -174,8 +176,11 @@ def _training_frames(skill, demo: Demonstration) -> tuple[np.ndarray, np.ndarray
         if tr.orientation is not None:
             pose["orientation"] = tr.orientation[0]
         objects[name] = pose
-    scene = Scene(objects=objects, start_effector=demo.effector.position[0])
-    return scene_frames(skill.relations, scene, skill.seconds, skill.duration)
+    return Scene(objects=objects, start_effector=demo.effector.position[0])
+
+
+def _training_frames(skill, demo: Demonstration) -> tuple[np.ndarray, np.ndarray]:
+    return scene_frames(skill.relations, demonstration_scene(demo), skill.seconds, skill.duration)
 
 
 def fit_trajectory(skill, demos: Sequence[Demonstration], ridge: float | Sequence[float] = DEFAULT_RIDGE,
