@@ -12,6 +12,8 @@ from typing import Callable
 
 import numpy as np
 
+from ..robots.chain import point_velocity_rows
+
 __all__ = ["KinState", "ChainKinematics", "PointKinematics", "make_kinematics"]
 
 
@@ -105,15 +107,7 @@ class _SphereJacobians:
         S = self.centers.shape[1]
         g = self.table().take(rows, axis=2)  # (6, n, P)
         c = np.ascontiguousarray(self.centers.reshape(-1, 3).take(rows * S + spheres, axis=0).T)  # (3, P)
-        z0, z1, z2 = g[0], g[1], g[2]
-        out = np.empty((3,) + g.shape[1:])
-        np.multiply(z1, c[2], out=out[0])
-        out[0] -= z2 * c[1]
-        np.multiply(z2, c[0], out=out[1])
-        out[1] -= z0 * c[2]
-        np.multiply(z0, c[1], out=out[2])
-        out[2] -= z1 * c[0]
-        out += g[3:]
+        out = point_velocity_rows(g, c)
         out *= self.mask.take(spheres, axis=1)
         return out.transpose(2, 0, 1)
 

@@ -41,6 +41,21 @@ class _LinkAnchor:
     frame_T_link: np.ndarray
 
 
+def point_velocity_rows(table: np.ndarray, points: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+    """d point / d q (3, n, P) of points (3, P) moved by every joint: z × p + (o × z) = z × (p − o) per joint column
+    of a screw table [z; o × z] (6, n, P) (prismatic joints: z); the tip Jacobian and the sphere Jacobians share it."""
+    z0, z1, z2 = table[0], table[1], table[2]
+    out = np.empty((3,) + table.shape[1:]) if out is None else out
+    np.multiply(z1, points[2], out=out[0])
+    out[0] -= z2 * points[1]
+    np.multiply(z2, points[0], out=out[1])
+    out[1] -= z0 * points[2]
+    np.multiply(z0, points[1], out=out[2])
+    out[2] -= z1 * points[0]
+    out += table[3:]
+    return out
+
+
 class ChainState:
     """Everything one FK pass gives for a batch of T configurations (see :meth:`Chain.state`).
 
@@ -91,17 +106,9 @@ class ChainState:
         if self._jacobian is not None:
             return self._jacobian[rows]
         tab = self.screw_table()[:, :, rows]  # (6, n, R)
-        p = self.tip[rows, :3, 3].T  # (3, R)
         n, R = tab.shape[1], tab.shape[2]
         J = np.empty((6, n, R))
-        z0, z1, z2 = tab[0], tab[1], tab[2]
-        np.multiply(z1, p[2], out=J[0])
-        J[0] -= z2 * p[1]
-        np.multiply(z2, p[0], out=J[1])
-        J[1] -= z0 * p[2]
-        np.multiply(z0, p[1], out=J[2])
-        J[2] -= z1 * p[0]
-        J[:3] += tab[3:]  # z × p + o × z = z × (p − o); prismatic: z
+        point_velocity_rows(tab, self.tip[rows, :3, 3].T, out=J[:3])
         J[3:] = tab[:3]  # angular: z (0 for prismatic)
         if self._tip_joints < n:
             J[:, self._tip_joints:] = 0.0  # joints after the tip's link do not move it
