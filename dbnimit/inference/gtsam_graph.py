@@ -171,8 +171,9 @@ def native_factors(problem: Problem) -> list:
     return out
 
 
-def build_graph(problem: Problem, init: np.ndarray, full: bool = False) -> GraphBuild:
-    """The factor graph of ``problem`` with initial values ``init`` (L, n); ``full`` adds object variables."""
+def build_graph(problem: Problem, init: np.ndarray, full: bool = False, cache: dict | None = None) -> GraphBuild:
+    """The factor graph of ``problem`` with initial values ``init`` (L, n); ``full`` adds object variables; ``cache``
+    the slice factors' shared linearization cache (:func:`linearize_slices`)."""
     graph, values = gtsam.NonlinearFactorGraph(), gtsam.Values()
     build = GraphBuild(graph, values)
     if full:
@@ -190,7 +191,7 @@ def build_graph(problem: Problem, init: np.ndarray, full: bool = False) -> Graph
         values.insert(q_key(t), np.asarray(init[t], dtype=float))
         if slice_rows(problem, t):
             build.slice_index[t] = graph.size()
-            graph.add(slice_factor(problem, t, build.object_keys or None))
+            graph.add(slice_factor(problem, t, build.object_keys or None, cache=cache))
     for factor in native_factors(problem):
         graph.add(factor)
     return build

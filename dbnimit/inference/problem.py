@@ -356,7 +356,7 @@ class Problem:
         """The problem with one more obstacle (an ObstacleData, Sphere/Box or dict)."""
         label = f"obstacle{len(self.obstacles)}"
         obs = obstacle if isinstance(obstacle, ObstacleData) else make_obstacle(obstacle, self.kin.dim, label)
-        return replace(self, obstacles=[*self.obstacles, obs])
+        return self.with_obstacles([*self.obstacles, obs])
 
 
 def _stacked_groups(terms) -> dict[str, slice]:

@@ -20,7 +20,7 @@ import numpy as np
 
 from .batch import BatchSolver
 from .constraints import ConstrainedResult, Multipliers, augmented, plan_batch, solve_constrained
-from .gtsam_graph import linearize_slices, native_factors, q_key, slice_factor, slice_rows, trajectory_from_values
+from .gtsam_graph import build_graph, linearize_slices, q_key, trajectory_from_values
 from .judge import collision_free, constraints_met
 from .problem import Problem, check_start
 
@@ -45,13 +45,8 @@ class Isam2Holder:
         # beforehand in ONE vectorised call (gtsam_graph.linearize_slices) and its calls read them (column scene,
         # T = 100: load 245 -> 80 ms, the first 20 steps 282 -> 39 ms)
         self.cache: dict = {}
-        graph, values = gtsam.NonlinearFactorGraph(), gtsam.Values()
-        for t in range(problem.L):
-            values.insert(q_key(t), plan[t])
-            if slice_rows(problem, t):
-                graph.add(slice_factor(problem, t, cache=self.cache))
-        for factor in native_factors(problem):
-            graph.add(factor)
+        build = build_graph(problem, plan, cache=self.cache)
+        graph, values = build.graph, build.values
         executed = dict(executed or {})
         observed = gtsam.noiseModel.Isotropic.Sigma(problem.n, problem.settings.start_sigma)
         for t, q in executed.items():
