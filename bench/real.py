@@ -194,37 +194,70 @@ def select_kernel(task: Task, demos: list[Demonstration], bandwidths: Sequence[f
     return with_kernel(task, h, lam), scores
 
 
+def fold_row(task: Task, demos: list[Demonstration], i: int, regression: str | None = None, method: str = "fusion",
+             bandwidth_grid: Sequence[float] | None = None, shrinkage_grid: Sequence[float] | None = None,
+             ridge: float | str | None = None) -> dict:
+    """The row of fold ``i`` of :func:`leave_one_out`: demo ``i`` held out, reproduced from the others."""
+    held_out = demos[i]
+    train = [d for j, d in enumerate(demos) if j != i]
+    fold_task = task
+    if bandwidth_grid is not None or shrinkage_grid is not None:
+        fold_task, _ = select_kernel(task, train, bandwidth_grid, shrinkage_grid, regression, method)
+    fold_ridge = ridge
+    if method in TRAJECTORY_METHODS and ridge == "cv":
+        fold_ridge, _ = select_ridge(fold_task, train, regression)
+    rmse, endpoint = fold_errors(fold_task, train, held_out, regression, method,
+                                 None if fold_ridge is None else float(fold_ridge))
+    base_rmse, base_endpoint = trajectory_errors(blended_mean(task, train, held_out), held_out.effector.position)
+    used_ridge = None
+    if method in TRAJECTORY_METHODS:
+        from ..learning.trajectory import DEFAULT_RIDGE
+
+        used_ridge = DEFAULT_RIDGE if fold_ridge is None else float(fold_ridge)
+    return {"name": held_out.name, "rmse": rmse, "endpoint": endpoint,
+            "baseline_rmse": base_rmse, "baseline_endpoint": base_endpoint,
+            "bandwidth": fold_task.kernel.bandwidth, "shrinkage": fold_task.kernel.shrinkage,
+            "ridge": used_ridge}
+
+
+def _fold_item(item, shared: dict) -> dict:
+    """Sweep item (:mod:`dbnimit.sweep`): fold ``item.params["fold"]`` of group ``item.params["group"]``."""
+    p = item.params
+    return fold_row(shared["task"], shared["groups"][p["group"]], p["fold"], **shared["options"])
+
+
+def leave_one_out_groups(task: Task, groups: dict[str, list[Demonstration]], regression: str | None = None,
+                         method: str = "fusion", bandwidth_grid: Sequence[float] | None = None,
+                         shrinkage_grid: Sequence[float] | None = None, ridge: float | str | None = None,
+                         parallel: dict | None = None) -> dict[str, list[dict]]:
+    """:func:`leave_one_out` within each group of demos, every fold of every group one sweep item run by
+    :func:`dbnimit.sweep.run_items` (``parallel``: its ``workers`` / ``ray`` / ``progress``; default: this process)."""
+    from ..sweep import make_items, run_items
+
+    params = [{"group": g, "fold": i} for g, demos in groups.items() for i in range(len(demos))]
+    shared = {"task": task, "groups": groups,
+              "options": {"regression": regression, "method": method, "bandwidth_grid": bandwidth_grid,
+                          "shrinkage_grid": shrinkage_grid, "ridge": ridge}}
+    kwargs = {"workers": 1, "progress": False, "desc": "folds", **(parallel or {})}
+    records = run_items(_fold_item, make_items(params), shared, **kwargs)
+    out: dict[str, list[dict]] = {g: [] for g in groups}
+    for p, r in zip(params, records):
+        out[p["group"]].append({k: v for k, v in r.items() if k != "seconds"})
+    return out
+
+
 def leave_one_out(task: Task, demos: list[Demonstration], regression: str | None = None, method: str = "fusion",
                   bandwidth_grid: Sequence[float] | None = None,
-                  shrinkage_grid: Sequence[float] | None = None, ridge: float | str | None = None) -> list[dict]:
+                  shrinkage_grid: Sequence[float] | None = None, ridge: float | str | None = None,
+                  parallel: dict | None = None) -> list[dict]:
     """Per held-out demo: name, RMSE, endpoint error, the blended-mean baseline's RMSE and endpoint error on the
-    same fold, and the bandwidth/shrinkage/ridge used, reproduced from the others.
+    same fold, and the bandwidth/shrinkage/ridge used, reproduced from the others (:func:`fold_row`).
 
     With a grid (or ``ridge="cv"``), that setting of each fold is chosen by :func:`select_kernel` /
     :func:`select_ridge` on the fold's training demos only (the held-out demo is never looked at).
     """
-    rows = []
-    for i, held_out in enumerate(demos):
-        train = [d for j, d in enumerate(demos) if j != i]
-        fold_task = task
-        if bandwidth_grid is not None or shrinkage_grid is not None:
-            fold_task, _ = select_kernel(task, train, bandwidth_grid, shrinkage_grid, regression, method)
-        fold_ridge = ridge
-        if method in TRAJECTORY_METHODS and ridge == "cv":
-            fold_ridge, _ = select_ridge(fold_task, train, regression)
-        rmse, endpoint = fold_errors(fold_task, train, held_out, regression, method,
-                                     None if fold_ridge is None else float(fold_ridge))
-        base_rmse, base_endpoint = trajectory_errors(blended_mean(task, train, held_out), held_out.effector.position)
-        used_ridge = None
-        if method in TRAJECTORY_METHODS:
-            from ..learning.trajectory import DEFAULT_RIDGE
-
-            used_ridge = DEFAULT_RIDGE if fold_ridge is None else float(fold_ridge)
-        rows.append({"name": held_out.name, "rmse": rmse, "endpoint": endpoint,
-                     "baseline_rmse": base_rmse, "baseline_endpoint": base_endpoint,
-                     "bandwidth": fold_task.kernel.bandwidth, "shrinkage": fold_task.kernel.shrinkage,
-                     "ridge": used_ridge})
-    return rows
+    return leave_one_out_groups(task, {"": list(demos)}, regression, method, bandwidth_grid, shrinkage_grid, ridge,
+                                parallel)[""]
 
 
 def with_endpoint_frames(demo: Demonstration) -> Demonstration:
@@ -236,29 +269,30 @@ def with_endpoint_frames(demo: Demonstration) -> Demonstration:
 
 def run_reach(folder: Path, task: Task, regression: str | None, method: str,
               bandwidth_grid: Sequence[float] | None = None, shrinkage_grid: Sequence[float] | None = None,
-              ridge: float | str | None = None) -> dict:
+              ridge: float | str | None = None, parallel: dict | None = None) -> dict:
     """Leave-one-out over the 9 reach_target demos."""
     from ..pbdlib import load_reach_target
 
     demos = load_reach_target(folder / "reach_target" if (folder / "reach_target").is_dir() else folder)
-    rows = leave_one_out(task, demos, regression, method, bandwidth_grid, shrinkage_grid, ridge)
+    rows = leave_one_out(task, demos, regression, method, bandwidth_grid, shrinkage_grid, ridge, parallel)
     return {"per_demo": rows, "per_demo_kind": "held-out demo"}
 
 
 def run_letters(folder: Path, task: Task, regression: str | None, method: str,
                 bandwidth_grid: Sequence[float] | None = None, shrinkage_grid: Sequence[float] | None = None,
-                ridge: float | str | None = None) -> dict:
+                ridge: float | str | None = None, parallel: dict | None = None) -> dict:
     """Leave-one-out within each letter over its first 10 demos; one row per letter (mean over its folds)."""
     from ..pbdlib import load_letters
 
     letters_dir = folder / "letters" if (folder / "letters").is_dir() else folder
+    groups = {file.stem: [with_endpoint_frames(d) for d in load_letters(file)[:LETTER_DEMOS]]
+              for file in sorted(letters_dir.glob("*.npz"))}
+    per_letter = leave_one_out_groups(task, groups, regression, method, bandwidth_grid, shrinkage_grid, ridge, parallel)
     rows = []
-    for file in sorted(letters_dir.glob("*.npz")):
-        demos = [with_endpoint_frames(d) for d in load_letters(file)[:LETTER_DEMOS]]
-        folds = leave_one_out(task, demos, regression, method, bandwidth_grid, shrinkage_grid, ridge)
+    for name, folds in per_letter.items():
         ridges = [f["ridge"] for f in folds if f["ridge"] is not None]
         rows.append({
-            "name": file.stem,
+            "name": name,
             "rmse": float(np.mean([f["rmse"] for f in folds])),
             "endpoint": float(np.mean([f["endpoint"] for f in folds])),
             "baseline_rmse": float(np.mean([f["baseline_rmse"] for f in folds])),
@@ -301,6 +335,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="λ of the trajectory model's feature regression (methods trajectory/conditioned), or 'cv' "
                              f"(inner leave-one-out over {RIDGE_GRID}); default: the model's")
     parser.add_argument("--json", type=Path, default=None, help="write the results as JSON here")
+    from ..sweep import add_parallel_arguments
+
+    add_parallel_arguments(parser)
 
 
 def _task_from_args(args: argparse.Namespace) -> Task:
@@ -336,7 +373,10 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError(f"--ridge: expected --method trajectory or conditioned, got {args.method}")
     if isinstance(args.ridge, float) and not args.ridge >= 0:
         raise ConfigError(f"--ridge: expected a number >= 0 or 'cv', got {args.ridge}")
-    result = runner(Path(folder), task, None, args.method, grid, shrink_grid, args.ridge)
+    from ..sweep import engine_name, parallel_kwargs
+
+    result = runner(Path(folder), task, None, args.method, grid, shrink_grid, args.ridge,
+                    {**parallel_kwargs(args), "progress": True})
     seconds = time.perf_counter() - started
     rows = result["per_demo"]
     kernel = task.kernel
@@ -357,6 +397,7 @@ def run(args: argparse.Namespace) -> int:
         "baseline_rmse_mean": float(np.mean([r["baseline_rmse"] for r in rows])),
         "baseline_endpoint_mean": float(np.mean([r["baseline_endpoint"] for r in rows])),
         "seconds": seconds,
+        "engine": engine_name(args.workers, args.ray),
         **result,
     }
     print(f"{'name':<10} {'rmse':>8} {'endpoint':>9} {'baseline':>9} {'b.endp':>7} {'h':>7} {'shrink':>7} {'ridge':>7}"
@@ -369,7 +410,7 @@ def run(args: argparse.Namespace) -> int:
           f"{out['baseline_endpoint_mean']:7.3f}")
     print(f"{args.kind}: method={args.method}, h={out['bandwidth']}, alignment={out['alignment']}, "
           f"regression={kernel.regression}, covariance={kernel.covariance} (shrinkage {out['shrinkage']}), "
-          f"relations={', '.join(out['relations'])}, {seconds:.2f} s")
+          f"relations={', '.join(out['relations'])}, {seconds:.2f} s on {out['engine']}")
     if args.json is not None:
         write_json(args.json, out)
     return 0

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -31,6 +32,31 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--variants", default=None,
                         help="comma-separated words: only the variants whose label contains one of them, "
                              "case-insensitive (e.g. u-shape,patch,column); skips the HAL study")
+    parser.add_argument("--json", type=Path, default=None,
+                        help="write the per-context records here (JSON, 'results' in a fixed order)")
+    from dbnimit.sweep import add_parallel_arguments
+
+    add_parallel_arguments(parser)
+
+
+def context_item(item, shared: dict) -> dict:
+    """Sweep item (:mod:`dbnimit.sweep`): one context of one variant reproduced and executed on Zora.
+
+    ``shared``: ``skills`` by task name and ``variants`` by task name (the (label, context) list); the item's
+    params name the task, the variant's index and the method.
+    """
+    from dbnimit import pipeline
+    from dbnimit.sweep.items import plain
+
+    p = item.params
+    label, context = shared["variants"][p["task"]][p["index"]]
+    plan = pipeline.reproduce_stage(shared["skills"][p["task"]], context, p["method"], progress=False)
+    started = time.perf_counter()
+    _, outcome = pipeline.simulate_stage(plan, context, video=False, progress=False)
+    return {"task": p["task"], "variant": label, "context": context.seed, "method": p["method"],
+            "success": bool(outcome.success), "collision_free": bool(plan.success["collision_free"]),
+            "constraints_met": bool(plan.success["constraints_met"]), "metrics": plain(outcome.metrics),
+            "sim_seconds": time.perf_counter() - started}
 
 
 def _skill(task_name: str, seed: int, perceived: bool):
@@ -129,35 +155,43 @@ def run(args: argparse.Namespace) -> int:
              "failures | sim seconds per run |",
              "|---|---|---|---|---|---|---|---|"]
     key = {"pick_and_place": "place_error_m", "pouring": "min_mouth_radial_m_while_tilted", "whiteboard": "coverage"}
-    for name in ("pick_and_place", "pouring", "whiteboard"):
-        if only and name not in only:
-            continue
-        skill = _skill(name, args.seed, args.perceived)
+    from dbnimit.sweep import engine_name, make_items, parallel_kwargs, run_items
+
+    names = [n for n in ("pick_and_place", "pouring", "whiteboard") if not only or n in only]
+    skills, variants, params = {}, {}, []
+    for name in names:
+        skills[name] = _skill(name, args.seed, args.perceived)
+        variants[name] = _variants(sample_contexts(name, args.contexts, seed=args.seed + 100), name,
+                                   obstacles=not args.no_obstacles)
+        params += [{"task": name, "index": k, "method": args.method} for k, (label, _) in enumerate(variants[name])
+                   if not words or any(w in label.lower() for w in words)]
+    records = run_items(context_item, make_items(params, args.seed), {"skills": skills, "variants": variants},
+                        desc="contexts", **parallel_kwargs(args))
+    lines[0] += f" Engine: {engine_name(args.workers, args.ray)}."
+    for name in names:
         results: dict[str, list] = {}
-        for label, context in _variants(sample_contexts(name, args.contexts, seed=args.seed + 100), name,
-                                        obstacles=not args.no_obstacles):
-            if words and not any(w in label.lower() for w in words):
-                continue
-            plan = pipeline.reproduce_stage(skill, context, args.method, progress=False)
-            started = time.perf_counter()
-            _, outcome = pipeline.simulate_stage(plan, context, video=False, progress=False)
-            results.setdefault(label, []).append((outcome, plan.success["collision_free"], time.perf_counter() - started,
-                                                  plan.success["constraints_met"]))
+        for r in records:
+            if r["task"] == name:
+                results.setdefault(r["variant"], []).append(r)
         for label, rows in results.items():
-            ok = sum(o.success for o, _, _, _ in rows)
-            values = [o.metrics.get(key[name]) for o, _, _, _ in rows if o.metrics.get(key[name]) is not None]
+            ok = sum(r["success"] for r in rows)
+            values = [r["metrics"].get(key[name]) for r in rows if r["metrics"].get(key[name]) is not None]
             metric = f"{key[name]} {np.median(values):.3f}" if values else "—"
-            free = sum(c for _, c, _, _ in rows)
-            met = sum(m for o, _, _, m in rows if o.success)
+            free = sum(r["collision_free"] for r in rows)
+            met = sum(r["constraints_met"] for r in rows if r["success"])
             reasons: dict[str, int] = {}
-            for o, _, _, _ in rows:
-                if not o.success:
-                    r = failure_reason(name, o.metrics)
-                    reasons[r] = reasons.get(r, 0) + 1
+            for r in rows:
+                if not r["success"]:
+                    reason = failure_reason(name, r["metrics"])
+                    reasons[reason] = reasons.get(reason, 0) + 1
             failures = ", ".join(f"{r} {n}" for r, n in sorted(reasons.items(), key=lambda x: -x[1])) or "—"
             lines.append(f"| {label} | {ok}/{len(rows)} | {ok / len(rows):.0%} | {metric} | {free}/{len(rows)} | "
-                         f"{met}/{ok} | {failures} | {np.median([s for _, _, s, _ in rows]):.1f} |")
-            print(lines[-1], flush=True)
+                         f"{met}/{ok} | {failures} | {np.median([r['sim_seconds'] for r in rows]):.1f} |")
+    if args.json is not None:
+        from dbnimit.sweep import write_results
+
+        write_results(args.json, records, benchmark="tasks", engine=engine_name(args.workers, args.ray),
+                      contexts=args.contexts, seed=args.seed, method=args.method, perceived=args.perceived)
     if not words and ((not only and not args.no_obstacles) or (only and "hal" in only)):
         lines += ["", "| reproduction | joint RMS deviation from the demos' mean (deg) | per joint | constraints met |",
                   "|---|---|---|---|"]
