@@ -12,7 +12,6 @@ column (fig 6.7) and through the U-shape (fig 6.10), the whiteboard with a forbi
 from __future__ import annotations
 
 import argparse
-import time
 from pathlib import Path
 
 import numpy as np
@@ -37,26 +36,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     from dbnimit.sweep import add_parallel_arguments
 
     add_parallel_arguments(parser)
-
-
-def context_item(item, shared: dict) -> dict:
-    """Sweep item (:mod:`dbnimit.sweep`): one context of one variant reproduced and executed on Zora.
-
-    ``shared``: ``skills`` by task name and ``variants`` by task name (the (label, context) list); the item's
-    params name the task, the variant's index and the method.
-    """
-    from dbnimit import pipeline
-    from dbnimit.sweep.items import plain
-
-    p = item.params
-    label, context = shared["variants"][p["task"]][p["index"]]
-    plan = pipeline.reproduce_stage(shared["skills"][p["task"]], context, p["method"], progress=False)
-    started = time.perf_counter()
-    _, outcome = pipeline.simulate_stage(plan, context, video=False, progress=False)
-    return {"task": p["task"], "variant": label, "context": context.seed, "method": p["method"],
-            "success": bool(outcome.success), "collision_free": bool(plan.success["collision_free"]),
-            "constraints_met": bool(plan.success["constraints_met"]), "metrics": plain(outcome.metrics),
-            "sim_seconds": time.perf_counter() - started}
 
 
 def _skill(task_name: str, seed: int, perceived: bool):
@@ -156,6 +135,7 @@ def run(args: argparse.Namespace) -> int:
              "|---|---|---|---|---|---|---|---|"]
     key = {"pick_and_place": "place_error_m", "pouring": "min_mouth_radial_m_while_tilted", "whiteboard": "coverage"}
     from dbnimit.sweep import engine_name, make_items, parallel_kwargs, run_items
+    from dbnimit.sweep.study import context_item
 
     names = [n for n in ("pick_and_place", "pouring", "whiteboard") if not only or n in only]
     skills, variants, params = {}, {}, []
