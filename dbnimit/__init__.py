@@ -17,7 +17,10 @@ from __future__ import annotations
 import importlib
 from typing import Any
 
+from . import _source_tree
 from .errors import ConfigError, DataError, DbnimitError, RobotModelError, SceneError
+
+_source_tree.install(__file__)   # run from the repository root: serve dbnimit.factors/.tasks/.bench from there
 
 __version__ = "0.1.0"
 
