@@ -342,6 +342,10 @@ def write_outputs(result: PipelineResult, out: str | Path) -> dict[str, str]:
     files["dbn"] = str(draw_dbn(from_skill(result.skill, result.context.scene()), out / "dbn.png"))
     if result.execution.frames:
         files["video"] = str(save_video(result.execution.frames, out / "reproduction.gif", fps=12))
+        from .sim.video import mp4_available
+
+        if mp4_available():                      # the optional extra dbnimit[video]
+            files["video_mp4"] = str(save_video(result.execution.frames, out / "reproduction.mp4", fps=12))
     files["skill"] = str(result.skill.save(out / f"{result.task_name}.skill.npz"))
     files["plan"] = str(save_plan(out / "plan.npz", result.plan))
     files["scene"] = str(save_scene(out / "scene.yaml", result.context))

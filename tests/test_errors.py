@@ -179,8 +179,8 @@ def test_simulate_checks_outputs_before_simulating(ws, tmp_path, capsys, monkeyp
     (tmp_path / "adir").mkdir()
     code, err = run_cli(capsys, "simulate", ws / "plan.npz", "--scene", ws / "scene.yaml", "--json", tmp_path / "adir")
     assert code == 2 and "--json: expected a file to write, got an existing directory" in one_line(err, "simulate")
-    code, err = run_cli(capsys, "simulate", ws / "plan.npz", "--scene", ws / "scene.yaml", "--video", tmp_path / "x.mp4")
-    assert code == 2 and "--video: expected a path ending in .gif" in one_line(err, "simulate")
+    code, err = run_cli(capsys, "simulate", ws / "plan.npz", "--scene", ws / "scene.yaml", "--video", tmp_path / "x.avi")
+    assert code == 2 and "--video: expected a path ending in .gif or .mp4" in one_line(err, "simulate")
 
 
 def test_simulate_gui_without_a_display(ws, capsys, monkeypatch):

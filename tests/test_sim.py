@@ -306,10 +306,26 @@ def test_record_frames_during_motion_and_save_gif(world, tmp_path):
     path = save_video(recorder.frames, tmp_path / "clip.gif", fps=10)
     with Image.open(path) as gif:
         assert gif.n_frames >= 1 and gif.size == (64, 48)
-    with pytest.raises(ConfigError, match="gif"):
-        save_video(recorder.frames, tmp_path / "clip.mp4")
+    with pytest.raises(ConfigError, match=r"\.gif or \.mp4"):
+        save_video(recorder.frames, tmp_path / "clip.avi")
     with pytest.raises(ConfigError, match=r"frames\[1\]"):
         save_video([recorder.frames[0], np.zeros((10, 10, 3), np.uint8)], tmp_path / "bad.gif")
+
+
+def test_mp4_beside_gif_decodes_to_the_recorded_frames(world, tmp_path):
+    """The MP4 (H.264, lossy) read back by ffmpeg: same frame count and size, pixels within codec error."""
+    import imageio.v2 as imageio
+
+    cam = Camera.look_at(eye=[1.5, -1.5, 1.5], target=[0, 0, 0.7], width=64, height=48)
+    with world.record(cam, every=10) as recorder:
+        world.step(120)
+    path = save_video(recorder.frames, tmp_path / "clip.mp4", fps=10)
+    decoded = imageio.mimread(path)
+    assert len(decoded) == len(recorder.frames) == 12
+    assert decoded[0].shape == (48, 64, 3)
+    error = np.mean([np.abs(d.astype(float) - f).mean() for d, f in zip(decoded, recorder.frames)])
+    assert error < 6.0, error                          # mean absolute error per channel, of 255
+    assert np.abs(decoded[0].astype(float) - recorder.frames[0][::-1]).mean() > error   # not trivially matching
 
 
 # ----------------------------------------------------------------------------- bad inputs

@@ -14,7 +14,7 @@ HELP = "Execute a plan in PyBullet on Zora and measure the task's success: dbnim
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("plan", type=Path, help="plan file written by dbnimit reproduce")
     parser.add_argument("--scene", type=Path, required=True, help="the scene YAML the plan was made for")
-    parser.add_argument("--video", type=Path, default=None, help="write a GIF of the execution")
+    parser.add_argument("--video", type=Path, default=None, help="write a video of the execution: .gif, or .mp4 with the extra dbnimit[video]")
     parser.add_argument("--json", type=Path, default=None, help="write the measured outcome as JSON")
     parser.add_argument("--gui", action="store_true", help="open PyBullet's window")
 
@@ -40,9 +40,13 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError("--gui: expected a display to open PyBullet's window in, but DISPLAY is not set "
                           "(PyBullet would exit without a word); run without --gui")
     if args.video is not None:
-        if args.video.suffix.lower() != ".gif":
-            raise ConfigError(f"{args.video}: --video: expected a path ending in .gif (only animated GIF is written), "
+        from ..sim.video import VIDEO_SUFFIXES, mp4_available
+
+        if args.video.suffix.lower() not in VIDEO_SUFFIXES:
+            raise ConfigError(f"{args.video}: --video: expected a path ending in .gif or .mp4, "
                               f"got {args.video.suffix or 'no extension'}")
+        if args.video.suffix.lower() == ".mp4" and not mp4_available():
+            raise ConfigError(f"{args.video}: --video: MP4 needs pip install 'dbnimit[video]' (imageio, imageio-ffmpeg)")
         check_output_file(args.video, "--video")
     if args.json is not None:
         check_output_file(args.json, "--json")
