@@ -10,8 +10,13 @@ HELP = "Turn folders of images or videos of ArUco markers into demonstrations (e
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("sources", nargs="+", type=Path, metavar="IMAGES_OR_VIDEO",
+    parser.add_argument("sources", nargs="*", type=Path, metavar="IMAGES_OR_VIDEO",
                         help="a folder of images (sorted by name) or a video file; one demonstration each")
+    parser.add_argument("--camera", type=int, default=None, metavar="N",
+                        help="record one demonstration live from camera N (0: the first) instead, with a marker "
+                             "overlay window where a display exists (q stops); see docs/perception.md")
+    parser.add_argument("--seconds", type=float, default=None,
+                        help="with --camera: stop after this many seconds (needed when no window can open)")
     parser.add_argument("--intrinsics", type=Path, required=True,
                         help="camera YAML: fx, fy, cx, cy, width, height, dist, optional world_T_camera")
     parser.add_argument("--markers", type=Path, required=True,
@@ -41,14 +46,22 @@ def run(args: argparse.Namespace) -> int:
     check_output_dir(args.out, "-o", results, overwrite=args.overwrite)
     if args.fps is not None and not 0 < args.fps <= 1000:
         raise ConfigError(f"--fps: expected a frame rate in (0, 1000] per second, got {args.fps}")
+    if (args.camera is None) == (not args.sources):
+        raise ConfigError("IMAGES_OR_VIDEO / --camera: expected folders or videos, or --camera N, not both or neither")
     for src in args.sources:
         if not src.exists():
             raise ConfigError(f"{src}: IMAGES_OR_VIDEO: expected a folder of images or a video file, not found")
     intrinsics, world_T_camera = load_camera(args.intrinsics)
     marker_map = load_marker_map(args.markers)
     tracker = TrackerSettings(smooth=not args.filter_only)
-    recordings = [record(src, intrinsics, marker_map, world_T_camera, fps=args.fps, tracker=tracker,
-                         weighting=args.weighting) for src in args.sources]
+    if args.camera is not None:
+        from ..perception.camera_capture import record_camera
+
+        recordings = [record_camera(args.camera, intrinsics, marker_map, world_T_camera, seconds=args.seconds,
+                                    fps=args.fps, tracker=tracker, weighting=args.weighting)]
+    else:
+        recordings = [record(src, intrinsics, marker_map, world_T_camera, fps=args.fps, tracker=tracker,
+                             weighting=args.weighting) for src in args.sources]
     remove_results(args.out, results)
     paths = save_demonstrations(args.out, [r.demonstration for r in recordings])
     for rec, path in zip(recordings, paths):
