@@ -123,8 +123,12 @@ def _hal_joint_study(seed: int) -> list[str]:
 
 
 def run(args: argparse.Namespace) -> int:
-    from dbnimit import pipeline
     from dbnimit.execution import sample_contexts
+
+    if args.json is not None:
+        from dbnimit.fileio import check_output_file
+
+        check_output_file(args.json, "--json")
 
     only = None if args.only is None else set(args.only.split(","))
     words = None if args.variants is None else [w.strip().lower() for w in args.variants.split(",") if w.strip()]
