@@ -360,7 +360,7 @@ def _corpus(root, skill):
         (["simulate", skill, "--scene", scene], "metadata"),
         (["simulate", root / "adir", "--scene", scene], "adir"),
         (["simulate", skill, "--scene", scene, "--json", root / "adir"], "--json"),
-        (["simulate", skill, "--scene", scene, "--video", root / "v.mp4"], "--video"),
+        (["simulate", skill, "--scene", scene, "--video", root / "v.avi"], "--video"),
         (["plot", skill, "--out", root / "afile"], "--out"),
         (["plot", root / "adir", "--out", root / "plots"], "adir"),
         (["demonstrate", "pouring", "-o", root / "afile"], "-o"),

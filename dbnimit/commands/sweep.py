@@ -32,7 +32,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from ..fileio import check_output_dir
     from ..sweep import engine_name, journal_path, parallel_kwargs, run_items, write_csv, write_results
-    from ..sweep.spec import build, load_spec
+    from ..sweep import Journal
+    from ..sweep.spec import learn_skills, load_spec, plan_items
     from ..sweep.study import context_item
     from ..sweep.table import plot_summary, summarise
 
@@ -41,7 +42,12 @@ def run(args: argparse.Namespace) -> int:
     journal = journal_path(out)
     if args.restart and journal.exists():
         journal.unlink()
-    items, shared = build(spec, progress=not args.quiet)
+    items, variants = plan_items(spec)
+    done = Journal(journal).done(items) if journal.exists() else {}
+    needed = [name for name in spec.tasks if any(i.params["task"] == name for i in items if i.index not in done)]
+    shared = {"skills": learn_skills(spec, needed, progress=not args.quiet), "variants": variants}
+    if done:
+        print(f"resuming: {len(done)} of {len(items)} items already in {journal}", flush=True)
     engine = engine_name(args.workers, args.ray)
     print(f"{len(items)} items on {engine}; journal {journal}", flush=True)
     records = run_items(context_item, items, shared, journal=journal, progress=not args.quiet, desc="sweep",

@@ -25,11 +25,11 @@ import itertools
 import os
 from dataclasses import dataclass, field, fields
 from pathlib import Path
-from typing import Any
+from typing import Any, Iterable, Sequence
 
 from ..errors import ConfigError
 
-__all__ = ["SweepSpec", "load_spec", "spec_from_dict", "FORMAT", "VERSION", "TASKS"]
+__all__ = ["SweepSpec", "load_spec", "spec_from_dict", "plan_items", "learn_skills", "build", "FORMAT", "VERSION", "TASKS"]
 
 FORMAT = "dbnimit-sweep"
 VERSION = 1
@@ -157,18 +157,16 @@ def load_spec(path: str | os.PathLike) -> SweepSpec:
     return spec_from_dict(load_yaml(path), source=str(Path(path)))
 
 
-def build(spec: SweepSpec, progress: bool = True) -> tuple[list, dict]:
-    """The items of ``spec`` and their shared data (skills learned here, one per task, and the contexts)."""
-    from ..bench.tasks import _skill, _variants
+def plan_items(spec: SweepSpec) -> tuple[list, dict]:
+    """The items of ``spec`` in their fixed order and each task's (variant label, context) list (no skills yet:
+    contexts are cheap to draw, skills are not)."""
+    from ..bench.tasks import _variants
     from ..execution import sample_contexts
     from .items import make_items
 
-    skills, variants, params = {}, {}, []
+    variants, params = {}, []
     grid = spec.setting_grid()
     for name in spec.tasks:
-        if progress:
-            print(f"learning {name} from the HAL demonstrator ({spec.demonstrations.replace('_', ' ')})", flush=True)
-        skills[name] = _skill(name, spec.seed, spec.demonstrations == "perceived")
         variants[name] = _variants(sample_contexts(name, spec.contexts, seed=spec.seed + 100), name,
                                    obstacles=spec.obstacles)
         for k, (label, _) in enumerate(variants[name]):
@@ -180,4 +178,25 @@ def build(spec: SweepSpec, progress: bool = True) -> tuple[list, dict]:
                                    "simulate": spec.simulate})
     if not params:
         raise ConfigError(f"{spec.source}: variants: no variant label contains any of {list(spec.variants)}")
-    return make_items(params, spec.seed), {"skills": skills, "variants": variants}
+    return make_items(params, spec.seed), variants
+
+
+def learn_skills(spec: SweepSpec, tasks: Sequence[str], progress: bool = True) -> dict:
+    """One skill per task name, learned from the HAL demonstrator as ``spec.demonstrations`` says."""
+    from ..bench.tasks import _skill
+
+    skills = {}
+    for name in tasks:
+        if progress:
+            print(f"learning {name} from the HAL demonstrator ({spec.demonstrations.replace('_', ' ')})", flush=True)
+        skills[name] = _skill(name, spec.seed, spec.demonstrations == "perceived")
+    return skills
+
+
+def build(spec: SweepSpec, progress: bool = True, done: Iterable[int] = ()) -> tuple[list, dict]:
+    """The items of ``spec`` and their shared data: the contexts, and a skill for every task that has an item
+    not in ``done`` (indices of items already computed, e.g. from a resumed journal)."""
+    items, variants = plan_items(spec)
+    finished = set(done)
+    needed = [name for name in spec.tasks if any(i.params["task"] == name for i in items if i.index not in finished)]
+    return items, {"skills": learn_skills(spec, needed, progress), "variants": variants}
