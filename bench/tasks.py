@@ -33,6 +33,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "case-insensitive (e.g. u-shape,patch,column); skips the HAL study")
     parser.add_argument("--json", type=Path, default=None,
                         help="write the per-context records here (JSON, 'results' in a fixed order)")
+    parser.add_argument("--journal", type=Path, default=None,
+                        help="stream each finished context's record to this JSON-lines file; run again with the same "
+                             "file to resume an interrupted benchmark (docs/sweeps.md)")
     from dbnimit.sweep import add_parallel_arguments
 
     add_parallel_arguments(parser)
@@ -147,10 +150,11 @@ def run(args: argparse.Namespace) -> int:
         skills[name] = _skill(name, args.seed, args.perceived)
         variants[name] = _variants(sample_contexts(name, args.contexts, seed=args.seed + 100), name,
                                    obstacles=not args.no_obstacles)
-        params += [{"task": name, "index": k, "method": args.method} for k, (label, _) in enumerate(variants[name])
+        params += [{"task": name, "index": k, "variant": label, "context": c.seed, "perceived": args.perceived,
+                    "method": args.method} for k, (label, c) in enumerate(variants[name])
                    if not words or any(w in label.lower() for w in words)]
     records = run_items(context_item, make_items(params, args.seed), {"skills": skills, "variants": variants},
-                        desc="contexts", **parallel_kwargs(args))
+                        desc="contexts", journal=args.journal, **parallel_kwargs(args))
     lines[0] += f" Engine: {engine_name(args.workers, args.ray)}."
     for name in names:
         results: dict[str, list] = {}

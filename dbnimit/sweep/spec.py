@@ -169,12 +169,15 @@ def plan_items(spec: SweepSpec) -> tuple[list, dict]:
     for name in spec.tasks:
         variants[name] = _variants(sample_contexts(name, spec.contexts, seed=spec.seed + 100), name,
                                    obstacles=spec.obstacles)
-        for k, (label, _) in enumerate(variants[name]):
+        for k, (label, context) in enumerate(variants[name]):
             if spec.variants and not any(w in label.lower() for w in spec.variants):
                 continue
             for method in spec.methods:
                 for combo in grid:
-                    params.append({"task": name, "index": k, "method": method, "settings": combo,
+                    # variant, context seed and demonstrations: what the item's result depends on besides its index,
+                    # so a journal record is reused only for the same context and skill (the fingerprint)
+                    params.append({"task": name, "index": k, "variant": label, "context": context.seed,
+                                   "demonstrations": spec.demonstrations, "method": method, "settings": combo,
                                    "simulate": spec.simulate})
     if not params:
         raise ConfigError(f"{spec.source}: variants: no variant label contains any of {list(spec.variants)}")
