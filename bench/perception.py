@@ -123,7 +123,7 @@ def hal_study(frames: int, fps: float, rng: np.random.Generator, drops: tuple[fl
                                  noise_std=PIXEL_NOISE, rng=rng)
         detections = detector.detect(image, world_T_camera)
         for n, compound in marker_map.compounds.items():
-            obs[n].append(observe_compound(compound, detections, noise))
+            obs[n].append(observe_compound(compound, detections, noise, intrinsics=INTRINSICS))
     both = np.array([u is not None and f is not None for u, f in zip(obs["upper"], obs["fore"])])
     raw_q = hal_joint_angles(np.array([o.quat for o, b in zip(obs["upper"], both) if b]),
                              np.array([o.quat for o, b in zip(obs["fore"], both) if b]), unwrap=False)

@@ -17,10 +17,11 @@ from scipy.spatial.transform import Rotation
 
 from ..errors import ConfigError
 from ..poses import invert_transform, matrix_to_pose, pose_to_matrix
-from .camera_model import MarkerNoiseModel
-from .markers import MarkerDetection
+from .camera_model import CameraIntrinsics, MarkerNoiseModel
+from .markers import MarkerDetection, marker_corner_points
 
-__all__ = ["Compound", "CompoundObservation", "box_compound", "face_T_marker", "fuse_poses", "observe_compound"]
+__all__ = ["Compound", "CompoundObservation", "box_compound", "face_T_marker", "fuse_poses", "observe_compound",
+           "compound_pnp", "OUTLIER_PX"]
 
 _FACE_NORMALS = {"+x": (1, 0, 0), "-x": (-1, 0, 0), "+y": (0, 1, 0), "-y": (0, -1, 0), "+z": (0, 0, 1), "-z": (0, 0, -1)}
 
@@ -138,8 +139,61 @@ def _consensus(candidates: list[list[np.ndarray]]) -> tuple[list[np.ndarray], li
     return chosen, None
 
 
+OUTLIER_PX = 2.0
+"""px: a marker whose corners the joint compound pose reprojects worse than this (RMS) is left out (outlier test)."""
+
+
+def compound_pnp(compound: Compound, detections: Sequence[MarkerDetection], intrinsics: CameraIntrinsics,
+                 world_T_compound: np.ndarray) -> tuple[np.ndarray, list[int]] | None:
+    """The compound's pose from all its visible markers' corners at once, and the ids kept.
+
+    One weighted Levenberg–Marquardt PnP (``scipy.optimize.least_squares`` over ``cv2.projectPoints`` and its
+    Jacobian) over the 4·k corners in the compound frame, started at the fused per-marker pose
+    ``world_T_compound``. Markers on different faces of a box are not coplanar, so the joint pose has no
+    planar (IPPE) twin and its depth is constrained by the spread of all markers rather than by one marker's
+    size. A marker's corners are weighted by cos² of its viewing angle (pixel σ ∝ 1 / cos²θ): a marker seen
+    at a grazing angle is a thin sliver whose corners sit 1–1.5 px off where face-on ones sit 0.1–0.2 px
+    (docs/perception.md). Outlier test: a marker whose corners the joint pose reprojects with an RMS error
+    above :data:`OUTLIER_PX` is dropped and the pose solved again from the rest; ``None`` if fewer than 2
+    markers agree.
+    """
+    import cv2
+    from scipy.optimize import least_squares
+
+    world_T_camera = detections[0].world_T_marker @ invert_transform(detections[0].camera_T_marker)
+    guess = invert_transform(world_T_camera) @ np.asarray(world_T_compound, dtype=float)
+    x0 = np.r_[cv2.Rodrigues(guess[:3, :3])[0].ravel(), guess[:3, 3]]
+    K, dist = intrinsics.K, np.asarray(intrinsics.dist, dtype=float)
+    kept = list(detections)
+    while len(kept) >= 2:
+        points = np.concatenate([(compound.compound_T_markers[d.marker_id][:3, :3] @ marker_corner_points(d.marker_length).T).T
+                                 + compound.compound_T_markers[d.marker_id][:3, 3] for d in kept])
+        pixels = np.concatenate([d.corners for d in kept]).astype(float)
+        weights = np.repeat([max(d.cos_angle, 0.05) ** 2 for d in kept], 8)   # 4 corners × (u, v) per marker
+
+        def residual(x: np.ndarray) -> np.ndarray:
+            projected = cv2.projectPoints(points, x[:3], x[3:], K, dist)[0].reshape(-1)
+            return weights * (projected - pixels.reshape(-1))
+
+        def jacobian(x: np.ndarray) -> np.ndarray:
+            return weights[:, None] * cv2.projectPoints(points, x[:3], x[3:], K, dist)[1][:, :6]
+
+        x = least_squares(residual, x0, jac=jacobian, method="lm").x
+        projected = cv2.projectPoints(points, x[:3], x[3:], K, dist)[0].reshape(-1, 2)
+        rms = np.sqrt(np.mean(np.sum((projected - pixels) ** 2, axis=1).reshape(len(kept), 4), axis=1))
+        worst = int(np.argmax(rms))
+        if rms[worst] <= OUTLIER_PX:
+            camera_T_compound = np.eye(4)
+            camera_T_compound[:3, :3] = cv2.Rodrigues(x[:3])[0]
+            camera_T_compound[:3, 3] = x[3:]
+            return world_T_camera @ camera_T_compound, [d.marker_id for d in kept]
+        kept.pop(worst)
+    return None
+
+
 def observe_compound(compound: Compound, detections: Iterable[MarkerDetection],
-                     noise: MarkerNoiseModel | None = None, weighting: str = "noise") -> CompoundObservation | None:
+                     noise: MarkerNoiseModel | None = None, weighting: str = "noise",
+                     intrinsics: CameraIntrinsics | None = None) -> CompoundObservation | None:
     """Fuse the detections of ``compound``'s markers into one compound pose, or ``None`` if none is visible.
 
     ``weighting="noise"`` weights each marker by its inverse variance from the noise model
@@ -148,7 +202,8 @@ def observe_compound(compound: Compound, detections: Iterable[MarkerDetection],
     With several markers each one's IPPE solution is the one agreeing with the consensus orientation
     (:func:`_consensus`: the best-supported of all markers' options, not the least ambiguous marker alone); a
     single-marker observation carries the other solution as its alternative (the tracker chooses the branch
-    consistent over time, :mod:`.flips`).
+    consistent over time, :mod:`.flips`). With the camera's ``intrinsics`` and ≥ 2 markers the fused pose is
+    then refined by one PnP over all their corners (:func:`compound_pnp`, which also drops outlier markers).
     """
     if weighting not in ("noise", "visibility"):
         raise ConfigError(f"weighting {weighting!r}: expected 'noise' or 'visibility'")
@@ -186,11 +241,18 @@ def observe_compound(compound: Compound, detections: Iterable[MarkerDetection],
         return fuse_poses(np.array([a for a, _ in pq]), np.array([b for _, b in pq]), wp, wr)
 
     p, q = fused(chosen)
+    used = [d.marker_id for d in own]
+    if intrinsics is not None and len(own) > 1:
+        joint = compound_pnp(compound, own, intrinsics, pose_to_matrix(p, q))
+        if joint is not None:
+            p, q = matrix_to_pose(joint[0])
+            keep = np.isin(used, joint[1])
+            sig_p, sig_r, used = sig_p[keep], sig_r[keep], joint[1]
     alt_p = alt_q = None
     if len(own) == 1 and len(candidates[0]) > 1:
         alt_p, alt_q = matrix_to_pose(candidates[0][1])
     return CompoundObservation(name=compound.name, position=p, quat=q,
                                sigma_position=float(1.0 / np.sqrt(np.sum(1.0 / sig_p**2))),
                                sigma_rotation=float(1.0 / np.sqrt(np.sum(1.0 / sig_r**2))),
-                               marker_ids=tuple(d.marker_id for d in own),
+                               marker_ids=tuple(used),
                                alternative_position=alt_p, alternative_quat=alt_q)

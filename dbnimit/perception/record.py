@@ -97,7 +97,7 @@ def record_frames(frames: Iterable[tuple[float, np.ndarray, str]], intrinsics: C
         detections = detector.detect(image, world_T_camera, source=label)
         times.append(t)
         for cname, compound in marker_map.compounds.items():
-            observations[cname].append(observe_compound(compound, detections, noise, weighting))
+            observations[cname].append(observe_compound(compound, detections, noise, weighting, intrinsics))
     if len(times) < 2:
         raise DataError(f"{name}: expected at least 2 frames, got {len(times)}")
     t = np.asarray(times)
