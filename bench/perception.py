@@ -8,8 +8,9 @@
    error (deg); the constants of :class:`MarkerNoiseModel` are fitted to all samples.
 2. A synthetic HAL arm sequence (upper arm, forearm and hand box compounds with 4-5 markers
    each, the geometry of ``dbnimit.robots.load("hal")``) rendered at 5 fps; joint-angle and
-   effector errors of per-frame estimates and of the tracker (filter, smoother) with 0 %, 20 %
-   and 50 % of frames dropped (whole images removed, chosen at random; first frame kept); the smoother
+   effector errors of per-frame estimates and of the tracker (filter, smoother) with 0 %, 30 %
+   and 50 % of frames dropped (whole images removed: that many frames chosen at random, the first kept); the
+   ratio of the smoothed joint error with 30 % dropped to the clean one (issue 11: at most 1.5); the smoother
    with and without the flip-branch choice (dbnimit.perception.flips), and the orientation flips of
    the tracked compounds (> 10° jumps where the truth turns < 2°).
 """
@@ -104,7 +105,11 @@ def hal_joint_trajectory(T: int) -> np.ndarray:
                             1.0 * s, 0.3 * np.sin(2 * np.pi * s), 0.4 * s - 0.6])
 
 
-def hal_study(frames: int, fps: float, rng: np.random.Generator, drops: tuple[float, ...] = (0.0, 0.2, 0.5)) -> dict:
+DROPS = (0.0, 0.3, 0.5)
+"""Fractions of the HAL sequence's frames dropped."""
+
+
+def hal_study(frames: int, fps: float, rng: np.random.Generator, drops: tuple[float, ...] = DROPS) -> dict:
     """Render the HAL sequence once, then compare per-frame, filtered and smoothed estimates under frame drops."""
     marker_map = MarkerMap.from_dict(HAL_MAP, "bench perception")
     q_true = hal_joint_trajectory(frames)
@@ -135,8 +140,8 @@ def hal_study(frames: int, fps: float, rng: np.random.Generator, drops: tuple[fl
                             "effector_mm_mean": 1e3 * float(raw_hand.mean())},
               "tracked": []}
     for drop in drops:
-        keep = rng.random(frames) >= drop
-        keep[0] = True
+        keep = np.ones(frames, bool)
+        keep[1 + rng.choice(frames - 1, int(round(drop * frames)), replace=False)] = False
         dropped = {n: [o if kept else None for o, kept in zip(v, keep)] for n, v in obs.items()}
         for smooth, resolve in ((False, False), (True, False), (True, True)):
             settings = TrackerSettings(smooth=smooth, resolve_flips=resolve)
@@ -152,6 +157,9 @@ def hal_study(frames: int, fps: float, rng: np.random.Generator, drops: tuple[fl
                 "joint_deg_mean": float(err_q.mean()), "joint_deg_dropped_frames": float(err_q[~keep].mean()) if (~keep).any() else None,
                 "effector_mm_mean": float(err_e.mean()),
                 "effector_mm_dropped_frames": float(err_e[~keep].mean()) if (~keep).any() else None})
+    smoothed = {r["dropped"]: r["joint_deg_mean"] for r in result["tracked"] if r["smoother"] and r["resolve_flips"]}
+    if 0.0 in smoothed and 0.3 in smoothed:
+        result["joint_ratio_30_to_clean"] = smoothed[0.3] / smoothed[0.0]
     return result
 
 
@@ -195,6 +203,9 @@ def run(args: argparse.Namespace) -> int:
         tracker = ("RTS smoother" + (" + flip branch" if r["resolve_flips"] else "")) if r["smoother"] else "filter"
         print(f"| {100 * r['dropped_actual']:.0f} % | {tracker} | "
               f"{r['joint_deg_mean']:.2f} / {jd} | {r['effector_mm_mean']:.1f} / {ed} | {r['orientation_flips']} |")
+    if "joint_ratio_30_to_clean" in hal:
+        print(f"joint error (RTS smoother + flip branch), 30 % of frames dropped / none dropped: "
+              f"{hal['joint_ratio_30_to_clean']:.2f} (target <= 1.5)")
     if args.out is not None:
         write_json(args.out, {"format_version": FORMAT_VERSION, "benchmark": NAME, "bins": sweep["bins"],
                               "noise_model": fitted.__dict__, "hal": hal})

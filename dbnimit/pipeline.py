@@ -88,7 +88,8 @@ def render_stage(runs: list, fps: float = 5.0, width: int | None = None, height:
 
 
 def perceive_stage(runs: list, progress: bool = True) -> tuple[list, dict[str, float]]:
-    """Demonstrations recovered from the frames by perception, and the median perception errors."""
+    """Demonstrations recovered from the frames by perception, the median perception errors and the orientation
+    flips (effector and objects, summed over the demonstrations)."""
     from .demonstrator import perceive, perception_error
 
     demos, errors = [], []
@@ -97,7 +98,8 @@ def perceive_stage(runs: list, progress: bool = True) -> tuple[list, dict[str, f
         demos.append(demo)
         errors.append(perception_error(run, demo))
     keys = ("position_error_mm_median", "angle_error_deg_median", "joint_error_deg_median")
-    return demos, {k: float(np.nanmedian([e[k] for e in errors])) for k in keys}
+    medians = {k: float(np.nanmedian([e[k] for e in errors])) for k in keys}
+    return demos, {**medians, "orientation_flips": int(sum(sum(e["orientation_flips"].values()) for e in errors))}
 
 
 def prepare_stage(task_name: str, demos: list) -> list:
@@ -309,7 +311,8 @@ def summary(result: PipelineResult) -> dict[str, Any]:
         "stages": {name: float(result.stages.get(name, 0.0)) for name in STAGES},
         "perception": {"position_error_mm_median": number(perception.get("position_error_mm_median")),
                        "angle_error_deg_median": number(perception.get("angle_error_deg_median")),
-                       "joint_error_deg_median": number(perception.get("joint_error_deg_median"))},
+                       "joint_error_deg_median": number(perception.get("joint_error_deg_median")),
+                       "orientation_flips": perception.get("orientation_flips")},
         "demonstrations": {"count": len(result.demos), "source": result.source},
         "plan": {"nll": float(result.plan.nll), "success": result.plan.success,
                  "solve_seconds": float(result.plan.seconds), "time_scale": float(result.plan.time_scale),

@@ -70,6 +70,7 @@ def test_demo_command_writes_summary_and_figures(tmp_path):
     assert summary["stages"]["render"] > 0 and summary["stages"]["perceive"] > 0
     assert np.isfinite(summary["perception"]["position_error_mm_median"])
     assert summary["perception"]["angle_error_deg_median"] < 10.0
+    assert summary["perception"]["orientation_flips"] == 0     # > 10 deg jumps the truth does not make
     assert summary["seconds_total"] == pytest.approx(sum(summary["stages"].values()))
     for name in ("dbn.png", "trajectory.png", "reproduction.gif", "plan.npz", "scene.yaml"):
         assert (out / name).stat().st_size > 0, name

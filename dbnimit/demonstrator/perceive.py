@@ -108,7 +108,8 @@ def perceive(run, **options) -> Demonstration:
 
 def perception_error(run, demo: Demonstration) -> dict:
     """Medians over the frames of the perceived effector's position (mm) and orientation (deg) error,
-    of the joint-angle error (deg, wrapped) and of each object's position error (mm) vs the ground truth."""
+    of the joint-angle error (deg, wrapped) and of each object's position error (mm) vs the ground truth, and the
+    orientation flips per body (:func:`dbnimit.perception.flips.orientation_flips`: > 10° jumps where the truth turns < 2°)."""
     truth = run.truth.resample(demo.t)
     out = {
         "position_error_mm_median": float(np.median(np.linalg.norm(demo.effector.position - truth.effector.position, axis=1)) * 1e3),
@@ -123,9 +124,19 @@ def perception_error(run, demo: Demonstration) -> dict:
         if name in truth.objects:
             err = np.linalg.norm(traj.position - truth.objects[name].position, axis=1)
             out["objects_mm_median"][name] = float(np.median(err) * 1e3)
+    out["orientation_flips"] = _flips(demo, truth)
     if demo.grasp is not None and truth.grasp is not None:
         out["grasp_agreement"] = float(np.mean(np.round(demo.grasp) == np.round(truth.grasp)))
     return out
+
+
+def _flips(demo: Demonstration, truth: Demonstration) -> dict[str, int]:
+    from ..perception.flips import orientation_flips
+
+    pairs = [("effector", demo.effector, truth.effector)] + [(n, tr, truth.objects[n]) for n, tr in demo.objects.items()
+                                                            if n in truth.objects]
+    return {name: orientation_flips(a.orientation, b.orientation) for name, a, b in pairs
+            if a.orientation is not None and b.orientation is not None and np.ndim(b.orientation) == 2}
 
 
 def _angle_error(q_a: np.ndarray, q_b: np.ndarray) -> float:

@@ -151,11 +151,11 @@ def compound_pnp(compound: Compound, detections: Sequence[MarkerDetection], intr
     Jacobian) over the 4·k corners in the compound frame, started at the fused per-marker pose
     ``world_T_compound``. Markers on different faces of a box are not coplanar, so the joint pose has no
     planar (IPPE) twin and its depth is constrained by the spread of all markers rather than by one marker's
-    size. A marker's corners are weighted by cos² of its viewing angle (pixel σ ∝ 1 / cos²θ): a marker seen
+    size. A marker's corners are weighted by cos³ of its viewing angle (pixel σ ∝ 1 / cos³θ): a marker seen
     at a grazing angle is a thin sliver whose corners sit 1–1.5 px off where face-on ones sit 0.1–0.2 px
-    (docs/perception.md). Outlier test: a marker whose corners the joint pose reprojects with an RMS error
-    above :data:`OUTLIER_PX` is dropped and the pose solved again from the rest; ``None`` if fewer than 2
-    markers agree.
+    (docs/perception.md). Outlier test: while some marker's corners are reprojected with an RMS error above
+    :data:`OUTLIER_PX`, the marker that the pose fitted to all the *others* reprojects worst is dropped and the
+    pose solved again; ``None`` if no 2 markers agree.
     """
     import cv2
     from scipy.optimize import least_squares
@@ -164,30 +164,43 @@ def compound_pnp(compound: Compound, detections: Sequence[MarkerDetection], intr
     guess = invert_transform(world_T_camera) @ np.asarray(world_T_compound, dtype=float)
     x0 = np.r_[cv2.Rodrigues(guess[:3, :3])[0].ravel(), guess[:3, 3]]
     K, dist = intrinsics.K, np.asarray(intrinsics.dist, dtype=float)
-    kept = list(detections)
-    while len(kept) >= 2:
-        points = np.concatenate([(compound.compound_T_markers[d.marker_id][:3, :3] @ marker_corner_points(d.marker_length).T).T
-                                 + compound.compound_T_markers[d.marker_id][:3, 3] for d in kept])
-        pixels = np.concatenate([d.corners for d in kept]).astype(float)
-        weights = np.repeat([max(d.cos_angle, 0.05) ** 2 for d in kept], 8)   # 4 corners × (u, v) per marker
+
+    def corners_of(d: MarkerDetection) -> np.ndarray:
+        T = compound.compound_T_markers[d.marker_id]
+        return (T[:3, :3] @ marker_corner_points(d.marker_length).T).T + T[:3, 3]
+
+    def reprojection_rms(x: np.ndarray, dets: Sequence[MarkerDetection]) -> np.ndarray:
+        projected = cv2.projectPoints(np.concatenate([corners_of(d) for d in dets]), x[:3], x[3:], K, dist)[0]
+        pixels = np.concatenate([d.corners for d in dets])
+        return np.sqrt(np.mean(np.sum((projected.reshape(-1, 2) - pixels) ** 2, axis=1).reshape(len(dets), 4), axis=1))
+
+    def fit(dets: Sequence[MarkerDetection]) -> np.ndarray:
+        points = np.concatenate([corners_of(d) for d in dets])
+        pixels = np.concatenate([d.corners for d in dets]).astype(float).reshape(-1)
+        weights = np.repeat([max(d.cos_angle, 0.05) ** 3 for d in dets], 8)   # 4 corners × (u, v) per marker
 
         def residual(x: np.ndarray) -> np.ndarray:
-            projected = cv2.projectPoints(points, x[:3], x[3:], K, dist)[0].reshape(-1)
-            return weights * (projected - pixels.reshape(-1))
+            return weights * (cv2.projectPoints(points, x[:3], x[3:], K, dist)[0].reshape(-1) - pixels)
 
         def jacobian(x: np.ndarray) -> np.ndarray:
             return weights[:, None] * cv2.projectPoints(points, x[:3], x[3:], K, dist)[1][:, :6]
 
-        x = least_squares(residual, x0, jac=jacobian, method="lm").x
-        projected = cv2.projectPoints(points, x[:3], x[3:], K, dist)[0].reshape(-1, 2)
-        rms = np.sqrt(np.mean(np.sum((projected - pixels) ** 2, axis=1).reshape(len(kept), 4), axis=1))
-        worst = int(np.argmax(rms))
-        if rms[worst] <= OUTLIER_PX:
+        return least_squares(residual, x0, jac=jacobian, method="lm").x
+
+    kept = list(detections)
+    while len(kept) >= 2:
+        x = fit(kept)
+        if reprojection_rms(x, kept).max() <= OUTLIER_PX:
             camera_T_compound = np.eye(4)
             camera_T_compound[:3, :3] = cv2.Rodrigues(x[:3])[0]
             camera_T_compound[:3, 3] = x[3:]
             return world_T_camera @ camera_T_compound, [d.marker_id for d in kept]
-        kept.pop(worst)
+        if len(kept) == 2:       # two markers that disagree: nothing says which one is wrong
+            return None
+        # a heavily weighted wrong marker pulls the joint pose onto itself and leaves the residual with the others:
+        # the outlier is the marker the pose of all the others reprojects worst
+        others = [reprojection_rms(fit(kept[:i] + kept[i + 1:]), [kept[i]])[0] for i in range(len(kept))]
+        kept.pop(int(np.argmax(others)))
     return None
 
 

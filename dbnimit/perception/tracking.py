@@ -40,6 +40,9 @@ class TrackerSettings:
     initial_angular_velocity_std: float = 3.0  # rad/s
     resolve_flips: bool = True               # offline (smooth): choose each frame's IPPE hypothesis by the most
                                              # consistent branch over all frames (perception/flips.py) before filtering
+    hold_ends: bool = True                   # offline (smooth): frames before the first / after the last accepted
+                                             # measurement keep that frame's pose (zero velocity) instead of a
+                                             # constant-velocity extrapolation of a velocity nothing measures any more
 
 
 @dataclass(frozen=True)
@@ -205,6 +208,13 @@ def track_poses(t: np.ndarray, positions: np.ndarray, quats: np.ndarray, sigma_p
     states, covs = filtered, filtered_P
     if s.smooth:
         states, covs = _rts(filtered, filtered_P, predicted, predicted_P, transitions)
+        if s.hold_ends and measured.any():
+            # a target plate covered by the placed object for the last 8 frames turned 6 deg per frame on the
+            # extrapolated angular velocity of its noise (132 deg by the end; pick_and_place demonstrator seed 0)
+            seen = np.flatnonzero(measured)
+            for k in list(range(seen[0])) + list(range(seen[-1] + 1, T)):
+                ref = states[seen[0] if k < seen[0] else seen[-1]]
+                states[k] = _State(ref.p.copy(), np.zeros(3), ref.R.copy(), np.zeros(3))
     quat_out = Rotation.from_matrix(np.array([st.R for st in states])).as_quat()
     for k in range(1, T):  # sign-continuous quaternions (q and -q are the same rotation)
         if quat_out[k] @ quat_out[k - 1] < 0:
