@@ -98,3 +98,30 @@ def test_tracker_holds_the_last_pose_where_nothing_is_seen_any_more():
     assert err_held.max() < np.radians(2.0)
     assert err_free[-1] > err_free[0]                # the extrapolation drifts on
     assert np.allclose(held.position[:-12], free.position[:-12]) and np.allclose(held.quat[:-12], free.quat[:-12])
+
+
+def test_held_gap_ignores_two_outliers_that_agree_with_each_other():
+    """The grasp's hand-relative pose across a hidden stretch: one observation on each side of the gap is 3 cm off
+    in the same hand-relative direction (the same half of the marker hidden by the fingers), so that pair agrees
+    perfectly, where the correct ones carry 2 mm of noise; the fill still follows the correct ones."""
+    from dbnimit.perception.compounds import CompoundObservation
+    from dbnimit.perception.held import fill_held_gaps
+    from dbnimit.perception.tracking import TrackedPoses
+
+    T = 30
+    t = np.linspace(0.0, 6.0, T)
+    hand_R = Rotation.from_euler("zx", np.c_[0.3 * t, 0.2 * np.sin(t)])
+    hand = TrackedPoses(t=t, position=np.c_[0.3 + 0.05 * t, -0.2 + 0.04 * t, 0.9 + 0.02 * np.sin(t)],
+                        quat=hand_R.as_quat(), velocity=np.zeros((T, 3)), angular_velocity=np.zeros((T, 3)),
+                        covariance=np.tile(np.eye(12), (T, 1, 1)), measured=np.ones(T, bool))
+    offset, turn, bias = np.array([0.01, -0.02, -0.07]), Rotation.from_euler("y", 0.4), np.array([0.0, 0.03, 0.0])
+    held_p, held_q = hand.position + hand_R.apply(offset), (hand_R * turn).as_quat()
+    noisy = held_p + np.random.default_rng(0).normal(0.0, 0.002, held_p.shape)
+    observations = [CompoundObservation("bottle", noisy[k], held_q[k], 0.003, 0.01, (30,)) if (k < 8 or k > 22)
+                    else None for k in range(T)]
+    for k in (7, 23):    # nearest the gap on either side, the same hand-relative error
+        observations[k] = replace(observations[k], position=held_p[k] + hand_R[k].apply(bias))
+    filled = fill_held_gaps(t, observations, hand)
+    for k in range(8, 23):
+        assert filled[k] is not None and filled[k].marker_ids == ()
+        assert np.linalg.norm(filled[k].position - held_p[k]) < 0.008     # the bias is 3 cm

@@ -43,19 +43,28 @@ def _relative(holder: TrackedPoses, k: int, obs: CompoundObservation) -> tuple[n
     return R_h.inv().apply(obs.position - holder.position[k]), R_h.inv() * Rotation.from_quat(obs.quat)
 
 
+AGREE = 0.01
+"""m: flank observations whose hand-relative positions are this close support the same grasp."""
+
+
 def _best_pair(holder: TrackedPoses, observations: Sequence[CompoundObservation | None], before: list[int],
                after: list[int]) -> tuple[int, int, float, float]:
-    """The (before, after) pair of observations whose hand-relative poses agree best: (k0, k1, position
-    change m, rotation change rad). Markers half hidden by the closing hand give single estimates
-    several cm off, so the nearest frames alone are no measure of the grasp."""
-    best = None
+    """The (before, after) pair of observations giving the hand-relative grasp: (k0, k1, position change m,
+    rotation change rad). Markers half hidden by the closing hand give single estimates several cm off, and two
+    of them can agree with each other (the same half of the marker hidden): the pair chosen is the one most of
+    the flank observations support (hand-relative position within :data:`AGREE` of both), then the one
+    agreeing best (position change + 0.1 m/rad × rotation change), the nearest the gap among equals."""
+    relative = {k: _relative(holder, k, observations[k]) for k in before + after}
+    best, best_key = None, None
     for k0 in before:
-        p0, r0 = _relative(holder, k0, observations[k0])
+        p0, r0 = relative[k0]
         for k1 in after:
-            p1, r1 = _relative(holder, k1, observations[k1])
+            p1, r1 = relative[k1]
             dp, dr = float(np.linalg.norm(p1 - p0)), float((r0.inv() * r1).magnitude())
-            if best is None or dp + 0.1 * dr < best[2] + 0.1 * best[3]:
-                best = (k0, k1, dp, dr)
+            support = sum(max(np.linalg.norm(p - p0), np.linalg.norm(p - p1)) <= AGREE for p, _ in relative.values())
+            key = (-support, dp + 0.1 * dr)
+            if best_key is None or key < best_key:
+                best, best_key = (k0, k1, dp, dr), key
     return best
 
 
