@@ -51,6 +51,9 @@ BANDWIDTH_GRID = {"reach": (0.02, 0.03, 0.05, 0.08), "letters": (0.005, 0.01, 0.
 """Candidate bandwidths of ``--bandwidth cv`` (normalised time)."""
 SHRINKAGE_GRID = (0.0, 0.1, 0.2, 0.4)
 """Candidate correlation shrinkages of ``--shrinkage cv``."""
+CHAIN_GRID = tuple((rank, white) for rank in (1, 2, 4, 8) for white in (0.05, 0.2, 1.0))
+"""Candidate (rank, white fraction) of the trajectory model of ``--chain cv`` (method trajectory: they shape the
+Gauss–Markov chain of the factor, not the conditioned mean)."""
 
 
 def shipped_task(kind: str, **kernel: object) -> Task:
@@ -168,12 +171,30 @@ def select_ridge(task: Task, train: list[Demonstration], regression: str | None 
 
 
 def fold_errors(task: Task, train: list[Demonstration], held_out: Demonstration, regression: str | None,
-                method: str, ridge: float | None = None) -> tuple[float, float]:
-    """RMSE and endpoint error of the reproduction of ``held_out`` learned from ``train``."""
-    trajectory = ({"ridge": ridge} if ridge is not None else True) if method in TRAJECTORY_METHODS else False
+                method: str, ridge: float | None = None, chain: tuple[int, float] | None = None) -> tuple[float, float]:
+    """RMSE and endpoint error of the reproduction of ``held_out`` learned from ``train`` (``chain``: the trajectory
+    model's (rank, white fraction), default the model's)."""
+    trajectory: bool | dict = False
+    if method in TRAJECTORY_METHODS:
+        trajectory = {} if ridge is None else {"ridge": ridge}
+        if chain is not None:
+            trajectory.update(rank=int(chain[0]), white=float(chain[1]))
+        trajectory = trajectory or True
     skill = learn(task, train, regression=regression, trajectory=trajectory)
     sigma = velocity_sigma_of(train) if method in ("batch", "trajectory") else None
     return trajectory_errors(reproduce_trajectory(skill, _scene_of(held_out), method, sigma), held_out.effector.position)
+
+
+def select_chain(task: Task, train: list[Demonstration], regression: str | None = None, ridge: float | None = None,
+                 grid: Sequence[tuple[int, float]] = CHAIN_GRID) -> tuple[tuple[int, float], dict]:
+    """The (rank, white) of ``grid`` with the lowest inner leave-one-out RMSE of the ``trajectory`` method over
+    ``train`` only (the held-out demo of the outer fold is never looked at); and every candidate's score."""
+    scores = {}
+    for chain in grid:
+        rmse = [fold_errors(task, [d for j, d in enumerate(train) if j != i], held, regression, "trajectory", ridge,
+                            chain)[0] for i, held in enumerate(train)]
+        scores[(int(chain[0]), float(chain[1]))] = float(np.mean(rmse))
+    return min(scores, key=scores.get), scores
 
 
 def select_kernel(task: Task, demos: list[Demonstration], bandwidths: Sequence[float] | None = None,
@@ -196,12 +217,14 @@ def select_kernel(task: Task, demos: list[Demonstration], bandwidths: Sequence[f
 
 def leave_one_out(task: Task, demos: list[Demonstration], regression: str | None = None, method: str = "fusion",
                   bandwidth_grid: Sequence[float] | None = None,
-                  shrinkage_grid: Sequence[float] | None = None, ridge: float | str | None = None) -> list[dict]:
+                  shrinkage_grid: Sequence[float] | None = None, ridge: float | str | None = None,
+                  chain: str | None = None) -> list[dict]:
     """Per held-out demo: name, RMSE, endpoint error, the blended-mean baseline's RMSE and endpoint error on the
-    same fold, and the bandwidth/shrinkage/ridge used, reproduced from the others.
+    same fold, and the bandwidth/shrinkage/ridge/chain used, reproduced from the others.
 
-    With a grid (or ``ridge="cv"``), that setting of each fold is chosen by :func:`select_kernel` /
-    :func:`select_ridge` on the fold's training demos only (the held-out demo is never looked at).
+    With a grid (or ``ridge="cv"``, ``chain="cv"``), that setting of each fold is chosen by :func:`select_kernel` /
+    :func:`select_ridge` / :func:`select_chain` on the fold's training demos only (the held-out demo is never
+    looked at).
     """
     rows = []
     for i, held_out in enumerate(demos):
@@ -212,8 +235,11 @@ def leave_one_out(task: Task, demos: list[Demonstration], regression: str | None
         fold_ridge = ridge
         if method in TRAJECTORY_METHODS and ridge == "cv":
             fold_ridge, _ = select_ridge(fold_task, train, regression)
+        fold_chain = None
+        if method == "trajectory" and chain == "cv":
+            fold_chain, _ = select_chain(fold_task, train, regression, None if fold_ridge is None else float(fold_ridge))
         rmse, endpoint = fold_errors(fold_task, train, held_out, regression, method,
-                                     None if fold_ridge is None else float(fold_ridge))
+                                     None if fold_ridge is None else float(fold_ridge), fold_chain)
         base_rmse, base_endpoint = trajectory_errors(blended_mean(task, train, held_out), held_out.effector.position)
         used_ridge = None
         if method in TRAJECTORY_METHODS:
@@ -223,7 +249,7 @@ def leave_one_out(task: Task, demos: list[Demonstration], regression: str | None
         rows.append({"name": held_out.name, "rmse": rmse, "endpoint": endpoint,
                      "baseline_rmse": base_rmse, "baseline_endpoint": base_endpoint,
                      "bandwidth": fold_task.kernel.bandwidth, "shrinkage": fold_task.kernel.shrinkage,
-                     "ridge": used_ridge})
+                     "ridge": used_ridge, "chain": None if fold_chain is None else list(fold_chain)})
     return rows
 
 
@@ -236,18 +262,18 @@ def with_endpoint_frames(demo: Demonstration) -> Demonstration:
 
 def run_reach(folder: Path, task: Task, regression: str | None, method: str,
               bandwidth_grid: Sequence[float] | None = None, shrinkage_grid: Sequence[float] | None = None,
-              ridge: float | str | None = None) -> dict:
+              ridge: float | str | None = None, chain: str | None = None) -> dict:
     """Leave-one-out over the 9 reach_target demos."""
     from ..pbdlib import load_reach_target
 
     demos = load_reach_target(folder / "reach_target" if (folder / "reach_target").is_dir() else folder)
-    rows = leave_one_out(task, demos, regression, method, bandwidth_grid, shrinkage_grid, ridge)
+    rows = leave_one_out(task, demos, regression, method, bandwidth_grid, shrinkage_grid, ridge, chain)
     return {"per_demo": rows, "per_demo_kind": "held-out demo"}
 
 
 def run_letters(folder: Path, task: Task, regression: str | None, method: str,
                 bandwidth_grid: Sequence[float] | None = None, shrinkage_grid: Sequence[float] | None = None,
-                ridge: float | str | None = None) -> dict:
+                ridge: float | str | None = None, chain: str | None = None) -> dict:
     """Leave-one-out within each letter over its first 10 demos; one row per letter (mean over its folds)."""
     from ..pbdlib import load_letters
 
@@ -255,7 +281,7 @@ def run_letters(folder: Path, task: Task, regression: str | None, method: str,
     rows = []
     for file in sorted(letters_dir.glob("*.npz")):
         demos = [with_endpoint_frames(d) for d in load_letters(file)[:LETTER_DEMOS]]
-        folds = leave_one_out(task, demos, regression, method, bandwidth_grid, shrinkage_grid, ridge)
+        folds = leave_one_out(task, demos, regression, method, bandwidth_grid, shrinkage_grid, ridge, chain)
         ridges = [f["ridge"] for f in folds if f["ridge"] is not None]
         rows.append({
             "name": file.stem,
@@ -300,6 +326,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--ridge", type=_number_or_cv, default=None,
                         help="λ of the trajectory model's feature regression (methods trajectory/conditioned), or 'cv' "
                              f"(inner leave-one-out over {RIDGE_GRID}); default: the model's")
+    parser.add_argument("--chain", choices=("cv",), default=None,
+                        help="method trajectory: choose the model's (rank, white fraction) per fold by an inner "
+                             f"leave-one-out over {len(CHAIN_GRID)} candidates (default: the model's)")
     parser.add_argument("--json", type=Path, default=None, help="write the results as JSON here")
 
 
@@ -336,7 +365,9 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError(f"--ridge: expected --method trajectory or conditioned, got {args.method}")
     if isinstance(args.ridge, float) and not args.ridge >= 0:
         raise ConfigError(f"--ridge: expected a number >= 0 or 'cv', got {args.ridge}")
-    result = runner(Path(folder), task, None, args.method, grid, shrink_grid, args.ridge)
+    if args.chain is not None and args.method != "trajectory":
+        raise ConfigError(f"--chain: expected --method trajectory, got {args.method}")
+    result = runner(Path(folder), task, None, args.method, grid, shrink_grid, args.ridge, args.chain)
     seconds = time.perf_counter() - started
     rows = result["per_demo"]
     kernel = task.kernel
@@ -352,6 +383,7 @@ def run(args: argparse.Namespace) -> int:
         "shrinkage_grid": list(shrink_grid) if shrink_grid is not None else None,
         "relations": [r.key for r in task.relations],
         "ridge": args.ridge if args.method in TRAJECTORY_METHODS else None,
+        "chain": args.chain,
         "rmse_mean": float(np.mean([r["rmse"] for r in rows])),
         "endpoint_mean": float(np.mean([r["endpoint"] for r in rows])),
         "baseline_rmse_mean": float(np.mean([r["baseline_rmse"] for r in rows])),

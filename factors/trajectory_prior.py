@@ -58,8 +58,30 @@ def chain_rows(model, problem) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.n
     return mean, W0, np.asarray(gains), np.asarray(whites), cov
 
 
+def join_from_start(problem, mean: np.ndarray, W0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The chain's mean (L, D) and row weights (L,) after the start model of the inference
+    (:mod:`dbnimit.inference.start_model`): a robot that starts where the chain's slice-0 Gaussian does not
+    hold it (some whitened component beyond ``settings.success_sigmas``) joins the learned path over
+    ``settings.start_ramp`` seconds: the mean is shifted by (1 − w(t)) (start − m_0) and the rows are scaled by
+    √w (weight 0 at slice 0, variance / w), as every learned constraint is. Without it, a Zora starting at its
+    home pose had the slice-0 row at 39σ and the chain pulled slices 5–11 back towards the demonstrated start
+    (docs/learning.md). A start the chain holds leaves it as learned (weights 1)."""
+    from dbnimit.inference.start_model import blended_mean, start_weights
+
+    L = mean.shape[0]
+    settings = problem.settings
+    if problem.start_q is None or settings.start_ramp <= 0:
+        return mean, np.ones(L)
+    start = problem.kin.evaluate(np.asarray(problem.start_q, dtype=float)[None, :]).p[0]
+    if np.all(np.abs(W0 @ (start - mean[0])) <= settings.success_sigmas):
+        return mean, np.ones(L)
+    w = start_weights(np.asarray(problem.t, dtype=float), settings.start_ramp)
+    return blended_mean(mean, start, w), np.sqrt(w)
+
+
 def build(problem) -> list:
-    """D rows at slice 0 and D rows per pair (see the module docstring)."""
+    """D rows at slice 0 and D rows per pair (see the module docstring), joined from the robot's start
+    (:func:`join_from_start`)."""
     model = problem.settings.params(NAME).model
     if model is None:
         raise ConfigError("factor trajectory_prior: factor_params.trajectory_prior.model: expected the skill's trajectory "
@@ -68,6 +90,9 @@ def build(problem) -> list:
     if problem.L < 2:
         return []
     m, W0, A, V, _ = chain_rows(model, problem)
+    m, weight = join_from_start(problem, m, W0)
+    W0 = weight[0] * W0
+    V = weight[1:, None, None] * V
     D = problem.kin.dim
 
     def evaluate_slice(ctx: SliceContext):

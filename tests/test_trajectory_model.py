@@ -143,7 +143,7 @@ def test_factor_map_is_the_conditioned_mean_and_the_skill_file_keeps_the_model(t
     assert_allclose(loaded.trajectory.condition(*frames)[0], mean, atol=1e-12)
     # start where the model expects it: the chain alone (with the start prior) has its optimum at the mean
     scene = Scene(objects={k: {"position": v.position[0]} for k, v in new.objects.items()}, start_effector=mean[0])
-    settings = trajectory_settings(loaded, {"factors": ["observation", "trajectory_prior"]})
+    settings = trajectory_settings(loaded, {"factors": ["observation", "trajectory_prior"], "start_ramp": 0.0})
     problem = from_skill(loaded, scene, settings=settings)
     Q = BatchSolver().solve(problem).q
     assert_allclose(Q, mean, atol=1e-4)
@@ -151,6 +151,38 @@ def test_factor_map_is_the_conditioned_mean_and_the_skill_file_keeps_the_model(t
     shifted = Scene(objects=scene.objects, start_effector=mean[0] + [0.5, 0.0])
     Q2 = BatchSolver().solve(from_skill(loaded, shifted, settings=settings)).q
     assert np.linalg.norm(Q2[0] - mean[0] - [0.5, 0.0]) < 1e-2 and np.linalg.norm(Q2[-1] - mean[-1]) < 0.2
+
+
+def test_a_far_start_joins_the_chain_over_the_start_ramp():
+    """The start model of the inference applied to the chain (factors.trajectory_prior.join_from_start): a start the
+    chain's slice-0 Gaussian holds leaves the chain as learned; a far one shifts the mean by (1 − w)(start − m_0) and
+    weights the rows by √w, so the MAP starts there and is the conditioned mean once the ramp is over."""
+    from dbnimit.factors.trajectory_prior import chain_rows, join_from_start
+    from dbnimit.inference.start_model import start_weights
+
+    demos = _letter_demos(10, 5)
+    task = _task([{"object": "start", "reference": "initial"}, {"object": "end", "reference": "initial"}])
+    skill = learn(task, demos, trajectory={"ridge": 0.1})
+    new = _letter_demos(1, 9)[0]
+    frames = scene_frames(skill.relations, _scene(new), skill.seconds, skill.duration)
+    mean, _ = skill.trajectory.condition(*frames)
+    ramp = 0.4 * skill.duration
+    settings = trajectory_settings(skill, {"factors": ["observation", "trajectory_prior"], "start_ramp": ramp})
+    objects = {k: {"position": v.position[0]} for k, v in new.objects.items()}
+    near = from_skill(skill, Scene(objects=objects, start_effector=mean[0]), settings=settings)
+    m, W0, _, _, _ = chain_rows(skill.trajectory, near)
+    same, weight = join_from_start(near, m, W0)
+    assert np.array_equal(same, m) and np.all(weight == 1.0)
+    start = mean[0] + [0.5, 0.0]
+    far = from_skill(skill, Scene(objects=objects, start_effector=start), settings=settings)
+    shifted, weight = join_from_start(far, m, W0)
+    w = start_weights(far.t, ramp)
+    assert_allclose(weight, np.sqrt(w)) and weight[0] == 0.0
+    assert_allclose(shifted - m, (1.0 - w)[:, None] * (start - m[0]), atol=1e-12)
+    Q = BatchSolver().solve(far).q
+    after = far.t >= far.t[0] + ramp
+    assert np.linalg.norm(Q[0] - start) < 1e-3
+    assert np.abs(Q[after] - mean[after]).max() < 1e-3
 
 
 def test_factor_without_a_model_is_a_config_error():
@@ -186,7 +218,8 @@ def test_on_a_robot_the_jacobians_match_central_differences_and_a_solve_follows_
     steps = 12
     model = _arm_model(steps)
     arm = ChainKinematics(ToyArm())
-    only = straight_skill_problem(arm, L=steps, settings=InferenceSettings(factors=("trajectory_prior",),
+    # start_ramp 0: the chain as learned, whatever the start (the start join has its own test above)
+    only = straight_skill_problem(arm, L=steps, settings=InferenceSettings(factors=("trajectory_prior",), start_ramp=0.0,
                                                                           factor_params={"trajectory_prior": Params(model=model)}))
     rng = np.random.default_rng(1)
     Q = rng.uniform(-1.0, 1.0, (steps, arm.n))
@@ -201,7 +234,7 @@ def test_on_a_robot_the_jacobians_match_central_differences_and_a_solve_follows_
     from dbnimit.factors.trajectory_prior import chain_rows
 
     problem = straight_skill_problem(arm, L=steps, settings=InferenceSettings(
-        factors=("observation", "trajectory_prior"), factor_params={"trajectory_prior": Params(model=model)}))
+        factors=("observation", "trajectory_prior"), start_ramp=0.0, factor_params={"trajectory_prior": Params(model=model)}))
     m, _, A, _, _ = chain_rows(model, problem)
     path = arm.evaluate(BatchSolver().solve(problem).q).p
     expected = [path[0]]

@@ -204,9 +204,9 @@ def learn(task: Task, demos: Sequence[Demonstration], *, regression: str | None 
         from .trajectory import fit_trajectory
 
         options = trajectory if isinstance(trajectory, dict) else {}
-        unknown = sorted(set(options) - {"ridge", "rank"})
+        unknown = sorted(set(options) - {"ridge", "rank", "white"})
         if unknown:
-            raise DataError(f"learn: trajectory: unknown option(s) {unknown}; expected 'ridge' and/or 'rank'")
+            raise DataError(f"learn: trajectory: unknown option(s) {unknown}; expected 'ridge', 'rank' and/or 'white'")
         skill.trajectory = fit_trajectory(skill, originals, **options)
     return skill
 

@@ -184,11 +184,12 @@ def _training_frames(skill, demo: Demonstration) -> tuple[np.ndarray, np.ndarray
 
 
 def fit_trajectory(skill, demos: Sequence[Demonstration], ridge: float | Sequence[float] = DEFAULT_RIDGE,
-                   rank: int = DEFAULT_RANK) -> TrajectoryModel | list[TrajectoryModel]:
+                   rank: int = DEFAULT_RANK, white: float = WHITE_FRACTION) -> TrajectoryModel | list[TrajectoryModel]:
     """Fit the trajectory model of ``skill`` (its relations' per-slice Gaussians) to its training demonstrations.
 
     ``ridge`` = λ (∞: no feature regression; a sequence: one model per λ, sharing the residuals), ``rank``
-    = r of the residual factor. The demonstrations' frames are their objects at their first sample.
+    = r of the residual factor, ``white`` = the per-slice white variance as a fraction of the mean residual
+    variance (:data:`WHITE_FRACTION`). The demonstrations' frames are their objects at their first sample.
     """
     demos = list(demos)
     if not skill.relations:
@@ -198,6 +199,8 @@ def fit_trajectory(skill, demos: Sequence[Demonstration], ridge: float | Sequenc
     ridges = [ridge] if np.ndim(ridge) == 0 else list(ridge)
     if not all(r >= 0 for r in ridges) or int(rank) != rank or rank < 0:
         raise DataError(f"trajectory model: expected ridge >= 0 and a whole rank >= 0, got {ridge!r}, {rank!r}")
+    if not (np.isfinite(white) and white > 0):
+        raise DataError(f"trajectory model: white: expected a fraction > 0 of the residual variance, got {white!r}")
     L, d = skill.steps, skill.dim
     template = dict(
         relations=[r.object for r in skill.relations], kinds=[r.frame for r in skill.relations],
@@ -230,9 +233,9 @@ def fit_trajectory(skill, demos: Sequence[Demonstration], ridge: float | Sequenc
         if r > 0:
             U, S, _ = np.linalg.svd(E.T / np.sqrt(N), full_matrices=False)
             basis = U[:, :r] * S[:r]
-        white = np.full((L, d), WHITE_FRACTION * float(np.mean(E ** 2)) + floor)
+        white_var = np.full((L, d), float(white) * float(np.mean(E ** 2)) + floor)
         models.append(TrajectoryModel(**template, feature_mean=mz, feature_scale=sz, residual_mean=G.mean(0).reshape(L, d),
-                                      gain=gain, basis=basis, white=white, ridge=float(lam), rank=int(rank)))
+                                      gain=gain, basis=basis, white=white_var, ridge=float(lam), rank=int(rank)))
     return models[0] if np.ndim(ridge) == 0 else models
 
 
