@@ -80,7 +80,8 @@ def test_an_outlier_marker_is_dropped_before_the_pose_is_used():
 
 def test_tracker_holds_the_last_pose_where_nothing_is_seen_any_more():
     """A resting body measured with noise, then hidden for its last 12 frames: the held frames keep the last
-    smoothed pose (the constant-velocity extrapolation of the noise's velocity would keep turning)."""
+    smoothed pose (the constant-velocity extrapolation of the noise's velocity would keep turning); a moving one
+    keeps its extrapolation."""
     rng = np.random.default_rng(4)
     T = 60
     t = np.arange(T) / 5.0
@@ -98,6 +99,17 @@ def test_tracker_holds_the_last_pose_where_nothing_is_seen_any_more():
     assert err_held.max() < np.radians(2.0)
     assert err_free[-1] > err_free[0]                # the extrapolation drifts on
     assert np.allclose(held.position[:-12], free.position[:-12]) and np.allclose(held.quat[:-12], free.quat[:-12])
+    # the last measurement an outlier (a marker half covered as it disappears, 3 cm / 5 deg off): still held, at the
+    # pose of the last frame that rests
+    p2, q2 = p.copy(), q.copy()
+    p2[-13] += [0.03, 0.0, 0.0]
+    q2[-13] = (Rotation.from_euler("z", 5, degrees=True) * truth).as_quat()
+    outlier = track_poses(t, p2, q2, 0.002, 0.01, settings)
+    assert np.allclose(outlier.quat[-12:], outlier.quat[-14]) and np.allclose(outlier.position[-12:], outlier.position[-14])
+    # a body moving (10 cm/s) when it disappears is extrapolated as before, not held
+    moving = p + np.c_[0.1 * t, np.zeros(T), np.zeros(T)]
+    assert np.allclose(track_poses(t, moving, q, 0.002, 0.01, settings).position,
+                       track_poses(t, moving, q, 0.002, 0.01, replace(settings, hold_ends=False)).position)
 
 
 def test_held_gap_ignores_two_outliers_that_agree_with_each_other():

@@ -38,12 +38,15 @@ __all__ = ["TrajectoryModel", "demonstration_scene", "fit_trajectory", "trajecto
 
 DEFAULT_RIDGE = 100.0
 """λ of the feature regression (standardised feature units × N): chosen once over letters and reach_target."""
-DEFAULT_RANK = 8
-"""Rank of the residual covariance factor U (at most N − 1 of the training demonstrations)."""
+DEFAULT_RANK = 1
+"""Rank of the residual covariance factor U (at most N − 1 of the training demonstrations). Chosen once over
+letters and reach_target with :data:`WHITE_FRACTION` (grid rank 1/2/4/8 × white 0.05/0.2/1: letters 1.672–1.674
+throughout; reach_target's inner leave-one-out, ``bench real --chain cv``, picks (1, 1.0) in 6 of its 9 folds)."""
 ARRAY_FIELDS = ("means", "covariance", "feature_mean", "feature_scale", "residual_mean", "gain", "basis", "white")
 """The model's arrays, as a skill file stores them (``trajectory/<field>``)."""
-WHITE_FRACTION = 0.05
-"""Per-slice white variance as a fraction of the mean residual variance (plus the task's position floor)."""
+WHITE_FRACTION = 1.0
+"""Per-slice white variance as a fraction of the mean residual variance (plus the task's position floor): how much
+of the residual the chain treats as independent per slice (larger: weaker coupling between neighbouring slices)."""
 
 
 def _rotation_features(R: np.ndarray) -> np.ndarray:

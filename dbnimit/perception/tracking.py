@@ -41,8 +41,8 @@ class TrackerSettings:
     resolve_flips: bool = True               # offline (smooth): choose each frame's IPPE hypothesis by the most
                                              # consistent branch over all frames (perception/flips.py) before filtering
     hold_ends: bool = True                   # offline (smooth): frames before the first / after the last accepted
-                                             # measurement keep that frame's pose (zero velocity) instead of a
-                                             # constant-velocity extrapolation of a velocity nothing measures any more
+                                             # measurement of a body resting there keep that frame's pose (zero
+                                             # velocity) instead of extrapolating a velocity nothing measures any more
 
 
 @dataclass(frozen=True)
@@ -212,9 +212,12 @@ def track_poses(t: np.ndarray, positions: np.ndarray, quats: np.ndarray, sigma_p
             # a target plate covered by the placed object for the last 8 frames turned 6 deg per frame on the
             # extrapolated angular velocity of its noise (132 deg by the end; pick_and_place demonstrator seed 0)
             seen = np.flatnonzero(measured)
-            for k in list(range(seen[0])) + list(range(seen[-1] + 1, T)):
-                ref = states[seen[0] if k < seen[0] else seen[-1]]
-                states[k] = _State(ref.p.copy(), np.zeros(3), ref.R.copy(), np.zeros(3))
+            for ends, near in ((range(seen[0]), seen[:HOLD_FRAMES]), (range(seen[-1] + 1, T), seen[-HOLD_FRAMES:][::-1])):
+                rest = _resting(positions[near], quats[near])
+                if len(ends) and rest is not None:      # the pose of the end's nearest measured frame that rests
+                    ref = states[near[rest]]
+                    for k in ends:
+                        states[k] = _State(ref.p.copy(), np.zeros(3), ref.R.copy(), np.zeros(3))
     quat_out = Rotation.from_matrix(np.array([st.R for st in states])).as_quat()
     for k in range(1, T):  # sign-continuous quaternions (q and -q are the same rotation)
         if quat_out[k] @ quat_out[k - 1] < 0:
@@ -222,6 +225,26 @@ def track_poses(t: np.ndarray, positions: np.ndarray, quats: np.ndarray, sigma_p
     return TrackedPoses(t=t.copy(), position=np.array([st.p for st in states]), quat=quat_out,
                         velocity=np.array([st.v for st in states]), angular_velocity=np.array([st.w for st in states]),
                         covariance=np.array(covs), measured=measured, rejected=rejected)
+
+
+HOLD_FRAMES = 5
+"""Measured frames at either end of a track that decide whether the body rests there (``hold_ends``)."""
+REST_POSITION = 0.02
+"""m: a body whose last (first) measured positions stay this close to their median rests there ..."""
+REST_ANGLE = np.radians(5.0)
+"""... with its rotations this close (measured noise of a single 8 cm marker at 1.2 m: a few mm, about 1 deg)."""
+
+
+def _resting(positions: np.ndarray, quats: np.ndarray) -> int | None:
+    """Index of the first of the measured poses (k, 3), (k, 4) within REST_POSITION / REST_ANGLE of their median
+    pose, if all but at most one of them are (the body rests there; the one outside is an outlier such as a
+    marker half covered as it disappears), else None."""
+    if len(positions) < 3:
+        return None
+    R = Rotation.from_quat(quats)
+    centre_p, centre_R = np.median(positions, axis=0), R.mean()
+    ok = (np.linalg.norm(positions - centre_p, axis=1) <= REST_POSITION) & ((centre_R.inv() * R).magnitude() <= REST_ANGLE)
+    return int(np.argmax(ok)) if ok.sum() >= len(ok) - 1 else None
 
 
 def _rts(filtered: list[_State], filtered_P: list[np.ndarray], predicted: list, predicted_P: list,
