@@ -127,16 +127,17 @@ def _check_length(problem: Problem, Q: np.ndarray, method: str) -> np.ndarray:
 
 
 def _batch_plan(problem: Problem):
-    """The batch plan by the settings' constraint strategy (the augmented Lagrangian, or the old ladder baseline)."""
-    from .inference.batch import BatchSolver
+    """The batch plan by the settings' constraint strategy (the augmented Lagrangian, or the old ladder baseline), on
+    the settings' engine (numpy or gtsam)."""
+    from .inference.engines import solver_for
 
     if problem.settings.strategy == "ladder":
         from .baselines.ladder import multi_start
 
-        return multi_start(problem, BatchSolver())
+        return multi_start(problem, solver_for(problem.settings))
     from .inference.constraints import plan_batch
 
-    return plan_batch(problem, BatchSolver())
+    return plan_batch(problem, solver_for(problem.settings))
 
 
 def _strategy_extras(res) -> dict[str, Any]:
@@ -161,16 +162,18 @@ def reproduce(skill, scene, method: str = "batch", robot=None,
     extras: dict[str, Any] = {}
     if method == "batch":
         res = _batch_plan(problem)
-        Q, extras = res.q, _strategy_extras(res)
+        Q, extras = res.q, {**_strategy_extras(res), "solver": problem.settings.solver}
     elif method == "incremental":
         from .inference.replanning import Replanner
 
-        planned = _batch_plan(problem)
-        # the thesis's setting: the plan executed slice by slice, iSAM2 updating the rest at every observation
-        replanner = Replanner(problem, planned)
+        # the thesis's setting: iSAM2 plans the horizon itself, then the plan is executed slice by slice, iSAM2
+        # updating the rest at every observation; the time reported is iSAM2's own
+        replanner = Replanner(problem)
+        planned_updates = replanner.solver.updates
         Q = replanner.run()
-        steps = np.asarray(replanner.holder.update_seconds) * 1e3
-        extras = {**_strategy_extras(planned), "nll_batch": float(planned.nll),
+        steps = np.asarray(replanner.solver.update_seconds[planned_updates:]) * 1e3
+        extras = {**_strategy_extras(replanner.result), "solver": "isam2",
+                  "isam2_plan_seconds": float(replanner.plan_seconds), "nll_planned": float(replanner.result.nll),
                   "isam2_update_ms_median": float(np.median(steps)) if len(steps) else 0.0,
                   "isam2_update_ms_max": float(steps.max()) if len(steps) else 0.0}
     elif method in ("greedy", "astar"):

@@ -132,10 +132,13 @@ class ReproductionSpec:
     """Reproduction defaults: inference ``method``, number of time ``steps`` of the learned skill,
     obstacle settings, ``factors``: extra factor types (module names in :mod:`dbnimit.factors`)
     the inference adds to its default set (docs/new_factor.md), and ``factor_params``: each factor type's typed
-    parameters (its module's ``Params``, validated when the task is loaded)."""
+    parameters (its module's ``Params``, validated when the task is loaded), ``solver``: the batch engine ("numpy" or
+    "gtsam") and ``gtsam_optimizer`` ("dogleg" or "lm", with the gtsam engine)."""
 
     method: str = "batch"
     steps: int = 100
+    solver: str = "numpy"
+    gtsam_optimizer: str = "dogleg"
     obstacles: ObstacleSettings = field(default_factory=ObstacleSettings)
     factors: tuple[str, ...] = ()
     factor_params: dict = field(default_factory=dict, compare=False)
@@ -211,6 +214,8 @@ class Task:
             "reproduction": {
                 "method": self.reproduction.method,
                 "steps": self.reproduction.steps,
+                "solver": self.reproduction.solver,
+                "gtsam_optimizer": self.reproduction.gtsam_optimizer,
                 "obstacles": {"margin": obst.margin, "sigma": obst.sigma, "alpha": obst.alpha},
                 "factors": list(self.reproduction.factors),
                 "factor_params": {name: dict(vars(p)) for name, p in self.reproduction.factor_params.items()},
@@ -407,8 +412,11 @@ def _parse_kernel(ctx: _Ctx, value: Any) -> KernelSpec:
 def _parse_reproduction(ctx: _Ctx, value: Any) -> ReproductionSpec:
     if value is None:
         return ReproductionSpec()
-    m = _mapping(ctx, value, "reproduction", ("method", "steps", "obstacles", "factors", "factor_params"))
+    m = _mapping(ctx, value, "reproduction", ("method", "steps", "obstacles", "factors", "factor_params", "solver",
+                                              "gtsam_optimizer"))
     method = _choice(ctx, m.get("method", "batch"), "reproduction.method", REPRODUCTION_METHODS)
+    solver = _choice(ctx, m.get("solver", "numpy"), "reproduction.solver", ("numpy", "gtsam"))
+    optimizer = _choice(ctx, m.get("gtsam_optimizer", "dogleg"), "reproduction.gtsam_optimizer", ("dogleg", "lm"))
     steps = m.get("steps", ReproductionSpec.steps)
     if isinstance(steps, bool) or not isinstance(steps, int) or not 2 <= steps <= MAX_STEPS:
         raise ctx.fail("reproduction.steps", f"an integer >= 2 and <= {MAX_STEPS}", steps)
@@ -425,8 +433,8 @@ def _parse_reproduction(ctx: _Ctx, value: Any) -> ReproductionSpec:
                            1e-9, 1e9, "the greedy baseline's obstacle weight"),
         )
     factors = _parse_factor_names(ctx, m.get("factors"))
-    return ReproductionSpec(method=method, steps=steps, obstacles=obstacles, factors=factors,
-                            factor_params=_parse_factor_params(ctx, m.get("factor_params")))
+    return ReproductionSpec(method=method, steps=steps, obstacles=obstacles, factors=factors, solver=solver,
+                            gtsam_optimizer=optimizer, factor_params=_parse_factor_params(ctx, m.get("factor_params")))
 
 
 def _parse_factor_params(ctx: _Ctx, value: Any) -> dict:

@@ -87,17 +87,20 @@ def _gtsam_lm_on_held_graph(replanner: Replanner, start: np.ndarray) -> np.ndarr
 
 def test_isam2_executing_with_tracking_noise_holds_the_optimum_gtsam_lm_finds_on_the_same_graph():
     """After every observed slice iSAM2's estimate is the optimum of the factors it holds (start prior, the
-    constraints, the executed observations, the anchors): gtsam's batch LM on that graph, started at the plan
-    (not at the result under test), reaches the same trajectory."""
-    p = straight_skill_problem(L=20, joints=True)
+    constraints, the executed observations): gtsam's batch LM on that graph, started from the straight seed (neither
+    the plan nor the result under test), reaches the same trajectory."""
+    from dbnimit.inference.seeds import initial_trajectory
+
+    p = straight_skill_problem(L=20, joints=True, settings=InferenceSettings(tolerance=1e-10, absolute_tolerance=0.0))
     replanner = Replanner(p)
-    plan = replanner.plan.copy()
+    seed = initial_trajectory(p)
+    assert np.max(np.abs(seed - replanner.plan)) > 0.05  # a different start for the reference
     rng = np.random.default_rng(1)
     while not replanner.done:
         replanner.step(replanner.planned(replanner.time) + rng.normal(0.0, 2e-3, p.n))
         if replanner.time in (5, 20):
             ours = replanner.holder.estimate()
-            reference = _gtsam_lm_on_held_graph(replanner, plan)
+            reference = _gtsam_lm_on_held_graph(replanner, seed)
             assert_allclose(ours, reference, atol=2e-4)
     executed = np.stack([replanner.executed[t] for t in range(p.L)])
     assert_allclose(replanner.estimate(), executed, atol=1e-12)  # executed slices are what was measured
@@ -115,14 +118,16 @@ def test_replanning_an_obstacle_appearing_on_the_path_keeps_the_executed_slices_
     assert not collision_free(p.with_obstacles([mid]), Q0)
     replanner.add_obstacle(mid)
     Q1 = replanner.replan()
-    assert_allclose(Q1[:4], Q0[:4], atol=1e-12)  # executed slices never move
+    executed = np.stack([replanner.executed[t] for t in range(4)])
+    assert_allclose(executed, Q0[:4], atol=5e-3)  # executed as planned (the estimate moves a little per update)
+    assert_allclose(Q1[:4], executed, atol=1e-12)  # executed slices never move
     assert collision_free(replanner.problem, Q1)  # slices and the sweep between them
     last = replanner.replans[-1]
     assert last.start == 3 and last.collision_free
     assert np.max(np.abs(Q1 - Q0)) > 1e-3  # the plan changed
     Q = replanner.run()
     assert collision_free(replanner.problem, Q)
-    assert_allclose(Q[:4], Q0[:4], atol=1e-12)
+    assert_allclose(Q[:4], executed, atol=1e-12)
 
 
 def test_banded_marginals_match_gtsam_marginals():
@@ -198,9 +203,20 @@ def test_point_mode_every_method_gives_a_plan_scored_by_the_shared_nll(point_ski
     assert np.linalg.norm(plan.effector[-1] - scenes.PLACE) < 0.15
 
 
-def test_incremental_reproduction_executes_the_batch_plan_through_isam2(point_skill, point_scene):
+def test_incremental_reproduction_plans_with_isam2_itself_and_reaches_the_numpy_optimum(point_skill, point_scene):
+    """iSAM2 solves the horizon itself (from the fused seed); the reference is the numpy LM on the same problem from
+    a randomly perturbed seed, run to tight convergence — another optimiser from another start."""
+    from dbnimit.inference.adapter import from_skill
+    from dbnimit.inference.seeds import initial_trajectory
+
     plan = dbn.reproduce(point_skill, point_scene, method="incremental")
-    assert_allclose(plan.nll, plan.extras["nll_batch"], rtol=1e-3)
+    problem = from_skill(point_skill, point_scene)
+    tight = problem.settings.with_(tolerance=1e-12, absolute_tolerance=0.0, max_iterations=500)
+    seed = initial_trajectory(problem) + np.random.default_rng(0).normal(0.0, 0.05, (problem.L, problem.n))
+    reference = BatchSolver(tight).solve(problem, seed)
+    assert plan.extras["solver"] == "isam2" and plan.extras["isam2_plan_seconds"] > 0
+    assert_allclose(plan.nll, nll(problem, reference.q), rtol=1e-3)
+    assert_allclose(plan.effector, reference.q, atol=1e-2)  # point mode: q is the effector
     assert plan.extras["isam2_update_ms_median"] > 0 and plan.extras["isam2_update_ms_max"] >= \
         plan.extras["isam2_update_ms_median"]
 
@@ -384,20 +400,38 @@ def test_geodesic_acceleration_reaches_the_same_optimum():
     assert_allclose(geodesic.q, plain.q, atol=1e-3)
 
 
-def test_prefetched_slice_linearization_equals_the_factor_s_own():
-    from dbnimit.inference.gtsam_graph import linearize_slices, slice_factor
+def _normal_equations(linear) -> tuple[np.ndarray, np.ndarray]:
+    """AᵀA and Aᵀb of a linearized factor (keys in the factor's order)."""
+    A, b = linear.jacobian()
+    return A.T @ A, A.T @ b
+
+
+def test_square_root_slice_factors_have_the_rows_error_and_gauss_newton_model():
+    """The shared evaluator's factors (all slices in one batched evaluation, reduced to n+1 or 2n+1 rows) against
+    each slice's own factor over its full rows: same error, same AᵀA and Aᵀb — also after one slice moves (what an
+    iSAM2 relinearisation sees), where only the stale slices are re-evaluated."""
+    from dbnimit.inference.gtsam_graph import SliceEvaluator, slice_factor
 
     p = _obstacle_problem()
     Q = fused_seed(p) + 0.03
-    values = gtsam_values(Q)
-    points = {t: Q[t] for t in range(p.L)}
-    cache = linearize_slices(p, list(range(p.L)), points)
-    for t in (0, 4, p.L - 1):
-        direct = slice_factor(p, t).linearize(values)
-        cached = slice_factor(p, t, cache=cache).linearize(values)
-        assert_allclose(cached.jacobian()[0], direct.jacobian()[0], atol=1e-12)
-        assert_allclose(cached.jacobian()[1], direct.jacobian()[1], atol=1e-12)
-        assert len(slice_factor(p, t).keys()) == (1 if t == 0 else 2)
+    evaluator = SliceEvaluator(p)
+    shared = [slice_factor(p, t, evaluator=evaluator) for t in range(p.L)]
+    for moved in (None, 5):
+        if moved is not None:
+            Q = Q.copy()
+            Q[moved] += 0.02
+        values = gtsam_values(Q)
+        before = evaluator.evaluations
+        for t in (0, 4, 5, 6, p.L - 1):
+            direct = slice_factor(p, t)
+            assert shared[t].dim() < direct.dim()
+            assert_allclose(shared[t].error(values), direct.error(values), rtol=1e-10)
+            for ours, theirs in zip(_normal_equations(shared[t].linearize(values)),
+                                    _normal_equations(direct.linearize(values))):
+                assert_allclose(ours, theirs, rtol=1e-8, atol=1e-8)
+            assert len(shared[t].keys()) == (1 if t == 0 else 2)
+        if moved is not None:
+            assert evaluator.evaluations - before == 2  # residuals, then Jacobians, of slices 5 and 6 only
 
 
 @pytest.fixture(scope="module")

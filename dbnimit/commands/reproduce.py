@@ -15,6 +15,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("-o", "--output", type=Path, required=True, help="plan file (.npz) to write")
     parser.add_argument("--method", default=None, choices=("batch", "incremental", "greedy", "astar", "fusion"),
                         help="inference method (default: the task file's reproduction.method)")
+    parser.add_argument("--solver", default=None, choices=("numpy", "gtsam"),
+                        help="engine of the batch MAP (default: the task file's reproduction.solver, else numpy)")
+    parser.add_argument("--gtsam-optimizer", default=None, choices=("dogleg", "lm"),
+                        help="gtsam's optimiser with --solver gtsam (default: the task file's, else dogleg)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -30,12 +34,20 @@ def run(args: argparse.Namespace) -> int:
     context, start = load_scene(args.scene)
     check_scene(skill, context, start, args.scene)
     method = args.method or skill.task.reproduction.method
-    plan = reproduce(skill, context.scene(start), method=method)
+    settings = None
+    if args.solver or args.gtsam_optimizer:
+        from ..inference.adapter import settings_for
+
+        base = settings_for(skill, None)
+        settings = base.with_(solver=args.solver or base.solver,
+                              gtsam_optimizer=args.gtsam_optimizer or base.gtsam_optimizer)
+    plan = reproduce(skill, context.scene(start), method=method, settings=settings)
     if skill.grasp is not None:
         plan.extras["grasp"] = skill.grasp
     plan.extras["task"] = skill.task.name   # simulate checks the scene is for the same task
     path = save_plan(args.output, plan)
-    print(f"dbnimit reproduce: {method}, {len(plan.t)} slices over {plan.t[-1]:.1f} s, NLL {plan.nll:.2f}, "
+    engine = plan.extras.get("solver", "")
+    print(f"dbnimit reproduce: {method}{' (' + engine + ')' if engine else ''}, {len(plan.t)} slices over {plan.t[-1]:.1f} s, NLL {plan.nll:.2f}, "
           f"constraints met {plan.success['constraints_met']}, collision free {plan.success['collision_free']} "
           f"({plan.seconds:.2f} s); wrote {path}")
     return 0

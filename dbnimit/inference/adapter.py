@@ -40,7 +40,8 @@ def _base_settings(skill, settings: InferenceSettings | dict | None) -> Inferenc
     base = InferenceSettings()
     if spec is None:
         return base
-    changes = {}
+    changes = {"solver": getattr(spec, "solver", base.solver),
+               "gtsam_optimizer": getattr(spec, "gtsam_optimizer", base.gtsam_optimizer)}
     obstacles = getattr(spec, "obstacles", None)
     if obstacles is not None:
         changes.update(obstacle_margin=float(obstacles.margin), obstacle_sigma=float(obstacles.sigma))

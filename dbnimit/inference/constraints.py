@@ -147,7 +147,10 @@ def plan_batch(problem: Problem, solver: BatchSolver | None = None, init: np.nda
     """The batch plan: :func:`solve_constrained` from ``init`` (default: the fused-mean seed); when that ends in a
     collision (a trap: the obstacle lies between the seed and every clear plan nearby), the homotopy seeds are
     solved once the same way and the best plan kept (collision-free first, then NLL)."""
-    solver = solver or BatchSolver()
+    if solver is None:
+        from .engines import solver_for
+
+        solver = solver_for(problem.settings)
     started = time.perf_counter()
     best = solve_constrained(problem, solver, fused_seed(problem) if init is None else init)
     iterations, seeds = best.iterations, 1

@@ -18,7 +18,7 @@ import numpy as np
 from ..factors.observation import object_variables
 from .problem import Problem
 
-__all__ = ["q_key", "x_key", "GraphBuild", "slice_rows", "slice_factor", "CachedLinearization", "linearize_slices", "native_factors", "build_graph", "solve_gtsam",
+__all__ = ["q_key", "x_key", "GraphBuild", "slice_rows", "factor_dim", "SliceEvaluator", "slice_factor", "native_factors", "build_graph", "solve_gtsam",
            "trajectory_from_values"]
 
 
@@ -40,6 +40,7 @@ class GraphBuild:
     values: gtsam.Values
     slice_index: dict[int, int] = field(default_factory=dict)  # slice t -> factor index in graph
     object_keys: dict[str, int] = field(default_factory=dict)
+    evaluator: "SliceEvaluator | None" = None
 
 
 def _object_jacobian(problem: Problem, t: int, name: str) -> np.ndarray:
@@ -64,13 +65,134 @@ def slice_rows(problem: Problem, t: int) -> int:
     return problem.rows + (problem.pair_rows if t > 0 else 0)
 
 
+def factor_dim(problem: Problem, t: int) -> int:
+    """Dimension of slice t's CustomFactor in square-root form: one row per tangent dimension of its keys (n for q_t,
+    2n with q_{t−1}) plus one for the residual outside the Jacobian's range; 0 when the slice has no rows."""
+    if not slice_rows(problem, t):
+        return 0
+    return problem.n * (2 if t > 0 and problem.pair_rows else 1) + 1
+
+
+def _square_root(G: np.ndarray, g: np.ndarray, norm2: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Square-root form of K stacked row sets given by their Gauss–Newton pieces G = AᵀA (K, c, c), g = Aᵀr (K, c) and
+    ‖r‖² (K,): (e (K, c+1), R (K, c+1, c)) with ‖e‖² = ‖r‖² and ‖e + R δ‖² = ‖r + A δ‖² for every δ — the same error
+    and the same Gauss–Newton model as the rows (R = Λ^½Vᵀ from G = VΛVᵀ, e = [Λ^−½Vᵀg, ‖r_⊥‖])."""
+    lam, V = np.linalg.eigh(G)
+    keep = lam > 1e-12 * np.maximum(lam[:, -1:], 1e-300)
+    root = np.sqrt(np.where(keep, lam, 0.0))
+    R = root[:, :, None] * np.swapaxes(V, 1, 2)
+    inside = np.where(keep, np.einsum("kcj,kc->kj", V, g) / np.where(keep, root, 1.0), 0.0)
+    outside = np.sqrt(np.maximum(norm2 - np.einsum("kc,kc->k", inside, inside), 0.0))
+    K, c = g.shape
+    return np.concatenate([inside, outside[:, None]], axis=1), np.concatenate([R, np.zeros((K, 1, c))], axis=1)
+
+
+class SliceEvaluator:
+    """Every slice factor's rows at one trajectory, from ONE vectorised evaluation, in square-root form.
+
+    gtsam evaluates a graph factor by factor, one Python call each (~1 ms of numpy work for a single slice). The
+    slice factors share one evaluator: the first call at a new point reads every q_t from the Values it is given
+    (the optimiser's own, not a copy) and evaluates, in one batched FK, the slices whose (q_{t−1}, q_t) changed since
+    their last evaluation; the other calls read their rows. A full LM linearisation is one evaluation of all slices,
+    an iSAM2 relinearisation one of the slices it relinearises. A slice's hundreds of whitened rows (task, joint,
+    obstacle hinges at the slice and between slices) reach gtsam as ``factor_dim`` rows (:func:`_square_root`): the
+    same error and Gauss–Newton model, at a fraction of gtsam's elimination and copying cost.
+    """
+
+    def __init__(self, problem: Problem) -> None:
+        self.problem = problem
+        L, n = problem.L, problem.n
+        self.dims = np.array([factor_dim(problem, t) for t in range(L)])
+        self.pair = np.array([t > 0 and problem.pair_rows > 0 for t in range(L)]) & (self.dims > 0)
+        width = int(self.dims.max(initial=0))
+        self.at_t = np.full((L, n), np.nan)  # q_t each slice's rows were evaluated at
+        self.at_prev = np.full((L, n), np.nan)  # q_{t−1} of the pair rows
+        self.e = np.zeros((L, width))
+        self.H_t = np.zeros((L, width, n))  # ∂e/∂q_t
+        self.H_prev = np.zeros((L, width, n))  # ∂e/∂q_{t−1}
+        self.with_jacobians = np.zeros(L, dtype=bool)
+        self.keys = [q_key(t) for t in range(L)]
+        self.stamps: list[bytes | None] = [None] * L
+        # per-slice views (updated in place by evaluate): what the factors return
+        self.e_view = [self.e[t, :k] for t, k in enumerate(self.dims)]
+        self.H_t_view = [self.H_t[t, :k] for t, k in enumerate(self.dims)]
+        self.H_prev_view = [self.H_prev[t, :k] for t, k in enumerate(self.dims)]
+        self.evaluations = 0
+
+    def _stale(self, Q: np.ndarray, jacobians: bool) -> np.ndarray:
+        """Slices whose factor inputs differ from the evaluated point (or lack Jacobians when they are asked for)."""
+        changed = np.any(Q != self.at_t, axis=1)
+        changed[1:] |= self.pair[1:] & np.any(Q[:-1] != self.at_prev[1:], axis=1)
+        if jacobians:
+            changed |= ~self.with_jacobians
+        return np.flatnonzero(changed & (self.dims > 0))
+
+    def evaluate(self, Q: np.ndarray, jacobians: bool) -> None:
+        """Rows (and Jacobians) of the stale slices at trajectory ``Q`` (L, n), in one batched evaluation."""
+        p = self.problem
+        idx = self._stale(Q, jacobians)
+        if not len(idx):
+            return
+        self.evaluations += 1
+        pairs = idx[self.pair[idx]]
+        blocks = p.residual_blocks(Q[idx], idx, Q[pairs - 1], Q[pairs], pairs - 1, jacobians=jacobians, sparse=True)
+        self.at_t[idx] = Q[idx]
+        self.at_prev[pairs] = Q[pairs - 1]
+        self._stamp(idx, Q)
+        self.with_jacobians[idx] = jacobians
+        n, is_pair = p.n, self.pair[idx]
+        k_pair = np.flatnonzero(is_pair)
+        norm2 = np.einsum("km,km->k", blocks.r, blocks.r)
+        norm2[k_pair] += np.einsum("km,km->k", blocks.rp, blocks.rp)
+        if not jacobians:
+            self.e[idx] = 0.0
+            self.e[idx, 0] = np.sqrt(norm2)
+            return
+        D, g = blocks.J.gram(blocks.r, False)
+        unary = ~is_pair
+        if unary.any():
+            e, R = _square_root(D[unary], g[unary], norm2[unary])
+            self.e[idx[unary], :n + 1], self.H_t[idx[unary], :n + 1] = e, R
+        if len(pairs):
+            # keys (q_t, q_{t−1}): the pair (t−1, t) rows' Ja is ∂/∂q_{t−1}, Jb ∂/∂q_t
+            Daa, ga = blocks.Ja.gram(blocks.rp, False)
+            Dbb, gb = blocks.Jb.gram(blocks.rp, False)
+            Bab = blocks.Ja.cross_gram(blocks.Jb, False)
+            G = np.zeros((len(pairs), 2 * n, 2 * n))
+            G[:, :n, :n] = D[k_pair] + Dbb
+            G[:, :n, n:] = np.swapaxes(Bab, 1, 2)
+            G[:, n:, :n] = Bab
+            G[:, n:, n:] = Daa
+            e, R = _square_root(G, np.concatenate([g[k_pair] + gb, ga], axis=1), norm2[k_pair])
+            self.e[pairs, :2 * n + 1] = e
+            self.H_t[pairs, :2 * n + 1] = R[:, :, :n]
+            self.H_prev[pairs, :2 * n + 1] = R[:, :, n:]
+
+    def _stamp(self, idx: np.ndarray, Q: np.ndarray) -> None:
+        """Record the point (q_t, q_{t−1}) each evaluated slice's rows belong to, as bytes (a cheap exact test)."""
+        for t in idx:
+            self.stamps[t] = Q[t].tobytes() + (Q[t - 1].tobytes() if self.pair[t] else b"")
+
+    def rows_at(self, values: gtsam.Values, t: int, H) -> np.ndarray:
+        """Slice t's factor error at ``values`` (filling H[0] = ∂/∂q_t and H[1] = ∂/∂q_{t−1} when H is given)."""
+        pair = self.pair[t]
+        stamp = values.atVector(self.keys[t]).tobytes() + (values.atVector(self.keys[t - 1]).tobytes() if pair else b"")
+        if stamp != self.stamps[t] or (H is not None and not self.with_jacobians[t]):
+            self.evaluate(trajectory_from_values(values, self.problem.L), H is not None)
+        if H is not None:
+            H[0] = self.H_t_view[t]
+            if pair:
+                H[1] = self.H_prev_view[t]
+        return self.e_view[t]
+
+
 def slice_factor(problem: Problem, t: int, object_keys: dict[str, int] | None = None,
-                 cache: dict | None = None) -> gtsam.CustomFactor:
+                 evaluator: SliceEvaluator | None = None) -> gtsam.CustomFactor:
     """The CustomFactor of slice t: whitened stacked residual of every slice term at q_t and, for t > 0,
     of every pair term at (q_{t−1}, q_t) (unit noise). Keys: q_t, then q_{t−1} when it has pair rows.
 
-    ``cache`` ((id(problem), t) → :class:`CachedLinearization`) holds linearizations computed beforehand
-    for many slices at once (:func:`linearize_slices`); a call at exactly the cached point uses it."""
+    ``evaluator`` (shared by the graph's slice factors) evaluates them all at once (:class:`SliceEvaluator`);
+    without it, or with object variables, the factor evaluates its own slice."""
     rows, n = problem.rows, problem.n
     idx = np.array([t])
     names = list(object_keys or {})
@@ -79,17 +201,14 @@ def slice_factor(problem: Problem, t: int, object_keys: dict[str, int] | None = 
     total = slice_rows(problem, t) if pair else rows
     D = problem.kin.dim
 
+    if evaluator is not None and not names:
+        def shared(this, values, H):
+            return evaluator.rows_at(values, t, H)
+
+        return gtsam.CustomFactor(gtsam.noiseModel.Unit.Create(int(evaluator.dims[t])), gtsam.KeyVector(keys), shared)
+
     def error(this, values, H):
         q = np.asarray(values.atVector(q_key(t)), dtype=float)
-        if cache is not None and not names:
-            hit = cache.get((id(problem), t))
-            q_prev = np.asarray(values.atVector(q_key(t - 1)), dtype=float) if pair else None
-            if hit is not None and hit.matches(q, q_prev):
-                if H is not None:
-                    H[0] = hit.H[0]
-                    if pair:
-                        H[1] = hit.H[1]
-                return hit.r
         local = problem
         for nm in names:
             p = values.atPoint3(object_keys[nm]) if D == 3 else values.atPoint2(object_keys[nm])
@@ -116,47 +235,6 @@ def slice_factor(problem: Problem, t: int, object_keys: dict[str, int] | None = 
     return gtsam.CustomFactor(gtsam.noiseModel.Unit.Create(total), gtsam.KeyVector(keys), error)
 
 
-@dataclass
-class CachedLinearization:
-    """Residual and Jacobians of slice t's factor at (q_t, q_{t−1})."""
-
-    q: np.ndarray
-    q_prev: np.ndarray | None
-    r: np.ndarray
-    H: list
-
-    def matches(self, q: np.ndarray, q_prev: np.ndarray | None) -> bool:
-        """True when the factor is evaluated at exactly the cached point."""
-        return np.array_equal(q, self.q) and (q_prev is None or np.array_equal(q_prev, self.q_prev))
-
-
-def linearize_slices(problem: Problem, slices: list[int], points: dict[int, np.ndarray]
-                     ) -> dict[tuple[int, int], CachedLinearization]:
-    """Linearizations of the slice factors ``slices`` at ``points`` (t → q_t) in ONE vectorised evaluation:
-    iSAM2 relinearizes factor by factor, each Python call costing a full numpy round trip; evaluating
-    the slices it is about to relinearize together beforehand turns those calls into look-ups."""
-    slices = [t for t in slices if slice_rows(problem, t)]
-    if not slices:
-        return {}
-    idx = np.asarray(slices)
-    Q = np.stack([points[t] for t in slices])
-    out = {}
-    pairs = idx[(idx > 0)] if problem.pair_rows else idx[:0]
-    blocks = problem.residual_blocks(Q, idx, np.stack([points[t - 1] for t in pairs]) if len(pairs) else Q[:0],
-                                     Q[idx > 0] if len(pairs) else Q[:0], pairs - 1)
-    k_pair = {int(t): k for k, t in enumerate(pairs)}
-    rows, n = problem.rows, problem.n
-    for k, t in enumerate(slices):
-        if t in k_pair:
-            j = k_pair[t]
-            r = np.concatenate([blocks.r[k], blocks.rp[j]])
-            H = [np.concatenate([blocks.J[k], blocks.Jb[j]]), np.concatenate([np.zeros((rows, n)), blocks.Ja[j]])]
-            out[id(problem), t] = CachedLinearization(points[t].copy(), points[t - 1].copy(), r, H)
-        else:
-            out[id(problem), t] = CachedLinearization(points[t].copy(), None, blocks.r[k].copy(), [blocks.J[k].copy()])
-    return out
-
-
 def native_factors(problem: Problem) -> list:
     """PriorFactorVector of every prior term and BetweenFactorVector of every smoothness pair."""
     out = []
@@ -171,11 +249,13 @@ def native_factors(problem: Problem) -> list:
     return out
 
 
-def build_graph(problem: Problem, init: np.ndarray, full: bool = False, cache: dict | None = None) -> GraphBuild:
-    """The factor graph of ``problem`` with initial values ``init`` (L, n); ``full`` adds object variables; ``cache``
-    the slice factors' shared linearization cache (:func:`linearize_slices`)."""
+def build_graph(problem: Problem, init: np.ndarray, full: bool = False) -> GraphBuild:
+    """The factor graph of ``problem`` with initial values ``init`` (L, n); ``full`` adds object variables (each
+    slice factor then evaluates itself); otherwise the slice factors share one :class:`SliceEvaluator`."""
     graph, values = gtsam.NonlinearFactorGraph(), gtsam.Values()
     build = GraphBuild(graph, values)
+    evaluator = None if full else SliceEvaluator(problem)
+    build.evaluator = evaluator
     if full:
         for i, (name, p, sigma) in enumerate(object_variables(problem)):
             key = x_key(i)
@@ -191,7 +271,7 @@ def build_graph(problem: Problem, init: np.ndarray, full: bool = False, cache: d
         values.insert(q_key(t), np.asarray(init[t], dtype=float))
         if slice_rows(problem, t):
             build.slice_index[t] = graph.size()
-            graph.add(slice_factor(problem, t, build.object_keys or None, cache=cache))
+            graph.add(slice_factor(problem, t, build.object_keys or None, evaluator=evaluator))
     for factor in native_factors(problem):
         graph.add(factor)
     return build
@@ -199,7 +279,7 @@ def build_graph(problem: Problem, init: np.ndarray, full: bool = False, cache: d
 
 def trajectory_from_values(values: gtsam.Values, L: int) -> np.ndarray:
     """q (L, n) read back from gtsam Values."""
-    return np.stack([np.asarray(values.atVector(q_key(t)), dtype=float) for t in range(L)])
+    return np.stack([values.atVector(q_key(t)) for t in range(L)]).astype(float, copy=False)
 
 
 def solve_gtsam(problem: Problem, init: np.ndarray, full: bool = False, max_iterations: int = 200,

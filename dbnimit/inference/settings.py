@@ -57,6 +57,13 @@ class InferenceSettings:
     constraint_repair
         A collision-free batch plan that misses task constraints with obstacles present is re-solved with
         stiffened task rows and a thin stiff hinge (ladder baseline only: :func:`dbnimit.baselines.ladder.repair_constraints`).
+    solver
+        The engine of the batch MAP: "numpy" (the vectorised banded LM, :class:`.batch.BatchSolver`) or "gtsam"
+        (gtsam's own optimiser on the factor graph, :class:`.gtsam_engine.GtsamSolver`); both minimise the same
+        residuals under the same constraint strategy.
+    gtsam_optimizer
+        gtsam's optimiser with ``solver: gtsam``: "dogleg" (Powell's dogleg, the default: on the column and U-shape
+        scenes it took 25–27 iterations to LM's 23–78 and reached the lower optimum) or "lm" (Levenberg–Marquardt).
     strategy
         How the hard constraints (clearance along the sweep) are met: "augmented_lagrangian"
         (:mod:`dbnimit.inference.constraints`, one LM run with multiplier updates) or "ladder" (the previous
@@ -88,9 +95,10 @@ class InferenceSettings:
     seeds
         Batch initialisation: "single" (the fused-mean IK seed), "auto" (homotopy seeds around
         obstacles only when the first solution collides) or "all".
-    anchor_sigma
-        σ (rad) of the anchor prior iSAM2 puts on every not-yet-executed slice at its plan (fixed Levenberg
-        damping: no Gauss–Newton step far from the plan; :class:`.replanning.Isam2Holder`); 0 = none.
+    isam2_relinearize_threshold
+        iSAM2 relinearises a variable whose step exceeds this (rad; :class:`.isam2.Isam2Solver`).
+    isam2_initial_delta
+        Initial trust-region radius of iSAM2's dogleg (in the whitened tangent space).
     point_radius
         Radius (m) of the collision sphere around the effector in point mode.
     marginals
@@ -116,6 +124,8 @@ class InferenceSettings:
     sweep_continuation_rounds: int = 10
     sweep_continuation_ratio: float = 0.7
     constraint_repair: bool = True
+    solver: str = "numpy"
+    gtsam_optimizer: str = "dogleg"
     strategy: str = "augmented_lagrangian"
     hard_clearance: float = 0.002
     constraint_sigma: float = 0.001
@@ -133,7 +143,8 @@ class InferenceSettings:
     geodesic_step: float = 0.1
     geodesic_ratio: float = 1.5
     seeds: str = "auto"
-    anchor_sigma: float = 0.01
+    isam2_relinearize_threshold: float = 1e-3
+    isam2_initial_delta: float = 1.0
     point_radius: float = 0.0
     marginals: bool = False
     factor_params: Mapping[str, Any] = field(default_factory=dict, compare=False)
@@ -143,7 +154,7 @@ class InferenceSettings:
         for f in fields(self):
             value: Any = getattr(self, f.name)
             if f.name in ("factors", "factor_params", "seeds", "marginals", "geodesic_acceleration", "constraint_repair",
-                          "strategy"):
+                          "strategy", "solver", "gtsam_optimizer"):
                 continue
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not value >= 0 or value == float("inf"):
                 raise ConfigError(f"InferenceSettings: {f.name} = {value!r}; expected a finite number >= 0")
@@ -160,6 +171,11 @@ class InferenceSettings:
         if self.strategy not in ("augmented_lagrangian", "ladder"):
             raise ConfigError(f"InferenceSettings: strategy = {self.strategy!r}; expected 'augmented_lagrangian' or "
                               "'ladder'")
+        if self.solver not in ("numpy", "gtsam"):
+            raise ConfigError(f"InferenceSettings: solver = {self.solver!r}; expected 'numpy' or 'gtsam'")
+        if self.gtsam_optimizer not in ("lm", "dogleg"):
+            raise ConfigError(f"InferenceSettings: gtsam_optimizer = {self.gtsam_optimizer!r}; expected 'lm' or "
+                              "'dogleg'")
         for name in ("obstacle_interpolation", "obstacle_sweep_max", "sweep_continuation_rounds", "constraint_rounds"):
             if int(getattr(self, name)) != getattr(self, name):
                 raise ConfigError(f"InferenceSettings: {name} = {getattr(self, name)!r}; expected a whole number >= 0")

@@ -1,0 +1,21 @@
+"""The solver engine of a reproduction, by ``settings.solver``: "numpy" (:class:`.batch.BatchSolver`, the vectorised
+banded LM) or "gtsam" (:class:`.gtsam_engine.GtsamSolver`, gtsam's LM / Dogleg on the factor graph)."""
+
+from __future__ import annotations
+
+from .batch import BatchSolver
+from .settings import InferenceSettings
+
+__all__ = ["solver_for", "SOLVERS"]
+
+#: The engines ``settings.solver`` names.
+SOLVERS: tuple[str, ...] = ("numpy", "gtsam")
+
+
+def solver_for(settings: InferenceSettings):
+    """A solver with ``solve(problem, init, damping, max_iterations)`` for ``settings.solver``."""
+    if settings.solver == "gtsam":
+        from .gtsam_engine import GtsamSolver
+
+        return GtsamSolver(settings)
+    return BatchSolver(settings)
