@@ -13,7 +13,8 @@ from typing import Any
 import gtsam
 import numpy as np
 
-from dbnimit.inference.batch import BatchSolver, linearize
+from dbnimit.inference.batch import linearize
+from dbnimit.inference.engines import solver_for
 from dbnimit.inference.constraints import plan_batch
 from dbnimit.inference.gtsam_graph import trajectory_from_values
 from dbnimit.inference.judge import collision_free, constraints_met, min_clearance
@@ -26,11 +27,11 @@ __all__ = ["time_batch", "time_plan", "time_linearize", "time_incremental", "tim
 
 
 def time_batch(problem: Problem, init: np.ndarray | None = None, repeats: int = 5) -> dict[str, Any]:
-    """Median wall time of one plain LM solve ``BatchSolver().solve(problem, init)`` (no hard constraints)."""
+    """Median wall time of one plain solve (no hard constraints) on the engine of ``problem.settings.solver``."""
     times, res = [], None
     for _ in range(repeats):
         t0 = time.perf_counter()
-        res = BatchSolver().solve(problem, init)
+        res = solver_for(problem.settings).solve(problem, init)
         times.append(time.perf_counter() - t0)
     return {"ms_median": 1e3 * float(np.median(times)), "ms_min": 1e3 * float(np.min(times)),
             "iterations": res.iterations, "nll": res.nll, "collision_free": collision_free(problem, res.q),
@@ -51,9 +52,10 @@ def time_plan(problem: Problem, init: np.ndarray | None = None, repeats: int = 5
         if problem.settings.strategy == "ladder":
             from dbnimit.baselines.ladder import multi_start, warm_start
 
-            res = multi_start(problem, BatchSolver()) if init is None else warm_start(problem, BatchSolver(), init)
+            solver = solver_for(problem.settings)
+            res = multi_start(problem, solver) if init is None else warm_start(problem, solver, init)
         else:
-            res = plan_batch(problem, BatchSolver(), init)
+            res = plan_batch(problem, solver_for(problem.settings), init)
         times.append(time.perf_counter() - t0)
     return {"ms_median": 1e3 * float(np.median(times)), "ms_min": 1e3 * float(np.min(times)),
             "iterations": res.iterations, "nll": res.nll, "collision_free": collision_free(problem, res.q),
@@ -70,46 +72,50 @@ def time_linearize(problem: Problem, Q: np.ndarray, repeats: int = 20) -> float:
     return 1e3 * float(np.min(times))
 
 
-def _gtsam_reference(replanner: Replanner, start: np.ndarray) -> np.ndarray:
-    """gtsam's LM on the graph iSAM2 holds (same factors, executed observations, anchors), from ``start``: an
-    optimiser independent of iSAM2 and of the numpy LM."""
-    holder = replanner.holder
-    graph = holder.isam.getFactorsUnsafe()
-    values = gtsam.Values()
+def _gtsam_reference(replanner: Replanner) -> np.ndarray:
+    """gtsam's batch Dogleg on the graph iSAM2 holds (the problem's factors and the executed observations), from the
+    straight seed: an optimiser independent of iSAM2, started neither at the plan nor at the result under test."""
     from dbnimit.inference.gtsam_graph import q_key
+    from dbnimit.inference.seeds import initial_trajectory
 
-    for t in range(holder.problem.L):
-        values.insert(q_key(t), np.asarray(start[t], dtype=float))
-    result = gtsam.LevenbergMarquardtOptimizer(graph, values, gtsam.LevenbergMarquardtParams()).optimize()
-    return trajectory_from_values(result, holder.problem.L)
+    solver = replanner.solver
+    seed = initial_trajectory(solver.problem)
+    values = gtsam.Values()
+    for t in range(solver.problem.L):
+        values.insert(q_key(t), np.asarray(seed[t], dtype=float))
+    params = gtsam.DoglegParams()
+    params.setRelativeErrorTol(1e-10)
+    params.setAbsoluteErrorTol(1e-10)
+    params.setMaxIterations(500)
+    result = gtsam.DoglegOptimizer(solver.isam.getFactorsUnsafe(), values, params).optimize()
+    return trajectory_from_values(result, solver.problem.L)
 
 
 def time_incremental(problem: Problem, noise: float = 1e-3, seed: int = 0, reference: bool = True) -> dict[str, Any]:
-    """Execute the batch plan slice by slice with iSAM2 (measured = plan + N(0, ``noise``²) rad): per-slice update
-    times (median, p99, max, ms), the plan time, and the end NLL against gtsam LM on the same held graph started
-    from the plan (``reference``)."""
+    """iSAM2 plans the horizon itself, then executes it slice by slice (measured = plan + N(0, ``noise``²) rad): the
+    plan time, per-slice update times (median, p99, max, ms), and the end graph error against gtsam's batch Dogleg
+    on the same held graph from the straight seed (``reference``)."""
+    from dbnimit.inference.gtsam_graph import q_key
+
     rng = np.random.default_rng(seed)
     replanner = Replanner(problem)
-    plan = replanner.plan.copy()
     while not replanner.done:
         replanner.step(replanner.planned(replanner.time) + rng.normal(0.0, noise, problem.n))
-    Q = replanner.estimate()
-    times = np.asarray(replanner.holder.update_seconds)
+    Q = replanner.solver.estimate()
+    times = np.asarray(replanner.solver.update_seconds[replanner.plan_updates:])
     out = {"ms_median": 1e3 * float(np.median(times)), "ms_p99": 1e3 * float(np.percentile(times, 99)),
            "ms_max": 1e3 * float(times.max()), "plan_ms": 1e3 * replanner.plan_seconds,
-           "collision_free": collision_free(problem, Q), "constraints_met": constraints_met(problem, Q)}
+           "plan_nll": float(replanner.result.nll), "plan_updates": int(replanner.plan_updates),
+           "collision_free": collision_free(problem, replanner.estimate()),
+           "constraints_met": constraints_met(problem, replanner.estimate())}
     if reference:
-        held = replanner.holder.isam.getFactorsUnsafe()
-        values = gtsam.Values()
-        from dbnimit.inference.gtsam_graph import q_key
-
+        held = replanner.solver.isam.getFactorsUnsafe()
+        ref = _gtsam_reference(replanner)
+        ours, theirs = gtsam.Values(), gtsam.Values()
         for t in range(problem.L):
-            values.insert(q_key(t), Q[t])
-        ref = _gtsam_reference(replanner, plan)
-        ref_values = gtsam.Values()
-        for t in range(problem.L):
-            ref_values.insert(q_key(t), ref[t])
-        out.update({"graph_error": float(held.error(values)), "graph_error_gtsam_lm": float(held.error(ref_values)),
+            ours.insert(q_key(t), Q[t])
+            theirs.insert(q_key(t), ref[t])
+        out.update({"graph_error": float(held.error(ours)), "graph_error_gtsam_lm": float(held.error(theirs)),
                     "max_dq_vs_gtsam_lm": float(np.max(np.abs(Q - ref)))})
     return out
 

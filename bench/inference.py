@@ -99,6 +99,7 @@ def horizon_row(T: int, repeats: int, replan_cases: int = 10) -> dict[str, Any]:
     from dbnimit.inference.judge import collision_free, constraints_met
     from dbnimit.inference.nll import nll
     from dbnimit.scene import Scene
+    from dataclasses import replace
 
     show = scenes.column_scene(steps=T)
     skill = show.learn()
@@ -107,17 +108,25 @@ def horizon_row(T: int, repeats: int, replan_cases: int = 10) -> dict[str, Any]:
     user = time_plan(problem, repeats=repeats)
     ladder = time_plan(problem, repeats=repeats, strategy="ladder")
     core = time_batch(problem, repeats=repeats)
+    on_gtsam = replace(problem, settings=problem.settings.with_(solver="gtsam"))
+    gtsam_plan = time_plan(on_gtsam, repeats=repeats)
+    gtsam_core = time_batch(on_gtsam, repeats=repeats)
     moved = Scene(objects={"mug": scenes.PICK + np.array([0.05, 0.0, 0.0]), "target": scenes.PLACE},
                   obstacles=show.scene.obstacles, start_q=show.scene.start_q)
     warm = time_plan(from_skill(skill, moved), init=user["q"], repeats=repeats)
     keys = ("ms_median", "iterations", "nll", "collision_free", "constraints_met")
     row: dict[str, Any] = {"T": T}
-    for prefix, fig in (("batch", user), ("batch_ladder", ladder), ("batch_core", core), ("batch_warm", warm)):
+    for prefix, fig in (("batch", user), ("batch_ladder", ladder), ("batch_core", core), ("batch_warm", warm),
+                        ("batch_gtsam", gtsam_plan), ("batch_core_gtsam", gtsam_core)):
         row.update(_fields(prefix, fig, keys))
     row["ratio_ladder_over_batch"] = _r(ladder["ms_median"] / user["ms_median"], 2)
+    row["ratio_gtsam_over_numpy"] = _r(gtsam_plan["ms_median"] / user["ms_median"], 2)
+    row["ratio_core_gtsam_over_numpy"] = _r(gtsam_core["ms_median"] / core["ms_median"], 2)
+    row["batch_gtsam_max_dq_vs_numpy"] = _r(float(np.max(np.abs(gtsam_plan["q"] - user["q"]))), 4)
     run = time_incremental(problem)
-    row.update(_fields("isam2", run, ("ms_median", "ms_p99", "ms_max", "graph_error", "graph_error_gtsam_lm",
-                                      "collision_free", "constraints_met")))
+    row.update(_fields("isam2", run, ("plan_ms", "plan_nll", "plan_updates", "ms_median", "ms_p99", "ms_max",
+                                      "graph_error", "graph_error_gtsam_lm", "collision_free", "constraints_met")))
+    row["ratio_isam2_plan_over_batch"] = _r(run["plan_ms"] / user["ms_median"], 2)
     row["isam2_max_dq_vs_gtsam_lm"] = float(f"{run['max_dq_vs_gtsam_lm']:.3g}")
     replan = time_replan(problem, replan_obstacle(), seen=T // 3)
     row.update(_fields("replan", replan, ("ms", "iterations", "rounds", "collision_free", "constraints_met",
@@ -159,8 +168,8 @@ def growth(rows: list[dict[str, Any]]) -> dict[str, Any]:
     if len(rows) < 2:
         return {}
     first, last = rows[0], rows[-1]
-    keys = ("batch_ms_median", "batch_ladder_ms_median", "batch_core_ms_median", "isam2_ms_median", "greedy_ms_total",
-            "astar_ms")
+    keys = ("batch_ms_median", "batch_ladder_ms_median", "batch_core_ms_median", "batch_gtsam_ms_median",
+            "isam2_plan_ms", "isam2_ms_median", "greedy_ms_total", "astar_ms")
     out: dict[str, Any] = {"from_T": first["T"], "to_T": last["T"], "T_ratio": _r(last["T"] / first["T"], 2)}
     for k in keys:
         out[k] = _r(last[k] / first[k], 2) if first[k] > 0 else None

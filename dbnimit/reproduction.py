@@ -169,9 +169,8 @@ def reproduce(skill, scene, method: str = "batch", robot=None,
         # the thesis's setting: iSAM2 plans the horizon itself, then the plan is executed slice by slice, iSAM2
         # updating the rest at every observation; the time reported is iSAM2's own
         replanner = Replanner(problem)
-        planned_updates = replanner.solver.updates
         Q = replanner.run()
-        steps = np.asarray(replanner.solver.update_seconds[planned_updates:]) * 1e3
+        steps = np.asarray(replanner.solver.update_seconds[replanner.plan_updates:]) * 1e3
         extras = {**_strategy_extras(replanner.result), "solver": "isam2",
                   "isam2_plan_seconds": float(replanner.plan_seconds), "nll_planned": float(replanner.result.nll),
                   "isam2_update_ms_median": float(np.median(steps)) if len(steps) else 0.0,

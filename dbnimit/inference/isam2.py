@@ -45,6 +45,9 @@ class Isam2Solver:
         params.setOptimizationParams(dogleg)
         params.setRelinearizeThreshold(s.isam2_relinearize_threshold)
         params.relinearizeSkip = 1
+        # QR, not Cholesky: the augmented-Lagrangian rows grow stiff (σ down to 1e-5 m) and the normal equations'
+        # conditioning (squared) made Cholesky report an indeterminate system on the U-shape scene
+        params.setFactorization("QR")
         return params
 
     def error(self) -> float:

@@ -47,6 +47,7 @@ class Replanner:
         self.result: ConstrainedResult = plan_batch(problem, self.solver)
         self._hold(self.result)
         self.plan_seconds = time.perf_counter() - started
+        self.plan_updates = self.solver.updates  # iSAM2 updates the plan took (update_seconds[plan_updates:] are steps)
         self.plan = np.array(self.result.q, dtype=float)
         self.multipliers = self.result.multipliers
         self.executed: dict[int, np.ndarray] = {}

@@ -1,0 +1,103 @@
+"""Two engines, one model: the numpy LM and gtsam's optimisers on the factor graph reach the same optimum on the real
+scenes (column, U-shape, the three task skills in a new context), from the same seed, run to tight convergence.
+
+Neither engine is a reference built from the other: the numpy LM solves its banded normal equations (with the
+obstacle rows' distance curvature), gtsam eliminates its own linearisation of the graph (Gauss–Newton model).
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose
+
+from dbnimit.bench import _scenes as scenes
+from dbnimit.errors import ConfigError
+from dbnimit.inference.adapter import from_skill
+from dbnimit.inference.batch import BatchSolver
+from dbnimit.inference.engines import solver_for
+from dbnimit.inference.gtsam_engine import GtsamSolver
+from dbnimit.inference.nll import nll
+from dbnimit.inference.seeds import fused_seed
+from dbnimit.inference.settings import InferenceSettings
+from dbnimit.inference.testing import straight_skill_problem
+
+
+def _tight(problem, **changes):
+    return replace(problem, settings=problem.settings.with_(tolerance=1e-12, absolute_tolerance=0.0,
+                                                            max_iterations=1000, **changes))
+
+
+def _both(problem, optimizer: str = "dogleg"):
+    seed = fused_seed(problem)
+    ours = BatchSolver().solve(_tight(problem), seed)
+    theirs = GtsamSolver().solve(_tight(problem, solver="gtsam", gtsam_optimizer=optimizer), seed)
+    return ours, theirs
+
+
+def _assert_same_optimum(problem, ours, theirs):
+    assert ours.converged and theirs.converged
+    assert np.max(np.abs(ours.q - theirs.q)) <= 1e-3
+    assert_allclose(nll(problem, theirs.q), nll(problem, ours.q), rtol=1e-4)
+    assert_allclose(theirs.nll, nll(problem, theirs.q), rtol=1e-9)  # gtsam's graph error is the shared NLL
+
+
+def test_settings_choose_the_engine_and_reject_unknown_ones():
+    assert isinstance(solver_for(InferenceSettings(solver="gtsam")), GtsamSolver)
+    assert isinstance(solver_for(InferenceSettings()), BatchSolver)
+    with pytest.raises(ConfigError, match="solver"):
+        InferenceSettings(solver="ceres")
+    with pytest.raises(ConfigError, match="gtsam_optimizer"):
+        InferenceSettings(gtsam_optimizer="gauss_newton")
+
+
+@pytest.mark.parametrize("optimizer", ["dogleg", "lm"])
+def test_engines_agree_on_a_toy_arm_with_an_obstacle(optimizer):
+    from dbnimit.inference.problem import ObstacleData
+
+    free = straight_skill_problem(L=12, joints=True)
+    mid = free.kin.evaluate(fused_seed(free)[6:7]).p[0]
+    p = free.with_obstacles([ObstacleData("sphere", mid + [0.0, 0.0, 0.03], radius=0.03, label="ball")])
+    _assert_same_optimum(p, *_both(p, optimizer))
+
+
+@pytest.mark.slow
+def test_engines_agree_on_the_column_scene():
+    show = scenes.column_scene(steps=100)
+    p = from_skill(show.learn(), show.scene)
+    for optimizer in ("dogleg", "lm"):
+        _assert_same_optimum(p, *_both(p, optimizer))
+
+
+@pytest.mark.slow
+def test_engines_on_the_u_shape_scene():
+    """Dogleg reaches the numpy optimum; gtsam's LM, whose Gauss–Newton steps at small λ jump the arm across the U
+    on its first iterations, settles in another local optimum with a higher NLL: the numpy LM is better there."""
+    show = scenes.u_shape_scene(steps=100)
+    p = from_skill(show.learn(), show.scene)
+    _assert_same_optimum(p, *_both(p, "dogleg"))
+    ours, lm = _both(p, "lm")
+    assert nll(p, lm.q) > nll(p, ours.q) * (1 + 1e-4)
+
+
+@pytest.fixture(scope="module")
+def task_problems():
+    """The three thesis tasks learned from the HAL demonstrator (seed 11, recorded truth), each in a new context."""
+    from dbnimit.bench.tasks import _skill
+    from dbnimit.execution import sample_contexts
+
+    out = {}
+    for task in ("pick_and_place", "pouring", "whiteboard"):
+        skill = _skill(task, 11, False)
+        context = sample_contexts(task, 1, seed=111)[0]
+        out[task] = from_skill(skill, context.scene())
+    return out
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("task", ["pick_and_place", "pouring", "whiteboard"])
+def test_engines_agree_on_the_task_skills_in_a_new_context(task_problems, task):
+    p = task_problems[task]
+    _assert_same_optimum(p, *_both(p, "dogleg"))
