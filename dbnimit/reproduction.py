@@ -52,11 +52,26 @@ class Plan:
     extras: dict[str, Any] = field(default_factory=dict)
 
 
-def plan_from_trajectory(problem: Problem, Q: np.ndarray, method: str, seconds: float,
-                         extras: dict[str, Any] | None = None) -> Plan:
-    """Wrap a trajectory (L, n) of any method into a Plan scored by the shared NLL."""
-    from .factors.motion import time_scale
+def _marginals(problem: Problem, Q: np.ndarray, marginals: np.ndarray | None) -> np.ndarray | None:
+    """Plan.marginals when settings.marginals: given (iSAM2's own), else from the engine of settings.solver."""
+    if not problem.settings.marginals:
+        return None
+    if marginals is not None:
+        return marginals
+    if problem.settings.solver == "gtsam":
+        from .inference.gtsam_engine import gtsam_marginals
+
+        return gtsam_marginals(problem, Q)
     from .inference.batch import banded_marginals
+
+    return banded_marginals(problem, Q)
+
+
+def plan_from_trajectory(problem: Problem, Q: np.ndarray, method: str, seconds: float,
+                         extras: dict[str, Any] | None = None, marginals: np.ndarray | None = None) -> Plan:
+    """Wrap a trajectory (L, n) of any method into a Plan scored by the shared NLL (``marginals``: a method's own
+    marginal covariances, used when settings.marginals)."""
+    from .factors.motion import time_scale
     from .inference.judge import constraint_conflicts, constraint_violations, min_clearance, unexcused, within_limits
 
     Q = np.asarray(Q, dtype=float)
@@ -85,7 +100,7 @@ def plan_from_trajectory(problem: Problem, Q: np.ndarray, method: str, seconds: 
                  "within_limits": within_limits(problem, Q)},
         min_clearance=clearance,
         time_scale=scale,
-        marginals=banded_marginals(problem, Q) if problem.settings.marginals else None,
+        marginals=_marginals(problem, Q, marginals),
         extras={"violations": len(unmet),  # all of them, with causes: judge.constraint_violations(problem, q)
                 "yielded_to_obstacles": len(violations) - len(unmet),
                 "worst_violation": (f"{violations[0].constraint}, slice {violations[0].slice}, row {violations[0].row} "
@@ -160,6 +175,7 @@ def reproduce(skill, scene, method: str = "batch", robot=None,
     problem = from_skill(skill, scene, robot=robot, settings=settings)
     started = time.perf_counter()
     extras: dict[str, Any] = {}
+    own_marginals = None
     if method == "batch":
         res = _batch_plan(problem)
         Q, extras = res.q, {**_strategy_extras(res), "solver": problem.settings.solver}
@@ -170,6 +186,7 @@ def reproduce(skill, scene, method: str = "batch", robot=None,
         # updating the rest at every observation; the time reported is iSAM2's own
         replanner = Replanner(problem)
         Q = replanner.run()
+        own_marginals = replanner.solver.marginals() if problem.settings.marginals else None
         steps = np.asarray(replanner.solver.update_seconds[replanner.plan_updates:]) * 1e3
         extras = {**_strategy_extras(replanner.result), "solver": "isam2",
                   "isam2_plan_seconds": float(replanner.plan_seconds), "nll_planned": float(replanner.result.nll),
@@ -185,4 +202,4 @@ def reproduce(skill, scene, method: str = "batch", robot=None,
 
         Q = fuse(skill, scene).mean
     Q = _check_length(problem, Q, method)
-    return plan_from_trajectory(problem, Q, method, time.perf_counter() - started, extras)
+    return plan_from_trajectory(problem, Q, method, time.perf_counter() - started, extras, own_marginals)

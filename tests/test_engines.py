@@ -101,3 +101,25 @@ def task_problems():
 def test_engines_agree_on_the_task_skills_in_a_new_context(task_problems, task):
     p = task_problems[task]
     _assert_same_optimum(p, *_both(p, "dogleg"))
+
+
+def test_marginals_from_gtsam_and_isam2_match_the_inverse_numpy_gauss_newton_hessian():
+    """Plan.marginals three ways: gtsam's Marginals on the graph, iSAM2's Bayes tree after it solved the horizon, and
+    the numpy engine's banded inverse of the Gauss–Newton Hessian (the reference)."""
+    from dbnimit.inference.batch import banded_marginals
+    from dbnimit.inference.gtsam_engine import gtsam_marginals
+    from dbnimit.inference.isam2 import Isam2Solver
+    from dbnimit.inference.problem import ObstacleData
+
+    free = straight_skill_problem(L=10, joints=True)
+    mid = free.kin.evaluate(fused_seed(free)[5:6]).p[0]
+    p = _tight(free.with_obstacles([ObstacleData("sphere", mid + [0.0, 0.0, 0.04], radius=0.03, label="ball")]),
+               isam2_relinearize_threshold=1e-6)  # iSAM2 finds the optimum to within its relinearisation threshold
+    Q = BatchSolver().solve(p).q
+    reference = banded_marginals(p, Q)
+    assert_allclose(gtsam_marginals(p, Q), reference, rtol=1e-6, atol=1e-12)
+    isam = Isam2Solver()
+    res = isam.solve(p, fused_seed(p))
+    assert np.max(np.abs(res.q - Q)) < 1e-4
+    # iSAM2's Bayes tree is linearised at its own linearisation point (within the relinearisation threshold)
+    assert_allclose(isam.marginals(), banded_marginals(p, res.q), rtol=0.05, atol=1e-9)

@@ -20,7 +20,7 @@ from .gtsam_graph import build_graph, trajectory_from_values
 from .problem import Problem
 from .settings import InferenceSettings
 
-__all__ = ["GtsamSolver"]
+__all__ = ["GtsamSolver", "gtsam_marginals"]
 
 
 class GtsamSolver:
@@ -63,3 +63,13 @@ class GtsamSolver:
         lam = float(optimizer.lambda_()) if s.gtsam_optimizer == "lm" else float("nan")
         return BatchResult(Q, float(build.graph.error(values)), iterations, iterations < cap,
                            time.perf_counter() - started, lam)
+
+
+def gtsam_marginals(problem: Problem, Q: np.ndarray) -> np.ndarray:
+    """Marginal covariance (L, n, n) of every q_t by gtsam's ``Marginals`` on the factor graph linearised at ``Q``
+    (the Laplace approximation at the MAP; the numpy engine's is :func:`.batch.banded_marginals`)."""
+    from .gtsam_graph import q_key
+
+    build = build_graph(problem, np.asarray(Q, dtype=float))
+    marginals = gtsam.Marginals(build.graph, build.values)
+    return np.stack([np.asarray(marginals.marginalCovariance(q_key(t))) for t in range(problem.L)])

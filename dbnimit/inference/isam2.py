@@ -59,10 +59,7 @@ class Isam2Solver:
         started = time.perf_counter()
         graph = graph if graph is not None else gtsam.NonlinearFactorGraph()
         values = values if values is not None else gtsam.Values()
-        if remove:
-            result = self.isam.update(graph, values, [int(i) for i in remove])
-        else:
-            result = self.isam.update(graph, values)
+        result = self.isam.update(graph, values, [int(i) for i in remove or ()])
         self.update_seconds.append(time.perf_counter() - started)
         self.updates += 1
         return result
@@ -93,7 +90,8 @@ class Isam2Solver:
         self.problem_factors = list(result.getNewFactorsIndices())
 
     def _iterate(self, s: InferenceSettings, cap: int) -> tuple[int, bool]:
-        """Updates without new factors until the NLL decrease falls below the tolerances; (updates, converged)."""
+        """Updates without new factors until the NLL decrease falls below the tolerances; (updates, converged). The
+        optimum is found to within the relinearisation threshold (a variable moving less is not relinearised)."""
         before = self.error()
         for k in range(1, cap + 1):
             self._update()
