@@ -58,7 +58,7 @@ def _marginals(problem: Problem, Q: np.ndarray, marginals: np.ndarray | None) ->
         return None
     if marginals is not None:
         return marginals
-    if problem.settings.solver == "gtsam":
+    if problem.settings.solver == "gtsam" or problem.graph_terms:
         from .inference.gtsam_engine import gtsam_marginals
 
         return gtsam_marginals(problem, Q)

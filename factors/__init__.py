@@ -5,7 +5,7 @@ adding a type is adding a module here, nothing else to touch. The protocol of a 
 
     NAME: str                                   # == the module name
     DESCRIPTION: str                            # one line, shown in docs and the DBN figure
-    def build(problem) -> list[SliceTerm | PairTerm | PriorTerm | DifferenceTerm]
+    def build(problem) -> list[SliceTerm | PairTerm | PriorTerm | DifferenceTerm | GraphTerm]
 
 The term kinds are defined in :mod:`dbnimit.factors._terms`; the default set is
 :data:`dbnimit.inference.settings.DEFAULT_FACTORS`.
@@ -18,10 +18,10 @@ import pkgutil
 from types import ModuleType
 
 from ..errors import ConfigError
-from ._terms import DifferenceTerm, PairContext, PairTerm, PriorTerm, SliceContext, SliceTerm, SparseRows
+from ._terms import DifferenceTerm, GraphTerm, PairContext, PairTerm, PriorTerm, SliceContext, SliceTerm, SparseRows
 
 __all__ = ["available", "get", "SliceContext", "SliceTerm", "PairContext", "PairTerm", "PriorTerm", "DifferenceTerm",
-           "SparseRows"]
+           "GraphTerm", "SparseRows"]
 
 
 def available() -> list[str]:

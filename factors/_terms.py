@@ -212,6 +212,22 @@ class PriorTerm:
 
 
 @dataclass
+class GraphTerm:
+    """Factors written in gtsam's own terms (native or CustomFactor), for the gtsam engines only (``solver: gtsam``
+    and the incremental method): ``make(key)`` returns gtsam factors over the keys ``key(t)`` of q_t. Their error is
+    part of the shared NLL (gtsam evaluates it); the numpy engine refuses a problem holding one (docs/new_factor.md)."""
+
+    name: str
+    make: Callable[[Callable[[int], int]], list]
+
+    def factors(self) -> list:
+        """The gtsam factors of the term, over the inference's keys of q_t."""
+        from dbnimit.inference.gtsam_graph import q_key
+
+        return list(self.make(q_key))
+
+
+@dataclass
 class DifferenceTerm:
     """Linear smoothness q_{t+1} − q_t ~ N(0, diag(sigma_t²)), t = 0 … L−2."""
 

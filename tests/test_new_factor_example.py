@@ -21,17 +21,27 @@ from dbnimit.reproduction import reproduce
 DOC = Path(__file__).resolve().parents[1] / "docs" / "new_factor.md"
 
 
+def _install(name: str, tmp_path, monkeypatch):
+    """The page's code block ``file=NAME.py`` installed as the factor module dbnimit.factors.NAME."""
+    text = DOC.read_text()
+    code = re.search(rf"```python file={name}.py\n(.*?)```", text, re.S).group(1)
+    (tmp_path / f"{name}.py").write_text(code)
+    monkeypatch.setattr(factors, "__path__", [*factors.__path__, str(tmp_path)])
+    monkeypatch.delitem(sys.modules, f"dbnimit.factors.{name}", raising=False)
+    assert name in factors.available()
+    return factors.get(name)
+
+
 @pytest.fixture
 def min_height(tmp_path, monkeypatch):
-    """The page's code block installed as the factor module dbnimit.factors.min_height."""
-    text = DOC.read_text()
-    code = re.search(r"```python file=min_height.py\n(.*?)```", text, re.S).group(1)
-    (tmp_path / "min_height.py").write_text(code)
-    monkeypatch.setattr(factors, "__path__", [*factors.__path__, str(tmp_path)])
-    monkeypatch.delitem(sys.modules, "dbnimit.factors.min_height", raising=False)
-    assert "min_height" in factors.available()
-    yield factors.get("min_height")
+    yield _install("min_height", tmp_path, monkeypatch)
     sys.modules.pop("dbnimit.factors.min_height", None)
+
+
+@pytest.fixture
+def end_configuration(tmp_path, monkeypatch):
+    yield _install("end_configuration", tmp_path, monkeypatch)
+    sys.modules.pop("dbnimit.factors.end_configuration", None)
 
 
 def _skill():
@@ -82,3 +92,26 @@ def test_min_height_keeps_the_effector_above_the_height(min_height):
     assert with_it.effector[:, 2].min() > 0.1 - 0.005        # the hinge holds it at the height
     assert "min_height" in with_it.residuals and "min_height" not in without.residuals
     assert with_it.nll_terms.get("min_height", 0.0) >= 0.0
+
+
+def test_the_gtsam_factor_example_ends_the_motion_where_asked_on_both_gtsam_engines(end_configuration):
+    from dbnimit.errors import ConfigError
+
+    skill = _skill()
+    scene = Scene(objects={"target": [0.5, 0.0, 0.3]}, start_effector=[0.0, 0.0, 1.0])
+    q_end = np.array([0.3, 0.2, 0.6])  # point mode: q is the effector position
+    sigma = 1e-5  # far tighter than the learned relation it overrides
+
+    def settings(solver: str) -> InferenceSettings:
+        return InferenceSettings(factors=DEFAULT_FACTORS + ("end_configuration",), solver=solver,
+                                 factor_params={"end_configuration": {"q": tuple(q_end), "sigma": sigma}})
+
+    free = reproduce(skill, scene, method="batch")
+    assert np.linalg.norm(free.effector[-1] - q_end) > 0.2  # the learned motion ends elsewhere
+    for method in ("batch", "incremental"):
+        plan = reproduce(skill, scene, method=method, settings=settings("gtsam"))
+        assert np.linalg.norm(plan.effector[-1] - q_end) < 0.01
+        expected = 0.5 * float(np.sum(((plan.effector[-1] - q_end) / sigma) ** 2))  # by hand, not by gtsam
+        assert plan.nll_terms["end_configuration"] == pytest.approx(expected, rel=1e-9)
+    with pytest.raises(ConfigError, match="end_configuration.*solver: gtsam"):
+        reproduce(skill, scene, method="batch", settings=settings("numpy"))

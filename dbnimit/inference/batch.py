@@ -181,6 +181,12 @@ class BatchSolver:
         LM creeps; the correction follows their curvature.
         """
         s = self.settings or problem.settings
+        if problem.graph_terms:
+            from ..errors import ConfigError
+
+            names = ", ".join(sorted({term.name for term in problem.graph_terms}))
+            raise ConfigError(f"reproduction.factors: {names} is written as gtsam factors, which the numpy engine cannot "
+                              "evaluate; expected reproduction.solver: gtsam (or method: incremental)")
         t0 = time.perf_counter()
         if init is None:
             from .seeds import initial_trajectory

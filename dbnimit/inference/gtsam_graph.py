@@ -274,6 +274,9 @@ def build_graph(problem: Problem, init: np.ndarray, full: bool = False) -> Graph
             graph.add(slice_factor(problem, t, build.object_keys or None, evaluator=evaluator))
     for factor in native_factors(problem):
         graph.add(factor)
+    for term in problem.graph_terms:
+        for factor in term.factors():
+            graph.add(factor)
     return build
 
 

@@ -236,7 +236,7 @@ def _without_obstacles(problem: Problem, Q: np.ndarray) -> set[tuple[int, bool]]
     that says which violations the obstacles caused (memoised per problem and trajectory)."""
     from dataclasses import replace
 
-    from .batch import BatchSolver
+    from .engines import solver_for
 
     Q = np.ascontiguousarray(Q, dtype=float)
     key = (id(problem), id(problem.obstacles), Q.shape, Q.tobytes())
@@ -244,7 +244,7 @@ def _without_obstacles(problem: Problem, Q: np.ndarray) -> set[tuple[int, bool]]
     if hit is not None and hit[0] is problem:
         return hit[1]
     free = replace(problem, obstacles=[])
-    Qf = BatchSolver().solve(free, Q).q
+    Qf = solver_for(free.settings.with_(solver="gtsam" if free.graph_terms else "numpy")).solve(free, Q).q
     D = problem.kin.dim
     value = {(v.slice, v.row < D) for v in constraint_violations(free, Qf, causes=False)}
     if len(_FREE_MEMO) >= 4:

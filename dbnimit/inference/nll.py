@@ -28,7 +28,23 @@ def nll_terms(problem: Problem, Q: np.ndarray) -> dict[str, float]:
         out[term.name] = out.get(term.name, 0.0) + 0.5 * float(np.sum(term.residual(Q) ** 2))
     for term in problem.difference_terms:
         out[term.name] = out.get(term.name, 0.0) + 0.5 * float(np.sum(term.residual(Q) ** 2))
+    if problem.graph_terms:
+        values = _values(Q)
+        for term in problem.graph_terms:
+            out[term.name] = out.get(term.name, 0.0) + sum(float(f.error(values)) for f in term.factors())
     return out
+
+
+def _values(Q: np.ndarray):
+    """gtsam Values of a trajectory, for the error of the gtsam-native terms (:class:`dbnimit.factors.GraphTerm`)."""
+    import gtsam
+
+    from .gtsam_graph import q_key
+
+    values = gtsam.Values()
+    for t, q in enumerate(Q):
+        values.insert(q_key(t), np.asarray(q, dtype=float))
+    return values
 
 
 def nll(problem: Problem, Q: np.ndarray) -> float:
@@ -38,6 +54,9 @@ def nll(problem: Problem, Q: np.ndarray) -> float:
     total = float(np.sum(blocks.r**2)) + float(np.sum(blocks.rp**2))
     total += sum(float(np.sum(term.residual(Q) ** 2)) for term in problem.prior_terms)
     total += sum(float(np.sum(term.residual(Q) ** 2)) for term in problem.difference_terms)
+    if problem.graph_terms:  # gtsam's error() is already 0.5 · ‖whitened‖²
+        values = _values(Q)
+        return 0.5 * total + sum(float(f.error(values)) for term in problem.graph_terms for f in term.factors())
     return 0.5 * total
 
 

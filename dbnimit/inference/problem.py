@@ -14,7 +14,7 @@ from scipy.spatial.transform import Rotation
 
 from .. import factors as factor_registry
 from ..errors import ConfigError, SceneError
-from ..factors import DifferenceTerm, PairContext, PairTerm, PriorTerm, SliceContext, SliceTerm, SparseRows
+from ..factors import DifferenceTerm, GraphTerm, PairContext, PairTerm, PriorTerm, SliceContext, SliceTerm, SparseRows
 from ..factors._so3 import log_map
 from .kinematics import ChainKinematics, PointKinematics
 from .settings import InferenceSettings
@@ -182,6 +182,7 @@ class Problem:
     pair_terms: list[PairTerm] = field(default_factory=list)
     prior_terms: list[PriorTerm] = field(default_factory=list)
     difference_terms: list[DifferenceTerm] = field(default_factory=list)
+    graph_terms: list[GraphTerm] = field(default_factory=list)
 
     def __post_init__(self) -> None:
         self.build_terms()
@@ -209,6 +210,7 @@ class Problem:
     def build_terms(self) -> None:
         """(Re)build the terms of every factor type in settings.factors."""
         self.slice_terms, self.pair_terms, self.prior_terms, self.difference_terms = [], [], [], []
+        self.graph_terms = []
         for name in self.settings.factors:
             for term in factor_registry.get(name).build(self):
                 if isinstance(term, SliceTerm):
@@ -219,6 +221,8 @@ class Problem:
                     self.prior_terms.append(term)
                 elif isinstance(term, DifferenceTerm):
                     self.difference_terms.append(term)
+                elif isinstance(term, GraphTerm):
+                    self.graph_terms.append(term)
                 else:
                     raise ConfigError(f"factor type {name!r}: build() returned {type(term).__name__}; expected a term")
         self.needs_spheres = any(term.needs_spheres for term in self.slice_terms)
