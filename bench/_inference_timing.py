@@ -115,8 +115,8 @@ def time_incremental(problem: Problem, noise: float = 1e-3, seed: int = 0, refer
         for t in range(problem.L):
             ours.insert(q_key(t), Q[t])
             theirs.insert(q_key(t), ref[t])
-        out.update({"graph_error": float(held.error(ours)), "graph_error_gtsam_lm": float(held.error(theirs)),
-                    "max_dq_vs_gtsam_lm": float(np.max(np.abs(Q - ref)))})
+        out.update({"graph_error": float(held.error(ours)), "graph_error_reference": float(held.error(theirs)),
+                    "max_dq_vs_reference": float(np.max(np.abs(Q - ref)))})
     return out
 
 

@@ -2,9 +2,10 @@
 
 Per horizon T (default 50, 100, 200) on the column pick-and-place scene (2 task constraints, 4-sphere column,
 ``dbnimit.bench._scenes.column_scene``): the batch plan ``reproduce`` returns (the augmented-Lagrangian constraint
-strategy) cold and warm (from the cold plan after the mug moved 5 cm), the previous round's ladder of re-solves
-and one plain LM solve on the same problem, iSAM2 per executed slice (median, p99) with the end state compared
-to gtsam's own LM on the same graph, replanning after a sphere appears on the transport path a third into the
+strategy) cold and warm (from the cold plan after the mug moved 5 cm) on the numpy engine and on the gtsam engine
+(``batch_gtsam_*``, ``ratio_gtsam_over_numpy``), the previous round's ladder of re-solves and one plain solve on each
+engine, iSAM2 planning the horizon itself (``isam2_plan_ms``) and per executed slice (median, p99) with the end state
+compared to gtsam's batch Dogleg on the same held graph from the straight seed, replanning after a sphere appears on the transport path a third into the
 run and over ``--replan-cases`` spheres of varied position, size and slice (:mod:`dbnimit.bench._inference_timing`),
 greedy per step and A* total, each with its collision_free / constraints_met. On the U-shape scene every
 method's plan is scored with the shared NLL and counted a success only when its constraints are met, the sphere
@@ -125,9 +126,9 @@ def horizon_row(T: int, repeats: int, replan_cases: int = 10) -> dict[str, Any]:
     row["batch_gtsam_max_dq_vs_numpy"] = _r(float(np.max(np.abs(gtsam_plan["q"] - user["q"]))), 4)
     run = time_incremental(problem)
     row.update(_fields("isam2", run, ("plan_ms", "plan_nll", "plan_updates", "ms_median", "ms_p99", "ms_max",
-                                      "graph_error", "graph_error_gtsam_lm", "collision_free", "constraints_met")))
+                                      "graph_error", "graph_error_reference", "collision_free", "constraints_met")))
     row["ratio_isam2_plan_over_batch"] = _r(run["plan_ms"] / user["ms_median"], 2)
-    row["isam2_max_dq_vs_gtsam_lm"] = float(f"{run['max_dq_vs_gtsam_lm']:.3g}")
+    row["isam2_max_dq_vs_reference"] = float(f"{run['max_dq_vs_reference']:.3g}")
     replan = time_replan(problem, replan_obstacle(), seen=T // 3)
     row.update(_fields("replan", replan, ("ms", "iterations", "rounds", "collision_free", "constraints_met",
                                           "end_collision_free", "end_constraints_met")))

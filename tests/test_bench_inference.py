@@ -12,10 +12,12 @@ from dbnimit.cli import main
 HORIZON_KEYS = ("batch_ms_median", "batch_warm_ms_median", "isam2_ms_median", "isam2_ms_p99", "replan_ms",
                 "greedy_ms_per_step", "astar_ms", "batch_core_ms_median", "batch_ladder_ms_median",
                 "ratio_ladder_over_batch", "ratio_astar_over_batch", "batch_nll", "astar_nll", "batch_nll_le_astar",
-                "isam2_graph_error", "isam2_graph_error_gtsam_lm", "isam2_max_dq_vs_gtsam_lm", "replan_iterations",
-                "replan_cases_ms_median")
+                "isam2_graph_error", "isam2_graph_error_reference", "isam2_max_dq_vs_reference", "replan_iterations",
+                "replan_cases_ms_median", "batch_gtsam_ms_median", "batch_core_gtsam_ms_median",
+                "ratio_gtsam_over_numpy", "isam2_plan_ms", "ratio_isam2_plan_over_batch")
 #: every method / variant reports both success flags
-FLAGGED = ("batch", "batch_core", "batch_warm", "batch_ladder", "isam2", "replan", "greedy", "astar")
+FLAGGED = ("batch", "batch_core", "batch_warm", "batch_ladder", "batch_gtsam", "batch_core_gtsam", "isam2", "replan",
+           "greedy", "astar")
 
 
 @pytest.mark.slow
@@ -37,9 +39,11 @@ def test_bench_inference_json_keys(tmp_path):
         assert row["ratio_astar_over_batch"] == pytest.approx(row["astar_ms"] / row["batch_ms_median"], rel=0.05)
         assert row["ratio_ladder_over_batch"] == pytest.approx(row["batch_ladder_ms_median"] / row["batch_ms_median"],
                                                                rel=0.05)
-        # iSAM2's end state is near the optimum gtsam's own LM finds on the same graph (started at the plan;
-        # measured 3-4 % above it at T = 20/24: iSAM2 relinearizes only past its 0.01 rad threshold)
-        assert row["isam2_graph_error"] <= row["isam2_graph_error_gtsam_lm"] * 1.1 + 1e-6
+        # iSAM2's end state is near the optimum gtsam's batch Dogleg finds on the same held graph from the straight
+        # seed (iSAM2 relinearizes only past its threshold)
+        assert row["isam2_graph_error"] <= row["isam2_graph_error_reference"] * 1.1 + 1e-6
+        assert row["ratio_gtsam_over_numpy"] == pytest.approx(row["batch_gtsam_ms_median"] / row["batch_ms_median"],
+                                                              rel=0.05)
         assert row["replan_cases"] == 2
         assert 0 <= row["replan_cases_end_collision_free"] <= 2 and 0 <= row["replan_cases_end_constraints_met"] <= 2
     grow = result["growth"]
