@@ -132,6 +132,11 @@ def horizon_row(T: int, repeats: int, replan_cases: int = 10) -> dict[str, Any]:
     replan = time_replan(problem, replan_obstacle(), seen=T // 3)
     row.update(_fields("replan", replan, ("ms", "iterations", "rounds", "collision_free", "constraints_met",
                                           "end_collision_free", "end_constraints_met")))
+    on_isam2 = replace(problem, settings=problem.settings.with_(replan_engine="isam2"))
+    replan_isam2 = time_replan(on_isam2, replan_obstacle(), seen=T // 3)
+    row.update(_fields("replan_isam2", replan_isam2, ("ms", "iterations", "rounds", "end_collision_free",
+                                                      "end_constraints_met")))
+    row["ratio_replan_isam2_over_batch"] = _r(replan_isam2["ms"] / replan["ms"], 2)
     if replan_cases > 0:
         cases = time_replan_cases(problem, appearing_obstacle_cases(problem, user["q"], replan_cases))
         row.update({"replan_cases": len(cases["cases"]), "replan_cases_ms_median": _r(cases["ms_median"]),

@@ -14,7 +14,8 @@ HORIZON_KEYS = ("batch_ms_median", "batch_warm_ms_median", "isam2_ms_median", "i
                 "ratio_ladder_over_batch", "ratio_astar_over_batch", "batch_nll", "astar_nll", "batch_nll_le_astar",
                 "isam2_graph_error", "isam2_graph_error_reference", "isam2_max_dq_vs_reference", "replan_iterations",
                 "replan_cases_ms_median", "batch_gtsam_ms_median", "batch_core_gtsam_ms_median",
-                "ratio_gtsam_over_numpy", "isam2_plan_ms", "ratio_isam2_plan_over_batch")
+                "ratio_gtsam_over_numpy", "isam2_plan_ms", "ratio_isam2_plan_over_batch", "replan_isam2_ms",
+                "ratio_replan_isam2_over_batch")
 #: every method / variant reports both success flags
 FLAGGED = ("batch", "batch_core", "batch_warm", "batch_ladder", "batch_gtsam", "batch_core_gtsam", "isam2", "replan",
            "greedy", "astar")

@@ -107,8 +107,9 @@ def test_isam2_executing_with_tracking_noise_holds_the_optimum_gtsam_lm_finds_on
     assert_allclose(replanner.holder.estimate(), executed, atol=5e-3)  # iSAM2 follows the measurements
 
 
-def test_replanning_an_obstacle_appearing_on_the_path_keeps_the_executed_slices_and_clears_the_rest():
-    p = straight_skill_problem(L=16)
+@pytest.mark.parametrize("engine", ["batch", "isam2"])
+def test_replanning_an_obstacle_appearing_on_the_path_keeps_the_executed_slices_and_clears_the_rest(engine):
+    p = straight_skill_problem(L=16, settings=InferenceSettings(replan_engine=engine))
     replanner = Replanner(p)
     Q0 = replanner.estimate()
     for _ in range(4):

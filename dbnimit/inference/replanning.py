@@ -15,7 +15,8 @@ from dataclasses import dataclass
 import gtsam
 import numpy as np
 
-from .constraints import ConstrainedResult, Multipliers, plan_batch, solve_constrained
+from .constraints import ConstrainedResult, Multipliers, augmented, plan_batch, solve_constrained
+from .engines import solver_for
 from .isam2 import Isam2Solver
 from .judge import collision_free, constraints_met
 from .problem import Problem, check_start
@@ -113,15 +114,43 @@ class Replanner:
         self.problem = self.problem.with_object_position(name, position, from_slice=self.time)
 
     def replan(self) -> np.ndarray:
-        """Re-solve the horizon after a change by the constraint strategy on iSAM2, warm from the current estimate and
-        multipliers (the executed slices held by their observations). Returns the whole trajectory (L, n)."""
+        """Re-solve after a change by the constraint strategy, warm from the current estimate and multipliers, on the
+        engine of ``settings.replan_engine``: "isam2" iterates iSAM2 itself on the changed factors (the executed slices
+        held by their observations); "batch" solves the remaining horizon from the last executed slice (fixed) with
+        the batch engine and loads iSAM2 at the result. Returns the whole trajectory (L, n)."""
         started = time.perf_counter()
-        current = self.solver.estimate()
-        res = solve_constrained(self.problem, self.solver, current, multipliers=self.multipliers)
-        self.multipliers = res.multipliers
+        if self.problem.settings.replan_engine == "isam2":
+            res = solve_constrained(self.problem, self.solver, self.solver.estimate(), multipliers=self.multipliers)
+            self.multipliers = res.multipliers
+        else:
+            res = self._replan_tail()
         Q = self.estimate()
         self.plan = Q
         start = max(self.time - 1, 0)
         self.replans.append(ReplanResult(start, time.perf_counter() - started, res.iterations, res.rounds,
                                          collision_free(self.problem, Q), constraints_met(self.problem, Q)))
         return Q
+
+    def _replan_tail(self) -> ConstrainedResult:
+        """The remaining horizon [start, L) (``Problem.tail``) by the batch engine, then iSAM2 loaded at the whole
+        trajectory with the changed factors and the observations."""
+        start = max(self.time - 1, 0)
+        current = self.estimate()
+        tail = self.problem.tail(start, current[start]) if self.executed else self.problem
+        warm = None
+        if self.multipliers is not None:
+            warm = Multipliers(self.multipliers.slices[start:], self.multipliers.intervals[start:], self.multipliers.rho)
+        res = solve_constrained(tail, solver_for(self.problem.settings), current[start:], multipliers=warm)
+        Q = current.copy()
+        Q[start:] = res.q
+        for t, q in self.executed.items():
+            Q[t] = q
+        L, S, O = self.problem.L, len(self.problem.kin.sphere_radii), len(self.problem.obstacles)
+        rho = res.multipliers.rho if res.multipliers is not None else 1.0 / self.problem.settings.constraint_sigma ** 2
+        full = Multipliers(np.zeros((L, S, O)), np.zeros((max(L - 1, 0), S, O)), rho)
+        if res.multipliers is not None:
+            full.slices[start:] = res.multipliers.slices
+            full.intervals[start:] = res.multipliers.intervals
+        self.multipliers = full
+        self.solver.load(augmented(self.problem, full) if self.problem.obstacles else self.problem, Q)
+        return res

@@ -95,6 +95,9 @@ class InferenceSettings:
     seeds
         Batch initialisation: "single" (the fused-mean IK seed), "auto" (homotopy seeds around
         obstacles only when the first solution collides) or "all".
+    replan_engine
+        How :meth:`.replanning.Replanner.replan` re-solves after a change: "batch" (the remaining horizon by the
+        batch engine, then iSAM2 loaded at the result) or "isam2" (iSAM2 iterates on the changed factors itself).
     isam2_relinearize_threshold
         iSAM2 relinearises a variable whose step exceeds this (rad; :class:`.isam2.Isam2Solver`).
     isam2_initial_delta
@@ -143,6 +146,7 @@ class InferenceSettings:
     geodesic_step: float = 0.1
     geodesic_ratio: float = 1.5
     seeds: str = "auto"
+    replan_engine: str = "batch"
     isam2_relinearize_threshold: float = 1e-3
     isam2_initial_delta: float = 1.0
     point_radius: float = 0.0
@@ -154,7 +158,7 @@ class InferenceSettings:
         for f in fields(self):
             value: Any = getattr(self, f.name)
             if f.name in ("factors", "factor_params", "seeds", "marginals", "geodesic_acceleration", "constraint_repair",
-                          "strategy", "solver", "gtsam_optimizer"):
+                          "strategy", "solver", "gtsam_optimizer", "replan_engine"):
                 continue
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not value >= 0 or value == float("inf"):
                 raise ConfigError(f"InferenceSettings: {f.name} = {value!r}; expected a finite number >= 0")
@@ -173,6 +177,8 @@ class InferenceSettings:
                               "'ladder'")
         if self.solver not in ("numpy", "gtsam"):
             raise ConfigError(f"InferenceSettings: solver = {self.solver!r}; expected 'numpy' or 'gtsam'")
+        if self.replan_engine not in ("batch", "isam2"):
+            raise ConfigError(f"InferenceSettings: replan_engine = {self.replan_engine!r}; expected 'batch' or 'isam2'")
         if self.gtsam_optimizer not in ("lm", "dogleg"):
             raise ConfigError(f"InferenceSettings: gtsam_optimizer = {self.gtsam_optimizer!r}; expected 'lm' or "
                               "'dogleg'")
