@@ -287,7 +287,8 @@ def trajectory_from_values(values: gtsam.Values, L: int) -> np.ndarray:
 
 def solve_gtsam(problem: Problem, init: np.ndarray, full: bool = False, max_iterations: int = 200,
                 tolerance: float = 1e-12) -> tuple[np.ndarray, gtsam.Values, GraphBuild]:
-    """MAP by gtsam's Levenberg–Marquardt on the graph (the reference the vectorised solver is tested against)."""
+    """MAP by gtsam's Levenberg–Marquardt on the graph, ``full`` with the objects as variables (the full DBN of
+    fig. 5.2; the engines solve the lean graph, :class:`.gtsam_engine.GtsamSolver`)."""
     build = build_graph(problem, init, full=full)
     params = gtsam.LevenbergMarquardtParams()
     params.setMaxIterations(max_iterations)
