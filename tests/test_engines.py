@@ -123,3 +123,37 @@ def test_marginals_from_gtsam_and_isam2_match_the_inverse_numpy_gauss_newton_hes
     assert np.max(np.abs(res.q - Q)) < 1e-4
     # iSAM2's Bayes tree is linearised at its own linearisation point (within the relinearisation threshold)
     assert_allclose(isam.marginals(), banded_marginals(p, res.q), rtol=0.05, atol=1e-9)
+
+
+def test_a_task_file_chooses_the_engine_and_a_bad_value_names_the_key():
+    from dbnimit.task import Task
+
+    base = {"name": "reach", "robot": "point", "dim": 3, "objects": ["target"],
+            "relations": [{"object": "target", "reference": "initial", "frame": "world"}]}
+    task = Task.from_dict({**base, "reproduction": {"solver": "gtsam", "gtsam_optimizer": "lm"}}, source="reach.yaml")
+    assert (task.reproduction.solver, task.reproduction.gtsam_optimizer) == ("gtsam", "lm")
+    assert Task.from_dict(task.to_dict(), source="again.yaml").reproduction.solver == "gtsam"
+    with pytest.raises(ConfigError, match=r"reach\.yaml.*reproduction\.solver.*numpy.*gtsam"):
+        Task.from_dict({**base, "reproduction": {"solver": "ceres"}}, source="reach.yaml")
+
+
+@pytest.mark.slow
+def test_reproduce_command_with_the_gtsam_engine(tmp_path, capsys):
+    from dbnimit.cli import main
+    from dbnimit.execution.plan_io import load_plan
+
+    scene = tmp_path / "scene.yaml"
+    scene.write_text("task: pick_and_place\nobjects:\n  object: {position: [0.47, -0.17, 0.79]}\n"
+                     "  target: {position: [0.47, 0.16, 0.75]}\nstart_q: default\n")
+    assert main(["demonstrate", "pick_and_place", "-o", str(tmp_path / "demos"), "--demos", "2"]) == 0
+    assert main(["learn", "pick_and_place", str(tmp_path / "demos"), "-o", str(tmp_path / "pp.skill.npz")]) == 0
+    outputs = {}
+    for solver in ("numpy", "gtsam"):
+        capsys.readouterr()
+        assert main(["reproduce", str(tmp_path / "pp.skill.npz"), "--scene", str(scene), "--solver", solver,
+                     "-o", str(tmp_path / f"{solver}.npz")]) == 0
+        assert f"batch ({solver})" in capsys.readouterr().out
+        outputs[solver] = load_plan(tmp_path / f"{solver}.npz")
+    assert outputs["gtsam"].success["collision_free"] and outputs["gtsam"].success["constraints_met"]
+    # default tolerances: both stop within 0.01 nats per step of their optimum, on the same skill and scene
+    assert outputs["gtsam"].nll == pytest.approx(outputs["numpy"].nll, rel=0.05)
