@@ -27,6 +27,18 @@ class SceneError(DbnimitError, ValueError):
     """A scene does not fit the skill or the robot (unknown object, obstacle enclosing the start, ...)."""
 
 
+class InferenceError(DbnimitError, RuntimeError):
+    """An inference engine could not solve a problem (names the engine, the variable, and what to try)."""
+
+
+def engine_failure(engine: str, error: RuntimeError) -> "InferenceError":
+    """gtsam's RuntimeError (e.g. an indeterminate linear system) as an InferenceError a user can act on."""
+    lines = [line.strip() for line in str(error).strip().splitlines() if line.strip()]
+    what = " ".join(lines[:2]) if lines else type(error).__name__
+    return InferenceError(f"{engine}: {what} (the problem is under-constrained or too poorly conditioned for this "
+                          "engine; reproduction.solver: numpy damps every step and may solve it)")
+
+
 def where(source: str | None, field: str) -> str:
     """Format the location part of an error message: ``'file.yaml: relations[0].frame'``."""
     return f"{source}: {field}" if source else field

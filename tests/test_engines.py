@@ -157,3 +157,14 @@ def test_reproduce_command_with_the_gtsam_engine(tmp_path, capsys):
     assert outputs["gtsam"].success["collision_free"] and outputs["gtsam"].success["constraints_met"]
     # default tolerances: both stop within 0.01 nats per step of their optimum, on the same skill and scene
     assert outputs["gtsam"].nll == pytest.approx(outputs["numpy"].nll, rel=0.05)
+
+
+def test_an_indeterminate_system_in_gtsam_is_a_clear_inference_error():
+    """The toy arm with its task relations only (no start prior, no smoothness, no joint constraint): slices between
+    the relations' tight spans are unconstrained, gtsam's elimination fails, and the user gets an InferenceError
+    naming the engine and the variable, not gtsam's RuntimeError."""
+    from dbnimit.errors import InferenceError
+
+    p = straight_skill_problem(L=4, settings=InferenceSettings(factors=("task_constraint",), solver="gtsam"))
+    with pytest.raises(InferenceError, match=r"gtsam dogleg: .*[Ii]ndeterminate.*solver: numpy"):
+        GtsamSolver().solve(p, np.zeros((p.L, p.n)))

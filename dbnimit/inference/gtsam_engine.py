@@ -15,6 +15,7 @@ import time
 import gtsam
 import numpy as np
 
+from ..errors import engine_failure
 from .batch import BatchResult
 from .gtsam_graph import build_graph, trajectory_from_values
 from .problem import Problem
@@ -57,7 +58,10 @@ class GtsamSolver:
         cap = s.max_iterations if max_iterations is None else int(max_iterations)
         build = build_graph(problem, np.asarray(init, dtype=float))
         optimizer = self._optimizer(build.graph, build.values, s, damping, cap)
-        values = optimizer.optimize()
+        try:
+            values = optimizer.optimize()
+        except RuntimeError as error:
+            raise engine_failure(f"gtsam {s.gtsam_optimizer}", error) from None
         Q = trajectory_from_values(values, problem.L)
         iterations = int(optimizer.iterations())
         lam = float(optimizer.lambda_()) if s.gtsam_optimizer == "lm" else float("nan")

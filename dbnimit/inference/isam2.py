@@ -17,6 +17,7 @@ import time
 import gtsam
 import numpy as np
 
+from ..errors import engine_failure
 from .batch import BatchResult
 from .gtsam_graph import build_graph, q_key, trajectory_from_values
 from .problem import Problem
@@ -59,7 +60,10 @@ class Isam2Solver:
         started = time.perf_counter()
         graph = graph if graph is not None else gtsam.NonlinearFactorGraph()
         values = values if values is not None else gtsam.Values()
-        result = self.isam.update(graph, values, [int(i) for i in remove or ()])
+        try:
+            result = self.isam.update(graph, values, [int(i) for i in remove or ()])
+        except RuntimeError as error:
+            raise engine_failure("iSAM2", error) from None
         self.update_seconds.append(time.perf_counter() - started)
         self.updates += 1
         return result
