@@ -1,11 +1,11 @@
-"""``dbnimit bench tasks``: the three thesis tasks on the simulated Zora over random new contexts.
+"""``dbnimit bench tasks``: the shipped tasks with a simulated scene (the three thesis tasks) over random new contexts.
 
-Per task one skill is learned from the HAL demonstrator (ground truth by default, ``--perceived``
+Per task one skill is learned from the task file's demonstrator (ground truth by default, ``--perceived``
 for rendered + perceived demonstrations), then reproduced by ``--method`` and executed in
 PyBullet in ``--contexts`` random contexts not seen in the demonstrations, with the task's success
-measured in the simulator (:mod:`dbnimit.execution.success`). Variants: pick-and-place around the
-column (fig 6.7) and through the U-shape (fig 6.10), the whiteboard with a forbidden patch
-(fig 6.17). Finally pick-and-place reproduced on HAL with and without joint constraints
+measured in the simulator (:mod:`dbnimit.execution.success`). Variants are the task files'
+``variants``: pick-and-place around the column (fig 6.7) and through the U-shape (fig 6.10), the
+whiteboard with a forbidden patch (fig 6.17). Finally pick-and-place reproduced on HAL with and without joint constraints
 (figs 6.4/6.5): the joint-space deviation from the demonstrations' mean. Prints a Markdown table.
 """
 
@@ -38,55 +38,31 @@ def _skill(task_name: str, seed: int, perceived: bool):
     from dbnimit.task import Task
     from dbnimit import tasks
 
-    runs = pipeline.demonstrate_stage(task_name, pipeline.DEFAULT_DEMOS[task_name], seed, progress=False)
+    task = Task.load(tasks.path(task_name))
+    runs = pipeline.demonstrate_stage(task, task.demonstrator.demos, seed, progress=False)
     if perceived:
         pipeline.render_stage(runs, progress=False)
         demos, _ = pipeline.perceive_stage(runs, progress=False)
     else:
         demos = [r.truth for r in runs]
-    return pipeline.skill_from(Task.load(tasks.path(task_name)), task_name, demos, progress=False)
+    return pipeline.skill_from(task, task_name, demos, progress=False)
 
 
 def _variants(contexts: list, name: str, obstacles: bool = True):
-    """(label, context) pairs of a task's variants over the drawn contexts (only the free ones without ``obstacles``)."""
-    from dbnimit.execution.contexts import OBJECT_HALF, with_patch
-    from dbnimit.bench._scenes import column_obstacles, fitted_u_shape
+    """(label, context) pairs: the free contexts, then (with ``obstacles``) each of them in every variant of the
+    task file (:func:`dbnimit.execution.contexts.variants`), context by context."""
+    from dbnimit.execution.contexts import variants
 
     out = [(name, c) for c in contexts]
-    if not obstacles:
-        return out
-    if name == "pick_and_place":
+    if obstacles:
         for c in contexts:
-            pick, place = c.position("object"), c.position("target") + [0, 0, OBJECT_HALF[2]]
-            out.append(("pick_and_place + column (9 cm off the path)",
-                        c.with_obstacles(column_obstacles(pick, place, offset=0.09), "column")))
-            out.append(("pick_and_place + column (6 cm, scenes.py)",
-                        c.with_obstacles(column_obstacles(pick, place), "column6")))
-            out.append(("pick_and_place + U-shape", c.with_obstacles(fitted_u_shape(pick, place, 0.15), "ushape")))
-    if name == "whiteboard":
-        out += [("whiteboard + forbidden patch", with_patch(c)) for c in contexts]
+            out += variants(c)
     return out
 
 
-def failure_reason(name: str, metrics: dict) -> str:
-    """The first criterion a failed run missed (for the table's failures column)."""
-    from dbnimit.execution.success import THRESHOLDS as T
-
-    if not metrics.get("collision_free", True):
-        return "collision"
-    if name == "pick_and_place":
-        if not metrics["grasped"]:
-            return "grasp"
-        return "placed off target" if metrics["place_error_m"] > T["place_error"] else "not resting"
-    if name == "pouring":
-        if not metrics["grasped"]:
-            return "grasp"
-        if metrics["pour_seconds"] <= 0:
-            return "no pour over the glass"
-        return "not put back upright"
-    if metrics.get("patch_wiped") is not None and metrics["patch_wiped"] > T["patch_wiped"]:
-        return "patch wiped"
-    return "coverage < 90 %"
+def failure_reason(outcome) -> str:
+    """The first predicate a failed run missed, as the task file lists them (for the table's failures column)."""
+    return outcome.failed[0] if outcome.failed else "—"
 
 
 def _hal_joint_study(seed: int) -> list[str]:
@@ -128,10 +104,12 @@ def run(args: argparse.Namespace) -> int:
              "| variant | success | rate | median metric | plan collision-free | constraints met (of the successes) | "
              "failures | sim seconds per run |",
              "|---|---|---|---|---|---|---|---|"]
-    key = {"pick_and_place": "place_error_m", "pouring": "min_mouth_radial_m_while_tilted", "whiteboard": "coverage"}
-    for name in ("pick_and_place", "pouring", "whiteboard"):
+    from dbnimit.execution.contexts import simulated_tasks, task_of
+
+    for name in simulated_tasks():
         if only and name not in only:
             continue
+        metric = task_of(name).success.metric
         skill = _skill(name, args.seed, args.perceived)
         results: dict[str, list] = {}
         for label, context in _variants(sample_contexts(name, args.contexts, seed=args.seed + 100), name,
@@ -145,17 +123,17 @@ def run(args: argparse.Namespace) -> int:
                                                   plan.success["constraints_met"]))
         for label, rows in results.items():
             ok = sum(o.success for o, _, _, _ in rows)
-            values = [o.metrics.get(key[name]) for o, _, _, _ in rows if o.metrics.get(key[name]) is not None]
-            metric = f"{key[name]} {np.median(values):.3f}" if values else "—"
+            values = [o.metrics.get(metric) for o, _, _, _ in rows if o.metrics.get(metric) is not None]
+            shown = f"{metric} {np.median(values):.3f}" if values else "—"
             free = sum(c for _, c, _, _ in rows)
             met = sum(m for o, _, _, m in rows if o.success)
             reasons: dict[str, int] = {}
             for o, _, _, _ in rows:
                 if not o.success:
-                    r = failure_reason(name, o.metrics)
+                    r = failure_reason(o)
                     reasons[r] = reasons.get(r, 0) + 1
             failures = ", ".join(f"{r} {n}" for r, n in sorted(reasons.items(), key=lambda x: -x[1])) or "—"
-            lines.append(f"| {label} | {ok}/{len(rows)} | {ok / len(rows):.0%} | {metric} | {free}/{len(rows)} | "
+            lines.append(f"| {label} | {ok}/{len(rows)} | {ok / len(rows):.0%} | {shown} | {free}/{len(rows)} | "
                          f"{met}/{ok} | {failures} | {np.median([s for _, _, s, _ in rows]):.1f} |")
             print(lines[-1], flush=True)
     if not words and ((not only and not args.no_obstacles) or (only and "hal" in only)):

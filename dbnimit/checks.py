@@ -112,11 +112,9 @@ def check_scene(skill: Any, context: Any, start: Any, source: str | os.PathLike,
     """The scene file's context fits the skill and the robot before any solving (SceneError naming the key):
     the task matches, every object a relation needs is there, each is within the robot's reach, above the
     table and outside every obstacle, and start_q has one angle per joint inside the joint range."""
-    from .execution.contexts import TABLE_TOP, TASKS
-
     src = str(source)
     task = skill.task
-    if task.name in TASKS and context.task != task.name:
+    if context.task != task.name:
         raise SceneError(f"{src}: task: expected {task.name!r} (the skill's task), got {context.task!r}; "
                          f"this scene is for another task")
     scene = context.scene(start)
@@ -129,11 +127,13 @@ def check_scene(skill: Any, context: Any, start: Any, source: str | os.PathLike,
         if np.shape(ob.center) != (3,):
             raise SceneError(f"{src}: obstacles[{i}].center: expected [x, y, z], got {np.asarray(ob.center).tolist()}")
     chain = _chain_of(robot if robot is not None else task.robot)
-    if context.task in TASKS:
+    spec = getattr(context, "spec", None)
+    table = spec.layout.table if spec is not None and spec.layout is not None else None
+    if table is not None:
         for name, (p, _) in context.objects.items():
-            if p[2] < TABLE_TOP - TABLE_TOLERANCE_M:
+            if p[2] < table.top - TABLE_TOLERANCE_M:
                 raise SceneError(f"{src}: objects.{name}.position: expected a point on or above the table "
-                                 f"(top at z = {TABLE_TOP:g} m), got z = {p[2]:g} m")
+                                 f"(top at z = {table.top:g} m), got z = {p[2]:g} m")
     _check_not_inside_obstacles(context, src)
     if chain is None:
         return
@@ -142,11 +142,13 @@ def check_scene(skill: Any, context: Any, start: Any, source: str | os.PathLike,
 
 
 def _check_not_inside_obstacles(context: Any, src: str) -> None:
-    """No object's position inside an obstacle (the whiteboard's board is a surface the tool wipes: exempt)."""
+    """No object's position inside an obstacle (a surface with a forbidden region, the whiteboard's patch, is
+    where the tool wipes: exempt)."""
     from .geometry import signed_distance
 
+    exempt = context.forbidden[0] if getattr(context, "forbidden", None) else None
     for name, (p, _) in context.objects.items():
-        if context.task == "whiteboard" and name == "board":
+        if name == exempt:
             continue
         for i, ob in enumerate(context.obstacles):
             sd, _ = signed_distance(ob, np.asarray(p, dtype=float)[None])

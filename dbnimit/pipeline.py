@@ -2,8 +2,8 @@
 
 demonstrate → render → perceive → align → learn → reproduce → simulate.
 
-:func:`run` wires them for one of the thesis tasks (chapter 6) on embedded defaults, as
-``dbnimit demo`` does; each stage is also a plain function over plain data, so a script (or a
+:func:`run` wires them for a task file with a simulated scene (the thesis tasks of chapter 6 or
+your own, docs/tutorial.md), as ``dbnimit demo`` does; each stage is also a plain function over plain data, so a script (or a
 test) can stop after any of them or feed its own data in: demonstrations from a folder
 (``demos_from``), the synthetic task-space demonstrations (``synthetic=True``), or
 ground truth without rendering (``render=False``). :func:`write_outputs` writes the figures, the
@@ -24,13 +24,11 @@ from .errors import ConfigError
 
 __all__ = ["STAGES", "PipelineResult", "Timer", "demonstrate_stage", "render_stage", "perceive_stage",
            "prepare_stage", "align_stage", "learn_stage", "skill_from", "reproduce_stage", "simulate_stage",
-           "run", "write_outputs", "summary", "DEFAULT_DEMOS"]
+           "run", "write_outputs", "summary"]
 
 STAGES = ("demonstrate", "render", "perceive", "align", "learn", "reproduce", "simulate")
 """The stages of the chain, in order (their seconds are in ``summary.json`` under ``stages``)."""
 
-DEFAULT_DEMOS = {"pick_and_place": 8, "pouring": 4, "whiteboard": 2}
-"""Demonstrations per task, as many as the thesis recorded (§6.1.1, §6.2.1, §6.3.1)."""
 
 
 class Timer:
@@ -57,18 +55,24 @@ def _bar(iterable, desc: str, progress: bool, total: int | None = None):
     return tqdm(iterable, desc=f"{desc:<11}", total=total, unit="step", leave=True)
 
 
-def demonstrate_stage(task_name: str, n_demos: int, seed: int, progress: bool = True) -> list:
-    """Ground-truth demonstrations of the HAL demonstrator (:func:`dbnimit.demonstrator.demonstrate`),
-    named ``<task>_00``, ``<task>_01``, ... (runs and their ``truth`` alike, so they save side by side)."""
+def demonstrate_stage(task, n_demos: int, seed: int, progress: bool = True) -> list:
+    """Ground-truth demonstrations of the task file's demonstrator (:func:`dbnimit.demonstrator.demonstrate`),
+    named ``<task>_00``, ``<task>_01``, ... (runs and their ``truth`` alike, so they save side by side);
+    ``task`` is a Task, a shipped name or a task file."""
     from dataclasses import replace
 
     from .demonstrator import demonstrate
+    from .demonstrator.tasks import demonstrator_of
 
+    task, spec = demonstrator_of(task)
     runs = []
-    for k in _bar(range(n_demos), "demonstrate", progress):
-        runs.extend(demonstrate(task_name, 1, seed=seed * 1000 + k, render=False, progress=False))
+    if spec.script is None:   # keyframes: one call draws the contexts in turn
+        runs = demonstrate(task, n_demos, seed=seed, render=False, progress=False)
+    else:
+        for k in _bar(range(n_demos), "demonstrate", progress):
+            runs.extend(demonstrate(task, 1, seed=seed * 1000 + k, render=False, progress=False))
     for k, r in enumerate(runs):   # each run was demonstration 0 of its own call: name run and truth alike
-        r.name = f"{task_name}_{k:02d}"
+        r.name = f"{task.name}_{k:02d}"
         r.truth = replace(r.truth, name=r.name)
     return runs
 
@@ -83,7 +87,7 @@ def render_stage(runs: list, fps: float = 5.0, width: int | None = None, height:
     chain = robots.load("hal")
     for run in _bar(runs, "render", progress):
         if width and height:
-            run.camera = default_camera(run.task, width, height)
+            run.camera = default_camera(run.spec or run.task, width, height)
         render_run(run, chain, fps)
 
 
@@ -101,10 +105,10 @@ def perceive_stage(runs: list, progress: bool = True) -> tuple[list, dict[str, f
 
 
 def prepare_stage(task_name: str, demos: list) -> list:
-    """The demonstrations with their effector as Zora's tool (:mod:`dbnimit.execution.retarget`)."""
+    """The demonstrations with their effector as the robot's tool (:mod:`dbnimit.execution.retarget`)."""
     from .execution.retarget import retarget
 
-    return [retarget(d, task_name) for d in demos]
+    return [retarget(d, getattr(task_name, "name", task_name)) for d in demos]
 
 
 def align_stage(task, demos: list, progress: bool = True) -> list:
@@ -137,7 +141,7 @@ def skill_from(task, task_name: str, demos: list, progress: bool = True):
 
 
 def reproduce_stage(skill, context, method: str = "batch", progress: bool = True):
-    """The Plan in ``context``'s scene on Zora (the task's reproduction settings; the learned grasp reaches the
+    """The Plan in ``context``'s scene on the task's robot (the task's reproduction settings; the learned grasp reaches the
     factors through ``settings.extra`` and the executor through ``plan.extras["grasp"]``)."""
     from .reproduction import reproduce
 
@@ -154,7 +158,7 @@ def simulate_stage(plan, context, video: bool = True, progress: bool = True):
     from .execution.execute import default_camera
 
     for _ in _bar(range(1), "simulate", progress):
-        camera = default_camera(context.task) if video else None
+        camera = default_camera(context) if video else None
         execution = execute(plan, context, camera=camera)
         outcome = evaluate(execution)
     return execution, outcome
@@ -185,29 +189,30 @@ class PipelineResult:
         return float(sum(self.stages.values()))
 
 
-def run(task_name: str = "pick_and_place", method: str = "batch", n_demos: int | None = None, seed: int = 0,
+def run(task_name="pick_and_place", method: str = "batch", n_demos: int | None = None, seed: int = 0,
         render: bool = True, synthetic: bool = False, demos_from: str | Path | None = None,
         context=None, video: bool = True, progress: bool = True, fps: float = 5.0,
         resolution: tuple[int, int] | None = None, compare_truth: bool = True) -> PipelineResult:
-    """Run the chain for ``task_name`` and return what every stage produced, with its seconds.
+    """Run the chain for ``task_name`` (a shipped name, a task file or a Task with a simulated scene and a
+    demonstrator) and return what every stage produced, with its seconds.
 
-    Demonstrations come from the HAL demonstrator (rendered and perceived unless ``render=False``),
+    Demonstrations come from the task file's demonstrator (rendered and perceived unless ``render=False``),
     from a folder (``demos_from``) or from :mod:`dbnimit.execution.synthetic` (``synthetic=True``);
     the reproduction is in ``context`` (default: the task's :func:`default_context`) with ``method``.
     With rendered demonstrations and ``compare_truth``, the same skill is also learned from their
     ground truth and executed (untimed, ``truth_outcome``): what perception costs the task.
     """
     from .execution import default_context
-    from .task import Task
-    from . import tasks
+    from .execution.contexts import task_of
 
-    if task_name not in DEFAULT_DEMOS:
-        raise ConfigError(f"task: expected one of {', '.join(DEFAULT_DEMOS)}, got {task_name!r}")
-    n_demos = DEFAULT_DEMOS[task_name] if n_demos is None else int(n_demos)
+    task = task_of(task_name)
+    task_name = task.name
+    if n_demos is None and demos_from is None:
+        n_demos = task.demonstrator.demos if task.demonstrator is not None else 4
+    n_demos = 4 if n_demos is None else int(n_demos)
     if n_demos < 1:
         raise ConfigError(f"--demos: expected at least 1 demonstration, got {n_demos}")
-    task = Task.load(tasks.path(task_name))
-    context = default_context(task_name) if context is None else context
+    context = default_context(task) if context is None else context
     timer = Timer()
     runs: list = []
     perception = None
@@ -225,7 +230,9 @@ def run(task_name: str = "pick_and_place", method: str = "batch", n_demos: int |
         source = "synthetic task-space demonstrations"
     else:
         with timer.stage("demonstrate"):
-            runs = demonstrate_stage(task_name, n_demos, seed, progress)
+            runs = demonstrate_stage(task, n_demos, seed, progress)
+        if render and runs and runs[0].camera is None:
+            render = False              # keyframe demonstrations: no HAL body to render
         if render:
             with timer.stage("render"):
                 render_stage(runs, fps, *(resolution or (None, None)), progress=progress)
@@ -234,7 +241,7 @@ def run(task_name: str = "pick_and_place", method: str = "batch", n_demos: int |
             source = "HAL demonstrator, rendered and perceived"
         else:
             demos = [r.truth for r in runs]
-            source = "HAL demonstrator, ground truth"
+            source = "HAL demonstrator, ground truth" if runs[0].camera is not None else "keyframe demonstrator (task file)"
     for name in STAGES[:3]:
         timer.seconds.setdefault(name, 0.0)
     with timer.stage("align"):

@@ -50,10 +50,17 @@ ALIGNMENT_METHODS = ("dtw", "ddtw", "none")
 
 @dataclass(frozen=True)
 class ObjectSpec:
-    """A named object of the scene; ``moving`` says it changes pose during the task (e.g. is carried)."""
+    """A named object of the scene; ``moving`` says it changes pose during the task (e.g. is carried).
+
+    ``body``: its simulated geometry and placement (:class:`dbnimit.task_scene.Body`), ``frame_of``: or a
+    frame of another object's body (:class:`dbnimit.task_scene.FrameOf`); ``learn``: false for an object
+    the simulator builds but no relation or demonstration needs (docs/tasks.md)."""
 
     name: str
     moving: bool = False
+    learn: bool = True
+    body: Any = None
+    frame_of: Any = None
 
 
 @dataclass(frozen=True)
@@ -155,6 +162,12 @@ class Task:
     kernel: KernelSpec = field(default_factory=KernelSpec)
     reproduction: ReproductionSpec = field(default_factory=ReproductionSpec)
     source: str | None = None
+    layout: Any = None
+    start: Any = None
+    tool: Any = None
+    success: Any = None
+    variants: tuple = ()
+    demonstrator: Any = None
 
     @property
     def is_point(self) -> bool:
@@ -163,12 +176,42 @@ class Task:
 
     @property
     def object_names(self) -> tuple[str, ...]:
-        """Names of the declared objects, in declaration order."""
-        return tuple(o.name for o in self.objects)
+        """Names of the learned objects (``learn`` true), in declaration order."""
+        return tuple(o.name for o in self.objects if o.learn)
+
+    @property
+    def bodies(self) -> dict[str, Any]:
+        """Name -> :class:`~dbnimit.task_scene.Body` of every object the simulator builds."""
+        return {o.name: o.body for o in self.objects if o.body is not None}
+
+    @property
+    def frames(self) -> dict[str, Any]:
+        """Name -> :class:`~dbnimit.task_scene.FrameOf` of every object that is a frame of another's body."""
+        return {o.name: o.frame_of for o in self.objects if o.frame_of is not None}
+
+    @property
+    def simulated(self) -> bool:
+        """True when the file declares what the simulator needs (bodies, a start and success predicates)."""
+        return bool(self.bodies) and self.start is not None and self.success is not None
+
+    def object_spec(self, name: str) -> ObjectSpec:
+        """The declared object ``name`` (ConfigError listing the declared ones if there is none)."""
+        for o in self.objects:
+            if o.name == name:
+                return o
+        raise ConfigError(f"{where(self.source or self.name, 'objects')}: no object {name!r}; declared: "
+                          f"{', '.join(o.name for o in self.objects) or 'none'}")
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> "Task":
-        """Read and validate a task YAML file (``yaml.safe_load``)."""
+        """Read and validate a task YAML file (``yaml.safe_load``); a bare name without a folder or
+        ``.yaml`` (``"pick_and_place"``) is a shipped task (:mod:`dbnimit.tasks`), as the CLI accepts."""
+        text = os.fspath(path)
+        if isinstance(path, str) and not text.endswith((".yaml", ".yml")) and os.sep not in text \
+                and "/" not in text and not Path(text).exists():
+            from . import tasks
+
+            path = tasks.path(text)
         path = Path(path)
         return cls.from_dict(load_yaml(path), source=str(path))
 
@@ -185,7 +228,7 @@ class Task:
             "name": self.name,
             "robot": self.robot,
             "dim": self.dim,
-            "objects": [{"name": o.name, "moving": o.moving} for o in self.objects],
+            "objects": [_object_dict(o) for o in self.objects],
             "relations": [
                 {"object": r.object, "reference": r.reference, "frame": r.frame, "dims": r.dims}
                 for r in self.relations
@@ -215,7 +258,37 @@ class Task:
                 "factors": list(self.reproduction.factors),
                 "factor_params": {name: dict(vars(p)) for name, p in self.reproduction.factor_params.items()},
             },
+            **_scene_dict(self),
         }
+
+
+def _object_dict(o: ObjectSpec) -> dict[str, Any]:
+    d: dict[str, Any] = {"name": o.name, "moving": o.moving}
+    if not o.learn:
+        d["learn"] = False
+    if o.body is not None:
+        d.update(o.body.to_dict())
+    if o.frame_of is not None:
+        d["frame_of"] = o.frame_of.to_dict()
+    return d
+
+
+def _scene_dict(task: Task) -> dict[str, Any]:
+    """The simulator's sections of ``task`` as plain data (only those the file has)."""
+    d: dict[str, Any] = {}
+    if task.layout is not None:
+        d["layout"] = task.layout.to_dict()
+    if task.start is not None:
+        d["start"] = task.start.to_dict()
+    if task.tool is not None and task.tool.to_dict() != {"retreat": 0.12}:
+        d["tool"] = task.tool.to_dict()
+    if task.success is not None:
+        d["success"] = task.success.to_dict()
+    if task.variants:
+        d["variants"] = [v.to_dict() for v in task.variants]
+    if task.demonstrator is not None:
+        d["demonstrator"] = task.demonstrator.to_dict()
+    return d
 
 
 # ---------------------------------------------------------------------------------------------
@@ -311,7 +384,9 @@ def _parse_objects(ctx: _Ctx, value: Any) -> tuple[ObjectSpec, ...]:
         if isinstance(item, str):
             name, moving = item, False
         else:
-            m = _mapping(ctx, item, key, ("name", "moving"))
+            from .task_scene import BODY_KEYS
+
+            m = _mapping(ctx, item, key, ("name", "moving", "learn", "frame_of") + BODY_KEYS)
             if "name" not in m:
                 raise ctx.fail(f"{key}.name", "an object name", show_got=False)
             name = m["name"]
@@ -324,7 +399,30 @@ def _parse_objects(ctx: _Ctx, value: Any) -> tuple[ObjectSpec, ...]:
             raise ctx.fail(key, f"an object name other than the reserved {EFFECTOR!r}", name)
         if name in (o.name for o in objects):
             raise ctx.fail(key, "a name not declared before", name)
-        objects.append(ObjectSpec(name=name, moving=moving))
+        body = frame_of = None
+        learn = True
+        if not isinstance(item, str):
+            from .task_scene import BODY_KEYS, parse_body, parse_frame_of
+
+            learn = m.get("learn", True)
+            if not isinstance(learn, bool):
+                raise ctx.fail(f"{key}.learn", "true or false", learn)
+            geometry = [k for k in BODY_KEYS if k in m]
+            if "frame_of" in m:
+                if geometry:
+                    raise ctx.fail(f"{key}.{geometry[0]}", "no geometry beside frame_of (a frame has no body)",
+                                   m[geometry[0]])
+                frame_of = parse_frame_of(ctx.source, m["frame_of"], f"{key}.frame_of")
+            elif geometry:
+                body = parse_body(ctx.source, m, key)
+        objects.append(ObjectSpec(name=name, moving=moving, learn=learn, body=body, frame_of=frame_of))
+    for i, o in enumerate(objects):
+        if o.frame_of is not None:
+            owner = next((b for b in objects if b.name == o.frame_of.object), None)
+            if owner is None or owner.body is None:
+                with_body = ", ".join(b.name for b in objects if b.body is not None) or "none"
+                raise ctx.fail(f"objects[{i}].frame_of.object", f"an object with a body (declared: {with_body})",
+                               o.frame_of.object)
     return tuple(objects)
 
 
@@ -472,6 +570,12 @@ _TOP_KEYS = (
     "alignment",
     "kernel",
     "reproduction",
+    "layout",
+    "start",
+    "tool",
+    "success",
+    "variants",
+    "demonstrator",
 )
 
 
@@ -496,6 +600,7 @@ def _parse_task(d: Any, source: str | None) -> Task:
         raise ctx.fail("joint_constraints", "'off' for robot: point (a point has no joints)", "on")
     if not relations and not joints:
         raise ctx.fail("relations", "at least one relation (or joint_constraints: on)", [])
+    scene = _parse_scene_sections(ctx, m, objects, is_point)
     return Task(
         name=m["name"],
         robot=robot,
@@ -507,4 +612,34 @@ def _parse_task(d: Any, source: str | None) -> Task:
         kernel=_parse_kernel(ctx, m.get("kernel")),
         reproduction=_parse_reproduction(ctx, m.get("reproduction")),
         source=source,
+        **scene,
     )
+
+
+def _parse_scene_sections(ctx: _Ctx, m: Mapping[str, Any], objects: tuple[ObjectSpec, ...], is_point: bool) -> dict:
+    """``layout``, ``start``, ``tool``, ``success``, ``variants``, ``demonstrator`` (dbnimit.task_scene)."""
+    from .task_scene import parse_layout, parse_start, parse_success, parse_tool, parse_variants
+
+    keys = ("layout", "start", "tool", "success", "variants", "demonstrator")
+    bodies = {o.name for o in objects if o.body is not None}
+    if is_point:
+        given = [k for k in keys if m.get(k) is not None] + (["objects[].shape"] if bodies else [])
+        if given:
+            raise ctx.fail(given[0], "no simulator sections for robot: point (nothing is simulated)", show_got=False)
+        return {}
+    layout = parse_layout(ctx.source, m.get("layout"))
+    if layout is not None and layout.table is None and any(
+            o.body.placement.on == "table" for o in objects if o.body is not None):
+        raise ctx.fail("layout.table", "a table (an object has 'stands_on: table')", show_got=False)
+    if bodies and layout is None and any(o.body.placement.on == "table" for o in objects if o.body is not None):
+        raise ctx.fail("layout.table", "a table (an object has 'stands_on: table')", show_got=False)
+    names = {o.name for o in objects}
+    out = {"layout": layout, "start": parse_start(ctx.source, m.get("start")),
+           "tool": parse_tool(ctx.source, m.get("tool")),
+           "success": parse_success(ctx.source, m.get("success"), names, bodies),
+           "variants": parse_variants(ctx.source, m.get("variants"), bodies)}
+    if m.get("demonstrator") is not None:
+        from .demonstrator.spec import parse_demonstrator
+
+        out["demonstrator"] = parse_demonstrator(ctx.source, m["demonstrator"], objects)
+    return out

@@ -5,11 +5,28 @@
 # corner's offset varies with the distance from that corner, so its variance grows there; the
 # product of the four Gaussians then leans on the nearest corners and the zig-zag stretches
 # with a new board (docs/tutorial.md, "Whiteboard: how size generalises").
-# The corners are the demonstrator's `board` frame moved by its size (dbnimit.pipeline adds
-# them when a demonstration lacks them).
+# The corners are frames of the `board` body (its frame is the upper-left corner of the area, x to the right,
+# y downwards, z into the board); the demonstrator's demonstrations carry the board, the corners are added
+# from its size (dbnimit.execution.retarget).
 name: whiteboard
 robot: zora
-objects: [corner_ul, corner_ur, corner_lr, corner_ll]
+objects:
+  - name: board
+    learn: false               # simulated; the relations use its corners
+    shape: box
+    size: [0.28, 0.20, 0.01]
+    size_range: {x: [0.24, 0.31], y: [0.18, 0.25]}
+    fixed: true
+    collides: false            # the sponge is compliant: wiping is measured geometrically, the board does not push back
+    colour: [0.95, 0.95, 0.95]
+    body_at: [0.5, 0.5, 0.6]   # the panel behind the area's plane
+    # vertical, facing Zora, 0.62 m in front of its base; the position is the area's centre
+    at: {position: [0.62, 0.0, 1.05], anchor: [0.5, 0.5, 0.0], orientation: [0.5, -0.5, 0.5, -0.5],
+         range: {y: [-0.06, 0.06], z: [1.0, 1.1]}}
+  - {name: corner_ul, frame_of: {object: board, point: [0, 0, 0]}}
+  - {name: corner_ur, frame_of: {object: board, point: [1, 0, 0]}}
+  - {name: corner_lr, frame_of: {object: board, point: [1, 1, 0]}}
+  - {name: corner_ll, frame_of: {object: board, point: [0, 1, 0]}}
 relations:
   - {object: corner_ul, reference: initial, frame: object, dims: position}
   - {object: corner_ur, reference: initial, frame: object, dims: position}
@@ -29,3 +46,26 @@ reproduction:
   method: batch
   steps: 150
   obstacles: {margin: 0.01, sigma: 0.001, alpha: 100.0}   # sigma as tight as the 1 mm task floor: the patch wins
+
+# ---- the simulator (docs/tasks.md)
+layout:
+  table: {center: [0.65, 0.0], size: [0.56, 1.2, 0.75]}
+  camera: {eye: [-0.05, -0.8, 1.35], target: [0.6, 0.0, 1.05], fov: 50}
+start:
+  effector: [0.47, 0.0, 1.05]                # in front of the board
+  ik_seed: [0.0, 0.6, 0.0, 1.2, 0.0, 0.0]
+tool:
+  footprint: [0.10, 0.07]    # the demonstrator's sponge, its long side across the vertical strokes
+success:                     # thesis §6.3: >= 90 % of the board wiped (and <= 5 % of a forbidden patch)
+  metric: coverage
+  all:
+    - {no_contact: obstacles}
+    - {covers: {surface: board, fraction: 0.9, contact: 0.02, cell: 0.005, forbidden_max: 0.05}}
+variants:
+  - name: patch              # fig 6.17: a forbidden rectangle, an obstacle in the robot's model only (§6.3.2)
+    label: whiteboard + forbidden patch
+    forbidden: {surface: board, region: [0.4, 0.35, 0.6, 0.65], thickness: 0.03, grow: 0.03}
+demonstrator:
+  script: whiteboard
+  demos: 2
+  camera: {eye: [-0.30, -0.85, 1.40], target: [0.32, -0.17, 1.08], fov: 55}

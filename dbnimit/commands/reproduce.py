@@ -27,7 +27,7 @@ def run(args: argparse.Namespace) -> int:
 
     check_output_file(args.output, "-o")
     skill = Skill.load(args.skill)
-    context, start = load_scene(args.scene)
+    context, start = load_scene(args.scene, task=skill.task)   # the skill's task file builds the scene
     check_scene(skill, context, start, args.scene)
     method = args.method or skill.task.reproduction.method
     plan = reproduce(skill, context.scene(start), method=method)

@@ -1,4 +1,8 @@
-"""``dbnimit simulate PLAN.npz --scene SCENE.yaml [--video out.gif]``: run a plan on the simulated Zora."""
+"""``dbnimit simulate PLAN.npz --scene SCENE.yaml [--video out.gif]``: run a plan on the simulated robot.
+
+The scene file names its task (a shipped name or a task file); the simulator builds that task's bodies
+and measures its success predicates (docs/tasks.md). Exit code 0: success, 1: the task failed, 2: bad
+input (a scene that does not fit the plan's task, a missing object, ...)."""
 
 from __future__ import annotations
 
@@ -8,7 +12,7 @@ import sys
 from pathlib import Path
 
 NAME = "simulate"
-HELP = "Execute a plan in PyBullet on Zora and measure the task's success: dbnimit simulate PLAN --scene S."
+HELP = "Execute a plan in PyBullet and measure the task's success: dbnimit simulate PLAN --scene S."
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -19,16 +23,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--gui", action="store_true", help="open PyBullet's window")
 
 
-def _needed_objects(task: str) -> tuple[str, ...]:
-    """The objects the simulator builds for a thesis task (a scene without them cannot be simulated)."""
-    return {"pick_and_place": ("object", "target"), "pouring": ("bottle", "glass"), "whiteboard": ("board",)}.get(task, ())
-
-
 def run(args: argparse.Namespace) -> int:
     from ..execution import evaluate, execute
     from ..execution.execute import default_camera
     from ..execution.scene_io import load_scene
-    from ..execution.contexts import TASKS
     from ..fileio import write_json
 
     from .. import robots
@@ -46,17 +44,13 @@ def run(args: argparse.Namespace) -> int:
         check_output_file(args.video, "--video")
     if args.json is not None:
         check_output_file(args.json, "--json")
-    plan = load_plan_checked(args.plan, robots.load("zora"))
-    context, _ = load_scene(args.scene)
+    context, _ = load_scene(args.scene)      # every body of its task placed, no unknown object (SceneError)
+    plan = load_plan_checked(args.plan, robots.load(context.spec.robot))
     planned_for = plan.extras.get("task")
-    if isinstance(planned_for, str) and planned_for in TASKS and planned_for != context.task:
+    if isinstance(planned_for, str) and planned_for != context.task:
         raise SceneError(f"{args.scene}: task: expected {planned_for!r} (the task the plan {args.plan} was made for), "
                          f"got {context.task!r}")
-    missing = [n for n in _needed_objects(context.task) if n not in context.objects]
-    if missing:
-        raise SceneError(f"{args.scene}: objects: expected {', '.join(map(repr, missing))} for the {context.task} task, "
-                         f"the scene has {', '.join(sorted(context.objects)) or 'none'}")
-    camera = default_camera(context.task) if args.video else None
+    camera = default_camera(context) if args.video else None
     execution = execute(plan, context, camera=camera, gui=args.gui)
     outcome = evaluate(execution)
     if args.video:

@@ -25,8 +25,16 @@ __all__ = ["perceive", "perception_error", "camera_intrinsics", "grasp_from_moti
 
 MOVED = 0.01          # m: an object this far from its resting pose is being carried
 GRASP_SLACK = 0.02    # m: hand-object distance above the held distance that still counts as grasping
-CARRIED = {"pick_and_place": "object", "pouring": "bottle"}
-"""The object the demonstrator's hand carries, per task (its hidden frames are filled from the hand's pose)."""
+
+def carried(run) -> str | None:
+    """The object the demonstrator's hand carries (the task file's graspable body; its hidden frames are
+    filled from the hand's pose), None when it carries none."""
+    from ..task import Task
+
+    spec = run.spec if run.spec is not None else Task.load(run.task)
+    names = [n for n, b in spec.bodies.items() if b.graspable]
+    return names[0] if names else None
+
 REST_FRACTION = 0.1   # the object rests during the first and the last tenth of a demonstration
 # A hand seen at 5 fps turns and accelerates more between frames than perception's default process noise
 # allows: with it one outlier frame can lock the tracker onto the wrong rotation (measured: 119 deg median
@@ -95,13 +103,13 @@ def perceive(run, **options) -> Demonstration:
     demo = recording.demonstration
     objects = dict(demo.objects)
     grasp = None
-    carried = CARRIED.get(run.task)
-    if carried in objects:
-        filled = fill_held_gaps(demo.t, recording.observations[carried], recording.tracks[run.marker_map.effector])
+    carried_name = carried(run)
+    if carried_name in objects:
+        filled = fill_held_gaps(demo.t, recording.observations[carried_name], recording.tracks[run.marker_map.effector])
         track = track_observations(demo.t, filled, options["tracker"])
-        objects[carried] = Trajectory(track.position, track.quat)
+        objects[carried_name] = Trajectory(track.position, track.quat)
         if run.truth.grasp is not None:
-            grasp = grasp_from_motion(demo.effector.position, objects[carried].position)
+            grasp = grasp_from_motion(demo.effector.position, objects[carried_name].position)
     return Demonstration(t=demo.t, effector=demo.effector, objects=objects, joints=demo.joints,
                          grasp=grasp, name=demo.name, metadata=dict(demo.metadata))
 

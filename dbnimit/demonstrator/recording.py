@@ -19,7 +19,7 @@ from ..perception.marker_map import MarkerMap
 from ..sim.camera import Camera
 from .markers import hal_boxes, marker_map, object_boxes
 from .script import Realisation, realise
-from .tasks import DEFAULT_DEMOS, sample_context, task_module
+from .tasks import demonstrator_of, sample_context, task_module
 
 __all__ = ["DemoRun", "demonstrate", "DEFAULT_RATE", "DEFAULT_FPS", "DEFAULT_RESOLUTION", "default_camera"]
 
@@ -42,23 +42,36 @@ class DemoRun:
     times: np.ndarray = field(default_factory=lambda: np.zeros(0))
     realisation: Realisation | None = None
     bodies: list[dict] = field(default_factory=list)
+    spec: object = None          # the Task (task file) demonstrated
 
 
-def default_camera(task: str, width: int = DEFAULT_RESOLUTION[0], height: int = DEFAULT_RESOLUTION[1]) -> Camera:
-    """The task's camera: front-right of the demonstrator for the table tasks, behind-right of it for
-    the whiteboard (its corner markers face the demonstrator), aimed so every marker is mostly in view."""
-    if task == "whiteboard":
-        return Camera.look_at(eye=[-0.30, -0.85, 1.40], target=[0.32, -0.17, 1.08], width=width, height=height, fov=55.0)
-    return Camera.look_at(eye=[0.95, -0.75, 1.38], target=[0.33, -0.08, 0.92], width=width, height=height, fov=55.0)
+def default_camera(task, width: int = DEFAULT_RESOLUTION[0], height: int = DEFAULT_RESOLUTION[1]) -> Camera:
+    """The task file's ``demonstrator.camera`` (for the thesis tasks front-right of the demonstrator at the
+    table, behind-right of it for the whiteboard, whose corner markers face the demonstrator), or one from
+    front-right of the table; ``task`` is a Task, a shipped name or a task file."""
+    _, spec = demonstrator_of(task)
+    c = spec.camera or {"eye": [0.95, -0.75, 1.38], "target": [0.33, -0.08, 0.92], "fov": 55.0}
+    return Camera.look_at(eye=c["eye"], target=c["target"], width=width, height=height, fov=c["fov"])
 
 
-def demonstrate(task: str, n_demos: int | None = None, seed: int = 0, render: bool = False,
+def demonstrate(task, n_demos: int | None = None, seed: int = 0, render: bool = False,
                 camera: Camera | None = None, fps: float = DEFAULT_FPS, progress: bool = True,
                 rate: float = DEFAULT_RATE) -> list[DemoRun]:
-    """``n_demos`` demonstrations of ``task`` (default: as many as the thesis recorded), reproducible
-    from ``seed``; ``render=True`` adds camera frames at ``fps`` from ``camera`` (default: the task's)."""
-    module = task_module(task)
-    n_demos = DEFAULT_DEMOS[task] if n_demos is None else int(n_demos)
+    """``n_demos`` demonstrations of ``task`` (a Task, shipped name or task file; default: its file's
+    ``demonstrator.demos``), reproducible from ``seed``; ``render=True`` adds camera frames at ``fps`` from
+    ``camera`` (default: the task's). A task demonstrated by ``keyframes`` is demonstrated in the tool's task
+    space (:mod:`dbnimit.demonstrator.keyframes`; no HAL body, no frames)."""
+    spec_task, spec = demonstrator_of(task)
+    if spec.script is None:
+        from .keyframes import demonstrate_keyframes
+
+        if render:
+            raise ConfigError(f"{spec_task.source or spec_task.name}: demonstrator: keyframe demonstrations are made "
+                              f"in the tool's task space without a HAL body; they cannot be rendered (no --images)")
+        return demonstrate_keyframes(spec_task, n_demos, seed)
+    module = task_module(spec_task)
+    task = spec_task.name
+    n_demos = spec.demos if n_demos is None else int(n_demos)
     if n_demos < 1:
         raise ConfigError(f"n_demos: expected at least 1 demonstration, got {n_demos}")
     if not (np.isfinite(fps) and fps > 0):
@@ -66,7 +79,7 @@ def demonstrate(task: str, n_demos: int | None = None, seed: int = 0, render: bo
     import dbnimit.robots as robots
 
     chain = robots.load("hal")
-    camera = default_camera(task) if camera is None else camera
+    camera = default_camera(spec_task) if camera is None else camera
     if not isinstance(camera, Camera):
         raise ConfigError(f"camera: expected a dbnimit.sim.Camera, got {type(camera).__name__}")
     seeds = np.random.SeedSequence(int(seed)).spawn(n_demos)
@@ -87,7 +100,7 @@ def demonstrate(task: str, n_demos: int | None = None, seed: int = 0, render: bo
         bodies = module.bodies(context)
         run = DemoRun(name=name, task=task, truth=truth, context=context, camera=camera,
                       marker_map=marker_map(hal_boxes() + object_boxes(bodies)),
-                      realisation=realisation, bodies=bodies)
+                      realisation=realisation, bodies=bodies, spec=spec_task)
         if render:
             from .scene import render_run
 

@@ -1,12 +1,13 @@
-"""The scene of each thesis task in Zora's workspace: a default context and random new ones.
+"""Reproduction contexts of a task, built from its task file: a default one and random new ones.
 
-A :class:`Context` says where the task's objects are (names as the demonstrator uses them:
-``object``/``target``, ``bottle``/``glass``, ``board`` + its four corners), the board's size,
-obstacles, and the geometry of the simulated bodies. Random contexts draw object positions,
-board size and board position from ranges inside Zora's reach (shoulder at (0.15, 0, 1.00) m,
-0.8 m reach, docs/robots.md) on a table in front of the robot. Ranges are documented in
-docs/tutorial.md ("Contexts"); they are not tied to the demonstrations, so a drawn context is a
-new one (the demonstrator draws its own, thesis §6.1.1/§6.2.1/§6.3.1).
+A :class:`Context` says where the task's objects stand (the frames of its bodies), the sizes drawn
+for them, the obstacles, a forbidden region of a surface (the whiteboard's patch, thesis fig 6.17)
+and which variant it is. Everything comes from the task file (docs/tasks.md): each body's nominal
+``at.position`` gives :func:`default_context`; its ``at.range`` and ``size_range`` are drawn by
+:func:`sample_context`, object by object in declaration order (sizes, then position axes in x, y, z
+order), so a seed gives the same contexts whatever else the file says. A frame of another body
+(``frame_of``, the board's corners) follows that body's pose and size. The robot's start
+(:func:`home_q`) is the IK of the file's ``start`` pose.
 """
 
 from __future__ import annotations
@@ -18,272 +19,312 @@ from typing import Any
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from ..errors import ConfigError
+from ..errors import ConfigError, SceneError
 from ..scene import Box, Scene, Sphere
 
-__all__ = [
-    "TASKS",
-    "TABLE_TOP",
-    "TABLE_CENTER",
-    "TABLE_HALF_EXTENTS",
-    "OBJECT_HALF",
-    "BOTTLE_HALF",
-    "GLASS_HALF",
-    "SPONGE_SIZE",
-    "BOARD_X",
-    "CORNERS",
-    "Context",
-    "default_context",
-    "sample_context",
-    "sample_contexts",
-    "board_rotation",
-    "corner_positions",
-    "zora_home_q",
-    "with_patch",
-    "START",
-    "PICK_TARGET",
-    "PICK_OBJECT_RANGE",
-    "POUR_BOTTLE_RANGE",
-    "POUR_GLASS_RANGE",
-]
+__all__ = ["Context", "task_of", "simulated_tasks", "default_context", "sample_context", "sample_contexts",
+           "with_forbidden", "with_variant", "variants", "home_q", "body_pose", "frame_position", "TASKS",
+           "TABLE_TOP", "OBJECT_HALF", "BOTTLE_HALF", "GLASS_HALF", "CORNERS", "with_patch", "zora_home_q",
+           "corner_positions"]
 
-TASKS = ("pick_and_place", "pouring", "whiteboard")
-"""The three thesis tasks (chapter 6) reproduced on Zora."""
 
-TABLE_TOP = 0.75
-"""Height of the table top (m) in front of Zora."""
-TABLE_CENTER = np.array([0.65, 0.0, 0.0])
-"""Where the box table stands on the floor (centre of its footprint)."""
-TABLE_HALF_EXTENTS = np.array([0.28, 0.6, TABLE_TOP / 2])
-"""Half extents of the box table: from x = 0.37 m to 0.93 m, y = ±0.6 m."""
-OBJECT_HALF = np.array([0.02, 0.02, 0.04])
-"""The pick-and-place object: a 4 × 4 × 8 cm box (its position is its centre)."""
-BOTTLE_HALF = np.array([0.025, 0.025, 0.10])
-"""The bottle: 5 × 5 × 20 cm (the demonstrator's is 7 cm wide, as wide as Zora's open gripper); its
-mouth is the centre of its top face."""
-GLASS_HALF = np.array([0.04, 0.04, 0.05])
-"""The glass: 8 × 8 × 10 cm, as the demonstrator's; its rim is the centre of its top face."""
-SPONGE_SIZE = np.array([0.10, 0.07])
-"""The sponge's footprint on the board (m, along the board's x and y): the demonstrator's sponge,
-held with its long side across the vertical strokes."""
-BOARD_X = 0.62
-"""Distance (m, world x) of the vertical whiteboard's plane from Zora's base."""
-CORNERS = ("corner_ul", "corner_ur", "corner_lr", "corner_ll")
-"""Names of the board's corner frames (upper-left, upper-right, lower-right, lower-left)."""
+def task_of(task: Any):
+    """The :class:`dbnimit.Task` of ``task``: a Task, a shipped name or a task file path (ConfigError
+    when it declares nothing to simulate: bodies, start and success)."""
+    from ..task import Task
+
+    t = task if isinstance(task, Task) else Task.load(task)
+    if not t.simulated:
+        missing = [k for k, v in (("objects[].shape", t.bodies), ("start", t.start), ("success", t.success)) if not v]
+        raise ConfigError(f"{t.source or t.name}: {missing[0]}: expected the simulator's sections (bodies, start, "
+                          f"success; docs/tasks.md) to simulate task {t.name!r}")
+    return t
+
+
+def simulated_tasks() -> tuple[str, ...]:
+    """Names of the shipped tasks that declare a simulated scene (docs/tasks.md), sorted."""
+    from .. import tasks
+    from ..task import Task
+
+    return tuple(name for name in tasks.available() if Task.load(tasks.path(name)).simulated)
 
 
 @dataclass(frozen=True)
 class Context:
     """Where a task's objects are in one reproduction, and the obstacles.
 
-    ``objects`` maps names to ``(position (3,), xyzw (4,))``; ``board_size`` (width, height) m and
-    ``patch`` (x0, y0, x1, y1) — a forbidden rectangle in board coordinates, fig 6.17 — only for
-    the whiteboard. ``label`` says which variant it is (e.g. "column"). ``virtual_obstacles``: the
-    obstacles exist in the robot's model only (the thesis removed the patch's marker but "kept it
-    in the internal memory of the robot", §6.3.2); clearance is then measured on the model.
+    ``objects`` maps each body's name to its frame ``(position (3,), xyzw (4,))``; ``sizes`` each body's
+    size (3,) in this context; ``forbidden`` ``(surface, (x0, y0, x1, y1))`` a rectangle in the surface's
+    frame (m) the tool must not wipe; ``label`` which variant it is. ``virtual_obstacles``: the obstacles
+    exist in the robot's model only (the thesis removed the patch's marker but "kept it in the internal
+    memory of the robot", §6.3.2); clearance is then measured on the model. ``spec`` is the task.
     """
 
     task: str
     objects: dict[str, tuple[np.ndarray, np.ndarray]]
     obstacles: tuple[Sphere | Box, ...] = ()
-    board_size: tuple[float, float] | None = None
-    patch: tuple[float, float, float, float] | None = None
+    sizes: dict[str, np.ndarray] = field(default_factory=dict)
+    forbidden: tuple[str, tuple[float, float, float, float]] | None = None
     label: str = "free"
     seed: int | None = None
     virtual_obstacles: bool = False
+    spec: Any = field(default=None, compare=False, repr=False)
+
+    def size(self, name: str) -> np.ndarray:
+        """The size (3,) of body ``name`` in this context."""
+        if name in self.sizes:
+            return np.asarray(self.sizes[name], float)
+        return np.asarray(self.spec.bodies[name].size, float)
 
     def position(self, name: str) -> np.ndarray:
-        """World position (3,) of a named object."""
-        return np.asarray(self.objects[name][0], dtype=float)
+        """World position (3,) of a named object (a body's frame or a frame of a body)."""
+        return self._pose(name)[0]
 
     def orientation(self, name: str) -> np.ndarray:
         """World orientation (xyzw) of a named object."""
-        return np.asarray(self.objects[name][1], dtype=float)
+        return self._pose(name)[1]
+
+    def _pose(self, name: str) -> tuple[np.ndarray, np.ndarray]:
+        if name in self.objects:
+            p, q = self.objects[name]
+            return np.asarray(p, float), np.asarray(q, float)
+        frames = self.spec.frames if self.spec is not None else {}
+        if name in frames:
+            f = frames[name]
+            return frame_position(self, f.object, f.point), self.orientation(f.object)
+        raise SceneError(f"context of {self.task}: no object {name!r}; it has {', '.join(self.scene_names())}")
+
+    def scene_names(self) -> list[str]:
+        """Every object of the context: the bodies and the frames of bodies."""
+        frames = list(self.spec.frames) if self.spec is not None else []
+        return list(self.objects) + [n for n in frames if n not in self.objects]
+
+    @property
+    def patch(self) -> tuple[float, float, float, float] | None:
+        """The forbidden rectangle (x0, y0, x1, y1) of the surface, m (None without one)."""
+        return None if self.forbidden is None else self.forbidden[1]
 
     def scene_objects(self) -> dict[str, dict[str, list[float]]]:
-        """The objects as a Scene wants them; the whiteboard's corners are added from board pose and size."""
-        out = {name: {"position": list(map(float, p)), "orientation": list(map(float, q))}
-               for name, (p, q) in self.objects.items()}
-        if self.task == "whiteboard":
-            quat = self.orientation("board")
-            for name, p in zip(CORNERS, corner_positions(self.position("board"), quat, self.board_size)):
-                out[name] = {"position": p.tolist(), "orientation": list(map(float, quat))}
+        """The objects as a Scene wants them: every body's frame and every frame of a body."""
+        out = {}
+        for name in self.scene_names():
+            p, q = self._pose(name)
+            out[name] = {"position": [float(v) for v in p], "orientation": [float(v) for v in q]}
         return out
 
     def scene(self, start_q: np.ndarray | str | None = "default") -> Scene:
-        """The :class:`dbnimit.Scene` of this context: objects, obstacles and Zora's start: joint
-        angles, ``"home"`` (:func:`zora_home_q`), ``None`` (free: the inference picks the start with
-        the rest of the trajectory and the simulated robot starts there) or ``"default"``
-        (:data:`START`: per task, whichever measured better)."""
-        if isinstance(start_q, str) and start_q == "default":
-            start_q = START[self.task]
+        """The :class:`dbnimit.Scene` of this context: objects, obstacles and the robot's start: joint
+        angles, ``"home"`` or ``"default"`` (:func:`home_q` of the task's ``start``) or ``None`` (free: the
+        inference picks the start with the rest of the trajectory and the simulated robot starts there)."""
         if isinstance(start_q, str):
-            if start_q != "home":
-                raise ConfigError(f"start_q: expected joint angles, 'home' or None, got {start_q!r}")
-            start_q = zora_home_q(self.task)
+            if start_q not in ("default", "home"):
+                raise ConfigError(f"start_q: expected joint angles, 'home', 'default' or None, got {start_q!r}")
+            start_q = home_q(self.spec)
         return Scene(objects=self.scene_objects(), obstacles=list(self.obstacles), start_q=start_q)
 
     def with_obstacles(self, obstacles: list[Sphere | Box], label: str,
-                       patch: tuple[float, float, float, float] | None = None) -> "Context":
-        """A copy with other obstacles (and forbidden patch)."""
-        return replace(self, obstacles=tuple(obstacles), label=label, patch=patch if patch is not None else self.patch)
+                       forbidden: tuple[str, tuple[float, float, float, float]] | None = None) -> "Context":
+        """A copy with other obstacles (and forbidden region)."""
+        return replace(self, obstacles=tuple(obstacles), label=label,
+                       forbidden=forbidden if forbidden is not None else self.forbidden)
 
     def to_dict(self) -> dict[str, Any]:
-        """Plain data (for summary.json and scene files)."""
+        """Plain data (for summary.json)."""
         return {
             "task": self.task,
             "label": self.label,
             "objects": {n: {"position": [round(float(v), 6) for v in p], "orientation": [round(float(v), 6) for v in q]}
                         for n, (p, q) in self.objects.items()},
-            "board_size": None if self.board_size is None else [float(v) for v in self.board_size],
-            "patch": None if self.patch is None else [float(v) for v in self.patch],
+            "sizes": {n: [float(v) for v in s] for n, s in self.sizes.items()},
+            "forbidden": None if self.forbidden is None else {"surface": self.forbidden[0],
+                                                              "region": [float(v) for v in self.forbidden[1]]},
             "obstacles": len(self.obstacles),
             "virtual_obstacles": self.virtual_obstacles,
         }
 
 
-START = {"pick_and_place": "home", "pouring": "home", "whiteboard": "home"}
-"""Zora's start per task: :func:`zora_home_q`. Pouring's home holds the gripper as for the side grasp
-(:data:`HOME_ORIENTATION`). Measured (perceived demonstrations, 21 contexts): a free start (the inference
-picks q_0) landed 12 of 21 batch plans on another IK branch for the first slices, flipping back within
-two slices (time scale 6-10) and sweeping the gripper into the bottle in 5; the ready pose 21 of 22
-succeed, ground truth 21 of 22 (at (0.30, -0.17, 0.92), 4 cm nearer the bottles, 19 and 20 of 21: the
-gripper clipped near bottles on its way). A position-only home made Zora swing its wrist through the bottle."""
+def body_pose(context: Context, name: str) -> tuple[np.ndarray, np.ndarray]:
+    """World pose (position, xyzw) of body ``name``'s centre: its frame moved by ``body_at`` x size."""
+    p, q = context.objects[name]
+    offset = np.asarray(context.spec.bodies[name].body_at) * context.size(name)
+    return np.asarray(p, float) + Rotation.from_quat(q).apply(offset), np.asarray(q, float)
 
 
-def with_patch(context: Context, fraction: tuple[float, float, float, float] = (0.4, 0.35, 0.6, 0.65),
-               thickness: float = 0.03, grow: float = 0.03) -> Context:
-    """The whiteboard ``context`` with a forbidden patch (thesis fig 6.17): a rectangle given as
-    fractions (x0, y0, x1, y1) of the board, covered by a box obstacle ``thickness`` m deep in front
-    of the board and ``grow`` m larger on every side. The box is not grown by half a sponge: Zora's
-    collision spheres around the tool already span about the sponge's footprint (±5.6 × ±2.6 cm about
-    the tip against the sponge's ±5 × ±3.5 cm), so keeping them out of the box keeps the sponge off the
-    patch; half a sponge on top kept the tip a whole sponge away and coverage of the rest below 90 %.
-    The obstacle is virtual, as in the thesis (in the robot's model only)."""
-    if context.task != "whiteboard":
-        raise ConfigError(f"with_patch: expected a whiteboard context, got {context.task!r}")
-    w, h = context.board_size
-    x0, y0, x1, y1 = fraction[0] * w, fraction[1] * h, fraction[2] * w, fraction[3] * h
-    quat = context.orientation("board")
-    half = np.array([(x1 - x0) / 2 + grow, (y1 - y0) / 2 + grow, thickness / 2])
-    centre = context.position("board") + Rotation.from_quat(quat).apply([(x0 + x1) / 2, (y0 + y1) / 2, -thickness / 2])
-    return replace(context.with_obstacles([Box(center=centre, half_extents=half, orientation=quat)], "patch",
-                                          patch=(x0, y0, x1, y1)), virtual_obstacles=True)
+def frame_position(context: Context, name: str, point: Any) -> np.ndarray:
+    """World position of ``point`` (object frame of body ``name``, units of its size)."""
+    p, q = context.objects[name]
+    return np.asarray(p, float) + Rotation.from_quat(q).apply(np.asarray(point, float) * context.size(name))
 
 
-def board_rotation(yaw: float = 0.0) -> Rotation:
-    """Orientation of a vertical board facing Zora: x to the right (world −y), y downwards, z = x × y
-    (into the board, world +x); ``yaw`` turns the board about the world vertical."""
-    R = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
-    return Rotation.from_euler("z", yaw) * Rotation.from_matrix(R)
+def _place(task, name: str, body, size: np.ndarray, anchor_position: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The frame (position, xyzw) of a body whose anchor point is at ``anchor_position`` (z from the table with ``on``)."""
+    placement = body.placement
+    R = Rotation.from_quat(placement.orientation)
+    position = np.asarray(anchor_position, float) - R.apply(np.asarray(placement.anchor) * size)
+    if placement.on == "table":
+        centre = position + R.apply(np.asarray(body.body_at) * size)
+        half_z = float(np.abs(R.as_matrix()[2]) @ (size / 2))   # the body's half extent along the vertical
+        position[2] += task.layout.table.top + half_z - centre[2]
+    return position, np.asarray(placement.orientation, float)
 
 
-def corner_positions(origin: np.ndarray, quat: np.ndarray, size: tuple[float, float]) -> np.ndarray:
-    """World positions (4, 3) of the board's corners ul, ur, lr, ll; ``origin`` is the upper-left corner."""
-    w, h = size
-    local = np.array([[0.0, 0.0, 0.0], [w, 0.0, 0.0], [w, h, 0.0], [0.0, h, 0.0]])
-    return np.asarray(origin, float) + Rotation.from_quat(quat).apply(local)
+def _context(task, drawn: dict[str, tuple[np.ndarray, np.ndarray]], seed: int | None) -> Context:
+    objects, sizes = {}, {}
+    for name, body in task.bodies.items():
+        size, anchor = drawn[name]
+        objects[name] = _place(task, name, body, size, anchor)
+        if body.size_ranges:
+            sizes[name] = size
+    return Context(task.name, objects, sizes=sizes, seed=seed, spec=task)
 
 
-PICK_TARGET = np.array([0.47, 0.16])
-"""The pick-and-place target (x, y) on Zora's table: fixed, as in the thesis's experiment (§6.1.1)."""
-PICK_OBJECT_RANGE = (np.array([0.42, -0.22]), np.array([0.52, -0.12]))
-"""Where new pick-and-place objects are drawn (x, y lower and upper bounds): the target lies +0.28 to
-+0.38 m in y and -0.05 to +0.05 m in x from them, inside the offsets the demonstrations teach."""
+def default_context(task: Any) -> Context:
+    """The nominal context of a task (each body at its ``at.position``, of its ``size``)."""
+    task = task_of(task)
+    return _context(task, {n: (np.asarray(b.size, float), np.asarray(b.placement.position, float))
+                           for n, b in task.bodies.items()}, None)
 
 
-POUR_BOTTLE_RANGE = (np.array([0.40, -0.16]), np.array([0.46, -0.10]))
-POUR_GLASS_RANGE = (np.array([0.42, 0.08]), np.array([0.50, 0.14]))
-"""Where new pouring bottles and glasses are drawn: the glass lies +0.18 to +0.30 m in y and -0.04 to
-+0.10 m in x from the bottle, inside the demonstrations' offsets (+0.18 to +0.38, -0.06 to +0.14)."""
+def sample_context(task: Any, rng: np.random.Generator, seed: int | None = None) -> Context:
+    """A random context of ``task``: per body in declaration order its ``size_range`` axes, then its
+    ``at.range`` axes, drawn uniformly (one draw per range, x before y before z)."""
+    task = task_of(task)
+    drawn = {}
+    for name, body in task.bodies.items():
+        size = np.asarray(body.size, float).copy()
+        for axis, (lo, hi) in body.size_ranges.items():
+            size["xyz".index(axis)] = float(rng.uniform(lo, hi))
+        position = np.asarray(body.placement.position, float).copy()
+        ranges = body.placement.ranges
+        if ranges:
+            axes = ["xyz".index(a) for a in ranges]
+            position[axes] = rng.uniform([r[0] for r in ranges.values()], [r[1] for r in ranges.values()])
+        drawn[name] = (size, position)
+    return _context(task, drawn, seed)
 
 
-def _identity() -> np.ndarray:
-    return np.array([0.0, 0.0, 0.0, 1.0])
-
-
-def _pick_and_place(object_xy: np.ndarray, target_xy: np.ndarray, seed: int | None) -> Context:
-    obj = np.r_[object_xy, TABLE_TOP + OBJECT_HALF[2]]
-    target = np.r_[target_xy, TABLE_TOP]
-    return Context("pick_and_place", {"object": (obj, _identity()), "target": (target, _identity())}, seed=seed)
-
-
-def _pouring(bottle_xy: np.ndarray, glass_xy: np.ndarray, seed: int | None) -> Context:
-    bottle = np.r_[bottle_xy, TABLE_TOP + BOTTLE_HALF[2]]
-    glass = np.r_[glass_xy, TABLE_TOP + GLASS_HALF[2]]
-    return Context("pouring", {"bottle": (bottle, _identity()), "glass": (glass, _identity())}, seed=seed)
-
-
-def _whiteboard(center_yz: np.ndarray, size: tuple[float, float], seed: int | None) -> Context:
-    rot = board_rotation()
-    w, h = size
-    centre = np.array([BOARD_X, center_yz[0], center_yz[1]])
-    origin = centre - rot.apply([w / 2, h / 2, 0.0])
-    return Context("whiteboard", {"board": (origin, rot.as_quat())}, board_size=(float(w), float(h)), seed=seed)
-
-
-def default_context(task: str) -> Context:
-    """The nominal context of a task (what `dbnimit demo` reproduces in)."""
-    _check_task(task)
-    if task == "pick_and_place":
-        return _pick_and_place(np.array([0.46, -0.17]), PICK_TARGET, None)
-    if task == "pouring":
-        return _pouring(np.array([0.43, -0.12]), np.array([0.46, 0.08]), None)
-    return _whiteboard(np.array([0.0, 1.05]), (0.28, 0.2), None)
-
-
-def sample_context(task: str, rng: np.random.Generator, seed: int | None = None) -> Context:
-    """A random context of ``task`` in Zora's workspace (ranges: docs/tutorial.md, "Contexts")."""
-    _check_task(task)
-    if task == "pick_and_place":
-        return _pick_and_place(rng.uniform(PICK_OBJECT_RANGE[0], PICK_OBJECT_RANGE[1]), PICK_TARGET, seed)
-    if task == "pouring":
-        return _pouring(rng.uniform(*POUR_BOTTLE_RANGE), rng.uniform(*POUR_GLASS_RANGE), seed)
-    size = (float(rng.uniform(0.24, 0.31)), float(rng.uniform(0.18, 0.25)))
-    return _whiteboard(rng.uniform([-0.06, 1.0], [0.06, 1.1]), size, seed)
-
-
-def sample_contexts(task: str, n: int, seed: int = 0) -> list[Context]:
+def sample_contexts(task: Any, n: int, seed: int = 0) -> list[Context]:
     """``n`` random contexts of ``task``, reproducible from ``seed``."""
     if n < 1:
         raise ConfigError(f"sample_contexts: n: expected at least 1 context, got {n}")
+    task = task_of(task)
     rng = np.random.default_rng(seed)
     return [sample_context(task, rng, seed=seed * 1000 + k) for k in range(n)]
 
 
-def _check_task(task: str) -> None:
-    if task not in TASKS:
-        raise ConfigError(f"task: expected one of {', '.join(TASKS)}, got {task!r}")
+def with_forbidden(context: Context, surface: str, region: tuple[float, float, float, float],
+                   thickness: float = 0.03, grow: float = 0.03, label: str = "forbidden") -> Context:
+    """``context`` with a forbidden rectangle of ``surface`` (thesis fig 6.17): ``region`` as fractions
+    (x0, y0, x1, y1) of the surface's size, covered by a box obstacle ``thickness`` m deep in front of it
+    (on the side of its frame's -z) and ``grow`` m larger on every side. The box is not grown by half the
+    tool's footprint: Zora's collision spheres around the tool already span about the sponge's footprint
+    (±5.6 × ±2.6 cm about the tip against the sponge's ±5 × ±3.5 cm), so keeping them out of the box keeps
+    the sponge off the patch. The obstacle is virtual, as in the thesis (in the robot's model only)."""
+    if surface not in context.objects:
+        raise ConfigError(f"forbidden.surface: expected a body of {context.task} "
+                          f"({', '.join(context.objects)}), got {surface!r}")
+    w, h = context.size(surface)[:2]
+    x0, y0, x1, y1 = region[0] * w, region[1] * h, region[2] * w, region[3] * h
+    quat = context.orientation(surface)
+    half = np.array([(x1 - x0) / 2 + grow, (y1 - y0) / 2 + grow, thickness / 2])
+    centre = context.position(surface) + Rotation.from_quat(quat).apply([(x0 + x1) / 2, (y0 + y1) / 2, -thickness / 2])
+    return replace(context.with_obstacles([Box(center=centre, half_extents=half, orientation=quat)], label,
+                                          forbidden=(surface, (x0, y0, x1, y1))), virtual_obstacles=True)
 
 
-HOME_EFFECTOR = {
-    "pick_and_place": np.array([0.42, 0.0, 1.2]),
-    "pouring": np.array([0.26, -0.20, 0.95]),
-    "whiteboard": np.array([0.47, 0.0, 1.05]),
-}
-"""Where Zora's gripper starts, per task: above the table / beside the bottles / in front of the board (m)."""
-HOME_ORIENTATION = {"pouring": np.array([0.5, 0.5, 0.5, 0.5])}
-"""The gripper's start orientation (xyzw) where the home is a pose: pouring's side grasp (approach axis
-world +x, fingers closing along world y; :func:`dbnimit.execution.synthetic.side_grasp_rotation`)."""
+def with_variant(context: Context, variant: Any) -> Context:
+    """``context`` changed as the task file's variant (a :class:`~dbnimit.task_scene.VariantSpec` or its
+    name) says: obstacles from its generators (:mod:`dbnimit.execution.variants`), a forbidden region."""
+    from .variants import GENERATORS
+
+    if isinstance(variant, str):
+        found = [v for v in context.spec.variants if v.name == variant]
+        if not found:
+            raise ConfigError(f"variant: expected one of {', '.join(v.name for v in context.spec.variants) or 'none'} "
+                              f"(task {context.task}), got {variant!r}")
+        variant = found[0]
+    out = context
+    if variant.forbidden is not None:
+        f = variant.forbidden
+        out = with_forbidden(out, f["surface"], tuple(f["region"]), f["thickness"], f["grow"], label=variant.name)
+    if variant.obstacles:
+        obstacles = list(out.obstacles)
+        for kind, params in variant.obstacles.items():
+            obstacles += GENERATORS[kind].build(context, params)
+        out = out.with_obstacles(obstacles, variant.name)
+    return out
+
+
+def variants(context: Context) -> list[tuple[str, Context]]:
+    """(label, context) of every variant the task file declares, for this context."""
+    return [(v.label, with_variant(context, v)) for v in context.spec.variants]
+
 
 @lru_cache(maxsize=None)
-def _home_q(task: str) -> tuple[float, ...]:
+def _home_q(robot: str, effector: tuple, orientation: tuple | None, seed: tuple | None) -> tuple[float, ...]:
     from .. import ik, robots
-
     from ..poses import pose_to_matrix
 
-    chain = robots.load("zora")
-    q0 = np.array([0.0, 0.6, 0.0, 1.2, 0.0, 0.0])  # shoulder and elbow bent: forearm forward and down
-    if task in HOME_ORIENTATION:
-        target = pose_to_matrix(HOME_EFFECTOR[task], HOME_ORIENTATION[task])
-        res = ik.solve(chain, target, q0=q0, settings=ik.IKSettings.for_pose_targets())
+    chain = robots.load(robot)
+    q0 = np.clip(np.zeros(chain.n) if seed is None else np.asarray(seed, float), chain.lower, chain.upper)
+    if len(q0) != chain.n:
+        raise ConfigError(f"start.ik_seed: expected {chain.n} joint angles for robot {robot!r}, got {len(q0)}")
+    if orientation is not None:
+        res = ik.solve(chain, pose_to_matrix(np.asarray(effector), np.asarray(orientation)), q0=q0,
+                       settings=ik.IKSettings.for_pose_targets())
     else:
-        res = ik.solve(chain, HOME_EFFECTOR[task], q0=q0)
+        res = ik.solve(chain, np.asarray(effector), q0=q0)
     return tuple(float(v) for v in res.q)
 
 
-def zora_home_q(task: str = "pick_and_place") -> np.ndarray:
-    """Zora's start configuration for ``task`` (IK of :data:`HOME_EFFECTOR`, with :data:`HOME_ORIENTATION`
-    where given, from a bent arm; cached)."""
-    _check_task(task)
-    return np.array(_home_q(task))
+def home_q(task: Any) -> np.ndarray:
+    """The robot's start joints for ``task``: IK of its ``start.effector`` (and ``orientation``) from
+    ``start.ik_seed`` (cached)."""
+    task = task_of(task)
+    s = task.start
+    return np.array(_home_q(task.robot, s.effector, s.orientation, s.ik_seed))
+
+
+# ---- the shipped thesis tasks' values, for code that predates task files (read from the files) ----
+
+def _shipped(name: str):
+    from .. import tasks
+    from ..task import Task
+
+    return Task.load(tasks.path(name))
+
+
+TASKS = ("pick_and_place", "pouring", "whiteboard")
+"""The three thesis tasks (chapter 6) shipped as task files with a simulated scene."""
+TABLE_TOP = _shipped("pick_and_place").layout.table.top
+"""Height (m) of the table top in the shipped thesis tasks."""
+OBJECT_HALF = np.asarray(_shipped("pick_and_place").bodies["object"].size) / 2
+BOTTLE_HALF = np.asarray(_shipped("pouring").bodies["bottle"].size) / 2
+GLASS_HALF = np.asarray(_shipped("pouring").bodies["glass"].size) / 2
+"""Half extents of the shipped tasks' pick-and-place box, bottle and glass (tasks/*.yaml)."""
+CORNERS = tuple(_shipped("whiteboard").frames)
+"""Names of the shipped whiteboard's corner frames (upper-left, upper-right, lower-right, lower-left)."""
+
+
+def with_patch(context: Context, fraction: tuple[float, float, float, float] | None = None, thickness: float = 0.03,
+               grow: float = 0.03) -> Context:
+    """The task's ``forbidden`` variant (the whiteboard's patch, fig 6.17) of ``context``; ``fraction``
+    replaces the file's region."""
+    found = [v for v in context.spec.variants if v.forbidden is not None]
+    if not found:
+        raise ConfigError(f"with_patch: task {context.task!r} declares no variant with a forbidden region")
+    f = found[0].forbidden
+    return with_forbidden(context, f["surface"], tuple(fraction or f["region"]), thickness, grow, label="patch")
+
+
+def zora_home_q(task: Any = "pick_and_place") -> np.ndarray:
+    """:func:`home_q` of a task (the name predates robots other than Zora)."""
+    return home_q(task)
+
+
+def corner_positions(origin: np.ndarray, quat: np.ndarray, size: tuple[float, float]) -> np.ndarray:
+    """World positions (4, 3) of a rectangle's corners ul, ur, lr, ll (the whiteboard's corner frames):
+    ``origin`` is the upper-left corner, x to the right, y downwards (``quat``)."""
+    w, h = size[0], size[1]
+    local = np.array([[0.0, 0.0, 0.0], [w, 0.0, 0.0], [w, h, 0.0], [0.0, h, 0.0]])
+    return np.asarray(origin, float) + Rotation.from_quat(quat).apply(local)

@@ -1,11 +1,12 @@
-"""Run a Plan on the simulated Zora: build the context's world, follow q, grasp where the skill says.
+"""Run a Plan on the simulated robot: build the context's world, follow q, grasp where the skill says.
 
 The joint trajectory is cut where the learned grasp probability crosses 0.5 (thesis §5.2: the
 grasp is one more learned signal); each piece is followed within the robot's velocity and
 acceleration limits, each interval timed on its own (:mod:`dbnimit.execution.timing`), and at a crossing upwards the
 gripper closes on the nearest graspable object (:meth:`World.grasp`), at a crossing downwards it
 opens. Every few physics steps the joint angles, the tip pose, the objects' poses and the robot's
-distance to the obstacles are logged for :mod:`dbnimit.execution.success`.
+distance to the obstacles and to each body are logged for :mod:`dbnimit.execution.success`. The
+world is built from the task file's bodies and table (:func:`build_world`).
 """
 
 from __future__ import annotations
@@ -18,15 +19,15 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from ..errors import ConfigError, DataError
-from .contexts import (BOTTLE_HALF, GLASS_HALF, OBJECT_HALF, TABLE_CENTER, TABLE_HALF_EXTENTS, Context)
+from .contexts import Context, body_pose
 from .timing import MAX_WAYPOINT_STEP, retime_intervals, split_path
 
-__all__ = ["Execution", "execute", "build_world", "grasp_switches", "GRASPABLE", "default_camera"]
+__all__ = ["Execution", "execute", "build_world", "grasp_switches", "graspable", "default_camera"]
 
-GRASPABLE = {"pick_and_place": ("object",), "pouring": ("bottle",), "whiteboard": ()}
-"""The objects the gripper may close on, per task."""
-PROP_HALF = {"object": OBJECT_HALF, "bottle": BOTTLE_HALF}
-"""Half extents of the graspable boxes."""
+
+def graspable(context: Context) -> tuple[str, ...]:
+    """The objects the gripper may close on: the bodies the task file marks ``graspable``."""
+    return tuple(name for name, body in context.spec.bodies.items() if body.graspable)
 
 
 @dataclass
@@ -49,6 +50,8 @@ class Execution:
     obstacle_distance: np.ndarray
     collisions: list[tuple[str, str]]
     frames: list[np.ndarray] = field(default_factory=list)
+    body_distance: dict[str, np.ndarray] = field(default_factory=dict)
+    """(K,) m per body: the robot's smallest signed distance to it (inf beyond 0.3 m)."""
     seconds: float = 0.0
     slice_times: np.ndarray | None = None
     """(L,) s: when the executed motion passed each plan slice (NaN for slices skipped after a release).
@@ -64,41 +67,47 @@ class Execution:
         return bool(tries) and all(e["ok"] for e in tries)
 
 
-def default_camera(task: str, width: int = 320, height: int = 240):
-    """A camera looking at the task's workspace from beside the table (for GIFs)."""
+def default_camera(task, width: int = 320, height: int = 240):
+    """The camera of the task file's ``layout.camera`` (for GIFs), or one from beside the table;
+    ``task`` is a Task, a Context or a task name."""
     from ..sim import Camera
 
-    if task == "whiteboard":
-        return Camera.look_at(eye=[-0.05, -0.8, 1.35], target=[0.6, 0.0, 1.05], width=width, height=height, fov=50.0)
-    return Camera.look_at(eye=[1.2, -0.85, 1.5], target=[0.4, 0.0, 0.95], width=width, height=height, fov=50.0)
+    spec = getattr(task, "spec", task)
+    if isinstance(spec, str):
+        from .contexts import task_of
+
+        spec = task_of(spec)
+    camera = spec.layout.camera if spec.layout is not None else None
+    if camera is None:
+        return Camera.look_at(eye=[1.2, -0.85, 1.5], target=[0.4, 0.0, 0.95], width=width, height=height, fov=50.0)
+    return Camera.look_at(eye=list(camera.eye), target=list(camera.target), width=width, height=height, fov=camera.fov)
 
 
 def build_world(world, context: Context) -> dict[str, str]:
-    """Add the table, the task's bodies and the obstacles of ``context`` to ``world``; returns name -> kind."""
-    world.add_table(position=TABLE_CENTER, half_extents=TABLE_HALF_EXTENTS)
-    c = context
-    if c.task == "pick_and_place":
-        world.add_box("object", OBJECT_HALF, (c.position("object"), c.orientation("object")), mass=0.1,
-                      rgba=(0.2, 0.75, 0.25, 1.0))
-        marker = world.add_box("target", [0.035, 0.035, 0.001], c.position("target") + [0, 0, 0.001], mass=0.0,
-                               rgba=(0.9, 0.2, 0.2, 1.0))
-        _no_collision(world, marker)
-    elif c.task == "pouring":
-        world.add_box("bottle", BOTTLE_HALF, (c.position("bottle"), c.orientation("bottle")), mass=0.2,
-                      rgba=(0.2, 0.45, 0.85, 1.0))
-        world.add_box("glass", GLASS_HALF, (c.position("glass"), c.orientation("glass")), mass=0.0,
-                      rgba=(0.8, 0.8, 0.9, 1.0))
-    elif c.task == "whiteboard":
-        w, h = c.board_size
-        quat = c.orientation("board")
-        centre = c.position("board") + Rotation.from_quat(quat).apply([w / 2, h / 2, 0.006])
-        board = world.add_box("board", [w / 2, h / 2, 0.005], (centre, quat), mass=0.0, rgba=(0.95, 0.95, 0.95, 1.0))
-        # The sponge is compliant: wiping is measured geometrically (success.py); the board does not push back.
-        _no_collision(world, board)
-    else:
-        raise ConfigError(f"context.task: expected pick_and_place, pouring or whiteboard, got {c.task!r}")
-    if not c.virtual_obstacles:
-        world.add_obstacles(list(c.obstacles))
+    """Add the table, the task's bodies (task file geometry, at the context's poses and sizes) and the
+    obstacles of ``context`` to ``world``; returns name -> kind. A body with ``collides: false`` (a marker
+    on the table, the compliant whiteboard: wiping is measured geometrically) lets the robot pass through."""
+    spec = context.spec
+    table = spec.layout.table if spec.layout is not None else None
+    if table is not None:
+        world.add_table(position=list(table.center), half_extents=(np.asarray(table.size) / 2).tolist())
+    for name, body in spec.bodies.items():
+        pose = body_pose(context, name)
+        size = context.size(name)
+        mass = 0.0 if body.fixed else body.mass
+        if body.shape == "box":
+            body_id = world.add_box(name, size / 2, pose, mass=mass, rgba=body.colour)
+        elif body.shape == "cylinder":
+            body_id = world.add_cylinder(name, radius=float(size[0]) / 2, height=float(size[2]), pose=pose, mass=mass,
+                                         rgba=body.colour)
+        elif body.shape == "sphere":
+            body_id = world.add_sphere(name, float(size[0]) / 2, pose[0], mass=mass, rgba=body.colour)
+        else:
+            body_id = world.add_mesh(name, body.mesh, size, pose, mass=mass, rgba=body.colour)
+        if not body.collides:
+            _no_collision(world, body_id)
+    if not context.virtual_obstacles:
+        world.add_obstacles(list(context.obstacles))
     return world.body_names
 
 
@@ -139,6 +148,7 @@ class _Logger:
         self.virtual = list(virtual)
         self.t, self.q, self.tip, self.dist = [], [], [], []
         self.poses = {n: [] for n in names}
+        self.body_dist = {n: [] for n in names}
         self.collisions: set[tuple[str, str]] = set()
         self.steps = 0
 
@@ -150,6 +160,7 @@ class _Logger:
         for n in self.names:
             p, q = w.object_pose(n)
             self.poses[n].append(np.r_[p, q])
+            self.body_dist[n].append(np.inf if n == w.held_object else w.closest_distance(n, max_distance=0.3))
         d = np.inf
         for ob in self.obstacles:
             d = min(d, w.closest_distance(ob, max_distance=0.3))
@@ -281,8 +292,8 @@ def _close_coupled(world, log: _Logger, name: str, increments: int = 40, steps_p
     return False
 
 
-def _nearest_graspable(world, task: str) -> str | None:
-    names = GRASPABLE.get(task, ())
+def _nearest_graspable(world, context: Context) -> str | None:
+    names = graspable(context)
     if not names:
         return None
     tip = world.tip_pose()[:3, 3]
@@ -300,8 +311,8 @@ def _grasp_of(plan, grasp: np.ndarray | None) -> np.ndarray | None:
     return grasp
 
 
-def execute(plan, context: Context, grasp: np.ndarray | None = None, robot: str = "zora", camera=None,
-            record_every: int = 12, log_every: int = 6, gui: bool = False, retreat: float = 0.12,
+def execute(plan, context: Context, grasp: np.ndarray | None = None, robot: str | None = None, camera=None,
+            record_every: int = 12, log_every: int = 6, gui: bool = False, retreat: float | None = None,
             max_frames: int = 150, timing: str = "intervals") -> Execution:
     """Run ``plan`` (q per slice) in a fresh World built from ``context`` and log the outcome.
 
@@ -309,15 +320,20 @@ def execute(plan, context: Context, grasp: np.ndarray | None = None, robot: str 
     ``plan.extras["grasp"]``); ``camera`` (a :class:`dbnimit.sim.Camera`) records a frame every
     ``record_every`` physics steps (fewer if that would exceed ``max_frames``) into
     ``Execution.frames``. After a release the open gripper
-    backs off ``retreat`` m along its approach axis before rejoining the plan (0 = never), so its
+    backs off ``retreat`` m (default: the task file's ``tool.retreat``) along its approach axis before
+    rejoining the plan (0 = never), so its
     fingers do not drag the object along a sideways retreat the demonstrator's hand could make; it
     rejoins where the rest of the plan keeps 2 cm from the object (or ends there, event "plan_ended").
     ``timing`` "intervals" (default) times each interval of the plan by the robot's limits, no faster than
     the demonstrated pace (``plan.t`` / ``plan.time_scale``); "uniform" plays ``plan.t`` stretched by one
     factor where the limits need it (slower: the most demanding interval sets the pace of all).
+    ``robot`` defaults to the task's.
     """
     from ..sim import World
 
+    robot = context.spec.robot if robot is None else robot
+    if retreat is None:
+        retreat = context.spec.tool.retreat if context.spec.tool is not None else 0.12
     if plan.q is None:
         raise DataError("execute: the plan has no joint trajectory (point-mode plans cannot be simulated on a robot)")
     grasp = _grasp_of(plan, grasp)
@@ -364,7 +380,7 @@ def execute(plan, context: Context, grasp: np.ndarray | None = None, robot: str 
                 break
             when = log.steps * world.timestep
             if closes and world.held_object is None:
-                name = _nearest_graspable(world, context.task)
+                name = _nearest_graspable(world, context)
                 if name is not None:
                     # closed on the object by the coupled jaws: attach it there (no further squeeze)
                     ok = world.grasp(name, steps=0) if _close_coupled(world, log, name) else world.grasp(name)
@@ -373,8 +389,8 @@ def execute(plan, context: Context, grasp: np.ndarray | None = None, robot: str 
                 name = world.release()
                 events.append({"time": when, "slice": index, "action": "release", "object": name, "ok": True})
                 if retreat > 0:
-                    resume, start = _retreat(world, log, q, index, name, PROP_HALF[name], retreat, dt,
-                                             timing=timing)
+                    half = context.size(name) / 2      # a cylinder or sphere: its bounding box
+                    resume, start = _retreat(world, log, q, index, name, half, retreat, dt, timing=timing)
                     if start == len(q) - 1:
                         events.append({"time": log.steps * world.timestep, "slice": index, "action": "plan_ended",
                                        "object": name, "ok": True})
@@ -394,6 +410,7 @@ def execute(plan, context: Context, grasp: np.ndarray | None = None, robot: str 
         q=np.asarray(log.q),
         tip=np.asarray(log.tip),
         objects={n: np.asarray(v) for n, v in log.poses.items()},
+        body_distance={n: np.asarray(v) for n, v in log.body_dist.items()},
         events=events,
         obstacle_distance=np.asarray(log.dist),
         collisions=sorted(log.collisions),

@@ -1,21 +1,24 @@
-"""The scene file: a YAML description of one reproduction context (objects, board, obstacles, start).
+"""The scene file: a YAML description of one reproduction context (objects, sizes, obstacles, start).
 
 ```yaml
 format: dbnimit.scene            # optional; format_version 1
-task: pick_and_place             # pick_and_place | pouring | whiteboard (what to build in the simulator)
+task: pick_and_place             # a shipped task's name, or its task file (a path relative to this file)
 label: column                    # free text
-objects:                         # names as in the task file; orientation xyzw optional
+objects:                         # the task's bodies by name; orientation xyzw optional
   object: {position: [0.47, -0.17, 0.79]}
   target: {position: [0.47, 0.16, 0.75]}
-board_size: [0.28, 0.2]          # whiteboard only: width, height (m); `board` is its upper-left corner
-patch: [0.1, 0.05, 0.16, 0.11]   # whiteboard only: a forbidden rectangle in board coordinates (m)
+sizes: {board: [0.28, 0.2, 0.01]}   # optional: a body's size in this scene (default: the task file's)
+forbidden: {surface: board, region: [0.1, 0.05, 0.16, 0.11]}   # optional: a rectangle of a surface (m) not to wipe
 obstacles:
   - {sphere: {center: [0.5, 0.0, 0.9], radius: 0.05}}
   - {box: {center: [0.5, 0.0, 1.0], half_extents: [0.1, 0.02, 0.1], orientation: [0, 0, 0, 1]}}
 virtual_obstacles: false         # true: obstacles in the robot's model only (not built in the simulator)
-start_q: default                 # default | home | free | [6 joint angles]
+start_q: default                 # default | home | free | [joint angles]
 ```
-Read with ``yaml.safe_load``; every bad value is a ConfigError naming the file and the key.
+Every body of the task must be placed (frames of bodies, such as the whiteboard's corners, follow
+their body); a name the task does not declare is an error. Read with the project's safe YAML loader;
+every bad value is a ConfigError (or SceneError for objects that do not fit the task) naming the file
+and the key.
 """
 
 from __future__ import annotations
@@ -27,14 +30,14 @@ from typing import Any
 import numpy as np
 import yaml
 
-from ..errors import ConfigError, DbnimitError, where
+from ..errors import ConfigError, DbnimitError, SceneError, where
 from ..fileio import atomic_write_bytes, load_yaml
 from ..scene import Box, Sphere
-from .contexts import TASKS, Context
+from .contexts import Context, task_of
 
-__all__ = ["load_scene", "save_scene", "scene_to_dict", "scene_from_dict"]
+__all__ = ["load_scene", "save_scene", "scene_to_dict", "scene_from_dict", "scene_task"]
 
-_KEYS = ("format", "format_version", "task", "label", "objects", "board_size", "patch", "obstacles",
+_KEYS = ("format", "format_version", "task", "label", "objects", "sizes", "forbidden", "obstacles",
          "virtual_obstacles", "start_q")
 
 
@@ -48,7 +51,7 @@ def _numbers(src: str, key: str, value: Any, n: int | None) -> np.ndarray:
     return a
 
 
-def scene_from_dict(d: Any, source: str | None = None) -> tuple[Context, Any]:
+def scene_from_dict(d: Any, source: str | None = None, task: Any = None) -> tuple[Context, Any]:
     """(Context, start) from the mapping of a scene file; start is 'default', 'home', None or joint angles."""
     src = source or "scene"
     if not isinstance(d, dict):
@@ -59,9 +62,7 @@ def scene_from_dict(d: Any, source: str | None = None) -> tuple[Context, Any]:
         raise ConfigError(f"{where(src, key)}: unknown key; expected one of {', '.join(_KEYS)}")
     if d.get("format", "dbnimit.scene") != "dbnimit.scene" or d.get("format_version", 1) != 1:
         raise ConfigError(f"{where(src, 'format')}: expected dbnimit.scene version 1")
-    task = d.get("task")
-    if task not in TASKS:
-        raise ConfigError(f"{where(src, 'task')}: expected one of {', '.join(TASKS)}, got {task!r}")
+    spec = scene_task(d.get("task"), src, task)
     raw = d.get("objects")
     if not isinstance(raw, dict) or not raw:
         raise ConfigError(f"{where(src, 'objects')}: expected a mapping name -> {{position, orientation}}")
@@ -69,6 +70,11 @@ def scene_from_dict(d: Any, source: str | None = None) -> tuple[Context, Any]:
     for name, value in raw.items():
         if not isinstance(name, str) or not name.isidentifier():
             raise ConfigError(f"{where(src, 'objects')}: expected object names of letters, digits and _, got {name!r}")
+        if name in spec.frames:
+            continue                 # a frame of a body follows its body (save_scene does not write them)
+        if name not in spec.bodies:
+            raise SceneError(f"{where(src, f'objects.{name}')}: task {spec.name!r} has no object {name!r}; "
+                             f"expected its bodies {', '.join(spec.bodies)}")
         if not isinstance(value, dict) or "position" not in value:
             raise ConfigError(f"{where(src, f'objects.{name}')}: expected {{position: [x, y, z], orientation: [x, y, z, w]}}")
         p = _numbers(src, f"objects.{name}.position", value["position"], 3)
@@ -76,15 +82,32 @@ def scene_from_dict(d: Any, source: str | None = None) -> tuple[Context, Any]:
         if np.linalg.norm(q) < 1e-9:
             raise ConfigError(f"{where(src, f'objects.{name}.orientation')}: expected a non-zero quaternion")
         objects[str(name)] = (p, q / np.linalg.norm(q))
-    board_size = patch = None
-    if task == "whiteboard":
-        if "board" not in objects or d.get("board_size") is None:
-            raise ConfigError(f"{where(src, 'board_size')}: expected objects.board and board_size [width, height] for the whiteboard")
-        board_size = tuple(_numbers(src, "board_size", d["board_size"], 2).tolist())
-        if min(board_size) <= 0:
-            raise ConfigError(f"{where(src, 'board_size')}: expected positive sizes, got {list(board_size)}")
-        if d.get("patch") is not None:
-            patch = tuple(_numbers(src, "patch", d["patch"], 4).tolist())
+    missing = [n for n in spec.bodies if n not in objects]
+    if missing:
+        raise SceneError(f"{where(src, 'objects')}: expected {', '.join(map(repr, missing))} (bodies of task "
+                         f"{spec.name!r}), the scene has {', '.join(sorted(raw)) or 'none'}")
+    sizes = {}
+    raw_sizes = d.get("sizes") or {}
+    if not isinstance(raw_sizes, dict):
+        raise ConfigError(f"{where(src, 'sizes')}: expected a mapping body -> [x, y, z] (m), got {raw_sizes!r}")
+    for name, value in raw_sizes.items():
+        if name not in spec.bodies:
+            raise SceneError(f"{where(src, f'sizes.{name}')}: expected a body of task {spec.name!r} "
+                             f"({', '.join(spec.bodies)})")
+        size = _numbers(src, f"sizes.{name}", value, 3)
+        if size.min() <= 0:
+            raise ConfigError(f"{where(src, f'sizes.{name}')}: expected positive sizes, got {size.tolist()}")
+        sizes[name] = size
+    for name, body in spec.bodies.items():
+        if body.size_ranges and name not in sizes:
+            sizes[name] = np.asarray(body.size, float)
+    forbidden = None
+    if d.get("forbidden") is not None:
+        f = d["forbidden"]
+        if not isinstance(f, dict) or set(f) != {"surface", "region"} or f["surface"] not in spec.bodies:
+            raise ConfigError(f"{where(src, 'forbidden')}: expected {{surface: a body of {spec.name}, region: "
+                              f"[x0, y0, x1, y1] (m)}}, got {f!r}")
+        forbidden = (f["surface"], tuple(_numbers(src, "forbidden.region", f["region"], 4).tolist()))
     obstacles = []
     raw_obstacles = d.get("obstacles") or []
     if not isinstance(raw_obstacles, list):
@@ -117,25 +140,58 @@ def scene_from_dict(d: Any, source: str | None = None) -> tuple[Context, Any]:
     virtual = d.get("virtual_obstacles", False)
     if not isinstance(virtual, bool):
         raise ConfigError(f"{where(src, 'virtual_obstacles')}: expected true or false, got {virtual!r}")
-    context = Context(task=task, objects=objects, obstacles=tuple(obstacles), board_size=board_size, patch=patch,
-                      label=str(d.get("label", "file")), virtual_obstacles=virtual)
+    context = Context(task=spec.name, objects=objects, obstacles=tuple(obstacles), sizes=sizes, forbidden=forbidden,
+                      label=str(d.get("label", "file")), virtual_obstacles=virtual, spec=spec)
     return context, start
 
 
-def load_scene(path: str | os.PathLike) -> tuple[Context, Any]:
-    """Read a scene YAML file (format in the module docstring): (Context, start)."""
-    return scene_from_dict(load_yaml(path), source=str(path))
+def scene_task(value: Any, source: str, task: Any = None):
+    """The task a scene file's ``task`` names: ``task`` (a Task) when given and of that name, else a shipped
+    name or a task file path (relative to the scene file)."""
+    from ..task import Task
+
+    if not isinstance(value, str) or not value:
+        raise ConfigError(f"{where(source, 'task')}: expected a task name or task file, got {value!r}")
+    if isinstance(task, Task) and value in (task.name, task.source) and task.simulated:
+        return task
+    path = Path(value)
+    if value.endswith((".yaml", ".yml")) and not path.is_absolute() and source != "scene":
+        path = Path(source).parent / path
+    try:
+        return task_of(Task.load(path if value.endswith((".yaml", ".yml")) else value))
+    except ConfigError as exc:
+        raise ConfigError(f"{where(source, 'task')}: {exc}") from None
 
 
-def scene_to_dict(context: Context, start_q: Any = "default") -> dict[str, Any]:
-    """The scene file's mapping of ``context``."""
-    d: dict[str, Any] = {"format": "dbnimit.scene", "format_version": 1, "task": context.task, "label": context.label,
+def load_scene(path: str | os.PathLike, task: Any = None) -> tuple[Context, Any]:
+    """Read a scene YAML file (format in the module docstring): (Context, start); ``task`` (a Task) is used
+    when the file names it."""
+    return scene_from_dict(load_yaml(path), source=str(path), task=task)
+
+
+def _task_reference(context: Context, folder: Path | None) -> str:
+    """A shipped task by name; another by its task file, relative to ``folder`` where possible."""
+    from .. import tasks
+
+    source = getattr(context.spec, "source", None)
+    if not source or Path(source).resolve().parent == tasks.TASKS_DIR:
+        return context.task
+    if folder is None:
+        return str(source)
+    return os.path.relpath(Path(source).resolve(), Path(folder).resolve())
+
+
+def scene_to_dict(context: Context, start_q: Any = "default", folder: str | os.PathLike | None = None) -> dict[str, Any]:
+    """The scene file's mapping of ``context`` (a task file path relative to ``folder``)."""
+    d: dict[str, Any] = {"format": "dbnimit.scene", "format_version": 1,
+                         "task": _task_reference(context, None if folder is None else Path(folder)),
+                         "label": context.label,
                          "objects": {n: {"position": [float(v) for v in p], "orientation": [float(v) for v in q]}
                                      for n, (p, q) in context.objects.items()}}
-    if context.board_size is not None:
-        d["board_size"] = [float(v) for v in context.board_size]
-    if context.patch is not None:
-        d["patch"] = [float(v) for v in context.patch]
+    if context.sizes:
+        d["sizes"] = {n: [float(v) for v in s] for n, s in context.sizes.items()}
+    if context.forbidden is not None:
+        d["forbidden"] = {"surface": context.forbidden[0], "region": [float(v) for v in context.forbidden[1]]}
     obstacles = []
     for ob in context.obstacles:
         if isinstance(ob, Sphere):
@@ -153,5 +209,6 @@ def scene_to_dict(context: Context, start_q: Any = "default") -> dict[str, Any]:
 
 def save_scene(path: str | os.PathLike, context: Context, start_q: Any = "default") -> Path:
     """Write ``context`` as a scene YAML file, atomically."""
-    text = "# dbnimit scene (docs/tutorial.md)\n" + yaml.safe_dump(scene_to_dict(context, start_q), sort_keys=False)
+    text = "# dbnimit scene (docs/tutorial.md)\n" + yaml.safe_dump(scene_to_dict(context, start_q, Path(path).parent),
+                                                                 sort_keys=False)
     return atomic_write_bytes(path, text.encode())

@@ -14,8 +14,36 @@ from scipy.spatial.transform import Rotation, Slerp
 
 from ..demonstration import Demonstration, Trajectory
 from ..errors import ConfigError
-from .contexts import (BOTTLE_HALF, GLASS_HALF, OBJECT_HALF, PICK_OBJECT_RANGE, PICK_TARGET, SPONGE_SIZE, TABLE_TOP,
-                       _pick_and_place, _pouring, _whiteboard, board_rotation, corner_positions, CORNERS, HOME_EFFECTOR)
+from .contexts import BOTTLE_HALF, CORNERS, GLASS_HALF, OBJECT_HALF, _place, task_of
+
+
+def _placed(task_name: str, anchors: dict, sizes: dict | None = None):
+    """A context of a shipped task with its bodies' anchors at ``anchors`` (x, y on the table, or x, y, z)."""
+    from .contexts import Context
+
+    task = task_of(task_name)
+    objects, out_sizes = {}, {}
+    for name, body in task.bodies.items():
+        size = np.asarray((sizes or {}).get(name, body.size), float)
+        a = np.asarray(anchors.get(name, body.placement.position), float)
+        if a.shape == (2,):
+            a = np.r_[a, 0.0]
+        objects[name] = _place(task, name, body, size, a)
+        if body.size_ranges:
+            out_sizes[name] = size
+    return Context(task.name, objects, sizes=out_sizes, spec=task)
+
+
+def _range(task_name: str, name: str) -> tuple[np.ndarray, np.ndarray]:
+    ranges = task_of(task_name).bodies[name].placement.ranges
+    return np.array([r[0] for r in ranges.values()]), np.array([r[1] for r in ranges.values()])
+
+
+def _home(task_name: str) -> np.ndarray:
+    return np.asarray(task_of(task_name).start.effector, float)
+
+
+SPONGE_SIZE = np.asarray(task_of("whiteboard").tool.footprint, float)
 
 __all__ = ["synthetic_demonstrations", "GRASP_HEIGHT", "POUR_ROTATION"]
 
@@ -49,13 +77,13 @@ def top_grasp_rotation(yaw: float = 0.0) -> Rotation:
 
 
 def _pick_and_place_demo(rng: np.random.Generator, k: int, samples: int) -> Demonstration:
-    ctx = _pick_and_place(rng.uniform(*PICK_OBJECT_RANGE), PICK_TARGET, None)
+    ctx = _placed("pick_and_place", {"object": rng.uniform(*_range("pick_and_place", "object"))})
     obj, target = ctx.position("object"), ctx.position("target")
     grasp_p = obj + [0, 0, GRASP_HEIGHT]
     place_p = target + [0, 0, OBJECT_HALF[2] + GRASP_HEIGHT + 0.003]
     lift = np.array([0, 0, 0.15 + rng.uniform(-0.005, 0.005)])
     up = np.array([0, 0, 0.08])
-    start = HOME_EFFECTOR["pick_and_place"] + rng.uniform(-0.03, 0.03, 3)
+    start = _home("pick_and_place") + rng.uniform(-0.03, 0.03, 3)
     points = np.stack([start, grasp_p + up, grasp_p, grasp_p, grasp_p + lift, place_p + lift, place_p, place_p,
                        place_p + up])
     knots = _phases(rng, [0.0, 0.2, 0.28, 0.36, 0.45, 0.72, 0.8, 0.88, 1.0])
@@ -83,7 +111,8 @@ def side_grasp_rotation(yaw: float = 0.0) -> Rotation:
 
 
 def _pouring_demo(rng: np.random.Generator, k: int, samples: int) -> Demonstration:
-    ctx = _pouring(rng.uniform([0.46, -0.26], [0.56, -0.14]), rng.uniform([0.47, 0.0], [0.57, 0.1]), None)
+    ctx = _placed("pouring", {"bottle": rng.uniform([0.46, -0.26], [0.56, -0.14]),
+                              "glass": rng.uniform([0.47, 0.0], [0.57, 0.1])})
     bottle, glass = ctx.position("bottle"), ctx.position("glass")
     hold = side_grasp_rotation()
     grasp_p = bottle + [0, 0, 0.03]                      # tip 3 cm above the bottle's centre
@@ -96,7 +125,7 @@ def _pouring_demo(rng: np.random.Generator, k: int, samples: int) -> Demonstrati
     rim = glass + [0, 0, GLASS_HALF[2] + 0.04]
     pour_p = rim - tilt.apply(mouth_local)
     pre_pour = pour_p + np.array([0, -0.06, 0.06])
-    start = HOME_EFFECTOR["pouring"] + rng.uniform(-0.03, 0.03, 3)
+    start = _home("pouring") + rng.uniform(-0.03, 0.03, 3)
     points = np.stack([start, grasp_p + back, grasp_p, grasp_p, grasp_p + lift, pre_pour, pour_p, pour_p,
                        pre_pour, grasp_p + lift, grasp_p, grasp_p, grasp_p + back])
     knots = _phases(rng, [0.0, 0.12, 0.2, 0.24, 0.32, 0.42, 0.5, 0.6, 0.68, 0.78, 0.86, 0.9, 1.0])
@@ -134,14 +163,17 @@ def zigzag(size: tuple[float, float], strokes: int, margin: np.ndarray = SPONGE_
 def _whiteboard_demo(rng: np.random.Generator, k: int, samples: int) -> Demonstration:
     size = (0.22, 0.16) if k % 2 == 0 else (0.32, 0.26)
     size = (size[0] + rng.uniform(-0.01, 0.01), size[1] + rng.uniform(-0.01, 0.01))
-    ctx = _whiteboard(rng.uniform([-0.05, 1.0], [0.05, 1.1]), size, None)
+    yz = rng.uniform([-0.05, 1.0], [0.05, 1.1])
+    board = task_of("whiteboard").bodies["board"]
+    ctx = _placed("whiteboard", {"board": [board.placement.position[0], yz[0], yz[1]]},
+                  {"board": [size[0], size[1], board.size[2]]})
     origin, quat = ctx.position("board"), ctx.orientation("board")
     R = Rotation.from_quat(quat)
     pts2 = zigzag(size, 5)
     local = np.c_[pts2, np.zeros(len(pts2))]
     away = np.array([0.0, 0.0, -0.06])                    # 6 cm off the board, towards the robot
     board_pts = origin + R.apply(local)
-    start = HOME_EFFECTOR["whiteboard"] + rng.uniform(-0.02, 0.02, 3)
+    start = _home("whiteboard") + rng.uniform(-0.02, 0.02, 3)
     points = np.vstack([start, origin + R.apply(local[0] + away), board_pts, origin + R.apply(local[-1] + away)])
     K = len(points)
     knots = np.r_[0.0, 0.12, np.linspace(0.2, 0.9, K - 3), 1.0]
@@ -150,8 +182,8 @@ def _whiteboard_demo(rng: np.random.Generator, k: int, samples: int) -> Demonstr
     t = np.linspace(0.0, duration, samples)
     effector = _via(t / duration, knots, points)
     objects = {"board": Trajectory(position=origin, orientation=quat)}
-    for name, p in zip(CORNERS, corner_positions(origin, quat, size)):
-        objects[name] = Trajectory(position=p, orientation=quat)
+    for name in CORNERS:
+        objects[name] = Trajectory(position=ctx.position(name), orientation=quat)
     return Demonstration(t=t, effector=Trajectory(position=effector), objects=objects, name=f"demo_{k:02d}",
                          metadata={"generator": "dbnimit.execution.synthetic", "task": "whiteboard",
                                    "board_size": list(size)})

@@ -545,6 +545,56 @@ class World:
         body = self._primitive(self._pb.GEOM_SPHERE, _as_vector(f"{name} position", position, 3), name, mass, rgba, radius=radius)
         return self._register(name, body, "object")
 
+    def add_cylinder(self, name: str, radius: float, height: float, pose: Any, mass: float = 0.1,
+                     rgba: Any = OBJECT_RGBA) -> int:
+        """Add a named upright cylinder (axis along its frame's z) centred at ``pose``; returns its body id."""
+        self._check_name(name)
+        radius = self._radius(f"{name} radius", radius)
+        height = self._radius(f"{name} height", height)
+        p = self.client
+        position, quat = _as_pose(f"{name} pose", pose)
+        collision = p.createCollisionShape(self._pb.GEOM_CYLINDER, radius=radius, height=height)
+        visual = p.createVisualShape(self._pb.GEOM_CYLINDER, radius=radius, length=height,
+                                     rgbaColor=_as_vector(f"{name} rgba", rgba, 4).tolist())
+        if not (np.isfinite(mass) and mass >= 0):
+            raise ConfigError(f"{name} mass: expected a non-negative mass in kg (0 = static), got {mass}")
+        body = p.createMultiBody(baseMass=float(mass), baseCollisionShapeIndex=collision, baseVisualShapeIndex=visual,
+                                 basePosition=position.tolist(), baseOrientation=quat.tolist())
+        return self._register(name, body, "object")
+
+    def add_mesh(self, name: str, path: str | os.PathLike, size: Any, pose: Any, mass: float = 0.1,
+                 rgba: Any = OBJECT_RGBA) -> int:
+        """Add a named body from a Wavefront OBJ mesh scaled so its bounding box has ``size`` (3,) m and is
+        centred at ``pose``; the collision shape is PyBullet's convex hull of the mesh (concave parts filled)."""
+        self._check_name(name)
+        size = self._half_extents(f"{name} size", size)
+        vertices = []
+        try:
+            with open(path, encoding="utf-8", errors="replace") as f:
+                for line in f:
+                    if line.startswith("v "):
+                        vertices.append([float(v) for v in line.split()[1:4]])
+        except (OSError, ValueError) as exc:
+            raise SceneError(f"{path}: mesh for object {name!r} could not be read ({exc})") from None
+        if len(vertices) < 4:
+            raise SceneError(f"{path}: mesh for object {name!r}: expected at least 4 vertices ('v x y z' lines)")
+        v = np.asarray(vertices)
+        lo, hi = v.min(axis=0), v.max(axis=0)
+        extent = np.where(hi - lo > 1e-12, hi - lo, 1.0)
+        scale = (size / extent).tolist()
+        shift = (-(lo + hi) / 2 * size / extent).tolist()     # the bounding box centred on the body frame
+        p = self.client
+        position, quat = _as_pose(f"{name} pose", pose)
+        collision = p.createCollisionShape(self._pb.GEOM_MESH, fileName=str(path), meshScale=scale,
+                                           collisionFramePosition=shift)
+        visual = p.createVisualShape(self._pb.GEOM_MESH, fileName=str(path), meshScale=scale, visualFramePosition=shift,
+                                     rgbaColor=_as_vector(f"{name} rgba", rgba, 4).tolist())
+        if collision < 0:
+            raise SceneError(f"{path}: PyBullet could not make a collision shape of the mesh for object {name!r}")
+        body = p.createMultiBody(baseMass=float(mass), baseCollisionShapeIndex=collision, baseVisualShapeIndex=visual,
+                                 basePosition=position.tolist(), baseOrientation=quat.tolist())
+        return self._register(name, body, "object")
+
     def add_urdf(self, name: str, path: str | os.PathLike, pose: Any = None, fixed: bool = False, scale: float = 1.0) -> int:
         """Add a named object from a URDF (absolute path, or relative to pybullet_data, e.g. ``objects/mug.urdf``)."""
         self._check_name(name)

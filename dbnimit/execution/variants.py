@@ -1,0 +1,73 @@
+"""Obstacle generators a task file's ``variants`` name (docs/tasks.md, "Variants").
+
+Each generator places obstacles relative to the objects of a context: ``column`` (thesis fig 6.7,
+four spheres half-way between two points, beside the straight path) and ``u_shape`` (fig 6.10, a U
+of boxes fitted between them). The two points are objects of the task (``from``, ``to``), each
+moved by an optional ``from_offset`` / ``to_offset`` (m, world), e.g. to where the carried object's
+centre is when it stands on the target. The geometry itself lives in :mod:`dbnimit.bench._scenes`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Callable
+
+import numpy as np
+
+from ..errors import ConfigError, where
+
+__all__ = ["Generator", "GENERATORS"]
+
+
+@dataclass(frozen=True)
+class Generator:
+    """An obstacle generator: the parameters it takes (name -> default, None = required) and its function."""
+
+    params: dict[str, Any]
+    make: Callable[..., list]
+
+    def check(self, source: str | None, params: Any, key: str, bodies: set[str]) -> None:
+        """ConfigError naming ``key`` unless ``params`` fit (known keys, object names, numbers)."""
+        if not isinstance(params, dict):
+            raise ConfigError(f"{where(source, key)}: expected a mapping of {', '.join(self.params)}, got {params!r}")
+        for k in params:
+            if k not in self.params:
+                raise ConfigError(f"{where(source, f'{key}.{k}')}: unknown key; expected one of {', '.join(self.params)}")
+        for k, default in self.params.items():
+            value = params.get(k, default)
+            if k in ("from", "to"):
+                if value not in bodies:
+                    raise ConfigError(f"{where(source, f'{key}.{k}')}: expected an object with a body "
+                                      f"({', '.join(sorted(bodies))}), got {value!r}")
+            elif k.endswith("_offset"):
+                if not (isinstance(value, list) and len(value) == 3 and all(isinstance(v, (int, float)) for v in value)):
+                    raise ConfigError(f"{where(source, f'{key}.{k}')}: expected [x, y, z] (m), got {value!r}")
+            elif isinstance(default, float) and not (isinstance(value, (int, float)) and not isinstance(value, bool)):
+                raise ConfigError(f"{where(source, f'{key}.{k}')}: expected a number (m), got {value!r}")
+
+    def build(self, context, params: dict[str, Any]) -> list:
+        """The obstacles for ``context``."""
+        values = {k: params.get(k, d) for k, d in self.params.items()}
+        a = context.position(values.pop("from")) + np.asarray(values.pop("from_offset"), float)
+        b = context.position(values.pop("to")) + np.asarray(values.pop("to_offset"), float)
+        return self.make(a, b, **values)
+
+
+def _column(a, b, offset: float, radius: float) -> list:
+    from ..bench._scenes import column_obstacles
+
+    return column_obstacles(a, b, radius=radius, offset=offset)
+
+
+def _u_shape(a, b, transport_height: float, clearance: float, depth: float) -> list:
+    from ..bench._scenes import fitted_u_shape
+
+    return fitted_u_shape(a, b, transport_height, clearance=clearance, depth=depth)
+
+
+_POINTS = {"from": None, "to": None, "from_offset": [0.0, 0.0, 0.0], "to_offset": [0.0, 0.0, 0.0]}
+GENERATORS: dict[str, Generator] = {
+    "column": Generator({**_POINTS, "offset": 0.06, "radius": 0.045}, _column),
+    "u_shape": Generator({**_POINTS, "transport_height": 0.15, "clearance": 0.12, "depth": 0.20}, _u_shape),
+}
+"""The obstacle generators by the name a variant uses."""

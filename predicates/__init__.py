@@ -1,0 +1,74 @@
+"""Success predicates of a task file's ``success`` section, one module per predicate, installed as
+``dbnimit.predicates``.
+
+A predicate is found by its module name (what the task file writes: ``{within: {...}}``); adding one is
+adding a module here, nothing else to touch. The protocol of a module::
+
+    NAME: str                                    # == the module name
+    DESCRIPTION: str                             # one line, shown in docs/tasks.md
+    def parse(source, params, key, names, bodies) -> dict   # checked parameters (ConfigError naming key)
+    def measure(ex, params) -> Verdict                       # on an Execution (dbnimit.execution.execute)
+
+``names`` are the task's objects, ``bodies`` those with a simulated body. Predicates compose:
+``{all: [p, ...]}`` holds when every one holds, ``{any: [p, ...]}`` when one does.
+"""
+
+from __future__ import annotations
+
+import importlib
+import pkgutil
+from types import ModuleType
+from typing import Any, Mapping
+
+from ..errors import ConfigError, where
+from ._common import Verdict
+
+__all__ = ["available", "get", "parse_tree", "evaluate_tree", "Verdict"]
+
+COMPOSITES = ("all", "any")
+
+
+def available() -> list[str]:
+    """Names of the installed predicates (module names in this package)."""
+    return sorted(m.name for m in pkgutil.iter_modules(__path__) if not m.name.startswith("_"))
+
+
+def get(name: str) -> ModuleType:
+    """The module of predicate ``name``; an unknown name is a ConfigError listing the known ones."""
+    if name not in available():
+        raise ConfigError(f"unknown predicate {name!r}; available: {', '.join(available())}")
+    module = importlib.import_module(f"{__name__}.{name}")
+    if not callable(getattr(module, "measure", None)) or not callable(getattr(module, "parse", None)):
+        raise ConfigError(f"predicate {name!r}: module {module.__name__} defines no parse() and measure()")
+    return module
+
+
+def parse_tree(source: str | None, node: Any, key: str, names: set[str], bodies: set[str]) -> dict:
+    """A checked predicate tree: ``{all: [...]}``, ``{any: [...]}`` or ``{predicate: params}``."""
+    if not isinstance(node, Mapping) or len(node) != 1:
+        raise ConfigError(f"{where(source, key)}: expected one of all, any or a predicate "
+                          f"({', '.join(available())}) as the only key, got {node!r}")
+    (name, value), = node.items()
+    if name in COMPOSITES:
+        if not isinstance(value, list) or not value:
+            raise ConfigError(f"{where(source, f'{key}.{name}')}: expected a non-empty list of predicates, got {value!r}")
+        return {name: [parse_tree(source, item, f"{key}.{name}[{i}]", names, bodies) for i, item in enumerate(value)]}
+    if name not in available():
+        raise ConfigError(f"{where(source, f'{key}.{name}')}: unknown predicate; expected all, any or one of "
+                          f"{', '.join(available())}")
+    return {name: get(name).parse(source, value, f"{key}.{name}", names, bodies)}
+
+
+def evaluate_tree(ex, node: dict) -> Verdict:
+    """The verdict of a checked tree on an execution: ok, every measured quantity, the failed predicates."""
+    (name, value), = node.items()
+    if name in COMPOSITES:
+        parts = [evaluate_tree(ex, child) for child in value]
+        ok = all(p.ok for p in parts) if name == "all" else any(p.ok for p in parts)
+        metrics: dict[str, Any] = {}
+        for p in parts:
+            metrics.update(p.metrics)
+        failed = [] if ok else [r for p in parts for r in p.failed]
+        return Verdict(ok, metrics, failed)
+    verdict = get(name).measure(ex, value)
+    return verdict
