@@ -293,7 +293,7 @@ def _item(task: str, variant: str, label: str, k: int, context, plan, outcome, e
                 "worst_violation": None if met else plan.extras.get("worst_violation"),
                 "worst_violation_sigmas": None if met else _r(plan.extras.get("worst_violation_sigmas"), 2),
                 "sweep_rounds": plan.extras.get("sweep_rounds"), "repair_weight": _r(plan.extras.get("repair_weight")),
-                "sim_failure": None if outcome.success else failure_reason(task, outcome.metrics),
+                "sim_failure": None if outcome.success else failure_reason(outcome),
                 "sim_metric": {KEY_METRIC[task]: _r(outcome.metrics.get(KEY_METRIC[task]), 4)},
                 "sim_collisions": [list(c) for c in outcome.metrics.get("collisions", [])]})
     return row

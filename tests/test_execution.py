@@ -51,7 +51,7 @@ def test_sampled_contexts_are_reproducible_new_and_in_range():
     offsets = np.array([c.position("target") - c.position("object") for c in a])
     assert np.all((offsets[:, 1] >= 0.26) & (offsets[:, 1] <= 0.40) & (np.abs(offsets[:, 0]) <= 0.06))
     assert_allclose(objects[:, 2], TABLE_TOP + OBJECT_HALF[2])
-    with pytest.raises(ConfigError, match="task: expected one of"):
+    with pytest.raises(ConfigError, match="unknown task"):
         sample_contexts("juggling", 2)
 
 
@@ -59,7 +59,7 @@ def test_whiteboard_corners_span_the_board_in_its_frame():
     c = default_context("whiteboard")
     objs = c.scene_objects()
     ul, ur, lr, ll = (np.array(objs[n]["position"]) for n in CORNERS)
-    w, h = c.board_size
+    w, h = c.size("board")[:2]
     assert_allclose(np.linalg.norm(ur - ul), w, atol=1e-12)
     assert_allclose(np.linalg.norm(ll - ul), h, atol=1e-12)
     assert_allclose(lr, ur + (ll - ul), atol=1e-12)
@@ -73,13 +73,13 @@ def test_swept_cells_of_one_stroke_cover_a_known_rectangle():
     grid = swept_cells(points, np.array([True, True]), size, sponge=np.array([0.1, 0.07]), cell=0.005)
     # the footprint sweeps x in [0, 0.3] and y in [0, 0.07]: 0.3 * 0.07 of 0.06 m^2
     assert_allclose(grid.mean(), 0.3 * 0.07 / 0.06, atol=0.03)
-    none = swept_cells(points, np.array([False, False]), size)
+    none = swept_cells(points, np.array([False, False]), size, sponge=np.array([0.1, 0.07]))
     assert not none.any()
 
 
 def test_whiteboard_success_counts_only_touching_samples_and_the_patch():
     c = default_context("whiteboard")
-    w, h = c.board_size
+    w, h = c.size("board")[:2]
     R = Rotation.from_quat(c.orientation("board"))
     xs = np.linspace(0.0, w, 60)
     local = np.concatenate([np.c_[xs, np.full(60, y), np.zeros(60)] for y in np.arange(0.0, h + 0.07, 0.06)])
@@ -88,9 +88,10 @@ def test_whiteboard_success_counts_only_touching_samples_and_the_patch():
     off = c.position("board") + R.apply(local - [0, 0, 0.05])   # 5 cm in front of the board: no contact
     out = evaluate(_execution(c, off))
     assert not out.success and out.metrics["coverage"] == 0.0
-    patched = c.with_obstacles([], "patch", patch=(0.1, 0.05, 0.16, 0.11))
+    patched = c.with_obstacles([], "patch", forbidden=("board", (0.1, 0.05, 0.16, 0.11)))
     out = evaluate(_execution(patched, on_board))
-    assert out.metrics["patch_wiped"] == pytest.approx(1.0) and not out.success
+    assert out.metrics["forbidden_wiped"] == pytest.approx(1.0) and not out.success
+    assert out.failed == ["forbidden region wiped"]
 
 
 def _pose_rows(p, quat, K):
@@ -102,9 +103,10 @@ def test_pick_and_place_success_needs_the_grasp_and_the_target():
     target = c.position("target")
     rest = np.r_[target[:2] + [0.015, 0.0], TABLE_TOP + OBJECT_HALF[2]]
     objects = {"object": _pose_rows(rest, [0, 0, 0, 1], 5), "target": _pose_rows(target, [0, 0, 0, 1], 5)}
-    grasped = [{"action": "grasp", "ok": True}, {"action": "release", "ok": True}]
+    grasped = [{"action": "grasp", "ok": True, "object": "object"}, {"action": "release", "ok": True, "object": "object"}]
     assert evaluate(_execution(c, np.zeros((5, 3)), objects, grasped)).success
-    assert not evaluate(_execution(c, np.zeros((5, 3)), objects, [{"action": "grasp", "ok": False}])).success
+    failed = evaluate(_execution(c, np.zeros((5, 3)), objects, [{"action": "grasp", "ok": False, "object": "object"}]))
+    assert not failed.success and failed.failed == ["grasp of object"]
     far = {"object": _pose_rows(rest + [0.01, 0.0, 0.0], [0, 0, 0, 1], 5), "target": objects["target"]}
     out = evaluate(_execution(c, np.zeros((5, 3)), far, grasped))
     assert not out.success and out.metrics["place_error_m"] == pytest.approx(0.025, abs=1e-9)
@@ -122,7 +124,7 @@ def test_pouring_success_needs_tilt_over_the_glass_and_return():
         mouth_at = rim + [0, 0, 0.04]
         centre = mouth_at - R.apply([0, 0, BOTTLE_HALF[2]])
         rows = [np.r_[start, 0, 0, 0, 1], np.r_[centre, R.as_quat()], np.r_[start + end_offset, 0, 0, 0, 1]]
-        ok = [{"action": "grasp", "ok": True}]
+        ok = [{"action": "grasp", "ok": True, "object": "bottle"}]
         return evaluate(_execution(c, np.zeros((3, 3)), {"bottle": np.array(rows)}, ok))
 
     assert run(100.0, [0, 0, 0]).success
@@ -194,11 +196,13 @@ def test_scene_file_round_trip_and_errors(tmp_path):
     assert len(back.obstacles) == 4
     assert_allclose(back.obstacles[2].center, c.obstacles[2].center)
     wb, _ = load_scene(save_scene(tmp_path / "w.yaml", default_context("whiteboard")))
-    assert wb.board_size == pytest.approx(default_context("whiteboard").board_size)
+    assert_allclose(wb.size("board"), default_context("whiteboard").size("board"))
+    assert_allclose(wb.position("corner_lr"), default_context("whiteboard").position("corner_lr"))
     with pytest.raises(ConfigError, match="s.yaml: task"):
         scene_from_dict({"task": "cooking", "objects": {"a": {"position": [0, 0, 0]}}}, "s.yaml")
     with pytest.raises(ConfigError, match=r"s.yaml: obstacles\[0\]"):
-        scene_from_dict({"task": "pick_and_place", "objects": {"object": {"position": [0, 0, 0]}},
+        scene_from_dict({"task": "pick_and_place", "objects": {"object": {"position": [0, 0, 0]},
+                                                               "target": {"position": [0, 0, 0]}},
                          "obstacles": [{"cone": {}}]}, "s.yaml")
     with pytest.raises(ConfigError, match="s.yaml: objects.object.position"):
         scene_from_dict({"task": "pick_and_place", "objects": {"object": {"position": [0, 0]}}}, "s.yaml")
@@ -236,13 +240,14 @@ def test_coupled_jaws_keep_a_centred_box_centred():
     """Both fingers close together and stop on the box: it stays where it stood (the uncoupled squeeze slid
     it 15 mm with one finger back at its open stop)."""
     from dbnimit import ik, robots
-    from dbnimit.execution.contexts import _pick_and_place, zora_home_q
+    from dbnimit.execution.contexts import zora_home_q
+    from dbnimit.execution.synthetic import _placed
     from dbnimit.execution.execute import _close_coupled, _Logger, build_world
     from dbnimit.execution.synthetic import top_grasp_rotation
     from dbnimit.poses import pose_to_matrix
     from dbnimit.sim import World
 
-    ctx = _pick_and_place(np.array([0.449, -0.216]), np.array([0.47, 0.16]), None)
+    ctx = _placed("pick_and_place", {"object": [0.449, -0.216], "target": [0.47, 0.16]})
     goal = pose_to_matrix(ctx.position("object") + [0, 0, 0.035], top_grasp_rotation(np.radians(96.8)).as_quat())
     q = ik.solve(robots.load("zora"), goal, q0=zora_home_q("pick_and_place"), settings=ik.IKSettings.for_pose_targets()).q
     with World(robot="zora") as world:

@@ -1,4 +1,6 @@
-"""``dbnimit demonstrate TASK -o FOLDER``: synthetic demonstrations by HAL (ground truth or perceived)."""
+"""``dbnimit demonstrate TASK -o FOLDER``: demonstrations by the task file's demonstrator: HAL scripted (the
+thesis tasks; ground truth or, with --images, perceived from rendered frames) or the tool along the file's
+keyframes (any task; docs/demonstrator.md)."""
 
 from __future__ import annotations
 
@@ -6,16 +8,17 @@ import argparse
 from pathlib import Path
 
 NAME = "demonstrate"
-HELP = ("Generate demonstrations of a thesis task (pick_and_place, pouring, whiteboard) by the simulated "
-        "human arm HAL; --images renders camera frames and saves what perception recovers from them.")
+HELP = ("Generate demonstrations of a task (a shipped name or a task file) by its demonstrator: the simulated "
+        "human arm HAL for the thesis tasks (--images renders camera frames and saves what perception recovers "
+        "from them), the task file's keyframes for any other.")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from ..demonstrator import TASKS
-
-    parser.add_argument("task", choices=sorted(TASKS), help="which task to demonstrate")
+    parser.add_argument("task", help="a shipped task (pick_and_place, pouring, whiteboard) or a task file (.yaml) "
+                                     "with a demonstrator section")
     parser.add_argument("-o", "--out", type=Path, required=True, help="folder the demonstrations are written to")
-    parser.add_argument("--demos", type=int, default=None, help="number of demonstrations (default: the thesis's 8 / 4 / 2)")
+    parser.add_argument("--demos", type=int, default=None,
+                        help="number of demonstrations (default: the task file's demonstrator.demos; the thesis's 8 / 4 / 2)")
     parser.add_argument("--seed", type=int, default=0, help="random seed of the scene and motion variation (default: 0)")
     parser.add_argument("--images", action="store_true",
                         help="render camera frames, write them (OUT/recordings/NAME: PNGs, camera.yaml, markers.yaml), save the "
@@ -51,8 +54,13 @@ def run(args: argparse.Namespace) -> int:
     from ..errors import ConfigError
 
     from ..fileio import check_output_dir, remove_results
+    from ..demonstrator.tasks import demonstrator_of
 
     check_options(args)
+    task, spec = demonstrator_of(args.task)        # ConfigError naming the file and key before any work
+    if args.images and spec.script is None:
+        raise ConfigError(f"--images: task {task.name!r} is demonstrated by keyframes in the tool's task space "
+                          f"(no HAL body to render); run without --images")
     check_output_dir(args.out, "-o", DEMONSTRATE_RESULTS, overwrite=args.overwrite)
     camera = None
     if args.resolution is not None:
@@ -62,13 +70,13 @@ def run(args: argparse.Namespace) -> int:
             raise ConfigError(f"--resolution: expected WIDTHxHEIGHT such as 480x360, got {args.resolution!r}") from None
         if not (16 <= width <= 4096 and 16 <= height <= 4096):
             raise ConfigError(f"--resolution: expected a width and height in [16, 4096] pixels, got {args.resolution!r}")
-        camera = default_camera(args.task, width, height)
+        camera = default_camera(task, width, height)
     fps = DEFAULT_FPS if args.fps is None else args.fps
-    runs = demonstrate(args.task, n_demos=args.demos, seed=args.seed, render=args.images, camera=camera, fps=fps)
+    runs = demonstrate(task, n_demos=args.demos, seed=args.seed, render=args.images, camera=camera, fps=fps)
     remove_results(args.out, DEMONSTRATE_RESULTS)
     if not args.images:
         paths = save_demonstrations(args.out, [r.truth for r in runs])
-        print(f"dbnimit demonstrate: {len(paths)} ground-truth demonstrations of {args.task} in {args.out.resolve()}")
+        print(f"dbnimit demonstrate: {len(paths)} ground-truth demonstrations of {task.name} in {args.out.resolve()}")
         return 0
     from ..demonstrator import perceive, perception_error
     from ..demonstrator.files import write_run_files
@@ -83,6 +91,6 @@ def run(args: argparse.Namespace) -> int:
         perceived.append(demo)
     save_demonstrations(args.out, perceived)
     save_demonstrations(args.out / "truth", [r.truth for r in runs])
-    print(f"dbnimit demonstrate: {len(perceived)} perceived demonstrations of {args.task} in {args.out.resolve()} "
+    print(f"dbnimit demonstrate: {len(perceived)} perceived demonstrations of {task.name} in {args.out.resolve()} "
           f"(ground truth in truth/, frames and calibration in recordings/)")
     return 0

@@ -4,9 +4,9 @@
 format: dbnimit.scene            # optional; format_version 1
 task: pick_and_place             # a shipped task's name, or its task file (a path relative to this file)
 label: column                    # free text
-objects:                         # the task's bodies by name; orientation xyzw optional
+objects:                         # the task's bodies by name (their frames); orientation xyzw optional
   object: {position: [0.47, -0.17, 0.79]}
-  target: {position: [0.47, 0.16, 0.75]}
+  target: {position: [0.47, 0.16]}  # [x, y] of a body that stands on the table: z from the task file
 sizes: {board: [0.28, 0.2, 0.01]}   # optional: a body's size in this scene (default: the task file's)
 forbidden: {surface: board, region: [0.1, 0.05, 0.16, 0.11]}   # optional: a rectangle of a surface (m) not to wipe
 obstacles:
@@ -77,10 +77,22 @@ def scene_from_dict(d: Any, source: str | None = None, task: Any = None) -> tupl
                              f"expected its bodies {', '.join(spec.bodies)}")
         if not isinstance(value, dict) or "position" not in value:
             raise ConfigError(f"{where(src, f'objects.{name}')}: expected {{position: [x, y, z], orientation: [x, y, z, w]}}")
-        p = _numbers(src, f"objects.{name}.position", value["position"], 3)
-        q = _numbers(src, f"objects.{name}.orientation", value.get("orientation", [0, 0, 0, 1]), 4)
+        body = spec.bodies[name]
+        standing = body.placement.on == "table" and isinstance(value["position"], list) and len(value["position"]) == 2
+        p = _numbers(src, f"objects.{name}.position", value["position"], 2 if standing else 3)
+        q = _numbers(src, f"objects.{name}.orientation", value.get("orientation", list(body.placement.orientation)), 4)
         if np.linalg.norm(q) < 1e-9:
             raise ConfigError(f"{where(src, f'objects.{name}.orientation')}: expected a non-zero quaternion")
+        if standing:       # [x, y] of a body that stands on the table: its frame's height from the task file
+            from dataclasses import replace as _replace
+
+            from .contexts import _place
+
+            size = np.asarray(d.get("sizes", {}).get(name, body.size) if isinstance(d.get("sizes"), dict) else body.size,
+                              float)
+            moved = _replace(body, placement=_replace(body.placement, orientation=tuple(q / np.linalg.norm(q)),
+                                                      anchor=(0.0, 0.0, 0.0)))
+            p = _place(spec, name, moved, size, np.r_[p, 0.0])[0]
         objects[str(name)] = (p, q / np.linalg.norm(q))
     missing = [n for n in spec.bodies if n not in objects]
     if missing:
