@@ -1,4 +1,11 @@
-"""``dbnimit record``: demonstrations from camera images of ArUco markers (thesis §4.1)."""
+"""``dbnimit record``: demonstrations from camera images of ArUco markers (thesis §4.1).
+
+Each source's demonstration is named by its folder path below the sources' common folder (without a
+trailing ``frames`` folder), so ``recordings/a/frames`` and ``recordings/b/frames`` — what ``dbnimit
+demonstrate --images`` writes — become ``a`` and ``b``. The grasp signal is inferred from the motion:
+the object that is carried (moved from where it rested at the start and at the end) is held from the
+middle of the hand's dwell before the lift to the middle of its dwell after the set-down
+(:func:`dbnimit.demonstrator.perceive.grasp_from_motion`); ``--no-grasp`` leaves it out."""
 
 from __future__ import annotations
 
@@ -25,6 +32,58 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="replace the demonstrations an earlier run left in OUT (default: refuse to mix them)")
     parser.add_argument("--weighting", choices=("noise", "visibility"), default="noise",
                         help="fusion weights of a compound's markers (default: %(default)s)")
+    parser.add_argument("--no-grasp", action="store_true",
+                        help="do not infer the grasp signal from the carried object's motion (default: infer it)")
+
+
+def source_names(sources: list[Path]) -> list[str]:
+    """One demonstration name per source: its path below the sources' common folder, a trailing ``frames``
+    folder left out, parts joined by ``_`` (a single source: its folder's name)."""
+    import os
+    import re
+
+    paths = [Path(os.path.abspath(s)) for s in sources]
+    trimmed = [p.parent if p.name == "frames" and p.parent != p else p for p in paths]
+    trimmed = [p.with_suffix("") if p.is_file() or p.suffix.lower() in (".mp4", ".avi", ".mov", ".mkv") else p
+               for p in trimmed]
+    if len(trimmed) == 1:
+        parts = [[trimmed[0].name]]
+    else:
+        common = Path(os.path.commonpath([str(p) for p in trimmed]))
+        parts = [list(p.relative_to(common).parts) or [p.name] for p in trimmed]
+    return [re.sub(r"[^A-Za-z0-9_.\-]", "_", "_".join(x)) or "demo" for x in parts]
+
+
+HELD_DISTANCE = 0.25
+"""m: the most a carried object's median distance from the hand may be while held (a misperceived object that
+jumps across the scene is farther)."""
+
+
+def infer_grasp(demo):
+    """``demo`` with a grasp signal inferred from its carried object: of the objects that move, the one that
+    stays nearest the hand while it is away from its resting places (None: none was carried, or the
+    demonstration has a grasp already)."""
+    from dataclasses import replace
+
+    import numpy as np
+
+    from ..demonstrator.perceive import MOVED, grasp_from_motion
+
+    if demo.grasp is not None:
+        return None
+    best = None
+    for name, tr in demo.objects.items():
+        if tr.position.ndim != 2 or np.max(np.linalg.norm(tr.position - tr.position[0], axis=1)) <= MOVED:
+            continue
+        grasp = grasp_from_motion(demo.effector.position, tr.position)
+        if not grasp.any():
+            continue
+        held = float(np.median(np.linalg.norm(demo.effector.position - tr.position, axis=1)[grasp > 0]))
+        if held <= HELD_DISTANCE and (best is None or held < best[0]):
+            best = (held, name, grasp)
+    if best is None:
+        return None
+    return replace(demo, grasp=best[2], metadata={**demo.metadata, "grasp": f"inferred from carrying {best[1]}"})
 
 
 def run(args: argparse.Namespace) -> int:
@@ -44,17 +103,29 @@ def run(args: argparse.Namespace) -> int:
     for src in args.sources:
         if not src.exists():
             raise ConfigError(f"{src}: IMAGES_OR_VIDEO: expected a folder of images or a video file, not found")
+    names = source_names(list(args.sources))
+    duplicated = sorted({n for n in names if names.count(n) > 1})
+    if duplicated:
+        raise ConfigError(f"IMAGES_OR_VIDEO: expected sources that name distinct demonstrations, {duplicated} "
+                          f"repeated (a source given twice?)")
     intrinsics, world_T_camera = load_camera(args.intrinsics)
     marker_map = load_marker_map(args.markers)
     tracker = TrackerSettings(smooth=not args.filter_only)
     recordings = [record(src, intrinsics, marker_map, world_T_camera, fps=args.fps, tracker=tracker,
-                         weighting=args.weighting) for src in args.sources]
+                         weighting=args.weighting, name=name) for src, name in zip(args.sources, names)]
+    demos = [r.demonstration for r in recordings]
+    inferred = [None if args.no_grasp else infer_grasp(d) for d in demos]
+    demos = [i if i is not None else d for d, i in zip(demos, inferred)]
     remove_results(args.out, results)
-    paths = save_demonstrations(args.out, [r.demonstration for r in recordings])
-    for rec, path in zip(recordings, paths):
+    paths = save_demonstrations(args.out, demos)
+    for rec, path, demo in zip(recordings, paths, demos):
         seen = ", ".join(f"{n} {100 * f:.0f}%" for n, f in rec.seen_fraction().items())
         print(f"{path}: {rec.demonstration.length} frames; seen: {seen}")
         unseen = rec.demonstration.metadata.get("unseen_objects")
         if unseen:
             print(f"  warning: objects never detected (left out): {', '.join(unseen)}")
+        if demo.grasp is not None:
+            print(f"  grasp: {demo.metadata.get('grasp', 'recorded')}, closed {100 * float(demo.grasp.mean()):.0f}% of the time")
+        elif not args.no_grasp:
+            print("  grasp: none (no object was carried); a task with a graspable object learned from it never grasps")
     return 0
