@@ -140,26 +140,27 @@ def skill_from(task, task_name: str, demos: list, progress: bool = True):
     return learn_stage(task, align_stage(task, prepare_stage(task_name, demos), progress), progress)
 
 
-def reproduce_stage(skill, context, method: str = "batch", progress: bool = True):
+def reproduce_stage(skill, context, method: str = "batch", progress: bool = True, robot: str | None = None):
     """The Plan in ``context``'s scene on the task's robot (the task's reproduction settings; the learned grasp reaches the
     factors through ``settings.extra`` and the executor through ``plan.extras["grasp"]``)."""
     from .reproduction import reproduce
 
     for _ in _bar(range(1), "reproduce", progress):
-        plan = reproduce(skill, context.scene(), method=method)
+        plan = reproduce(skill, context.scene(robot=robot), method=method, robot=robot)
     if skill.grasp is not None:
         plan.extras["grasp"] = np.asarray(skill.grasp, float)
     return plan
 
 
-def simulate_stage(plan, context, video: bool = True, progress: bool = True):
-    """The plan executed in PyBullet, and its success measured there (:mod:`dbnimit.execution`)."""
+def simulate_stage(plan, context, video: bool = True, progress: bool = True, robot: str | None = None):
+    """The plan executed on ``robot`` (default: the task's) in PyBullet, and its success measured there
+    (:mod:`dbnimit.execution`)."""
     from .execution import evaluate, execute
     from .execution.execute import default_camera
 
     for _ in _bar(range(1), "simulate", progress):
         camera = default_camera(context) if video else None
-        execution = execute(plan, context, camera=camera)
+        execution = execute(plan, context, camera=camera, robot=robot)
         outcome = evaluate(execution)
     return execution, outcome
 

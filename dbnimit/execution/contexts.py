@@ -112,14 +112,15 @@ class Context:
             out[name] = {"position": [float(v) for v in p], "orientation": [float(v) for v in q]}
         return out
 
-    def scene(self, start_q: np.ndarray | str | None = "default") -> Scene:
+    def scene(self, start_q: np.ndarray | str | None = "default", robot: str | None = None) -> Scene:
         """The :class:`dbnimit.Scene` of this context: objects, obstacles and the robot's start: joint
-        angles, ``"home"`` or ``"default"`` (:func:`home_q` of the task's ``start``) or ``None`` (free: the
-        inference picks the start with the rest of the trajectory and the simulated robot starts there)."""
+        angles, ``"home"`` or ``"default"`` (:func:`home_q` of the task's ``start`` on ``robot``, default the
+        task's) or ``None`` (free: the inference picks the start with the rest of the trajectory and the
+        simulated robot starts there)."""
         if isinstance(start_q, str):
             if start_q not in ("default", "home"):
                 raise ConfigError(f"start_q: expected joint angles, 'home', 'default' or None, got {start_q!r}")
-            start_q = home_q(self.spec)
+            start_q = home_q(self.spec, robot)
         return Scene(objects=self.scene_objects(), obstacles=list(self.obstacles), start_q=start_q)
 
     def with_obstacles(self, obstacles: list[Sphere | Box], label: str,
@@ -277,12 +278,15 @@ def _home_q(robot: str, effector: tuple, orientation: tuple | None, seed: tuple 
     return tuple(float(v) for v in res.q)
 
 
-def home_q(task: Any) -> np.ndarray:
-    """The robot's start joints for ``task``: IK of its ``start.effector`` (and ``orientation``) from
-    ``start.ik_seed`` (cached)."""
+def home_q(task: Any, robot: str | None = None) -> np.ndarray:
+    """The start joints of ``robot`` (default: the task's) for ``task``: IK of its ``start.effector`` (and
+    ``orientation``) from ``start.ik_seed`` — the seed is the task's robot's; another robot starts the IK from
+    its profile's seed (:mod:`dbnimit.robots`, docs/robots.md; cached)."""
     task = task_of(task)
     s = task.start
-    return np.array(_home_q(task.robot, s.effector, s.orientation, s.ik_seed))
+    robot = task.robot if robot is None else robot
+    seed = s.ik_seed if robot == task.robot else None
+    return np.array(_home_q(robot, s.effector, s.orientation, seed))
 
 
 # ---- the shipped thesis tasks' values, for code that predates task files (read from the files) ----
