@@ -205,7 +205,7 @@ def test_scene_file_round_trip_and_errors(tmp_path):
                                                                "target": {"position": [0, 0, 0]}},
                          "obstacles": [{"cone": {}}]}, "s.yaml")
     with pytest.raises(ConfigError, match="s.yaml: objects.object.position"):
-        scene_from_dict({"task": "pick_and_place", "objects": {"object": {"position": [0, 0]}}}, "s.yaml")
+        scene_from_dict({"task": "pick_and_place", "objects": {"object": {"position": [0]}}}, "s.yaml")
 
 
 def test_polyline_waypoints_cut_large_steps_into_equal_parts_on_the_straight_path():
