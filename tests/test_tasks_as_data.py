@@ -401,3 +401,23 @@ def test_record_infers_the_grasp_of_the_carried_object_not_of_a_misperceived_one
     assert np.mean(out.grasp[carried]) == 1.0 and out.grasp[s < 0.2].sum() == 0 and out.grasp[s > 0.78].sum() == 0
     assert infer_grasp(dbn.Demonstration(t=t, effector=dbn.Trajectory(position=hand),
                                          objects={"marker": dbn.Trajectory(position=marker[0])}, name="e")) is None
+
+
+def test_learn_warns_when_a_graspable_task_has_no_grasp_signal(tmp_path):
+    import dataclasses
+    import subprocess
+    import sys
+
+    import yaml
+
+    from dbnimit.demonstrator import demonstrate
+
+    (tmp_path / "cup.yaml").write_text(yaml.safe_dump(CUP))
+    runs = demonstrate(cup_task(), seed=0, progress=False)
+    dbn.save_demonstrations(tmp_path / "plain", [dataclasses.replace(r.truth, grasp=None) for r in runs])
+    dbn.save_demonstrations(tmp_path / "grasp", [r.truth for r in runs])
+    for folder, warned in (("plain", True), ("grasp", False)):
+        proc = subprocess.run([sys.executable, "-m", "dbnimit.cli", "learn", "cup.yaml", folder, "-o", f"{folder}.npz"],
+                              cwd=tmp_path, capture_output=True, text=True, timeout=300)
+        assert proc.returncode == 0, proc.stderr
+        assert ("declares cup graspable: the skill will never close the gripper" in proc.stderr) == warned

@@ -43,10 +43,15 @@ def run(args: argparse.Namespace) -> int:
         names = ", ".join(p.name for p in stale[:4]) + (", ..." if len(stale) > 4 else "")
         print(f"dbnimit learn: warning: {args.demos}: {len(stale)} of {len(demos)} demonstrations were not written "
               f"with the others ({names}; left from an earlier run?); learning from all {len(demos)}", file=sys.stderr)
-    if task.robot != "hal" and task.name in ("pick_and_place", "pouring", "whiteboard"):
+    if task.robot != "hal":   # only the HAL demonstrator's demonstrations are re-expressed (retarget.from_demonstrator)
         from ..execution.retarget import retarget  # the demonstrator's hand -> the robot's tool (docs/tutorial.md)
 
         demos = [retarget(d, task.name) for d in demos]
+    graspable = [n for n, b in task.bodies.items() if b.graspable]
+    if graspable and all(d.grasp is None for d in demos):
+        print(f"dbnimit learn: warning: {args.demos}: no demonstration has a grasp signal, but the task file declares "
+              f"{', '.join(graspable)} graspable: the skill will never close the gripper (dbnimit record infers the "
+              f"grasp from the carried object's motion)", file=sys.stderr)
     skill = learn(task, demos)
     path = skill.save(args.output)
     print(f"dbnimit learn: {len(demos)} demonstrations -> {len(skill.relations)} relations"
