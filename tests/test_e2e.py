@@ -95,7 +95,7 @@ def test_whiteboard_keeps_off_the_forbidden_patch():
     assert context.virtual_obstacles                         # the patch lives in the robot's model (§6.3.2)
     result = pipeline.run("whiteboard", render=False, video=False, progress=False, context=context)
     m = result.outcome.metrics
-    assert m["patch_wiped"] <= 0.05, m
+    assert m["forbidden_wiped"] <= 0.05, m
     assert m["coverage"] >= 0.9, m
     assert result.plan.success["collision_free"]             # at slices and midpoints (docs/inference.md)
     # between slices a fast wrist turn can sweep the robot's model into the patch's volume, which the
