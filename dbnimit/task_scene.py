@@ -26,8 +26,6 @@ from dataclasses import dataclass, field
 from typing import Any, Mapping
 
 import numpy as np
-from scipy.spatial.transform import Rotation
-
 from .errors import ConfigError, where
 
 __all__ = ["SHAPES", "AXES", "Placement", "Body", "FrameOf", "Table", "CameraSpec", "Layout", "StartSpec",
@@ -432,8 +430,3 @@ def parse_variants(source: str | None, value: Any, bodies: set[str]) -> tuple[Va
             raise _fail(source, f"{key}.label", "text", label)
         out.append(VariantSpec(name=name, label=label, obstacles=obstacles, forbidden=forbidden))
     return tuple(out)
-
-
-def rotation(q: Any) -> Rotation:
-    """A scipy Rotation of an xyzw quaternion."""
-    return Rotation.from_quat(np.asarray(q, float))

@@ -3,8 +3,6 @@ top or the top of another body (a cup on its saucer)."""
 
 from __future__ import annotations
 
-import numpy as np
-
 from ..errors import ConfigError, where
 from ._common import Verdict, body_name, lowest_z, number, params, top_of
 
@@ -21,7 +19,6 @@ def parse(source, value, key, names, bodies) -> dict:
     p["tolerance"] = number(source, p.get("tolerance", 0.01), f"{key}.tolerance", 0.0, 1.0)
     p.setdefault("metric", "rest_error_m")
     return p
-
 
 def measure(ex, p) -> Verdict:
     if p["surface"] == "table":

@@ -17,7 +17,6 @@ from dbnimit.errors import ConfigError, SceneError
 from dbnimit.execution import default_context, sample_contexts
 from dbnimit.execution.contexts import simulated_tasks, with_variant
 from dbnimit.execution.execute import Execution
-from dbnimit.execution.success import evaluate
 
 CUP = {
     "name": "stack_cup", "robot": "zora",

@@ -157,7 +157,7 @@ def frame_position(context: Context, name: str, point: Any) -> np.ndarray:
     return np.asarray(p, float) + Rotation.from_quat(q).apply(np.asarray(point, float) * context.size(name))
 
 
-def _place(task, name: str, body, size: np.ndarray, anchor_position: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _place(task, body, size: np.ndarray, anchor_position: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The frame (position, xyzw) of a body whose anchor point is at ``anchor_position`` (z from the table with ``on``)."""
     placement = body.placement
     R = Rotation.from_quat(placement.orientation)
@@ -173,7 +173,7 @@ def _context(task, drawn: dict[str, tuple[np.ndarray, np.ndarray]], seed: int | 
     objects, sizes = {}, {}
     for name, body in task.bodies.items():
         size, anchor = drawn[name]
-        objects[name] = _place(task, name, body, size, anchor)
+        objects[name] = _place(task, body, size, anchor)
         if body.size_ranges:
             sizes[name] = size
     return Context(task.name, objects, sizes=sizes, seed=seed, spec=task)

@@ -92,7 +92,7 @@ def scene_from_dict(d: Any, source: str | None = None, task: Any = None) -> tupl
                               float)
             moved = _replace(body, placement=_replace(body.placement, orientation=tuple(q / np.linalg.norm(q)),
                                                       anchor=(0.0, 0.0, 0.0)))
-            p = _place(spec, name, moved, size, np.r_[p, 0.0])[0]
+            p = _place(spec, moved, size, np.r_[p, 0.0])[0]
         objects[str(name)] = (p, q / np.linalg.norm(q))
     missing = [n for n in spec.bodies if n not in objects]
     if missing:

@@ -10,7 +10,7 @@ is the tool's (Zora's gripper) orientation, so no retargeting is needed.
 from __future__ import annotations
 
 import numpy as np
-from scipy.spatial.transform import Rotation, Slerp
+from scipy.spatial.transform import Rotation
 
 from ..demonstration import Demonstration, Trajectory
 from ..errors import ConfigError
@@ -28,7 +28,7 @@ def _placed(task_name: str, anchors: dict, sizes: dict | None = None):
         a = np.asarray(anchors.get(name, body.placement.position), float)
         if a.shape == (2,):
             a = np.r_[a, 0.0]
-        objects[name] = _place(task, name, body, size, a)
+        objects[name] = _place(task, body, size, a)
         if body.size_ranges:
             out_sizes[name] = size
     return Context(task.name, objects, sizes=out_sizes, spec=task)
