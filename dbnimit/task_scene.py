@@ -28,7 +28,7 @@ from typing import Any, Mapping
 import numpy as np
 from .errors import ConfigError, where
 
-__all__ = ["SHAPES", "AXES", "Placement", "Body", "FrameOf", "Table", "CameraSpec", "Layout", "StartSpec",
+__all__ = ["key_text", "SHAPES", "AXES", "Placement", "Body", "FrameOf", "Table", "CameraSpec", "Layout", "StartSpec",
            "ToolSpec", "SuccessSpec", "VariantSpec", "parse_body", "parse_frame_of", "parse_layout", "parse_start",
            "parse_tool", "parse_success", "parse_variants"]
 
@@ -41,12 +41,20 @@ def _fail(source: str | None, key: str, expected: str, got: Any = None, show: bo
     return ConfigError(f"{where(source, key)}: expected {expected}" + (f", got {got!r}" if show else ""))
 
 
+def key_text(key: Any) -> str:
+    """A key as an error message shows it: plain when printable, else quoted (newlines, spaces, non-strings)."""
+    if isinstance(key, str) and key and key.isprintable() and key.strip() == key:
+        return key
+    return repr(key)
+
+
 def _mapping(source, value, key, allowed) -> Mapping[str, Any]:
     if not isinstance(value, Mapping):
         raise _fail(source, key, "a mapping", type(value).__name__)
     unknown = [k for k in value if k not in allowed]
     if unknown:
-        raise ConfigError(f"{where(source, f'{key}.{unknown[0]}')}: unknown key; expected one of {', '.join(allowed)}")
+        raise ConfigError(f"{where(source, f'{key}.{key_text(unknown[0])}')}: unknown key; expected one of "
+                          f"{', '.join(allowed)}")
     return value
 
 
@@ -266,7 +274,7 @@ BODY_KEYS = ("shape", "size", "mesh", "mass", "colour", "graspable", "fixed", "c
 def parse_body(source: str | None, m: Mapping[str, Any], key: str) -> Body:
     """The body of an object entry ``m`` (keys of :data:`BODY_KEYS`) at ``key`` (e.g. ``objects[0]``)."""
     shape = m.get("shape")
-    if shape not in SHAPES:
+    if not isinstance(shape, str) or shape not in SHAPES:
         raise _fail(source, f"{key}.shape", " or ".join(map(repr, SHAPES)), shape)
     if "size" not in m:
         raise _fail(source, f"{key}.size", "the body's size [x, y, z] in m", show=False)
@@ -316,7 +324,7 @@ def _parse_placement(source, value, key) -> Placement:
     if "position" not in m:
         raise _fail(source, f"{key}.position", "[x, y, z] (m)", show=False)
     on = m.get("stands_on")
-    if on is not None and on != "table":
+    if on is not None and (not isinstance(on, str) or on != "table"):
         raise _fail(source, f"{key}.stands_on", "'table' (or no key)", on)
     position = m["position"]
     if on == "table" and isinstance(position, (list, tuple)) and len(position) == 2:
@@ -413,7 +421,7 @@ def parse_variants(source: str | None, value: Any, bodies: set[str]) -> tuple[Va
         forbidden = m.get("forbidden")
         if forbidden is not None:
             f = _mapping(source, forbidden, f"{key}.forbidden", ("surface", "region", "thickness", "grow"))
-            if f.get("surface") not in bodies:
+            if not isinstance(f.get("surface"), str) or f["surface"] not in bodies:
                 raise _fail(source, f"{key}.forbidden.surface", f"an object with a body ({', '.join(sorted(bodies))})",
                             f.get("surface"))
             region = _vector(source, f.get("region"), f"{key}.forbidden.region", 4)

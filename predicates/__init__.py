@@ -49,12 +49,16 @@ def parse_tree(source: str | None, node: Any, key: str, names: set[str], bodies:
         raise ConfigError(f"{where(source, key)}: expected one of all, any or a predicate "
                           f"({', '.join(available())}) as the only key, got {node!r}")
     (name, value), = node.items()
+    if not isinstance(name, str):
+        raise ConfigError(f"{where(source, key)}: expected all, any or a predicate name as the key, got {name!r}")
     if name in COMPOSITES:
         if not isinstance(value, list) or not value:
             raise ConfigError(f"{where(source, f'{key}.{name}')}: expected a non-empty list of predicates, got {value!r}")
         return {name: [parse_tree(source, item, f"{key}.{name}[{i}]", names, bodies) for i, item in enumerate(value)]}
     if name not in available():
-        raise ConfigError(f"{where(source, f'{key}.{name}')}: unknown predicate; expected all, any or one of "
+        from ..task_scene import key_text
+
+        raise ConfigError(f"{where(source, f'{key}.{key_text(name)}')}: unknown predicate; expected all, any or one of "
                           f"{', '.join(available())}")
     return {name: get(name).parse(source, value, f"{key}.{name}", names, bodies)}
 

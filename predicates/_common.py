@@ -10,6 +10,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from ..errors import ConfigError, where
+from ..task_scene import key_text
 
 __all__ = ["Verdict", "params", "number", "object_name", "body_name", "track", "tilt_deg", "top_of", "lowest_z"]
 
@@ -32,11 +33,17 @@ def params(source, value: Any, key: str, allowed: tuple[str, ...], required: tup
         raise ConfigError(f"{where(source, key)}: expected a mapping of {', '.join(allowed)}, got {value!r}")
     for k in value:
         if k not in allowed:
-            raise ConfigError(f"{where(source, f'{key}.{k}')}: unknown key; expected one of {', '.join(allowed)}")
+            raise ConfigError(f"{where(source, f'{key}.{key_text(k)}')}: unknown key; expected one of {', '.join(allowed)}")
     for k in required:
         if k not in value:
             raise ConfigError(f"{where(source, f'{key}.{k}')}: expected this key ({', '.join(required)} are required)")
     return dict(value)
+
+
+def finite_list(value: Any, n: int) -> bool:
+    """True for a list of ``n`` finite numbers (not booleans)."""
+    return isinstance(value, list) and len(value) == n and all(
+        isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in value)
 
 
 def number(source, value: Any, key: str, low: float = 0.0, high: float = math.inf) -> float:
@@ -46,13 +53,13 @@ def number(source, value: Any, key: str, low: float = 0.0, high: float = math.in
 
 
 def object_name(source, value: Any, key: str, names: set[str]) -> str:
-    if value not in names:
+    if not isinstance(value, str) or value not in names:
         raise ConfigError(f"{where(source, key)}: expected an object of the task ({', '.join(sorted(names))}), got {value!r}")
     return value
 
 
 def body_name(source, value: Any, key: str, bodies: set[str]) -> str:
-    if value not in bodies:
+    if not isinstance(value, str) or value not in bodies:
         raise ConfigError(f"{where(source, key)}: expected an object with a body ({', '.join(sorted(bodies)) or 'none'}), "
                           f"got {value!r}")
     return value

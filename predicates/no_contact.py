@@ -13,7 +13,7 @@ DESCRIPTION = "the robot touched no obstacle (or never touched a named body)"
 
 def parse(source, value, key, names, bodies) -> dict:
     p = params(source, value, key, ("with", "margin"), ("with",), shorthand="with")
-    if p["with"] != "obstacles":
+    if not isinstance(p["with"], str) or p["with"] != "obstacles":
         body_name(source, p["with"], f"{key}.with", bodies | {"obstacles"})
     p["margin"] = number(source, p.get("margin", 0.0), f"{key}.margin", 0.0, 1.0)
     return p

@@ -14,10 +14,12 @@ def parse(source, value, key, names, bodies) -> dict:
     p = params(source, value, key, ("object", "surface", "tolerance", "metric"), ("object",))
     body_name(source, p["object"], f"{key}.object", bodies)
     p["surface"] = p.get("surface", "table")
-    if p["surface"] != "table":
+    if not isinstance(p["surface"], str) or p["surface"] != "table":
         body_name(source, p["surface"], f"{key}.surface", bodies - {p["object"]})
     p["tolerance"] = number(source, p.get("tolerance", 0.01), f"{key}.tolerance", 0.0, 1.0)
     p.setdefault("metric", "rest_error_m")
+    if not isinstance(p["metric"], str) or not p["metric"]:
+        raise ConfigError(f"{where(source, f'{key}.metric')}: expected the name of the measured error, got {p['metric']!r}")
     return p
 
 def measure(ex, p) -> Verdict:

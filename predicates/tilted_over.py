@@ -8,7 +8,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import ConfigError, where
-from ._common import Verdict, body_name, number, params, tilt_deg, top_of, track
+from ._common import Verdict, body_name, finite_list, number, params, tilt_deg, top_of, track
 
 NAME = "tilted_over"
 DESCRIPTION = "the object tilts at least an angle with one of its points above another body, then (optionally) ends upright"
@@ -21,13 +21,13 @@ def parse(source, value, key, names, bodies) -> dict:
     body_name(source, p["over"], f"{key}.over", bodies - {p["object"]})
     pt = p["point"]
     if not (isinstance(pt, dict) and len(pt) == 1 and isinstance(next(iter(pt)), str)
-            and isinstance(next(iter(pt.values())), list) and len(next(iter(pt.values()))) == 3):
+            and finite_list(next(iter(pt.values())), 3)):
         raise ConfigError(f"{where(source, f'{key}.point')}: expected {{name: [x, y, z]}} (object frame, units of its "
                           f"size), got {pt!r}")
     p["min_tilt_deg"] = number(source, p.get("min_tilt_deg", 70.0), f"{key}.min_tilt_deg", 0.0, 180.0)
     p["radius"] = number(source, p.get("radius", 0.05), f"{key}.radius", 0.0, 10.0)
     h = p.get("height", [0.0, 0.10])
-    if not (isinstance(h, list) and len(h) == 2 and all(isinstance(v, (int, float)) for v in h) and h[0] <= h[1]):
+    if not (finite_list(h, 2) and h[0] <= h[1]):
         raise ConfigError(f"{where(source, f'{key}.height')}: expected [low, high] (m) with low <= high, got {h!r}")
     p["height"] = [float(v) for v in h]
     if p.get("then_upright_deg") is not None:

@@ -17,7 +17,7 @@ def parse(source, value, key, names, bodies) -> dict:
     body_name(source, p["object"], f"{key}.object", bodies)
     p["max_deg"] = number(source, p.get("max_deg", 10.0), f"{key}.max_deg", 0.0, 180.0)
     p["when"] = p.get("when", "always")
-    if p["when"] not in ("always", "end"):
+    if not isinstance(p["when"], str) or p["when"] not in ("always", "end"):
         raise ConfigError(f"{where(source, f'{key}.when')}: expected 'always' or 'end', got {p['when']!r}")
     return p
 

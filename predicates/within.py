@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import ConfigError, where
-from ._common import Verdict, body_name, number, object_name, params, track
+from ._common import Verdict, body_name, finite_list, number, object_name, params, track
 
 NAME = "within"
 DESCRIPTION = "at the end the object is within a distance of a target object, its own start, a point or a region"
@@ -23,20 +23,22 @@ def parse(source, value, key, names, bodies) -> dict:
         object_name(source, p["of"], f"{key}.of", names | {"start"})
     if "point" in p:
         pt = p["point"]
-        if not (isinstance(pt, list) and len(pt) == 3 and all(isinstance(v, (int, float)) for v in pt)):
+        if not finite_list(pt, 3):
             raise ConfigError(f"{where(source, f'{key}.point')}: expected [x, y, z] (m), got {pt!r}")
     if "region" in p:
         r = params(source, p["region"], f"{key}.region", ("center", "half_extents"), ("center", "half_extents"))
         for k in ("center", "half_extents"):
-            if not (isinstance(r[k], list) and len(r[k]) == 3 and all(isinstance(v, (int, float)) for v in r[k])):
+            if not finite_list(r[k], 3):
                 raise ConfigError(f"{where(source, f'{key}.region.{k}')}: expected [x, y, z] (m), got {r[k]!r}")
     if "distance" not in p and "region" not in p:
         raise ConfigError(f"{where(source, f'{key}.distance')}: expected the largest distance (m) from the target")
     p["distance"] = number(source, p.get("distance", 0.0), f"{key}.distance", 0.0, 10.0)
     p["axes"] = p.get("axes", "xyz")
-    if p["axes"] not in ("xy", "xyz"):
+    if not isinstance(p["axes"], str) or p["axes"] not in ("xy", "xyz"):
         raise ConfigError(f"{where(source, f'{key}.axes')}: expected 'xy' (horizontal) or 'xyz', got {p['axes']!r}")
     p.setdefault("metric", f"{p['object']}_error_m")
+    if not isinstance(p["metric"], str) or not p["metric"]:
+        raise ConfigError(f"{where(source, f'{key}.metric')}: expected the name of the measured distance, got {p['metric']!r}")
     return p
 
 

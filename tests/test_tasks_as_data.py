@@ -420,3 +420,49 @@ def test_learn_warns_when_a_graspable_task_has_no_grasp_signal(tmp_path):
                               cwd=tmp_path, capture_output=True, text=True, timeout=300)
         assert proc.returncode == 0, proc.stderr
         assert ("declares cup graspable: the skill will never close the gripper" in proc.stderr) == warned
+
+
+# ---------------------------------------------------------------- any value at any key: a Task or one clean error
+
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+_scalars = st.one_of(st.none(), st.booleans(), st.integers(-10**6, 10**6), st.floats(allow_nan=True, allow_infinity=True),
+                     st.text(max_size=8), st.sampled_from(["table", "start", "cup", "saucer", "obstacles", "xy", "end"]))
+_values = st.recursive(_scalars, lambda inner: st.one_of(st.lists(inner, max_size=4),
+                                                         st.dictionaries(st.text(max_size=6), inner, max_size=3)),
+                       max_leaves=8)
+
+
+def _key_paths(d, prefix=()):
+    yield prefix
+    if isinstance(d, dict):
+        for k, v in d.items():
+            yield from _key_paths(v, prefix + (k,))
+    elif isinstance(d, list):
+        for i, v in enumerate(d):
+            yield from _key_paths(v, prefix + (i,))
+
+
+_DOCS = [CUP] + [dbn.Task.load(n).to_dict() for n in ("pouring", "whiteboard")]
+
+
+@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(data=st.data())
+def test_any_value_at_any_key_of_the_simulator_sections(data):
+    doc = copy.deepcopy(data.draw(st.sampled_from(_DOCS)))
+    path = data.draw(st.sampled_from([p for p in _key_paths(doc) if p]))
+    node = doc
+    for k in path[:-1]:
+        node = node[k]
+    node[path[-1]] = data.draw(_values)
+    try:
+        task = dbn.Task.from_dict(doc, source="t.yaml")
+    except ConfigError as exc:
+        text = str(exc)
+        assert text.startswith("t.yaml: ") and "\n" not in text, text
+        return
+    if task.simulated:      # what the simulator would use is well formed
+        for body in task.bodies.values():
+            assert all(np.isfinite(body.size)) and min(body.size) > 0
+            assert all(np.isfinite(body.placement.position))

@@ -18,6 +18,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from ..errors import ConfigError, where
+from ..task_scene import key_text
 
 __all__ = ["Keyframe", "DemonstratorSpec", "parse_demonstrator", "script_module"]
 
@@ -101,7 +102,7 @@ def parse_demonstrator(source: str | None, value: Any, objects) -> DemonstratorS
         raise ConfigError(f"{where(source, key)}: expected a mapping of {', '.join(allowed)}, got {value!r}")
     for k in value:
         if k not in allowed:
-            raise ConfigError(f"{where(source, f'{key}.{k}')}: unknown key; expected one of {', '.join(allowed)}")
+            raise ConfigError(f"{where(source, f'{key}.{key_text(k)}')}: unknown key; expected one of {', '.join(allowed)}")
     demos = value.get("demos", 4)
     if isinstance(demos, bool) or not isinstance(demos, int) or not 1 <= demos <= 200:
         raise ConfigError(f"{where(source, f'{key}.demos')}: expected a number of demonstrations in [1, 200], got {demos!r}")
@@ -116,8 +117,8 @@ def parse_demonstrator(source: str | None, value: Any, objects) -> DemonstratorS
     if ("script" in value) == ("keyframes" in value):
         raise ConfigError(f"{where(source, key)}: expected exactly one of script (a scripted HAL demonstrator: "
                           f"{', '.join(SCRIPTS)}) or keyframes")
-    if script is not None:
-        if script not in SCRIPTS:
+    if "script" in value:
+        if not isinstance(script, str) or script not in SCRIPTS:
             raise ConfigError(f"{where(source, f'{key}.script')}: expected one of {', '.join(SCRIPTS)}, got {script!r}")
         extra = [k for k in value if k not in ("demos", "script", "camera")]
         if extra:
@@ -136,7 +137,7 @@ def parse_demonstrator(source: str | None, value: Any, objects) -> DemonstratorS
             raise ConfigError(f"{where(source, k)}: expected a mapping of {', '.join(fields)}, got {item!r}")
         for f in item:
             if f not in fields:
-                raise ConfigError(f"{where(source, f'{k}.{f}')}: unknown key; expected one of {', '.join(fields)}")
+                raise ConfigError(f"{where(source, f'{k}.{key_text(f)}')}: unknown key; expected one of {', '.join(fields)}")
         at = _num(source, item.get("at"), f"{k}.at", 0.0, 1.0)
         if frames and at <= frames[-1].at:
             raise ConfigError(f"{where(source, f'{k}.at')}: expected progress after the previous keyframe's "
@@ -145,7 +146,7 @@ def parse_demonstrator(source: str | None, value: Any, objects) -> DemonstratorS
             raise ConfigError(f"{where(source, k)}: expected exactly one of position (world, m) or relative_to "
                               f"(an object with a body, or 'start')")
         rel = item.get("relative_to")
-        if rel is not None and rel not in names:
+        if rel is not None and (not isinstance(rel, str) or rel not in names):
             raise ConfigError(f"{where(source, f'{k}.relative_to')}: expected an object with a body or 'start' "
                               f"({', '.join(sorted(names))}), got {rel!r}")
         grasp = item.get("grasp")

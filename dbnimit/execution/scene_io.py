@@ -66,6 +66,20 @@ def scene_from_dict(d: Any, source: str | None = None, task: Any = None) -> tupl
     raw = d.get("objects")
     if not isinstance(raw, dict) or not raw:
         raise ConfigError(f"{where(src, 'objects')}: expected a mapping name -> {{position, orientation}}")
+    sizes = {}
+    raw_sizes = d.get("sizes") or {}
+    if not isinstance(raw_sizes, dict):
+        raise ConfigError(f"{where(src, 'sizes')}: expected a mapping body -> [x, y, z] (m), got {raw_sizes!r}")
+    for name, value in raw_sizes.items():
+        if not isinstance(name, str) or name not in spec.bodies:
+            from ..task_scene import key_text
+
+            raise SceneError(f"{where(src, f'sizes.{key_text(name)}')}: expected a body of task {spec.name!r} "
+                             f"({', '.join(spec.bodies)})")
+        size = _numbers(src, f"sizes.{name}", value, 3)
+        if size.min() <= 0:
+            raise ConfigError(f"{where(src, f'sizes.{name}')}: expected positive sizes, got {size.tolist()}")
+        sizes[name] = size
     objects = {}
     for name, value in raw.items():
         if not isinstance(name, str) or not name.isidentifier():
@@ -88,8 +102,7 @@ def scene_from_dict(d: Any, source: str | None = None, task: Any = None) -> tupl
 
             from .contexts import _place
 
-            size = np.asarray(d.get("sizes", {}).get(name, body.size) if isinstance(d.get("sizes"), dict) else body.size,
-                              float)
+            size = np.asarray(sizes.get(name, body.size), float)
             moved = _replace(body, placement=_replace(body.placement, orientation=tuple(q / np.linalg.norm(q)),
                                                       anchor=(0.0, 0.0, 0.0)))
             p = _place(spec, moved, size, np.r_[p, 0.0])[0]
@@ -98,25 +111,14 @@ def scene_from_dict(d: Any, source: str | None = None, task: Any = None) -> tupl
     if missing:
         raise SceneError(f"{where(src, 'objects')}: expected {', '.join(map(repr, missing))} (bodies of task "
                          f"{spec.name!r}), the scene has {', '.join(sorted(raw)) or 'none'}")
-    sizes = {}
-    raw_sizes = d.get("sizes") or {}
-    if not isinstance(raw_sizes, dict):
-        raise ConfigError(f"{where(src, 'sizes')}: expected a mapping body -> [x, y, z] (m), got {raw_sizes!r}")
-    for name, value in raw_sizes.items():
-        if name not in spec.bodies:
-            raise SceneError(f"{where(src, f'sizes.{name}')}: expected a body of task {spec.name!r} "
-                             f"({', '.join(spec.bodies)})")
-        size = _numbers(src, f"sizes.{name}", value, 3)
-        if size.min() <= 0:
-            raise ConfigError(f"{where(src, f'sizes.{name}')}: expected positive sizes, got {size.tolist()}")
-        sizes[name] = size
     for name, body in spec.bodies.items():
         if body.size_ranges and name not in sizes:
             sizes[name] = np.asarray(body.size, float)
     forbidden = None
     if d.get("forbidden") is not None:
         f = d["forbidden"]
-        if not isinstance(f, dict) or set(f) != {"surface", "region"} or f["surface"] not in spec.bodies:
+        if not isinstance(f, dict) or set(f) != {"surface", "region"} or not isinstance(f["surface"], str) \
+                or f["surface"] not in spec.bodies:
             raise ConfigError(f"{where(src, 'forbidden')}: expected {{surface: a body of {spec.name}, region: "
                               f"[x0, y0, x1, y1] (m)}}, got {f!r}")
         forbidden = (f["surface"], tuple(_numbers(src, "forbidden.region", f["region"], 4).tolist()))

@@ -32,18 +32,23 @@ class Generator:
             raise ConfigError(f"{where(source, key)}: expected a mapping of {', '.join(self.params)}, got {params!r}")
         for k in params:
             if k not in self.params:
-                raise ConfigError(f"{where(source, f'{key}.{k}')}: unknown key; expected one of {', '.join(self.params)}")
+                from ..task_scene import key_text
+
+                raise ConfigError(f"{where(source, f'{key}.{key_text(k)}')}: unknown key; expected one of "
+                                  f"{', '.join(self.params)}")
         for k, default in self.params.items():
             value = params.get(k, default)
             if k in ("from", "to"):
-                if value not in bodies:
+                if not isinstance(value, str) or value not in bodies:
                     raise ConfigError(f"{where(source, f'{key}.{k}')}: expected an object with a body "
                                       f"({', '.join(sorted(bodies))}), got {value!r}")
             elif k.endswith("_offset"):
-                if not (isinstance(value, list) and len(value) == 3 and all(isinstance(v, (int, float)) for v in value)):
+                if not (isinstance(value, list) and len(value) == 3 and all(
+                        isinstance(v, (int, float)) and not isinstance(v, bool) and np.isfinite(v) for v in value)):
                     raise ConfigError(f"{where(source, f'{key}.{k}')}: expected [x, y, z] (m), got {value!r}")
-            elif isinstance(default, float) and not (isinstance(value, (int, float)) and not isinstance(value, bool)):
-                raise ConfigError(f"{where(source, f'{key}.{k}')}: expected a number (m), got {value!r}")
+            elif isinstance(default, float) and not (isinstance(value, (int, float)) and not isinstance(value, bool)
+                                                     and np.isfinite(value) and value >= 0):
+                raise ConfigError(f"{where(source, f'{key}.{k}')}: expected a finite number >= 0 (m), got {value!r}")
 
     def build(self, context, params: dict[str, Any]) -> list:
         """The obstacles for ``context``."""
