@@ -2,9 +2,10 @@
 
 Per horizon T (default 50, 100, 200) on the column pick-and-place scene (2 task constraints, 4-sphere column,
 ``dbnimit.bench._scenes.column_scene``): the batch plan ``reproduce`` returns (the augmented-Lagrangian constraint
-strategy) cold and warm (from the cold plan after the mug moved 5 cm), the previous round's ladder of re-solves
-and one plain LM solve on the same problem, iSAM2 per executed slice (median, p99) with the end state compared
-to gtsam's own LM on the same graph, replanning after a sphere appears on the transport path a third into the
+strategy) cold and warm (from the cold plan after the mug moved 5 cm) on the numpy engine and on the gtsam engine
+(``batch_gtsam_*``, ``ratio_gtsam_over_numpy``), the previous round's ladder of re-solves and one plain solve on each
+engine, iSAM2 planning the horizon itself (``isam2_plan_ms``) and per executed slice (median, p99) with the end state
+compared to gtsam's batch Dogleg on the same held graph from the straight seed, replanning after a sphere appears on the transport path a third into the
 run and over ``--replan-cases`` spheres of varied position, size and slice (:mod:`dbnimit.bench._inference_timing`),
 greedy per step and A* total, each with its collision_free / constraints_met. On the U-shape scene every
 method's plan is scored with the shared NLL and counted a success only when its constraints are met, the sphere
@@ -99,6 +100,7 @@ def horizon_row(T: int, repeats: int, replan_cases: int = 10) -> dict[str, Any]:
     from dbnimit.inference.judge import collision_free, constraints_met
     from dbnimit.inference.nll import nll
     from dbnimit.scene import Scene
+    from dataclasses import replace
 
     show = scenes.column_scene(steps=T)
     skill = show.learn()
@@ -107,21 +109,34 @@ def horizon_row(T: int, repeats: int, replan_cases: int = 10) -> dict[str, Any]:
     user = time_plan(problem, repeats=repeats)
     ladder = time_plan(problem, repeats=repeats, strategy="ladder")
     core = time_batch(problem, repeats=repeats)
+    on_gtsam = replace(problem, settings=problem.settings.with_(solver="gtsam"))
+    gtsam_plan = time_plan(on_gtsam, repeats=repeats)
+    gtsam_core = time_batch(on_gtsam, repeats=repeats)
     moved = Scene(objects={"mug": scenes.PICK + np.array([0.05, 0.0, 0.0]), "target": scenes.PLACE},
                   obstacles=show.scene.obstacles, start_q=show.scene.start_q)
     warm = time_plan(from_skill(skill, moved), init=user["q"], repeats=repeats)
     keys = ("ms_median", "iterations", "nll", "collision_free", "constraints_met")
     row: dict[str, Any] = {"T": T}
-    for prefix, fig in (("batch", user), ("batch_ladder", ladder), ("batch_core", core), ("batch_warm", warm)):
+    for prefix, fig in (("batch", user), ("batch_ladder", ladder), ("batch_core", core), ("batch_warm", warm),
+                        ("batch_gtsam", gtsam_plan), ("batch_core_gtsam", gtsam_core)):
         row.update(_fields(prefix, fig, keys))
     row["ratio_ladder_over_batch"] = _r(ladder["ms_median"] / user["ms_median"], 2)
+    row["ratio_gtsam_over_numpy"] = _r(gtsam_plan["ms_median"] / user["ms_median"], 2)
+    row["ratio_core_gtsam_over_numpy"] = _r(gtsam_core["ms_median"] / core["ms_median"], 2)
+    row["batch_gtsam_max_dq_vs_numpy"] = _r(float(np.max(np.abs(gtsam_plan["q"] - user["q"]))), 4)
     run = time_incremental(problem)
-    row.update(_fields("isam2", run, ("ms_median", "ms_p99", "ms_max", "graph_error", "graph_error_gtsam_lm",
-                                      "collision_free", "constraints_met")))
-    row["isam2_max_dq_vs_gtsam_lm"] = float(f"{run['max_dq_vs_gtsam_lm']:.3g}")
+    row.update(_fields("isam2", run, ("plan_ms", "plan_nll", "plan_updates", "ms_median", "ms_p99", "ms_max",
+                                      "graph_error", "graph_error_reference", "collision_free", "constraints_met")))
+    row["ratio_isam2_plan_over_batch"] = _r(run["plan_ms"] / user["ms_median"], 2)
+    row["isam2_max_dq_vs_reference"] = float(f"{run['max_dq_vs_reference']:.3g}")
     replan = time_replan(problem, replan_obstacle(), seen=T // 3)
     row.update(_fields("replan", replan, ("ms", "iterations", "rounds", "collision_free", "constraints_met",
                                           "end_collision_free", "end_constraints_met")))
+    on_isam2 = replace(problem, settings=problem.settings.with_(replan_engine="isam2"))
+    replan_isam2 = time_replan(on_isam2, replan_obstacle(), seen=T // 3)
+    row.update(_fields("replan_isam2", replan_isam2, ("ms", "iterations", "rounds", "end_collision_free",
+                                                      "end_constraints_met")))
+    row["ratio_replan_isam2_over_batch"] = _r(replan_isam2["ms"] / replan["ms"], 2)
     if replan_cases > 0:
         cases = time_replan_cases(problem, appearing_obstacle_cases(problem, user["q"], replan_cases))
         row.update({"replan_cases": len(cases["cases"]), "replan_cases_ms_median": _r(cases["ms_median"]),
@@ -159,8 +174,8 @@ def growth(rows: list[dict[str, Any]]) -> dict[str, Any]:
     if len(rows) < 2:
         return {}
     first, last = rows[0], rows[-1]
-    keys = ("batch_ms_median", "batch_ladder_ms_median", "batch_core_ms_median", "isam2_ms_median", "greedy_ms_total",
-            "astar_ms")
+    keys = ("batch_ms_median", "batch_ladder_ms_median", "batch_core_ms_median", "batch_gtsam_ms_median",
+            "isam2_plan_ms", "isam2_ms_median", "greedy_ms_total", "astar_ms")
     out: dict[str, Any] = {"from_T": first["T"], "to_T": last["T"], "T_ratio": _r(last["T"] / first["T"], 2)}
     for k in keys:
         out[k] = _r(last[k] / first[k], 2) if first[k] > 0 else None
