@@ -40,13 +40,6 @@ kernel:
   variance_floor:            # smallest variances (squared SI units)
     position: 1.0e-6         # (1 mm)^2
     angle: 0.0685            # (15 deg)^2: a softer orientation keeps Zora on one elbow branch
-reproduction:
-  method: batch              # batch | incremental | greedy | astar | fusion
-  steps: 100                 # time steps of the learned skill
-  obstacles: {margin: 0.04, sigma: 0.005, alpha: 100.0}   # clearance: Zora's spheres under-cover its boxes by mm
-  # while the learned grasp holds, the tool turns about the vertical only: the box is put down as upright as it
-  # was picked up (without, U-shape plans tilted it 15-17 deg and it fell 2 cm off target; docs/benchmarks.md)
-  factors: [upright_carry]
 
 # ---- the simulator (docs/tasks.md): Zora's table, its start, success, benchmark variants, the demonstrator
 layout:
@@ -76,3 +69,11 @@ demonstrator:
   script: pick_and_place      # the scripted HAL demonstrator (dbnimit/demonstrator/pick_and_place.py)
   demos: 8                    # as many as the thesis recorded
   camera: {eye: [0.95, -0.75, 1.38], target: [0.33, -0.08, 0.92], fov: 55}
+# ---- reproduction
+reproduction:
+  method: batch              # batch | incremental | greedy | astar | fusion
+  steps: 100                 # time steps of the learned skill
+  obstacles: {margin: 0.04, sigma: 0.005, alpha: 100.0}   # clearance: Zora's spheres under-cover its boxes by mm
+  # while the learned grasp holds, the tool turns about the vertical only: the box is put down as upright as it
+  # was picked up (without, U-shape plans tilted it 15-17 deg and it fell 2 cm off target; docs/benchmarks.md)
+  factors: [upright_carry]

@@ -37,14 +37,6 @@ kernel:
   variance_floor:
     position: 1.0e-6         # (1 mm)^2
     angle: 0.0076            # (5 deg)^2
-reproduction:
-  method: batch
-  steps: 120
-  obstacles: {margin: 0.02, sigma: 0.01, alpha: 100.0}
-  # the bottle is an obstacle to the arm before the grasp, the hand's spheres free only just before it (without,
-  # context 9's first slice went 1.7 cm into the bottle and the finger pushed it away; docs/benchmarks.md "Tasks");
-  # its size is the simulated bottle's (5 x 5 x 20 cm) unless settings.extra gives one (docs/new_factor.md)
-  factors: [grasp_approach]
 
 # ---- the simulator (docs/tasks.md)
 layout:
@@ -74,3 +66,12 @@ demonstrator:
   script: pouring
   demos: 4
   camera: {eye: [0.95, -0.75, 1.38], target: [0.33, -0.08, 0.92], fov: 55}
+# ---- reproduction
+reproduction:
+  method: batch
+  steps: 120
+  obstacles: {margin: 0.02, sigma: 0.01, alpha: 100.0}
+  # the bottle is an obstacle to the arm before the grasp, the hand's spheres free only just before it (without,
+  # context 9's first slice went 1.7 cm into the bottle and the finger pushed it away; docs/benchmarks.md "Tasks");
+  # its size is the simulated bottle's (5 x 5 x 20 cm) unless settings.extra gives one (docs/new_factor.md)
+  factors: [grasp_approach]

@@ -42,10 +42,6 @@ kernel:
   bandwidth: 0.01            # strokes are short in normalised time
   variance_floor:
     position: 1.0e-6
-reproduction:
-  method: batch
-  steps: 150
-  obstacles: {margin: 0.01, sigma: 0.001, alpha: 100.0}   # sigma as tight as the 1 mm task floor: the patch wins
 
 # ---- the simulator (docs/tasks.md)
 layout:
@@ -69,3 +65,8 @@ demonstrator:
   script: whiteboard
   demos: 2
   camera: {eye: [-0.30, -0.85, 1.40], target: [0.32, -0.17, 1.08], fov: 55}
+# ---- reproduction
+reproduction:
+  method: batch
+  steps: 150
+  obstacles: {margin: 0.01, sigma: 0.001, alpha: 100.0}   # sigma as tight as the 1 mm task floor: the patch wins
