@@ -1,11 +1,11 @@
-"""``dbnimit bench tasks``: the three thesis tasks on the simulated Zora over random new contexts.
+"""``dbnimit bench tasks``: the shipped tasks with a simulated scene (the three thesis tasks) over random new contexts.
 
-Per task one skill is learned from the HAL demonstrator (ground truth by default, ``--perceived``
+Per task one skill is learned from the task file's demonstrator (ground truth by default, ``--perceived``
 for rendered + perceived demonstrations), then reproduced by ``--method`` and executed in
 PyBullet in ``--contexts`` random contexts not seen in the demonstrations, with the task's success
-measured in the simulator (:mod:`dbnimit.execution.success`). Variants: pick-and-place around the
-column (fig 6.7) and through the U-shape (fig 6.10), the whiteboard with a forbidden patch
-(fig 6.17). Finally pick-and-place reproduced on HAL with and without joint constraints
+measured in the simulator (:mod:`dbnimit.execution.success`). Variants are the task files'
+``variants``: pick-and-place around the column (fig 6.7) and through the U-shape (fig 6.10), the
+whiteboard with a forbidden patch (fig 6.17). Finally pick-and-place reproduced on HAL with and without joint constraints
 (figs 6.4/6.5): the joint-space deviation from the demonstrations' mean. Prints a Markdown table.
 """
 
@@ -46,55 +46,31 @@ def _skill(task_name: str, seed: int, perceived: bool):
     from dbnimit.task import Task
     from dbnimit import tasks
 
-    runs = pipeline.demonstrate_stage(task_name, pipeline.DEFAULT_DEMOS[task_name], seed, progress=False)
+    task = Task.load(tasks.path(task_name))
+    runs = pipeline.demonstrate_stage(task, task.demonstrator.demos, seed, progress=False)
     if perceived:
         pipeline.render_stage(runs, progress=False)
         demos, _ = pipeline.perceive_stage(runs, progress=False)
     else:
         demos = [r.truth for r in runs]
-    return pipeline.skill_from(Task.load(tasks.path(task_name)), task_name, demos, progress=False)
+    return pipeline.skill_from(task, task_name, demos, progress=False)
 
 
 def _variants(contexts: list, name: str, obstacles: bool = True):
-    """(label, context) pairs of a task's variants over the drawn contexts (only the free ones without ``obstacles``)."""
-    from dbnimit.execution.contexts import OBJECT_HALF, with_patch
-    from dbnimit.bench._scenes import column_obstacles, fitted_u_shape
+    """(label, context) pairs: the free contexts, then (with ``obstacles``) each of them in every variant of the
+    task file (:func:`dbnimit.execution.contexts.variants`), context by context."""
+    from dbnimit.execution.contexts import variants
 
     out = [(name, c) for c in contexts]
-    if not obstacles:
-        return out
-    if name == "pick_and_place":
+    if obstacles:
         for c in contexts:
-            pick, place = c.position("object"), c.position("target") + [0, 0, OBJECT_HALF[2]]
-            out.append(("pick_and_place + column (9 cm off the path)",
-                        c.with_obstacles(column_obstacles(pick, place, offset=0.09), "column")))
-            out.append(("pick_and_place + column (6 cm, scenes.py)",
-                        c.with_obstacles(column_obstacles(pick, place), "column6")))
-            out.append(("pick_and_place + U-shape", c.with_obstacles(fitted_u_shape(pick, place, 0.15), "ushape")))
-    if name == "whiteboard":
-        out += [("whiteboard + forbidden patch", with_patch(c)) for c in contexts]
+            out += variants(c)
     return out
 
 
-def failure_reason(name: str, metrics: dict) -> str:
-    """The first criterion a failed run missed (for the table's failures column)."""
-    from dbnimit.execution.success import THRESHOLDS as T
-
-    if not metrics.get("collision_free", True):
-        return "collision"
-    if name == "pick_and_place":
-        if not metrics["grasped"]:
-            return "grasp"
-        return "placed off target" if metrics["place_error_m"] > T["place_error"] else "not resting"
-    if name == "pouring":
-        if not metrics["grasped"]:
-            return "grasp"
-        if metrics["pour_seconds"] <= 0:
-            return "no pour over the glass"
-        return "not put back upright"
-    if metrics.get("patch_wiped") is not None and metrics["patch_wiped"] > T["patch_wiped"]:
-        return "patch wiped"
-    return "coverage < 90 %"
+def failure_reason(outcome) -> str:
+    """The first predicate a failed run missed, as the task file lists them (for the table's failures column)."""
+    return outcome.failed[0] if outcome.failed else "—"
 
 
 def _hal_joint_study(seed: int) -> list[str]:
@@ -140,11 +116,11 @@ def run(args: argparse.Namespace) -> int:
              "| variant | success | rate | median metric | plan collision-free | constraints met (of the successes) | "
              "failures | sim seconds per run |",
              "|---|---|---|---|---|---|---|---|"]
-    key = {"pick_and_place": "place_error_m", "pouring": "min_mouth_radial_m_while_tilted", "whiteboard": "coverage"}
+    from dbnimit.execution.contexts import simulated_tasks, task_of
     from dbnimit.sweep import engine_name, make_items, parallel_kwargs, run_items
     from dbnimit.sweep.study import context_item
 
-    names = [n for n in ("pick_and_place", "pouring", "whiteboard") if not only or n in only]
+    names = [n for n in simulated_tasks() if not only or n in only]
     skills, variants, params = {}, {}, []
     for name in names:
         skills[name] = _skill(name, args.seed, args.perceived)
@@ -157,23 +133,24 @@ def run(args: argparse.Namespace) -> int:
                         desc="contexts", journal=args.journal, **parallel_kwargs(args))
     lines[0] += f" Engine: {engine_name(args.workers, args.ray)}."
     for name in names:
+        metric = task_of(name).success.metric
         results: dict[str, list] = {}
         for r in records:
             if r["task"] == name:
                 results.setdefault(r["variant"], []).append(r)
         for label, rows in results.items():
             ok = sum(r["success"] for r in rows)
-            values = [r["metrics"].get(key[name]) for r in rows if r["metrics"].get(key[name]) is not None]
-            metric = f"{key[name]} {np.median(values):.3f}" if values else "—"
+            values = [r["metrics"].get(metric) for r in rows if r["metrics"].get(metric) is not None]
+            shown = f"{metric} {np.median(values):.3f}" if values else "—"
             free = sum(r["collision_free"] for r in rows)
             met = sum(r["constraints_met"] for r in rows if r["success"])
             reasons: dict[str, int] = {}
             for r in rows:
                 if not r["success"]:
-                    reason = failure_reason(name, r["metrics"])
+                    reason = r["failed"][0] if r["failed"] else "—"     # as failure_reason, from the record
                     reasons[reason] = reasons.get(reason, 0) + 1
             failures = ", ".join(f"{r} {n}" for r, n in sorted(reasons.items(), key=lambda x: -x[1])) or "—"
-            lines.append(f"| {label} | {ok}/{len(rows)} | {ok / len(rows):.0%} | {metric} | {free}/{len(rows)} | "
+            lines.append(f"| {label} | {ok}/{len(rows)} | {ok / len(rows):.0%} | {shown} | {free}/{len(rows)} | "
                          f"{met}/{ok} | {failures} | {np.median([r['sim_seconds'] for r in rows]):.1f} |")
     if args.json is not None:
         from dbnimit.sweep import write_results

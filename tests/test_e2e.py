@@ -70,6 +70,7 @@ def test_demo_command_writes_summary_and_figures(tmp_path):
     assert summary["stages"]["render"] > 0 and summary["stages"]["perceive"] > 0
     assert np.isfinite(summary["perception"]["position_error_mm_median"])
     assert summary["perception"]["angle_error_deg_median"] < 10.0
+    assert summary["perception"]["orientation_flips"] == 0     # > 10 deg jumps the truth does not make
     assert summary["seconds_total"] == pytest.approx(sum(summary["stages"].values()))
     for name in ("dbn.png", "trajectory.png", "reproduction.gif", "plan.npz", "scene.yaml"):
         assert (out / name).stat().st_size > 0, name
@@ -95,7 +96,7 @@ def test_whiteboard_keeps_off_the_forbidden_patch():
     assert context.virtual_obstacles                         # the patch lives in the robot's model (§6.3.2)
     result = pipeline.run("whiteboard", render=False, video=False, progress=False, context=context)
     m = result.outcome.metrics
-    assert m["patch_wiped"] <= 0.05, m
+    assert m["forbidden_wiped"] <= 0.05, m
     assert m["coverage"] >= 0.9, m
     assert result.plan.success["collision_free"]             # at slices and midpoints (docs/inference.md)
     # between slices a fast wrist turn can sweep the robot's model into the patch's volume, which the

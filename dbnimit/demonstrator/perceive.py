@@ -25,8 +25,16 @@ __all__ = ["perceive", "perception_error", "camera_intrinsics", "grasp_from_moti
 
 MOVED = 0.01          # m: an object this far from its resting pose is being carried
 GRASP_SLACK = 0.02    # m: hand-object distance above the held distance that still counts as grasping
-CARRIED = {"pick_and_place": "object", "pouring": "bottle"}
-"""The object the demonstrator's hand carries, per task (its hidden frames are filled from the hand's pose)."""
+
+def carried(run) -> str | None:
+    """The object the demonstrator's hand carries (the task file's graspable body; its hidden frames are
+    filled from the hand's pose), None when it carries none."""
+    from ..task import Task
+
+    spec = run.spec if run.spec is not None else Task.load(run.task)
+    names = [n for n, b in spec.bodies.items() if b.graspable]
+    return names[0] if names else None
+
 REST_FRACTION = 0.1   # the object rests during the first and the last tenth of a demonstration
 # A hand seen at 5 fps turns and accelerates more between frames than perception's default process noise
 # allows: with it one outlier frame can lock the tracker onto the wrong rotation (measured: 119 deg median
@@ -95,20 +103,21 @@ def perceive(run, **options) -> Demonstration:
     demo = recording.demonstration
     objects = dict(demo.objects)
     grasp = None
-    carried = CARRIED.get(run.task)
-    if carried in objects:
-        filled = fill_held_gaps(demo.t, recording.observations[carried], recording.tracks[run.marker_map.effector])
+    carried_name = carried(run)
+    if carried_name in objects:
+        filled = fill_held_gaps(demo.t, recording.observations[carried_name], recording.tracks[run.marker_map.effector])
         track = track_observations(demo.t, filled, options["tracker"])
-        objects[carried] = Trajectory(track.position, track.quat)
+        objects[carried_name] = Trajectory(track.position, track.quat)
         if run.truth.grasp is not None:
-            grasp = grasp_from_motion(demo.effector.position, objects[carried].position)
+            grasp = grasp_from_motion(demo.effector.position, objects[carried_name].position)
     return Demonstration(t=demo.t, effector=demo.effector, objects=objects, joints=demo.joints,
                          grasp=grasp, name=demo.name, metadata=dict(demo.metadata))
 
 
 def perception_error(run, demo: Demonstration) -> dict:
     """Medians over the frames of the perceived effector's position (mm) and orientation (deg) error,
-    of the joint-angle error (deg, wrapped) and of each object's position error (mm) vs the ground truth."""
+    of the joint-angle error (deg, wrapped) and of each object's position error (mm) vs the ground truth, and the
+    orientation flips per body (:func:`dbnimit.perception.flips.orientation_flips`: > 10° jumps where the truth turns < 2°)."""
     truth = run.truth.resample(demo.t)
     out = {
         "position_error_mm_median": float(np.median(np.linalg.norm(demo.effector.position - truth.effector.position, axis=1)) * 1e3),
@@ -123,9 +132,19 @@ def perception_error(run, demo: Demonstration) -> dict:
         if name in truth.objects:
             err = np.linalg.norm(traj.position - truth.objects[name].position, axis=1)
             out["objects_mm_median"][name] = float(np.median(err) * 1e3)
+    out["orientation_flips"] = _flips(demo, truth)
     if demo.grasp is not None and truth.grasp is not None:
         out["grasp_agreement"] = float(np.mean(np.round(demo.grasp) == np.round(truth.grasp)))
     return out
+
+
+def _flips(demo: Demonstration, truth: Demonstration) -> dict[str, int]:
+    from ..perception.flips import orientation_flips
+
+    pairs = [("effector", demo.effector, truth.effector)] + [(n, tr, truth.objects[n]) for n, tr in demo.objects.items()
+                                                            if n in truth.objects]
+    return {name: orientation_flips(a.orientation, b.orientation) for name, a, b in pairs
+            if a.orientation is not None and b.orientation is not None and np.ndim(b.orientation) == 2}
 
 
 def _angle_error(q_a: np.ndarray, q_b: np.ndarray) -> float:

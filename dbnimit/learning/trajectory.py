@@ -38,12 +38,15 @@ __all__ = ["TrajectoryModel", "demonstration_scene", "fit_trajectory", "trajecto
 
 DEFAULT_RIDGE = 100.0
 """λ of the feature regression (standardised feature units × N): chosen once over letters and reach_target."""
-DEFAULT_RANK = 8
-"""Rank of the residual covariance factor U (at most N − 1 of the training demonstrations)."""
+DEFAULT_RANK = 1
+"""Rank of the residual covariance factor U (at most N − 1 of the training demonstrations). Chosen once over
+letters and reach_target with :data:`WHITE_FRACTION` (grid rank 1/2/4/8 × white 0.05/0.2/1: letters 1.672–1.674
+throughout; reach_target's inner leave-one-out, ``bench real --chain cv``, picks (1, 1.0) in 6 of its 9 folds)."""
 ARRAY_FIELDS = ("means", "covariance", "feature_mean", "feature_scale", "residual_mean", "gain", "basis", "white")
 """The model's arrays, as a skill file stores them (``trajectory/<field>``)."""
-WHITE_FRACTION = 0.05
-"""Per-slice white variance as a fraction of the mean residual variance (plus the task's position floor)."""
+WHITE_FRACTION = 1.0
+"""Per-slice white variance as a fraction of the mean residual variance (plus the task's position floor): how much
+of the residual the chain treats as independent per slice (larger: weaker coupling between neighbouring slices)."""
 
 
 def _rotation_features(R: np.ndarray) -> np.ndarray:
@@ -184,11 +187,12 @@ def _training_frames(skill, demo: Demonstration) -> tuple[np.ndarray, np.ndarray
 
 
 def fit_trajectory(skill, demos: Sequence[Demonstration], ridge: float | Sequence[float] = DEFAULT_RIDGE,
-                   rank: int = DEFAULT_RANK) -> TrajectoryModel | list[TrajectoryModel]:
+                   rank: int = DEFAULT_RANK, white: float = WHITE_FRACTION) -> TrajectoryModel | list[TrajectoryModel]:
     """Fit the trajectory model of ``skill`` (its relations' per-slice Gaussians) to its training demonstrations.
 
     ``ridge`` = λ (∞: no feature regression; a sequence: one model per λ, sharing the residuals), ``rank``
-    = r of the residual factor. The demonstrations' frames are their objects at their first sample.
+    = r of the residual factor, ``white`` = the per-slice white variance as a fraction of the mean residual
+    variance (:data:`WHITE_FRACTION`). The demonstrations' frames are their objects at their first sample.
     """
     demos = list(demos)
     if not skill.relations:
@@ -198,6 +202,8 @@ def fit_trajectory(skill, demos: Sequence[Demonstration], ridge: float | Sequenc
     ridges = [ridge] if np.ndim(ridge) == 0 else list(ridge)
     if not all(r >= 0 for r in ridges) or int(rank) != rank or rank < 0:
         raise DataError(f"trajectory model: expected ridge >= 0 and a whole rank >= 0, got {ridge!r}, {rank!r}")
+    if not (np.isfinite(white) and white > 0):
+        raise DataError(f"trajectory model: white: expected a fraction > 0 of the residual variance, got {white!r}")
     L, d = skill.steps, skill.dim
     template = dict(
         relations=[r.object for r in skill.relations], kinds=[r.frame for r in skill.relations],
@@ -230,9 +236,9 @@ def fit_trajectory(skill, demos: Sequence[Demonstration], ridge: float | Sequenc
         if r > 0:
             U, S, _ = np.linalg.svd(E.T / np.sqrt(N), full_matrices=False)
             basis = U[:, :r] * S[:r]
-        white = np.full((L, d), WHITE_FRACTION * float(np.mean(E ** 2)) + floor)
+        white_var = np.full((L, d), float(white) * float(np.mean(E ** 2)) + floor)
         models.append(TrajectoryModel(**template, feature_mean=mz, feature_scale=sz, residual_mean=G.mean(0).reshape(L, d),
-                                      gain=gain, basis=basis, white=white, ridge=float(lam), rank=int(rank)))
+                                      gain=gain, basis=basis, white=white_var, ridge=float(lam), rank=int(rank)))
     return models[0] if np.ndim(ridge) == 0 else models
 
 

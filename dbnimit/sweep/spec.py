@@ -5,7 +5,7 @@ A sweep file, read with the project's safe YAML loader (unknown keys are errors)
     format: dbnimit-sweep
     version: 1
     seed: 0                        # demonstrations, contexts and every item's seed derive from it
-    tasks: [pick_and_place, whiteboard]
+    tasks: [pick_and_place, whiteboard]   # shipped tasks with a simulated scene
     contexts: 20                   # random new contexts per task (dbnimit.execution.sample_contexts)
     obstacles: false               # also each task's obstacle variants (column, U-shape, forbidden patch)
     variants: []                   # only variants whose label contains one of these words (empty: all)
@@ -29,12 +29,15 @@ from typing import Any, Iterable, Sequence
 
 from ..errors import ConfigError
 
-__all__ = ["SweepSpec", "load_spec", "spec_from_dict", "plan_items", "learn_skills", "build", "FORMAT", "VERSION", "TASKS"]
+__all__ = ["SweepSpec", "load_spec", "spec_from_dict", "plan_items", "learn_skills", "build", "FORMAT", "VERSION"]
 
 FORMAT = "dbnimit-sweep"
 VERSION = 1
-TASKS = ("pick_and_place", "pouring", "whiteboard")
-"""The tasks a sweep can run: the thesis tasks with a demonstrator and sampled contexts."""
+def _tasks() -> tuple[str, ...]:
+    """The tasks a sweep can run: the shipped tasks with a simulated scene (contexts, success predicates)."""
+    from ..execution.contexts import simulated_tasks
+
+    return simulated_tasks()
 _KEYS = {"format", "version", "seed", "tasks", "contexts", "obstacles", "variants", "methods", "settings",
          "demonstrations", "simulate", "plot"}
 
@@ -97,8 +100,8 @@ def spec_from_dict(d: Any, source: str = "<dict>") -> SweepSpec:
     if d.get("version", VERSION) != VERSION:
         raise ConfigError(f"{source}: version: expected {VERSION}, got {d.get('version')!r}")
     if "tasks" not in d:
-        raise ConfigError(f"{source}: tasks: missing; expected a list of {', '.join(TASKS)}")
-    tasks = _list(d["tasks"], f"{source}: tasks", str, TASKS)
+        raise ConfigError(f"{source}: tasks: missing; expected a list of {', '.join(_tasks())}")
+    tasks = _list(d["tasks"], f"{source}: tasks", str, _tasks())
     contexts = d.get("contexts", 1)
     if not isinstance(contexts, int) or isinstance(contexts, bool) or contexts < 1:
         raise ConfigError(f"{source}: contexts: expected a whole number >= 1, got {contexts!r}")

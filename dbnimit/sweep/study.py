@@ -50,5 +50,6 @@ def context_item(item: Item, shared: dict) -> dict:
         return record
     started = time.perf_counter()
     _, outcome = pipeline.simulate_stage(plan, context, video=False, progress=False)
-    return {**record, "success": bool(outcome.success), "metrics": plain(outcome.metrics),
+    return {**record, "success": bool(outcome.success), "failed": [str(f) for f in outcome.failed],
+            "metrics": plain(outcome.metrics),
             "sim_seconds": time.perf_counter() - started}
