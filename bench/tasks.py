@@ -12,7 +12,7 @@ whiteboard with a forbidden patch (fig 6.17). Finally pick-and-place reproduced 
 from __future__ import annotations
 
 import argparse
-import time
+from pathlib import Path
 
 import numpy as np
 
@@ -31,6 +31,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--variants", default=None,
                         help="comma-separated words: only the variants whose label contains one of them, "
                              "case-insensitive (e.g. u-shape,patch,column); skips the HAL study")
+    parser.add_argument("--json", type=Path, default=None,
+                        help="write the per-context records here (JSON, 'results' in a fixed order)")
+    parser.add_argument("--journal", type=Path, default=None,
+                        help="stream each finished context's record to this JSON-lines file; run again with the same "
+                             "file to resume an interrupted benchmark (docs/sweeps.md)")
+    from dbnimit.sweep import add_parallel_arguments
+
+    add_parallel_arguments(parser)
 
 
 def _skill(task_name: str, seed: int, perceived: bool):
@@ -94,8 +102,12 @@ def _hal_joint_study(seed: int) -> list[str]:
 
 
 def run(args: argparse.Namespace) -> int:
-    from dbnimit import pipeline
     from dbnimit.execution import sample_contexts
+
+    if args.json is not None:
+        from dbnimit.fileio import check_output_file
+
+        check_output_file(args.json, "--json")
 
     only = None if args.only is None else set(args.only.split(","))
     words = None if args.variants is None else [w.strip().lower() for w in args.variants.split(",") if w.strip()]
@@ -105,37 +117,46 @@ def run(args: argparse.Namespace) -> int:
              "failures | sim seconds per run |",
              "|---|---|---|---|---|---|---|---|"]
     from dbnimit.execution.contexts import simulated_tasks, task_of
+    from dbnimit.sweep import engine_name, make_items, parallel_kwargs, run_items
+    from dbnimit.sweep.study import context_item
 
-    for name in simulated_tasks():
-        if only and name not in only:
-            continue
+    names = [n for n in simulated_tasks() if not only or n in only]
+    skills, variants, params = {}, {}, []
+    for name in names:
+        skills[name] = _skill(name, args.seed, args.perceived)
+        variants[name] = _variants(sample_contexts(name, args.contexts, seed=args.seed + 100), name,
+                                   obstacles=not args.no_obstacles)
+        params += [{"task": name, "index": k, "variant": label, "context": c.seed, "perceived": args.perceived,
+                    "method": args.method} for k, (label, c) in enumerate(variants[name])
+                   if not words or any(w in label.lower() for w in words)]
+    records = run_items(context_item, make_items(params, args.seed), {"skills": skills, "variants": variants},
+                        desc="contexts", journal=args.journal, **parallel_kwargs(args))
+    lines[0] += f" Engine: {engine_name(args.workers, args.ray)}."
+    for name in names:
         metric = task_of(name).success.metric
-        skill = _skill(name, args.seed, args.perceived)
         results: dict[str, list] = {}
-        for label, context in _variants(sample_contexts(name, args.contexts, seed=args.seed + 100), name,
-                                        obstacles=not args.no_obstacles):
-            if words and not any(w in label.lower() for w in words):
-                continue
-            plan = pipeline.reproduce_stage(skill, context, args.method, progress=False)
-            started = time.perf_counter()
-            _, outcome = pipeline.simulate_stage(plan, context, video=False, progress=False)
-            results.setdefault(label, []).append((outcome, plan.success["collision_free"], time.perf_counter() - started,
-                                                  plan.success["constraints_met"]))
+        for r in records:
+            if r["task"] == name:
+                results.setdefault(r["variant"], []).append(r)
         for label, rows in results.items():
-            ok = sum(o.success for o, _, _, _ in rows)
-            values = [o.metrics.get(metric) for o, _, _, _ in rows if o.metrics.get(metric) is not None]
+            ok = sum(r["success"] for r in rows)
+            values = [r["metrics"].get(metric) for r in rows if r["metrics"].get(metric) is not None]
             shown = f"{metric} {np.median(values):.3f}" if values else "—"
-            free = sum(c for _, c, _, _ in rows)
-            met = sum(m for o, _, _, m in rows if o.success)
+            free = sum(r["collision_free"] for r in rows)
+            met = sum(r["constraints_met"] for r in rows if r["success"])
             reasons: dict[str, int] = {}
-            for o, _, _, _ in rows:
-                if not o.success:
-                    r = failure_reason(o)
-                    reasons[r] = reasons.get(r, 0) + 1
+            for r in rows:
+                if not r["success"]:
+                    reason = r["failed"][0] if r["failed"] else "—"     # as failure_reason, from the record
+                    reasons[reason] = reasons.get(reason, 0) + 1
             failures = ", ".join(f"{r} {n}" for r, n in sorted(reasons.items(), key=lambda x: -x[1])) or "—"
             lines.append(f"| {label} | {ok}/{len(rows)} | {ok / len(rows):.0%} | {shown} | {free}/{len(rows)} | "
-                         f"{met}/{ok} | {failures} | {np.median([s for _, _, s, _ in rows]):.1f} |")
-            print(lines[-1], flush=True)
+                         f"{met}/{ok} | {failures} | {np.median([r['sim_seconds'] for r in rows]):.1f} |")
+    if args.json is not None:
+        from dbnimit.sweep import write_results
+
+        write_results(args.json, records, benchmark="tasks", engine=engine_name(args.workers, args.ray),
+                      contexts=args.contexts, seed=args.seed, method=args.method, perceived=args.perceived)
     if not words and ((not only and not args.no_obstacles) or (only and "hal" in only)):
         lines += ["", "| reproduction | joint RMS deviation from the demos' mean (deg) | per joint | constraints met |",
                   "|---|---|---|---|"]
