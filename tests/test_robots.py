@@ -232,7 +232,7 @@ def test_limits_and_structure_parsed():
     assert_allclose([panda.lower[3], panda.upper[3]], [-3.1416, 0.0])
     assert_allclose(panda.velocity_limits[:4], [2.175] * 4)
     assert_allclose(panda.acceleration_limits, [15, 7.5, 10, 12.5, 15, 20, 20])
-    assert robots.load("xarm6").base_link == "world"
+    assert robots.load("xarm6").base_link == "mount"  # the profile mounts the URDF's root ("world") on a pedestal
     short = robots.load("panda", tip_link="panda_link4")
     assert short.n == 4 and short.link_names[-1] == "panda_link4"
 
@@ -359,7 +359,7 @@ def test_sphere_table_loaded():
         assert set(spheres.links) <= set(chain.link_names)
         assert spheres.padding == pytest.approx(spheres.paddings.max(), abs=1e-4)
         assert spheres.rows()[0][0] == spheres.links[0] and len(spheres.rows()[0]) == 5
-    assert len(robots.load("panda").collision_spheres) == 0
+    assert len(robots.load("iiwa").collision_spheres) == 0  # no profile: no sphere table
 
 
 def _box_signed_distance(points: np.ndarray, center: np.ndarray, half: np.ndarray, R: np.ndarray) -> np.ndarray:

@@ -1,8 +1,10 @@
 """Robot models: serial kinematic chains loaded from URDF, with collision spheres.
 
 ``load("zora")`` and ``load("hal")`` give the two robots of the thesis (§3.3.1, §3.3.2, shipped
-in ``data/``); ``panda``, ``iiwa`` and ``xarm6`` come from ``pybullet_data``; any other URDF with
-one serial chain to a tip link loads by path. See docs/robots.md.
+in ``data/``); ``panda`` and ``xarm6`` come from ``pybullet_data`` through their profiles
+(:mod:`.profile`: mounted in the tasks' world, tool frame, gripper, spheres fitted to their meshes),
+``iiwa`` as its URDF stands; any other URDF with one serial chain to a tip link loads by path.
+See docs/robots.md.
 """
 
 from __future__ import annotations
@@ -14,10 +16,12 @@ import numpy as np
 
 from ..errors import RobotModelError
 from .chain import Chain
+from .profile import RobotProfile, load_profile, profile_names
 from .spheres import CollisionSpheres, load_spheres_csv
 from .urdf import UrdfModel, parse_urdf
 
-__all__ = ["Chain", "CollisionSpheres", "load", "robot_names", "DEFAULT_ACCELERATION_LIMIT"]
+__all__ = ["Chain", "CollisionSpheres", "RobotProfile", "load", "load_profile", "robot_names", "profile_names",
+           "DEFAULT_ACCELERATION_LIMIT"]
 
 DATA = Path(__file__).parent / "data"
 
@@ -45,20 +49,16 @@ class _Builtin:
 
 
 _BUILTINS: dict[str, _Builtin] = {
-    # Schunk PowerCube PR 070: 600°/s² (thesis appendix B, table B.1).
-    "zora": _Builtin("zora.urdf", "gripper_tcp", float(np.deg2rad(600.0)), "zora_spheres.csv"),
     # Human arm: assumed 20 rad/s² (see docs/robots.md).
     "hal": _Builtin("hal.urdf", "hand_tcp", 20.0, "hal_spheres.csv"),
-    # Franka Emika Panda datasheet joint acceleration limits (rad/s²).
-    "panda": _Builtin("franka_panda/panda.urdf", "panda_grasptarget", (15.0, 7.5, 10.0, 12.5, 15.0, 20.0, 20.0), None, True),
     "iiwa": _Builtin("kuka_iiwa/model.urdf", "lbr_iiwa_link_7", DEFAULT_ACCELERATION_LIMIT, None, True),
-    "xarm6": _Builtin("xarm/xarm6_robot.urdf", "link6", DEFAULT_ACCELERATION_LIMIT, None, True),
 }
+"""Robots without a profile (zora, panda and xarm6 have one: data/<name>.yaml)."""
 
 
 def robot_names() -> list[str]:
     """Names :func:`load` accepts besides a URDF path."""
-    return list(_BUILTINS)
+    return profile_names() + list(_BUILTINS)
 
 
 def _default_tip(model: UrdfModel) -> str:
@@ -75,12 +75,35 @@ def _spheres_on_chain(spheres: CollisionSpheres, chain_links: list[str]) -> Coll
     return spheres.subset([i for i, link in enumerate(spheres.links) if link in chain_links])
 
 
-def load(name_or_path: str | Path, tip_link: str | None = None) -> Chain:
+def _load_profiled(profile: RobotProfile, tip_link: str | None, with_spheres: bool) -> Chain:
+    path = profile.urdf_path()
+    model = parse_urdf(path)
+    joints = model.path_to(profile.tip if tip_link is None else tip_link)
+    actuated = sum(j.type != "fixed" for j in joints)
+    acceleration = profile.acceleration
+    if isinstance(acceleration, tuple) and len(acceleration) != actuated:
+        acceleration = acceleration[:actuated] if len(acceleration) > actuated else DEFAULT_ACCELERATION_LIMIT
+    spheres = CollisionSpheres.empty()
+    if profile.spheres and with_spheres:
+        if not (DATA / profile.spheres).is_file():
+            raise RobotModelError(f"{profile.source}: spheres: {profile.spheres} not found in dbnimit/robots/data; "
+                                  f"fit it with python -m dbnimit.robots.meshfit {profile.name}")
+        spheres = load_spheres_csv(DATA / profile.spheres)
+    chain_links = [model.root] + [j.child for j in joints]
+    return Chain(profile.name, path, joints, model.root, np.asarray(acceleration, dtype=float),
+                 _spheres_on_chain(spheres, chain_links))
+
+
+def load(name_or_path: str | Path, tip_link: str | None = None, with_spheres: bool = True) -> Chain:
     """The serial chain of a named robot or of a URDF file from its root link to ``tip_link``.
 
-    Named robots default to their tool frame; a URDF path defaults to its single leaf link (a URDF
-    with several leaves needs ``tip_link``). Errors are RobotModelError naming file and element.
+    Named robots default to their tool frame (a profiled robot's chain starts at its ``mount`` link:
+    :func:`load_profile`); a URDF path defaults to its single leaf link (a URDF with several leaves
+    needs ``tip_link``). ``with_spheres=False`` leaves the sphere table out (the fit that writes it).
+    Errors are RobotModelError naming file and element.
     """
+    if isinstance(name_or_path, str) and name_or_path in profile_names():
+        return _load_profiled(load_profile(name_or_path), tip_link, with_spheres)
     builtin = _BUILTINS.get(str(name_or_path)) if isinstance(name_or_path, str) else None
     if builtin is not None:
         path = builtin.urdf_path()

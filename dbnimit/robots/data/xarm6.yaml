@@ -1,0 +1,16 @@
+# UFactory xArm 6 with its gripper as the three thesis tasks use it (docs/robots.md, "Robot profiles").
+format_version: 1
+name: xarm6
+description: UFactory xArm 6 with the xArm gripper, on a pedestal in front of the task table
+urdf: {pybullet_data: xarm/xarm6_with_gripper.urdf}
+flange: xarm_gripper_base_link
+# tool frame: z the approach axis, x the fingers' closing direction (the gripper's y), 2 cm short of the
+# open fingertips (0.162 m beyond the gripper base)
+tool: {xyz: [0.0, 0.0, 0.142], rpy: [0.0, 0.0, 1.5707963267948966]}
+mount: {xyz: [0.05, 0.0, 0.75], rpy: [0.0, 0.0, 0.0], pedestal: [0.2, 0.2]}
+# the six joints of the gripper's linkage move together (the URDF's <mimic> multiplier 1); 0 is open
+gripper: {drive_joint: [0.0, 0.85], left_finger_joint: [0.0, 0.85], left_inner_knuckle_joint: [0.0, 0.85],
+          right_outer_knuckle_joint: [0.0, 0.85], right_finger_joint: [0.0, 0.85], right_inner_knuckle_joint: [0.0, 0.85]}
+acceleration: 10.0       # no datasheet table: dbnimit's default (rad/s²)
+home_seed: [0.0, -0.5, -1.0, 0.0, 1.5, 0.0]
+spheres: xarm6_spheres.csv
