@@ -136,26 +136,28 @@ def skill_from(task, task_name: str, demos: list, progress: bool = True):
     return learn_stage(task, align_stage(task, prepare_stage(task_name, demos), progress), progress)
 
 
-def reproduce_stage(skill, context, method: str = "batch", progress: bool = True):
-    """The Plan in ``context``'s scene on Zora (the task's reproduction settings; the learned grasp reaches the
-    factors through ``settings.extra`` and the executor through ``plan.extras["grasp"]``)."""
+def reproduce_stage(skill, context, method: str = "batch", progress: bool = True, robot: str | None = None):
+    """The Plan in ``context``'s scene on ``robot`` (None: the skill's task's robot; the task's reproduction
+    settings; the learned grasp reaches the factors through ``settings.extra`` and the executor through
+    ``plan.extras["grasp"]``)."""
     from .reproduction import reproduce
 
+    robot = skill.task.robot if robot is None else robot
     for _ in _bar(range(1), "reproduce", progress):
-        plan = reproduce(skill, context.scene(), method=method)
+        plan = reproduce(skill, context.scene(robot=robot), method=method, robot=robot)
     if skill.grasp is not None:
         plan.extras["grasp"] = np.asarray(skill.grasp, float)
     return plan
 
 
-def simulate_stage(plan, context, video: bool = True, progress: bool = True):
-    """The plan executed in PyBullet, and its success measured there (:mod:`dbnimit.execution`)."""
+def simulate_stage(plan, context, video: bool = True, progress: bool = True, robot: str = "zora"):
+    """The plan executed on ``robot`` in PyBullet, and its success measured there (:mod:`dbnimit.execution`)."""
     from .execution import evaluate, execute
     from .execution.execute import default_camera
 
     for _ in _bar(range(1), "simulate", progress):
         camera = default_camera(context.task) if video else None
-        execution = execute(plan, context, camera=camera)
+        execution = execute(plan, context, camera=camera, robot=robot)
         outcome = evaluate(execution)
     return execution, outcome
 
@@ -188,14 +190,16 @@ class PipelineResult:
 def run(task_name: str = "pick_and_place", method: str = "batch", n_demos: int | None = None, seed: int = 0,
         render: bool = True, synthetic: bool = False, demos_from: str | Path | None = None,
         context=None, video: bool = True, progress: bool = True, fps: float = 5.0,
-        resolution: tuple[int, int] | None = None, compare_truth: bool = True) -> PipelineResult:
+        resolution: tuple[int, int] | None = None, compare_truth: bool = True,
+        robot: str | None = None) -> PipelineResult:
     """Run the chain for ``task_name`` and return what every stage produced, with its seconds.
 
     Demonstrations come from the HAL demonstrator (rendered and perceived unless ``render=False``),
     from a folder (``demos_from``) or from :mod:`dbnimit.execution.synthetic` (``synthetic=True``);
     the reproduction is in ``context`` (default: the task's :func:`default_context`) with ``method``.
     With rendered demonstrations and ``compare_truth``, the same skill is also learned from their
-    ground truth and executed (untimed, ``truth_outcome``): what perception costs the task.
+    ground truth and executed (untimed, ``truth_outcome``): what perception costs the task. ``robot``
+    (a profile name, docs/robots.md) replaces the task file's ``robot:``.
     """
     from .execution import default_context
     from .task import Task
@@ -207,6 +211,10 @@ def run(task_name: str = "pick_and_place", method: str = "batch", n_demos: int |
     if n_demos < 1:
         raise ConfigError(f"--demos: expected at least 1 demonstration, got {n_demos}")
     task = Task.load(tasks.path(task_name))
+    if robot is not None:
+        from dataclasses import replace
+
+        task = replace(task, robot=robot)
     context = default_context(task_name) if context is None else context
     timer = Timer()
     runs: list = []
@@ -245,11 +253,12 @@ def run(task_name: str = "pick_and_place", method: str = "batch", n_demos: int |
     with timer.stage("reproduce"):
         plan = reproduce_stage(skill, context, method, progress)
     with timer.stage("simulate"):
-        execution, outcome = simulate_stage(plan, context, video, progress)
+        execution, outcome = simulate_stage(plan, context, video, progress, robot=task.robot)
     truth_outcome = None
     if runs and render and compare_truth:
         truth_skill = skill_from(task, task_name, [r.truth for r in runs], progress=False)
-        _, truth_outcome = simulate_stage(reproduce_stage(truth_skill, context, method, False), context, False, False)
+        _, truth_outcome = simulate_stage(reproduce_stage(truth_skill, context, method, False), context, False, False,
+                                          robot=task.robot)
     return PipelineResult(task_name=task_name, method=method, context=context, runs=runs, demos=demos, skill=skill,
                           plan=plan, execution=execution, outcome=outcome, stages=dict(timer.seconds),
                           perception=perception, source=source, truth_outcome=truth_outcome)
@@ -301,6 +310,7 @@ def summary(result: PipelineResult) -> dict[str, Any]:
         "format": "dbnimit.demo_summary",
         "format_version": 1,
         "task": result.task_name,
+        "robot": result.skill.task.robot,
         "method": result.method,
         "success": bool(result.outcome.success),
         "metrics": metrics,
@@ -339,7 +349,8 @@ def write_outputs(result: PipelineResult, out: str | Path) -> dict[str, str]:
     for k, p in enumerate(plot_skill(result.skill, out / "constraints")):
         files[f"constraint_{k}"] = str(p)
     files["trajectory"] = str(_plot_trajectory(result, out / "trajectory.png"))
-    files["dbn"] = str(draw_dbn(from_skill(result.skill, result.context.scene()), out / "dbn.png"))
+    files["dbn"] = str(draw_dbn(from_skill(result.skill, result.context.scene(robot=result.skill.task.robot)),
+                                out / "dbn.png"))
     if result.execution.frames:
         files["video"] = str(save_video(result.execution.frames, out / "reproduction.gif", fps=12))
     files["skill"] = str(result.skill.save(out / f"{result.task_name}.skill.npz"))

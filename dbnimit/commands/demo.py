@@ -1,8 +1,8 @@
 """``dbnimit demo [TASK]``: the whole chain on embedded defaults, with a progress bar per stage.
 
 demonstrate (HAL in PyBullet) → render (camera frames at 5 fps) → perceive (ArUco markers) →
-align → learn → reproduce (on Zora, in a context not seen in the demonstrations) → simulate
-(PyBullet, success measured there). Writes constraint plots, a trajectory plot, the DBN figure,
+align → learn → reproduce (on Zora, or the ``--robot`` named, in a context not seen in the demonstrations)
+→ simulate (PyBullet, success measured there). Writes constraint plots, a trajectory plot, the DBN figure,
 a GIF of the reproduction, the skill, the plan, the scene and summary.json into --out.
 """
 
@@ -21,6 +21,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("task", nargs="?", default="pick_and_place", choices=TASK_CHOICES,
                         help="thesis task (default: %(default)s)")
     parser.add_argument("--out", type=Path, default=Path("dbnimit-demo"), help="output folder (default: %(default)s)")
+    parser.add_argument("--robot", default=None, metavar="NAME",
+                        help="robot to reproduce on: a profile name (zora, panda, xarm6; docs/robots.md) "
+                             "(default: the task file's robot)")
     parser.add_argument("--method", default="batch", choices=("batch", "incremental", "greedy", "astar"),
                         help="inference method (default: %(default)s)")
     parser.add_argument("--demos", type=int, default=None, help="number of demonstrations (default: as in the thesis)")
@@ -57,12 +60,18 @@ def check_options(args: argparse.Namespace) -> None:
                               f"{args.demos_from}; {', '.join(ignored)} would be ignored)")
     if args.synthetic and args.no_render:
         raise ConfigError("--synthetic: expected no --no-render beside it (synthetic demonstrations are never rendered)")
+    if args.robot is not None:
+        from ..robots import profile_names
+
+        if args.robot not in profile_names():
+            raise ConfigError(f"--robot: expected one of {', '.join(profile_names())} (a robot profile, docs/robots.md), "
+                              f"got {args.robot!r}")
     if args.demos is not None and not 1 <= args.demos <= MAX_DEMOS:
         raise ConfigError(f"--demos: expected a number of demonstrations in [1, {MAX_DEMOS}], got {args.demos}")
 
 
 def _print_summary(s: dict) -> None:
-    print(f"\ndbnimit demo: {s['task']} with {s['method']} — {'SUCCESS' if s['success'] else 'FAILED'}")
+    print(f"\ndbnimit demo: {s['task']} on {s['robot']} with {s['method']} — {'SUCCESS' if s['success'] else 'FAILED'}")
     print(f"  demonstrations: {s['demonstrations']['count']} ({s['demonstrations']['source']})")
     for name, seconds in s["stages"].items():
         print(f"  {name:<12} {seconds:7.2f} s")
@@ -104,7 +113,7 @@ def run(args: argparse.Namespace) -> int:
         _check_demos_from(args.task, args.demos_from)
     result = pipeline.run(args.task, method=args.method, n_demos=args.demos, seed=0 if args.seed is None else args.seed,
                           render=not args.no_render, synthetic=args.synthetic, demos_from=args.demos_from,
-                          video=not args.no_video, progress=not args.quiet)
+                          video=not args.no_video, progress=not args.quiet, robot=args.robot)
     remove_results(args.out, DEMO_RESULTS)
     files = pipeline.write_outputs(result, args.out)
     summary = pipeline.summary(result)

@@ -12,7 +12,6 @@ new one (the demonstrator draws its own, thesis §6.1.1/§6.2.1/§6.3.1).
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
-from functools import lru_cache
 from typing import Any
 
 import numpy as np
@@ -110,9 +109,9 @@ class Context:
                 out[name] = {"position": p.tolist(), "orientation": list(map(float, quat))}
         return out
 
-    def scene(self, start_q: np.ndarray | str | None = "default") -> Scene:
-        """The :class:`dbnimit.Scene` of this context: objects, obstacles and Zora's start: joint
-        angles, ``"home"`` (:func:`zora_home_q`), ``None`` (free: the inference picks the start with
+    def scene(self, start_q: np.ndarray | str | None = "default", robot: str = "zora") -> Scene:
+        """The :class:`dbnimit.Scene` of this context: objects, obstacles and the robot's start: joint
+        angles, ``"home"`` (:func:`zora_home_q` of ``robot``), ``None`` (free: the inference picks the start with
         the rest of the trajectory and the simulated robot starts there) or ``"default"``
         (:data:`START`: per task, whichever measured better)."""
         if isinstance(start_q, str) and start_q == "default":
@@ -120,7 +119,7 @@ class Context:
         if isinstance(start_q, str):
             if start_q != "home":
                 raise ConfigError(f"start_q: expected joint angles, 'home' or None, got {start_q!r}")
-            start_q = zora_home_q(self.task)
+            start_q = zora_home_q(self.task, robot)
         return Scene(objects=self.scene_objects(), obstacles=list(self.obstacles), start_q=start_q)
 
     def with_obstacles(self, obstacles: list[Sphere | Box], label: str,
@@ -266,24 +265,10 @@ HOME_ORIENTATION = {"pouring": np.array([0.5, 0.5, 0.5, 0.5])}
 """The gripper's start orientation (xyzw) where the home is a pose: pouring's side grasp (approach axis
 world +x, fingers closing along world y; :func:`dbnimit.execution.synthetic.side_grasp_rotation`)."""
 
-@lru_cache(maxsize=None)
-def _home_q(task: str) -> tuple[float, ...]:
-    from .. import ik, robots
+def zora_home_q(task: str = "pick_and_place", robot: str = "zora") -> np.ndarray:
+    """The robot's start configuration for ``task``: IK of :data:`HOME_EFFECTOR`, with :data:`HOME_ORIENTATION`
+    where given, from the robot profile's bent seed (:func:`dbnimit.robots.home.home_q`; cached)."""
+    from ..robots.home import home_q
 
-    from ..poses import pose_to_matrix
-
-    chain = robots.load("zora")
-    q0 = np.array([0.0, 0.6, 0.0, 1.2, 0.0, 0.0])  # shoulder and elbow bent: forearm forward and down
-    if task in HOME_ORIENTATION:
-        target = pose_to_matrix(HOME_EFFECTOR[task], HOME_ORIENTATION[task])
-        res = ik.solve(chain, target, q0=q0, settings=ik.IKSettings.for_pose_targets())
-    else:
-        res = ik.solve(chain, HOME_EFFECTOR[task], q0=q0)
-    return tuple(float(v) for v in res.q)
-
-
-def zora_home_q(task: str = "pick_and_place") -> np.ndarray:
-    """Zora's start configuration for ``task`` (IK of :data:`HOME_EFFECTOR`, with :data:`HOME_ORIENTATION`
-    where given, from a bent arm; cached)."""
     _check_task(task)
-    return np.array(_home_q(task))
+    return home_q(robot, HOME_EFFECTOR[task], HOME_ORIENTATION.get(task), task)

@@ -39,7 +39,7 @@ MOUNT_LINK = "mount"
 TOOL_LINK = "tool"
 """The tool frame's link in a mounted URDF (the chain's default tip)."""
 PROFILE_KEYS = {"format_version", "name", "description", "urdf", "flange", "tool", "mount", "gripper",
-                "acceleration", "home_seed", "spheres", "sphere_fit"}
+                "acceleration", "home_seed", "home", "spheres", "sphere_fit"}
 REQUIRED_KEYS = ("format_version", "name", "urdf", "flange", "home_seed")
 
 
@@ -57,9 +57,13 @@ class RobotProfile:
     pedestal: tuple[float, float] | None
     gripper: dict[str, tuple[float, float]]
     acceleration: tuple[float, ...] | float
-    home_seed: np.ndarray
+    home_seed: dict[str, np.ndarray]
+    """Seed configurations of the home IK: ``"default"`` and per task name where one differs."""
     spheres: str | None
     sphere_fit: dict[str, Any] = field(default_factory=dict)
+    home: dict[str, np.ndarray] = field(default_factory=dict)
+    """Home tool positions (m) per task name that replace the task's (where the task's is out of the arm's
+    comfortable reach: a side grasp next to its base)."""
     description: str = ""
     source: str = "<memory>"
 
@@ -165,8 +169,13 @@ def profile_from_dict(data: Any, source: str = "<dict>") -> RobotProfile:
             raise _fail(source, "acceleration", "a positive number (rad/s²) or a list of them, one per joint", acceleration)
         acceleration = tuple(float(v) for v in values)
     seed = data["home_seed"]
-    if not isinstance(seed, list):
-        raise _fail(source, "home_seed", "a list of joint angles (rad)", seed)
+    if isinstance(seed, list):
+        seed = {"default": seed}
+    if not isinstance(seed, dict) or "default" not in seed or not all(isinstance(v, list) for v in seed.values()):
+        raise _fail(source, "home_seed", "a list of joint angles (rad), or a mapping default / task name -> list", seed)
+    home = data.get("home") or {}
+    if not isinstance(home, dict):
+        raise _fail(source, "home", "a mapping task name -> tool position [x, y, z] (m)", home)
     spheres = data.get("spheres")
     if spheres is not None and (not isinstance(spheres, str) or not spheres.endswith(".csv")):
         raise _fail(source, "spheres", "the file name of a sphere table (.csv) in dbnimit/robots/data", spheres)
@@ -180,8 +189,10 @@ def profile_from_dict(data: Any, source: str = "<dict>") -> RobotProfile:
         mount_xyz=None if mount is None else _vector(source, "mount.xyz", mount["xyz"], 3),
         mount_rpy=np.zeros(3) if mount is None else _vector(source, "mount.rpy", mount.get("rpy", [0, 0, 0]), 3),
         pedestal=pedestal, gripper=gripper, acceleration=acceleration,
-        home_seed=_vector(source, "home_seed", seed, len(seed)), spheres=None if spheres is None else str(spheres),
-        sphere_fit=dict(fit), description=str(data.get("description", "")), source=source)
+        home_seed={str(k): _vector(source, f"home_seed.{k}", v, len(v)) for k, v in seed.items()},
+        spheres=None if spheres is None else str(spheres), sphere_fit=dict(fit),
+        home={str(k): _vector(source, f"home.{k}", v, 3) for k, v in home.items()},
+        description=str(data.get("description", "")), source=source)
 
 
 def profile_names() -> list[str]:
