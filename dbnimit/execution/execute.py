@@ -276,7 +276,7 @@ def _close_coupled(world, log: _Logger, name: str, increments: int = 40, steps_p
     for s in np.linspace(0.0, 1.0, increments + 1)[1:]:
         world._command_fingers(opened + s * (closed - opened))
         log.step(steps_per_increment)
-        if all(p.getClosestPoints(world.robot_id, body, touch, linkIndexA=link) for link in fingers):
+        if all(p.getClosestPoints(world.robot_id, body, touch, linkIndexA=link) for link in world._contact_indices):
             return True
     return False
 

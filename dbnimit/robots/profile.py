@@ -30,7 +30,7 @@ import numpy as np
 
 from ..errors import RobotModelError
 
-__all__ = ["RobotProfile", "load_profile", "profile_names", "MOUNT_LINK", "TOOL_LINK"]
+__all__ = ["RobotProfile", "load_profile", "profile_names", "gripper_of", "MOUNT_LINK", "TOOL_LINK"]
 
 DATA = Path(__file__).parent / "data"
 PROFILE_FORMAT = 1
@@ -39,7 +39,7 @@ MOUNT_LINK = "mount"
 TOOL_LINK = "tool"
 """The tool frame's link in a mounted URDF (the chain's default tip)."""
 PROFILE_KEYS = {"format_version", "name", "description", "urdf", "flange", "tool", "mount", "gripper",
-                "acceleration", "home_seed", "home", "spheres", "sphere_fit"}
+                "acceleration", "home_seed", "home", "spheres", "sphere_fit", "contacts"}
 REQUIRED_KEYS = ("format_version", "name", "urdf", "flange", "home_seed")
 
 
@@ -56,6 +56,9 @@ class RobotProfile:
     mount_rpy: np.ndarray
     pedestal: tuple[float, float] | None
     gripper: dict[str, tuple[float, float]]
+    """Gripper joints -> (open, closed) positions; they move together."""
+    contacts: tuple[str, ...]
+    """The links that must touch an object for a grasp to hold it (default: the gripper joints' child links)."""
     acceleration: tuple[float, ...] | float
     home_seed: dict[str, np.ndarray]
     """Seed configurations of the home IK: ``"default"`` and per task name where one differs."""
@@ -158,6 +161,9 @@ def profile_from_dict(data: Any, source: str = "<dict>") -> RobotProfile:
     if not isinstance(gripper_raw, dict):
         raise _fail(source, "gripper", "a mapping joint name -> [open, closed]", gripper_raw)
     gripper = {str(j): tuple(float(v) for v in _vector(source, f"gripper.{j}", r, 2)) for j, r in gripper_raw.items()}
+    contacts = data.get("contacts") or []
+    if not isinstance(contacts, list) or not all(isinstance(c, str) for c in contacts):
+        raise _fail(source, "contacts", "a list of link names (the gripper links that hold an object)", contacts)
     acceleration = data.get("acceleration", 10.0)
     if isinstance(acceleration, (int, float)) and not isinstance(acceleration, bool):
         acceleration = float(acceleration)
@@ -188,7 +194,7 @@ def profile_from_dict(data: Any, source: str = "<dict>") -> RobotProfile:
         tool_rpy=_vector(source, "tool.rpy", tool.get("rpy", [0, 0, 0]), 3),
         mount_xyz=None if mount is None else _vector(source, "mount.xyz", mount["xyz"], 3),
         mount_rpy=np.zeros(3) if mount is None else _vector(source, "mount.rpy", mount.get("rpy", [0, 0, 0]), 3),
-        pedestal=pedestal, gripper=gripper, acceleration=acceleration,
+        pedestal=pedestal, gripper=gripper, contacts=tuple(contacts), acceleration=acceleration,
         home_seed={str(k): _vector(source, f"home_seed.{k}", v, len(v)) for k, v in seed.items()},
         spheres=None if spheres is None else str(spheres), sphere_fit=dict(fit),
         home={str(k): _vector(source, f"home.{k}", v, 3) for k, v in home.items()},
@@ -217,6 +223,18 @@ def load_profile(name: str) -> RobotProfile:
     if profile.name != name:
         raise _fail(str(path), "name", f"{name!r} (the file's name)", profile.name)
     return profile
+
+
+def gripper_of(name: str, urdf: str | os.PathLike) -> tuple[dict[str, tuple[float, float]] | None, list[str] | None]:
+    """The gripper joints (open, closed) and contact links of the profiled robot ``name`` loaded from ``urdf``;
+    (None, None) for a robot without a profile, a profile without a gripper or another URDF (the simulator
+    then finds the fingers itself)."""
+    if name not in profile_names():
+        return None, None
+    profile = load_profile(name)
+    if not profile.gripper or Path(urdf).resolve() != profile.urdf_path().resolve():
+        return None, None
+    return dict(profile.gripper), (list(profile.contacts) or None)
 
 
 # ----------------------------------------------------------------------------- mounted URDF

@@ -258,6 +258,11 @@ class World:
         "open" (URDFs differ: the Panda opens at its upper limits, Zora at its lower ones)."""
         movable = {self._pb.JOINT_REVOLUTE, self._pb.JOINT_PRISMATIC}
         chain_joints = set(self.chain.joint_names)
+        from ..robots.profile import gripper_of
+
+        contacts: list[str] | None = None
+        if gripper is None:     # a robot profile's gripper (docs/robots.md): its joints and the links that hold
+            gripper, contacts = gripper_of(self.chain.name, self.chain.urdf_path)
         if gripper is None:
             fingers = {
                 name: (lower, upper)
@@ -270,6 +275,8 @@ class World:
             raise RobotModelError(f"{urdf}: gripper joints {unknown} not found in the URDF")
         self.finger_joint_names = list(gripper)
         self._finger_indices = [joints[name][0] for name in gripper]
+        # the links that must touch an object to hold it (a joint's child link has the joint's index)
+        self._contact_indices = [self._robot_link(name) for name in contacts] if contacts else self._finger_indices
         self._finger_open = np.array([gripper[name][0] for name in gripper], dtype=float)
         self._finger_closed = np.array([gripper[name][1] for name in gripper], dtype=float)
         self._finger_forces = [joints[name][4] if joints[name][4] > 0 else 20.0 for name in gripper]
@@ -665,7 +672,7 @@ class World:
             raise SceneError(f"grasp: robot {self.chain.name!r} has no finger joints outside its chain")
         self._move_fingers(self._finger_closed, steps)
         p = self.client
-        finger_links = self._finger_indices  # a joint's child link has the joint's index
+        finger_links = self._contact_indices
         touching = [
             bool(p.getClosestPoints(self.robot_id, body.body_id, float(tolerance), linkIndexA=link))
             for link in finger_links
