@@ -119,7 +119,10 @@ def check_scene(skill: Any, context: Any, start: Any, source: str | os.PathLike,
     if task.name in TASKS and context.task != task.name:
         raise SceneError(f"{src}: task: expected {task.name!r} (the skill's task), got {context.task!r}; "
                          f"this scene is for another task")
-    scene = context.scene(start)
+    from .robots import profile_names
+
+    named = robot if isinstance(robot, str) else task.robot
+    scene = context.scene(start, robot=named if named in profile_names() else "zora")   # "home": the robot's
     needed = [r.object for r in skill.relations if r.object != "effector"]
     missing = [n for n in dict.fromkeys(needed) if n not in scene.objects]
     if missing:

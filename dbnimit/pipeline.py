@@ -145,6 +145,7 @@ def reproduce_stage(skill, context, method: str = "batch", progress: bool = True
     robot = skill.task.robot if robot is None else robot
     for _ in _bar(range(1), "reproduce", progress):
         plan = reproduce(skill, context.scene(robot=robot), method=method, robot=robot)
+    plan.extras["robot"] = robot   # the plan file names its robot (dbnimit simulate runs it there)
     if skill.grasp is not None:
         plan.extras["grasp"] = np.asarray(skill.grasp, float)
     return plan

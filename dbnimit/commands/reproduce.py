@@ -30,10 +30,11 @@ def run(args: argparse.Namespace) -> int:
     context, start = load_scene(args.scene)
     check_scene(skill, context, start, args.scene)
     method = args.method or skill.task.reproduction.method
-    plan = reproduce(skill, context.scene(start), method=method)
+    plan = reproduce(skill, context.scene(start, robot=skill.task.robot), method=method)
     if skill.grasp is not None:
         plan.extras["grasp"] = skill.grasp
     plan.extras["task"] = skill.task.name   # simulate checks the scene is for the same task
+    plan.extras["robot"] = skill.task.robot  # ... and runs the plan on the robot it was made for
     path = save_plan(args.output, plan)
     print(f"dbnimit reproduce: {method}, {len(plan.t)} slices over {plan.t[-1]:.1f} s, NLL {plan.nll:.2f}, "
           f"constraints met {plan.success['constraints_met']}, collision free {plan.success['collision_free']} "

@@ -46,7 +46,8 @@ def run(args: argparse.Namespace) -> int:
         check_output_file(args.video, "--video")
     if args.json is not None:
         check_output_file(args.json, "--json")
-    plan = load_plan_checked(args.plan, robots.load("zora"))
+    robot = str(load_plan_checked(args.plan).extras.get("robot", "zora"))   # the robot the plan was made for
+    plan = load_plan_checked(args.plan, robots.load(robot))
     context, _ = load_scene(args.scene)
     planned_for = plan.extras.get("task")
     if isinstance(planned_for, str) and planned_for in TASKS and planned_for != context.task:
@@ -57,7 +58,7 @@ def run(args: argparse.Namespace) -> int:
         raise SceneError(f"{args.scene}: objects: expected {', '.join(map(repr, missing))} for the {context.task} task, "
                          f"the scene has {', '.join(sorted(context.objects)) or 'none'}")
     camera = default_camera(context.task) if args.video else None
-    execution = execute(plan, context, camera=camera, gui=args.gui)
+    execution = execute(plan, context, camera=camera, gui=args.gui, robot=robot)
     outcome = evaluate(execution)
     if args.video:
         from ..sim import save_video

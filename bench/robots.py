@@ -1,0 +1,88 @@
+"""``dbnimit bench robots``: the three thesis tasks on other arms (robot profiles) over random new contexts.
+
+Per task one skill is learned from the HAL demonstrator (ground truth, as ``dbnimit bench tasks``: the
+skills are in task space and do not depend on the robot), then reproduced by ``--method`` on every robot
+of ``--robots`` (profiles, docs/robots.md) in ``--contexts`` random contexts not seen in the
+demonstrations (the same contexts as ``bench tasks``: seed + 100) and executed in PyBullet on that robot,
+with the task's success measured in the simulator (:mod:`dbnimit.execution.success`). Prints a Markdown
+table: successes, the median of the task's metric, collision-free plans, constraints met among the
+successes, the failures' first missed criterion, and the seconds per reproduction and per simulation.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+NAME = "robots"
+HELP = "Success rates of the three thesis tasks on other robot profiles (panda, xarm6) over random new contexts."
+
+TASK_NAMES = ("pick_and_place", "pouring", "whiteboard")
+METRIC = {"pick_and_place": "place_error_m", "pouring": "min_mouth_radial_m_while_tilted", "whiteboard": "coverage"}
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--robots", default="panda,xarm6", help="comma-separated robot profiles (default: %(default)s)")
+    parser.add_argument("--contexts", type=int, default=20, help="random contexts per task (default: %(default)s)")
+    parser.add_argument("--method", default="batch", help="inference method (default: %(default)s)")
+    parser.add_argument("--seed", type=int, default=0, help="seed of demonstrations and contexts (default: %(default)s)")
+    parser.add_argument("--only", default=None, help="comma-separated tasks to run (default: all three)")
+
+
+def evaluate_robot(skill, task_name: str, robot: str, contexts: list, method: str = "batch") -> dict:
+    """Reproduce ``skill`` on ``robot`` in every context and execute it; the table row's numbers."""
+    from dbnimit import pipeline
+    from dbnimit.bench.tasks import failure_reason
+
+    outcomes, free, met, plan_s, sim_s = [], 0, 0, [], []
+    reasons: dict[str, int] = {}
+    for context in contexts:
+        started = time.perf_counter()
+        plan = pipeline.reproduce_stage(skill, context, method, progress=False, robot=robot)
+        plan_s.append(time.perf_counter() - started)
+        started = time.perf_counter()
+        _, outcome = pipeline.simulate_stage(plan, context, video=False, progress=False, robot=robot)
+        sim_s.append(time.perf_counter() - started)
+        outcomes.append(outcome)
+        free += bool(plan.success["collision_free"])
+        if outcome.success:
+            met += bool(plan.success["constraints_met"])
+        else:
+            reason = failure_reason(task_name, outcome.metrics)
+            reasons[reason] = reasons.get(reason, 0) + 1
+    values = [o.metrics.get(METRIC[task_name]) for o in outcomes if o.metrics.get(METRIC[task_name]) is not None]
+    return {"successes": sum(o.success for o in outcomes), "runs": len(outcomes), "collision_free": free,
+            "constraints_met": met, "metric": float(np.median(values)) if values else None, "failures": reasons,
+            "plan_seconds": float(np.median(plan_s)), "sim_seconds": float(np.median(sim_s))}
+
+
+def run(args: argparse.Namespace) -> int:
+    from dbnimit.bench.tasks import _skill
+    from dbnimit.errors import ConfigError
+    from dbnimit.execution import sample_contexts
+    from dbnimit.robots import profile_names
+
+    robots = [r.strip() for r in args.robots.split(",") if r.strip()]
+    unknown = [r for r in robots if r not in profile_names()]
+    if unknown:
+        raise ConfigError(f"--robots: {unknown[0]!r}: expected robot profiles among {', '.join(profile_names())}")
+    tasks = TASK_NAMES if args.only is None else tuple(t for t in TASK_NAMES if t in args.only.split(","))
+    lines = [f"Contexts per task: {args.contexts} (seed {args.seed + 100}), method {args.method}, skills from "
+             f"ground-truth HAL demonstrations (seed {args.seed}).", "",
+             "| task | robot | success | median metric | plan collision-free | constraints met (of the successes) | "
+             "failures | reproduce s | simulate s |", "|---|---|---|---|---|---|---|---|---|"]
+    for name in tasks:
+        skill = _skill(name, args.seed, perceived=False)
+        contexts = sample_contexts(name, args.contexts, seed=args.seed + 100)
+        for robot in robots:
+            r = evaluate_robot(skill, name, robot, contexts, args.method)
+            metric = "—" if r["metric"] is None else f"{METRIC[name]} {r['metric']:.3f}"
+            failures = ", ".join(f"{k} {v}" for k, v in sorted(r["failures"].items(), key=lambda x: -x[1])) or "—"
+            lines.append(f"| {name} | {robot} | {r['successes']}/{r['runs']} | {metric} | {r['collision_free']}/{r['runs']} | "
+                         f"{r['constraints_met']}/{r['successes']} | {failures} | {r['plan_seconds']:.2f} | "
+                         f"{r['sim_seconds']:.2f} |")
+            print(lines[-1], flush=True)
+    print("\n".join(lines))
+    return 0
