@@ -86,7 +86,7 @@ def test_fitted_spheres_bound_pybullet_distance(client, name):
     links = [robot.link_index[l] for l in covered] + [robot.joint_index[j] for j in robot.profile.gripper]
     rng = np.random.default_rng(7)
     overshoot, gap_excess, checked, collided = -np.inf, -np.inf, 0, 0
-    for trial in range(60):
+    for trial in range(150):
         q = rng.uniform(chain.lower, chain.upper)
         robot.set(q, rng.uniform())
         centres = chain.sphere_centers(q)
@@ -113,7 +113,7 @@ def test_fitted_spheres_bound_pybullet_distance(client, name):
         checked += 1
         overshoot = max(overshoot, per_sphere.min() - true)
         gap_excess = max(gap_excess, true - np.min(per_sphere + spheres.paddings))
-    assert checked >= 25 and collided >= 3
+    assert checked >= 60 and collided >= 5
     assert overshoot <= 1e-4, f"spheres farther than the geometry by {overshoot:.4f} m"
     assert gap_excess <= 1e-4, f"geometry farther than spheres + pad by {gap_excess:.4f} m"
 

@@ -31,6 +31,11 @@ from ..errors import RobotModelError
 __all__ = ["FitSettings", "LinkCloud", "link_clouds", "cover_hull", "fit_spheres", "spheres_csv_text", "write_table"]
 
 
+RADIUS_SLACK = 1e-3
+"""Added to every radius (m): PyBullet keeps a collision margin around mesh hulls (measured: up to 0.3 mm
+outside the vertices getMeshData reports)."""
+
+
 @dataclass(frozen=True)
 class FitSettings:
     """Options of the fit (a profile's ``sphere_fit`` overrides them)."""
@@ -44,7 +49,7 @@ class FitSettings:
     """Points drawn inside each hull for the k-means cells."""
     openings: int = 5
     """Gripper positions from open to closed whose finger vertices join the flange link's cloud."""
-    probe_points: int = 600
+    probe_points: int = 1500
     """Surface points per sphere at which the gap to the geometry is measured."""
     seed: int = 0
 
@@ -166,7 +171,7 @@ def _enclosing_sphere(points: np.ndarray) -> tuple[np.ndarray, float]:
     res = minimize(lambda c: np.max(np.linalg.norm(points - c, axis=1)), start, method="Nelder-Mead",
                    options={"xatol": 1e-6, "fatol": 1e-7, "maxiter": 2000})
     centre = res.x if res.fun <= np.max(np.linalg.norm(points - start, axis=1)) else start
-    return centre, float(np.max(np.linalg.norm(points - centre, axis=1))) + 1e-4
+    return centre, float(np.max(np.linalg.norm(points - centre, axis=1))) + RADIUS_SLACK
 
 
 def _cells(hull: ConvexHull, centres: np.ndarray) -> list[np.ndarray]:
@@ -234,8 +239,7 @@ def _fibonacci(count: int) -> np.ndarray:
 
 def _gaps(chain, gripper, cloud: LinkCloud, centres: np.ndarray, radii: np.ndarray, settings: FitSettings) -> np.ndarray:
     """Largest distance (m) from each sphere's surface to the link's geometry (PyBullet's closest points of
-    a point-sized probe, at the gripper's open and closed ends; the smaller of the two per point, since the
-    fingers may be anywhere between)."""
+    a point-sized probe), the worst over ``settings.openings`` gripper positions from open to closed."""
     robot = _Robot(chain, gripper)
     try:
         p = robot.p
@@ -243,7 +247,7 @@ def _gaps(chain, gripper, cloud: LinkCloud, centres: np.ndarray, radii: np.ndarr
         directions = _fibonacci(settings.probe_points)
         gaps = np.zeros(len(radii))
         per_opening = []
-        for s in ([0.0, 1.0] if len(cloud.bodies) > 1 and gripper else [0.0]):
+        for s in (np.linspace(0.0, 1.0, settings.openings) if len(cloud.bodies) > 1 and gripper else [0.0]):
             robot.set_gripper(s)
             world_T_link = robot.link_frame(cloud.bodies[0])
             d = np.zeros((len(radii), len(directions)))
@@ -256,7 +260,7 @@ def _gaps(chain, gripper, cloud: LinkCloud, centres: np.ndarray, radii: np.ndarr
                             best = min(best, hit[8])
                     d[k, m] = max(best, 0.0)
             per_opening.append(d)
-        gaps = np.min(per_opening, axis=0).max(axis=1)
+        gaps = np.max(per_opening, axis=0).max(axis=1)
         return gaps
     finally:
         robot.close()
