@@ -136,3 +136,26 @@ def test_profile_errors_name_file_and_key():
     bad_flange = profile_from_dict({**good, "flange": "hand", "tool": {"xyz": [0, 0, 0.1]}}, "x.yaml")
     with pytest.raises(RobotModelError, match=r"x\.yaml: flange: expected a link of zora\.urdf"):
         bad_flange.urdf_path()
+
+
+@pytest.mark.slow
+def test_cover_hull_contains_the_hull_of_an_l_shaped_cloud():
+    """Points drawn anywhere in the convex hull (vertices included) lie in some sphere; more than one sphere
+    is used for a long shape and none is larger than the hull's own circumsphere."""
+    from scipy.spatial import ConvexHull
+
+    from dbnimit.robots.meshfit import FitSettings, cover_hull
+
+    rng = np.random.default_rng(3)
+    arm = rng.uniform([0, 0, 0], [0.3, 0.05, 0.05], (200, 3))
+    foot = rng.uniform([0, 0, 0], [0.05, 0.05, 0.2], (200, 3))
+    cloud = np.vstack([arm, foot])
+    centres, radii = cover_hull(cloud, FitSettings(samples=2000))
+    hull = ConvexHull(cloud)
+    draw = rng.uniform(cloud.min(axis=0), cloud.max(axis=0), (20000, 3))
+    inside = draw[np.all(draw @ hull.equations[:, :3].T + hull.equations[:, 3] <= 0, axis=1)]
+    points = np.vstack([inside, cloud[hull.vertices]])
+    distance = np.linalg.norm(points[:, None] - centres[None], axis=-1) - radii
+    assert np.all(distance.min(axis=1) <= 0.0)
+    assert len(radii) >= 3
+    assert radii.max() < 0.5 * np.linalg.norm(np.ptp(cloud, axis=0))
