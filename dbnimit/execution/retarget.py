@@ -1,7 +1,9 @@
-"""From the demonstrator's hand to Zora's gripper: the tool point and tool axes per task.
+"""From the demonstrator's hand to the robot's tool: the tool point and tool axes per task.
 
-The demonstrations record HAL's hand frame (``hand_tcp``, docs/robots.md); Zora reproduces with
-its gripper tip (``gripper_tcp``: z = approach axis, fingers closing along x). What a relation
+The demonstrations record HAL's hand frame (``hand_tcp``, docs/robots.md); the robot reproduces with
+its tool frame: Zora's gripper tip (``gripper_tcp``: z = approach axis, fingers closing along x), and
+every robot profile's ``tool`` follows the same convention (docs/robots.md, "Robot profiles"), so one
+retargeted demonstration serves every robot. What a relation
 must carry over is the *tool's* pose relative to the objects, so each demonstration's effector is
 re-expressed, before learning, as the pose of a tool rigidly attached to the hand (a constant
 ``hand_T_tool`` per task, from the demonstrator's geometry in :mod:`dbnimit.demonstrator`):
