@@ -20,7 +20,6 @@ NAME = "robots"
 HELP = "Success rates of the three thesis tasks on other robot profiles (panda, xarm6) over random new contexts."
 
 TASK_NAMES = ("pick_and_place", "pouring", "whiteboard")
-METRIC = {"pick_and_place": "place_error_m", "pouring": "min_mouth_radial_m_while_tilted", "whiteboard": "coverage"}
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -29,13 +28,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--method", default="batch", help="inference method (default: %(default)s)")
     parser.add_argument("--seed", type=int, default=0, help="seed of demonstrations and contexts (default: %(default)s)")
     parser.add_argument("--only", default=None, help="comma-separated tasks to run (default: all three)")
+    parser.add_argument("--variants", action="store_true",
+                        help="also the task files' variants (column, U-shape, forbidden patch) in every context")
 
 
 def evaluate_robot(skill, task_name: str, robot: str, contexts: list, method: str = "batch") -> dict:
     """Reproduce ``skill`` on ``robot`` in every context and execute it; the table row's numbers."""
     from dbnimit import pipeline
     from dbnimit.bench.tasks import failure_reason
+    from dbnimit.execution.contexts import task_of
 
+    metric = task_of(task_name).success.metric
     outcomes, free, met, plan_s, sim_s = [], 0, 0, [], []
     reasons: dict[str, int] = {}
     for context in contexts:
@@ -50,10 +53,10 @@ def evaluate_robot(skill, task_name: str, robot: str, contexts: list, method: st
         if outcome.success:
             met += bool(plan.success["constraints_met"])
         else:
-            reason = failure_reason(task_name, outcome.metrics)
+            reason = failure_reason(outcome)
             reasons[reason] = reasons.get(reason, 0) + 1
-    values = [o.metrics.get(METRIC[task_name]) for o in outcomes if o.metrics.get(METRIC[task_name]) is not None]
-    return {"successes": sum(o.success for o in outcomes), "runs": len(outcomes), "collision_free": free,
+    values = [o.metrics.get(metric) for o in outcomes if o.metrics.get(metric) is not None]
+    return {"metric_name": metric, "successes": sum(o.success for o in outcomes), "runs": len(outcomes), "collision_free": free,
             "constraints_met": met, "metric": float(np.median(values)) if values else None, "failures": reasons,
             "plan_seconds": float(np.median(plan_s)), "sim_seconds": float(np.median(sim_s))}
 
@@ -62,6 +65,7 @@ def run(args: argparse.Namespace) -> int:
     from dbnimit.bench.tasks import _skill
     from dbnimit.errors import ConfigError
     from dbnimit.execution import sample_contexts
+    from dbnimit.execution.contexts import variants
     from dbnimit.robots import profile_names
 
     robots = [r.strip() for r in args.robots.split(",") if r.strip()]
@@ -71,16 +75,20 @@ def run(args: argparse.Namespace) -> int:
     tasks = TASK_NAMES if args.only is None else tuple(t for t in TASK_NAMES if t in args.only.split(","))
     lines = [f"Contexts per task: {args.contexts} (seed {args.seed + 100}), method {args.method}, skills from "
              f"ground-truth HAL demonstrations (seed {args.seed}).", "",
-             "| task | robot | success | median metric | plan collision-free | constraints met (of the successes) | "
+             "| task (variant) | robot | success | median metric | plan collision-free | constraints met (of the successes) | "
              "failures | reproduce s | simulate s |", "|---|---|---|---|---|---|---|---|---|"]
     for name in tasks:
         skill = _skill(name, args.seed, perceived=False)
-        contexts = sample_contexts(name, args.contexts, seed=args.seed + 100)
-        for robot in robots:
+        free = sample_contexts(name, args.contexts, seed=args.seed + 100)
+        groups: dict[str, list] = {name: free}
+        for c in free if args.variants else []:
+            for label, variant in variants(c):
+                groups.setdefault(label, []).append(variant)
+        for (label, contexts), robot in ((g, r) for g in groups.items() for r in robots):
             r = evaluate_robot(skill, name, robot, contexts, args.method)
-            metric = "—" if r["metric"] is None else f"{METRIC[name]} {r['metric']:.3f}"
+            metric = "—" if r["metric"] is None else f"{r['metric_name']} {r['metric']:.3f}"
             failures = ", ".join(f"{k} {v}" for k, v in sorted(r["failures"].items(), key=lambda x: -x[1])) or "—"
-            lines.append(f"| {name} | {robot} | {r['successes']}/{r['runs']} | {metric} | {r['collision_free']}/{r['runs']} | "
+            lines.append(f"| {label} | {robot} | {r['successes']}/{r['runs']} | {metric} | {r['collision_free']}/{r['runs']} | "
                          f"{r['constraints_met']}/{r['successes']} | {failures} | {r['plan_seconds']:.2f} | "
                          f"{r['sim_seconds']:.2f} |")
             print(lines[-1], flush=True)
