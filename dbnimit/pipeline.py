@@ -262,7 +262,8 @@ def run(task_name="pick_and_place", method: str = "batch", n_demos: int | None =
         skill = learn_stage(task, aligned, progress)
         # the skill is in task space: the robot it is for is recorded, not learned (the context keeps the task's
         # start, whose IK seed is the task file's robot's; another robot starts from its profile's home)
-        skill.task = replace(skill.task, robot=robot)
+        if robot != skill.task.robot:   # the file's start.ik_seed is its own robot's
+            skill.task = replace(skill.task, robot=robot, start=replace(skill.task.start, ik_seed=None))
     with timer.stage("reproduce"):
         plan = reproduce_stage(skill, context, method, progress)
     with timer.stage("simulate"):

@@ -267,9 +267,10 @@ def _home_q(robot: str, effector: tuple, orientation: tuple | None, seed: tuple 
     from ..poses import pose_to_matrix
 
     chain = robots.load(robot)
-    q0 = np.clip(np.zeros(chain.n) if seed is None else np.asarray(seed, float), chain.lower, chain.upper)
+    q0 = np.zeros(chain.n) if seed is None else np.asarray(seed, float)
     if len(q0) != chain.n:
         raise ConfigError(f"start.ik_seed: expected {chain.n} joint angles for robot {robot!r}, got {len(q0)}")
+    q0 = np.clip(q0, chain.lower, chain.upper)
     if orientation is not None:
         res = ik.solve(chain, pose_to_matrix(np.asarray(effector), np.asarray(orientation)), q0=q0,
                        settings=ik.IKSettings.for_pose_targets())
