@@ -7,7 +7,9 @@ flange: xarm_gripper_base_link
 # tool frame: z the approach axis, x the fingers' closing direction (the gripper's y), 2 cm short of the
 # open fingertips (0.162 m beyond the gripper base)
 tool: {xyz: [0.0, 0.0, 0.142], rpy: [0.0, 0.0, 1.5707963267948966]}
-mount: {xyz: [-0.05, 0.0, 0.7], rpy: [0.0, 0.0, 0.0], pedestal: [0.2, 0.2]}
+# at x = -0.05 pouring succeeded 19 of 20 (mouth 2.9 cm from the glass's axis, median; 5.7 cm at worst), at 0.0 20 of 20
+# (1.6 cm, 3.4 cm at worst): bench robots' contexts
+mount: {xyz: [0.0, 0.0, 0.7], rpy: [0.0, 0.0, 0.0], pedestal: [0.2, 0.2]}
 # the six joints of the gripper's linkage move together (the URDF's <mimic> multiplier 1); 0 is open
 gripper: {drive_joint: [0.0, 0.85], left_finger_joint: [0.0, 0.85], left_inner_knuckle_joint: [0.0, 0.85],
           right_outer_knuckle_joint: [0.0, 0.85], right_finger_joint: [0.0, 0.85], right_inner_knuckle_joint: [0.0, 0.85]}
