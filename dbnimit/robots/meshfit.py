@@ -10,7 +10,8 @@ cell's sphere is the smallest sphere found around the cell's vertices. The cells
 spheres cover it: the sphere distance never exceeds PyBullet's (no inward overshoot), and the gap
 (sphere surface to geometry) is measured per sphere with PyBullet point probes on the sphere's surface
 (the ``pad`` column). ``k`` grows per link until the spheres' volume is at most ``volume_ratio`` times
-the hull's and no radius exceeds ``max_radius`` (or ``max_per_link``). Run ``python -m dbnimit.robots.meshfit NAME`` to rewrite
+the hull's and no radius exceeds ``max_radius`` (or ``max_per_link``; where no k meets both, the k with
+the smallest volume ratio + largest radius / ``max_radius`` is kept). Run ``python -m dbnimit.robots.meshfit NAME`` to rewrite
 ``data/NAME_spheres.csv`` of a profile (docs/robots.md, "Mesh-fitted spheres").
 """
 
