@@ -71,7 +71,8 @@ def check_options(args: argparse.Namespace) -> None:
 
 
 def _print_summary(s: dict) -> None:
-    print(f"\ndbnimit demo: {s['task']} on {s['robot']} with {s['method']} — {'SUCCESS' if s['success'] else 'FAILED'}")
+    robot = f" on {s['robot']}" if s.get("robot") else ""
+    print(f"\ndbnimit demo: {s['task']}{robot} with {s['method']} — {'SUCCESS' if s['success'] else 'FAILED'}")
     print(f"  demonstrations: {s['demonstrations']['count']} ({s['demonstrations']['source']})")
     for name, seconds in s["stages"].items():
         print(f"  {name:<12} {seconds:7.2f} s")
