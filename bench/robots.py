@@ -41,9 +41,16 @@ def evaluate_robot(skill, task_name: str, robot: str, contexts: list, method: st
     metric = task_of(task_name).success.metric
     outcomes, free, met, plan_s, sim_s = [], 0, 0, [], []
     reasons: dict[str, int] = {}
+    from dbnimit.errors import DbnimitError
+
     for context in contexts:
         started = time.perf_counter()
-        plan = pipeline.reproduce_stage(skill, context, method, progress=False, robot=robot)
+        try:
+            plan = pipeline.reproduce_stage(skill, context, method, progress=False, robot=robot)
+        except DbnimitError as exc:      # e.g. a variant's obstacle around this robot's home: a failed run
+            reason = f"refused: {str(exc).split(':')[0]}"
+            reasons[reason] = reasons.get(reason, 0) + 1
+            continue
         plan_s.append(time.perf_counter() - started)
         started = time.perf_counter()
         _, outcome = pipeline.simulate_stage(plan, context, video=False, progress=False, robot=robot)
@@ -56,9 +63,10 @@ def evaluate_robot(skill, task_name: str, robot: str, contexts: list, method: st
             reason = failure_reason(outcome)
             reasons[reason] = reasons.get(reason, 0) + 1
     values = [o.metrics.get(metric) for o in outcomes if o.metrics.get(metric) is not None]
-    return {"metric_name": metric, "successes": sum(o.success for o in outcomes), "runs": len(outcomes), "collision_free": free,
+    return {"metric_name": metric, "successes": sum(o.success for o in outcomes), "runs": len(contexts), "collision_free": free,
             "constraints_met": met, "metric": float(np.median(values)) if values else None, "failures": reasons,
-            "plan_seconds": float(np.median(plan_s)), "sim_seconds": float(np.median(sim_s))}
+            "plan_seconds": float(np.median(plan_s)) if plan_s else float("nan"),
+            "sim_seconds": float(np.median(sim_s)) if sim_s else float("nan")}
 
 
 def run(args: argparse.Namespace) -> int:
