@@ -117,7 +117,8 @@ def check_scene(skill: Any, context: Any, start: Any, source: str | os.PathLike,
     if context.task != task.name:
         raise SceneError(f"{src}: task: expected {task.name!r} (the skill's task), got {context.task!r}; "
                          f"this scene is for another task")
-    scene = context.scene(start)
+    named = robot if isinstance(robot, str) else task.robot
+    scene = context.scene(start, robot=None if named == "point" else named)   # "home": the skill's robot's
     needed = [r.object for r in skill.relations if r.object != "effector"]
     missing = [n for n in dict.fromkeys(needed) if n not in scene.objects]
     if missing:

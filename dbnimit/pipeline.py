@@ -143,25 +143,30 @@ def skill_from(task, task_name: str, demos: list, progress: bool = True):
 
 
 def reproduce_stage(skill, context, method: str = "batch", progress: bool = True, robot: str | None = None):
-    """The Plan in ``context``'s scene on the task's robot (the task's reproduction settings; the learned grasp reaches the
-    factors through ``settings.extra`` and the executor through ``plan.extras["grasp"]``)."""
+    """The Plan in ``context``'s scene on ``robot`` (None: the skill's task's robot; the task's reproduction
+    settings; the learned grasp reaches the factors through ``settings.extra`` and the executor through
+    ``plan.extras["grasp"]``)."""
     from .reproduction import reproduce
 
+    robot = skill.task.robot if robot is None else robot
     for _ in _bar(range(1), "reproduce", progress):
         plan = reproduce(skill, context.scene(robot=robot), method=method, robot=robot)
+    plan.extras["robot"] = robot   # the plan file names its robot (dbnimit simulate runs it there)
     if skill.grasp is not None:
         plan.extras["grasp"] = np.asarray(skill.grasp, float)
     return plan
 
 
 def simulate_stage(plan, context, video: bool = True, progress: bool = True, robot: str | None = None):
-    """The plan executed on ``robot`` (default: the task's) in PyBullet, and its success measured there
-    (:mod:`dbnimit.execution`)."""
+    """The plan executed on ``robot`` (default: the one the plan names, else the task's) in PyBullet, and its
+    success measured there (:mod:`dbnimit.execution`)."""
     from .execution import evaluate, execute
     from .execution.execute import default_camera
 
     for _ in _bar(range(1), "simulate", progress):
         camera = default_camera(context) if video else None
+        if robot is None and isinstance(plan.extras.get("robot"), str):
+            robot = plan.extras["robot"]
         execution = execute(plan, context, camera=camera, robot=robot)
         outcome = evaluate(execution)
     return execution, outcome
@@ -195,7 +200,8 @@ class PipelineResult:
 def run(task_name="pick_and_place", method: str = "batch", n_demos: int | None = None, seed: int = 0,
         render: bool = True, synthetic: bool = False, demos_from: str | Path | None = None,
         context=None, video: bool = True, progress: bool = True, fps: float = 5.0,
-        resolution: tuple[int, int] | None = None, compare_truth: bool = True) -> PipelineResult:
+        resolution: tuple[int, int] | None = None, compare_truth: bool = True,
+        robot: str | None = None) -> PipelineResult:
     """Run the chain for ``task_name`` (a shipped name, a task file or a Task with a simulated scene and a
     demonstrator) and return what every stage produced, with its seconds.
 
@@ -203,9 +209,12 @@ def run(task_name="pick_and_place", method: str = "batch", n_demos: int | None =
     from a folder (``demos_from``) or from :mod:`dbnimit.execution.synthetic` (``synthetic=True``);
     the reproduction is in ``context`` (default: the task's :func:`default_context`) with ``method``.
     With rendered demonstrations and ``compare_truth``, the same skill is also learned from their
-    ground truth and executed (untimed, ``truth_outcome``): what perception costs the task.
+    ground truth and executed (untimed, ``truth_outcome``): what perception costs the task. ``robot``
+    (a profile name, docs/robots.md) replaces the task file's ``robot:``.
     """
     from .execution import default_context
+    from dataclasses import replace
+
     from .execution.contexts import task_of
 
     task = task_of(task_name)
@@ -250,16 +259,22 @@ def run(task_name="pick_and_place", method: str = "batch", n_demos: int | None =
     with timer.stage("align"):
         demos = prepare_stage(task_name, demos)
         aligned = align_stage(task, demos, progress)
+    robot = task.robot if robot is None else robot
     with timer.stage("learn"):
         skill = learn_stage(task, aligned, progress)
+        # the skill is in task space: the robot it is for is recorded, not learned (the context keeps the task's
+        # start, whose IK seed is the task file's robot's; another robot starts from its profile's home)
+        if robot != skill.task.robot:   # the file's start.ik_seed is its own robot's
+            skill.task = replace(skill.task, robot=robot, start=replace(skill.task.start, ik_seed=None))
     with timer.stage("reproduce"):
         plan = reproduce_stage(skill, context, method, progress)
     with timer.stage("simulate"):
-        execution, outcome = simulate_stage(plan, context, video, progress)
+        execution, outcome = simulate_stage(plan, context, video, progress, robot=robot)
     truth_outcome = None
     if runs and render and compare_truth:
         truth_skill = skill_from(task, task_name, [r.truth for r in runs], progress=False)
-        _, truth_outcome = simulate_stage(reproduce_stage(truth_skill, context, method, False), context, False, False)
+        _, truth_outcome = simulate_stage(reproduce_stage(truth_skill, context, method, False, robot=robot), context,
+                                          False, False, robot=robot)
     return PipelineResult(task_name=task_name, method=method, context=context, runs=runs, demos=demos, skill=skill,
                           plan=plan, execution=execution, outcome=outcome, stages=dict(timer.seconds),
                           perception=perception, source=source, truth_outcome=truth_outcome)
@@ -311,6 +326,7 @@ def summary(result: PipelineResult) -> dict[str, Any]:
         "format": "dbnimit.demo_summary",
         "format_version": 1,
         "task": result.task_name,
+        "robot": result.skill.task.robot,
         "method": result.method,
         "success": bool(result.outcome.success),
         "metrics": metrics,
@@ -350,7 +366,8 @@ def write_outputs(result: PipelineResult, out: str | Path) -> dict[str, str]:
     for k, p in enumerate(plot_skill(result.skill, out / "constraints")):
         files[f"constraint_{k}"] = str(p)
     files["trajectory"] = str(_plot_trajectory(result, out / "trajectory.png"))
-    files["dbn"] = str(draw_dbn(from_skill(result.skill, result.context.scene()), out / "dbn.png"))
+    files["dbn"] = str(draw_dbn(from_skill(result.skill, result.context.scene(robot=result.skill.task.robot)),
+                                out / "dbn.png"))
     if result.execution.frames:
         files["video"] = str(save_video(result.execution.frames, out / "reproduction.gif", fps=12))
         from .sim.video import mp4_available

@@ -41,10 +41,11 @@ def run(args: argparse.Namespace) -> int:
         base = settings_for(skill, None)
         settings = base.with_(solver=args.solver or base.solver,
                               gtsam_optimizer=args.gtsam_optimizer or base.gtsam_optimizer)
-    plan = reproduce(skill, context.scene(start), method=method, settings=settings)
+    plan = reproduce(skill, context.scene(start, robot=skill.task.robot), method=method, settings=settings)
     if skill.grasp is not None:
         plan.extras["grasp"] = skill.grasp
     plan.extras["task"] = skill.task.name   # simulate checks the scene is for the same task
+    plan.extras["robot"] = skill.task.robot  # ... and runs the plan on the robot it was made for
     path = save_plan(args.output, plan)
     engine = plan.extras.get("solver", "")
     print(f"dbnimit reproduce: {method}{' (' + engine + ')' if engine else ''}, {len(plan.t)} slices over {plan.t[-1]:.1f} s, NLL {plan.nll:.2f}, "

@@ -49,13 +49,14 @@ def run(args: argparse.Namespace) -> int:
     if args.json is not None:
         check_output_file(args.json, "--json")
     context, _ = load_scene(args.scene)      # every body of its task placed, no unknown object (SceneError)
-    plan = load_plan_checked(args.plan, robots.load(context.spec.robot))
+    robot = str(load_plan_checked(args.plan).extras.get("robot", context.spec.robot))   # the plan's robot
+    plan = load_plan_checked(args.plan, robots.load(robot))
     planned_for = plan.extras.get("task")
     if isinstance(planned_for, str) and planned_for != context.task:
         raise SceneError(f"{args.scene}: task: expected {planned_for!r} (the task the plan {args.plan} was made for), "
                          f"got {context.task!r}")
     camera = default_camera(context) if args.video else None
-    execution = execute(plan, context, camera=camera, gui=args.gui)
+    execution = execute(plan, context, camera=camera, gui=args.gui, robot=robot)
     outcome = evaluate(execution)
     if args.video:
         from ..sim import save_video

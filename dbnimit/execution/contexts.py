@@ -267,9 +267,10 @@ def _home_q(robot: str, effector: tuple, orientation: tuple | None, seed: tuple 
     from ..poses import pose_to_matrix
 
     chain = robots.load(robot)
-    q0 = np.clip(np.zeros(chain.n) if seed is None else np.asarray(seed, float), chain.lower, chain.upper)
+    q0 = np.zeros(chain.n) if seed is None else np.asarray(seed, float)
     if len(q0) != chain.n:
         raise ConfigError(f"start.ik_seed: expected {chain.n} joint angles for robot {robot!r}, got {len(q0)}")
+    q0 = np.clip(q0, chain.lower, chain.upper)
     if orientation is not None:
         res = ik.solve(chain, pose_to_matrix(np.asarray(effector), np.asarray(orientation)), q0=q0,
                        settings=ik.IKSettings.for_pose_targets())
@@ -280,13 +281,18 @@ def _home_q(robot: str, effector: tuple, orientation: tuple | None, seed: tuple 
 
 def home_q(task: Any, robot: str | None = None) -> np.ndarray:
     """The start joints of ``robot`` (default: the task's) for ``task``: IK of its ``start.effector`` (and
-    ``orientation``) from ``start.ik_seed`` — the seed is the task's robot's; another robot starts the IK from
-    its profile's seed (:mod:`dbnimit.robots`, docs/robots.md; cached)."""
+    ``orientation``) from ``start.ik_seed`` — the seed is the task's robot's; another robot (or the task's
+    without a seed) starts from its profile (:func:`dbnimit.robots.home.home_q`: the profile's seed for the
+    task and its home position where it moves the task's; docs/robots.md). Cached."""
+    from ..robots import profile_names
+    from ..robots.home import home_q as profile_home_q
+
     task = task_of(task)
     s = task.start
     robot = task.robot if robot is None else robot
-    seed = s.ik_seed if robot == task.robot else None
-    return np.array(_home_q(robot, s.effector, s.orientation, seed))
+    if robot == task.robot and s.ik_seed is not None or robot not in profile_names():
+        return np.array(_home_q(robot, s.effector, s.orientation, s.ik_seed if robot == task.robot else None))
+    return profile_home_q(robot, s.effector, s.orientation, task.name)
 
 
 # ---- the shipped thesis tasks' values, for code that predates task files (read from the files) ----
@@ -321,9 +327,9 @@ def with_patch(context: Context, fraction: tuple[float, float, float, float] | N
     return with_forbidden(context, f["surface"], tuple(fraction or f["region"]), thickness, grow, label="patch")
 
 
-def zora_home_q(task: Any = "pick_and_place") -> np.ndarray:
+def zora_home_q(task: Any = "pick_and_place", robot: str | None = None) -> np.ndarray:
     """:func:`home_q` of a task (the name predates robots other than Zora)."""
-    return home_q(task)
+    return home_q(task, robot)
 
 
 def corner_positions(origin: np.ndarray, quat: np.ndarray, size: tuple[float, float]) -> np.ndarray:
