@@ -105,13 +105,12 @@ class SliceEvaluator:
         self.dims = np.array([factor_dim(problem, t) for t in range(L)])
         self.pair = np.array([t > 0 and problem.pair_rows > 0 for t in range(L)]) & (self.dims > 0)
         width = int(self.dims.max(initial=0))
-        self.at_t = np.full((L, n), np.nan)  # q_t each slice's rows were evaluated at
-        self.at_prev = np.full((L, n), np.nan)  # q_{t−1} of the pair rows
         self.e = np.zeros((L, width))
         self.H_t = np.zeros((L, width, n))  # ∂e/∂q_t
         self.H_prev = np.zeros((L, width, n))  # ∂e/∂q_{t−1}
         self.with_jacobians = np.zeros(L, dtype=bool)
         self.keys = [q_key(t) for t in range(L)]
+        # the point (q_t, and q_{t−1} for pair rows) each slice's rows were evaluated at, as bytes: a cheap exact test
         self.stamps: list[bytes | None] = [None] * L
         # per-slice views (updated in place by evaluate): what the factors return
         self.e_view = [self.e[t, :k] for t, k in enumerate(self.dims)]
@@ -119,26 +118,32 @@ class SliceEvaluator:
         self.H_prev_view = [self.H_prev[t, :k] for t, k in enumerate(self.dims)]
         self.evaluations = 0
 
-    def _stale(self, Q: np.ndarray, jacobians: bool) -> np.ndarray:
-        """Slices whose factor inputs differ from the evaluated point (or lack Jacobians when they are asked for)."""
-        changed = np.any(Q != self.at_t, axis=1)
-        changed[1:] |= self.pair[1:] & np.any(Q[:-1] != self.at_prev[1:], axis=1)
-        if jacobians:
-            changed |= ~self.with_jacobians
-        return np.flatnonzero(changed & (self.dims > 0))
+    def _stamp(self, Q: np.ndarray, t: int) -> bytes:
+        """The inputs of slice t's factor in trajectory ``Q``, as bytes."""
+        return Q[t].tobytes() + (Q[t - 1].tobytes() if self.pair[t] else b"")
+
+    def _stale(self, Q: np.ndarray, jacobians: bool) -> tuple[np.ndarray, list[bytes]]:
+        """Slices whose factor inputs differ from the evaluated point (or lack Jacobians when they are asked for), and
+        their stamps at ``Q``."""
+        idx, stamps = [], []
+        for t in np.flatnonzero(self.dims > 0):
+            stamp = self._stamp(Q, t)
+            if stamp != self.stamps[t] or (jacobians and not self.with_jacobians[t]):
+                idx.append(t)
+                stamps.append(stamp)
+        return np.asarray(idx, dtype=int), stamps
 
     def evaluate(self, Q: np.ndarray, jacobians: bool) -> None:
         """Rows (and Jacobians) of the stale slices at trajectory ``Q`` (L, n), in one batched evaluation."""
         p = self.problem
-        idx = self._stale(Q, jacobians)
+        idx, stamps = self._stale(Q, jacobians)
         if not len(idx):
             return
         self.evaluations += 1
         pairs = idx[self.pair[idx]]
         blocks = p.residual_blocks(Q[idx], idx, Q[pairs - 1], Q[pairs], pairs - 1, jacobians=jacobians, sparse=True)
-        self.at_t[idx] = Q[idx]
-        self.at_prev[pairs] = Q[pairs - 1]
-        self._stamp(idx, Q)
+        for t, stamp in zip(idx, stamps):
+            self.stamps[t] = stamp
         self.with_jacobians[idx] = jacobians
         n, is_pair = p.n, self.pair[idx]
         k_pair = np.flatnonzero(is_pair)
@@ -167,11 +172,6 @@ class SliceEvaluator:
             self.e[pairs, :2 * n + 1] = e
             self.H_t[pairs, :2 * n + 1] = R[:, :, :n]
             self.H_prev[pairs, :2 * n + 1] = R[:, :, n:]
-
-    def _stamp(self, idx: np.ndarray, Q: np.ndarray) -> None:
-        """Record the point (q_t, q_{t−1}) each evaluated slice's rows belong to, as bytes (a cheap exact test)."""
-        for t in idx:
-            self.stamps[t] = Q[t].tobytes() + (Q[t - 1].tobytes() if self.pair[t] else b"")
 
     def rows_at(self, values: gtsam.Values, t: int, H) -> np.ndarray:
         """Slice t's factor error at ``values`` (filling H[0] = ∂/∂q_t and H[1] = ∂/∂q_{t−1} when H is given)."""
