@@ -45,7 +45,7 @@ METHODS = ("fusion", "batch", "trajectory", "conditioned")
 """fusion / batch: the per-slice model; trajectory: batch MAP with the trajectory model's factor added;
 conditioned: the trajectory model's conditioned mean itself (no solve)."""
 TRAJECTORY_METHODS = ("trajectory", "conditioned")
-RIDGE_GRID = (10.0, 30.0, 100.0, 300.0, float("inf"))
+RIDGE_GRID = (0.3, 1.0, 3.0, 10.0, 100.0, float("inf"))
 """Candidate λ of ``--ridge cv`` (the trajectory model's feature regression)."""
 BANDWIDTH_GRID = {"reach": (0.02, 0.03, 0.05, 0.08), "letters": (0.005, 0.01, 0.02, 0.05)}
 """Candidate bandwidths of ``--bandwidth cv`` (normalised time)."""
@@ -155,13 +155,19 @@ def blended_mean(task: Task, train: list[Demonstration], held_out: Demonstration
 
 
 def select_ridge(task: Task, train: list[Demonstration], regression: str | None = None,
-                 grid: Sequence[float] = RIDGE_GRID) -> tuple[float, dict[float, float]]:
-    """The λ of ``grid`` with the lowest inner leave-one-out RMSE of the conditioned mean over ``train`` only."""
+                 grid: Sequence[float] = RIDGE_GRID, method: str = "conditioned") -> tuple[float, dict[float, float]]:
+    """The λ of ``grid`` with the lowest inner leave-one-out RMSE of ``method`` over ``train`` only: the conditioned
+    mean (one fit per inner fold serves every λ), or the ``trajectory`` MAP itself (a solve per λ and inner fold: the
+    conditioned mean prefers a larger λ than the MAP does, docs/benchmarks.md)."""
     from ..learning.trajectory import fit_trajectory, scene_frames
 
     scores = {float(r): [] for r in grid}
     for i, held in enumerate(train):
         inner = [d for j, d in enumerate(train) if j != i]
+        if method == "trajectory":
+            for r in scores:
+                scores[r].append(fold_errors(task, inner, held, regression, "trajectory", r)[0])
+            continue
         skill = learn(task, inner, regression=regression)
         frames = scene_frames(skill.relations, _scene_of(held), skill.seconds, skill.duration)
         for model in fit_trajectory(skill, inner, ridge=list(grid)):
@@ -226,7 +232,7 @@ def fold_row(task: Task, demos: list[Demonstration], i: int, regression: str | N
         fold_task, _ = select_kernel(task, train, bandwidth_grid, shrinkage_grid, regression, method)
     fold_ridge = ridge
     if method in TRAJECTORY_METHODS and ridge == "cv":
-        fold_ridge, _ = select_ridge(fold_task, train, regression)
+        fold_ridge, _ = select_ridge(fold_task, train, regression, method=method)
     fold_chain = None
     if method == "trajectory" and chain == "cv":
         fold_chain, _ = select_chain(fold_task, train, regression, None if fold_ridge is None else float(fold_ridge))
@@ -343,8 +349,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--data", type=Path, default=None,
                         help="pbdlib data folder (default: the shared folder, see dbnimit.pbdlib)")
     parser.add_argument("--kind", choices=("reach", "letters"), default="reach", help="data set (default: %(default)s)")
-    parser.add_argument("--method", choices=METHODS, default="fusion",
-                        help="reproduction: product/GLS fusion or the factor-graph batch MAP (default: %(default)s)")
+    parser.add_argument("--method", choices=METHODS, default="trajectory",
+                        help="reproduction: product/GLS fusion, the factor-graph batch MAP with the smoothness prior or with "
+                             "the trajectory model's factor, or that model's conditioned mean (default: %(default)s, the "
+                             "same on both data sets)")
     parser.add_argument("--bandwidth", type=_number_or_cv, default=None,
                         help="kernel bandwidth in normalised time, or 'cv' (inner leave-one-out over "
                              f"{BANDWIDTH_GRID['reach']} / {BANDWIDTH_GRID['letters']}); default: the task file's")

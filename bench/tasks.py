@@ -38,15 +38,25 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "file to resume an interrupted benchmark (docs/sweeps.md)")
     from dbnimit.sweep import add_parallel_arguments
 
+    parser.add_argument("--factor", action="append", default=[], metavar="NAME",
+                        help="append this factor type to every task's reproduction.factors before learning (repeatable; "
+                             "e.g. trajectory_prior, whose model learn then fits)")
     add_parallel_arguments(parser)
 
 
-def _skill(task_name: str, seed: int, perceived: bool):
+def _skill(task_name: str, seed: int, perceived: bool, factors: tuple[str, ...] = ()):
+    """The skill of a shipped task learned from its demonstrator's runs (``factors``: appended to the task's
+    reproduction.factors first, as a task file naming them would)."""
     from dbnimit import pipeline
     from dbnimit.task import Task
     from dbnimit import tasks
 
     task = Task.load(tasks.path(task_name))
+    extra = [f for f in factors if f not in task.reproduction.factors]
+    if extra:
+        spec = task.to_dict()
+        spec["reproduction"]["factors"] = list(task.reproduction.factors) + extra
+        task = Task.from_dict(spec, source=task.source)
     runs = pipeline.demonstrate_stage(task, task.demonstrator.demos, seed, progress=False)
     if perceived:
         pipeline.render_stage(runs, progress=False)
@@ -112,7 +122,8 @@ def run(args: argparse.Namespace) -> int:
     only = None if args.only is None else set(args.only.split(","))
     words = None if args.variants is None else [w.strip().lower() for w in args.variants.split(",") if w.strip()]
     lines = [f"Contexts per variant: {args.contexts} (seed {args.seed}), method {args.method}, demonstrations: "
-             f"{'rendered + perceived' if args.perceived else 'ground truth'} (HAL demonstrator).", "",
+             f"{'rendered + perceived' if args.perceived else 'ground truth'} (HAL demonstrator)"
+             + (f", extra factors: {', '.join(args.factor)}." if args.factor else "."), "",
              "| variant | success | rate | median metric | plan collision-free | constraints met (of the successes) | "
              "failures | sim seconds per run |",
              "|---|---|---|---|---|---|---|---|"]
@@ -123,7 +134,7 @@ def run(args: argparse.Namespace) -> int:
     names = [n for n in simulated_tasks() if not only or n in only]
     skills, variants, params = {}, {}, []
     for name in names:
-        skills[name] = _skill(name, args.seed, args.perceived)
+        skills[name] = _skill(name, args.seed, args.perceived, tuple(args.factor))
         variants[name] = _variants(sample_contexts(name, args.contexts, seed=args.seed + 100), name,
                                    obstacles=not args.no_obstacles)
         params += [{"task": name, "index": k, "variant": label, "context": c.seed, "perceived": args.perceived,

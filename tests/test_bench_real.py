@@ -101,16 +101,35 @@ def test_inner_cross_validation_picks_the_best_candidate_from_training_demos_onl
 
 def test_letters_and_option_errors(data, tmp_path):
     path = tmp_path / "letters.json"
-    assert main(["bench", "real", "--data", str(data), "--kind", "letters", "--json", str(path)]) == 0
+    assert main(["bench", "real", "--data", str(data), "--kind", "letters", "--method", "fusion", "--json", str(path)]) == 0
     out = json.loads(path.read_text())
     assert [r["name"] for r in out["per_demo"]] == ["A"] and out["regression"] == "nw"
     # the end point is given, but Nadaraya-Watson is biased at t = 1 on this fast stroke; local-linear is not
     assert out["endpoint_mean"] > 0.1
-    assert main(["bench", "real", "--data", str(data), "--kind", "letters", "--regression", "ll", "--json", str(path)]) == 0
+    assert main(["bench", "real", "--data", str(data), "--kind", "letters", "--method", "fusion", "--regression", "ll",
+                 "--json", str(path)]) == 0
     assert json.loads(path.read_text())["endpoint_mean"] < 0.25 * out["endpoint_mean"]
     assert main(["bench", "real", "--data", str(data), "--shrinkage", "cv", "--covariance", "diagonal"]) == 2
     assert main(["bench", "real", "--data", str(data), "--bandwidth", "-1"]) == 2
     assert main(["bench", "real", "--data", str(tmp_path / "nowhere")]) == 2
+
+
+def test_ridge_cv_of_the_trajectory_method_scores_its_own_map(data):
+    """--ridge cv with --method trajectory: each λ scored by the trajectory MAP's inner leave-one-out (the conditioned
+    mean prefers larger λ than the MAP does), computed here fold by fold."""
+    from dbnimit.pbdlib import load_reach_target
+
+    demos = load_reach_target(data / "reach_target")
+    task = real.shipped_task("reach")
+    train = demos[1:]
+    best, scores = real.select_ridge(task, train, grid=(1.0, float("inf")), method="trajectory")
+    for lam in (1.0, float("inf")):
+        expected = np.mean([real.fold_errors(task, [d for j, d in enumerate(train) if j != i], d, None, "trajectory", lam)[0]
+                            for i, d in enumerate(train)])
+        assert scores[lam] == pytest.approx(expected)
+    assert best == min(scores, key=scores.get)
+    _, conditioned = real.select_ridge(task, train, grid=(1.0, float("inf")))
+    assert conditioned != scores
 
 
 def test_with_kernel_changes_only_what_is_asked():

@@ -106,6 +106,93 @@ def test_conditioning_on_the_displacement_helps_where_the_path_depends_on_it():
     assert np.mean(errors[0.01]) < 0.5 * np.mean(errors[np.inf])
 
 
+def _rot(a: float) -> np.ndarray:
+    return np.array([[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]])
+
+
+def _reach_demos(n: int, seed: int) -> list[Demonstration]:
+    """Reaches from a start frame to a rotated target frame whose final offset, in the target's frame, grows with
+    where the start lies as the target sees it (linear there, not in world coordinates)."""
+    rng = np.random.default_rng(seed)
+    s = np.linspace(0, 1, L)
+    demos = []
+    for i in range(n):
+        start, a_s = rng.normal(0, 1.0, 2), rng.uniform(-0.3, 0.3)
+        target, a_t = np.array([8.0, 0.0]) + rng.normal(0, 2.0, 2), rng.uniform(-1.2, 1.2)
+        seen = _rot(a_t).T @ (start - target)
+        end = target + _rot(a_t) @ (np.array([0.0, -1.0]) + 0.2 * seen)
+        x = start + np.outer(3 * s ** 2 - 2 * s ** 3, end - start) + rng.normal(0, 0.02, (L, 2))
+        x[0] = start
+        objects = {"start": Trajectory(start, orientation=a_s), "target": Trajectory(target, orientation=a_t)}
+        demos.append(Demonstration(s, effector=Trajectory(x), objects=objects, name=f"r{i}"))
+    return demos
+
+
+def _reach_task() -> Task:
+    return _task([{"object": "start", "reference": "initial", "frame": "object"},
+                  {"object": "target", "reference": "initial", "frame": "object"}])
+
+
+def _frame_scene(demo: Demonstration) -> Scene:
+    return Scene(objects={k: {"position": v.position[0], "orientation": v.orientation[0]} for k, v in demo.objects.items()},
+                 start_effector=demo.effector.position[0])
+
+
+def test_object_frames_each_regress_in_their_own_frame_and_fuse_by_the_gls_weights():
+    """Two object-frame relations: each frame's correction = μ_k + Σ_gz,k (Σ_zz,k + λ I)⁻¹ z̃_k from sample moments of
+    the residual and the other frame's pose *in frame k*; the path is the GLS of the relations with their means shifted
+    by these corrections (written out here: Λ = Σ_k R_k Σ_k⁻¹ R_kᵀ with the diagonal per-slice variances)."""
+    demos = _reach_demos(14, 3)
+    skill = learn(_reach_task(), demos)
+    ridge = 0.2
+    model = fit_trajectory(skill, demos, ridge=ridge)
+
+    def frames_of(demo):
+        poses = [demo.objects[r.object] for r in skill.relations]
+        return [p.position[0] for p in poses], [p.rotation_matrices()[0] for p in poses]
+
+    def seen(k, p, R):
+        j = 1 - k
+        Rk = R[k].T @ R[j]
+        return np.r_[R[k].T @ (p[j] - p[k]), Rk[0, 0], Rk[1, 0]]
+
+    base = [fuse(skill, _frame_scene(d)).mean for d in demos]
+    new = _reach_demos(1, 11)[0]
+    p_new, R_new = frames_of(new)
+    corrections = []
+    for k in range(2):
+        G = np.stack([((d.effector.position - b) @ frames_of(d)[1][k]).reshape(-1) for d, b in zip(demos, base)])
+        Z = np.stack([seen(k, *frames_of(d)) for d in demos])
+        Zs = (Z - Z.mean(0)) / Z.std(0)
+        joint = np.cov(np.concatenate([G, Zs], axis=1).T, bias=True)
+        P = G.shape[1]
+        z = (seen(k, p_new, R_new) - Z.mean(0)) / Z.std(0)
+        corrections.append((G.mean(0) + joint[:P, P:] @ np.linalg.solve(joint[P:, P:] + ridge * np.eye(4), z)).reshape(L, 2))
+    var = [r.position_var for r in skill.relations]
+    expected = []
+    for t in range(L):
+        info = sum(R_new[k] @ np.diag(1 / var[k][t]) @ R_new[k].T for k in range(2))
+        vec = sum(R_new[k] @ np.diag(1 / var[k][t]) @ (R_new[k].T @ p_new[k] + skill.relations[k].position_mean[t]
+                                                        + corrections[k][t]) for k in range(2))
+        expected.append(np.linalg.solve(info, vec))
+    got, _ = model.condition(*scene_frames(skill.relations, _frame_scene(new), skill.seconds, skill.duration))
+    assert_allclose(got, np.array(expected), atol=1e-8)
+
+
+def test_the_target_frame_predicts_where_a_reach_ends():
+    """The final offset is linear in the start as the target frame sees it: the model predicts the end far better than
+    the per-slice model plus the mean residual (λ = ∞), which can only place the average offset."""
+    demos = _reach_demos(12, 4)
+    skill = learn(_reach_task(), demos)
+    fitted, plain = fit_trajectory(skill, demos, ridge=[0.01, np.inf])
+    errors = {0.01: [], np.inf: []}
+    for new in _reach_demos(20, 5):
+        frames = scene_frames(skill.relations, _frame_scene(new), skill.seconds, skill.duration)
+        for model in (fitted, plain):
+            errors[model.ridge].append(np.linalg.norm(model.condition(*frames)[0][-1] - new.effector.position[-1]))
+    assert np.mean(errors[0.01]) < 0.25 * np.mean(errors[np.inf])
+
+
 def test_markov_chain_keeps_slice_and_pair_marginals():
     rng = np.random.default_rng(4)
     n, d = 6, 2

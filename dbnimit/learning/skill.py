@@ -23,9 +23,12 @@ __all__ = ["RelationConstraint", "JointConstraint", "ObjectStatistics", "Skill",
 
 FORMAT_NAME = "dbnimit.skill"
 FORMAT_VERSION = 1
-TRAJECTORY_FORMAT_VERSION = 2
-"""Written when the skill holds a trajectory model (``trajectory/*`` arrays); version 1 files read as before."""
-READABLE_VERSIONS = (FORMAT_VERSION, TRAJECTORY_FORMAT_VERSION)
+TRAJECTORY_FORMAT_VERSION = 3
+"""Written when the skill holds a trajectory model (``trajectory/*`` arrays); version 1 files read as before.
+Version 2 held the earlier model, whose residual lived in the first relation's frame only: such a file is
+refused with a message to learn the skill again (its arrays cannot be read as the per-frame model)."""
+SUPERSEDED_TRAJECTORY_VERSION = 2
+READABLE_VERSIONS = (FORMAT_VERSION, SUPERSEDED_TRAJECTORY_VERSION, TRAJECTORY_FORMAT_VERSION)
 
 
 @dataclass(eq=False)
@@ -211,10 +214,13 @@ class Skill:
 
 
 def _trajectory_from(arrays: dict[str, np.ndarray], src: str):
-    """The trajectory model a version-2 skill file holds (metadata ``trajectory``, arrays ``trajectory/*``), or None."""
+    """The trajectory model a version-3 skill file holds (metadata ``trajectory``, arrays ``trajectory/*``), or None."""
     meta = json.loads(str(arrays["metadata"]))
     if meta.get("trajectory") is None:
         return None
+    if meta.get("format_version") == SUPERSEDED_TRAJECTORY_VERSION:
+        raise DataError(f"{src}: format_version: 2 holds the earlier trajectory model (one residual frame), which this "
+                        f"dbnimit no longer reads; learn the skill again from its demonstrations (dbnimit learn)")
     from .trajectory import ARRAY_FIELDS, TrajectoryModel
 
     values = {}

@@ -5,20 +5,27 @@ from each relation's mean at every time, but not how the whole path co-varies wi
 objects are. This model keeps that: for every training demonstration n it takes the path the
 per-slice model predicts in that demonstration's own scene, ``base_n`` (the GLS / product fusion of
 the relations, :func:`dbnimit.fusion.correlated_fusion`), and the residual of the demonstration
-against it, expressed in the frame F of the skill's first relation (``g_n = R_Fᵀ (x_n − base_n)``,
-L·d numbers), and fits the joint Gaussian of that residual and the scene's features z (the other
-relations' reference poses in F):
+against it. Each relation k views that residual in its own frame, ``g_{k,n} = R_kᵀ (x_n − base_n)``
+(L·d numbers), and regresses it on the scene as that frame sees it, z_k (the other relations'
+reference poses in frame k):
 
-    g = μ_g + Γ (z − μ_z) + U ε + w,   ε ~ N(0, I_r),  w ~ N(0, diag(white)).
+    g_k = μ_k + Γ_k (z_k − μ_z,k) + …
 
-Γ is the conditional mean of g given z under the empirical joint Gaussian with the feature
-covariance regularised, Γ = (Z̃ᵀZ̃ + λ N I)⁻¹ Z̃ᵀ G (standardised features Z̃): the features are
+Γ_k is the conditional mean of g_k given z_k under the empirical joint Gaussian with the feature
+covariance regularised, Γ_k = (Z̃ᵀZ̃ + λ N I)⁻¹ Z̃ᵀ G_k (standardised features Z̃): the features are
 treated as noisy measurements of the task parameters (noise variance λ in standardised units, the
 observation noise of ProMP's conditioning). λ → ∞ gives the per-slice model plus the mean residual;
 λ = 0 the plain empirical conditioning (which overfits 8–9 demonstrations: docs/benchmarks.md).
-U (rank r) spans the residuals left after the regression (their principal directions), ``white`` is
-a per-slice floor. Conditioning on a new scene (:meth:`TrajectoryModel.condition`) gives the mean and
-the full (L·d)² covariance of the path in world coordinates; the factor ``trajectory_prior``
+The frames' predictions δ_k enter as corrections of their relations' per-slice means, which the GLS
+fusion then combines with the per-slice weights: the frame that pins a slice (the target's at the end
+of a reach) predicts that slice's residual, in the coordinates where it is linear in the scene (where
+the reach starts, seen from the target). With world-frame relations every frame sees the same
+residual and the same features, and the model reduces to one regression.
+
+What the corrections leave, expressed in the frame F of the skill's first relation, is the path's
+covariance: U (rank r, their principal directions) plus a per-slice floor ``white``.
+Conditioning on a new scene (:meth:`TrajectoryModel.condition`) gives the mean and the full (L·d)²
+covariance of the path in world coordinates; the factor ``trajectory_prior``
 (factors/trajectory_prior.py) enters it into the DBN as a Gauss–Markov chain (:func:`markov_chain`),
 where the MAP conditions it further on the observed start.
 """
@@ -36,13 +43,16 @@ from ..errors import DataError, SceneError
 __all__ = ["TrajectoryModel", "demonstration_scene", "fit_trajectory", "trajectory_settings", "ARRAY_FIELDS", "scene_frames", "relation_frames_of", "markov_chain",
            "relation_covariance_of", "DEFAULT_RIDGE", "DEFAULT_RANK", "WHITE_FRACTION"]
 
-DEFAULT_RIDGE = 100.0
-"""λ of the feature regression (standardised feature units × N): chosen once over letters and reach_target."""
+DEFAULT_RIDGE = 2.0
+"""λ of the feature regression (standardised feature units × N): chosen once over letters and reach_target (the
+``trajectory`` method, λ 0.5 / 1 / 2 / 3 / 100: reach_target RMSE 4.550 / 4.497 / 4.473 / 4.471 / 4.499, endpoint
+2.362 / 2.416 / 2.468 / 2.497 / 2.596; letters 1.667 at λ 1, 1.670 at 3, 1.673 at 100)."""
 DEFAULT_RANK = 1
 """Rank of the residual covariance factor U (at most N − 1 of the training demonstrations). Chosen once over
 letters and reach_target with :data:`WHITE_FRACTION` (grid rank 1/2/4/8 × white 0.05/0.2/1: letters 1.672–1.674
 throughout; reach_target's inner leave-one-out, ``bench real --chain cv``, picks (1, 1.0) in 6 of its 9 folds)."""
-ARRAY_FIELDS = ("means", "covariance", "feature_mean", "feature_scale", "residual_mean", "gain", "basis", "white")
+ARRAY_FIELDS = ("means", "covariance", "feature_mean", "feature_scale", "feature_counts", "residual_mean", "gain",
+                "basis", "white")
 """The model's arrays, as a skill file stores them (``trajectory/<field>``)."""
 WHITE_FRACTION = 1.0
 """Per-slice white variance as a fraction of the mean residual variance (plus the task's position floor): how much
@@ -93,13 +103,14 @@ def relation_covariance_of(skill) -> np.ndarray:
 
 @dataclass(eq=False)
 class TrajectoryModel:
-    """A Gaussian over the whole effector path given the scene (module docstring); arrays in frame F.
+    """A Gaussian over the whole effector path given the scene (module docstring).
 
-    ``relations``: the objects of the skill's relations in order (the frame F is relation 0's pose);
-    ``kinds``: their frames ("world" | "object"); ``means`` (K, L, d) their position means and
-    ``covariance`` (L, K·d, K·d) their stacked covariance, for the per-slice base path; features:
-    ``feature_mean``/``feature_scale`` (p,); ``residual_mean`` (L, d); ``gain`` (p, L·d) = Γ;
-    ``basis`` (L·d, r) = U; ``white`` (L, d); ``ridge`` λ and ``rank`` r as fitted.
+    ``relations``: the objects of the skill's relations in order (the frame F of the covariance is relation
+    0's pose); ``kinds``: their frames ("world" | "object"); ``means`` (K, L, d) their position means and
+    ``covariance`` (L, K·d, K·d) their stacked covariance, for the per-slice base path. Per relation k, in its
+    own frame: ``residual_mean[k]`` (L, d) and the rows of ``gain`` (p, L·d) = Γ_k for its ``feature_counts[k]``
+    features (frame 0's first; ``feature_mean``/``feature_scale`` (p,) standardise them). In F: ``basis``
+    (L·d, r) = U and ``white`` (L, d). ``ridge`` λ and ``rank`` r as fitted.
     """
 
     relations: list[str]
@@ -108,6 +119,7 @@ class TrajectoryModel:
     covariance: np.ndarray
     feature_mean: np.ndarray
     feature_scale: np.ndarray
+    feature_counts: np.ndarray
     residual_mean: np.ndarray
     gain: np.ndarray
     basis: np.ndarray
@@ -118,31 +130,51 @@ class TrajectoryModel:
     @property
     def L(self) -> int:
         """Number of time slices."""
-        return int(self.residual_mean.shape[0])
+        return int(self.residual_mean.shape[1])
 
     @property
     def dim(self) -> int:
         """Spatial dimension d."""
-        return int(self.residual_mean.shape[1])
+        return int(self.residual_mean.shape[2])
 
-    def base(self, origins: np.ndarray, rotations: np.ndarray) -> np.ndarray:
-        """The per-slice model's path (L, d) in world coordinates: GLS fusion of the relations in these frames."""
+    def fused(self, origins: np.ndarray, rotations: np.ndarray, corrections: np.ndarray | None = None) -> np.ndarray:
+        """The GLS fusion (L, d) of the relations in these frames, their means shifted by ``corrections``
+        (K, L, d; each in its relation's frame): the per-slice model's path when None."""
         from ..fusion import correlated_fusion
 
         K = len(self.relations)
+        means = self.means if corrections is None else self.means + corrections
         mean, _ = correlated_fusion([rotations[k] for k in range(K)], [origins[k] for k in range(K)],
-                                    [self.means[k] for k in range(K)], self.covariance)
+                                    [means[k] for k in range(K)], self.covariance)
         return mean
 
-    def features(self, origins: np.ndarray, rotations: np.ndarray) -> np.ndarray:
-        """The scene's features (p,): relations 1…K−1's reference origin (and rotation, object frames) in F."""
-        pF, RF = origins[0, 0], rotations[0, 0]
+    def frame_features(self, k: int, origins: np.ndarray, rotations: np.ndarray) -> np.ndarray:
+        """The scene as relation k's frame sees it: the other relations' reference origins (and rotations, object
+        frames) in that frame, at slice 0."""
+        pk, Rk = origins[k, 0], rotations[k, 0]
         out = [np.zeros(0)]
-        for k in range(1, len(self.relations)):
-            out.append(RF.T @ (origins[k, 0] - pF))
-            if self.kinds[k] == "object":
-                out.append(_rotation_features(RF.T @ rotations[k, 0]))
+        for j in range(len(self.relations)):
+            if j == k:
+                continue
+            out.append(Rk.T @ (origins[j, 0] - pk))
+            if self.kinds[j] == "object":
+                out.append(_rotation_features(Rk.T @ rotations[j, 0]))
         return np.concatenate(out)
+
+    def features(self, origins: np.ndarray, rotations: np.ndarray) -> np.ndarray:
+        """All frames' features (p,), frame 0's first (:meth:`frame_features`)."""
+        return np.concatenate([self.frame_features(k, origins, rotations) for k in range(len(self.relations))])
+
+    def corrections(self, origins: np.ndarray, rotations: np.ndarray) -> np.ndarray:
+        """Each relation's predicted residual δ_k = μ_k + Γ_k z̃_k (K, L, d), in its own frame."""
+        z = (self.features(origins, rotations) - self.feature_mean) / self.feature_scale
+        ends = np.cumsum(np.asarray(self.feature_counts, dtype=int))
+        K, L, d = self.residual_mean.shape
+        out = np.array(self.residual_mean, dtype=float)
+        for k in range(K):
+            rows = slice(int(ends[k] - self.feature_counts[k]), int(ends[k]))
+            out[k] += (z[rows] @ self.gain[rows]).reshape(L, d)
+        return out
 
     def condition(self, origins: np.ndarray, rotations: np.ndarray,
                   start: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
@@ -153,12 +185,9 @@ class TrajectoryModel:
             raise SceneError(f"trajectory model: expected frames of {len(self.relations)} relations over {self.L} slices, "
                              f"got {origins.shape[:2]}")
         L, d = self.L, self.dim
-        z = (self.features(origins, rotations) - self.feature_mean) / self.feature_scale
-        g = self.residual_mean + (z @ self.gain).reshape(L, d)
-        RF = rotations[0, 0]
-        mean = self.base(origins, rotations) + g @ RF.T
+        mean = self.fused(origins, rotations, self.corrections(origins, rotations))
         cov_F = self.basis @ self.basis.T + np.diag(self.white.reshape(-1))
-        big_R = np.kron(np.eye(L), RF)
+        big_R = np.kron(np.eye(L), rotations[0, 0])
         cov = big_R @ cov_F @ big_R.T
         if start is not None:
             gain = np.linalg.solve(cov[:d, :d], cov[:d, :]).T                  # (L·d, d)
@@ -205,40 +234,54 @@ def fit_trajectory(skill, demos: Sequence[Demonstration], ridge: float | Sequenc
     if not (np.isfinite(white) and white > 0):
         raise DataError(f"trajectory model: white: expected a fraction > 0 of the residual variance, got {white!r}")
     L, d = skill.steps, skill.dim
+    K = len(skill.relations)
     template = dict(
         relations=[r.object for r in skill.relations], kinds=[r.frame for r in skill.relations],
         means=np.stack([r.position_mean for r in skill.relations]), covariance=relation_covariance_of(skill))
     probe = TrajectoryModel(**template, feature_mean=np.zeros(0), feature_scale=np.zeros(0),
-                            residual_mean=np.zeros((L, d)), gain=np.zeros((0, L * d)), basis=np.zeros((L * d, 0)),
-                            white=np.ones((L, d)), ridge=0.0, rank=0)
-    G, Z = [], []
+                            feature_counts=np.zeros(K), residual_mean=np.zeros((K, L, d)), gain=np.zeros((0, L * d)),
+                            basis=np.zeros((L * d, 0)), white=np.ones((L, d)), ridge=0.0, rank=0)
+    frames, paths, G, Z = [], [], [], []
     for dm in demos:
         origins, rotations = _training_frames(skill, dm)
         x = dm.resample(dm.t[0] + skill.time * dm.duration).effector.position
-        G.append(((x - probe.base(origins, rotations)) @ rotations[0, 0]).reshape(-1))
-        Z.append(probe.features(origins, rotations))
-    G, Z = np.asarray(G), np.asarray(Z)
+        residual = x - probe.fused(origins, rotations)
+        frames.append((origins, rotations))
+        paths.append(x)
+        G.append(np.einsum("ktji,tj->kti", rotations, residual).reshape(K, L * d))   # R_kᵀ r per slice
+        Z.append([probe.frame_features(k, origins, rotations) for k in range(K)])
+    G = np.asarray(G)                                                             # (N, K, L·d)
     N = len(G)
-    Gc = G - G.mean(0)
-    mz = Z.mean(0)
-    sz = np.where(Z.std(0) > 1e-12, Z.std(0), 1.0)
-    Zs = (Z - mz) / sz
+    counts = np.array([len(z) for z in Z[0]])
+    Zk = [np.asarray([z[k] for z in Z]) for k in range(K)]
+    mz = np.concatenate([z.mean(0) for z in Zk])
+    sz = np.concatenate([np.where(z.std(0) > 1e-12, z.std(0), 1.0) for z in Zk])
+    ends = np.cumsum(counts)
+    Zs = [(Zk[k] - mz[ends[k] - counts[k]:ends[k]]) / sz[ends[k] - counts[k]:ends[k]] for k in range(K)]
+    residual_mean = G.mean(0).reshape(K, L, d)
     floor = float(skill.task.kernel.variance_floor.position)
     models = []
     for lam in ridges:
-        if Z.shape[1] and np.isfinite(lam):
-            gain = np.linalg.solve(Zs.T @ Zs + lam * N * np.eye(Z.shape[1]), Zs.T @ Gc)
-        else:
-            gain = np.zeros((Z.shape[1], L * d))
-        E = Gc - Zs @ gain
+        gains = []
+        for k in range(K):
+            Gc = G[:, k] - G[:, k].mean(0)
+            if counts[k] and np.isfinite(lam):
+                gains.append(np.linalg.solve(Zs[k].T @ Zs[k] + lam * N * np.eye(counts[k]), Zs[k].T @ Gc))
+            else:
+                gains.append(np.zeros((counts[k], L * d)))
+        model = TrajectoryModel(**template, feature_mean=mz, feature_scale=sz, feature_counts=counts.astype(float),
+                                residual_mean=residual_mean, gain=np.concatenate(gains, axis=0) if gains else
+                                np.zeros((0, L * d)), basis=np.zeros((L * d, 0)), white=np.ones((L, d)),
+                                ridge=float(lam), rank=int(rank))
+        # what the corrections leave, in F (relation 0's frame at slice 0): the path's covariance
+        E = np.stack([((x - model.fused(o, R, model.corrections(o, R))) @ R[0, 0]).reshape(-1)
+                      for x, (o, R) in zip(paths, frames)])
         r = min(int(rank), N - 1)
-        basis = np.zeros((L * d, 0))
         if r > 0:
             U, S, _ = np.linalg.svd(E.T / np.sqrt(N), full_matrices=False)
-            basis = U[:, :r] * S[:r]
-        white_var = np.full((L, d), float(white) * float(np.mean(E ** 2)) + floor)
-        models.append(TrajectoryModel(**template, feature_mean=mz, feature_scale=sz, residual_mean=G.mean(0).reshape(L, d),
-                                      gain=gain, basis=basis, white=white_var, ridge=float(lam), rank=int(rank)))
+            model.basis = U[:, :r] * S[:r]
+        model.white = np.full((L, d), float(white) * float(np.mean(E ** 2)) + floor)
+        models.append(model)
     return models[0] if np.ndim(ridge) == 0 else models
 
 
