@@ -119,6 +119,12 @@ def run(args: argparse.Namespace) -> int:
 
         check_output_file(args.json, "--json")
 
+    from dbnimit.errors import ConfigError
+    from dbnimit.factors import available
+
+    unknown = [f for f in args.factor if f not in available()]
+    if unknown:
+        raise ConfigError(f"--factor: unknown factor type(s) {', '.join(unknown)}; expected one of {', '.join(available())}")
     only = None if args.only is None else set(args.only.split(","))
     words = None if args.variants is None else [w.strip().lower() for w in args.variants.split(",") if w.strip()]
     lines = [f"Contexts per variant: {args.contexts} (seed {args.seed}), method {args.method}, demonstrations: "

@@ -355,3 +355,16 @@ def test_naming_the_factor_is_enough_the_problem_gets_the_skill_s_model():
     assert problem.settings.params("trajectory_prior").model is skill.trajectory
     assert any(term.name.startswith("trajectory_prior") for term in problem.prior_terms + problem.pair_terms
                + problem.slice_terms + problem.difference_terms)
+
+
+def test_bench_tasks_factor_option_learns_the_model_and_refuses_unknown_names(capsys):
+    """``dbnimit bench tasks --factor trajectory_prior`` (how docs/benchmarks.md measures the factor on the robots):
+    the task gains the factor beside its own, so learn fits the model; an unknown name exits 2 before any work."""
+    from dbnimit.bench.tasks import _skill
+    from dbnimit.cli import main
+
+    skill = _skill("whiteboard", 0, False, ("trajectory_prior",))
+    assert "trajectory_prior" in skill.task.reproduction.factors and skill.trajectory is not None
+    assert _skill("whiteboard", 0, False).trajectory is None
+    assert main(["bench", "tasks", "--factor", "no_such_factor", "--contexts", "1"]) == 2
+    assert "--factor" in capsys.readouterr().err
