@@ -311,13 +311,25 @@ def run_reach(folder: Path, task: Task, regression: str | None, method: str,
 
 def run_letters(folder: Path, task: Task, regression: str | None, method: str,
                 bandwidth_grid: Sequence[float] | None = None, shrinkage_grid: Sequence[float] | None = None,
-                ridge: float | str | None = None, chain: str | None = None, parallel: dict | None = None) -> dict:
-    """Leave-one-out within each letter over its first 10 demos; one row per letter (mean over its folds)."""
+                ridge: float | str | None = None, chain: str | None = None, parallel: dict | None = None,
+                letter_demos: str = "first") -> dict:
+    """Leave-one-out within each letter over its first 10 demos (the protocol); one row per letter (mean over its
+    folds). ``letter_demos="last"``: over its last 10 instead, for the letters that have more than 10 (a check on
+    demonstrations the defaults were not chosen on)."""
     from ..pbdlib import load_letters
 
+    if letter_demos not in ("first", "last"):
+        raise ConfigError(f"--letter-demos: expected 'first' or 'last', got {letter_demos!r}")
     letters_dir = folder / "letters" if (folder / "letters").is_dir() else folder
-    groups = {file.stem: [with_endpoint_frames(d) for d in load_letters(file)[:LETTER_DEMOS]]
-              for file in sorted(letters_dir.glob("*.npz"))}
+    groups = {}
+    for file in sorted(letters_dir.glob("*.npz")):
+        demos = load_letters(file)
+        if letter_demos == "last" and len(demos) <= LETTER_DEMOS:
+            continue
+        chosen = demos[:LETTER_DEMOS] if letter_demos == "first" else demos[-LETTER_DEMOS:]
+        groups[file.stem] = [with_endpoint_frames(d) for d in chosen]
+    if not groups:
+        raise ConfigError(f"--data: no letter in {letters_dir} has more than {LETTER_DEMOS} demos (--letter-demos last)")
     per_letter = leave_one_out_groups(task, groups, regression, method, bandwidth_grid, shrinkage_grid, ridge, chain,
                                       parallel)
     rows = []
@@ -371,6 +383,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--chain", choices=("cv",), default=None,
                         help="method trajectory: choose the model's (rank, white fraction) per fold by an inner "
                              f"leave-one-out over {len(CHAIN_GRID)} candidates (default: the model's)")
+    parser.add_argument("--letter-demos", choices=("first", "last"), default="first",
+                        help="letters: the folds run over each letter's first 10 demos (the protocol, default) or its "
+                             "last 10 (letters with more than 10 only: demonstrations the defaults were not chosen on)")
     parser.add_argument("--json", type=Path, default=None, help="write the results as JSON here")
     from ..sweep import add_parallel_arguments
 
@@ -414,8 +429,11 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError(f"--chain: expected --method trajectory, got {args.method}")
     from ..sweep import engine_name, parallel_kwargs
 
+    if args.kind == "reach" and args.letter_demos != "first":
+        raise ConfigError("--letter-demos: expected --kind letters")
+    extra = {"letter_demos": args.letter_demos} if args.kind == "letters" else {}
     result = runner(Path(folder), task, None, args.method, grid, shrink_grid, args.ridge, args.chain,
-                    {**parallel_kwargs(args), "progress": True})
+                    {**parallel_kwargs(args), "progress": True}, **extra)
     seconds = time.perf_counter() - started
     rows = result["per_demo"]
     kernel = task.kernel
@@ -432,6 +450,7 @@ def run(args: argparse.Namespace) -> int:
         "relations": [r.key for r in task.relations],
         "ridge": args.ridge if args.method in TRAJECTORY_METHODS else None,
         "chain": args.chain,
+        "letter_demos": args.letter_demos if args.kind == "letters" else None,
         "rmse_mean": float(np.mean([r["rmse"] for r in rows])),
         "endpoint_mean": float(np.mean([r["endpoint"] for r in rows])),
         "baseline_rmse_mean": float(np.mean([r["baseline_rmse"] for r in rows])),

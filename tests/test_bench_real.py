@@ -138,3 +138,20 @@ def test_with_kernel_changes_only_what_is_asked():
     assert changed.kernel.bandwidth == 0.02 and changed.kernel.shrinkage == task.kernel.shrinkage
     assert changed.relations == task.relations
     assert_allclose(real.with_kernel(task, shrinkage=0.3).kernel.shrinkage, 0.3)
+
+
+def test_letter_demos_last_runs_over_the_last_ten_of_letters_that_have_more(tmp_path):
+    """--letter-demos last: the folds hold out each of a letter's last 10 demos (so the baseline differs from the
+    first 10's); a letter with only 10 is left out, and a folder with none is a ConfigError (exit 2)."""
+    write_letter_files(tmp_path / "letters", demos=13)
+    rows = {}
+    for which in ("first", "last"):
+        path = tmp_path / f"{which}.json"
+        assert main(["bench", "real", "--data", str(tmp_path), "--kind", "letters", "--method", "fusion",
+                     "--letter-demos", which, "--workers", "1", "--json", str(path)]) == 0
+        rows[which] = json.loads(path.read_text())
+    assert rows["last"]["letter_demos"] == "last" and [r["name"] for r in rows["last"]["per_demo"]] == ["A"]
+    assert rows["last"]["baseline_rmse_mean"] != rows["first"]["baseline_rmse_mean"]
+    write_letter_files(tmp_path / "ten" / "letters", demos=10)
+    assert main(["bench", "real", "--data", str(tmp_path / "ten"), "--kind", "letters", "--letter-demos", "last"]) == 2
+    assert main(["bench", "real", "--data", str(tmp_path), "--kind", "reach", "--letter-demos", "last"]) == 2
