@@ -315,7 +315,7 @@ def run_letters(folder: Path, task: Task, regression: str | None, method: str,
                 letter_demos: str = "first") -> dict:
     """Leave-one-out within each letter over its first 10 demos (the protocol); one row per letter (mean over its
     folds). ``letter_demos="last"``: over its last 10 instead, for the letters that have more than 10 (a check on
-    demonstrations the defaults were not chosen on)."""
+    other folds than the defaults were chosen on)."""
     from ..pbdlib import load_letters
 
     if letter_demos not in ("first", "last"):
@@ -385,7 +385,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              f"leave-one-out over {len(CHAIN_GRID)} candidates (default: the model's)")
     parser.add_argument("--letter-demos", choices=("first", "last"), default="first",
                         help="letters: the folds run over each letter's first 10 demos (the protocol, default) or its "
-                             "last 10 (letters with more than 10 only: demonstrations the defaults were not chosen on)")
+                             "last 10 (letters with more than 10 only: other folds than the defaults were chosen on)")
     parser.add_argument("--json", type=Path, default=None, help="write the results as JSON here")
     from ..sweep import add_parallel_arguments
 
