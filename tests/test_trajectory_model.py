@@ -368,3 +368,28 @@ def test_bench_tasks_factor_option_learns_the_model_and_refuses_unknown_names(ca
     assert _skill("whiteboard", 0, False).trajectory is None
     assert main(["bench", "tasks", "--factor", "no_such_factor", "--contexts", "1"]) == 2
     assert "--factor" in capsys.readouterr().err
+
+
+def test_skill_files_refuse_the_earlier_model_and_inconsistent_arrays(tmp_path):
+    """A version-2 file (the one-frame model) is refused with what to do; a trajectory array of the wrong shape is a
+    DataError naming it, not a numpy error at the first condition()."""
+    import json
+
+    from dbnimit.errors import DataError
+    from dbnimit.fileio import load_npz, save_npz
+
+    demos = _reach_demos(6, 8)
+    path = learn(_reach_task(), demos, trajectory=True).save(tmp_path / "s.skill")
+    arrays = load_npz(path)
+    meta = json.loads(str(arrays["metadata"]))
+    assert meta["format_version"] == 3
+    old = dict(arrays, metadata=np.array(json.dumps({**meta, "format_version": 2})))
+    save_npz(tmp_path / "old.skill", old)
+    with pytest.raises(DataError, match="format_version: 2.*learn the skill again"):
+        Skill.load(tmp_path / "old.skill")
+    broken = dict(arrays)
+    broken["trajectory/gain"] = arrays["trajectory/gain"][:, :-2]
+    save_npz(tmp_path / "broken.skill", broken)
+    with pytest.raises(DataError, match=r"broken.skill: trajectory/gain: expected shape"):
+        Skill.load(tmp_path / "broken.skill")
+    assert Skill.load(path).trajectory.shape_problem() is None

@@ -230,8 +230,12 @@ def _trajectory_from(arrays: dict[str, np.ndarray], src: str):
             raise DataError(f"{src}: {name}: expected a numeric array (the skill's trajectory model)")
         values[key] = arrays[name].astype(float)
     tmeta = meta["trajectory"]
-    return TrajectoryModel(relations=[str(r) for r in tmeta["relations"]], kinds=[str(k) for k in tmeta["kinds"]],
-                           ridge=float(tmeta["ridge"]), rank=int(tmeta["rank"]), **values)
+    model = TrajectoryModel(relations=[str(r) for r in tmeta["relations"]], kinds=[str(k) for k in tmeta["kinds"]],
+                            ridge=float(tmeta["ridge"]), rank=int(tmeta["rank"]), **values)
+    problem = model.shape_problem()
+    if problem is not None:
+        raise DataError(f"{src}: trajectory/{problem} (the skill's trajectory model)")
+    return model
 
 
 def _from_arrays(arrays: dict[str, np.ndarray], src: str) -> Skill:

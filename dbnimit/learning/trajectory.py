@@ -32,7 +32,7 @@ where the MAP conditions it further on the observed start.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Sequence
 
 import numpy as np
@@ -126,6 +126,23 @@ class TrajectoryModel:
     white: np.ndarray
     ridge: float
     rank: int
+
+    def shape_problem(self) -> str | None:
+        """What is inconsistent about the arrays' shapes (a field and what was expected), or None."""
+        K, shape = len(self.relations), np.shape(self.residual_mean)
+        if len(self.kinds) != K or len(shape) != 3 or shape[0] != K:
+            return f"residual_mean: expected ({K}, L, d) for the {K} relations, got {shape}"
+        _, L, d = shape
+        counts = np.asarray(self.feature_counts)
+        p = int(counts.sum()) if counts.shape == (K,) else -1
+        expected = {"means": (K, L, d), "covariance": (L, K * d, K * d), "feature_counts": (K,), "feature_mean": (p,),
+                    "feature_scale": (p,), "gain": (p, L * d), "white": (L, d)}
+        for name, want in expected.items():
+            if np.shape(getattr(self, name)) != want:
+                return f"{name}: expected shape {want}, got {np.shape(getattr(self, name))}"
+        if np.ndim(self.basis) != 2 or np.shape(self.basis)[0] != L * d:
+            return f"basis: expected shape ({L * d}, r), got {np.shape(self.basis)}"
+        return None
 
     @property
     def L(self) -> int:
@@ -277,11 +294,11 @@ def fit_trajectory(skill, demos: Sequence[Demonstration], ridge: float | Sequenc
         E = np.stack([((x - model.fused(o, R, model.corrections(o, R))) @ R[0, 0]).reshape(-1)
                       for x, (o, R) in zip(paths, frames)])
         r = min(int(rank), N - 1)
+        basis = np.zeros((L * d, 0))
         if r > 0:
             U, S, _ = np.linalg.svd(E.T / np.sqrt(N), full_matrices=False)
-            model.basis = U[:, :r] * S[:r]
-        model.white = np.full((L, d), float(white) * float(np.mean(E ** 2)) + floor)
-        models.append(model)
+            basis = U[:, :r] * S[:r]
+        models.append(replace(model, basis=basis, white=np.full((L, d), float(white) * float(np.mean(E ** 2)) + floor)))
     return models[0] if np.ndim(ridge) == 0 else models
 
 
