@@ -30,6 +30,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--only", default=None, help="comma-separated tasks to run (default: all three)")
     parser.add_argument("--variants", action="store_true",
                         help="also the task files' variants (column, U-shape, forbidden patch) in every context")
+    from dbnimit.bench.tasks import add_factor_argument
+
+    add_factor_argument(parser)
 
 
 def evaluate_robot(skill, task_name: str, robot: str, contexts: list, method: str = "batch") -> dict:
@@ -70,23 +73,25 @@ def evaluate_robot(skill, task_name: str, robot: str, contexts: list, method: st
 
 
 def run(args: argparse.Namespace) -> int:
-    from dbnimit.bench.tasks import _skill
+    from dbnimit.bench.tasks import _skill, check_factors
     from dbnimit.errors import ConfigError
     from dbnimit.execution import sample_contexts
     from dbnimit.execution.contexts import variants
     from dbnimit.robots import profile_names
 
+    check_factors(args.factor)
     robots = [r.strip() for r in args.robots.split(",") if r.strip()]
     unknown = [r for r in robots if r not in profile_names()]
     if unknown:
         raise ConfigError(f"--robots: {unknown[0]!r}: expected robot profiles among {', '.join(profile_names())}")
     tasks = TASK_NAMES if args.only is None else tuple(t for t in TASK_NAMES if t in args.only.split(","))
     lines = [f"Contexts per task: {args.contexts} (seed {args.seed + 100}), method {args.method}, skills from "
-             f"ground-truth HAL demonstrations (seed {args.seed}).", "",
+             f"ground-truth HAL demonstrations (seed {args.seed})"
+             + (f", extra factors: {', '.join(args.factor)}." if args.factor else "."), "",
              "| task (variant) | robot | success | median metric | plan collision-free | constraints met (of the successes) | "
              "failures | reproduce s | simulate s |", "|---|---|---|---|---|---|---|---|---|"]
     for name in tasks:
-        skill = _skill(name, args.seed, perceived=False)
+        skill = _skill(name, args.seed, perceived=False, factors=tuple(args.factor))
         free = sample_contexts(name, args.contexts, seed=args.seed + 100)
         groups: dict[str, list] = {name: free}
         for c in free if args.variants else []:

@@ -38,10 +38,25 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "file to resume an interrupted benchmark (docs/sweeps.md)")
     from dbnimit.sweep import add_parallel_arguments
 
+    add_factor_argument(parser)
+    add_parallel_arguments(parser)
+
+
+def add_factor_argument(parser: argparse.ArgumentParser) -> None:
+    """``--factor NAME`` (repeatable), shared by the benchmarks that learn the shipped tasks (tasks, robots)."""
     parser.add_argument("--factor", action="append", default=[], metavar="NAME",
                         help="append this factor type to every task's reproduction.factors before learning (repeatable; "
                              "e.g. trajectory_prior, whose model learn then fits)")
-    add_parallel_arguments(parser)
+
+
+def check_factors(names: list[str]) -> None:
+    """ConfigError naming ``--factor`` unless every name is an installed factor type."""
+    from dbnimit.errors import ConfigError
+    from dbnimit.factors import available
+
+    unknown = [f for f in names if f not in available()]
+    if unknown:
+        raise ConfigError(f"--factor: unknown factor type(s) {', '.join(unknown)}; expected one of {', '.join(available())}")
 
 
 def _skill(task_name: str, seed: int, perceived: bool, factors: tuple[str, ...] = ()):
@@ -119,12 +134,7 @@ def run(args: argparse.Namespace) -> int:
 
         check_output_file(args.json, "--json")
 
-    from dbnimit.errors import ConfigError
-    from dbnimit.factors import available
-
-    unknown = [f for f in args.factor if f not in available()]
-    if unknown:
-        raise ConfigError(f"--factor: unknown factor type(s) {', '.join(unknown)}; expected one of {', '.join(available())}")
+    check_factors(args.factor)
     only = None if args.only is None else set(args.only.split(","))
     words = None if args.variants is None else [w.strip().lower() for w in args.variants.split(",") if w.strip()]
     lines = [f"Contexts per variant: {args.contexts} (seed {args.seed}), method {args.method}, demonstrations: "

@@ -358,7 +358,7 @@ def test_naming_the_factor_is_enough_the_problem_gets_the_skill_s_model():
 
 
 def test_bench_tasks_factor_option_learns_the_model_and_refuses_unknown_names(capsys):
-    """``dbnimit bench tasks --factor trajectory_prior`` (how docs/benchmarks.md measures the factor on the robots):
+    """``dbnimit bench tasks|robots --factor trajectory_prior`` (how docs/benchmarks.md measures the factor on the robots):
     the task gains the factor beside its own, so learn fits the model; an unknown name exits 2 before any work."""
     from dbnimit.bench.tasks import _skill
     from dbnimit.cli import main
@@ -366,8 +366,9 @@ def test_bench_tasks_factor_option_learns_the_model_and_refuses_unknown_names(ca
     skill = _skill("whiteboard", 0, False, ("trajectory_prior",))
     assert "trajectory_prior" in skill.task.reproduction.factors and skill.trajectory is not None
     assert _skill("whiteboard", 0, False).trajectory is None
-    assert main(["bench", "tasks", "--factor", "no_such_factor", "--contexts", "1"]) == 2
-    assert "--factor" in capsys.readouterr().err
+    for bench in ("tasks", "robots"):
+        assert main(["bench", bench, "--factor", "no_such_factor", "--contexts", "1"]) == 2
+        assert "--factor" in capsys.readouterr().err
 
 
 def test_skill_files_refuse_the_earlier_model_and_inconsistent_arrays(tmp_path):
