@@ -73,7 +73,7 @@ def evaluate_robot(skill, task_name: str, robot: str, contexts: list, method: st
 
 
 def run(args: argparse.Namespace) -> int:
-    from dbnimit.bench.tasks import _skill, check_factors
+    from dbnimit.bench.tasks import _skill, check_factors, factors_note
     from dbnimit.errors import ConfigError
     from dbnimit.execution import sample_contexts
     from dbnimit.execution.contexts import variants
@@ -87,7 +87,7 @@ def run(args: argparse.Namespace) -> int:
     tasks = TASK_NAMES if args.only is None else tuple(t for t in TASK_NAMES if t in args.only.split(","))
     lines = [f"Contexts per task: {args.contexts} (seed {args.seed + 100}), method {args.method}, skills from "
              f"ground-truth HAL demonstrations (seed {args.seed})"
-             + (f", extra factors: {', '.join(args.factor)}." if args.factor else "."), "",
+             + factors_note(args.factor), "",
              "| task (variant) | robot | success | median metric | plan collision-free | constraints met (of the successes) | "
              "failures | reproduce s | simulate s |", "|---|---|---|---|---|---|---|---|---|"]
     for name in tasks:

@@ -49,6 +49,11 @@ def add_factor_argument(parser: argparse.ArgumentParser) -> None:
                              "e.g. trajectory_prior, whose model learn then fits)")
 
 
+def factors_note(names: list[str]) -> str:
+    """The end of a bench's header sentence: the extra factors, if any."""
+    return f", extra factors: {', '.join(names)}." if names else "."
+
+
 def check_factors(names: list[str]) -> None:
     """ConfigError naming ``--factor`` unless every name is an installed factor type."""
     from dbnimit.errors import ConfigError
@@ -139,7 +144,7 @@ def run(args: argparse.Namespace) -> int:
     words = None if args.variants is None else [w.strip().lower() for w in args.variants.split(",") if w.strip()]
     lines = [f"Contexts per variant: {args.contexts} (seed {args.seed}), method {args.method}, demonstrations: "
              f"{'rendered + perceived' if args.perceived else 'ground truth'} (HAL demonstrator)"
-             + (f", extra factors: {', '.join(args.factor)}." if args.factor else "."), "",
+             + factors_note(args.factor), "",
              "| variant | success | rate | median metric | plan collision-free | constraints met (of the successes) | "
              "failures | sim seconds per run |",
              "|---|---|---|---|---|---|---|---|"]

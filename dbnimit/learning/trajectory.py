@@ -269,12 +269,11 @@ def fit_trajectory(skill, demos: Sequence[Demonstration], ridge: float | Sequenc
         Z.append([probe.frame_features(k, origins, rotations) for k in range(K)])
     G = np.asarray(G)                                                             # (N, K, L·d)
     N = len(G)
-    counts = np.array([len(z) for z in Z[0]])
-    Zk = [np.asarray([z[k] for z in Z]) for k in range(K)]
-    mz = np.concatenate([z.mean(0) for z in Zk])
-    sz = np.concatenate([np.where(z.std(0) > 1e-12, z.std(0), 1.0) for z in Zk])
-    ends = np.cumsum(counts)
-    Zs = [(Zk[k] - mz[ends[k] - counts[k]:ends[k]]) / sz[ends[k] - counts[k]:ends[k]] for k in range(K)]
+    Zk = [np.asarray([z[k] for z in Z]).reshape(N, -1) for k in range(K)]          # per frame (N, p_k)
+    counts = np.array([z.shape[1] for z in Zk])
+    means = [z.mean(0) for z in Zk]
+    scales = [np.where(z.std(0) > 1e-12, z.std(0), 1.0) for z in Zk]
+    Zs = [(z - m) / sc for z, m, sc in zip(Zk, means, scales)]
     residual_mean = G.mean(0).reshape(K, L, d)
     floor = float(skill.task.kernel.variance_floor.position)
     models = []
@@ -286,9 +285,9 @@ def fit_trajectory(skill, demos: Sequence[Demonstration], ridge: float | Sequenc
                 gains.append(np.linalg.solve(Zs[k].T @ Zs[k] + lam * N * np.eye(counts[k]), Zs[k].T @ Gc))
             else:
                 gains.append(np.zeros((counts[k], L * d)))
-        model = TrajectoryModel(**template, feature_mean=mz, feature_scale=sz, feature_counts=counts.astype(float),
-                                residual_mean=residual_mean, gain=np.concatenate(gains, axis=0) if gains else
-                                np.zeros((0, L * d)), basis=np.zeros((L * d, 0)), white=np.ones((L, d)),
+        model = TrajectoryModel(**template, feature_mean=np.concatenate(means), feature_scale=np.concatenate(scales),
+                                feature_counts=counts.astype(float), residual_mean=residual_mean,
+                                gain=np.concatenate(gains, axis=0), basis=np.zeros((L * d, 0)), white=np.ones((L, d)),
                                 ridge=float(lam), rank=int(rank))
         # what the corrections leave, in F (relation 0's frame at slice 0): the path's covariance
         E = np.stack([((x - model.fused(o, R, model.corrections(o, R))) @ R[0, 0]).reshape(-1)
