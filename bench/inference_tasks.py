@@ -257,7 +257,7 @@ def _reproduce(skill, context, settings):
 
     if settings is None:
         return pipeline.reproduce_stage(skill, context, "batch", progress=False)
-    plan = reproduce(skill, context.scene(), method="batch", settings=settings)
+    plan = reproduce(skill, context.scene(), method="batch", settings=settings, context=context)
     if skill.grasp is not None:
         plan.extras["grasp"] = np.asarray(skill.grasp, float)
     return plan
@@ -283,10 +283,16 @@ def _item(task: str, variant: str, label: str, k: int, context, plan, outcome, e
                            "obstacles": [_obstacle_dict(o) for o in context.obstacles]}
     if plan is None:
         return {**row, "error": error, "solve_ms": None, "iterations": None, "collision_free": False,
-                "constraints_met": False, "success": False, "worst_violation": error}
+                "constraints_met": False, "converged": False, "verdict": False, "success": False,
+                "worst_violation": error}
+    from dbnimit.reproduction import verdict
+
     met = bool(plan.success["constraints_met"])
     row.update({"solve_ms": _r(1e3 * plan.seconds, 2), "iterations": plan.extras.get("iterations"),
                 "collision_free": bool(plan.success["collision_free"]), "constraints_met": met,
+                "converged": bool(plan.success.get("converged", True)),
+                "outcome_predicted": plan.success.get("outcome_predicted"), "verdict": verdict(plan),
+                "predicted_failed": (plan.extras.get("predicted") or {}).get("failed"),
                 "within_limits": bool(plan.success.get("within_limits", True)),
                 "success": bool(outcome.success), "nll": _r(plan.nll), "min_clearance_m": _r(plan.min_clearance, 4),
                 "violations": plan.extras.get("violations"),
@@ -306,7 +312,10 @@ def _median(values: list) -> float | None:
 
 
 def summarise(items: list[dict[str, Any]]) -> dict[str, Any]:
-    """The per-variant record of its items: medians, p95, rates (errors count as failures), failed plans' worst violations."""
+    """The per-variant record of its items: medians, p95, rates (errors count as failures), the verdict's confusion
+    with the simulator (:mod:`dbnimit.bench._verdict`), failed plans' worst violations."""
+    from dbnimit.bench._verdict import confusion
+
     ms = [i["solve_ms"] for i in items if i["solve_ms"] is not None]
     its = [i["iterations"] for i in items if i["iterations"] is not None]
     n = len(items)
@@ -319,6 +328,8 @@ def summarise(items: list[dict[str, Any]]) -> dict[str, Any]:
             "collision_free_rate": _r(sum(i["collision_free"] for i in items) / n),
             "constraints_met_rate": _r(sum(i["constraints_met"] for i in items) / n),
             "success_rate": _r(sum(i["success"] for i in items) / n),
+            "converged_rate": _r(sum(bool(i.get("converged")) for i in items) / n),
+            **confusion(items),
             "errors": sum(1 for i in items if i.get("error")),
             "worst_violations": [i["worst_violation"] for i in items if not i["constraints_met"]],
             "items": items}
@@ -422,10 +433,14 @@ def run_tasks(tasks: tuple[str, ...], n_contexts: int, variants: tuple[str, ...]
                                                       settings=settings_for(skill, None)), one[0].q)
                 lin[task] = linearize_times(named, columns[T])
     _ratios(records)
+    from dbnimit.bench._verdict import KEYS
+
     return {"benchmark": NAME, "format_version": 1, "method": "batch", "seed": seed, "contexts_seed": seed + 100,
             "contexts": n_contexts, "tasks": [t for t, _ in plan_tasks], "variants": list(variants),
             "settings": {DEFAULT: "the task's reproduction settings", **{n: ov for n, ov in compare}},
-            "results": records, "linearize": lin}
+            "results": records, "linearize": lin,
+            "verdict": {**{f"{r['task']}/{r['variant']}/{r['settings']}": {k: r[k] for k in KEYS} for r in records},
+                        "total": {k: sum(r[k] for r in records) for k in KEYS}}}
 
 
 def _ratios(records: list[dict[str, Any]]) -> None:
@@ -456,9 +471,12 @@ def _num(x: float | None, fmt: str) -> str:
 
 def table(result: dict[str, Any]) -> str:
     """The Markdown table of a :func:`run_tasks` result (and the linearisation lines)."""
+    from dbnimit.bench._verdict import CONFUSION_HEADER, confusion_cells
+
     compared = len(result["settings"]) > 1
     head = ["task", *(["settings"] if compared else []), "variant", "N", "solve ms median / p95", "÷ free",
-            *(["÷ default"] if compared else []), "iterations median", "collision-free", "constraints met", "success"]
+            *(["÷ default"] if compared else []), "iterations median", "collision-free", "constraints met", "converged",
+            "success", *CONFUSION_HEADER.split(" | ")]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for r in result["results"]:
         n = r["contexts"]
@@ -466,8 +484,11 @@ def table(result: dict[str, Any]) -> str:
                  f"{_num(r['solve_ms_median'], '.0f')} / {_num(r['solve_ms_p95'], '.0f')}",
                  _num(r["ratio_to_free"], ".2f"), *([_num(r.get("ratio_to_default"), ".2f")] if compared else []),
                  _num(r["iterations_median"], ".0f"), _rate(r["collision_free_rate"], n),
-                 _rate(r["constraints_met_rate"], n), _rate(r["success_rate"], n)]
+                 _rate(r["constraints_met_rate"], n), _rate(r["converged_rate"], n), _rate(r["success_rate"], n),
+                 *confusion_cells(r)]
         lines.append("| " + " | ".join(cells) + " |")
+    total = result["verdict"]["total"]
+    lines.append("| **all runs** | " + " | ".join([""] * (len(head) - 5)) + " | " + " | ".join(confusion_cells(total)) + " |")
     if result["linearize"]:
         lines += ["", "| task | T | linearize ms, free | one sphere | column (median / best) | free ÷ column | "
                       "one sphere ÷ column |", "|---|---|---|---|---|---|---|"]

@@ -30,6 +30,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--only", default=None, help="comma-separated tasks to run (default: all three)")
     parser.add_argument("--variants", action="store_true",
                         help="also the task files' variants (column, U-shape, forbidden patch) in every context")
+    parser.add_argument("--json", metavar="OUT", help="also write the rows and the verdict's confusion to this JSON file")
     from dbnimit.bench.tasks import add_factor_argument
 
     add_factor_argument(parser)
@@ -42,7 +43,10 @@ def evaluate_robot(skill, task_name: str, robot: str, contexts: list, method: st
     from dbnimit.execution.contexts import task_of
 
     metric = task_of(task_name).success.metric
-    outcomes, free, met, plan_s, sim_s = [], 0, 0, [], []
+    from dbnimit.bench._verdict import confusion
+    from dbnimit.reproduction import verdict
+
+    outcomes, free, met, plan_s, sim_s, runs = [], 0, 0, [], [], []
     reasons: dict[str, int] = {}
     from dbnimit.errors import DbnimitError
 
@@ -53,6 +57,7 @@ def evaluate_robot(skill, task_name: str, robot: str, contexts: list, method: st
         except DbnimitError as exc:      # e.g. a variant's obstacle around this robot's home: a failed run
             reason = f"refused: {str(exc).split(':')[0]}"
             reasons[reason] = reasons.get(reason, 0) + 1
+            runs.append({"verdict": False, "success": False})
             continue
         plan_s.append(time.perf_counter() - started)
         started = time.perf_counter()
@@ -60,16 +65,16 @@ def evaluate_robot(skill, task_name: str, robot: str, contexts: list, method: st
         sim_s.append(time.perf_counter() - started)
         outcomes.append(outcome)
         free += bool(plan.success["collision_free"])
-        if outcome.success:
-            met += bool(plan.success["constraints_met"])
-        else:
+        met += bool(plan.success["constraints_met"])
+        runs.append({"verdict": verdict(plan), "success": bool(outcome.success)})
+        if not outcome.success:
             reason = failure_reason(outcome)
             reasons[reason] = reasons.get(reason, 0) + 1
     values = [o.metrics.get(metric) for o in outcomes if o.metrics.get(metric) is not None]
     return {"metric_name": metric, "successes": sum(o.success for o in outcomes), "runs": len(contexts), "collision_free": free,
             "constraints_met": met, "metric": float(np.median(values)) if values else None, "failures": reasons,
             "plan_seconds": float(np.median(plan_s)) if plan_s else float("nan"),
-            "sim_seconds": float(np.median(sim_s)) if sim_s else float("nan")}
+            "sim_seconds": float(np.median(sim_s)) if sim_s else float("nan"), **confusion(runs)}
 
 
 def run(args: argparse.Namespace) -> int:
@@ -77,6 +82,7 @@ def run(args: argparse.Namespace) -> int:
     from dbnimit.errors import ConfigError
     from dbnimit.execution import sample_contexts
     from dbnimit.execution.contexts import variants
+    from dbnimit.bench._verdict import CONFUSION_HEADER, KEYS, confusion_cells
     from dbnimit.robots import profile_names
 
     check_factors(args.factor)
@@ -88,8 +94,9 @@ def run(args: argparse.Namespace) -> int:
     lines = [f"Contexts per task: {args.contexts} (seed {args.seed + 100}), method {args.method}, skills from "
              f"ground-truth HAL demonstrations (seed {args.seed})"
              + factors_note(args.factor), "",
-             "| task (variant) | robot | success | median metric | plan collision-free | constraints met (of the successes) | "
-             "failures | reproduce s | simulate s |", "|---|---|---|---|---|---|---|---|---|"]
+             "| task (variant) | robot | success | median metric | plan collision-free | constraints met | "
+             f"{CONFUSION_HEADER} | failures | reproduce s | simulate s |", "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    rows = []
     for name in tasks:
         skill = _skill(name, args.seed, perceived=False, factors=tuple(args.factor))
         free = sample_contexts(name, args.contexts, seed=args.seed + 100)
@@ -102,8 +109,17 @@ def run(args: argparse.Namespace) -> int:
             metric = "—" if r["metric"] is None else f"{r['metric_name']} {r['metric']:.3f}"
             failures = ", ".join(f"{k} {v}" for k, v in sorted(r["failures"].items(), key=lambda x: -x[1])) or "—"
             lines.append(f"| {label} | {robot} | {r['successes']}/{r['runs']} | {metric} | {r['collision_free']}/{r['runs']} | "
-                         f"{r['constraints_met']}/{r['successes']} | {failures} | {r['plan_seconds']:.2f} | "
-                         f"{r['sim_seconds']:.2f} |")
+                         f"{r['constraints_met']}/{r['runs']} | {' | '.join(confusion_cells(r))} | {failures} | "
+                         f"{r['plan_seconds']:.2f} | {r['sim_seconds']:.2f} |")
+            rows.append({"task": name, "variant": label, "robot": robot, **r})
             print(lines[-1], flush=True)
+    total = {k: sum(r[k] for r in rows) for k in KEYS}
+    lines.append(f"| **all runs** | | {sum(r['successes'] for r in rows)}/{sum(r['runs'] for r in rows)} | | | | "
+                 f"{' | '.join(confusion_cells(total))} | | | |")
     print("\n".join(lines))
+    if args.json:
+        from dbnimit.fileio import write_json
+
+        write_json(args.json, {"benchmark": NAME, "format_version": 1, "contexts": args.contexts, "seed": args.seed,
+                               "method": args.method, "results": rows, "verdict": {"total": total}})
     return 0

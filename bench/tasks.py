@@ -142,17 +142,22 @@ def run(args: argparse.Namespace) -> int:
     check_factors(args.factor)
     only = None if args.only is None else set(args.only.split(","))
     words = None if args.variants is None else [w.strip().lower() for w in args.variants.split(",") if w.strip()]
+    from dbnimit.bench._verdict import CONFUSION_HEADER
+
     lines = [f"Contexts per variant: {args.contexts} (seed {args.seed}), method {args.method}, demonstrations: "
              f"{'rendered + perceived' if args.perceived else 'ground truth'} (HAL demonstrator)"
              + factors_note(args.factor), "",
-             "| variant | success | rate | median metric | plan collision-free | constraints met (of the successes) | "
-             "failures | sim seconds per run |",
-             "|---|---|---|---|---|---|---|---|"]
+             "| variant | success | rate | median metric | plan collision-free | constraints met | converged | "
+             f"{CONFUSION_HEADER} | failures | sim seconds per run |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     from dbnimit.execution.contexts import simulated_tasks, task_of
     from dbnimit.sweep import engine_name, make_items, parallel_kwargs, run_items
     from dbnimit.sweep.study import context_item
 
+    from dbnimit.bench._verdict import confusion, confusion_cells
+
     names = [n for n in simulated_tasks() if not only or n in only]
+    verdicts: dict[str, dict[str, int]] = {}
     skills, variants, params = {}, {}, []
     for name in names:
         skills[name] = _skill(name, args.seed, args.perceived, tuple(args.factor))
@@ -175,7 +180,9 @@ def run(args: argparse.Namespace) -> int:
             values = [r["metrics"].get(metric) for r in rows if r["metrics"].get(metric) is not None]
             shown = f"{metric} {np.median(values):.3f}" if values else "—"
             free = sum(r["collision_free"] for r in rows)
-            met = sum(r["constraints_met"] for r in rows if r["success"])
+            met = sum(r["constraints_met"] for r in rows)
+            converged = sum(bool(r.get("converged", True)) for r in rows)
+            verdicts[label] = confusion(rows)
             reasons: dict[str, int] = {}
             for r in rows:
                 if not r["success"]:
@@ -183,12 +190,17 @@ def run(args: argparse.Namespace) -> int:
                     reasons[reason] = reasons.get(reason, 0) + 1
             failures = ", ".join(f"{r} {n}" for r, n in sorted(reasons.items(), key=lambda x: -x[1])) or "—"
             lines.append(f"| {label} | {ok}/{len(rows)} | {ok / len(rows):.0%} | {shown} | {free}/{len(rows)} | "
-                         f"{met}/{ok} | {failures} | {np.median([r['sim_seconds'] for r in rows]):.1f} |")
+                         f"{met}/{len(rows)} | {converged}/{len(rows)} | {' | '.join(confusion_cells(verdicts[label]))} | "
+                         f"{failures} | {np.median([r['sim_seconds'] for r in rows]):.1f} |")
+    verdicts["total"] = confusion(records)
+    lines.append(f"| **all runs** | {sum(r['success'] for r in records)}/{len(records)} | | | | | | "
+                 f"{' | '.join(confusion_cells(verdicts['total']))} | | |")
     if args.json is not None:
         from dbnimit.sweep import write_results
 
         write_results(args.json, records, benchmark="tasks", engine=engine_name(args.workers, args.ray),
-                      contexts=args.contexts, seed=args.seed, method=args.method, perceived=args.perceived)
+                      contexts=args.contexts, seed=args.seed, method=args.method, perceived=args.perceived,
+                      verdict=verdicts)
     if not words and ((not only and not args.no_obstacles) or (only and "hal" in only)):
         lines += ["", "| reproduction | joint RMS deviation from the demos' mean (deg) | per joint | constraints met |",
                   "|---|---|---|---|"]

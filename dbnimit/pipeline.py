@@ -150,7 +150,7 @@ def reproduce_stage(skill, context, method: str = "batch", progress: bool = True
 
     robot = skill.task.robot if robot is None else robot
     for _ in _bar(range(1), "reproduce", progress):
-        plan = reproduce(skill, context.scene(robot=robot), method=method, robot=robot)
+        plan = reproduce(skill, context.scene(robot=robot), method=method, robot=robot, context=context)
     plan.extras["robot"] = robot   # the plan file names its robot (dbnimit simulate runs it there)
     if skill.grasp is not None:
         plan.extras["grasp"] = np.asarray(skill.grasp, float)
@@ -339,6 +339,7 @@ def summary(result: PipelineResult) -> dict[str, Any]:
                        "orientation_flips": perception.get("orientation_flips")},
         "demonstrations": {"count": len(result.demos), "source": result.source},
         "plan": {"nll": float(result.plan.nll), "success": result.plan.success,
+                 "verdict": result.plan.extras.get("verdict", ""),
                  "solve_seconds": float(result.plan.seconds), "time_scale": float(result.plan.time_scale),
                  "min_clearance_m": number(result.plan.min_clearance)},
         "ground_truth": None if result.truth_outcome is None else {

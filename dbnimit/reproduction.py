@@ -22,7 +22,7 @@ from .inference.nll import nll, nll_terms, residuals
 from .inference.problem import Problem
 from .inference.settings import InferenceSettings
 
-__all__ = ["Plan", "reproduce", "plan_from_trajectory", "METHODS"]
+__all__ = ["Plan", "reproduce", "plan_from_trajectory", "verdict", "verdict_line", "METHODS"]
 
 METHODS = ("batch", "incremental", "greedy", "astar", "fusion")
 
@@ -68,11 +68,15 @@ def _marginals(problem: Problem, Q: np.ndarray, marginals: np.ndarray | None) ->
 
 
 def plan_from_trajectory(problem: Problem, Q: np.ndarray, method: str, seconds: float,
-                         extras: dict[str, Any] | None = None, marginals: np.ndarray | None = None) -> Plan:
-    """Wrap a trajectory (L, n) of any method into a Plan scored by the shared NLL (``marginals``: a method's own
-    marginal covariances, used when settings.marginals)."""
+                         extras: dict[str, Any] | None = None, marginals: np.ndarray | None = None,
+                         context=None, converged: bool = True) -> Plan:
+    """Wrap a trajectory (L, n) of any method into a Plan scored by the shared NLL and judged (docs/inference.md,
+    "Judging a plan"): ``marginals`` a method's own marginal covariances (used when settings.marginals);
+    ``context`` the simulator context of the scene (:func:`dbnimit.execution.predicted.context_for`), for the task's
+    predicted outcome; ``converged`` whether the method's solve reached its stop test (not its cap)."""
     from .factors.motion import time_scale
-    from .inference.judge import constraint_conflicts, constraint_violations, min_clearance, unexcused, within_limits
+    from .inference.judge import constraint_conflicts, constraint_violations, counted, counted_conflicts, sweep, \
+        within_limits
 
     Q = np.asarray(Q, dtype=float)
     kin = problem.kin
@@ -82,11 +86,20 @@ def plan_from_trajectory(problem: Problem, Q: np.ndarray, method: str, seconds: 
         from scipy.spatial.transform import Rotation
 
         orientation = Rotation.from_matrix(state.R).as_quat()
-    clearance = min_clearance(problem, Q)
+    checked = sweep(problem, Q) if problem.obstacles else None
+    clearance = checked.min_clearance if checked is not None else float("inf")
     violations = constraint_violations(problem, Q)  # which constraint gave way at which slice and why, worst first
-    unmet = unexcused(problem, Q, violations)  # rows that gave way to an obstacle the plan keeps clear of: as asked
+    unmet = counted(problem, Q, violations)  # not excused by an obstacle that forces them, and the request rows
+    conflicts = constraint_conflicts(problem, Q)
+    blocking = counted_conflicts(problem, Q)
+    prediction = _prediction(problem, Q, state, checked, context)
     scale = time_scale(problem.t, Q, kin.velocity_limits, kin.acceleration_limits)
-    return Plan(
+    success = {"constraints_met": not unmet and not blocking, "collision_free": bool(clearance >= 0.0),
+               "within_limits": within_limits(problem, Q), "converged": bool(converged)}
+    if prediction.success is not None:
+        success["outcome_predicted"] = bool(prediction.success)
+    worst = unmet[0] if unmet else None
+    plan = Plan(
         method=method,
         t=problem.t * scale,
         q=None if kin.point else Q,
@@ -96,20 +109,66 @@ def plan_from_trajectory(problem: Problem, Q: np.ndarray, method: str, seconds: 
         nll=nll(problem, Q),
         nll_terms=nll_terms(problem, Q),
         seconds=float(seconds),
-        success={"constraints_met": not unmet, "collision_free": bool(clearance >= 0.0),
-                 "within_limits": within_limits(problem, Q)},
+        success=success,
         min_clearance=clearance,
         time_scale=scale,
         marginals=_marginals(problem, Q, marginals),
-        extras={"violations": len(unmet),  # all of them, with causes: judge.constraint_violations(problem, q)
-                "yielded_to_obstacles": len(violations) - len(unmet),
-                "worst_violation": (f"{violations[0].constraint}, slice {violations[0].slice}, row {violations[0].row} "
-                                    f"({violations[0].cause})" if violations else ""),
-                # relations the scene makes incompatible (a property of the skill in this scene, not of the plan)
-                "conflicts": [str(c) for c in constraint_conflicts(problem, Q)],
-                "worst_violation_sigmas": violations[0].sigmas if violations else 0.0,
+        extras={"violations": len(unmet),  # counted ones; all of them, with causes: judge.constraint_violations
+                "yielded_to_obstacles": sum(v.cause == "obstacle" for v in violations),
+                "worst_violation": str(worst) if worst is not None else "",
+                "worst_violation_sigmas": worst.sigmas if worst is not None else 0.0,
+                # relations the scene makes incompatible (a property of the skill in this scene, not of the plan);
+                # those beyond settings.conflict_sigmas count against constraints_met
+                "conflicts": [str(c) for c in conflicts],
+                "conflicts_counted": len(blocking),
+                "predicted": {"success": prediction.success, "failed": prediction.failed,
+                              "metrics": prediction.metrics, "releases": [list(r) for r in prediction.releases]},
                 **_limit_extras(problem, Q), **(extras or {})},
     )
+    plan.extras["verdict"] = verdict_line(plan)   # the one line reproduce / simulate / demo print (kept in the plan file)
+    return plan
+
+
+def verdict(plan: Plan) -> bool:
+    """The plan's verdict on itself: every flag of ``plan.success`` holds (constraints met, collision free, within
+    limits, converged and, where the task declares success predicates, the outcome predicted from its kinematics).
+    The benches measure it as a classifier of the simulator's outcome (docs/benchmarks.md)."""
+    return all(bool(v) for v in plan.success.values())
+
+
+def verdict_line(plan: Plan) -> str:
+    """One line a user reads: the verdict, what failed, the worst counted violation and the conflicts."""
+    flags = ", ".join(f"{k.replace('_', ' ')} {v}" for k, v in plan.success.items())
+    parts = [f"verdict {'success' if verdict(plan) else 'FAIL'} ({flags})"]
+    predicted = plan.extras.get("predicted") or {}
+    if predicted.get("success") is False:
+        parts.append("predicted: " + "; ".join(predicted.get("failed", [])))
+    if plan.extras.get("worst_violation"):
+        parts.append(f"worst violation: {plan.extras['worst_violation']}")
+    if plan.extras.get("conflicts"):
+        parts.append(f"conflicts: {'; '.join(plan.extras['conflicts'][:3])}")
+    if not plan.success.get("converged", True):
+        parts.append(f"solver stopped at its cap ({plan.extras.get('iterations')} iterations)")
+    return " | ".join(parts)
+
+
+def _prediction(problem: Problem, Q: np.ndarray, state, checked, context):
+    """The task's outcome predicted from the plan's kinematics (:mod:`dbnimit.execution.predicted`)."""
+    from .execution.predicted import Prediction, predict
+
+    if context is None or problem.kin.point:
+        return Prediction(None)
+    L = len(Q)
+    tip = np.tile(np.eye(4), (L, 1, 1))
+    tip[:, :3, :3], tip[:, :3, 3] = state.R, state.p
+    if checked is not None:
+        clear = checked.slice_clearance.copy()
+        if L > 1:
+            clear[:-1] = np.minimum(clear[:-1], checked.interval_clearance)
+            clear[1:] = np.minimum(clear[1:], checked.interval_clearance)
+    else:
+        clear = np.full(L, np.inf)
+    return predict(context, problem.t, Q, tip, problem.grasp, clear, problem.kin.centers(Q), problem.kin.sphere_radii)
 
 
 def _limit_extras(problem: Problem, Q: np.ndarray) -> dict[str, float]:
@@ -167,9 +226,11 @@ def _strategy_extras(res) -> dict[str, Any]:
 
 
 def reproduce(skill, scene, method: str = "batch", robot=None,
-              settings: InferenceSettings | dict | None = None) -> Plan:
+              settings: InferenceSettings | dict | None = None, context=None) -> Plan:
     """Reproduce ``skill`` in ``scene`` with ``method``; ``robot`` overrides the task's robot (a name,
-    a Chain or "point"); ``settings`` an InferenceSettings or a task-style ``reproduction`` mapping."""
+    a Chain or "point"); ``settings`` an InferenceSettings or a task-style ``reproduction`` mapping; ``context`` the
+    simulator context the scene came from (default: built from the skill's task and the scene), for the outcome the
+    plan predicts."""
     if method not in METHODS:
         raise ConfigError(f"reproduce: method = {method!r}; expected one of {', '.join(METHODS)}")
     problem = from_skill(skill, scene, robot=robot, settings=settings)
@@ -202,4 +263,11 @@ def reproduce(skill, scene, method: str = "batch", robot=None,
 
         Q = fuse(skill, scene).mean
     Q = _check_length(problem, Q, method)
-    return plan_from_trajectory(problem, Q, method, time.perf_counter() - started, extras, own_marginals)
+    seconds = time.perf_counter() - started
+    if context is None:
+        from .execution.predicted import context_for
+
+        context = context_for(getattr(skill, "task", None), scene)
+    converged = bool(extras.get("converged", extras.get("found", True)))
+    return plan_from_trajectory(problem, Q, method, seconds, extras, own_marginals, context=context,
+                                converged=converged)

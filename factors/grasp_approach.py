@@ -33,6 +33,7 @@ from .obstacle import hinge_rows
 
 NAME = "grasp_approach"
 DESCRIPTION = "the object about to be grasped as an obstacle before the grasp (hand spheres free just before it)"
+JUDGED = False  # a hinge on the object: the grasp is judged by the predicted outcome
 
 DEFAULT_WINDOW = 0.1
 """Normalised time before the grasp onset in which the hand's spheres may come near the object."""

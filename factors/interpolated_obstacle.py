@@ -18,6 +18,7 @@ from .obstacle import hinge_rows
 
 NAME = "interpolated_obstacle"
 DESCRIPTION = "obstacle hinge at configurations interpolated between consecutive slices (no tunnelling)"
+JUDGED = False  # a hinge: the collision check judges clearance
 
 
 def fractions(count: int) -> np.ndarray:

@@ -13,6 +13,7 @@ from .task_constraint import weights
 
 NAME = "joint_constraint"
 DESCRIPTION = "joint relation q_t ~ N(mu~(t), Sigma~(t)), wrap-around for revolute joints"
+JUDGED = False  # a learned habit (soft), not a request
 
 
 def wrap_angle(a: np.ndarray) -> np.ndarray:

@@ -21,6 +21,7 @@ from ._terms import SliceContext, SliceTerm
 
 NAME = "joint_limits"
 DESCRIPTION = "joint range hinge max(0, q_t - (upper - m), (lower + m) - q_t) / sigma"
+JUDGED = False  # a hinge: within_limits judges the range
 
 DEFAULT_MARGIN = 0.02
 """Rad kept inside each limit (room for the controller's tracking)."""

@@ -15,6 +15,7 @@ from ._terms import DifferenceTerm
 
 NAME = "motion"
 DESCRIPTION = "smoothness q_{t+1} - q_t ~ N(0, (sigma_v dt)^2); velocity/acceleration limits by time scaling"
+JUDGED = False  # smoothness, not a request; velocity limits are the time scaling's
 
 
 def build(problem) -> list:

@@ -16,6 +16,7 @@ from ._terms import SliceContext, SliceTerm, SparseRows
 
 NAME = "obstacle"
 DESCRIPTION = "hinge max(0, eps - d)/sigma_obs on the signed distance of robot spheres to obstacles"
+JUDGED = False  # a hinge: the collision check judges clearance
 
 
 def clearance(problem, centers: np.ndarray) -> np.ndarray:

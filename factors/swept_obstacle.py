@@ -24,6 +24,7 @@ from .obstacle import distance_curvature
 
 NAME = "swept_obstacle"
 DESCRIPTION = "obstacle hinge at the point of each interval's sweep where a sphere comes closest (no tunnelling)"
+JUDGED = False  # a hinge: the collision check judges clearance
 
 
 def sample_counts(chord: np.ndarray, step: float, most: int) -> np.ndarray:

@@ -21,6 +21,7 @@ from ._terms import SliceContext, SliceTerm
 
 NAME = "task_constraint"
 DESCRIPTION = "object-effector relation r_i ~ N(mu_i(t), Sigma_i(t)), world or object frame"
+JUDGED = False  # learned rows: the fused test of inference/judge.py judges them
 
 
 def weights(var: np.ndarray, min_variance: float) -> np.ndarray:

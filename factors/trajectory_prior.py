@@ -34,6 +34,7 @@ from ._terms import PairContext, PairTerm, SliceContext, SliceTerm
 
 NAME = "trajectory_prior"
 DESCRIPTION = "trajectory-level Gaussian over the whole path given the objects, as a Gauss-Markov chain (slice 0 + pairs)"
+JUDGED = False  # a learned trajectory-level prior (soft), not a request
 
 
 @dataclass(frozen=True)

@@ -8,7 +8,10 @@ import pytest
 from numpy.testing import assert_allclose
 
 from dbnimit.inference.batch import BatchSolver
-from dbnimit.inference.judge import constraint_conflicts, constraint_violations, constraints_met
+from dbnimit.factors import PriorTerm
+from dbnimit.inference.forced import obstacle_free_reference
+from dbnimit.inference.judge import constraint_conflicts, constraint_violations, constraints_met, counted_conflicts
+from dbnimit.inference.requests import request_violations
 from dbnimit.inference.kinematics import PointKinematics
 from dbnimit.inference.problem import ObstacleData, make_problem
 from dbnimit.inference.settings import InferenceSettings
@@ -84,13 +87,22 @@ def _two_relations(gap: float):
 
 
 def test_conflicting_relations_the_plan_at_their_compromise_meets_them_and_the_conflict_is_reported():
-    p = _two_relations(0.01)  # 1 cm apart at σ 1 mm: each 5σ from the midpoint
+    p = _two_relations(0.01)  # 1 cm apart at σ 1 mm: each 5σ from the midpoint, below conflict_sigmas (10)
     res = BatchSolver().solve(p)
     assert_allclose(res.q[:, 0], 0.005, atol=1e-4)  # the MAP is the midpoint
     assert constraints_met(p, res.q)
     conflicts = constraint_conflicts(p, res.q)
     assert len(conflicts) == 1 and set(conflicts[0].constraints) == {"a", "b"}
     assert conflicts[0].slices == (0, p.L - 1) and conflicts[0].sigmas == pytest.approx(5.0, rel=0.01)
+
+
+def test_relations_a_metre_apart_are_never_met_at_their_midpoint():
+    p = _two_relations(1.0)  # 500σ each from the midpoint: no plan does what the skill asks
+    res = BatchSolver().solve(p)
+    assert_allclose(res.q[:, 0], 0.5, atol=1e-3)
+    assert not constraint_violations(p, res.q)  # the fused compromise itself is reached ...
+    assert counted_conflicts(p, res.q) and not constraints_met(p, res.q)  # ... but the conflict counts
+    assert counted_conflicts(p, res.q)[0].sigmas == pytest.approx(500.0, rel=0.01)
 
 
 def test_a_plan_on_one_side_of_a_conflict_misses_the_fused_target():
@@ -107,21 +119,80 @@ def test_compatible_relations_report_no_conflict():
     assert constraints_met(p, res.q) and not constraint_conflicts(p, res.q)
 
 
-def test_a_violation_next_to_an_obstacle_names_the_obstacle_as_its_cause():
+def _point_beside_wall(settings: InferenceSettings | None = None):
+    """A point (radius 1 cm) asked to stay at the origin (σ 1 mm) where a sphere of 2 cm sits: clear at 3.2 cm."""
     kin = PointKinematics(2, radius=0.01)
     L = 10
     t = np.linspace(0.0, 1.0, L)
     rel = dict(object="a", mean=np.zeros((L, 2)), var=np.full((L, 2), 1e-6), obj_p=[0.0, 0.0])
     wall = ObstacleData("sphere", np.array([0.0, 0.0]), radius=0.02)
-    p = make_problem(kin, t, [rel], obstacles=[wall])
-    Q = np.tile([0.04, 0.0], (L, 1))  # pushed out of the sphere: 4 cm off at σ 1 mm
+    return make_problem(kin, t, [rel], obstacles=[wall], settings=settings), kin, t, rel, wall
+
+
+def test_a_deviation_an_obstacle_forces_is_excused_up_to_what_clearance_needs():
+    p, *_ = _point_beside_wall()
+    L = p.L
+    # just clear (δ = 2 mm): 3.3 cm off at σ 1 mm, the obstacle needs 3.2 cm of it
+    Q = np.tile([0.033, 0.0], (L, 1))
     violations = constraint_violations(p, Q)
-    # the obstacle-free MAP meets every row: they all gave way to the obstacle, which is as the task asks (§5.4.2)
     assert violations and all(v.cause == "obstacle" for v in violations)
     assert constraints_met(p, Q)
-    # a row the obstacle does not explain: the start pinned 10 cm away from a tight relation
+    # 4 cm and 7.9 cm off: farther than the obstacle needs, so they count
+    for x in (0.04, 0.079):
+        Q = np.tile([x, 0.0], (L, 1))
+        violations = constraint_violations(p, Q)
+        assert violations and all(v.cause == "beyond what the obstacle needs" for v in violations)
+        assert not constraints_met(p, Q)
+
+
+def test_the_evidence_does_not_come_from_the_plan_and_a_verdict_survives_another_reference_seed():
+    p, *_ = _point_beside_wall()
+    Q = np.tile([0.033, 0.0], (p.L, 1))
+    # the obstacle-free reference is solved from the problem's own seed, not from Q: the same from any seed
+    other = np.tile([0.3, -0.2], (p.L, 1))
+    by_default = constraint_violations(p, Q)
+    by_other = constraint_violations(p, Q, reference_seed=other)
+    assert [v.cause for v in by_default] == [v.cause for v in by_other]
+    assert_allclose(obstacle_free_reference(p).q, obstacle_free_reference(p, other).q, atol=1e-4)
+
+
+def test_a_needless_deviation_beside_an_obstacle_counts():
+    """A row the obstacle does not explain: the start pinned 10 cm away from a tight relation; and a plan that
+    wanders off where the obstacle-free reference keeps its margin."""
+    p, kin, t, rel, wall = _point_beside_wall()
     pinned = make_problem(kin, t, [rel], obstacles=[wall], start_q=[0.1, 0.0], settings=InferenceSettings(start_ramp=0.0))
-    Qp = np.tile([0.04, 0.0], (L, 1))
+    Qp = np.tile([0.033, 0.0], (p.L, 1))
     Qp[0] = [0.1, 0.0]
     first = [v for v in constraint_violations(pinned, Qp) if v.slice == 0]
-    assert first and first[0].cause == "trade-off" and not constraints_met(pinned, Qp)
+    assert first and first[0].cause == "beyond what the obstacle needs" and not constraints_met(pinned, Qp)
+    far = make_problem(kin, t, [rel], obstacles=[ObstacleData("sphere", np.array([0.5, 0.5]), radius=0.02)])
+    Qf = np.zeros((p.L, 2))
+    Qf[4:7] = [0.0, 0.03]  # 3 cm off at three slices, nothing within the margin anywhere
+    violations = constraint_violations(far, Qf)
+    assert violations and all(v.cause == "trade-off" for v in violations) and not constraints_met(far, Qf)
+
+
+def test_a_request_row_is_judged_like_a_learned_row():
+    """A goal-configuration prior (as a user's factor adds it) missed by 64 mm at σ 1 mm is not met."""
+    p, *_ = _point_beside_wall()
+    free = make_problem(p.kin, p.t, [], obstacles=[])
+    goal = PriorTerm("goal", np.array([free.L - 1]), np.array([[0.2, 0.0]]), np.array([[1e-3, 1e-3]]))
+    free.prior_terms.append(goal)
+    free.request_ids.add(id(goal))
+    Q = np.tile([0.136, 0.0], (free.L, 1))  # 64 mm short of the goal
+    found = request_violations(free, Q)
+    assert found and found[0].constraint == "goal" and found[0].sigmas == pytest.approx(64.0, rel=1e-6)
+    assert found[0].amount == pytest.approx(0.064, rel=1e-6) and not constraints_met(free, Q)
+    Q[-1] = [0.2005, 0.0]
+    assert constraints_met(free, Q)
+
+
+def test_a_factor_type_without_judged_false_is_a_request_and_the_shipped_hinges_are_not():
+    from dbnimit import factors
+
+    assert all(getattr(factors.get(n), "JUDGED", True) is False
+               for n in ("motion", "obstacle", "swept_obstacle", "joint_limits", "task_constraint"))
+    p, *_ = _point_beside_wall()
+    start = p.prior_terms[0]
+    assert start.name == "start" and id(start) in p.request_ids
+    assert not any(id(t) in p.request_ids for t in p.slice_terms if t.name in ("task_constraint", "obstacle"))

@@ -74,6 +74,8 @@ def _print_summary(s: dict) -> None:
     robot = f" on {s['robot']}" if s.get("robot") else ""
     print(f"\ndbnimit demo: {s['task']}{robot} with {s['method']} — {'SUCCESS' if s['success'] else 'FAILED'}")
     print(f"  demonstrations: {s['demonstrations']['count']} ({s['demonstrations']['source']})")
+    if s.get("plan", {}).get("verdict"):
+        print(f"  plan: {s['plan']['verdict']}")
     for name, seconds in s["stages"].items():
         print(f"  {name:<12} {seconds:7.2f} s")
     print(f"  {'total':<12} {s['seconds_total']:7.2f} s")

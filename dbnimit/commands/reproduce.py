@@ -51,4 +51,5 @@ def run(args: argparse.Namespace) -> int:
     print(f"dbnimit reproduce: {method}{' (' + engine + ')' if engine else ''}, {len(plan.t)} slices over {plan.t[-1]:.1f} s, NLL {plan.nll:.2f}, "
           f"constraints met {plan.success['constraints_met']}, collision free {plan.success['collision_free']} "
           f"({plan.seconds:.2f} s); wrote {path}")
+    print(f"  {plan.extras['verdict']}")
     return 0

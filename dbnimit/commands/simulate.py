@@ -65,7 +65,11 @@ def run(args: argparse.Namespace) -> int:
     shown = {k: v for k, v in outcome.metrics.items() if isinstance(v, (int, float, bool))}
     print(f"dbnimit simulate: {context.task} {'SUCCESS' if outcome.success else 'FAILED'}; "
           + ", ".join(f"{k}={v:.3g}" if isinstance(v, float) else f"{k}={v}" for k, v in shown.items()))
+    if plan.extras.get("verdict"):
+        print(f"  the plan said: {plan.extras['verdict']}")
     if args.json:
         write_json(args.json, {"task": context.task, "success": outcome.success,
-                               "metrics": {k: v for k, v in outcome.metrics.items()}})
+                               "metrics": {k: v for k, v in outcome.metrics.items()},
+                               "plan_success": {k: bool(v) for k, v in plan.success.items()},
+                               "plan_verdict": plan.extras.get("verdict")})
     return 0 if outcome.success else 1

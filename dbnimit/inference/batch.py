@@ -18,7 +18,7 @@ from scipy.linalg import cho_solve_banded, cholesky_banded, solveh_banded
 from .problem import Problem, StackedJacobian
 from .settings import InferenceSettings
 
-__all__ = ["BatchSolver", "BatchResult", "Linearization", "linearize", "normal_equations", "banded_marginals"]
+__all__ = ["BatchSolver", "BatchResult", "decrement", "Linearization", "linearize", "normal_equations", "banded_marginals"]
 
 
 @dataclass
@@ -163,6 +163,21 @@ def banded_marginals(problem: Problem, Q: np.ndarray) -> np.ndarray:
     return out
 
 
+def decrement(lin: Linearization, floor: float = 0.0) -> float:
+    """½ gᵀ (H + εI)⁻¹ g (nats): what the local Gauss–Newton model says is left to gain at ``lin`` (the stop test of
+    :class:`BatchSolver`). ε starts at 1e-9 of the largest diagonal (or ``floor``, the damping an indefinite
+    Hessian needed) and grows ×100 while the factorisation fails (obstacle curvature can make H indefinite)."""
+    g = lin.g.reshape(-1)
+    eps = max(floor, 1e-9 * max(1.0, float(np.max(np.einsum("lii->li", lin.D)))))
+    for _ in range(8):
+        try:
+            v = solveh_banded(_banded(lin.D, lin.B, eps), g, check_finite=False)
+            return 0.5 * float(g @ v)
+        except np.linalg.LinAlgError:
+            eps *= 100.0
+    return float("inf")
+
+
 class BatchSolver:
     """Levenberg–Marquardt over the whole horizon; ``solve(problem, init)`` is what the benchmark times."""
 
@@ -233,8 +248,11 @@ class BatchSolver:
                 mu = max(mu * max(1.0 / 3.0, 1.0 - (2.0 * min(rho, 1.0) - 1.0) ** 3), 2.0 * floor)
                 nu = 2.0
                 if decrease < s.tolerance or gain < s.absolute_tolerance or np.max(np.abs(step)) < 1e-10:
-                    converged = True
-                    break
+                    # a small step is a stop only where the model has little left to gain (a slow creep along a
+                    # curved valley also takes small steps): the Gauss–Newton decrement ½ gᵀH⁻¹g
+                    if decrement(lin, floor) <= s.decrement_tolerance * max(lin.cost, 1.0):
+                        converged = True
+                        break
             else:
                 mu, nu = mu * nu, nu * 2.0
                 if mu > 1e16:

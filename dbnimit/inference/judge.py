@@ -28,7 +28,7 @@ from .problem import Problem
 
 __all__ = ["min_clearance", "collision_free", "sweep_step", "Sweep", "sweep", "limit_excess", "within_limits",
            "Violation", "Conflict", "constraint_violations", "constraint_conflicts", "worst_violation",
-           "constraints_met", "unexcused"]
+           "constraints_met", "counted", "counted_conflicts", "unexcused", "ROTATION_LEVER"]
 
 #: Rounds of refinement of the subdivision (each one batched FK call over the refined intervals).
 _MAX_ROUNDS = 8
@@ -147,13 +147,22 @@ def collision_free(problem: Problem, Q: np.ndarray) -> bool:
 class Violation:
     """The plan is ``sigmas`` σ (> ``success_sigmas``) from the fused target of the tight task rows at ``slice``,
     along principal axis ``row`` (0 … D−1 position, D … rotation); ``constraint`` is the relation contributing
-    most along that axis, ``cause`` one of "obstacle", "joint limit", "reach", "trade-off"."""
+    most along that axis, ``cause`` one of "obstacle" (excused: the obstacle forces it, :mod:`.forced`), "beyond
+    what the obstacle needs", "joint limit", "reach", "trade-off", "request" (a judged factor's row, :mod:`.requests`);
+    ``amount`` the deviation in m (position axes) or rad (rotation axes, judged rows: in their own units)."""
 
     constraint: str
     slice: int
     row: int
     sigmas: float
     cause: str = "trade-off"
+    amount: float = 0.0
+
+    def __str__(self) -> str:
+        unit = f"{self.amount * 100:.1f} cm" if self.cause != "request" and self.row < 3 else f"{self.amount:.3g}"
+        if self.cause != "request" and self.row >= 3:
+            unit = f"{np.degrees(self.amount):.1f} deg"
+        return f"{self.constraint}, slice {self.slice}, {self.sigmas:.1f}σ ({unit}), {self.cause}"
 
 
 @dataclass(frozen=True)
@@ -231,45 +240,28 @@ def _fused(problem: Problem, Q: np.ndarray) -> _Fused:
     return _Fused(labels, blocks, contributions)
 
 
-def _without_obstacles(problem: Problem, Q: np.ndarray) -> set[tuple[int, bool]]:
-    """(slice, position block?) of the violations of the obstacle-free MAP, LM warm from ``Q``: the counterfactual
-    that says which violations the obstacles caused (memoised per problem and trajectory)."""
-    from dataclasses import replace
-
-    from .engines import solver_for
-
-    Q = np.ascontiguousarray(Q, dtype=float)
-    key = (id(problem), id(problem.obstacles), Q.shape, Q.tobytes())
-    hit = _FREE_MEMO.get(key)
-    if hit is not None and hit[0] is problem:
-        return hit[1]
-    free = replace(problem, obstacles=[])
-    Qf = solver_for(free.settings.with_(solver="gtsam" if free.graph_terms else "numpy")).solve(free, Q).q
-    D = problem.kin.dim
-    value = {(v.slice, v.row < D) for v in constraint_violations(free, Qf, causes=False)}
-    if len(_FREE_MEMO) >= 4:
-        _FREE_MEMO.pop(next(iter(_FREE_MEMO)))
-    _FREE_MEMO[key] = (problem, value)
-    return value
+#: How far (m) turning the tool by one radian moves its parts, to compare a rotation row's deviation with the
+#: detour an obstacle needs (the hand and its fingers reach about 20 cm beyond the wrist; 0.1 m excused the 90° wrist
+#: turns of plans that then dropped the box, measured on the one-sphere scenes: docs/inference.md).
+ROTATION_LEVER = 0.2
 
 
-_FREE_MEMO: dict[tuple, tuple[Problem, set]] = {}
-
-#: A row gives way to an obstacle only where one is within the hinge margin this many slices around it (the
-#: smoothness prior carries a detour a few slices on either side).
-NEAR_SLICES = 3
-
-
-def _cause(problem: Problem, Q: np.ndarray, t: int, axis_first: int, step: np.ndarray,
-           free_violations: set[tuple[int, bool]] | None) -> str:
-    """Why slice ``t`` misses its fused target: an obstacle (the obstacle-free MAP meets it and an obstacle is within
-    the margin nearby), a joint at its range's margin, a position target the arm cannot reach (IK of the compromise
-    falls short by > 1 cm), else a trade-off."""
+def _cause(problem: Problem, Q: np.ndarray, t: int, axis_first: int, step: np.ndarray, amount: float,
+           sigma_axis: float, reference, tool: np.ndarray | None) -> str:
+    """Why slice ``t`` misses its fused target: an obstacle (the obstacle-free ``reference`` lacks the margin within
+    :data:`.forced.WINDOW` slices and the deviation ``amount`` (m or rad) is within what that allows plus the 3σ
+    tolerance: :mod:`.forced`), a joint at its range's margin, a position target the arm cannot reach (IK of the
+    compromise falls short by > 1 cm), else a trade-off."""
     s = problem.settings
     kin = problem.kin
-    if free_violations is not None and (t, axis_first == 0) not in free_violations:
-        lo, hi = max(t - NEAR_SLICES, 0), min(t + NEAR_SLICES + 1, len(Q))
-        if float(clearance(problem, kin.centers(Q[lo:hi])).min()) < s.obstacle_margin:
+    pushed = 0.0
+    if reference is not None:
+        from .forced import allowed_deviation
+
+        # a rotation row of σ rad moves the tool's parts by about ROTATION_LEVER·σ m
+        lever = 1.0 if axis_first == 0 else ROTATION_LEVER
+        pushed = allowed_deviation(problem, reference, t, tool, sigma_axis * lever) / lever
+        if pushed > 0.0 and amount <= pushed + s.success_sigmas * sigma_axis:
             return "obstacle"
     if not getattr(kin, "point", False):
         lower, upper = np.asarray(kin.lower, float), np.asarray(kin.upper, float)
@@ -285,13 +277,15 @@ def _cause(problem: Problem, Q: np.ndarray, t: int, axis_first: int, step: np.nd
             reached = kin.evaluate(ik_batch(problem, target, Q[t:t + 1])).p
             if float(np.linalg.norm(reached - target)) > 0.01:
                 return "reach"
-    return "trade-off"
+    return "beyond what the obstacle needs" if pushed > 0.0 else "trade-off"
 
 
-def constraint_violations(problem: Problem, Q: np.ndarray, causes: bool = True) -> list[Violation]:
+def constraint_violations(problem: Problem, Q: np.ndarray, causes: bool = True,
+                          reference_seed: np.ndarray | None = None) -> list[Violation]:
     """Every principal axis of the fused tight task rows where the plan is beyond ``success_sigmas``·σ, worst
     first, each with its cause (``causes`` False: "" — cheaper, for callers that only count). With obstacles the
-    cause needs the obstacle-free MAP (one warm LM solve, memoised)."""
+    cause needs the obstacle-free reference (:func:`.forced.obstacle_free_reference`: one LM solve per problem from
+    its own seed, or from ``reference_seed``; memoised)."""
     s = problem.settings
     Q = np.asarray(Q, dtype=float)
     fused = _fused(problem, Q)
@@ -300,14 +294,23 @@ def constraint_violations(problem: Problem, Q: np.ndarray, causes: bool = True) 
         limit = s.success_max_sigma if first == 0 else s.success_max_sigma_rotation
         with np.errstate(divide="ignore"):
             sigma_axis = np.where(lam > 1e-12, 1.0 / np.sqrt(np.where(lam > 1e-12, lam, 1.0)), np.inf)
-        deviation = np.abs(np.einsum("lbk,lb->lk", V, step)) * np.sqrt(lam)
+        amount = np.abs(np.einsum("lbk,lb->lk", V, step))
+        deviation = amount * np.sqrt(lam)
         bad = (sigma_axis <= limit) & (deviation > s.success_sigmas)
         for t, k in zip(*np.nonzero(bad)):
             label = fused.labels[int(np.argmax(contrib[:, t, k]))]
-            found.append((label, int(t), int(first + k), float(deviation[t, k]), first, step[t]))
-    free = _without_obstacles(problem, Q) if causes and found and problem.obstacles else None
-    out = [Violation(label, t, row, sigmas, _cause(problem, Q, t, first, step, free) if causes else "")
-           for label, t, row, sigmas, first, step in found]
+            found.append((label, int(t), int(first + k), float(deviation[t, k]), first, step[t],
+                          float(amount[t, k]), float(sigma_axis[t, k])))
+    reference = tools = None
+    if causes and found and problem.obstacles:
+        from .forced import obstacle_free_reference
+
+        reference = obstacle_free_reference(problem, reference_seed)
+        tools = problem.kin.evaluate(Q).p
+    out = [Violation(label, t, row, sigmas,
+                     _cause(problem, Q, t, first, step, amount, sigma_axis, reference,
+                            None if tools is None else tools[t]) if causes else "", amount)
+           for label, t, row, sigmas, first, step, amount, sigma_axis in found]
     return sorted(out, key=lambda v: -v.sigmas)
 
 
@@ -347,19 +350,34 @@ def worst_violation(problem: Problem, Q: np.ndarray) -> float:
 
 
 def constraints_met(problem: Problem, Q: np.ndarray) -> bool:
-    """The plan is within ``success_sigmas``·σ of the fused tight task rows at every slice, except where a row gave
-    way to an obstacle the plan keeps clear of (:func:`excused`): obstacles override the learned constraints (§5.4.2)."""
-    if not problem.obstacles:
-        return not constraint_violations(problem, Q, causes=False)
-    return not unexcused(problem, Q, constraint_violations(problem, Q))
+    """The plan is within ``success_sigmas``·σ of the fused tight task rows at every slice, except where an obstacle
+    forces a row to give way and by no more than it needs (:mod:`.forced`); every request row (priors, judged
+    factors: :mod:`.requests`) is met; and no conflict between relations exceeds ``conflict_sigmas``."""
+    return not counted(problem, Q, constraint_violations(problem, Q)) and not counted_conflicts(problem, Q)
 
 
+def counted(problem: Problem, Q: np.ndarray, violations: list[Violation]) -> list[Violation]:
+    """What counts against "constraints met", worst first: the fused-row ``violations`` not excused by an obstacle
+    (all of them for a plan that collides: it did not keep to the obstacle it gave way to) and the request rows
+    beyond 3σ (:func:`.requests.request_violations`)."""
+    from .requests import request_violations
+
+    mine = list(violations) if problem.obstacles and not collision_free(problem, Q) else \
+        [v for v in violations if v.cause != "obstacle"]
+    return sorted(mine + request_violations(problem, Q), key=lambda v: -v.sigmas)
+
+
+#: the old name of :func:`counted` without the request rows (kept for the baselines' ladder)
 def unexcused(problem: Problem, Q: np.ndarray, violations: list[Violation]) -> list[Violation]:
-    """The violations that count against "constraints met": all of them for a plan that collides (it did not keep
-    to the obstacle it gave way to), else those not caused by an obstacle."""
-    if not collision_free(problem, Q):
+    """The fused-row violations not excused by an obstacle (all of them for a plan that collides)."""
+    if problem.obstacles and not collision_free(problem, Q):
         return list(violations)
     return [v for v in violations if v.cause != "obstacle"]
+
+
+def counted_conflicts(problem: Problem, Q: np.ndarray) -> list[Conflict]:
+    """The conflicts between relations beyond ``conflict_sigmas``: no plan can do what the skill asks there."""
+    return [c for c in constraint_conflicts(problem, Q) if c.sigmas > problem.settings.conflict_sigmas]
 
 
 def limit_excess(problem: Problem, Q: np.ndarray) -> float:

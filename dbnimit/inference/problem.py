@@ -211,8 +211,14 @@ class Problem:
         """(Re)build the terms of every factor type in settings.factors."""
         self.slice_terms, self.pair_terms, self.prior_terms, self.difference_terms = [], [], [], []
         self.graph_terms = []
+        #: ids of the terms whose rows are requests the verdict judges (factor module ``JUDGED``, default True:
+        #: :mod:`.requests`)
+        self.request_ids: set[int] = set()
         for name in self.settings.factors:
-            for term in factor_registry.get(name).build(self):
+            module = factor_registry.get(name)
+            for term in module.build(self):
+                if getattr(module, "JUDGED", True):
+                    self.request_ids.add(id(term))
                 if isinstance(term, SliceTerm):
                     self.slice_terms.append(term)
                 elif isinstance(term, PairTerm):

@@ -83,8 +83,15 @@ class InferenceSettings:
         where its σ is finite and below ``success_max_sigma``.
     success_max_sigma, success_max_sigma_rotation
         Only slices where the constraint is this tight (m; rad for rotation rows) are checked.
+    conflict_sigmas
+        Relations that no pose meets together (a :class:`~dbnimit.inference.judge.Conflict`) count against
+        "constraints met" when their best compromise still misses a row by more than this many σ (docs/inference.md).
     max_iterations, tolerance, lambda_initial
         Levenberg–Marquardt: iteration cap, relative cost decrease to stop at, initial damping.
+    decrement_tolerance
+        A small step stops the LM only where the Gauss–Newton decrement ½ gᵀH⁻¹g (what the local model says is
+        left to gain) is below this fraction of the NLL: a creep along a curved valley is not a stop
+        (:func:`.batch.decrement`; docs/inference.md, "Convergence").
     absolute_tolerance
         LM also stops when an accepted step lowers the NLL by less than this many nats (a
         likelihood ratio of e^0.01 ≈ 1.01 by default: differences below it do not matter; 1e-3 took the free
@@ -137,9 +144,11 @@ class InferenceSettings:
     min_variance: float = 1e-8
     success_sigmas: float = 3.0
     success_max_sigma: float = 0.05
+    conflict_sigmas: float = 10.0
     success_max_sigma_rotation: float = 0.35
-    max_iterations: int = 100
+    max_iterations: int = 300
     tolerance: float = 1e-6
+    decrement_tolerance: float = 1e-3
     lambda_initial: float = 1e-5
     absolute_tolerance: float = 1e-2
     geodesic_acceleration: bool = False

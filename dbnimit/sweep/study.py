@@ -28,7 +28,8 @@ def reproduce_in(skill, context, method: str, settings: dict[str, Any] | None = 
     from ..inference.adapter import settings_for
     from ..reproduction import reproduce
 
-    plan = reproduce(skill, context.scene(), method=method, settings=settings_for(skill, None).with_(**settings))
+    plan = reproduce(skill, context.scene(), method=method, settings=settings_for(skill, None).with_(**settings),
+                     context=context)
     if skill.grasp is not None:          # as reproduce_stage: the executor reads the learned grasp from the plan
         plan.extras["grasp"] = np.asarray(skill.grasp, float)
     return plan
@@ -42,10 +43,16 @@ def context_item(item: Item, shared: dict) -> dict:
     label, context = shared["variants"][p["task"]][p["index"]]
     settings = p.get("settings") or None
     plan = reproduce_in(shared["skills"][p["task"]], context, p["method"], settings)
+    from ..reproduction import verdict
+
     record = {"task": p["task"], "variant": label, "context": context.seed, "method": p["method"],
               "settings": settings, "nll": float(plan.nll),
               "collision_free": bool(plan.success["collision_free"]),
-              "constraints_met": bool(plan.success["constraints_met"])}
+              "constraints_met": bool(plan.success["constraints_met"]),
+              "converged": bool(plan.success.get("converged", True)),
+              "outcome_predicted": plan.success.get("outcome_predicted"),
+              "verdict": verdict(plan), "worst_violation": plan.extras.get("worst_violation", ""),
+              "iterations": plan.extras.get("iterations")}
     if not p.get("simulate", True):
         return record
     started = time.perf_counter()

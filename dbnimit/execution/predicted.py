@@ -1,0 +1,201 @@
+"""The task's outcome predicted from a plan alone: the task file's success predicates evaluated on the motion the
+plan describes, before anything is simulated.
+
+A plan says more than "the rows are met": it says where the tool goes, when the gripper closes and opens, and so
+where a grasped object is carried and let go. :func:`kinematic_execution` turns that into an
+:class:`~dbnimit.execution.execute.Execution` built from kinematics only — the tool frame from forward kinematics at
+every slice; at a closing of the learned grasp the nearest graspable object is taken when the tool frame is inside
+its box (widened by :data:`GRASP_REACH`), then carried rigidly; at the opening it drops straight down onto the
+highest support under it (the table or another body's top); objects not held stay where they stand; the robot's
+clearance is its collision-sphere model's, and a carried object's surface counts against the obstacles too.
+:func:`predict` evaluates the same predicate tree on it that :func:`dbnimit.execution.success.evaluate` evaluates on
+a simulation, so "the box is released 3 cm beside the target" is known from the plan (docs/inference.md).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from ..geometry import distances
+from .contexts import Context, body_pose
+from .execute import Execution, grasp_switches, graspable
+
+__all__ = ["Prediction", "kinematic_execution", "predict", "context_for", "GRASP_REACH"]
+
+#: How far (m) outside an object's box the tool frame may be when the gripper closes and still grasp it (the jaws
+#: reach ~1 cm past the tool frame; the simulator attaches an object both fingers touch within 5 mm).
+GRASP_REACH = 0.01
+
+#: Surface samples per box edge of a carried object (its clearance to the obstacles while held).
+_SAMPLES = 5
+
+
+@dataclass(frozen=True)
+class Prediction:
+    """``success`` of the task's predicates on the plan's kinematics (None: the task declares no success
+    predicates, or the scene lacks a body they need), ``failed`` what would not hold, ``metrics`` the predicted
+    quantities (the task's metric among them), ``release`` (object, slice) of every predicted release."""
+
+    success: bool | None
+    failed: list[str] = field(default_factory=list)
+    metrics: dict[str, Any] = field(default_factory=dict)
+    releases: list[tuple[str, int]] = field(default_factory=list)
+
+    def __str__(self) -> str:
+        if self.success is None:
+            return "not predicted"
+        return "success" if self.success else "fails: " + "; ".join(self.failed)
+
+
+def context_for(task, scene) -> Context | None:
+    """A simulator context for ``task`` from a :class:`dbnimit.Scene` (bodies where the scene puts their frames, the
+    task's sizes and orientations where the scene gives none); None when the task has no simulated scene or the
+    scene lacks one of its bodies."""
+    if task is None or not getattr(task, "simulated", False):
+        return None
+    objects = {}
+    for name, body in task.bodies.items():
+        obj = scene.objects.get(name)
+        if obj is None:
+            return None
+        position = np.asarray(obj.position[0], float)
+        if position.shape != (3,):
+            return None
+        quat = np.asarray(obj.orientation[0], float) if obj.orientation is not None else \
+            np.asarray(body.placement.orientation, float)
+        objects[name] = (position, quat)
+    return Context(task.name, objects, obstacles=tuple(scene.obstacles), spec=task)
+
+
+def _box_of(context: Context, name: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Centre, rotation (3, 3) and half extents of body ``name``'s bounding box in ``context``."""
+    centre, quat = body_pose(context, name)
+    return np.asarray(centre, float), Rotation.from_quat(quat).as_matrix(), context.size(name) / 2
+
+
+def _surface_points(half: np.ndarray) -> np.ndarray:
+    """Points on the surface of a box of half extents ``half`` (its own frame), :data:`_SAMPLES` per edge."""
+    g = np.linspace(-1.0, 1.0, _SAMPLES)
+    grid = np.stack(np.meshgrid(g, g, g, indexing="ij"), axis=-1).reshape(-1, 3)
+    return grid[np.any(np.abs(grid) == 1.0, axis=1)] * half
+
+
+def _support_top(context: Context, name: str, xy: np.ndarray, bottom: float, placed: dict[str, np.ndarray]) -> float:
+    """Height of the highest support under ``xy`` at or below ``bottom``: the table top where the table is, another
+    body's top where its box covers ``xy`` (bodies already placed by ``placed`` centre), else the floor (0)."""
+    spec = context.spec
+    best = 0.0
+    table = spec.layout.table if spec.layout is not None else None
+    if table is not None:
+        c, h = np.asarray(table.center, float)[:2], np.asarray(table.size, float)[:2] / 2
+        if np.all(np.abs(xy - c) <= h) and table.top <= bottom + 1e-6:
+            best = max(best, float(table.top))
+    for other, body in spec.bodies.items():
+        if other == name or not body.collides:
+            continue
+        centre, R, half = _box_of(context, other)
+        centre = placed.get(other, centre)
+        extent = np.abs(R) @ half
+        top = float(centre[2] + extent[2])
+        if np.all(np.abs(xy - centre[:2]) <= extent[:2]) and top <= bottom + 1e-6:
+            best = max(best, top)
+    return best
+
+
+def kinematic_execution(context: Context, t: np.ndarray, Q: np.ndarray, tip: np.ndarray, grasp: np.ndarray | None,
+                        robot_clearance: np.ndarray, sphere_centers: np.ndarray | None = None,
+                        sphere_radii: np.ndarray | None = None) -> Execution:
+    """The :class:`Execution` a plan describes (module docstring): ``tip`` (L, 4, 4) world_T_tool per slice,
+    ``grasp`` (L,) the learned probability that the gripper is closed, ``robot_clearance`` (L,) the collision-sphere
+    model's clearance to the obstacles (sweep included), ``sphere_centers`` (L, S, 3) / ``sphere_radii`` (S,) for the
+    robot's distance to each body."""
+    L = len(Q)
+    names = list(context.spec.bodies)
+    poses = {n: np.tile(np.concatenate(body_pose(context, n)), (L, 1)) for n in names}
+    events: list[dict[str, Any]] = []
+    held: tuple[str, np.ndarray, int] | None = None
+    carried_clear = np.full(L, np.inf)
+    obstacles = list(context.obstacles)
+    placed: dict[str, np.ndarray] = {}
+    switches = grasp_switches(grasp) if grasp is not None else []
+    for index, closes in switches + [(L, None)]:
+        if held is not None:   # carried rigidly from the slice it was taken up to this switch
+            name, tip_T_obj, start = held
+            for k in range(start, min(index + 1, L)):
+                T = tip[k] @ tip_T_obj
+                poses[name][k] = np.concatenate([T[:3, 3], Rotation.from_matrix(T[:3, :3]).as_quat()])
+            if obstacles:
+                half = context.size(name) / 2
+                local = _surface_points(half)
+                for k in range(start, min(index + 1, L)):
+                    T = tip[k] @ tip_T_obj
+                    pts = local @ T[:3, :3].T + T[:3, 3]
+                    carried_clear[k] = float(np.min(distances(obstacles, pts)[0]))
+        if closes is None:
+            break
+        if closes and held is None:
+            candidates = graspable(context)
+            if candidates:
+                p = tip[index][:3, 3]
+                name = min(candidates, key=lambda n: float(np.linalg.norm(poses[n][index, :3] - p)))
+                centre, quat = poses[name][index, :3], poses[name][index, 3:]
+                R = Rotation.from_quat(quat).as_matrix()
+                inside = np.abs(R.T @ (p - centre)) <= context.size(name) / 2 + GRASP_REACH
+                ok = bool(np.all(inside))
+                events.append({"time": float(t[index]), "slice": int(index), "action": "grasp", "object": name,
+                               "ok": ok})
+                if ok:
+                    obj = np.eye(4)
+                    obj[:3, :3], obj[:3, 3] = R, centre
+                    held = (name, np.linalg.inv(tip[index]) @ obj, index)
+        elif not closes and held is not None:
+            name = held[0]
+            held = None
+            events.append({"time": float(t[index]), "slice": int(index), "action": "release", "object": name,
+                           "ok": True})
+            centre, quat = poses[name][index, :3], poses[name][index, 3:]
+            R = Rotation.from_quat(quat).as_matrix()
+            drop = float((np.abs(R) @ (context.size(name) / 2))[2])
+            top = _support_top(context, name, centre[:2], centre[2] - drop, placed)
+            rest = centre.copy()
+            rest[2] = top + drop
+            placed[name] = rest
+            poses[name][index + 1:] = np.concatenate([rest, quat])
+    body_distance = {}
+    if sphere_centers is not None and sphere_radii is not None:
+        from ..scene import Box
+
+        for n in names:
+            if not context.spec.bodies[n].collides:
+                continue
+            centre, R, half = _box_of(context, n)
+            box = Box(center=centre, half_extents=half, orientation=Rotation.from_matrix(R).as_quat())
+            sd, _ = distances([box], sphere_centers.reshape(-1, 3))
+            per = (sd[:, 0].reshape(sphere_centers.shape[:2]) - np.asarray(sphere_radii)[None, :]).min(axis=1)
+            if n in {e["object"] for e in events if e["action"] == "grasp"}:
+                per = np.full(L, np.inf)   # the grasped object is meant to be touched
+            body_distance[n] = per
+    return Execution(task=context.task, context=context, t=np.asarray(t, float), q=np.asarray(Q, float),
+                     tip=np.asarray(tip, float), objects=poses, events=events,
+                     obstacle_distance=np.minimum(np.asarray(robot_clearance, float), carried_clear),
+                     collisions=[], body_distance=body_distance)
+
+
+def predict(context: Context | None, t: np.ndarray, Q: np.ndarray, tip: np.ndarray, grasp: np.ndarray | None,
+            robot_clearance: np.ndarray, sphere_centers: np.ndarray | None = None,
+            sphere_radii: np.ndarray | None = None) -> Prediction:
+    """The task file's success predicates on :func:`kinematic_execution` (a :class:`Prediction`; ``success`` None
+    without a context or success predicates)."""
+    if context is None or context.spec is None or getattr(context.spec, "success", None) is None:
+        return Prediction(None)
+    from ..predicates import evaluate_tree
+
+    ex = kinematic_execution(context, t, Q, tip, grasp, robot_clearance, sphere_centers, sphere_radii)
+    verdict = evaluate_tree(ex, context.spec.success.tree)
+    releases = [(e["object"], e["slice"]) for e in ex.events if e["action"] == "release"]
+    metrics = {k: v for k, v in verdict.metrics.items() if isinstance(v, (bool, int, float, str)) or v is None}
+    return Prediction(bool(verdict.ok), list(verdict.failed), metrics, releases)
