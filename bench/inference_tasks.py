@@ -457,6 +457,12 @@ def _ratios(records: list[dict[str, Any]]) -> None:
         if r["settings"] != DEFAULT:
             base = by.get((r["task"], DEFAULT, r["variant"]))
             r["ratio_to_default"] = ratio(r["solve_ms_median"], base["solve_ms_median"]) if base else None
+            # the default plan's NLL against this setting's, context by context (a long-run reference: --compare
+            # long:max_iterations=2000,...): how many default plans end within 1 % of it
+            pairs = [(a.get("nll"), b.get("nll")) for a, b in zip(base["items"], r["items"])] if base else []
+            pairs = [(a, b) for a, b in pairs if a is not None and b is not None and b > 0]
+            r["default_nll_within_1pct"] = sum(a <= 1.01 * b for a, b in pairs)
+            r["default_nll_ratio_max"] = _r(max(a / b for a, b in pairs)) if pairs else None
 
 
 def _rate(rate: float | None, n: int) -> str:

@@ -152,23 +152,41 @@ def verdict_line(plan: Plan) -> str:
     return " | ".join(parts)
 
 
+#: The predicted execution samples each interval of the plan this finely (m of tool travel) at most, so that a
+#: wipe or a carry between two slices is followed as the executor runs it (joint-space linear), not by a chord.
+PREDICTION_STEP = 0.01
+
+
 def _prediction(problem: Problem, Q: np.ndarray, state, checked, context):
-    """The task's outcome predicted from the plan's kinematics (:mod:`dbnimit.execution.predicted`)."""
+    """The task's outcome predicted from the plan's kinematics (:mod:`dbnimit.execution.predicted`), the intervals
+    subdivided (joint-space linear, as the executor interpolates) to :data:`PREDICTION_STEP` of tool travel."""
     from .execution.predicted import Prediction, predict
+    from .factors.obstacle import clearance
 
     if context is None or problem.kin.point:
         return Prediction(None)
     L = len(Q)
-    tip = np.tile(np.eye(4), (L, 1, 1))
-    tip[:, :3, :3], tip[:, :3, 3] = state.R, state.p
-    if checked is not None:
-        clear = checked.slice_clearance.copy()
+    travel = np.linalg.norm(np.diff(state.p, axis=0), axis=1).max() if L > 1 else 0.0
+    m = int(np.clip(np.ceil(travel / PREDICTION_STEP), 1, 16))
+    k = np.arange((L - 1) * m + 1)
+    lo, tau = np.minimum(k // m, L - 1), (k % m) / m
+    hi = np.minimum(lo + 1, L - 1)
+    Qd = (1.0 - tau)[:, None] * Q[lo] + tau[:, None] * Q[hi]
+    td = (1.0 - tau) * problem.t[lo] + tau * problem.t[hi]
+    dense = problem.kin.evaluate(Qd)
+    tip = np.tile(np.eye(4), (len(Qd), 1, 1))
+    tip[:, :3, :3], tip[:, :3, 3] = dense.R, dense.p
+    centers = problem.kin.centers(Qd)
+    clear = clearance(problem, centers).min(axis=(1, 2)) if problem.obstacles else np.full(len(Qd), np.inf)
+    if checked is not None:   # the slices keep the sweep check's clearance to their neighbours
+        per_slice = checked.slice_clearance.copy()
         if L > 1:
-            clear[:-1] = np.minimum(clear[:-1], checked.interval_clearance)
-            clear[1:] = np.minimum(clear[1:], checked.interval_clearance)
-    else:
-        clear = np.full(L, np.inf)
-    return predict(context, problem.t, Q, tip, problem.grasp, clear, problem.kin.centers(Q), problem.kin.sphere_radii)
+            per_slice[:-1] = np.minimum(per_slice[:-1], checked.interval_clearance)
+            per_slice[1:] = np.minimum(per_slice[1:], checked.interval_clearance)
+        clear[::m] = np.minimum(clear[::m], per_slice)
+    grasp = None if problem.grasp is None else np.asarray(problem.grasp, float)[lo]
+    out = predict(context, td, Qd, tip, grasp, clear, centers, problem.kin.sphere_radii)
+    return Prediction(out.success, out.failed, out.metrics, [(name, int(i) // m) for name, i in out.releases])
 
 
 def _limit_extras(problem: Problem, Q: np.ndarray) -> dict[str, float]:

@@ -15,6 +15,7 @@ from ._terms import PriorTerm
 
 NAME = "observation"
 DESCRIPTION = "observations: z~ -> q (start configuration), z -> x (object poses, conditioned in the solve)"
+JUDGED = False  # observations are evidence (z, z~), not requests
 
 
 def object_variables(problem) -> list[tuple[str, np.ndarray, float]]:

@@ -27,6 +27,7 @@ from ._terms import PairContext, PairTerm
 
 NAME = "upright_carry"
 DESCRIPTION = "held object kept as upright as it was grasped: tool up axis u_{t+1} - u_t ~ N(0, sigma^2) while closed"
+JUDGED = False  # the box's uprightness at the release is judged by the predicted outcome (a tipped box)
 
 DEFAULT_SIGMA = 0.01
 """Rad per slice: the tilt a pair of carry slices may add at one standard deviation."""

@@ -191,7 +191,7 @@ def test_point_mode_every_method_gives_a_plan_scored_by_the_shared_nll(point_ski
     plan = dbn.reproduce(point_skill, point_scene, method=method)
     assert plan.q is None and plan.effector.shape == (25, 3)
     assert plan.t.shape == (25,) and plan.seconds > 0
-    assert set(plan.success) == {"constraints_met", "collision_free", "within_limits"}
+    assert set(plan.success) == {"constraints_met", "collision_free", "within_limits", "converged"}  # no simulated task
     assert plan.success["within_limits"] and "limit_excess" not in plan.extras  # a point has no joint range
     problem_nll = dbn.reproduce(point_skill, point_scene, method="batch").nll
     if method in ("batch", "incremental"):

@@ -187,12 +187,28 @@ def test_a_request_row_is_judged_like_a_learned_row():
     assert constraints_met(free, Q)
 
 
-def test_a_factor_type_without_judged_false_is_a_request_and_the_shipped_hinges_are_not():
+def test_a_factor_type_without_judged_false_is_a_request_and_the_shipped_hinges_are_not(monkeypatch):
+    import types
+
     from dbnimit import factors
 
     assert all(getattr(factors.get(n), "JUDGED", True) is False
-               for n in ("motion", "obstacle", "swept_obstacle", "joint_limits", "task_constraint"))
-    p, *_ = _point_beside_wall()
+               for n in ("motion", "obstacle", "swept_obstacle", "joint_limits", "task_constraint", "observation"))
+    # a factor module that says nothing about JUDGED (a user's goal configuration prior): its terms are requests
+    own = types.ModuleType("goal_prior")
+    own.build = lambda problem: [PriorTerm("goal", np.array([problem.L - 1]), np.array([[0.2, 0.0]]),
+                                           np.array([[1e-3, 1e-3]]))]
+    real_get = factors.get
+    monkeypatch.setattr(factors, "get", lambda name: own if name == "goal_prior" else real_get(name))
+    q = make_problem(PointKinematics(2), np.linspace(0, 1, 5), [],
+                     settings=InferenceSettings(factors=("observation", "motion", "goal_prior")))
+    goal = [t for t in q.prior_terms if t.name == "goal"]
+    assert goal and id(goal[0]) in q.request_ids and not constraints_met(q, np.zeros((5, 2)))
+    Q = np.zeros((5, 2))
+    Q[-1] = [0.2, 0.0]
+    assert constraints_met(q, Q)
+    p, *_ = _point_beside_wall(InferenceSettings(factors=("observation", "task_constraint", "obstacle", "motion",
+                                                           "upright_carry")))
     start = p.prior_terms[0]
-    assert start.name == "start" and id(start) in p.request_ids
-    assert not any(id(t) in p.request_ids for t in p.slice_terms if t.name in ("task_constraint", "obstacle"))
+    assert start.name == "start" and id(start) not in p.request_ids      # an observation: evidence, not a request
+    assert not any(id(t) in p.request_ids for t in p.slice_terms + p.pair_terms)

@@ -171,6 +171,16 @@ class _Logger:
         self.dist.append(d)
         if self.obstacles and d < 0.0:
             self.collisions.update(pair for pair in w.collisions(0.0) if pair[1] in self.obstacles)
+        held = w.held_object
+        if held is not None and self.obstacles:     # the carried object is part of the arm while it is held
+            body = w._body(held).body_id
+            for ob in self.obstacles:
+                points = w.client.getClosestPoints(body, w._body(ob).body_id, 0.3)
+                gap = min((c[8] for c in points), default=np.inf)
+                if gap < 0.0:
+                    self.collisions.add((held, ob))
+                d = min(d, gap)
+            self.dist[-1] = d
 
     def step(self, n: int = 1) -> None:
         for _ in range(n):

@@ -6,7 +6,8 @@ where a grasped object is carried and let go. :func:`kinematic_execution` turns 
 :class:`~dbnimit.execution.execute.Execution` built from kinematics only — the tool frame from forward kinematics at
 every slice; at a closing of the learned grasp the nearest graspable object is taken when the tool frame is inside
 its box (widened by :data:`GRASP_REACH`), then carried rigidly; at the opening it drops straight down onto the
-highest support under it (the table or another body's top); objects not held stay where they stand; the robot's
+highest support under it (the table or another body's top) and, let go tilted past its tipping angle, falls onto
+its side (a box carried at 45° around a sphere and let go lies on its side 3 cm off the target); objects not held stay where they stand; the robot's
 clearance is its collision-sphere model's, and a carried object's surface counts against the obstacles too.
 :func:`predict` evaluates the same predicate tree on it that :func:`dbnimit.execution.success.evaluate` evaluates on
 a simulation, so "the box is released 3 cm beside the target" is known from the plan (docs/inference.md).
@@ -106,6 +107,38 @@ def _support_top(context: Context, name: str, xy: np.ndarray, bottom: float, pla
     return best
 
 
+def _settled(centre: np.ndarray, R: np.ndarray, half: np.ndarray, top: float
+             ) -> tuple[np.ndarray, np.ndarray, tuple[float, float] | None]:
+    """Where a box (centre, rotation R, half extents) let go above a support at height ``top`` comes to rest: it
+    drops straight down and, tilted past its tipping angle (its centre of mass beyond the edge it lands on), falls
+    onto the side it leans to, about that edge. Returns the centre and rotation at rest and, when it tipped over,
+    (tilt, tipping angle) in degrees."""
+    up = np.array([0.0, 0.0, 1.0])
+    a = int(np.argmax(np.abs(R.T @ up)))                 # the box axis nearest the vertical: the face it lands on
+    axis = R[:, a] * np.sign(R[:, a] @ up)
+    tilt = float(np.arccos(np.clip(axis @ up, -1.0, 1.0)))
+    lean = axis - (axis @ up) * up                        # where its top leans, horizontally
+    drop = float((np.abs(R) @ half)[2])
+    centre = np.array([centre[0], centre[1], top + drop])
+    if tilt < 1e-6 or np.linalg.norm(lean) < 1e-9:
+        return centre, R, None
+    lean /= np.linalg.norm(lean)
+    local = R.T @ lean                                    # the lean in the box frame: the edge it pivots on
+    local[a] = 0.0
+    support = float(np.abs(local) @ half) / max(float(np.linalg.norm(local)), 1e-12)
+    limit = float(np.arctan2(support, half[a]))
+    if tilt <= limit:
+        return centre, R, None                            # its centre of mass over the edge: it settles back
+    corners = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]) * half @ R.T + centre
+    low = corners[np.isclose(corners[:, 2], corners[:, 2].min(), atol=1e-4)]
+    pivot = low.mean(axis=0)
+    turn = Rotation.from_rotvec(np.cross(up, lean) / np.linalg.norm(np.cross(up, lean)) * (np.pi / 2 - tilt))
+    R_rest = turn.as_matrix() @ R
+    rest = pivot + half[a] * lean
+    rest[2] = top + float((np.abs(R_rest) @ half)[2])
+    return rest, R_rest, (float(np.degrees(tilt)), float(np.degrees(limit)))
+
+
 def kinematic_execution(context: Context, t: np.ndarray, Q: np.ndarray, tip: np.ndarray, grasp: np.ndarray | None,
                         robot_clearance: np.ndarray, sphere_centers: np.ndarray | None = None,
                         sphere_radii: np.ndarray | None = None) -> Execution:
@@ -121,6 +154,7 @@ def kinematic_execution(context: Context, t: np.ndarray, Q: np.ndarray, tip: np.
     carried_clear = np.full(L, np.inf)
     obstacles = list(context.obstacles)
     placed: dict[str, np.ndarray] = {}
+    topples: list = []
     switches = grasp_switches(grasp) if grasp is not None else []
     for index, closes in switches + [(L, None)]:
         if held is not None:   # carried rigidly from the slice it was taken up to this switch
@@ -159,12 +193,14 @@ def kinematic_execution(context: Context, t: np.ndarray, Q: np.ndarray, tip: np.
                            "ok": True})
             centre, quat = poses[name][index, :3], poses[name][index, 3:]
             R = Rotation.from_quat(quat).as_matrix()
-            drop = float((np.abs(R) @ (context.size(name) / 2))[2])
+            half = context.size(name) / 2
+            drop = float((np.abs(R) @ half)[2])
             top = _support_top(context, name, centre[:2], centre[2] - drop, placed)
-            rest = centre.copy()
-            rest[2] = top + drop
+            rest, R, tipped = _settled(centre, R, half, top)
+            if tipped is not None:
+                topples.append((*tipped, name, int(index)))
             placed[name] = rest
-            poses[name][index + 1:] = np.concatenate([rest, quat])
+            poses[name][index + 1:] = np.concatenate([rest, Rotation.from_matrix(R).as_quat()])
     body_distance = {}
     if sphere_centers is not None and sphere_radii is not None:
         from ..scene import Box
@@ -179,10 +215,12 @@ def kinematic_execution(context: Context, t: np.ndarray, Q: np.ndarray, tip: np.
             if n in {e["object"] for e in events if e["action"] == "grasp"}:
                 per = np.full(L, np.inf)   # the grasped object is meant to be touched
             body_distance[n] = per
-    return Execution(task=context.task, context=context, t=np.asarray(t, float), q=np.asarray(Q, float),
-                     tip=np.asarray(tip, float), objects=poses, events=events,
-                     obstacle_distance=np.minimum(np.asarray(robot_clearance, float), carried_clear),
-                     collisions=[], body_distance=body_distance)
+    ex = Execution(task=context.task, context=context, t=np.asarray(t, float), q=np.asarray(Q, float),
+                   tip=np.asarray(tip, float), objects=poses, events=events,
+                   obstacle_distance=np.minimum(np.asarray(robot_clearance, float), carried_clear),
+                   collisions=[], body_distance=body_distance)
+    ex.toppled = topples   # (tilt deg, tipping angle deg, object, release sample) of every release that tips over
+    return ex
 
 
 def predict(context: Context | None, t: np.ndarray, Q: np.ndarray, tip: np.ndarray, grasp: np.ndarray | None,
@@ -198,4 +236,7 @@ def predict(context: Context | None, t: np.ndarray, Q: np.ndarray, tip: np.ndarr
     verdict = evaluate_tree(ex, context.spec.success.tree)
     releases = [(e["object"], e["slice"]) for e in ex.events if e["action"] == "release"]
     metrics = {k: v for k, v in verdict.metrics.items() if isinstance(v, (bool, int, float, str)) or v is None}
-    return Prediction(bool(verdict.ok), list(verdict.failed), metrics, releases)
+    # where a let-go object comes to rest after it tips over is not what the plan decides: no success is predicted
+    failed = list(verdict.failed) + [f"{name} let go {tilt:.0f}° tilted at {ex.t[k]:.1f} s (tips over past "
+                                     f"{limit:.0f}°)" for tilt, limit, name, k in ex.toppled]
+    return Prediction(bool(verdict.ok) and not ex.toppled, failed, metrics, releases)
