@@ -22,7 +22,7 @@ from .inference.nll import nll, nll_terms, residuals
 from .inference.problem import Problem
 from .inference.settings import InferenceSettings
 
-__all__ = ["Plan", "reproduce", "plan_from_trajectory", "verdict", "verdict_line", "METHODS"]
+__all__ = ["Plan", "reproduce", "plan_from_trajectory", "verdict", "verdict_line", "VERDICT_FLAGS", "METHODS"]
 
 METHODS = ("batch", "incremental", "greedy", "astar", "fusion")
 
@@ -129,11 +129,16 @@ def plan_from_trajectory(problem: Problem, Q: np.ndarray, method: str, seconds: 
     return plan
 
 
+#: The flags of ``plan.success`` that say whether the plan will do the task (``converged`` says whether the solver
+#: reached its optimum, which is stated beside them: a capped plan may still do the task).
+VERDICT_FLAGS = ("constraints_met", "collision_free", "within_limits", "outcome_predicted")
+
+
 def verdict(plan: Plan) -> bool:
-    """The plan's verdict on itself: every flag of ``plan.success`` holds (constraints met, collision free, within
-    limits, converged and, where the task declares success predicates, the outcome predicted from its kinematics).
-    The benches measure it as a classifier of the simulator's outcome (docs/benchmarks.md)."""
-    return all(bool(v) for v in plan.success.values())
+    """The plan's verdict on itself: constraints met, collision free, within limits and, where the task declares
+    success predicates, the outcome predicted from its kinematics (:data:`VERDICT_FLAGS`). The benches measure it as
+    a classifier of the simulator's outcome (docs/benchmarks.md)."""
+    return all(bool(plan.success[k]) for k in VERDICT_FLAGS if k in plan.success)
 
 
 def verdict_line(plan: Plan) -> str:

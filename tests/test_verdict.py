@@ -90,8 +90,8 @@ def test_a_capped_solve_says_so_in_the_plan_and_its_verdict():
     res = BatchSolver().solve(p, np.zeros((15, 2)))
     assert res.iterations == 1 and not res.converged
     plan = plan_from_trajectory(p, res.q, "batch", res.seconds, {"iterations": res.iterations}, converged=res.converged)
-    assert plan.success["converged"] is False and not verdict(plan)
-    assert "stopped at its cap (1 iterations)" in plan.extras["verdict"]
+    assert plan.success["converged"] is False and "stopped at its cap (1 iterations)" in plan.extras["verdict"]
+    assert verdict(plan) == all(plan.success[k] for k in ("constraints_met", "collision_free", "within_limits"))
     full = BatchSolver(p.settings.with_(max_iterations=300)).solve(p, np.zeros((15, 2)))
     assert full.converged and full.iterations > 1
 
