@@ -66,7 +66,8 @@ def evaluate_robot(skill, task_name: str, robot: str, contexts: list, method: st
         outcomes.append(outcome)
         free += bool(plan.success["collision_free"])
         met += bool(plan.success["constraints_met"])
-        runs.append({"verdict": verdict(plan), "success": bool(outcome.success)})
+        runs.append({"verdict": verdict(plan), "success": bool(outcome.success),
+                     "converged": bool(plan.success.get("converged", True))})
         if not outcome.success:
             reason = failure_reason(outcome)
             reasons[reason] = reasons.get(reason, 0) + 1
@@ -74,7 +75,8 @@ def evaluate_robot(skill, task_name: str, robot: str, contexts: list, method: st
     return {"metric_name": metric, "successes": sum(o.success for o in outcomes), "runs": len(contexts), "collision_free": free,
             "constraints_met": met, "metric": float(np.median(values)) if values else None, "failures": reasons,
             "plan_seconds": float(np.median(plan_s)) if plan_s else float("nan"),
-            "sim_seconds": float(np.median(sim_s)) if sim_s else float("nan"), **confusion(runs)}
+            "sim_seconds": float(np.median(sim_s)) if sim_s else float("nan"),
+            "converged": sum(r.get("converged", False) for r in runs), **confusion(runs)}
 
 
 def run(args: argparse.Namespace) -> int:
@@ -94,8 +96,8 @@ def run(args: argparse.Namespace) -> int:
     lines = [f"Contexts per task: {args.contexts} (seed {args.seed + 100}), method {args.method}, skills from "
              f"ground-truth HAL demonstrations (seed {args.seed})"
              + factors_note(args.factor), "",
-             "| task (variant) | robot | success | median metric | plan collision-free | constraints met | "
-             f"{CONFUSION_HEADER} | failures | reproduce s | simulate s |", "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+             "| task (variant) | robot | success | median metric | plan collision-free | constraints met | converged | "
+             f"{CONFUSION_HEADER} | failures | reproduce s | simulate s |", "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     rows = []
     for name in tasks:
         skill = _skill(name, args.seed, perceived=False, factors=tuple(args.factor))
@@ -109,12 +111,13 @@ def run(args: argparse.Namespace) -> int:
             metric = "—" if r["metric"] is None else f"{r['metric_name']} {r['metric']:.3f}"
             failures = ", ".join(f"{k} {v}" for k, v in sorted(r["failures"].items(), key=lambda x: -x[1])) or "—"
             lines.append(f"| {label} | {robot} | {r['successes']}/{r['runs']} | {metric} | {r['collision_free']}/{r['runs']} | "
-                         f"{r['constraints_met']}/{r['runs']} | {' | '.join(confusion_cells(r))} | {failures} | "
+                         f"{r['constraints_met']}/{r['runs']} | {r['converged']}/{r['runs']} | "
+                         f"{' | '.join(confusion_cells(r))} | {failures} | "
                          f"{r['plan_seconds']:.2f} | {r['sim_seconds']:.2f} |")
             rows.append({"task": name, "variant": label, "robot": robot, **r})
             print(lines[-1], flush=True)
     total = {k: sum(r[k] for r in rows) for k in KEYS}
-    lines.append(f"| **all runs** | | {sum(r['successes'] for r in rows)}/{sum(r['runs'] for r in rows)} | | | | "
+    lines.append(f"| **all runs** | | {sum(r['successes'] for r in rows)}/{sum(r['runs'] for r in rows)} | | | | | "
                  f"{' | '.join(confusion_cells(total))} | | | |")
     print("\n".join(lines))
     if args.json:

@@ -5,6 +5,7 @@ adding a type is adding a module here, nothing else to touch. The protocol of a 
 
     NAME: str                                   # == the module name
     DESCRIPTION: str                            # one line, shown in docs and the DBN figure
+    JUDGED: bool = True                         # optional: the verdict checks its rows at 3σ (docs/inference.md)
     def build(problem) -> list[SliceTerm | PairTerm | PriorTerm | DifferenceTerm | GraphTerm]
 
 The term kinds are defined in :mod:`dbnimit.factors._terms`; the default set is

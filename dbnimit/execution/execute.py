@@ -59,6 +59,10 @@ class Execution:
     limit_excess: float = 0.0
     """rad: how far the plan went past the robot's joint range at worst; the controller clips the command to the
     range (as a real one would), so a non-zero value means the robot did not follow the plan there."""
+    tool_deviation: np.ndarray | None = None
+    """(L,) m: the executed tool's distance from the planned one when the motion passed each slice (NaN: skipped)."""
+    joint_lag: np.ndarray | None = None
+    """(L,) rad: the largest joint difference between executed and planned at each slice (NaN: skipped)."""
 
     @property
     def grasped(self) -> bool:
@@ -409,6 +413,7 @@ def execute(plan, context: Context, grasp: np.ndarray | None = None, robot: str 
                                               timing=timing)[1:]
         log.step(120)  # let released objects settle
         log.sample()
+        deviation, lag = _tracking(chain, q, slice_times, np.asarray(log.t), np.asarray(log.q))
         frames = []
         if recorder is not None:
             recorder.stop()
@@ -428,4 +433,22 @@ def execute(plan, context: Context, grasp: np.ndarray | None = None, robot: str 
         seconds=time.perf_counter() - started,
         slice_times=slice_times,
         limit_excess=limit_excess,
+        tool_deviation=deviation,
+        joint_lag=lag,
     )
+
+
+def _tracking(chain, q: np.ndarray, slice_times: np.ndarray, t: np.ndarray, executed: np.ndarray
+              ) -> tuple[np.ndarray, np.ndarray]:
+    """How far the executed motion was from the plan when it passed each slice: the tool's distance (L,) m and the
+    largest joint difference (L,) rad (the logged joints interpolated at the slice's time; NaN where skipped)."""
+    L = len(q)
+    deviation, lag = np.full(L, np.nan), np.full(L, np.nan)
+    passed = np.flatnonzero(np.isfinite(slice_times))
+    if not len(passed) or len(t) < 2:
+        return deviation, lag
+    at = np.stack([np.interp(slice_times[passed], t, executed[:, j]) for j in range(executed.shape[1])], axis=1)
+    lag[passed] = np.max(np.abs(at - q[passed]), axis=1)
+    planned, done = np.asarray(chain.fk(q[passed]), float), np.asarray(chain.fk(at), float)
+    deviation[passed] = np.linalg.norm(planned[:, :3, 3] - done[:, :3, 3], axis=1)
+    return deviation, lag

@@ -34,7 +34,17 @@ def _common(ex) -> dict[str, Any]:
     return {"collisions": [list(c) for c in ex.collisions],
             "min_obstacle_distance_m": float(np.min(d)) if d.size and np.isfinite(np.min(d)) else None,
             "grasp_events": ex.events,
-            "joint_limit_excess_rad": float(getattr(ex, "limit_excess", 0.0))}
+            "joint_limit_excess_rad": float(getattr(ex, "limit_excess", 0.0)),
+            **_tracking_metrics(ex)}
+
+
+def _tracking_metrics(ex) -> dict[str, Any]:
+    """How closely the executor followed the plan: the tool's deviation (median, largest) and the largest joint lag."""
+    dev, lag = getattr(ex, "tool_deviation", None), getattr(ex, "joint_lag", None)
+    if dev is None or not np.any(np.isfinite(dev)):
+        return {}
+    return {"tool_deviation_median_m": float(np.nanmedian(dev)), "tool_deviation_max_m": float(np.nanmax(dev)),
+            "joint_lag_max_rad": float(np.nanmax(lag))}
 
 
 def evaluate(ex) -> Outcome:
