@@ -220,6 +220,9 @@ class Scene:
                 raise SceneError(f"obstacles[{i}]: expected a Sphere or Box, got {type(ob).__name__}")
             self.obstacles.append(ob)
         self.start_q = None
+        if isinstance(start_q, str):   # a scene file's words mean something only with a task (its start pose)
+            raise SceneError(f"start_q: expected joint angles or None, got {start_q!r}; the task's start is "
+                             f"Context.scene(start_q={start_q!r}) (dbnimit.execution.default_context(task).scene())")
         if start_q is not None:
             q = np.asarray(start_q, dtype=float)
             if q.ndim != 1 or q.size == 0 or not np.all(np.isfinite(q)):

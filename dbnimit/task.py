@@ -197,6 +197,21 @@ class Task:
         """True when the file declares what the simulator needs (bodies, a start and success predicates)."""
         return bool(self.bodies) and self.start is not None and self.success is not None
 
+    def for_robot(self, robot: str) -> "Task":
+        """This task on another ``robot`` (a name or URDF path): the same file, its start's IK seed the one the
+        file gives that robot (``start.ik_seed: {robot: [...]}``), else none (the robot's profile seeds it)."""
+        from dataclasses import replace
+
+        if robot == self.robot:
+            return self
+        if self.is_point or robot == "point":
+            raise ConfigError(f"{where(self.source or self.name, 'robot')}: expected a robot for a robot task "
+                              f"(not 'point'), got {robot!r}")
+        start = self.start
+        if start is not None:
+            start = replace(start, ik_seed=start.seed_for(robot, self.robot))
+        return replace(self, robot=robot, start=start)
+
     def object_spec(self, name: str) -> ObjectSpec:
         """The declared object ``name`` (ConfigError listing the declared ones if there is none)."""
         for o in self.objects:
@@ -422,6 +437,11 @@ def _parse_objects(ctx: _Ctx, value: Any) -> tuple[ObjectSpec, ...]:
                 body = parse_body(ctx.source, m, key)
         objects.append(ObjectSpec(name=name, moving=moving, learn=learn, body=body, frame_of=frame_of))
     for i, o in enumerate(objects):
+        parent = o.body.placement.attached_to if o.body is not None else None
+        if parent is not None and not any(b.name == parent and b.body is not None for b in objects[:i]):
+            before = ", ".join(b.name for b in objects[:i] if b.body is not None) or "none"
+            raise ctx.fail(f"objects[{i}].at.attached_to", f"a body declared before {o.name!r} (declared: {before})",
+                           parent)
         if o.frame_of is not None:
             owner = next((b for b in objects if b.name == o.frame_of.object), None)
             if owner is None or owner.body is None:
@@ -608,8 +628,8 @@ def _parse_task(d: Any, source: str | None) -> Task:
         raise ctx.fail("joint_constraints", "'off' for robot: point (a point has no joints)", "on")
     if not relations and not joints:
         raise ctx.fail("relations", "at least one relation (or joint_constraints: on)", [])
-    scene = _parse_scene_sections(ctx, m, objects, is_point)
-    return Task(
+    scene = _parse_scene_sections(ctx, m, objects, is_point, robot)
+    task = Task(
         name=m["name"],
         robot=robot,
         dim=int(dim),
@@ -622,9 +642,15 @@ def _parse_task(d: Any, source: str | None) -> Task:
         source=source,
         **scene,
     )
+    if task.bodies and task.layout is not None:
+        from .checks import check_task_scene
+
+        check_task_scene(task)       # geometry that would fail only in the simulator: before any work
+    return task
 
 
-def _parse_scene_sections(ctx: _Ctx, m: Mapping[str, Any], objects: tuple[ObjectSpec, ...], is_point: bool) -> dict:
+def _parse_scene_sections(ctx: _Ctx, m: Mapping[str, Any], objects: tuple[ObjectSpec, ...], is_point: bool,
+                          robot: str = "zora") -> dict:
     """``layout``, ``start``, ``tool``, ``success``, ``variants``, ``demonstrator`` (dbnimit.task_scene)."""
     from .task_scene import parse_layout, parse_start, parse_success, parse_tool, parse_variants
 
@@ -642,7 +668,7 @@ def _parse_scene_sections(ctx: _Ctx, m: Mapping[str, Any], objects: tuple[Object
     if bodies and layout is None and any(o.body.placement.on == "table" for o in objects if o.body is not None):
         raise ctx.fail("layout.table", "a table (an object has 'stands_on: table')", show_got=False)
     names = {o.name for o in objects}
-    out = {"layout": layout, "start": parse_start(ctx.source, m.get("start")),
+    out = {"layout": layout, "start": parse_start(ctx.source, m.get("start"), robot),
            "tool": parse_tool(ctx.source, m.get("tool")),
            "success": parse_success(ctx.source, m.get("success"), names, bodies),
            "variants": parse_variants(ctx.source, m.get("variants"), bodies)}

@@ -3,10 +3,12 @@
 A task file (docs/tasks.md) says what is learned (objects, relations, kernel, ...) and, in the keys
 parsed here, what the simulator builds and measures:
 
-- an object's geometry (``shape``: box, cylinder, sphere or mesh; ``size``, ``mass``, ``colour``,
-  ``graspable``, ``fixed``, ``collides``), where its body sits in its frame (``body_at``, in units
+- an object's geometry (``shape``: box, cylinder, sphere, mesh or compound: boxes ``parts`` of one rigid
+  body, an open bin; ``size``, ``mass``, ``colour``, ``graspable``, ``fixed``, ``collides``, ``avoid``: the
+  planner keeps clear of it), where its body sits in its frame (``body_at``, in units
   of its size) and where it stands (``at``: a nominal position, ``range`` per axis for random
-  contexts, ``stands_on: table`` to rest it on the table top; ``size_range`` draws its size);
+  contexts, ``stands_on: table`` to rest it on the table top, ``attached_to`` another body so contexts
+  move them together; ``size_range`` draws its size);
 - objects that are frames of another object's body (``frame_of``: the whiteboard's corners);
 - ``layout``: the table and the camera of the videos;
 - ``start``: the tool pose the robot starts from (its joints by IK);
@@ -28,11 +30,11 @@ from typing import Any, Mapping
 import numpy as np
 from .errors import ConfigError, where
 
-__all__ = ["key_text", "SHAPES", "AXES", "Placement", "Body", "FrameOf", "Table", "CameraSpec", "Layout", "StartSpec",
+__all__ = ["key_text", "SHAPES", "AXES", "Placement", "Part", "Body", "FrameOf", "Table", "CameraSpec", "Layout", "StartSpec",
            "ToolSpec", "SuccessSpec", "VariantSpec", "parse_body", "parse_frame_of", "parse_layout", "parse_start",
            "parse_tool", "parse_success", "parse_variants"]
 
-SHAPES = ("box", "cylinder", "sphere", "mesh")
+SHAPES = ("box", "cylinder", "sphere", "mesh", "compound")
 AXES = ("x", "y", "z")
 IDENTITY = (0.0, 0.0, 0.0, 1.0)
 
@@ -111,6 +113,9 @@ class Placement:
     ranges: dict[str, tuple[float, float]] = field(default_factory=dict)
     on: str | None = None
     anchor: tuple[float, ...] = (0.0, 0.0, 0.0)
+    attached_to: str | None = None
+    """A body declared before: ``position``, ``orientation`` and ``ranges`` are then in its frame (m), so a
+    random context that moves it moves this body with it (a label on a bin)."""
 
     def to_dict(self) -> dict[str, Any]:
         d: dict[str, Any] = {"position": list(self.position), "orientation": list(self.orientation),
@@ -119,7 +124,26 @@ class Placement:
             d["range"] = {a: list(r) for a, r in self.ranges.items()}
         if self.on:
             d["stands_on"] = self.on
+        if self.attached_to:
+            d["attached_to"] = self.attached_to
         return d
+
+
+@dataclass(frozen=True)
+class Part:
+    """A box of a compound body: ``center`` and ``size`` in the body's frame, in units of its size (the
+    floor of a bin 16 cm wide and 1 cm thick in an 8 cm tall box: center [0, 0, -0.4375], size [1, 1, 0.125])."""
+
+    center: tuple[float, ...]
+    size: tuple[float, ...]
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"center": list(self.center), "size": list(self.size)}
+
+    def box(self, body_size: Any) -> tuple[np.ndarray, np.ndarray]:
+        """(centre, half extents) in metres in the body's frame, for a body of ``body_size``."""
+        scale = np.asarray(body_size, float)
+        return np.asarray(self.center) * scale, np.asarray(self.size) * scale / 2
 
 
 @dataclass(frozen=True)
@@ -138,6 +162,17 @@ class Body:
     body_at: tuple[float, ...] = (0.0, 0.0, 0.0)
     size_ranges: dict[str, tuple[float, float]] = field(default_factory=dict)
     mesh: str | None = None
+    parts: tuple[Part, ...] = ()
+    avoid: bool = False
+    """The planner keeps the robot clear of it: its box (a compound: each part) is an obstacle of the
+    reproduction's scene (:meth:`dbnimit.execution.Context.scene`)."""
+
+    def boxes(self, size: Any) -> list[tuple[np.ndarray, np.ndarray]]:
+        """(centre, half extents) in metres in the body's centre frame of each box it is made of: a compound's
+        parts, or the whole bounding box (a cylinder's or sphere's too)."""
+        if self.parts:
+            return [part.box(size) for part in self.parts]
+        return [(np.zeros(3), np.asarray(size, float) / 2)]
 
     def to_dict(self) -> dict[str, Any]:
         d: dict[str, Any] = {"shape": self.shape, "size": list(self.size), "mass": self.mass,
@@ -147,6 +182,10 @@ class Body:
             d["size_range"] = {a: list(r) for a, r in self.size_ranges.items()}
         if self.mesh:
             d["mesh"] = self.mesh
+        if self.parts:
+            d["parts"] = [p.to_dict() for p in self.parts]
+        if self.avoid:
+            d["avoid"] = True
         return d
 
 
@@ -203,17 +242,28 @@ class Layout:
 @dataclass(frozen=True)
 class StartSpec:
     """Where the robot starts: its tool at ``effector`` (position, and ``orientation`` xyzw when given),
-    reached by IK from ``ik_seed`` joint angles (default: the robot's zero pose clipped to its limits)."""
+    reached by IK from ``ik_seed`` joint angles (default: the robot's zero pose clipped to its limits).
+    ``ik_seeds``: a seed per robot name (the file's ``ik_seed: {zora: [...], panda: [...]}``), so one task file
+    starts every robot it names from its own seed; ``ik_seed`` is then the task's robot's."""
 
     effector: tuple[float, ...]
     orientation: tuple[float, ...] | None = None
     ik_seed: tuple[float, ...] | None = None
+    ik_seeds: dict[str, tuple[float, ...]] = field(default_factory=dict)
+
+    def seed_for(self, robot: str, task_robot: str) -> tuple[float, ...] | None:
+        """The IK seed of ``robot``: its own from ``ik_seeds``, else ``ik_seed`` when it is the task's robot."""
+        if robot in self.ik_seeds:
+            return self.ik_seeds[robot]
+        return self.ik_seed if robot == task_robot else None
 
     def to_dict(self) -> dict[str, Any]:
         d: dict[str, Any] = {"effector": list(self.effector)}
         if self.orientation is not None:
             d["orientation"] = list(self.orientation)
-        if self.ik_seed is not None:
+        if self.ik_seeds:
+            d["ik_seed"] = {name: list(seed) for name, seed in self.ik_seeds.items()}
+        elif self.ik_seed is not None:
             d["ik_seed"] = list(self.ik_seed)
         return d
 
@@ -268,7 +318,10 @@ class VariantSpec:
         return d
 
 
-BODY_KEYS = ("shape", "size", "mesh", "mass", "colour", "graspable", "fixed", "collides", "body_at", "size_range", "at")
+BODY_KEYS = ("shape", "size", "mesh", "parts", "mass", "colour", "graspable", "fixed", "collides", "avoid", "body_at",
+             "size_range", "at")
+ROUND_SHAPES = {"cylinder": "xy", "sphere": "xyz"}
+"""Shapes whose size must be equal along these axes (a cylinder's x and y are its diameter)."""
 
 
 def parse_body(source: str | None, m: Mapping[str, Any], key: str) -> Body:
@@ -293,6 +346,12 @@ def parse_body(source: str | None, m: Mapping[str, Any], key: str) -> Body:
         mesh = str(path)
     elif mesh is not None:
         raise _fail(source, f"{key}.mesh", "no mesh unless shape: mesh", mesh)
+    if shape in ROUND_SHAPES:
+        axes = ROUND_SHAPES[shape]
+        sizes = [size["xyz".index(a)] for a in axes]
+        if max(sizes) - min(sizes) > 1e-9:
+            raise _fail(source, f"{key}.size", f"equal {' and '.join(axes)} sizes for a {shape} (its diameter)", list(size))
+    parts = _parse_parts(source, m.get("parts"), f"{key}.parts", shape)
     fixed = _flag(source, m.get("fixed", False), f"{key}.fixed")
     mass = 0.0 if fixed else _number(source, m.get("mass", 0.1), f"{key}.mass", 1e-4, 1e3)
     if fixed and "mass" in m and m["mass"] not in (0, 0.0):
@@ -311,28 +370,64 @@ def parse_body(source: str | None, m: Mapping[str, Any], key: str) -> Body:
     for axis, (lo, _) in size_ranges.items():
         if lo <= 0:
             raise _fail(source, f"{key}.size_range.{axis}", "positive sizes", list(size_ranges[axis]))
+        if axis in ROUND_SHAPES.get(shape, ""):
+            raise _fail(source, f"{key}.size_range.{axis}", f"no {axis} range for a {shape} (its diameter would "
+                        f"differ between axes)", list(size_ranges[axis]))
     if "at" not in m:
         raise _fail(source, f"{key}.at", "where the object stands: {position: [x, y, z], ...}", show=False)
     return Body(shape=shape, size=size, placement=_parse_placement(source, m["at"], f"{key}.at"), mass=mass,
                 colour=colour, graspable=graspable, fixed=fixed,
                 collides=_flag(source, m.get("collides", True), f"{key}.collides"), body_at=body_at,
-                size_ranges=size_ranges, mesh=mesh)
+                size_ranges=size_ranges, mesh=mesh, parts=parts,
+                avoid=_flag(source, m.get("avoid", False), f"{key}.avoid"))
+
+
+def _parse_parts(source, value, key: str, shape: str) -> tuple[Part, ...]:
+    """A compound's ``parts``: boxes {center, size} in units of the body's size, inside its box."""
+    if shape != "compound":
+        if value is not None:
+            raise _fail(source, key, "no parts unless shape: compound", value)
+        return ()
+    if not isinstance(value, list) or not value:
+        raise _fail(source, key, "a list of boxes {center: [x, y, z], size: [x, y, z]} in units of the body's size",
+                    value)
+    parts = []
+    for i, item in enumerate(value):
+        k = f"{key}[{i}]"
+        m = _mapping(source, item, k, ("center", "size"))
+        if "size" not in m:
+            raise _fail(source, f"{k}.size", "the part's size [x, y, z] in units of the body's size", show=False)
+        center = np.asarray(_vector(source, m.get("center", [0.0, 0.0, 0.0]), f"{k}.center", 3))
+        part_size = np.asarray(_vector(source, m["size"], f"{k}.size", 3, positive=True))
+        if np.any(np.abs(center) + part_size / 2 > 0.5 + 1e-6):
+            raise _fail(source, k, "a part inside the body's box (|center| + size / 2 <= 0.5 on every axis, units of "
+                        "its size)", {"center": center.tolist(), "size": part_size.tolist()})
+        parts.append(Part(center=tuple(center.tolist()), size=tuple(part_size.tolist())))
+    return tuple(parts)
 
 
 def _parse_placement(source, value, key) -> Placement:
-    m = _mapping(source, value, key, ("position", "orientation", "range", "stands_on", "anchor"))
+    m = _mapping(source, value, key, ("position", "orientation", "range", "stands_on", "anchor", "attached_to"))
     if "position" not in m:
         raise _fail(source, f"{key}.position", "[x, y, z] (m)", show=False)
     on = m.get("stands_on")
     if on is not None and (not isinstance(on, str) or on != "table"):
         raise _fail(source, f"{key}.stands_on", "'table' (or no key)", on)
+    attached = m.get("attached_to")
+    if attached is not None:
+        if not isinstance(attached, str) or not attached:
+            raise _fail(source, f"{key}.attached_to", "the name of a body declared before this one", attached)
+        if on is not None:
+            raise _fail(source, f"{key}.stands_on", "no stands_on beside attached_to (the body it is attached to "
+                        "places it)", on)
     position = m["position"]
     if on == "table" and isinstance(position, (list, tuple)) and len(position) == 2:
         position = list(position) + [0.0]          # z follows from the table
     return Placement(position=_vector(source, position, f"{key}.position", 3),
                      orientation=_quaternion(source, m.get("orientation", list(IDENTITY)), f"{key}.orientation"),
                      ranges=_ranges(source, m["range"], f"{key}.range") if m.get("range") is not None else {},
-                     on=on, anchor=_vector(source, m.get("anchor", [0.0, 0.0, 0.0]), f"{key}.anchor", 3))
+                     on=on, anchor=_vector(source, m.get("anchor", [0.0, 0.0, 0.0]), f"{key}.anchor", 3),
+                     attached_to=attached)
 
 
 def parse_frame_of(source: str | None, value: Any, key: str) -> FrameOf:
@@ -362,19 +457,50 @@ def parse_layout(source: str | None, value: Any) -> Layout | None:
     return Layout(table=table, camera=camera)
 
 
-def parse_start(source: str | None, value: Any) -> StartSpec | None:
+def _joint_count(robot: str) -> int | None:
+    """Joints of a named robot or URDF (None for ``point``)."""
+    if robot == "point":
+        return None
+    from . import robots
+
+    return robots.load(robot, with_spheres=False).n
+
+
+def _seed(source, value, key: str, robot: str) -> tuple[float, ...]:
+    """A list of one joint angle per joint of ``robot`` (a seed of another robot's length is an error)."""
+    if not isinstance(value, list) or not value:
+        raise _fail(source, key, f"a list of joint angles (rad) for {robot}", value)
+    n = _joint_count(robot)
+    if n is not None and len(value) != n:
+        raise _fail(source, key, f"{n} joint angles for robot {robot!r} (a seed per robot: ik_seed: {{{robot}: "
+                    f"[{n} angles], ...}})", value)
+    return _vector(source, value, key, len(value))
+
+
+def parse_start(source: str | None, value: Any, robot: str | None = None) -> StartSpec | None:
+    """The ``start`` section; ``robot`` is the task's (an ``ik_seed`` list must have one angle per joint of it,
+    a mapping gives a seed per robot name)."""
     if value is None:
         return None
     m = _mapping(source, value, "start", ("effector", "orientation", "ik_seed"))
     if "effector" not in m:
         raise _fail(source, "start.effector", "the tool's start position [x, y, z] (m)", show=False)
     orientation = _quaternion(source, m["orientation"], "start.orientation") if m.get("orientation") is not None else None
-    seed = m.get("ik_seed")
-    if seed is not None:
-        if not isinstance(seed, list) or not seed:
-            raise _fail(source, "start.ik_seed", "a list of joint angles (rad)", seed)
-        seed = _vector(source, seed, "start.ik_seed", len(seed))
-    return StartSpec(effector=_vector(source, m["effector"], "start.effector", 3), orientation=orientation, ik_seed=seed)
+    seed, seeds = m.get("ik_seed"), {}
+    if isinstance(seed, Mapping):
+        from . import robots
+
+        known = robots.robot_names()
+        for name, value in seed.items():
+            if not isinstance(name, str) or name not in known:
+                raise _fail(source, f"start.ik_seed.{key_text(name)}", f"a robot name ({', '.join(known)})", name)
+            seeds[name] = _seed(source, value, f"start.ik_seed.{name}", name)
+        seed = seeds.get(robot)
+    elif seed is not None:
+        seed = _seed(source, seed, "start.ik_seed", robot) if robot else _vector(source, seed, "start.ik_seed",
+                                                                                  len(seed) if isinstance(seed, list) else 0)
+    return StartSpec(effector=_vector(source, m["effector"], "start.effector", 3), orientation=orientation, ik_seed=seed,
+                     ik_seeds=seeds)
 
 
 def parse_tool(source: str | None, value: Any) -> ToolSpec:

@@ -12,7 +12,8 @@ from scipy.spatial.transform import Rotation
 from ..errors import ConfigError, where
 from ..task_scene import key_text
 
-__all__ = ["Verdict", "params", "number", "object_name", "body_name", "track", "tilt_deg", "top_of", "lowest_z"]
+__all__ = ["Verdict", "params", "number", "object_name", "body_name", "track", "tilt_deg", "top_of", "lowest_z",
+           "final_box", "extent_in", "moved_m"]
 
 
 @dataclass
@@ -97,3 +98,21 @@ def top_of(context, name: str) -> np.ndarray:
 
     centre, quat = body_pose(context, name)
     return centre + np.array([0.0, 0.0, float(_half_z(Rotation.from_quat(quat), context.size(name))[0])])
+
+
+def final_box(ex, name: str) -> tuple[np.ndarray, Rotation, np.ndarray]:
+    """Centre (3,), orientation and half extents (3,) of body ``name``'s bounding box at the end of the execution."""
+    log = ex.objects[name][-1]
+    return np.asarray(log[:3], float), Rotation.from_quat(log[3:]), np.asarray(ex.context.size(name), float) / 2
+
+
+def extent_in(R_frame: Rotation, R_box: Rotation, half: np.ndarray) -> np.ndarray:
+    """Half extents (3,) along the axes of ``R_frame`` of a box of ``half`` extents turned by ``R_box``."""
+    relative = (R_frame.inv() * R_box).as_matrix()
+    return np.abs(relative) @ np.asarray(half, float)
+
+
+def moved_m(ex, name: str) -> float:
+    """How far (m) body ``name``'s centre ended from where it started."""
+    log = ex.objects[name]
+    return float(np.linalg.norm(log[-1, :3] - log[0, :3]))

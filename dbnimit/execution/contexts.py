@@ -121,7 +121,22 @@ class Context:
             if start_q not in ("default", "home"):
                 raise ConfigError(f"start_q: expected joint angles, 'home', 'default' or None, got {start_q!r}")
             start_q = home_q(self.spec, robot)
-        return Scene(objects=self.scene_objects(), obstacles=list(self.obstacles), start_q=start_q)
+        return Scene(objects=self.scene_objects(), obstacles=list(self.obstacles) + self.body_obstacles(),
+                     start_q=start_q)
+
+    def body_obstacles(self) -> list[Box]:
+        """The boxes of the bodies the task file marks ``avoid`` (a compound: each part), where they stand in
+        this context: obstacles of the planner's scene (the simulator builds the bodies themselves)."""
+        out: list[Box] = []
+        bodies = self.spec.bodies if self.spec is not None else {}
+        for name, body in bodies.items():
+            if not body.avoid:
+                continue
+            centre, quat = body_pose(self, name)
+            R = Rotation.from_quat(quat)
+            for c, half in body.boxes(self.size(name)):
+                out.append(Box(center=centre + R.apply(c), half_extents=half, orientation=quat))
+        return out
 
     def with_obstacles(self, obstacles: list[Sphere | Box], label: str,
                        forbidden: tuple[str, tuple[float, float, float, float]] | None = None) -> "Context":
@@ -157,8 +172,10 @@ def frame_position(context: Context, name: str, point: Any) -> np.ndarray:
     return np.asarray(p, float) + Rotation.from_quat(q).apply(np.asarray(point, float) * context.size(name))
 
 
-def _place(task, body, size: np.ndarray, anchor_position: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The frame (position, xyzw) of a body whose anchor point is at ``anchor_position`` (z from the table with ``on``)."""
+def _place(task, body, size: np.ndarray, anchor_position: np.ndarray,
+           parent: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """The frame (position, xyzw) of a body whose anchor point is at ``anchor_position`` (z from the table with ``on``;
+    in the ``parent`` frame (position, xyzw) of the body it is ``attached_to``)."""
     placement = body.placement
     R = Rotation.from_quat(placement.orientation)
     position = np.asarray(anchor_position, float) - R.apply(np.asarray(placement.anchor) * size)
@@ -166,14 +183,18 @@ def _place(task, body, size: np.ndarray, anchor_position: np.ndarray) -> tuple[n
         centre = position + R.apply(np.asarray(body.body_at) * size)
         half_z = float(np.abs(R.as_matrix()[2]) @ (size / 2))   # the body's half extent along the vertical
         position[2] += task.layout.table.top + half_z - centre[2]
+    if parent is not None:
+        R_parent = Rotation.from_quat(parent[1])
+        return np.asarray(parent[0], float) + R_parent.apply(position), (R_parent * R).as_quat()
     return position, np.asarray(placement.orientation, float)
 
 
 def _context(task, drawn: dict[str, tuple[np.ndarray, np.ndarray]], seed: int | None) -> Context:
     objects, sizes = {}, {}
-    for name, body in task.bodies.items():
+    for name, body in task.bodies.items():        # a body attached to another comes after it (task.py checks)
         size, anchor = drawn[name]
-        objects[name] = _place(task, body, size, anchor)
+        attached = body.placement.attached_to
+        objects[name] = _place(task, body, size, anchor, objects[attached] if attached else None)
         if body.size_ranges:
             sizes[name] = size
     return Context(task.name, objects, sizes=sizes, seed=seed, spec=task)
@@ -281,8 +302,8 @@ def _home_q(robot: str, effector: tuple, orientation: tuple | None, seed: tuple 
 
 def home_q(task: Any, robot: str | None = None) -> np.ndarray:
     """The start joints of ``robot`` (default: the task's) for ``task``: IK of its ``start.effector`` (and
-    ``orientation``) from ``start.ik_seed`` — the seed is the task's robot's; another robot (or the task's
-    without a seed) starts from its profile (:func:`dbnimit.robots.home.home_q`: the profile's seed for the
+    ``orientation``) from ``start.ik_seed`` — the seed is the task's robot's, or the one the file gives ``robot``
+    (``ik_seed: {zora: [...], panda: [...]}``); a robot without one starts from its profile (:func:`dbnimit.robots.home.home_q`: the profile's seed for the
     task and its home position where it moves the task's; docs/robots.md). Cached."""
     from ..robots import profile_names
     from ..robots.home import home_q as profile_home_q
@@ -290,8 +311,9 @@ def home_q(task: Any, robot: str | None = None) -> np.ndarray:
     task = task_of(task)
     s = task.start
     robot = task.robot if robot is None else robot
-    if robot == task.robot and s.ik_seed is not None or robot not in profile_names():
-        return np.array(_home_q(robot, s.effector, s.orientation, s.ik_seed if robot == task.robot else None))
+    seed = s.seed_for(robot, task.robot)           # the file's seed for this robot (ik_seed: {robot: [...]})
+    if seed is not None or robot not in profile_names():
+        return np.array(_home_q(robot, s.effector, s.orientation, seed))
     return profile_home_q(robot, s.effector, s.orientation, task.name)
 
 

@@ -100,6 +100,8 @@ def build_world(world, context: Context) -> dict[str, str]:
         elif body.shape == "cylinder":
             body_id = world.add_cylinder(name, radius=float(size[0]) / 2, height=float(size[2]), pose=pose, mass=mass,
                                          rgba=body.colour)
+        elif body.shape == "compound":      # one rigid body of boxes (an open bin)
+            body_id = world.add_compound(name, body.boxes(size), pose, mass=mass, rgba=body.colour)
         elif body.shape == "sphere":
             body_id = world.add_sphere(name, float(size[0]) / 2, pose[0], mass=mass, rgba=body.colour)
         else:

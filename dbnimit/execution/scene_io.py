@@ -16,7 +16,7 @@ virtual_obstacles: false         # true: obstacles in the robot's model only (no
 start_q: default                 # default | home | free | [joint angles]
 ```
 Every body of the task must be placed (frames of bodies, such as the whiteboard's corners, follow
-their body); a name the task does not declare is an error. Read with the project's safe YAML loader;
+their body; a body ``attached_to`` another may be left out: it sits on that one as the task file says); a name the task does not declare is an error. Read with the project's safe YAML loader;
 every bad value is a ConfigError (or SceneError for objects that do not fit the task) naming the file
 and the key.
 """
@@ -107,6 +107,13 @@ def scene_from_dict(d: Any, source: str | None = None, task: Any = None) -> tupl
                                                       anchor=(0.0, 0.0, 0.0)))
             p = _place(spec, moved, size, np.r_[p, 0.0])[0]
         objects[str(name)] = (p, q / np.linalg.norm(q))
+    for name, body in spec.bodies.items():   # a body attached to another, not placed: where it sits on that one
+        parent = body.placement.attached_to
+        if name not in objects and parent in objects:
+            from .contexts import _place
+
+            size = np.asarray(sizes.get(name, body.size), float)
+            objects[name] = _place(spec, body, size, np.asarray(body.placement.position, float), objects[parent])
     missing = [n for n in spec.bodies if n not in objects]
     if missing:
         raise SceneError(f"{where(src, 'objects')}: expected {', '.join(map(repr, missing))} (bodies of task "

@@ -188,6 +188,30 @@ class Bodies:
                                  basePosition=position.tolist(), baseOrientation=quat.tolist())
         return self._register(name, body, "object")
 
+    def add_compound(self, name: str, boxes: Any, pose: Any, mass: float = 0.1, rgba: Any = OBJECT_RGBA) -> int:
+        """Add a named rigid body made of boxes (an open bin: its floor and walls), each ``(centre, half_extents)``
+        in the body's frame at ``pose``; it collides as those boxes, not as their hull. Returns its body id."""
+        self._check_name(name)
+        centres, halves = [], []
+        for k, box in enumerate(boxes):
+            if not isinstance(box, (tuple, list)) or len(box) != 2:
+                raise ConfigError(f"{name} boxes[{k}]: expected (centre, half_extents), got {box!r}")
+            centres.append(as_vector(f"{name} boxes[{k}] centre", box[0], 3).tolist())
+            halves.append(self._half_extents(f"{name} boxes[{k}] half_extents", box[1]).tolist())
+        if not centres:
+            raise ConfigError(f"{name} boxes: expected at least one (centre, half_extents) box")
+        if not (np.isfinite(mass) and mass >= 0):
+            raise ConfigError(f"{name} mass: expected a non-negative mass in kg (0 = static), got {mass}")
+        p = self.client
+        box = self._pb.GEOM_BOX
+        collision = p.createCollisionShapeArray([box] * len(centres), halfExtents=halves, collisionFramePositions=centres)
+        visual = p.createVisualShapeArray([box] * len(centres), halfExtents=halves, visualFramePositions=centres,
+                                          rgbaColors=[as_vector(f"{name} rgba", rgba, 4).tolist()] * len(centres))
+        position, quat = as_pose(f"{name} pose", pose)
+        body = p.createMultiBody(baseMass=float(mass), baseCollisionShapeIndex=collision, baseVisualShapeIndex=visual,
+                                 basePosition=position.tolist(), baseOrientation=quat.tolist())
+        return self._register(name, body, "object")
+
     def add_urdf(self, name: str, path: str | os.PathLike, pose: Any = None, fixed: bool = False, scale: float = 1.0) -> int:
         """Add a named object from a URDF (absolute path, or relative to pybullet_data, e.g. ``objects/mug.urdf``)."""
         self._check_name(name)
