@@ -30,6 +30,7 @@ __all__ = [
     "ReproductionSpec",
     "NAMED_ROBOTS",
     "EFFECTOR",
+    "check_robot_name",
 ]
 
 NAMED_ROBOTS = ("zora", "hal", "panda", "iiwa", "xarm6")
@@ -391,6 +392,17 @@ def _parse_robot(ctx: _Ctx, value: Any) -> str:
     if not path.is_file():
         raise ConfigError(f"{where(ctx.source, 'robot')}: URDF file {str(path)!r} not found")
     return str(path)
+
+
+def check_robot_name(value: str, field: str = "--robot") -> str:
+    """A robot another run is asked for (``--robot``): a name :func:`dbnimit.robots.load` knows or an existing URDF
+    file (ConfigError naming ``field`` otherwise)."""
+    from . import robots
+
+    names = robots.robot_names()
+    if value in names or (value.endswith(".urdf") and Path(value).is_file()):
+        return value
+    raise ConfigError(f"{field}: expected one of {', '.join(names)} or a URDF file, got {value!r}")
 
 
 def _parse_objects(ctx: _Ctx, value: Any) -> tuple[ObjectSpec, ...]:

@@ -73,6 +73,8 @@ def evaluate_tree(ex, node: dict) -> Verdict:
         for p in parts:
             metrics.update(p.metrics)
         failed = [] if ok else [r for p in parts for r in p.failed]
-        return Verdict(ok, metrics, failed)
+        failed_by = [] if ok else [r for p in parts for r in p.failed_by]
+        return Verdict(ok, metrics, failed, failed_by)
     verdict = get(name).measure(ex, value)
+    verdict.failed_by = [name] * len(verdict.failed)
     return verdict

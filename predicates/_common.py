@@ -23,6 +23,8 @@ class Verdict:
     ok: bool
     metrics: dict[str, Any] = field(default_factory=dict)
     failed: list[str] = field(default_factory=list)
+    failed_by: list[str] = field(default_factory=list)
+    """The predicate (its name in the task file) each entry of ``failed`` comes from (set by ``evaluate_tree``)."""
 
 
 def params(source, value: Any, key: str, allowed: tuple[str, ...], required: tuple[str, ...] = (),

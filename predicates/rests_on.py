@@ -31,7 +31,7 @@ def parse(source, value, key, names, bodies) -> dict:
     return p
 
 
-def _table_top(ex, xy: np.ndarray) -> tuple[float | None, float]:
+def _table_top(ex, xy: np.ndarray) -> tuple[float, float]:
     """The table top's height and how far (m) ``xy`` is outside the table's footprint."""
     table = ex.context.spec.layout.table if ex.context.spec.layout else None
     if table is None:
@@ -40,21 +40,22 @@ def _table_top(ex, xy: np.ndarray) -> tuple[float | None, float]:
     return table.top, float(np.linalg.norm(np.maximum(np.abs(xy - centre) - half, 0.0)))
 
 
-def _body_top(ex, name: str, xy: np.ndarray) -> tuple[float | None, float]:
-    """The height of the highest top of body ``name``'s boxes (as it ends) under ``xy``, and how far ``xy`` is
-    outside the nearest box's footprint (0 when over one)."""
+def _body_top(ex, name: str, xy: np.ndarray) -> tuple[float, float]:
+    """The height of the highest top of body ``name``'s boxes (as it ends) under ``xy`` (beside them: of all), and
+    how far ``xy`` is outside the nearest box's footprint (0 when over one)."""
     centre, R, _ = final_box(ex, name)
     body = ex.context.spec.bodies[name]
-    top, outside = None, np.inf
+    top, outside, highest = None, np.inf, -np.inf
     for c, half in body.boxes(ex.context.size(name)):
         box_centre = centre + R.apply(c)
         ext = extent_in(Rotation.identity(), R, half)                # its world-axis extents
         off = float(np.linalg.norm(np.maximum(np.abs(xy - box_centre[:2]) - ext[:2], 0.0)))
         outside = min(outside, off)
+        highest = max(highest, float(box_centre[2] + ext[2]))
         if off <= 1e-9:
             box_top = float(box_centre[2] + ext[2])
             top = box_top if top is None else max(top, box_top)
-    return top, (0.0 if top is not None else outside)
+    return (top, 0.0) if top is not None else (highest, outside)
 
 
 def measure(ex, p) -> Verdict:
@@ -65,8 +66,7 @@ def measure(ex, p) -> Verdict:
     else:
         top, outside = _body_top(ex, p["surface"], xy)
     moved = moved_m(ex, obj)
-    metrics = {p["metric"]: float(abs(lowest_z(ex, obj)[-1] - top)) if top is not None and outside == 0 else None,
-               f"{obj}_moved_m": moved}
+    metrics = {p["metric"]: float(abs(lowest_z(ex, obj)[-1] - top)), f"{obj}_moved_m": moved}
     if outside > 0:
         return Verdict(False, metrics, [f"{obj} not over {p['surface']} ({outside * 100:.1f} cm beside it)"])
     failed = []

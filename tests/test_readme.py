@@ -36,7 +36,7 @@ def _run(code: str, cwd: Path, python: str, env: dict | None = None) -> subproce
 def test_snippet_from_another_folder(demos):
     out = _run(_snippet(), demos.parent, sys.executable)
     assert out.returncode == 0, out.stderr[-1500:]
-    assert re.fullmatch(r"100 slices, NLL [0-9.]+, constraints met: (True|False)\n", out.stdout), out.stdout
+    assert re.fullmatch(r"100 slices, NLL [0-9.]+, constraints met: True\n", out.stdout), out.stdout
 
 
 @pytest.mark.slow

@@ -12,14 +12,15 @@ import argparse
 from pathlib import Path
 
 NAME = "demo"
-HELP = "Run the whole chain (demonstrate, render, perceive, align, learn, reproduce, simulate) on one thesis task."
+HELP = "Run the whole chain (demonstrate, render, perceive, align, learn, reproduce, simulate) on one task."
 
 TASK_CHOICES = ("pick_and_place", "pouring", "whiteboard")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("task", nargs="?", default="pick_and_place", choices=TASK_CHOICES,
-                        help="thesis task (default: %(default)s)")
+    parser.add_argument("task", nargs="?", default="pick_and_place",
+                        help=f"a shipped task ({', '.join(TASK_CHOICES)}, ...) or a task file with a simulated scene and "
+                             f"a demonstrator (default: %(default)s)")
     parser.add_argument("--out", type=Path, default=Path("dbnimit-demo"), help="output folder (default: %(default)s)")
     parser.add_argument("--robot", default=None, metavar="NAME",
                         help="robot to reproduce on: a profile name (zora, panda, xarm6; docs/robots.md) "
@@ -60,6 +61,12 @@ def check_options(args: argparse.Namespace) -> None:
                               f"{args.demos_from}; {', '.join(ignored)} would be ignored)")
     if args.synthetic and args.no_render:
         raise ConfigError("--synthetic: expected no --no-render beside it (synthetic demonstrations are never rendered)")
+    from ..execution.contexts import task_of
+
+    task = task_of(args.task)               # a shipped name or a task file, with what the simulator needs
+    if task.demonstrator is None and args.demos_from is None and not args.synthetic:
+        raise ConfigError(f"{task.source or task.name}: demonstrator: expected how to demonstrate the task "
+                          f"(docs/demonstrator.md), or --demos-from FOLDER")
     if args.robot is not None:
         from ..robots import profile_names
 
@@ -94,10 +101,9 @@ def _check_demos_from(task_name: str, folder: Path) -> None:
     from ..checks import check_demonstrations, stale_demonstrations
     from ..demonstration import load_demonstrations
     from ..task import Task
-    from .. import tasks
 
     demos = load_demonstrations(folder)
-    check_demonstrations(Task.load(tasks.path(task_name)), demos, sorted(folder.glob("*.npz")))
+    check_demonstrations(Task.load(task_name), demos, sorted(folder.glob("*.npz")))
     stale = stale_demonstrations(folder)
     if stale:
         print(f"dbnimit demo: warning: {folder}: {len(stale)} of {len(demos)} demonstrations were not written with the "

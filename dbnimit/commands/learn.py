@@ -13,6 +13,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("task", help="task YAML file, or the name of a shipped task (e.g. reach_target)")
     parser.add_argument("demos", type=Path, help="folder of demonstration .npz files")
     parser.add_argument("-o", "--output", type=Path, required=True, help="skill file to write")
+    parser.add_argument("--robot", default=None, metavar="NAME",
+                        help="the robot the skill is for (default: the task file's robot; docs/robots.md)")
 
 
 def resolve_task_path(task: str) -> Path:
@@ -32,10 +34,12 @@ def run(args: argparse.Namespace) -> int:
     from ..demonstration import load_demonstrations
     from ..fileio import check_output_file
     from ..learning import learn
-    from ..task import Task
+    from ..task import Task, check_robot_name
 
     check_output_file(args.output, "-o")
     task = Task.load(resolve_task_path(args.task))
+    if args.robot is not None:          # the same task file on another robot (its start seed per robot)
+        task = task.for_robot(check_robot_name(args.robot))
     demos = load_demonstrations(args.demos)
     check_demonstrations(task, demos, sorted(args.demos.glob("*.npz")))
     stale = stale_demonstrations(args.demos)
@@ -54,7 +58,7 @@ def run(args: argparse.Namespace) -> int:
               f"grasp from the carried object's motion)", file=sys.stderr)
     skill = learn(task, demos)
     path = skill.save(args.output)
-    print(f"dbnimit learn: {len(demos)} demonstrations -> {len(skill.relations)} relations"
+    print(f"dbnimit learn: {task.name} for {task.robot}: {len(demos)} demonstrations -> {len(skill.relations)} relations"
           f"{', joint constraints' if skill.joints is not None else ''}"
           f"{', grasp' if skill.grasp is not None else ''}; {skill.steps} steps over {skill.duration:.2f} s; "
           f"wrote {path}")

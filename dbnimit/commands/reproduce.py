@@ -19,6 +19,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="engine of the batch MAP (default: the task file's reproduction.solver, else numpy)")
     parser.add_argument("--gtsam-optimizer", default=None, choices=("dogleg", "lm"),
                         help="gtsam's optimiser with --solver gtsam (default: the task file's, else dogleg)")
+    parser.add_argument("--robot", default=None, metavar="NAME",
+                        help="reproduce on this robot (default: the skill's; the skill is in task space, docs/robots.md)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -31,6 +33,10 @@ def run(args: argparse.Namespace) -> int:
 
     check_output_file(args.output, "-o")
     skill = Skill.load(args.skill)
+    if args.robot is not None:
+        from ..task import check_robot_name
+
+        skill.task = skill.task.for_robot(check_robot_name(args.robot))
     context, start = load_scene(args.scene, task=skill.task)   # the skill's task file builds the scene
     check_scene(skill, context, start, args.scene)
     method = args.method or skill.task.reproduction.method
@@ -48,7 +54,7 @@ def run(args: argparse.Namespace) -> int:
     plan.extras["robot"] = skill.task.robot  # ... and runs the plan on the robot it was made for
     path = save_plan(args.output, plan)
     engine = plan.extras.get("solver", "")
-    print(f"dbnimit reproduce: {method}{' (' + engine + ')' if engine else ''}, {len(plan.t)} slices over {plan.t[-1]:.1f} s, NLL {plan.nll:.2f}, "
+    print(f"dbnimit reproduce: {skill.task.robot}, {method}{' (' + engine + ')' if engine else ''}, {len(plan.t)} slices over {plan.t[-1]:.1f} s, NLL {plan.nll:.2f}, "
           f"constraints met {plan.success['constraints_met']}, collision free {plan.success['collision_free']} "
           f"({plan.seconds:.2f} s); wrote {path}")
     return 0

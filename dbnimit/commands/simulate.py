@@ -64,8 +64,9 @@ def run(args: argparse.Namespace) -> int:
         save_video(execution.frames, args.video, fps=12)
     shown = {k: v for k, v in outcome.metrics.items() if isinstance(v, (int, float, bool))}
     print(f"dbnimit simulate: {context.task} {'SUCCESS' if outcome.success else 'FAILED'}; "
-          + ", ".join(f"{k}={v:.3g}" if isinstance(v, float) else f"{k}={v}" for k, v in shown.items()))
+          + ", ".join(f"{k}={v:.3g}" if isinstance(v, float) else f"{k}={v}" for k, v in shown.items())
+          + "".join(f"; failed {f['predicate']}: {f['what']}" for f in outcome.failures()))   # what did not hold
     if args.json:
-        write_json(args.json, {"task": context.task, "success": outcome.success,
+        write_json(args.json, {"task": context.task, "success": outcome.success, "failed": outcome.failures(),
                                "metrics": {k: v for k, v in outcome.metrics.items()}})
     return 0 if outcome.success else 1

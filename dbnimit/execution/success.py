@@ -27,6 +27,12 @@ class Outcome:
     success: bool
     metrics: dict[str, Any] = field(default_factory=dict)
     failed: list[str] = field(default_factory=list)
+    failed_predicates: list[str] = field(default_factory=list)
+    """The task file's predicate name behind each entry of ``failed`` (``inside``, ``rests_on``, ...)."""
+
+    def failures(self) -> list[dict[str, str]]:
+        """What failed as ``{"predicate": name, "what": text}``, in the task file's order."""
+        return [{"predicate": name, "what": text} for name, text in zip(self.failed_predicates, self.failed)]
 
 
 def _common(ex) -> dict[str, Any]:
@@ -45,7 +51,7 @@ def evaluate(ex) -> Outcome:
     if spec is None or spec.success is None:
         raise ConfigError(f"evaluate: task {ex.task!r} declares no success predicates (docs/tasks.md, 'success')")
     verdict = evaluate_tree(ex, spec.success.tree)
-    return Outcome(bool(verdict.ok), {**verdict.metrics, **_common(ex)}, list(verdict.failed))
+    return Outcome(bool(verdict.ok), {**verdict.metrics, **_common(ex)}, list(verdict.failed), list(verdict.failed_by))
 
 
 def swept_cells(points: np.ndarray, touching: np.ndarray, size: tuple[float, float], sponge: np.ndarray,
