@@ -118,7 +118,7 @@ def test_task_load_by_shipped_name_and_round_trip_through_skill_data():
     for name in simulated_tasks():
         t = dbn.Task.load(name)
         assert dbn.Task.from_dict(t.to_dict(), source=t.source) == t
-    assert simulated_tasks() == ("pick_and_place", "pouring", "whiteboard")
+    assert simulated_tasks() == ("can_into_bin", "pick_and_place", "pouring", "whiteboard")
     assert dbn.Task.load("whiteboard").object_names == ("corner_ul", "corner_ur", "corner_lr", "corner_ll")
 
 
