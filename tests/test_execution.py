@@ -102,12 +102,13 @@ def test_pick_and_place_success_needs_the_grasp_and_the_target():
     c = default_context("pick_and_place")
     target = c.position("target")
     rest = np.r_[target[:2] + [0.015, 0.0], TABLE_TOP + OBJECT_HALF[2]]
-    objects = {"object": _pose_rows(rest, [0, 0, 0, 1], 5), "target": _pose_rows(target, [0, 0, 0, 1], 5)}
+    carried = np.vstack([np.r_[c.position("object"), 0, 0, 0, 1], _pose_rows(rest, [0, 0, 0, 1], 4)])   # from its start
+    objects = {"object": carried, "target": _pose_rows(target, [0, 0, 0, 1], 5)}
     grasped = [{"action": "grasp", "ok": True, "object": "object"}, {"action": "release", "ok": True, "object": "object"}]
     assert evaluate(_execution(c, np.zeros((5, 3)), objects, grasped)).success
     failed = evaluate(_execution(c, np.zeros((5, 3)), objects, [{"action": "grasp", "ok": False, "object": "object"}]))
     assert not failed.success and failed.failed == ["grasp of object"]
-    far = {"object": _pose_rows(rest + [0.01, 0.0, 0.0], [0, 0, 0, 1], 5), "target": objects["target"]}
+    far = {"object": carried + [0.01, 0.0, 0.0, 0, 0, 0, 0], "target": objects["target"]}
     out = evaluate(_execution(c, np.zeros((5, 3)), far, grasped))
     assert not out.success and out.metrics["place_error_m"] == pytest.approx(0.025, abs=1e-9)
     collided = _execution(c, np.zeros((5, 3)), objects, grasped, distance=np.array([0.1, 0.02, -0.001, 0.05, 0.1]))
