@@ -454,6 +454,9 @@ def _parse_objects(ctx: _Ctx, value: Any) -> tuple[ObjectSpec, ...]:
             before = ", ".join(b.name for b in objects[:i] if b.body is not None) or "none"
             raise ctx.fail(f"objects[{i}].at.attached_to", f"a body declared before {o.name!r} (declared: {before})",
                            parent)
+        if parent is not None and o.body.fixed and not next(b for b in objects if b.name == parent).body.fixed:
+            raise ctx.fail(f"objects[{i}].fixed", f"false for a body attached to the movable {parent!r} (it moves "
+                           f"with it)", True)
         if o.frame_of is not None:
             owner = next((b for b in objects if b.name == o.frame_of.object), None)
             if owner is None or owner.body is None:

@@ -133,6 +133,31 @@ def test_compound_collides_as_its_parts_in_pybullet():
     assert_allclose(ball[:2], c.position("bin")[:2], atol=2e-3)
 
 
+def test_a_body_attached_to_a_movable_one_moves_with_it_in_pybullet():
+    from dbnimit.execution.execute import build_world
+    from dbnimit.sim import World
+
+    doc = copy.deepcopy(BIN)
+    doc["objects"][1].update({"fixed": False, "mass": 0.5})
+    with pytest.raises(ConfigError, match=r"bin.yaml: objects\[2\].fixed: expected false for a body attached to the "
+                                          r"movable 'bin'"):
+        bin_task(doc)
+    doc["objects"][2].update({"fixed": False, "mass": 0.01})
+    c = default_context(bin_task(doc))
+    offset = c.position("label") - c.position("bin")
+    with World(robot="zora") as world:
+        build_world(world, c)
+        assert_allclose(world.object_pose("label")[0] - world.object_pose("bin")[0], offset, atol=1e-9)
+        bin_id = world._body("bin").body_id
+        world.client.resetBaseVelocity(bin_id, [0.0, 0.0, 2.0], [0.0, 0.0, 0.0])   # thrown up: the label follows
+        world.step(30)
+        (bin_now, bin_quat), label_now = world.object_pose("bin"), world.object_pose("label")[0]
+    from scipy.spatial.transform import Rotation
+
+    assert bin_now[2] > c.position("bin")[2] + 0.1                    # in the air (turning: the label pulls) ...
+    assert_allclose(Rotation.from_quat(bin_quat).inv().apply(label_now - bin_now), offset, atol=1e-3)   # ... with it
+
+
 # ------------------------------------------------------------------------------------- predicates
 def test_inside_relative_to_the_containers_box():
     c = default_context(bin_task())

@@ -108,6 +108,10 @@ def build_world(world, context: Context) -> dict[str, str]:
             body_id = world.add_mesh(name, body.mesh, size, pose, mass=mass, rgba=body.colour)
         if not body.collides:
             _no_collision(world, body_id)
+    for name, body in spec.bodies.items():      # a body attached to a movable one moves with it
+        parent = body.placement.attached_to
+        if parent is not None and not spec.bodies[parent].fixed:
+            world.attach_bodies(name, parent)
     if not context.virtual_obstacles:
         world.add_obstacles(list(context.obstacles))
     return world.body_names

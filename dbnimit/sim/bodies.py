@@ -212,6 +212,18 @@ class Bodies:
                                  basePosition=position.tolist(), baseOrientation=quat.tolist())
         return self._register(name, body, "object")
 
+    def attach_bodies(self, child: str, parent: str) -> int:
+        """Hold body ``child`` rigidly to body ``parent`` where they are now (a fixed constraint between their
+        centres of mass), so they move as one; returns the constraint id."""
+        a, b = self._body(parent), self._body(child)
+        if a.body_id == b.body_id:
+            raise SceneError(f"attach_bodies: {child!r} cannot be attached to itself")
+        parent_T_child = invert_transform(self._com_pose(a.body_id, -1)) @ self._com_pose(b.body_id, -1)
+        position, quat = matrix_to_pose(parent_T_child)
+        return self.client.createConstraint(a.body_id, -1, b.body_id, -1, self._pb.JOINT_FIXED, [0.0, 0.0, 0.0],
+                                            position.tolist(), [0.0, 0.0, 0.0], parentFrameOrientation=quat.tolist(),
+                                            childFrameOrientation=[0.0, 0.0, 0.0, 1.0])
+
     def add_urdf(self, name: str, path: str | os.PathLike, pose: Any = None, fixed: bool = False, scale: float = 1.0) -> int:
         """Add a named object from a URDF (absolute path, or relative to pybullet_data, e.g. ``objects/mug.urdf``)."""
         self._check_name(name)
