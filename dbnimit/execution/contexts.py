@@ -303,8 +303,9 @@ def _home_q(robot: str, effector: tuple, orientation: tuple | None, seed: tuple 
 def home_q(task: Any, robot: str | None = None) -> np.ndarray:
     """The start joints of ``robot`` (default: the task's) for ``task``: IK of its ``start.effector`` (and
     ``orientation``) from ``start.ik_seed`` — the seed is the task's robot's, or the one the file gives ``robot``
-    (``ik_seed: {zora: [...], panda: [...]}``); a robot without one starts from its profile (:func:`dbnimit.robots.home.home_q`: the profile's seed for the
-    task and its home position where it moves the task's; docs/robots.md). Cached."""
+    (``ik_seed: {zora: [...], panda: [...]}``); a robot without one starts from its profile
+    (:func:`dbnimit.robots.home.home_q`: the profile's seed for the task and its home position where it moves the
+    task's; docs/robots.md). Cached."""
     from ..robots import profile_names
     from ..robots.home import home_q as profile_home_q
 
