@@ -325,3 +325,23 @@ def test_can_into_bin_end_to_end_on_zora_and_panda_in_new_contexts(tmp_path):
     assert ran.returncode == 1 and "failed grasped: grasp of can; failed inside: can not inside bin" in ran.stdout
     failed = json.loads((tmp_path / "no.json").read_text())["failed"]
     assert [f["predicate"] for f in failed] == ["grasped", "inside", "rests_on"]
+
+
+def test_demo_takes_a_task_file_and_checks_it_before_any_work(tmp_path):
+    import argparse
+
+    import yaml
+
+    from dbnimit.commands import demo
+
+    parser = argparse.ArgumentParser()
+    demo.add_arguments(parser)
+    doc = copy.deepcopy(BIN)
+    del doc["demonstrator"]
+    path = tmp_path / "no_demonstrator.yaml"
+    path.write_text(yaml.safe_dump(doc))
+    with pytest.raises(ConfigError, match=rf"{path}: demonstrator: expected how to demonstrate the task"):
+        demo.check_options(parser.parse_args([str(path)]))
+    with pytest.raises(ConfigError, match="unknown task 'juggling'"):
+        demo.check_options(parser.parse_args(["juggling"]))
+    demo.check_options(parser.parse_args(["can_into_bin", "--robot", "panda"]))    # a shipped task file on the Panda
