@@ -139,8 +139,6 @@ def _check_on_table(task: Any, index: dict[str, int]) -> None:
     from .execution.contexts import _place
 
     table = task.layout.table
-    lo = np.asarray(table.center[:2], float) - np.asarray(table.size[:2], float) / 2
-    hi = np.asarray(table.center[:2], float) + np.asarray(table.size[:2], float) / 2
     for name, body in task.bodies.items():
         placement = body.placement
         if placement.on != "table":
@@ -158,17 +156,23 @@ def _check_on_table(task: Any, index: dict[str, int]) -> None:
         R = Rotation.from_quat(placement.orientation)
         for where_key, anchor in corners:
             frame, _ = _place(task, body, size, anchor)
-            centre = frame + R.apply(np.asarray(body.body_at) * size)
-            half = np.abs(R.as_matrix()) @ (size / 2)
-            low, high = centre[:2] - half[:2], centre[:2] + half[:2]
-            if np.all(low >= lo - EDGE_TOLERANCE_M) and np.all(high <= hi + EDGE_TOLERANCE_M):
-                continue
-            axis = int(np.argmax(np.maximum(lo - low, high - hi)))
-            reach = low[axis] if lo[axis] - low[axis] > high[axis] - hi[axis] else high[axis]
-            key = f"objects[{index[name]}].at.{where_key}"
-            raise _fail(task, key, f"expected {name!r} on the table ({'xy'[axis]} from {lo[axis]:g} to {hi[axis]:g} m), "
-                        f"got its footprint reaching {'xy'[axis]} = {reach:.3f} m at {np.round(anchor, 3).tolist()}"
-                        + (" (a corner of at.range)" if where_key == "range" else ""))
+            off = _off_table(table, frame + R.apply(np.asarray(body.body_at) * size), np.abs(R.as_matrix()) @ (size / 2))
+            if off:
+                raise _fail(task, f"objects[{index[name]}].at.{where_key}", f"expected {name!r} {off} at "
+                            f"{np.round(anchor, 3).tolist()}" + (" (a corner of at.range)" if where_key == "range" else ""))
+
+
+def _off_table(table: Any, centre: np.ndarray, half: np.ndarray) -> str:
+    """'' when a footprint (box ``centre``, world-axis ``half`` extents) lies on the table top, else what reaches over."""
+    lo = np.asarray(table.center[:2], float) - np.asarray(table.size[:2], float) / 2
+    hi = np.asarray(table.center[:2], float) + np.asarray(table.size[:2], float) / 2
+    low, high = centre[:2] - half[:2], centre[:2] + half[:2]
+    if np.all(low >= lo - EDGE_TOLERANCE_M) and np.all(high <= hi + EDGE_TOLERANCE_M):
+        return ""
+    axis = int(np.argmax(np.maximum(lo - low, high - hi)))
+    reach = low[axis] if lo[axis] - low[axis] > high[axis] - hi[axis] else high[axis]
+    return (f"on the table ({'xy'[axis]} from {lo[axis]:g} to {hi[axis]:g} m), got its footprint reaching "
+            f"{'xy'[axis]} = {reach:.3f} m")
 
 
 def _box_overlap(a: tuple, b: tuple) -> float:
@@ -337,6 +341,15 @@ def check_scene(skill: Any, context: Any, start: Any, source: str | os.PathLike,
             if p[2] < table.top - TABLE_TOLERANCE_M:
                 raise SceneError(f"{src}: objects.{name}.position: expected a point on or above the table "
                                  f"(top at z = {table.top:g} m), got z = {p[2]:g} m")
+            if name in spec.bodies and spec.bodies[name].placement.on == "table":
+                from scipy.spatial.transform import Rotation
+
+                from .execution.contexts import body_pose
+
+                centre, quat = body_pose(context, name)
+                off = _off_table(table, centre, np.abs(Rotation.from_quat(quat).as_matrix()) @ (context.size(name) / 2))
+                if off:
+                    raise SceneError(f"{src}: objects.{name}.position: expected {name!r} {off}")
     _check_not_inside_obstacles(context, src)
     if chain is None:
         return

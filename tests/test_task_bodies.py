@@ -345,3 +345,20 @@ def test_demo_takes_a_task_file_and_checks_it_before_any_work(tmp_path):
     with pytest.raises(ConfigError, match="unknown task 'juggling'"):
         demo.check_options(parser.parse_args(["juggling"]))
     demo.check_options(parser.parse_args(["can_into_bin", "--robot", "panda"]))    # a shipped task file on the Panda
+
+
+def test_a_scene_file_with_a_body_off_the_table_edge_is_refused_before_inference():
+    from types import SimpleNamespace
+
+    from dbnimit.checks import check_scene
+
+    task = bin_task()
+    skill = SimpleNamespace(task=task, relations=[])
+    objects = {"can": {"position": [0.45, -0.15]}, "bin": {"position": [0.48, 0.15]}}
+    context, start = scene_from_dict({"task": "bin.yaml", "objects": objects}, source="s.yaml", task=task)
+    check_scene(skill, context, start, "s.yaml")
+    objects["can"] = {"position": [0.38, -0.15]}                      # its 5 cm footprint reaches x = 0.355
+    context, start = scene_from_dict({"task": "bin.yaml", "objects": objects}, source="s.yaml", task=task)
+    with pytest.raises(SceneError, match=r"s.yaml: objects.can.position: expected 'can' on the table \(x from 0.37 "
+                                         r"to 0.93 m\), got its footprint reaching x = 0.355 m"):
+        check_scene(skill, context, start, "s.yaml")
