@@ -104,12 +104,18 @@ def build_world(world, context: Context) -> dict[str, str]:
         elif body.shape == "cylinder":
             body_id = world.add_cylinder(name, radius=float(size[0]) / 2, height=float(size[2]), pose=pose, mass=mass,
                                          rgba=body.colour)
+        elif body.shape == "compound":      # one rigid body of boxes (an open bin)
+            body_id = world.add_compound(name, body.boxes(size), pose, mass=mass, rgba=body.colour)
         elif body.shape == "sphere":
             body_id = world.add_sphere(name, float(size[0]) / 2, pose[0], mass=mass, rgba=body.colour)
         else:
             body_id = world.add_mesh(name, body.mesh, size, pose, mass=mass, rgba=body.colour)
         if not body.collides:
             _no_collision(world, body_id)
+    for name, body in spec.bodies.items():      # a body attached to a movable one moves with it
+        parent = body.placement.attached_to
+        if parent is not None and not spec.bodies[parent].fixed:
+            world.attach_bodies(name, parent)
     if not context.virtual_obstacles:
         world.add_obstacles(list(context.obstacles))
     return world.body_names
