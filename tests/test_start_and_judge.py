@@ -137,8 +137,8 @@ def test_a_deviation_an_obstacle_forces_is_excused_up_to_what_clearance_needs():
     violations = constraint_violations(p, Q)
     assert violations and all(v.cause == "obstacle" for v in violations)
     assert constraints_met(p, Q)
-    # 4 cm and 7.9 cm off: farther than the obstacle needs, so they count
-    for x in (0.04, 0.079):
+    # 6 cm and 7.9 cm off: farther than the obstacle and its hinges ask (4.6 cm + 3σ), so they count
+    for x in (0.06, 0.079):
         Q = np.tile([x, 0.0], (L, 1))
         violations = constraint_violations(p, Q)
         assert violations and all(v.cause == "beyond what the obstacle needs" for v in violations)

@@ -98,12 +98,14 @@ def _support_top(context: Context, name: str, xy: np.ndarray, bottom: float, pla
     for other, body in spec.bodies.items():
         if other == name or not body.collides:
             continue
-        centre, R, half = _box_of(context, other)
+        centre, R, _ = _box_of(context, other)
         centre = placed.get(other, centre)
-        extent = np.abs(R) @ half
-        top = float(centre[2] + extent[2])
-        if np.all(np.abs(xy - centre[:2]) <= extent[:2]) and top <= bottom + 1e-6:
-            best = max(best, top)
+        for offset, half in body.boxes(context.size(other)):   # a compound body's parts (a bin's floor and walls)
+            part = centre + R @ np.asarray(offset, float)
+            extent = np.abs(R) @ np.asarray(half, float)
+            top = float(part[2] + extent[2])
+            if np.all(np.abs(xy - part[:2]) <= extent[:2]) and top <= bottom + 1e-6:
+                best = max(best, top)
     return best
 
 
@@ -127,8 +129,10 @@ def _settled(centre: np.ndarray, R: np.ndarray, half: np.ndarray, top: float
     local[a] = 0.0
     support = float(np.abs(local) @ half) / max(float(np.linalg.norm(local)), 1e-12)
     limit = float(np.arctan2(support, half[a]))
-    if tilt <= limit:
-        return centre, R, None                            # its centre of mass over the edge: it settles back
+    if tilt <= limit:                                     # its centre of mass over the edge: it settles onto the face
+        R_flat = Rotation.from_rotvec(-np.cross(up, lean) / np.linalg.norm(np.cross(up, lean)) * tilt).as_matrix() @ R
+        centre[2] = top + float((np.abs(R_flat) @ half)[2])
+        return centre, R_flat, None
     corners = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]) * half @ R.T + centre
     low = corners[np.isclose(corners[:, 2], corners[:, 2].min(), atol=1e-4)]
     pivot = low.mean(axis=0)

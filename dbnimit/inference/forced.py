@@ -10,9 +10,10 @@ along the direction it moved (from the reference's tool position to the plan's):
 spheres, inflated by their radius and a clearance κ, out of every obstacle along that ray. The clearance is what
 the DBN's own terms ask of a row of σ: the hard clearance δ for a tight row, up to the margin ε for a loose one,
 
-    κ = δ + (ε − δ) · σ² / (σ² + σ_obs²)
+    κ = δ + (ε − δ) · σ² / (σ² + σ_obs²/k)
 
-(the MAP of the row against the hinge of σ_obs). A thin wall across the path thus allows a detour over it, a
+(the MAP of the row against the hinges of σ_obs of the k (sphere, slice) pairs within the window that lack the
+margin: an upper bound, as if the smoothness prior carried every one of their pushes to slice t). A thin wall across the path thus allows a detour over it, a
 sphere on the path the few centimetres around it, and a plan farther off than that is not excused.
 """
 
@@ -86,7 +87,10 @@ def allowed_deviation(problem: Problem, reference: Reference, t: int, tool: np.n
     lacking = reference.clearance[lo:hi] < eps
     if not np.any(lacking):
         return 0.0
-    weight = sigma ** 2 / (sigma ** 2 + s_obs ** 2) if np.isfinite(sigma) else 1.0
+    # every sphere lacking the margin within the window pushes with its own hinge row, and the smoothness prior
+    # carries the push to slice t: k rows of σ_obs act (at most) as one of σ_obs / √k
+    k = max(1, int(lacking.sum()))
+    weight = sigma ** 2 / (sigma ** 2 + s_obs ** 2 / k) if np.isfinite(sigma) else 1.0
     kappa = delta + (eps - delta) * weight
     move = np.asarray(tool, float) - reference.tool[t]
     length = float(np.linalg.norm(move))
