@@ -17,9 +17,10 @@ from .camera_model import CameraIntrinsics
 from .markers import generate_marker_image
 
 if TYPE_CHECKING:
+    from .boards import BoardSpec
     from .compounds import Compound
 
-__all__ = ["look_at", "render_markers", "render_compounds", "hal_compound_poses"]
+__all__ = ["look_at", "render_markers", "render_compounds", "hal_compound_poses", "render_board"]
 
 
 def look_at(camera_position: np.ndarray, target: np.ndarray, up: np.ndarray = (0.0, 0.0, 1.0)) -> np.ndarray:
@@ -119,3 +120,77 @@ def hal_compound_poses(q: np.ndarray, world_T_shoulder: np.ndarray, upper_length
         T[:, :3, 3] = p
         out[name] = T
     return out
+
+
+def render_board(intrinsics: CameraIntrinsics, camera_T_board: np.ndarray, spec: "BoardSpec", background: int = 120,
+                 ink_spread: float = 0.0, blur_px: float = 0.0, noise_std: float = 0.0,
+                 rng: np.random.Generator | None = None, texel: float = 2e-4, supersample: int = 2,
+                 margin_squares: float = 0.6) -> np.ndarray:
+    """Grey uint8 image of a printed board (:class:`~dbnimit.perception.boards.BoardSpec`) at ``camera_T_board``
+    (OpenCV's board frame), through the intrinsics *with* their lens distortion: every (supersampled) pixel's
+    ray is undistorted, met with the board plane and the print sampled there.
+
+    ``ink_spread`` (m) grows the print's white into every black edge by that much (a real printer's spread);
+    ``blur_px`` is a Gaussian defocus (σ in pixels), ``noise_std`` grey-level sensor noise. ``texel`` is the
+    print's resolution (m); ink spread is rounded to whole texels."""
+    unit = spec.square_length if spec.kind != "grid" else spec.marker_length + spec.separation
+    px_per_square = max(int(round(unit / texel)), 4)
+    texel = unit / px_per_square
+    texture = spec.image(px_per_square, margin_squares)
+    spread = int(round(ink_spread / texel))
+    if spread > 0:
+        texture = cv2.dilate(texture, np.ones((2 * spread + 1, 2 * spread + 1), np.uint8))
+    pad = int(round(margin_squares * px_per_square))
+    s = int(supersample)
+    W, H = intrinsics.width * s, intrinsics.height * s
+    rays = _pixel_rays(intrinsics, s)
+    T = np.asarray(camera_T_board, float)
+    R, t = T[:3, :3], T[:3, 3]
+    centre = -R.T @ t
+    directions = np.column_stack([rays, np.ones(len(rays))]) @ R      # R^T r for every ray
+    with np.errstate(divide="ignore", invalid="ignore"):
+        lam = -centre[2] / directions[:, 2]
+    points = centre[:2] + lam[:, None] * directions[:, :2]
+    map_x = (points[:, 0] / texel + pad - 0.5).reshape(H, W).astype(np.float32)
+    map_y = (points[:, 1] / texel + pad - 0.5).reshape(H, W).astype(np.float32)
+    behind = (lam <= 0).reshape(H, W)
+    map_x[behind] = -1e6
+    canvas = cv2.remap(texture.astype(np.float32), map_x, map_y, cv2.INTER_AREA if s > 2 else cv2.INTER_LINEAR,
+                       borderMode=cv2.BORDER_CONSTANT, borderValue=float(background))
+    image = cv2.resize(canvas, (intrinsics.width, intrinsics.height), interpolation=cv2.INTER_AREA) if s > 1 else canvas
+    if blur_px > 0:
+        image = cv2.GaussianBlur(image, (0, 0), blur_px)
+    if noise_std > 0:
+        rng = np.random.default_rng() if rng is None else rng
+        image = image + rng.normal(0.0, noise_std, image.shape)
+    return np.clip(np.rint(image), 0, 255).astype(np.uint8)
+
+
+_RAYS: dict[tuple, np.ndarray] = {}
+
+
+def _pixel_rays(intrinsics: CameraIntrinsics, supersample: int, step: int = 8) -> np.ndarray:
+    """(H·s·W·s, 2) normalised undistorted ray of every supersampled pixel's centre, row by row: exact
+    (iterated ``cv2.undistortPoints``) on a grid every ``step`` pixels, cubic interpolation between (the
+    distortion is smooth; interpolation error well below 1e-3 px)."""
+    from scipy.ndimage import map_coordinates
+
+    key = (intrinsics.fx, intrinsics.fy, intrinsics.cx, intrinsics.cy, intrinsics.width, intrinsics.height,
+           tuple(np.asarray(intrinsics.dist, float)), int(supersample), step)
+    if key in _RAYS:
+        return _RAYS[key]
+    if len(_RAYS) > 4:
+        _RAYS.clear()
+    s = int(supersample)
+    W, H = intrinsics.width * s, intrinsics.height * s
+    nx, ny = W // step + 2, H // step + 2
+    gx, gy = np.meshgrid(np.arange(nx) * step, np.arange(ny) * step)
+    nodes = np.stack([(gx.ravel() + 0.5) / s - 0.5, (gy.ravel() + 0.5) / s - 0.5], axis=1).reshape(-1, 1, 2)
+    criteria = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 40, 1e-10)
+    node_rays = cv2.undistortPoints(nodes.astype(np.float64), intrinsics.K, np.asarray(intrinsics.dist, float),
+                                    criteria=criteria).reshape(ny, nx, 2)
+    uu, vv = np.meshgrid(np.arange(W) / step, np.arange(H) / step)
+    coords = np.stack([vv.ravel(), uu.ravel()])
+    rays = np.column_stack([map_coordinates(node_rays[:, :, i], coords, order=3, mode="nearest") for i in (0, 1)])
+    _RAYS[key] = rays
+    return rays
