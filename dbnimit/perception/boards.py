@@ -185,5 +185,5 @@ def board_compound(name: str, spec: BoardSpec) -> Compound:
     for marker_id, corners in zip(np.asarray(board.getIds()).ravel(), board.getObjPoints()):
         corners = np.asarray(corners, float).reshape(4, 3)
         transforms[int(marker_id)] = board_T_marker_from_corners(corners)
-        lengths[int(marker_id)] = float(np.linalg.norm(corners[1] - corners[0]))
+        lengths[int(marker_id)] = float(spec.marker_length)
     return Compound(name, transforms, lengths)

@@ -21,7 +21,7 @@ from .camera_model import CameraIntrinsics, MarkerNoiseModel
 from .markers import MarkerDetection, marker_corner_points
 
 __all__ = ["Compound", "CompoundObservation", "box_compound", "face_T_marker", "fuse_poses", "observe_compound",
-           "compound_pnp", "OUTLIER_PX"]
+           "compound_pnp", "JointPose", "OUTLIER_PX"]
 
 _FACE_NORMALS = {"+x": (1, 0, 0), "-x": (-1, 0, 0), "+y": (0, 1, 0), "-y": (0, -1, 0), "+z": (0, 0, 1), "-z": (0, 0, -1)}
 
@@ -139,13 +139,42 @@ def _consensus(candidates: list[list[np.ndarray]]) -> tuple[list[np.ndarray], li
     return chosen, None
 
 
-OUTLIER_PX = 2.0
-"""px: a marker whose corners the joint compound pose reprojects worse than this (RMS) is left out (outlier test)."""
+OUTLIER_PX = 0.5
+"""px: the outlier threshold never falls below this (RMS of a marker's corners), however sharp the image."""
+OUTLIER_SIGMAS = 3.0
+"""A marker is an outlier when its corners' RMS residual exceeds this many robust corner-noise sigmas."""
+OUTLIER_CHI2 = 26.1
+"""χ²(8 dof) at 0.999: the squared Mahalanobis length of a marker's 8 corner residuals, predicted from the others'
+pose, beyond which it is an outlier (few markers)."""
+LEAVE_ONE_OUT = 6
+"""Up to this many markers the outlier is found by fitting all the others (a heavy wrong marker pulls the joint fit
+onto itself); beyond, one marker's pull is small and the largest residual names it."""
+CORNER_SIGMA_FLOOR = 0.05
+"""px: the corner noise a pose covariance assumes at least (a sub-pixel fit's residual is never the whole error)."""
+
+
+@dataclass(frozen=True)
+class JointPose:
+    """The result of :func:`compound_pnp`: the pose, the markers kept and dropped, the corner noise measured
+    from the residuals and the pose's per-axis standard deviations from it."""
+
+    world_T_compound: np.ndarray
+    marker_ids: list[int]
+    dropped: list[int]
+    corner_sigma: float          # px: robust scale (1.4826 MAD) of the weighted corner residuals
+    sigma_position: float        # m, RMS per-axis, from the PnP's covariance at that corner noise
+    sigma_rotation: float        # rad
+
+    def __iter__(self):          # (pose, ids), as compound_pnp returned before
+        return iter((self.world_T_compound, self.marker_ids))
+
+    def __getitem__(self, k):
+        return (self.world_T_compound, self.marker_ids)[k]
 
 
 def compound_pnp(compound: Compound, detections: Sequence[MarkerDetection], intrinsics: CameraIntrinsics,
-                 world_T_compound: np.ndarray) -> tuple[np.ndarray, list[int]] | None:
-    """The compound's pose from all its visible markers' corners at once, and the ids kept.
+                 world_T_compound: np.ndarray) -> JointPose | None:
+    """The compound's pose from all its visible markers' corners at once, the ids kept and its uncertainty.
 
     One weighted Levenberg–Marquardt PnP (``scipy.optimize.least_squares`` over ``cv2.projectPoints`` and its
     Jacobian) over the 4·k corners in the compound frame, started at the fused per-marker pose
@@ -153,9 +182,14 @@ def compound_pnp(compound: Compound, detections: Sequence[MarkerDetection], intr
     planar (IPPE) twin and its depth is constrained by the spread of all markers rather than by one marker's
     size. A marker's corners are weighted by cos³ of its viewing angle (pixel σ ∝ 1 / cos³θ): a marker seen
     at a grazing angle is a thin sliver whose corners sit 1–1.5 px off where face-on ones sit 0.1–0.2 px
-    (docs/perception.md). Outlier test: while some marker's corners are reprojected with an RMS error above
-    :data:`OUTLIER_PX`, the marker that the pose fitted to all the *others* reprojects worst is dropped and the
-    pose solved again; ``None`` if no 2 markers agree.
+    (docs/perception.md).
+
+    Outlier test scaled to the image: the corner noise σ is the robust scale (1.4826 · median absolute value)
+    of the weighted corner residuals, and a marker whose corners' RMS exceeds :data:`OUTLIER_SIGMAS` σ (and
+    :data:`OUTLIER_PX`) is dropped — the one the others' pose reprojects worst (up to :data:`LEAVE_ONE_OUT`
+    markers), else the worst one — and the pose solved again. At most a minority is ever dropped: a majority
+    that still disagrees keeps its pose. Two markers that disagree give ``None`` (nothing says which is
+    wrong). The pose's σ is its covariance σ² (JᵀJ)⁻¹ at the measured corner noise.
     """
     import cv2
     from scipy.optimize import least_squares
@@ -169,15 +203,26 @@ def compound_pnp(compound: Compound, detections: Sequence[MarkerDetection], intr
         T = compound.compound_T_markers[d.marker_id]
         return (T[:3, :3] @ marker_corner_points(d.marker_length).T).T + T[:3, 3]
 
-    def reprojection_rms(x: np.ndarray, dets: Sequence[MarkerDetection]) -> np.ndarray:
-        projected = cv2.projectPoints(np.concatenate([corners_of(d) for d in dets]), x[:3], x[3:], K, dist)[0]
-        pixels = np.concatenate([d.corners for d in dets])
-        return np.sqrt(np.mean(np.sum((projected.reshape(-1, 2) - pixels) ** 2, axis=1).reshape(len(dets), 4), axis=1))
+    def weights_of(dets: Sequence[MarkerDetection]) -> np.ndarray:
+        return np.repeat([max(d.cos_angle, 0.05) ** 3 for d in dets], 8)   # 4 corners × (u, v) per marker
 
-    def fit(dets: Sequence[MarkerDetection]) -> np.ndarray:
+    def residuals(x: np.ndarray, dets: Sequence[MarkerDetection]) -> np.ndarray:
+        """(k, 8) weighted corner residuals (px) of each marker."""
+        projected = cv2.projectPoints(np.concatenate([corners_of(d) for d in dets]), x[:3], x[3:], K, dist)[0]
+        pixels = np.concatenate([d.corners for d in dets]).reshape(-1)
+        return (weights_of(dets) * (projected.reshape(-1) - pixels)).reshape(len(dets), 8)
+
+    def marker_rms(r: np.ndarray) -> np.ndarray:
+        return np.sqrt(np.mean(r.reshape(len(r), 4, 2).__pow__(2).sum(axis=2), axis=1))
+
+    def jacobian_of(x: np.ndarray, dets: Sequence[MarkerDetection]) -> np.ndarray:
+        points = np.concatenate([corners_of(d) for d in dets])
+        return weights_of(dets)[:, None] * cv2.projectPoints(points, x[:3], x[3:], K, dist)[1][:, :6]
+
+    def fit(dets: Sequence[MarkerDetection]) -> tuple[np.ndarray, np.ndarray]:
         points = np.concatenate([corners_of(d) for d in dets])
         pixels = np.concatenate([d.corners for d in dets]).astype(float).reshape(-1)
-        weights = np.repeat([max(d.cos_angle, 0.05) ** 3 for d in dets], 8)   # 4 corners × (u, v) per marker
+        weights = weights_of(dets)
 
         def residual(x: np.ndarray) -> np.ndarray:
             return weights * (cv2.projectPoints(points, x[:3], x[3:], K, dist)[0].reshape(-1) - pixels)
@@ -185,22 +230,64 @@ def compound_pnp(compound: Compound, detections: Sequence[MarkerDetection], intr
         def jacobian(x: np.ndarray) -> np.ndarray:
             return weights[:, None] * cv2.projectPoints(points, x[:3], x[3:], K, dist)[1][:, :6]
 
-        return least_squares(residual, x0, jac=jacobian, method="lm").x
+        x = least_squares(residual, x0, jac=jacobian, method="lm").x
+        return x, jacobian(x)
+
+    def scale(r: np.ndarray) -> float:
+        n = r.size
+        return 1.4826 * float(np.median(np.abs(r))) * np.sqrt(n / max(n - 6, 1))
+
+    def result(x: np.ndarray, J: np.ndarray, sigma: float) -> JointPose:
+        from .tracking import _left_jacobian
+
+        camera_T_compound = np.eye(4)
+        camera_T_compound[:3, :3] = cv2.Rodrigues(x[:3])[0]
+        camera_T_compound[:3, 3] = x[3:]
+        try:
+            cov = max(sigma, CORNER_SIGMA_FLOOR) ** 2 * np.linalg.inv(J.T @ J)
+        except np.linalg.LinAlgError:
+            cov = np.full((6, 6), np.inf)
+        Jl = _left_jacobian(x[:3])      # the rotation error exp(δθ) R = exp(rvec + δ): δθ = J_l(rvec) δ
+        cov_r = Jl @ cov[:3, :3] @ Jl.T
+        return JointPose(world_T_camera @ camera_T_compound, [d.marker_id for d in kept], dropped, sigma,
+                         float(np.sqrt(np.trace(cov[3:, 3:]) / 3.0)), float(np.sqrt(np.trace(cov_r) / 3.0)))
 
     kept = list(detections)
+    least = (len(kept) + 1) // 2            # never fewer than half of the markers seen
+    dropped: list[int] = []
     while len(kept) >= 2:
-        x = fit(kept)
-        if reprojection_rms(x, kept).max() <= OUTLIER_PX:
-            camera_T_compound = np.eye(4)
-            camera_T_compound[:3, :3] = cv2.Rodrigues(x[:3])[0]
-            camera_T_compound[:3, 3] = x[3:]
-            return world_T_camera @ camera_T_compound, [d.marker_id for d in kept]
-        if len(kept) == 2:       # two markers that disagree: nothing says which one is wrong
-            return None
-        # a heavily weighted wrong marker pulls the joint pose onto itself and leaves the residual with the others:
-        # the outlier is the marker the pose of all the others reprojects worst
-        others = [reprojection_rms(fit(kept[:i] + kept[i + 1:]), [kept[i]])[0] for i in range(len(kept))]
-        kept.pop(int(np.argmax(others)))
+        x, J = fit(kept)
+        r = residuals(x, kept)
+        sigma = scale(r)
+        if len(kept) == 2:
+            # two markers share any misfit: judge it against the corner noise of their own (IPPE) fits
+            own = np.sqrt(2.0) * float(np.median([d.reprojection_error for d in kept]))
+            if marker_rms(r).max() > max(OUTLIER_SIGMAS * own, 2 * OUTLIER_PX):
+                return None          # two markers that disagree: nothing says which one is wrong
+            return result(x, J, sigma)
+        if len(kept) <= LEAVE_ONE_OUT:
+            # few markers: a wrong one pulls the joint fit onto itself and inflates every residual, so each marker
+            # is judged against the pose and the corner noise of all the others
+            ratios = []
+            for i in range(len(kept)):
+                others = kept[:i] + kept[i + 1:]
+                xi, Ji = fit(others)
+                sigma_i = max(scale(residuals(xi, others)), CORNER_SIGMA_FLOOR)
+                ri = residuals(xi, [kept[i]])
+                # the deleted residual's covariance: the corner noise plus the others' pose uncertainty
+                Jm = jacobian_of(xi, [kept[i]])
+                S = sigma_i ** 2 * (Jm @ np.linalg.pinv(Ji.T @ Ji) @ Jm.T + np.eye(8))
+                d2 = float(ri.ravel() @ np.linalg.solve(S, ri.ravel()))
+                ratios.append(d2 / OUTLIER_CHI2 if marker_rms(ri)[0] > OUTLIER_PX else 0.0)
+            worst = int(np.argmax(ratios))
+            bad = ratios[worst] > 1.0
+        else:
+            rms = marker_rms(r)
+            worst = int(np.argmax(rms))
+            bad = rms[worst] > max(OUTLIER_SIGMAS * sigma, OUTLIER_PX)
+        if not bad or len(kept) - 1 < least:
+            return result(x, J, sigma)
+        dropped.append(kept.pop(worst).marker_id)
     return None
 
 
@@ -258,9 +345,9 @@ def observe_compound(compound: Compound, detections: Iterable[MarkerDetection],
     if intrinsics is not None and len(own) > 1:
         joint = compound_pnp(compound, own, intrinsics, pose_to_matrix(p, q))
         if joint is not None:
-            p, q = matrix_to_pose(joint[0])
-            keep = np.isin(used, joint[1])
-            sig_p, sig_r, used = sig_p[keep], sig_r[keep], joint[1]
+            p, q = matrix_to_pose(joint.world_T_compound)
+            keep = np.isin(used, joint.marker_ids)
+            sig_p, sig_r, used = sig_p[keep], sig_r[keep], joint.marker_ids
     alt_p = alt_q = None
     if len(own) == 1 and len(candidates[0]) > 1:
         alt_p, alt_q = matrix_to_pose(candidates[0][1])

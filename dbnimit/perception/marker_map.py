@@ -11,8 +11,14 @@ YAML layout (docs/perception.md has a full example)::
         marker_length: 0.04
         markers:
           5: {position: [0, 0.04, 0.05], orientation: [0, 0, 0, 1]}
+      table:                            # or a printed board (boards.py: OpenCV's board frame)
+        board: {type: charuco, squares: [7, 5], square_length: 0.04, marker_length: 0.03}
     effector: hand                      # compound tracked as the effector (required)
     arm: {torso: null, upper_arm: upper, forearm: fore}   # optional: HAL joint angles
+    ink_spread: 0.0004                  # optional (m): print's white spread into each black edge (calibrate)
+
+A marker may belong to a board and to one other compound (a marker of the board also read alone); it
+must have the same side in both.
 """
 
 from __future__ import annotations
@@ -27,12 +33,13 @@ import numpy as np
 from ..errors import ConfigError, where
 from ..fileio import load_yaml
 from .camera_model import parse_pose
+from .boards import BoardSpec, board_compound
 from .compounds import Compound, face_T_marker
 from .markers import get_dictionary
 
 __all__ = ["MarkerMap", "load_marker_map"]
 
-_TOP_KEYS = {"format_version", "dictionary", "marker_length", "compounds", "effector", "arm"}
+_TOP_KEYS = {"format_version", "dictionary", "marker_length", "compounds", "effector", "arm", "ink_spread"}
 _ARM_KEYS = ("torso", "upper_arm", "forearm")
 
 
@@ -45,6 +52,8 @@ class MarkerMap:
     effector: str
     arm: dict[str, str | None] = field(default_factory=dict)   # torso/upper_arm/forearm -> compound name
     default_length: float = 0.05
+    ink_spread: float | None = None     # m; None: not stated (record then uses the camera file's, if any)
+    boards: tuple[str, ...] = ()        # the compounds that are printed boards
 
     @property
     def dictionary(self) -> cv2.aruco.Dictionary:
@@ -81,14 +90,26 @@ class MarkerMap:
             raise ConfigError(f"{where(source, 'compounds')}: expected a non-empty mapping name -> compound")
         n_ids = dictionary.bytesList.shape[0]
         compounds: dict[str, Compound] = {}
-        owner: dict[int, str] = {}
+        owners: dict[int, list[str]] = {}
+        boards = []
         for name, spec in raw.items():
-            compound = _compound(str(name), spec, default_length, n_ids, source)
+            compound = _compound(str(name), spec, default_length, n_ids, source, str(data["dictionary"]))
+            if isinstance(spec, dict) and "board" in spec:
+                boards.append(str(name))
             for marker_id in compound.compound_T_markers:
-                if marker_id in owner:
-                    raise ConfigError(f"{where(source, f'compounds.{name}')}: marker id {marker_id} already belongs "
-                                      f"to compound {owner[marker_id]!r}; expected each id in one compound")
-                owner[marker_id] = str(name)
+                previous = owners.setdefault(marker_id, [])
+                if previous:
+                    # a board's marker may also be read alone by one other compound (same side)
+                    if len(previous) > 1 or (previous[0] in boards) == (str(name) in boards):
+                        raise ConfigError(f"{where(source, f'compounds.{name}')}: marker id {marker_id} already "
+                                          f"belongs to compound {previous[0]!r}; expected each id in one compound "
+                                          "(or in one board and one other compound)")
+                    other = compounds[previous[0]].marker_lengths[marker_id]
+                    if abs(other - compound.marker_lengths[marker_id]) > 1e-7:
+                        raise ConfigError(f"{where(source, f'compounds.{name}')}: marker id {marker_id} is "
+                                          f"{compound.marker_lengths[marker_id]} m here but {other} m in "
+                                          f"{previous[0]!r}; expected one side length per marker")
+                previous.append(str(name))
             compounds[str(name)] = compound
         effector = data.get("effector")
         if effector not in compounds:
@@ -104,8 +125,14 @@ class MarkerMap:
             if arm.get("torso") is not None and arm["torso"] not in compounds:
                 raise ConfigError(f"{where(source, 'arm.torso')}: expected a compound name or null, got {arm['torso']!r}")
         arm = {key: arm.get(key) for key in _ARM_KEYS} if arm else {}
+        spread = data.get("ink_spread")
+        if spread is not None and (isinstance(spread, bool) or not isinstance(spread, (int, float))
+                                   or not 0 <= spread < 0.5 * min(min(c.marker_lengths.values()) for c in compounds.values())):
+            raise ConfigError(f"{where(source, 'ink_spread')}: expected a length in metres, at least 0 and less than "
+                              f"half the smallest marker, got {spread!r}")
         return cls(dictionary_name=str(data["dictionary"]), compounds=compounds, effector=effector,
-                   arm=arm, default_length=default_length)
+                   arm=arm, default_length=default_length, ink_spread=None if spread is None else float(spread),
+                   boards=tuple(boards))
 
 
 def load_marker_map(path: str | Path) -> MarkerMap:
@@ -129,10 +156,23 @@ def _marker_id(value: Any, n_ids: int, source: str | None, key: str) -> int:
     return marker_id
 
 
-def _compound(name: str, spec: Any, default_length: float, n_ids: int, source: str | None) -> Compound:
+def _compound(name: str, spec: Any, default_length: float, n_ids: int, source: str | None,
+              dictionary: str) -> Compound:
     key = f"compounds.{name}"
-    if not isinstance(spec, dict) or not ({"markers", "box"} & set(spec)):
-        raise ConfigError(f"{where(source, key)}: expected a mapping with 'markers' (id -> pose) or 'box'")
+    if not isinstance(spec, dict) or not ({"markers", "box", "board"} & set(spec)):
+        raise ConfigError(f"{where(source, key)}: expected a mapping with 'markers' (id -> pose), 'box' or 'board'")
+    if "board" in spec:
+        if set(spec) != {"board"}:
+            raise ConfigError(f"{where(source, key)}: a board compound has only 'board' (its marker sizes are the "
+                              f"board's), got {sorted(spec)}")
+        board = BoardSpec.from_dict(spec["board"], source, f"{key}.board", default_dictionary=dictionary)
+        if board.kind == "chessboard":
+            raise ConfigError(f"{where(source, key + '.board.type')}: expected charuco or grid (a chessboard has "
+                              "no markers to read)")
+        if get_dictionary(board.dictionary).bytesList.tobytes() != get_dictionary(dictionary).bytesList.tobytes():
+            raise ConfigError(f"{where(source, key + '.board.dictionary')}: expected the map's dictionary "
+                              f"{dictionary}, got {board.dictionary}")
+        return board_compound(name, board)
     unknown = set(spec) - {"markers", "box", "marker_length"}
     if unknown:
         raise ConfigError(f"{where(source, key)}: unknown keys {sorted(unknown)}; expected markers, box, marker_length")
