@@ -37,6 +37,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="replace the demonstrations an earlier run left in OUT (default: refuse to mix them)")
     parser.add_argument("--weighting", choices=("noise", "visibility"), default="noise",
                         help="fusion weights of a compound's markers (default: %(default)s)")
+    motion = parser.add_mutually_exclusive_group()
+    motion.add_argument("--stills", action="store_const", dest="motion", const="stills",
+                        help="the images are independent photos: estimate each on its own (default: decided from "
+                             "the frames; photos that do not form a motion are stills)")
+    motion.add_argument("--video", action="store_const", dest="motion", const="video",
+                        help="the frames are one motion: track every body over time (jumps are reported)")
+    parser.set_defaults(motion="auto")
     parser.add_argument("--no-grasp", action="store_true",
                         help="do not infer the grasp signal from the carried object's motion (default: infer it)")
 
@@ -93,7 +100,7 @@ def infer_grasp(demo):
 
 def run(args: argparse.Namespace) -> int:
     from ..demonstration import save_demonstrations
-    from ..perception.camera_model import load_camera
+    from ..perception.camera_model import load_camera, load_ink_spread
     from ..perception.marker_map import load_marker_map
     from ..perception.record import record
     from ..perception.tracking import TrackerSettings
@@ -116,29 +123,44 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError(f"IMAGES_OR_VIDEO: expected sources that name distinct demonstrations, {duplicated} "
                           f"repeated (a source given twice?)")
     intrinsics, world_T_camera = load_camera(args.intrinsics)
+    spread = load_ink_spread(args.intrinsics)
     marker_map = load_marker_map(args.markers)
     tracker = TrackerSettings(smooth=not args.filter_only)
     if args.camera is not None:
         from ..perception.camera_capture import record_camera
 
         recordings = [record_camera(args.camera, intrinsics, marker_map, world_T_camera, seconds=args.seconds,
-                                    fps=args.fps, tracker=tracker, weighting=args.weighting)]
+                                    fps=args.fps, tracker=tracker, weighting=args.weighting, motion=args.motion,
+                                    ink_spread=spread)]
     else:
         recordings = [record(src, intrinsics, marker_map, world_T_camera, fps=args.fps, tracker=tracker,
-                             weighting=args.weighting, name=name) for src, name in zip(args.sources, names)]
+                             weighting=args.weighting, name=name, motion=args.motion, ink_spread=spread)
+                      for src, name in zip(args.sources, names)]
     demos = [r.demonstration for r in recordings]
-    inferred = [None if args.no_grasp else infer_grasp(d) for d in demos]
+    # stills are no motion: nothing is carried between them
+    inferred = [None if args.no_grasp or r.motion == "stills" else infer_grasp(d) for r, d in zip(recordings, demos)]
     demos = [i if i is not None else d for d, i in zip(demos, inferred)]
     remove_results(args.out, results)
     paths = save_demonstrations(args.out, demos)
     for rec, path, demo in zip(recordings, paths, demos):
         seen = ", ".join(f"{n} {100 * f:.0f}%" for n, f in rec.seen_fraction().items())
         print(f"{path}: {rec.demonstration.length} frames; seen: {seen}")
+        if rec.motion == "stills":
+            print("  stills: every frame estimated on its own" + (" (chosen: the frames do not form a motion)"
+                                                                   if args.motion == "auto" else ""))
+        for body, jumps in rec.jumps.items():
+            for j in jumps:
+                print(f"  warning: {body} jumped at {j['label']} ({1e3 * j['position_m']:.0f} mm, "
+                      f"{j['angle_deg']:.0f} deg beyond the motion model): its track restarts there")
+        if rec.camera is not None and rec.camera.moved:
+            how = (f"the world is {rec.camera.static[0]}'s frame" if rec.camera.declared
+                   else f"{', '.join(rec.camera.static)} stayed rigid with one another")
+            print(f"  camera motion taken out ({how}); those bodies rest")
         unseen = rec.demonstration.metadata.get("unseen_objects")
         if unseen:
             print(f"  warning: objects never detected (left out): {', '.join(unseen)}")
         if demo.grasp is not None:
             print(f"  grasp: {demo.metadata.get('grasp', 'recorded')}, closed {100 * float(demo.grasp.mean()):.0f}% of the time")
-        elif not args.no_grasp:
+        elif not args.no_grasp and rec.motion != "stills":
             print("  grasp: none (no object was carried); a task with a graspable object learned from it never grasps")
     return 0

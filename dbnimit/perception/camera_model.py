@@ -19,7 +19,7 @@ from ..errors import ConfigError, where
 from ..fileio import load_yaml
 from ..poses import pose_to_matrix
 
-__all__ = ["CameraIntrinsics", "MarkerNoiseModel", "load_camera", "parse_pose", "fit_noise_model"]
+__all__ = ["CameraIntrinsics", "MarkerNoiseModel", "load_camera", "load_ink_spread", "parse_pose", "fit_noise_model"]
 
 
 @dataclass(frozen=True)
@@ -86,6 +86,17 @@ def load_camera(path: str | Path) -> tuple[CameraIntrinsics, np.ndarray]:
     data = load_yaml(path)
     intrinsics = CameraIntrinsics.from_dict(data, source)
     return intrinsics, parse_pose(data.get("world_T_camera"), source, "world_T_camera")
+
+
+def load_ink_spread(path: str | Path) -> float | None:
+    """The ``ink_spread`` (m) a camera YAML carries (``dbnimit calibrate`` measures it on a ChArUco board), or None."""
+    data = load_yaml(path)
+    value = data.get("ink_spread") if isinstance(data, dict) else None
+    if value is None:
+        return None
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not -0.01 < value < 0.01:
+        raise ConfigError(f"{where(str(path), 'ink_spread')}: expected a length in metres (|x| < 0.01), got {value!r}")
+    return float(value)
 
 
 def parse_pose(value: Any, source: str | None, key: str) -> np.ndarray:

@@ -16,6 +16,7 @@ YAML layout (docs/perception.md has a full example)::
     effector: hand                      # compound tracked as the effector (required)
     arm: {torso: null, upper_arm: upper, forearm: fore}   # optional: HAL joint angles
     ink_spread: 0.0004                  # optional (m): print's white spread into each black edge (calibrate)
+    world: table                        # optional: a static compound whose frame is the world (moving camera)
 
 A marker may belong to a board and to one other compound (a marker of the board also read alone); it
 must have the same side in both.
@@ -39,7 +40,7 @@ from .markers import get_dictionary
 
 __all__ = ["MarkerMap", "load_marker_map"]
 
-_TOP_KEYS = {"format_version", "dictionary", "marker_length", "compounds", "effector", "arm", "ink_spread"}
+_TOP_KEYS = {"format_version", "dictionary", "marker_length", "compounds", "effector", "arm", "ink_spread", "world"}
 _ARM_KEYS = ("torso", "upper_arm", "forearm")
 
 
@@ -54,6 +55,7 @@ class MarkerMap:
     default_length: float = 0.05
     ink_spread: float | None = None     # m; None: not stated (record then uses the camera file's, if any)
     boards: tuple[str, ...] = ()        # the compounds that are printed boards
+    world: str | None = None            # a compound fixed in the world, whose frame is the world frame
 
     @property
     def dictionary(self) -> cv2.aruco.Dictionary:
@@ -130,9 +132,13 @@ class MarkerMap:
                                    or not 0 <= spread < 0.5 * min(min(c.marker_lengths.values()) for c in compounds.values())):
             raise ConfigError(f"{where(source, 'ink_spread')}: expected a length in metres, at least 0 and less than "
                               f"half the smallest marker, got {spread!r}")
+        world = data.get("world")
+        if world is not None and (world not in compounds or world == effector or world in arm.values()):
+            raise ConfigError(f"{where(source, 'world')}: expected the name of a static compound (not the effector "
+                              f"or an arm segment), got {world!r}")
         return cls(dictionary_name=str(data["dictionary"]), compounds=compounds, effector=effector,
                    arm=arm, default_length=default_length, ink_spread=None if spread is None else float(spread),
-                   boards=tuple(boards))
+                   boards=tuple(boards), world=world)
 
 
 def load_marker_map(path: str | Path) -> MarkerMap:

@@ -8,23 +8,26 @@ its own frame rate unless one is given).
 from __future__ import annotations
 
 import re
-from dataclasses import dataclass
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Iterable, Iterator
 
 import cv2
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from ..demonstration import Demonstration, Trajectory
 from ..errors import ConfigError, DataError
 from .camera_model import CameraIntrinsics, MarkerNoiseModel
+from .camera_motion import CameraMotion, apply_correction, camera_motion
 from .compounds import CompoundObservation, observe_compound
 from .hal_joints import hal_joint_angles
 from .marker_map import MarkerMap
 from .markers import MarkerDetector
-from .tracking import TrackedPoses, TrackerSettings, track_observations
+from .stills import look_like_stills
+from .tracking import TrackedPoses, TrackerSettings, per_frame_poses, track_observations
 
-__all__ = ["IMAGE_SUFFIXES", "DEFAULT_FPS", "iter_frames", "Recording", "record_frames", "record"]
+__all__ = ["IMAGE_SUFFIXES", "DEFAULT_FPS", "MOTIONS", "iter_frames", "Recording", "record_frames", "record"]
 
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff")
 DEFAULT_FPS = 5.0
@@ -69,40 +72,75 @@ def iter_frames(source: str | Path, fps: float | None = None) -> Iterator[tuple[
 
 @dataclass(frozen=True)
 class Recording:
-    """A recorded demonstration plus what perception saw: per-compound observations and tracks."""
+    """A recorded demonstration plus what perception saw: per-compound observations and tracks, how the frames
+    were treated (``motion``: "video" or "stills"), the tracks' jumps and the camera's motion."""
 
     demonstration: Demonstration
     observations: dict[str, list[CompoundObservation | None]]
     tracks: dict[str, TrackedPoses]
+    motion: str = "video"
+    jumps: dict[str, list[dict]] = field(default_factory=dict)     # name -> [{frame, label, position_m, angle_deg}]
+    camera: CameraMotion | None = None
 
     def seen_fraction(self) -> dict[str, float]:
         """Fraction of frames in which each compound had at least one detected marker."""
         return {name: float(np.mean([o is not None for o in obs])) for name, obs in self.observations.items()}
 
 
+MOTIONS = ("auto", "video", "stills")
+
+
+def _jumps(track: TrackedPoses, obs: list[CompoundObservation | None], labels: list[str]) -> list[dict]:
+    """Each restart of ``track``: the frame, its label and how far the measurement was from the track before."""
+    out = []
+    for start in track.resets:
+        before = [k for k in range(start) if track.measured[k]]
+        o = obs[start]
+        if not before or o is None:
+            continue
+        k = before[-1]
+        angle = (Rotation.from_quat(track.quat[k]).inv() * Rotation.from_quat(o.quat)).magnitude()
+        out.append({"frame": int(start), "label": labels[start],
+                    "position_m": float(np.linalg.norm(o.position - track.position[k])),
+                    "angle_deg": float(np.degrees(angle))})
+    return out
+
+
 def record_frames(frames: Iterable[tuple[float, np.ndarray, str]], intrinsics: CameraIntrinsics, marker_map: MarkerMap,
                   world_T_camera: np.ndarray | None = None, name: str = "demo", noise: MarkerNoiseModel | None = None,
                   tracker: TrackerSettings | None = None, weighting: str = "noise",
-                  metadata: dict | None = None) -> Recording:
+                  metadata: dict | None = None, motion: str = "auto", ink_spread: float | None = None) -> Recording:
     """Turn frames (time, image, label) into a Demonstration: effector pose, object poses, HAL joints.
 
+    Markers are read at their *apparent* side: printed minus twice the ink spread (the map's ``ink_spread``, else
+    ``ink_spread`` — the camera file's, measured by ``dbnimit calibrate``). A camera that moved is told apart
+    from moving objects (:mod:`.camera_motion`: the map's ``world`` body, or two or more objects rigid with one
+    another) and its motion taken out. ``motion``: "video" tracks every body over time (jumps beyond the gate
+    restart the track and are listed in ``Recording.jumps``); "stills" takes each frame on its own; "auto"
+    chooses stills when the bodies' poses do not move smoothly from frame to frame (:mod:`.stills`).
     A compound never seen is a DataError for the effector and arm segments; an object never seen is
     left out of the demonstration (listed in ``metadata['unseen_objects']``).
     """
-    detector = MarkerDetector(marker_map.dictionary, intrinsics, default_length=None,
-                              marker_lengths=marker_map.marker_lengths)
+    if motion not in MOTIONS:
+        raise ConfigError(f"motion {motion!r}: expected one of {', '.join(MOTIONS)}")
+    spread = marker_map.ink_spread if marker_map.ink_spread is not None else float(ink_spread or 0.0)
+    lengths = {i: L - 2.0 * spread for i, L in marker_map.marker_lengths.items()}
+    if min(lengths.values()) <= 0:
+        raise ConfigError(f"ink_spread {spread}: expected less than half the smallest marker side")
+    detector = MarkerDetector(marker_map.dictionary, intrinsics, default_length=None, marker_lengths=lengths)
     times: list[float] = []
+    labels: list[str] = []
     observations: dict[str, list[CompoundObservation | None]] = {n: [] for n in marker_map.compounds}
     for t, image, label in frames:
         detections = detector.detect(image, world_T_camera, source=label)
         times.append(t)
+        labels.append(label)
         for cname, compound in marker_map.compounds.items():
             observations[cname].append(observe_compound(compound, detections, noise, weighting, intrinsics))
     if len(times) < 2:
         raise DataError(f"{name}: expected at least 2 frames, got {len(times)}")
     t = np.asarray(times)
     required = [marker_map.effector, *(v for v in marker_map.arm.values() if v)]
-    tracks: dict[str, TrackedPoses] = {}
     unseen = []
     for cname, obs in observations.items():
         if not any(o is not None for o in obs):
@@ -110,8 +148,28 @@ def record_frames(frames: Iterable[tuple[float, np.ndarray, str]], intrinsics: C
                 raise DataError(f"{name}: compound {cname!r} (markers {marker_map.compounds[cname].marker_ids}) "
                                 f"was not detected in any of the {len(t)} frames")
             unseen.append(cname)
-            continue
-        tracks[cname] = track_observations(t, obs, tracker)
+    seen = [c for c in observations if c not in unseen]
+    # stills or video is judged in the camera's frame: a hand-held video moves every body smoothly there
+    mode = motion
+    if motion == "auto":
+        mode = "stills" if look_like_stills({c: observations[c] for c in seen}) else "video"
+    camera = camera_motion(observations, [n for n in marker_map.object_names if n in seen], marker_map.world,
+                           t if mode == "video" else None)
+    if camera is not None:
+        observations = {n: [apply_correction(o, C) for o, C in zip(obs, camera.corrections)]
+                        for n, obs in observations.items()}
+    tracks: dict[str, TrackedPoses] = {}
+    if mode == "video":
+        tracks = {c: track_observations(t, observations[c], tracker) for c in seen}
+    else:
+        tracks = {c: per_frame_poses(t, observations[c]) for c in seen}
+    if camera is not None and camera.moved:
+        for c, pose in camera.rest.items():      # the static scene rests: one pose, not the markers' noise
+            if c in tracks:
+                tracks[c] = replace(tracks[c], position=np.tile(pose[:3, 3], (len(t), 1)),
+                                    quat=np.tile(Rotation.from_matrix(pose[:3, :3]).as_quat(), (len(t), 1)),
+                                    velocity=np.zeros((len(t), 3)), angular_velocity=np.zeros((len(t), 3)))
+    jumps = {c: _jumps(tr, observations[c], labels) for c, tr in tracks.items() if tr.resets} if mode == "video" else {}
     effector = tracks[marker_map.effector]
     joints = None
     if marker_map.arm:
@@ -122,10 +180,14 @@ def record_frames(frames: Iterable[tuple[float, np.ndarray, str]], intrinsics: C
     meta = dict(metadata or {})
     meta.update({"recorded_by": "dbnimit.perception", "dictionary": marker_map.dictionary_name,
                  "seen_fraction": {n: float(np.mean([o is not None for o in obs])) for n, obs in observations.items()},
-                 "unseen_objects": unseen})
+                 "unseen_objects": unseen, "motion": mode, "ink_spread": spread,
+                 "track_jumps": {c: [j["label"] for j in js] for c, js in jumps.items()}})
+    if camera is not None:
+        meta["camera_motion"] = {"static": list(camera.static), "moved": camera.moved, "declared": camera.declared}
     demo = Demonstration(t=t, effector=Trajectory(effector.position, effector.quat), objects=objects,
                          joints=joints, name=name, metadata=meta)
-    return Recording(demonstration=demo, observations=observations, tracks=tracks)
+    return Recording(demonstration=demo, observations=observations, tracks=tracks, motion=mode, jumps=jumps,
+                     camera=camera)
 
 
 def record(source: str | Path, intrinsics: CameraIntrinsics, marker_map: MarkerMap,

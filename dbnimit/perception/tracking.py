@@ -22,7 +22,7 @@ from scipy.spatial.transform import Rotation
 from ..errors import DataError
 from .compounds import CompoundObservation
 
-__all__ = ["TrackerSettings", "TrackedPoses", "track_poses", "track_observations"]
+__all__ = ["TrackerSettings", "TrackedPoses", "track_poses", "track_observations", "per_frame_poses"]
 
 _I3 = np.eye(3)
 
@@ -57,6 +57,7 @@ class TrackedPoses:
     covariance: np.ndarray        # (T, 12, 12) over (dp, dv, dtheta, dw)
     measured: np.ndarray          # (T,) bool: a measurement was given and passed the gate
     rejected: np.ndarray = field(default_factory=lambda: np.zeros(0, bool))  # (T,) measurement given but gated out
+    resets: tuple[int, ...] = ()  # frames where the track restarted: the body jumped beyond the motion model's gate
 
     @property
     def position_std(self) -> np.ndarray:
@@ -128,8 +129,10 @@ def track_poses(t: np.ndarray, positions: np.ndarray, quats: np.ndarray, sigma_p
     marker's planar flip ambiguity): offline (``smooth`` and ``resolve_flips``) the branch consistent over all
     frames is chosen first (:func:`dbnimit.perception.flips.consistent_branch`); otherwise the one with the
     smaller Mahalanobis innovation is used.
-    Measurements failing the chi-square gate are skipped; after ``reset_after`` in a row the track
-    restarts at the measurement (a wrong start cannot lock the track out).
+    Measurements failing the chi-square gate are skipped. The body *jumped* when the measurement after a rejected
+    one agrees with it (a body at rest between them, within the gate) better than with the track, or after
+    ``reset_after`` rejections in a row: the track restarts at the first rejected measurement, the smoother does
+    not cross the restart, and ``TrackedPoses.resets`` lists it (a wrong start cannot lock the track out).
     Returns poses for every frame: measured frames stabilised, gaps filled.
     """
     s = TrackerSettings() if settings is None else settings
@@ -168,12 +171,23 @@ def track_poses(t: np.ndarray, positions: np.ndarray, quats: np.ndarray, sigma_p
                              np.full(3, min(max(sig_r[k], 1e-3) ** 2 * 1e4, np.pi**2)),
                              np.full(3, s.initial_angular_velocity_std**2)])
 
+    def agreement(a: int, b: int) -> float:
+        """Squared Mahalanobis distance between measurements a and b of a body at rest between them."""
+        dt = t[b] - t[a]
+        var_p = sig_p[a] ** 2 + sig_p[b] ** 2 + s.acceleration_noise * dt**3 / 3.0
+        var_r = sig_r[a] ** 2 + sig_r[b] ** 2 + s.angular_acceleration_noise * dt**3 / 3.0
+        dp = positions[b] - positions[a]
+        dr = (Rotation.from_quat(quats[b]) * Rotation.from_quat(quats[a]).inv()).magnitude()
+        return float(dp @ dp / var_p + dr**2 / var_r)
+
     P = initial_covariance(first)
     run_of_rejections = 0
     filtered, filtered_P, predicted, predicted_P, transitions = [], [], [None], [None], [None]
     measured = np.zeros(T, bool)
     rejected = np.zeros(T, bool)
-    for k in range(T):
+    resets: list[int] = []
+    k = 0
+    while k < T:
         if k > 0:
             x, P, F = _predict(x, P, t[k] - t[k - 1], s)
             predicted.append(x)
@@ -189,13 +203,34 @@ def track_poses(t: np.ndarray, positions: np.ndarray, quats: np.ndarray, sigma_p
                 innovation = np.concatenate([p_z - x.p, Rotation.from_matrix(Rz @ x.R.T).as_rotvec()])
                 scored.append((float(innovation @ np.linalg.solve(S, innovation)), innovation, p_z, Rz))
             mahalanobis, innovation, p_z, Rz = min(scored, key=lambda item: item[0]) if k != first else scored[0]
-            if s.gate_chi2 is not None and k != first and mahalanobis > s.gate_chi2:
-                rejected[k] = True
-                run_of_rejections += 1
-                if run_of_rejections >= s.reset_after:  # the track itself is wrong: restart it here
-                    x = _State(positions[k].copy(), np.zeros(3), Rotation.from_quat(quats[k]).as_matrix(), np.zeros(3))
-                    P = initial_covariance(k)
+            jumped = False
+            if run_of_rejections > 0 and s.gate_chi2 is not None:
+                # the measurement agrees with the rejected one before it rather than with the track: a jump
+                d_jump = agreement(_first_of_run(has, rejected, k), k)
+                jumped = d_jump <= s.gate_chi2 and d_jump < mahalanobis
+            if s.gate_chi2 is not None and k != first and (mahalanobis > s.gate_chi2 or jumped):
+                if not jumped:
+                    rejected[k] = True
+                    run_of_rejections += 1
+                if jumped or run_of_rejections >= s.reset_after:
+                    # the body jumped (the measurements agree with each other, not with the track): a new segment
+                    # starts at the first rejected frame and the frames since are estimated again within it
+                    start = _first_of_run(has, rejected, k)
+                    # predicted[start] stays: it is used by no segment's backward pass
+                    del filtered[start:], filtered_P[start:], predicted[start + 1:], predicted_P[start + 1:]
+                    del transitions[start + 1:]
+                    measured[start:k + 1] = False
+                    rejected[start:k + 1] = False
+                    resets.append(start)
+                    x = _State(positions[start].copy(), np.zeros(3), Rotation.from_quat(quats[start]).as_matrix(),
+                               np.zeros(3))
+                    P = initial_covariance(start)
                     run_of_rejections = 0
+                    measured[start] = True
+                    filtered.append(x)
+                    filtered_P.append(P)
+                    k = start + 1
+                    continue
             else:
                 K = np.linalg.solve(S, _H @ P).T
                 x = x.plus(K @ innovation)
@@ -205,9 +240,14 @@ def track_poses(t: np.ndarray, positions: np.ndarray, quats: np.ndarray, sigma_p
                 run_of_rejections = 0
         filtered.append(x)
         filtered_P.append(P)
+        k += 1
     states, covs = filtered, filtered_P
     if s.smooth:
-        states, covs = _rts(filtered, filtered_P, predicted, predicted_P, transitions)
+        states, covs = list(filtered), list(filtered_P)
+        bounds = [0, *resets, T]
+        for lo, hi in zip(bounds[:-1], bounds[1:]):     # the backward pass stays inside each segment
+            states[lo:hi], covs[lo:hi] = _rts(filtered[lo:hi], filtered_P[lo:hi], [None] + predicted[lo + 1:hi],
+                                              [None] + predicted_P[lo + 1:hi], [None] + transitions[lo + 1:hi])
         if s.hold_ends and measured.any():
             # a target plate covered by the placed object for the last 8 frames turned 6 deg per frame on the
             # extrapolated angular velocity of its noise (132 deg by the end; pick_and_place demonstrator seed 0)
@@ -224,7 +264,7 @@ def track_poses(t: np.ndarray, positions: np.ndarray, quats: np.ndarray, sigma_p
             quat_out[k] = -quat_out[k]
     return TrackedPoses(t=t.copy(), position=np.array([st.p for st in states]), quat=quat_out,
                         velocity=np.array([st.v for st in states]), angular_velocity=np.array([st.w for st in states]),
-                        covariance=np.array(covs), measured=measured, rejected=rejected)
+                        covariance=np.array(covs), measured=measured, rejected=rejected, resets=tuple(resets))
 
 
 HOLD_FRAMES = 5
@@ -245,6 +285,17 @@ def _resting(positions: np.ndarray, quats: np.ndarray) -> int | None:
     centre_p, centre_R = np.median(positions, axis=0), R.mean()
     ok = (np.linalg.norm(positions - centre_p, axis=1) <= REST_POSITION) & ((centre_R.inv() * R).magnitude() <= REST_ANGLE)
     return int(np.argmax(ok)) if ok.sum() >= len(ok) - 1 else None
+
+
+def _first_of_run(has: np.ndarray, rejected: np.ndarray, k: int) -> int:
+    """The first frame of the run of rejected measurements that ends at ``k`` (frames without one skipped)."""
+    start = k
+    i = k - 1
+    while i >= 0 and (rejected[i] or not has[i]):
+        if rejected[i]:
+            start = i
+        i -= 1
+    return start
 
 
 def _rts(filtered: list[_State], filtered_P: list[np.ndarray], predicted: list, predicted_P: list,
@@ -273,3 +324,27 @@ def track_observations(t: np.ndarray, observations: Sequence[CompoundObservation
             if obs.alternative_quat is not None:
                 alt_p[k], alt_q[k] = obs.alternative_position, obs.alternative_quat
     return track_poses(t, positions, quats, sig_p, sig_r, settings, alt_p, alt_q)
+
+
+def per_frame_poses(t: np.ndarray, observations: Sequence[CompoundObservation | None]) -> TrackedPoses:
+    """Stills: each frame's own observation, nothing carried between frames (no motion model); a frame where the
+    body was not seen takes the nearest frame's observation (``measured`` False, its σ 10 × larger)."""
+    T = len(observations)
+    seen = np.array([o is not None for o in observations])
+    if not seen.any():
+        raise DataError("per_frame_poses: no frame has a measurement")
+    idx = np.flatnonzero(seen)
+    nearest = [int(idx[np.argmin(np.abs(idx - k))]) for k in range(T)]
+    obs = [observations[j] for j in nearest]
+    cov = np.zeros((T, 12, 12))
+    for k, o in enumerate(obs):
+        scale = 1.0 if seen[k] else 10.0
+        cov[k] = np.diag(np.r_[np.full(3, (scale * o.sigma_position) ** 2), np.zeros(3),
+                               np.full(3, (scale * o.sigma_rotation) ** 2), np.zeros(3)])
+    quat = np.array([o.quat for o in obs])
+    for k in range(1, T):
+        if quat[k] @ quat[k - 1] < 0:
+            quat[k] = -quat[k]
+    return TrackedPoses(t=np.asarray(t, float).copy(), position=np.array([o.position for o in obs]), quat=quat,
+                        velocity=np.zeros((T, 3)), angular_velocity=np.zeros((T, 3)), covariance=cov, measured=seen,
+                        rejected=np.zeros(T, bool))
