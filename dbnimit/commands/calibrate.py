@@ -200,7 +200,8 @@ def run(args: argparse.Namespace) -> int:
     if result.ink_spread is not None:
         apparent = spec.marker_length - 2 * result.ink_spread
         print(f"ink spread {1e3 * result.ink_spread:.2f} mm per edge: the markers appear {1e3 * apparent:.2f} mm wide, "
-              f"printed {1e3 * spec.marker_length:.2f} mm (record subtracts it)")
+              f"printed {1e3 * spec.marker_length:.2f} mm (record subtracts it); marker corner noise "
+              f"{result.marker_corner_sigma:.3f} px (record's per-marker sigma)")
     for warning in result.warnings:
         print(f"warning: {warning}")
     text = ("# camera intrinsics written by dbnimit calibrate (read by dbnimit record --intrinsics)\n"

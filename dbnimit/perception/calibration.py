@@ -133,11 +133,13 @@ class CalibrationResult:
     camera_T_boards: dict[str, np.ndarray]     # per view used (4x4)
     views: tuple[BoardView, ...]
     ink_spread: float | None = None            # m: white spread into each black edge (ChArUco), None if unmeasured
+    marker_corner_sigma: float | None = None   # px: noise of the markers' corners seen face-on (ChArUco)
     warnings: tuple[str, ...] = ()
 
     def to_yaml_dict(self, spec: BoardSpec) -> dict:
         """What ``dbnimit calibrate`` writes: the intrinsics ``record --intrinsics`` reads, plus the fit's
-        figures under ``calibration`` (ignored by ``record``) and the measured ``ink_spread``."""
+        figures under ``calibration`` (ignored by ``record``), the measured ``ink_spread`` and ``marker_corner_sigma``
+        (used by ``record``)."""
         out = self.intrinsics.to_dict()
         out["calibration"] = {"rms_px": round(self.rms, 4), "views": len(self.view_rms),
                               "std_px": {k: round(v, 3) for k, v in self.std.items()},
@@ -145,6 +147,8 @@ class CalibrationResult:
                               "board": spec.to_dict()}
         if self.ink_spread is not None:
             out["ink_spread"] = float(f"{self.ink_spread:.6g}")
+        if self.marker_corner_sigma is not None:
+            out["marker_corner_sigma"] = float(f"{self.marker_corner_sigma:.4g}")
         return out
 
 
@@ -231,51 +235,67 @@ def calibrate(views: Iterable[BoardView | tuple[str, str]], image_size: tuple[in
         T[:3, :3], T[:3, 3] = R, np.asarray(t, float).ravel()
         camera_T_boards[view.label] = T
         tilts[view.label] = float(np.degrees(np.arccos(min(abs(n[2]), 1.0))))
-    spread_m = ink_spread(used, intrinsics, camera_T_boards, spec) if spec.kind == "charuco" else None
+    markers = ink_spread(used, intrinsics, camera_T_boards, spec) if spec.kind == "charuco" else None
     return CalibrationResult(intrinsics=intrinsics, rms=float(rms),
                              view_rms={v.label: float(r) for v, r in zip(used, per_view)},
                              std={k: float(s) for k, s in zip(("fx", "fy", "cx", "cy"), std_in[:4])},
                              skipped=skipped, coverage=coverage, tilt_spread_deg=spread, tilts_deg=tilts,
-                             camera_T_boards=camera_T_boards, views=tuple(used), ink_spread=spread_m,
+                             camera_T_boards=camera_T_boards, views=tuple(used),
+                             ink_spread=None if markers is None else markers[0],
+                             marker_corner_sigma=None if markers is None else markers[1],
                              warnings=tuple(warnings))
 
 
 def ink_spread(views: Sequence[BoardView], intrinsics: CameraIntrinsics, camera_T_boards: dict[str, np.ndarray],
-               spec: BoardSpec) -> float | None:
-    """m: how far the markers' black squares appear shrunk at each edge (printed side minus apparent side, halved).
+               spec: BoardSpec) -> tuple[float, float] | None:
+    """(ink spread m, marker corner σ px): how far the markers' black squares appear shrunk at each edge (printed
+    side minus apparent side, halved), and the noise of their detected corners.
 
     Each view's pose from the chessboard corners places every marker's printed corners; the apparent side L'
     is the one whose corners, projected, fit the detected (edge-refined) marker corners best — a linear least
-    squares in L' after linearising the projection about the printed side. The median over views is returned
-    (None without markers)."""
+    squares in L' after linearising the projection about the printed side; the median over views is the
+    spread. The corners' residuals at that side, each scaled by cos(θ)^1.5 of its marker's viewing angle
+    (:class:`~dbnimit.perception.camera_model.CornerNoiseModel`), give the corner σ (1.4826 · MAD).
+    None without markers."""
+    from .camera_model import CornerNoiseModel
+
     board = spec.opencv_board()
     id_to_index = {int(i): k for k, i in enumerate(np.asarray(board.getIds()).ravel())}
     K, dist = intrinsics.K, np.asarray(intrinsics.dist, float)
     length = float(spec.marker_length)
-    per_view = []
+    power = CornerNoiseModel.angle_power
+    per_view, parts = [], []
     for view in views:
         T = camera_T_boards.get(view.label)
         if T is None or len(view.marker_ids) == 0:
             continue
         rvec = cv2.Rodrigues(T[:3, :3])[0]
         num = den = 0.0
+        rows = []
         for marker_id, detected in zip(view.marker_ids, view.marker_corners):
             if int(marker_id) not in id_to_index:
                 continue
             B = board_T_marker_from_corners(np.asarray(board.getObjPoints()[id_to_index[int(marker_id)]]).reshape(4, 3))
             unit = marker_corner_points(1.0) @ B[:3, :3].T       # corner directions per metre of side
             centre = B[:3, 3]
-            pts = centre + length * unit
             step = 1e-4
-            p0 = cv2.projectPoints(pts, rvec, T[:3, 3], K, dist)[0].reshape(-1, 2)
+            p0 = cv2.projectPoints(centre + length * unit, rvec, T[:3, 3], K, dist)[0].reshape(-1, 2)
             p1 = cv2.projectPoints(centre + (length + step) * unit, rvec, T[:3, 3], K, dist)[0].reshape(-1, 2)
             d = (p1 - p0).ravel() / step                          # px per metre of side
             r = (np.asarray(detected, float) - p0).ravel()
             num += float(d @ r)
             den += float(d @ d)
+            camera_T_marker = T @ B
+            ray = -camera_T_marker[:3, 3] / np.linalg.norm(camera_T_marker[:3, 3])
+            rows.append((d, r, max(float(camera_T_marker[:3, 2] @ ray), 0.1) ** power))
         if den > 0:
-            per_view.append(-0.5 * num / den)                     # apparent = L + num/den; spread = (L - L') / 2
-    return float(np.median(per_view)) if per_view else None
+            delta = num / den                                     # apparent = L + delta; spread = -delta / 2
+            per_view.append(-0.5 * delta)
+            parts.extend(((r - d * delta) * c) for d, r, c in rows)
+    if not per_view:
+        return None
+    residuals = np.concatenate(parts)
+    return float(np.median(per_view)), float(1.4826 * np.median(np.abs(residuals - np.median(residuals))))
 
 
 def coverage_image(result: CalibrationResult, max_width: int = 960, arrow_gain: float = 20.0) -> np.ndarray:

@@ -19,7 +19,8 @@ from ..errors import ConfigError, where
 from ..fileio import load_yaml
 from ..poses import pose_to_matrix
 
-__all__ = ["CameraIntrinsics", "MarkerNoiseModel", "load_camera", "load_ink_spread", "parse_pose", "fit_noise_model"]
+__all__ = ["CameraIntrinsics", "MarkerNoiseModel", "CornerNoiseModel", "load_camera", "load_ink_spread",
+           "load_corner_sigma", "parse_pose", "fit_noise_model"]
 
 
 @dataclass(frozen=True)
@@ -160,6 +161,53 @@ class MarkerNoiseModel:
         sigma_p = (self.position_a + self.position_b * d2) * inv_cos * scale
         sigma_r = (self.rotation_a + self.rotation_b * d2) * inv_cos
         return sigma_p, sigma_r
+
+
+@dataclass(frozen=True)
+class CornerNoiseModel:
+    """Per-axis σ of one marker's pose from the noise of its detected corners, through the camera.
+
+    A corner's pixel σ is ``corner_sigma / cos(θ)^angle_power`` (a marker seen at a grazing angle is a thin sliver
+    whose edges are fitted over fewer pixels); the pose covariance is σ_c² (JᵀJ)⁻¹ with J the Jacobian of the four
+    corners' projections with respect to the pose (``cv2.projectPoints``), so distance, viewing angle, marker
+    size, focal length and lens distortion all enter as they act. ``corner_sigma`` is the one number to measure:
+    ``dbnimit calibrate`` writes it (``marker_corner_sigma``, the markers' corner residuals against the pose the
+    ChArUco chessboard corners give). ``angle_power`` 1.5: the ratio error / σ came out flattest over 0–75° on
+    synthetic renders (docs/perception.md, "Errors that match the model").
+    """
+
+    corner_sigma: float = 0.11
+    angle_power: float = 1.5
+    cos_min: float = 0.1
+
+    def marker_sigmas(self, camera_T_marker: np.ndarray, marker_length: float, cos_angle: float,
+                      intrinsics: CameraIntrinsics) -> tuple[float, float]:
+        """(σ position m, σ rotation rad), RMS per axis, of a marker at ``camera_T_marker``."""
+        import cv2
+
+        from .markers import marker_corner_points
+
+        rvec = cv2.Rodrigues(np.asarray(camera_T_marker, float)[:3, :3])[0]
+        J = cv2.projectPoints(marker_corner_points(marker_length), rvec, np.asarray(camera_T_marker, float)[:3, 3],
+                              intrinsics.K, np.asarray(intrinsics.dist, float))[1][:, :6]
+        sigma_c = self.corner_sigma / max(cos_angle, self.cos_min) ** self.angle_power
+        try:
+            cov = sigma_c ** 2 * np.linalg.inv(J.T @ J)
+        except np.linalg.LinAlgError:
+            return 1.0, np.pi
+        return float(np.sqrt(max(np.trace(cov[3:, 3:]), 0.0) / 3.0)), float(min(np.sqrt(max(np.trace(cov[:3, :3]), 0.0) / 3.0), np.pi))
+
+
+def load_corner_sigma(path: str | Path) -> float | None:
+    """The ``marker_corner_sigma`` (px) a camera YAML carries (measured by ``dbnimit calibrate``), or None."""
+    data = load_yaml(path)
+    value = data.get("marker_corner_sigma") if isinstance(data, dict) else None
+    if value is None:
+        return None
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0 < value < 100:
+        raise ConfigError(f"{where(str(path), 'marker_corner_sigma')}: expected a positive number of pixels, "
+                          f"got {value!r}")
+    return float(value)
 
 
 def fit_noise_model(distance: np.ndarray, cos_angle: np.ndarray, position_error: np.ndarray,

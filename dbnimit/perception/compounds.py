@@ -17,7 +17,7 @@ from scipy.spatial.transform import Rotation
 
 from ..errors import ConfigError
 from ..poses import invert_transform, matrix_to_pose, pose_to_matrix
-from .camera_model import CameraIntrinsics, MarkerNoiseModel
+from .camera_model import CameraIntrinsics, CornerNoiseModel, MarkerNoiseModel
 from .markers import MarkerDetection, marker_corner_points
 
 __all__ = ["Compound", "CompoundObservation", "box_compound", "face_T_marker", "fuse_poses", "observe_compound",
@@ -173,7 +173,7 @@ class JointPose:
 
 
 def compound_pnp(compound: Compound, detections: Sequence[MarkerDetection], intrinsics: CameraIntrinsics,
-                 world_T_compound: np.ndarray) -> JointPose | None:
+                 world_T_compound: np.ndarray, corner_noise: CornerNoiseModel | None = None) -> JointPose | None:
     """The compound's pose from all its visible markers' corners at once, the ids kept and its uncertainty.
 
     One weighted Levenberg–Marquardt PnP (``scipy.optimize.least_squares`` over ``cv2.projectPoints`` and its
@@ -189,7 +189,9 @@ def compound_pnp(compound: Compound, detections: Sequence[MarkerDetection], intr
     :data:`OUTLIER_PX`) is dropped — the one the others' pose reprojects worst (up to :data:`LEAVE_ONE_OUT`
     markers), else the worst one — and the pose solved again. At most a minority is ever dropped: a majority
     that still disagrees keeps its pose. Two markers that disagree give ``None`` (nothing says which is
-    wrong). The pose's σ is its covariance σ² (JᵀJ)⁻¹ at the measured corner noise.
+    wrong). The pose's σ is its covariance σ² (JᵀWJ)⁻¹ at the measured corner noise σ; with ``corner_noise``
+    (each marker's corner σ from :class:`CornerNoiseModel`) the sandwich (JᵀWJ)⁻¹ JᵀWΣWJ (JᵀWJ)⁻¹ of the
+    weighted fit under that noise instead.
     """
     import cv2
     from scipy.optimize import least_squares
@@ -244,7 +246,15 @@ def compound_pnp(compound: Compound, detections: Sequence[MarkerDetection], intr
         camera_T_compound[:3, :3] = cv2.Rodrigues(x[:3])[0]
         camera_T_compound[:3, 3] = x[3:]
         try:
-            cov = max(sigma, CORNER_SIGMA_FLOOR) ** 2 * np.linalg.inv(J.T @ J)
+            if corner_noise is None:
+                cov = max(sigma, CORNER_SIGMA_FLOOR) ** 2 * np.linalg.inv(J.T @ J)
+            else:       # J is already weighted (W^1/2 J); Σ^1/2 per row from the corner model
+                s_c = np.repeat([corner_noise.corner_sigma / max(d.cos_angle, corner_noise.cos_min)
+                                 ** corner_noise.angle_power for d in kept], 8)
+                w = weights_of(kept)
+                A = np.linalg.inv(J.T @ J)
+                B = (J * (w * s_c)[:, None])
+                cov = A @ (B.T @ B) @ A
         except np.linalg.LinAlgError:
             cov = np.full((6, 6), np.inf)
         Jl = _left_jacobian(x[:3])      # the rotation error exp(δθ) R = exp(rvec + δ): δθ = J_l(rvec) δ
@@ -292,7 +302,7 @@ def compound_pnp(compound: Compound, detections: Sequence[MarkerDetection], intr
 
 
 def observe_compound(compound: Compound, detections: Iterable[MarkerDetection],
-                     noise: MarkerNoiseModel | None = None, weighting: str = "noise",
+                     noise: "MarkerNoiseModel | CornerNoiseModel | None" = None, weighting: str = "noise",
                      intrinsics: CameraIntrinsics | None = None) -> CompoundObservation | None:
     """Fuse the detections of ``compound``'s markers into one compound pose, or ``None`` if none is visible.
 
@@ -325,8 +335,14 @@ def observe_compound(compound: Compound, detections: Iterable[MarkerDetection],
     else:
         chosen = [candidates[0][0]]
     sig_p, sig_r, vis = [], [], []
+    corner_model = isinstance(noise, CornerNoiseModel)
+    if corner_model and intrinsics is None:
+        raise ConfigError("observe_compound: a CornerNoiseModel needs the camera's intrinsics")
     for det in own:
-        sp, sr = noise.sigmas(det.distance, det.cos_angle, det.marker_length)
+        if corner_model:
+            sp, sr = noise.marker_sigmas(det.camera_T_marker, det.marker_length, det.cos_angle, intrinsics)
+        else:
+            sp, sr = noise.sigmas(det.distance, det.cos_angle, det.marker_length)
         sig_p.append(float(sp))
         sig_r.append(float(sr))
         vis.append(max(det.visibility, 1e-6))
@@ -343,11 +359,13 @@ def observe_compound(compound: Compound, detections: Iterable[MarkerDetection],
     p, q = fused(chosen)
     used = [d.marker_id for d in own]
     if intrinsics is not None and len(own) > 1:
-        joint = compound_pnp(compound, own, intrinsics, pose_to_matrix(p, q))
+        joint = compound_pnp(compound, own, intrinsics, pose_to_matrix(p, q), noise if corner_model else None)
         if joint is not None:
             p, q = matrix_to_pose(joint.world_T_compound)
             keep = np.isin(used, joint.marker_ids)
             sig_p, sig_r, used = sig_p[keep], sig_r[keep], joint.marker_ids
+            if corner_model:     # the joint pose's own covariance under the corner noise
+                sig_p, sig_r = np.array([joint.sigma_position]), np.array([joint.sigma_rotation])
     alt_p = alt_q = None
     if len(own) == 1 and len(candidates[0]) > 1:
         alt_p, alt_q = matrix_to_pose(candidates[0][1])
