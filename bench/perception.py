@@ -13,6 +13,8 @@
    ratio of the smoothed joint error with 30 % dropped to the clean one (issue 11: at most 1.5); the smoother
    with and without the flip-branch choice (dbnimit.perception.flips), and the orientation flips of
    the tracked compounds (> 10° jumps where the truth turns < 2°).
+3. Real-camera effects (bench/_perception_effects.py): per effect (lens distortion, blur, noise, ink spread,
+   hand-held motion) a ChArUco board calibrated and perceived; ``record`` on stills and on a hand-held video.
 """
 
 from __future__ import annotations
@@ -173,6 +175,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--frames", type=int, default=60, help="frames of the HAL sequence (default: %(default)s)")
     parser.add_argument("--fps", type=float, default=5.0, help="frame rate of the HAL sequence (default: %(default)s)")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--effect-views", type=int, default=8,
+                        help="real-camera effects: board views per effect, for calibration and for poses each "
+                             "(0: skip the effects; default: %(default)s)")
     parser.add_argument("--out", type=Path, default=None, help="write the results as JSON here")
 
 
@@ -206,7 +211,15 @@ def run(args: argparse.Namespace) -> int:
     if "joint_ratio_30_to_clean" in hal:
         print(f"joint error (RTS smoother + flip branch), 30 % of frames dropped / none dropped: "
               f"{hal['joint_ratio_30_to_clean']:.2f} (target <= 1.5)")
+    effects, recorded = [], []
+    if args.effect_views > 0:
+        from ._perception_effects import EFFECTS, effect_row, print_effects, record_rows
+
+        effects = [effect_row(name, effect, max(args.effect_views, 6), args.effect_views, rng)
+                   for name, effect in EFFECTS.items()]
+        recorded = record_rows(max(args.effect_views, 6), rng)
+        print_effects(effects, recorded)
     if args.out is not None:
         write_json(args.out, {"format_version": FORMAT_VERSION, "benchmark": NAME, "bins": sweep["bins"],
-                              "noise_model": fitted.__dict__, "hal": hal})
+                              "noise_model": fitted.__dict__, "hal": hal, "effects": effects, "record": recorded})
     return 0

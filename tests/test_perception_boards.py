@@ -125,3 +125,31 @@ def test_a_board_marker_may_also_be_read_alone_and_maps_are_checked():
         MarkerMap.from_dict(twice, "map.yaml")
     with pytest.raises(ConfigError, match=r"compounds.board.board.squares"):
         MarkerMap.from_dict({**data, "compounds": {"board": {"board": {**BOARD, "squares": [7]}}}}, "map.yaml")
+
+
+def test_record_reads_markers_at_their_apparent_size():
+    """A print whose white spread 0.4 mm into every black edge: the 30 mm markers appear 29.2 mm wide, and a pose
+    from one of them is 2.7 % too far (the board as a whole hardly suffers: its scale is the spacing of its
+    markers). With the map's ink_spread (what dbnimit calibrate measures) record reads them at their apparent
+    size. Marker 3 is read alone and as part of the board."""
+    from dbnimit.perception.record import record_frames
+
+    rng = np.random.default_rng(21)
+    truths = [board_pose(rng, d) for d in (0.6, 0.75, 0.9)]
+    frames = [(k / 5.0, render_board(K, T, SPEC, ink_spread=0.0004, noise_std=1.5, rng=rng), f"p{k}")
+              for k, T in enumerate(truths)]
+    data = {"dictionary": "DICT_4X4_50", "effector": "board",
+            "compounds": {"board": {"board": BOARD}, "m3": {"marker_length": 0.03, "markers": {3: None}}}}
+    board_T_m3 = board_compound("board", SPEC).compound_T_markers[3]
+    errors = {}
+    for spread in (None, 0.0004):
+        marker_map = MarkerMap.from_dict({**data, **({"ink_spread": spread} if spread else {})}, "map.yaml")
+        rec = record_frames(frames, K, marker_map, motion="stills")
+        errors[spread] = np.median([np.linalg.norm(o.position - (T @ board_T_m3)[:3, 3])
+                                    for o, T in zip(rec.observations["m3"], truths)])
+        assert rec.demonstration.metadata["ink_spread"] == (spread or 0.0)
+    assert errors[None] > 0.01                     # ~2.7 % of 0.6-0.9 m
+    assert errors[0.0004] < 0.2 * errors[None]
+    # the camera file's value is used when the map states none
+    rec = record_frames(frames, K, MarkerMap.from_dict(data, "map.yaml"), motion="stills", ink_spread=0.0004)
+    assert rec.demonstration.metadata["ink_spread"] == 0.0004

@@ -100,7 +100,7 @@ def infer_grasp(demo):
 
 def run(args: argparse.Namespace) -> int:
     from ..demonstration import save_demonstrations
-    from ..perception.camera_model import load_camera, load_corner_sigma, load_ink_spread
+    from ..perception.camera_model import load_camera, load_corner_noise, load_ink_spread
     from ..perception.marker_map import load_marker_map
     from ..perception.record import record
     from ..perception.tracking import TrackerSettings
@@ -124,7 +124,7 @@ def run(args: argparse.Namespace) -> int:
                           f"repeated (a source given twice?)")
     intrinsics, world_T_camera = load_camera(args.intrinsics)
     spread = load_ink_spread(args.intrinsics)
-    corner_sigma = load_corner_sigma(args.intrinsics)
+    noise = load_corner_noise(args.intrinsics)
     marker_map = load_marker_map(args.markers)
     tracker = TrackerSettings(smooth=not args.filter_only)
     if args.camera is not None:
@@ -132,11 +132,11 @@ def run(args: argparse.Namespace) -> int:
 
         recordings = [record_camera(args.camera, intrinsics, marker_map, world_T_camera, seconds=args.seconds,
                                     fps=args.fps, tracker=tracker, weighting=args.weighting, motion=args.motion,
-                                    ink_spread=spread, corner_sigma=corner_sigma)]
+                                    ink_spread=spread, noise=noise)]
     else:
         recordings = [record(src, intrinsics, marker_map, world_T_camera, fps=args.fps, tracker=tracker,
                              weighting=args.weighting, name=name, motion=args.motion, ink_spread=spread,
-                             corner_sigma=corner_sigma)
+                             noise=noise)
                       for src, name in zip(args.sources, names)]
     demos = [r.demonstration for r in recordings]
     # stills are no motion: nothing is carried between them

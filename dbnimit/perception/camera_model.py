@@ -20,7 +20,7 @@ from ..fileio import load_yaml
 from ..poses import pose_to_matrix
 
 __all__ = ["CameraIntrinsics", "MarkerNoiseModel", "CornerNoiseModel", "load_camera", "load_ink_spread",
-           "load_corner_sigma", "parse_pose", "fit_noise_model"]
+           "load_corner_noise", "parse_pose", "fit_noise_model"]
 
 
 @dataclass(frozen=True)
@@ -179,6 +179,11 @@ class CornerNoiseModel:
     corner_sigma: float = 0.11
     angle_power: float = 1.5
     cos_min: float = 0.1
+    focal_sigma: float = 0.0     # relative σ of the focal length (calibration's std of fx / fx): depth σ = d · this
+
+    def focal_term(self, distance: float) -> float:
+        """m²: the per-axis variance a focal length known to ``focal_sigma`` adds (depth error d σ_f, over 3 axes)."""
+        return (distance * self.focal_sigma) ** 2 / 3.0
 
     def marker_sigmas(self, camera_T_marker: np.ndarray, marker_length: float, cos_angle: float,
                       intrinsics: CameraIntrinsics) -> tuple[float, float]:
@@ -195,19 +200,28 @@ class CornerNoiseModel:
             cov = sigma_c ** 2 * np.linalg.inv(J.T @ J)
         except np.linalg.LinAlgError:
             return 1.0, np.pi
-        return float(np.sqrt(max(np.trace(cov[3:, 3:]), 0.0) / 3.0)), float(min(np.sqrt(max(np.trace(cov[:3, :3]), 0.0) / 3.0), np.pi))
+        distance = float(np.linalg.norm(np.asarray(camera_T_marker, float)[:3, 3]))
+        sigma_p = np.sqrt(max(np.trace(cov[3:, 3:]), 0.0) / 3.0 + self.focal_term(distance))
+        return float(sigma_p), float(min(np.sqrt(max(np.trace(cov[:3, :3]), 0.0) / 3.0), np.pi))
 
 
-def load_corner_sigma(path: str | Path) -> float | None:
-    """The ``marker_corner_sigma`` (px) a camera YAML carries (measured by ``dbnimit calibrate``), or None."""
+def load_corner_noise(path: str | Path) -> "CornerNoiseModel":
+    """The :class:`CornerNoiseModel` of a camera YAML: its ``marker_corner_sigma`` (px) and the relative σ of fx
+    (``calibration.std_px.fx`` / fx), as ``dbnimit calibrate`` writes them; the defaults where they are absent."""
     data = load_yaml(path)
-    value = data.get("marker_corner_sigma") if isinstance(data, dict) else None
-    if value is None:
-        return None
+    data = data if isinstance(data, dict) else {}
+    value = data.get("marker_corner_sigma", CornerNoiseModel.corner_sigma)
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0 < value < 100:
         raise ConfigError(f"{where(str(path), 'marker_corner_sigma')}: expected a positive number of pixels, "
                           f"got {value!r}")
-    return float(value)
+    std = (data.get("calibration") or {}).get("std_px", {}) if isinstance(data.get("calibration"), dict) else {}
+    fx_std = std.get("fx", 0.0) if isinstance(std, dict) else 0.0
+    fx = data.get("fx")
+    focal = float(fx_std) / float(fx) if isinstance(fx_std, (int, float)) and isinstance(fx, (int, float)) and fx > 0 else 0.0
+    if not 0 <= focal < 1:
+        raise ConfigError(f"{where(str(path), 'calibration.std_px.fx')}: expected a standard deviation below fx, "
+                          f"got {fx_std!r}")
+    return CornerNoiseModel(corner_sigma=float(value), focal_sigma=focal)
 
 
 def fit_noise_model(distance: np.ndarray, cos_angle: np.ndarray, position_error: np.ndarray,

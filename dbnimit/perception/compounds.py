@@ -259,8 +259,9 @@ def compound_pnp(compound: Compound, detections: Sequence[MarkerDetection], intr
             cov = np.full((6, 6), np.inf)
         Jl = _left_jacobian(x[:3])      # the rotation error exp(δθ) R = exp(rvec + δ): δθ = J_l(rvec) δ
         cov_r = Jl @ cov[:3, :3] @ Jl.T
+        focal = corner_noise.focal_term(float(np.linalg.norm(x[3:]))) if corner_noise is not None else 0.0
         return JointPose(world_T_camera @ camera_T_compound, [d.marker_id for d in kept], dropped, sigma,
-                         float(np.sqrt(np.trace(cov[3:, 3:]) / 3.0)), float(np.sqrt(np.trace(cov_r) / 3.0)))
+                         float(np.sqrt(np.trace(cov[3:, 3:]) / 3.0 + focal)), float(np.sqrt(np.trace(cov_r) / 3.0)))
 
     kept = list(detections)
     least = (len(kept) + 1) // 2            # never fewer than half of the markers seen

@@ -110,8 +110,7 @@ def record_frames(frames: Iterable[tuple[float, np.ndarray, str]], intrinsics: C
                   world_T_camera: np.ndarray | None = None, name: str = "demo",
                   noise: MarkerNoiseModel | CornerNoiseModel | None = None,
                   tracker: TrackerSettings | None = None, weighting: str = "noise",
-                  metadata: dict | None = None, motion: str = "auto", ink_spread: float | None = None,
-                  corner_sigma: float | None = None) -> Recording:
+                  metadata: dict | None = None, motion: str = "auto", ink_spread: float | None = None) -> Recording:
     """Turn frames (time, image, label) into a Demonstration: effector pose, object poses, HAL joints.
 
     Markers are read at their *apparent* side: printed minus twice the ink spread (the map's ``ink_spread``, else
@@ -120,8 +119,9 @@ def record_frames(frames: Iterable[tuple[float, np.ndarray, str]], intrinsics: C
     another) and its motion taken out. ``motion``: "video" tracks every body over time (jumps beyond the gate
     restart the track and are listed in ``Recording.jumps``); "stills" takes each frame on its own; "auto"
     chooses stills when the bodies' poses do not move smoothly from frame to frame (:mod:`.stills`).
-    Each marker's σ comes from its corners' noise through the camera (:class:`CornerNoiseModel`, at
-    ``corner_sigma`` px — the camera file's ``marker_corner_sigma`` — or its default) unless ``noise`` is given.
+    ``noise``: a :class:`CornerNoiseModel` (``dbnimit record`` passes the camera file's,
+    :func:`~dbnimit.perception.camera_model.load_corner_noise`) gives each marker's σ from its corners' noise
+    through the camera; default :class:`MarkerNoiseModel` (distance and angle only).
     A compound never seen is a DataError for the effector and arm segments; an object never seen is
     left out of the demonstration (listed in ``metadata['unseen_objects']``).
     """
@@ -132,8 +132,6 @@ def record_frames(frames: Iterable[tuple[float, np.ndarray, str]], intrinsics: C
     if min(lengths.values()) <= 0:
         raise ConfigError(f"ink_spread {spread}: expected less than half the smallest marker side")
     detector = MarkerDetector(marker_map.dictionary, intrinsics, default_length=None, marker_lengths=lengths)
-    if noise is None:
-        noise = CornerNoiseModel() if corner_sigma is None else CornerNoiseModel(corner_sigma=float(corner_sigma))
     times: list[float] = []
     labels: list[str] = []
     observations: dict[str, list[CompoundObservation | None]] = {n: [] for n in marker_map.compounds}

@@ -125,13 +125,14 @@ def hal_compound_poses(q: np.ndarray, world_T_shoulder: np.ndarray, upper_length
 def render_board(intrinsics: CameraIntrinsics, camera_T_board: np.ndarray, spec: "BoardSpec", background: int = 120,
                  ink_spread: float = 0.0, blur_px: float = 0.0, noise_std: float = 0.0,
                  rng: np.random.Generator | None = None, texel: float = 2e-4, supersample: int = 2,
-                 margin_squares: float = 0.6) -> np.ndarray:
+                 margin_squares: float = 0.6, motion_px: float = 0.0, motion_angle: float = 0.0) -> np.ndarray:
     """Grey uint8 image of a printed board (:class:`~dbnimit.perception.boards.BoardSpec`) at ``camera_T_board``
     (OpenCV's board frame), through the intrinsics *with* their lens distortion: every (supersampled) pixel's
     ray is undistorted, met with the board plane and the print sampled there.
 
     ``ink_spread`` (m) grows the print's white into every black edge by that much (a real printer's spread);
-    ``blur_px`` is a Gaussian defocus (σ in pixels), ``noise_std`` grey-level sensor noise. ``texel`` is the
+    ``blur_px`` is a Gaussian defocus (σ in pixels), ``motion_px`` the length (pixels) of a straight motion blur
+    at ``motion_angle`` (rad; a hand-held exposure), ``noise_std`` grey-level sensor noise. ``texel`` is the
     print's resolution (m); ink spread is rounded to whole texels."""
     unit = spec.square_length if spec.kind != "grid" else spec.marker_length + spec.separation
     px_per_square = max(int(round(unit / texel)), 4)
@@ -160,6 +161,13 @@ def render_board(intrinsics: CameraIntrinsics, camera_T_board: np.ndarray, spec:
     image = cv2.resize(canvas, (intrinsics.width, intrinsics.height), interpolation=cv2.INTER_AREA) if s > 1 else canvas
     if blur_px > 0:
         image = cv2.GaussianBlur(image, (0, 0), blur_px)
+    if motion_px > 0:
+        n = int(np.ceil(motion_px)) * 2 + 1
+        kernel = np.zeros((n, n), np.float32)
+        c = n // 2
+        for a in np.linspace(-0.5, 0.5, 4 * n):
+            kernel[int(round(c + a * motion_px * np.sin(motion_angle))), int(round(c + a * motion_px * np.cos(motion_angle)))] += 1
+        image = cv2.filter2D(image, -1, kernel / kernel.sum(), borderType=cv2.BORDER_REPLICATE)
     if noise_std > 0:
         rng = np.random.default_rng() if rng is None else rng
         image = image + rng.normal(0.0, noise_std, image.shape)

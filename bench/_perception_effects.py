@@ -1,0 +1,181 @@
+"""Real-camera effects for ``dbnimit bench perception``: one row per effect (lens distortion, defocus blur, sensor
+noise, ink spread, hand-held motion blur) of a printed ChArUco board rendered with exact truth
+(:func:`dbnimit.perception.synthetic.render_board`), and ``record`` on stills and on a hand-held video.
+
+Per effect: the camera is calibrated from board views (``dbnimit calibrate``'s functions), then other views at
+0.4–1.2 m are perceived with the calibrated intrinsics: the board as one body against one plain
+``cv2.solvePnP`` over all marker corners, each marker's position with its printed and with its apparent size
+(ink spread measured by the calibration), orientation flips (> 10° off) and error / predicted σ.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from dbnimit.perception.boards import BoardSpec, board_compound
+from dbnimit.perception.calibration import calibrate, detect_board_view
+from dbnimit.perception.camera_model import CameraIntrinsics, CornerNoiseModel
+from dbnimit.perception.compounds import observe_compound
+from dbnimit.perception.marker_map import MarkerMap
+from dbnimit.perception.markers import MarkerDetector
+from dbnimit.perception.record import record_frames
+from dbnimit.perception.synthetic import render_board
+
+SPEC = BoardSpec.from_dict({"type": "charuco", "squares": [7, 5], "square_length": 0.04, "marker_length": 0.03,
+                            "dictionary": "DICT_4X4_50"})
+CAMERA = CameraIntrinsics(fx=600.0, fy=600.0, cx=321.5, cy=238.0, width=640, height=480)
+BASE = {"noise_std": 1.5}
+EFFECTS = {
+    "sharp": {},
+    "lens distortion (k1 -0.28, k2 0.12)": {"dist": [-0.28, 0.12, 0.0, 0.0, 0.0]},
+    "defocus blur (σ 1.2 px)": {"blur_px": 1.2},
+    "sensor noise (σ 6 grey levels)": {"noise_std": 6.0},
+    "ink spread (0.4 mm per edge)": {"ink_spread": 0.0004},
+    "hand-held motion blur (4 px)": {"motion_px": 4.0},
+}
+TO_SIGMA = np.sqrt(np.pi / 8.0)   # mean norm of a 3-D Gaussian error = σ √(8/π)
+
+
+def _pose(rng: np.random.Generator, distance: tuple[float, float], tilt: float) -> np.ndarray:
+    centre = np.array([0.14, 0.10, 0.0])
+    R = Rotation.from_rotvec(np.r_[rng.uniform(-tilt, tilt, 2), rng.uniform(-0.4, 0.4)]).as_matrix()
+    d = rng.uniform(*distance)
+    T = np.eye(4)
+    T[:3, :3] = R
+    T[:3, 3] = np.r_[rng.uniform(-0.25, 0.25, 2) * d, d] - R @ centre
+    return T
+
+
+def _render(camera: CameraIntrinsics, T: np.ndarray, effect: dict, rng: np.random.Generator) -> np.ndarray:
+    options = {**BASE, **{k: v for k, v in effect.items() if k != "dist"}}
+    if "motion_px" in options:
+        options["motion_angle"] = float(rng.uniform(0, np.pi))
+    return render_board(camera, T, SPEC, rng=rng, **options)
+
+
+def _rot_error(A: np.ndarray, B: np.ndarray) -> float:
+    return float((Rotation.from_matrix(A[:3, :3]).inv() * Rotation.from_matrix(B[:3, :3])).magnitude())
+
+
+def _plain_pnp(detections, intrinsics: CameraIntrinsics) -> np.ndarray:
+    board = SPEC.opencv_board()
+    where = {int(i): np.asarray(c).reshape(4, 3) for i, c in zip(np.asarray(board.getIds()).ravel(), board.getObjPoints())}
+    obj = np.concatenate([where[d.marker_id] for d in detections])
+    img = np.concatenate([d.corners for d in detections])
+    _, rvec, tvec = cv2.solvePnP(obj, img, intrinsics.K, intrinsics.dist, flags=cv2.SOLVEPNP_ITERATIVE)
+    T = np.eye(4)
+    T[:3, :3], T[:3, 3] = cv2.Rodrigues(rvec)[0], tvec.ravel()
+    return T
+
+
+def effect_row(name: str, effect: dict, calibration_views: int, pose_views: int, rng: np.random.Generator) -> dict:
+    """Calibrate under ``effect``, then perceive the board and its markers; one row of figures."""
+    camera = CameraIntrinsics(CAMERA.fx, CAMERA.fy, CAMERA.cx, CAMERA.cy, CAMERA.width, CAMERA.height,
+                              np.asarray(effect.get("dist", [0.0] * 5), float))
+    views = []
+    for k in range(calibration_views):
+        view, why = detect_board_view(_render(camera, _pose(rng, (0.3, 0.55), 0.6), effect, rng), SPEC, f"c{k}")
+        views.append(view if view is not None else (f"c{k}", why))
+    cal = calibrate(views, (camera.width, camera.height), SPEC)
+    K = cal.intrinsics
+    compound = board_compound("board", SPEC)
+    apparent = SPEC.marker_length - 2 * (cal.ink_spread or 0.0)
+    noise = CornerNoiseModel(corner_sigma=cal.marker_corner_sigma or CornerNoiseModel.corner_sigma,
+                             focal_sigma=cal.std["fx"] / K.fx)
+    printed = MarkerDetector("DICT_4X4_50", K, None, compound.marker_lengths)
+    measured = MarkerDetector("DICT_4X4_50", K, None, {i: apparent for i in compound.marker_ids})
+    ours, plain, ratio_board = [], [], []
+    marker_printed, marker_apparent, ratio_marker, flips, markers = [], [], [], 0, 0
+    for _ in range(pose_views):
+        truth = _pose(rng, (0.4, 1.2), 0.8)
+        image = _render(camera, truth, effect, rng)
+        for detector, errors in ((printed, marker_printed), (measured, marker_apparent)):
+            dets = detector.detect(image)
+            for d in dets:
+                true_marker = truth @ compound.compound_T_markers[d.marker_id]
+                e = float(np.linalg.norm(d.camera_T_marker[:3, 3] - true_marker[:3, 3]))
+                errors.append(e)
+                if detector is measured:
+                    markers += 1
+                    flips += _rot_error(d.camera_T_marker, true_marker) > np.radians(10.0)
+                    sp, _ = noise.marker_sigmas(d.camera_T_marker, d.marker_length, d.cos_angle, K)
+                    ratio_marker.append(e * TO_SIGMA / sp)
+        dets = measured.detect(image)
+        if len(dets) < 4:
+            continue
+        obs = observe_compound(compound, dets, noise, intrinsics=K)
+        e = float(np.linalg.norm(obs.position - truth[:3, 3]))
+        ours.append((e, _rot_error(obs.world_T_compound, truth)))
+        ratio_board.append(e * TO_SIGMA / obs.sigma_position)
+        P = _plain_pnp(dets, K)
+        plain.append((float(np.linalg.norm(P[:3, 3] - truth[:3, 3])), _rot_error(P, truth)))
+    ours, plain = np.array(ours), np.array(plain)
+    return {"effect": name, "views": len(cal.view_rms), "rms_px": cal.rms,
+            "fx_error_pct": 100 * (K.fx / camera.fx - 1), "fy_error_pct": 100 * (K.fy / camera.fy - 1),
+            "ink_spread_mm": None if cal.ink_spread is None else 1e3 * cal.ink_spread,
+            "marker_corner_sigma_px": cal.marker_corner_sigma,
+            "board_mm": 1e3 * float(np.median(ours[:, 0])), "plain_pnp_mm": 1e3 * float(np.median(plain[:, 0])),
+            "board_deg": float(np.degrees(np.median(ours[:, 1]))), "plain_pnp_deg": float(np.degrees(np.median(plain[:, 1]))),
+            "marker_printed_mm": 1e3 * float(np.median(marker_printed)),
+            "marker_apparent_mm": 1e3 * float(np.median(marker_apparent)),
+            "markers": markers, "flips": int(flips),
+            "marker_error_over_sigma": float(np.median(ratio_marker)),
+            "board_error_over_sigma": float(np.median(ratio_board))}
+
+
+def record_rows(frames: int, rng: np.random.Generator) -> list[dict]:
+    """``record`` of the board (as the effector: the body recorded) on independent photos and on a hand-held
+    video around it (grey noise 3, 2 px motion blur; true intrinsics), 10 frames a second; board error of the
+    recording against the per-frame estimates, and what record reported."""
+    marker_map = MarkerMap.from_dict({"dictionary": "DICT_4X4_50", "compounds": {
+        "board": {"board": SPEC.to_dict()}}, "effector": "board"}, "bench")
+    rows = []
+    centre = np.array([0.14, 0.10, 0.0])
+    for kind in ("stills", "video"):
+        truths = []
+        for k in range(frames):
+            if kind == "stills":
+                T = _pose(rng, (0.4, 1.0), 0.7)
+            else:     # a hand-held camera moving smoothly around the resting board
+                s = k / max(frames - 1, 1)
+                R = Rotation.from_rotvec([0.5 * np.sin(2 * s) - 0.2, 0.4 * s - 0.2, 0.1 * np.sin(3 * s)]).as_matrix()
+                T = np.eye(4)
+                T[:3, :3] = R
+                T[:3, 3] = np.r_[0.03 * np.sin(4 * s), 0.02 * np.cos(3 * s), 0.6 + 0.15 * s] - R @ centre
+            truths.append(T)
+        shaky = {"noise_std": 3.0, "motion_px": 2.0}      # a hand-held exposure
+        images = [(k / 10.0, _render(CAMERA, T, shaky, rng), f"{kind}{k:02d}") for k, T in enumerate(truths)]
+        rec = record_frames(images, CAMERA, marker_map, noise=CornerNoiseModel())
+        truth_p = np.array([T[:3, 3] for T in truths])
+        per_frame = np.array([o.position if o is not None else np.full(3, np.nan) for o in rec.observations["board"]])
+        err_rec = np.linalg.norm(rec.demonstration.effector.position - truth_p, axis=1)
+        err_frame = np.linalg.norm(per_frame - truth_p, axis=1)
+        rows.append({"frames": kind, "motion_chosen": rec.motion, "record_mm": 1e3 * float(np.median(err_rec)),
+                     "record_worst_mm": 1e3 * float(np.max(err_rec)),
+                     "per_frame_mm": 1e3 * float(np.nanmedian(err_frame)),
+                     "ratio": float(np.median(err_rec) / np.nanmedian(err_frame)),
+                     "jumps_reported": sum(len(v) for v in rec.jumps.values())})
+    return rows
+
+
+def print_effects(rows: list[dict], record: list[dict]) -> None:
+    print("\nReal-camera effects (ChArUco 7x5, 40 mm squares, 30 mm markers; 640x480, f = 600 px; calibrated, then "
+          "perceived at 0.4-1.2 m with the calibrated intrinsics):")
+    print("| effect | calib. views / RMS (px) | fx error | ink spread (mm) | marker corner σ (px) | board: ours / plain "
+          "PnP (mm) | board (deg) | marker position, printed / apparent size (mm) | flips | error/σ marker / board |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
+    for r in rows:
+        spread = "-" if r["ink_spread_mm"] is None else f"{r['ink_spread_mm']:.2f}"
+        print(f"| {r['effect']} | {r['views']} / {r['rms_px']:.3f} | {r['fx_error_pct']:+.2f} % | {spread} | "
+              f"{r['marker_corner_sigma_px']:.3f} | {r['board_mm']:.2f} / {r['plain_pnp_mm']:.2f} | "
+              f"{r['board_deg']:.2f} / {r['plain_pnp_deg']:.2f} | {r['marker_printed_mm']:.1f} / "
+              f"{r['marker_apparent_mm']:.1f} | {r['flips']} of {r['markers']} | "
+              f"{r['marker_error_over_sigma']:.2f} / {r['board_error_over_sigma']:.2f} |")
+    print("\nrecord on independent photos and on a hand-held video (the board recorded; errors vs truth):")
+    print("| frames | chosen | recorded board (mm) median / worst | per-frame estimate (mm) | ratio | jumps reported |")
+    print("|---|---|---|---|---|---|")
+    for r in record:
+        print(f"| {r['frames']} | {r['motion_chosen']} | {r['record_mm']:.2f} / {r['record_worst_mm']:.1f} | "
+              f"{r['per_frame_mm']:.2f} | {r['ratio']:.2f} | {r['jumps_reported']} |")
