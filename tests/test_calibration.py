@@ -132,6 +132,18 @@ def test_calibrate_command_writes_the_yaml_record_reads(photos, tmp_path, capsys
     assert np.allclose(world_T_camera, np.eye(4))
     coverage = cv2.imread(str(tmp_path / "camera_coverage.png"))
     assert coverage is not None and coverage.shape[:2] == (360, 480)
+    # record reads the file: the board photos as stills of the board (the effector here), at the apparent size
+    (tmp_path / "map.yaml").write_text("dictionary: DICT_4X4_50\neffector: board\ncompounds:\n  board:\n"
+                                       "    board: {type: charuco, squares: [7, 5], square_length: 0.035, "
+                                       "marker_length: 0.026}\n")
+    code = main(["record", str(folder), "--intrinsics", str(out), "--markers", str(tmp_path / "map.yaml"),
+                 "-o", str(tmp_path / "demos")])
+    text = capsys.readouterr().out
+    assert code == 0 and "stills: every frame estimated on its own" in text, text
+    from dbnimit.demonstration import load_demonstrations
+
+    demo = load_demonstrations(tmp_path / "demos")[0]
+    assert demo.metadata["motion"] == "stills" and abs(demo.metadata["ink_spread"] - SPREAD) < 1.5e-4
     assert main(["calibrate", str(folder), "--board", "charuco", "--squares", "7", "--square-length", "0.035",
                  "--marker-length", "0.026", "-o", str(tmp_path / "b.yaml")]) == 2
     assert "--squares: expected COLSxROWS" in capsys.readouterr().err
