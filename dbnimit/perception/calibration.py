@@ -156,7 +156,12 @@ def _fit(views: Sequence[BoardView], size: tuple[int, int], flags: int):
     obj = [v.object_points.astype(np.float32) for v in views]
     img = [v.image_points.astype(np.float32).reshape(-1, 1, 2) for v in views]
     criteria = (cv2.TERM_CRITERIA_COUNT + cv2.TERM_CRITERIA_EPS, 100, 1e-10)
-    return cv2.calibrateCameraExtended(obj, img, size, None, None, flags=flags, criteria=criteria)
+    try:
+        return cv2.calibrateCameraExtended(obj, img, size, None, None, flags=flags, criteria=criteria)
+    except cv2.error as exc:
+        raise CalibrationError(f"OpenCV's calibration failed on these {len(views)} views "
+                               f"({str(exc).strip().splitlines()[-1][:120]}); take more views, tilted "
+                               "20-45 degrees in different directions") from None
 
 
 def calibrate(views: Iterable[BoardView | tuple[str, str]], image_size: tuple[int, int], spec: BoardSpec,
@@ -167,6 +172,8 @@ def calibrate(views: Iterable[BoardView | tuple[str, str]], image_size: tuple[in
     one tilt (normals within :data:`MIN_TILT_SPREAD_DEG`), and a focal length whose standard deviation is above
     :data:`MAX_FOCAL_STD` of its value. Views whose RMS is an outlier (:data:`OUTLIER_VIEW`) are left out once.
     """
+    if min_views < 3:
+        raise CalibrationError(f"min_views: expected at least 3 views (a calibration needs them), got {min_views}")
     if distortion not in DISTORTION_MODELS:
         raise CalibrationError(f"distortion: expected {', '.join(map(str, DISTORTION_MODELS))} coefficients, "
                                f"got {distortion}")

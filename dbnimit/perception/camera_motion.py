@@ -69,12 +69,11 @@ def static_bodies(observations: dict[str, Sequence[CompoundObservation | None]],
         if spread is not None and spread[0] <= RIGID_POSITION and spread[1] <= RIGID_ANGLE:
             rigid.add((a, b))
             rigid.add((b, a))
-    best: list[str] = []
-    for size in range(len(names), 1, -1):
+    for size in range(len(names), 1, -1):      # a handful of objects: the largest group by brute force
         for group in combinations(names, size):
             if all((a, b) in rigid for a, b in combinations(group, 2)):
                 return list(group)
-    return best
+    return []
 
 
 def _spread(obs: Sequence[CompoundObservation | None]) -> tuple[float, float]:

@@ -165,12 +165,6 @@ class JointPose:
     sigma_position: float        # m, RMS per-axis, from the PnP's covariance at that corner noise
     sigma_rotation: float        # rad
 
-    def __iter__(self):          # (pose, ids), as compound_pnp returned before
-        return iter((self.world_T_compound, self.marker_ids))
-
-    def __getitem__(self, k):
-        return (self.world_T_compound, self.marker_ids)[k]
-
 
 def compound_pnp(compound: Compound, detections: Sequence[MarkerDetection], intrinsics: CameraIntrinsics,
                  world_T_compound: np.ndarray, corner_noise: CornerNoiseModel | None = None) -> JointPose | None:
@@ -215,7 +209,7 @@ def compound_pnp(compound: Compound, detections: Sequence[MarkerDetection], intr
         return (weights_of(dets) * (projected.reshape(-1) - pixels)).reshape(len(dets), 8)
 
     def marker_rms(r: np.ndarray) -> np.ndarray:
-        return np.sqrt(np.mean(r.reshape(len(r), 4, 2).__pow__(2).sum(axis=2), axis=1))
+        return np.sqrt(np.mean(np.sum(r.reshape(len(r), 4, 2) ** 2, axis=2), axis=1))
 
     def jacobian_of(x: np.ndarray, dets: Sequence[MarkerDetection]) -> np.ndarray:
         points = np.concatenate([corners_of(d) for d in dets])
