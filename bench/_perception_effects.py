@@ -83,7 +83,8 @@ def effect_row(name: str, effect: dict, calibration_views: int, pose_views: int,
     compound = board_compound("board", SPEC)
     apparent = SPEC.marker_length - 2 * (cal.ink_spread or 0.0)
     noise = CornerNoiseModel(corner_sigma=cal.marker_corner_sigma or CornerNoiseModel.corner_sigma,
-                             focal_sigma=cal.std["fx"] / K.fx)
+                             focal_sigma=cal.std["fx"] / K.fx,
+                             principal_sigma=float(np.hypot(cal.std["cx"], cal.std["cy"]) / np.sqrt(2) / K.fx))
     printed = MarkerDetector("DICT_4X4_50", K, None, compound.marker_lengths)
     measured = MarkerDetector("DICT_4X4_50", K, None, {i: apparent for i in compound.marker_ids})
     ours, plain, ratio_board = [], [], []

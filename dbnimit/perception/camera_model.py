@@ -170,7 +170,8 @@ class CornerNoiseModel:
     A corner's pixel σ is ``corner_sigma / cos(θ)^angle_power`` (a marker seen at a grazing angle is a thin sliver
     whose edges are fitted over fewer pixels); the pose covariance is σ_c² (JᵀJ)⁻¹ with J the Jacobian of the four
     corners' projections with respect to the pose (``cv2.projectPoints``), so distance, viewing angle, marker
-    size, focal length and lens distortion all enter as they act. ``corner_sigma`` is the one number to measure:
+    size, focal length and lens distortion all enter as they act, and the calibration's own uncertainty
+    (``focal_sigma``, ``principal_sigma``) adds d σ at distance d. ``corner_sigma`` is the one number to measure:
     ``dbnimit calibrate`` writes it (``marker_corner_sigma``, the markers' corner residuals against the pose the
     ChArUco chessboard corners give). ``angle_power`` 1.5: the ratio error / σ came out flattest over 0–75° on
     synthetic renders (docs/perception.md, "Errors that match the model").
@@ -179,11 +180,13 @@ class CornerNoiseModel:
     corner_sigma: float = 0.11
     angle_power: float = 1.5
     cos_min: float = 0.1
-    focal_sigma: float = 0.0     # relative σ of the focal length (calibration's std of fx / fx): depth σ = d · this
+    focal_sigma: float = 0.0      # relative σ of the focal length (calibration's std of fx / fx): depth σ = d · this
+    principal_sigma: float = 0.0  # σ of the principal point / f (RMS of cx's and cy's std): lateral σ = d · this
 
     def focal_term(self, distance: float) -> float:
-        """m²: the per-axis variance a focal length known to ``focal_sigma`` adds (depth error d σ_f, over 3 axes)."""
-        return (distance * self.focal_sigma) ** 2 / 3.0
+        """m²: the per-axis variance the calibration's own uncertainty adds at ``distance``: depth d σ_f along the
+        ray and d σ_c across it, on each of the two lateral axes (over 3 axes)."""
+        return distance ** 2 * (self.focal_sigma ** 2 + 2.0 * self.principal_sigma ** 2) / 3.0
 
     def marker_sigmas(self, camera_T_marker: np.ndarray, marker_length: float, cos_angle: float,
                       intrinsics: CameraIntrinsics) -> tuple[float, float]:
@@ -207,7 +210,8 @@ class CornerNoiseModel:
 
 def load_corner_noise(path: str | Path) -> "CornerNoiseModel":
     """The :class:`CornerNoiseModel` of a camera YAML: its ``marker_corner_sigma`` (px) and the relative σ of fx
-    (``calibration.std_px.fx`` / fx), as ``dbnimit calibrate`` writes them; the defaults where they are absent."""
+    and of the principal point (``calibration.std_px`` / fx), as ``dbnimit calibrate`` writes them; the defaults
+    (and no calibration uncertainty) where they are absent."""
     data = load_yaml(path)
     data = data if isinstance(data, dict) else {}
     value = data.get("marker_corner_sigma", CornerNoiseModel.corner_sigma)
@@ -215,13 +219,18 @@ def load_corner_noise(path: str | Path) -> "CornerNoiseModel":
         raise ConfigError(f"{where(str(path), 'marker_corner_sigma')}: expected a positive number of pixels, "
                           f"got {value!r}")
     std = (data.get("calibration") or {}).get("std_px", {}) if isinstance(data.get("calibration"), dict) else {}
-    fx_std = std.get("fx", 0.0) if isinstance(std, dict) else 0.0
+    std = std if isinstance(std, dict) else {}
     fx = data.get("fx")
-    focal = float(fx_std) / float(fx) if isinstance(fx_std, (int, float)) and isinstance(fx, (int, float)) and fx > 0 else 0.0
-    if not 0 <= focal < 1:
-        raise ConfigError(f"{where(str(path), 'calibration.std_px.fx')}: expected a standard deviation below fx, "
-                          f"got {fx_std!r}")
-    return CornerNoiseModel(corner_sigma=float(value), focal_sigma=focal)
+    relative = {}
+    for key in ("fx", "cx", "cy"):
+        v = std.get(key, 0.0)
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not isinstance(fx, (int, float)) or fx <= 0 \
+                or not 0 <= v < fx:
+            raise ConfigError(f"{where(str(path), f'calibration.std_px.{key}')}: expected a standard deviation "
+                              f"(px, below fx), got {v!r}")
+        relative[key] = float(v) / float(fx)
+    return CornerNoiseModel(corner_sigma=float(value), focal_sigma=relative["fx"],
+                            principal_sigma=float(np.sqrt(0.5 * (relative["cx"] ** 2 + relative["cy"] ** 2))))
 
 
 def fit_noise_model(distance: np.ndarray, cos_angle: np.ndarray, position_error: np.ndarray,
