@@ -153,3 +153,39 @@ def test_record_reads_markers_at_their_apparent_size():
     # the camera file's value is used when the map states none
     rec = record_frames(frames, K, MarkerMap.from_dict(data, "map.yaml"), motion="stills", ink_spread=0.0004)
     assert rec.demonstration.metadata["ink_spread"] == 0.0004
+
+
+def test_predicted_marker_sigma_matches_the_errors_of_rendered_markers():
+    """Single 5 cm markers at 0.3-1.5 m seen at 0-60 deg (grey noise 2, the renderer the default corner noise
+    0.11 px was measured on): median position error / predicted per-axis sigma near 1, near and far alike."""
+    from dbnimit.perception.camera_model import CornerNoiseModel
+    from dbnimit.perception.markers import get_dictionary
+    from dbnimit.perception.synthetic import render_markers
+
+    camera = CameraIntrinsics(fx=554.0, fy=554.0, cx=319.5, cy=239.5, width=640, height=480)
+    dictionary = get_dictionary("DICT_4X4_50")
+    detector = MarkerDetector(dictionary, camera, 0.05)
+    model = CornerNoiseModel()
+    rng = np.random.default_rng(8)
+    ratios = {"near": [], "far": []}
+    for k in range(60):
+        distance = rng.uniform(0.3, 0.6) if k % 2 else rng.uniform(0.9, 1.5)
+        ray = np.r_[rng.uniform(-0.15, 0.15, 2), 1.0]
+        ray /= np.linalg.norm(ray)
+        facing = Rotation.align_vectors([-ray], [[0.0, 0.0, 1.0]])[0]
+        axis = np.cross(ray, rng.normal(size=3))
+        tilt = Rotation.from_rotvec(rng.uniform(0.0, np.radians(60)) * axis / np.linalg.norm(axis))
+        T = np.eye(4)
+        T[:3, :3] = (tilt * facing * Rotation.from_euler("z", rng.uniform(0, 2 * np.pi))).as_matrix()
+        T[:3, 3] = distance * ray
+        found = detector.detect(render_markers(camera, [T], [7], dictionary, 0.05, noise_std=2.0, rng=rng))
+        if not found:
+            continue
+        d = found[0]
+        sigma_p, _ = model.marker_sigmas(d.camera_T_marker, d.marker_length, d.cos_angle, camera)
+        error = np.linalg.norm(d.camera_T_marker[:3, 3] - T[:3, 3])
+        ratios["near" if k % 2 else "far"].append(error * np.sqrt(np.pi / 8.0) / sigma_p)
+    everything = ratios["near"] + ratios["far"]
+    assert len(everything) >= 50
+    assert 0.7 <= np.median(everything) <= 1.5, np.median(everything)
+    assert 0.5 <= np.median(ratios["near"]) / np.median(ratios["far"]) <= 2.0
