@@ -19,7 +19,8 @@ from ..errors import ConfigError, where
 from ..fileio import load_yaml
 from ..poses import pose_to_matrix
 
-__all__ = ["CameraIntrinsics", "MarkerNoiseModel", "load_camera", "parse_pose", "fit_noise_model"]
+__all__ = ["CameraIntrinsics", "MarkerNoiseModel", "CornerNoiseModel", "load_camera", "load_ink_spread",
+           "load_corner_noise", "parse_pose", "fit_noise_model"]
 
 
 @dataclass(frozen=True)
@@ -88,6 +89,17 @@ def load_camera(path: str | Path) -> tuple[CameraIntrinsics, np.ndarray]:
     return intrinsics, parse_pose(data.get("world_T_camera"), source, "world_T_camera")
 
 
+def load_ink_spread(path: str | Path) -> float | None:
+    """The ``ink_spread`` (m) a camera YAML carries (``dbnimit calibrate`` measures it on a ChArUco board), or None."""
+    data = load_yaml(path)
+    value = data.get("ink_spread") if isinstance(data, dict) else None
+    if value is None:
+        return None
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not -0.01 < value < 0.01:
+        raise ConfigError(f"{where(str(path), 'ink_spread')}: expected a length in metres (|x| < 0.01), got {value!r}")
+    return float(value)
+
+
 def parse_pose(value: Any, source: str | None, key: str) -> np.ndarray:
     """A 4x4 transform from ``None`` (identity), a 4x4 nested list, or ``{position, orientation (xyzw)}``."""
     if value is None:
@@ -149,6 +161,76 @@ class MarkerNoiseModel:
         sigma_p = (self.position_a + self.position_b * d2) * inv_cos * scale
         sigma_r = (self.rotation_a + self.rotation_b * d2) * inv_cos
         return sigma_p, sigma_r
+
+
+@dataclass(frozen=True)
+class CornerNoiseModel:
+    """Per-axis σ of one marker's pose from the noise of its detected corners, through the camera.
+
+    A corner's pixel σ is ``corner_sigma / cos(θ)^angle_power`` (a marker seen at a grazing angle is a thin sliver
+    whose edges are fitted over fewer pixels); the pose covariance is σ_c² (JᵀJ)⁻¹ with J the Jacobian of the four
+    corners' projections with respect to the pose (``cv2.projectPoints``), so distance, viewing angle, marker
+    size, focal length and lens distortion all enter as they act, and the calibration's own uncertainty
+    (``focal_sigma``, ``principal_sigma``) adds d σ at distance d. ``corner_sigma`` is the one number to measure:
+    ``dbnimit calibrate`` writes it (``marker_corner_sigma``, the markers' corner residuals against the pose the
+    ChArUco chessboard corners give). ``angle_power`` 1.5: the ratio error / σ came out flattest over 0–75° on
+    synthetic renders (docs/perception.md, "Errors that match the model").
+    """
+
+    corner_sigma: float = 0.11
+    angle_power: float = 1.5
+    cos_min: float = 0.1
+    focal_sigma: float = 0.0      # relative σ of the focal length (calibration's std of fx / fx): depth σ = d · this
+    principal_sigma: float = 0.0  # σ of the principal point / f (RMS of cx's and cy's std): lateral σ = d · this
+
+    def focal_term(self, distance: float) -> float:
+        """m²: the per-axis variance the calibration's own uncertainty adds at ``distance``: depth d σ_f along the
+        ray and d σ_c across it, on each of the two lateral axes (over 3 axes)."""
+        return distance ** 2 * (self.focal_sigma ** 2 + 2.0 * self.principal_sigma ** 2) / 3.0
+
+    def marker_sigmas(self, camera_T_marker: np.ndarray, marker_length: float, cos_angle: float,
+                      intrinsics: CameraIntrinsics) -> tuple[float, float]:
+        """(σ position m, σ rotation rad), RMS per axis, of a marker at ``camera_T_marker``."""
+        import cv2
+
+        from .markers import marker_corner_points
+
+        rvec = cv2.Rodrigues(np.asarray(camera_T_marker, float)[:3, :3])[0]
+        J = cv2.projectPoints(marker_corner_points(marker_length), rvec, np.asarray(camera_T_marker, float)[:3, 3],
+                              intrinsics.K, np.asarray(intrinsics.dist, float))[1][:, :6]
+        sigma_c = self.corner_sigma / max(cos_angle, self.cos_min) ** self.angle_power
+        try:
+            cov = sigma_c ** 2 * np.linalg.inv(J.T @ J)
+        except np.linalg.LinAlgError:
+            return 1.0, np.pi
+        distance = float(np.linalg.norm(np.asarray(camera_T_marker, float)[:3, 3]))
+        sigma_p = np.sqrt(max(np.trace(cov[3:, 3:]), 0.0) / 3.0 + self.focal_term(distance))
+        return float(sigma_p), float(min(np.sqrt(max(np.trace(cov[:3, :3]), 0.0) / 3.0), np.pi))
+
+
+def load_corner_noise(path: str | Path) -> "CornerNoiseModel":
+    """The :class:`CornerNoiseModel` of a camera YAML: its ``marker_corner_sigma`` (px) and the relative σ of fx
+    and of the principal point (``calibration.std_px`` / fx), as ``dbnimit calibrate`` writes them; the defaults
+    (and no calibration uncertainty) where they are absent."""
+    data = load_yaml(path)
+    data = data if isinstance(data, dict) else {}
+    value = data.get("marker_corner_sigma", CornerNoiseModel.corner_sigma)
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0 < value < 100:
+        raise ConfigError(f"{where(str(path), 'marker_corner_sigma')}: expected a positive number of pixels, "
+                          f"got {value!r}")
+    std = (data.get("calibration") or {}).get("std_px", {}) if isinstance(data.get("calibration"), dict) else {}
+    std = std if isinstance(std, dict) else {}
+    fx = data.get("fx")
+    relative = {}
+    for key in ("fx", "cx", "cy"):
+        v = std.get(key, 0.0)
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not isinstance(fx, (int, float)) or fx <= 0 \
+                or not 0 <= v < fx:
+            raise ConfigError(f"{where(str(path), f'calibration.std_px.{key}')}: expected a standard deviation "
+                              f"(px, below fx), got {v!r}")
+        relative[key] = float(v) / float(fx)
+    return CornerNoiseModel(corner_sigma=float(value), focal_sigma=relative["fx"],
+                            principal_sigma=float(np.sqrt(0.5 * (relative["cx"] ** 2 + relative["cy"] ** 2))))
 
 
 def fit_noise_model(distance: np.ndarray, cos_angle: np.ndarray, position_error: np.ndarray,
