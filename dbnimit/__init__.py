@@ -36,6 +36,8 @@ _LAZY: dict[str, str] = {
     "Scene": "dbnimit.scene",
     "Sphere": "dbnimit.scene",
     "Box": "dbnimit.scene",
+    "Cylinder": "dbnimit.scene",
+    "Capsule": "dbnimit.scene",
     "reproduce": "dbnimit.reproduction",
     "Plan": "dbnimit.reproduction",
 }

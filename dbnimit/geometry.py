@@ -1,33 +1,42 @@
-"""Signed distance of points to sphere and (oriented) box obstacles, and its gradient, vectorised.
+"""Signed distance of points to obstacles (spheres, oriented boxes, cylinders, capsules), vectorised, with a broad phase.
 
 The one implementation behind the obstacle factors (``dbnimit.factors.obstacle``, the hinge of
-GPMP2 on the robot spheres' signed distance) and the baselines (``dbnimit.baselines.geometry``:
-the potential field of thesis §5.4.2 and A*'s sphere-model collision check, §5.4.3). Works in
-any dimension D (2-D point mode, 3-D arms).
+GPMP2 on the robot spheres' signed distance), the collision judge and the baselines
+(``dbnimit.baselines.geometry``: the potential field of thesis §5.4.2 and A*'s sphere-model collision
+check, §5.4.3). Works in any dimension D (2-D point mode, 3-D arms). The per-shape formulas (distance,
+gradient, Hessian) are in :mod:`dbnimit.shapes`.
 
-An obstacle is read by attribute: a sphere has ``center`` + ``radius``; a box ``center`` +
-``half_extents`` and either a rotation matrix ``R`` (``dbnimit.inference.problem.ObstacleData``)
-or an ``orientation`` (xyzw quaternion in 3-D, an angle in 2-D, as ``dbnimit.Box``). The gradient
-∇sd is the unit outward direction; at a sphere's exact centre, where any unit vector is a valid
-subgradient, it is +z (+y in 2-D), so a point there is still pushed out. The closest surface
-point of a point p is p − sd(p)·∇sd(p).
+An obstacle is read by attribute: ``kind`` ("sphere" | "box" | "cylinder" | "capsule"; without it, a
+sphere when it has a radius, else a box), ``center``, ``radius`` (sphere, cylinder, capsule),
+``half_extents`` (box), ``half_length`` (cylinder, capsule: half the axis length), and either a rotation
+matrix ``R`` (``dbnimit.inference.problem.ObstacleData``) or an ``orientation`` (xyzw quaternion in 3-D, an
+angle in 2-D, as ``dbnimit.Box``). The gradient ∇sd is the unit outward direction (at a sphere's exact centre
++z, +y in 2-D). The closest surface point of a point p is p − sd(p)·∇sd(p).
+
+Broad phase (:func:`near_pairs`): each obstacle is bounded by a sphere about its centre, and a (point,
+obstacle) pair can be closer than w only if the point is within w of that sphere, decided for all pairs by one
+matrix product (|p − c|² = |p|² − 2 p·c + |c|²). Only those pairs get exact distances, one vectorised pass per
+shape kind, so the cost of exact distances grows with the obstacles *near* the points, not with all of them.
+:func:`distances` with ``within`` returns exact distances below w and the bounding-sphere lower bound
+(≥ w, never above the true distance) elsewhere.
 """
 
 from __future__ import annotations
 
+from collections import OrderedDict
 from typing import Any, Callable, Sequence
 
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-__all__ = ["ObstacleArrays", "sphere_distance", "box_distance", "signed_distance", "distances", "obstacle_kind",
-           "rotation_of"]
+from .shapes import KINDS, bounding_radius, box_sd, capsule_sd, cylinder_sd, sphere_sd
 
-_TINY = 1e-12
+__all__ = ["ObstacleArrays", "sphere_distance", "box_distance", "signed_distance", "distances", "obstacle_kind",
+           "rotation_of", "near_pairs", "pair_distances", "arrays_of", "support_half_width"]
 
 
 def obstacle_kind(obstacle: Any) -> str:
-    """``"sphere"`` or ``"box"``: an explicit ``kind`` attribute, else sphere when it has a radius."""
+    """The shape's kind: an explicit ``kind`` attribute, else sphere when it has a radius, else box."""
     kind = getattr(obstacle, "kind", None)
     if kind is not None:
         return str(kind)
@@ -35,7 +44,7 @@ def obstacle_kind(obstacle: Any) -> str:
 
 
 def rotation_of(obstacle: Any, dim: int) -> np.ndarray:
-    """World-from-box rotation (D, D): ``R`` if the obstacle has one, else from its ``orientation``."""
+    """World-from-shape rotation (D, D): ``R`` if the obstacle has one, else from its ``orientation``."""
     R = getattr(obstacle, "R", None)
     if R is not None:
         return np.asarray(R, dtype=float)
@@ -48,112 +57,196 @@ def rotation_of(obstacle: Any, dim: int) -> np.ndarray:
     return Rotation.from_quat(np.asarray(o, dtype=float)).as_matrix()
 
 
-def _fallback_direction(dim: int) -> np.ndarray:
-    e = np.zeros(dim)
-    e[-1] = 1.0
-    return e
-
-
 def sphere_distance(points: np.ndarray, center: np.ndarray, radius: float,
                     gradient: bool = True) -> tuple[np.ndarray, np.ndarray | None]:
     """Signed distance (...,) of ``points`` (..., D) to a sphere and, if asked, its gradient (..., D)."""
-    diff = np.asarray(points, dtype=float) - center
-    norm = np.sqrt(np.einsum("...d,...d->...", diff, diff))
-    sd = norm - radius
-    if not gradient:
-        return sd, None
-    ok = (norm > _TINY)[..., None]
-    grad = np.where(ok, diff / np.where(ok, norm[..., None], 1.0), _fallback_direction(diff.shape[-1]))
-    return sd, grad
+    points = np.asarray(points, dtype=float)
+    flat = points.reshape(-1, points.shape[-1])
+    sd, grad, _ = sphere_sd(flat, np.asarray(center, float), np.full(len(flat), float(radius)), gradient)
+    return sd.reshape(points.shape[:-1]), None if grad is None else grad.reshape(points.shape)
 
 
 def box_distance(points: np.ndarray, center: np.ndarray, half_extents: np.ndarray, R: np.ndarray,
                  gradient: bool = True) -> tuple[np.ndarray, np.ndarray | None]:
     """Signed distance (...,) of ``points`` (..., D) to an oriented box (negative inside: minus the
     depth below the nearest face) and, if asked, its gradient (..., D) (outward face normal inside)."""
-    u = (np.asarray(points, dtype=float) - center) @ R  # box coordinates Rᵀ (p − c)
-    e = np.abs(u) - half_extents  # per-axis excess
-    outside = np.maximum(e, 0.0)
-    out_norm = np.sqrt(np.einsum("...d,...d->...", outside, outside))
-    sd = out_norm + np.minimum(e.max(axis=-1), 0.0)
-    if not gradient:
-        return sd, None
-    sign = np.where(u >= 0, 1.0, -1.0)
-    is_out = (out_norm > _TINY)[..., None]
-    grad_out = outside / np.where(is_out, out_norm[..., None], 1.0)
-    grad_in = np.zeros_like(u)
-    np.put_along_axis(grad_in, np.argmax(e, axis=-1)[..., None], 1.0, axis=-1)
-    return sd, (np.where(is_out, grad_out, grad_in) * sign) @ R.T
-
-
-def signed_distance(obstacle: Any, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Signed distance (...,) of ``points`` (..., D) to one obstacle and its gradient (..., D)."""
-    center = np.asarray(obstacle.center, dtype=float)
-    if obstacle_kind(obstacle) == "sphere":
-        return sphere_distance(points, center, float(obstacle.radius))
-    return box_distance(points, center, np.asarray(obstacle.half_extents, dtype=float),
-                        rotation_of(obstacle, center.shape[0]))
+    points = np.asarray(points, dtype=float)
+    flat = points.reshape(-1, points.shape[-1])
+    P, D = flat.shape
+    sd, grad, _ = box_sd(flat, np.asarray(center, float), np.broadcast_to(np.asarray(R, float), (P, D, D)),
+                         np.asarray(half_extents, float), gradient)
+    return sd.reshape(points.shape[:-1]), None if grad is None else grad.reshape(points.shape)
 
 
 class ObstacleArrays:
-    """Obstacles as arrays, prepared once (sphere centres, radii, |c|²; box centres, half extents,
-    rotations), for :func:`distances` over many queries."""
+    """Obstacles as arrays, prepared once: per obstacle its kind, centre (O, D), rotation (O, D, D), sizes
+    (radius, half extents, half length) and bounding radius, for :func:`distances` over many queries."""
 
     def __init__(self, obstacles: Sequence[Any]) -> None:
         self.obstacles = list(obstacles)
-        kinds = [obstacle_kind(o) for o in self.obstacles]
-        self.spheres = [j for j, k in enumerate(kinds) if k == "sphere"]
-        self.boxes = [j for j, k in enumerate(kinds) if k != "sphere"]
-        self.only_spheres = not self.boxes
-        if self.spheres:
-            self.centers = np.stack([np.asarray(self.obstacles[j].center, dtype=float) for j in self.spheres])
-            self.centers_T2 = -2.0 * self.centers.T
-            self.radii = np.array([float(self.obstacles[j].radius) for j in self.spheres])
-            self.center_sq = np.sum(self.centers**2, axis=1)
-        self.box_params = []
-        for j in self.boxes:
-            c = np.asarray(self.obstacles[j].center, dtype=float)
-            self.box_params.append((c, np.asarray(self.obstacles[j].half_extents, dtype=float),
-                                    rotation_of(self.obstacles[j], c.shape[0])))
+        O = len(self.obstacles)
+        D = len(np.asarray(self.obstacles[0].center).reshape(-1)) if O else 3
+        self.dim = D
+        self.kinds = [obstacle_kind(o) for o in self.obstacles]
+        unknown = [k for k in self.kinds if k not in KINDS]
+        if unknown:
+            raise ValueError(f"obstacle kind {unknown[0]!r}; expected one of {', '.join(KINDS)}")
+        self.kind_codes = np.array([KINDS.index(k) for k in self.kinds], dtype=np.intp)
+        self.centers = np.array([np.asarray(o.center, float).reshape(-1) for o in self.obstacles]).reshape(O, D)
+        self.rotations = np.array([rotation_of(o, D) if k != "sphere" else np.eye(D)
+                                   for o, k in zip(self.obstacles, self.kinds)]).reshape(O, D, D)
+        self.radii = np.array([float(getattr(o, "radius", 0.0) or 0.0) if k != "box" else 0.0
+                               for o, k in zip(self.obstacles, self.kinds)])
+        self.half_extents = np.array([np.asarray(o.half_extents, float) if k == "box" else np.zeros(D)
+                                      for o, k in zip(self.obstacles, self.kinds)]).reshape(O, D)
+        self.half_lengths = np.array([float(getattr(o, "half_length", 0.0) or 0.0) if k in ("cylinder", "capsule")
+                                      else 0.0 for o, k in zip(self.obstacles, self.kinds)])
+        self.bounds = np.array([bounding_radius(k, r, h, l) for k, r, h, l in
+                                zip(self.kinds, self.radii, self.half_extents, self.half_lengths)])
+        self.only_spheres = all(k == "sphere" for k in self.kinds)
+        self.centers_T2 = -2.0 * self.centers.T
+        self.center_sq = np.sum(self.centers ** 2, axis=1)
+        self._by_kind = [(code, np.flatnonzero(self.kind_codes == code)) for code in range(len(KINDS))]
+        self._by_kind = [(code, idx) for code, idx in self._by_kind if len(idx)]
 
     def __len__(self) -> int:
         return len(self.obstacles)
 
 
-def distances(obstacles: Sequence[Any] | ObstacleArrays, points: np.ndarray
+_CACHE: OrderedDict = OrderedDict()
+_CACHE_SIZE = 16
+
+
+def arrays_of(obstacles: Sequence[Any] | ObstacleArrays) -> ObstacleArrays:
+    """:class:`ObstacleArrays` of ``obstacles``, reused while the same obstacle objects are asked for again (the
+    judge and the solvers ask for the same problem's obstacles many times; the cache holds the objects, so their
+    ids stay theirs)."""
+    if isinstance(obstacles, ObstacleArrays):
+        return obstacles
+    obstacles = list(obstacles)
+    key = tuple(id(o) for o in obstacles)
+    hit = _CACHE.get(key)
+    if hit is not None:
+        _CACHE.move_to_end(key)
+        return hit[1]
+    arrays = ObstacleArrays(obstacles)
+    _CACHE[key] = (obstacles, arrays)
+    if len(_CACHE) > _CACHE_SIZE:
+        _CACHE.popitem(last=False)
+    return arrays
+
+
+def pair_distances(arrays: ObstacleArrays, points: np.ndarray, obs: np.ndarray, gradient: bool = True,
+                   hessian: bool = False) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
+    """Exact signed distance (P,) of ``points[i]`` (P, D) to obstacle ``obs[i]``, with gradients (P, D) and
+    Hessians (P, D, D) if asked: one vectorised pass per shape kind."""
+    points = np.asarray(points, dtype=float)
+    obs = np.asarray(obs, dtype=np.intp)
+    P, D = points.shape
+    sd = np.empty(P)
+    grad = np.empty((P, D)) if gradient else None
+    hess = np.empty((P, D, D)) if gradient and hessian else None
+    codes = arrays.kind_codes[obs]
+    for code, _ in arrays._by_kind:
+        sel = np.flatnonzero(codes == code) if len(arrays._by_kind) > 1 else slice(None)
+        o = obs[sel]
+        p, c = points[sel], arrays.centers[o]
+        if code == 0:
+            out = sphere_sd(p, c, arrays.radii[o], gradient, hessian)
+        elif code == 1:
+            out = box_sd(p, c, arrays.rotations[o], arrays.half_extents[o], gradient, hessian)
+        elif code == 2:
+            out = cylinder_sd(p, c, arrays.rotations[o], arrays.radii[o], arrays.half_lengths[o], gradient, hessian)
+        else:
+            out = capsule_sd(p, c, arrays.rotations[o], arrays.radii[o], arrays.half_lengths[o], gradient, hessian)
+        sd[sel] = out[0]
+        if gradient:
+            grad[sel] = out[1]
+            if hessian:
+                hess[sel] = out[2]
+    return sd, grad, hess
+
+
+def _center_distances_sq(arrays: ObstacleArrays, flat: np.ndarray) -> np.ndarray:
+    """|p − c_o|² (N, O) of points (N, D) to every obstacle centre, by one matrix product."""
+    sq = flat @ arrays.centers_T2
+    sq += np.einsum("ij,ij->i", flat, flat)[:, None]
+    sq += arrays.center_sq
+    return sq
+
+
+def near_pairs(arrays: ObstacleArrays, points: np.ndarray, within: Any) -> tuple[np.ndarray, np.ndarray]:
+    """Broad phase: the (point, obstacle) pairs (flat point index (P,), obstacle (P,)) whose bounding sphere
+    comes within ``within`` (a number, or one per point, broadcast to ``points.shape[:-1]``) of the point; every
+    pair with signed distance < within is among them (a superset: the exact test is the caller's)."""
+    points = np.asarray(points, dtype=float)
+    flat = points.reshape(-1, points.shape[-1])
+    if not len(arrays) or not len(flat):
+        return np.zeros(0, np.intp), np.zeros(0, np.intp)
+    w = np.broadcast_to(np.asarray(within, dtype=float), points.shape[:-1]).reshape(-1)
+    reach = w[:, None] + arrays.bounds[None, :]
+    # widened a little (rounding of the expanded square); a negative reach (within < −bound) has no pair
+    limit = np.where(reach > 0, reach * reach * (1.0 + 1e-9) + 1e-12, -np.inf)
+    return np.nonzero(_center_distances_sq(arrays, flat) < limit)
+
+
+def distances(obstacles: Sequence[Any] | ObstacleArrays, points: np.ndarray, within: Any = None
               ) -> tuple[np.ndarray, Callable[[np.ndarray], np.ndarray]]:
     """Signed distances (..., O) of ``points`` (..., D) to every obstacle (a list or :class:`ObstacleArrays`),
     and ``gradient(mask) -> (P, O, D)``: ∇sd at the points selected by a boolean ``mask`` (...,) only.
 
-    Sphere obstacles go in one pass, |p − c|² = |p|² − 2 p·c + |c|² as one 2-D matrix product (no
-    (..., O, D) temporary; a batched product is ~10× slower here); boxes one by one.
+    ``within`` (a number or one per point, broadcast to ``points.shape[:-1]``): distances are exact where they
+    are below it and elsewhere the distance to the obstacle's bounding sphere, a lower bound ≥ ``within`` (the
+    broad phase, :func:`near_pairs`); None: exact everywhere. Sphere obstacles are always exact (their bound is
+    the sphere).
     """
-    arr = obstacles if isinstance(obstacles, ObstacleArrays) else ObstacleArrays(obstacles)
+    arr = arrays_of(obstacles)
     points = np.asarray(points, dtype=float)
-    O, D = len(arr.obstacles), points.shape[-1]
-    if arr.spheres:
-        flat = points.reshape(-1, D)
-        sq = np.einsum("ij,ij->i", flat, flat)[:, None] + flat @ arr.centers_T2 + arr.center_sq
-        sphere_sd = (np.sqrt(np.maximum(sq, 0.0)) - arr.radii).reshape(points.shape[:-1] + (len(arr.spheres),))
-    if arr.only_spheres:
-        sd = sphere_sd if arr.spheres else np.empty(points.shape[:-1] + (0,))
+    O, D = len(arr), points.shape[-1]
+    lead = points.shape[:-1]
+    flat = points.reshape(-1, D)
+    if O:
+        sd = np.sqrt(np.maximum(_center_distances_sq(arr, flat), 0.0)) - arr.bounds  # exact for spheres
     else:
-        sd = np.empty(points.shape[:-1] + (O,))
-        if arr.spheres:
-            sd[..., arr.spheres] = sphere_sd
-        for j, (c, half, R) in zip(arr.boxes, arr.box_params):
-            sd[..., j] = box_distance(points, c, half, R, gradient=False)[0]
+        sd = np.empty((len(flat), 0))
+    if not arr.only_spheres and len(flat):
+        if within is None:
+            others = np.flatnonzero(arr.kind_codes != 0)
+            i, o = np.repeat(np.arange(len(flat)), len(others)), np.tile(others, len(flat))
+        else:
+            i, o = near_pairs(arr, points, within)
+            keep = arr.kind_codes[o] != 0
+            i, o = i[keep], o[keep]
+        sd[i, o] = pair_distances(arr, flat[i], o, gradient=False)[0]
+    sd = sd.reshape(lead + (O,))
 
     def gradient(mask: np.ndarray) -> np.ndarray:
         selected = points[mask]  # (P, D)
-        out = np.empty((len(selected), O, D))
-        if arr.spheres:
-            g = sphere_distance(selected[:, None, :], arr.centers, arr.radii)[1]  # (P, Os, D)
-            if arr.only_spheres:
-                return g
-            out[:, arr.spheres] = g
-        for j, (c, half, R) in zip(arr.boxes, arr.box_params):
-            out[:, j] = box_distance(selected, c, half, R)[1]
-        return out
+        P = len(selected)
+        i, o = np.repeat(np.arange(P), O), np.tile(np.arange(O), P)
+        return pair_distances(arr, selected[i], o)[1].reshape(P, O, D)
 
     return sd, gradient
+
+
+def signed_distance(obstacle: Any, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Signed distance (...,) of ``points`` (..., D) to one obstacle and its gradient (..., D)."""
+    points = np.asarray(points, dtype=float)
+    flat = points.reshape(-1, points.shape[-1])
+    sd, grad, _ = pair_distances(ObstacleArrays([obstacle]), flat, np.zeros(len(flat), np.intp))
+    return sd.reshape(points.shape[:-1]), grad.reshape(points.shape)
+
+
+def support_half_width(obstacle: Any, direction: np.ndarray) -> float:
+    """How far the obstacle reaches from its centre along the unit ``direction`` (its support function)."""
+    arr = ObstacleArrays([obstacle])
+    u = np.asarray(direction, dtype=float)
+    kind, R = arr.kinds[0], arr.rotations[0]
+    if kind == "sphere":
+        return float(arr.radii[0])
+    if kind == "box":
+        return float(np.abs(R.T @ u) @ arr.half_extents[0])
+    along = abs(float(R[:, -1] @ u))
+    if kind == "capsule":
+        return float(arr.radii[0] + arr.half_lengths[0] * along)
+    return float(arr.radii[0] * np.sqrt(max(0.0, 1.0 - along * along)) + arr.half_lengths[0] * along)

@@ -11,7 +11,7 @@ naming the field.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, Mapping, Sequence
+from typing import Any, ClassVar, Mapping, Sequence
 
 import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
@@ -20,7 +20,7 @@ from .demonstration import Trajectory, wrap_angle
 from .errors import SceneError
 from .task import EFFECTOR, RelationSpec
 
-__all__ = ["Scene", "SceneObject", "Sphere", "Box"]
+__all__ = ["Scene", "SceneObject", "Sphere", "Box", "Cylinder", "Capsule", "OBSTACLE_TYPES"]
 
 
 def _vector(value: Any, field: str, dims: tuple[int, ...] = (2, 3)) -> np.ndarray:
@@ -55,6 +55,7 @@ class Sphere:
 
     center: np.ndarray
     radius: float
+    kind: ClassVar[str] = "sphere"
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "center", _vector(self.center, "Sphere.center"))
@@ -69,6 +70,32 @@ class Sphere:
         return int(self.center.shape[0])
 
 
+def _positive(value: Any, field: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.floating)) or not np.isfinite(value) or value <= 0:
+        raise SceneError(f"{field}: expected a number > 0, got {value!r}")
+    return float(value)
+
+
+def _orientation(o: Any, dim: int, name: str) -> Any:
+    """None, an angle (rad) in 2-D or a unit xyzw quaternion (4,) in 3-D."""
+    if o is None:
+        return None
+    if dim == 2:
+        if isinstance(o, bool) or not isinstance(o, (int, float, np.floating)) or not np.isfinite(o):
+            raise SceneError(f"{name}.orientation: expected an angle (rad) in 2-D, got {o!r}")
+        return float(o)
+    return _quaternions(o, f"{name}.orientation")[0]
+
+
+def _rotation(orientation: Any, dim: int) -> np.ndarray:
+    if orientation is None:
+        return np.eye(dim)
+    if dim == 2:
+        c, s = np.cos(orientation), np.sin(orientation)
+        return np.array([[c, -s], [s, c]])
+    return Rotation.from_quat(orientation).as_matrix()
+
+
 @dataclass(frozen=True, eq=False)
 class Box:
     """A box obstacle: ``center`` (dim,), ``half_extents`` (dim,) > 0, ``orientation`` xyzw (3-D) or angle (2-D)."""
@@ -76,23 +103,16 @@ class Box:
     center: np.ndarray
     half_extents: np.ndarray
     orientation: Any = None
+    kind: ClassVar[str] = "box"
 
     def __post_init__(self) -> None:
         center = _vector(self.center, "Box.center")
         half = _vector(self.half_extents, "Box.half_extents", (center.shape[0],))
         if np.any(half <= 0):
             raise SceneError(f"Box.half_extents: expected numbers > 0, got {half.tolist()}")
-        o = self.orientation
-        if o is not None:
-            if center.shape[0] == 2:
-                if isinstance(o, bool) or not isinstance(o, (int, float, np.floating)) or not np.isfinite(o):
-                    raise SceneError(f"Box.orientation: expected an angle (rad) in 2-D, got {o!r}")
-                o = float(o)
-            else:
-                o = _quaternions(o, "Box.orientation")[0]
         object.__setattr__(self, "center", center)
         object.__setattr__(self, "half_extents", half)
-        object.__setattr__(self, "orientation", o)
+        object.__setattr__(self, "orientation", _orientation(self.orientation, center.shape[0], "Box"))
 
     @property
     def dim(self) -> int:
@@ -101,12 +121,58 @@ class Box:
 
     def rotation_matrix(self) -> np.ndarray:
         """World rotation (dim, dim) of the box (identity without orientation)."""
-        if self.orientation is None:
-            return np.eye(self.dim)
-        if self.dim == 2:
-            c, s = np.cos(self.orientation), np.sin(self.orientation)
-            return np.array([[c, -s], [s, c]])
-        return Rotation.from_quat(self.orientation).as_matrix()
+        return _rotation(self.orientation, self.dim)
+
+
+@dataclass(frozen=True, eq=False)
+class _Axial:
+    """A shape about an axis: ``center`` (dim,), ``radius`` > 0, ``half_length`` > 0 (m) along the local z axis
+    (y in 2-D) turned by ``orientation`` (xyzw in 3-D, an angle in 2-D; None: the axis is world z / y)."""
+
+    center: np.ndarray
+    radius: float
+    half_length: float
+    orientation: Any = None
+
+    def __post_init__(self) -> None:
+        name = type(self).__name__
+        center = _vector(self.center, f"{name}.center")
+        object.__setattr__(self, "center", center)
+        object.__setattr__(self, "radius", _positive(self.radius, f"{name}.radius"))
+        object.__setattr__(self, "half_length", _positive(self.half_length, f"{name}.half_length"))
+        object.__setattr__(self, "orientation", _orientation(self.orientation, center.shape[0], name))
+
+    @property
+    def dim(self) -> int:
+        """Spatial dimension (2 or 3)."""
+        return int(self.center.shape[0])
+
+    def rotation_matrix(self) -> np.ndarray:
+        """World rotation (dim, dim); its last column is the axis."""
+        return _rotation(self.orientation, self.dim)
+
+    @property
+    def axis(self) -> np.ndarray:
+        """The unit axis (dim,) in the world."""
+        return self.rotation_matrix()[:, -1]
+
+
+@dataclass(frozen=True, eq=False)
+class Cylinder(_Axial):
+    """A solid cylinder obstacle: ``radius``, spanning ± ``half_length`` along its axis (a rectangle in 2-D)."""
+
+    kind: ClassVar[str] = "cylinder"
+
+
+@dataclass(frozen=True, eq=False)
+class Capsule(_Axial):
+    """A capsule obstacle: the points within ``radius`` of the segment ± ``half_length`` along its axis."""
+
+    kind: ClassVar[str] = "capsule"
+
+
+OBSTACLE_TYPES = (Sphere, Box, Cylinder, Capsule)
+"""The obstacle shapes a Scene takes."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -200,7 +266,7 @@ class Scene:
     def __init__(
         self,
         objects: Mapping[str, Any] | None = None,
-        obstacles: Sequence[Sphere | Box] = (),
+        obstacles: Sequence[Sphere | Box | Cylinder | Capsule] = (),
         start_q: Any = None,
         start_effector: Any = None,
     ) -> None:
@@ -214,10 +280,10 @@ class Scene:
             if name == EFFECTOR:
                 raise SceneError(f"objects[{name!r}]: reserved name; give the effector's start as start_effector")
             self.objects[name] = _scene_object(name, value)
-        self.obstacles: list[Sphere | Box] = []
+        self.obstacles: list[Sphere | Box | Cylinder | Capsule] = []
         for i, ob in enumerate(obstacles):
-            if not isinstance(ob, (Sphere, Box)):
-                raise SceneError(f"obstacles[{i}]: expected a Sphere or Box, got {type(ob).__name__}")
+            if not isinstance(ob, OBSTACLE_TYPES):
+                raise SceneError(f"obstacles[{i}]: expected a Sphere, Box, Cylinder or Capsule, got {type(ob).__name__}")
             self.obstacles.append(ob)
         self.start_q = None
         if start_q is not None:

@@ -1,8 +1,9 @@
 """Obstacle factor: hinge on the signed distance of the robot's collision spheres (thesis §5.4.2, GPMP2 cost).
 
 For every (robot sphere s, obstacle o) pair, d = sd_o(c_s(q)) − ρ_s with sd_o the signed distance
-of the sphere centre to a sphere or (oriented) box obstacle; cost c(d) = ε − d for d < ε, else 0,
-whitened by σ_obs. The Jacobian is −∇sd_oᵀ · ∂c_s/∂q, formed only for spheres within ε of an obstacle (broad phase);
+of the sphere centre to a sphere, (oriented) box, cylinder or capsule obstacle (:mod:`dbnimit.shapes`); cost
+c(d) = ε − d for d < ε, else 0, whitened by σ_obs. The Jacobian is −∇sd_oᵀ · ∂c_s/∂q, formed only for the
+(sphere, obstacle) pairs within ε (a bounding-sphere broad phase, :func:`dbnimit.geometry.near_pairs`);
 an inactive hinge has a zero row. This replaces the thesis' exp(α‖x_E − x_O‖²) variance heuristic with a
 cost that is exactly zero away from obstacles.
 """
@@ -11,16 +12,23 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..geometry import ObstacleArrays, distances, signed_distance  # noqa: F401  (the shared geometry; re-exported)
+from ..geometry import ObstacleArrays, arrays_of, distances, near_pairs, pair_distances, signed_distance  # noqa: F401
 from ._terms import SliceContext, SliceTerm, SparseRows
 
 NAME = "obstacle"
 DESCRIPTION = "hinge max(0, eps - d)/sigma_obs on the signed distance of robot spheres to obstacles"
 
+EXACT_CLEARANCE = 0.25
+"""Clearance (m) below which :func:`clearance` is exact; above it a pair's value is a lower bound ≥ this."""
+
 
 def clearance(problem, centers: np.ndarray) -> np.ndarray:
-    """Distances d (K, S, O) between robot spheres (centres (K, S, D)) and every obstacle of the problem."""
-    return distances(problem.obstacles, centers)[0] - problem.kin.sphere_radii[:, None]
+    """Distances d (K, S, O) between robot spheres (centres (K, S, D)) and every obstacle of the problem: exact where
+    d < :data:`EXACT_CLEARANCE` (every collision, margin and minimum-clearance decision below it), elsewhere the
+    distance to the obstacle's bounding sphere, a lower bound ≥ it (the broad phase of :mod:`dbnimit.geometry`:
+    far pairs cost one matrix product, not an exact distance)."""
+    radii = problem.kin.sphere_radii
+    return distances(arrays_of(problem.obstacles), centers, within=radii + EXACT_CLEARANCE)[0] - radii[:, None]
 
 
 def hinge_rows(ctx: SliceContext, obstacles, radii: np.ndarray, eps, sigma: float
@@ -29,96 +37,70 @@ def hinge_rows(ctx: SliceContext, obstacles, radii: np.ndarray, eps, sigma: floa
     (``obstacles``: a list or :class:`ObstacleArrays`; ``eps`` a margin, or one per row (K, S, O): the
     augmented-Lagrangian rows of :mod:`dbnimit.inference.constraints` shift each row by its multiplier).
 
-    Broad phase: sphere centres of every configuration come from one batched FK; distance gradients
-    and sphere Jacobians are formed only for (configuration, sphere) pairs within ε of some obstacle.
-    With sphere obstacles only, the hinge is decided on squared distances (:func:`_sphere_hinge`).
+    Broad phase (:func:`dbnimit.geometry.near_pairs`): the (configuration, sphere, obstacle) triples whose obstacle's
+    bounding sphere is within ρ_s + ε of the sphere centre, by one matrix product; exact distances, gradients and
+    Hessians for those only (one pass per shape kind), the hinge decided on them, and sphere Jacobians for the
+    active (configuration, sphere) pairs — a handful of the K·S·O near an optimum, whatever O is. Sparse Jacobians
+    carry the distance curvature r·∇²r (:func:`hessian_curvature`).
     """
-    arrays = obstacles if isinstance(obstacles, ObstacleArrays) else ObstacleArrays(obstacles)
-    if arrays.only_spheres and len(arrays):
-        return _sphere_hinge(ctx, arrays, radii, eps, sigma)
+    arrays = arrays_of(obstacles)
     centers = ctx.centers
-    K, S = centers.shape[:2]
+    K, S, D = centers.shape
     O = len(arrays)
     n = ctx.Q.shape[1]
-    sd, gradient = distances(arrays, centers)
-    d = sd - radii[:, None]
-    active = d < eps
-    r = np.where(active, (eps - d) * (1.0 / sigma), 0.0)
-    if not ctx.jacobians:
-        return r.reshape(K, S * O), None
-    near = active[..., 0].copy()
-    for j in range(1, O):  # any() over a short last axis is a slow reduction; O is small
-        near |= active[..., j]
-    rows, spheres = np.nonzero(near)
-    Jd = np.zeros((0, O, n))
-    if len(rows):
-        Jc = ctx.sphere_jacobians(rows, spheres)  # (P, D, n)
-        Jd = gradient(near) @ Jc * (-1.0 / sigma)  # (P, O, n)
+    r = np.zeros((K, S * O))
+    if not O:
+        return r, (None if not ctx.jacobians else np.zeros((K, 0, n)))
+    per_row = np.ndim(eps) > 0
+    reach = float(np.max(eps)) if per_row else float(eps)
+    point, o = near_pairs(arrays, centers, radii + reach)
+    k, sph = np.divmod(point, S)
+    flat = centers.reshape(-1, D)
+    want = ctx.jacobians
+    sd, grad, hess = pair_distances(arrays, flat[point], o, gradient=want, hessian=want and ctx.sparse)
+    d = sd - radii[sph]
+    e = eps[k, sph, o] if per_row else eps
+    keep = d < e
+    k, sph, o, d = k[keep], sph[keep], o[keep], d[keep]
+    e = e[keep] if per_row else e
+    cols = sph * O + o
+    value = (e - d) * (1.0 / sigma)
+    r[k, cols] = value
+    if not want:
+        return r, None
+    grad = grad[keep]
+    if len(k):
+        # one sphere Jacobian per active (configuration, sphere), shared by its obstacles
+        pairs, inverse = np.unique(k * S + sph, return_inverse=True)
+        Jc = ctx.sphere_jacobians(pairs // S, pairs % S)[inverse]  # (P, D, n)
+    else:
+        Jc = np.zeros((0, D, n))
+    Jd = np.einsum("pd,pdn->pn", grad, Jc) * (-1.0 / sigma)
     if ctx.sparse:
-        pair, obs = np.nonzero(active[rows, spheres])
-        return r.reshape(K, S * O), SparseRows(rows[pair], spheres[pair] * O + obs, Jd[pair, obs], (K, S * O, n))
-    J = np.zeros((K, S, O, n))
-    if len(rows):
-        J[rows, spheres] = np.where(active[rows, spheres][..., None], Jd, 0.0)
-    return r.reshape(K, S * O), J.reshape(K, S * O, n)
+        return r, SparseRows(k, cols, Jd, (K, S * O, n), curvature=hessian_curvature(Jc, hess[keep], value, sigma))
+    J = np.zeros((K, S * O, n))
+    J[k, cols] = Jd
+    return r, J
+
+
+def hessian_curvature(Jc: np.ndarray, H: np.ndarray, r: np.ndarray, sigma: float) -> np.ndarray:
+    """r · ∇²r (P, n, n) of hinge rows r = (ε − d)/σ on the signed distance d of a sphere centre c(q) with point
+    Hessian H = ∇²sd (P, D, D) (:mod:`dbnimit.shapes`): ∇²r = −Jcᵀ H Jc / σ (the sphere-centre Jacobian's own
+    curvature left out). Negative semi-definite for convex shapes: it tells LM that sliding around a curved obstacle
+    (a sphere, a cylinder's mantle, a box edge) gains clearance, which the Gauss–Newton part JᵀJ cannot see."""
+    HJ = H @ Jc
+    return (-(np.asarray(r, dtype=float) / sigma))[:, None, None] * (np.swapaxes(Jc, 1, 2) @ HJ)
 
 
 def distance_curvature(Jc: np.ndarray, normal: np.ndarray, norm: np.ndarray, r: np.ndarray, sigma: float
                        ) -> np.ndarray:
     """r · ∇²r (P, n, n) of hinge rows r = (ε − d)/σ on the distance d of a sphere centre to a sphere obstacle's centre:
     ∇²d = Jcᵀ (I − n nᵀ) Jc / |c − c_o| (the sphere-centre Jacobian's own curvature left out), so
-    r · ∇²r = −(r/σ) · Jcᵀ (I − n nᵀ) Jc / |c − c_o|. Negative semi-definite: it tells LM that sliding around the
-    obstacle gains clearance, which the Gauss–Newton part JᵀJ cannot see."""
+    r · ∇²r = −(r/σ) · Jcᵀ (I − n nᵀ) Jc / |c − c_o| (:func:`hessian_curvature` with a sphere's Hessian)."""
     JtJ = np.swapaxes(Jc, 1, 2) @ Jc
     Jn = np.einsum("pd,pdn->pn", normal, Jc)
     scale = -(np.asarray(r, dtype=float) / sigma) / np.maximum(norm, 1e-9)
     return scale[:, None, None] * (JtJ - Jn[:, :, None] * Jn[:, None, :])
-
-
-def _sphere_hinge(ctx: SliceContext, arrays: ObstacleArrays, radii: np.ndarray, eps, sigma: float
-                  ) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`hinge_rows` for sphere obstacles: a pair (s, o) is active iff |c_s − c_o|² < (ρ_s + R_o + ε)²,
-    decided from |c|² − 2 c·c_o (one matrix product, no square root); distances, gradients and sphere
-    Jacobians are then formed for the active pairs only (a handful of the S·O·K near an optimum)."""
-    centers = ctx.centers
-    K, S, D = centers.shape
-    O = len(arrays)
-    n = ctx.Q.shape[1]
-    flat = centers.reshape(-1, D)
-    # |c − c_o|² − |c_o|² = |c|² − 2 c·c_o, compared with the threshold minus |c_o|² (slightly widened: the
-    # exact test on the candidates below decides)
-    per_row = np.ndim(eps) > 0
-    reach = (radii[:, None] + arrays.radii[None, :] + (float(np.max(eps)) if per_row else eps)) ** 2
-    limit = reach * (1.0 + 1e-9) + 1e-12 - arrays.center_sq
-    partial = flat @ arrays.centers_T2
-    partial += np.einsum("ij,ij->i", flat, flat)[:, None]
-    cand = np.flatnonzero((partial.reshape(K, S, O) < limit).reshape(-1))
-    k, rest = np.divmod(cand, S * O)
-    sph, o = np.divmod(rest, O)
-    diff = centers[k, sph] - arrays.centers[o]  # (P, D)
-    norm = np.sqrt(np.einsum("pd,pd->p", diff, diff))
-    d = norm - arrays.radii[o] - radii[sph]
-    e = eps[k, sph, o] if per_row else eps
-    keep = d < e
-    k, sph, o, diff, norm, d = k[keep], sph[keep], o[keep], diff[keep], norm[keep], d[keep]
-    e = e[keep] if per_row else e
-    r = np.zeros((K, S * O))
-    cols = sph * O + o
-    r[k, cols] = (e - d) * (1.0 / sigma)
-    if not ctx.jacobians:
-        return r, None
-    ok = norm > 1e-12
-    fallback = np.zeros(D)
-    fallback[-1] = 1.0  # at the exact centre any unit vector is a subgradient: +z (dbnimit.geometry)
-    grad = np.where(ok[:, None], diff / np.where(ok, norm, 1.0)[:, None], fallback)
-    Jc = ctx.sphere_jacobians(k, sph) if len(k) else np.zeros((0, D, n))
-    Jd = np.einsum("pd,pdn->pn", grad, Jc) * (-1.0 / sigma)
-    if ctx.sparse:
-        return r, SparseRows(k, cols, Jd, (K, S * O, n), curvature=distance_curvature(Jc, grad, norm, (e - d) / sigma,
-                                                                                         sigma))
-    J = np.zeros((K, S * O, n))
-    J[k, cols] = Jd
-    return r, J
 
 
 def hinge_term(problem, eps, sigma: float, name: str = NAME, group: str = "obstacle") -> SliceTerm:
@@ -126,7 +108,7 @@ def hinge_term(problem, eps, sigma: float, name: str = NAME, group: str = "obsta
     obstacles = list(problem.obstacles)
     radii = problem.kin.sphere_radii
     S, O = len(radii), len(obstacles)
-    arrays = ObstacleArrays(obstacles)
+    arrays = arrays_of(obstacles)
     per_row = np.ndim(eps) > 0
 
     def evaluate(ctx: SliceContext):

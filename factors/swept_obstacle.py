@@ -20,7 +20,7 @@ import numpy as np
 
 from ..geometry import ObstacleArrays, distances
 from ._terms import PairContext, PairTerm, SparseRows
-from .obstacle import distance_curvature
+from .obstacle import clearance, distance_curvature
 
 NAME = "swept_obstacle"
 DESCRIPTION = "obstacle hinge at the point of each interval's sweep where a sphere comes closest (no tunnelling)"
@@ -46,14 +46,13 @@ def closest_approach(problem, Qa: np.ndarray, Qb: np.ndarray, step: float, most:
     """Least clearance d (K, S, O) of every (interval, sphere, obstacle) over the interval's interior samples, with
     what its Jacobian needs: the samples' kinematic state, owner interval, τ, and the per-sample clearance (N, S, O).
     ``evaluate`` maps sample configurations to a SliceContext-like (default: the problem's kinematics)."""
-    radii = problem.kin.sphere_radii
     K = len(Qa)
     ends = problem.kin.centers(np.concatenate([Qa, Qb]))
     chord = np.linalg.norm(ends[K:] - ends[:K], axis=-1).max(axis=-1)
     segments = sample_counts(chord, step, most)
     X, owner, tau = interior_samples(Qa, Qb, segments)
     state = evaluate(X).kin if evaluate is not None else problem.kin.evaluate(X, spheres=True)
-    d = distances(ObstacleArrays(list(problem.obstacles)), state.centers)[0] - radii[:, None]  # (N, S, O)
+    d = clearance(problem, state.centers)  # (N, S, O)
     counts = segments - 1
     starts = np.cumsum(counts) - counts
     return np.minimum.reduceat(d, starts, axis=0), state, owner, tau, d

@@ -218,12 +218,12 @@ def test_sparse_obstacle_rows_give_the_dense_products():
     assert_allclose(sparse.J.dense(), dense.J)
     assert_allclose(sparse.Ja.dense(), dense.Ja)
     V = RNG.normal(size=(L, ARM.n))
-    G, g = sparse.J.gram(dense.r)
+    G, g = sparse.J.gram(dense.r, curvature=False)  # the products only (the box edges' curvature left out)
     assert_allclose(G, np.swapaxes(dense.J, 1, 2) @ dense.J, atol=1e-9)
     assert_allclose(g, np.einsum("krn,kr->kn", dense.J, dense.r), atol=1e-9)
     assert_allclose(sparse.J.matvec(V), np.einsum("krn,kn->kr", dense.J, V), atol=1e-9)
     assert_allclose(sparse.J.rmatvec(dense.r), g, atol=1e-9)
-    assert_allclose(sparse.Ja.cross_gram(sparse.Jb), np.swapaxes(dense.Ja, 1, 2) @ dense.Jb, atol=1e-9)
+    assert_allclose(sparse.Ja.cross_gram(sparse.Jb, curvature=False), np.swapaxes(dense.Ja, 1, 2) @ dense.Jb, atol=1e-9)
 
 
 def test_one_pass_chain_state_equals_fk_jacobian_and_sphere_functions():

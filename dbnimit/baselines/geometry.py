@@ -6,8 +6,9 @@ signed distance with the sphere's radius. The signed distance and its gradient (
 direction) come from :mod:`dbnimit.geometry`, the implementation the obstacle factors use too;
 this module validates the scene's obstacles and reduces over them to the nearest one.
 Obstacles are read by attribute (``center`` + ``radius`` for a sphere; ``center`` +
-``half_extents`` + optional xyzw ``orientation`` for a box), so any object shaped like
-:class:`dbnimit.Sphere` / :class:`dbnimit.Box` works.
+``half_extents`` + optional xyzw ``orientation`` for a box, ``kind`` + ``radius`` + ``half_length`` for a
+cylinder or capsule), so any object shaped like :class:`dbnimit.Sphere` / :class:`dbnimit.Box` /
+:class:`dbnimit.Cylinder` / :class:`dbnimit.Capsule` works.
 """
 
 from __future__ import annotations
@@ -40,7 +41,13 @@ def _validated(obstacles: Sequence[Any]) -> list[Any]:
         center = np.asarray(getattr(ob, "center", None), dtype=float)
         if center.shape != (3,) or not np.all(np.isfinite(center)):
             raise SceneError(f"scene.obstacles[{k}].center: expected 3 finite numbers, got {center!r}")
-        if getattr(ob, "radius", None) is not None:
+        kind = getattr(ob, "kind", None)
+        if kind in ("cylinder", "capsule"):
+            for name in ("radius", "half_length"):
+                if not float(getattr(ob, name, 0.0) or 0.0) > 0:
+                    raise SceneError(f"scene.obstacles[{k}].{name}: expected a positive number, got "
+                                     f"{getattr(ob, name, None)!r}")
+        elif getattr(ob, "radius", None) is not None and kind != "box":
             if not float(ob.radius) > 0:
                 raise SceneError(f"scene.obstacles[{k}].radius: expected a positive radius, got {ob.radius}")
         elif getattr(ob, "half_extents", None) is not None:
@@ -49,7 +56,8 @@ def _validated(obstacles: Sequence[Any]) -> list[Any]:
                 raise SceneError(f"scene.obstacles[{k}].half_extents: expected 3 positive numbers, got {half!r}")
         else:
             raise SceneError(
-                f"scene.obstacles[{k}]: expected a Sphere (center, radius) or a Box (center, half_extents)"
+                f"scene.obstacles[{k}]: expected a Sphere (center, radius), a Box (center, half_extents) or a "
+                f"Cylinder / Capsule (center, radius, half_length)"
             )
     return list(obstacles)
 

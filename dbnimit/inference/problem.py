@@ -42,7 +42,8 @@ class RelationData:
 
 @dataclass
 class ObstacleData:
-    """A sphere (center, radius) or an oriented box (center, half_extents, R) in world coordinates."""
+    """A sphere (center, radius), an oriented box (center, half_extents, R), or a cylinder / capsule (center, radius,
+    half_length along R's last column) in world coordinates (:mod:`dbnimit.shapes`)."""
 
     kind: str
     center: np.ndarray
@@ -50,18 +51,40 @@ class ObstacleData:
     half_extents: np.ndarray | None = None
     R: np.ndarray | None = None
     label: str = "obstacle"
+    half_length: float = 0.0
+
+
+def _obstacle_rotation(orientation, dim: int) -> np.ndarray:
+    if orientation is None:
+        return np.eye(dim)
+    if dim == 2:
+        a = float(np.asarray(orientation).reshape(-1)[0])
+        return np.array([[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]])
+    return Rotation.from_quat(np.asarray(orientation, dtype=float)).as_matrix()
 
 
 def make_obstacle(obstacle, dim: int, label: str) -> ObstacleData:
-    """An ObstacleData from a dbnimit.Sphere/Box-like object or a dict {center, radius | half_extents}."""
+    """An ObstacleData from a dbnimit.Sphere/Box/Cylinder/Capsule-like object or a dict {center, radius | half_extents
+    | radius + half_length + kind}."""
     get = (lambda k: obstacle.get(k)) if isinstance(obstacle, dict) else (lambda k: getattr(obstacle, k, None))
     center = get("center")
+    expected = "a Sphere(center, radius), Box(center, half_extents), Cylinder or Capsule(center, radius, half_length)"
     if center is None:
-        raise SceneError(f"scene: obstacles[{label}]: expected a Sphere(center, radius) or Box(center, half_extents)")
+        raise SceneError(f"scene: obstacles[{label}]: expected {expected}")
     center = np.asarray(center, dtype=float).reshape(-1)
     if center.shape != (dim,):
         raise SceneError(f"scene: obstacles[{label}].center: expected {dim} coordinates, got {center.shape[0]}")
-    if get("radius") is not None:
+    kind = get("kind")
+    if kind in ("cylinder", "capsule"):
+        radius, half_length = get("radius"), get("half_length")
+        for name, value in (("radius", radius), ("half_length", half_length)):
+            if value is None or not float(value) > 0:
+                raise SceneError(f"scene: obstacles[{label}].{name} = {value}; expected > 0 (a {kind})")
+        return ObstacleData(kind, center, radius=float(radius), R=_obstacle_rotation(get("orientation"), dim),
+                            label=label, half_length=float(half_length))
+    if kind not in (None, "sphere", "box"):
+        raise SceneError(f"scene: obstacles[{label}].kind = {kind!r}; expected sphere, box, cylinder or capsule")
+    if get("radius") is not None and kind != "box":
         radius = float(get("radius"))
         if not radius > 0:
             raise SceneError(f"scene: obstacles[{label}].radius = {radius}; expected > 0")
@@ -72,15 +95,7 @@ def make_obstacle(obstacle, dim: int, label: str) -> ObstacleData:
     half = np.asarray(half, dtype=float).reshape(-1)
     if half.shape != (dim,) or not np.all(half > 0):
         raise SceneError(f"scene: obstacles[{label}].half_extents: expected {dim} positive numbers, got {half}")
-    orientation = get("orientation")
-    if orientation is None:
-        R = np.eye(dim)
-    elif dim == 2:
-        a = float(np.asarray(orientation).reshape(-1)[0])
-        R = np.array([[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]])
-    else:
-        R = Rotation.from_quat(np.asarray(orientation, dtype=float)).as_matrix()
-    return ObstacleData("box", center, half_extents=half, R=R, label=label)
+    return ObstacleData("box", center, half_extents=half, R=_obstacle_rotation(get("orientation"), dim), label=label)
 
 
 class StackedJacobian:

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..geometry import distances
+from ..geometry import distances, support_half_width
 from .problem import Problem
 
 __all__ = ["fused_targets", "ik_batch", "ik_sequential", "fused_seed", "initial_trajectory", "homotopy_seeds"]
@@ -135,8 +135,7 @@ def homotopy_seeds(problem: Problem, count: int = 4) -> list[np.ndarray]:
         for k, direction in enumerate(directions):
             # push the path to the obstacle's far side along `direction` (a box: its half-width along it);
             # several obstacles: the largest push, not their sum (a U of three boxes pushed the path 1 m off)
-            half = obs.radius if obs.kind == "sphere" else float(
-                np.abs((np.eye(D) if obs.R is None else np.asarray(obs.R, float)).T @ direction) @ np.asarray(obs.half_extents, float))
+            half = support_half_width(obs, direction)
             along = (obs.center - targets) @ direction
             lift = np.maximum(half + reach + 0.05 + along, 0.0)
             offsets[k] = np.maximum(offsets[k] @ direction, bump * lift.max())[:, None] * direction
