@@ -14,11 +14,12 @@ angle in 2-D, as ``dbnimit.Box``). The gradient ∇sd is the unit outward direct
 +z, +y in 2-D). The closest surface point of a point p is p − sd(p)·∇sd(p).
 
 Broad phase (:func:`near_pairs`): each obstacle is bounded by a sphere about its centre, and a (point,
-obstacle) pair can be closer than w only if the point is within w of that sphere, decided for all pairs by one
-matrix product (|p − c|² = |p|² − 2 p·c + |c|²). Only those pairs get exact distances, one vectorised pass per
-shape kind, so the cost of exact distances grows with the obstacles *near* the points, not with all of them.
-:func:`distances` with ``within`` returns exact distances below w and the bounding-sphere lower bound
-(≥ w, never above the true distance) elsewhere.
+obstacle) pair can be closer than w only if the point is within w of that sphere. A uniform grid over the
+obstacles (:class:`ObstacleGrid`) lists per cell the obstacles whose grown bounding sphere reaches into it;
+each point looks up its own cell, the bounding-sphere test prunes those, and only the pairs left get exact
+distances, one vectorised pass per shape kind. The cost grows with the obstacles *near* the points, not with
+all of them. :func:`distances` with ``within`` returns exact distances below w and w itself (a lower bound)
+elsewhere.
 """
 
 from __future__ import annotations
@@ -32,7 +33,7 @@ from scipy.spatial.transform import Rotation
 from .shapes import KINDS, bounding_radius, box_sd, capsule_sd, cylinder_sd, sphere_sd
 
 __all__ = ["ObstacleArrays", "sphere_distance", "box_distance", "signed_distance", "distances", "obstacle_kind",
-           "rotation_of", "near_pairs", "pair_distances", "arrays_of", "support_half_width"]
+           "rotation_of", "near_pairs", "pair_distances", "arrays_of", "support_half_width", "ObstacleGrid"]
 
 
 def obstacle_kind(obstacle: Any) -> str:
@@ -175,19 +176,83 @@ def _center_distances_sq(arrays: ObstacleArrays, flat: np.ndarray) -> np.ndarray
     return sq
 
 
+class ObstacleGrid:
+    """A uniform grid over the obstacles: cell → the obstacles whose bounding sphere, grown by ``inflation``, reaches
+    into the cell (compressed rows: ``owners[starts[c] : starts[c] + counts[c]]``). A point looks up its one cell, so the broad phase costs O(points ×
+    obstacles per cell), not O(points × obstacles). Cells are about one grown bounding radius wide (at most 200 000
+    of them)."""
+
+    MAX_CELLS = 200_000
+
+    def __init__(self, arrays: ObstacleArrays, inflation: float) -> None:
+        reach = arrays.bounds + inflation
+        lo = arrays.centers - reach[:, None]
+        hi = arrays.centers + reach[:, None]
+        self.origin = lo.min(axis=0)
+        extent = hi.max(axis=0) - self.origin
+        h = max(0.5 * float(np.median(reach)), 1e-3)
+        dims = np.maximum(1, np.ceil(extent / h)).astype(int)
+        while np.prod(dims) > self.MAX_CELLS:
+            h *= 1.5
+            dims = np.maximum(1, np.ceil(extent / h)).astype(int)
+        self.h, self.dims = h, dims
+        first = np.clip(np.floor((lo - self.origin) / h).astype(int), 0, dims - 1)
+        last = np.clip(np.floor((hi - self.origin) / h).astype(int), 0, dims - 1)
+        cells, owners = [], []
+        for o in range(len(arrays)):
+            axes = np.meshgrid(*[np.arange(a, b + 1) for a, b in zip(first[o], last[o])], indexing="ij")
+            ids = np.ravel_multi_index([a.ravel() for a in axes], dims)
+            cells.append(ids)
+            owners.append(np.full(len(ids), o))
+        cells, owners = np.concatenate(cells), np.concatenate(owners)
+        self.counts = np.bincount(cells, minlength=int(np.prod(dims)))
+        self.starts = np.cumsum(self.counts) - self.counts
+        self.owners = owners[np.argsort(cells, kind="stable")]  # cell-major: cell c's at starts[c] …
+
+    def candidates(self, flat: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(point index, obstacle) of every obstacle listed in each point's cell (points outside the grid: none)."""
+        idx = np.floor((flat - self.origin) * (1.0 / self.h)).astype(np.intp)
+        inside = np.flatnonzero(np.all((idx >= 0) & (idx < self.dims), axis=1))
+        cell = np.ravel_multi_index(idx[inside].T, self.dims)
+        count = self.counts[cell]
+        busy = count > 0
+        inside, cell, count = inside[busy], cell[busy], count[busy]
+        which = np.repeat(np.arange(len(inside)), count)
+        offset = np.arange(len(which)) - np.repeat(np.cumsum(count) - count, count)
+        return inside[which], self.owners[self.starts[cell][which] + offset]
+
+
+def _grid(arrays: ObstacleArrays, inflation: float) -> ObstacleGrid:
+    """The arrays' grid for this inflation (cached on the arrays, a few inflations at most)."""
+    grids = arrays.__dict__.setdefault("_grids", {})
+    key = round(float(inflation), 6)
+    grid = grids.get(key)
+    if grid is None:
+        if len(grids) > 8:
+            grids.clear()
+        grid = grids[key] = ObstacleGrid(arrays, key + 1e-6)
+    return grid
+
+
 def near_pairs(arrays: ObstacleArrays, points: np.ndarray, within: Any) -> tuple[np.ndarray, np.ndarray]:
     """Broad phase: the (point, obstacle) pairs (flat point index (P,), obstacle (P,)) whose bounding sphere
     comes within ``within`` (a number, or one per point, broadcast to ``points.shape[:-1]``) of the point; every
-    pair with signed distance < within is among them (a superset: the exact test is the caller's)."""
+    pair with signed distance < within is among them (a superset: the exact test is the caller's). Candidates
+    come from the :class:`ObstacleGrid` cell of each point, then the bounding-sphere test."""
     points = np.asarray(points, dtype=float)
     flat = points.reshape(-1, points.shape[-1])
     if not len(arrays) or not len(flat):
         return np.zeros(0, np.intp), np.zeros(0, np.intp)
     w = np.broadcast_to(np.asarray(within, dtype=float), points.shape[:-1]).reshape(-1)
-    reach = w[:, None] + arrays.bounds[None, :]
-    # widened a little (rounding of the expanded square); a negative reach (within < −bound) has no pair
-    limit = np.where(reach > 0, reach * reach * (1.0 + 1e-9) + 1e-12, -np.inf)
-    return np.nonzero(_center_distances_sq(arrays, flat) < limit)
+    top = float(w.max())
+    if top + float(arrays.bounds.max()) <= 0:
+        return np.zeros(0, np.intp), np.zeros(0, np.intp)
+    i, o = _grid(arrays, max(top, 0.0)).candidates(flat)
+    reach = np.maximum(w[i] + arrays.bounds[o], 0.0)
+    diff = flat[i] - arrays.centers[o]
+    keep = np.einsum("pd,pd->p", diff, diff) < reach * reach * (1.0 + 1e-9) + 1e-12
+    keep &= w[i] + arrays.bounds[o] > 0
+    return i[keep], o[keep]
 
 
 def distances(obstacles: Sequence[Any] | ObstacleArrays, points: np.ndarray, within: Any = None
@@ -196,28 +261,29 @@ def distances(obstacles: Sequence[Any] | ObstacleArrays, points: np.ndarray, wit
     and ``gradient(mask) -> (P, O, D)``: ∇sd at the points selected by a boolean ``mask`` (...,) only.
 
     ``within`` (a number or one per point, broadcast to ``points.shape[:-1]``): distances are exact where they
-    are below it and elsewhere the distance to the obstacle's bounding sphere, a lower bound ≥ ``within`` (the
-    broad phase, :func:`near_pairs`); None: exact everywhere. Sphere obstacles are always exact (their bound is
-    the sphere).
+    are below it and elsewhere ``within`` itself, a lower bound of the true distance there (the broad phase,
+    :func:`near_pairs`: only the near pairs are computed); None: exact everywhere.
     """
     arr = arrays_of(obstacles)
     points = np.asarray(points, dtype=float)
     O, D = len(arr), points.shape[-1]
     lead = points.shape[:-1]
     flat = points.reshape(-1, D)
-    if O:
-        sd = np.sqrt(np.maximum(_center_distances_sq(arr, flat), 0.0)) - arr.bounds  # exact for spheres
-    else:
-        sd = np.empty((len(flat), 0))
-    if not arr.only_spheres and len(flat):
-        if within is None:
+    if within is None:
+        if O:
+            sd = np.sqrt(np.maximum(_center_distances_sq(arr, flat), 0.0)) - arr.bounds  # exact for spheres
+        else:
+            sd = np.empty((len(flat), 0))
+        if not arr.only_spheres and len(flat):
             others = np.flatnonzero(arr.kind_codes != 0)
             i, o = np.repeat(np.arange(len(flat)), len(others)), np.tile(others, len(flat))
-        else:
-            i, o = near_pairs(arr, points, within)
-            keep = arr.kind_codes[o] != 0
-            i, o = i[keep], o[keep]
-        sd[i, o] = pair_distances(arr, flat[i], o, gradient=False)[0]
+            sd[i, o] = pair_distances(arr, flat[i], o, gradient=False)[0]
+    else:
+        w = np.broadcast_to(np.asarray(within, dtype=float), lead).reshape(-1)
+        sd = np.repeat(w[:, None], O, axis=1)
+        i, o = near_pairs(arr, points, within)
+        exact = pair_distances(arr, flat[i], o, gradient=False)[0]
+        sd[i, o] = np.minimum(exact, w[i])
     sd = sd.reshape(lead + (O,))
 
     def gradient(mask: np.ndarray) -> np.ndarray:

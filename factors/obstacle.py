@@ -18,7 +18,7 @@ from ._terms import SliceContext, SliceTerm, SparseRows
 NAME = "obstacle"
 DESCRIPTION = "hinge max(0, eps - d)/sigma_obs on the signed distance of robot spheres to obstacles"
 
-EXACT_CLEARANCE = 0.25
+EXACT_CLEARANCE = 0.10
 """Clearance (m) below which :func:`clearance` is exact; above it a pair's value is a lower bound ≥ this."""
 
 

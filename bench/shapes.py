@@ -1,0 +1,152 @@
+"""``dbnimit bench shapes``: what obstacles cost in number, 1 → 50 of every shape on one skill.
+
+The column pick-and-place skill on Zora (``dbnimit.bench._scenes.column_scene``, T steps) is planned with ONE
+sphere of the column; then 9 and 49 more obstacles (boxes, cylinders, capsules and spheres, sizes 2–6 cm) are
+scattered through the arm's workspace around that plan, each drawn at random and kept only when it stays
+``--gap`` m clear of every collision sphere of the one-obstacle plan (so the same plan is feasible and the
+solver does comparable work, while the clutter is near the arm: inside the broad phase's reach of many spheres).
+Per obstacle count, in one process: one linearisation of the whole horizon at the one-obstacle plan (best of
+``--repeats``·4), the obstacle factor's own evaluation there (rows + sparse Jacobian + curvature), ``clearance``
+(the judge's distances, with its broad phase) against every pair computed exactly (no broad phase: the cost the
+broad phase saves), and the batch plan ``reproduce`` computes (median of ``--repeats``, cold) with its
+iterations, constraints met and collision freedom. Ratios are to the one-obstacle row. Results: docs/benchmarks.md.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from typing import Any
+
+import numpy as np
+
+NAME = "shapes"
+HELP = "Obstacle cost 1 -> 50 obstacles (boxes, cylinders, capsules) on one skill: linearisation, clearance, solve."
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--steps", type=int, default=100, help="time steps T of the skill (default: %(default)s)")
+    parser.add_argument("--counts", type=int, nargs="+", default=[1, 10, 50], help="obstacle counts (first: 1)")
+    parser.add_argument("--repeats", type=int, default=3, help="solves per count (median; default: %(default)s)")
+    parser.add_argument("--gap", type=float, default=0.06,
+                        help="clearance (m) of the added obstacles from the one-obstacle plan's spheres")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the clutter (default: %(default)s)")
+    parser.add_argument("--json", metavar="OUT", help="also write the rows to this JSON file")
+
+
+def _best_ms(fn, repeats: int) -> float:
+    times = []
+    for _ in range(max(1, repeats)):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return 1e3 * float(np.min(times))
+
+
+def random_obstacle(rng: np.random.Generator, center: np.ndarray):
+    """One obstacle of a random kind (box, cylinder, capsule, sphere; 2–6 cm), randomly turned, at ``center``."""
+    from scipy.spatial.transform import Rotation
+
+    from dbnimit.scene import Box, Capsule, Cylinder, Sphere
+
+    q = Rotation.random(random_state=int(rng.integers(1 << 31))).as_quat()
+    kind = int(rng.integers(4))
+    if kind == 0:
+        return Box(center=center, half_extents=rng.uniform(0.01, 0.05, 3), orientation=q)
+    if kind == 1:
+        return Cylinder(center=center, radius=rng.uniform(0.01, 0.04), half_length=rng.uniform(0.02, 0.06), orientation=q)
+    if kind == 2:
+        return Capsule(center=center, radius=rng.uniform(0.01, 0.03), half_length=rng.uniform(0.02, 0.05), orientation=q)
+    return Sphere(center=center, radius=rng.uniform(0.02, 0.05))
+
+
+def clutter_around(centers: np.ndarray, radii: np.ndarray, count: int, gap: float, rng: np.random.Generator,
+                   tries: int = 20000) -> list:
+    """``count`` random obstacles in the box the spheres ``centers`` (N, S, 3) sweep (grown by 15 cm), each at
+    least ``gap`` m from every sphere surface."""
+    from dbnimit.geometry import distances
+
+    flat = centers.reshape(-1, 3)
+    lo, hi = flat.min(axis=0) - 0.15, flat.max(axis=0) + 0.15
+    out = []
+    for _ in range(tries):
+        if len(out) == count:
+            break
+        ob = random_obstacle(rng, rng.uniform(lo, hi))
+        d = distances([ob], centers)[0][..., 0] - radii
+        if d.min() >= gap:
+            out.append(ob)
+    return out
+
+
+def rows(steps: int, counts: list[int], repeats: int, gap: float, seed: int) -> list[dict[str, Any]]:
+    """One row per obstacle count (the first the reference)."""
+    from dbnimit.bench import _scenes as scenes
+    from dbnimit.bench._inference_timing import time_linearize, time_plan
+    from dbnimit.factors.obstacle import clearance
+    from dbnimit.geometry import distances
+    from dbnimit.inference.adapter import from_skill
+    from dbnimit.scene import Scene
+
+    show = scenes.column_scene(steps=steps)
+    skill = show.learn()
+    objects = {"mug": scenes.PICK, "target": scenes.PLACE}
+    one = [show.scene.obstacles[1]]
+    base = from_skill(skill, Scene(objects=objects, obstacles=one, start_q=show.scene.start_q))
+    reference = time_plan(base, repeats=1)
+    Q = reference["q"]
+    centers = base.kin.centers(Q)
+    radii = base.kin.sphere_radii
+    rng = np.random.default_rng(seed)
+    clutter = clutter_around(centers, radii, max(counts) - 1, gap, rng)
+    out = []
+    for count in counts:
+        obstacles = one + clutter[:count - 1]
+        problem = from_skill(skill, Scene(objects=objects, obstacles=obstacles, start_q=show.scene.start_q))
+        term = next(t for t in problem.slice_terms if t.name == "obstacle")
+        ctx = problem.context(Q)
+        ctx.sparse = True
+        arrays = [o for o in problem.obstacles]
+        lin = time_linearize(problem, Q, repeats=4 * repeats)
+        factor = _best_ms(lambda: term.evaluate(ctx), 4 * repeats)
+        clear = _best_ms(lambda: clearance(problem, centers), 4 * repeats)
+        exact = _best_ms(lambda: distances(arrays, centers), 4 * repeats)
+        near = int(np.count_nonzero(clearance(problem, centers) < 0.1))
+        plan = time_plan(problem, repeats=repeats)
+        kinds = {}
+        for o in obstacles:
+            kinds[o.kind] = kinds.get(o.kind, 0) + 1
+        out.append({"obstacles": len(obstacles), "kinds": kinds, "pairs_near": near,
+                    "linearize_ms": round(lin, 3), "obstacle_factor_ms": round(factor, 3),
+                    "clearance_ms": round(clear, 3), "exact_all_pairs_ms": round(exact, 3),
+                    "solve_ms": round(plan["ms_median"], 1), "iterations": int(plan["iterations"]),
+                    "constraints_met": bool(plan["constraints_met"]), "collision_free": bool(plan["collision_free"])})
+    ref = out[0]
+    for row in out:
+        for key in ("linearize_ms", "obstacle_factor_ms", "clearance_ms", "solve_ms"):
+            row[key.replace("_ms", "_ratio")] = round(row[key] / max(ref[key], 1e-9), 2)
+    return out
+
+
+def run(args: argparse.Namespace) -> int:
+    import json
+
+    from dbnimit.errors import ConfigError
+    from dbnimit.fileio import atomic_write_bytes
+
+    if not args.counts or args.counts[0] != 1 or any(c < 1 for c in args.counts):
+        raise ConfigError(f"--counts: expected counts >= 1 starting with 1 (the reference), got {args.counts}")
+    table = rows(args.steps, args.counts, args.repeats, args.gap, args.seed)
+    print(f"Column skill on Zora (T = {args.steps}), one column sphere + random boxes / cylinders / capsules / spheres "
+          f"≥ {args.gap:.2f} m from the one-obstacle plan; ratios to the one-obstacle row.\n")
+    print("| obstacles | pairs < 10 cm | linearise ms (×) | obstacle factor ms (×) | clearance ms (×) | "
+          "every pair exact ms | solve ms (×) | iterations | met / free |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    for r in table:
+        print(f"| {r['obstacles']} | {r['pairs_near']} | {r['linearize_ms']:.2f} ({r['linearize_ratio']:.2f}) | "
+              f"{r['obstacle_factor_ms']:.2f} ({r['obstacle_factor_ratio']:.2f}) | {r['clearance_ms']:.2f} "
+              f"({r['clearance_ratio']:.2f}) | {r['exact_all_pairs_ms']:.2f} | {r['solve_ms']:.0f} ({r['solve_ratio']:.2f}) | "
+              f"{r['iterations']} | {r['constraints_met']} / {r['collision_free']} |")
+    if args.json:
+        atomic_write_bytes(args.json, json.dumps({"rows": table}, indent=1).encode())
+    return 0
