@@ -12,6 +12,7 @@ forbidden: {surface: board, region: [0.1, 0.05, 0.16, 0.11]}   # optional: a rec
 obstacles:
   - {sphere: {center: [0.5, 0.0, 0.9], radius: 0.05}}
   - {box: {center: [0.5, 0.0, 1.0], half_extents: [0.1, 0.02, 0.1], orientation: [0, 0, 0, 1]}}
+  - {cylinder: {center: [0.6, 0.1, 0.85], radius: 0.03, half_length: 0.08}}   # also capsule (obstacle_io.py)
 virtual_obstacles: false         # true: obstacles in the robot's model only (not built in the simulator)
 start_q: default                 # default | home | free | [joint angles]
 ```
@@ -30,9 +31,9 @@ from typing import Any
 import numpy as np
 import yaml
 
-from ..errors import ConfigError, DbnimitError, SceneError, where
+from ..errors import ConfigError, SceneError, where
 from ..fileio import atomic_write_bytes, load_yaml
-from ..scene import Box, Sphere
+from .obstacle_io import obstacle_from_dict, obstacle_to_dict
 from .contexts import Context, task_of
 
 __all__ = ["load_scene", "save_scene", "scene_to_dict", "scene_from_dict", "scene_task"]
@@ -125,27 +126,10 @@ def scene_from_dict(d: Any, source: str | None = None, task: Any = None) -> tupl
     obstacles = []
     raw_obstacles = d.get("obstacles") or []
     if not isinstance(raw_obstacles, list):
-        raise ConfigError(f"{where(src, 'obstacles')}: expected a list of {{sphere: ...}} or {{box: ...}}, "
+        raise ConfigError(f"{where(src, 'obstacles')}: expected a list of {{sphere | box | cylinder | capsule: ...}}, "
                           f"got {raw_obstacles!r}")
     for i, item in enumerate(raw_obstacles):
-        key = f"obstacles[{i}]"
-        try:
-            if isinstance(item, dict) and set(item) == {"sphere"} and isinstance(item["sphere"], dict):
-                obstacles.append(Sphere(center=item["sphere"].get("center"), radius=item["sphere"].get("radius")))
-            elif isinstance(item, dict) and set(item) == {"box"} and isinstance(item["box"], dict):
-                b = item["box"]
-                obstacles.append(Box(center=b.get("center"), half_extents=b.get("half_extents"),
-                                     orientation=b.get("orientation")))
-            else:
-                raise ConfigError(f"{where(src, key)}: expected {{sphere: {{center, radius}}}} or {{box: {{center, half_extents}}}}")
-        except ConfigError:
-            raise
-        except DbnimitError as exc:
-            raise ConfigError(f"{where(src, key)}: {exc}") from None
-        kind = "sphere" if isinstance(obstacles[-1], Sphere) else "box"
-        center = np.asarray(obstacles[-1].center)
-        if center.shape != (3,):
-            raise ConfigError(f"{where(src, f'{key}.{kind}.center')}: expected [x, y, z] (3 numbers), got {center.tolist()}")
+        obstacles.append(obstacle_from_dict(item, src, f"obstacles[{i}]"))
     start = d.get("start_q", "default")
     if start == "free":
         start = None
@@ -206,15 +190,7 @@ def scene_to_dict(context: Context, start_q: Any = "default", folder: str | os.P
         d["sizes"] = {n: [float(v) for v in s] for n, s in context.sizes.items()}
     if context.forbidden is not None:
         d["forbidden"] = {"surface": context.forbidden[0], "region": [float(v) for v in context.forbidden[1]]}
-    obstacles = []
-    for ob in context.obstacles:
-        if isinstance(ob, Sphere):
-            obstacles.append({"sphere": {"center": [float(v) for v in ob.center], "radius": float(ob.radius)}})
-        else:
-            box = {"center": [float(v) for v in ob.center], "half_extents": [float(v) for v in ob.half_extents]}
-            if ob.orientation is not None:
-                box["orientation"] = [float(v) for v in np.atleast_1d(ob.orientation)]
-            obstacles.append({"box": box})
+    obstacles = [obstacle_to_dict(ob) for ob in context.obstacles]
     d["obstacles"] = obstacles
     d["virtual_obstacles"] = bool(context.virtual_obstacles)
     d["start_q"] = "free" if start_q is None else (start_q if isinstance(start_q, str) else [float(v) for v in start_q])
