@@ -30,9 +30,8 @@ def _evaluate_combined(ctx, arrays: ObstacleArrays, radii: np.ndarray, eps: floa
     """The pair term's rows from ONE hinge evaluation over every τ's configurations (τ-major context): row
     k·block + j of pair t is row j of configuration k·K + t; Ja / Jb scale configuration k's rows by 1 − τ_k / τ_k."""
     m = len(taus)
-    r, J = hinge_rows(ctx, arrays, radii, eps, sigma)
-    K = r.shape[0] // m
-    r = r.reshape(m, K, block).transpose(1, 0, 2).reshape(K, m * block)
+    r, J = hinge_rows(ctx, arrays, radii, eps, sigma, blocks=m)  # rows already pair-major (K, m·block)
+    K = r.shape[0]
     if J is None:
         return r, None, None
     if isinstance(J, SparseRows):

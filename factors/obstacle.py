@@ -31,11 +31,13 @@ def clearance(problem, centers: np.ndarray) -> np.ndarray:
     return distances(arrays_of(problem.obstacles), centers, within=radii + EXACT_CLEARANCE)[0] - radii[:, None]
 
 
-def hinge_rows(ctx: SliceContext, obstacles, radii: np.ndarray, eps, sigma: float
+def hinge_rows(ctx: SliceContext, obstacles, radii: np.ndarray, eps, sigma: float, blocks: int = 1
                ) -> tuple[np.ndarray, np.ndarray]:
     """Hinge rows (K, S·O) (row s·O + o) and Jacobian (K, S·O, n) at the context's configurations
     (``obstacles``: a list or :class:`ObstacleArrays`; ``eps`` a margin, or one per row (K, S, O): the
     augmented-Lagrangian rows of :mod:`dbnimit.inference.constraints` shift each row by its multiplier).
+    With ``blocks`` = m > 1 the K configurations are m blocks of K/m and the rows come as (K/m, m·S·O): row j
+    of configuration b·K/m + t at [t, b·S·O + j] (the interpolated factor's layout; the Jacobian is unchanged).
 
     Broad phase (:func:`dbnimit.geometry.near_pairs`): the (configuration, sphere, obstacle) triples whose obstacle's
     bounding sphere is within ρ_s + ε of the sphere centre, by one matrix product; exact distances, gradients and
@@ -48,7 +50,7 @@ def hinge_rows(ctx: SliceContext, obstacles, radii: np.ndarray, eps, sigma: floa
     K, S, D = centers.shape
     O = len(arrays)
     n = ctx.Q.shape[1]
-    r = np.zeros((K, S * O))
+    r = np.zeros((K // blocks, blocks * S * O))
     if not O:
         return r, (None if not ctx.jacobians else np.zeros((K, 0, n)))
     per_row = np.ndim(eps) > 0
@@ -65,7 +67,11 @@ def hinge_rows(ctx: SliceContext, obstacles, radii: np.ndarray, eps, sigma: floa
     e = e[keep] if per_row else e
     cols = sph * O + o
     value = (e - d) * (1.0 / sigma)
-    r[k, cols] = value
+    if blocks == 1:
+        r[k, cols] = value
+    else:
+        which, slot = np.divmod(k, K // blocks)
+        r[slot, which * (S * O) + cols] = value
     if not want:
         return r, None
     grad = grad[keep]

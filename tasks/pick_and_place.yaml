@@ -65,6 +65,9 @@ variants:                                     # bench tasks: around a column (fi
   - name: ushape
     label: pick_and_place + U-shape
     obstacles: {u_shape: {from: object, to: target, to_offset: [0.0, 0.0, 0.04], transport_height: 0.15}}
+  - name: shelf
+    label: pick_and_place + cluttered shelf (20 boxes and cylinders)
+    obstacles: {shelf_clutter: {from: object, to: target, count: 20}}
 demonstrator:
   script: pick_and_place      # the scripted HAL demonstrator (dbnimit/demonstrator/pick_and_place.py)
   demos: 8                    # as many as the thesis recorded

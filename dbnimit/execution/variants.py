@@ -1,8 +1,10 @@
 """Obstacle generators a task file's ``variants`` name (docs/tasks.md, "Variants").
 
 Each generator places obstacles relative to the objects of a context: ``column`` (thesis fig 6.7,
-four spheres half-way between two points, beside the straight path) and ``u_shape`` (fig 6.10, a U
-of boxes fitted between them). The two points are objects of the task (``from``, ``to``), each
+four spheres half-way between two points, beside the straight path), ``u_shape`` (fig 6.10, a U
+of boxes fitted between them) and ``shelf_clutter`` (``count`` boxes and cylinders standing on the task's
+table, kept ``corridor`` m from the pick, the place, the transport and the arm's side of it:
+:mod:`dbnimit.bench._clutter`). The two points are objects of the task (``from``, ``to``), each
 moved by an optional ``from_offset`` / ``to_offset`` (m, world), e.g. to where the carried object's
 centre is when it stands on the target. The geometry itself lives in :mod:`dbnimit.bench._scenes`.
 """
@@ -25,6 +27,7 @@ class Generator:
 
     params: dict[str, Any]
     make: Callable[..., list]
+    needs_table: bool = False  # make(a, b, table=the task's table, ...)
 
     def check(self, source: str | None, params: Any, key: str, bodies: set[str]) -> None:
         """ConfigError naming ``key`` unless ``params`` fit (known keys, object names, numbers)."""
@@ -49,12 +52,20 @@ class Generator:
             elif isinstance(default, float) and not (isinstance(value, (int, float)) and not isinstance(value, bool)
                                                      and np.isfinite(value) and value >= 0):
                 raise ConfigError(f"{where(source, f'{key}.{k}')}: expected a finite number >= 0 (m), got {value!r}")
+            elif isinstance(default, int) and not isinstance(default, bool) and not (
+                    isinstance(value, int) and not isinstance(value, bool) and 0 <= value <= 1000):
+                raise ConfigError(f"{where(source, f'{key}.{k}')}: expected a whole number 0 … 1000, got {value!r}")
 
     def build(self, context, params: dict[str, Any]) -> list:
         """The obstacles for ``context``."""
         values = {k: params.get(k, d) for k, d in self.params.items()}
         a = context.position(values.pop("from")) + np.asarray(values.pop("from_offset"), float)
         b = context.position(values.pop("to")) + np.asarray(values.pop("to_offset"), float)
+        if self.needs_table:
+            table = context.spec.layout.table if context.spec is not None else None
+            if table is None:
+                raise ConfigError(f"variant obstacles: task {context.task!r} has no layout.table to stand clutter on")
+            values["table"] = table
         return self.make(a, b, **values)
 
 
@@ -70,9 +81,17 @@ def _u_shape(a, b, transport_height: float, clearance: float, depth: float) -> l
     return fitted_u_shape(a, b, transport_height, clearance=clearance, depth=depth)
 
 
+def _shelf(a, b, table, count: int, corridor: float, approach: float, seed: int) -> list:
+    from ..bench._clutter import shelf_clutter
+
+    return shelf_clutter(a, b, table, count=count, corridor=corridor, approach=approach, seed=seed)
+
+
 _POINTS = {"from": None, "to": None, "from_offset": [0.0, 0.0, 0.0], "to_offset": [0.0, 0.0, 0.0]}
 GENERATORS: dict[str, Generator] = {
     "column": Generator({**_POINTS, "offset": 0.06, "radius": 0.045}, _column),
     "u_shape": Generator({**_POINTS, "transport_height": 0.15, "clearance": 0.12, "depth": 0.20}, _u_shape),
+    "shelf_clutter": Generator({**_POINTS, "count": 20, "corridor": 0.12, "approach": 0.3, "seed": 0}, _shelf,
+                               needs_table=True),
 }
 """The obstacle generators by the name a variant uses."""
