@@ -48,11 +48,12 @@ NAME = "inference-tasks"
 HELP = "Batch inference on the three thesis task skills, free and with obstacles (same as bench inference --tasks)."
 
 TASKS = ("pick_and_place", "pouring", "whiteboard")
-VARIANTS = ("free", "column", "u-shape", "patch", "one-sphere", "two-spheres")
+VARIANTS = ("free", "column", "u-shape", "patch", "one-sphere", "two-spheres", "shelf")
 """Variant keys as ``--variants`` takes them; :data:`LABELS` are their names in the table."""
 LABELS = {"free": "free", "column": "column", "u-shape": "U-shape", "patch": "patch",
-          "one-sphere": "one sphere", "two-spheres": "two spheres"}
-ONLY = {"column": ("pick_and_place",), "u-shape": ("pick_and_place",), "patch": ("whiteboard",)}
+          "one-sphere": "one sphere", "two-spheres": "two spheres", "shelf": "cluttered shelf"}
+ONLY = {"column": ("pick_and_place",), "u-shape": ("pick_and_place",), "patch": ("whiteboard",),
+        "shelf": ("pick_and_place",)}
 """Variants that exist for some tasks only (the others exist for every task)."""
 SPHERES = {"one-sphere": 1, "two-spheres": 2}
 DEFAULT = "default"
@@ -244,6 +245,9 @@ def _obstacle_context(variant: str, context, problem, free_plan):
         return with_patch(context)
     if variant in SPHERES:
         return context.with_obstacles(path_spheres(problem, context, free_plan.effector, SPHERES[variant]), variant)
+    if variant == "shelf":  # the task file's variant (dbnimit.bench._clutter)
+        from dbnimit.execution.contexts import with_variant
+        return with_variant(context, "shelf")
     pick, place = context.position("object"), context.position("target") + [0, 0, OBJECT_HALF[2]]
     if variant == "column":
         return context.with_obstacles(column_obstacles(pick, place), "column")

@@ -5,11 +5,13 @@ sphere of the column; then 9 and 49 more obstacles (boxes, cylinders, capsules a
 scattered through the arm's workspace around that plan, each drawn at random and kept only when it stays
 ``--gap`` m clear of every collision sphere of the one-obstacle plan (so the same plan is feasible and the
 solver does comparable work, while the clutter is near the arm: inside the broad phase's reach of many spheres).
-Per obstacle count, in one process: one linearisation of the whole horizon at the one-obstacle plan (best of
-``--repeats``·4), the obstacle factor's own evaluation there (rows + sparse Jacobian + curvature), ``clearance``
-(the judge's distances, with its broad phase) against every pair computed exactly (no broad phase: the cost the
-broad phase saves), and the batch plan ``reproduce`` computes (median of ``--repeats``, cold) with its
-iterations, constraints met and collision freedom. Ratios are to the one-obstacle row. Results: docs/benchmarks.md.
+Per obstacle count, in one process: one linearisation of the whole horizon at the one-obstacle plan, the
+obstacle factor's own evaluation there (rows + sparse Jacobian + curvature), ``clearance`` (the judge's
+distances, with its broad phase) against every pair computed exactly (no broad phase: the cost the broad phase
+saves), and the batch plan ``reproduce`` computes (cold) with its iterations, constraints met and collision
+freedom. Times are CPU times of this process (``time.process_time``; the machine may be shared), the best over
+``--repeats`` rounds that visit every count in turn (4 calls per round for the evaluations). Ratios are to the
+one-obstacle row. Results: docs/benchmarks.md.
 """
 
 from __future__ import annotations
@@ -34,13 +36,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--json", metavar="OUT", help="also write the rows to this JSON file")
 
 
-def _best_ms(fn, repeats: int) -> float:
-    times = []
-    for _ in range(max(1, repeats)):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return 1e3 * float(np.min(times))
+def _cpu_ms(fn) -> float:
+    """CPU time (ms) of one call: process time, so that other processes on a shared machine count less."""
+    t0 = time.process_time()
+    fn()
+    return 1e3 * (time.process_time() - t0)
 
 
 def random_obstacle(rng: np.random.Generator, center: np.ndarray):
@@ -82,7 +82,10 @@ def clutter_around(centers: np.ndarray, radii: np.ndarray, count: int, gap: floa
 def rows(steps: int, counts: list[int], repeats: int, gap: float, seed: int) -> list[dict[str, Any]]:
     """One row per obstacle count (the first the reference)."""
     from dbnimit.bench import _scenes as scenes
-    from dbnimit.bench._inference_timing import time_linearize, time_plan
+    from dbnimit.inference.batch import linearize
+    from dbnimit.inference.constraints import plan_batch
+    from dbnimit.inference.engines import solver_for
+    from dbnimit.inference.judge import collision_free, constraints_met
     from dbnimit.factors.obstacle import clearance
     from dbnimit.geometry import distances
     from dbnimit.inference.adapter import from_skill
@@ -93,34 +96,47 @@ def rows(steps: int, counts: list[int], repeats: int, gap: float, seed: int) -> 
     objects = {"mug": scenes.PICK, "target": scenes.PLACE}
     one = [show.scene.obstacles[1]]
     base = from_skill(skill, Scene(objects=objects, obstacles=one, start_q=show.scene.start_q))
-    reference = time_plan(base, repeats=1)
-    Q = reference["q"]
+    Q = plan_batch(base, solver_for(base.settings)).q
     centers = base.kin.centers(Q)
     radii = base.kin.sphere_radii
     rng = np.random.default_rng(seed)
     clutter = clutter_around(centers, radii, max(counts) - 1, gap, rng)
-    out = []
+    problems = []
     for count in counts:
         obstacles = one + clutter[:count - 1]
         problem = from_skill(skill, Scene(objects=objects, obstacles=obstacles, start_q=show.scene.start_q))
         term = next(t for t in problem.slice_terms if t.name == "obstacle")
         ctx = problem.context(Q)
         ctx.sparse = True
-        arrays = [o for o in problem.obstacles]
-        lin = time_linearize(problem, Q, repeats=4 * repeats)
-        factor = _best_ms(lambda: term.evaluate(ctx), 4 * repeats)
-        clear = _best_ms(lambda: clearance(problem, centers), 4 * repeats)
-        exact = _best_ms(lambda: distances(arrays, centers), 4 * repeats)
-        near = int(np.count_nonzero(clearance(problem, centers) < 0.1))
-        plan = time_plan(problem, repeats=repeats)
-        kinds = {}
+        problems.append((obstacles, problem, term, ctx))
+    solver = solver_for(base.settings)
+    keys = ("linearize", "factor", "clearance", "exact", "solve")
+    best = [{k: np.inf for k in keys} for _ in counts]
+    plans = [None] * len(counts)
+    for _ in range(max(1, repeats)):  # rounds over the counts, so a busy moment of the machine hits every count
+        for j, (obstacles, problem, term, ctx) in enumerate(problems):
+            arrays = list(problem.obstacles)
+            for _ in range(4):
+                for key, fn in (("linearize", lambda: linearize(problem, Q)), ("factor", lambda: term.evaluate(ctx)),
+                                ("clearance", lambda: clearance(problem, centers)),
+                                ("exact", lambda: distances(arrays, centers))):
+                    best[j][key] = min(best[j][key], _cpu_ms(fn))
+            t0 = time.process_time()
+            plans[j] = plan_batch(problem, solver)
+            best[j]["solve"] = min(best[j]["solve"], 1e3 * (time.process_time() - t0))
+    out = []
+    for j, (obstacles, problem, term, ctx) in enumerate(problems):
+        kinds: dict[str, int] = {}
         for o in obstacles:
             kinds[o.kind] = kinds.get(o.kind, 0) + 1
-        out.append({"obstacles": len(obstacles), "kinds": kinds, "pairs_near": near,
-                    "linearize_ms": round(lin, 3), "obstacle_factor_ms": round(factor, 3),
-                    "clearance_ms": round(clear, 3), "exact_all_pairs_ms": round(exact, 3),
-                    "solve_ms": round(plan["ms_median"], 1), "iterations": int(plan["iterations"]),
-                    "constraints_met": bool(plan["constraints_met"]), "collision_free": bool(plan["collision_free"])})
+        res = plans[j]
+        out.append({"obstacles": len(obstacles), "kinds": kinds,
+                    "pairs_near": int(np.count_nonzero(clearance(problem, centers) < 0.1)),
+                    "linearize_ms": round(best[j]["linearize"], 3), "obstacle_factor_ms": round(best[j]["factor"], 3),
+                    "clearance_ms": round(best[j]["clearance"], 3), "exact_all_pairs_ms": round(best[j]["exact"], 3),
+                    "solve_ms": round(best[j]["solve"], 1), "iterations": int(res.iterations),
+                    "constraints_met": bool(constraints_met(problem, res.q)),
+                    "collision_free": bool(collision_free(problem, res.q))})
     ref = out[0]
     for row in out:
         for key in ("linearize_ms", "obstacle_factor_ms", "clearance_ms", "solve_ms"):

@@ -147,10 +147,14 @@ def pair_distances(arrays: ObstacleArrays, points: np.ndarray, obs: np.ndarray, 
     sd = np.empty(P)
     grad = np.empty((P, D)) if gradient else None
     hess = np.empty((P, D, D)) if gradient and hessian else None
+    if not P:
+        return sd, grad, hess
     codes = arrays.kind_codes[obs]
     for code, _ in arrays._by_kind:
         sel = np.flatnonzero(codes == code) if len(arrays._by_kind) > 1 else slice(None)
         o = obs[sel]
+        if not len(o):
+            continue
         p, c = points[sel], arrays.centers[o]
         if code == 0:
             out = sphere_sd(p, c, arrays.radii[o], gradient, hessian)

@@ -80,3 +80,28 @@ def test_pybullet_builds_the_shape_the_model_sees(shape):
                 continue
             found = [pt[8] for pt in p.getClosestPoints(ball, body, 1.0)]
             assert found and min(found) == pytest.approx(sd, abs=1.5e-3)
+
+
+def test_the_cluttered_shelf_keeps_the_work_region_clear_and_is_reproducible():
+    from dbnimit.execution.contexts import sample_contexts, with_variant
+    from dbnimit.task_scene import parse_variants
+
+    for context in sample_contexts("pick_and_place", 3, seed=2):
+        shelf = with_variant(context, "shelf")
+        again = with_variant(context, "shelf")
+        kinds = {o.kind for o in shelf.obstacles}
+        assert len(shelf.obstacles) == 20 and kinds == {"box", "cylinder"}
+        assert all(np.array_equal(a.center, b.center) for a, b in zip(shelf.obstacles, again.obstacles))
+        a, b = context.position("object")[:2], context.position("target")[:2]
+        table = context.spec.layout.table
+        # points of the work region (pick, place, the transport and 0.3 m of its robot side) at the items' heights
+        s, u, z = np.meshgrid(np.linspace(0, 1, 15), np.linspace(0, 0.3, 7), table.top + np.linspace(0.0, 0.2, 5))
+        xy = a + s.ravel()[:, None] * (b - a) - np.c_[u.ravel(), np.zeros(u.size)]
+        points = np.c_[xy, z.ravel()]
+        for ob in shelf.obstacles:
+            assert geometry.signed_distance(ob, points)[0].min() >= 0.12 - 1e-9
+            bottom = ob.center[2] - (ob.half_length if ob.kind == "cylinder" else ob.half_extents[2])
+            assert bottom == pytest.approx(table.top)   # standing on the shelf board
+    with pytest.raises(ConfigError, match=r"t.yaml: variants\[0\].obstacles.shelf_clutter.count: expected a whole"):
+        parse_variants("t.yaml", [{"name": "s", "label": "s", "obstacles": {
+            "shelf_clutter": {"from": "object", "to": "target", "count": 2.5}}}], {"object", "target"})
