@@ -38,6 +38,7 @@ _LAZY: dict[str, str] = {
     "Box": "dbnimit.scene",
     "Cylinder": "dbnimit.scene",
     "Capsule": "dbnimit.scene",
+    "Convex": "dbnimit.scene",
     "reproduce": "dbnimit.reproduction",
     "Plan": "dbnimit.reproduction",
 }

@@ -6,9 +6,10 @@ GPMP2 on the robot spheres' signed distance), the collision judge and the baseli
 check, §5.4.3). Works in any dimension D (2-D point mode, 3-D arms). The per-shape formulas (distance,
 gradient, Hessian) are in :mod:`dbnimit.shapes`.
 
-An obstacle is read by attribute: ``kind`` ("sphere" | "box" | "cylinder" | "capsule"; without it, a
-sphere when it has a radius, else a box), ``center``, ``radius`` (sphere, cylinder, capsule),
-``half_extents`` (box), ``half_length`` (cylinder, capsule: half the axis length), and either a rotation
+An obstacle is read by attribute: ``kind`` ("sphere" | "box" | "cylinder" | "capsule" | "convex"; without it,
+a sphere when it has a radius, else a box), ``center``, ``radius`` (sphere, cylinder, capsule),
+``half_extents`` (box), ``half_length`` (cylinder, capsule: half the axis length), ``vertices`` (convex: a
+piece of a mesh, world coordinates; its centre the vertices' mean), and either a rotation
 matrix ``R`` (``dbnimit.inference.problem.ObstacleData``) or an ``orientation`` (xyzw quaternion in 3-D, an
 angle in 2-D, as ``dbnimit.Box``). The gradient ∇sd is the unit outward direction (at a sphere's exact centre
 +z, +y in 2-D). The closest surface point of a point p is p − sd(p)·∇sd(p).
@@ -30,7 +31,7 @@ from typing import Any, Callable, Sequence
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from .shapes import KINDS, bounding_radius, box_sd, capsule_sd, cylinder_sd, sphere_sd
+from .shapes import KINDS, bounding_radius, box_sd, capsule_sd, convex_planes_and_triangles, convex_sd, cylinder_sd, sphere_sd
 
 __all__ = ["ObstacleArrays", "sphere_distance", "box_distance", "signed_distance", "distances", "obstacle_kind",
            "rotation_of", "near_pairs", "pair_distances", "arrays_of", "support_half_width", "ObstacleGrid"]
@@ -102,8 +103,20 @@ class ObstacleArrays:
                                       for o, k in zip(self.obstacles, self.kinds)]).reshape(O, D)
         self.half_lengths = np.array([float(getattr(o, "half_length", 0.0) or 0.0) if k in ("cylinder", "capsule")
                                       else 0.0 for o, k in zip(self.obstacles, self.kinds)])
-        self.bounds = np.array([bounding_radius(k, r, h, l) for k, r, h, l in
+        self.bounds = np.array([bounding_radius(k, r, h, l) if k != "convex" else 0.0 for k, r, h, l in
                                 zip(self.kinds, self.radii, self.half_extents, self.half_lengths)])
+        # convex pieces: facet planes and boundary triangles, padded to the most any piece has (repeating its first)
+        convex = [j for j, k in enumerate(self.kinds) if k == "convex"]
+        self.convex_row = np.full(O, -1, dtype=np.intp)
+        if convex:
+            pieces = [convex_planes_and_triangles(np.asarray(self.obstacles[j].vertices, float)) for j in convex]
+            F, T = max(len(pl) for pl, _ in pieces), max(len(tr) for _, tr in pieces)
+            self.convex_planes = np.array([np.concatenate([pl, np.repeat(pl[:1], F - len(pl), 0)]) for pl, _ in pieces])
+            self.convex_triangles = np.array([np.concatenate([tr, np.repeat(tr[:1], T - len(tr), 0)]) for _, tr in pieces])
+            for row, j in enumerate(convex):
+                self.convex_row[j] = row
+                verts = np.asarray(self.obstacles[j].vertices, float)
+                self.bounds[j] = float(np.max(np.linalg.norm(verts - self.centers[j], axis=1)))
         self.only_spheres = all(k == "sphere" for k in self.kinds)
         self.centers_T2 = -2.0 * self.centers.T
         self.center_sq = np.sum(self.centers ** 2, axis=1)
@@ -162,8 +175,11 @@ def pair_distances(arrays: ObstacleArrays, points: np.ndarray, obs: np.ndarray, 
             out = box_sd(p, c, arrays.rotations[o], arrays.half_extents[o], gradient, hessian)
         elif code == 2:
             out = cylinder_sd(p, c, arrays.rotations[o], arrays.radii[o], arrays.half_lengths[o], gradient, hessian)
-        else:
+        elif code == 3:
             out = capsule_sd(p, c, arrays.rotations[o], arrays.radii[o], arrays.half_lengths[o], gradient, hessian)
+        else:
+            row = arrays.convex_row[o]
+            out = convex_sd(p, arrays.convex_planes[row], arrays.convex_triangles[row], gradient, hessian)
         sd[sel] = out[0]
         if gradient:
             grad[sel] = out[1]
@@ -316,6 +332,8 @@ def support_half_width(obstacle: Any, direction: np.ndarray) -> float:
         return float(arr.radii[0])
     if kind == "box":
         return float(np.abs(R.T @ u) @ arr.half_extents[0])
+    if kind == "convex":
+        return float(np.max((np.asarray(obstacle.vertices, float) - arr.centers[0]) @ u))
     along = abs(float(R[:, -1] @ u))
     if kind == "capsule":
         return float(arr.radii[0] + arr.half_lengths[0] * along)

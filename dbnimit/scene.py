@@ -10,7 +10,7 @@ naming the field.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any, ClassVar, Mapping, Sequence
 
 import numpy as np
@@ -20,7 +20,7 @@ from .demonstration import Trajectory, wrap_angle
 from .errors import SceneError
 from .task import EFFECTOR, RelationSpec
 
-__all__ = ["Scene", "SceneObject", "Sphere", "Box", "Cylinder", "Capsule", "OBSTACLE_TYPES"]
+__all__ = ["Scene", "SceneObject", "Sphere", "Box", "Cylinder", "Capsule", "Convex", "OBSTACLE_TYPES"]
 
 
 def _vector(value: Any, field: str, dims: tuple[int, ...] = (2, 3)) -> np.ndarray:
@@ -171,7 +171,38 @@ class Capsule(_Axial):
     kind: ClassVar[str] = "capsule"
 
 
-OBSTACLE_TYPES = (Sphere, Box, Cylinder, Capsule)
+@dataclass(frozen=True, eq=False)
+class Convex:
+    """A convex polytope obstacle: the convex hull of ``vertices`` (V, 3) in world coordinates (m), V ≥ 4 spanning a
+    volume. A mesh enters a scene as its convex pieces, one Convex each. ``center`` is the vertices' mean."""
+
+    vertices: np.ndarray
+    center: np.ndarray = field(init=False)
+    kind: ClassVar[str] = "convex"
+
+    def __post_init__(self) -> None:
+        try:
+            v = np.asarray(self.vertices, dtype=float)
+        except (TypeError, ValueError):
+            raise SceneError(f"Convex.vertices: expected a list of [x, y, z] points, got {self.vertices!r}") from None
+        if v.ndim != 2 or v.shape[1] != 3 or v.shape[0] < 4 or not np.all(np.isfinite(v)):
+            raise SceneError(f"Convex.vertices: expected at least 4 finite [x, y, z] points, got shape {v.shape}")
+        from .shapes import convex_planes_and_triangles
+
+        try:
+            convex_planes_and_triangles(v)
+        except ValueError as exc:
+            raise SceneError(f"Convex.vertices: {exc}; expected points spanning a volume") from None
+        object.__setattr__(self, "vertices", v)
+        object.__setattr__(self, "center", v.mean(axis=0))
+
+    @property
+    def dim(self) -> int:
+        """Spatial dimension (3)."""
+        return 3
+
+
+OBSTACLE_TYPES = (Sphere, Box, Cylinder, Capsule, Convex)
 """The obstacle shapes a Scene takes."""
 
 
@@ -266,7 +297,7 @@ class Scene:
     def __init__(
         self,
         objects: Mapping[str, Any] | None = None,
-        obstacles: Sequence[Sphere | Box | Cylinder | Capsule] = (),
+        obstacles: Sequence[Sphere | Box | Cylinder | Capsule | Convex] = (),
         start_q: Any = None,
         start_effector: Any = None,
     ) -> None:
@@ -280,10 +311,11 @@ class Scene:
             if name == EFFECTOR:
                 raise SceneError(f"objects[{name!r}]: reserved name; give the effector's start as start_effector")
             self.objects[name] = _scene_object(name, value)
-        self.obstacles: list[Sphere | Box | Cylinder | Capsule] = []
+        self.obstacles: list[Sphere | Box | Cylinder | Capsule | Convex] = []
         for i, ob in enumerate(obstacles):
             if not isinstance(ob, OBSTACLE_TYPES):
-                raise SceneError(f"obstacles[{i}]: expected a Sphere, Box, Cylinder or Capsule, got {type(ob).__name__}")
+                raise SceneError(f"obstacles[{i}]: expected a Sphere, Box, Cylinder, Capsule or Convex, "
+                                 f"got {type(ob).__name__}")
             self.obstacles.append(ob)
         self.start_q = None
         if start_q is not None:

@@ -1,4 +1,5 @@
-"""Exact signed distance of points to sphere, box, cylinder and capsule obstacles, with gradient and Hessian.
+"""Exact signed distance of points to sphere, box, cylinder, capsule and convex-polytope obstacles, with gradient and
+Hessian (a mesh is given as convex pieces, each its own obstacle).
 
 Every function takes P query points against P obstacles pair by pair (``points`` (P, D), the obstacle's
 ``center`` (P, D) and world-from-shape rotation ``R`` (P, D, D), its sizes (P, …)), so a caller evaluates the
@@ -22,9 +23,10 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["KINDS", "sphere_sd", "box_sd", "cylinder_sd", "capsule_sd", "bounding_radius"]
+__all__ = ["KINDS", "sphere_sd", "box_sd", "cylinder_sd", "capsule_sd", "convex_sd", "bounding_radius",
+           "convex_planes_and_triangles"]
 
-KINDS = ("sphere", "box", "cylinder", "capsule")
+KINDS = ("sphere", "box", "cylinder", "capsule", "convex")
 """The obstacle shapes, by the ``kind`` name the scene classes and ``ObstacleData`` carry."""
 
 _TINY = 1e-12
@@ -163,4 +165,84 @@ def bounding_radius(kind: str, radius: float, half_extents: np.ndarray | None, h
         return float(np.linalg.norm(half_extents))
     if kind == "cylinder":
         return float(np.hypot(radius, half_length))
-    return float(radius + half_length)
+    if kind == "capsule":
+        return float(radius + half_length)
+    raise ValueError(f"bounding_radius: kind {kind!r} (a convex shape's bound comes from its vertices)")
+
+
+def convex_planes_and_triangles(vertices: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The outward facet planes (F, 4) [n, d] with n·p + d = 0 on the facet (unit n) and the boundary triangles
+    (T, 3, 3) of the convex hull of ``vertices`` (V, 3) (``scipy.spatial.ConvexHull``; ValueError when they span
+    no volume)."""
+    from scipy.spatial import ConvexHull, QhullError
+
+    try:
+        hull = ConvexHull(np.asarray(vertices, dtype=float))
+    except (QhullError, ValueError) as exc:
+        raise ValueError(f"the vertices span no volume ({str(exc).splitlines()[0]})") from None
+    planes = hull.equations.copy()
+    scale = np.linalg.norm(planes[:, :3], axis=1, keepdims=True)
+    planes /= scale
+    return planes, hull.points[hull.simplices]
+
+
+def _segment_closest(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Closest points (..., 3) on segments a–b to p and their parameter t ∈ [0, 1] (...,)."""
+    ab = b - a
+    t = np.clip(np.einsum("...d,...d->...", p - a, ab) / np.maximum(np.einsum("...d,...d->...", ab, ab), _TINY), 0, 1)
+    return a + t[..., None] * ab, t
+
+
+def convex_sd(points: np.ndarray, planes: np.ndarray, triangles: np.ndarray, gradient: bool = True,
+              hessian: bool = False) -> Result:
+    """Signed distance (P,) of each point to its convex polytope (``planes`` (P, F, 4), ``triangles`` (P, T, 3, 3),
+    padded by repeating an entry), gradient, Hessian. Inside: the largest plane value (exact for a convex shape) and
+    that facet's normal, Hessian 0. Outside: the distance to the closest point over the boundary triangles (on a
+    face, Hessian 0; on an edge of direction e, (I − e eᵀ − n nᵀ)/d; at a vertex (I − n nᵀ)/d)."""
+    P = len(points)
+    values = np.einsum("pfd,pd->pf", planes[:, :, :3], points) + planes[:, :, 3]
+    face = np.argmax(values, axis=1)
+    depth = values[np.arange(P), face]
+    inside = depth <= 0
+    # outside: every triangle's closest point — its face (projection inside the triangle) or one of its 3 edges
+    a, b, c = triangles[:, :, 0], triangles[:, :, 1], triangles[:, :, 2]
+    x = points[:, None, :]
+    normal = np.cross(b - a, c - a)
+    normal /= np.maximum(np.linalg.norm(normal, axis=-1, keepdims=True), _TINY)
+    height = np.einsum("ptd,ptd->pt", x - a, normal)
+    q = x - height[..., None] * normal
+    inner = np.ones(height.shape, dtype=bool)
+    for u, v in ((a, b), (b, c), (c, a)):  # the projection is on the inner side of every edge
+        inner &= np.einsum("ptd,ptd->pt", np.cross(v - u, q - u), normal) >= 0
+    best = np.where(inner, np.abs(height), np.inf)
+    closest = q.copy()
+    feature = np.zeros(height.shape, dtype=np.intp)  # 0 face, 1 edge, 2 vertex
+    direction = np.zeros_like(q)
+    for u, v in ((a, b), (b, c), (c, a)):
+        point, t = _segment_closest(x, u, v)
+        dist = np.linalg.norm(x - point, axis=-1)
+        better = dist < best
+        best = np.where(better, dist, best)
+        closest = np.where(better[..., None], point, closest)
+        feature = np.where(better, np.where((t > 0) & (t < 1), 1, 2), feature)
+        edge = (v - u) / np.maximum(np.linalg.norm(v - u, axis=-1, keepdims=True), _TINY)
+        direction = np.where(better[..., None], edge, direction)
+    tri = np.argmin(best, axis=1)
+    rows = np.arange(P)
+    out_d = best[rows, tri]
+    sd = np.where(inside, depth, out_d)
+    if not gradient:
+        return sd, None, None
+    foot = closest[rows, tri]
+    diff = points - foot
+    n_out = diff / np.maximum(out_d, _TINY)[:, None]
+    n_in = planes[rows, face, :3]
+    n = np.where(inside[:, None], n_in, n_out)
+    if not hessian:
+        return sd, n, None
+    kind = feature[rows, tri]
+    e = direction[rows, tri]
+    inv = np.where(inside | (out_d <= _TINY), 0.0, 1.0 / np.maximum(out_d, _TINY))
+    H = (np.eye(3) - _outer(n)) - np.where((kind == 1)[:, None, None], _outer(e), 0.0)
+    H = np.where(((kind == 0) | inside)[:, None, None], 0.0, H) * inv[:, None, None]
+    return sd, n, H

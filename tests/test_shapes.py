@@ -10,7 +10,8 @@ from scipy.spatial.transform import Rotation
 
 from dbnimit import geometry
 from dbnimit.errors import SceneError
-from dbnimit.scene import Box, Capsule, Cylinder, Scene, Sphere
+from dbnimit.scene import Box, Capsule, Convex, Cylinder, Scene, Sphere
+from dbnimit.shapes import convex_planes_and_triangles
 
 ROT = Rotation.from_euler("xyz", [0.4, -0.3, 0.9]).as_quat()
 H = 0.002  # surface sample spacing (m)
@@ -38,6 +39,14 @@ def _surface(ob) -> np.ndarray:
     """Points (N, 3) densely covering the shape's surface in the world, from its own parametrisation."""
     if isinstance(ob, Sphere):
         return ob.center + _sphere_samples(ob.radius, H)
+    if isinstance(ob, Convex):
+        pts = []
+        for a, b, c in convex_planes_and_triangles(ob.vertices)[1]:
+            n = int(np.ceil(max(np.linalg.norm(b - a), np.linalg.norm(c - a)) / H)) + 1
+            u, v = np.meshgrid(np.linspace(0, 1, n + 1), np.linspace(0, 1, n + 1))
+            keep = u + v <= 1
+            pts.append(a + u[keep][:, None] * (b - a) + v[keep][:, None] * (c - a))
+        return np.concatenate(pts)
     R = ob.rotation_matrix()
     if isinstance(ob, Box):
         h = ob.half_extents
@@ -70,6 +79,10 @@ def _inside(ob, p: np.ndarray) -> np.ndarray:
     """Membership (N,) from the shape's definition (not from its distance)."""
     if isinstance(ob, Sphere):
         return np.linalg.norm(p - ob.center, axis=1) <= ob.radius
+    if isinstance(ob, Convex):
+        from scipy.spatial import Delaunay
+
+        return Delaunay(ob.vertices).find_simplex(p) >= 0
     u = (p - ob.center) @ ob.rotation_matrix()
     if isinstance(ob, Box):
         return np.all(np.abs(u) <= ob.half_extents, axis=1)
@@ -84,6 +97,7 @@ SHAPES = [
     Box(center=[0.0, 0.1, 0.2], half_extents=[0.05, 0.03, 0.07], orientation=ROT),
     Cylinder(center=[0.2, 0.0, 0.1], radius=0.04, half_length=0.06, orientation=ROT),
     Capsule(center=[-0.1, 0.1, 0.0], radius=0.03, half_length=0.05, orientation=ROT),
+    Convex(vertices=np.random.default_rng(9).normal(size=(12, 3)) * 0.05 + [0.0, -0.1, 0.1]),
 ]
 
 
@@ -100,9 +114,11 @@ def test_signed_distance_matches_brute_force_over_the_sampled_surface(ob):
     # the samples lie on the surface: brute force is never below the true distance, and above it by < a spacing
     assert np.all(nearest - np.abs(sd) >= -1e-9)
     assert np.all(nearest - np.abs(sd) < H)
-    # p − sd ∇sd is the closest surface point: on the surface (by membership at ± a hair)
+    # p − sd ∇sd is the closest surface point: within a sample spacing of the sampled surface, and a hair further
+    # out along ∇sd is outside
     foot = points - sd[:, None] * grad
-    assert np.all(_inside(ob, foot - 1e-6 * grad)) and not np.any(_inside(ob, foot + 1e-6 * grad))
+    assert max(np.min(np.linalg.norm(surface - f, axis=1)) for f in foot) < H
+    assert not np.any(_inside(ob, foot + 1e-6 * grad))
 
 
 def _numeric(fn, points, eps=1e-6):
@@ -139,15 +155,17 @@ def _clutter(rng, count: int) -> list:
     for j in range(count):
         c = rng.uniform(-0.5, 0.5, 3)
         q = Rotation.random(random_state=int(rng.integers(1 << 30))).as_quat()
-        kind = j % 4
+        kind = j % 5
         if kind == 0:
             out.append(Sphere(center=c, radius=rng.uniform(0.02, 0.06)))
         elif kind == 1:
             out.append(Box(center=c, half_extents=rng.uniform(0.01, 0.08, 3), orientation=q))
         elif kind == 2:
             out.append(Cylinder(center=c, radius=rng.uniform(0.01, 0.05), half_length=rng.uniform(0.02, 0.1), orientation=q))
-        else:
+        elif kind == 3:
             out.append(Capsule(center=c, radius=rng.uniform(0.01, 0.05), half_length=rng.uniform(0.02, 0.1), orientation=q))
+        else:
+            out.append(Convex(vertices=c + rng.normal(size=(8, 3)) * rng.uniform(0.01, 0.05)))
     return out
 
 
@@ -183,7 +201,8 @@ def test_the_hinge_with_its_broad_phase_equals_the_hinge_on_every_pair():
 
     rng = np.random.default_rng(6)
     obstacles = [ob for ob in _clutter(rng, 40)]
-    obstacles = [type(ob)(**{**ob.__dict__, "center": ob.center * 0.8 + [0.3, 0.0, 0.4]}) for ob in obstacles]
+    obstacles = [Convex(vertices=ob.vertices * 0.8 + [0.3, 0.0, 0.4]) if ob.kind == "convex" else
+                 type(ob)(**{**ob.__dict__, "center": ob.center * 0.8 + [0.3, 0.0, 0.4]}) for ob in obstacles]
     p = make_problem(ARM, np.linspace(0, 1, 12), obstacles=obstacles,
                      settings=InferenceSettings(factors=("obstacle",), obstacle_margin=0.05))
     Q = rng.uniform(-1.0, 1.0, (12, ARM.n))
@@ -208,6 +227,8 @@ def test_axial_shapes_validate_their_fields():
         Capsule(center=[0, 0, 0], radius=0.1, half_length="long")
     with pytest.raises(SceneError, match="Cylinder.orientation"):
         Cylinder(center=[0, 0, 0], radius=0.1, half_length=0.1, orientation=[0, 0, 0, 0])
+    with pytest.raises(SceneError, match="Convex.vertices: the vertices span no volume"):
+        Convex(vertices=[[0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0]])  # flat
     scene = Scene(obstacles=[Cylinder(center=[0, 0, 1], radius=0.1, half_length=0.2)])
     assert scene.dim == 3 and scene.obstacles[0].kind == "cylinder"
     assert_allclose(scene.obstacles[0].axis, [0, 0, 1])

@@ -11,7 +11,7 @@ from dbnimit import geometry
 from dbnimit.errors import ConfigError
 from dbnimit.execution.contexts import default_context
 from dbnimit.execution.scene_io import load_scene, save_scene
-from dbnimit.scene import Capsule, Cylinder
+from dbnimit.scene import Capsule, Convex, Cylinder
 
 TURN = Rotation.from_euler("xyz", [0.5, 0.2, -0.3]).as_quat()
 
@@ -28,9 +28,11 @@ def test_a_scene_file_with_a_cylinder_and_a_capsule_loads_and_round_trips(tmp_pa
     path.write_text(_scene_text(
         "  - {cylinder: {center: [0.6, 0.3, 0.85], radius: 0.03, half_length: 0.08}}\n"
         f"  - {{capsule: {{center: [0.7, -0.3, 0.9], radius: 0.02, half_length: 0.05, orientation: {TURN.tolist()}}}}}\n"
-        "  - {box: {center: [0.8, 0.0, 0.8], half_extents: [0.02, 0.02, 0.05]}}\n"))
+        "  - {box: {center: [0.8, 0.0, 0.8], half_extents: [0.02, 0.02, 0.05]}}\n"
+        "  - {convex: {vertices: [[0.8, 0.3, 0.75], [0.9, 0.3, 0.75], [0.85, 0.4, 0.75], [0.85, 0.35, 0.9]]}}\n"))
     context, _ = load_scene(path)
-    cyl, cap, box = context.obstacles
+    cyl, cap, box, piece = context.obstacles
+    assert isinstance(piece, Convex) and piece.vertices.shape == (4, 3)
     assert isinstance(cyl, Cylinder) and isinstance(cap, Capsule) and box.kind == "box"
     assert cyl.radius == 0.03 and cyl.half_length == 0.08 and cyl.orientation is None
     assert_allclose(cap.axis, Rotation.from_quat(TURN).as_matrix()[:, 2])
@@ -51,6 +53,7 @@ def test_a_scene_file_with_a_cylinder_and_a_capsule_loads_and_round_trips(tmp_pa
     ("{cylinder: {center: [0.6, 0.3, 0.9], radius: 0.02, half_length: 0.1, orientation: [0, 0, 0]}}",
      r"obstacles\[0\]\.cylinder\.orientation: expected"),
     ("{cone: {center: [0.6, 0.3, 0.9]}}", r"obstacles\[0\]: unknown shape 'cone'"),
+    ("{convex: {vertices: [[0, 0, 0], [1, 0, 0], [0, 1, 0]]}}", r"obstacles\[0\]\.convex\.vertices: expected at least 4"),
 ])
 def test_bad_obstacle_fields_name_the_file_and_the_field(tmp_path, entry, field):
     path = tmp_path / "bad.yaml"
@@ -60,7 +63,8 @@ def test_bad_obstacle_fields_name_the_file_and_the_field(tmp_path, entry, field)
 
 
 @pytest.mark.parametrize("shape", [Cylinder(center=[0.0, 0.0, 0.5], radius=0.05, half_length=0.1, orientation=TURN),
-                                   Capsule(center=[0.0, 0.0, 0.5], radius=0.04, half_length=0.08, orientation=TURN)],
+                                   Capsule(center=[0.0, 0.0, 0.5], radius=0.04, half_length=0.08, orientation=TURN),
+                                   Convex(vertices=np.random.default_rng(3).normal(size=(10, 3)) * 0.06 + [0, 0, 0.5])],
                          ids=lambda s: s.kind)
 def test_pybullet_builds_the_shape_the_model_sees(shape):
     """PyBullet's closest distance from small probe balls to the simulated shape equals our signed distance."""

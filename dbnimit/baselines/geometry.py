@@ -42,7 +42,11 @@ def _validated(obstacles: Sequence[Any]) -> list[Any]:
         if center.shape != (3,) or not np.all(np.isfinite(center)):
             raise SceneError(f"scene.obstacles[{k}].center: expected 3 finite numbers, got {center!r}")
         kind = getattr(ob, "kind", None)
-        if kind in ("cylinder", "capsule"):
+        if kind == "convex":
+            verts = np.asarray(getattr(ob, "vertices", None), dtype=float)
+            if verts.ndim != 2 or verts.shape[1] != 3 or len(verts) < 4:
+                raise SceneError(f"scene.obstacles[{k}].vertices: expected at least 4 [x, y, z] points, got {verts!r}")
+        elif kind in ("cylinder", "capsule"):
             for name in ("radius", "half_length"):
                 if not float(getattr(ob, name, 0.0) or 0.0) > 0:
                     raise SceneError(f"scene.obstacles[{k}].{name}: expected a positive number, got "

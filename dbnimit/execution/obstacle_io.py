@@ -6,7 +6,9 @@ obstacles:
   - {box: {center: [0.5, 0.0, 1.0], half_extents: [0.1, 0.02, 0.1], orientation: [0, 0, 0, 1]}}
   - {cylinder: {center: [0.6, 0.1, 0.85], radius: 0.03, half_length: 0.08}}      # axis: local z
   - {capsule: {center: [0.6, -0.1, 0.9], radius: 0.02, half_length: 0.05, orientation: [0, 0.7071, 0, 0.7071]}}
+  - {convex: {vertices: [[0.5, 0.2, 0.75], [0.6, 0.2, 0.75], [0.55, 0.3, 0.75], [0.55, 0.25, 0.9]]}}  # a mesh piece
 ```
+A mesh is listed as its convex pieces, one ``convex`` entry each (the hull of the given points).
 Positions are world metres, orientations xyzw quaternions; a cylinder spans ± ``half_length`` along its axis, a
 capsule's caps add ``radius`` beyond that. Every bad value is a ConfigError naming the file and the field.
 """
@@ -18,7 +20,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import ConfigError, DbnimitError, where
-from ..scene import Box, Capsule, Cylinder, Sphere
+from ..scene import Box, Capsule, Convex, Cylinder, Sphere
 
 __all__ = ["SHAPE_FIELDS", "obstacle_from_dict", "obstacle_to_dict"]
 
@@ -27,6 +29,7 @@ SHAPE_FIELDS: dict[str, tuple[type, tuple[str, ...], tuple[str, ...]]] = {
     "box": (Box, ("center", "half_extents"), ("orientation",)),
     "cylinder": (Cylinder, ("center", "radius", "half_length"), ("orientation",)),
     "capsule": (Capsule, ("center", "radius", "half_length"), ("orientation",)),
+    "convex": (Convex, ("vertices",), ()),
 }
 """Shape name → (class, required fields, optional fields)."""
 
@@ -55,7 +58,7 @@ def obstacle_from_dict(item: Any, source: str, key: str, dim: int = 3):
         if fields.get(name) is None:
             raise ConfigError(f"{where(source, f'{field_key}.{name}')}: missing; a {shape} needs "
                               f"{', '.join(required)}")
-    center = np.asarray(fields["center"], dtype=object)
+    center = np.asarray(fields.get("center", [0.0] * dim), dtype=object)
     if center.shape != (dim,):
         raise ConfigError(f"{where(source, f'{field_key}.center')}: expected [x, y, z] ({dim} numbers), "
                           f"got {fields['center']!r}")
@@ -80,5 +83,5 @@ def obstacle_to_dict(obstacle) -> dict[str, Any]:
         value = getattr(obstacle, name)
         if value is None:
             continue
-        out[name] = float(value) if np.ndim(value) == 0 else [float(v) for v in np.atleast_1d(value)]
+        out[name] = float(value) if np.ndim(value) == 0 else np.asarray(value, dtype=float).tolist()
     return {kind: out}

@@ -52,6 +52,7 @@ class ObstacleData:
     R: np.ndarray | None = None
     label: str = "obstacle"
     half_length: float = 0.0
+    vertices: np.ndarray | None = None  # a convex piece's points (V, 3), world
 
 
 def _obstacle_rotation(orientation, dim: int) -> np.ndarray:
@@ -67,14 +68,25 @@ def make_obstacle(obstacle, dim: int, label: str) -> ObstacleData:
     """An ObstacleData from a dbnimit.Sphere/Box/Cylinder/Capsule-like object or a dict {center, radius | half_extents
     | radius + half_length + kind}."""
     get = (lambda k: obstacle.get(k)) if isinstance(obstacle, dict) else (lambda k: getattr(obstacle, k, None))
+    kind = get("kind")
+    if kind == "convex":
+        from ..scene import Convex
+
+        try:
+            piece = Convex(vertices=get("vertices"))
+        except SceneError as exc:
+            raise SceneError(f"scene: obstacles[{label}].{exc}") from None
+        if dim != 3:
+            raise SceneError(f"scene: obstacles[{label}]: a convex piece is 3-D; the robot is {dim}-D")
+        return ObstacleData("convex", piece.center, label=label, vertices=piece.vertices)
     center = get("center")
-    expected = "a Sphere(center, radius), Box(center, half_extents), Cylinder or Capsule(center, radius, half_length)"
+    expected = ("a Sphere(center, radius), Box(center, half_extents), Cylinder or Capsule(center, radius, half_length) "
+                "or Convex(vertices)")
     if center is None:
         raise SceneError(f"scene: obstacles[{label}]: expected {expected}")
     center = np.asarray(center, dtype=float).reshape(-1)
     if center.shape != (dim,):
         raise SceneError(f"scene: obstacles[{label}].center: expected {dim} coordinates, got {center.shape[0]}")
-    kind = get("kind")
     if kind in ("cylinder", "capsule"):
         radius, half_length = get("radius"), get("half_length")
         for name, value in (("radius", radius), ("half_length", half_length)):
@@ -83,7 +95,7 @@ def make_obstacle(obstacle, dim: int, label: str) -> ObstacleData:
         return ObstacleData(kind, center, radius=float(radius), R=_obstacle_rotation(get("orientation"), dim),
                             label=label, half_length=float(half_length))
     if kind not in (None, "sphere", "box"):
-        raise SceneError(f"scene: obstacles[{label}].kind = {kind!r}; expected sphere, box, cylinder or capsule")
+        raise SceneError(f"scene: obstacles[{label}].kind = {kind!r}; expected sphere, box, cylinder, capsule or convex")
     if get("radius") is not None and kind != "box":
         radius = float(get("radius"))
         if not radius > 0:

@@ -651,9 +651,9 @@ class World:
         names = []
         for k, obstacle in enumerate(obstacles):
             name = self._auto_name("obstacle")
-            if getattr(obstacle, "kind", None) in ("cylinder", "capsule"):
-                from .shapes import add_axial_obstacle
-                add_axial_obstacle(self, obstacle, name)
+            if getattr(obstacle, "kind", None) in ("cylinder", "capsule", "convex"):
+                from .shapes import add_shape_obstacle
+                add_shape_obstacle(self, obstacle, name)
             elif hasattr(obstacle, "radius") and hasattr(obstacle, "center"):
                 self.add_sphere_obstacle(obstacle.center, obstacle.radius, name=name)
             elif hasattr(obstacle, "half_extents") and hasattr(obstacle, "center"):
