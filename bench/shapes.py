@@ -86,7 +86,7 @@ def rows(steps: int, counts: list[int], repeats: int, gap: float, seed: int) -> 
     from dbnimit.inference.constraints import plan_batch
     from dbnimit.inference.engines import solver_for
     from dbnimit.inference.judge import collision_free, constraints_met
-    from dbnimit.factors.obstacle import clearance
+    from dbnimit.factors.obstacle import clearance, exact_clearance
     from dbnimit.geometry import distances
     from dbnimit.inference.adapter import from_skill
     from dbnimit.scene import Scene
@@ -131,7 +131,7 @@ def rows(steps: int, counts: list[int], repeats: int, gap: float, seed: int) -> 
             kinds[o.kind] = kinds.get(o.kind, 0) + 1
         res = plans[j]
         out.append({"obstacles": len(obstacles), "kinds": kinds,
-                    "pairs_near": int(np.count_nonzero(clearance(problem, centers) < 0.1)),
+                    "pairs_near": int(np.count_nonzero(clearance(problem, centers) < exact_clearance(problem) - 1e-9)),
                     "linearize_ms": round(best[j]["linearize"], 3), "obstacle_factor_ms": round(best[j]["factor"], 3),
                     "clearance_ms": round(best[j]["clearance"], 3), "exact_all_pairs_ms": round(best[j]["exact"], 3),
                     "solve_ms": round(best[j]["solve"], 1), "iterations": int(res.iterations),
@@ -155,7 +155,7 @@ def run(args: argparse.Namespace) -> int:
     table = rows(args.steps, args.counts, args.repeats, args.gap, args.seed)
     print(f"Column skill on Zora (T = {args.steps}), one column sphere + random boxes / cylinders / capsules / spheres "
           f"≥ {args.gap:.2f} m from the one-obstacle plan; ratios to the one-obstacle row.\n")
-    print("| obstacles | pairs < 10 cm | linearise ms (×) | obstacle factor ms (×) | clearance ms (×) | "
+    print("| obstacles | pairs within the exact clearance | linearise ms (×) | obstacle factor ms (×) | clearance ms (×) | "
           "every pair exact ms | solve ms (×) | iterations | met / free |")
     print("|---|---|---|---|---|---|---|---|---|")
     for r in table:

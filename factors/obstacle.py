@@ -18,17 +18,25 @@ from ._terms import SliceContext, SliceTerm, SparseRows
 NAME = "obstacle"
 DESCRIPTION = "hinge max(0, eps - d)/sigma_obs on the signed distance of robot spheres to obstacles"
 
-EXACT_CLEARANCE = 0.10
-"""Clearance (m) below which :func:`clearance` is exact; above it a pair's value is a lower bound ≥ this."""
+EXACT_CLEARANCE = 0.05
+"""Least clearance (m) below which :func:`clearance` is exact (it is exact below 1.5 × the obstacle margin when that is
+larger); above it a pair's value is a lower bound."""
+
+
+def exact_clearance(problem) -> float:
+    """The clearance (m) below which :func:`clearance` is exact for ``problem``: :data:`EXACT_CLEARANCE` or 1.5 × the
+    obstacle margin (and 2 × the hard clearance), whichever is largest, so every margin decision is exact."""
+    s = problem.settings
+    return max(EXACT_CLEARANCE, 1.5 * float(s.obstacle_margin), 2.0 * float(s.hard_clearance))
 
 
 def clearance(problem, centers: np.ndarray) -> np.ndarray:
     """Distances d (K, S, O) between robot spheres (centres (K, S, D)) and every obstacle of the problem: exact where
-    d < :data:`EXACT_CLEARANCE` (every collision, margin and minimum-clearance decision below it), elsewhere the
-    distance to the obstacle's bounding sphere, a lower bound ≥ it (the broad phase of :mod:`dbnimit.geometry`:
-    far pairs cost one matrix product, not an exact distance)."""
+    d < :func:`exact_clearance` (every collision, margin and minimum-clearance decision below it), elsewhere that
+    bound itself, a lower bound of the true distance (the broad phase of :mod:`dbnimit.geometry`: far pairs are never
+    computed)."""
     radii = problem.kin.sphere_radii
-    return distances(arrays_of(problem.obstacles), centers, within=radii + EXACT_CLEARANCE)[0] - radii[:, None]
+    return distances(arrays_of(problem.obstacles), centers, within=radii + exact_clearance(problem))[0] - radii[:, None]
 
 
 def hinge_rows(ctx: SliceContext, obstacles, radii: np.ndarray, eps, sigma: float, blocks: int = 1
