@@ -109,3 +109,20 @@ def test_the_cluttered_shelf_keeps_the_work_region_clear_and_is_reproducible():
     with pytest.raises(ConfigError, match=r"t.yaml: variants\[0\].obstacles.shelf_clutter.count: expected a whole"):
         parse_variants("t.yaml", [{"name": "s", "label": "s", "obstacles": {
             "shelf_clutter": {"from": "object", "to": "target", "count": 2.5}}}], {"object", "target"})
+
+
+def test_a_task_file_variant_lists_shapes_and_bad_ones_name_the_item():
+    from dbnimit.execution.contexts import default_context, with_variant
+    from dbnimit.task import Task
+    from dbnimit import tasks
+
+    spec = Task.load(tasks.path("pick_and_place")).to_dict()
+    spec["variants"] = [{"name": "pillars", "label": "two pillars", "obstacles": {"shapes": {"items": [
+        {"cylinder": {"center": [0.7, 0.0, 0.85], "radius": 0.03, "half_length": 0.1}},
+        {"capsule": {"center": [0.7, 0.3, 0.9], "radius": 0.02, "half_length": 0.05}}]}}}]
+    task = Task.from_dict(spec, source="t.yaml")
+    context = with_variant(default_context(task), "pillars")
+    assert [o.kind for o in context.obstacles] == ["cylinder", "capsule"] and context.label == "pillars"
+    spec["variants"][0]["obstacles"]["shapes"]["items"][1]["capsule"]["radius"] = 0
+    with pytest.raises(ConfigError, match=r"t.yaml: variants\[0\].obstacles.shapes.items\[1\].capsule.radius"):
+        Task.from_dict(spec, source="t.yaml")

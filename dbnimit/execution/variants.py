@@ -4,21 +4,21 @@ Each generator places obstacles relative to the objects of a context: ``column``
 four spheres half-way between two points, beside the straight path), ``u_shape`` (fig 6.10, a U
 of boxes fitted between them) and ``shelf_clutter`` (``count`` boxes and cylinders standing on the task's
 table, kept ``corridor`` m from the pick, the place, the transport and the arm's side of it:
-:mod:`dbnimit.bench._clutter`). The two points are objects of the task (``from``, ``to``), each
+:mod:`dbnimit.bench._clutter`); ``shapes`` lists obstacles of any shape in world coordinates, as scene files do. The two points are objects of the task (``from``, ``to``), each
 moved by an optional ``from_offset`` / ``to_offset`` (m, world), e.g. to where the carried object's
 centre is when it stands on the target. The geometry itself lives in :mod:`dbnimit.bench._scenes`.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any, Callable
 
 import numpy as np
 
 from ..errors import ConfigError, where
 
-__all__ = ["Generator", "GENERATORS"]
+__all__ = ["Generator", "Listed", "GENERATORS"]
 
 
 @dataclass(frozen=True)
@@ -69,6 +69,36 @@ class Generator:
         return self.make(a, b, **values)
 
 
+def _unused(*_args, **_kwargs) -> list:
+    return []
+
+
+@dataclass(frozen=True)
+class Listed(Generator):
+    """Obstacles listed in the task file in world coordinates, in the scene files' notation
+    (:mod:`dbnimit.execution.obstacle_io`): ``{shapes: {items: [{cylinder: {center, radius, half_length}}, ...]}}``."""
+
+    params: dict[str, Any] = field(default_factory=lambda: {"items": None})
+    make: Callable[..., list] = _unused
+
+    def check(self, source: str | None, params: Any, key: str, bodies: set[str]) -> None:
+        """ConfigError naming the item and its field unless ``params`` is ``{items: [obstacle, ...]}``."""
+        if not isinstance(params, dict) or set(params) != {"items"} or not isinstance(params["items"], list) \
+                or not params["items"]:
+            raise ConfigError(f"{where(source, key)}: expected {{items: [{{sphere | box | cylinder | capsule | "
+                              f"convex: {{...}}}}, ...]}}, got {params!r}")
+        self.obstacles(source, params, key)
+
+    def obstacles(self, source: str | None, params: dict[str, Any], key: str = "shapes") -> list:
+        from .obstacle_io import obstacle_from_dict
+
+        return [obstacle_from_dict(item, source, f"{key}.items[{i}]") for i, item in enumerate(params["items"])]
+
+    def build(self, context, params: dict[str, Any]) -> list:
+        """The listed obstacles (the same in every context)."""
+        return self.obstacles(getattr(context.spec, "source", None), params)
+
+
 def _column(a, b, offset: float, radius: float) -> list:
     from ..bench._scenes import column_obstacles
 
@@ -93,5 +123,6 @@ GENERATORS: dict[str, Generator] = {
     "u_shape": Generator({**_POINTS, "transport_height": 0.15, "clearance": 0.12, "depth": 0.20}, _u_shape),
     "shelf_clutter": Generator({**_POINTS, "count": 20, "corridor": 0.12, "approach": 0.3, "seed": 0}, _shelf,
                                needs_table=True),
+    "shapes": Listed(),
 }
 """The obstacle generators by the name a variant uses."""
