@@ -198,9 +198,9 @@ def _center_distances_sq(arrays: ObstacleArrays, flat: np.ndarray) -> np.ndarray
 
 class ObstacleGrid:
     """A uniform grid over the obstacles: cell → the obstacles whose bounding sphere, grown by ``inflation``, reaches
-    into the cell (compressed rows: ``owners[starts[c] : starts[c] + counts[c]]``). A point looks up its one cell, so the broad phase costs O(points ×
-    obstacles per cell), not O(points × obstacles). Cells are about one grown bounding radius wide (at most 200 000
-    of them)."""
+    into the cell (compressed rows: ``owners[starts[c] : starts[c] + counts[c]]``). A point looks up its one cell,
+    so the broad phase costs O(points × obstacles per cell), not O(points × obstacles). Cells are about half the
+    median grown bounding radius wide (at most 200 000 of them)."""
 
     MAX_CELLS = 200_000
 

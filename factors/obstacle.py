@@ -1,9 +1,9 @@
 """Obstacle factor: hinge on the signed distance of the robot's collision spheres (thesis §5.4.2, GPMP2 cost).
 
 For every (robot sphere s, obstacle o) pair, d = sd_o(c_s(q)) − ρ_s with sd_o the signed distance
-of the sphere centre to a sphere, (oriented) box, cylinder or capsule obstacle (:mod:`dbnimit.shapes`); cost
+of the sphere centre to a sphere, (oriented) box, cylinder, capsule or convex obstacle (:mod:`dbnimit.shapes`); cost
 c(d) = ε − d for d < ε, else 0, whitened by σ_obs. The Jacobian is −∇sd_oᵀ · ∂c_s/∂q, formed only for the
-(sphere, obstacle) pairs within ε (a bounding-sphere broad phase, :func:`dbnimit.geometry.near_pairs`);
+(sphere, obstacle) pairs within ε (a grid and bounding-sphere broad phase, :func:`dbnimit.geometry.near_pairs`);
 an inactive hinge has a zero row. This replaces the thesis' exp(α‖x_E − x_O‖²) variance heuristic with a
 cost that is exactly zero away from obstacles.
 """
@@ -48,7 +48,7 @@ def hinge_rows(ctx: SliceContext, obstacles, radii: np.ndarray, eps, sigma: floa
     of configuration b·K/m + t at [t, b·S·O + j] (the interpolated factor's layout; the Jacobian is unchanged).
 
     Broad phase (:func:`dbnimit.geometry.near_pairs`): the (configuration, sphere, obstacle) triples whose obstacle's
-    bounding sphere is within ρ_s + ε of the sphere centre, by one matrix product; exact distances, gradients and
+    bounding sphere is within ρ_s + ε of the sphere centre, from a grid over the obstacles; exact distances, gradients and
     Hessians for those only (one pass per shape kind), the hinge decided on them, and sphere Jacobians for the
     active (configuration, sphere) pairs — a handful of the K·S·O near an optimum, whatever O is. Sparse Jacobians
     carry the distance curvature r·∇²r (:func:`hessian_curvature`).

@@ -4,9 +4,10 @@ Each generator places obstacles relative to the objects of a context: ``column``
 four spheres half-way between two points, beside the straight path), ``u_shape`` (fig 6.10, a U
 of boxes fitted between them) and ``shelf_clutter`` (``count`` boxes and cylinders standing on the task's
 table, kept ``corridor`` m from the pick, the place, the transport and the arm's side of it:
-:mod:`dbnimit.bench._clutter`); ``shapes`` lists obstacles of any shape in world coordinates, as scene files do. The two points are objects of the task (``from``, ``to``), each
-moved by an optional ``from_offset`` / ``to_offset`` (m, world), e.g. to where the carried object's
-centre is when it stands on the target. The geometry itself lives in :mod:`dbnimit.bench._scenes`.
+:mod:`dbnimit.bench._clutter`); ``shapes`` lists obstacles of any shape in world coordinates, as scene
+files do. The two points are objects of the task (``from``, ``to``), each moved by an optional
+``from_offset`` / ``to_offset`` (m, world), e.g. to where the carried object's centre is when it stands
+on the target. The geometry itself lives in :mod:`dbnimit.bench._scenes` and :mod:`dbnimit.bench._clutter`.
 """
 
 from __future__ import annotations
