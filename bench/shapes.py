@@ -11,7 +11,9 @@ distances, with its broad phase) against every pair computed exactly (no broad p
 saves), and the batch plan ``reproduce`` computes (cold) with its iterations, constraints met and collision
 freedom. Times are CPU times of this process (``time.process_time``; the machine may be shared), the best over
 ``--repeats`` rounds that visit every count in turn (4 calls per round for the evaluations). Ratios are to the
-one-obstacle row. Results: docs/benchmarks.md.
+one-obstacle row. With ``--shelf-contexts N``: the cluttered shelf (the task file's ``shelf`` variant of
+pick_and_place) against the free scene on N contexts, CPU time of the batch plan and of one linearisation.
+Results: docs/benchmarks.md.
 """
 
 from __future__ import annotations
@@ -33,6 +35,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--gap", type=float, default=0.06,
                         help="clearance (m) of the added obstacles from the one-obstacle plan's spheres")
     parser.add_argument("--seed", type=int, default=0, help="seed of the clutter (default: %(default)s)")
+    parser.add_argument("--shelf-contexts", type=int, default=0, metavar="N",
+                        help="also: the cluttered shelf against the free scene on N contexts of pick_and_place (0: skip)")
     parser.add_argument("--json", metavar="OUT", help="also write the rows to this JSON file")
 
 
@@ -144,6 +148,38 @@ def rows(steps: int, counts: list[int], repeats: int, gap: float, seed: int) -> 
     return out
 
 
+def shelf_rows(n_contexts: int, repeats: int, seed: int = 0) -> list[dict[str, Any]]:
+    """Per context of pick_and_place (``sample_contexts(task, N, seed + 100)``, the skill ``bench tasks`` learns): the
+    CPU time of the batch plan (best of ``repeats``) and of one linearisation at its optimum (best of 5·repeats), free
+    and in the task file's ``shelf`` variant."""
+    from dbnimit.bench.tasks import _skill
+    from dbnimit.execution import sample_contexts
+    from dbnimit.execution.contexts import with_variant
+    from dbnimit.inference.adapter import from_skill
+    from dbnimit.inference.batch import linearize
+    from dbnimit.inference.constraints import plan_batch
+    from dbnimit.inference.engines import solver_for
+
+    skill = _skill("pick_and_place", seed, False)
+    out = []
+    for context in sample_contexts("pick_and_place", n_contexts, seed=seed + 100):
+        problems = {"free": from_skill(skill, context.scene()),
+                    "shelf": from_skill(skill, with_variant(context, "shelf").scene())}
+        best = {k: [np.inf, np.inf, 0] for k in problems}
+        for _ in range(max(1, repeats)):
+            for key, problem in problems.items():
+                t0 = time.process_time()
+                res = plan_batch(problem, solver_for(problem.settings))
+                best[key][0] = min(best[key][0], 1e3 * (time.process_time() - t0))
+                best[key][2] = int(res.iterations)
+                for _ in range(5):
+                    best[key][1] = min(best[key][1], _cpu_ms(lambda: linearize(problem, res.q)))
+        out.append({"context": int(context.seed or 0), "obstacles": len(problems["shelf"].obstacles),
+                    **{f"{k}_{name}": round(v[i], 3) for k, v in best.items()
+                       for i, name in enumerate(("solve_ms", "linearize_ms", "iterations"))}})
+    return out
+
+
 def run(args: argparse.Namespace) -> int:
     import json
 
@@ -163,6 +199,20 @@ def run(args: argparse.Namespace) -> int:
               f"{r['obstacle_factor_ms']:.2f} ({r['obstacle_factor_ratio']:.2f}) | {r['clearance_ms']:.2f} "
               f"({r['clearance_ratio']:.2f}) | {r['exact_all_pairs_ms']:.2f} | {r['solve_ms']:.0f} ({r['solve_ratio']:.2f}) | "
               f"{r['iterations']} | {r['constraints_met']} / {r['collision_free']} |")
+    shelf = shelf_rows(args.shelf_contexts, args.repeats, args.seed) if args.shelf_contexts > 0 else []
+    if shelf:
+        solve = np.array([r["shelf_solve_ms"] / r["free_solve_ms"] for r in shelf])
+        lin = np.array([r["shelf_linearize_ms"] / r["free_linearize_ms"] for r in shelf])
+        print(f"\nCluttered shelf ({shelf[0]['obstacles']} boxes and cylinders) against the free scene, pick_and_place, "
+              f"{len(shelf)} contexts (CPU ms, best of {args.repeats}):\n")
+        print("| scene | solve ms median | linearise ms median | iterations median |")
+        print("|---|---|---|---|")
+        for key in ("free", "shelf"):
+            print(f"| {key} | {np.median([r[key + '_solve_ms'] for r in shelf]):.1f} | "
+                  f"{np.median([r[key + '_linearize_ms'] for r in shelf]):.2f} | "
+                  f"{np.median([r[key + '_iterations'] for r in shelf]):.0f} |")
+        print(f"\nshelf ÷ free: solve {np.median(solve):.2f}× median, {solve.max():.2f}× worst; "
+              f"linearisation {np.median(lin):.2f}× median")
     if args.json:
-        atomic_write_bytes(args.json, json.dumps({"rows": table}, indent=1).encode())
+        atomic_write_bytes(args.json, json.dumps({"rows": table, "shelf": shelf}, indent=1).encode())
     return 0
