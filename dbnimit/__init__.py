@@ -37,6 +37,7 @@ _LAZY: dict[str, str] = {
     "Sphere": "dbnimit.scene",
     "Box": "dbnimit.scene",
     "reproduce": "dbnimit.reproduction",
+    "recognize": "dbnimit.recognition",
     "Plan": "dbnimit.reproduction",
 }
 

@@ -119,6 +119,11 @@ class Skill:
     (P = dim × number of relations), learned with ``kernel.covariance: joint``; None otherwise."""
     trajectory: Any = None
     """The trajectory-level model (:class:`dbnimit.learning.trajectory.TrajectoryModel`) or None."""
+    recognition: dict | None = None
+    """What recognition needs beyond the constraints (:mod:`dbnimit.recognition`): ``threshold`` (the "none of
+    these" score) and ``held_out_scores``, learned by :func:`dbnimit.recognition.calibrate`; None if not calibrated."""
+    statistics: Any = None
+    """Sufficient statistics for :meth:`update` (:class:`dbnimit.learning.incremental.SkillStatistics`) or None."""
 
     @property
     def dim(self) -> int:
@@ -193,6 +198,9 @@ class Skill:
         }
         if trajectory_meta is not None:
             meta["trajectory"] = trajectory_meta
+        if self.recognition is not None:
+            meta["recognition"] = {"threshold": float(self.recognition["threshold"]),
+                                   "held_out_scores": [float(x) for x in self.recognition.get("held_out_scores", [])]}
         arrays["metadata"] = np.array(json.dumps(meta))
         return save_npz(path, arrays)
 
@@ -204,6 +212,7 @@ class Skill:
         try:
             skill = _from_arrays(arrays, src)
             skill.trajectory = _trajectory_from(arrays, src)
+            skill.recognition = _recognition_from(arrays, src)
             return skill
         except DataError:
             raise
@@ -211,6 +220,19 @@ class Skill:
             raise DataError(f"{src}: task: {exc}") from None
         except (KeyError, TypeError, ValueError, IndexError, AttributeError) as exc:
             raise DataError(f"{src}: not a valid dbnimit skill file ({type(exc).__name__}: {exc})") from None
+
+
+def _recognition_from(arrays: dict[str, np.ndarray], src: str) -> dict | None:
+    """The recognition threshold a skill file holds (metadata ``recognition``), or None."""
+    rec = json.loads(str(arrays["metadata"])).get("recognition")
+    if rec is None:
+        return None
+    threshold = rec.get("threshold") if isinstance(rec, dict) else None
+    scores = rec.get("held_out_scores", []) if isinstance(rec, dict) else None
+    if (isinstance(threshold, bool) or not isinstance(threshold, (int, float)) or not np.isfinite(threshold)
+            or not isinstance(scores, list) or not all(isinstance(x, (int, float)) for x in scores)):
+        raise DataError(f"{src}: metadata: recognition: expected a finite 'threshold' and a list 'held_out_scores'")
+    return {"threshold": float(threshold), "held_out_scores": [float(x) for x in scores]}
 
 
 def _trajectory_from(arrays: dict[str, np.ndarray], src: str):

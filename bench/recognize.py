@@ -1,0 +1,151 @@
+"""``dbnimit bench recognize``: leave-one-out recognition of handwritten letters, beside DTW-1NN and an HMM.
+
+A folder of letter-format files (``X.npz`` holding ``t`` (T,) and ``pos`` (N, T, 2); one class per file,
+default the pbdlib letters A–M, found as ``bench real`` finds them). Per class, its first ``--demos``
+demonstrations (default 10, the letters protocol of ``bench real``) each in turn are held out; the held-out
+demo is scored against every class's skill (``tasks/letters.yaml``: relations to its own start and end
+points), its own class's skill learned without it (:func:`dbnimit.recognition.recognize`). Reported:
+
+- ``accuracy``: top-1 over all held-out demos; the confusion matrix (row: true class, column: recognised);
+- ``false_none``: fraction of held-out demos of known skills called "none of these" (thresholds: each
+  skill's own leave-one-out scores, :func:`dbnimit.recognition.threshold_of`; the held-out demo's own
+  class's threshold from its other demos only);
+- ``true_none``: each class removed from the set in turn, the fraction of its demos called "none of these"
+  by the remaining skills;
+- the same folds for ``dtw_accuracy`` (DTW 1-nearest neighbour over the training demos of every class) and
+  ``hmm_accuracy`` (one left-right HMM per class, Baum–Welch, highest likelihood), both on effector positions.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import ConfigError
+from ..fileio import write_json
+from ..learning import learn
+from ..recognition import recognize, score, threshold_of
+from ..recognition.baselines import HiddenMarkovModel, NearestNeighbour
+
+NAME = "recognize"
+HELP = "Leave-one-out recognition of letters (skill likelihood vs DTW-1NN and HMM baselines)."
+
+
+def load_classes(folder: Path, demos: int | None) -> dict:
+    """Class name (file stem) -> its first ``demos`` demonstrations (all if None), with start/end frames."""
+    from ..pbdlib import load_letters
+    from .real import with_endpoint_frames
+
+    letters_dir = folder / "letters" if (folder / "letters").is_dir() else folder
+    files = sorted(letters_dir.glob("*.npz"))
+    if len(files) < 2:
+        raise ConfigError(f"--data: expected at least two letter files X.npz in {letters_dir}, found {len(files)}")
+    groups = {f.stem: [with_endpoint_frames(d) for d in load_letters(f)][:demos] for f in files}
+    small = [k for k, v in groups.items() if len(v) < 4]
+    if small:
+        raise ConfigError(f"--demos: expected at least 4 demonstrations per class, {', '.join(small)} has fewer")
+    return groups
+
+
+def calibrated(task, demos: list) -> tuple:
+    """The skill learned from ``demos`` and its threshold from their leave-one-out scores."""
+    scores = [score(d, learn(task, demos[:i] + demos[i + 1:])).score for i, d in enumerate(demos)]
+    return learn(task, demos), threshold_of(scores)
+
+
+def run_folds(groups: dict, task, progress: bool = False) -> dict:
+    """Every fold of every class for the three recognisers; the summary dict (see the module docstring)."""
+    classes = list(groups)
+    full = {c: calibrated(task, demos) for c, demos in groups.items()}
+    hmms = {c: HiddenMarkovModel.fit([d.effector.position for d in demos]) for c, demos in groups.items()}
+    index = {c: i for i, c in enumerate(classes)}
+    confusion = np.zeros((len(classes), len(classes)), dtype=int)
+    dtw_confusion = np.zeros_like(confusion)
+    hmm_confusion = np.zeros_like(confusion)
+    false_none = margins = 0
+    margin_list, true_none = [], {}
+    for c, demos in groups.items():
+        for i, held in enumerate(demos):
+            train = demos[:i] + demos[i + 1:]
+            skills = {k: v[0] for k, v in full.items()}
+            thresholds = {k: v[1] for k, v in full.items()}
+            skills[c], thresholds[c] = calibrated(task, train)
+            result = recognize(held, skills, threshold=thresholds)
+            top = result.ranking[0].name
+            confusion[index[c], index[top]] += 1
+            false_none += result.none_of_these
+            margin_list.append(result.margin if top == c else -result.margin)
+            others = [(d, k) for k, ds in groups.items() if k != c for d in ds] + [(d, c) for d in train]
+            nn = NearestNeighbour([d for d, _ in others], [k for _, k in others])
+            dtw_confusion[index[c], index[nn.classify(held)]] += 1
+            models = dict(hmms)
+            models[c] = HiddenMarkovModel.fit([d.effector.position for d in train])
+            ll = {k: m.log_likelihood(held.effector.position) for k, m in models.items()}
+            hmm_confusion[index[c], index[max(ll, key=ll.get)]] += 1
+        rest = {k: v[0] for k, v in full.items() if k != c}
+        limits = {k: v[1] for k, v in full.items() if k != c}
+        true_none[c] = float(np.mean([recognize(d, rest, threshold=limits).none_of_these for d in demos]))
+        if progress:
+            print(f"  {c}: {confusion[index[c], index[c]]}/{len(demos)} recognised, "
+                  f"true none {true_none[c]:.2f}", flush=True)
+    n = int(confusion.sum())
+    return {
+        "classes": classes,
+        "folds": n,
+        "accuracy": float(np.trace(confusion) / n),
+        "dtw_accuracy": float(np.trace(dtw_confusion) / n),
+        "hmm_accuracy": float(np.trace(hmm_confusion) / n),
+        "false_none": float(false_none / n),
+        "true_none": float(np.mean(list(true_none.values()))),
+        "true_none_per_class": true_none,
+        "median_margin": float(np.median(margin_list)),
+        "confusion": confusion.tolist(),
+        "dtw_confusion": dtw_confusion.tolist(),
+        "hmm_confusion": hmm_confusion.tolist(),
+    }
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--data", type=Path, default=None,
+                        help="folder of letter files X.npz, or a pbdlib data folder holding letters/ (default: the "
+                             "shared pbdlib folder, as bench real finds it)")
+    parser.add_argument("--demos", type=int, default=10,
+                        help="the first N demonstrations of each class (default: %(default)s, the letters protocol)")
+    parser.add_argument("--json", type=Path, default=None, help="write the results as JSON here")
+
+
+def _print_confusion(name: str, classes: list, matrix: list) -> None:
+    print(f"{name} (row: true, column: recognised)")
+    print("    " + " ".join(f"{c:>3}" for c in classes))
+    for c, row in zip(classes, matrix):
+        print(f"{c:>3} " + " ".join(f"{v:3d}" if v else "  ." for v in row))
+
+
+def run(args: argparse.Namespace) -> int:
+    from ..pbdlib import default_data_folder
+    from .real import shipped_task
+
+    folder = args.data if args.data is not None else default_data_folder()
+    if folder is None or not Path(folder).is_dir():
+        raise ConfigError(f"--data: expected a folder of letter files (or the pbdlib data folder), got {folder}")
+    if args.demos < 4:
+        raise ConfigError(f"--demos: expected at least 4, got {args.demos}")
+    groups = load_classes(Path(folder), args.demos)
+    task = shipped_task("letters")
+    started = time.perf_counter()
+    out = run_folds(groups, task, progress=True)
+    out["seconds"] = time.perf_counter() - started
+    out["demos_per_class"] = args.demos
+    _print_confusion("skill likelihood", out["classes"], out["confusion"])
+    print(f"{'recogniser':<22} {'top-1':>6}")
+    for key, label in (("accuracy", "skill likelihood"), ("dtw_accuracy", "DTW 1-NN"), ("hmm_accuracy", "HMM likelihood")):
+        print(f"{label:<22} {out[key]:6.3f}")
+    print(f"none of these: false {out['false_none']:.3f} (known skill rejected), true {out['true_none']:.3f} "
+          f"(class removed from the set); median margin {out['median_margin']:.3f}; {out['folds']} folds, "
+          f"{out['seconds']:.1f} s")
+    if args.json is not None:
+        write_json(args.json, out)
+    return 0

@@ -1,0 +1,181 @@
+"""Recognition: the likelihood of a demonstration under learned skills, ranking, "none of these", baselines."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import dbnimit as dbn
+from dbnimit.demonstration import Demonstration, Trajectory
+from dbnimit.errors import DataError
+from dbnimit.recognition import calibrate, recognize, score, threshold_of
+from dbnimit.recognition.baselines import HiddenMarkovModel, NearestNeighbour
+
+T = 60
+
+
+def _task():
+    return dbn.Task.from_dict({
+        "name": "shape", "robot": "point", "dim": 2, "objects": ["start", "end"],
+        "relations": [{"object": "start", "reference": "initial"}, {"object": "end", "reference": "initial"}],
+        "alignment": {"method": "none"}, "kernel": {"bandwidth": 0.03, "variance_floor": {"position": 1e-4}},
+        "reproduction": {"method": "fusion", "steps": 50}})
+
+
+def _shape(kind: str, rng: np.random.Generator, speed: float = 1.0) -> np.ndarray:
+    s = np.clip(np.linspace(0, 1, T) ** speed, 0, 1)
+    if kind == "line":
+        x = np.stack([4 * s, 0.2 * s], axis=1)
+    elif kind == "arc":
+        x = np.stack([2 - 2 * np.cos(np.pi * s), 2 * np.sin(np.pi * s)], axis=1)
+    else:   # "zigzag"
+        x = np.stack([4 * s, np.abs(((4 * s) % 2) - 1) * 2 - 1], axis=1)
+    return x + rng.normal(0, 0.05, x.shape) + rng.normal(0, 0.2, 2)
+
+
+def _demo(x: np.ndarray, name: str) -> Demonstration:
+    return Demonstration(np.linspace(0, 2, len(x)), effector=Trajectory(x),
+                         objects={"start": Trajectory(x[0]), "end": Trajectory(x[-1])}, name=name)
+
+
+def _demos(kind: str, n: int, seed: int) -> list[Demonstration]:
+    rng = np.random.default_rng(seed)
+    return [_demo(_shape(kind, rng, speed=rng.uniform(0.8, 1.25)), f"{kind}_{i}") for i in range(n)]
+
+
+def _nll_along(demo, skill, path, weights, sigma_w=0.1):
+    """Slope-weighted NLL and alignment cost along ``path``, per slice and dimension, by scipy.stats (independent
+    of the scorer's arrays)."""
+    from scipy.stats import norm
+
+    x = demo.effector.position
+    values = np.concatenate([x - demo.objects["start"].position[0], x - demo.objects["end"].position[0]], axis=1)
+    mean = np.concatenate([r.position_mean for r in skill.relations], axis=1)
+    std = np.sqrt(np.concatenate([r.position_var for r in skill.relations], axis=1))
+    i, l = path[:, 0], path[:, 1]
+    nll = -norm.logpdf(values[i], mean[l], std[l]).sum(axis=1)
+    warp = 0.5 * ((demo.normalized_time()[i] - skill.time[l]) / sigma_w) ** 2
+    norm_ = weights.sum() * values.shape[1]
+    return float(weights @ nll) / norm_, float(weights @ warp) / norm_
+
+
+def test_score_is_the_normalised_log_likelihood_along_the_best_warp():
+    """The score's two parts equal the Gaussian NLL and the alignment cost along its path, recomputed with
+    scipy.stats; and no other warp (the diagonal, a shifted one) costs less."""
+    task = _task()
+    skill = dbn.learn(task, _demos("arc", 6, 0))
+    demo = _demos("arc", 1, 40)[0]
+    result = score(demo, skill)
+    path = result.path
+    steps = np.diff(path, axis=0)
+    weights = np.concatenate([[2.0], np.where(np.all(steps == 1, axis=1), 2.0, 1.0)])
+    assert weights.sum() == demo.length + skill.steps          # slope weighting: every path weighs T + L
+    fit, alignment = _nll_along(demo, skill, path, weights)
+    assert result.fit == pytest.approx(fit, rel=1e-9)
+    assert result.alignment == pytest.approx(alignment, rel=1e-9)
+    assert result.score == pytest.approx(-(fit + alignment), rel=1e-12)
+    # a linear warp from (0, 0) to (T-1, L-1): a valid path, never better than the optimum
+    i = np.round(np.linspace(0, demo.length - 1, demo.length + skill.steps - 1)).astype(int)
+    j = np.round(np.linspace(0, skill.steps - 1, demo.length + skill.steps - 1)).astype(int)
+    linear = np.unique(np.stack([i, j], axis=1), axis=0)
+    st = np.diff(linear, axis=0)
+    assert np.all(st >= 0) and np.all(st.sum(axis=1) >= 1)
+    w = np.concatenate([[2.0], np.where(np.all(st == 1, axis=1), 2.0, 1.0)])
+    lin_fit, lin_align = _nll_along(demo, skill, linear, w)
+    lin_total = (lin_fit + lin_align) * w.sum() / (demo.length + skill.steps)
+    assert -result.score <= lin_total + 1e-12
+
+
+def test_recognises_each_shape_from_skills_learned_without_it():
+    task = _task()
+    train = {k: _demos(k, 6, seed) for k, seed in (("line", 1), ("arc", 2), ("zigzag", 3))}
+    skills = {k: dbn.learn(task, v) for k, v in train.items()}
+    for kind, seed in (("line", 11), ("arc", 12), ("zigzag", 13)):
+        for demo in _demos(kind, 3, seed):
+            result = recognize(demo, skills)
+            assert result.best == kind
+            assert result.ranking[0].name == kind and result.margin > 0
+            assert result.threshold is None
+
+
+def test_public_api_exports_recognize():
+    assert dbn.recognize is recognize
+
+
+def test_none_of_these_for_a_shape_no_skill_knows():
+    task = _task()
+    skills = {}
+    for kind, seed in (("line", 1), ("arc", 2)):
+        demos = _demos(kind, 7, seed)
+        skills[kind] = calibrate(dbn.learn(task, demos), task, demos)
+        assert skills[kind].recognition["threshold"] <= min(skills[kind].recognition["held_out_scores"])
+    known = recognize(_demos("arc", 1, 22)[0], skills)
+    assert known.best == "arc" and not known.none_of_these
+    unknown = recognize(_demos("zigzag", 1, 23)[0], skills)
+    assert unknown.none_of_these and unknown.best is None
+    assert unknown.ranking[0].score < unknown.threshold
+
+
+def test_threshold_survives_the_skill_file(tmp_path):
+    task = _task()
+    demos = _demos("line", 5, 4)
+    skill = calibrate(dbn.learn(task, demos), task, demos)
+    loaded = dbn.Skill.load(skill.save(tmp_path / "line.skill"))
+    assert loaded.recognition == skill.recognition
+
+
+def test_threshold_rule():
+    scores = [-1.0, -1.1, -0.9, -1.05, -0.95, -3.0]
+    t = threshold_of(scores)
+    assert t < -3.0                      # never above the lowest held-out score
+    assert threshold_of([-1.0, -1.0, -1.0]) < -1.0
+    with pytest.raises(DataError):
+        threshold_of([-1.0])
+
+
+def test_bad_input_is_a_clear_error():
+    task = _task()
+    skill = dbn.learn(task, _demos("line", 4, 5))
+    x = _shape("line", np.random.default_rng(0))
+    no_objects = Demonstration(np.linspace(0, 2, T), effector=Trajectory(x), name="bare")
+    with pytest.raises(DataError, match="bare: objects: expected 'start'"):
+        score(no_objects, skill)
+    with pytest.raises(DataError, match="expected at least one skill"):
+        recognize(_demos("line", 1, 6)[0], {})
+    with pytest.raises(DataError, match="expected a dbnimit.Skill"):
+        recognize(_demos("line", 1, 6)[0], {"x": "not a skill"})
+
+
+def test_baselines_recognise_distinct_shapes():
+    train = {k: _demos(k, 5, seed) for k, seed in (("line", 1), ("arc", 2), ("zigzag", 3))}
+    demos = [d for v in train.values() for d in v]
+    labels = [k for k, v in train.items() for _ in v]
+    nn = NearestNeighbour(demos, labels)
+    hmms = {k: HiddenMarkovModel.fit([d.effector.position for d in v], states=4, iterations=5) for k, v in train.items()}
+    for kind, seed in (("line", 31), ("arc", 32), ("zigzag", 33)):
+        demo = _demos(kind, 1, seed)[0]
+        assert nn.classify(demo) == kind
+        ll = {k: m.log_likelihood(demo.effector.position) for k, m in hmms.items()}
+        assert max(ll, key=ll.get) == kind
+
+
+def test_hmm_likelihood_matches_brute_force_enumeration():
+    """Forward algorithm against the sum over every state sequence of a tiny HMM (independent computation)."""
+    import itertools
+
+    from scipy.stats import multivariate_normal
+
+    rng = np.random.default_rng(0)
+    model = HiddenMarkovModel(log_start=np.log([0.7, 0.3]), log_trans=np.log([[0.8, 0.2], [0.4, 0.6]]),
+                              means=np.array([[0.0, 0.0], [1.0, 1.0]]), covs=np.stack([np.eye(2) * 0.5, np.eye(2)]))
+    x = rng.normal(0.5, 1.0, (4, 2))
+    start, trans = np.exp(model.log_start), np.exp(model.log_trans)
+    total = 0.0
+    for states in itertools.product(range(2), repeat=len(x)):
+        p = start[states[0]]
+        for t, k in enumerate(states):
+            if t:
+                p *= trans[states[t - 1], k]
+            p *= multivariate_normal(model.means[k], model.covs[k]).pdf(x[t])
+        total += p
+    assert model.log_likelihood(x) == pytest.approx(np.log(total) / len(x), rel=1e-10)
