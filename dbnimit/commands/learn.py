@@ -1,4 +1,8 @@
-"""``dbnimit learn TASK DEMOS_FOLDER -o SKILL``: learn a skill from a folder of demonstrations."""
+"""``dbnimit learn TASK DEMOS_FOLDER -o SKILL``: learn a skill from a folder of demonstrations.
+
+``dbnimit learn --update SKILL DEMO [-o OUT]`` adds one demonstration to a learned skill from the skill's sufficient
+statistics (``Skill.update``; the skill file is rewritten in place unless ``-o`` says otherwise).
+"""
 
 from __future__ import annotations
 
@@ -6,13 +10,20 @@ import argparse
 from pathlib import Path
 
 NAME = "learn"
-HELP = "Learn a skill from demonstrations: dbnimit learn TASK DEMOS_FOLDER -o SKILL."
+HELP = "Learn a skill from demonstrations: dbnimit learn TASK DEMOS_FOLDER -o SKILL (or --update SKILL DEMO)."
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("task", help="task YAML file, or the name of a shipped task (e.g. reach_target)")
-    parser.add_argument("demos", type=Path, help="folder of demonstration .npz files")
-    parser.add_argument("-o", "--output", type=Path, required=True, help="skill file to write")
+    parser.add_argument("task", nargs="?", help="task YAML file, or the name of a shipped task (e.g. reach_target)")
+    parser.add_argument("demos", type=Path, nargs="?", help="folder of demonstration .npz files")
+    parser.add_argument("-o", "--output", type=Path, default=None, help="skill file to write (with --update: default "
+                                                                          "the updated skill file itself)")
+    parser.add_argument("--update", type=Path, nargs=2, metavar=("SKILL", "DEMO"), default=None,
+                        help="add the demonstration file DEMO to the skill file SKILL from its statistics, without "
+                             "the old demonstrations")
+    parser.add_argument("--calibrate", action="store_true",
+                        help="also learn the skill's 'none of these' threshold for dbnimit recognize from its "
+                             "demonstrations' leave-one-out scores (one extra learn per demonstration)")
 
 
 def resolve_task_path(task: str) -> Path:
@@ -32,8 +43,16 @@ def run(args: argparse.Namespace) -> int:
     from ..demonstration import load_demonstrations
     from ..fileio import check_output_file
     from ..learning import learn
+    from ..errors import ConfigError
     from ..task import Task
 
+    if args.update is not None:
+        if args.task is not None or args.demos is not None or args.calibrate:
+            raise ConfigError("--update: expected only SKILL DEMO (and -o), not a task, a demonstrations folder or "
+                              "--calibrate")
+        return _update(*args.update, args.output)
+    if args.task is None or args.demos is None or args.output is None:
+        raise ConfigError("expected TASK DEMOS_FOLDER -o SKILL (or --update SKILL DEMO)")
     check_output_file(args.output, "-o")
     task = Task.load(resolve_task_path(args.task))
     demos = load_demonstrations(args.demos)
@@ -53,9 +72,36 @@ def run(args: argparse.Namespace) -> int:
               f"{', '.join(graspable)} graspable: the skill will never close the gripper (dbnimit record infers the "
               f"grasp from the carried object's motion)", file=sys.stderr)
     skill = learn(task, demos)
+    if args.calibrate:
+        from ..recognition import calibrate
+
+        calibrate(skill, task, demos)
+        print(f"dbnimit learn: recognition threshold {skill.recognition['threshold']:.3f} (held-out scores "
+              f"{min(skill.recognition['held_out_scores']):.3f} to {max(skill.recognition['held_out_scores']):.3f})")
     path = skill.save(args.output)
     print(f"dbnimit learn: {len(demos)} demonstrations -> {len(skill.relations)} relations"
           f"{', joint constraints' if skill.joints is not None else ''}"
           f"{', grasp' if skill.grasp is not None else ''}; {skill.steps} steps over {skill.duration:.2f} s; "
           f"wrote {path}")
+    return 0
+
+
+def _update(skill_path: Path, demo_path: Path, output: Path | None) -> int:
+    """``--update SKILL DEMO``: the skill with one more demonstration, written to ``output`` (default: in place)."""
+    from ..demonstration import Demonstration
+    from ..fileio import check_output_file
+    from ..learning import Skill
+
+    output = skill_path if output is None else output
+    check_output_file(output, "-o")
+    skill = Skill.load(skill_path)
+    demo = Demonstration.load(demo_path)
+    if skill.task.robot != "hal":
+        from ..execution.retarget import retarget
+
+        demo = retarget(demo, skill.task.name)
+    updated = skill.update(demo)
+    path = updated.save(output)
+    print(f"dbnimit learn: {skill_path}: {len(skill.demo_names)} + 1 demonstrations ({demo.name}) -> "
+          f"{len(updated.demo_names)}; {updated.steps} steps over {updated.duration:.2f} s; wrote {path}")
     return 0

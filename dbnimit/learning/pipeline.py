@@ -208,5 +208,9 @@ def learn(task: Task, demos: Sequence[Demonstration], *, regression: str | None 
         if unknown:
             raise DataError(f"learn: trajectory: unknown option(s) {unknown}; expected 'ridge', 'rank' and/or 'white'")
         skill.trajectory = fit_trajectory(skill, originals, **options)
+    from .update import initial_statistics
+
+    skill.statistics = initial_statistics(task, skill, originals, aligned,
+                                          {"fitted": True, **options} if trajectory else None)
     return skill
 

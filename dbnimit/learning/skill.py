@@ -140,6 +140,13 @@ class Skill:
         """The time axis in seconds (L,): normalised time × mean duration."""
         return self.time * self.duration
 
+    def update(self, demo) -> "Skill":
+        """A new skill with ``demo`` added, from this skill's sufficient statistics alone (the old demonstrations are
+        not needed): :func:`dbnimit.learning.update.update`."""
+        from .update import update
+
+        return update(self, demo)
+
     def relation(self, key: str) -> RelationConstraint:
         """The relation with this key (``object@reference/frame/dims``) or, if unique, this object name."""
         for r in self.relations:
@@ -198,6 +205,9 @@ class Skill:
         }
         if trajectory_meta is not None:
             meta["trajectory"] = trajectory_meta
+        if self.statistics is not None:
+            stat_arrays, meta["statistics"] = self.statistics.to_arrays()
+            arrays.update(stat_arrays)
         if self.recognition is not None:
             meta["recognition"] = {"threshold": float(self.recognition["threshold"]),
                                    "held_out_scores": [float(x) for x in self.recognition.get("held_out_scores", [])]}
@@ -213,6 +223,11 @@ class Skill:
             skill = _from_arrays(arrays, src)
             skill.trajectory = _trajectory_from(arrays, src)
             skill.recognition = _recognition_from(arrays, src)
+            stats_meta = json.loads(str(arrays["metadata"])).get("statistics")
+            if stats_meta is not None:
+                from .incremental import SkillStatistics
+
+                skill.statistics = SkillStatistics.from_arrays(arrays, stats_meta, src)
             return skill
         except DataError:
             raise

@@ -41,7 +41,7 @@ from ..demonstration import Demonstration
 from ..errors import DataError, SceneError
 
 __all__ = ["TrajectoryModel", "demonstration_scene", "fit_trajectory", "trajectory_settings", "ARRAY_FIELDS", "scene_frames", "relation_frames_of", "markov_chain",
-           "relation_covariance_of", "DEFAULT_RIDGE", "DEFAULT_RANK", "WHITE_FRACTION"]
+           "relation_covariance_of", "fit_trajectory_from", "DEFAULT_RIDGE", "DEFAULT_RANK", "WHITE_FRACTION"]
 
 DEFAULT_RIDGE = 2.0
 """λ of the feature regression (standardised feature units × N): chosen once over letters and reach_target (the
@@ -250,6 +250,17 @@ def fit_trajectory(skill, demos: Sequence[Demonstration], ridge: float | Sequenc
         raise DataError(f"trajectory model: expected ridge >= 0 and a whole rank >= 0, got {ridge!r}, {rank!r}")
     if not (np.isfinite(white) and white > 0):
         raise DataError(f"trajectory model: white: expected a fraction > 0 of the residual variance, got {white!r}")
+    frames = [_training_frames(skill, dm) for dm in demos]
+    paths = [dm.resample(dm.t[0] + skill.time * dm.duration).effector.position for dm in demos]
+    return fit_trajectory_from(skill, frames, paths, ridge, rank, white)
+
+
+def fit_trajectory_from(skill, frames: Sequence[tuple[np.ndarray, np.ndarray]], paths: Sequence[np.ndarray],
+                        ridge: float | Sequence[float] = DEFAULT_RIDGE, rank: int = DEFAULT_RANK,
+                        white: float = WHITE_FRACTION) -> TrajectoryModel | list[TrajectoryModel]:
+    """:func:`fit_trajectory` from what it takes of each demonstration: its scene's frames (origins, rotations) and
+    its effector path (L, d) on the skill's normalised time (what :func:`dbnimit.learning.incremental` keeps)."""
+    ridges = [ridge] if np.ndim(ridge) == 0 else list(ridge)
     L, d = skill.steps, skill.dim
     K = len(skill.relations)
     template = dict(
@@ -258,13 +269,10 @@ def fit_trajectory(skill, demos: Sequence[Demonstration], ridge: float | Sequenc
     probe = TrajectoryModel(**template, feature_mean=np.zeros(0), feature_scale=np.zeros(0),
                             feature_counts=np.zeros(K), residual_mean=np.zeros((K, L, d)), gain=np.zeros((0, L * d)),
                             basis=np.zeros((L * d, 0)), white=np.ones((L, d)), ridge=0.0, rank=0)
-    frames, paths, G, Z = [], [], [], []
-    for dm in demos:
-        origins, rotations = _training_frames(skill, dm)
-        x = dm.resample(dm.t[0] + skill.time * dm.duration).effector.position
+    frames, paths = list(frames), [np.asarray(x, dtype=float) for x in paths]
+    G, Z = [], []
+    for (origins, rotations), x in zip(frames, paths):
         residual = x - probe.fused(origins, rotations)
-        frames.append((origins, rotations))
-        paths.append(x)
         G.append(np.einsum("ktji,tj->kti", rotations, residual).reshape(K, L * d))   # R_kᵀ r per slice
         Z.append([probe.frame_features(k, origins, rotations) for k in range(K)])
     G = np.asarray(G)                                                             # (N, K, L·d)
