@@ -184,5 +184,6 @@ def test_learn_update_command(tmp_path, capsys):
     _assert_same(Skill.load(tmp_path / "r4.skill"), dbn.learn(task, demos))
     assert main(["learn", "--update", str(skill_path), str(demo_path)]) == 0        # in place
     assert Skill.load(skill_path).demo_names == ["d0", "d1", "d2", "d3"]
-    assert main(["learn", "reach2d", "--update", str(skill_path), str(demo_path)]) == 2
-    assert "expected only SKILL DEMO" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as exc:
+        main(["learn", "reach2d", "--update", str(skill_path), str(demo_path)])
+    assert exc.value.code == 2 and "expected only SKILL DEMO" in capsys.readouterr().err

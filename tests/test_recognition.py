@@ -179,3 +179,27 @@ def test_hmm_likelihood_matches_brute_force_enumeration():
             p *= multivariate_normal(model.means[k], model.covs[k]).pdf(x[t])
         total += p
     assert model.log_likelihood(x) == pytest.approx(np.log(total) / len(x), rel=1e-10)
+
+
+def test_recognize_command(tmp_path, capsys):
+    from dbnimit.cli import main
+
+    task = _task()
+    for kind, seed in (("line", 1), ("arc", 2)):
+        demos = _demos(kind, 5, seed)
+        calibrate(dbn.learn(task, demos), task, demos).save(tmp_path / f"{kind}.skill")
+    skills = [str(tmp_path / "line.skill"), str(tmp_path / "arc.skill")]
+    _demos("arc", 1, 50)[0].save(tmp_path / "new_arc.npz")
+    assert main(["recognize", str(tmp_path / "new_arc.npz"), *skills, "--json", str(tmp_path / "r.json")]) == 0
+    out = capsys.readouterr().out
+    assert "-> arc" in out
+    import json
+
+    (row,) = json.loads((tmp_path / "r.json").read_text())
+    assert row["best"] == "arc" and [r["skill"] for r in row["ranking"]] == ["arc", "line"]
+    zig = tmp_path / "zig"
+    zig.mkdir()
+    _demos("zigzag", 1, 51)[0].save(zig / "z.npz")
+    assert main(["recognize", str(zig), *skills]) == 1          # a folder; "none of these" is exit code 1
+    assert "none of these" in capsys.readouterr().out
+    assert main(["recognize", str(zig), str(tmp_path / "missing.skill")]) == 2

@@ -24,6 +24,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--calibrate", action="store_true",
                         help="also learn the skill's 'none of these' threshold for dbnimit recognize from its "
                              "demonstrations' leave-one-out scores (one extra learn per demonstration)")
+    parser.set_defaults(_learn_parser=parser)
 
 
 def resolve_task_path(task: str) -> Path:
@@ -43,16 +44,14 @@ def run(args: argparse.Namespace) -> int:
     from ..demonstration import load_demonstrations
     from ..fileio import check_output_file
     from ..learning import learn
-    from ..errors import ConfigError
     from ..task import Task
 
     if args.update is not None:
         if args.task is not None or args.demos is not None or args.calibrate:
-            raise ConfigError("--update: expected only SKILL DEMO (and -o), not a task, a demonstrations folder or "
-                              "--calibrate")
+            _usage(args, "--update: expected only SKILL DEMO (and -o), not a task, a demonstrations folder or --calibrate")
         return _update(*args.update, args.output)
     if args.task is None or args.demos is None or args.output is None:
-        raise ConfigError("expected TASK DEMOS_FOLDER -o SKILL (or --update SKILL DEMO)")
+        _usage(args, "the following arguments are required: task, demos, -o/--output (or --update SKILL DEMO)")
     check_output_file(args.output, "-o")
     task = Task.load(resolve_task_path(args.task))
     demos = load_demonstrations(args.demos)
@@ -84,6 +83,16 @@ def run(args: argparse.Namespace) -> int:
           f"{', grasp' if skill.grasp is not None else ''}; {skill.steps} steps over {skill.duration:.2f} s; "
           f"wrote {path}")
     return 0
+
+
+def _usage(args: argparse.Namespace, message: str) -> None:
+    """A usage error: argparse's one line and exit code 2 (a ConfigError when run without the parser)."""
+    parser = getattr(args, "_learn_parser", None)
+    if parser is not None:
+        parser.error(message)
+    from ..errors import ConfigError
+
+    raise ConfigError(message)
 
 
 def _update(skill_path: Path, demo_path: Path, output: Path | None) -> int:

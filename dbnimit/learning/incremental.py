@@ -14,7 +14,7 @@ spread). With an alignment method the new demonstration is aligned by DTW to the
 demonstrations (kept as a running sum), not by rebuilding the alignment tree: that part differs from a
 re-learn, which would re-align every demonstration. The trajectory model (:mod:`.trajectory`) is
 refitted from what the statistics keep of each demonstration (its path on the skill's time axis and
-its scene's initial poses, L·d + a few numbers), never from the demonstrations themselves.
+its scene's frames: L·d + a few numbers), never from the demonstrations themselves.
 """
 
 from __future__ import annotations
@@ -223,7 +223,8 @@ class RotationMoments:
 class SkillStatistics:
     """What :func:`update` needs of a skill's demonstrations (module docstring): per relation its position
     :class:`Moments` and rotation moments, the joints' and the grasp's, the objects' first/last position sums, the
-    durations, the alignment reference and, per demonstration, its path on the skill's axis and initial scene."""
+    durations, the alignment reference and, per demonstration, its path on the skill's axis and its scene's frames
+    (L' = 1 slice when they are constant over time, as for every initial-pose reference)."""
 
     count: int
     duration_sum: float
@@ -235,7 +236,7 @@ class SkillStatistics:
     objects: dict[str, np.ndarray]                  # name -> (4, d): Σ first, Σ first², Σ last, Σ last²
     reference: list[np.ndarray] = field(default_factory=list)   # Σ of the aligned demos' alignment features
     paths: np.ndarray | None = None                 # (N, L, d) each demo's effector on the skill's normalised time
-    scenes: dict[str, np.ndarray] = field(default_factory=dict)  # "start" (N, d), "<object>/position" (N, d), ...
+    scenes: dict[str, np.ndarray] = field(default_factory=dict)  # "origins" (N, K, L', d), "rotations" (N, K, L', d, d)
     trajectory_options: dict = field(default_factory=dict)
 
     # ------------------------------------------------------------------------------ files
@@ -309,30 +310,3 @@ class SkillStatistics:
 def statistics_meta(meta_json: str) -> dict | None:
     """The ``statistics`` entry of a skill file's metadata, or None."""
     return json.loads(meta_json).get("statistics")
-
-
-def scene_arrays(task, demo: Demonstration) -> dict[str, np.ndarray]:
-    """What the trajectory model needs of a demonstration's scene: the effector's start and each object's initial
-    position (and orientation), one row each."""
-    out = {"start": np.asarray(demo.effector.position[0], float)[None]}
-    for name in task.object_names:
-        tr = demo.objects[name]
-        out[f"{name}/position"] = np.asarray(tr.position[0], float)[None]
-        if tr.orientation is not None:
-            out[f"{name}/orientation"] = np.atleast_1d(np.asarray(tr.orientation[0], float))[None]
-    return out
-
-
-def scene_of(task, scenes: dict[str, np.ndarray], n: int):
-    """The initial scene of demonstration ``n`` from :func:`scene_arrays` rows (as
-    :func:`.trajectory.demonstration_scene` gives it)."""
-    from ..scene import Scene
-
-    objects = {}
-    for name in task.object_names:
-        pose = {"position": scenes[f"{name}/position"][n]}
-        if f"{name}/orientation" in scenes:
-            o = scenes[f"{name}/orientation"][n]
-            pose["orientation"] = o if o.size > 1 else float(o[0])
-        objects[name] = pose
-    return Scene(objects=objects, start_effector=scenes["start"][n])

@@ -271,8 +271,9 @@ def fit_trajectory_from(skill, frames: Sequence[tuple[np.ndarray, np.ndarray]], 
                             basis=np.zeros((L * d, 0)), white=np.ones((L, d)), ridge=0.0, rank=0)
     frames, paths = list(frames), [np.asarray(x, dtype=float) for x in paths]
     G, Z = [], []
-    for (origins, rotations), x in zip(frames, paths):
-        residual = x - probe.fused(origins, rotations)
+    bases = _fused_many(probe, frames)
+    for (origins, rotations), x, base in zip(frames, paths, bases):
+        residual = x - base
         G.append(np.einsum("ktji,tj->kti", rotations, residual).reshape(K, L * d))   # R_kᵀ r per slice
         Z.append([probe.frame_features(k, origins, rotations) for k in range(K)])
     G = np.asarray(G)                                                             # (N, K, L·d)
@@ -298,8 +299,8 @@ def fit_trajectory_from(skill, frames: Sequence[tuple[np.ndarray, np.ndarray]], 
                                 gain=np.concatenate(gains, axis=0), basis=np.zeros((L * d, 0)), white=np.ones((L, d)),
                                 ridge=float(lam), rank=int(rank))
         # what the corrections leave, in F (relation 0's frame at slice 0): the path's covariance
-        E = np.stack([((x - model.fused(o, R, model.corrections(o, R))) @ R[0, 0]).reshape(-1)
-                      for x, (o, R) in zip(paths, frames)])
+        fitted = _fused_many(model, frames, [model.corrections(o, R) for o, R in frames])
+        E = np.stack([((x - f) @ R[0, 0]).reshape(-1) for x, f, (_, R) in zip(paths, fitted, frames)])
         r = min(int(rank), N - 1)
         basis = np.zeros((L * d, 0))
         if r > 0:
@@ -307,6 +308,23 @@ def fit_trajectory_from(skill, frames: Sequence[tuple[np.ndarray, np.ndarray]], 
             basis = U[:, :r] * S[:r]
         models.append(replace(model, basis=basis, white=np.full((L, d), float(white) * float(np.mean(E ** 2)) + floor)))
     return models[0] if np.ndim(ridge) == 0 else models
+
+
+def _fused_many(model: TrajectoryModel, frames, corrections=None) -> np.ndarray:
+    """:meth:`TrajectoryModel.fused` of N scenes' frames in one call (N, L, d): the fusion is per slice, so the N
+    scenes' slices are stacked on its time axis (the same numbers as N calls, without N calls' overhead)."""
+    from ..fusion import correlated_fusion
+
+    N, K, L = len(frames), len(model.relations), model.L
+    means = model.means[None] if corrections is None else model.means[None] + np.asarray(corrections)
+    means = np.broadcast_to(means, (N,) + model.means.shape)
+    origins = np.stack([o for o, _ in frames])                                  # (N, K, L, d)
+    rotations = np.stack([R for _, R in frames])                                # (N, K, L, d, d)
+    flat = lambda a, k: a[:, k].reshape((N * L,) + a.shape[3:])  # noqa: E731
+    cov = np.broadcast_to(model.covariance, (N,) + model.covariance.shape).reshape((N * L,) + model.covariance.shape[1:])
+    mean, _ = correlated_fusion([flat(rotations, k) for k in range(K)], [flat(origins, k) for k in range(K)],
+                                [flat(means, k) for k in range(K)], cov)
+    return mean.reshape(N, L, -1)
 
 
 def markov_chain(mean: np.ndarray, cov: np.ndarray) -> tuple[np.ndarray, list[np.ndarray], list[np.ndarray]]:

@@ -15,7 +15,7 @@ from scipy.spatial.transform import Rotation
 
 from ..demonstration import Demonstration, wrap_angle
 from ..errors import DataError
-from .incremental import AngleMoments, Moments, RotationMoments, SkillStatistics, kernel_terms, scene_arrays, scene_of
+from .incremental import AngleMoments, Moments, RotationMoments, SkillStatistics, kernel_terms
 from .relations import angle_quaternions, reference_trajectory, relation_samples, rotation_tangent
 from .skill import JointConstraint, ObjectStatistics, RelationConstraint, Skill
 
@@ -24,6 +24,12 @@ __all__ = ["initial_statistics", "update"]
 
 def _method(task) -> str:
     return "ll" if task.kernel.regression == "ll" else "nw"
+
+
+def _shift(values: np.ndarray) -> np.ndarray:
+    """Per column the mean of the finite values (0 for a column without any): the moments' fixed shift."""
+    valid = np.isfinite(values)
+    return np.where(valid, values, 0.0).sum(axis=0) / np.maximum(valid.sum(axis=0), 1)
 
 
 def _relation_values(task, original: Demonstration, aligned: Demonstration):
@@ -49,7 +55,7 @@ def initial_statistics(task, skill: Skill, originals: list[Demonstration], align
     positions, rotations = [], []
     for k, rel in enumerate(skill.relations):
         offsets = np.concatenate([v[k][0] for v in values])
-        positions.append(Moments.empty(_method(task), len(time), np.nan_to_num(np.nanmean(offsets, axis=0))))
+        positions.append(Moments.empty(_method(task), len(time), _shift(offsets)))
         if rel.dims == "pose":
             if rel.dim == 2:
                 rotations.append(AngleMoments.empty(Rotation.from_quat(rel.rot_mean).as_rotvec()[:, 2:3]))
@@ -60,7 +66,7 @@ def initial_statistics(task, skill: Skill, originals: list[Demonstration], align
     covariance = None
     if skill.relation_covariance is not None:
         stacked = np.concatenate([np.concatenate([v[k][0] for k in range(len(skill.relations))], axis=1) for v in values])
-        covariance = Moments.empty(_method(task), len(time), np.nan_to_num(np.nanmean(stacked, axis=0)), cross=True)
+        covariance = Moments.empty(_method(task), len(time), _shift(stacked), cross=True)
     stats = SkillStatistics(
         count=0, duration_sum=0.0, positions=positions, rotations=rotations,
         joints=AngleMoments.empty(skill.joints.mean) if skill.joints is not None else None,
@@ -100,10 +106,25 @@ def _add(stats: SkillStatistics, task, skill: Skill, original: Demonstration, al
     if stats.trajectory_options.get("fitted"):
         path = original.resample(original.t[0] + time * original.duration).effector.position
         stats.paths = path[None] if stats.paths is None else np.concatenate([stats.paths, path[None]])
-        for key, row in scene_arrays(task, original).items():
-            stats.scenes[key] = row if key not in stats.scenes else np.concatenate([stats.scenes[key], row])
+        for key, row in zip(("origins", "rotations"), _frame_rows(skill, original)):
+            old = stats.scenes.get(key)
+            if old is not None and old.shape[2] != row.shape[2]:          # one of them varies over time: keep all L
+                old = np.broadcast_to(old, old.shape[:2] + (len(time),) + old.shape[3:])
+                row = np.broadcast_to(row, row.shape[:2] + (len(time),) + row.shape[3:])
+            stats.scenes[key] = np.array(row) if old is None else np.concatenate([old, row])
     stats.count += 1
     stats.duration_sum += original.duration
+
+
+def _frame_rows(skill: Skill, demo: Demonstration) -> tuple[np.ndarray, np.ndarray]:
+    """The frames (origins (1, K, L', d), rotations (1, K, L', d, d)) of the demo's initial scene as the trajectory
+    model sees them (:func:`.trajectory.scene_frames`); L' = 1 when they do not change over the slices."""
+    from .trajectory import demonstration_scene, scene_frames
+
+    origins, rotations = scene_frames(skill.relations, demonstration_scene(demo), skill.seconds, skill.duration)
+    if np.all(origins == origins[:, :1]) and np.all(rotations == rotations[:, :1]):
+        origins, rotations = origins[:, :1], rotations[:, :1]
+    return origins[None], rotations[None]
 
 
 def _align_to_reference(task, stats: SkillStatistics, demo: Demonstration) -> Demonstration:
@@ -202,10 +223,12 @@ def update(skill: Skill, demo: Demonstration) -> Skill:
                 grasp=grasp, objects=_objects(stats), demo_names=list(skill.demo_names) + [demo.name],
                 grasp_demos=grasp_demos, relation_covariance=cov, statistics=stats)
     if stats.trajectory_options.get("fitted"):
-        from .trajectory import fit_trajectory_from, scene_frames
+        from .trajectory import fit_trajectory_from
 
-        frames = [scene_frames(new.relations, scene_of(task, stats.scenes, n), new.seconds, new.duration)
-                  for n in range(stats.count)]
+        L = len(time)
+        origins, rotations = stats.scenes["origins"], stats.scenes["rotations"]
+        frames = [(np.broadcast_to(o, o.shape[:1] + (L,) + o.shape[2:]), np.broadcast_to(R, R.shape[:1] + (L,) + R.shape[2:]))
+                  for o, R in zip(origins, rotations)]
         options = {k: v for k, v in stats.trajectory_options.items() if k != "fitted"}
         new.trajectory = fit_trajectory_from(new, frames, list(stats.paths), **options)
     return new
