@@ -140,6 +140,13 @@ def test_bad_input_is_a_clear_error():
     no_objects = Demonstration(np.linspace(0, 2, T), effector=Trajectory(x), name="bare")
     with pytest.raises(DataError, match="bare: objects: expected 'start'"):
         score(no_objects, skill)
+    with pytest.raises(DataError, match="no skill applies to this demonstration"):
+        recognize(no_objects, {"line": skill})
+    other = dbn.Task.from_dict({**_task().to_dict(), "objects": ["cup"], "relations": [{"object": "cup"}]})
+    cup_demo = Demonstration(np.linspace(0, 2, T), effector=Trajectory(x), objects={"cup": Trajectory(x[-1])}, name="c")
+    result = recognize(_demos("line", 1, 6)[0], {"line": skill, "cup": dbn.learn(other, [cup_demo, cup_demo])})
+    assert result.best == "line" and [r.name for r in result.ranking] == ["line"]
+    assert result.inapplicable == {"cup": "no object cup"} and "not applicable" in result.table()
     with pytest.raises(DataError, match="expected at least one skill"):
         recognize(_demos("line", 1, 6)[0], {})
     with pytest.raises(DataError, match="expected a dbnimit.Skill"):

@@ -9,7 +9,7 @@ proportional to their spread. A demonstration whose best skill scores below that
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Mapping, Sequence
 
 import numpy as np
@@ -35,6 +35,9 @@ class Recognition:
     best: str | None
     margin: float
     threshold: float | None
+    inapplicable: dict[str, str] = field(default_factory=dict)
+    """Skills the demonstration cannot be scored under (name -> why: another dimension, an object it lacks, no
+    joint angles), left out of the ranking."""
 
     @property
     def none_of_these(self) -> bool:
@@ -48,6 +51,8 @@ class Recognition:
             lines.append(f"{s.name:<20} {s.score:9.3f} {s.fit:9.3f} {s.alignment:7.3f}")
         verdict = "none of these" if self.best is None else self.best
         limit = "" if self.threshold is None else f", threshold {self.threshold:.3f}"
+        for name, why in self.inapplicable.items():
+            lines.append(f"{name:<20} {'-':>9} (not applicable: {why})")
         lines.append(f"-> {verdict} (margin {self.margin:.3f}{limit})")
         return "\n".join(lines)
 
@@ -79,8 +84,17 @@ def recognize(demo: Demonstration, skills: Mapping[str, Skill] | Sequence[Skill]
     if not isinstance(demo, Demonstration):
         raise DataError(f"demo: expected a dbnimit.Demonstration, got {type(demo).__name__}")
     items = _named(skills)
-    ranking = sorted((score(demo, s, name, warp_sigma=warp_sigma, band=band) for name, s in items),
-                     key=lambda r: -r.score)
+    scores, inapplicable = [], {}
+    for name, s in items:
+        why = _inapplicable(demo, s)
+        if why is None:
+            scores.append(score(demo, s, name, warp_sigma=warp_sigma, band=band))
+        else:
+            inapplicable[name] = why
+    if not scores:
+        raise DataError(f"{demo.name}: no skill applies to this demonstration "
+                        f"({'; '.join(f'{k}: {v}' for k, v in inapplicable.items())})")
+    ranking = sorted(scores, key=lambda r: -r.score)
     best = ranking[0]
     margin = best.score - ranking[1].score if len(ranking) > 1 else float("inf")
     limit: float | None
@@ -93,7 +107,20 @@ def recognize(demo: Demonstration, skills: Mapping[str, Skill] | Sequence[Skill]
         limit = (skill.recognition or {}).get("threshold")
     accepted = limit is None or best.score >= limit
     return Recognition(ranking=ranking, best=best.name if accepted else None, margin=float(margin),
-                       threshold=None if limit is None else float(limit))
+                       threshold=None if limit is None else float(limit), inapplicable=inapplicable)
+
+
+def _inapplicable(demo: Demonstration, skill: Skill) -> str | None:
+    """Why ``demo`` cannot be scored under ``skill`` (its dimension, an object of the skill's relations, joint
+    angles the skill constrains), or None."""
+    if demo.dim != skill.dim:
+        return f"dimension {demo.dim}, the skill's is {skill.dim}"
+    missing = sorted({r.object for r in skill.relations if r.object != "effector" and r.object not in demo.objects})
+    if missing:
+        return f"no object {', '.join(missing)}"
+    if skill.joints is not None and (demo.joints is None or demo.joints.shape[1] != skill.joints.mean.shape[1]):
+        return f"expected {skill.joints.mean.shape[1]} joint angles per sample"
+    return None
 
 
 def held_out_scores(learn_skill, demos: Sequence[Demonstration], **kwargs) -> np.ndarray:
