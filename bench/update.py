@@ -70,8 +70,11 @@ def timing_rows(sets: dict, repeat: int) -> list[dict]:
 
 
 def growth_rows(task, groups: dict) -> list[dict]:
-    """Per number of demos N = 2..9: mean over letters of the RMSE of the 10th demo, reproduced (conditioned mean of
-    the trajectory model) by the skill grown by updates, and of the blended mean of the same N demos."""
+    """Per number of demos N = 2..9: mean over letters of the RMSE of the 10th demo, reproduced by the skill grown by
+    updates (the trajectory model's conditioned mean, and the per-slice fusion), and of the blended mean of the same
+    N demos."""
+    from ..fusion import fuse
+    from ..learning.trajectory import demonstration_scene
     from .real import blended_mean, trajectory_errors
 
     curves: dict[int, list[tuple[float, float]]] = {}
@@ -82,10 +85,11 @@ def growth_rows(task, groups: dict) -> list[dict]:
             if n > 2:
                 skill = skill.update(train[n - 1])
             rmse = trajectory_errors(_conditioned(skill, held), held.effector.position)[0]
+            fused = trajectory_errors(fuse(skill, demonstration_scene(held)).mean, held.effector.position)[0]
             base = trajectory_errors(blended_mean(task, train[:n], held), held.effector.position)[0]
-            curves.setdefault(n, []).append((rmse, base))
-    return [{"demos": n, "rmse": float(np.mean([r for r, _ in v])), "baseline_rmse": float(np.mean([b for _, b in v]))}
-            for n, v in sorted(curves.items())]
+            curves.setdefault(n, []).append((rmse, fused, base))
+    return [{"demos": n, "rmse": float(np.mean([r[0] for r in v])), "fusion_rmse": float(np.mean([r[1] for r in v])),
+             "baseline_rmse": float(np.mean([r[2] for r in v]))} for n, v in sorted(curves.items())]
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -124,8 +128,10 @@ def run(args: argparse.Namespace) -> int:
         repro = "-" if r["max_reproduction_difference"] is None else f"{r['max_reproduction_difference']:.1e}"
         print(f"{r['data']:<13} {'yes' if r['trajectory_model'] else 'no':>5} {r['demos']:5d} {r['update_seconds']:9.3f} "
               f"{r['relearn_seconds']:9.3f} {r['ratio']:6.3f} {r['max_mean_difference_sigma']:9.1e} {repro:>9}")
-    print("letters, the 10th demo reproduced by the skill grown by updates (conditioned mean) vs the blended mean:")
-    print("  " + "  ".join(f"N={g['demos']}: {g['rmse']:.3f}/{g['baseline_rmse']:.3f}" for g in growth))
+    print("letters, RMSE of the 10th demo reproduced by the skill grown by updates: conditioned mean / fusion / "
+          "blended mean of the same demos")
+    for g in growth:
+        print(f"  N={g['demos']}: {g['rmse']:.3f} / {g['fusion_rmse']:.3f} / {g['baseline_rmse']:.3f}")
     if args.plot is not None:
         _plot(growth, args.plot)
     if args.json is not None:
@@ -143,7 +149,8 @@ def _plot(growth: list[dict], path: Path) -> None:
 
     n = [g["demos"] for g in growth]
     fig, ax = plt.subplots(figsize=(5, 3.2))
-    ax.plot(n, [g["rmse"] for g in growth], "o-", label="skill grown by Skill.update (conditioned mean)")
+    ax.plot(n, [g["rmse"] for g in growth], "o-", label="Skill.update: trajectory model (conditioned mean)")
+    ax.plot(n, [g["fusion_rmse"] for g in growth], "^-", label="Skill.update: per-slice fusion")
     ax.plot(n, [g["baseline_rmse"] for g in growth], "s--", label="blended mean of the same demos")
     ax.set_xlabel("demonstrations")
     ax.set_ylabel("RMSE of the held-out 10th demo")
