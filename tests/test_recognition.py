@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from scipy.spatial.transform import Rotation
 
 import dbnimit as dbn
 from dbnimit.demonstration import Demonstration, Trajectory
@@ -210,3 +211,34 @@ def test_recognize_command(tmp_path, capsys):
     assert main(["recognize", str(zig), *skills]) == 1          # a folder; "none of these" is exit code 1
     assert "none of these" in capsys.readouterr().out
     assert main(["recognize", str(zig), str(tmp_path / "missing.skill")]) == 2
+
+
+def _robot_demo(kind: str, i: int, rng: np.random.Generator) -> Demonstration:
+    """A 3-D approach to a mug with orientation and joint angles: from above ("top") or from the side ("side")."""
+    T = 50
+    s = np.linspace(0, 1, T)[:, None]
+    mug = np.array([0.5, 0.1 * i, 0.8]) + rng.normal(0, 0.02, 3)
+    start = mug + (np.array([0.0, 0.0, 0.3]) if kind == "top" else np.array([-0.3, 0.0, 0.05]))
+    x = start + s * (mug - start) + rng.normal(0, 0.003, (T, 3))
+    axis = [0.0, np.pi, 0.0] if kind == "top" else [0.0, np.pi / 2, 0.0]
+    rot = Rotation.from_rotvec(np.array(axis) + rng.normal(0, 0.03, (T, 3)))
+    q = np.c_[np.pi - 0.02 + 0.3 * s[:, 0], (0.5 if kind == "top" else -0.5) * s[:, 0], 0.1 * s[:, 0]]
+    q = (q + rng.normal(0, 0.01, q.shape) + np.pi) % (2 * np.pi) - np.pi
+    return Demonstration(np.linspace(0, 2 + 0.2 * rng.random(), T), Trajectory(x, rot.as_quat()),
+                         {"mug": Trajectory(mug, Rotation.from_rotvec(rng.normal(0, 0.1, 3)).as_quat())},
+                         joints=q, name=f"{kind}_{i}")
+
+
+def test_recognises_3d_pose_relations_with_joint_angles():
+    """Object-frame pose relation (3-D rotation tangents) and joint constraints across ±π both enter the score."""
+    task = dbn.Task.from_dict({"name": "grasp", "robot": "zora", "objects": ["mug"],
+                               "relations": [{"object": "mug", "frame": "object", "dims": "pose"}],
+                               "joint_constraints": "on", "alignment": {"method": "none"},
+                               "reproduction": {"steps": 30}})
+    rng = np.random.default_rng(3)
+    skills = {k: dbn.learn(task, [_robot_demo(k, i, rng) for i in range(5)]) for k in ("top", "side")}
+    for kind in ("top", "side"):
+        for i in range(3):
+            result = recognize(_robot_demo(kind, 10 + i, rng), skills)
+            assert result.best == kind and result.margin > 1.0
+            assert result.ranking[0].dims == 6 + 3                 # 3 position, 3 rotation, 3 joints per slice
