@@ -187,3 +187,19 @@ def test_learn_update_command(tmp_path, capsys):
     with pytest.raises(SystemExit) as exc:
         main(["learn", "reach2d", "--update", str(skill_path), str(demo_path)])
     assert exc.value.code == 2 and "expected only SKILL DEMO" in capsys.readouterr().err
+
+
+def test_broken_statistics_in_a_skill_file_are_a_data_error(tmp_path):
+    from dbnimit.fileio import load_npz, save_npz
+
+    demos = [_reach(i) for i in range(3)]
+    path = dbn.learn(_task(), demos).save(tmp_path / "a.skill")
+    arrays = load_npz(path)
+    arrays["statistics/positions/0/t0"] = arrays["statistics/positions/0/t0"][:5]
+    save_npz(tmp_path / "b.skill", arrays)
+    with pytest.raises(DataError, match="b.skill: statistics/positions/0/t0: expected finite values over 40 slices"):
+        Skill.load(tmp_path / "b.skill")
+    del arrays["statistics/positions/0/t0"]
+    save_npz(tmp_path / "c.skill", arrays)
+    with pytest.raises(DataError, match="c.skill: statistics/positions/0/t0: expected a numeric array"):
+        Skill.load(tmp_path / "c.skill")

@@ -239,6 +239,31 @@ class SkillStatistics:
     scenes: dict[str, np.ndarray] = field(default_factory=dict)  # "origins" (N, K, L', d), "rotations" (N, K, L', d, d)
     trajectory_options: dict = field(default_factory=dict)
 
+    def shape_problem(self, L: int, relations: int) -> str | None:
+        """What does not fit a skill of L slices and ``relations`` relations (a field and what was expected), or
+        None."""
+        if self.count < 1 or len(self.positions) != relations or len(self.rotations) != relations:
+            return f"count/positions: expected a positive count and {relations} relations"
+        parts = [(f"positions/{i}", m) for i, m in enumerate(self.positions)]
+        parts += [(f"rotations/{i}", r) for i, r in enumerate(self.rotations) if r is not None]
+        parts += [(k, v) for k, v in (("joints", self.joints), ("grasp", self.grasp), ("covariance", self.covariance))
+                  if v is not None]
+        for name, part in parts:
+            columns = set()
+            for f in fields(part):
+                a = np.asarray(getattr(part, f.name))
+                if f.name in ("method", "shift") or (f.name == "cross" and a.shape[0] == 0):
+                    continue
+                if a.ndim < 2 or a.shape[0] != L or not np.all(np.isfinite(a)):
+                    return f"{name}/{f.name}: expected finite values over {L} slices, got shape {a.shape}"
+                if f.name in ("t0", "q", "s1", "s2", "t1", "sin", "cos", "m1", "m2"):
+                    columns.add(a.shape[1])
+            if len(columns) > 1:
+                return f"{name}: expected one number of columns in every array, got {sorted(columns)}"
+        if self.paths is not None and (self.paths.ndim != 3 or self.paths.shape[:2] != (self.count, L)):
+            return f"paths: expected shape ({self.count}, {L}, d), got {self.paths.shape}"
+        return None
+
     # ------------------------------------------------------------------------------ files
     def to_arrays(self) -> tuple[dict[str, np.ndarray], dict]:
         """Arrays (``statistics/...``) and JSON metadata for the skill file."""

@@ -228,6 +228,9 @@ class Skill:
                 from .incremental import SkillStatistics
 
                 skill.statistics = SkillStatistics.from_arrays(arrays, stats_meta, src)
+                problem = skill.statistics.shape_problem(skill.steps, len(skill.relations))
+                if problem is not None:
+                    raise DataError(f"{src}: statistics/{problem} (the skill's statistics for learn --update)")
             return skill
         except DataError:
             raise
