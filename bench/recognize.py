@@ -34,8 +34,9 @@ NAME = "recognize"
 HELP = "Leave-one-out recognition of letters (skill likelihood vs DTW-1NN and HMM baselines)."
 
 
-def load_classes(folder: Path, demos: int | None) -> dict:
-    """Class name (file stem) -> its first ``demos`` demonstrations (all if None), with start/end frames."""
+def load_classes(folder: Path, demos: int | None, which: str = "first") -> dict:
+    """Class name (file stem) -> its first (``which="last"``: last) ``demos`` demonstrations (all if None), with
+    start/end frames."""
     from ..pbdlib import load_letters
     from .real import with_endpoint_frames
 
@@ -43,7 +44,12 @@ def load_classes(folder: Path, demos: int | None) -> dict:
     files = sorted(letters_dir.glob("*.npz"))
     if len(files) < 2:
         raise ConfigError(f"--data: expected at least two letter files X.npz in {letters_dir}, found {len(files)}")
-    groups = {f.stem: [with_endpoint_frames(d) for d in load_letters(f)][:demos] for f in files}
+    def chosen(all_demos: list) -> list:
+        if demos is None:
+            return all_demos
+        return all_demos[:demos] if which == "first" else all_demos[-demos:]
+
+    groups = {f.stem: chosen([with_endpoint_frames(d) for d in load_letters(f)]) for f in files}
     small = [k for k, v in groups.items() if len(v) < 4]
     if small:
         raise ConfigError(f"--demos: expected at least 4 demonstrations per class, {', '.join(small)} has fewer")
@@ -114,6 +120,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "shared pbdlib folder, as bench real finds it)")
     parser.add_argument("--demos", type=int, default=10,
                         help="the first N demonstrations of each class (default: %(default)s, the letters protocol)")
+    parser.add_argument("--letter-demos", choices=("first", "last"), default="first",
+                        help="each class's first N demos (default) or its last N (other folds, as bench real's option)")
     parser.add_argument("--json", type=Path, default=None, help="write the results as JSON here")
 
 
@@ -133,12 +141,13 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError(f"--data: expected a folder of letter files (or the pbdlib data folder), got {folder}")
     if args.demos < 4:
         raise ConfigError(f"--demos: expected at least 4, got {args.demos}")
-    groups = load_classes(Path(folder), args.demos)
+    groups = load_classes(Path(folder), args.demos, args.letter_demos)
     task = shipped_task("letters")
     started = time.perf_counter()
     out = run_folds(groups, task, progress=True)
     out["seconds"] = time.perf_counter() - started
     out["demos_per_class"] = args.demos
+    out["letter_demos"] = args.letter_demos
     _print_confusion("skill likelihood", out["classes"], out["confusion"])
     print(f"{'recogniser':<22} {'top-1':>6}")
     for key, label in (("accuracy", "skill likelihood"), ("dtw_accuracy", "DTW 1-NN"), ("hmm_accuracy", "HMM likelihood")):

@@ -242,3 +242,23 @@ def test_recognises_3d_pose_relations_with_joint_angles():
             result = recognize(_robot_demo(kind, 10 + i, rng), skills)
             assert result.best == kind and result.margin > 1.0
             assert result.ranking[0].dims == 6 + 3                 # 3 position, 3 rotation, 3 joints per slice
+
+
+@pytest.mark.slow
+def test_bench_recognize_on_a_letter_format_folder(tmp_path, capsys):
+    """The bench over any folder of letter-format files (one class per file): JSON keys, confusion matrix rows."""
+    import json
+
+    from dbnimit.cli import main
+
+    for kind, seed in (("line", 1), ("arc", 2), ("zigzag", 3)):
+        demos = _demos(kind, 4, seed)
+        np.savez(tmp_path / f"{kind}.npz", t=np.linspace(0, 2, T), pos=np.stack([d.effector.position for d in demos]))
+    assert main(["bench", "recognize", "--data", str(tmp_path), "--demos", "4", "--json", str(tmp_path / "r.json")]) == 0
+    out = json.loads((tmp_path / "r.json").read_text())
+    assert out["classes"] == ["arc", "line", "zigzag"] and out["folds"] == 12
+    assert out["accuracy"] == 1.0 and np.trace(out["confusion"]) == 12
+    assert all(sum(row) == 4 for row in out["dtw_confusion"] + out["hmm_confusion"])
+    assert 0.0 <= out["false_none"] <= 1.0 and 0.0 <= out["true_none"] <= 1.0
+    assert "DTW 1-NN" in capsys.readouterr().out
+    assert main(["bench", "recognize", "--data", str(tmp_path), "--demos", "2"]) == 2
