@@ -40,6 +40,7 @@ _LAZY: dict[str, str] = {
     "Capsule": "dbnimit.scene",
     "Convex": "dbnimit.scene",
     "reproduce": "dbnimit.reproduction",
+    "recognize": "dbnimit.recognition",
     "Plan": "dbnimit.reproduction",
 }
 

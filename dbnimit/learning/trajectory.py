@@ -41,7 +41,7 @@ from ..demonstration import Demonstration
 from ..errors import DataError, SceneError
 
 __all__ = ["TrajectoryModel", "demonstration_scene", "fit_trajectory", "trajectory_settings", "ARRAY_FIELDS", "scene_frames", "relation_frames_of", "markov_chain",
-           "relation_covariance_of", "DEFAULT_RIDGE", "DEFAULT_RANK", "WHITE_FRACTION"]
+           "relation_covariance_of", "fit_trajectory_from", "DEFAULT_RIDGE", "DEFAULT_RANK", "WHITE_FRACTION"]
 
 DEFAULT_RIDGE = 2.0
 """λ of the feature regression (standardised feature units × N): chosen once over letters and reach_target (the
@@ -250,6 +250,17 @@ def fit_trajectory(skill, demos: Sequence[Demonstration], ridge: float | Sequenc
         raise DataError(f"trajectory model: expected ridge >= 0 and a whole rank >= 0, got {ridge!r}, {rank!r}")
     if not (np.isfinite(white) and white > 0):
         raise DataError(f"trajectory model: white: expected a fraction > 0 of the residual variance, got {white!r}")
+    frames = [_training_frames(skill, dm) for dm in demos]
+    paths = [dm.resample(dm.t[0] + skill.time * dm.duration).effector.position for dm in demos]
+    return fit_trajectory_from(skill, frames, paths, ridge, rank, white)
+
+
+def fit_trajectory_from(skill, frames: Sequence[tuple[np.ndarray, np.ndarray]], paths: Sequence[np.ndarray],
+                        ridge: float | Sequence[float] = DEFAULT_RIDGE, rank: int = DEFAULT_RANK,
+                        white: float = WHITE_FRACTION) -> TrajectoryModel | list[TrajectoryModel]:
+    """:func:`fit_trajectory` from what it takes of each demonstration: its scene's frames (origins, rotations) and
+    its effector path (L, d) on the skill's normalised time (what :func:`dbnimit.learning.incremental` keeps)."""
+    ridges = [ridge] if np.ndim(ridge) == 0 else list(ridge)
     L, d = skill.steps, skill.dim
     K = len(skill.relations)
     template = dict(
@@ -258,13 +269,11 @@ def fit_trajectory(skill, demos: Sequence[Demonstration], ridge: float | Sequenc
     probe = TrajectoryModel(**template, feature_mean=np.zeros(0), feature_scale=np.zeros(0),
                             feature_counts=np.zeros(K), residual_mean=np.zeros((K, L, d)), gain=np.zeros((0, L * d)),
                             basis=np.zeros((L * d, 0)), white=np.ones((L, d)), ridge=0.0, rank=0)
-    frames, paths, G, Z = [], [], [], []
-    for dm in demos:
-        origins, rotations = _training_frames(skill, dm)
-        x = dm.resample(dm.t[0] + skill.time * dm.duration).effector.position
-        residual = x - probe.fused(origins, rotations)
-        frames.append((origins, rotations))
-        paths.append(x)
+    frames, paths = list(frames), [np.asarray(x, dtype=float) for x in paths]
+    G, Z = [], []
+    bases = _fused_many(probe, frames)
+    for (origins, rotations), x, base in zip(frames, paths, bases):
+        residual = x - base
         G.append(np.einsum("ktji,tj->kti", rotations, residual).reshape(K, L * d))   # R_kᵀ r per slice
         Z.append([probe.frame_features(k, origins, rotations) for k in range(K)])
     G = np.asarray(G)                                                             # (N, K, L·d)
@@ -290,8 +299,8 @@ def fit_trajectory(skill, demos: Sequence[Demonstration], ridge: float | Sequenc
                                 gain=np.concatenate(gains, axis=0), basis=np.zeros((L * d, 0)), white=np.ones((L, d)),
                                 ridge=float(lam), rank=int(rank))
         # what the corrections leave, in F (relation 0's frame at slice 0): the path's covariance
-        E = np.stack([((x - model.fused(o, R, model.corrections(o, R))) @ R[0, 0]).reshape(-1)
-                      for x, (o, R) in zip(paths, frames)])
+        fitted = _fused_many(model, frames, [model.corrections(o, R) for o, R in frames])
+        E = np.stack([((x - f) @ R[0, 0]).reshape(-1) for x, f, (_, R) in zip(paths, fitted, frames)])
         r = min(int(rank), N - 1)
         basis = np.zeros((L * d, 0))
         if r > 0:
@@ -299,6 +308,23 @@ def fit_trajectory(skill, demos: Sequence[Demonstration], ridge: float | Sequenc
             basis = U[:, :r] * S[:r]
         models.append(replace(model, basis=basis, white=np.full((L, d), float(white) * float(np.mean(E ** 2)) + floor)))
     return models[0] if np.ndim(ridge) == 0 else models
+
+
+def _fused_many(model: TrajectoryModel, frames, corrections=None) -> np.ndarray:
+    """:meth:`TrajectoryModel.fused` of N scenes' frames in one call (N, L, d): the fusion is per slice, so the N
+    scenes' slices are stacked on its time axis (the same numbers as N calls, without N calls' overhead)."""
+    from ..fusion import correlated_fusion
+
+    N, K, L = len(frames), len(model.relations), model.L
+    means = model.means[None] if corrections is None else model.means[None] + np.asarray(corrections)
+    means = np.broadcast_to(means, (N,) + model.means.shape)
+    origins = np.stack([o for o, _ in frames])                                  # (N, K, L, d)
+    rotations = np.stack([R for _, R in frames])                                # (N, K, L, d, d)
+    flat = lambda a, k: a[:, k].reshape((N * L,) + a.shape[3:])  # noqa: E731
+    cov = np.broadcast_to(model.covariance, (N,) + model.covariance.shape).reshape((N * L,) + model.covariance.shape[1:])
+    mean, _ = correlated_fusion([flat(rotations, k) for k in range(K)], [flat(origins, k) for k in range(K)],
+                                [flat(means, k) for k in range(K)], cov)
+    return mean.reshape(N, L, -1)
 
 
 def markov_chain(mean: np.ndarray, cov: np.ndarray) -> tuple[np.ndarray, list[np.ndarray], list[np.ndarray]]:
