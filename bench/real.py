@@ -359,7 +359,7 @@ def _number_or_cv(value: str) -> float | str:
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--data", type=Path, default=None,
-                        help="pbdlib data folder (default: the shared folder, see dbnimit.pbdlib)")
+                        help="pbdlib data folder (default: the one `dbnimit data fetch pbdlib` filled)")
     parser.add_argument("--kind", choices=("reach", "letters"), default="reach", help="data set (default: %(default)s)")
     parser.add_argument("--method", choices=METHODS, default="trajectory",
                         help="reproduction: product/GLS fusion, the factor-graph batch MAP with the smoothness prior or with "
@@ -413,7 +413,7 @@ def run(args: argparse.Namespace) -> int:
 
     folder = args.data if args.data is not None else default_data_folder()
     if folder is None or not Path(folder).is_dir():
-        raise ConfigError(f"--data: expected the pbdlib data folder, got {folder}")
+        raise ConfigError(f"--data: expected the pbdlib data folder, got {folder} (run: dbnimit data fetch pbdlib)")
     task = _task_from_args(args)
     grid = BANDWIDTH_GRID[args.kind] if args.bandwidth == "cv" else None
     shrink_grid = SHRINKAGE_GRID if args.shrinkage == "cv" else None

@@ -82,7 +82,7 @@ def _workload(args: argparse.Namespace):
 
     folder = args.data or default_data_folder()
     if folder is None:
-        raise ConfigError("--data: expected the pbdlib data folder (not found beside the source tree)")
+        raise ConfigError("--data: expected the pbdlib data folder (none in the data cache; run: dbnimit data fetch pbdlib)")
     letters = Path(folder) / "letters"
     files = sorted(letters.glob("*.npz"))[:args.letters]
     groups = {f.stem: [real.with_endpoint_frames(d) for d in load_letters(f)[:real.LETTER_DEMOS]] for f in files}

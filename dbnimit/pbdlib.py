@@ -1,6 +1,7 @@
 """Loaders for the 2-D human demonstrations of the PbDlib project (converted to plain NPZ).
 
-Formats (see the data folder's README.md): ``reach_target/demo_NN.npz`` holds ``t`` (T,),
+Formats (docs/data_format.md; ``dbnimit data fetch pbdlib`` downloads and converts them):
+``reach_target/demo_NN.npz`` holds ``t`` (T,),
 ``x`` (T, 2) and two constant frames ``start_*``/``target_*`` (origin (2,), rotation (2, 2)
 whose columns are the frame axes in world coordinates); ``letters/X.npz`` holds ``t`` (200,)
 and ``pos`` (N, 200, 2), N demonstrations of one letter.
@@ -23,15 +24,13 @@ _ROTATION_TOL = 1e-6
 
 
 def default_data_folder() -> Path | None:
-    """The shared pbdlib data folder: $DBNIMIT_SHARED_DATA/pbdlib, else ``shared/data/pbdlib`` beside the source tree or
-    beside the current folder or one of its parents, whichever exists first (None if none does)."""
-    candidates = []
-    if os.environ.get("DBNIMIT_SHARED_DATA"):
-        candidates.append(Path(os.environ["DBNIMIT_SHARED_DATA"]) / "pbdlib")
-    candidates.append(Path(__file__).resolve().parents[1].parent / "shared" / "data" / "pbdlib")
-    here = Path.cwd().resolve()
-    candidates += [folder / "shared" / "data" / "pbdlib" for folder in (here, *here.parents)]
-    return next((c for c in candidates if c.is_dir()), None)
+    """The converted pbdlib data in the user cache (``dbnimit data fetch pbdlib`` puts it there:
+    $DBNIMIT_DATA/pbdlib, else $XDG_CACHE_HOME/dbnimit/pbdlib), or None when it was not fetched."""
+    from .datasets import cache_folder
+    from .datasets.pbdlib_source import converted_folder, is_complete
+
+    folder = converted_folder(cache_folder())
+    return folder if is_complete(folder) else None
 
 
 def rotation_angle(R: np.ndarray, where: str) -> float:

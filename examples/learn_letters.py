@@ -19,7 +19,7 @@ from _common import save_figure
 
 def main(argv: list[str] | None = None) -> dict:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--data", type=Path, default=None, help="pbdlib data folder (default: found as bench real does)")
+    parser.add_argument("--data", type=Path, default=None, help="pbdlib data folder (default: the one `dbnimit data fetch pbdlib` filled)")
     parser.add_argument("--letter", default="G", help="letter file X.npz (default: %(default)s)")
     parser.add_argument("--demos", type=int, default=10, help="demonstrations used, the last held out (default: 10)")
     parser.add_argument("--out", type=Path, default=Path("example-figures"))
@@ -34,7 +34,7 @@ def main(argv: list[str] | None = None) -> dict:
 
     folder = args.data or default_data_folder()
     if folder is None:
-        parser.error("no pbdlib data folder found; pass --data")
+        parser.error("no pbdlib data found; run `dbnimit data fetch pbdlib` or pass --data")
     letters = Path(folder) / "letters" if (Path(folder) / "letters").is_dir() else Path(folder)
     demos = [with_endpoint_frames(d) for d in load_letters(letters / f"{args.letter}.npz")[:args.demos]]
     train, held = demos[:-1], demos[-1]

@@ -290,10 +290,8 @@ def test_letters_loader_on_synthetic_files(tmp_path):
         pbdlib.load_letters(tmp_path, letter="C")
 
 
-@pytest.mark.skipif(pbdlib.default_data_folder() is None,
-                    reason="shared pbdlib data not found ($DBNIMIT_SHARED_DATA, shared/data beside the tree or an ancestor of the cwd)")
-def test_real_pbdlib_data_loads():
-    folder = pbdlib.default_data_folder()
+def test_real_pbdlib_data_loads(pbdlib_data):
+    folder = pbdlib_data
     demos = pbdlib.load_reach_target(folder / "reach_target")
     assert len(demos) == 9
     for d in demos:

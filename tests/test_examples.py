@@ -11,7 +11,6 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from dbnimit.pbdlib import default_data_folder
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 DOC = Path(__file__).resolve().parents[1] / "docs" / "examples.md"
@@ -30,23 +29,9 @@ def example(monkeypatch):
 
 
 @pytest.fixture(scope="module")
-def letters(tmp_path_factory):
-    """The pbdlib data where it is (the shared folder), else a letter file of the same format: 10 noisy
-    copies of a G-like stroke (from the top right anticlockwise round to the right, then in to the centre)."""
-    found = default_data_folder()
-    if found is not None and (found / "letters" / "G.npz").is_file():
-        return found
-    folder = tmp_path_factory.mktemp("pbdlib") / "letters"
-    folder.mkdir()
-    rng = np.random.default_rng(4)
-    s = np.linspace(0.0, 1.0, 200)
-    angle = 0.3 * np.pi + 1.7 * np.pi * np.minimum(s / 0.8, 1.0)
-    radius = np.where(s < 0.8, 8.0, 8.0 * (1.0 - (s - 0.8) / 0.2 * 0.9))
-    base = np.stack([radius * np.cos(angle), radius * np.sin(angle)], axis=1)
-    bulge = np.sin(np.pi * s)[None, :, None] * rng.normal(0, 1.0, (10, 1, 2))   # writers differ mid-stroke
-    pos = base + bulge + rng.normal(0, 0.3, (10, 1, 2)) + rng.normal(0, 0.05, (10, 200, 2))
-    np.savez(folder / "G.npz", t=s * 2.0, pos=pos)
-    return folder.parent
+def letters(pbdlib_data):
+    """The real pbdlib letters (A and G, converted from the upstream files in tests/data)."""
+    return pbdlib_data
 
 
 def _figure_ok(path: Path) -> None:
