@@ -1,4 +1,4 @@
-"""The whole chain of the design notes (shared/DESIGN.md) as functions, one per stage, each timed:
+"""The whole chain of imitation (thesis §5.1, data acquisition ch. 4) as functions, one per stage, each timed:
 
 demonstrate → render → perceive → align → learn → reproduce → simulate.
 

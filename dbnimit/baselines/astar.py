@@ -14,8 +14,8 @@ heuristic is the thesis's: the cost of the product-of-Gaussians mean summed over
 layers, which never exceeds the true remaining cost (the joint term's least value is 0).
 
 The lattice is never built: networkx's ``astar_path`` walks :class:`LazyLatticeGraph`, whose
-adjacency is generated when A* expands a node (an eager 100 × 2000 lattice costs 6 s and 0.9 GB,
-the design notes, shared/DESIGN.md); a layer's node configurations and costs are computed the first time
+adjacency is generated when A* expands a node (an eager 100 × 2000 lattice costs 6 s and
+0.9 GB, as measured when this module was written); a layer's node configurations and costs are computed the first time
 the search reaches it.
 """
 
