@@ -121,7 +121,7 @@ def reproduce_trajectory(skill: Skill, scene: Scene, method: str, velocity_sigma
 
     settings = None if velocity_sigma is None else {"velocity_sigma": float(velocity_sigma)}
     if method == "trajectory":
-        from ..learning.trajectory import trajectory_settings
+        from ..inference.adapter import trajectory_settings
 
         settings = trajectory_settings(skill, settings)
     return np.asarray(reproduce(skill, scene, method="batch", settings=settings).effector)

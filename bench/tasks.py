@@ -16,6 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
+from dbnimit.sweep.study import labelled_contexts as _variants, task_skill as _skill
+
 NAME = "tasks"
 HELP = "Success rates of the three thesis tasks on Zora over random new contexts (and HAL joint constraints)."
 
@@ -62,40 +64,6 @@ def check_factors(names: list[str]) -> None:
     unknown = [f for f in names if f not in available()]
     if unknown:
         raise ConfigError(f"--factor: unknown factor type(s) {', '.join(unknown)}; expected one of {', '.join(available())}")
-
-
-def _skill(task_name: str, seed: int, perceived: bool, factors: tuple[str, ...] = ()):
-    """The skill of a shipped task learned from its demonstrator's runs (``factors``: appended to the task's
-    reproduction.factors first, as a task file naming them would)."""
-    from dbnimit import pipeline
-    from dbnimit.task import Task
-    from dbnimit import tasks
-
-    task = Task.load(tasks.path(task_name))
-    extra = [f for f in factors if f not in task.reproduction.factors]
-    if extra:
-        spec = task.to_dict()
-        spec["reproduction"]["factors"] = list(task.reproduction.factors) + extra
-        task = Task.from_dict(spec, source=task.source)
-    runs = pipeline.demonstrate_stage(task, task.demonstrator.demos, seed, progress=False)
-    if perceived:
-        pipeline.render_stage(runs, progress=False)
-        demos, _ = pipeline.perceive_stage(runs, progress=False)
-    else:
-        demos = [r.truth for r in runs]
-    return pipeline.skill_from(task, task_name, demos, progress=False)
-
-
-def _variants(contexts: list, name: str, obstacles: bool = True):
-    """(label, context) pairs: the free contexts, then (with ``obstacles``) each of them in every variant of the
-    task file (:func:`dbnimit.execution.contexts.variants`), context by context."""
-    from dbnimit.execution.contexts import variants
-
-    out = [(name, c) for c in contexts]
-    if obstacles:
-        for c in contexts:
-            out += variants(c)
-    return out
 
 
 def failure_reason(outcome) -> str:

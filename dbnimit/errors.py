@@ -39,6 +39,13 @@ def engine_failure(engine: str, error: RuntimeError) -> "InferenceError":
                           "engine; reproduction.solver: numpy damps every step and may solve it)")
 
 
+def key_text(key: object) -> str:
+    """A key as an error message shows it: plain when printable, else quoted (newlines, spaces, non-strings)."""
+    if isinstance(key, str) and key and key.isprintable() and key.strip() == key:
+        return key
+    return repr(key)
+
+
 def where(source: str | None, field: str) -> str:
     """Format the location part of an error message: ``'file.yaml: relations[0].frame'``."""
     return f"{source}: {field}" if source else field

@@ -222,7 +222,7 @@ class GraphTerm:
 
     def factors(self) -> list:
         """The gtsam factors of the term, over the inference's keys of q_t."""
-        from dbnimit.inference.gtsam_graph import q_key
+        from dbnimit.inference.keys import q_key
 
         return list(self.make(q_key))
 

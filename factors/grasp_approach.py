@@ -26,7 +26,7 @@ import numpy as np
 from ..errors import ConfigError
 from ._params import number, numbers
 from ..geometry import ObstacleArrays
-from ..inference.problem import ObstacleData
+from ..inference.obstacles import ObstacleData
 from ._terms import PairContext, PairTerm, SliceContext, SliceTerm, SparseRows
 from .interpolated_obstacle import fractions, interpolated_hinge_rows
 from .obstacle import hinge_rows

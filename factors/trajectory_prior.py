@@ -18,7 +18,7 @@ exact, because it happens on the full Gaussian before the solve.
 
 The model comes from :class:`Params` ``model`` (``settings.factor_params["trajectory_prior"]``; a
 TrajectoryModel: ``learn(..., trajectory=...)`` puts one in ``skill.trajectory``, and
-:func:`dbnimit.learning.trajectory.trajectory_settings` puts it into the settings). Named in a task's
+:func:`dbnimit.inference.adapter.trajectory_settings` puts it into the settings). Named in a task's
 ``reproduction.factors`` without it, the factor is a ConfigError.
 """
 
@@ -86,7 +86,7 @@ def build(problem) -> list:
     if model is None:
         raise ConfigError("factor trajectory_prior: factor_params.trajectory_prior.model: expected the skill's trajectory "
                           "model "
-                          "(learn(task, demos, trajectory=True), then dbnimit.learning.trajectory_settings(skill, settings))")
+                          "(learn(task, demos, trajectory=True), then dbnimit.inference.adapter.trajectory_settings(skill, settings))")
     if problem.L < 2:
         return []
     m, W0, A, V, _ = chain_rows(model, problem)

@@ -14,7 +14,8 @@ from dbnimit.inference.adapter import from_skill
 from dbnimit.inference.batch import BatchSolver
 from dbnimit.learning import Skill, learn
 from dbnimit.factors.trajectory_prior import Params
-from dbnimit.learning.trajectory import fit_trajectory, markov_chain, scene_frames, trajectory_settings
+from dbnimit.inference.adapter import trajectory_settings
+from dbnimit.learning.trajectory import fit_trajectory, markov_chain, scene_frames
 
 L = 30
 

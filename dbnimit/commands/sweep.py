@@ -45,7 +45,8 @@ def run(args: argparse.Namespace) -> int:
     items, variants = plan_items(spec)
     done = Journal(journal).done(items) if journal.exists() else {}
     needed = [name for name in spec.tasks if any(i.params["task"] == name for i in items if i.index not in done)]
-    shared = {"skills": learn_skills(spec, needed, progress=not args.quiet), "variants": variants}
+    shared = {"skills": learn_skills(spec, needed, progress=not args.quiet, **parallel_kwargs(args)),
+              "variants": variants}
     if done:
         print(f"resuming: {len(done)} of {len(items)} items already in {journal}", flush=True)
     engine = engine_name(args.workers, args.ray)

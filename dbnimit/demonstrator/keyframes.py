@@ -18,6 +18,7 @@ from scipy.spatial.transform import Rotation, Slerp
 
 from ..demonstration import Demonstration, Trajectory
 from ..errors import ConfigError
+from .run import DemoRun
 from .timewarp import TimeWarp, random_time_warp
 
 __all__ = ["demonstrate_keyframes", "SOURCE", "KNOT_JITTER"]
@@ -123,7 +124,6 @@ def demonstrate_keyframes(task, n_demos: int | None = None, seed: int = 0) -> li
     """``n_demos`` (default: the file's ``demonstrator.demos``) keyframe demonstrations of ``task``,
     reproducible from ``seed``, as :class:`~dbnimit.demonstrator.DemoRun` (ground truth only)."""
     from ..execution.contexts import sample_context, task_of
-    from .recording import DemoRun
 
     task = task_of(task)
     spec = task.demonstrator

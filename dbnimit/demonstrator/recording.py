@@ -9,16 +9,13 @@ PyBullet :class:`dbnimit.sim.World` with marker-textured bodies and renders came
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-
 import numpy as np
 
-from ..demonstration import Demonstration
 from ..errors import ConfigError
-from ..perception.marker_map import MarkerMap
 from ..sim.camera import Camera
 from .markers import hal_boxes, marker_map, object_boxes
-from .script import Realisation, realise
+from .run import DemoRun
+from .script import realise
 from .tasks import demonstrator_of, sample_context, task_module
 
 __all__ = ["DemoRun", "demonstrate", "DEFAULT_RATE", "DEFAULT_FPS", "DEFAULT_RESOLUTION", "default_camera"]
@@ -26,23 +23,6 @@ __all__ = ["DemoRun", "demonstrate", "DEFAULT_RATE", "DEFAULT_FPS", "DEFAULT_RES
 DEFAULT_RATE = 50.0          # Hz, ground truth
 DEFAULT_FPS = 5.0            # camera frames per second, as in the thesis (§6.1.1)
 DEFAULT_RESOLUTION = (480, 360)
-
-
-@dataclass
-class DemoRun:
-    """One demonstration: ground truth, camera frames (if rendered), the camera, marker map and scene context."""
-
-    name: str
-    task: str
-    truth: Demonstration
-    context: dict
-    camera: Camera
-    marker_map: MarkerMap
-    frames: list[np.ndarray] = field(default_factory=list)   # RGB (H, W, 3) uint8 at ``times``
-    times: np.ndarray = field(default_factory=lambda: np.zeros(0))
-    realisation: Realisation | None = None
-    bodies: list[dict] = field(default_factory=list)
-    spec: object = None          # the Task (task file) demonstrated
 
 
 def default_camera(task, width: int = DEFAULT_RESOLUTION[0], height: int = DEFAULT_RESOLUTION[1]) -> Camera:

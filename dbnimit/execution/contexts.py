@@ -236,7 +236,7 @@ def with_forbidden(context: Context, surface: str, region: tuple[float, float, f
 def with_variant(context: Context, variant: Any) -> Context:
     """``context`` changed as the task file's variant (a :class:`~dbnimit.task_scene.VariantSpec` or its
     name) says: obstacles from its generators (:mod:`dbnimit.execution.variants`), a forbidden region."""
-    from .variants import GENERATORS
+    from .obstacle_layouts import variant_obstacles
 
     if isinstance(variant, str):
         found = [v for v in context.spec.variants if v.name == variant]
@@ -251,7 +251,7 @@ def with_variant(context: Context, variant: Any) -> Context:
     if variant.obstacles:
         obstacles = list(out.obstacles)
         for kind, params in variant.obstacles.items():
-            obstacles += GENERATORS[kind].build(context, params)
+            obstacles += variant_obstacles(kind, context, params)
         out = out.with_obstacles(obstacles, variant.name)
     return out
 

@@ -4,27 +4,28 @@ Each generator places obstacles relative to the objects of a context: ``column``
 four spheres half-way between two points, beside the straight path) and ``u_shape`` (fig 6.10, a U
 of boxes fitted between them). The two points are objects of the task (``from``, ``to``), each
 moved by an optional ``from_offset`` / ``to_offset`` (m, world), e.g. to where the carried object's
-centre is when it stands on the target. The geometry itself lives in :mod:`dbnimit.bench._scenes`.
+centre is when it stands on the target. The geometry, and building a variant's obstacles, live in
+:mod:`dbnimit.execution.obstacle_layouts` (this module only says what a task file may write).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 
-from ..errors import ConfigError, where
+from ..errors import ConfigError, key_text, where
 
 __all__ = ["Generator", "GENERATORS"]
 
 
 @dataclass(frozen=True)
 class Generator:
-    """An obstacle generator: the parameters it takes (name -> default, None = required) and its function."""
+    """An obstacle generator: the parameters it takes (name -> default, None = required); the obstacles it
+    makes are built by :func:`dbnimit.execution.obstacle_layouts.variant_obstacles`."""
 
     params: dict[str, Any]
-    make: Callable[..., list]
 
     def check(self, source: str | None, params: Any, key: str, bodies: set[str]) -> None:
         """ConfigError naming ``key`` unless ``params`` fit (known keys, object names, numbers)."""
@@ -32,8 +33,6 @@ class Generator:
             raise ConfigError(f"{where(source, key)}: expected a mapping of {', '.join(self.params)}, got {params!r}")
         for k in params:
             if k not in self.params:
-                from ..task_scene import key_text
-
                 raise ConfigError(f"{where(source, f'{key}.{key_text(k)}')}: unknown key; expected one of "
                                   f"{', '.join(self.params)}")
         for k, default in self.params.items():
@@ -50,29 +49,10 @@ class Generator:
                                                      and np.isfinite(value) and value >= 0):
                 raise ConfigError(f"{where(source, f'{key}.{k}')}: expected a finite number >= 0 (m), got {value!r}")
 
-    def build(self, context, params: dict[str, Any]) -> list:
-        """The obstacles for ``context``."""
-        values = {k: params.get(k, d) for k, d in self.params.items()}
-        a = context.position(values.pop("from")) + np.asarray(values.pop("from_offset"), float)
-        b = context.position(values.pop("to")) + np.asarray(values.pop("to_offset"), float)
-        return self.make(a, b, **values)
-
-
-def _column(a, b, offset: float, radius: float) -> list:
-    from ..bench._scenes import column_obstacles
-
-    return column_obstacles(a, b, radius=radius, offset=offset)
-
-
-def _u_shape(a, b, transport_height: float, clearance: float, depth: float) -> list:
-    from ..bench._scenes import fitted_u_shape
-
-    return fitted_u_shape(a, b, transport_height, clearance=clearance, depth=depth)
-
 
 _POINTS = {"from": None, "to": None, "from_offset": [0.0, 0.0, 0.0], "to_offset": [0.0, 0.0, 0.0]}
 GENERATORS: dict[str, Generator] = {
-    "column": Generator({**_POINTS, "offset": 0.06, "radius": 0.045}, _column),
-    "u_shape": Generator({**_POINTS, "transport_height": 0.15, "clearance": 0.12, "depth": 0.20}, _u_shape),
+    "column": Generator({**_POINTS, "offset": 0.06, "radius": 0.045}),
+    "u_shape": Generator({**_POINTS, "transport_height": 0.15, "clearance": 0.12, "depth": 0.20}),
 }
 """The obstacle generators by the name a variant uses."""

@@ -12,12 +12,12 @@ from functools import lru_cache
 
 import numpy as np
 
-from ..errors import ConfigError, SceneError
+from ..errors import ConfigError, DataError, SceneError
 from .kinematics import ChainKinematics, PointKinematics
 from .problem import Problem, make_obstacle, make_problem
 from .settings import InferenceSettings
 
-__all__ = ["from_skill", "resolve_kinematics", "settings_for"]
+__all__ = ["from_skill", "resolve_kinematics", "settings_for", "trajectory_settings"]
 
 
 @lru_cache(maxsize=16)
@@ -31,6 +31,21 @@ def settings_for(skill, settings: InferenceSettings | dict | None) -> InferenceS
     """Explicit settings, else the task's reproduction defaults (obstacle margin and σ, extra factor types and
     their typed parameters)."""
     return _base_settings(skill, settings)
+
+
+def trajectory_settings(skill, settings=None):
+    """Inference settings (the task's by default) with the skill's trajectory model in
+    ``factor_params["trajectory_prior"]``
+    and the factor ``trajectory_prior`` in the factor set instead of ``motion`` — what ``reproduce`` needs to use
+    the model. The chain is a learned Gauss–Markov motion prior, so the random-walk smoothness would count the
+    path's smoothness twice (letters: 1.704 with it, docs/benchmarks.md)."""
+    if skill.trajectory is None:
+        raise DataError(f"skill {skill.task.name!r} has no trajectory model; learn it with learn(task, demos, trajectory=True)")
+    base = settings_for(skill, settings)
+    factors = tuple(f for f in base.factors if f not in ("motion", "trajectory_prior")) + ("trajectory_prior",)
+    from ..factors.trajectory_prior import NAME, Params
+
+    return base.with_(factors=factors, factor_params={**base.factor_params, NAME: Params(model=skill.trajectory)})
 
 
 def _base_settings(skill, settings: InferenceSettings | dict | None) -> InferenceSettings:

@@ -4,12 +4,9 @@ banded LM) or "gtsam" (:class:`.gtsam_engine.GtsamSolver`, gtsam's LM / Dogleg o
 from __future__ import annotations
 
 from .batch import BatchSolver
-from .settings import InferenceSettings
+from .settings import SOLVERS, InferenceSettings
 
 __all__ = ["solver_for", "SOLVERS"]
-
-#: The engines ``settings.solver`` names.
-SOLVERS: tuple[str, ...] = ("numpy", "gtsam")
 
 
 def solver_for(settings: InferenceSettings):

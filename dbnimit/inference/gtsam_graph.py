@@ -16,20 +16,11 @@ import gtsam
 import numpy as np
 
 from ..factors.observation import object_variables
+from .keys import q_key, x_key
 from .problem import Problem
 
 __all__ = ["q_key", "x_key", "GraphBuild", "slice_rows", "factor_dim", "SliceEvaluator", "slice_factor", "native_factors", "build_graph", "solve_gtsam",
            "trajectory_from_values"]
-
-
-def q_key(t: int) -> int:
-    """Key of q_t (prints as 'q<t>')."""
-    return gtsam.symbol("q", int(t))
-
-
-def x_key(i: int) -> int:
-    """Key of object variable i (prints as 'x<i>')."""
-    return gtsam.symbol("x", int(i))
 
 
 @dataclass

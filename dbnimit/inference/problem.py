@@ -17,6 +17,7 @@ from ..errors import ConfigError, SceneError
 from ..factors import DifferenceTerm, GraphTerm, PairContext, PairTerm, PriorTerm, SliceContext, SliceTerm, SparseRows
 from ..factors._so3 import log_map
 from .kinematics import ChainKinematics, PointKinematics
+from .obstacles import ObstacleData, make_obstacle
 from .settings import InferenceSettings
 from .start_model import blended_mean, ramped_variance, start_weights
 
@@ -38,49 +39,6 @@ class RelationData:
     rot_mean_R: np.ndarray | None = None  # (L, 3, 3) mean relative rotation (pose relations)
     static: bool = True  # the referenced object pose is the same at every slice
     obs_sigma: float = 0.005
-
-
-@dataclass
-class ObstacleData:
-    """A sphere (center, radius) or an oriented box (center, half_extents, R) in world coordinates."""
-
-    kind: str
-    center: np.ndarray
-    radius: float = 0.0
-    half_extents: np.ndarray | None = None
-    R: np.ndarray | None = None
-    label: str = "obstacle"
-
-
-def make_obstacle(obstacle, dim: int, label: str) -> ObstacleData:
-    """An ObstacleData from a dbnimit.Sphere/Box-like object or a dict {center, radius | half_extents}."""
-    get = (lambda k: obstacle.get(k)) if isinstance(obstacle, dict) else (lambda k: getattr(obstacle, k, None))
-    center = get("center")
-    if center is None:
-        raise SceneError(f"scene: obstacles[{label}]: expected a Sphere(center, radius) or Box(center, half_extents)")
-    center = np.asarray(center, dtype=float).reshape(-1)
-    if center.shape != (dim,):
-        raise SceneError(f"scene: obstacles[{label}].center: expected {dim} coordinates, got {center.shape[0]}")
-    if get("radius") is not None:
-        radius = float(get("radius"))
-        if not radius > 0:
-            raise SceneError(f"scene: obstacles[{label}].radius = {radius}; expected > 0")
-        return ObstacleData("sphere", center, radius=radius, label=label)
-    half = get("half_extents")
-    if half is None:
-        raise SceneError(f"scene: obstacles[{label}]: expected a radius (sphere) or half_extents (box)")
-    half = np.asarray(half, dtype=float).reshape(-1)
-    if half.shape != (dim,) or not np.all(half > 0):
-        raise SceneError(f"scene: obstacles[{label}].half_extents: expected {dim} positive numbers, got {half}")
-    orientation = get("orientation")
-    if orientation is None:
-        R = np.eye(dim)
-    elif dim == 2:
-        a = float(np.asarray(orientation).reshape(-1)[0])
-        R = np.array([[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]])
-    else:
-        R = Rotation.from_quat(np.asarray(orientation, dtype=float)).as_matrix()
-    return ObstacleData("box", center, half_extents=half, R=R, label=label)
 
 
 class StackedJacobian:

@@ -7,7 +7,10 @@ from typing import Any, Mapping
 
 from ..errors import ConfigError
 
-__all__ = ["InferenceSettings", "DEFAULT_FACTORS"]
+__all__ = ["SOLVERS", "InferenceSettings", "DEFAULT_FACTORS"]
+
+SOLVERS: tuple[str, ...] = ("numpy", "gtsam")
+"""The solver engines ``reproduction.solver`` / ``settings.solver`` names (:mod:`dbnimit.inference.engines`)."""
 
 #: The factor types every reproduction uses unless a task's ``reproduction.factors`` says otherwise.
 DEFAULT_FACTORS: tuple[str, ...] = ("observation", "task_constraint", "joint_constraint", "obstacle",
@@ -175,8 +178,8 @@ class InferenceSettings:
         if self.strategy not in ("augmented_lagrangian", "ladder"):
             raise ConfigError(f"InferenceSettings: strategy = {self.strategy!r}; expected 'augmented_lagrangian' or "
                               "'ladder'")
-        if self.solver not in ("numpy", "gtsam"):
-            raise ConfigError(f"InferenceSettings: solver = {self.solver!r}; expected 'numpy' or 'gtsam'")
+        if self.solver not in SOLVERS:
+            raise ConfigError(f"InferenceSettings: solver = {self.solver!r}; expected one of {', '.join(SOLVERS)}")
         if self.replan_engine not in ("batch", "isam2"):
             raise ConfigError(f"InferenceSettings: replan_engine = {self.replan_engine!r}; expected 'batch' or 'isam2'")
         if self.gtsam_optimizer not in ("lm", "dogleg"):

@@ -4,7 +4,7 @@ The per-slice constraints (kernel regression, :mod:`.regression`) say how far th
 from each relation's mean at every time, but not how the whole path co-varies with where the
 objects are. This model keeps that: for every training demonstration n it takes the path the
 per-slice model predicts in that demonstration's own scene, ``base_n`` (the GLS / product fusion of
-the relations, :func:`dbnimit.fusion.correlated_fusion`), and the residual of the demonstration
+the relations, :func:`dbnimit.gaussians.correlated_fusion`), and the residual of the demonstration
 against it. Each relation k views that residual in its own frame, ``g_{k,n} = R_kᵀ (x_n − base_n)``
 (L·d numbers), and regresses it on the scene as that frame sees it, z_k (the other relations'
 reference poses in frame k):
@@ -40,7 +40,7 @@ import numpy as np
 from ..demonstration import Demonstration
 from ..errors import DataError, SceneError
 
-__all__ = ["TrajectoryModel", "demonstration_scene", "fit_trajectory", "trajectory_settings", "ARRAY_FIELDS", "scene_frames", "relation_frames_of", "markov_chain",
+__all__ = ["TrajectoryModel", "demonstration_scene", "fit_trajectory", "ARRAY_FIELDS", "scene_frames", "relation_frames_of", "markov_chain",
            "relation_covariance_of", "DEFAULT_RIDGE", "DEFAULT_RANK", "WHITE_FRACTION"]
 
 DEFAULT_RIDGE = 2.0
@@ -157,7 +157,7 @@ class TrajectoryModel:
     def fused(self, origins: np.ndarray, rotations: np.ndarray, corrections: np.ndarray | None = None) -> np.ndarray:
         """The GLS fusion (L, d) of the relations in these frames, their means shifted by ``corrections``
         (K, L, d; each in its relation's frame): the per-slice model's path when None."""
-        from ..fusion import correlated_fusion
+        from ..gaussians import correlated_fusion
 
         K = len(self.relations)
         means = self.means if corrections is None else self.means + corrections
@@ -323,20 +323,3 @@ def markov_chain(mean: np.ndarray, cov: np.ndarray) -> tuple[np.ndarray, list[np
         gains.append(A)
         whites.append(whitening(Sbb - A @ Sba.T))
     return W0, gains, whites
-
-
-def trajectory_settings(skill, settings=None):
-    """Inference settings (the task's by default) with the skill's trajectory model in
-    ``factor_params["trajectory_prior"]``
-    and the factor ``trajectory_prior`` in the factor set instead of ``motion`` — what ``reproduce`` needs to use
-    the model. The chain is a learned Gauss–Markov motion prior, so the random-walk smoothness would count the
-    path's smoothness twice (letters: 1.704 with it, docs/benchmarks.md)."""
-    from ..inference.adapter import settings_for
-
-    if skill.trajectory is None:
-        raise DataError(f"skill {skill.task.name!r} has no trajectory model; learn it with learn(task, demos, trajectory=True)")
-    base = settings_for(skill, settings)
-    factors = tuple(f for f in base.factors if f not in ("motion", "trajectory_prior")) + ("trajectory_prior",)
-    from ..factors.trajectory_prior import NAME, Params
-
-    return base.with_(factors=factors, factor_params={**base.factor_params, NAME: Params(model=skill.trajectory)})

@@ -163,14 +163,14 @@ def load_spec(path: str | os.PathLike) -> SweepSpec:
 def plan_items(spec: SweepSpec) -> tuple[list, dict]:
     """The items of ``spec`` in their fixed order and each task's (variant label, context) list (no skills yet:
     contexts are cheap to draw, skills are not)."""
-    from ..bench.tasks import _variants
     from ..execution import sample_contexts
     from .items import make_items
+    from .study import labelled_contexts
 
     variants, params = {}, []
     grid = spec.setting_grid()
     for name in spec.tasks:
-        variants[name] = _variants(sample_contexts(name, spec.contexts, seed=spec.seed + 100), name,
+        variants[name] = labelled_contexts(sample_contexts(name, spec.contexts, seed=spec.seed + 100), name,
                                    obstacles=spec.obstacles)
         for k, (label, context) in enumerate(variants[name]):
             if spec.variants and not any(w in label.lower() for w in spec.variants):
@@ -187,16 +187,17 @@ def plan_items(spec: SweepSpec) -> tuple[list, dict]:
     return make_items(params, spec.seed), variants
 
 
-def learn_skills(spec: SweepSpec, tasks: Sequence[str], progress: bool = True) -> dict:
-    """One skill per task name, learned from the HAL demonstrator as ``spec.demonstrations`` says."""
-    from ..bench.tasks import _skill
+def learn_skills(spec: SweepSpec, tasks: Sequence[str], progress: bool = True, *, workers: int | None = None,
+                 ray: str | None = None) -> dict:
+    """One skill per task name, learned from the HAL demonstrator as ``spec.demonstrations`` says, in the
+    sweep's workers (``workers``, ``ray`` as :func:`dbnimit.sweep.run_items` takes them)."""
+    from .study import learn_task_skills
 
-    skills = {}
-    for name in tasks:
-        if progress:
-            print(f"learning {name} from the HAL demonstrator ({spec.demonstrations.replace('_', ' ')})", flush=True)
-        skills[name] = _skill(name, spec.seed, spec.demonstrations == "perceived")
-    return skills
+    tasks = list(tasks)
+    if progress and tasks:
+        print(f"learning {', '.join(tasks)} from the HAL demonstrator ({spec.demonstrations.replace('_', ' ')})",
+              flush=True)
+    return learn_task_skills(tasks, spec.seed, spec.demonstrations == "perceived", workers=workers, ray=ray)
 
 
 def build(spec: SweepSpec, progress: bool = True, done: Iterable[int] = ()) -> tuple[list, dict]:

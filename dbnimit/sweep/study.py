@@ -15,7 +15,58 @@ import numpy as np
 
 from .items import Item, plain
 
-__all__ = ["context_item", "reproduce_in"]
+__all__ = ["context_item", "reproduce_in", "task_skill", "learn_task_skills", "labelled_contexts"]
+
+
+def task_skill(task_name: str, seed: int, perceived: bool, factors: tuple[str, ...] = ()):
+    """The skill of a shipped task learned from its demonstrator's runs (``factors``: appended to the task's
+    reproduction.factors first, as a task file naming them would)."""
+    from .. import pipeline, tasks
+    from ..task import Task
+
+    task = Task.load(tasks.path(task_name))
+    extra = [f for f in factors if f not in task.reproduction.factors]
+    if extra:
+        spec = task.to_dict()
+        spec["reproduction"]["factors"] = list(task.reproduction.factors) + extra
+        task = Task.from_dict(spec, source=task.source)
+    runs = pipeline.demonstrate_stage(task, task.demonstrator.demos, seed, progress=False)
+    if perceived:
+        pipeline.render_stage(runs, progress=False)
+        demos, _ = pipeline.perceive_stage(runs, progress=False)
+    else:
+        demos = [r.truth for r in runs]
+    return pipeline.skill_from(task, task_name, demos, progress=False)
+
+
+def _skill_item(item: Item, shared: dict) -> dict:
+    p = item.params
+    return {"skill": task_skill(p["task"], p["seed"], p["perceived"], tuple(p["factors"]))}
+
+
+def learn_task_skills(task_names: list[str], seed: int, perceived: bool, factors: tuple[str, ...] = (), *,
+                      workers: int | None = None, ray: str | None = None) -> dict:
+    """One skill per task name (:func:`task_skill`), learned in the sweep's workers, one task per worker."""
+    from .items import make_items
+    from .runner import run_items
+
+    params = [{"task": name, "seed": seed, "perceived": perceived, "factors": list(factors)} for name in task_names]
+    if not params:
+        return {}
+    records = run_items(_skill_item, make_items(params, seed), None, workers=workers, ray=ray, progress=False)
+    return {name: record["skill"] for name, record in zip(task_names, records)}
+
+
+def labelled_contexts(contexts: list, name: str, obstacles: bool = True) -> list:
+    """(label, context) pairs: the free contexts, then (with ``obstacles``) each of them in every variant of the
+    task file (:func:`dbnimit.execution.contexts.variants`), context by context."""
+    from ..execution.contexts import variants
+
+    out = [(name, c) for c in contexts]
+    if obstacles:
+        for c in contexts:
+            out += variants(c)
+    return out
 
 
 def reproduce_in(skill, context, method: str, settings: dict[str, Any] | None = None):
