@@ -1,10 +1,12 @@
 """Write a new factor type and use it: a floor the reproduced letter must stay above.
 
-The factor lives in ``examples/my_factors/plane_side.py`` (a residual, its Jacobian, a Params dataclass:
-docs/new_factor.md). Adding that folder to ``dbnimit.factors.__path__`` makes the registry find it by
-name; the settings then name it like any shipped type. The letter is reproduced with and without the
-floor, and the plot shows both against it.
+The factor lives in a plug-in package of its own, ``examples/plane_side`` (module
+``dbnimit_plane_side/plane_side.py``: a residual, its Jacobian, a Params dataclass; docs/new_factor.md).
+Its entry point in the group ``dbnimit.factors`` makes the registry find it by name once installed; the
+settings then name it like any shipped type. The letter is reproduced with and without the floor, and
+the plot shows both against it.
 
+    pip install examples/plane_side
     python examples/new_factor.py --letter G --out figures/
 """
 
@@ -37,9 +39,8 @@ def main(argv: list[str] | None = None) -> dict:
     from dbnimit.inference.settings import DEFAULT_FACTORS, InferenceSettings
     from dbnimit.pbdlib import default_data_folder, load_letters
 
-    if str(HERE / "my_factors") not in factors.__path__:
-        factors.__path__.append(str(HERE / "my_factors"))     # the registry now lists plane_side
-    assert "plane_side" in factors.available()
+    if "plane_side" not in factors.available():                # listed once the plug-in package is installed
+        parser.error(f"the factor type plane_side is not installed; run: pip install {HERE / 'plane_side'}")
 
     folder = args.data or default_data_folder()
     if folder is None:

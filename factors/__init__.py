@@ -20,20 +20,32 @@ from types import ModuleType
 from ..errors import ConfigError
 from ._terms import DifferenceTerm, GraphTerm, PairContext, PairTerm, PriorTerm, SliceContext, SliceTerm, SparseRows
 
-__all__ = ["available", "get", "SliceContext", "SliceTerm", "PairContext", "PairTerm", "PriorTerm", "DifferenceTerm",
+__all__ = ["available", "shipped", "get", "SliceContext", "SliceTerm", "PairContext", "PairTerm", "PriorTerm", "DifferenceTerm",
            "GraphTerm", "SparseRows"]
 
 
-def available() -> list[str]:
-    """Names of the factor types installed (module names in this package)."""
+def shipped() -> list[str]:
+    """Names of the factor types of this package (its module names)."""
     return sorted(m.name for m in pkgutil.iter_modules(__path__) if not m.name.startswith("_"))
+
+
+def available() -> list[str]:
+    """Names of the factor types installed: this package's modules and the plug-ins (:mod:`dbnimit.plugins`)."""
+    from .. import plugins
+
+    return sorted(set(shipped()) | set(plugins.names("factors")))
 
 
 def get(name: str) -> ModuleType:
     """The module of factor type ``name``; an unknown name is a ConfigError listing the known ones."""
     if name not in available():
         raise ConfigError(f"unknown factor type {name!r}; available: {', '.join(available()) or 'none'}")
-    module = importlib.import_module(f"{__name__}.{name}")
+    if name in shipped():
+        module = importlib.import_module(f"{__name__}.{name}")
+    else:
+        from .. import plugins
+
+        module = plugins.load("factors", name)
     if not callable(getattr(module, "build", None)):
         raise ConfigError(f"factor type {name!r}: module {module.__name__} defines no build(problem)")
     return module

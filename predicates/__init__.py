@@ -23,21 +23,33 @@ from typing import Any, Mapping
 from ..errors import ConfigError, where
 from ._common import Verdict
 
-__all__ = ["available", "get", "parse_tree", "evaluate_tree", "Verdict"]
+__all__ = ["available", "shipped", "get", "parse_tree", "evaluate_tree", "Verdict"]
 
 COMPOSITES = ("all", "any")
 
 
-def available() -> list[str]:
-    """Names of the installed predicates (module names in this package)."""
+def shipped() -> list[str]:
+    """Names of the predicates of this package (its module names)."""
     return sorted(m.name for m in pkgutil.iter_modules(__path__) if not m.name.startswith("_"))
+
+
+def available() -> list[str]:
+    """Names of the installed predicates: this package's modules and the plug-ins (:mod:`dbnimit.plugins`)."""
+    from .. import plugins
+
+    return sorted(set(shipped()) | set(plugins.names("predicates")))
 
 
 def get(name: str) -> ModuleType:
     """The module of predicate ``name``; an unknown name is a ConfigError listing the known ones."""
     if name not in available():
         raise ConfigError(f"unknown predicate {name!r}; available: {', '.join(available())}")
-    module = importlib.import_module(f"{__name__}.{name}")
+    if name in shipped():
+        module = importlib.import_module(f"{__name__}.{name}")
+    else:
+        from .. import plugins
+
+        module = plugins.load("predicates", name)
     if not callable(getattr(module, "measure", None)) or not callable(getattr(module, "parse", None)):
         raise ConfigError(f"predicate {name!r}: module {module.__name__} defines no parse() and measure()")
     return module

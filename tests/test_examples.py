@@ -55,7 +55,24 @@ def test_learn_letters(example, letters, tmp_path):
     assert out["endpoint"] < 0.5 and 0 < out["rmse"] < 3.0       # data units (the letters span about ±10)
 
 
-def test_new_factor_keeps_the_letter_above_the_floor(example, letters, tmp_path):
+@pytest.fixture
+def plane_side_installed(tmp_path, monkeypatch):
+    """The example plug-in package as pip would leave it installed: its source on sys.path and a dist-info
+    with its entry point (tests/test_plugins.py installs it with pip for real)."""
+    from dbnimit import plugins
+
+    info = tmp_path / "site" / "dbnimit_plane_side-0.1.0.dist-info"
+    info.mkdir(parents=True)
+    (info / "METADATA").write_text("Metadata-Version: 2.1\nName: dbnimit-plane-side\nVersion: 0.1.0\n")
+    (info / "entry_points.txt").write_text("[dbnimit.factors]\nplane_side = dbnimit_plane_side.plane_side\n")
+    monkeypatch.syspath_prepend(str(tmp_path / "site"))
+    monkeypatch.syspath_prepend(str(EXAMPLES / "plane_side"))
+    plugins.refresh()
+    yield
+    plugins.refresh()
+
+
+def test_new_factor_keeps_the_letter_above_the_floor(example, letters, plane_side_installed, tmp_path):
     out = example("new_factor").main(["--data", str(letters), "--demos", "6", "--out", str(tmp_path)])
     _figure_ok(out["figure"])
     assert out["below_free"] > 1.0                              # the floor cuts through the free reproduction

@@ -85,10 +85,11 @@ def _load_profiled(profile: RobotProfile, tip_link: str | None, with_spheres: bo
         acceleration = acceleration[:actuated] if len(acceleration) > actuated else DEFAULT_ACCELERATION_LIMIT
     spheres = CollisionSpheres.empty()
     if profile.spheres and with_spheres:
-        if not (DATA / profile.spheres).is_file():
-            raise RobotModelError(f"{profile.source}: spheres: {profile.spheres} not found in dbnimit/robots/data; "
+        folder = Path(profile.source).parent          # data/ for a shipped profile, a plug-in's own folder
+        if not (folder / profile.spheres).is_file():
+            raise RobotModelError(f"{profile.source}: spheres: {profile.spheres} not found in {folder.name}/; "
                                   f"fit it with python -m dbnimit.robots.meshfit {profile.name}")
-        spheres = load_spheres_csv(DATA / profile.spheres)
+        spheres = load_spheres_csv(folder / profile.spheres)
     chain_links = [model.root] + [j.child for j in joints]
     return Chain(profile.name, path, joints, model.root, np.asarray(acceleration, dtype=float),
                  _spheres_on_chain(spheres, chain_links))

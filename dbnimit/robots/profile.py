@@ -30,7 +30,7 @@ import numpy as np
 
 from ..errors import RobotModelError
 
-__all__ = ["RobotProfile", "load_profile", "profile_names", "gripper_of", "MOUNT_LINK", "TOOL_LINK"]
+__all__ = ["RobotProfile", "load_profile", "profile_names", "shipped_profile_names", "gripper_of", "MOUNT_LINK", "TOOL_LINK"]
 
 DATA = Path(__file__).parent / "data"
 PROFILE_FORMAT = 1
@@ -116,11 +116,14 @@ def _pose(source: str, key: str, value: Any, allowed: set[str]) -> dict[str, Any
 
 
 def _urdf_file(source: str, value: Any) -> Path:
-    if not isinstance(value, dict) or len(value) != 1 or next(iter(value)) not in ("data", "pybullet_data"):
-        raise _fail(source, "urdf", "{data: FILE} (shipped in dbnimit/robots/data) or {pybullet_data: FILE}", value)
+    if not isinstance(value, dict) or len(value) != 1 or next(iter(value)) not in ("data", "pybullet_data", "file"):
+        raise _fail(source, "urdf", "{data: FILE} (shipped in dbnimit/robots/data), {pybullet_data: FILE} or "
+                    "{file: PATH} (relative to the profile's folder)", value)
     where, name = next(iter(value.items()))
     if where == "data":
         path = DATA / str(name)
+    elif where == "file":
+        path = Path(source).parent / str(name)
     else:
         import pybullet_data
 
@@ -184,7 +187,7 @@ def profile_from_dict(data: Any, source: str = "<dict>") -> RobotProfile:
         raise _fail(source, "home", "a mapping task name -> tool position [x, y, z] (m)", home)
     spheres = data.get("spheres")
     if spheres is not None and (not isinstance(spheres, str) or not spheres.endswith(".csv")):
-        raise _fail(source, "spheres", "the file name of a sphere table (.csv) in dbnimit/robots/data", spheres)
+        raise _fail(source, "spheres", "the file name of a sphere table (.csv) beside the profile", spheres)
     fit = data.get("sphere_fit") or {}
     if not isinstance(fit, dict):
         raise _fail(source, "sphere_fit", "a mapping of fitting options", fit)
@@ -201,20 +204,38 @@ def profile_from_dict(data: Any, source: str = "<dict>") -> RobotProfile:
         description=str(data.get("description", "")), source=source)
 
 
-def profile_names() -> list[str]:
+def shipped_profile_names() -> list[str]:
     """Robots with a profile in ``data/``."""
     return sorted(p.stem for p in DATA.glob("*.yaml"))
 
 
+def profile_names() -> list[str]:
+    """Robots with a profile: those of ``data/`` and the plug-ins (:mod:`dbnimit.plugins`)."""
+    from .. import plugins
+
+    return sorted(set(shipped_profile_names()) | set(plugins.names("robots")))
+
+
+def _profile_path(name: str) -> Path:
+    if name in shipped_profile_names():
+        return DATA / f"{name}.yaml"
+    from .. import plugins
+
+    return plugins.load("robots", name)
+
+
 @lru_cache(maxsize=None)
 def load_profile(name: str) -> RobotProfile:
-    """The profile ``data/<name>.yaml`` (RobotModelError naming the file and key on a bad one)."""
+    """The profile ``data/<name>.yaml``, or a plug-in's (RobotModelError naming the file and key on a bad one)."""
     from ..errors import ConfigError
     from ..fileio import load_yaml
 
-    path = DATA / f"{name}.yaml"
-    if not path.is_file():
+    if name not in profile_names():
         raise RobotModelError(f"unknown robot profile {name!r}: expected one of {profile_names()}")
+    try:
+        path = _profile_path(name)
+    except ConfigError as exc:
+        raise RobotModelError(str(exc)) from None
     try:
         data = load_yaml(path)
     except ConfigError as exc:
