@@ -46,13 +46,16 @@ def _skill_item(item: Item, shared: dict) -> dict:
 
 def learn_task_skills(task_names: list[str], seed: int, perceived: bool, factors: tuple[str, ...] = (), *,
                       workers: int | None = None, ray: str | None = None) -> dict:
-    """One skill per task name (:func:`task_skill`), learned in the sweep's workers, one task per worker."""
+    """One skill per task name (:func:`task_skill`), learned in the sweep's workers, one task per worker
+    (a single task in this process)."""
     from .items import make_items
     from .runner import run_items
 
     params = [{"task": name, "seed": seed, "perceived": perceived, "factors": list(factors)} for name in task_names]
     if not params:
         return {}
+    if len(params) == 1:        # one skill: learned here, without starting an engine for it
+        workers, ray = 1, None
     records = run_items(_skill_item, make_items(params, seed), None, workers=workers, ray=ray, progress=False)
     return {name: record["skill"] for name, record in zip(task_names, records)}
 
