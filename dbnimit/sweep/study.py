@@ -46,18 +46,28 @@ def _skill_item(item: Item, shared: dict) -> dict:
 
 def learn_task_skills(task_names: list[str], seed: int, perceived: bool, factors: tuple[str, ...] = (), *,
                       workers: int | None = None, ray: str | None = None) -> dict:
-    """One skill per task name (:func:`task_skill`), learned in the sweep's workers, one task per worker
-    (a single task in this process)."""
+    """One skill per task name (:func:`task_skill`), learned in the sweep's workers, one task per worker.
+
+    Always in worker processes (local, or Ray's with ``ray``), even for one task or ``workers=1``: they run
+    numpy single-threaded as the items do, and a skill learned there is the same, float for float, whatever
+    the engine and the worker count (a skill learned with the driver's threaded BLAS differs in the last bits,
+    enough to change some items' results), so a sweep resumed on another engine reuses consistent records.
+    """
+    from .engines import processes, ray_cluster
     from .items import make_items
-    from .runner import run_items
+    from .runner import default_workers
 
     params = [{"task": name, "seed": seed, "perceived": perceived, "factors": list(factors)} for name in task_names]
     if not params:
         return {}
-    if len(params) == 1:        # one skill: learned here, without starting an engine for it
-        workers, ray = 1, None
-    records = run_items(_skill_item, make_items(params, seed), None, workers=workers, ray=ray, progress=False)
-    return {name: record["skill"] for name, record in zip(task_names, records)}
+    items = make_items(params, seed)
+    n = min(workers or default_workers(), len(items))
+    if ray is not None:
+        stream = ray_cluster(_skill_item, items, None, None if ray == "local" else ray, n)
+    else:
+        stream = processes(_skill_item, items, None, n)
+    records = {index: record for index, record, _ in stream}
+    return {name: records[i]["skill"] for i, name in enumerate(task_names)}
 
 
 def labelled_contexts(contexts: list, name: str, obstacles: bool = True) -> list:
