@@ -140,10 +140,14 @@ def test_offline_install_from_folder_and_archive(tmp_path):
     with tarfile.open(archive, "w:gz") as tar:
         tar.add(FIXTURE / "pbdlib", arcname=f"pbdlib-python-{src.COMMIT}/pbdlib")
     from_archive = src.fetch(tmp_path / "b", letters="A", source=archive, progress=False)
+    zipped = Path(shutil.make_archive(str(tmp_path / "pbdlib-python"), "zip", FIXTURE))
+    from_zip = src.fetch(tmp_path / "c", letters="G", source=zipped, progress=False)
     a = np.load(from_folder / "letters" / "A.npz")
     b = np.load(from_archive / "letters" / "A.npz")
     np.testing.assert_array_equal(a["pos"], b["pos"])
     assert not (from_archive / "letters" / "G.npz").exists()
+    np.testing.assert_array_equal(np.load(from_zip / "letters" / "G.npz")["pos"],
+                                  np.load(from_folder / "letters" / "G.npz")["pos"])
 
 
 def test_offline_install_refuses_a_modified_file(tmp_path):

@@ -142,7 +142,7 @@ def test_entry_points_of_an_installed_distribution(clean, tmp_path, monkeypatch)
     profile.parent.mkdir()
     profile.write_text((DATA / "zora.yaml").read_text().replace("name: zora", "name: ep_zora").replace(
         "spheres: zora_spheres.csv", ""))
-    _write_distribution(site, f"""
+    _write_distribution(site, """
         [dbnimit.factors]
         ep_factor = dbnimit_test_factor
         [dbnimit.predicates]

@@ -169,20 +169,34 @@ def convert_letter(path: Path) -> dict[str, np.ndarray]:
 
 
 # ------------------------------------------------------------------------------------ fetching
+_BASENAMES = {Path(p).name for p in FILES}
+
+
+def _best(names: list[str]) -> dict[str, str]:
+    """upstream path -> the member name that is that file: the one ending in its upstream path, else the first
+    of its base name (a folder of loose files)."""
+    chosen = {}
+    for path in FILES:
+        exact = [n for n in names if n.replace("\\", "/").endswith(path)]
+        loose = [n for n in names if Path(n).name == Path(path).name]
+        if exact or loose:
+            chosen[path] = (exact or loose)[0]
+    return chosen
+
+
 def _members(source: Path):
-    """(basename -> opener) for the files of a folder, a zip or a tar archive."""
+    """(upstream path -> member) for the files of a folder, a zip or a tar archive, and the open archive."""
     if source.is_dir():
-        return {p.name: p for p in source.rglob("*") if p.is_file() and p.name in _BASENAMES}, None
+        files = {str(p): p for p in sorted(source.rglob("*")) if p.name in _BASENAMES and p.is_file()}
+        return {path: files[name] for path, name in _best(list(files)).items()}, None
     if zipfile.is_zipfile(source):
         z = zipfile.ZipFile(source)
-        return {Path(n).name: n for n in z.namelist() if Path(n).name in _BASENAMES and not n.endswith("/")}, z
+        return _best([n for n in z.namelist() if not n.endswith("/")]), z
     if tarfile.is_tarfile(source):
         t = tarfile.open(source)
-        return {Path(m.name).name: m for m in t.getmembers() if m.isfile() and Path(m.name).name in _BASENAMES}, t
+        members = {m.name: m for m in t.getmembers() if m.isfile()}
+        return {path: members[name] for path, name in _best(list(members)).items()}, t
     raise ConfigError(f"{source}: --from: expected a folder, a .zip or a .tar(.gz) archive of pbdlib-python")
-
-
-_BASENAMES = {Path(p).name for p in FILES}
 
 
 def _install_local(source: Path, paths: list[str], raw: Path) -> None:
@@ -193,9 +207,9 @@ def _install_local(source: Path, paths: list[str], raw: Path) -> None:
     try:
         for path in paths:
             name = Path(path).name
-            if name not in found:
+            if path not in found:
                 raise DataError(f"{source}: {path}: not found (expected the pbdlib-python files at commit {COMMIT})")
-            member = found[name]
+            member = found[path]
             if archive is None:
                 copy_verified(member, raw / path, FILES[path][0])
                 continue
