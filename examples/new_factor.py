@@ -1,10 +1,12 @@
 """Write a new factor type and use it: a floor the reproduced letter must stay above.
 
-The factor lives in ``examples/my_factors/plane_side.py`` (a residual, its Jacobian, a Params dataclass:
-docs/new_factor.md). Adding that folder to ``dbnimit.factors.__path__`` makes the registry find it by
-name; the settings then name it like any shipped type. The letter is reproduced with and without the
-floor, and the plot shows both against it.
+The factor lives in a plug-in package of its own, ``examples/plane_side`` (module
+``dbnimit_plane_side/plane_side.py``: a residual, its Jacobian, a Params dataclass; docs/new_factor.md).
+Its entry point in the group ``dbnimit.factors`` makes the registry find it by name once installed; the
+settings then name it like any shipped type. The letter is reproduced with and without the floor, and
+the plot shows both against it.
 
+    pip install examples/plane_side
     python examples/new_factor.py --letter G --out figures/
 """
 
@@ -22,7 +24,7 @@ HERE = Path(__file__).resolve().parent
 
 def main(argv: list[str] | None = None) -> dict:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--data", type=Path, default=None, help="pbdlib data folder (default: found as bench real does)")
+    parser.add_argument("--data", type=Path, default=None, help="pbdlib data folder (default: the one `dbnimit data fetch pbdlib` filled)")
     parser.add_argument("--letter", default="G")
     parser.add_argument("--demos", type=int, default=10)
     parser.add_argument("--out", type=Path, default=Path("example-figures"))
@@ -37,13 +39,12 @@ def main(argv: list[str] | None = None) -> dict:
     from dbnimit.inference.settings import DEFAULT_FACTORS, InferenceSettings
     from dbnimit.pbdlib import default_data_folder, load_letters
 
-    if str(HERE / "my_factors") not in factors.__path__:
-        factors.__path__.append(str(HERE / "my_factors"))     # the registry now lists plane_side
-    assert "plane_side" in factors.available()
+    if "plane_side" not in factors.available():                # listed once the plug-in package is installed
+        parser.error(f"the factor type plane_side is not installed; run: pip install {HERE / 'plane_side'}")
 
     folder = args.data or default_data_folder()
     if folder is None:
-        parser.error("no pbdlib data folder found; pass --data")
+        parser.error("no pbdlib data found; run `dbnimit data fetch pbdlib` or pass --data")
     letters = Path(folder) / "letters" if (Path(folder) / "letters").is_dir() else Path(folder)
     demos = [with_endpoint_frames(d) for d in load_letters(letters / f"{args.letter}.npz")[:args.demos]]
     skill = dbn.learn(dbn.Task.load(tasks.path("letters")), demos[:-1])

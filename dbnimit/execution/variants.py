@@ -4,31 +4,32 @@ Each generator places obstacles relative to the objects of a context: ``column``
 four spheres half-way between two points, beside the straight path), ``u_shape`` (fig 6.10, a U
 of boxes fitted between them) and ``shelf_clutter`` (``count`` boxes and cylinders standing on the task's
 table, kept ``corridor`` m from the pick, the place, the transport and the arm's side of it:
-:mod:`dbnimit.bench._clutter`); ``shapes`` lists obstacles of any shape in world coordinates, as scene
-files do. The two points are objects of the task (``from``, ``to``), each moved by an optional
-``from_offset`` / ``to_offset`` (m, world), e.g. to where the carried object's centre is when it stands
-on the target. The geometry itself lives in :mod:`dbnimit.bench._scenes` and :mod:`dbnimit.bench._clutter`.
+:mod:`dbnimit.execution.clutter`); ``shapes`` lists obstacles of any shape in world coordinates, as scene
+files do. The two points are objects of the task (``from``, ``to``), each
+moved by an optional ``from_offset`` / ``to_offset`` (m, world), e.g. to where the carried object's
+centre is when it stands on the target. The geometry, and building a variant's obstacles, live in
+:mod:`dbnimit.execution.obstacle_layouts` (this module only says what a task file may write).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 
-from ..errors import ConfigError, where
+from ..errors import ConfigError, key_text, where
 
 __all__ = ["Generator", "Listed", "GENERATORS"]
 
 
 @dataclass(frozen=True)
 class Generator:
-    """An obstacle generator: the parameters it takes (name -> default, None = required) and its function."""
+    """An obstacle generator: the parameters it takes (name -> default, None = required); the obstacles it
+    makes are built by :func:`dbnimit.execution.obstacle_layouts.variant_obstacles`."""
 
     params: dict[str, Any]
-    make: Callable[..., list]
-    needs_table: bool = False  # make(a, b, table=the task's table, ...)
+    needs_table: bool = False  # the layout stands on the task's table (it is passed as ``table``)
 
     def check(self, source: str | None, params: Any, key: str, bodies: set[str]) -> None:
         """ConfigError naming ``key`` unless ``params`` fit (known keys, object names, numbers)."""
@@ -36,8 +37,6 @@ class Generator:
             raise ConfigError(f"{where(source, key)}: expected a mapping of {', '.join(self.params)}, got {params!r}")
         for k in params:
             if k not in self.params:
-                from ..task_scene import key_text
-
                 raise ConfigError(f"{where(source, f'{key}.{key_text(k)}')}: unknown key; expected one of "
                                   f"{', '.join(self.params)}")
         for k, default in self.params.items():
@@ -57,22 +56,6 @@ class Generator:
                     isinstance(value, int) and not isinstance(value, bool) and 0 <= value <= 1000):
                 raise ConfigError(f"{where(source, f'{key}.{k}')}: expected a whole number 0 … 1000, got {value!r}")
 
-    def build(self, context, params: dict[str, Any]) -> list:
-        """The obstacles for ``context``."""
-        values = {k: params.get(k, d) for k, d in self.params.items()}
-        a = context.position(values.pop("from")) + np.asarray(values.pop("from_offset"), float)
-        b = context.position(values.pop("to")) + np.asarray(values.pop("to_offset"), float)
-        if self.needs_table:
-            table = context.spec.layout.table if context.spec is not None else None
-            if table is None:
-                raise ConfigError(f"variant obstacles: task {context.task!r} has no layout.table to stand clutter on")
-            values["table"] = table
-        return self.make(a, b, **values)
-
-
-def _unused(*_args, **_kwargs) -> list:
-    return []
-
 
 @dataclass(frozen=True)
 class Listed(Generator):
@@ -80,7 +63,6 @@ class Listed(Generator):
     (:mod:`dbnimit.execution.obstacle_io`): ``{shapes: {items: [{cylinder: {center, radius, half_length}}, ...]}}``."""
 
     params: dict[str, Any] = field(default_factory=lambda: {"items": None})
-    make: Callable[..., list] = _unused
 
     def check(self, source: str | None, params: Any, key: str, bodies: set[str]) -> None:
         """ConfigError naming the item and its field unless ``params`` is ``{items: [obstacle, ...]}``."""
@@ -91,38 +73,17 @@ class Listed(Generator):
         self.obstacles(source, params, key)
 
     def obstacles(self, source: str | None, params: dict[str, Any], key: str = "shapes") -> list:
+        """The listed obstacles (the same in every context)."""
         from .obstacle_io import obstacle_from_dict
 
         return [obstacle_from_dict(item, source, f"{key}.items[{i}]") for i, item in enumerate(params["items"])]
 
-    def build(self, context, params: dict[str, Any]) -> list:
-        """The listed obstacles (the same in every context)."""
-        return self.obstacles(getattr(context.spec, "source", None), params)
-
-
-def _column(a, b, offset: float, radius: float) -> list:
-    from ..bench._scenes import column_obstacles
-
-    return column_obstacles(a, b, radius=radius, offset=offset)
-
-
-def _u_shape(a, b, transport_height: float, clearance: float, depth: float) -> list:
-    from ..bench._scenes import fitted_u_shape
-
-    return fitted_u_shape(a, b, transport_height, clearance=clearance, depth=depth)
-
-
-def _shelf(a, b, table, count: int, corridor: float, approach: float, seed: int) -> list:
-    from ..bench._clutter import shelf_clutter
-
-    return shelf_clutter(a, b, table, count=count, corridor=corridor, approach=approach, seed=seed)
-
 
 _POINTS = {"from": None, "to": None, "from_offset": [0.0, 0.0, 0.0], "to_offset": [0.0, 0.0, 0.0]}
 GENERATORS: dict[str, Generator] = {
-    "column": Generator({**_POINTS, "offset": 0.06, "radius": 0.045}, _column),
-    "u_shape": Generator({**_POINTS, "transport_height": 0.15, "clearance": 0.12, "depth": 0.20}, _u_shape),
-    "shelf_clutter": Generator({**_POINTS, "count": 20, "corridor": 0.12, "approach": 0.3, "seed": 0}, _shelf,
+    "column": Generator({**_POINTS, "offset": 0.06, "radius": 0.045}),
+    "u_shape": Generator({**_POINTS, "transport_height": 0.15, "clearance": 0.12, "depth": 0.20}),
+    "shelf_clutter": Generator({**_POINTS, "count": 20, "corridor": 0.12, "approach": 0.3, "seed": 0},
                                needs_table=True),
     "shapes": Listed(),
 }
