@@ -17,7 +17,7 @@ import numpy as np
 
 from .errors import ConfigError, DataError, SceneError
 
-__all__ = ["check_scene", "check_task_scene", "check_demonstrations", "check_plan", "load_plan_checked", "reach_sphere", "stale_demonstrations",
+__all__ = ["check_scene", "check_task_scene", "check_room_for_the_task", "check_demonstrations", "check_plan", "load_plan_checked", "reach_sphere", "stale_demonstrations",
            "MAX_POSITION_M", "MAX_TIME_STEP_S", "MAX_ALIGNED_SAMPLES", "MAX_DURATION_S", "MAX_PLAN_SECONDS", "REACH_SLACK_M",
            "TABLE_TOLERANCE_M"]
 
@@ -351,6 +351,7 @@ def check_scene(skill: Any, context: Any, start: Any, source: str | os.PathLike,
                 if off:
                     raise SceneError(f"{src}: objects.{name}.position: expected {name!r} {off}")
     _check_not_inside_obstacles(context, src)
+    check_room_for_the_task(context, src)
     if chain is None:
         return
     _check_reach(skill, scene, chain, src)
@@ -372,6 +373,61 @@ def _check_not_inside_obstacles(context: Any, src: str) -> None:
                 kind = type(ob).__name__.lower()
                 raise SceneError(f"{src}: objects.{name}.position: expected a point outside every obstacle, got "
                                  f"{np.round(p, 4).tolist()} inside obstacles[{i}] ({kind}, {-float(sd[0]) * 100:.1f} cm deep)")
+
+
+def _within_nodes(node: Any) -> list[dict]:
+    """The parameters of every ``within`` predicate of a success tree that names a target object (``of``)."""
+    (name, value), = node.items()
+    if name in ("all", "any"):
+        return [p for child in value for p in _within_nodes(child)]
+    return [value] if name == "within" and isinstance(value.get("of"), str) and value["of"] != "start" else []
+
+
+def _box_points(centre: np.ndarray, R: np.ndarray, half: np.ndarray, per_edge: int = 5) -> np.ndarray:
+    """Points on the surface and inside of a box (a grid of ``per_edge`` per axis), world coordinates."""
+    g = np.linspace(-1.0, 1.0, per_edge)
+    grid = np.stack(np.meshgrid(g, g, g, indexing="ij"), axis=-1).reshape(-1, 3) * half
+    return grid @ R.T + centre
+
+
+def check_room_for_the_task(context: Any, src: str) -> None:
+    """A scene the task cannot be done in is refused before solving (SceneError naming the obstacle and why): an
+    obstacle overlapping an object the gripper is to take where it stands, or the place a ``within`` predicate puts
+    it (the object standing there on the table, as it stood at its start)."""
+    from scipy.spatial.transform import Rotation
+
+    from .execution.contexts import body_pose
+    from .geometry import distances
+
+    spec = getattr(context, "spec", None)
+    if spec is None or not context.obstacles or not spec.bodies:
+        return
+    obstacles = list(context.obstacles)
+    places: list[tuple[str, str, np.ndarray, np.ndarray, np.ndarray]] = []
+    for name, body in spec.bodies.items():
+        if body.graspable and name in context.objects:
+            centre, quat = body_pose(context, name)
+            places.append((name, f"{name!r} where it stands (the gripper takes it there)", np.asarray(centre, float),
+                           Rotation.from_quat(quat).as_matrix(), context.size(name) / 2))
+    table = spec.layout.table if spec.layout is not None else None
+    if spec.success is not None and table is not None:
+        for p in _within_nodes(spec.success.tree):
+            obj, target = p["object"], p["of"]
+            if obj not in context.objects or obj not in spec.bodies:
+                continue
+            centre, quat = body_pose(context, obj)
+            R = Rotation.from_quat(quat).as_matrix()
+            half = context.size(obj) / 2
+            at = context.position(target)
+            standing = np.array([at[0], at[1], table.top + float((np.abs(R) @ half)[2])])
+            places.append((obj, f"{obj!r} put on {target!r} (success: within)", standing, R, half))
+    for name, what, centre, R, half in places:
+        sd = distances(obstacles, _box_points(centre, R, half))[0]       # (P, O)
+        depth = -sd.min(axis=0)
+        for i in np.flatnonzero(depth > 0.0):
+            kind = type(obstacles[i]).__name__.lower()
+            raise SceneError(f"{src}: obstacles[{i}]: expected room for {what}, got a {kind} "
+                             f"{depth[i] * 100:.1f} cm into it: the task cannot be done in this scene")
 
 
 def _check_reach(skill: Any, scene: Any, chain: Any, src: str) -> None:

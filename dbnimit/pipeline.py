@@ -148,7 +148,10 @@ def reproduce_stage(skill, context, method: str = "batch", progress: bool = True
     ``plan.extras["grasp"]``)."""
     from .reproduction import reproduce
 
+    from .checks import check_room_for_the_task
+
     robot = skill.task.robot if robot is None else robot
+    check_room_for_the_task(context, f"{context.task} ({context.label})")   # refused before solving
     for _ in _bar(range(1), "reproduce", progress):
         plan = reproduce(skill, context.scene(robot=robot), method=method, robot=robot, context=context)
     plan.extras["robot"] = robot   # the plan file names its robot (dbnimit simulate runs it there)

@@ -143,3 +143,19 @@ def test_beside_the_column_the_map_plan_is_met_and_plans_that_miss_the_task_are_
     again = [v.cause for v in constraint_violations(problem, plan.q, reference_seed=_base_configuration(problem))]
     assert causes == again
     assert_allclose(plan.effector[0], judged(plan.q).effector[0])
+
+
+def test_a_scene_with_an_obstacle_over_the_place_or_the_object_is_refused_naming_the_obstacle():
+    from dbnimit.checks import check_room_for_the_task
+    from dbnimit.errors import SceneError
+
+    context = default_context("pick_and_place")
+    check_room_for_the_task(context.with_obstacles([Sphere(center=[0.7, 0.4, 1.2], radius=0.03)], "far"), "s.yaml")
+    place = context.position("target") + [0.0, 0.0, 0.04]
+    with pytest.raises(SceneError, match=r"s.yaml: obstacles\[1\]: expected room for 'object' put on 'target'"):
+        check_room_for_the_task(context.with_obstacles([Sphere(center=[0.7, 0.4, 1.2], radius=0.03),
+                                                        Sphere(center=place + [0.03, 0, 0], radius=0.02)], "x"),
+                                "s.yaml")
+    with pytest.raises(SceneError, match=r"obstacles\[0\]: expected room for 'object' where it stands"):
+        check_room_for_the_task(context.with_obstacles([Sphere(center=context.position("object") + [0, 0, 0.05],
+                                                               radius=0.02)], "x"), "s.yaml")
