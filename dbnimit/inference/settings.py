@@ -151,7 +151,7 @@ class InferenceSettings:
     success_max_sigma_rotation: float = 0.35
     max_iterations: int = 300
     tolerance: float = 1e-6
-    decrement_tolerance: float = 1e-3
+    decrement_tolerance: float = 1e-4
     lambda_initial: float = 1e-5
     absolute_tolerance: float = 1e-2
     geodesic_acceleration: bool = False
