@@ -270,7 +270,7 @@ def scene_variant(tmp_path: Path, name: str, old: str, new: str) -> Path:
 
 
 @pytest.mark.parametrize("name, old, new, message", [
-    ("far", "0.47, 0.16, 0.75", "5.47, 0.16, 0.75", "objects.target.position: expected a point within the reach"),
+    ("far", "0.47, 0.16, 0.75", "0.47, 0.16, 3.75", "objects.target.position: expected a point within the reach"),
     ("inside", "center: [0.56, 0.0, 0.9], radius: 0.045", "center: [0.47, -0.17, 0.8], radius: 0.08",
      "objects.object.position: expected a point outside every obstacle"),
     ("below", "0.47, -0.17, 0.79", "0.47, -0.17, 0.30", "objects.object.position: expected a point on or above the table"),
