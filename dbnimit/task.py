@@ -16,8 +16,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping
 
-from .errors import ConfigError, where
+from .errors import ConfigError, key_text, where
 from .fileio import load_yaml
+from .inference.settings import SOLVERS
 
 __all__ = [
     "Task",
@@ -172,6 +173,7 @@ class Task:
     success: Any = None
     variants: tuple = ()
     demonstrator: Any = None
+    plugins: tuple[str, ...] = ()   # the plug-in folders the file names, resolved (absolute)
 
     @property
     def is_point(self) -> bool:
@@ -280,6 +282,7 @@ class Task:
                 "factor_params": {name: dict(vars(p)) for name, p in self.reproduction.factor_params.items()},
             },
             **_scene_dict(self),
+            **({"plugins": list(self.plugins)} if self.plugins else {}),
         }
 
 
@@ -330,13 +333,6 @@ class _Ctx:
 _MISSING = object()
 
 
-def _key_text(key: Any) -> str:
-    """A key as it appears in a message: plain when printable, else quoted (newlines, spaces, non-strings)."""
-    if isinstance(key, str) and key and key.isprintable() and key.strip() == key:
-        return key
-    return repr(key)
-
-
 def _mapping(ctx: _Ctx, value: Any, key: str, allowed: tuple[str, ...]) -> Mapping[str, Any]:
     if not isinstance(value, Mapping):
         raise ctx.fail(key or "<top level>", "a mapping", type(value).__name__)
@@ -344,7 +340,7 @@ def _mapping(ctx: _Ctx, value: Any, key: str, allowed: tuple[str, ...]) -> Mappi
     if unknown:
         prefix = f"{key}." if key else ""
         raise ConfigError(
-            f"{where(ctx.source, prefix + _key_text(unknown[0]))}: unknown key; expected one of {', '.join(allowed)}"
+            f"{where(ctx.source, prefix + key_text(unknown[0]))}: unknown key; expected one of {', '.join(allowed)}"
         )
     return value
 
@@ -548,7 +544,7 @@ def _parse_reproduction(ctx: _Ctx, value: Any) -> ReproductionSpec:
     m = _mapping(ctx, value, "reproduction", ("method", "steps", "obstacles", "factors", "factor_params", "solver",
                                               "gtsam_optimizer"))
     method = _choice(ctx, m.get("method", "batch"), "reproduction.method", REPRODUCTION_METHODS)
-    solver = _choice(ctx, m.get("solver", "numpy"), "reproduction.solver", ("numpy", "gtsam"))
+    solver = _choice(ctx, m.get("solver", "numpy"), "reproduction.solver", SOLVERS)
     optimizer = _choice(ctx, m.get("gtsam_optimizer", "dogleg"), "reproduction.gtsam_optimizer", ("dogleg", "lm"))
     steps = m.get("steps", ReproductionSpec.steps)
     if isinstance(steps, bool) or not isinstance(steps, int) or not 2 <= steps <= MAX_STEPS:
@@ -619,7 +615,31 @@ _TOP_KEYS = (
     "success",
     "variants",
     "demonstrator",
+    "plugins",
 )
+
+
+def _parse_plugins(ctx: _Ctx, value: Any) -> tuple[str, ...]:
+    """``plugins``: a folder or a list of folders (relative to the task file) whose plug-ins the task uses."""
+    if value is None:
+        return ()
+    folders = [value] if isinstance(value, str) else value
+    if not isinstance(folders, list) or not folders:
+        raise ctx.fail("plugins", "a folder or a non-empty list of folders", value)
+    from . import plugins
+
+    added = []
+    for j, folder in enumerate(folders):
+        key = "plugins" if isinstance(value, str) else f"plugins[{j}]"
+        if not isinstance(folder, str) or not folder:
+            raise ctx.fail(key, "a folder path", folder)
+        path = Path(folder).expanduser()
+        if ctx.source and not path.is_absolute():
+            path = Path(ctx.source).parent / path
+        if not path.is_dir():
+            raise ctx.fail(key, "a folder of factors/, predicates/ or robots/ (relative to the task file)", folder)
+        added.append(str(plugins.add_folder(folder, source=ctx.source)))
+    return tuple(added)
 
 
 def _parse_task(d: Any, source: str | None) -> Task:
@@ -627,6 +647,7 @@ def _parse_task(d: Any, source: str | None) -> Task:
     m = _mapping(ctx, d, "", _TOP_KEYS)
     if not isinstance(m.get("name"), str) or not m["name"]:
         raise ctx.fail("name", "a non-empty task name", m.get("name"))
+    folders = _parse_plugins(ctx, m.get("plugins"))   # first: the factors, predicates, robots below may be its own
     if "robot" not in m:
         raise ctx.fail("robot", f"'point', one of {', '.join(NAMED_ROBOTS)} or a URDF path", show_got=False)
     robot = _parse_robot(ctx, m["robot"])
@@ -655,6 +676,7 @@ def _parse_task(d: Any, source: str | None) -> Task:
         kernel=_parse_kernel(ctx, m.get("kernel")),
         reproduction=_parse_reproduction(ctx, m.get("reproduction")),
         source=source,
+        plugins=folders,
         **scene,
     )
     if task.bodies and task.layout is not None:

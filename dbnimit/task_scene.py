@@ -28,7 +28,7 @@ from dataclasses import dataclass, field
 from typing import Any, Mapping
 
 import numpy as np
-from .errors import ConfigError, where
+from .errors import ConfigError, key_text, where   # key_text re-exported for older imports
 
 __all__ = ["key_text", "SHAPES", "AXES", "Placement", "Part", "Body", "FrameOf", "Table", "CameraSpec", "Layout", "StartSpec",
            "ToolSpec", "SuccessSpec", "VariantSpec", "parse_body", "parse_frame_of", "parse_layout", "parse_start",
@@ -41,13 +41,6 @@ IDENTITY = (0.0, 0.0, 0.0, 1.0)
 
 def _fail(source: str | None, key: str, expected: str, got: Any = None, show: bool = True) -> ConfigError:
     return ConfigError(f"{where(source, key)}: expected {expected}" + (f", got {got!r}" if show else ""))
-
-
-def key_text(key: Any) -> str:
-    """A key as an error message shows it: plain when printable, else quoted (newlines, spaces, non-strings)."""
-    if isinstance(key, str) and key and key.isprintable() and key.strip() == key:
-        return key
-    return repr(key)
 
 
 def _mapping(source, value, key, allowed) -> Mapping[str, Any]:
@@ -84,9 +77,10 @@ def _flag(source, value, key) -> bool:
 
 def _quaternion(source, value, key) -> tuple[float, ...]:
     q = np.asarray(_vector(source, value, key, 4))
-    if np.linalg.norm(q) < 1e-9:
+    norm = np.linalg.norm(q)
+    if not 1e-9 <= norm < np.inf:       # also a norm that overflows (it would normalise to zeros)
         raise _fail(source, key, "a unit quaternion [x, y, z, w]", value)
-    return tuple(float(v) for v in q / np.linalg.norm(q))
+    return tuple(float(v) for v in q / norm)
 
 
 def _ranges(source, value, key) -> dict[str, tuple[float, float]]:

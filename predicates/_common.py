@@ -9,8 +9,7 @@ from typing import Any, Mapping
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from ..errors import ConfigError, where
-from ..task_scene import key_text
+from ..errors import ConfigError, key_text, where
 
 __all__ = ["Verdict", "params", "number", "object_name", "body_name", "track", "tilt_deg", "top_of", "lowest_z",
            "final_box", "extent_in", "moved_m"]

@@ -17,9 +17,9 @@ FOLDERS = {"dbnimit": ROOT / "dbnimit", "dbnimit.factors": ROOT / "factors", "db
            "dbnimit.tasks": ROOT / "tasks", "dbnimit.bench": ROOT / "bench"}
 
 KNOWN_CYCLES = [
-    # predicates/_common.py takes key_text from task_scene (now also dbnimit.errors.key_text) and body_pose from
-    # execution.contexts, while task_scene validates success trees with the predicates registry: to be cut
-    # where predicates/ and task_scene.py are reorganised.
+    # predicates/_common.py takes body_pose from execution.contexts (which imports task), while task_scene
+    # validates success trees with the predicates registry: to be cut where predicates/ and task_scene.py are
+    # reorganised.
     {"dbnimit.predicates", "dbnimit.predicates._common", "dbnimit.task_scene", "dbnimit.task", "dbnimit.scene",
      "dbnimit.execution.contexts", "dbnimit.execution.obstacle_layouts", "dbnimit.demonstrator.spec"},
 ]

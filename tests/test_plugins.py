@@ -182,3 +182,29 @@ def test_example_plugin_package_installs_with_pip_and_registers_plane_side(tmp_p
     names, name, sigma = run.stdout.split()
     assert "plane_side" in names.split(",") and "motion" in names.split(",")
     assert (name, float(sigma)) == ("plane_side", 0.05)
+
+
+def test_a_task_file_names_its_plugin_folders(clean, tmp_path):
+    import yaml
+
+    from dbnimit.task import Task
+
+    (tmp_path / "mine" / "factors").mkdir(parents=True)
+    (tmp_path / "mine" / "factors" / "task_factor.py").write_text(FACTOR.format(name="task_factor"))
+    doc = {"name": "reach", "robot": "point", "dim": 3, "objects": ["target"],
+           "relations": [{"object": "target", "frame": "object"}],
+           "reproduction": {"factors": ["task_factor"]}, "plugins": "mine"}
+    task_file = tmp_path / "task.yaml"
+    task_file.write_text(yaml.safe_dump(doc))
+    assert "task_factor" not in factors.available()
+    task = Task.load(task_file)
+    assert "task_factor" in factors.available()
+    assert task.reproduction.factors == ("task_factor",)
+    assert task.plugins == (str((tmp_path / "mine").resolve()),)
+    assert Task.from_dict(task.to_dict()).plugins == task.plugins     # skill files keep the resolved folder
+    task_file.write_text(yaml.safe_dump({**doc, "plugins": ["mine", "gone"]}))
+    with pytest.raises(ConfigError, match=r"task\.yaml: plugins\[1\]: expected a folder .*'gone'"):
+        Task.load(task_file)
+    task_file.write_text(yaml.safe_dump({**doc, "plugins": 3}))
+    with pytest.raises(ConfigError, match=r"task\.yaml: plugins: expected a folder or a non-empty list"):
+        Task.load(task_file)

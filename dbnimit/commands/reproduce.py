@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from ..inference.settings import SOLVERS
+
 NAME = "reproduce"
 HELP = "Reproduce a skill in a scene (YAML) by inference and write the plan: dbnimit reproduce SKILL --scene S -o PLAN."
 
@@ -15,7 +17,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("-o", "--output", type=Path, required=True, help="plan file (.npz) to write")
     parser.add_argument("--method", default=None, choices=("batch", "incremental", "greedy", "astar", "fusion"),
                         help="inference method (default: the task file's reproduction.method)")
-    parser.add_argument("--solver", default=None, choices=("numpy", "gtsam"),
+    parser.add_argument("--solver", default=None, choices=SOLVERS,
                         help="engine of the batch MAP (default: the task file's reproduction.solver, else numpy)")
     parser.add_argument("--gtsam-optimizer", default=None, choices=("dogleg", "lm"),
                         help="gtsam's optimiser with --solver gtsam (default: the task file's, else dogleg)")

@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from ..errors import ConfigError, where
-from ..task_scene import key_text
+from ..errors import key_text
 
 __all__ = ["Keyframe", "DemonstratorSpec", "parse_demonstrator", "script_module"]
 

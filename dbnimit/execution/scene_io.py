@@ -73,7 +73,7 @@ def scene_from_dict(d: Any, source: str | None = None, task: Any = None) -> tupl
         raise ConfigError(f"{where(src, 'sizes')}: expected a mapping body -> [x, y, z] (m), got {raw_sizes!r}")
     for name, value in raw_sizes.items():
         if not isinstance(name, str) or name not in spec.bodies:
-            from ..task_scene import key_text
+            from ..errors import key_text
 
             raise SceneError(f"{where(src, f'sizes.{key_text(name)}')}: expected a body of task {spec.name!r} "
                              f"({', '.join(spec.bodies)})")
