@@ -104,7 +104,7 @@ def test_scene_validation_names_the_field():
         Sphere(center=[0, 0, 0], radius=-1)
     with pytest.raises(SceneError, match="Box.half_extents: expected numbers > 0"):
         Box(center=[0, 0, 0], half_extents=[1, 0, 1])
-    with pytest.raises(SceneError, match="obstacles\\[0\\]: expected a Sphere or Box"):
+    with pytest.raises(SceneError, match="obstacles\\[0\\]: expected a Sphere, Box, Cylinder, Capsule or Convex"):
         Scene(obstacles=["rock"])
     with pytest.raises(SceneError, match="start_q: expected a finite vector"):
         Scene(start_q=[[0.0]])

@@ -13,6 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 from .problem import Problem
+from .violations import Violation
 
 __all__ = ["request_violations"]
 
@@ -20,8 +21,6 @@ __all__ = ["request_violations"]
 def request_violations(problem: Problem, Q: np.ndarray) -> list:
     """Every row of a request (see the module docstring) beyond ``success_sigmas``, as :class:`.judge.Violation`
     with cause "request" (``row`` the row within its term, ``amount`` the unwhitened deviation where known)."""
-    from .judge import Violation
-
     limit = problem.settings.success_sigmas
     ids = getattr(problem, "request_ids", set())
     if not ids:

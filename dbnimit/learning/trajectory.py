@@ -313,7 +313,7 @@ def fit_trajectory_from(skill, frames: Sequence[tuple[np.ndarray, np.ndarray]], 
 def _fused_many(model: TrajectoryModel, frames, corrections=None) -> np.ndarray:
     """:meth:`TrajectoryModel.fused` of N scenes' frames in one call (N, L, d): the fusion is per slice, so the N
     scenes' slices are stacked on its time axis (the same numbers as N calls, without N calls' overhead)."""
-    from ..fusion import correlated_fusion
+    from ..gaussians import correlated_fusion
 
     N, K, L = len(frames), len(model.relations), model.L
     means = model.means[None] if corrections is None else model.means[None] + np.asarray(corrections)

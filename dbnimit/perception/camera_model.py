@@ -193,8 +193,6 @@ class CornerNoiseModel:
         """(σ position m, σ rotation rad), RMS per axis, of a marker at ``camera_T_marker``."""
         import cv2
 
-        from .markers import marker_corner_points
-
         rvec = cv2.Rodrigues(np.asarray(camera_T_marker, float)[:3, :3])[0]
         J = cv2.projectPoints(marker_corner_points(marker_length), rvec, np.asarray(camera_T_marker, float)[:3, 3],
                               intrinsics.K, np.asarray(intrinsics.dist, float))[1][:, :6]
@@ -250,3 +248,10 @@ def fit_noise_model(distance: np.ndarray, cos_angle: np.ndarray, position_error:
     (ra, rb), _ = nnls(A, np.asarray(rotation_error, float) * to_sigma)
     return MarkerNoiseModel(position_a=float(pa), position_b=float(pb), rotation_a=float(ra),
                             rotation_b=float(rb), cos_min=cos_min)
+
+
+def marker_corner_points(length: float) -> np.ndarray:
+    """The four corners (4, 3) of a marker of side ``length`` in its own frame, in OpenCV's order
+    (top-left, top-right, bottom-right, bottom-left as printed), as SOLVEPNP_IPPE_SQUARE expects."""
+    h = 0.5 * float(length)
+    return np.array([[-h, h, 0.0], [h, h, 0.0], [h, -h, 0.0], [-h, -h, 0.0]])

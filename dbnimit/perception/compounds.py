@@ -234,7 +234,7 @@ def compound_pnp(compound: Compound, detections: Sequence[MarkerDetection], intr
         return 1.4826 * float(np.median(np.abs(r))) * np.sqrt(n / max(n - 6, 1))
 
     def result(x: np.ndarray, J: np.ndarray, sigma: float) -> JointPose:
-        from .tracking import _left_jacobian
+        from .so3 import left_jacobian as _left_jacobian
 
         camera_T_compound = np.eye(4)
         camera_T_compound[:3, :3] = cv2.Rodrigues(x[:3])[0]

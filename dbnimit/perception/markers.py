@@ -16,7 +16,7 @@ import numpy as np
 
 from ..errors import ConfigError, DataError, where
 from ..poses import matrix_to_pose
-from .camera_model import CameraIntrinsics
+from .camera_model import CameraIntrinsics, marker_corner_points
 from .edge_refine import refine_corners_by_edges
 
 __all__ = [
@@ -63,13 +63,6 @@ def generate_marker_image(dictionary: cv2.aruco.Dictionary, marker_id: int, pixe
     marker = cv2.aruco.generateImageMarker(dictionary, int(marker_id), int(pixels))
     pad = int(round(margin * pixels))
     return cv2.copyMakeBorder(marker, pad, pad, pad, pad, cv2.BORDER_CONSTANT, value=255)
-
-
-def marker_corner_points(length: float) -> np.ndarray:
-    """The four corners (4, 3) of a marker of side ``length`` in its own frame, in OpenCV's order
-    (top-left, top-right, bottom-right, bottom-left as printed), as SOLVEPNP_IPPE_SQUARE expects."""
-    h = 0.5 * float(length)
-    return np.array([[-h, h, 0.0], [h, h, 0.0], [h, -h, 0.0], [-h, -h, 0.0]])
 
 
 @dataclass(frozen=True)

@@ -21,6 +21,7 @@ from scipy.spatial.transform import Rotation
 
 from ..errors import DataError
 from .compounds import CompoundObservation
+from .so3 import left_jacobian as _left_jacobian
 
 __all__ = ["TrackerSettings", "TrackedPoses", "track_poses", "track_observations", "per_frame_poses"]
 
@@ -68,19 +69,6 @@ class TrackedPoses:
     def rotation_std(self) -> np.ndarray:
         """(T,) RMS per-axis rotation standard deviation (rad)."""
         return np.sqrt(np.trace(self.covariance[:, 6:9, 6:9], axis1=1, axis2=2) / 3.0)
-
-
-def _skew(v: np.ndarray) -> np.ndarray:
-    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
-
-
-def _left_jacobian(phi: np.ndarray) -> np.ndarray:
-    """Left Jacobian of SO(3) at rotation vector ``phi``: exp(phi + d) ~ exp(J_l(phi) d) exp(phi)."""
-    angle = float(np.linalg.norm(phi))
-    S = _skew(phi)
-    if angle < 1e-6:
-        return _I3 + 0.5 * S
-    return _I3 + (1.0 - np.cos(angle)) / angle**2 * S + (angle - np.sin(angle)) / angle**3 * (S @ S)
 
 
 @dataclass
