@@ -112,8 +112,8 @@ def _support_top(context: Context, name: str, xy: np.ndarray, bottom: float, pla
 def _settled(centre: np.ndarray, R: np.ndarray, half: np.ndarray, top: float
              ) -> tuple[np.ndarray, np.ndarray, tuple[float, float] | None]:
     """Where a box (centre, rotation R, half extents) let go above a support at height ``top`` comes to rest: it
-    drops straight down and, tilted past its tipping angle (its centre of mass beyond the edge it lands on), falls
-    onto the side it leans to, about that edge. Returns the centre and rotation at rest and, when it tipped over,
+    drops straight down onto the edge it leans to and turns about that edge: back onto its face when its centre of
+    mass is over the edge (its centre then half its width from the edge), onto its side past its tipping angle. Returns the centre and rotation at rest and, when it tipped over,
     (tilt, tipping angle) in degrees."""
     up = np.array([0.0, 0.0, 1.0])
     a = int(np.argmax(np.abs(R.T @ up)))                 # the box axis nearest the vertical: the face it lands on
@@ -129,13 +129,14 @@ def _settled(centre: np.ndarray, R: np.ndarray, half: np.ndarray, top: float
     local[a] = 0.0
     support = float(np.abs(local) @ half) / max(float(np.linalg.norm(local)), 1e-12)
     limit = float(np.arctan2(support, half[a]))
-    if tilt <= limit:                                     # its centre of mass over the edge: it settles onto the face
-        R_flat = Rotation.from_rotvec(-np.cross(up, lean) / np.linalg.norm(np.cross(up, lean)) * tilt).as_matrix() @ R
-        centre[2] = top + float((np.abs(R_flat) @ half)[2])
-        return centre, R_flat, None
     corners = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]) * half @ R.T + centre
     low = corners[np.isclose(corners[:, 2], corners[:, 2].min(), atol=1e-4)]
-    pivot = low.mean(axis=0)
+    pivot = low.mean(axis=0)                              # the edge it lands on (on the side it leans to)
+    if tilt <= limit:   # its centre of mass over that edge: it falls back onto its face about the edge
+        R_flat = Rotation.from_rotvec(-np.cross(up, lean) / np.linalg.norm(np.cross(up, lean)) * tilt).as_matrix() @ R
+        rest = pivot - support * lean
+        rest[2] = top + float((np.abs(R_flat) @ half)[2])
+        return rest, R_flat, None
     turn = Rotation.from_rotvec(np.cross(up, lean) / np.linalg.norm(np.cross(up, lean)) * (np.pi / 2 - tilt))
     R_rest = turn.as_matrix() @ R
     rest = pivot + half[a] * lean
