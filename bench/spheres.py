@@ -1,10 +1,12 @@
 """``dbnimit bench spheres``: how closely each robot's collision spheres bound PyBullet's distance.
 
-For random configurations (joints uniform in their range, the gripper at a random opening) a sphere or box
-obstacle is placed near a random sphere; PyBullet's ``getClosestPoints`` between the robot's covered links
-(and the gripper links they carry) and the obstacle is the truth d, the spheres' distance d_s = min over
-spheres. Reported over the configurations where the obstacle does not touch the geometry: the largest
-inward overshoot max(d_s − d) (≤ 0: the spheres cover the links), the outward gap d − d_s (median, 95th
+For random configurations (joints uniform in their range) in each gripper state of the sphere model
+(``open``: the gripper open, the ``any`` and ``open`` spheres; ``closed``: the gripper at a random opening
+from open to closed, the ``any`` and ``closed`` spheres) a sphere or box obstacle is placed near a random
+sphere of that state; PyBullet's ``getClosestPoints`` between the robot's covered links (and the gripper
+links they carry) and the obstacle is the truth d, the spheres' distance d_s = min over the state's spheres.
+Reported over the configurations where the obstacle does not touch the geometry: the largest inward
+overshoot max(d_s − d) (≤ 0: the spheres cover the links), the outward gap d − d_s (median, 95th
 percentile, max) and the largest excess over the table's per-sphere pad max(d − min_s(d_s + pad_s)).
 """
 
@@ -24,8 +26,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=int, default=0)
 
 
-def measure(name: str, trials: int, seed: int = 0) -> dict:
-    """The bounds of robot ``name``'s spheres over ``trials`` random configurations (see the module docstring)."""
+def measure(name: str, trials: int, seed: int = 0, state: str = "open") -> dict:
+    """The bounds of robot ``name``'s spheres in gripper ``state`` over ``trials`` random configurations (the module
+    docstring)."""
     import pybullet as p
     from scipy.spatial.transform import Rotation
 
@@ -43,16 +46,17 @@ def measure(name: str, trials: int, seed: int = 0) -> dict:
         joint_index = {i[1].decode(): i[0] for i in infos}
         links = [link_index[l] for l in sorted(set(chain.collision_spheres.links))] + [joint_index[j] for j in gripper]
         rng = np.random.default_rng(seed)
-        radii, pads = chain.sphere_radii, chain.collision_spheres.paddings
+        active = chain.collision_spheres.in_state(state)
+        radii, pads = chain.sphere_radii[active], chain.collision_spheres.paddings[active]
         over, gaps, excess = [], [], []
         for trial in range(trials):
             q = rng.uniform(chain.lower, chain.upper)
             for j, v in zip(chain.joint_names, q):
                 p.resetJointState(body, joint_index[j], float(v), physicsClientId=cid)
-            s = rng.uniform()
+            s = 0.0 if state == "open" else rng.uniform()
             for j, (opened, closed) in gripper.items():
                 p.resetJointState(body, joint_index[j], opened + s * (closed - opened), physicsClientId=cid)
-            centres = chain.sphere_centers(q)
+            centres = chain.sphere_centers(q)[active]
             near = centres[rng.integers(len(centres))] + rng.normal(scale=0.1, size=3)
             if trial % 2 == 0:
                 r_obs = rng.uniform(0.02, 0.08)
@@ -79,19 +83,21 @@ def measure(name: str, trials: int, seed: int = 0) -> dict:
     finally:
         p.disconnect(cid)
     gaps = np.array(gaps)
-    return {"spheres": len(radii), "checked": len(gaps), "overshoot_max": float(np.max(over)),
+    return {"spheres": len(radii), "total": len(chain.sphere_radii), "checked": len(gaps), "overshoot_max": float(np.max(over)),
             "gap_median": float(np.median(gaps)), "gap_p95": float(np.percentile(gaps, 95)), "gap_max": float(gaps.max()),
             "pad_excess_max": float(np.max(excess)), "padding": float(chain.collision_spheres.padding)}
 
 
 def run(args: argparse.Namespace) -> int:
-    lines = ["| robot | spheres | configurations (no contact) | inward overshoot max (mm) | outward gap median / p95 / max "
-             "(mm) | padding (mm) | excess over pad max (mm) |", "|---|---|---|---|---|---|---|"]
+    lines = ["| robot | gripper | spheres (state / table) | configurations (no contact) | inward overshoot max (mm) | "
+             "outward gap median / p95 / max (mm) | padding (mm) | excess over pad max (mm) |", "|---|---|---|---|---|---|---|---|"]
     for name in [r.strip() for r in args.robots.split(",") if r.strip()]:
-        m = measure(name, args.trials, args.seed)
-        lines.append(f"| {name} | {m['spheres']} | {m['checked']} | {1e3 * m['overshoot_max']:.2f} | "
-                     f"{1e3 * m['gap_median']:.1f} / {1e3 * m['gap_p95']:.1f} / {1e3 * m['gap_max']:.1f} | "
-                     f"{1e3 * m['padding']:.1f} | {1e3 * m['pad_excess_max']:.2f} |")
-        print(lines[-1], flush=True)
+        for state in ("open", "closed"):
+            m = measure(name, args.trials, args.seed, state)
+            lines.append(f"| {name} | {state} | {m['spheres']} / {m['total']} | {m['checked']} | "
+                         f"{1e3 * m['overshoot_max']:.2f} | "
+                         f"{1e3 * m['gap_median']:.1f} / {1e3 * m['gap_p95']:.1f} / {1e3 * m['gap_max']:.1f} | "
+                         f"{1e3 * m['padding']:.1f} | {1e3 * m['pad_excess_max']:.2f} |")
+            print(lines[-1], flush=True)
     print("\n".join(lines))
     return 0

@@ -348,7 +348,9 @@ def test_shipped_models_match_the_generator():
     data = Path(robots.__file__).parent / "data"
     for spec in (modelgen.zora_spec(), modelgen.hal_spec()):
         assert (data / f"{spec.name}.urdf").read_text() == modelgen.urdf_text(spec)
-        assert (data / f"{spec.name}_spheres.csv").read_text() == modelgen.spheres_text(spec)
+    # Zora's table is fitted to its URDF by meshfit (tests/test_spheres.py); HAL's comes from its shapes
+    assert (data / "hal_spheres.csv").read_text() == modelgen.spheres_text(modelgen.hal_spec())
+    assert "dbnimit.robots.meshfit" in (data / "zora_spheres.csv").read_text().splitlines()[0]
 
 
 def test_sphere_table_loaded():

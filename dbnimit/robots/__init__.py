@@ -75,7 +75,7 @@ def _spheres_on_chain(spheres: CollisionSpheres, chain_links: list[str]) -> Coll
     return spheres.subset([i for i, link in enumerate(spheres.links) if link in chain_links])
 
 
-def _load_profiled(profile: RobotProfile, tip_link: str | None, with_spheres: bool) -> Chain:
+def _load_profiled(profile: RobotProfile, tip_link: str | None, with_spheres: bool, gripper: str | None) -> Chain:
     path = profile.urdf_path()
     model = parse_urdf(path)
     joints = model.path_to(profile.tip if tip_link is None else tip_link)
@@ -89,21 +89,25 @@ def _load_profiled(profile: RobotProfile, tip_link: str | None, with_spheres: bo
             raise RobotModelError(f"{profile.source}: spheres: {profile.spheres} not found in dbnimit/robots/data; "
                                   f"fit it with python -m dbnimit.robots.meshfit {profile.name}")
         spheres = load_spheres_csv(DATA / profile.spheres)
+        if gripper is not None:
+            spheres = spheres.for_gripper(gripper)
     chain_links = [model.root] + [j.child for j in joints]
     return Chain(profile.name, path, joints, model.root, np.asarray(acceleration, dtype=float),
                  _spheres_on_chain(spheres, chain_links))
 
 
-def load(name_or_path: str | Path, tip_link: str | None = None, with_spheres: bool = True) -> Chain:
+def load(name_or_path: str | Path, tip_link: str | None = None, with_spheres: bool = True,
+         gripper: str | None = None) -> Chain:
     """The serial chain of a named robot or of a URDF file from its root link to ``tip_link``.
 
     Named robots default to their tool frame (a profiled robot's chain starts at its ``mount`` link:
     :func:`load_profile`); a URDF path defaults to its single leaf link (a URDF with several leaves
-    needs ``tip_link``). ``with_spheres=False`` leaves the sphere table out (the fit that writes it).
+    needs ``tip_link``). ``with_spheres=False`` leaves the sphere table out (the fit that writes it);
+    ``gripper`` ``"open"`` / ``"closed"`` keeps that gripper state's spheres (default: all, every opening covered).
     Errors are RobotModelError naming file and element.
     """
     if isinstance(name_or_path, str) and name_or_path in profile_names():
-        return _load_profiled(load_profile(name_or_path), tip_link, with_spheres)
+        return _load_profiled(load_profile(name_or_path), tip_link, with_spheres, gripper)
     builtin = _BUILTINS.get(str(name_or_path)) if isinstance(name_or_path, str) else None
     if builtin is not None:
         path = builtin.urdf_path()
@@ -122,6 +126,7 @@ def load(name_or_path: str | Path, tip_link: str | None = None, with_spheres: bo
     if builtin is not None:
         acceleration = builtin.acceleration
         spheres = load_spheres_csv(DATA / builtin.spheres) if builtin.spheres else CollisionSpheres.empty()
+        spheres = spheres if gripper is None else spheres.for_gripper(gripper)
     else:
         acceleration = DEFAULT_ACCELERATION_LIMIT
         spheres = CollisionSpheres.empty()

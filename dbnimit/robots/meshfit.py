@@ -1,18 +1,31 @@
-"""Collision spheres fitted to a URDF's collision meshes, for robots whose geometry is not boxes.
+"""Collision spheres fitted to a URDF's collision geometry: covering (never under-reaching) and tight, per gripper state.
 
-For every moving link on the chain the collision vertices are read from PyBullet (``getMeshData``:
-the shapes PyBullet itself collides with) in the link's frame, together with the vertices of the
-gripper links hanging off it (fingers and knuckles, which are not on the chain) at several openings
-between open and closed, so the spheres cover the fingers wherever they are. The convex hull of those
-points is split into ``k`` cells (k-means centres of points drawn inside the hull, each cell the hull
-cut by the bisector planes to the other centres, ``scipy.spatial.HalfspaceIntersection``); each
-cell's sphere is the smallest sphere found around the cell's vertices. The cells tile the hull, so the
-spheres cover it: the sphere distance never exceeds PyBullet's (no inward overshoot), and the gap
-(sphere surface to geometry) is measured per sphere with PyBullet point probes on the sphere's surface
-(the ``pad`` column). ``k`` grows per link until the spheres' volume is at most ``volume_ratio`` times
-the hull's and no radius exceeds ``max_radius`` (or ``max_per_link``; where no k meets both, the k with
-the smallest volume ratio + largest radius / ``max_radius`` is kept). Run ``python -m dbnimit.robots.meshfit NAME`` to rewrite
-``data/NAME_spheres.csv`` of a profile (docs/robots.md, "Mesh-fitted spheres").
+**Geometry.** For every moving link on the chain, the convex parts PyBullet collides with, in the link's frame:
+boxes as their corners (``getCollisionShapeData``), meshes as their vertices (``getMeshData``), a mesh file
+holding several objects (a V-HACD decomposition) split into its objects, as PyBullet splits it into convex
+hulls. The gripper links hanging off the link (fingers, knuckles: not on the chain, moved by the profile's
+gripper joints) are taken twice: at the open position (state ``open``: the space between the open fingers,
+the grasped object's place, stays free) and swept over their travel (state ``closed``: each part's hull over
+``openings`` positions from open to closed, the fingers wherever they close on an object). The link's own
+parts are in every state (state ``any``).
+
+**Cover.** Each part's convex hull is covered on its own by a greedy set cover: target points on the hull's
+surface (area-uniform on its facets, with its vertices) and inside it; candidate centres inside the hull,
+each with the largest radius that stays inside the hull pushed out by ``gap`` (radius = the centre's depth
+below the nearest facet + ``gap``, so no sphere stands out of a facet by more than ``gap``); the candidate
+covering most uncovered targets is taken until every target is covered. Each radius is then shrunk to the
+farthest target it is the best cover of, a denser check sample grows a radius wherever a point is left out,
+and ``RADIUS_SLACK`` is added. The spheres cover each part's hull, so the sphere distance never exceeds
+PyBullet's (no inward overshoot), and they stand out by about ``gap`` at most: deep centres cover large
+patches of a flat or convex face, sharp edges and thin parts take more, smaller spheres. When a robot's fit
+has more than ``max_spheres`` spheres (the budget: an obstacle factor's cost is linear in them) the gap grows
+by ``gap_step`` and the fit is redone.
+
+**Pads.** The gap of each sphere (surface to geometry) is measured with PyBullet point probes on the
+sphere's surface, the worst over ``openings`` gripper positions (the ``pad`` column).
+
+Run ``python -m dbnimit.robots.meshfit NAME`` to rewrite ``data/NAME_spheres.csv`` of a profile (docs/robots.md,
+"Mesh-fitted spheres").
 """
 
 from __future__ import annotations
@@ -23,46 +36,48 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from scipy.cluster.vq import kmeans2
-from scipy.optimize import minimize
-from scipy.spatial import ConvexHull, HalfspaceIntersection
+from scipy.spatial import ConvexHull
 
 from ..errors import RobotModelError
+from .spheres import GRIPPER_STATES
 
-__all__ = ["FitSettings", "LinkCloud", "link_clouds", "cover_hull", "fit_spheres", "spheres_csv_text", "write_table"]
+__all__ = ["FitSettings", "Part", "link_parts", "cover_hull", "fit", "fit_spheres", "spheres_csv_text", "write_table"]
 
 
 RADIUS_SLACK = 1e-3
 """Added to every radius (m): PyBullet keeps a collision margin around mesh hulls (measured: up to 0.3 mm
-outside the vertices getMeshData reports)."""
+outside the vertices getMeshData reports), and the check sample is finite."""
 
 
 @dataclass(frozen=True)
 class FitSettings:
     """Options of the fit (a profile's ``sphere_fit`` overrides them)."""
 
-    volume_ratio: float = 2.2
-    """Stop adding spheres to a link once their summed volume is at most this multiple of the hull's ..."""
-    max_radius: float = 0.07
-    """... and no radius exceeds this (m)."""
-    max_per_link: int = 8
-    samples: int = 6000
-    """Points drawn inside each hull for the k-means cells."""
-    openings: int = 5
-    """Gripper positions from open to closed whose finger vertices join the flange link's cloud."""
+    gap: float = 0.006
+    """How far (m) a sphere may stand out of the facets of the part it covers."""
+    max_spheres: int = 120
+    """The budget: the gap grows by ``gap_step`` until the robot's fit has at most this many spheres."""
+    gap_step: float = 0.002
+    samples: int = 4000
+    """Target points on (and inside) each part's hull."""
+    candidates: int = 2500
+    """Candidate centres drawn inside each part's hull (the surface targets are candidates too)."""
+    openings: int = 9
+    """Gripper positions from open to closed: the closed state's sweep and the pads' measurement."""
     probe_points: int = 1500
     """Surface points per sphere at which the gap to the geometry is measured."""
     seed: int = 0
 
 
 @dataclass(frozen=True)
-class LinkCloud:
-    """Collision vertices (P, 3) of one chain link (and the gripper links carried by it) in its frame."""
+class Part:
+    """One convex part's points (P, 3) in the frame of chain link ``link``, in gripper state ``state``."""
 
     link: str
     points: np.ndarray
+    state: str
     bodies: tuple[int, ...]
-    """PyBullet link indices whose geometry the cloud holds (for the gap probes)."""
+    """PyBullet link indices of the link and the gripper links it carries (for the gap probes)."""
 
 
 def _matrix(position, quat) -> np.ndarray:
@@ -79,7 +94,7 @@ def _apply(T: np.ndarray, points: np.ndarray) -> np.ndarray:
 
 
 class _Robot:
-    """The chain's URDF loaded in a private PyBullet client, with link frames and collision vertices."""
+    """The chain's URDF loaded in a private PyBullet client: link frames, convex collision parts, gripper links."""
 
     def __init__(self, chain, gripper: dict[str, tuple[float, float]]) -> None:
         import pybullet
@@ -97,6 +112,7 @@ class _Robot:
         if missing:
             raise RobotModelError(f"{chain.urdf_path}: gripper joints {missing} are not in the URDF")
         self.gripper = gripper
+        self.gripper_joints = {self.joint_index[j] for j in gripper}   # a joint's index is its child link's
 
     def close(self) -> None:
         self.p.disconnect()
@@ -106,129 +122,199 @@ class _Robot:
         for name, (opened, closed) in self.gripper.items():
             self.p.resetJointState(self.body, self.joint_index[name], opened + s * (closed - opened))
 
+    def _com(self, index: int) -> np.ndarray:
+        if index < 0:
+            return _matrix(*self.p.getBasePositionAndOrientation(self.body))
+        s = self.p.getLinkState(self.body, index, computeForwardKinematics=True)
+        return _matrix(s[0], s[1])
+
     def link_frame(self, index: int) -> np.ndarray:
         if index < 0:
             return np.eye(4)
         s = self.p.getLinkState(self.body, index, computeForwardKinematics=True)
         return _matrix(s[0], s[1]) @ np.linalg.inv(_matrix(s[2], s[3]))   # world_T_com · com_T_link
 
-    def vertices(self, index: int) -> np.ndarray:
-        """World collision vertices of link ``index`` (getMeshData gives them in the link's inertial frame)."""
-        count, verts = self.p.getMeshData(self.body, index)
-        if count == 0:
-            return np.zeros((0, 3))
-        if index < 0:
-            com = _matrix(*self.p.getBasePositionAndOrientation(self.body))
-        else:
-            s = self.p.getLinkState(self.body, index, computeForwardKinematics=True)
-            com = _matrix(s[0], s[1])
-        return _apply(com, np.asarray(verts, float))
+    def parts(self, index: int) -> list[np.ndarray]:
+        """World points of every convex part link ``index`` collides with (see the module docstring)."""
+        com = self._com(index)
+        out = []
+        for k, shape in enumerate(self.p.getCollisionShapeData(self.body, index)):
+            geometry, size, filename, position, orientation = shape[2], np.asarray(shape[3]), shape[4], shape[5], shape[6]
+            local = _matrix(position, orientation)
+            if geometry == self.pb.GEOM_BOX:
+                corners = np.array(np.meshgrid([-1, 1], [-1, 1], [-1, 1])).reshape(3, -1).T * (0.5 * size)
+                out.append(_apply(com @ local, corners))
+            elif geometry == self.pb.GEOM_SPHERE:
+                out.append(_apply(com @ local, size[0] * _fibonacci(200)))
+            elif geometry in (self.pb.GEOM_CYLINDER, self.pb.GEOM_CAPSULE):
+                height, radius = size[0], size[1]
+                ring = np.stack([np.cos(np.linspace(0, 2 * math.pi, 64, endpoint=False)),
+                                 np.sin(np.linspace(0, 2 * math.pi, 64, endpoint=False))], axis=1) * radius / math.cos(math.pi / 64)
+                ends = [-0.5 * height, 0.5 * height]
+                points = np.vstack([np.c_[ring, np.full(64, z)] for z in ends])
+                if geometry == self.pb.GEOM_CAPSULE:
+                    cap = radius * _fibonacci(200) / math.cos(math.pi / 16)
+                    points = np.vstack([points, cap + [0, 0, ends[0]], cap + [0, 0, ends[1]]])
+                out.append(_apply(com @ local, points))
+            elif geometry == self.pb.GEOM_MESH:
+                count, vertices = self.p.getMeshData(self.body, index, collisionShapeIndex=k)
+                vertices = np.asarray(vertices, float).reshape(-1, 3)
+                counts = _obj_object_sizes(filename.decode() if isinstance(filename, bytes) else str(filename))
+                pieces = np.split(vertices, np.cumsum(counts)[:-1]) if counts and sum(counts) == len(vertices) else [vertices]
+                out += [_apply(com, piece) for piece in pieces if len(piece) >= 4]
+            else:
+                raise RobotModelError(f"{self.chain.urdf_path}: link {index}: collision geometry type {geometry} "
+                                      "cannot be fitted (expected a box, sphere, cylinder, capsule or mesh)")
+        return out
 
-    def carried(self, index: int, chain_indices: set[int]) -> list[int]:
-        """Links below ``index`` that are not on the chain (the gripper's), recursively."""
-        out, frontier = [], [index]
+    def carried(self, index: int, chain_indices: set[int]) -> list[tuple[int, bool]]:
+        """Links below ``index`` that are not on the chain, recursively, each with whether a gripper joint moves it."""
+        out, frontier = [], [(index, False)]
         while frontier:
-            parent = frontier.pop()
+            parent, moved = frontier.pop()
             for child, p in self.parent.items():
                 if p == parent and child not in chain_indices:
-                    out.append(child)
-                    frontier.append(child)
+                    entry = (child, moved or child in self.gripper_joints)
+                    out.append(entry)
+                    frontier.append(entry)
         return out
 
 
-def link_clouds(chain, gripper: dict[str, tuple[float, float]], settings: FitSettings = FitSettings()) -> list[LinkCloud]:
-    """The collision vertices of every moving chain link with geometry, in the link's frame (see the module docstring)."""
+def _obj_object_sizes(filename: str) -> list[int]:
+    """Vertex counts of the objects (``o`` lines) of an OBJ file in file order; [] for other files or one object."""
+    if not filename.lower().endswith(".obj") or not Path(filename).is_file():
+        return []
+    counts: list[int] = []
+    for line in Path(filename).read_text(errors="replace").splitlines():
+        if line.startswith("o "):
+            counts.append(0)
+        elif line.startswith("v ") and counts:
+            counts[-1] += 1
+    return counts if len(counts) > 1 else []
+
+
+def link_parts(chain, gripper: dict[str, tuple[float, float]], settings: FitSettings = FitSettings()) -> list[Part]:
+    """The convex parts of every moving chain link, in the link's frame, per gripper state (the module docstring)."""
     robot = _Robot(chain, gripper)
     try:
         on_chain = {robot.link_index[name] for name in chain.link_names if name in robot.link_index}
-        clouds = []
+        out = []
         for name in chain.link_names:
             if name not in robot.link_index or chain._anchors[name].joints == 0:
                 continue                               # the fixed base and the mount are not covered
             index = robot.link_index[name]
-            extra = robot.carried(index, on_chain)
-            openings = np.linspace(0.0, 1.0, settings.openings) if extra and gripper else [0.0]
-            parts = []
-            for s in openings:
-                robot.set_gripper(float(s))
+            carried = robot.carried(index, on_chain)
+            bodies = (index, *[c for c, _ in carried])
+            fixed = [index, *[c for c, moved in carried if not moved]]
+            moving = [c for c, moved in carried if moved]
+
+            def local_parts(indices: list[int], s: float) -> list[np.ndarray]:
+                robot.set_gripper(s)
                 link_T_world = np.linalg.inv(robot.link_frame(index))
-                parts += [_apply(link_T_world, robot.vertices(i)) for i in [index, *extra]]
-            points = np.vstack(parts)
-            if len(points) >= 4:
-                clouds.append(LinkCloud(name, points, (index, *extra)))
-        return clouds
+                return [_apply(link_T_world, part) for i in indices for part in robot.parts(i)]
+
+            out += [Part(name, pts, "any", bodies) for pts in local_parts(fixed, 0.0)]
+            if moving:
+                out += [Part(name, pts, "open", bodies) for pts in local_parts(moving, 0.0)]
+                sweep = [local_parts(moving, float(s)) for s in np.linspace(0.0, 1.0, settings.openings)]
+                out += [Part(name, np.vstack(positions), "closed", bodies) for positions in zip(*sweep)]
+        return out
     finally:
         robot.close()
 
 
-def _inside(hull: ConvexHull, points: np.ndarray) -> np.ndarray:
-    return np.all(points @ hull.equations[:, :3].T + hull.equations[:, 3] <= 1e-12, axis=1)
+def _surface_samples(hull: ConvexHull, count: int, rng: np.random.Generator) -> np.ndarray:
+    """``count`` points uniform by area on the hull's facets, plus its vertices."""
+    tri = hull.points[hull.simplices]                       # (F, 3, 3)
+    area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+    facet = rng.choice(len(tri), size=count, p=area / area.sum())
+    u, v = rng.uniform(size=(2, count))
+    flip = u + v > 1
+    u[flip], v[flip] = 1 - u[flip], 1 - v[flip]
+    t = tri[facet]
+    points = t[:, 0] + u[:, None] * (t[:, 1] - t[:, 0]) + v[:, None] * (t[:, 2] - t[:, 0])
+    return np.vstack([points, hull.points[hull.vertices]])
 
 
-def _enclosing_sphere(points: np.ndarray) -> tuple[np.ndarray, float]:
-    """A small sphere containing ``points``: the centre minimising the largest distance (Nelder–Mead from
-    the bounding box's centre), radius that largest distance (+0.1 mm for rounding)."""
-    start = 0.5 * (points.min(axis=0) + points.max(axis=0))
-    res = minimize(lambda c: np.max(np.linalg.norm(points - c, axis=1)), start, method="Nelder-Mead",
-                   options={"xatol": 1e-6, "fatol": 1e-7, "maxiter": 2000})
-    centre = res.x if res.fun <= np.max(np.linalg.norm(points - start, axis=1)) else start
-    return centre, float(np.max(np.linalg.norm(points - centre, axis=1))) + RADIUS_SLACK
-
-
-def _cells(hull: ConvexHull, centres: np.ndarray) -> list[np.ndarray]:
-    """Vertices of the hull cut into the Voronoi cells of ``centres`` (empty cells left out)."""
-    out = []
-    for i, c in enumerate(centres):
-        planes = [hull.equations]
-        for j, o in enumerate(centres):
-            if j != i:          # keep the side nearer c: (o − c)·x − (|o|² − |c|²)/2 <= 0
-                planes.append(np.r_[o - c, -0.5 * (o @ o - c @ c)][None])
-        halfspaces = np.vstack(planes)
-        norms = np.linalg.norm(halfspaces[:, :3], axis=1)
-        interior = _interior_point(halfspaces / norms[:, None])
-        if interior is None:
-            continue
-        out.append(HalfspaceIntersection(halfspaces, interior).intersections)
-    return out
-
-
-def _interior_point(halfspaces: np.ndarray) -> np.ndarray | None:
-    """The centre of the largest ball inside {x : A x + b <= 0} (a small LP), or None when it is thinner than 0.1 mm."""
-    from scipy.optimize import linprog
-
-    A, b = halfspaces[:, :3], halfspaces[:, 3]
-    res = linprog([0, 0, 0, -1], A_ub=np.c_[A, np.ones(len(A))], b_ub=-b, bounds=[(None, None)] * 3 + [(0, None)])
-    if not res.success or res.x[3] < 1e-4:
-        return None
-    return res.x[:3]
-
-
-def cover_hull(points: np.ndarray, settings: FitSettings = FitSettings()) -> tuple[np.ndarray, np.ndarray]:
-    """Spheres (centres (k, 3), radii (k,)) whose union contains the convex hull of ``points``."""
-    hull = ConvexHull(points)
-    rng = np.random.default_rng(settings.seed)
-    lo, hi = points.min(axis=0), points.max(axis=0)
+def _interior_samples(hull: ConvexHull, count: int, rng: np.random.Generator) -> np.ndarray:
+    """``count`` points uniform inside the hull (rejection from its bounding box)."""
+    lo, hi = hull.points.min(axis=0), hull.points.max(axis=0)
     inside = np.zeros((0, 3))
-    while len(inside) < settings.samples:
-        draw = rng.uniform(lo, hi, (4 * settings.samples, 3))
-        inside = np.vstack([inside, draw[_inside(hull, draw)]])
-    inside = inside[:settings.samples]
-    best = None
-    for k in range(1, settings.max_per_link + 1):
-        if k == 1:
-            centres = inside.mean(axis=0, keepdims=True)
-        else:
-            centres, _ = kmeans2(inside, k, minit="++", seed=settings.seed, iter=30)
-        spheres = [_enclosing_sphere(cell) for cell in _cells(hull, centres)]
-        c = np.array([s[0] for s in spheres])
-        r = np.array([s[1] for s in spheres])
-        volume = float(np.sum(4.0 / 3.0 * math.pi * r ** 3))
-        score = volume / hull.volume + r.max() / settings.max_radius
-        if best is None or score < best[2]:
-            best = (c, r, score)
-        if volume <= settings.volume_ratio * hull.volume and r.max() <= settings.max_radius:
+    for _ in range(200):
+        draw = rng.uniform(lo, hi, (4 * count, 3))
+        inside = np.vstack([inside, draw[_depth(hull, draw) >= 0]])
+        if len(inside) >= count:
             break
-    return best[0], best[1]
+    return inside[:count]
+
+
+def _depth(hull: ConvexHull, points: np.ndarray) -> np.ndarray:
+    """Distance of each point below the nearest facet plane (negative outside; scipy's facet normals are unit)."""
+    return -np.max(points @ hull.equations[:, :3].T + hull.equations[:, 3], axis=1)
+
+
+def _deepen(hull: ConvexHull, points: np.ndarray, steps: int = 40) -> np.ndarray:
+    """``points`` moved up the depth (a concave function: the minimum over the facets) by subgradient steps away from
+    the nearest facet with shrinking steps: they end near the hull's medial ridge (a box's axis), where a sphere
+    reaches farthest for its gap."""
+    A, b = hull.equations[:, :3], hull.equations[:, 3]
+    x = points.copy()
+    step = 0.05 * float(np.max(np.ptp(hull.points, axis=0)))
+    for i in range(steps):
+        nearest = np.argmax(x @ A.T + b, axis=1)
+        moved = x - (step * 0.9 ** i) * A[nearest]
+        better = _depth(hull, moved) > _depth(hull, x)
+        x[better] = moved[better]
+    return x
+
+
+def _covering(centres: np.ndarray, radii: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """(K, P) bool: point p lies in sphere k."""
+    d2 = np.sum((centres[:, None] - points[None]) ** 2, axis=-1)
+    return d2 <= radii[:, None] ** 2
+
+
+def cover_hull(points: np.ndarray, settings: FitSettings = FitSettings(), gap: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Spheres (centres (k, 3), radii (k,)) whose union contains the convex hull of ``points``, none standing out
+    of a facet by more than ``gap`` (default ``settings.gap``) + ``RADIUS_SLACK`` (see the module docstring)."""
+    gap = settings.gap if gap is None else float(gap)
+    try:
+        hull = ConvexHull(points)
+    except Exception:                                       # flat or degenerate: thicken it by the slack
+        jitter = np.random.default_rng(settings.seed).normal(scale=1e-4, size=points.shape)
+        hull = ConvexHull(np.vstack([points, points + jitter]))
+    rng = np.random.default_rng(settings.seed)
+    surface = _surface_samples(hull, settings.samples, rng)
+    targets = np.vstack([surface, _interior_samples(hull, settings.samples // 8, rng)])
+    interior = _interior_samples(hull, settings.candidates, rng)
+    half = len(interior) // 2
+    candidates = np.vstack([interior[:half], _deepen(hull, interior[half:]), surface])
+    reach = np.maximum(_depth(hull, candidates), 0.0) + gap
+    covers = _covering(candidates, reach, targets)
+    weights = covers.astype(np.float32)
+    uncovered = np.ones(len(targets), np.float32)
+    chosen: list[int] = []
+    while uncovered.any():
+        best = int(np.argmax(weights @ uncovered))
+        chosen.append(best)
+        uncovered[covers[best]] = 0.0
+    centres, reach = candidates[chosen], reach[chosen]
+    # shrink each radius to the farthest target it covers with the most room to spare
+    distance = np.linalg.norm(centres[:, None] - targets[None], axis=-1)
+    owner = np.argmax(np.where(distance <= reach[:, None], reach[:, None] - distance, -np.inf), axis=0)
+    radii = np.array([distance[k, owner == k].max(initial=0.0) for k in range(len(centres))])
+    keep = np.flatnonzero(np.bincount(owner, minlength=len(centres)) > 0)
+    centres, radii = centres[keep], radii[keep]
+    # a denser check: a point left out grows the radius of the sphere it is nearest to leaving
+    check = _surface_samples(hull, 4 * settings.samples, np.random.default_rng(settings.seed + 1))
+    distance = np.linalg.norm(centres[:, None] - check[None], axis=-1)
+    short = distance - radii[:, None]
+    out = short.min(axis=0) > 0
+    if out.any():
+        nearest = np.argmin(short[:, out], axis=0)
+        for k, need in zip(nearest, distance[:, out][nearest, np.arange(out.sum())]):
+            radii[k] = max(radii[k], need)
+    return centres, radii + RADIUS_SLACK
 
 
 def _fibonacci(count: int) -> np.ndarray:
@@ -238,56 +324,79 @@ def _fibonacci(count: int) -> np.ndarray:
     return np.stack([np.cos(azimuth) * np.sin(polar), np.sin(azimuth) * np.sin(polar), np.cos(polar)], axis=1)
 
 
-def _gaps(chain, gripper, cloud: LinkCloud, centres: np.ndarray, radii: np.ndarray, settings: FitSettings) -> np.ndarray:
-    """Largest distance (m) from each sphere's surface to the link's geometry (PyBullet's closest points of
+def _gaps(robot: _Robot, link: str, bodies: tuple[int, ...], centres: np.ndarray, radii: np.ndarray,
+          settings: FitSettings) -> np.ndarray:
+    """Largest distance (m) from each sphere's surface to the geometry of ``bodies`` (PyBullet's closest points of
     a point-sized probe), the worst over ``settings.openings`` gripper positions from open to closed."""
-    robot = _Robot(chain, gripper)
+    p = robot.p
+    probe = p.createMultiBody(0, p.createCollisionShape(robot.pb.GEOM_SPHERE, radius=1e-5))
+    directions = _fibonacci(settings.probe_points)
+    wanted = set(bodies)
+    openings = np.linspace(0.0, 1.0, settings.openings) if len(bodies) > 1 and robot.gripper else [0.0]
+    gaps = np.zeros(len(radii))
     try:
-        p = robot.p
-        probe = p.createMultiBody(0, p.createCollisionShape(robot.pb.GEOM_SPHERE, radius=1e-5))
-        directions = _fibonacci(settings.probe_points)
-        gaps = np.zeros(len(radii))
-        per_opening = []
-        for s in (np.linspace(0.0, 1.0, settings.openings) if len(cloud.bodies) > 1 and gripper else [0.0]):
-            robot.set_gripper(s)
-            world_T_link = robot.link_frame(cloud.bodies[0])
-            d = np.zeros((len(radii), len(directions)))
+        for s in openings:
+            robot.set_gripper(float(s))
+            world_T_link = robot.link_frame(robot.link_index[link])
             for k, (c, r) in enumerate(zip(centres, radii)):
-                for m, point in enumerate(_apply(world_T_link, c + r * directions)):
+                for point in _apply(world_T_link, c + r * directions):
                     p.resetBasePositionAndOrientation(probe, point.tolist(), [0, 0, 0, 1])
-                    best = 1.0
-                    for body in cloud.bodies:
-                        for hit in p.getClosestPoints(probe, robot.body, 1.0, linkIndexB=body):
-                            best = min(best, hit[8])
-                    d[k, m] = max(best, 0.0)
-            per_opening.append(d)
-        gaps = np.max(per_opening, axis=0).max(axis=1)
-        return gaps
+                    hits = [hit[8] for hit in p.getClosestPoints(probe, robot.body, 1.0) if hit[4] in wanted]
+                    gaps[k] = max(gaps[k], max(min(hits, default=1.0), 0.0))
     finally:
-        robot.close()
+        p.removeBody(probe)
+    return gaps
+
+
+def _cover_parts(parts: list[Part], settings: FitSettings) -> tuple[float, list[tuple[Part, np.ndarray, np.ndarray]]]:
+    """Every part covered at the smallest gap (from ``settings.gap`` up by ``gap_step``) within the budget."""
+    gap = settings.gap
+    while True:
+        covered = [(part, *cover_hull(part.points, settings, gap)) for part in parts]
+        total = sum(len(r) for _, _, r in covered)
+        if total <= settings.max_spheres or gap >= 0.05:
+            return gap, covered
+        gap += settings.gap_step
+
+
+def fit(chain, gripper: dict[str, tuple[float, float]], settings: FitSettings = FitSettings(),
+        gaps: bool = True) -> tuple[float, list[tuple[str, np.ndarray, float, float, str]]]:
+    """The gap the budget allowed and rows ``(link, centre, radius, pad, state)`` covering every moving link of
+    ``chain`` (the module docstring); ``gaps`` False leaves the pads 0 (no probes)."""
+    gap, covered = _cover_parts(link_parts(chain, gripper, settings), settings)
+    robot = _Robot(chain, gripper) if gaps else None
+    rows = []
+    try:
+        for part, centres, radii in covered:
+            pads = _gaps(robot, part.link, part.bodies, centres, radii, settings) if gaps else np.zeros(len(radii))
+            rows += [(part.link, c, float(r), float(g), part.state) for c, r, g in zip(centres, radii, pads)]
+    finally:
+        if robot is not None:
+            robot.close()
+    order = {state: i for i, state in enumerate(GRIPPER_STATES)}
+    return gap, sorted(rows, key=lambda row: (chain.link_names.index(row[0]), order[row[4]]))
 
 
 def fit_spheres(chain, gripper: dict[str, tuple[float, float]], settings: FitSettings = FitSettings(),
-                gaps: bool = True) -> list[tuple[str, np.ndarray, float, float]]:
-    """Rows ``(link, centre, radius, gap)`` covering every moving link of ``chain`` (see the module docstring)."""
-    rows = []
-    for cloud in link_clouds(chain, gripper, settings):
-        centres, radii = cover_hull(cloud.points, settings)
-        pads = _gaps(chain, gripper, cloud, centres, radii, settings) if gaps else np.zeros(len(radii))
-        rows += [(cloud.link, c, float(r), float(g)) for c, r, g in zip(centres, radii, pads)]
-    return rows
+                gaps: bool = True) -> list[tuple[str, np.ndarray, float, float, str]]:
+    """The rows of :func:`fit`."""
+    return fit(chain, gripper, settings, gaps)[1]
 
 
-def spheres_csv_text(name: str, rows: list[tuple[str, np.ndarray, float, float]]) -> str:
-    """The sphere table (header link,x,y,z,r,pad; radii rounded up so rounded centres still cover; pads
+def spheres_csv_text(name: str, rows: list[tuple[str, np.ndarray, float, float, str]], gap: float | None = None) -> str:
+    """The sphere table (header link,x,y,z,r,pad,state; radii rounded up so rounded centres still cover; pads
     +0.5 mm for the probes' spacing and +0.2 mm for rounding, as modelgen's tables)."""
-    rows = [(link, c, r, pad + 5e-4) for link, c, r, pad in rows]
-    lines = [f"# collision spheres of {name}, fitted to its URDF's collision meshes by dbnimit.robots.meshfit",
-             "# (docs/robots.md); centre (x, y, z) in the link frame, radius r, gap pad to the geometry, metres",
+    rows = [(link, c, r, pad + 5e-4, state) for link, c, r, pad, state in rows]
+    counts = {s: sum(r[4] == s for r in rows) for s in GRIPPER_STATES}
+    lines = [f"# collision spheres of {name}, fitted to its URDF's collision geometry by dbnimit.robots.meshfit",
+             "# (docs/robots.md); centre (x, y, z) in the link frame, radius r, gap pad to the geometry, metres;",
+             "# state: any, or the gripper state (open / closed) in which the sphere is part of the model",
+             f"# spheres: {len(rows)} ({', '.join(f'{s} {n}' for s, n in counts.items())})"
+             + ("" if gap is None else f", fitted with gap {gap:.3f} m"),
              f"# padding: {max(r[3] for r in rows) + 2e-4:.4f}",
-             "link,x,y,z,r,pad"]
-    lines += [f"{link},{c[0]:.4f},{c[1]:.4f},{c[2]:.4f},{math.ceil((r + 1e-4) * 1e4) / 1e4:.4f},{pad + 2e-4:.4f}"
-              for link, c, r, pad in rows]
+             "link,x,y,z,r,pad,state"]
+    lines += [f"{link},{c[0]:.4f},{c[1]:.4f},{c[2]:.4f},{math.ceil((r + 1e-4) * 1e4) / 1e4:.4f},{pad + 2e-4:.4f},{state}"
+              for link, c, r, pad, state in rows]
     return "\n".join(lines) + "\n"
 
 
@@ -305,11 +414,10 @@ def write_table(name: str) -> Path:
     if unknown:
         raise RobotModelError(f"{profile.source}: sphere_fit.{unknown[0]}: expected one of {sorted(known)}")
     settings = FitSettings(**profile.sphere_fit)
-    chain = load(name, with_spheres=False)
-    rows = fit_spheres(chain, profile.gripper, settings)
-    return atomic_write_bytes(DATA / f"{name}_spheres.csv", spheres_csv_text(name, rows).encode())
+    gap, rows = fit(load(name, with_spheres=False), profile.gripper, settings)
+    return atomic_write_bytes(DATA / f"{name}_spheres.csv", spheres_csv_text(name, rows, gap).encode())
 
 
 if __name__ == "__main__":
-    for robot_name in sys.argv[1:] or ["panda", "xarm6"]:
+    for robot_name in sys.argv[1:] or ["zora", "panda", "xarm6"]:
         print(write_table(robot_name))

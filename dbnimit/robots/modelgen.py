@@ -337,12 +337,13 @@ def spheres_text(spec: RobotSpec) -> str:
 
 
 def write_models(folder: str | Path) -> list[Path]:
-    """Write zora.urdf, hal.urdf and their sphere tables into ``folder``."""
+    """Write zora.urdf, hal.urdf and HAL's sphere table into ``folder`` (Zora's table is fitted to its URDF's
+    geometry with its gripper states by :mod:`dbnimit.robots.meshfit`, as every profiled robot's)."""
     folder = Path(folder)
     written = []
     for spec in (zora_spec(), hal_spec()):
         written.append(atomic_write_bytes(folder / f"{spec.name}.urdf", urdf_text(spec).encode()))
-        written.append(atomic_write_bytes(folder / f"{spec.name}_spheres.csv", spheres_text(spec).encode()))
+    written.append(atomic_write_bytes(folder / "hal_spheres.csv", spheres_text(hal_spec()).encode()))
     return written
 
 

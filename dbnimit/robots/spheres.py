@@ -4,6 +4,12 @@ Each sphere is fixed in one link's frame (centre in that frame, radius in metres
 cover the link's collision geometry, so the distance from the spheres to an obstacle is a lower
 bound of the true distance, and at most ``padding`` below it (the largest gap between a sphere
 surface and the geometry it covers). Obstacle factors use the hinge on this signed distance.
+
+A sphere belongs to a gripper state (optional column ``state``): ``any`` (the links themselves),
+``open`` (the fingers at their open position: the space between them, the grasped object's
+place, is free) or ``closed`` (the fingers swept over their travel: wherever they close on an
+object). All spheres together cover the robot at every opening; :meth:`CollisionSpheres.for_gripper`
+keeps one state's model and :func:`gripper_masks` says per time slice which spheres act.
 """
 
 from __future__ import annotations
@@ -16,16 +22,20 @@ import numpy as np
 
 from ..errors import RobotModelError
 
-__all__ = ["CollisionSpheres", "load_spheres_csv"]
+__all__ = ["CollisionSpheres", "load_spheres_csv", "gripper_masks", "GRIPPER_STATES"]
 
 CSV_HEADER = ["link", "x", "y", "z", "r"]
 OPTIONAL_COLUMN = "pad"
+STATE_COLUMN = "state"
+GRIPPER_STATES = ("any", "open", "closed")
+"""A sphere's gripper state: part of the model always, with the gripper open, or with it closed."""
 
 
 @dataclass(frozen=True)
 class CollisionSpheres:
     """Spheres ``links[s]``, ``centers[s]`` (in the link frame), ``radii[s]``; ``paddings[s]`` (m)
-    is the largest distance from sphere s's surface to the robot geometry, ``padding`` their max."""
+    is the largest distance from sphere s's surface to the robot geometry, ``padding`` their max;
+    ``states[s]`` the gripper state the sphere belongs to (:data:`GRIPPER_STATES`; empty: all ``any``)."""
 
     links: tuple[str, ...]
     centers: np.ndarray
@@ -33,6 +43,13 @@ class CollisionSpheres:
     paddings: np.ndarray
     padding: float = 0.0
     source: str = "<memory>"
+    states: tuple[str, ...] = ()
+
+    def __post_init__(self) -> None:
+        if not self.states:
+            object.__setattr__(self, "states", ("any",) * len(self.links))
+        if len(self.states) != len(self.links) or not set(self.states) <= set(GRIPPER_STATES):
+            raise RobotModelError(f"{self.source}: states: expected one of {list(GRIPPER_STATES)} per sphere")
 
     @classmethod
     def empty(cls) -> "CollisionSpheres":
@@ -42,7 +59,17 @@ class CollisionSpheres:
     def subset(self, keep: list[int]) -> "CollisionSpheres":
         """The spheres with indices ``keep``."""
         return CollisionSpheres(tuple(self.links[i] for i in keep), self.centers[keep], self.radii[keep],
-                                self.paddings[keep], self.padding, self.source)
+                                self.paddings[keep], self.padding, self.source, tuple(self.states[i] for i in keep))
+
+    def in_state(self, state: str) -> np.ndarray:
+        """(S,) bool: the spheres that are part of the model with the gripper ``state`` (``open`` / ``closed``)."""
+        if state not in GRIPPER_STATES[1:]:
+            raise RobotModelError(f"{self.source}: gripper state {state!r}: expected one of {list(GRIPPER_STATES[1:])}")
+        return np.array([s in ("any", state) for s in self.states], dtype=bool)
+
+    def for_gripper(self, state: str) -> "CollisionSpheres":
+        """The model with the gripper ``state`` (``open``: fingers open; ``closed``: fingers anywhere in their travel)."""
+        return self.subset(list(np.flatnonzero(self.in_state(state))))
 
     def __len__(self) -> int:
         return len(self.links)
@@ -74,25 +101,41 @@ def load_spheres_csv(path: str | Path) -> CollisionSpheres:
         if stripped:
             lines.append((number, line))
     header = [c.strip() for c in next(csv.reader([lines[0][1]]))] if lines else []
-    if header not in (CSV_HEADER, CSV_HEADER + [OPTIONAL_COLUMN]):
-        raise RobotModelError(f"{path}: expected the header line {','.join(CSV_HEADER)}[,{OPTIONAL_COLUMN}], got {header}")
+    if header not in (CSV_HEADER, CSV_HEADER + [OPTIONAL_COLUMN], CSV_HEADER + [OPTIONAL_COLUMN, STATE_COLUMN]):
+        raise RobotModelError(f"{path}: expected the header line {','.join(CSV_HEADER)}[,{OPTIONAL_COLUMN}[,{STATE_COLUMN}]], "
+                              f"got {header}")
     columns = len(header)
-    links, values = [], []
+    links, values, states = [], [], []
     for number, line in lines[1:]:
         row = [c.strip() for c in next(csv.reader([line]))]
         if len(row) != columns:
             raise RobotModelError(f"{path}: line {number}: expected {columns} columns {header}, got {len(row)}")
+        state = row.pop() if columns == 7 else "any"
+        if state not in GRIPPER_STATES:
+            raise RobotModelError(f"{path}: line {number}: state {state!r}: expected one of {list(GRIPPER_STATES)}")
         try:
             numbers = [float(v) for v in row[1:]] + ([0.0] if columns == 5 else [])
         except ValueError:
-            raise RobotModelError(f"{path}: line {number}: {header[1:]} must be numbers, got {row[1:]}") from None
+            raise RobotModelError(f"{path}: line {number}: {header[1:6]} must be numbers, got {row[1:]}") from None
         if not numbers[3] > 0 or numbers[4] < 0 or not np.all(np.isfinite(numbers)):
             raise RobotModelError(f"{path}: line {number}: expected finite numbers, radius r > 0 and pad >= 0, got {row[1:]}")
         links.append(row[0])
         values.append(numbers)
+        states.append(state)
     array = np.array(values, dtype=float).reshape(-1, 5)
     if padding is None:
         padding = float(array[:, 4].max()) if len(array) else 0.0
     if columns == 5:
         array[:, 4] = padding
-    return CollisionSpheres(tuple(links), array[:, :3].copy(), array[:, 3].copy(), array[:, 4].copy(), padding, str(path))
+    return CollisionSpheres(tuple(links), array[:, :3].copy(), array[:, 3].copy(), array[:, 4].copy(), padding, str(path),
+                            tuple(states))
+
+
+def gripper_masks(spheres: CollisionSpheres, grasp) -> np.ndarray:
+    """(L, S) bool: the spheres that act at each slice, from the per-slice probability ``grasp`` (L,) that the
+    gripper is closed (the skill's learned grasp, ``problem.grasp``): the ``closed`` model where it is >= 0.5,
+    the ``open`` one elsewhere; without a grasp signal (None) every sphere acts (the model for every opening)."""
+    if grasp is None:
+        return np.ones((1, len(spheres)), dtype=bool)
+    closed = np.asarray(grasp, dtype=float).reshape(-1) >= 0.5
+    return np.where(closed[:, None], spheres.in_state("closed")[None], spheres.in_state("open")[None])

@@ -17,4 +17,5 @@ home_seed:
   pouring: [-0.92, 0.05, -0.01, -2.65, 2.17, 1.83, -2.0]  # hand level, pointing forward, elbow folded
 # pouring's home (the side grasp beside the bottles) 10 cm farther from the base than Zora's, 10 cm more to the side
 home: {pouring: [0.30, -0.30, 0.95]}
-spheres: panda_spheres.csv
+spheres: panda_spheres.csv   # python -m dbnimit.robots.meshfit panda writes it
+sphere_fit: {gap: 0.016, max_spheres: 160}   # m; the budget (docs/robots.md, "Mesh-fitted spheres")
