@@ -15,7 +15,7 @@ each with the largest radius that stays inside the hull pushed out by ``gap`` (r
 below the nearest facet + ``gap``, so no sphere stands out of a facet by more than ``gap``); the candidate
 covering most uncovered targets is taken until every target is covered. Each radius is then shrunk to the
 farthest target it is the best cover of, a denser check sample grows a radius wherever a point is left out,
-and ``RADIUS_SLACK`` is added. The spheres cover each part's hull, so the sphere distance never exceeds
+and a slack is added (``RADIUS_SLACK`` for meshes, ``PRIMITIVE_SLACK`` for boxes and other primitives). The spheres cover each part's hull, so the sphere distance never exceeds
 PyBullet's (no inward overshoot), and they stand out by about ``gap`` at most: deep centres cover large
 patches of a flat or convex face, sharp edges and thin parts take more, smaller spheres. When a robot's fit
 has more than ``max_spheres`` spheres (the budget: an obstacle factor's cost is linear in them) the gap grows
@@ -45,8 +45,10 @@ __all__ = ["FitSettings", "Part", "link_parts", "cover_hull", "fit", "fit_sphere
 
 
 RADIUS_SLACK = 1e-3
-"""Added to every radius (m): PyBullet keeps a collision margin around mesh hulls (measured: up to 0.3 mm
-outside the vertices getMeshData reports), and the check sample is finite."""
+"""Added to the radii of a mesh's spheres (m): PyBullet keeps a collision margin around mesh hulls (measured: up
+to 0.3 mm outside the vertices getMeshData reports), and the check sample is finite."""
+PRIMITIVE_SLACK = 3e-4
+"""Added to the radii of a primitive's (box, sphere, cylinder) spheres: exact corners, only the check sample's spacing."""
 
 
 @dataclass(frozen=True)
@@ -77,6 +79,8 @@ class Part:
     points: np.ndarray
     state: str
     bodies: tuple[int, ...]
+    slack: float = RADIUS_SLACK
+    """Added to the radii (:data:`RADIUS_SLACK` for meshes, :data:`PRIMITIVE_SLACK` for primitives)."""
     """PyBullet link indices of the link and the gripper links it carries (for the gap probes)."""
 
 
@@ -134,8 +138,9 @@ class _Robot:
         s = self.p.getLinkState(self.body, index, computeForwardKinematics=True)
         return _matrix(s[0], s[1]) @ np.linalg.inv(_matrix(s[2], s[3]))   # world_T_com · com_T_link
 
-    def parts(self, index: int) -> list[np.ndarray]:
-        """World points of every convex part link ``index`` collides with (see the module docstring)."""
+    def parts(self, index: int) -> list[tuple[np.ndarray, float]]:
+        """World points of every convex part link ``index`` collides with (see the module docstring), each with the
+        slack its radii need."""
         com = self._com(index)
         out = []
         for k, shape in enumerate(self.p.getCollisionShapeData(self.body, index)):
@@ -143,9 +148,9 @@ class _Robot:
             local = _matrix(position, orientation)
             if geometry == self.pb.GEOM_BOX:
                 corners = np.array(np.meshgrid([-1, 1], [-1, 1], [-1, 1])).reshape(3, -1).T * (0.5 * size)
-                out.append(_apply(com @ local, corners))
+                out.append((_apply(com @ local, corners), PRIMITIVE_SLACK))
             elif geometry == self.pb.GEOM_SPHERE:
-                out.append(_apply(com @ local, size[0] * _fibonacci(200)))
+                out.append((_apply(com @ local, size[0] * _fibonacci(200)), RADIUS_SLACK))
             elif geometry in (self.pb.GEOM_CYLINDER, self.pb.GEOM_CAPSULE):
                 height, radius = size[0], size[1]
                 ring = np.stack([np.cos(np.linspace(0, 2 * math.pi, 64, endpoint=False)),
@@ -155,13 +160,13 @@ class _Robot:
                 if geometry == self.pb.GEOM_CAPSULE:
                     cap = radius * _fibonacci(200) / math.cos(math.pi / 16)
                     points = np.vstack([points, cap + [0, 0, ends[0]], cap + [0, 0, ends[1]]])
-                out.append(_apply(com @ local, points))
+                out.append((_apply(com @ local, points), RADIUS_SLACK))
             elif geometry == self.pb.GEOM_MESH:
                 count, vertices = self.p.getMeshData(self.body, index, collisionShapeIndex=k)
                 vertices = np.asarray(vertices, float).reshape(-1, 3)
                 counts = _obj_object_sizes(filename.decode() if isinstance(filename, bytes) else str(filename))
                 pieces = np.split(vertices, np.cumsum(counts)[:-1]) if counts and sum(counts) == len(vertices) else [vertices]
-                out += [_apply(com, piece) for piece in pieces if len(piece) >= 4]
+                out += [(_apply(com, piece), RADIUS_SLACK) for piece in pieces if len(piece) >= 4]
             else:
                 raise RobotModelError(f"{self.chain.urdf_path}: link {index}: collision geometry type {geometry} "
                                       "cannot be fitted (expected a box, sphere, cylinder, capsule or mesh)")
@@ -208,16 +213,17 @@ def link_parts(chain, gripper: dict[str, tuple[float, float]], settings: FitSett
             fixed = [index, *[c for c, moved in carried if not moved]]
             moving = [c for c, moved in carried if moved]
 
-            def local_parts(indices: list[int], s: float) -> list[np.ndarray]:
+            def local_parts(indices: list[int], s: float) -> list[tuple[np.ndarray, float]]:
                 robot.set_gripper(s)
                 link_T_world = np.linalg.inv(robot.link_frame(index))
-                return [_apply(link_T_world, part) for i in indices for part in robot.parts(i)]
+                return [(_apply(link_T_world, part), slack) for i in indices for part, slack in robot.parts(i)]
 
-            out += [Part(name, pts, "any", bodies) for pts in local_parts(fixed, 0.0)]
+            out += [Part(name, pts, "any", bodies, slack) for pts, slack in local_parts(fixed, 0.0)]
             if moving:
-                out += [Part(name, pts, "open", bodies) for pts in local_parts(moving, 0.0)]
+                out += [Part(name, pts, "open", bodies, slack) for pts, slack in local_parts(moving, 0.0)]
                 sweep = [local_parts(moving, float(s)) for s in np.linspace(0.0, 1.0, settings.openings)]
-                out += [Part(name, np.vstack(positions), "closed", bodies) for positions in zip(*sweep)]
+                out += [Part(name, np.vstack([pts for pts, _ in positions]), "closed", bodies, positions[0][1])
+                        for positions in zip(*sweep)]
         return out
     finally:
         robot.close()
@@ -274,9 +280,10 @@ def _covering(centres: np.ndarray, radii: np.ndarray, points: np.ndarray) -> np.
     return d2 <= radii[:, None] ** 2
 
 
-def cover_hull(points: np.ndarray, settings: FitSettings = FitSettings(), gap: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+def cover_hull(points: np.ndarray, settings: FitSettings = FitSettings(), gap: float | None = None,
+               slack: float = RADIUS_SLACK) -> tuple[np.ndarray, np.ndarray]:
     """Spheres (centres (k, 3), radii (k,)) whose union contains the convex hull of ``points``, none standing out
-    of a facet by more than ``gap`` (default ``settings.gap``) + ``RADIUS_SLACK`` (see the module docstring)."""
+    of a facet by more than ``gap`` (default ``settings.gap``) + ``slack`` (see the module docstring)."""
     gap = settings.gap if gap is None else float(gap)
     try:
         hull = ConvexHull(points)
@@ -314,7 +321,7 @@ def cover_hull(points: np.ndarray, settings: FitSettings = FitSettings(), gap: f
         nearest = np.argmin(short[:, out], axis=0)
         for k, need in zip(nearest, distance[:, out][nearest, np.arange(out.sum())]):
             radii[k] = max(radii[k], need)
-    return centres, radii + RADIUS_SLACK
+    return centres, radii + slack
 
 
 def _fibonacci(count: int) -> np.ndarray:
@@ -352,7 +359,7 @@ def _cover_parts(parts: list[Part], settings: FitSettings) -> tuple[float, list[
     """Every part covered at the smallest gap (from ``settings.gap`` up by ``gap_step``) within the budget."""
     gap = settings.gap
     while True:
-        covered = [(part, *cover_hull(part.points, settings, gap)) for part in parts]
+        covered = [(part, *cover_hull(part.points, settings, gap, part.slack)) for part in parts]
         total = sum(len(r) for _, _, r in covered)
         if total <= settings.max_spheres or gap >= 0.05:
             return gap, covered
