@@ -85,18 +85,20 @@ def test_fitted_spheres_cover_the_collision_geometry(client, name):
 
 @pytest.mark.parametrize("name", FITTED)
 def test_open_gripper_keeps_the_gap_between_its_fingers(client, name):
-    """The point midway between the open fingers (the centres of the contact links' bounding boxes in PyBullet) is at
-    least 1 cm outside every sphere of the open model, and inside the closed model (the fingers closing on an object
-    sweep through it)."""
+    """The tool point (the grasped object's place, 2 cm short of the fingertips, between the fingers) is at least 1 cm
+    outside every sphere of the open model, and inside the closed model (the fingers closing on an object sweep
+    through it); the open fingers stand on both sides of it (PyBullet's finger links)."""
     robot = Body(client, name)
     chain, spheres = robot.chain, robot.chain.collision_spheres
     q = np.clip(load_profile(name).home_seed["default"], chain.lower, chain.upper)
     robot.set(q, 0.0)
     contacts = list(robot.profile.contacts) or [p.getJointInfo(robot.body, robot.joint_index[j], physicsClientId=client)[12].decode()
                                                 for j in robot.profile.gripper]
-    pads = [np.mean(p.getAABB(robot.body, robot.link_index[c], physicsClientId=client), axis=0) for c in contacts[:2]]
-    assert np.linalg.norm(pads[0] - pads[1]) > 0.04           # the fingers are apart
-    middle = 0.5 * (pads[0] + pads[1])
+    fingers = [np.mean(p.getAABB(robot.body, robot.link_index[c], physicsClientId=client), axis=0) for c in contacts[:2]]
+    tool = chain.fk(q)
+    across = [float(np.dot(f - tool[:3, 3], tool[:3, 0])) for f in fingers]   # x: the closing direction
+    assert min(across) < -0.02 and max(across) > 0.02                           # a finger on each side, apart
+    middle = tool[:3, 3]
     clearance = np.linalg.norm(chain.sphere_centers(q) - middle, axis=1) - chain.sphere_radii
     assert clearance[spheres.in_state("open")].min() > 0.01
     assert clearance[spheres.in_state("closed")].min() < 0.0

@@ -275,9 +275,12 @@ def _deepen(hull: ConvexHull, points: np.ndarray, steps: int = 40) -> np.ndarray
 
 
 def _covering(centres: np.ndarray, radii: np.ndarray, points: np.ndarray) -> np.ndarray:
-    """(K, P) bool: point p lies in sphere k."""
-    d2 = np.sum((centres[:, None] - points[None]) ** 2, axis=-1)
-    return d2 <= radii[:, None] ** 2
+    """(K, P) bool: point p lies in sphere k (in chunks of 400 spheres: the differences of all pairs would take GBs)."""
+    out = np.empty((len(centres), len(points)), bool)
+    for start in range(0, len(centres), 400):
+        block = slice(start, start + 400)
+        out[block] = np.sum((centres[block, None] - points[None]) ** 2, axis=-1) <= radii[block, None] ** 2
+    return out
 
 
 def cover_hull(points: np.ndarray, settings: FitSettings = FitSettings(), gap: float | None = None,
@@ -338,7 +341,6 @@ def _gaps(robot: _Robot, link: str, bodies: tuple[int, ...], centres: np.ndarray
     p = robot.p
     probe = p.createMultiBody(0, p.createCollisionShape(robot.pb.GEOM_SPHERE, radius=1e-5))
     directions = _fibonacci(settings.probe_points)
-    wanted = set(bodies)
     openings = np.linspace(0.0, 1.0, settings.openings) if len(bodies) > 1 and robot.gripper else [0.0]
     gaps = np.zeros(len(radii))
     try:
@@ -348,8 +350,8 @@ def _gaps(robot: _Robot, link: str, bodies: tuple[int, ...], centres: np.ndarray
             for k, (c, r) in enumerate(zip(centres, radii)):
                 for point in _apply(world_T_link, c + r * directions):
                     p.resetBasePositionAndOrientation(probe, point.tolist(), [0, 0, 0, 1])
-                    hits = [hit[8] for hit in p.getClosestPoints(probe, robot.body, 1.0) if hit[4] in wanted]
-                    gaps[k] = max(gaps[k], max(min(hits, default=1.0), 0.0))
+                    hits = [hit[8] for body in bodies for hit in p.getClosestPoints(probe, robot.body, 0.2, linkIndexB=body)]
+                    gaps[k] = max(gaps[k], max(min(hits, default=0.2), 0.0))
     finally:
         p.removeBody(probe)
     return gaps

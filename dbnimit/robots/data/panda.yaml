@@ -18,4 +18,4 @@ home_seed:
 # pouring's home (the side grasp beside the bottles) 10 cm farther from the base than Zora's, 10 cm more to the side
 home: {pouring: [0.30, -0.30, 0.95]}
 spheres: panda_spheres.csv   # python -m dbnimit.robots.meshfit panda writes it
-sphere_fit: {gap: 0.011, max_spheres: 220}   # m; the budget (docs/robots.md, "Mesh-fitted spheres")
+sphere_fit: {gap: 0.011, max_spheres: 260}   # m; the budget (docs/robots.md, "Mesh-fitted spheres")
