@@ -162,7 +162,8 @@ class _Robot:
                     points = np.vstack([points, cap + [0, 0, ends[0]], cap + [0, 0, ends[1]]])
                 out.append((_apply(com @ local, points), RADIUS_SLACK))
             elif geometry == self.pb.GEOM_MESH:
-                count, vertices = self.p.getMeshData(self.body, index, collisionShapeIndex=k)
+                # all the link's vertices (collisionShapeIndex picks only the first object of a multi-object file)
+                count, vertices = self.p.getMeshData(self.body, index)
                 vertices = np.asarray(vertices, float).reshape(-1, 3)
                 counts = _obj_object_sizes(filename.decode() if isinstance(filename, bytes) else str(filename))
                 pieces = np.split(vertices, np.cumsum(counts)[:-1]) if counts and sum(counts) == len(vertices) else [vertices]
