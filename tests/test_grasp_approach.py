@@ -46,7 +46,8 @@ def test_masks_free_the_hand_in_the_window_and_everything_from_the_onset():
     assert_array_equal(mask[4:6], np.tile(~hand, (2, 1)))
     assert not mask[6:].any()
     assert grasp_approach.grasp_onset(GRASP, L) == 6 and grasp_approach.grasp_onset(np.zeros(L), L) is None
-    assert grasp_approach.hand_spheres(ZORA).sum() == 15      # Zora's last link: palm and fingers
+    link6 = sum(link == "link6" for link in ZORA.chain.collision_spheres.links)   # Zora's last link: palm and fingers
+    assert grasp_approach.hand_spheres(ZORA).sum() == link6 > 0
 
 
 def test_rows_act_only_before_the_grasp_window():
