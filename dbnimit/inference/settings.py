@@ -149,7 +149,7 @@ class InferenceSettings:
     success_max_sigma: float = 0.05
     conflict_sigmas: float = 10.0
     success_max_sigma_rotation: float = 0.35
-    max_iterations: int = 300
+    max_iterations: int = 600
     tolerance: float = 1e-6
     decrement_tolerance: float = 1e-4
     lambda_initial: float = 1e-5
