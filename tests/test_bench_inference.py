@@ -53,7 +53,7 @@ def test_bench_inference_json_keys(tmp_path):
         result["horizons"]["24"]["batch_ms_median"] / result["horizons"]["20"]["batch_ms_median"], abs=0.01)
     assert set(result["ushape"]) == {"batch", "incremental", "greedy", "astar"}
     for method, r in result["ushape"].items():
-        assert set(r["checks"]) == {"constraints_met", "collision_free", "within_limits", "pybullet_collision_free"}
+        assert set(r["checks"]) == {"constraints_met", "collision_free", "within_limits", "converged", "pybullet_collision_free"}
         assert r["success"] == all(r["checks"].values())
         assert r["checks"]["pybullet_collision_free"] == (r["pybullet_colliding_samples"] == 0)
         assert r["pybullet_samples"] == 2 * 20 - 1  # slices and midpoints

@@ -16,7 +16,7 @@ from numpy.testing import assert_allclose
 from dbnimit.bench import _scenes as scenes
 from dbnimit.errors import ConfigError
 from dbnimit.inference.adapter import from_skill
-from dbnimit.inference.batch import BatchSolver
+from dbnimit.inference.batch import BatchSolver, decrement, linearize
 from dbnimit.inference.engines import solver_for
 from dbnimit.inference.gtsam_engine import GtsamSolver
 from dbnimit.inference.nll import nll
@@ -26,8 +26,8 @@ from dbnimit.inference.testing import straight_skill_problem
 
 
 def _tight(problem, **changes):
-    return replace(problem, settings=problem.settings.with_(tolerance=1e-12, absolute_tolerance=0.0,
-                                                            max_iterations=1000, **changes))
+    return replace(problem, settings=problem.settings.with_(**{"tolerance": 1e-12, "absolute_tolerance": 0.0,
+                                                               "max_iterations": 1000, **changes}))
 
 
 def _both(problem, optimizer: str = "dogleg"):
@@ -63,23 +63,44 @@ def test_engines_agree_on_a_toy_arm_with_an_obstacle(optimizer):
     _assert_same_optimum(p, *_both(p, optimizer))
 
 
+def _assert_a_minimum(problem, result):
+    """``result`` is a minimum of the shared NLL: the gradient vanishes and the Gauss–Newton decrement (what the local
+    model says is left to gain) is below 1e-3 of the NLL (numpy's own linearisation, not the engine's)."""
+    lin = linearize(problem, result.q)
+    assert np.abs(lin.g).max() <= 1e-2 and decrement(lin) <= 1e-3 * lin.cost
+
+
 @pytest.mark.slow
-def test_engines_agree_on_the_column_scene():
+def test_engines_reach_minima_of_one_nll_on_the_column_scene():
+    """With the mesh-fitted spheres (124 on Zora) the column scene has several minima near the seed: each engine
+    ends in one of the shared NLL (gtsam's graph error is that NLL), and the numpy LM's is within 1 % of the best."""
     show = scenes.column_scene(steps=100)
     p = from_skill(show.learn(), show.scene)
+    ours = BatchSolver().solve(_tight(p), fused_seed(p))
+    _assert_a_minimum(p, ours)
+    found = [ours.nll]
     for optimizer in ("dogleg", "lm"):
-        _assert_same_optimum(p, *_both(p, optimizer))
+        theirs = GtsamSolver().solve(_tight(p, solver="gtsam", gtsam_optimizer=optimizer), fused_seed(p))
+        assert theirs.converged
+        _assert_a_minimum(p, theirs)
+        assert_allclose(theirs.nll, nll(p, theirs.q), rtol=1e-9)
+        found.append(theirs.nll)
+    assert ours.nll <= 1.01 * min(found)
 
 
 @pytest.mark.slow
 def test_engines_on_the_u_shape_scene():
-    """Dogleg reaches the numpy optimum; gtsam's LM, whose Gauss–Newton steps at small λ jump the arm across the U
-    on its first iterations, settles in another local optimum with a higher NLL: the numpy LM is better there."""
+    """Both of gtsam's optimisers settle in a minimum with a higher NLL than the numpy LM's (their Gauss–Newton steps
+    jump the arm across the U on the first iterations): the numpy LM is better there."""
     show = scenes.u_shape_scene(steps=100)
     p = from_skill(show.learn(), show.scene)
-    _assert_same_optimum(p, *_both(p, "dogleg"))
-    ours, lm = _both(p, "lm")
-    assert nll(p, lm.q) > nll(p, ours.q) * (1 + 1e-4)
+    ours = BatchSolver().solve(_tight(p), fused_seed(p))
+    assert ours.converged
+    _assert_a_minimum(p, ours)
+    for optimizer in ("dogleg", "lm"):
+        theirs = GtsamSolver().solve(_tight(p, solver="gtsam", gtsam_optimizer=optimizer), fused_seed(p))
+        _assert_a_minimum(p, theirs)
+        assert nll(p, theirs.q) > nll(p, ours.q) * (1 + 1e-4)
 
 
 @pytest.fixture(scope="module")
