@@ -159,3 +159,11 @@ def test_a_scene_with_an_obstacle_over_the_place_or_the_object_is_refused_naming
     with pytest.raises(SceneError, match=r"obstacles\[0\]: expected room for 'object' where it stands"):
         check_room_for_the_task(context.with_obstacles([Sphere(center=context.position("object") + [0, 0, 0.05],
                                                                radius=0.02)], "x"), "s.yaml")
+
+
+def test_a_box_let_go_a_few_millimetres_into_the_table_rests_on_it():
+    context = default_context("pick_and_place")
+    tip = _carry(context)
+    tip[8:10, 2, 3] -= 0.005           # the release 5 mm lower than standing: the box pressed 5 mm into the table
+    out = _predict(context, tip)
+    assert out.success is True and out.metrics["rest_error_m"] < 1e-9

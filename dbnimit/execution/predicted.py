@@ -86,8 +86,9 @@ def _surface_points(half: np.ndarray) -> np.ndarray:
 
 
 def _support_top(context: Context, name: str, xy: np.ndarray, bottom: float, placed: dict[str, np.ndarray]) -> float:
-    """Height of the highest support under ``xy`` at or below ``bottom``: the table top where the table is, another
-    body's top where its box covers ``xy`` (bodies already placed by ``placed`` centre), else the floor (0)."""
+    """Height of the highest support under ``xy`` whose top is at or below ``bottom`` (the released object's centre:
+    an object let go a few mm into the table rests on it): the table top where the table is, another body's top where
+    its box covers ``xy`` (bodies already placed by ``placed`` centre), else the floor (0)."""
     spec = context.spec
     best = 0.0
     table = spec.layout.table if spec.layout is not None else None
@@ -200,7 +201,7 @@ def kinematic_execution(context: Context, t: np.ndarray, Q: np.ndarray, tip: np.
             R = Rotation.from_quat(quat).as_matrix()
             half = context.size(name) / 2
             drop = float((np.abs(R) @ half)[2])
-            top = _support_top(context, name, centre[:2], centre[2] - drop, placed)
+            top = _support_top(context, name, centre[:2], centre[2], placed)   # below its centre: pressed into it, on it
             rest, R, tipped = _settled(centre, R, half, top)
             if tipped is not None:
                 topples.append((*tipped, name, int(index)))
