@@ -383,13 +383,6 @@ def _within_nodes(node: Any) -> list[dict]:
     return [value] if name == "within" and isinstance(value.get("of"), str) and value["of"] != "start" else []
 
 
-def _box_points(centre: np.ndarray, R: np.ndarray, half: np.ndarray, per_edge: int = 5) -> np.ndarray:
-    """Points on the surface and inside of a box (a grid of ``per_edge`` per axis), world coordinates."""
-    g = np.linspace(-1.0, 1.0, per_edge)
-    grid = np.stack(np.meshgrid(g, g, g, indexing="ij"), axis=-1).reshape(-1, 3) * half
-    return grid @ R.T + centre
-
-
 def check_room_for_the_task(context: Any, src: str) -> None:
     """A scene the task cannot be done in is refused before solving (SceneError naming the obstacle and why): an
     obstacle overlapping an object the gripper is to take where it stands, or the place a ``within`` predicate puts
@@ -397,7 +390,7 @@ def check_room_for_the_task(context: Any, src: str) -> None:
     from scipy.spatial.transform import Rotation
 
     from .execution.contexts import body_pose
-    from .geometry import distances
+    from .geometry import box_points, distances
 
     spec = getattr(context, "spec", None)
     if spec is None or not context.obstacles or not spec.bodies:
@@ -422,7 +415,7 @@ def check_room_for_the_task(context: Any, src: str) -> None:
             standing = np.array([at[0], at[1], table.top + float((np.abs(R) @ half)[2])])
             places.append((obj, f"{obj!r} put on {target!r} (success: within)", standing, R, half))
     for name, what, centre, R, half in places:
-        sd = distances(obstacles, _box_points(centre, R, half))[0]       # (P, O)
+        sd = distances(obstacles, box_points(half) @ R.T + centre)[0]       # (P, O)
         depth = -sd.min(axis=0)
         for i in np.flatnonzero(depth > 0.0):
             kind = type(obstacles[i]).__name__.lower()

@@ -34,7 +34,7 @@ from scipy.spatial.transform import Rotation
 from .shapes import KINDS, bounding_radius, box_sd, capsule_sd, convex_planes_and_triangles, convex_sd, cylinder_sd, sphere_sd
 
 __all__ = ["ObstacleArrays", "sphere_distance", "box_distance", "signed_distance", "distances", "obstacle_kind",
-           "rotation_of", "near_pairs", "pair_distances", "arrays_of", "support_half_width", "ObstacleGrid"]
+           "rotation_of", "near_pairs", "pair_distances", "arrays_of", "support_half_width", "ObstacleGrid", "box_points"]
 
 
 def obstacle_kind(obstacle: Any) -> str:
@@ -338,3 +338,13 @@ def support_half_width(obstacle: Any, direction: np.ndarray) -> float:
     if kind == "capsule":
         return float(arr.radii[0] + arr.half_lengths[0] * along)
     return float(arr.radii[0] * np.sqrt(max(0.0, 1.0 - along * along)) + arr.half_lengths[0] * along)
+
+
+def box_points(half_extents: np.ndarray, per_edge: int = 5, surface: bool = False) -> np.ndarray:
+    """A grid of ``per_edge`` points per axis over a box of ``half_extents`` (its own frame, centred), all of them or
+    only those on its surface: samples for a box's clearance to obstacles (a carried object, a place to keep free)."""
+    g = np.linspace(-1.0, 1.0, int(per_edge))
+    grid = np.stack(np.meshgrid(g, g, g, indexing="ij"), axis=-1).reshape(-1, 3)
+    if surface:
+        grid = grid[np.any(np.abs(grid) == 1.0, axis=1)]
+    return grid * np.asarray(half_extents, float)

@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from ..geometry import distances
+from ..geometry import box_points, distances
 from .contexts import Context, body_pose
 from .execute import Execution, grasp_switches, graspable
 
@@ -76,13 +76,6 @@ def _box_of(context: Context, name: str) -> tuple[np.ndarray, np.ndarray, np.nda
     """Centre, rotation (3, 3) and half extents of body ``name``'s bounding box in ``context``."""
     centre, quat = body_pose(context, name)
     return np.asarray(centre, float), Rotation.from_quat(quat).as_matrix(), context.size(name) / 2
-
-
-def _surface_points(half: np.ndarray) -> np.ndarray:
-    """Points on the surface of a box of half extents ``half`` (its own frame), :data:`_SAMPLES` per edge."""
-    g = np.linspace(-1.0, 1.0, _SAMPLES)
-    grid = np.stack(np.meshgrid(g, g, g, indexing="ij"), axis=-1).reshape(-1, 3)
-    return grid[np.any(np.abs(grid) == 1.0, axis=1)] * half
 
 
 def _support_top(context: Context, name: str, xy: np.ndarray, bottom: float, placed: dict[str, np.ndarray]) -> float:
@@ -170,7 +163,7 @@ def kinematic_execution(context: Context, t: np.ndarray, Q: np.ndarray, tip: np.
                 poses[name][k] = np.concatenate([T[:3, 3], Rotation.from_matrix(T[:3, :3]).as_quat()])
             if obstacles:
                 half = context.size(name) / 2
-                local = _surface_points(half)
+                local = box_points(half, _SAMPLES, surface=True)
                 for k in range(start, min(index + 1, L)):
                     T = tip[k] @ tip_T_obj
                     pts = local @ T[:3, :3].T + T[:3, 3]
@@ -200,7 +193,6 @@ def kinematic_execution(context: Context, t: np.ndarray, Q: np.ndarray, tip: np.
             centre, quat = poses[name][index, :3], poses[name][index, 3:]
             R = Rotation.from_quat(quat).as_matrix()
             half = context.size(name) / 2
-            drop = float((np.abs(R) @ half)[2])
             top = _support_top(context, name, centre[:2], centre[2], placed)   # below its centre: pressed into it, on it
             rest, R, tipped = _settled(centre, R, half, top)
             if tipped is not None:

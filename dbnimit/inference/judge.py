@@ -29,7 +29,7 @@ from .violations import Conflict, Violation
 
 __all__ = ["min_clearance", "collision_free", "sweep_step", "Sweep", "sweep", "limit_excess", "within_limits",
            "Violation", "Conflict", "constraint_violations", "constraint_conflicts", "worst_violation",
-           "constraints_met", "counted", "counted_conflicts", "unexcused", "ROTATION_LEVER"]
+           "constraints_met", "counted", "counted_conflicts", "ROTATION_LEVER"]
 
 #: Rounds of refinement of the subdivision (each one batched FK call over the refined intervals).
 _MAX_ROUNDS = 8
@@ -331,14 +331,6 @@ def counted(problem: Problem, Q: np.ndarray, violations: list[Violation]) -> lis
     mine = list(violations) if problem.obstacles and not collision_free(problem, Q) else \
         [v for v in violations if v.cause != "obstacle"]
     return sorted(mine + request_violations(problem, Q), key=lambda v: -v.sigmas)
-
-
-#: the old name of :func:`counted` without the request rows (kept for the baselines' ladder)
-def unexcused(problem: Problem, Q: np.ndarray, violations: list[Violation]) -> list[Violation]:
-    """The fused-row violations not excused by an obstacle (all of them for a plan that collides)."""
-    if problem.obstacles and not collision_free(problem, Q):
-        return list(violations)
-    return [v for v in violations if v.cause != "obstacle"]
 
 
 def counted_conflicts(problem: Problem, Q: np.ndarray) -> list[Conflict]:
