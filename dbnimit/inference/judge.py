@@ -319,7 +319,9 @@ def constraints_met(problem: Problem, Q: np.ndarray) -> bool:
     """The plan is within ``success_sigmas``·σ of the fused tight task rows at every slice, except where an obstacle
     forces a row to give way and by no more than it needs (:mod:`.forced`); every request row (priors, judged
     factors: :mod:`.requests`) is met; and no conflict between relations exceeds ``conflict_sigmas``."""
-    return not counted(problem, Q, constraint_violations(problem, Q)) and not counted_conflicts(problem, Q)
+    # without obstacles every violation counts whatever its cause: the causes (an IK per violation) are not needed
+    violations = constraint_violations(problem, Q, causes=bool(problem.obstacles))
+    return not counted(problem, Q, violations) and not counted_conflicts(problem, Q)
 
 
 def counted(problem: Problem, Q: np.ndarray, violations: list[Violation]) -> list[Violation]:
