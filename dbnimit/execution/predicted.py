@@ -106,9 +106,9 @@ def _support_top(context: Context, name: str, xy: np.ndarray, bottom: float, pla
 def _settled(centre: np.ndarray, R: np.ndarray, half: np.ndarray, top: float
              ) -> tuple[np.ndarray, np.ndarray, tuple[float, float] | None]:
     """Where a box (centre, rotation R, half extents) let go above a support at height ``top`` comes to rest: it
-    drops straight down onto the edge it leans to and turns about that edge: back onto its face when its centre of
-    mass is over the edge (its centre then half its width from the edge), onto its side past its tipping angle. Returns the centre and rotation at rest and, when it tipped over,
-    (tilt, tipping angle) in degrees."""
+    drops straight down onto the edge it leans to and turns about that edge — back onto its face when its centre of
+    mass is over the edge (its centre then half its width from the edge), onto its side past its tipping angle.
+    Returns the centre and rotation at rest and, when it tipped over, (tilt, tipping angle) in degrees."""
     up = np.array([0.0, 0.0, 1.0])
     a = int(np.argmax(np.abs(R.T @ up)))                 # the box axis nearest the vertical: the face it lands on
     axis = R[:, a] * np.sign(R[:, a] @ up)
