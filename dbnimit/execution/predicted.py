@@ -1,16 +1,17 @@
-"""The task's outcome predicted from a plan alone: the task file's success predicates evaluated on the motion the
-plan describes, before anything is simulated.
+"""The task's outcome predicted from a plan alone: the task file's success predicates evaluated on the motion the plan
+describes, before anything is simulated.
 
 A plan says more than "the rows are met": it says where the tool goes, when the gripper closes and opens, and so
 where a grasped object is carried and let go. :func:`kinematic_execution` turns that into an
 :class:`~dbnimit.execution.execute.Execution` built from kinematics only — the tool frame from forward kinematics at
 every slice; at a closing of the learned grasp the nearest graspable object is taken when the tool frame is inside
 its box (widened by :data:`GRASP_REACH`), then carried rigidly; at the opening it drops straight down onto the
-highest support under it (the table or another body's top) and, let go tilted past its tipping angle, falls onto
-its side (a box carried at 45° around a sphere and let go lies on its side 3 cm off the target); objects not held stay where they stand; the robot's
-clearance is its collision-sphere model's, and a carried object's surface counts against the obstacles too.
-:func:`predict` evaluates the same predicate tree on it that :func:`dbnimit.execution.success.evaluate` evaluates on
-a simulation, so "the box is released 3 cm beside the target" is known from the plan (docs/inference.md).
+highest support under it (the table or another body's top) and, let go tilted past its tipping angle, falls onto its
+side (a box carried at 45° around a sphere and let go lies on its side 3 cm off the target); objects not held stay
+where they stand; the robot's clearance is its collision-sphere model's, and a carried object's surface counts
+against the obstacles too. :func:`predict` evaluates the same predicate tree on it that
+:func:`dbnimit.execution.success.evaluate` evaluates on a simulation, so "the box is released 3 cm beside the
+target" is known from the plan (docs/inference.md).
 """
 
 from __future__ import annotations
@@ -193,7 +194,7 @@ def kinematic_execution(context: Context, t: np.ndarray, Q: np.ndarray, tip: np.
             centre, quat = poses[name][index, :3], poses[name][index, 3:]
             R = Rotation.from_quat(quat).as_matrix()
             half = context.size(name) / 2
-            top = _support_top(context, name, centre[:2], centre[2], placed)   # below its centre: pressed into it, on it
+            top = _support_top(context, name, centre[:2], centre[2], placed)   # pressed into it: on it
             rest, R, tipped = _settled(centre, R, half, top)
             if tipped is not None:
                 topples.append((*tipped, name, int(index)))

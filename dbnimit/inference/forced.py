@@ -2,19 +2,20 @@
 
 A learned row may give way to an obstacle only where the obstacle requires it, and only as far as it requires
 (docs/inference.md, "Judging a plan"). The evidence never comes from the plan being judged: it is the problem's
-obstacle-free MAP, solved once from the problem's own seed (:func:`.seeds.fused_seed`) — the motion the skill
-would make if nothing were in the way — and the obstacles themselves. Where the reference keeps the hinge margin
-ε from every obstacle within :data:`WINDOW` slices of slice t, nothing forces a deviation at t. Where some of its
-collision spheres do not, the plan may have moved its tool by as much as it takes to carry those spheres clear
-along the direction it moved (from the reference's tool position to the plan's): the exit distance of the
-spheres, inflated by their radius and a clearance κ, out of every obstacle along that ray. The clearance is what
-the DBN's own terms ask of a row of σ: the hard clearance δ for a tight row, up to the margin ε for a loose one,
+obstacle-free MAP, solved once from the problem's own seed (:func:`.seeds.fused_seed`) — the motion the skill would
+make if nothing were in the way — and the obstacles themselves. Where the reference keeps the hinge margin ε from
+every obstacle within :data:`WINDOW` slices of slice t, nothing forces a deviation at t. Where some of its collision
+spheres do not, the plan may have moved its tool by as much as it takes to carry those spheres clear along the
+direction it moved (from the reference's tool position to the plan's): the exit distance of the spheres, inflated by
+their radius and a clearance κ, out of every obstacle along that ray. The clearance is what the DBN's own terms ask
+of a row of σ: the hard clearance δ for a tight row, up to the margin ε for a loose one,
 
     κ = δ + (ε − δ) · σ² / (σ² + σ_obs²/k)
 
 (the MAP of the row against the hinges of σ_obs of the k (sphere, slice) pairs within the window that lack the
-margin: an upper bound, as if the smoothness prior carried every one of their pushes to slice t). A thin wall across the path thus allows a detour over it, a
-sphere on the path the few centimetres around it, and a plan farther off than that is not excused.
+margin: an upper bound, as if the smoothness prior carried every one of their pushes to slice t). A thin wall across
+the path thus allows a detour over it, a sphere on the path the few centimetres around it, and a plan farther off
+than that is not excused.
 """
 
 from __future__ import annotations
