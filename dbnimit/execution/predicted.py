@@ -6,8 +6,9 @@ where a grasped object is carried and let go. :func:`kinematic_execution` turns 
 :class:`~dbnimit.execution.execute.Execution` built from kinematics only — the tool frame from forward kinematics at
 every slice; at a closing of the learned grasp the nearest graspable object is taken when the tool frame is inside
 its box (widened by :data:`GRASP_REACH`), then carried rigidly; at the opening it drops straight down onto the
-highest support under it (the table or another body's top) and, let go tilted past its tipping angle, falls onto its
-side (a box carried at 45° around a sphere and let go lies on its side 3 cm off the target); objects not held stay
+highest support under it (the table, another body's top, a compound's part), lands on the edge it leans to and turns
+about it: back onto its face, or past its tipping angle onto its side (a box carried at 45° around a sphere and let
+go lies on its side 3 cm off the target: no success is predicted for it); objects not held stay
 where they stand; the robot's clearance is its collision-sphere model's, and a carried object's surface counts
 against the obstacles too. :func:`predict` evaluates the same predicate tree on it that
 :func:`dbnimit.execution.success.evaluate` evaluates on a simulation, so "the box is released 3 cm beside the
