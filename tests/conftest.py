@@ -1,9 +1,11 @@
-"""Shared fixtures: the real pbdlib files shipped in tests/data, installed as ``dbnimit data fetch`` does."""
+"""Shared fixtures: the real pbdlib files shipped in tests/data, installed as ``dbnimit data fetch`` does; a PyBullet
+client and a profiled robot loaded in it (the robot-profile and collision-sphere tests)."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 PBDLIB_FIXTURE = Path(__file__).parent / "data" / "pbdlib"
@@ -15,3 +17,59 @@ def pbdlib_data(tmp_path_factory) -> Path:
     from dbnimit.datasets import pbdlib_source
 
     return pbdlib_source.fetch(tmp_path_factory.mktemp("cache"), letters="AG", source=PBDLIB_FIXTURE, progress=False)
+
+
+class ProfiledBody:
+    """A profiled robot's chain and its URDF in a PyBullet client."""
+
+    def __init__(self, cid: int, name: str):
+        import pybullet as p
+
+        import dbnimit.robots as robots
+        from dbnimit.robots.profile import load_profile
+
+        self.cid, self.chain, self.profile = cid, robots.load(name), load_profile(name)
+        self.body = p.loadURDF(str(self.chain.urdf_path), useFixedBase=True, physicsClientId=cid)
+        infos = [p.getJointInfo(self.body, j, physicsClientId=cid) for j in range(p.getNumJoints(self.body, physicsClientId=cid))]
+        self.link_index = {i[12].decode(): i[0] for i in infos}
+        self.joint_index = {i[1].decode(): i[0] for i in infos}
+
+    def set(self, q: np.ndarray, opening: float) -> None:
+        import pybullet as p
+
+        for name, value in zip(self.chain.joint_names, q):
+            p.resetJointState(self.body, self.joint_index[name], float(value), physicsClientId=self.cid)
+        for name, (opened, closed) in self.profile.gripper.items():
+            p.resetJointState(self.body, self.joint_index[name], opened + opening * (closed - opened), physicsClientId=self.cid)
+
+    def link_pose(self, link: str) -> np.ndarray:
+        """world_T_link (4, 4) of a robot link as PyBullet has it."""
+        import pybullet as p
+        from scipy.spatial.transform import Rotation
+
+        s = p.getLinkState(self.body, self.link_index[link], computeForwardKinematics=True, physicsClientId=self.cid)
+        T = np.eye(4)
+        T[:3, :3] = Rotation.from_quat(s[5]).as_matrix()
+        T[:3, 3] = s[4]
+        return T
+
+    def covered_links(self) -> list[int]:
+        """PyBullet indices of the links the spheres cover: the chain links with spheres and the gripper's links."""
+        return ([self.link_index[l] for l in sorted(set(self.chain.collision_spheres.links))]
+                + [self.joint_index[j] for j in self.profile.gripper])
+
+
+@pytest.fixture(scope="module")
+def client():
+    """A PyBullet DIRECT client for the module's tests."""
+    import pybullet as p
+
+    cid = p.connect(p.DIRECT)
+    yield cid
+    p.disconnect(cid)
+
+
+@pytest.fixture
+def profiled_body():
+    """:class:`ProfiledBody`, to load a robot profile in a client: ``profiled_body(client, name)``."""
+    return ProfiledBody

@@ -9,42 +9,10 @@ import pytest
 from numpy.testing import assert_allclose
 from scipy.spatial.transform import Rotation
 
-import dbnimit.robots as robots
 from dbnimit.errors import RobotModelError
 from dbnimit.robots.profile import load_profile, profile_from_dict
 
 FITTED = ["panda", "xarm6"]
-
-
-class Body:
-    """A profiled robot's chain and its URDF in a PyBullet client."""
-
-    def __init__(self, cid: int, name: str):
-        self.cid, self.chain, self.profile = cid, robots.load(name), load_profile(name)
-        self.body = p.loadURDF(str(self.chain.urdf_path), useFixedBase=True, physicsClientId=cid)
-        infos = [p.getJointInfo(self.body, j, physicsClientId=cid) for j in range(p.getNumJoints(self.body, physicsClientId=cid))]
-        self.link_index = {i[12].decode(): i[0] for i in infos}
-        self.joint_index = {i[1].decode(): i[0] for i in infos}
-
-    def set(self, q: np.ndarray, opening: float) -> None:
-        for name, value in zip(self.chain.joint_names, q):
-            p.resetJointState(self.body, self.joint_index[name], float(value), physicsClientId=self.cid)
-        for name, (opened, closed) in self.profile.gripper.items():
-            p.resetJointState(self.body, self.joint_index[name], opened + opening * (closed - opened), physicsClientId=self.cid)
-
-    def link_pose(self, link: str) -> np.ndarray:
-        s = p.getLinkState(self.body, self.link_index[link], computeForwardKinematics=True, physicsClientId=self.cid)
-        T = np.eye(4)
-        T[:3, :3] = Rotation.from_quat(s[5]).as_matrix()
-        T[:3, 3] = s[4]
-        return T
-
-
-@pytest.fixture(scope="module")
-def client():
-    cid = p.connect(p.DIRECT)
-    yield cid
-    p.disconnect(cid)
 
 
 def _box_signed_distance(points, center, half, R):
@@ -54,9 +22,9 @@ def _box_signed_distance(points, center, half, R):
 
 
 @pytest.mark.parametrize("name", FITTED)
-def test_tool_frame_and_mount_match_pybullet(client, name):
+def test_tool_frame_and_mount_match_pybullet(client, name, profiled_body):
     """The chain's tip is the profile's tool link as PyBullet places it; the mount stands where the profile says."""
-    robot = Body(client, name)
+    robot = profiled_body(client, name)
     rng = np.random.default_rng(1)
     for _ in range(5):
         q = rng.uniform(robot.chain.lower, robot.chain.upper)
@@ -73,11 +41,11 @@ def test_tool_frame_and_mount_match_pybullet(client, name):
 
 
 @pytest.mark.parametrize("name", FITTED)
-def test_fitted_spheres_bound_pybullet_distance(client, name):
+def test_fitted_spheres_bound_pybullet_distance(client, name, profiled_body):
     """Over random configurations, gripper openings and sphere/box obstacles: the spheres' distance is never
     more than PyBullet's (no inward overshoot: the spheres cover the links) and PyBullet's is never more than
     the spheres' plus their measured gap (pad)."""
-    robot = Body(client, name)
+    robot = profiled_body(client, name)
     chain = robot.chain
     spheres = chain.collision_spheres
     assert len(spheres) >= 10 and set(spheres.links) <= set(chain.link_names)

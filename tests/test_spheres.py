@@ -15,36 +15,7 @@ from dbnimit.robots.spheres import gripper_masks, load_spheres_csv
 FITTED = ["zora", "panda", "xarm6"]
 
 
-class Body:
-    """A profiled robot's chain and its URDF in a PyBullet client."""
-
-    def __init__(self, cid: int, name: str):
-        self.cid, self.chain, self.profile = cid, robots.load(name), load_profile(name)
-        self.body = p.loadURDF(str(self.chain.urdf_path), useFixedBase=True, physicsClientId=cid)
-        infos = [p.getJointInfo(self.body, j, physicsClientId=cid) for j in range(p.getNumJoints(self.body, physicsClientId=cid))]
-        self.link_index = {i[12].decode(): i[0] for i in infos}
-        self.joint_index = {i[1].decode(): i[0] for i in infos}
-
-    def set(self, q: np.ndarray, opening: float) -> None:
-        for name, value in zip(self.chain.joint_names, q):
-            p.resetJointState(self.body, self.joint_index[name], float(value), physicsClientId=self.cid)
-        for name, (opened, closed) in self.profile.gripper.items():
-            p.resetJointState(self.body, self.joint_index[name], opened + opening * (closed - opened), physicsClientId=self.cid)
-
-    def covered_links(self) -> list[int]:
-        """PyBullet indices of the links the spheres cover: the chain links with spheres and the gripper's links."""
-        return ([self.link_index[l] for l in sorted(set(self.chain.collision_spheres.links))]
-                + [self.joint_index[j] for j in self.profile.gripper])
-
-
-@pytest.fixture(scope="module")
-def client():
-    cid = p.connect(p.DIRECT)
-    yield cid
-    p.disconnect(cid)
-
-
-def _surface_hits(robot: Body, links: list[int], rng: np.random.Generator, rays: int) -> np.ndarray:
+def _surface_hits(robot, links: list[int], rng: np.random.Generator, rays: int) -> np.ndarray:
     """Points on PyBullet's collision geometry of ``links``: the first hits of rays cast from 0.4 m outside each
     link's bounding box towards random points inside it (PyBullet's own ray test, independent of the fit)."""
     cid, hits = robot.cid, []
@@ -61,11 +32,11 @@ def _surface_hits(robot: Body, links: list[int], rng: np.random.Generator, rays:
 
 
 @pytest.mark.parametrize("name", FITTED)
-def test_fitted_spheres_cover_the_collision_geometry(client, name):
+def test_fitted_spheres_cover_the_collision_geometry(client, name, profiled_body):
     """Surface points of the collision geometry (PyBullet ray hits) at random configurations lie inside the union
     of the gripper state's spheres within 1 mm: open gripper with the any + open spheres, the gripper at a random
     opening with the any + closed spheres."""
-    robot = Body(client, name)
+    robot = profiled_body(client, name)
     chain, spheres = robot.chain, robot.chain.collision_spheres
     links = robot.covered_links()
     rng = np.random.default_rng(11)
@@ -84,11 +55,11 @@ def test_fitted_spheres_cover_the_collision_geometry(client, name):
 
 
 @pytest.mark.parametrize("name", FITTED)
-def test_open_gripper_keeps_the_gap_between_its_fingers(client, name):
+def test_open_gripper_keeps_the_gap_between_its_fingers(client, name, profiled_body):
     """The tool point (the grasped object's place, 2 cm short of the fingertips, between the fingers) is at least 1 cm
     outside every sphere of the open model, and inside the closed model (the fingers closing on an object sweep
     through it); the open fingers stand on both sides of it (PyBullet's finger links)."""
-    robot = Body(client, name)
+    robot = profiled_body(client, name)
     chain, spheres = robot.chain, robot.chain.collision_spheres
     q = np.clip(load_profile(name).home_seed["default"], chain.lower, chain.upper)
     robot.set(q, 0.0)
