@@ -89,9 +89,10 @@ def plan_from_trajectory(problem: Problem, Q: np.ndarray, method: str, seconds: 
     checked = sweep(problem, Q) if problem.obstacles else None
     clearance = checked.min_clearance if checked is not None else float("inf")
     violations = constraint_violations(problem, Q)  # which constraint gave way at which slice and why, worst first
-    unmet = counted(problem, Q, violations)  # not excused by an obstacle that forces them, and the request rows
+    # what counts: the rows no obstacle forces, and the request rows (the sweep above says whether Q collides)
+    unmet = counted(problem, Q, violations, clear=bool(clearance >= 0.0))
     conflicts = constraint_conflicts(problem, Q)
-    blocking = counted_conflicts(problem, Q)
+    blocking = counted_conflicts(problem, Q, conflicts)
     prediction = _prediction(problem, Q, state, checked, context)
     scale = time_scale(problem.t, Q, kin.velocity_limits, kin.acceleration_limits)
     success = {"constraints_met": not unmet and not blocking, "collision_free": bool(clearance >= 0.0),

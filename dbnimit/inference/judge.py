@@ -324,20 +324,25 @@ def constraints_met(problem: Problem, Q: np.ndarray) -> bool:
     return not counted(problem, Q, violations) and not counted_conflicts(problem, Q)
 
 
-def counted(problem: Problem, Q: np.ndarray, violations: list[Violation]) -> list[Violation]:
+def counted(problem: Problem, Q: np.ndarray, violations: list[Violation], clear: bool | None = None) -> list[Violation]:
     """What counts against "constraints met", worst first: the fused-row ``violations`` not excused by an obstacle
     (all of them for a plan that collides: it did not keep to the obstacle it gave way to) and the request rows
-    beyond 3σ (:func:`.requests.request_violations`)."""
+    beyond 3σ (:func:`.requests.request_violations`). ``clear``: whether ``Q`` is collision free, when the caller
+    checked it already."""
     from .requests import request_violations
 
-    mine = list(violations) if problem.obstacles and not collision_free(problem, Q) else \
+    if clear is None:
+        clear = not problem.obstacles or collision_free(problem, Q)
+    mine = list(violations) if not clear else \
         [v for v in violations if v.cause != "obstacle"]
     return sorted(mine + request_violations(problem, Q), key=lambda v: -v.sigmas)
 
 
-def counted_conflicts(problem: Problem, Q: np.ndarray) -> list[Conflict]:
-    """The conflicts between relations beyond ``conflict_sigmas``: no plan can do what the skill asks there."""
-    return [c for c in constraint_conflicts(problem, Q) if c.sigmas > problem.settings.conflict_sigmas]
+def counted_conflicts(problem: Problem, Q: np.ndarray, conflicts: list[Conflict] | None = None) -> list[Conflict]:
+    """The conflicts between relations beyond ``conflict_sigmas`` (of ``conflicts``, when the caller found them
+    already): no plan can do what the skill asks there."""
+    found = constraint_conflicts(problem, Q) if conflicts is None else conflicts
+    return [c for c in found if c.sigmas > problem.settings.conflict_sigmas]
 
 
 def limit_excess(problem: Problem, Q: np.ndarray) -> float:
