@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from typing import Any, Iterable
 
-__all__ = ["KEYS", "confusion", "confusion_cells", "CONFUSION_HEADER"]
+__all__ = ["KEYS", "confusion", "total", "confusion_cells", "CONFUSION_HEADER"]
 
 KEYS = ("verdict_true_success", "verdict_false_success", "verdict_false_failure", "verdict_true_failure")
 """JSON keys: verdict success & simulator success; verdict success & simulator failure; verdict failure & simulator
@@ -27,6 +27,15 @@ def confusion(runs: Iterable[dict[str, Any]]) -> dict[str, int]:
         key = ("verdict_true_success" if did else "verdict_false_success") if said else \
             ("verdict_false_failure" if did else "verdict_true_failure")
         out[key] += 1
+    return out
+
+
+def total(counts: Iterable[dict[str, Any]]) -> dict[str, int]:
+    """The four counts summed over records that carry them (per-variant rows)."""
+    out = dict.fromkeys(KEYS, 0)
+    for c in counts:
+        for k in KEYS:
+            out[k] += int(c[k])
     return out
 
 

@@ -437,14 +437,14 @@ def run_tasks(tasks: tuple[str, ...], n_contexts: int, variants: tuple[str, ...]
                                                       settings=settings_for(skill, None)), one[0].q)
                 lin[task] = linearize_times(named, columns[T])
     _ratios(records)
-    from dbnimit.bench._verdict import KEYS
+    from dbnimit.bench._verdict import KEYS, total
 
     return {"benchmark": NAME, "format_version": 1, "method": "batch", "seed": seed, "contexts_seed": seed + 100,
             "contexts": n_contexts, "tasks": [t for t, _ in plan_tasks], "variants": list(variants),
             "settings": {DEFAULT: "the task's reproduction settings", **{n: ov for n, ov in compare}},
             "results": records, "linearize": lin,
             "verdict": {**{f"{r['task']}/{r['variant']}/{r['settings']}": {k: r[k] for k in KEYS} for r in records},
-                        "total": {k: sum(r[k] for r in records) for k in KEYS}}}
+                        "total": total(records)}}
 
 
 def _ratios(records: list[dict[str, Any]]) -> None:

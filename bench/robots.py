@@ -84,7 +84,7 @@ def run(args: argparse.Namespace) -> int:
     from dbnimit.errors import ConfigError
     from dbnimit.execution import sample_contexts
     from dbnimit.execution.contexts import variants
-    from dbnimit.bench._verdict import CONFUSION_HEADER, KEYS, confusion_cells
+    from dbnimit.bench._verdict import CONFUSION_HEADER, confusion_cells, total
     from dbnimit.robots import profile_names
 
     check_factors(args.factor)
@@ -116,13 +116,13 @@ def run(args: argparse.Namespace) -> int:
                          f"{r['plan_seconds']:.2f} | {r['sim_seconds']:.2f} |")
             rows.append({"task": name, "variant": label, "robot": robot, **r})
             print(lines[-1], flush=True)
-    total = {k: sum(r[k] for r in rows) for k in KEYS}
+    overall = total(rows)
     lines.append(f"| **all runs** | | {sum(r['successes'] for r in rows)}/{sum(r['runs'] for r in rows)} | | | | | "
-                 f"{' | '.join(confusion_cells(total))} | | | |")
+                 f"{' | '.join(confusion_cells(overall))} | | | |")
     print("\n".join(lines))
     if args.json:
         from dbnimit.fileio import write_json
 
         write_json(args.json, {"benchmark": NAME, "format_version": 1, "contexts": args.contexts, "seed": args.seed,
-                               "method": args.method, "results": rows, "verdict": {"total": total}})
+                               "method": args.method, "results": rows, "verdict": {"total": overall}})
     return 0
