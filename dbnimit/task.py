@@ -174,6 +174,7 @@ class Task:
     variants: tuple = ()
     demonstrator: Any = None
     plugins: tuple[str, ...] = ()   # the plug-in folders the file names, resolved (absolute)
+    subactions: Any = None   # dbnimit.subactions.SubactionsSpec: sub-actions learned apart (docs/tasks.md)
 
     @property
     def is_point(self) -> bool:
@@ -283,6 +284,7 @@ class Task:
             },
             **_scene_dict(self),
             **({"plugins": list(self.plugins)} if self.plugins else {}),
+            **({"subactions": self.subactions.to_data()} if self.subactions is not None else {}),
         }
 
 
@@ -616,6 +618,7 @@ _TOP_KEYS = (
     "variants",
     "demonstrator",
     "plugins",
+    "subactions",
 )
 
 
@@ -640,6 +643,15 @@ def _parse_plugins(ctx: _Ctx, value: Any) -> tuple[str, ...]:
             raise ctx.fail(key, "a folder of factors/, predicates/ or robots/ (relative to the task file)", folder)
         added.append(str(plugins.add_folder(folder, source=ctx.source)))
     return tuple(added)
+
+
+def _parse_subactions(ctx: _Ctx, value: Any, objects, relations):
+    """``subactions`` (:mod:`dbnimit.subactions.spec`), None when the file has none."""
+    if value is None:
+        return None
+    from .subactions.spec import parse_subactions
+
+    return parse_subactions(ctx.source, value, objects, relations)
 
 
 def _parse_task(d: Any, source: str | None) -> Task:
@@ -677,6 +689,7 @@ def _parse_task(d: Any, source: str | None) -> Task:
         reproduction=_parse_reproduction(ctx, m.get("reproduction")),
         source=source,
         plugins=folders,
+        subactions=_parse_subactions(ctx, m.get("subactions"), objects, relations),
         **scene,
     )
     if task.bodies and task.layout is not None:

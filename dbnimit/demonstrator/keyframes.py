@@ -9,9 +9,16 @@ them by minimum-jerk segments (orientations by Slerp). Where a keyframe switches
 graspable body nearest the tool is carried rigidly until a keyframe switches it off. The effector
 is the tool itself (the robot's gripper), so the demonstrations need no retargeting; HAL's body
 and camera frames are not simulated for keyframe tasks (the scripted thesis tasks have them).
+
+With ``subactions`` (a task laid out of sub-actions, thesis §7.2) each demonstration draws an order
+that keeps the file's ``before`` pairs (:func:`random_order`) and lays the sub-actions' keyframes back
+to back after the start (:func:`sequence_spec`), each sub-action lasting one draw of ``duration``; the
+order is in ``metadata["order"]``.
 """
 
 from __future__ import annotations
+
+from dataclasses import replace
 
 import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
@@ -21,12 +28,46 @@ from ..errors import ConfigError
 from .run import DemoRun
 from .timewarp import TimeWarp, random_time_warp
 
-__all__ = ["demonstrate_keyframes", "SOURCE", "KNOT_JITTER"]
+__all__ = ["demonstrate_keyframes", "random_order", "sequence_spec", "SOURCE", "KNOT_JITTER", "LEAD_IN"]
 
 SOURCE = "dbnimit keyframes (tool space)"
 """``metadata["source"]`` of keyframe demonstrations (not ``dbnimit.demonstrator...``: nothing to retarget)."""
 KNOT_JITTER = 0.012
 """Largest shift of an interior keyframe's time, as a fraction of the task (a person's timing varies)."""
+
+
+LEAD_IN = 0.15
+"""Share of each sub-action's time spent reaching its first keyframe from where the last one ended (or the start)."""
+
+
+def random_order(names: list[str], before: tuple[tuple[str, str], ...], rng: np.random.Generator) -> list[str]:
+    """A random order of ``names`` that keeps every (a, b) of ``before`` (a first): at each step one of the
+    sub-actions whose predecessors are all done, drawn uniformly."""
+    order: list[str] = []
+    left = list(names)
+    while left:
+        ready = [n for n in left if all(a in order for a, b in before if b == n)]
+        pick = ready[int(rng.integers(len(ready)))]
+        order.append(pick)
+        left.remove(pick)
+    return order
+
+
+def sequence_spec(spec, order: list[str], duration: float):
+    """``spec`` with one sequence of keyframes: the start, then each sub-action of ``order`` in turn (its keyframes'
+    progress scaled into its share of the task after a lead-in of :data:`LEAD_IN`); the duration fixed to
+    ``duration`` s."""
+    from dataclasses import replace
+
+    from .spec import Keyframe
+
+    blocks = dict(spec.subactions)
+    K = len(order)
+    frames = [Keyframe(at=0.0, relative_to="start")]
+    for k, name in enumerate(order):
+        for frame in blocks[name]:
+            frames.append(replace(frame, at=(k + LEAD_IN + (1.0 - LEAD_IN) * frame.at) / K))
+    return replace(spec, keyframes=tuple(frames), subactions=(), duration=(duration, duration))
 
 
 def _min_jerk(s: np.ndarray) -> np.ndarray:
@@ -135,7 +176,13 @@ def demonstrate_keyframes(task, n_demos: int | None = None, seed: int = 0) -> li
     for k in range(n):
         context = sample_context(task, rng)
         name = f"{task.name}_{k:02d}"
-        demo = _one(task, spec, context, rng, name)
+        if spec.subactions:
+            order = random_order([a for a, _ in spec.subactions], spec.before, rng)
+            duration = float(sum(rng.uniform(*spec.duration) for _ in order))
+            demo = _one(task, sequence_spec(spec, order, duration), context, rng, name)
+            demo = replace(demo, metadata={**demo.metadata, "order": order})
+        else:
+            demo = _one(task, spec, context, rng, name)
         runs.append(DemoRun(name=name, task=task.name, truth=demo, context=context.to_dict(), camera=None,
                             marker_map=None, spec=task))
     return runs

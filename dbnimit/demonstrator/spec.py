@@ -5,9 +5,12 @@ Either ``script: NAME`` — a scripted HAL demonstrator, the module ``dbnimit.de
 or ``keyframes``: the tool's via points declared in the file (:mod:`dbnimit.demonstrator.keyframes`),
 each at a fraction of the task's progress, at a ``position`` in the world or an ``offset`` from an
 object (``relative_to``) as that object stands at the start of the demonstration, with the grasp
-switched on or off there. ``demos`` is how many demonstrations a run makes, ``camera`` the camera of
-rendered HAL demonstrations; for keyframes ``duration`` [s, s], ``time_warp`` (strength < 1 of the
-human-like pace changes of :mod:`.timewarp`), ``jitter`` (m, per keyframe) and ``rate`` (Hz).
+switched on or off there — or ``subactions``: the keyframes of each sub-action (progress within it), laid
+back to back in an order drawn per demonstration that keeps every pair of ``before`` (thesis §7.2: the
+saucer always before the cup, the rest in any order). ``demos`` is how many demonstrations a run makes,
+``camera`` the camera of rendered HAL demonstrations; for keyframes ``duration`` [s, s] (per sub-action
+with ``subactions``), ``time_warp`` (strength < 1 of the human-like pace changes of :mod:`.timewarp`),
+``jitter`` (m, per keyframe) and ``rate`` (Hz).
 """
 
 from __future__ import annotations
@@ -67,13 +70,22 @@ class DemonstratorSpec:
     rate: float = 25.0
     camera: dict[str, Any] | None = None
     extra: dict[str, Any] = field(default_factory=dict)
+    subactions: tuple[tuple[str, tuple[Keyframe, ...]], ...] = ()
+    """(name, keyframes) of each sub-action, in the file's order (empty: one sequence of ``keyframes``)."""
+    before: tuple[tuple[str, str], ...] = ()
+    """(a, b): sub-action a comes before b in every demonstration."""
 
     def to_dict(self) -> dict[str, Any]:
         d: dict[str, Any] = {"demos": self.demos}
         if self.script is not None:
             d["script"] = self.script
         else:
-            d.update({"keyframes": [k.to_dict() for k in self.keyframes], "orientation": list(self.orientation),
+            if self.subactions:
+                d["subactions"] = {name: [k.to_dict() for k in frames] for name, frames in self.subactions}
+                d["before"] = [list(pair) for pair in self.before]
+            else:
+                d["keyframes"] = [k.to_dict() for k in self.keyframes]
+            d.update({"orientation": list(self.orientation),
                       "duration": list(self.duration), "time_warp": self.time_warp, "jitter": self.jitter,
                       "rate": self.rate})
         if self.camera is not None:
@@ -97,7 +109,8 @@ def _num(source, value, key, low, high):
 def parse_demonstrator(source: str | None, value: Any, objects) -> DemonstratorSpec:
     """The checked ``demonstrator`` section; ``objects`` are the task's ObjectSpecs (for ``relative_to``)."""
     key = "demonstrator"
-    allowed = ("demos", "script", "keyframes", "orientation", "duration", "time_warp", "jitter", "rate", "camera")
+    allowed = ("demos", "script", "keyframes", "subactions", "before", "orientation", "duration", "time_warp", "jitter",
+               "rate", "camera")
     if not isinstance(value, dict):
         raise ConfigError(f"{where(source, key)}: expected a mapping of {', '.join(allowed)}, got {value!r}")
     for k in value:
@@ -114,9 +127,10 @@ def parse_demonstrator(source: str | None, value: Any, objects) -> DemonstratorS
                   "target": list(_vec(source, camera.get("target"), f"{key}.camera.target", 3)),
                   "fov": _num(source, camera.get("fov", 55.0), f"{key}.camera.fov", 1.0, 170.0)}
     script = value.get("script")
-    if ("script" in value) == ("keyframes" in value):
+    given = [k for k in ("script", "keyframes", "subactions") if k in value]
+    if len(given) != 1:
         raise ConfigError(f"{where(source, key)}: expected exactly one of script (a scripted HAL demonstrator: "
-                          f"{', '.join(SCRIPTS)}) or keyframes")
+                          f"{', '.join(SCRIPTS)}), keyframes or subactions, got {', '.join(given) or 'none'}")
     if "script" in value:
         if not isinstance(script, str) or script not in SCRIPTS:
             raise ConfigError(f"{where(source, f'{key}.script')}: expected one of {', '.join(SCRIPTS)}, got {script!r}")
@@ -126,12 +140,37 @@ def parse_demonstrator(source: str | None, value: Any, objects) -> DemonstratorS
                               f"(the script draws its own variation)")
         return DemonstratorSpec(demos=demos, script=script, camera=camera)
     names = {o.name for o in objects if o.body is not None} | {"start"}
-    raw = value["keyframes"]
+    frames: tuple[Keyframe, ...] = ()
+    subactions: tuple[tuple[str, tuple[Keyframe, ...]], ...] = ()
+    if "keyframes" in value:
+        frames = _parse_keyframes(source, value["keyframes"], f"{key}.keyframes", names)
+    else:
+        raw = value["subactions"]
+        if not isinstance(raw, dict) or not raw or not all(isinstance(n, str) and n for n in raw):
+            raise ConfigError(f"{where(source, f'{key}.subactions')}: expected a mapping of sub-action names to their "
+                              f"keyframes, got {raw!r}")
+        subactions = tuple((n, _parse_keyframes(source, v, f"{key}.subactions.{n}", names)) for n, v in raw.items())
+    before = _parse_before(source, value.get("before", []), f"{key}.before", [n for n, _ in subactions])
+    if before and not subactions:
+        raise ConfigError(f"{where(source, f'{key}.before')}: expected no before without subactions")
+    duration = _vec(source, value.get("duration", [8.0, 12.0]), f"{key}.duration", 2)
+    if not 0 < duration[0] <= duration[1]:
+        raise ConfigError(f"{where(source, f'{key}.duration')}: expected [shortest, longest] s, 0 < shortest <= longest")
+    return DemonstratorSpec(demos=demos, keyframes=frames, subactions=subactions, before=before,
+                            orientation=_vec(source, value.get("orientation", [1.0, 0.0, 0.0, 0.0]), f"{key}.orientation", 4),
+                            duration=duration,
+                            time_warp=_num(source, value.get("time_warp", 0.3), f"{key}.time_warp", 0.0, 0.95),
+                            jitter=_num(source, value.get("jitter", 0.01), f"{key}.jitter", 0.0, 0.1),
+                            rate=_num(source, value.get("rate", 25.0), f"{key}.rate", 1.0, 1000.0), camera=camera)
+
+
+def _parse_keyframes(source, raw, key: str, names: set[str]) -> tuple[Keyframe, ...]:
+    """The checked keyframes of ``raw`` (a list, progress from 0 to 1); ``names`` the objects they may follow."""
     if not isinstance(raw, list) or len(raw) < 2:
-        raise ConfigError(f"{where(source, f'{key}.keyframes')}: expected a list of at least 2 keyframes, got {raw!r}")
+        raise ConfigError(f"{where(source, key)}: expected a list of at least 2 keyframes, got {raw!r}")
     frames: list[Keyframe] = []
     for i, item in enumerate(raw):
-        k = f"{key}.keyframes[{i}]"
+        k = f"{key}[{i}]"
         fields = ("at", "position", "relative_to", "offset", "orientation", "grasp")
         if not isinstance(item, dict):
             raise ConfigError(f"{where(source, k)}: expected a mapping of {', '.join(fields)}, got {item!r}")
@@ -157,16 +196,25 @@ def parse_demonstrator(source: str | None, value: Any, objects) -> DemonstratorS
                                orientation=_vec(source, item["orientation"], f"{k}.orientation", 4)
                                if "orientation" in item else None, grasp=grasp))
     if frames[0].at != 0.0 or frames[-1].at != 1.0:
-        raise ConfigError(f"{where(source, f'{key}.keyframes')}: expected the first keyframe at 0 and the last at 1")
-    duration = _vec(source, value.get("duration", [8.0, 12.0]), f"{key}.duration", 2)
-    if not 0 < duration[0] <= duration[1]:
-        raise ConfigError(f"{where(source, f'{key}.duration')}: expected [shortest, longest] s, 0 < shortest <= longest")
-    return DemonstratorSpec(demos=demos, keyframes=tuple(frames),
-                            orientation=_vec(source, value.get("orientation", [1.0, 0.0, 0.0, 0.0]), f"{key}.orientation", 4),
-                            duration=duration,
-                            time_warp=_num(source, value.get("time_warp", 0.3), f"{key}.time_warp", 0.0, 0.95),
-                            jitter=_num(source, value.get("jitter", 0.01), f"{key}.jitter", 0.0, 0.1),
-                            rate=_num(source, value.get("rate", 25.0), f"{key}.rate", 1.0, 1000.0), camera=camera)
+        raise ConfigError(f"{where(source, key)}: expected the first keyframe at 0 and the last at 1")
+    return tuple(frames)
+
+
+def _parse_before(source, raw, key: str, names: list[str]) -> tuple[tuple[str, str], ...]:
+    """The checked ``before`` pairs [a, b] of sub-actions ``names`` (a before b); a cycle is an error."""
+    if not isinstance(raw, list):
+        raise ConfigError(f"{where(source, key)}: expected a list of [earlier, later] sub-action pairs, got {raw!r}")
+    pairs = []
+    for i, pair in enumerate(raw):
+        if not (isinstance(pair, list) and len(pair) == 2 and all(p in names for p in pair) and pair[0] != pair[1]):
+            raise ConfigError(f"{where(source, f'{key}[{i}]')}: expected [earlier, later], two different sub-actions of "
+                              f"{', '.join(names)}, got {pair!r}")
+        pairs.append((pair[0], pair[1]))
+    import networkx as nx
+
+    if not nx.is_directed_acyclic_graph(nx.DiGraph(pairs)):
+        raise ConfigError(f"{where(source, key)}: expected an order without a cycle, got {raw!r}")
+    return tuple(pairs)
 
 
 def script_module(name: str):
