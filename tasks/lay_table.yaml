@@ -69,6 +69,11 @@ reproduction:
 layout:
   table: {center: [0.65, 0.0], size: [0.56, 1.2, 0.75]}
   camera: {eye: [1.2, -0.85, 1.5], target: [0.45, 0.0, 0.9], fov: 50}
+tool:
+  # after a release the plan itself lifts the gripper straight up as the demonstrations did; the executor's own
+  # back-off would skip on to where the rest of the plan keeps clear of the laid piece, and the cup comes back to
+  # the saucer (docs/tasks.md, "Sub-actions in any order")
+  retreat: 0.0
 start:
   effector: [0.42, 0.0, 1.2]
   ik_seed: {zora: [0.0, 0.6, 0.0, 1.2, 0.0, 0.0]}

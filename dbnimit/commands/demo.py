@@ -35,6 +35,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="learn from synthetic task-space demonstrations instead of the HAL demonstrator")
     parser.add_argument("--demos-from", type=Path, default=None, metavar="FOLDER",
                         help="learn from the demonstrations in FOLDER (.npz, as written by dbnimit record)")
+    parser.add_argument("--order", default=None, metavar="A,B,...",
+                        help="a task of sub-actions (lay_table): reproduce them in this order, checked against the "
+                             "learned one (default: nearest piece first; docs/tasks.md)")
     parser.add_argument("--no-video", action="store_true", help="do not record the reproduction GIF")
     parser.add_argument("--quiet", action="store_true", help="no progress bars")
     parser.add_argument("--overwrite", action="store_true",
@@ -42,7 +45,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 DEMO_RESULTS = ("summary.json", "*.skill.npz", "plan.npz", "scene.yaml", "trajectory.png", "dbn.png",
-                "reproduction.gif", "constraints/*.png")
+                "reproduction.gif", "constraints/*.png", "order.json")
 """Files ``dbnimit demo`` writes (an earlier run's, of any task, are replaced only with --overwrite)."""
 MAX_DEMOS = 200
 """Most demonstrations ``--demos`` asks for (the thesis recorded 2–8)."""
@@ -120,6 +123,12 @@ def run(args: argparse.Namespace) -> int:
     check_output_dir(args.out, "--out", DEMO_RESULTS, overwrite=args.overwrite)
     if args.demos_from is not None:
         _check_demos_from(args.task, args.demos_from)
+    from ..execution.contexts import task_of
+
+    if task_of(args.task).subactions is not None or args.order is not None:
+        from ..subactions.demo_cli import run_subactions
+
+        return run_subactions(args)
     result = pipeline.run(args.task, method=args.method, n_demos=args.demos, seed=0 if args.seed is None else args.seed,
                           render=not args.no_render, synthetic=args.synthetic, demos_from=args.demos_from,
                           video=not args.no_video, progress=not args.quiet, robot=args.robot)

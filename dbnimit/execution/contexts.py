@@ -42,11 +42,13 @@ def task_of(task: Any):
 
 
 def simulated_tasks() -> tuple[str, ...]:
-    """Names of the shipped tasks that declare a simulated scene (docs/tasks.md), sorted."""
+    """Names of the shipped tasks that declare a simulated scene (docs/tasks.md) and are one skill, sorted (a task of
+    sub-actions, lay_table, is learned and run by :mod:`dbnimit.subactions`)."""
     from .. import tasks
     from ..task import Task
 
-    return tuple(name for name in tasks.available() if Task.load(tasks.path(name)).simulated)
+    loaded = {name: Task.load(tasks.path(name)) for name in tasks.available()}
+    return tuple(name for name, t in loaded.items() if t.simulated and t.subactions is None)
 
 
 @dataclass(frozen=True)

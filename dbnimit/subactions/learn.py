@@ -1,7 +1,7 @@
 """Each sub-action learned as its own skill from its segments of the demonstrations, and their order.
 
 :func:`subtask` is the task of one sub-action: the task file's relations to the objects it names
-(``subactions[].relations``, all when it names none), aligned on the effector and its object, with no
+(``subactions[].relations``, all when it names none), aligned on the task's signals and its object, with no
 success predicates or demonstrator of its own (those are the whole task's). :func:`learn_subactions`
 segments every demonstration (:mod:`.segment`), learns each sub-action by the ordinary chain
 (:func:`dbnimit.pipeline.skill_from`: retarget, align, learn) on its segments, and the order between them
@@ -31,6 +31,8 @@ def subtask(task, sub: Subaction):
     keep = set(sub.relations) or {r.object for r in task.relations}
     relations = tuple(r for r in task.relations if r.object in keep)
     signals = tuple(s for s in task.alignment.signals if s in ("effector", "joints", sub.grasps) or s in keep)
+    if sub.grasps not in signals:   # the carried object says where the carry is (thesis §4.2: what is aligned)
+        signals += (sub.grasps,)
     return replace(task, name=f"{task.name}.{sub.name}", relations=relations,
                    alignment=replace(task.alignment, signals=signals or ("effector",)),
                    success=None, demonstrator=None, variants=(), subactions=None)

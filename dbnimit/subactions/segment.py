@@ -2,9 +2,10 @@
 
 Every closing of the gripper (``Demonstration.grasp`` crossing 0.5 upwards) up to its opening is one
 sub-action: the grasp and release of the object that moves most while the gripper is closed. The cut
-between two sub-actions is half-way in time between the release of the one and the grasp of the next, so
-each segment holds the whole approach to its object, and the sample at the cut ends one segment and
-starts the next (the arm's end configuration is the next one's start). Each segment is a
+between two sub-actions is where the tool stops rising after the release of the one (:func:`lift_end`:
+the hand lifted off the laid piece, before it turns to the next), so every sub-action ends above its
+place and holds the whole way to its object; the sample at the cut ends one segment and starts the next
+(the arm's end configuration is the next one's start). Each segment is a
 :class:`~dbnimit.demonstration.Demonstration` of its own, its time from 0, whose objects are where they
 stand in it (a piece laid earlier is at its place): learned as it is, the sub-action's relations to its
 objects "as they stand at the start" mean at the start of the sub-action.
@@ -19,7 +20,7 @@ import numpy as np
 from ..demonstration import Demonstration, Trajectory
 from ..errors import DataError
 
-__all__ = ["Segment", "grasp_intervals", "held_object", "segment_demonstration", "MIN_CARRY"]
+__all__ = ["Segment", "grasp_intervals", "held_object", "lift_end", "segment_demonstration", "MIN_CARRY"]
 
 MIN_CARRY = 0.01
 """Smallest travel (m) of the object held while the gripper is closed: less is a grasp of nothing."""
@@ -68,6 +69,21 @@ def held_object(demo: Demonstration, closing: int, opening: int) -> str:
     return max(travel, key=travel.get)
 
 
+def lift_end(demo: Demonstration, release: int, grasp: int) -> int:
+    """The sample between a ``release`` and the next ``grasp`` where the tool stops rising: the first after its
+    fastest climb whose upward speed is below a tenth of that; half-way between them when the tool never climbs."""
+    z = np.asarray(demo.effector.position, float)[release:grasp + 1, -1]
+    if len(z) < 3:
+        return int(round(0.5 * (release + grasp)))
+    vz = np.gradient(z, np.asarray(demo.t, float)[release:grasp + 1])
+    half = max(2, len(vz) // 2)
+    peak = int(np.argmax(vz[:half]))
+    if vz[peak] <= 0.0:
+        return int(round(0.5 * (release + grasp)))
+    after = np.flatnonzero(vz[peak:] < 0.1 * vz[peak])
+    return release + peak + (int(after[0]) if len(after) else len(vz) - 1 - peak)
+
+
 def _slice(demo: Demonstration, lo: int, hi: int, name: str) -> Demonstration:
     """Samples lo..hi (inclusive) of ``demo``, time from 0; constant objects stay constant."""
     span = slice(lo, hi + 1)
@@ -113,7 +129,7 @@ def segment_demonstration(demo: Demonstration, spec=None) -> list[Segment]:
         twice = [n for n in names if names.count(n) > 1][0]
         raise DataError(f"demonstration {demo.name!r}: sub-action {twice!r} is done {names.count(twice)} times; "
                         f"expected once (declare its grasps apart in the task file's subactions)")
-    cuts = [0] + [int(round(0.5 * (intervals[k][1] + intervals[k + 1][0]))) for k in range(len(intervals) - 1)] \
+    cuts = [0] + [lift_end(demo, intervals[k][1], intervals[k + 1][0]) for k in range(len(intervals) - 1)] \
         + [len(demo.t) - 1]
     t = np.asarray(demo.t, float)
     return [Segment(name=names[k], held=held[k], start=cuts[k], end=cuts[k + 1], grasp_time=float(t[a]),

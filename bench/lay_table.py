@@ -1,0 +1,78 @@
+"""``dbnimit bench lay_table``: a task of sub-actions in new contexts (docs/tasks.md, "Sub-actions in any order").
+
+The sub-actions of ``tasks/lay_table.yaml`` are learned once from the demonstrator's demonstrations (their
+order drawn per demonstration), then reproduced in ``--contexts`` new contexts (the pieces drawn inside the
+file's ranges, seeds apart from the demonstrations') and simulated; with ``--orders cycle`` (default) the
+contexts take turns: nearest piece first, then each order the learned partial order allows, as a user
+would ask for it; ``--orders nearest``: nearest first in every context. A context
+succeeds when the task's predicates hold (every piece at its place, the cup on the saucer, nothing
+knocked over) and the gripper took the pieces in an order that keeps the demonstrator's ``before``
+pairs (the saucer before the cup). Reported: the successes, the orders reproduced and how many of
+them no demonstration showed as a whole, and what failed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from collections import Counter
+from pathlib import Path
+
+NAME = "lay_table"
+HELP = "lay_table (sub-actions in any order): success in new contexts, the orders reproduced."
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--contexts", type=int, default=20, help="new contexts (default: %(default)s)")
+    parser.add_argument("--demos", type=int, default=None, help="demonstrations (default: the task file's)")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the demonstrations; contexts use seed + 100")
+    parser.add_argument("--task", default="lay_table", help="a task of sub-actions (default: %(default)s)")
+    parser.add_argument("--orders", choices=("cycle", "nearest"), default="cycle",
+                        help="the order per context: nearest first and each allowed order in turn, or nearest first "
+                             "always (default: %(default)s)")
+    parser.add_argument("--json", type=Path, default=None, help="write the results as JSON here")
+
+
+def run(args: argparse.Namespace) -> int:
+    from dbnimit.demonstrator.keyframes import demonstrate_keyframes
+    from dbnimit.errors import ConfigError
+    from dbnimit.execution.contexts import sample_contexts, task_of
+    from dbnimit.fileio import write_json
+    from dbnimit.subactions import chain, learn_subactions
+
+    if not 1 <= args.contexts <= 500:
+        raise ConfigError(f"--contexts: expected a number of contexts in [1, 500], got {args.contexts}")
+    task = task_of(args.task)
+    if task.subactions is None:
+        raise ConfigError(f"--task: expected a task of sub-actions (a task file with subactions), got {task.name!r}")
+    started = time.perf_counter()
+    learned = learn_subactions(task, [r.truth for r in demonstrate_keyframes(task, args.demos, args.seed)])
+    learn_seconds = time.perf_counter() - started
+    rows = []
+    turns = [None] + ([list(o) for o in learned.order.orders()] if args.orders == "cycle" else [])
+    for k, context in enumerate(sample_contexts(task, args.contexts, seed=args.seed + 100)):
+        asked = turns[k % len(turns)]
+        r = chain.run(task, context=context, order=asked, video=False, learned=learned)
+        rows.append({"context": context.seed, "success": r.success, "asked": asked or "nearest first", "predicates_hold": bool(r.outcome.success),
+                     "planned_order": list(r.sequence.order), "executed_order": r.order, "order_kept": r.order_ok,
+                     "unseen_order": tuple(r.sequence.order) not in set(learned.order.seen),
+                     "failed": list(r.outcome.failed), "seconds": float(sum(r.stages.values()))})
+        print(f"context {context.seed}: {'SUCCESS' if r.success else 'FAILED'} order {', '.join(r.order)}"
+              + ("" if r.success else f" ({'; '.join(r.outcome.failed) or 'order not allowed'})"), flush=True)
+    ok = sum(r["success"] for r in rows)
+    orders = Counter(", ".join(r["planned_order"]) for r in rows)
+    out = {"task": task.name, "demonstrations": len(learned.order.seen),
+           "demonstrated_orders": sorted({", ".join(o) for o in learned.order.seen}),
+           "learned_before": [list(p) for p in learned.order.before], "orders_mode": args.orders,
+           "contexts": len(rows), "successes": ok,
+           "order_kept": sum(r["order_kept"] for r in rows), "unseen_orders": sum(r["unseen_order"] for r in rows),
+           "orders": dict(orders), "learn_seconds": learn_seconds,
+           "seconds_per_context": float(sum(r["seconds"] for r in rows) / len(rows)), "rows": rows}
+    print(f"{task.name}: {ok}/{len(rows)} new contexts succeed; order kept in {out['order_kept']}/{len(rows)}; "
+          f"orders {dict(orders)} ({out['unseen_orders']} never demonstrated as a whole); learned "
+          f"{', '.join(f'{a} before {b}' for a, b in learned.order.before) or 'no precedence'} from "
+          f"{out['demonstrations']} demonstrations in the orders {'; '.join(out['demonstrated_orders'])}; "
+          f"learn {learn_seconds:.1f} s, {out['seconds_per_context']:.1f} s per context")
+    if args.json is not None:
+        write_json(args.json, out)
+    return 0
