@@ -13,9 +13,11 @@ smoothness prior σ_v from the training demos, :func:`velocity_sigma_of`). ``--m
 use the trajectory-level model (:mod:`dbnimit.learning.trajectory`): its conditioned mean, or the batch
 MAP with its factor ``trajectory_prior`` in place of the smoothness prior. ``--bandwidth cv`` /
 ``--shrinkage cv`` / ``--ridge cv`` choose h / the correlation shrinkage / the model's λ per fold by an
-inner leave-one-out over that fold's training demos only. Every row also reports the baseline "mean of
-the demonstrations blended to start/end" (:func:`blended_mean`) on the same fold. Results:
-docs/benchmarks.md.
+inner leave-one-out over that fold's training demos only. ``--mix cv`` (the default) mixes each fold's path
+with the blended mean, ``w · path + (1 − w) · blended``, by the weight ``w`` an inner leave-one-out over the
+fold's training demos picks (:mod:`dbnimit.learning.baseline_mix`): the default never needs to lose to that
+baseline. Every row also reports the baseline "mean of the demonstrations blended to start/end"
+(:func:`blended_mean`) on the same fold. Results: docs/benchmarks.md.
 """
 
 from __future__ import annotations
@@ -180,6 +182,12 @@ def fold_errors(task: Task, train: list[Demonstration], held_out: Demonstration,
                 method: str, ridge: float | None = None, chain: tuple[int, float] | None = None) -> tuple[float, float]:
     """RMSE and endpoint error of the reproduction of ``held_out`` learned from ``train`` (``chain``: the trajectory
     model's (rank, white fraction), default the model's)."""
+    return trajectory_errors(fold_path(task, train, held_out, regression, method, ridge, chain), held_out.effector.position)
+
+
+def fold_path(task: Task, train: list[Demonstration], held_out: Demonstration, regression: str | None,
+              method: str, ridge: float | None = None, chain: tuple[int, float] | None = None) -> np.ndarray:
+    """The reproduction (L, dim) of ``held_out``'s scene learned from ``train`` (as :func:`fold_errors`)."""
     trajectory: bool | dict = False
     if method in TRAJECTORY_METHODS:
         trajectory = {} if ridge is None else {"ridge": ridge}
@@ -188,7 +196,22 @@ def fold_errors(task: Task, train: list[Demonstration], held_out: Demonstration,
         trajectory = trajectory or True
     skill = learn(task, train, regression=regression, trajectory=trajectory)
     sigma = velocity_sigma_of(train) if method in ("batch", "trajectory") else None
-    return trajectory_errors(reproduce_trajectory(skill, _scene_of(held_out), method, sigma), held_out.effector.position)
+    return reproduce_trajectory(skill, _scene_of(held_out), method, sigma)
+
+
+def select_mix(task: Task, train: list[Demonstration], regression: str | None, method: str,
+                     ridge: float | None = None, chain: tuple[int, float] | None = None) -> tuple[float, dict]:
+    """The weight of the method's path against the blended mean (:func:`dbnimit.learning.baseline_mix.choose_mix`)
+    by an inner leave-one-out over ``train`` only; and every weight's score."""
+    from ..learning.baseline_mix import choose_mix
+
+    models, baselines, held = [], [], []
+    for i, d in enumerate(train):
+        inner = [e for j, e in enumerate(train) if j != i]
+        models.append(fold_path(task, inner, d, regression, method, ridge, chain))
+        baselines.append(blended_mean(task, inner, d))
+        held.append(d.effector.position)
+    return choose_mix(models, baselines, held)
 
 
 def select_chain(task: Task, train: list[Demonstration], regression: str | None = None, ridge: float | None = None,
@@ -223,8 +246,9 @@ def select_kernel(task: Task, demos: list[Demonstration], bandwidths: Sequence[f
 
 def fold_row(task: Task, demos: list[Demonstration], i: int, regression: str | None = None, method: str = "fusion",
              bandwidth_grid: Sequence[float] | None = None, shrinkage_grid: Sequence[float] | None = None,
-             ridge: float | str | None = None, chain: str | None = None) -> dict:
-    """The row of fold ``i`` of :func:`leave_one_out`: demo ``i`` held out, reproduced from the others."""
+             ridge: float | str | None = None, chain: str | None = None, mix: str | None = None) -> dict:
+    """The row of fold ``i`` of :func:`leave_one_out`: demo ``i`` held out, reproduced from the others (``mix="cv"``:
+    mixed with the blended mean by the weight :func:`select_mix` picks on the others alone)."""
     held_out = demos[i]
     train = [d for j, d in enumerate(demos) if j != i]
     fold_task = task
@@ -236,9 +260,17 @@ def fold_row(task: Task, demos: list[Demonstration], i: int, regression: str | N
     fold_chain = None
     if method == "trajectory" and chain == "cv":
         fold_chain, _ = select_chain(fold_task, train, regression, None if fold_ridge is None else float(fold_ridge))
-    rmse, endpoint = fold_errors(fold_task, train, held_out, regression, method,
-                                 None if fold_ridge is None else float(fold_ridge), fold_chain)
-    base_rmse, base_endpoint = trajectory_errors(blended_mean(task, train, held_out), held_out.effector.position)
+    lam = None if fold_ridge is None else float(fold_ridge)
+    path = fold_path(fold_task, train, held_out, regression, method, lam, fold_chain)
+    baseline = blended_mean(task, train, held_out)
+    weight = None
+    if mix == "cv":
+        from ..learning.baseline_mix import mixed_path
+
+        weight, _ = select_mix(fold_task, train, regression, method, lam, fold_chain)
+        path = mixed_path(path, baseline, weight)
+    rmse, endpoint = trajectory_errors(path, held_out.effector.position)
+    base_rmse, base_endpoint = trajectory_errors(baseline, held_out.effector.position)
     used_ridge = None
     if method in TRAJECTORY_METHODS:
         from ..learning.trajectory import DEFAULT_RIDGE
@@ -247,7 +279,7 @@ def fold_row(task: Task, demos: list[Demonstration], i: int, regression: str | N
     return {"name": held_out.name, "rmse": rmse, "endpoint": endpoint,
             "baseline_rmse": base_rmse, "baseline_endpoint": base_endpoint,
             "bandwidth": fold_task.kernel.bandwidth, "shrinkage": fold_task.kernel.shrinkage,
-            "ridge": used_ridge, "chain": None if fold_chain is None else list(fold_chain)}
+            "ridge": used_ridge, "chain": None if fold_chain is None else list(fold_chain), "mix": weight}
 
 
 def _fold_item(item, shared: dict) -> dict:
@@ -259,7 +291,8 @@ def _fold_item(item, shared: dict) -> dict:
 def leave_one_out_groups(task: Task, groups: dict[str, list[Demonstration]], regression: str | None = None,
                          method: str = "fusion", bandwidth_grid: Sequence[float] | None = None,
                          shrinkage_grid: Sequence[float] | None = None, ridge: float | str | None = None,
-                         chain: str | None = None, parallel: dict | None = None) -> dict[str, list[dict]]:
+                         chain: str | None = None, parallel: dict | None = None,
+                         mix: str | None = None) -> dict[str, list[dict]]:
     """:func:`leave_one_out` within each group of demos, every fold of every group one sweep item run by
     :func:`dbnimit.sweep.run_items` (``parallel``: its ``workers`` / ``ray`` / ``progress``; default: this process)."""
     from ..sweep import make_items, run_items
@@ -267,7 +300,7 @@ def leave_one_out_groups(task: Task, groups: dict[str, list[Demonstration]], reg
     params = [{"group": g, "fold": i} for g, demos in groups.items() for i in range(len(demos))]
     shared = {"task": task, "groups": groups,
               "options": {"regression": regression, "method": method, "bandwidth_grid": bandwidth_grid,
-                          "shrinkage_grid": shrinkage_grid, "ridge": ridge, "chain": chain}}
+                          "shrinkage_grid": shrinkage_grid, "ridge": ridge, "chain": chain, "mix": mix}}
     kwargs = {"workers": 1, "progress": False, "desc": "folds", **(parallel or {})}
     records = run_items(_fold_item, make_items(params), shared, **kwargs)
     out: dict[str, list[dict]] = {g: [] for g in groups}
@@ -279,7 +312,7 @@ def leave_one_out_groups(task: Task, groups: dict[str, list[Demonstration]], reg
 def leave_one_out(task: Task, demos: list[Demonstration], regression: str | None = None, method: str = "fusion",
                   bandwidth_grid: Sequence[float] | None = None,
                   shrinkage_grid: Sequence[float] | None = None, ridge: float | str | None = None,
-                  chain: str | None = None, parallel: dict | None = None) -> list[dict]:
+                  chain: str | None = None, parallel: dict | None = None, mix: str | None = None) -> list[dict]:
     """Per held-out demo: name, RMSE, endpoint error, the blended-mean baseline's RMSE and endpoint error on the
     same fold, and the bandwidth/shrinkage/ridge/chain used, reproduced from the others (:func:`fold_row`).
 
@@ -288,7 +321,7 @@ def leave_one_out(task: Task, demos: list[Demonstration], regression: str | None
     looked at).
     """
     return leave_one_out_groups(task, {"": list(demos)}, regression, method, bandwidth_grid, shrinkage_grid, ridge,
-                                chain, parallel)[""]
+                                chain, parallel, mix)[""]
 
 
 def with_endpoint_frames(demo: Demonstration) -> Demonstration:
@@ -300,19 +333,20 @@ def with_endpoint_frames(demo: Demonstration) -> Demonstration:
 
 def run_reach(folder: Path, task: Task, regression: str | None, method: str,
               bandwidth_grid: Sequence[float] | None = None, shrinkage_grid: Sequence[float] | None = None,
-              ridge: float | str | None = None, chain: str | None = None, parallel: dict | None = None) -> dict:
+              ridge: float | str | None = None, chain: str | None = None, parallel: dict | None = None,
+              mix: str | None = None) -> dict:
     """Leave-one-out over the 9 reach_target demos."""
     from ..pbdlib import load_reach_target
 
     demos = load_reach_target(folder / "reach_target" if (folder / "reach_target").is_dir() else folder)
-    rows = leave_one_out(task, demos, regression, method, bandwidth_grid, shrinkage_grid, ridge, chain, parallel)
+    rows = leave_one_out(task, demos, regression, method, bandwidth_grid, shrinkage_grid, ridge, chain, parallel, mix)
     return {"per_demo": rows, "per_demo_kind": "held-out demo"}
 
 
 def run_letters(folder: Path, task: Task, regression: str | None, method: str,
                 bandwidth_grid: Sequence[float] | None = None, shrinkage_grid: Sequence[float] | None = None,
                 ridge: float | str | None = None, chain: str | None = None, parallel: dict | None = None,
-                letter_demos: str = "first") -> dict:
+                letter_demos: str = "first", mix: str | None = None) -> dict:
     """Leave-one-out within each letter over its first 10 demos (the protocol); one row per letter (mean over its
     folds). ``letter_demos="last"``: over its last 10 instead, for the letters that have more than 10 (a check on
     other folds than the defaults were chosen on)."""
@@ -331,7 +365,7 @@ def run_letters(folder: Path, task: Task, regression: str | None, method: str,
     if not groups:
         raise ConfigError(f"--data: no letter in {letters_dir} has more than {LETTER_DEMOS} demos (--letter-demos last)")
     per_letter = leave_one_out_groups(task, groups, regression, method, bandwidth_grid, shrinkage_grid, ridge, chain,
-                                      parallel)
+                                      parallel, mix)
     rows = []
     for name, folds in per_letter.items():
         ridges = [f["ridge"] for f in folds if f["ridge"] is not None]
@@ -342,6 +376,7 @@ def run_letters(folder: Path, task: Task, regression: str | None, method: str,
             "baseline_rmse": float(np.mean([f["baseline_rmse"] for f in folds])),
             "baseline_endpoint": float(np.mean([f["baseline_endpoint"] for f in folds])),
             "ridge": float(np.median(ridges)) if ridges else None,
+            "mix": float(np.median([f["mix"] for f in folds])) if folds[0]["mix"] is not None else None,
             "bandwidth": float(np.median([f["bandwidth"] for f in folds])),
             "shrinkage": float(np.median([f["shrinkage"] for f in folds])),
         })
@@ -383,6 +418,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--chain", choices=("cv",), default=None,
                         help="method trajectory: choose the model's (rank, white fraction) per fold by an inner "
                              f"leave-one-out over {len(CHAIN_GRID)} candidates (default: the model's)")
+    parser.add_argument("--mix", choices=("cv", "off"), default="cv",
+                        help="mix each fold's path with the blended mean by the weight an inner leave-one-out over its "
+                             "training demos picks (1 = the method, 0 = the blended mean; dbnimit.learning.baseline_mix), or "
+                             "not (default: %(default)s)")
     parser.add_argument("--letter-demos", choices=("first", "last"), default="first",
                         help="letters: the folds run over each letter's first 10 demos (the protocol, default) or its "
                              "last 10 (letters with more than 10 only: other folds than the defaults were chosen on)")
@@ -432,6 +471,7 @@ def run(args: argparse.Namespace) -> int:
     if args.kind == "reach" and args.letter_demos != "first":
         raise ConfigError("--letter-demos: expected --kind letters")
     extra = {"letter_demos": args.letter_demos} if args.kind == "letters" else {}
+    extra["mix"] = None if args.mix == "off" else args.mix
     result = runner(Path(folder), task, None, args.method, grid, shrink_grid, args.ridge, args.chain,
                     {**parallel_kwargs(args), "progress": True}, **extra)
     seconds = time.perf_counter() - started
@@ -450,6 +490,7 @@ def run(args: argparse.Namespace) -> int:
         "relations": [r.key for r in task.relations],
         "ridge": args.ridge if args.method in TRAJECTORY_METHODS else None,
         "chain": args.chain,
+        "mix": args.mix,
         "letter_demos": args.letter_demos if args.kind == "letters" else None,
         "rmse_mean": float(np.mean([r["rmse"] for r in rows])),
         "endpoint_mean": float(np.mean([r["endpoint"] for r in rows])),
@@ -459,12 +500,14 @@ def run(args: argparse.Namespace) -> int:
         "engine": engine_name(args.workers, args.ray),
         **result,
     }
-    print(f"{'name':<10} {'rmse':>8} {'endpoint':>9} {'baseline':>9} {'b.endp':>7} {'h':>7} {'shrink':>7} {'ridge':>7}"
+    print(f"{'name':<10} {'rmse':>8} {'endpoint':>9} {'baseline':>9} {'b.endp':>7} {'h':>7} {'shrink':>7} {'ridge':>7} "
+          f"{'mix':>5}"
           f"   ({result['per_demo_kind']}; baseline = mean of the demos blended to start/end, same folds)")
     for r in rows:
         ridge = "-" if r.get("ridge") is None else f"{r['ridge']:.0f}"
+        w = "-" if r.get("mix") is None else f"{r['mix']:.2f}"
         print(f"{r['name']:<10} {r['rmse']:8.3f} {r['endpoint']:9.3f} {r['baseline_rmse']:9.3f} "
-              f"{r['baseline_endpoint']:7.3f} {r['bandwidth']:7.3f} {r['shrinkage']:7.2f} {ridge:>7}")
+              f"{r['baseline_endpoint']:7.3f} {r['bandwidth']:7.3f} {r['shrinkage']:7.2f} {ridge:>7} {w:>5}")
     print(f"{'mean':<10} {out['rmse_mean']:8.3f} {out['endpoint_mean']:9.3f} {out['baseline_rmse_mean']:9.3f} "
           f"{out['baseline_endpoint_mean']:7.3f}")
     print(f"{args.kind}: method={args.method}, h={out['bandwidth']}, alignment={out['alignment']}, "

@@ -18,8 +18,8 @@ FOLDERS = {"dbnimit": ROOT / "dbnimit", "dbnimit.factors": ROOT / "factors", "db
 
 KNOWN_CYCLES = [
     # One strongly connected group remains (measured when the branches of issue 24 met the others): it is closed by
-    # task.py checking a task file at load (task -> checks -> execution.contexts -> task), by Skill.update importing
-    # the updater that builds Skills (learning.skill <-> learning.update <-> learning.pipeline), and by
+    # task.py checking a task file at load (task -> checks -> execution.contexts -> task; the learning modules are in
+    # it only through that: learning.update no longer imports learning.skill or learning.pipeline), and by
     # predicates/_common.py taking body_pose from execution.contexts while task_scene validates success trees with
     # the predicates registry. Cutting task -> checks alone leaves 10 modules in it. To be cut; any other cycle fails.
     {"dbnimit.baselines.astar", "dbnimit.baselines.greedy", "dbnimit.baselines.ladder", "dbnimit.baselines.targets",
@@ -30,7 +30,7 @@ KNOWN_CYCLES = [
      "dbnimit.inference.forced", "dbnimit.inference.gtsam_engine", "dbnimit.inference.gtsam_graph",
      "dbnimit.inference.isam2", "dbnimit.inference.judge", "dbnimit.inference.nll", "dbnimit.inference.obstacles",
      "dbnimit.inference.problem", "dbnimit.inference.replanning", "dbnimit.inference.requests",
-     "dbnimit.inference.seeds", "dbnimit.learning.pipeline", "dbnimit.learning.relations", "dbnimit.learning.skill",
+     "dbnimit.inference.seeds", "dbnimit.learning.relations", "dbnimit.learning.skill",
      "dbnimit.learning.trajectory", "dbnimit.learning.update", "dbnimit.predicates", "dbnimit.predicates._common",
      "dbnimit.reproduction", "dbnimit.scene", "dbnimit.task", "dbnimit.task_scene", "dbnimit.demonstrator.spec"},
 ]

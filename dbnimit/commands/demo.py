@@ -128,7 +128,7 @@ def run(args: argparse.Namespace) -> int:
     if task_of(args.task).subactions is not None or args.order is not None:
         from ..subactions.demo_cli import run_subactions
 
-        return run_subactions(args)
+        return run_subactions(args, DEMO_RESULTS)
     result = pipeline.run(args.task, method=args.method, n_demos=args.demos, seed=0 if args.seed is None else args.seed,
                           render=not args.no_render, synthetic=args.synthetic, demos_from=args.demos_from,
                           video=not args.no_video, progress=not args.quiet, robot=args.robot)

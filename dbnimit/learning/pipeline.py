@@ -20,40 +20,12 @@ from ..task import RelationSpec, Task
 from .joints import circular_regression
 from .regression import gaussian_process, joint_covariance, local_linear, nadaraya_watson
 from .relations import reference_trajectory, regress_rotation, relation_samples, rotation_tangent
+from .checked import _on_axis, check_demonstrations
 from .skill import JointConstraint, ObjectStatistics, RelationConstraint, Skill
 
 __all__ = ["learn", "check_demonstrations", "align_for_task"]
 
 REGRESSIONS = ("nw", "ll", "gp")
-
-
-def check_demonstrations(task: Task, demos: Sequence[Demonstration]) -> list[Demonstration]:
-    """The demonstrations as a list, checked against the task (dimension, objects, joints, orientation)."""
-    demos = list(demos)
-    src = task.source or task.name
-    if not demos:
-        raise DataError(f"{src}: expected at least one demonstration, got none")
-    for d in demos:
-        if not isinstance(d, Demonstration):
-            raise DataError(f"{src}: expected Demonstration objects, got {type(d).__name__}")
-        if d.dim != task.dim:
-            raise DataError(f"{d.name}: effector.position: expected dimension {task.dim} (task {task.name!r}), got {d.dim}")
-        for name in task.object_names:
-            if name not in d.objects:
-                raise DataError(
-                    f"{d.name}: objects: expected {name!r} (declared in task {task.name!r}), "
-                    f"found {', '.join(d.objects) or 'none'}"
-                )
-        if task.joint_constraints and d.joints is None:
-            raise DataError(f"{d.name}: joints: expected joint angles (task {task.name!r} has joint_constraints: on)")
-        for rel in task.relations:
-            if rel.dims == "pose" and d.effector.orientation is None:
-                raise DataError(f"{d.name}: effector.orientation: expected orientations (relation {rel.key} has dims: pose)")
-    if task.joint_constraints:
-        n = {d.joints.shape[1] for d in demos}
-        if len(n) > 1:
-            raise DataError(f"{src}: joints: expected the same number of joints in every demonstration, got {sorted(n)}")
-    return demos
 
 
 def align_for_task(task: Task, demos: list[Demonstration]) -> list[Demonstration]:
@@ -64,11 +36,6 @@ def align_for_task(task: Task, demos: list[Demonstration]) -> list[Demonstration
     from ..align import align_demonstrations
 
     return list(align_demonstrations(demos, method=spec.method, signals=spec.signals, band=spec.band))
-
-
-def _on_axis(demo: Demonstration, time: np.ndarray) -> Demonstration:
-    """``demo`` resampled at the normalised times ``time`` (for the overlays kept in the skill)."""
-    return demo.resample(demo.t[0] + time * demo.duration)
 
 
 def _learn_relation(

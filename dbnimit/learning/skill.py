@@ -18,6 +18,7 @@ import numpy as np
 from ..errors import ConfigError, DataError
 from ..fileio import load_npz, save_npz
 from ..task import RelationSpec, Task
+from .constraints import JointConstraint, ObjectStatistics
 
 __all__ = ["RelationConstraint", "JointConstraint", "ObjectStatistics", "Skill", "FORMAT_NAME", "FORMAT_VERSION"]
 
@@ -80,25 +81,6 @@ class RelationConstraint:
     def rotation_var(self) -> np.ndarray | None:
         """Variance of the rotation tangent (L, 3 or 1), or None for a position relation."""
         return None if self.dims == "position" else self.var[:, self.dim :]
-
-
-@dataclass(eq=False)
-class JointConstraint:
-    """Learned absolute joint angles (thesis §5.2.2): circular mean (L, n) and variance (L, n)."""
-
-    mean: np.ndarray
-    var: np.ndarray
-    demos: np.ndarray | None = None
-
-
-@dataclass(eq=False)
-class ObjectStatistics:
-    """Where an object typically was: mean and standard deviation of its initial and final positions."""
-
-    initial_mean: np.ndarray
-    initial_std: np.ndarray
-    final_mean: np.ndarray
-    final_std: np.ndarray
 
 
 @dataclass(eq=False)

@@ -15,9 +15,10 @@ from scipy.spatial.transform import Rotation
 
 from ..demonstration import Demonstration, wrap_angle
 from ..errors import DataError
+from .checked import _on_axis, check_demonstrations
+from .constraints import JointConstraint, ObjectStatistics
 from .incremental import AngleMoments, Moments, RotationMoments, SkillStatistics, kernel_terms
 from .relations import angle_quaternions, reference_trajectory, relation_samples, rotation_tangent
-from .skill import JointConstraint, ObjectStatistics, RelationConstraint, Skill
 
 __all__ = ["initial_statistics", "update"]
 
@@ -44,7 +45,7 @@ def _alignment_features(task, demo: Demonstration) -> list[np.ndarray]:
     return _leaf_features(signal_series(demo, task.alignment.signals), task.alignment.method)
 
 
-def initial_statistics(task, skill: Skill, originals: list[Demonstration], aligned: list[Demonstration],
+def initial_statistics(task, skill: "Skill", originals: list[Demonstration], aligned: list[Demonstration],
                        trajectory_options: dict | None = None) -> SkillStatistics | None:
     """The statistics of the demonstrations ``skill`` was learned from (None for ``kernel.regression: gp``, which
     has no sufficient statistics of this kind)."""
@@ -80,7 +81,7 @@ def initial_statistics(task, skill: Skill, originals: list[Demonstration], align
     return stats
 
 
-def _add(stats: SkillStatistics, task, skill: Skill, original: Demonstration, aligned: Demonstration) -> None:
+def _add(stats: SkillStatistics, task, skill: "Skill", original: Demonstration, aligned: Demonstration) -> None:
     """Add one demonstration (its original and its aligned version) to ``stats`` in place."""
     time = skill.time
     W, dt = kernel_terms(time, aligned.normalized_time(), task.kernel.bandwidth)
@@ -116,7 +117,7 @@ def _add(stats: SkillStatistics, task, skill: Skill, original: Demonstration, al
     stats.duration_sum += original.duration
 
 
-def _frame_rows(skill: Skill, demo: Demonstration) -> tuple[np.ndarray, np.ndarray]:
+def _frame_rows(skill: "Skill", demo: Demonstration) -> tuple[np.ndarray, np.ndarray]:
     """The frames (origins (1, K, L', d), rotations (1, K, L', d, d)) of the demo's initial scene as the trajectory
     model sees them (:func:`.trajectory.scene_frames`); L' = 1 when they do not change over the slices."""
     from .trajectory import demonstration_scene, scene_frames
@@ -157,7 +158,7 @@ def _objects(stats: SkillStatistics) -> dict[str, ObjectStatistics]:
     return out
 
 
-def _reexpress(old: RelationConstraint, rot_mean: np.ndarray) -> np.ndarray | None:
+def _reexpress(old: "RelationConstraint", rot_mean: np.ndarray) -> np.ndarray | None:
     """The old overlays' rotation tangents re-expressed around the new mean rotation (exact)."""
     if old.demos is None or old.dims != "pose":
         return None if old.demos is None else old.demos[:, :, : old.dim]
@@ -174,10 +175,8 @@ def _reexpress(old: RelationConstraint, rot_mean: np.ndarray) -> np.ndarray | No
     return np.concatenate([pos, tan], axis=2)
 
 
-def update(skill: Skill, demo: Demonstration) -> Skill:
+def update(skill: "Skill", demo: Demonstration) -> "Skill":
     """A new skill: ``skill`` with ``demo`` added, from its statistics only (see the module docstring)."""
-    from .pipeline import _on_axis, check_demonstrations
-
     task = skill.task
     if skill.statistics is None:
         raise DataError(f"skill {task.name!r}: update: the skill holds no statistics (learned with kernel.regression: "
@@ -219,9 +218,11 @@ def update(skill: Skill, demo: Demonstration) -> Skill:
     cov = None
     if stats.covariance is not None:
         cov = stats.covariance.covariance(floor.position, task.kernel.shrinkage)
-    new = Skill(task=task, time=time, duration=stats.duration_sum / stats.count, relations=relations, joints=joints,
-                grasp=grasp, objects=_objects(stats), demo_names=list(skill.demo_names) + [demo.name],
-                grasp_demos=grasp_demos, relation_covariance=cov, statistics=stats)
+    # the skill's own class: this module builds Skills without importing learning.skill (no import cycle)
+    new = type(skill)(task=task, time=time, duration=stats.duration_sum / stats.count, relations=relations,
+                      joints=joints, grasp=grasp, objects=_objects(stats),
+                      demo_names=list(skill.demo_names) + [demo.name], grasp_demos=grasp_demos,
+                      relation_covariance=cov, statistics=stats)
     if stats.trajectory_options.get("fitted"):
         from .trajectory import fit_trajectory_from
 

@@ -22,17 +22,17 @@ def check_subaction_options(args: argparse.Namespace, task) -> list[str] | None:
     return [name.strip() for name in args.order.split(",") if name.strip()]
 
 
-def run_subactions(args: argparse.Namespace) -> int:
+def run_subactions(args: argparse.Namespace, results: tuple[str, ...]) -> int:
+    """Run the chain for ``args`` (dbnimit demo's options), replacing an earlier run's ``results`` in --out."""
     from ..execution.contexts import task_of
     from ..fileio import remove_results
     from . import chain
-    from ..commands.demo import DEMO_RESULTS
 
     task = task_of(args.task)
     order = check_subaction_options(args, task)
     result = chain.run(task, method=args.method, n_demos=args.demos, seed=0 if args.seed is None else args.seed,
                        order=order, video=not args.no_video, robot=args.robot)
-    remove_results(args.out, DEMO_RESULTS)
+    remove_results(args.out, results)
     files = chain.write_outputs(result, args.out)
     s = chain.summary(result)
     sub = s["subactions"]
