@@ -183,7 +183,8 @@ def _prediction(problem: Problem, Q: np.ndarray, state, checked, context):
     tip = np.tile(np.eye(4), (len(Qd), 1, 1))
     tip[:, :3, :3], tip[:, :3, 3] = dense.R, dense.p
     centers = problem.kin.centers(Qd)
-    clear = clearance(problem, centers).min(axis=(1, 2)) if problem.obstacles else np.full(len(Qd), np.inf)
+    clear = clearance(problem, centers, idx=lo, between=True).min(axis=(1, 2)) if problem.obstacles else \
+        np.full(len(Qd), np.inf)
     if checked is not None:   # the slices keep the sweep check's clearance to their neighbours
         per_slice = checked.slice_clearance.copy()
         if L > 1:
@@ -191,7 +192,8 @@ def _prediction(problem: Problem, Q: np.ndarray, state, checked, context):
             per_slice[1:] = np.minimum(per_slice[1:], checked.interval_clearance)
         clear[::m] = np.minimum(clear[::m], per_slice)
     grasp = None if problem.grasp is None else np.asarray(problem.grasp, float)[lo]
-    out = predict(context, td, Qd, tip, grasp, clear, centers, problem.kin.sphere_radii)
+    robot = getattr(problem.kin, "robot_spheres", centers.shape[1])   # the prediction carries the object itself
+    out = predict(context, td, Qd, tip, grasp, clear, centers[:, :robot], problem.kin.sphere_radii[:robot])
     return Prediction(out.success, out.failed, out.metrics, [(name, int(i) // m) for name, i in out.releases])
 
 

@@ -75,7 +75,9 @@ def grasp_onset(grasp, L: int) -> int | None:
 
 def hand_spheres(kin) -> np.ndarray:
     """(S,) bool: the collision spheres moved by every joint (the last link: palm and fingers)."""
-    counts = getattr(getattr(kin, "chain", None), "sphere_joint_counts", None)
+    counts = getattr(kin, "sphere_joint_counts", None)
+    if counts is None:
+        counts = getattr(getattr(kin, "chain", None), "sphere_joint_counts", None)
     if counts is None:
         return np.ones(len(kin.sphere_radii), bool)
     return np.asarray(counts) >= kin.n
@@ -152,6 +154,8 @@ def build(problem) -> list:
     window = problem.settings.params(NAME).window
     obstacle = approach_obstacle(problem, onset)
     mask = sphere_masks(problem.L, onset, int(round(window * (problem.L - 1))), hand_spheres(problem.kin))
+    if getattr(problem, "sphere_active", None) is not None:
+        mask &= problem.sphere_active   # the gripper's state, the carried object (:mod:`dbnimit.inference.carried`)
     arrays = ObstacleArrays([obstacle])
     eps, sigma = problem.settings.obstacle_margin, problem.settings.obstacle_sigma
     radii = problem.kin.sphere_radii

@@ -31,22 +31,35 @@ def exact_clearance(problem) -> float:
     return max(EXACT_CLEARANCE, 1.5 * float(s.obstacle_margin), 2.0 * float(s.hard_clearance))
 
 
-def clearance(problem, centers: np.ndarray) -> np.ndarray:
+def clearance(problem, centers: np.ndarray, idx=None, between: bool = False) -> np.ndarray:
     """Distances d (K, S, O) between robot spheres (centres (K, S, D)) and every obstacle of the problem: exact where
     d < :func:`exact_clearance` (every collision, margin and minimum-clearance decision below it), elsewhere that
     bound itself, a lower bound of the true distance (the broad phase of :mod:`dbnimit.geometry`: far pairs are never
-    computed)."""
+    computed). ``idx`` (K,) the slice of each configuration (``between``: a configuration between slice idx and the
+    next): spheres that do not act there (:meth:`Problem.active_spheres`) are +inf; None: every sphere acts."""
     radii = problem.kin.sphere_radii
-    return distances(arrays_of(problem.obstacles), centers, within=radii + exact_clearance(problem))[0] - radii[:, None]
+    d = distances(arrays_of(problem.obstacles), centers, within=radii + exact_clearance(problem))[0] - radii[:, None]
+    active = sphere_activity(problem, idx, between)
+    if active is not None:
+        d = np.where(active[..., None], d, np.inf)
+    return d
 
 
-def hinge_rows(ctx: SliceContext, obstacles, radii: np.ndarray, eps, sigma: float, blocks: int = 1
-               ) -> tuple[np.ndarray, np.ndarray]:
+def sphere_activity(problem, idx, between: bool = False) -> np.ndarray | None:
+    """(K, S) bool: the spheres acting at slices ``idx`` (``between``: between idx and idx + 1), None: all act."""
+    if idx is None or getattr(problem, "sphere_active", None) is None:
+        return None
+    return problem.active_between(idx) if between else problem.active_spheres(idx)
+
+
+def hinge_rows(ctx: SliceContext, obstacles, radii: np.ndarray, eps, sigma: float, blocks: int = 1,
+               active: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Hinge rows (K, S·O) (row s·O + o) and Jacobian (K, S·O, n) at the context's configurations
     (``obstacles``: a list or :class:`ObstacleArrays`; ``eps`` a margin, or one per row (K, S, O): the
     augmented-Lagrangian rows of :mod:`dbnimit.inference.constraints` shift each row by its multiplier).
     With ``blocks`` = m > 1 the K configurations are m blocks of K/m and the rows come as (K/m, m·S·O): row j
     of configuration b·K/m + t at [t, b·S·O + j] (the interpolated factor's layout; the Jacobian is unchanged).
+    ``active`` (K, S) bool: only those spheres have rows (the others' rows are zero; :mod:`dbnimit.inference.carried`).
 
     Broad phase (:func:`dbnimit.geometry.near_pairs`): the (configuration, sphere, obstacle) triples whose obstacle's
     bounding sphere is within ρ_s + ε of the sphere centre, from a grid over the obstacles; exact distances, gradients and
@@ -65,6 +78,9 @@ def hinge_rows(ctx: SliceContext, obstacles, radii: np.ndarray, eps, sigma: floa
     per_row = np.ndim(eps) > 0
     reach = float(np.max(eps)) if per_row else float(eps)
     point, o = near_pairs(arrays, centers, radii + reach)
+    if active is not None:
+        on = np.asarray(active, dtype=bool).reshape(-1)[point]
+        point, o = point[on], o[on]
     k, sph = np.divmod(point, S)
     flat = centers.reshape(-1, D)
     want = ctx.jacobians
@@ -127,7 +143,8 @@ def hinge_term(problem, eps, sigma: float, name: str = NAME, group: str = "obsta
     per_row = np.ndim(eps) > 0
 
     def evaluate(ctx: SliceContext):
-        return hinge_rows(ctx, arrays, radii, eps[ctx.idx] if per_row else eps, sigma)
+        return hinge_rows(ctx, arrays, radii, eps[ctx.idx] if per_row else eps, sigma,
+                          active=sphere_activity(problem, ctx.idx))
 
     groups = {f"{group}:{o.label}": slice(j, S * O, O) for j, o in enumerate(obstacles)}
     return SliceTerm(name, S * O, evaluate, groups, needs_spheres=True)

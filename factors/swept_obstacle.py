@@ -43,17 +43,19 @@ def interior_samples(Qa: np.ndarray, Qb: np.ndarray, segments: np.ndarray
     return (1.0 - tau)[:, None] * Qa[owner] + tau[:, None] * Qb[owner], owner, tau
 
 
-def closest_approach(problem, Qa: np.ndarray, Qb: np.ndarray, step: float, most: int, evaluate=None):
+def closest_approach(problem, Qa: np.ndarray, Qb: np.ndarray, step: float, most: int, evaluate=None, idx=None):
     """Least clearance d (K, S, O) of every (interval, sphere, obstacle) over the interval's interior samples, with
     what its Jacobian needs: the samples' kinematic state, owner interval, τ, and the per-sample clearance (N, S, O).
-    ``evaluate`` maps sample configurations to a SliceContext-like (default: the problem's kinematics)."""
+    ``evaluate`` maps sample configurations to a SliceContext-like (default: the problem's kinematics); ``idx`` (K,)
+    the intervals' first slices (default 0 … K−1), for the spheres acting there."""
     K = len(Qa)
     ends = problem.kin.centers(np.concatenate([Qa, Qb]))
     chord = np.linalg.norm(ends[K:] - ends[:K], axis=-1).max(axis=-1)
     segments = sample_counts(chord, step, most)
     X, owner, tau = interior_samples(Qa, Qb, segments)
     state = evaluate(X).kin if evaluate is not None else problem.kin.evaluate(X, spheres=True)
-    d = clearance(problem, state.centers)  # (N, S, O)
+    idx = np.arange(K) if idx is None else np.asarray(idx)
+    d = clearance(problem, state.centers, idx=idx[owner], between=True)  # (N, S, O)
     counts = segments - 1
     starts = np.cumsum(counts) - counts
     return np.minimum.reduceat(d, starts, axis=0), state, owner, tau, d
@@ -71,7 +73,7 @@ def swept_term(problem, eps, sigma: float, step: float, most: int, name: str = N
     def evaluate(pctx: PairContext):
         Qa, Qb = pctx.Qa, pctx.Qb
         K, n = Qa.shape
-        closest, state, owner, tau, d = closest_approach(problem, Qa, Qb, step, most, pctx.evaluate)
+        closest, state, owner, tau, d = closest_approach(problem, Qa, Qb, step, most, pctx.evaluate, pctx.idx)
         e = eps[pctx.idx] if per_row else eps
         active = closest < e
         r = np.where(active, (e - closest) / sigma, 0.0).reshape(K, S * O)

@@ -90,8 +90,9 @@ def test_engines_reach_minima_of_one_nll_on_the_column_scene():
 
 @pytest.mark.slow
 def test_engines_on_the_u_shape_scene():
-    """Both of gtsam's optimisers settle in a minimum with a higher NLL than the numpy LM's (their Gauss–Newton steps
-    jump the arm across the U on the first iterations): the numpy LM is better there."""
+    """Both of gtsam's optimisers settle in a minimum no lower than the numpy LM's. (Before the carried box and the
+    open gripper's spheres were in the model their Gauss–Newton steps jumped the arm across the U into a higher
+    minimum; now all three reach the same one, NLL 31.378.)"""
     show = scenes.u_shape_scene(steps=100)
     p = from_skill(show.learn(), show.scene)
     ours = BatchSolver().solve(_tight(p), fused_seed(p))
@@ -100,7 +101,7 @@ def test_engines_on_the_u_shape_scene():
     for optimizer in ("dogleg", "lm"):
         theirs = GtsamSolver().solve(_tight(p, solver="gtsam", gtsam_optimizer=optimizer), fused_seed(p))
         _assert_a_minimum(p, theirs)
-        assert nll(p, theirs.q) > nll(p, ours.q) * (1 + 1e-4)
+        assert nll(p, theirs.q) >= nll(p, ours.q) * (1 - 1e-6)
 
 
 @pytest.fixture(scope="module")

@@ -161,5 +161,10 @@ def from_skill(skill, scene, robot=None, settings: InferenceSettings | dict | No
                               f"robot {kin.name!r} has {kin.n}; expected the robot the skill was learned for")
     obstacles = [make_obstacle(o, D, f"obstacle{j}") for j, o in enumerate(scene.obstacles)]
     grasp = getattr(skill, "grasp", None)
-    return make_problem(kin, seconds, relations, joint_mean, joint_var, obstacles, _start(scene, kin, D), settings,
-                        grasp=None if grasp is None or kin.point else grasp)
+    problem = make_problem(kin, seconds, relations, joint_mean, joint_var, obstacles, _start(scene, kin, D), settings,
+                           grasp=None if grasp is None or kin.point else grasp)
+    if not settings.carried_object:
+        return problem
+    from .carried import carried_body, with_carried
+
+    return with_carried(problem, carried_body(getattr(skill, "task", None), problem))

@@ -80,7 +80,7 @@ def hard_values(problem: Problem, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray
     """Constraint values c = d − δ (m) at every slice (L, S, O) and at every interval's closest approach (L−1, S, O)."""
     delta = problem.settings.hard_clearance
     Q = np.asarray(Q, dtype=float)
-    c_slices = clearance(problem, problem.kin.centers(Q)) - delta
+    c_slices = clearance(problem, problem.kin.centers(Q), idx=np.arange(len(Q))) - delta
     if len(Q) < 2:
         return c_slices, np.zeros((0,) + c_slices.shape[1:])
     step, most = _sweep_params(problem)

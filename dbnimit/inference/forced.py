@@ -69,7 +69,8 @@ def obstacle_free_reference(problem: Problem, seed: np.ndarray | None = None) ->
     settings = free.settings.with_(solver="gtsam" if free.graph_terms else free.settings.solver)
     Q = solver_for(settings).solve(free, init).q
     centers = problem.kin.centers(Q)
-    c = clearance(problem, centers).min(axis=2) if problem.obstacles else np.full(centers.shape[:2], np.inf)
+    c = clearance(problem, centers, idx=np.arange(len(Q))).min(axis=2) if problem.obstacles else \
+        np.full(centers.shape[:2], np.inf)
     value = Reference(Q, problem.kin.evaluate(Q).p.copy(), centers, c)
     if len(_MEMO) >= _MEMO_SIZE:
         _MEMO.pop(next(iter(_MEMO)))

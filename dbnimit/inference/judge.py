@@ -85,7 +85,7 @@ def sweep(problem: Problem, Q: np.ndarray, max_segments: int = 4096) -> Sweep:
     step = sweep_step(problem)
     centers = problem.kin.centers(Q)
     has_obstacles = bool(problem.obstacles)
-    slice_clear = clearance(problem, centers).min(axis=(1, 2)) if has_obstacles else np.full(L, np.inf)
+    slice_clear = clearance(problem, centers, idx=np.arange(L)).min(axis=(1, 2)) if has_obstacles else np.full(L, np.inf)
     n_int = max(L - 1, 0)
     chord = np.linalg.norm(centers[1:] - centers[:-1], axis=-1).max(axis=-1) if n_int else np.zeros(0)
     segments = np.clip(np.ceil(chord / step), 2, max_segments).astype(int)
@@ -98,7 +98,7 @@ def sweep(problem: Problem, Q: np.ndarray, max_segments: int = 4096) -> Sweep:
         X, owner = _subdivided(Q, todo, segments[todo])
         C = problem.kin.centers(X)  # ONE FK call over every sub-configuration of this round
         if has_obstacles:
-            np.minimum.at(interval_clear, owner, clearance(problem, C).min(axis=(1, 2)))
+            np.minimum.at(interval_clear, owner, clearance(problem, C, idx=owner, between=True).min(axis=(1, 2)))
         moves = np.linalg.norm(C[1:] - C[:-1], axis=-1).max(axis=-1)
         starts = np.cumsum(segments[todo] + 1) - (segments[todo] + 1)
         same = owner[1:] == owner[:-1]

@@ -8,6 +8,7 @@ position, FK is the identity (thesis §5.1.2 with x_E = q).
 
 from __future__ import annotations
 
+import copy
 from typing import Callable
 
 import numpy as np
@@ -131,10 +132,41 @@ class ChainKinematics:
         self.acceleration_limits = np.asarray(
             getattr(chain, "acceleration_limits", np.full(self.n, np.inf)), dtype=float
         )
+        self.robot_spheres = len(np.asarray(chain.sphere_radii).reshape(-1))
         self.sphere_radii = np.asarray(chain.sphere_radii, dtype=float).reshape(-1)
         # one FK pass for pose, Jacobian and spheres when the chain offers it (dbnimit.robots.Chain.state)
         self._one_pass = callable(getattr(chain, "state", None)) and hasattr(chain, "sphere_joint_counts")
         self._counts = np.asarray(chain.sphere_joint_counts) if self._one_pass else None
+        self.tool_local = np.zeros((0, 3))  # spheres riding on the tool frame (a carried object): centres in it
+
+    def with_tool_spheres(self, local: np.ndarray, radii: np.ndarray) -> "ChainKinematics":
+        """A copy whose sphere model also has spheres fixed in the tool frame (centres ``local`` (P, 3), ``radii``
+        (P,)): the carried object's spheres (:mod:`.carried`), after the robot's S spheres."""
+        out = copy.copy(self)
+        out.tool_local = np.asarray(local, dtype=float).reshape(-1, 3)
+        radii = np.asarray(radii, dtype=float).reshape(-1)
+        out.sphere_radii = np.concatenate([self.sphere_radii[:self.robot_spheres], radii])
+        if self._counts is not None:
+            out._counts = np.concatenate([self._counts[:self.robot_spheres], np.full(len(radii), self.n)])
+        return out
+
+    @property
+    def sphere_joint_counts(self) -> np.ndarray | None:
+        """(S,) how many leading joints move each sphere (a tool sphere: all of them); None when the chain does
+        not say."""
+        counts = getattr(self.chain, "sphere_joint_counts", None)
+        if counts is None:
+            return None
+        return np.concatenate([np.asarray(counts), np.full(len(self.tool_local), self.n)])
+
+    def _tool_centers(self, p: np.ndarray, R: np.ndarray) -> np.ndarray:
+        """(K, P, 3) world centres of the tool spheres at tool poses (p, R)."""
+        return p[:, None, :] + np.einsum("kij,pj->kpi", R, self.tool_local)
+
+    def _with_tool(self, centers: np.ndarray, p: np.ndarray, R: np.ndarray) -> np.ndarray:
+        if not len(self.tool_local):
+            return centers
+        return np.concatenate([centers, self._tool_centers(p, R)], axis=1)
 
     def evaluate(self, Q: np.ndarray, spheres: bool = False) -> KinState:
         """Effector pose and geometric Jacobian of every row of ``Q`` (K, n); with ``spheres`` also
@@ -146,8 +178,9 @@ class ChainKinematics:
             state = KinState(p=T[:, :3, 3], R=T[:, :3, :3], tip_jacobian=lambda: st.jacobian)
             state._tip_rows = st.jacobian_rows
             if spheres:
-                state.centers = st.sphere_centers
-                state._jacobian_of = _SphereJacobians(st.screw_table, st.sphere_centers, self._counts, self.n)
+                centers = self._with_tool(st.sphere_centers, state.p, state.R)
+                state.centers = centers
+                state._jacobian_of = _SphereJacobians(st.screw_table, centers, self._counts, self.n)
             return state
         T = np.asarray(self.chain.fk(Q), dtype=float)
         J = np.asarray(self.chain.jacobian(Q), dtype=float)
@@ -159,15 +192,32 @@ class ChainKinematics:
         return state
 
     def centers(self, Q: np.ndarray) -> np.ndarray:
-        """Collision-sphere centres (K, S, 3) only."""
-        return np.asarray(self.chain.sphere_centers(np.asarray(Q, dtype=float)), dtype=float)
+        """Collision-sphere centres (K, S, 3) only (the tool spheres last)."""
+        Q = np.asarray(Q, dtype=float)
+        centers = np.asarray(self.chain.sphere_centers(Q), dtype=float).reshape(len(Q), -1, 3)
+        if not len(self.tool_local):
+            return centers
+        T = np.asarray(self.chain.fk(Q), dtype=float).reshape(len(Q), 4, 4)
+        return self._with_tool(centers, T[:, :3, 3], T[:, :3, :3])
 
     def spheres(self, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Collision-sphere centres (K, S, 3) and their Jacobians (K, S, 3, n), dense."""
-        return (
-            np.asarray(self.chain.sphere_centers(Q), dtype=float),
-            np.asarray(self.chain.sphere_jacobians(Q), dtype=float),
-        )
+        """Collision-sphere centres (K, S, 3) and their Jacobians (K, S, 3, n), dense (the tool spheres last)."""
+        Q = np.asarray(Q, dtype=float)
+        centers = np.asarray(self.chain.sphere_centers(Q), dtype=float).reshape(len(Q), -1, 3)
+        dense = np.asarray(self.chain.sphere_jacobians(Q), dtype=float).reshape(len(Q), -1, 3, self.n)
+        if not len(self.tool_local):
+            return centers, dense
+        T = np.asarray(self.chain.fk(Q), dtype=float).reshape(len(Q), 4, 4)
+        J = np.asarray(self.chain.jacobian(Q), dtype=float).reshape(len(Q), 6, self.n)
+        tool = self._tool_centers(T[:, :3, 3], T[:, :3, :3])
+        arm = tool - T[:, None, :3, 3]  # (K, P, 3): the lever from the tool frame
+        # v = Jp q̇ + ω × arm  →  d c / d q = Jp − [arm]× Jw
+        Jw = J[:, None, 3:, :]
+        cross = np.stack([arm[..., 1, None] * Jw[:, :, 2] - arm[..., 2, None] * Jw[:, :, 1],
+                          arm[..., 2, None] * Jw[:, :, 0] - arm[..., 0, None] * Jw[:, :, 2],
+                          arm[..., 0, None] * Jw[:, :, 1] - arm[..., 1, None] * Jw[:, :, 0]], axis=2)
+        tool_J = J[:, None, :3, :] - cross
+        return np.concatenate([centers, tool], axis=1), np.concatenate([dense, tool_J], axis=1)
 
 
 class PointKinematics:

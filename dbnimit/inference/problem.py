@@ -136,6 +136,10 @@ class Problem:
     default_start: np.ndarray
     settings: InferenceSettings
     grasp: np.ndarray | None = None  # (L,) probability that the gripper is closed (the skill's learned grasp)
+    #: (L, S) bool: which collision spheres act at each slice (the gripper's state, a carried object while held:
+    #: :mod:`.carried`); None: every sphere at every slice
+    sphere_active: np.ndarray | None = None
+    carried: tuple | None = None  # (object name, first held slice, number of its spheres) when the tool carries one
     slice_terms: list[SliceTerm] = field(default_factory=list)
     pair_terms: list[PairTerm] = field(default_factory=list)
     prior_terms: list[PriorTerm] = field(default_factory=list)
@@ -190,6 +194,19 @@ class Problem:
                 else:
                     raise ConfigError(f"factor type {name!r}: build() returned {type(term).__name__}; expected a term")
         self.needs_spheres = any(term.needs_spheres for term in self.slice_terms)
+
+    def active_spheres(self, idx) -> np.ndarray | None:
+        """(K, S) bool: the spheres that act at slices ``idx`` (None: all of them, everywhere)."""
+        if self.sphere_active is None:
+            return None
+        return self.sphere_active[np.asarray(idx, dtype=int)]
+
+    def active_between(self, idx) -> np.ndarray | None:
+        """(K, S) bool: the spheres that act between slices ``idx`` and ``idx + 1`` (at either end)."""
+        if self.sphere_active is None:
+            return None
+        idx = np.asarray(idx, dtype=int)
+        return self.sphere_active[idx] | self.sphere_active[np.minimum(idx + 1, self.L - 1)]
 
     def groups(self) -> dict[str, slice]:
         """Constraint label → rows of the stacked per-slice residual (e.g. 'task:mug', 'obstacle:box0')."""
@@ -318,7 +335,8 @@ class Problem:
         return Problem(self.kin, self.t[cut], rels, None if self.joint_mean is None else self.joint_mean[cut],
                        None if self.joint_var is None else self.joint_var[cut], list(self.obstacles),
                        np.asarray(q_start, dtype=float), self.default_start, self.settings,
-                       None if self.grasp is None else self.grasp[cut])
+                       None if self.grasp is None else self.grasp[cut],
+                       None if self.sphere_active is None else self.sphere_active[cut], self.carried)
 
     def with_obstacle(self, obstacle) -> "Problem":
         """The problem with one more obstacle (an ObstacleData, Sphere/Box or dict)."""
@@ -460,7 +478,7 @@ def check_start(problem: Problem) -> None:
     from ..factors.obstacle import clearance
 
     centers = problem.kin.centers(problem.start_q[None, :])
-    d = clearance(problem, centers)[0]  # (S, O)
+    d = clearance(problem, centers, idx=[0])[0]  # (S, O)
     if np.any(d < 0):
         s, o = np.unravel_index(np.argmin(d), d.shape)
         raise SceneError(

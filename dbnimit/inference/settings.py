@@ -116,6 +116,10 @@ class InferenceSettings:
         Radius (m) of the collision sphere around the effector in point mode.
     marginals
         Compute the marginal covariance of every q_t (Plan.marginals).
+    carried_object
+        The grasped body is part of the robot's collision model while the learned grasp holds, and the gripper's
+        ``open`` / ``closed`` spheres act by its state (:mod:`dbnimit.inference.carried`); off: the robot's spheres
+        alone, all of them at every slice.
     factor_params
         Typed parameters per factor type: ``{name: mapping or the module's Params}``, e.g.
         ``{"joint_limits": {"margin": 0.02}}`` (a task file's ``reproduction.factor_params``); validated by the
@@ -164,12 +168,14 @@ class InferenceSettings:
     point_radius: float = 0.0
     marginals: bool = False
     factor_params: Mapping[str, Any] = field(default_factory=dict, compare=False)
+    carried_object: bool = True
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "factors", tuple(self.factors))
         for f in fields(self):
             value: Any = getattr(self, f.name)
             if f.name in ("factors", "factor_params", "seeds", "marginals", "geodesic_acceleration", "constraint_repair",
+                          "carried_object",
                           "strategy", "solver", "gtsam_optimizer", "replan_engine"):
                 continue
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not value >= 0 or value == float("inf"):
@@ -197,6 +203,8 @@ class InferenceSettings:
         for name in ("obstacle_interpolation", "obstacle_sweep_max", "sweep_continuation_rounds", "constraint_rounds"):
             if int(getattr(self, name)) != getattr(self, name):
                 raise ConfigError(f"InferenceSettings: {name} = {getattr(self, name)!r}; expected a whole number >= 0")
+        if not isinstance(self.carried_object, bool):
+            raise ConfigError(f"InferenceSettings: carried_object = {self.carried_object!r}; expected true or false")
         if self.seeds not in ("single", "auto", "all"):
             raise ConfigError(f"InferenceSettings: seeds = {self.seeds!r}; expected 'single', 'auto' or 'all'")
         object.__setattr__(self, "factor_params", _typed_params(self.factor_params))
