@@ -122,6 +122,8 @@ def plan_from_trajectory(problem: Problem, Q: np.ndarray, method: str, seconds: 
                 # those beyond settings.conflict_sigmas count against constraints_met
                 "conflicts": [str(c) for c in conflicts],
                 "conflicts_counted": len(blocking),
+                # the grasped body in the collision model while held (:mod:`dbnimit.inference.carried`)
+                "carried_object": problem.carried[0] if problem.carried else None,
                 "predicted": {"success": prediction.success, "failed": prediction.failed,
                               "metrics": prediction.metrics, "releases": [list(r) for r in prediction.releases]},
                 **_limit_extras(problem, Q), **(extras or {})},

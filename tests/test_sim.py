@@ -166,6 +166,25 @@ def test_grasp_carries_the_object_and_release_drops_it(world):
     npt.assert_allclose(dropped[2], 0.015, atol=2e-3)  # ... onto the floor
 
 
+def test_the_carried_object_touching_an_obstacle_is_a_collision_of_the_run(world):
+    """The simulator's log counts the held object's contacts with the obstacles (``no_contact: obstacles``), not only
+    the robot's links: a sphere the cube passes through while the arm stays clear of it."""
+    from dbnimit.execution.execute import _Logger
+
+    centre = _place_cube_between_fingers(world)
+    assert world.grasp("cube")
+    world.add_sphere_obstacle(centre - [0.0, 0.0, 0.025], 0.006, name="ball")   # 4 mm under the cube's bottom
+    log = _Logger(world, ["cube"], ["ball"], every=1)
+    log.sample()
+    assert ("cube", "ball") not in log.collisions and log.dist[-1] > 0.0
+    # the ball moved up 2 mm into the cube's bottom face, 9 mm inside the fingers' reach on either side
+    world.client.resetBasePositionAndOrientation(world._body("ball").body_id, centre - [0.0, 0.0, 0.019], [0, 0, 0, 1])
+    log.sample()
+    robot_links = {pair for pair in log.collisions if pair[0] != "cube"}
+    assert ("cube", "ball") in log.collisions and not robot_links
+    assert log.dist[-1] < 0.0
+
+
 def test_grasp_with_nothing_between_the_fingers_fails_cleanly(world):
     world.set_joint_positions(Q_DOWN)
     world.add_sphere("far_ball", 0.02, [1.0, 1.0, 0.02])
