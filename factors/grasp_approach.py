@@ -27,7 +27,7 @@ from ..errors import ConfigError
 from ._params import number, numbers
 from ..geometry import ObstacleArrays
 from ..inference.obstacles import ObstacleData
-from ._terms import PairContext, PairTerm, SliceContext, SliceTerm, SparseRows
+from ._terms import PairContext, PairTerm, SliceContext, SliceTerm
 from .interpolated_obstacle import fractions, interpolated_hinge_rows
 from .obstacle import hinge_rows
 
@@ -132,18 +132,6 @@ def approach_obstacle(problem, onset: int) -> ObstacleData:
     return ObstacleData("box", center, half_extents=half, R=R, label=label)
 
 
-def _masked(r: np.ndarray, J, on: np.ndarray):
-    """Rows and Jacobian with the rows outside ``on`` (K, rows) zeroed (dense or SparseRows)."""
-    r = np.where(on, r, 0.0)
-    if J is None:
-        return r, None
-    if isinstance(J, SparseRows):
-        keep = on[J.slots, J.rows]
-        return r, SparseRows(J.slots[keep], J.rows[keep], J.values[keep], J.shape,
-                             None if J.curvature is None else J.curvature[keep], None if J.cross is None else J.cross[keep])
-    return r, np.where(on[..., None], J, 0.0)
-
-
 def build(problem) -> list:
     """A slice term and a pair term of S hinge rows (zero where masked), or nothing without a grasp or a robot."""
     if getattr(problem.kin, "point", False) or not problem.relations:
@@ -161,9 +149,8 @@ def build(problem) -> list:
     radii = problem.kin.sphere_radii
     S = len(radii)
 
-    def evaluate_slices(ctx: SliceContext):
-        r, J = hinge_rows(ctx, arrays, radii, eps, sigma)
-        return _masked(r, J, mask[np.asarray(ctx.idx)])
+    def evaluate_slices(ctx: SliceContext):   # only the acting spheres' pairs are evaluated
+        return hinge_rows(ctx, arrays, radii, eps, sigma, active=mask[np.asarray(ctx.idx)])
 
     terms = [SliceTerm(NAME, S, evaluate_slices, {obstacle.label: slice(0, S)}, needs_spheres=True)]
     m = int(problem.settings.obstacle_interpolation)
@@ -171,11 +158,8 @@ def build(problem) -> list:
         return terms
     taus = fractions(m)
 
-    def evaluate_pairs(pctx: PairContext):
-        on = np.tile(mask[np.asarray(pctx.idx) + 1], (1, len(taus)))  # a pair acts as its later slice does
-        r, Ja, Jb = interpolated_hinge_rows(pctx, arrays, radii, eps, sigma, taus, S)
-        _, Jb = _masked(r, Jb, on)
-        return (*_masked(r, Ja, on), Jb)
+    def evaluate_pairs(pctx: PairContext):   # a pair acts as its later slice does
+        return interpolated_hinge_rows(pctx, arrays, radii, eps, sigma, taus, S, mask[np.asarray(pctx.idx) + 1])
 
     terms.append(PairTerm(f"{NAME}_between", m * S, evaluate_pairs, {f"{obstacle.label}:between": slice(0, m * S)},
                           fractions=tuple(float(x) for x in taus)))
