@@ -30,6 +30,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--orders", choices=("cycle", "nearest"), default="cycle",
                         help="the order per context: nearest first and each allowed order in turn, or nearest first "
                              "always (default: %(default)s)")
+    parser.add_argument("--demo-orders", default=None, metavar="A,B,C;...",
+                        help="the demonstrations take these orders in turn (';' between orders) instead of drawing "
+                             "theirs: the orders left out are then reproduced without ever being demonstrated")
     parser.add_argument("--json", type=Path, default=None, help="write the results as JSON here")
 
 
@@ -46,7 +49,9 @@ def run(args: argparse.Namespace) -> int:
     if task.subactions is None:
         raise ConfigError(f"--task: expected a task of sub-actions (a task file with subactions), got {task.name!r}")
     started = time.perf_counter()
-    learned = learn_subactions(task, [r.truth for r in demonstrate_keyframes(task, args.demos, args.seed)])
+    orders = None if args.demo_orders is None else [[n.strip() for n in o.split(",") if n.strip()]
+                                                      for o in args.demo_orders.split(";") if o.strip()]
+    learned = learn_subactions(task, [r.truth for r in demonstrate_keyframes(task, args.demos, args.seed, orders)])
     learn_seconds = time.perf_counter() - started
     rows = []
     turns = [None] + ([list(o) for o in learned.order.orders()] if args.orders == "cycle" else [])

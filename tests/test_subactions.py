@@ -18,22 +18,17 @@ def task():
 
 
 def demos_in_orders(task, orders, seed=0):
-    """Keyframe demonstrations of ``task``, the k-th in ``orders[k]`` (the demonstrator's own drawing bypassed)."""
-    from dbnimit.demonstrator.keyframes import _one, sequence_spec
-    from dbnimit.execution.contexts import sample_context
+    """Keyframe demonstrations of ``task``, the k-th in ``orders[k]`` (instead of the demonstrator's own drawing)."""
+    from dbnimit.demonstrator.keyframes import demonstrate_keyframes
 
-    rng = np.random.default_rng(seed)
-    out = []
-    for k, order in enumerate(orders):
-        context = sample_context(task, rng)
-        demo = _one(task, sequence_spec(task.demonstrator, list(order), 7.0 * len(order)), context, rng, f"d{k}")
-        out.append(demo)
-    return out
+    demos = [r.truth for r in demonstrate_keyframes(task, len(orders), seed, orders)]
+    assert [d.metadata["order"] for d in demos] == [list(o) for o in orders]
+    return demos
 
 
 def test_segmentation_of_a_keyframe_demonstration_follows_its_known_order(task):
     from dbnimit.demonstrator.keyframes import demonstrate_keyframes
-    from dbnimit.subactions import segment_demonstration
+    from dbnimit.subactions import SubactionsSpec, segment_demonstration
 
     runs = demonstrate_keyframes(task, 3, seed=4)
     for run in runs:
@@ -56,6 +51,9 @@ def test_segmentation_of_a_keyframe_demonstration_follows_its_known_order(task):
             # in its segment the piece starts where it stood before its grasp
             p = np.asarray(s.demo.objects[s.held].position)
             np.testing.assert_allclose(p[0], np.asarray(demo.objects[s.held].position)[s.start])
+        # found from the grasps alone (subactions: from_grasps): the same cuts, named after the grasped objects
+        found = segment_demonstration(demo, SubactionsSpec())
+        assert [(f.name, f.start, f.end) for f in found] == [(s.held, s.start, s.end) for s in segments]
 
 
 def test_segmentation_refuses_a_demonstration_without_grasps(task):
@@ -118,6 +116,10 @@ def test_task_file_sections_are_checked(task):
     bad["demonstrator"]["before"] = [["saucer", "cup"], ["cup", "saucer"]]
     with pytest.raises(ConfigError, match="demonstrator.before: expected an order without a cycle"):
         dbn.Task.from_dict(bad, source="lay.yaml")
+    from dbnimit.demonstrator.keyframes import demonstrate_keyframes
+
+    with pytest.raises(ConfigError, match="keeping saucer before cup; got cup, saucer, plate"):
+        demonstrate_keyframes(task, 1, 0, [["cup", "saucer", "plate"]])
     found = task.to_dict()
     found["subactions"] = "from_grasps"
     assert dbn.Task.from_dict(found).subactions.found

@@ -161,9 +161,10 @@ def _one(task, spec, context, rng: np.random.Generator, name: str) -> Demonstrat
                                    "duration_s": duration, "time_warp": list(warp.coefficients)})
 
 
-def demonstrate_keyframes(task, n_demos: int | None = None, seed: int = 0) -> list:
+def demonstrate_keyframes(task, n_demos: int | None = None, seed: int = 0, orders=None) -> list:
     """``n_demos`` (default: the file's ``demonstrator.demos``) keyframe demonstrations of ``task``,
-    reproducible from ``seed``, as :class:`~dbnimit.demonstrator.DemoRun` (ground truth only)."""
+    reproducible from ``seed``, as :class:`~dbnimit.demonstrator.DemoRun` (ground truth only). A task of
+    sub-actions draws each demonstration's order, or takes ``orders`` (lists of sub-action names) in turn."""
     from ..execution.contexts import sample_context, task_of
 
     task = task_of(task)
@@ -177,7 +178,13 @@ def demonstrate_keyframes(task, n_demos: int | None = None, seed: int = 0) -> li
         context = sample_context(task, rng)
         name = f"{task.name}_{k:02d}"
         if spec.subactions:
-            order = random_order([a for a, _ in spec.subactions], spec.before, rng)
+            names = [a for a, _ in spec.subactions]
+            order = random_order(names, spec.before, rng) if not orders else list(orders[k % len(orders)])
+            if orders and (sorted(order) != sorted(names) or any(order.index(a) > order.index(b)
+                                                                  for a, b in spec.before)):
+                raise ConfigError(f"orders: expected each of the sub-actions {', '.join(names)} once, keeping "
+                                  f"{', '.join(f'{a} before {b}' for a, b in spec.before) or 'any order'}; got "
+                                  f"{', '.join(order)}")
             duration = float(sum(rng.uniform(*spec.duration) for _ in order))
             demo = _one(task, sequence_spec(spec, order, duration), context, rng, name)
             demo = replace(demo, metadata={**demo.metadata, "order": order})
