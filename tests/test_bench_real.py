@@ -10,6 +10,7 @@ from numpy.testing import assert_allclose
 
 from dbnimit.bench import real
 from dbnimit.cli import main
+from dbnimit.errors import DataError
 from dbnimit.pbdlib import load_reach_target
 
 
@@ -61,7 +62,8 @@ def test_reach_json_keeps_its_format_and_both_methods_run(data, tmp_path):
     out = {}
     for method in ("fusion", "batch"):
         path = tmp_path / f"{method}.json"
-        assert main(["bench", "real", "--data", str(data), "--kind", "reach", "--method", method, "--json", str(path)]) == 0
+        assert main(["bench", "real", "--data", str(data), "--kind", "reach", "--method", method, "--mix", "off",
+                     "--json", str(path)]) == 0
         out[method] = json.loads(path.read_text())
         rows = out[method]["per_demo"]
         assert [r["name"] for r in rows] == [f"demo_{i:02d}" for i in range(9)]
@@ -101,13 +103,15 @@ def test_inner_cross_validation_picks_the_best_candidate_from_training_demos_onl
 
 def test_letters_and_option_errors(data, tmp_path):
     path = tmp_path / "letters.json"
-    assert main(["bench", "real", "--data", str(data), "--kind", "letters", "--method", "fusion", "--json", str(path)]) == 0
+    # the methods themselves (--mix off: not the blended mean where an inner leave-one-out prefers it)
+    assert main(["bench", "real", "--data", str(data), "--kind", "letters", "--method", "fusion", "--mix", "off",
+                 "--json", str(path)]) == 0
     out = json.loads(path.read_text())
     assert [r["name"] for r in out["per_demo"]] == ["A"] and out["regression"] == "nw"
     # the end point is given, but Nadaraya-Watson is biased at t = 1 on this fast stroke; local-linear is not
     assert out["endpoint_mean"] > 0.1
     assert main(["bench", "real", "--data", str(data), "--kind", "letters", "--method", "fusion", "--regression", "ll",
-                 "--json", str(path)]) == 0
+                 "--mix", "off", "--json", str(path)]) == 0
     assert json.loads(path.read_text())["endpoint_mean"] < 0.25 * out["endpoint_mean"]
     assert main(["bench", "real", "--data", str(data), "--shrinkage", "cv", "--covariance", "diagonal"]) == 2
     assert main(["bench", "real", "--data", str(data), "--bandwidth", "-1"]) == 2
@@ -155,3 +159,31 @@ def test_letter_demos_last_runs_over_the_last_ten_of_letters_that_have_more(tmp_
     write_letter_files(tmp_path / "ten" / "letters", demos=10)
     assert main(["bench", "real", "--data", str(tmp_path / "ten"), "--kind", "letters", "--letter-demos", "last"]) == 2
     assert main(["bench", "real", "--data", str(tmp_path), "--kind", "reach", "--letter-demos", "last"]) == 2
+
+
+def test_mix_takes_per_fold_what_the_inner_leave_one_out_prefers(data):
+    """``--mix cv``: each fold reproduces with the method or the blended mean, whichever scored lower when each of the
+    fold's training demos was reproduced from the others (checked here from the inner folds themselves)."""
+    from dbnimit.learning.baseline_mix import choose_mix, mixed_path, path_rmse
+
+    demos = load_reach_target(data / "reach_target")[:5]
+    task = real.shipped_task("reach")
+    train, held = demos[1:], demos[0]
+    weight, scores = real.select_mix(task, train, None, "fusion")
+    inner = [([d for j, d in enumerate(train) if j != i], d) for i, d in enumerate(train)]
+    method = np.mean([real.fold_errors(task, rest, d, None, "fusion")[0] for rest, d in inner])
+    blended = np.mean([real.trajectory_errors(real.blended_mean(task, rest, d), d.effector.position)[0]
+                       for rest, d in inner])
+    assert scores == pytest.approx({1.0: method, 0.0: blended})
+    assert weight == (1.0 if method <= blended else 0.0)
+    row = real.fold_row(task, demos, 0, method="fusion", mix="cv")
+    assert row["mix"] == weight
+    expected = real.fold_errors(task, train, held, None, "fusion")[0] if weight == 1.0 else row["baseline_rmse"]
+    assert row["rmse"] == pytest.approx(expected)
+    # the mix itself: w = 0.5 lies half-way; a weight outside [0, 1] is refused
+    a, b = np.zeros((10, 2)), np.ones((30, 2))
+    np.testing.assert_allclose(mixed_path(a, b, 0.5, n=7), np.full((7, 2), 0.5))
+    assert path_rmse(a, b) == pytest.approx(np.sqrt(2.0))
+    assert choose_mix([a], [b], [b])[0] == 0.0 and choose_mix([a], [b], [a])[0] == 1.0
+    with pytest.raises(DataError, match="weight: expected a fraction"):
+        mixed_path(a, b, 1.5)
