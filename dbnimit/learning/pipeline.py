@@ -17,10 +17,10 @@ from scipy.spatial.transform import Rotation
 from ..demonstration import Demonstration
 from ..errors import DataError
 from ..task import RelationSpec, Task
+from .checked import _on_axis, check_demonstrations
 from .joints import circular_regression
 from .regression import gaussian_process, joint_covariance, local_linear, nadaraya_watson
 from .relations import reference_trajectory, regress_rotation, relation_samples, rotation_tangent
-from .checked import _on_axis, check_demonstrations
 from .skill import JointConstraint, ObjectStatistics, RelationConstraint, Skill
 
 __all__ = ["learn", "check_demonstrations", "align_for_task"]
