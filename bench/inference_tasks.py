@@ -13,18 +13,9 @@ Variants: ``free`` (the context as drawn), ``column`` (pick-and-place: :func:`db
 between object and place, 6 cm beyond the path), ``u-shape`` (pick-and-place: :func:`dbnimit.bench._scenes.fitted_u_shape`),
 ``patch`` (whiteboard: :func:`dbnimit.execution.contexts.with_patch`), ``one-sphere`` and ``two-spheres`` (every task).
 
-How the spheres are drawn (:func:`draw_spheres`): from the context's free plan (default settings) and a generator
-seeded by the context's seed and the sphere count. Each sphere: a slice k uniform in the middle 60 % of the horizon
-(0.2 (L − 1) … 0.8 (L − 1)); a direction uniform on the circle perpendicular to the effector path's tangent there
-(central difference), flipped to point upwards when it points down (sideways or up); centre = ``plan.effector[k]``
-+ an offset of 1–4 cm along it; radius 3–5 cm (both uniform), so the free path runs through or within a centimetre
-of the sphere. A draw is rejected and drawn again (at most 500 times, then a SceneError) when the sphere would
-come within 2 cm of an object's body (pick-and-place: the object's box where it stands and where it is to be put
-on the target; pouring: the bottle's and the glass's boxes; whiteboard: the board's four corners, its targets),
-or within the task's obstacle margin of one of Zora's collision spheres at the start configuration (closer
-than that the start prior fights the hinge; inside, the Scene / ``reproduce`` refuse the start). Spheres may
-cut into the table or the whiteboard (the sponge cannot wipe under them) and may overlap each other. The
-obstacle contexts are the same for every settings set.
+How the spheres are drawn: :mod:`dbnimit.bench._path_spheres` (near the context's free plan, never over the pick,
+the place or the pour, nor in the way of the approach to a grasp or a release). The obstacle contexts are the same
+for every settings set.
 
 ``--compare NAME:key=value,...`` (repeatable) runs every variant again with those InferenceSettings overrides on
 top of the task's own reproduction settings (``settings_for(skill, None).with_(**overrides)``, values read by
@@ -59,11 +50,8 @@ SPHERES = {"one-sphere": 1, "two-spheres": 2}
 DEFAULT = "default"
 """Label of the rows run with the task's own reproduction settings."""
 
-SPHERE_RADIUS = (0.03, 0.05)
-SPHERE_OFFSET = (0.01, 0.04)
-SPHERE_WINDOW = (0.2, 0.8)
-OBJECT_CLEARANCE = 0.02
-MAX_DRAWS = 500
+from dbnimit.bench._path_spheres import (OBJECT_CLEARANCE, SPHERE_OFFSET, SPHERE_RADIUS, SPHERE_WINDOW,  # noqa: F401
+                                         draw_spheres, keep_out, path_spheres)
 KEY_METRIC = {"pick_and_place": "place_error_m", "pouring": "min_mouth_radial_m_while_tilted", "whiteboard": "coverage"}
 """The simulator metric each item records (as ``dbnimit bench tasks`` reports it)."""
 LINEARIZE_REPEATS = 50
@@ -173,67 +161,6 @@ def parse_compare(specs: list[str]) -> list[tuple[str, dict[str, Any]]]:
     return out
 
 
-def keep_out(context) -> list:
-    """The bodies a drawn sphere must keep ``OBJECT_CLEARANCE`` from (Box / Sphere obstacles of the geometry code):
-    the objects where they stand and the place the pick-and-place object goes to; the whiteboard's corners."""
-    from dbnimit.execution.contexts import BOTTLE_HALF, CORNERS, GLASS_HALF, OBJECT_HALF
-    from dbnimit.scene import Box, Sphere
-
-    if context.task == "pick_and_place":
-        placed = context.position("target") + np.array([0.0, 0.0, OBJECT_HALF[2]])
-        return [Box(center=context.position("object"), half_extents=OBJECT_HALF),
-                Box(center=placed, half_extents=OBJECT_HALF)]
-    if context.task == "pouring":
-        return [Box(center=context.position("bottle"), half_extents=BOTTLE_HALF),
-                Box(center=context.position("glass"), half_extents=GLASS_HALF)]
-    objects = context.scene_objects()
-    return [Sphere(center=objects[c]["position"], radius=1e-3) for c in CORNERS]
-
-
-def draw_spheres(effector: np.ndarray, bodies: list, start_centers: np.ndarray, start_radii: np.ndarray,
-                 start_margin: float, count: int, rng: np.random.Generator) -> list:
-    """``count`` spheres near the effector path (L, 3), drawn as the module docstring says; a SceneError when
-    MAX_DRAWS draws of one sphere were all rejected."""
-    from dbnimit.errors import SceneError
-    from dbnimit.geometry import distances
-    from dbnimit.scene import Sphere
-
-    effector = np.asarray(effector, float)
-    L = effector.shape[0]
-    lo, hi = int(np.ceil(SPHERE_WINDOW[0] * (L - 1))), int(np.floor(SPHERE_WINDOW[1] * (L - 1)))
-    out = []
-    for _ in range(count):
-        for _ in range(MAX_DRAWS):
-            k = int(rng.integers(lo, hi + 1))
-            tangent = effector[min(k + 1, L - 1)] - effector[max(k - 1, 0)]
-            tangent = tangent / np.linalg.norm(tangent) if np.linalg.norm(tangent) > 1e-9 else np.array([0.0, 0.0, 1.0])
-            direction = rng.normal(size=3)
-            direction -= direction.dot(tangent) * tangent
-            direction /= max(np.linalg.norm(direction), 1e-12)
-            if direction[2] < 0:
-                direction = -direction
-            center = effector[k] + rng.uniform(*SPHERE_OFFSET) * direction
-            radius = float(rng.uniform(*SPHERE_RADIUS))
-            near_body = bool(bodies) and float(np.min(distances(bodies, center[None, :])[0])) < radius + OBJECT_CLEARANCE
-            start_gap = np.linalg.norm(start_centers - center, axis=1) - start_radii - radius
-            if not near_body and (not start_gap.size or float(np.min(start_gap)) >= start_margin):
-                out.append(Sphere(center=center, radius=radius))
-                break
-        else:
-            raise SceneError(f"draw_spheres: no sphere clear of the objects and the start in {MAX_DRAWS} draws")
-    return out
-
-
-def path_spheres(problem, context, effector: np.ndarray, count: int) -> list:
-    """``count`` spheres on the free plan's path of ``context`` (``problem``: its free problem, for the start
-    configuration's collision spheres and the obstacle margin), seeded by the context's seed and ``count``."""
-    start = problem.start_q if problem.start_q is not None else problem.default_start
-    centers = problem.kin.centers(np.asarray(start, float)[None, :])[0]
-    rng = np.random.default_rng([int(context.seed or 0), count])
-    return draw_spheres(effector, keep_out(context), centers, problem.kin.sphere_radii,
-                        float(problem.settings.obstacle_margin), count, rng)
-
-
 def _obstacle_context(variant: str, context, problem, free_plan):
     """The context of ``variant`` (obstacles attached with ``with_obstacles``, so the simulator sees them)."""
     from dbnimit.execution.contexts import OBJECT_HALF, with_patch
@@ -244,7 +171,7 @@ def _obstacle_context(variant: str, context, problem, free_plan):
     if variant == "patch":
         return with_patch(context)
     if variant in SPHERES:
-        return context.with_obstacles(path_spheres(problem, context, free_plan.effector, SPHERES[variant]), variant)
+        return context.with_obstacles(path_spheres(problem, context, free_plan, SPHERES[variant]), variant)
     if variant == "shelf":  # the task file's variant (dbnimit.bench._clutter)
         from dbnimit.execution.contexts import with_variant
         return with_variant(context, "shelf")

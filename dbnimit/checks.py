@@ -17,8 +17,8 @@ import numpy as np
 
 from .errors import ConfigError, DataError, SceneError
 
-__all__ = ["check_scene", "check_task_scene", "check_room_for_the_task", "check_demonstrations", "check_plan", "load_plan_checked", "reach_sphere", "stale_demonstrations",
-           "MAX_POSITION_M", "MAX_TIME_STEP_S", "MAX_ALIGNED_SAMPLES", "MAX_DURATION_S", "MAX_PLAN_SECONDS", "REACH_SLACK_M",
+__all__ = ["check_scene", "check_task_scene", "check_room_for_the_task", "task_rooms", "check_demonstrations", "check_plan", "load_plan_checked", "reach_sphere", "stale_demonstrations",
+           "MAX_POSITION_M", "MAX_TIME_STEP_S", "MAX_ALIGNED_SAMPLES", "MAX_DURATION_S", "MAX_PLAN_SECONDS", "REACH_SLACK_M", "GRASP_ROOM_M", "APPROACH_ROOM_M",
            "TABLE_TOLERANCE_M"]
 
 MAX_POSITION_M = 5.0
@@ -42,6 +42,12 @@ EDGE_TOLERANCE_M = 0.001
 """How far (m) a body standing on the table may reach beyond the table's edge."""
 OVERLAP_TOLERANCE_M = 0.001
 """How deep (m) two colliding bodies may overlap in a task file's default context (touching is fine)."""
+GRASP_ROOM_M = 0.02
+"""Room (m) beside an object to be grasped, and beside the place it is put, that no obstacle may take: the fingers
+close around it there."""
+APPROACH_ROOM_M = 0.10
+"""Room (m) over an object to be grasped, and over its place, that no obstacle may take: the hand comes down over
+it and leaves (the demonstrators approach and leave from 10 cm above)."""
 GRASP_REACH_M = 0.02
 """How far (m) from a graspable body's box the tool may be where a keyframe closes the gripper (it holds
 what is between its fingers: farther, the object would be carried floating below it)."""
@@ -351,7 +357,7 @@ def check_scene(skill: Any, context: Any, start: Any, source: str | os.PathLike,
                 if off:
                     raise SceneError(f"{src}: objects.{name}.position: expected {name!r} {off}")
     _check_not_inside_obstacles(context, src)
-    check_room_for_the_task(context, src)
+    check_room_for_the_task(context, src, chain, scene.start_q)
     if chain is None:
         return
     _check_reach(skill, scene, chain, src)
@@ -383,44 +389,88 @@ def _within_nodes(node: Any) -> list[dict]:
     return [value] if name == "within" and isinstance(value.get("of"), str) and value["of"] != "start" else []
 
 
-def check_room_for_the_task(context: Any, src: str) -> None:
-    """A scene the task cannot be done in is refused before solving (SceneError naming the obstacle and why): an
-    obstacle overlapping an object the gripper is to take where it stands, or the place a ``within`` predicate puts
-    it (the object standing there on the table, as it stood at its start)."""
+def task_rooms(context: Any) -> list[tuple[str, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]]:
+    """The room the task needs free of obstacles, as boxes (what, centre (3,), rotation (3, 3), half extents (3,),
+    and the object's own box centre and half extents):
+    around each object the gripper is to take where it stands and around the place a ``within`` predicate puts it
+    (the object standing there on the table, as it stood at its start), each box grown by GRASP_ROOM_M on its four
+    sides (the fingers close around it) and by APPROACH_ROOM_M over its top (the hand comes down and leaves)."""
     from scipy.spatial.transform import Rotation
 
     from .execution.contexts import body_pose
-    from .geometry import box_points, distances
 
     spec = getattr(context, "spec", None)
-    if spec is None or not context.obstacles or not spec.bodies:
-        return
-    obstacles = list(context.obstacles)
-    places: list[tuple[str, str, np.ndarray, np.ndarray, np.ndarray]] = []
+    if spec is None or not spec.bodies:
+        return []
+    boxes: list[tuple[str, np.ndarray, np.ndarray, np.ndarray]] = []
     for name, body in spec.bodies.items():
         if body.graspable and name in context.objects:
             centre, quat = body_pose(context, name)
-            places.append((name, f"{name!r} where it stands (the gripper takes it there)", np.asarray(centre, float),
-                           Rotation.from_quat(quat).as_matrix(), context.size(name) / 2))
+            boxes.append((f"{name!r} where it stands (the gripper takes it there)", np.asarray(centre, float),
+                          Rotation.from_quat(quat).as_matrix(), context.size(name) / 2))
     table = spec.layout.table if spec.layout is not None else None
     if spec.success is not None and table is not None:
         for p in _within_nodes(spec.success.tree):
             obj, target = p["object"], p["of"]
             if obj not in context.objects or obj not in spec.bodies:
                 continue
-            centre, quat = body_pose(context, obj)
+            _, quat = body_pose(context, obj)
             R = Rotation.from_quat(quat).as_matrix()
             half = context.size(obj) / 2
             at = context.position(target)
             standing = np.array([at[0], at[1], table.top + float((np.abs(R) @ half)[2])])
-            places.append((obj, f"{obj!r} put on {target!r} (success: within)", standing, R, half))
-    for name, what, centre, R, half in places:
-        sd = distances(obstacles, box_points(half) @ R.T + centre)[0]       # (P, O)
+            boxes.append((f"{obj!r} put on {target!r} (success: within)", standing, R, half))
+    rooms = []
+    for what, centre, R, half in boxes:
+        up = int(np.argmax(np.abs(R[2])))                      # the object's axis nearest the world's vertical
+        grow = np.full(3, GRASP_ROOM_M)
+        grow[up] = 0.0
+        lift = np.zeros(3)
+        lift[up] = 0.5 * APPROACH_ROOM_M * np.sign(R[2, up])   # the room over the top, not under the table
+        room_half = half + grow
+        room_half[up] += 0.5 * APPROACH_ROOM_M
+        rooms.append((what, centre + R @ lift, R, room_half, centre, half))
+    return rooms
+
+
+def check_room_for_the_task(context: Any, src: str, robot: Any = None, start_q: Any = None) -> None:
+    """A scene the task cannot be done in is refused before solving (SceneError naming the obstacle and why): an
+    obstacle in the room the task needs (:func:`task_rooms`: in or beside an object the gripper is to take, over
+    it, at or over the place it is to be put), or, given the ``robot`` (a name or chain) and its ``start_q``,
+    around the start configuration (an obstacle into one of the robot's collision spheres there)."""
+    from .geometry import box_points, distances
+
+    obstacles = list(getattr(context, "obstacles", ()) or ())
+    if not obstacles:
+        return
+    for what, centre, R, half, body_centre, body_half in task_rooms(context):
+        sd = distances(obstacles, box_points(half) @ R.T + centre)[0]          # (P, O)
         depth = -sd.min(axis=0)
         for i in np.flatnonzero(depth > 0.0):
             kind = type(obstacles[i]).__name__.lower()
+            into = float(-distances([obstacles[i]], box_points(body_half) @ R.T + body_centre)[0].min())
+            where_ = "into the object's box" if into > 0.0 else (
+                f"into the room the gripper needs ({GRASP_ROOM_M * 100:g} cm beside it, {APPROACH_ROOM_M * 100:g} cm "
+                f"over it)")
             raise SceneError(f"{src}: obstacles[{i}]: expected room for {what}, got a {kind} "
-                             f"{depth[i] * 100:.1f} cm into it: the task cannot be done in this scene")
+                             f"{max(into, depth[i]) * 100:.1f} cm {where_}: the task cannot be done in this scene")
+    chain = _chain_of(robot)
+    if chain is None or start_q is None:
+        return
+    q = np.asarray(start_q, dtype=float)
+    if q.shape != (chain.n,):
+        return                                       # check_scene reports a start of the wrong size
+    centers = np.asarray(chain.sphere_centers(q), float)
+    radii = np.asarray(chain.sphere_radii, float)
+    sd = distances(obstacles, centers)[0] - radii[:, None]                     # (S, O)
+    s, i = np.unravel_index(int(np.argmin(sd)), sd.shape)
+    if sd[s, i] < 0.0:
+        kind = type(obstacles[i]).__name__.lower()
+        links = getattr(chain.collision_spheres, "links", None)
+        link = f" of link {links[s]!r}" if links is not None else ""
+        raise SceneError(f"{src}: obstacles[{i}]: expected the robot's start configuration clear of it, got a {kind} "
+                         f"{-sd[s, i] * 100:.1f} cm into {chain.name}'s collision sphere {s}{link} at start_q: "
+                         f"the task cannot be done in this scene")
 
 
 def _check_reach(skill: Any, scene: Any, chain: Any, src: str) -> None:

@@ -151,9 +151,10 @@ def reproduce_stage(skill, context, method: str = "batch", progress: bool = True
     from .checks import check_room_for_the_task
 
     robot = skill.task.robot if robot is None else robot
-    check_room_for_the_task(context, f"{context.task} ({context.label})")   # refused before solving
+    scene = context.scene(robot=robot)
+    check_room_for_the_task(context, f"{context.task} ({context.label})", robot, scene.start_q)   # before solving
     for _ in _bar(range(1), "reproduce", progress):
-        plan = reproduce(skill, context.scene(robot=robot), method=method, robot=robot, context=context)
+        plan = reproduce(skill, scene, method=method, robot=robot, context=context)
     plan.extras["robot"] = robot   # the plan file names its robot (dbnimit simulate runs it there)
     if skill.grasp is not None:
         plan.extras["grasp"] = np.asarray(skill.grasp, float)
