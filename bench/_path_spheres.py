@@ -19,7 +19,7 @@ A draw is rejected and drawn again (at most MAX_DRAWS times, then a SceneError) 
   release switch of the learned grasp and the way out of it (the contiguous slices around the switch with the tool
   within APPROACH_REACH = 10 cm of where it is at the switch: the demonstrators come down and leave over 10 cm), and,
   for a task whose success asks the carried object to tilt over a body (``tilted_over``: pouring), every slice the
-  free plan tilts it that far. The carried object rides on the tool from the grasp switch with the transform the
+  free plan tilts it past half that angle (tilting in, pouring, tilting back). The carried object rides on the tool from the grasp switch with the transform the
   free plan grasps it with.
 
 So the free plan needs no change to grasp, to release or to pour: the obstacle factor is idle there, and every
@@ -137,7 +137,7 @@ def work_slices(context, tool_p: np.ndarray, tool_R: np.ndarray, grasp: np.ndarr
                 continue
             up = Rotation.from_quat(box.orientation).as_matrix()[:, 2]
             tilt = float(np.degrees(np.arccos(np.clip(up[2], -1.0, 1.0))))
-            work[j] |= any(tilt >= p["min_tilt_deg"] for p in tilts)
+            work[j] |= any(tilt >= 0.5 * p["min_tilt_deg"] for p in tilts)   # tilting in, pouring, out
     return work
 
 
@@ -225,19 +225,28 @@ def path_spheres(problem, context, plan, count: int, grasp: np.ndarray | None = 
         grasp = plan.extras.get("grasp")
     start = problem.start_q if problem.start_q is not None else problem.default_start
     kin = problem.kin
-    centers = kin.centers(np.asarray(start, float)[None, :])[0]
+    radii_all = np.asarray(kin.sphere_radii, float)
+
+    def acting(k: int) -> np.ndarray:          # the spheres that act at slice k (gripper state, carried object)
+        mask = problem.active_spheres([k]) if hasattr(problem, "active_spheres") else None
+        return np.ones(len(radii_all), bool) if mask is None else np.asarray(mask[0], bool)
+
+    first = acting(0)
+    centers = kin.centers(np.asarray(start, float)[None, :])[0][first]
     q = np.asarray(plan.q, float)
     state = kin.evaluate(q)
     work = work_slices(context, state.p, state.R, grasp)
     carried = carried_boxes(context, state.p, state.R, grasp)
     margin = float(problem.settings.obstacle_margin)
-    switches = [g for g, _ in _switches(grasp)]
-    hand = kin.centers(q[switches]) if switches else np.zeros((0, 0, 3))            # (W, S, 3)
-    near = np.linalg.norm(hand - state.p[switches][:, None, :], axis=2) <= HAND_REACH if switches else np.zeros((0, 0), bool)
-    radii = np.broadcast_to(np.asarray(kin.sphere_radii, float), near.shape)
-    work_centers = np.vstack([hand[near], state.p[work]])
-    work_radii = np.concatenate([radii[near], np.zeros(int(work.sum()))])
+    hand_c, hand_r = [np.zeros((0, 3))], [np.zeros(0)]
+    for g, _ in _switches(grasp):               # the hand (and what it holds) at every grasp and release
+        c = kin.centers(q[g][None, :])[0]
+        near = acting(g) & (np.linalg.norm(c - state.p[g], axis=1) <= HAND_REACH)
+        hand_c.append(c[near])
+        hand_r.append(radii_all[near])
+    work_centers = np.vstack(hand_c + [state.p[work]])
+    work_radii = np.concatenate(hand_r + [np.zeros(int(work.sum()))])
     rng = np.random.default_rng([int(context.seed or 0), count])
-    return draw_spheres(state.p, keep_out(context), centers, kin.sphere_radii, margin, count, rng, work=work,
+    return draw_spheres(state.p, keep_out(context), centers, radii_all[first], margin, count, rng, work=work,
                         work_centers=work_centers, work_radii=work_radii,
                         work_bodies=[b for b, w in zip(carried, work) if w and b is not None])

@@ -254,10 +254,13 @@ def with_forbidden(context: Context, surface: str, region: tuple[float, float, f
                                           forbidden=(surface, (x0, y0, x1, y1))), virtual_obstacles=True)
 
 
-def with_variant(context: Context, variant: Any) -> Context:
+def with_variant(context: Context, variant: Any, robot: str | None = None) -> Context:
     """``context`` changed as the task file's variant (a :class:`~dbnimit.task_scene.VariantSpec` or its
-    name) says: obstacles from its generators (:mod:`dbnimit.execution.variants`), a forbidden region."""
-    from .obstacle_layouts import variant_obstacles
+    name) says: obstacles from its generators (:mod:`dbnimit.execution.variants`), a forbidden region; placed for
+    ``robot`` (default: the task's; :mod:`dbnimit.execution.obstacle_layouts`). For another robot the forbidden box
+    grows by ``grow`` less how much farther that robot's hand spheres reach from the tool than the task robot's
+    (the smaller of the two sideways axes), so that the sponge keeps the same distance from the patch."""
+    from .obstacle_layouts import robot_reach, variant_obstacles
 
     if isinstance(variant, str):
         found = [v for v in context.spec.variants if v.name == variant]
@@ -268,18 +271,25 @@ def with_variant(context: Context, variant: Any) -> Context:
     out = context
     if variant.forbidden is not None:
         f = variant.forbidden
-        out = with_forbidden(out, f["surface"], tuple(f["region"]), f["thickness"], f["grow"], label=variant.name)
+        grow = f["grow"]
+        if robot is not None and context.spec is not None and robot != context.spec.robot:
+            extra = robot_reach(context, robot).hand - robot_reach(context, context.spec.robot).hand
+            w, h = context.size(f["surface"])[:2]
+            smallest = 0.5 * min((f["region"][2] - f["region"][0]) * w, (f["region"][3] - f["region"][1]) * h)
+            grow = max(grow - float(np.min(extra)), 0.005 - smallest)   # the box never shrinks to nothing
+        out = with_forbidden(out, f["surface"], tuple(f["region"]), f["thickness"], grow, label=variant.name)
     if variant.obstacles:
         obstacles = list(out.obstacles)
         for kind, params in variant.obstacles.items():
-            obstacles += variant_obstacles(kind, context, params)
+            obstacles += variant_obstacles(kind, context, params, robot)
         out = out.with_obstacles(obstacles, variant.name)
     return out
 
 
-def variants(context: Context) -> list[tuple[str, Context]]:
-    """(label, context) of every variant the task file declares, for this context."""
-    return [(v.label, with_variant(context, v)) for v in context.spec.variants]
+def variants(context: Context, robot: str | None = None) -> list[tuple[str, Context]]:
+    """(label, context) of every variant the task file declares, for this context, placed for ``robot`` (default:
+    the task's)."""
+    return [(v.label, with_variant(context, v, robot)) for v in context.spec.variants]
 
 
 @lru_cache(maxsize=None)
