@@ -17,7 +17,7 @@ import numpy as np
 
 from .errors import ConfigError, DataError, SceneError
 
-__all__ = ["check_scene", "check_task_scene", "check_room_for_the_task", "task_rooms", "check_demonstrations", "check_plan", "load_plan_checked", "reach_sphere", "stale_demonstrations",
+__all__ = ["check_scene", "check_task_scene", "check_room_for_the_task", "task_rooms", "open_gripper", "check_demonstrations", "check_plan", "load_plan_checked", "reach_sphere", "stale_demonstrations",
            "MAX_POSITION_M", "MAX_TIME_STEP_S", "MAX_ALIGNED_SAMPLES", "MAX_DURATION_S", "MAX_PLAN_SECONDS", "REACH_SLACK_M", "GRASP_ROOM_M", "APPROACH_ROOM_M",
            "TABLE_TOLERANCE_M"]
 
@@ -463,6 +463,7 @@ def check_room_for_the_task(context: Any, src: str, robot: Any = None, start_q: 
     centers = np.asarray(chain.sphere_centers(q), float)
     radii = np.asarray(chain.sphere_radii, float)
     sd = distances(obstacles, centers)[0] - radii[:, None]                     # (S, O)
+    sd[~open_gripper(chain)] = np.inf                      # every run starts with the gripper open
     s, i = np.unravel_index(int(np.argmin(sd)), sd.shape)
     if sd[s, i] < 0.0:
         kind = type(obstacles[i]).__name__.lower()
@@ -471,6 +472,16 @@ def check_room_for_the_task(context: Any, src: str, robot: Any = None, start_q: 
         raise SceneError(f"{src}: obstacles[{i}]: expected the robot's start configuration clear of it, got a {kind} "
                          f"{-sd[s, i] * 100:.1f} cm into {chain.name}'s collision sphere {s}{link} at start_q: "
                          f"the task cannot be done in this scene")
+
+
+def open_gripper(chain: Any) -> np.ndarray:
+    """(S,) bool: the robot's collision spheres that act with its gripper open (all of them for a sphere table
+    without gripper states)."""
+    spheres = getattr(chain, "collision_spheres", None)
+    states = getattr(spheres, "states", None)
+    if states is None or all(s == "any" for s in states):
+        return np.ones(len(chain.sphere_radii), bool)
+    return np.asarray(spheres.in_state("open"), bool)
 
 
 def _check_reach(skill: Any, scene: Any, chain: Any, src: str) -> None:

@@ -301,7 +301,9 @@ def test_good_scenes_pass_the_checks(ws):
         checks.check_scene(skill, ctx, "default", "scene.yaml")
         obstacles = column_obstacles(pick=ctx.position("object"), place=ctx.position("target") + [0, 0, 0.04])
         checks.check_scene(skill, ctx.with_obstacles(obstacles, "column"), "home", "scene.yaml")
-        u_shape = fitted_u_shape(ctx.position("object"), ctx.position("target"))
+        # the task file's U (transport 15 cm over the box's centre): at 20 cm over the marker the upper plate
+        # holds Zora's home wrist 3 cm deep, which the room check refuses
+        u_shape = fitted_u_shape(ctx.position("object"), ctx.position("target") + [0, 0, 0.04], 0.15)
         checks.check_scene(skill, ctx.with_obstacles(list(u_shape), "u"), "home", "scene.yaml")
     whiteboard = with_patch(default_context("whiteboard"))
     checks._check_not_inside_obstacles(whiteboard, "wb.yaml")

@@ -116,13 +116,14 @@ class Reach:
 @lru_cache(maxsize=32)
 def _reach(task_name: str, robot: str) -> Reach:
     from .. import robots
-    from ..checks import reach_sphere
+    from ..checks import open_gripper, reach_sphere
     from .contexts import home_q, task_of
 
     chain = robots.load(robot)
     q = home_q(task_of(task_name), robot)
     tip = np.asarray(chain.fk(q), float)
-    centers, radii = np.asarray(chain.sphere_centers(q), float), np.asarray(chain.sphere_radii, float)
+    acting = open_gripper(chain)                            # the start: the gripper open
+    centers, radii = np.asarray(chain.sphere_centers(q), float)[acting], np.asarray(chain.sphere_radii, float)[acting]
     near = np.linalg.norm(centers - tip[:3, 3], axis=1) <= HAND_REACH
     local = (centers[near] - tip[:3, 3]) @ tip[:3, :3]
     hand = np.max(np.abs(local[:, :2]) + radii[near][:, None], axis=0) if near.any() else np.zeros(2)
