@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import argparse
 import time
-from typing import Any
+from typing import Any, Iterator
 
 import numpy as np
 
@@ -114,18 +114,19 @@ def sphere_contexts(skill, contexts: list, free_plans: list, robot: str, count: 
 
 
 def evaluate(skill, task: str, robot: str, contexts: list, variants: bool, select: list[str] | None,
-             method: str) -> list[dict[str, Any]]:
-    """The rows of one task on one robot: free, then (``variants``) every file variant and the sphere variants."""
+             method: str) -> Iterator[dict[str, Any]]:
+    """The rows of one task on one robot, each as soon as its runs are done: free, then (``variants``) every file
+    variant and the sphere variants."""
     from dbnimit.execution.contexts import variants as file_variants
 
-    rows, free_runs, free_plans = [], [], []
+    free_runs, free_plans = [], []
     for context in contexts:
         run, plan = run_once(skill, context, robot, method)
         free_runs.append(run)
         free_plans.append(plan)
-    rows.append(summarise(task, "free", robot, free_runs))
+    yield summarise(task, "free", robot, free_runs)
     if not variants:
-        return rows
+        return
     groups: dict[str, list] = {}
     for context in contexts:
         for label, variant in file_variants(context, robot=robot):
@@ -143,8 +144,7 @@ def evaluate(skill, task: str, robot: str, contexts: list, variants: bool, selec
                 runs.append({"verdict": False, "success": False, "refused": why, "failure": "refused: no scene"})
                 continue
             runs.append(run_once(skill, scene, robot, method)[0])
-        rows.append(summarise(task, label, robot, runs))
-    return rows
+        yield summarise(task, label, robot, runs)
 
 
 def _cell(x: float | None, scale: float, fmt: str) -> str:
