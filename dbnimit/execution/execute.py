@@ -60,9 +60,10 @@ class Execution:
     """rad: how far the plan went past the robot's joint range at worst; the controller clips the command to the
     range (as a real one would), so a non-zero value means the robot did not follow the plan there."""
     tool_deviation: np.ndarray | None = None
-    """(L,) m: the executed tool's distance from the planned one when the motion passed each slice (NaN: skipped)."""
+    """(L,) m: the largest distance of the executed tool from the plan's, over the motion from slice k−1 to k, the
+    plan taken as the straight joint-space path between its slices that the sweep check clears (NaN: skipped)."""
     joint_lag: np.ndarray | None = None
-    """(L,) rad: the largest joint difference between executed and planned at each slice (NaN: skipped)."""
+    """(L,) rad: the largest joint difference between executed and planned over the same motion (NaN: skipped)."""
 
     @property
     def grasped(self) -> bool:
@@ -161,10 +162,15 @@ class _Logger:
         self.body_dist = {n: [] for n in names}
         self.collisions: set[tuple[str, str]] = set()
         self.steps = 0
+        #: where along the plan the commanded motion is (fractional slice index; NaN off the plan: a pause, a
+        #: retreat, the way back to the plan), logged with every sample for :func:`_tracking`
+        self.progress_now = np.nan
+        self.progress: list[float] = []
 
     def sample(self) -> None:
         w = self.world
         self.t.append(self.steps * w.timestep)
+        self.progress.append(self.progress_now)
         self.q.append(w.joint_positions())
         self.tip.append(w.tip_pose())
         for n in self.names:
@@ -217,27 +223,40 @@ TIMINGS = ("intervals", "uniform")
 """How :func:`execute` times the plan: per interval (:mod:`dbnimit.execution.timing`) or one uniform stretch."""
 
 
-def _follow(world, log: _Logger, q: np.ndarray, dt: float, settle: int = 120, timing: str = "intervals") -> np.ndarray:
+def _follow(world, log: _Logger, q: np.ndarray, dt: float, settle: int = 120, timing: str = "intervals",
+            torques: bool = True, plan_index: int | None = None, rejoins: bool = False) -> np.ndarray:
     """Follow the joint path ``q`` (one row every ``dt``, the demonstrated pace) within the robot's limits, then
     settle; returns the logged time (s) at which the commanded motion passed each row of ``q``.
 
-    ``timing`` "intervals": each interval as fast as the limits allow but not faster than ``dt``
+    ``plan_index``: the plan slice row 0 of ``q`` is (None: ``q`` is not part of the plan), logged as the progress
+    along the plan; ``rejoins``: row 0 is where the robot left the plan, so the move to row 1 is not on it.
+
+    ``timing`` "intervals": each interval as fast as the limits (and with ``torques``, the motors' effort limits:
+    :func:`dbnimit.sim.dynamics.torque_stretch`) allow but not faster than ``dt``
     (:func:`dbnimit.execution.timing.retime_intervals`); "uniform": the whole path stretched by one factor
     (:func:`dbnimit.sim.retime_path`, the earlier behaviour)."""
     from ..sim import retime_path
+    from ..sim.dynamics import torque_stretch
 
     begin = log.steps * world.timestep
     if len(q) < 2 or np.ptp(q, axis=0).max() < 1e-9:
         return np.full(len(q), begin)
     if timing == "intervals":
-        profile, rows = retime_intervals(q, dt, world.velocity_limits, world.acceleration_limits, world.timestep)
+        profile, rows = retime_intervals(q, dt, world.velocity_limits, world.acceleration_limits, world.timestep,
+                                         stretch=torque_stretch(world) if torques else None)
     else:
         waypoints, spacing = polyline_waypoints(q, dt)
         profile = retime_path(waypoints, spacing, world.velocity_limits, world.acceleration_limits, world.timestep)
         rows = profile.duration * np.linspace(0.0, 1.0, len(q))    # a uniform stretch passes row k at k/(T-1)
     lower, upper = world.chain.lower, world.chain.upper
+    progress = _progress(q, rows, profile.t, profile.q)
+    if plan_index is None:
+        progress[:] = np.nan
+    else:
+        progress = np.where(progress >= 1.0 if rejoins else True, plan_index + progress, np.nan)
     for k in range(1, len(profile.t)):
         world.command(np.clip(profile.q[k], lower, upper), profile.qd[k])
+        log.progress_now = progress[k]
         log.step()
     goal = np.clip(profile.q[-1], lower, upper)
     world.command(goal, np.zeros_like(goal))
@@ -245,7 +264,19 @@ def _follow(world, log: _Logger, q: np.ndarray, dt: float, settle: int = 120, ti
         if np.max(np.abs(world.joint_positions() - goal)) <= 2e-3:
             break
         log.step()
+    log.progress_now = np.nan
     return begin + rows
+
+
+def _progress(q: np.ndarray, rows: np.ndarray, t: np.ndarray, commanded: np.ndarray) -> np.ndarray:
+    """Where along the joint path ``q`` (T, n) each commanded sample (``t`` (K,), ``commanded`` (K, n)) is, as a
+    fractional row index: its row interval by time (``rows``: when each row is passed), the fraction by projecting
+    the commanded configuration onto that interval's straight segment (the speed varies within an interval)."""
+    i = np.clip(np.searchsorted(rows, t, side="right") - 1, 0, len(q) - 2)
+    d = q[i + 1] - q[i]
+    length = np.einsum("kn,kn->k", d, d)
+    frac = np.einsum("kn,kn->k", commanded - q[i], d) / np.where(length > 0, length, 1.0)
+    return i + np.clip(np.where(length > 0, frac, 1.0), 0.0, 1.0)
 
 
 def _box_clearance(chain, Q: np.ndarray, pose: tuple[np.ndarray, np.ndarray], half: np.ndarray) -> np.ndarray:
@@ -257,7 +288,8 @@ def _box_clearance(chain, Q: np.ndarray, pose: tuple[np.ndarray, np.ndarray], ha
 
 
 def _retreat(world, log: _Logger, q: np.ndarray, index: int, name: str, half: np.ndarray, distance: float,
-             dt: float, clearance: float = 0.02, timing: str = "intervals") -> tuple[np.ndarray, int]:
+             dt: float, clearance: float = 0.02, timing: str = "intervals", torques: bool = True
+             ) -> tuple[np.ndarray, int]:
     """Back the open gripper off ``distance`` along its approach axis (a straight line by pose IK,
     warm-started step by step; stops early at a branch jump), then find the first later plan slice
     from which the rest of the plan, and the joint-space move there, keep the robot ``clearance``
@@ -276,7 +308,7 @@ def _retreat(world, log: _Logger, q: np.ndarray, index: int, name: str, half: np
             break                                   # out of reach or a branch jump: stop backing off
         path.append(np.clip(res.q, chain.lower, chain.upper))
     if len(path) > 1:
-        _follow(world, log, np.array(path), dt, timing=timing)
+        _follow(world, log, np.array(path), dt, timing=timing, torques=torques)
     here = world.joint_positions()
     pose = world.object_pose(name)
     ahead = _box_clearance(chain, q[index:], pose, half)
@@ -333,7 +365,7 @@ def _grasp_of(plan, grasp: np.ndarray | None) -> np.ndarray | None:
 
 def execute(plan, context: Context, grasp: np.ndarray | None = None, robot: str | None = None, camera=None,
             record_every: int = 12, log_every: int = 6, gui: bool = False, retreat: float | None = None,
-            max_frames: int = 150, timing: str = "intervals") -> Execution:
+            max_frames: int = 150, timing: str = "intervals", torques: bool = True) -> Execution:
     """Run ``plan`` (q per slice) in a fresh World built from ``context`` and log the outcome.
 
     ``grasp`` (L,) is the learned probability that the gripper is closed (default:
@@ -346,8 +378,10 @@ def execute(plan, context: Context, grasp: np.ndarray | None = None, robot: str 
     rejoins where the rest of the plan keeps 2 cm from the object (or ends there, event "plan_ended").
     ``timing`` "intervals" (default) times each interval of the plan by the robot's limits, no faster than
     the demonstrated pace (``plan.t`` / ``plan.time_scale``); "uniform" plays ``plan.t`` stretched by one
-    factor where the limits need it (slower: the most demanding interval sets the pace of all).
-    ``robot`` defaults to the task's.
+    factor where the limits need it (slower: the most demanding interval sets the pace of all). ``torques``
+    (default True) also slows the intervals whose motion would ask a motor more than
+    :data:`dbnimit.sim.dynamics.TORQUE_FRACTION` of its effort limit (PyBullet's inverse dynamics), so that the
+    controller can track the plan. ``robot`` defaults to the task's.
     """
     from ..sim import World
 
@@ -384,7 +418,9 @@ def execute(plan, context: Context, grasp: np.ndarray | None = None, robot: str 
             expected_steps = 1.3 * duration / world.timestep
             record_every = max(int(record_every), int(np.ceil(expected_steps / max_frames)))
         recorder = world.record(camera, every=record_every) if camera is not None else None
+        log.progress_now = 0.0         # at the plan's first slice
         log.sample()
+        log.progress_now = np.nan
         events: list[dict[str, Any]] = []
         slice_times = np.full(len(q), np.nan)   # when the executed motion passed each plan slice
         slice_times[0] = log.steps * world.timestep
@@ -393,7 +429,9 @@ def execute(plan, context: Context, grasp: np.ndarray | None = None, robot: str 
         for index, closes in grasp_switches(grasp) + [(len(q) - 1, None)]:
             if index > start:
                 segment = q[start:index + 1] if resume is None else np.vstack([resume, q[start + 1:index + 1]])
-                slice_times[start + 1:index + 1] = _follow(world, log, segment, dt, timing=timing)[1:]   # start: passed already
+                passed = _follow(world, log, segment, dt, timing=timing, torques=torques, plan_index=start,
+                                 rejoins=resume is not None)
+                slice_times[start + 1:index + 1] = passed[1:]   # start: passed already
                 resume = None
             start = max(start, index)
             if closes is None:
@@ -410,16 +448,17 @@ def execute(plan, context: Context, grasp: np.ndarray | None = None, robot: str 
                 events.append({"time": when, "slice": index, "action": "release", "object": name, "ok": True})
                 if retreat > 0:
                     half = context.size(name) / 2      # a cylinder or sphere: its bounding box
-                    resume, start = _retreat(world, log, q, index, name, half, retreat, dt, timing=timing)
+                    resume, start = _retreat(world, log, q, index, name, half, retreat, dt, timing=timing,
+                                             torques=torques)
                     if start == len(q) - 1:
                         events.append({"time": log.steps * world.timestep, "slice": index, "action": "plan_ended",
                                        "object": name, "ok": True})
         if resume is not None and start < len(q) - 1:
-            slice_times[start + 1:] = _follow(world, log, np.vstack([resume, q[start + 1:]]), dt,
-                                              timing=timing)[1:]
+            slice_times[start + 1:] = _follow(world, log, np.vstack([resume, q[start + 1:]]), dt, timing=timing,
+                                              torques=torques, plan_index=start, rejoins=True)[1:]
         log.step(120)  # let released objects settle
         log.sample()
-        deviation, lag = _tracking(chain, q, slice_times, np.asarray(log.t), np.asarray(log.q))
+        deviation, lag = _tracking(chain, q, np.asarray(log.progress), np.asarray(log.q))
         frames = []
         if recorder is not None:
             recorder.stop()
@@ -444,17 +483,25 @@ def execute(plan, context: Context, grasp: np.ndarray | None = None, robot: str 
     )
 
 
-def _tracking(chain, q: np.ndarray, slice_times: np.ndarray, t: np.ndarray, executed: np.ndarray
-              ) -> tuple[np.ndarray, np.ndarray]:
-    """How far the executed motion was from the plan when it passed each slice: the tool's distance (L,) m and the
-    largest joint difference (L,) rad (the logged joints interpolated at the slice's time; NaN where skipped)."""
+def _tracking(chain, q: np.ndarray, progress: np.ndarray, executed: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """How far the executed motion was from the plan's checked path (the straight joint-space segments between its
+    slices, which the sweep check clears): at every logged sample on the plan, the executed configuration against
+    the plan's at the commanded progress. Returns per slice k (L,) the largest tool distance (m) and the largest
+    joint difference (rad) over the samples between slice k−1 and k (slice 0: at it; NaN where not run)."""
     L = len(q)
     deviation, lag = np.full(L, np.nan), np.full(L, np.nan)
-    passed = np.flatnonzero(np.isfinite(slice_times))
-    if not len(passed) or len(t) < 2:
+    on = np.flatnonzero(np.isfinite(progress))
+    if not len(on):
         return deviation, lag
-    at = np.stack([np.interp(slice_times[passed], t, executed[:, j]) for j in range(executed.shape[1])], axis=1)
-    lag[passed] = np.max(np.abs(at - q[passed]), axis=1)
-    planned, done = np.asarray(chain.fk(q[passed]), float), np.asarray(chain.fk(at), float)
-    deviation[passed] = np.linalg.norm(planned[:, :3, 3] - done[:, :3, 3], axis=1)
+    s = np.clip(progress[on], 0.0, L - 1)
+    lo = np.minimum(np.floor(s).astype(int), L - 2) if L > 1 else np.zeros(len(s), int)
+    frac = (s - lo)[:, None]
+    planned = q[lo] if L == 1 else (1.0 - frac) * q[lo] + frac * q[lo + 1]
+    done = executed[on]
+    joint = np.max(np.abs(done - planned), axis=1)
+    tool = np.linalg.norm(np.asarray(chain.fk(planned), float)[:, :3, 3] - np.asarray(chain.fk(done), float)[:, :3, 3],
+                          axis=1)
+    slot = np.ceil(s - 1e-9).astype(int)              # the interval (k−1, k] a sample lies in
+    for values, out in ((tool, deviation), (joint, lag)):
+        np.fmax.at(out, slot, values)
     return deviation, lag
