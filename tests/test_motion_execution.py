@@ -102,3 +102,16 @@ def test_torque_aware_timing_keeps_a_weak_arm_on_its_path():
         assert np.all((dynamic[5:-5] <= room[5:-5] + 0.2) | (room[5:-5] <= 0))
     assert durations[1] > 1.2 * durations[0]
     assert errors[0] > 0.1 and errors[1] < 0.01     # measured: 0.44 rad behind without, 0.0014 rad with
+
+
+def test_simulate_reports_the_tracking_of_a_run():
+    from types import SimpleNamespace
+
+    from dbnimit.commands.simulate import tracking_summary
+
+    run = SimpleNamespace(tool_deviation=np.array([np.nan, 0.001, 0.004, 0.002]), joint_lag=np.array([0.0, 0.01, 0.02, 0.0]),
+                          slice_times=np.array([0.5, 0.6, np.nan, 2.5]))
+    assert tracking_summary(run) == pytest.approx({"tool_deviation_max_m": 0.004, "tool_deviation_median_m": 0.002,
+                                                   "joint_lag_max_rad": 0.02, "executed_seconds": 2.0})
+    nothing = tracking_summary(SimpleNamespace(tool_deviation=None, joint_lag=None, slice_times=np.full(3, np.nan)))
+    assert set(nothing.values()) == {None}

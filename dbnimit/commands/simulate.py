@@ -23,6 +23,22 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--gui", action="store_true", help="open PyBullet's window")
 
 
+def tracking_summary(execution) -> dict:
+    """How the executor followed the plan: the largest and the median tool deviation (m) and the largest joint lag
+    (rad) from the checked straight joint path, and the executed duration (s) from the first to the last slice it
+    passed (None where nothing was measured)."""
+    import numpy as np
+
+    def stat(values, f):
+        values = None if values is None else np.asarray(values, float)
+        return float(f(values)) if values is not None and np.isfinite(values).any() else None
+
+    return {"tool_deviation_max_m": stat(execution.tool_deviation, np.nanmax),
+            "tool_deviation_median_m": stat(execution.tool_deviation, np.nanmedian),
+            "joint_lag_max_rad": stat(execution.joint_lag, np.nanmax),
+            "executed_seconds": stat(execution.slice_times, lambda s: np.nanmax(s) - np.nanmin(s))}
+
+
 def run(args: argparse.Namespace) -> int:
     from ..execution import evaluate, execute
     from ..execution.execute import default_camera
@@ -68,9 +84,12 @@ def run(args: argparse.Namespace) -> int:
           + "".join(f"; failed {f['predicate']}: {f['what']}" for f in outcome.failures()))   # what did not hold
     if plan.extras.get("verdict"):
         print(f"  the plan said: {plan.extras['verdict']}")
+    tracking = tracking_summary(execution)
+    print("  tracking: " + ", ".join(f"{k}={v:.3g}" for k, v in tracking.items() if v is not None))
     if args.json:
         write_json(args.json, {"task": context.task, "success": outcome.success, "failed": outcome.failures(),
                                "metrics": {k: v for k, v in outcome.metrics.items()},
+                               "tracking": tracking,
                                "plan_success": {k: bool(v) for k, v in plan.success.items()},
                                "plan_verdict": plan.extras.get("verdict")})
     return 0 if outcome.success else 1
