@@ -3,7 +3,7 @@ deviation from the checked path in execution, the joint lag, and the executed du
 
 Per task one skill is learned from the HAL demonstrator (ground truth, as ``dbnimit bench robots``), reproduced by
 the batch method on every robot of ``--robots`` in ``--contexts`` random contexts (seed + 100) and in the task file's
-variants whose label contains ``--variant`` (all with an empty string), then executed in PyBullet. Every number is
+variants whose label contains one of the comma-separated ``--variant`` (all by default), then executed in PyBullet. Every number is
 computed here from the plan and the execution log, so that two versions of dbnimit compare alike:
 
 - *largest step / limit*: max over joints and pairs of |q_{t+1} − q_t| / (v_max Δt) at the plan's own pace
@@ -35,7 +35,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--contexts", type=int, default=5, help="random contexts per task (default: %(default)s)")
     parser.add_argument("--seed", type=int, default=0, help="seed of demonstrations and contexts (default: %(default)s)")
     parser.add_argument("--only", default="whiteboard", help="comma-separated tasks (default: %(default)s)")
-    parser.add_argument("--variant", default="", help="run the variants whose label contains this (default: all)")
+    parser.add_argument("--variant", default="",
+                        help="comma-separated: run the variants whose label contains one of these (default: all)")
     parser.add_argument("--json", metavar="OUT", help="also write the per-run numbers to this JSON file")
 
 
@@ -122,6 +123,7 @@ def run(args: argparse.Namespace) -> int:
     from dbnimit.robots import profile_names
 
     robots = [r.strip() for r in args.robots.split(",") if r.strip()]
+    wanted = [v.strip() for v in args.variant.split(",")]
     unknown = [r for r in robots if r not in profile_names()]
     if unknown:
         raise ConfigError(f"--robots: {unknown[0]!r}: expected robot profiles among {', '.join(profile_names())}")
@@ -141,7 +143,7 @@ def run(args: argparse.Namespace) -> int:
         groups: dict[str, list] = {name: free}
         for c in free:
             for label, variant in variants(c):
-                if args.variant in label:
+                if any(v in label for v in wanted):
                     groups.setdefault(label, []).append(variant)
         for robot in robots:
             free_runs = None
