@@ -8,7 +8,7 @@ motors give, the joints lag the plan by up to 0.13 rad and the tool leaves the p
 (87 mm at the jump, measured; docs/benchmarks.md "Motion the arm can follow"). With this hinge every step fits
 the limit at the demonstrated pace Δt = t_{k+1} − t_k, so the plan needs no stretching for its velocities
 and the jump is spread over the slices around it. ``fraction`` f (default 0.8: room for the acceleration
-the time scaling still adds) and ``sigma`` (rad, default 0.001) are the typed :class:`Params`
+the time scaling still adds) and ``sigma`` (rad, default 0.01) are the typed :class:`Params`
 (``reproduction.factor_params.joint_velocity``); ``enabled: false`` turns it off. The motion factor (in the
 default set) adds these rows for every robot with finite velocity limits; joints without one, point robots
 and single-slice problems get none.
@@ -30,8 +30,10 @@ JUDGED = False  # a hinge towards the limits; the time scaling (Plan.time_scale)
 
 DEFAULT_FRACTION = 0.8
 """Fraction of each joint's velocity limit a step may use (the rest is room for accelerating into it)."""
-DEFAULT_SIGMA = 0.001
-"""Rad per step: one standard deviation of the hinge (as tight as the joint-range hinge)."""
+DEFAULT_SIGMA = 0.01
+"""Rad per step: one standard deviation of the hinge (a step 0.1 rad past the allowed one costs 50). At 0.001, as
+tight as the joint-range hinge, gtsam's Dogleg did not settle on the U-shape scene in 1000 iterations (it does in 79
+at 0.01; the numpy LM reaches the same minimum either way)."""
 
 
 @dataclass(frozen=True)

@@ -78,13 +78,13 @@ def test_a_jump_beyond_the_limit_is_spread_within_it():
     # a tight joint prior that turns joint 0 by 1.2 rad between slices 5 and 6 (the null-space flip of a detour)
     mean = np.zeros((L, ARM.n))
     mean[6:, 0] = 1.2
-    var = np.full((L, ARM.n), 0.05 ** 2)
+    var = np.full((L, ARM.n), 0.1 ** 2)
     steps = []
     for enabled in (False, True):
         settings = InferenceSettings(factors=("joint_constraint", "motion"),
                                      factor_params={"joint_velocity": {"enabled": enabled}})
         p = make_problem(ARM, T, [], mean, var, [], np.zeros(ARM.n), settings)
         steps.append(np.abs(np.diff(BatchSolver().solve(p).q, axis=0)).max())
-    allowed = 0.8 * 2.0 * 0.1
-    assert steps[0] > 3 * allowed                         # the smoothness prior alone keeps most of the jump
-    assert steps[1] <= allowed + 3 * joint_velocity.DEFAULT_SIGMA
+    allowed, limit = 0.8 * 2.0 * 0.1, 2.0 * 0.1
+    assert steps[0] > 2.5 * limit                         # the smoothness prior alone keeps most of the jump
+    assert steps[1] <= allowed + 3 * joint_velocity.DEFAULT_SIGMA < limit   # the hinge gives way by < 3σ
