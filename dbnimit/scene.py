@@ -18,7 +18,7 @@ from scipy.spatial.transform import Rotation, Slerp
 
 from .demonstration import Trajectory, wrap_angle
 from .errors import SceneError
-from .task import EFFECTOR, RelationSpec
+from .relation import EFFECTOR, RelationSpec
 
 __all__ = ["Scene", "SceneObject", "Sphere", "Box", "Cylinder", "Capsule", "Convex", "OBSTACLE_TYPES"]
 

@@ -19,6 +19,7 @@ from typing import Any, Mapping
 from .errors import ConfigError, key_text, where
 from .fileio import load_yaml
 from .inference.settings import SOLVERS
+from .relation import EFFECTOR, RelationSpec   # the relation spec, here for the task's own users
 
 __all__ = [
     "Task",
@@ -36,9 +37,6 @@ __all__ = [
 
 NAMED_ROBOTS = ("zora", "hal", "panda", "iiwa", "xarm6")
 """Robot names known to :func:`dbnimit.robots.load` (besides ``point`` and URDF paths)."""
-
-EFFECTOR = "effector"
-"""Reserved object name: a relation (``reference: initial``) to the effector's own start pose."""
 
 MAX_STEPS = 5000
 """Most time steps a skill may have (``reproduction.steps``); the thesis used 100, and inference
@@ -63,28 +61,6 @@ class ObjectSpec:
     learn: bool = True
     body: Any = None
     frame_of: Any = None
-
-
-@dataclass(frozen=True)
-class RelationSpec:
-    """A task-space relation between one object and the effector (thesis §5.2.1).
-
-    ``reference``: ``"live"`` (the object's pose at each time step), ``"initial"`` (its pose at the
-    start of the demonstration) or a float (its pose that many seconds after the start).
-    ``frame``: offsets expressed in the ``"world"`` frame or the ``"object"``'s local frame.
-    ``dims``: ``"position"`` or ``"pose"`` (position and relative orientation).
-    """
-
-    object: str
-    reference: str | float = "live"
-    frame: str = "world"
-    dims: str = "position"
-
-    @property
-    def key(self) -> str:
-        """A unique, readable name of this relation, e.g. ``mug@initial/object/pose``."""
-        ref = self.reference if isinstance(self.reference, str) else f"{self.reference:g}s"
-        return f"{self.object}@{ref}/{self.frame}/{self.dims}"
 
 
 @dataclass(frozen=True)
@@ -680,7 +656,7 @@ def _parse_task(d: Any, source: str | None) -> Task:
         **scene,
     )
     if task.bodies and task.layout is not None:
-        from .checks import check_task_scene
+        from .task_checks import check_task_scene
 
         check_task_scene(task)       # geometry that would fail only in the simulator: before any work
     return task

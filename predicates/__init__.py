@@ -20,7 +20,7 @@ import pkgutil
 from types import ModuleType
 from typing import Any, Mapping
 
-from ..errors import ConfigError, where
+from ..errors import ConfigError, key_text, where
 from ._common import Verdict
 
 __all__ = ["available", "shipped", "get", "parse_tree", "evaluate_tree", "Verdict"]
@@ -68,8 +68,6 @@ def parse_tree(source: str | None, node: Any, key: str, names: set[str], bodies:
             raise ConfigError(f"{where(source, f'{key}.{name}')}: expected a non-empty list of predicates, got {value!r}")
         return {name: [parse_tree(source, item, f"{key}.{name}[{i}]", names, bodies) for i, item in enumerate(value)]}
     if name not in available():
-        from ..task_scene import key_text
-
         raise ConfigError(f"{where(source, f'{key}.{key_text(name)}')}: unknown predicate; expected all, any or one of "
                           f"{', '.join(available())}")
     return {name: get(name).parse(source, value, f"{key}.{name}", names, bodies)}

@@ -10,6 +10,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from ..errors import ConfigError, key_text, where
+from ..execution.placement import body_pose
 
 __all__ = ["Verdict", "params", "number", "object_name", "body_name", "track", "tilt_deg", "top_of", "lowest_z",
            "final_box", "extent_in", "moved_m"]
@@ -95,8 +96,6 @@ def lowest_z(ex, name: str) -> np.ndarray:
 
 def top_of(context, name: str) -> np.ndarray:
     """The centre of the top of body ``name``'s bounding box in ``context`` (where something stands on it)."""
-    from ..execution.contexts import body_pose
-
     centre, quat = body_pose(context, name)
     return centre + np.array([0.0, 0.0, float(_half_z(Rotation.from_quat(quat), context.size(name))[0])])
 

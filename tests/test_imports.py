@@ -17,22 +17,11 @@ FOLDERS = {"dbnimit": ROOT / "dbnimit", "dbnimit.factors": ROOT / "factors", "db
            "dbnimit.tasks": ROOT / "tasks", "dbnimit.bench": ROOT / "bench"}
 
 KNOWN_CYCLES = [
-    # One strongly connected group remains (measured when the branches of issue 24 met the others): it is closed by
-    # task.py checking a task file at load (task -> checks -> execution.contexts -> task), by Skill.update importing
-    # the updater that builds Skills (learning.skill <-> learning.update <-> learning.pipeline), and by
-    # predicates/_common.py taking body_pose from execution.contexts while task_scene validates success trees with
-    # the predicates registry. Cutting task -> checks alone leaves 10 modules in it. To be cut; any other cycle fails.
-    {"dbnimit.baselines.astar", "dbnimit.baselines.greedy", "dbnimit.baselines.ladder", "dbnimit.baselines.targets",
-     "dbnimit.checks", "dbnimit.execution.clutter", "dbnimit.execution.contexts", "dbnimit.execution.execute",
-     "dbnimit.execution.obstacle_io", "dbnimit.execution.obstacle_layouts", "dbnimit.execution.plan_io",
-     "dbnimit.execution.predicted", "dbnimit.execution.variants", "dbnimit.factors.trajectory_prior", "dbnimit.fusion",
-     "dbnimit.inference.adapter", "dbnimit.inference.batch", "dbnimit.inference.constraints", "dbnimit.inference.engines",
-     "dbnimit.inference.forced", "dbnimit.inference.gtsam_engine", "dbnimit.inference.gtsam_graph",
-     "dbnimit.inference.isam2", "dbnimit.inference.judge", "dbnimit.inference.nll", "dbnimit.inference.obstacles",
-     "dbnimit.inference.problem", "dbnimit.inference.replanning", "dbnimit.inference.requests",
-     "dbnimit.inference.seeds", "dbnimit.learning.pipeline", "dbnimit.learning.relations", "dbnimit.learning.skill",
-     "dbnimit.learning.trajectory", "dbnimit.learning.update", "dbnimit.predicates", "dbnimit.predicates._common",
-     "dbnimit.reproduction", "dbnimit.scene", "dbnimit.task", "dbnimit.task_scene", "dbnimit.demonstrator.spec"},
+    # One cycle remains: Skill.update imports the updater that builds Skills (learning.skill <-> learning.update <->
+    # learning.pipeline; issue 23's branch). The task file's check at load (task_checks, on execution.placement),
+    # the relation spec (relation.py, below scene and task) and the predicates' body_pose (execution.placement)
+    # were cut from the one strongly connected group of 41 modules. Any other cycle fails.
+    {"dbnimit.learning.pipeline", "dbnimit.learning.skill", "dbnimit.learning.update"},
 ]
 
 
