@@ -10,6 +10,8 @@ Per effect: the camera is calibrated from board views (``dbnimit calibrate``'s f
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import cv2
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -18,6 +20,7 @@ from dbnimit.perception.boards import BoardSpec, board_compound
 from dbnimit.perception.calibration import calibrate, detect_board_view
 from dbnimit.perception.camera_model import CameraIntrinsics, CornerNoiseModel
 from dbnimit.perception.compounds import observe_compound
+from dbnimit.perception.flips import choose_by_neighbours
 from dbnimit.perception.marker_map import MarkerMap
 from dbnimit.perception.markers import MarkerDetector
 from dbnimit.perception.record import record_frames
@@ -82,13 +85,15 @@ def effect_row(name: str, effect: dict, calibration_views: int, pose_views: int,
     K = cal.intrinsics
     compound = board_compound("board", SPEC)
     apparent = SPEC.marker_length - 2 * (cal.ink_spread or 0.0)
-    noise = CornerNoiseModel(corner_sigma=cal.marker_corner_sigma or CornerNoiseModel.corner_sigma,
-                             focal_sigma=cal.std["fx"] / K.fx,
-                             principal_sigma=float(np.hypot(cal.std["cx"], cal.std["cy"]) / np.sqrt(2) / K.fx))
+    one_number = CornerNoiseModel(corner_sigma=cal.marker_corner_sigma or CornerNoiseModel.corner_sigma,
+                                  focal_sigma=cal.std["fx"] / K.fx,
+                                  principal_sigma=float(np.hypot(cal.std["cx"], cal.std["cy"]) / np.sqrt(2) / K.fx))
+    noise = replace(one_number, edge_scale=cal.edge_sigma_scale)     # each marker's corner σ from its edge fits
     printed = MarkerDetector("DICT_4X4_50", K, None, compound.marker_lengths)
     measured = MarkerDetector("DICT_4X4_50", K, None, {i: apparent for i in compound.marker_ids})
-    ours, plain, ratio_board = [], [], []
-    marker_printed, marker_apparent, ratio_marker, flips, markers = [], [], [], 0, 0
+    ours, plain, ratio_board, ratio_board_one = [], [], [], []
+    marker_printed, marker_apparent, ratio_marker, ratio_marker_one, flips, neighbour_flips, markers = \
+        [], [], [], [], 0, 0, 0
     for _ in range(pose_views):
         truth = _pose(rng, (0.4, 1.2), 0.8)
         image = _render(camera, truth, effect, rng)
@@ -101,43 +106,55 @@ def effect_row(name: str, effect: dict, calibration_views: int, pose_views: int,
                 if detector is measured:
                     markers += 1
                     flips += _rot_error(d.camera_T_marker, true_marker) > np.radians(10.0)
-                    sp, _ = noise.marker_sigmas(d.camera_T_marker, d.marker_length, d.cos_angle, K)
+                    sp, _ = noise.marker_sigmas(d.camera_T_marker, d.marker_length, d.cos_angle, K, d.corner_sigma)
                     ratio_marker.append(e * TO_SIGMA / sp)
+                    sp, _ = one_number.marker_sigmas(d.camera_T_marker, d.marker_length, d.cos_angle, K)
+                    ratio_marker_one.append(e * TO_SIGMA / sp)
         dets = measured.detect(image)
+        for d in choose_by_neighbours(dets, [compound]):      # each marker's IPPE branch chosen by its neighbours
+            neighbour_flips += _rot_error(d.camera_T_marker, truth @ compound.compound_T_markers[d.marker_id]) \
+                > np.radians(10.0)
         if len(dets) < 4:
             continue
         obs = observe_compound(compound, dets, noise, intrinsics=K)
         e = float(np.linalg.norm(obs.position - truth[:3, 3]))
         ours.append((e, _rot_error(obs.world_T_compound, truth)))
         ratio_board.append(e * TO_SIGMA / obs.sigma_position)
+        ratio_board_one.append(e * TO_SIGMA / observe_compound(compound, dets, one_number, intrinsics=K).sigma_position)
         P = _plain_pnp(dets, K)
         plain.append((float(np.linalg.norm(P[:3, 3] - truth[:3, 3])), _rot_error(P, truth)))
     ours, plain = np.array(ours), np.array(plain)
     return {"effect": name, "views": len(cal.view_rms), "rms_px": cal.rms,
             "fx_error_pct": 100 * (K.fx / camera.fx - 1), "fy_error_pct": 100 * (K.fy / camera.fy - 1),
             "ink_spread_mm": None if cal.ink_spread is None else 1e3 * cal.ink_spread,
-            "marker_corner_sigma_px": cal.marker_corner_sigma,
+            "marker_corner_sigma_px": cal.marker_corner_sigma, "edge_sigma_scale": cal.edge_sigma_scale,
             "board_mm": 1e3 * float(np.median(ours[:, 0])), "plain_pnp_mm": 1e3 * float(np.median(plain[:, 0])),
             "board_deg": float(np.degrees(np.median(ours[:, 1]))), "plain_pnp_deg": float(np.degrees(np.median(plain[:, 1]))),
             "marker_printed_mm": 1e3 * float(np.median(marker_printed)),
             "marker_apparent_mm": 1e3 * float(np.median(marker_apparent)),
-            "markers": markers, "flips": int(flips),
+            "markers": markers, "flips": int(flips), "flips_with_neighbours": int(neighbour_flips),
             "marker_error_over_sigma": float(np.median(ratio_marker)),
-            "board_error_over_sigma": float(np.median(ratio_board))}
+            "board_error_over_sigma": float(np.median(ratio_board)),
+            "marker_error_over_sigma_one_number": float(np.median(ratio_marker_one)),
+            "board_error_over_sigma_one_number": float(np.median(ratio_board_one))}
 
 
 def record_rows(frames: int, rng: np.random.Generator) -> list[dict]:
     """``record`` of the board (as the effector: the body recorded) on independent photos and on a hand-held
-    video around it (grey noise 3, 2 px motion blur; true intrinsics), 10 frames a second; board error of the
-    recording against the per-frame estimates, and what record reported."""
-    marker_map = MarkerMap.from_dict({"dictionary": "DICT_4X4_50", "compounds": {
-        "board": {"board": SPEC.to_dict()}}, "effector": "board"}, "bench")
+    video around it (grey noise 3, 2 px motion blur; true intrinsics), 10 frames a second, and of one photo with a
+    map that names no effector (the board and its marker 3 read alone: poses only); board error of the recording
+    against the per-frame estimates, and what record reported."""
+    board = {"board": {"board": SPEC.to_dict()}}
+    maps = {"stills": {"compounds": board, "effector": "board"}, "video": {"compounds": board, "effector": "board"},
+            "one photo, no effector": {"compounds": {**board, "m3": {"marker_length": SPEC.marker_length,
+                                                                     "markers": {3: None}}}}}
     rows = []
     centre = np.array([0.14, 0.10, 0.0])
-    for kind in ("stills", "video"):
+    for kind, layout in maps.items():
+        marker_map = MarkerMap.from_dict({"dictionary": "DICT_4X4_50", **layout}, "bench")
         truths = []
-        for k in range(frames):
-            if kind == "stills":
+        for k in range(1 if kind.startswith("one") else frames):
+            if kind != "video":
                 T = _pose(rng, (0.4, 1.0), 0.7)
             else:     # a hand-held camera moving smoothly around the resting board
                 s = k / max(frames - 1, 1)
@@ -151,13 +168,16 @@ def record_rows(frames: int, rng: np.random.Generator) -> list[dict]:
         rec = record_frames(images, CAMERA, marker_map, noise=CornerNoiseModel())
         truth_p = np.array([T[:3, 3] for T in truths])
         per_frame = np.array([o.position if o is not None else np.full(3, np.nan) for o in rec.observations["board"]])
-        err_rec = np.linalg.norm(rec.demonstration.effector.position - truth_p, axis=1)
+        recorded = rec.demonstration.effector.position if rec.demonstration is not None else \
+            np.array([f["bodies"]["board"]["position"] for f in rec.poses()["frames"]])
+        err_rec = np.linalg.norm(recorded - truth_p, axis=1)
         err_frame = np.linalg.norm(per_frame - truth_p, axis=1)
         rows.append({"frames": kind, "motion_chosen": rec.motion, "record_mm": 1e3 * float(np.median(err_rec)),
                      "record_worst_mm": 1e3 * float(np.max(err_rec)),
                      "per_frame_mm": 1e3 * float(np.nanmedian(err_frame)),
                      "ratio": float(np.median(err_rec) / np.nanmedian(err_frame)),
-                     "jumps_reported": sum(len(v) for v in rec.jumps.values())})
+                     "jumps_reported": sum(len(v) for v in rec.jumps.values()),
+                     "demonstration": rec.demonstration is not None})
     return rows
 
 
@@ -165,18 +185,23 @@ def print_effects(rows: list[dict], record: list[dict]) -> None:
     print("\nReal-camera effects (ChArUco 7x5, 40 mm squares, 30 mm markers; 640x480, f = 600 px; calibrated, then "
           "perceived at 0.4-1.2 m with the calibrated intrinsics):")
     print("| effect | calib. views / RMS (px) | fx error | ink spread (mm) | marker corner σ (px) | board: ours / plain "
-          "PnP (mm) | board (deg) | marker position, printed / apparent size (mm) | flips | error/σ marker / board |")
-    print("|---|---|---|---|---|---|---|---|---|---|")
+          "PnP (mm) | board (deg) | marker position, printed / apparent size (mm) | flips alone / by neighbours | "
+          "error/σ marker / board "
+          "(one-number σ) | error/σ marker / board (edge-fit σ) |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
     for r in rows:
         spread = "-" if r["ink_spread_mm"] is None else f"{r['ink_spread_mm']:.2f}"
         print(f"| {r['effect']} | {r['views']} / {r['rms_px']:.3f} | {r['fx_error_pct']:+.2f} % | {spread} | "
               f"{r['marker_corner_sigma_px']:.3f} | {r['board_mm']:.2f} / {r['plain_pnp_mm']:.2f} | "
               f"{r['board_deg']:.2f} / {r['plain_pnp_deg']:.2f} | {r['marker_printed_mm']:.1f} / "
-              f"{r['marker_apparent_mm']:.1f} | {r['flips']} of {r['markers']} | "
+              f"{r['marker_apparent_mm']:.1f} | {r['flips']} / {r['flips_with_neighbours']} of {r['markers']} | "
+              f"{r['marker_error_over_sigma_one_number']:.2f} / {r['board_error_over_sigma_one_number']:.2f} | "
               f"{r['marker_error_over_sigma']:.2f} / {r['board_error_over_sigma']:.2f} |")
-    print("\nrecord on independent photos and on a hand-held video (the board recorded; errors vs truth):")
-    print("| frames | chosen | recorded board (mm) median / worst | per-frame estimate (mm) | ratio | jumps reported |")
-    print("|---|---|---|---|---|---|")
+    print("\nrecord on independent photos, on a hand-held video and on one photo (the board recorded; errors vs truth):")
+    print("| frames | chosen | recorded board (mm) median / worst | per-frame estimate (mm) | ratio | jumps reported "
+          "| demonstration |")
+    print("|---|---|---|---|---|---|---|")
     for r in record:
         print(f"| {r['frames']} | {r['motion_chosen']} | {r['record_mm']:.2f} / {r['record_worst_mm']:.1f} | "
-              f"{r['per_frame_mm']:.2f} | {r['ratio']:.2f} | {r['jumps_reported']} |")
+              f"{r['per_frame_mm']:.2f} | {r['ratio']:.2f} | {r['jumps_reported']} | "
+              f"{'yes' if r['demonstration'] else 'no (poses only)'} |")

@@ -130,6 +130,13 @@ def test_calibrate_command_writes_the_yaml_record_reads(photos, tmp_path, capsys
     intrinsics, world_T_camera = load_camera(out)
     assert abs(intrinsics.fx / TRUE.fx - 1) < 0.01 and (intrinsics.width, intrinsics.height) == (480, 360)
     assert np.allclose(world_T_camera, np.eye(4))
+    # the markers' corner errors in units of their own edge-fit σ: written, and read into record's noise model
+    import yaml
+
+    from dbnimit.perception.camera_model import load_corner_noise
+
+    scale = yaml.safe_load(out.read_text())["edge_sigma_scale"]
+    assert 0.1 < scale < 10 and load_corner_noise(out).edge_scale == scale
     coverage = cv2.imread(str(tmp_path / "camera_coverage.png"))
     assert coverage is not None and coverage.shape[:2] == (360, 480)
     # record reads the file: the board photos as stills of the board (the effector here), at the apparent size

@@ -5,7 +5,11 @@ trailing ``frames`` folder), so ``recordings/a/frames`` and ``recordings/b/frame
 demonstrate --images`` writes — become ``a`` and ``b``. The grasp signal is inferred from the motion:
 the object that is carried (moved from where it rested at the start and at the end) is held from the
 middle of the hand's dwell before the lift to the middle of its dwell after the set-down
-(:func:`dbnimit.demonstrator.perceive.grasp_from_motion`); ``--no-grasp`` leaves it out."""
+(:func:`dbnimit.demonstrator.perceive.grasp_from_motion`); ``--no-grasp`` leaves it out.
+
+Every source also writes ``NAME.poses.json``: each compound's pose and σ per frame. A marker map without an
+``effector`` (a board and single markers, say) or a single photo gives that file alone (a demonstration needs
+an effector and two frames)."""
 
 from __future__ import annotations
 
@@ -106,9 +110,9 @@ def run(args: argparse.Namespace) -> int:
     from ..perception.tracking import TrackerSettings
 
     from ..errors import ConfigError
-    from ..fileio import check_output_dir, remove_results
+    from ..fileio import check_output_dir, remove_results, write_json
 
-    results = ("*.npz", "demonstrations.json")
+    results = ("*.npz", "demonstrations.json", "*.poses.json")
     check_output_dir(args.out, "-o", results, overwrite=args.overwrite)
     if args.fps is not None and not 0 < args.fps <= 1000:
         raise ConfigError(f"--fps: expected a frame rate in (0, 1000] per second, got {args.fps}")
@@ -138,16 +142,25 @@ def run(args: argparse.Namespace) -> int:
                              weighting=args.weighting, name=name, motion=args.motion, ink_spread=spread,
                              noise=noise)
                       for src, name in zip(args.sources, names)]
+    names = names or ["camera"]
     demos = [r.demonstration for r in recordings]
     # stills are no motion: nothing is carried between them
-    inferred = [None if args.no_grasp or r.motion == "stills" else infer_grasp(d) for r, d in zip(recordings, demos)]
+    inferred = [None if d is None or args.no_grasp or r.motion == "stills" else infer_grasp(d)
+                for r, d in zip(recordings, demos)]
     demos = [i if i is not None else d for d, i in zip(demos, inferred)]
     remove_results(args.out, results)
-    paths = save_demonstrations(args.out, demos)
-    for rec, path, demo in zip(recordings, paths, demos):
+    made = [d for d in demos if d is not None]
+    paths = iter(save_demonstrations(args.out, made) if made else [])
+    for rec, demo, name in zip(recordings, demos, names):
+        poses = write_json(args.out / f"{name}.poses.json", {"format": "dbnimit.poses", "format_version": 1,
+                                                              "name": name, **rec.poses()})
         seen = ", ".join(f"{n} {100 * f:.0f}%" for n, f in rec.seen_fraction().items())
-        print(f"{path}: {rec.demonstration.length} frames; seen: {seen}")
-        if rec.motion == "stills":
+        if demo is None:
+            why = "the marker map names no effector" if marker_map.effector is None else "a single frame"
+            print(f"{poses}: {len(rec.t)} frame{'s' if len(rec.t) != 1 else ''}; seen: {seen} (poses only: {why})")
+        else:
+            print(f"{next(paths)}: {demo.length} frames; seen: {seen}; poses: {poses.name}")
+        if rec.motion == "stills" and len(rec.t) > 1:
             print("  stills: every frame estimated on its own" + (" (chosen: the frames do not form a motion)"
                                                                    if args.motion == "auto" else ""))
         for body, jumps in rec.jumps.items():
@@ -158,7 +171,9 @@ def run(args: argparse.Namespace) -> int:
             how = (f"the world is {rec.camera.static[0]}'s frame" if rec.camera.declared
                    else f"{', '.join(rec.camera.static)} stayed rigid with one another")
             print(f"  camera motion taken out ({how}); those bodies rest")
-        unseen = rec.demonstration.metadata.get("unseen_objects")
+        if demo is None:
+            continue
+        unseen = demo.metadata.get("unseen_objects")
         if unseen:
             print(f"  warning: objects never detected (left out): {', '.join(unseen)}")
         if demo.grasp is not None:

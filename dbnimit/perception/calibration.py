@@ -26,7 +26,7 @@ import numpy as np
 from ..errors import DataError
 from .boards import BoardSpec, board_T_marker_from_corners
 from .camera_model import CameraIntrinsics
-from .edge_refine import refine_corners_by_edges
+from .edge_refine import edge_corners
 from .markers import marker_corner_points
 
 __all__ = ["CalibrationError", "BoardView", "CalibrationResult", "detect_board_view", "calibrate",
@@ -62,6 +62,7 @@ class BoardView:
     image_points: np.ndarray
     marker_ids: np.ndarray = field(default_factory=lambda: np.zeros(0, int))
     marker_corners: np.ndarray = field(default_factory=lambda: np.zeros((0, 4, 2)))
+    marker_edge_sigmas: np.ndarray | None = None   # px per marker: the corner σ its edge fits imply (NaN: no fit)
 
 
 def _gray(image: np.ndarray) -> np.ndarray:
@@ -114,7 +115,11 @@ def detect_board_view(image: np.ndarray, spec: BoardSpec, label: str = "image",
     if refine_markers:
         cells = int(board.getDictionary().markerSize) + 2
         gray_f = gray.astype(np.float32)
-        m_corners = np.array([refine_corners_by_edges(gray_f, c, cells) for c in m_corners])
+        fits = [edge_corners(gray_f, c, cells) for c in m_corners]
+        m_corners = np.array([c for c, _ in fits])
+        sigmas = np.array([np.nan if s is None else s for _, s in fits])
+        return BoardView(label, obj, ch_corners.reshape(-1, 2).astype(float), m_ids.ravel().astype(int), m_corners,
+                         sigmas), "ok"
     return BoardView(label, obj, ch_corners.reshape(-1, 2).astype(float), m_ids.ravel().astype(int), m_corners), "ok"
 
 
@@ -134,6 +139,7 @@ class CalibrationResult:
     views: tuple[BoardView, ...]
     ink_spread: float | None = None            # m: white spread into each black edge (ChArUco), None if unmeasured
     marker_corner_sigma: float | None = None   # px: noise of the markers' corners seen face-on (ChArUco)
+    edge_sigma_scale: float | None = None      # the markers' corner errors in units of their edge-fit σ (ChArUco)
     warnings: tuple[str, ...] = ()
 
     def to_yaml_dict(self, spec: BoardSpec) -> dict:
@@ -149,6 +155,8 @@ class CalibrationResult:
             out["ink_spread"] = float(f"{self.ink_spread:.6g}")
         if self.marker_corner_sigma is not None:
             out["marker_corner_sigma"] = float(f"{self.marker_corner_sigma:.4g}")
+        if self.edge_sigma_scale is not None:
+            out["edge_sigma_scale"] = float(f"{self.edge_sigma_scale:.4g}")
         return out
 
 
@@ -250,19 +258,23 @@ def calibrate(views: Iterable[BoardView | tuple[str, str]], image_size: tuple[in
                              camera_T_boards=camera_T_boards, views=tuple(used),
                              ink_spread=None if markers is None else markers[0],
                              marker_corner_sigma=None if markers is None else markers[1],
+                             edge_sigma_scale=None if markers is None else markers[2],
                              warnings=tuple(warnings))
 
 
 def ink_spread(views: Sequence[BoardView], intrinsics: CameraIntrinsics, camera_T_boards: dict[str, np.ndarray],
-               spec: BoardSpec) -> tuple[float, float] | None:
-    """(ink spread m, marker corner σ px): how far the markers' black squares appear shrunk at each edge (printed
-    side minus apparent side, halved), and the noise of their detected corners.
+               spec: BoardSpec) -> tuple[float, float, float | None] | None:
+    """(ink spread m, marker corner σ px, edge σ scale): how far the markers' black squares appear shrunk at each
+    edge (printed side minus apparent side, halved), and the noise of their detected corners.
 
     Each view's pose from the chessboard corners places every marker's printed corners; the apparent side L'
     is the one whose corners, projected, fit the detected (edge-refined) marker corners best — a linear least
     squares in L' after linearising the projection about the printed side; the median over views is the
     spread. The corners' residuals at that side, each scaled by cos(θ)^1.5 of its marker's viewing angle
-    (:class:`~dbnimit.perception.camera_model.CornerNoiseModel`), give the corner σ (1.4826 · MAD).
+    (:class:`~dbnimit.perception.camera_model.CornerNoiseModel`), give the corner σ (1.4826 · MAD); the same
+    residuals each divided by its marker's edge-fit σ (:func:`~dbnimit.perception.edge_refine.edge_corners`, no
+    angle scaling: the fit sees the foreshortened edges) give the edge σ scale, which turns a marker's own
+    edge-fit σ into its corner σ in any later image (None when the views carry no edge fits).
     None without markers."""
     from .camera_model import CornerNoiseModel
 
@@ -271,7 +283,7 @@ def ink_spread(views: Sequence[BoardView], intrinsics: CameraIntrinsics, camera_
     K, dist = intrinsics.K, np.asarray(intrinsics.dist, float)
     length = float(spec.marker_length)
     power = CornerNoiseModel.angle_power
-    per_view, parts = [], []
+    per_view, parts, in_edge_sigmas = [], [], []
     for view in views:
         T = camera_T_boards.get(view.label)
         if T is None or len(view.marker_ids) == 0:
@@ -279,7 +291,9 @@ def ink_spread(views: Sequence[BoardView], intrinsics: CameraIntrinsics, camera_
         rvec = cv2.Rodrigues(T[:3, :3])[0]
         num = den = 0.0
         rows = []
-        for marker_id, detected in zip(view.marker_ids, view.marker_corners):
+        fit_sigmas = view.marker_edge_sigmas if view.marker_edge_sigmas is not None else \
+            np.full(len(view.marker_ids), np.nan)
+        for marker_id, detected, fit_sigma in zip(view.marker_ids, view.marker_corners, fit_sigmas):
             if int(marker_id) not in id_to_index:
                 continue
             B = board_T_marker_from_corners(np.asarray(board.getObjPoints()[id_to_index[int(marker_id)]]).reshape(4, 3))
@@ -294,15 +308,20 @@ def ink_spread(views: Sequence[BoardView], intrinsics: CameraIntrinsics, camera_
             den += float(d @ d)
             camera_T_marker = T @ B
             ray = -camera_T_marker[:3, 3] / np.linalg.norm(camera_T_marker[:3, 3])
-            rows.append((d, r, max(float(camera_T_marker[:3, 2] @ ray), 0.1) ** power))
+            rows.append((d, r, max(float(camera_T_marker[:3, 2] @ ray), 0.1) ** power, fit_sigma))
         if den > 0:
             delta = num / den                                     # apparent = L + delta; spread = -delta / 2
             per_view.append(-0.5 * delta)
-            parts.extend(((r - d * delta) * c) for d, r, c in rows)
+            parts.extend(((r - d * delta) * c) for d, r, c, _ in rows)
+            in_edge_sigmas.extend(((r - d * delta) / s) for d, r, _, s in rows if np.isfinite(s) and s > 0)
     if not per_view:
         return None
     residuals = np.concatenate(parts)
-    return float(np.median(per_view)), float(1.4826 * np.median(np.abs(residuals - np.median(residuals))))
+    scale = None
+    if in_edge_sigmas:
+        scaled = np.concatenate(in_edge_sigmas)
+        scale = float(1.4826 * np.median(np.abs(scaled - np.median(scaled))))
+    return float(np.median(per_view)), float(1.4826 * np.median(np.abs(residuals - np.median(residuals)))), scale
 
 
 def coverage_image(result: CalibrationResult, max_width: int = 960, arrow_gain: float = 20.0) -> np.ndarray:

@@ -175,6 +175,11 @@ class CornerNoiseModel:
     ``dbnimit calibrate`` writes it (``marker_corner_sigma``, the markers' corner residuals against the pose the
     ChArUco chessboard corners give). ``angle_power`` 1.5: the ratio error / σ came out flattest over 0–75° on
     synthetic renders (docs/perception.md, "Errors that match the model").
+
+    ``edge_scale``: with it, a marker whose detection measured its own corner σ in the image (the scatter of its
+    edge fits, :func:`dbnimit.perception.edge_refine.edge_corners`: noise, blur, a smeared print and the marker's
+    size in pixels all widen it) has the corner σ ``edge_scale`` × that, instead of the one-number model;
+    ``dbnimit calibrate`` measures the scale on the ChArUco markers (``edge_sigma_scale``).
     """
 
     corner_sigma: float = 0.11
@@ -182,21 +187,30 @@ class CornerNoiseModel:
     cos_min: float = 0.1
     focal_sigma: float = 0.0      # relative σ of the focal length (calibration's std of fx / fx): depth σ = d · this
     principal_sigma: float = 0.0  # σ of the principal point / f (RMS of cx's and cy's std): lateral σ = d · this
+    edge_scale: float | None = None   # corner σ / edge-fit σ (calibrate's edge_sigma_scale); None: corner_sigma only
 
     def focal_term(self, distance: float) -> float:
         """m²: the per-axis variance the calibration's own uncertainty adds at ``distance``: depth d σ_f along the
         ray and d σ_c across it, on each of the two lateral axes (over 3 axes)."""
         return distance ** 2 * (self.focal_sigma ** 2 + 2.0 * self.principal_sigma ** 2) / 3.0
 
+    def corner_px(self, cos_angle: float, edge_sigma: float | None = None) -> float:
+        """px: σ of one corner of a marker seen at ``cos_angle``: ``edge_scale`` × its measured ``edge_sigma`` when
+        both are known, else ``corner_sigma / cos(θ)^angle_power``."""
+        if self.edge_scale is not None and edge_sigma is not None and np.isfinite(edge_sigma) and edge_sigma > 0:
+            return float(self.edge_scale * edge_sigma)
+        return float(self.corner_sigma / max(cos_angle, self.cos_min) ** self.angle_power)
+
     def marker_sigmas(self, camera_T_marker: np.ndarray, marker_length: float, cos_angle: float,
-                      intrinsics: CameraIntrinsics) -> tuple[float, float]:
-        """(σ position m, σ rotation rad), RMS per axis, of a marker at ``camera_T_marker``."""
+                      intrinsics: CameraIntrinsics, edge_sigma: float | None = None) -> tuple[float, float]:
+        """(σ position m, σ rotation rad), RMS per axis, of a marker at ``camera_T_marker``; ``edge_sigma``: the
+        corner σ its edge fits measured (px, ``MarkerDetection.corner_sigma``), used with ``edge_scale``."""
         import cv2
 
         rvec = cv2.Rodrigues(np.asarray(camera_T_marker, float)[:3, :3])[0]
         J = cv2.projectPoints(marker_corner_points(marker_length), rvec, np.asarray(camera_T_marker, float)[:3, 3],
                               intrinsics.K, np.asarray(intrinsics.dist, float))[1][:, :6]
-        sigma_c = self.corner_sigma / max(cos_angle, self.cos_min) ** self.angle_power
+        sigma_c = self.corner_px(cos_angle, edge_sigma)
         try:
             cov = sigma_c ** 2 * np.linalg.inv(J.T @ J)
         except np.linalg.LinAlgError:
@@ -227,7 +241,11 @@ def load_corner_noise(path: str | Path) -> "CornerNoiseModel":
             raise ConfigError(f"{where(str(path), f'calibration.std_px.{key}')}: expected a standard deviation "
                               f"(px, below fx), got {v!r}")
         relative[key] = float(v) / float(fx)
+    scale = data.get("edge_sigma_scale")
+    if scale is not None and (isinstance(scale, bool) or not isinstance(scale, (int, float)) or not 0 < scale < 1000):
+        raise ConfigError(f"{where(str(path), 'edge_sigma_scale')}: expected a positive number, got {scale!r}")
     return CornerNoiseModel(corner_sigma=float(value), focal_sigma=relative["fx"],
+                            edge_scale=None if scale is None else float(scale),
                             principal_sigma=float(np.sqrt(0.5 * (relative["cx"] ** 2 + relative["cy"] ** 2))))
 
 

@@ -243,8 +243,7 @@ def compound_pnp(compound: Compound, detections: Sequence[MarkerDetection], intr
             if corner_noise is None:
                 cov = max(sigma, CORNER_SIGMA_FLOOR) ** 2 * np.linalg.inv(J.T @ J)
             else:       # J is already weighted (W^1/2 J); Σ^1/2 per row from the corner model
-                s_c = np.repeat([corner_noise.corner_sigma / max(d.cos_angle, corner_noise.cos_min)
-                                 ** corner_noise.angle_power for d in kept], 8)
+                s_c = np.repeat([corner_noise.corner_px(d.cos_angle, d.corner_sigma) for d in kept], 8)
                 w = weights_of(kept)
                 A = np.linalg.inv(J.T @ J)
                 B = (J * (w * s_c)[:, None])
@@ -335,7 +334,8 @@ def observe_compound(compound: Compound, detections: Iterable[MarkerDetection],
         raise ConfigError("observe_compound: a CornerNoiseModel needs the camera's intrinsics")
     for det in own:
         if corner_model:
-            sp, sr = noise.marker_sigmas(det.camera_T_marker, det.marker_length, det.cos_angle, intrinsics)
+            sp, sr = noise.marker_sigmas(det.camera_T_marker, det.marker_length, det.cos_angle, intrinsics,
+                                         det.corner_sigma)
         else:
             sp, sr = noise.sigmas(det.distance, det.cos_angle, det.marker_length)
         sig_p.append(float(sp))

@@ -7,6 +7,9 @@ demonstrator's renders, docs/perception.md "Corner refinement"). Here each side 
 square is located where the intensity crosses halfway between the black border and the white
 quiet zone, sampled across the edge along its middle part; a line is fitted to those points
 and the corners are the intersections of neighbouring lines.
+
+The scatter of the edge points about their lines also says how well the corners are located in this very
+image (:func:`edge_corners`): noise, blur and a smeared print widen it, a long sharp edge narrows it.
 """
 
 from __future__ import annotations
@@ -14,7 +17,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-__all__ = ["refine_corners_by_edges"]
+__all__ = ["refine_corners_by_edges", "edge_corners"]
 
 MIN_CONTRAST = 20.0      # grey levels between the black border and the quiet zone for an edge sample to count
 MAX_SHIFT = 2.0          # px: a refined corner farther than this from the initial one is rejected (keep the initial)
@@ -27,25 +30,48 @@ def refine_corners_by_edges(gray: np.ndarray, corners: np.ndarray, cells: int, p
     Needs a light quiet zone of at least one module around the black square (the printed margin).
     Pass ``gray`` as float32 when refining many markers of one image (it is converted otherwise).
     """
+    return edge_corners(gray, corners, cells, passes)[0]
+
+
+def edge_corners(gray: np.ndarray, corners: np.ndarray, cells: int,
+                 passes: int = 2) -> tuple[np.ndarray, float | None]:
+    """(corners (4, 2), corner σ px or None) as :func:`refine_corners_by_edges`, with the per-axis RMS σ of the
+    refined corners the edge fits imply: each line's points scatter σ_e about it, so its offset at a corner
+    ``s`` px from the points' mean has variance σ_e² (1/N + s²/Σs_i²); a corner's two lines add, divided by the
+    sine² of their angle. None when the input corners are kept (no fit)."""
     gray = gray if gray.dtype == np.float32 else gray.astype(np.float32)
     initial = np.asarray(corners, float).reshape(4, 2)
     refined = initial
+    lines = []
     for _ in range(passes):
         lines = [_fit_edge(gray, refined[i], refined[(i + 1) % 4], refined.mean(axis=0), cells) for i in range(4)]
         if any(line is None for line in lines):
-            return initial
+            return initial, None
         points = [_intersect(lines[i - 1], lines[i]) for i in range(4)]
         if any(p is None for p in points):
-            return initial
+            return initial, None
         refined = np.array(points)
     if np.max(np.linalg.norm(refined - initial, axis=1)) > MAX_SHIFT:
-        return initial
-    return refined
+        return initial, None
+    variances = []
+    for i, corner in enumerate(refined):
+        a, b = lines[i - 1], lines[i]
+        sine = abs(a[1][0] * b[1][1] - a[1][1] * b[1][0])
+        variances.append((_offset_variance(a, corner) + _offset_variance(b, corner)) / (2.0 * max(sine, 0.2) ** 2))
+    return refined, float(np.sqrt(np.mean(variances)))
+
+
+def _offset_variance(line: tuple, point: np.ndarray) -> float:
+    """px²: variance of the fitted line's normal offset at ``point`` (its position along the line)."""
+    mean, direction, scatter, n, spread = line
+    s = float((point - mean) @ direction)
+    return scatter ** 2 * (1.0 / n + s ** 2 / spread)
 
 
 def _fit_edge(gray: np.ndarray, a: np.ndarray, b: np.ndarray, centre: np.ndarray,
-              cells: int) -> tuple[np.ndarray, np.ndarray] | None:
-    """(point, unit direction) of the edge from corner a to corner b, or None without enough contrast."""
+              cells: int) -> tuple[np.ndarray, np.ndarray, float, int, float] | None:
+    """(point, unit direction, σ of the points about the line px, number of points, Σ of their squared distances
+    along it from the point px²) of the edge from corner a to corner b, or None without enough contrast."""
     side = b - a
     length = float(np.linalg.norm(side))
     if length < 2.0:
@@ -75,11 +101,13 @@ def _fit_edge(gray: np.ndarray, a: np.ndarray, b: np.ndarray, centre: np.ndarray
     points = a + ts[rows, None] * side + crossing[:, None] * outward
     mean = points.mean(axis=0)
     _, _, vt = np.linalg.svd(points - mean)
-    return mean, vt[0]
+    along, across = (points - mean) @ vt[0], (points - mean) @ vt[1]
+    scatter = float(np.sqrt(np.sum(across ** 2) / max(len(points) - 2, 1)))
+    return mean, vt[0], scatter, len(points), max(float(np.sum(along ** 2)), 1e-9)
 
 
 def _intersect(line_a, line_b) -> np.ndarray | None:
-    (p, d), (q, e) = line_a, line_b
+    (p, d), (q, e) = line_a[:2], line_b[:2]
     A = np.column_stack([d, -e])
     if abs(np.linalg.det(A)) < 1e-6:
         return None

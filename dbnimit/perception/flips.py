@@ -13,14 +13,24 @@ on wins, and a run of flipped frames inside it is switched back as a whole.
 
 :func:`orientation_flips` counts what the issue calls a flip: frames whose perceived orientation
 jumps more than 10° from the previous frame while the true one moves less than 2°.
+
+In one frame, the neighbours decide (:func:`choose_by_neighbours`): a marker that shares a rigid compound (a
+board, a box) with other markers seen in the same image has a third pose, the one its neighbours predict
+through the compound's geometry; the hypothesis nearer that prediction for most neighbours is taken. The
+marker's pose stays its own (one of its two IPPE solutions); only the branch is chosen. A marker with no
+neighbour keeps IPPE's choice, and stills give nothing more to choose by.
 """
 
 from __future__ import annotations
 
+from dataclasses import replace
+from typing import Iterable
+
 import numpy as np
+
 from ..errors import DataError
 
-__all__ = ["consistent_branch", "orientation_flips", "FLIP_JUMP_DEG", "FLIP_TRUTH_DEG"]
+__all__ = ["consistent_branch", "orientation_flips", "choose_by_neighbours", "FLIP_JUMP_DEG", "FLIP_TRUTH_DEG"]
 
 FLIP_JUMP_DEG = 10.0
 """A perceived orientation change above this (degrees, frame to frame) ..."""
@@ -97,3 +107,52 @@ def orientation_flips(perceived_quats: np.ndarray, true_quats: np.ndarray, jump_
     ok = np.isfinite(jump) & np.isfinite(truth)
     return int(np.sum(ok & (jump > jump_deg) & (truth < truth_deg)))
 
+
+
+def _rotation_angle(A: np.ndarray, B: np.ndarray) -> float:
+    """Angle (rad) between the rotations of two 4x4 poses."""
+    c = (np.trace(A[:3, :3].T @ B[:3, :3]) - 1.0) / 2.0
+    return float(np.arccos(np.clip(c, -1.0, 1.0)))
+
+
+def choose_by_neighbours(detections: list, compounds: Iterable) -> list:
+    """``detections`` (:class:`~dbnimit.perception.markers.MarkerDetection`) with each marker's IPPE branch chosen
+    by its neighbours: for every other detected marker of a compound it belongs to, the neighbour's pose times the
+    compound's geometry predicts this one's; where the alternative solution is nearer that prediction (in
+    rotation) for more than half of its neighbours, best and alternative are swapped. Markers without an
+    alternative or without neighbours are returned as they are. The neighbours' own IPPE choices vote as detected
+    (one flipped neighbour among several is outvoted)."""
+    by_id = {d.marker_id: d for d in detections}
+    groups = [c for c in compounds if len(c.compound_T_markers) > 1]
+    out = []
+    for d in detections:
+        alternative = d.alternative_world_T_marker
+        if alternative is None:
+            out.append(d)
+            continue
+        votes = []
+        for compound in groups:
+            transforms = compound.compound_T_markers
+            if d.marker_id not in transforms:
+                continue
+            for other, compound_T_other in transforms.items():
+                n = by_id.get(other)
+                if other == d.marker_id or n is None:
+                    continue
+                predicted = n.world_T_marker @ np.linalg.solve(compound_T_other, transforms[d.marker_id])
+                votes.append(_rotation_angle(alternative, predicted) < _rotation_angle(d.world_T_marker, predicted))
+        out.append(_swapped(d) if votes and sum(votes) > len(votes) / 2 else d)
+    return out
+
+
+def _swapped(d):
+    """The detection with its alternative IPPE solution as the pose (and the former pose as the alternative)."""
+    world_T_camera = d.world_T_marker @ np.linalg.inv(d.camera_T_marker)
+    camera_T_marker = np.linalg.solve(world_T_camera, d.alternative_world_T_marker)
+    t = camera_T_marker[:3, 3]
+    distance = float(np.linalg.norm(t))
+    error = d.reprojection_error / d.ambiguity if d.ambiguity > 0 else d.reprojection_error
+    return replace(d, camera_T_marker=camera_T_marker, world_T_marker=d.alternative_world_T_marker,
+                   alternative_world_T_marker=d.world_T_marker, distance=distance,
+                   cos_angle=float(camera_T_marker[:3, 2] @ (-t / distance)), reprojection_error=float(error),
+                   ambiguity=float(d.ambiguity and 1.0 / d.ambiguity))

@@ -13,7 +13,7 @@ YAML layout (docs/perception.md has a full example)::
           5: {position: [0, 0.04, 0.05], orientation: [0, 0, 0, 1]}
       table:                            # or a printed board (boards.py: OpenCV's board frame)
         board: {type: charuco, squares: [7, 5], square_length: 0.04, marker_length: 0.03}
-    effector: hand                      # compound tracked as the effector (required)
+    effector: hand                      # compound tracked as the effector (optional: without it, poses only)
     arm: {torso: null, upper_arm: upper, forearm: fore}   # optional: HAL joint angles
     ink_spread: 0.0004                  # optional (m): print's white spread into each black edge (calibrate)
     world: table                        # optional: a static compound whose frame is the world (moving camera)
@@ -50,7 +50,7 @@ class MarkerMap:
 
     dictionary_name: str
     compounds: dict[str, Compound]
-    effector: str
+    effector: str | None                # None: the map names no effector (record writes poses, no demonstration)
     arm: dict[str, str | None] = field(default_factory=dict)   # torso/upper_arm/forearm -> compound name
     default_length: float = 0.05
     ink_spread: float | None = None     # m; None: not stated (record then uses the camera file's, if any)
@@ -114,9 +114,9 @@ class MarkerMap:
                 previous.append(str(name))
             compounds[str(name)] = compound
         effector = data.get("effector")
-        if effector not in compounds:
+        if effector is not None and effector not in compounds:
             raise ConfigError(f"{where(source, 'effector')}: expected the name of a compound "
-                              f"({', '.join(compounds)}), got {effector!r}")
+                              f"({', '.join(compounds)}) or no effector key, got {effector!r}")
         arm = data.get("arm") or {}
         if not isinstance(arm, dict) or set(arm) - set(_ARM_KEYS):
             raise ConfigError(f"{where(source, 'arm')}: expected a mapping with keys {list(_ARM_KEYS)}")

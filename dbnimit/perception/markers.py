@@ -17,7 +17,7 @@ import numpy as np
 from ..errors import ConfigError, DataError, where
 from ..poses import matrix_to_pose
 from .camera_model import CameraIntrinsics, marker_corner_points
-from .edge_refine import refine_corners_by_edges
+from .edge_refine import edge_corners
 
 __all__ = [
     "dictionary_names",
@@ -79,6 +79,7 @@ class MarkerDetection:
     marker_length: float         # m
     alternative_world_T_marker: np.ndarray | None = None  # the other IPPE solution (planar pose ambiguity)
     ambiguity: float = 0.0       # reprojection error of the best / the other solution: near 1 = cannot tell them apart
+    corner_sigma: float | None = None  # px: the corners' σ their edge fits imply in this image (None: not refined)
 
     @property
     def visibility(self) -> float:
@@ -135,15 +136,16 @@ class MarkerDetector:
             if length is None:
                 continue
             corners = corners.reshape(4, 2).astype(float)
+            sigma = None
             if gray_float is not None:
-                corners = refine_corners_by_edges(gray_float, corners, self._cells)
-            detection = self._pose(int(marker_id), corners, float(length), world_T_camera)
+                corners, sigma = edge_corners(gray_float, corners, self._cells)
+            detection = self._pose(int(marker_id), corners, float(length), world_T_camera, sigma)
             if detection is not None:
                 out.append(detection)
         return sorted(out, key=lambda d: d.marker_id)
 
-    def _pose(self, marker_id: int, corners: np.ndarray, length: float,
-              world_T_camera: np.ndarray) -> MarkerDetection | None:
+    def _pose(self, marker_id: int, corners: np.ndarray, length: float, world_T_camera: np.ndarray,
+              corner_sigma: float | None = None) -> MarkerDetection | None:
         obj = marker_corner_points(length)
         K, dist = self.intrinsics.K, self.intrinsics.dist
         # IPPE gives both poses a planar square can have; the second explains the image almost as well
@@ -169,7 +171,8 @@ class MarkerDetector:
         return MarkerDetection(marker_id=marker_id, corners=corners, camera_T_marker=camera_T_marker,
                                world_T_marker=world_T_camera @ camera_T_marker, distance=distance,
                                cos_angle=cos_angle, reprojection_error=float(errors[0]), marker_length=length,
-                               alternative_world_T_marker=alternative, ambiguity=ambiguity)
+                               alternative_world_T_marker=alternative, ambiguity=ambiguity,
+                               corner_sigma=corner_sigma)
 
 
 def _to_gray(image: np.ndarray, source: str | None) -> np.ndarray:

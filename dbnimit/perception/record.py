@@ -21,6 +21,7 @@ from ..errors import ConfigError, DataError
 from .camera_model import CameraIntrinsics, CornerNoiseModel, MarkerNoiseModel
 from .camera_motion import CameraMotion, apply_correction, camera_motion
 from .compounds import CompoundObservation, observe_compound
+from .flips import choose_by_neighbours
 from .hal_joints import hal_joint_angles
 from .marker_map import MarkerMap
 from .markers import MarkerDetector
@@ -73,14 +74,37 @@ def iter_frames(source: str | Path, fps: float | None = None) -> Iterator[tuple[
 @dataclass(frozen=True)
 class Recording:
     """A recorded demonstration plus what perception saw: per-compound observations and tracks, how the frames
-    were treated (``motion``: "video" or "stills"), the tracks' jumps and the camera's motion."""
+    were treated (``motion``: "video" or "stills"), the tracks' jumps and the camera's motion.
 
-    demonstration: Demonstration
+    ``demonstration`` is None when the map names no effector or there is a single frame (a demonstration needs
+    an effector and two time steps); the poses are then the recording (:meth:`poses`)."""
+
+    demonstration: Demonstration | None
     observations: dict[str, list[CompoundObservation | None]]
     tracks: dict[str, TrackedPoses]
     motion: str = "video"
     jumps: dict[str, list[dict]] = field(default_factory=dict)     # name -> [{frame, label, position_m, angle_deg}]
     camera: CameraMotion | None = None
+    t: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    labels: tuple[str, ...] = ()
+
+    def poses(self) -> dict:
+        """Plain data (JSON): per frame its time and label, and per compound its recorded pose (position m, xyzw)
+        where it was seen (None where not), with the per-axis σ of that frame's observation."""
+        frames = []
+        for k, (t, label) in enumerate(zip(self.t, self.labels)):
+            bodies = {}
+            for name, obs in self.observations.items():
+                track, o = self.tracks.get(name), obs[k]
+                if track is None or o is None:
+                    bodies[name] = None
+                    continue
+                bodies[name] = {"position": [float(v) for v in track.position[k]],
+                                "orientation": [float(v) for v in track.quat[k]],
+                                "sigma_position_m": float(o.sigma_position),
+                                "sigma_rotation_rad": float(o.sigma_rotation), "markers": list(o.marker_ids)}
+            frames.append({"t": float(t), "label": label, "bodies": bodies})
+        return {"motion": self.motion, "frames": frames}
 
     def seen_fraction(self) -> dict[str, float]:
         """Fraction of frames in which each compound had at least one detected marker."""
@@ -123,7 +147,9 @@ def record_frames(frames: Iterable[tuple[float, np.ndarray, str]], intrinsics: C
     :func:`~dbnimit.perception.camera_model.load_corner_noise`) gives each marker's σ from its corners' noise
     through the camera; default :class:`MarkerNoiseModel` (distance and angle only).
     A compound never seen is a DataError for the effector and arm segments; an object never seen is
-    left out of the demonstration (listed in ``metadata['unseen_objects']``).
+    left out of the demonstration (listed in ``metadata['unseen_objects']``). Each frame's markers have their
+    IPPE branch chosen by their neighbours on a shared compound (:func:`.flips.choose_by_neighbours`).
+    A map without an effector, or a single frame, gives no demonstration: ``Recording.poses()`` is the result.
     """
     if motion not in MOTIONS:
         raise ConfigError(f"motion {motion!r}: expected one of {', '.join(MOTIONS)}")
@@ -135,16 +161,17 @@ def record_frames(frames: Iterable[tuple[float, np.ndarray, str]], intrinsics: C
     times: list[float] = []
     labels: list[str] = []
     observations: dict[str, list[CompoundObservation | None]] = {n: [] for n in marker_map.compounds}
+    compounds = list(marker_map.compounds.values())
     for t, image, label in frames:
-        detections = detector.detect(image, world_T_camera, source=label)
+        detections = choose_by_neighbours(detector.detect(image, world_T_camera, source=label), compounds)
         times.append(t)
         labels.append(label)
         for cname, compound in marker_map.compounds.items():
             observations[cname].append(observe_compound(compound, detections, noise, weighting, intrinsics))
-    if len(times) < 2:
-        raise DataError(f"{name}: expected at least 2 frames, got {len(times)}")
+    if not times:
+        raise DataError(f"{name}: expected at least 1 frame, got none")
     t = np.asarray(times)
-    required = [marker_map.effector, *(v for v in marker_map.arm.values() if v)]
+    required = [c for c in (marker_map.effector, *marker_map.arm.values()) if c]
     unseen = []
     for cname, obs in observations.items():
         if not any(o is not None for o in obs):
@@ -154,8 +181,8 @@ def record_frames(frames: Iterable[tuple[float, np.ndarray, str]], intrinsics: C
             unseen.append(cname)
     seen = [c for c in observations if c not in unseen]
     # stills or video is judged in the camera's frame: a hand-held video moves every body smoothly there
-    mode = motion
-    if motion == "auto":
+    mode = "stills" if len(t) == 1 else motion
+    if mode == "auto":
         mode = "stills" if look_like_stills({c: observations[c] for c in seen}) else "video"
     camera = camera_motion(observations, [n for n in marker_map.object_names if n in seen], marker_map.world,
                            t if mode == "video" else None)
@@ -174,7 +201,6 @@ def record_frames(frames: Iterable[tuple[float, np.ndarray, str]], intrinsics: C
                                     quat=np.tile(Rotation.from_matrix(pose[:3, :3]).as_quat(), (len(t), 1)),
                                     velocity=np.zeros((len(t), 3)), angular_velocity=np.zeros((len(t), 3)))
     jumps = {c: _jumps(tr, observations[c], labels) for c, tr in tracks.items() if tr.resets} if mode == "video" else {}
-    effector = tracks[marker_map.effector]
     joints = None
     if marker_map.arm:
         torso = marker_map.arm.get("torso")
@@ -188,10 +214,13 @@ def record_frames(frames: Iterable[tuple[float, np.ndarray, str]], intrinsics: C
                  "track_jumps": {c: [j["label"] for j in js] for c, js in jumps.items()}})
     if camera is not None:
         meta["camera_motion"] = {"static": list(camera.static), "moved": camera.moved, "declared": camera.declared}
-    demo = Demonstration(t=t, effector=Trajectory(effector.position, effector.quat), objects=objects,
-                         joints=joints, name=name, metadata=meta)
+    demo = None
+    if marker_map.effector is not None and len(t) >= 2:
+        effector = tracks[marker_map.effector]
+        demo = Demonstration(t=t, effector=Trajectory(effector.position, effector.quat), objects=objects,
+                             joints=joints, name=name, metadata=meta)
     return Recording(demonstration=demo, observations=observations, tracks=tracks, motion=mode, jumps=jumps,
-                     camera=camera)
+                     camera=camera, t=t, labels=tuple(labels))
 
 
 def record(source: str | Path, intrinsics: CameraIntrinsics, marker_map: MarkerMap,
