@@ -122,6 +122,8 @@ def plan_from_trajectory(problem: Problem, Q: np.ndarray, method: str, seconds: 
                 # those beyond settings.conflict_sigmas count against constraints_met
                 "conflicts": [str(c) for c in conflicts],
                 "conflicts_counted": len(blocking),
+                # the grasped body in the collision model while held (:mod:`dbnimit.inference.carried`)
+                "carried_object": problem.carried[0] if problem.carried else None,
                 "predicted": {"success": prediction.success, "failed": prediction.failed,
                               "metrics": prediction.metrics, "releases": [list(r) for r in prediction.releases]},
                 **_limit_extras(problem, Q), **(extras or {})},
@@ -183,7 +185,8 @@ def _prediction(problem: Problem, Q: np.ndarray, state, checked, context):
     tip = np.tile(np.eye(4), (len(Qd), 1, 1))
     tip[:, :3, :3], tip[:, :3, 3] = dense.R, dense.p
     centers = problem.kin.centers(Qd)
-    clear = clearance(problem, centers).min(axis=(1, 2)) if problem.obstacles else np.full(len(Qd), np.inf)
+    clear = clearance(problem, centers, idx=lo, between=True).min(axis=(1, 2)) if problem.obstacles else \
+        np.full(len(Qd), np.inf)
     if checked is not None:   # the slices keep the sweep check's clearance to their neighbours
         per_slice = checked.slice_clearance.copy()
         if L > 1:
@@ -191,7 +194,8 @@ def _prediction(problem: Problem, Q: np.ndarray, state, checked, context):
             per_slice[1:] = np.minimum(per_slice[1:], checked.interval_clearance)
         clear[::m] = np.minimum(clear[::m], per_slice)
     grasp = None if problem.grasp is None else np.asarray(problem.grasp, float)[lo]
-    out = predict(context, td, Qd, tip, grasp, clear, centers, problem.kin.sphere_radii)
+    robot = getattr(problem.kin, "robot_spheres", centers.shape[1])   # the prediction carries the object itself
+    out = predict(context, td, Qd, tip, grasp, clear, centers[:, :robot], problem.kin.sphere_radii[:robot])
     return Prediction(out.success, out.failed, out.metrics, [(name, int(i) // m) for name, i in out.releases])
 
 
