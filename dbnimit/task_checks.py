@@ -5,7 +5,7 @@ ConfigError naming the file and the key.
 
 Moved out of :mod:`dbnimit.checks` (which checks plans, scenes and demonstrations against skills and robots)
 so that :mod:`dbnimit.task` can run these at load: they need only the placement of a Task's bodies
-(:mod:`dbnimit.execution.placement`), not the modules that load tasks.
+(:mod:`dbnimit.placement`), not the modules that load tasks.
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from .errors import ConfigError, where
-from .execution.placement import body_pose, nominal_context, place_body
+from .placement import body_pose, nominal_context, place_body
 
 __all__ = ["check_task_scene", "off_table", "EDGE_TOLERANCE_M", "OVERLAP_TOLERANCE_M", "GRASP_REACH_M"]
 

@@ -10,7 +10,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from ..errors import ConfigError, key_text, where
-from ..execution.placement import body_pose
+from ..placement import body_pose
 
 __all__ = ["Verdict", "params", "number", "object_name", "body_name", "track", "tilt_deg", "top_of", "lowest_z",
            "final_box", "extent_in", "moved_m"]

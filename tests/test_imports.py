@@ -18,8 +18,8 @@ FOLDERS = {"dbnimit": ROOT / "dbnimit", "dbnimit.factors": ROOT / "factors", "db
 
 KNOWN_CYCLES = [
     # One cycle remains: Skill.update imports the updater that builds Skills (learning.skill <-> learning.update <->
-    # learning.pipeline; issue 23's branch). The task file's check at load (task_checks, on execution.placement),
-    # the relation spec (relation.py, below scene and task) and the predicates' body_pose (execution.placement)
+    # learning.pipeline; issue 23's branch). The task file's check at load (task_checks, on placement),
+    # the relation spec (relation.py, below scene and task) and the predicates' body_pose (placement)
     # were cut from the one strongly connected group of 41 modules. Any other cycle fails.
     {"dbnimit.learning.pipeline", "dbnimit.learning.skill", "dbnimit.learning.update"},
 ]
@@ -79,3 +79,16 @@ def test_no_import_cycles_but_the_known_one():
     cycles = [set(c) for c in nx.strongly_connected_components(_graph()) if len(c) > 1]
     unexpected = [sorted(c) for c in cycles if not any(c <= known for known in KNOWN_CYCLES)]
     assert not unexpected, f"import cycles: {unexpected}"
+
+
+def test_the_modules_a_task_file_loads_import_first():
+    """Each module the loading of a task file reaches imports in a fresh interpreter before any other: a package's
+    __init__ that reads the shipped task files at import (dbnimit.execution) would close a cycle the static graph
+    above cannot see."""
+    import subprocess
+    import sys
+
+    for module in ("dbnimit.relation", "dbnimit.placement", "dbnimit.task_checks", "dbnimit.predicates",
+                   "dbnimit.scene", "dbnimit.task"):
+        done = subprocess.run([sys.executable, "-c", f"import {module}"], cwd=ROOT, capture_output=True, text=True)
+        assert done.returncode == 0, f"import {module}: {done.stderr[-2000:]}"

@@ -8,7 +8,7 @@ and which variant it is. Everything comes from the task file (docs/tasks.md): ea
 order), so a seed gives the same contexts whatever else the file says. A frame of another body
 (``frame_of``, the board's corners) follows that body's pose and size. The robot's start
 (:func:`home_q`) is the IK of the file's ``start`` pose. The :class:`Context` and the geometry that places the
-bodies live in :mod:`.placement` (they need a task, not the loader of task files).
+bodies live in :mod:`dbnimit.placement` (they need a task, not the loader of task files).
 """
 
 from __future__ import annotations
@@ -21,8 +21,8 @@ from scipy.spatial.transform import Rotation
 
 from ..errors import ConfigError
 from ..scene import Box
-from .placement import Context, body_pose, context_from, frame_position, nominal_context, start_joints
-from .placement import place_body as _place  # noqa: F401  (its name before placement.py, for synthetic, scene_io)
+from ..placement import Context, body_pose, context_from, frame_position, nominal_context, start_joints
+from ..placement import place_body as _place  # noqa: F401  (its name before placement.py, for synthetic, scene_io)
 
 __all__ = ["Context", "task_of", "simulated_tasks", "default_context", "sample_context", "sample_contexts",
            "with_forbidden", "with_variant", "variants", "home_q", "body_pose", "frame_position", "TASKS",

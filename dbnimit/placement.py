@@ -14,8 +14,8 @@ from typing import Any
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from ..errors import ConfigError, SceneError
-from ..scene import Box, Scene, Sphere
+from .errors import ConfigError, SceneError
+from .scene import Box, Scene, Sphere
 
 __all__ = ["Context", "body_pose", "frame_position", "place_body", "context_from", "nominal_context",
            "start_joints"]
@@ -181,8 +181,8 @@ def nominal_context(task: Any) -> Context:
 
 @lru_cache(maxsize=None)
 def _ik_start(robot: str, effector: tuple, orientation: tuple | None, seed: tuple | None) -> tuple[float, ...]:
-    from .. import ik, robots
-    from ..poses import pose_to_matrix
+    from . import ik, robots
+    from .poses import pose_to_matrix
 
     chain = robots.load(robot)
     q0 = np.zeros(chain.n) if seed is None else np.asarray(seed, float)
@@ -199,8 +199,8 @@ def _ik_start(robot: str, effector: tuple, orientation: tuple | None, seed: tupl
 
 def start_joints(task: Any, robot: str | None = None) -> np.ndarray:
     """The start joints of ``robot`` (default: the task's) for a Task: see :func:`dbnimit.execution.contexts.home_q`."""
-    from ..robots import profile_names
-    from ..robots.home import home_q as profile_home_q
+    from .robots import profile_names
+    from .robots.home import home_q as profile_home_q
 
     s = task.start
     robot = task.robot if robot is None else robot
