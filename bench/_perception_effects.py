@@ -202,6 +202,6 @@ def print_effects(rows: list[dict], record: list[dict]) -> None:
           "| demonstration |")
     print("|---|---|---|---|---|---|---|")
     for r in record:
-        print(f"| {r['frames']} | {r['motion_chosen']} | {r['record_mm']:.2f} / {r['record_worst_mm']:.1f} | "
+        print(f"| {r['frames']} | {r['motion_chosen']} | {r['record_mm']:.2f} / {r['record_worst_mm']:.2f} | "
               f"{r['per_frame_mm']:.2f} | {r['ratio']:.2f} | {r['jumps_reported']} | "
               f"{'yes' if r['demonstration'] else 'no (poses only)'} |")
