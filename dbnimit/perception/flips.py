@@ -109,12 +109,6 @@ def orientation_flips(perceived_quats: np.ndarray, true_quats: np.ndarray, jump_
 
 
 
-def _rotation_angle(A: np.ndarray, B: np.ndarray) -> float:
-    """Angle (rad) between the rotations of two 4x4 poses."""
-    c = (np.trace(A[:3, :3].T @ B[:3, :3]) - 1.0) / 2.0
-    return float(np.arccos(np.clip(c, -1.0, 1.0)))
-
-
 def choose_by_neighbours(detections: list, compounds: Iterable) -> list:
     """``detections`` (:class:`~dbnimit.perception.markers.MarkerDetection`) with each marker's IPPE branch chosen
     by its neighbours: for every other detected marker of a compound it belongs to, the neighbour's pose times the
@@ -122,27 +116,29 @@ def choose_by_neighbours(detections: list, compounds: Iterable) -> list:
     rotation) for more than half of its neighbours, best and alternative are swapped. Markers without an
     alternative or without neighbours are returned as they are. The neighbours' own IPPE choices vote as detected
     (one flipped neighbour among several is outvoted)."""
-    by_id = {d.marker_id: d for d in detections}
-    groups = [c for c in compounds if len(c.compound_T_markers) > 1]
-    out = []
-    for d in detections:
-        alternative = d.alternative_world_T_marker
-        if alternative is None:
-            out.append(d)
+    index = {d.marker_id: k for k, d in enumerate(detections)}
+    for_alternative = np.zeros(len(detections), int)
+    voters = np.zeros(len(detections), int)
+    for compound in compounds:
+        ids = [i for i in compound.compound_T_markers if i in index]
+        if len(ids) < 2:
             continue
-        votes = []
-        for compound in groups:
-            transforms = compound.compound_T_markers
-            if d.marker_id not in transforms:
+        rows = [index[i] for i in ids]
+        R_marker = np.array([compound.compound_T_markers[i][:3, :3] for i in ids])           # compound_R_marker
+        R_world = np.array([detections[k].world_T_marker[:3, :3] for k in rows])              # world_R_marker
+        R_compound = np.einsum("nij,nkj->nik", R_world, R_marker)                             # each neighbour's view
+        predicted = np.einsum("nij,mjk->mnik", R_compound, R_marker)                          # [marker, neighbour]
+        for m, k in enumerate(rows):
+            alternative = detections[k].alternative_world_T_marker
+            if alternative is None:
                 continue
-            for other, compound_T_other in transforms.items():
-                n = by_id.get(other)
-                if other == d.marker_id or n is None:
-                    continue
-                predicted = n.world_T_marker @ np.linalg.solve(compound_T_other, transforms[d.marker_id])
-                votes.append(_rotation_angle(alternative, predicted) < _rotation_angle(d.world_T_marker, predicted))
-        out.append(_swapped(d) if votes and sum(votes) > len(votes) / 2 else d)
-    return out
+            others = np.arange(len(ids)) != m
+            # cos of the angle grows with trace(Aᵀ P): the nearer hypothesis has the larger trace
+            best = np.einsum("ij,nij->n", R_world[m], predicted[m, others])
+            alt = np.einsum("ij,nij->n", alternative[:3, :3], predicted[m, others])
+            for_alternative[k] += int(np.sum(alt > best))
+            voters[k] += int(others.sum())
+    return [_swapped(d) if voters[k] and for_alternative[k] > voters[k] / 2 else d for k, d in enumerate(detections)]
 
 
 def _swapped(d):
