@@ -127,6 +127,7 @@ def test_calibrate_command_writes_the_yaml_record_reads(photos, tmp_path, capsys
     assert code == 0
     text = capsys.readouterr().out
     assert "reprojection RMS" in text and "skipped photos/p99_blank.png: no marker" in text
+    assert "their edge fits' sigma (edge_sigma_scale" in text
     intrinsics, world_T_camera = load_camera(out)
     assert abs(intrinsics.fx / TRUE.fx - 1) < 0.01 and (intrinsics.width, intrinsics.height) == (480, 360)
     assert np.allclose(world_T_camera, np.eye(4))

@@ -202,6 +202,9 @@ def run(args: argparse.Namespace) -> int:
         print(f"ink spread {1e3 * result.ink_spread:.2f} mm per edge: the markers appear {1e3 * apparent:.2f} mm wide, "
               f"printed {1e3 * spec.marker_length:.2f} mm (record subtracts it); marker corner noise "
               f"{result.marker_corner_sigma:.3f} px (record's per-marker sigma)")
+    if result.edge_sigma_scale is not None:
+        print(f"marker corner errors {result.edge_sigma_scale:.2f} x their edge fits' sigma (edge_sigma_scale: record "
+              f"gives each marker the corner sigma of its own image)")
     for warning in result.warnings:
         print(f"warning: {warning}")
     text = ("# camera intrinsics written by dbnimit calibrate (read by dbnimit record --intrinsics)\n"
