@@ -62,16 +62,20 @@ def edge_corners(gray: np.ndarray, corners: np.ndarray, cells: int,
 
 
 def _offset_variance(line: tuple, point: np.ndarray) -> float:
-    """px²: variance of the fitted line's normal offset at ``point`` (its position along the line)."""
-    mean, direction, scatter, n, spread = line
+    """px²: variance of the fitted line's normal offset at ``point`` (its position along the line), from the
+    scatter of the line's points about it."""
+    mean, direction, points = line
+    along = (points - mean) @ direction
+    across = (points - mean) @ np.array([-direction[1], direction[0]])
+    scatter2 = float(np.sum(across ** 2)) / max(len(points) - 2, 1)
     s = float((point - mean) @ direction)
-    return scatter ** 2 * (1.0 / n + s ** 2 / spread)
+    return scatter2 * (1.0 / len(points) + s ** 2 / max(float(np.sum(along ** 2)), 1e-9))
 
 
 def _fit_edge(gray: np.ndarray, a: np.ndarray, b: np.ndarray, centre: np.ndarray,
-              cells: int) -> tuple[np.ndarray, np.ndarray, float, int, float] | None:
-    """(point, unit direction, σ of the points about the line px, number of points, Σ of their squared distances
-    along it from the point px²) of the edge from corner a to corner b, or None without enough contrast."""
+              cells: int) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """(point, unit direction, the fitted edge points (n, 2)) of the edge from corner a to corner b, or None without
+    enough contrast."""
     side = b - a
     length = float(np.linalg.norm(side))
     if length < 2.0:
@@ -101,9 +105,7 @@ def _fit_edge(gray: np.ndarray, a: np.ndarray, b: np.ndarray, centre: np.ndarray
     points = a + ts[rows, None] * side + crossing[:, None] * outward
     mean = points.mean(axis=0)
     _, _, vt = np.linalg.svd(points - mean)
-    along, across = (points - mean) @ vt[0], (points - mean) @ vt[1]
-    scatter = float(np.sqrt(np.sum(across ** 2) / max(len(points) - 2, 1)))
-    return mean, vt[0], scatter, len(points), max(float(np.sum(along ** 2)), 1e-9)
+    return mean, vt[0], points
 
 
 def _intersect(line_a, line_b) -> np.ndarray | None:
