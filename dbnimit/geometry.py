@@ -254,6 +254,28 @@ def _grid(arrays: ObstacleArrays, inflation: float) -> ObstacleGrid:
     return grid
 
 
+#: Up to this many obstacles :func:`near_pairs` tests every (point, obstacle) pair directly (a scene with one or two
+#: spheres: 2–3× faster than the grid's cell lookups, measured on 50 000 sphere centres); beyond, the grid.
+DIRECT_OBSTACLES = 2
+
+
+def _all_pairs_within(arrays: ObstacleArrays, flat: np.ndarray, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The bounding-sphere test of :func:`near_pairs` on every (point, obstacle) pair, point-major."""
+    found, owners = [], []
+    for o in range(len(arrays)):
+        diff = flat - arrays.centers[o]
+        reach = w + arrays.bounds[o]
+        grown = np.maximum(reach, 0.0)
+        hit = np.flatnonzero((np.einsum("pd,pd->p", diff, diff) < grown * grown * (1.0 + 1e-9) + 1e-12) & (reach > 0))
+        found.append(hit)
+        owners.append(np.full(len(hit), o, dtype=np.intp))
+    i, o = np.concatenate(found), np.concatenate(owners)
+    if len(arrays) > 1:
+        order = np.argsort(i, kind="stable")
+        i, o = i[order], o[order]
+    return i, o
+
+
 def near_pairs(arrays: ObstacleArrays, points: np.ndarray, within: Any) -> tuple[np.ndarray, np.ndarray]:
     """Broad phase: the (point, obstacle) pairs (flat point index (P,), obstacle (P,)) whose bounding sphere
     comes within ``within`` (a number, or one per point, broadcast to ``points.shape[:-1]``) of the point; every
@@ -267,6 +289,9 @@ def near_pairs(arrays: ObstacleArrays, points: np.ndarray, within: Any) -> tuple
     top = float(w.max())
     if top + float(arrays.bounds.max()) <= 0:
         return np.zeros(0, np.intp), np.zeros(0, np.intp)
+    if len(arrays) <= DIRECT_OBSTACLES:   # one pass per obstacle over every point beats the grid's lookups
+        i, o = _all_pairs_within(arrays, flat, w)
+        return i, o
     i, o = _grid(arrays, max(top, 0.0)).candidates(flat)
     reach = np.maximum(w[i] + arrays.bounds[o], 0.0)
     diff = flat[i] - arrays.centers[o]

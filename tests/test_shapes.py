@@ -169,11 +169,14 @@ def _clutter(rng, count: int) -> list:
     return out
 
 
-def test_broad_phase_returns_the_pairs_of_the_full_check():
+@pytest.mark.parametrize("count", [2, 50])   # 2: the direct test of every pair (geometry.DIRECT_OBSTACLES); 50: the grid
+def test_broad_phase_returns_the_pairs_of_the_full_check(count):
     rng = np.random.default_rng(5)
-    obstacles = _clutter(rng, 50)
+    obstacles = _clutter(rng, count)
     arr = geometry.ObstacleArrays(obstacles)
     points = rng.uniform(-0.6, 0.6, size=(40, 25, 3))
+    if count < 10:   # around the few obstacles
+        points = arr.centers[rng.integers(count, size=(40, 25))] + rng.normal(0.0, 0.15, size=(40, 25, 3))
     within = rng.uniform(0.0, 0.1, size=(25,))  # one threshold per sphere, as the hinge's ρ_s + ε
     full = np.stack([geometry.signed_distance(ob, points)[0] for ob in obstacles], axis=-1)  # (40, 25, 50)
     close = full < within[:, None]
@@ -182,7 +185,7 @@ def test_broad_phase_returns_the_pairs_of_the_full_check():
     assert len(i) < close.size / 2, "the broad phase should leave most pairs out"
     sd = geometry.pair_distances(arr, points.reshape(-1, 3)[i], o, gradient=False)[0]
     keep = sd < np.broadcast_to(within, points.shape[:-1]).reshape(-1)[i]
-    found = np.zeros(close.shape, bool).reshape(-1, 50)
+    found = np.zeros(close.shape, bool).reshape(-1, count)
     found[i[keep], o[keep]] = True
     assert np.array_equal(found.reshape(close.shape), close)
     # distances(within): exact below the threshold, a lower bound at or above it elsewhere
