@@ -42,7 +42,9 @@ def trajectory_settings(skill, settings=None):
     if skill.trajectory is None:
         raise DataError(f"skill {skill.task.name!r} has no trajectory model; learn it with learn(task, demos, trajectory=True)")
     base = settings_for(skill, settings)
-    factors = tuple(f for f in base.factors if f not in ("motion", "trajectory_prior")) + ("trajectory_prior",)
+    # the motion factor's joint-step hinge (factors.joint_velocity) stays when the trajectory prior replaces it
+    kept = ("joint_velocity",) if "motion" in base.factors and "joint_velocity" not in base.factors else ()
+    factors = tuple(f for f in base.factors if f not in ("motion", "trajectory_prior")) + kept + ("trajectory_prior",)
     from ..factors.trajectory_prior import NAME, Params
 
     return base.with_(factors=factors, factor_params={**base.factor_params, NAME: Params(model=skill.trajectory)})
