@@ -34,6 +34,8 @@ from typing import Any
 
 import numpy as np
 
+from dbnimit.execution.reach import HAND_REACH  # the hand: the spheres this close to the tool point
+
 __all__ = ["SPHERE_RADIUS", "SPHERE_OFFSET", "SPHERE_WINDOW", "OBJECT_CLEARANCE", "APPROACH_REACH", "MAX_DRAWS",
            "keep_out", "work_slices", "carried_boxes", "draw_spheres", "path_spheres"]
 
@@ -43,8 +45,6 @@ SPHERE_WINDOW = (0.2, 0.8)
 OBJECT_CLEARANCE = 0.02
 APPROACH_REACH = 0.10
 """m: how far from its position at a grasp or release switch the tool's approach and retreat count as work."""
-HAND_REACH = 0.12
-"""m: the robot's collision spheres whose centre lies this close to the tool are its hand (kept clear at a switch)."""
 MAX_DRAWS = 500
 
 

@@ -81,7 +81,8 @@ def _horizontal_gap_to_path(obstacles, a: np.ndarray, b: np.ndarray) -> float:
 
 @pytest.mark.parametrize("robot", ["panda", "xarm6"])
 def test_a_variant_placed_for_another_robot_keeps_its_meaning(robot):
-    from dbnimit.execution.obstacle_layouts import _home_gap, robot_reach
+    from dbnimit.execution.obstacle_layouts import _home_gap
+    from dbnimit.execution.reach import robot_reach
     from dbnimit.geometry import distances
 
     context = sample_contexts("pick_and_place", 1, seed=100)[0]

@@ -17,18 +17,17 @@ start configuration (the task's home) keeps the gap the task robot's keeps.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-from functools import lru_cache
 from typing import Any
 
 import numpy as np
 
 from ..scene import Box, Sphere
 from ..errors import ConfigError
+from .reach import Reach, robot_reach
 from .variants import GENERATORS, Listed
 
 __all__ = ["PICK", "PLACE", "TRANSPORT_HEIGHT", "column_obstacles", "u_shape_obstacles", "fitted_u_shape", "variant_obstacles",
-           "Reach", "robot_reach", "HAND_REACH"]
+           "MIN_TOP"]
 
 PICK = np.array([0.5, 0.25, 1.0])
 """Nominal pick position of the mug on Zora's table (m, world frame; the arm's base is at the origin)."""
@@ -89,51 +88,8 @@ def fitted_u_shape(pick: np.ndarray, place: np.ndarray, transport_height: float 
     return u_shape_obstacles(pick, place, transport_height, back_offset, fitted, top)
 
 
-HAND_REACH = 0.12
-"""m: the robot's collision spheres whose centre lies this close to the tool point are its hand."""
 MIN_TOP = 0.10
 """m: the lowest the U's upper plate comes down above the path for a robot's home (room for the forearm)."""
-
-
-@dataclass(frozen=True)
-class Reach:
-    """What a layout needs of a robot: its base (the first joint's origin, (3,)), its collision spheres at the
-    task's start configuration (``home_centers`` (S, 3), ``home_radii`` (S,)) and how far its hand's spheres reach
-    from the tool point along the tool's x and y (``hand`` (2,), m: perpendicular to the approach axis)."""
-
-    robot: str
-    base: np.ndarray
-    home_centers: np.ndarray
-    home_radii: np.ndarray
-    hand: np.ndarray
-
-    @property
-    def sideways(self) -> float:
-        """How far (m) the hand reaches sideways from the tool point, in any direction about the approach axis."""
-        return float(np.max(self.hand))
-
-
-@lru_cache(maxsize=32)
-def _reach(task_name: str, robot: str) -> Reach:
-    from .. import robots
-    from ..checks import open_gripper, reach_sphere
-    from .contexts import home_q, task_of
-
-    chain = robots.load(robot)
-    q = home_q(task_of(task_name), robot)
-    tip = np.asarray(chain.fk(q), float)
-    acting = open_gripper(chain)                            # the start: the gripper open
-    centers, radii = np.asarray(chain.sphere_centers(q), float)[acting], np.asarray(chain.sphere_radii, float)[acting]
-    near = np.linalg.norm(centers - tip[:3, 3], axis=1) <= HAND_REACH
-    local = (centers[near] - tip[:3, 3]) @ tip[:3, :3]
-    hand = np.max(np.abs(local[:, :2]) + radii[near][:, None], axis=0) if near.any() else np.zeros(2)
-    return Reach(robot, reach_sphere(chain)[0], centers, radii, hand)
-
-
-def robot_reach(context, robot: str | None = None) -> Reach:
-    """The :class:`Reach` of ``robot`` (default: the task's) at ``context``'s task's start (cached per task and robot)."""
-    name = context.spec.name if context.spec is not None else context.task
-    return _reach(name, robot or context.spec.robot)
 
 
 def _home_gap(reach: Reach, obstacles: list) -> float:
