@@ -274,6 +274,10 @@ def scene_variant(tmp_path: Path, name: str, old: str, new: str) -> Path:
     ("inside", "center: [0.56, 0.0, 0.9], radius: 0.045", "center: [0.47, -0.17, 0.8], radius: 0.08",
      "objects.object.position: expected a point outside every obstacle"),
     ("below", "0.47, -0.17, 0.79", "0.47, -0.17, 0.30", "objects.object.position: expected a point on or above the table"),
+    ("over", "center: [0.56, 0.0, 0.9], radius: 0.045", "center: [0.47, -0.17, 0.9], radius: 0.03",
+     "obstacles[0]: expected room for 'object' where it stands (the gripper takes it there), got a sphere"),
+    ("home", "center: [0.56, 0.0, 0.9], radius: 0.045", "center: [0.42, 0.0, 1.2], radius: 0.05",
+     "obstacles[0]: expected the robot's start configuration clear of it, got a sphere"),
     ("start", "start_q: default", "start_q: [100, 0, 0, 0, 0, 0]", "start_q[0]: expected an angle inside zora's joint range"),
     ("joints", "start_q: default", "start_q: [0, 0, 0]", "start_q: expected 6 joint angles"),
     ("flat", "center: [0.56, 0.0, 0.9]", "center: [0.56, 0.0]", "obstacles[0].sphere.center: expected [x, y, z]"),
@@ -297,7 +301,9 @@ def test_good_scenes_pass_the_checks(ws):
         checks.check_scene(skill, ctx, "default", "scene.yaml")
         obstacles = column_obstacles(pick=ctx.position("object"), place=ctx.position("target") + [0, 0, 0.04])
         checks.check_scene(skill, ctx.with_obstacles(obstacles, "column"), "home", "scene.yaml")
-        u_shape = fitted_u_shape(ctx.position("object"), ctx.position("target"))
+        # the task file's U (transport 15 cm over the box's centre): at 20 cm over the marker the upper plate
+        # holds Zora's home wrist 3 cm deep, which the room check refuses
+        u_shape = fitted_u_shape(ctx.position("object"), ctx.position("target") + [0, 0, 0.04], 0.15)
         checks.check_scene(skill, ctx.with_obstacles(list(u_shape), "u"), "home", "scene.yaml")
     whiteboard = with_patch(default_context("whiteboard"))
     checks._check_not_inside_obstacles(whiteboard, "wb.yaml")

@@ -17,22 +17,10 @@ FOLDERS = {"dbnimit": ROOT / "dbnimit", "dbnimit.factors": ROOT / "factors", "db
            "dbnimit.tasks": ROOT / "tasks", "dbnimit.bench": ROOT / "bench"}
 
 KNOWN_CYCLES = [
-    # One strongly connected group remains (measured when the branches of issue 24 met the others): it is closed by
-    # task.py checking a task file at load (task -> checks -> execution.contexts -> task; the learning modules are in
-    # it only through that: learning.update no longer imports learning.skill or learning.pipeline), and by
-    # predicates/_common.py taking body_pose from execution.contexts while task_scene validates success trees with
-    # the predicates registry. Cutting task -> checks alone leaves 10 modules in it. To be cut; any other cycle fails.
-    {"dbnimit.baselines.astar", "dbnimit.baselines.greedy", "dbnimit.baselines.ladder", "dbnimit.baselines.targets",
-     "dbnimit.checks", "dbnimit.execution.clutter", "dbnimit.execution.contexts", "dbnimit.execution.execute",
-     "dbnimit.execution.obstacle_io", "dbnimit.execution.obstacle_layouts", "dbnimit.execution.plan_io",
-     "dbnimit.execution.predicted", "dbnimit.execution.variants", "dbnimit.factors.trajectory_prior", "dbnimit.fusion",
-     "dbnimit.inference.adapter", "dbnimit.inference.batch", "dbnimit.inference.constraints", "dbnimit.inference.engines",
-     "dbnimit.inference.forced", "dbnimit.inference.gtsam_engine", "dbnimit.inference.gtsam_graph",
-     "dbnimit.inference.isam2", "dbnimit.inference.judge", "dbnimit.inference.nll", "dbnimit.inference.obstacles",
-     "dbnimit.inference.problem", "dbnimit.inference.replanning", "dbnimit.inference.requests",
-     "dbnimit.inference.seeds", "dbnimit.learning.relations", "dbnimit.learning.skill",
-     "dbnimit.learning.trajectory", "dbnimit.learning.update", "dbnimit.predicates", "dbnimit.predicates._common",
-     "dbnimit.reproduction", "dbnimit.scene", "dbnimit.task", "dbnimit.task_scene", "dbnimit.demonstrator.spec"},
+    # None remains: the task file's check at load (task_checks, on placement), the relation spec (relation.py, below
+    # scene and task) and the predicates' body_pose (placement) were cut from the one strongly connected group of 41
+    # modules, and Skill.update's circle (learning.skill <-> learning.update <-> learning.pipeline) by checked.py and
+    # constraints.py (issue 23's branch). Any cycle fails.
 ]
 
 
@@ -90,3 +78,16 @@ def test_no_import_cycles_but_the_known_one():
     cycles = [set(c) for c in nx.strongly_connected_components(_graph()) if len(c) > 1]
     unexpected = [sorted(c) for c in cycles if not any(c <= known for known in KNOWN_CYCLES)]
     assert not unexpected, f"import cycles: {unexpected}"
+
+
+def test_the_modules_a_task_file_loads_import_first():
+    """Each module the loading of a task file reaches imports in a fresh interpreter before any other: a package's
+    __init__ that reads the shipped task files at import (dbnimit.execution) would close a cycle the static graph
+    above cannot see."""
+    import subprocess
+    import sys
+
+    for module in ("dbnimit.relation", "dbnimit.placement", "dbnimit.task_checks", "dbnimit.predicates",
+                   "dbnimit.scene", "dbnimit.task"):
+        done = subprocess.run([sys.executable, "-c", f"import {module}"], cwd=ROOT, capture_output=True, text=True)
+        assert done.returncode == 0, f"import {module}: {done.stderr[-2000:]}"
