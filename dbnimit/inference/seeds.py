@@ -1,18 +1,18 @@
-"""Initial trajectories for the batch solve: IK of the fused mean, and homotopy seeds around obstacles.
+"""Initial trajectories for the batch solve: IK of the fused mean, and sampled seeds around obstacles.
 
 The fused mean at slice t is the precision-weighted mean of the effector positions every task
 constraint asks for (the mean of the product of Gaussians, thesis §5.4.3's heuristic target).
 IK is a damped-least-squares update (thesis §3.6.3, the ``dls`` method of dbnimit.ik) run for
-all slices at once — one vectorised FK per iteration instead of L separate solves. Homotopy seeds
-lift the fused path over / beside each obstacle it passes near with a smooth bump, so that a
-U-shaped obstacle that traps the straight seed has seeds on the other side of it.
+all slices at once — one vectorised FK per iteration instead of L separate solves. Where that seed
+collides, the homotopy seeds replace its colliding windows by joint-space paths of a sampling planner
+(:mod:`.sampling`, thesis §7.2), so that a U-shaped obstacle or a shelf that traps the straight seed
+has a seed on the far side of it.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from ..geometry import distances, support_half_width
 from .problem import Problem
 
 __all__ = ["fused_targets", "ik_batch", "ik_sequential", "fused_seed", "initial_trajectory", "homotopy_seeds"]
@@ -98,53 +98,20 @@ def _pin_start(problem: Problem, Q: np.ndarray) -> np.ndarray:
     return Q
 
 
-def detour_directions(travel: np.ndarray, D: int) -> list[np.ndarray]:
-    """Directions to push a path around an obstacle: up, both sides across ``travel``, and down (3-D); both
-    sides in 2-D."""
-    norm = np.linalg.norm(travel)
-    travel = travel / norm if norm > 1e-9 else np.eye(D)[0]
-    if D == 2:
-        side = np.array([-travel[1], travel[0]])
-        return [side, -side]
-    up = np.array([0.0, 0.0, 1.0])
-    side = np.cross(travel, up)
-    side = side / np.linalg.norm(side) if np.linalg.norm(side) > 1e-9 else np.array([0.0, 1.0, 0.0])
-    return [up, side, -side, -up]
-
-
-def homotopy_seeds(problem: Problem, count: int = 4) -> list[np.ndarray]:
-    """Seeds whose effector path is lifted around each obstacle near the fused path (up, down, and to both sides)."""
-    if not problem.obstacles or not problem.relations:
+def homotopy_seeds(problem: Problem, count: int = 1) -> list[np.ndarray]:
+    """Seeds that go around the obstacles the fused seed collides with: its colliding windows replaced by paths of
+    the sampling planner (:func:`.sampling.sampled_seed`, OMPL's RRT-Connect in joint space, shortcut), one per
+    planner seed (``count``); none when the fused seed is clear or no window could be connected."""
+    if not problem.obstacles:
         return []
-    targets, _ = fused_targets(problem)
-    L, D = targets.shape
-    reach = float(np.max(problem.kin.sphere_radii, initial=0.0)) + problem.settings.obstacle_margin
-    directions = detour_directions(targets[-1] - targets[0], D)
-    offsets = np.zeros((len(directions), L, D))
-    for obs in problem.obstacles:
-        # slices whose target comes within reach of the obstacle's surface (its centre distance made a box's
-        # whole neighbourhood "near", so the bump also moved the start)
-        near = distances([obs], targets)[0][:, 0] < reach + 0.05
-        if not near.any():
-            continue
-        lo, hi = np.flatnonzero(near)[[0, -1]]
-        pad = max(2, (hi - lo) // 2)
-        tt = np.arange(L)
-        window = np.clip(np.minimum((tt - (lo - pad)) / max(pad, 1), ((hi + pad) - tt) / max(pad, 1)), 0.0, 1.0)
-        bump = 0.5 - 0.5 * np.cos(np.pi * window)
-        for k, direction in enumerate(directions):
-            # push the path to the obstacle's far side along `direction` (a box: its half-width along it);
-            # several obstacles: the largest push, not their sum (a U of three boxes pushed the path 1 m off)
-            half = support_half_width(obs, direction)
-            along = (obs.center - targets) @ direction
-            lift = np.maximum(half + reach + 0.05 + along, 0.0)
-            offsets[k] = np.maximum(offsets[k] @ direction, bump * lift.max())[:, None] * direction
+    from .sampling import sampled_seed
+
+    straight = fused_seed(problem)
     seeds = []
-    base = _base_configuration(problem)
-    for k in range(min(count, len(directions))):
-        if not np.any(offsets[k]):
-            continue
-        seeds.append(_pin_start(problem, ik_sequential(problem, targets + offsets[k], base)))
+    for k in range(count):
+        found = sampled_seed(problem, straight, seed=problem.settings.sampling_seed + 101 * k)
+        if found is not None:
+            seeds.append(_pin_start(problem, found[0]))
     return seeds
 
 

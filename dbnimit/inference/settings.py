@@ -120,6 +120,16 @@ class InferenceSettings:
         Typed parameters per factor type: ``{name: mapping or the module's Params}``, e.g.
         ``{"joint_limits": {"margin": 0.02}}`` (a task file's ``reproduction.factor_params``); validated by the
         factor module's ``Params`` dataclass, read with :meth:`params`.
+    sampling_resolution
+        Joint-space step (rad; m in point mode) at which the sampling planner checks a motion
+        (:mod:`.sampling`): no joint moves more between two checked configurations (0.05 let paths clip).
+    sampling_seconds
+        Time budget (s) of one RRT-Connect query and its path simplification.
+    sampling_seed
+        Seed of OMPL's random number generator for the sampled seeds (the same seed, the same path).
+    replan_window_pad
+        Slices the replanning window (:meth:`.replanning.Replanner.replan`) extends beyond the slices that a new
+        obstacle reaches, on each side.
     """
 
     factors: tuple[str, ...] = DEFAULT_FACTORS
@@ -164,6 +174,10 @@ class InferenceSettings:
     point_radius: float = 0.0
     marginals: bool = False
     factor_params: Mapping[str, Any] = field(default_factory=dict, compare=False)
+    sampling_resolution: float = 0.01
+    sampling_seconds: float = 1.0
+    sampling_seed: int = 0
+    replan_window_pad: int = 6
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "factors", tuple(self.factors))
@@ -175,7 +189,8 @@ class InferenceSettings:
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not value >= 0 or value == float("inf"):
                 raise ConfigError(f"InferenceSettings: {f.name} = {value!r}; expected a finite number >= 0")
         for name in ("observation_sigma", "start_sigma", "free_start_sigma", "velocity_sigma", "obstacle_sigma",
-                     "sweep_fraction", "obstacle_sweep_step", "constraint_sigma"):
+                     "sweep_fraction", "obstacle_sweep_step", "constraint_sigma", "sampling_resolution",
+                     "sampling_seconds"):
             if getattr(self, name) <= 0:
                 raise ConfigError(f"InferenceSettings: {name} = {getattr(self, name)!r}; expected a number > 0")
         if not 0.0 < self.sweep_continuation_ratio < 1.0:
@@ -194,7 +209,8 @@ class InferenceSettings:
         if self.gtsam_optimizer not in ("lm", "dogleg"):
             raise ConfigError(f"InferenceSettings: gtsam_optimizer = {self.gtsam_optimizer!r}; expected 'lm' or "
                               "'dogleg'")
-        for name in ("obstacle_interpolation", "obstacle_sweep_max", "sweep_continuation_rounds", "constraint_rounds"):
+        for name in ("obstacle_interpolation", "obstacle_sweep_max", "sweep_continuation_rounds", "constraint_rounds",
+                     "sampling_seed", "replan_window_pad"):
             if int(getattr(self, name)) != getattr(self, name):
                 raise ConfigError(f"InferenceSettings: {name} = {getattr(self, name)!r}; expected a whole number >= 0")
         if self.seeds not in ("single", "auto", "all"):
