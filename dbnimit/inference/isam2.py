@@ -7,7 +7,10 @@ the solvers' ``solve(problem, init, damping, max_iterations)``, so the hard-cons
 index, added as new factors) and iterates on. Observations arrive as factors — :meth:`observe` puts z̃_t → q_t on an
 executed slice, one update re-solves the rest — and a changed problem (an obstacle seen, an object that moved) is
 another swap of the problem's factors, the observations kept. No anchor at a plan: the trust region is the step
-control.
+control. Executing a converged plan is another regime (:meth:`Isam2Solver.load` with ``executing``): relinearisation
+only of variables that moved more than ``isam2_execution_threshold`` and only every ``isam2_execution_skip`` updates,
+so that an observation costs one partial re-elimination and almost no Python factor call. The dogleg stays: with
+Gauss–Newton steps iSAM2 loaded at a replanned trajectory jumped 0.3 rad along a joint the task leaves free.
 """
 
 from __future__ import annotations
@@ -38,14 +41,19 @@ class Isam2Solver:
         self.observed: dict[int, np.ndarray] = {}
         self.update_seconds: list[float] = []
         self.updates = 0
+        self.executing = False  # held in the execution regime (load(..., executing=True))
 
-    def _params(self, s: InferenceSettings) -> gtsam.ISAM2Params:
+    def _params(self, s: InferenceSettings, executing: bool = False) -> gtsam.ISAM2Params:
         params = gtsam.ISAM2Params()
         dogleg = gtsam.ISAM2DoglegParams()
         dogleg.setInitialDelta(s.isam2_initial_delta)
         params.setOptimizationParams(dogleg)
-        params.setRelinearizeThreshold(s.isam2_relinearize_threshold)
-        params.relinearizeSkip = 1
+        if executing:
+            params.setRelinearizeThreshold(s.isam2_execution_threshold)
+            params.relinearizeSkip = int(s.isam2_execution_skip)
+        else:
+            params.setRelinearizeThreshold(s.isam2_relinearize_threshold)
+            params.relinearizeSkip = 1
         # QR, not Cholesky: the augmented-Lagrangian rows grow stiff (σ down to 1e-5 m) and the normal equations'
         # conditioning (squared) made Cholesky report an indeterminate system on the U-shape scene
         params.setFactorization("QR")
@@ -73,10 +81,12 @@ class Isam2Solver:
         return gtsam.PriorFactorVector(q_key(t), np.asarray(q, dtype=float),
                                        gtsam.noiseModel.Isotropic.Sigma(n, self.problem.settings.start_sigma))
 
-    def load(self, problem: Problem, init: np.ndarray) -> None:
-        """A fresh iSAM2 over ``problem`` linearised at ``init`` (L, n), with the observations made so far."""
+    def load(self, problem: Problem, init: np.ndarray, executing: bool = False) -> None:
+        """A fresh iSAM2 over ``problem`` linearised at ``init`` (L, n), with the observations made so far; in the
+        execution regime when ``executing`` (``init`` is a converged plan: module docstring)."""
         s = self.settings or problem.settings
-        self.isam = gtsam.ISAM2(self._params(s))
+        self.isam = gtsam.ISAM2(self._params(s, executing))
+        self.executing = bool(executing)
         self.problem = problem
         build = build_graph(problem, np.asarray(init, dtype=float))
         graph = build.graph
@@ -108,8 +118,8 @@ class Isam2Solver:
     def solve(self, problem: Problem, init: np.ndarray | None = None, damping: float | None = None,
               max_iterations: int | None = None) -> BatchResult:
         """MAP of ``problem`` by iSAM2 updates from ``init``: continued on the held iSAM2 when it holds the same horizon
-        at ``init`` (a multiplier round, a replan), else loaded fresh. ``damping`` is not used (the trust region
-        adapts itself)."""
+        at ``init`` (a multiplier round, a replan) in the planning regime, else loaded fresh. ``damping`` is not used
+        (the trust region adapts itself)."""
         s = self.settings or problem.settings
         started = time.perf_counter()
         if init is None:
@@ -118,7 +128,7 @@ class Isam2Solver:
             init = initial_trajectory(problem)
         init = np.asarray(init, dtype=float)
         held = self.isam is not None and self.problem is not None and self.problem.L == problem.L
-        if held and np.array_equal(self.estimate(), init):
+        if held and not self.executing and np.array_equal(self.estimate(), init):
             if problem is not self.problem:
                 self.swap(problem)
         else:

@@ -145,9 +145,10 @@ def retime(waypoints: np.ndarray, fractions: np.ndarray) -> np.ndarray:
 
 
 def colliding_windows(problem: Problem, Q: np.ndarray, model: CollisionModel | None = None,
-                      first: int = 0) -> list[tuple[int, int]]:
+                      first: int = 0, pad: int | None = None) -> list[tuple[int, int]]:
     """Windows [a, b] of slices (a < b, from ``first`` on) that cover every collision of ``Q`` (L, n) — slices and the
-    sweep between them below the model's clearance — padded by a run's length (at least 3 slices) on each side
+    sweep between them below the model's clearance — padded by ``pad`` slices (default: a run's length, at least 3) on
+    each side
     and widened until both ends are valid; overlapping windows are merged. A run whose padded window has no valid end
     is left out (nothing to connect to)."""
     model = model or CollisionModel(problem)
@@ -167,8 +168,8 @@ def colliding_windows(problem: Problem, Q: np.ndarray, model: CollisionModel | N
     flagged = np.flatnonzero(bad)
     splits = np.flatnonzero(np.diff(flagged) > 1)
     for lo, hi in zip(np.r_[flagged[0], flagged[splits + 1]], np.r_[flagged[splits], flagged[-1]]):
-        pad = max(3, int(hi - lo) + 1)
-        a, b = max(int(lo) - pad, first), min(int(hi) + pad, L - 1)
+        extra = max(3, int(hi - lo) + 1) if pad is None else int(pad)
+        a, b = max(int(lo) - extra, first), min(int(hi) + extra, L - 1)
         while a > first and bad[a]:
             a -= 1
         while b < L - 1 and bad[b]:
@@ -182,13 +183,13 @@ def colliding_windows(problem: Problem, Q: np.ndarray, model: CollisionModel | N
     return runs
 
 
-def sampled_seed(problem: Problem, Q: np.ndarray, seed: int | None = None, first: int = 0
-                 ) -> tuple[np.ndarray, list[SampledPath]] | None:
+def sampled_seed(problem: Problem, Q: np.ndarray, seed: int | None = None, first: int = 0,
+                 seconds: float | None = None) -> tuple[np.ndarray, list[SampledPath]] | None:
     """``Q`` (L, n) with every colliding window (:func:`colliding_windows` from slice ``first`` on, closer than the
     obstacle margin ε so that the seed starts outside the hinge; closer than δ where no window's ends keep ε) replaced
-    by a sampled, shortcut path between the window's ends, laid on its slices at constant joint-space speed; the planner's paths
-    with it. None when ``Q`` is clear or no window
-    could be connected."""
+    by a sampled, shortcut path between the window's ends, laid on its slices at constant joint-space speed; the
+    planner's paths with it (each query within ``seconds``, default ``sampling_seconds``). None when ``Q`` is clear or
+    no window could be connected."""
     for required in (problem.settings.obstacle_margin, problem.settings.hard_clearance):
         model = CollisionModel(problem, required=required)
         windows = colliding_windows(problem, Q, model, first=first)
@@ -198,7 +199,7 @@ def sampled_seed(problem: Problem, Q: np.ndarray, seed: int | None = None, first
         return None
     out, paths = np.array(Q, dtype=float), []
     for k, (a, b) in enumerate(windows):
-        path = plan_motion(problem, out[a], out[b], seed=None if seed is None else seed + k, model=model)
+        path = plan_motion(problem, out[a], out[b], seconds, seed=None if seed is None else seed + k, model=model)
         paths.append(path)
         if path.found:
             # constant joint-space speed: the fused seed's own timing crossed a switch of targets in one interval,

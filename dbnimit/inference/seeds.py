@@ -15,7 +15,8 @@ import numpy as np
 
 from .problem import Problem
 
-__all__ = ["fused_targets", "ik_batch", "ik_sequential", "fused_seed", "initial_trajectory", "homotopy_seeds"]
+__all__ = ["fused_targets", "ik_batch", "ik_sequential", "fused_seed", "initial_trajectory", "homotopy_seeds",
+           "detour_seed"]
 
 
 def fused_targets(problem: Problem) -> tuple[np.ndarray, np.ndarray]:
@@ -127,3 +128,45 @@ def ik_sequential(problem: Problem, targets: np.ndarray, q0: np.ndarray) -> np.n
         previous = ik_batch(problem, targets[t:t + 1], previous[None, :])[0]
         Q[t] = previous
     return Q
+
+
+def detour_seed(problem: Problem, Q: np.ndarray, obstacles) -> np.ndarray:
+    """``Q`` (K, n) with the effector path bent around ``obstacles`` (ObstacleData): at the slices where the effector
+    comes within its sphere's reach plus the margin of an obstacle, the path is pushed along the obstacle's outward
+    normal (its component across the path; "up" where the path runs through the centre) by what it lacks, with a
+    cosine bump over those slices and as many on each side, and followed by IK warm from ``Q``. A cheap seed on one
+    side of an obstacle that appeared on the path (replanning), where the path through it leaves LM a saddle."""
+    from ..geometry import arrays_of, pair_distances
+
+    Q = np.array(Q, dtype=float)
+    K = len(Q)
+    if not obstacles or K < 3:
+        return Q
+    P = problem.kin.evaluate(Q).p
+    D = P.shape[1]
+    reach = float(np.max(problem.kin.sphere_radii, initial=0.0)) + problem.settings.obstacle_margin
+    tangent = np.gradient(P, axis=0)
+    tangent /= np.maximum(np.linalg.norm(tangent, axis=1, keepdims=True), 1e-12)
+    arrays = arrays_of(list(obstacles))
+    offset = np.zeros((K, D))
+    tt = np.arange(K)
+    for o in range(len(arrays)):
+        sd, grad, _ = pair_distances(arrays, P, np.full(K, o))
+        need = np.maximum(reach - sd, 0.0)
+        if not need.any():
+            continue
+        worst = int(np.argmax(need))
+        u = grad[worst] - (grad[worst] @ tangent[worst]) * tangent[worst]
+        if np.linalg.norm(u) < 0.3:  # through the centre: go over it (3-D) or to its left (2-D)
+            u = np.eye(D)[-1] if D == 3 else np.array([-tangent[worst, 1], tangent[worst, 0]])
+            u = u - (u @ tangent[worst]) * tangent[worst]
+        u /= np.linalg.norm(u)
+        lo, hi = np.flatnonzero(need)[[0, -1]]
+        pad = max(2, int(hi - lo + 1))
+        window = np.clip(np.minimum((tt - (lo - pad)) / pad, ((hi + pad) - tt) / pad), 0.0, 1.0)
+        bump = 0.5 - 0.5 * np.cos(np.pi * window)
+        offset = offset + bump[:, None] * float(need.max()) * u
+    moved = np.any(offset != 0.0, axis=1)
+    if problem.kin.point:
+        return np.where(moved[:, None], Q + offset, Q)
+    return np.where(moved[:, None], ik_batch(problem, P + offset, Q, mask=moved), Q)

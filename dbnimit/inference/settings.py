@@ -127,9 +127,15 @@ class InferenceSettings:
         Time budget (s) of one RRT-Connect query and its path simplification.
     sampling_seed
         Seed of OMPL's random number generator for the sampled seeds (the same seed, the same path).
+    replan_window
+        How the batch replan (``replan_engine: batch``) re-solves after a new obstacle: "window" (only the slices the
+        changed scene reaches, from a sampled seed around it, both ends held) or "tail" (the whole remaining horizon).
     replan_window_pad
-        Slices the replanning window (:meth:`.replanning.Replanner.replan`) extends beyond the slices that a new
-        obstacle reaches, on each side.
+        Slices the replanning window extends beyond those the new obstacle reaches (within the margin), on each side.
+    isam2_execution_threshold, isam2_execution_skip
+        The iSAM2 that executes a plan (:meth:`.isam2.Isam2Solver.load` with ``executing``) relinearises a variable
+        only when its step exceeds this (rad), every ``isam2_execution_skip`` updates: the plan is converged, an
+        observation moves it by the tracking error (at 1e-3 rad every update relinearised and cost 4–30 ms).
     """
 
     factors: tuple[str, ...] = DEFAULT_FACTORS
@@ -177,14 +183,17 @@ class InferenceSettings:
     sampling_resolution: float = 0.01
     sampling_seconds: float = 1.0
     sampling_seed: int = 0
-    replan_window_pad: int = 6
+    replan_window: str = "window"
+    replan_window_pad: int = 3
+    isam2_execution_threshold: float = 0.01
+    isam2_execution_skip: int = 1
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "factors", tuple(self.factors))
         for f in fields(self):
             value: Any = getattr(self, f.name)
             if f.name in ("factors", "factor_params", "seeds", "marginals", "geodesic_acceleration", "constraint_repair",
-                          "strategy", "solver", "gtsam_optimizer", "replan_engine"):
+                          "strategy", "solver", "gtsam_optimizer", "replan_engine", "replan_window"):
                 continue
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not value >= 0 or value == float("inf"):
                 raise ConfigError(f"InferenceSettings: {f.name} = {value!r}; expected a finite number >= 0")
@@ -206,11 +215,16 @@ class InferenceSettings:
             raise ConfigError(f"InferenceSettings: solver = {self.solver!r}; expected one of {', '.join(SOLVERS)}")
         if self.replan_engine not in ("batch", "isam2"):
             raise ConfigError(f"InferenceSettings: replan_engine = {self.replan_engine!r}; expected 'batch' or 'isam2'")
+        if self.replan_window not in ("window", "tail"):
+            raise ConfigError(f"InferenceSettings: replan_window = {self.replan_window!r}; expected 'window' or 'tail'")
+        if self.isam2_execution_skip < 1:
+            raise ConfigError(f"InferenceSettings: isam2_execution_skip = {self.isam2_execution_skip!r}; expected a "
+                              "whole number >= 1")
         if self.gtsam_optimizer not in ("lm", "dogleg"):
             raise ConfigError(f"InferenceSettings: gtsam_optimizer = {self.gtsam_optimizer!r}; expected 'lm' or "
                               "'dogleg'")
         for name in ("obstacle_interpolation", "obstacle_sweep_max", "sweep_continuation_rounds", "constraint_rounds",
-                     "sampling_seed", "replan_window_pad"):
+                     "sampling_seed", "isam2_execution_skip", "replan_window_pad"):
             if int(getattr(self, name)) != getattr(self, name):
                 raise ConfigError(f"InferenceSettings: {name} = {getattr(self, name)!r}; expected a whole number >= 0")
         if self.seeds not in ("single", "auto", "all"):
