@@ -23,7 +23,7 @@ from dbnimit.inference.problem import Problem, make_obstacle
 from dbnimit.inference.replanning import Replanner
 
 __all__ = ["time_batch", "time_plan", "time_linearize", "time_incremental", "time_replan", "appearing_obstacle_cases",
-           "time_replan_cases"]
+           "time_replan_cases", "time_sampled"]
 
 
 def time_batch(problem: Problem, init: np.ndarray | None = None, repeats: int = 5) -> dict[str, Any]:
@@ -136,6 +136,7 @@ def time_replan(problem: Problem, obstacle, seen: int, noise: float = 1e-3, seed
         replanner.step(replanner.planned(replanner.time) + rng.normal(0.0, noise, problem.n))
     Q = replanner.estimate()
     return {"ms": 1e3 * seconds, "iterations": last.iterations, "rounds": last.rounds, "from_slice": seen,
+            "window": tuple(int(k) for k in last.window),
             "collision_free": bool(last.collision_free), "constraints_met": bool(last.constraints_met),
             "end_collision_free": collision_free(replanner.problem, Q),
             "end_constraints_met": constraints_met(replanner.problem, Q), "nll": nll(replanner.problem, Q)}
@@ -184,3 +185,23 @@ def time_replan_cases(problem: Problem, cases: list[tuple[int, Any]], noise: flo
             "iterations_median": float(np.median([r["iterations"] for r in rows])) if rows else float("nan"),
             "end_collision_free": sum(r["end_collision_free"] for r in rows),
             "end_constraints_met": sum(bool(r["end_constraints_met"]) for r in rows)}
+
+
+def time_sampled(problem: Problem) -> dict[str, Any]:
+    """The sampling planner's path as a plan of its own (:func:`dbnimit.inference.sampling.sampled_seed` on the fused
+    seed, no optimisation), scored under the DBN: time (ms, IK of the fused seed included), the shared NLL,
+    collision-free, constraints-met, and the planner's own figures (queries, configurations checked). ``found`` is
+    False where the fused seed is already clear or no window could be connected (then ``q`` is the fused seed)."""
+    from dbnimit.inference.sampling import sampled_seed
+    from dbnimit.inference.seeds import fused_seed
+
+    t0 = time.perf_counter()
+    straight = fused_seed(problem)
+    found = sampled_seed(problem, straight)
+    seconds = time.perf_counter() - t0
+    Q = straight if found is None else found[0]
+    paths = [] if found is None else found[1]
+    return {"ms": 1e3 * seconds, "found": found is not None, "queries": len(paths),
+            "states_checked": int(sum(p.states for p in paths)), "nll": nll(problem, Q),
+            "collision_free": collision_free(problem, Q), "constraints_met": constraints_met(problem, Q),
+            "min_clearance_m": min_clearance(problem, Q), "q": Q}

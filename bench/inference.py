@@ -95,7 +95,7 @@ def horizon_row(T: int, repeats: int, replan_cases: int = 10) -> dict[str, Any]:
     from dbnimit.bench import _scenes as scenes
     from dbnimit.baselines import astar
     from dbnimit.bench._inference_timing import (appearing_obstacle_cases, time_batch, time_incremental, time_plan,
-                                                time_replan, time_replan_cases)
+                                                time_replan, time_replan_cases, time_sampled)
     from dbnimit.inference.adapter import from_skill
     from dbnimit.inference.judge import collision_free, constraints_met
     from dbnimit.inference.nll import nll
@@ -129,21 +129,41 @@ def horizon_row(T: int, repeats: int, replan_cases: int = 10) -> dict[str, Any]:
                                       "graph_error", "graph_error_reference", "collision_free", "constraints_met")))
     row["ratio_isam2_plan_over_batch"] = _r(run["plan_ms"] / user["ms_median"], 2)
     row["isam2_max_dq_vs_reference"] = float(f"{run['max_dq_vs_reference']:.3g}")
+    # before: every update relinearises what moved more than the planning threshold (the execution regime's off)
+    planning = replace(problem, settings=problem.settings.with_(
+        isam2_execution_threshold=problem.settings.isam2_relinearize_threshold, isam2_execution_skip=1))
+    before = time_incremental(planning, reference=False)
+    row.update(_fields("isam2_planning_regime", before, ("ms_median", "ms_p99", "collision_free", "constraints_met")))
+    row["ratio_isam2_execution_over_planning_regime"] = _r(run["ms_median"] / before["ms_median"], 3)
+    sampled = time_sampled(problem)
+    row.update(_fields("sampled", sampled, ("ms", "found", "queries", "states_checked", "nll", "collision_free",
+                                            "constraints_met", "min_clearance_m")))
     replan = time_replan(problem, replan_obstacle(), seen=T // 3)
     row.update(_fields("replan", replan, ("ms", "iterations", "rounds", "collision_free", "constraints_met",
                                           "end_collision_free", "end_constraints_met")))
+    row["replan_window"] = list(replan["window"])
+    # before: the whole remaining horizon re-solved (replan_window: tail)
+    on_tail = replace(problem, settings=problem.settings.with_(replan_window="tail"))
+    replan_tail = time_replan(on_tail, replan_obstacle(), seen=T // 3)
+    row.update(_fields("replan_tail", replan_tail, ("ms", "iterations", "rounds", "end_collision_free",
+                                                    "end_constraints_met")))
+    row["ratio_replan_window_over_tail"] = _r(replan["ms"] / replan_tail["ms"], 3)
     on_isam2 = replace(problem, settings=problem.settings.with_(replan_engine="isam2"))
     replan_isam2 = time_replan(on_isam2, replan_obstacle(), seen=T // 3)
     row.update(_fields("replan_isam2", replan_isam2, ("ms", "iterations", "rounds", "end_collision_free",
                                                       "end_constraints_met")))
     row["ratio_replan_isam2_over_batch"] = _r(replan_isam2["ms"] / replan["ms"], 2)
     if replan_cases > 0:
-        cases = time_replan_cases(problem, appearing_obstacle_cases(problem, user["q"], replan_cases))
-        row.update({"replan_cases": len(cases["cases"]), "replan_cases_ms_median": _r(cases["ms_median"]),
-                    "replan_cases_ms_max": _r(cases["ms_max"]),
-                    "replan_cases_iterations_median": _r(cases["iterations_median"]),
-                    "replan_cases_end_collision_free": int(cases["end_collision_free"]),
-                    "replan_cases_end_constraints_met": int(cases["end_constraints_met"])})
+        drawn = appearing_obstacle_cases(problem, user["q"], replan_cases)
+        for prefix, on in (("replan_cases", problem), ("replan_cases_tail", on_tail)):
+            cases = time_replan_cases(on, drawn)
+            row.update({prefix: len(cases["cases"]), f"{prefix}_ms_median": _r(cases["ms_median"]),
+                        f"{prefix}_ms_max": _r(cases["ms_max"]),
+                        f"{prefix}_iterations_median": _r(cases["iterations_median"]),
+                        f"{prefix}_end_collision_free": int(cases["end_collision_free"]),
+                        f"{prefix}_end_constraints_met": int(cases["end_constraints_met"])})
+        row["ratio_replan_cases_window_over_tail"] = _r(row["replan_cases_ms_median"]
+                                                        / row["replan_cases_tail_ms_median"], 3)
     greedy_s, g = _greedy_seconds(skill, show.scene, chain, repeats)
     a = astar.plan(skill, show.scene, chain)
     astar_nll = nll(problem, a.q)
@@ -207,7 +227,24 @@ def ushape_row(steps: int = 100, methods: tuple[str, ...] = USHAPE_METHODS) -> d
             "seconds": _r(plan.seconds),
             "extras": {k: _extra(v) for k, v in plan.extras.items()},
         }
+    out["sampled"] = _sampled_on(show, skill)
     return out
+
+
+def _sampled_on(show, skill) -> dict[str, Any]:
+    """The sampling planner's path itself on a showcase scene (no optimisation), judged like the methods: the shared
+    NLL, constraints met, no collision in the sphere model or in PyBullet."""
+    from dbnimit.bench import _scenes as scenes
+    from dbnimit.bench._inference_timing import time_sampled
+    from dbnimit.inference.adapter import from_skill
+
+    fig = time_sampled(from_skill(skill, show.scene))
+    sim = scenes.simulator_check(fig["q"], show.scene.obstacles, robot="zora", between=1)
+    checks = {"constraints_met": bool(fig["constraints_met"]), "collision_free": bool(fig["collision_free"]),
+              "pybullet_collision_free": sim.collision_free}
+    return {"success": all(checks.values()), "nll": _r(fig["nll"]), "checks": checks, "found": fig["found"],
+            "min_clearance_sphere_model_m": _r(fig["min_clearance_m"], 4),
+            "min_distance_pybullet_m": _r(sim.min_distance, 4), "seconds": _r(fig["ms"] / 1e3), "states_checked": fig["states_checked"]}
 
 
 def run(args: argparse.Namespace) -> int:

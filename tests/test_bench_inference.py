@@ -15,10 +15,11 @@ HORIZON_KEYS = ("batch_ms_median", "batch_warm_ms_median", "isam2_ms_median", "i
                 "isam2_graph_error", "isam2_graph_error_reference", "isam2_max_dq_vs_reference", "replan_iterations",
                 "replan_cases_ms_median", "batch_gtsam_ms_median", "batch_core_gtsam_ms_median",
                 "ratio_gtsam_over_numpy", "isam2_plan_ms", "ratio_isam2_plan_over_batch", "replan_isam2_ms",
-                "ratio_replan_isam2_over_batch")
+                "ratio_replan_isam2_over_batch", "replan_tail_ms", "ratio_replan_window_over_tail", "sampled_ms",
+                "isam2_planning_regime_ms_median", "replan_cases_tail_ms_median")
 #: every method / variant reports both success flags
 FLAGGED = ("batch", "batch_core", "batch_warm", "batch_ladder", "batch_gtsam", "batch_core_gtsam", "isam2", "replan",
-           "greedy", "astar")
+           "greedy", "astar", "sampled", "isam2_planning_regime")
 
 
 @pytest.mark.slow
@@ -51,7 +52,10 @@ def test_bench_inference_json_keys(tmp_path):
     assert (grow["from_T"], grow["to_T"]) == (20, 24) and grow["T_ratio"] == pytest.approx(1.2)
     assert grow["batch_ms_median"] == pytest.approx(
         result["horizons"]["24"]["batch_ms_median"] / result["horizons"]["20"]["batch_ms_median"], abs=0.01)
-    assert set(result["ushape"]) == {"batch", "incremental", "greedy", "astar"}
+    assert set(result["ushape"]) == {"batch", "incremental", "greedy", "astar", "sampled"}
+    sampled = result["ushape"].pop("sampled")  # the planner's path itself, judged without the solver's own flags
+    assert set(sampled["checks"]) == {"constraints_met", "collision_free", "pybullet_collision_free"}
+    assert sampled["success"] == all(sampled["checks"].values())
     for method, r in result["ushape"].items():
         assert set(r["checks"]) == {"constraints_met", "collision_free", "within_limits", "converged", "pybullet_collision_free"}
         assert r["success"] == all(r["checks"].values())
