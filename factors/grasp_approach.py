@@ -27,7 +27,7 @@ from ..errors import ConfigError
 from ._params import number, numbers
 from ..geometry import ObstacleArrays
 from ..inference.obstacles import ObstacleData
-from ._terms import PairContext, PairTerm, SliceContext, SliceTerm, SparseRows
+from ._terms import PairContext, PairTerm, SliceContext, SliceTerm
 from .interpolated_obstacle import fractions, interpolated_hinge_rows
 from .obstacle import hinge_rows
 
@@ -75,7 +75,9 @@ def grasp_onset(grasp, L: int) -> int | None:
 
 def hand_spheres(kin) -> np.ndarray:
     """(S,) bool: the collision spheres moved by every joint (the last link: palm and fingers)."""
-    counts = getattr(getattr(kin, "chain", None), "sphere_joint_counts", None)
+    counts = getattr(kin, "sphere_joint_counts", None)
+    if counts is None:
+        counts = getattr(getattr(kin, "chain", None), "sphere_joint_counts", None)
     if counts is None:
         return np.ones(len(kin.sphere_radii), bool)
     return np.asarray(counts) >= kin.n
@@ -130,18 +132,6 @@ def approach_obstacle(problem, onset: int) -> ObstacleData:
     return ObstacleData("box", center, half_extents=half, R=R, label=label)
 
 
-def _masked(r: np.ndarray, J, on: np.ndarray):
-    """Rows and Jacobian with the rows outside ``on`` (K, rows) zeroed (dense or SparseRows)."""
-    r = np.where(on, r, 0.0)
-    if J is None:
-        return r, None
-    if isinstance(J, SparseRows):
-        keep = on[J.slots, J.rows]
-        return r, SparseRows(J.slots[keep], J.rows[keep], J.values[keep], J.shape,
-                             None if J.curvature is None else J.curvature[keep], None if J.cross is None else J.cross[keep])
-    return r, np.where(on[..., None], J, 0.0)
-
-
 def build(problem) -> list:
     """A slice term and a pair term of S hinge rows (zero where masked), or nothing without a grasp or a robot."""
     if getattr(problem.kin, "point", False) or not problem.relations:
@@ -152,14 +142,15 @@ def build(problem) -> list:
     window = problem.settings.params(NAME).window
     obstacle = approach_obstacle(problem, onset)
     mask = sphere_masks(problem.L, onset, int(round(window * (problem.L - 1))), hand_spheres(problem.kin))
+    if getattr(problem, "sphere_active", None) is not None:
+        mask &= problem.sphere_active   # the gripper's state, the carried object (:mod:`dbnimit.inference.carried`)
     arrays = ObstacleArrays([obstacle])
     eps, sigma = problem.settings.obstacle_margin, problem.settings.obstacle_sigma
     radii = problem.kin.sphere_radii
     S = len(radii)
 
-    def evaluate_slices(ctx: SliceContext):
-        r, J = hinge_rows(ctx, arrays, radii, eps, sigma)
-        return _masked(r, J, mask[np.asarray(ctx.idx)])
+    def evaluate_slices(ctx: SliceContext):   # only the acting spheres' pairs are evaluated
+        return hinge_rows(ctx, arrays, radii, eps, sigma, active=mask[np.asarray(ctx.idx)])
 
     terms = [SliceTerm(NAME, S, evaluate_slices, {obstacle.label: slice(0, S)}, needs_spheres=True)]
     m = int(problem.settings.obstacle_interpolation)
@@ -167,11 +158,8 @@ def build(problem) -> list:
         return terms
     taus = fractions(m)
 
-    def evaluate_pairs(pctx: PairContext):
-        on = np.tile(mask[np.asarray(pctx.idx) + 1], (1, len(taus)))  # a pair acts as its later slice does
-        r, Ja, Jb = interpolated_hinge_rows(pctx, arrays, radii, eps, sigma, taus, S)
-        _, Jb = _masked(r, Jb, on)
-        return (*_masked(r, Ja, on), Jb)
+    def evaluate_pairs(pctx: PairContext):   # a pair acts as its later slice does
+        return interpolated_hinge_rows(pctx, arrays, radii, eps, sigma, taus, S, mask[np.asarray(pctx.idx) + 1])
 
     terms.append(PairTerm(f"{NAME}_between", m * S, evaluate_pairs, {f"{obstacle.label}:between": slice(0, m * S)},
                           fractions=tuple(float(x) for x in taus)))
