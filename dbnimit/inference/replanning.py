@@ -244,7 +244,8 @@ def window_problem(problem: Problem, a: int, b: int, q_a: np.ndarray, q_b: np.nd
     if q_b is not None:
         mean[-1], var[-1] = np.asarray(q_b, dtype=float), problem.settings.start_sigma ** 2
     return Problem(tail.kin, tail.t[cut], rels, mean, var, list(tail.obstacles), tail.start_q, tail.default_start,
-                   tail.settings, None if tail.grasp is None else tail.grasp[cut])
+                   tail.settings, None if tail.grasp is None else tail.grasp[cut],
+                   None if tail.sphere_active is None else tail.sphere_active[cut], tail.carried)
 
 
 def _widened(multipliers: Multipliers, obstacles: int) -> Multipliers:

@@ -26,14 +26,24 @@ __all__ = ["SampledPath", "CollisionModel", "plan_motion", "colliding_windows", 
 
 
 class CollisionModel:
-    """Clearance of configurations in ``problem``'s collision model: valid where every robot sphere keeps at least
-    ``required`` m from every obstacle (default: the hard clearance δ the optimiser enforces)."""
+    """Clearance of configurations in ``problem``'s collision model: valid where every acting robot sphere keeps at
+    least ``required`` m from every obstacle (default: the hard clearance δ the optimiser enforces). ``active`` (S,)
+    the spheres that act (default: all; :meth:`over` the slices of a window: those acting at any of them — the
+    carried object's, the gripper's open or closed ones)."""
 
-    def __init__(self, problem: Problem, required: float | None = None, resolution: float | None = None) -> None:
+    def __init__(self, problem: Problem, required: float | None = None, resolution: float | None = None,
+                 active: np.ndarray | None = None) -> None:
         self.problem = problem
         self.required = float(problem.settings.hard_clearance if required is None else required)
         self.resolution = float(problem.settings.sampling_resolution if resolution is None else resolution)
+        self.active = None if active is None else np.asarray(active, dtype=bool)
         self.states = 0  # configurations checked
+
+    def over(self, a: int, b: int) -> "CollisionModel":
+        """The same model with the spheres that act anywhere in slices [a, b] (between them included)."""
+        acting = self.problem.active_spheres(np.arange(a, b + 1)) if hasattr(self.problem, "active_spheres") else None
+        return CollisionModel(self.problem, self.required, self.resolution,
+                              None if acting is None else np.any(acting, axis=0))
 
     def clearances(self, Q: np.ndarray) -> np.ndarray:
         """Least sphere-to-obstacle clearance (K,) of each configuration (K, n); +inf without obstacles."""
@@ -41,7 +51,10 @@ class CollisionModel:
         self.states += len(Q)
         if not self.problem.obstacles:
             return np.full(len(Q), np.inf)
-        return clearance(self.problem, self.problem.kin.centers(Q)).min(axis=(1, 2))
+        d = clearance(self.problem, self.problem.kin.centers(Q))
+        if self.active is not None:
+            d = np.where(self.active[None, :, None], d, np.inf)
+        return d.min(axis=(1, 2))
 
     def valid(self, Q: np.ndarray) -> np.ndarray:
         """Per configuration: clear of every obstacle by ``required`` (K,) bool."""
@@ -199,7 +212,8 @@ def sampled_seed(problem: Problem, Q: np.ndarray, seed: int | None = None, first
         return None
     out, paths = np.array(Q, dtype=float), []
     for k, (a, b) in enumerate(windows):
-        path = plan_motion(problem, out[a], out[b], seconds, seed=None if seed is None else seed + k, model=model)
+        path = plan_motion(problem, out[a], out[b], seconds, seed=None if seed is None else seed + k,
+                           model=model.over(a, b))
         paths.append(path)
         if path.found:
             # constant joint-space speed: the fused seed's own timing crossed a switch of targets in one interval,
