@@ -15,7 +15,8 @@ from dbnimit.inference.testing import straight_skill_problem
 
 
 def _appearing(replan_window: str = "window"):
-    """A 30-slice pick-and-place on the toy arm, executed for 8 slices, then a 4 cm sphere on the path at slice 14 (in transit)."""
+    """A 30-slice pick-and-place on the toy arm, executed for 8 slices, then a 4 cm sphere on the path at slice 14
+    (in transit)."""
     p = straight_skill_problem(L=30, settings=InferenceSettings(replan_window=replan_window))
     replanner = Replanner(p)
     rng = np.random.default_rng(0)

@@ -173,7 +173,8 @@ class Replanner:
             if min_clearance(appeared, current[start:]) < s.hard_clearance:
                 return None  # in collision and no window with clear ends (the sphere at a goal): the tail
             self._hold(current, None, start, start)
-            return ConstrainedResult(current, nll(problem, current), 0, True, 0.0, solved=problem), (start, start), current
+            kept = ConstrainedResult(current, nll(problem, current), 0, True, 0.0, solved=problem)
+            return kept, (start, start), current
         a, b = windows[0][0], windows[-1][1]
         part = window_problem(problem, a, b, current[a], current[b] if b < problem.L - 1 else None)
         seed = detour_seed(part, current[a:b + 1], self._appeared)
@@ -182,7 +183,8 @@ class Replanner:
             seed[-1] = current[b]
         # the penalty rows from the first LM run (λ = 0): from the plain MAP first, the window's soft optimum went into
         # the new sphere and the multiplier rounds took 100+ iterations to push it out (31 in all this way)
-        res = solve_constrained(part, solver_for(s), seed, multipliers=Multipliers.zeros(part, 1.0 / s.constraint_sigma ** 2))
+        penalty = Multipliers.zeros(part, 1.0 / s.constraint_sigma ** 2)
+        res = solve_constrained(part, solver_for(s), seed, multipliers=penalty)
         Q = current.copy()
         last = b + 1 if b == problem.L - 1 else b  # a held last slice keeps the plan exactly (as q_a does)
         Q[a + 1:last] = res.q[1:last - a]

@@ -199,8 +199,8 @@ def colliding_windows(problem: Problem, Q: np.ndarray, model: CollisionModel | N
 def sampled_seed(problem: Problem, Q: np.ndarray, seed: int | None = None, first: int = 0,
                  seconds: float | None = None) -> tuple[np.ndarray, list[SampledPath]] | None:
     """``Q`` (L, n) with every colliding window (:func:`colliding_windows` from slice ``first`` on, closer than the
-    obstacle margin ε so that the seed starts outside the hinge; closer than δ where no window's ends keep ε) replaced
-    by a sampled, shortcut path between the window's ends, laid on its slices at constant joint-space speed; the
+    obstacle margin ε so that the seed starts outside the hinge; closer than δ where no window's ends keep ε)
+    replaced by a sampled, shortcut path between the window's ends, laid on its slices at constant joint-space speed; the
     planner's paths with it (each query within ``seconds``, default ``sampling_seconds``). None when ``Q`` is clear or
     no window could be connected."""
     for required in (problem.settings.obstacle_margin, problem.settings.hard_clearance):
