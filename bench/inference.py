@@ -121,7 +121,7 @@ def horizon_row(T: int, repeats: int, replan_cases: int = 10) -> dict[str, Any]:
                         ("batch_gtsam", gtsam_plan), ("batch_core_gtsam", gtsam_core)):
         row.update(_fields(prefix, fig, keys))
     row["ratio_ladder_over_batch"] = _r(ladder["ms_median"] / user["ms_median"], 2)
-    row["ratio_gtsam_over_numpy"] = _r(gtsam_plan["ms_median"] / user["ms_median"], 2)
+    row["ratio_gtsam_over_numpy"] = _r(gtsam_plan["ms_median"] / user["ms_median"], 3)
     row["ratio_core_gtsam_over_numpy"] = _r(gtsam_core["ms_median"] / core["ms_median"], 2)
     row["batch_gtsam_max_dq_vs_numpy"] = _r(float(np.max(np.abs(gtsam_plan["q"] - user["q"]))), 4)
     run = time_incremental(problem)
