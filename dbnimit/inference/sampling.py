@@ -2,10 +2,10 @@
 
 The thesis ends on the global planning step (§7.2): "rapidly-exploring random trees or probabilistic roadmaps ...
 may perform in real time". Here the straight seed (the IK of the fused task targets, :func:`.seeds.fused_seed`) is
-kept wherever it is clear; every run of slices where it collides (at the slices or along the sweep between them,
-:func:`.judge.sweep`) is cut out with a pad on each side, and RRT-Connect connects the clear configurations at the
-window's two ends in joint space, checked against the inference's own collision model (the robot's spheres and the
-problem's obstacles, :func:`dbnimit.factors.obstacle.clearance`). OMPL's path simplifier shortcuts the path, and it is
+kept wherever it is clear; every run of slices where it collides (at the slices or along the motion between them,
+checked at the planner's resolution) is cut out with a pad on each side, and RRT-Connect connects the clear
+configurations at the window's two ends in joint space, checked against the inference's own collision model (the
+robot's spheres and the problem's obstacles, :func:`dbnimit.factors.obstacle.clearance`). OMPL's path simplifier shortcuts the path, and it is
 laid on the window's slices at constant joint-space speed. Motions are checked every ``sampling_resolution`` rad
 (0.01: at 0.05 rad sampled paths clipped obstacles by millimetres), all configurations of one motion in one batched
 FK call. Why OMPL: docs/sampling.md.
@@ -19,8 +19,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..factors.obstacle import clearance
-from .judge import sweep
-from .problem import Problem
+
+# ``Problem`` (dbnimit.inference.problem) is named in annotations only: importing it, or the judge, would put this
+# module into the package's one known import cycle (tests/test_imports.py)
 
 __all__ = ["SampledPath", "CollisionModel", "plan_motion", "colliding_windows", "sampled_seed"]
 
@@ -31,7 +32,7 @@ class CollisionModel:
     the spheres that act (default: all; :meth:`over` the slices of a window: those acting at any of them — the
     carried object's, the gripper's open or closed ones)."""
 
-    def __init__(self, problem: Problem, required: float | None = None, resolution: float | None = None,
+    def __init__(self, problem: "Problem", required: float | None = None, resolution: float | None = None,
                  active: np.ndarray | None = None) -> None:
         self.problem = problem
         self.required = float(problem.settings.hard_clearance if required is None else required)
@@ -55,6 +56,28 @@ class CollisionModel:
         if self.active is not None:
             d = np.where(self.active[None, :, None], d, np.inf)
         return d.min(axis=(1, 2))
+
+    def along(self, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Clearance at every slice of the trajectory ``Q`` (L, n) (L,) and the least along each interval (L−1,), its
+        straight joint-space motion checked every ``resolution``, endpoints included; the spheres acting at each slice
+        and between slices (the problem's masks, :func:`dbnimit.factors.obstacle.clearance`)."""
+        Q = np.asarray(Q, dtype=float)
+        L, problem = len(Q), self.problem
+        if not problem.obstacles:
+            return np.full(L, np.inf), np.full(max(L - 1, 0), np.inf)
+        at = clearance(problem, problem.kin.centers(Q), idx=np.arange(L)).min(axis=(1, 2))
+        if L < 2:
+            return at, np.zeros(0)
+        steps = np.maximum(1, np.ceil(np.max(np.abs(np.diff(Q, axis=0)), axis=1) / self.resolution)).astype(int)
+        owner = np.repeat(np.arange(L - 1), steps - 1)
+        tau = (np.arange(len(owner)) - np.repeat(np.cumsum(steps - 1) - (steps - 1), steps - 1) + 1) / steps[owner]
+        between = np.minimum(at[:-1], at[1:])
+        if len(owner):
+            X = (1.0 - tau[:, None]) * Q[owner] + tau[:, None] * Q[owner + 1]
+            np.minimum.at(between, owner, clearance(problem, problem.kin.centers(X), idx=owner,
+                                                    between=True).min(axis=(1, 2)))
+        self.states += L + len(owner)
+        return at, between
 
     def valid(self, Q: np.ndarray) -> np.ndarray:
         """Per configuration: clear of every obstacle by ``required`` (K,) bool."""
@@ -82,7 +105,7 @@ class SampledPath:
         return self.waypoints is not None
 
 
-def _bounds(problem: Problem, a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _bounds(problem: "Problem", a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The joint range of the search: the robot's limits; an unlimited joint (or a point) ± π (± 0.5 m for a point's
     coordinates) around its two ends."""
     kin = problem.kin
@@ -92,7 +115,7 @@ def _bounds(problem: Problem, a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray,
     return np.minimum(lo, np.minimum(a, b)), np.maximum(hi, np.maximum(a, b))
 
 
-def plan_motion(problem: Problem, a: np.ndarray, b: np.ndarray, seconds: float | None = None,
+def plan_motion(problem: "Problem", a: np.ndarray, b: np.ndarray, seconds: float | None = None,
                 seed: int | None = None, model: CollisionModel | None = None) -> SampledPath:
     """RRT-Connect from configuration ``a`` to ``b`` (both must be valid) in ``problem``'s collision model, then OMPL's
     path simplifier (shortcuts, vertex reduction); motions checked at the model's resolution."""
@@ -157,26 +180,25 @@ def retime(waypoints: np.ndarray, fractions: np.ndarray) -> np.ndarray:
     return np.stack([np.interp(at, s, waypoints[:, j]) for j in range(waypoints.shape[1])], axis=1)
 
 
-def colliding_windows(problem: Problem, Q: np.ndarray, model: CollisionModel | None = None,
+def colliding_windows(problem: "Problem", Q: np.ndarray, model: CollisionModel | None = None,
                       first: int = 0, pad: int | None = None) -> list[tuple[int, int]]:
     """Windows [a, b] of slices (a < b, from ``first`` on) that cover every collision of ``Q`` (L, n) — slices and the
-    sweep between them below the model's clearance — padded by ``pad`` slices (default: a run's length, at least 3) on
-    each side
-    and widened until both ends are valid; overlapping windows are merged. A run whose padded window has no valid end
-    is left out (nothing to connect to)."""
+    motion between them (:meth:`CollisionModel.along`) below the model's clearance — padded by ``pad`` slices
+    (default: a run's length, at least 3) on each side and widened until both ends are valid; overlapping windows are
+    merged. A run whose padded window has no valid end is left out (nothing to connect to)."""
     model = model or CollisionModel(problem)
     Q = np.asarray(Q, dtype=float)
     L = len(Q)
     if not problem.obstacles or L < 2:
         return []
-    sw = sweep(problem, Q)
-    bad = sw.slice_clearance < model.required
-    bad[:-1] |= sw.interval_clearance < model.required
-    bad[1:] |= sw.interval_clearance < model.required
+    at, between = model.along(Q)
+    bad = at < model.required
+    bad[:-1] |= between < model.required
+    bad[1:] |= between < model.required
     bad[:first] = False
     if not bad.any():
         return []
-    ok = sw.slice_clearance >= model.required
+    ok = at >= model.required
     runs: list[tuple[int, int]] = []
     flagged = np.flatnonzero(bad)
     splits = np.flatnonzero(np.diff(flagged) > 1)
@@ -196,13 +218,13 @@ def colliding_windows(problem: Problem, Q: np.ndarray, model: CollisionModel | N
     return runs
 
 
-def sampled_seed(problem: Problem, Q: np.ndarray, seed: int | None = None, first: int = 0,
+def sampled_seed(problem: "Problem", Q: np.ndarray, seed: int | None = None, first: int = 0,
                  seconds: float | None = None) -> tuple[np.ndarray, list[SampledPath]] | None:
     """``Q`` (L, n) with every colliding window (:func:`colliding_windows` from slice ``first`` on, closer than the
     obstacle margin ε so that the seed starts outside the hinge; closer than δ where no window's ends keep ε)
-    replaced by a sampled, shortcut path between the window's ends, laid on its slices at constant joint-space speed; the
-    planner's paths with it (each query within ``seconds``, default ``sampling_seconds``). None when ``Q`` is clear or
-    no window could be connected."""
+    replaced by a sampled, shortcut path between the window's ends, laid on its slices at constant joint-space speed;
+    the planner's paths with it (each query within ``seconds``, default ``sampling_seconds``). None when ``Q`` is
+    clear or no window could be connected."""
     for required in (problem.settings.obstacle_margin, problem.settings.hard_clearance):
         model = CollisionModel(problem, required=required)
         windows = colliding_windows(problem, Q, model, first=first)
