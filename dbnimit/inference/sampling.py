@@ -6,9 +6,9 @@ kept wherever it is clear; every run of slices where it collides (at the slices 
 checked at the planner's resolution) is cut out with a pad on each side, and RRT-Connect connects the clear
 configurations at the window's two ends in joint space, checked against the inference's own collision model (the
 robot's spheres and the problem's obstacles, :func:`dbnimit.factors.obstacle.clearance`). OMPL's path simplifier
-shortcuts the path, and it is laid on the window's slices at constant joint-space speed. Motions are checked every ``sampling_resolution`` rad
-(0.01: at 0.05 rad sampled paths clipped obstacles by millimetres), all configurations of one motion in one batched
-FK call. Why OMPL: docs/sampling.md.
+shortcuts the path, and it is laid on the window's slices at constant joint-space speed. Motions are checked every
+``sampling_resolution`` rad (0.01: at 0.05 rad sampled paths clipped obstacles by millimetres), all configurations of
+one motion in one batched FK call. Why OMPL: docs/sampling.md.
 """
 
 from __future__ import annotations
