@@ -181,13 +181,10 @@ class Replanner:
         seed[0] = current[a]
         if b < problem.L - 1:
             seed[-1] = current[b]
-        # a plan deep inside the new obstacle (more than half the margin): the penalty rows from the first LM run
-        # (λ = 0) — from the plain MAP first the window's soft optimum stayed in the sphere and the multiplier rounds
-        # took 100+ iterations to push it out (31 in all this way); a plan that only grazes it: the plain MAP first
-        # (the rows cost 3× per linearisation and the soft optimum mostly clears; 10 appearing spheres 0.45× the time)
-        through = min_clearance(appeared, current[a:b + 1]) < -0.5 * s.obstacle_margin
-        penalty = Multipliers.zeros(part, 1.0 / s.constraint_sigma ** 2) if through else None
-        res = solve_constrained(part, solver_for(s), seed, multipliers=penalty)
+        # round 0 the plain MAP, as in the batch plan: with the penalty rows from the first run instead (λ = 0) one
+        # case of 11 (the 4 cm sphere on the path, from the executed estimate) took 32 iterations instead of 150, but 7
+        # of 8 appearing spheres took 1.5–8× longer (the rows cost 3× per linearisation)
+        res = solve_constrained(part, solver_for(s), seed)
         Q = current.copy()
         last = b + 1 if b == problem.L - 1 else b  # a held last slice keeps the plan exactly (as q_a does)
         Q[a + 1:last] = res.q[1:last - a]
