@@ -15,10 +15,13 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from .errors import ConfigError, DataError, SceneError
+from .errors import DataError, SceneError
+from .task_checks import off_table
 
-__all__ = ["check_scene", "check_task_scene", "check_room_for_the_task", "check_demonstrations", "check_plan", "load_plan_checked", "reach_sphere", "stale_demonstrations",
+__all__ = ["check_scene", "check_room_for_the_task", "task_rooms", "check_demonstrations", "check_plan",
+           "load_plan_checked", "reach_sphere", "stale_demonstrations",
            "MAX_POSITION_M", "MAX_TIME_STEP_S", "MAX_ALIGNED_SAMPLES", "MAX_DURATION_S", "MAX_PLAN_SECONDS", "REACH_SLACK_M",
+           "GRASP_ROOM_M", "APPROACH_ROOM_M",
            "TABLE_TOLERANCE_M"]
 
 MAX_POSITION_M = 5.0
@@ -38,13 +41,12 @@ REACH_SLACK_M = 0.02
 """How far (m) beyond the reach sphere an object may be before it counts as out of reach."""
 TABLE_TOLERANCE_M = 0.01
 """How far (m) below the table top an object's position may be (a target marker lies on it)."""
-EDGE_TOLERANCE_M = 0.001
-"""How far (m) a body standing on the table may reach beyond the table's edge."""
-OVERLAP_TOLERANCE_M = 0.001
-"""How deep (m) two colliding bodies may overlap in a task file's default context (touching is fine)."""
-GRASP_REACH_M = 0.02
-"""How far (m) from a graspable body's box the tool may be where a keyframe closes the gripper (it holds
-what is between its fingers: farther, the object would be carried floating below it)."""
+GRASP_ROOM_M = 0.02
+"""Room (m) beside an object to be grasped, and beside the place it is put, that no obstacle may take: the fingers
+close around it there."""
+APPROACH_ROOM_M = 0.10
+"""Room (m) over an object to be grasped, and over its place, that no obstacle may take: the hand comes down over
+it and leaves (the demonstrators approach and leave from 10 cm above)."""
 
 
 def _unit_hint(value: float, kind: str) -> str:
@@ -92,205 +94,6 @@ def stale_demonstrations(folder: str | os.PathLike) -> list[Path]:
     if listed is None:
         return []
     return [p for p in sorted(folder.glob("*.npz")) if p.name not in listed]
-
-
-# -------------------------------------------------------------------------------------- task file
-def check_task_scene(task: Any) -> None:
-    """A task file's simulated scene is buildable before any work (ConfigError naming the file and key): every
-    body standing on the table stays on it over its ranges, no two colliding bodies overlap where they stand,
-    the object of each ``inside`` fits its container's inside, and a keyframe that closes the gripper has the
-    tool at the object it grasps. (A cylinder's equal x and y is checked when its body is read.)"""
-    if not task.simulated:
-        return
-    from .execution.contexts import default_context
-
-    context = default_context(task)
-    index = {o.name: i for i, o in enumerate(task.objects)}
-    _check_on_table(task, index)
-    _check_overlaps(task, context, index)
-    _check_containers(task, context, index)
-    _check_grasp_keyframes(task, context)
-
-
-def _fail(task: Any, key: str, text: str) -> ConfigError:
-    from .errors import where
-
-    return ConfigError(f"{where(task.source or task.name, key)}: {text}")
-
-
-def _world_boxes(context: Any, name: str) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
-    """(centre, rotation matrix, half extents) in the world of each box body ``name`` is made of, in ``context``."""
-    from scipy.spatial.transform import Rotation
-
-    from .execution.contexts import body_pose
-
-    centre, quat = body_pose(context, name)
-    R = Rotation.from_quat(quat)
-    return [(centre + R.apply(c), R.as_matrix(), half) for c, half in context.spec.bodies[name].boxes(context.size(name))]
-
-
-def _check_on_table(task: Any, index: dict[str, int]) -> None:
-    """Each body with ``stands_on: table``, at its nominal place and at every corner of its ranges (its largest
-    size), has its footprint on the table top."""
-    import itertools
-
-    from scipy.spatial.transform import Rotation
-
-    from .execution.contexts import _place
-
-    table = task.layout.table
-    for name, body in task.bodies.items():
-        placement = body.placement
-        if placement.on != "table":
-            continue
-        size = np.asarray(body.size, float).copy()
-        for axis, (_, top) in body.size_ranges.items():
-            size["xyz".index(axis)] = top
-        corners = [("position", np.asarray(placement.position, float))]
-        axes = list(placement.ranges)
-        for ends in itertools.product(*(placement.ranges[a] for a in axes)):
-            p = np.asarray(placement.position, float).copy()
-            for a, v in zip(axes, ends):
-                p["xyz".index(a)] = v
-            corners.append(("range", p))
-        R = Rotation.from_quat(placement.orientation)
-        for where_key, anchor in corners:
-            frame, _ = _place(task, body, size, anchor)
-            off = _off_table(table, frame + R.apply(np.asarray(body.body_at) * size), np.abs(R.as_matrix()) @ (size / 2))
-            if off:
-                raise _fail(task, f"objects[{index[name]}].at.{where_key}", f"expected {name!r} {off} at "
-                            f"{np.round(anchor, 3).tolist()}" + (" (a corner of at.range)" if where_key == "range" else ""))
-
-
-def _off_table(table: Any, centre: np.ndarray, half: np.ndarray) -> str:
-    """'' when a footprint (box ``centre``, world-axis ``half`` extents) lies on the table top, else what reaches over."""
-    lo = np.asarray(table.center[:2], float) - np.asarray(table.size[:2], float) / 2
-    hi = np.asarray(table.center[:2], float) + np.asarray(table.size[:2], float) / 2
-    low, high = centre[:2] - half[:2], centre[:2] + half[:2]
-    if np.all(low >= lo - EDGE_TOLERANCE_M) and np.all(high <= hi + EDGE_TOLERANCE_M):
-        return ""
-    axis = int(np.argmax(np.maximum(lo - low, high - hi)))
-    reach = low[axis] if lo[axis] - low[axis] > high[axis] - hi[axis] else high[axis]
-    return (f"on the table ({'xy'[axis]} from {lo[axis]:g} to {hi[axis]:g} m), got its footprint reaching "
-            f"{'xy'[axis]} = {reach:.3f} m")
-
-
-def _box_overlap(a: tuple, b: tuple) -> float:
-    """Depth (m) two oriented boxes (centre, rotation matrix, half extents) overlap; <= 0 when apart (the
-    separating axis test over both boxes' axes and their cross products)."""
-    (ca, Ra, ha), (cb, Rb, hb) = a, b
-    axes = [Ra[:, i] for i in range(3)] + [Rb[:, i] for i in range(3)]
-    axes += [np.cross(Ra[:, i], Rb[:, j]) for i in range(3) for j in range(3)]
-    depth = np.inf
-    d = np.asarray(cb, float) - np.asarray(ca, float)
-    for axis in axes:
-        norm = np.linalg.norm(axis)
-        if norm < 1e-9:
-            continue
-        u = axis / norm
-        reach = np.abs(Ra.T @ u) @ ha + np.abs(Rb.T @ u) @ hb
-        depth = min(depth, reach - abs(float(d @ u)))
-    return float(depth)
-
-
-def _check_overlaps(task: Any, context: Any, index: dict[str, int]) -> None:
-    """No two colliding bodies (``collides: true``) overlap in the default context (a body attached to another
-    may touch it)."""
-    names = [n for n, b in task.bodies.items() if b.collides]
-    boxes = {n: _world_boxes(context, n) for n in names}
-    for j, second in enumerate(names):
-        for first in names[:j]:
-            bodies = task.bodies
-            if bodies[second].placement.attached_to == first or bodies[first].placement.attached_to == second:
-                continue
-            depth = max(_box_overlap(a, b) for a in boxes[first] for b in boxes[second])
-            if depth > OVERLAP_TOLERANCE_M:
-                raise _fail(task, f"objects[{index[second]}].at.position",
-                            f"expected {second!r} clear of {first!r}, got them overlapping by {depth * 100:.1f} cm "
-                            f"where they stand (the default context)")
-
-
-def _inside_nodes(node: Any) -> list[dict]:
-    """The parameters of every ``inside`` predicate of a success tree."""
-    (name, value), = node.items()
-    if name in ("all", "any"):
-        return [p for child in value for p in _inside_nodes(child)]
-    return [value] if name == "inside" else []
-
-
-def _free_width(body: Any, size: np.ndarray, centre: np.ndarray, axis: int) -> float:
-    """Width (m) of the free space along ``axis`` through ``centre`` (the body's centre frame) between its boxes,
-    within its bounding box (0 when ``centre`` is inside a box: a solid body has no inside)."""
-    lo, hi = -size[axis] / 2, size[axis] / 2
-    others = [k for k in range(3) if k != axis]
-    for c, half in body.boxes(size):
-        if any(abs(centre[k] - c[k]) >= half[k] for k in others):
-            continue                       # the line passes beside this box
-        start, end = c[axis] - half[axis], c[axis] + half[axis]
-        if start <= centre[axis] <= end:
-            return 0.0
-        if end < centre[axis]:
-            lo = max(lo, end)
-        else:
-            hi = min(hi, start)
-    return float(hi - lo)
-
-
-def _check_containers(task: Any, context: Any, index: dict[str, int]) -> None:
-    """The object of each ``inside`` fits, horizontally, in its container's free space at the region's centre."""
-    from scipy.spatial.transform import Rotation
-
-    for p in _inside_nodes(task.success.tree):
-        container, obj = p["of"], p["object"]
-        body = task.bodies[container]
-        size = context.size(container)
-        centre = np.asarray(p["region"]["center"], float) * size
-        R = Rotation.from_quat(context.orientation(container))
-        R_obj = Rotation.from_quat(context.orientation(obj))
-        width = 2 * np.abs((R.inv() * R_obj).as_matrix()) @ (context.size(obj) / 2)   # along the container's axes
-        free = [_free_width(body, size, centre, axis) for axis in (0, 1)]
-        if all(width[axis] < free[axis] for axis in (0, 1)):
-            continue
-        what = "parts" if body.parts else "size"
-        raise _fail(task, f"objects[{index[container]}].{what}",
-                    f"expected {container!r} with room for {obj!r} inside (success: inside), got an inside of "
-                    f"{free[0] * 100:.1f} x {free[1] * 100:.1f} cm for {obj!r} of {width[0] * 100:.1f} x "
-                    f"{width[1] * 100:.1f} cm" + ("" if body.parts else f" ({container!r} is solid: a compound of "
-                                                  f"parts has an inside)"))
-
-
-def _check_grasp_keyframes(task: Any, context: Any) -> None:
-    """Where a keyframe closes the gripper, the tool is within GRASP_REACH_M of the graspable body it takes."""
-    from scipy.spatial.transform import Rotation
-
-    from .execution.contexts import body_pose
-
-    spec = task.demonstrator
-    graspable = [n for n, b in task.bodies.items() if b.graspable]
-    if spec is None or not spec.keyframes or not graspable:
-        return
-
-    def outside(name: str, point: np.ndarray) -> float:
-        centre, quat = body_pose(context, name)
-        local = Rotation.from_quat(quat).inv().apply(point - centre)
-        return float(np.linalg.norm(np.maximum(np.abs(local) - context.size(name) / 2, 0.0)))
-
-    for k, frame in enumerate(spec.keyframes):
-        if not frame.grasp:
-            continue
-        if frame.relative_to is not None and frame.relative_to != "start":
-            point = context.position(frame.relative_to) + np.asarray(frame.offset, float)
-            key = f"demonstrator.keyframes[{k}].offset"
-        elif frame.position is not None:
-            point, key = np.asarray(frame.position, float), f"demonstrator.keyframes[{k}].position"
-        else:
-            continue
-        name = min(graspable, key=lambda n: outside(n, point))
-        gap = outside(name, point)
-        if gap > GRASP_REACH_M:
-            raise _fail(task, key, f"expected the tool within {GRASP_REACH_M * 100:g} cm of {name!r}'s body where the "
-                        f"gripper closes, got it {gap * 100:.1f} cm outside (the object would be carried floating "
-                        f"beside the gripper)")
 
 
 # ------------------------------------------------------------------------------------------- scene
@@ -347,11 +150,11 @@ def check_scene(skill: Any, context: Any, start: Any, source: str | os.PathLike,
                 from .execution.contexts import body_pose
 
                 centre, quat = body_pose(context, name)
-                off = _off_table(table, centre, np.abs(Rotation.from_quat(quat).as_matrix()) @ (context.size(name) / 2))
+                off = off_table(table, centre, np.abs(Rotation.from_quat(quat).as_matrix()) @ (context.size(name) / 2))
                 if off:
                     raise SceneError(f"{src}: objects.{name}.position: expected {name!r} {off}")
     _check_not_inside_obstacles(context, src)
-    check_room_for_the_task(context, src)
+    check_room_for_the_task(context, src, chain, scene.start_q)
     if chain is None:
         return
     _check_reach(skill, scene, chain, src)
@@ -383,44 +186,91 @@ def _within_nodes(node: Any) -> list[dict]:
     return [value] if name == "within" and isinstance(value.get("of"), str) and value["of"] != "start" else []
 
 
-def check_room_for_the_task(context: Any, src: str) -> None:
-    """A scene the task cannot be done in is refused before solving (SceneError naming the obstacle and why): an
-    obstacle overlapping an object the gripper is to take where it stands, or the place a ``within`` predicate puts
-    it (the object standing there on the table, as it stood at its start)."""
+def task_rooms(context: Any) -> list[tuple[str, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]]:
+    """The room the task needs free of obstacles, as boxes (what, centre (3,), rotation (3, 3), half extents (3,),
+    and the object's own box centre and half extents):
+    around each object the gripper is to take where it stands and around the place a ``within`` predicate puts it
+    (the object standing there on the table, as it stood at its start), each box grown by GRASP_ROOM_M on its four
+    sides (the fingers close around it) and by APPROACH_ROOM_M over its top (the hand comes down and leaves)."""
     from scipy.spatial.transform import Rotation
 
     from .execution.contexts import body_pose
-    from .geometry import box_points, distances
 
     spec = getattr(context, "spec", None)
-    if spec is None or not context.obstacles or not spec.bodies:
-        return
-    obstacles = list(context.obstacles)
-    places: list[tuple[str, str, np.ndarray, np.ndarray, np.ndarray]] = []
+    if spec is None or not spec.bodies:
+        return []
+    boxes: list[tuple[str, np.ndarray, np.ndarray, np.ndarray]] = []
     for name, body in spec.bodies.items():
         if body.graspable and name in context.objects:
             centre, quat = body_pose(context, name)
-            places.append((name, f"{name!r} where it stands (the gripper takes it there)", np.asarray(centre, float),
-                           Rotation.from_quat(quat).as_matrix(), context.size(name) / 2))
+            boxes.append((f"{name!r} where it stands (the gripper takes it there)", np.asarray(centre, float),
+                          Rotation.from_quat(quat).as_matrix(), context.size(name) / 2))
     table = spec.layout.table if spec.layout is not None else None
     if spec.success is not None and table is not None:
         for p in _within_nodes(spec.success.tree):
             obj, target = p["object"], p["of"]
             if obj not in context.objects or obj not in spec.bodies:
                 continue
-            centre, quat = body_pose(context, obj)
+            _, quat = body_pose(context, obj)
             R = Rotation.from_quat(quat).as_matrix()
             half = context.size(obj) / 2
             at = context.position(target)
             standing = np.array([at[0], at[1], table.top + float((np.abs(R) @ half)[2])])
-            places.append((obj, f"{obj!r} put on {target!r} (success: within)", standing, R, half))
-    for name, what, centre, R, half in places:
-        sd = distances(obstacles, box_points(half) @ R.T + centre)[0]       # (P, O)
+            boxes.append((f"{obj!r} put on {target!r} (success: within)", standing, R, half))
+    rooms = []
+    for what, centre, R, half in boxes:
+        up = int(np.argmax(np.abs(R[2])))                      # the object's axis nearest the world's vertical
+        grow = np.full(3, GRASP_ROOM_M)
+        grow[up] = 0.0
+        lift = np.zeros(3)
+        lift[up] = 0.5 * APPROACH_ROOM_M * np.sign(R[2, up])   # the room over the top, not under the table
+        room_half = half + grow
+        room_half[up] += 0.5 * APPROACH_ROOM_M
+        rooms.append((what, centre + R @ lift, R, room_half, centre, half))
+    return rooms
+
+
+def check_room_for_the_task(context: Any, src: str, robot: Any = None, start_q: Any = None) -> None:
+    """A scene the task cannot be done in is refused before solving (SceneError naming the obstacle and why): an
+    obstacle in the room the task needs (:func:`task_rooms`: in or beside an object the gripper is to take, over
+    it, at or over the place it is to be put), or, given the ``robot`` (a name or chain) and its ``start_q``,
+    around the start configuration (an obstacle into one of the robot's collision spheres there)."""
+    from .geometry import box_points, distances
+
+    obstacles = list(getattr(context, "obstacles", ()) or ())
+    if not obstacles:
+        return
+    for what, centre, R, half, body_centre, body_half in task_rooms(context):
+        sd = distances(obstacles, box_points(half) @ R.T + centre)[0]          # (P, O)
         depth = -sd.min(axis=0)
         for i in np.flatnonzero(depth > 0.0):
             kind = type(obstacles[i]).__name__.lower()
+            into = float(-distances([obstacles[i]], box_points(body_half) @ R.T + body_centre)[0].min())
+            where_ = "into the object's box" if into > 0.0 else (
+                f"into the room the gripper needs ({GRASP_ROOM_M * 100:g} cm beside it, {APPROACH_ROOM_M * 100:g} cm "
+                f"over it)")
             raise SceneError(f"{src}: obstacles[{i}]: expected room for {what}, got a {kind} "
-                             f"{depth[i] * 100:.1f} cm into it: the task cannot be done in this scene")
+                             f"{max(into, depth[i]) * 100:.1f} cm {where_}: the task cannot be done in this scene")
+    chain = _chain_of(robot)
+    if chain is None or start_q is None:
+        return
+    q = np.asarray(start_q, dtype=float)
+    if q.shape != (chain.n,):
+        return                                       # check_scene reports a start of the wrong size
+    centers = np.asarray(chain.sphere_centers(q), float)
+    radii = np.asarray(chain.sphere_radii, float)
+    sd = distances(obstacles, centers)[0] - radii[:, None]                     # (S, O)
+    from .execution.reach import open_gripper
+
+    sd[~open_gripper(chain)] = np.inf                      # every run starts with the gripper open
+    s, i = np.unravel_index(int(np.argmin(sd)), sd.shape)
+    if sd[s, i] < 0.0:
+        kind = type(obstacles[i]).__name__.lower()
+        links = getattr(chain.collision_spheres, "links", None)
+        link = f" of link {links[s]!r}" if links is not None else ""
+        raise SceneError(f"{src}: obstacles[{i}]: expected the robot's start configuration clear of it, got a {kind} "
+                         f"{-sd[s, i] * 100:.1f} cm into {chain.name}'s collision sphere {s}{link} at start_q: "
+                         f"the task cannot be done in this scene")
 
 
 def _check_reach(skill: Any, scene: Any, chain: Any, src: str) -> None:
