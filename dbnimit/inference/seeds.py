@@ -1,21 +1,22 @@
-"""Initial trajectories for the batch solve: IK of the fused mean, and homotopy seeds around obstacles.
+"""Initial trajectories for the batch solve: IK of the fused mean, and sampled seeds around obstacles.
 
 The fused mean at slice t is the precision-weighted mean of the effector positions every task
 constraint asks for (the mean of the product of Gaussians, thesis §5.4.3's heuristic target).
 IK is a damped-least-squares update (thesis §3.6.3, the ``dls`` method of dbnimit.ik) run for
-all slices at once — one vectorised FK per iteration instead of L separate solves. Homotopy seeds
-lift the fused path over / beside each obstacle it passes near with a smooth bump, so that a
-U-shaped obstacle that traps the straight seed has seeds on the other side of it.
+all slices at once — one vectorised FK per iteration instead of L separate solves. Where that seed
+collides, the homotopy seeds replace its colliding windows by joint-space paths of a sampling planner
+(:mod:`.sampling`, thesis §7.2), so that a U-shaped obstacle or a shelf that traps the straight seed
+has a seed on the far side of it.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from ..geometry import distances, support_half_width
 from .problem import Problem
 
-__all__ = ["fused_targets", "ik_batch", "ik_sequential", "fused_seed", "initial_trajectory", "homotopy_seeds"]
+__all__ = ["fused_targets", "ik_batch", "ik_sequential", "fused_seed", "initial_trajectory", "homotopy_seeds",
+           "detour_seed"]
 
 
 def fused_targets(problem: Problem) -> tuple[np.ndarray, np.ndarray]:
@@ -98,53 +99,20 @@ def _pin_start(problem: Problem, Q: np.ndarray) -> np.ndarray:
     return Q
 
 
-def detour_directions(travel: np.ndarray, D: int) -> list[np.ndarray]:
-    """Directions to push a path around an obstacle: up, both sides across ``travel``, and down (3-D); both
-    sides in 2-D."""
-    norm = np.linalg.norm(travel)
-    travel = travel / norm if norm > 1e-9 else np.eye(D)[0]
-    if D == 2:
-        side = np.array([-travel[1], travel[0]])
-        return [side, -side]
-    up = np.array([0.0, 0.0, 1.0])
-    side = np.cross(travel, up)
-    side = side / np.linalg.norm(side) if np.linalg.norm(side) > 1e-9 else np.array([0.0, 1.0, 0.0])
-    return [up, side, -side, -up]
-
-
-def homotopy_seeds(problem: Problem, count: int = 4) -> list[np.ndarray]:
-    """Seeds whose effector path is lifted around each obstacle near the fused path (up, down, and to both sides)."""
-    if not problem.obstacles or not problem.relations:
+def homotopy_seeds(problem: Problem, count: int = 1) -> list[np.ndarray]:
+    """Seeds that go around the obstacles the fused seed collides with: its colliding windows replaced by paths of
+    the sampling planner (:func:`.sampling.sampled_seed`, OMPL's RRT-Connect in joint space, shortcut), one per
+    planner seed (``count``); none when the fused seed is clear or no window could be connected."""
+    if not problem.obstacles:
         return []
-    targets, _ = fused_targets(problem)
-    L, D = targets.shape
-    reach = float(np.max(problem.kin.sphere_radii, initial=0.0)) + problem.settings.obstacle_margin
-    directions = detour_directions(targets[-1] - targets[0], D)
-    offsets = np.zeros((len(directions), L, D))
-    for obs in problem.obstacles:
-        # slices whose target comes within reach of the obstacle's surface (its centre distance made a box's
-        # whole neighbourhood "near", so the bump also moved the start)
-        near = distances([obs], targets)[0][:, 0] < reach + 0.05
-        if not near.any():
-            continue
-        lo, hi = np.flatnonzero(near)[[0, -1]]
-        pad = max(2, (hi - lo) // 2)
-        tt = np.arange(L)
-        window = np.clip(np.minimum((tt - (lo - pad)) / max(pad, 1), ((hi + pad) - tt) / max(pad, 1)), 0.0, 1.0)
-        bump = 0.5 - 0.5 * np.cos(np.pi * window)
-        for k, direction in enumerate(directions):
-            # push the path to the obstacle's far side along `direction` (a box: its half-width along it);
-            # several obstacles: the largest push, not their sum (a U of three boxes pushed the path 1 m off)
-            half = support_half_width(obs, direction)
-            along = (obs.center - targets) @ direction
-            lift = np.maximum(half + reach + 0.05 + along, 0.0)
-            offsets[k] = np.maximum(offsets[k] @ direction, bump * lift.max())[:, None] * direction
+    from .sampling import sampled_seed
+
+    straight = fused_seed(problem)
     seeds = []
-    base = _base_configuration(problem)
-    for k in range(min(count, len(directions))):
-        if not np.any(offsets[k]):
-            continue
-        seeds.append(_pin_start(problem, ik_sequential(problem, targets + offsets[k], base)))
+    for k in range(count):
+        found = sampled_seed(problem, straight, seed=problem.settings.sampling_seed + 101 * k)
+        if found is not None:
+            seeds.append(_pin_start(problem, found[0]))
     return seeds
 
 
@@ -160,3 +128,45 @@ def ik_sequential(problem: Problem, targets: np.ndarray, q0: np.ndarray) -> np.n
         previous = ik_batch(problem, targets[t:t + 1], previous[None, :])[0]
         Q[t] = previous
     return Q
+
+
+def detour_seed(problem: Problem, Q: np.ndarray, obstacles) -> np.ndarray:
+    """``Q`` (K, n) with the effector path bent around ``obstacles`` (ObstacleData): at the slices where the effector
+    comes within its sphere's reach plus the margin of an obstacle, the path is pushed along the obstacle's outward
+    normal (its component across the path; "up" where the path runs through the centre) by what it lacks, with a
+    cosine bump over those slices and as many on each side, and followed by IK warm from ``Q``. A cheap seed on one
+    side of an obstacle that appeared on the path (replanning), where the path through it leaves LM a saddle."""
+    from ..geometry import arrays_of, pair_distances
+
+    Q = np.array(Q, dtype=float)
+    K = len(Q)
+    if not obstacles or K < 3:
+        return Q
+    P = problem.kin.evaluate(Q).p
+    D = P.shape[1]
+    reach = float(np.max(problem.kin.sphere_radii, initial=0.0)) + problem.settings.obstacle_margin
+    tangent = np.gradient(P, axis=0)
+    tangent /= np.maximum(np.linalg.norm(tangent, axis=1, keepdims=True), 1e-12)
+    arrays = arrays_of(list(obstacles))
+    offset = np.zeros((K, D))
+    tt = np.arange(K)
+    for o in range(len(arrays)):
+        sd, grad, _ = pair_distances(arrays, P, np.full(K, o))
+        need = np.maximum(reach - sd, 0.0)
+        if not need.any():
+            continue
+        worst = int(np.argmax(need))
+        u = grad[worst] - (grad[worst] @ tangent[worst]) * tangent[worst]
+        if np.linalg.norm(u) < 0.3:  # through the centre: go over it (3-D) or to its left (2-D)
+            u = np.eye(D)[-1] if D == 3 else np.array([-tangent[worst, 1], tangent[worst, 0]])
+            u = u - (u @ tangent[worst]) * tangent[worst]
+        u /= np.linalg.norm(u)
+        lo, hi = np.flatnonzero(need)[[0, -1]]
+        pad = max(2, int(hi - lo + 1))
+        window = np.clip(np.minimum((tt - (lo - pad)) / pad, ((hi + pad) - tt) / pad), 0.0, 1.0)
+        bump = 0.5 - 0.5 * np.cos(np.pi * window)
+        offset = offset + bump[:, None] * float(need.max()) * u
+    moved = np.any(offset != 0.0, axis=1)
+    if problem.kin.point:
+        return np.where(moved[:, None], Q + offset, Q)
+    return np.where(moved[:, None], ik_batch(problem, P + offset, Q, mask=moved), Q)
