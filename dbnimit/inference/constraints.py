@@ -145,8 +145,9 @@ def _key(result: ConstrainedResult) -> tuple[bool, float]:
 def plan_batch(problem: Problem, solver: BatchSolver | None = None, init: np.ndarray | None = None
                ) -> ConstrainedResult:
     """The batch plan: :func:`solve_constrained` from ``init`` (default: the fused-mean seed); when that ends in a
-    collision (a trap: the obstacle lies between the seed and every clear plan nearby), the homotopy seeds are
-    solved once the same way and the best plan kept (collision-free first, then NLL)."""
+    collision (a trap: the obstacle lies between the seed and every clear plan nearby), the seeds of
+    :func:`.seeds.homotopy_seeds` (the fused seed with its colliding windows replaced by OMPL paths around the
+    obstacles, :mod:`.sampling`) are solved once the same way and the best plan kept (collision-free first, then NLL)."""
     if solver is None:
         from .engines import solver_for
 
