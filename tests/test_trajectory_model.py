@@ -395,3 +395,11 @@ def test_skill_files_refuse_the_earlier_model_and_inconsistent_arrays(tmp_path):
     with pytest.raises(DataError, match=r"broken.skill: trajectory/gain: expected shape"):
         Skill.load(tmp_path / "broken.skill")
     assert Skill.load(path).trajectory.shape_problem() is None
+
+
+def test_trajectory_settings_keep_the_joint_step_hinge_of_the_motion_factor_they_replace():
+    task = _task([{"object": "start", "reference": "initial"}, {"object": "end", "reference": "initial"}])
+    skill = learn(task, _letter_demos(5, 10), trajectory={"ridge": 0.1})
+    replaced = trajectory_settings(skill, {"factors": ["observation", "motion"]}).factors
+    assert "motion" not in replaced and replaced[-2:] == ("joint_velocity", "trajectory_prior")
+    assert "joint_velocity" not in trajectory_settings(skill, {"factors": ["observation"]}).factors
