@@ -94,7 +94,16 @@ class Context:
                 raise ConfigError(f"start_q: expected joint angles, 'home', 'default' or None, got {start_q!r}")
             start_q = start_joints(self.spec, robot)
         return Scene(objects=self.scene_objects(), obstacles=list(self.obstacles) + self.body_obstacles(),
-                     start_q=start_q)
+                     start_q=start_q, supports=self.supports())
+
+    def supports(self) -> list[Box]:
+        """The task's table as a box (its top at the table's height), or nothing: a support of the planner's scene."""
+        layout = getattr(self.spec, "layout", None)
+        table = None if layout is None else layout.table
+        if table is None:
+            return []
+        size, foot = np.asarray(table.size, float), np.asarray(table.center, float)
+        return [Box(center=[foot[0], foot[1], foot[2] + size[2] / 2], half_extents=size / 2)]
 
     def body_obstacles(self) -> list[Box]:
         """The boxes of the bodies the task file marks ``avoid`` (a compound: each part), where they stand in

@@ -1,7 +1,9 @@
 """The scene of a reproduction: where the objects are (constant or over time), obstacles, the start.
 
 ``Scene(objects={"mug": [x, y, z] | {"position": ..., "orientation": xyzw} | trajectory}, obstacles=[...],
-start_q=None, start_effector=None)``. A trajectory is a :class:`dbnimit.Trajectory` or a mapping
+start_q=None, start_effector=None, supports=[...])``. ``supports`` are the surfaces the objects stand on (a task's
+table): obstacles of the arm, not of the object it carries, which rests on them at the grasp and the release.
+A trajectory is a :class:`dbnimit.Trajectory` or a mapping
 with ``position`` (T, dim), optional ``orientation`` ((T, 4) xyzw in 3-D, (T,) angles in 2-D) and
 optional ``t`` (T,) seconds since the start; without ``t`` it spans the reproduction uniformly.
 Everything is validated on construction; bad input is a :class:`~dbnimit.errors.SceneError`
@@ -292,7 +294,8 @@ def _scene_object(name: str, value: Any) -> SceneObject:
 
 
 class Scene:
-    """Objects (constant poses or trajectories), obstacles, and the start (joint angles or effector pose)."""
+    """Objects (constant poses or trajectories), obstacles, the start (joint angles or effector pose) and the supports
+    (boxes the objects stand on, e.g. the table)."""
 
     def __init__(
         self,
@@ -300,6 +303,7 @@ class Scene:
         obstacles: Sequence[Sphere | Box | Cylinder | Capsule | Convex] = (),
         start_q: Any = None,
         start_effector: Any = None,
+        supports: Sequence[Box] = (),
     ) -> None:
         objects = {} if objects is None else objects
         if not isinstance(objects, Mapping):
@@ -317,6 +321,11 @@ class Scene:
                 raise SceneError(f"obstacles[{i}]: expected a Sphere, Box, Cylinder, Capsule or Convex, "
                                  f"got {type(ob).__name__}")
             self.obstacles.append(ob)
+        self.supports: list[Box] = []
+        for i, ob in enumerate(supports):
+            if not isinstance(ob, Box):
+                raise SceneError(f"supports[{i}]: expected a Box (a table top), got {type(ob).__name__}")
+            self.supports.append(ob)
         self.start_q = None
         if isinstance(start_q, str):   # a scene file's words mean something only with a task (its start pose)
             raise SceneError(f"start_q: expected joint angles or None, got {start_q!r}; the task's start is "
@@ -338,7 +347,7 @@ class Scene:
                 se = _scene_object("start_effector", {"position": _vector(start_effector, "start_effector")})
             self.start_effector = se.position[0]
             self.start_effector_orientation = None if se.orientation is None else se.orientation[0]
-        dims = {o.dim for o in self.objects.values()} | {o.dim for o in self.obstacles}
+        dims = {o.dim for o in self.objects.values()} | {o.dim for o in self.obstacles} | {o.dim for o in self.supports}
         if self.start_effector is not None:
             dims.add(len(self.start_effector))
         if len(dims) > 1:
@@ -346,7 +355,7 @@ class Scene:
         self.dim: int | None = dims.pop() if dims else None
 
     def __repr__(self) -> str:
-        return (f"Scene(objects={list(self.objects)}, obstacles={len(self.obstacles)}, "
+        return (f"Scene(objects={list(self.objects)}, obstacles={len(self.obstacles)}, supports={len(self.supports)}, "
                 f"start_q={'set' if self.start_q is not None else None}, "
                 f"start_effector={None if self.start_effector is None else self.start_effector.tolist()})")
 

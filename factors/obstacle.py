@@ -38,11 +38,69 @@ def clearance(problem, centers: np.ndarray, idx=None, between: bool = False) -> 
     computed). ``idx`` (K,) the slice of each configuration (``between``: a configuration between slice idx and the
     next): spheres that do not act there (:meth:`Problem.active_spheres`) are +inf; None: every sphere acts."""
     radii = problem.kin.sphere_radii
-    d = distances(arrays_of(problem.obstacles), centers, within=radii + exact_clearance(problem))[0] - radii[:, None]
+    arrays = arrays_of(problem.obstacles)
+    within = radii + exact_clearance(problem)
+    tops = supports_of(arrays)
+    if not len(tops):
+        d = distances(arrays, centers, within=within)[0] - radii[:, None]
+    else:   # a support's bounding sphere holds the whole arm: its top face decides which pairs are near
+        K, S, D = centers.shape
+        others = np.setdiff1d(np.arange(len(arrays)), tops)
+        sd = np.broadcast_to(within[:, None], (K, S, len(arrays))).copy()
+        if len(others):
+            sd[..., others] = distances(ObstacleArrays([arrays.obstacles[j] for j in others]), centers, within=within)[0]
+        flat, w = centers.reshape(-1, D), np.broadcast_to(within, (K, S)).reshape(-1)
+        for j in tops:
+            near = np.flatnonzero(_height_above(arrays, j, flat) < w)
+            column = sd[..., j].reshape(-1)
+            column[near] = np.minimum(pair_distances(arrays, flat[near], np.full(len(near), j), gradient=False)[0],
+                                      w[near])
+            sd[..., j] = column.reshape(K, S)
+        d = sd - radii[:, None]
     active = sphere_activity(problem, idx, between)
     if active is not None:
         d = np.where(active[..., None], d, np.inf)
+    exempt = exempt_pairs(problem)
+    if exempt is not None:
+        d = np.where(exempt, np.inf, d)
     return d
+
+
+def supports_of(arrays: ObstacleArrays) -> np.ndarray:
+    """Indices of the supports (boxes objects stand on, e.g. the table) among ``arrays``' obstacles."""
+    return np.array([j for j, o in enumerate(arrays.obstacles) if getattr(o, "support", False)], dtype=np.intp)
+
+
+def _height_above(arrays: ObstacleArrays, j: int, points: np.ndarray) -> np.ndarray:
+    """Height (P,) of ``points`` above the top face of box ``j`` (its local +z face): a lower bound of their distance
+    to it, tight for a table and cheap (one product per point), where its bounding sphere is not."""
+    up = arrays.rotations[j][:, -1]
+    return (points - arrays.centers[j]) @ up - arrays.half_extents[j][-1]
+
+
+def _near_supports(arrays: ObstacleArrays, flat: np.ndarray, point: np.ndarray, o: np.ndarray, reach: np.ndarray
+                   ) -> np.ndarray:
+    """(P,) bool: the broad phase's pairs to keep — all but those of a support whose point lies higher than ``reach``
+    (P,) above its top face."""
+    keep = np.ones(len(point), dtype=bool)
+    for j in supports_of(arrays):
+        sel = np.flatnonzero(o == j)
+        keep[sel] = _height_above(arrays, j, flat[point[sel]]) < reach[sel]
+    return keep
+
+
+def exempt_pairs(problem) -> np.ndarray | None:
+    """(S, O) bool: the (sphere, obstacle) pairs that never count — the carried object's spheres (the last ones,
+    :mod:`dbnimit.inference.carried`) against a support, the table it stands on at the grasp and the release; None:
+    no such pair."""
+    carried, obstacles = getattr(problem, "carried", None), problem.obstacles
+    supports = [j for j, o in enumerate(obstacles) if getattr(o, "support", False)]
+    if not carried or not supports:
+        return None
+    S = len(problem.kin.sphere_radii)
+    out = np.zeros((S, len(obstacles)), dtype=bool)
+    out[np.ix_(np.arange(S - int(carried[2]), S), supports)] = True
+    return out
 
 
 def sphere_activity(problem, idx, between: bool = False) -> np.ndarray | None:
@@ -53,13 +111,14 @@ def sphere_activity(problem, idx, between: bool = False) -> np.ndarray | None:
 
 
 def hinge_rows(ctx: SliceContext, obstacles, radii: np.ndarray, eps, sigma: float, blocks: int = 1,
-               active: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+               active: np.ndarray | None = None, exempt: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Hinge rows (K, S·O) (row s·O + o) and Jacobian (K, S·O, n) at the context's configurations
     (``obstacles``: a list or :class:`ObstacleArrays`; ``eps`` a margin, or one per row (K, S, O): the
     augmented-Lagrangian rows of :mod:`dbnimit.inference.constraints` shift each row by its multiplier).
     With ``blocks`` = m > 1 the K configurations are m blocks of K/m and the rows come as (K/m, m·S·O): row j
     of configuration b·K/m + t at [t, b·S·O + j] (the interpolated factor's layout; the Jacobian is unchanged).
-    ``active`` (K, S) bool: only those spheres have rows (the others' rows are zero; :mod:`dbnimit.inference.carried`).
+    ``active`` (K, S) bool: only those spheres have rows (the others' rows are zero; :mod:`dbnimit.inference.carried`);
+    ``exempt`` (S, O) bool: those pairs have none (:func:`exempt_pairs`).
 
     Broad phase (:func:`dbnimit.geometry.near_pairs`): the (configuration, sphere, obstacle) triples whose obstacle's
     bounding sphere is within ρ_s + ε of the sphere centre, from a grid over the obstacles; exact distances, gradients and
@@ -81,15 +140,27 @@ def hinge_rows(ctx: SliceContext, obstacles, radii: np.ndarray, eps, sigma: floa
     if active is not None:
         on = np.asarray(active, dtype=bool).reshape(-1)[point]
         point, o = point[on], o[on]
-    k, sph = np.divmod(point, S)
+    if exempt is not None:
+        on = ~exempt[point % S, o]
+        point, o = point[on], o[on]
     flat = centers.reshape(-1, D)
+    on = _near_supports(arrays, flat, point, o, radii[point % S] + reach)
+    point, o = point[on], o[on]
+    k, sph = np.divmod(point, S)
     want = ctx.jacobians
-    sd, grad, hess = pair_distances(arrays, flat[point], o, gradient=want, hessian=want and ctx.sparse)
+    # a box's or cylinder's bounding sphere is loose (a table's holds the whole arm): the hinge is decided on the
+    # distances alone, and gradients and Hessians are formed for the pairs within the margin only
+    staged = want and not arrays.only_spheres
+    sd, grad, hess = pair_distances(arrays, flat[point], o, gradient=want and not staged,
+                                    hessian=want and ctx.sparse and not staged)
     d = sd - radii[sph]
     e = eps[k, sph, o] if per_row else eps
     keep = d < e
     k, sph, o, d = k[keep], sph[keep], o[keep], d[keep]
     e = e[keep] if per_row else e
+    if staged:
+        _, grad, hess = pair_distances(arrays, flat[point[keep]], o, gradient=True, hessian=ctx.sparse)
+        keep = slice(None)
     cols = sph * O + o
     value = (e - d) * (1.0 / sigma)
     if blocks == 1:
@@ -141,10 +212,11 @@ def hinge_term(problem, eps, sigma: float, name: str = NAME, group: str = "obsta
     S, O = len(radii), len(obstacles)
     arrays = arrays_of(obstacles)
     per_row = np.ndim(eps) > 0
+    exempt = exempt_pairs(problem)
 
     def evaluate(ctx: SliceContext):
         return hinge_rows(ctx, arrays, radii, eps[ctx.idx] if per_row else eps, sigma,
-                          active=sphere_activity(problem, ctx.idx))
+                          active=sphere_activity(problem, ctx.idx), exempt=exempt)
 
     groups = {f"{group}:{o.label}": slice(j, S * O, O) for j, o in enumerate(obstacles)}
     return SliceTerm(name, S * O, evaluate, groups, needs_spheres=True)

@@ -1,5 +1,5 @@
 """``no_contact``: the robot touched none of the obstacles (``with: obstacles``, also the robot model's
-clearance to virtual ones) or never came within ``margin`` of a named body."""
+clearance to virtual ones) or never came within ``margin`` of a named body (``with: table``: the scene's table)."""
 
 from __future__ import annotations
 
@@ -14,7 +14,7 @@ DESCRIPTION = "the robot touched no obstacle (or never touched a named body)"
 def parse(source, value, key, names, bodies) -> dict:
     p = params(source, value, key, ("with", "margin"), ("with",), shorthand="with")
     if not isinstance(p["with"], str) or p["with"] != "obstacles":
-        body_name(source, p["with"], f"{key}.with", bodies | {"obstacles"})
+        body_name(source, p["with"], f"{key}.with", bodies | {"obstacles", "table"})
     p["margin"] = number(source, p.get("margin", 0.0), f"{key}.margin", 0.0, 1.0)
     return p
 

@@ -52,6 +52,7 @@ success:                                      # thesis §6.1: placed within 2 cm
   metric: place_error_m
   all:
     - {no_contact: obstacles}
+    - {no_contact: table}                 # the arm never presses on the table (it is in the planner's model too)
     - {grasped: object}
     - {within: {object: object, of: target, distance: 0.02, axes: xy, metric: place_error_m}}
     - {rests_on: {object: object, surface: table, tolerance: 0.01}}

@@ -52,6 +52,7 @@ success:                                      # thesis §6.2: poured over the gl
   metric: min_mouth_radial_m_while_tilted
   all:
     - {no_contact: obstacles}
+    - {no_contact: table}                 # the arm never presses on the table (it is in the planner's model too)
     - {grasped: bottle}
     - tilted_over:
         object: bottle

@@ -56,6 +56,7 @@ success:                     # thesis §6.3: >= 90 % of the board wiped (and <= 
   metric: coverage
   all:
     - {no_contact: obstacles}
+    - {no_contact: table}                 # the arm never presses on the table (it is in the planner's model too)
     - {covers: {surface: board, fraction: 0.9, contact: 0.02, cell: 0.005, forbidden_max: 0.05}}
 variants:
   - name: patch              # fig 6.17: a forbidden rectangle, an obstacle in the robot's model only (§6.3.2)

@@ -160,6 +160,10 @@ class _Logger:
         self.t, self.q, self.tip, self.dist = [], [], [], []
         self.poses = {n: [] for n in names}
         self.body_dist = {n: [] for n in names}
+        #: the table is no body of the task's, but an arm pressing on it is a fact a task may judge (``no_contact``)
+        self.table = "table" if "table" in world.body_names and "table" not in names else None
+        if self.table:
+            self.body_dist[self.table] = []
         self.collisions: set[tuple[str, str]] = set()
         self.steps = 0
         #: where along the plan the commanded motion is (fractional slice index; NaN off the plan: a pause, a
@@ -177,6 +181,8 @@ class _Logger:
             p, q = w.object_pose(n)
             self.poses[n].append(np.r_[p, q])
             self.body_dist[n].append(np.inf if n == w.held_object else w.closest_distance(n, max_distance=0.3))
+        if self.table:
+            self.body_dist[self.table].append(w.closest_distance(self.table, max_distance=0.3))
         d = np.inf
         for ob in self.obstacles:
             d = min(d, w.closest_distance(ob, max_distance=0.3))

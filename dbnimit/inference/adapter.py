@@ -8,6 +8,7 @@ a start configuration inside an obstacle (SceneError).
 
 from __future__ import annotations
 
+from dataclasses import replace
 from functools import lru_cache
 
 import numpy as np
@@ -162,6 +163,9 @@ def from_skill(skill, scene, robot=None, settings: InferenceSettings | dict | No
             raise ConfigError(f"skill '{skill.task.name}': joint constraints have {joint_mean.shape[1]} joints, "
                               f"robot {kin.name!r} has {kin.n}; expected the robot the skill was learned for")
     obstacles = [make_obstacle(o, D, f"obstacle{j}") for j, o in enumerate(scene.obstacles)]
+    if settings.supports and not kin.point:
+        obstacles += [replace(make_obstacle(o, D, "table" if j == 0 else f"table{j}"), support=True)
+                      for j, o in enumerate(getattr(scene, "supports", ()))]
     grasp = getattr(skill, "grasp", None)
     problem = make_problem(kin, seconds, relations, joint_mean, joint_var, obstacles, _start(scene, kin, D), settings,
                            grasp=None if grasp is None or kin.point else grasp)

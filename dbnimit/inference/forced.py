@@ -100,10 +100,16 @@ def allowed_deviation(problem: Problem, reference: Reference, t: int, tool: np.n
         return 0.0
     from ..geometry import distances
 
+    from ..factors.obstacle import exempt_pairs
+
     points = reference.centers[lo:hi][lacking]                                  # (P, D)
     radii = np.broadcast_to(np.asarray(problem.kin.sphere_radii, float), lacking.shape)[lacking]
     steps = np.arange(0.0, _REACH + _STEP, _STEP)
     probes = points[:, None, :] + steps[None, :, None] * (move / length)        # (P, M, D)
-    clear = distances(problem.obstacles, probes)[0].min(axis=-1) - radii[:, None] >= kappa
+    d = distances(problem.obstacles, probes)[0]                                 # (P, M, O)
+    exempt = exempt_pairs(problem)
+    if exempt is not None:                                  # the carried object against the table it stands on
+        d = np.where(exempt[np.nonzero(lacking)[1]][:, None, :], np.inf, d)
+    clear = d.min(axis=-1) - radii[:, None] >= kappa
     first = np.where(clear.any(axis=1), np.argmax(clear, axis=1), len(steps) - 1)
     return float(steps[first].max())

@@ -29,6 +29,7 @@ class ObstacleData:
     label: str = "obstacle"
     half_length: float = 0.0
     vertices: np.ndarray | None = None  # a convex piece's points (V, 3), world
+    support: bool = False  # a surface objects stand on (the table): the carried object's spheres are exempt from it
 
 
 def _obstacle_rotation(orientation, dim: int) -> np.ndarray:

@@ -120,6 +120,10 @@ class InferenceSettings:
         The grasped body is part of the robot's collision model while the learned grasp holds, and the gripper's
         ``open`` / ``closed`` spheres act by its state (:mod:`dbnimit.inference.carried`); off: the robot's spheres
         alone, all of them at every slice.
+    supports
+        The scene's supports (the task's table, :class:`dbnimit.Scene` ``supports``) are obstacles of the robot's
+        own spheres at the obstacle margin; the carried object's spheres are exempt from them (it stands on them at
+        the grasp and the release). Robots only (not ``robot: point``). Off: the planner does not see the table.
     factor_params
         Typed parameters per factor type: ``{name: mapping or the module's Params}``, e.g.
         ``{"joint_limits": {"margin": 0.02}}`` (a task file's ``reproduction.factor_params``); validated by the
@@ -192,13 +196,14 @@ class InferenceSettings:
     replan_window_pad: int = 3
     isam2_execution_threshold: float = 0.01
     isam2_execution_skip: int = 1
+    supports: bool = True
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "factors", tuple(self.factors))
         for f in fields(self):
             value: Any = getattr(self, f.name)
             if f.name in ("factors", "factor_params", "seeds", "marginals", "geodesic_acceleration", "constraint_repair",
-                          "carried_object",
+                          "carried_object", "supports",
                           "strategy", "solver", "gtsam_optimizer", "replan_engine", "replan_window"):
                 continue
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not value >= 0 or value == float("inf"):
@@ -233,8 +238,9 @@ class InferenceSettings:
                      "sampling_seed", "isam2_execution_skip", "replan_window_pad"):
             if int(getattr(self, name)) != getattr(self, name):
                 raise ConfigError(f"InferenceSettings: {name} = {getattr(self, name)!r}; expected a whole number >= 0")
-        if not isinstance(self.carried_object, bool):
-            raise ConfigError(f"InferenceSettings: carried_object = {self.carried_object!r}; expected true or false")
+        for name in ("carried_object", "supports"):
+            if not isinstance(getattr(self, name), bool):
+                raise ConfigError(f"InferenceSettings: {name} = {getattr(self, name)!r}; expected true or false")
         if self.seeds not in ("single", "auto", "all"):
             raise ConfigError(f"InferenceSettings: seeds = {self.seeds!r}; expected 'single', 'auto' or 'all'")
         object.__setattr__(self, "factor_params", _typed_params(self.factor_params))
