@@ -167,3 +167,29 @@ def test_a_box_let_go_a_few_millimetres_into_the_table_rests_on_it():
     tip[8:10, 2, 3] -= 0.005           # the release 5 mm lower than standing: the box pressed 5 mm into the table
     out = _predict(context, tip)
     assert out.success is True and out.metrics["rest_error_m"] < 1e-9
+
+
+@pytest.mark.parametrize("tilt_deg, lean_deg", [(0.1, 30.0), (8.0, 30.0), (8.0, 0.0)])
+def test_a_box_let_go_slightly_tilted_falls_back_about_the_edge_it_leans_to(tilt_deg, lean_deg):
+    """A box let go a little tilted turns flat about its lowest edge (or corner): that edge stays where it touched
+    down and the box's centre comes to rest beside it, not half a width away (the 0.1° case was 2.5 cm off)."""
+    from scipy.spatial.transform import Rotation
+
+    from dbnimit.execution.predicted import _settled
+
+    half = np.array([0.025, 0.025, 0.1])
+    lean = np.radians(lean_deg)
+    axis = np.array([-np.sin(lean), np.cos(lean), 0.0])            # tilting about it leans the top along lean
+    R = Rotation.from_rotvec(axis * np.radians(tilt_deg)).as_matrix()
+    centre = np.array([0.4, -0.1, 0.9])
+    rest, R_rest, tipped = _settled(centre, R, half, 0.75)
+    assert tipped is None
+    assert abs(rest[2] - 0.85) < 1e-9 and np.allclose(R_rest[:, 2], [0, 0, 1], atol=1e-9)
+    corners = np.array([[x, y, -1.0] for x in (-1, 1) for y in (-1, 1)]) * half
+    before = corners @ R.T + centre
+    lowest = before[np.argmin(before[:, 2])]                        # where it touches down first
+    after = corners @ R_rest.T + rest
+    # the corner it touched down with has not slid: it is a corner of the box at rest, at the same place
+    assert np.min(np.linalg.norm(after[:, :2] - lowest[:2], axis=1)) < 1e-9
+    shift = np.linalg.norm(rest[:2] - centre[:2])
+    assert shift < 0.2 * np.sin(np.radians(tilt_deg)) + 1e-9          # at most its height × sin(tilt)

@@ -109,7 +109,7 @@ def _settled(centre: np.ndarray, R: np.ndarray, half: np.ndarray, top: float
              ) -> tuple[np.ndarray, np.ndarray, tuple[float, float] | None]:
     """Where a box (centre, rotation R, half extents) let go above a support at height ``top`` comes to rest: it
     drops straight down onto the edge it leans to and turns about that edge — back onto its face when its centre of
-    mass is over the edge (its centre then half its width from the edge), onto its side past its tipping angle.
+    mass is over the edge (a rigid turn about that edge), onto its side past its tipping angle.
     Returns the centre and rotation at rest and, when it tipped over, (tilt, tipping angle) in degrees."""
     up = np.array([0.0, 0.0, 1.0])
     a = int(np.argmax(np.abs(R.T @ up)))                 # the box axis nearest the vertical: the face it lands on
@@ -125,12 +125,17 @@ def _settled(centre: np.ndarray, R: np.ndarray, half: np.ndarray, top: float
     local[a] = 0.0
     support = float(np.abs(local) @ half) / max(float(np.linalg.norm(local)), 1e-12)
     limit = float(np.arctan2(support, half[a]))
-    corners = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]) * half @ R.T + centre
-    low = corners[np.isclose(corners[:, 2], corners[:, 2].min(), atol=1e-4)]
-    pivot = low.mean(axis=0)                              # the edge it lands on (on the side it leans to)
-    if tilt <= limit:   # its centre of mass over that edge: it falls back onto its face about the edge
-        R_flat = Rotation.from_rotvec(-np.cross(up, lean) / np.linalg.norm(np.cross(up, lean)) * tilt).as_matrix() @ R
-        rest = pivot - support * lean
+    local_corners = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]) * half
+    face = local_corners[local_corners[:, a] * np.sign(R[:, a] @ up) < 0] @ R.T + centre   # the face it lands on
+    reach = (face - centre) @ lean
+    # the edge (or corner) of that face farthest along the lean: its lowest, however slight the tilt (picked by
+    # height, a 0.1° tilt left all four corners of a 5 cm face within tolerance and the face's middle as the pivot)
+    pivot = face[reach >= reach.max() - 1e-4].mean(axis=0)
+    if tilt <= limit:   # its centre of mass over that edge: it falls back onto its face, turning about the edge
+        fall = Rotation.from_rotvec(-np.cross(up, lean) / np.linalg.norm(np.cross(up, lean)) * tilt).as_matrix()
+        R_flat = fall @ R
+        landed = np.array([0.0, 0.0, top - pivot[2]])     # dropped until the edge touches the support
+        rest = pivot + landed + fall @ (centre - pivot)
         rest[2] = top + float((np.abs(R_flat) @ half)[2])
         return rest, R_flat, None
     turn = Rotation.from_rotvec(np.cross(up, lean) / np.linalg.norm(np.cross(up, lean)) * (np.pi / 2 - tilt))
