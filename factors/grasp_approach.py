@@ -24,6 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import ConfigError
+from ..grasping import closed_slices
 from ._params import number, numbers
 from ..geometry import ObstacleArrays
 from ..inference.obstacles import ObstacleData
@@ -69,7 +70,7 @@ def grasp_onset(grasp, L: int) -> int | None:
     grasp = np.asarray(grasp, dtype=float).reshape(-1)
     if grasp.shape != (L,):
         raise ConfigError(f"problem.grasp: expected one grasp probability per slice ({L}), got {grasp.shape}")
-    closed = np.flatnonzero(grasp >= 0.5)
+    closed = np.flatnonzero(closed_slices(grasp))
     return int(closed[0]) if len(closed) else None
 
 

@@ -22,6 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import ConfigError
+from ..grasping import closed_slices
 from ._params import number
 from ._terms import PairContext, PairTerm
 
@@ -52,7 +53,7 @@ def carry_pairs(grasp: np.ndarray | None, L: int) -> np.ndarray:
     grasp = np.asarray(grasp, dtype=float).reshape(-1)
     if grasp.shape != (L,):
         raise ConfigError(f"problem.grasp: expected one grasp probability per slice ({L}), got {grasp.shape}")
-    closed = grasp >= 0.5
+    closed = closed_slices(grasp)
     return closed[:-1] & closed[1:]
 
 

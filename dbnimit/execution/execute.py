@@ -19,6 +19,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from ..errors import ConfigError, DataError
+from ..grasping import grasp_switches
 from .contexts import Context, body_pose
 from .timing import MAX_WAYPOINT_STEP, retime_intervals, split_path
 
@@ -138,17 +139,6 @@ def _no_collision(world, body: int) -> None:
     """Let the robot pass through a body (the marker on the table, the compliant board)."""
     for link in range(-1, world.client.getNumJoints(world.robot_id)):
         world.client.setCollisionFilterPair(world.robot_id, body, link, -1, 0)
-
-
-def grasp_switches(grasp: np.ndarray | None, threshold: float = 0.5) -> list[tuple[int, bool]]:
-    """Slices where the grasp probability crosses ``threshold``: (index, closes) pairs, in order."""
-    if grasp is None:
-        return []
-    closed = np.asarray(grasp, float) >= threshold
-    out = [(0, True)] if closed[0] else []
-    for k in np.flatnonzero(closed[1:] != closed[:-1]) + 1:
-        out.append((int(k), bool(closed[k])))
-    return out
 
 
 class _Logger:

@@ -20,6 +20,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from ..errors import ConfigError
+from ..grasping import closed_slices
 from .problem import Problem
 
 __all__ = ["CarriedBody", "carried_body", "covering_spheres", "held_slices", "with_carried", "gripper_activity", "CELL_HALF"]
@@ -80,7 +81,7 @@ def held_slices(grasp, L: int) -> np.ndarray:
     """(L,) bool: the slices at which the gripper holds (grasp probability ≥ 0.5); none without a grasp signal."""
     if grasp is None:
         return np.zeros(L, dtype=bool)
-    return np.asarray(grasp, dtype=float).reshape(-1) >= 0.5
+    return closed_slices(grasp)
 
 
 def _tool_pose_at_grasp(problem: Problem, name: str, g: int) -> tuple[np.ndarray, np.ndarray]:

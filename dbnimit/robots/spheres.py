@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import RobotModelError
+from ..grasping import closed_slices
 
 __all__ = ["CollisionSpheres", "load_spheres_csv", "gripper_masks", "GRIPPER_STATES"]
 
@@ -137,5 +138,5 @@ def gripper_masks(spheres: CollisionSpheres, grasp) -> np.ndarray:
     the ``open`` one elsewhere; without a grasp signal (None) every sphere acts (the model for every opening)."""
     if grasp is None:
         return np.ones((1, len(spheres)), dtype=bool)
-    closed = np.asarray(grasp, dtype=float).reshape(-1) >= 0.5
+    closed = closed_slices(grasp)
     return np.where(closed[:, None], spheres.in_state("closed")[None], spheres.in_state("open")[None])
