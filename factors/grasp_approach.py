@@ -30,7 +30,7 @@ from ..geometry import ObstacleArrays
 from ..inference.obstacles import ObstacleData
 from ._terms import PairContext, PairTerm, SliceContext, SliceTerm
 from .interpolated_obstacle import fractions, interpolated_hinge_rows
-from .obstacle import hinge_rows
+from .obstacle import hand_spheres, hinge_rows  # noqa: F401 (hand_spheres: also this factor's)
 
 NAME = "grasp_approach"
 DESCRIPTION = "the object about to be grasped as an obstacle before the grasp (hand spheres free just before it)"
@@ -72,16 +72,6 @@ def grasp_onset(grasp, L: int) -> int | None:
         raise ConfigError(f"problem.grasp: expected one grasp probability per slice ({L}), got {grasp.shape}")
     closed = np.flatnonzero(closed_slices(grasp))
     return int(closed[0]) if len(closed) else None
-
-
-def hand_spheres(kin) -> np.ndarray:
-    """(S,) bool: the collision spheres moved by every joint (the last link: palm and fingers)."""
-    counts = getattr(kin, "sphere_joint_counts", None)
-    if counts is None:
-        counts = getattr(getattr(kin, "chain", None), "sphere_joint_counts", None)
-    if counts is None:
-        return np.ones(len(kin.sphere_radii), bool)
-    return np.asarray(counts) >= kin.n
 
 
 def sphere_masks(L: int, onset: int, window_slices: int, hand: np.ndarray) -> np.ndarray:

@@ -60,9 +60,10 @@ def clearance(problem, centers: np.ndarray, idx=None, between: bool = False) -> 
     active = sphere_activity(problem, idx, between)
     if active is not None:
         d = np.where(active[..., None], d, np.inf)
-    exempt = exempt_pairs(problem)
-    if exempt is not None:
-        d = np.where(exempt, np.inf, d)
+    free = support_free(problem, idx, between)
+    if free is not None:
+        tops = supports_of(arrays)
+        d[..., tops] = np.where(free[..., None], np.inf, d[..., tops])
     return d
 
 
@@ -89,18 +90,64 @@ def _near_supports(arrays: ObstacleArrays, flat: np.ndarray, point: np.ndarray, 
     return keep
 
 
-def exempt_pairs(problem) -> np.ndarray | None:
-    """(S, O) bool: the (sphere, obstacle) pairs that never count — the carried object's spheres (the last ones,
-    :mod:`dbnimit.inference.carried`) against a support, the table it stands on at the grasp and the release; None:
-    no such pair."""
-    carried, obstacles = getattr(problem, "carried", None), problem.obstacles
-    supports = [j for j, o in enumerate(obstacles) if getattr(o, "support", False)]
-    if not carried or not supports:
+def support_offsets(problem) -> np.ndarray | None:
+    """(O,) m added to each obstacle's distance in the soft rows: a support's rows act from ``support_margin``
+    rather than the obstacle margin (settings); None: no support, or no difference."""
+    s = problem.settings
+    lift = max(0.0, float(s.obstacle_margin) - float(getattr(s, "support_margin", s.obstacle_margin)))
+    flags = np.array([bool(getattr(o, "support", False)) for o in problem.obstacles])
+    if not lift or not flags.any():
+        return None
+    return np.where(flags, lift, 0.0)
+
+
+def hand_spheres(kin) -> np.ndarray:
+    """(S,) bool: the collision spheres moved by every joint (the last link: palm and fingers; a carried object's)."""
+    counts = getattr(kin, "sphere_joint_counts", None)
+    if counts is None:
+        counts = getattr(getattr(kin, "chain", None), "sphere_joint_counts", None)
+    if counts is None:
+        return np.ones(len(kin.sphere_radii), bool)
+    return np.asarray(counts) >= kin.n
+
+
+def support_free(problem, idx=None, between: bool = False) -> np.ndarray | None:
+    """(K, S) bool (or (1, S)): the spheres a support (the table) does not count for at slices ``idx`` (``between``:
+    between idx and idx + 1, either end) — the carried object's at every slice (it stands on the table at the grasp
+    and the release; its spheres reach 9 mm below it), and the hand's from ``support_window`` of the task before each
+    grasp to as long after its release (it reaches down to what stands there: Zora's finger spheres were 16 mm into the
+    table at the lay_table grasps where its fingers cleared it). ``idx`` None: the carried object's only. None: no
+    support."""
+    obstacles = problem.obstacles
+    if not any(getattr(o, "support", False) for o in obstacles):
         return None
     S = len(problem.kin.sphere_radii)
-    out = np.zeros((S, len(obstacles)), dtype=bool)
-    out[np.ix_(np.arange(S - int(carried[2]), S), supports)] = True
-    return out
+    carried = np.zeros(S, dtype=bool)
+    if getattr(problem, "carried", None):
+        carried[S - int(problem.carried[2]):] = True
+    if idx is None:
+        return carried[None]
+    idx = np.asarray(idx, dtype=int).reshape(-1)
+    near = _near_grasp(problem)
+    if between:
+        near = near | np.r_[near[1:], near[-1:]]
+    return carried[None] | (near[idx][:, None] & hand_spheres(problem.kin)[None])
+
+
+def _near_grasp(problem) -> np.ndarray:
+    """(L,) bool: the slices within ``support_window`` of the task before a grasp, while the gripper holds (the hand
+    is at its load: a saucer's side grasp keeps the fingers at its height until it is lifted) and after a release."""
+    L = problem.L
+    near = np.zeros(L, dtype=bool)
+    grasp, window = getattr(problem, "grasp", None), float(getattr(problem.settings, "support_window", 0.0))
+    if grasp is None:
+        return near
+    from ..grasping import closed_slices, grasp_switches
+
+    w = int(round(window * (L - 1)))
+    for k, _ in grasp_switches(grasp) if window > 0.0 else []:
+        near[max(0, k - w):k + w + 1] = True
+    return near | closed_slices(grasp)
 
 
 def sphere_activity(problem, idx, between: bool = False) -> np.ndarray | None:
@@ -111,14 +158,16 @@ def sphere_activity(problem, idx, between: bool = False) -> np.ndarray | None:
 
 
 def hinge_rows(ctx: SliceContext, obstacles, radii: np.ndarray, eps, sigma: float, blocks: int = 1,
-               active: np.ndarray | None = None, exempt: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+               active: np.ndarray | None = None, free: np.ndarray | None = None, offset: np.ndarray | None = None
+               ) -> tuple[np.ndarray, np.ndarray]:
     """Hinge rows (K, S·O) (row s·O + o) and Jacobian (K, S·O, n) at the context's configurations
     (``obstacles``: a list or :class:`ObstacleArrays`; ``eps`` a margin, or one per row (K, S, O): the
     augmented-Lagrangian rows of :mod:`dbnimit.inference.constraints` shift each row by its multiplier).
     With ``blocks`` = m > 1 the K configurations are m blocks of K/m and the rows come as (K/m, m·S·O): row j
     of configuration b·K/m + t at [t, b·S·O + j] (the interpolated factor's layout; the Jacobian is unchanged).
     ``active`` (K, S) bool: only those spheres have rows (the others' rows are zero; :mod:`dbnimit.inference.carried`);
-    ``exempt`` (S, O) bool: those pairs have none (:func:`exempt_pairs`).
+    ``free`` (K, S) bool (or (1, S)): those spheres have no rows for the supports (:func:`support_free`); ``offset``
+    (O,) m added to each obstacle's distance (:func:`support_offsets`).
 
     Broad phase (:func:`dbnimit.geometry.near_pairs`): the (configuration, sphere, obstacle) triples whose obstacle's
     bounding sphere is within ρ_s + ε of the sphere centre, from a grid over the obstacles; exact distances, gradients and
@@ -140,8 +189,10 @@ def hinge_rows(ctx: SliceContext, obstacles, radii: np.ndarray, eps, sigma: floa
     if active is not None:
         on = np.asarray(active, dtype=bool).reshape(-1)[point]
         point, o = point[on], o[on]
-    if exempt is not None:
-        on = ~exempt[point % S, o]
+    if free is not None:
+        tops = np.zeros(O, dtype=bool)
+        tops[supports_of(arrays)] = True
+        on = ~(tops[o] & np.broadcast_to(free, (K, S)).reshape(-1)[point])
         point, o = point[on], o[on]
     flat = centers.reshape(-1, D)
     on = _near_supports(arrays, flat, point, o, radii[point % S] + reach)
@@ -153,7 +204,7 @@ def hinge_rows(ctx: SliceContext, obstacles, radii: np.ndarray, eps, sigma: floa
     staged = want and not arrays.only_spheres
     sd, grad, hess = pair_distances(arrays, flat[point], o, gradient=want and not staged,
                                     hessian=want and ctx.sparse and not staged)
-    d = sd - radii[sph]
+    d = sd - radii[sph] if offset is None else sd - radii[sph] + offset[o]
     e = eps[k, sph, o] if per_row else eps
     keep = d < e
     k, sph, o, d = k[keep], sph[keep], o[keep], d[keep]
@@ -205,18 +256,19 @@ def distance_curvature(Jc: np.ndarray, normal: np.ndarray, norm: np.ndarray, r: 
     return scale[:, None, None] * (JtJ - Jn[:, :, None] * Jn[:, None, :])
 
 
-def hinge_term(problem, eps, sigma: float, name: str = NAME, group: str = "obstacle") -> SliceTerm:
-    """The slice term of S × O hinge rows max(0, ε − d)/σ; ``eps`` a margin or one per slice and row (L, S, O)."""
+def hinge_term(problem, eps, sigma: float, name: str = NAME, group: str = "obstacle",
+               offset: np.ndarray | None = None) -> SliceTerm:
+    """The slice term of S × O hinge rows max(0, ε − d)/σ; ``eps`` a margin or one per slice and row (L, S, O);
+    ``offset`` (O,) added to d (a support's soft rows, :func:`support_offsets`)."""
     obstacles = list(problem.obstacles)
     radii = problem.kin.sphere_radii
     S, O = len(radii), len(obstacles)
     arrays = arrays_of(obstacles)
     per_row = np.ndim(eps) > 0
-    exempt = exempt_pairs(problem)
 
     def evaluate(ctx: SliceContext):
         return hinge_rows(ctx, arrays, radii, eps[ctx.idx] if per_row else eps, sigma,
-                          active=sphere_activity(problem, ctx.idx), exempt=exempt)
+                          active=sphere_activity(problem, ctx.idx), free=support_free(problem, ctx.idx), offset=offset)
 
     groups = {f"{group}:{o.label}": slice(j, S * O, O) for j, o in enumerate(obstacles)}
     return SliceTerm(name, S * O, evaluate, groups, needs_spheres=True)
@@ -226,4 +278,5 @@ def build(problem) -> list:
     """One slice term of S × O hinge rows, or nothing without obstacles."""
     if not problem.obstacles:
         return []
-    return [hinge_term(problem, problem.settings.obstacle_margin, problem.settings.obstacle_sigma)]
+    return [hinge_term(problem, problem.settings.obstacle_margin, problem.settings.obstacle_sigma,
+                       offset=support_offsets(problem))]

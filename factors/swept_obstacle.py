@@ -20,7 +20,7 @@ import numpy as np
 
 from ..geometry import ObstacleArrays, distances
 from ._terms import PairContext, PairTerm, SparseRows
-from .obstacle import clearance, distance_curvature
+from .obstacle import clearance, distance_curvature, support_offsets
 
 NAME = "swept_obstacle"
 DESCRIPTION = "obstacle hinge at the point of each interval's sweep where a sphere comes closest (no tunnelling)"
@@ -62,9 +62,10 @@ def closest_approach(problem, Qa: np.ndarray, Qb: np.ndarray, step: float, most:
 
 
 def swept_term(problem, eps, sigma: float, step: float, most: int, name: str = NAME,
-               group: str = "obstacle_between") -> PairTerm:
+               group: str = "obstacle_between", offset: np.ndarray | None = None) -> PairTerm:
     """The pair term of S × O hinge rows max(0, ε − min_τ d)/σ over each interval's samples (spaced ≤ ``step`` m of
-    sphere travel, at most ``most`` segments); ``eps`` a margin or one per interval and row (L−1, S, O)."""
+    sphere travel, at most ``most`` segments); ``eps`` a margin or one per interval and row (L−1, S, O); ``offset``
+    (O,) added to the distances (a support's soft rows, :func:`.obstacle.support_offsets`)."""
     obstacles = list(problem.obstacles)
     radii = problem.kin.sphere_radii
     S, O = len(radii), len(obstacles)
@@ -74,6 +75,8 @@ def swept_term(problem, eps, sigma: float, step: float, most: int, name: str = N
         Qa, Qb = pctx.Qa, pctx.Qb
         K, n = Qa.shape
         closest, state, owner, tau, d = closest_approach(problem, Qa, Qb, step, most, pctx.evaluate, pctx.idx)
+        if offset is not None:
+            closest, d = closest + offset, d + offset
         e = eps[pctx.idx] if per_row else eps
         active = closest < e
         r = np.where(active, (e - closest) / sigma, 0.0).reshape(K, S * O)
@@ -123,4 +126,4 @@ def build(problem) -> list:
         return []
     s = problem.settings
     return [swept_term(problem, s.obstacle_margin, s.obstacle_sigma, float(s.obstacle_sweep_step),
-                       int(s.obstacle_sweep_max))]
+                       int(s.obstacle_sweep_max), offset=support_offsets(problem))]

@@ -12,7 +12,7 @@ import pytest
 
 from dbnimit import robots
 from dbnimit.errors import ConfigError, SceneError
-from dbnimit.factors.obstacle import clearance, exact_clearance, exempt_pairs
+from dbnimit.factors.obstacle import clearance, exact_clearance, hand_spheres, support_free
 from dbnimit.geometry import arrays_of, distances
 from dbnimit.inference.carried import CarriedBody, covering_spheres, with_carried
 from dbnimit.inference.judge import sweep
@@ -63,8 +63,8 @@ def test_the_table_counts_for_the_arm_and_not_for_the_box_it_carries():
     # the table top between them: inside the held box's cover, clear of every robot sphere
     table = _table_at(xy, (carried_low + arm_low) / 2)
     problem, _ = _problem(table)
-    exempt = exempt_pairs(problem)
-    assert exempt.shape == (len(problem.kin.sphere_radii), 1) and exempt[S:].all() and not exempt[:S].any()
+    free = support_free(problem)                        # without slices: the carried object's spheres only
+    assert free.shape == (1, len(problem.kin.sphere_radii)) and free[0, S:].all() and not free[0, :S].any()
     d = clearance(problem, problem.kin.centers(Q), idx=np.arange(L))
     assert np.isinf(d[:, S:]).all() and d[:, :S].min() > 0.0
     as_obstacle, _ = _problem(table, support=False)     # the same box as a plain obstacle: the held box is in it
@@ -73,9 +73,17 @@ def test_the_table_counts_for_the_arm_and_not_for_the_box_it_carries():
     assert sweep(problem, Q).min_clearance > 0.0 > sweep(as_obstacle, Q).min_clearance
     # a table 1 cm above the lowest robot sphere: the table's obstacle rows and the collision check see the arm in it
     high, _ = _problem(_table_at(xy, arm_low + 0.01))
-    rows = high.slice_residuals(Q)[0][:, high.groups()["obstacle:table"]]
-    assert (rows.max(axis=1) > 1.0).all()
+    rows = high.slice_residuals(Q)[0][:, high.groups()["obstacle:table"]].max(axis=1)
+    # except the hand from support_window (10 % of 11 intervals: one slice) before the grasp (slice 4) to one slice
+    # after the release (slice 9): it reaches down to what stands on the table and holds it there
+    near = (np.arange(L) >= 3) & (np.arange(L) <= 10)
+    hand = hand_spheres(high.kin)
+    assert hand[:S].any() and hand[S:].all()
+    assert np.all(rows[~near] > 1.0) and np.all(rows[near] == 0.0)
     assert sweep(high, Q).min_clearance < 0.0
+    narrow = replace(high, settings=high.settings.with_(support_window=0.0))
+    rows = narrow.slice_residuals(Q)[0][:, narrow.groups()["obstacle:table"]].max(axis=1)
+    assert np.all(rows[GRASP < 0.5] > 1.0) and np.all(rows[GRASP >= 0.5] == 0.0)
 
 
 def test_the_support_broad_phase_is_exact_where_near_and_a_lower_bound_elsewhere():
@@ -86,7 +94,7 @@ def test_the_support_broad_phase_is_exact_where_near_and_a_lower_bound_elsewhere
     C = problem.kin.centers(Q)
     fast = clearance(problem, C)
     full = distances(arrays_of(problem.obstacles), C)[0] - problem.kin.sphere_radii[:, None]
-    counted = ~exempt_pairs(problem)[None]
+    counted = ~support_free(problem)[..., None]
     near = (full < exact_clearance(problem)) & counted
     assert near.sum() > 100 and (full < 0).any()
     np.testing.assert_allclose(fast[near], full[near], atol=1e-12)

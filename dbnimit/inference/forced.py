@@ -69,13 +69,22 @@ def obstacle_free_reference(problem: Problem, seed: np.ndarray | None = None) ->
     settings = free.settings.with_(solver="gtsam" if free.graph_terms else free.settings.solver)
     Q = solver_for(settings).solve(free, init).q
     centers = problem.kin.centers(Q)
-    c = clearance(problem, centers, idx=np.arange(len(Q))).min(axis=2) if problem.obstacles else \
+    c = _soft(problem, clearance(problem, centers, idx=np.arange(len(Q)))).min(axis=2) if problem.obstacles else \
         np.full(centers.shape[:2], np.inf)
     value = Reference(Q, problem.kin.evaluate(Q).p.copy(), centers, c)
     if len(_MEMO) >= _MEMO_SIZE:
         _MEMO.pop(next(iter(_MEMO)))
     _MEMO[key] = (problem, value)
     return value
+
+
+def _soft(problem: Problem, d: np.ndarray) -> np.ndarray:
+    """Distances (..., O) as the soft rows see them: a support's lifted by the margin it does not ask
+    (:func:`dbnimit.factors.obstacle.support_offsets`)."""
+    from ..factors.obstacle import support_offsets
+
+    offset = support_offsets(problem)
+    return d if offset is None else d + offset
 
 
 def allowed_deviation(problem: Problem, reference: Reference, t: int, tool: np.ndarray, sigma: float,
@@ -98,18 +107,18 @@ def allowed_deviation(problem: Problem, reference: Reference, t: int, tool: np.n
     length = float(np.linalg.norm(move))
     if length < 1e-9:
         return 0.0
-    from ..geometry import distances
-
-    from ..factors.obstacle import exempt_pairs
+    from ..factors.obstacle import support_free, supports_of
+    from ..geometry import arrays_of, distances
 
     points = reference.centers[lo:hi][lacking]                                  # (P, D)
     radii = np.broadcast_to(np.asarray(problem.kin.sphere_radii, float), lacking.shape)[lacking]
     steps = np.arange(0.0, _REACH + _STEP, _STEP)
     probes = points[:, None, :] + steps[None, :, None] * (move / length)        # (P, M, D)
     d = distances(problem.obstacles, probes)[0]                                 # (P, M, O)
-    exempt = exempt_pairs(problem)
-    if exempt is not None:                                  # the carried object against the table it stands on
-        d = np.where(exempt[np.nonzero(lacking)[1]][:, None, :], np.inf, d)
-    clear = d.min(axis=-1) - radii[:, None] >= kappa
+    free = support_free(problem, np.arange(lo, hi))
+    if free is not None:                      # the carried object and the hand at a grasp against the table
+        tops = supports_of(arrays_of(problem.obstacles))
+        d[..., tops] = np.where(free[lacking][:, None, None], np.inf, d[..., tops])
+    clear = _soft(problem, d).min(axis=-1) - radii[:, None] >= kappa
     first = np.where(clear.any(axis=1), np.argmax(clear, axis=1), len(steps) - 1)
     return float(steps[first].max())

@@ -124,6 +124,13 @@ class InferenceSettings:
         The scene's supports (the task's table, :class:`dbnimit.Scene` ``supports``) are obstacles of the robot's
         own spheres at the obstacle margin; the carried object's spheres are exempt from them (it stands on them at
         the grasp and the release). Robots only (not ``robot: point``). Off: the planner does not see the table.
+    support_margin
+        Clearance (m) from which a support's soft obstacle rows act, where it is below ``obstacle_margin``: the hand
+        reaches down to what stands on the table (a 2.4 cm saucer), and the obstacle margin kept it 4 cm above it; the
+        hard clearance and the collision check are the same as for every obstacle.
+    support_window
+        Fraction of the task before each grasp and after each release in which the hand's spheres do not count
+        against the supports; they do not while it holds either (:func:`dbnimit.factors.obstacle.support_free`).
     factor_params
         Typed parameters per factor type: ``{name: mapping or the module's Params}``, e.g.
         ``{"joint_limits": {"margin": 0.02}}`` (a task file's ``reproduction.factor_params``); validated by the
@@ -197,6 +204,8 @@ class InferenceSettings:
     isam2_execution_threshold: float = 0.01
     isam2_execution_skip: int = 1
     supports: bool = True
+    support_margin: float = 0.01
+    support_window: float = 0.1
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "factors", tuple(self.factors))
