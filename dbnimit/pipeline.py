@@ -106,11 +106,12 @@ def perceive_stage(runs: list, progress: bool = True) -> tuple[list, dict[str, f
     return demos, {**medians, "orientation_flips": int(sum(sum(e["orientation_flips"].values()) for e in errors))}
 
 
-def prepare_stage(task_name: str, demos: list) -> list:
-    """The demonstrations with their effector as the robot's tool (:mod:`dbnimit.execution.retarget`)."""
+def prepare_stage(task, demos: list) -> list:
+    """The demonstrations with their effector as the robot's tool (:mod:`dbnimit.execution.retarget`); ``task``
+    (a Task, a shipped name or a task file) is the one whose demonstrator made them."""
     from .execution.retarget import retarget
 
-    return [retarget(d, getattr(task_name, "name", task_name)) for d in demos]
+    return [retarget(d, task) for d in demos]
 
 
 def align_stage(task, demos: list, progress: bool = True) -> list:
@@ -136,8 +137,9 @@ def learn_stage(task, aligned: list, progress: bool = True):
     return skill
 
 
-def skill_from(task, task_name: str, demos: list, progress: bool = True):
-    """The skill of ``demos`` for ``task``: retargeted, aligned and learned (:func:`prepare_stage`,
+def skill_from(task, task_name, demos: list, progress: bool = True):
+    """The skill of ``demos`` for ``task``: retargeted as ``task_name``'s demonstrator says (a Task, a shipped name
+    or a task file: the task demonstrated, a sub-action's whole task), aligned and learned (:func:`prepare_stage`,
     :func:`align_stage`, :func:`learn_stage`) in one call, for callers that do not time the stages apart."""
     return learn_stage(task, align_stage(task, prepare_stage(task_name, demos), progress), progress)
 
@@ -242,7 +244,7 @@ def run(task_name="pick_and_place", method: str = "batch", n_demos: int | None =
         from .execution.synthetic import synthetic_demonstrations
 
         with timer.stage("demonstrate"):
-            demos = synthetic_demonstrations(task_name, n_demos, seed=seed)
+            demos = synthetic_demonstrations(task, n_demos, seed=seed)
         source = "synthetic task-space demonstrations"
     else:
         with timer.stage("demonstrate"):
@@ -261,7 +263,7 @@ def run(task_name="pick_and_place", method: str = "batch", n_demos: int | None =
     for name in STAGES[:3]:
         timer.seconds.setdefault(name, 0.0)
     with timer.stage("align"):
-        demos = prepare_stage(task_name, demos)
+        demos = prepare_stage(task, demos)
         aligned = align_stage(task, demos, progress)
     robot = task.robot if robot is None else robot
     with timer.stage("learn"):
@@ -276,7 +278,7 @@ def run(task_name="pick_and_place", method: str = "batch", n_demos: int | None =
         execution, outcome = simulate_stage(plan, context, video, progress, robot=robot)
     truth_outcome = None
     if runs and render and compare_truth:
-        truth_skill = skill_from(task, task_name, [r.truth for r in runs], progress=False)
+        truth_skill = skill_from(task, task, [r.truth for r in runs], progress=False)
         _, truth_outcome = simulate_stage(reproduce_stage(truth_skill, context, method, False, robot=robot), context,
                                           False, False, robot=robot)
     return PipelineResult(task_name=task_name, method=method, context=context, runs=runs, demos=demos, skill=skill,

@@ -1,17 +1,19 @@
-"""Plug-ins from outside the package: factor types, predicates and robot profiles of the user's own.
+"""Plug-ins from outside the package: factor types, predicates, robot profiles and demonstrator scripts of your own.
 
-Two ways in, for each kind (``factors``, ``predicates``, ``robots``):
+Two ways in, for each kind (``factors``, ``predicates``, ``robots``, ``demonstrators``):
 
 - **entry points** of an installed distribution, in the groups ``dbnimit.factors``,
-  ``dbnimit.predicates`` and ``dbnimit.robots``: a factor type or predicate names its module
+  ``dbnimit.predicates``, ``dbnimit.robots`` and ``dbnimit.demonstrators``: a factor type, predicate or
+  demonstrator script names its module
   (``plane_side = "my_pkg.plane_side"``), a robot an object that is the path of its profile YAML
   (``my_arm = "my_pkg.robots:MY_ARM"``);
 - **folders**: ``FOLDER/factors/NAME.py``, ``FOLDER/predicates/NAME.py``, ``FOLDER/robots/NAME.yaml``,
+  ``FOLDER/demonstrators/NAME.py``,
   for each folder of ``$DBNIMIT_PLUGINS`` (``os.pathsep``-separated) and each folder given to
   :func:`add_folder` (a task file's plug-in folder).
 
 The registries (:func:`dbnimit.factors.available`, :func:`dbnimit.predicates.available`,
-:func:`dbnimit.robots.profile_names`) list the plug-ins beside the shipped ones; a shipped name
+:func:`dbnimit.robots.profile_names`, :func:`dbnimit.demonstrator.scripts.available`) list the plug-ins beside the shipped ones; a shipped name
 always means the shipped one (a plug-in cannot replace it). A plug-in is loaded when first named.
 """
 
@@ -30,11 +32,11 @@ from .errors import ConfigError
 
 __all__ = ["KINDS", "GROUPS", "ENV_VAR", "add_folder", "folders", "names", "load", "origin", "refresh"]
 
-KINDS = ("factors", "predicates", "robots")
+KINDS = ("factors", "predicates", "robots", "demonstrators")
 GROUPS = {kind: f"dbnimit.{kind}" for kind in KINDS}
 """The entry-point group of each kind."""
 ENV_VAR = "DBNIMIT_PLUGINS"
-_SUFFIX = {"factors": ".py", "predicates": ".py", "robots": ".yaml"}
+_SUFFIX = {"factors": ".py", "predicates": ".py", "robots": ".yaml", "demonstrators": ".py"}
 _added: list[Path] = []
 
 
@@ -116,7 +118,8 @@ def _module_from_file(kind: str, name: str, path: Path) -> ModuleType:
 
 
 def load(kind: str, name: str) -> Any:
-    """The plug-in ``name`` of ``kind``: a module (factors, predicates) or the path of a profile YAML (robots)."""
+    """The plug-in ``name`` of ``kind``: a module (factors, predicates, demonstrators) or the path of a profile YAML
+    (robots)."""
     _check_kind(kind)
     eps = _entry_points(GROUPS[kind])
     if name in eps:

@@ -69,7 +69,7 @@ variants:                                     # bench tasks: around a column (fi
     label: pick_and_place + cluttered shelf (20 boxes and cylinders)
     obstacles: {shelf_clutter: {from: object, to: target, count: 20}}
 demonstrator:
-  script: pick_and_place      # the scripted HAL demonstrator (dbnimit/demonstrator/pick_and_place.py)
+  script: pick_and_place      # the scripted HAL demonstrator (dbnimit/demonstrator/scripts/pick_and_place.py)
   demos: 8                    # as many as the thesis recorded
   camera: {eye: [0.95, -0.75, 1.38], target: [0.33, -0.08, 0.92], fov: 55}
 # ---- reproduction

@@ -11,7 +11,7 @@ from scipy.spatial.transform import Rotation
 import dbnimit.robots as robots
 from dbnimit.demonstration import load_demonstrations
 from dbnimit.demonstrator import demonstrate, default_context, perceive, perception_error, sample_context
-from dbnimit.demonstrator import pick_and_place, pouring, whiteboard
+from dbnimit.demonstrator.scripts import pick_and_place, pouring, whiteboard
 from dbnimit.demonstrator.arm import ArmGeometry, closed_form_joints, feasible_hand_rotation
 from dbnimit.demonstrator.timewarp import TimeWarp, random_time_warp
 from dbnimit.errors import ConfigError, DataError

@@ -14,10 +14,11 @@ from dbnimit.execution import contexts, default_context, sample_contexts
 from dbnimit.execution.contexts import BOTTLE_HALF, CORNERS, GLASS_HALF, OBJECT_HALF, TABLE_TOP, Context
 from dbnimit.execution.execute import Execution, grasp_switches
 from dbnimit.execution.plan_io import load_plan, save_plan
-from dbnimit.execution.retarget import add_board_corners, hand_T_tool, retarget
+from dbnimit.execution.retarget import add_frames, hand_T_tool, retarget
 from dbnimit.execution.scene_io import load_scene, save_scene, scene_from_dict
 from dbnimit.execution.success import evaluate, swept_cells
-from dbnimit.execution.synthetic import GRASP_HEIGHT, synthetic_demonstrations
+from dbnimit.demonstrator.scripts.pick_and_place import GRASP_HEIGHT
+from dbnimit.execution.synthetic import synthetic_demonstrations
 from dbnimit.reproduction import reproduce
 
 
@@ -154,13 +155,13 @@ def test_board_corners_from_the_board_frame_and_size():
     demo = synthetic_demonstrations("whiteboard", 1)[0]
     board_only = dbn.Demonstration(t=demo.t, effector=demo.effector, objects={"board": demo.objects["board"]},
                                    name="b", metadata={"context": {"board_size": [0.3, 0.2]}})
-    with_corners = add_board_corners(board_only)
+    with_corners = add_frames(board_only, "whiteboard")
     ul = with_corners.objects["corner_ul"].position[0]
     lr = with_corners.objects["corner_lr"].position[0]
     assert_allclose(np.linalg.norm(lr - ul), np.hypot(0.3, 0.2), atol=1e-12)
     with pytest.raises(DataError, match="board_size"):
-        add_board_corners(dbn.Demonstration(t=demo.t, effector=demo.effector,
-                                            objects={"board": demo.objects["board"]}, name="nosize"))
+        add_frames(dbn.Demonstration(t=demo.t, effector=demo.effector,
+                                     objects={"board": demo.objects["board"]}, name="nosize"), "whiteboard")
 
 
 @pytest.fixture(scope="module")
@@ -242,13 +243,13 @@ def test_coupled_jaws_keep_a_centred_box_centred():
     it 15 mm with one finger back at its open stop)."""
     from dbnimit import ik, robots
     from dbnimit.execution.contexts import zora_home_q
-    from dbnimit.execution.synthetic import _placed
+    from dbnimit.demonstrator.scripts.pick_and_place import top_grasp_rotation
+    from dbnimit.demonstrator.task_space import placed
     from dbnimit.execution.execute import _close_coupled, _Logger, build_world
-    from dbnimit.execution.synthetic import top_grasp_rotation
     from dbnimit.poses import pose_to_matrix
     from dbnimit.sim import World
 
-    ctx = _placed("pick_and_place", {"object": [0.449, -0.216], "target": [0.47, 0.16]})
+    ctx = placed(contexts.task_of("pick_and_place"), {"object": [0.449, -0.216], "target": [0.47, 0.16]})
     goal = pose_to_matrix(ctx.position("object") + [0, 0, 0.035], top_grasp_rotation(np.radians(96.8)).as_quat())
     q = ik.solve(robots.load("zora"), goal, q0=zora_home_q("pick_and_place"), settings=ik.IKSettings.for_pose_targets()).q
     with World(robot="zora") as world:

@@ -68,7 +68,7 @@ def run(args: argparse.Namespace) -> int:
     if task.robot != "hal":   # only the HAL demonstrator's demonstrations are re-expressed (retarget.from_demonstrator)
         from ..execution.retarget import retarget  # the demonstrator's hand -> the robot's tool (docs/tutorial.md)
 
-        demos = [retarget(d, task.name) for d in demos]
+        demos = [retarget(d, task) for d in demos]
     graspable = [n for n, b in task.bodies.items() if b.graspable]
     if graspable and all(d.grasp is None for d in demos):
         print(f"dbnimit learn: warning: {args.demos}: no demonstration has a grasp signal, but the task file declares "
@@ -112,7 +112,7 @@ def _update(skill_path: Path, demo_path: Path, output: Path | None) -> int:
     if skill.task.robot != "hal":
         from ..execution.retarget import retarget
 
-        demo = retarget(demo, skill.task.name)
+        demo = retarget(demo, skill.task)
     updated = skill.update(demo)
     path = updated.save(output)
     print(f"dbnimit learn: {skill_path}: {len(skill.demo_names)} + 1 demonstrations ({demo.name}) -> "

@@ -1,5 +1,6 @@
-"""The synthetic demonstrator: HAL performing the thesis's three tasks in PyBullet, seen by a camera,
-and the keyframe demonstrator of any task file (the tool along the file's keyframes).
+"""The synthetic demonstrator: HAL performing a task's script (:mod:`.scripts`: the thesis's three tasks, or a
+plug-in) in PyBullet, seen by a camera, and the keyframe demonstrator of any task file (the tool along the file's
+keyframes).
 
 ``demonstrate(task, n_demos, seed, render=...)`` scripts and records demonstrations (ground truth,
 and camera frames of ArUco markers when rendered); ``perceive(run)`` turns a run's frames into a
@@ -10,10 +11,10 @@ Details: docs/demonstrator.md.
 from __future__ import annotations
 
 from .recording import DEFAULT_FPS, DEFAULT_RATE, DemoRun, default_camera, demonstrate
-from .tasks import TASKS, default_context, demos_of, sample_context
+from .tasks import default_context, demos_of, sample_context
 
-__all__ = ["DemoRun", "demonstrate", "default_camera", "default_context", "sample_context", "TASKS",
-           "demos_of", "DEFAULT_FPS", "DEFAULT_RATE"]
+__all__ = ["DemoRun", "demonstrate", "default_camera", "default_context", "sample_context", "demos_of",
+           "DEFAULT_FPS", "DEFAULT_RATE"]
 from .perceive import perceive, perception_error  # noqa: E402
 
 __all__ += ["perceive", "perception_error"]

@@ -16,7 +16,7 @@ from ..sim.camera import Camera
 from .markers import hal_boxes, marker_map, object_boxes
 from .run import DemoRun
 from .script import realise
-from .tasks import demonstrator_of, sample_context, task_module
+from .tasks import demonstrator_of, task_module
 
 __all__ = ["DemoRun", "demonstrate", "DEFAULT_RATE", "DEFAULT_FPS", "DEFAULT_RESOLUTION", "default_camera"]
 
@@ -70,7 +70,7 @@ def demonstrate(task, n_demos: int | None = None, seed: int = 0, render: bool = 
 
         iterator = tqdm(iterator, desc=f"demonstrate {task}", unit="demo")
     for k in iterator:
-        context = sample_context(task, np.random.default_rng(seeds[k]))
+        context = module.sample_context(np.random.default_rng(seeds[k]))
         script = module.script(context)
         realisation = realise(script, chain, rate)
         name = f"{task}_{k:02d}"

@@ -1,7 +1,7 @@
 """The ``demonstrator`` section of a task file: who demonstrates the task, how often, how it varies.
 
-Either ``script: NAME`` — a scripted HAL demonstrator, the module ``dbnimit.demonstrator.NAME``
-(``sample_context``, ``script``, ``bodies``; the thesis tasks' pick_and_place, pouring, whiteboard) —
+Either ``script: NAME`` — a scripted HAL demonstrator, a module of :mod:`dbnimit.demonstrator.scripts`
+(the thesis tasks') or a plug-in (:mod:`dbnimit.plugins`, kind ``demonstrators``) —
 or ``keyframes``: the tool's via points declared in the file (:mod:`dbnimit.demonstrator.keyframes`),
 each at a fraction of the task's progress, at a ``position`` in the world or an ``offset`` from an
 object (``relative_to``) as that object stands at the start of the demonstration, with the grasp
@@ -15,18 +15,15 @@ with ``subactions``), ``time_warp`` (strength < 1 of the human-like pace changes
 
 from __future__ import annotations
 
-import importlib
 import math
 from dataclasses import dataclass, field
 from typing import Any
 
 from ..errors import ConfigError, where
 from ..errors import key_text
+from . import scripts
 
 __all__ = ["Keyframe", "DemonstratorSpec", "parse_demonstrator", "script_module"]
-
-SCRIPTS = ("pick_and_place", "pouring", "whiteboard")
-"""The scripted HAL demonstrators shipped in :mod:`dbnimit.demonstrator` (module names)."""
 
 
 @dataclass(frozen=True)
@@ -130,10 +127,11 @@ def parse_demonstrator(source: str | None, value: Any, objects) -> DemonstratorS
     given = [k for k in ("script", "keyframes", "subactions") if k in value]
     if len(given) != 1:
         raise ConfigError(f"{where(source, key)}: expected exactly one of script (a scripted HAL demonstrator: "
-                          f"{', '.join(SCRIPTS)}), keyframes or subactions, got {', '.join(given) or 'none'}")
+                          f"{', '.join(scripts.available())}), keyframes or subactions, got {', '.join(given) or 'none'}")
     if "script" in value:
-        if not isinstance(script, str) or script not in SCRIPTS:
-            raise ConfigError(f"{where(source, f'{key}.script')}: expected one of {', '.join(SCRIPTS)}, got {script!r}")
+        if not isinstance(script, str) or script not in scripts.available():
+            raise ConfigError(f"{where(source, f'{key}.script')}: expected one of {', '.join(scripts.available())}, "
+                              f"got {script!r}")
         extra = [k for k in value if k not in ("demos", "script", "camera")]
         if extra:
             raise ConfigError(f"{where(source, f'{key}.{extra[0]}')}: expected no {extra[0]} beside script "
@@ -218,7 +216,5 @@ def _parse_before(source, raw, key: str, names: list[str]) -> tuple[tuple[str, s
 
 
 def script_module(name: str):
-    """The scripted HAL demonstrator module ``dbnimit.demonstrator.NAME``."""
-    if name not in SCRIPTS:
-        raise ConfigError(f"demonstrator.script: expected one of {', '.join(SCRIPTS)}, got {name!r}")
-    return importlib.import_module(f"{__package__}.{name}")
+    """The scripted HAL demonstrator module of ``name`` (:func:`dbnimit.demonstrator.scripts.get`)."""
+    return scripts.get(name)

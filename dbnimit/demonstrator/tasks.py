@@ -8,12 +8,9 @@ from typing import Any
 import numpy as np
 
 from ..errors import ConfigError
-from .spec import SCRIPTS, script_module
+from .spec import script_module
 
-__all__ = ["TASKS", "demonstrator_of", "task_module", "default_context", "sample_context", "demos_of"]
-
-TASKS = SCRIPTS
-"""The tasks with a scripted HAL demonstrator (thesis chapter 6)."""
+__all__ = ["demonstrator_of", "task_module", "default_context", "sample_context", "demos_of"]
 
 
 def demonstrator_of(task: Any):

@@ -14,12 +14,15 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from ..poses import pose_to_matrix
-from .paths import HandPath
-from .script import Hold, TaskScript
-from .timewarp import TimeWarp, random_time_warp
+from ...demonstration import Demonstration, Trajectory
+from ...poses import pose_to_matrix
+from ..paths import HandPath
+from ..script import Hold, TaskScript
+from ..task_space import frame_from_axes, home, phases, placed, placement_range, via
+from ..timewarp import TimeWarp, random_time_warp
 
-__all__ = ["NAME", "OBJECTS", "HAND_AXIS", "sample_context", "script", "bodies"]
+__all__ = ["NAME", "OBJECTS", "HAND_AXIS", "GRASP_HEIGHT", "sample_context", "script", "bodies", "hand_T_tool",
+           "synthetic", "top_grasp_rotation"]
 
 NAME = "pick_and_place"
 OBJECTS = ("object", "target")
@@ -32,6 +35,8 @@ TRANSPORT_HEIGHT = TABLE_HEIGHT + 0.24  # hand height while carrying (m), consta
 TARGET = (0.40, 0.10)                  # target marker (x, y) on the table, fixed
 PROGRESS = (0.0, 0.18, 0.27, 0.31, 0.40, 0.55, 0.68, 0.76, 0.80, 0.90, 1.0)
 GRASP_AT, RELEASE_AT = 0.29, 0.78
+GRASP_HEIGHT = 0.02
+"""Where the robot's tool tip holds the box: this far above its centre (m)."""
 
 
 def sample_context(rng: np.random.Generator | None) -> dict:
@@ -103,3 +108,50 @@ def bodies(context: dict) -> list[dict]:
         {"name": "target", "half_extents": [0.06, 0.06, 0.001], "rgba": [1.0, 1.0, 1.0, 1.0],
          "faces": {"+z": 25}, "offset": [0.0, 0.0, 0.001]},
     ]
+
+
+def hand_T_tool() -> np.ndarray:
+    """The robot's tool in the hand frame (4, 4): the box hangs ``GRASP_OFFSET`` below the palm along the hand axis
+    that stays vertical; the tool tip holds it ``GRASP_HEIGHT`` above its centre, pointing down (tool z = −hand
+    axis), fingers closing along the hand's y."""
+    axis = HAND_AXIS / np.linalg.norm(HAND_AXIS)
+    T = np.eye(4)
+    T[:3, :3] = frame_from_axes(-axis, np.cross(-axis, [0.0, 1.0, 0.0]))  # fingers (tool x) along the hand's y
+    T[:3, 3] = -(GRASP_OFFSET - GRASP_HEIGHT) * axis
+    return T
+
+
+def top_grasp_rotation(yaw: float = 0.0) -> Rotation:
+    """The robot's tool pointing straight down (approach axis z = world −z), turned by ``yaw`` about the vertical."""
+    return Rotation.from_euler("z", yaw) * Rotation.from_euler("x", np.pi)
+
+
+def synthetic(task, rng: np.random.Generator, k: int, samples: int) -> Demonstration:
+    """Demonstration ``k`` made up in the tool's task space (thesis §6.1.1): from near the task's start over the box,
+    down, grasp, up to a transport height, across, down onto the target, release, up; the box's start in its
+    ``at.range``, the phase timings, the yaw and the duration (10-14 s) vary."""
+    ctx = placed(task, {"object": rng.uniform(*placement_range(task, "object"))})
+    obj, target = ctx.position("object"), ctx.position("target")
+    half = np.asarray(task.bodies["object"].size) / 2
+    grasp_p = obj + [0, 0, GRASP_HEIGHT]
+    place_p = target + [0, 0, half[2] + GRASP_HEIGHT + 0.003]
+    lift = np.array([0, 0, 0.15 + rng.uniform(-0.005, 0.005)])
+    up = np.array([0, 0, 0.08])
+    start = home(task) + rng.uniform(-0.03, 0.03, 3)
+    points = np.stack([start, grasp_p + up, grasp_p, grasp_p, grasp_p + lift, place_p + lift, place_p, place_p,
+                       place_p + up])
+    knots = phases(rng, [0.0, 0.2, 0.28, 0.36, 0.45, 0.72, 0.8, 0.88, 1.0])
+    duration = rng.uniform(10.0, 14.0)
+    t = np.linspace(0.0, duration, samples)
+    s = t / duration
+    effector = via(s, knots, points)
+    closes, opens = 0.5 * (knots[2] + knots[3]), 0.5 * (knots[6] + knots[7])  # mid-way through each pause
+    held = (s >= closes) & (s < opens)
+    obj_traj = np.where(held[:, None], effector - [0, 0, GRASP_HEIGHT],
+                        np.where((s < closes)[:, None], obj, place_p - [0, 0, GRASP_HEIGHT]))
+    yaw = np.interp(s, [0, knots[2], knots[7], 1], np.r_[0.0, rng.uniform(-0.25, 0.25, 2), 0.0])
+    R = Rotation.from_euler("z", yaw[:, None]) * Rotation.from_euler("x", np.pi)
+    return Demonstration(t=t, effector=Trajectory(position=effector, orientation=R.as_quat()),
+                         objects={"object": Trajectory(position=obj_traj), "target": Trajectory(position=target)},
+                         grasp=held.astype(float), name=f"demo_{k:02d}",
+                         metadata={"generator": "dbnimit.execution.synthetic", "task": task.name})

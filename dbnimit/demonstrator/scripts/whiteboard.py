@@ -13,13 +13,17 @@ sees it), x to the right along the board, y downwards along it, z the normal int
 from __future__ import annotations
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
-from ..poses import pose_to_matrix
-from .paths import HandPath
-from .script import TaskScript
-from .timewarp import TimeWarp, random_time_warp
+from ...demonstration import Demonstration, Trajectory
+from ...poses import pose_to_matrix
+from ..paths import HandPath
+from ..script import TaskScript
+from ..task_space import frame_from_axes, home, placed, via
+from ..timewarp import TimeWarp, random_time_warp
 
-__all__ = ["NAME", "OBJECTS", "HAND_AXIS", "sample_context", "script", "bodies", "board_axes"]
+__all__ = ["NAME", "OBJECTS", "HAND_AXIS", "sample_context", "script", "bodies", "board_axes", "hand_T_tool",
+           "synthetic", "tool_zigzag"]
 
 NAME = "whiteboard"
 OBJECTS = ("board",)
@@ -50,8 +54,6 @@ def sample_context(rng: np.random.Generator | None) -> dict:
     jitter = [0.0] * (2 * STROKES) if rng is None else (0.008 * rng.standard_normal(2 * STROKES)).tolist()
     home = np.array([0.22, -0.30, 0.95]) + (0.0 if rng is None else 0.015 * rng.standard_normal(3))
     end = np.array([0.24, -0.28, 0.97]) + (0.0 if rng is None else 0.015 * rng.standard_normal(3))
-    from scipy.spatial.transform import Rotation
-
     return {
         "task": NAME,
         "board_origin": origin.tolist(),
@@ -82,8 +84,6 @@ def zigzag(width: float, height: float, jitter: np.ndarray) -> np.ndarray:
 
 def script(context: dict) -> TaskScript:
     """The demonstration described by ``context`` as a task script."""
-    from scipy.spatial.transform import Rotation
-
     origin = np.asarray(context["board_origin"], float)
     R = Rotation.from_quat(context["board_orientation"]).as_matrix()
     width, height = context["board_size"]
@@ -106,7 +106,7 @@ def script(context: dict) -> TaskScript:
 
 def _hand_T_sponge() -> np.ndarray:
     """The sponge's pose in the hand frame: centred on HAND_AXIS, its face normal along it."""
-    from .arm import aligned_rotation
+    from ..arm import aligned_rotation
 
     T = np.eye(4)
     T[:3, :3] = aligned_rotation([0.0, 0.0, 1.0], HAND_AXIS).as_matrix()
@@ -116,8 +116,6 @@ def _hand_T_sponge() -> np.ndarray:
 
 def bodies(context: dict) -> list[dict]:
     """The board (a white panel on a stand) and its four corner markers (ids 40-43)."""
-    from scipy.spatial.transform import Rotation
-
     width, height = context["board_size"]
     m = float(context["board_margin"])
     return [
@@ -130,3 +128,59 @@ def bodies(context: dict) -> list[dict]:
         {"name": "sponge", "frame": "hand", "half_extents": [0.05, 0.035, 0.5 * SPONGE_THICKNESS],
          "rgba": [0.95, 0.85, 0.2, 1.0], "faces": {}},
     ]
+
+
+def hand_T_tool() -> np.ndarray:
+    """The robot's tool in the hand frame (4, 4): the tool point on the sponge's face (``CONTACT_OFFSET`` along the
+    sponge normal), the tool z the normal into the board."""
+    axis = HAND_AXIS / np.linalg.norm(HAND_AXIS)
+    T = np.eye(4)
+    T[:3, :3] = frame_from_axes(axis, [0.0, 1.0, 0.0])
+    T[:3, 3] = CONTACT_OFFSET * axis
+    return T
+
+
+def tool_zigzag(size: tuple[float, float], strokes: int, margin: np.ndarray) -> np.ndarray:
+    """Board-frame via points (K, 2) of the tool's zig-zag wipe from the upper-left to the upper-right corner,
+    ``margin`` (x, y) inside the edges: down and up strokes across the width, then back along the top edge."""
+    w, h = size
+    xs = np.linspace(margin[0], w - margin[0], strokes)
+    pts = [[margin[0], margin[1]]]
+    for i, x in enumerate(xs):
+        top, bottom = [x, margin[1]], [x, h - margin[1]]
+        pts += [top, bottom] if i % 2 == 0 else [bottom, top]
+    pts.append([w - margin[0], margin[1]])
+    return np.array(pts, float)
+
+
+def synthetic(task, rng: np.random.Generator, k: int, samples: int) -> Demonstration:
+    """Demonstration ``k`` made up in the tool's task space (thesis §6.3.1): a five-stroke zig-zag over a small or a
+    large board (alternating with ``k``), the tool's footprint (``tool.footprint``) inside the edges; board size,
+    height and sideways position, the timings and the duration (16-20 s) vary. The board's frames (``frame_of``:
+    the corners) are objects too, and ``metadata["board_size"]`` the board's (width, height)."""
+    size = (0.22, 0.16) if k % 2 == 0 else (0.32, 0.26)
+    size = (size[0] + rng.uniform(-0.01, 0.01), size[1] + rng.uniform(-0.01, 0.01))
+    yz = rng.uniform([-0.05, 1.0], [0.05, 1.1])
+    board = task.bodies["board"]
+    ctx = placed(task, {"board": [board.placement.position[0], yz[0], yz[1]]},
+                 {"board": [size[0], size[1], board.size[2]]})
+    origin, quat = ctx.position("board"), ctx.orientation("board")
+    R = Rotation.from_quat(quat)
+    pts2 = tool_zigzag(size, 5, np.asarray(task.tool.footprint, float) / 2)
+    local = np.c_[pts2, np.zeros(len(pts2))]
+    away = np.array([0.0, 0.0, -0.06])                    # 6 cm off the board, towards the robot
+    board_pts = origin + R.apply(local)
+    start = home(task) + rng.uniform(-0.02, 0.02, 3)
+    points = np.vstack([start, origin + R.apply(local[0] + away), board_pts, origin + R.apply(local[-1] + away)])
+    K = len(points)
+    knots = np.r_[0.0, 0.12, np.linspace(0.2, 0.9, K - 3), 1.0]
+    knots[2:-1] += rng.uniform(-0.005, 0.005, K - 3)
+    duration = rng.uniform(16.0, 20.0)
+    t = np.linspace(0.0, duration, samples)
+    effector = via(t / duration, knots, points)
+    objects = {"board": Trajectory(position=origin, orientation=quat)}
+    for name in task.frames:
+        objects[name] = Trajectory(position=ctx.position(name), orientation=quat)
+    return Demonstration(t=t, effector=Trajectory(position=effector), objects=objects, name=f"demo_{k:02d}",
+                         metadata={"generator": "dbnimit.execution.synthetic", "task": task.name,
+                                   "board_size": list(size)})

@@ -12,13 +12,18 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..poses import pose_to_matrix
-from .arm import ArmGeometry, aligned_rotation, feasible_hand_rotation
-from .paths import HandPath
-from .script import Hold, TaskScript, hand_position_for
-from .timewarp import TimeWarp, random_time_warp
+from scipy.spatial.transform import Rotation
 
-__all__ = ["NAME", "OBJECTS", "HAND_AXIS", "sample_context", "script", "bodies"]
+from ...demonstration import Demonstration, Trajectory
+from ...poses import pose_to_matrix
+from ..arm import ArmGeometry, aligned_rotation, feasible_hand_rotation
+from ..paths import HandPath
+from ..script import Hold, TaskScript, hand_position_for
+from ..task_space import frame_from_axes, home, min_jerk, phases, placed, via
+from ..timewarp import TimeWarp, random_time_warp
+
+__all__ = ["NAME", "OBJECTS", "HAND_AXIS", "POUR_ROTATION", "sample_context", "script", "bodies", "hand_T_tool",
+           "synthetic", "side_grasp_rotation"]
 
 NAME = "pouring"
 OBJECTS = ("bottle", "glass")
@@ -106,3 +111,67 @@ def bodies(context: dict) -> list[dict]:
         {"name": "glass", "half_extents": context["glass_half_extents"], "rgba": [0.6, 0.8, 0.95, 1.0],
          "faces": {"+x": 34, "-x": 35, "+y": 36, "-y": 37}},
     ]
+
+
+def hand_T_tool() -> np.ndarray:
+    """The robot's tool in the hand frame (4, 4): the tip on the bottle's axis 2 cm above its middle (where the
+    palm grasps it), approaching from the palm side (tool z = −hand z) with the bottle's axis along tool y."""
+    axis = HAND_AXIS / np.linalg.norm(HAND_AXIS)
+    T = np.eye(4)
+    T[:3, :3] = frame_from_axes([0.0, 0.0, -1.0], axis)
+    T[:3, 3] = HAND_P_BOTTLE + 0.02 * axis
+    return T
+
+
+POUR_ROTATION = np.radians(100.0)
+"""Tilt of the bottle in the task-space demonstrations (about the tool's approach axis)."""
+
+
+def side_grasp_rotation(yaw: float = 0.0) -> Rotation:
+    """The robot's tool holding an upright bottle from the side: approach axis z along world +x (turned
+    by ``yaw`` about the vertical), fingers closing along world y, tool y pointing up."""
+    R = np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])  # columns: x_g = y_w, y_g = z_w, z_g = x_w
+    return Rotation.from_euler("z", yaw) * Rotation.from_matrix(R)
+
+
+def synthetic(task, rng: np.random.Generator, k: int, samples: int) -> Demonstration:
+    """Demonstration ``k`` made up in the tool's task space (thesis §6.2.1): grasp the bottle from the robot's side,
+    lift it, tip it ``POUR_ROTATION`` with its mouth over the glass's rim, turn it back and put it where it stood;
+    bottle and glass positions, the phase timings and the duration (18-22 s) vary. The bottle's and glass's sizes
+    are the task file's."""
+    bottle_half = np.asarray(task.bodies["bottle"].size) / 2
+    glass_half = np.asarray(task.bodies["glass"].size) / 2
+    ctx = placed(task, {"bottle": rng.uniform([0.46, -0.26], [0.56, -0.14]),
+                        "glass": rng.uniform([0.47, 0.0], [0.57, 0.1])})
+    bottle, glass = ctx.position("bottle"), ctx.position("glass")
+    hold = side_grasp_rotation()
+    grasp_p = bottle + [0, 0, 0.03]                      # tip 3 cm above the bottle's centre
+    bottle_T = np.array([0, 0, -0.03])                   # bottle centre relative to the tip (world, upright)
+    back = np.array([-0.08, 0, 0])                       # approach from the robot's side
+    lift = np.array([0, 0, 0.12])
+    # pour: the mouth goes over the glass's rim; the bottle turns about the tool's z axis (world x)
+    tilt = Rotation.from_rotvec([-POUR_ROTATION, 0, 0])  # mouth towards +y (the glass)
+    mouth_local = np.array([0, 0, bottle_half[2]]) - bottle_T  # mouth relative to the tip, bottle upright
+    rim = glass + [0, 0, glass_half[2] + 0.04]
+    pour_p = rim - tilt.apply(mouth_local)
+    pre_pour = pour_p + np.array([0, -0.06, 0.06])
+    start = home(task) + rng.uniform(-0.03, 0.03, 3)
+    points = np.stack([start, grasp_p + back, grasp_p, grasp_p, grasp_p + lift, pre_pour, pour_p, pour_p,
+                       pre_pour, grasp_p + lift, grasp_p, grasp_p, grasp_p + back])
+    knots = phases(rng, [0.0, 0.12, 0.2, 0.24, 0.32, 0.42, 0.5, 0.6, 0.68, 0.78, 0.86, 0.9, 1.0])
+    duration = rng.uniform(18.0, 22.0)
+    t = np.linspace(0.0, duration, samples)
+    s = t / duration
+    effector = via(s, knots, points)
+    angle = np.interp(s, [0, knots[5], knots[6], knots[7], knots[8], 1.0], [0, 0, 1, 1, 0, 0])
+    angle = min_jerk(angle) * POUR_ROTATION
+    R_tilt = Rotation.from_rotvec(np.outer(-angle, [1.0, 0.0, 0.0]))
+    R_ee = R_tilt * hold
+    held = (s >= knots[3]) & (s < knots[11])
+    b_pos = np.where(held[:, None], effector + R_tilt.apply(bottle_T), bottle)
+    b_rot = np.where(held[:, None], R_tilt.as_quat(), np.array([0.0, 0.0, 0.0, 1.0]))
+    return Demonstration(t=t, effector=Trajectory(position=effector, orientation=R_ee.as_quat()),
+                         objects={"bottle": Trajectory(position=b_pos, orientation=b_rot),
+                                  "glass": Trajectory(position=glass, orientation=[0.0, 0.0, 0.0, 1.0])},
+                         grasp=held.astype(float), name=f"demo_{k:02d}",
+                         metadata={"generator": "dbnimit.execution.synthetic", "task": task.name})
