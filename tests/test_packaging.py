@@ -48,18 +48,55 @@ def test_cli_help_lists_commands(tmp_path):
     assert "demo" in out.stdout and "bench" in out.stdout
 
 
-def test_cli_help_of_every_command_and_benchmark(tmp_path):
-    from dbnimit.cli import build_parser
+def _module_names(folder: Path) -> list[str]:
+    """The ``NAME`` of every public module in ``folder``, read from the source (not imported)."""
+    import ast
 
-    parser = build_parser()
-    commands = parser._subparsers._group_actions[0].choices
-    for name in commands:
-        out = _cli(name, "--help", cwd=tmp_path)
-        assert out.returncode == 0, f"dbnimit {name} --help: {out.stderr}"
-    benches = commands["bench"]._subparsers._group_actions[0].choices
-    for name in benches:
-        out = _cli("bench", name, "--help", cwd=tmp_path)
-        assert out.returncode == 0, f"dbnimit bench {name} --help: {out.stderr}"
+    names = []
+    for path in sorted(folder.glob("[!_]*.py")):
+        for node in ast.parse(path.read_text()).body:
+            if isinstance(node, ast.Assign) and [getattr(t, "id", None) for t in node.targets] == ["NAME"]:
+                names.append(node.value.value)
+    return names
+
+
+_HELP_OF_EVERY_COMMAND = """
+import contextlib, io, json, sys
+from dbnimit import cli
+
+def helps(prefix):
+    out = {}
+    parser = cli.build_parser()
+    for word in prefix:
+        parser = parser._subparsers._group_actions[0].choices[word]
+    for name in parser._subparsers._group_actions[0].choices:
+        text, err = io.StringIO(), io.StringIO()
+        with contextlib.redirect_stdout(text), contextlib.redirect_stderr(err):
+            try:
+                code = cli.main([*prefix, name, "--help"])
+            except SystemExit as exc:
+                code = exc.code
+        out[" ".join([*prefix, name])] = [code, text.getvalue(), err.getvalue()]
+    return out
+
+print(json.dumps({**helps([]), **helps(["bench"])}))
+"""
+
+
+def test_cli_help_of_every_command_and_benchmark(tmp_path):
+    """``dbnimit CMD --help`` and ``dbnimit bench NAME --help`` of every command and benchmark, through the CLI's
+    error boundary (``cli.main``), in one fresh interpreter outside the source tree (one process per command cost
+    ~1 s each, the imports; ``test_cli_help_lists_commands`` runs the console script itself)."""
+    import json
+
+    run = subprocess.run([sys.executable, "-c", _HELP_OF_EVERY_COMMAND], capture_output=True, text=True, cwd=tmp_path)
+    assert run.returncode == 0, run.stderr[-2000:]
+    helps = json.loads(run.stdout)
+    expected = _module_names(ROOT / "dbnimit" / "commands") + [f"bench {n}" for n in _module_names(ROOT / "bench")]
+    assert sorted(helps) == sorted(expected)
+    for name, (code, out, err) in helps.items():
+        assert code == 0, f"dbnimit {name} --help: exit {code}: {err}"
+        assert out.startswith(f"usage: dbnimit {name}"), f"dbnimit {name} --help: {out[:200]!r}"
 
 
 @pytest.mark.slow
