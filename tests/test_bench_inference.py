@@ -24,12 +24,14 @@ FLAGGED = ("batch", "batch_core", "batch_warm", "batch_ladder", "batch_gtsam", "
 
 @pytest.mark.slow
 def test_bench_inference_json_keys(tmp_path):
+    """One horizon (each row is the same code at another T; a second one cost a third of the test), the growth
+    between two rows checked on the row and a copy of it at twice the cost (:func:`_check_growth`)."""
     out = tmp_path / "inference.json"
-    assert main(["bench", "inference", "--horizons", "20", "24", "--repeats", "1", "--ushape-steps", "20",
+    assert main(["bench", "inference", "--horizons", "24", "--repeats", "1", "--ushape-steps", "20",
                  "--replan-cases", "2", "--json", str(out)]) == 0
     result = json.loads(out.read_text())
     assert result["benchmark"] == "inference"
-    assert set(result["horizons"]) == {"20", "24"}
+    assert set(result["horizons"]) == {"24"}
     for T, row in result["horizons"].items():
         assert row["T"] == int(T)
         for key in HORIZON_KEYS:
@@ -48,10 +50,8 @@ def test_bench_inference_json_keys(tmp_path):
                                                               rel=0.05)
         assert row["replan_cases"] == 2
         assert 0 <= row["replan_cases_end_collision_free"] <= 2 and 0 <= row["replan_cases_end_constraints_met"] <= 2
-    grow = result["growth"]
-    assert (grow["from_T"], grow["to_T"]) == (20, 24) and grow["T_ratio"] == pytest.approx(1.2)
-    assert grow["batch_ms_median"] == pytest.approx(
-        result["horizons"]["24"]["batch_ms_median"] / result["horizons"]["20"]["batch_ms_median"], abs=0.01)
+    assert result["growth"] == {}                           # growth needs two horizons
+    _check_growth(result["horizons"]["24"])
     assert set(result["ushape"]) == {"batch", "incremental", "greedy", "astar", "sampled"}
     sampled = result["ushape"].pop("sampled")  # the planner's path itself, judged without the solver's own flags
     assert set(sampled["checks"]) == {"constraints_met", "collision_free", "pybullet_collision_free"}
@@ -62,3 +62,17 @@ def test_bench_inference_json_keys(tmp_path):
         assert r["checks"]["pybullet_collision_free"] == (r["pybullet_colliding_samples"] == 0)
         assert r["pybullet_samples"] == 2 * 20 - 1  # slices and midpoints
         assert isinstance(r["nll"], float)
+
+
+def _check_growth(row: dict) -> None:
+    """``growth`` of a row and the same row at 1.5 times the horizon and twice every cost: ratios 2 and T ratio 1.5."""
+    from dbnimit.bench.inference import growth
+
+    longer = {**{k: 2 * v if isinstance(v, (int, float)) and not isinstance(v, bool) else v for k, v in row.items()},
+              "T": int(1.5 * row["T"])}
+    grow = growth([row, longer])
+    assert (grow["from_T"], grow["to_T"]) == (row["T"], int(1.5 * row["T"])) and grow["T_ratio"] == pytest.approx(1.5)
+    for key in ("batch_ms_median", "batch_ladder_ms_median", "batch_core_ms_median", "batch_gtsam_ms_median",
+                "isam2_plan_ms", "isam2_ms_median", "greedy_ms_total", "astar_ms"):
+        assert grow[key] == pytest.approx(2.0, abs=0.01), key
+    assert growth([row]) == {}

@@ -61,7 +61,7 @@ def _module_names(folder: Path) -> list[str]:
 
 
 _HELP_OF_EVERY_COMMAND = """
-import contextlib, io, json, sys
+import contextlib, io, json
 from dbnimit import cli
 
 def helps(prefix):
