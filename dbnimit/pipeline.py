@@ -110,7 +110,9 @@ def prepare_stage(task, demos: list) -> list:
     """The demonstrations with their effector as the robot's tool (:mod:`dbnimit.execution.retarget`); ``task``
     (a Task, a shipped name or a task file) is the one whose demonstrator made them."""
     from .execution.retarget import retarget
+    from .task import Task
 
+    task = task if isinstance(task, Task) else Task.load(task)   # read once, not once per demonstration
     return [retarget(d, task) for d in demos]
 
 

@@ -13,8 +13,9 @@ Two ways in, for each kind (``factors``, ``predicates``, ``robots``, ``demonstra
   :func:`add_folder` (a task file's plug-in folder).
 
 The registries (:func:`dbnimit.factors.available`, :func:`dbnimit.predicates.available`,
-:func:`dbnimit.robots.profile_names`, :func:`dbnimit.demonstrator.scripts.available`) list the plug-ins beside the shipped ones; a shipped name
-always means the shipped one (a plug-in cannot replace it). A plug-in is loaded when first named.
+:func:`dbnimit.robots.profile_names`, :func:`dbnimit.demonstrator.scripts.available`) list the plug-ins
+beside the shipped ones; a shipped name always means the shipped one (a plug-in cannot replace it). A plug-in is
+loaded when first named.
 """
 
 from __future__ import annotations

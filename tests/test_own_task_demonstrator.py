@@ -73,8 +73,9 @@ def test_a_renamed_copy_is_demonstrated_and_retargeted_by_its_script(tmp_path):
 def test_frames_of_a_renamed_body_follow_the_task_file(tmp_path):
     """The whiteboard copied with its board renamed 'panel': the corners are added from the panel's frame and its
     size in the metadata (``panel_size``), at the file's points."""
-    text = tasks.path("whiteboard").read_text().replace("name: board", "name: panel").replace("object: board", "object: panel")
-    text = text.replace("surface: board", "surface: panel").replace("name: whiteboard\n", "name: wipe_panel\n", 1)
+    text = tasks.path("whiteboard").read_text().replace("name: whiteboard\n", "name: wipe_panel\n", 1)
+    for field in ("name", "object", "surface"):
+        text = text.replace(f"{field}: board", f"{field}: panel")
     path = tmp_path / "wipe_panel.yaml"
     path.write_text(text)
     quat = Rotation.from_euler("z", 30, degrees=True).as_quat()

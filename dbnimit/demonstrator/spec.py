@@ -127,7 +127,8 @@ def parse_demonstrator(source: str | None, value: Any, objects) -> DemonstratorS
     given = [k for k in ("script", "keyframes", "subactions") if k in value]
     if len(given) != 1:
         raise ConfigError(f"{where(source, key)}: expected exactly one of script (a scripted HAL demonstrator: "
-                          f"{', '.join(scripts.available())}), keyframes or subactions, got {', '.join(given) or 'none'}")
+                          f"{', '.join(scripts.available())}), keyframes or subactions, "
+                          f"got {', '.join(given) or 'none'}")
     if "script" in value:
         if not isinstance(script, str) or script not in scripts.available():
             raise ConfigError(f"{where(source, f'{key}.script')}: expected one of {', '.join(scripts.available())}, "

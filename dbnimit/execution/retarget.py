@@ -65,8 +65,8 @@ def _body_size(demo: Demonstration, body: str, task, sizes: dict | None) -> np.n
     if size is None:
         size = demo.metadata.get(key)
     if size is None:
-        raise DataError(f"{demo.name}: metadata.context.{key}: expected the {body}'s size (width, height[, depth]) in m "
-                        f"to place its frames")
+        raise DataError(f"{demo.name}: metadata.context.{key}: expected the {body}'s size (width, height[, depth]) "
+                        f"in m to place its frames")
     full = np.asarray(task.bodies[body].size, float).copy() if body in task.bodies else np.zeros(3)
     size = np.asarray(size, float).ravel()[:3]
     full[:len(size)] = size
@@ -76,7 +76,8 @@ def _body_size(demo: Demonstration, body: str, task, sizes: dict | None) -> np.n
 def add_frames(demo: Demonstration, task: Any, sizes: dict | None = None) -> Demonstration:
     """``demo`` with the task's frames of bodies (``frame_of``) it lacks as objects, each at ``point`` (units of the
     body's size) in the body's frame and with the body's orientation; ``sizes`` (body -> size) defaults to the
-    metadata's (:func:`_body_size`). ``demo`` itself when it lacks none."""
+    metadata's ``BODY_size`` (in ``metadata["context"]``, else in ``metadata``; a shorter one completed from the
+    task file's size). ``demo`` itself when it lacks none."""
     t = _task(task)
     missing = {name: f for name, f in t.frames.items() if name not in demo.objects}
     if not missing:
