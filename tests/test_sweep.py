@@ -47,16 +47,9 @@ def test_item_seeds_depend_on_the_key_alone():
         make_items([{"x": 1}, {"x": 1}])
 
 
-@pytest.fixture(scope="module")
-def on_processes(groups):
-    """The leave-one-out records of ``groups`` from two local worker processes (compared with the direct computation
-    and with Ray's below: computed once)."""
-    return real.leave_one_out_groups(real.shipped_task("letters"), groups, parallel={"workers": 2})
-
-
-def test_records_equal_the_folds_computed_directly_in_item_order(groups, on_processes):
+def test_records_equal_the_folds_computed_directly_in_item_order(groups):
     task = real.shipped_task("letters")
-    out = on_processes
+    out = real.leave_one_out_groups(task, groups, parallel={"workers": 2})
     for name, demos in groups.items():
         direct = [real.fold_row(task, demos, i) for i in range(len(demos))]
         assert out[name] == direct               # exact: the same computation in another process
@@ -64,10 +57,11 @@ def test_records_equal_the_folds_computed_directly_in_item_order(groups, on_proc
 
 
 @pytest.mark.slow
-def test_ray_gives_the_same_records_as_local_processes(groups, on_processes):
+def test_ray_gives_the_same_records_as_local_processes(groups):
     task = real.shipped_task("letters")
+    local = real.leave_one_out_groups(task, groups, parallel={"workers": 1})
     on_ray = real.leave_one_out_groups(task, groups, parallel={"workers": 2, "ray": "local"})
-    assert on_ray == on_processes
+    assert on_ray == local
 
 
 def test_journal_resume_reuses_records_and_drops_a_torn_line(tmp_path, groups):
