@@ -19,6 +19,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from ..errors import ConfigError, DataError
+from ..grasping import grasp_switches
 from .contexts import Context, body_pose
 from .timing import MAX_WAYPOINT_STEP, retime_intervals, split_path
 
@@ -140,17 +141,6 @@ def _no_collision(world, body: int) -> None:
         world.client.setCollisionFilterPair(world.robot_id, body, link, -1, 0)
 
 
-def grasp_switches(grasp: np.ndarray | None, threshold: float = 0.5) -> list[tuple[int, bool]]:
-    """Slices where the grasp probability crosses ``threshold``: (index, closes) pairs, in order."""
-    if grasp is None:
-        return []
-    closed = np.asarray(grasp, float) >= threshold
-    out = [(0, True)] if closed[0] else []
-    for k in np.flatnonzero(closed[1:] != closed[:-1]) + 1:
-        out.append((int(k), bool(closed[k])))
-    return out
-
-
 class _Logger:
     """Samples the world's state every ``every`` physics steps (called from the control loop)."""
 
@@ -160,6 +150,10 @@ class _Logger:
         self.t, self.q, self.tip, self.dist = [], [], [], []
         self.poses = {n: [] for n in names}
         self.body_dist = {n: [] for n in names}
+        #: the table is no body of the task's, but an arm pressing on it is a fact a task may judge (``no_contact``)
+        self.table = "table" if "table" in world.body_names and "table" not in names else None
+        if self.table:
+            self.body_dist[self.table] = []
         self.collisions: set[tuple[str, str]] = set()
         self.steps = 0
         #: where along the plan the commanded motion is (fractional slice index; NaN off the plan: a pause, a
@@ -177,6 +171,8 @@ class _Logger:
             p, q = w.object_pose(n)
             self.poses[n].append(np.r_[p, q])
             self.body_dist[n].append(np.inf if n == w.held_object else w.closest_distance(n, max_distance=0.3))
+        if self.table:
+            self.body_dist[self.table].append(w.closest_distance(self.table, max_distance=0.3))
         d = np.inf
         for ob in self.obstacles:
             d = min(d, w.closest_distance(ob, max_distance=0.3))
