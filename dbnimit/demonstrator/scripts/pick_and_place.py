@@ -20,6 +20,7 @@ from ..paths import HandPath
 from ..script import Hold, TaskScript
 from ..task_space import frame_from_axes, home, phases, placed, placement_range, via
 from ..timewarp import TimeWarp, random_time_warp
+from ..variation import Variation
 
 __all__ = ["NAME", "OBJECTS", "HAND_AXIS", "GRASP_HEIGHT", "sample_context", "script", "bodies", "hand_T_tool",
            "synthetic", "top_grasp_rotation"]
@@ -41,12 +42,8 @@ GRASP_HEIGHT = 0.02
 
 def sample_context(rng: np.random.Generator | None) -> dict:
     """Scene and variation of one demonstration; ``rng=None`` gives the nominal one (no variation)."""
-    def u(lo, hi):
-        return 0.5 * (lo + hi) if rng is None else float(rng.uniform(lo, hi))
-
-    def jitter(scale, size=3):
-        return [0.0] * size if rng is None else (scale * rng.standard_normal(size)).tolist()
-
+    draw = Variation(rng)
+    u, jitter = draw.uniform, draw.jitter
     warp = TimeWarp() if rng is None else random_time_warp(rng, 0.35)
     return {
         "task": NAME,

@@ -21,6 +21,7 @@ from ..paths import HandPath
 from ..script import TaskScript
 from ..task_space import frame_from_axes, home, placed, via
 from ..timewarp import TimeWarp, random_time_warp
+from ..variation import Variation
 
 __all__ = ["NAME", "OBJECTS", "HAND_AXIS", "sample_context", "script", "bodies", "board_axes", "hand_T_tool",
            "synthetic", "tool_zigzag"]
@@ -43,17 +44,16 @@ def board_axes() -> np.ndarray:
 
 def sample_context(rng: np.random.Generator | None) -> dict:
     """Scene and variation of one demonstration; ``rng=None`` gives the nominal one (no variation)."""
-    def u(lo, hi):
-        return 0.5 * (lo + hi) if rng is None else float(rng.uniform(lo, hi))
-
+    draw = Variation(rng)
+    u = draw.uniform
     warp = TimeWarp() if rng is None else random_time_warp(rng, 0.3)
     width, height = u(0.22, 0.32), u(0.16, 0.26)
     centre = np.array([BOARD_X, u(-0.235, -0.205), u(1.08, 1.14)])
     R = board_axes()
     origin = centre - 0.5 * width * R[:, 0] - 0.5 * height * R[:, 1]
-    jitter = [0.0] * (2 * STROKES) if rng is None else (0.008 * rng.standard_normal(2 * STROKES)).tolist()
-    home = np.array([0.22, -0.30, 0.95]) + (0.0 if rng is None else 0.015 * rng.standard_normal(3))
-    end = np.array([0.24, -0.28, 0.97]) + (0.0 if rng is None else 0.015 * rng.standard_normal(3))
+    jitter = draw.jitter(0.008, 2 * STROKES)
+    home = np.array([0.22, -0.30, 0.95]) + draw.jitter(0.015)
+    end = np.array([0.24, -0.28, 0.97]) + draw.jitter(0.015)
     return {
         "task": NAME,
         "board_origin": origin.tolist(),
