@@ -20,7 +20,7 @@ from dbnimit.perception.boards import BoardSpec, board_compound
 from dbnimit.perception.calibration import calibrate, detect_board_view
 from dbnimit.perception.camera_model import CameraIntrinsics, CornerNoiseModel
 from dbnimit.perception.compounds import observe_compound
-from dbnimit.perception.flips import choose_by_neighbours
+from dbnimit.perception.flips import ambiguous_markers, choose_by_neighbours
 from dbnimit.perception.marker_map import MarkerMap
 from dbnimit.perception.markers import MarkerDetector
 from dbnimit.perception.record import record_frames
@@ -89,11 +89,16 @@ def effect_row(name: str, effect: dict, calibration_views: int, pose_views: int,
                                   focal_sigma=cal.std["fx"] / K.fx,
                                   principal_sigma=float(np.hypot(cal.std["cx"], cal.std["cy"]) / np.sqrt(2) / K.fx))
     noise = replace(one_number, edge_scale=cal.edge_sigma_scale)     # each marker's corner σ from its edge fits
+    # the corner noise alone: the true intrinsics and no calibration term (every view of a row shares one
+    # calibration, so with the calibrated intrinsics the board's error/σ is one draw of that calibration's error)
+    corner_only = replace(noise, focal_sigma=0.0, principal_sigma=0.0)
+    exact = MarkerDetector("DICT_4X4_50", camera, None, {i: apparent for i in compound.marker_ids})
     printed = MarkerDetector("DICT_4X4_50", K, None, compound.marker_lengths)
     measured = MarkerDetector("DICT_4X4_50", K, None, {i: apparent for i in compound.marker_ids})
-    ours, plain, ratio_board, ratio_board_one = [], [], [], []
+    ours, plain, ratio_board, ratio_board_one, ratio_board_exact, ratio_board_independent = [], [], [], [], [], []
     marker_printed, marker_apparent, ratio_marker, ratio_marker_one, flips, neighbour_flips, markers = \
         [], [], [], [], 0, 0, 0
+    unreported, reported, reported_wrong = 0, 0, 0
     for _ in range(pose_views):
         truth = _pose(rng, (0.4, 1.2), 0.8)
         image = _render(camera, truth, effect, rng)
@@ -111,6 +116,12 @@ def effect_row(name: str, effect: dict, calibration_views: int, pose_views: int,
                     sp, _ = one_number.marker_sigmas(d.camera_T_marker, d.marker_length, d.cos_angle, K)
                     ratio_marker_one.append(e * TO_SIGMA / sp)
         dets = measured.detect(image)
+        lone = ambiguous_markers(dets, [], K, noise)        # each marker as if it were alone in view
+        for d in dets:
+            wrong = _rot_error(d.camera_T_marker, truth @ compound.compound_T_markers[d.marker_id]) > np.radians(10.0)
+            reported += d.marker_id in lone
+            reported_wrong += wrong and d.marker_id in lone
+            unreported += wrong and d.marker_id not in lone
         for d in choose_by_neighbours(dets, [compound]):      # each marker's IPPE branch chosen by its neighbours
             neighbour_flips += _rot_error(d.camera_T_marker, truth @ compound.compound_T_markers[d.marker_id]) \
                 > np.radians(10.0)
@@ -121,6 +132,14 @@ def effect_row(name: str, effect: dict, calibration_views: int, pose_views: int,
         ours.append((e, _rot_error(obs.world_T_compound, truth)))
         ratio_board.append(e * TO_SIGMA / obs.sigma_position)
         ratio_board_one.append(e * TO_SIGMA / observe_compound(compound, dets, one_number, intrinsics=K).sigma_position)
+        exact_dets = exact.detect(image)
+        if len(exact_dets) >= 4:
+            o = observe_compound(compound, exact_dets, corner_only, intrinsics=camera)
+            e_exact = float(np.linalg.norm(o.position - truth[:3, 3])) * TO_SIGMA
+            ratio_board_exact.append(e_exact / o.sigma_position)
+            independent = observe_compound(compound, exact_dets, replace(corner_only, translation_ratio=1.0),
+                                           intrinsics=camera)
+            ratio_board_independent.append(e_exact / independent.sigma_position)
         P = _plain_pnp(dets, K)
         plain.append((float(np.linalg.norm(P[:3, 3] - truth[:3, 3])), _rot_error(P, truth)))
     ours, plain = np.array(ours), np.array(plain)
@@ -128,11 +147,15 @@ def effect_row(name: str, effect: dict, calibration_views: int, pose_views: int,
             "fx_error_pct": 100 * (K.fx / camera.fx - 1), "fy_error_pct": 100 * (K.fy / camera.fy - 1),
             "ink_spread_mm": None if cal.ink_spread is None else 1e3 * cal.ink_spread,
             "marker_corner_sigma_px": cal.marker_corner_sigma, "edge_sigma_scale": cal.edge_sigma_scale,
+            "board_error_over_sigma_true_intrinsics": float(np.median(ratio_board_exact)),
+            "board_error_over_sigma_true_independent": float(np.median(ratio_board_independent)),
             "board_mm": 1e3 * float(np.median(ours[:, 0])), "plain_pnp_mm": 1e3 * float(np.median(plain[:, 0])),
             "board_deg": float(np.degrees(np.median(ours[:, 1]))), "plain_pnp_deg": float(np.degrees(np.median(plain[:, 1]))),
             "marker_printed_mm": 1e3 * float(np.median(marker_printed)),
             "marker_apparent_mm": 1e3 * float(np.median(marker_apparent)),
             "markers": markers, "flips": int(flips), "flips_with_neighbours": int(neighbour_flips),
+            "lone_flips_unreported": int(unreported), "lone_reported_ambiguous": int(reported),
+            "lone_reported_ambiguous_wrong": int(reported_wrong),
             "marker_error_over_sigma": float(np.median(ratio_marker)),
             "board_error_over_sigma": float(np.median(ratio_board)),
             "marker_error_over_sigma_one_number": float(np.median(ratio_marker_one)),
@@ -187,8 +210,9 @@ def print_effects(rows: list[dict], record: list[dict]) -> None:
     print("| effect | calib. views / RMS (px) | fx error | ink spread (mm) | marker corner σ (px) | board: ours / plain "
           "PnP (mm) | board (deg) | marker position, printed / apparent size (mm) | flips alone / by neighbours | "
           "error/σ marker / board "
-          "(one-number σ) | error/σ marker / board (edge-fit σ) |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|")
+          "(one-number σ) | error/σ marker / board (edge-fit σ) | board error/σ, true intrinsics (κ 1) | lone markers: "
+          "flips not reported / reported ambiguous (of them > 10° off) |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     for r in rows:
         spread = "-" if r["ink_spread_mm"] is None else f"{r['ink_spread_mm']:.2f}"
         print(f"| {r['effect']} | {r['views']} / {r['rms_px']:.3f} | {r['fx_error_pct']:+.2f} % | {spread} | "
@@ -196,7 +220,9 @@ def print_effects(rows: list[dict], record: list[dict]) -> None:
               f"{r['board_deg']:.2f} / {r['plain_pnp_deg']:.2f} | {r['marker_printed_mm']:.1f} / "
               f"{r['marker_apparent_mm']:.1f} | {r['flips']} / {r['flips_with_neighbours']} of {r['markers']} | "
               f"{r['marker_error_over_sigma_one_number']:.2f} / {r['board_error_over_sigma_one_number']:.2f} | "
-              f"{r['marker_error_over_sigma']:.2f} / {r['board_error_over_sigma']:.2f} |")
+              f"{r['marker_error_over_sigma']:.2f} / {r['board_error_over_sigma']:.2f} | "
+              f"{r['board_error_over_sigma_true_intrinsics']:.2f} ({r['board_error_over_sigma_true_independent']:.2f}) | "
+              f"{r['lone_flips_unreported']} / {r['lone_reported_ambiguous']} ({r['lone_reported_ambiguous_wrong']}) |")
     print("\nrecord on independent photos, on a hand-held video and on one photo (the board recorded; errors vs truth):")
     print("| frames | chosen | recorded board (mm) median / worst | per-frame estimate (mm) | ratio | jumps reported "
           "| demonstration |")

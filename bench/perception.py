@@ -15,6 +15,7 @@
    the tracked compounds (> 10° jumps where the truth turns < 2°).
 3. Real-camera effects (bench/_perception_effects.py): per effect (lens distortion, blur, noise, ink spread,
    hand-held motion) a ChArUco board calibrated and perceived; ``record`` on stills and on a hand-held video.
+4. ``--photos FOLDER``: real photographs of a printed board instead (bench/_perception_photos.py).
 """
 
 from __future__ import annotations
@@ -178,10 +179,26 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--effect-views", type=int, default=8,
                         help="real-camera effects: board views per effect, for calibration and for poses each "
                              "(0: skip the effects; default: %(default)s)")
+    parser.add_argument("--photos", type=Path, action="append", default=None, metavar="FOLDER",
+                        help="real photos of a printed board instead of the synthetic studies: dbnimit's calibration "
+                             "against OpenCV's on them and, for a ChArUco board, the board's and the markers' poses "
+                             "(FOLDER/board.yaml declares the board; repeatable)")
+    parser.add_argument("--photos-board", type=Path, default=None, metavar="FILE",
+                        help="the board declaration for --photos (default: FOLDER/board.yaml)")
     parser.add_argument("--out", type=Path, default=None, help="write the results as JSON here")
 
 
 def run(args: argparse.Namespace) -> int:
+    if args.photos:
+        from ._perception_photos import photos_study, print_photos, to_json
+
+        studies = [photos_study(folder, args.photos_board) for folder in args.photos]
+        for study in studies:
+            print_photos(study)
+        if args.out is not None:
+            write_json(args.out, {"format_version": FORMAT_VERSION, "benchmark": NAME,
+                                  "photos": [to_json(s) for s in studies]})
+        return 0
     rng = np.random.default_rng(args.seed)
     sweep = marker_error_sweep(args.samples, rng)
     s = sweep["samples"]

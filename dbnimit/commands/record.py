@@ -167,6 +167,10 @@ def run(args: argparse.Namespace) -> int:
             for j in jumps:
                 print(f"  warning: {body} jumped at {j['label']} ({1e3 * j['position_m']:.0f} mm, "
                       f"{j['angle_deg']:.0f} deg beyond the motion model): its track restarts there")
+        for body, frames in rec.ambiguous.items():
+            shown = ", ".join(frames[:5]) + (f" and {len(frames) - 5} more" if len(frames) > 5 else "")
+            print(f"  warning: {body} seen by one marker whose two poses its corners cannot tell apart in {shown}: "
+                  "marked ambiguous in the poses file, with the other pose beside it (add a marker, or film it)")
         if rec.camera is not None and rec.camera.moved:
             how = (f"the world is {rec.camera.static[0]}'s frame" if rec.camera.declared
                    else f"{', '.join(rec.camera.static)} stayed rigid with one another")

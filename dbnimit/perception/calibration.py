@@ -274,8 +274,8 @@ def ink_spread(views: Sequence[BoardView], intrinsics: CameraIntrinsics, camera_
     (:class:`~dbnimit.perception.camera_model.CornerNoiseModel`), give the corner σ (1.4826 · MAD); the same
     residuals each divided by its marker's edge-fit σ (:func:`~dbnimit.perception.edge_refine.edge_corners`, no
     angle scaling: the fit sees the foreshortened edges) give the edge σ scale, which turns a marker's own
-    edge-fit σ into its corner σ in any later image (None when the views carry no edge fits).
-    None without markers."""
+    edge-fit σ into its corner σ in any later image (None when the views carry no edge fits). Both are taken
+    from each marker's deformation about its centre (:func:`_deformation_sigma`). None without markers."""
     from .camera_model import CornerNoiseModel
 
     board = spec.opencv_board()
@@ -316,12 +316,21 @@ def ink_spread(views: Sequence[BoardView], intrinsics: CameraIntrinsics, camera_
             in_edge_sigmas.extend(((r - d * delta) / s) for d, r, _, s in rows if np.isfinite(s) and s > 0)
     if not per_view:
         return None
-    residuals = np.concatenate(parts)
-    scale = None
-    if in_edge_sigmas:
-        scaled = np.concatenate(in_edge_sigmas)
-        scale = float(1.4826 * np.median(np.abs(scaled - np.median(scaled))))
-    return float(np.median(per_view)), float(1.4826 * np.median(np.abs(residuals - np.median(residuals)))), scale
+    scale = _deformation_sigma(in_edge_sigmas) if in_edge_sigmas else None
+    return float(np.median(per_view)), _deformation_sigma(parts), scale
+
+
+def _robust_sigma(x: np.ndarray) -> float:
+    return float(1.4826 * np.median(np.abs(x - np.median(x))))
+
+
+def _deformation_sigma(residuals: Sequence[np.ndarray]) -> float:
+    """σ per corner of markers' corner residuals (each (8,), u0 v0 u1 v1 ...) from their deformation about each
+    marker's centre (its share of four independent corners' variance is 3/4). Not from where the markers sit: that
+    part is far smaller (:class:`~dbnimit.perception.camera_model.CornerNoiseModel`'s ``translation_ratio``) and
+    drowned here by the chessboard pose's and the calibration's own errors, which move neighbouring markers alike."""
+    r = np.asarray(residuals, float).reshape(-1, 4, 2)
+    return _robust_sigma((r - r.mean(axis=1)[:, None, :]).ravel()) * float(np.sqrt(4.0 / 3.0))
 
 
 def coverage_image(result: CalibrationResult, max_width: int = 960, arrow_gain: float = 20.0) -> np.ndarray:

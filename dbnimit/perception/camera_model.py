@@ -180,6 +180,19 @@ class CornerNoiseModel:
     edge fits, :func:`dbnimit.perception.edge_refine.edge_corners`: noise, blur, a smeared print and the marker's
     size in pixels all widen it) has the corner σ ``edge_scale`` × that, instead of the one-number model;
     ``dbnimit calibrate`` measures the scale on the ChArUco markers (``edge_sigma_scale``).
+
+    ``translation_ratio`` κ: a marker's four corner errors are not independent. Blur, a smeared print and the
+    edge fits' own geometry deform a marker about its centre (its corners move in, out, along the edges) far more
+    than they shift it: the centroid of the four corners is 1.5–3× more precise than four independent corners
+    would make it. The corner covariance of one marker is therefore σ² (κ² P_t + P_d), with P_t the projector onto
+    the marker's image translation (all four corners moving alike) and P_d onto its deformations; κ = 1 is
+    independent corners. It matters most for a board: its pose rests on where its markers are, which the
+    deformations hardly move, while a lone marker's depth and tilt rest on its shape. κ is a property of the
+    corner detector (edge-line fits), measured on rendered ChArUco boards against exact truth: 0.37–0.69 under
+    the six effects of ``bench perception`` at 0.3–0.55 m, 0.35–0.68 at 0.4–1.2 m; the default 0.5. (A
+    calibration cannot measure it: where a marker sits against the chessboard corners' pose is dominated by that
+    pose's and the intrinsics' own errors, 1.1–1.5 "κ" on the same renders.) ``σ`` is taken from the deformations
+    (``dbnimit calibrate``); a camera file's ``marker_translation_ratio`` overrides κ.
     """
 
     corner_sigma: float = 0.11
@@ -188,6 +201,13 @@ class CornerNoiseModel:
     focal_sigma: float = 0.0      # relative σ of the focal length (calibration's std of fx / fx): depth σ = d · this
     principal_sigma: float = 0.0  # σ of the principal point / f (RMS of cx's and cy's std): lateral σ = d · this
     edge_scale: float | None = None   # corner σ / edge-fit σ (calibrate's edge_sigma_scale); None: corner_sigma only
+    translation_ratio: float = 0.5    # κ: σ of a marker's translation mode / σ of its deformations (1: independent)
+
+    def marker_corner_covariance(self) -> np.ndarray:
+        """(8, 8) one marker's corner covariance in units of its corner σ², rows (u0, v0, u1, v1, ...) as
+        ``cv2.projectPoints`` orders them: κ² P_t + P_d."""
+        P_t = np.kron(np.full((4, 4), 0.25), np.eye(2))
+        return self.translation_ratio ** 2 * P_t + (np.eye(8) - P_t)
 
     def focal_term(self, distance: float) -> float:
         """m²: the per-axis variance the calibration's own uncertainty adds at ``distance``: depth d σ_f along the
@@ -212,9 +232,10 @@ class CornerNoiseModel:
                               intrinsics.K, np.asarray(intrinsics.dist, float))[1][:, :6]
         sigma_c = self.corner_px(cos_angle, edge_sigma)
         try:
-            cov = sigma_c ** 2 * np.linalg.inv(J.T @ J)
+            A = np.linalg.inv(J.T @ J)
         except np.linalg.LinAlgError:
             return 1.0, np.pi
+        cov = sigma_c ** 2 * (A @ J.T @ self.marker_corner_covariance() @ J @ A)
         distance = float(np.linalg.norm(np.asarray(camera_T_marker, float)[:3, 3]))
         sigma_p = np.sqrt(max(np.trace(cov[3:, 3:]), 0.0) / 3.0 + self.focal_term(distance))
         return float(sigma_p), float(min(np.sqrt(max(np.trace(cov[:3, :3]), 0.0) / 3.0), np.pi))
@@ -244,8 +265,12 @@ def load_corner_noise(path: str | Path) -> "CornerNoiseModel":
     scale = data.get("edge_sigma_scale")
     if scale is not None and (isinstance(scale, bool) or not isinstance(scale, (int, float)) or not 0 < scale < 1000):
         raise ConfigError(f"{where(str(path), 'edge_sigma_scale')}: expected a positive number, got {scale!r}")
+    ratio = data.get("marker_translation_ratio", CornerNoiseModel.translation_ratio)
+    if isinstance(ratio, bool) or not isinstance(ratio, (int, float)) or not 0 < ratio <= 10:
+        raise ConfigError(f"{where(str(path), 'marker_translation_ratio')}: expected a positive number (at most 10; "
+                          f"1 for independent corners), got {ratio!r}")
     return CornerNoiseModel(corner_sigma=float(value), focal_sigma=relative["fx"],
-                            edge_scale=None if scale is None else float(scale),
+                            edge_scale=None if scale is None else float(scale), translation_ratio=float(ratio),
                             principal_sigma=float(np.sqrt(0.5 * (relative["cx"] ** 2 + relative["cy"] ** 2))))
 
 

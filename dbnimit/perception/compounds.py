@@ -77,6 +77,7 @@ class CompoundObservation:
     marker_ids: tuple[int, ...]
     alternative_position: np.ndarray | None = None  # the planar-ambiguity twin of a single-marker estimate
     alternative_quat: np.ndarray | None = None
+    ambiguous: bool = False     # a lone marker whose two IPPE solutions its corners cannot tell apart (flips)
 
     @property
     def world_T_compound(self) -> np.ndarray:
@@ -243,11 +244,15 @@ def compound_pnp(compound: Compound, detections: Sequence[MarkerDetection], intr
             if corner_noise is None:
                 cov = max(sigma, CORNER_SIGMA_FLOOR) ** 2 * np.linalg.inv(J.T @ J)
             else:       # J is already weighted (W^1/2 J); Σ^1/2 per row from the corner model
-                s_c = np.repeat([corner_noise.corner_px(d.cos_angle, d.corner_sigma) for d in kept], 8)
-                w = weights_of(kept)
+                # each marker's block of the corner covariance: its σ² times κ² P_t + P_d (its corners move
+                # together less than they deform, CornerNoiseModel)
+                s_c = np.array([corner_noise.corner_px(d.cos_angle, d.corner_sigma) for d in kept])
+                w = np.array([max(d.cos_angle, 0.05) ** 3 for d in kept])
                 A = np.linalg.inv(J.T @ J)
-                B = (J * (w * s_c)[:, None])
-                cov = A @ (B.T @ B) @ A
+                blocks = J.reshape(len(kept), 8, 6)
+                M = corner_noise.marker_corner_covariance()
+                middle = np.einsum("k,kia,ij,kjb->ab", (w * s_c) ** 2, blocks, M, blocks)
+                cov = A @ middle @ A
         except np.linalg.LinAlgError:
             cov = np.full((6, 6), np.inf)
         Jl = _left_jacobian(x[:3])      # the rotation error exp(δθ) R = exp(rvec + δ): δθ = J_l(rvec) δ

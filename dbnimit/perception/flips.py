@@ -19,6 +19,11 @@ board, a box) with other markers seen in the same image has a third pose, the on
 through the compound's geometry; the hypothesis nearer that prediction for most neighbours is taken. The
 marker's pose stays its own (one of its two IPPE solutions); only the branch is chosen. A marker with no
 neighbour keeps IPPE's choice, and stills give nothing more to choose by.
+
+A lone marker whose corners do not tell its two solutions apart is *reported*, not guessed
+(:func:`ambiguous_markers`): the alternative's corner residuals exceed the best one's by less than
+:data:`BRANCH_CHI2` corner variances. In a still nothing else can decide; ``record`` marks the body's pose
+``ambiguous`` there and gives the other solution beside it.
 """
 
 from __future__ import annotations
@@ -30,12 +35,18 @@ import numpy as np
 
 from ..errors import DataError
 
-__all__ = ["consistent_branch", "orientation_flips", "choose_by_neighbours", "FLIP_JUMP_DEG", "FLIP_TRUTH_DEG"]
+__all__ = ["consistent_branch", "orientation_flips", "choose_by_neighbours", "branch_chi2", "ambiguous_markers",
+           "FLIP_JUMP_DEG", "FLIP_TRUTH_DEG", "BRANCH_CHI2"]
 
 FLIP_JUMP_DEG = 10.0
 """A perceived orientation change above this (degrees, frame to frame) ..."""
 FLIP_TRUTH_DEG = 2.0
 """... while the true one changes less than this counts as a flip."""
+BRANCH_CHI2 = 25.0
+"""A marker's IPPE branch counts as decided by its corners when the alternative's squared corner residuals exceed
+the best one's by at least this many corner variances: the two solutions' corners then lie about 5 σ apart, and
+noise picks the wrong one for about 1 % of markers (Φ(−2.5)). Measured on rendered boards under six camera effects
+(docs/perception.md): every lone marker > 10° off had a smaller χ² except 0–3 of 80–170 per effect."""
 
 
 def _angles(qa: np.ndarray, qb: np.ndarray) -> np.ndarray:
@@ -139,6 +150,52 @@ def choose_by_neighbours(detections: list, compounds: Iterable) -> list:
             for_alternative[k] += int(np.sum(alt > best))
             voters[k] += int(others.sum())
     return [_swapped(d) if voters[k] and for_alternative[k] > voters[k] / 2 else d for k, d in enumerate(detections)]
+
+
+def branch_chi2(detection, intrinsics, corner_px: float) -> float:
+    """How much worse the alternative IPPE solution explains the marker's corners than the best one:
+    (Σ‖alternative's corner residual‖² − Σ‖best's‖²) / ``corner_px``²; infinite without an alternative."""
+    import cv2
+
+    from .camera_model import marker_corner_points
+
+    if detection.alternative_world_T_marker is None:
+        return float("inf")
+    world_T_camera = detection.world_T_marker @ np.linalg.inv(detection.camera_T_marker)
+    alternative = np.linalg.solve(world_T_camera, detection.alternative_world_T_marker)
+    points = marker_corner_points(detection.marker_length)
+    sums = []
+    for T in (detection.camera_T_marker, alternative):
+        projected = cv2.projectPoints(points, cv2.Rodrigues(T[:3, :3])[0], T[:3, 3], intrinsics.K,
+                                      np.asarray(intrinsics.dist, float))[0].reshape(4, 2)
+        sums.append(float(np.sum((projected - detection.corners) ** 2)))
+    return (sums[1] - sums[0]) / max(corner_px, 1e-6) ** 2
+
+
+def ambiguous_markers(detections: list, compounds: Iterable, intrinsics, noise=None,
+                      threshold: float = BRANCH_CHI2) -> set[int]:
+    """Ids of the markers whose IPPE branch nothing in this frame decides: no neighbour of a shared compound in
+    view (:func:`choose_by_neighbours` decides those) and :func:`branch_chi2` below ``threshold``. The corner σ is
+    the larger of the marker's own (edge fits × ``edge_scale``) and the one-number σ of ``noise`` (a
+    :class:`~dbnimit.perception.camera_model.CornerNoiseModel`; its defaults when None or another model): a
+    marker whose edge fits happen to agree must not look surer than the camera's corners are."""
+    from .camera_model import CornerNoiseModel
+
+    noise = noise if isinstance(noise, CornerNoiseModel) else CornerNoiseModel()
+    seen = {d.marker_id for d in detections}
+    with_neighbours = set()
+    for compound in compounds:
+        ids = [i for i in compound.compound_T_markers if i in seen]
+        if len(ids) >= 2:
+            with_neighbours.update(ids)
+    out = set()
+    for d in detections:
+        if d.marker_id in with_neighbours or d.alternative_world_T_marker is None:
+            continue
+        sigma = max(noise.corner_px(d.cos_angle, d.corner_sigma), noise.corner_px(d.cos_angle))
+        if branch_chi2(d, intrinsics, sigma) < threshold:
+            out.add(d.marker_id)
+    return out
 
 
 def _swapped(d):

@@ -21,7 +21,7 @@ from ..errors import ConfigError, DataError
 from .camera_model import CameraIntrinsics, CornerNoiseModel, MarkerNoiseModel
 from .camera_motion import CameraMotion, apply_correction, camera_motion
 from .compounds import CompoundObservation, observe_compound
-from .flips import choose_by_neighbours
+from .flips import ambiguous_markers, choose_by_neighbours
 from .hal_joints import hal_joint_angles
 from .marker_map import MarkerMap
 from .markers import MarkerDetector
@@ -87,10 +87,13 @@ class Recording:
     camera: CameraMotion | None = None
     t: np.ndarray = field(default_factory=lambda: np.zeros(0))
     labels: tuple[str, ...] = ()
+    ambiguous: dict[str, list[str]] = field(default_factory=dict)  # stills: name -> labels of ambiguous poses
 
     def poses(self) -> dict:
         """Plain data (JSON): per frame its time and label, and per compound its recorded pose (position m, xyzw)
-        where it was seen (None where not), with the per-axis σ of that frame's observation."""
+        where it was seen (None where not), with the per-axis σ of that frame's observation. In stills, a body
+        seen by one marker whose two IPPE solutions its corners cannot tell apart has ``ambiguous: true`` and the
+        other solution as ``alternative`` (position, orientation): either may be the true pose."""
         frames = []
         for k, (t, label) in enumerate(zip(self.t, self.labels)):
             bodies = {}
@@ -103,6 +106,10 @@ class Recording:
                                 "orientation": [float(v) for v in track.quat[k]],
                                 "sigma_position_m": float(o.sigma_position),
                                 "sigma_rotation_rad": float(o.sigma_rotation), "markers": list(o.marker_ids)}
+                if label in self.ambiguous.get(name, ()) and o.alternative_quat is not None:
+                    bodies[name]["ambiguous"] = True
+                    bodies[name]["alternative"] = {"position": [float(v) for v in o.alternative_position],
+                                                   "orientation": [float(v) for v in o.alternative_quat]}
             frames.append({"t": float(t), "label": label, "bodies": bodies})
         return {"motion": self.motion, "frames": frames}
 
@@ -164,10 +171,14 @@ def record_frames(frames: Iterable[tuple[float, np.ndarray, str]], intrinsics: C
     compounds = list(marker_map.compounds.values())
     for t, image, label in frames:
         detections = choose_by_neighbours(detector.detect(image, world_T_camera, source=label), compounds)
+        unsure = ambiguous_markers(detections, compounds, intrinsics, noise)
         times.append(t)
         labels.append(label)
         for cname, compound in marker_map.compounds.items():
-            observations[cname].append(observe_compound(compound, detections, noise, weighting, intrinsics))
+            o = observe_compound(compound, detections, noise, weighting, intrinsics)
+            if o is not None and len(o.marker_ids) == 1 and o.marker_ids[0] in unsure:
+                o = replace(o, ambiguous=True)
+            observations[cname].append(o)
     if not times:
         raise DataError(f"{name}: expected at least 1 frame, got none")
     t = np.asarray(times)
@@ -201,6 +212,10 @@ def record_frames(frames: Iterable[tuple[float, np.ndarray, str]], intrinsics: C
                                     quat=np.tile(Rotation.from_matrix(pose[:3, :3]).as_quat(), (len(t), 1)),
                                     velocity=np.zeros((len(t), 3)), angular_velocity=np.zeros((len(t), 3)))
     jumps = {c: _jumps(tr, observations[c], labels) for c, tr in tracks.items() if tr.resets} if mode == "video" else {}
+    # in a video the branch is chosen over time (flips.consistent_branch); a still has nothing more to decide by
+    ambiguous = {} if mode == "video" else \
+        {c: [lb for lb, o in zip(labels, observations[c]) if o is not None and o.ambiguous] for c in seen}
+    ambiguous = {c: v for c, v in ambiguous.items() if v}
     joints = None
     if marker_map.arm:
         torso = marker_map.arm.get("torso")
@@ -211,7 +226,8 @@ def record_frames(frames: Iterable[tuple[float, np.ndarray, str]], intrinsics: C
     meta.update({"recorded_by": "dbnimit.perception", "dictionary": marker_map.dictionary_name,
                  "seen_fraction": {n: float(np.mean([o is not None for o in obs])) for n, obs in observations.items()},
                  "unseen_objects": unseen, "motion": mode, "ink_spread": spread,
-                 "track_jumps": {c: [j["label"] for j in js] for c, js in jumps.items()}})
+                 "track_jumps": {c: [j["label"] for j in js] for c, js in jumps.items()},
+                 "ambiguous_poses": ambiguous})
     if camera is not None:
         meta["camera_motion"] = {"static": list(camera.static), "moved": camera.moved, "declared": camera.declared}
     demo = None
@@ -220,7 +236,7 @@ def record_frames(frames: Iterable[tuple[float, np.ndarray, str]], intrinsics: C
         demo = Demonstration(t=t, effector=Trajectory(effector.position, effector.quat), objects=objects,
                              joints=joints, name=name, metadata=meta)
     return Recording(demonstration=demo, observations=observations, tracks=tracks, motion=mode, jumps=jumps,
-                     camera=camera, t=t, labels=tuple(labels))
+                     camera=camera, t=t, labels=tuple(labels), ambiguous=ambiguous)
 
 
 def record(source: str | Path, intrinsics: CameraIntrinsics, marker_map: MarkerMap,
