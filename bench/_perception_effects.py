@@ -73,82 +73,98 @@ def _plain_pnp(detections, intrinsics: CameraIntrinsics) -> np.ndarray:
     return T
 
 
-def effect_row(name: str, effect: dict, calibration_views: int, pose_views: int, rng: np.random.Generator) -> dict:
-    """Calibrate under ``effect``, then perceive the board and its markers; one row of figures."""
+def effect_row(name: str, effect: dict, calibration_views: int, pose_views: int, rng: np.random.Generator,
+               calibrations: int = 1) -> dict:
+    """Calibrate under ``effect`` (``calibrations`` times, each from its own views), then perceive the board and its
+    markers in ``pose_views`` other views per calibration; one row of figures (per-calibration figures: medians).
+
+    Every view perceived with one calibration shares that calibration's error, which is most of the board's position
+    error at these distances (d · σ_f: 0.1 % of fx is 0.8 mm at 0.8 m): the board's error / σ with the calibrated
+    intrinsics is a sample of as many calibration errors as there are calibrations. The board's error / σ with the
+    true intrinsics and no calibration term checks the corner noise model alone."""
     camera = CameraIntrinsics(CAMERA.fx, CAMERA.fy, CAMERA.cx, CAMERA.cy, CAMERA.width, CAMERA.height,
                               np.asarray(effect.get("dist", [0.0] * 5), float))
-    views = []
-    for k in range(calibration_views):
-        view, why = detect_board_view(_render(camera, _pose(rng, (0.3, 0.55), 0.6), effect, rng), SPEC, f"c{k}")
-        views.append(view if view is not None else (f"c{k}", why))
-    cal = calibrate(views, (camera.width, camera.height), SPEC)
-    K = cal.intrinsics
     compound = board_compound("board", SPEC)
-    apparent = SPEC.marker_length - 2 * (cal.ink_spread or 0.0)
-    one_number = CornerNoiseModel(corner_sigma=cal.marker_corner_sigma or CornerNoiseModel.corner_sigma,
-                                  focal_sigma=cal.std["fx"] / K.fx,
-                                  principal_sigma=float(np.hypot(cal.std["cx"], cal.std["cy"]) / np.sqrt(2) / K.fx))
-    noise = replace(one_number, edge_scale=cal.edge_sigma_scale)     # each marker's corner σ from its edge fits
-    # the corner noise alone: the true intrinsics and no calibration term (every view of a row shares one
-    # calibration, so with the calibrated intrinsics the board's error/σ is one draw of that calibration's error)
-    corner_only = replace(noise, focal_sigma=0.0, principal_sigma=0.0)
-    exact = MarkerDetector("DICT_4X4_50", camera, None, {i: apparent for i in compound.marker_ids})
-    printed = MarkerDetector("DICT_4X4_50", K, None, compound.marker_lengths)
-    measured = MarkerDetector("DICT_4X4_50", K, None, {i: apparent for i in compound.marker_ids})
-    ours, plain, ratio_board, ratio_board_one, ratio_board_exact, ratio_board_independent = [], [], [], [], [], []
+    cals, fx_over_std = [], []
+    ours, plain, ratio_board, ratio_board_one, ratio_board_exact = [], [], [], [], []
     marker_printed, marker_apparent, ratio_marker, ratio_marker_one, flips, neighbour_flips, markers = \
         [], [], [], [], 0, 0, 0
     unreported, reported, reported_wrong = 0, 0, 0
-    for _ in range(pose_views):
-        truth = _pose(rng, (0.4, 1.2), 0.8)
-        image = _render(camera, truth, effect, rng)
-        for detector, errors in ((printed, marker_printed), (measured, marker_apparent)):
-            dets = detector.detect(image)
+    for c in range(calibrations):
+        views = []
+        for k in range(calibration_views):
+            view, why = detect_board_view(_render(camera, _pose(rng, (0.3, 0.55), 0.6), effect, rng), SPEC,
+                                          f"c{c}.{k}")
+            views.append(view if view is not None else (f"c{c}.{k}", why))
+        cal = calibrate(views, (camera.width, camera.height), SPEC)
+        cals.append(cal)
+        K = cal.intrinsics
+        fx_over_std.append(abs(K.fx - camera.fx) / cal.std["fx"])
+        apparent = SPEC.marker_length - 2 * (cal.ink_spread or 0.0)
+        one_number = CornerNoiseModel(corner_sigma=cal.marker_corner_sigma or CornerNoiseModel.corner_sigma,
+                                      focal_sigma=cal.std["fx"] / K.fx,
+                                      principal_sigma=float(np.hypot(cal.std["cx"], cal.std["cy"]) / np.sqrt(2) / K.fx))
+        noise = replace(one_number, edge_scale=cal.edge_sigma_scale)     # each marker's corner σ from its edge fits
+        corner_only = replace(noise, focal_sigma=0.0, principal_sigma=0.0)
+        exact = MarkerDetector("DICT_4X4_50", camera, None, {i: apparent for i in compound.marker_ids})
+        printed = MarkerDetector("DICT_4X4_50", K, None, compound.marker_lengths)
+        measured = MarkerDetector("DICT_4X4_50", K, None, {i: apparent for i in compound.marker_ids})
+        for _ in range(pose_views):
+            truth = _pose(rng, (0.4, 1.2), 0.8)
+            image = _render(camera, truth, effect, rng)
+            for detector, errors in ((printed, marker_printed), (measured, marker_apparent)):
+                dets = detector.detect(image)
+                for d in dets:
+                    true_marker = truth @ compound.compound_T_markers[d.marker_id]
+                    e = float(np.linalg.norm(d.camera_T_marker[:3, 3] - true_marker[:3, 3]))
+                    errors.append(e)
+                    if detector is measured:
+                        markers += 1
+                        flips += _rot_error(d.camera_T_marker, true_marker) > np.radians(10.0)
+                        sp, _ = noise.marker_sigmas(d.camera_T_marker, d.marker_length, d.cos_angle, K, d.corner_sigma)
+                        ratio_marker.append(e * TO_SIGMA / sp)
+                        sp, _ = one_number.marker_sigmas(d.camera_T_marker, d.marker_length, d.cos_angle, K)
+                        ratio_marker_one.append(e * TO_SIGMA / sp)
+            dets = measured.detect(image)
+            lone = ambiguous_markers(dets, [], K, noise)        # each marker as if it were alone in view
             for d in dets:
-                true_marker = truth @ compound.compound_T_markers[d.marker_id]
-                e = float(np.linalg.norm(d.camera_T_marker[:3, 3] - true_marker[:3, 3]))
-                errors.append(e)
-                if detector is measured:
-                    markers += 1
-                    flips += _rot_error(d.camera_T_marker, true_marker) > np.radians(10.0)
-                    sp, _ = noise.marker_sigmas(d.camera_T_marker, d.marker_length, d.cos_angle, K, d.corner_sigma)
-                    ratio_marker.append(e * TO_SIGMA / sp)
-                    sp, _ = one_number.marker_sigmas(d.camera_T_marker, d.marker_length, d.cos_angle, K)
-                    ratio_marker_one.append(e * TO_SIGMA / sp)
-        dets = measured.detect(image)
-        lone = ambiguous_markers(dets, [], K, noise)        # each marker as if it were alone in view
-        for d in dets:
-            wrong = _rot_error(d.camera_T_marker, truth @ compound.compound_T_markers[d.marker_id]) > np.radians(10.0)
-            reported += d.marker_id in lone
-            reported_wrong += wrong and d.marker_id in lone
-            unreported += wrong and d.marker_id not in lone
-        for d in choose_by_neighbours(dets, [compound]):      # each marker's IPPE branch chosen by its neighbours
-            neighbour_flips += _rot_error(d.camera_T_marker, truth @ compound.compound_T_markers[d.marker_id]) \
-                > np.radians(10.0)
-        if len(dets) < 4:
-            continue
-        obs = observe_compound(compound, dets, noise, intrinsics=K)
-        e = float(np.linalg.norm(obs.position - truth[:3, 3]))
-        ours.append((e, _rot_error(obs.world_T_compound, truth)))
-        ratio_board.append(e * TO_SIGMA / obs.sigma_position)
-        ratio_board_one.append(e * TO_SIGMA / observe_compound(compound, dets, one_number, intrinsics=K).sigma_position)
-        exact_dets = exact.detect(image)
-        if len(exact_dets) >= 4:
-            o = observe_compound(compound, exact_dets, corner_only, intrinsics=camera)
-            e_exact = float(np.linalg.norm(o.position - truth[:3, 3])) * TO_SIGMA
-            ratio_board_exact.append(e_exact / o.sigma_position)
-            independent = observe_compound(compound, exact_dets, replace(corner_only, translation_ratio=1.0),
-                                           intrinsics=camera)
-            ratio_board_independent.append(e_exact / independent.sigma_position)
-        P = _plain_pnp(dets, K)
-        plain.append((float(np.linalg.norm(P[:3, 3] - truth[:3, 3])), _rot_error(P, truth)))
+                wrong = _rot_error(d.camera_T_marker, truth @ compound.compound_T_markers[d.marker_id]) \
+                    > np.radians(10.0)
+                reported += d.marker_id in lone
+                reported_wrong += wrong and d.marker_id in lone
+                unreported += wrong and d.marker_id not in lone
+            for d in choose_by_neighbours(dets, [compound]):      # each marker's IPPE branch chosen by its neighbours
+                neighbour_flips += _rot_error(d.camera_T_marker, truth @ compound.compound_T_markers[d.marker_id]) \
+                    > np.radians(10.0)
+            if len(dets) < 4:
+                continue
+            obs = observe_compound(compound, dets, noise, intrinsics=K)
+            e = float(np.linalg.norm(obs.position - truth[:3, 3]))
+            ours.append((e, _rot_error(obs.world_T_compound, truth)))
+            ratio_board.append(e * TO_SIGMA / obs.sigma_position)
+            ratio_board_one.append(e * TO_SIGMA
+                                   / observe_compound(compound, dets, one_number, intrinsics=K).sigma_position)
+            exact_dets = exact.detect(image)
+            if len(exact_dets) >= 4:
+                o = observe_compound(compound, exact_dets, corner_only, intrinsics=camera)
+                ratio_board_exact.append(float(np.linalg.norm(o.position - truth[:3, 3])) * TO_SIGMA / o.sigma_position)
+            P = _plain_pnp(dets, K)
+            plain.append((float(np.linalg.norm(P[:3, 3] - truth[:3, 3])), _rot_error(P, truth)))
     ours, plain = np.array(ours), np.array(plain)
-    return {"effect": name, "views": len(cal.view_rms), "rms_px": cal.rms,
-            "fx_error_pct": 100 * (K.fx / camera.fx - 1), "fy_error_pct": 100 * (K.fy / camera.fy - 1),
-            "ink_spread_mm": None if cal.ink_spread is None else 1e3 * cal.ink_spread,
-            "marker_corner_sigma_px": cal.marker_corner_sigma, "edge_sigma_scale": cal.edge_sigma_scale,
+
+    def median(values) -> float | None:
+        values = [v for v in values if v is not None]
+        return float(np.median(values)) if values else None
+
+    spread = median([c.ink_spread for c in cals])
+    return {"effect": name, "calibrations": calibrations, "views": median([len(c.view_rms) for c in cals]),
+            "rms_px": median([c.rms for c in cals]),
+            "fx_error_pct": median([100 * abs(c.intrinsics.fx / camera.fx - 1) for c in cals]),
+            "fx_error_over_std": median(fx_over_std),
+            "ink_spread_mm": None if spread is None else 1e3 * spread,
+            "marker_corner_sigma_px": median([c.marker_corner_sigma for c in cals]),
+            "edge_sigma_scale": median([c.edge_sigma_scale for c in cals]),
             "board_error_over_sigma_true_intrinsics": float(np.median(ratio_board_exact)),
-            "board_error_over_sigma_true_independent": float(np.median(ratio_board_independent)),
             "board_mm": 1e3 * float(np.median(ours[:, 0])), "plain_pnp_mm": 1e3 * float(np.median(plain[:, 0])),
             "board_deg": float(np.degrees(np.median(ours[:, 1]))), "plain_pnp_deg": float(np.degrees(np.median(plain[:, 1]))),
             "marker_printed_mm": 1e3 * float(np.median(marker_printed)),
@@ -207,21 +223,22 @@ def record_rows(frames: int, rng: np.random.Generator) -> list[dict]:
 def print_effects(rows: list[dict], record: list[dict]) -> None:
     print("\nReal-camera effects (ChArUco 7x5, 40 mm squares, 30 mm markers; 640x480, f = 600 px; calibrated, then "
           "perceived at 0.4-1.2 m with the calibrated intrinsics):")
-    print("| effect | calib. views / RMS (px) | fx error | ink spread (mm) | marker corner σ (px) | board: ours / plain "
+    print("| effect | calib. views / RMS (px) | fx error (abs) / its σ | ink spread (mm) | marker corner σ (px) | board: ours / plain "
           "PnP (mm) | board (deg) | marker position, printed / apparent size (mm) | flips alone / by neighbours | "
           "error/σ marker / board "
-          "(one-number σ) | error/σ marker / board (edge-fit σ) | board error/σ, true intrinsics (κ 1) | lone markers: "
+          "(one-number σ) | error/σ marker / board (edge-fit σ) | board error/σ, true intrinsics | lone markers: "
           "flips not reported / reported ambiguous (of them > 10° off) |")
     print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     for r in rows:
         spread = "-" if r["ink_spread_mm"] is None else f"{r['ink_spread_mm']:.2f}"
-        print(f"| {r['effect']} | {r['views']} / {r['rms_px']:.3f} | {r['fx_error_pct']:+.2f} % | {spread} | "
+        print(f"| {r['effect']} | {r['views']:.0f} / {r['rms_px']:.3f} | {r['fx_error_pct']:.2f} % / "
+              f"{r['fx_error_over_std']:.2f} | {spread} | "
               f"{r['marker_corner_sigma_px']:.3f} | {r['board_mm']:.2f} / {r['plain_pnp_mm']:.2f} | "
               f"{r['board_deg']:.2f} / {r['plain_pnp_deg']:.2f} | {r['marker_printed_mm']:.1f} / "
               f"{r['marker_apparent_mm']:.1f} | {r['flips']} / {r['flips_with_neighbours']} of {r['markers']} | "
               f"{r['marker_error_over_sigma_one_number']:.2f} / {r['board_error_over_sigma_one_number']:.2f} | "
               f"{r['marker_error_over_sigma']:.2f} / {r['board_error_over_sigma']:.2f} | "
-              f"{r['board_error_over_sigma_true_intrinsics']:.2f} ({r['board_error_over_sigma_true_independent']:.2f}) | "
+              f"{r['board_error_over_sigma_true_intrinsics']:.2f} | "
               f"{r['lone_flips_unreported']} / {r['lone_reported_ambiguous']} ({r['lone_reported_ambiguous_wrong']}) |")
     print("\nrecord on independent photos, on a hand-held video and on one photo (the board recorded; errors vs truth):")
     print("| frames | chosen | recorded board (mm) median / worst | per-frame estimate (mm) | ratio | jumps reported "

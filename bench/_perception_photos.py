@@ -123,7 +123,11 @@ def photos_study(folder: Path, board_file: Path | None = None) -> dict:
         out["opencv_same_views"] = _opencv_calibration(same, size) if len(same) >= 3 else None
         ref = out["opencv_same_views"] or out["opencv_all"]
         if ref is not None:
-            out["difference_pct"] = {k: 100.0 * (out["dbnimit"][k] / ref[k] - 1.0) for k in ("fx", "fy", "cx", "cy")}
+            # fx, fy relative to their value; cx, cy relative to fx (an angle: a principal point 1 % of cx off is
+            # nothing at the image centre)
+            out["difference_pct"] = {k: 100.0 * (out["dbnimit"][k] - ref[k]) / ref[k if k in ("fx", "fy") else "fx"]
+                                     for k in ("fx", "fy", "cx", "cy")}
+            out["difference_px"] = {k: out["dbnimit"][k] - ref[k] for k in ("fx", "fy", "cx", "cy")}
         intrinsics = K
     elif out["opencv_all"] is not None:
         o = out["opencv_all"]
@@ -214,7 +218,9 @@ def print_photos(study: dict) -> None:
                   f"{o['cy']:.2f} |")
     if "difference_pct" in study:
         d = study["difference_pct"]
-        print("dbnimit vs OpenCV: " + ", ".join(f"{k} {v:+.2f} %" for k, v in d.items()))
+        px = study["difference_px"]
+        print("dbnimit vs OpenCV (cx, cy in % of fx): " + ", ".join(f"{k} {px[k]:+.2f} px ({v:+.2f} %)"
+                                                                    for k, v in d.items()))
     if "refused" not in ours and ours.get("skipped"):
         print("left out by dbnimit: " + "; ".join(f"{k}: {v}" for k, v in ours["skipped"].items()))
     poses = study.get("poses")

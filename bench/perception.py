@@ -179,6 +179,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--effect-views", type=int, default=8,
                         help="real-camera effects: board views per effect, for calibration and for poses each "
                              "(0: skip the effects; default: %(default)s)")
+    parser.add_argument("--effect-calibrations", type=int, default=3,
+                        help="real-camera effects: calibrations per effect, each from its own views, each followed by "
+                             "--effect-views perceived views (default: %(default)s)")
     parser.add_argument("--photos", type=Path, action="append", default=None, metavar="FOLDER",
                         help="real photos of a printed board instead of the synthetic studies: dbnimit's calibration "
                              "against OpenCV's on them and, for a ChArUco board, the board's and the markers' poses "
@@ -232,7 +235,8 @@ def run(args: argparse.Namespace) -> int:
     if args.effect_views > 0:
         from ._perception_effects import EFFECTS, effect_row, print_effects, record_rows
 
-        effects = [effect_row(name, effect, max(args.effect_views, 6), args.effect_views, rng)
+        effects = [effect_row(name, effect, max(args.effect_views, 6), args.effect_views, rng,
+                              max(args.effect_calibrations, 1))
                    for name, effect in EFFECTS.items()]
         recorded = record_rows(max(args.effect_views, 6), rng)
         print_effects(effects, recorded)

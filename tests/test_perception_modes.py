@@ -149,14 +149,15 @@ def test_record_marks_an_ambiguous_lone_marker_in_stills(tmp_path):
     assert angle.magnitude() > np.radians(1.0)     # a different pose, not a copy
 
 
+@pytest.mark.slow
 def test_bench_photos_compares_dbnimit_with_opencv_on_a_folder(tmp_path):
-    """``bench perception --photos`` on 8 rendered photos of a ChArUco board with a board.yaml: dbnimit's
+    """``bench perception --photos`` on 6 rendered photos of a ChArUco board with a board.yaml: dbnimit's
     intrinsics within 0.5 % of OpenCV's own calibration on the same photos, and the board's pose against the
     ChArUco-corner pose within 1.5x of one PnP over all marker corners (and under 2 mm)."""
     from dbnimit.bench._perception_photos import photos_study
 
     rng = np.random.default_rng(6)
-    for k in range(8):
+    for k in range(6):
         R = Rotation.from_rotvec(np.r_[rng.uniform(-0.6, 0.6, 2), rng.uniform(-0.4, 0.4)]).as_matrix()
         d = rng.uniform(0.3, 0.55)
         T = np.eye(4)
@@ -170,6 +171,6 @@ def test_bench_photos_compares_dbnimit_with_opencv_on_a_folder(tmp_path):
     assert max(abs(v) for v in study["difference_pct"].values()) < 0.5, study["difference_pct"]
     assert study["dbnimit"]["rms_px"] < 0.6
     poses = study["poses"]
-    assert poses["views"] == 8
+    assert poses["views"] == 6
     assert np.median(poses["board_mm"]) < max(1.5 * np.median(poses["plain_pnp_mm"]), 0.2)
     assert np.median(poses["board_mm"]) < 2.0

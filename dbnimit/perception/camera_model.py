@@ -181,18 +181,13 @@ class CornerNoiseModel:
     size in pixels all widen it) has the corner σ ``edge_scale`` × that, instead of the one-number model;
     ``dbnimit calibrate`` measures the scale on the ChArUco markers (``edge_sigma_scale``).
 
-    ``translation_ratio`` κ: a marker's four corner errors are not independent. Blur, a smeared print and the
-    edge fits' own geometry deform a marker about its centre (its corners move in, out, along the edges) far more
-    than they shift it: the centroid of the four corners is 1.5–3× more precise than four independent corners
-    would make it. The corner covariance of one marker is therefore σ² (κ² P_t + P_d), with P_t the projector onto
-    the marker's image translation (all four corners moving alike) and P_d onto its deformations; κ = 1 is
-    independent corners. It matters most for a board: its pose rests on where its markers are, which the
-    deformations hardly move, while a lone marker's depth and tilt rest on its shape. κ is a property of the
-    corner detector (edge-line fits), measured on rendered ChArUco boards against exact truth: 0.37–0.69 under
-    the six effects of ``bench perception`` at 0.3–0.55 m, 0.35–0.68 at 0.4–1.2 m; the default 0.5. (A
-    calibration cannot measure it: where a marker sits against the chessboard corners' pose is dominated by that
-    pose's and the intrinsics' own errors, 1.1–1.5 "κ" on the same renders.) ``σ`` is taken from the deformations
-    (``dbnimit calibrate``); a camera file's ``marker_translation_ratio`` overrides κ.
+    ``translation_ratio`` κ: the corner covariance of one marker is σ² (κ² P_t + P_d), with P_t the projector onto
+    the marker's image translation (all four corners moving alike) and P_d onto its deformations about its centre;
+    κ = 1 (the default) is four independent corners. Measured on rendered ChArUco boards against exact truth, a
+    marker's centroid is 1.5–3× more precise than that (κ 0.35–0.7 under the six effects of ``bench perception``),
+    but a board's pose is *not* predicted better with it: neighbouring markers' centroid errors are alike (blur and
+    the print's surroundings shift them together), and with κ 0.5 the board's error / σ came out 0.6–2.3 against
+    0.3–1.3 with independent corners (docs/perception.md). A camera file's ``marker_translation_ratio`` sets it.
     """
 
     corner_sigma: float = 0.11
@@ -201,7 +196,7 @@ class CornerNoiseModel:
     focal_sigma: float = 0.0      # relative σ of the focal length (calibration's std of fx / fx): depth σ = d · this
     principal_sigma: float = 0.0  # σ of the principal point / f (RMS of cx's and cy's std): lateral σ = d · this
     edge_scale: float | None = None   # corner σ / edge-fit σ (calibrate's edge_sigma_scale); None: corner_sigma only
-    translation_ratio: float = 0.5    # κ: σ of a marker's translation mode / σ of its deformations (1: independent)
+    translation_ratio: float = 1.0    # κ: σ of a marker's translation mode / σ of its deformations (1: independent)
 
     def marker_corner_covariance(self) -> np.ndarray:
         """(8, 8) one marker's corner covariance in units of its corner σ², rows (u0, v0, u1, v1, ...) as
