@@ -174,3 +174,13 @@ def test_bench_photos_compares_dbnimit_with_opencv_on_a_folder(tmp_path):
     assert poses["views"] == 6
     assert np.median(poses["board_mm"]) < max(1.5 * np.median(poses["plain_pnp_mm"]), 0.2)
     assert np.median(poses["board_mm"]) < 2.0
+
+
+def test_bench_photos_without_a_board_declaration_says_what_is_missing(tmp_path, capsys):
+    """``bench perception --photos FOLDER`` with no board.yaml beside the photos: a clear error naming the file."""
+    from dbnimit.cli import main
+
+    cv2.imwrite(str(tmp_path / "a.png"), np.full((48, 64), 200, np.uint8))
+    code = main(["bench", "perception", "--photos", str(tmp_path)])
+    err = capsys.readouterr().err
+    assert code != 0 and "board.yaml" in err and "--photos-board" in err, err
