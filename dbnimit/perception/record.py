@@ -155,7 +155,9 @@ def record_frames(frames: Iterable[tuple[float, np.ndarray, str]], intrinsics: C
     through the camera; default :class:`MarkerNoiseModel` (distance and angle only).
     A compound never seen is a DataError for the effector and arm segments; an object never seen is
     left out of the demonstration (listed in ``metadata['unseen_objects']``). Each frame's markers have their
-    IPPE branch chosen by their neighbours on a shared compound (:func:`.flips.choose_by_neighbours`).
+    IPPE branch chosen by their neighbours on a shared compound (:func:`.flips.choose_by_neighbours`); in stills, a
+    body seen by one lone marker whose corners cannot decide its branch (:func:`.flips.ambiguous_markers`) is listed
+    in ``Recording.ambiguous`` and marked so in :meth:`Recording.poses`.
     A map without an effector, or a single frame, gives no demonstration: ``Recording.poses()`` is the result.
     """
     if motion not in MOTIONS:
