@@ -152,24 +152,30 @@ def choose_by_neighbours(detections: list, compounds: Iterable) -> list:
     return [_swapped(d) if voters[k] and for_alternative[k] > voters[k] / 2 else d for k, d in enumerate(detections)]
 
 
-def branch_chi2(detection, intrinsics, corner_px: float) -> float:
-    """How much worse the alternative IPPE solution explains the marker's corners than the best one:
-    (Σ‖alternative's corner residual‖² − Σ‖best's‖²) / ``corner_px``²; infinite without an alternative."""
+def _branch_sums(detection, intrinsics) -> tuple[float, float]:
+    """Σ‖corner residual‖² (px²) of the best and of the alternative IPPE solution (the latter inf without one)."""
     import cv2
 
     from .camera_model import marker_corner_points
 
-    if detection.alternative_world_T_marker is None:
-        return float("inf")
-    world_T_camera = detection.world_T_marker @ np.linalg.inv(detection.camera_T_marker)
-    alternative = np.linalg.solve(world_T_camera, detection.alternative_world_T_marker)
+    poses = [detection.camera_T_marker]
+    if detection.alternative_world_T_marker is not None:
+        world_T_camera = detection.world_T_marker @ np.linalg.inv(detection.camera_T_marker)
+        poses.append(np.linalg.solve(world_T_camera, detection.alternative_world_T_marker))
     points = marker_corner_points(detection.marker_length)
     sums = []
-    for T in (detection.camera_T_marker, alternative):
+    for T in poses:
         projected = cv2.projectPoints(points, cv2.Rodrigues(T[:3, :3])[0], T[:3, 3], intrinsics.K,
                                       np.asarray(intrinsics.dist, float))[0].reshape(4, 2)
         sums.append(float(np.sum((projected - detection.corners) ** 2)))
-    return (sums[1] - sums[0]) / max(corner_px, 1e-6) ** 2
+    return sums[0], (sums[1] if len(sums) > 1 else float("inf"))
+
+
+def branch_chi2(detection, intrinsics, corner_px: float) -> float:
+    """How much worse the alternative IPPE solution explains the marker's corners than the best one:
+    (Σ‖alternative's corner residual‖² − Σ‖best's‖²) / ``corner_px``²; infinite without an alternative."""
+    best, alternative = _branch_sums(detection, intrinsics)
+    return (alternative - best) / max(corner_px, 1e-6) ** 2
 
 
 def ambiguous_markers(detections: list, compounds: Iterable, intrinsics, noise=None,
@@ -177,8 +183,11 @@ def ambiguous_markers(detections: list, compounds: Iterable, intrinsics, noise=N
     """Ids of the markers whose IPPE branch nothing in this frame decides: no neighbour of a shared compound in
     view (:func:`choose_by_neighbours` decides those) and :func:`branch_chi2` below ``threshold``. The corner σ is
     the larger of the marker's own (edge fits × ``edge_scale``) and the one-number σ of ``noise`` (a
-    :class:`~dbnimit.perception.camera_model.CornerNoiseModel`; its defaults when None or another model): a
-    marker whose edge fits happen to agree must not look surer than the camera's corners are."""
+    :class:`~dbnimit.perception.camera_model.CornerNoiseModel`; its defaults when None or another model), and at
+    least the σ the marker's own fit leaves (its best solution's squared corner residuals over their 2 degrees of
+    freedom, 8 coordinates less 6 pose parameters): a marker whose corners are worse than the model says (far and
+    small, smeared) must not look surer than it is. On the effects renders this took the markers > 10° off and not
+    reported from 0–6 to 0 per effect (docs/perception.md)."""
     from .camera_model import CornerNoiseModel
 
     noise = noise if isinstance(noise, CornerNoiseModel) else CornerNoiseModel()
@@ -192,8 +201,9 @@ def ambiguous_markers(detections: list, compounds: Iterable, intrinsics, noise=N
     for d in detections:
         if d.marker_id in with_neighbours or d.alternative_world_T_marker is None:
             continue
-        sigma = max(noise.corner_px(d.cos_angle, d.corner_sigma), noise.corner_px(d.cos_angle))
-        if branch_chi2(d, intrinsics, sigma) < threshold:
+        best, alternative = _branch_sums(d, intrinsics)
+        sigma = max(noise.corner_px(d.cos_angle, d.corner_sigma), noise.corner_px(d.cos_angle), np.sqrt(best / 2.0))
+        if (alternative - best) / max(sigma, 1e-6) ** 2 < threshold:
             out.add(d.marker_id)
     return out
 
