@@ -46,7 +46,8 @@ BRANCH_CHI2 = 25.0
 """A marker's IPPE branch counts as decided by its corners when the alternative's squared corner residuals exceed
 the best one's by at least this many corner variances: the two solutions' corners then lie about 5 σ apart, and
 noise picks the wrong one for about 1 % of markers (Φ(−2.5)). Measured on rendered boards under six camera effects
-(docs/perception.md): every marker read alone that was > 10° off had a smaller χ² except 0–3 of 196–291 per effect."""
+(docs/perception.md, with the σ of :func:`ambiguous_markers`): every marker read alone that was > 10° off had a smaller
+χ², 0 of 196–291 per effect above it; 24–51 % of all markers had one."""
 
 
 def _angles(qa: np.ndarray, qb: np.ndarray) -> np.ndarray:
