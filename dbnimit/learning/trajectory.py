@@ -184,7 +184,11 @@ class TrajectoryModel:
 
     def corrections(self, origins: np.ndarray, rotations: np.ndarray) -> np.ndarray:
         """Each relation's predicted residual δ_k = μ_k + Γ_k z̃_k (K, L, d), in its own frame."""
-        z = (self.features(origins, rotations) - self.feature_mean) / self.feature_scale
+        return self.corrections_of(self.features(origins, rotations))
+
+    def corrections_of(self, features: np.ndarray) -> np.ndarray:
+        """:meth:`corrections` from the scene's features (p,) (:meth:`features`)."""
+        z = (np.asarray(features, dtype=float) - self.feature_mean) / self.feature_scale
         ends = np.cumsum(np.asarray(self.feature_counts, dtype=int))
         K, L, d = self.residual_mean.shape
         out = np.array(self.residual_mean, dtype=float)
@@ -270,14 +274,16 @@ def fit_trajectory_from(skill, frames: Sequence[tuple[np.ndarray, np.ndarray]], 
                             feature_counts=np.zeros(K), residual_mean=np.zeros((K, L, d)), gain=np.zeros((0, L * d)),
                             basis=np.zeros((L * d, 0)), white=np.ones((L, d)), ridge=0.0, rank=0)
     frames, paths = list(frames), [np.asarray(x, dtype=float) for x in paths]
+    fusion = _Fusion(probe, frames)
+    bases = fusion.mean(probe.means)
     G, Z = [], []
-    bases = _fused_many(probe, frames)
     for (origins, rotations), x, base in zip(frames, paths, bases):
         residual = x - base
-        G.append(np.einsum("ktji,tj->kti", rotations, residual).reshape(K, L * d))   # R_kᵀ r per slice
+        G.append((np.swapaxes(rotations, -1, -2) @ residual[None, :, :, None]).reshape(K, L * d))   # R_kᵀ r per slice
         Z.append([probe.frame_features(k, origins, rotations) for k in range(K)])
     G = np.asarray(G)                                                             # (N, K, L·d)
     N = len(G)
+    features = [np.concatenate(z) for z in Z]                                     # (p,) per demo, frame 0's first
     Zk = [np.asarray([z[k] for z in Z]).reshape(N, -1) for k in range(K)]          # per frame (N, p_k)
     counts = np.array([z.shape[1] for z in Zk])
     means = [z.mean(0) for z in Zk]
@@ -299,32 +305,65 @@ def fit_trajectory_from(skill, frames: Sequence[tuple[np.ndarray, np.ndarray]], 
                                 gain=np.concatenate(gains, axis=0), basis=np.zeros((L * d, 0)), white=np.ones((L, d)),
                                 ridge=float(lam), rank=int(rank))
         # what the corrections leave, in F (relation 0's frame at slice 0): the path's covariance
-        fitted = _fused_many(model, frames, [model.corrections(o, R) for o, R in frames])
+        fitted = fusion.mean(model.means[None] + np.stack([model.corrections_of(z) for z in features]))
         E = np.stack([((x - f) @ R[0, 0]).reshape(-1) for x, f, (_, R) in zip(paths, fitted, frames)])
         r = min(int(rank), N - 1)
         basis = np.zeros((L * d, 0))
         if r > 0:
-            U, S, _ = np.linalg.svd(E.T / np.sqrt(N), full_matrices=False)
-            basis = U[:, :r] * S[:r]
+            basis = _principal_basis(E / np.sqrt(N), r)
         models.append(replace(model, basis=basis, white=np.full((L, d), float(white) * float(np.mean(E ** 2)) + floor)))
     return models[0] if np.ndim(ridge) == 0 else models
 
 
-def _fused_many(model: TrajectoryModel, frames, corrections=None) -> np.ndarray:
-    """:meth:`TrajectoryModel.fused` of N scenes' frames in one call (N, L, d): the fusion is per slice, so the N
-    scenes' slices are stacked on its time axis (the same numbers as N calls, without N calls' overhead)."""
-    from ..gaussians import correlated_fusion
+def _principal_basis(E: np.ndarray, rank: int) -> np.ndarray:
+    """U_r S_r of the thin SVD of Eᵀ (E: N × m, N ≪ m) from the N × N Gram matrix E Eᵀ = V S² Vᵀ: U S = Eᵀ V.
+    O(N² m) instead of an SVD of the m × N matrix; each column's largest entry is made positive (the SVD's sign is
+    arbitrary too, and the model only uses U Uᵀ)."""
+    values, vectors = np.linalg.eigh(E @ E.T)
+    order = np.argsort(values)[::-1][:rank]
+    basis = E.T @ vectors[:, order]
+    signs = np.sign(basis[np.argmax(np.abs(basis), axis=0), np.arange(basis.shape[1])])
+    return basis * np.where(signs == 0, 1.0, signs)
 
-    N, K, L = len(frames), len(model.relations), model.L
-    means = model.means[None] if corrections is None else model.means[None] + np.asarray(corrections)
-    means = np.broadcast_to(means, (N,) + model.means.shape)
-    origins = np.stack([o for o, _ in frames])                                  # (N, K, L, d)
-    rotations = np.stack([R for _, R in frames])                                # (N, K, L, d, d)
-    flat = lambda a, k: a[:, k].reshape((N * L,) + a.shape[3:])  # noqa: E731
-    cov = np.broadcast_to(model.covariance, (N,) + model.covariance.shape).reshape((N * L,) + model.covariance.shape[1:])
-    mean, _ = correlated_fusion([flat(rotations, k) for k in range(K)], [flat(origins, k) for k in range(K)],
-                                [flat(means, k) for k in range(K)], cov)
-    return mean.reshape(N, L, -1)
+
+class _Fusion:
+    """:meth:`TrajectoryModel.fused` of N scenes' frames under one model's covariance, factored once for any means.
+
+    The GLS fusion (:func:`dbnimit.gaussians.correlated_fusion`) is linear in the relations' means: per scene n and
+    slice t, x̂ = M_{n,t} (b_{n,t} + μ_t) with b = [R_kᵀ p_k]_k and M = Λ⁻¹ Hᵀ C⁻¹, Λ = Hᵀ C⁻¹ H. C⁻¹ is the same
+    for every scene (one inverse per slice, not one solve per scene and slice), and M serves the base paths and the
+    corrected ones alike (the trajectory fit fuses the same frames twice)."""
+
+    def __init__(self, model: TrajectoryModel, frames) -> None:
+        K, L = len(model.relations), model.L
+        origins = np.stack([o for o, _ in frames])                              # (N, K, L, d)
+        rotations = np.stack([R for _, R in frames])                            # (N, K, L, d, d)
+        C = np.array(model.covariance, dtype=float)                             # (L, P, P)
+        known = np.isfinite(np.einsum("tii->ti", C))
+        C = np.where(known[:, :, None] & known[:, None, :], C, 0.0)
+        idx = np.arange(C.shape[1])
+        C[:, idx, idx] = np.where(known, C[:, idx, idx], 1.0)
+        H = np.concatenate([np.swapaxes(rotations[:, k], -1, -2) for k in range(K)], axis=2)   # (N, L, P, d)
+        H = np.where(known[None, :, :, None], H, 0.0)
+        CiH = np.linalg.inv(C)[None] @ H                                         # matmul, not einsum: BLAS-fast
+        precision = np.swapaxes(H, -1, -2) @ CiH
+        precision = 0.5 * (precision + np.swapaxes(precision, -1, -2))
+        flat = precision.reshape((-1,) + precision.shape[2:])
+        eig = np.linalg.eigvalsh(flat)
+        bad = np.flatnonzero(eig[:, 0] <= 1e-12 * np.maximum(eig[:, -1], np.finfo(float).tiny))
+        if bad.size:
+            raise SceneError(f"fusion: no constraint fixes the effector in every direction at step {bad[0] % L}")
+        self.operator = np.linalg.solve(precision, np.swapaxes(CiH, -1, -2))    # M (N, L, d, P)
+        self.offsets = np.concatenate([(np.swapaxes(rotations[:, k], -1, -2) @ origins[:, k, ..., None])[..., 0]
+                                       for k in range(K)], axis=2)                 # b (N, L, P)
+        self.known = known
+
+    def mean(self, means: np.ndarray) -> np.ndarray:
+        """The fused paths (N, L, d) with the relations' means (K, L, d), or one set per scene (N, K, L, d)."""
+        means = np.asarray(means, dtype=float)
+        stacked = np.concatenate(list(np.moveaxis(means, -3, 0)), axis=-1)           # (L, P) or (N, L, P)
+        z = np.where(self.known, self.offsets + stacked, 0.0)
+        return (self.operator @ z[..., None])[..., 0]
 
 
 def markov_chain(mean: np.ndarray, cov: np.ndarray) -> tuple[np.ndarray, list[np.ndarray], list[np.ndarray]]:
