@@ -8,8 +8,8 @@ points), its own class's skill learned without it (:func:`dbnimit.recognition.re
 
 - ``accuracy``: top-1 over all held-out demos; the confusion matrix (row: true class, column: recognised);
 - ``false_none``: fraction of held-out demos of known skills called "none of these" (thresholds: each
-  skill's own leave-one-out scores, :func:`dbnimit.recognition.threshold_of`; the held-out demo's own
-  class's threshold from its other demos only);
+  skill's own leave-one-out deviations, :func:`dbnimit.recognition.threshold_of` at ``--alpha``; the held-out
+  demo's own class's threshold from its other demos only);
 - ``true_none``: each class removed from the set in turn, the fraction of its demos called "none of these"
   by the remaining skills;
 - the same folds for ``dtw_accuracy`` (DTW 1-nearest neighbour over the training demos of every class) and
@@ -27,7 +27,7 @@ import numpy as np
 from ..errors import ConfigError
 from ..fileio import write_json
 from ..learning import learn
-from ..recognition import recognize, score, threshold_of
+from ..recognition import ALPHA, recognize, score, threshold_of
 from ..recognition.baselines import HiddenMarkovModel, NearestNeighbour
 
 NAME = "recognize"
@@ -56,16 +56,32 @@ def load_classes(folder: Path, demos: int | None, which: str = "first") -> dict:
     return groups
 
 
-def calibrated(task, demos: list) -> tuple:
-    """The skill learned from ``demos`` and its threshold from their leave-one-out scores."""
-    scores = [score(d, learn(task, demos[:i] + demos[i + 1:])).score for i, d in enumerate(demos)]
-    return learn(task, demos), threshold_of(scores)
+class _Skills:
+    """The skill of a class learned without some of its demos, each learned once: the nested folds share them (the
+    skill without demos i and j serves the threshold of fold i and of fold j)."""
+
+    def __init__(self, task, groups: dict) -> None:
+        self.task, self.groups, self.cache = task, groups, {}
+
+    def without(self, c: str, omit: frozenset):
+        key = (c, omit)
+        if key not in self.cache:
+            self.cache[key] = learn(self.task, [d for k, d in enumerate(self.groups[c]) if k not in omit])
+        return self.cache[key]
+
+    def calibrated(self, c: str, omit: frozenset, alpha: float) -> tuple:
+        """The skill of class ``c`` without the demos ``omit`` and its threshold from the leave-one-out deviations of
+        the demos it was learned from."""
+        keep = [k for k in range(len(self.groups[c])) if k not in omit]
+        deviations = [score(self.groups[c][k], self.without(c, omit | {k})).deviation for k in keep]
+        return self.without(c, omit), threshold_of(deviations, alpha)
 
 
-def run_folds(groups: dict, task, progress: bool = False) -> dict:
+def run_folds(groups: dict, task, progress: bool = False, alpha: float = ALPHA) -> dict:
     """Every fold of every class for the three recognisers; the summary dict (see the module docstring)."""
     classes = list(groups)
-    full = {c: calibrated(task, demos) for c, demos in groups.items()}
+    learned = _Skills(task, groups)
+    full = {c: learned.calibrated(c, frozenset(), alpha) for c in groups}
     hmms = {c: HiddenMarkovModel.fit([d.effector.position for d in demos]) for c, demos in groups.items()}
     index = {c: i for i, c in enumerate(classes)}
     confusion = np.zeros((len(classes), len(classes)), dtype=int)
@@ -78,7 +94,7 @@ def run_folds(groups: dict, task, progress: bool = False) -> dict:
             train = demos[:i] + demos[i + 1:]
             skills = {k: v[0] for k, v in full.items()}
             thresholds = {k: v[1] for k, v in full.items()}
-            skills[c], thresholds[c] = calibrated(task, train)
+            skills[c], thresholds[c] = learned.calibrated(c, frozenset({i}), alpha)
             result = recognize(held, skills, threshold=thresholds)
             top = result.ranking[0].name
             confusion[index[c], index[top]] += 1
@@ -122,6 +138,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="the first N demonstrations of each class (default: %(default)s, the letters protocol)")
     parser.add_argument("--letter-demos", choices=("first", "last"), default="first",
                         help="each class's first N demos (default) or its last N (other folds, as bench real's option)")
+    parser.add_argument("--alpha", type=float, default=ALPHA,
+                        help="the fraction of genuine demos the 'none of these' test may reject (default: %(default)s, "
+                             "dbnimit.recognition.ALPHA)")
     parser.add_argument("--json", type=Path, default=None, help="write the results as JSON here")
 
 
@@ -144,7 +163,10 @@ def run(args: argparse.Namespace) -> int:
     groups = load_classes(Path(folder), args.demos, args.letter_demos)
     task = shipped_task("letters")
     started = time.perf_counter()
-    out = run_folds(groups, task, progress=True)
+    if not 0.0 < args.alpha < 0.5:
+        raise ConfigError(f"--alpha: expected a fraction in (0, 0.5), got {args.alpha}")
+    out = run_folds(groups, task, progress=True, alpha=args.alpha)
+    out["alpha"] = args.alpha
     out["seconds"] = time.perf_counter() - started
     out["demos_per_class"] = args.demos
     out["letter_demos"] = args.letter_demos

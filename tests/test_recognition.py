@@ -109,12 +109,13 @@ def test_none_of_these_for_a_shape_no_skill_knows():
     for kind, seed in (("line", 1), ("arc", 2)):
         demos = _demos(kind, 7, seed)
         skills[kind] = calibrate(dbn.learn(task, demos), task, demos)
-        assert skills[kind].recognition["threshold"] <= min(skills[kind].recognition["held_out_scores"])
+        rec = skills[kind].recognition
+        assert rec["statistic"] == "deviation" and rec["threshold"] >= max(rec["held_out_scores"])
     known = recognize(_demos("arc", 1, 22)[0], skills)
     assert known.best == "arc" and not known.none_of_these
     unknown = recognize(_demos("zigzag", 1, 23)[0], skills)
     assert unknown.none_of_these and unknown.best is None
-    assert unknown.ranking[0].score < unknown.threshold
+    assert unknown.ranking[0].deviation > unknown.threshold
 
 
 def test_threshold_survives_the_skill_file(tmp_path):
@@ -125,13 +126,48 @@ def test_threshold_survives_the_skill_file(tmp_path):
     assert loaded.recognition == skill.recognition
 
 
-def test_threshold_rule():
-    scores = [-1.0, -1.1, -0.9, -1.05, -0.95, -3.0]
-    t = threshold_of(scores)
-    assert t < -3.0                      # never above the lowest held-out score
-    assert threshold_of([-1.0, -1.0, -1.0]) < -1.0
-    with pytest.raises(DataError):
-        threshold_of([-1.0])
+def test_threshold_rule_is_the_log_normal_prediction_bound():
+    """Against the prediction bound written out by hand, and its coverage on log-normal draws (independent of the
+    rule's own arithmetic)."""
+    from scipy.stats import t as student
+
+    d = np.array([0.2, 0.3, 0.25, 0.4, 0.22, 1.1])
+    x = np.log(d)
+    expected = np.exp(x.mean() + student.ppf(0.95, 5) * x.std(ddof=1) * np.sqrt(1 + 1 / 6))
+    assert threshold_of(d) == pytest.approx(expected, rel=1e-12)
+    assert threshold_of(d, alpha=0.01) > threshold_of(d) > d.max() * 0.5
+    rng = np.random.default_rng(0)
+    draws = np.exp(rng.normal(-1.5, 0.6, (4000, 11)))          # 10 held-out deviations, then one new genuine one
+    rejected = np.mean([row[-1] > threshold_of(row[:-1]) for row in draws])
+    assert 0.04 < rejected < 0.06                             # α = 0.05 exactly for log-normal deviations
+    for bad in ([0.3], [0.3, -0.1], [0.3, float("nan")]):
+        with pytest.raises(DataError):
+            threshold_of(bad)
+    with pytest.raises(DataError, match="alpha"):
+        threshold_of(d, alpha=0.7)
+
+
+def test_deviation_is_the_score_without_the_entropy_term():
+    task = _task()
+    skill = dbn.learn(task, _demos("line", 6, 8))
+    demo = _demos("line", 1, 9)[0]
+    r = score(demo, skill)
+    i, l = r.path[:, 0], r.path[:, 1]
+    w = np.concatenate([[2.0], np.where(np.all(np.diff(r.path, axis=0) == 1, axis=1), 2.0, 1.0)])
+    var = np.concatenate([rel.position_var for rel in skill.relations], axis=1)
+    entropy = float(w @ (0.5 * np.log(2 * np.pi * var[l])).sum(axis=1)) / (w.sum() * var.shape[1])
+    assert r.deviation > 0 and -r.score == pytest.approx(r.deviation + entropy, rel=1e-10)
+
+
+def test_a_threshold_on_the_score_from_an_older_skill_file_still_applies():
+    task = _task()
+    skill = dbn.learn(task, _demos("line", 5, 4))
+    demo = _demos("line", 1, 41)[0]
+    s = score(demo, skill).score
+    skill.recognition = {"threshold": s + 1.0, "held_out_scores": [s + 2.0], "statistic": "score"}
+    assert recognize(demo, {"line": skill}).none_of_these
+    skill.recognition = {"threshold": s - 1.0, "held_out_scores": [s], "statistic": "score"}
+    assert recognize(demo, {"line": skill}).best == "line"
 
 
 def test_bad_input_is_a_clear_error():

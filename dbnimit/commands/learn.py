@@ -79,8 +79,9 @@ def run(args: argparse.Namespace) -> int:
         from ..recognition import calibrate
 
         calibrate(skill, task, demos)
-        print(f"dbnimit learn: recognition threshold {skill.recognition['threshold']:.3f} (held-out scores "
-              f"{min(skill.recognition['held_out_scores']):.3f} to {max(skill.recognition['held_out_scores']):.3f})")
+        print(f"dbnimit learn: recognition: deviation at most {skill.recognition['threshold']:.3f} (held-out "
+              f"deviations {min(skill.recognition['held_out_scores']):.3f} to "
+              f"{max(skill.recognition['held_out_scores']):.3f})")
     path = skill.save(args.output)
     print(f"dbnimit learn: {task.name} for {task.robot}: {len(demos)} demonstrations -> {len(skill.relations)} relations"
           f"{', joint constraints' if skill.joints is not None else ''}"

@@ -13,8 +13,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("demos", type=Path, help="a demonstration .npz file, or a folder of them (each recognised)")
     parser.add_argument("skills", type=Path, nargs="+", help="skill files (named by their file names)")
     parser.add_argument("--threshold", type=float, default=None,
-                        help="'none of these' below this score (nats per slice and dimension); default: each skill's "
-                             "own threshold (dbnimit learn --calibrate), none if it has none")
+                        help="'none of these' when the demo's deviation from its best skill (mean squared whitened "
+                             "residual plus alignment cost, nats per slice and dimension) exceeds this; default: each "
+                             "skill's own threshold (dbnimit learn --calibrate), none if it has none")
     parser.add_argument("--json", type=Path, default=None, help="write the rankings as JSON here")
 
 
@@ -40,8 +41,9 @@ def run(args: argparse.Namespace) -> int:
         print(f"{demo.name}:")
         print(result.table())
         out.append({"demo": demo.name, "best": result.best, "margin": result.margin, "threshold": result.threshold,
-                    "ranking": [{"skill": s.name, "score": s.score, "fit": s.fit, "alignment": s.alignment}
-                                for s in result.ranking]})
+                    "statistic": result.statistic,
+                    "ranking": [{"skill": s.name, "score": s.score, "fit": s.fit, "alignment": s.alignment,
+                                 "deviation": s.deviation} for s in result.ranking]})
     if args.json is not None:
         write_json(args.json, out)
     return 1 if unknown else 0

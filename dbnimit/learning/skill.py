@@ -103,7 +103,8 @@ class Skill:
     """The trajectory-level model (:class:`dbnimit.learning.trajectory.TrajectoryModel`) or None."""
     recognition: dict | None = None
     """What recognition needs beyond the constraints (:mod:`dbnimit.recognition`): ``threshold`` (the "none of
-    these" score) and ``held_out_scores``, learned by :func:`dbnimit.recognition.calibrate`; None if not calibrated."""
+    these" limit on ``statistic``: the largest deviation, or in older files the lowest score) and ``held_out_scores``
+    (the held-out values of that statistic), learned by :func:`dbnimit.recognition.calibrate`; None if not calibrated."""
     statistics: Any = None
     """Sufficient statistics for :meth:`update` (:class:`dbnimit.learning.incremental.SkillStatistics`) or None."""
 
@@ -192,7 +193,8 @@ class Skill:
             arrays.update(stat_arrays)
         if self.recognition is not None:
             meta["recognition"] = {"threshold": float(self.recognition["threshold"]),
-                                   "held_out_scores": [float(x) for x in self.recognition.get("held_out_scores", [])]}
+                                   "held_out_scores": [float(x) for x in self.recognition.get("held_out_scores", [])],
+                                   "statistic": str(self.recognition.get("statistic", "score"))}
         arrays["metadata"] = np.array(json.dumps(meta))
         return save_npz(path, arrays)
 
@@ -229,10 +231,13 @@ def _recognition_from(arrays: dict[str, np.ndarray], src: str) -> dict | None:
         return None
     threshold = rec.get("threshold") if isinstance(rec, dict) else None
     scores = rec.get("held_out_scores", []) if isinstance(rec, dict) else None
+    statistic = rec.get("statistic", "score") if isinstance(rec, dict) else None   # "score": files before 2026-12-25
     if (isinstance(threshold, bool) or not isinstance(threshold, (int, float)) or not np.isfinite(threshold)
-            or not isinstance(scores, list) or not all(isinstance(x, (int, float)) for x in scores)):
-        raise DataError(f"{src}: metadata: recognition: expected a finite 'threshold' and a list 'held_out_scores'")
-    return {"threshold": float(threshold), "held_out_scores": [float(x) for x in scores]}
+            or not isinstance(scores, list) or not all(isinstance(x, (int, float)) for x in scores)
+            or statistic not in ("deviation", "score")):
+        raise DataError(f"{src}: metadata: recognition: expected a finite 'threshold', a list 'held_out_scores' and a "
+                        f"'statistic' 'deviation' or 'score'")
+    return {"threshold": float(threshold), "held_out_scores": [float(x) for x in scores], "statistic": statistic}
 
 
 def _trajectory_from(arrays: dict[str, np.ndarray], src: str):

@@ -11,6 +11,6 @@ nearest neighbour and HMM likelihood, for the benchmark).
 from __future__ import annotations
 
 from .likelihood import SkillScore, score
-from .recognize import Recognition, calibrate, held_out_scores, recognize, threshold_of
+from .recognize import ALPHA, Recognition, calibrate, held_out_scores, recognize, threshold_of
 
-__all__ = ["Recognition", "SkillScore", "calibrate", "held_out_scores", "recognize", "score", "threshold_of"]
+__all__ = ["ALPHA", "Recognition", "SkillScore", "calibrate", "held_out_scores", "recognize", "score", "threshold_of"]

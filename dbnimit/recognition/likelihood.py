@@ -50,16 +50,21 @@ class SkillScore:
     alignment: float
     dims: int
     path: np.ndarray
+    deviation: float = float("nan")
+    """The part of −score that grows with how far the demonstration strays from the skill: the mean ½ r²/σ² per slice
+    and dimension plus the alignment cost (≥ 0; −score minus the skill's entropy term ½ log 2πσ² along the path)."""
 
 
-def _gaussian_nll(resid: np.ndarray, var: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Per (i, l): Σ_d ½(r²/σ² + log 2πσ²) over the dimensions with finite σ², and the count of those (L,).
+def _gaussian_nll(resid: np.ndarray, var: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per (i, l): Σ_d ½ r²/σ² (T, L) and per l: Σ_d ½ log 2πσ² (L,), over the dimensions with finite σ², and the
+    count of those (L,). Their sum is the negative log-likelihood.
 
     ``resid`` (T, L, d), ``var`` (L, d)."""
     finite = np.isfinite(var)
     safe = np.where(finite, var, 1.0)
-    terms = 0.5 * (resid * resid / safe[None] + np.log(safe)[None] + _LOG_2PI)
-    return np.where(finite[None], terms, 0.0).sum(axis=2), finite.sum(axis=1)
+    quad = np.where(finite[None], 0.5 * resid * resid / safe[None], 0.0).sum(axis=2)
+    const = np.where(finite, 0.5 * (np.log(safe) + _LOG_2PI), 0.0).sum(axis=1)
+    return quad, const, finite.sum(axis=1)
 
 
 def _relation_residuals(demo: Demonstration, rel) -> np.ndarray:
@@ -83,6 +88,12 @@ def local_costs(demo: Demonstration, skill: Skill, warp_sigma: float = WARP_SIGM
     """The DTW local costs of ``demo`` (T samples) against ``skill`` (L slices): the negative log-likelihood
     (T, L) summed over every relation's and the joint constraint's dimensions, the alignment cost (T, L), and
     the mean number of informative dimensions per slice."""
+    quad, const, warp, dims = _local_terms(demo, skill, warp_sigma)
+    return quad + const[None], warp, dims
+
+
+def _local_terms(demo: Demonstration, skill: Skill, warp_sigma: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
+    """:func:`local_costs` with the negative log-likelihood in its two parts: Σ ½ r²/σ² (T, L) and Σ ½ log 2πσ² (L,)."""
     if demo.dim != skill.dim:
         raise DataError(f"{demo.name}: effector.position: expected dimension {skill.dim} (skill {skill.task.name!r}), "
                         f"got {demo.dim}")
@@ -91,11 +102,12 @@ def local_costs(demo: Demonstration, skill: Skill, warp_sigma: float = WARP_SIGM
             raise DataError(f"{demo.name}: objects: expected {rel.object!r} (relation {rel.key} of skill "
                             f"{skill.task.name!r}), found {', '.join(demo.objects) or 'none'}")
     T, L = demo.length, skill.steps
-    nll = np.zeros((T, L))
+    quad, const = np.zeros((T, L)), np.zeros(L)
     dims = np.zeros(L)
     for rel in skill.relations:
-        c, n = _gaussian_nll(_relation_residuals(demo, rel), rel.var)
-        nll += c
+        q, c, n = _gaussian_nll(_relation_residuals(demo, rel), rel.var)
+        quad += q
+        const += c
         dims += n
     if skill.joints is not None:
         if demo.joints is None or demo.joints.shape[1] != skill.joints.mean.shape[1]:
@@ -103,14 +115,15 @@ def local_costs(demo: Demonstration, skill: Skill, warp_sigma: float = WARP_SIGM
             raise DataError(f"{demo.name}: joints: expected {skill.joints.mean.shape[1]} joint angles per sample "
                             f"(skill {skill.task.name!r} has joint constraints), got {got}")
         resid = wrap_angle(np.asarray(demo.joints)[:, None, :] - skill.joints.mean[None])
-        c, n = _gaussian_nll(resid, skill.joints.var)
-        nll += c
+        q, c, n = _gaussian_nll(resid, skill.joints.var)
+        quad += q
+        const += c
         dims += n
     if not np.any(dims):
         raise DataError(f"skill {skill.task.name!r}: has no informative constraint (every variance is inf)")
     s = demo.normalized_time()
     warp = 0.5 * ((s[:, None] - np.asarray(skill.time)[None, :]) / warp_sigma) ** 2
-    return nll, warp, max(int(round(float(dims.mean()))), 1)
+    return quad, const, warp, max(int(round(float(dims.mean()))), 1)
 
 
 def _path_weights(path: np.ndarray) -> np.ndarray:
@@ -125,13 +138,15 @@ def score(demo: Demonstration, skill: Skill, name: str | None = None, *, warp_si
     """The mean log-likelihood per slice and dimension of ``demo`` under ``skill`` (see the module docstring)."""
     if not warp_sigma > 0:
         raise DataError(f"warp_sigma: expected a positive normalised time, got {warp_sigma!r}")
-    nll, warp, dims = local_costs(demo, skill, warp_sigma)
-    C = nll + warp
+    quad, const, warp, dims = _local_terms(demo, skill, warp_sigma)
+    C = quad + const[None] + warp
     G = accumulated_cost(C, band)
     path = warping_path(G, C)
     w = _path_weights(path)
     norm = float(w.sum()) * dims
-    fit = float(w @ nll[path[:, 0], path[:, 1]]) / norm
-    alignment = float(w @ warp[path[:, 0], path[:, 1]]) / norm
+    i, l = path[:, 0], path[:, 1]
+    whitened = float(w @ quad[i, l]) / norm
+    fit = whitened + float(w @ const[l]) / norm
+    alignment = float(w @ warp[i, l]) / norm
     return SkillScore(name=name or skill.task.name, score=-(fit + alignment), fit=fit, alignment=alignment, dims=dims,
-                      path=path)
+                      path=path, deviation=whitened + alignment)
