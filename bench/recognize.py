@@ -141,6 +141,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--alpha", type=float, default=ALPHA,
                         help="the fraction of genuine demos the 'none of these' test may reject (default: %(default)s, "
                              "dbnimit.recognition.ALPHA)")
+    parser.add_argument("--tasks", default=None,
+                        help="instead of letters: comma-separated robot tasks (shipped names or task files), learned "
+                             "from rendered + perceived demonstrator runs and recognised on new perceived runs, e.g. "
+                             "pick_and_place,pouring,whiteboard,stack_cup.yaml (bench/_recognize_tasks.py)")
+    parser.add_argument("--new", type=int, default=5, help="with --tasks: new demos per task (default: %(default)s)")
+    parser.add_argument("--task-demos", type=int, default=None,
+                        help="with --tasks: training demos per task (default: the task file's demonstrator.demos)")
+    parser.add_argument("--seed", type=int, default=0,
+                        help="with --tasks: seed of the training runs (new runs: seed + 1; default: %(default)s)")
     parser.add_argument("--json", type=Path, default=None, help="write the results as JSON here")
 
 
@@ -155,6 +164,11 @@ def run(args: argparse.Namespace) -> int:
     from ..pbdlib import default_data_folder
     from .real import shipped_task
 
+    if not 0.0 < args.alpha < 0.5:
+        raise ConfigError(f"--alpha: expected a fraction in (0, 0.5), got {args.alpha}")
+    if args.tasks is not None:
+        return _run_tasks(args)
+
     folder = args.data if args.data is not None else default_data_folder()
     if folder is None or not Path(folder).is_dir():
         raise ConfigError(f"--data: expected a folder of letter files (or the pbdlib data folder), got {folder}")
@@ -163,8 +177,6 @@ def run(args: argparse.Namespace) -> int:
     groups = load_classes(Path(folder), args.demos, args.letter_demos)
     task = shipped_task("letters")
     started = time.perf_counter()
-    if not 0.0 < args.alpha < 0.5:
-        raise ConfigError(f"--alpha: expected a fraction in (0, 0.5), got {args.alpha}")
     out = run_folds(groups, task, progress=True, alpha=args.alpha)
     out["alpha"] = args.alpha
     out["seconds"] = time.perf_counter() - started
@@ -177,6 +189,31 @@ def run(args: argparse.Namespace) -> int:
     print(f"none of these: false {out['false_none']:.3f} (known skill rejected), true {out['true_none']:.3f} "
           f"(class removed from the set); median margin {out['median_margin']:.3f}; {out['folds']} folds, "
           f"{out['seconds']:.1f} s")
+    if args.json is not None:
+        write_json(args.json, out)
+    return 0
+
+
+def _run_tasks(args: argparse.Namespace) -> int:
+    from ._recognize_tasks import task_folds
+
+    names = [n.strip() for n in args.tasks.split(",") if n.strip()]
+    if len(names) < 2:
+        raise ConfigError(f"--tasks: expected at least two tasks, got {args.tasks!r}")
+    if args.new < 1 or (args.task_demos is not None and args.task_demos < 3):
+        raise ConfigError(f"--new: expected at least 1, --task-demos at least 3; got {args.new}, {args.task_demos}")
+    started = time.perf_counter()
+    out = task_folds(names, args.seed, args.new, args.alpha, progress=True, demos=args.task_demos)
+    out["alpha"] = args.alpha
+    out["seconds"] = time.perf_counter() - started
+    _print_confusion("skill likelihood (last column: none of these)", out["tasks"],
+                     [row[:-1] for row in out["confusion"]])
+    print(f"{'recogniser':<22} {'top-1':>6}")
+    for key, label in (("accuracy", "skill likelihood"), ("dtw_accuracy", "DTW 1-NN"), ("hmm_accuracy", "HMM likelihood")):
+        print(f"{label:<22} {out[key]:6.3f}")
+    print(f"recognised (top-1 and accepted) {out['recognised']:.3f}; none of these: false {out['false_none']:.3f}, "
+          f"true {out['true_none']:.3f}; applicable skills per demo {out['mean_applicable_skills']:.2f}; "
+          f"{out['folds']} new demos, {out['seconds']:.1f} s")
     if args.json is not None:
         write_json(args.json, out)
     return 0
