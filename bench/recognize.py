@@ -153,11 +153,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--json", type=Path, default=None, help="write the results as JSON here")
 
 
-def _print_confusion(name: str, classes: list, matrix: list) -> None:
+def _print_confusion(name: str, classes: list, matrix: list, columns: list | None = None) -> None:
     print(f"{name} (row: true, column: recognised)")
-    print("    " + " ".join(f"{c:>3}" for c in classes))
+    print("    " + " ".join(f"{c:>3}" for c in (columns or classes)))
     for c, row in zip(classes, matrix):
         print(f"{c:>3} " + " ".join(f"{v:3d}" if v else "  ." for v in row))
+
+
+def _print_accuracies(out: dict) -> None:
+    print(f"{'recogniser':<22} {'top-1':>6}")
+    for key, label in (("accuracy", "skill likelihood"), ("dtw_accuracy", "DTW 1-NN"), ("hmm_accuracy", "HMM likelihood")):
+        print(f"{label:<22} {out[key]:6.3f}")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -183,9 +189,7 @@ def run(args: argparse.Namespace) -> int:
     out["demos_per_class"] = args.demos
     out["letter_demos"] = args.letter_demos
     _print_confusion("skill likelihood", out["classes"], out["confusion"])
-    print(f"{'recogniser':<22} {'top-1':>6}")
-    for key, label in (("accuracy", "skill likelihood"), ("dtw_accuracy", "DTW 1-NN"), ("hmm_accuracy", "HMM likelihood")):
-        print(f"{label:<22} {out[key]:6.3f}")
+    _print_accuracies(out)
     print(f"none of these: false {out['false_none']:.3f} (known skill rejected), true {out['true_none']:.3f} "
           f"(class removed from the set); median margin {out['median_margin']:.3f}; {out['folds']} folds, "
           f"{out['seconds']:.1f} s")
@@ -206,11 +210,8 @@ def _run_tasks(args: argparse.Namespace) -> int:
     out = task_folds(names, args.seed, args.new, args.alpha, progress=True, demos=args.task_demos)
     out["alpha"] = args.alpha
     out["seconds"] = time.perf_counter() - started
-    _print_confusion("skill likelihood (last column: none of these)", out["tasks"],
-                     [row[:-1] for row in out["confusion"]])
-    print(f"{'recogniser':<22} {'top-1':>6}")
-    for key, label in (("accuracy", "skill likelihood"), ("dtw_accuracy", "DTW 1-NN"), ("hmm_accuracy", "HMM likelihood")):
-        print(f"{label:<22} {out[key]:6.3f}")
+    _print_confusion("skill likelihood, accepted", out["tasks"], out["confusion"], out["tasks"] + ["none of these"])
+    _print_accuracies(out)
     print(f"recognised (top-1 and accepted) {out['recognised']:.3f}; none of these: false {out['false_none']:.3f}, "
           f"true {out['true_none']:.3f}; applicable skills per demo {out['mean_applicable_skills']:.2f}; "
           f"{out['folds']} new demos, {out['seconds']:.1f} s")
