@@ -4,6 +4,7 @@ small synthetic tasks standing in for the perceived demonstrator runs (rendering
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 import dbnimit as dbn
 from dbnimit.bench import _recognize_tasks
@@ -30,7 +31,7 @@ TASKS = {"line": ["start", "end"], "arc": ["start", "end"], "cup": ["cup"]}
 
 
 def _fake_perceived(name: str, n: int, seed: int):
-    rng = np.random.default_rng(hash((name, seed)) % 2**32)
+    rng = np.random.default_rng([list(TASKS).index(name), seed])
     demos = []
     for i in range(n):
         x = _path(name, rng)
@@ -50,4 +51,4 @@ def test_task_study_counts_recognition_none_and_applicable_skills(monkeypatch):
     assert out["mean_applicable_skills"] == (3 * 2 + 3 * 2 + 3 * 1) / 9     # cup's demos fit no start/end skill
     assert out["true_none_per_task"]["cup"] == 1.0                           # no skill applies once cup is removed
     assert out["true_none_per_task"]["line"] == 1.0 and out["true_none_per_task"]["arc"] == 1.0
-    assert out["false_none"] == 1.0 - out["recognised"]
+    assert out["false_none"] == pytest.approx(1.0 - out["recognised"])
