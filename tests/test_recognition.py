@@ -298,3 +298,22 @@ def test_bench_recognize_on_a_letter_format_folder(tmp_path, capsys):
     assert 0.0 <= out["false_none"] <= 1.0 and 0.0 <= out["true_none"] <= 1.0
     assert "DTW 1-NN" in capsys.readouterr().out
     assert main(["bench", "recognize", "--data", str(tmp_path), "--demos", "2"]) == 2
+
+
+def test_learn_calibrate_command_stores_the_deviation_threshold(tmp_path, capsys):
+    import yaml
+
+    from dbnimit.cli import main
+
+    (tmp_path / "shape.yaml").write_text(yaml.safe_dump(_task().to_dict()))
+    (tmp_path / "demos").mkdir()
+    demos = _demos("line", 5, 12)
+    for d in demos:
+        d.save(tmp_path / "demos" / f"{d.name}.npz")
+    out = tmp_path / "line.skill"
+    assert main(["learn", str(tmp_path / "shape.yaml"), str(tmp_path / "demos"), "-o", str(out), "--calibrate"]) == 0
+    assert "recognition: deviation at most" in capsys.readouterr().out
+    rec = dbn.Skill.load(out).recognition
+    held = [score(d, dbn.learn(_task(), demos[:i] + demos[i + 1:])).deviation for i, d in enumerate(demos)]
+    assert rec["statistic"] == "deviation" and rec["held_out_scores"] == pytest.approx(held, rel=1e-9)
+    assert rec["threshold"] == pytest.approx(threshold_of(held), rel=1e-9)
