@@ -12,7 +12,9 @@ joint angles wrapped). The warp is found by dynamic time warping on the local co
 how far the demonstration's normalised time s_i may run from the skill's s_l). Skills of different
 lengths and dimensions compare through the normalisation: the accumulated cost is divided by the
 path's weight (T + L, the slope-weighted DTW of thesis §4.2.1) and by the number of informative
-dimensions, so the score is a mean log-likelihood per slice and dimension (nats).
+dimensions, so the score is a mean log-likelihood per slice and dimension (nats). The score's part that grows
+with how far the demonstration strays (the whitened residuals and the alignment cost, without the skill's
+entropy term ½ log 2πσ²) is its ``deviation``, what the "none of these" test bounds (:mod:`.recognize`).
 """
 
 from __future__ import annotations
