@@ -1,7 +1,7 @@
 """Which skill does a demonstration show? Rank skills by likelihood; "none of these" past a learned threshold.
 
-The ranking is by score (the mean log-likelihood per slice and dimension). Whether the best skill's demonstration
-is one of its own is a separate question: is the demonstration as typical of the skill as the skill's genuine
+The ranking is by score (the mean log-likelihood per slice and dimension). Whether the demonstration is one of
+the best skill's own is a separate question: is the demonstration as typical of the skill as the skill's genuine
 demonstrations are? The statistic is its **deviation** (:attr:`SkillScore.deviation`: the mean ½ r²/σ² plus the
 alignment cost — the score without the skill's entropy term ½ log 2πσ², which says how broad the skill is, not how
 far the demonstration strays from it). The threshold of a skill comes from its own held-out demonstrations
@@ -29,13 +29,10 @@ from ..errors import DataError
 from ..learning.skill import Skill
 from .likelihood import BAND, WARP_SIGMA, SkillScore, score
 
-__all__ = ["Recognition", "recognize", "held_out_scores", "threshold_of", "calibrate", "ALPHA", "STATISTICS"]
+__all__ = ["Recognition", "recognize", "held_out_scores", "threshold_of", "calibrate", "ALPHA"]
 
 ALPHA = 0.05
 """The fraction of genuine demonstrations the "none of these" test may reject (one-sided, per skill)."""
-STATISTICS = ("deviation", "score")
-"""What a threshold bounds: the deviation from above (:func:`threshold_of`), or (files of an earlier dbnimit) the
-score from below."""
 
 
 @dataclass(frozen=True)
