@@ -56,7 +56,7 @@ def keep_out(context) -> list:
     from scipy.spatial.transform import Rotation
 
     from dbnimit.checks import task_rooms
-    from dbnimit.execution.contexts import CORNERS, GLASS_HALF
+    from dbnimit.bench._shipped import CORNERS, GLASS_HALF
     from dbnimit.scene import Box, Sphere
 
     if context.task == "whiteboard":

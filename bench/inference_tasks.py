@@ -163,7 +163,8 @@ def parse_compare(specs: list[str]) -> list[tuple[str, dict[str, Any]]]:
 
 def _obstacle_context(variant: str, context, problem, free_plan):
     """The context of ``variant`` (obstacles attached with ``with_obstacles``, so the simulator sees them)."""
-    from dbnimit.execution.contexts import OBJECT_HALF, with_patch
+    from dbnimit.bench._shipped import OBJECT_HALF
+    from dbnimit.execution.contexts import with_patch
     from dbnimit.bench._scenes import column_obstacles, fitted_u_shape
 
     if variant == "free":

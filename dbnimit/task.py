@@ -30,13 +30,15 @@ __all__ = [
     "KernelSpec",
     "ObstacleSettings",
     "ReproductionSpec",
-    "NAMED_ROBOTS",
     "EFFECTOR",
     "check_robot_name",
 ]
 
-NAMED_ROBOTS = ("zora", "hal", "panda", "iiwa", "xarm6")
-"""Robot names known to :func:`dbnimit.robots.load` (besides ``point`` and URDF paths)."""
+def _robot_names() -> str:
+    """The robot names a task file may give (:func:`dbnimit.robots.robot_names`: the profiles, plug-ins included)."""
+    from .robots import robot_names
+
+    return ", ".join(robot_names())
 
 MAX_STEPS = 5000
 """Most time steps a skill may have (``reproduction.steps``); the thesis used 100, and inference
@@ -355,11 +357,13 @@ def _switch(ctx: _Ctx, value: Any, key: str) -> bool:
 
 def _parse_robot(ctx: _Ctx, value: Any) -> str:
     if not isinstance(value, str) or not value:
-        raise ctx.fail("robot", f"'point', one of {', '.join(NAMED_ROBOTS)} or a URDF path", value)
-    if value == "point" or value in NAMED_ROBOTS:
+        raise ctx.fail("robot", f"'point', one of {_robot_names()} or a URDF path", value)
+    from .robots import robot_names
+
+    if value == "point" or value in robot_names():
         return value
     if not value.endswith(".urdf"):
-        raise ctx.fail("robot", f"'point', one of {', '.join(NAMED_ROBOTS)} or a path ending in .urdf", value)
+        raise ctx.fail("robot", f"'point', one of {_robot_names()} or a path ending in .urdf", value)
     path = Path(value)
     if not path.is_absolute() and ctx.source:
         path = Path(ctx.source).parent / path
@@ -637,7 +641,7 @@ def _parse_task(d: Any, source: str | None) -> Task:
         raise ctx.fail("name", "a non-empty task name", m.get("name"))
     folders = _parse_plugins(ctx, m.get("plugins"))   # first: the factors, predicates, robots below may be its own
     if "robot" not in m:
-        raise ctx.fail("robot", f"'point', one of {', '.join(NAMED_ROBOTS)} or a URDF path", show_got=False)
+        raise ctx.fail("robot", f"'point', one of {_robot_names()} or a URDF path", show_got=False)
     robot = _parse_robot(ctx, m["robot"])
     is_point = robot == "point"
     dim = m.get("dim", 3)

@@ -43,7 +43,7 @@ DEFAULT_WINDOW = 0.1
 @dataclass(frozen=True)
 class Params:
     """``object`` (the grasped object; default the relation tightest in position at the grasp), its size as a
-    sphere ``radius`` or box ``half_extents`` (m; default the simulated scenes' props), ``window`` (the fraction of
+    sphere ``radius`` or box ``half_extents`` (m; default the task file's size of it), ``window`` (the fraction of
     the task before the grasp in which the hand's spheres may come near it)."""
 
     object: str | None = None
@@ -100,7 +100,7 @@ def _object_name(problem, onset: int) -> str:
 
 def approach_obstacle(problem, onset: int) -> ObstacleData:
     """The grasped object as an obstacle at its pose at the onset slice, sized by the parameters (``half_extents``
-    box or ``radius`` sphere) or the simulated scenes' props."""
+    box or ``radius`` sphere) or the task file's size of the body."""
     params = problem.settings.params(NAME)
     name = _object_name(problem, onset)
     rel = next(r for r in problem.relations if r.object == name)
@@ -110,12 +110,10 @@ def approach_obstacle(problem, onset: int) -> ObstacleData:
         return ObstacleData("sphere", center, radius=float(params.radius), label=label)
     half = params.half_extents
     if half is None:
-        from ..execution.contexts import BOTTLE_HALF, OBJECT_HALF
-
-        half = {"bottle": BOTTLE_HALF, "object": OBJECT_HALF}.get(name)
+        half = getattr(problem, "body_halves", {}).get(name)
         if half is None:
-            raise ConfigError(f"reproduction.factor_params.{NAME}.half_extents: no size known for object {name!r}; "
-                              f"expected {problem.kin.dim} half extents (m) or a radius")
+            raise ConfigError(f"reproduction.factor_params.{NAME}.half_extents: no size known for object {name!r} "
+                              f"(the task file gives it none); expected {problem.kin.dim} half extents (m) or a radius")
     half = np.asarray(half, dtype=float).reshape(-1)
     if half.shape != (problem.kin.dim,):
         raise ConfigError(f"reproduction.factor_params.{NAME}.half_extents: expected {problem.kin.dim} numbers, "

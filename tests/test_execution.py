@@ -11,7 +11,8 @@ import dbnimit as dbn
 from dbnimit import tasks
 from dbnimit.errors import ConfigError, DataError
 from dbnimit.execution import contexts, default_context, sample_contexts
-from dbnimit.execution.contexts import BOTTLE_HALF, CORNERS, GLASS_HALF, OBJECT_HALF, TABLE_TOP, Context
+from dbnimit.bench._shipped import BOTTLE_HALF, CORNERS, GLASS_HALF, OBJECT_HALF, TABLE_TOP
+from dbnimit.execution.contexts import Context
 from dbnimit.execution.execute import Execution, grasp_switches
 from dbnimit.execution.plan_io import load_plan, save_plan
 from dbnimit.execution.retarget import add_frames, hand_T_tool, retarget

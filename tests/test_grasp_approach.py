@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose, assert_array_equal
 
+from dbnimit.bench._shipped import BOTTLE_HALF
 from dbnimit import robots
 from dbnimit.errors import ConfigError
 from dbnimit.factors import get as get_factor
@@ -36,7 +37,8 @@ def _problem(bottle=None, glass=(1.0, 1.0, 1.0), grasp=GRASP, **params):
     relations = [{"object": "glass", "mean": np.zeros((L, 3)), "var": var_loose, "obj_p": np.asarray(glass)},
                  {"object": "bottle", "mean": np.zeros((L, 3)), "var": var_tight, "obj_p": bottle}]
     settings = InferenceSettings(factors=("grasp_approach",), factor_params={"grasp_approach": params})
-    return make_problem(ZORA, np.linspace(0, 3, L), relations=relations, settings=settings, grasp=grasp)
+    return make_problem(ZORA, np.linspace(0, 3, L), relations=relations, settings=settings, grasp=grasp,
+                        body_halves={"bottle": BOTTLE_HALF})     # the pouring task file's bottle
 
 
 def test_masks_free_the_hand_in_the_window_and_everything_from_the_onset():
@@ -82,7 +84,7 @@ def test_object_and_size_from_the_relations_and_settings():
     p = _problem()
     box = grasp_approach.approach_obstacle(p, 6)
     assert box.label == "grasp_approach:bottle" and box.kind == "box"      # the tightest relation at the grasp
-    assert_allclose(box.half_extents, [0.025, 0.025, 0.10])               # the simulated bottle
+    assert_allclose(box.half_extents, [0.025, 0.025, 0.10])               # the task file's bottle
     sphere = grasp_approach.approach_obstacle(_problem(radius=0.04), 6)
     assert sphere.kind == "sphere" and sphere.radius == 0.04
     named = grasp_approach.approach_obstacle(_problem(object="glass",
@@ -95,7 +97,7 @@ def test_object_and_size_from_the_relations_and_settings():
     ({"half_extents": [0.1, -0.1, 0.1]}, "grasp_approach.half_extents"),
     ({"radius": "wide"}, "grasp_approach.radius"),
     ({"object": "cup"}, "grasp_approach.object"),
-    ({"object": "glass"}, "grasp_approach.half_extents"),     # no known size for the glass
+    ({"object": "glass"}, "grasp_approach.half_extents"),     # no size given for the glass
     ({"window": 1.5}, "grasp_approach.window"),
     ({"wide": 1.0}, "unknown parameter"),
 ])

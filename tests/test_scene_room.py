@@ -12,7 +12,8 @@ import pytest
 from dbnimit.bench import _path_spheres as ps
 from dbnimit.errors import SceneError
 from dbnimit.execution import default_context, sample_contexts
-from dbnimit.execution.contexts import OBJECT_HALF, variants
+from dbnimit.bench._shipped import OBJECT_HALF
+from dbnimit.execution.contexts import variants
 from dbnimit.scene import Sphere
 
 

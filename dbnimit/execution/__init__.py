@@ -9,9 +9,9 @@
 
 from __future__ import annotations
 
-from .contexts import TASKS, Context, default_context, sample_context, sample_contexts, with_variant
+from .contexts import Context, default_context, sample_context, sample_contexts, with_variant
 from .execute import Execution, execute
 from .success import evaluate
 
-__all__ = ["TASKS", "Context", "default_context", "sample_context", "sample_contexts", "Execution", "execute",
+__all__ = ["Context", "default_context", "sample_context", "sample_contexts", "Execution", "execute",
            "evaluate", "with_variant"]

@@ -25,9 +25,8 @@ from ..placement import Context, body_pose, context_from, frame_position, nomina
 from ..placement import place_body as _place  # noqa: F401  (its name before placement.py, for synthetic, scene_io)
 
 __all__ = ["Context", "task_of", "simulated_tasks", "default_context", "sample_context", "sample_contexts",
-           "with_forbidden", "with_variant", "variants", "home_q", "body_pose", "frame_position", "TASKS",
-           "TABLE_TOP", "OBJECT_HALF", "BOTTLE_HALF", "GLASS_HALF", "CORNERS", "with_patch", "zora_home_q",
-           "corner_positions"]
+           "with_forbidden", "with_variant", "variants", "home_q", "body_pose", "frame_position", "with_patch",
+           "zora_home_q"]
 
 
 def task_of(task: Any):
@@ -153,27 +152,6 @@ def home_q(task: Any, robot: str | None = None) -> np.ndarray:
     return start_joints(task_of(task), robot)
 
 
-# ---- the shipped thesis tasks' values, for code that predates task files (read from the files) ----
-
-def _shipped(name: str):
-    from .. import tasks
-    from ..task import Task
-
-    return Task.load(tasks.path(name))
-
-
-TASKS = ("pick_and_place", "pouring", "whiteboard")
-"""The three thesis tasks (chapter 6) shipped as task files with a simulated scene."""
-TABLE_TOP = _shipped("pick_and_place").layout.table.top
-"""Height (m) of the table top in the shipped thesis tasks."""
-OBJECT_HALF = np.asarray(_shipped("pick_and_place").bodies["object"].size) / 2
-BOTTLE_HALF = np.asarray(_shipped("pouring").bodies["bottle"].size) / 2
-GLASS_HALF = np.asarray(_shipped("pouring").bodies["glass"].size) / 2
-"""Half extents of the shipped tasks' pick-and-place box, bottle and glass (tasks/*.yaml)."""
-CORNERS = tuple(_shipped("whiteboard").frames)
-"""Names of the shipped whiteboard's corner frames (upper-left, upper-right, lower-right, lower-left)."""
-
-
 def with_patch(context: Context, fraction: tuple[float, float, float, float] | None = None, thickness: float = 0.03,
                grow: float = 0.03) -> Context:
     """The task's ``forbidden`` variant (the whiteboard's patch, fig 6.17) of ``context``; ``fraction``
@@ -188,11 +166,3 @@ def with_patch(context: Context, fraction: tuple[float, float, float, float] | N
 def zora_home_q(task: Any = "pick_and_place", robot: str | None = None) -> np.ndarray:
     """:func:`home_q` of a task (the name predates robots other than Zora)."""
     return home_q(task, robot)
-
-
-def corner_positions(origin: np.ndarray, quat: np.ndarray, size: tuple[float, float]) -> np.ndarray:
-    """World positions (4, 3) of a rectangle's corners ul, ur, lr, ll (the whiteboard's corner frames):
-    ``origin`` is the upper-left corner, x to the right, y downwards (``quat``)."""
-    w, h = size[0], size[1]
-    local = np.array([[0.0, 0.0, 0.0], [w, 0.0, 0.0], [w, h, 0.0], [0.0, h, 0.0]])
-    return np.asarray(origin, float) + Rotation.from_quat(quat).apply(local)

@@ -167,8 +167,10 @@ def from_skill(skill, scene, robot=None, settings: InferenceSettings | dict | No
         obstacles += [replace(make_obstacle(o, D, "table" if j == 0 else f"table{j}"), support=True)
                       for j, o in enumerate(getattr(scene, "supports", ()))]
     grasp = getattr(skill, "grasp", None)
+    bodies = getattr(getattr(skill, "task", None), "bodies", None) or {}
+    halves = {name: np.asarray(b.size, float) / 2 for name, b in bodies.items() if getattr(b, "size", None) is not None}
     problem = make_problem(kin, seconds, relations, joint_mean, joint_var, obstacles, _start(scene, kin, D), settings,
-                           grasp=None if grasp is None or kin.point else grasp)
+                           grasp=None if grasp is None or kin.point else grasp, body_halves=halves)
     if not settings.carried_object:
         return problem
     from .carried import carried_body, with_carried

@@ -140,6 +140,8 @@ class Problem:
     #: :mod:`.carried`); None: every sphere at every slice
     sphere_active: np.ndarray | None = None
     carried: tuple | None = None  # (object name, first held slice, number of its spheres) when the tool carries one
+    #: half extents (D,) of the task's bodies by name (the task file's sizes), for factors that need an object's size
+    body_halves: dict = field(default_factory=dict)
     slice_terms: list[SliceTerm] = field(default_factory=list)
     pair_terms: list[PairTerm] = field(default_factory=list)
     prior_terms: list[PriorTerm] = field(default_factory=list)
@@ -336,7 +338,8 @@ class Problem:
                        None if self.joint_var is None else self.joint_var[cut], list(self.obstacles),
                        np.asarray(q_start, dtype=float), self.default_start, self.settings,
                        None if self.grasp is None else self.grasp[cut],
-                       None if self.sphere_active is None else self.sphere_active[cut], self.carried)
+                       None if self.sphere_active is None else self.sphere_active[cut], self.carried,
+                       body_halves=self.body_halves)
 
     def with_obstacle(self, obstacle) -> "Problem":
         """The problem with one more obstacle (an ObstacleData, Sphere/Box or dict)."""
@@ -364,9 +367,9 @@ def _as_track(value, L: int, width: int, field_name: str) -> np.ndarray:
 
 
 def make_problem(kin, t, relations=(), joint_mean=None, joint_var=None, obstacles=(), start_q=None,
-                 settings: InferenceSettings | None = None, grasp=None) -> Problem:
+                 settings: InferenceSettings | None = None, grasp=None, body_halves=None) -> Problem:
     """A Problem from plain arrays (``grasp`` (L,): probability that the gripper is closed, for the factors that act
-    while it holds the object).
+    while it holds the object; ``body_halves``: the task's bodies' half extents by name).
 
     ``relations`` are dicts with keys object, mean (L, d), var (L, d), obj_p (D,) or (L, D) and
     optionally frame ("world"), dims ("position"), obj_R (D, D) or (L, D, D), rot_mean (L, 4) xyzw,
@@ -433,7 +436,8 @@ def make_problem(kin, t, relations=(), joint_mean=None, joint_var=None, obstacle
         grasp = np.asarray(grasp, dtype=float).reshape(-1)
         if grasp.shape != (L,):
             raise ConfigError(f"skill.grasp: expected one grasp probability per slice ({L}), got {grasp.shape[0]}")
-    problem = Problem(kin, t, rels, joint_mean, joint_var, obs, start_q, default_start, settings, grasp)
+    problem = Problem(kin, t, rels, joint_mean, joint_var, obs, start_q, default_start, settings, grasp,
+                      body_halves={k: np.asarray(v, dtype=float) for k, v in (body_halves or {}).items()})
     check_start(problem)
     return problem
 
