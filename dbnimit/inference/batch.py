@@ -190,6 +190,8 @@ class BatchSolver:
         ``damping`` the initial μ (default from ``lambda_initial``: a continued solve passes the previous
         result's), ``max_iterations`` overrides the settings' cap.
 
+        With obstacles and ``settings.optimizer`` "active_set" (the default) the steps are those of
+        :func:`.active_set.solve_active_set` (hinge rows about to switch on are in the model); otherwise
         Levenberg–Marquardt with Nielsen's damping update and, with ``settings.geodesic_acceleration``,
         Transtrum & Sethna's second-order correction (one extra residual evaluation per step): the
         NLL has curved valleys (the arm's null space under position-only constraints) in which plain
@@ -207,6 +209,12 @@ class BatchSolver:
             from .seeds import initial_trajectory
 
             init = initial_trajectory(problem)
+        if s.optimizer == "active_set" and problem.obstacles and not s.geodesic_acceleration:
+            from .active_set import solve_active_set
+
+            res = solve_active_set(problem, init, s, damping, max_iterations)
+            res.seconds = time.perf_counter() - t0
+            return res
         Q = np.array(init, dtype=float)
         lin = linearize(problem, Q)
         mu = damping if damping is not None and np.isfinite(damping) else \

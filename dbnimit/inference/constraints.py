@@ -102,7 +102,25 @@ def augmented(problem: Problem, multipliers: Multipliers) -> Problem:
                                                           most, name="hard_obstacle_between",
                                                           group="hard_obstacle_between")]
     out.needs_spheres = True
+    out.widen_hinges = lambda band: _widened_augmented(problem, multipliers, band)
     return out
+
+
+def _widened_augmented(problem: Problem, multipliers: Multipliers, band: float):
+    """The augmented problem's hinge rows within ``band`` beyond their margins (:func:`.active_set.widened`): the
+    problem's own, and the hard rows at δ + λ/ρ + band, which shift by band·√ρ."""
+    from .active_set import Widened, widened
+
+    base = widened(problem, band)
+    wider = augmented(problem, Multipliers(multipliers.slices + band * multipliers.rho,
+                                           multipliers.intervals + band * multipliers.rho, multipliers.rho))
+    shift = band * np.sqrt(multipliers.rho)
+    out = copy.copy(wider)
+    out.widen_hinges = None
+    out.slice_terms = base.problem.slice_terms + wider.slice_terms[len(problem.slice_terms):]
+    out.pair_terms = base.problem.pair_terms + wider.pair_terms[len(problem.pair_terms):]
+    return Widened(out, base.slice_shift + [shift] * (len(out.slice_terms) - len(problem.slice_terms)),
+                   base.pair_shift + [shift] * (len(out.pair_terms) - len(problem.pair_terms)))
 
 
 def solve_constrained(problem: Problem, solver: BatchSolver, init: np.ndarray,

@@ -140,6 +140,15 @@ class InferenceSettings:
         The iSAM2 that executes a plan (:meth:`.isam2.Isam2Solver.load` with ``executing``) relinearises a variable
         only when its step exceeds this (rad), every ``isam2_execution_skip`` updates: the plan is converged, an
         observation moves it by the tracking error (at 1e-3 rad every update relinearised and cost 4–30 ms).
+    optimizer
+        The numpy engine's step near obstacles: "active_set" (LM whose model also holds the hinge rows within
+        ``active_set_band`` beyond their margins, :mod:`.active_set`) or "lm" (plain LM on the rows active at the plan,
+        the earlier optimiser, kept as the measured baseline). Scenes without obstacles take the same steps either way.
+    active_set_band
+        How far (m) beyond its margin a hinge row enters the active-set model.
+    stall_window, stall_tolerance
+        The active-set optimiser also stops (converged) when its last ``stall_window`` accepted steps lowered the NLL
+        by less than ``stall_tolerance`` of it together (a creep along a curved valley; 0 = off).
     """
 
     factors: tuple[str, ...] = DEFAULT_FACTORS
@@ -192,6 +201,10 @@ class InferenceSettings:
     replan_window_pad: int = 3
     isam2_execution_threshold: float = 0.01
     isam2_execution_skip: int = 1
+    optimizer: str = "active_set"
+    active_set_band: float = 0.02
+    stall_window: int = 10
+    stall_tolerance: float = 1e-4
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "factors", tuple(self.factors))
@@ -199,7 +212,7 @@ class InferenceSettings:
             value: Any = getattr(self, f.name)
             if f.name in ("factors", "factor_params", "seeds", "marginals", "geodesic_acceleration", "constraint_repair",
                           "carried_object",
-                          "strategy", "solver", "gtsam_optimizer", "replan_engine", "replan_window"):
+                          "strategy", "solver", "gtsam_optimizer", "replan_engine", "replan_window", "optimizer"):
                 continue
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not value >= 0 or value == float("inf"):
                 raise ConfigError(f"InferenceSettings: {f.name} = {value!r}; expected a finite number >= 0")
@@ -221,6 +234,8 @@ class InferenceSettings:
             raise ConfigError(f"InferenceSettings: solver = {self.solver!r}; expected one of {', '.join(SOLVERS)}")
         if self.replan_engine not in ("batch", "isam2"):
             raise ConfigError(f"InferenceSettings: replan_engine = {self.replan_engine!r}; expected 'batch' or 'isam2'")
+        if self.optimizer not in ("active_set", "lm"):
+            raise ConfigError(f"InferenceSettings: optimizer = {self.optimizer!r}; expected 'active_set' or 'lm'")
         if self.replan_window not in ("window", "tail"):
             raise ConfigError(f"InferenceSettings: replan_window = {self.replan_window!r}; expected 'window' or 'tail'")
         if self.isam2_execution_skip < 1:
@@ -230,7 +245,7 @@ class InferenceSettings:
             raise ConfigError(f"InferenceSettings: gtsam_optimizer = {self.gtsam_optimizer!r}; expected 'lm' or "
                               "'dogleg'")
         for name in ("obstacle_interpolation", "obstacle_sweep_max", "sweep_continuation_rounds", "constraint_rounds",
-                     "sampling_seed", "isam2_execution_skip", "replan_window_pad"):
+                     "sampling_seed", "isam2_execution_skip", "replan_window_pad", "stall_window"):
             if int(getattr(self, name)) != getattr(self, name):
                 raise ConfigError(f"InferenceSettings: {name} = {getattr(self, name)!r}; expected a whole number >= 0")
         if not isinstance(self.carried_object, bool):

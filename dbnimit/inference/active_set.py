@@ -1,0 +1,325 @@
+"""Levenberg–Marquardt whose model sees the obstacle hinges about to switch on (the default batch optimiser).
+
+Why: near an obstacle the plain LM of :mod:`.batch` models every hinge row max(0, ε − d)/σ by its value and
+Jacobian at the current plan, so a row that is zero there (a sphere just outside the margin) is zero in the model.
+A step that carries such spheres into the margin costs what the model never saw: on the whiteboard with one sphere,
+every rejected step of the 584-iteration plain run lost 5–1700 nats to rows that were inactive before the step
+(the rows already active were predicted to within 3 %); LM then doubled its damping, crept, and overshot again.
+
+What: the model keeps each hinge row within a band beyond its margin as a convex piece ½ max(0, a + bᵀδ)² (a ≤ 0 the
+row's value at the plan, b its Jacobian), as TrajOpt convexifies its clearance penalties (Schulman et al. 2014). The
+damped step minimises this piecewise-quadratic model by a few active-set passes (rows whose linear prediction is
+positive are in; a handful of banded solves of the same size as LM's); the gain ratio compares the cost with this
+model. Rows are read from the problem's own hinge factors built with the margin widened by the band (the rows differ
+only by the constant band/σ), so no factor module changes; the NLL is the problem's own.
+"""
+
+from __future__ import annotations
+
+import copy
+import time
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+from scipy.linalg import solveh_banded
+
+from ..factors import SparseRows
+from .batch import BatchResult, Linearization, _banded, decrement
+from .problem import Problem, StackedJacobian
+
+__all__ = ["WIDENED_TERMS", "Widened", "widened", "HingeModel", "hinge_model", "solve_active_set"]
+
+#: Factor terms whose rows are hinges max(0, ε − d)/σ_obs with ε the settings' ``obstacle_margin`` and σ_obs its
+#: ``obstacle_sigma``: rebuilt with a wider margin, their rows shift by band/σ_obs.
+WIDENED_TERMS = frozenset({"obstacle", "interpolated_obstacle", "swept_obstacle", "grasp_approach",
+                           "grasp_approach_between"})
+
+#: Active-set passes per damped step at most (the model's minimiser is usually found in 2–3).
+PASSES = 5
+import os
+_DEBUG = bool(os.environ.get("ASDEBUG"))
+
+
+@dataclass
+class Widened:
+    """``problem`` with its hinge terms built at a margin ``band`` wider, and per slice / pair term the shift
+    band/σ its rows carry (0 for terms taken over unchanged)."""
+
+    problem: Problem
+    slice_shift: list[float]
+    pair_shift: list[float]
+
+
+def widened(problem: Problem, band: float) -> Widened:
+    """The hinge rows of ``problem`` within ``band`` (m) beyond their margins. A problem that carries a
+    ``widen_hinges(band)`` callable (the augmented Lagrangian's, :func:`.constraints.augmented`) builds its own; else
+    the factor terms of :data:`WIDENED_TERMS` are rebuilt at ``obstacle_margin + band`` and every other term is kept
+    as it is (also when the rebuilt problem's terms do not line up with the given ones)."""
+    own: Callable[[float], Widened] | None = getattr(problem, "widen_hinges", None)
+    if own is not None:
+        return own(band)
+    s = problem.settings
+    if band <= 0 or not problem.obstacles:
+        return Widened(problem, [0.0] * len(problem.slice_terms), [0.0] * len(problem.pair_terms))
+    wide = copy.copy(problem)
+    wide.settings = s.with_(obstacle_margin=float(s.obstacle_margin) + band)
+    wide.build_terms()
+    shift = band / float(s.obstacle_sigma)
+    out = copy.copy(problem)
+
+    def merge(tight, loose):
+        if [t.name for t in tight] != [t.name for t in loose]:
+            return list(tight), [0.0] * len(tight)
+        terms = [b if a.name in WIDENED_TERMS else a for a, b in zip(tight, loose)]
+        return terms, [shift if a.name in WIDENED_TERMS else 0.0 for a in tight]
+
+    out.slice_terms, slice_shift = merge(problem.slice_terms, wide.slice_terms)
+    out.pair_terms, pair_shift = merge(problem.pair_terms, wide.pair_terms)
+    return Widened(out, slice_shift, pair_shift)
+
+
+@dataclass
+class HingeModel:
+    """The local model at a plan: :class:`.batch.Linearization` of the true cost (hinge rows active now included,
+    ``lin``) and the hinge rows within the band as flat arrays — slice rows (slot ``sk``, value ``sa``, Jacobian ``sb``) and pair
+    rows (interval ``pk``, value ``pa``, Jacobians ``pba``, ``pbb`` wrt q_t, q_{t+1})."""
+
+    lin: Linearization
+    sk: np.ndarray
+    sa: np.ndarray
+    sb: np.ndarray
+    pk: np.ndarray
+    pa: np.ndarray
+    pba: np.ndarray
+    pbb: np.ndarray
+
+    @property
+    def cost(self) -> float:
+        return self.lin.cost
+
+
+def _split(part: SparseRows, values: np.ndarray, shift: float):
+    """True values max(0, v − shift) of a widened hinge part's nonzero rows, the rows active now (a SparseRows with
+    its curvature rescaled to the true value, which it is linear in), and every row's true linear value a."""
+    a = values - shift
+    on = a > 0
+    ratio = np.where(on, a / np.where(values > 0, values, 1.0), 0.0)[on]
+    curv = None if part.curvature is None else part.curvature[on] * ratio[:, None, None]
+    cross = None if part.cross is None else part.cross[on] * ratio[:, None, None]
+    active = SparseRows(part.slots[on], part.rows[on], part.values[on], part.shape, curv, cross)
+    return a, on, active
+
+
+def hinge_model(wide: Widened, Q: np.ndarray) -> HingeModel:
+    """The model at ``Q`` (L, n) from one evaluation of the widened problem (:func:`.batch.linearize`'s terms)."""
+    problem = wide.problem
+    L, n = Q.shape
+    blocks = problem.residual_blocks(Q, sparse=True)
+    r, J, rp, Ja, Jb = blocks.r.copy(), blocks.J, blocks.rp.copy(), blocks.Ja, blocks.Jb
+    # slice terms: offsets of each term in the stacked rows (the StackedJacobian's parts are one per term)
+    s_parts, s_k, s_a, s_b = [], [], [], []
+    for (off, part), shift in zip(J.parts, wide.slice_shift):
+        if shift > 0 and isinstance(part, SparseRows):
+            cols = off + part.rows
+            a, on, active = _split(part, r[part.slots, cols], shift)
+            block = r[:, off:off + part.shape[1]]
+            np.maximum(block - shift, 0.0, out=block)
+            s_parts.append((off, active))
+            s_k.append(part.slots)
+            s_a.append(a)
+            s_b.append(part.values)
+        else:
+            s_parts.append((off, part))
+    p_a_parts, p_b_parts, p_k, p_a, p_ba, p_bb = [], [], [], [], [], []
+    if Ja is not None:
+        for (off, pa_), (_, pb_), shift in zip(Ja.parts, Jb.parts, wide.pair_shift):
+            if shift > 0 and isinstance(pa_, SparseRows):
+                cols = off + pa_.rows
+                a, on, act_a = _split(pa_, rp[pa_.slots, cols], shift)
+                _, _, act_b = _split(pb_, rp[pb_.slots, cols], shift)
+                block = rp[:, off:off + pa_.shape[1]]
+                np.maximum(block - shift, 0.0, out=block)
+                p_a_parts.append((off, act_a))
+                p_b_parts.append((off, act_b))
+                p_k.append(pa_.slots)
+                p_a.append(a)
+                p_ba.append(pa_.values)
+                p_bb.append(pb_.values)
+            else:
+                p_a_parts.append((off, pa_))
+                p_b_parts.append((off, pb_))
+    Js = StackedJacobian(J.K, n, s_parts)
+    Jas = StackedJacobian(Ja.K, n, p_a_parts) if Ja is not None else Ja
+    Jbs = StackedJacobian(Jb.K, n, p_b_parts) if Jb is not None else Jb
+    lin = _linearization(problem, Q, r, Js, rp, Jas, Jbs)
+
+    def cat(parts, shape):
+        return np.concatenate(parts) if parts else np.zeros(shape)
+
+    return HingeModel(lin, cat(s_k, (0,)).astype(int), cat(s_a, (0,)), cat(s_b, (0, n)),
+                      cat(p_k, (0,)).astype(int), cat(p_a, (0,)), cat(p_ba, (0, n)), cat(p_bb, (0, n)))
+
+
+def _linearization(problem: Problem, Q: np.ndarray, r, J, rp, Ja, Jb) -> Linearization:
+    """:func:`.batch.linearize`'s normal equations from given rows (the same sums, in the same order)."""
+    L, n = Q.shape
+    cost = float(np.sum(r**2))
+    D, g = J.gram(r, True)
+    B = np.zeros((max(L - 1, 0), n, n))
+    diag = np.arange(n)
+    if rp.shape[1] and L > 1:
+        cost += float(np.sum(rp**2))
+        Daa, ga = Ja.gram(rp, True)
+        Dbb, gb = Jb.gram(rp, True)
+        D[:-1] += Daa
+        D[1:] += Dbb
+        B += Ja.cross_gram(Jb, True)
+        g[:-1] += ga
+        g[1:] += gb
+    for term in problem.prior_terms:
+        rr = term.residual(Q)
+        cost += float(np.sum(rr**2))
+        g[term.idx] += rr / term.sigma
+        D[term.idx[:, None], diag, diag] += 1.0 / term.sigma**2
+    for term in problem.difference_terms:
+        rr = term.residual(Q)
+        cost += float(np.sum(rr**2))
+        w = 1.0 / term.sigma**2
+        g[1:] += rr / term.sigma
+        g[:-1] -= rr / term.sigma
+        D[1:, diag, diag] += w
+        D[:-1, diag, diag] += w
+        B[:, diag, diag] -= w
+    return Linearization(0.5 * cost, g, D, B, r, J, rp, Ja, Jb)
+
+
+def _sum_by(k: np.ndarray, values: np.ndarray, out: np.ndarray, sign: float) -> None:
+    """out[k_i] += sign · values_i, summed per slot by one sort and ``np.add.reduceat`` (np.add.at over the rows' n×n
+    outer products cost a fifth of the solve)."""
+    order = np.argsort(k, kind="stable")
+    ks = k[order]
+    starts = np.flatnonzero(np.r_[True, ks[1:] != ks[:-1]])
+    out[ks[starts]] += sign * np.add.reduceat(values[order], starts, axis=0)
+
+
+def _add_rows(m: HingeModel, s_on: np.ndarray, p_on: np.ndarray, sign: float, D, B, g) -> None:
+    """Add ``sign`` × the Gauss–Newton part (bbᵀ, b·a) of the selected hinge rows to D, B, g in place."""
+    if np.any(s_on):
+        b, a, k = m.sb[s_on], m.sa[s_on], m.sk[s_on]
+        _sum_by(k, b[:, :, None] * b[:, None, :], D, sign)
+        _sum_by(k, b * a[:, None], g, sign)
+    if np.any(p_on):
+        ba, bb, a, k = m.pba[p_on], m.pbb[p_on], m.pa[p_on], m.pk[p_on]
+        _sum_by(k, ba[:, :, None] * ba[:, None, :], D, sign)
+        _sum_by(k + 1, bb[:, :, None] * bb[:, None, :], D, sign)
+        _sum_by(k, ba[:, :, None] * bb[:, None, :], B, sign)
+        _sum_by(k, ba * a[:, None], g, sign)
+        _sum_by(k + 1, bb * a[:, None], g, sign)
+
+
+def _predictions(m: HingeModel, V: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Linear values a + bᵀδ of every banded hinge row for the step V (L, n)."""
+    s = m.sa + np.einsum("pn,pn->p", m.sb, V[m.sk]) if len(m.sk) else m.sa
+    p = m.pa + np.einsum("pn,pn->p", m.pba, V[m.pk]) + np.einsum("pn,pn->p", m.pbb, V[m.pk + 1]) \
+        if len(m.pk) else m.pa
+    return s, p
+
+
+def _model_decrease(m: HingeModel, V: np.ndarray) -> float:
+    """Cost now − the piecewise model at the step V: the quadratic model of ``lin`` (whose hinge rows active now are
+    quadratic) with those rows' ½(a + bᵀδ)² replaced by ½ max(0, a + bᵀδ)² and every other banded row's added."""
+    lin = m.lin
+    quad = float(np.sum(lin.g * V)) + 0.5 * float(np.einsum("li,lij,lj->", V, lin.D, V))
+    if len(V) > 1:
+        quad += float(np.einsum("li,lij,lj->", V[:-1], lin.B, V[1:]))
+    s, p = _predictions(m, V)
+    piecewise = float(np.sum(np.maximum(s, 0.0) ** 2)) + float(np.sum(np.maximum(p, 0.0) ** 2))
+    quadratic = float(np.sum(s[m.sa > 0] ** 2)) + float(np.sum(p[m.pa > 0] ** 2))
+    return -(quad + 0.5 * (piecewise - quadratic))
+
+
+def damped_step(m: HingeModel, mu: float) -> tuple[np.ndarray, int]:
+    """The minimiser of the damped piecewise model by active-set passes from the rows active now (each pass adds the
+    rows its step turns on and removes those it turns off, relative to ``lin``), and the passes taken; raises
+    LinAlgError when the damped system is not positive definite."""
+    lin = m.lin
+    s0, p0 = m.sa > 0, m.pa > 0
+    s_on, p_on = s0, p0
+    D, B, g = lin.D, lin.B, lin.g
+    for passes in range(1, PASSES + 1):
+        v = solveh_banded(_banded(D, B, mu), -g.reshape(-1), check_finite=False)
+        V = v.reshape(g.shape)
+        s, p = _predictions(m, V)
+        s_new, p_new = s > 0, p > 0
+        if passes == PASSES or (np.array_equal(s_new, s_on) and np.array_equal(p_new, p_on)):
+            break
+        s_on, p_on = s_new, p_new
+        D, B, g = lin.D.copy(), lin.B.copy(), lin.g.copy()
+        _add_rows(m, s_on & ~s0, p_on & ~p0, 1.0, D, B, g)
+        _add_rows(m, s0 & ~s_on, p0 & ~p_on, -1.0, D, B, g)
+    return V, passes
+
+
+def solve_active_set(problem: Problem, init: np.ndarray, settings, damping: float | None = None,
+                     max_iterations: int | None = None) -> BatchResult:
+    """LM on the piecewise model (module docstring) from ``init``: the same damping update (Nielsen), stopping rule
+    (:func:`.batch.decrement`) and result as :meth:`.batch.BatchSolver.solve`."""
+    s = settings
+    t0 = time.perf_counter()
+    wide = widened(problem, float(s.active_set_band))
+    Q = np.array(init, dtype=float)
+    m = hinge_model(wide, Q)
+    lin = m.lin
+    mu = damping if damping is not None and np.isfinite(damping) else \
+        s.lambda_initial * max(1.0, float(np.max(np.einsum("lii->li", lin.D))))
+    nu, converged, it = 2.0, False, 0
+    cap = s.max_iterations if max_iterations is None else int(max_iterations)
+    floor, failures = 0.0, 0
+    history = [m.cost]
+    while it < cap:
+        try:
+            V, _ = damped_step(m, mu)
+        except np.linalg.LinAlgError:
+            floor, mu = max(floor, mu), mu * 4.0
+            failures += 1
+            if failures > 4 * cap or mu > 1e16:
+                break
+            continue
+        it += 1
+        predicted = _model_decrease(m, V) + 0.0
+        Q_new = Q + V
+        new = hinge_model(wide, Q_new)
+        rho = (m.cost - new.cost) / predicted if predicted > 0 else -1.0
+        if _DEBUG:
+            print(f"it {it} cost {m.cost:.3f} new {new.cost:.3f} pred {predicted:.3g} rho {rho:.3f} mu {mu:.3g} "
+                  f"passes {_} step {np.abs(V).max():.3g} rows {len(m.sk)}+{len(m.pk)} on {(m.sa > 0).sum()}+{(m.pa > 0).sum()}")
+        if rho > 0:
+            gain = m.cost - new.cost
+            decrease = gain / max(m.cost, 1e-300)
+            Q, m = Q_new, new
+            floor *= 0.5
+            mu = max(mu * max(1.0 / 3.0, 1.0 - (2.0 * min(rho, 1.0) - 1.0) ** 3), 2.0 * floor)
+            nu = 2.0
+            if decrease < s.tolerance or gain < s.absolute_tolerance or np.max(np.abs(V)) < 1e-10:
+                if decrement(m.lin, floor) <= s.decrement_tolerance * max(m.cost, 1.0):
+                    converged = True
+                    break
+            history.append(m.cost)
+            if _stalled(history, int(s.stall_window), float(s.stall_tolerance)):
+                converged = True
+                break
+        else:
+            mu, nu = mu * nu, nu * 2.0
+            if mu > 1e16:
+                converged = True
+                break
+    return BatchResult(Q, m.cost, it, converged, time.perf_counter() - t0, mu)
+
+
+def _stalled(history: list[float], window: int, tolerance: float) -> bool:
+    """The NLL fell by less than ``tolerance`` (relative) over the last ``window`` accepted steps: a creep along a
+    valley the local model cannot straighten, worth less than the tolerance over as many more steps (0 = off)."""
+    if window <= 0 or len(history) <= window:
+        return False
+    return history[-window - 1] - history[-1] <= tolerance * max(abs(history[-1]), 1.0)
