@@ -25,7 +25,7 @@ import numpy as np
 from scipy.linalg import solveh_banded
 
 from ..factors import SparseRows
-from .batch import BatchResult, Linearization, _banded, decrement
+from .batch import BatchResult, Linearization, _banded, _second_derivative_gradient, decrement
 from .problem import Problem, StackedJacobian
 
 __all__ = ["WIDENED_TERMS", "Widened", "widened", "HingeModel", "hinge_model", "solve_active_set"]
@@ -35,10 +35,9 @@ __all__ = ["WIDENED_TERMS", "Widened", "widened", "HingeModel", "hinge_model", "
 WIDENED_TERMS = frozenset({"obstacle", "interpolated_obstacle", "swept_obstacle", "grasp_approach",
                            "grasp_approach_between"})
 
-#: Active-set passes per damped step at most (the model's minimiser is usually found in 2–3).
-PASSES = 5
-import os
-_DEBUG = bool(os.environ.get("ASDEBUG"))
+#: Active-set passes per damped step at most (the last pass's step is taken as it is). On the whiteboard with one
+#: sphere 3 passes took 181–188 iterations, 5 took 115–136, 12 took 85–108, 25 no fewer (a pass is one banded solve).
+PASSES = 12
 
 
 @dataclass
@@ -111,8 +110,9 @@ def _split(part: SparseRows, values: np.ndarray, shift: float):
     return a, on, active
 
 
-def hinge_model(wide: Widened, Q: np.ndarray) -> HingeModel:
-    """The model at ``Q`` (L, n) from one evaluation of the widened problem (:func:`.batch.linearize`'s terms)."""
+def hinge_model(wide: Widened, Q: np.ndarray, convexify: bool = True) -> HingeModel:
+    """The model at ``Q`` (L, n) from one evaluation of the widened problem (:func:`.batch.linearize`'s terms); with
+    ``convexify`` its diagonal blocks are made positive definite (:func:`_convexify`)."""
     problem = wide.problem
     L, n = Q.shape
     blocks = problem.residual_blocks(Q, sparse=True)
@@ -153,12 +153,26 @@ def hinge_model(wide: Widened, Q: np.ndarray) -> HingeModel:
     Jas = StackedJacobian(Ja.K, n, p_a_parts) if Ja is not None else Ja
     Jbs = StackedJacobian(Jb.K, n, p_b_parts) if Jb is not None else Jb
     lin = _linearization(problem, Q, r, Js, rp, Jas, Jbs)
+    if convexify:
+        _convexify(lin.D)
 
     def cat(parts, shape):
         return np.concatenate(parts) if parts else np.zeros(shape)
 
     return HingeModel(lin, cat(s_k, (0,)).astype(int), cat(s_a, (0,)), cat(s_b, (0, n)),
                       cat(p_k, (0,)).astype(int), cat(p_a, (0,)), cat(p_ba, (0, n)), cat(p_bb, (0, n)))
+
+
+def _convexify(D: np.ndarray) -> None:
+    """Shift every diagonal block whose least eigenvalue is negative (the hinges' distance curvature outweighing the
+    block's Gauss–Newton part) to a least eigenvalue of 1e-9 of the largest diagonal, in place: the damped system
+    stays factorisable without raising the damping of every slice (which made LM creep where one slice's hinges
+    curved the model)."""
+    low = np.linalg.eigvalsh(D)[:, 0]
+    scale = 1e-9 * max(1.0, float(np.max(np.einsum("lii->li", D))))
+    bad = low < scale
+    if np.any(bad):
+        D[bad] += (scale - low[bad])[:, None, None] * np.eye(D.shape[1])
 
 
 def _linearization(problem: Problem, Q: np.ndarray, r, J, rp, Ja, Jb) -> Linearization:
@@ -205,17 +219,18 @@ def _sum_by(k: np.ndarray, values: np.ndarray, out: np.ndarray, sign: float) -> 
 
 def _add_rows(m: HingeModel, s_on: np.ndarray, p_on: np.ndarray, sign: float, D, B, g) -> None:
     """Add ``sign`` × the Gauss–Newton part (bbᵀ, b·a) of the selected hinge rows to D, B, g in place."""
-    if np.any(s_on):
-        b, a, k = m.sb[s_on], m.sa[s_on], m.sk[s_on]
+    ks, bs, avals = [m.sk[s_on]], [m.sb[s_on]], [m.sa[s_on]]
+    if np.any(p_on):
+        k, a = m.pk[p_on], m.pa[p_on]
+        ba, bb = m.pba[p_on], m.pbb[p_on]
+        ks += [k, k + 1]
+        bs += [ba, bb]
+        avals += [a, a]
+        _sum_by(k, ba[:, :, None] * bb[:, None, :], B, sign)
+    k, b, a = np.concatenate(ks), np.concatenate(bs), np.concatenate(avals)
+    if len(k):
         _sum_by(k, b[:, :, None] * b[:, None, :], D, sign)
         _sum_by(k, b * a[:, None], g, sign)
-    if np.any(p_on):
-        ba, bb, a, k = m.pba[p_on], m.pbb[p_on], m.pa[p_on], m.pk[p_on]
-        _sum_by(k, ba[:, :, None] * ba[:, None, :], D, sign)
-        _sum_by(k + 1, bb[:, :, None] * bb[:, None, :], D, sign)
-        _sum_by(k, ba[:, :, None] * bb[:, None, :], B, sign)
-        _sum_by(k, ba * a[:, None], g, sign)
-        _sum_by(k + 1, bb * a[:, None], g, sign)
 
 
 def _predictions(m: HingeModel, V: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -287,13 +302,18 @@ def solve_active_set(problem: Problem, init: np.ndarray, settings, damping: floa
                 break
             continue
         it += 1
-        predicted = _model_decrease(m, V) + 0.0
+        predicted = _model_decrease(m, V)
         Q_new = Q + V
+        if s.geodesic_acceleration:
+            gvv = _second_derivative_gradient(problem, m.lin, Q, V, s.geodesic_step)
+            try:
+                A = solveh_banded(_banded(m.lin.D, m.lin.B, mu), -gvv.reshape(-1), check_finite=False).reshape(V.shape)
+                if np.linalg.norm(A) <= s.geodesic_ratio * np.linalg.norm(V):
+                    Q_new = Q + V + 0.5 * A
+            except np.linalg.LinAlgError:
+                pass
         new = hinge_model(wide, Q_new)
         rho = (m.cost - new.cost) / predicted if predicted > 0 else -1.0
-        if _DEBUG:
-            print(f"it {it} cost {m.cost:.3f} new {new.cost:.3f} pred {predicted:.3g} rho {rho:.3f} mu {mu:.3g} "
-                  f"passes {_} step {np.abs(V).max():.3g} rows {len(m.sk)}+{len(m.pk)} on {(m.sa > 0).sum()}+{(m.pa > 0).sum()}")
         if rho > 0:
             gain = m.cost - new.cost
             decrease = gain / max(m.cost, 1e-300)
@@ -323,3 +343,4 @@ def _stalled(history: list[float], window: int, tolerance: float) -> bool:
     if window <= 0 or len(history) <= window:
         return False
     return history[-window - 1] - history[-1] <= tolerance * max(abs(history[-1]), 1.0)
+

@@ -209,7 +209,7 @@ class BatchSolver:
             from .seeds import initial_trajectory
 
             init = initial_trajectory(problem)
-        if s.optimizer == "active_set" and problem.obstacles and not s.geodesic_acceleration:
+        if s.optimizer == "active_set" and problem.obstacles:
             from .active_set import solve_active_set
 
             res = solve_active_set(problem, init, s, damping, max_iterations)

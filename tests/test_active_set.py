@@ -1,0 +1,121 @@
+"""The active-set LM (dbnimit/inference/active_set.py): its model holds the true cost at the plan, predicts the
+hinge rows a step switches on, and the optimiser reaches the plain LM's optimum."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose
+
+import dbnimit as dbn
+from dbnimit.errors import ConfigError
+from dbnimit.inference.active_set import damped_step, hinge_model, widened
+from dbnimit.inference.batch import BatchSolver, linearize
+from dbnimit.inference.constraints import Multipliers, augmented, plan_batch
+from dbnimit.inference.nll import nll
+from dbnimit.inference.seeds import fused_seed
+from dbnimit.inference.settings import InferenceSettings
+from dbnimit.inference.testing import straight_skill_problem
+
+#: between the toy arm's reach of the mug and of the target (the fused seed passes through it)
+SPHERE = dbn.Sphere(center=[0.42, 0.0, 0.36], radius=0.06)
+
+
+def _problem(optimizer: str = "active_set", L: int = 16):
+    return straight_skill_problem(L=L, obstacles=[SPHERE], settings=InferenceSettings(optimizer=optimizer))
+
+
+def _near_plan(problem):
+    """A plan with some hinge rows active and others just outside the margin: the plain LM optimum, nudged."""
+    Q = BatchSolver(problem.settings.with_(optimizer="lm")).solve(problem).q
+    return Q + 0.02 * np.random.default_rng(3).standard_normal(Q.shape)
+
+
+def test_model_at_the_plan_is_the_problems_own_linearisation():
+    problem = _problem()
+    Q = _near_plan(problem)
+    model = hinge_model(widened(problem, 0.03), Q, convexify=False)
+    ref = linearize(problem, Q)
+    assert model.lin.cost == pytest.approx(nll(problem, Q), rel=1e-12)
+    assert_allclose(model.lin.g, ref.g, rtol=1e-9, atol=1e-9)
+    assert_allclose(model.lin.D, ref.D, rtol=1e-9, atol=1e-6)
+    assert_allclose(model.lin.B, ref.B, rtol=1e-9, atol=1e-6)
+    rows = np.concatenate([model.sa, model.pa])
+    assert np.any(rows > 0) and np.any(rows <= 0)   # active rows and rows in the band both present
+
+
+def test_augmented_problem_widens_its_hard_rows_too():
+    problem = _problem()
+    Q = _near_plan(problem)
+    lam = Multipliers.zeros(problem, 1e4)
+    lam.slices[:] = 30.0   # a margin δ + λ/ρ = 5 mm on every hard row
+    aug = augmented(problem, lam)
+    model = hinge_model(widened(aug, 0.03), Q, convexify=False)
+    ref = linearize(aug, Q)
+    assert model.lin.cost == pytest.approx(ref.cost, rel=1e-12)
+    assert_allclose(model.lin.g, ref.g, rtol=1e-9, atol=1e-9)
+
+
+def test_convexified_blocks_are_positive_definite_and_others_untouched():
+    problem = _problem()
+    Q = _near_plan(problem)
+    raw = hinge_model(widened(problem, 0.03), Q, convexify=False).lin.D
+    fixed = hinge_model(widened(problem, 0.03), Q).lin.D
+    low = np.linalg.eigvalsh(raw)[:, 0]
+    assert np.all(np.linalg.eigvalsh(fixed)[:, 0] > 0)
+    keep = low > 1e-9 * np.max(np.einsum("lii->li", raw))
+    assert_allclose(fixed[keep], raw[keep])
+
+
+def test_step_into_the_band_is_predicted():
+    """A step of one slice that carries a sphere 2.5 mm into the margin: the slice hinges' cost there by the piecewise
+    model against the true one, where the plain Gauss–Newton model (rows active at the plan only) sees none of it."""
+    problem = _problem()
+    Q = _near_plan(problem)
+    model = hinge_model(widened(problem, 0.05), Q, convexify=False)
+    inside = np.flatnonzero(model.sa <= 0)
+    i = inside[np.argmax(model.sa[inside])]   # the banded row closest to its margin
+    k, b = model.sk[i], model.sb[i]
+    V = np.zeros_like(Q)
+    V[k] = b * (0.5 - model.sa[i]) / float(b @ b)
+    cols = np.concatenate([np.arange(problem.rows)[sl] for g, sl in problem.groups().items() if g.startswith("obstacle:")])
+    true = 0.5 * float(np.sum(problem.residual_blocks(Q + V).r[:, cols] ** 2))
+    pred = model.sa + np.einsum("pn,pn->p", model.sb, V[model.sk])
+    piecewise = 0.5 * float(np.sum(np.maximum(pred, 0.0) ** 2))
+    gauss_newton = 0.5 * float(np.sum(pred[model.sa > 0] ** 2))
+    assert true > gauss_newton + 0.1
+    assert abs(piecewise - true) < 0.2 * abs(gauss_newton - true)
+
+
+def test_active_set_reaches_the_plain_optimum():
+    plain = _problem("lm")
+    ours = _problem("active_set")
+    init = fused_seed(plain)
+    a = BatchSolver(plain.settings).solve(plain, init, max_iterations=2000)
+    b = BatchSolver(ours.settings).solve(ours, init)
+    assert b.converged
+    assert b.nll <= 1.01 * a.nll
+    assert b.nll == pytest.approx(nll(ours, b.q), rel=1e-12)
+
+
+def test_plan_batch_with_the_active_set_is_clear():
+    problem = _problem("active_set")
+    res = plan_batch(problem)
+    assert res.collision_free
+    ref = plan_batch(_problem("lm"))
+    assert res.nll <= 1.01 * ref.nll
+
+
+def test_free_scenes_take_the_plain_steps():
+    free = straight_skill_problem(L=12)
+    a = BatchSolver(InferenceSettings(optimizer="lm")).solve(free)
+    b = BatchSolver(InferenceSettings(optimizer="active_set")).solve(free)
+    assert a.iterations == b.iterations
+    assert_allclose(a.q, b.q)
+
+
+def test_unknown_optimizer_is_a_config_error():
+    with pytest.raises(ConfigError, match="optimizer"):
+        InferenceSettings(optimizer="sqp")
+    with pytest.raises(ConfigError, match="stall_window"):
+        InferenceSettings(stall_window=1.5)
