@@ -326,7 +326,7 @@ def solve_active_set(problem: Problem, init: np.ndarray, settings, damping: floa
                     converged = True
                     break
             history.append(m.cost)
-            if _stalled(history, int(s.stall_window), float(s.stall_tolerance)):
+            if _stalled(history, int(s.stall_window), min(float(s.stall_tolerance), 100.0 * float(s.tolerance))):
                 converged = True
                 break
         else:

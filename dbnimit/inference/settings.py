@@ -152,7 +152,8 @@ class InferenceSettings:
         How far (m) beyond its margin a hinge row enters the active-set model.
     stall_window, stall_tolerance
         The active-set optimiser also stops (converged) when its last ``stall_window`` accepted steps lowered the NLL
-        by less than ``stall_tolerance`` of it together (a creep along a curved valley; 0 = off).
+        by less than ``stall_tolerance`` of it together (a creep along a curved valley; 0 = off), at most 100 ×
+        ``tolerance`` (so a tightened ``tolerance`` tightens this stop too).
     """
 
     factors: tuple[str, ...] = DEFAULT_FACTORS
