@@ -91,15 +91,23 @@ class SparseRows:
         DT = np.swapaxes(D, 1, 2)
         G = DT @ D
         if curvature and self.curvature is not None and len(self.slots):
-            G += self.by_slot(self.curvature).sum(axis=1)
+            self._add_per_slot(G, self.curvature)
         return G, (DT @ self.by_slot(r_block[self.slots, self.rows])[..., None])[..., 0]
+
+    def _add_per_slot(self, out: np.ndarray, values: np.ndarray) -> None:
+        """out[slot] += Σ of the (P, ...) ``values`` of that slot's rows: one sort and ``np.add.reduceat`` (summing the
+        zero-padded per-slot layout of :meth:`by_slot` cost a tenth of a linearisation on pouring)."""
+        order = np.argsort(self.slots, kind="stable")
+        ks = self.slots[order]
+        starts = np.flatnonzero(np.r_[True, ks[1:] != ks[:-1]])
+        out[ks[starts]] += np.add.reduceat(values[order], starts, axis=0)
 
     def cross_gram(self, other: "SparseRows", curvature: bool = True) -> np.ndarray:
         """Σ_rows J_rowᵀ other_row (K, n, n) for a Jacobian of the same nonzero rows (same slots, same order), plus
         the mixed second-order part these rows carry (when ``curvature``)."""
         G = np.swapaxes(self.by_slot(), 1, 2) @ other.by_slot()
         if curvature and self.cross is not None and len(self.slots):
-            G += self.by_slot(self.cross).sum(axis=1)
+            self._add_per_slot(G, self.cross)
         return G
 
     def rmatvec(self, y_block: np.ndarray) -> np.ndarray:
