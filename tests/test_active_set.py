@@ -9,7 +9,7 @@ from numpy.testing import assert_allclose
 
 import dbnimit as dbn
 from dbnimit.errors import ConfigError
-from dbnimit.inference.active_set import damped_step, hinge_model, widened
+from dbnimit.inference.active_set import hinge_model, widened
 from dbnimit.inference.batch import BatchSolver, linearize
 from dbnimit.inference.constraints import Multipliers, augmented, plan_batch
 from dbnimit.inference.nll import nll

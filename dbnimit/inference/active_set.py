@@ -25,7 +25,7 @@ import numpy as np
 from scipy.linalg import solveh_banded
 
 from ..factors import SparseRows
-from .batch import BatchResult, Linearization, _banded, _second_derivative_gradient, decrement
+from .batch import BatchResult, Linearization, _banded, _second_derivative_gradient, assemble, decrement
 from .problem import Problem, StackedJacobian
 
 __all__ = ["WIDENED_TERMS", "Widened", "widened", "HingeModel", "hinge_model", "solve_active_set"]
@@ -152,7 +152,7 @@ def hinge_model(wide: Widened, Q: np.ndarray, convexify: bool = True) -> HingeMo
     Js = StackedJacobian(J.K, n, s_parts)
     Jas = StackedJacobian(Ja.K, n, p_a_parts) if Ja is not None else Ja
     Jbs = StackedJacobian(Jb.K, n, p_b_parts) if Jb is not None else Jb
-    lin = _linearization(problem, Q, r, Js, rp, Jas, Jbs)
+    lin = assemble(problem, Q, r, Js, rp, Jas, Jbs)
     if convexify:
         _convexify(lin.D)
 
@@ -173,39 +173,6 @@ def _convexify(D: np.ndarray) -> None:
     bad = low < scale
     if np.any(bad):
         D[bad] += (scale - low[bad])[:, None, None] * np.eye(D.shape[1])
-
-
-def _linearization(problem: Problem, Q: np.ndarray, r, J, rp, Ja, Jb) -> Linearization:
-    """:func:`.batch.linearize`'s normal equations from given rows (the same sums, in the same order)."""
-    L, n = Q.shape
-    cost = float(np.sum(r**2))
-    D, g = J.gram(r, True)
-    B = np.zeros((max(L - 1, 0), n, n))
-    diag = np.arange(n)
-    if rp.shape[1] and L > 1:
-        cost += float(np.sum(rp**2))
-        Daa, ga = Ja.gram(rp, True)
-        Dbb, gb = Jb.gram(rp, True)
-        D[:-1] += Daa
-        D[1:] += Dbb
-        B += Ja.cross_gram(Jb, True)
-        g[:-1] += ga
-        g[1:] += gb
-    for term in problem.prior_terms:
-        rr = term.residual(Q)
-        cost += float(np.sum(rr**2))
-        g[term.idx] += rr / term.sigma
-        D[term.idx[:, None], diag, diag] += 1.0 / term.sigma**2
-    for term in problem.difference_terms:
-        rr = term.residual(Q)
-        cost += float(np.sum(rr**2))
-        w = 1.0 / term.sigma**2
-        g[1:] += rr / term.sigma
-        g[:-1] -= rr / term.sigma
-        D[1:, diag, diag] += w
-        D[:-1, diag, diag] += w
-        B[:, diag, diag] -= w
-    return Linearization(0.5 * cost, g, D, B, r, J, rp, Ja, Jb)
 
 
 def _sum_by(k: np.ndarray, values: np.ndarray, out: np.ndarray, sign: float) -> None:

@@ -18,7 +18,8 @@ from scipy.linalg import cho_solve_banded, cholesky_banded, solveh_banded
 from .problem import Problem, StackedJacobian
 from .settings import InferenceSettings
 
-__all__ = ["BatchSolver", "BatchResult", "decrement", "Linearization", "linearize", "normal_equations", "banded_marginals"]
+__all__ = ["BatchSolver", "BatchResult", "decrement", "Linearization", "linearize", "assemble", "normal_equations",
+           "banded_marginals"]
 
 
 @dataclass
@@ -55,9 +56,15 @@ def linearize(problem: Problem, Q: np.ndarray, curvature: bool = True) -> Linear
     D_{t+1} and B_t, smoothness adds w to both diagonal blocks and −w·I to B_t. With ``curvature`` the obstacle
     rows add their distance curvature (:func:`dbnimit.factors.obstacle.distance_curvature`): the model LM steps
     on; without it the positive semi-definite Gauss–Newton Hessian (the Laplace approximation of the marginals)."""
-    L, n = Q.shape
     blocks = problem.residual_blocks(Q, sparse=True)
-    r, J, rp, Ja, Jb = blocks.r, blocks.J, blocks.rp, blocks.Ja, blocks.Jb
+    return assemble(problem, Q, blocks.r, blocks.J, blocks.rp, blocks.Ja, blocks.Jb, curvature)
+
+
+def assemble(problem: Problem, Q: np.ndarray, r: np.ndarray, J: StackedJacobian, rp: np.ndarray, Ja: StackedJacobian,
+             Jb: StackedJacobian, curvature: bool = True) -> Linearization:
+    """The :class:`Linearization` of given slice and pair rows at Q plus the problem's linear prior and difference
+    terms (what :func:`linearize` sums after its one evaluation; :mod:`.active_set` passes rows of its own)."""
+    L, n = Q.shape
     cost = float(np.sum(r**2))
     D, g = J.gram(r, curvature)
     B = np.zeros((max(L - 1, 0), n, n))
