@@ -98,6 +98,16 @@ def test_active_set_reaches_the_plain_optimum():
     assert b.nll == pytest.approx(nll(ours, b.q), rel=1e-12)
 
 
+def test_active_set_with_geodesic_acceleration_reaches_the_plain_optimum():
+    plain = _problem("lm")
+    ours = straight_skill_problem(L=16, obstacles=[SPHERE],
+                                  settings=InferenceSettings(optimizer="active_set", geodesic_acceleration=True))
+    init = fused_seed(plain)
+    a = BatchSolver(plain.settings).solve(plain, init, max_iterations=2000)
+    b = BatchSolver(ours.settings).solve(ours, init)
+    assert b.converged and b.nll <= 1.01 * a.nll
+
+
 def test_plan_batch_with_the_active_set_is_clear():
     problem = _problem("active_set")
     res = plan_batch(problem)
