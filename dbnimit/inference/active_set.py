@@ -11,7 +11,10 @@ row's value at the plan, b its Jacobian), as TrajOpt convexifies its clearance p
 damped step minimises this piecewise-quadratic model by a few active-set passes (rows whose linear prediction is
 positive are in; a handful of banded solves of the same size as LM's); the gain ratio compares the cost with this
 model. Rows are read from the problem's own hinge factors built with the margin widened by the band (the rows differ
-only by the constant band/σ), so no factor module changes; the NLL is the problem's own.
+only by the constant band/σ), so no factor module changes; the NLL is the problem's own. Diagonal blocks made
+indefinite by the hinges' distance curvature are shifted to positive definite (:func:`_convexify`; the stop test's
+decrement is taken on these blocks too), and a run of accepted steps that together gain less than a tolerance stops
+the solve (:func:`_stalled`). Measured against the plain LM: docs/benchmarks.md, "An optimiser for obstacle scenes".
 """
 
 from __future__ import annotations
