@@ -44,6 +44,25 @@ def test_model_at_the_plan_is_the_problems_own_linearisation():
     assert np.any(rows > 0) and np.any(rows <= 0)   # active rows and rows in the band both present
 
 
+def test_a_support_is_widened_with_its_own_margin():
+    """A table (a support: its soft rows act from ``support_margin``, not the obstacle margin) under the toy arm's
+    path: the widened model's cost and gradient are still the problem's own."""
+    from dataclasses import replace
+
+    from dbnimit.inference.obstacles import make_obstacle
+
+    base = straight_skill_problem(L=16, settings=InferenceSettings())
+    table = replace(make_obstacle(dbn.Box(center=[0.4, 0.0, 0.22], half_extents=[0.3, 0.4, 0.02]), 3, "table"),
+                    support=True)
+    problem = base.with_obstacles([table, *_problem().obstacles])
+    Q = _near_plan(problem)
+    model = hinge_model(widened(problem, 0.03), Q, convexify=False)
+    ref = linearize(problem, Q)
+    assert ref.cost > linearize(base.with_obstacles(_problem().obstacles), Q).cost   # the table's rows act
+    assert model.lin.cost == pytest.approx(ref.cost, rel=1e-12)
+    assert_allclose(model.lin.g, ref.g, rtol=1e-9, atol=1e-9)
+
+
 def test_augmented_problem_widens_its_hard_rows_too():
     problem = _problem()
     Q = _near_plan(problem)

@@ -56,7 +56,8 @@ class Widened:
 def widened(problem: Problem, band: float) -> Widened:
     """The hinge rows of ``problem`` within ``band`` (m) beyond their margins. A problem that carries a
     ``widen_hinges(band)`` callable (the augmented Lagrangian's, :func:`.constraints.augmented`) builds its own; else
-    the factor terms of :data:`WIDENED_TERMS` are rebuilt at ``obstacle_margin + band`` and every other term is kept
+    the factor terms of :data:`WIDENED_TERMS` are rebuilt at ``obstacle_margin + band`` (and ``support_margin + band``)
+    and every other term is kept
     as it is (also when the rebuilt problem's terms do not line up with the given ones)."""
     own: Callable[[float], Widened] | None = getattr(problem, "widen_hinges", None)
     if own is not None:
@@ -65,7 +66,12 @@ def widened(problem: Problem, band: float) -> Widened:
     if band <= 0 or not problem.obstacles:
         return Widened(problem, [0.0] * len(problem.slice_terms), [0.0] * len(problem.pair_terms))
     wide = copy.copy(problem)
-    wide.settings = s.with_(obstacle_margin=float(s.obstacle_margin) + band)
+    # a support's rows act from its own margin (the lift obstacle_margin − support_margin, factors/obstacle.py): both
+    # widened, every hinge row shifts by the same band
+    wider = {"obstacle_margin": float(s.obstacle_margin) + band}
+    if hasattr(s, "support_margin"):
+        wider["support_margin"] = float(s.support_margin) + band
+    wide.settings = s.with_(**wider)
     wide.build_terms()
     shift = band / float(s.obstacle_sigma)
     out = copy.copy(problem)

@@ -180,6 +180,14 @@ class CornerNoiseModel:
     edge fits, :func:`dbnimit.perception.edge_refine.edge_corners`: noise, blur, a smeared print and the marker's
     size in pixels all widen it) has the corner σ ``edge_scale`` × that, instead of the one-number model;
     ``dbnimit calibrate`` measures the scale on the ChArUco markers (``edge_sigma_scale``).
+
+    ``translation_ratio`` κ: the corner covariance of one marker is σ² (κ² P_t + P_d), with P_t the projector onto
+    the marker's image translation (all four corners moving alike) and P_d onto its deformations about its centre;
+    κ = 1 (the default) is four independent corners. Measured on rendered ChArUco boards against exact truth, a
+    marker's centroid is 1.5–3× more precise than that (κ 0.35–0.7 under the six effects of ``bench perception``),
+    but a board's pose is *not* predicted better with it: neighbouring markers' centroid errors are alike (blur and
+    the print's surroundings shift them together), and with κ 0.5 the board's error / σ came out 0.6–2.3 against
+    0.3–1.3 with independent corners (docs/perception.md). A camera file's ``marker_translation_ratio`` sets it.
     """
 
     corner_sigma: float = 0.11
@@ -188,6 +196,13 @@ class CornerNoiseModel:
     focal_sigma: float = 0.0      # relative σ of the focal length (calibration's std of fx / fx): depth σ = d · this
     principal_sigma: float = 0.0  # σ of the principal point / f (RMS of cx's and cy's std): lateral σ = d · this
     edge_scale: float | None = None   # corner σ / edge-fit σ (calibrate's edge_sigma_scale); None: corner_sigma only
+    translation_ratio: float = 1.0    # κ: σ of a marker's translation mode / σ of its deformations (1: independent)
+
+    def marker_corner_covariance(self) -> np.ndarray:
+        """(8, 8) one marker's corner covariance in units of its corner σ², rows (u0, v0, u1, v1, ...) as
+        ``cv2.projectPoints`` orders them: κ² P_t + P_d."""
+        P_t = np.kron(np.full((4, 4), 0.25), np.eye(2))
+        return self.translation_ratio ** 2 * P_t + (np.eye(8) - P_t)
 
     def focal_term(self, distance: float) -> float:
         """m²: the per-axis variance the calibration's own uncertainty adds at ``distance``: depth d σ_f along the
@@ -212,9 +227,10 @@ class CornerNoiseModel:
                               intrinsics.K, np.asarray(intrinsics.dist, float))[1][:, :6]
         sigma_c = self.corner_px(cos_angle, edge_sigma)
         try:
-            cov = sigma_c ** 2 * np.linalg.inv(J.T @ J)
+            A = np.linalg.inv(J.T @ J)
         except np.linalg.LinAlgError:
             return 1.0, np.pi
+        cov = sigma_c ** 2 * (A @ J.T @ self.marker_corner_covariance() @ J @ A)
         distance = float(np.linalg.norm(np.asarray(camera_T_marker, float)[:3, 3]))
         sigma_p = np.sqrt(max(np.trace(cov[3:, 3:]), 0.0) / 3.0 + self.focal_term(distance))
         return float(sigma_p), float(min(np.sqrt(max(np.trace(cov[:3, :3]), 0.0) / 3.0), np.pi))
@@ -244,8 +260,12 @@ def load_corner_noise(path: str | Path) -> "CornerNoiseModel":
     scale = data.get("edge_sigma_scale")
     if scale is not None and (isinstance(scale, bool) or not isinstance(scale, (int, float)) or not 0 < scale < 1000):
         raise ConfigError(f"{where(str(path), 'edge_sigma_scale')}: expected a positive number, got {scale!r}")
+    ratio = data.get("marker_translation_ratio", CornerNoiseModel.translation_ratio)
+    if isinstance(ratio, bool) or not isinstance(ratio, (int, float)) or not 0 < ratio <= 10:
+        raise ConfigError(f"{where(str(path), 'marker_translation_ratio')}: expected a positive number (at most 10; "
+                          f"1 for independent corners), got {ratio!r}")
     return CornerNoiseModel(corner_sigma=float(value), focal_sigma=relative["fx"],
-                            edge_scale=None if scale is None else float(scale),
+                            edge_scale=None if scale is None else float(scale), translation_ratio=float(ratio),
                             principal_sigma=float(np.sqrt(0.5 * (relative["cx"] ** 2 + relative["cy"] ** 2))))
 
 
