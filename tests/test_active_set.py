@@ -9,7 +9,7 @@ from numpy.testing import assert_allclose
 
 import dbnimit as dbn
 from dbnimit.errors import ConfigError
-from dbnimit.inference.active_set import hinge_model, widened
+from dbnimit.inference.active_set import ActiveSetSolver, hinge_model, widened
 from dbnimit.inference.batch import BatchSolver, linearize
 from dbnimit.inference.constraints import Multipliers, augmented, plan_batch
 from dbnimit.inference.nll import nll
@@ -111,7 +111,7 @@ def test_active_set_reaches_the_plain_optimum():
     ours = _problem("active_set")
     init = fused_seed(plain)
     a = BatchSolver(plain.settings).solve(plain, init, max_iterations=2000)
-    b = BatchSolver(ours.settings).solve(ours, init)
+    b = ActiveSetSolver(ours.settings).solve(ours, init)
     assert b.converged
     assert b.nll <= 1.01 * a.nll
     assert b.nll == pytest.approx(nll(ours, b.q), rel=1e-12)
@@ -123,7 +123,7 @@ def test_active_set_with_geodesic_acceleration_reaches_the_plain_optimum():
                                   settings=InferenceSettings(optimizer="active_set", geodesic_acceleration=True))
     init = fused_seed(plain)
     a = BatchSolver(plain.settings).solve(plain, init, max_iterations=2000)
-    b = BatchSolver(ours.settings).solve(ours, init)
+    b = ActiveSetSolver(ours.settings).solve(ours, init)
     assert b.converged and b.nll <= 1.01 * a.nll
 
 
@@ -138,9 +138,20 @@ def test_plan_batch_with_the_active_set_is_clear():
 def test_free_scenes_take_the_plain_steps():
     free = straight_skill_problem(L=12)
     a = BatchSolver(InferenceSettings(optimizer="lm")).solve(free)
-    b = BatchSolver(InferenceSettings(optimizer="active_set")).solve(free)
+    b = ActiveSetSolver(InferenceSettings(optimizer="active_set")).solve(free)
     assert a.iterations == b.iterations
     assert_allclose(a.q, b.q)
+
+
+def test_the_engine_factory_gives_the_active_set_and_lm_the_plain_steps():
+    from dbnimit.inference.engines import solver_for
+
+    assert isinstance(solver_for(InferenceSettings()), ActiveSetSolver)
+    problem = _problem("lm")
+    init = fused_seed(problem)
+    a = BatchSolver(problem.settings).solve(problem, init)
+    b = solver_for(problem.settings).solve(problem, init)
+    assert a.iterations == b.iterations and a.nll == b.nll
 
 
 def test_unknown_optimizer_is_a_config_error():

@@ -28,10 +28,10 @@ import numpy as np
 from scipy.linalg import solveh_banded
 
 from ..factors import SparseRows
-from .batch import BatchResult, Linearization, _banded, _second_derivative_gradient, assemble, decrement
+from .batch import BatchResult, BatchSolver, Linearization, _banded, _second_derivative_gradient, assemble, decrement
 from .problem import Problem, StackedJacobian
 
-__all__ = ["WIDENED_TERMS", "Widened", "widened", "HingeModel", "hinge_model", "solve_active_set"]
+__all__ = ["WIDENED_TERMS", "ActiveSetSolver", "Widened", "widened", "HingeModel", "hinge_model", "solve_active_set"]
 
 #: Factor terms whose rows are hinges max(0, ε − d)/σ_obs with ε the settings' ``obstacle_margin`` and σ_obs its
 #: ``obstacle_sigma``: rebuilt with a wider margin, their rows shift by band/σ_obs.
@@ -41,6 +41,26 @@ WIDENED_TERMS = frozenset({"obstacle", "interpolated_obstacle", "swept_obstacle"
 #: Active-set passes per damped step at most (the last pass's step is taken as it is). On the whiteboard with one
 #: sphere 3 passes took 181–188 iterations, 5 took 115–136, 12 took 85–108, 25 no fewer (a pass is one banded solve).
 PASSES = 12
+
+
+class ActiveSetSolver(BatchSolver):
+    """The numpy engine (:func:`.engines.solver_for`): with obstacles and ``settings.optimizer`` "active_set" (the
+    default) the steps of :func:`solve_active_set`; otherwise, and for ``optimizer: lm``, :class:`.batch.BatchSolver`'s
+    plain LM (the same signature and result)."""
+
+    def solve(self, problem: Problem, init: np.ndarray | None = None, damping: float | None = None,
+              max_iterations: int | None = None) -> BatchResult:
+        s = self.settings or problem.settings
+        if s.optimizer != "active_set" or not problem.obstacles or problem.graph_terms:
+            return super().solve(problem, init, damping, max_iterations)
+        t0 = time.perf_counter()
+        if init is None:
+            from .seeds import initial_trajectory
+
+            init = initial_trajectory(problem)
+        res = solve_active_set(problem, init, s, damping, max_iterations)
+        res.seconds = time.perf_counter() - t0
+        return res
 
 
 @dataclass

@@ -197,9 +197,9 @@ class BatchSolver:
         ``damping`` the initial μ (default from ``lambda_initial``: a continued solve passes the previous
         result's), ``max_iterations`` overrides the settings' cap.
 
-        With obstacles and ``settings.optimizer`` "active_set" (the default) the steps are those of
-        :func:`.active_set.solve_active_set` (hinge rows about to switch on are in the model); otherwise
-        Levenberg–Marquardt with Nielsen's damping update and, with ``settings.geodesic_acceleration``,
+        Levenberg–Marquardt with Nielsen's damping update (the plain LM; the engine factory's numpy solver is
+        :class:`.active_set.ActiveSetSolver`, whose model also holds the hinges about to switch on) and, with
+        ``settings.geodesic_acceleration``,
         Transtrum & Sethna's second-order correction (one extra residual evaluation per step): the
         NLL has curved valleys (the arm's null space under position-only constraints) in which plain
         LM creeps; the correction follows their curvature.
@@ -216,12 +216,6 @@ class BatchSolver:
             from .seeds import initial_trajectory
 
             init = initial_trajectory(problem)
-        if s.optimizer == "active_set" and problem.obstacles:
-            from .active_set import solve_active_set
-
-            res = solve_active_set(problem, init, s, damping, max_iterations)
-            res.seconds = time.perf_counter() - t0
-            return res
         Q = np.array(init, dtype=float)
         lin = linearize(problem, Q)
         mu = damping if damping is not None and np.isfinite(damping) else \

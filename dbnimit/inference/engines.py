@@ -1,9 +1,10 @@
-"""The solver engine of a reproduction, by ``settings.solver``: "numpy" (:class:`.batch.BatchSolver`, the vectorised
-banded LM) or "gtsam" (:class:`.gtsam_engine.GtsamSolver`, gtsam's LM / Dogleg on the factor graph)."""
+"""The solver engine of a reproduction, by ``settings.solver``: "numpy" (:class:`.active_set.ActiveSetSolver`, the
+vectorised banded LM, its active-set step near obstacles by ``settings.optimizer``) or "gtsam"
+(:class:`.gtsam_engine.GtsamSolver`, gtsam's LM / Dogleg on the factor graph)."""
 
 from __future__ import annotations
 
-from .batch import BatchSolver
+from .active_set import ActiveSetSolver
 from .settings import SOLVERS, InferenceSettings
 
 __all__ = ["solver_for", "SOLVERS"]
@@ -15,4 +16,4 @@ def solver_for(settings: InferenceSettings):
         from .gtsam_engine import GtsamSolver
 
         return GtsamSolver(settings)
-    return BatchSolver(settings)
+    return ActiveSetSolver(settings)
