@@ -14,7 +14,7 @@ SOLVERS: tuple[str, ...] = ("numpy", "gtsam")
 
 #: The factor types every reproduction uses unless a task's ``reproduction.factors`` says otherwise.
 DEFAULT_FACTORS: tuple[str, ...] = ("observation", "task_constraint", "joint_constraint", "obstacle",
-                                     "interpolated_obstacle", "motion", "joint_limits")
+                                     "interpolated_obstacle", "motion", "joint_limits", "carried_self")
 
 
 @dataclass(frozen=True)
