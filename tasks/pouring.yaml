@@ -54,6 +54,7 @@ success:                                      # thesis §6.2: poured over the gl
   all:
     - {no_contact: obstacles}
     - {no_contact: table}                 # the arm never presses on the table (it is in the planner's model too)
+    - {no_contact: glass}                 # nor on the glass (an obstacle of its planner's scene, avoid above)
     - {grasped: bottle}
     - tilted_over:
         object: bottle
