@@ -94,7 +94,7 @@ class Context:
                 raise ConfigError(f"start_q: expected joint angles, 'home', 'default' or None, got {start_q!r}")
             start_q = start_joints(self.spec, robot)
         return Scene(objects=self.scene_objects(), obstacles=list(self.obstacles) + self.body_obstacles(),
-                     start_q=start_q, supports=self.supports())
+                     start_q=start_q, supports=self.supports(), arm_obstacles=self.body_obstacles(arm_only=True))
 
     def supports(self) -> list[Box]:
         """The task's table as a box (its top at the table's height), or nothing: a support of the planner's scene."""
@@ -105,13 +105,14 @@ class Context:
         size, foot = np.asarray(table.size, float), np.asarray(table.center, float)
         return [Box(center=[foot[0], foot[1], foot[2] + size[2] / 2], half_extents=size / 2)]
 
-    def body_obstacles(self) -> list[Box]:
-        """The boxes of the bodies the task file marks ``avoid`` (a compound: each part), where they stand in
-        this context: obstacles of the planner's scene (the simulator builds the bodies themselves)."""
+    def body_obstacles(self, arm_only: bool = False) -> list[Box]:
+        """The boxes of the bodies the task file marks ``avoid: true`` (``arm_only``: ``avoid: arm``; a compound: each
+        part), where they stand in this context: obstacles of the planner's scene (the simulator builds the bodies
+        themselves)."""
         out: list[Box] = []
         bodies = self.spec.bodies if self.spec is not None else {}
         for name, body in bodies.items():
-            if not body.avoid:
+            if not body.avoid or (body.avoid == "arm") != arm_only:
                 continue
             centre, quat = body_pose(self, name)
             R = Rotation.from_quat(quat)

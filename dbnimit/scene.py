@@ -2,7 +2,8 @@
 
 ``Scene(objects={"mug": [x, y, z] | {"position": ..., "orientation": xyzw} | trajectory}, obstacles=[...],
 start_q=None, start_effector=None, supports=[...])``. ``supports`` are the surfaces the objects stand on (a task's
-table): obstacles of the arm, not of the object it carries, which rests on them at the grasp and the release.
+table): obstacles of the arm, not of the object it carries, which rests on them at the grasp and the release;
+``arm_obstacles`` obstacles of the arm only, which the carried object may come close to (a glass it pours into).
 A trajectory is a :class:`dbnimit.Trajectory` or a mapping
 with ``position`` (T, dim), optional ``orientation`` ((T, 4) xyzw in 3-D, (T,) angles in 2-D) and
 optional ``t`` (T,) seconds since the start; without ``t`` it spans the reproduction uniformly.
@@ -304,6 +305,7 @@ class Scene:
         start_q: Any = None,
         start_effector: Any = None,
         supports: Sequence[Box] = (),
+        arm_obstacles: Sequence[Sphere | Box | Cylinder | Capsule | Convex] = (),
     ) -> None:
         objects = {} if objects is None else objects
         if not isinstance(objects, Mapping):
@@ -326,6 +328,12 @@ class Scene:
             if not isinstance(ob, Box):
                 raise SceneError(f"supports[{i}]: expected a Box (a table top), got {type(ob).__name__}")
             self.supports.append(ob)
+        self.arm_obstacles: list[Sphere | Box | Cylinder | Capsule | Convex] = []
+        for i, ob in enumerate(arm_obstacles):
+            if not isinstance(ob, OBSTACLE_TYPES):
+                raise SceneError(f"arm_obstacles[{i}]: expected a Sphere, Box, Cylinder, Capsule or Convex, "
+                                 f"got {type(ob).__name__}")
+            self.arm_obstacles.append(ob)
         self.start_q = None
         if isinstance(start_q, str):   # a scene file's words mean something only with a task (its start pose)
             raise SceneError(f"start_q: expected joint angles or None, got {start_q!r}; the task's start is "
@@ -347,7 +355,8 @@ class Scene:
                 se = _scene_object("start_effector", {"position": _vector(start_effector, "start_effector")})
             self.start_effector = se.position[0]
             self.start_effector_orientation = None if se.orientation is None else se.orientation[0]
-        dims = {o.dim for o in self.objects.values()} | {o.dim for o in self.obstacles} | {o.dim for o in self.supports}
+        dims = {o.dim for o in self.objects.values()} | {o.dim for o in self.obstacles} | {o.dim for o in self.supports} \
+            | {o.dim for o in self.arm_obstacles}
         if self.start_effector is not None:
             dims.add(len(self.start_effector))
         if len(dims) > 1:

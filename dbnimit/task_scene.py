@@ -75,6 +75,12 @@ def _flag(source, value, key) -> bool:
     return value
 
 
+def _avoid(source, value, key) -> bool | str:
+    if value == "arm" or isinstance(value, bool):
+        return value
+    raise _fail(source, key, "true, false or arm (an obstacle of the arm, not of the object it carries)", value)
+
+
 def _quaternion(source, value, key) -> tuple[float, ...]:
     q = np.asarray(_vector(source, value, key, 4))
     norm = np.linalg.norm(q)
@@ -157,9 +163,10 @@ class Body:
     size_ranges: dict[str, tuple[float, float]] = field(default_factory=dict)
     mesh: str | None = None
     parts: tuple[Part, ...] = ()
-    avoid: bool = False
+    avoid: bool | str = False
     """The planner keeps the robot clear of it: its box (a compound: each part) is an obstacle of the
-    reproduction's scene (:meth:`dbnimit.execution.Context.scene`)."""
+    reproduction's scene (:meth:`dbnimit.execution.Context.scene`); ``"arm"``: of the arm only, the carried object may
+    come close (a glass it pours into)."""
 
     def boxes(self, size: Any) -> list[tuple[np.ndarray, np.ndarray]]:
         """(centre, half extents) in metres in the body's centre frame of each box it is made of: a compound's
@@ -179,7 +186,7 @@ class Body:
         if self.parts:
             d["parts"] = [p.to_dict() for p in self.parts]
         if self.avoid:
-            d["avoid"] = True
+            d["avoid"] = self.avoid
         return d
 
 
@@ -373,7 +380,7 @@ def parse_body(source: str | None, m: Mapping[str, Any], key: str) -> Body:
                 colour=colour, graspable=graspable, fixed=fixed,
                 collides=_flag(source, m.get("collides", True), f"{key}.collides"), body_at=body_at,
                 size_ranges=size_ranges, mesh=mesh, parts=parts,
-                avoid=_flag(source, m.get("avoid", False), f"{key}.avoid"))
+                avoid=_avoid(source, m.get("avoid", False), f"{key}.avoid"))
 
 
 def _parse_parts(source, value, key: str, shape: str) -> tuple[Part, ...]:

@@ -64,7 +64,23 @@ def clearance(problem, centers: np.ndarray, idx=None, between: bool = False) -> 
     if free is not None:
         tops = supports_of(arrays)
         d[..., tops] = np.where(free[..., None], np.inf, d[..., tops])
+    exempt = carried_exempt(problem)
+    if exempt is not None:
+        d = np.where(exempt, np.inf, d)
     return d
+
+
+def carried_exempt(problem) -> np.ndarray | None:
+    """(S, O) bool: the carried object's spheres against the obstacles of the arm only (``arm_obstacles`` of the
+    scene, a task body marked ``avoid: arm``: the glass it pours into); None: no such pair."""
+    carried, obstacles = getattr(problem, "carried", None), problem.obstacles
+    cols = [j for j, o in enumerate(obstacles) if getattr(o, "carried_free", False)]
+    if not carried or not cols:
+        return None
+    S = len(problem.kin.sphere_radii)
+    out = np.zeros((S, len(obstacles)), dtype=bool)
+    out[np.ix_(np.arange(S - int(carried[2]), S), cols)] = True
+    return out
 
 
 def supports_of(arrays: ObstacleArrays) -> np.ndarray:
@@ -158,8 +174,8 @@ def sphere_activity(problem, idx, between: bool = False) -> np.ndarray | None:
 
 
 def hinge_rows(ctx: SliceContext, obstacles, radii: np.ndarray, eps, sigma: float, blocks: int = 1,
-               active: np.ndarray | None = None, free: np.ndarray | None = None, offset: np.ndarray | None = None
-               ) -> tuple[np.ndarray, np.ndarray]:
+               active: np.ndarray | None = None, free: np.ndarray | None = None, offset: np.ndarray | None = None,
+               exempt: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Hinge rows (K, S·O) (row s·O + o) and Jacobian (K, S·O, n) at the context's configurations
     (``obstacles``: a list or :class:`ObstacleArrays`; ``eps`` a margin, or one per row (K, S, O): the
     augmented-Lagrangian rows of :mod:`dbnimit.inference.constraints` shift each row by its multiplier).
@@ -167,7 +183,8 @@ def hinge_rows(ctx: SliceContext, obstacles, radii: np.ndarray, eps, sigma: floa
     of configuration b·K/m + t at [t, b·S·O + j] (the interpolated factor's layout; the Jacobian is unchanged).
     ``active`` (K, S) bool: only those spheres have rows (the others' rows are zero; :mod:`dbnimit.inference.carried`);
     ``free`` (K, S) bool (or (1, S)): those spheres have no rows for the supports (:func:`support_free`); ``offset``
-    (O,) m added to each obstacle's distance (:func:`support_offsets`).
+    (O,) m added to each obstacle's distance (:func:`support_offsets`); ``exempt`` (S, O) bool: pairs without rows
+    (:func:`carried_exempt`).
 
     Broad phase (:func:`dbnimit.geometry.near_pairs`): the (configuration, sphere, obstacle) triples whose obstacle's
     bounding sphere is within ρ_s + ε of the sphere centre, from a grid over the obstacles; exact distances, gradients and
@@ -193,6 +210,9 @@ def hinge_rows(ctx: SliceContext, obstacles, radii: np.ndarray, eps, sigma: floa
         tops = np.zeros(O, dtype=bool)
         tops[supports_of(arrays)] = True
         on = ~(tops[o] & np.broadcast_to(free, (K, S)).reshape(-1)[point])
+        point, o = point[on], o[on]
+    if exempt is not None:
+        on = ~exempt[point % S, o]
         point, o = point[on], o[on]
     flat = centers.reshape(-1, D)
     on = _near_supports(arrays, flat, point, o, radii[point % S] + reach)
@@ -266,9 +286,12 @@ def hinge_term(problem, eps, sigma: float, name: str = NAME, group: str = "obsta
     arrays = arrays_of(obstacles)
     per_row = np.ndim(eps) > 0
 
+    exempt = carried_exempt(problem)
+
     def evaluate(ctx: SliceContext):
         return hinge_rows(ctx, arrays, radii, eps[ctx.idx] if per_row else eps, sigma,
-                          active=sphere_activity(problem, ctx.idx), free=support_free(problem, ctx.idx), offset=offset)
+                          active=sphere_activity(problem, ctx.idx), free=support_free(problem, ctx.idx), offset=offset,
+                          exempt=exempt)
 
     groups = {f"{group}:{o.label}": slice(j, S * O, O) for j, o in enumerate(obstacles)}
     return SliceTerm(name, S * O, evaluate, groups, needs_spheres=True)

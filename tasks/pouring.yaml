@@ -18,7 +18,7 @@ objects:
     shape: box
     size: [0.08, 0.08, 0.10]
     fixed: true
-    avoid: true                # an obstacle of the planner's scene: the hand pours over it, never against it
+    avoid: arm                 # an obstacle of the planner's arm: the hand pours over it, never against it; the bottle may come close
     colour: [0.8, 0.8, 0.9]
     # the glass +0.18 to +0.30 m in y and -0.04 to +0.10 m in x from the bottle: inside the demonstrations'
     # offsets (+0.18 to +0.38, -0.06 to +0.14)

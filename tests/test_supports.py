@@ -127,3 +127,34 @@ def test_no_contact_with_the_table_fails_a_run_that_pressed_on_it():
     assert no_contact.measure(clear, p).ok
     with pytest.raises(ConfigError, match="table"):
         no_contact.parse("task.yaml", {"with": "tabel"}, "success[1].no_contact", set(), {"object"})
+
+
+def test_an_obstacle_of_the_arm_only_does_not_count_for_the_carried_object():
+    """``avoid: arm`` (the glass the bottle pours into): an obstacle of the robot's spheres, not of the carried ones."""
+    Q = np.tile(Q0, (L, 1))
+    probe, _ = _problem(Box(center=[5.0, 5.0, 5.0], half_extents=[0.1, 0.1, 0.1]))
+    S = ZORA.robot_spheres
+    xy, carried_low, arm_low = _lowest(probe, Q0)
+    glass = _table_at(xy, arm_low + 0.01)             # its top above the lowest robot sphere, around the held box
+    problem, _ = _problem(glass, support=False)
+    problem.obstacles[0] = replace(problem.obstacles[0], carried_free=True)
+    d = clearance(problem, problem.kin.centers(Q), idx=np.arange(L))
+    assert np.isinf(d[:, S:]).all() and d[:, :S].min() < 0.0
+    as_obstacle, _ = _problem(glass, support=False)
+    assert clearance(as_obstacle, as_obstacle.kin.centers(Q), idx=np.arange(L))[4:9, S:].min() < 0.0
+
+
+def test_a_task_body_marked_avoid_arm_reaches_the_scene_as_an_arm_obstacle():
+    import yaml
+
+    from dbnimit import tasks
+    from dbnimit.execution import sample_contexts
+    from dbnimit.task import Task
+
+    context = sample_contexts("pouring", 1, seed=3)[0]
+    scene = context.scene()
+    assert len(scene.arm_obstacles) == 1 and not any(o is scene.arm_obstacles[0] for o in scene.obstacles)
+    assert np.allclose(scene.arm_obstacles[0].center[:2], context.position("glass")[:2])
+    text = open(tasks.path("pouring")).read().replace("avoid: arm", "avoid: sometimes")
+    with pytest.raises(ConfigError, match=r"glass.*avoid|avoid.*arm"):
+        Task.from_dict(yaml.safe_load(text))

@@ -163,6 +163,8 @@ def from_skill(skill, scene, robot=None, settings: InferenceSettings | dict | No
             raise ConfigError(f"skill '{skill.task.name}': joint constraints have {joint_mean.shape[1]} joints, "
                               f"robot {kin.name!r} has {kin.n}; expected the robot the skill was learned for")
     obstacles = [make_obstacle(o, D, f"obstacle{j}") for j, o in enumerate(scene.obstacles)]
+    obstacles += [replace(make_obstacle(o, D, f"arm_obstacle{j}"), carried_free=True)
+                  for j, o in enumerate(getattr(scene, "arm_obstacles", ()))]
     if settings.supports and not kin.point:
         obstacles += [replace(make_obstacle(o, D, "table" if j == 0 else f"table{j}"), support=True)
                       for j, o in enumerate(getattr(scene, "supports", ()))]

@@ -107,7 +107,7 @@ def allowed_deviation(problem: Problem, reference: Reference, t: int, tool: np.n
     length = float(np.linalg.norm(move))
     if length < 1e-9:
         return 0.0
-    from ..factors.obstacle import support_free, supports_of
+    from ..factors.obstacle import carried_exempt, support_free, supports_of
     from ..geometry import arrays_of, distances
 
     points = reference.centers[lo:hi][lacking]                                  # (P, D)
@@ -119,6 +119,9 @@ def allowed_deviation(problem: Problem, reference: Reference, t: int, tool: np.n
     if free is not None:                      # the carried object and the hand at a grasp against the table
         tops = supports_of(arrays_of(problem.obstacles))
         d[..., tops] = np.where(free[lacking][:, None, None], np.inf, d[..., tops])
+    exempt = carried_exempt(problem)
+    if exempt is not None:                    # the carried object against an obstacle of the arm only
+        d = np.where(exempt[np.nonzero(lacking)[1]][:, None, :], np.inf, d)
     clear = _soft(problem, d).min(axis=-1) - radii[:, None] >= kappa
     first = np.where(clear.any(axis=1), np.argmax(clear, axis=1), len(steps) - 1)
     return float(steps[first].max())

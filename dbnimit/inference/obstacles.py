@@ -30,6 +30,7 @@ class ObstacleData:
     half_length: float = 0.0
     vertices: np.ndarray | None = None  # a convex piece's points (V, 3), world
     support: bool = False  # a surface objects stand on (the table): the carried object's spheres are exempt from it
+    carried_free: bool = False  # an obstacle of the arm only: the carried object may come close (a glass it pours into)
 
 
 def _obstacle_rotation(orientation, dim: int) -> np.ndarray:
