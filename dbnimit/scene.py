@@ -294,6 +294,16 @@ def _scene_object(name: str, value: Any) -> SceneObject:
     return SceneObject(position=p, orientation=o, t=t)
 
 
+def _shapes(field: str, items: Sequence[Any], types: tuple, expected: str) -> list:
+    """``items`` as a list, each one of ``types``, else a SceneError naming ``field[i]``."""
+    out = []
+    for i, ob in enumerate(items):
+        if not isinstance(ob, types):
+            raise SceneError(f"{field}[{i}]: expected {expected}, got {type(ob).__name__}")
+        out.append(ob)
+    return out
+
+
 class Scene:
     """Objects (constant poses or trajectories), obstacles, the start (joint angles or effector pose) and the supports
     (boxes the objects stand on, e.g. the table)."""
@@ -317,23 +327,10 @@ class Scene:
             if name == EFFECTOR:
                 raise SceneError(f"objects[{name!r}]: reserved name; give the effector's start as start_effector")
             self.objects[name] = _scene_object(name, value)
-        self.obstacles: list[Sphere | Box | Cylinder | Capsule | Convex] = []
-        for i, ob in enumerate(obstacles):
-            if not isinstance(ob, OBSTACLE_TYPES):
-                raise SceneError(f"obstacles[{i}]: expected a Sphere, Box, Cylinder, Capsule or Convex, "
-                                 f"got {type(ob).__name__}")
-            self.obstacles.append(ob)
-        self.supports: list[Box] = []
-        for i, ob in enumerate(supports):
-            if not isinstance(ob, Box):
-                raise SceneError(f"supports[{i}]: expected a Box (a table top), got {type(ob).__name__}")
-            self.supports.append(ob)
-        self.arm_obstacles: list[Sphere | Box | Cylinder | Capsule | Convex] = []
-        for i, ob in enumerate(arm_obstacles):
-            if not isinstance(ob, OBSTACLE_TYPES):
-                raise SceneError(f"arm_obstacles[{i}]: expected a Sphere, Box, Cylinder, Capsule or Convex, "
-                                 f"got {type(ob).__name__}")
-            self.arm_obstacles.append(ob)
+        shapes = "a Sphere, Box, Cylinder, Capsule or Convex"
+        self.obstacles: list = _shapes("obstacles", obstacles, OBSTACLE_TYPES, shapes)
+        self.supports: list[Box] = _shapes("supports", supports, (Box,), "a Box (a table top)")
+        self.arm_obstacles: list = _shapes("arm_obstacles", arm_obstacles, OBSTACLE_TYPES, shapes)
         self.start_q = None
         if isinstance(start_q, str):   # a scene file's words mean something only with a task (its start pose)
             raise SceneError(f"start_q: expected joint angles or None, got {start_q!r}; the task's start is "

@@ -62,7 +62,6 @@ def clearance(problem, centers: np.ndarray, idx=None, between: bool = False) -> 
         d = np.where(active[..., None], d, np.inf)
     free = support_free(problem, idx, between)
     if free is not None:
-        tops = supports_of(arrays)
         d[..., tops] = np.where(free[..., None], np.inf, d[..., tops])
     exempt = carried_exempt(problem)
     if exempt is not None:
