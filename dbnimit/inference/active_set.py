@@ -28,7 +28,8 @@ import numpy as np
 from scipy.linalg import solveh_banded
 
 from ..factors import SparseRows
-from .batch import BatchResult, BatchSolver, Linearization, _banded, _second_derivative_gradient, assemble, decrement
+from .batch import (BatchResult, BatchSolver, Linearization, _banded, _second_derivative_gradient, accepted_damping,
+                    assemble, decrement, small_step)
 from .problem import Problem, StackedJacobian
 
 __all__ = ["WIDENED_TERMS", "ActiveSetSolver", "Widened", "widened", "HingeModel", "hinge_model", "solve_active_set"]
@@ -311,13 +312,12 @@ def solve_active_set(problem: Problem, init: np.ndarray, settings, damping: floa
         new = hinge_model(wide, Q_new)
         rho = (m.cost - new.cost) / predicted if predicted > 0 else -1.0
         if rho > 0:
-            gain = m.cost - new.cost
-            decrease = gain / max(m.cost, 1e-300)
+            gain, cost = m.cost - new.cost, m.cost
             Q, m = Q_new, new
             floor *= 0.5
-            mu = max(mu * max(1.0 / 3.0, 1.0 - (2.0 * min(rho, 1.0) - 1.0) ** 3), 2.0 * floor)
+            mu = accepted_damping(mu, rho, floor)
             nu = 2.0
-            if decrease < s.tolerance or gain < s.absolute_tolerance or np.max(np.abs(V)) < 1e-10:
+            if small_step(s, gain, cost, V):
                 if decrement(m.lin, floor) <= s.decrement_tolerance * max(m.cost, 1.0):
                     converged = True
                     break

@@ -170,6 +170,18 @@ def banded_marginals(problem: Problem, Q: np.ndarray) -> np.ndarray:
     return out
 
 
+def accepted_damping(mu: float, rho: float, floor: float) -> float:
+    """LM's damping after an accepted step of gain ratio ``rho`` (Nielsen's update, never below twice ``floor``)."""
+    return max(mu * max(1.0 / 3.0, 1.0 - (2.0 * min(rho, 1.0) - 1.0) ** 3), 2.0 * floor)
+
+
+def small_step(settings: InferenceSettings, gain: float, cost: float, step: np.ndarray) -> bool:
+    """An accepted step too small to go on by the settings' tolerances (relative and absolute gain, step size): a stop
+    only where the Gauss–Newton :func:`decrement` agrees."""
+    decrease = gain / max(cost, 1e-300)
+    return decrease < settings.tolerance or gain < settings.absolute_tolerance or np.max(np.abs(step)) < 1e-10
+
+
 def decrement(lin: Linearization, floor: float = 0.0) -> float:
     """½ gᵀ (H + εI)⁻¹ g (nats): what the local Gauss–Newton model says is left to gain at ``lin`` (the stop test of
     :class:`BatchSolver`). ε starts at 1e-9 of the largest diagonal (or ``floor``, the damping an indefinite
@@ -250,13 +262,12 @@ class BatchSolver:
             new = linearize(problem, Q_new)
             rho = (lin.cost - new.cost) / predicted if predicted > 0 else -1.0
             if rho > 0:
-                gain = lin.cost - new.cost
-                decrease = gain / max(lin.cost, 1e-300)
+                gain, cost = lin.cost - new.cost, lin.cost
                 Q, lin = Q_new, new
                 floor *= 0.5
-                mu = max(mu * max(1.0 / 3.0, 1.0 - (2.0 * min(rho, 1.0) - 1.0) ** 3), 2.0 * floor)
+                mu = accepted_damping(mu, rho, floor)
                 nu = 2.0
-                if decrease < s.tolerance or gain < s.absolute_tolerance or np.max(np.abs(step)) < 1e-10:
+                if small_step(s, gain, cost, step):
                     # a small step is a stop only where the model has little left to gain (a slow creep along a
                     # curved valley also takes small steps): the Gauss–Newton decrement ½ gᵀH⁻¹g
                     if decrement(lin, floor) <= s.decrement_tolerance * max(lin.cost, 1.0):
