@@ -1,8 +1,10 @@
 """Shared fixtures: the real pbdlib files shipped in tests/data, installed as ``dbnimit data fetch`` does; a PyBullet
-client and a profiled robot loaded in it (the robot-profile and collision-sphere tests)."""
+client and a profiled robot loaded in it (the robot-profile and collision-sphere tests); the command line run in
+this process (``run_cli``)."""
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -73,3 +75,35 @@ def client():
 def profiled_body():
     """:class:`ProfiledBody`, to load a robot profile in a client: ``profiled_body(client, name)``."""
     return ProfiledBody
+
+
+@dataclass(frozen=True)
+class CliRun:
+    """One in-process run of the command line: its exit code and what it printed (as ``subprocess.run`` returns)."""
+
+    returncode: int
+    stdout: str
+    stderr: str
+
+
+@pytest.fixture
+def run_cli(capsys, monkeypatch):
+    """``run_cli(*args, cwd=None)``: ``dbnimit ARGS`` through :func:`dbnimit.cli.main` in this process -> :class:`CliRun`.
+
+    The same parser, commands and error boundary as the console script, without an interpreter start and the
+    imports (1-3 s) per call; for tests of a command's behaviour. tests/test_packaging.py runs the console script
+    itself, and the tests of signals and interrupted workers run true subprocesses."""
+    from dbnimit.cli import main
+
+    def run(*args, cwd: Path | None = None) -> CliRun:
+        if cwd is not None:
+            monkeypatch.chdir(cwd)
+        capsys.readouterr()
+        try:
+            code = main([str(a) for a in args])
+        except SystemExit as exc:            # argparse's usage errors exit as the console script would
+            code = exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 1)
+        out = capsys.readouterr()
+        return CliRun(code, out.out, out.err)
+
+    return run

@@ -125,7 +125,10 @@ contexts: 2
 methods: [batch, greedy]
 settings:
   velocity_sigma: [0.5, 1.0]
+simulate: false
 """
+# simulate: false keeps the CLI sweep test to what it checks (interrupt, journal, resume, Ray equal to local): the
+# PyBullet run of each item was two thirds of its cost; examples/run_sweep.py's test sweeps with simulation
 
 
 def _sweep_cli(args, cwd, **kw):
@@ -152,7 +155,7 @@ def test_cli_sweep_interrupted_resumes_to_the_results_of_ray(tmp_path):
     journal = out / "items.jsonl"
     deadline = time.monotonic() + 240
     while time.monotonic() < deadline and (not journal.exists() or journal.read_text().count("\n") < 3):
-        time.sleep(0.2)
+        time.sleep(0.05)
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 130, err[-800:]

@@ -6,9 +6,6 @@ from __future__ import annotations
 
 import copy
 import json
-import subprocess
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -286,20 +283,17 @@ def test_one_file_for_several_robots():
     assert_allclose(robots.load("panda").fk(q)[:3, 3], task.start.effector, atol=2e-3)
 
 
-def _cli(*args, cwd=None) -> subprocess.CompletedProcess:
-    return subprocess.run([str(Path(sys.executable).parent / "dbnimit"), *map(str, args)], capture_output=True,
-                          text=True, cwd=cwd, timeout=600)
-
-
-def test_robot_option_is_checked_before_any_work(tmp_path):
+def test_robot_option_is_checked_before_any_work(tmp_path, run_cli):
+    _cli = run_cli                        # the command line in this process (conftest.py)
     out = _cli("learn", "can_into_bin", tmp_path, "-o", tmp_path / "s.npz", "--robot", "r2d2")
     assert out.returncode == 2 and "--robot: expected one of" in out.stderr and "got 'r2d2'" in out.stderr
 
 
 @pytest.mark.slow
-def test_can_into_bin_end_to_end_on_zora_and_panda_in_new_contexts(tmp_path):
+def test_can_into_bin_end_to_end_on_zora_and_panda_in_new_contexts(tmp_path, run_cli):
     """The shipped task: demonstrate (4), learn, reproduce and simulate in a random context on Zora, and on the
     Panda from the same file with --robot; every output names its robot; a plan without a grasp names what failed."""
+    _cli = run_cli                        # the command line in this process (conftest.py)
     from dbnimit.execution.scene_io import save_scene
 
     assert _cli("demonstrate", "can_into_bin", "-o", tmp_path / "demos", "--demos", "4").returncode == 0
