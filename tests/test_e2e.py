@@ -1,15 +1,13 @@
 """End to end at reduced size: HAL demonstrations → learn → reproduce on Zora in a new context → PyBullet.
 
 Ground-truth demonstrations (no rendering) keep most of these to seconds each; the rendered + perceived
-chain runs once to success (pick-and-place, 4 demonstrations) and once through the command for its
-summary and files.
+chain runs once to success (pick-and-place, 4 demonstrations) and once through the command (in this process,
+conftest.py's ``run_cli``) for its summary and files.
 """
 
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -57,10 +55,9 @@ def test_pick_and_place_around_the_column_without_collision():
     assert result.outcome.success, result.outcome.metrics
 
 
-def test_demo_command_writes_summary_and_figures(tmp_path):
+def test_demo_command_writes_summary_and_figures(tmp_path, run_cli):
     out = tmp_path / "demo"
-    proc = subprocess.run([sys.executable, "-m", "dbnimit.cli", "demo", "pick_and_place", "--demos", "1", "--quiet",
-                           "--out", str(out)], capture_output=True, text=True, timeout=300, cwd=tmp_path)
+    proc = run_cli("demo", "pick_and_place", "--demos", "1", "--quiet", "--out", out, cwd=tmp_path)
     assert proc.returncode in (0, 1), proc.stderr[-2000:]     # 1 = the chain ran and the task failed
     summary = json.loads((out / "summary.json").read_text())
     assert (proc.returncode == 0) == summary["success"]
@@ -78,11 +75,9 @@ def test_demo_command_writes_summary_and_figures(tmp_path):
     # the stages run alone on the files the demo wrote: reproduce, then simulate
     plan = tmp_path / "again.npz"
     skill = next(out.glob("*.skill.npz"))
-    r = subprocess.run([sys.executable, "-m", "dbnimit.cli", "reproduce", str(skill), "--scene", str(out / "scene.yaml"),
-                        "-o", str(plan)], capture_output=True, text=True, timeout=120, cwd=tmp_path)
+    r = run_cli("reproduce", skill, "--scene", out / "scene.yaml", "-o", plan)
     assert r.returncode == 0, r.stderr[-2000:]
-    s = subprocess.run([sys.executable, "-m", "dbnimit.cli", "simulate", str(plan), "--scene", str(out / "scene.yaml"),
-                        "--json", str(tmp_path / "outcome.json")], capture_output=True, text=True, timeout=120, cwd=tmp_path)
+    s = run_cli("simulate", plan, "--scene", out / "scene.yaml", "--json", tmp_path / "outcome.json")
     assert s.returncode in (0, 1), s.stderr[-2000:]          # 1 = ran, task failed
     outcome = json.loads((tmp_path / "outcome.json").read_text())
     assert outcome["task"] == "pick_and_place" and (s.returncode == 0) == outcome["success"]

@@ -5,8 +5,6 @@ or the Panda in a new context → PyBullet on that robot; and `dbnimit demo --ro
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -30,26 +28,22 @@ def test_pick_and_place_on_the_xarm6_in_a_new_context():
     assert result.outcome.metrics["place_error_m"] < 0.02
 
 
-def test_demo_command_on_the_panda_then_reproduce_and_simulate(tmp_path):
+def test_demo_command_on_the_panda_then_reproduce_and_simulate(tmp_path, run_cli):
     out = tmp_path / "demo"
-    cmd = [sys.executable, "-m", "dbnimit.cli"]
-    proc = subprocess.run(cmd + ["demo", "whiteboard", "--robot", "panda", "--demos", "2", "--no-render", "--no-video",
-                                 "--quiet", "--out", str(out)], capture_output=True, text=True, timeout=300, cwd=tmp_path)
+    proc = run_cli("demo", "whiteboard", "--robot", "panda", "--demos", "2", "--no-render", "--no-video", "--quiet",
+                   "--out", out, cwd=tmp_path)
     assert proc.returncode == 0, proc.stdout[-1500:] + proc.stderr[-1500:]
     summary = json.loads((out / "summary.json").read_text())
     assert summary["robot"] == "panda" and summary["success"]
     assert "on panda" in proc.stdout
     plan = tmp_path / "again.npz"
-    r = subprocess.run(cmd + ["reproduce", str(out / "whiteboard.skill.npz"), "--scene", str(out / "scene.yaml"),
-                              "-o", str(plan)], capture_output=True, text=True, timeout=120, cwd=tmp_path)
+    r = run_cli("reproduce", out / "whiteboard.skill.npz", "--scene", out / "scene.yaml", "-o", plan)
     assert r.returncode == 0, r.stderr[-2000:]
-    s = subprocess.run(cmd + ["simulate", str(plan), "--scene", str(out / "scene.yaml"), "--json",
-                              str(tmp_path / "outcome.json")], capture_output=True, text=True, timeout=120, cwd=tmp_path)
+    s = run_cli("simulate", plan, "--scene", out / "scene.yaml", "--json", tmp_path / "outcome.json")
     assert s.returncode == 0, s.stdout[-1000:] + s.stderr[-2000:]
     assert json.loads((tmp_path / "outcome.json").read_text())["success"]
 
 
-def test_demo_rejects_an_unknown_robot(tmp_path):
-    proc = subprocess.run([sys.executable, "-m", "dbnimit.cli", "demo", "--robot", "r2d2", "--out", str(tmp_path / "o")],
-                          capture_output=True, text=True, timeout=60, cwd=tmp_path)
+def test_demo_rejects_an_unknown_robot(tmp_path, run_cli):
+    proc = run_cli("demo", "--robot", "r2d2", "--out", tmp_path / "o", cwd=tmp_path)
     assert proc.returncode == 2 and "--robot: expected one of" in proc.stderr and "panda" in proc.stderr

@@ -1,12 +1,10 @@
 """docs/tutorial.md's own task (a cup on its saucer), run from the page's files through the command line at
-reduced size (4 demonstrations): demonstrate (keyframes) -> learn -> reproduce -> simulate succeeds; a scene that does not fit
+reduced size (4 demonstrations, in this process: conftest.py's ``run_cli``): demonstrate (keyframes) -> learn -> reproduce -> simulate succeeds; a scene that does not fit
 the task is exit code 2 (bad input), not 1 (the task failed)."""
 
 from __future__ import annotations
 
 import re
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
@@ -22,14 +20,13 @@ def _files(folder: Path) -> None:
         (folder / name).write_text(block.group(1))
 
 
-def _cli(folder: Path, *args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "dbnimit.cli", *args], cwd=folder, capture_output=True, text=True,
-                          timeout=600)
-
-
 @pytest.mark.slow
-def test_tutorial_cup_on_saucer_end_to_end(tmp_path):
+def test_tutorial_cup_on_saucer_end_to_end(tmp_path, run_cli):
     _files(tmp_path)
+
+    def _cli(folder: Path, *args: str):
+        return run_cli(*args, cwd=folder)          # the command line in this process, in the page's folder
+
     steps = [("demonstrate", "stack_cup.yaml", "-o", "demos", "--demos", "4"),
              ("learn", "stack_cup.yaml", "demos", "-o", "cup.skill.npz"),
              ("reproduce", "cup.skill.npz", "--scene", "scene.yaml", "-o", "plan.npz"),
