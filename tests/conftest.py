@@ -1,11 +1,14 @@
 """Shared fixtures: the real pbdlib files shipped in tests/data, installed as ``dbnimit data fetch`` does; a PyBullet
 client and a profiled robot loaded in it (the robot-profile and collision-sphere tests); the command line run in
-this process (``run_cli``)."""
+this process (``run_cli``); two pick-and-place demonstrations and their skill made once by the commands
+(``pick_and_place_files``)."""
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+
+import shutil
 
 import numpy as np
 import pytest
@@ -107,3 +110,30 @@ def run_cli(capsys, monkeypatch):
         return CliRun(code, out.out, out.err)
 
     return run
+
+
+@pytest.fixture(scope="session")
+def _pick_and_place_source(tmp_path_factory) -> Path:
+    """Made once per session by the commands: ``demos/`` (2 HAL demonstrations of pick-and-place, seed 0) and
+    ``pp.skill.npz`` learned from them. Read only: tests get a copy (:func:`pick_and_place_files`)."""
+    from dbnimit.cli import main
+
+    root = tmp_path_factory.mktemp("pick_and_place_source")
+    assert main(["demonstrate", "pick_and_place", "-o", str(root / "demos"), "--demos", "2"]) == 0
+    assert main(["learn", "pick_and_place", str(root / "demos"), "-o", str(root / "pp.skill.npz")]) == 0
+    return root
+
+
+@pytest.fixture(scope="session")
+def pick_and_place_files(_pick_and_place_source):
+    """``pick_and_place_files(folder)``: copy the session's ``demos/`` and ``pp.skill.npz`` into ``folder`` (the
+    same files ``dbnimit demonstrate pick_and_place --demos 2`` and ``dbnimit learn`` write) and return it.
+    The demonstrator's runs cost seconds each; the modules that need these files share one set."""
+
+    def copy(folder: Path) -> Path:
+        folder.mkdir(parents=True, exist_ok=True)
+        shutil.copytree(_pick_and_place_source / "demos", folder / "demos")
+        shutil.copy2(_pick_and_place_source / "pp.skill.npz", folder / "pp.skill.npz")
+        return folder
+
+    return copy

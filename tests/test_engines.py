@@ -160,15 +160,14 @@ def test_a_task_file_chooses_the_engine_and_a_bad_value_names_the_key():
 
 
 @pytest.mark.slow
-def test_reproduce_command_with_the_gtsam_engine(tmp_path, capsys):
+def test_reproduce_command_with_the_gtsam_engine(tmp_path, capsys, pick_and_place_files):
     from dbnimit.cli import main
     from dbnimit.execution.plan_io import load_plan
 
     scene = tmp_path / "scene.yaml"
     scene.write_text("task: pick_and_place\nobjects:\n  object: {position: [0.47, -0.17, 0.79]}\n"
                      "  target: {position: [0.47, 0.16, 0.75]}\nstart_q: default\n")
-    assert main(["demonstrate", "pick_and_place", "-o", str(tmp_path / "demos"), "--demos", "2"]) == 0
-    assert main(["learn", "pick_and_place", str(tmp_path / "demos"), "-o", str(tmp_path / "pp.skill.npz")]) == 0
+    pick_and_place_files(tmp_path)      # demos/ and pp.skill.npz by demonstrate --demos 2 and learn (conftest.py)
     outputs = {}
     for solver in ("numpy", "gtsam"):
         capsys.readouterr()

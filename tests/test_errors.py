@@ -31,11 +31,10 @@ start_q: default
 
 
 @pytest.fixture(scope="module")
-def ws(tmp_path_factory):
-    """A folder with 2 demonstrations, a skill, a scene and a plan made by the commands themselves."""
-    root = tmp_path_factory.mktemp("badinput")
-    assert main(["demonstrate", "pick_and_place", "-o", str(root / "demos"), "--demos", "2"]) == 0
-    assert main(["learn", "pick_and_place", str(root / "demos"), "-o", str(root / "pp.skill.npz")]) == 0
+def ws(tmp_path_factory, pick_and_place_files):
+    """A folder with 2 demonstrations, a skill, a scene and a plan made by the commands themselves (demonstrate and
+    learn once per session: conftest.py)."""
+    root = pick_and_place_files(tmp_path_factory.mktemp("badinput"))
     (root / "scene.yaml").write_text(SCENE)
     assert main(["reproduce", str(root / "pp.skill.npz"), "--scene", str(root / "scene.yaml"),
                  "-o", str(root / "plan.npz")]) == 0

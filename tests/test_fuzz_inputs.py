@@ -39,11 +39,9 @@ SCENE = {"task": "pick_and_place",
 
 
 @pytest.fixture(scope="module")
-def skill_file(tmp_path_factory):
-    """A small real skill (2 demonstrations of pick-and-place) written by the commands."""
-    root = tmp_path_factory.mktemp("fuzz")
-    assert main(["demonstrate", "pick_and_place", "-o", str(root / "demos"), "--demos", "2"]) == 0
-    assert main(["learn", "pick_and_place", str(root / "demos"), "-o", str(root / "pp.skill.npz")]) == 0
+def skill_file(tmp_path_factory, pick_and_place_files):
+    """A small real skill (2 demonstrations of pick-and-place) written by the commands (once per session: conftest.py)."""
+    root = pick_and_place_files(tmp_path_factory.mktemp("fuzz"))
     (root / "scene.yaml").write_text(yaml.safe_dump(SCENE))
     return root / "pp.skill.npz"
 
