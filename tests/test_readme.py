@@ -21,10 +21,11 @@ def _snippet() -> str:
 
 @pytest.fixture(scope="module")
 def demos(tmp_path_factory):
+    from dbnimit.cli import main
+
     folder = tmp_path_factory.mktemp("readme") / "demos"
-    script = Path(sys.executable).parent / "dbnimit"
-    subprocess.run([str(script), "demonstrate", "pick_and_place", "-o", str(folder), "--demos", "4"],
-                   check=True, capture_output=True)
+    # the files the snippet reads, written in this process (the snippet itself runs in a fresh interpreter)
+    assert main(["demonstrate", "pick_and_place", "-o", str(folder), "--demos", "4"]) == 0
     return folder
 
 
