@@ -106,13 +106,18 @@ def test_engines_on_the_u_shape_scene():
 
 @pytest.fixture(scope="module")
 def task_problems():
-    """The three thesis tasks learned from the HAL demonstrator (seed 11, recorded truth), each in a new context."""
-    from dbnimit.bench.tasks import _skill
+    """The three thesis tasks learned from the HAL demonstrator (seed 11, recorded truth), each in a new context.
+    At most 4 demonstrations a task (pick-and-place's file asks for 8, whose runs were most of this module's time):
+    what is compared is the two engines on one problem, not how many demonstrations made it."""
+    from dbnimit import pipeline, tasks
     from dbnimit.execution import sample_contexts
+    from dbnimit.task import Task
 
     out = {}
     for task in ("pick_and_place", "pouring", "whiteboard"):
-        skill = _skill(task, 11, False)
+        spec = Task.load(tasks.path(task))
+        runs = pipeline.demonstrate_stage(spec, min(4, spec.demonstrator.demos), 11, progress=False)
+        skill = pipeline.skill_from(spec, task, [r.truth for r in runs], progress=False)
         context = sample_contexts(task, 1, seed=111)[0]
         out[task] = from_skill(skill, context.scene())
     return out
