@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import importlib
 import subprocess
 import sys
@@ -16,12 +17,29 @@ EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 DOC = Path(__file__).resolve().parents[1] / "docs" / "examples.md"
 
 
+#: skills learned by examples/_common.py's hal_skill in this session, by its arguments (see ``example``)
+_HAL_SKILLS: dict = {}
+
+
 @pytest.fixture
 def example(monkeypatch):
+    """``example(name)``: import examples/NAME.py afresh. Its ``_common.hal_skill`` learns each (task, demos, seed)
+    once per session (obstacle_plan and replan both learn pick-and-place from 4 runs; the runs were most of their
+    time) and hands every caller its own copy."""
     monkeypatch.syspath_prepend(str(EXAMPLES))
 
     def load(name: str):
         sys.modules.pop(name, None)
+        common = importlib.import_module("_common")
+        learn = common.hal_skill
+
+        def hal_skill(task_name: str, demos: int, seed: int = 0):
+            key = (task_name, demos, seed)
+            if key not in _HAL_SKILLS:
+                _HAL_SKILLS[key] = learn(task_name, demos, seed)
+            return copy.deepcopy(_HAL_SKILLS[key])
+
+        monkeypatch.setattr(common, "hal_skill", hal_skill)
         return importlib.import_module(name)
 
     yield load

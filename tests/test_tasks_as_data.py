@@ -402,10 +402,8 @@ def test_record_infers_the_grasp_of_the_carried_object_not_of_a_misperceived_one
                                          objects={"marker": dbn.Trajectory(position=marker[0])}, name="e")) is None
 
 
-def test_learn_warns_when_a_graspable_task_has_no_grasp_signal(tmp_path):
+def test_learn_warns_when_a_graspable_task_has_no_grasp_signal(tmp_path, run_cli):
     import dataclasses
-    import subprocess
-    import sys
 
     import yaml
 
@@ -416,8 +414,7 @@ def test_learn_warns_when_a_graspable_task_has_no_grasp_signal(tmp_path):
     dbn.save_demonstrations(tmp_path / "plain", [dataclasses.replace(r.truth, grasp=None) for r in runs])
     dbn.save_demonstrations(tmp_path / "grasp", [r.truth for r in runs])
     for folder, warned in (("plain", True), ("grasp", False)):
-        proc = subprocess.run([sys.executable, "-m", "dbnimit.cli", "learn", "cup.yaml", folder, "-o", f"{folder}.npz"],
-                              cwd=tmp_path, capture_output=True, text=True, timeout=300)
+        proc = run_cli("learn", "cup.yaml", folder, "-o", f"{folder}.npz", cwd=tmp_path)      # in-process (conftest.py)
         assert proc.returncode == 0, proc.stderr
         assert ("declares cup graspable: the skill will never close the gripper" in proc.stderr) == warned
 
