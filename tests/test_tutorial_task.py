@@ -1,6 +1,6 @@
-"""docs/tutorial.md's own task (a cup on its saucer), run from the page's files through the command line at
-reduced size (4 demonstrations, in this process: conftest.py's ``run_cli``): demonstrate (keyframes) -> learn -> reproduce -> simulate succeeds; a scene that does not fit
-the task is exit code 2 (bad input), not 1 (the task failed)."""
+"""docs/tutorial.md's own task (a cup on its saucer), run from the page's files through the command line (in this
+process: conftest.py's ``run_cli``) at reduced size (4 demonstrations): demonstrate (keyframes) -> learn -> reproduce
+-> simulate succeeds; a scene that does not fit the task is exit code 2 (bad input), not 1 (the task failed)."""
 
 from __future__ import annotations
 
