@@ -4,9 +4,11 @@
 Each sphere: a slice k uniform among the *free* slices of the middle 60 % of the horizon (0.2 (L − 1) … 0.8 (L − 1));
 a direction uniform on the circle perpendicular to the effector path's tangent there (central difference), flipped
 to point upwards when it points down (sideways or up); centre = the plan's effector at k + an offset of 1–4 cm
-along it; radius 3–5 cm (both uniform), so the free path runs through or within a centimetre of the sphere.
+along it; radius 3–5 cm (both uniform), so the free path runs through or within a centimetre of the sphere. When
+MAX_DRAWS draws at 1–4 cm are all rejected, the offset is drawn at 4–7 cm, then 7–10 cm (SPHERE_RINGS): pouring's
+way from the grasp to the pour is short, and the hand at both covers it.
 
-A draw is rejected and drawn again (at most MAX_DRAWS times, then a SceneError) when the sphere would
+A draw is rejected and drawn again (at most MAX_DRAWS times per ring, then a SceneError) when the sphere would
 
 - come within OBJECT_CLEARANCE (2 cm) of the room the task needs (:func:`keep_out`: the scene check's
   :func:`dbnimit.checks.task_rooms`, so a drawn scene is never refused: pick-and-place: the object's box where it
@@ -14,13 +16,15 @@ A draw is rejected and drawn again (at most MAX_DRAWS times, then a SceneError) 
   over its top) or of a fixed body (the glass; the whiteboard's four corners, its targets);
 - come within the task's obstacle margin of the robot's collision spheres at its start configuration (closer than
   that the start prior fights the hinge; inside, ``reproduce`` refuses the start);
-- come within the task's obstacle margin (at least OBJECT_CLEARANCE) of the robot's collision spheres or of the
-  carried object's box at any *work slice* of the free plan (:func:`work_slices`): the approach to every grasp and
-  release switch of the learned grasp and the way out of it (the contiguous slices around the switch with the tool
-  within APPROACH_REACH = 10 cm of where it is at the switch: the demonstrators come down and leave over 10 cm), and,
-  for a task whose success asks the carried object to tilt over a body (``tilted_over``: pouring), every slice the
-  free plan tilts it past half that angle (tilting in, pouring, tilting back). The carried object rides on the tool from the grasp switch with the transform the
-  free plan grasps it with.
+- come within the task's obstacle margin (at least OBJECT_CLEARANCE) of the hand's collision spheres (those within
+  HAND_REACH of the tool point) at every grasp and release switch and at every slice the free plan pours (a task whose
+  success asks the carried object to tilt over a body, ``tilted_over``: tilted past the angle it asks), where the
+  task sets the hand's pose; or of the tool point and the carried object's box at any *work slice* of the free plan
+  (:func:`work_slices`): the approach to every grasp and release switch of the learned grasp and the way out of it
+  (the contiguous slices around the switch with the tool within APPROACH_REACH = 10 cm of where it is at the switch:
+  the demonstrators come down and leave over 10 cm), and every slice the free plan tilts the carried object past
+  half that angle (tilting in, pouring, tilting back). The carried object rides on the tool from the grasp switch
+  with the transform the free plan grasps it with.
 
 So the free plan needs no change to grasp, to release or to pour: the obstacle factor is idle there, and every
 scene has a clear grasp and a clear place; what the sphere asks of the plan is a detour between them. Work
@@ -36,11 +40,15 @@ import numpy as np
 
 from dbnimit.execution.reach import HAND_REACH  # the hand: the spheres this close to the tool point
 
-__all__ = ["SPHERE_RADIUS", "SPHERE_OFFSET", "SPHERE_WINDOW", "OBJECT_CLEARANCE", "APPROACH_REACH", "MAX_DRAWS",
+__all__ = ["SPHERE_RADIUS", "SPHERE_OFFSET", "SPHERE_WINDOW", "OBJECT_CLEARANCE", "APPROACH_REACH", "MAX_DRAWS", "SPHERE_RINGS",
+           "tilted_slices",
            "keep_out", "work_slices", "carried_boxes", "draw_spheres", "path_spheres"]
 
 SPHERE_RADIUS = (0.03, 0.05)
 SPHERE_OFFSET = (0.01, 0.04)
+SPHERE_RINGS = (SPHERE_OFFSET, (0.04, 0.07), (0.07, 0.10))
+"""m: the offset bands of a sphere's centre from the path, tried in order: the next one only when MAX_DRAWS draws in
+one were all rejected (pouring: the hand at the grasp and at the pour covers the short way between them)."""
 SPHERE_WINDOW = (0.2, 0.8)
 OBJECT_CLEARANCE = 0.02
 APPROACH_REACH = 0.10
@@ -126,19 +134,26 @@ def work_slices(context, tool_p: np.ndarray, tool_R: np.ndarray, grasp: np.ndarr
         while hi < L - 1 and near[hi + 1]:
             hi += 1
         work[lo:hi + 1] = True
+    return work | tilted_slices(context, tool_p, tool_R, grasp, 0.5)   # tilting in, pouring, tilting back
+
+
+def tilted_slices(context, tool_p: np.ndarray, tool_R: np.ndarray, grasp: np.ndarray | None,
+                  fraction: float = 1.0) -> np.ndarray:
+    """(L,) bool: the slices where the carried object tilts past ``fraction`` of the angle a ``tilted_over``
+    predicate of the task's success asks (all False for a task without one)."""
+    from scipy.spatial.transform import Rotation
+
+    out = np.zeros(len(tool_p), bool)
     spec = context.spec
     tilts = _tilted_over(spec.success.tree) if spec is not None and spec.success is not None else []
-    if tilts:
-        boxes = carried_boxes(context, tool_p, tool_R, grasp)
-        from scipy.spatial.transform import Rotation
-
-        for j, box in enumerate(boxes):
-            if box is None:
-                continue
+    if not tilts:
+        return out
+    for j, box in enumerate(carried_boxes(context, tool_p, tool_R, grasp)):
+        if box is not None:
             up = Rotation.from_quat(box.orientation).as_matrix()[:, 2]
             tilt = float(np.degrees(np.arccos(np.clip(up[2], -1.0, 1.0))))
-            work[j] |= any(tilt >= 0.5 * p["min_tilt_deg"] for p in tilts)   # tilting in, pouring, out
-    return work
+            out[j] = any(tilt >= fraction * p["min_tilt_deg"] for p in tilts)
+    return out
 
 
 def draw_spheres(effector: np.ndarray, bodies: list, start_centers: np.ndarray, start_radii: np.ndarray,
@@ -168,26 +183,33 @@ def draw_spheres(effector: np.ndarray, bodies: list, start_centers: np.ndarray, 
     carried = _box_arrays(list(work_bodies))
     out = []
     for _ in range(count):
-        for _ in range(MAX_DRAWS):
-            k = int(slices[rng.integers(len(slices))])
-            tangent = effector[min(k + 1, L - 1)] - effector[max(k - 1, 0)]
-            tangent = tangent / np.linalg.norm(tangent) if np.linalg.norm(tangent) > 1e-9 else np.array([0.0, 0.0, 1.0])
-            direction = rng.normal(size=3)
-            direction -= direction.dot(tangent) * tangent
-            direction /= max(np.linalg.norm(direction), 1e-12)
-            if direction[2] < 0:
-                direction = -direction
-            center = effector[k] + rng.uniform(*SPHERE_OFFSET) * direction
-            radius = float(rng.uniform(*SPHERE_RADIUS))
-            near_body = bool(bodies) and float(np.min(distances(bodies, center[None, :])[0])) < radius + OBJECT_CLEARANCE
-            if not near_body and _sphere_gap(center, start_centers, start_radii) - radius >= start_margin \
-                    and _sphere_gap(center, work_centers, work_radii) - radius >= work_margin \
-                    and _box_gap(center, carried) - radius >= work_margin:
-                out.append(Sphere(center=center, radius=radius))
+        sphere = None
+        for ring in SPHERE_RINGS:
+            for _ in range(MAX_DRAWS):
+                k = int(slices[rng.integers(len(slices))])
+                tangent = effector[min(k + 1, L - 1)] - effector[max(k - 1, 0)]
+                norm = np.linalg.norm(tangent)
+                tangent = tangent / norm if norm > 1e-9 else np.array([0.0, 0.0, 1.0])
+                direction = rng.normal(size=3)
+                direction -= direction.dot(tangent) * tangent
+                direction /= max(np.linalg.norm(direction), 1e-12)
+                if direction[2] < 0:
+                    direction = -direction
+                center = effector[k] + rng.uniform(*ring) * direction
+                radius = float(rng.uniform(*SPHERE_RADIUS))
+                near_body = bool(bodies) and float(np.min(distances(bodies, center[None, :])[0])) < radius + OBJECT_CLEARANCE
+                if not near_body and _sphere_gap(center, start_centers, start_radii) - radius >= start_margin \
+                        and _sphere_gap(center, work_centers, work_radii) - radius >= work_margin \
+                        and _box_gap(center, carried) - radius >= work_margin:
+                    sphere = Sphere(center=center, radius=radius)
+                    break
+            if sphere is not None:
                 break
-        else:
+        if sphere is None:
             raise SceneError(f"draw_spheres: no sphere clear of the objects, the start and the task's work in "
-                             f"{MAX_DRAWS} draws")
+                             f"{MAX_DRAWS} draws at each of {len(SPHERE_RINGS)} offsets up to "
+                             f"{SPHERE_RINGS[-1][1] * 100:.0f} cm from the path")
+        out.append(sphere)
     return out
 
 
@@ -239,9 +261,10 @@ def path_spheres(problem, context, plan, count: int, grasp: np.ndarray | None = 
     carried = carried_boxes(context, state.p, state.R, grasp)
     margin = float(problem.settings.obstacle_margin)
     hand_c, hand_r = [np.zeros((0, 3))], [np.zeros(0)]
-    for g, _ in _switches(grasp):               # the hand (and what it holds) at every grasp and release
-        c = kin.centers(q[g][None, :])[0]
-        near = acting(g) & (np.linalg.norm(c - state.p[g], axis=1) <= HAND_REACH)
+    pour = np.flatnonzero(tilted_slices(context, state.p, state.R, grasp)).tolist()
+    for g in sorted({g for g, _ in _switches(grasp)} | set(pour)):
+        c = kin.centers(q[g][None, :])[0]       # the hand (and what it holds) at every grasp and release and while
+        near = acting(g) & (np.linalg.norm(c - state.p[g], axis=1) <= HAND_REACH)   # it pours: the task sets its pose
         hand_c.append(c[near])
         hand_r.append(radii_all[near])
     work_centers = np.vstack(hand_c + [state.p[work]])

@@ -18,7 +18,7 @@ objects:
     shape: box
     size: [0.08, 0.08, 0.10]
     fixed: true
-    avoid: arm                 # an obstacle of the planner's arm: the hand pours over it, never against it; the bottle may come close
+    avoid: true                # an obstacle of the planner's arm and of the bottle it carries: the bottle pours from over it
     colour: [0.8, 0.8, 0.9]
     # the glass +0.18 to +0.30 m in y and -0.04 to +0.10 m in x from the bottle: inside the demonstrations'
     # offsets (+0.18 to +0.38, -0.06 to +0.14)
@@ -54,7 +54,7 @@ success:                                      # thesis §6.2: poured over the gl
   all:
     - {no_contact: obstacles}
     - {no_contact: table}                 # the arm never presses on the table (it is in the planner's model too)
-    - {no_contact: glass}                 # nor on the glass (an obstacle of its planner's scene, avoid above)
+    - {no_contact: {with: glass, carried: true}}   # nor the arm or the bottle on the glass (avoid above)
     - {grasped: bottle}
     - tilted_over:
         object: bottle

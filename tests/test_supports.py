@@ -151,10 +151,14 @@ def test_a_task_body_marked_avoid_arm_reaches_the_scene_as_an_arm_obstacle():
     from dbnimit.execution import sample_contexts
     from dbnimit.task import Task
 
-    context = sample_contexts("pouring", 1, seed=3)[0]
+    text = open(tasks.path("pouring")).read()
+    assert "avoid: true " in text                     # the shipped glass: an obstacle of the arm and of the bottle
+    shipped = sample_contexts("pouring", 1, seed=3)[0]
+    assert not shipped.scene().arm_obstacles
+    assert any(np.allclose(o.center[:2], shipped.position("glass")[:2]) for o in shipped.scene().obstacles)
+    context = sample_contexts(Task.from_dict(yaml.safe_load(text.replace("avoid: true ", "avoid: arm "))), 1, seed=3)[0]
     scene = context.scene()
     assert len(scene.arm_obstacles) == 1 and not any(o is scene.arm_obstacles[0] for o in scene.obstacles)
     assert np.allclose(scene.arm_obstacles[0].center[:2], context.position("glass")[:2])
-    text = open(tasks.path("pouring")).read().replace("avoid: arm", "avoid: sometimes")
     with pytest.raises(ConfigError, match=r"glass.*avoid|avoid.*arm"):
-        Task.from_dict(yaml.safe_load(text))
+        Task.from_dict(yaml.safe_load(text.replace("avoid: true ", "avoid: sometimes ")))

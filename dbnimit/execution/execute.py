@@ -53,6 +53,9 @@ class Execution:
     frames: list[np.ndarray] = field(default_factory=list)
     body_distance: dict[str, np.ndarray] = field(default_factory=dict)
     """(K,) m per body: the robot's smallest signed distance to it (inf beyond 0.3 m)."""
+    carried_distance: dict[str, np.ndarray] = field(default_factory=dict)
+    """(K,) m per body: the held object's smallest signed distance to it (inf while nothing is held, for the held
+    object itself and beyond 0.3 m): what the carried object touches (``no_contact`` with ``carried: true``)."""
     seconds: float = 0.0
     slice_times: np.ndarray | None = None
     """(L,) s: when the executed motion passed each plan slice (NaN for slices skipped after a release).
@@ -150,10 +153,12 @@ class _Logger:
         self.t, self.q, self.tip, self.dist = [], [], [], []
         self.poses = {n: [] for n in names}
         self.body_dist = {n: [] for n in names}
+        self.carried_dist = {n: [] for n in names}
         #: the table is no body of the task's, but an arm pressing on it is a fact a task may judge (``no_contact``)
         self.table = "table" if "table" in world.body_names and "table" not in names else None
         if self.table:
             self.body_dist[self.table] = []
+            self.carried_dist[self.table] = []
         self.collisions: set[tuple[str, str]] = set()
         self.steps = 0
         #: where along the plan the commanded motion is (fractional slice index; NaN off the plan: a pause, a
@@ -173,6 +178,13 @@ class _Logger:
             self.body_dist[n].append(np.inf if n == w.held_object else w.closest_distance(n, max_distance=0.3))
         if self.table:
             self.body_dist[self.table].append(w.closest_distance(self.table, max_distance=0.3))
+        held = w.held_object
+        for n in self.carried_dist:
+            gap = np.inf
+            if held is not None and n != held:
+                points = w.client.getClosestPoints(w._body(held).body_id, w._body(n).body_id, 0.3)
+                gap = min((c[8] for c in points), default=np.inf)
+            self.carried_dist[n].append(gap)
         d = np.inf
         for ob in self.obstacles:
             d = min(d, w.closest_distance(ob, max_distance=0.3))
@@ -183,7 +195,6 @@ class _Logger:
         self.dist.append(d)
         if self.obstacles and d < 0.0:
             self.collisions.update(pair for pair in w.collisions(0.0) if pair[1] in self.obstacles)
-        held = w.held_object
         if held is not None and self.obstacles:     # the carried object is part of the arm while it is held
             body = w._body(held).body_id
             for ob in self.obstacles:
@@ -467,6 +478,7 @@ def execute(plan, context: Context, grasp: np.ndarray | None = None, robot: str 
         tip=np.asarray(log.tip),
         objects={n: np.asarray(v) for n, v in log.poses.items()},
         body_distance={n: np.asarray(v) for n, v in log.body_dist.items()},
+        carried_distance={n: np.asarray(v) for n, v in log.carried_dist.items()},
         events=events,
         obstacle_distance=np.asarray(log.dist),
         collisions=sorted(log.collisions),

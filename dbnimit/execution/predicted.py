@@ -145,6 +145,22 @@ def _settled(centre: np.ndarray, R: np.ndarray, half: np.ndarray, top: float
     return rest, R_rest, (float(np.degrees(tilt)), float(np.degrees(limit)))
 
 
+def _carried_gap(context: Context, box, spans: list[tuple[str, int, int]], poses: dict[str, np.ndarray]) -> np.ndarray:
+    """(L,) m: the carried object's smallest distance to ``box`` (a body's Box) while it is held (its surface
+    samples, as its clearance to the obstacles), inf elsewhere."""
+    L = len(next(iter(poses.values())))
+    gap = np.full(L, np.inf)
+    for name, start, end in spans:
+        if end <= start:
+            continue
+        local = box_points(context.size(name) / 2, _SAMPLES, surface=True)
+        R = Rotation.from_quat(poses[name][start:end, 3:]).as_matrix()
+        pts = np.einsum("kij,pj->kpi", R, local) + poses[name][start:end, None, :3]
+        sd, _ = distances([box], pts.reshape(-1, 3))
+        gap[start:end] = np.minimum(gap[start:end], sd[:, 0].reshape(end - start, -1).min(axis=1))
+    return gap
+
+
 def kinematic_execution(context: Context, t: np.ndarray, Q: np.ndarray, tip: np.ndarray, grasp: np.ndarray | None,
                         robot_clearance: np.ndarray, sphere_centers: np.ndarray | None = None,
                         sphere_radii: np.ndarray | None = None) -> Execution:
@@ -158,6 +174,7 @@ def kinematic_execution(context: Context, t: np.ndarray, Q: np.ndarray, tip: np.
     events: list[dict[str, Any]] = []
     held: tuple[str, np.ndarray, int] | None = None
     carried_clear = np.full(L, np.inf)
+    held_spans: list[tuple[str, int, int]] = []   # (object, first slice, end) of every carry
     obstacles = list(context.obstacles)
     placed: dict[str, np.ndarray] = {}
     topples: list = []
@@ -165,6 +182,7 @@ def kinematic_execution(context: Context, t: np.ndarray, Q: np.ndarray, tip: np.
     for index, closes in switches + [(L, None)]:
         if held is not None:   # carried rigidly from the slice it was taken up to this switch
             name, tip_T_obj, start = held
+            held_spans.append((name, start, min(index + 1, L)))
             for k in range(start, min(index + 1, L)):
                 T = tip[k] @ tip_T_obj
                 poses[name][k] = np.concatenate([T[:3, 3], Rotation.from_matrix(T[:3, :3]).as_quat()])
@@ -206,24 +224,25 @@ def kinematic_execution(context: Context, t: np.ndarray, Q: np.ndarray, tip: np.
                 topples.append((*tipped, name, int(index)))
             placed[name] = rest
             poses[name][index + 1:] = np.concatenate([rest, Rotation.from_matrix(R).as_quat()])
-    body_distance = {}
-    if sphere_centers is not None and sphere_radii is not None:
-        from ..scene import Box
+    body_distance, carried_distance = {}, {}
+    from ..scene import Box
 
-        for n in names:
-            if not context.spec.bodies[n].collides:
-                continue
-            centre, R, half = _box_of(context, n)
-            box = Box(center=centre, half_extents=half, orientation=Rotation.from_matrix(R).as_quat())
+    grasped = {e["object"] for e in events if e["action"] == "grasp"}
+    for n in names:
+        if not context.spec.bodies[n].collides:
+            continue
+        centre, R, half = _box_of(context, n)
+        box = Box(center=centre, half_extents=half, orientation=Rotation.from_matrix(R).as_quat())
+        if sphere_centers is not None and sphere_radii is not None:
             sd, _ = distances([box], sphere_centers.reshape(-1, 3))
             per = (sd[:, 0].reshape(sphere_centers.shape[:2]) - np.asarray(sphere_radii)[None, :]).min(axis=1)
-            if n in {e["object"] for e in events if e["action"] == "grasp"}:
-                per = np.full(L, np.inf)   # the grasped object is meant to be touched
-            body_distance[n] = per
+            body_distance[n] = np.full(L, np.inf) if n in grasped else per   # the grasped object is meant to be touched
+        if n not in grasped:
+            carried_distance[n] = _carried_gap(context, box, held_spans, poses)
     ex = Execution(task=context.task, context=context, t=np.asarray(t, float), q=np.asarray(Q, float),
                    tip=np.asarray(tip, float), objects=poses, events=events,
                    obstacle_distance=np.minimum(np.asarray(robot_clearance, float), carried_clear),
-                   collisions=[], body_distance=body_distance)
+                   collisions=[], body_distance=body_distance, carried_distance=carried_distance)
     ex.toppled = topples   # (tilt deg, tipping angle deg, object, release sample) of every release that tips over
     return ex
 

@@ -1,0 +1,40 @@
+"""The bench's random spheres: the hand kept clear while it pours (its pose is the task's there), and a sphere
+drawn farther from the path only when no sphere fits nearer."""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from dbnimit.bench import _path_spheres as ps
+from dbnimit.execution.contexts import default_context
+
+L = 40
+
+
+def test_the_pour_is_the_slices_the_bottle_tilts_past_the_asked_angle_and_half_of_it_is_work():
+    context = default_context("pouring")
+    bottle = context.position("bottle")
+    tilt = np.r_[np.zeros(10), np.linspace(0, 100, 10), np.full(10, 100), np.linspace(100, 0, 10)]   # degrees
+    tool_R = Rotation.from_euler("x", tilt[:, None], degrees=True).as_matrix()
+    tool_p = np.tile(bottle, (L, 1))
+    grasp = np.r_[np.zeros(5), np.ones(L - 5)]                  # takes the bottle at slice 5, never lets go
+    pour = ps.tilted_slices(context, tool_p, tool_R, grasp)
+    half = ps.tilted_slices(context, tool_p, tool_R, grasp, 0.5)
+    assert np.array_equal(pour, tilt >= 70 - 1e-9) and np.array_equal(half, tilt >= 35 - 1e-9)
+    assert not ps.tilted_slices(default_context("pick_and_place"), tool_p, tool_R, grasp).any()  # no tilted_over
+
+
+def test_a_sphere_is_drawn_in_the_next_ring_only_when_the_work_leaves_no_room_nearer_the_path():
+    path = np.c_[np.linspace(0.3, 0.6, 50), np.zeros(50), np.full(50, 1.0)]
+    rng = np.random.default_rng(0)
+    near, = ps.draw_spheres(path, [], np.zeros((0, 3)), np.zeros(0), 0.02, 1, rng)
+    gap = np.min(np.linalg.norm(path - near.center, axis=1))
+    assert gap <= ps.SPHERE_RINGS[0][1] + 1e-9
+    # the hand's spheres at the work slices fill a 6 cm tube around the whole path: the first ring has no room
+    work = path[::2]
+    far, = ps.draw_spheres(path, [], np.zeros((0, 3)), np.zeros(0), 0.02, 1, np.random.default_rng(0),
+                           work_centers=work, work_radii=np.full(len(work), 0.06 - 0.05))
+    gap = np.min(np.linalg.norm(path - far.center, axis=1))
+    assert ps.SPHERE_RINGS[0][1] < gap <= ps.SPHERE_RINGS[-1][1] + 1e-9
+    assert np.min(np.linalg.norm(work - far.center, axis=1) - 0.01 - far.radius) >= 0.02
