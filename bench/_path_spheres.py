@@ -16,10 +16,11 @@ A draw is rejected and drawn again (at most MAX_DRAWS times per ring, then a Sce
   over its top) or of a fixed body (the glass; the whiteboard's four corners, its targets);
 - come within the task's obstacle margin of the robot's collision spheres at its start configuration (closer than
   that the start prior fights the hinge; inside, ``reproduce`` refuses the start);
-- come within the task's obstacle margin (at least OBJECT_CLEARANCE) of the hand's collision spheres (those within
-  HAND_REACH of the tool point) at every grasp and release switch and at every slice the free plan pours (a task whose
-  success asks the carried object to tilt over a body, ``tilted_over``: tilted past the angle it asks), where the
-  task sets the hand's pose; or of the tool point and the carried object's box at any *work slice* of the free plan
+- come within the task's obstacle margin (at least OBJECT_CLEARANCE) of the robot's collision spheres (and the
+  carried object's) at every grasp and release switch and at every slice the free plan pours (a task whose success
+  asks the carried object to tilt over a body, ``tilted_over``: tilted past the angle it asks): the task sets the
+  hand's pose there, and a 6-DoF arm has no other shape for it (pouring beside a sphere in Zora's forearm failed);
+  or of the tool point and the carried object's box at any *work slice* of the free plan
   (:func:`work_slices`): the approach to every grasp and release switch of the learned grasp and the way out of it
   (the contiguous slices around the switch with the tool within APPROACH_REACH = 10 cm of where it is at the switch:
   the demonstrators come down and leave over 10 cm), and every slice the free plan tilts the carried object past
@@ -37,8 +38,6 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-
-from dbnimit.execution.reach import HAND_REACH  # the hand: the spheres this close to the tool point
 
 __all__ = ["SPHERE_RADIUS", "SPHERE_OFFSET", "SPHERE_WINDOW", "OBJECT_CLEARANCE", "APPROACH_REACH", "MAX_DRAWS", "SPHERE_RINGS",
            "tilted_slices",
@@ -260,15 +259,14 @@ def path_spheres(problem, context, plan, count: int, grasp: np.ndarray | None = 
     work = work_slices(context, state.p, state.R, grasp)
     carried = carried_boxes(context, state.p, state.R, grasp)
     margin = float(problem.settings.obstacle_margin)
-    hand_c, hand_r = [np.zeros((0, 3))], [np.zeros(0)]
+    arm_c, arm_r = [np.zeros((0, 3))], [np.zeros(0)]
     pour = np.flatnonzero(tilted_slices(context, state.p, state.R, grasp)).tolist()
     for g in sorted({g for g, _ in _switches(grasp)} | set(pour)):
-        c = kin.centers(q[g][None, :])[0]       # the hand (and what it holds) at every grasp and release and while
-        near = acting(g) & (np.linalg.norm(c - state.p[g], axis=1) <= HAND_REACH)   # it pours: the task sets its pose
-        hand_c.append(c[near])
-        hand_r.append(radii_all[near])
-    work_centers = np.vstack(hand_c + [state.p[work]])
-    work_radii = np.concatenate(hand_r + [np.zeros(int(work.sum()))])
+        on = acting(g)                          # the arm (and what it holds) at every grasp and release and while
+        arm_c.append(kin.centers(q[g][None, :])[0][on])   # it pours: the task sets the hand's pose there, and a
+        arm_r.append(radii_all[on])                        # 6-DoF arm has no other shape for it
+    work_centers = np.vstack(arm_c + [state.p[work]])
+    work_radii = np.concatenate(arm_r + [np.zeros(int(work.sum()))])
     rng = np.random.default_rng([int(context.seed or 0), count])
     return draw_spheres(state.p, keep_out(context), centers, radii_all[first], margin, count, rng, work=work,
                         work_centers=work_centers, work_radii=work_radii,
