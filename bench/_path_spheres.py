@@ -27,19 +27,23 @@ A draw is rejected and drawn again (at most MAX_DRAWS times per ring, then a Sce
   half that angle (tilting in, pouring, tilting back). The carried object rides on the tool from the grasp switch
   with the transform the free plan grasps it with.
 
-So the free plan needs no change to grasp, to release or to pour: the obstacle factor is idle there, and every
+- for a task whose success asks a surface wiped (``covers``: the whiteboard), leave the free plan less than the
+  fraction it asks wiped at the slices where its arm keeps the obstacle margin from the spheres drawn so far
+  (:func:`coverage_kept`).
+
+So the free plan needs no change to grasp, to release or to pour, and keeps the wiping it needs: the obstacle factor is idle there, and every
 scene has a clear grasp and a clear place; what the sphere asks of the plan is a detour between them. Work
-slices are not drawn from. Spheres may cut into the table or the whiteboard (the sponge cannot wipe under them)
-and may overlap each other.
+slices are not drawn from. Spheres may cut into the table or the whiteboard (the sponge cannot wipe under them:
+the coverage rule above counts that) and may overlap each other.
 """
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 
-__all__ = ["SPHERE_RADIUS", "SPHERE_OFFSET", "SPHERE_WINDOW", "OBJECT_CLEARANCE", "APPROACH_REACH", "MAX_DRAWS", "SPHERE_RINGS",
+__all__ = ["SPHERE_RADIUS", "SPHERE_OFFSET", "SPHERE_WINDOW", "OBJECT_CLEARANCE", "APPROACH_REACH", "MAX_DRAWS", "SPHERE_RINGS", "coverage_kept",
            "tilted_slices",
            "keep_out", "work_slices", "carried_boxes", "draw_spheres", "path_spheres"]
 
@@ -82,12 +86,17 @@ def _switches(grasp: np.ndarray | None) -> list[tuple[int, bool]]:
     return grasp_switches(grasp)
 
 
-def _tilted_over(tree: Any) -> list[dict]:
-    """The parameters of every ``tilted_over`` predicate of a success tree."""
-    (name, value), = tree.items()
-    if name in ("all", "any"):
-        return [p for child in value for p in _tilted_over(child)]
-    return [value] if name == "tilted_over" else []
+def _predicates(tree: Any, name: str) -> list[dict]:
+    """The parameters of every ``name`` predicate of a success tree."""
+    (key, value), = tree.items()
+    if key in ("all", "any"):
+        return [p for child in value for p in _predicates(child, name)]
+    return [value] if key == name else []
+
+
+def _success_predicates(context, name: str) -> list[dict]:
+    spec = context.spec
+    return _predicates(spec.success.tree, name) if spec is not None and spec.success is not None else []
 
 
 def carried_boxes(context, tool_p: np.ndarray, tool_R: np.ndarray, grasp: np.ndarray | None) -> list:
@@ -143,8 +152,7 @@ def tilted_slices(context, tool_p: np.ndarray, tool_R: np.ndarray, grasp: np.nda
     from scipy.spatial.transform import Rotation
 
     out = np.zeros(len(tool_p), bool)
-    spec = context.spec
-    tilts = _tilted_over(spec.success.tree) if spec is not None and spec.success is not None else []
+    tilts = _success_predicates(context, "tilted_over")
     if not tilts:
         return out
     for j, box in enumerate(carried_boxes(context, tool_p, tool_R, grasp)):
@@ -158,11 +166,13 @@ def tilted_slices(context, tool_p: np.ndarray, tool_R: np.ndarray, grasp: np.nda
 def draw_spheres(effector: np.ndarray, bodies: list, start_centers: np.ndarray, start_radii: np.ndarray,
                  start_margin: float, count: int, rng: np.random.Generator, work: np.ndarray | None = None,
                  work_centers: np.ndarray | None = None, work_radii: np.ndarray | None = None,
-                 work_bodies: list = (), work_margin: float = OBJECT_CLEARANCE) -> list:
+                 work_bodies: list = (), work_margin: float = OBJECT_CLEARANCE,
+                 accept: Callable[[list], bool] | None = None) -> list:
     """``count`` spheres near the effector path (L, 3), drawn as the module docstring says: clear of ``bodies``
     by OBJECT_CLEARANCE, of the start's spheres by ``start_margin``, of the work slices' robot spheres
     (``work_centers`` (W, 3), ``work_radii`` (W,)) and carried boxes (``work_bodies``) by ``work_margin``, never
-    at a slice ``work`` (L,) marks; a SceneError when MAX_DRAWS draws of one sphere were all rejected."""
+    at a slice ``work`` (L,) marks, and (``accept``) keeping what the task needs with the spheres drawn so far; a
+    SceneError when MAX_DRAWS draws of one sphere were all rejected in every ring."""
     from dbnimit.errors import SceneError
     from dbnimit.geometry import distances
     from dbnimit.scene import Sphere
@@ -199,7 +209,8 @@ def draw_spheres(effector: np.ndarray, bodies: list, start_centers: np.ndarray, 
                 near_body = bool(bodies) and float(np.min(distances(bodies, center[None, :])[0])) < radius + OBJECT_CLEARANCE
                 if not near_body and _sphere_gap(center, start_centers, start_radii) - radius >= start_margin \
                         and _sphere_gap(center, work_centers, work_radii) - radius >= work_margin \
-                        and _box_gap(center, carried) - radius >= work_margin:
+                        and _box_gap(center, carried) - radius >= work_margin \
+                        and (accept is None or accept(out + [Sphere(center=center, radius=radius)])):
                     sphere = Sphere(center=center, radius=radius)
                     break
             if sphere is not None:
@@ -268,6 +279,38 @@ def path_spheres(problem, context, plan, count: int, grasp: np.ndarray | None = 
     work_centers = np.vstack(arm_c + [state.p[work]])
     work_radii = np.concatenate(arm_r + [np.zeros(int(work.sum()))])
     rng = np.random.default_rng([int(context.seed or 0), count])
+    covers = _success_predicates(context, "covers")
+    accept = None
+    if covers and context.forbidden is None:
+        active = np.array([acting(k) for k in range(len(q))])
+        accept = coverage_kept(context, covers[0], state.p, kin.centers(q), radii_all, active, margin)
     return draw_spheres(state.p, keep_out(context), centers, radii_all[first], margin, count, rng, work=work,
                         work_centers=work_centers, work_radii=work_radii,
-                        work_bodies=[b for b, w in zip(carried, work) if w and b is not None])
+                        work_bodies=[b for b, w in zip(carried, work) if w and b is not None], accept=accept)
+
+
+def coverage_kept(context, p: dict, tool_p: np.ndarray, centers: np.ndarray, radii: np.ndarray, active: np.ndarray,
+                  margin: float) -> Callable[[list], bool]:
+    """For a task whose success asks a surface wiped (``covers`` with parameters ``p``): whether the free plan (tool
+    points (L, 3), the robot's sphere centres (L, S, 3), radii (S,), acting (L, S)) still wipes the fraction the task
+    asks at the slices where its arm keeps ``margin`` from the spheres: so a plan that only lifts the sponge off
+    where the spheres are still does the task (the sponge cannot wipe under a sphere that cuts into the board)."""
+    from scipy.spatial.transform import Rotation
+
+    from dbnimit.predicates.covers import swept_cells
+
+    surface = p["surface"]
+    local = Rotation.from_quat(context.orientation(surface)).inv().apply(tool_p - context.position(surface))
+    touching = np.abs(local[:, 2]) <= p["contact"]
+    size = tuple(float(v) for v in context.size(surface)[:2])
+    footprint = np.asarray(context.spec.tool.footprint, float)
+
+    def kept(spheres: list) -> bool:
+        gap = np.full(len(tool_p), np.inf)
+        for s in spheres:
+            d = np.linalg.norm(centers - s.center, axis=2) - radii[None, :] - s.radius
+            gap = np.minimum(gap, np.where(active, d, np.inf).min(axis=1))
+        return float(swept_cells(local[:, :2], touching & (gap >= margin), size, footprint, p["cell"]).mean()) \
+            >= p["fraction"]
+
+    return kept

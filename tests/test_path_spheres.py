@@ -38,3 +38,33 @@ def test_a_sphere_is_drawn_in_the_next_ring_only_when_the_work_leaves_no_room_ne
     gap = np.min(np.linalg.norm(path - far.center, axis=1))
     assert ps.SPHERE_RINGS[0][1] < gap <= ps.SPHERE_RINGS[-1][1] + 1e-9
     assert np.min(np.linalg.norm(work - far.center, axis=1) - 0.01 - far.radius) >= 0.02
+
+
+def _zigzag(context, L: int = 120) -> np.ndarray:
+    """Tool points (L, 3) wiping the board in vertical strokes (a sponge's width apart), on its surface."""
+    size = context.size("board")[:2]
+    xs = np.linspace(0.05, size[0] - 0.05, 4)
+    corners = []
+    for i, x in enumerate(xs):
+        ys = (0.03, size[1] - 0.03) if i % 2 == 0 else (size[1] - 0.03, 0.03)
+        corners += [(x, ys[0]), (x, ys[1])]
+    s = np.linspace(0, len(corners) - 1, L)
+    k = np.minimum(s.astype(int), len(corners) - 2)
+    local = (1 - (s - k))[:, None] * np.array(corners)[k] + (s - k)[:, None] * np.array(corners)[k + 1]
+    R = Rotation.from_quat(context.orientation("board"))
+    return R.apply(np.c_[local, np.zeros(L)]) + context.position("board")
+
+
+def test_spheres_that_leave_the_free_plan_less_than_the_asked_coverage_are_not_drawn():
+    from dbnimit.scene import Sphere
+
+    context = default_context("whiteboard")
+    covers, = ps._success_predicates(context, "covers")
+    tool = _zigzag(context)
+    centres, active = tool[:, None, :], np.ones((len(tool), 1), bool)   # the hand: one 1 cm sphere at the tool
+    kept = ps.coverage_kept(context, covers, tool, centres, np.array([0.01]), active, 0.01)
+    assert kept([])                                                       # the free zig-zag wipes >= 90 %
+    middle = context.position("board") + Rotation.from_quat(context.orientation("board")).apply(
+        np.r_[context.size("board")[:2] / 2, 0.0])
+    assert not kept([Sphere(center=middle, radius=0.08)])                 # in front of the board's middle
+    assert kept([Sphere(center=middle + [0.0, 0.0, 0.5], radius=0.08)])   # half a metre above it
