@@ -18,6 +18,11 @@ dbnimit (their licences are their authors'); docs/perception.md names public set
   with its printed and with its apparent side (printed minus twice the ink spread, measured by
   :func:`~dbnimit.perception.calibration.ink_spread` from these photos); markers more than 10° off (flips) read
   alone and with the branch their board neighbours choose.
+- *Marker centres* (ChArUco): one ``cv2.solvePnP`` over the markers' centres alone — each the crossing of its
+  detected corners' diagonals after undistortion, the exact image of the centre under perspective and unmoved by
+  ink spread or by the marker's size — and each estimate's signed error along the viewing ray. It tells a misfit
+  of the markers' sizes (which the centres do not see) from one of the board's marker layout against its
+  chessboard corners (which they do).
 """
 
 from __future__ import annotations
@@ -85,6 +90,31 @@ def _T(rvec, tvec) -> np.ndarray:
 
 def _rot_deg(A: np.ndarray, B: np.ndarray) -> float:
     return float(np.degrees((Rotation.from_matrix(A[:3, :3]).inv() * Rotation.from_matrix(B[:3, :3])).magnitude()))
+
+
+def _centre_pixels(detections, K: CameraIntrinsics) -> np.ndarray:
+    """(k, 2) each marker's centre in the undistorted image: the crossing of its corners' diagonals."""
+    out = []
+    for d in detections:
+        u = cv2.undistortPoints(np.asarray(d.corners, float).reshape(-1, 1, 2), K.K, K.dist, P=K.K).reshape(4, 2)
+        h = np.hstack([u, np.ones((4, 1))])
+        x = np.cross(np.cross(h[0], h[2]), np.cross(h[1], h[3]))
+        out.append(x[:2] / x[2])
+    return np.array(out)
+
+
+def _layout_scale(detections, compound, K: CameraIntrinsics, camera_T_board: np.ndarray) -> float:
+    """How much larger (relative) the markers' centres are laid out than declared, about their mean, on the board
+    plane where the chessboard corners' pose puts it: each centre's ray met with that plane, then the least-squares
+    scale of the offsets from the declared centres."""
+    pixels = _centre_pixels(detections, K)
+    rays = np.c_[(pixels - [K.cx, K.cy]) / [K.fx, K.fy], np.ones(len(pixels))]
+    R, t = camera_T_board[:3, :3], camera_T_board[:3, 3]
+    n = R[:, 2]
+    found = ((rays * ((n @ t) / (rays @ n))[:, None]) - t) @ R           # rows: R.T (s ray - t), board frame
+    declared = np.array([compound.compound_T_markers[d.marker_id][:3, 3] for d in detections])
+    arm = (declared - declared.mean(axis=0))[:, :2].ravel()
+    return float(arm @ (found - declared)[:, :2].ravel() / (arm @ arm))
 
 
 def photos_study(folder: Path, board_file: Path | None = None) -> dict:
@@ -156,7 +186,9 @@ def _charuco_poses(photos, views, spec: BoardSpec, K: CameraIntrinsics, intrinsi
     noise = CornerNoiseModel(corner_sigma=spread[1], edge_scale=spread[2]) if spread is not None else CornerNoiseModel()
     printed = MarkerDetector(spec.dictionary, K, None, compound.marker_lengths)
     measured = MarkerDetector(spec.dictionary, K, None, {i: apparent for i in compound.marker_ids})
-    board_err, plain_err, printed_err, apparent_err = [], [], [], []
+    board_err, plain_err, centres_err, printed_err, apparent_err = [], [], [], [], []
+    depth = {"board": [], "plain": [], "centres": []}     # signed error along the viewing ray (m)
+    layout = []
     flips = neighbour_flips = markers = unreported = reported = 0
     for label, image in photos:
         truth = references.get(label)
@@ -186,10 +218,22 @@ def _charuco_poses(photos, views, spec: BoardSpec, K: CameraIntrinsics, intrinsi
         _, rvec, tvec = cv2.solvePnP(obj, img, K.K, K.dist, flags=cv2.SOLVEPNP_ITERATIVE)
         P = _T(rvec, tvec)
         plain_err.append((float(np.linalg.norm(P[:3, 3] - truth[:3, 3])), _rot_deg(P, truth)))
+        ray = truth[:3, 3] / np.linalg.norm(truth[:3, 3])
+        depth["board"].append(float((obs.position - truth[:3, 3]) @ ray))
+        depth["plain"].append(float((P[:3, 3] - truth[:3, 3]) @ ray))
+        if len(dets) >= 4:
+            centres = np.array([compound.compound_T_markers[d.marker_id][:3, 3] for d in dets])
+            _, rvec, tvec = cv2.solvePnP(centres, _centre_pixels(dets, K), K.K, None, flags=cv2.SOLVEPNP_ITERATIVE)
+            centres_err.append(float(np.linalg.norm(tvec.ravel() - truth[:3, 3])))
+            layout.append(_layout_scale(dets, compound, K, truth))
+            depth["centres"].append(float((tvec.ravel() - truth[:3, 3]) @ ray))
     b, p = np.array(board_err), np.array(plain_err)
     return {"intrinsics_from": intrinsics_from, "views": len(b),
             "distance_m": [float(b[:, 2].min()), float(b[:, 2].max())] if len(b) else None,
             "board_mm": 1e3 * b[:, 0], "plain_pnp_mm": 1e3 * p[:, 0], "board_deg": b[:, 1], "plain_pnp_deg": p[:, 1],
+            "centres_pnp_mm": 1e3 * np.array(centres_err),
+            "depth_error_mm": {k: 1e3 * float(np.median(v)) if v else None for k, v in depth.items()},
+            "marker_layout_scale_pct": 100 * np.array(layout),
             "ink_spread_mm": None if spread is None else 1e3 * spread[0],
             "marker_printed_mm": 1e3 * float(np.median(printed_err)) if printed_err else None,
             "marker_apparent_mm": 1e3 * float(np.median(apparent_err)) if apparent_err else None,
@@ -232,6 +276,9 @@ def print_photos(study: dict) -> None:
         print("|---|---|---|")
         print(f"| board as one body (mm) | {np.median(b):.2f} | {b.max():.2f} |")
         print(f"| one PnP over all marker corners (mm) | {np.median(p):.2f} | {p.max():.2f} |")
+        c = poses["centres_pnp_mm"]
+        if len(c):
+            print(f"| one PnP over the marker centres only (mm) | {np.median(c):.2f} | {c.max():.2f} |")
         print(f"| board as one body (deg) | {np.median(poses['board_deg']):.2f} | {poses['board_deg'].max():.2f} |")
         print(f"| one PnP over all marker corners (deg) | {np.median(poses['plain_pnp_deg']):.2f} | "
               f"{poses['plain_pnp_deg'].max():.2f} |")
@@ -241,6 +288,16 @@ def print_photos(study: dict) -> None:
               f"flips alone / by neighbours {poses['flips']} / {poses['flips_with_neighbours']} of {poses['markers']}; "
               f"alone: flips not reported {poses['lone_flips_unreported']}, reported ambiguous "
               f"{poses['lone_reported_ambiguous']}")
+        dz = poses["depth_error_mm"]
+        print("signed error along the viewing ray, median (mm; < 0: nearer than the chessboard corners put it): "
+              + ", ".join(f"{name} {dz[key]:+.2f}" for key, name in (("board", "board as one body"),
+                                                                   ("plain", "PnP over marker corners"),
+                                                                   ("centres", "PnP over marker centres"))
+                          if dz[key] is not None))
+        scale = poses["marker_layout_scale_pct"]
+        if len(scale):
+            print(f"the markers' centres laid out {np.median(scale):+.3f} % (median; {scale.min():+.3f} to "
+                  f"{scale.max():+.3f} %) larger than declared, on the plane the chessboard corners put the board")
 
 
 def to_json(study: dict) -> dict:
