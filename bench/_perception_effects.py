@@ -5,7 +5,8 @@ noise, ink spread, hand-held motion blur) of a printed ChArUco board rendered wi
 Per effect: the camera is calibrated from board views (``dbnimit calibrate``'s functions), then other views at
 0.4–1.2 m are perceived with the calibrated intrinsics: the board as one body against one plain
 ``cv2.solvePnP`` over all marker corners, each marker's position with its printed and with its apparent size
-(ink spread measured by the calibration), orientation flips (> 10° off) and error / predicted σ.
+(ink spread measured by the calibration), orientation flips (> 10° off) and error / predicted σ — for the board
+also whitened by its predicted 3 × 3 position covariance (:func:`_whitened`).
 """
 
 from __future__ import annotations
@@ -39,6 +40,15 @@ EFFECTS = {
     "hand-held motion blur (4 px)": {"motion_px": 4.0},
 }
 TO_SIGMA = np.sqrt(np.pi / 8.0)   # mean norm of a 3-D Gaussian error = σ √(8/π)
+CHI3_MEDIAN = 1.5382              # median of the norm of a 3-D standard normal: √(χ²₃ median 2.366)
+
+
+def _whitened(error: np.ndarray, covariance: np.ndarray | None) -> float | None:
+    """√(eᵀ Σ⁻¹ e) / its median for a correct Σ: 1 in the median whatever the shape of Σ. (``|e| √(π/8) / σ``
+    with one per-axis σ is 1 only for round errors; for a board's, nearly all along the ray, it is ~0.73.)"""
+    if covariance is None:
+        return None
+    return float(np.sqrt(error @ np.linalg.solve(covariance, error))) / CHI3_MEDIAN
 
 
 def _pose(rng: np.random.Generator, distance: tuple[float, float], tilt: float) -> np.ndarray:
@@ -87,6 +97,7 @@ def effect_row(name: str, effect: dict, calibration_views: int, pose_views: int,
     compound = board_compound("board", SPEC)
     cals, fx_over_std = [], []
     ours, plain, ratio_board, ratio_board_one, ratio_board_exact = [], [], [], [], []
+    white_board, white_board_exact = [], []
     marker_printed, marker_apparent, ratio_marker, ratio_marker_one, flips, neighbour_flips, markers = \
         [], [], [], [], 0, 0, 0
     unreported, reported, reported_wrong = 0, 0, 0
@@ -142,12 +153,14 @@ def effect_row(name: str, effect: dict, calibration_views: int, pose_views: int,
             e = float(np.linalg.norm(obs.position - truth[:3, 3]))
             ours.append((e, _rot_error(obs.world_T_compound, truth)))
             ratio_board.append(e * TO_SIGMA / obs.sigma_position)
+            white_board.append(_whitened(obs.position - truth[:3, 3], obs.position_covariance))
             ratio_board_one.append(e * TO_SIGMA
                                    / observe_compound(compound, dets, one_number, intrinsics=K).sigma_position)
             exact_dets = exact.detect(image)
             if len(exact_dets) >= 4:
                 o = observe_compound(compound, exact_dets, corner_only, intrinsics=camera)
                 ratio_board_exact.append(float(np.linalg.norm(o.position - truth[:3, 3])) * TO_SIGMA / o.sigma_position)
+                white_board_exact.append(_whitened(o.position - truth[:3, 3], o.position_covariance))
             P = _plain_pnp(dets, K)
             plain.append((float(np.linalg.norm(P[:3, 3] - truth[:3, 3])), _rot_error(P, truth)))
     ours, plain = np.array(ours), np.array(plain)
@@ -165,6 +178,8 @@ def effect_row(name: str, effect: dict, calibration_views: int, pose_views: int,
             "marker_corner_sigma_px": median([c.marker_corner_sigma for c in cals]),
             "edge_sigma_scale": median([c.edge_sigma_scale for c in cals]),
             "board_error_over_sigma_true_intrinsics": float(np.median(ratio_board_exact)),
+            "board_whitened_error": median(white_board),
+            "board_whitened_error_true_intrinsics": median(white_board_exact),
             "board_mm": 1e3 * float(np.median(ours[:, 0])), "plain_pnp_mm": 1e3 * float(np.median(plain[:, 0])),
             "board_deg": float(np.degrees(np.median(ours[:, 1]))), "plain_pnp_deg": float(np.degrees(np.median(plain[:, 1]))),
             "marker_printed_mm": 1e3 * float(np.median(marker_printed)),
@@ -220,15 +235,20 @@ def record_rows(frames: int, rng: np.random.Generator) -> list[dict]:
     return rows
 
 
+def _fmt(value: float | None) -> str:
+    return "-" if value is None else f"{value:.2f}"
+
+
 def print_effects(rows: list[dict], record: list[dict]) -> None:
     print("\nReal-camera effects (ChArUco 7x5, 40 mm squares, 30 mm markers; 640x480, f = 600 px; calibrated, then "
           "perceived at 0.4-1.2 m with the calibrated intrinsics):")
     print("| effect | calib. views / RMS (px) | fx error (abs) / its σ | ink spread (mm) | marker corner σ (px) | board: ours / plain "
           "PnP (mm) | board (deg) | marker position, printed / apparent size (mm) | flips alone / by neighbours | "
           "error/σ marker / board "
-          "(one-number σ) | error/σ marker / board (edge-fit σ) | board error/σ, true intrinsics | lone markers: "
-          "flips not reported / reported ambiguous (of them > 10° off) |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+          "(one-number σ) | error/σ marker / board (edge-fit σ) | board error/σ, true intrinsics | board whitened "
+          "error, calibrated / true intrinsics | lone markers: flips not reported / reported ambiguous (of them > 10° "
+          "off) |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     for r in rows:
         spread = "-" if r["ink_spread_mm"] is None else f"{r['ink_spread_mm']:.2f}"
         print(f"| {r['effect']} | {r['views']:.0f} / {r['rms_px']:.3f} | {r['fx_error_pct']:.2f} % / "
@@ -239,6 +259,7 @@ def print_effects(rows: list[dict], record: list[dict]) -> None:
               f"{r['marker_error_over_sigma_one_number']:.2f} / {r['board_error_over_sigma_one_number']:.2f} | "
               f"{r['marker_error_over_sigma']:.2f} / {r['board_error_over_sigma']:.2f} | "
               f"{r['board_error_over_sigma_true_intrinsics']:.2f} | "
+              f"{_fmt(r['board_whitened_error'])} / {_fmt(r['board_whitened_error_true_intrinsics'])} | "
               f"{r['lone_flips_unreported']} / {r['lone_reported_ambiguous']} ({r['lone_reported_ambiguous_wrong']}) |")
     print("\nrecord on independent photos, on a hand-held video and on one photo (the board recorded; errors vs truth):")
     print("| frames | chosen | recorded board (mm) median / worst | per-frame estimate (mm) | ratio | jumps reported "

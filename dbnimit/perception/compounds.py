@@ -78,6 +78,7 @@ class CompoundObservation:
     alternative_position: np.ndarray | None = None  # the planar-ambiguity twin of a single-marker estimate
     alternative_quat: np.ndarray | None = None
     ambiguous: bool = False     # a lone marker whose two IPPE solutions its corners cannot tell apart (flips)
+    position_covariance: np.ndarray | None = None   # (3, 3) m², world frame: the joint pose's, under a corner model
 
     @property
     def world_T_compound(self) -> np.ndarray:
@@ -165,6 +166,7 @@ class JointPose:
     corner_sigma: float          # px: robust scale (1.4826 MAD) of the weighted corner residuals
     sigma_position: float        # m, RMS per-axis, from the PnP's covariance at that corner noise
     sigma_rotation: float        # rad
+    position_covariance: np.ndarray | None = None   # (3, 3) m², world frame; sigma_position² = its trace / 3
 
 
 def compound_pnp(compound: Compound, detections: Sequence[MarkerDetection], intrinsics: CameraIntrinsics,
@@ -257,9 +259,17 @@ def compound_pnp(compound: Compound, detections: Sequence[MarkerDetection], intr
             cov = np.full((6, 6), np.inf)
         Jl = _left_jacobian(x[:3])      # the rotation error exp(δθ) R = exp(rvec + δ): δθ = J_l(rvec) δ
         cov_r = Jl @ cov[:3, :3] @ Jl.T
-        focal = corner_noise.focal_term(float(np.linalg.norm(x[3:]))) if corner_noise is not None else 0.0
+        cov_t = cov[3:, 3:]
+        if corner_noise is not None:    # the calibration's own uncertainty: d σ_f along the ray, d σ_c across it
+            ray = x[3:] / max(float(np.linalg.norm(x[3:])), 1e-9)
+            along = np.outer(ray, ray)
+            d2 = float(x[3:] @ x[3:])
+            cov_t = cov_t + d2 * (corner_noise.focal_sigma ** 2 * along
+                                  + corner_noise.principal_sigma ** 2 * (np.eye(3) - along))
+        R_wc = world_T_camera[:3, :3]
         return JointPose(world_T_camera @ camera_T_compound, [d.marker_id for d in kept], dropped, sigma,
-                         float(np.sqrt(np.trace(cov[3:, 3:]) / 3.0 + focal)), float(np.sqrt(np.trace(cov_r) / 3.0)))
+                         float(np.sqrt(max(np.trace(cov_t), 0.0) / 3.0)), float(np.sqrt(np.trace(cov_r) / 3.0)),
+                         R_wc @ cov_t @ R_wc.T)
 
     kept = list(detections)
     least = (len(kept) + 1) // 2            # never fewer than half of the markers seen
@@ -358,6 +368,7 @@ def observe_compound(compound: Compound, detections: Iterable[MarkerDetection],
 
     p, q = fused(chosen)
     used = [d.marker_id for d in own]
+    covariance = None
     if intrinsics is not None and len(own) > 1:
         joint = compound_pnp(compound, own, intrinsics, pose_to_matrix(p, q), noise if corner_model else None)
         if joint is not None:
@@ -366,6 +377,7 @@ def observe_compound(compound: Compound, detections: Iterable[MarkerDetection],
             sig_p, sig_r, used = sig_p[keep], sig_r[keep], joint.marker_ids
             if corner_model:     # the joint pose's own covariance under the corner noise
                 sig_p, sig_r = np.array([joint.sigma_position]), np.array([joint.sigma_rotation])
+                covariance = joint.position_covariance
     alt_p = alt_q = None
     if len(own) == 1 and len(candidates[0]) > 1:
         alt_p, alt_q = matrix_to_pose(candidates[0][1])
@@ -373,4 +385,4 @@ def observe_compound(compound: Compound, detections: Iterable[MarkerDetection],
                                sigma_position=float(1.0 / np.sqrt(np.sum(1.0 / sig_p**2))),
                                sigma_rotation=float(1.0 / np.sqrt(np.sum(1.0 / sig_r**2))),
                                marker_ids=tuple(used),
-                               alternative_position=alt_p, alternative_quat=alt_q)
+                               alternative_position=alt_p, alternative_quat=alt_q, position_covariance=covariance)
