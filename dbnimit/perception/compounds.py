@@ -188,7 +188,9 @@ def compound_pnp(compound: Compound, detections: Sequence[MarkerDetection], intr
     that still disagrees keeps its pose. Two markers that disagree give ``None`` (nothing says which is
     wrong). The pose's σ is its covariance σ² (JᵀWJ)⁻¹ at the measured corner noise σ; with ``corner_noise``
     (each marker's corner σ from :class:`CornerNoiseModel`) the sandwich (JᵀWJ)⁻¹ JᵀWΣWJ (JᵀWJ)⁻¹ of the
-    weighted fit under that noise instead.
+    weighted fit under that noise instead, plus the calibration's own term (d σ_f along the ray, d σ_c across it);
+    ``JointPose.position_covariance`` is that 3 × 3 covariance in the world frame (a board's is long along the ray,
+    which the per-axis ``sigma_position`` — its trace over 3, square-rooted — does not say).
     """
     import cv2
     from scipy.optimize import least_squares
