@@ -93,3 +93,18 @@ def test_calibration_uncertainty_adds_depth_along_the_ray_and_lateral_across():
     obs = observe_compound(compound, dets, base, intrinsics=K)
     assert obs.position_covariance is not None
     assert np.allclose(obs.position_covariance, plain, rtol=1e-3, atol=1e-12)
+
+
+def test_a_camera_motion_correction_turns_the_covariance_with_the_pose():
+    """Carried into the fixed frame by a correction turned 90° about z, a covariance long along x is long along y."""
+    from dbnimit.perception.camera_motion import apply_correction
+    from dbnimit.perception.compounds import CompoundObservation
+
+    obs = CompoundObservation("board", np.array([0.1, 0.0, 0.5]), np.array([0.0, 0.0, 0.0, 1.0]), 0.002, 0.01, (0,),
+                              position_covariance=np.diag([9e-6, 1e-6, 4e-6]))
+    C = np.eye(4)
+    C[:3, :3] = Rotation.from_euler("z", 90, degrees=True).as_matrix()
+    C[:3, 3] = [0.3, 0.0, 0.0]
+    moved = apply_correction(obs, C)
+    assert np.allclose(moved.position, [0.3, 0.1, 0.5])
+    assert np.allclose(moved.position_covariance, np.diag([1e-6, 9e-6, 4e-6]), atol=1e-15)

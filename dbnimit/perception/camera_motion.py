@@ -200,7 +200,8 @@ def _corrections(observations, static, reference, T: int) -> np.ndarray:
 
 
 def apply_correction(obs: CompoundObservation | None, C: np.ndarray) -> CompoundObservation | None:
-    """``obs`` carried by the correction ``C`` (4x4) into the fixed frame (alternative hypothesis too)."""
+    """``obs`` carried by the correction ``C`` (4x4) into the fixed frame (alternative hypothesis and position
+    covariance too)."""
     if obs is None:
         return None
     p, q = matrix_to_pose(C @ obs.world_T_compound)
@@ -209,4 +210,6 @@ def apply_correction(obs: CompoundObservation | None, C: np.ndarray) -> Compound
         from ..poses import pose_to_matrix
 
         alt_p, alt_q = matrix_to_pose(C @ pose_to_matrix(obs.alternative_position, obs.alternative_quat))
-    return replace(obs, position=p, quat=q, alternative_position=alt_p, alternative_quat=alt_q)
+    cov = None if obs.position_covariance is None else C[:3, :3] @ obs.position_covariance @ C[:3, :3].T
+    return replace(obs, position=p, quat=q, alternative_position=alt_p, alternative_quat=alt_q,
+                   position_covariance=cov)
