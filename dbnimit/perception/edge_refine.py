@@ -10,6 +10,11 @@ and the corners are the intersections of neighbouring lines.
 
 The scatter of the edge points about their lines also says how well the corners are located in this very
 image (:func:`edge_corners`): noise, blur and a smeared print widen it, a long sharp edge narrows it.
+
+Through a distorting lens a marker's edges are curved in the image, and a straight line through the middle of a
+curved edge misses its ends: with the camera's intrinsics the edge points are undistorted before the lines are
+fitted and the corners distorted back (a 30 px marker near the border of a k1 = -0.28 lens is off by ~0.1 px
+otherwise, several times its corner noise).
 """
 
 from __future__ import annotations
@@ -23,38 +28,61 @@ MIN_CONTRAST = 20.0      # grey levels between the black border and the quiet zo
 MAX_SHIFT = 2.0          # px: a refined corner farther than this from the initial one is rejected (keep the initial)
 
 
-def refine_corners_by_edges(gray: np.ndarray, corners: np.ndarray, cells: int, passes: int = 2) -> np.ndarray:
+def refine_corners_by_edges(gray: np.ndarray, corners: np.ndarray, cells: int, passes: int = 2,
+                            lens: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
     """Corners (4, 2) of a marker whose black square is ``cells`` modules wide (data bits + border),
     refined by intersecting lines fitted to its four edges; the input corners when a fit fails.
 
     Needs a light quiet zone of at least one module around the black square (the printed margin).
     Pass ``gray`` as float32 when refining many markers of one image (it is converted otherwise).
+    ``lens``: the camera matrix K (3, 3) and distortion coefficients; the lines are then fitted to the undistorted
+    edge points.
     """
-    return edge_corners(gray, corners, cells, passes)[0]
+    return edge_corners(gray, corners, cells, passes, lens)[0]
 
 
-def edge_corners(gray: np.ndarray, corners: np.ndarray, cells: int,
-                 passes: int = 2) -> tuple[np.ndarray, float | None]:
+class _Lens:
+    """Pixels to the undistorted image of the same camera matrix and back."""
+
+    def __init__(self, K: np.ndarray, dist: np.ndarray) -> None:
+        self.K = np.asarray(K, float)
+        self.dist = np.asarray(dist, float).ravel()
+
+    def undistort(self, points: np.ndarray) -> np.ndarray:
+        pts = np.asarray(points, float).reshape(-1, 1, 2)
+        return cv2.undistortPoints(pts, self.K, self.dist, P=self.K).reshape(-1, 2)
+
+    def distort(self, points: np.ndarray) -> np.ndarray:
+        pts = np.asarray(points, float).reshape(-1, 2)
+        normalised = np.c_[(pts - self.K[:2, 2]) / [self.K[0, 0], self.K[1, 1]], np.ones(len(pts))]
+        return cv2.projectPoints(normalised, np.zeros(3), np.zeros(3), self.K, self.dist)[0].reshape(-1, 2)
+
+
+def edge_corners(gray: np.ndarray, corners: np.ndarray, cells: int, passes: int = 2,
+                 lens: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[np.ndarray, float | None]:
     """(corners (4, 2), corner σ px or None) as :func:`refine_corners_by_edges`, with the per-axis RMS σ of the
     refined corners the edge fits imply: each line's points scatter σ_e about it, so its offset at a corner
     ``s`` px from the points' mean has variance σ_e² (1/N + s²/Σs_i²); a corner's two lines add, divided by the
-    sine² of their angle. None when the input corners are kept (no fit)."""
+    sine² of their angle. None when the input corners are kept (no fit). With ``lens`` (K, distortion) the lines and
+    that σ are those of the undistorted edge points, the corners distorted back."""
     gray = gray if gray.dtype == np.float32 else gray.astype(np.float32)
     initial = np.asarray(corners, float).reshape(4, 2)
+    warp = _Lens(*lens) if lens is not None and np.any(np.asarray(lens[1], float) != 0) else None
     refined = initial
     lines = []
     for _ in range(passes):
-        lines = [_fit_edge(gray, refined[i], refined[(i + 1) % 4], refined.mean(axis=0), cells) for i in range(4)]
+        lines = [_fit_edge(gray, refined[i], refined[(i + 1) % 4], refined.mean(axis=0), cells, warp)
+                 for i in range(4)]
         if any(line is None for line in lines):
             return initial, None
         points = [_intersect(lines[i - 1], lines[i]) for i in range(4)]
         if any(p is None for p in points):
             return initial, None
-        refined = np.array(points)
+        refined = np.array(points) if warp is None else warp.distort(np.array(points))
     if np.max(np.linalg.norm(refined - initial, axis=1)) > MAX_SHIFT:
         return initial, None
     variances = []
-    for i, corner in enumerate(refined):
+    for i, corner in enumerate(refined if warp is None else warp.undistort(refined)):
         a, b = lines[i - 1], lines[i]
         sine = abs(a[1][0] * b[1][1] - a[1][1] * b[1][0])
         variances.append((_offset_variance(a, corner) + _offset_variance(b, corner)) / (2.0 * max(sine, 0.2) ** 2))
@@ -72,10 +100,11 @@ def _offset_variance(line: tuple, point: np.ndarray) -> float:
     return scatter2 * (1.0 / len(points) + s ** 2 / max(float(np.sum(along ** 2)), 1e-9))
 
 
-def _fit_edge(gray: np.ndarray, a: np.ndarray, b: np.ndarray, centre: np.ndarray,
-              cells: int) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+def _fit_edge(gray: np.ndarray, a: np.ndarray, b: np.ndarray, centre: np.ndarray, cells: int,
+              warp: _Lens | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
     """(point, unit direction, the fitted edge points (n, 2)) of the edge from corner a to corner b, or None without
-    enough contrast."""
+    enough contrast; with ``warp`` the points are undistorted before the fit (line and points in the undistorted
+    image)."""
     side = b - a
     length = float(np.linalg.norm(side))
     if length < 2.0:
@@ -103,6 +132,8 @@ def _fit_edge(gray: np.ndarray, a: np.ndarray, b: np.ndarray, centre: np.ndarray
     fraction = (level[rows] - before) / (after - before)
     crossing = offsets[k - 1] + fraction * (offsets[k] - offsets[k - 1])
     points = a + ts[rows, None] * side + crossing[:, None] * outward
+    if warp is not None:
+        points = warp.undistort(points)
     mean = points.mean(axis=0)
     _, _, vt = np.linalg.svd(points - mean)
     return mean, vt[0], points

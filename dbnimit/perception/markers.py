@@ -131,6 +131,7 @@ class MarkerDetector:
             return []
         out = []
         gray_float = gray.astype(np.float32) if self.refinement == "edges" else None
+        lens = (self.intrinsics.K, self.intrinsics.dist)      # edges are fitted undistorted (edge_refine)
         for corners, marker_id in zip(corners_list, ids.ravel()):
             length = self.marker_lengths.get(int(marker_id), self.default_length)
             if length is None:
@@ -138,7 +139,7 @@ class MarkerDetector:
             corners = corners.reshape(4, 2).astype(float)
             sigma = None
             if gray_float is not None:
-                corners, sigma = edge_corners(gray_float, corners, self._cells)
+                corners, sigma = edge_corners(gray_float, corners, self._cells, lens=lens)
             detection = self._pose(int(marker_id), corners, float(length), world_T_camera, sigma)
             if detection is not None:
                 out.append(detection)
