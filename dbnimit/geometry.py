@@ -118,6 +118,13 @@ class ObstacleArrays:
                 verts = np.asarray(self.obstacles[j].vertices, float)
                 self.bounds[j] = float(np.max(np.linalg.norm(verts - self.centers[j], axis=1)))
         self.only_spheres = all(k == "sphere" for k in self.kinds)
+        # supports (boxes objects stand on: the table): the broad phase tests their top face, not their bounding
+        # sphere, which holds the whole arm (height above the top face = points @ up − level, a lower bound)
+        self.supports = np.array([j for j, (o, k) in enumerate(zip(self.obstacles, self.kinds))
+                                  if k == "box" and getattr(o, "support", False)], dtype=np.intp)
+        self.support_up = self.rotations[self.supports][:, :, -1].reshape(len(self.supports), D)
+        self.support_level = (np.einsum("od,od->o", self.centers[self.supports], self.support_up)
+                              + self.half_extents[self.supports][:, -1])
         self.centers_T2 = -2.0 * self.centers.T
         self.center_sq = np.sum(self.centers ** 2, axis=1)
         self._by_kind = [(code, np.flatnonzero(self.kind_codes == code)) for code in range(len(KINDS))]
@@ -204,10 +211,11 @@ class ObstacleGrid:
 
     MAX_CELLS = 200_000
 
-    def __init__(self, arrays: ObstacleArrays, inflation: float) -> None:
-        reach = arrays.bounds + inflation
-        lo = arrays.centers - reach[:, None]
-        hi = arrays.centers + reach[:, None]
+    def __init__(self, arrays: ObstacleArrays, inflation: float, members: np.ndarray | None = None) -> None:
+        members = np.arange(len(arrays)) if members is None else np.asarray(members, dtype=np.intp)
+        reach = arrays.bounds[members] + inflation
+        lo = arrays.centers[members] - reach[:, None]
+        hi = arrays.centers[members] + reach[:, None]
         self.origin = lo.min(axis=0)
         extent = hi.max(axis=0) - self.origin
         h = max(0.5 * float(np.median(reach)), 1e-3)
@@ -219,8 +227,8 @@ class ObstacleGrid:
         first = np.clip(np.floor((lo - self.origin) / h).astype(int), 0, dims - 1)
         last = np.clip(np.floor((hi - self.origin) / h).astype(int), 0, dims - 1)
         cells, owners = [], []
-        for o in range(len(arrays)):
-            axes = np.meshgrid(*[np.arange(a, b + 1) for a, b in zip(first[o], last[o])], indexing="ij")
+        for row, o in enumerate(members):
+            axes = np.meshgrid(*[np.arange(a, b + 1) for a, b in zip(first[row], last[row])], indexing="ij")
             ids = np.ravel_multi_index([a.ravel() for a in axes], dims)
             cells.append(ids)
             owners.append(np.full(len(ids), o))
@@ -243,15 +251,29 @@ class ObstacleGrid:
 
 
 def _grid(arrays: ObstacleArrays, inflation: float) -> ObstacleGrid:
-    """The arrays' grid for this inflation (cached on the arrays, a few inflations at most)."""
+    """The arrays' grid over the obstacles that are not supports, for this inflation (cached on the arrays, a few
+    inflations at most)."""
     grids = arrays.__dict__.setdefault("_grids", {})
     key = round(float(inflation), 6)
     grid = grids.get(key)
     if grid is None:
         if len(grids) > 8:
             grids.clear()
-        grid = grids[key] = ObstacleGrid(arrays, key + 1e-6)
+        grid = grids[key] = ObstacleGrid(arrays, key + 1e-6, np.setdiff1d(np.arange(len(arrays)), arrays.supports))
     return grid
+
+
+def _support_pairs(arrays: ObstacleArrays, flat: np.ndarray, w: np.ndarray, rows: np.ndarray | None = None
+                   ) -> list[tuple[int, np.ndarray]]:
+    """Per support (row of ``arrays.supports``, or those of ``rows``) the points whose height above its top face is
+    below ``w``: one product per point."""
+    rows = range(len(arrays.supports)) if rows is None else rows
+    out = []
+    for row in rows:
+        j = arrays.supports[row]
+        height = flat @ arrays.support_up[row] - arrays.support_level[row]
+        out.append((int(j), np.flatnonzero((height < w) & (w + arrays.bounds[j] > 0))))
+    return out
 
 
 #: Up to this many obstacles :func:`near_pairs` tests every (point, obstacle) pair directly (a scene with one or two
@@ -260,9 +282,16 @@ DIRECT_OBSTACLES = 2
 
 
 def _all_pairs_within(arrays: ObstacleArrays, flat: np.ndarray, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The bounding-sphere test of :func:`near_pairs` on every (point, obstacle) pair, point-major."""
+    """The bounding-sphere test of :func:`near_pairs` on every (point, obstacle) pair (a support's top-face test),
+    point-major."""
     found, owners = [], []
+    supports = {int(j): row for row, j in enumerate(arrays.supports)}
     for o in range(len(arrays)):
+        if o in supports:
+            (_, hit), = _support_pairs(arrays, flat, w, [supports[o]])
+            found.append(hit)
+            owners.append(np.full(len(hit), o, dtype=np.intp))
+            continue
         diff = flat - arrays.centers[o]
         reach = w + arrays.bounds[o]
         grown = np.maximum(reach, 0.0)
@@ -279,8 +308,9 @@ def _all_pairs_within(arrays: ObstacleArrays, flat: np.ndarray, w: np.ndarray) -
 def near_pairs(arrays: ObstacleArrays, points: np.ndarray, within: Any) -> tuple[np.ndarray, np.ndarray]:
     """Broad phase: the (point, obstacle) pairs (flat point index (P,), obstacle (P,)) whose bounding sphere
     comes within ``within`` (a number, or one per point, broadcast to ``points.shape[:-1]``) of the point; every
-    pair with signed distance < within is among them (a superset: the exact test is the caller's). Candidates
-    come from the :class:`ObstacleGrid` cell of each point, then the bounding-sphere test."""
+    pair with signed distance < within is among them (a superset: the exact test is the caller's), point-major and
+    by obstacle within a point. Candidates come from the :class:`ObstacleGrid` cell of each point, then the
+    bounding-sphere test; a support's pairs from its top face (the points less than ``within`` above it)."""
     points = np.asarray(points, dtype=float)
     flat = points.reshape(-1, points.shape[-1])
     if not len(arrays) or not len(flat):
@@ -292,12 +322,21 @@ def near_pairs(arrays: ObstacleArrays, points: np.ndarray, within: Any) -> tuple
     if len(arrays) <= DIRECT_OBSTACLES:   # one pass per obstacle over every point beats the grid's lookups
         i, o = _all_pairs_within(arrays, flat, w)
         return i, o
-    i, o = _grid(arrays, max(top, 0.0)).candidates(flat)
-    reach = np.maximum(w[i] + arrays.bounds[o], 0.0)
-    diff = flat[i] - arrays.centers[o]
-    keep = np.einsum("pd,pd->p", diff, diff) < reach * reach * (1.0 + 1e-9) + 1e-12
-    keep &= w[i] + arrays.bounds[o] > 0
-    return i[keep], o[keep]
+    i, o = np.zeros(0, np.intp), np.zeros(0, np.intp)
+    if len(arrays.supports) < len(arrays):
+        i, o = _grid(arrays, max(top, 0.0)).candidates(flat)
+        reach = np.maximum(w[i] + arrays.bounds[o], 0.0)
+        diff = flat[i] - arrays.centers[o]
+        keep = np.einsum("pd,pd->p", diff, diff) < reach * reach * (1.0 + 1e-9) + 1e-12
+        keep &= w[i] + arrays.bounds[o] > 0
+        i, o = i[keep], o[keep]
+    if len(arrays.supports):
+        found = _support_pairs(arrays, flat, w)
+        i = np.concatenate([i] + [hit for _, hit in found])
+        o = np.concatenate([o] + [np.full(len(hit), j, dtype=np.intp) for j, hit in found])
+        order = np.lexsort((o, i))
+        i, o = i[order], o[order]
+    return i, o
 
 
 def distances(obstacles: Sequence[Any] | ObstacleArrays, points: np.ndarray, within: Any = None

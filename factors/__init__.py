@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import importlib
 import pkgutil
+from functools import lru_cache
 from types import ModuleType
 
 from ..errors import ConfigError
@@ -27,7 +28,14 @@ __all__ = ["available", "shipped", "get", "SliceContext", "SliceTerm", "PairCont
 
 def shipped() -> list[str]:
     """Names of the factor types of this package (its module names)."""
-    return sorted(m.name for m in pkgutil.iter_modules(__path__) if not m.name.startswith("_"))
+    return list(_shipped(tuple(__path__)))
+
+
+@lru_cache(maxsize=4)
+def _shipped(path: tuple[str, ...]) -> tuple[str, ...]:
+    """The module names in the package folders ``path``, listed once per process (every problem build asks for each
+    of its factor types: a folder listing per ask cost ~1 ms each)."""
+    return tuple(sorted(m.name for m in pkgutil.iter_modules(list(path)) if not m.name.startswith("_")))
 
 
 def available() -> list[str]:

@@ -14,7 +14,7 @@ import numpy as np
 
 from ..geometry import ObstacleArrays
 from ._terms import PairContext, PairTerm, SparseRows
-from .obstacle import carried_exempt, hinge_rows, sphere_activity, support_free, support_offsets
+from .obstacle import carried_exempt, curvature_band, hinge_rows, sphere_activity, support_free, support_offsets
 
 NAME = "interpolated_obstacle"
 DESCRIPTION = "obstacle hinge at configurations interpolated between consecutive slices (no tunnelling)"
@@ -28,14 +28,14 @@ def fractions(count: int) -> np.ndarray:
 
 def _evaluate_combined(ctx, arrays: ObstacleArrays, radii: np.ndarray, eps: float, sigma: float, taus: np.ndarray,
                        block: int, active: np.ndarray | None = None, free: np.ndarray | None = None,
-                       offset: np.ndarray | None = None, exempt: np.ndarray | None = None):
+                       offset: np.ndarray | None = None, exempt: np.ndarray | None = None, band: float = 0.0):
     """The pair term's rows from ONE hinge evaluation over every τ's configurations (τ-major context): row
     k·block + j of pair t is row j of configuration k·K + t; Ja / Jb scale configuration k's rows by 1 − τ_k / τ_k."""
     m = len(taus)
     on = None if active is None else np.tile(active, (m, 1))  # the τ-major configurations' spheres
     off = free if free is None or len(free) == 1 else np.tile(free, (m, 1))
     r, J = hinge_rows(ctx, arrays, radii, eps, sigma, blocks=m, active=on, free=off,
-                      offset=offset, exempt=exempt)  # rows already pair-major (K, m·block)
+                      offset=offset, exempt=exempt, band=band)  # rows already pair-major (K, m·block)
     K = r.shape[0]
     if J is None:
         return r, None, None
@@ -58,20 +58,21 @@ def _evaluate_combined(ctx, arrays: ObstacleArrays, radii: np.ndarray, eps: floa
 def interpolated_hinge_rows(pctx: PairContext, arrays: ObstacleArrays, radii: np.ndarray, eps: float, sigma: float,
                             taus: np.ndarray, block: int, active: np.ndarray | None = None,
                             free: np.ndarray | None = None, offset: np.ndarray | None = None,
-                            exempt: np.ndarray | None = None):
+                            exempt: np.ndarray | None = None, band: float = 0.0):
     """(r, Ja, Jb) of the obstacle hinge at each τ's interpolated configuration of every pair, τ-major (row
     k·block + j is row j of the hinge at τ_k; ``block`` = spheres × obstacles): one hinge call over every τ when the
     context has them all (``PairContext.at_all``), else one per τ. ``active`` (P, S): the spheres acting per pair;
     ``free`` (P, S): spheres without rows for the supports (:func:`.obstacle.support_free`); ``offset`` (O,) added to
     the distances (:func:`.obstacle.support_offsets`); ``exempt`` (S, O): pairs without rows
-    (:func:`.obstacle.carried_exempt`)."""
+    (:func:`.obstacle.carried_exempt`); ``band``: rows within it of their margin carry no curvature
+    (:func:`.obstacle.hinge_rows`)."""
     combined = pctx.at_all(taus)
     if combined is not None:
-        return _evaluate_combined(combined, arrays, radii, eps, sigma, taus, block, active, free, offset, exempt)
+        return _evaluate_combined(combined, arrays, radii, eps, sigma, taus, block, active, free, offset, exempt, band)
     rs, Jas, Jbs = [], [], []
     for tau in taus:
         r, J = hinge_rows(pctx.at(tau), arrays, radii, eps, sigma, active=active, free=free, offset=offset,
-                          exempt=exempt)
+                          exempt=exempt, band=band)
         rs.append(r)
         if J is not None:
             Jas.append(J.scaled(1.0 - tau, cross=tau * (1.0 - tau)) if isinstance(J, SparseRows) else (1.0 - tau) * J)
@@ -106,12 +107,12 @@ def build(problem) -> list:
     S, O = len(radii), len(obstacles)
     taus = fractions(m)
     arrays = ObstacleArrays(obstacles)
-    offset, exempt = support_offsets(problem), carried_exempt(problem)
+    offset, exempt, band = support_offsets(problem), carried_exempt(problem), curvature_band(problem)
 
     def evaluate(pctx: PairContext):
         return interpolated_hinge_rows(pctx, arrays, radii, eps, sigma, taus, S * O,
                                        sphere_activity(problem, pctx.idx, between=True),
-                                       support_free(problem, pctx.idx, between=True), offset, exempt)
+                                       support_free(problem, pctx.idx, between=True), offset, exempt, band)
 
     groups = {f"obstacle_between:{o.label}": slice(j, m * S * O, O) for j, o in enumerate(obstacles)}
     return [PairTerm(NAME, m * S * O, evaluate, groups, fractions=tuple(float(x) for x in taus))]

@@ -39,24 +39,9 @@ def clearance(problem, centers: np.ndarray, idx=None, between: bool = False) -> 
     next): spheres that do not act there (:meth:`Problem.active_spheres`) are +inf; None: every sphere acts."""
     radii = problem.kin.sphere_radii
     arrays = arrays_of(problem.obstacles)
-    within = radii + exact_clearance(problem)
     tops = supports_of(arrays)
-    if not len(tops):
-        d = distances(arrays, centers, within=within)[0] - radii[:, None]
-    else:   # a support's bounding sphere holds the whole arm: its top face decides which pairs are near
-        K, S, D = centers.shape
-        others = np.setdiff1d(np.arange(len(arrays)), tops)
-        sd = np.broadcast_to(within[:, None], (K, S, len(arrays))).copy()
-        if len(others):
-            sd[..., others] = distances(ObstacleArrays([arrays.obstacles[j] for j in others]), centers, within=within)[0]
-        flat, w = centers.reshape(-1, D), np.broadcast_to(within, (K, S)).reshape(-1)
-        for j in tops:
-            near = np.flatnonzero(_height_above(arrays, j, flat) < w)
-            column = sd[..., j].reshape(-1)
-            column[near] = np.minimum(pair_distances(arrays, flat[near], np.full(len(near), j), gradient=False)[0],
-                                      w[near])
-            sd[..., j] = column.reshape(K, S)
-        d = sd - radii[:, None]
+    # a support's pairs come from its top face (the broad phase of :func:`dbnimit.geometry.near_pairs`)
+    d = distances(arrays, centers, within=radii + exact_clearance(problem))[0] - radii[:, None]
     active = sphere_activity(problem, idx, between)
     if active is not None:
         d = np.where(active[..., None], d, np.inf)
@@ -85,24 +70,6 @@ def carried_exempt(problem) -> np.ndarray | None:
 def supports_of(arrays: ObstacleArrays) -> np.ndarray:
     """Indices of the supports (boxes objects stand on, e.g. the table) among ``arrays``' obstacles."""
     return np.array([j for j, o in enumerate(arrays.obstacles) if getattr(o, "support", False)], dtype=np.intp)
-
-
-def _height_above(arrays: ObstacleArrays, j: int, points: np.ndarray) -> np.ndarray:
-    """Height (P,) of ``points`` above the top face of box ``j`` (its local +z face): a lower bound of their distance
-    to it, tight for a table and cheap (one product per point), where its bounding sphere is not."""
-    up = arrays.rotations[j][:, -1]
-    return (points - arrays.centers[j]) @ up - arrays.half_extents[j][-1]
-
-
-def _near_supports(arrays: ObstacleArrays, flat: np.ndarray, point: np.ndarray, o: np.ndarray, reach: np.ndarray
-                   ) -> np.ndarray:
-    """(P,) bool: the broad phase's pairs to keep — all but those of a support whose point lies higher than ``reach``
-    (P,) above its top face."""
-    keep = np.ones(len(point), dtype=bool)
-    for j in supports_of(arrays):
-        sel = np.flatnonzero(o == j)
-        keep[sel] = _height_above(arrays, j, flat[point[sel]]) < reach[sel]
-    return keep
 
 
 def support_offsets(problem) -> np.ndarray | None:
@@ -174,7 +141,7 @@ def sphere_activity(problem, idx, between: bool = False) -> np.ndarray | None:
 
 def hinge_rows(ctx: SliceContext, obstacles, radii: np.ndarray, eps, sigma: float, blocks: int = 1,
                active: np.ndarray | None = None, free: np.ndarray | None = None, offset: np.ndarray | None = None,
-               exempt: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+               exempt: np.ndarray | None = None, band: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
     """Hinge rows (K, S·O) (row s·O + o) and Jacobian (K, S·O, n) at the context's configurations
     (``obstacles``: a list or :class:`ObstacleArrays`; ``eps`` a margin, or one per row (K, S, O): the
     augmented-Lagrangian rows of :mod:`dbnimit.inference.constraints` shift each row by its multiplier).
@@ -183,7 +150,9 @@ def hinge_rows(ctx: SliceContext, obstacles, radii: np.ndarray, eps, sigma: floa
     ``active`` (K, S) bool: only those spheres have rows (the others' rows are zero; :mod:`dbnimit.inference.carried`);
     ``free`` (K, S) bool (or (1, S)): those spheres have no rows for the supports (:func:`support_free`); ``offset``
     (O,) m added to each obstacle's distance (:func:`support_offsets`); ``exempt`` (S, O) bool: pairs without rows
-    (:func:`carried_exempt`).
+    (:func:`carried_exempt`). ``band`` (m): rows within ``band`` of their margin (d ≥ ε − band) carry no curvature
+    (zero), and no distance Hessian is formed for them — the active-set LM's widened rows, whose curvature counts only
+    where the row is active at the true margin (:func:`dbnimit.inference.active_set.hinge_model`).
 
     Broad phase (:func:`dbnimit.geometry.near_pairs`): the (configuration, sphere, obstacle) triples whose obstacle's
     bounding sphere is within ρ_s + ε of the sphere centre, from a grid over the obstacles; exact distances, gradients and
@@ -214,22 +183,28 @@ def hinge_rows(ctx: SliceContext, obstacles, radii: np.ndarray, eps, sigma: floa
         on = ~exempt[point % S, o]
         point, o = point[on], o[on]
     flat = centers.reshape(-1, D)
-    on = _near_supports(arrays, flat, point, o, radii[point % S] + reach)
-    point, o = point[on], o[on]
     k, sph = np.divmod(point, S)
     want = ctx.jacobians
     # a box's or cylinder's bounding sphere is loose (a table's holds the whole arm): the hinge is decided on the
     # distances alone, and gradients and Hessians are formed for the pairs within the margin only
-    staged = want and not arrays.only_spheres
+    curved = want and ctx.sparse
+    staged = want and (not arrays.only_spheres or band > 0)
     sd, grad, hess = pair_distances(arrays, flat[point], o, gradient=want and not staged,
-                                    hessian=want and ctx.sparse and not staged)
+                                    hessian=curved and not staged)
     d = sd - radii[sph] if offset is None else sd - radii[sph] + offset[o]
     e = eps[k, sph, o] if per_row else eps
     keep = d < e
     k, sph, o, d = k[keep], sph[keep], o[keep], d[keep]
     e = e[keep] if per_row else e
+    inner = None  # rows that carry curvature (None: every row)
     if staged:
-        _, grad, hess = pair_distances(arrays, flat[point[keep]], o, gradient=True, hessian=ctx.sparse)
+        points = flat[point[keep]]
+        if curved and band > 0:
+            inner = np.flatnonzero(d < e - band)
+            _, grad, _ = pair_distances(arrays, points, o, gradient=True)
+            hess = pair_distances(arrays, points[inner], o[inner], gradient=True, hessian=True)[2]
+        else:
+            _, grad, hess = pair_distances(arrays, points, o, gradient=True, hessian=curved)
         keep = slice(None)
     cols = sph * O + o
     value = (e - d) * (1.0 / sigma)
@@ -249,7 +224,12 @@ def hinge_rows(ctx: SliceContext, obstacles, radii: np.ndarray, eps, sigma: floa
         Jc = np.zeros((0, D, n))
     Jd = np.einsum("pd,pdn->pn", grad, Jc) * (-1.0 / sigma)
     if ctx.sparse:
-        return r, SparseRows(k, cols, Jd, (K, S * O, n), curvature=hessian_curvature(Jc, hess[keep], value, sigma))
+        if inner is None:
+            curvature = hessian_curvature(Jc, hess[keep], value, sigma)
+        else:
+            curvature = np.zeros((len(k), n, n))
+            curvature[inner] = hessian_curvature(Jc[inner], hess, value[inner], sigma)
+        return r, SparseRows(k, cols, Jd, (K, S * O, n), curvature=curvature)
     J = np.zeros((K, S * O, n))
     J[k, cols] = Jd
     return r, J
@@ -276,9 +256,10 @@ def distance_curvature(Jc: np.ndarray, normal: np.ndarray, norm: np.ndarray, r: 
 
 
 def hinge_term(problem, eps, sigma: float, name: str = NAME, group: str = "obstacle",
-               offset: np.ndarray | None = None) -> SliceTerm:
+               offset: np.ndarray | None = None, band: float = 0.0) -> SliceTerm:
     """The slice term of S × O hinge rows max(0, ε − d)/σ; ``eps`` a margin or one per slice and row (L, S, O);
-    ``offset`` (O,) added to d (a support's soft rows, :func:`support_offsets`)."""
+    ``offset`` (O,) added to d (a support's soft rows, :func:`support_offsets`); ``band``: rows within it of their
+    margin carry no curvature (:func:`hinge_rows`)."""
     obstacles = list(problem.obstacles)
     radii = problem.kin.sphere_radii
     S, O = len(radii), len(obstacles)
@@ -290,10 +271,16 @@ def hinge_term(problem, eps, sigma: float, name: str = NAME, group: str = "obsta
     def evaluate(ctx: SliceContext):
         return hinge_rows(ctx, arrays, radii, eps[ctx.idx] if per_row else eps, sigma,
                           active=sphere_activity(problem, ctx.idx), free=support_free(problem, ctx.idx), offset=offset,
-                          exempt=exempt)
+                          exempt=exempt, band=band)
 
     groups = {f"{group}:{o.label}": slice(j, S * O, O) for j, o in enumerate(obstacles)}
     return SliceTerm(name, S * O, evaluate, groups, needs_spheres=True)
+
+
+def curvature_band(problem) -> float:
+    """The band (m) of a problem's hinge rows that need no curvature: ``problem.hinge_band`` (the active-set LM's
+    widened problem, :func:`dbnimit.inference.active_set.widened`), else 0."""
+    return float(getattr(problem, "hinge_band", 0.0) or 0.0)
 
 
 def build(problem) -> list:
@@ -301,4 +288,4 @@ def build(problem) -> list:
     if not problem.obstacles:
         return []
     return [hinge_term(problem, problem.settings.obstacle_margin, problem.settings.obstacle_sigma,
-                       offset=support_offsets(problem))]
+                       offset=support_offsets(problem), band=curvature_band(problem))]

@@ -93,6 +93,7 @@ def widened(problem: Problem, band: float) -> Widened:
     if hasattr(s, "support_margin"):
         wider["support_margin"] = float(s.support_margin) + band
     wide.settings = s.with_(**wider)
+    wide.hinge_band = band   # the rows in the band need no curvature (factors/obstacle.py, curvature_band)
     wide.build_terms()
     shift = band / float(s.obstacle_sigma)
     out = copy.copy(problem)
