@@ -120,16 +120,26 @@ def _near_grasp(problem) -> np.ndarray:
     """(L,) bool: the slices within ``support_window`` of the task before a grasp, while the gripper holds (the hand
     is at its load: a saucer's side grasp keeps the fingers at its height until it is lifted) and after a release."""
     L = problem.L
-    near = np.zeros(L, dtype=bool)
     grasp, window = getattr(problem, "grasp", None), float(getattr(problem.settings, "support_window", 0.0))
-    if grasp is None:
-        return near
-    from ..grasping import closed_slices, grasp_switches
+    # asked at every hinge evaluation: kept on the problem while its grasp, horizon and window stay the same
+    key = (id(grasp), L, window)
+    memo = getattr(problem, "_near_grasp_memo", None)
+    if memo is not None and memo[0] == key and memo[1] is grasp:
+        return memo[2]
+    near = np.zeros(L, dtype=bool)
+    if grasp is not None:
+        from ..grasping import closed_slices, grasp_switches
 
-    w = int(round(window * (L - 1)))
-    for k, _ in grasp_switches(grasp) if window > 0.0 else []:
-        near[max(0, k - w):k + w + 1] = True
-    return near | closed_slices(grasp)
+        w = int(round(window * (L - 1)))
+        for k, _ in grasp_switches(grasp) if window > 0.0 else []:
+            near[max(0, k - w):k + w + 1] = True
+        near = near | closed_slices(grasp)
+    near.setflags(write=False)
+    try:
+        problem._near_grasp_memo = (key, grasp, near)
+    except AttributeError:   # a problem-like object without attributes of its own: recomputed each time
+        pass
+    return near
 
 
 def sphere_activity(problem, idx, between: bool = False) -> np.ndarray | None:

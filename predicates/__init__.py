@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import importlib
 import pkgutil
+from functools import lru_cache
 from types import ModuleType
 from typing import Any, Mapping
 
@@ -30,7 +31,14 @@ COMPOSITES = ("all", "any")
 
 def shipped() -> list[str]:
     """Names of the predicates of this package (its module names)."""
-    return sorted(m.name for m in pkgutil.iter_modules(__path__) if not m.name.startswith("_"))
+    return list(_shipped(tuple(__path__)))
+
+
+@lru_cache(maxsize=4)
+def _shipped(path: tuple[str, ...]) -> tuple[str, ...]:
+    """The module names in the package folders ``path``, listed once per process (a plan's outcome prediction asks
+    for each predicate of the task: a folder listing per ask)."""
+    return tuple(sorted(m.name for m in pkgutil.iter_modules(list(path)) if not m.name.startswith("_")))
 
 
 def available() -> list[str]:

@@ -17,11 +17,10 @@ def nll_terms(problem: Problem, Q: np.ndarray) -> dict[str, float]:
     """The NLL split by term: each slice-term group, every prior and the smoothness."""
     Q = _check_q(problem, Q)
     out: dict[str, float] = {}
-    r, _ = problem.slice_residuals(Q)
+    r, rp = _rows(problem, Q)
     for label, rows in problem.groups().items():
         out[label] = 0.5 * float(np.sum(r[:, rows] ** 2))
     if problem.pair_terms and problem.L > 1:
-        rp, _, _ = problem.trajectory_pair_residuals(Q)
         for label, rows in problem.pair_groups().items():
             out[label] = 0.5 * float(np.sum(rp[:, rows] ** 2))
     for term in problem.prior_terms:
@@ -33,6 +32,13 @@ def nll_terms(problem: Problem, Q: np.ndarray) -> dict[str, float]:
         for term in problem.graph_terms:
             out[term.name] = out.get(term.name, 0.0) + sum(float(f.error(values)) for f in term.factors())
     return out
+
+
+def _rows(problem: Problem, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Slice rows (L, rows) and pair rows (L−1, pair_rows) of ``Q`` from one kinematics pass, without Jacobians (dense
+    obstacle Jacobians (L, S·O, n) per term were most of a scored plan's cost)."""
+    blocks = problem.residual_blocks(Q, jacobians=False)
+    return blocks.r, blocks.rp
 
 
 def _values(Q: np.ndarray):
@@ -64,10 +70,9 @@ def residuals(problem: Problem, Q: np.ndarray) -> dict[str, np.ndarray]:
     """Per-constraint whitened residual norm per slice, (L,) each (e.g. 'task:mug', 'joints', 'obstacle:o0';
     pair rows such as 'obstacle_between:o0' and 'smoothness' at entry t for the interval t−1 → t, 0 at t = 0)."""
     Q = _check_q(problem, Q)
-    r, _ = problem.slice_residuals(Q)
+    r, rp = _rows(problem, Q)
     out = {label: np.linalg.norm(r[:, rows], axis=1) for label, rows in problem.groups().items()}
     if problem.pair_terms and problem.L > 1:
-        rp, _, _ = problem.trajectory_pair_residuals(Q)
         for label, rows in problem.pair_groups().items():
             per = np.zeros(problem.L)  # entry t: the interval (t−1, t)
             per[1:] = np.linalg.norm(rp[:, rows], axis=1)
