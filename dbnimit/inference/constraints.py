@@ -28,7 +28,7 @@ import numpy as np
 from ..factors.obstacle import clearance, hinge_term
 from ..factors.swept_obstacle import closest_approach, swept_term
 from .batch import BatchResult, BatchSolver
-from .judge import collision_free, sweep_step
+from .judge import collision_free, min_clearance, sweep_step
 from .nll import nll
 from .problem import Problem
 from .seeds import fused_seed, homotopy_seeds
@@ -143,6 +143,8 @@ def solve_constrained(problem: Problem, solver: BatchSolver, init: np.ndarray,
         res = solver.solve(aug, Q, damping=mu)
         Q, mu, converged = res.q, res.damping, res.converged
         iterations += res.iterations
+        if rounds == 0 and _clear_by_far(problem, Q):
+            break
         c_slices, c_intervals = hard_values(problem, Q)
         violation = max(0.0, -float(min(c_slices.min(), c_intervals.min() if c_intervals.size else np.inf)))
         if violation <= 0.5 * s.hard_clearance or rounds == int(s.constraint_rounds):
@@ -153,6 +155,15 @@ def solve_constrained(problem: Problem, solver: BatchSolver, init: np.ndarray,
         previous = violation
     return ConstrainedResult(Q, nll(problem, Q), iterations, converged, time.perf_counter() - started, mu,
                              rounds=rounds, collision_free=collision_free(problem, Q), multipliers=lam, solved=aug)
+
+
+def _clear_by_far(problem: Problem, Q: np.ndarray) -> bool:
+    """The plan clears every obstacle by far more than the stop test asks (half the hard clearance) by the collision
+    check's adaptive sweep (:func:`.judge.min_clearance`, which the result reports anyway): the hard values, sampled
+    as finely (:func:`_sweep_params`), can differ from it by at most a sample's sphere travel, so it stops the same
+    round without them — a scene whose only obstacle is the table far below the arm costs no sweep of its own."""
+    step = sweep_step(problem)
+    return min_clearance(problem, Q) >= 0.5 * float(problem.settings.hard_clearance) + 2.0 * step
 
 
 def _key(result: ConstrainedResult) -> tuple[bool, float]:
