@@ -37,6 +37,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=int, default=0, help="seed of the clutter (default: %(default)s)")
     parser.add_argument("--shelf-contexts", type=int, default=0, metavar="N",
                         help="also: the cluttered shelf against the free scene on N contexts of pick_and_place (0: skip)")
+    parser.add_argument("--lm", action="store_true",
+                        help="also solve every count with the plain LM (optimizer: lm) in the same rounds")
     parser.add_argument("--json", metavar="OUT", help="also write the rows to this JSON file")
 
 
@@ -83,8 +85,8 @@ def clutter_around(centers: np.ndarray, radii: np.ndarray, count: int, gap: floa
     return out
 
 
-def rows(steps: int, counts: list[int], repeats: int, gap: float, seed: int) -> list[dict[str, Any]]:
-    """One row per obstacle count (the first the reference)."""
+def rows(steps: int, counts: list[int], repeats: int, gap: float, seed: int, lm: bool = False) -> list[dict[str, Any]]:
+    """One row per obstacle count (the first the reference); ``lm``: also the plain LM's solve (``lm_solve_ms``)."""
     from dbnimit.bench import _scenes as scenes
     from dbnimit.inference.batch import linearize
     from dbnimit.inference.constraints import plan_batch
@@ -114,9 +116,10 @@ def rows(steps: int, counts: list[int], repeats: int, gap: float, seed: int) -> 
         ctx.sparse = True
         problems.append((obstacles, problem, term, ctx))
     solver = solver_for(base.settings)
-    keys = ("linearize", "factor", "clearance", "exact", "solve")
+    plain = solver_for(base.settings.with_(optimizer="lm")) if lm else None
+    keys = ("linearize", "factor", "clearance", "exact", "solve", "lm_solve")
     best = [{k: np.inf for k in keys} for _ in counts]
-    plans = [None] * len(counts)
+    plans, lm_plans = [None] * len(counts), [None] * len(counts)
     for _ in range(max(1, repeats)):  # rounds over the counts, so a busy moment of the machine hits every count
         for j, (obstacles, problem, term, ctx) in enumerate(problems):
             arrays = list(problem.obstacles)
@@ -128,6 +131,10 @@ def rows(steps: int, counts: list[int], repeats: int, gap: float, seed: int) -> 
             t0 = time.process_time()
             plans[j] = plan_batch(problem, solver)
             best[j]["solve"] = min(best[j]["solve"], 1e3 * (time.process_time() - t0))
+            if plain is not None:
+                t0 = time.process_time()
+                lm_plans[j] = plan_batch(problem, plain)
+                best[j]["lm_solve"] = min(best[j]["lm_solve"], 1e3 * (time.process_time() - t0))
     out = []
     for j, (obstacles, problem, term, ctx) in enumerate(problems):
         kinds: dict[str, int] = {}
@@ -141,9 +148,14 @@ def rows(steps: int, counts: list[int], repeats: int, gap: float, seed: int) -> 
                     "solve_ms": round(best[j]["solve"], 1), "iterations": int(res.iterations),
                     "constraints_met": bool(constraints_met(problem, res.q)),
                     "collision_free": bool(collision_free(problem, res.q))})
+        if lm_plans[j] is not None:
+            other = lm_plans[j]
+            out[-1].update({"lm_solve_ms": round(best[j]["lm_solve"], 1), "lm_iterations": int(other.iterations),
+                            "lm_constraints_met": bool(constraints_met(problem, other.q)),
+                            "lm_collision_free": bool(collision_free(problem, other.q))})
     ref = out[0]
     for row in out:
-        for key in ("linearize_ms", "obstacle_factor_ms", "clearance_ms", "solve_ms"):
+        for key in ("linearize_ms", "obstacle_factor_ms", "clearance_ms", "solve_ms") + (("lm_solve_ms",) if lm else ()):
             row[key.replace("_ms", "_ratio")] = round(row[key] / max(ref[key], 1e-9), 2)
     return out
 
@@ -188,7 +200,7 @@ def run(args: argparse.Namespace) -> int:
 
     if not args.counts or args.counts[0] != 1 or any(c < 1 for c in args.counts):
         raise ConfigError(f"--counts: expected counts >= 1 starting with 1 (the reference), got {args.counts}")
-    table = rows(args.steps, args.counts, args.repeats, args.gap, args.seed)
+    table = rows(args.steps, args.counts, args.repeats, args.gap, args.seed, args.lm)
     print(f"Column skill on Zora (T = {args.steps}), one column sphere + random boxes / cylinders / capsules / spheres "
           f"≥ {args.gap:.2f} m from the one-obstacle plan; ratios to the one-obstacle row.\n")
     print("| obstacles | pairs within the exact clearance | linearise ms (×) | obstacle factor ms (×) | clearance ms (×) | "
@@ -199,6 +211,13 @@ def run(args: argparse.Namespace) -> int:
               f"{r['obstacle_factor_ms']:.2f} ({r['obstacle_factor_ratio']:.2f}) | {r['clearance_ms']:.2f} "
               f"({r['clearance_ratio']:.2f}) | {r['exact_all_pairs_ms']:.2f} | {r['solve_ms']:.0f} ({r['solve_ratio']:.2f}) | "
               f"{r['iterations']} | {r['constraints_met']} / {r['collision_free']} |")
+    if args.lm:
+        print("\nThe plain LM (optimizer: lm), same rounds:\n")
+        print("| obstacles | solve ms (×) | iterations | met / free |")
+        print("|---|---|---|---|")
+        for r in table:
+            print(f"| {r['obstacles']} | {r['lm_solve_ms']:.0f} ({r['lm_solve_ratio']:.2f}) | {r['lm_iterations']} | "
+                  f"{r['lm_constraints_met']} / {r['lm_collision_free']} |")
     shelf = shelf_rows(args.shelf_contexts, args.repeats, args.seed) if args.shelf_contexts > 0 else []
     if shelf:
         solve = np.array([r["shelf_solve_ms"] / r["free_solve_ms"] for r in shelf])
