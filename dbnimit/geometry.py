@@ -276,8 +276,9 @@ def _support_pairs(arrays: ObstacleArrays, flat: np.ndarray, w: np.ndarray, rows
     return out
 
 
-#: Up to this many obstacles :func:`near_pairs` tests every (point, obstacle) pair directly (a scene with one or two
-#: spheres: 2–3× faster than the grid's cell lookups, measured on 50 000 sphere centres); beyond, the grid.
+#: Up to this many obstacles besides the supports (each tested by its top face) :func:`near_pairs` tests every
+#: (point, obstacle) pair directly (a scene with one or two spheres: 2–3× faster than the grid's cell lookups, measured
+#: on 50 000 sphere centres); beyond, the grid.
 DIRECT_OBSTACLES = 2
 
 
@@ -319,7 +320,7 @@ def near_pairs(arrays: ObstacleArrays, points: np.ndarray, within: Any) -> tuple
     top = float(w.max())
     if top + float(arrays.bounds.max()) <= 0:
         return np.zeros(0, np.intp), np.zeros(0, np.intp)
-    if len(arrays) <= DIRECT_OBSTACLES:   # one pass per obstacle over every point beats the grid's lookups
+    if len(arrays) - len(arrays.supports) <= DIRECT_OBSTACLES:   # one pass per obstacle beats the grid's lookups
         i, o = _all_pairs_within(arrays, flat, w)
         return i, o
     i, o = np.zeros(0, np.intp), np.zeros(0, np.intp)
