@@ -34,6 +34,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--ushape-steps", type=int, default=100, help="time steps T of the U-shape scene")
     parser.add_argument("--replan-cases", type=int, default=10,
                         help="appearing spheres per T for the fast-path fraction (0: skip)")
+    parser.add_argument("--lm", action="store_true",
+                        help="also the batch plan, the replan and the appearing spheres with the plain LM (optimizer: lm)")
     parser.add_argument("--tasks", nargs="?", const="all", default=None, metavar="LIST",
                         help="instead: the thesis task skills, free and with obstacles (bench/inference_tasks.py; "
                              "optionally a comma list of tasks)")
@@ -86,12 +88,13 @@ def _fields(prefix: str, fig: dict[str, Any], keys: tuple[str, ...]) -> dict[str
     return out
 
 
-def horizon_row(T: int, repeats: int, replan_cases: int = 10) -> dict[str, Any]:
+def horizon_row(T: int, repeats: int, replan_cases: int = 10, lm: bool = False) -> dict[str, Any]:
     """Timings (ms), NLLs, success flags and ratios of every method on the column scene learned with T time steps.
 
     ``batch_*`` is the plan ``reproduce`` returns (the augmented-Lagrangian constraint strategy), ``batch_ladder_*``
     the previous round's ladder of re-solves on the same problem, ``batch_core_*`` one plain LM solve; ``isam2_*``
-    executes the plan with iSAM2, ``replan_*`` adds a sphere on the transport path a third into the run."""
+    executes the plan with iSAM2, ``replan_*`` adds a sphere on the transport path a third into the run; with ``lm``
+    the ``lm_*`` fields repeat the batch plan, the replan and the appearing spheres with ``optimizer: lm``."""
     from dbnimit.bench import _scenes as scenes
     from dbnimit.baselines import astar
     from dbnimit.bench._inference_timing import (appearing_obstacle_cases, time_batch, time_incremental, time_plan,
@@ -164,6 +167,17 @@ def horizon_row(T: int, repeats: int, replan_cases: int = 10) -> dict[str, Any]:
                         f"{prefix}_end_constraints_met": int(cases["end_constraints_met"])})
         row["ratio_replan_cases_window_over_tail"] = _r(row["replan_cases_ms_median"]
                                                         / row["replan_cases_tail_ms_median"], 3)
+    if lm:
+        plain = replace(problem, settings=problem.settings.with_(optimizer="lm"))
+        row.update(_fields("lm_batch", time_plan(plain, repeats=repeats), keys))
+        row["ratio_batch_over_lm"] = _r(user["ms_median"] / row["lm_batch_ms_median"], 3)
+        row.update(_fields("lm_replan", time_replan(plain, replan_obstacle(), seen=T // 3),
+                           ("ms", "iterations", "rounds", "end_collision_free", "end_constraints_met")))
+        if replan_cases > 0:
+            cases = time_replan_cases(plain, drawn)
+            row.update({"lm_replan_cases_ms_median": _r(cases["ms_median"]), "lm_replan_cases_ms_max": _r(cases["ms_max"]),
+                        "lm_replan_cases_end_collision_free": int(cases["end_collision_free"]),
+                        "lm_replan_cases_end_constraints_met": int(cases["end_constraints_met"])})
     greedy_s, g = _greedy_seconds(skill, show.scene, chain, repeats)
     a = astar.plan(skill, show.scene, chain)
     astar_nll = nll(problem, a.q)
@@ -259,7 +273,7 @@ def run(args: argparse.Namespace) -> int:
                           "--replan-cases >= 0")
     rows = []
     for T in sorted(args.horizons):
-        row = horizon_row(T, args.repeats, args.replan_cases)
+        row = horizon_row(T, args.repeats, args.replan_cases, args.lm)
         rows.append(row)
         print(" ".join(f"{k}={v}" for k, v in row.items()), flush=True)
     grow = growth(rows)
