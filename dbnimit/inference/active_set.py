@@ -147,15 +147,17 @@ def hinge_model(wide: Widened, Q: np.ndarray, convexify: bool = True) -> HingeMo
     problem = wide.problem
     L, n = Q.shape
     blocks = problem.residual_blocks(Q, sparse=True)
-    r, J, rp, Ja, Jb = blocks.r.copy(), blocks.J, blocks.rp.copy(), blocks.Ja, blocks.Jb
+    # this evaluation's own arrays: the widened rows are shifted to their true values in place, at their sparse
+    # entries only (a hinge part's nonzero rows are its SparseRows' rows, :func:`dbnimit.factors.obstacle.hinge_rows`;
+    # every other entry is 0 and stays 0): with 50 obstacles the dense copies and passes were a fifth of a step
+    r, J, rp, Ja, Jb = blocks.r, blocks.J, blocks.rp, blocks.Ja, blocks.Jb
     # slice terms: offsets of each term in the stacked rows (the StackedJacobian's parts are one per term)
     s_parts, s_k, s_a, s_b = [], [], [], []
     for (off, part), shift in zip(J.parts, wide.slice_shift):
         if shift > 0 and isinstance(part, SparseRows):
             cols = off + part.rows
             a, on, active = _split(part, r[part.slots, cols], shift)
-            block = r[:, off:off + part.shape[1]]
-            np.maximum(block - shift, 0.0, out=block)
+            r[part.slots, cols] = np.maximum(a, 0.0)
             s_parts.append((off, active))
             s_k.append(part.slots)
             s_a.append(a)
@@ -168,9 +170,8 @@ def hinge_model(wide: Widened, Q: np.ndarray, convexify: bool = True) -> HingeMo
             if shift > 0 and isinstance(pa_, SparseRows):
                 cols = off + pa_.rows
                 a, on, act_a = _split(pa_, rp[pa_.slots, cols], shift)
-                _, _, act_b = _split(pb_, rp[pb_.slots, cols], shift)
-                block = rp[:, off:off + pa_.shape[1]]
-                np.maximum(block - shift, 0.0, out=block)
+                _, _, act_b = _split(pb_, rp[pb_.slots, off + pb_.rows], shift)
+                rp[pa_.slots, cols] = np.maximum(a, 0.0)
                 p_a_parts.append((off, act_a))
                 p_b_parts.append((off, act_b))
                 p_k.append(pa_.slots)
