@@ -19,8 +19,9 @@ obstacle) pair can be closer than w only if the point is within w of that sphere
 obstacles (:class:`ObstacleGrid`) lists per cell the obstacles whose grown bounding sphere reaches into it;
 each point looks up its own cell, the bounding-sphere test prunes those, and only the pairs left get exact
 distances, one vectorised pass per shape kind. The cost grows with the obstacles *near* the points, not with
-all of them. :func:`distances` with ``within`` returns exact distances below w and w itself (a lower bound)
-elsewhere.
+all of them. A support (a box objects stand on, the table: ``support`` set) is tested by its top face instead, the
+points less than w above it: its bounding sphere holds the whole arm. :func:`distances` with ``within`` returns exact
+distances below w and w itself (a lower bound) elsewhere.
 """
 
 from __future__ import annotations
