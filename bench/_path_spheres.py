@@ -31,8 +31,9 @@ A draw is rejected and drawn again (at most MAX_DRAWS times per ring, then a Sce
   fraction it asks wiped at the slices where its arm keeps the obstacle margin from the spheres drawn so far
   (:func:`coverage_kept`).
 
-So the free plan needs no change to grasp, to release or to pour, and keeps the wiping it needs: the obstacle factor is idle there, and every
-scene has a clear grasp and a clear place; what the sphere asks of the plan is a detour between them. Work
+So the free plan needs no change to grasp, to release or to pour, and keeps the wiping it needs: the obstacle
+factor is idle there, and every scene has a clear grasp and a clear place; what the sphere asks of the plan is a
+detour between them. Work
 slices are not drawn from. Spheres may cut into the table or the whiteboard (the sponge cannot wipe under them:
 the coverage rule above counts that) and may overlap each other.
 """
@@ -43,8 +44,8 @@ from typing import Any, Callable
 
 import numpy as np
 
-__all__ = ["SPHERE_RADIUS", "SPHERE_OFFSET", "SPHERE_WINDOW", "OBJECT_CLEARANCE", "APPROACH_REACH", "MAX_DRAWS", "SPHERE_RINGS", "coverage_kept",
-           "tilted_slices",
+__all__ = ["SPHERE_RADIUS", "SPHERE_OFFSET", "SPHERE_WINDOW", "OBJECT_CLEARANCE", "APPROACH_REACH", "MAX_DRAWS",
+           "SPHERE_RINGS", "coverage_kept", "tilted_slices",
            "keep_out", "work_slices", "carried_boxes", "draw_spheres", "path_spheres"]
 
 SPHERE_RADIUS = (0.03, 0.05)
@@ -206,7 +207,8 @@ def draw_spheres(effector: np.ndarray, bodies: list, start_centers: np.ndarray, 
                     direction = -direction
                 center = effector[k] + rng.uniform(*ring) * direction
                 radius = float(rng.uniform(*SPHERE_RADIUS))
-                near_body = bool(bodies) and float(np.min(distances(bodies, center[None, :])[0])) < radius + OBJECT_CLEARANCE
+                near_body = bool(bodies) and \
+                    float(np.min(distances(bodies, center[None, :])[0])) < radius + OBJECT_CLEARANCE
                 if not near_body and _sphere_gap(center, start_centers, start_radii) - radius >= start_margin \
                         and _sphere_gap(center, work_centers, work_radii) - radius >= work_margin \
                         and _box_gap(center, carried) - radius >= work_margin \
