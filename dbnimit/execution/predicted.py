@@ -145,9 +145,11 @@ def _settled(centre: np.ndarray, R: np.ndarray, half: np.ndarray, top: float
     return rest, R_rest, (float(np.degrees(tilt)), float(np.degrees(limit)))
 
 
-def _carried_gap(context: Context, box, spans: list[tuple[str, int, int]], poses: dict[str, np.ndarray]) -> np.ndarray:
-    """(L,) m: the carried object's smallest distance to ``box`` (a body's Box) while it is held (its surface
-    samples, as its clearance to the obstacles), inf elsewhere."""
+def _carried_gap(context: Context, shapes: list, spans: list[tuple[str, int, int]],
+                 poses: dict[str, np.ndarray]) -> np.ndarray:
+    """(L,) m: the carried object's smallest signed distance to ``shapes`` (obstacles, or a body's Box) while it is
+    held (``spans``: (object, first slice, end) of every carry; ``poses`` its poses), from its box's surface
+    samples; inf elsewhere."""
     L = len(next(iter(poses.values())))
     gap = np.full(L, np.inf)
     for name, start, end in spans:
@@ -156,8 +158,8 @@ def _carried_gap(context: Context, box, spans: list[tuple[str, int, int]], poses
         local = box_points(context.size(name) / 2, _SAMPLES, surface=True)
         R = Rotation.from_quat(poses[name][start:end, 3:]).as_matrix()
         pts = np.einsum("kij,pj->kpi", R, local) + poses[name][start:end, None, :3]
-        sd, _ = distances([box], pts.reshape(-1, 3))
-        gap[start:end] = np.minimum(gap[start:end], sd[:, 0].reshape(end - start, -1).min(axis=1))
+        sd, _ = distances(shapes, pts.reshape(-1, 3))
+        gap[start:end] = np.minimum(gap[start:end], sd.min(axis=1).reshape(end - start, -1).min(axis=1))
     return gap
 
 
@@ -173,7 +175,6 @@ def kinematic_execution(context: Context, t: np.ndarray, Q: np.ndarray, tip: np.
     poses = {n: np.tile(np.concatenate(body_pose(context, n)), (L, 1)) for n in names}
     events: list[dict[str, Any]] = []
     held: tuple[str, np.ndarray, int] | None = None
-    carried_clear = np.full(L, np.inf)
     held_spans: list[tuple[str, int, int]] = []   # (object, first slice, end) of every carry
     obstacles = list(context.obstacles)
     placed: dict[str, np.ndarray] = {}
@@ -186,13 +187,6 @@ def kinematic_execution(context: Context, t: np.ndarray, Q: np.ndarray, tip: np.
             for k in range(start, min(index + 1, L)):
                 T = tip[k] @ tip_T_obj
                 poses[name][k] = np.concatenate([T[:3, 3], Rotation.from_matrix(T[:3, :3]).as_quat()])
-            if obstacles:
-                half = context.size(name) / 2
-                local = box_points(half, _SAMPLES, surface=True)
-                for k in range(start, min(index + 1, L)):
-                    T = tip[k] @ tip_T_obj
-                    pts = local @ T[:3, :3].T + T[:3, 3]
-                    carried_clear[k] = float(np.min(distances(obstacles, pts)[0]))
         if closes is None:
             break
         if closes and held is None:
@@ -224,6 +218,7 @@ def kinematic_execution(context: Context, t: np.ndarray, Q: np.ndarray, tip: np.
                 topples.append((*tipped, name, int(index)))
             placed[name] = rest
             poses[name][index + 1:] = np.concatenate([rest, Rotation.from_matrix(R).as_quat()])
+    carried_clear = _carried_gap(context, obstacles, held_spans, poses) if obstacles else np.full(L, np.inf)
     body_distance, carried_distance = {}, {}
     from ..scene import Box
 
@@ -238,7 +233,7 @@ def kinematic_execution(context: Context, t: np.ndarray, Q: np.ndarray, tip: np.
             per = (sd[:, 0].reshape(sphere_centers.shape[:2]) - np.asarray(sphere_radii)[None, :]).min(axis=1)
             body_distance[n] = np.full(L, np.inf) if n in grasped else per   # the grasped object is meant to be touched
         if n not in grasped:
-            carried_distance[n] = _carried_gap(context, box, held_spans, poses)
+            carried_distance[n] = _carried_gap(context, [box], held_spans, poses)
     ex = Execution(task=context.task, context=context, t=np.asarray(t, float), q=np.asarray(Q, float),
                    tip=np.asarray(tip, float), objects=poses, events=events,
                    obstacle_distance=np.minimum(np.asarray(robot_clearance, float), carried_clear),
