@@ -297,22 +297,16 @@ def coverage_kept(context, p: dict, tool_p: np.ndarray, centers: np.ndarray, rad
     points (L, 3), the robot's sphere centres (L, S, 3), radii (S,), acting (L, S)) still wipes the fraction the task
     asks at the slices where its arm keeps ``margin`` from the spheres: so a plan that only lifts the sponge off
     where the spheres are still does the task (the sponge cannot wipe under a sphere that cuts into the board)."""
-    from scipy.spatial.transform import Rotation
+    from dbnimit.predicates.covers import surface_sweep
 
-    from dbnimit.predicates.covers import swept_cells
-
-    surface = p["surface"]
-    local = Rotation.from_quat(context.orientation(surface)).inv().apply(tool_p - context.position(surface))
-    touching = np.abs(local[:, 2]) <= p["contact"]
-    size = tuple(float(v) for v in context.size(surface)[:2])
-    footprint = np.asarray(context.spec.tool.footprint, float)
+    footprint = context.spec.tool.footprint
 
     def kept(spheres: list) -> bool:
         gap = np.full(len(tool_p), np.inf)
         for s in spheres:
             d = np.linalg.norm(centers - s.center, axis=2) - radii[None, :] - s.radius
             gap = np.minimum(gap, np.where(active, d, np.inf).min(axis=1))
-        return float(swept_cells(local[:, :2], touching & (gap >= margin), size, footprint, p["cell"]).mean()) \
-            >= p["fraction"]
+        grid, _ = surface_sweep(context, p, tool_p, footprint, keep=gap >= margin)
+        return float(grid.mean()) >= p["fraction"]
 
     return kept

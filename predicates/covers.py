@@ -58,19 +58,28 @@ def swept_cells(points: np.ndarray, touching: np.ndarray, size: tuple[float, flo
     return grid
 
 
+def surface_sweep(context, p: dict, points: np.ndarray, footprint, keep: np.ndarray | None = None
+                  ) -> tuple[np.ndarray, np.ndarray]:
+    """The raster of ``p``'s surface (:func:`swept_cells`) a tool's ``footprint`` sweeps from its points (K, 3) that
+    are within ``p["contact"]`` of the surface's plane (and, with ``keep`` (K,) bool, only those), and which points
+    touch (K,)."""
+    surface = p["surface"]
+    R = Rotation.from_quat(context.orientation(surface))
+    local = R.inv().apply(np.asarray(points, float) - context.position(surface))
+    touching = np.abs(local[:, 2]) <= p["contact"]
+    size = tuple(float(v) for v in context.size(surface)[:2])
+    counted = touching if keep is None else touching & keep
+    return swept_cells(local[:, :2], counted, size, np.asarray(footprint, float), p["cell"]), touching
+
+
 def measure(ex, p) -> Verdict:
     c = ex.context
     footprint = c.spec.tool.footprint if c.spec.tool is not None else None
     if footprint is None:
         raise ConfigError(f"{where(c.spec.source, 'tool.footprint')}: expected the tool's footprint [w, h] (m) "
                           f"for the covers predicate")
-    surface = p["surface"]
-    origin, R = c.position(surface), Rotation.from_quat(c.orientation(surface))
-    size = tuple(float(v) for v in c.size(surface)[:2])
-    local = R.inv().apply(ex.tip[:, :3, 3] - origin)
-    touching = np.abs(local[:, 2]) <= p["contact"]
-    cell = p["cell"]
-    grid = swept_cells(local[:, :2], touching, size, np.asarray(footprint), cell)
+    surface, cell = p["surface"], p["cell"]
+    grid, touching = surface_sweep(c, p, ex.tip[:, :3, 3], footprint)
     ny, nx = grid.shape
     xs, ys = (np.arange(nx) + 0.5) * cell, (np.arange(ny) + 0.5) * cell
     in_region = np.zeros_like(grid)
@@ -84,7 +93,7 @@ def measure(ex, p) -> Verdict:
     coverage = float(grid[free].mean()) if free.any() else 0.0
     wiped = float(grid[in_region].mean()) if in_region.any() else None
     m = {"coverage": coverage, "forbidden_wiped": wiped, "touching_fraction": float(touching.mean()),
-         "surface_size_m": list(size)}
+         "surface_size_m": [float(v) for v in c.size(surface)[:2]]}
     failed = []
     if wiped is not None and wiped > p["forbidden_max"]:
         failed.append("forbidden region wiped")
