@@ -240,9 +240,21 @@ class ObstacleGrid:
 
     def candidates(self, flat: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(point index, obstacle) of every obstacle listed in each point's cell (points outside the grid: none)."""
-        idx = np.floor((flat - self.origin) * (1.0 / self.h)).astype(np.intp)
-        inside = np.flatnonzero(np.all((idx >= 0) & (idx < self.dims), axis=1))
-        cell = np.ravel_multi_index(idx[inside].T, self.dims)
+        # one coordinate column at a time: numpy's inner loops then run over the points, not over the D = 2 or 3
+        # coordinates of each (broadcasting (P, 3) − (3,) and np.all(axis=1) cost 3–10× as much)
+        inv = 1.0 / self.h
+        ok, cell = None, None
+        for a in range(flat.shape[1]):
+            column = np.floor((flat[:, a] - self.origin[a]) * inv).astype(np.intp)
+            inside_a = (column >= 0) & (column < self.dims[a])
+            if cell is None:
+                ok, cell = inside_a, column
+            else:
+                ok &= inside_a
+                cell *= self.dims[a]
+                cell += column
+        inside = np.flatnonzero(ok)
+        cell = cell[inside]   # row-major, as np.ravel_multi_index
         count = self.counts[cell]
         busy = count > 0
         inside, cell, count = inside[busy], cell[busy], count[busy]
