@@ -31,17 +31,21 @@ def exact_clearance(problem) -> float:
     return max(EXACT_CLEARANCE, 1.5 * float(s.obstacle_margin), 2.0 * float(s.hard_clearance))
 
 
-def clearance(problem, centers: np.ndarray, idx=None, between: bool = False) -> np.ndarray:
+def clearance(problem, centers: np.ndarray, idx=None, between: bool = False, exact_below: float | None = None
+              ) -> np.ndarray:
     """Distances d (K, S, O) between robot spheres (centres (K, S, D)) and every obstacle of the problem: exact where
     d < :func:`exact_clearance` (every collision, margin and minimum-clearance decision below it), elsewhere that
     bound itself, a lower bound of the true distance (the broad phase of :mod:`dbnimit.geometry`: far pairs are never
     computed). ``idx`` (K,) the slice of each configuration (``between``: a configuration between slice idx and the
-    next): spheres that do not act there (:meth:`Problem.active_spheres`) are +inf; None: every sphere acts."""
+    next): spheres that do not act there (:meth:`Problem.active_spheres`) are +inf; None: every sphere acts.
+    ``exact_below`` (m): exact below this clearance instead (a hinge that needs its rows within its margin only:
+    fewer pairs get exact distances)."""
     radii = problem.kin.sphere_radii
     arrays = arrays_of(problem.obstacles)
     tops = supports_of(arrays)
     # a support's pairs come from its top face (the broad phase of :func:`dbnimit.geometry.near_pairs`)
-    d = distances(arrays, centers, within=radii + exact_clearance(problem))[0] - radii[:, None]
+    exact = exact_clearance(problem) if exact_below is None else float(exact_below)
+    d = distances(arrays, centers, within=radii + exact)[0] - radii[:, None]
     active = sphere_activity(problem, idx, between)
     if active is not None:
         d = np.where(active[..., None], d, np.inf)

@@ -43,11 +43,13 @@ def interior_samples(Qa: np.ndarray, Qb: np.ndarray, segments: np.ndarray
     return (1.0 - tau)[:, None] * Qa[owner] + tau[:, None] * Qb[owner], owner, tau
 
 
-def closest_approach(problem, Qa: np.ndarray, Qb: np.ndarray, step: float, most: int, evaluate=None, idx=None):
+def closest_approach(problem, Qa: np.ndarray, Qb: np.ndarray, step: float, most: int, evaluate=None, idx=None,
+                     exact_below: float | None = None):
     """Least clearance d (K, S, O) of every (interval, sphere, obstacle) over the interval's interior samples, with
     what its Jacobian needs: the samples' kinematic state, owner interval, τ, and the per-sample clearance (N, S, O).
     ``evaluate`` maps sample configurations to a SliceContext-like (default: the problem's kinematics); ``idx`` (K,)
-    the intervals' first slices (default 0 … K−1), for the spheres acting there."""
+    the intervals' first slices (default 0 … K−1), for the spheres acting there; ``exact_below``: clearances are
+    exact below it, elsewhere a lower bound at least that (default :func:`.obstacle.exact_clearance`)."""
     K = len(Qa)
     ends = problem.kin.centers(np.concatenate([Qa, Qb]))
     chord = np.linalg.norm(ends[K:] - ends[:K], axis=-1).max(axis=-1)
@@ -55,7 +57,7 @@ def closest_approach(problem, Qa: np.ndarray, Qb: np.ndarray, step: float, most:
     X, owner, tau = interior_samples(Qa, Qb, segments)
     state = evaluate(X).kin if evaluate is not None else problem.kin.evaluate(X, spheres=True)
     idx = np.arange(K) if idx is None else np.asarray(idx)
-    d = clearance(problem, state.centers, idx=idx[owner], between=True)  # (N, S, O)
+    d = clearance(problem, state.centers, idx=idx[owner], between=True, exact_below=exact_below)  # (N, S, O)
     counts = segments - 1
     starts = np.cumsum(counts) - counts
     return np.minimum.reduceat(d, starts, axis=0), state, owner, tau, d
@@ -74,10 +76,14 @@ def swept_term(problem, eps, sigma: float, step: float, most: int, name: str = N
     def evaluate(pctx: PairContext):
         Qa, Qb = pctx.Qa, pctx.Qb
         K, n = Qa.shape
-        closest, state, owner, tau, d = closest_approach(problem, Qa, Qb, step, most, pctx.evaluate, pctx.idx)
+        e = eps[pctx.idx] if per_row else eps
+        # exact distances within the margin only: a row beyond it is 0 whatever its distance (a support's offset
+        # only lifts distances, so it needs none beyond either)
+        reach = float(np.max(e)) if np.size(e) else 0.0
+        closest, state, owner, tau, d = closest_approach(problem, Qa, Qb, step, most, pctx.evaluate, pctx.idx,
+                                                         exact_below=reach)
         if offset is not None:
             closest, d = closest + offset, d + offset
-        e = eps[pctx.idx] if per_row else eps
         active = closest < e
         r = np.where(active, (e - closest) / sigma, 0.0).reshape(K, S * O)
         if not pctx.jacobians:
