@@ -295,6 +295,17 @@ def _support_pairs(arrays: ObstacleArrays, flat: np.ndarray, w: np.ndarray, rows
 DIRECT_OBSTACLES = 2
 
 
+def _squared_distances(flat: np.ndarray, center: np.ndarray) -> np.ndarray:
+    """|p − c|² (P,) of points (P, D) to one centre, a coordinate column at a time (a (P, 3) − (3,) broadcast and
+    its row-wise sum run numpy's inner loops over 3 coordinates per point: 3× the time)."""
+    out = None
+    for a in range(flat.shape[1]):
+        d = flat[:, a] - center[a]
+        d *= d
+        out = d if out is None else out + d
+    return out
+
+
 def _all_pairs_within(arrays: ObstacleArrays, flat: np.ndarray, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The bounding-sphere test of :func:`near_pairs` on every (point, obstacle) pair (a support's top-face test),
     point-major."""
@@ -306,10 +317,10 @@ def _all_pairs_within(arrays: ObstacleArrays, flat: np.ndarray, w: np.ndarray) -
             found.append(hit)
             owners.append(np.full(len(hit), o, dtype=np.intp))
             continue
-        diff = flat - arrays.centers[o]
         reach = w + arrays.bounds[o]
         grown = np.maximum(reach, 0.0)
-        hit = np.flatnonzero((np.einsum("pd,pd->p", diff, diff) < grown * grown * (1.0 + 1e-9) + 1e-12) & (reach > 0))
+        hit = np.flatnonzero((_squared_distances(flat, arrays.centers[o]) < grown * grown * (1.0 + 1e-9) + 1e-12)
+                             & (reach > 0))
         found.append(hit)
         owners.append(np.full(len(hit), o, dtype=np.intp))
     i, o = np.concatenate(found), np.concatenate(owners)

@@ -78,8 +78,9 @@ def swept_term(problem, eps, sigma: float, step: float, most: int, name: str = N
         K, n = Qa.shape
         e = eps[pctx.idx] if per_row else eps
         # exact distances within the margin only: a row beyond it is 0 whatever its distance (a support's offset
-        # only lifts distances, so it needs none beyond either)
-        reach = float(np.max(e)) if np.size(e) else 0.0
+        # only lifts distances, so it needs none beyond either); 1 µm beyond it, so that the bound a far pair gets,
+        # (ρ + reach) − ρ, is above every margin after rounding (at the margin itself it could be 1 ulp below)
+        reach = (float(np.max(e)) if np.size(e) else 0.0) + 1e-6
         closest, state, owner, tau, d = closest_approach(problem, Qa, Qb, step, most, pctx.evaluate, pctx.idx,
                                                          exact_below=reach)
         if offset is not None:
