@@ -68,6 +68,23 @@ def test_pouring_tips_bottle_over_glass_and_puts_it_back():
     assert_allclose(d.objects["glass"].position[0], glass, atol=1e-12)
 
 
+def test_every_pouring_demonstration_pours_into_the_glass():
+    """Each of the task's four demonstrations (seed 0) holds the mouth over the glass's axis while tipped.
+    Before the script placed the hand for the elbow root the motion reaches, two of them poured 6.7 cm beside
+    the glass (the roll about the bottle's axis swung the mouth around the palm)."""
+    runs = demonstrate("pouring", n_demos=4, seed=0, progress=False)
+    for run in runs:
+        d, ctx = run.truth, run.context
+        bottle = d.objects["bottle"]
+        axis = Rotation.from_quat(bottle.orientation).apply([0, 0, 1])
+        tipped = np.degrees(np.arccos(np.clip(axis[:, 2], -1, 1))) > 70.0
+        mouth = bottle.position + ctx["bottle_half_extents"][2] * axis
+        radial = np.linalg.norm(mouth[tipped, :2] - np.asarray(ctx["glass"])[:2], axis=1)
+        assert tipped.sum() > 50
+        assert np.median(radial) < 0.005, run.name
+        assert radial.max() < ctx["glass_half_extents"][0], run.name
+
+
 def test_whiteboard_zigzag_from_upper_left_to_upper_right_covers_the_area():
     run = demonstrate("whiteboard", n_demos=1, seed=2, progress=False)[0]
     d, ctx = run.truth, run.context

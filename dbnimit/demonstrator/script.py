@@ -21,7 +21,7 @@ from .arm import ArmGeometry, feasible_hand_rotation, track_hand_poses
 from .paths import HandPath
 from .timewarp import TimeWarp
 
-__all__ = ["Hold", "TaskScript", "Realisation", "realise", "hand_position_for"]
+__all__ = ["Hold", "TaskScript", "Realisation", "realise", "hand_position_for", "rotation_reached"]
 
 
 @dataclass(frozen=True)
@@ -121,6 +121,16 @@ def hand_position_for(geometry: ArmGeometry, hand_point: np.ndarray, world_point
             break
         p = p_new
     return p
+
+
+def rotation_reached(geometry: ArmGeometry, path: HandPath, progress: float, hand_axis: np.ndarray,
+                     samples: int = 2000) -> Rotation:
+    """The hand orientation a realisation of ``path`` has at ``progress``: :func:`hand_rotations` followed from
+    the path's start. Why: of the two elbow roots at a via point the motion reaches the one continuous with
+    where it came from, which need not be the root :func:`hand_position_for` placed the hand for; a script
+    that puts a hand-frame point (a bottle's mouth) on a target checks its via points against this."""
+    s = np.linspace(0.0, float(progress), int(samples))
+    return hand_rotations(geometry, path.position(s), path.direction(s), hand_axis)[-1]
 
 
 def realise(script: TaskScript, chain, rate: float = 50.0) -> Realisation:

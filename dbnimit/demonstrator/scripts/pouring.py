@@ -15,10 +15,11 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from ...demonstration import Demonstration, Trajectory
+from ...errors import DataError
 from ...poses import pose_to_matrix
 from ..arm import ArmGeometry, aligned_rotation, feasible_hand_rotation
 from ..paths import HandPath
-from ..script import Hold, TaskScript, hand_position_for
+from ..script import Hold, TaskScript, hand_position_for, rotation_reached
 from ..task_space import frame_from_axes, home, min_jerk, phases, placed, via
 from ..timewarp import TimeWarp, random_time_warp
 from ..variation import Variation
@@ -39,6 +40,8 @@ HAND_P_MOUTH = HAND_P_BOTTLE + BOTTLE_HALF[2] * HAND_AXIS
 PROGRESS = (0.0, 0.14, 0.22, 0.26, 0.36, 0.46, 0.54, 0.64, 0.72, 0.82, 0.89, 0.93, 1.0)
 GRASP_AT, RELEASE_AT = 0.24, 0.91
 POUR = (6, 7)   # via points (indices) with the bottle tipped
+GRASP_VIA = 2   # the via point where the hand closes on the bottle
+ROOT_ITERATIONS = 4
 
 
 def sample_context(rng: np.random.Generator | None) -> dict:
@@ -65,7 +68,13 @@ def sample_context(rng: np.random.Generator | None) -> dict:
 
 
 def script(context: dict) -> TaskScript:
-    """The demonstration described by ``context`` as a task script."""
+    """The demonstration described by ``context`` as a task script.
+
+    The hand is placed so that the bottle's centre lands on the bottle at the grasp and its mouth
+    ``mouth_clearance`` above the glass's rim while pouring, each for the elbow root the continuous motion
+    reaches there (:func:`rotation_reached`): placed for the other root, the roll about the bottle's axis
+    moves the mouth by up to twice its 5.5 cm offset from the palm (two of four demonstrations poured 7 cm
+    beside the glass before this check)."""
     import dbnimit.robots as robots
 
     geometry = ArmGeometry.from_chain(robots.load("hal"))
@@ -75,27 +84,44 @@ def script(context: dict) -> TaskScript:
     bottle = np.asarray(context["bottle_start"], float)
     glass = np.asarray(context["glass"], float)
     glass_top = glass + np.array([0.0, 0.0, float(context["glass_half_extents"][2])])
-    grasp = hand_position_for(geometry, HAND_P_BOTTLE, bottle, HAND_AXIS, up)
-    R_grasp = feasible_hand_rotation(geometry, grasp, HAND_AXIS, up)
-    palm_out = R_grasp.apply([0.0, 0.0, 1.0])            # from the bottle towards the back of the hand
-    lift = grasp + float(context["lift"]) * up
+    mouth_at = glass_top + float(context["mouth_clearance"]) * up
     # the arm tips the bottle from its upright pose next to the glass: predict that orientation and
-    # take the elbow root closest to it (the one the continuous motion reaches)
+    # take the elbow root closest to it (the one the continuous motion reaches, checked below)
     upright = hand_position_for(geometry, HAND_P_MOUTH, glass_top + np.array([0.0, -0.10, 0.18]), HAND_AXIS, up)
     R_upright = feasible_hand_rotation(geometry, upright, HAND_AXIS, up)
-    predicted = aligned_rotation(up, pour_dir) * R_upright
-    pour = hand_position_for(geometry, HAND_P_MOUTH, glass_top + float(context["mouth_clearance"]) * up,
-                             HAND_AXIS, pour_dir, reference=predicted)
+    grasp_root, pour_root = None, aligned_rotation(up, pour_dir) * R_upright
+    for _ in range(ROOT_ITERATIONS):
+        grasp = hand_position_for(geometry, HAND_P_BOTTLE, bottle, HAND_AXIS, up, reference=grasp_root)
+        pour = hand_position_for(geometry, HAND_P_MOUTH, mouth_at, HAND_AXIS, pour_dir, reference=pour_root)
+        path = _path(context, geometry, grasp, pour, grasp_root, pour_dir, up)
+        grasp_root = rotation_reached(geometry, path, PROGRESS[GRASP_VIA], HAND_AXIS)
+        pour_root = rotation_reached(geometry, path, PROGRESS[POUR[0]], HAND_AXIS)
+        misses = (np.linalg.norm(grasp + grasp_root.apply(HAND_P_BOTTLE) - bottle),
+                  np.linalg.norm(pour + pour_root.apply(HAND_P_MOUTH) - mouth_at))
+        if max(misses) < 1e-3:
+            break
+    else:
+        raise DataError(f"pouring script: the hand reaches the bottle {misses[0] * 100:.1f} cm and the glass "
+                        f"{misses[1] * 100:.1f} cm off for every elbow root tried (bottle {np.round(bottle, 3).tolist()}, "
+                        f"glass {np.round(glass, 3).tolist()}); draw another context")
+    return TaskScript(task=NAME, duration=float(context["duration"]), path=path, hand_axis=HAND_AXIS,
+                      warp=TimeWarp(tuple(context["time_warp"])),
+                      objects={"bottle": pose_to_matrix(bottle), "glass": pose_to_matrix(glass)},
+                      holds=(Hold("bottle", GRASP_AT, RELEASE_AT),))
+
+
+def _path(context: dict, geometry: ArmGeometry, grasp: np.ndarray, pour: np.ndarray, grasp_root: Rotation | None,
+          pour_dir: np.ndarray, up: np.ndarray) -> HandPath:
+    """The via-point hand path through ``grasp`` and ``pour`` (the approach backs off along the palm's normal)."""
+    R_grasp = feasible_hand_rotation(geometry, grasp, HAND_AXIS, up, reference=grasp_root)
+    palm_out = R_grasp.apply([0.0, 0.0, 1.0])            # from the bottle towards the back of the hand
+    lift = grasp + float(context["lift"]) * up
     pre_pour = pour + np.array([0.0, -0.04, 0.06]) + np.asarray(context["via_jitter"])
     positions = [context["home"], grasp + 0.07 * palm_out + 0.03 * up, grasp, grasp, lift, pre_pour,
                  pour, pour + np.array([0.0, 0.0, 0.005]), pre_pour, lift, grasp, grasp, context["end"]]
     directions = np.tile(up, (len(PROGRESS), 1))
     directions[list(POUR)] = pour_dir
-    path = HandPath(np.array(PROGRESS), np.array(positions, float), directions)
-    return TaskScript(task=NAME, duration=float(context["duration"]), path=path, hand_axis=HAND_AXIS,
-                      warp=TimeWarp(tuple(context["time_warp"])),
-                      objects={"bottle": pose_to_matrix(bottle), "glass": pose_to_matrix(glass)},
-                      holds=(Hold("bottle", GRASP_AT, RELEASE_AT),))
+    return HandPath(np.array(PROGRESS), np.array(positions, float), directions)
 
 
 def bodies(context: dict) -> list[dict]:
