@@ -6,7 +6,8 @@ a direction uniform on the circle perpendicular to the effector path's tangent t
 to point upwards when it points down (sideways or up); centre = the plan's effector at k + an offset of 1–4 cm
 along it; radius 3–5 cm (both uniform), so the free path runs through or within a centimetre of the sphere. When
 MAX_DRAWS draws at 1–4 cm are all rejected, the offset is drawn at 4–7 cm, then 7–10 cm (SPHERE_RINGS): pouring's
-way from the grasp to the pour is short, and the hand at both covers it.
+way from the grasp to the pour is short, and the hand at both covers it. When a later sphere of a set finds no
+room (the earlier ones took it), the set is drawn again from its first sphere (SET_RESTARTS times).
 
 A draw is rejected and drawn again (at most MAX_DRAWS times per ring, then a SceneError) when the sphere would
 
@@ -45,7 +46,7 @@ from typing import Any, Callable
 import numpy as np
 
 __all__ = ["SPHERE_RADIUS", "SPHERE_OFFSET", "SPHERE_WINDOW", "OBJECT_CLEARANCE", "APPROACH_REACH", "MAX_DRAWS",
-           "SPHERE_RINGS", "coverage_kept", "tilted_slices",
+           "SPHERE_RINGS", "SET_RESTARTS", "coverage_kept", "tilted_slices",
            "keep_out", "work_slices", "carried_boxes", "draw_spheres", "path_spheres"]
 
 SPHERE_RADIUS = (0.03, 0.05)
@@ -58,6 +59,8 @@ OBJECT_CLEARANCE = 0.02
 APPROACH_REACH = 0.10
 """m: how far from its position at a grasp or release switch the tool's approach and retreat count as work."""
 MAX_DRAWS = 500
+SET_RESTARTS = 5
+"""How often a set of spheres is drawn again from its first when a later one finds no room (the earlier ones took it)."""
 
 
 def keep_out(context) -> list:
@@ -172,8 +175,9 @@ def draw_spheres(effector: np.ndarray, bodies: list, start_centers: np.ndarray, 
     """``count`` spheres near the effector path (L, 3), drawn as the module docstring says: clear of ``bodies``
     by OBJECT_CLEARANCE, of the start's spheres by ``start_margin``, of the work slices' robot spheres
     (``work_centers`` (W, 3), ``work_radii`` (W,)) and carried boxes (``work_bodies``) by ``work_margin``, never
-    at a slice ``work`` (L,) marks, and (``accept``) keeping what the task needs with the spheres drawn so far; a
-    SceneError when MAX_DRAWS draws of one sphere were all rejected in every ring."""
+    at a slice ``work`` (L,) marks, and (``accept``) keeping what the task needs with the spheres drawn so far. When a
+    later sphere finds no room in MAX_DRAWS draws in every ring, the set is drawn again from its first (SET_RESTARTS
+    times); then a SceneError."""
     from dbnimit.errors import SceneError
     from dbnimit.geometry import distances
     from dbnimit.scene import Sphere
@@ -191,9 +195,8 @@ def draw_spheres(effector: np.ndarray, bodies: list, start_centers: np.ndarray, 
     work_centers = np.zeros((0, 3)) if work_centers is None else np.asarray(work_centers, float).reshape(-1, 3)
     work_radii = np.zeros(0) if work_radii is None else np.asarray(work_radii, float).reshape(-1)
     carried = _box_arrays(list(work_bodies))
-    out = []
-    for _ in range(count):
-        sphere = None
+
+    def one(drawn: list):
         for ring in SPHERE_RINGS:
             for _ in range(MAX_DRAWS):
                 k = int(slices[rng.integers(len(slices))])
@@ -212,17 +215,25 @@ def draw_spheres(effector: np.ndarray, bodies: list, start_centers: np.ndarray, 
                 if not near_body and _sphere_gap(center, start_centers, start_radii) - radius >= start_margin \
                         and _sphere_gap(center, work_centers, work_radii) - radius >= work_margin \
                         and _box_gap(center, carried) - radius >= work_margin \
-                        and (accept is None or accept(out + [Sphere(center=center, radius=radius)])):
-                    sphere = Sphere(center=center, radius=radius)
-                    break
-            if sphere is not None:
+                        and (accept is None or accept(drawn + [Sphere(center=center, radius=radius)])):
+                    return Sphere(center=center, radius=radius)
+        return None
+
+    for attempt in range(1, SET_RESTARTS + 1):
+        out: list = []
+        while len(out) < count:
+            sphere = one(out)
+            if sphere is None:
                 break
-        if sphere is None:
-            raise SceneError(f"draw_spheres: no sphere clear of the objects, the start and the task's work in "
-                             f"{MAX_DRAWS} draws at each of {len(SPHERE_RINGS)} offsets up to "
-                             f"{SPHERE_RINGS[-1][1] * 100:.0f} cm from the path")
-        out.append(sphere)
-    return out
+            out.append(sphere)
+        if len(out) == count:
+            return out
+        if not out:      # not even the first sphere fits: drawing the set again cannot help
+            break
+    raise SceneError(f"draw_spheres: no sphere clear of the objects, the start and the task's work in "
+                     f"{MAX_DRAWS} draws at each of {len(SPHERE_RINGS)} offsets up to "
+                     f"{SPHERE_RINGS[-1][1] * 100:.0f} cm from the path"
+                     + (f" (sphere {len(out) + 1} of {count}, the set drawn {attempt} time(s))" if count > 1 else ""))
 
 
 def _box_arrays(boxes: list) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

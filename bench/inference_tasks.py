@@ -182,6 +182,17 @@ def _obstacle_context(variant: str, context, problem, free_plan):
     return context.with_obstacles(fitted_u_shape(pick, place, 0.15), "ushape")
 
 
+def _drawn_context(variant: str, context, problem, free_plan):
+    """:func:`_obstacle_context`, or the SceneError of a draw that found no room (the run counts as refused, as
+    ``bench robots`` counts it), so one context without room does not end the bench."""
+    from dbnimit.errors import SceneError
+
+    try:
+        return _obstacle_context(variant, context, problem, free_plan)
+    except SceneError as exc:
+        return exc
+
+
 def _reproduce(skill, context, settings):
     """The batch Plan in ``context`` (``pipeline.reproduce_stage`` with explicit settings when given)."""
     from dbnimit import pipeline
@@ -334,7 +345,7 @@ def run_tasks(tasks: tuple[str, ...], n_contexts: int, variants: tuple[str, ...]
             problems = [from_skill(skill, c.scene(), settings=settings_for(skill, None)) for c in contexts]
             _reproduce(skill, contexts[0], None)  # warm-up (imports, caches): not timed
             free_plans = [_reproduce(skill, c, None) for c in contexts]
-            scenes = {v: [_obstacle_context(v, c, p, f) for c, p, f in zip(contexts, problems, free_plans)]
+            scenes = {v: [_drawn_context(v, c, p, f) for c, p, f in zip(contexts, problems, free_plans)]
                       for v in task_variants}
             plans_of: dict[tuple[str, str], list] = {}
             for label in labels:
@@ -344,6 +355,9 @@ def run_tasks(tasks: tuple[str, ...], n_contexts: int, variants: tuple[str, ...]
                         bar.set_postfix_str(f"{task} {LABELS[variant]} {label}")
                         plan = outcome = error = None
                         try:
+                            if isinstance(context, SceneError):   # no scene could be drawn: a refused run
+                                refused, context = context, contexts[k]
+                                raise refused
                             plan = free_plans[k] if (label, variant) == (DEFAULT, "free") else \
                                 _reproduce(skill, context, settings[label])
                             _, outcome = pipeline.simulate_stage(plan, context, video=False, progress=False)

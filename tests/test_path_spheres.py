@@ -40,6 +40,25 @@ def test_a_sphere_is_drawn_in_the_next_ring_only_when_the_work_leaves_no_room_ne
     assert np.min(np.linalg.norm(work - far.center, axis=1) - 0.01 - far.radius) >= 0.02
 
 
+def test_a_set_whose_first_sphere_took_the_room_of_the_second_is_drawn_again():
+    """The second sphere fits only when the first lies in the path's far half: a first sphere drawn in the near
+    half leaves no room, and the set is drawn again from its first instead of refusing the scene."""
+    path = np.c_[np.linspace(0.0, 1.0, 50), np.zeros(50), np.full(50, 1.0)]
+    blocked = []
+
+    def accept(spheres) -> bool:
+        if len(spheres) < 2:
+            return True
+        blocked.append(spheres[0].center[0] <= 0.5)
+        return not blocked[-1]
+
+    for seed in range(6):
+        first, second = ps.draw_spheres(path, [], np.zeros((0, 3)), np.zeros(0), 0.02, 2,
+                                        np.random.default_rng(seed), accept=accept)
+        assert first.center[0] > 0.5
+    assert any(blocked)      # some sets started in the near half and were drawn again
+
+
 def _zigzag(context, L: int = 120) -> np.ndarray:
     """Tool points (L, 3) wiping the board in vertical strokes (a sponge's width apart), on its surface."""
     size = context.size("board")[:2]
