@@ -51,8 +51,13 @@ def closest_approach(problem, Qa: np.ndarray, Qb: np.ndarray, step: float, most:
     the intervals' first slices (default 0 … K−1), for the spheres acting there; ``exact_below``: clearances are
     exact below it, elsewhere a lower bound at least that (default :func:`.obstacle.exact_clearance`)."""
     K = len(Qa)
-    ends = problem.kin.centers(np.concatenate([Qa, Qb]))
-    chord = np.linalg.norm(ends[K:] - ends[:K], axis=-1).max(axis=-1)
+    if K > 1 and np.array_equal(Qa[1:], Qb[:-1]):   # a trajectory's consecutive pairs: every slice's centres once
+        ends = problem.kin.centers(np.concatenate([Qa, Qb[-1:]]))
+        start, end = ends[:-1], ends[1:]
+    else:
+        ends = problem.kin.centers(np.concatenate([Qa, Qb]))
+        start, end = ends[:K], ends[K:]
+    chord = np.linalg.norm(end - start, axis=-1).max(axis=-1)
     segments = sample_counts(chord, step, most)
     X, owner, tau = interior_samples(Qa, Qb, segments)
     state = evaluate(X).kin if evaluate is not None else problem.kin.evaluate(X, spheres=True)
@@ -89,13 +94,18 @@ def swept_term(problem, eps, sigma: float, step: float, most: int, name: str = N
         r = np.where(active, (e - closest) / sigma, 0.0).reshape(K, S * O)
         if not pctx.jacobians:
             return r, None, None
-        # the sample of least clearance of every active (interval, sphere, obstacle) (any one of equal minima)
+        # the sample of least clearance of every active (interval, sphere, obstacle) (the last of equal minima),
+        # searched among the active triples' own samples (not a pass over every sample, sphere and obstacle)
         k_act, s_act, o_act = np.nonzero(active)
-        hit = np.zeros((K, S, O), dtype=np.int64)
+        rows = np.zeros(len(k_act), dtype=np.int64)
         if len(k_act):
-            sample, s_hit, o_hit = np.nonzero((d == closest[owner]) & active[owner])
-            hit[owner[sample], s_hit, o_hit] = sample
-        rows = hit[k_act, s_act, o_act]
+            per = np.bincount(owner, minlength=K)   # samples per interval, interval-major from sample begin[k]
+            begin = np.cumsum(per) - per
+            counts = per[k_act]
+            which = np.repeat(np.arange(len(k_act)), counts)
+            sample = np.repeat(begin[k_act] - (np.cumsum(counts) - counts), counts) + np.arange(len(which))
+            at_min = np.flatnonzero(d[sample, s_act[which], o_act[which]] == closest[k_act, s_act, o_act][which])
+            rows[which[at_min]] = sample[at_min]
         Jd = np.zeros((len(rows), n))
         C = np.zeros((len(rows), n, n))
         if len(rows):
