@@ -60,25 +60,17 @@ def linearize(problem: Problem, Q: np.ndarray, curvature: bool = True) -> Linear
     return assemble(problem, Q, blocks.r, blocks.J, blocks.rp, blocks.Ja, blocks.Jb, curvature)
 
 
-def _sum_of_squares(a: np.ndarray) -> float:
-    """Σ a² in one pass without the squared copy (einsum's own loop; BLAS's dot starts threads that, on a shared machine,
-    cost more than they gain): the hinge rows are dense (K × spheres × obstacles), with 50 obstacles 15 MB per
-    evaluation."""
-    flat = np.ravel(a)
-    return float(np.einsum("i,i->", flat, flat))
-
-
 def assemble(problem: Problem, Q: np.ndarray, r: np.ndarray, J: StackedJacobian, rp: np.ndarray, Ja: StackedJacobian,
              Jb: StackedJacobian, curvature: bool = True) -> Linearization:
     """The :class:`Linearization` of given slice and pair rows at Q plus the problem's linear prior and difference
     terms (what :func:`linearize` sums after its one evaluation; :mod:`.active_set` passes rows of its own)."""
     L, n = Q.shape
-    cost = _sum_of_squares(r)
+    cost = float(np.sum(r**2))
     D, g = J.gram(r, curvature)
     B = np.zeros((max(L - 1, 0), n, n))
     diag = np.arange(n)
     if rp.shape[1] and L > 1:
-        cost += _sum_of_squares(rp)
+        cost += float(np.sum(rp**2))
         Daa, ga = Ja.gram(rp, curvature)
         Dbb, gb = Jb.gram(rp, curvature)
         D[:-1] += Daa
