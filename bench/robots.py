@@ -70,7 +70,9 @@ def run_once(skill, context, robot: str, method: str = "batch") -> tuple[dict[st
     metric = context.spec.success.metric
     return {"verdict": verdict(plan), "success": bool(outcome.success), "solve_s": float(plan.seconds),
             "simulate_s": time.perf_counter() - started, "collision_free": bool(plan.success["collision_free"]),
-            "converged": bool(plan.success.get("converged", True)), "tool_deviation_max_m": deviation,
+            "converged": bool(plan.success.get("converged", True)),
+            "constraints_met": bool(plan.success["constraints_met"]), "worst_violation": plan.extras.get("worst_violation"),
+            "tool_deviation_max_m": deviation,
             "metric": outcome.metrics.get(metric), "failure": None if outcome.success else failure_reason(outcome)}, plan
 
 
