@@ -167,3 +167,81 @@ def test_box_signed_distance_inside_and_outside():
     assert_allclose(near.distance, [0.2, -0.05, np.hypot(0.3, 0.2)], atol=1e-12)
     assert_allclose(near.direction[:2], [[1, 0, 0], [1, 0, 0]], atol=1e-12)
     assert_allclose(obstacles.distance(points), near.distance, atol=1e-12)
+
+
+# --- the table (a scene's supports): the baselines keep the arm above it, the hand exempt at a grasp --------------
+
+TABLE = Box(center=[0.6, 0.0, 0.975], half_extents=[0.3, 0.6, 0.025])   # its top at z = 1.0
+
+
+def table_clearance(chain, q):
+    """(L, S) clearance of every collision sphere from TABLE, from the box's own geometry (not the baselines')."""
+    d = np.abs(np.asarray(chain.sphere_centers(q)) - TABLE.center) - TABLE.half_extents
+    sd = np.linalg.norm(np.maximum(d, 0.0), axis=-1) + np.minimum(d.max(axis=-1), 0.0)
+    return sd - np.asarray(chain.sphere_radii)
+
+
+@pytest.fixture(scope="module")
+def zora():
+    from dbnimit import robots
+    from dbnimit.bench._scenes import zora_start_q
+
+    chain = robots.load("zora")
+    q0 = zora_start_q()
+    return chain, q0, np.asarray(chain.fk(q0))[:3, 3]
+
+
+def reach_down(zora, goal_z, grasp_from=None, supports=(TABLE,)):
+    """A 12-step skill from Zora's start down to (0.5, 0.05, goal_z), over the table; ``grasp_from``: the gripper
+    closes there (a grasp of something standing on the table)."""
+    chain, q0, start = zora
+    goal = np.array([0.5, 0.05, goal_z])
+    skill = straight_skill(start, goal, L=12)
+    if grasp_from is not None:
+        skill.grasp = (np.arange(12) >= grasp_from).astype(float)
+    return skill, Scene(objects={"target": goal}, start_q=q0, supports=list(supports))
+
+
+def test_greedy_and_astar_keep_the_arm_above_the_table(zora):
+    chain = zora[0]
+    skill, scene = reach_down(zora, 0.97)          # the learned path ends 3 cm below the table top
+    g = greedy.plan(skill, scene, chain)
+    a = astar.plan(skill, scene, chain, astar.AStarSettings(grid=5))
+    assert table_clearance(chain, g.q).min() >= 0.0 and not g.collision
+    assert a.found and table_clearance(chain, a.q).min() >= a.min_clearance - 1e-9 >= 0.01 - 1e-9   # A*'s margin
+    blind, blind_scene = reach_down(zora, 0.97, supports=())   # without the table both go into it
+    assert table_clearance(chain, greedy.plan(blind, blind_scene, chain).q).min() < -0.03
+    assert table_clearance(chain, astar.plan(blind, blind_scene, chain, astar.AStarSettings(grid=5)).q).min() < -0.03
+
+
+def test_the_hand_reaches_down_to_a_grasp_on_the_table(zora):
+    from dbnimit.factors.obstacle import hand_spheres
+
+    chain = zora[0]
+    hand = hand_spheres(chain)
+    skill, scene = reach_down(zora, 1.01, grasp_from=10)   # the gripper closes 1 cm above the table top
+    for res in (greedy.plan(skill, scene, chain), astar.plan(skill, scene, chain, astar.AStarSettings(grid=5))):
+        assert_allclose(res.effector[-1], [0.5, 0.05, 1.01], atol=2e-3)   # the field did not hold it up
+        clearance = table_clearance(chain, res.q)
+        assert clearance[:, ~hand].min() > 0.05      # the rest of the arm stays well above
+        assert clearance[:, hand].min() < 0.0        # the hand's model spheres reach below the top, as the inference's
+    skill.grasp = None                               # no grasp: the hand is held above the table too
+    held = greedy.plan(skill, scene, chain)
+    assert held.effector[-1, 2] > 1.03 and table_clearance(chain, held.q).min() >= 0.0
+
+
+def test_the_supports_exempt_the_hand_by_the_inference_rule(zora):
+    from dbnimit.baselines.supports import baseline_obstacles, support_free_steps
+    from dbnimit.inference.settings import InferenceSettings
+
+    chain = zora[0]
+    L, close, release = 41, 12, 30
+    grasp = ((np.arange(L) >= close) & (np.arange(L) < release)).astype(float)
+    obstacles = baseline_obstacles(Scene(supports=[TABLE]), chain)
+    free = support_free_steps(chain, grasp, L, obstacles, InferenceSettings(support_window=0.1))
+    w = 4                                            # 0.1 of the 40 intervals
+    near = np.zeros(L, bool)
+    near[close - w:release + w + 1] = True           # from w before the grasp to w after the release
+    hand = np.asarray(chain.sphere_joint_counts) >= chain.n
+    np.testing.assert_array_equal(free, near[:, None] & hand[None])
+    assert support_free_steps(chain, grasp, L, baseline_obstacles(Scene(), chain), InferenceSettings()) is None

@@ -33,6 +33,7 @@ from ..errors import ConfigError
 from . import greedy
 from .geometry import ObstacleSet
 from .kinematics import PointEffector, effector_position, limits, position_jacobian
+from .supports import baseline_obstacles, support_free_steps, support_settings
 from .targets import EffectorTargets, effector_targets, wrap_angles
 
 __all__ = ["AStarSettings", "AStarResult", "Lattice", "LazyLatticeGraph", "plan", "GOAL"]
@@ -50,7 +51,9 @@ class AStarSettings:
     away per axis in the next layer ((2·reach + 1)³ of them); stride: skill steps per lattice layer; motion_sigma: σ_m of the smoothness cost
     (rad per layer); max_joint_step: cap on |Δq| per layer (rad; None: velocity limits × dt);
     collision_margin: clearance every collision sphere keeps (m); damping: λ of the offset mapping;
-    max_expansions: give up (``found=False``) after this many expanded nodes.
+    max_expansions: give up (``found=False``) after this many expanded nodes; supports: the scene's supports (the
+    table) are obstacles too, the hand exempt near a grasp and a release (:mod:`.supports`), at
+    ``min(collision_margin, support_margin)`` of the task's inference settings.
     """
 
     grid: int = 7
@@ -63,6 +66,7 @@ class AStarSettings:
     damping: float = 0.05
     use_joint_constraints: bool = True
     max_expansions: int = 200_000
+    supports: bool = True
 
     def __post_init__(self) -> None:
         if self.grid < 1 or self.grid % 2 == 0:
@@ -99,15 +103,28 @@ class Lattice:
 
     Nodes are ``(layer, j)`` tuples; layer 0 holds only the start ``(0, 0)``. ``successors`` builds
     a node's outgoing edges; ``layer(ℓ)`` computes (once) layer ℓ's configurations, effector
-    positions, node costs and collision flags.
+    positions, node costs and collision flags. ``free`` (L, S) bool: the spheres the supports do not count for at
+    each skill step (:func:`.supports.support_free_steps`; None: all count); ``support_margin`` the clearance kept
+    from a support (None: ``collision_margin``).
     """
 
     def __init__(self, chain: Any, targets: EffectorTargets, anchors: np.ndarray, steps: np.ndarray,
-                 obstacles: ObstacleSet, settings: AStarSettings, q0: np.ndarray, dt: float):
+                 obstacles: ObstacleSet, settings: AStarSettings, q0: np.ndarray, dt: float,
+                 free: np.ndarray | None = None, support_margin: float | None = None):
         self.chain, self.targets, self.obstacles, self.settings = chain, targets, obstacles, settings
         self.anchors = anchors  # (layers, n)
         self.steps = steps  # (layers,) skill step index of each layer
         self.q0 = q0
+        # per layer and per edge (layer ℓ to ℓ + 1: free at any skill step it spans) the spheres free of the supports
+        self.free_nodes = None if free is None else free[steps]
+        self.free_edges = None if free is None else np.array(
+            [free[a:b + 1].any(axis=0) for a, b in zip(steps[:-1], steps[1:])]).reshape(len(steps) - 1, -1)
+        # the broad phase (exact below a sphere's radius + margin) pays with a table, whose top face is one product per
+        # sphere; without one the exact pass is faster (U-shape of boxes: 5.0 s against 11.0 s)
+        self.within = len(obstacles.supports) > 0
+        self.margins = np.full(len(obstacles), settings.collision_margin)
+        if support_margin is not None:
+            self.margins[obstacles.supports] = min(settings.collision_margin, float(support_margin))
         m = settings.grid
         self.cells = np.stack(np.meshgrid(*[np.arange(m)] * 3, indexing="ij"), -1).reshape(-1, 3)
         self.offsets = (self.cells - m // 2) * settings.spacing
@@ -158,16 +175,21 @@ class Lattice:
                 q = np.clip(a[None] + self.offsets @ A.T, self.lower, self.upper)
             cost, x = self.node_costs(q, int(self.steps[ell]))
             centers = np.asarray(self.chain.sphere_centers(q))
+            free = None if self.free_nodes is None else self.free_nodes[ell]
             self._layers[ell] = {"q": q, "x": x, "cost": cost, "centers": centers,
-                                 "free": self._clear(centers)}
+                                 "free": self._clear(centers, free)}
         return self._layers[ell]
 
-    def _clear(self, centers: np.ndarray) -> np.ndarray:
-        """True where every sphere of the (..., S, 3) centres keeps the margin (sphere model)."""
+    def _clear(self, centers: np.ndarray, free: np.ndarray | None = None) -> np.ndarray:
+        """True where every sphere of the (..., S, 3) centres keeps the margin (sphere model); ``free`` (S,) the
+        spheres that do not count the supports."""
         if not len(self.obstacles):
             return np.ones(centers.shape[:-2], dtype=bool)
-        clearance = self.obstacles.distance(centers) - np.asarray(self.chain.sphere_radii)
-        return np.all(clearance >= self.settings.collision_margin, axis=-1)
+        radii = np.asarray(self.chain.sphere_radii)
+        reach = np.broadcast_to(radii + self.margins.max() + 1e-6, centers.shape[:-1])   # exact where it matters
+        sd, _ = self.obstacles.signed(centers, free, within=reach if self.within else None)
+        clearance = sd - radii[:, None] - self.margins
+        return np.all(clearance >= 0.0, axis=(-2, -1))
 
     def _action_targets(self, ell: int, j: int) -> np.ndarray:
         """Indices of the next layer's nodes reachable from node j by one action."""
@@ -214,7 +236,7 @@ class Lattice:
             # sphere path along the edge, sampled on the chords between the end points' centres
             f = self._edge_fractions()[None, :, None, None]
             between = here_centers[None, None] + f * (nxt["centers"][cand][:, None] - here_centers[None, None])
-            clear = self._clear(between).all(axis=1)
+            clear = self._clear(between, None if self.free_edges is None else self.free_edges[ell]).all(axis=1)
             cand, step = cand[clear], step[clear]
         motion = 0.5 * np.sum(step**2, axis=-1) / self.settings.motion_sigma**2
         weights = nxt["cost"][cand] + motion
@@ -298,8 +320,11 @@ def build_lattice(skill: Any, scene: Any, chain: Any | None, settings: AStarSett
     tracked = _anchors(skill, scene, chain, settings)
     anchors = tracked[steps]
     dt = float(targets.t[1] - targets.t[0]) if targets.steps > 1 else 1.0
-    obstacles = ObstacleSet(getattr(scene, "obstacles", None) or ())
-    lattice = Lattice(chain, targets, anchors, steps, obstacles, settings, q0, dt)
+    obstacles = baseline_obstacles(scene, chain, settings.supports)
+    inference = support_settings(skill)
+    free = support_free_steps(chain, getattr(skill, "grasp", None), targets.steps, obstacles, inference)
+    lattice = Lattice(chain, targets, anchors, steps, obstacles, settings, q0, dt, free, inference.support_margin)
+    lattice.free = free
     lattice.tracked = tracked  # the obstacle-blind tracking trajectory the anchors come from
     return lattice
 
@@ -335,7 +360,8 @@ def plan(skill: Any, scene: Any, chain: Any | None, settings: AStarSettings | No
         found = False
         q = lattice.tracked
     obstacles = lattice.obstacles
-    min_clearance = float(np.min(greedy.sphere_clearance(chain, q, obstacles))) if len(obstacles) else np.inf
+    min_clearance = float(np.min(greedy.sphere_clearance(chain, q, obstacles, lattice.free))) if len(obstacles) \
+        else np.inf
     return AStarResult(
         q=q, t=lattice.targets.t, effector=effector_position(chain, q), found=found, cost=cost,
         min_clearance=min_clearance,

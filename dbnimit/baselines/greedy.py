@@ -15,7 +15,7 @@ as A⁺ᵀ Σ_i⁻¹ A⁺) and a weak "stay" prior N(0, ε I) makes the sum inve
 from __future__ import annotations
 
 import time as _time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -23,6 +23,7 @@ import numpy as np
 from ..errors import ConfigError
 from .geometry import ObstacleSet
 from .kinematics import PointEffector, effector_position, limits, position_jacobian
+from .supports import baseline_obstacles, support_free_steps, support_settings
 from .targets import EffectorTargets, effector_targets, wrap_angles
 
 __all__ = ["GreedySettings", "GreedyResult", "plan", "task_to_joint", "fuse_joint_gaussians",
@@ -39,6 +40,11 @@ class GreedySettings:
     clearance beyond which an obstacle is ignored (m). iterations_per_step: updates per time step
     (1 = the thesis). max_joint_step: cap on |Δq| per step (rad; None: velocity limits × dt).
     goal_tolerance: final effector distance to the final target above which the run is "stuck" (m).
+    supports: the scene's supports (the table) are obstacles too, the hand exempt near a grasp and a release
+    (:mod:`.supports`); support_margin: the clearance the field keeps from a support (m; None: the task's inference
+    ``support_margin``, 1 cm by default: the hand reaches down to what stands on the table); support_influence:
+    clearance from a support beyond which its field is ignored (m); support_stop: a step that would take a sphere the
+    supports count for deeper into one than it was (or into it) is shortened (:func:`stop_at_supports`).
     """
 
     damping: float = 0.05
@@ -53,8 +59,14 @@ class GreedySettings:
     iterations_per_step: int = 1
     max_joint_step: float | None = None
     goal_tolerance: float = 0.03
+    supports: bool = True
+    support_margin: float | None = None
+    support_influence: float = 0.05
+    support_stop: bool = True
 
     def __post_init__(self) -> None:
+        if self.support_margin is not None and not self.support_margin >= 0:
+            raise ConfigError(f"GreedySettings.support_margin: expected ≥ 0, got {self.support_margin}")
         for name in ("damping", "stay_variance", "obstacle_sigma", "obstacle_step", "goal_tolerance"):
             if not getattr(self, name) > 0:
                 raise ConfigError(f"GreedySettings.{name}: expected a positive number, got {getattr(self, name)}")
@@ -106,24 +118,32 @@ def fuse_joint_gaussians(dq: np.ndarray, W: np.ndarray, stay_variance: float) ->
     return cov @ info, cov
 
 
-def sphere_clearance(chain: Any, q: np.ndarray, obstacles: ObstacleSet) -> np.ndarray:
-    """Signed clearance (..., S) of every collision sphere from the nearest obstacle (m)."""
+def sphere_clearance(chain: Any, q: np.ndarray, obstacles: ObstacleSet, free: np.ndarray | None = None
+                     ) -> np.ndarray:
+    """Signed clearance (..., S) of every collision sphere from the nearest obstacle (m); ``free`` (..., S) bool:
+    those spheres do not count the supports (:func:`.supports.support_free_steps`)."""
     centers = np.asarray(chain.sphere_centers(q))
-    return obstacles.distance(centers) - np.asarray(chain.sphere_radii)
+    return obstacles.distance(centers, free) - np.asarray(chain.sphere_radii)
 
 
 def obstacle_displacements(centers: np.ndarray, radii: np.ndarray, obstacles: ObstacleSet,
-                           settings: GreedySettings) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                           settings: GreedySettings, free: np.ndarray | None = None
+                           ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Potential-field displacement (§5.4.2) of each collision sphere near an obstacle.
 
     Returns the indices of the affected spheres (K,), their displacements Δ_O (K, 3) pointing
     away from the obstacle and their precisions (K, 3, 3) = I / (σ_O² exp(α d|d|)), where d is the
-    clearance beyond the margin; spheres farther than ``obstacle_influence`` are left out.
+    clearance beyond the margin (``support_margin`` when the nearest obstacle is a support); spheres farther than
+    ``obstacle_influence`` are left out, and ``free`` (S,) bool ones do not count the supports.
     """
-    near = obstacles.closest(centers)
+    reach = radii + max(settings.obstacle_influence, settings.support_influence)
+    near = obstacles.closest(centers, free, within=reach if len(obstacles.supports) else None)
     clearance = near.distance - radii
-    active = np.flatnonzero(clearance < settings.obstacle_influence)
-    d = clearance[active] - settings.obstacle_margin
+    on_support = np.isin(near.index, obstacles.supports)
+    active = np.flatnonzero(clearance < np.where(on_support, settings.support_influence, settings.obstacle_influence))
+    support = settings.obstacle_margin if settings.support_margin is None else settings.support_margin
+    margin = np.where(on_support[active], support, settings.obstacle_margin)
+    d = clearance[active] - margin
     var = settings.obstacle_sigma**2 * np.exp(settings.obstacle_alpha * d * np.abs(d))
     dx = settings.obstacle_step * near.direction[active]
     precision = np.eye(3)[None] / var[:, None, None]
@@ -156,8 +176,9 @@ def _joint_step_cap(chain: Any, dt: float, settings: GreedySettings) -> np.ndarr
 
 
 def greedy_step(chain: Any, q: np.ndarray, targets: EffectorTargets, k: int, obstacles: ObstacleSet,
-                settings: GreedySettings) -> tuple[np.ndarray, np.ndarray]:
-    """Joint update Δq (n,) and its covariance towards the constraints of step ``k`` (§5.4.1)."""
+                settings: GreedySettings, free: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Joint update Δq (n,) and its covariance towards the constraints of step ``k`` (§5.4.1); ``free`` (S,) the
+    spheres the supports do not count for at step ``k``."""
     J = position_jacobian(chain, q)
     x = effector_position(chain, q)
     R = targets.mean.shape[1]
@@ -171,7 +192,7 @@ def greedy_step(chain: Any, q: np.ndarray, targets: EffectorTargets, k: int, obs
         W_list.append(np.diag(targets.joint_precision[k])[None])
     if settings.avoid_obstacles and len(obstacles):
         centers = np.asarray(chain.sphere_centers(q))
-        active, dx, P = obstacle_displacements(centers, np.asarray(chain.sphere_radii), obstacles, settings)
+        active, dx, P = obstacle_displacements(centers, np.asarray(chain.sphere_radii), obstacles, settings, free)
         if len(active):
             Js = np.asarray(chain.sphere_jacobians(q))[active]
             dq, W = task_to_joint(Js, dx, P, settings.damping)
@@ -181,16 +202,42 @@ def greedy_step(chain: Any, q: np.ndarray, targets: EffectorTargets, k: int, obs
     return fuse_joint_gaussians(np.concatenate(dq_list), np.concatenate(W_list), settings.stay_variance)
 
 
+#: Fractions of a greedy step :func:`stop_at_supports` tries, longest first (none clear: the step is not taken).
+STOP_FRACTIONS = 0.5 ** np.arange(6)
+
+
+def stop_at_supports(chain: Any, q: np.ndarray, dq: np.ndarray, obstacles: ObstacleSet, free: np.ndarray | None,
+                     lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
+    """``q + f·dq`` (in the joint limits) for the largest f of :data:`STOP_FRACTIONS` at which no sphere the supports
+    count for (``free`` (S,): those they do not) ends deeper in a support than it was before the step, nor in one
+    when it was clear; ``q`` when none does.
+
+    The field of §5.4.2 is soft and looks at the configuration before the step: a step the velocity limits allow
+    (up to 0.5 rad on Zora) crosses a support's few-cm influence at once, and the table is under the whole task, so
+    a field strong enough to stop a plunge held every motion 10 cm above it (docs/baselines.md). The table is a hard
+    obstacle of the step instead, beside its short-range field."""
+    radii = np.asarray(chain.sphere_radii)
+    Q = np.clip(q[None] + STOP_FRACTIONS[:, None] * dq[None], lower, upper)
+    depth = obstacles.support_distance(np.asarray(chain.sphere_centers(np.vstack([q[None], Q]))), free) - radii
+    floor = np.minimum(depth[0], 0.0)
+    ok = np.flatnonzero(np.all(depth[1:] >= floor - 1e-9, axis=1))
+    return Q[ok[0]] if len(ok) else q
+
+
 def plan(skill: Any, scene: Any, chain: Any | None, settings: GreedySettings | None = None) -> GreedyResult:
     """Reproduce ``skill`` in ``scene`` step by step (thesis §5.4.1–5.4.2); ``chain=None`` = free point."""
     settings = settings or GreedySettings()
     started = _time.perf_counter()
     chain = chain if chain is not None else PointEffector()
-    obstacles = ObstacleSet(getattr(scene, "obstacles", None) or ())
+    obstacles = baseline_obstacles(scene, chain, settings.supports)
     q = start_configuration(chain, scene)
     T0 = np.asarray(chain.fk(q))
     targets = effector_targets(skill, scene, (T0[:3, 3], T0[:3, :3]), settings.use_joint_constraints)
     L = targets.steps
+    inference = support_settings(skill)
+    free = support_free_steps(chain, getattr(skill, "grasp", None), L, obstacles, inference)
+    if settings.support_margin is None:
+        settings = replace(settings, support_margin=float(inference.support_margin))
     lower, upper = limits(chain)
     dt = float(targets.t[1] - targets.t[0]) if L > 1 else 1.0
     cap = _joint_step_cap(chain, dt, settings)
@@ -198,16 +245,19 @@ def plan(skill: Any, scene: Any, chain: Any | None, settings: GreedySettings | N
     qs[0] = q
     for k in range(1, L):
         for _ in range(settings.iterations_per_step):
-            dq, _cov = greedy_step(chain, q, targets, k, obstacles, settings)
+            dq, _cov = greedy_step(chain, q, targets, k, obstacles, settings, None if free is None else free[k])
             scale = float(np.max(np.abs(dq) / cap))  # cap may be inf: no limit
             if scale > 1.0:
                 dq = dq / scale
-            q = np.clip(q + dq, lower, upper)
+            if settings.support_stop and free is not None:
+                q = stop_at_supports(chain, q, dq, obstacles, free[k], lower, upper)
+            else:
+                q = np.clip(q + dq, lower, upper)
         qs[k] = q
     effector = effector_position(chain, qs)
     target, _, _ = targets.combined()
     final_error = float(np.linalg.norm(effector[-1] - target[-1]))
-    clearance = sphere_clearance(chain, qs, obstacles) if len(obstacles) else np.full((L, 1), np.inf)
+    clearance = sphere_clearance(chain, qs, obstacles, free) if len(obstacles) else np.full((L, 1), np.inf)
     min_clearance = float(np.min(clearance))
     return GreedyResult(
         q=qs, t=targets.t, effector=effector, target=target,
