@@ -8,7 +8,9 @@ would ask for it; ``--orders nearest``: nearest first in every context. A contex
 succeeds when the task's predicates hold (every piece at its place, the cup on the saucer, nothing
 knocked over) and the gripper took the pieces in an order that keeps the demonstrator's ``before``
 pairs (the saucer before the cup). Reported: the successes, the orders reproduced and how many of
-them no demonstration showed as a whole, and what failed.
+them no demonstration showed as a whole, what failed, and the contacts with the other pieces in PyBullet
+(:func:`dbnimit.subactions.contacts.piece_contacts`: while one piece is handled, the arm touching another, or the
+carried piece touching one it is not put on).
 """
 
 from __future__ import annotations
@@ -42,6 +44,7 @@ def run(args: argparse.Namespace) -> int:
     from dbnimit.execution.contexts import sample_contexts, task_of
     from dbnimit.fileio import write_json
     from dbnimit.subactions import chain, learn_subactions
+    from dbnimit.subactions.contacts import piece_contacts
 
     if not 1 <= args.contexts <= 500:
         raise ConfigError(f"--contexts: expected a number of contexts in [1, 500], got {args.contexts}")
@@ -58,22 +61,27 @@ def run(args: argparse.Namespace) -> int:
     for k, context in enumerate(sample_contexts(task, args.contexts, seed=args.seed + 100)):
         asked = turns[k % len(turns)]
         r = chain.run(task, context=context, order=asked, video=False, learned=learned)
+        contacts = [c.to_dict() for c in piece_contacts(r.execution, r.sequence.plan, learned.grasps, task)]
         rows.append({"context": context.seed, "success": r.success, "asked": asked or "nearest first", "predicates_hold": bool(r.outcome.success),
                      "planned_order": list(r.sequence.order), "executed_order": r.order, "order_kept": r.order_ok,
                      "unseen_order": tuple(r.sequence.order) not in set(learned.order.seen),
-                     "failed": list(r.outcome.failed), "seconds": float(sum(r.stages.values()))})
+                     "failed": list(r.outcome.failed), "seconds": float(sum(r.stages.values())), "contacts": contacts})
         print(f"context {context.seed}: {'SUCCESS' if r.success else 'FAILED'} order {', '.join(r.order)}"
-              + ("" if r.success else f" ({'; '.join(r.outcome.failed) or 'order not allowed'})"), flush=True)
+              + ("" if r.success else f" ({'; '.join(r.outcome.failed) or 'order not allowed'})")
+              + "".join(f"; {c['by']} touched {c['piece']} ({c['depth_mm']} mm) while laying {c['subaction']}"
+                        for c in contacts), flush=True)
     ok = sum(r["success"] for r in rows)
     orders = Counter(", ".join(r["planned_order"]) for r in rows)
     out = {"task": task.name, "demonstrations": len(learned.order.seen),
            "demonstrated_orders": sorted({", ".join(o) for o in learned.order.seen}),
            "learned_before": [list(p) for p in learned.order.before], "orders_mode": args.orders,
-           "contexts": len(rows), "successes": ok,
+           "contexts": len(rows), "successes": ok, "runs_with_contacts": sum(bool(r["contacts"]) for r in rows),
+           "contacts": sum(len(r["contacts"]) for r in rows),
            "order_kept": sum(r["order_kept"] for r in rows), "unseen_orders": sum(r["unseen_order"] for r in rows),
            "orders": dict(orders), "learn_seconds": learn_seconds,
            "seconds_per_context": float(sum(r["seconds"] for r in rows) / len(rows)), "rows": rows}
     print(f"{task.name}: {ok}/{len(rows)} new contexts succeed; order kept in {out['order_kept']}/{len(rows)}; "
+          f"{out['contacts']} contacts with other pieces in {out['runs_with_contacts']} runs; "
           f"orders {dict(orders)} ({out['unseen_orders']} never demonstrated as a whole); learned "
           f"{', '.join(f'{a} before {b}' for a, b in learned.order.before) or 'no precedence'} from "
           f"{out['demonstrations']} demonstrations in the orders {'; '.join(out['demonstrated_orders'])}; "

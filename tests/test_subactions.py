@@ -144,3 +144,77 @@ def test_an_order_never_demonstrated_as_a_whole_is_reproduced(task, tmp_path):
     assert result.order == ["saucer", "plate", "cup"]                     # as the simulated gripper took them
     assert result.outcome.success, result.outcome.failed
     assert result.outcome.metrics["cup_error_m"] < 0.02 and result.outcome.metrics["place_error_m"] < 0.02
+    from dbnimit.execution.contexts import body_pose
+
+    for name, scene, ctx in zip(result.sequence.order, result.sequence.scenes, result.sequence.contexts):
+        others = [p for p in ("saucer", "cup", "plate") if p != name and not (name, p) == ("cup", "saucer")]
+        centres = [o.center for o in scene.obstacles]            # every other piece where the earlier plans left it
+        for piece in others:
+            assert any(np.allclose(c, body_pose(ctx, piece)[0]) for c in centres), (name, piece)
+
+
+@pytest.fixture(scope="module")
+def learned(task):
+    from dbnimit.subactions import learn_subactions
+
+    return learn_subactions(task, demos_in_orders(task, [SAUCER_CUP_PLATE, PLATE_SAUCER_CUP, ["saucer", "plate", "cup"]]))
+
+
+def test_the_other_pieces_are_obstacles_of_a_subaction_where_they_stand(task, learned):
+    """The cup's sub-action after the saucer was laid: the plate (not yet moved) an obstacle where it stands, the
+    saucer a support at its place, the cup itself nowhere; in the problem the carried cup counts against the plate."""
+    from dataclasses import replace
+
+    from dbnimit.execution.contexts import body_pose, sample_contexts
+    from dbnimit.inference.adapter import from_skill
+    from dbnimit.subactions.pieces import piece_scene
+
+    ctx = sample_contexts(task, 1, seed=7)[0]
+    saucer_p, saucer_q = ctx.objects["saucer"]
+    spot = ctx.position("saucer_spot")
+    laid = replace(ctx, objects={**ctx.objects, "saucer": (np.r_[spot[:2], saucer_p[2]], saucer_q)})
+    pieces = ["saucer", "cup", "plate"]
+
+    first = piece_scene(ctx, "saucer", pieces, "default", None)       # nothing laid yet: cup and plate where drawn
+    assert [o.kind for o in first.obstacles] == ["cylinder", "box"] and len(first.supports) == 1   # the table
+    cup = first.obstacles[0]
+    np.testing.assert_allclose(cup.center, body_pose(ctx, "cup")[0])
+    assert cup.radius == pytest.approx(0.02) and cup.half_length == pytest.approx(0.03)
+    np.testing.assert_allclose(first.obstacles[1].center, body_pose(ctx, "plate")[0])
+
+    scene = piece_scene(laid, "cup", pieces, "default", None)
+    (plate,) = scene.obstacles
+    np.testing.assert_allclose(plate.center, body_pose(ctx, "plate")[0])
+    np.testing.assert_allclose(plate.half_extents, np.asarray(task.bodies["plate"].size) / 2)
+    table, saucer = scene.supports
+    np.testing.assert_allclose(saucer.center[:2], spot[:2])           # the saucer where it was laid, not where drawn
+    assert np.linalg.norm(saucer.center[:2] - saucer_p[:2]) > 0.2
+
+    problem = from_skill(learned.skills["cup"], scene)
+    by_place = {tuple(np.round(o.center, 6)): o for o in problem.obstacles}
+    assert not by_place[tuple(np.round(plate.center, 6))].support
+    assert by_place[tuple(np.round(saucer.center, 6))].support
+    assert problem.carried is not None and problem.carried[0] == "cup"   # its spheres count against the plate
+
+
+def test_contacts_with_other_pieces_are_counted_per_subaction(task):
+    """A made-up execution: the arm touches the plate while the saucer is laid (a contact), the cup while the cup is
+    laid (its own: none), the carried cup touches the saucer it is put on (none) and the plate (a contact)."""
+    from types import SimpleNamespace
+
+    from dbnimit.subactions.contacts import piece_contacts
+
+    t = np.arange(10.0)
+    far = np.full(10, 0.1)
+    arm = {"saucer": far.copy(), "cup": far.copy(), "plate": far.copy()}
+    carried = {"saucer": far.copy(), "cup": far.copy(), "plate": far.copy()}
+    arm["plate"][2] = -0.003          # while laying the saucer (slices 0-4, t 0-4)
+    arm["cup"][7] = -0.01             # while laying the cup: its own object
+    carried["saucer"][8] = -0.002     # the cup comes down onto the saucer
+    carried["plate"][6] = 0.0         # the cup grazes the plate
+    execution = SimpleNamespace(t=t, slice_times=np.arange(10.0), body_distance=arm, carried_distance=carried)
+    plan = SimpleNamespace(extras={"subactions": [{"name": "saucer", "first": 0, "last": 4},
+                                                  {"name": "cup", "first": 5, "last": 9}]})
+    found = piece_contacts(execution, plan, {"saucer": "saucer", "cup": "cup", "plate": "plate"}, task)
+    assert [(c.subaction, c.by, c.piece) for c in found] == [("saucer", "arm", "plate"), ("cup", "cup", "plate")]
+    assert found[0].depth == pytest.approx(0.003) and found[0].time == 2.0

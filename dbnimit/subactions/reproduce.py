@@ -4,7 +4,8 @@ The order is the user's (checked against the learned precedences) or nearest fir
 whose predecessors are done, the one whose object is nearest the tool. Each sub-skill is reproduced in
 the scene as the earlier ones leave it — its start the joint configuration the last one ended in, the
 pieces laid before it where the plan puts them (:func:`dbnimit.execution.predicted.kinematic_execution`:
-carried with the tool from the grasp, dropped onto the support under it at the release) — and the plans
+carried with the tool from the grasp, dropped onto the support under it at the release), and every other
+piece, laid or not yet moved, an obstacle of its plan there (:mod:`.pieces`) — and the plans
 are joined into one (:class:`SequencePlan`) that the simulator runs as one motion.
 """
 
@@ -21,13 +22,15 @@ __all__ = ["SequencePlan", "reproduce_subactions", "join_plans", "after_plan"]
 
 @dataclass
 class SequencePlan:
-    """The reproduction: the ``order`` it took, each sub-skill's ``plans``, the joined ``plan`` and the contexts
-    each sub-skill started in (``contexts``; the pieces where the earlier plans left them)."""
+    """The reproduction: the ``order`` it took, each sub-skill's ``plans``, the joined ``plan``, the contexts
+    each sub-skill started in (``contexts``; the pieces where the earlier plans left them) and the scenes it was
+    planned in (``scenes``: the other pieces obstacles there, :func:`.pieces.piece_scene`)."""
 
     order: list[str]
     plans: list
     plan: object
     contexts: list = field(default_factory=list)
+    scenes: list = field(default_factory=list)
 
 
 def after_plan(context, plan):
@@ -90,6 +93,7 @@ def reproduce_subactions(learned, context, order: Sequence[str] | None = None, m
     from ..execution.contexts import home_q
     from ..reproduction import reproduce
     from .order import check_order, nearest_ready
+    from .pieces import piece_scene
 
     task = learned.task
     robot = task.robot if robot is None else robot
@@ -98,14 +102,16 @@ def reproduce_subactions(learned, context, order: Sequence[str] | None = None, m
     q = home_q(task, robot)
     tool = np.asarray(task.start.effector, float)
     done: list[str] = []
-    plans, contexts = [], []
+    plans, contexts, scenes = [], [], []
+    pieces = list(dict.fromkeys(learned.grasps.values()))
     ctx = context
     while len(done) < len(learned.order.names):
         positions = {n: ctx.position(learned.grasps[n]) for n in learned.order.names}
         name = order[len(done)] if order is not None else nearest_ready(learned.order, done, positions, tool)
         skill = learned.skills[name]
         contexts.append(ctx)
-        plan = reproduce(skill, ctx.scene(start_q=q, robot=robot), method=method, robot=robot)
+        scenes.append(piece_scene(ctx, learned.grasps[name], pieces, q, robot))
+        plan = reproduce(skill, scenes[-1], method=method, robot=robot)
         if skill.grasp is not None:
             plan.extras["grasp"] = np.asarray(skill.grasp, float)
         plans.append(plan)
@@ -114,4 +120,4 @@ def reproduce_subactions(learned, context, order: Sequence[str] | None = None, m
         q, tool = np.asarray(plan.q[-1], float), np.asarray(plan.effector[-1], float)
     joined = join_plans(plans, done)
     joined.extras["robot"] = robot
-    return SequencePlan(order=done, plans=plans, plan=joined, contexts=contexts)
+    return SequencePlan(order=done, plans=plans, plan=joined, contexts=contexts, scenes=scenes)
