@@ -11,7 +11,9 @@ came within 0 of the table (``Execution.body_distance["table"]``: PyBullet's clo
 table, the quantity behind the ``no_contact: table`` predicate) and the deepest such contact, the plans the shared
 judge calls collision-free (its sweep check holds the table with the exemptions at the grasp and the release), and
 the solve time median, with its ratio to the batch plan's median in the same process when ``batch`` is one of the
-methods. Results: docs/benchmarks.md ("Baselines on the real tasks").
+methods. The cost of seeing the table, per task on its first context: ``greedy.plan`` and ``astar.plan`` with the
+supports and without (``supports=False``), alternately ``--repeats`` times in this process, as the ratio of the
+medians. Results: docs/benchmarks.md ("Baselines on the real tasks").
 """
 
 from __future__ import annotations
@@ -36,6 +38,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="comma-separated methods among greedy, astar, batch (default: %(default)s)")
     parser.add_argument("--variants", default="free",
                         help=f"comma-separated scene variants among {', '.join(VARIANTS)} (default: %(default)s)")
+    parser.add_argument("--repeats", type=int, default=3,
+                        help="timed plans with and without the table per baseline and task (0: none; default: %(default)s)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the demonstrations; contexts use seed + 100")
     parser.add_argument("--json", default=None, help="write the records as JSON here")
 
@@ -111,6 +115,31 @@ def summarise(items: list[dict[str, Any]]) -> dict[str, Any]:
             "errors": sum(1 for i in items if "error" in i)}
 
 
+def table_cost(skill, context, repeats: int) -> dict[str, Any]:
+    """Median seconds of ``greedy.plan`` / ``astar.plan`` in ``context`` with the table and without, timed alternately
+    ``repeats`` times after one untimed pair, and their ratio."""
+    import time
+
+    from dbnimit import robots
+    from dbnimit.baselines import astar, greedy
+
+    chain = robots.load(skill.task.robot)
+    scene = context.scene()
+    out: dict[str, Any] = {}
+    for name, module, settings in (("greedy", greedy, greedy.GreedySettings), ("astar", astar, astar.AStarSettings)):
+        times: dict[bool, list[float]] = {True: [], False: []}
+        for k in range(repeats + 1):
+            for on in (True, False):
+                started = time.perf_counter()
+                module.plan(skill, scene, chain, settings(supports=on))
+                if k:
+                    times[on].append(time.perf_counter() - started)
+        with_table, without = float(np.median(times[True])), float(np.median(times[False]))
+        out[name] = {"with_table_s": round(with_table, 4), "without_s": round(without, 4),
+                     "ratio": round(with_table / without, 2)}
+    return out
+
+
 def run(args: argparse.Namespace) -> int:
     from dbnimit.errors import ConfigError
     from dbnimit.execution import sample_contexts
@@ -141,11 +170,19 @@ def run(args: argparse.Namespace) -> int:
                     if s["solve_s_median"] is not None:
                         s["time_ratio_to_batch"] = round(s["solve_s_median"] / rows["batch"]["solve_s_median"], 2)
             results[f"{task}/{variant}"] = rows
+        if args.repeats > 0:
+            cost = table_cost(skill, contexts[0], args.repeats)
+            results[f"{task}/table_cost"] = cost
+            print(f"{task}: the table's cost, context {contexts[0].seed}: " + "; ".join(
+                f"{m} {c['with_table_s']} s with, {c['without_s']} s without ({c['ratio']}x)" for m, c in cost.items()),
+                flush=True)
     out = {"benchmark": NAME, "format_version": 1, "seed": args.seed, "contexts_seed": args.seed + 100,
            "contexts": args.contexts, "methods": list(methods), "variants": list(variants), "results": results}
     print("task/variant | method | success | table touched (judged clear) | deepest mm | solve s median | "
           "ratio to batch")
     for key, rows in results.items():
+        if key.endswith("/table_cost"):
+            continue
         for method, s in rows.items():
             print(f"{key} | {method} | {s['successes']}/{s['contexts']} | {s['table_contacts']} "
                   f"({s['table_contacts_judged_collision_free']}) | {s['deepest_table_contact_mm']} | "

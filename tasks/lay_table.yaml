@@ -64,7 +64,9 @@ kernel:
 reproduction:
   method: batch
   steps: 80                    # per sub-action
-  obstacles: {margin: 0.04, sigma: 0.005, alpha: 100.0}
+  # the other pieces are obstacles of each sub-action's plan (docs/tasks.md): a 4 cm margin pushed the hand off its
+  # grasp beside a laid piece 6 cm away (docs/benchmarks.md, "Sub-actions in any order")
+  obstacles: {margin: 0.02, sigma: 0.005, alpha: 100.0}
   factors: [upright_carry]
 layout:
   table: {center: [0.65, 0.0], size: [0.56, 1.2, 0.75]}

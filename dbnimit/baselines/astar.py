@@ -118,7 +118,7 @@ class Lattice:
         # per layer and per edge (layer ℓ to ℓ + 1: free at any skill step it spans) the spheres free of the supports
         self.free_nodes = None if free is None else free[steps]
         self.free_edges = None if free is None else np.array(
-            [free[a:b + 1].any(axis=0) for a, b in zip(steps[:-1], steps[1:])]).reshape(len(steps) - 1, -1)
+            [free[a:b + 1].any(axis=0) for a, b in zip(steps[:-1], steps[1:])] or np.zeros((0, free.shape[1]), bool))
         # the broad phase (exact below a sphere's radius + margin) pays with a table, whose top face is one product per
         # sphere; without one the exact pass is faster (U-shape of boxes: 5.0 s against 11.0 s)
         self.within = len(obstacles.supports) > 0

@@ -88,6 +88,7 @@ class ObstacleSet:
         items = _validated(obstacles)
         self.supports = np.arange(len(items), len(items) + len(supports))
         self.arrays = ObstacleArrays(items + [_as_support(b, k) for k, b in enumerate(supports)])
+        self._support_arrays = ObstacleArrays([self.arrays.obstacles[j] for j in self.supports])
 
     def __len__(self) -> int:
         return len(self.arrays)
@@ -115,12 +116,13 @@ class ObstacleSet:
             return np.full(points.shape[:-1], np.inf)
         return self.signed(points, free, within)[0].min(axis=-1)
 
-    def support_distance(self, points: np.ndarray, free: np.ndarray | None = None) -> np.ndarray:
-        """Signed distance (...,) of every point (..., 3) to the nearest support (+inf with none, or where ``free``)."""
+    def support_distance(self, points: np.ndarray, free: np.ndarray | None = None, within: Any = None) -> np.ndarray:
+        """Signed distance (...,) of every point (..., 3) to the nearest support (+inf with none, or where ``free``;
+        ``within`` as in :meth:`distance`: a support's broad phase is its top face, one product per point)."""
         points = np.asarray(points, dtype=float)
         if not len(self.supports):
             return np.full(points.shape[:-1], np.inf)
-        sd = distances(ObstacleArrays([self.arrays.obstacles[j] for j in self.supports]), points)[0].min(axis=-1)
+        sd = distances(self._support_arrays, points, within)[0].min(axis=-1)
         return sd if free is None else np.where(np.broadcast_to(np.asarray(free, dtype=bool), sd.shape), np.inf, sd)
 
     def closest(self, points: np.ndarray, free: np.ndarray | None = None, within: Any = None) -> ClosestObstacle:

@@ -136,7 +136,9 @@ def obstacle_displacements(centers: np.ndarray, radii: np.ndarray, obstacles: Ob
     clearance beyond the margin (``support_margin`` when the nearest obstacle is a support); spheres farther than
     ``obstacle_influence`` are left out, and ``free`` (S,) bool ones do not count the supports.
     """
-    reach = radii + max(settings.obstacle_influence, settings.support_influence)
+    # with a table the broad phase pays (its top face: one product per sphere); reach no farther than a field acts
+    others = len(obstacles) > len(obstacles.supports)
+    reach = radii + max(settings.obstacle_influence if others else 0.0, settings.support_influence)
     near = obstacles.closest(centers, free, within=reach if len(obstacles.supports) else None)
     clearance = near.distance - radii
     on_support = np.isin(near.index, obstacles.supports)
@@ -176,9 +178,10 @@ def _joint_step_cap(chain: Any, dt: float, settings: GreedySettings) -> np.ndarr
 
 
 def greedy_step(chain: Any, q: np.ndarray, targets: EffectorTargets, k: int, obstacles: ObstacleSet,
-                settings: GreedySettings, free: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+                settings: GreedySettings, free: np.ndarray | None = None, centers: np.ndarray | None = None
+                ) -> tuple[np.ndarray, np.ndarray]:
     """Joint update Δq (n,) and its covariance towards the constraints of step ``k`` (§5.4.1); ``free`` (S,) the
-    spheres the supports do not count for at step ``k``."""
+    spheres the supports do not count for at step ``k``; ``centers`` (S, 3) the sphere centres at ``q`` when known."""
     J = position_jacobian(chain, q)
     x = effector_position(chain, q)
     R = targets.mean.shape[1]
@@ -191,7 +194,7 @@ def greedy_step(chain: Any, q: np.ndarray, targets: EffectorTargets, k: int, obs
         dq_list.append(wrap_angles(targets.joint_mean[k] - q)[None])
         W_list.append(np.diag(targets.joint_precision[k])[None])
     if settings.avoid_obstacles and len(obstacles):
-        centers = np.asarray(chain.sphere_centers(q))
+        centers = np.asarray(chain.sphere_centers(q)) if centers is None else centers
         active, dx, P = obstacle_displacements(centers, np.asarray(chain.sphere_radii), obstacles, settings, free)
         if len(active):
             Js = np.asarray(chain.sphere_jacobians(q))[active]
@@ -207,21 +210,32 @@ STOP_FRACTIONS = 0.5 ** np.arange(6)
 
 
 def stop_at_supports(chain: Any, q: np.ndarray, dq: np.ndarray, obstacles: ObstacleSet, free: np.ndarray | None,
-                     lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
+                     lower: np.ndarray, upper: np.ndarray, centers: np.ndarray | None = None
+                     ) -> tuple[np.ndarray, np.ndarray]:
     """``q + f·dq`` (in the joint limits) for the largest f of :data:`STOP_FRACTIONS` at which no sphere the supports
     count for (``free`` (S,): those they do not) ends deeper in a support than it was before the step, nor in one
-    when it was clear; ``q`` when none does.
+    when it was clear; ``q`` when none does. Returns it with its sphere centres (S, 3) (``centers``: those at ``q``,
+    when known).
 
     The field of §5.4.2 is soft and looks at the configuration before the step: a step the velocity limits allow
     (up to 0.5 rad on Zora) crosses a support's few-cm influence at once, and the table is under the whole task, so
     a field strong enough to stop a plunge held every motion 10 cm above it (docs/baselines.md). The table is a hard
     obstacle of the step instead, beside its short-range field."""
     radii = np.asarray(chain.sphere_radii)
+    within = radii + 1e-3                     # exact where a sphere is within 1 mm of a support, a lower bound beyond
+
+    def depth(C: np.ndarray) -> np.ndarray:
+        return obstacles.support_distance(C, free, np.broadcast_to(within, C.shape[:-1])) - radii
+
     Q = np.clip(q[None] + STOP_FRACTIONS[:, None] * dq[None], lower, upper)
-    depth = obstacles.support_distance(np.asarray(chain.sphere_centers(np.vstack([q[None], Q]))), free) - radii
-    floor = np.minimum(depth[0], 0.0)
-    ok = np.flatnonzero(np.all(depth[1:] >= floor - 1e-9, axis=1))
-    return Q[ok[0]] if len(ok) else q
+    here = np.asarray(chain.sphere_centers(q)) if centers is None else centers
+    step = np.asarray(chain.sphere_centers(Q[0]))   # the whole step first: most steps are far from the table
+    floor = np.minimum(depth(here), 0.0)
+    if np.all(depth(step) >= floor - 1e-9):
+        return Q[0], step
+    shorter = np.asarray(chain.sphere_centers(Q[1:]))
+    ok = np.flatnonzero(np.all(depth(shorter) >= floor - 1e-9, axis=1))
+    return (Q[1 + ok[0]], shorter[ok[0]]) if len(ok) else (q, here)
 
 
 def plan(skill: Any, scene: Any, chain: Any | None, settings: GreedySettings | None = None) -> GreedyResult:
@@ -243,14 +257,16 @@ def plan(skill: Any, scene: Any, chain: Any | None, settings: GreedySettings | N
     cap = _joint_step_cap(chain, dt, settings)
     qs = np.zeros((L, chain.n))
     qs[0] = q
+    centers = None   # the sphere centres at q when the last step computed them
     for k in range(1, L):
         for _ in range(settings.iterations_per_step):
-            dq, _cov = greedy_step(chain, q, targets, k, obstacles, settings, None if free is None else free[k])
+            dq, _cov = greedy_step(chain, q, targets, k, obstacles, settings, None if free is None else free[k],
+                                   centers)
             scale = float(np.max(np.abs(dq) / cap))  # cap may be inf: no limit
             if scale > 1.0:
                 dq = dq / scale
             if settings.support_stop and free is not None:
-                q = stop_at_supports(chain, q, dq, obstacles, free[k], lower, upper)
+                q, centers = stop_at_supports(chain, q, dq, obstacles, free[k], lower, upper, centers)
             else:
                 q = np.clip(q + dq, lower, upper)
         qs[k] = q

@@ -14,7 +14,7 @@ from typing import Any, Iterator, Mapping
 
 import numpy as np
 
-__all__ = ["PieceContact", "piece_contacts", "rests_on_surfaces"]
+__all__ = ["PieceContact", "piece_contacts", "closest_approach", "rests_on_surfaces"]
 
 
 @dataclass(frozen=True)
@@ -58,15 +58,15 @@ def rests_on_surfaces(task: Any) -> dict[str, set[str]]:
     return out
 
 
-def piece_contacts(execution: Any, plan: Any, grasps: Mapping[str, str], task: Any = None) -> list[PieceContact]:
-    """The contacts of module docstring in ``execution`` of the joined ``plan`` (``grasps``: sub-action -> its object;
-    ``task``: whose ``rests_on`` predicates name what a carried piece may touch)."""
+def _approaches(execution: Any, plan: Any, grasps: Mapping[str, str], task: Any
+                ) -> Iterator[tuple[str, str, str, np.ndarray, np.ndarray]]:
+    """(sub-action, by, piece, distances (N,), times (N,)) over the samples of each sub-action, for the pairs the
+    module docstring counts."""
     spans = plan.extras.get("subactions") or []
     times = np.asarray(getattr(execution, "slice_times", None), float)
     t = np.asarray(execution.t, float)
     pieces = set(grasps.values())
     surfaces = rests_on_surfaces(task)
-    out: list[PieceContact] = []
     for k, span in enumerate(spans):
         name, own = span["name"], grasps.get(span["name"])
         start = 0.0 if k == 0 else times[span["first"] - 1]
@@ -79,10 +79,27 @@ def piece_contacts(execution: Any, plan: Any, grasps: Mapping[str, str], task: A
                 if by == own and piece in surfaces.get(own, set()):
                     continue
                 d = np.asarray(logged.get(piece, ()), float)
-                if d.shape != t.shape:
-                    continue
-                hit = np.flatnonzero(during & (d <= 0.0))
-                if len(hit):
-                    out.append(PieceContact(name, "arm" if by == "arm" else str(by), piece,
-                                            float(-d[hit].min()), float(t[hit[0]])))
+                if d.shape == t.shape:
+                    yield name, "arm" if by == "arm" else str(by), piece, d[during], t[during]
+
+
+def piece_contacts(execution: Any, plan: Any, grasps: Mapping[str, str], task: Any = None) -> list[PieceContact]:
+    """The contacts of module docstring in ``execution`` of the joined ``plan`` (``grasps``: sub-action -> its object;
+    ``task``: whose ``rests_on`` predicates name what a carried piece may touch)."""
+    out: list[PieceContact] = []
+    for name, by, piece, d, t in _approaches(execution, plan, grasps, task):
+        hit = np.flatnonzero(d <= 0.0)
+        if len(hit):
+            out.append(PieceContact(name, by, piece, float(-d[hit].min()), float(t[hit[0]])))
+    return out
+
+
+def closest_approach(execution: Any, plan: Any, grasps: Mapping[str, str], task: Any = None) -> dict[str, float]:
+    """The least distance (m) over the pairs :func:`piece_contacts` counts: ``arm`` (the robot to another piece) and
+    ``carried`` (the carried piece to another); +inf where none came within the logger's reach (0.3 m)."""
+    out = {"arm": np.inf, "carried": np.inf}
+    for _, by, _, d, _ in _approaches(execution, plan, grasps, task):
+        key = "arm" if by == "arm" else "carried"
+        if d.size:
+            out[key] = min(out[key], float(np.min(d)))
     return out
