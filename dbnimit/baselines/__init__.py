@@ -3,7 +3,9 @@ obstacles (§5.4.2), and A* global search on a lazily generated time-expanded la
 
 ``greedy.plan(skill, scene, chain)`` and ``astar.plan(skill, scene, chain)`` return joint
 trajectories (L, n) on the skill's time steps; :func:`dbnimit.reproduce` wraps them into a Plan
-with the shared NLL. See docs/baselines.md for the choices made where the thesis is silent.
+with the shared NLL. Both keep the arm off the scene's obstacles and its supports (the table), the hand exempt near
+a grasp and a release as in the inference (:mod:`.supports`). See docs/baselines.md for the choices made where the
+thesis is silent.
 """
 
 from __future__ import annotations
