@@ -47,6 +47,10 @@ def crowded(context, dy: float):
     """``context`` with the plate ``dy`` m (along y) from the saucer's place, standing as drawn otherwise."""
     from dataclasses import replace
 
+    from dbnimit.errors import ConfigError
+
+    if "plate" not in context.objects or "saucer_spot" not in context.scene_names():
+        raise ConfigError(f"--crowd: expected a task with a plate and a saucer_spot (lay_table), got {context.task!r}")
     spot = context.position("saucer_spot")
     p, q = context.objects["plate"]
     return replace(context, objects={**context.objects, "plate": (np.r_[spot[0], spot[1] + dy, p[2]], q)})
