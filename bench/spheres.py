@@ -2,8 +2,10 @@
 
 For random configurations (joints uniform in their range) in each gripper state of the sphere model
 (``open``: the gripper open, the ``any`` and ``open`` spheres; ``closed``: the gripper at a random opening
-from open to closed, the ``any`` and ``closed`` spheres) a sphere or box obstacle is placed near a random
-sphere of that state; PyBullet's ``getClosestPoints`` between the robot's covered links (and the gripper
+from open to closed and the model built for that opening, the ``any`` spheres and the finger spheres moved to
+it, as the planner uses it while an object is held (:mod:`dbnimit.robots.opening`); ``sweep``: the gripper at a
+random opening, the ``any`` and the table's ``closed`` spheres, which cover the fingers over their whole travel,
+the model where no opening is known) a sphere or box obstacle is placed near a random sphere of that state; PyBullet's ``getClosestPoints`` between the robot's covered links (and the gripper
 links they carry) and the obstacle is the truth d, the spheres' distance d_s = min over the state's spheres.
 Reported over the configurations where the obstacle does not touch the geometry: the largest inward
 overshoot max(d_s − d) (≤ 0: the spheres cover the links), the outward gap d − d_s (median, 95th
@@ -24,6 +26,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--robots", default="zora,panda,xarm6", help="comma-separated robots (default: %(default)s)")
     parser.add_argument("--trials", type=int, default=2000, help="random configurations per robot (default: %(default)s)")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--states", default="open,closed,sweep", help="comma-separated gripper states of the model "
+                        "(default: %(default)s; the module docstring)")
 
 
 def measure(name: str, trials: int, seed: int = 0, state: str = "open") -> dict:
@@ -33,30 +37,38 @@ def measure(name: str, trials: int, seed: int = 0, state: str = "open") -> dict:
     from scipy.spatial.transform import Rotation
 
     from dbnimit import robots
+    from dbnimit.robots.opening import at_fraction
     from dbnimit.robots.profile import gripper_of
 
-    chain = robots.load(name)
-    gripper, _ = gripper_of(name, chain.urdf_path)
+    if state not in ("open", "closed", "sweep"):
+        raise ValueError(f"gripper state {state!r}: expected open, closed or sweep")
+    table = robots.load(name)
+    table_state = "closed" if state == "sweep" else "open"
+    keep = np.flatnonzero(table.collision_spheres.in_state(table_state))
+    gripper, _ = gripper_of(name, table.urdf_path)
     gripper = gripper or {}
     cid = p.connect(p.DIRECT)
     try:
-        body = p.loadURDF(str(chain.urdf_path), useFixedBase=True, physicsClientId=cid)
+        body = p.loadURDF(str(table.urdf_path), useFixedBase=True, physicsClientId=cid)
         infos = [p.getJointInfo(body, j, physicsClientId=cid) for j in range(p.getNumJoints(body, physicsClientId=cid))]
         link_index = {i[12].decode(): i[0] for i in infos}
         joint_index = {i[1].decode(): i[0] for i in infos}
-        links = [link_index[l] for l in sorted(set(chain.collision_spheres.links))] + [joint_index[j] for j in gripper]
+        links = [link_index[l] for l in sorted(set(table.collision_spheres.links))] + [joint_index[j] for j in gripper]
         rng = np.random.default_rng(seed)
-        active = chain.collision_spheres.in_state(state)
-        radii, pads = chain.sphere_radii[active], chain.collision_spheres.paddings[active]
-        over, gaps, excess = [], [], []
+        chain = table.with_spheres(table.collision_spheres.subset(list(keep)))
+        over, gaps, excess, counts = [], [], [], []
         for trial in range(trials):
             q = rng.uniform(chain.lower, chain.upper)
             for j, v in zip(chain.joint_names, q):
                 p.resetJointState(body, joint_index[j], float(v), physicsClientId=cid)
             s = 0.0 if state == "open" else rng.uniform()
+            if state == "closed":     # the model built for this opening: the any spheres and the fingers moved to s
+                chain = table.with_spheres(at_fraction(table, s).for_gripper("closed"))
+            radii, pads = chain.sphere_radii, chain.collision_spheres.paddings
+            counts.append(len(radii))
             for j, (opened, closed) in gripper.items():
                 p.resetJointState(body, joint_index[j], opened + s * (closed - opened), physicsClientId=cid)
-            centres = chain.sphere_centers(q)[active]
+            centres = chain.sphere_centers(q)
             near = centres[rng.integers(len(centres))] + rng.normal(scale=0.1, size=3)
             if trial % 2 == 0:
                 r_obs = rng.uniform(0.02, 0.08)
@@ -83,16 +95,16 @@ def measure(name: str, trials: int, seed: int = 0, state: str = "open") -> dict:
     finally:
         p.disconnect(cid)
     gaps = np.array(gaps)
-    return {"spheres": len(radii), "total": len(chain.sphere_radii), "checked": len(gaps), "overshoot_max": float(np.max(over)),
+    return {"spheres": int(np.median(counts)), "total": len(table.sphere_radii), "checked": len(gaps), "overshoot_max": float(np.max(over)),
             "gap_median": float(np.median(gaps)), "gap_p95": float(np.percentile(gaps, 95)), "gap_max": float(gaps.max()),
-            "pad_excess_max": float(np.max(excess)), "padding": float(chain.collision_spheres.padding)}
+            "pad_excess_max": float(np.max(excess)), "padding": float(table.collision_spheres.padding)}
 
 
 def run(args: argparse.Namespace) -> int:
     lines = ["| robot | gripper | spheres (state / table) | configurations (no contact) | inward overshoot max (mm) | "
              "outward gap median / p95 / max (mm) | padding (mm) | excess over pad max (mm) |", "|---|---|---|---|---|---|---|---|"]
     for name in [r.strip() for r in args.robots.split(",") if r.strip()]:
-        for state in ("open", "closed"):
+        for state in [s.strip() for s in args.states.split(",") if s.strip()]:
             m = measure(name, args.trials, args.seed, state)
             lines.append(f"| {name} | {state} | {m['spheres']} / {m['total']} | {m['checked']} | "
                          f"{1e3 * m['overshoot_max']:.2f} | "

@@ -8,6 +8,7 @@ loop over the joints and are numpy-vectorised over a batch of configurations ``(
 
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -332,6 +333,14 @@ class Chain:
         self._sphere_local = local  # centre in the frame after the anchoring joint (homogeneous)
         self._sphere_products = [(k, _as_slice(idx), np.ascontiguousarray(local[idx].T))
                                  for k, idx in sorted(self._sphere_groups.items())]
+
+    def with_spheres(self, spheres: CollisionSpheres) -> "Chain":
+        """A copy of the chain with another sphere table (e.g. the closed gripper at an opening,
+        :func:`dbnimit.robots.opening.at_width`); the kinematics are shared."""
+        out = copy.copy(self)
+        out.collision_spheres = spheres
+        out._bind_spheres()
+        return out
 
     @property
     def sphere_radii(self) -> np.ndarray:

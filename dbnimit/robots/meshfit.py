@@ -41,12 +41,15 @@ from scipy.spatial import ConvexHull
 from ..errors import RobotModelError
 from .spheres import GRIPPER_STATES
 
-__all__ = ["FitSettings", "Part", "link_parts", "cover_hull", "fit", "fit_spheres", "spheres_csv_text", "write_table"]
+__all__ = ["FitSettings", "Part", "link_parts", "cover_hull", "fit", "fit_spheres", "opening_widths", "spheres_csv_text",
+           "write_table", "finger_links"]
 
 
 RADIUS_SLACK = 1e-3
 """Added to the radii of a mesh's spheres (m): PyBullet keeps a collision margin around mesh hulls (measured: up
 to 0.3 mm outside the vertices getMeshData reports), and the check sample is finite."""
+WIDTH_SAMPLES = 21
+"""Gripper positions from open to closed at which the table records the width between the fingers."""
 PRIMITIVE_SLACK = 3e-4
 """Added to the radii of a primitive's (box, sphere, cylinder) spheres: exact corners, only the check sample's spacing."""
 
@@ -79,9 +82,12 @@ class Part:
     points: np.ndarray
     state: str
     bodies: tuple[int, ...]
+    """PyBullet link indices of the link and the gripper links it carries (for the gap probes)."""
     slack: float = RADIUS_SLACK
     """Added to the radii (:data:`RADIUS_SLACK` for meshes, :data:`PRIMITIVE_SLACK` for primitives)."""
-    """PyBullet link indices of the link and the gripper links it carries (for the gap probes)."""
+    finger: str = ""
+    """For an ``open`` part: the gripper link it belongs to (its spheres move with that link to any opening,
+    :mod:`dbnimit.robots.opening`); empty otherwise."""
 
 
 def _matrix(position, quat) -> np.ndarray:
@@ -109,6 +115,7 @@ class _Robot:
         self.body = self.p.loadURDF(str(chain.urdf_path), useFixedBase=True)
         infos = [self.p.getJointInfo(self.body, j) for j in range(self.p.getNumJoints(self.body))]
         self.link_index = {i[12].decode(): i[0] for i in infos}
+        self.link_name = {index: name for name, index in self.link_index.items()}
         self.joint_index = {i[1].decode(): i[0] for i in infos}
         self.parent = {i[0]: i[16] for i in infos}
         self.chain = chain
@@ -214,16 +221,18 @@ def link_parts(chain, gripper: dict[str, tuple[float, float]], settings: FitSett
             fixed = [index, *[c for c, moved in carried if not moved]]
             moving = [c for c, moved in carried if moved]
 
-            def local_parts(indices: list[int], s: float) -> list[tuple[np.ndarray, float]]:
+            def local_parts(indices: list[int], s: float) -> list[tuple[np.ndarray, float, int]]:
                 robot.set_gripper(s)
                 link_T_world = np.linalg.inv(robot.link_frame(index))
-                return [(_apply(link_T_world, part), slack) for i in indices for part, slack in robot.parts(i)]
+                return [(_apply(link_T_world, part), slack, i) for i in indices for part, slack in robot.parts(i)]
 
-            out += [Part(name, pts, "any", bodies, slack) for pts, slack in local_parts(fixed, 0.0)]
+            out += [Part(name, pts, "any", bodies, slack) for pts, slack, _ in local_parts(fixed, 0.0)]
             if moving:
-                out += [Part(name, pts, "open", bodies, slack) for pts, slack in local_parts(moving, 0.0)]
+                # an open part's pads are probed against its own gripper link only: an upper bound that holds
+                # wherever the link moves the spheres (every opening, :mod:`dbnimit.robots.opening`)
+                out += [Part(name, pts, "open", (i,), slack, robot.link_name[i]) for pts, slack, i in local_parts(moving, 0.0)]
                 sweep = [local_parts(moving, float(s)) for s in np.linspace(0.0, 1.0, settings.openings)]
-                out += [Part(name, np.vstack([pts for pts, _ in positions]), "closed", bodies, positions[0][1])
+                out += [Part(name, np.vstack([pts for pts, _, _ in positions]), "closed", bodies, positions[0][1])
                         for positions in zip(*sweep)]
         return out
     finally:
@@ -342,6 +351,7 @@ def _gaps(robot: _Robot, link: str, bodies: tuple[int, ...], centres: np.ndarray
     p = robot.p
     probe = p.createMultiBody(0, p.createCollisionShape(robot.pb.GEOM_SPHERE, radius=1e-5))
     directions = _fibonacci(settings.probe_points)
+    # one body (a link alone, or an open part's own gripper link, rigid with its spheres): one opening suffices
     openings = np.linspace(0.0, 1.0, settings.openings) if len(bodies) > 1 and robot.gripper else [0.0]
     gaps = np.zeros(len(radii))
     try:
@@ -369,17 +379,21 @@ def _cover_parts(parts: list[Part], settings: FitSettings) -> tuple[float, list[
         gap += settings.gap_step
 
 
+Row = tuple[str, np.ndarray, float, float, str, str]
+"""One fitted sphere: ``(link, centre, radius, pad, state, finger)`` (``finger``: :attr:`Part.finger`)."""
+
+
 def fit(chain, gripper: dict[str, tuple[float, float]], settings: FitSettings = FitSettings(),
-        gaps: bool = True) -> tuple[float, list[tuple[str, np.ndarray, float, float, str]]]:
-    """The gap the budget allowed and rows ``(link, centre, radius, pad, state)`` covering every moving link of
-    ``chain`` (the module docstring); ``gaps`` False leaves the pads 0 (no probes)."""
+        gaps: bool = True) -> tuple[float, list[Row]]:
+    """The gap the budget allowed and rows ``(link, centre, radius, pad, state, finger)`` covering every moving link
+    of ``chain`` (the module docstring); ``gaps`` False leaves the pads 0 (no probes)."""
     gap, covered = _cover_parts(link_parts(chain, gripper, settings), settings)
     robot = _Robot(chain, gripper) if gaps else None
     rows = []
     try:
         for part, centres, radii in covered:
             pads = _gaps(robot, part.link, part.bodies, centres, radii, settings) if gaps else np.zeros(len(radii))
-            rows += [(part.link, c, float(r), float(g), part.state) for c, r, g in zip(centres, radii, pads)]
+            rows += [(part.link, c, float(r), float(g), part.state, part.finger) for c, r, g in zip(centres, radii, pads)]
     finally:
         if robot is not None:
             robot.close()
@@ -388,25 +402,52 @@ def fit(chain, gripper: dict[str, tuple[float, float]], settings: FitSettings = 
 
 
 def fit_spheres(chain, gripper: dict[str, tuple[float, float]], settings: FitSettings = FitSettings(),
-                gaps: bool = True) -> list[tuple[str, np.ndarray, float, float, str]]:
+                gaps: bool = True) -> list[Row]:
     """The rows of :func:`fit`."""
     return fit(chain, gripper, settings, gaps)[1]
 
 
-def spheres_csv_text(name: str, rows: list[tuple[str, np.ndarray, float, float, str]], gap: float | None = None) -> str:
-    """The sphere table (header link,x,y,z,r,pad,state; radii rounded up so rounded centres still cover; pads
-    +0.5 mm for the probes' spacing and +0.2 mm for rounding, as modelgen's tables)."""
-    rows = [(link, c, r, pad + 5e-4, state) for link, c, r, pad, state in rows]
+def opening_widths(chain, gripper: dict[str, tuple[float, float]], contacts: list[str], count: int = WIDTH_SAMPLES
+                   ) -> np.ndarray:
+    """(count,) the distance (m) between the two ``contacts`` links (the finger pads; PyBullet's closest points of
+    their collision geometry) at ``count`` gripper positions from open (0) to closed (1): the width of an object
+    the fingers rest on at each position."""
+    if len(contacts) != 2:
+        raise RobotModelError(f"{chain.urdf_path}: the gripper's width needs two finger links, got {contacts}")
+    robot = _Robot(chain, gripper)
+    try:
+        missing = [c for c in contacts if c not in robot.link_index]
+        if missing:
+            raise RobotModelError(f"{chain.urdf_path}: finger links {missing} are not in the URDF")
+        a, b = (robot.link_index[c] for c in contacts)
+        widths = []
+        for s in np.linspace(0.0, 1.0, count):
+            robot.set_gripper(float(s))
+            hits = robot.p.getClosestPoints(robot.body, robot.body, 1.0, linkIndexA=a, linkIndexB=b)
+            widths.append(max(min((h[8] for h in hits), default=1.0), 0.0))
+        return np.array(widths)
+    finally:
+        robot.close()
+
+
+def spheres_csv_text(name: str, rows: list[Row], gap: float | None = None, widths: np.ndarray | None = None) -> str:
+    """The sphere table (header link,x,y,z,r,pad,state,finger; radii rounded up so rounded centres still cover; pads
+    +0.5 mm for the probes' spacing and +0.2 mm for rounding, as modelgen's tables; ``# widths:`` the gripper's
+    width at evenly spaced positions from open to closed, :func:`opening_widths`)."""
+    rows = [(link, c, r, pad + 5e-4, state, finger) for link, c, r, pad, state, finger in rows]
     counts = {s: sum(r[4] == s for r in rows) for s in GRIPPER_STATES}
     lines = [f"# collision spheres of {name}, fitted to its URDF's collision geometry by dbnimit.robots.meshfit",
              "# (docs/robots.md); centre (x, y, z) in the link frame, radius r, gap pad to the geometry, metres;",
-             "# state: any, or the gripper state (open / closed) in which the sphere is part of the model",
+             "# state: any, or the gripper state (open / closed) in which the sphere is part of the model;",
+             "# finger: the gripper link an open sphere covers (it moves with it to any opening, dbnimit.robots.opening)",
              f"# spheres: {len(rows)} ({', '.join(f'{s} {n}' for s, n in counts.items())})"
              + ("" if gap is None else f", fitted with gap {gap:.3f} m"),
-             f"# padding: {max(r[3] for r in rows) + 2e-4:.4f}",
-             "link,x,y,z,r,pad,state"]
-    lines += [f"{link},{c[0]:.4f},{c[1]:.4f},{c[2]:.4f},{math.ceil((r + 1e-4) * 1e4) / 1e4:.4f},{pad + 2e-4:.4f},{state}"
-              for link, c, r, pad, state in rows]
+             f"# padding: {max(r[3] for r in rows) + 2e-4:.4f}"]
+    if widths is not None:
+        lines.append("# widths: " + " ".join(f"{w:.4f}" for w in widths))
+    lines.append("link,x,y,z,r,pad,state,finger")
+    lines += [f"{link},{c[0]:.4f},{c[1]:.4f},{c[2]:.4f},{math.ceil((r + 1e-4) * 1e4) / 1e4:.4f},{pad + 2e-4:.4f},{state},"
+              f"{finger}" for link, c, r, pad, state, finger in rows]
     return "\n".join(lines) + "\n"
 
 
@@ -424,8 +465,20 @@ def write_table(name: str) -> Path:
     if unknown:
         raise RobotModelError(f"{profile.source}: sphere_fit.{unknown[0]}: expected one of {sorted(known)}")
     settings = FitSettings(**profile.sphere_fit)
-    gap, rows = fit(load(name, with_spheres=False), profile.gripper, settings)
-    return atomic_write_bytes(DATA / f"{name}_spheres.csv", spheres_csv_text(name, rows, gap).encode())
+    chain = load(name, with_spheres=False)
+    gap, rows = fit(chain, profile.gripper, settings)
+    widths = opening_widths(chain, profile.gripper, finger_links(chain, profile)) if profile.gripper else None
+    return atomic_write_bytes(DATA / f"{name}_spheres.csv", spheres_csv_text(name, rows, gap, widths).encode())
+
+
+def finger_links(chain, profile) -> list[str]:
+    """The links that hold an object: the profile's ``contacts``, else the gripper joints' child links."""
+    if profile.contacts:
+        return list(profile.contacts)
+    from .urdf import parse_urdf
+
+    joints = {j.name: j for j in parse_urdf(chain.urdf_path).joint_by_child.values()}
+    return [joints[name].child for name in profile.gripper if name in joints][:2]
 
 
 if __name__ == "__main__":
