@@ -135,7 +135,27 @@ def with_carried(problem: Problem, body: CarriedBody | None = None, gripper: boo
     world_p, world_R = rel.obj_p[g], rel.obj_R[g]
     centres, radii = covering_spheres(body.boxes)
     local = (R.T @ ((world_p + centres @ world_R.T) - p).T).T   # the body's spheres in the tool frame
-    carrying = kin.with_tool_spheres(local, radii)
-    robot = np.ones((L, S), dtype=bool) if active is None else np.broadcast_to(active, (L, S))
-    mask = np.concatenate([robot, np.repeat(held[:, None], len(radii), axis=1)], axis=1)
+    robot = np.ones((L, S), dtype=bool) if active is None else np.broadcast_to(active, (L, S)).copy()
+    fingers, finger_radii = _fingers_on(kin, body, world_p, world_R, p, R)
+    if len(finger_radii) and active is not None:   # the fingers where they rest on the body, not swept over their travel
+        sweep = np.array([state == "closed" for state in kin.chain.collision_spheres.states[:S]])
+        robot[np.ix_(held, sweep)] = False
+    carrying = kin.with_tool_spheres(np.vstack([fingers, local]), np.concatenate([finger_radii, radii]))
+    riding = np.repeat(held[:, None], len(finger_radii) + len(radii), axis=1)
+    mask = np.concatenate([robot, riding], axis=1)
     return replace(problem, kin=carrying, sphere_active=mask, carried=(body.name, g, len(radii)))
+
+
+def _fingers_on(kin, body: CarriedBody, world_p, world_R, p, R) -> tuple[np.ndarray, np.ndarray]:
+    """The gripper's finger spheres (tool frame) at the opening the held ``body`` gives them (its width across the
+    fingers at the grasp, :mod:`dbnimit.robots.opening`); none where the robot's table cannot place its fingers."""
+    from ..errors import RobotModelError
+    from ..robots.opening import closed_tool_spheres, object_widths
+
+    signs = np.array(np.meshgrid([-1, 1], [-1, 1], [-1, 1])).reshape(3, -1).T
+    corners = np.vstack([np.asarray(c, float) + signs * np.asarray(h, float) for c, h in body.boxes])
+    tool = (R.T @ ((world_p + corners @ np.asarray(world_R).T) - p).T).T
+    try:
+        return closed_tool_spheres(kin.chain, *object_widths(tool))
+    except (RobotModelError, AttributeError, KeyError):
+        return np.zeros((0, 3)), np.zeros(0)
