@@ -7,13 +7,18 @@ hulls. The gripper links hanging off the link (fingers, knuckles: not on the cha
 gripper joints) are taken twice: at the open position (state ``open``: the space between the open fingers,
 the grasped object's place, stays free) and swept over their travel (state ``closed``: each part's hull over
 ``openings`` positions from open to closed, the fingers wherever they close on an object). The link's own
-parts are in every state (state ``any``).
+parts are in every state (state ``any``). An open part remembers its gripper link (``finger``), so that
+:mod:`dbnimit.robots.opening` can move its spheres to any opening, and :func:`opening_widths` records the width
+between the fingers from open to closed (the table's ``# widths:`` line).
 
 **Cover.** Each part's convex hull is covered on its own by a greedy set cover: target points on the hull's
 surface (area-uniform on its facets, with its vertices) and inside it; candidate centres inside the hull,
 each with the largest radius that stays inside the hull pushed out by ``gap`` (radius = the centre's depth
 below the nearest facet + ``gap``, so no sphere stands out of a facet by more than ``gap``); the candidate
-covering most uncovered targets is taken until every target is covered. Each radius is then shrunk to the
+covering most uncovered targets is taken until every target is covered. Targets deeper than
+``INSIDE_MARGIN`` inside another part of the same rigid body (the link's, or the same gripper link's; an xArm
+link's overlapping V-HACD pieces, a box overlapping its neighbour) are not on the robot's surface: an obstacle
+reaches them only through that part, whose own spheres cover it, so they are left out. Each radius is then shrunk to the
 farthest target it is the best cover of, a denser check sample grows a radius wherever a point is left out,
 and a slack is added (``RADIUS_SLACK`` for meshes, ``PRIMITIVE_SLACK`` for boxes and other primitives). The spheres cover each part's hull, so the sphere distance never exceeds
 PyBullet's (no inward overshoot), and they stand out by about ``gap`` at most: deep centres cover large
@@ -22,7 +27,8 @@ has more than ``max_spheres`` spheres (the budget: an obstacle factor's cost is 
 by ``gap_step`` and the fit is redone.
 
 **Pads.** The gap of each sphere (surface to geometry) is measured with PyBullet point probes on the
-sphere's surface, the worst over ``openings`` gripper positions (the ``pad`` column).
+sphere's surface, the worst over ``openings`` gripper positions (the ``pad`` column); an open sphere's also
+against its own gripper link alone, which bounds it at every opening it is moved to.
 
 Run ``python -m dbnimit.robots.meshfit NAME`` to rewrite ``data/NAME_spheres.csv`` of a profile (docs/robots.md,
 "Mesh-fitted spheres").
@@ -50,6 +56,9 @@ RADIUS_SLACK = 1e-3
 to 0.3 mm outside the vertices getMeshData reports), and the check sample is finite."""
 WIDTH_SAMPLES = 21
 """Gripper positions from open to closed at which the table records the width between the fingers."""
+INSIDE_MARGIN = 1e-3
+"""m: a part's points at least this deep inside another part of the same body are not on the robot's surface (an
+obstacle reaches them only through that part) and are left out of its cover (:func:`cover_hull`)."""
 PRIMITIVE_SLACK = 3e-4
 """Added to the radii of a primitive's (box, sphere, cylinder) spheres: exact corners, only the check sample's spacing."""
 
@@ -228,9 +237,7 @@ def link_parts(chain, gripper: dict[str, tuple[float, float]], settings: FitSett
 
             out += [Part(name, pts, "any", bodies, slack) for pts, slack, _ in local_parts(fixed, 0.0)]
             if moving:
-                # an open part's pads are probed against its own gripper link only: an upper bound that holds
-                # wherever the link moves the spheres (every opening, :mod:`dbnimit.robots.opening`)
-                out += [Part(name, pts, "open", (i,), slack, robot.link_name[i]) for pts, slack, i in local_parts(moving, 0.0)]
+                out += [Part(name, pts, "open", bodies, slack, robot.link_name[i]) for pts, slack, i in local_parts(moving, 0.0)]
                 sweep = [local_parts(moving, float(s)) for s in np.linspace(0.0, 1.0, settings.openings)]
                 out += [Part(name, np.vstack([pts for pts, _, _ in positions]), "closed", bodies, positions[0][1])
                         for positions in zip(*sweep)]
@@ -294,9 +301,11 @@ def _covering(centres: np.ndarray, radii: np.ndarray, points: np.ndarray) -> np.
 
 
 def cover_hull(points: np.ndarray, settings: FitSettings = FitSettings(), gap: float | None = None,
-               slack: float = RADIUS_SLACK) -> tuple[np.ndarray, np.ndarray]:
+               slack: float = RADIUS_SLACK, inside: tuple[np.ndarray, ...] = ()) -> tuple[np.ndarray, np.ndarray]:
     """Spheres (centres (k, 3), radii (k,)) whose union contains the convex hull of ``points``, none standing out
-    of a facet by more than ``gap`` (default ``settings.gap``) + ``slack`` (see the module docstring)."""
+    of a facet by more than ``gap`` (default ``settings.gap``) + ``slack`` (see the module docstring); the hull's
+    points deeper than :data:`INSIDE_MARGIN` in one of the hulls ``inside`` (facet equations, scipy's
+    ``ConvexHull.equations``: parts of the same rigid body, covered on their own) are left to those."""
     gap = settings.gap if gap is None else float(gap)
     try:
         hull = ConvexHull(points)
@@ -305,7 +314,7 @@ def cover_hull(points: np.ndarray, settings: FitSettings = FitSettings(), gap: f
         hull = ConvexHull(np.vstack([points, points + jitter]))
     rng = np.random.default_rng(settings.seed)
     surface = _surface_samples(hull, settings.samples, rng)
-    targets = np.vstack([surface, _interior_samples(hull, settings.samples // 8, rng)])
+    targets = _outside(np.vstack([surface, _interior_samples(hull, settings.samples // 8, rng)]), inside)
     interior = _interior_samples(hull, settings.candidates, rng)
     half = len(interior) // 2
     candidates = np.vstack([interior[:half], _deepen(hull, interior[half:]), surface])
@@ -313,6 +322,8 @@ def cover_hull(points: np.ndarray, settings: FitSettings = FitSettings(), gap: f
     covers = _covering(candidates, reach, targets)
     weights = covers.astype(np.float32)
     uncovered = np.ones(len(targets), np.float32)
+    if not len(targets):
+        return np.zeros((0, 3)), np.zeros(0)
     chosen: list[int] = []
     while uncovered.any():
         best = int(np.argmax(weights @ uncovered))
@@ -326,7 +337,7 @@ def cover_hull(points: np.ndarray, settings: FitSettings = FitSettings(), gap: f
     keep = np.flatnonzero(np.bincount(owner, minlength=len(centres)) > 0)
     centres, radii = centres[keep], radii[keep]
     # a denser check: a point left out grows the radius of the sphere it is nearest to leaving
-    check = _surface_samples(hull, 4 * settings.samples, np.random.default_rng(settings.seed + 1))
+    check = _outside(_surface_samples(hull, 4 * settings.samples, np.random.default_rng(settings.seed + 1)), inside)
     distance = np.linalg.norm(centres[:, None] - check[None], axis=-1)
     short = distance - radii[:, None]
     out = short.min(axis=0) > 0
@@ -335,6 +346,14 @@ def cover_hull(points: np.ndarray, settings: FitSettings = FitSettings(), gap: f
         for k, need in zip(nearest, distance[:, out][nearest, np.arange(out.sum())]):
             radii[k] = max(radii[k], need)
     return centres, radii + slack
+
+
+def _outside(points: np.ndarray, inside: tuple[np.ndarray, ...]) -> np.ndarray:
+    """``points`` less those deeper than :data:`INSIDE_MARGIN` in one of the hulls ``inside`` (facet equations)."""
+    keep = np.ones(len(points), bool)
+    for equations in inside:
+        keep &= np.max(points @ equations[:, :3].T + equations[:, 3], axis=1) > -INSIDE_MARGIN
+    return points[keep]
 
 
 def _fibonacci(count: int) -> np.ndarray:
@@ -368,11 +387,33 @@ def _gaps(robot: _Robot, link: str, bodies: tuple[int, ...], centres: np.ndarray
     return gaps
 
 
+def _hull(points: np.ndarray) -> ConvexHull:
+    try:
+        return ConvexHull(points)
+    except Exception:                                       # flat or degenerate: as cover_hull thickens it
+        jitter = np.random.default_rng(0).normal(scale=1e-4, size=points.shape)
+        return ConvexHull(np.vstack([points, points + jitter]))
+
+
+def _shares_body(part: Part, other: Part) -> bool:
+    """Whether ``other`` is solid wherever ``part`` is (so ``part``'s points deep inside it are not on the robot's
+    surface): a rigid part (``any``) for the other rigid parts, an open part for the others of the same gripper
+    link (they move together to every opening, :mod:`dbnimit.robots.opening`); never for the closed sweep (the
+    swept hulls are not the geometry at any one opening)."""
+    if part.state == "any":
+        return other.state == "any"
+    return part.state == other.state == "open" and part.finger == other.finger
+
+
 def _cover_parts(parts: list[Part], settings: FitSettings) -> tuple[float, list[tuple[Part, np.ndarray, np.ndarray]]]:
     """Every part covered at the smallest gap (from ``settings.gap`` up by ``gap_step``) within the budget."""
     gap = settings.gap
+    hulls = [_hull(part.points) for part in parts]
+    inside = [tuple(hulls[j].equations for j, other in enumerate(parts)
+                    if j != i and other.link == part.link and _shares_body(part, other)) for i, part in enumerate(parts)]
     while True:
-        covered = [(part, *cover_hull(part.points, settings, gap, part.slack)) for part in parts]
+        covered = [(part, *cover_hull(part.points, settings, gap, part.slack, others))
+                   for part, others in zip(parts, inside)]
         total = sum(len(r) for _, _, r in covered)
         if total <= settings.max_spheres or gap >= 0.05:
             return gap, covered
@@ -393,6 +434,11 @@ def fit(chain, gripper: dict[str, tuple[float, float]], settings: FitSettings = 
     try:
         for part, centres, radii in covered:
             pads = _gaps(robot, part.link, part.bodies, centres, radii, settings) if gaps else np.zeros(len(radii))
+            if gaps and part.finger:
+                # also against its own gripper link alone: a bound wherever the link moves the spheres
+                # (every opening, :mod:`dbnimit.robots.opening`)
+                own = (robot.link_index[part.finger],)
+                pads = np.maximum(pads, _gaps(robot, part.link, own, centres, radii, settings))
             rows += [(part.link, c, float(r), float(g), part.state, part.finger) for c, r, g in zip(centres, radii, pads)]
     finally:
         if robot is not None:
