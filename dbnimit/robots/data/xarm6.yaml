@@ -20,5 +20,5 @@ home_seed:
   # branch sits at -1.58, where the plan's pour pinned it to the limit) and joint 6 free to turn both ways
   pouring: [-1.15, -0.52, -0.12, 1.91, 1.32, 0.59]
 spheres: xarm6_spheres.csv   # python -m dbnimit.robots.meshfit xarm6 writes it
-sphere_fit: {gap: 0.011, max_spheres: 400}   # m; the budget (docs/robots.md, "Mesh-fitted spheres")
+sphere_fit: {gap: 0.010, max_spheres: 500, gap_step: 0.001}   # m; the budget (docs/robots.md, "Mesh-fitted spheres")
 contacts: [left_finger, right_finger]   # the finger pads hold the object; the knuckles only carry them
