@@ -64,9 +64,10 @@ def test_the_table_counts_for_the_arm_and_not_for_the_box_it_carries():
     table = _table_at(xy, (carried_low + arm_low) / 2)
     problem, _ = _problem(table)
     free = support_free(problem)                        # without slices: the carried object's spheres only
-    assert free.shape == (1, len(problem.kin.sphere_radii)) and free[0, S:].all() and not free[0, :S].any()
+    C = len(problem.kin.sphere_radii) - problem.carried[2]   # the carried object's spheres come last (after the fingers')
+    assert free.shape == (1, len(problem.kin.sphere_radii)) and free[0, C:].all() and not free[0, :C].any()
     d = clearance(problem, problem.kin.centers(Q), idx=np.arange(L))
-    assert np.isinf(d[:, S:]).all() and d[:, :S].min() > 0.0
+    assert np.isinf(d[:, C:]).all() and d[:, :C].min() > 0.0
     as_obstacle, _ = _problem(table, support=False)     # the same box as a plain obstacle: the held box is in it
     held = clearance(as_obstacle, as_obstacle.kin.centers(Q), idx=np.arange(L)).min(axis=(1, 2))
     assert np.all(held[4:9] < 0.0) and np.all(held[:4] > 0.0)
@@ -139,7 +140,8 @@ def test_an_obstacle_of_the_arm_only_does_not_count_for_the_carried_object():
     problem, _ = _problem(glass, support=False)
     problem.obstacles[0] = replace(problem.obstacles[0], carried_free=True)
     d = clearance(problem, problem.kin.centers(Q), idx=np.arange(L))
-    assert np.isinf(d[:, S:]).all() and d[:, :S].min() < 0.0
+    C = len(problem.kin.sphere_radii) - problem.carried[2]   # the carried object's spheres come last (after the fingers')
+    assert np.isinf(d[:, C:]).all() and d[:, :S].min() < 0.0
     as_obstacle, _ = _problem(glass, support=False)
     assert clearance(as_obstacle, as_obstacle.kin.centers(Q), idx=np.arange(L))[4:9, S:].min() < 0.0
 
