@@ -240,9 +240,21 @@ class ObstacleGrid:
 
     def candidates(self, flat: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(point index, obstacle) of every obstacle listed in each point's cell (points outside the grid: none)."""
-        idx = np.floor((flat - self.origin) * (1.0 / self.h)).astype(np.intp)
-        inside = np.flatnonzero(np.all((idx >= 0) & (idx < self.dims), axis=1))
-        cell = np.ravel_multi_index(idx[inside].T, self.dims)
+        # one coordinate column at a time: numpy's inner loops then run over the points, not over the D = 2 or 3
+        # coordinates of each (broadcasting (P, 3) − (3,) and np.all(axis=1) cost 3–10× as much)
+        inv = 1.0 / self.h
+        ok, cell = None, None
+        for a in range(flat.shape[1]):
+            column = np.floor((flat[:, a] - self.origin[a]) * inv).astype(np.intp)
+            inside_a = (column >= 0) & (column < self.dims[a])
+            if cell is None:
+                ok, cell = inside_a, column
+            else:
+                ok &= inside_a
+                cell *= self.dims[a]
+                cell += column
+        inside = np.flatnonzero(ok)
+        cell = cell[inside]   # row-major, as np.ravel_multi_index
         count = self.counts[cell]
         busy = count > 0
         inside, cell, count = inside[busy], cell[busy], count[busy]
@@ -283,6 +295,17 @@ def _support_pairs(arrays: ObstacleArrays, flat: np.ndarray, w: np.ndarray, rows
 DIRECT_OBSTACLES = 2
 
 
+def _squared_distances(flat: np.ndarray, center: np.ndarray) -> np.ndarray:
+    """|p − c|² (P,) of points (P, D) to one centre, a coordinate column at a time (a (P, 3) − (3,) broadcast and
+    its row-wise sum run numpy's inner loops over 3 coordinates per point: 3× the time)."""
+    out = None
+    for a in range(flat.shape[1]):
+        d = flat[:, a] - center[a]
+        d *= d
+        out = d if out is None else out + d
+    return out
+
+
 def _all_pairs_within(arrays: ObstacleArrays, flat: np.ndarray, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The bounding-sphere test of :func:`near_pairs` on every (point, obstacle) pair (a support's top-face test),
     point-major."""
@@ -294,10 +317,10 @@ def _all_pairs_within(arrays: ObstacleArrays, flat: np.ndarray, w: np.ndarray) -
             found.append(hit)
             owners.append(np.full(len(hit), o, dtype=np.intp))
             continue
-        diff = flat - arrays.centers[o]
         reach = w + arrays.bounds[o]
         grown = np.maximum(reach, 0.0)
-        hit = np.flatnonzero((np.einsum("pd,pd->p", diff, diff) < grown * grown * (1.0 + 1e-9) + 1e-12) & (reach > 0))
+        hit = np.flatnonzero((_squared_distances(flat, arrays.centers[o]) < grown * grown * (1.0 + 1e-9) + 1e-12)
+                             & (reach > 0))
         found.append(hit)
         owners.append(np.full(len(hit), o, dtype=np.intp))
     i, o = np.concatenate(found), np.concatenate(owners)
