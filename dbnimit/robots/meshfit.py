@@ -7,13 +7,18 @@ hulls. The gripper links hanging off the link (fingers, knuckles: not on the cha
 gripper joints) are taken twice: at the open position (state ``open``: the space between the open fingers,
 the grasped object's place, stays free) and swept over their travel (state ``closed``: each part's hull over
 ``openings`` positions from open to closed, the fingers wherever they close on an object). The link's own
-parts are in every state (state ``any``).
+parts are in every state (state ``any``). An open part remembers its gripper link (``finger``), so that
+:mod:`dbnimit.robots.opening` can move its spheres to any opening, and :func:`opening_widths` records the width
+between the fingers from open to closed (the table's ``# widths:`` line).
 
 **Cover.** Each part's convex hull is covered on its own by a greedy set cover: target points on the hull's
 surface (area-uniform on its facets, with its vertices) and inside it; candidate centres inside the hull,
 each with the largest radius that stays inside the hull pushed out by ``gap`` (radius = the centre's depth
 below the nearest facet + ``gap``, so no sphere stands out of a facet by more than ``gap``); the candidate
-covering most uncovered targets is taken until every target is covered. Each radius is then shrunk to the
+covering most uncovered targets is taken until every target is covered. Targets deeper than
+``INSIDE_MARGIN`` inside another part of the same rigid body (the link's, or the same gripper link's; an xArm
+link's overlapping V-HACD pieces, a box overlapping its neighbour) are not on the robot's surface: an obstacle
+reaches them only through that part, whose own spheres cover it, so they are left out. Each radius is then shrunk to the
 farthest target it is the best cover of, a denser check sample grows a radius wherever a point is left out,
 and a slack is added (``RADIUS_SLACK`` for meshes, ``PRIMITIVE_SLACK`` for boxes and other primitives). The spheres cover each part's hull, so the sphere distance never exceeds
 PyBullet's (no inward overshoot), and they stand out by about ``gap`` at most: deep centres cover large
@@ -22,7 +27,8 @@ has more than ``max_spheres`` spheres (the budget: an obstacle factor's cost is 
 by ``gap_step`` and the fit is redone.
 
 **Pads.** The gap of each sphere (surface to geometry) is measured with PyBullet point probes on the
-sphere's surface, the worst over ``openings`` gripper positions (the ``pad`` column).
+sphere's surface, the worst over ``openings`` gripper positions (the ``pad`` column); an open sphere's also
+against its own gripper link alone, which bounds it at every opening it is moved to.
 
 Run ``python -m dbnimit.robots.meshfit NAME`` to rewrite ``data/NAME_spheres.csv`` of a profile (docs/robots.md,
 "Mesh-fitted spheres").
@@ -41,12 +47,18 @@ from scipy.spatial import ConvexHull
 from ..errors import RobotModelError
 from .spheres import GRIPPER_STATES
 
-__all__ = ["FitSettings", "Part", "link_parts", "cover_hull", "fit", "fit_spheres", "spheres_csv_text", "write_table"]
+__all__ = ["FitSettings", "Part", "link_parts", "cover_hull", "fit", "fit_spheres", "opening_widths", "spheres_csv_text",
+           "write_table", "finger_links"]
 
 
 RADIUS_SLACK = 1e-3
 """Added to the radii of a mesh's spheres (m): PyBullet keeps a collision margin around mesh hulls (measured: up
 to 0.3 mm outside the vertices getMeshData reports), and the check sample is finite."""
+WIDTH_SAMPLES = 21
+"""Gripper positions from open to closed at which the table records the width between the fingers."""
+INSIDE_MARGIN = 1e-3
+"""m: a part's points at least this deep inside another part of the same body are not on the robot's surface (an
+obstacle reaches them only through that part) and are left out of its cover (:func:`cover_hull`)."""
 PRIMITIVE_SLACK = 3e-4
 """Added to the radii of a primitive's (box, sphere, cylinder) spheres: exact corners, only the check sample's spacing."""
 
@@ -79,9 +91,12 @@ class Part:
     points: np.ndarray
     state: str
     bodies: tuple[int, ...]
+    """PyBullet link indices of the link and the gripper links it carries (for the gap probes)."""
     slack: float = RADIUS_SLACK
     """Added to the radii (:data:`RADIUS_SLACK` for meshes, :data:`PRIMITIVE_SLACK` for primitives)."""
-    """PyBullet link indices of the link and the gripper links it carries (for the gap probes)."""
+    finger: str = ""
+    """For an ``open`` part: the gripper link it belongs to (its spheres move with that link to any opening,
+    :mod:`dbnimit.robots.opening`); empty otherwise."""
 
 
 def _matrix(position, quat) -> np.ndarray:
@@ -109,6 +124,7 @@ class _Robot:
         self.body = self.p.loadURDF(str(chain.urdf_path), useFixedBase=True)
         infos = [self.p.getJointInfo(self.body, j) for j in range(self.p.getNumJoints(self.body))]
         self.link_index = {i[12].decode(): i[0] for i in infos}
+        self.link_name = {index: name for name, index in self.link_index.items()}
         self.joint_index = {i[1].decode(): i[0] for i in infos}
         self.parent = {i[0]: i[16] for i in infos}
         self.chain = chain
@@ -214,16 +230,16 @@ def link_parts(chain, gripper: dict[str, tuple[float, float]], settings: FitSett
             fixed = [index, *[c for c, moved in carried if not moved]]
             moving = [c for c, moved in carried if moved]
 
-            def local_parts(indices: list[int], s: float) -> list[tuple[np.ndarray, float]]:
+            def local_parts(indices: list[int], s: float) -> list[tuple[np.ndarray, float, int]]:
                 robot.set_gripper(s)
                 link_T_world = np.linalg.inv(robot.link_frame(index))
-                return [(_apply(link_T_world, part), slack) for i in indices for part, slack in robot.parts(i)]
+                return [(_apply(link_T_world, part), slack, i) for i in indices for part, slack in robot.parts(i)]
 
-            out += [Part(name, pts, "any", bodies, slack) for pts, slack in local_parts(fixed, 0.0)]
+            out += [Part(name, pts, "any", bodies, slack) for pts, slack, _ in local_parts(fixed, 0.0)]
             if moving:
-                out += [Part(name, pts, "open", bodies, slack) for pts, slack in local_parts(moving, 0.0)]
+                out += [Part(name, pts, "open", bodies, slack, robot.link_name[i]) for pts, slack, i in local_parts(moving, 0.0)]
                 sweep = [local_parts(moving, float(s)) for s in np.linspace(0.0, 1.0, settings.openings)]
-                out += [Part(name, np.vstack([pts for pts, _ in positions]), "closed", bodies, positions[0][1])
+                out += [Part(name, np.vstack([pts for pts, _, _ in positions]), "closed", bodies, positions[0][1])
                         for positions in zip(*sweep)]
         return out
     finally:
@@ -285,9 +301,11 @@ def _covering(centres: np.ndarray, radii: np.ndarray, points: np.ndarray) -> np.
 
 
 def cover_hull(points: np.ndarray, settings: FitSettings = FitSettings(), gap: float | None = None,
-               slack: float = RADIUS_SLACK) -> tuple[np.ndarray, np.ndarray]:
+               slack: float = RADIUS_SLACK, inside: tuple[np.ndarray, ...] = ()) -> tuple[np.ndarray, np.ndarray]:
     """Spheres (centres (k, 3), radii (k,)) whose union contains the convex hull of ``points``, none standing out
-    of a facet by more than ``gap`` (default ``settings.gap``) + ``slack`` (see the module docstring)."""
+    of a facet by more than ``gap`` (default ``settings.gap``) + ``slack`` (see the module docstring); the hull's
+    points deeper than :data:`INSIDE_MARGIN` in one of the hulls ``inside`` (facet equations, scipy's
+    ``ConvexHull.equations``: parts of the same rigid body, covered on their own) are left to those."""
     gap = settings.gap if gap is None else float(gap)
     try:
         hull = ConvexHull(points)
@@ -296,7 +314,7 @@ def cover_hull(points: np.ndarray, settings: FitSettings = FitSettings(), gap: f
         hull = ConvexHull(np.vstack([points, points + jitter]))
     rng = np.random.default_rng(settings.seed)
     surface = _surface_samples(hull, settings.samples, rng)
-    targets = np.vstack([surface, _interior_samples(hull, settings.samples // 8, rng)])
+    targets = _outside(np.vstack([surface, _interior_samples(hull, settings.samples // 8, rng)]), inside)
     interior = _interior_samples(hull, settings.candidates, rng)
     half = len(interior) // 2
     candidates = np.vstack([interior[:half], _deepen(hull, interior[half:]), surface])
@@ -304,6 +322,8 @@ def cover_hull(points: np.ndarray, settings: FitSettings = FitSettings(), gap: f
     covers = _covering(candidates, reach, targets)
     weights = covers.astype(np.float32)
     uncovered = np.ones(len(targets), np.float32)
+    if not len(targets):
+        return np.zeros((0, 3)), np.zeros(0)
     chosen: list[int] = []
     while uncovered.any():
         best = int(np.argmax(weights @ uncovered))
@@ -317,7 +337,7 @@ def cover_hull(points: np.ndarray, settings: FitSettings = FitSettings(), gap: f
     keep = np.flatnonzero(np.bincount(owner, minlength=len(centres)) > 0)
     centres, radii = centres[keep], radii[keep]
     # a denser check: a point left out grows the radius of the sphere it is nearest to leaving
-    check = _surface_samples(hull, 4 * settings.samples, np.random.default_rng(settings.seed + 1))
+    check = _outside(_surface_samples(hull, 4 * settings.samples, np.random.default_rng(settings.seed + 1)), inside)
     distance = np.linalg.norm(centres[:, None] - check[None], axis=-1)
     short = distance - radii[:, None]
     out = short.min(axis=0) > 0
@@ -326,6 +346,14 @@ def cover_hull(points: np.ndarray, settings: FitSettings = FitSettings(), gap: f
         for k, need in zip(nearest, distance[:, out][nearest, np.arange(out.sum())]):
             radii[k] = max(radii[k], need)
     return centres, radii + slack
+
+
+def _outside(points: np.ndarray, inside: tuple[np.ndarray, ...]) -> np.ndarray:
+    """``points`` less those deeper than :data:`INSIDE_MARGIN` in one of the hulls ``inside`` (facet equations)."""
+    keep = np.ones(len(points), bool)
+    for equations in inside:
+        keep &= np.max(points @ equations[:, :3].T + equations[:, 3], axis=1) > -INSIDE_MARGIN
+    return points[keep]
 
 
 def _fibonacci(count: int) -> np.ndarray:
@@ -342,6 +370,7 @@ def _gaps(robot: _Robot, link: str, bodies: tuple[int, ...], centres: np.ndarray
     p = robot.p
     probe = p.createMultiBody(0, p.createCollisionShape(robot.pb.GEOM_SPHERE, radius=1e-5))
     directions = _fibonacci(settings.probe_points)
+    # one body (a link alone, or an open part's own gripper link, rigid with its spheres): one opening suffices
     openings = np.linspace(0.0, 1.0, settings.openings) if len(bodies) > 1 and robot.gripper else [0.0]
     gaps = np.zeros(len(radii))
     try:
@@ -358,28 +387,59 @@ def _gaps(robot: _Robot, link: str, bodies: tuple[int, ...], centres: np.ndarray
     return gaps
 
 
+def _hull(points: np.ndarray) -> ConvexHull:
+    try:
+        return ConvexHull(points)
+    except Exception:                                       # flat or degenerate: as cover_hull thickens it
+        jitter = np.random.default_rng(0).normal(scale=1e-4, size=points.shape)
+        return ConvexHull(np.vstack([points, points + jitter]))
+
+
+def _shares_body(part: Part, other: Part) -> bool:
+    """Whether ``other`` is solid wherever ``part`` is (so ``part``'s points deep inside it are not on the robot's
+    surface): a rigid part (``any``) for the other rigid parts, an open part for the others of the same gripper
+    link (they move together to every opening, :mod:`dbnimit.robots.opening`); never for the closed sweep (the
+    swept hulls are not the geometry at any one opening)."""
+    if part.state == "any":
+        return other.state == "any"
+    return part.state == other.state == "open" and part.finger == other.finger
+
+
 def _cover_parts(parts: list[Part], settings: FitSettings) -> tuple[float, list[tuple[Part, np.ndarray, np.ndarray]]]:
     """Every part covered at the smallest gap (from ``settings.gap`` up by ``gap_step``) within the budget."""
     gap = settings.gap
+    hulls = [_hull(part.points) for part in parts]
+    inside = [tuple(hulls[j].equations for j, other in enumerate(parts)
+                    if j != i and other.link == part.link and _shares_body(part, other)) for i, part in enumerate(parts)]
     while True:
-        covered = [(part, *cover_hull(part.points, settings, gap, part.slack)) for part in parts]
+        covered = [(part, *cover_hull(part.points, settings, gap, part.slack, others))
+                   for part, others in zip(parts, inside)]
         total = sum(len(r) for _, _, r in covered)
         if total <= settings.max_spheres or gap >= 0.05:
             return gap, covered
         gap += settings.gap_step
 
 
+Row = tuple[str, np.ndarray, float, float, str, str]
+"""One fitted sphere: ``(link, centre, radius, pad, state, finger)`` (``finger``: :attr:`Part.finger`)."""
+
+
 def fit(chain, gripper: dict[str, tuple[float, float]], settings: FitSettings = FitSettings(),
-        gaps: bool = True) -> tuple[float, list[tuple[str, np.ndarray, float, float, str]]]:
-    """The gap the budget allowed and rows ``(link, centre, radius, pad, state)`` covering every moving link of
-    ``chain`` (the module docstring); ``gaps`` False leaves the pads 0 (no probes)."""
+        gaps: bool = True) -> tuple[float, list[Row]]:
+    """The gap the budget allowed and rows ``(link, centre, radius, pad, state, finger)`` covering every moving link
+    of ``chain`` (the module docstring); ``gaps`` False leaves the pads 0 (no probes)."""
     gap, covered = _cover_parts(link_parts(chain, gripper, settings), settings)
     robot = _Robot(chain, gripper) if gaps else None
     rows = []
     try:
         for part, centres, radii in covered:
             pads = _gaps(robot, part.link, part.bodies, centres, radii, settings) if gaps else np.zeros(len(radii))
-            rows += [(part.link, c, float(r), float(g), part.state) for c, r, g in zip(centres, radii, pads)]
+            if gaps and part.finger:
+                # also against its own gripper link alone: a bound wherever the link moves the spheres
+                # (every opening, :mod:`dbnimit.robots.opening`)
+                own = (robot.link_index[part.finger],)
+                pads = np.maximum(pads, _gaps(robot, part.link, own, centres, radii, settings))
+            rows += [(part.link, c, float(r), float(g), part.state, part.finger) for c, r, g in zip(centres, radii, pads)]
     finally:
         if robot is not None:
             robot.close()
@@ -388,25 +448,52 @@ def fit(chain, gripper: dict[str, tuple[float, float]], settings: FitSettings = 
 
 
 def fit_spheres(chain, gripper: dict[str, tuple[float, float]], settings: FitSettings = FitSettings(),
-                gaps: bool = True) -> list[tuple[str, np.ndarray, float, float, str]]:
+                gaps: bool = True) -> list[Row]:
     """The rows of :func:`fit`."""
     return fit(chain, gripper, settings, gaps)[1]
 
 
-def spheres_csv_text(name: str, rows: list[tuple[str, np.ndarray, float, float, str]], gap: float | None = None) -> str:
-    """The sphere table (header link,x,y,z,r,pad,state; radii rounded up so rounded centres still cover; pads
-    +0.5 mm for the probes' spacing and +0.2 mm for rounding, as modelgen's tables)."""
-    rows = [(link, c, r, pad + 5e-4, state) for link, c, r, pad, state in rows]
+def opening_widths(chain, gripper: dict[str, tuple[float, float]], contacts: list[str], count: int = WIDTH_SAMPLES
+                   ) -> np.ndarray:
+    """(count,) the distance (m) between the two ``contacts`` links (the finger pads; PyBullet's closest points of
+    their collision geometry) at ``count`` gripper positions from open (0) to closed (1): the width of an object
+    the fingers rest on at each position."""
+    if len(contacts) != 2:
+        raise RobotModelError(f"{chain.urdf_path}: the gripper's width needs two finger links, got {contacts}")
+    robot = _Robot(chain, gripper)
+    try:
+        missing = [c for c in contacts if c not in robot.link_index]
+        if missing:
+            raise RobotModelError(f"{chain.urdf_path}: finger links {missing} are not in the URDF")
+        a, b = (robot.link_index[c] for c in contacts)
+        widths = []
+        for s in np.linspace(0.0, 1.0, count):
+            robot.set_gripper(float(s))
+            hits = robot.p.getClosestPoints(robot.body, robot.body, 1.0, linkIndexA=a, linkIndexB=b)
+            widths.append(max(min((h[8] for h in hits), default=1.0), 0.0))
+        return np.array(widths)
+    finally:
+        robot.close()
+
+
+def spheres_csv_text(name: str, rows: list[Row], gap: float | None = None, widths: np.ndarray | None = None) -> str:
+    """The sphere table (header link,x,y,z,r,pad,state,finger; radii rounded up so rounded centres still cover; pads
+    +0.5 mm for the probes' spacing and +0.2 mm for rounding, as modelgen's tables; ``# widths:`` the gripper's
+    width at evenly spaced positions from open to closed, :func:`opening_widths`)."""
+    rows = [(link, c, r, pad + 5e-4, state, finger) for link, c, r, pad, state, finger in rows]
     counts = {s: sum(r[4] == s for r in rows) for s in GRIPPER_STATES}
     lines = [f"# collision spheres of {name}, fitted to its URDF's collision geometry by dbnimit.robots.meshfit",
              "# (docs/robots.md); centre (x, y, z) in the link frame, radius r, gap pad to the geometry, metres;",
-             "# state: any, or the gripper state (open / closed) in which the sphere is part of the model",
+             "# state: any, or the gripper state (open / closed) in which the sphere is part of the model;",
+             "# finger: the gripper link an open sphere covers (it moves with it to any opening, dbnimit.robots.opening)",
              f"# spheres: {len(rows)} ({', '.join(f'{s} {n}' for s, n in counts.items())})"
              + ("" if gap is None else f", fitted with gap {gap:.3f} m"),
-             f"# padding: {max(r[3] for r in rows) + 2e-4:.4f}",
-             "link,x,y,z,r,pad,state"]
-    lines += [f"{link},{c[0]:.4f},{c[1]:.4f},{c[2]:.4f},{math.ceil((r + 1e-4) * 1e4) / 1e4:.4f},{pad + 2e-4:.4f},{state}"
-              for link, c, r, pad, state in rows]
+             f"# padding: {max(r[3] for r in rows) + 2e-4:.4f}"]
+    if widths is not None:
+        lines.append("# widths: " + " ".join(f"{w:.4f}" for w in widths))
+    lines.append("link,x,y,z,r,pad,state,finger")
+    lines += [f"{link},{c[0]:.4f},{c[1]:.4f},{c[2]:.4f},{math.ceil((r + 1e-4) * 1e4) / 1e4:.4f},{pad + 2e-4:.4f},{state},"
+              f"{finger}" for link, c, r, pad, state, finger in rows]
     return "\n".join(lines) + "\n"
 
 
@@ -424,8 +511,20 @@ def write_table(name: str) -> Path:
     if unknown:
         raise RobotModelError(f"{profile.source}: sphere_fit.{unknown[0]}: expected one of {sorted(known)}")
     settings = FitSettings(**profile.sphere_fit)
-    gap, rows = fit(load(name, with_spheres=False), profile.gripper, settings)
-    return atomic_write_bytes(DATA / f"{name}_spheres.csv", spheres_csv_text(name, rows, gap).encode())
+    chain = load(name, with_spheres=False)
+    gap, rows = fit(chain, profile.gripper, settings)
+    widths = opening_widths(chain, profile.gripper, finger_links(chain, profile)) if profile.gripper else None
+    return atomic_write_bytes(DATA / f"{name}_spheres.csv", spheres_csv_text(name, rows, gap, widths).encode())
+
+
+def finger_links(chain, profile) -> list[str]:
+    """The links that hold an object: the profile's ``contacts``, else the gripper joints' child links."""
+    if profile.contacts:
+        return list(profile.contacts)
+    from .urdf import parse_urdf
+
+    joints = {j.name: j for j in parse_urdf(chain.urdf_path).joint_by_child.values()}
+    return [joints[name].child for name in profile.gripper if name in joints][:2]
 
 
 if __name__ == "__main__":
