@@ -212,11 +212,11 @@ def _baseline(method: str, skill, scene, problem: Problem) -> tuple[np.ndarray, 
     if method == "greedy":
         from .baselines import greedy
 
-        res = greedy.plan(skill, scene, chain)
+        res = greedy.plan(skill, scene, chain, inference=problem.settings)
         return res.q, {"stuck": res.stuck}
     from .baselines import astar
 
-    res = astar.plan(skill, scene, chain)
+    res = astar.plan(skill, scene, chain, inference=problem.settings)
     return res.q, {"found": res.found, "expanded_nodes": res.expanded_nodes}
 
 

@@ -245,3 +245,17 @@ def test_the_supports_exempt_the_hand_by_the_inference_rule(zora):
     hand = np.asarray(chain.sphere_joint_counts) >= chain.n
     np.testing.assert_array_equal(free, near[:, None] & hand[None])
     assert support_free_steps(chain, grasp, L, baseline_obstacles(Scene(), chain), InferenceSettings()) is None
+
+
+def test_the_inference_settings_say_whether_the_baselines_see_the_table(zora):
+    """``supports: false`` in the settings a plan is made with (``reproduce(settings=...)`` hands them to the
+    baselines) takes the table out of their model too: the path then goes into it, as without a table."""
+    from dbnimit.inference.settings import InferenceSettings
+
+    chain = zora[0]
+    skill, scene = reach_down(zora, 0.97)
+    off = InferenceSettings(supports=False)
+    assert table_clearance(chain, greedy.plan(skill, scene, chain).q).min() >= 0.0
+    assert table_clearance(chain, greedy.plan(skill, scene, chain, inference=off).q).min() < -0.03
+    assert table_clearance(chain, astar.plan(skill, scene, chain, astar.AStarSettings(grid=5),
+                                             inference=off).q).min() < -0.03

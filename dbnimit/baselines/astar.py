@@ -309,8 +309,10 @@ def _anchors(skill: Any, scene: Any, chain: Any, settings: AStarSettings) -> np.
     return greedy.plan(skill, scene, chain, track).q
 
 
-def build_lattice(skill: Any, scene: Any, chain: Any | None, settings: AStarSettings | None = None) -> Lattice:
-    """The lazy lattice of reproducing ``skill`` in ``scene`` (nothing is materialised yet)."""
+def build_lattice(skill: Any, scene: Any, chain: Any | None, settings: AStarSettings | None = None,
+                  inference: Any | None = None) -> Lattice:
+    """The lazy lattice of reproducing ``skill`` in ``scene`` (nothing is materialised yet); ``inference`` as in
+    :func:`plan`."""
     settings = settings or AStarSettings()
     chain = chain if chain is not None else PointEffector()
     q0 = greedy.start_configuration(chain, scene)
@@ -320,8 +322,8 @@ def build_lattice(skill: Any, scene: Any, chain: Any | None, settings: AStarSett
     tracked = _anchors(skill, scene, chain, settings)
     anchors = tracked[steps]
     dt = float(targets.t[1] - targets.t[0]) if targets.steps > 1 else 1.0
-    obstacles = baseline_obstacles(scene, chain, settings.supports)
-    inference = support_settings(skill)
+    inference = support_settings(skill, inference)
+    obstacles = baseline_obstacles(scene, chain, settings.supports and bool(inference.supports))
     free = support_free_steps(chain, getattr(skill, "grasp", None), targets.steps, obstacles, inference)
     lattice = Lattice(chain, targets, anchors, steps, obstacles, settings, q0, dt, free, inference.support_margin)
     lattice.free = free
@@ -341,12 +343,14 @@ def path_configurations(lattice: Lattice, path: list[Any]) -> np.ndarray:
     return out
 
 
-def plan(skill: Any, scene: Any, chain: Any | None, settings: AStarSettings | None = None) -> AStarResult:
-    """Reproduce ``skill`` in ``scene`` by A* over the lazy lattice (thesis §5.4.3)."""
+def plan(skill: Any, scene: Any, chain: Any | None, settings: AStarSettings | None = None,
+         inference: Any | None = None) -> AStarResult:
+    """Reproduce ``skill`` in ``scene`` by A* over the lazy lattice (thesis §5.4.3); ``inference``: the
+    InferenceSettings whose ``supports`` / ``support_window`` / ``support_margin`` apply (default: the skill's task's)."""
     settings = settings or AStarSettings()
     started = _time.perf_counter()
     chain = chain if chain is not None else PointEffector()
-    lattice = build_lattice(skill, scene, chain, settings)
+    lattice = build_lattice(skill, scene, chain, settings, inference)
     graph = LazyLatticeGraph(lattice)
     found, cost = True, np.inf
     try:

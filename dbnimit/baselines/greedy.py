@@ -238,17 +238,20 @@ def stop_at_supports(chain: Any, q: np.ndarray, dq: np.ndarray, obstacles: Obsta
     return (Q[1 + ok[0]], shorter[ok[0]]) if len(ok) else (q, here)
 
 
-def plan(skill: Any, scene: Any, chain: Any | None, settings: GreedySettings | None = None) -> GreedyResult:
-    """Reproduce ``skill`` in ``scene`` step by step (thesis §5.4.1–5.4.2); ``chain=None`` = free point."""
+def plan(skill: Any, scene: Any, chain: Any | None, settings: GreedySettings | None = None,
+         inference: Any | None = None) -> GreedyResult:
+    """Reproduce ``skill`` in ``scene`` step by step (thesis §5.4.1–5.4.2); ``chain=None`` = free point;
+    ``inference``: the InferenceSettings whose ``supports`` / ``support_window`` / ``support_margin`` apply (default:
+    the skill's task's)."""
     settings = settings or GreedySettings()
     started = _time.perf_counter()
     chain = chain if chain is not None else PointEffector()
-    obstacles = baseline_obstacles(scene, chain, settings.supports)
+    inference = support_settings(skill, inference)
+    obstacles = baseline_obstacles(scene, chain, settings.supports and bool(inference.supports))
     q = start_configuration(chain, scene)
     T0 = np.asarray(chain.fk(q))
     targets = effector_targets(skill, scene, (T0[:3, 3], T0[:3, :3]), settings.use_joint_constraints)
     L = targets.steps
-    inference = support_settings(skill)
     free = support_free_steps(chain, getattr(skill, "grasp", None), L, obstacles, inference)
     if settings.support_margin is None:
         settings = replace(settings, support_margin=float(inference.support_margin))

@@ -24,9 +24,12 @@ from .kinematics import PointEffector
 __all__ = ["baseline_obstacles", "support_free_steps", "support_settings"]
 
 
-def support_settings(skill: Any) -> Any:
-    """The inference settings the supports are read with (``support_window``, ``support_margin``): the skill's task's
+def support_settings(skill: Any, inference: Any | None = None) -> Any:
+    """The inference settings the supports are read with (``supports``, ``support_window``, ``support_margin``):
+    ``inference`` when given (the settings ``reproduce(settings=...)`` planned with), else the skill's task's
     reproduction settings, the defaults for a skill without a task (:func:`dbnimit.inference.adapter.settings_for`)."""
+    if inference is not None:
+        return inference
     from ..inference.adapter import settings_for
 
     return settings_for(skill, None)
