@@ -65,27 +65,33 @@ ONLY = {"column": ("pick_and_place",), "u-shape": ("pick_and_place",)}
 """Variants that exist for some tasks only (as in ``bench inference --tasks``)."""
 
 
-def variant_contexts(skill, contexts: list, variant: str) -> list:
-    """``contexts`` with the obstacles of ``variant`` (the sphere variants drawn near each context's batch plan)."""
+def variant_contexts(skill, contexts: list, variant: str, free_plans: dict[int, Any]) -> list:
+    """``contexts`` with the obstacles of ``variant`` (the sphere variants drawn near each context's batch plan,
+    kept in ``free_plans`` by context index for the next variant), or the SceneError of a draw that found no room
+    (:func:`bench.inference_tasks._drawn_context`: the run counts as refused)."""
     from dbnimit import pipeline
-    from dbnimit.bench.inference_tasks import _obstacle_context
+    from dbnimit.bench.inference_tasks import _drawn_context
     from dbnimit.inference.adapter import from_skill, settings_for
 
     if variant == "free":
         return list(contexts)
     out = []
-    for c in contexts:
+    for k, c in enumerate(contexts):
         problem = from_skill(skill, c.scene(), settings=settings_for(skill, None))
-        free_plan = pipeline.reproduce_stage(skill, c, "batch", progress=False) if "sphere" in variant else None
-        out.append(_obstacle_context(variant, c, problem, free_plan))
+        if "sphere" in variant and k not in free_plans:
+            free_plans[k] = pipeline.reproduce_stage(skill, c, "batch", progress=False)
+        out.append(_drawn_context(variant, c, problem, free_plans.get(k)))
     return out
 
 
-def run_item(skill, context, method: str) -> dict[str, Any]:
-    """One reproduction by ``method`` in ``context`` and its execution: the record of :func:`run`."""
+def run_item(skill, context, method: str, seed: int | None = None) -> dict[str, Any]:
+    """One reproduction by ``method`` in ``context`` and its execution: the record of :func:`run` (``context`` a
+    SceneError: the scene could not be drawn, a refused run of the context of ``seed``)."""
     from dbnimit import pipeline
     from dbnimit.errors import SceneError
 
+    if isinstance(context, SceneError):
+        return {"context_seed": seed, "error": str(context), "success": False}
     try:
         plan = pipeline.reproduce_stage(skill, context, method, progress=False)
     except SceneError as exc:
@@ -155,11 +161,12 @@ def run(args: argparse.Namespace) -> int:
     for task in tasks:
         skill = task_skill(task, args.seed, False)
         contexts = sample_contexts(task, args.contexts, seed=args.seed + 100)
+        free_plans: dict[int, Any] = {}
         for variant in [v for v in variants if task in ONLY.get(v, TASKS)]:
-            scenes = variant_contexts(skill, contexts, variant)
+            scenes = variant_contexts(skill, contexts, variant, free_plans)
             rows = {}
             for method in methods:
-                items = [run_item(skill, c, method) for c in scenes]
+                items = [run_item(skill, s, method, c.seed) for s, c in zip(scenes, contexts)]
                 rows[method] = s = {**summarise(items), "items": items}
                 print(f"{task} {variant} {method}: {s['successes']}/{s['contexts']} succeed, table touched in "
                       f"{s['table_contacts']} (deepest {s['deepest_table_contact_mm']} mm, "

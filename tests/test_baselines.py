@@ -259,3 +259,15 @@ def test_the_inference_settings_say_whether_the_baselines_see_the_table(zora):
     assert table_clearance(chain, greedy.plan(skill, scene, chain, inference=off).q).min() < -0.03
     assert table_clearance(chain, astar.plan(skill, scene, chain, astar.AStarSettings(grid=5),
                                              inference=off).q).min() < -0.03
+
+
+def test_a_scene_the_sphere_draw_refused_is_a_failed_baseline_run():
+    """``bench baselines-tasks`` counts a context whose spheres could not be drawn as a refused run, as the other
+    real-task benches do, instead of stopping."""
+    from dbnimit.bench.baselines_tasks import run_item, summarise
+    from dbnimit.errors import SceneError
+
+    item = run_item(None, SceneError("draw_spheres: no sphere clear of the objects"), "greedy", seed=107)
+    assert item == {"context_seed": 107, "error": "draw_spheres: no sphere clear of the objects", "success": False}
+    counts = summarise([item])
+    assert counts["successes"] == 0 and counts["errors"] == 1
