@@ -112,13 +112,16 @@ class Context:
         out: list[Box] = []
         bodies = self.spec.bodies if self.spec is not None else {}
         for name, body in bodies.items():
-            if not body.avoid or (body.avoid == "arm") != arm_only:
-                continue
-            centre, quat = body_pose(self, name)
-            R = Rotation.from_quat(quat)
-            for c, half in body.boxes(self.size(name)):
-                out.append(Box(center=centre + R.apply(c), half_extents=half, orientation=quat))
+            if body.avoid and (body.avoid == "arm") == arm_only:
+                out.extend(self.body_boxes(name))
         return out
+
+    def body_boxes(self, name: str) -> list[Box]:
+        """The boxes of body ``name`` (a compound: each part) where it stands in this context, turned with it."""
+        centre, quat = body_pose(self, name)
+        R = Rotation.from_quat(quat)
+        return [Box(center=centre + R.apply(c), half_extents=half, orientation=quat)
+                for c, half in self.spec.bodies[name].boxes(self.size(name))]
 
     def with_obstacles(self, obstacles: list[Sphere | Box], label: str,
                        forbidden: tuple[str, tuple[float, float, float, float]] | None = None) -> "Context":

@@ -15,7 +15,6 @@ from __future__ import annotations
 from typing import Any, Sequence
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from ..scene import Box, Cylinder, Scene, Sphere
 from .contacts import rests_on_surfaces
@@ -34,8 +33,7 @@ def _shapes(context: Any, name: str) -> list:
         return [Cylinder(center=centre, radius=float(size[0]) / 2, half_length=float(size[2]) / 2, orientation=quat)]
     if body.shape == "sphere":
         return [Sphere(center=centre, radius=float(size[0]) / 2)]
-    R = Rotation.from_quat(quat)
-    return [Box(center=centre + R.apply(c), half_extents=half, orientation=quat) for c, half in body.boxes(size)]
+    return context.body_boxes(name)
 
 
 def piece_shapes(context: Any, handled: str, pieces: Sequence[str]) -> tuple[list, list[Box]]:
