@@ -90,17 +90,11 @@ def _switches(grasp: np.ndarray | None) -> list[tuple[int, bool]]:
     return grasp_switches(grasp)
 
 
-def _predicates(tree: Any, name: str) -> list[dict]:
-    """The parameters of every ``name`` predicate of a success tree."""
-    (key, value), = tree.items()
-    if key in ("all", "any"):
-        return [p for child in value for p in _predicates(child, name)]
-    return [value] if key == name else []
-
-
 def _success_predicates(context, name: str) -> list[dict]:
+    from dbnimit.predicates import named
+
     spec = context.spec
-    return _predicates(spec.success.tree, name) if spec is not None and spec.success is not None else []
+    return named(spec.success.tree, name) if spec is not None and spec.success is not None else []
 
 
 def carried_boxes(context, tool_p: np.ndarray, tool_R: np.ndarray, grasp: np.ndarray | None) -> list:

@@ -180,10 +180,9 @@ def _check_not_inside_obstacles(context: Any, src: str) -> None:
 
 def _within_nodes(node: Any) -> list[dict]:
     """The parameters of every ``within`` predicate of a success tree that names a target object (``of``)."""
-    (name, value), = node.items()
-    if name in ("all", "any"):
-        return [p for child in value for p in _within_nodes(child)]
-    return [value] if name == "within" and isinstance(value.get("of"), str) and value["of"] != "start" else []
+    from .predicates import named
+
+    return [p for p in named(node, "within") if isinstance(p.get("of"), str) and p["of"] != "start"]
 
 
 def task_rooms(context: Any) -> list[tuple[str, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]]:

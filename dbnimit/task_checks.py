@@ -133,10 +133,9 @@ def _check_overlaps(task: Any, context: Any, index: dict[str, int]) -> None:
 
 def _inside_nodes(node: Any) -> list[dict]:
     """The parameters of every ``inside`` predicate of a success tree."""
-    (name, value), = node.items()
-    if name in ("all", "any"):
-        return [p for child in value for p in _inside_nodes(child)]
-    return [value] if name == "inside" else []
+    from .predicates import named
+
+    return named(node, "inside")
 
 
 def _free_width(body: Any, size: np.ndarray, centre: np.ndarray, axis: int) -> float:

@@ -24,9 +24,21 @@ from typing import Any, Mapping
 from ..errors import ConfigError, key_text, where
 from ._common import Verdict
 
-__all__ = ["available", "shipped", "get", "parse_tree", "evaluate_tree", "Verdict"]
+__all__ = ["available", "shipped", "get", "parse_tree", "evaluate_tree", "named", "Verdict"]
 
 COMPOSITES = ("all", "any")
+
+
+def named(tree: Mapping[str, Any] | None, name: str) -> list[Any]:
+    """The parameters of every ``name`` predicate of a parsed success tree (``all`` / ``any`` nested), in order; none
+    for no tree. Why: the scene checks, the bench's sphere draw and lay_table's contact count each ask which predicates
+    of a kind the task has (``within``, ``inside``, ``covers``, ``rests_on``)."""
+    if not tree:
+        return []
+    (key, value), = tree.items()
+    if key in COMPOSITES:
+        return [p for child in value for p in named(child, name)]
+    return [value] if key == name else []
 
 
 def shipped() -> list[str]:

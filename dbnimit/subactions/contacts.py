@@ -34,27 +34,13 @@ class PieceContact:
                 "time_s": round(self.time, 3)}
 
 
-def _predicates(tree: Any) -> Iterator[tuple[str, Any]]:
-    """Every (name, parameters) leaf of a success tree (``all`` / ``any`` nested)."""
-    if isinstance(tree, Mapping):
-        for key, value in tree.items():
-            if key in ("all", "any"):
-                for item in value:
-                    yield from _predicates(item)
-            else:
-                yield key, value
-    elif isinstance(tree, list):
-        for item in tree:
-            yield from _predicates(item)
-
-
 def rests_on_surfaces(task: Any) -> dict[str, set[str]]:
     """Object -> the bodies the task's ``rests_on`` predicates put it on (the table included)."""
+    from ..predicates import named
+
     out: dict[str, set[str]] = {}
-    tree = getattr(getattr(task, "success", None), "tree", None)
-    for name, p in _predicates(tree):
-        if name == "rests_on" and isinstance(p, Mapping):
-            out.setdefault(str(p["object"]), set()).add(str(p["surface"]))
+    for p in named(getattr(getattr(task, "success", None), "tree", None), "rests_on"):
+        out.setdefault(str(p["object"]), set()).add(str(p["surface"]))
     return out
 
 
