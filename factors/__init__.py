@@ -20,10 +20,11 @@ from functools import lru_cache
 from types import ModuleType
 
 from ..errors import ConfigError
-from ._terms import DifferenceTerm, GraphTerm, PairContext, PairTerm, PriorTerm, SliceContext, SliceTerm, SparseRows
+from ._terms import (DifferenceTerm, GraphTerm, PairContext, PairTerm, PriorTerm, SliceContext, SliceTerm,
+                     SparseResidual, SparseRows)
 
 __all__ = ["available", "shipped", "get", "SliceContext", "SliceTerm", "PairContext", "PairTerm", "PriorTerm", "DifferenceTerm",
-           "GraphTerm", "SparseRows"]
+           "GraphTerm", "SparseRows", "SparseResidual"]
 
 
 def shipped() -> list[str]:

@@ -23,7 +23,53 @@ from typing import Callable
 
 import numpy as np
 
-__all__ = ["SliceContext", "SliceTerm", "PairContext", "PairTerm", "PriorTerm", "DifferenceTerm", "SparseRows"]
+__all__ = ["SliceContext", "SliceTerm", "PairContext", "PairTerm", "PriorTerm", "DifferenceTerm", "SparseRows",
+           "SparseResidual"]
+
+
+@dataclass
+class SparseResidual:
+    """A mostly-zero residual block (K, rows) by its nonzero entries: row ``rows[i]`` of evaluated configuration
+    ``slots[i]`` is ``values[i]``. Obstacle hinges return this when the context asks for it
+    (``SliceContext.sparse_residual``): of their S × O rows per slice only the pairs near an obstacle are nonzero,
+    and with 50 obstacles the dense block (15 MB per evaluation) cost more than the distances."""
+
+    slots: np.ndarray  # (P,) int
+    rows: np.ndarray  # (P,) int
+    values: np.ndarray  # (P,)
+    shape: tuple  # (K, rows)
+
+    def dense(self) -> np.ndarray:
+        """The full (K, rows) array."""
+        out = np.zeros(self.shape)
+        out[self.slots, self.rows] = self.values
+        return out
+
+    def sumsq(self) -> float:
+        """Σ r² over the block."""
+        return float(self.values @ self.values)
+
+    def at(self, slots: np.ndarray, rows: np.ndarray) -> np.ndarray:
+        """The block's values at entries (slots[i], rows[i]) (0 where it has none): the residual of a sparse
+        Jacobian's rows (the same entries in the same order when one hinge evaluation made both)."""
+        slots, rows = np.asarray(slots), np.asarray(rows)
+        if len(slots) == len(self.slots) and np.array_equal(slots, self.slots) and np.array_equal(rows, self.rows):
+            return self.values
+        width = max(int(self.shape[1]), 1)
+        keys = self.slots.astype(np.int64) * width + self.rows
+        order = np.argsort(keys, kind="stable")
+        sorted_keys = keys[order]
+        want = slots.astype(np.int64) * width + rows
+        pos = np.minimum(np.searchsorted(sorted_keys, want), max(len(keys) - 1, 0))
+        out = np.zeros(len(want))
+        if len(keys):
+            hit = sorted_keys[pos] == want
+            out[hit] = self.values[order[pos[hit]]]
+        return out
+
+    def shifted(self, rows: int, width: int) -> "SparseResidual":
+        """The same entries ``rows`` further down a block of ``width`` rows (stacking blocks side by side)."""
+        return SparseResidual(self.slots, self.rows + rows, self.values, (self.shape[0], width))
 
 
 @dataclass
@@ -87,12 +133,16 @@ class SparseRows:
         """JᵀJ (K, n, n) (plus the rows' second-order part when they carry one and ``curvature``) and Jᵀr (K, n) of
         these rows for their residual block r (K, rows): batched products over the per-slot grouping (np.add.at over
         the P outer products was 10–30× slower)."""
+        return self.gram_values(r_block[self.slots, self.rows], curvature)
+
+    def gram_values(self, values: np.ndarray, curvature: bool = True) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`gram` from the residual at these rows only (``values`` (P,), in the rows' order)."""
         D = self.by_slot()
         DT = np.swapaxes(D, 1, 2)
         G = DT @ D
         if curvature and self.curvature is not None and len(self.slots):
             self._add_per_slot(G, self.curvature)
-        return G, (DT @ self.by_slot(r_block[self.slots, self.rows])[..., None])[..., 0]
+        return G, (DT @ self.by_slot(values)[..., None])[..., 0]
 
     def _add_per_slot(self, out: np.ndarray, values: np.ndarray) -> None:
         """out[slot] += Σ of the (P, ...) ``values`` of that slot's rows: one sort and ``np.add.reduceat`` (summing the
@@ -124,6 +174,7 @@ class SliceContext:
     kin: object  # dbnimit.inference.kinematics.KinState (with sphere centres when a term needs them)
     jacobians: bool = True  # False: only the residual is used (a term may skip its Jacobian work)
     sparse: bool = False  # True: a term may return its Jacobian as SparseRows
+    sparse_residual: bool = False  # True: a term may return its residual as SparseResidual
 
     @property
     def centers(self) -> np.ndarray | None:
@@ -147,6 +198,7 @@ class PairContext:
     _cache: dict = field(default_factory=dict)  # tau -> SliceContext (prefilled by the problem)
     jacobians: bool = True  # as SliceContext.jacobians: False when only the residual is used
     sparse: bool = False  # as SliceContext.sparse: a term may return its Jacobians as SparseRows
+    sparse_residual: bool = False  # as SliceContext.sparse_residual: a term may return its residual as SparseResidual
 
     #: Every interpolated configuration the problem evaluated in one batch, τ-major: (sorted τ, their SliceContext)
     batched: tuple[tuple[float, ...], SliceContext] | None = None
@@ -175,12 +227,13 @@ class PairContext:
         K = len(self.Qa)
         lo, hi = first * K, (first + len(taus)) * K
         return SliceContext(Q=ctx.Q[lo:hi], idx=ctx.idx[lo:hi], kin=ctx.kin.take(lo, hi), jacobians=ctx.jacobians,
-                            sparse=ctx.sparse)
+                            sparse=ctx.sparse, sparse_residual=ctx.sparse_residual)
 
 
 @dataclass
 class SliceTerm:
-    """Nonlinear whitened rows of one slice: ``evaluate(ctx) -> (r (K, rows), J (K, rows, n))``.
+    """Nonlinear whitened rows of one slice: ``evaluate(ctx) -> (r (K, rows), J (K, rows, n))`` (r a
+    :class:`SparseResidual` and J :class:`SparseRows` where the context allows it and the term keeps them sparse).
 
     ``groups`` maps a constraint label (e.g. ``"task:mug"``) to its rows, for per-constraint
     residuals in the Plan; ``needs_spheres`` asks the context for collision-sphere centres.

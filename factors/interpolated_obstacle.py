@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..geometry import ObstacleArrays
-from ._terms import PairContext, PairTerm, SparseRows
+from ._terms import PairContext, PairTerm, SparseResidual, SparseRows
 from .obstacle import carried_exempt, curvature_band, hinge_rows, sphere_activity, support_free, support_offsets
 
 NAME = "interpolated_obstacle"
@@ -77,7 +77,7 @@ def interpolated_hinge_rows(pctx: PairContext, arrays: ObstacleArrays, radii: np
         if J is not None:
             Jas.append(J.scaled(1.0 - tau, cross=tau * (1.0 - tau)) if isinstance(J, SparseRows) else (1.0 - tau) * J)
             Jbs.append(J.scaled(tau) if isinstance(J, SparseRows) else tau * J)
-    r = np.concatenate(rs, axis=1)
+    r = _side_by_side(rs, block)
     if not Jas:
         return r, None, None
     if isinstance(Jas[0], SparseRows):  # stack the τ blocks: block k holds rows k·block …
@@ -94,6 +94,16 @@ def interpolated_hinge_rows(pctx: PairContext, arrays: ObstacleArrays, radii: np
                               joined(parts, "curvature"), joined(parts, "cross"))
         return r, stack(Jas), stack(Jbs)
     return r, np.concatenate(Jas, axis=1), np.concatenate(Jbs, axis=1)
+
+
+def _side_by_side(rs: list, block: int):
+    """The τ blocks of rows (K, block) each, dense or :class:`SparseResidual`, as one (K, len(rs)·block) block."""
+    if not rs or not isinstance(rs[0], SparseResidual):
+        return np.concatenate(rs, axis=1)
+    width = len(rs) * block
+    return SparseResidual(np.concatenate([p.slots for p in rs]),
+                          np.concatenate([p.rows + k * block for k, p in enumerate(rs)]),
+                          np.concatenate([p.values for p in rs]), (rs[0].shape[0], width))
 
 
 def build(problem) -> list:

@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..geometry import ObstacleArrays, arrays_of, distances, near_pairs, pair_distances, signed_distance  # noqa: F401
-from ._terms import SliceContext, SliceTerm, SparseRows
+from ._terms import SliceContext, SliceTerm, SparseResidual, SparseRows
 
 NAME = "obstacle"
 DESCRIPTION = "hinge max(0, eps - d)/sigma_obs on the signed distance of robot spheres to obstacles"
@@ -156,7 +156,8 @@ def sphere_activity(problem, idx, between: bool = False) -> np.ndarray | None:
 def hinge_rows(ctx: SliceContext, obstacles, radii: np.ndarray, eps, sigma: float, blocks: int = 1,
                active: np.ndarray | None = None, free: np.ndarray | None = None, offset: np.ndarray | None = None,
                exempt: np.ndarray | None = None, band: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
-    """Hinge rows (K, S·O) (row s·O + o) and Jacobian (K, S·O, n) at the context's configurations
+    """Hinge rows (K, S·O) (row s·O + o; a :class:`SparseResidual` of the nonzero rows when the context asks for it)
+    and Jacobian (K, S·O, n) at the context's configurations
     (``obstacles``: a list or :class:`ObstacleArrays`; ``eps`` a margin, or one per row (K, S, O): the
     augmented-Lagrangian rows of :mod:`dbnimit.inference.constraints` shift each row by its multiplier).
     With ``blocks`` = m > 1 the K configurations are m blocks of K/m and the rows come as (K/m, m·S·O): row j
@@ -179,8 +180,11 @@ def hinge_rows(ctx: SliceContext, obstacles, radii: np.ndarray, eps, sigma: floa
     K, S, D = centers.shape
     O = len(arrays)
     n = ctx.Q.shape[1]
-    r = np.zeros((K // blocks, blocks * S * O))
+    shape = (K // blocks, blocks * S * O)
+    sparse_r = getattr(ctx, "sparse_residual", False)
     if not O:
+        r = SparseResidual(np.zeros(0, np.intp), np.zeros(0, np.intp), np.zeros(0), shape) if sparse_r else \
+            np.zeros(shape)
         return r, (None if not ctx.jacobians else np.zeros((K, 0, n)))
     per_row = np.ndim(eps) > 0
     reach = float(np.max(eps)) if per_row else float(eps)
@@ -222,11 +226,12 @@ def hinge_rows(ctx: SliceContext, obstacles, radii: np.ndarray, eps, sigma: floa
         keep = slice(None)
     cols = sph * O + o
     value = (e - d) * (1.0 / sigma)
-    if blocks == 1:
-        r[k, cols] = value
+    slot, row = (k, cols) if blocks == 1 else _block_layout(k, cols, K // blocks, S * O)
+    if sparse_r:   # the nonzero rows only (the others are exactly 0), in the order of the Jacobian's rows
+        r = SparseResidual(slot, row, value, shape)
     else:
-        which, slot = np.divmod(k, K // blocks)
-        r[slot, which * (S * O) + cols] = value
+        r = np.zeros(shape)
+        r[slot, row] = value
     if not want:
         return r, None
     grad = grad[keep]
@@ -247,6 +252,13 @@ def hinge_rows(ctx: SliceContext, obstacles, radii: np.ndarray, eps, sigma: floa
     J = np.zeros((K, S * O, n))
     J[k, cols] = Jd
     return r, J
+
+
+def _block_layout(k: np.ndarray, cols: np.ndarray, per_block: int, block: int) -> tuple[np.ndarray, np.ndarray]:
+    """(slot, row) of rows ``cols`` of configurations ``k`` when the configurations are blocks of ``per_block``
+    laid side by side (:func:`hinge_rows`' ``blocks``): configuration b·per_block + t's row j at [t, b·block + j]."""
+    which, slot = np.divmod(k, per_block)
+    return slot, which * block + cols
 
 
 def hessian_curvature(Jc: np.ndarray, H: np.ndarray, r: np.ndarray, sigma: float) -> np.ndarray:

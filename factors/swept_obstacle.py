@@ -19,7 +19,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..geometry import ObstacleArrays, distances
-from ._terms import PairContext, PairTerm, SparseRows
+from ._terms import PairContext, PairTerm, SparseResidual, SparseRows
 from .obstacle import clearance, distance_curvature, support_offsets
 
 NAME = "swept_obstacle"
@@ -91,12 +91,16 @@ def swept_term(problem, eps, sigma: float, step: float, most: int, name: str = N
         if offset is not None:
             closest, d = closest + offset, d + offset
         active = closest < e
-        r = np.where(active, (e - closest) / sigma, 0.0).reshape(K, S * O)
+        k_act, s_act, o_act = np.nonzero(active)
+        if getattr(pctx, "sparse_residual", False):   # the active rows only (the others are exactly 0)
+            gap = (e[k_act, s_act, o_act] if np.ndim(e) else e) - closest[k_act, s_act, o_act]
+            r = SparseResidual(k_act, s_act * O + o_act, gap / sigma, (K, S * O))
+        else:
+            r = np.where(active, (e - closest) / sigma, 0.0).reshape(K, S * O)
         if not pctx.jacobians:
             return r, None, None
         # the sample of least clearance of every active (interval, sphere, obstacle) (the last of equal minima),
         # searched among the active triples' own samples (not a pass over every sample, sphere and obstacle)
-        k_act, s_act, o_act = np.nonzero(active)
         rows = np.zeros(len(k_act), dtype=np.int64)
         if len(k_act):
             per = np.bincount(owner, minlength=K)   # samples per interval, interval-major from sample begin[k]
@@ -111,7 +115,7 @@ def swept_term(problem, eps, sigma: float, step: float, most: int, name: str = N
         if len(rows):
             Jc = state.sphere_jacobians(rows, s_act)  # (P, D, n)
             centers = state.centers[rows, s_act]  # (P, D)
-            row_r = r.reshape(K, S, O)[k_act, s_act, o_act]
+            row_r = r.values if isinstance(r, SparseResidual) else r.reshape(K, S, O)[k_act, s_act, o_act]
             for j in range(O):
                 sel = o_act == j
                 if np.any(sel):

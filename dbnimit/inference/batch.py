@@ -15,7 +15,7 @@ from functools import lru_cache
 import numpy as np
 from scipy.linalg import cho_solve_banded, cholesky_banded, solveh_banded
 
-from .problem import Problem, StackedJacobian
+from .problem import Problem, StackedJacobian, StackedResidual
 from .settings import InferenceSettings
 
 __all__ = ["BatchSolver", "BatchResult", "decrement", "Linearization", "linearize", "assemble", "normal_equations",
@@ -43,11 +43,29 @@ class Linearization:
     g: np.ndarray  # (L, n)
     D: np.ndarray  # (L, n, n) diagonal blocks
     B: np.ndarray  # (L-1, n, n) blocks H[t, t+1]
-    r: np.ndarray  # (L, rows) slice rows
+    rows: StackedResidual | np.ndarray  # (L, rows) slice rows (obstacle rows sparse)
     J: StackedJacobian  # (L, rows, n)
-    rp: np.ndarray  # (L-1, pair_rows) pair rows
+    pair_rows: StackedResidual | np.ndarray  # (L-1, pair_rows) pair rows
     Ja: StackedJacobian  # (L-1, pair_rows, n) d rp / d q_t
     Jb: StackedJacobian  # (L-1, pair_rows, n) d rp / d q_{t+1}
+
+    @property
+    def r(self) -> np.ndarray:
+        """(L, rows) slice rows, dense."""
+        return _dense(self.rows)
+
+    @property
+    def rp(self) -> np.ndarray:
+        """(L−1, pair_rows) pair rows, dense."""
+        return _dense(self.pair_rows)
+
+
+def _dense(rows: StackedResidual | np.ndarray) -> np.ndarray:
+    return rows.dense() if isinstance(rows, StackedResidual) else rows
+
+
+def _sumsq(rows: StackedResidual | np.ndarray) -> float:
+    return rows.sumsq() if isinstance(rows, StackedResidual) else float(np.sum(rows**2))
 
 
 def linearize(problem: Problem, Q: np.ndarray, curvature: bool = True) -> Linearization:
@@ -57,20 +75,22 @@ def linearize(problem: Problem, Q: np.ndarray, curvature: bool = True) -> Linear
     rows add their distance curvature (:func:`dbnimit.factors.obstacle.distance_curvature`): the model LM steps
     on; without it the positive semi-definite Gauss–Newton Hessian (the Laplace approximation of the marginals)."""
     blocks = problem.residual_blocks(Q, sparse=True)
-    return assemble(problem, Q, blocks.r, blocks.J, blocks.rp, blocks.Ja, blocks.Jb, curvature)
+    return assemble(problem, Q, blocks.rows, blocks.J, blocks.pair_rows, blocks.Ja, blocks.Jb, curvature)
 
 
-def assemble(problem: Problem, Q: np.ndarray, r: np.ndarray, J: StackedJacobian, rp: np.ndarray, Ja: StackedJacobian,
-             Jb: StackedJacobian, curvature: bool = True) -> Linearization:
-    """The :class:`Linearization` of given slice and pair rows at Q plus the problem's linear prior and difference
-    terms (what :func:`linearize` sums after its one evaluation; :mod:`.active_set` passes rows of its own)."""
+def assemble(problem: Problem, Q: np.ndarray, r: StackedResidual | np.ndarray, J: StackedJacobian,
+             rp: StackedResidual | np.ndarray, Ja: StackedJacobian, Jb: StackedJacobian,
+             curvature: bool = True) -> Linearization:
+    """The :class:`Linearization` of given slice and pair rows (stacked or dense) at Q plus the problem's linear prior
+    and difference terms (what :func:`linearize` sums after its one evaluation; :mod:`.active_set` passes rows of its
+    own)."""
     L, n = Q.shape
-    cost = float(np.sum(r**2))
+    cost = _sumsq(r)
     D, g = J.gram(r, curvature)
     B = np.zeros((max(L - 1, 0), n, n))
     diag = np.arange(n)
     if rp.shape[1] and L > 1:
-        cost += float(np.sum(rp**2))
+        cost += _sumsq(rp)
         Daa, ga = Ja.gram(rp, curvature)
         Dbb, gb = Jb.gram(rp, curvature)
         D[:-1] += Daa
@@ -145,7 +165,7 @@ def _second_derivative_gradient(problem: Problem, lin: Linearization, Q: np.ndar
     blocks = problem.residual_blocks(Q + h * V, jacobians=False)
     rvv = (2.0 / h) * ((blocks.r - lin.r) / h - lin.J.matvec(V))
     out = lin.J.rmatvec(rvv)
-    if lin.rp.shape[1]:
+    if lin.pair_rows.shape[1]:
         rvv_p = (2.0 / h) * ((blocks.rp - lin.rp) / h - lin.Ja.matvec(V[:-1]) - lin.Jb.matvec(V[1:]))
         out[:-1] += lin.Ja.rmatvec(rvv_p)
         out[1:] += lin.Jb.rmatvec(rvv_p)

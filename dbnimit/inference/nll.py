@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .problem import Problem
+from .problem import Problem, StackedResidual
 
 __all__ = ["nll", "nll_terms", "residuals", "nll_of"]
 
@@ -19,10 +19,10 @@ def nll_terms(problem: Problem, Q: np.ndarray) -> dict[str, float]:
     out: dict[str, float] = {}
     r, rp = _rows(problem, Q)
     for label, rows in problem.groups().items():
-        out[label] = 0.5 * float(np.sum(r[:, rows] ** 2))
+        out[label] = 0.5 * float(np.sum(r.group_sumsq(rows)))
     if problem.pair_terms and problem.L > 1:
         for label, rows in problem.pair_groups().items():
-            out[label] = 0.5 * float(np.sum(rp[:, rows] ** 2))
+            out[label] = 0.5 * float(np.sum(rp.group_sumsq(rows)))
     for term in problem.prior_terms:
         out[term.name] = out.get(term.name, 0.0) + 0.5 * float(np.sum(term.residual(Q) ** 2))
     for term in problem.difference_terms:
@@ -34,11 +34,11 @@ def nll_terms(problem: Problem, Q: np.ndarray) -> dict[str, float]:
     return out
 
 
-def _rows(problem: Problem, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _rows(problem: Problem, Q: np.ndarray) -> tuple[StackedResidual, StackedResidual]:
     """Slice rows (L, rows) and pair rows (L−1, pair_rows) of ``Q`` from one kinematics pass, without Jacobians (dense
-    obstacle Jacobians (L, S·O, n) per term were most of a scored plan's cost)."""
+    obstacle Jacobians (L, S·O, n) per term were most of a scored plan's cost), the obstacle rows sparse."""
     blocks = problem.residual_blocks(Q, jacobians=False)
-    return blocks.r, blocks.rp
+    return blocks.rows, blocks.pair_rows
 
 
 def _values(Q: np.ndarray):
@@ -57,7 +57,7 @@ def nll(problem: Problem, Q: np.ndarray) -> float:
     """Negative log-likelihood of the joint trajectory ``Q`` (L, n) under ``problem``."""
     Q = _check_q(problem, Q)
     blocks = problem.residual_blocks(Q, jacobians=False)
-    total = float(np.sum(blocks.r**2)) + float(np.sum(blocks.rp**2))
+    total = blocks.rows.sumsq() + blocks.pair_rows.sumsq()
     total += sum(float(np.sum(term.residual(Q) ** 2)) for term in problem.prior_terms)
     total += sum(float(np.sum(term.residual(Q) ** 2)) for term in problem.difference_terms)
     if problem.graph_terms:  # gtsam's error() is already 0.5 · ‖whitened‖²
@@ -71,11 +71,11 @@ def residuals(problem: Problem, Q: np.ndarray) -> dict[str, np.ndarray]:
     pair rows such as 'obstacle_between:o0' and 'smoothness' at entry t for the interval t−1 → t, 0 at t = 0)."""
     Q = _check_q(problem, Q)
     r, rp = _rows(problem, Q)
-    out = {label: np.linalg.norm(r[:, rows], axis=1) for label, rows in problem.groups().items()}
+    out = {label: np.sqrt(r.group_sumsq(rows)) for label, rows in problem.groups().items()}
     if problem.pair_terms and problem.L > 1:
         for label, rows in problem.pair_groups().items():
             per = np.zeros(problem.L)  # entry t: the interval (t−1, t)
-            per[1:] = np.linalg.norm(rp[:, rows], axis=1)
+            per[1:] = np.sqrt(rp.group_sumsq(rows))
             out[label] = per
     for term in problem.difference_terms:
         per = np.zeros(problem.L)

@@ -14,14 +14,16 @@ from scipy.spatial.transform import Rotation
 
 from .. import factors as factor_registry
 from ..errors import ConfigError, SceneError
-from ..factors import DifferenceTerm, GraphTerm, PairContext, PairTerm, PriorTerm, SliceContext, SliceTerm, SparseRows
+from ..factors import (DifferenceTerm, GraphTerm, PairContext, PairTerm, PriorTerm, SliceContext, SliceTerm,
+                       SparseResidual, SparseRows)
 from ..factors._so3 import log_map
 from .kinematics import ChainKinematics, PointKinematics
 from .obstacles import ObstacleData, make_obstacle
 from .settings import InferenceSettings
 from .start_model import blended_mean, ramped_variance, start_weights
 
-__all__ = ["RelationData", "ObstacleData", "Problem", "ResidualBlocks", "StackedJacobian", "make_problem", "make_obstacle"]
+__all__ = ["RelationData", "ObstacleData", "Problem", "ResidualBlocks", "StackedJacobian", "StackedResidual",
+           "make_problem", "make_obstacle"]
 
 
 @dataclass
@@ -54,19 +56,22 @@ class StackedJacobian:
         return np.concatenate([p.dense() if isinstance(p, SparseRows) else p for _, p in self.parts], axis=1) \
             if self.parts else np.zeros((self.K, 0, self.n))
 
-    def gram(self, r: np.ndarray, curvature: bool = True) -> tuple[np.ndarray, np.ndarray]:
+    def gram(self, r: "np.ndarray | StackedResidual", curvature: bool = True) -> tuple[np.ndarray, np.ndarray]:
         """JᵀJ (K, n, n) (plus the rows' second-order part where they carry one and ``curvature``) and Jᵀr (K, n)
-        for the stacked residual r (K, rows)."""
+        for the stacked residual r (K, rows), dense or a :class:`StackedResidual` of the same terms."""
         G, g = np.zeros((self.K, self.n, self.n)), np.zeros((self.K, self.n))
+        stacked = isinstance(r, StackedResidual)
         for off, p in self.parts:
             if isinstance(p, SparseRows):
-                Gp, gp = p.gram(r[:, off:off + p.shape[1]], curvature)
+                values = r.at(off, p.shape[1], p.slots, p.rows) if stacked else r[p.slots, off + p.rows]
+                Gp, gp = p.gram_values(values, curvature)
                 G += Gp
                 g += gp
             elif p.shape[1]:
                 pT = np.swapaxes(p, 1, 2)
                 G += pT @ p
-                g += (pT @ r[:, off:off + p.shape[1], None])[..., 0]
+                block = r.block(off, p.shape[1]) if stacked else r[:, off:off + p.shape[1]]
+                g += (pT @ block[..., None])[..., 0]
         return G, g
 
     def matvec(self, V: np.ndarray) -> np.ndarray:
@@ -111,15 +116,114 @@ def _stack_jacobians(parts: list, K: int, n: int, sparse: bool):
     return np.concatenate([p.dense() if isinstance(p, SparseRows) else p for p in parts], axis=1)
 
 
-@dataclass
-class ResidualBlocks:
-    """Every nonlinear row of a set of slices and pairs from one batched FK (J* None when not asked for)."""
+class StackedResidual:
+    """The residual (K, rows) of several stacked terms, each part dense (K, w) or :class:`SparseResidual`: the sums of
+    squares and the per-group norms the cost, the NLL and the normal equations need without forming the
+    mostly-zero obstacle rows (:meth:`dense` forms them on request)."""
 
-    r: np.ndarray  # (K, rows) slice rows
-    J: np.ndarray | None  # (K, rows, n)
-    rp: np.ndarray  # (P, pair_rows) pair rows
-    Ja: np.ndarray | None  # (P, pair_rows, n) wrt q_t
-    Jb: np.ndarray | None  # (P, pair_rows, n) wrt q_{t+1}
+    def __init__(self, K: int, parts: list[tuple[int, np.ndarray | SparseResidual]]) -> None:
+        self.K, self.parts = K, parts
+        self.rows = sum(p.shape[1] for _, p in parts)
+
+    @classmethod
+    def of(cls, parts: list, K: int) -> "StackedResidual":
+        """The stack of term residuals ``parts`` in order (each at the next offset)."""
+        offsets = np.cumsum([0] + [p.shape[1] for p in parts[:-1]]) if parts else []
+        return cls(K, list(zip((int(o) for o in offsets), parts)))
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        """(K, rows), as the dense array's."""
+        return (self.K, self.rows)
+
+    def dense(self) -> np.ndarray:
+        """The full (K, rows) array."""
+        if not self.parts:
+            return np.zeros((self.K, 0))
+        return np.concatenate([p.dense() if isinstance(p, SparseResidual) else p for _, p in self.parts], axis=1)
+
+    def sumsq(self) -> float:
+        """Σ r² over every row."""
+        return sum(p.sumsq() if isinstance(p, SparseResidual) else float(np.sum(p * p)) for _, p in self.parts)
+
+    def slot_sumsq(self) -> np.ndarray:
+        """Σ r² per evaluated configuration (K,)."""
+        out = np.zeros(self.K)
+        for _, p in self.parts:
+            if isinstance(p, SparseResidual):
+                out += np.bincount(p.slots, weights=p.values * p.values, minlength=self.K)
+            elif p.shape[1]:
+                out += np.einsum("km,km->k", p, p)
+        return out
+
+    def group_sumsq(self, rows: slice) -> np.ndarray:
+        """Σ r² per configuration (K,) over the stacked rows ``rows`` (a constraint's group, :meth:`Problem.groups`)."""
+        start, stop, step = rows.indices(self.rows)
+        out = np.zeros(self.K)
+        for off, p in self.parts:
+            width = p.shape[1]
+            lo, hi = max(start, off), min(stop, off + width)
+            if lo >= hi:
+                continue
+            first = lo + (start - lo) % step  # the group's first row in this part
+            if first >= hi:
+                continue
+            if isinstance(p, SparseResidual):
+                row = p.rows + off
+                on = (row >= first) & (row < hi) & ((row - first) % step == 0)
+                out += np.bincount(p.slots[on], weights=p.values[on] ** 2, minlength=self.K)
+            else:
+                block = p[:, first - off:hi - off:step]
+                out += np.einsum("km,km->k", block, block)
+        return out
+
+    def _part(self, off: int, width: int):
+        for o, p in self.parts:
+            if o == off and p.shape[1] == width:
+                return p
+        return None
+
+    def at(self, off: int, width: int, slots: np.ndarray, rows: np.ndarray) -> np.ndarray:
+        """Values at entries (slots[i], off + rows[i]) of the term whose rows start at ``off`` (``width`` rows)."""
+        p = self._part(off, width)
+        if p is None:
+            return self.dense()[slots, off + rows]
+        return p.at(slots, rows) if isinstance(p, SparseResidual) else p[slots, rows]
+
+    def block(self, off: int, width: int) -> np.ndarray:
+        """The dense rows [off, off + width) (K, width)."""
+        p = self._part(off, width)
+        if p is None:
+            return self.dense()[:, off:off + width]
+        return p.dense() if isinstance(p, SparseResidual) else p
+
+    def replaced(self, off: int, part: np.ndarray | SparseResidual) -> "StackedResidual":
+        """The same stack with the term at ``off`` replaced by ``part`` (of its width)."""
+        return StackedResidual(self.K, [(o, part if o == off and p.shape[1] == part.shape[1] else p)
+                                        for o, p in self.parts])
+
+
+class ResidualBlocks:
+    """Every nonlinear row of a set of slices and pairs from one batched FK (J* None when not asked for): the rows as
+    :class:`StackedResidual` (``rows``, ``pair_rows``; obstacle rows sparse), dense on request (``r``, ``rp``)."""
+
+    def __init__(self, rows: StackedResidual, J, pair_rows: StackedResidual, Ja, Jb) -> None:
+        self.rows, self.J, self.pair_rows, self.Ja, self.Jb = rows, J, pair_rows, Ja, Jb
+        self._dense: dict[str, np.ndarray] = {}
+
+    @property
+    def r(self) -> np.ndarray:
+        """(K, rows) slice rows, dense (formed once)."""
+        if "r" not in self._dense:
+            self._dense["r"] = self.rows.dense()
+        return self._dense["r"]
+
+    @property
+    def rp(self) -> np.ndarray:
+        """(P, pair_rows) pair rows, dense (formed once)."""
+        if "rp" not in self._dense:
+            self._dense["rp"] = self.pair_rows.dense()
+        return self._dense["rp"]
 
 
 @dataclass
@@ -263,30 +367,30 @@ class Problem:
         evaluated = np.concatenate(configs) if len(configs) > 1 else Q
         kin = self.kin.evaluate(evaluated, spheres=self.needs_spheres or bool(taus))
         n = self.n
-        ctx = SliceContext(Q=Q, idx=idx, kin=kin.take(0, K) if interior else kin, jacobians=jacobians, sparse=sparse)
+        # residuals sparse wherever a term keeps them so (the obstacle hinges): StackedResidual, dense on request
+        flags = dict(jacobians=jacobians, sparse=sparse, sparse_residual=True)
+        ctx = SliceContext(Q=Q, idx=idx, kin=kin.take(0, K) if interior else kin, **flags)
         parts = [term.evaluate(ctx) for term in self.slice_terms]
-        r = np.concatenate([p[0] for p in parts], axis=1) if parts else np.zeros((K, 0))
+        r = StackedResidual.of([p[0] for p in parts], K)
         J = _stack_jacobians([p[1] for p in parts], K, n, sparse) if jacobians else None
         if P:
             cache = {tau: SliceContext(Q=configs[1 + k], idx=pair_idx, kin=kin.take(K + k * P, K + (k + 1) * P),
-                                       jacobians=jacobians, sparse=sparse) for k, tau in enumerate(interior)}
+                                       **flags) for k, tau in enumerate(interior)}
             for tau in ends:
                 lo = 0 if tau == 0.0 else 1
-                cache[tau] = SliceContext(Q=Q[lo:lo + P], idx=pair_idx, kin=kin.take(lo, lo + P), jacobians=jacobians,
-                                          sparse=sparse)
-            pctx = PairContext(Qa, Qb, pair_idx, lambda Qi: self.context(Qi, pair_idx, spheres=True), cache,
-                               jacobians=jacobians, sparse=sparse)
+                cache[tau] = SliceContext(Q=Q[lo:lo + P], idx=pair_idx, kin=kin.take(lo, lo + P), **flags)
+            pctx = PairContext(Qa, Qb, pair_idx, lambda Qi: self.context(Qi, pair_idx, spheres=True), cache, **flags)
             # the interior configurations as one τ-major block (a term may evaluate all its τ in one call)
             pctx.batched = (tuple(float(t) for t in interior),
                             SliceContext(Q=evaluated[K:], idx=np.tile(pair_idx, len(interior)),
-                                         kin=kin.take(K, K + len(interior) * P), jacobians=jacobians, sparse=sparse))
+                                         kin=kin.take(K, K + len(interior) * P), **flags))
             parts = [term.evaluate(pctx) for term in self.pair_terms]
-            rp = np.concatenate([p[0] for p in parts], axis=1)
+            rp = StackedResidual.of([p[0] for p in parts], P)
             Ja = _stack_jacobians([p[1] for p in parts], P, n, sparse) if jacobians else None
             Jb = _stack_jacobians([p[2] for p in parts], P, n, sparse) if jacobians else None
         else:
             P = len(Qa) if Qa.size else 0
-            rp = np.zeros((P, 0))
+            rp = StackedResidual(P, [])
             Ja = Jb = _stack_jacobians([], P, n, sparse) if jacobians else None
         return ResidualBlocks(r, J, rp, Ja, Jb)
 
