@@ -19,6 +19,7 @@ from ..factors import (DifferenceTerm, GraphTerm, PairContext, PairTerm, PriorTe
 from ..factors._so3 import log_map
 from .kinematics import ChainKinematics, PointKinematics
 from .obstacles import ObstacleData, make_obstacle
+from .pairwise_sum import sparse_sum
 from .settings import InferenceSettings
 from .start_model import blended_mean, ramped_variance, start_weights
 
@@ -116,6 +117,10 @@ def _stack_jacobians(parts: list, K: int, n: int, sparse: bool):
     return np.concatenate([p.dense() if isinstance(p, SparseRows) else p for p in parts], axis=1)
 
 
+DENSE_SUM = 65536
+"""Entries of a stacked residual up to which its sum of squares forms the dense array (cheaper than the sparse sum)."""
+
+
 class StackedResidual:
     """The residual (K, rows) of several stacked terms, each part dense (K, w) or :class:`SparseResidual`: the sums of
     squares and the per-group norms the cost, the NLL and the normal equations need without forming the
@@ -143,8 +148,23 @@ class StackedResidual:
         return np.concatenate([p.dense() if isinstance(p, SparseResidual) else p for _, p in self.parts], axis=1)
 
     def sumsq(self) -> float:
-        """Σ r² over every row."""
-        return sum(p.sumsq() if isinstance(p, SparseResidual) else float(np.sum(p * p)) for _, p in self.parts)
+        """Σ r² over every row, bit for bit ``np.sum(self.dense() ** 2)`` (the optimisers decide on cost differences
+        near the last bits: a sum in another order moved plans): below :data:`DENSE_SUM` entries that sum itself,
+        above it :func:`.pairwise_sum.sparse_sum` over the nonzero entries."""
+        W = self.rows
+        if self.K * W <= DENSE_SUM or not any(isinstance(p, SparseResidual) for _, p in self.parts):
+            return float(np.sum(self.dense() ** 2))
+        positions, values = [], []
+        for off, p in self.parts:
+            if isinstance(p, SparseResidual):
+                positions.append(p.slots.astype(np.int64) * W + (off + p.rows))
+                values.append(p.values)
+            elif p.shape[1]:
+                positions.append((np.arange(self.K, dtype=np.int64)[:, None] * W + (off + np.arange(p.shape[1])))
+                                 .ravel())
+                values.append(p.ravel())
+        v = np.concatenate(values)
+        return sparse_sum(self.K * W, np.concatenate(positions), v * v)
 
     def slot_sumsq(self) -> np.ndarray:
         """Σ r² per evaluated configuration (K,)."""
@@ -197,10 +217,21 @@ class StackedResidual:
             return self.dense()[:, off:off + width]
         return p.dense() if isinstance(p, SparseResidual) else p
 
-    def replaced(self, off: int, part: np.ndarray | SparseResidual) -> "StackedResidual":
-        """The same stack with the term at ``off`` replaced by ``part`` (of its width)."""
-        return StackedResidual(self.K, [(o, part if o == off and p.shape[1] == part.shape[1] else p)
-                                        for o, p in self.parts])
+    def with_values(self, off: int, width: int, slots: np.ndarray, rows: np.ndarray, values: np.ndarray
+                    ) -> "StackedResidual":
+        """The same stack with the term at ``off`` (``width`` rows) set to ``values`` at entries (slots[i], rows[i]) (a
+        new part; the others shared): sparse when the term's part is sparse at exactly those entries."""
+        out = []
+        for o, p in self.parts:
+            if o == off and p.shape[1] == width:
+                if isinstance(p, SparseResidual) and len(p.slots) == len(slots) and np.array_equal(p.slots, slots) \
+                        and np.array_equal(p.rows, rows):
+                    p = SparseResidual(p.slots, p.rows, np.asarray(values, dtype=float), p.shape)
+                else:
+                    p = p.dense() if isinstance(p, SparseResidual) else p.copy()
+                    p[slots, rows] = values
+            out.append((o, p))
+        return StackedResidual(self.K, out)
 
 
 class ResidualBlocks:
