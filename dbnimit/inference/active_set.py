@@ -147,17 +147,17 @@ def hinge_model(wide: Widened, Q: np.ndarray, convexify: bool = True) -> HingeMo
     problem = wide.problem
     L, n = Q.shape
     blocks = problem.residual_blocks(Q, sparse=True)
-    # this evaluation's own arrays: the widened rows are shifted to their true values in place, at their sparse
-    # entries only (a hinge part's nonzero rows are its SparseRows' rows, :func:`dbnimit.factors.obstacle.hinge_rows`;
-    # every other entry is 0 and stays 0): with 50 obstacles the dense copies and passes were a fifth of a step
-    r, J, rp, Ja, Jb = blocks.r, blocks.J, blocks.rp, blocks.Ja, blocks.Jb
+    # the widened rows are shifted to their true values at their sparse entries only (a hinge part's nonzero rows are
+    # its SparseRows' rows, :func:`dbnimit.factors.obstacle.hinge_rows`; every other entry is 0 and stays 0), in the
+    # stacked residual's sparse parts (:class:`.problem.StackedResidual`): no dense hinge rows are formed
+    r, J, rp, Ja, Jb = blocks.rows, blocks.J, blocks.pair_rows, blocks.Ja, blocks.Jb
     # slice terms: offsets of each term in the stacked rows (the StackedJacobian's parts are one per term)
     s_parts, s_k, s_a, s_b = [], [], [], []
     for (off, part), shift in zip(J.parts, wide.slice_shift):
         if shift > 0 and isinstance(part, SparseRows):
-            cols = off + part.rows
-            a, on, active = _split(part, r[part.slots, cols], shift)
-            r[part.slots, cols] = np.maximum(a, 0.0)
+            width = part.shape[1]
+            a, on, active = _split(part, r.at(off, width, part.slots, part.rows), shift)
+            r = r.with_values(off, width, part.slots, part.rows, np.maximum(a, 0.0))
             s_parts.append((off, active))
             s_k.append(part.slots)
             s_a.append(a)
@@ -168,10 +168,10 @@ def hinge_model(wide: Widened, Q: np.ndarray, convexify: bool = True) -> HingeMo
     if Ja is not None:
         for (off, pa_), (_, pb_), shift in zip(Ja.parts, Jb.parts, wide.pair_shift):
             if shift > 0 and isinstance(pa_, SparseRows):
-                cols = off + pa_.rows
-                a, on, act_a = _split(pa_, rp[pa_.slots, cols], shift)
-                _, _, act_b = _split(pb_, rp[pb_.slots, off + pb_.rows], shift)
-                rp[pa_.slots, cols] = np.maximum(a, 0.0)
+                width = pa_.shape[1]
+                a, on, act_a = _split(pa_, rp.at(off, width, pa_.slots, pa_.rows), shift)
+                _, _, act_b = _split(pb_, rp.at(off, width, pb_.slots, pb_.rows), shift)
+                rp = rp.with_values(off, width, pa_.slots, pa_.rows, np.maximum(a, 0.0))
                 p_a_parts.append((off, act_a))
                 p_b_parts.append((off, act_b))
                 p_k.append(pa_.slots)
