@@ -207,10 +207,13 @@ def _center_distances_sq(arrays: ObstacleArrays, flat: np.ndarray) -> np.ndarray
 class ObstacleGrid:
     """A uniform grid over the obstacles: cell → the obstacles whose bounding sphere, grown by ``inflation``, reaches
     into the cell (compressed rows: ``owners[starts[c] : starts[c] + counts[c]]``). A point looks up its one cell,
-    so the broad phase costs O(points × obstacles per cell), not O(points × obstacles). Cells are about half the
+    so the broad phase costs O(points × obstacles per cell), not O(points × obstacles). Cells are a fourth of the
     median grown bounding radius wide (at most 200 000 of them)."""
 
     MAX_CELLS = 200_000
+    #: cell width ÷ the median grown bounding radius (cells within the grown spheres only: a fourth lists about 1.8×
+    #: the sphere's volume, a half 2.9×)
+    CELL = 0.25
 
     def __init__(self, arrays: ObstacleArrays, inflation: float, members: np.ndarray | None = None) -> None:
         members = np.arange(len(arrays)) if members is None else np.asarray(members, dtype=np.intp)
@@ -219,7 +222,7 @@ class ObstacleGrid:
         hi = arrays.centers[members] + reach[:, None]
         self.origin = lo.min(axis=0)
         extent = hi.max(axis=0) - self.origin
-        h = max(0.5 * float(np.median(reach)), 1e-3)
+        h = max(self.CELL * float(np.median(reach)), 1e-3)
         dims = np.maximum(1, np.ceil(extent / h)).astype(int)
         while np.prod(dims) > self.MAX_CELLS:
             h *= 1.5
@@ -230,7 +233,12 @@ class ObstacleGrid:
         cells, owners = [], []
         for row, o in enumerate(members):
             axes = np.meshgrid(*[np.arange(a, b + 1) for a, b in zip(first[row], last[row])], indexing="ij")
-            ids = np.ravel_multi_index([a.ravel() for a in axes], dims)
+            index = np.stack([a.ravel() for a in axes], axis=1)
+            # only the cells the grown bounding sphere reaches (not its bounding box's corners: 2-3x the candidates)
+            corner = self.origin + index * h
+            gap = np.maximum(np.maximum(corner - arrays.centers[o], arrays.centers[o] - (corner + h)), 0.0)
+            near = np.einsum("cd,cd->c", gap, gap) <= (reach[row] * (1.0 + 1e-9) + 1e-9) ** 2
+            ids = np.ravel_multi_index(tuple(index[near].T), dims)
             cells.append(ids)
             owners.append(np.full(len(ids), o))
         cells, owners = np.concatenate(cells), np.concatenate(owners)
