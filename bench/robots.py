@@ -13,7 +13,9 @@ counts as a failed run.
 One table, a row per task, variant and robot: successes; the plan's verdict against the simulator
 (:mod:`dbnimit.bench._verdict`: ✓✓ / ✓✗ / ✗✓ / ✗✗); the median over runs of each run's largest tool deviation
 from the plan in execution (``Execution.tool_deviation``); the median solve time (``plan.seconds``); the
-failures' first missed criterion. ``--json`` writes the rows and each run.
+failures' first missed criterion; the largest joint lag behind the plan (``Execution.joint_lag``) and the executed
+duration over the same context's free run (median / worst: issue 20 asks ≤ 1.5 / ≤ 2). ``--json`` writes the rows
+and each run.
 """
 
 from __future__ import annotations
@@ -67,17 +69,23 @@ def run_once(skill, context, robot: str, method: str = "batch") -> tuple[dict[st
     execution, outcome = pipeline.simulate_stage(plan, context, video=False, progress=False, robot=robot)
     deviation = execution.tool_deviation
     deviation = float(np.nanmax(deviation)) if deviation is not None and np.any(np.isfinite(deviation)) else None
+    lag = execution.joint_lag
+    lag = float(np.nanmax(lag)) if lag is not None and np.any(np.isfinite(lag)) else None
+    passed = np.asarray(execution.slice_times if execution.slice_times is not None else [], float)
+    duration = float(np.nanmax(passed) - passed[0]) if passed.size and np.isfinite(passed[0]) else None
     metric = context.spec.success.metric
     return {"verdict": verdict(plan), "success": bool(outcome.success), "solve_s": float(plan.seconds),
             "simulate_s": time.perf_counter() - started, "collision_free": bool(plan.success["collision_free"]),
             "converged": bool(plan.success.get("converged", True)),
             "constraints_met": bool(plan.success["constraints_met"]), "worst_violation": plan.extras.get("worst_violation"),
-            "tool_deviation_max_m": deviation,
+            "tool_deviation_max_m": deviation, "joint_lag_max_rad": lag, "duration_s": duration,
             "metric": outcome.metrics.get(metric), "failure": None if outcome.success else failure_reason(outcome)}, plan
 
 
-def summarise(task: str, variant: str, robot: str, runs: list[dict[str, Any]]) -> dict[str, Any]:
-    """The table row of a task, variant and robot's runs: successes, the verdict's confusion, medians."""
+def summarise(task: str, variant: str, robot: str, runs: list[dict[str, Any]],
+              free: list[dict[str, Any]] | None = None) -> dict[str, Any]:
+    """The table row of a task, variant and robot's runs: successes, the verdict's confusion, medians; with the
+    same contexts' ``free`` runs (in the same order), each executed run's duration over its free run's."""
     from dbnimit.bench._verdict import confusion
 
     def median(key: str) -> float | None:
@@ -88,10 +96,17 @@ def summarise(task: str, variant: str, robot: str, runs: list[dict[str, Any]]) -
     for r in runs:
         if r.get("failure"):
             failures[r["failure"]] = failures.get(r["failure"], 0) + 1
+    ratios = [r["duration_s"] / f["duration_s"] for r, f in zip(runs, free or [])
+              if r.get("duration_s") and f.get("duration_s")]
     return {"task": task, "variant": variant, "robot": robot, "runs": len(runs),
             "successes": sum(r["success"] for r in runs), "refused": sum("refused" in r for r in runs),
             "tool_deviation_median_m": median("tool_deviation_max_m"), "solve_s_median": median("solve_s"),
-            "metric_median": median("metric"), "failures": failures, **confusion(runs), "items": runs}
+            "metric_median": median("metric"), "joint_lag_max_rad": max((r["joint_lag_max_rad"] for r in runs
+                                                                         if r.get("joint_lag_max_rad") is not None),
+                                                                        default=None),
+            "duration_ratio_median": float(np.median(ratios)) if ratios else None,
+            "duration_ratio_max": float(np.max(ratios)) if ratios else None,
+            "failures": failures, **confusion(runs), "items": runs}
 
 
 def sphere_contexts(skill, contexts: list, free_plans: list, robot: str, count: int) -> list:
@@ -130,23 +145,26 @@ def evaluate(skill, task: str, robot: str, contexts: list, variants: bool, selec
     if not variants:
         return
     groups: dict[str, list] = {}
-    for context in contexts:
+    for i, context in enumerate(contexts):
         for label, variant in file_variants(context, robot=robot):
-            groups.setdefault(label.replace(f"{task} + ", ""), []).append(variant)
+            groups.setdefault(label.replace(f"{task} + ", ""), [None] * len(contexts))[i] = variant
     for label, count in SPHERES.items():
         if select is None or any(w in label for w in select):
             groups[label] = sphere_contexts(skill, contexts, free_plans, robot, count)
     for label, scenes in groups.items():
         if select is not None and not any(w in label for w in select):
             continue
-        runs = []
-        for scene in scenes:
+        runs, free = [], []
+        for scene, free_run in zip(scenes, free_runs):
+            if scene is None and label not in SPHERES:
+                continue                  # this context has no such file variant
+            free.append(free_run)
             if scene is None or isinstance(scene, Exception):
                 why = "the free run was refused" if scene is None else str(scene)
                 runs.append({"verdict": False, "success": False, "refused": why, "failure": "refused: no scene"})
                 continue
             runs.append(run_once(skill, scene, robot, method)[0])
-        yield summarise(task, label, robot, runs)
+        yield summarise(task, label, robot, runs, free)
 
 
 def _cell(x: float | None, scale: float, fmt: str) -> str:
@@ -160,11 +178,13 @@ def table_line(r: dict[str, Any]) -> str:
     failures = ", ".join(f"{k} {v}" for k, v in sorted(r["failures"].items(), key=lambda x: -x[1])) or "—"
     return (f"| {r['task']} | {r['variant']} | {r['robot']} | {r['successes']}/{r['runs']} | "
             f"{' | '.join(confusion_cells(r))} | {_cell(r['tool_deviation_median_m'], 1e3, '.1f')} | "
-            f"{_cell(r['solve_s_median'], 1.0, '.2f')} | {failures} |")
+            f"{_cell(r.get('joint_lag_max_rad'), 1.0, '.3f')} | {_cell(r.get('duration_ratio_median'), 1.0, '.2f')} / "
+            f"{_cell(r.get('duration_ratio_max'), 1.0, '.2f')} | {_cell(r['solve_s_median'], 1.0, '.2f')} | {failures} |")
 
 
 TABLE_HEAD = ("| task | variant | robot | success | ✓✓ | ✓✗ | ✗✓ | ✗✗ | tool deviation mm (median of max) | "
-              "solve s (median) | failures |\n|---|---|---|---|---|---|---|---|---|---|---|")
+              "joint lag rad (max) | duration ÷ free (median / max) | solve s (median) | failures |\n"
+              "|---|---|---|---|---|---|---|---|---|---|---|---|---|")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -196,7 +216,7 @@ def run(args: argparse.Namespace) -> int:
                 print(table_line(row), flush=True)
     overall = total(rows)
     print(f"| **all runs** | | | {sum(r['successes'] for r in rows)}/{sum(r['runs'] for r in rows)} | "
-          f"{' | '.join(confusion_cells(overall))} | | | |")
+          f"{' | '.join(confusion_cells(overall))} | | | | | |")
     if args.json:
         from dbnimit.fileio import write_json
 
