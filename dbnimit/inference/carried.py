@@ -157,5 +157,5 @@ def _fingers_on(kin, body: CarriedBody, world_p, world_R, p, R) -> tuple[np.ndar
     tool = (R.T @ ((world_p + corners @ np.asarray(world_R).T) - p).T).T
     try:
         return closed_tool_spheres(kin.chain, *object_widths(tool))
-    except (RobotModelError, AttributeError, KeyError):
+    except RobotModelError:      # no profiled gripper, no widths line or no finger column: no fingers to place
         return np.zeros((0, 3)), np.zeros(0)
