@@ -6,8 +6,10 @@ a direction uniform on the circle perpendicular to the effector path's tangent t
 to point upwards when it points down (sideways or up); centre = the plan's effector at k + an offset of 1–4 cm
 along it; radius 3–5 cm (both uniform), so the free path runs through or within a centimetre of the sphere. When
 MAX_DRAWS draws at 1–4 cm are all rejected, the offset is drawn at 4–7 cm, then 7–10 cm (SPHERE_RINGS): pouring's
-way from the grasp to the pour is short, and the hand at both covers it. When a later sphere of a set finds no
-room (the earlier ones took it), the set is drawn again from its first sphere (SET_RESTARTS times).
+way from the grasp to the pour is short, and the hand at both covers it. When no ring of the middle of the horizon
+has room, the same rings are tried over every free slice of the horizon (SPHERE_WINDOWS: the way from the start to
+the first grasp and back home are paths too). When a later sphere of a set finds no room (the earlier ones took
+it), the set is drawn again from its first sphere (SET_RESTARTS times).
 
 A draw is rejected and drawn again (at most MAX_DRAWS times per ring, then a SceneError) when the sphere would
 
@@ -46,7 +48,7 @@ from typing import Any, Callable
 import numpy as np
 
 __all__ = ["SPHERE_RADIUS", "SPHERE_OFFSET", "SPHERE_WINDOW", "OBJECT_CLEARANCE", "APPROACH_REACH", "MAX_DRAWS",
-           "SPHERE_RINGS", "SET_RESTARTS", "coverage_kept", "tilted_slices",
+           "SPHERE_RINGS", "SPHERE_WINDOWS", "SET_RESTARTS", "coverage_kept", "tilted_slices",
            "keep_out", "work_slices", "carried_boxes", "draw_spheres", "path_spheres"]
 
 SPHERE_RADIUS = (0.03, 0.05)
@@ -55,6 +57,9 @@ SPHERE_RINGS = (SPHERE_OFFSET, (0.04, 0.07), (0.07, 0.10))
 """m: the offset bands of a sphere's centre from the path, tried in order: the next one only when MAX_DRAWS draws in
 one were all rejected (pouring: the hand at the grasp and at the pour covers the short way between them)."""
 SPHERE_WINDOW = (0.2, 0.8)
+SPHERE_WINDOWS = (SPHERE_WINDOW, (0.0, 1.0))
+"""Fractions of the horizon a sphere's slice is drawn from, tried in order (each with every ring): the whole horizon
+only when the middle has no room (pouring: its grasp and pour fill the middle; the way from the start is free)."""
 OBJECT_CLEARANCE = 0.02
 APPROACH_REACH = 0.10
 """m: how far from its position at a grasp or release switch the tool's approach and retreat count as work."""
@@ -178,19 +183,23 @@ def draw_spheres(effector: np.ndarray, bodies: list, start_centers: np.ndarray, 
 
     effector = np.asarray(effector, float)
     L = effector.shape[0]
-    lo, hi = int(np.ceil(SPHERE_WINDOW[0] * (L - 1))), int(np.floor(SPHERE_WINDOW[1] * (L - 1)))
-    slices = np.arange(lo, hi + 1)
-    if work is not None:
-        slices = slices[~np.asarray(work, bool)[slices]]
-    if not slices.size:
-        raise SceneError("draw_spheres: no free slice in the middle of the horizon (the task's work covers it)")
+    windows = []
+    for first, last in SPHERE_WINDOWS:
+        lo, hi = int(np.ceil(first * (L - 1))), int(np.floor(last * (L - 1)))
+        slices = np.arange(lo, hi + 1)
+        if work is not None:
+            slices = slices[~np.asarray(work, bool)[slices]]
+        if slices.size:
+            windows.append(slices)
+    if not windows:
+        raise SceneError("draw_spheres: no free slice in the horizon (the task's work covers it)")
     start_centers = np.asarray(start_centers, float).reshape(-1, 3)
     start_radii = np.asarray(start_radii, float).reshape(-1)
     work_centers = np.zeros((0, 3)) if work_centers is None else np.asarray(work_centers, float).reshape(-1, 3)
     work_radii = np.zeros(0) if work_radii is None else np.asarray(work_radii, float).reshape(-1)
     carried = _box_arrays(list(work_bodies))
 
-    def one(drawn: list):
+    def one(drawn: list, slices: np.ndarray):
         for ring in SPHERE_RINGS:
             for _ in range(MAX_DRAWS):
                 k = int(slices[rng.integers(len(slices))])
@@ -213,20 +222,21 @@ def draw_spheres(effector: np.ndarray, bodies: list, start_centers: np.ndarray, 
                     return Sphere(center=center, radius=radius)
         return None
 
-    for attempt in range(1, SET_RESTARTS + 1):
-        out: list = []
-        while len(out) < count:
-            sphere = one(out)
-            if sphere is None:
+    for slices in windows:         # the whole horizon only when no set fits in the middle
+        for attempt in range(1, SET_RESTARTS + 1):
+            out: list = []
+            while len(out) < count:
+                sphere = one(out, slices)
+                if sphere is None:
+                    break
+                out.append(sphere)
+            if len(out) == count:
+                return out
+            if not out:      # not even the first sphere fits: drawing the set again cannot help
                 break
-            out.append(sphere)
-        if len(out) == count:
-            return out
-        if not out:      # not even the first sphere fits: drawing the set again cannot help
-            break
     raise SceneError(f"draw_spheres: no sphere clear of the objects, the start and the task's work in "
                      f"{MAX_DRAWS} draws at each of {len(SPHERE_RINGS)} offsets up to "
-                     f"{SPHERE_RINGS[-1][1] * 100:.0f} cm from the path"
+                     f"{SPHERE_RINGS[-1][1] * 100:.0f} cm from the path, anywhere along it"
                      + (f" (sphere {len(out) + 1} of {count}, the set drawn {attempt} time(s))" if count > 1 else ""))
 
 

@@ -40,6 +40,23 @@ def test_a_sphere_is_drawn_in_the_next_ring_only_when_the_work_leaves_no_room_ne
     assert np.min(np.linalg.norm(work - far.center, axis=1) - 0.01 - far.radius) >= 0.02
 
 
+def test_a_sphere_is_drawn_beyond_the_middle_of_the_horizon_only_when_the_middle_has_no_room():
+    path = np.c_[np.linspace(0.0, 1.2, 50), np.zeros(50), np.full(50, 1.0)]
+    k = np.arange(50)
+    middle = (k >= np.ceil(ps.SPHERE_WINDOW[0] * 49)) & (k <= np.floor(ps.SPHERE_WINDOW[1] * 49))
+    # the hand's spheres fill an 8 cm tube around the middle of the path: no ring there (≤ 10 cm) has room
+    work = path[middle]
+    sphere, = ps.draw_spheres(path, [], np.zeros((0, 3)), np.zeros(0), 0.02, 1, np.random.default_rng(0),
+                              work_centers=work, work_radii=np.full(len(work), 0.08))
+    nearest = int(np.argmin(np.linalg.norm(path - sphere.center, axis=1)))
+    assert not middle[nearest]
+    assert np.min(np.linalg.norm(work - sphere.center, axis=1) - 0.08 - sphere.radius) >= 0.02
+    # a draw the middle has room for never leaves it (the draws that fitted there are unchanged)
+    for seed in range(5):
+        free, = ps.draw_spheres(path, [], np.zeros((0, 3)), np.zeros(0), 0.02, 1, np.random.default_rng(seed))
+        assert middle[int(np.argmin(np.linalg.norm(path - free.center, axis=1)))]
+
+
 def test_a_set_whose_first_sphere_took_the_room_of_the_second_is_drawn_again():
     """The second sphere fits only when the first lies in the path's far half: a first sphere drawn in the near
     half leaves no room, and the set is drawn again from its first instead of refusing the scene."""
