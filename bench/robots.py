@@ -13,7 +13,8 @@ counts as a failed run.
 One table, a row per task, variant and robot: successes; the plan's verdict against the simulator
 (:mod:`dbnimit.bench._verdict`: ✓✓ / ✓✗ / ✗✓ / ✗✗); the median over runs of each run's largest tool deviation
 from the plan in execution (``Execution.tool_deviation``); the median solve time (``plan.seconds``); the
-failures' first missed criterion; the largest joint lag behind the plan (``Execution.joint_lag``) and the executed
+failures' first missed criterion; the runs whose plan the model calls collision-free that touched an obstacle in
+execution (the robot or the object it holds: ``Execution.collisions``); the largest joint lag behind the plan (``Execution.joint_lag``) and the executed
 duration over the same context's free run (median / worst: issue 20 asks ≤ 1.5 / ≤ 2). ``--json`` writes the rows
 and each run.
 """
@@ -79,6 +80,7 @@ def run_once(skill, context, robot: str, method: str = "batch") -> tuple[dict[st
             "converged": bool(plan.success.get("converged", True)),
             "constraints_met": bool(plan.success["constraints_met"]), "worst_violation": plan.extras.get("worst_violation"),
             "tool_deviation_max_m": deviation, "joint_lag_max_rad": lag, "duration_s": duration,
+            "contacts": [list(c) for c in execution.collisions],
             "metric": outcome.metrics.get(metric), "failure": None if outcome.success else failure_reason(outcome)}, plan
 
 
@@ -104,6 +106,7 @@ def summarise(task: str, variant: str, robot: str, runs: list[dict[str, Any]],
             "metric_median": median("metric"), "joint_lag_max_rad": max((r["joint_lag_max_rad"] for r in runs
                                                                          if r.get("joint_lag_max_rad") is not None),
                                                                         default=None),
+            "contacts_on_clear_plans": sum(bool(r.get("contacts")) for r in runs if r.get("collision_free")),
             "duration_ratio_median": float(np.median(ratios)) if ratios else None,
             "duration_ratio_max": float(np.max(ratios)) if ratios else None,
             "failures": failures, **confusion(runs), "items": runs}
@@ -177,14 +180,15 @@ def table_line(r: dict[str, Any]) -> str:
 
     failures = ", ".join(f"{k} {v}" for k, v in sorted(r["failures"].items(), key=lambda x: -x[1])) or "—"
     return (f"| {r['task']} | {r['variant']} | {r['robot']} | {r['successes']}/{r['runs']} | "
-            f"{' | '.join(confusion_cells(r))} | {_cell(r['tool_deviation_median_m'], 1e3, '.1f')} | "
+            f"{' | '.join(confusion_cells(r))} | {r.get('contacts_on_clear_plans', 0)} | "
+            f"{_cell(r['tool_deviation_median_m'], 1e3, '.1f')} | "
             f"{_cell(r.get('joint_lag_max_rad'), 1.0, '.3f')} | {_cell(r.get('duration_ratio_median'), 1.0, '.2f')} / "
             f"{_cell(r.get('duration_ratio_max'), 1.0, '.2f')} | {_cell(r['solve_s_median'], 1.0, '.2f')} | {failures} |")
 
 
-TABLE_HEAD = ("| task | variant | robot | success | ✓✓ | ✓✗ | ✗✓ | ✗✗ | tool deviation mm (median of max) | "
-              "joint lag rad (max) | duration ÷ free (median / max) | solve s (median) | failures |\n"
-              "|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+TABLE_HEAD = ("| task | variant | robot | success | ✓✓ | ✓✗ | ✗✓ | ✗✗ | contacts on clear plans | "
+              "tool deviation mm (median of max) | joint lag rad (max) | duration ÷ free (median / max) | "
+              "solve s (median) | failures |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -216,7 +220,7 @@ def run(args: argparse.Namespace) -> int:
                 print(table_line(row), flush=True)
     overall = total(rows)
     print(f"| **all runs** | | | {sum(r['successes'] for r in rows)}/{sum(r['runs'] for r in rows)} | "
-          f"{' | '.join(confusion_cells(overall))} | | | | | |")
+          f"{' | '.join(confusion_cells(overall))} | {sum(r['contacts_on_clear_plans'] for r in rows)} | | | | | |")
     if args.json:
         from dbnimit.fileio import write_json
 

@@ -20,20 +20,23 @@ def test_a_row_counts_every_run_and_takes_medians_over_the_runs_that_report():
     assert row["solve_s_median"] == pytest.approx(2.0) and row["tool_deviation_median_m"] == pytest.approx(0.004)
     assert row["failures"] == {"collision": 1, "refused: obstacles[0]": 1}
     line = br.table_line(row)
-    assert line.startswith("| pick_and_place | U-shape | xarm6 | 2/4 | 1 | 1 | 1 | 1 | 4.0 | — | — / — | 2.00 |")
+    assert line.startswith("| pick_and_place | U-shape | xarm6 | 2/4 | 1 | 1 | 1 | 1 | 0 | 4.0 | — | — / — | 2.00 |")
 
 
-def test_a_row_takes_each_executed_runs_duration_over_its_own_contexts_free_run():
+def test_a_row_takes_each_executed_runs_duration_over_its_own_contexts_free_run_and_counts_contacts():
     free = [{"success": True, "verdict": True, "duration_s": 10.0, "joint_lag_max_rad": 0.01},
             {"success": True, "verdict": True, "duration_s": 20.0, "joint_lag_max_rad": 0.02},
             {"success": True, "verdict": True, "duration_s": 8.0}]
-    runs = [{"success": True, "verdict": True, "duration_s": 12.0, "joint_lag_max_rad": 0.03},
-            {"success": True, "verdict": True, "duration_s": 50.0, "joint_lag_max_rad": 0.09},
+    runs = [{"success": True, "verdict": True, "duration_s": 12.0, "joint_lag_max_rad": 0.03, "collision_free": True,
+             "contacts": [["left_finger", "sphere 0"]]},
+            {"success": True, "verdict": True, "duration_s": 50.0, "joint_lag_max_rad": 0.09, "collision_free": False,
+             "contacts": [["box", "sphere 1"]]},
             {"verdict": False, "success": False, "refused": "no room", "failure": "refused: no scene"}]
     row = br.summarise("pouring", "one sphere", "zora", runs, free)
     # 12/10 and 50/20 (the refused run has no duration); the refused context's free run pairs with nothing
     assert row["duration_ratio_median"] == pytest.approx(1.85) and row["duration_ratio_max"] == pytest.approx(2.5)
     assert row["joint_lag_max_rad"] == pytest.approx(0.09)
+    assert row["contacts_on_clear_plans"] == 1        # the second plan was not called collision-free
     assert "| 0.090 | 1.85 / 2.50 |" in br.table_line(row)
 
 
