@@ -117,8 +117,9 @@ def _stack_jacobians(parts: list, K: int, n: int, sparse: bool):
     return np.concatenate([p.dense() if isinstance(p, SparseRows) else p for p in parts], axis=1)
 
 
-DENSE_SUM = 65536
-"""Entries of a stacked residual up to which its sum of squares forms the dense array (cheaper than the sparse sum)."""
+DENSE_SUM = 262_144
+"""Entries of a stacked residual up to which its sum of squares forms the dense array (cheaper there than the sparse sum:
+ on the column scene's 99 × 998 pair rows about half the time; with 50 obstacles, 99 × 12 400 rows, about 4 ms against 0.3)."""
 
 
 class StackedResidual:
