@@ -380,8 +380,9 @@ class Problem:
                         jacobians: bool = True, sparse: bool = False) -> ResidualBlocks:
         """Slice rows of ``Q`` (K, n) at slices ``idx`` and pair rows of (Qa, Qb) (P, n) at pairs ``pair_idx``,
         with ONE kinematics evaluation for the slices and every interpolated configuration the pair
-        terms ask for. ``Qa`` None: the consecutive pairs of ``Q`` (a whole trajectory). With ``sparse``
-        the Jacobians are :class:`StackedJacobian` (obstacle rows kept sparse), else dense arrays."""
+        terms ask for. ``Qa`` None: the consecutive pairs of ``Q`` (a whole trajectory). The rows are
+        :class:`StackedResidual` (``rows``, ``pair_rows``: obstacle rows kept sparse; ``r``, ``rp`` dense on request);
+        with ``sparse`` the Jacobians are :class:`StackedJacobian` (obstacle rows kept sparse), else dense arrays."""
         Q = np.atleast_2d(np.asarray(Q, dtype=float))
         K = len(Q)
         idx = np.arange(K) if idx is None else np.asarray(idx)
