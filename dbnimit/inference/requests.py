@@ -33,8 +33,12 @@ def request_violations(problem: Problem, Q: np.ndarray) -> list:
             for k, row in zip(*np.nonzero(r > limit)):
                 out.append(Violation(term.name, int(term.idx[k]), int(row), float(r[k, row]), "request",
                                      float(r[k, row] * term.sigma[k, row])))
-    if any(id(t) in ids for t in problem.slice_terms):
-        r, _ = problem.slice_residuals(Q)
+    slices = any(id(t) in ids for t in problem.slice_terms)
+    pairs = problem.L > 1 and any(id(t) in ids for t in problem.pair_terms)
+    # one evaluation of the rows, without Jacobians (a judged plan needs only its residuals)
+    blocks = problem.residual_blocks(Q, jacobians=False) if slices or pairs else None
+    if slices:
+        r = blocks.r
         offset = 0
         for term in problem.slice_terms:
             if id(term) in ids:
@@ -42,8 +46,8 @@ def request_violations(problem: Problem, Q: np.ndarray) -> list:
                 for t, row in zip(*np.nonzero(block > limit)):
                     out.append(Violation(term.name, int(t), int(row), float(block[t, row]), "request"))
             offset += term.rows
-    if problem.L > 1 and any(id(t) in ids for t in problem.pair_terms):
-        rp, _, _ = problem.trajectory_pair_residuals(Q)
+    if pairs:
+        rp = blocks.rp
         offset = 0
         for term in problem.pair_terms:
             if id(term) in ids:
