@@ -44,10 +44,12 @@ def _predict(context, tip, clearance=None):
 def test_a_box_released_over_its_target_is_predicted_to_succeed_and_one_5_cm_off_to_fail():
     context = default_context("pick_and_place")
     good = _predict(context, _carry(context))
-    assert good.success is True and good.metrics["place_error_m"] < 1e-9 and good.releases == [("object", 9)]
+    # the fall is PyBullet's: a box let go resting on the target settles within micrometres of where it was
+    assert good.success is True and good.metrics["place_error_m"] < 1e-4 and good.releases == [("object", 9)]
     bad = _predict(context, _carry(context, release_offset=(0.03, 0.04)))
-    assert bad.success is False and bad.metrics["place_error_m"] == pytest.approx(0.05, abs=1e-9)
-    assert any("5.0 cm from target" in f for f in bad.failed)
+    # let go 5 cm off, half on the target's 2 mm plate: it tips off the plate's edge a few millimetres farther
+    assert bad.success is False and bad.metrics["place_error_m"] == pytest.approx(0.05, abs=5e-3)
+    assert any("cm from target" in f for f in bad.failed)
 
 
 def test_a_grasp_closing_above_the_object_takes_nothing():
@@ -166,7 +168,7 @@ def test_a_box_let_go_a_few_millimetres_into_the_table_rests_on_it():
     tip = _carry(context)
     tip[8:10, 2, 3] -= 0.005           # the release 5 mm lower than standing: the box pressed 5 mm into the table
     out = _predict(context, tip)
-    assert out.success is True and out.metrics["rest_error_m"] < 1e-9
+    assert out.success is True and out.metrics["rest_error_m"] < 2.5e-3      # on the target's 2 mm plate (as simulated)
 
 
 @pytest.mark.parametrize("tilt_deg, lean_deg", [(0.1, 30.0), (8.0, 30.0), (8.0, 0.0)])
@@ -193,3 +195,42 @@ def test_a_box_let_go_slightly_tilted_falls_back_about_the_edge_it_leans_to(tilt
     assert np.min(np.linalg.norm(after[:, :2] - lowest[:2], axis=1)) < 1e-9
     shift = np.linalg.norm(rest[:2] - centre[:2])
     assert shift < 0.2 * np.sin(np.radians(tilt_deg)) + 1e-9          # at most its height × sin(tilt)
+
+
+def test_a_box_let_go_high_and_tilted_falls_where_rigid_body_physics_puts_it():
+    """The predictor's fall (the scene's bodies in the simulator's world) against the same fall set up directly in
+    PyBullet: a box let go 7 cm above the target, 12° tilted (a U-shape plan's release) lands where physics puts it,
+    farther off than a fall straight down and a turn about its lowest edge; let go 2 mm up 3° tilted, both agree."""
+    import pybullet as pb
+
+    from dbnimit.execution.predicted import DROP_SECONDS, _settled, dropped
+
+    context = default_context("pick_and_place")
+    half = context.size("object") / 2
+    top = float(context.position("target")[2] + context.size("target")[2] / 2)
+    for lift, degrees, apart in ((0.07, 12.0, True), (0.002, 3.0, False)):
+        R = Rotation.from_euler("x", degrees, degrees=True).as_matrix()
+        centre = context.position("target") + [0.0, 0.0, float((np.abs(R) @ half)[2]) + top - 0.75 + lift]
+        rest, R_rest = dropped(context, "object", centre, R, {})
+        pivot, _, tipped = _settled(centre, R, half, top)
+        client = pb.connect(pb.DIRECT)
+        try:
+            pb.setGravity(0, 0, -9.81, physicsClientId=client)
+            pb.setTimeStep(1 / 240, physicsClientId=client)
+            floor = pb.createCollisionShape(pb.GEOM_BOX, halfExtents=[0.5, 0.5, 0.05], physicsClientId=client)
+            pb.createMultiBody(0, floor, basePosition=[*centre[:2], top - 0.05], physicsClientId=client)
+            shape = pb.createCollisionShape(pb.GEOM_BOX, halfExtents=half.tolist(), physicsClientId=client)
+            box = pb.createMultiBody(context.spec.bodies["object"].mass, shape, basePosition=centre.tolist(),
+                                     baseOrientation=Rotation.from_matrix(R).as_quat().tolist(), physicsClientId=client)
+            for _ in range(int(round(DROP_SECONDS * 240))):
+                pb.stepSimulation(physicsClientId=client)
+            direct = np.asarray(pb.getBasePositionAndOrientation(box, physicsClientId=client)[0])
+        finally:
+            pb.disconnect(client)
+        assert tipped is None and abs(R_rest[2, 2]) > 0.999            # on its face
+        assert np.linalg.norm(rest - direct) < 2e-3
+        shift, turn = np.linalg.norm(rest[:2] - centre[:2]), np.linalg.norm(pivot[:2] - centre[:2])
+        if apart:
+            assert shift > turn + 5e-3          # from high up it slides on beyond the turn about its edge
+        else:
+            assert abs(shift - turn) < 2e-3

@@ -139,7 +139,9 @@ def model_clearance(chain, Q: np.ndarray, obstacles) -> np.ndarray:
 
 
 def _no_collision(world, body: int) -> None:
-    """Let the robot pass through a body (the marker on the table, the compliant board)."""
+    """Let the robot pass through a body (the marker on the table, the compliant board); nothing to do without one."""
+    if world.robot_id is None:
+        return
     for link in range(-1, world.client.getNumJoints(world.robot_id)):
         world.client.setCollisionFilterPair(world.robot_id, body, link, -1, 0)
 

@@ -5,10 +5,12 @@ A plan says more than "the rows are met": it says where the tool goes, when the 
 where a grasped object is carried and let go. :func:`kinematic_execution` turns that into an
 :class:`~dbnimit.execution.execute.Execution` built from kinematics only — the tool frame from forward kinematics at
 every slice; at a closing of the learned grasp the nearest graspable object is taken when the tool frame is inside
-its box (widened by :data:`GRASP_REACH`), then carried rigidly; at the opening it drops straight down onto the
-highest support under it (the table, another body's top, a compound's part), lands on the edge it leans to and turns
-about it: back onto its face, or past its tipping angle onto its side (a box carried at 45° around a sphere and let
-go lies on its side 3 cm off the target: no success is predicted for it); objects not held stay
+its box (widened by :data:`GRASP_REACH`), then carried rigidly; at the opening it falls from where it is let go
+onto what is under it, by rigid-body physics (:func:`dropped`: the scene's bodies without the robot in PyBullet, the
+simulator's own, for :data:`DROP_SECONDS`): a box let go 6.7 cm above the target 12° tilted lands 2.3 cm off it,
+where a fall straight down and a turn about its lowest edge put it 1.4 cm off. Past its tipping angle
+(:func:`_settled`: the edge it leans to) it lands on its side (a box carried at 45° around a sphere and let go lies
+on its side 3 cm off the target: no success is predicted for it); objects not held stay
 where they stand; the robot's clearance is its collision-sphere model's, and a carried object's surface counts
 against the obstacles too. :func:`predict` evaluates the same predicate tree on it that
 :func:`dbnimit.execution.success.evaluate` evaluates on a simulation, so "the box is released 3 cm beside the
@@ -27,11 +29,14 @@ from ..geometry import box_points, distances
 from .contexts import Context, body_pose
 from .execute import Execution, grasp_switches, graspable
 
-__all__ = ["Prediction", "kinematic_execution", "predict", "context_for", "GRASP_REACH"]
+__all__ = ["Prediction", "kinematic_execution", "predict", "context_for", "dropped", "GRASP_REACH", "DROP_SECONDS"]
 
 #: How far (m) outside an object's box the tool frame may be when the gripper closes and still grasp it (the jaws
 #: reach ~1 cm past the tool frame; the simulator attaches an object both fingers touch within 5 mm).
 GRASP_REACH = 0.01
+
+#: How long (s) a let-go object falls and settles in :func:`dropped` (a box let go 7 cm up is still in 0.3 s).
+DROP_SECONDS = 1.0
 
 #: Surface samples per box edge of a carried object (its clearance to the obstacles while held).
 _SAMPLES = 5
@@ -145,6 +150,25 @@ def _settled(centre: np.ndarray, R: np.ndarray, half: np.ndarray, top: float
     return rest, R_rest, (float(np.degrees(tilt)), float(np.degrees(limit)))
 
 
+def dropped(context: Context, name: str, centre: np.ndarray, R: np.ndarray, others: dict[str, np.ndarray]
+            ) -> tuple[np.ndarray, np.ndarray]:
+    """Where body ``name`` let go at rest at (``centre``, ``R``) comes to rest: the scene of ``context`` (table, bodies
+    at ``others``' poses (7,), obstacles; no robot) in PyBullet with the simulator's own bodies and timestep, the body
+    falling for :data:`DROP_SECONDS`. Returns its centre (3,) and rotation (3, 3)."""
+    from ..sim import World
+    from .execute import build_world
+
+    with World(robot=None) as world:
+        build_world(world, context)
+        for other, pose in others.items():
+            if other in world.body_names and not context.spec.bodies[other].fixed:
+                world.set_object_pose(other, (pose[:3], pose[3:]))
+        world.set_object_pose(name, (np.asarray(centre, float), Rotation.from_matrix(R).as_quat()))
+        world.step(int(round(DROP_SECONDS / world.timestep)))
+        p, q = world.object_pose(name)
+    return np.asarray(p, float), Rotation.from_quat(q).as_matrix()
+
+
 def _carried_gap(context: Context, shapes: list, spans: list[tuple[str, int, int]],
                  poses: dict[str, np.ndarray]) -> np.ndarray:
     """(L,) m: the carried object's smallest signed distance to ``shapes`` (obstacles, or a body's Box) while it is
@@ -213,7 +237,13 @@ def kinematic_execution(context: Context, t: np.ndarray, Q: np.ndarray, tip: np.
             R = Rotation.from_quat(quat).as_matrix()
             half = context.size(name) / 2
             top = _support_top(context, name, centre[:2], centre[2], placed)   # pressed into it: on it
-            rest, R, tipped = _settled(centre, R, half, top)
+            flat, R_flat, tipped = _settled(centre, R, half, top)
+            if tipped is None:     # it lands on its face: where, the fall decides (it slides and turns from high up)
+                low = float((np.abs(R) @ half)[2])
+                start = np.array([centre[0], centre[1], max(float(centre[2]), top + low)])
+                rest, R = dropped(context, name, start, R, {n: poses[n][index] for n in names if n != name})
+            else:
+                rest, R = flat, R_flat
             if tipped is not None:
                 topples.append((*tipped, name, int(index)))
             placed[name] = rest
