@@ -159,3 +159,52 @@ def test_unknown_optimizer_is_a_config_error():
         InferenceSettings(optimizer="sqp")
     with pytest.raises(ConfigError, match="stall_window"):
         InferenceSettings(stall_window=1.5)
+
+
+def _one_row_model(D: float, b: float, a: float, g: float):
+    """A one-slice, one-joint model: block D, gradient g, one hinge row of value a (active now when a > 0) and
+    Jacobian b."""
+    from dbnimit.inference.active_set import HingeModel
+    from dbnimit.inference.batch import Linearization
+
+    empty = np.zeros((0, 1))
+    lin = Linearization(0.5 * a * a, np.array([[g]]), np.array([[[D]]]), np.zeros((0, 1, 1)), np.zeros((1, 0)), None,
+                        np.zeros((0, 0)), None, None)
+    return HingeModel(lin, np.array([0]), np.array([a]), np.array([[b]]), np.array([], dtype=int), np.zeros(0),
+                      empty, empty)
+
+
+def test_a_later_pass_that_is_not_positive_definite_ends_the_step_with_the_previous_pass():
+    """The row active now (a = 0.5, b = 2) is switched off by the first pass's step; removing its Gauss–Newton part
+    bbᵀ = 4 from a block of 1 (its distance curvature took the rest) leaves 1 − 4 + μ < 0: without the fallback the step
+    fails (and LM would raise μ), with it the first pass's step −g / (D + μ) is taken."""
+    from scipy.linalg import LinAlgError
+
+    from dbnimit.inference.active_set import damped_step
+
+    model, mu = _one_row_model(D=1.0, b=2.0, a=0.5, g=10.0), 0.1
+    with pytest.raises(LinAlgError):
+        damped_step(model, mu, fallback=False)
+    V, passes = damped_step(model, mu, fallback=True)
+    assert passes == 1
+    assert V[0, 0] == pytest.approx(-10.0 / 1.1)
+    assert 0.5 + 2.0 * V[0, 0] < 0   # the row the step switches off (the second pass's set)
+
+
+def test_the_fallback_keeps_the_optimum_and_costs_no_more_iterations():
+    """On the toy arm beside the sphere the solve with the fallback ends within 1 % of a long plain run from the same
+    seed (an independent optimiser) and takes no more iterations than without it."""
+    plain = _problem("lm")
+    init = fused_seed(plain)
+    ref = BatchSolver(plain.settings).solve(plain, init, max_iterations=2000)
+    on = ActiveSetSolver(plain.settings.with_(optimizer="active_set")).solve(plain, init)
+    off = ActiveSetSolver(plain.settings.with_(optimizer="active_set", active_set_fallback=False)).solve(plain, init)
+    assert on.converged and on.nll <= 1.01 * ref.nll
+    assert on.iterations <= off.iterations
+
+
+def test_fallback_and_retry_flags_are_booleans():
+    with pytest.raises(ConfigError, match="active_set_fallback"):
+        InferenceSettings(active_set_fallback=1)
+    with pytest.raises(ConfigError, match="retry_unmet"):
+        InferenceSettings(retry_unmet="yes")

@@ -253,16 +253,26 @@ def _model_decrease(m: HingeModel, V: np.ndarray) -> float:
     return -(quad + 0.5 * (piecewise - quadratic))
 
 
-def damped_step(m: HingeModel, mu: float) -> tuple[np.ndarray, int]:
+def damped_step(m: HingeModel, mu: float, fallback: bool = True) -> tuple[np.ndarray, int]:
     """The minimiser of the damped piecewise model by active-set passes from the rows active now (each pass adds the
     rows its step turns on and removes those it turns off, relative to ``lin``), and the passes taken; raises
-    LinAlgError when the damped system is not positive definite."""
+    LinAlgError when the first pass's damped system is not positive definite. A later pass's system can be indefinite
+    where it removes rows whose distance curvature stays in the blocks: with ``fallback`` the step ends there with the
+    previous pass's step (the gain ratio judges it on the same piecewise model), otherwise it raises too (the damping
+    then grows ×4 and floors the next decreases: on the whiteboard with the patch 53 of 96 such failures were of later
+    passes, and they held μ near the largest diagonal for the first 30 steps)."""
     lin = m.lin
     s0, p0 = m.sa > 0, m.pa > 0
     s_on, p_on = s0, p0
     D, B, g = lin.D, lin.B, lin.g
+    V = None
     for passes in range(1, PASSES + 1):
-        v = solveh_banded(_banded(D, B, mu), -g.reshape(-1), check_finite=False)
+        try:
+            v = solveh_banded(_banded(D, B, mu), -g.reshape(-1), check_finite=False)
+        except np.linalg.LinAlgError:
+            if V is None or not fallback:
+                raise
+            return V, passes - 1
         V = v.reshape(g.shape)
         s, p = _predictions(m, V)
         s_new, p_new = s > 0, p > 0
@@ -290,10 +300,11 @@ def solve_active_set(problem: Problem, init: np.ndarray, settings, damping: floa
     nu, converged, it = 2.0, False, 0
     cap = s.max_iterations if max_iterations is None else int(max_iterations)
     floor, failures = 0.0, 0
+    fallback = bool(getattr(s, "active_set_fallback", True))
     history = [m.cost]
     while it < cap:
         try:
-            V, _ = damped_step(m, mu)
+            V, _ = damped_step(m, mu, fallback)
         except np.linalg.LinAlgError:
             floor, mu = max(floor, mu), mu * 4.0
             failures += 1

@@ -28,10 +28,10 @@ import numpy as np
 from ..factors.obstacle import clearance, hinge_term
 from ..factors.swept_obstacle import closest_approach, swept_term
 from .batch import BatchResult, BatchSolver
-from .judge import collision_free, min_clearance, sweep_step
+from .judge import collision_free, constraints_met, min_clearance, sweep_step
 from .nll import nll
 from .problem import Problem
-from .seeds import fused_seed, homotopy_seeds
+from .seeds import free_map_seed, fused_seed, homotopy_seeds
 
 __all__ = ["ConstrainedResult", "Multipliers", "solve_constrained", "plan_batch", "augmented", "hard_values"]
 
@@ -176,7 +176,10 @@ def plan_batch(problem: Problem, solver: BatchSolver | None = None, init: np.nda
     """The batch plan: :func:`solve_constrained` from ``init`` (default: the fused-mean seed); when that ends in a
     collision (a trap: the obstacle lies between the seed and every clear plan nearby), the seeds of
     :func:`.seeds.homotopy_seeds` (the fused seed with its colliding windows replaced by OMPL paths around the
-    obstacles, :mod:`.sampling`) are solved once the same way and the best plan kept (collision-free first, then NLL)."""
+    obstacles, :mod:`.sampling`) are solved once the same way and the best plan kept (collision-free first, then NLL).
+    With ``settings.retry_unmet``, a best plan that still collides or misses its constraints (:func:`.judge.constraints_met`,
+    the verdict's test) is solved once more from :func:`.seeds.free_map_seed` (the MAP without the obstacles), and the
+    better of the two by the same key is kept: an honest second start, not an exemption."""
     if solver is None:
         from .engines import solver_for
 
@@ -188,6 +191,13 @@ def plan_batch(problem: Problem, solver: BatchSolver | None = None, init: np.nda
         for seed in homotopy_seeds(problem):
             other = solve_constrained(problem, solver, seed)
             iterations, seeds = iterations + other.iterations, seeds + 1
+            if _key(other) < _key(best):
+                best = other
+    if problem.obstacles and problem.settings.retry_unmet and not (best.collision_free and constraints_met(problem, best.q)):
+        found = free_map_seed(problem, solver)
+        if found is not None:
+            other = solve_constrained(problem, solver, found[0])
+            iterations, seeds = iterations + found[1] + other.iterations, seeds + 1
             if _key(other) < _key(best):
                 best = other
     best.iterations, best.seeds = iterations, seeds

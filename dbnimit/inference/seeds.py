@@ -16,7 +16,7 @@ import numpy as np
 from .problem import Problem
 
 __all__ = ["fused_targets", "ik_batch", "ik_sequential", "fused_seed", "initial_trajectory", "homotopy_seeds",
-           "detour_seed"]
+           "detour_seed", "unobstructed", "free_map_seed"]
 
 
 def fused_targets(problem: Problem) -> tuple[np.ndarray, np.ndarray]:
@@ -114,6 +114,24 @@ def homotopy_seeds(problem: Problem, count: int = 1) -> list[np.ndarray]:
         if found is not None:
             seeds.append(_pin_start(problem, found[0]))
     return seeds
+
+
+def unobstructed(problem: Problem) -> Problem:
+    """``problem`` without its obstacles other than the supports (the table stays): the same skill in its free scene."""
+    return problem.with_obstacles([o for o in problem.obstacles if o.support])
+
+
+def free_map_seed(problem: Problem, solver) -> tuple[np.ndarray, int] | None:
+    """The MAP of :func:`unobstructed` ``problem`` from the fused seed, by ``solver`` (a :class:`.batch.BatchSolver`),
+    and its iterations; None when ``problem`` has no obstacle besides its supports. A seed that holds every learned
+    relation (the tilt of a pour, which the fused seed's position targets leave out) for the obstacles to push
+    aside: from the fused seed, 3 of 8 Zora pours beside two spheres ended untilted (docs/benchmarks.md, "An
+    optimiser for obstacle scenes")."""
+    free = unobstructed(problem)
+    if len(free.obstacles) == len(problem.obstacles):
+        return None
+    res = solver.solve(free, fused_seed(problem))
+    return _pin_start(problem, np.array(res.q)), int(res.iterations)
 
 
 def ik_sequential(problem: Problem, targets: np.ndarray, q0: np.ndarray) -> np.ndarray:

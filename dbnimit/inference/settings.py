@@ -161,6 +161,15 @@ class InferenceSettings:
         The active-set optimiser also stops (converged) when its last ``stall_window`` accepted steps lowered the NLL
         by less than ``stall_tolerance`` of it together (a creep along a curved valley; 0 = off), at most 100 ×
         ``tolerance`` (so a tightened ``tolerance`` tightens this stop too).
+    retry_unmet
+        A batch plan that collides or misses its constraints (the verdict's test) with obstacles present is solved once
+        more from the MAP of the same problem without its obstacles (supports kept), and the better plan kept
+        (collision-free first, then NLL; :func:`.constraints.plan_batch`). Off: the fused seed (and the sampled seeds
+        where it collides) only.
+    active_set_fallback
+        An active-set pass whose damped system is not positive definite (rows it removes leave their distance curvature
+        in the blocks) ends the step with the previous pass's step (:func:`.active_set.damped_step`); off: the step
+        fails and the damping grows, as when the first pass fails.
     """
 
     factors: tuple[str, ...] = DEFAULT_FACTORS
@@ -220,13 +229,15 @@ class InferenceSettings:
     active_set_band: float = 0.02
     stall_window: int = 10
     stall_tolerance: float = 1e-4
+    retry_unmet: bool = True
+    active_set_fallback: bool = True
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "factors", tuple(self.factors))
         for f in fields(self):
             value: Any = getattr(self, f.name)
             if f.name in ("factors", "factor_params", "seeds", "marginals", "geodesic_acceleration", "constraint_repair",
-                          "carried_object", "supports",
+                          "carried_object", "supports", "retry_unmet", "active_set_fallback",
                           "strategy", "solver", "gtsam_optimizer", "replan_engine", "replan_window", "optimizer"):
                 continue
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not value >= 0 or value == float("inf"):
@@ -263,7 +274,7 @@ class InferenceSettings:
                      "sampling_seed", "isam2_execution_skip", "replan_window_pad", "stall_window"):
             if int(getattr(self, name)) != getattr(self, name):
                 raise ConfigError(f"InferenceSettings: {name} = {getattr(self, name)!r}; expected a whole number >= 0")
-        for name in ("carried_object", "supports"):
+        for name in ("carried_object", "supports", "retry_unmet", "active_set_fallback"):
             if not isinstance(getattr(self, name), bool):
                 raise ConfigError(f"InferenceSettings: {name} = {getattr(self, name)!r}; expected true or false")
         if self.seeds not in ("single", "auto", "all"):
