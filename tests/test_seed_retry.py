@@ -64,3 +64,15 @@ def test_a_plan_that_misses_its_constraints_keeps_the_better_of_two_starts():
     assert_allclose(res.q, best.q)
     off = plan_batch(_problem(success_sigmas=0.0, retry_unmet=False))
     assert off.seeds == 1 and off.nll == pytest.approx(first.nll, rel=1e-12)
+
+
+def test_the_quick_test_agrees_with_the_verdicts():
+    from dbnimit.inference.constraints import _meets
+
+    for settings in ({}, {"success_sigmas": 0.0}):
+        problem = _problem(**settings)
+        Q = plan_batch(problem.with_obstacles(problem.obstacles)).q
+        assert _meets(problem, Q) == constraints_met(problem, Q)
+    problem = _problem()
+    Q = fused_seed(problem)
+    assert _meets(problem, Q) == constraints_met(problem, Q)

@@ -28,7 +28,8 @@ import numpy as np
 from ..factors.obstacle import clearance, hinge_term
 from ..factors.swept_obstacle import closest_approach, swept_term
 from .batch import BatchResult, BatchSolver
-from .judge import collision_free, constraints_met, min_clearance, sweep_step
+from .judge import (collision_free, constraint_violations, constraints_met, counted, counted_conflicts, min_clearance,
+                    sweep_step)
 from .nll import nll
 from .problem import Problem
 from .seeds import free_map_seed, fused_seed, homotopy_seeds
@@ -166,6 +167,14 @@ def _clear_by_far(problem: Problem, Q: np.ndarray) -> bool:
     return min_clearance(problem, Q) >= 0.5 * float(problem.settings.hard_clearance) + 2.0 * step
 
 
+def _meets(problem: Problem, Q: np.ndarray) -> bool:
+    """:func:`.judge.constraints_met`, without its causes (an IK per violation, 0.8 s on the whiteboard with the patch)
+    when no fused row is violated at all: then only the request rows and the conflicts can count."""
+    if not constraint_violations(problem, Q, causes=False):
+        return not counted(problem, Q, []) and not counted_conflicts(problem, Q)
+    return constraints_met(problem, Q)
+
+
 def _key(result: ConstrainedResult) -> tuple[bool, float]:
     """Collision-free first, then the lowest NLL (in the original problem)."""
     return (not result.collision_free, float(result.nll))
@@ -193,7 +202,7 @@ def plan_batch(problem: Problem, solver: BatchSolver | None = None, init: np.nda
             iterations, seeds = iterations + other.iterations, seeds + 1
             if _key(other) < _key(best):
                 best = other
-    if problem.obstacles and problem.settings.retry_unmet and not (best.collision_free and constraints_met(problem, best.q)):
+    if problem.obstacles and problem.settings.retry_unmet and not (best.collision_free and _meets(problem, best.q)):
         found = free_map_seed(problem, solver)
         if found is not None:
             other = solve_constrained(problem, solver, found[0])
