@@ -46,10 +46,13 @@ def test_a_plan_that_meets_its_constraints_takes_one_start():
     assert off.iterations == res.iterations and off.nll == res.nll
 
 
-def test_a_plan_that_misses_its_constraints_keeps_the_better_of_two_starts():
-    """With a success test no plan passes (``success_sigmas`` 0), the first plan misses its constraints: the second
-    start is solved and the plan kept is the better of the two solves made here independently (collision-free
-    first, then NLL); without ``retry_unmet`` only the first."""
+def test_a_plan_that_misses_its_constraints_keeps_the_better_of_two_starts(monkeypatch):
+    """With a success test no plan passes (``success_sigmas`` 0, every miss retried), the first plan misses its
+    constraints: the second start is solved and the plan kept is the better of the two solves made here independently
+    (collision-free first, then NLL); without ``retry_unmet`` only the first."""
+    import dbnimit.inference.constraints as constraints
+
+    monkeypatch.setattr(constraints, "RETRY_SIGMAS", 0.0)
     problem = _problem(success_sigmas=0.0)
     solver = solver_for(problem.settings)
     first = solve_constrained(problem, solver, fused_seed(problem))
@@ -66,13 +69,11 @@ def test_a_plan_that_misses_its_constraints_keeps_the_better_of_two_starts():
     assert off.seeds == 1 and off.nll == pytest.approx(first.nll, rel=1e-12)
 
 
-def test_the_quick_test_agrees_with_the_verdicts():
-    from dbnimit.inference.constraints import _meets
+def test_small_misses_are_not_retried():
+    """The toy plan misses its rows by less than a σ (unmet at ``success_sigmas`` 0): below RETRY_SIGMAS, one start."""
+    from dbnimit.inference.judge import worst_violation
 
-    for settings in ({}, {"success_sigmas": 0.0}):
-        problem = _problem(**settings)
-        Q = plan_batch(problem.with_obstacles(problem.obstacles)).q
-        assert _meets(problem, Q) == constraints_met(problem, Q)
-    problem = _problem()
-    Q = fused_seed(problem)
-    assert _meets(problem, Q) == constraints_met(problem, Q)
+    problem = _problem(success_sigmas=0.0)
+    res = plan_batch(problem)
+    assert not constraints_met(problem, res.q) and worst_violation(problem, res.q) < 10.0
+    assert res.seeds == 1

@@ -167,12 +167,22 @@ def _clear_by_far(problem: Problem, Q: np.ndarray) -> bool:
     return min_clearance(problem, Q) >= 0.5 * float(problem.settings.hard_clearance) + 2.0 * step
 
 
-def _meets(problem: Problem, Q: np.ndarray) -> bool:
-    """:func:`.judge.constraints_met`, without its causes (an IK per violation, 0.8 s on the whiteboard with the patch)
-    when no fused row is violated at all: then only the request rows and the conflicts can count."""
-    if not constraint_violations(problem, Q, causes=False):
-        return not counted(problem, Q, []) and not counted_conflicts(problem, Q)
-    return constraints_met(problem, Q)
+#: A plan whose fused rows all lie within this many σ is not solved again (``retry_unmet``): its misses are small next
+#: to a plan in another local minimum (an untilted Zora pour beside two spheres missed by 20σ), and the verdict's test
+#: with its causes (an IK per violation) cost 0.13–0.36 s on every pick-and-place plan beside an obstacle (its
+#: forced deviations 5–8σ), a quarter to a half of the solve.
+RETRY_SIGMAS = 10.0
+
+
+def _retry_wanted(problem: Problem, best: ConstrainedResult) -> bool:
+    """The plan collides, or misses its constraints by the verdict's test (:func:`.judge.constraints_met`) with a fused
+    row beyond :data:`RETRY_SIGMAS`, or a request row or a conflict counts against it."""
+    if not best.collision_free:
+        return True
+    violations = constraint_violations(problem, best.q, causes=False)   # worst first
+    if violations and violations[0].sigmas > RETRY_SIGMAS:
+        return not constraints_met(problem, best.q)
+    return bool(counted(problem, best.q, [])) or bool(counted_conflicts(problem, best.q))
 
 
 def _key(result: ConstrainedResult) -> tuple[bool, float]:
@@ -187,7 +197,7 @@ def plan_batch(problem: Problem, solver: BatchSolver | None = None, init: np.nda
     :func:`.seeds.homotopy_seeds` (the fused seed with its colliding windows replaced by OMPL paths around the
     obstacles, :mod:`.sampling`) are solved once the same way and the best plan kept (collision-free first, then NLL).
     With ``settings.retry_unmet``, a best plan that still collides or misses its constraints (:func:`.judge.constraints_met`,
-    the verdict's test) is solved once more from :func:`.seeds.free_map_seed` (the MAP without the obstacles), and the
+    the verdict's test, where a fused row is beyond :data:`RETRY_SIGMAS`: :func:`_retry_wanted`) is solved once more from :func:`.seeds.free_map_seed` (the MAP without the obstacles), and the
     better of the two by the same key is kept: an honest second start, not an exemption."""
     if solver is None:
         from .engines import solver_for
@@ -202,7 +212,7 @@ def plan_batch(problem: Problem, solver: BatchSolver | None = None, init: np.nda
             iterations, seeds = iterations + other.iterations, seeds + 1
             if _key(other) < _key(best):
                 best = other
-    if problem.obstacles and problem.settings.retry_unmet and not (best.collision_free and _meets(problem, best.q)):
+    if problem.obstacles and problem.settings.retry_unmet and _retry_wanted(problem, best):
         found = free_map_seed(problem, solver)
         if found is not None:
             other = solve_constrained(problem, solver, found[0])
