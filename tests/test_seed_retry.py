@@ -77,3 +77,19 @@ def test_small_misses_are_not_retried():
     res = plan_batch(problem)
     assert not constraints_met(problem, res.q) and worst_violation(problem, res.q) < 10.0
     assert res.seeds == 1
+
+
+def test_a_scene_of_supports_only_is_not_checked(monkeypatch):
+    """Only the table: no second start is possible (free_map_seed has nothing to take away), so the verdict's test is
+    not run either (it cost as much as a 5-step free whiteboard solve)."""
+    from dataclasses import replace
+
+    import dbnimit.inference.constraints as constraints
+    from dbnimit.inference.obstacles import make_obstacle
+
+    table = replace(make_obstacle(dbn.Box(center=[0.4, 0.0, 0.22], half_extents=[0.3, 0.4, 0.02]), 3, "table"),
+                    support=True)
+    problem = straight_skill_problem(L=16, settings=InferenceSettings(success_sigmas=0.0)).with_obstacles([table])
+    monkeypatch.setattr(constraints, "RETRY_SIGMAS", 0.0)
+    monkeypatch.setattr(constraints, "_retry_wanted", lambda *a: pytest.fail("checked a scene of supports only"))
+    assert plan_batch(problem).seeds == 1

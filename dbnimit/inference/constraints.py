@@ -212,7 +212,7 @@ def plan_batch(problem: Problem, solver: BatchSolver | None = None, init: np.nda
             iterations, seeds = iterations + other.iterations, seeds + 1
             if _key(other) < _key(best):
                 best = other
-    if problem.obstacles and problem.settings.retry_unmet and _retry_wanted(problem, best):
+    if problem.settings.retry_unmet and any(not o.support for o in problem.obstacles) and _retry_wanted(problem, best):
         found = free_map_seed(problem, solver)
         if found is not None:
             other = solve_constrained(problem, solver, found[0])
