@@ -28,10 +28,11 @@ import numpy as np
 from ..factors.obstacle import clearance, hinge_term
 from ..factors.swept_obstacle import closest_approach, swept_term
 from .batch import BatchResult, BatchSolver
-from .judge import collision_free, min_clearance, sweep_step
+from .judge import (collision_free, constraint_violations, constraints_met, counted, counted_conflicts, min_clearance,
+                    sweep_step)
 from .nll import nll
 from .problem import Problem
-from .seeds import fused_seed, homotopy_seeds
+from .seeds import free_map_seed, fused_seed, homotopy_seeds
 
 __all__ = ["ConstrainedResult", "Multipliers", "solve_constrained", "plan_batch", "augmented", "hard_values"]
 
@@ -166,6 +167,24 @@ def _clear_by_far(problem: Problem, Q: np.ndarray) -> bool:
     return min_clearance(problem, Q) >= 0.5 * float(problem.settings.hard_clearance) + 2.0 * step
 
 
+#: A plan whose fused rows all lie within this many σ is not solved again (``retry_unmet``): its misses are small next
+#: to a plan in another local minimum (an untilted Zora pour beside two spheres missed by 20σ), and the verdict's test
+#: with its causes (an IK per violation) cost 0.13–0.36 s on every pick-and-place plan beside an obstacle (its
+#: forced deviations 5–8σ), a quarter to a half of the solve.
+RETRY_SIGMAS = 10.0
+
+
+def _retry_wanted(problem: Problem, best: ConstrainedResult) -> bool:
+    """The plan collides, or misses its constraints by the verdict's test (:func:`.judge.constraints_met`) with a fused
+    row beyond :data:`RETRY_SIGMAS`, or a request row or a conflict counts against it."""
+    if not best.collision_free:
+        return True
+    violations = constraint_violations(problem, best.q, causes=False)   # worst first
+    if violations and violations[0].sigmas > RETRY_SIGMAS:
+        return not constraints_met(problem, best.q)
+    return bool(counted(problem, best.q, [])) or bool(counted_conflicts(problem, best.q))
+
+
 def _key(result: ConstrainedResult) -> tuple[bool, float]:
     """Collision-free first, then the lowest NLL (in the original problem)."""
     return (not result.collision_free, float(result.nll))
@@ -176,7 +195,10 @@ def plan_batch(problem: Problem, solver: BatchSolver | None = None, init: np.nda
     """The batch plan: :func:`solve_constrained` from ``init`` (default: the fused-mean seed); when that ends in a
     collision (a trap: the obstacle lies between the seed and every clear plan nearby), the seeds of
     :func:`.seeds.homotopy_seeds` (the fused seed with its colliding windows replaced by OMPL paths around the
-    obstacles, :mod:`.sampling`) are solved once the same way and the best plan kept (collision-free first, then NLL)."""
+    obstacles, :mod:`.sampling`) are solved once the same way and the best plan kept (collision-free first, then NLL).
+    With ``settings.retry_unmet``, a best plan that still collides or misses its constraints (:func:`.judge.constraints_met`,
+    the verdict's test, where a fused row is beyond :data:`RETRY_SIGMAS`: :func:`_retry_wanted`) is solved once more from :func:`.seeds.free_map_seed` (the MAP without the obstacles), and the
+    better of the two by the same key is kept: an honest second start, not an exemption."""
     if solver is None:
         from .engines import solver_for
 
@@ -188,6 +210,13 @@ def plan_batch(problem: Problem, solver: BatchSolver | None = None, init: np.nda
         for seed in homotopy_seeds(problem):
             other = solve_constrained(problem, solver, seed)
             iterations, seeds = iterations + other.iterations, seeds + 1
+            if _key(other) < _key(best):
+                best = other
+    if problem.settings.retry_unmet and any(not o.support for o in problem.obstacles) and _retry_wanted(problem, best):
+        found = free_map_seed(problem, solver)
+        if found is not None:
+            other = solve_constrained(problem, solver, found[0])
+            iterations, seeds = iterations + found[1] + other.iterations, seeds + 1
             if _key(other) < _key(best):
                 best = other
     best.iterations, best.seeds = iterations, seeds
