@@ -7,8 +7,9 @@ where a grasped object is carried and let go. :func:`kinematic_execution` turns 
 every slice; at a closing of the learned grasp the nearest graspable object is taken when the tool frame is inside
 its box (widened by :data:`GRASP_REACH`), then carried rigidly; at the opening it falls from where it is let go
 onto what is under it, by rigid-body physics (:func:`dropped`: the scene's bodies without the robot in PyBullet, the
-simulator's own, for :data:`DROP_SECONDS`): a box let go 6.7 cm above the target 12° tilted lands 2.3 cm off it,
-where a fall straight down and a turn about its lowest edge put it 1.4 cm off. Past its tipping angle
+simulator's own, for :data:`DROP_SECONDS`): a box let go 6.7 cm above the target 12° tilted lands 2.3 cm off it in
+the simulator and 2.8 cm by this fall, where a fall straight down and a turn about its lowest edge put it 1.4 cm
+off. Past its tipping angle
 (:func:`_settled`: the edge it leans to) it lands on its side (a box carried at 45° around a sphere and let go lies
 on its side 3 cm off the target: no success is predicted for it); objects not held stay
 where they stand; the robot's clearance is its collision-sphere model's, and a carried object's surface counts
